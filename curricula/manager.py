@@ -1,0 +1,177 @@
+"""The curriculum manager: runs a strategy's stages in order, moving the Q-tables between them."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from curricula.stages import StageSpec, Strategy
+from curricula.transfer import transfer_q
+from warehouse.encoding import StateEncoding, stage_has_dynamic_obstacles
+from warehouse.layout import Layout, default_layout
+from warehouse.qlearning import EpisodeStats, QLearningConfig, initial_q_table, run_episodes
+from warehouse.sim import WarehouseConfig
+
+MOVING_WINDOW = 10
+"""Episodes in the moving success rate (thesis Fig. 46: the last 10 episodes)."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One training progress report."""
+
+    stage_index: int
+    stage: int
+    episode: int
+    episodes: int
+    epsilon: float
+    moving_success: float
+
+
+@dataclass
+class StageResult:
+    spec: StageSpec
+    robots: int
+    success: np.ndarray
+    """Robot-level success rate of every training episode."""
+    agent_steps: int
+
+    @property
+    def final_success(self) -> float:
+        """Mean success over the stage's last `MOVING_WINDOW` episodes."""
+        return float(self.success[-MOVING_WINDOW:].mean()) if len(self.success) else 0.0
+
+
+@dataclass
+class TrainingResult:
+    strategy: Strategy
+    layout: Layout
+    hp: QLearningConfig
+    seed: int
+    robots: int
+    humans: int | None
+    max_steps: int
+    tables: np.ndarray
+    """(n_tables, n_states, 4): one table per robot, or one shared."""
+    stages: list[StageResult] = field(default_factory=list)
+    wall_seconds: float = 0.0
+    cancelled: bool = False
+
+    @property
+    def agent_steps(self) -> int:
+        return sum(s.agent_steps for s in self.stages)
+
+    @property
+    def curve(self) -> np.ndarray:
+        """Per-episode success over the whole run."""
+        return np.concatenate([s.success for s in self.stages]) if self.stages else np.zeros(0)
+
+
+def training_rng(seed: int) -> np.random.Generator:
+    """The generator of a training run; evaluation uses a separate stream (`evaluation_rng`)."""
+    return np.random.default_rng([0, seed])
+
+
+def evaluation_rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng([1, seed])
+
+
+class CurriculumManager:
+    """Runs a `Strategy` on a layout: stage by stage, with ε schedules, transfer and progress callbacks."""
+
+    def __init__(
+        self,
+        layout: Layout | None = None,
+        hp: QLearningConfig | None = None,
+        *,
+        robots: int | None = None,
+        humans: int | None = None,
+        max_steps: int = 200,
+        reward_k: float = 100.0,
+        seed: int = 0,
+        on_progress: Callable[[Progress], bool | None] | None = None,
+        progress_every: int = 50,
+    ) -> None:
+        self.layout = layout if layout is not None else default_layout()
+        self.hp = hp if hp is not None else QLearningConfig()
+        self.robots = robots
+        self.humans = humans
+        self.max_steps = max_steps
+        self.reward_k = reward_k
+        self.seed = seed
+        self.on_progress = on_progress
+        self.progress_every = progress_every
+        self.encoding = StateEncoding.for_layout(self.hp.encoding, self.layout)
+
+    def env_config(self, spec: StageSpec) -> WarehouseConfig:
+        robots = spec.robots if spec.robots is not None else (self.robots if spec.stage == 4 else None)
+        return WarehouseConfig(
+            layout=self.layout, stage=spec.stage, robots=robots, humans=self.humans,
+            reward_k=self.reward_k, max_steps=self.max_steps,
+        )
+
+    def _initial(self) -> np.ndarray:
+        return initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value)
+
+    def _enter(self, spec: StageSpec, prev: np.ndarray | None, prev_dynamic: bool, n_tables: int, dynamic: bool) -> np.ndarray:
+        """This stage's tables, made from the previous stage's according to `spec.entry`."""
+        if prev is None or spec.entry == "fresh":
+            base = self._initial()
+            return np.stack([base] * n_tables)
+        if spec.entry == "reuse":
+            return np.stack([prev[i % len(prev)] for i in range(n_tables)])
+        mapping = self.encoding.stage_mapping(prev_dynamic, dynamic)
+        base = self._initial()
+        return np.stack([
+            transfer_q(prev[i % len(prev)], mapping, base, self.hp.threshold, self.hp.attenuation)
+            for i in range(n_tables)
+        ])
+
+    def run(self, strategy: Strategy) -> TrainingResult:
+        rng = training_rng(self.seed)
+        start = time.perf_counter()
+        tables: np.ndarray | None = None
+        prev_dynamic = False
+        result = TrainingResult(
+            strategy=strategy, layout=self.layout, hp=self.hp, seed=self.seed,
+            robots=self.env_config(StageSpec(4, 1, "fresh")).n_robots, humans=self.humans,
+            max_steps=self.max_steps, tables=np.zeros((0, 0, 4)),
+        )
+        for k, spec in enumerate(strategy.stages):
+            env = self.env_config(spec)
+            n_tables = 1 if self.hp.shared_table else env.n_robots
+            dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)
+            tables = self._enter(spec, tables, prev_dynamic, n_tables, dynamic)
+            prev_dynamic = dynamic
+            table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
+            window: deque[float] = deque(maxlen=MOVING_WINDOW)
+            steps = [0]
+            cancelled = [False]
+
+            def on_episode(ep: int, eps: float, stats: EpisodeStats, k: int = k, spec: StageSpec = spec) -> bool:
+                window.append(stats.success_rate)
+                steps[0] += stats.steps * len(stats.success)
+                last = ep == spec.episodes - 1
+                if self.on_progress is not None and (last or ep % self.progress_every == 0):
+                    stop = self.on_progress(Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window)))
+                    if stop:
+                        cancelled[0] = True
+                        return True
+                return False
+
+            episodes = run_episodes(tables, table_of, env, self.hp, spec.episodes, rng, on_episode=on_episode)
+            result.stages.append(StageResult(
+                spec=spec, robots=env.n_robots,
+                success=np.array([e.success_rate for e in episodes]), agent_steps=steps[0],
+            ))
+            if cancelled[0]:
+                result.cancelled = True
+                break
+        assert tables is not None
+        result.tables = tables
+        result.wall_seconds = time.perf_counter() - start
+        return result

@@ -1,0 +1,281 @@
+"""Warehouse layouts: the ASCII format, its validation and the frozen `Layout`.
+
+A layout is a rectangle of characters, one row per line::
+
+    .  free floor            #  shelf (static obstacle)
+    D  operation desk        G  delivery goal
+    R  robot start cell      H  human start cell
+
+Blank lines at the start and end and trailing whitespace are ignored; lines
+starting with ``;`` are comments. Desks and goals are numbered in reading
+order (row by row, left to right), starting at 0. Robots, humans, desks and
+goals stand on floor cells; only shelves block movement. Robot ``i`` belongs
+to desk ``i mod len(desks)``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import deque
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+
+import numpy as np
+
+FREE, SHELF, DESK, GOAL, ROBOT, HUMAN = ".", "#", "D", "G", "R", "H"
+LEGEND = {
+    FREE: "free floor",
+    SHELF: "shelf",
+    DESK: "operation desk",
+    GOAL: "delivery goal",
+    ROBOT: "robot start",
+    HUMAN: "human start",
+}
+
+Cell = tuple[int, int]
+# Moves in action order: up, down, left, right.
+MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
+
+
+class LayoutError(ValueError):
+    """A layout that cannot be used; `line` and `column` are 1-based (0 = whole layout)."""
+
+    def __init__(self, message: str, line: int = 0, column: int = 0) -> None:
+        where = f"line {line}, column {column}: " if line and column else f"line {line}: " if line else ""
+        super().__init__(f"{where}{message}")
+        self.line = line
+        self.column = column
+        self.reason = message
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A parsed, validated warehouse grid. Build it with `parse_layout`."""
+
+    text: str
+    """The canonical layout text (rows joined by newlines)."""
+    height: int
+    """Number of rows."""
+    width: int
+    """Number of columns."""
+    shelves: frozenset[Cell]
+    """Cells holding a shelf."""
+    desks: tuple[Cell, ...]
+    """Operation desks in reading order."""
+    goals: tuple[Cell, ...]
+    """Delivery goals in reading order."""
+    robot_starts: tuple[Cell, ...]
+    """Robot start cells in reading order."""
+    human_starts: tuple[Cell, ...]
+    """Human start cells in reading order."""
+    name: str = field(default="custom", compare=False)
+    """A label for messages and plots."""
+
+    @cached_property
+    def sha256(self) -> str:
+        """Hex digest of the canonical text: the identity a policy is checked against."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    @property
+    def n_cells(self) -> int:
+        return self.height * self.width
+
+    @property
+    def destinations(self) -> tuple[Cell, ...]:
+        """Every place a robot is sent to: desks first, then goals."""
+        return self.desks + self.goals
+
+    def index(self, cell: Cell) -> int:
+        """Flat cell index, row-major (the thesis's 'cell number')."""
+        return cell[0] * self.width + cell[1]
+
+    def cell(self, index: int) -> Cell:
+        return divmod(index, self.width)
+
+    @cached_property
+    def shelf_mask(self) -> np.ndarray:
+        """Boolean array over flat cell indices, True where a shelf stands."""
+        mask = np.zeros(self.n_cells, dtype=bool)
+        for c in self.shelves:
+            mask[self.index(c)] = True
+        mask.setflags(write=False)
+        return mask
+
+    @cached_property
+    def neighbours(self) -> tuple[tuple[int, int, int, int], ...]:
+        """For every flat cell, the flat cell each action leads to, or -1 off the grid."""
+        out = []
+        for i in range(self.n_cells):
+            r, c = divmod(i, self.width)
+            row = []
+            for dr, dc in MOVES:
+                nr, nc = r + dr, c + dc
+                row.append(nr * self.width + nc if 0 <= nr < self.height and 0 <= nc < self.width else -1)
+            out.append((row[0], row[1], row[2], row[3]))
+        return tuple(out)
+
+    @cached_property
+    def free_cells(self) -> tuple[int, ...]:
+        """Flat indices of every cell without a shelf."""
+        return tuple(i for i in range(self.n_cells) if not self.shelf_mask[i])
+
+    def distances_to(self, target: int) -> np.ndarray:
+        """Shortest-path step counts from every cell to flat cell `target` around shelves (-1: unreachable)."""
+        return _bfs(self, target)
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def _bfs(layout: Layout, target: int) -> np.ndarray:
+    dist = np.full(layout.n_cells, -1, dtype=np.int32)
+    dist[target] = 0
+    queue = deque([target])
+    nbrs = layout.neighbours
+    shelf = layout.shelf_mask
+    while queue:
+        i = queue.popleft()
+        for j in nbrs[i]:
+            if j >= 0 and dist[j] < 0 and not shelf[j]:
+                dist[j] = dist[i] + 1
+                queue.append(j)
+    return dist
+
+
+def parse_layout(text: str, name: str = "custom") -> Layout:
+    """Parse and validate layout text; raise `LayoutError` naming the line and column at fault."""
+    raw = text.splitlines()
+    rows: list[tuple[int, str]] = []
+    for lineno, line in enumerate(raw, start=1):
+        stripped = line.rstrip()
+        if stripped.startswith(";"):
+            continue
+        rows.append((lineno, stripped))
+    while rows and not rows[0][1]:
+        rows.pop(0)
+    while rows and not rows[-1][1]:
+        rows.pop()
+    if not rows:
+        raise LayoutError("the layout is empty")
+    width = len(rows[0][1])
+    shelves: set[Cell] = set()
+    found: dict[str, list[Cell]] = {DESK: [], GOAL: [], ROBOT: [], HUMAN: []}
+    first_at: dict[Cell, tuple[int, int]] = {}
+    for r, (lineno, line) in enumerate(rows):
+        if len(line) != width:
+            raise LayoutError(
+                f"row has {len(line)} cells but the first row has {width} (rows must all be the same width)",
+                lineno,
+                min(len(line), width) + 1,
+            )
+        for c, ch in enumerate(line):
+            first_at[(r, c)] = (lineno, c + 1)
+            if ch == SHELF:
+                shelves.add((r, c))
+            elif ch in found:
+                found[ch].append((r, c))
+            elif ch != FREE:
+                known = ", ".join(f"'{k}' {v}" for k, v in LEGEND.items())
+                raise LayoutError(f"unknown character {ch!r} (expected one of {known})", lineno, c + 1)
+    if not found[DESK]:
+        raise LayoutError("the layout has no operation desk ('D')")
+    if not found[GOAL]:
+        raise LayoutError("the layout has no delivery goal ('G')")
+    canonical = "\n".join(line for _, line in rows)
+    layout = Layout(
+        text=canonical,
+        height=len(rows),
+        width=width,
+        shelves=frozenset(shelves),
+        desks=tuple(found[DESK]),
+        goals=tuple(found[GOAL]),
+        robot_starts=tuple(found[ROBOT]),
+        human_starts=tuple(found[HUMAN]),
+        name=name,
+    )
+    # Every desk, goal and start cell must be reachable from the first desk.
+    dist = layout.distances_to(layout.index(layout.desks[0]))
+    for kind, cells in (("goal", layout.goals), ("desk", layout.desks), ("robot start", layout.robot_starts)):
+        for cell in cells:
+            if dist[layout.index(cell)] < 0:
+                line, col = first_at[cell]
+                raise LayoutError(f"this {kind} cannot be reached from the first desk (shelves block every path)", line, col)
+    return layout
+
+
+def load_layout(path: str) -> Layout:
+    """Read a layout file; errors carry the file name."""
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    try:
+        return parse_layout(text, name=path)
+    except LayoutError as exc:
+        raise LayoutError(f"{path}: {exc.reason}", exc.line, exc.column) from None
+
+
+def default_layout() -> Layout:
+    """The 21×21 warehouse of thesis Table 11: 3 robots, 2 humans, 3 desks, 20 shelves, 3 goals."""
+    text = resources.files("warehouse").joinpath("layouts/default.txt").read_text()
+    return parse_layout(text, name="default")
+
+
+def generate_layout(
+    width: int = 21,
+    height: int = 21,
+    *,
+    desks: int = 3,
+    goals: int = 3,
+    robots: int = 3,
+    humans: int = 2,
+    shelf_length: int = 5,
+    seed: int = 0,
+) -> Layout:
+    """A seeded warehouse: desks and robot starts along the top wall, rows of shelves with aisles below.
+
+    Shelf units are `shelf_length` cells long, one cell deep, separated by
+    three-cell aisles vertically and two-cell gaps horizontally; goals stand
+    beside randomly chosen shelves, humans start on random floor cells.
+    """
+    if width < 7 or height < 9:
+        raise LayoutError(f"a generated warehouse needs at least 7 columns and 9 rows, got {width}×{height}")
+    if desks < 1 or goals < 1:
+        raise LayoutError("a generated warehouse needs at least one desk and one goal")
+    if max(desks, robots) > width:
+        raise LayoutError(f"{max(desks, robots)} desks/robots do not fit along a {width}-cell wall")
+    rng = np.random.default_rng(seed)
+    grid = [[FREE] * width for _ in range(height)]
+    for i in range(desks):
+        grid[0][_spread(i, desks, width)] = DESK
+    for i in range(robots):
+        grid[1][_spread(i, robots, width)] = ROBOT
+    # Shelf rows every 4th row from row 4, leaving the bottom two rows as a corridor.
+    shelf_rows = list(range(4, height - 2, 4))
+    unit = shelf_length + 2
+    beside: list[Cell] = []
+    for r in shelf_rows:
+        c = 2
+        while c + shelf_length <= width - 2:
+            for k in range(shelf_length):
+                grid[r][c + k] = SHELF
+            beside.extend((r + 1, c + k) for k in range(shelf_length))
+            c += unit
+    candidates = [cell for cell in beside if grid[cell[0]][cell[1]] == FREE]
+    if len(candidates) < goals:
+        candidates = [(r, c) for r in range(3, height) for c in range(width) if grid[r][c] == FREE]
+    if len(candidates) < goals:
+        raise LayoutError(f"no room for {goals} goals in a {width}×{height} warehouse")
+    for k in rng.choice(len(candidates), size=goals, replace=False):
+        r, c = candidates[int(k)]
+        grid[r][c] = GOAL
+    floor = [(r, c) for r in range(3, height) for c in range(width) if grid[r][c] == FREE]
+    if len(floor) < humans:
+        raise LayoutError(f"no room for {humans} humans")
+    for k in rng.choice(len(floor), size=humans, replace=False):
+        r, c = floor[int(k)]
+        grid[r][c] = HUMAN
+    return parse_layout("\n".join("".join(row) for row in grid), name=f"generated-{width}x{height}-s{seed}")
+
+
+def _spread(i: int, n: int, width: int) -> int:
+    return int(round((i + 0.5) * width / n - 0.5))

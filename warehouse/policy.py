@@ -1,0 +1,188 @@
+"""The policy file: trained Q-tables plus the metadata that makes them reproducible and checkable.
+
+Format (``.npz``, no pickles):
+
+* ``q_tables``: float64 array ``(n_tables, n_states, 4)``; robot *i* uses
+  table ``i mod n_tables`` (one per robot, or one shared);
+* ``metadata``: uint8 array holding UTF-8 JSON with ``format``
+  (``"warehouse-policy"``), ``format_version``, ``layout_text``,
+  ``layout_sha256``, ``encoding``, ``encoding_version``, ``hyperparameters``,
+  ``strategy``, ``schedule``, ``seed``, ``robots``, ``humans``,
+  ``max_steps``, ``stage_success`` (per stage: its final moving success
+  rate), ``created`` (ISO 8601, UTC) and ``training_seconds``.
+
+Loading checks every field and refuses a file whose layout, encoding or
+array shapes do not match.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from warehouse.encoding import ENCODING_VERSION, ENCODINGS, StateEncoding
+from warehouse.layout import Layout, LayoutError, parse_layout
+from warehouse.qlearning import QLearningConfig
+
+FORMAT = "warehouse-policy"
+FORMAT_VERSION = 1
+REQUIRED = ("format", "format_version", "layout_text", "layout_sha256", "encoding", "encoding_version",
+            "hyperparameters", "strategy", "schedule", "seed", "robots")
+
+
+class PolicyError(ValueError):
+    """A policy file that cannot be used; `field` names the part at fault."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.reason = message
+
+
+@dataclass
+class Policy:
+    """Q-tables with their metadata, as written by `warehouse train`."""
+
+    q_tables: np.ndarray
+    metadata: dict[str, Any]
+    layout: Layout
+
+    @property
+    def encoding(self) -> StateEncoding:
+        return StateEncoding.for_layout(self.metadata["encoding"], self.layout)
+
+    @property
+    def hyperparameters(self) -> QLearningConfig:
+        return QLearningConfig(**self.metadata["hyperparameters"])
+
+    def table_for(self, robot: int) -> np.ndarray:
+        return self.q_tables[robot % len(self.q_tables)]
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.q_tables.nbytes)
+
+    def to_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        meta = np.frombuffer(json.dumps(self.metadata, sort_keys=True).encode(), dtype=np.uint8)
+        np.savez_compressed(buf, q_tables=self.q_tables, metadata=meta)
+        return buf.getvalue()
+
+    def save(self, path: str | Path) -> int:
+        """Write the file; returns its size in bytes."""
+        data = self.to_bytes()
+        Path(path).write_bytes(data)
+        return len(data)
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.to_bytes()).hexdigest()
+
+
+def make_policy(
+    q_tables: np.ndarray,
+    layout: Layout,
+    hp: QLearningConfig,
+    *,
+    strategy: str,
+    schedule: tuple[int, ...],
+    seed: int,
+    robots: int,
+    humans: int | None,
+    max_steps: int,
+    stage_success: list[float],
+    training_seconds: float,
+) -> Policy:
+    enc = StateEncoding.for_layout(hp.encoding, layout)
+    meta: dict[str, Any] = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "layout_text": layout.text,
+        "layout_sha256": layout.sha256,
+        "encoding": hp.encoding,
+        "encoding_version": ENCODING_VERSION,
+        "n_states": enc.n_states,
+        "hyperparameters": asdict(hp),
+        "strategy": strategy,
+        "schedule": list(schedule),
+        "seed": seed,
+        "robots": robots,
+        "humans": humans,
+        "max_steps": max_steps,
+        "stage_success": [round(float(s), 4) for s in stage_success],
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "training_seconds": round(training_seconds, 3),
+    }
+    return Policy(q_tables=np.ascontiguousarray(q_tables, dtype=np.float64), metadata=meta, layout=layout)
+
+
+def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
+    """Parse and validate a policy file's bytes; with `layout`, also check it was trained there."""
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            names = set(npz.files)
+            for key in ("q_tables", "metadata"):
+                if key not in names:
+                    raise PolicyError(key, f"missing from the policy file (it holds {', '.join(sorted(names)) or 'nothing'})")
+            q = np.array(npz["q_tables"])
+            raw = np.array(npz["metadata"])
+    except PolicyError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, ValueError, EOFError, ...
+        raise PolicyError("file", f"not a policy file (.npz): {exc}") from None
+    try:
+        meta = json.loads(raw.astype(np.uint8).tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+        raise PolicyError("metadata", f"not valid JSON: {exc}") from None
+    if not isinstance(meta, dict):
+        raise PolicyError("metadata", "must be a JSON object")
+    for key in REQUIRED:
+        if key not in meta:
+            raise PolicyError(f"metadata.{key}", "missing")
+    if meta["format"] != FORMAT:
+        raise PolicyError("metadata.format", f"expected {FORMAT!r}, got {meta['format']!r}")
+    if meta["format_version"] != FORMAT_VERSION:
+        raise PolicyError("metadata.format_version", f"this version reads format {FORMAT_VERSION}, got {meta['format_version']!r}")
+    if meta["encoding"] not in ENCODINGS:
+        raise PolicyError("metadata.encoding", f"unknown encoding {meta['encoding']!r}")
+    if meta["encoding_version"] != ENCODING_VERSION:
+        raise PolicyError("metadata.encoding_version", f"this version reads encoding version {ENCODING_VERSION}, got {meta['encoding_version']!r}")
+    try:
+        own = parse_layout(str(meta["layout_text"]))
+    except LayoutError as exc:
+        raise PolicyError("metadata.layout_text", str(exc)) from None
+    if own.sha256 != meta["layout_sha256"]:
+        raise PolicyError("metadata.layout_sha256", "does not match the layout text stored beside it")
+    if layout is not None and layout.sha256 != own.sha256:
+        raise PolicyError("layout", f"the policy was trained on another layout (sha256 {own.sha256[:12]}…, this one is {layout.sha256[:12]}…)")
+    try:
+        QLearningConfig(**meta["hyperparameters"])
+    except (TypeError, ValueError) as exc:
+        raise PolicyError("metadata.hyperparameters", str(exc)) from None
+    enc = StateEncoding.for_layout(meta["encoding"], own)
+    if q.ndim != 3 or q.shape[1:] != (enc.n_states, 4) or q.shape[0] < 1:
+        raise PolicyError("q_tables", f"expected shape (tables, {enc.n_states}, 4) for this layout and encoding, got {q.shape}")
+    if q.dtype.kind != "f":
+        raise PolicyError("q_tables", f"expected floating-point values, got {q.dtype}")
+    if not np.isfinite(q).all():
+        bad = int((~np.isfinite(q)).sum())
+        raise PolicyError("q_tables", f"{bad} values are not finite (NaN or infinite)")
+    if not isinstance(meta["robots"], int) or meta["robots"] < 1 or math.isnan(meta["robots"]):
+        raise PolicyError("metadata.robots", f"must be a positive integer, got {meta['robots']!r}")
+    return Policy(q_tables=q.astype(np.float64), metadata=meta, layout=own)
+
+
+def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise PolicyError("file", f"cannot read {path}: {exc.strerror}") from None
+    return load_policy_bytes(data, layout)

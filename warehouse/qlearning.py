@@ -1,0 +1,244 @@
+"""Tabular Q-learning: hyperparameters, Q-table initialisation, the update rules and the episode loop.
+
+Updates follow thesis eqs. 3.23 (the episode goes on) and 3.24 (it ended).
+A time-limit truncation is not an end: it bootstraps with eq. 3.23. The same
+loop runs training (ε-greedy, learning) and greedy evaluation, so both see
+exactly the transitions of `warehouse.sim`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from warehouse.encoding import EncodingName, StateEncoding
+from warehouse.layout import MOVES, Layout
+from warehouse.sim import N_ACTIONS, SUCCESS, WarehouseConfig, WarehouseSim
+
+InitName = Literal["zeros", "heuristic", "dijkstra"]
+
+
+@dataclass(frozen=True)
+class QLearningConfig:
+    """Hyperparameters of the learner (thesis 3.4.5 and appendix A)."""
+
+    alpha: float = 0.2
+    """Learning rate α at the start of each stage."""
+    alpha_end: float | None = None
+    """If set, α decays linearly to this value over each stage (appendix A.1)."""
+    gamma: float = 0.95
+    """Discount factor γ."""
+    epsilon_start: float = 1.0
+    """ε at the start of each stage."""
+    epsilon_end: float = 0.1
+    """ε at the end of each stage (linear decay)."""
+    init: InitName = "zeros"
+    """Q-table initialisation of the first stage (appendix A.4)."""
+    init_value: float = 50.0
+    """The Q-value given to the one initialised action per state (5 or 50 in A.4)."""
+    encoding: EncodingName = "cell-dest-occ4"
+    """State encoding (see `warehouse.encoding`)."""
+    action_mask: bool = True
+    """Never choose a move into a known shelf or wall (the static map is known)."""
+    shared_table: bool = False
+    """All robots read and update one Q-table instead of one each."""
+    exploring_starts: int = 0
+    """Stage 4: every k-th episode starts the robots on random floor cells (0: never)."""
+    threshold: float = 0.6
+    """Transfer: carry only Q-values above this fraction of the state's best value."""
+    attenuation: float = 0.6
+    """Transfer: carried Q-values are multiplied by this."""
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "threshold", "attenuation"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name}: must be in [0, 1], got {v}")
+        if self.alpha_end is not None and not 0.0 <= self.alpha_end <= 1.0:
+            raise ValueError(f"alpha_end: must be in [0, 1], got {self.alpha_end}")
+        if self.init not in ("zeros", "heuristic", "dijkstra"):
+            raise ValueError(f"init: must be zeros, heuristic or dijkstra, got {self.init!r}")
+        if self.exploring_starts < 0:
+            raise ValueError(f"exploring_starts: must be >= 0, got {self.exploring_starts}")
+
+
+FAITHFUL = QLearningConfig(encoding="cell-dest", init="zeros", action_mask=False, exploring_starts=0)
+"""The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts."""
+
+TUNED = QLearningConfig(
+    encoding="cell-dest-occ4", init="dijkstra", init_value=50.0, action_mask=True, exploring_starts=0
+)
+"""The default: contested-neighbour encoding, Dijkstra initialisation (A.4), static action masks."""
+
+
+def linear(start: float, end: float, i: int, n: int) -> float:
+    """Linear schedule from `start` (i = 0) to `end` (i = n - 1)."""
+    if n <= 1:
+        return end
+    return start + (end - start) * i / (n - 1)
+
+
+def initial_q_table(encoding: StateEncoding, layout: Layout, init: InitName, value: float) -> np.ndarray:
+    """A fresh (n_states, 4) table; `heuristic`/`dijkstra` raise one action per state to `value`.
+
+    ``dijkstra`` marks the first move of a shortest path around the shelves to
+    the state's destination; ``heuristic`` the move that most reduces the
+    straight-line distance to it, shelves ignored (appendix A.4).
+    """
+    q = np.zeros((encoding.n_states, N_ACTIONS), dtype=np.float64)
+    if init == "zeros":
+        return q
+    nbrs = np.array(layout.neighbours, dtype=np.int64)  # (cells, 4)
+    best = np.empty((layout.n_cells, len(layout.destinations)), dtype=np.int64)
+    rows, cols = np.divmod(np.arange(layout.n_cells), layout.width)
+    for d, dest in enumerate(layout.destinations):
+        if init == "dijkstra":
+            dist = layout.distances_to(layout.index(dest)).astype(np.float64)
+            dist[dist < 0] = np.inf
+            cand = np.where(nbrs >= 0, dist[np.clip(nbrs, 0, None)], np.inf)
+        else:
+            dr = np.array([m[0] for m in MOVES])
+            dc = np.array([m[1] for m in MOVES])
+            cand = np.abs(rows[:, None] + dr[None, :] - dest[0]) + np.abs(cols[:, None] + dc[None, :] - dest[1])
+            cand = np.where(nbrs >= 0, cand, np.inf).astype(np.float64)
+        best[:, d] = np.argmin(cand, axis=1)
+    occ = encoding.occupancy_states
+    cells = np.repeat(np.arange(layout.n_cells), len(layout.destinations) * occ)
+    dests = np.tile(np.repeat(np.arange(len(layout.destinations)), occ), layout.n_cells)
+    q[np.arange(encoding.n_states), best[cells, dests]] = value
+    return q
+
+
+def q_update(q: np.ndarray, s: int, a: int, r: float, target_value: float | None, alpha: float, gamma: float) -> None:
+    """Eq. 3.23 when `target_value` (max_a Q(s', a)) is given, eq. 3.24 when it is None (episode ended)."""
+    if target_value is None:
+        q[s, a] = (1.0 - alpha) * q[s, a] + alpha * r
+    else:
+        q[s, a] = (1.0 - alpha) * q[s, a] + alpha * (r + gamma * target_value)
+
+
+def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator) -> int:
+    """Arg-max of `row` over the allowed actions, ties broken at random with `rng`."""
+    best = -np.inf
+    ties: list[int] = []
+    for a in range(N_ACTIONS):
+        if mask is not None and not mask[a]:
+            continue
+        v = row[a]
+        if v > best:
+            best, ties = v, [a]
+        elif v == best:
+            ties.append(a)
+    if not ties:  # boxed in: every move is blocked
+        ties = list(range(N_ACTIONS))
+    return ties[0] if len(ties) == 1 else ties[int(rng.integers(len(ties)))]
+
+
+def best_value(row: list[float], mask: list[int] | None) -> float:
+    if mask is None:
+        return max(row)
+    vals = [v for v, m in zip(row, mask, strict=True) if m]
+    return max(vals) if vals else max(row)
+
+
+@dataclass
+class EpisodeStats:
+    """What one episode did, robot by robot."""
+
+    success: list[bool]
+    deliveries: list[int]
+    collisions: list[int]
+    steps: int
+    truncated: bool
+
+    @property
+    def success_rate(self) -> float:
+        return sum(self.success) / len(self.success)
+
+
+def run_episodes(
+    tables: np.ndarray,
+    table_of: list[int],
+    env: WarehouseConfig,
+    hp: QLearningConfig,
+    episodes: int,
+    rng: np.random.Generator,
+    *,
+    learn: bool = True,
+    on_episode: Callable[[int, float, EpisodeStats], bool | None] | None = None,
+) -> list[EpisodeStats]:
+    """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
+
+    Training uses ε-greedy with ε (and optionally α) decaying linearly over
+    the episodes; `learn=False` acts greedily and changes nothing.
+    `on_episode(index, epsilon, stats)` may return True to stop early.
+    """
+    enc = StateEncoding.for_layout(hp.encoding, env.layout)
+    n_dest = enc.n_destinations
+    with_occ = enc.occupancy_states > 1
+    use_mask = hp.action_mask
+    gamma = hp.gamma
+    sims = [WarehouseSim(env)]
+    if learn and hp.exploring_starts and env.stage == 4:
+        sims.append(WarehouseSim(_with_random_starts(env)))
+    n = env.n_robots
+    out: list[EpisodeStats] = []
+    q_of = [tables[table_of[i]] for i in range(n)]
+
+    def state(sim: WarehouseSim, i: int) -> int:
+        s = sim.pos[i] * n_dest + sim.destination(i)
+        return s * 16 + sim.occupancy_bits(i) if with_occ else s
+
+    for ep in range(episodes):
+        eps = linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
+        alpha = linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
+        sim = sims[1] if len(sims) > 1 and ep % hp.exploring_starts == hp.exploring_starts - 1 else sims[0]
+        sim.reset(rng=rng)
+        states = [state(sim, i) for i in range(n)]
+        masks: list[list[int] | None] = [sim.static_mask(i) if use_mask else None for i in range(n)]
+        while not sim.done:
+            active = [i for i in range(n) if sim.active[i]]
+            actions = [0] * n
+            rand = rng.random(len(active)) if learn else None
+            for k, i in enumerate(active):
+                mask = masks[i]
+                if rand is not None and rand[k] < eps:
+                    if mask is None:
+                        actions[i] = int(rng.integers(N_ACTIONS))
+                    else:
+                        allowed = [a for a in range(N_ACTIONS) if mask[a]] or list(range(N_ACTIONS))
+                        actions[i] = allowed[int(rng.integers(len(allowed)))]
+                else:
+                    actions[i] = greedy(q_of[i][states[i]].tolist(), mask, rng)
+            rewards = sim.step(actions)
+            for i in active:
+                if sim.active[i]:
+                    s_next = state(sim, i)
+                    if use_mask:
+                        masks[i] = sim.static_mask(i)
+                    if learn:
+                        q = q_of[i]
+                        q_update(q, states[i], actions[i], rewards[i], best_value(q[s_next].tolist(), masks[i]), alpha, gamma)
+                    states[i] = s_next
+                elif learn:
+                    q_update(q_of[i], states[i], actions[i], rewards[i], None, alpha, gamma)
+        stats = EpisodeStats(
+            success=[m.outcome == SUCCESS for m in sim.metrics],
+            deliveries=[m.deliveries for m in sim.metrics],
+            collisions=[m.collisions for m in sim.metrics],
+            steps=sim.t,
+            truncated=sim.truncated,
+        )
+        out.append(stats)
+        if on_episode is not None and on_episode(ep, eps, stats):
+            break
+    return out
+
+
+def _with_random_starts(env: WarehouseConfig) -> WarehouseConfig:
+    from dataclasses import replace
+
+    return replace(env, random_starts=True)
