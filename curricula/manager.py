@@ -115,7 +115,7 @@ class CurriculumManager:
         )
 
     def _initial(self) -> np.ndarray:
-        return initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value)
+        return initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma)
 
     def _enter(self, spec: StageSpec, prev: np.ndarray | None, prev_dynamic: bool, n_tables: int, dynamic: bool) -> np.ndarray:
         """This stage's tables, made from the previous stage's according to `spec.entry`."""
@@ -124,8 +124,9 @@ class CurriculumManager:
             return np.stack([base] * n_tables)
         if spec.entry == "reuse":
             return np.stack([prev[i % len(prev)] for i in range(n_tables)])
+        # Thesis 3.4.5: only the first stage is initialised; what transfer does not carry starts at zero.
         mapping = self.encoding.stage_mapping(prev_dynamic, dynamic)
-        base = self._initial()
+        base = np.zeros((self.encoding.n_states, 4))
         return np.stack([
             transfer_q(prev[i % len(prev)], mapping, base, self.hp.threshold, self.hp.attenuation)
             for i in range(n_tables)

@@ -18,7 +18,9 @@ from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
 from warehouse.sim import N_ACTIONS, SUCCESS, WarehouseConfig, WarehouseSim
 
-InitName = Literal["zeros", "heuristic", "dijkstra"]
+REVERSE = (1, 0, 3, 2)
+"""The action that undoes each action (up/down, left/right)."""
+InitName = Literal["zeros", "heuristic", "dijkstra", "shortest-path"]
 
 
 @dataclass(frozen=True)
@@ -38,11 +40,16 @@ class QLearningConfig:
     init: InitName = "zeros"
     """Q-table initialisation of the first stage (appendix A.4)."""
     init_value: float = 50.0
-    """The Q-value given to the one initialised action per state (5 or 50 in A.4)."""
+    """heuristic/dijkstra: the Q-value of the one initialised action per state (5 or 50 in A.4);
+    shortest-path: the value of standing next to the destination (scaled by γ per further step)."""
     encoding: EncodingName = "cell-dest-occ4"
     """State encoding (see `warehouse.encoding`)."""
     action_mask: bool = True
     """Never choose a move into a known shelf or wall (the static map is known)."""
+    dynamic_mask: bool = False
+    """Also never choose a move into a contested cell (see `WarehouseSim.occupancy_bits`) while another move is open."""
+    no_reversal: bool = False
+    """Never choose to undo the previous move (while another move is open) until the robot reaches a destination."""
     shared_table: bool = False
     """All robots read and update one Q-table instead of one each."""
     exploring_starts: int = 0
@@ -59,19 +66,23 @@ class QLearningConfig:
                 raise ValueError(f"{name}: must be in [0, 1], got {v}")
         if self.alpha_end is not None and not 0.0 <= self.alpha_end <= 1.0:
             raise ValueError(f"alpha_end: must be in [0, 1], got {self.alpha_end}")
-        if self.init not in ("zeros", "heuristic", "dijkstra"):
-            raise ValueError(f"init: must be zeros, heuristic or dijkstra, got {self.init!r}")
+        if self.init not in ("zeros", "heuristic", "dijkstra", "shortest-path"):
+            raise ValueError(f"init: must be zeros, heuristic, dijkstra or shortest-path, got {self.init!r}")
         if self.exploring_starts < 0:
             raise ValueError(f"exploring_starts: must be >= 0, got {self.exploring_starts}")
 
 
-FAITHFUL = QLearningConfig(encoding="cell-dest", init="zeros", action_mask=False, exploring_starts=0)
+FAITHFUL = QLearningConfig(
+    encoding="cell-dest", init="zeros", action_mask=False, dynamic_mask=False, no_reversal=False, exploring_starts=0
+)
 """The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts."""
 
 TUNED = QLearningConfig(
-    encoding="cell-dest-occ4", init="dijkstra", init_value=50.0, action_mask=True, exploring_starts=0
+    encoding="cell-dest-occ4", init="shortest-path", init_value=100.0, action_mask=True, dynamic_mask=True,
+    no_reversal=True, exploring_starts=0,
 )
-"""The default: contested-neighbour encoding, Dijkstra initialisation (A.4), static action masks."""
+"""The default: contested-neighbour encoding, shortest-path initialisation, static and dynamic
+action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure")."""
 
 
 def linear(start: float, end: float, i: int, n: int) -> float:
@@ -81,18 +92,35 @@ def linear(start: float, end: float, i: int, n: int) -> float:
     return start + (end - start) * i / (n - 1)
 
 
-def initial_q_table(encoding: StateEncoding, layout: Layout, init: InitName, value: float) -> np.ndarray:
-    """A fresh (n_states, 4) table; `heuristic`/`dijkstra` raise one action per state to `value`.
+def initial_q_table(
+    encoding: StateEncoding, layout: Layout, init: InitName, value: float, gamma: float = 0.95
+) -> np.ndarray:
+    """A fresh (n_states, 4) table.
 
-    ``dijkstra`` marks the first move of a shortest path around the shelves to
-    the state's destination; ``heuristic`` the move that most reduces the
-    straight-line distance to it, shelves ignored (appendix A.4).
+    ``dijkstra`` raises to `value` the first move of a shortest path around
+    the shelves to the state's destination; ``heuristic`` the move that most
+    reduces the distance to it, shelves ignored (appendix A.4: one action per
+    state). ``shortest-path`` goes further and gives every move the value it
+    would have in a warehouse without humans or other robots,
+    ``value * gamma ** d`` with ``d`` the steps left after the move, so the
+    table starts Bellman-consistent: no state looks better than it is, and
+    greedy play cannot circle between optimistic states.
     """
     q = np.zeros((encoding.n_states, N_ACTIONS), dtype=np.float64)
     if init == "zeros":
         return q
     nbrs = np.array(layout.neighbours, dtype=np.int64)  # (cells, 4)
-    best = np.empty((layout.n_cells, len(layout.destinations)), dtype=np.int64)
+    occ = encoding.occupancy_states
+    n_dest = len(layout.destinations)
+    if init == "shortest-path":
+        for d, dest in enumerate(layout.destinations):
+            dist = layout.distances_to(layout.index(dest)).astype(np.float64)
+            reach = np.where(nbrs >= 0, dist[np.clip(nbrs, 0, None)], -1.0)
+            vals = np.where(reach >= 0, value * gamma ** np.maximum(reach, 0.0), 0.0)  # (cells, 4)
+            view = q.reshape(layout.n_cells, n_dest, occ, N_ACTIONS)
+            view[:, d, :, :] = vals[:, None, :]
+        return q
+    best = np.empty((layout.n_cells, n_dest), dtype=np.int64)
     rows, cols = np.divmod(np.arange(layout.n_cells), layout.width)
     for d, dest in enumerate(layout.destinations):
         if init == "dijkstra":
@@ -105,7 +133,6 @@ def initial_q_table(encoding: StateEncoding, layout: Layout, init: InitName, val
             cand = np.abs(rows[:, None] + dr[None, :] - dest[0]) + np.abs(cols[:, None] + dc[None, :] - dest[1])
             cand = np.where(nbrs >= 0, cand, np.inf).astype(np.float64)
         best[:, d] = np.argmin(cand, axis=1)
-    occ = encoding.occupancy_states
     cells = np.repeat(np.arange(layout.n_cells), len(layout.destinations) * occ)
     dests = np.tile(np.repeat(np.arange(len(layout.destinations)), occ), layout.n_cells)
     q[np.arange(encoding.n_states), best[cells, dests]] = value
@@ -179,7 +206,10 @@ def run_episodes(
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
     n_dest = enc.n_destinations
     with_occ = enc.occupancy_states > 1
-    use_mask = hp.action_mask
+    use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
+    no_rev = hp.no_reversal
+    last: list[int] = []
+    dyn_mask = hp.dynamic_mask
     gamma = hp.gamma
     sims = [WarehouseSim(env)]
     if learn and hp.exploring_starts and env.stage == 4:
@@ -188,17 +218,35 @@ def run_episodes(
     out: list[EpisodeStats] = []
     q_of = [tables[table_of[i]] for i in range(n)]
 
-    def state(sim: WarehouseSim, i: int) -> int:
+    def observe(sim: WarehouseSim, i: int) -> tuple[int, list[int] | None]:
+        """Robot i's table row and the moves it may choose from."""
         s = sim.pos[i] * n_dest + sim.destination(i)
-        return s * 16 + sim.occupancy_bits(i) if with_occ else s
+        bits = sim.occupancy_bits(i) if (with_occ or dyn_mask) else 0
+        if with_occ:
+            s = s * 16 + bits
+        if not use_mask:
+            return s, None
+        mask = sim.static_mask(i)
+        if dyn_mask and bits:
+            free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
+            if any(free):
+                mask = free
+        if no_rev and last[i] >= 0:
+            back = REVERSE[last[i]]
+            if mask[back] and sum(mask) > 1:
+                mask = mask.copy()
+                mask[back] = 0
+        return s, mask
 
     for ep in range(episodes):
         eps = linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
         alpha = linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
         sim = sims[1] if len(sims) > 1 and ep % hp.exploring_starts == hp.exploring_starts - 1 else sims[0]
         sim.reset(rng=rng)
-        states = [state(sim, i) for i in range(n)]
-        masks: list[list[int] | None] = [sim.static_mask(i) if use_mask else None for i in range(n)]
+        last = [-1] * n
+        obs = [observe(sim, i) for i in range(n)]
+        states = [o[0] for o in obs]
+        masks = [o[1] for o in obs]
         while not sim.done:
             active = [i for i in range(n) if sim.active[i]]
             actions = [0] * n
@@ -213,12 +261,12 @@ def run_episodes(
                         actions[i] = allowed[int(rng.integers(len(allowed)))]
                 else:
                     actions[i] = greedy(q_of[i][states[i]].tolist(), mask, rng)
+            legs = [sim.leg[i] for i in active]
             rewards = sim.step(actions)
-            for i in active:
+            for k, i in enumerate(active):
+                last[i] = actions[i] if sim.leg[i] == legs[k] else -1
                 if sim.active[i]:
-                    s_next = state(sim, i)
-                    if use_mask:
-                        masks[i] = sim.static_mask(i)
+                    s_next, masks[i] = observe(sim, i)
                     if learn:
                         q = q_of[i]
                         q_update(q, states[i], actions[i], rewards[i], best_value(q[s_next].tolist(), masks[i]), alpha, gamma)

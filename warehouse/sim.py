@@ -155,7 +155,7 @@ class WarehouseSim:
         self.metrics = [RobotMetrics() for _ in range(self.n_robots)]
         self.active = [True] * self.n_robots
         self.occ = [0] * self.layout.n_cells
-        self.rocc = [0] * self.layout.n_cells
+        self.robot_at = [-1] * self.layout.n_cells
         self.pos: list[int] = [-1] * self.n_robots
         self.legs: list[list[int]] = []
         self.leg = [0] * self.n_robots
@@ -174,9 +174,9 @@ class WarehouseSim:
                 self.legs.append([desk, goal, desk])
                 if starts[i] == self._dest_cells[desk]:
                     self.leg[i] = LEG_DELIVER
-        for p in self.pos:
+        for i, p in enumerate(self.pos):
             self.occ[p] += 1
-            self.rocc[p] += 1
+            self.robot_at[p] = i
         self.humans: list[int] = []
         if self.n_humans:
             self.humans = [self.layout.index(c) for c in self.layout.human_starts[: self.n_humans]]
@@ -203,11 +203,14 @@ class WarehouseSim:
     def occupancy_bits(self, i: int) -> int:
         """Bit k set when the cell in direction k of robot `i` is contested.
 
-        A cell is contested when a human or another robot stands on it, or
-        another robot stands next to it (so could enter it on this tick).
+        A cell is contested when a human or another robot stands on it, or a
+        robot of higher priority (a lower index) stands next to it and so
+        could enter it on this tick. Yielding only to higher priorities makes
+        the bits asymmetric, which breaks the livelock of two robots that
+        each back away from the other forever.
         """
         bits = 0
-        occ, rocc, nbrs = self.occ, self.rocc, self._nbrs
+        occ, robot_at, nbrs = self.occ, self.robot_at, self._nbrs
         me = self.pos[i]
         for k, j in enumerate(nbrs[me]):
             if j < 0:
@@ -216,7 +219,7 @@ class WarehouseSim:
                 bits |= 1 << k
                 continue
             for jj in nbrs[j]:
-                if jj >= 0 and jj != me and rocc[jj]:
+                if jj >= 0 and 0 <= robot_at[jj] < i:
                     bits |= 1 << k
                     break
         return bits
@@ -241,7 +244,7 @@ class WarehouseSim:
         n = self.n_robots
         rewards = [0.0] * n
         nbrs, blocked, occ, pos, active = self._nbrs, self._blocked, self.occ, self.pos, self.active
-        rocc = self.rocc
+        robot_at = self.robot_at
         humans = set(self.humans)
         stage1 = self.config.stage == 1
         targets = [-1] * n
@@ -267,7 +270,8 @@ class WarehouseSim:
             m = self.metrics[i]
             m.steps += 1
             occ[pos[i]] -= 1
-            rocc[pos[i]] -= 1
+            if robot_at[pos[i]] == i:
+                robot_at[pos[i]] = -1
             if crashed[i]:
                 rewards[i] = -k
                 m.collisions += 1
@@ -276,7 +280,7 @@ class WarehouseSim:
                 continue
             pos[i] = targets[i]
             occ[pos[i]] += 1
-            rocc[pos[i]] += 1
+            robot_at[pos[i]] = i
             rewards[i] = self._arrive(i)
         if self.humans and self.config.human_motion == "random_walk":
             self._move_humans()
@@ -328,7 +332,7 @@ class WarehouseSim:
     def _leave(self, i: int) -> None:
         self.active[i] = False
         self.occ[self.pos[i]] -= 1
-        self.rocc[self.pos[i]] -= 1
+        self.robot_at[self.pos[i]] = -1
 
     def _move_humans(self) -> None:
         rng = self.human_rng
