@@ -37,18 +37,18 @@ class QLearningConfig:
     """ε at the start of each stage."""
     epsilon_end: float = 0.1
     """ε at the end of each stage (linear decay)."""
-    init: InitName = "zeros"
+    init: InitName = "shortest-path"
     """Q-table initialisation of the first stage (appendix A.4)."""
-    init_value: float = 50.0
+    init_value: float = 100.0
     """heuristic/dijkstra: the Q-value of the one initialised action per state (5 or 50 in A.4);
     shortest-path: the value of standing next to the destination (scaled by γ per further step)."""
     encoding: EncodingName = "cell-dest-occ4"
     """State encoding (see `warehouse.encoding`)."""
     action_mask: bool = True
     """Never choose a move into a known shelf or wall (the static map is known)."""
-    dynamic_mask: bool = False
+    dynamic_mask: bool = True
     """Also never choose a move into a contested cell (see `WarehouseSim.occupancy_bits`) while another move is open."""
-    no_reversal: bool = False
+    no_reversal: bool = True
     """Never choose to undo the previous move (while another move is open) until the robot reaches a destination."""
     shared_table: bool = False
     """All robots read and update one Q-table instead of one each."""
@@ -77,10 +77,7 @@ FAITHFUL = QLearningConfig(
 )
 """The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts."""
 
-TUNED = QLearningConfig(
-    encoding="cell-dest-occ4", init="shortest-path", init_value=100.0, action_mask=True, dynamic_mask=True,
-    no_reversal=True, exploring_starts=0,
-)
+TUNED = QLearningConfig()
 """The default: contested-neighbour encoding, shortest-path initialisation, static and dynamic
 action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure")."""
 

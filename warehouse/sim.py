@@ -201,28 +201,8 @@ class WarehouseSim:
         return self.legs[i][self.leg[i]]
 
     def occupancy_bits(self, i: int) -> int:
-        """Bit k set when the cell in direction k of robot `i` is contested.
-
-        A cell is contested when a human or another robot stands on it, or a
-        robot of higher priority (a lower index) stands next to it and so
-        could enter it on this tick. Yielding only to higher priorities makes
-        the bits asymmetric, which breaks the livelock of two robots that
-        each back away from the other forever.
-        """
-        bits = 0
-        occ, robot_at, nbrs = self.occ, self.robot_at, self._nbrs
-        me = self.pos[i]
-        for k, j in enumerate(nbrs[me]):
-            if j < 0:
-                continue
-            if occ[j]:
-                bits |= 1 << k
-                continue
-            for jj in nbrs[j]:
-                if jj >= 0 and 0 <= robot_at[jj] < i:
-                    bits |= 1 << k
-                    break
-        return bits
+        """Contested-neighbour bits of robot `i` (see `contested_bits`)."""
+        return contested_bits(self.pos[i], i, self.occ, self.robot_at, self._nbrs)
 
     def static_mask(self, i: int) -> list[int]:
         """1 for each action that does not run robot `i` into a shelf or off the grid."""
@@ -335,22 +315,7 @@ class WarehouseSim:
         self.robot_at[self.pos[i]] = -1
 
     def _move_humans(self) -> None:
-        rng = self.human_rng
-        p = self.config.human_move_prob
-        n = len(self.humans)
-        tries = rng.random(n)
-        dirs = rng.integers(N_ACTIONS, size=n)
-        occ, forbidden, nbrs = self.occ, self._human_forbidden, self._nbrs
-        for h in range(n):
-            if tries[h] >= p:
-                continue
-            cur = self.humans[h]
-            target = nbrs[cur][int(dirs[h])]
-            if target < 0 or forbidden[target] or occ[target]:
-                continue
-            occ[cur] -= 1
-            occ[target] += 1
-            self.humans[h] = target
+        move_humans(self.humans, self.occ, self._human_forbidden, self._nbrs, self.human_rng, self.config.human_move_prob)
 
     # ----------------------------------------------------------------- views
     def robot_cells(self) -> list[int]:
@@ -359,3 +324,59 @@ class WarehouseSim:
 
     def success(self, i: int) -> bool:
         return self.metrics[i].outcome == SUCCESS
+
+
+def contested_bits(
+    cell: int, robot: int, occ: list[int], robot_at: list[int], nbrs: tuple[tuple[int, int, int, int], ...]
+) -> int:
+    """Bit k set when the cell in direction k of `robot` (standing on `cell`) is contested.
+
+    A cell is contested when a human or another robot stands on it (`occ`
+    counts both), or a robot of higher priority (a lower index, from
+    `robot_at`: cell -> robot index or -1) stands next to it and so could
+    enter it on this tick. Yielding only to higher priorities makes the bits
+    asymmetric, which breaks the livelock of two robots that each back away
+    from the other forever.
+    """
+    bits = 0
+    for k, j in enumerate(nbrs[cell]):
+        if j < 0:
+            continue
+        if occ[j]:
+            bits |= 1 << k
+            continue
+        for jj in nbrs[j]:
+            if jj >= 0 and 0 <= robot_at[jj] < robot:
+                bits |= 1 << k
+                break
+    return bits
+
+
+def move_humans(
+    humans: list[int],
+    occ: list[int],
+    forbidden: list[bool],
+    nbrs: tuple[tuple[int, int, int, int], ...],
+    rng: np.random.Generator,
+    move_prob: float,
+) -> None:
+    """One tick of the humans' seeded random walk, in place.
+
+    Each human tries a step with probability `move_prob` in a random
+    direction, and takes it only if the cell is on the grid, not `forbidden`
+    (shelves, desks) and not occupied (`occ`: humans and robots per cell,
+    updated as humans move).
+    """
+    n = len(humans)
+    tries = rng.random(n)
+    dirs = rng.integers(N_ACTIONS, size=n)
+    for h in range(n):
+        if tries[h] >= move_prob:
+            continue
+        cur = humans[h]
+        target = nbrs[cur][int(dirs[h])]
+        if target < 0 or forbidden[target] or occ[target]:
+            continue
+        occ[cur] -= 1
+        occ[target] += 1
+        humans[h] = target

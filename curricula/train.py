@@ -1,0 +1,45 @@
+"""One call from (layout, strategy, schedule, seed) to a policy: what the CLI and the service both run."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from curricula.manager import CurriculumManager, Progress, TrainingResult
+from curricula.stages import make_strategy
+from warehouse.layout import Layout, default_layout
+from warehouse.policy import Policy, make_policy
+from warehouse.qlearning import QLearningConfig
+
+
+def train_policy(
+    layout: Layout | None = None,
+    strategy: str = "tl-cl",
+    episodes: tuple[int, ...] | None = None,
+    *,
+    seed: int = 0,
+    robots: int | None = None,
+    humans: int | None = None,
+    max_steps: int = 200,
+    hp: QLearningConfig | None = None,
+    on_progress: Callable[[Progress], bool | None] | None = None,
+) -> tuple[Policy, TrainingResult]:
+    """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
+
+    `on_progress` is called every few episodes; returning True cancels the
+    run (the result then has ``cancelled`` set and the policy holds the
+    tables as they were).
+    """
+    layout = layout if layout is not None else default_layout()
+    hp = hp if hp is not None else QLearningConfig()
+    strat = make_strategy(strategy, episodes)
+    manager = CurriculumManager(
+        layout, hp, robots=robots, humans=humans, max_steps=max_steps, seed=seed, on_progress=on_progress
+    )
+    result = manager.run(strat)
+    policy = make_policy(
+        result.tables, layout, hp,
+        strategy=strategy, schedule=strat.schedule, seed=seed, robots=result.robots, humans=humans,
+        max_steps=max_steps, stage_success=[s.final_success for s in result.stages],
+        training_seconds=result.wall_seconds,
+    )
+    return policy, result
