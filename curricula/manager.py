@@ -72,12 +72,8 @@ class TrainingResult:
 
 
 def training_rng(seed: int) -> np.random.Generator:
-    """The generator of a training run; evaluation uses a separate stream (`evaluation_rng`)."""
+    """The generator of a training run: stream 0 of `seed` (evaluation draws from stream 1)."""
     return np.random.default_rng([0, seed])
-
-
-def evaluation_rng(seed: int) -> np.random.Generator:
-    return np.random.default_rng([1, seed])
 
 
 class CurriculumManager:
@@ -155,7 +151,7 @@ class CurriculumManager:
 
             def on_episode(ep: int, eps: float, stats: EpisodeStats, k: int = k, spec: StageSpec = spec) -> bool:
                 window.append(stats.success_rate)
-                steps[0] += stats.steps * len(stats.success)
+                steps[0] += stats.agent_steps
                 last = ep == spec.episodes - 1
                 if self.on_progress is not None and (last or ep % self.progress_every == 0):
                     stop = self.on_progress(Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window)))

@@ -176,6 +176,9 @@ class EpisodeStats:
     deliveries: list[int]
     collisions: list[int]
     steps: int
+    """Ticks the episode lasted."""
+    agent_steps: int
+    """Robot moves made, summed over the robots."""
     truncated: bool
 
     @property
@@ -193,12 +196,14 @@ def run_episodes(
     *,
     learn: bool = True,
     on_episode: Callable[[int, float, EpisodeStats], bool | None] | None = None,
+    on_tick: Callable[[WarehouseSim], None] | None = None,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
     Training uses ε-greedy with ε (and optionally α) decaying linearly over
     the episodes; `learn=False` acts greedily and changes nothing.
-    `on_episode(index, epsilon, stats)` may return True to stop early.
+    `on_episode(index, epsilon, stats)` may return True to stop early;
+    `on_tick(sim)` sees the simulation after every reset and every step.
     """
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
     n_dest = enc.n_destinations
@@ -241,6 +246,8 @@ def run_episodes(
         sim = sims[1] if len(sims) > 1 and ep % hp.exploring_starts == hp.exploring_starts - 1 else sims[0]
         sim.reset(rng=rng)
         last = [-1] * n
+        if on_tick is not None:
+            on_tick(sim)
         obs = [observe(sim, i) for i in range(n)]
         states = [o[0] for o in obs]
         masks = [o[1] for o in obs]
@@ -260,6 +267,8 @@ def run_episodes(
                     actions[i] = greedy(q_of[i][states[i]].tolist(), mask, rng)
             legs = [sim.leg[i] for i in active]
             rewards = sim.step(actions)
+            if on_tick is not None:
+                on_tick(sim)
             for k, i in enumerate(active):
                 last[i] = actions[i] if sim.leg[i] == legs[k] else -1
                 if sim.active[i]:
@@ -275,6 +284,7 @@ def run_episodes(
             deliveries=[m.deliveries for m in sim.metrics],
             collisions=[m.collisions for m in sim.metrics],
             steps=sim.t,
+            agent_steps=sum(m.steps for m in sim.metrics),
             truncated=sim.truncated,
         )
         out.append(stats)

@@ -1,0 +1,206 @@
+"""Experiments: thesis Table 12 (every strategy over several seeds), with CSV, Markdown and learning curves.
+
+Repetitions run on a local process pool; each is (strategy, configuration,
+seed) → train, then evaluate greedily on 200 unseen episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from curricula.manager import MOVING_WINDOW
+from curricula.stages import STRATEGY_NAMES, THESIS_SCHEDULES, THESIS_SUCCESS
+from curricula.train import train_policy
+from warehouse.evaluation import evaluate
+from warehouse.qlearning import FAITHFUL, QLearningConfig
+
+CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
+
+
+@dataclass(frozen=True)
+class Repetition:
+    strategy: str
+    config: str
+    seed: int
+    episodes: tuple[int, ...]
+    eval_episodes: int = 200
+
+
+@dataclass
+class RepetitionResult:
+    strategy: str
+    config: str
+    seed: int
+    schedule: str
+    train_seconds: float
+    agent_steps: int
+    final_training_success: float
+    success_rate: float
+    episode_success_rate: float
+    collision_rate: float
+    truncation_rate: float
+    mean_steps: float
+    stage_ends: list[int]
+    curve: list[float]
+
+
+def run_repetition(rep: Repetition) -> RepetitionResult:
+    """Train one strategy with one configuration and seed, then evaluate it."""
+    policy, result = train_policy(strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=CONFIGS[rep.config])
+    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed)
+    curve = result.curve
+    return RepetitionResult(
+        strategy=rep.strategy, config=rep.config, seed=rep.seed,
+        schedule=",".join(map(str, rep.episodes)), train_seconds=result.wall_seconds,
+        agent_steps=result.agent_steps, final_training_success=result.stages[-1].final_success,
+        success_rate=ev.success_rate, episode_success_rate=ev.episode_success_rate,
+        collision_rate=ev.collision_rate, truncation_rate=ev.truncation_rate, mean_steps=ev.mean_steps,
+        stage_ends=list(np.cumsum(rep.episodes).tolist()), curve=curve.tolist(),
+    )
+
+
+def run_all(
+    reps: Iterable[Repetition],
+    workers: int | None = None,
+    on_done: Callable[[RepetitionResult], None] | None = None,
+) -> list[RepetitionResult]:
+    """Run repetitions on a local process pool (or inline with workers=1); results in submission order."""
+    reps = list(reps)
+    workers = workers if workers is not None else min(len(reps), os.cpu_count() or 1)
+    if workers <= 1:
+        out = []
+        for r in reps:
+            res = run_repetition(r)
+            if on_done:
+                on_done(res)
+            out.append(res)
+        return out
+    results: dict[int, RepetitionResult] = {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_repetition, r): k for k, r in enumerate(reps)}
+        for fut in as_completed(futures):
+            res = fut.result()
+            results[futures[fut]] = res
+            if on_done:
+                on_done(res)
+    return [results[k] for k in range(len(reps))]
+
+
+def table12_repetitions(
+    seeds: int, configs: Iterable[str] = ("tuned", "faithful"), scale: float = 1.0, strategies: Iterable[str] = STRATEGY_NAMES
+) -> list[Repetition]:
+    """Every strategy × configuration × seed, with the thesis schedules (optionally scaled down for smoke runs)."""
+    reps = []
+    for config in configs:
+        if config not in CONFIGS:
+            raise ValueError(f"config: unknown configuration {config!r} (expected tuned or faithful)")
+        for strategy in strategies:
+            sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES[strategy])  # type: ignore[index]
+            reps.extend(Repetition(strategy, config, seed, sched) for seed in range(seeds))
+    return reps
+
+
+def summarise(results: list[RepetitionResult]) -> list[dict[str, Any]]:
+    """Mean and spread (sample std, min, max) of each (configuration, strategy)."""
+    rows = []
+    keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (k[0] != "tuned", STRATEGY_NAMES.index(k[1])))  # type: ignore[arg-type]
+    for config, strategy in keys:
+        group = [r for r in results if r.config == config and r.strategy == strategy]
+        sr = np.array([r.success_rate for r in group])
+        rows.append({
+            "config": config, "strategy": strategy, "seeds": len(group), "schedule": group[0].schedule,
+            "success_mean": float(sr.mean()), "success_std": float(sr.std(ddof=1)) if len(sr) > 1 else 0.0,
+            "success_min": float(sr.min()), "success_max": float(sr.max()),
+            "collision_rate": float(np.mean([r.collision_rate for r in group])),
+            "truncation_rate": float(np.mean([r.truncation_rate for r in group])),
+            "episode_success": float(np.mean([r.episode_success_rate for r in group])),
+            "train_seconds": float(np.mean([r.train_seconds for r in group])),
+            "thesis": THESIS_SUCCESS.get(strategy),  # type: ignore[call-overload]
+        })
+    return rows
+
+
+def ordering(rows: list[dict[str, Any]], config: str) -> list[str]:
+    """Strategies of `config` from best to worst mean success."""
+    sel = [r for r in rows if r["config"] == config]
+    return [r["strategy"] for r in sorted(sel, key=lambda r: -r["success_mean"])]
+
+
+def thesis_ordering() -> list[str]:
+    return sorted(THESIS_SUCCESS, key=lambda s: -THESIS_SUCCESS[s])  # type: ignore[index]
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        "| configuration | strategy | schedule | seeds | success (mean ± std) | min–max | collisions | truncations | thesis |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        thesis = f"{r['thesis']:.2f}" if r["thesis"] is not None else "–"
+        lines.append(
+            f"| {r['config']} | {r['strategy']} | {r['schedule']} | {r['seeds']} | "
+            f"{r['success_mean']:.3f} ± {r['success_std']:.3f} | {r['success_min']:.2f}–{r['success_max']:.2f} | "
+            f"{r['collision_rate']:.3f} | {r['truncation_rate']:.3f} | {thesis} |"
+        )
+    out = "\n".join(lines) + "\n\nThesis ordering: " + " > ".join(thesis_ordering()) + "\n"
+    for config in sorted({r["config"] for r in rows}):
+        out += f"Our ordering ({config}): " + " > ".join(ordering(rows, config)) + "\n"
+    return out
+
+
+def write_csv(path: Path, results: list[RepetitionResult]) -> None:
+    fields = [k for k in asdict(results[0]) if k not in ("curve", "stage_ends")]
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in results:
+            d = asdict(r)
+            w.writerow({k: d[k] for k in fields})
+
+
+def moving_mean(x: np.ndarray, window: int = MOVING_WINDOW) -> np.ndarray:
+    """Mean of the last `window` values at every point (shorter at the start)."""
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    idx = np.arange(1, len(x) + 1)
+    lo = np.maximum(0, idx - window)
+    return np.asarray((c[idx] - c[lo]) / (idx - lo))
+
+
+def plot_curves(path: Path, results: list[RepetitionResult], config: str) -> None:
+    """Learning curves like thesis Figs. 46/48: moving success per strategy, one marker per stage change."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for strategy in STRATEGY_NAMES:
+        group = [r for r in results if r.config == config and r.strategy == strategy]
+        if not group:
+            continue
+        n = min(len(r.curve) for r in group)
+        curves = np.array([moving_mean(np.array(r.curve[:n])) for r in group])
+        mean = curves.mean(axis=0)
+        x = np.arange(1, n + 1)
+        (line,) = ax.plot(x, mean, label=f"{strategy} ({group[0].schedule})", linewidth=1.2)
+        if len(group) > 1:
+            ax.fill_between(x, curves.min(axis=0), curves.max(axis=0), color=line.get_color(), alpha=0.12)
+        ends = [e for e in group[0].stage_ends[:-1] if e <= n]
+        ax.plot(ends, [mean[e - 1] for e in ends], "o", color=line.get_color(), markersize=6)
+    ax.set_xlabel("training episode")
+    ax.set_ylabel(f"success rate (mean of last {MOVING_WINDOW} episodes)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"Training success by strategy ({config}); markers: stage changes")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,59 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from warehouse.cli import main
+
+
+def test_train_then_evaluate_json(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert main(["train", "--strategy", "tl-cl", "--episodes", "20,20,20,40", "--seed", "1", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "Q-tables: 3 x 42,336 states x 4 actions" in text and "policy file" in text
+    assert main(["evaluate", str(out), "--episodes", "10", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for key in ("success_rate", "episode_success_rate", "collision_rate", "mean_steps"):
+        assert key in data
+    assert 0.0 <= data["success_rate"] <= 1.0
+
+
+def test_bad_values_give_clear_errors(tmp_path, capsys):
+    assert main(["train", "--episodes", "1,x", "--out", str(tmp_path / "p.npz")]) == 2
+    assert "--episodes: expected comma-separated integers" in capsys.readouterr().err
+    bad = tmp_path / "bad.txt"
+    bad.write_text("D.G\n.?.\n")
+    assert main(["train", "--layout", str(bad), "--out", str(tmp_path / "p.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "line 2, column 2" in err and "unknown character '?'" in err
+    assert not (tmp_path / "p.npz").exists()
+    assert main(["evaluate", str(tmp_path / "missing.npz")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_render_png_and_gif(tmp_path, capsys):
+    pytest.importorskip("warehouse.render")
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "5,5,5,5", "--out", str(out), "--quiet"]) == 0
+    assert main(["render", str(out), "--out", str(tmp_path / "f.png")]) == 0
+    assert main(["render", str(out), "--out", str(tmp_path / "e.gif")]) == 0
+    from PIL import Image
+
+    assert Image.open(tmp_path / "f.png").size[0] > 0
+    gif = Image.open(tmp_path / "e.gif")
+    assert gif.n_frames > 1
+
+
+def test_table12_smoke(tmp_path):
+    res = subprocess.run(
+        [sys.executable, "-m", "warehouse.cli", "experiment", "table12", "--seeds", "2", "--scale", "0.005",
+         "--out", str(tmp_path), "--quiet", "--workers", "2"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    md = (tmp_path / "table12.md").read_text()
+    assert "| tuned | tl-cl |" in md and "| faithful | rl |" in md and "Thesis ordering" in md
+    rows = (tmp_path / "table12.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 6 * 2
+    assert (tmp_path / "learning_curves_tuned.png").stat().st_size > 1000

@@ -1,0 +1,146 @@
+import numpy as np
+import pytest
+
+from warehouse.layout import parse_layout
+from warehouse.sim import (
+    CRASH_HUMAN,
+    CRASH_ROBOT,
+    CRASH_STATIC,
+    SUCCESS,
+    WarehouseConfig,
+    WarehouseSim,
+)
+
+UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+
+
+def sim_at(text, stage, robots=None, humans=None, **kw):
+    cfg = WarehouseConfig(layout=parse_layout(text), stage=stage, robots=robots, humans=humans, **kw)
+    s = WarehouseSim(cfg)
+    s.reset(seed=0)
+    return s
+
+
+def place(sim, i, cell, dest_leg=None):
+    sim.occ[sim.pos[i]] -= 1
+    sim.robot_at[sim.pos[i]] = -1
+    sim.pos[i] = sim.layout.index(cell)
+    sim.occ[sim.pos[i]] += 1
+    sim.robot_at[sim.pos[i]] = i
+
+
+def test_stage1_off_grid_stays_without_penalty_and_shelves_absent():
+    s = sim_at("D#G\n...\n", stage=1)
+    s.legs[0] = [1]  # goal
+    place(s, 0, (0, 0))
+    assert s.step([UP]) == [0.0]
+    assert s.pos[0] == 0 and s.active[0]
+    s.step([RIGHT])  # through the shelf cell: stage 1 has no obstacles
+    assert s.pos[0] == 1
+    assert s.step([RIGHT]) == [100.0]
+    assert s.metrics[0].outcome == SUCCESS and not s.active[0]
+
+
+@pytest.mark.parametrize("action,cell", [(UP, (0, 0)), (RIGHT, (0, 0))])
+def test_stage2_shelf_or_wall_is_a_collision(action, cell):
+    s = sim_at("D#G\n...\n", stage=2)
+    s.legs[0] = [1]
+    place(s, 0, cell)
+    assert s.step([action]) == [-100.0]
+    assert s.metrics[0].outcome == CRASH_STATIC
+    assert s.metrics[0].collisions == 1
+    assert s.done
+
+
+def test_stage3_moving_into_a_human_is_a_collision():
+    s = sim_at("D..G\n.H..\n", stage=3, human_motion="static")
+    s.legs[0] = [1]
+    place(s, 0, (0, 1))
+    assert s.step([DOWN]) == [-100.0]
+    assert s.metrics[0].outcome == CRASH_HUMAN
+
+
+def test_two_robots_entering_one_cell_collide():
+    s = sim_at("R.R\nD.G\n", stage=4)
+    r = s.step([RIGHT, LEFT])
+    assert r == [-100.0, -100.0]
+    assert all(m.outcome == CRASH_ROBOT for m in s.metrics)
+
+
+def test_two_robots_swapping_cells_collide():
+    s = sim_at("RR.\nD.G\n", stage=4)
+    assert s.step([RIGHT, LEFT]) == [-100.0, -100.0]
+    assert all(m.outcome == CRASH_ROBOT for m in s.metrics)
+
+
+def test_following_a_robot_is_not_a_collision():
+    s = sim_at("RR..\nD..G\n", stage=4)
+    assert s.step([RIGHT, RIGHT]) == [0.0, 0.0]
+    assert s.active == [True, True]
+
+
+def test_stage4_desk_reward_only_after_goal():
+    # Robot starts on its desk: goal first (+K), then back at the desk (+K) ends it.
+    s = sim_at("D.G\n...\n", stage=4, robots=1, random_starts=True)
+    place(s, 0, (0, 0))
+    s.leg[0] = 1
+    s.legs[0] = [0, 1, 0]
+    assert s.step([RIGHT]) == [0.0]
+    assert s.step([RIGHT]) == [100.0]
+    assert s.metrics[0].deliveries == 1 and s.active[0]
+    assert s.step([LEFT]) == [0.0]
+    assert s.step([LEFT]) == [100.0]
+    assert s.metrics[0].outcome == SUCCESS
+
+
+def test_picking_at_the_desk_gives_no_reward():
+    s = sim_at("D.G\nR..\n", stage=4)
+    assert s.legs[0] == [0, 1, 0] and s.leg[0] == 0
+    assert s.step([UP]) == [0.0]
+    assert s.leg[0] == 1
+
+
+def test_time_limit_truncates():
+    s = sim_at("D....G\nR.....\n", stage=4, max_steps=2)
+    s.step([RIGHT])
+    s.step([LEFT])
+    assert s.done and s.truncated
+    assert s.metrics[0].outcome == 0
+
+
+def test_humans_never_enter_shelves_desks_or_robots():
+    cfg = WarehouseConfig(stage=4, human_move_prob=1.0, max_steps=10_000)
+    s = WarehouseSim(cfg)
+    s.reset(seed=1)
+    lay = s.layout
+    desks = {lay.index(d) for d in lay.desks}
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        if s.done:
+            s.reset()
+        s.step([int(a) for a in rng.integers(4, size=s.n_robots)])
+        robots = set(s.robot_cells())
+        for h in s.humans:
+            assert not lay.shelf_mask[h] and h not in desks and h not in robots
+        assert len(set(s.humans)) == len(s.humans)
+
+
+def test_same_seed_same_episode():
+    def roll(seed):
+        s = WarehouseSim(WarehouseConfig(stage=4))
+        s.reset(seed=seed)
+        rng = np.random.default_rng(5)
+        out = []
+        while not s.done:
+            out.append((tuple(s.step([int(a) for a in rng.integers(4, size=3)])), tuple(s.pos), tuple(s.humans)))
+        return out
+
+    assert roll(3) == roll(3)
+    assert roll(3) != roll(4)
+
+
+def test_occupancy_bits_see_humans_and_higher_priority_robots():
+    s = sim_at("R.R\n...\nD.G\n", stage=4)
+    # cell (0,1) lies between robot 0 and robot 1: robot 1 yields to robot 0, not the reverse.
+    assert s.occupancy_bits(1) & (1 << LEFT)
+    assert not s.occupancy_bits(0) & (1 << RIGHT)
