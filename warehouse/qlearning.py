@@ -16,7 +16,7 @@ import numpy as np
 
 from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
-from warehouse.sim import N_ACTIONS, SUCCESS, WarehouseConfig, WarehouseSim
+from warehouse.sim import N_ACTIONS, SUCCESS, UniformStream, WarehouseConfig, WarehouseSim
 
 REVERSE = (1, 0, 3, 2)
 """The action that undoes each action (up/down, left/right)."""
@@ -144,7 +144,7 @@ def q_update(q: np.ndarray, s: int, a: int, r: float, target_value: float | None
         q[s, a] = (1.0 - alpha) * q[s, a] + alpha * (r + gamma * target_value)
 
 
-def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator) -> int:
+def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator | UniformStream) -> int:
     """Arg-max of `row` over the allowed actions, ties broken at random with `rng`."""
     best = -np.inf
     ties: list[int] = []
@@ -158,7 +158,9 @@ def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator) -
             ties.append(a)
     if not ties:  # boxed in: every move is blocked
         ties = list(range(N_ACTIONS))
-    return ties[0] if len(ties) == 1 else ties[int(rng.integers(len(ties)))]
+    if len(ties) == 1:
+        return ties[0]
+    return ties[rng.below(len(ties))] if isinstance(rng, UniformStream) else ties[int(rng.integers(len(ties)))]
 
 
 def best_value(row: list[float], mask: list[int] | None) -> float:
@@ -219,6 +221,7 @@ def run_episodes(
     n = env.n_robots
     out: list[EpisodeStats] = []
     q_of = [tables[table_of[i]] for i in range(n)]
+    draw = UniformStream(rng)
 
     def observe(sim: WarehouseSim, i: int) -> tuple[int, list[int] | None]:
         """Robot i's table row and the moves it may choose from."""
@@ -254,17 +257,16 @@ def run_episodes(
         while not sim.done:
             active = [i for i in range(n) if sim.active[i]]
             actions = [0] * n
-            rand = rng.random(len(active)) if learn else None
-            for k, i in enumerate(active):
+            for i in active:
                 mask = masks[i]
-                if rand is not None and rand[k] < eps:
+                if learn and draw.random() < eps:
                     if mask is None:
-                        actions[i] = int(rng.integers(N_ACTIONS))
+                        actions[i] = draw.below(N_ACTIONS)
                     else:
                         allowed = [a for a in range(N_ACTIONS) if mask[a]] or list(range(N_ACTIONS))
-                        actions[i] = allowed[int(rng.integers(len(allowed)))]
+                        actions[i] = allowed[draw.below(len(allowed))]
                 else:
-                    actions[i] = greedy(q_of[i][states[i]].tolist(), mask, rng)
+                    actions[i] = greedy(q_of[i][states[i]].tolist(), mask, draw)
             legs = [sim.leg[i] for i in active]
             rewards = sim.step(actions)
             if on_tick is not None:

@@ -118,6 +118,32 @@ class RobotMetrics:
     outcome: int = RUNNING
 
 
+class UniformStream:
+    """Uniform [0, 1) draws from a `Generator`, fetched in blocks: one numpy call per `block` draws.
+
+    Per-draw calls into numpy cost more than the simulation step itself; the
+    stream keeps every draw a pure function of the generator's state.
+    """
+
+    def __init__(self, rng: np.random.Generator, block: int = 2048) -> None:
+        self.rng = rng
+        self.block = block
+        self._buf: list[float] = []
+        self._i = 0
+
+    def random(self) -> float:
+        i = self._i
+        if i >= len(self._buf):
+            self._buf = self.rng.random(self.block).tolist()
+            i = 0
+        self._i = i + 1
+        return self._buf[i]
+
+    def below(self, n: int) -> int:
+        """A uniform integer in [0, n)."""
+        return int(self.random() * n)
+
+
 class WarehouseSim:
     """Mutable state of one warehouse episode; `reset` then `step` until `done`."""
 
@@ -138,7 +164,6 @@ class WarehouseSim:
         self._floor = [i for i in range(lay.n_cells) if not self._blocked[i]]
         self._human_floor = [i for i in range(lay.n_cells) if not self._human_forbidden[i]]
         self.rng = np.random.default_rng()
-        self.human_rng = np.random.default_rng()
         self.reset()
 
     # ----------------------------------------------------------------- reset
@@ -149,7 +174,7 @@ class WarehouseSim:
         elif seed is not None or not hasattr(self, "_seeded"):
             self.rng = np.random.default_rng(seed)
         self._seeded = True
-        self.human_rng = self.rng.spawn(1)[0]
+        self.human_rng = UniformStream(self.rng.spawn(1)[0], block=256)
         cfg = self.config
         self.t = 0
         self.metrics = [RobotMetrics() for _ in range(self.n_robots)]
@@ -357,7 +382,7 @@ def move_humans(
     occ: list[int],
     forbidden: list[bool],
     nbrs: tuple[tuple[int, int, int, int], ...],
-    rng: np.random.Generator,
+    rng: UniformStream | np.random.Generator,
     move_prob: float,
 ) -> None:
     """One tick of the humans' seeded random walk, in place.
@@ -365,16 +390,16 @@ def move_humans(
     Each human tries a step with probability `move_prob` in a random
     direction, and takes it only if the cell is on the grid, not `forbidden`
     (shelves, desks) and not occupied (`occ`: humans and robots per cell,
-    updated as humans move).
+    updated as humans move). A plain `Generator` is accepted and drawn from
+    one number at a time.
     """
-    n = len(humans)
-    tries = rng.random(n)
-    dirs = rng.integers(N_ACTIONS, size=n)
-    for h in range(n):
-        if tries[h] >= move_prob:
+    if not isinstance(rng, UniformStream):
+        rng = UniformStream(rng, block=1)
+    for h in range(len(humans)):
+        if rng.random() >= move_prob:
             continue
         cur = humans[h]
-        target = nbrs[cur][int(dirs[h])]
+        target = nbrs[cur][rng.below(N_ACTIONS)]
         if target < 0 or forbidden[target] or occ[target]:
             continue
         occ[cur] -= 1
