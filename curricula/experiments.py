@@ -98,7 +98,7 @@ def table12_repetitions(
     seeds: int, configs: Iterable[str] = ("tuned", "faithful"), scale: float = 1.0, strategies: Iterable[str] = STRATEGY_NAMES
 ) -> list[Repetition]:
     """Every strategy × configuration × seed, with the thesis schedules (optionally scaled down for smoke runs)."""
-    reps = []
+    reps: list[Repetition] = []
     for config in configs:
         if config not in CONFIGS:
             raise ValueError(f"config: unknown configuration {config!r} (expected tuned or faithful)")
@@ -111,7 +111,7 @@ def table12_repetitions(
 def summarise(results: list[RepetitionResult]) -> list[dict[str, Any]]:
     """Mean and spread (sample std, min, max) of each (configuration, strategy)."""
     rows = []
-    keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (k[0] != "tuned", STRATEGY_NAMES.index(k[1])))  # type: ignore[arg-type]
+    keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (k[0] != "tuned", [str(n) for n in STRATEGY_NAMES].index(k[1])))
     for config, strategy in keys:
         group = [r for r in results if r.config == config and r.strategy == strategy]
         sr = np.array([r.success_rate for r in group])

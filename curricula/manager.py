@@ -128,6 +128,30 @@ class CurriculumManager:
             for i in range(n_tables)
         ])
 
+    def _run_stage(
+        self, k: int, spec: StageSpec, env: WarehouseConfig, tables: np.ndarray, rng: np.random.Generator
+    ) -> tuple[StageResult, bool]:
+        """Train one stage in place on `tables`; returns its result and whether progress asked to stop."""
+        table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
+        window: deque[float] = deque(maxlen=MOVING_WINDOW)
+        steps = 0
+        cancelled = False
+
+        def on_episode(ep: int, eps: float, stats: EpisodeStats) -> bool:
+            nonlocal steps, cancelled
+            window.append(stats.success_rate)
+            steps += stats.agent_steps
+            last = ep == spec.episodes - 1
+            if self.on_progress is not None and (last or ep % self.progress_every == 0):
+                progress = Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window))
+                if self.on_progress(progress):
+                    cancelled = True
+            return cancelled
+
+        episodes = run_episodes(tables, table_of, env, self.hp, spec.episodes, rng, on_episode=on_episode)
+        success = np.array([e.success_rate for e in episodes])
+        return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps), cancelled
+
     def run(self, strategy: Strategy) -> TrainingResult:
         rng = training_rng(self.seed)
         start = time.perf_counter()
@@ -144,28 +168,9 @@ class CurriculumManager:
             dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)
             tables = self._enter(spec, tables, prev_dynamic, n_tables, dynamic)
             prev_dynamic = dynamic
-            table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
-            window: deque[float] = deque(maxlen=MOVING_WINDOW)
-            steps = [0]
-            cancelled = [False]
-
-            def on_episode(ep: int, eps: float, stats: EpisodeStats, k: int = k, spec: StageSpec = spec) -> bool:
-                window.append(stats.success_rate)
-                steps[0] += stats.agent_steps
-                last = ep == spec.episodes - 1
-                if self.on_progress is not None and (last or ep % self.progress_every == 0):
-                    stop = self.on_progress(Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window)))
-                    if stop:
-                        cancelled[0] = True
-                        return True
-                return False
-
-            episodes = run_episodes(tables, table_of, env, self.hp, spec.episodes, rng, on_episode=on_episode)
-            result.stages.append(StageResult(
-                spec=spec, robots=env.n_robots,
-                success=np.array([e.success_rate for e in episodes]), agent_steps=steps[0],
-            ))
-            if cancelled[0]:
+            stage_result, cancelled = self._run_stage(k, spec, env, tables, rng)
+            result.stages.append(stage_result)
+            if cancelled:
                 result.cancelled = True
                 break
         assert tables is not None

@@ -70,7 +70,7 @@ def make_strategy(name: str, episodes: tuple[int, ...] | None = None) -> Strateg
     """The Table 12 strategy `name`, optionally with another episode schedule of the same length."""
     if name not in THESIS_SCHEDULES:
         raise ValueError(f"strategy: unknown strategy {name!r} (expected one of {', '.join(STRATEGY_NAMES)})")
-    key: StrategyName = name  # type: ignore[assignment]
+    key: StrategyName = name
     sched = THESIS_SCHEDULES[key] if episodes is None else tuple(episodes)
     if len(sched) != len(THESIS_SCHEDULES[key]):
         raise ValueError(

@@ -124,7 +124,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_table12(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from curricula.experiments import markdown_table, plot_curves, run_all, summarise, table12_repetitions, write_csv
+    from curricula.experiments import (
+        markdown_table,
+        plot_curves,
+        run_all,
+        summarise,
+        table12_repetitions,
+        write_csv,
+    )
 
     if args.seeds < 1:
         raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")

@@ -199,8 +199,10 @@ def parse_layout(text: str, name: str = "custom") -> Layout:
     for kind, cells in (("goal", layout.goals), ("desk", layout.desks), ("robot start", layout.robot_starts)):
         for cell in cells:
             if dist[layout.index(cell)] < 0:
-                line, col = first_at[cell]
-                raise LayoutError(f"this {kind} cannot be reached from the first desk (shelves block every path)", line, col)
+                at_line, at_col = first_at[cell]
+                raise LayoutError(
+                    f"this {kind} cannot be reached from the first desk (shelves block every path)", at_line, at_col
+                )
     return layout
 
 

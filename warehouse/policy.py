@@ -64,7 +64,8 @@ class Policy:
         return QLearningConfig(**self.metadata["hyperparameters"])
 
     def table_for(self, robot: int) -> np.ndarray:
-        return self.q_tables[robot % len(self.q_tables)]
+        table: np.ndarray = self.q_tables[robot % len(self.q_tables)]
+        return table
 
     @property
     def nbytes(self) -> int:
