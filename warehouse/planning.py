@@ -1,0 +1,546 @@
+"""Classical baseline: prioritised planning with space-time A* over a reservation table.
+
+Owns the baseline fleet's collision-free routes, offline (`PrioritizedPlanner.plan`)
+and online among walking humans (`BaselineController`), and `run_delivery_episode`,
+the baseline fleet working through a list of deliveries.
+
+Cost model. A robot's route is a list of flat cells, one per tick; every tick
+it either moves to a 4-neighbour or waits in place, and both cost one tick, so
+a state's cost is its time ``t``. The heuristic is the exact shortest-path
+distance around shelves (one BFS per goal, cached), which is consistent.
+
+Complexity, with C free cells and a horizon of H ticks:
+
+* one space-time A* search has at most (H+1)·C states, each generated once
+  and pushed on the heap once with up to 5 successors: O(H·C·log(H·C)) time
+  and O(H·C) memory in the worst case (a robot boxed in until the horizon).
+  With no conflicts the exact heuristic and deepest-first tie-breaking make it
+  expand only the d+1 states of a shortest path: O(d·log d);
+* reservation look-ups are O(1) dict/set probes keyed (cell, t);
+* `PrioritizedPlanner.plan` runs one search per robot, plus one full replan
+  per restart (at most ``restarts`` reorderings, then at most n robots
+  declared stuck): O((restarts + n)·n) searches in the worst case;
+* `BaselineController.actions` runs one windowed search per robot per tick
+  (H = ``window``) and a conflict pass of at most n rounds of O(n).
+
+Prioritised planning is incomplete: a robot may find no route around the
+routes of the robots planned before it. `plan` then retries with that robot
+first and, failing that, leaves it waiting at its start (a permanent obstacle
+for the others) and names it in `PrioritizedPlanner.unreached`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from heapq import heappop, heappush
+from typing import Any
+
+import numpy as np
+
+from warehouse.layout import Layout, LayoutError
+from warehouse.sim import move_humans
+
+HUMAN = -2
+"""Owner recorded for a cell reserved because a human stands on it."""
+FOREVER = 1 << 30
+"""Time of the last reservation of a cell held from some tick on."""
+
+Neighbours = tuple[tuple[int, int, int, int], ...]
+
+
+class ReservationTable:
+    """Cells and moves already taken in space-time, keyed by flat cell and tick.
+
+    ``vertex[(cell, t)]``: who stands on `cell` at tick `t`.
+    ``edges[(a, b, t)]``: who moves from `a` to `b` between ticks `t` and `t + 1`
+    (a robot moving ``b -> a`` then would swap with it).
+    ``holds[cell]``: the tick from which a robot stays on `cell` for good.
+    ``last[cell]``: the last tick `cell` is reserved (`FOREVER` when held), so
+    "may a robot stop here for good from tick t" is one probe.
+    """
+
+    __slots__ = ("vertex", "edges", "holds", "last")
+
+    def __init__(self) -> None:
+        self.vertex: dict[tuple[int, int], int] = {}
+        self.edges: dict[tuple[int, int, int], int] = {}
+        self.holds: dict[int, int] = {}
+        self.last: dict[int, int] = {}
+
+    def copy(self) -> ReservationTable:
+        out = ReservationTable()
+        out.vertex = dict(self.vertex)
+        out.edges = dict(self.edges)
+        out.holds = dict(self.holds)
+        out.last = dict(self.last)
+        return out
+
+    def reserve_cell(self, cell: int, t: int, owner: int) -> None:
+        self.vertex[(cell, t)] = owner
+        if self.last.get(cell, -1) < t:
+            self.last[cell] = t
+
+    def reserve_move(self, source: int, target: int, t: int, owner: int) -> None:
+        self.edges[(source, target, t)] = owner
+
+    def hold(self, cell: int, t: int, owner: int) -> None:
+        """`owner` stays on `cell` from tick `t` on."""
+        self.holds[cell] = min(t, self.holds.get(cell, FOREVER))
+        self.vertex[(cell, t)] = owner
+        self.last[cell] = FOREVER
+
+    def reserve_path(self, path: Sequence[int], owner: int, hold_end: bool = True) -> None:
+        """Reserve a route from tick 0; with `hold_end` its last cell stays taken for good."""
+        for t, cell in enumerate(path):
+            self.reserve_cell(cell, t, owner)
+            if t and path[t - 1] != cell:
+                self.reserve_move(path[t - 1], cell, t - 1, owner)
+        if hold_end and path:
+            self.hold(path[-1], len(path) - 1, owner)
+
+    def is_free(self, cell: int, t: int) -> bool:
+        held = self.holds.get(cell)
+        return (cell, t) not in self.vertex and (held is None or t < held)
+
+
+def space_time_astar(
+    start: int,
+    goal: int,
+    heuristic: Sequence[int] | None,
+    nbrs: Neighbours,
+    blocked: Sequence[bool],
+    table: ReservationTable,
+    horizon: int,
+    window: int | None = None,
+) -> list[int] | None:
+    """Shortest route from `start` (tick 0) to `goal` that respects `table`; None if none within `horizon`.
+
+    The route ends on the first tick from which the robot may stay on `goal`
+    for good. `heuristic[c]` is the distance from `c` to `goal` (-1:
+    unreachable). With `goal` < 0 the robot is parking: any cell it may keep
+    for good will do, nearest first (no heuristic needed). With a `window`
+    (windowed HCA*) the search also stops at tick `window`, scoring a route
+    ending there on `window` + its remaining distance, so it always returns
+    a route unless the robot is boxed in at tick 1.
+    """
+    park = goal < 0
+    h = heuristic
+    if not park:
+        if h is None:
+            raise ValueError("space_time_astar: a goal needs a heuristic")
+        if h[start] < 0 or blocked[goal]:
+            return None
+        if window is None and goal in table.holds:
+            return None  # another robot stays there for good; windowed search hovers nearby instead
+    vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
+    limit = horizon if window is None else min(horizon, window)
+    n_cells = len(nbrs)
+    h0 = 0 if park or h is None else h[start]
+    parent: dict[int, int] = {start: -1}  # key t * n_cells + cell -> previous cell
+    heap: list[tuple[int, int, int, int]] = [(h0, h0, 0, start)]
+    while heap:
+        _, hc, t, cell = heappop(heap)
+        if (park or cell == goal) and t > last.get(cell, -1):
+            return _route(parent, cell, t, n_cells)
+        if t >= limit:
+            if window is not None and t >= window:
+                return _route(parent, cell, t, n_cells)
+            continue
+        nt = t + 1
+        base = nt * n_cells
+        for nxt in (cell, *nbrs[cell]):
+            if nxt < 0 or blocked[nxt]:
+                continue
+            key = base + nxt
+            if key in parent or (nxt, nt) in vertex:
+                continue
+            held = holds.get(nxt)
+            if held is not None and held <= nt:
+                continue
+            if nxt != cell and (nxt, cell, t) in edges:
+                continue
+            hn = 0 if park or h is None else h[nxt]
+            if hn < 0:
+                continue
+            parent[key] = cell
+            heappush(heap, (nt + hn, hn, nt, nxt))
+    return None
+
+
+def _route(parent: dict[int, int], cell: int, t: int, n_cells: int) -> list[int]:
+    out = [cell]
+    while t > 0:
+        cell = parent[t * n_cells + cell]
+        t -= 1
+        out.append(cell)
+    out.reverse()
+    return out
+
+
+class _Grid:
+    """The static part shared by planner and controller: neighbours, shelves, cached BFS heuristics."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.nbrs: Neighbours = layout.neighbours
+        self.blocked: list[bool] = layout.shelf_mask.tolist()
+        self._dist: dict[int, list[int]] = {}
+
+    def heuristic(self, goal: int) -> list[int]:
+        """Shortest-path distance from every cell to `goal` around shelves (-1: unreachable)."""
+        dist = self._dist.get(goal)
+        if dist is None:
+            dist = self.layout.distances_to(goal).tolist()
+            self._dist[goal] = dist
+        return dist
+
+    def check_cells(self, what: str, cells: Sequence[int]) -> None:
+        n = self.layout.n_cells
+        for i, c in enumerate(cells):
+            if not 0 <= c < n or self.blocked[c]:
+                raise ValueError(f"{what}[{i}]: cell {c} is not a floor cell of the layout")
+
+
+class PrioritizedPlanner:
+    """Offline prioritised planning: robots in priority order, each by space-time A* around the earlier ones.
+
+    Robots may wait in place. Vertex reservations forbid two robots on one
+    cell at one tick, edge reservations forbid swaps, and a robot that has
+    arrived holds its goal for good (a later route may not pass through it,
+    and a robot may only stop where no earlier route passes later).
+    """
+
+    def __init__(self, layout: Layout, max_horizon: int | None = None, restarts: int = 3) -> None:
+        self.grid = _Grid(layout)
+        self.layout = layout
+        self.max_horizon = max_horizon if max_horizon is not None else max(64, 4 * (layout.height + layout.width))
+        """Latest tick a route may reach its goal at."""
+        self.restarts = restarts
+        """How often a failed robot is moved to the front of the order before it is left waiting."""
+        self.unreached: list[int] = []
+        """Robots of the last `plan` left waiting at their start (no route was found)."""
+
+    def plan(
+        self,
+        starts: list[int],
+        goals: list[int],
+        reserved: ReservationTable | None = None,
+        order: Sequence[int] | None = None,
+    ) -> list[list[int]]:
+        """Collision-free routes from `starts` to `goals` (flat cells), tick 0 = the starts.
+
+        `reserved` holds space-time cells and moves already taken (it is not
+        changed); `order` is the priority order (default: robot index).
+        Every route has the same length (the makespan + 1): a robot that has
+        arrived stays on its goal. A robot for which no route exists waits at
+        its start throughout and is listed in `unreached`.
+        """
+        if len(starts) != len(goals):
+            raise ValueError(f"plan: {len(starts)} starts but {len(goals)} goals")
+        if len(set(starts)) != len(starts):
+            raise ValueError("plan: two robots share a start cell")
+        self.grid.check_cells("starts", starts)
+        self.grid.check_cells("goals", goals)
+        n = len(starts)
+        prio = list(order) if order is not None else list(range(n))
+        if sorted(prio) != list(range(n)):
+            raise ValueError("plan: order must be a permutation of the robot indices")
+        stuck: set[int] = set()
+        restarts = self.restarts
+        g = self.grid
+        while True:
+            table = reserved.copy() if reserved is not None else ReservationTable()
+            for j in stuck:
+                table.hold(starts[j], 0, j)
+            routes: dict[int, list[int]] = {}
+            failed = -1
+            for i in prio:
+                if i in stuck:
+                    routes[i] = [starts[i]]
+                    continue
+                route = space_time_astar(
+                    starts[i], goals[i], g.heuristic(goals[i]), g.nbrs, g.blocked, table, self.max_horizon
+                )
+                if route is None:
+                    failed = i
+                    break
+                table.reserve_path(route, i)
+                routes[i] = route
+            if failed < 0:
+                break
+            if restarts > 0 and prio[0] != failed:
+                restarts -= 1
+                prio.remove(failed)
+                prio.insert(0, failed)
+            else:
+                stuck.add(failed)
+        self.unreached = sorted(stuck)
+        length = max(len(r) for r in routes.values()) if routes else 1
+        return [routes[i] + [routes[i][-1]] * (length - len(routes[i])) for i in range(n)]
+
+
+class BaselineController:
+    """Online baseline for a live warehouse: replan every tick, act on the first step.
+
+    Each tick every robot is planned by windowed space-time A* (``window``
+    ticks ahead) in priority order: robots with a destination by index, then
+    robots without one, which park out of the others' way. Humans' current
+    cells are obstacles for the next tick (where they go later is unknown,
+    so the next tick's replan handles it). A final pass turns into a wait
+    every move that would enter a cell another robot stays on or moves into
+    this tick, swap with another robot, or enter a human or shelf, so the
+    fleet's own moves never collide whatever the plans say. Following a
+    robot that leaves its cell on the same tick is allowed.
+    """
+
+    def __init__(self, layout: Layout, window: int = 24) -> None:
+        if window < 1:
+            raise ValueError(f"window: must be at least 1, got {window}")
+        self.grid = _Grid(layout)
+        self.layout = layout
+        self.window = window
+        """Planning horizon in ticks; beyond it robots are not coordinated."""
+
+    def plans(self, robot_cells: list[int], destinations: list[int], human_cells: list[int]) -> list[list[int]]:
+        """This tick's windowed routes (tick 0 = now) per robot, before the conflict pass.
+
+        `destinations[i]` is the flat cell robot `i` heads for, or -1 when it
+        has none (it then stays put unless in the way). A robot with
+        `robot_cells[i]` < 0 is off the floor and gets an empty route.
+        """
+        if len(robot_cells) != len(destinations):
+            raise ValueError(f"actions: {len(robot_cells)} robots but {len(destinations)} destinations")
+        g = self.grid
+        table = ReservationTable()
+        for h in human_cells:
+            table.reserve_cell(h, 1, HUMAN)
+        n = len(robot_cells)
+        on_floor = [i for i in range(n) if robot_cells[i] >= 0]
+        busy = [i for i in on_floor if destinations[i] >= 0 and destinations[i] != robot_cells[i]]
+        busy_set = set(busy)
+        rest = [i for i in on_floor if i not in busy_set]
+        routes: list[list[int]] = [[] for _ in range(n)]
+        for i in busy + rest:
+            cell, dest = robot_cells[i], destinations[i]
+            heur = g.heuristic(dest) if dest >= 0 else None
+            route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window)
+            if route is None and dest >= 0:
+                route = space_time_astar(cell, -1, None, g.nbrs, g.blocked, table, self.window, self.window)
+            if route is None:
+                route = [cell]  # boxed in: wait
+            table.reserve_path(route, i)
+            routes[i] = route
+        return routes
+
+    def actions(self, robot_cells: list[int], destinations: list[int], human_cells: list[int]) -> list[int | None]:
+        """Per robot an action 0-3 (up, down, left, right) or None (wait) for this tick."""
+        routes = self.plans(robot_cells, destinations, human_cells)
+        nxt = [r[1] if len(r) > 1 else c for r, c in zip(routes, robot_cells, strict=True)]
+        nxt = resolve_moves(robot_cells, nxt, human_cells, self.grid.nbrs, self.grid.blocked)
+        out: list[int | None] = []
+        for cell, target in zip(robot_cells, nxt, strict=True):
+            out.append(None if cell < 0 or target == cell else self.grid.nbrs[cell].index(target))
+        return out
+
+
+def resolve_moves(
+    cells: Sequence[int],
+    targets: Sequence[int],
+    human_cells: Sequence[int],
+    nbrs: Neighbours,
+    blocked: Sequence[bool],
+) -> list[int]:
+    """Turn into waits the moves that would collide; earlier robots win ties.
+
+    A move is kept only if its target is a 4-neighbour on the floor, holds no
+    human, is the next cell of no other robot and is not a swap. Waits are
+    always safe (humans never step onto robots), and each round only turns
+    moves into waits, so at most n rounds are needed. Robots with a negative
+    cell are off the floor and ignored.
+    """
+    humans = set(human_cells)
+    nxt = list(targets)
+    for i, c in enumerate(cells):
+        if c < 0:
+            continue
+        t = nxt[i]
+        if t != c and (t < 0 or t not in nbrs[c] or blocked[t] or t in humans):
+            nxt[i] = c
+    at = {c: i for i, c in enumerate(cells) if c >= 0}
+    while True:
+        taken: dict[int, int] = {}
+        for i, c in enumerate(cells):
+            if c >= 0 and nxt[i] == c:
+                taken[c] = i
+        reverted = False
+        for i, c in enumerate(cells):
+            t = nxt[i]
+            if c < 0 or t == c:
+                continue
+            j = at.get(t)
+            if t in taken or (j is not None and nxt[j] == c):
+                nxt[i] = c
+                reverted = True
+            else:
+                taken[t] = i
+        if not reverted:
+            return nxt
+
+
+def run_delivery_episode(
+    layout: Layout,
+    n_robots: int,
+    n_humans: int,
+    deliveries: list[tuple[int, int]],
+    seed: int,
+    max_ticks: int = 2000,
+    window: int = 24,
+    human_move_prob: float = 0.5,
+) -> dict[str, Any]:
+    """The baseline fleet doing `deliveries` ((desk index, goal index) pairs) among walking humans.
+
+    Robot `i` belongs to desk ``i mod len(desks)`` (as in `warehouse.sim`).
+    The first robots start on the layout's robot start cells; any beyond
+    those start on distinct random floor cells that are no desk, goal or
+    start cell. Idle robots take the next delivery in order (lowest index
+    first); a robot with a delivery goes to its desk, picks, goes to its goal
+    (a delivery completed), and returns to its own desk (the task ends).
+    Humans walk as in stage 4 (`warehouse.sim.move_humans`, never onto robots
+    or desks). Starts and humans draw from child generators of
+    ``np.random.default_rng(seed)``.
+
+    Collisions are counted by this loop, not trusted to the controller:
+    robots per tick whose move goes off the grid or into a shelf, into a
+    human, into the same cell as another robot, or swaps with one. A
+    colliding move is not carried out. ``waits`` counts ticks in which a
+    robot with a task did not move. ``makespan`` is the tick at which the
+    last task ended (or `max_ticks` if unfinished, with ``finished`` False).
+    """
+    if n_robots < 1:
+        raise ValueError(f"n_robots: must be at least 1, got {n_robots}")
+    if n_humans > len(layout.human_starts):
+        raise LayoutError(f"n_humans: {n_humans} humans but the layout has only {len(layout.human_starts)} human start cells")
+    for k, (d, g) in enumerate(deliveries):
+        if not (0 <= d < len(layout.desks) and 0 <= g < len(layout.goals)):
+            raise ValueError(f"deliveries[{k}]: ({d}, {g}) names no desk/goal of the layout")
+    wall = time.perf_counter()
+    root = np.random.default_rng(seed)
+    start_rng, human_rng = root.spawn(2)
+    desk_cells = [layout.index(c) for c in layout.desks]
+    goal_cells = [layout.index(c) for c in layout.goals]
+    humans = [layout.index(c) for c in layout.human_starts[:n_humans]]
+    pos = _start_cells(layout, n_robots, humans, start_rng)
+    nbrs = layout.neighbours
+    blocked = layout.shelf_mask.tolist()
+    desk_set = set(desk_cells)
+    human_forbidden = [blocked[i] or i in desk_set for i in range(layout.n_cells)]
+    occ = [0] * layout.n_cells
+    for c in pos + humans:
+        occ[c] += 1
+    home = [desk_cells[i % len(desk_cells)] for i in range(n_robots)]
+    legs: list[list[int]] = [[] for _ in range(n_robots)]
+    pending = list(deliveries)
+    pending.reverse()
+    controller = BaselineController(layout, window=window)
+    counts = {"robot_robot": 0, "robot_human": 0, "robot_static": 0}
+    delivered = waits = 0
+    t = 0
+
+    def arrive(i: int) -> None:
+        nonlocal delivered
+        while legs[i] and legs[i][0] == pos[i]:
+            legs[i].pop(0)
+            if len(legs[i]) == 1:  # just left the goal leg behind: the object is delivered
+                delivered += 1
+
+    while t < max_ticks:
+        for i in range(n_robots):
+            if not legs[i] and pending:
+                d, g = pending.pop()
+                legs[i] = [desk_cells[d], goal_cells[g], home[i]]
+                arrive(i)
+        if not pending and not any(legs):
+            break
+        dest = [legs[i][0] if legs[i] else -1 for i in range(n_robots)]
+        acts = controller.actions(pos, dest, humans)
+        targets = _apply(pos, acts, humans, nbrs, blocked, counts)
+        for i in range(n_robots):
+            if targets[i] == pos[i] and legs[i]:
+                waits += 1
+            occ[pos[i]] -= 1
+            pos[i] = targets[i]
+            occ[pos[i]] += 1
+            arrive(i)
+        if humans:
+            move_humans(humans, occ, human_forbidden, nbrs, human_rng, human_move_prob)
+        t += 1
+    finished = not pending and not any(legs)
+    return {
+        "makespan": t,
+        "finished": finished,
+        "deliveries": delivered,
+        "collisions": sum(counts.values()),
+        **counts,
+        "waits": waits,
+        "wall_seconds": time.perf_counter() - wall,
+        "robots": n_robots,
+        "humans": n_humans,
+    }
+
+
+def _start_cells(layout: Layout, n_robots: int, humans: list[int], rng: np.random.Generator) -> list[int]:
+    starts = [layout.index(c) for c in layout.robot_starts[:n_robots]]
+    extra = n_robots - len(starts)
+    if extra <= 0:
+        return starts
+    taken = set(starts) | set(humans) | {layout.index(c) for c in layout.destinations + layout.robot_starts}
+    floor = [c for c in layout.free_cells if c not in taken]
+    if len(floor) < extra:
+        raise LayoutError(f"n_robots: no room for {n_robots} robots")
+    picks = rng.choice(len(floor), size=extra, replace=False)
+    return starts + [floor[int(k)] for k in picks]
+
+
+def _apply(
+    pos: list[int],
+    acts: list[int | None],
+    humans: list[int],
+    nbrs: Neighbours,
+    blocked: list[bool],
+    counts: dict[str, int],
+) -> list[int]:
+    """Where each robot ends the tick; counts and cancels every colliding move."""
+    n = len(pos)
+    targets = list(pos)
+    hset = set(humans)
+    for i, a in enumerate(acts):
+        if a is None:
+            continue
+        target = nbrs[pos[i]][a]
+        if target < 0 or blocked[target]:
+            counts["robot_static"] += 1
+        elif target in hset:
+            counts["robot_human"] += 1
+        else:
+            targets[i] = target
+    at = {c: i for i, c in enumerate(pos)}
+    bad: set[int] = set()
+    seen: dict[int, int] = {}
+    for i in range(n):
+        j = seen.get(targets[i])
+        if j is not None:
+            bad.update((i, j))
+        seen[targets[i]] = i
+        k = at.get(targets[i])
+        if k is not None and k != i and targets[k] == pos[i]:
+            bad.add(i)
+    counts["robot_robot"] += len(bad)
+    while bad:  # cancel the colliding moves, and any move into a cell a cancelled robot keeps
+        for i in bad:
+            targets[i] = pos[i]
+        cells: dict[int, list[int]] = {}
+        for i in range(n):
+            cells.setdefault(targets[i], []).append(i)
+        bad = {i for group in cells.values() if len(group) > 1 for i in group if targets[i] != pos[i]}
+    return targets
