@@ -10,7 +10,7 @@ import csv
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,18 @@ from warehouse.evaluation import evaluate
 from warehouse.qlearning import FAITHFUL, QLearningConfig
 
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
+ABLATIONS: dict[str, QLearningConfig] = {
+    "tuned": QLearningConfig(),
+    "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),
+    "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
+    "zero init": replace(QLearningConfig(), init="zeros"),
+    "without dynamic mask": replace(QLearningConfig(), dynamic_mask=False),
+    "without no-reversal": replace(QLearningConfig(), no_reversal=False),
+    "without any mask": replace(QLearningConfig(), action_mask=False, dynamic_mask=False, no_reversal=False),
+    "faithful": FAITHFUL,
+}
+"""tl-cl with one choice of the tuned configuration undone at a time."""
+CONFIGS.update({k: v for k, v in ABLATIONS.items() if k not in CONFIGS})
 
 
 @dataclass(frozen=True)
@@ -101,7 +113,7 @@ def table12_repetitions(
     reps: list[Repetition] = []
     for config in configs:
         if config not in CONFIGS:
-            raise ValueError(f"config: unknown configuration {config!r} (expected tuned or faithful)")
+            raise ValueError(f"config: unknown configuration {config!r} (expected one of {', '.join(CONFIGS)})")
         for strategy in strategies:
             sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES[strategy])  # type: ignore[index]
             reps.extend(Repetition(strategy, config, seed, sched) for seed in range(seeds))
@@ -111,7 +123,9 @@ def table12_repetitions(
 def summarise(results: list[RepetitionResult]) -> list[dict[str, Any]]:
     """Mean and spread (sample std, min, max) of each (configuration, strategy)."""
     rows = []
-    keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (k[0] != "tuned", [str(n) for n in STRATEGY_NAMES].index(k[1])))
+    order = list(CONFIGS)
+    names = [str(n) for n in STRATEGY_NAMES]
+    keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (order.index(k[0]), names.index(k[1])))
     for config, strategy in keys:
         group = [r for r in results if r.config == config and r.strategy == strategy]
         sr = np.array([r.success_rate for r in group])
@@ -150,9 +164,11 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
             f"{r['success_mean']:.3f} ± {r['success_std']:.3f} | {r['success_min']:.2f}–{r['success_max']:.2f} | "
             f"{r['collision_rate']:.3f} | {r['truncation_rate']:.3f} | {thesis} |"
         )
-    out = "\n".join(lines) + "\n\nThesis ordering: " + " > ".join(thesis_ordering()) + "\n"
-    for config in sorted({r["config"] for r in rows}):
-        out += f"Our ordering ({config}): " + " > ".join(ordering(rows, config)) + "\n"
+    out = "\n".join(lines) + "\n"
+    if len({r["strategy"] for r in rows}) > 1:
+        out += "\nThesis ordering: " + " > ".join(thesis_ordering()) + "\n"
+        for config in dict.fromkeys(r["config"] for r in rows):
+            out += f"Our ordering ({config}): " + " > ".join(ordering(rows, config)) + "\n"
     return out
 
 

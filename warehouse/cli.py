@@ -157,6 +157,33 @@ def cmd_table12(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ablation(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from curricula.experiments import (
+        ABLATIONS,
+        markdown_table,
+        run_all,
+        summarise,
+        table12_repetitions,
+        write_csv,
+    )
+
+    if args.seeds < 1:
+        raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
+    reps = table12_repetitions(args.seeds, list(ABLATIONS), scale=args.scale, strategies=["tl-cl"])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr) as bar:
+        results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1))
+    md = markdown_table(summarise(results))
+    write_csv(out / "ablation.csv", results)
+    (out / "ablation.md").write_text(md)
+    print(md)
+    print(f"wrote {out / 'ablation.csv'} and {out / 'ablation.md'}")
+    return 0
+
+
 # ----------------------------------------------------------------------- render
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
@@ -242,6 +269,14 @@ def build_parser() -> argparse.ArgumentParser:
     t12.add_argument("--workers", type=int, help="processes (default: one per core)")
     t12.add_argument("--quiet", action="store_true")
     t12.set_defaults(func=cmd_table12)
+
+    ab = xs.add_parser("ablation", help="tl-cl with each tuned choice undone in turn, over N seeds")
+    ab.add_argument("--seeds", type=int, default=5)
+    ab.add_argument("--out", default="out/ablation")
+    ab.add_argument("--scale", type=float, default=1.0)
+    ab.add_argument("--workers", type=int)
+    ab.add_argument("--quiet", action="store_true")
+    ab.set_defaults(func=cmd_ablation)
 
     r = sub.add_parser("render", help="render a greedy episode of a policy: PNG frame or GIF")
     r.add_argument("policy")
