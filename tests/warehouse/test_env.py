@@ -1,0 +1,318 @@
+"""The PettingZoo adapter: the stock test kits, reproducibility, and agreement with the core."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from gymnasium.spaces import Discrete
+from gymnasium.utils.env_checker import data_equivalence
+from pettingzoo.test import parallel_api_test, parallel_seed_test, render_test, seed_test
+
+from warehouse.encoding import StateEncoding
+from warehouse.env import WarehouseEnv, env, parallel_env
+from warehouse.layout import parse_layout
+from warehouse.sim import OUTCOME_NAMES, Stage, WarehouseConfig, WarehouseSim
+
+STAGES: tuple[Stage, ...] = (1, 2, 3, 4)
+UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+
+
+def random_actions(e: WarehouseEnv, rng: np.random.Generator) -> dict[str, int]:
+    return {agent: int(rng.integers(4)) for agent in e.agents}
+
+
+def rollout(e: WarehouseEnv, seed: int, action_seed: int, episodes: int) -> list[Any]:
+    """Everything the env returns over `episodes` episodes; only the first reset is seeded."""
+    rng = np.random.default_rng(action_seed)
+    history: list[Any] = []
+    for episode in range(episodes):
+        history.append(e.reset(seed=seed if episode == 0 else None))
+        while e.agents:
+            history.append(e.step(random_actions(e, rng)))
+    return history
+
+
+# ----------------------------------------------------------------- stock kits
+@pytest.mark.parametrize("stage", STAGES)
+def test_parallel_api(stage: Stage) -> None:
+    parallel_api_test(parallel_env(config=WarehouseConfig(stage=stage)), num_cycles=300)
+
+
+def test_parallel_api_with_many_robots_and_other_encoding() -> None:
+    config = WarehouseConfig(stage=3, robots=4, max_steps=50)
+    parallel_api_test(
+        parallel_env(config=config, encoding="cell-dest", view_radius=3), num_cycles=100
+    )
+
+
+@pytest.mark.parametrize("stage", (1, 4))
+def test_parallel_seed(stage: Stage) -> None:
+    # The kit seeds only reset(); the factory passes no seed.
+    parallel_seed_test(lambda: parallel_env(config=WarehouseConfig(stage=stage)), num_cycles=100)
+
+
+def test_aec_seed() -> None:
+    seed_test(env, num_cycles=50)
+
+
+def test_render_through_aec() -> None:
+    def ansi_ok(frame: str) -> bool:
+        lines = frame.splitlines()
+        return len(lines) == 22 and lines[-1].startswith("tick") and frame.count("#") == 20
+
+    # The kit first builds the env with render_mode="human", which only warns.
+    with pytest.warns(UserWarning, match="human"):
+        render_test(env, custom_tests={"ansi": ansi_ok})
+
+
+# ----------------------------------------------------------------- reproducibility
+@pytest.mark.parametrize("stage", STAGES)
+def test_same_seed_same_rollout(stage: Stage) -> None:
+    config = WarehouseConfig(stage=stage)
+    first = rollout(WarehouseEnv(config), seed=11, action_seed=5, episodes=4)
+    second = rollout(WarehouseEnv(config), seed=11, action_seed=5, episodes=4)
+    assert len(first) == len(second)
+    for step, (a, b) in enumerate(zip(first, second, strict=True)):
+        assert data_equivalence(a, b, exact=True), f"step {step} differs"
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_different_seed_different_rollout(stage: Stage) -> None:
+    config = WarehouseConfig(stage=stage)
+    first = rollout(WarehouseEnv(config), seed=0, action_seed=5, episodes=4)
+    second = rollout(WarehouseEnv(config), seed=1, action_seed=5, episodes=4)
+    same_length = len(first) == len(second)
+    assert not (
+        same_length
+        and all(data_equivalence(a, b, exact=True) for a, b in zip(first, second, strict=True))
+    )
+
+
+# ----------------------------------------------------------------- agreement with the core
+@pytest.mark.parametrize("encoding", ("cell-dest-occ4", "cell-dest"))
+@pytest.mark.parametrize("stage", STAGES)
+def test_env_transitions_equal_the_core(stage: Stage, encoding: Any) -> None:
+    config = WarehouseConfig(stage=stage, max_steps=60)
+    e = WarehouseEnv(config, encoding=encoding)
+    sim = WarehouseSim(config)
+    code = StateEncoding.for_layout(encoding, config.layout)
+    rng = np.random.default_rng(3)
+    for episode in range(5):
+        seed = 100 + episode
+        obs, infos = e.reset(seed=seed)
+        sim.reset(seed=seed)
+        live = list(range(sim.n_robots))
+        check_matches(e, sim, code, obs, infos, live)
+        while e.agents:
+            actions = [int(rng.integers(4)) for _ in range(sim.n_robots)]
+            obs, rewards, terms, truncs, infos = e.step({f"robot_{i}": actions[i] for i in live})
+            expected_rewards = sim.step(actions)
+            assert rewards == {f"robot_{i}": expected_rewards[i] for i in live}
+            assert terms == {f"robot_{i}": not sim.active[i] for i in live}
+            assert truncs == {f"robot_{i}": sim.truncated and sim.active[i] for i in live}
+            check_matches(e, sim, code, obs, infos, live)
+            live = [i for i in live if sim.active[i] and not sim.truncated]
+            assert e.agents == [f"robot_{i}" for i in live]
+        assert sim.done
+
+
+def check_matches(
+    e: WarehouseEnv,
+    sim: WarehouseSim,
+    code: StateEncoding,
+    obs: dict[str, Any],
+    infos: dict[str, Any],
+    live: list[int],
+) -> None:
+    assert (e.sim.pos, e.sim.active, e.sim.humans, e.sim.t) == (
+        sim.pos,
+        sim.active,
+        sim.humans,
+        sim.t,
+    )
+    assert set(obs) == set(infos) == {f"robot_{i}" for i in live}
+    width = sim.layout.width
+    for i in live:
+        agent = f"robot_{i}"
+        o, info = obs[agent], infos[agent]
+        assert e.observation_space(agent).contains(o)
+        assert o["state"] == code.encode(sim.pos[i], sim.destination(i), sim.occupancy_bits(i))
+        assert o["action_mask"].tolist() == sim.static_mask(i)
+        np.testing.assert_array_equal(o["local_view"], brute_force_view(sim, i, e.view_radius))
+        m = sim.metrics[i]
+        assert info == {
+            "deliveries": m.deliveries,
+            "collisions": m.collisions,
+            "steps": m.steps,
+            "outcome": OUTCOME_NAMES[m.outcome],
+            "destination": sim.destination(i),
+            "leg": sim.leg[i],
+            "cell": list(divmod(sim.pos[i], width)),
+        }
+
+
+def brute_force_view(sim: WarehouseSim, i: int, radius: int) -> np.ndarray:
+    """The local view, cell by cell, straight from the definition."""
+    layout = sim.layout
+    k = 2 * radius + 1
+    row, col = divmod(sim.pos[i], layout.width)
+    dest = layout.destinations[sim.destination(i)]
+    robots = {divmod(p, layout.width) for j, p in enumerate(sim.pos) if j != i and sim.active[j]}
+    humans = {divmod(h, layout.width) for h in sim.humans}
+    view = np.zeros((4, k, k), dtype=np.int8)
+    for y in range(k):
+        for x in range(k):
+            cell = (row + y - radius, col + x - radius)
+            off_grid = not (0 <= cell[0] < layout.height and 0 <= cell[1] < layout.width)
+            view[0, y, x] = off_grid or (sim.config.has_shelves and cell in layout.shelves)
+            view[1, y, x] = cell in robots
+            view[2, y, x] = cell in humans
+            view[3, y, x] = cell == dest
+    return view
+
+
+@pytest.mark.parametrize("radius", (0, 1, 4))
+def test_view_radius_sets_the_shape(radius: int) -> None:
+    e = WarehouseEnv(view_radius=radius)
+    obs, _ = e.reset(seed=0)
+    k = 2 * radius + 1
+    assert e.observation_space("robot_0")["local_view"].shape == (4, k, k)
+    for i, agent in enumerate(e.agents):
+        assert obs[agent]["local_view"].shape == (4, k, k)
+        np.testing.assert_array_equal(obs[agent]["local_view"], brute_force_view(e.sim, i, radius))
+
+
+# ----------------------------------------------------------------- masks, terminations, truncations
+CORNER = parse_layout(
+    """
+    DR#G
+    ....
+    """.replace(" ", ""),
+    name="corner",
+)
+
+
+def test_action_mask_at_wall_and_shelf() -> None:
+    e = WarehouseEnv(WarehouseConfig(layout=CORNER, stage=4))
+    obs, infos = e.reset(seed=0)
+    assert infos["robot_0"]["cell"] == [0, 1]
+    # Up leaves the grid, right is the shelf; down is floor, left is the desk.
+    assert obs["robot_0"]["action_mask"].tolist() == [0, 1, 1, 0]
+    assert obs["robot_0"]["action_mask"].dtype == np.int8
+    view = obs["robot_0"]["local_view"]
+    # Two rows above the grid, the robot's row (wall, desk, itself, shelf, goal), the floor row, one row below.
+    assert view[0].tolist() == [
+        [1, 1, 1, 1, 1],
+        [1, 1, 1, 1, 1],
+        [1, 0, 0, 1, 0],
+        [1, 0, 0, 0, 0],
+        [1, 1, 1, 1, 1],
+    ]
+    assert view[3].tolist()[2] == [0, 1, 0, 0, 0]  # heading for the desk on its left
+
+
+def test_moving_into_a_masked_shelf_terminates_the_robot() -> None:
+    e = WarehouseEnv(WarehouseConfig(layout=CORNER, stage=4))
+    e.reset(seed=0)
+    _, rewards, terms, truncs, infos = e.step({"robot_0": RIGHT})
+    assert rewards == {"robot_0": -100.0}
+    assert terms == {"robot_0": True} and truncs == {"robot_0": False}
+    assert infos["robot_0"]["outcome"] == "hit shelf or wall"
+    assert infos["robot_0"]["collisions"] == 1
+    assert e.agents == []
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step({"robot_0": LEFT})
+
+
+def test_stage_1_has_no_shelves_in_the_view_or_mask() -> None:
+    e = WarehouseEnv(WarehouseConfig(layout=CORNER, stage=1))
+    for seed in range(20):
+        obs, infos = e.reset(seed=seed)
+        if infos["robot_0"]["cell"] == [0, 1]:
+            assert obs["robot_0"]["action_mask"].tolist() == [0, 1, 1, 1]
+            assert obs["robot_0"]["local_view"][0, 2].tolist() == [1, 0, 0, 0, 0]
+            return
+    pytest.fail("no seed in 0-19 started the robot next to the shelf")
+
+
+def test_truncation_is_not_termination() -> None:
+    e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=3))
+    e.reset(seed=0)
+    # All three robots start below their desks with open floor beneath; humans are far away.
+    for tick in range(1, 4):
+        _, rewards, terms, truncs, _ = e.step(dict.fromkeys(e.agents, DOWN))
+        assert rewards == dict.fromkeys(["robot_0", "robot_1", "robot_2"], 0.0)
+        assert not any(terms.values())
+        assert all(truncs.values()) == (tick == 3)
+    assert e.agents == []
+
+
+def test_termination_on_the_last_tick_is_not_a_truncation() -> None:
+    e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=2))
+    e.reset(seed=0)
+    # robot_0 reaches its desk (no reward), then walks off the top of the grid on the last tick.
+    _, rewards, terms, _, infos = e.step({"robot_0": UP, "robot_1": DOWN, "robot_2": DOWN})
+    assert rewards["robot_0"] == 0.0 and infos["robot_0"]["leg"] == 1 and not terms["robot_0"]
+    _, rewards, terms, truncs, _ = e.step({"robot_0": UP, "robot_1": DOWN, "robot_2": DOWN})
+    assert rewards["robot_0"] == -100.0
+    assert terms == {"robot_0": True, "robot_1": False, "robot_2": False}
+    assert truncs == {"robot_0": False, "robot_1": True, "robot_2": True}
+    assert e.agents == []
+
+
+def test_terminated_robot_leaves_the_agents_and_dead_actions_are_ignored() -> None:
+    e = WarehouseEnv(WarehouseConfig(stage=4))
+    e.reset(seed=0)
+    e.step({"robot_0": UP, "robot_1": DOWN, "robot_2": DOWN})
+    obs, _, terms, _, _ = e.step({"robot_0": UP, "robot_1": DOWN, "robot_2": DOWN})
+    assert terms["robot_0"] and "robot_0" in obs
+    assert e.agents == ["robot_1", "robot_2"]
+    obs, rewards, _, _, _ = e.step({"robot_0": UP, "robot_1": DOWN, "robot_2": DOWN})
+    assert set(obs) == set(rewards) == {"robot_1", "robot_2"}
+
+
+def test_bad_actions_and_agents_are_refused() -> None:
+    e = WarehouseEnv()
+    e.reset(seed=0)
+    with pytest.raises(KeyError, match="robot_2"):
+        e.step({"robot_0": UP, "robot_1": UP})
+    with pytest.raises(ValueError, match="expected 0"):
+        e.step({"robot_0": UP, "robot_1": UP, "robot_2": 4})
+    with pytest.raises(KeyError, match="robot_9"):
+        e.observation_space("robot_9")
+
+
+def test_spaces_are_cached_per_agent() -> None:
+    e = WarehouseEnv()
+    assert e.observation_space("robot_0") is e.observation_space("robot_0")
+    assert e.action_space("robot_1") is e.action_space("robot_1")
+    assert e.action_space("robot_0") is not e.action_space("robot_1")
+    assert e.action_space("robot_0").n == 4
+    state_space = e.observation_space("robot_0")["state"]
+    assert isinstance(state_space, Discrete)
+    assert state_space.n == StateEncoding.for_layout("cell-dest-occ4", e.sim.layout).n_states
+    assert e.possible_agents == ["robot_0", "robot_1", "robot_2"]
+    assert e.metadata["name"] == "warehouse_v0"
+
+
+# ----------------------------------------------------------------- rendering through the env
+def test_render_modes() -> None:
+    rgb = WarehouseEnv(render_mode="rgb_array")
+    rgb.reset(seed=0)
+    frame = rgb.render()
+    assert (
+        isinstance(frame, np.ndarray)
+        and frame.shape == (21 * 16, 21 * 16, 3)
+        and frame.dtype == np.uint8
+    )
+    ansi = WarehouseEnv(render_mode="ansi")
+    ansi.reset(seed=0)
+    text = ansi.render()
+    assert isinstance(text, str) and text.splitlines()[1][4] == "0"
+    silent = WarehouseEnv()
+    silent.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert silent.render() is None
+    silent.close()

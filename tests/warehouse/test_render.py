@@ -1,0 +1,171 @@
+"""Headless rendering: text and RGB frames, PNG and GIF files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from warehouse.render import (
+    DESK_RGB,
+    FLOOR_RGB,
+    GOAL_RGB,
+    GRID_RGB,
+    HUMAN_RGB,
+    SHELF_RGB,
+    frame_ansi,
+    frame_rgb,
+    robot_colours,
+    robot_glyph,
+    save_gif,
+    save_png,
+)
+from warehouse.sim import Stage, WarehouseConfig, WarehouseSim
+
+
+def sim_at(stage: Stage = 4, seed: int = 0, **config: Any) -> WarehouseSim:
+    sim = WarehouseSim(WarehouseConfig(stage=stage, **config))
+    sim.reset(seed=seed)
+    return sim
+
+
+def grid_of(text: str) -> list[str]:
+    return text.splitlines()[:-1]
+
+
+# ----------------------------------------------------------------- text
+def test_ansi_draws_every_glyph_where_it_belongs() -> None:
+    sim = sim_at(stage=4)
+    text = frame_ansi(sim)
+    grid = grid_of(text)
+    assert len(grid) == 21 and all(len(row) == 21 for row in grid)
+    joined = "".join(grid)
+    assert joined.count("#") == 20
+    assert joined.count("D") == 3
+    assert joined.count("G") == 3
+    assert joined.count("H") == 2
+    for i, p in enumerate(sim.pos):
+        r, c = divmod(p, 21)
+        assert grid[r][c] == str(i)
+    assert set(joined) == {".", "#", "D", "G", "H", "0", "1", "2"}
+    assert text.splitlines()[-1].startswith("tick 0/200  stage 4")
+
+
+def test_ansi_has_no_shelves_in_stage_1_and_counts_ticks() -> None:
+    sim = sim_at(stage=1)
+    sim.step([0])
+    text = frame_ansi(sim)
+    assert "#" not in "".join(grid_of(text))
+    assert "H" not in "".join(grid_of(text))
+    assert "tick 1/200" in text
+
+
+def test_robots_that_left_the_floor_are_not_drawn() -> None:
+    sim = sim_at(stage=4)
+    sim.step([0, 1, 1])  # robot 0 reaches its desk
+    sim.step([0, 1, 1])  # ... and walks off the grid
+    assert not sim.active[0]
+    grid = "".join(grid_of(frame_ansi(sim)))
+    assert "0" not in grid and "1" in grid and "2" in grid
+    assert "robots on floor 2/3" in frame_ansi(sim)
+
+
+def test_robot_glyphs_go_from_digits_to_letters() -> None:
+    assert [robot_glyph(i) for i in (0, 9, 10, 35)] == ["0", "9", "a", "z"]
+    assert robot_glyph(36) == "*"
+
+
+# ----------------------------------------------------------------- pixels
+def centre(frame: np.ndarray, cell: tuple[int, int], px: int = 16) -> tuple[int, ...]:
+    return tuple(int(v) for v in frame[cell[0] * px + px // 2, cell[1] * px + px // 2])
+
+
+@pytest.mark.parametrize("cell_px", (4, 8, 16, 23))
+def test_rgb_shape_and_dtype(cell_px: int) -> None:
+    frame = frame_rgb(sim_at(stage=3), cell_px=cell_px)
+    assert frame.shape == (21 * cell_px, 21 * cell_px, 3)
+    assert frame.dtype == np.uint8
+
+
+def test_rgb_colours_mark_each_kind_of_cell() -> None:
+    sim = sim_at(stage=4)
+    frame = frame_rgb(sim)
+    layout = sim.layout
+    assert centre(frame, (10, 10)) == FLOOR_RGB
+    assert tuple(int(v) for v in frame[10 * 16, 10 * 16]) == GRID_RGB
+    assert centre(frame, sorted(layout.shelves)[0]) == SHELF_RGB
+    assert centre(frame, layout.goals[0]) == GOAL_RGB
+    for h in sim.humans:
+        assert centre(frame, divmod(h, 21)) == HUMAN_RGB
+    colours = robot_colours(3)
+    for i, p in enumerate(sim.pos):
+        assert centre(frame, divmod(p, 21)) == colours[i]
+        # Each robot heads for its own desk first: a ring of its colour inside the desk's cell.
+        r, c = layout.destinations[sim.destination(i)]
+        assert tuple(int(v) for v in frame[r * 16 + 1, c * 16 + 8]) == colours[i]
+        assert centre(frame, (r, c)) == DESK_RGB
+
+
+def test_rgb_stage_1_has_no_shelves() -> None:
+    sim = sim_at(stage=1)
+    frame = frame_rgb(sim)
+    shelf = sorted(sim.layout.shelves)[0]
+    if sim.pos[0] != sim.layout.index(shelf):
+        assert centre(frame, shelf) == FLOOR_RGB
+
+
+def test_robot_colours_are_distinct_blues() -> None:
+    for n in (1, 3, 7):
+        colours = robot_colours(n)
+        assert len(set(colours)) == n
+        assert all(b > r and b > g for r, g, b in colours)
+
+
+def test_frames_are_fresh_arrays() -> None:
+    sim = sim_at(stage=4)
+    first = frame_rgb(sim)
+    first[:] = 0
+    assert frame_rgb(sim).any()
+
+
+def test_tiny_cells_are_refused() -> None:
+    with pytest.raises(ValueError, match="cell_px"):
+        frame_rgb(sim_at(), cell_px=2)
+
+
+# ----------------------------------------------------------------- files
+def test_save_png_round_trips(tmp_path: Path) -> None:
+    frame = frame_rgb(sim_at(stage=3), cell_px=8)
+    path = tmp_path / "frame.png"
+    save_png(path, frame)
+    with Image.open(path) as img:
+        assert img.format == "PNG"
+        np.testing.assert_array_equal(np.asarray(img.convert("RGB")), frame)
+
+
+def test_save_gif_writes_an_animation(tmp_path: Path) -> None:
+    sim = sim_at(stage=4)
+    frames = [frame_rgb(sim, cell_px=8)]
+    for _ in range(4):
+        sim.step([1, 1, 1])
+        frames.append(frame_rgb(sim, cell_px=8))
+    path = tmp_path / "episode.gif"
+    save_gif(path, frames, fps=4)
+    with Image.open(path) as img:
+        assert img.format == "GIF"
+        assert getattr(img, "n_frames", 1) == len(frames)
+        assert img.size == (21 * 8, 21 * 8)
+        assert img.info["duration"] == 250
+        np.testing.assert_array_equal(np.asarray(img.convert("RGB")), frames[0])
+
+
+def test_save_refuses_bad_input(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="uint8"):
+        save_png(tmp_path / "x.png", np.zeros((4, 4), dtype=np.uint8))
+    with pytest.raises(ValueError, match="frames"):
+        save_gif(tmp_path / "x.gif", [])
+    with pytest.raises(ValueError, match="fps"):
+        save_gif(tmp_path / "x.gif", [np.zeros((4, 4, 3), dtype=np.uint8)], fps=0)

@@ -1,0 +1,229 @@
+"""Headless pictures of a `WarehouseSim`: text frames, RGB frames, PNG and GIF files.
+
+No window, no pyglet: frames are strings and numpy arrays, written with Pillow.
+The static part of a picture (floor, shelves, desks, goals, grid lines) is
+built once per layout and copied; only robots, humans and destinations are
+drawn per frame.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+from warehouse.layout import DESK, FREE, GOAL, HUMAN, SHELF, Layout
+from warehouse.sim import WarehouseSim
+
+Colour = tuple[int, int, int]
+Frame = NDArray[np.uint8]
+
+FLOOR_RGB: Colour = (224, 224, 224)
+GRID_RGB: Colour = (184, 184, 184)
+SHELF_RGB: Colour = (128, 82, 45)
+DESK_RGB: Colour = (240, 128, 24)
+GOAL_RGB: Colour = (255, 186, 92)
+HUMAN_RGB: Colour = (46, 160, 67)
+# Robots are shades of blue from dark to light, one per robot.
+ROBOT_DARK_RGB: Colour = (16, 48, 140)
+ROBOT_LIGHT_RGB: Colour = (110, 178, 255)
+
+# Robot i is drawn as ROBOT_GLYPHS[i]; the letters are lower case so they never read as D, G or H.
+ROBOT_GLYPHS = "0123456789abcdefghijklmnopqrstuvwxyz"
+MANY_ROBOTS_GLYPH = "*"
+MIN_CELL_PX = 4
+
+
+def robot_glyph(i: int) -> str:
+    """The character robot `i` is drawn with in text frames."""
+    return ROBOT_GLYPHS[i] if i < len(ROBOT_GLYPHS) else MANY_ROBOTS_GLYPH
+
+
+@functools.cache
+def robot_colours(n: int) -> tuple[Colour, ...]:
+    """`n` distinct shades of blue, dark to light."""
+    shares = [0.5] if n == 1 else [k / (n - 1) for k in range(n)]
+    return tuple(_mix(ROBOT_DARK_RGB, ROBOT_LIGHT_RGB, s) for s in shares)
+
+
+def _mix(a: Colour, b: Colour, share: float) -> Colour:
+    r, g, bl = (int(round(x + (y - x) * share)) for x, y in zip(a, b, strict=True))
+    return (r, g, bl)
+
+
+# ----------------------------------------------------------------- text
+@functools.lru_cache(maxsize=32)
+def _ansi_background(layout: Layout, has_shelves: bool) -> tuple[tuple[str, ...], ...]:
+    rows = [[FREE] * layout.width for _ in range(layout.height)]
+    if has_shelves:
+        for r, c in layout.shelves:
+            rows[r][c] = SHELF
+    for r, c in layout.desks:
+        rows[r][c] = DESK
+    for r, c in layout.goals:
+        rows[r][c] = GOAL
+    return tuple(tuple(row) for row in rows)
+
+
+def frame_ansi(sim: WarehouseSim) -> str:
+    """The floor as text, one character per cell, and a status line below it.
+
+    ``#`` shelf (stages 2–4 only), ``D`` desk, ``G`` goal, ``.`` floor, ``H``
+    human; robots still on the floor are drawn over everything as ``0``–``9``
+    then ``a``–``z`` (``*`` beyond).
+    """
+    layout = sim.layout
+    rows = [list(row) for row in _ansi_background(layout, sim.config.has_shelves)]
+    width = layout.width
+    for h in sim.humans:
+        r, c = divmod(h, width)
+        rows[r][c] = HUMAN
+    on_floor = 0
+    for i, (p, active) in enumerate(zip(sim.pos, sim.active, strict=True)):
+        if active:
+            r, c = divmod(p, width)
+            rows[r][c] = robot_glyph(i)
+            on_floor += 1
+    deliveries = sum(m.deliveries for m in sim.metrics)
+    collisions = sum(m.collisions for m in sim.metrics)
+    status = (
+        f"tick {sim.t}/{sim.config.max_steps}  stage {sim.config.stage}  "
+        f"robots on floor {on_floor}/{sim.n_robots}  deliveries {deliveries}  collisions {collisions}"
+    )
+    return "\n".join("".join(row) for row in rows) + "\n" + status
+
+
+# ----------------------------------------------------------------- pixels
+@functools.lru_cache(maxsize=8)
+def _sprites(cell_px: int) -> dict[str, NDArray[np.bool_]]:
+    """Boolean masks, one cell in size, for the shapes drawn inside a cell."""
+    y, x = np.mgrid[0:cell_px, 0:cell_px]
+    centre = (cell_px - 1) / 2
+    dy, dx = y - centre, x - centre
+    inset = max(1, cell_px // 8)
+    # Distance (in pixels) from the cell's edge, 0 on the outermost ring.
+    from_edge = np.minimum(np.minimum(y, x), np.minimum(cell_px - 1 - y, cell_px - 1 - x))
+    sprites = {
+        "cell": from_edge >= 1,  # the cell inside its grid line
+        "goal": from_edge >= inset + 1,
+        "robot": dx * dx + dy * dy <= (0.36 * cell_px) ** 2,
+        "human": np.abs(dx) + np.abs(dy) <= 0.42 * cell_px,
+    }
+    thick = max(1, cell_px // 8)
+    for k in range(_max_rings(cell_px)):
+        lo = 1 + k * thick
+        sprites[f"ring{k}"] = (from_edge >= lo) & (from_edge < lo + thick)
+    for mask in sprites.values():
+        mask.setflags(write=False)
+    return sprites
+
+
+def _max_rings(cell_px: int) -> int:
+    thick = max(1, cell_px // 8)
+    return max(1, (cell_px // 2 - 1) // thick)
+
+
+@functools.lru_cache(maxsize=32)
+def _rgb_background(layout: Layout, has_shelves: bool, cell_px: int) -> Frame:
+    h, w, p = layout.height, layout.width, cell_px
+    img = np.empty((h * p, w * p, 3), dtype=np.uint8)
+    img[:] = GRID_RGB
+    sprites = _sprites(p)
+    for r in range(h):
+        for c in range(w):
+            img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = FLOOR_RGB
+    if has_shelves:
+        for r, c in layout.shelves:
+            img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = SHELF_RGB
+    for r, c in layout.desks:
+        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = DESK_RGB
+    for r, c in layout.goals:
+        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["goal"]] = GOAL_RGB
+    img.setflags(write=False)
+    return img
+
+
+def frame_rgb(sim: WarehouseSim, cell_px: int = 16) -> Frame:
+    """The floor as an RGB image (uint8, height·cell_px × width·cell_px × 3).
+
+    Light grey floor with grid lines, brown shelves (stages 2–4 only), orange
+    desks, orange-ish squares on the goals, green diamonds for humans, a blue
+    disc per robot on the floor (a different shade each) and a ring of the
+    same shade around that robot's current destination.
+    """
+    if cell_px < MIN_CELL_PX:
+        raise ValueError(f"cell_px: must be at least {MIN_CELL_PX}, got {cell_px}")
+    layout = sim.layout
+    img = _rgb_background(layout, sim.config.has_shelves, cell_px).copy()
+    sprites = _sprites(cell_px)
+    p, width = cell_px, layout.width
+    colours = robot_colours(sim.n_robots)
+    destinations = layout.destinations
+    rings: dict[int, int] = {}
+    n_rings = _max_rings(cell_px)
+    for i, active in enumerate(sim.active):
+        if not active:
+            continue
+        r, c = destinations[sim.destination(i)]
+        # Robots sharing a destination get nested rings, outermost first.
+        k = rings.get(r * width + c, 0)
+        rings[r * width + c] = k + 1
+        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites[f"ring{min(k, n_rings - 1)}"]] = (
+            colours[i]
+        )
+    for h in sim.humans:
+        r, c = divmod(h, width)
+        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["human"]] = HUMAN_RGB
+    for i, (pos, active) in enumerate(zip(sim.pos, sim.active, strict=True)):
+        if active:
+            r, c = divmod(pos, width)
+            img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["robot"]] = colours[i]
+    return img
+
+
+# ----------------------------------------------------------------- files
+def _check_frame(frame: NDArray[np.generic]) -> None:
+    if (
+        not isinstance(frame, np.ndarray)
+        or frame.ndim != 3
+        or frame.shape[2] != 3
+        or frame.dtype != np.uint8
+    ):
+        shape = getattr(frame, "shape", None)
+        dtype = getattr(frame, "dtype", type(frame).__name__)
+        raise ValueError(
+            f"frame: expected a uint8 array of shape (height, width, 3), got {dtype} {shape}"
+        )
+
+
+def save_png(path: str | os.PathLike[str], frame: Frame) -> None:
+    """Write one RGB frame (from `frame_rgb`) as a PNG file."""
+    _check_frame(frame)
+    Image.fromarray(frame).save(path, format="PNG")
+
+
+def save_gif(path: str | os.PathLike[str], frames: Sequence[Frame], fps: float = 8) -> None:
+    """Write RGB frames as a looping animated GIF at `fps` frames per second.
+
+    Pillow merges consecutive identical frames into one longer frame, so the
+    file may hold fewer frames than were given; the total duration is kept.
+    """
+    if fps <= 0:
+        raise ValueError(f"fps: must be positive, got {fps}")
+    if len(frames) == 0:
+        raise ValueError("frames: need at least one frame")
+    for frame in frames:
+        _check_frame(frame)
+    images = [Image.fromarray(frame) for frame in frames]
+    images[0].save(
+        path,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=max(1, round(1000 / fps)),
+        loop=0,
+    )
