@@ -7,9 +7,7 @@ seed) → train, then evaluate greedily on 200 unseen episodes.
 from __future__ import annotations
 
 import csv
-import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -18,6 +16,7 @@ import numpy as np
 
 from curricula.manager import MOVING_WINDOW
 from curricula.stages import STRATEGY_NAMES, THESIS_SCHEDULES, THESIS_SUCCESS
+from curricula.sweeps import Backend, run_sweep
 from curricula.train import train_policy
 from warehouse.evaluation import evaluate
 from warehouse.qlearning import FAITHFUL, QLearningConfig
@@ -83,27 +82,13 @@ def run_all(
     reps: Iterable[Repetition],
     workers: int | None = None,
     on_done: Callable[[RepetitionResult], None] | None = None,
+    *,
+    backend: Backend = "process",
+    cache_dir: str | Path | None = None,
 ) -> list[RepetitionResult]:
-    """Run repetitions on a local process pool (or inline with workers=1); results in submission order."""
-    reps = list(reps)
-    workers = workers if workers is not None else min(len(reps), os.cpu_count() or 1)
-    if workers <= 1:
-        out = []
-        for r in reps:
-            res = run_repetition(r)
-            if on_done:
-                on_done(res)
-            out.append(res)
-        return out
-    results: dict[int, RepetitionResult] = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_repetition, r): k for k, r in enumerate(reps)}
-        for fut in as_completed(futures):
-            res = fut.result()
-            results[futures[fut]] = res
-            if on_done:
-                on_done(res)
-    return [results[k] for k in range(len(reps))]
+    """Run repetitions on a process pool (or Ray), cached in `cache_dir`; results in submission order."""
+    return run_sweep(run_repetition, list(reps), RepetitionResult, backend=backend, workers=workers,
+                     cache_dir=cache_dir, on_done=on_done)
 
 
 def table12_repetitions(

@@ -43,6 +43,20 @@ def _range(text: str) -> list[int]:
         raise UsageError(f"--robots: expected a range like 2-7 or a list like 2,4,6, got {text!r}") from None
 
 
+def _cache(args: argparse.Namespace, out: Path) -> Path | None:
+    """Where finished repetitions are kept so a sweep can resume (None with --no-cache)."""
+    return None if args.no_cache else Path(args.cache_dir) if args.cache_dir else out / "cache"
+
+
+def _sweep_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, help="parallel repetitions (default: one per core)")
+    p.add_argument("--backend", choices=("process", "ray"), default="process",
+                   help="local process pool, or Ray (RAY_ADDRESS or a local Ray)")
+    p.add_argument("--cache-dir", help="finished repetitions are cached here (default: OUT/cache)")
+    p.add_argument("--no-cache", action="store_true", help="recompute every repetition")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def _human_bytes(n: int) -> str:
     size = float(n)
     for unit in ("B", "KiB", "MiB", "GiB"):
@@ -144,7 +158,7 @@ def cmd_table12(args: argparse.Namespace) -> int:
     def done(r: object) -> None:
         bar.update(1)
 
-    results = run_all(reps, workers=args.workers, on_done=done)
+    results = run_all(reps, workers=args.workers, on_done=done, backend=args.backend, cache_dir=_cache(args, out))
     bar.close()
     rows = summarise(results)
     write_csv(out / "table12.csv", results)
@@ -175,7 +189,8 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr) as bar:
-        results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1))
+        results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1), backend=args.backend,
+                          cache_dir=_cache(args, out))
     md = markdown_table(summarise(results))
     write_csv(out / "ablation.csv", results)
     (out / "ablation.md").write_text(md)
@@ -266,16 +281,14 @@ def build_parser() -> argparse.ArgumentParser:
     t12.add_argument("--out", default="out/table12")
     t12.add_argument("--config", choices=("both", "tuned", "faithful"), default="both")
     t12.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
-    t12.add_argument("--workers", type=int, help="processes (default: one per core)")
-    t12.add_argument("--quiet", action="store_true")
+    _sweep_options(t12)
     t12.set_defaults(func=cmd_table12)
 
     ab = xs.add_parser("ablation", help="tl-cl with each tuned choice undone in turn, over N seeds")
     ab.add_argument("--seeds", type=int, default=5)
     ab.add_argument("--out", default="out/ablation")
     ab.add_argument("--scale", type=float, default=1.0)
-    ab.add_argument("--workers", type=int)
-    ab.add_argument("--quiet", action="store_true")
+    _sweep_options(ab)
     ab.set_defaults(func=cmd_ablation)
 
     r = sub.add_parser("render", help="render a greedy episode of a policy: PNG frame or GIF")

@@ -1,0 +1,74 @@
+import json
+from dataclasses import asdict, dataclass
+
+import pytest
+
+from curricula.experiments import Repetition, RepetitionResult, run_repetition
+from curricula.sweeps import cache_key, run_sweep
+
+TIMING = ("train_seconds",)
+
+
+def small_reps():
+    return [Repetition("tl-cl", "tuned", seed, (4, 4, 4, 6), eval_episodes=5) for seed in range(3)] + [
+        Repetition("rl", "faithful", 0, (8,), eval_episodes=5)
+    ]
+
+
+def strip(results):
+    return [{k: v for k, v in asdict(r).items() if k not in TIMING} for r in results]
+
+
+@pytest.fixture(scope="module")
+def inline():
+    return run_sweep(run_repetition, small_reps(), RepetitionResult, workers=1)
+
+
+def test_process_pool_matches_inline(inline):
+    pooled = run_sweep(run_repetition, small_reps(), RepetitionResult, workers=2)
+    assert strip(pooled) == strip(inline)
+
+
+def test_ray_matches_the_process_pool(inline):
+    pytest.importorskip("ray")
+    on_ray = run_sweep(run_repetition, small_reps(), RepetitionResult, backend="ray", workers=2)
+    assert strip(on_ray) == strip(inline)
+
+
+@dataclass(frozen=True)
+class Item:
+    x: int
+
+
+@dataclass
+class Out:
+    y: int
+
+
+calls: list[int] = []
+
+
+def square(item: Item) -> Out:
+    calls.append(item.x)
+    return Out(item.x * item.x)
+
+
+def test_cache_resumes_a_sweep(tmp_path):
+    calls.clear()
+    first = run_sweep(square, [Item(1), Item(2)], Out, workers=1, cache_dir=tmp_path)
+    assert [o.y for o in first] == [1, 4] and calls == [1, 2]
+    # An interrupted sweep: one result file is lost, another is corrupt.
+    (tmp_path / f"{cache_key(square, Item(2))}.json").unlink()
+    (tmp_path / f"{cache_key(square, Item(1))}.json").write_text("{not json")
+    again = run_sweep(square, [Item(1), Item(2), Item(3)], Out, workers=1, cache_dir=tmp_path)
+    assert [o.y for o in again] == [1, 4, 9]
+    assert calls == [1, 2, 1, 2, 3]
+    calls.clear()
+    run_sweep(square, [Item(1), Item(2), Item(3)], Out, workers=1, cache_dir=tmp_path)
+    assert calls == []
+    assert json.loads((tmp_path / f"{cache_key(square, Item(3))}.json").read_text()) == {"y": 9}
+
+
+def test_unknown_backend():
+    with pytest.raises(ValueError, match="backend"):
+        run_sweep(square, [Item(1)], Out, backend="dask")  # type: ignore[arg-type]
