@@ -1,0 +1,75 @@
+"""Shared route dependencies as Annotated aliases, and the per-app state they read."""
+
+from __future__ import annotations
+
+import hmac
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from api.db import Database
+from api.errors import Unauthorized
+from api.settings import Settings
+
+if TYPE_CHECKING:
+    from api.services.fleet_runtime import FleetManager
+    from api.services.supervisor import Supervisor
+    from api.services.training import TrainingPool
+
+
+@dataclass
+class AppState:
+    """What one app instance owns (created in its lifespan, never at import time)."""
+
+    settings: Settings
+    db: Database
+    owner: str
+    fleets: FleetManager
+    training: TrainingPool
+    supervisor: Supervisor
+
+
+def get_state(request: Request) -> AppState:
+    state: AppState = request.app.state.warehouse
+    return state
+
+
+StateDep = Annotated[AppState, Depends(get_state)]
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """A session per request; GET requests read without taking SQLite's write lock."""
+    state = get_state(request)
+    with state.db.session(read_only=request.method in ("GET", "HEAD")) as session:
+        yield session
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def key_matches(settings: Settings, presented: str | None) -> bool:
+    if settings.api_key is None:
+        return True
+    return presented is not None and hmac.compare_digest(presented.encode(), settings.api_key.encode())
+
+
+def presented_key(headers: dict[str, str] | object, query_key: str | None = None) -> str | None:
+    get = getattr(headers, "get")  # noqa: B009 - Starlette Headers and dicts alike
+    key: str | None = get("x-api-key")
+    if key is None:
+        auth: str | None = get("authorization")
+        if auth and auth.lower().startswith("bearer "):
+            key = auth[7:].strip()
+    return key if key is not None else query_key
+
+
+def require_api_key(request: Request) -> None:
+    settings = request.app.state.warehouse.settings
+    if not key_matches(settings, presented_key(request.headers)):
+        raise Unauthorized("missing or wrong API key (send X-API-Key or Authorization: Bearer)", field="X-API-Key")
+
+
+ApiKeyDep = Depends(require_api_key)

@@ -1,0 +1,15 @@
+"""One APIRouter per resource, collected here."""
+
+from fastapi import APIRouter
+
+from api.routes import fleets, health, layouts, policies, tasks, training_runs
+
+ROUTERS: tuple[APIRouter, ...] = (
+    health.router,
+    layouts.router,
+    policies.router,
+    training_runs.router,
+    fleets.router,
+    fleets.ws_router,
+    tasks.router,
+)

@@ -1,0 +1,96 @@
+"""/fleets: live simulations, their state, and the per-tick WebSocket stream."""
+
+import asyncio
+from typing import Any
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
+from starlette.concurrency import run_in_threadpool
+
+from api.deps import ApiKeyDep, AppState, SessionDep, StateDep, key_matches, presented_key
+from api.errors import NotFound
+from api.schemas import FleetCreate, FleetDetail, FleetOut
+from api.services import fleets as service
+
+router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep])
+ws_router = APIRouter(prefix="/fleets", tags=["fleets"])
+
+
+@router.post("", response_model=FleetDetail, status_code=status.HTTP_201_CREATED)
+def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> FleetDetail:
+    """Start a live fleet: robots on the layout's 'R' cells acting on the policy, humans on its 'H' cells."""
+    fleet = service.create_fleet(session, body, state.settings, state.owner)
+    state.fleets.start(fleet.id)
+    return service.fleet_detail(session, fleet.id, state.settings)
+
+
+@router.get("", response_model=list[FleetOut])
+def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
+    return service.list_fleets(session, state.settings)
+
+
+@router.get("/{fleet_id}", response_model=FleetDetail)
+def get_fleet(fleet_id: int, session: SessionDep, state: StateDep) -> FleetDetail:
+    return service.fleet_detail(session, fleet_id, state.settings)
+
+
+def _snapshot(state: AppState, fleet_id: int) -> dict[str, Any]:
+    with state.db.session(read_only=True) as s:
+        detail = service.fleet_detail(s, fleet_id, state.settings)
+        last = service.last_event_id(s, fleet_id)
+    return {"type": "snapshot", "fleet": detail.model_dump(mode="json"), "last_event": last}
+
+
+def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any] | None, int]:
+    with state.db.session(read_only=True) as s:
+        return service.stream_message_from_db(s, fleet_id, after)
+
+
+@ws_router.websocket("/{fleet_id}/stream")
+async def stream(websocket: WebSocket, fleet_id: int) -> None:
+    """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick."""
+    state: AppState = websocket.app.state.warehouse
+    if not key_matches(state.settings, presented_key(websocket.headers, websocket.query_params.get("api_key"))):
+        await websocket.close(code=4401, reason="missing or wrong API key")
+        return
+    await websocket.accept()
+    try:
+        snap = await run_in_threadpool(_snapshot, state, fleet_id)
+    except NotFound as exc:
+        await websocket.send_json({"type": "error", "detail": exc.detail, "field": exc.field})
+        await websocket.close(code=4404, reason=exc.detail[:120])
+        return
+    try:
+        await websocket.send_json(snap)
+        last_event = int(snap["last_event"])
+        last_tick = int(snap["fleet"]["tick"])
+        while True:
+            runtime = state.fleets.get(fleet_id)
+            if runtime is not None:
+                sub = runtime.subscribe(asyncio.get_running_loop())
+                try:
+                    while runtime.is_alive():
+                        try:
+                            message = await asyncio.wait_for(sub.queue.get(), timeout=1.0)
+                        except TimeoutError:
+                            continue
+                        if int(message["tick"]) <= last_tick:
+                            continue
+                        last_tick = int(message["tick"])
+                        await websocket.send_json(message)
+                finally:
+                    runtime.unsubscribe(sub)
+                last_event = await run_in_threadpool(lambda: _last_event(state, fleet_id))
+                continue
+            # Another process runs this fleet: follow it through the database.
+            message, last_event = await run_in_threadpool(_from_db, state, fleet_id, last_event)
+            if message is not None and int(str(message["tick"])) > last_tick:
+                last_tick = int(str(message["tick"]))
+                await websocket.send_json(message)
+            await asyncio.sleep(0.05)
+    except (WebSocketDisconnect, RuntimeError):
+        return
+
+
+def _last_event(state: AppState, fleet_id: int) -> int:
+    with state.db.session(read_only=True) as s:
+        return service.last_event_id(s, fleet_id)

@@ -1,0 +1,46 @@
+"""/policies: policy files made by `warehouse train`, validated on upload, returned byte for byte."""
+
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, Response, UploadFile, status
+
+from api.deps import ApiKeyDep, SessionDep
+from api.schemas import PolicyDetail, PolicyOut
+from api.services import policies as service
+
+router = APIRouter(prefix="/policies", tags=["policies"], dependencies=[ApiKeyDep])
+
+
+@router.post("", response_model=PolicyDetail, status_code=status.HTTP_201_CREATED)
+async def upload_policy(
+    file: Annotated[UploadFile, File(description="The .npz policy file")],
+    session: SessionDep,
+    response: Response,
+    name: Annotated[str | None, Form()] = None,
+    layout_id: Annotated[int | None, Form(description="Check the policy was trained on this stored layout")] = None,
+) -> PolicyDetail:
+    """Upload a policy (multipart field `file`); 422 naming the field at fault, and nothing stored, if it is not usable."""
+    data = await file.read()
+    row, created = service.upload_policy(session, data, name, layout_id)
+    if not created:
+        response.status_code = status.HTTP_200_OK
+    return PolicyDetail.model_validate(row)
+
+
+@router.get("", response_model=list[PolicyOut])
+def list_policies(session: SessionDep) -> list[PolicyOut]:
+    return [PolicyOut.model_validate(r) for r in service.list_policies(session)]
+
+
+@router.get("/{policy_id}", response_model=PolicyDetail)
+def get_policy(policy_id: int, session: SessionDep) -> PolicyDetail:
+    return PolicyDetail.model_validate(service.get_policy(session, policy_id))
+
+
+@router.get("/{policy_id}/file", response_class=Response)
+def get_policy_file(policy_id: int, session: SessionDep) -> Response:
+    row, data = service.policy_file(session, policy_id)
+    return Response(
+        content=data, media_type="application/octet-stream",
+        headers={"Content-Disposition": f'attachment; filename="policy-{row.id}.npz"', "X-Policy-Sha256": row.sha256},
+    )

@@ -1,0 +1,195 @@
+"""API schemas (pydantic), kept apart from the ORM models they are read from."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning", "completed", "cancelled", "failed"]
+RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
+TrainingStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+Strategy = Literal["tl-cl", "tl", "cl-homogeneous", "cl-increasing", "cl-decreasing", "rl"]
+
+
+class ORMModel(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+    database: str
+    version: str
+
+
+# ---------------------------------------------------------------- layouts
+class LayoutCreate(BaseModel):
+    text: str = Field(description="The layout in the ASCII format of warehouse.layout ('.', '#', 'D', 'G', 'R', 'H').")
+    name: str | None = Field(default=None, max_length=200)
+
+
+class LayoutOut(ORMModel):
+    id: int
+    name: str
+    sha256: str
+    height: int
+    width: int
+    n_desks: int
+    n_goals: int
+    n_shelves: int
+    n_robot_starts: int
+    n_human_starts: int
+    created_at: datetime
+
+
+class LayoutDetail(LayoutOut):
+    text: str
+
+
+# ---------------------------------------------------------------- policies
+class PolicyOut(ORMModel):
+    id: int
+    name: str
+    sha256: str = Field(description="sha256 of the file exactly as uploaded")
+    size_bytes: int
+    layout_id: int
+    strategy: str
+    training_run_id: int | None
+    created_at: datetime
+
+
+class PolicyDetail(PolicyOut):
+    metadata: dict[str, Any] = Field(validation_alias="meta")
+
+
+# ---------------------------------------------------------------- training
+class TrainingRunCreate(BaseModel):
+    layout_id: int | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
+    strategy: Strategy = "tl-cl"
+    episodes: list[int] | None = Field(default=None, description="Episodes per stage; the thesis schedule when omitted.")
+    seed: int = 0
+    robots: int | None = Field(default=None, ge=1)
+    humans: int | None = Field(default=None, ge=0)
+
+
+class TrainingRunOut(ORMModel):
+    id: int
+    layout_id: int
+    strategy: str
+    episodes: list[int] | None
+    seed: int
+    robots: int | None
+    humans: int | None
+    status: TrainingStatus
+    stage_index: int | None
+    stage: int | None
+    episode: int | None
+    stage_episodes: int | None
+    epsilon: float | None
+    moving_success: float | None
+    cancel_requested: bool
+    error: str | None
+    policy_id: int | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    updated_at: datetime
+
+
+# ---------------------------------------------------------------- fleets
+class FleetCreate(BaseModel):
+    policy_id: int
+    layout_id: int | None = Field(default=None, description="Must be the policy's layout; the policy's layout when omitted.")
+    robots: int = Field(default=3, ge=1)
+    humans: int = Field(default=2, ge=0)
+    tick_rate_hz: float | None = Field(default=None, ge=0.0, description="Ticks per second; 0 = as fast as possible; the service default when omitted.")
+    seed: int = 0
+
+
+class RobotOut(BaseModel):
+    id: int
+    index: int
+    cell: tuple[int, int]
+    home_desk: int
+    status: RobotStatus
+    task_id: int | None
+    moves: int
+    waits: int
+    fallbacks: int
+    step_asides: int
+    deliveries: int
+    collisions: int
+
+
+class FleetTotals(BaseModel):
+    deliveries: int
+    waits: int
+    fallbacks: int
+    step_asides: int
+    collisions: int
+    tasks: dict[str, int] = Field(description="Tasks of this fleet by status.")
+
+
+class FleetOut(BaseModel):
+    id: int
+    layout_id: int
+    policy_id: int
+    n_robots: int
+    n_humans: int
+    tick_rate_hz: float
+    seed: int
+    status: str
+    tick: int
+    error: str | None
+    created_at: datetime
+    updated_at: datetime
+    collisions: int
+
+
+class FleetDetail(FleetOut):
+    robots: list[RobotOut]
+    humans: list[tuple[int, int]]
+    totals: FleetTotals
+
+
+# ---------------------------------------------------------------- tasks
+class TaskCreate(BaseModel):
+    fleet_id: int
+    desk: int = Field(ge=0, description="Desk number in the layout's reading order, from 0.")
+    goal: int = Field(ge=0, description="Goal number in the layout's reading order, from 0.")
+    priority: int = Field(default=0, description="Higher goes first.")
+
+
+class TaskOut(ORMModel):
+    id: int
+    fleet_id: int
+    desk: int
+    goal: int
+    priority: int
+    status: TaskStatus
+    robot_id: int | None
+    robot_index: int | None
+    attempts: int
+    max_attempts: int
+    error: str | None
+    created_at: datetime
+    updated_at: datetime
+    finished_at: datetime | None
+
+
+class TaskEventOut(ORMModel):
+    status: TaskStatus
+    tick: int
+    robot_index: int | None
+    note: str | None
+    at: datetime
+
+
+class TaskDetail(TaskOut):
+    events: list[TaskEventOut]
+
+
+class TaskPage(BaseModel):
+    items: list[TaskOut]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last page.")

@@ -1,0 +1,1 @@
+"""What the routes call: one module per resource, plus the fleet simulator, its runtime and the training worker."""

@@ -1,0 +1,406 @@
+"""Live fleets: one thread per fleet ticks its `FleetSim` and writes every tick to the database.
+
+Each tick is one transaction: the task status changes (each an UPDATE
+conditioned on the status the fleet last saw, so a cancel from another
+request or process always wins), their events, the robots and the fleet row
+(conditioned on this process still owning the fleet's lease). After the
+commit, the tick is published to the WebSocket subscribers of this process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from sqlalchemy import insert, select, update
+from sqlalchemy.orm import Session
+
+from api.db import Database, utcnow
+from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.services.simulator import (
+    CANCELLED,
+    COMPLETED,
+    FAILED,
+    IN_FLIGHT,
+    QUEUED,
+    FleetSim,
+    QueuedTask,
+    RobotState,
+    TaskChange,
+    TaskState,
+)
+from api.settings import Settings
+from warehouse.layout import Layout, parse_layout
+from warehouse.policy import Policy, load_policy_bytes
+
+log = logging.getLogger("api.fleets")
+
+
+class LeaseLost(RuntimeError):
+    """Another process took the fleet over: stop ticking it."""
+
+
+@dataclass
+class Subscriber:
+    loop: asyncio.AbstractEventLoop
+    queue: asyncio.Queue[dict[str, Any]]
+
+
+def _offer(queue: asyncio.Queue[dict[str, Any]], message: dict[str, Any]) -> None:
+    """Put without blocking; a subscriber that fell behind loses its oldest messages."""
+    while queue.full():
+        try:
+            queue.get_nowait()
+        except asyncio.QueueEmpty:  # pragma: no cover - raced with the consumer
+            break
+    queue.put_nowait(message)
+
+
+@dataclass
+class PolicyCache:
+    """Parsed policies and layouts by id (fleets sharing a policy share its tables)."""
+
+    _policies: dict[int, Policy] = field(default_factory=dict)
+    _layouts: dict[int, Layout] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def policy(self, session: Session, policy_id: int) -> Policy:
+        with self._lock:
+            cached = self._policies.get(policy_id)
+        if cached is not None:
+            return cached
+        data = session.scalar(select(PolicyRow.file).where(PolicyRow.id == policy_id))
+        if data is None:
+            raise LookupError(f"policy {policy_id} is not in the database")
+        policy = load_policy_bytes(data)
+        with self._lock:
+            self._policies[policy_id] = policy
+        return policy
+
+    def layout(self, session: Session, layout_id: int) -> Layout:
+        with self._lock:
+            cached = self._layouts.get(layout_id)
+        if cached is not None:
+            return cached
+        row = session.get(LayoutRow, layout_id)
+        if row is None:
+            raise LookupError(f"layout {layout_id} is not in the database")
+        layout = parse_layout(row.text, name=row.name)
+        with self._lock:
+            self._layouts[layout_id] = layout
+        return layout
+
+
+class FleetRuntime(threading.Thread):
+    """Ticks one fleet until stopped (or until its lease is lost)."""
+
+    def __init__(self, db: Database, fleet_id: int, settings: Settings, owner: str, cache: PolicyCache) -> None:
+        super().__init__(name=f"fleet-{fleet_id}", daemon=True)
+        self.db = db
+        self.fleet_id = fleet_id
+        self.settings = settings
+        self.owner = owner
+        self.cache = cache
+        self.stop_event = threading.Event()
+        self.wake = threading.Event()
+        self.ready = threading.Event()
+        self.error: str | None = None
+        self.sim: FleetSim | None = None
+        self.layout: Layout | None = None
+        self.rate = settings.tick_rate_hz
+        self._robot_ids: list[int] = []
+        self._subscribers: list[Subscriber] = []
+        self._sub_lock = threading.Lock()
+        self.last_message: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------ subscribers
+    def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = 256) -> Subscriber:
+        sub = Subscriber(loop, asyncio.Queue(maxsize=maxsize))
+        with self._sub_lock:
+            self._subscribers.append(sub)
+        return sub
+
+    def unsubscribe(self, sub: Subscriber) -> None:
+        with self._sub_lock:
+            if sub in self._subscribers:
+                self._subscribers.remove(sub)
+
+    def _publish(self, message: dict[str, Any]) -> None:
+        self.last_message = message
+        with self._sub_lock:
+            subs = list(self._subscribers)
+        for sub in subs:
+            try:
+                sub.loop.call_soon_threadsafe(_offer, sub.queue, message)
+            except RuntimeError:  # the subscriber's loop is closed
+                self.unsubscribe(sub)
+
+    # ------------------------------------------------------------ loading
+    def _load(self) -> FleetSim:
+        with self.db.transaction() as s:
+            fleet = s.get(FleetRow, self.fleet_id)
+            if fleet is None:
+                raise LookupError(f"fleet {self.fleet_id} is not in the database")
+            layout = self.cache.layout(s, fleet.layout_id)
+            policy = self.cache.policy(s, fleet.policy_id)
+            if fleet.tick_rate_hz is not None:
+                self.rate = fleet.tick_rate_hz
+            rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
+            self._robot_ids = [r.id for r in rows]
+            held = [r.task_id for r in rows if r.task_id is not None]
+            tasks = {t.id: t for t in s.scalars(select(TaskRow).where(TaskRow.id.in_(held)))} if held else {}
+            robots: list[RobotState] = []
+            for row in rows:
+                robot = RobotState(
+                    index=row.index, cell=row.cell, home_desk=row.home_desk, last_action=row.last_action,
+                    best_distance=row.best_distance, stall=row.stall, moves=row.moves, waits=row.waits,
+                    fallbacks=row.fallbacks, step_asides=row.step_asides, deliveries=row.deliveries,
+                    collisions=row.collisions,
+                )
+                task = tasks.get(row.task_id) if row.task_id is not None else None
+                if task is not None and task.status in IN_FLIGHT and task.robot_id == row.id:
+                    robot.task = TaskState(task.id, task.desk, task.goal, task.status, task.attempts, task.max_attempts)
+                robots.append(robot)
+            sim = FleetSim(
+                layout=layout, policy=policy, robots=robots, humans=[int(h) for h in fleet.humans],
+                rng=np.random.default_rng(fleet.seed), tick_count=fleet.tick,
+                collisions=fleet.collisions, human_move_prob=self.settings.human_move_prob,
+                fallback_after=self.settings.fallback_after_ticks, stuck_after=self.settings.stuck_after_ticks,
+            )
+            if fleet.rng_state is not None:
+                sim.set_rng_state(fleet.rng_state)
+            self._reconcile(s, sim)
+        self.layout = layout
+        return sim
+
+    def _reconcile(self, s: Session, sim: FleetSim) -> None:
+        """After a restart: tasks in flight that no robot holds go back to the queue (a bounded number of times)."""
+        held = set(sim.held_task_ids())
+        orphans = s.scalars(select(TaskRow).where(TaskRow.fleet_id == self.fleet_id, TaskRow.status.in_(IN_FLIGHT)))
+        now = utcnow()
+        for task in orphans:
+            if task.id in held:
+                continue
+            status = FAILED if task.attempts >= task.max_attempts else QUEUED
+            note = "its robot lost the task when the service stopped; " + ("attempts used up" if status == FAILED else "re-queued")
+            task.status, task.robot_id, task.robot_index, task.updated_at = status, None, None, now
+            if status == FAILED:
+                task.finished_at, task.error = now, note
+            s.add(TaskEventRow(task_id=task.id, status=status, tick=sim.tick_count, note=note, at=now))
+
+    # ------------------------------------------------------------ the loop
+    def run(self) -> None:
+        try:
+            self.sim = self._load()
+        except Exception as exc:  # a fleet that cannot start is marked, the others go on
+            log.exception("fleet %s could not start", self.fleet_id)
+            self.error = f"could not start: {exc}"
+            self._mark_error(self.error)
+            self.ready.set()
+            return
+        self.ready.set()
+        period = 1.0 / self.rate if self.rate > 0 else 0.0
+        idle_period = 1.0 / self.settings.idle_tick_hz
+        next_at = time.monotonic()
+        while not self.stop_event.is_set():
+            try:
+                active = self._tick_once(self.sim)
+            except LeaseLost:
+                log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id)
+                return
+            except Exception as exc:  # a database hiccup: retry the tick after a pause
+                log.exception("fleet %s: tick failed", self.fleet_id)
+                self.error = str(exc)
+                if self.stop_event.wait(0.5):
+                    return
+                self.sim = self._reload_or_none()
+                if self.sim is None:
+                    return
+                continue
+            if period > 0:
+                next_at += period
+                delay = next_at - time.monotonic()
+                if delay < -period:  # fell far behind: do not try to catch up in a burst
+                    next_at = time.monotonic()
+                if delay > 0 and self.stop_event.wait(delay):
+                    return
+            elif not active:
+                self.wake.wait(idle_period)
+                self.wake.clear()
+
+    def _reload_or_none(self) -> FleetSim | None:
+        try:
+            return self._load()
+        except Exception:
+            log.exception("fleet %s: reload failed", self.fleet_id)
+            return None
+
+    def _mark_error(self, message: str) -> None:
+        try:
+            with self.db.transaction() as s:
+                s.execute(update(FleetRow).where(FleetRow.id == self.fleet_id).values(error=message, updated_at=utcnow()))
+        except Exception:
+            log.exception("fleet %s: could not record the error", self.fleet_id)
+
+    def _tick_once(self, sim: FleetSim) -> bool:
+        """One tick, one transaction. Returns whether the fleet has work (queued or in flight)."""
+        with self.db.session() as s, s.begin():
+            queued: list[QueuedTask] = []
+            n_idle = sim.idle_robots()
+            if n_idle:
+                rows = s.execute(
+                    select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts)
+                    .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
+                    .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
+                    .limit(n_idle)
+                ).all()
+                queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
+            held = sim.held_task_ids()
+            cancelled: set[int] = set()
+            if held:
+                cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
+            changes = sim.tick(queued, cancelled)
+            now = utcnow()
+            applied = self._apply_changes(s, sim, changes, now)
+            self._write_state(s, sim, now)
+        self._publish(self.snapshot(sim, applied))
+        return sim.busy or bool(queued)
+
+    def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
+        refused: set[int] = set()
+        applied: list[TaskChange] = []
+        events: list[dict[str, Any]] = []
+        for ch in changes:
+            if ch.task_id in refused:
+                continue
+            values: dict[str, Any] = {"status": ch.status, "updated_at": now, "attempts": ch.attempts}
+            if ch.status == QUEUED:
+                values.update(robot_id=None, robot_index=None)
+            elif ch.robot is not None:
+                values.update(robot_id=self._robot_ids[ch.robot], robot_index=ch.robot)
+            if ch.status in (COMPLETED, FAILED):
+                values["finished_at"] = now
+            if ch.status == FAILED:
+                values["error"] = ch.note
+            result = s.execute(
+                update(TaskRow).where(TaskRow.id == ch.task_id, TaskRow.status == ch.old_status).values(**values)
+            )
+            if getattr(result, "rowcount", 1) != 1:
+                # Cancelled (or otherwise changed) since the fleet last looked: let it go.
+                refused.add(ch.task_id)
+                sim.drop_task(ch.task_id)
+                continue
+            applied.append(ch)
+            events.append({"task_id": ch.task_id, "status": ch.status, "tick": ch.tick, "robot_index": ch.robot, "note": ch.note, "at": now})
+        if events:
+            s.execute(insert(TaskEventRow), events)
+        return applied
+
+    def _write_state(self, s: Session, sim: FleetSim, now: datetime) -> None:
+        result = s.execute(
+            update(FleetRow)
+            .where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner)
+            .values(tick=sim.tick_count, humans=list(sim.humans), rng_state=sim.rng_state(), collisions=sim.collisions, updated_at=now, error=None)
+        )
+        if getattr(result, "rowcount", 1) != 1:
+            s.rollback()
+            raise LeaseLost(str(self.fleet_id))
+        s.execute(
+            update(RobotRow),
+            [
+                {
+                    "id": self._robot_ids[r.index], "cell": r.cell, "task_id": r.task.id if r.task else None,
+                    "last_action": r.last_action, "best_distance": r.best_distance, "stall": r.stall,
+                    "moves": r.moves, "waits": r.waits, "fallbacks": r.fallbacks, "step_asides": r.step_asides,
+                    "deliveries": r.deliveries, "collisions": r.collisions,
+                }
+                for r in sim.robots
+            ],
+        )
+
+    # ------------------------------------------------------------ views
+    def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
+        """The WebSocket message of one tick."""
+        lay = sim.layout
+        return {
+            "type": "tick",
+            "fleet_id": self.fleet_id,
+            "tick": sim.tick_count,
+            "robots": [
+                {
+                    "id": self._robot_ids[r.index], "index": r.index, "cell": list(lay.cell(r.cell)), "status": r.status,
+                    "task_id": r.task.id if r.task else None, "waits": r.waits, "fallbacks": r.fallbacks,
+                    "deliveries": r.deliveries, "collisions": r.collisions,
+                }
+                for r in sim.robots
+            ],
+            "humans": [list(lay.cell(h)) for h in sim.humans],
+            "tasks": [
+                {"task_id": c.task_id, "status": c.status, "previous": c.old_status, "robot_index": c.robot, "tick": c.tick, "note": c.note}
+                for c in changes
+            ],
+            "collisions": sim.collisions,
+        }
+
+
+class FleetManager:
+    """The fleets this process runs."""
+
+    def __init__(self, db: Database, settings: Settings, owner: str) -> None:
+        self.db = db
+        self.settings = settings
+        self.owner = owner
+        self.cache = PolicyCache()
+        self._runtimes: dict[int, FleetRuntime] = {}
+        self._lock = threading.Lock()
+
+    def start(self, fleet_id: int) -> FleetRuntime:
+        with self._lock:
+            rt = self._runtimes.get(fleet_id)
+            if rt is not None and rt.is_alive():
+                return rt
+            rt = FleetRuntime(self.db, fleet_id, self.settings, self.owner, self.cache)
+            self._runtimes[fleet_id] = rt
+        rt.start()
+        return rt
+
+    def get(self, fleet_id: int) -> FleetRuntime | None:
+        with self._lock:
+            rt = self._runtimes.get(fleet_id)
+        return rt if rt is not None and rt.is_alive() else None
+
+    def local_ids(self) -> list[int]:
+        with self._lock:
+            return [fid for fid, rt in self._runtimes.items() if rt.is_alive()]
+
+    def forget_dead(self) -> list[int]:
+        """Drop runtimes whose thread ended; returns their fleet ids."""
+        with self._lock:
+            dead = [fid for fid, rt in self._runtimes.items() if not rt.is_alive()]
+            for fid in dead:
+                del self._runtimes[fid]
+        return dead
+
+    def notify(self, fleet_id: int) -> None:
+        """A task arrived: wake an idle fleet now instead of at its next idle tick."""
+        rt = self.get(fleet_id)
+        if rt is not None:
+            rt.wake.set()
+
+    def stop_all(self, timeout: float = 5.0) -> list[int]:
+        with self._lock:
+            runtimes = list(self._runtimes.values())
+            self._runtimes.clear()
+        for rt in runtimes:
+            rt.stop_event.set()
+            rt.wake.set()
+        for rt in runtimes:
+            rt.join(timeout)
+        return [rt.fleet_id for rt in runtimes]
+

@@ -1,0 +1,410 @@
+"""The served fleet simulation: robots acting on their Q-tables behind a safety layer, humans walking.
+
+Pure logic, no database: `FleetSim.tick` takes the queued tasks and the
+cancelled task ids and returns the task status changes of the tick; the
+fleet runtime persists them. What a robot sees and may choose mirrors
+`warehouse.qlearning.run_episodes`' ``observe`` (same encoding, contested
+bits, static mask, dynamic mask, no-reversal). Unlike training, a robot may
+wait: the safety layer turns every move into a cell that a shelf, a human or
+another robot holds, or that another robot has already claimed this tick,
+into a wait, so the served simulation has no collisions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from warehouse.encoding import StateEncoding
+from warehouse.layout import Layout
+from warehouse.policy import Policy
+from warehouse.qlearning import REVERSE, greedy
+from warehouse.sim import N_ACTIONS, contested_bits, move_humans
+
+QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
+COMPLETED, CANCELLED, FAILED = "completed", "cancelled", "failed"
+IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
+TERMINAL = (COMPLETED, CANCELLED, FAILED)
+TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
+IDLE = "idle"
+
+
+@dataclass
+class TaskState:
+    """The task a robot is doing."""
+
+    id: int
+    desk: int
+    goal: int
+    status: str
+    attempts: int
+    max_attempts: int
+
+
+@dataclass(frozen=True)
+class QueuedTask:
+    """A task waiting for a robot, as the dispatcher sees it (already in dispatch order)."""
+
+    id: int
+    desk: int
+    goal: int
+    attempts: int
+    max_attempts: int
+
+
+@dataclass(frozen=True)
+class TaskChange:
+    """One status change of one task, to be persisted with its tick."""
+
+    task_id: int
+    old_status: str
+    status: str
+    robot: int | None
+    tick: int
+    attempts: int
+    note: str | None = None
+
+
+@dataclass
+class RobotState:
+    index: int
+    cell: int
+    home_desk: int
+    task: TaskState | None = None
+    last_action: int = -1
+    best_distance: int = -1
+    """Closest the robot has come to its current destination on this leg (-1: leg not started)."""
+    stall: int = 0
+    """Ticks since the robot last came closer to its destination."""
+    moves: int = 0
+    waits: int = 0
+    fallbacks: int = 0
+    step_asides: int = 0
+    deliveries: int = 0
+    collisions: int = 0
+
+    @property
+    def status(self) -> str:
+        return self.task.status if self.task is not None else IDLE
+
+
+@dataclass
+class _Intent:
+    action: int
+    fallback: bool = False
+    step_aside: bool = False
+
+
+@dataclass
+class FleetSim:
+    """State and rules of one live fleet."""
+
+    layout: Layout
+    policy: Policy
+    robots: list[RobotState]
+    humans: list[int]
+    rng: np.random.Generator
+    tick_count: int = 0
+    collisions: int = 0
+    human_move_prob: float = 0.5
+    fallback_after: int = 6
+    stuck_after: int = 400
+    _tables: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        lay = self.layout
+        self.encoding: StateEncoding = self.policy.encoding
+        hp = self.policy.hyperparameters
+        self._with_occ = self.encoding.occupancy_states > 1
+        self._dyn_mask = hp.dynamic_mask
+        self._use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
+        self._no_rev = hp.no_reversal
+        self._nbrs = lay.neighbours
+        self._shelf: list[bool] = lay.shelf_mask.tolist()
+        desk_cells = {lay.index(d) for d in lay.desks}
+        self._human_forbidden = [self._shelf[i] or i in desk_cells for i in range(lay.n_cells)]
+        self._n_desks = len(lay.desks)
+        self._dest_cells = [lay.index(d) for d in lay.destinations]
+        self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
+        self._tables = [self.policy.table_for(r.index) for r in self.robots]
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def new(
+        cls,
+        layout: Layout,
+        policy: Policy,
+        n_robots: int,
+        n_humans: int,
+        seed: int,
+        **options: Any,
+    ) -> FleetSim:
+        """A fleet at its start cells: robot i on the i-th 'R' cell, humans on the 'H' cells."""
+        robots = [
+            RobotState(index=i, cell=layout.index(layout.robot_starts[i]), home_desk=i % len(layout.desks))
+            for i in range(n_robots)
+        ]
+        humans = [layout.index(c) for c in layout.human_starts[:n_humans]]
+        return cls(layout=layout, policy=policy, robots=robots, humans=humans, rng=np.random.default_rng(seed), **options)
+
+    def rng_state(self) -> dict[str, Any]:
+        state: dict[str, Any] = self.rng.bit_generator.state
+        return state
+
+    def set_rng_state(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state
+
+    # ------------------------------------------------------------ queries
+    def destination(self, robot: RobotState) -> int | None:
+        """Index into `layout.destinations` of where the robot is heading, or None."""
+        task = robot.task
+        if task is None:
+            return None
+        if task.status == PICKING:
+            return task.desk
+        if task.status == DELIVERING:
+            return self._n_desks + task.goal
+        if task.status == RETURNING:
+            return robot.home_desk
+        return None
+
+    def distance(self, dest: int, cell: int) -> int:
+        return self._dist[dest][cell]
+
+    @property
+    def busy(self) -> bool:
+        return any(r.task is not None for r in self.robots)
+
+    def idle_robots(self) -> int:
+        return sum(1 for r in self.robots if r.task is None)
+
+    def held_task_ids(self) -> list[int]:
+        return [r.task.id for r in self.robots if r.task is not None]
+
+    def drop_task(self, task_id: int) -> None:
+        """Forget a task (it was cancelled, or the database refused a change): its robot becomes idle."""
+        for r in self.robots:
+            if r.task is not None and r.task.id == task_id:
+                self._end_leg(r)
+                r.task = None
+
+    # ------------------------------------------------------------ the tick
+    def tick(self, queued: Sequence[QueuedTask] = (), cancelled: set[int] | frozenset[int] = frozenset()) -> list[TaskChange]:
+        """Advance one tick; return the task status changes it made (in order)."""
+        t = self.tick_count + 1
+        changes: list[TaskChange] = []
+        for task_id in cancelled:
+            self.drop_task(task_id)
+        for r in self.robots:
+            if r.task is not None and r.task.status == ASSIGNED:
+                self._set_status(r, PICKING, t, changes)
+        for r in self.robots:
+            self._arrive(r, t, changes)
+        intents = self._plan(t, changes)
+        self._apply(intents)
+        if self.humans:
+            occ = self._occupancy()
+            move_humans(self.humans, occ, self._human_forbidden, self._nbrs, self.rng, self.human_move_prob)
+        for r in self.robots:
+            self._arrive(r, t, changes)
+        self._dispatch(queued, t, changes)
+        self._check_collisions()
+        self.tick_count = t
+        return changes
+
+    def _occupancy(self) -> list[int]:
+        occ = [0] * self.layout.n_cells
+        for h in self.humans:
+            occ[h] += 1
+        for r in self.robots:
+            occ[r.cell] += 1
+        return occ
+
+    def _set_status(self, r: RobotState, status: str, t: int, changes: list[TaskChange], note: str | None = None) -> None:
+        task = r.task
+        assert task is not None
+        changes.append(TaskChange(task.id, task.status, status, r.index, t, task.attempts, note))
+        task.status = status
+        self._end_leg(r)
+
+    @staticmethod
+    def _end_leg(r: RobotState) -> None:
+        r.best_distance = -1
+        r.stall = 0
+        r.last_action = -1
+
+    def _arrive(self, r: RobotState, t: int, changes: list[TaskChange]) -> None:
+        """Advance the robot's legs while it stands on its destination (stage 4's pick, deliver, return)."""
+        while r.task is not None:
+            dest = self.destination(r)
+            if dest is None or r.cell != self._dest_cells[dest]:
+                return
+            status = r.task.status
+            if status == PICKING:
+                self._set_status(r, DELIVERING, t, changes)
+            elif status == DELIVERING:
+                r.deliveries += 1
+                self._set_status(r, RETURNING, t, changes)
+            else:
+                self._set_status(r, COMPLETED, t, changes)
+                r.task = None
+
+    # ------------------------------------------------------------ choosing moves
+    def _observe(self, r: RobotState, dest: int, occ: list[int], robot_at: list[int]) -> tuple[int, list[int] | None]:
+        """The robot's table row and the moves it may choose from (as in training)."""
+        bits = contested_bits(r.cell, r.index, occ, robot_at, self._nbrs) if (self._with_occ or self._dyn_mask) else 0
+        s = self.encoding.encode(r.cell, dest, bits)
+        if not self._use_mask:
+            return s, None
+        mask = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]]
+        if self._dyn_mask and bits:
+            free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
+            if any(free):
+                mask = free
+        if self._no_rev and r.last_action >= 0:
+            back = REVERSE[r.last_action]
+            if mask[back] and sum(mask) > 1:
+                mask = mask.copy()
+                mask[back] = 0
+        return s, mask
+
+    def _plan(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
+        occ = self._occupancy()
+        robot_at = [-1] * self.layout.n_cells
+        for r in self.robots:
+            robot_at[r.cell] = r.index
+        human_cells = set(self.humans)
+        intents: list[_Intent | None] = [None] * len(self.robots)
+        wanted: set[int] = set()
+        for r in self.robots:
+            dest = self.destination(r)
+            if dest is None:
+                continue
+            d = self._dist[dest][r.cell]
+            if r.best_distance < 0 or d < r.best_distance:
+                r.best_distance, r.stall = d, 0
+            else:
+                r.stall += 1
+            if r.stall >= self.stuck_after:
+                self._give_up(r, t, changes)
+                continue
+            wanted.add(self._dest_cells[dest])
+            if r.stall >= self.fallback_after:
+                action = self._fallback_action(r, dest, human_cells, robot_at)
+                intents[r.index] = _Intent(action, fallback=True) if action >= 0 else None
+            else:
+                s, mask = self._observe(r, dest, occ, robot_at)
+                intents[r.index] = _Intent(greedy(self._tables[r.index][s].tolist(), mask, self.rng))
+            intent = intents[r.index]
+            if intent is not None:
+                target = self._nbrs[r.cell][intent.action]
+                if target >= 0:
+                    wanted.add(target)
+        # Idle robots parked where a busy robot needs to go step aside.
+        for r in self.robots:
+            if r.task is None and r.cell in wanted:
+                free = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at) and self._nbrs[r.cell][a] not in wanted]
+                if not free:
+                    free = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
+                if free:
+                    intents[r.index] = _Intent(free[int(self.rng.integers(len(free)))], step_aside=True)
+        return intents
+
+    def _open(self, cell: int, human_cells: set[int], robot_at: list[int]) -> bool:
+        return cell >= 0 and not self._shelf[cell] and cell not in human_cells and robot_at[cell] < 0
+
+    def _fallback_action(self, r: RobotState, dest: int, human_cells: set[int], robot_at: list[int]) -> int:
+        """A shortest-path step (layout.distances_to) for a robot that stopped making progress.
+
+        If every shortest step is held by a human, wait for it to move on. If
+        it is held by another robot of higher priority (lower index), or by
+        any robot once the stall has lasted, step to a free neighbour instead
+        so that two robots blocking each other cannot wait forever. Returns
+        -1 to wait.
+        """
+        dist = self._dist[dest]
+        here = dist[r.cell]
+        steps = [a for a in range(N_ACTIONS) if (j := self._nbrs[r.cell][a]) >= 0 and not self._shelf[j] and dist[j] == here - 1]
+        open_steps = [a for a in steps if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
+        if open_steps:
+            return open_steps[int(self.rng.integers(len(open_steps)))]
+        if not steps:
+            return -1
+        blockers = [robot_at[self._nbrs[r.cell][a]] for a in steps]
+        by_robot = [b for b in blockers if b >= 0]
+        if not by_robot:
+            return -1  # humans walk on: wait for them
+        yield_now = any(b < r.index for b in by_robot) or r.stall >= 3 * self.fallback_after
+        if not yield_now:
+            return -1
+        side = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
+        if not side:
+            return -1
+        return side[int(self.rng.integers(len(side)))]
+
+    def _apply(self, intents: list[_Intent | None]) -> None:
+        """The safety layer: a move into a held or claimed cell becomes a wait."""
+        held = {r.cell for r in self.robots} | set(self.humans)
+        claimed: set[int] = set()
+        for r in self.robots:
+            intent = intents[r.index]
+            if intent is None:
+                continue
+            target = self._nbrs[r.cell][intent.action]
+            if target < 0 or self._shelf[target] or target in held or target in claimed:
+                if r.task is not None:
+                    r.waits += 1
+                continue
+            claimed.add(target)
+            r.cell = target
+            r.moves += 1
+            if intent.fallback:
+                r.fallbacks += 1
+            if intent.step_aside:
+                r.step_asides += 1
+            r.last_action = intent.action if r.task is not None else -1
+
+    def _give_up(self, r: RobotState, t: int, changes: list[TaskChange]) -> None:
+        """A failure in flight: re-queue the task, or fail it once it has used its attempts."""
+        task = r.task
+        assert task is not None
+        why = f"robot {r.index} made no progress for {self.stuck_after} ticks"
+        if task.attempts >= task.max_attempts:
+            changes.append(TaskChange(task.id, task.status, FAILED, r.index, t, task.attempts, f"{why}; attempt {task.attempts} of {task.max_attempts}, failed"))
+        else:
+            changes.append(TaskChange(task.id, task.status, QUEUED, None, t, task.attempts, f"{why}; re-queued after attempt {task.attempts} of {task.max_attempts}"))
+        self._end_leg(r)
+        r.task = None
+
+    # ------------------------------------------------------------ dispatch
+    def _dispatch(self, queued: Sequence[QueuedTask], t: int, changes: list[TaskChange]) -> None:
+        """Queued tasks (priority, then age) each go to the idle robot nearest to the task's desk."""
+        idle = [r for r in self.robots if r.task is None]
+        for q in queued:
+            if not idle:
+                return
+            dist = self._dist[q.desk]
+            best = min(idle, key=lambda r: (dist[r.cell] if dist[r.cell] >= 0 else 1 << 30, r.index))
+            idle.remove(best)
+            best.task = TaskState(q.id, q.desk, q.goal, ASSIGNED, q.attempts + 1, q.max_attempts)
+            self._end_leg(best)
+            changes.append(TaskChange(q.id, QUEUED, ASSIGNED, best.index, t, q.attempts + 1))
+
+    # ------------------------------------------------------------ invariants
+    def _check_collisions(self) -> None:
+        """Count what must never happen: two robots on one cell, a robot on a shelf or on a human."""
+        seen: dict[int, RobotState] = {}
+        human_cells = set(self.humans)
+        for r in self.robots:
+            bad = self._shelf[r.cell] or r.cell in human_cells
+            other = seen.get(r.cell)
+            if other is not None:
+                other.collisions += 1
+                bad = True
+            if bad:
+                r.collisions += 1
+                self.collisions += 1
+            seen[r.cell] = r

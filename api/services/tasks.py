@@ -1,0 +1,174 @@
+"""Tasks: accepting deliveries (idempotently), listing, history and cancellation.
+
+A task is committed before the request is answered, so an accepted task
+survives any crash. The fleet's runtime does the dispatching.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import json
+from datetime import datetime
+
+from sqlalchemy import select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from api.db import utcnow
+from api.errors import Conflict, Invalid, NotFound
+from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
+from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
+from api.services.simulator import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
+from api.settings import Settings
+
+MAX_PAGE = 500
+
+
+def _request_hash(body: TaskCreate) -> str:
+    return hashlib.sha256(json.dumps(body.model_dump(), sort_keys=True).encode()).hexdigest()
+
+
+def create_task(session: Session, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskRow, bool]:
+    """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409."""
+    digest = _request_hash(body)
+    if idempotency_key is not None:
+        if not idempotency_key or len(idempotency_key) > 200:
+            raise Invalid("must be 1 to 200 characters", field="Idempotency-Key")
+        existing = _by_key(session, idempotency_key, digest)
+        if existing is not None:
+            return existing, False
+    fleet = session.get(FleetRow, body.fleet_id)
+    if fleet is None:
+        raise NotFound(f"no fleet with id {body.fleet_id}", field="fleet_id")
+    layout = session.get(LayoutRow, fleet.layout_id)
+    assert layout is not None
+    if body.desk >= layout.n_desks:
+        raise Invalid(f"desk {body.desk} does not exist: the layout has {layout.n_desks} desks, numbered 0 to {layout.n_desks - 1}", field="desk")
+    if body.goal >= layout.n_goals:
+        raise Invalid(f"goal {body.goal} does not exist: the layout has {layout.n_goals} goals, numbered 0 to {layout.n_goals - 1}", field="goal")
+    now = utcnow()
+    task = TaskRow(
+        fleet_id=fleet.id, desk=body.desk, goal=body.goal, priority=body.priority, status=QUEUED,
+        max_attempts=settings.max_attempts, idempotency_key=idempotency_key, request_hash=digest,
+        created_at=now, updated_at=now,
+    )
+    session.add(task)
+    try:
+        session.flush()
+        session.add(TaskEventRow(task_id=task.id, status=QUEUED, tick=fleet.tick, note="accepted", at=now))
+        session.commit()
+    except IntegrityError:
+        # Another request with the same key won the race: answer with its task.
+        session.rollback()
+        if idempotency_key is None:
+            raise
+        existing = _by_key(session, idempotency_key, digest)
+        if existing is None:
+            raise
+        return existing, False
+    return task, True
+
+
+def _by_key(session: Session, key: str, digest: str) -> TaskRow | None:
+    task = session.scalar(select(TaskRow).where(TaskRow.idempotency_key == key))
+    if task is not None and task.request_hash != digest:
+        raise Conflict("this Idempotency-Key was already used for a different request", field="Idempotency-Key", task_id=task.id)
+    return task
+
+
+def get_task_row(session: Session, task_id: int) -> TaskRow:
+    task = session.get(TaskRow, task_id)
+    if task is None:
+        raise NotFound(f"no task with id {task_id}", field="task_id")
+    return task
+
+
+def task_detail(session: Session, task_id: int) -> TaskDetail:
+    task = get_task_row(session, task_id)
+    events = session.scalars(select(TaskEventRow).where(TaskEventRow.task_id == task.id).order_by(TaskEventRow.id))
+    return TaskDetail(**TaskOut.model_validate(task).model_dump(), events=[TaskEventOut.model_validate(e) for e in events])
+
+
+def encode_cursor(last_id: int) -> str:
+    return base64.urlsafe_b64encode(json.dumps({"after": last_id}).encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str) -> int:
+    try:
+        raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
+        value = json.loads(raw)["after"]
+    except (binascii.Error, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        raise Invalid("not a cursor this service issued", field="cursor") from None
+    if not isinstance(value, int):
+        raise Invalid("not a cursor this service issued", field="cursor")
+    return value
+
+
+def list_tasks(
+    session: Session,
+    *,
+    status: list[str] | None = None,
+    fleet_id: int | None = None,
+    robot_id: int | None = None,
+    created_after: datetime | None = None,
+    created_before: datetime | None = None,
+    cursor: str | None = None,
+    limit: int = 50,
+) -> TaskPage:
+    """Tasks oldest first, filtered; `next_cursor` continues after the last one returned."""
+    if not 1 <= limit <= MAX_PAGE:
+        raise Invalid(f"must be between 1 and {MAX_PAGE}", field="limit")
+    query = select(TaskRow)
+    if status:
+        wanted = [s for part in status for s in part.split(",") if s]
+        unknown = [s for s in wanted if s not in TASK_STATUSES]
+        if unknown:
+            raise Invalid(f"unknown status {unknown[0]!r} (expected one of {', '.join(TASK_STATUSES)})", field="status")
+        query = query.where(TaskRow.status.in_(wanted))
+    if fleet_id is not None:
+        query = query.where(TaskRow.fleet_id == fleet_id)
+    if robot_id is not None:
+        query = query.where(TaskRow.robot_id == robot_id)
+    for name, value in (("created_after", created_after), ("created_before", created_before)):
+        if value is not None and value.tzinfo is None:
+            raise Invalid("must include a timezone (e.g. 2024-01-01T00:00:00Z)", field=name)
+    if created_after is not None:
+        query = query.where(TaskRow.created_at >= created_after)
+    if created_before is not None:
+        query = query.where(TaskRow.created_at < created_before)
+    if cursor is not None:
+        query = query.where(TaskRow.id > decode_cursor(cursor))
+    rows = list(session.scalars(query.order_by(TaskRow.id).limit(limit + 1)))
+    more = len(rows) > limit
+    rows = rows[:limit]
+    return TaskPage(items=[TaskOut.model_validate(r) for r in rows], next_cursor=encode_cursor(rows[-1].id) if more and rows else None)
+
+
+def cancel_task(session: Session, task_id: int) -> TaskRow:
+    """Cancel a task that has not finished; a finished one answers 409."""
+    task = get_task_row(session, task_id)
+    if task.status == CANCELLED:
+        return task
+    if task.status in TERMINAL:
+        raise Conflict(f"task {task_id} is already {task.status}", field="status")
+    fleet_tick = session.scalar(select(FleetRow.tick).where(FleetRow.id == task.fleet_id)) or 0
+    now = utcnow()
+    previous = task.status
+    result = session.execute(
+        update(TaskRow)
+        .where(TaskRow.id == task_id, TaskRow.status.not_in(TERMINAL))
+        .values(status=CANCELLED, updated_at=now, finished_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    if getattr(result, "rowcount", 1) != 1:
+        session.rollback()
+        task = get_task_row(session, task_id)
+        if task.status == CANCELLED:
+            return task
+        raise Conflict(f"task {task_id} is already {task.status}", field="status")
+    session.add(TaskEventRow(task_id=task_id, status=CANCELLED, tick=fleet_tick, robot_index=task.robot_index, note=f"cancelled while {previous}", at=now))
+    session.commit()
+    session.refresh(task)
+    return task
