@@ -121,6 +121,7 @@ def summarise(results: list[RepetitionResult]) -> list[dict[str, Any]]:
             "collision_rate": float(np.mean([r.collision_rate for r in group])),
             "truncation_rate": float(np.mean([r.truncation_rate for r in group])),
             "episode_success": float(np.mean([r.episode_success_rate for r in group])),
+            "training_success": float(np.mean([r.final_training_success for r in group])),
             "train_seconds": float(np.mean([r.train_seconds for r in group])),
             "thesis": THESIS_SUCCESS.get(strategy),  # type: ignore[call-overload]
         })
@@ -139,15 +140,16 @@ def thesis_ordering() -> list[str]:
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     lines = [
-        "| configuration | strategy | schedule | seeds | success (mean ± std) | min–max | collisions | truncations | thesis |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| configuration | strategy | schedule | seeds | greedy success (mean ± std) | min–max | collisions "
+        "| truncations | training success, last 10 ep. | thesis |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         thesis = f"{r['thesis']:.2f}" if r["thesis"] is not None else "–"
         lines.append(
             f"| {r['config']} | {r['strategy']} | {r['schedule']} | {r['seeds']} | "
             f"{r['success_mean']:.3f} ± {r['success_std']:.3f} | {r['success_min']:.2f}–{r['success_max']:.2f} | "
-            f"{r['collision_rate']:.3f} | {r['truncation_rate']:.3f} | {thesis} |"
+            f"{r['collision_rate']:.3f} | {r['truncation_rate']:.3f} | {r['training_success']:.2f} | {thesis} |"
         )
     out = "\n".join(lines) + "\n"
     if len({r["strategy"] for r in rows}) > 1:

@@ -184,29 +184,30 @@ class WarehouseSim:
         self.pos: list[int] = [-1] * self.n_robots
         self.legs: list[list[int]] = []
         self.leg = [0] * self.n_robots
+        # Humans first, so that no robot starts on a human (or on another robot).
+        self.humans: list[int] = [self.layout.index(c) for c in self.layout.human_starts[: self.n_humans]]
+        for h in self.humans:
+            self.occ[h] += 1
         if cfg.stage < 4:
             for i in range(self.n_robots):
                 dest = int(self.rng.integers(len(self._dest_cells)))
                 self.legs.append([dest])
-                self.pos[i] = self._random_free_cell(avoid=self._dest_cells[dest])
+                self._place(i, self._random_free_cell(avoid=self._dest_cells[dest]))
         else:
             starts = self._stage4_starts()
             goal_draw = self.rng.integers(len(self.layout.goals), size=self.n_robots)
             for i in range(self.n_robots):
                 desk = self._desk_dest[i]
                 goal = self._n_desks + int(goal_draw[i])
-                self.pos[i] = starts[i]
+                self._place(i, starts[i])
                 self.legs.append([desk, goal, desk])
                 if starts[i] == self._dest_cells[desk]:
                     self.leg[i] = LEG_DELIVER
-        for i, p in enumerate(self.pos):
-            self.occ[p] += 1
-            self.robot_at[p] = i
-        self.humans: list[int] = []
-        if self.n_humans:
-            self.humans = [self.layout.index(c) for c in self.layout.human_starts[: self.n_humans]]
-            for h in self.humans:
-                self.occ[h] += 1
+
+    def _place(self, i: int, cell: int) -> None:
+        self.pos[i] = cell
+        self.occ[cell] += 1
+        self.robot_at[cell] = i
 
     def _random_free_cell(self, avoid: int) -> int:
         while True:
@@ -217,8 +218,9 @@ class WarehouseSim:
     def _stage4_starts(self) -> list[int]:
         if not self.config.random_starts:
             return self._start_cells[: self.n_robots]
-        picks = self.rng.choice(len(self._floor), size=self.n_robots, replace=False)
-        return [self._floor[int(k)] for k in picks]
+        floor = [c for c in self._floor if not self.occ[c]]
+        picks = self.rng.choice(len(floor), size=self.n_robots, replace=False)
+        return [floor[int(k)] for k in picks]
 
     # ----------------------------------------------------------------- queries
     def destination(self, i: int) -> int:

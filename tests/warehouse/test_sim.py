@@ -144,3 +144,13 @@ def test_occupancy_bits_see_humans_and_higher_priority_robots():
     # cell (0,1) lies between robot 0 and robot 1: robot 1 yields to robot 0, not the reverse.
     assert s.occupancy_bits(1) & (1 << LEFT)
     assert not s.occupancy_bits(0) & (1 << RIGHT)
+
+
+@pytest.mark.parametrize("stage,robots,random_starts", [(3, 1, False), (3, 4, False), (4, 3, True)])
+def test_no_robot_starts_on_a_human_or_another_robot(stage, robots, random_starts):
+    s = WarehouseSim(WarehouseConfig(stage=stage, robots=robots, random_starts=random_starts))
+    for seed in range(600):
+        s.reset(seed=seed)
+        cells = s.robot_cells()
+        assert len(set(cells)) == len(cells)
+        assert not set(cells) & set(s.humans)
