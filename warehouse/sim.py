@@ -155,6 +155,9 @@ class WarehouseSim:
         self.n_humans = self.config.n_humans
         self._nbrs = lay.neighbours
         self._blocked = lay.shelf_mask.tolist() if self.config.has_shelves else [False] * lay.n_cells
+        self._static_masks = [
+            [1 if (j >= 0 and not self._blocked[j]) else 0 for j in self._nbrs[c]] for c in range(lay.n_cells)
+        ]
         desk_cells = {lay.index(d) for d in lay.desks}
         self._human_forbidden = [self._blocked[i] or i in desk_cells for i in range(lay.n_cells)]
         self._desk_dest = [i % len(lay.desks) for i in range(self.n_robots)]
@@ -232,9 +235,8 @@ class WarehouseSim:
         return contested_bits(self.pos[i], i, self.occ, self.robot_at, self._nbrs)
 
     def static_mask(self, i: int) -> list[int]:
-        """1 for each action that does not run robot `i` into a shelf or off the grid."""
-        blocked = self._blocked
-        return [1 if (j >= 0 and not blocked[j]) else 0 for j in self._nbrs[self.pos[i]]]
+        """1 for each action that does not run robot `i` into a shelf or off the grid (a shared list: do not modify)."""
+        return self._static_masks[self.pos[i]]
 
     @property
     def done(self) -> bool:
