@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import timedelta
+from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
@@ -12,7 +13,7 @@ from api.errors import Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskRow
 from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
 from api.services.policies import get_policy
-from api.services.simulator import IDLE, TASK_STATUSES
+from api.services.simulator import IDLE, IN_FLIGHT, TASK_STATUSES
 from api.settings import Settings
 from warehouse.layout import parse_layout
 
@@ -86,10 +87,12 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings) -> FleetDe
     robot_out = []
     for r in robots:
         status = status_of.get(r.task_id, IDLE) if r.task_id is not None else IDLE
+        if status not in IN_FLIGHT:  # the task just ended; the fleet lets go of it on its next tick
+            status = IDLE
         robot_out.append(
             RobotOut(
                 id=r.id, index=r.index, cell=divmod(r.cell, width), home_desk=r.home_desk,
-                status=status if status in ("assigned", "picking", "delivering", "returning") else IDLE,  # type: ignore[arg-type]
+                status=status,  # type: ignore[arg-type]
                 task_id=r.task_id if status != IDLE else None, moves=r.moves, waits=r.waits, fallbacks=r.fallbacks,
                 step_asides=r.step_asides, deliveries=r.deliveries, collisions=r.collisions,
             )
@@ -105,8 +108,8 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings) -> FleetDe
     )
 
 
-def stream_message_from_db(session: Session, fleet_id: int, after_event: int) -> tuple[dict[str, object] | None, int]:
-    """A tick message built from the database (for a fleet another process runs); None if it has not moved."""
+def stream_message_from_db(session: Session, fleet_id: int, after_event: int) -> tuple[dict[str, Any], int]:
+    """A tick message built from the database, for a fleet another process runs."""
     from api.models import TaskEventRow
 
     fleet = get_fleet_row(session, fleet_id)
@@ -122,7 +125,7 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
         ).tuples()
     )
     last = events[-1][0] if events else after_event
-    message: dict[str, object] = {
+    message: dict[str, Any] = {
         "type": "tick",
         "fleet_id": fleet.id,
         "tick": fleet.tick,

@@ -151,8 +151,7 @@ class FleetSim:
         return cls(layout=layout, policy=policy, robots=robots, humans=humans, rng=np.random.default_rng(seed), **options)
 
     def rng_state(self) -> dict[str, Any]:
-        state: dict[str, Any] = self.rng.bit_generator.state
-        return state
+        return dict(self.rng.bit_generator.state)
 
     def set_rng_state(self, state: dict[str, Any]) -> None:
         self.rng.bit_generator.state = state
@@ -294,7 +293,10 @@ class FleetSim:
             wanted.add(self._dest_cells[dest])
             if r.stall >= self.fallback_after:
                 action = self._fallback_action(r, dest, human_cells, robot_at)
-                intents[r.index] = _Intent(action, fallback=True) if action >= 0 else None
+                if action < 0:
+                    r.waits += 1  # held back by a human or a higher-priority robot
+                    continue
+                intents[r.index] = _Intent(action, fallback=True)
             else:
                 s, mask = self._observe(r, dest, occ, robot_at)
                 intents[r.index] = _Intent(greedy(self._tables[r.index][s].tolist(), mask, self.rng))

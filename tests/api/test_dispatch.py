@@ -1,0 +1,79 @@
+"""Dispatch through the database: highest priority first, then oldest, to the nearest idle robot; restart reconciliation."""
+
+from sqlalchemy import select, update
+
+from api.db import Database
+from api.models import RobotRow, TaskRow
+from api.schemas import FleetCreate, TaskCreate
+from api.services import fleets, policies, tasks
+from api.services.fleet_runtime import FleetRuntime, PolicyCache
+
+
+def _setup(db_url, settings, policy_bytes, robots=3):
+    db = Database(db_url)
+    with db.session() as s:
+        policy, _ = policies.upload_policy(s, policy_bytes, None, None)
+        fleet = fleets.create_fleet(s, FleetCreate(policy_id=policy.id, robots=robots, humans=0, tick_rate_hz=0), settings, "test-owner")
+    return db, fleet.id
+
+
+def _task(db, settings, fleet_id, desk, goal, priority=0):
+    with db.session() as s:
+        task, _ = tasks.create_task(s, TaskCreate(fleet_id=fleet_id, desk=desk, goal=goal, priority=priority), settings, None)
+        return task.id
+
+
+def test_priority_then_age_then_nearest_robot(db_url, settings, policy_bytes):
+    db, fid = _setup(db_url, settings, policy_bytes, robots=2)
+    try:
+        low_old = _task(db, settings, fid, desk=1, goal=0, priority=0)
+        high = _task(db, settings, fid, desk=1, goal=0, priority=5)
+        low_new = _task(db, settings, fid, desk=0, goal=0, priority=0)
+        high_far = _task(db, settings, fid, desk=0, goal=1, priority=5)
+        rt = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())
+        sim = rt._load()
+        rt._tick_once(sim)
+        with db.session() as s:
+            status = dict(list(s.execute(select(TaskRow.id, TaskRow.status)).tuples()))
+            robot_of = dict(list(s.execute(select(TaskRow.id, TaskRow.robot_index)).tuples()))
+        # Two idle robots, two priority-5 tasks: both go first; each to the robot nearest its desk.
+        assert status[high] == "assigned" and status[high_far] == "assigned"
+        assert status[low_old] == "queued" and status[low_new] == "queued"
+        assert robot_of[high] == 1 and robot_of[high_far] == 0
+        # Robot 0 finishing first takes the older of the two low-priority tasks.
+        for _ in range(2000):
+            rt._tick_once(sim)
+            with db.session() as s:
+                st = dict(list(s.execute(select(TaskRow.id, TaskRow.status)).tuples()))
+            if st[low_old] != "queued" or st[low_new] != "queued":
+                break
+        assert st[low_old] != "queued" and st[low_new] == "queued"
+    finally:
+        db.dispose()
+
+
+def test_reload_resumes_tasks_in_flight_and_requeues_orphans(db_url, settings, policy_bytes):
+    db, fid = _setup(db_url, settings, policy_bytes, robots=2)
+    try:
+        a = _task(db, settings, fid, desk=0, goal=2)
+        b = _task(db, settings, fid, desk=1, goal=2)
+        rt = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())
+        sim = rt._load()
+        for _ in range(5):
+            rt._tick_once(sim)
+        held = {r.index: (r.task.id, r.task.status, r.cell) for r in sim.robots if r.task}
+        assert len(held) == 2
+        # Simulate a robot row that lost its task (e.g. written by an older version): the task is re-queued.
+        with db.transaction() as s:
+            s.execute(update(RobotRow).where(RobotRow.fleet_id == fid, RobotRow.index == 1).values(task_id=None))
+        rt2 = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())
+        sim2 = rt2._load()
+        assert sim2.tick_count == sim.tick_count
+        assert sim2.robots[0].task is not None and (sim2.robots[0].task.id, sim2.robots[0].task.status, sim2.robots[0].cell) == held[0]
+        assert sim2.robots[1].task is None
+        with db.session() as s:
+            orphan = s.get(TaskRow, held[1][0])
+            assert orphan.status == "queued" and orphan.robot_id is None
+        assert {a, b} == {held[0][0], held[1][0]}
+    finally:
+        db.dispose()
