@@ -16,6 +16,7 @@ import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from datetime import timedelta
+from functools import partial
 
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
@@ -114,7 +115,7 @@ class TrainingPool:
                 )
             fut = self._executor.submit(run_training, self.settings.database_url, run_id, self.owner, os.getpid())
             self._futures[run_id] = fut
-        fut.add_done_callback(lambda f, rid=run_id: self._done(rid, f))
+        fut.add_done_callback(partial(self._done, run_id))
 
     def _done(self, run_id: int, fut: Future[str]) -> None:
         exc = fut.exception() if not fut.cancelled() else None
@@ -206,8 +207,13 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             row, _ = store_policy(s, data, policy, f"run{run_id}-{strategy}-seed{seed}", training_run_id=run_id)
             if row.layout_id != layout_id:  # pragma: no cover - same text, same row
                 log.warning("training run %s: policy layout %s differs from run layout %s", run_id, row.layout_id, layout_id)
-            _finish(s, run_id, owner, "succeeded", policy_id=row.id, stage_index=len(result.stages) - 1,
-                    moving_success=result.stages[-1].final_success if result.stages else None)
+            final: dict[str, object] = {}
+            if result.stages:
+                last_stage = result.stages[-1]
+                final = {"stage_index": len(result.stages) - 1, "stage": int(last_stage.spec.stage),
+                         "episode": len(last_stage.success), "stage_episodes": last_stage.spec.episodes,
+                         "moving_success": last_stage.final_success}
+            _finish(s, run_id, owner, "succeeded", policy_id=row.id, **final)
         return "succeeded"
     finally:
         db.dispose()

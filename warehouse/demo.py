@@ -1,0 +1,103 @@
+"""`warehouse demo`: train (or reuse) a policy, serve it, and watch a fleet make ten deliveries.
+
+Trains the default TL+CL curriculum unless `out_dir/policy.npz` exists (or
+`policy_path` is given), starts the service on a temporary SQLite database
+as a subprocess on a free loopback port, uploads the policy, creates a fleet
+of 3 robots and 2 humans, submits 10 deliveries through the Python client,
+waits for them, prints each task's robot and timeline and the fleet's
+totals, then stops the server.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+DEMO_ROBOTS = 3
+DEMO_HUMANS = 2
+DEMO_DELIVERIES = 10
+DEMO_TICK_RATE_HZ = 50.0
+"""Fast enough to finish in seconds, slow enough that the fleet is visibly live while it works."""
+
+
+def _policy_file(policy_path: str | None, out: Path) -> Path:
+    if policy_path is not None:
+        path = Path(policy_path)
+        if not path.exists():
+            raise FileNotFoundError(f"policy file {path} does not exist")
+        print(f"Using the policy {path}")
+        return path
+    cached = out / "policy.npz"
+    if cached.exists():
+        print(f"Reusing the cached policy {cached} (delete it to train again)")
+        return cached
+    from curricula.train import train_policy
+
+    print("Training the default TL+CL curriculum (900, 1400, 1800, 1900 episodes)...")
+    started = time.monotonic()
+    policy, result = train_policy(strategy="tl-cl", seed=0)
+    success = ", ".join(f"{s.final_success:.2f}" for s in result.stages)
+    print(f"  trained in {time.monotonic() - started:.1f} s; moving success per stage: {success}")
+    out.mkdir(parents=True, exist_ok=True)
+    policy.save(cached)
+    return cached
+
+
+def main(policy_path: str | None = None, out_dir: str = "out/demo") -> int:
+    """Run the demo; returns a process exit code (0: every delivery completed without a collision)."""
+    from api.server import start_server_process
+    from warehouse.layout import default_layout
+
+    out = Path(out_dir)
+    policy_file = _policy_file(policy_path, out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="warehouse-demo-") as tmp:
+        db_url = f"sqlite:///{tmp}/demo.db"
+        log_path = out / "server.log"
+        print(f"Starting the service on {db_url} (log: {log_path})")
+        server = start_server_process(db_url, log_path=log_path, env={"WAREHOUSE_LOG_LEVEL": "warning"})
+        try:
+            print(f"  serving at {server.url}")
+            return _run(server.url, policy_file, default_layout().desks, default_layout().goals)
+        finally:
+            server.stop()
+            print("Service stopped.")
+
+
+def _run(url: str, policy_file: Path, desks: tuple[tuple[int, int], ...], goals: tuple[tuple[int, int], ...]) -> int:
+    from warehouse.client import Client
+
+    with Client(url, timeout=30.0) as api:
+        policy = api.upload_policy(policy_file, name="demo")
+        print(f"Uploaded policy {policy.id} ({policy.size_bytes} bytes, strategy {policy.strategy})")
+        fleet = api.create_fleet(policy.id, robots=DEMO_ROBOTS, humans=DEMO_HUMANS, tick_rate_hz=DEMO_TICK_RATE_HZ)
+        print(f"Fleet {fleet.id}: {fleet.n_robots} robots at {[r.cell for r in fleet.robots]}, {fleet.n_humans} humans at {fleet.humans}")
+        tasks = []
+        for i in range(DEMO_DELIVERIES):
+            desk, goal = i % len(desks), (i * 2 + 1) % len(goals)
+            tasks.append(api.create_task(fleet.id, desk, goal, priority=1 if i % 4 == 0 else 0, idempotency_key=f"demo-{fleet.id}-{i}"))
+        print(f"Submitted {len(tasks)} deliveries; waiting...")
+        started = time.monotonic()
+        finished = [api.wait(t.id, timeout=180.0) for t in tasks]
+        print(f"All finished in {time.monotonic() - started:.1f} s\n")
+        for t in finished:
+            timeline = " -> ".join(f"{e.status}@{e.tick}" for e in t.events)
+            print(f"task {t.id:>2}  desk {t.desk} {desks[t.desk]} -> goal {t.goal} {goals[t.goal]}  "
+                  f"priority {t.priority}  robot {t.robot_index}  {t.status}\n          {timeline}")
+        detail = api.get_fleet(fleet.id)
+        totals = detail.totals
+        assert totals is not None
+        print(f"\nFleet {fleet.id} after {detail.tick} ticks: deliveries {totals.deliveries}, waits {totals.waits}, "
+              f"fallbacks {totals.fallbacks}, step-asides {totals.step_asides}, collisions {totals.collisions}")
+        for r in detail.robots:
+            print(f"  robot {r.index}: deliveries {r.deliveries}, moves {r.moves}, waits {r.waits}, fallbacks {r.fallbacks}, "
+                  f"collisions {r.collisions}")
+        ok = all(t.status == "completed" for t in finished) and totals.collisions == 0
+        print("Demo OK" if ok else "Demo FAILED: not every delivery completed without a collision")
+        return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(*sys.argv[1:2]))
