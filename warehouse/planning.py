@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from warehouse.layout import Layout, LayoutError
-from warehouse.sim import move_humans
+from warehouse.sim import UniformStream, move_humans
 
 HUMAN = -2
 """Owner recorded for a cell reserved because a human stands on it."""
@@ -426,7 +426,8 @@ def run_delivery_episode(
             raise ValueError(f"deliveries[{k}]: ({d}, {g}) names no desk/goal of the layout")
     wall = time.perf_counter()
     root = np.random.default_rng(seed)
-    start_rng, human_rng = root.spawn(2)
+    start_rng, human_gen = root.spawn(2)
+    human_rng = UniformStream(human_gen, block=256)  # as WarehouseSim draws for its humans
     desk_cells = [layout.index(c) for c in layout.desks]
     goal_cells = [layout.index(c) for c in layout.goals]
     humans = [layout.index(c) for c in layout.human_starts[:n_humans]]

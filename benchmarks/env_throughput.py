@@ -1,0 +1,221 @@
+"""Environment throughput: random-action agent-steps per second, core `WarehouseSim` vs the PettingZoo adapter.
+
+    .venv/bin/python benchmarks/env_throughput.py [--steps 20000] [--reps 3] [--seed 0] [--json]
+    .venv/bin/python benchmarks/env_throughput.py --profile 64x64-256   # cProfile of the core loop
+
+Stage 4, uniformly random actions drawn in advance (outside the clock) from
+one seeded generator, resets included in the clock. An agent-step is one
+step of one robot still on the floor: random robots crash fast in stage 4 (a
+crash removes the robot), so the count is taken from the live robots before
+every step, not from robots × steps. Core and adapter are fed the same seed
+and actions, so they play the same episodes; the adapter overhead is the
+extra time per agent-step. The median of `--reps` runs is printed. Figures
+are printed, never asserted; see benchmarks/README.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import platform
+import pstats
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from warehouse.layout import FREE, ROBOT, Layout, default_layout, generate_layout, parse_layout  # noqa: E402
+from warehouse.sim import WarehouseConfig, WarehouseSim  # noqa: E402
+
+
+def spread_layout(width: int, height: int, robots: int, *, desks: int, goals: int, humans: int, seed: int) -> Layout:
+    """A `generate_layout` warehouse with `robots` start cells spread over random free floor.
+
+    `generate_layout` lines robot starts up along row 1, so more robots than
+    columns do not fit; here its one start cell is cleared and ``R`` cells are
+    written on distinct random ``.`` cells instead (never a desk, goal, human
+    start or shelf), seeded.
+    """
+    base = generate_layout(width, height, desks=desks, goals=goals, robots=1, humans=humans, seed=seed)
+    grid = [list(row.replace(ROBOT, FREE)) for row in base.text.splitlines()]
+    floor = [(r, c) for r, row in enumerate(grid) for c, ch in enumerate(row) if ch == FREE]
+    if len(floor) < robots:
+        raise ValueError(f"no room for {robots} robots on a {width}x{height} layout")
+    rng = np.random.default_rng(seed)
+    for k in np.sort(rng.choice(len(floor), size=robots, replace=False)):
+        r, c = floor[int(k)]
+        grid[r][c] = ROBOT
+    return parse_layout("\n".join("".join(row) for row in grid), name=f"spread-{width}x{height}-{robots}r-s{seed}")
+
+
+@dataclass(frozen=True)
+class Setup:
+    name: str
+    """Label, also the key the peers benchmark matches on."""
+    build: Callable[[], WarehouseConfig]
+
+
+SETUPS = (
+    Setup("21x21-3", lambda: WarehouseConfig(layout=default_layout(), stage=4, robots=3, humans=2)),
+    Setup(
+        "21x21-32",
+        lambda: WarehouseConfig(
+            layout=spread_layout(21, 21, 32, desks=3, goals=3, humans=2, seed=0), stage=4, robots=32, humans=2
+        ),
+    ),
+    Setup(
+        "64x64-256",
+        lambda: WarehouseConfig(
+            layout=spread_layout(64, 64, 256, desks=8, goals=8, humans=8, seed=0), stage=4, robots=256, humans=8
+        ),
+    ),
+)
+
+
+def random_actions(n_robots: int, steps: int, seed: int) -> list[list[int]]:
+    rng = np.random.default_rng([2, seed])
+    actions: list[list[int]] = rng.integers(0, 4, size=(steps, n_robots)).tolist()
+    return actions
+
+
+def run_core(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tuple[int, int, float]:
+    """(agent-steps, episodes, seconds) of stepping the bare simulation."""
+    sim = WarehouseSim(config)
+    agent_steps = 0
+    episodes = 1
+    t0 = time.perf_counter()
+    sim.reset(seed=seed)
+    for moves in actions:
+        agent_steps += sim.active.count(True)
+        sim.step(moves)
+        if sim.done:
+            sim.reset()
+            episodes += 1
+    return agent_steps, episodes, time.perf_counter() - t0
+
+
+def run_env(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tuple[int, int, float]:
+    """(agent-steps, episodes, seconds) of stepping the PettingZoo `ParallelEnv`."""
+    from warehouse.env import parallel_env
+
+    env = parallel_env(config=config)
+    index = env.agent_index
+    agent_steps = 0
+    episodes = 1
+    t0 = time.perf_counter()
+    env.reset(seed=seed)
+    for moves in actions:
+        agents = env.agents
+        agent_steps += len(agents)
+        env.step({a: moves[index[a]] for a in agents})
+        if not env.agents:
+            env.reset()
+            episodes += 1
+    return agent_steps, episodes, time.perf_counter() - t0
+
+
+def env_available() -> str | None:
+    """None if `warehouse.env.parallel_env` imports, else why not."""
+    try:
+        from warehouse.env import parallel_env  # noqa: F401
+    except Exception as exc:  # the module is written concurrently; any import failure skips its row
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool) -> dict[str, Any]:
+    config = setup.build()
+    actions = random_actions(config.n_robots, steps, seed)
+    row: dict[str, Any] = {
+        "name": setup.name,
+        "grid": f"{config.layout.height}x{config.layout.width}",
+        "robots": config.n_robots,
+        "humans": config.n_humans,
+        "steps": steps,
+    }
+    runners = [("core", run_core)] + ([("env", run_env)] if with_env else [])
+    for label, runner in runners:
+        results = [runner(config, actions, seed) for _ in range(reps)]
+        agent_steps, episodes, _ = results[0]
+        seconds = statistics.median(r[2] for r in results)
+        row[label] = {
+            "agent_steps": agent_steps,
+            "episodes": episodes,
+            "seconds": seconds,
+            "agent_steps_per_s": agent_steps / seconds,
+            "steps_per_s": steps / seconds,
+        }
+    if with_env:
+        core, env = row["core"], row["env"]
+        row["same_episodes"] = core["agent_steps"] == env["agent_steps"] and core["episodes"] == env["episodes"]
+        row["adapter_overhead"] = core["agent_steps_per_s"] / env["agent_steps_per_s"] - 1.0
+    return row
+
+
+def print_table(rows: list[dict[str, Any]], env_skipped: str | None) -> None:
+    print(f"{'config':<10} {'grid':>6} {'robots':>6} {'humans':>6} {'episodes':>8} {'agent-steps':>11} "
+          f"{'core a-s/s':>11} {'env a-s/s':>11} {'adapter':>8}")
+    for row in rows:
+        core = row["core"]
+        env = row.get("env")
+        env_rate = f"{env['agent_steps_per_s']:>11,.0f}" if env else f"{'skipped':>11}"
+        overhead = f"{100 * row['adapter_overhead']:>7.1f}%" if env else f"{'-':>8}"
+        print(f"{row['name']:<10} {row['grid']:>6} {row['robots']:>6} {row['humans']:>6} {core['episodes']:>8,} "
+              f"{core['agent_steps']:>11,} {core['agent_steps_per_s']:>11,.0f} {env_rate} {overhead}")
+        if env and not row["same_episodes"]:
+            print(f"  note: core and env played different episodes ({core['agent_steps']} vs {env['agent_steps']} agent-steps)")
+    if env_skipped:
+        print(f"ParallelEnv rows skipped: warehouse.env is not importable ({env_skipped})")
+
+
+def profile(setup: Setup, steps: int, seed: int, top: int) -> None:
+    config = setup.build()
+    actions = random_actions(config.n_robots, steps, seed)
+    prof = cProfile.Profile()
+    prof.enable()
+    run_core(config, actions, seed)
+    prof.disable()
+    pstats.Stats(prof).sort_stats("tottime").print_stats(top)
+    if env_available() is None:
+        prof = cProfile.Profile()
+        prof.enable()
+        run_env(config, actions, seed)
+        prof.disable()
+        pstats.Stats(prof).sort_stats("tottime").print_stats(top)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=20_000, help="env steps (ticks) per configuration and run")
+    ap.add_argument("--reps", type=int, default=3, help="runs per measurement; the median time is reported")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", nargs="*", default=None, help="configuration names to run (default: all)")
+    ap.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    ap.add_argument("--profile", metavar="CONFIG", help="cProfile the core (and env) loop of one configuration")
+    ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
+    args = ap.parse_args(argv)
+    by_name = {s.name: s for s in SETUPS}
+    if args.profile:
+        profile(by_name[args.profile], args.steps, args.seed, args.top)
+        return
+    chosen = [by_name[n] for n in args.only] if args.only else list(SETUPS)
+    skipped = env_available()
+    rows = [measure(s, args.steps, args.reps, args.seed, with_env=skipped is None) for s in chosen]
+    if args.json:
+        print(json.dumps({"python": platform.python_version(), "env_skipped": skipped, "rows": rows}))
+        return
+    print(f"python {platform.python_version()} on {platform.machine()}; {args.steps:,} random-action steps per run, "
+          f"median of {args.reps}, stage 4, resets included")
+    print_table(rows, skipped)
+
+
+if __name__ == "__main__":
+    main()

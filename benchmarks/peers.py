@@ -1,0 +1,204 @@
+"""Our environment's speed against its peers, RWARE and POGEMA, in agent-steps per second.
+
+    .venv/bin/python benchmarks/peers.py [--steps 20000] [--reps 3] [--seed 0]
+
+RWARE and POGEMA pin other gymnasium/numpy/pydantic versions than ours, so
+each gets its own virtual environment under .cache/peers/ (python -m venv,
+then pip install of the pinned release; made once, reused). In the same
+invocation a small measurement script runs inside each of them through
+subprocess, then `env_throughput.py` runs for ours, and one table compares
+them all.
+
+What is measured, for everyone: uniformly random actions drawn in advance
+from a seeded numpy generator (outside the clock), resets included in the
+clock, the median of `--reps` runs of `--steps` env steps. An agent-step is
+one step of one agent still in play:
+
+* RWARE 2.0 (`gymnasium.make("rware-tiny-2ag-v2")`, `"rware-medium-10ag-v2"`):
+  agents never leave; the single `done` flag turns true at the registered
+  `max_steps` = 500, and the env is then reset. Five actions (noop,
+  forward, left, right, toggle load); flattened vector observations.
+* POGEMA 1.4 (`pogema_v0(grid_config=GridConfig(size=..., density=...,
+  num_agents=..., seed=..., max_episode_steps=200))`, the raw env, no
+  PettingZoo wrapper): an agent leaves when it reaches its target
+  (`on_target="finish"`, the default); `MultiTimeLimit` truncates every
+  agent after `max_episode_steps` (set to 200, our `max_steps`; POGEMA's
+  default is 64), and the env is reset when every agent is terminated or
+  truncated. A fixed `seed` gives the same map and starts at every reset.
+  Five actions (idle, up, down, left, right); default (3, 11, 11) views.
+* Ours: stage 4, see `env_throughput.py` (a crash removes a robot, so few
+  robots stay on the floor under random actions).
+
+Ratios are ours / peer: our ParallelEnv against POGEMA at the same grid size
+and agent count, and against RWARE (a different task and grid: only a rough
+scale). Figures are printed, never asserted; see benchmarks/README.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CACHE = ROOT / ".cache" / "peers"
+PEERS = {"rware": "rware==2.0.0", "pogema": "pogema==1.4.0"}
+
+# Run inside the peer's venv: argv = steps reps seed; prints one JSON list.
+RWARE_SCRIPT = r"""
+import json, statistics, sys, time
+from importlib.metadata import version
+import gymnasium, numpy as np, rware  # importing rware registers its environments
+
+steps, reps, seed = (int(a) for a in sys.argv[1:4])
+rows = []
+for name in ("rware-tiny-2ag-v2", "rware-medium-10ag-v2"):
+    env = gymnasium.make(name)
+    n = env.unwrapped.n_agents
+    acts = np.random.default_rng([2, seed]).integers(0, 5, size=(steps, n)).tolist()
+    times = []
+    for _ in range(reps):
+        episodes = 1
+        t0 = time.perf_counter()
+        env.reset(seed=seed)
+        for a in acts:
+            _, _, done, truncated, _ = env.step(a)
+            if done or truncated:
+                env.reset()
+                episodes += 1
+        times.append(time.perf_counter() - t0)
+    sec = statistics.median(times)
+    grid = env.unwrapped.grid_size
+    rows.append({"peer": "rware", "name": name, "grid": f"{grid[0]}x{grid[1]}", "agents": n, "steps": steps,
+                 "agent_steps": steps * n, "episodes": episodes, "seconds": sec,
+                 "agent_steps_per_s": steps * n / sec, "version": version("rware")})
+print(json.dumps(rows))
+"""
+
+POGEMA_SCRIPT = r"""
+import json, statistics, sys, time
+import numpy as np, pogema
+from pogema import GridConfig, pogema_v0
+
+steps, reps, seed = (int(a) for a in sys.argv[1:4])
+rows = []
+for size, agents in ((21, 3), (21, 32), (64, 256)):
+    cfg = GridConfig(size=size, density=0.2, num_agents=agents, seed=seed, max_episode_steps=200)
+    env = pogema_v0(grid_config=cfg)
+    acts = np.random.default_rng([2, seed]).integers(0, 5, size=(steps, agents)).tolist()
+    times = []
+    for _ in range(reps):
+        agent_steps, episodes = 0, 1
+        t0 = time.perf_counter()
+        env.reset()
+        live = agents
+        for a in acts:
+            agent_steps += live
+            _, _, terminated, truncated, _ = env.step(a)
+            over = [te or tr for te, tr in zip(terminated, truncated)]
+            if all(over):
+                env.reset()
+                episodes += 1
+                live = agents
+            else:
+                live = agents - sum(terminated)
+        times.append(time.perf_counter() - t0)
+    sec = statistics.median(times)
+    rows.append({"peer": "pogema", "name": f"pogema-{size}x{size}-{agents}", "grid": f"{size}x{size}",
+                 "agents": agents, "steps": steps, "agent_steps": agent_steps, "episodes": episodes,
+                 "seconds": sec, "agent_steps_per_s": agent_steps / sec, "version": pogema.__version__})
+print(json.dumps(rows))
+"""
+
+
+def peer_python(name: str) -> Path:
+    """The peer's venv interpreter, creating the venv and installing the pinned release once."""
+    home = CACHE / name
+    python = home / "bin" / "python"
+    marker = home / ".installed"
+    if not (python.exists() and marker.exists() and marker.read_text() == PEERS[name]):
+        print(f"setting up {home} ({PEERS[name]}) ...", flush=True)
+        venv.EnvBuilder(with_pip=True, clear=True).create(home)
+        subprocess.run([str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", PEERS[name]],
+                       check=True)
+        marker.write_text(PEERS[name])
+    return python
+
+
+def run_peer(name: str, script: str, steps: int, reps: int, seed: int) -> list[dict[str, Any]]:
+    python = peer_python(name)
+    path = CACHE / f"measure_{name}.py"
+    path.write_text(script)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([str(python), str(path), str(steps), str(reps), str(seed)], check=True,
+                         capture_output=True, text=True, cwd=CACHE, env=env)
+    rows: list[dict[str, Any]] = json.loads(out.stdout.strip().splitlines()[-1])
+    return rows
+
+
+def run_ours(steps: int, reps: int, seed: int) -> dict[str, Any]:
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "env_throughput.py"), "--json",
+                          "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)],
+                         check=True, capture_output=True, text=True, cwd=ROOT)
+    result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    peers = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
+    peers += run_peer("pogema", POGEMA_SCRIPT, args.steps, args.reps, args.seed)
+    ours = run_ours(args.steps, args.reps, args.seed)
+
+    print(f"{args.steps:,} random-action steps per run, median of {args.reps}, resets included")
+    print(f"{'environment':<34} {'grid':>6} {'agents':>6} {'episodes':>8} {'agent-steps':>11} {'agent-steps/s':>13} {'ticks/s':>9}")
+    for p in peers:
+        label = f"{p['peer']} {p['version']} {p['name'].removeprefix('pogema-')}"
+        print(f"{label:<34} {p['grid']:>6} {p['agents']:>6} {p['episodes']:>8,} {p['agent_steps']:>11,} "
+              f"{p['agent_steps_per_s']:>13,.0f} {p['steps'] / p['seconds']:>9,.0f}")
+    for row in ours["rows"]:
+        for kind in ("core", "env"):
+            if kind in row:
+                r = row[kind]
+                label = f"ours {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
+                print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
+                      f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+    if ours["env_skipped"]:
+        print(f"our ParallelEnv skipped: {ours['env_skipped']}")
+
+    print("\nratios, ours / peer (agent-steps/s)")
+    pogema = {(p["grid"], p["agents"]): p for p in peers if p["peer"] == "pogema"}
+    rware = [p for p in peers if p["peer"] == "rware"]
+    for row in ours["rows"]:
+        kind = "env" if "env" in row else "core"
+        mine = row[kind]["agent_steps_per_s"]
+        what = "ParallelEnv" if kind == "env" else "WarehouseSim (env skipped)"
+        peer = pogema.get((row["grid"], row["robots"]))
+        if peer:
+            ratio = mine / peer["agent_steps_per_s"]
+            verdict = "meets" if ratio >= 1 else f"misses by {100 * (1 - ratio):.0f}%"
+            print(f"  {what} {row['name']:<10} vs POGEMA {peer['grid']} {peer['agents']:>3} agents: "
+                  f"{ratio:6.2f}x  (target >= 1x: {verdict})")
+        for p in rware:
+            ratio = mine / p["agent_steps_per_s"]
+            verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
+            print(f"  {what} {row['name']:<10} vs {p['name']:<20}: {ratio:6.2f}x  (target >= 10x: {verdict})")
+        if "adapter_overhead" in row:
+            ov = row["adapter_overhead"]
+            verdict = "meets" if ov < 0.15 else "misses"
+            print(f"  adapter overhead {row['name']:<10} (ParallelEnv vs WarehouseSim): {100 * ov:6.1f}%  "
+                  f"(target < 15%: {verdict})")
+
+
+if __name__ == "__main__":
+    main()
