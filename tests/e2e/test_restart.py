@@ -37,8 +37,8 @@ def test_tasks_survive_kill_9_and_complete_after_restart(start_server, trained_p
         after = {t.id: t for t in api.iter_tasks(fleet_id=fleet.id)}
         assert set(after) == {t.id for t in accepted}, "an accepted task was lost"
         for task_id, status in before.items():
-            t = after[task_id]
-            history = [e.status for e in api.get_task(task_id).events]
+            t = api.get_task(task_id)  # the fleet may already be ticking again: read status and history together
+            history = [e.status for e in t.events]
             assert history[0] == "queued" and history[-1] == t.status
             if t.status in IN_FLIGHT:
                 assert t.robot_index is not None
