@@ -8,6 +8,7 @@ deferred BEGIN and never wait for writers.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -65,11 +66,29 @@ def make_engine(url: str) -> Engine:
         cur.execute("PRAGMA busy_timeout=30000")
         cur.close()
 
+    # Writers queue on a lock in this process instead of in SQLite's busy handler, whose
+    # growing sleeps (up to 100 ms a retry) would set the latency of every contended write.
+    write_lock = threading.Lock()
+
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Connection) -> None:
-        mode = "DEFERRED" if conn.get_execution_options().get("warehouse_read_only") else "IMMEDIATE"
-        conn.exec_driver_sql(f"BEGIN {mode}")
+        if conn.get_execution_options().get("warehouse_read_only"):
+            conn.exec_driver_sql("BEGIN DEFERRED")
+            return
+        write_lock.acquire()
+        conn.info["warehouse_write_lock"] = True
+        try:
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
+        except BaseException:
+            _release(conn)
+            raise
 
+    def _release(conn: Connection) -> None:
+        if conn.info.pop("warehouse_write_lock", False):
+            write_lock.release()
+
+    event.listen(engine, "commit", lambda conn: _release(conn))
+    event.listen(engine, "rollback", lambda conn: _release(conn))
     return engine
 
 
