@@ -24,9 +24,9 @@ from warehouse.qlearning import FAITHFUL, QLearningConfig
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
-    "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),
+    "shortest-path init": replace(QLearningConfig(), init="shortest-path", init_value=100.0),
     "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
-    "zero init": replace(QLearningConfig(), init="zeros"),
+    "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),
     "without dynamic mask": replace(QLearningConfig(), dynamic_mask=False),
     "without no-reversal": replace(QLearningConfig(), no_reversal=False),
     "without any mask": replace(QLearningConfig(), action_mask=False, dynamic_mask=False, no_reversal=False),

@@ -37,7 +37,7 @@ class QLearningConfig:
     """ε at the start of each stage."""
     epsilon_end: float = 0.1
     """ε at the end of each stage (linear decay)."""
-    init: InitName = "shortest-path"
+    init: InitName = "zeros"
     """Q-table initialisation of the first stage (appendix A.4)."""
     init_value: float = 100.0
     """heuristic/dijkstra: the Q-value of the one initialised action per state (5 or 50 in A.4);
@@ -78,7 +78,7 @@ FAITHFUL = QLearningConfig(
 """The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts."""
 
 TUNED = QLearningConfig()
-"""The default: contested-neighbour encoding, shortest-path initialisation, static and dynamic
+"""The default: contested-neighbour encoding, zero tables (as the thesis), static and dynamic
 action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure")."""
 
 
