@@ -16,7 +16,7 @@ import numpy as np
 
 from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
-from warehouse.sim import N_ACTIONS, SUCCESS, UniformStream, WarehouseConfig, WarehouseSim
+from warehouse.sim import N_ACTIONS, SUCCESS, UniformStream, WarehouseConfig, WarehouseSim, contested_bits
 
 REVERSE = (1, 0, 3, 2)
 """The action that undoes each action (up/down, left/right)."""
@@ -223,15 +223,18 @@ def run_episodes(
     q_of = [tables[table_of[i]] for i in range(n)]
     draw = UniformStream(rng)
 
+    need_bits = with_occ or dyn_mask
+
     def observe(sim: WarehouseSim, i: int) -> tuple[int, list[int] | None]:
         """Robot i's table row and the moves it may choose from."""
-        s = sim.pos[i] * n_dest + sim.destination(i)
-        bits = sim.occupancy_bits(i) if (with_occ or dyn_mask) else 0
+        cell = sim.pos[i]
+        s = cell * n_dest + sim.legs[i][sim.leg[i]]
+        bits = contested_bits(cell, i, sim.occ, sim.robot_at, sim.neighbours) if need_bits else 0
         if with_occ:
             s = s * 16 + bits
         if not use_mask:
             return s, None
-        mask = sim.static_mask(i)
+        mask = sim.static_masks[cell]
         if dyn_mask and bits:
             free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
             if any(free):

@@ -154,8 +154,10 @@ class WarehouseSim:
         self.n_robots = self.config.n_robots
         self.n_humans = self.config.n_humans
         self._nbrs = lay.neighbours
+        self.neighbours = lay.neighbours
+        """Per flat cell, the cell each action leads to (-1: off the grid)."""
         self._blocked = lay.shelf_mask.tolist() if self.config.has_shelves else [False] * lay.n_cells
-        self._static_masks = [
+        self.static_masks: list[list[int]] = [
             [1 if (j >= 0 and not self._blocked[j]) else 0 for j in self._nbrs[c]] for c in range(lay.n_cells)
         ]
         desk_cells = {lay.index(d) for d in lay.desks}
@@ -236,7 +238,7 @@ class WarehouseSim:
 
     def static_mask(self, i: int) -> list[int]:
         """1 for each action that does not run robot `i` into a shelf or off the grid (a shared list: do not modify)."""
-        return self._static_masks[self.pos[i]]
+        return self.static_masks[self.pos[i]]
 
     @property
     def done(self) -> bool:
