@@ -66,3 +66,30 @@ def test_stream_of_unknown_fleet_says_so(client):
     with client.websocket_connect("/fleets/77/stream") as ws:
         msg = ws.receive_json()
         assert msg["type"] == "error" and msg["field"] == "fleet_id"
+
+
+def test_a_fleet_run_by_another_process_is_followed_through_the_database(client, make_fleet, settings, wait_until):
+    from datetime import UTC, datetime, timedelta
+
+    from sqlalchemy import update
+
+    from api.models import FleetRow
+    from api.services.fleet_runtime import FleetRuntime, PolicyCache
+
+    fleet = make_fleet(robots=2, humans=1)
+    state = client.app.state.warehouse
+    # Another process takes the fleet over: ours notices the lost lease and stops ticking it.
+    with state.db.transaction() as s:
+        s.execute(update(FleetRow).where(FleetRow.id == fleet["id"]).values(owner="other-process", lease_until=datetime.now(UTC) + timedelta(hours=1)))
+    wait_until(lambda: state.fleets.get(fleet["id"]) is None)
+    other = FleetRuntime(state.db, fleet["id"], settings, "other-process", PolicyCache())
+    sim = other._load()
+    task = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 1, "goal": 0}).json()
+    with client.websocket_connect(f"/fleets/{fleet['id']}/stream") as ws:
+        snap = ws.receive_json()
+        assert snap["type"] == "snapshot"
+        other._tick_once(sim)
+        msg = ws.receive_json()
+        assert msg["type"] == "tick" and msg["tick"] == snap["fleet"]["tick"] + 1
+        assert [c["status"] for c in msg["tasks"] if c["task_id"] == task["id"]] == ["assigned"]
+    assert client.get(f"/tasks/{task['id']}").json()["status"] == "assigned"
