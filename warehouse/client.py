@@ -447,7 +447,10 @@ class Client:
         return self._run(_Calls.get_fleet(fleet_id))
 
     def stream(self, fleet_id: int, *, open_timeout: float | None = None) -> Iterator[dict[str, Any]]:
-        """The fleet's WebSocket messages (a `snapshot`, then one `tick` per tick) until the server closes."""
+        """The fleet's WebSocket messages (a `snapshot`, then one `tick` per tick) until the server closes.
+
+        Stopping early: close the iterator (`contextlib.closing`) so the connection closes at once.
+        """
         from websockets.exceptions import ConnectionClosed
         from websockets.sync.client import connect
 

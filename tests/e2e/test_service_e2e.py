@@ -2,6 +2,7 @@
 
 import asyncio
 import hashlib
+from contextlib import closing
 
 from warehouse.client import ApiError, AsyncClient, Client
 
@@ -29,10 +30,11 @@ def test_three_robots_two_humans_complete_ten_deliveries(start_server, trained_p
         assert all(r.collisions == 0 for r in detail.robots)
         # The stream: a snapshot, then consecutive ticks with robots and humans.
         messages = []
-        for message in api.stream(fleet.id):
-            messages.append(message)
-            if len(messages) == 6:
-                break
+        with closing(api.stream(fleet.id)) as stream:
+            for message in stream:
+                messages.append(message)
+                if len(messages) == 6:
+                    break
         assert messages[0]["type"] == "snapshot" and messages[0]["fleet"]["id"] == fleet.id
         ticks = [m["tick"] for m in messages[1:]]
         assert ticks == sorted(ticks) and all(len(m["robots"]) == 3 and len(m["humans"]) == 2 for m in messages[1:])
