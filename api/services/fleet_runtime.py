@@ -249,8 +249,13 @@ class FleetRuntime(threading.Thread):
             log.exception("fleet %s: could not record the error", self.fleet_id)
 
     def _tick_once(self, sim: FleetSim) -> bool:
-        """One tick, one transaction. Returns whether the fleet has work (queued or in flight)."""
-        with self.db.session() as s, s.begin():
+        """One tick: read what changed, compute, then write it all in one transaction.
+
+        Reading happens outside the writing transaction (so SQLite's write lock
+        is held only while writing); what changed in between is caught by the
+        conditional updates. Returns whether the fleet has work (queued or in flight).
+        """
+        with self.db.session(read_only=True) as s:
             queued: list[QueuedTask] = []
             n_idle = sim.idle_robots()
             if n_idle:
@@ -265,8 +270,9 @@ class FleetRuntime(threading.Thread):
             cancelled: set[int] = set()
             if held:
                 cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
-            changes = sim.tick(queued, cancelled)
-            now = utcnow()
+        changes = sim.tick(queued, cancelled)
+        now = utcnow()
+        with self.db.session() as s, s.begin():
             applied = self._apply_changes(s, sim, changes, now)
             self._write_state(s, sim, now)
         self._publish(self.snapshot(sim, applied))
