@@ -111,7 +111,8 @@ class TrainingPool:
                 return
             if self._executor is None:
                 self._executor = ProcessPoolExecutor(
-                    max_workers=self.settings.training_workers, mp_context=multiprocessing.get_context("spawn")
+                    max_workers=self.settings.training_workers, mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_watch_parent, initargs=(os.getpid(),),
                 )
             fut = self._executor.submit(run_training, self.settings.database_url, run_id, self.owner, os.getpid())
             self._futures[run_id] = fut
@@ -137,6 +138,17 @@ class TrainingPool:
 
 
 # ---------------------------------------------------------------- the worker (runs in a child process)
+def _watch_parent(parent_pid: int) -> None:
+    """Worker initializer: end this process as soon as the service process that started it is gone."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 class _Abandon(Exception):
     """The run is no longer ours (lease moved, parent died): stop without writing a result."""
 
