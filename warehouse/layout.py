@@ -281,3 +281,33 @@ def generate_layout(
 
 def _spread(i: int, n: int, width: int) -> int:
     return int(round((i + 0.5) * width / n - 0.5))
+
+
+def with_robot_starts(layout: Layout, robots: int) -> Layout:
+    """The same warehouse with exactly `robots` robot start cells.
+
+    The first `robots` existing start cells are kept; each further robot *k*
+    gets a start cell in its desk's column (desk *k* mod desks), on the first
+    free floor cell below the desk and the start cells already there, so that
+    reading order still numbers the robots in order and each starts near its
+    own desk. Raises `LayoutError` when that cannot be done.
+    """
+    if robots < 1:
+        raise LayoutError(f"robots: must be at least 1, got {robots}")
+    grid = [list(row) for row in layout.text.split("\n")]
+    for r, c in layout.robot_starts[robots:]:
+        grid[r][c] = FREE
+    wanted = list(layout.robot_starts[:robots])
+    for k in range(len(wanted), robots):
+        dr, dc = layout.desks[k % len(layout.desks)]
+        r = dr + 1
+        while r < layout.height and grid[r][dc] != FREE:
+            r += 1
+        if r >= layout.height:
+            raise LayoutError(f"robots: no free floor below desk {k % len(layout.desks)} for robot {k}")
+        grid[r][dc] = ROBOT
+        wanted.append((r, dc))
+    out = parse_layout("\n".join("".join(row) for row in grid), name=f"{layout.name}-r{robots}")
+    if list(out.robot_starts) != wanted:
+        raise LayoutError(f"robots: cannot add {robots} robot start cells in desk order to this layout")
+    return out

@@ -83,3 +83,15 @@ def test_generator_is_seeded_and_valid():
 def test_layout_round_trips_through_text():
     lay = default_layout()
     assert parse_layout(lay.text).sha256 == lay.sha256
+
+
+def test_with_robot_starts_keeps_desk_order():
+    from warehouse.layout import with_robot_starts
+
+    lay = default_layout()
+    seven = with_robot_starts(lay, 7)
+    assert len(seven.robot_starts) == 7
+    for k, (r, c) in enumerate(seven.robot_starts):
+        assert c == lay.desks[k % 3][1] and r > 0
+    assert with_robot_starts(lay, 2).robot_starts == lay.robot_starts[:2]
+    assert seven.shelves == lay.shelves and seven.goals == lay.goals

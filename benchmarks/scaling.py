@@ -1,0 +1,61 @@
+"""How training time, Q-table memory, success and delivery throughput grow with map size and robot count.
+
+    .venv/bin/python benchmarks/scaling.py                 # the README table (several minutes)
+    .venv/bin/python benchmarks/scaling.py --quick         # small sizes only
+
+Each row: a `generate_layout` warehouse, the tl-cl curriculum with the
+thesis schedule (900, 1400, 1800, 1900 episodes), then 20 greedy stage-4
+episodes on unseen seeds. Above 8 robots the robots share one Q-table
+(`shared_table`): one table per robot would need robots × states × 4 × 8
+bytes (2.5 GB at 64×64 with 50 robots). The step limit grows with the map
+(4 × (height + width)) so a robot can cross it twice and come back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+from curricula.train import train_policy
+from warehouse.evaluation import evaluate
+from warehouse.layout import default_layout, generate_layout
+from warehouse.qlearning import QLearningConfig
+
+SIZES = [
+    # (width, height, robots, desks, goals, humans)
+    (21, 21, 3, 3, 3, 2),
+    (32, 32, 10, 5, 6, 4),
+    (48, 48, 25, 8, 10, 6),
+    (64, 64, 50, 10, 16, 8),
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="only the two smallest sizes")
+    ap.add_argument("--init", default="zeros", choices=("zeros", "shortest-path"))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rows = SIZES[:2] if args.quick else SIZES
+    print("| map | robots | states | tables | Q memory | train s | agent-steps/s | success | collisions | deliveries / 100 ticks |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for w, h, robots, desks, goals, humans in rows:
+        layout = (default_layout() if (w, h, robots) == (21, 21, 3)
+                  else generate_layout(w, h, desks=desks, goals=goals, robots=robots, humans=humans, seed=args.seed))
+        hp = QLearningConfig(init=args.init)
+        if robots > 8:
+            hp = replace(hp, shared_table=True)
+        max_steps = 200 if (w, h) == (21, 21) else 4 * (w + h)
+        t0 = time.perf_counter()
+        policy, res = train_policy(layout, "tl-cl", seed=args.seed, robots=robots, max_steps=max_steps, hp=hp)
+        wall = time.perf_counter() - t0
+        ev = evaluate(policy, episodes=20, seed=args.seed)
+        throughput = 100.0 * ev.deliveries / (ev.mean_steps * ev.episodes)
+        print(f"| {w}×{h} | {robots} | {policy.q_tables.shape[1]:,} | {policy.q_tables.shape[0]} | "
+              f"{policy.nbytes / 2**20:.1f} MiB | {wall:.1f} | {res.agent_steps / res.wall_seconds:,.0f} | "
+              f"{ev.success_rate:.3f} | {ev.collision_rate:.3f} | {throughput:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
