@@ -41,7 +41,7 @@ class Unauthorized(ServiceError):
     status_code = 401
 
 
-def _field_of(loc: tuple[Any, ...] | list[Any]) -> str:
+def _field_of(loc: Any) -> str:
     parts = [str(p) for p in loc]
     if parts and parts[0] in ("body", "query", "path", "header", "form", "file"):
         parts = parts[1:]

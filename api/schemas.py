@@ -68,7 +68,7 @@ class TrainingRunCreate(BaseModel):
     layout_id: int | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
     strategy: Strategy = "tl-cl"
     episodes: list[int] | None = Field(default=None, description="Episodes per stage; the thesis schedule when omitted.")
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
     robots: int | None = Field(default=None, ge=1)
     humans: int | None = Field(default=None, ge=0)
 
@@ -103,8 +103,8 @@ class FleetCreate(BaseModel):
     layout_id: int | None = Field(default=None, description="Must be the policy's layout; the policy's layout when omitted.")
     robots: int = Field(default=3, ge=1)
     humans: int = Field(default=2, ge=0)
-    tick_rate_hz: float | None = Field(default=None, ge=0.0, description="Ticks per second; 0 = as fast as possible; the service default when omitted.")
-    seed: int = 0
+    tick_rate_hz: float | None = Field(default=None, ge=0.0, le=1000.0, description="Ticks per second; 0 = as fast as possible; the service default when omitted.")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
 
 
 class RobotOut(BaseModel):
@@ -155,10 +155,10 @@ class FleetDetail(FleetOut):
 
 # ---------------------------------------------------------------- tasks
 class TaskCreate(BaseModel):
-    fleet_id: int
+    fleet_id: int = Field(ge=1, le=2**31 - 1)
     desk: int = Field(ge=0, description="Desk number in the layout's reading order, from 0.")
     goal: int = Field(ge=0, description="Goal number in the layout's reading order, from 0.")
-    priority: int = Field(default=0, description="Higher goes first.")
+    priority: int = Field(default=0, ge=-1_000_000, le=1_000_000, description="Higher goes first.")
 
 
 class TaskOut(ORMModel):

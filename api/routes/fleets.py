@@ -40,7 +40,7 @@ def _snapshot(state: AppState, fleet_id: int) -> dict[str, Any]:
     return {"type": "snapshot", "fleet": detail.model_dump(mode="json"), "last_event": last}
 
 
-def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any] | None, int]:
+def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any], int]:
     with state.db.session(read_only=True) as s:
         return service.stream_message_from_db(s, fleet_id, after)
 
@@ -83,7 +83,7 @@ async def stream(websocket: WebSocket, fleet_id: int) -> None:
                 continue
             # Another process runs this fleet: follow it through the database.
             message, last_event = await run_in_threadpool(_from_db, state, fleet_id, last_event)
-            if message is not None and int(str(message["tick"])) > last_tick:
+            if int(str(message["tick"])) > last_tick:
                 last_tick = int(str(message["tick"]))
                 await websocket.send_json(message)
             await asyncio.sleep(0.05)

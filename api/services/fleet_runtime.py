@@ -242,9 +242,13 @@ class FleetRuntime(threading.Thread):
             return None
 
     def _mark_error(self, message: str) -> None:
+        """A fleet that cannot start is taken out of service (status "error") rather than retried for ever."""
         try:
             with self.db.transaction() as s:
-                s.execute(update(FleetRow).where(FleetRow.id == self.fleet_id).values(error=message, updated_at=utcnow()))
+                s.execute(
+                    update(FleetRow).where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner)
+                    .values(status="error", error=message, updated_at=utcnow())
+                )
         except Exception:
             log.exception("fleet %s: could not record the error", self.fleet_id)
 

@@ -78,11 +78,11 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings) -> FleetDe
     held = [r.task_id for r in robots if r.task_id is not None]
     status_of: dict[int, str] = {}
     if held:
-        status_of = {tid: st for tid, st in session.execute(select(TaskRow.id, TaskRow.status).where(TaskRow.id.in_(held))).tuples()}
+        status_of = {tid: st for tid, st in session.execute(select(TaskRow.id, TaskRow.status).where(TaskRow.id.in_(held)))}
     counts = {st: 0 for st in TASK_STATUSES}
     for st, n in session.execute(
         select(TaskRow.status, func.count()).where(TaskRow.fleet_id == fleet.id).group_by(TaskRow.status)
-    ).tuples():
+    ):
         counts[st] = n
     robot_out = []
     for r in robots:
@@ -122,7 +122,7 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
             .join(TaskRow, TaskRow.id == TaskEventRow.task_id)
             .where(TaskRow.fleet_id == fleet.id, TaskEventRow.id > after_event)
             .order_by(TaskEventRow.id)
-        ).tuples()
+        )
     )
     last = events[-1][0] if events else after_event
     message: dict[str, Any] = {

@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 from api.errors import Invalid, NotFound
 from api.models import PolicyRow
 from api.services.layouts import get_layout, store_layout
-from warehouse.layout import parse_layout
+from warehouse.layout import default_layout, parse_layout
 from warehouse.policy import Policy, PolicyError, load_policy_bytes
 
 MAX_POLICY_BYTES = 256 * 1024 * 1024
@@ -34,7 +34,8 @@ def store_policy(session: Session, data: bytes, policy: Policy, name: str | None
     existing = session.scalar(select(PolicyRow).where(PolicyRow.sha256 == digest).order_by(PolicyRow.id).limit(1))
     if existing is not None:
         return existing, False
-    layout_row, _ = store_layout(session, policy.layout, "from-policy")
+    name_of_layout = "default" if policy.layout.sha256 == default_layout().sha256 else "from-policy"
+    layout_row, _ = store_layout(session, policy.layout, name_of_layout)
     row = PolicyRow(
         name=name or f"{policy.metadata.get('strategy', 'policy')}-seed{policy.metadata.get('seed', 0)}",
         sha256=digest, size_bytes=len(data), layout_id=layout_row.id,

@@ -34,8 +34,8 @@ def test_priority_then_age_then_nearest_robot(db_url, settings, policy_bytes):
         sim = rt._load()
         rt._tick_once(sim)
         with db.session() as s:
-            status = dict(list(s.execute(select(TaskRow.id, TaskRow.status)).tuples()))
-            robot_of = dict(list(s.execute(select(TaskRow.id, TaskRow.robot_index)).tuples()))
+            status = dict(list(s.execute(select(TaskRow.id, TaskRow.status))))
+            robot_of = dict(list(s.execute(select(TaskRow.id, TaskRow.robot_index))))
         # Two idle robots, two priority-5 tasks: both go first; each to the robot nearest its desk.
         assert status[high] == "assigned" and status[high_far] == "assigned"
         assert status[low_old] == "queued" and status[low_new] == "queued"
@@ -44,7 +44,7 @@ def test_priority_then_age_then_nearest_robot(db_url, settings, policy_bytes):
         for _ in range(2000):
             rt._tick_once(sim)
             with db.session() as s:
-                st = dict(list(s.execute(select(TaskRow.id, TaskRow.status)).tuples()))
+                st = dict(list(s.execute(select(TaskRow.id, TaskRow.status))))
             if st[low_old] != "queued" or st[low_new] != "queued":
                 break
         assert st[low_old] != "queued" and st[low_new] == "queued"
