@@ -322,10 +322,12 @@ class FleetSim:
         """A shortest-path step (layout.distances_to) for a robot that stopped making progress.
 
         If every shortest step is held by a human, wait for it to move on. If
-        it is held by another robot of higher priority (lower index), or by
-        any robot once the stall has lasted, step to a free neighbour instead
-        so that two robots blocking each other cannot wait forever. Returns
-        -1 to wait.
+        it is held by another robot of higher priority (lower index), step to
+        a free neighbour instead, so that two robots blocking each other
+        cannot wait forever. Once the stall has lasted three times as long,
+        any blocked robot steps aside on every other tick or so (at random):
+        a human boxed in between robots in a one-cell aisle can then get out.
+        Returns -1 to wait.
         """
         dist = self._dist[dest]
         here = dist[r.cell]
@@ -336,12 +338,10 @@ class FleetSim:
         if not steps:
             return -1
         blockers = [robot_at[self._nbrs[r.cell][a]] for a in steps]
-        by_robot = [b for b in blockers if b >= 0]
-        if not by_robot:
-            return -1  # humans walk on: wait for them
-        yield_now = any(b < r.index for b in by_robot) or r.stall >= 3 * self.fallback_after
+        long_stall = r.stall >= 3 * self.fallback_after
+        yield_now = any(0 <= b < r.index for b in blockers) or (long_stall and self.rng.random() < 0.5)
         if not yield_now:
-            return -1
+            return -1  # humans walk on, lower-priority robots make way: wait for them
         side = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
         if not side:
             return -1

@@ -99,3 +99,17 @@ def test_dispatch_takes_the_nearest_idle_robot(policy):
     changes = sim.tick([QueuedTask(1, 2, 0, 0, 3), QueuedTask(2, 0, 0, 0, 3)])
     assigned = {c.task_id: c.robot for c in changes if c.status == "assigned"}
     assert assigned == {1: 2, 2: 0}  # robot i starts under desk i
+
+
+def test_one_cell_aisles_with_humans_do_not_deadlock():
+    """Robots in a one-cell aisle step aside for each other and for a human boxed in between them."""
+    from curricula.train import train_policy
+
+    lay = parse_layout("D.D.D.\nR.R.R.\n.##.#.\n.#..#.\n.#G.#H\n.##.#.\nG....H")
+    pol, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
+    rng = np.random.default_rng(0)
+    sim = FleetSim.new(lay, pol, 3, 2, seed=0, stuck_after=400)
+    tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(2)), 0, 3) for i in range(40)]
+    done, _ = _run(sim, tasks, check=_safety_check)
+    assert len(done) == 40 and set(done.values()) == {COMPLETED}
+    assert sim.collisions == 0
