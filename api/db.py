@@ -99,7 +99,12 @@ class Database:
         self.url = url
         self.engine = make_engine(url)
         self._write = sessionmaker(bind=self.engine, expire_on_commit=False)
-        self._read = sessionmaker(bind=self.engine.execution_options(warehouse_read_only=True), expire_on_commit=False)
+        # Reads see one snapshot: on SQLite a deferred transaction is one; on PostgreSQL, REPEATABLE READ
+        # (READ COMMITTED would let the fleet row and the robots of one answer come from different ticks).
+        read_options: dict[str, Any] = {"warehouse_read_only": True}
+        if not is_sqlite(url):
+            read_options["isolation_level"] = "REPEATABLE READ"
+        self._read = sessionmaker(bind=self.engine.execution_options(**read_options), expire_on_commit=False)
 
     def session(self, *, read_only: bool = False) -> Session:
         return (self._read if read_only else self._write)()

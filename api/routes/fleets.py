@@ -82,9 +82,9 @@ async def stream(websocket: WebSocket, fleet_id: int) -> None:
                 last_event = await run_in_threadpool(lambda: _last_event(state, fleet_id))
                 continue
             # Another process runs this fleet: follow it through the database.
-            message, last_event = await run_in_threadpool(_from_db, state, fleet_id, last_event)
-            if int(str(message["tick"])) > last_tick:
-                last_tick = int(str(message["tick"]))
+            message, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
+            if int(message["tick"]) > last_tick or message["tasks"]:
+                last_tick, last_event = max(last_tick, int(message["tick"])), newest
                 await websocket.send_json(message)
             await asyncio.sleep(0.05)
     except (WebSocketDisconnect, RuntimeError):

@@ -117,7 +117,6 @@ class FleetRuntime(threading.Thread):
         self._robot_ids: list[int] = []
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
-        self.last_message: dict[str, Any] | None = None
 
     # ------------------------------------------------------------ subscribers
     def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = 256) -> Subscriber:
@@ -132,7 +131,6 @@ class FleetRuntime(threading.Thread):
                 self._subscribers.remove(sub)
 
     def _publish(self, message: dict[str, Any]) -> None:
-        self.last_message = message
         with self._sub_lock:
             subs = list(self._subscribers)
         for sub in subs:
@@ -279,7 +277,8 @@ class FleetRuntime(threading.Thread):
         with self.db.session() as s, s.begin():
             applied = self._apply_changes(s, sim, changes, now)
             self._write_state(s, sim, now)
-        self._publish(self.snapshot(sim, applied))
+        if self._subscribers:
+            self._publish(self.snapshot(sim, applied))
         return sim.busy or bool(queued)
 
     def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:

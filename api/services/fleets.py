@@ -116,7 +116,7 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
     layout = session.get(LayoutRow, fleet.layout_id)
     assert layout is not None
     robots = list(session.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
-    events = list(
+    events = list(  # one snapshot (see Database.session): these are the events up to fleet.tick
         session.execute(
             select(TaskEventRow.id, TaskEventRow.task_id, TaskEventRow.status, TaskEventRow.robot_index, TaskEventRow.tick, TaskEventRow.note)
             .join(TaskRow, TaskRow.id == TaskEventRow.task_id)
