@@ -7,6 +7,7 @@ seed) → train, then evaluate greedily on 200 unseen episodes.
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -43,6 +44,8 @@ class Repetition:
     seed: int
     episodes: tuple[int, ...]
     eval_episodes: int = 200
+    hyperparameters: str = ""
+    """JSON of the configuration's hyperparameters: part of the cache key, so an edited configuration is rerun."""
 
 
 @dataclass
@@ -101,7 +104,8 @@ def table12_repetitions(
             raise ValueError(f"config: unknown configuration {config!r} (expected one of {', '.join(CONFIGS)})")
         for strategy in strategies:
             sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES[strategy])  # type: ignore[index]
-            reps.extend(Repetition(strategy, config, seed, sched) for seed in range(seeds))
+            hp = json.dumps(asdict(CONFIGS[config]), sort_keys=True)
+            reps.extend(Repetition(strategy, config, seed, sched, hyperparameters=hp) for seed in range(seeds))
     return reps
 
 
