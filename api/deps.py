@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hmac
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
@@ -56,11 +56,11 @@ def key_matches(settings: Settings, presented: str | None) -> bool:
     return presented is not None and hmac.compare_digest(presented.encode(), settings.api_key.encode())
 
 
-def presented_key(headers: dict[str, str] | object, query_key: str | None = None) -> str | None:
-    get = getattr(headers, "get")  # noqa: B009 - Starlette Headers and dicts alike
-    key: str | None = get("x-api-key")
+def presented_key(headers: Mapping[str, str], query_key: str | None = None) -> str | None:
+    """The key a client sent: X-API-Key, else Authorization: Bearer, else (WebSocket) ?api_key=."""
+    key = headers.get("x-api-key")
     if key is None:
-        auth: str | None = get("authorization")
+        auth = headers.get("authorization")
         if auth and auth.lower().startswith("bearer "):
             key = auth[7:].strip()
     return key if key is not None else query_key

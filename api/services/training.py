@@ -26,8 +26,12 @@ from api.errors import Conflict, Invalid, NotFound
 from api.models import LayoutRow, TrainingRunRow
 from api.schemas import TrainingRunCreate
 from api.services.layouts import default_layout_row, get_layout
+from api.services.policies import store_policy
 from api.settings import Settings
 from curricula.manager import Progress
+from curricula.stages import make_strategy
+from curricula.train import train_policy
+from warehouse.layout import parse_layout
 
 log = logging.getLogger("api.training")
 PROGRESS_SECONDS = 0.25
@@ -36,8 +40,6 @@ ACTIVE = ("queued", "running")
 
 def create_run(session: Session, body: TrainingRunCreate, settings: Settings, owner: str) -> TrainingRunRow:
     """Validate and store a queued run leased to this process. Commits."""
-    from curricula.stages import make_strategy
-
     layout = get_layout(session, body.layout_id) if body.layout_id is not None else default_layout_row(session)
     try:
         make_strategy(body.strategy, tuple(body.episodes) if body.episodes is not None else None)
@@ -155,9 +157,6 @@ class _Abandon(Exception):
 
 def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) -> str:
     """Train one run to the end; returns its final status. Runs in a spawned worker process."""
-    from curricula.train import train_policy
-    from warehouse.layout import parse_layout
-
     db = Database(database_url)
     try:
         with db.transaction() as s:
@@ -213,8 +212,6 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             if result.cancelled:
                 _finish(s, run_id, owner, "cancelled")
                 return "cancelled"
-            from api.services.policies import store_policy
-
             data = policy.to_bytes()
             row, _ = store_policy(s, data, policy, f"run{run_id}-{strategy}-seed{seed}", training_run_id=run_id)
             if row.layout_id != layout_id:  # pragma: no cover - same text, same row
