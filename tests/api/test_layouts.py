@@ -44,3 +44,17 @@ def test_invalid_layout_names_line_and_column_and_writes_nothing(client, row_cou
 def test_unknown_layout_is_404(client):
     r = client.get("/layouts/999")
     assert r.status_code == 404 and "999" in r.json()["detail"]
+
+
+def test_openapi_documents_every_endpoint(client):
+    spec = client.get("/openapi.json").json()
+    paths = spec["paths"]
+    for path, methods in {
+        "/healthz": {"get"}, "/layouts": {"get", "post"}, "/layouts/{layout_id}": {"get"},
+        "/policies": {"get", "post"}, "/policies/{policy_id}": {"get"}, "/policies/{policy_id}/file": {"get"},
+        "/training-runs": {"get", "post"}, "/training-runs/{run_id}": {"get"}, "/training-runs/{run_id}/cancel": {"post"},
+        "/fleets": {"get", "post"}, "/fleets/{fleet_id}": {"get"},
+        "/tasks": {"get", "post"}, "/tasks/{task_id}": {"get"}, "/tasks/{task_id}/cancel": {"post"},
+    }.items():
+        assert methods <= set(paths[path]), path
+    assert client.get("/docs").status_code == 200
