@@ -7,8 +7,9 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, WebSocketException, status
 from sqlalchemy.orm import Session
+from starlette.requests import HTTPConnection
 
 from api.db import Database
 from api.errors import Unauthorized
@@ -66,10 +67,15 @@ def presented_key(headers: Mapping[str, str], query_key: str | None = None) -> s
     return key if key is not None else query_key
 
 
-def require_api_key(request: Request) -> None:
-    settings = request.app.state.warehouse.settings
-    if not key_matches(settings, presented_key(request.headers)):
-        raise Unauthorized("missing or wrong API key (send X-API-Key or Authorization: Bearer)", field="X-API-Key")
+def require_api_key(conn: HTTPConnection) -> None:
+    """Router dependency: the API key, when one is configured (WebSockets may also pass ?api_key=)."""
+    settings = conn.app.state.warehouse.settings
+    websocket = conn.scope["type"] == "websocket"
+    if key_matches(settings, presented_key(conn.headers, conn.query_params.get("api_key") if websocket else None)):
+        return
+    if websocket:
+        raise WebSocketException(code=status.WS_1008_POLICY_VIOLATION, reason="missing or wrong API key")
+    raise Unauthorized("missing or wrong API key (send X-API-Key or Authorization: Bearer)", field="X-API-Key")
 
 
 ApiKeyDep = Depends(require_api_key)

@@ -10,6 +10,5 @@ ROUTERS: tuple[APIRouter, ...] = (
     policies.router,
     training_runs.router,
     fleets.router,
-    fleets.ws_router,
     tasks.router,
 )

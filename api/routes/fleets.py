@@ -6,13 +6,12 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import ApiKeyDep, AppState, SessionDep, StateDep, key_matches, presented_key
+from api.deps import ApiKeyDep, AppState, SessionDep, StateDep
 from api.errors import NotFound
 from api.schemas import FleetCreate, FleetDetail, FleetOut
 from api.services import fleets as service
 
 router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep])
-ws_router = APIRouter(prefix="/fleets", tags=["fleets"])
 
 
 @router.post("", response_model=FleetDetail, status_code=status.HTTP_201_CREATED)
@@ -45,13 +44,10 @@ def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any]
         return service.stream_message_from_db(s, fleet_id, after)
 
 
-@ws_router.websocket("/{fleet_id}/stream")
+@router.websocket("/{fleet_id}/stream")
 async def stream(websocket: WebSocket, fleet_id: int) -> None:
     """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick."""
     state: AppState = websocket.app.state.warehouse
-    if not key_matches(state.settings, presented_key(websocket.headers, websocket.query_params.get("api_key"))):
-        await websocket.close(code=4401, reason="missing or wrong API key")
-        return
     await websocket.accept()
     try:
         snap = await run_in_threadpool(_snapshot, state, fleet_id)
