@@ -16,7 +16,14 @@ import numpy as np
 
 from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
-from warehouse.sim import N_ACTIONS, SUCCESS, UniformStream, WarehouseConfig, WarehouseSim, contested_bits
+from warehouse.sim import (
+    N_ACTIONS,
+    SUCCESS,
+    UniformStream,
+    WarehouseConfig,
+    WarehouseSim,
+    contested_bits,
+)
 
 REVERSE = (1, 0, 3, 2)
 """The action that undoes each action (up/down, left/right)."""
