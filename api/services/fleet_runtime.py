@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
-from api.services.simulator import (
+from warehouse.fleet import (
     CANCELLED,
     COMPLETED,
     FAILED,

@@ -13,7 +13,7 @@ from api.errors import Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskRow
 from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
 from api.services.policies import get_policy
-from api.services.simulator import IDLE, IN_FLIGHT, TASK_STATUSES
+from warehouse.fleet import IDLE, IN_FLIGHT, TASK_STATUSES
 from api.settings import Settings
 from warehouse.layout import parse_layout
 

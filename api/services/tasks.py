@@ -20,7 +20,7 @@ from api.db import utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
 from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
-from api.services.simulator import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
+from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 from api.settings import Settings
 
 MAX_PAGE = 500

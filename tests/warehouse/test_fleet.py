@@ -3,14 +3,17 @@
 import numpy as np
 import pytest
 
-from api.services.simulator import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, TaskState
+from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, TaskState
 from warehouse.layout import default_layout, parse_layout
 from warehouse.policy import load_policy_bytes
 
 
 @pytest.fixture(scope="module")
-def policy(policy_bytes):
-    return load_policy_bytes(policy_bytes)
+def policy():
+    from curricula.train import train_policy
+
+    trained, _ = train_policy(default_layout(), episodes=(5, 5, 5, 5), seed=0)
+    return load_policy_bytes(trained.to_bytes())
 
 
 def _run(sim, tasks, max_ticks=20000, check=None):
@@ -113,3 +116,33 @@ def test_one_cell_aisles_with_humans_do_not_deadlock():
     done, _ = _run(sim, tasks, check=_safety_check)
     assert len(done) == 40 and set(done.values()) == {COMPLETED}
     assert sim.collisions == 0
+
+
+def test_baseline_planner_fleet_needs_no_policy_and_never_collides():
+    from warehouse.fleet import COMPLETED, FleetSim, QueuedTask
+    from warehouse.layout import default_layout
+
+    lay = default_layout()
+    sim = FleetSim.new(lay, None, 3, 2, seed=4, planner="baseline")
+    queue = [QueuedTask(id=k, desk=k % 3, goal=(k * 2) % 3, attempts=0, max_attempts=3) for k in range(10)]
+    done: set[int] = set()
+    for _ in range(3000):
+        changes = sim.tick(queue)
+        assigned = {c.task_id for c in changes if c.status == "assigned"}
+        queue = [q for q in queue if q.id not in assigned]
+        done |= {c.task_id for c in changes if c.status == COMPLETED}
+        assert sim.collisions == 0
+        if len(done) == 10:
+            break
+    assert len(done) == 10
+    assert sum(r.deliveries for r in sim.robots) == 10
+
+
+def test_qtable_planner_needs_a_policy():
+    import pytest
+
+    from warehouse.fleet import FleetSim
+    from warehouse.layout import default_layout
+
+    with pytest.raises(ValueError, match="policy"):
+        FleetSim.new(default_layout(), None, 3, 2, seed=0)

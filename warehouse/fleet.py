@@ -1,4 +1,4 @@
-"""The served fleet simulation: robots acting on their Q-tables behind a safety layer, humans walking.
+"""The fleet simulation the service runs: robots acting on their Q-tables behind a safety layer, humans walking.
 
 Pure logic, no database: `FleetSim.tick` takes the queued tasks and the
 cancelled task ids and returns the task status changes of the tick; the
@@ -14,12 +14,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
+from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import REVERSE, greedy
 from warehouse.sim import N_ACTIONS, contested_bits, move_humans
@@ -30,6 +31,8 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
+Planner = Literal["qtable", "baseline"]
+PLANNERS: tuple[Planner, ...] = ("qtable", "baseline")
 
 
 @dataclass
@@ -103,7 +106,8 @@ class FleetSim:
     """State and rules of one live fleet."""
 
     layout: Layout
-    policy: Policy
+    policy: Policy | None
+    """The Q-tables robots act on (not needed by the baseline planner)."""
     robots: list[RobotState]
     humans: list[int]
     rng: np.random.Generator
@@ -112,16 +116,26 @@ class FleetSim:
     human_move_prob: float = 0.5
     fallback_after: int = 6
     stuck_after: int = 400
+    planner: Planner = "qtable"
+    """Who chooses the moves: the stored Q-tables, or the baseline prioritised space-time A* planner."""
     _tables: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
         lay = self.layout
-        self.encoding: StateEncoding = self.policy.encoding
-        hp = self.policy.hyperparameters
-        self._with_occ = self.encoding.occupancy_states > 1
-        self._dyn_mask = hp.dynamic_mask
-        self._use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
-        self._no_rev = hp.no_reversal
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner: expected one of {', '.join(PLANNERS)}, got {self.planner!r}")
+        self._controller = BaselineController(lay) if self.planner == "baseline" else None
+        if self.policy is None:
+            if self.planner == "qtable":
+                raise ValueError("policy: the qtable planner needs a policy")
+            self._with_occ = self._dyn_mask = self._use_mask = self._no_rev = False
+        else:
+            self.encoding: StateEncoding = self.policy.encoding
+            hp = self.policy.hyperparameters
+            self._with_occ = self.encoding.occupancy_states > 1
+            self._dyn_mask = hp.dynamic_mask
+            self._use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
+            self._no_rev = hp.no_reversal
         self._nbrs = lay.neighbours
         self._shelf: list[bool] = lay.shelf_mask.tolist()
         desk_cells = {lay.index(d) for d in lay.desks}
@@ -129,14 +143,14 @@ class FleetSim:
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
-        self._tables = [self.policy.table_for(r.index) for r in self.robots]
+        self._tables = [self.policy.table_for(r.index) for r in self.robots] if self.policy is not None else []
 
     # ------------------------------------------------------------ construction
     @classmethod
     def new(
         cls,
         layout: Layout,
-        policy: Policy,
+        policy: Policy | None,
         n_robots: int,
         n_humans: int,
         seed: int,
@@ -271,6 +285,8 @@ class FleetSim:
         return s, mask
 
     def _plan(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
+        if self._controller is not None:
+            return self._plan_baseline(t, changes)
         occ = self._occupancy()
         robot_at = [-1] * self.layout.n_cells
         for r in self.robots:
@@ -282,13 +298,7 @@ class FleetSim:
             dest = self.destination(r)
             if dest is None:
                 continue
-            d = self._dist[dest][r.cell]
-            if r.best_distance < 0 or d < r.best_distance:
-                r.best_distance, r.stall = d, 0
-            else:
-                r.stall += 1
-            if r.stall >= self.stuck_after:
-                self._give_up(r, t, changes)
+            if self._stuck(r, dest, t, changes):
                 continue
             wanted.add(self._dest_cells[dest])
             if r.stall >= self.fallback_after:
@@ -313,6 +323,36 @@ class FleetSim:
                     free = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
                 if free:
                     intents[r.index] = _Intent(free[int(self.rng.integers(len(free)))], step_aside=True)
+        return intents
+
+    def _stuck(self, r: RobotState, dest: int, t: int, changes: list[TaskChange]) -> bool:
+        """Track the robot's progress on its leg; after `stuck_after` ticks without any, give its task up."""
+        steps_left = self._dist[dest][r.cell]
+        if r.best_distance < 0 or steps_left < r.best_distance:
+            r.best_distance, r.stall = steps_left, 0
+        else:
+            r.stall += 1
+        if r.stall >= self.stuck_after:
+            self._give_up(r, t, changes)
+            return True
+        return False
+
+    def _plan_baseline(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
+        """Moves from the baseline planner (it also moves idle robots out of the way)."""
+        assert self._controller is not None
+        for r in self.robots:
+            dest = self.destination(r)
+            if dest is None:
+                continue
+            self._stuck(r, dest, t, changes)
+        dests = [-1 if (k := self.destination(r)) is None else self._dest_cells[k] for r in self.robots]
+        actions = self._controller.actions([r.cell for r in self.robots], dests, list(self.humans))
+        intents: list[_Intent | None] = [None] * len(self.robots)
+        for r, a in zip(self.robots, actions, strict=True):
+            if a is not None:
+                intents[r.index] = _Intent(a, step_aside=r.task is None)
+            elif r.task is not None:
+                r.waits += 1
         return intents
 
     def _open(self, cell: int, human_cells: set[int], robot_at: list[int]) -> bool:
