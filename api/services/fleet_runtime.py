@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.settings import Settings
 from warehouse.fleet import (
     CANCELLED,
     COMPLETED,
@@ -35,7 +36,6 @@ from warehouse.fleet import (
     TaskChange,
     TaskState,
 )
-from api.settings import Settings
 from warehouse.layout import Layout, parse_layout
 from warehouse.policy import Policy, load_policy_bytes
 

@@ -13,8 +13,8 @@ from api.errors import Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskRow
 from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
 from api.services.policies import get_policy
-from warehouse.fleet import IDLE, IN_FLIGHT, TASK_STATUSES
 from api.settings import Settings
+from warehouse.fleet import IDLE, IN_FLIGHT, TASK_STATUSES
 from warehouse.layout import parse_layout
 
 

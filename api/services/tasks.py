@@ -20,8 +20,8 @@ from api.db import utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
 from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
-from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 from api.settings import Settings
+from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 
 MAX_PAGE = 500
 

@@ -316,3 +316,111 @@ def test_render_modes() -> None:
     with pytest.warns(UserWarning, match="render_mode"):
         assert silent.render() is None
     silent.close()
+
+
+# ----------------------------------------------------------------- the two observation paths
+# `WarehouseEnv.vectorise_from` switches between a Python loop per robot and whole-grid numpy
+# planes; these force each path on crowded floors and hold both to the core and to each other.
+ALWAYS_NUMPY, NEVER_NUMPY = 0, 10**9
+CROWDED: tuple[WarehouseConfig, ...] = (
+    WarehouseConfig(stage=1, robots=12, max_steps=40),
+    WarehouseConfig(stage=2, robots=30, max_steps=40),
+    WarehouseConfig(stage=3, robots=40, max_steps=60),
+    WarehouseConfig(stage=4, robots=3, humans=2, max_steps=60),
+    WarehouseConfig(stage=4, robots=25, humans=2, random_starts=True, max_steps=80),
+)
+
+
+@pytest.mark.parametrize("vectorise_from", (ALWAYS_NUMPY, NEVER_NUMPY))
+@pytest.mark.parametrize("encoding", ("cell-dest-occ4", "cell-dest"))
+@pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
+def test_both_observation_paths_equal_the_core(
+    config: WarehouseConfig, encoding: Any, vectorise_from: int
+) -> None:
+    for radius in (0, 2):
+        e = WarehouseEnv(config, encoding=encoding, view_radius=radius)
+        e.vectorise_from = vectorise_from
+        sim = WarehouseSim(config)
+        code = StateEncoding.for_layout(encoding, config.layout)
+        # Mostly legal moves, so that crowds stay on the floor for a while.
+        rng = np.random.default_rng(7)
+        for episode in range(3):
+            obs, infos = e.reset(seed=episode)
+            sim.reset(seed=episode)
+            live = list(range(sim.n_robots))
+            check_matches(e, sim, code, obs, infos, live)
+            while e.agents:
+                actions = []
+                for i in range(sim.n_robots):
+                    allowed = [a for a, ok in enumerate(sim.static_mask(i)) if ok]
+                    actions.append(int(rng.choice(allowed)) if allowed else 0)
+                obs, rewards, terms, truncs, infos = e.step(
+                    {f"robot_{i}": actions[i] for i in live}
+                )
+                expected_rewards = sim.step(actions)
+                assert rewards == {f"robot_{i}": expected_rewards[i] for i in live}
+                assert terms == {f"robot_{i}": not sim.active[i] for i in live}
+                assert truncs == {f"robot_{i}": sim.truncated and sim.active[i] for i in live}
+                check_matches(e, sim, code, obs, infos, live)
+                assert all(type(o["state"]) is int for o in obs.values())
+                live = [i for i in live if sim.active[i] and not sim.truncated]
+
+
+@pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
+def test_both_observation_paths_give_the_same_rollout(config: WarehouseConfig) -> None:
+    runs = []
+    for vectorise_from in (ALWAYS_NUMPY, NEVER_NUMPY):
+        e = WarehouseEnv(config)
+        e.vectorise_from = vectorise_from
+        runs.append(rollout(e, seed=3, action_seed=4, episodes=3))
+    assert len(runs[0]) == len(runs[1])
+    for step, (a, b) in enumerate(zip(*runs, strict=True)):
+        assert data_equivalence(a, b, exact=True), f"step {step} differs"
+
+
+TWO_ROBOTS = parse_layout(
+    """
+    D..G
+    RR..
+    ....
+    """.replace(" ", ""),
+    name="two-robots",
+)
+
+
+@pytest.mark.parametrize("vectorise_from", (ALWAYS_NUMPY, NEVER_NUMPY))
+def test_a_robot_that_left_sees_the_robot_that_took_its_cell(vectorise_from: int) -> None:
+    e = WarehouseEnv(WarehouseConfig(layout=TWO_ROBOTS, stage=4))
+    e.vectorise_from = vectorise_from
+    e.reset(seed=0)
+    # robot_0 walks off the grid and stays on (1, 0); robot_1 steps onto that cell.
+    obs, _, terms, _, infos = e.step({"robot_0": LEFT, "robot_1": LEFT})
+    assert terms == {"robot_0": True, "robot_1": False}
+    assert infos["robot_0"]["cell"] == infos["robot_1"]["cell"] == [1, 0]
+    assert obs["robot_0"]["local_view"][1, 2, 2] == 1
+    assert obs["robot_1"]["local_view"][1, 2, 2] == 0
+    for i, agent in enumerate(("robot_0", "robot_1")):
+        np.testing.assert_array_equal(obs[agent]["local_view"], brute_force_view(e.sim, i, 2))
+
+
+def test_observations_are_fresh_arrays_every_tick() -> None:
+    for vectorise_from in (ALWAYS_NUMPY, NEVER_NUMPY):
+        e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=5))
+        e.vectorise_from = vectorise_from
+        first, _ = e.reset(seed=0)
+        kept = {a: {k: np.copy(v) for k, v in o.items()} for a, o in first.items()}
+        second, *_ = e.step(dict.fromkeys(e.agents, DOWN))
+        for agent, o in first.items():
+            assert o["local_view"].flags.writeable and o["action_mask"].flags.writeable
+            assert not np.shares_memory(o["local_view"], second[agent]["local_view"])
+            assert not np.shares_memory(o["action_mask"], second[agent]["action_mask"])
+            np.testing.assert_array_equal(o["local_view"], kept[agent]["local_view"])
+
+
+def test_int_like_actions_are_accepted_as_before() -> None:
+    e = WarehouseEnv()
+    e.reset(seed=0)
+    _, rewards, *_ = e.step({"robot_0": np.int64(UP), "robot_1": 1.0, "robot_2": np.array(DOWN)})
+    assert e.sim.metrics[0].steps == 1 and set(rewards) == {"robot_0", "robot_1", "robot_2"}
+    with pytest.raises(ValueError, match="expected 0"):
+        e.step({agent: -1 for agent in e.agents})
