@@ -199,6 +199,36 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scalability(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from curricula import scalability as sc
+    from curricula.sweeps import run_sweep
+
+    robots = _range(args.robots)
+    if any(n < 1 for n in robots):
+        raise UsageError(f"--robots: every count must be at least 1, got {args.robots}")
+    if args.reps < 1 or args.deliveries < 1:
+        raise UsageError("--reps and --deliveries: must be at least 1")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = sc.scalability_runs(robots, [m.strip() for m in args.methods.split(",") if m.strip()], args.reps,
+                               args.deliveries, policy_dir=str(out / "policies"), via_service=args.via_service or "",
+                               scale=args.scale)
+    workers = 1 if args.via_service else args.workers
+    with tqdm(total=len(runs), unit="run", disable=args.quiet, file=sys.stderr) as bar:
+        results = run_sweep(sc.run_scalability, runs, sc.ScalabilityResult, backend=args.backend, workers=workers,
+                            cache_dir=_cache(args, out), on_done=lambda r: bar.update(1))
+    rows = sc.summarise(results)
+    md = sc.markdown(rows)
+    sc.write_csv(out / "scalability.csv", results)
+    (out / "scalability.md").write_text(md)
+    sc.plot(out / "scalability.png", rows)
+    print(md)
+    print(f"wrote {out / 'scalability.csv'}, {out / 'scalability.md'} and {out / 'scalability.png'}")
+    return 0
+
+
 # ----------------------------------------------------------------------- render
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
@@ -290,6 +320,17 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--scale", type=float, default=1.0)
     _sweep_options(ab)
     ab.set_defaults(func=cmd_ablation)
+
+    sc = xs.add_parser("scalability", help="2-7 robots deliver 10 objects: CL vs TL+CL vs the baseline planner")
+    sc.add_argument("--robots", default="2-7", help="a range like 2-7 or a list like 2,4,6")
+    sc.add_argument("--deliveries", type=int, default=10)
+    sc.add_argument("--reps", type=int, default=15)
+    sc.add_argument("--methods", default="cl,tl-cl,baseline")
+    sc.add_argument("--out", default="out/scalability")
+    sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service")
+    sc.add_argument("--scale", type=float, default=1.0, help="multiply the training schedule (smoke runs)")
+    _sweep_options(sc)
+    sc.set_defaults(func=cmd_scalability)
 
     r = sub.add_parser("render", help="render a greedy episode of a policy: PNG frame or GIF")
     r.add_argument("policy")

@@ -1,0 +1,248 @@
+"""The scalability experiment (thesis 4.6.4, Fig. 47): 2 to 7 robots deliver 10 objects; how long does it take?
+
+For each robot count, method and repetition: train the method's policy on
+the default warehouse with that many robots (or reuse the policy cached for
+that configuration and seed), then run the fleet simulation the service runs
+(`warehouse.fleet.FleetSim`, with its safety layer) on 10 delivery tasks
+drawn from the repetition's seed, all queued at tick 0, and measure the
+ticks and wall seconds until the last robot is back at its desk. Methods:
+``cl`` (curriculum alone: cl-increasing, 900/1400/1800/1900 with the table
+reused), ``tl-cl`` (the same schedule with transfer) and ``baseline``
+(prioritised space-time A*, no learning). The same repetition can run
+through the REST service (`via_service`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from curricula.stages import THESIS_SCHEDULES
+from curricula.train import train_policy
+from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask
+from warehouse.layout import Layout, default_layout, with_robot_starts
+from warehouse.policy import Policy, load_policy
+from warehouse.qlearning import QLearningConfig
+
+METHODS = ("cl", "tl-cl", "baseline")
+STRATEGY_OF = {"cl": "cl-increasing", "tl-cl": "tl-cl"}
+MAX_ATTEMPTS = 3
+
+
+@dataclass(frozen=True)
+class ScalabilityRun:
+    robots: int
+    method: str
+    rep: int
+    deliveries: int = 10
+    humans: int = 2
+    max_ticks: int = 5000
+    episodes: tuple[int, ...] = THESIS_SCHEDULES["tl-cl"]
+    hyperparameters: str = ""
+    """JSON of the learner's configuration (part of the cache key)."""
+    policy_dir: str = ""
+    """Where trained policies are kept for reuse ('' = do not keep them)."""
+    via_service: str = ""
+    """Base URL of a running service to run the deliveries through ('' = in process)."""
+
+
+@dataclass
+class ScalabilityResult:
+    robots: int
+    method: str
+    rep: int
+    deliveries_requested: int
+    deliveries_completed: int
+    ticks: int
+    """Ticks until every requested delivery was completed (or the limit)."""
+    sim_seconds: float
+    train_seconds: float
+    collisions: int
+    waits: int
+    fallbacks: int
+    requeued: int
+    finished: bool
+
+
+def scenario_layout(robots: int) -> Layout:
+    """The default warehouse with `robots` robot start cells (see `with_robot_starts`)."""
+    return with_robot_starts(default_layout(), robots)
+
+
+def delivery_tasks(layout: Layout, n: int, rep: int) -> list[tuple[int, int]]:
+    """`n` (desk, goal) pairs drawn from the repetition's seed (the same for every method)."""
+    rng = np.random.default_rng([3, rep])
+    return [(int(rng.integers(len(layout.desks))), int(rng.integers(len(layout.goals)))) for _ in range(n)]
+
+
+def _policy(run: ScalabilityRun, layout: Layout) -> tuple[Policy | None, float]:
+    if run.method == "baseline":
+        return None, 0.0
+    path = Path(run.policy_dir) / f"{run.method}-r{run.robots}-s{run.rep}.npz" if run.policy_dir else None
+    if path is not None and path.exists():
+        return load_policy(path, layout), 0.0
+    hp = QLearningConfig(**json.loads(run.hyperparameters)) if run.hyperparameters else QLearningConfig()
+    policy, result = train_policy(layout, STRATEGY_OF[run.method], run.episodes, seed=run.rep, robots=run.robots, hp=hp)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        policy.save(path)
+    return policy, result.wall_seconds
+
+
+def run_scalability(run: ScalabilityRun) -> ScalabilityResult:
+    """One repetition: (train or reuse), then deliver."""
+    if run.method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {run.method!r}")
+    layout = scenario_layout(run.robots)
+    policy, train_seconds = _policy(run, layout)
+    tasks = delivery_tasks(layout, run.deliveries, run.rep)
+    if run.via_service:
+        return _via_service(run, layout, policy, tasks, train_seconds)
+    sim = FleetSim.new(layout, policy, run.robots, run.humans, seed=run.rep,
+                       planner="baseline" if run.method == "baseline" else "qtable")
+    queue = [QueuedTask(id=k, desk=d, goal=g, attempts=0, max_attempts=MAX_ATTEMPTS) for k, (d, g) in enumerate(tasks)]
+    by_id = {q.id: q for q in queue}
+    ended: dict[int, str] = {}
+    requeued = 0
+    t0 = time.perf_counter()
+    while len(ended) < len(tasks) and sim.tick_count < run.max_ticks:
+        changes = sim.tick(queue)
+        for c in changes:
+            if c.status == "assigned":
+                queue = [q for q in queue if q.id != c.task_id]
+            elif c.status == QUEUED:
+                requeued += 1
+                old = by_id[c.task_id]
+                queue.append(QueuedTask(old.id, old.desk, old.goal, c.attempts, MAX_ATTEMPTS))
+            elif c.status in (COMPLETED, FAILED):
+                ended[c.task_id] = c.status
+    return ScalabilityResult(
+        robots=run.robots, method=run.method, rep=run.rep, deliveries_requested=len(tasks),
+        deliveries_completed=sum(1 for s in ended.values() if s == COMPLETED), ticks=sim.tick_count,
+        sim_seconds=time.perf_counter() - t0, train_seconds=train_seconds, collisions=sim.collisions,
+        waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
+        requeued=requeued, finished=len(ended) == len(tasks),
+    )
+
+
+def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tasks: list[tuple[int, int]],
+                 train_seconds: float) -> ScalabilityResult:
+    """The same repetition through the REST API with the Python client."""
+    from warehouse.client import Client
+
+    with Client(run.via_service) as client:
+        layout_out = client.create_layout(layout.text, name=layout.name)
+        policy_id = None
+        if policy is not None:
+            policy_id = client.upload_policy(policy.to_bytes(), name=f"{run.method}-r{run.robots}-s{run.rep}").id
+        fleet = client.create_fleet(  # type: ignore[call-arg]
+            policy_id=policy_id, layout_id=layout_out.id, robots=run.robots, humans=run.humans, seed=run.rep,
+            tick_rate_hz=0.0, planner="baseline" if run.method == "baseline" else "qtable",
+        )
+        t0 = time.perf_counter()
+        ids = [client.create_task(fleet_id=fleet.id, desk=d, goal=g).id for d, g in tasks]
+        deadline = 600.0
+        details = [client.wait(i, timeout=deadline) for i in ids]
+        seconds = time.perf_counter() - t0
+        state = client.get_fleet(fleet.id)
+    if state.totals is None:
+        raise RuntimeError(f"fleet {fleet.id}: the service returned no totals")
+    completed = [d for d in details if d.status == COMPLETED]
+    last_tick = max((e.tick for d in details for e in d.events), default=0)
+    first_tick = min((e.tick for d in details for e in d.events), default=0)
+    return ScalabilityResult(
+        robots=run.robots, method=run.method, rep=run.rep, deliveries_requested=len(tasks),
+        deliveries_completed=len(completed), ticks=last_tick - first_tick, sim_seconds=seconds,
+        train_seconds=train_seconds, collisions=state.totals.collisions, waits=state.totals.waits,
+        fallbacks=state.totals.fallbacks,
+        requeued=sum(1 for d in details for e in d.events if e.status == QUEUED) - len(details),
+        finished=len(completed) + sum(1 for d in details if d.status == FAILED) == len(details),
+    )
+
+
+def scalability_runs(robots: list[int], methods: list[str], reps: int, deliveries: int = 10,
+                     policy_dir: str = "", via_service: str = "", scale: float = 1.0) -> list[ScalabilityRun]:
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"--methods: unknown method {m!r} (expected some of {', '.join(METHODS)})")
+    hp = json.dumps(asdict(QLearningConfig()), sort_keys=True)
+    sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES["tl-cl"])
+    return [ScalabilityRun(n, m, rep, deliveries, episodes=sched, hyperparameters=hp, policy_dir=policy_dir,
+                           via_service=via_service)
+            for n in robots for m in methods for rep in range(reps)]
+
+
+def summarise(results: list[ScalabilityResult]) -> list[dict[str, Any]]:
+    rows = []
+    for n in sorted({r.robots for r in results}):
+        for m in METHODS:
+            group = [r for r in results if r.robots == n and r.method == m]
+            if not group:
+                continue
+            ticks = np.array([r.ticks for r in group], dtype=float)
+            rows.append({
+                "robots": n, "method": m, "reps": len(group),
+                "ticks_mean": float(ticks.mean()), "ticks_std": float(ticks.std(ddof=1)) if len(group) > 1 else 0.0,
+                "ticks_min": int(ticks.min()), "ticks_max": int(ticks.max()),
+                "completed": float(np.mean([r.deliveries_completed for r in group])),
+                "requested": group[0].deliveries_requested,
+                "per_100_ticks": float(np.mean([100.0 * r.deliveries_completed / max(r.ticks, 1) for r in group])),
+                "collisions": int(sum(r.collisions for r in group)),
+                "waits": float(np.mean([r.waits for r in group])),
+                "fallbacks": float(np.mean([r.fallbacks for r in group])),
+                "unfinished": sum(1 for r in group if not r.finished),
+                "sim_seconds": float(np.mean([r.sim_seconds for r in group])),
+            })
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| robots | method | reps | ticks to finish (mean ± std) | min–max | delivered | per 100 ticks "
+             "| collisions | waits | fallback steps | unfinished | sim s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['robots']} | {r['method']} | {r['reps']} | {r['ticks_mean']:.1f} ± {r['ticks_std']:.1f} | "
+            f"{r['ticks_min']}–{r['ticks_max']} | {r['completed']:.1f}/{r['requested']} | {r['per_100_ticks']:.2f} | "
+            f"{r['collisions']} | {r['waits']:.1f} | {r['fallbacks']:.1f} | {r['unfinished']} | {r['sim_seconds']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, results: list[ScalabilityResult]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(asdict(results[0])))
+        w.writeheader()
+        for r in results:
+            w.writerow(asdict(r))
+
+
+def plot(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Fig. 47 style: mean ticks to finish per robot count and method, with the spread."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for m, marker in zip(METHODS, "osD", strict=True):
+        sel = [r for r in rows if r["method"] == m]
+        if not sel:
+            continue
+        x = [r["robots"] for r in sel]
+        y = np.array([r["ticks_mean"] for r in sel])
+        err = np.array([r["ticks_std"] for r in sel])
+        ax.errorbar(x, y, yerr=err, marker=marker, capsize=3, label=m)
+    ax.set_xlabel("robots")
+    ax.set_ylabel("ticks to deliver all objects (mean ± std)")
+    ax.set_title("Scalability: 10 deliveries on the default warehouse")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
