@@ -206,13 +206,15 @@ def run_episodes(
     learn: bool = True,
     on_episode: Callable[[int, float, EpisodeStats], bool | None] | None = None,
     on_tick: Callable[[WarehouseSim], None] | None = None,
+    on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None = None,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
     Training uses ε-greedy with ε (and optionally α) decaying linearly over
     the episodes; `learn=False` acts greedily and changes nothing.
     `on_episode(index, epsilon, stats)` may return True to stop early;
-    `on_tick(sim)` sees the simulation after every reset and every step.
+    `on_tick(sim)` sees the simulation after every reset and every step;
+    `on_step(sim, actions, rewards)` after every step, with what was played.
     """
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
     n_dest = enc.n_destinations
@@ -281,6 +283,8 @@ def run_episodes(
             rewards = sim.step(actions)
             if on_tick is not None:
                 on_tick(sim)
+            if on_step is not None:
+                on_step(sim, actions, rewards)
             for k, i in enumerate(active):
                 last[i] = actions[i] if sim.leg[i] == legs[k] else -1
                 if sim.active[i]:

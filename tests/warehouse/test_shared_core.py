@@ -1,0 +1,39 @@
+"""The trainer and the PettingZoo env drive one simulation core: same seed, same transitions."""
+
+import numpy as np
+import pytest
+
+from curricula.train import train_policy
+from warehouse.env import WarehouseEnv
+from warehouse.qlearning import QLearningConfig, run_episodes
+from warehouse.sim import WarehouseConfig
+
+
+@pytest.mark.parametrize("stage,learn", [(4, False), (4, True), (3, True), (2, True)])
+def test_trainer_and_env_give_the_same_transitions(stage, learn):
+    policy, _ = train_policy(episodes=(30, 30, 30, 60), seed=3)
+    cfg = WarehouseConfig(layout=policy.layout, stage=stage)
+    hp = QLearningConfig()
+    played: list[tuple[list[int], list[float], list[int], list[int], list[bool]]] = []
+    start: list[tuple[list[int], list[int]]] = []
+
+    def record(sim, actions, rewards):
+        played.append((list(actions), list(rewards), list(sim.pos), list(sim.humans), list(sim.active)))
+
+    tables = policy.q_tables[: cfg.n_robots].copy()
+    run_episodes(tables, list(range(cfg.n_robots)), cfg, hp, 1, np.random.default_rng(11), learn=learn,
+                 on_step=record, on_tick=lambda sim: start.append((list(sim.pos), list(sim.humans))) if sim.t == 0 else None)
+    assert played, "the episode made no step"
+
+    env = WarehouseEnv(cfg)
+    env.reset(seed=11)
+    assert (list(env.sim.pos), list(env.sim.humans)) == start[0]
+    for actions, rewards, pos, humans, active in played:
+        live = list(env.agents)
+        _, env_rewards, terms, truncs, _ = env.step({a: actions[int(a.split("_")[1])] for a in live})
+        for a in live:
+            i = int(a.split("_")[1])
+            assert env_rewards[a] == rewards[i]
+            assert terms[a] == (not active[i])
+        assert list(env.sim.pos) == pos and list(env.sim.humans) == humans
+    assert env.sim.done and env.agents == []
