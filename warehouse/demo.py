@@ -1,7 +1,9 @@
-"""`warehouse demo`: train (or reuse) a policy, serve it, and watch a fleet make ten deliveries.
+"""`warehouse demo`: train (or reuse) a policy, evaluate and render it, serve it, and watch ten deliveries.
 
 Trains the default TL+CL curriculum unless `out_dir/policy.npz` exists (or
-`policy_path` is given), starts the service on a temporary SQLite database
+`policy_path` is given) and writes its learning curve
+(`out_dir/learning_curve.png`); evaluates the policy greedily on 200 unseen
+episodes and renders one (`out_dir/episode.gif`); then starts the service on a temporary SQLite database
 as a subprocess on a free loopback port, uploads the policy, creates a fleet
 of 3 robots and 2 humans, submits 10 deliveries through the Python client,
 waits for them, prints each task's robot and timeline and the fleet's
@@ -31,8 +33,14 @@ def _policy_file(policy_path: str | None, out: Path) -> Path:
         return path
     cached = out / "policy.npz"
     if cached.exists():
-        print(f"Reusing the cached policy {cached} (delete it to train again)")
-        return cached
+        from warehouse.policy import PolicyError, load_policy
+
+        try:
+            load_policy(cached)
+            print(f"Reusing the cached policy {cached} (delete it to train again)")
+            return cached
+        except PolicyError as exc:
+            print(f"The cached policy {cached} cannot be used ({exc}); training again")
     from curricula.train import train_policy
 
     print("Training the default TL+CL curriculum (900, 1400, 1800, 1900 episodes)...")
@@ -41,8 +49,55 @@ def _policy_file(policy_path: str | None, out: Path) -> Path:
     success = ", ".join(f"{s.final_success:.2f}" for s in result.stages)
     print(f"  trained in {time.monotonic() - started:.1f} s; moving success per stage: {success}")
     out.mkdir(parents=True, exist_ok=True)
-    policy.save(cached)
+    size = policy.save(cached)
+    print(f"  Q-tables {policy.nbytes / 2**20:.1f} MiB in memory, policy file {size / 1024:.0f} KiB")
+    _plot_curve(out / "learning_curve.png", result.curve, [s.spec.episodes for s in result.stages])
+    print(f"  learning curve: {out / 'learning_curve.png'}")
     return cached
+
+
+def _plot_curve(path: Path, curve: object, schedule: list[int]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from curricula.experiments import moving_mean
+
+    y = moving_mean(np.asarray(curve, dtype=float))
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(np.arange(1, len(y) + 1), y, linewidth=1.2)
+    ends = np.cumsum(schedule)[:-1]
+    ax.plot(ends, y[ends - 1], "o")
+    ax.set(xlabel="training episode", ylabel="success (last 10 episodes)", ylim=(-0.02, 1.02),
+           title="TL+CL training on the default warehouse; markers: stage changes")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _evaluate_and_render(policy_file: Path, out: Path) -> None:
+    import numpy as np
+
+    from warehouse.evaluation import evaluate
+    from warehouse.policy import load_policy
+    from warehouse.qlearning import run_episodes
+    from warehouse.render import frame_rgb, save_gif
+    from warehouse.sim import WarehouseConfig
+
+    policy = load_policy(policy_file)
+    ev = evaluate(policy, episodes=200, seed=0)
+    print(f"Greedy evaluation on 200 unseen episodes: success {ev.success_rate:.3f}, "
+          f"collisions {ev.collision_rate:.3f}, mean {ev.mean_steps:.1f} steps")
+    frames: list[np.ndarray] = []
+    env = WarehouseConfig(layout=policy.layout, stage=4, robots=int(policy.metadata["robots"]))
+    run_episodes(policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
+                 policy.hyperparameters, 1, np.random.default_rng([2, 0]), learn=False,
+                 on_tick=lambda sim: frames.append(frame_rgb(sim)))
+    save_gif(out / "episode.gif", frames)
+    print(f"Rendered a greedy episode ({len(frames)} frames): {out / 'episode.gif'}")
 
 
 def main(policy_path: str | None = None, out_dir: str = "out/demo") -> int:
@@ -53,6 +108,7 @@ def main(policy_path: str | None = None, out_dir: str = "out/demo") -> int:
     out = Path(out_dir)
     policy_file = _policy_file(policy_path, out)
     out.mkdir(parents=True, exist_ok=True)
+    _evaluate_and_render(policy_file, out)
     with tempfile.TemporaryDirectory(prefix="warehouse-demo-") as tmp:
         db_url = f"sqlite:///{tmp}/demo.db"
         log_path = out / "server.log"
