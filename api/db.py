@@ -134,15 +134,51 @@ def alembic_config(url: str) -> Any:
     return cfg
 
 
-def upgrade(url: str, revision: str = "head") -> None:
-    """Bring the schema at `url` up to `revision` (Alembic's upgrade, run programmatically)."""
+@contextmanager
+def migration_connection(engine: Engine) -> Iterator[Connection]:
+    """A connection inside one transaction, to run migrations on; commits on success.
+
+    On SQLite, foreign keys are off meanwhile and checked before the commit:
+    batch migrations recreate a table (copy, drop, rename), and dropping a
+    table that other rows reference fails while they are enforced. This is
+    SQLite's own procedure for schema changes (lang_altertable.html, "Making
+    Other Kinds Of Table Schema Changes"); the pragma only takes effect
+    outside a transaction, hence before BEGIN.
+    """
+    sqlite = engine.dialect.name == "sqlite"
+    with engine.connect() as connection:
+        if sqlite:
+            connection.connection.driver_connection.execute("PRAGMA foreign_keys=OFF")  # type: ignore[union-attr]
+        try:
+            with connection.begin():
+                yield connection
+                if sqlite:
+                    broken = connection.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+                    if broken:
+                        raise RuntimeError(f"the migration left rows whose foreign keys point nowhere: {broken[:5]}")
+        finally:
+            if sqlite:
+                connection.connection.driver_connection.execute("PRAGMA foreign_keys=ON")  # type: ignore[union-attr]
+
+
+def _alembic(url: str, action: str, revision: str) -> None:
     from alembic import command
 
     engine = make_engine(url)
     try:
-        with engine.begin() as connection:
+        with migration_connection(engine) as connection:
             cfg = alembic_config(url)
             cfg.attributes["connection"] = connection
-            command.upgrade(cfg, revision)
+            getattr(command, action)(cfg, revision)
     finally:
         engine.dispose()
+
+
+def upgrade(url: str, revision: str = "head") -> None:
+    """Bring the schema at `url` up to `revision` (Alembic's upgrade, run programmatically)."""
+    _alembic(url, "upgrade", revision)
+
+
+def downgrade(url: str, revision: str) -> None:
+    """Take the schema at `url` back down to `revision` (Alembic's downgrade)."""
+    _alembic(url, "downgrade", revision)

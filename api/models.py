@@ -81,7 +81,10 @@ class FleetRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     layout_id: Mapped[int] = mapped_column(ForeignKey("layouts.id"))
-    policy_id: Mapped[int] = mapped_column(ForeignKey("policies.id"))
+    policy_id: Mapped[int | None] = mapped_column(ForeignKey("policies.id"), default=None)
+    """The Q-tables robots act on; None for a baseline fleet started from a layout alone."""
+    planner: Mapped[str] = mapped_column(String(20), default="qtable", server_default="qtable")
+    """warehouse.fleet.Planner: "qtable" or "baseline"."""
     n_robots: Mapped[int]
     n_humans: Mapped[int]
     tick_rate_hz: Mapped[float | None] = mapped_column(default=None)

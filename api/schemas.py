@@ -5,7 +5,10 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic_core import PydanticCustomError
+
+from warehouse.fleet import Planner
 
 TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning", "completed", "cancelled", "failed"]
 RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
@@ -99,12 +102,49 @@ class TrainingRunOut(ORMModel):
 
 # ---------------------------------------------------------------- fleets
 class FleetCreate(BaseModel):
-    policy_id: int
-    layout_id: int | None = Field(default=None, description="Must be the policy's layout; the policy's layout when omitted.")
+    # Either a policy, or the baseline planner with a layout (field order matters: each check reads the fields before it).
+    model_config = ConfigDict(
+        json_schema_extra={
+            "anyOf": [
+                {"required": ["policy_id"], "properties": {"policy_id": {"type": "integer"}}},
+                {"required": ["planner", "layout_id"],
+                 "properties": {"planner": {"const": "baseline"}, "layout_id": {"type": "integer"}}},
+            ]
+        }
+    )
+
+    planner: Planner = Field(
+        default="qtable",
+        description="Who chooses the robots' moves: 'qtable', each robot's Q-table from the policy; 'baseline', a "
+        "prioritised space-time A* planner with a reservation table, which needs no policy. The safety layer applies to both.",
+    )
+    policy_id: int | None = Field(
+        default=None, validate_default=True,
+        description="The stored policy the robots act on. Required with planner 'qtable'; optional with 'baseline'.",
+    )
+    layout_id: int | None = Field(
+        default=None, validate_default=True,
+        description="With a policy: must be the policy's layout (the policy's layout when omitted). "
+        "Required with planner 'baseline' and no policy.",
+    )
     robots: int = Field(default=3, ge=1)
     humans: int = Field(default=2, ge=0)
     tick_rate_hz: float | None = Field(default=None, ge=0.0, le=1000.0, description="Ticks per second; 0 = as fast as possible; the service default when omitted.")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+    @field_validator("policy_id")
+    @classmethod
+    def _qtable_needs_a_policy(cls, value: int | None, info: ValidationInfo) -> int | None:
+        if value is None and info.data.get("planner") == "qtable":
+            raise PydanticCustomError("missing", "Field required with planner 'qtable' (only planner 'baseline' runs without a policy)")
+        return value
+
+    @field_validator("layout_id")
+    @classmethod
+    def _no_policy_needs_a_layout(cls, value: int | None, info: ValidationInfo) -> int | None:
+        if value is None and info.data.get("planner") == "baseline" and "policy_id" in info.data and info.data["policy_id"] is None:
+            raise PydanticCustomError("missing", "Field required with planner 'baseline' when policy_id is omitted")
+        return value
 
 
 class RobotOut(BaseModel):
@@ -134,7 +174,8 @@ class FleetTotals(BaseModel):
 class FleetOut(BaseModel):
     id: int
     layout_id: int
-    policy_id: int
+    planner: Planner
+    policy_id: int | None = Field(description="Null for a baseline fleet started without a policy.")
     n_robots: int
     n_humans: int
     tick_rate_hz: float

@@ -5,6 +5,7 @@
     with Client("http://127.0.0.1:8000") as api:
         policy = api.upload_policy("out/policy.npz")
         fleet = api.create_fleet(policy.id, robots=3, humans=2)
+        # or, with no policy: api.create_fleet(planner="baseline", layout_id=api.create_layout(text).id)
         task = api.create_task(fleet.id, desk=0, goal=2)
         done = api.wait(task.id, timeout=60)
         print(done.status, [(e.status, e.tick) for e in done.events])
@@ -24,13 +25,15 @@ from collections.abc import AsyncIterator, Iterator
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Literal, TypeVar
 
 import httpx
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 TERMINAL_STATUSES = frozenset({"completed", "cancelled", "failed"})
 TRAINING_TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+Planner = Literal["qtable", "baseline"]
+"""Who moves a fleet's robots: its policy's Q-tables, or the baseline space-time A* planner (no policy needed)."""
 
 
 class ApiError(Exception):
@@ -132,7 +135,8 @@ class FleetTotals(_Model):
 class Fleet(_Model):
     id: int
     layout_id: int
-    policy_id: int
+    planner: str = "qtable"
+    policy_id: int | None = None
     n_robots: int
     n_humans: int
     tick_rate_hz: float
@@ -282,8 +286,10 @@ class _Calls:
         return _Call("POST", f"/training-runs/{run_id}/cancel", _A_RUN)
 
     @staticmethod
-    def create_fleet(policy_id: int, robots: int, humans: int, layout_id: int | None, tick_rate_hz: float | None, seed: int) -> _Call[Fleet]:
-        body = _drop_none({"policy_id": policy_id, "robots": robots, "humans": humans, "layout_id": layout_id,
+    def create_fleet(
+        policy_id: int | None, robots: int, humans: int, layout_id: int | None, tick_rate_hz: float | None, seed: int, planner: Planner
+    ) -> _Call[Fleet]:
+        body = _drop_none({"planner": planner, "policy_id": policy_id, "robots": robots, "humans": humans, "layout_id": layout_id,
                            "tick_rate_hz": tick_rate_hz, "seed": seed})
         return _Call("POST", "/fleets", _A_FLEET, json=body)
 
@@ -435,10 +441,11 @@ class Client:
 
     # -- fleets
     def create_fleet(
-        self, policy_id: int, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
-        tick_rate_hz: float | None = None, seed: int = 0,
+        self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
+        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
     ) -> Fleet:
-        return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed))
+        """Start a fleet. Planner "qtable" needs `policy_id`; "baseline" needs `policy_id` or `layout_id`."""
+        return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
 
     def list_fleets(self) -> list[Fleet]:
         return self._run(_Calls.list_fleets())
@@ -568,10 +575,10 @@ class AsyncClient:
         return await self._run(_Calls.cancel_training_run(run_id))
 
     async def create_fleet(
-        self, policy_id: int, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
-        tick_rate_hz: float | None = None, seed: int = 0,
+        self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
+        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
     ) -> Fleet:
-        return await self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed))
+        return await self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
 
     async def list_fleets(self) -> list[Fleet]:
         return await self._run(_Calls.list_fleets())

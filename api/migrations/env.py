@@ -5,7 +5,7 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import Connection
 
-from api.db import make_engine
+from api.db import make_engine, migration_connection
 from api.models import Base
 
 config = context.config
@@ -41,9 +41,8 @@ def run_migrations_online() -> None:
         url = get_settings().database_url
     engine = make_engine(url)
     try:
-        with engine.connect() as conn:
+        with migration_connection(engine) as conn:
             _run(conn)
-            conn.commit()
     finally:
         engine.dispose()
 

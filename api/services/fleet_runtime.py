@@ -1,5 +1,8 @@
 """Live fleets: one thread per fleet ticks its `FleetSim` and writes every tick to the database.
 
+The sim is rebuilt from the fleet row (planner, policy if any, layout), its robots and
+their tasks, so a fleet comes back after a restart exactly as it was created.
+
 Each tick is one transaction: the task status changes (each an UPDATE
 conditioned on the status the fleet last saw, so a cancel from another
 request or process always wins), their events, the robots and the fleet row
@@ -23,6 +26,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.services.fleets import stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
     CANCELLED,
@@ -146,7 +150,9 @@ class FleetRuntime(threading.Thread):
             if fleet is None:
                 raise LookupError(f"fleet {self.fleet_id} is not in the database")
             layout = self.cache.layout(s, fleet.layout_id)
-            policy = self.cache.policy(s, fleet.policy_id)
+            planner = stored_planner(fleet)
+            # A baseline fleet started from a layout alone has no policy; one started from a policy keeps it.
+            policy = self.cache.policy(s, fleet.policy_id) if fleet.policy_id is not None else None
             if fleet.tick_rate_hz is not None:
                 self.rate = fleet.tick_rate_hz
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
@@ -170,6 +176,7 @@ class FleetRuntime(threading.Thread):
                 rng=np.random.default_rng(fleet.seed), tick_count=fleet.tick,
                 collisions=fleet.collisions, human_move_prob=self.settings.human_move_prob,
                 fallback_after=self.settings.fallback_after_ticks, stuck_after=self.settings.stuck_after_ticks,
+                planner=planner,
             )
             if fleet.rng_state is not None:
                 sim.set_rng_state(fleet.rng_state)

@@ -12,23 +12,16 @@ from api.db import utcnow
 from api.errors import Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskRow
 from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
+from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
-from warehouse.fleet import IDLE, IN_FLIGHT, TASK_STATUSES
+from warehouse.fleet import IDLE, IN_FLIGHT, PLANNERS, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
 
 
 def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner: str) -> FleetRow:
     """Validate and store a fleet owned (leased) by this process. Commits."""
-    policy = get_policy(session, body.policy_id)
-    if body.layout_id is not None and body.layout_id != policy.layout_id:
-        if session.get(LayoutRow, body.layout_id) is None:
-            raise NotFound(f"no layout with id {body.layout_id}", field="layout_id")
-        raise Invalid(
-            f"policy {policy.id} was trained on layout {policy.layout_id}, not on layout {body.layout_id}", field="layout_id"
-        )
-    layout = session.get(LayoutRow, policy.layout_id)
-    assert layout is not None
+    layout, policy_id = _layout_and_policy(session, body)
     if body.robots > layout.n_robot_starts:
         raise Invalid(f"{body.robots} robots but the layout has {layout.n_robot_starts} robot start cells ('R')", field="robots")
     if body.humans > layout.n_human_starts:
@@ -36,7 +29,7 @@ def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner:
     lay = parse_layout(layout.text)
     now = utcnow()
     fleet = FleetRow(
-        layout_id=layout.id, policy_id=policy.id, n_robots=body.robots, n_humans=body.humans,
+        layout_id=layout.id, policy_id=policy_id, planner=body.planner, n_robots=body.robots, n_humans=body.humans,
         tick_rate_hz=body.tick_rate_hz, seed=body.seed, status="running", tick=0,
         humans=[lay.index(c) for c in lay.human_starts[: body.humans]], owner=owner,
         lease_until=now + timedelta(seconds=settings.lease_seconds), created_at=now, updated_at=now,
@@ -49,6 +42,32 @@ def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner:
     return fleet
 
 
+def _layout_and_policy(session: Session, body: FleetCreate) -> tuple[LayoutRow, int | None]:
+    """The layout the fleet runs on and its policy id: the policy's layout, or (baseline, no policy) the one named."""
+    if body.policy_id is None:
+        if body.planner != "baseline" or body.layout_id is None:  # FleetCreate refuses these; callers may bypass it
+            field = "policy_id" if body.planner != "baseline" else "layout_id"
+            raise Invalid(f"required with planner {body.planner!r}", field=field)
+        return get_layout(session, body.layout_id), None
+    policy = get_policy(session, body.policy_id)
+    if body.layout_id is not None and body.layout_id != policy.layout_id:
+        get_layout(session, body.layout_id)
+        raise Invalid(
+            f"policy {policy.id} was trained on layout {policy.layout_id}, not on layout {body.layout_id}", field="layout_id"
+        )
+    layout = session.get(LayoutRow, policy.layout_id)
+    assert layout is not None
+    return layout, policy.id
+
+
+def stored_planner(fleet: FleetRow) -> Planner:
+    """The fleet row's planner, checked (the column is a plain string)."""
+    for planner in PLANNERS:
+        if fleet.planner == planner:
+            return planner
+    raise ValueError(f"fleet {fleet.id}: unknown planner {fleet.planner!r} in the database")
+
+
 def get_fleet_row(session: Session, fleet_id: int, field: str = "fleet_id") -> FleetRow:
     fleet = session.get(FleetRow, fleet_id)
     if fleet is None:
@@ -58,7 +77,7 @@ def get_fleet_row(session: Session, fleet_id: int, field: str = "fleet_id") -> F
 
 def fleet_out(fleet: FleetRow, settings: Settings) -> FleetOut:
     return FleetOut(
-        id=fleet.id, layout_id=fleet.layout_id, policy_id=fleet.policy_id, n_robots=fleet.n_robots,
+        id=fleet.id, layout_id=fleet.layout_id, planner=stored_planner(fleet), policy_id=fleet.policy_id, n_robots=fleet.n_robots,
         n_humans=fleet.n_humans, tick_rate_hz=fleet.tick_rate_hz if fleet.tick_rate_hz is not None else settings.tick_rate_hz,
         seed=fleet.seed, status=fleet.status, tick=fleet.tick, error=fleet.error, created_at=fleet.created_at,
         updated_at=fleet.updated_at, collisions=fleet.collisions,

@@ -3,6 +3,7 @@
 import time
 
 from warehouse.client import Client
+from warehouse.layout import default_layout
 
 RANK = {"queued": 0, "assigned": 1, "picking": 2, "delivering": 3, "returning": 4, "completed": 5}
 IN_FLIGHT = {"assigned", "picking", "delivering", "returning"}
@@ -55,3 +56,28 @@ def test_tasks_survive_kill_9_and_complete_after_restart(start_server, trained_p
         detail = api.get_fleet(fleet.id)
         assert detail.totals is not None and detail.totals.collisions == 0 and detail.collisions == 0
         assert detail.totals.deliveries >= 10
+
+
+def test_baseline_fleet_without_a_policy_survives_kill_9_with_its_planner(start_server, tmp_path):
+    db_url = f"sqlite:///{tmp_path}/baseline.db"
+    env = {"WAREHOUSE_LEASE_SECONDS": "1"}
+    first = start_server(db_url, **env)
+    with Client(first.url, timeout=30) as api:
+        layout = api.create_layout(default_layout().text, name="default")
+        fleet = api.create_fleet(planner="baseline", layout_id=layout.id, robots=3, humans=2, tick_rate_hz=25)
+        assert fleet.planner == "baseline" and fleet.policy_id is None
+        accepted = [api.create_task(fleet.id, desk=i % 3, goal=(i + 2) % 3) for i in range(8)]
+        _wait(lambda: any(t.status in IN_FLIGHT for t in api.iter_tasks(fleet_id=fleet.id)) and api.get_fleet(fleet.id).tick > 20)
+        tick_before = api.get_fleet(fleet.id).tick
+    assert first.kill() == -9
+
+    second = start_server(db_url, **env)
+    with Client(second.url, timeout=30) as api:
+        _wait(lambda: api.get_fleet(fleet.id).tick > tick_before + 5, timeout=30)
+        again = api.get_fleet(fleet.id)
+        assert again.planner == "baseline" and again.policy_id is None and again.status == "running"
+        done = [api.wait(t.id, timeout=120) for t in accepted]
+        assert all(t.status == "completed" for t in done), [(t.id, t.status) for t in done]
+        detail = api.get_fleet(fleet.id)
+        assert detail.totals is not None and detail.totals.collisions == 0 and detail.collisions == 0
+        assert detail.totals.deliveries == 8
