@@ -141,7 +141,7 @@ def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tas
         policy_id = None
         if policy is not None:
             policy_id = client.upload_policy(policy.to_bytes(), name=f"{run.method}-r{run.robots}-s{run.rep}").id
-        fleet = client.create_fleet(  # type: ignore[call-arg]
+        fleet = client.create_fleet(
             policy_id=policy_id, layout_id=layout_out.id, robots=run.robots, humans=run.humans, seed=run.rep,
             tick_rate_hz=0.0, planner="baseline" if run.method == "baseline" else "qtable",
         )
