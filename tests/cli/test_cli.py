@@ -57,3 +57,26 @@ def test_table12_smoke(tmp_path):
     rows = (tmp_path / "table12.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * 6 * 2
     assert (tmp_path / "learning_curves_tuned.png").stat().st_size > 1000
+
+
+def test_scalability_smoke(tmp_path):
+    res = subprocess.run(
+        [sys.executable, "-m", "warehouse.cli", "experiment", "scalability", "--robots", "2-3", "--reps", "2",
+         "--scale", "0.01", "--out", str(tmp_path), "--quiet", "--workers", "2"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    md = (tmp_path / "scalability.md").read_text()
+    for method in ("cl", "tl-cl", "baseline"):
+        assert f"| 2 | {method} | 2 |" in md and f"| 3 | {method} | 2 |" in md
+    rows = (tmp_path / "scalability.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 3 * 2
+    assert (tmp_path / "scalability.png").stat().st_size > 1000
+    assert len(list((tmp_path / "policies").glob("*.npz"))) == 2 * 2 * 2
+    # A second run reuses the cached repetitions and policies.
+    again = subprocess.run(
+        [sys.executable, "-m", "warehouse.cli", "experiment", "scalability", "--robots", "2-3", "--reps", "2",
+         "--scale", "0.01", "--out", str(tmp_path), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert again.returncode == 0 and (tmp_path / "scalability.md").read_text() == md
