@@ -7,25 +7,59 @@ only turns the simulation's state into observations, infos and spaces.
 from __future__ import annotations
 
 import functools
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import NDArray
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from warehouse.encoding import EncodingName, StateEncoding
-from warehouse.layout import Layout
+from warehouse.layout import MOVES, Layout
 from warehouse.render import frame_ansi, frame_rgb
-from warehouse.sim import N_ACTIONS, OUTCOME_NAMES, WarehouseConfig, WarehouseSim
+from warehouse.sim import (
+    N_ACTIONS,
+    OUTCOME_NAMES,
+    WarehouseConfig,
+    WarehouseSim,
+)
 
 Observation = dict[str, Any]
 # Local-view channels.
 VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
+# Live robots from which `_observe_numpy` beats `_observe_python` (measured; see benchmarks/README.md).
+VECTORISE_FROM = 16
+# Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
+_MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
+
+
+def _contested_by(lower: bool) -> tuple[tuple[int, ...], ...]:
+    """Contested-neighbour bits caused by a robot or human at offset (dr, dc), as ``[dr + 2][dc + 2]``.
+
+    Anyone on neighbour k sets bit k; a robot of lower index also sets the bit of every
+    neighbour it stands next to (it could enter it), as in `warehouse.sim.contested_bits`.
+    """
+    table = []
+    for dr in range(-2, 3):
+        row = []
+        for dc in range(-2, 3):
+            bits = 0
+            for k, (mr, mc) in enumerate(MOVES):
+                if (dr, dc) == (mr, mc) or (lower and abs(dr - mr) + abs(dc - mc) == 1):
+                    bits |= 1 << k
+            row.append(bits)
+        table.append(tuple(row))
+    return tuple(table)
+
+
+_CONTESTED_BY_ANY = _contested_by(lower=False)
+_CONTESTED_BY_LOWER = _contested_by(lower=True)
+_BITS = np.array([1 << k for k in range(N_ACTIONS)], dtype=np.intp)
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -135,6 +169,10 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         "render_fps": 8,
     }
 
+    vectorise_from: int = VECTORISE_FROM
+    """Robots observed on a tick from which observations come from whole-grid numpy planes
+    instead of a Python loop per robot; both give the same values, the switch is for speed."""
+
     def __init__(
         self,
         config: WarehouseConfig | None = None,
@@ -160,11 +198,18 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._live: list[int] = []
-        has_shelves = self.config.has_shelves
-        self._views = _static_views(layout, has_shelves, view_radius)
-        self._masks = _static_masks(layout, has_shelves)
-        self._dest_cells = [layout.index(c) for c in layout.destinations]
+        self._tables = _tables(layout, self.config.has_shelves, view_radius)
         self._with_occ = self.encoding.occupancy_states > 1
+        # The numpy path's per-tick scratch, owned by this env: the planes (see `_Tables`), the
+        # robot and human marks last written into them, and every view window over them.
+        self._planes = self._tables.planes.copy()
+        self._plane_cells = self._planes.reshape(-1)
+        self._marked_robots: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._marked_humans: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._windows = _windows(self._planes, layout, view_radius)
+        # Cell -> index of the robot on it, robots for a human, robots + 1 if empty; the last
+        # entry is the sentinel cell off the grid (`_Tables.neighbours`), always empty.
+        self._occupant = np.zeros(layout.n_cells + 1, dtype=np.int32)
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
@@ -196,10 +241,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
-        self.sim.reset(seed=seed)
-        self._live = [i for i in range(self.sim.n_robots) if self.sim.active[i]]
+        sim = self.sim
+        sim.reset(seed=seed)
+        self._live = [i for i in range(sim.n_robots) if sim.active[i]]
         self.agents = [self.possible_agents[i] for i in self._live]
-        return self._observations(self.agents, self._live), self._infos(self.agents, self._live)
+        observations, _, _, _, infos = self._report(
+            self.agents, self._live, self._live, [0.0] * sim.n_robots, False
+        )
+        return observations, infos
 
     def step(
         self, actions: dict[str, Any]
@@ -219,85 +268,198 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         moves = [0] * sim.n_robots
         for agent, i in zip(agents, live, strict=True):
             try:
-                action = int(actions[agent])
+                action = actions[agent]
             except KeyError:
                 raise KeyError(f"actions: no action for live agent {agent!r}") from None
-            if not 0 <= action < N_ACTIONS:
-                raise ValueError(f"actions: {agent} got {action}, expected 0–{N_ACTIONS - 1}")
-            moves[i] = action
+            try:
+                # Anything equal to 0–3 (int, numpy integer, bool, 2.0) maps to the plain int,
+                # as int() would; the rest takes the checked conversion.
+                moves[i] = _MOVES[action]
+            except (KeyError, TypeError):
+                moves[i] = _checked_action(agent, action)
         sim_rewards = sim.step(moves)
-        active = sim.active
         out_of_time = sim.t >= self.config.max_steps
-        rewards = {agent: sim_rewards[i] for agent, i in zip(agents, live, strict=True)}
-        terminations = {agent: not active[i] for agent, i in zip(agents, live, strict=True)}
-        truncations = {
-            agent: out_of_time and active[i] for agent, i in zip(agents, live, strict=True)
-        }
-        observations = self._observations(agents, live)
-        infos = self._infos(agents, live)
+        active = sim.active
+        on_floor = [i for i in live if active[i]]
+        result = self._report(agents, live, on_floor, sim_rewards, out_of_time)
         if out_of_time:
             self._live, self.agents = [], []
         else:
-            self._live = [i for i in live if active[i]]
-            self.agents = [self.possible_agents[i] for i in self._live]
-        return observations, rewards, terminations, truncations, infos
+            names = self.possible_agents
+            self._live = on_floor
+            self.agents = [names[i] for i in on_floor]
+        return result
 
     # ----------------------------------------------------------------- observations
-    def _observations(self, agents: list[str], robots: list[int]) -> dict[str, Observation]:
-        sim = self.sim
-        width = sim.layout.width
-        radius = self.view_radius
-        k = 2 * radius + 1
-        pos, active = sim.pos, sim.active
-        cells = [pos[i] for i in robots]
-        # `take` copies: each step hands out fresh arrays, channel 0 already filled in.
-        views = self._views.take(cells, axis=0)
-        masks = self._masks.take(cells, axis=0)
-        on_floor = [(j, divmod(pos[j], width)) for j in range(sim.n_robots) if active[j]]
-        humans = [divmod(h, width) for h in sim.humans]
-        encode = self.encoding.encode
-        dest_cells = self._dest_cells
-        with_occ = self._with_occ
-        out: dict[str, Observation] = {}
-        for n, (agent, i) in enumerate(zip(agents, robots, strict=True)):
-            row, col = divmod(cells[n], width)
-            top, left = row - radius, col - radius
-            view = views[n]
-            for j, (r, c) in on_floor:
-                if j != i and 0 <= r - top < k and 0 <= c - left < k:
-                    view[VIEW_ROBOTS, r - top, c - left] = 1
-            for r, c in humans:
-                if 0 <= r - top < k and 0 <= c - left < k:
-                    view[VIEW_HUMANS, r - top, c - left] = 1
-            dest = sim.destination(i)
-            r, c = divmod(dest_cells[dest], width)
-            if 0 <= r - top < k and 0 <= c - left < k:
-                view[VIEW_DESTINATION, r - top, c - left] = 1
-            bits = sim.occupancy_bits(i) if with_occ else 0
-            out[agent] = {
-                "state": encode(cells[n], dest, bits),
-                "local_view": view,
-                "action_mask": masks[n],
-            }
-        return out
+    def _report(
+        self,
+        agents: list[str],
+        robots: list[int],
+        on_floor: list[int],
+        sim_rewards: list[float],
+        out_of_time: bool,
+    ) -> tuple[
+        dict[str, Observation],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Observations, rewards, terminations, truncations and infos of `robots`, in one pass.
 
-    def _infos(self, agents: list[str], robots: list[int]) -> dict[str, dict[str, Any]]:
+        `on_floor`: those of `robots` still on the floor (the others left on earlier ticks).
+        """
         sim = self.sim
-        width = sim.layout.width
+        pos, active, legs, leg, metrics = sim.pos, sim.active, sim.legs, sim.leg, sim.metrics
+        cells = [pos[i] for i in robots]
+        dests = [legs[i][leg[i]] for i in robots]
+        if len(robots) >= self.vectorise_from:
+            views, masks, states = self._observe_numpy(robots, cells, dests, on_floor)
+        else:
+            views, masks, states = self._observe_python(robots, cells, dests, on_floor)
+        rows, cols = self._tables.rows, self._tables.cols
+        observations: dict[str, Observation] = {}
+        rewards: dict[str, float] = {}
+        terminations: dict[str, bool] = {}
         infos: dict[str, dict[str, Any]] = {}
-        for agent, i in zip(agents, robots, strict=True):
-            m = sim.metrics[i]
-            r, c = divmod(sim.pos[i], width)
+        for agent, i, cell, dest, state, view, mask in zip(
+            agents, robots, cells, dests, states, views, masks, strict=True
+        ):
+            observations[agent] = {"state": state, "local_view": view, "action_mask": mask}
+            rewards[agent] = sim_rewards[i]
+            terminations[agent] = not active[i]
+            m = metrics[i]
             infos[agent] = {
                 "deliveries": m.deliveries,
                 "collisions": m.collisions,
                 "steps": m.steps,
                 "outcome": OUTCOME_NAMES[m.outcome],
-                "destination": sim.destination(i),
-                "leg": sim.leg[i],
-                "cell": [r, c],
+                "destination": dest,
+                "leg": leg[i],
+                "cell": [rows[cell], cols[cell]],
             }
-        return infos
+        if out_of_time:
+            truncations = {agent: active[i] for agent, i in zip(agents, robots, strict=True)}
+        else:
+            truncations = dict.fromkeys(agents, False)
+        return observations, rewards, terminations, truncations, infos
+
+    def _observe_python(
+        self, robots: list[int], cells: list[int], dests: list[int], on_floor: list[int]
+    ) -> tuple[NDArray[np.int8], NDArray[np.int8], list[int]]:
+        """(views, masks, states) robot by robot, from the few robots and humans near each.
+
+        Only robots on the floor and humans within the view radius (for the view) or two cells
+        (for the contested bits) matter, so each robot checks the others' offsets instead of
+        reading cells: the same bits as `warehouse.sim.contested_bits`, fewer look-ups.
+        """
+        sim = self.sim
+        tables = self._tables
+        rows, cols = tables.rows, tables.cols
+        radius = self.view_radius
+        reach = max(radius, 2)
+        # `take` copies: each tick hands out fresh arrays, channel 0 already filled in.
+        views = tables.views.take(cells, axis=0)
+        masks = tables.masks.take(cells, axis=0)
+        pos = sim.pos
+        others = [(j, rows[pos[j]], cols[pos[j]]) for j in on_floor]
+        humans = [(rows[h], cols[h]) for h in sim.humans]
+        dest_rows, dest_cols = tables.dest_rows, tables.dest_cols
+        on_grid = tables.on_grid_bits
+        n_dest = self.encoding.n_destinations
+        with_occ = self._with_occ
+        states: list[int] = []
+        for n, i in enumerate(robots):
+            cell = cells[n]
+            row, col = rows[cell], cols[cell]
+            bits = 0
+            for j, r, c in others:
+                dr, dc = r - row, c - col
+                if -reach <= dr <= reach and -reach <= dc <= reach and j != i:
+                    if -radius <= dr <= radius and -radius <= dc <= radius:
+                        views[n, VIEW_ROBOTS, dr + radius, dc + radius] = 1
+                    if -2 <= dr <= 2 and -2 <= dc <= 2:
+                        bits |= (_CONTESTED_BY_LOWER if j < i else _CONTESTED_BY_ANY)[dr + 2][
+                            dc + 2
+                        ]
+            for r, c in humans:
+                dr, dc = r - row, c - col
+                if -reach <= dr <= reach and -reach <= dc <= reach:
+                    if -radius <= dr <= radius and -radius <= dc <= radius:
+                        views[n, VIEW_HUMANS, dr + radius, dc + radius] = 1
+                    if -2 <= dr <= 2 and -2 <= dc <= 2:
+                        bits |= _CONTESTED_BY_ANY[dr + 2][dc + 2]
+            dest = dests[n]
+            dr, dc = dest_rows[dest] - row, dest_cols[dest] - col
+            if -radius <= dr <= radius and -radius <= dc <= radius:
+                views[n, VIEW_DESTINATION, dr + radius, dc + radius] = 1
+            # StateEncoding.encode, inlined.
+            state = cell * n_dest + dest
+            if with_occ:
+                state = state * 16 + (bits & on_grid[cell])
+            states.append(state)
+        return views, masks, states
+
+    def _observe_numpy(
+        self, robots: list[int], cells: list[int], dests: list[int], on_floor: list[int]
+    ) -> tuple[NDArray[np.int8], NDArray[np.int8], list[int]]:
+        """(views, masks, states) for all robots at once, read out of per-tick planes."""
+        sim = self.sim
+        tables = self._tables
+        radius = self.view_radius
+        ids = np.array(robots, dtype=np.intp)
+        here = np.array(cells, dtype=np.intp)
+        codes = np.array(dests, dtype=np.intp)
+        if len(on_floor) == len(robots):
+            floor_ids, floor = ids, here
+        else:
+            pos = sim.pos
+            floor_ids = np.array(on_floor, dtype=np.intp)
+            floor = np.array([pos[j] for j in on_floor], dtype=np.intp)
+        humans = np.array(sim.humans, dtype=np.intp)
+        # Robots and humans onto their planes, in place of last time's marks.
+        plane_cells = self._plane_cells
+        plane_cells[self._marked_robots] = 0
+        plane_cells[self._marked_humans] = 0
+        self._marked_robots = tables.robot_spots.take(floor)
+        self._marked_humans = tables.human_spots.take(humans)
+        plane_cells[self._marked_robots] = 1
+        plane_cells[self._marked_humans] = 1
+        # One gather copies every window: fresh arrays, channels 0–2 final.
+        gathered = self._windows[tables.corner.take(here)]
+        # Channel 3 holds each destination's number + 1 at its cell: keep this robot's only.
+        destination = gathered[:, VIEW_DESTINATION]
+        np.equal(destination, tables.dest_codes.take(codes)[:, None, None], out=destination)
+        # int16 planes only for more than 126 destinations.
+        views = cast(
+            NDArray[np.int8], gathered if gathered.dtype == np.int8 else gathered.astype(np.int8)
+        )
+        # A robot on the floor is alone on its cell, so its own mark is the only one there;
+        # a robot that left keeps seeing any robot that has since entered its cell.
+        views[:, VIEW_ROBOTS, radius, radius] = 0
+        active, robot_at = sim.active, sim.robot_at
+        for n, i in enumerate(robots):
+            if not active[i] and robot_at[cells[n]] >= 0:
+                views[n, VIEW_ROBOTS, radius, radius] = 1
+        masks = tables.masks.take(here, axis=0)
+        states = here * self.encoding.n_destinations + codes
+        if self._with_occ:
+            # contested_bits for all: neighbour j is contested when someone stands on it
+            # (occupant <= robots) or a robot of lower index stands next to it.
+            occupant = self._occupant
+            occupant[:] = sim.n_robots + 1
+            occupant[humans] = sim.n_robots
+            occupant[floor] = floor_ids  # after the humans: a robot's index wins
+            contested = occupant[tables.neighbours.take(here, axis=0)] <= sim.n_robots
+            # [n, q, k]: who stands on neighbour q of neighbour k; four (n, 4) minima, not a
+            # reduction over a short axis (ten times slower).
+            second = occupant[tables.second_neighbours.take(here, axis=0)]
+            nearest = np.minimum(
+                np.minimum(second[:, 0], second[:, 1]), np.minimum(second[:, 2], second[:, 3])
+            )
+            contested |= nearest < ids[:, None]
+            states = states * 16 + contested @ _BITS
+        return views, masks, states.tolist()
 
     # ----------------------------------------------------------------- rendering
     def render(self) -> str | NDArray[np.uint8] | None:
@@ -315,23 +477,64 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         """Nothing to release: rendering is headless."""
 
 
+def _checked_action(agent: str, action: Any) -> int:
+    move = int(action)
+    if not 0 <= move < N_ACTIONS:
+        raise ValueError(f"actions: {agent} got {move}, expected 0–{N_ACTIONS - 1}")
+    return move
+
+
+@dataclass(frozen=True, eq=False)
+class _Tables:
+    """Read-only look-ups for one (layout, shelves, view radius), shared by every env on it.
+
+    The numpy path reads local views out of `planes`: the grid padded by the view radius,
+    one int8 per cell and view channel, channel last. Channel 0 holds the static obstacles
+    (the padding included), 1 and 2 the robots and humans of the tick (each env fills its
+    own copy), 3 the number + 1 of the destination on each destination cell. The window of
+    the view at ``cell`` starts at padded cell ``corner[cell]``.
+    """
+
+    views: NDArray[np.int8]
+    """(cells, 4, 2r+1, 2r+1): the view of an empty floor around every cell, channel 0 filled."""
+    masks: NDArray[np.int8]
+    """(cells, 4): `WarehouseSim.static_mask` for a robot on every cell."""
+    rows: tuple[int, ...]
+    """Row of every flat cell."""
+    cols: tuple[int, ...]
+    """Column of every flat cell."""
+    on_grid_bits: tuple[int, ...]
+    """Bit k set for every cell whose neighbour in direction k is on the grid."""
+    dest_rows: tuple[int, ...]
+    """Row of every destination."""
+    dest_cols: tuple[int, ...]
+    """Column of every destination."""
+    planes: NDArray[np.int8 | np.int16]
+    """(height + 2r, width + 2r, 4), robots and humans empty; int16 for over 126 destinations."""
+    robot_spots: NDArray[np.intp]
+    """Flat index into `planes` of every cell's robot mark."""
+    human_spots: NDArray[np.intp]
+    """Flat index into `planes` of every cell's human mark."""
+    dest_codes: NDArray[np.int8 | np.int16]
+    """Every destination's mark on channel 3 of `planes`: its number + 1."""
+    corner: NDArray[np.intp]
+    """Padded flat cell of the top-left corner of every cell's view window."""
+    neighbours: NDArray[np.intp]
+    """(cells + 1, 4): `Layout.neighbours` with -1 replaced by the sentinel cell ``cells``."""
+    second_neighbours: NDArray[np.intp]
+    """(cells + 1, 4, 4): [c, q, k] is neighbour q of neighbour k of c (sentinel: sentinel)."""
+
+
 @functools.lru_cache(maxsize=32)
-def _static_views(layout: Layout, has_shelves: bool, radius: int) -> NDArray[np.int8]:
-    """The local view of an empty floor around every flat cell: (cells, 4, 2r+1, 2r+1), channel 0 filled."""
-    padded = np.ones((layout.height + 2 * radius, layout.width + 2 * radius), dtype=np.int8)
-    inner = padded[radius : radius + layout.height, radius : radius + layout.width]
-    inner[:] = layout.shelf_mask.reshape(layout.height, layout.width) if has_shelves else 0
+def _tables(layout: Layout, has_shelves: bool, radius: int) -> _Tables:
+    height, width, n_cells = layout.height, layout.width, layout.n_cells
     k = 2 * radius + 1
-    windows = sliding_window_view(padded, (k, k)).reshape(layout.n_cells, k, k)
-    views = np.zeros((layout.n_cells, N_VIEW_CHANNELS, k, k), dtype=np.int8)
-    views[:, VIEW_STATIC] = windows
-    views.setflags(write=False)
-    return views
+    padded = np.ones((height + 2 * radius, width + 2 * radius), dtype=np.int8)
+    inner = padded[radius : radius + height, radius : radius + width]
+    inner[:] = layout.shelf_mask.reshape(height, width) if has_shelves else 0
+    views = np.zeros((n_cells, N_VIEW_CHANNELS, k, k), dtype=np.int8)
+    views[:, VIEW_STATIC] = sliding_window_view(padded, (k, k)).reshape(n_cells, k, k)
 
-
-@functools.lru_cache(maxsize=32)
-def _static_masks(layout: Layout, has_shelves: bool) -> NDArray[np.int8]:
-    """`WarehouseSim.static_mask` for a robot on every flat cell, as one (cells, 4) table."""
     shelf = layout.shelf_mask
     masks = np.array(
         [
@@ -340,8 +543,68 @@ def _static_masks(layout: Layout, has_shelves: bool) -> NDArray[np.int8]:
         ],
         dtype=np.int8,
     )
-    masks.setflags(write=False)
-    return masks
+
+    padded_width = padded.shape[1]
+    rows, cols = np.divmod(np.arange(n_cells), width)
+    at = (rows + radius) * padded_width + cols + radius  # every cell, padded
+    n_dest = len(layout.destinations)
+    code_type = np.int8 if n_dest < np.iinfo(np.int8).max else np.int16
+    planes = np.zeros((*padded.shape, N_VIEW_CHANNELS), dtype=code_type)
+    planes[:, :, VIEW_STATIC] = padded
+    flat = planes.reshape(-1)
+    for d, cell in enumerate(layout.destinations):
+        flat[at[layout.index(cell)] * N_VIEW_CHANNELS + VIEW_DESTINATION] = d + 1
+
+    neighbours = np.array(layout.neighbours + ((-1,) * N_ACTIONS,), dtype=np.intp)
+    neighbours[neighbours < 0] = n_cells
+    tables = _Tables(
+        views=views,
+        masks=masks,
+        rows=tuple(rows.tolist()),
+        cols=tuple(cols.tolist()),
+        on_grid_bits=tuple(
+            sum(1 << k for k, j in enumerate(nbrs) if j >= 0) for nbrs in layout.neighbours
+        ),
+        dest_rows=tuple(r for r, _ in layout.destinations),
+        dest_cols=tuple(c for _, c in layout.destinations),
+        planes=planes,
+        robot_spots=at * N_VIEW_CHANNELS + VIEW_ROBOTS,
+        human_spots=at * N_VIEW_CHANNELS + VIEW_HUMANS,
+        dest_codes=np.arange(1, n_dest + 1, dtype=code_type),
+        corner=rows * padded_width + cols,
+        neighbours=neighbours,
+        second_neighbours=neighbours[neighbours].transpose(0, 2, 1).copy(),
+    )
+    for array in (
+        tables.views,
+        tables.masks,
+        tables.planes,
+        tables.robot_spots,
+        tables.human_spots,
+        tables.dest_codes,
+        tables.corner,
+        tables.neighbours,
+        tables.second_neighbours,
+    ):
+        array.setflags(write=False)
+    return tables
+
+
+def _windows(
+    planes: NDArray[np.int8 | np.int16], layout: Layout, radius: int
+) -> NDArray[np.int8 | np.int16]:
+    """A read-only (corners, 4, 2r+1, 2r+1) view of `planes`: [p] is the view window whose
+    top-left corner is padded flat cell p (see `_Tables.corner`)."""
+    k = 2 * radius + 1
+    padded_width = planes.shape[1]
+    n_corners = (layout.height - 1) * padded_width + layout.width
+    channel = planes.strides[2]
+    return as_strided(
+        planes,
+        shape=(n_corners, N_VIEW_CHANNELS, k, k),
+        strides=(N_VIEW_CHANNELS * channel, channel, planes.strides[0], planes.strides[1]),
+        writeable=False,
+    )
 
 
 def parallel_env(**kwargs: Any) -> WarehouseEnv:

@@ -424,3 +424,27 @@ def test_int_like_actions_are_accepted_as_before() -> None:
     assert e.sim.metrics[0].steps == 1 and set(rewards) == {"robot_0", "robot_1", "robot_2"}
     with pytest.raises(ValueError, match="expected 0"):
         e.step({agent: -1 for agent in e.agents})
+
+
+def test_more_destinations_than_an_int8_can_number() -> None:
+    # 140 desks and goals: the numpy path numbers destinations in int16 planes.
+    rows = ["D" * 14 for _ in range(5)] + ["G" * 14 for _ in range(5)] + ["." * 14] * 4
+    layout = parse_layout("\n".join(rows), name="many-destinations")
+    config = WarehouseConfig(layout=layout, stage=3, robots=20, humans=0, max_steps=30)
+    assert len(layout.destinations) == 140
+    e = WarehouseEnv(config)
+    e.vectorise_from = ALWAYS_NUMPY
+    sim = WarehouseSim(config)
+    code = StateEncoding.for_layout("cell-dest-occ4", layout)
+    rng = np.random.default_rng(0)
+    obs, infos = e.reset(seed=1)
+    sim.reset(seed=1)
+    live = list(range(sim.n_robots))
+    check_matches(e, sim, code, obs, infos, live)
+    while e.agents:
+        actions = [int(rng.integers(4)) for _ in range(sim.n_robots)]
+        obs, _, _, _, infos = e.step({f"robot_{i}": actions[i] for i in live})
+        sim.step(actions)
+        check_matches(e, sim, code, obs, infos, live)
+        assert all(o["local_view"].dtype == np.int8 for o in obs.values())
+        live = [i for i in live if sim.active[i] and not sim.truncated]
