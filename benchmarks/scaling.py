@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/scaling.py --quick         # small sizes only
 
 Each row: a `generate_layout` warehouse, the tl-cl curriculum with the
-thesis schedule (900, 1400, 1800, 1900 episodes), then 20 greedy stage-4
+thesis schedule (900, 1400, 1800, 1900 episodes) and the shortest-path
+initialisation (`--init zeros` for the default), then 20 greedy stage-4
 episodes on unseen seeds. Above 8 robots the robots share one Q-table
 (`shared_table`): one table per robot would need robots × states × 4 × 8
 bytes (2.5 GB at 64×64 with 50 robots). The step limit grows with the map
@@ -34,7 +35,8 @@ SIZES = [
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="only the two smallest sizes")
-    ap.add_argument("--init", default="zeros", choices=("zeros", "shortest-path"))
+    ap.add_argument("--init", default="shortest-path", choices=("zeros", "shortest-path"),
+                    help="Q-table initialisation (zero tables cannot cover large maps in 6000 episodes)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rows = SIZES[:2] if args.quick else SIZES
