@@ -5,7 +5,7 @@
 
 Each row: a `generate_layout` warehouse, the tl-cl curriculum with the
 thesis schedule (900, 1400, 1800, 1900 episodes) and the shortest-path
-initialisation (`--init zeros` for the default), then 20 greedy stage-4
+initialisation (`--init zeros`: the zero tables that `warehouse train` uses), then 20 greedy stage-4
 episodes on unseen seeds. Above 8 robots the robots share one Q-table
 (`shared_table`): one table per robot would need robots × states × 4 × 8
 bytes (2.5 GB at 64×64 with 50 robots). The step limit grows with the map
