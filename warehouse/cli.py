@@ -135,7 +135,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------- experiment
-def cmd_table12(args: argparse.Namespace) -> int:
+def _run_repetitions(args: argparse.Namespace, configs: list[str], strategies: list[str] | None, name: str) -> int:
+    """Shared by `table12` and `ablation`: run the sweep, write NAME.csv and NAME.md, print the table."""
     from tqdm import tqdm
 
     from curricula.experiments import (
@@ -146,57 +147,38 @@ def cmd_table12(args: argparse.Namespace) -> int:
         table12_repetitions,
         write_csv,
     )
+    from curricula.stages import STRATEGY_NAMES
 
     if args.seeds < 1:
         raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
-    configs = ["tuned", "faithful"] if args.config == "both" else [args.config]
-    reps = table12_repetitions(args.seeds, configs, scale=args.scale)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr)
-
-    def done(r: object) -> None:
-        bar.update(1)
-
-    results = run_all(reps, workers=args.workers, on_done=done, backend=args.backend, cache_dir=_cache(args, out))
-    bar.close()
-    rows = summarise(results)
-    write_csv(out / "table12.csv", results)
-    md = markdown_table(rows)
-    (out / "table12.md").write_text(md)
-    for config in configs:
-        plot_curves(out / f"learning_curves_{config}.png", results, config)
-    print(md)
-    print(f"wrote {out / 'table12.csv'}, {out / 'table12.md'} and learning_curves_*.png")
-    return 0
-
-
-def cmd_ablation(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from curricula.experiments import (
-        ABLATIONS,
-        markdown_table,
-        run_all,
-        summarise,
-        table12_repetitions,
-        write_csv,
-    )
-
-    if args.seeds < 1:
-        raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
-    reps = table12_repetitions(args.seeds, list(ABLATIONS), scale=args.scale, strategies=["tl-cl"])
+    reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr) as bar:
         results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1), backend=args.backend,
                           cache_dir=_cache(args, out))
     md = markdown_table(summarise(results))
-    write_csv(out / "ablation.csv", results)
-    (out / "ablation.md").write_text(md)
+    write_csv(out / f"{name}.csv", results)
+    (out / f"{name}.md").write_text(md)
+    written = [f"{name}.csv", f"{name}.md"]
+    if strategies is None:  # every strategy: learning curves like Figs. 46/48
+        for config in configs:
+            plot_curves(out / f"learning_curves_{config}.png", results, config)
+            written.append(f"learning_curves_{config}.png")
     print(md)
-    print(f"wrote {out / 'ablation.csv'} and {out / 'ablation.md'}")
+    print(f"wrote {', '.join(str(out / w) for w in written)}")
     return 0
+
+
+def cmd_table12(args: argparse.Namespace) -> int:
+    configs = ["tuned", "faithful"] if args.config == "both" else [args.config]
+    return _run_repetitions(args, configs, None, "table12")
+
+
+def cmd_ablation(args: argparse.Namespace) -> int:
+    from curricula.experiments import ABLATIONS
+
+    return _run_repetitions(args, list(ABLATIONS), ["tl-cl"], "ablation")
 
 
 def cmd_scalability(args: argparse.Namespace) -> int:
