@@ -1,22 +1,36 @@
 """Environment throughput: random-action agent-steps per second, core `WarehouseSim` vs the PettingZoo adapter.
 
     .venv/bin/python benchmarks/env_throughput.py [--steps 20000] [--reps 3] [--seed 0] [--json]
+    .venv/bin/python benchmarks/env_throughput.py --policy masked-random
     .venv/bin/python benchmarks/env_throughput.py --profile 64x64-256   # cProfile of the core loop
 
-Stage 4, uniformly random actions drawn in advance (outside the clock) from
-one seeded generator, resets included in the clock. An agent-step is one
-step of one robot still on the floor: random robots crash fast in stage 4 (a
-crash removes the robot), so the count is taken from the live robots before
-every step, not from robots × steps. Core and adapter are fed the same seed
-and actions, so they play the same episodes; the adapter overhead is the
-extra time per agent-step. The median of `--reps` runs is printed. Figures
-are printed, never asserted; see benchmarks/README.md.
+Stage 4, resets included in the clock. An agent-step is one step of one robot
+still on the floor, counted from the live robots before every step, not from
+robots × steps. Core and adapter are fed the same seed and the same draws, so
+they play the same episodes; the adapter overhead is the extra time per
+agent-step. The median of `--reps` runs is printed. Figures are printed,
+never asserted; see benchmarks/README.md.
+
+Two policies (`--policy`):
+
+* ``random`` (the default, the issue's measure): uniformly random actions
+  drawn in advance, outside the clock, from one seeded generator. Random
+  robots crash fast in stage 4 (a crash removes the robot), so few are on
+  the floor per tick.
+* ``masked-random``: each live robot picks uniformly among the moves its
+  action mask allows (``obs["action_mask"]`` for the env,
+  `WarehouseSim.static_mask` for the core), from uniforms drawn in advance;
+  no walls or shelves are hit, so robots stay on the floor far longer (they
+  still crash into each other and into humans). Closer to POGEMA, whose
+  agents never leave on a collision. Picking the move is inside the clock
+  for both, a few tenths of a microsecond per robot.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import itertools
 import json
 import platform
 import pstats
@@ -86,6 +100,20 @@ def random_actions(n_robots: int, steps: int, seed: int) -> list[list[int]]:
     return actions
 
 
+# The moves an action mask allows (all four when it allows none), by mask as a tuple and as bytes.
+ALLOWED: dict[tuple[int, ...], tuple[int, ...]] = {
+    mask: tuple(a for a in range(4) if mask[a]) or (0, 1, 2, 3) for mask in itertools.product((0, 1), repeat=4)
+}
+ALLOWED_BY_BYTES = {bytes(mask): moves for mask, moves in ALLOWED.items()}
+
+
+def masked_draws(n_robots: int, steps: int, seed: int) -> list[list[float]]:
+    """Uniforms in [0, 1), one per robot and tick: the masked-random policy's randomness."""
+    rng = np.random.default_rng([3, seed])
+    draws: list[list[float]] = rng.random((steps, n_robots)).tolist()
+    return draws
+
+
 def run_core(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tuple[int, int, float]:
     """(agent-steps, episodes, seconds) of stepping the bare simulation."""
     sim = WarehouseSim(config)
@@ -122,6 +150,66 @@ def run_env(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tup
     return agent_steps, episodes, time.perf_counter() - t0
 
 
+def run_core_masked(config: WarehouseConfig, draws: list[list[float]], seed: int) -> tuple[int, int, float]:
+    """`run_core` with the masked-random policy: each live robot picks among its static mask's moves."""
+    sim = WarehouseSim(config)
+    n = sim.n_robots
+    agent_steps = 0
+    episodes = 1
+    t0 = time.perf_counter()
+    sim.reset(seed=seed)
+    for u in draws:
+        active = sim.active
+        moves = [0] * n
+        live = 0
+        for i in range(n):
+            if active[i]:
+                live += 1
+                allowed = ALLOWED[tuple(sim.static_mask(i))]
+                moves[i] = allowed[int(u[i] * len(allowed))]
+        agent_steps += live
+        sim.step(moves)
+        if sim.done:
+            sim.reset()
+            episodes += 1
+    return agent_steps, episodes, time.perf_counter() - t0
+
+
+def run_env_masked(config: WarehouseConfig, draws: list[list[float]], seed: int) -> tuple[int, int, float]:
+    """`run_env` with the masked-random policy, reading each robot's ``obs["action_mask"]``."""
+    from warehouse.env import parallel_env
+
+    env = parallel_env(config=config)
+    index = env.agent_index
+    agent_steps = 0
+    episodes = 1
+    t0 = time.perf_counter()
+    obs, _ = env.reset(seed=seed)
+    for u in draws:
+        agents = env.agents
+        agent_steps += len(agents)
+        actions = {}
+        for a in agents:
+            allowed = ALLOWED_BY_BYTES[obs[a]["action_mask"].tobytes()]
+            actions[a] = allowed[int(u[index[a]] * len(allowed))]
+        obs, _, _, _, _ = env.step(actions)
+        if not env.agents:
+            obs, _ = env.reset()
+            episodes += 1
+    return agent_steps, episodes, time.perf_counter() - t0
+
+
+RUNNERS: dict[str, tuple[Callable[..., tuple[int, int, float]], Callable[..., tuple[int, int, float]]]] = {
+    "random": (run_core, run_env),
+    "masked-random": (run_core_masked, run_env_masked),
+}
+
+
+def draws_for(policy: str, n_robots: int, steps: int, seed: int) -> list[list[int]] | list[list[float]]:
+    """What the policy's runners are fed: actions (random) or uniforms (masked-random)."""
+    return random_actions(n_robots, steps, seed) if policy == "random" else masked_draws(n_robots, steps, seed)
+
+
 def env_available() -> str | None:
     """None if `warehouse.env.parallel_env` imports, else why not."""
     try:
@@ -131,19 +219,26 @@ def env_available() -> str | None:
     return None
 
 
-def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool) -> dict[str, Any]:
+def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool, policy: str = "random") -> dict[str, Any]:
     config = setup.build()
-    actions = random_actions(config.n_robots, steps, seed)
+    actions = draws_for(policy, config.n_robots, steps, seed)
     row: dict[str, Any] = {
         "name": setup.name,
         "grid": f"{config.layout.height}x{config.layout.width}",
         "robots": config.n_robots,
         "humans": config.n_humans,
         "steps": steps,
+        "policy": policy,
     }
-    runners = [("core", run_core)] + ([("env", run_env)] if with_env else [])
-    for label, runner in runners:
-        results = [runner(config, actions, seed) for _ in range(reps)]
+    core_runner, env_runner = RUNNERS[policy]
+    runners = [("core", core_runner)] + ([("env", env_runner)] if with_env else [])
+    results_by_label: dict[str, list[tuple[int, int, float]]] = {label: [] for label, _ in runners}
+    # Core and env runs alternate, so that a busy spell on a shared machine hits both alike.
+    for _ in range(reps):
+        for label, runner in runners:
+            results_by_label[label].append(runner(config, actions, seed))
+    for label, _ in runners:
+        results = results_by_label[label]
         agent_steps, episodes, _ = results[0]
         seconds = statistics.median(r[2] for r in results)
         row[label] = {
@@ -152,6 +247,7 @@ def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool) -> d
             "seconds": seconds,
             "agent_steps_per_s": agent_steps / seconds,
             "steps_per_s": steps / seconds,
+            "live_per_tick": agent_steps / steps,
         }
     if with_env:
         core, env = row["core"], row["env"]
@@ -162,32 +258,34 @@ def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool) -> d
 
 def print_table(rows: list[dict[str, Any]], env_skipped: str | None) -> None:
     print(f"{'config':<10} {'grid':>6} {'robots':>6} {'humans':>6} {'episodes':>8} {'agent-steps':>11} "
-          f"{'core a-s/s':>11} {'env a-s/s':>11} {'adapter':>8}")
+          f"{'live/tick':>9} {'core a-s/s':>11} {'env a-s/s':>11} {'adapter':>8}")
     for row in rows:
         core = row["core"]
         env = row.get("env")
         env_rate = f"{env['agent_steps_per_s']:>11,.0f}" if env else f"{'skipped':>11}"
         overhead = f"{100 * row['adapter_overhead']:>7.1f}%" if env else f"{'-':>8}"
         print(f"{row['name']:<10} {row['grid']:>6} {row['robots']:>6} {row['humans']:>6} {core['episodes']:>8,} "
-              f"{core['agent_steps']:>11,} {core['agent_steps_per_s']:>11,.0f} {env_rate} {overhead}")
+              f"{core['agent_steps']:>11,} {core['live_per_tick']:>9.1f} {core['agent_steps_per_s']:>11,.0f} "
+              f"{env_rate} {overhead}")
         if env and not row["same_episodes"]:
             print(f"  note: core and env played different episodes ({core['agent_steps']} vs {env['agent_steps']} agent-steps)")
     if env_skipped:
         print(f"ParallelEnv rows skipped: warehouse.env is not importable ({env_skipped})")
 
 
-def profile(setup: Setup, steps: int, seed: int, top: int) -> None:
+def profile(setup: Setup, steps: int, seed: int, top: int, policy: str = "random") -> None:
     config = setup.build()
-    actions = random_actions(config.n_robots, steps, seed)
+    actions = draws_for(policy, config.n_robots, steps, seed)
+    core_runner, env_runner = RUNNERS[policy]
     prof = cProfile.Profile()
     prof.enable()
-    run_core(config, actions, seed)
+    core_runner(config, actions, seed)
     prof.disable()
     pstats.Stats(prof).sort_stats("tottime").print_stats(top)
     if env_available() is None:
         prof = cProfile.Profile()
         prof.enable()
-        run_env(config, actions, seed)
+        env_runner(config, actions, seed)
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(top)
 
@@ -197,6 +295,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--steps", type=int, default=20_000, help="env steps (ticks) per configuration and run")
     ap.add_argument("--reps", type=int, default=3, help="runs per measurement; the median time is reported")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--policy", choices=tuple(RUNNERS), default="random",
+                    help="random: uniform actions (default); masked-random: uniform among the action mask's moves")
     ap.add_argument("--only", nargs="*", default=None, help="configuration names to run (default: all)")
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
     ap.add_argument("--profile", metavar="CONFIG", help="cProfile the core (and env) loop of one configuration")
@@ -204,16 +304,17 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     by_name = {s.name: s for s in SETUPS}
     if args.profile:
-        profile(by_name[args.profile], args.steps, args.seed, args.top)
+        profile(by_name[args.profile], args.steps, args.seed, args.top, args.policy)
         return
     chosen = [by_name[n] for n in args.only] if args.only else list(SETUPS)
     skipped = env_available()
-    rows = [measure(s, args.steps, args.reps, args.seed, with_env=skipped is None) for s in chosen]
+    rows = [measure(s, args.steps, args.reps, args.seed, with_env=skipped is None, policy=args.policy) for s in chosen]
     if args.json:
-        print(json.dumps({"python": platform.python_version(), "env_skipped": skipped, "rows": rows}))
+        print(json.dumps({"python": platform.python_version(), "policy": args.policy, "env_skipped": skipped,
+                          "rows": rows}))
         return
-    print(f"python {platform.python_version()} on {platform.machine()}; {args.steps:,} random-action steps per run, "
-          f"median of {args.reps}, stage 4, resets included")
+    print(f"python {platform.python_version()} on {platform.machine()}; {args.steps:,} {args.policy}-policy steps "
+          f"per run, median of {args.reps}, stage 4, resets included")
     print_table(rows, skipped)
 
 

@@ -29,10 +29,18 @@ from warehouse.sim import (
 )
 
 Observation = dict[str, Any]
+# What `step` returns: observations, rewards, terminations, truncations, infos.
+Report = tuple[
+    dict[str, Observation],
+    dict[str, float],
+    dict[str, bool],
+    dict[str, bool],
+    dict[str, dict[str, Any]],
+]
 # Local-view channels.
 VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
-# Live robots from which `_observe_numpy` beats `_observe_python` (measured; see benchmarks/README.md).
+# Live robots from which `_report_numpy` beats `_report_python` (measured; see benchmarks/README.md).
 VECTORISE_FROM = 16
 # Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
 _MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
@@ -250,15 +258,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         )
         return observations, infos
 
-    def step(
-        self, actions: dict[str, Any]
-    ) -> tuple[
-        dict[str, Observation],
-        dict[str, float],
-        dict[str, bool],
-        dict[str, bool],
-        dict[str, dict[str, Any]],
-    ]:
+    def step(self, actions: dict[str, Any]) -> Report:
         if not self.agents:
             raise RuntimeError(
                 "step: the episode is over (no robot left on the floor); call reset()"
@@ -268,15 +268,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         moves = [0] * sim.n_robots
         for agent, i in zip(agents, live, strict=True):
             try:
-                action = actions[agent]
-            except KeyError:
-                raise KeyError(f"actions: no action for live agent {agent!r}") from None
-            try:
                 # Anything equal to 0–3 (int, numpy integer, bool, 2.0) maps to the plain int,
                 # as int() would; the rest takes the checked conversion.
-                moves[i] = _MOVES[action]
+                moves[i] = _MOVES[actions[agent]]
             except (KeyError, TypeError):
-                moves[i] = _checked_action(agent, action)
+                moves[i] = _checked_action(actions, agent)
         sim_rewards = sim.step(moves)
         out_of_time = sim.t >= self.config.max_steps
         active = sim.active
@@ -284,10 +280,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         result = self._report(agents, live, on_floor, sim_rewards, out_of_time)
         if out_of_time:
             self._live, self.agents = [], []
-        else:
+        elif len(on_floor) < len(live):
             names = self.possible_agents
             self._live = on_floor
             self.agents = [names[i] for i in on_floor]
+        # else nobody left: `agents` and `_live` stay as they are.
         return result
 
     # ----------------------------------------------------------------- observations
@@ -298,25 +295,110 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         on_floor: list[int],
         sim_rewards: list[float],
         out_of_time: bool,
-    ) -> tuple[
-        dict[str, Observation],
-        dict[str, float],
-        dict[str, bool],
-        dict[str, bool],
-        dict[str, dict[str, Any]],
-    ]:
+    ) -> Report:
         """Observations, rewards, terminations, truncations and infos of `robots`, in one pass.
 
         `on_floor`: those of `robots` still on the floor (the others left on earlier ticks).
+        A few robots are cheapest one by one in Python; many, with numpy over the whole grid.
         """
+        if len(robots) >= self.vectorise_from:
+            return self._report_numpy(agents, robots, on_floor, sim_rewards, out_of_time)
+        return self._report_python(agents, robots, on_floor, sim_rewards, out_of_time)
+
+    def _report_python(
+        self,
+        agents: list[str],
+        robots: list[int],
+        on_floor: list[int],
+        sim_rewards: list[float],
+        out_of_time: bool,
+    ) -> Report:
+        """`_report` robot by robot, each looking at the few robots and humans near it.
+
+        Only robots on the floor and humans within the view radius (for the view) or two cells
+        (for the contested bits) matter, so each robot checks the others' offsets instead of
+        reading cells: the same bits as `warehouse.sim.contested_bits`, fewer look-ups.
+        """
+        sim = self.sim
+        tables = self._tables
+        pos, active, legs, leg, metrics = sim.pos, sim.active, sim.legs, sim.leg, sim.metrics
+        rows, cols = tables.rows, tables.cols
+        radius = self.view_radius
+        reach = max(radius, 2)
+        cells = [pos[i] for i in robots]
+        # `take` copies: each tick hands out fresh arrays, channel 0 already filled in.
+        views = tables.views.take(cells, axis=0)
+        masks = tables.masks.take(cells, axis=0)
+        others = [(j, rows[pos[j]], cols[pos[j]]) for j in on_floor]
+        humans = [(rows[h], cols[h]) for h in sim.humans]
+        dest_rows, dest_cols = tables.dest_rows, tables.dest_cols
+        on_grid = tables.on_grid_bits
+        n_dest = self.encoding.n_destinations
+        with_occ = self._with_occ
+        observations: dict[str, Observation] = {}
+        rewards: dict[str, float] = {}
+        terminations: dict[str, bool] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        for n, agent in enumerate(agents):
+            i = robots[n]
+            cell = cells[n]
+            row, col = rows[cell], cols[cell]
+            bits = 0
+            for j, r, c in others:
+                dr, dc = r - row, c - col
+                if -reach <= dr <= reach and -reach <= dc <= reach and j != i:
+                    if -radius <= dr <= radius and -radius <= dc <= radius:
+                        views[n, VIEW_ROBOTS, dr + radius, dc + radius] = 1
+                    if -2 <= dr <= 2 and -2 <= dc <= 2:
+                        bits |= (_CONTESTED_BY_LOWER if j < i else _CONTESTED_BY_ANY)[dr + 2][
+                            dc + 2
+                        ]
+            for r, c in humans:
+                dr, dc = r - row, c - col
+                if -reach <= dr <= reach and -reach <= dc <= reach:
+                    if -radius <= dr <= radius and -radius <= dc <= radius:
+                        views[n, VIEW_HUMANS, dr + radius, dc + radius] = 1
+                    if -2 <= dr <= 2 and -2 <= dc <= 2:
+                        bits |= _CONTESTED_BY_ANY[dr + 2][dc + 2]
+            now = leg[i]
+            dest = legs[i][now]
+            dr, dc = dest_rows[dest] - row, dest_cols[dest] - col
+            if -radius <= dr <= radius and -radius <= dc <= radius:
+                views[n, VIEW_DESTINATION, dr + radius, dc + radius] = 1
+            # StateEncoding.encode, inlined.
+            state = cell * n_dest + dest
+            if with_occ:
+                state = state * 16 + (bits & on_grid[cell])
+            observations[agent] = {"state": state, "local_view": views[n], "action_mask": masks[n]}
+            rewards[agent] = sim_rewards[i]
+            terminations[agent] = not active[i]
+            m = metrics[i]
+            infos[agent] = {
+                "deliveries": m.deliveries,
+                "collisions": m.collisions,
+                "steps": m.steps,
+                "outcome": OUTCOME_NAMES[m.outcome],
+                "destination": dest,
+                "leg": now,
+                "cell": [row, col],
+            }
+        truncations = _truncations(agents, robots, active, out_of_time)
+        return observations, rewards, terminations, truncations, infos
+
+    def _report_numpy(
+        self,
+        agents: list[str],
+        robots: list[int],
+        on_floor: list[int],
+        sim_rewards: list[float],
+        out_of_time: bool,
+    ) -> Report:
+        """`_report` with the observations of all robots computed at once."""
         sim = self.sim
         pos, active, legs, leg, metrics = sim.pos, sim.active, sim.legs, sim.leg, sim.metrics
         cells = [pos[i] for i in robots]
         dests = [legs[i][leg[i]] for i in robots]
-        if len(robots) >= self.vectorise_from:
-            views, masks, states = self._observe_numpy(robots, cells, dests, on_floor)
-        else:
-            views, masks, states = self._observe_python(robots, cells, dests, on_floor)
+        views, masks, states = self._observe_numpy(robots, cells, dests, on_floor)
         rows, cols = self._tables.rows, self._tables.cols
         observations: dict[str, Observation] = {}
         rewards: dict[str, float] = {}
@@ -338,67 +420,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 "leg": leg[i],
                 "cell": [rows[cell], cols[cell]],
             }
-        if out_of_time:
-            truncations = {agent: active[i] for agent, i in zip(agents, robots, strict=True)}
-        else:
-            truncations = dict.fromkeys(agents, False)
+        truncations = _truncations(agents, robots, active, out_of_time)
         return observations, rewards, terminations, truncations, infos
-
-    def _observe_python(
-        self, robots: list[int], cells: list[int], dests: list[int], on_floor: list[int]
-    ) -> tuple[NDArray[np.int8], NDArray[np.int8], list[int]]:
-        """(views, masks, states) robot by robot, from the few robots and humans near each.
-
-        Only robots on the floor and humans within the view radius (for the view) or two cells
-        (for the contested bits) matter, so each robot checks the others' offsets instead of
-        reading cells: the same bits as `warehouse.sim.contested_bits`, fewer look-ups.
-        """
-        sim = self.sim
-        tables = self._tables
-        rows, cols = tables.rows, tables.cols
-        radius = self.view_radius
-        reach = max(radius, 2)
-        # `take` copies: each tick hands out fresh arrays, channel 0 already filled in.
-        views = tables.views.take(cells, axis=0)
-        masks = tables.masks.take(cells, axis=0)
-        pos = sim.pos
-        others = [(j, rows[pos[j]], cols[pos[j]]) for j in on_floor]
-        humans = [(rows[h], cols[h]) for h in sim.humans]
-        dest_rows, dest_cols = tables.dest_rows, tables.dest_cols
-        on_grid = tables.on_grid_bits
-        n_dest = self.encoding.n_destinations
-        with_occ = self._with_occ
-        states: list[int] = []
-        for n, i in enumerate(robots):
-            cell = cells[n]
-            row, col = rows[cell], cols[cell]
-            bits = 0
-            for j, r, c in others:
-                dr, dc = r - row, c - col
-                if -reach <= dr <= reach and -reach <= dc <= reach and j != i:
-                    if -radius <= dr <= radius and -radius <= dc <= radius:
-                        views[n, VIEW_ROBOTS, dr + radius, dc + radius] = 1
-                    if -2 <= dr <= 2 and -2 <= dc <= 2:
-                        bits |= (_CONTESTED_BY_LOWER if j < i else _CONTESTED_BY_ANY)[dr + 2][
-                            dc + 2
-                        ]
-            for r, c in humans:
-                dr, dc = r - row, c - col
-                if -reach <= dr <= reach and -reach <= dc <= reach:
-                    if -radius <= dr <= radius and -radius <= dc <= radius:
-                        views[n, VIEW_HUMANS, dr + radius, dc + radius] = 1
-                    if -2 <= dr <= 2 and -2 <= dc <= 2:
-                        bits |= _CONTESTED_BY_ANY[dr + 2][dc + 2]
-            dest = dests[n]
-            dr, dc = dest_rows[dest] - row, dest_cols[dest] - col
-            if -radius <= dr <= radius and -radius <= dc <= radius:
-                views[n, VIEW_DESTINATION, dr + radius, dc + radius] = 1
-            # StateEncoding.encode, inlined.
-            state = cell * n_dest + dest
-            if with_occ:
-                state = state * 16 + (bits & on_grid[cell])
-            states.append(state)
-        return views, masks, states
 
     def _observe_numpy(
         self, robots: list[int], cells: list[int], dests: list[int], on_floor: list[int]
@@ -437,10 +460,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         # A robot on the floor is alone on its cell, so its own mark is the only one there;
         # a robot that left keeps seeing any robot that has since entered its cell.
         views[:, VIEW_ROBOTS, radius, radius] = 0
-        active, robot_at = sim.active, sim.robot_at
-        for n, i in enumerate(robots):
-            if not active[i] and robot_at[cells[n]] >= 0:
-                views[n, VIEW_ROBOTS, radius, radius] = 1
+        if len(on_floor) < len(robots):
+            active, robot_at = sim.active, sim.robot_at
+            for n, i in enumerate(robots):
+                if not active[i] and robot_at[cells[n]] >= 0:
+                    views[n, VIEW_ROBOTS, radius, radius] = 1
         masks = tables.masks.take(here, axis=0)
         states = here * self.encoding.n_destinations + codes
         if self._with_occ:
@@ -477,7 +501,21 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         """Nothing to release: rendering is headless."""
 
 
-def _checked_action(agent: str, action: Any) -> int:
+def _truncations(
+    agents: list[str], robots: list[int], active: list[bool], out_of_time: bool
+) -> dict[str, bool]:
+    """Time-limit truncation: every robot still on the floor once ``max_steps`` ticks have passed."""
+    if out_of_time:
+        return {agent: active[i] for agent, i in zip(agents, robots, strict=True)}
+    return dict.fromkeys(agents, False)
+
+
+def _checked_action(actions: dict[str, Any], agent: str) -> int:
+    """``actions[agent]`` as an int in 0–3, or the error saying why not."""
+    try:
+        action = actions[agent]
+    except KeyError:
+        raise KeyError(f"actions: no action for live agent {agent!r}") from None
     move = int(action)
     if not 0 <= move < N_ACTIONS:
         raise ValueError(f"actions: {agent} got {move}, expected 0–{N_ACTIONS - 1}")
