@@ -1,7 +1,8 @@
 """The PettingZoo adapter: `WarehouseEnv` wraps one `WarehouseSim` as a `ParallelEnv`.
 
 Movement, collisions and rewards all happen in `warehouse.sim`; this module
-only turns the simulation's state into observations, infos and spaces.
+only turns the simulation's state into observations, infos and spaces: robot
+by robot for a few robots, from whole-grid numpy planes for many.
 """
 
 from __future__ import annotations
@@ -165,6 +166,13 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     destinations, goals, humans); ``reset()`` without a seed continues it, so
     a seed given only to the first reset makes a whole run reproducible.
     ``options`` are accepted and ignored.
+
+    Every step hands out fresh arrays: the local views of one tick are views
+    into one new (agents, 4, 2r+1, 2r+1) block, the action masks into one new
+    (agents, 4) block. With fewer than `vectorise_from` (16) robots observed
+    on a tick the observations are computed robot by robot in Python, from
+    that many on with numpy over the whole grid; the values are the same
+    either way (benchmarks/README.md has the speeds).
 
     ## Version History
     - v0: initial version.
