@@ -184,6 +184,8 @@ class WarehouseSim:
         self.t = 0
         self.metrics = [RobotMetrics() for _ in range(self.n_robots)]
         self.active = [True] * self.n_robots
+        self.live: list[int] = list(range(self.n_robots))
+        """Indices of the robots still on the floor (kept in step with `active`)."""
         self.occ = [0] * self.layout.n_cells
         self.robot_at = [-1] * self.layout.n_cells
         self.pos: list[int] = [-1] * self.n_robots
@@ -242,11 +244,11 @@ class WarehouseSim:
 
     @property
     def done(self) -> bool:
-        return not any(self.active) or self.t >= self.config.max_steps
+        return not self.live or self.t >= self.config.max_steps
 
     @property
     def truncated(self) -> bool:
-        return self.t >= self.config.max_steps and any(self.active)
+        return self.t >= self.config.max_steps and bool(self.live)
 
     # ----------------------------------------------------------------- step
     def step(self, actions: list[int]) -> list[float]:
@@ -260,9 +262,8 @@ class WarehouseSim:
         stage1 = self.config.stage == 1
         targets = [-1] * n
         crashed = [0] * n
-        for i in range(n):
-            if not active[i]:
-                continue
+        live = self.live
+        for i in live:
             target = nbrs[pos[i]][actions[i]]
             if target < 0:
                 if stage1:
@@ -275,9 +276,7 @@ class WarehouseSim:
                 crashed[i] = CRASH_HUMAN
             targets[i] = target
         self._robot_collisions(targets, crashed)
-        for i in range(n):
-            if not active[i]:
-                continue
+        for i in live:
             m = self.metrics[i]
             m.steps += 1
             occ[pos[i]] -= 1
@@ -293,6 +292,7 @@ class WarehouseSim:
             occ[pos[i]] += 1
             robot_at[pos[i]] = i
             rewards[i] = self._arrive(i)
+        self.live = [i for i in live if active[i]]
         if self.humans and self.config.human_motion == "random_walk":
             self._move_humans()
         self.t += 1
@@ -300,8 +300,8 @@ class WarehouseSim:
 
     def _robot_collisions(self, targets: list[int], crashed: list[int]) -> None:
         """Mark robots entering the same cell, or swapping cells, as crashed."""
-        pos, active = self.pos, self.active
-        movers = [i for i in range(self.n_robots) if active[i] and not crashed[i]]
+        pos = self.pos
+        movers = [i for i in self.live if not crashed[i]]
         if len(movers) < 2:
             return
         seen: dict[int, int] = {}
