@@ -41,9 +41,9 @@ MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 class LayoutError(ValueError):
     """A layout that cannot be used; `line` and `column` are 1-based (0 = whole layout)."""
 
-    def __init__(self, message: str, line: int = 0, column: int = 0) -> None:
+    def __init__(self, message: str, line: int = 0, column: int = 0, source: str = "") -> None:
         where = f"line {line}, column {column}: " if line and column else f"line {line}: " if line else ""
-        super().__init__(f"{where}{message}")
+        super().__init__(f"{source + ': ' if source else ''}{where}{message}")
         self.line = line
         self.column = column
         self.reason = message
@@ -213,7 +213,7 @@ def load_layout(path: str) -> Layout:
     try:
         return parse_layout(text, name=path)
     except LayoutError as exc:
-        raise LayoutError(f"{path}: {exc.reason}", exc.line, exc.column) from None
+        raise LayoutError(exc.reason, exc.line, exc.column, source=path) from None
 
 
 def default_layout() -> Layout:

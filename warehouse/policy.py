@@ -127,6 +127,8 @@ def make_policy(
 
 def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
     """Parse and validate a policy file's bytes; with `layout`, also check it was trained there."""
+    if not data.startswith(b"PK"):
+        raise PolicyError("file", "not a policy file (.npz): it is not a zip archive")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             names = set(npz.files)
