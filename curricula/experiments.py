@@ -68,7 +68,8 @@ class RepetitionResult:
 
 def run_repetition(rep: Repetition) -> RepetitionResult:
     """Train one strategy with one configuration and seed, then evaluate it."""
-    policy, result = train_policy(strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=CONFIGS[rep.config])
+    hp = QLearningConfig(**json.loads(rep.hyperparameters)) if rep.hyperparameters else CONFIGS[rep.config]
+    policy, result = train_policy(strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
     ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed)
     curve = result.curve
     return RepetitionResult(
@@ -109,10 +110,35 @@ def table12_repetitions(
     return reps
 
 
+def grid_repetitions(
+    grid: dict[str, list[float]], seeds: int, strategy: str = "tl-cl", scale: float = 1.0
+) -> list[Repetition]:
+    """Every combination of the hyperparameter values in `grid` (appendix A.1 style), × seeds.
+
+    Keys are `QLearningConfig` fields (e.g. ``alpha``, ``epsilon_end``,
+    ``gamma``); each combination is named like ``alpha=0.1 epsilon_end=0.05``.
+    """
+    import itertools
+
+    base = QLearningConfig()
+    for key in grid:
+        if not hasattr(base, key):
+            raise ValueError(f"grid: {key!r} is not a hyperparameter (see QLearningConfig)")
+    sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES[strategy])  # type: ignore[index]
+    reps: list[Repetition] = []
+    keys = list(grid)
+    for values in itertools.product(*(grid[k] for k in keys)):
+        hp = replace(base, **{k: type(getattr(base, k))(v) for k, v in zip(keys, values, strict=True)})
+        name = " ".join(f"{k}={v:g}" for k, v in zip(keys, values, strict=True))
+        hp_json = json.dumps(asdict(hp), sort_keys=True)
+        reps.extend(Repetition(strategy, name, seed, sched, hyperparameters=hp_json) for seed in range(seeds))
+    return reps
+
+
 def summarise(results: list[RepetitionResult]) -> list[dict[str, Any]]:
     """Mean and spread (sample std, min, max) of each (configuration, strategy)."""
     rows = []
-    order = list(CONFIGS)
+    order = list(dict.fromkeys([*CONFIGS, *(r.config for r in results)]))
     names = [str(n) for n in STRATEGY_NAMES]
     keys = sorted({(r.config, r.strategy) for r in results}, key=lambda k: (order.index(k[0]), names.index(k[1])))
     for config, strategy in keys:

@@ -8,6 +8,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from warehouse.layout import Layout, LayoutError, default_layout, load_layout
 from warehouse.policy import PolicyError, load_policy
@@ -135,7 +136,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------- experiment
-def _run_repetitions(args: argparse.Namespace, configs: list[str], strategies: list[str] | None, name: str) -> int:
+def _run_repetitions(
+    args: argparse.Namespace, configs: list[str], strategies: list[str] | None, name: str, reps: list[Any] | None = None
+) -> int:
     """Shared by `table12` and `ablation`: run the sweep, write NAME.csv and NAME.md, print the table."""
     from tqdm import tqdm
 
@@ -151,7 +154,8 @@ def _run_repetitions(args: argparse.Namespace, configs: list[str], strategies: l
 
     if args.seeds < 1:
         raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
-    reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES)
+    if reps is None:
+        reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr) as bar:
@@ -168,6 +172,23 @@ def _run_repetitions(args: argparse.Namespace, configs: list[str], strategies: l
     print(md)
     print(f"wrote {', '.join(str(out / w) for w in written)}")
     return 0
+
+
+def cmd_grid(args: argparse.Namespace) -> int:
+    from curricula.experiments import grid_repetitions
+
+    grid: dict[str, list[float]] = {}
+    for flag, key in (("alpha", "alpha"), ("epsilon_end", "epsilon_end"), ("gamma", "gamma"), ("alpha_end", "alpha_end")):
+        text = getattr(args, flag)
+        if text:
+            try:
+                grid[key] = [float(x) for x in text.split(",")]
+            except ValueError:
+                raise UsageError(f"--{flag.replace('_', '-')}: expected comma-separated numbers, got {text!r}") from None
+    if not grid:
+        raise UsageError("give at least one of --alpha, --epsilon-end, --gamma, --alpha-end")
+    reps = grid_repetitions(grid, args.seeds, args.strategy, args.scale)
+    return _run_repetitions(args, list(dict.fromkeys(r.config for r in reps)), [args.strategy], "grid", reps)
 
 
 def cmd_table12(args: argparse.Namespace) -> int:
@@ -302,6 +323,18 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--scale", type=float, default=1.0)
     _sweep_options(ab)
     ab.set_defaults(func=cmd_ablation)
+
+    gr = xs.add_parser("grid", help="a hyperparameter grid (appendix A.1): every combination over N seeds")
+    gr.add_argument("--alpha", help="learning rates, e.g. 0.1,0.2,0.5")
+    gr.add_argument("--alpha-end", dest="alpha_end", help="final learning rates (linear α decay)")
+    gr.add_argument("--epsilon-end", dest="epsilon_end", help="final ε values, e.g. 0.05,0.1,0.2")
+    gr.add_argument("--gamma", help="discount factors")
+    gr.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES)
+    gr.add_argument("--seeds", type=int, default=5)
+    gr.add_argument("--out", default="out/grid")
+    gr.add_argument("--scale", type=float, default=1.0)
+    _sweep_options(gr)
+    gr.set_defaults(func=cmd_grid)
 
     sc = xs.add_parser("scalability", help="2-7 robots deliver 10 objects: CL vs TL+CL vs the baseline planner")
     sc.add_argument("--robots", default="2-7", help="a range like 2-7 or a list like 2,4,6")

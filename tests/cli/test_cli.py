@@ -80,3 +80,12 @@ def test_scalability_smoke(tmp_path):
         capture_output=True, text=True, timeout=120,
     )
     assert again.returncode == 0 and (tmp_path / "scalability.md").read_text() == md
+
+
+def test_hyperparameter_grid_smoke(tmp_path, capsys):
+    assert main(["experiment", "grid", "--alpha", "0.1,0.5", "--epsilon-end", "0.1", "--seeds", "1", "--scale", "0.005",
+                 "--out", str(tmp_path), "--quiet", "--workers", "1"]) == 0
+    md = (tmp_path / "grid.md").read_text()
+    assert "| alpha=0.1 epsilon_end=0.1 | tl-cl |" in md and "| alpha=0.5 epsilon_end=0.1 | tl-cl |" in md
+    assert main(["experiment", "grid", "--out", str(tmp_path)]) == 2
+    assert "give at least one of" in capsys.readouterr().err
