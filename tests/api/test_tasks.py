@@ -65,7 +65,11 @@ def test_idempotency_key(client, make_fleet, row_counts):
     assert second.status_code == 200 and second.json()["id"] == first.json()["id"]
     other = client.post("/tasks", json={**body, "goal": 2}, headers={"Idempotency-Key": "order-1"})
     assert other.status_code == 409 and other.json()["field"] == "Idempotency-Key"
-    assert row_counts() == counts
+    # The live fleet may dispatch the task meanwhile (its own events); the repeated requests wrote nothing.
+    after = row_counts()
+    assert {k: v for k, v in after.items() if k != "task_events"} == {k: v for k, v in counts.items() if k != "task_events"}
+    history = client.get(f"/tasks/{first.json()['id']}").json()["events"]
+    assert [e["status"] for e in history].count("queued") == 1
     third = client.post("/tasks", json=body, headers={"Idempotency-Key": "order-2"})
     assert third.status_code == 201 and third.json()["id"] != first.json()["id"]
 
