@@ -265,18 +265,19 @@ def generate_layout(
     candidates = [cell for cell in beside if grid[cell[0]][cell[1]] == FREE]
     if len(candidates) < goals:
         candidates = [(r, c) for r in range(3, height) for c in range(width) if grid[r][c] == FREE]
-    if len(candidates) < goals:
-        raise LayoutError(f"no room for {goals} goals in a {width}×{height} warehouse")
-    for k in rng.choice(len(candidates), size=goals, replace=False):
-        r, c = candidates[int(k)]
-        grid[r][c] = GOAL
+    _scatter(grid, candidates, goals, GOAL, rng)
     floor = [(r, c) for r in range(3, height) for c in range(width) if grid[r][c] == FREE]
-    if len(floor) < humans:
-        raise LayoutError(f"no room for {humans} humans")
-    for k in rng.choice(len(floor), size=humans, replace=False):
-        r, c = floor[int(k)]
-        grid[r][c] = HUMAN
+    _scatter(grid, floor, humans, HUMAN, rng)
     return parse_layout("\n".join("".join(row) for row in grid), name=f"generated-{width}x{height}-s{seed}")
+
+
+def _scatter(grid: list[list[str]], cells: list[Cell], n: int, char: str, rng: np.random.Generator) -> None:
+    """Put `char` on `n` of `cells`, drawn without replacement."""
+    if len(cells) < n:
+        raise LayoutError(f"no room for {n} cells of {LEGEND[char]} in a {len(grid[0])}×{len(grid)} warehouse")
+    for k in rng.choice(len(cells), size=n, replace=False):
+        r, c = cells[int(k)]
+        grid[r][c] = char
 
 
 def _spread(i: int, n: int, width: int) -> int:
