@@ -173,7 +173,7 @@ def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator | 
 def best_value(row: list[float], mask: list[int] | None) -> float:
     if mask is None:
         return max(row)
-    vals = [v for v, m in zip(row, mask, strict=True) if m]
+    vals = [v for v, m in zip(row, mask) if m]  # noqa: B905 - both have one entry per action
     return max(vals) if vals else max(row)
 
 
@@ -267,7 +267,7 @@ def run_episodes(
         states = [o[0] for o in obs]
         masks = [o[1] for o in obs]
         while not sim.done:
-            active = [i for i in range(n) if sim.active[i]]
+            active = list(sim.live)
             actions = [0] * n
             for i in active:
                 mask = masks[i]

@@ -370,6 +370,11 @@ def contested_bits(
     from the other forever.
     """
     bits = 0
+    if robot == 0:  # nobody outranks robot 0: only occupied cells count
+        for k, j in enumerate(nbrs[cell]):
+            if j >= 0 and occ[j]:
+                bits |= 1 << k
+        return bits
     for k, j in enumerate(nbrs[cell]):
         if j < 0:
             continue
