@@ -82,6 +82,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     hp = FAITHFUL if args.faithful else QLearningConfig()
     if args.shared_table:
         hp = replace(hp, shared_table=True)
+    if args.init is not None:
+        value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
+        hp = replace(hp, init=args.init, init_value=value)
     total = strategy.total_episodes
     bar = tqdm(total=total, unit="ep", disable=args.quiet, dynamic_ncols=True, file=sys.stderr)
     done_before = [0]
@@ -293,6 +296,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-steps", type=int, default=200, help="steps per episode before truncation")
     t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (see README)")
     t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots")
+    t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
+                   help="Q-table initialisation of the first stage (default: zeros)")
+    t.add_argument("--init-value", type=float,
+                   help="value of the initialised action (heuristic/dijkstra, default 50) or of the goal (shortest-path, default 100)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train)

@@ -89,3 +89,12 @@ def test_hyperparameter_grid_smoke(tmp_path, capsys):
     assert "| alpha=0.1 epsilon_end=0.1 | tl-cl |" in md and "| alpha=0.5 epsilon_end=0.1 | tl-cl |" in md
     assert main(["experiment", "grid", "--out", str(tmp_path)]) == 2
     assert "give at least one of" in capsys.readouterr().err
+
+
+def test_train_init_option_is_recorded(tmp_path):
+    from warehouse.policy import load_policy
+
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "3,3,3,3", "--init", "dijkstra", "--init-value", "5", "--out", str(out), "--quiet"]) == 0
+    hp = load_policy(out).metadata["hyperparameters"]
+    assert (hp["init"], hp["init_value"]) == ("dijkstra", 5.0)
