@@ -145,10 +145,11 @@ def initial_q_table(
 
 def q_update(q: np.ndarray, s: int, a: int, r: float, target_value: float | None, alpha: float, gamma: float) -> None:
     """Eq. 3.23 when `target_value` (max_a Q(s', a)) is given, eq. 3.24 when it is None (episode ended)."""
+    old = q.item(s, a)  # a Python float: the same IEEE arithmetic without numpy scalar overhead
     if target_value is None:
-        q[s, a] = (1.0 - alpha) * q[s, a] + alpha * r
+        q[s, a] = (1.0 - alpha) * old + alpha * r
     else:
-        q[s, a] = (1.0 - alpha) * q[s, a] + alpha * (r + gamma * target_value)
+        q[s, a] = (1.0 - alpha) * old + alpha * (r + gamma * target_value)
 
 
 def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator | UniformStream) -> int:
