@@ -25,6 +25,7 @@ from warehouse.render import frame_ansi, frame_rgb
 from warehouse.sim import (
     N_ACTIONS,
     OUTCOME_NAMES,
+    RobotMetrics,
     WarehouseConfig,
     WarehouseSim,
 )
@@ -381,15 +382,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             rewards[agent] = sim_rewards[i]
             terminations[agent] = not active[i]
             m = metrics[i]
-            infos[agent] = {
-                "deliveries": m.deliveries,
-                "collisions": m.collisions,
-                "steps": m.steps,
-                "outcome": OUTCOME_NAMES[m.outcome],
-                "destination": dest,
-                "leg": now,
-                "cell": [row, col],
-            }
+            infos[agent] = _info(m, dest, now, row, col)
         truncations = _truncations(agents, robots, active, out_of_time)
         return observations, rewards, terminations, truncations, infos
 
@@ -419,15 +412,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             rewards[agent] = sim_rewards[i]
             terminations[agent] = not active[i]
             m = metrics[i]
-            infos[agent] = {
-                "deliveries": m.deliveries,
-                "collisions": m.collisions,
-                "steps": m.steps,
-                "outcome": OUTCOME_NAMES[m.outcome],
-                "destination": dest,
-                "leg": leg[i],
-                "cell": [rows[cell], cols[cell]],
-            }
+            infos[agent] = _info(m, dest, leg[i], rows[cell], cols[cell])
         truncations = _truncations(agents, robots, active, out_of_time)
         return observations, rewards, terminations, truncations, infos
 
@@ -661,3 +646,16 @@ def parallel_env(**kwargs: Any) -> WarehouseEnv:
 def env(**kwargs: Any) -> AECEnv[str, Observation, Any]:
     """The same environment with turn-by-turn (AEC) stepping, order-enforced by PettingZoo."""
     return parallel_to_aec(WarehouseEnv(**kwargs))
+
+
+def _info(m: RobotMetrics, dest: int, leg: int, row: int, col: int) -> dict[str, Any]:
+    """One robot's info entry (see the class docstring)."""
+    return {
+        "deliveries": m.deliveries,
+        "collisions": m.collisions,
+        "steps": m.steps,
+        "outcome": OUTCOME_NAMES[m.outcome],
+        "destination": dest,
+        "leg": leg,
+        "cell": [row, col],
+    }

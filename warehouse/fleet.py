@@ -22,7 +22,7 @@ from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
-from warehouse.qlearning import REVERSE, greedy
+from warehouse.qlearning import allowed_moves, greedy
 from warehouse.sim import N_ACTIONS, contested_bits, move_humans
 
 QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
@@ -272,17 +272,8 @@ class FleetSim:
         s = self.encoding.encode(r.cell, dest, bits)
         if not self._use_mask:
             return s, None
-        mask = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]]
-        if self._dyn_mask and bits:
-            free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
-            if any(free):
-                mask = free
-        if self._no_rev and r.last_action >= 0:
-            back = REVERSE[r.last_action]
-            if mask[back] and sum(mask) > 1:
-                mask = mask.copy()
-                mask[back] = 0
-        return s, mask
+        static = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]]
+        return s, allowed_moves(static, bits, r.last_action, self._dyn_mask, self._no_rev)
 
     def _plan(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
         if self._controller is not None:

@@ -171,6 +171,25 @@ def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator | 
     return ties[rng.below(len(ties))] if isinstance(rng, UniformStream) else ties[int(rng.integers(len(ties)))]
 
 
+def allowed_moves(static: list[int], bits: int, last_action: int, dynamic_mask: bool, no_reversal: bool) -> list[int]:
+    """The moves a robot may choose from: the map's `static` mask, then (while another move stays
+    open) no contested cell (`bits`, see `contested_bits`) and no undoing of `last_action` (-1: none).
+
+    Shared by training (`run_episodes`) and the served fleet (`warehouse.fleet`). `static` is never modified.
+    """
+    mask = static
+    if dynamic_mask and bits:
+        free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
+        if any(free):
+            mask = free
+    if no_reversal and last_action >= 0:
+        back = REVERSE[last_action]
+        if mask[back] and sum(mask) > 1:
+            mask = mask.copy()
+            mask[back] = 0
+    return mask
+
+
 def best_value(row: list[float], mask: list[int] | None) -> float:
     if mask is None:
         return max(row)
@@ -244,17 +263,7 @@ def run_episodes(
             s = s * 16 + bits
         if not use_mask:
             return s, None
-        mask = sim.static_masks[cell]
-        if dyn_mask and bits:
-            free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
-            if any(free):
-                mask = free
-        if no_rev and last[i] >= 0:
-            back = REVERSE[last[i]]
-            if mask[back] and sum(mask) > 1:
-                mask = mask.copy()
-                mask[back] = 0
-        return s, mask
+        return s, allowed_moves(sim.static_masks[cell], bits, last[i], dyn_mask, no_rev)
 
     for ep in range(episodes):
         eps = linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
