@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from api.server import serve
+from api.startup import StartupError
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -13,7 +15,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--port", type=int, default=8000)
     parser.add_argument("--database-url", default=None, help="SQLAlchemy URL (default: WAREHOUSE_DATABASE_URL or sqlite:///./warehouse.db)")
     args = parser.parse_args(argv)
-    serve(host=args.host, port=args.port, database_url=args.database_url)
+    try:
+        serve(host=args.host, port=args.port, database_url=args.database_url)
+    except StartupError as exc:
+        sys.exit(f"python -m api: error: {exc}")
 
 
 if __name__ == "__main__":

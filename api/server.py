@@ -19,17 +19,21 @@ from typing import IO
 
 import httpx
 
-from api.settings import Settings, get_settings
-
 
 def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = None) -> None:
-    """Run the service with uvicorn until interrupted (settings from WAREHOUSE_* variables)."""
+    """Run the service with uvicorn until interrupted (settings from WAREHOUSE_* variables).
+
+    Raises `api.startup.StartupError` (one line) for a bad setting or a database that stays unreachable.
+    """
     import uvicorn
 
     from api.app import create_app
+    from api.startup import load_settings, wait_for_database
 
-    base = get_settings()
-    settings = base if database_url is None else Settings(**{**base.model_dump(), "database_url": database_url})
+    # Bad settings and an unreachable database end here with one line (StartupError), not in uvicorn.
+    settings = load_settings() if database_url is None else load_settings(database_url=database_url)
+    wait_for_database(settings.database_url, on_retry=lambda n, why: print(
+        f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
     uvicorn.run(create_app(settings), host=host, port=port, log_level=settings.log_level, ws="websockets-sansio")
 
 

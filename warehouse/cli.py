@@ -1,4 +1,8 @@
-"""The `warehouse` command line: train, evaluate, experiment, render, serve, demo."""
+"""The `warehouse` command line: train, evaluate, experiment, render, layout, serve, demo.
+
+Importing this module is cheap (no numpy, no matplotlib, no service code): every
+subcommand imports what it needs when it runs, so `warehouse --help` is fast.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +10,29 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from warehouse.layout import Layout, LayoutError, default_layout, load_layout
-from warehouse.policy import PolicyError, load_policy
+if TYPE_CHECKING:
+    from warehouse.layout import Layout
+
+# The strategies of thesis Table 12 (curricula.stages.STRATEGY_NAMES, kept here so --help imports nothing).
+STRATEGIES: dict[str, str] = {
+    "tl-cl": "curriculum (1 robot on empty floor; + shelves; + humans; all robots) with transfer "
+             "between stages (thesis best: 900,1400,1800,1900 episodes)",
+    "tl": "transfer only: 1 robot among shelves and humans, then transfer to all robots (4000,2000)",
+    "cl-homogeneous": "the four curriculum stages, equal lengths, each reusing the previous table (1500 x4)",
+    "cl-increasing": "the four stages, growing lengths, table reused as it is (900,1400,1800,1900)",
+    "cl-decreasing": "the four stages, shrinking lengths, table reused (1900,1800,1400,900)",
+    "rl": "plain Q-learning on the full task from zero tables (6000)",
+}
+STRATEGY_NAMES = tuple(STRATEGIES)
+
+
+def _strategy_help() -> str:
+    return "strategies:\n" + "\n".join(f"  {name:<15} {text}" for name, text in STRATEGIES.items())
 
 
 class UsageError(Exception):
@@ -31,6 +52,8 @@ def _episodes(text: str | None) -> tuple[int, ...] | None:
 
 
 def _layout(path: str | None) -> Layout:
+    from warehouse.layout import default_layout, load_layout
+
     return load_layout(path) if path else default_layout()
 
 
@@ -52,10 +75,49 @@ def _cache(args: argparse.Namespace, out: Path) -> Path | None:
 def _sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="parallel repetitions (default: one per core)")
     p.add_argument("--backend", choices=("process", "ray"), default="process",
-                   help="local process pool, or Ray (RAY_ADDRESS or a local Ray)")
+                   help="local process pool, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
     p.add_argument("--cache-dir", help="finished repetitions are cached here (default: OUT/cache)")
     p.add_argument("--no-cache", action="store_true", help="recompute every repetition")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _check_backend(args: argparse.Namespace) -> None:
+    """Refuse --backend ray before any work when Ray cannot be imported."""
+    if getattr(args, "backend", "process") == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--backend ray: Ray is not installed (pip install -e '.[ray]', or use --backend process)") from None
+
+
+def _counter(args: argparse.Namespace, total: int, unit: str) -> Any:
+    """A progress bar on a terminal; redirected, one line per finished item (nothing with --quiet)."""
+    from tqdm import tqdm
+
+    if args.quiet or sys.stderr.isatty():
+        return tqdm(total=total, unit=unit, disable=args.quiet, file=sys.stderr)
+    return _LineCounter(total, unit)
+
+
+class _LineCounter:
+    """tqdm's `update`/`close` for a redirected stderr: plain lines, no carriage returns."""
+
+    def __init__(self, total: int, unit: str) -> None:
+        self.total, self.unit, self.n, self.start = total, unit, 0, time.monotonic()
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        print(f"{self.n}/{self.total} {self.unit}s done ({time.monotonic() - self.start:.0f} s)",
+              file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> _LineCounter:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
 
 
 def _human_bytes(n: int) -> str:
@@ -69,9 +131,6 @@ def _human_bytes(n: int) -> str:
 
 # ----------------------------------------------------------------------- train
 def cmd_train(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from curricula.manager import Progress
     from curricula.stages import make_strategy
     from curricula.train import train_policy
     from warehouse.qlearning import FAITHFUL, QLearningConfig
@@ -85,25 +144,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.init is not None:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
-    total = strategy.total_episodes
-    bar = tqdm(total=total, unit="ep", disable=args.quiet, dynamic_ncols=True, file=sys.stderr)
-    done_before = [0]
-    offsets = [sum(strategy.schedule[:k]) for k in range(len(strategy.schedule))]
-
-    def progress(p: Progress) -> None:
-        pos = offsets[p.stage_index] + p.episode
-        bar.update(pos - done_before[0])
-        done_before[0] = pos
-        bar.set_description(f"stage {p.stage} ({p.stage_index + 1}/{len(strategy.stages)})")
-        bar.set_postfix(episode=f"{p.episode}/{p.episodes}", eps=f"{p.epsilon:.2f}", success=f"{p.moving_success:.2f}")
-
+    _check_writable(Path(args.out))
+    progress = _train_progress(args, strategy.schedule)
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
     )
-    bar.close()
+    progress.close()
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     size = policy.save(out)
     rate = result.agent_steps / result.wall_seconds if result.wall_seconds else 0.0
     print(f"strategy {args.strategy} ({'faithful' if args.faithful else 'tuned'}), schedule "
@@ -117,9 +165,68 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+class _TrainProgress:
+    """Training progress: a tqdm bar on a terminal; redirected, one line per finished stage."""
+
+    def __init__(self, schedule: tuple[int, ...], quiet: bool, tty: bool) -> None:
+        self.schedule = schedule
+        self.offsets = [sum(schedule[:k]) for k in range(len(schedule))]
+        self.done = 0
+        self.quiet, self.tty = quiet, tty
+        self.start = time.monotonic()
+        self.bar: Any = None
+        if tty and not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=sum(schedule), unit="ep", dynamic_ncols=True, file=sys.stderr)
+
+    def __call__(self, p: Any) -> None:
+        n = len(self.schedule)
+        if self.bar is not None:
+            pos = self.offsets[p.stage_index] + p.episode
+            self.bar.update(pos - self.done)
+            self.done = pos
+            self.bar.set_description(f"stage {p.stage} ({p.stage_index + 1}/{n})")
+            self.bar.set_postfix(episode=f"{p.episode}/{p.episodes}", eps=f"{p.epsilon:.2f}",
+                                 success=f"{p.moving_success:.2f}")
+        elif not self.quiet and p.episode == p.episodes:
+            print(f"stage {p.stage_index + 1}/{n} (env stage {p.stage}): {p.episodes} episodes done, "
+                  f"epsilon {p.epsilon:.2f}, moving success {p.moving_success:.2f}, "
+                  f"{time.monotonic() - self.start:.1f} s", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _train_progress(args: argparse.Namespace, schedule: tuple[int, ...]) -> _TrainProgress:
+    return _TrainProgress(schedule, args.quiet, sys.stderr.isatty())
+
+
+def _check_writable(out: Path) -> None:
+    """Refuse an output path that cannot be written, before the work that would fill it."""
+    parent = out.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out: cannot create the folder {parent}: {exc.strerror}") from None
+    if out.is_dir():
+        raise UsageError(f"--out: {out} is a folder, expected a file name")
+    existed = out.exists()
+    try:
+        with open(out, "ab"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out: cannot write {out}: {exc.strerror}") from None
+    if not existed:
+        out.unlink()
+
+
 # ----------------------------------------------------------------------- evaluate
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from warehouse.evaluation import evaluate
+    from warehouse.layout import load_layout
+    from warehouse.policy import load_policy
 
     layout = load_layout(args.layout) if args.layout else None
     policy = load_policy(args.policy, layout)
@@ -143,8 +250,6 @@ def _run_repetitions(
     args: argparse.Namespace, configs: list[str], strategies: list[str] | None, name: str, reps: list[Any] | None = None
 ) -> int:
     """Shared by `table12` and `ablation`: run the sweep, write NAME.csv and NAME.md, print the table."""
-    from tqdm import tqdm
-
     from curricula.experiments import (
         markdown_table,
         plot_curves,
@@ -157,11 +262,12 @@ def _run_repetitions(
 
     if args.seeds < 1:
         raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
+    _check_backend(args)
     if reps is None:
         reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with tqdm(total=len(reps), unit="run", disable=args.quiet, file=sys.stderr) as bar:
+    with _counter(args, len(reps), "run") as bar:
         results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1), backend=args.backend,
                           cache_dir=_cache(args, out))
     md = markdown_table(summarise(results))
@@ -206,8 +312,6 @@ def cmd_ablation(args: argparse.Namespace) -> int:
 
 
 def cmd_scalability(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from curricula import scalability as sc
     from curricula.sweeps import run_sweep
 
@@ -216,13 +320,14 @@ def cmd_scalability(args: argparse.Namespace) -> int:
         raise UsageError(f"--robots: every count must be at least 1, got {args.robots}")
     if args.reps < 1 or args.deliveries < 1:
         raise UsageError("--reps and --deliveries: must be at least 1")
+    _check_backend(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     runs = sc.scalability_runs(robots, [m.strip() for m in args.methods.split(",") if m.strip()], args.reps,
                                args.deliveries, policy_dir=str(out / "policies"), via_service=args.via_service or "",
                                scale=args.scale)
     workers = 1 if args.via_service else args.workers
-    with tqdm(total=len(runs), unit="run", disable=args.quiet, file=sys.stderr) as bar:
+    with _counter(args, len(runs), "run") as bar:
         results = run_sweep(sc.run_scalability, runs, sc.ScalabilityResult, backend=args.backend, workers=workers,
                             cache_dir=_cache(args, out), on_done=lambda r: bar.update(1))
     rows = sc.summarise(results)
@@ -236,40 +341,149 @@ def cmd_scalability(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------- render
+IMAGE_SUFFIXES = {".png": "PNG", ".gif": "GIF", ".jpg": "JPEG", ".jpeg": "JPEG"}
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from warehouse.policy import load_policy
     from warehouse.qlearning import run_episodes
-    from warehouse.render import frame_rgb, save_gif, save_png
+    from warehouse.render import frame_rgb, save_gif, save_image
     from warehouse.sim import WarehouseConfig
 
+    out = Path(args.out)
+    kind = IMAGE_SUFFIXES.get(out.suffix.lower())
+    if kind is None:
+        raise UsageError(f"--out: expected a .png, .jpg or .gif file name, got {out.name!r}")
+    if args.frame < 0:
+        raise UsageError(f"--frame: must be 0 or more, got {args.frame}")
+    if args.cell_px < 4:
+        raise UsageError(f"--cell-px: must be at least 4, got {args.cell_px}")
+    if args.fps <= 0:
+        raise UsageError(f"--fps: must be positive, got {args.fps}")
+    _check_writable(out)
     policy = load_policy(args.policy)
     env = WarehouseConfig(layout=policy.layout, stage=4, robots=args.robots or int(policy.metadata["robots"]),
                           max_steps=int(policy.metadata.get("max_steps", 200)))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     frames: list[np.ndarray] = []
     stats = run_episodes(
         policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
         policy.hyperparameters, 1, np.random.default_rng([2, args.seed]), learn=False,
         on_tick=lambda sim: frames.append(frame_rgb(sim, args.cell_px)),
     )
-    if out.suffix.lower() == ".gif":
+    if kind == "GIF":
         save_gif(out, frames, fps=args.fps)
         what = f"{len(frames)} frames"
     else:
-        save_png(out, frames[min(args.frame, len(frames) - 1)])
-        what = "1 frame"
+        if args.frame >= len(frames):
+            raise UsageError(f"--frame: this episode has {len(frames)} frames (0 to {len(frames) - 1}), "
+                             f"got {args.frame}")
+        save_image(out, frames[args.frame])
+        what = f"frame {args.frame} of {len(frames)}"
     s = stats[0]
     print(f"wrote {out} ({what}); episode: {s.steps} ticks, success {sum(s.success)}/{len(s.success)} robots")
+    return 0
+
+
+# ----------------------------------------------------------------------- layout
+def _map_placement(args: argparse.Namespace) -> Any:
+    from warehouse.movingai import MapPlacement
+
+    return MapPlacement(desks=args.desks, goals=args.goals, robots=args.robots, humans=args.humans,
+                        seed=args.seed, desk_side=args.desk_side)
+
+
+def _read_any_layout(args: argparse.Namespace) -> Layout:
+    """A layout file, or a MovingAI .map placed with the command's placement options."""
+    from warehouse.layout import load_layout
+
+    path = args.file
+    if path.lower().endswith(".map"):
+        from warehouse.movingai import load_map_layout
+
+        return load_map_layout(path, _map_placement(args), scen=args.scen)
+    if args.scen:
+        raise UsageError("--scen: only with a .map file")
+    return load_layout(path)
+
+
+def _summary(layout: Layout) -> str:
+    free = layout.n_cells - len(layout.shelves)
+    return (f"{layout.name}: {layout.height} rows x {layout.width} columns, {len(layout.shelves)} shelf cells, "
+            f"{free} free; {len(layout.desks)} desks, {len(layout.goals)} goals, "
+            f"{len(layout.robot_starts)} robot starts, {len(layout.human_starts)} human starts; "
+            f"sha256 {layout.sha256[:12]}")
+
+
+def cmd_layout_check(args: argparse.Namespace) -> int:
+    layout = _read_any_layout(args)
+    print(f"ok: {_summary(layout)}")
+    return 0
+
+
+def cmd_layout_show(args: argparse.Namespace) -> int:
+    from warehouse.layout import LEGEND
+
+    layout = _read_any_layout(args)
+    print(layout.text)
+    print(_summary(layout))
+    print("legend: " + ", ".join(f"{k} {v}" for k, v in LEGEND.items()))
+    return 0
+
+
+def _write_text(out: str | None, text: str) -> None:
+    if out is None:
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+        return
+    path = Path(out)
+    _check_writable(path)
+    path.write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+
+
+def cmd_layout_generate(args: argparse.Namespace) -> int:
+    from warehouse.layout import generate_layout
+
+    layout = generate_layout(args.width, args.height, desks=args.desks, goals=args.goals, robots=args.robots,
+                             humans=args.humans, shelf_length=args.shelf_length, seed=args.seed)
+    if args.out and args.out.lower().endswith(".map"):
+        from warehouse.movingai import layout_to_map
+
+        _write_text(args.out, layout_to_map(layout))
+    else:
+        _write_text(args.out, layout.text)
+    if args.out:
+        print(f"wrote {args.out}: {_summary(layout)}")
+    return 0
+
+
+def cmd_layout_convert(args: argparse.Namespace) -> int:
+    from warehouse.movingai import layout_to_map
+
+    src, dst = args.file, args.out
+    to_map = dst.lower().endswith(".map")
+    if src.lower().endswith(".map") == to_map:
+        raise UsageError(f"convert: one side must be a .map file and the other a layout (.txt); got {src} -> {dst}")
+    layout = _read_any_layout(args)
+    if to_map:
+        _write_text(dst, layout_to_map(layout))
+        print(f"wrote {dst}: the floor plan of {_summary(layout)} "
+              "(a .map keeps shelves only: desks, goals and start cells are not part of the format)")
+    else:
+        _write_text(dst, "; converted from " + src + " by `warehouse layout convert`\n" + layout.text)
+        print(f"wrote {dst}: {_summary(layout)}")
     return 0
 
 
 # ----------------------------------------------------------------------- serve / demo
 def cmd_serve(args: argparse.Namespace) -> int:
     from api.server import serve
+    from api.startup import StartupError
 
-    serve(host=args.host, port=args.port, database_url=args.database_url)
+    try:
+        serve(host=args.host, port=args.port, database_url=args.database_url)
+    except StartupError as exc:
+        raise UsageError(str(exc)) from None
     return 0
 
 
@@ -279,116 +493,288 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return demo_main(policy_path=args.policy, out_dir=args.out)
 
 
+def cmd_version(_args: argparse.Namespace) -> int:
+    print(f"warehouse {_version()}")
+    return 0
+
+
+def _version() -> str:
+    from warehouse import __version__
+
+    return __version__
+
+
+def _settings_help() -> str:
+    """The WAREHOUSE_* settings, generated from api.settings.Settings (so this list stays true)."""
+    from api.startup import settings_reference
+
+    return settings_reference()
+
+
 # ----------------------------------------------------------------------- parser
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the line breaks of descriptions and examples; adds '(default: X)' where a default is set."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        no_default = action.default is None or action.default is False or action.default == argparse.SUPPRESS
+        if "default" in text or no_default or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose epilog may be computed when help is shown (`epilog_factory`)."""
+
+    epilog_factory: Callable[[], str] | None = None
+
+    def format_help(self) -> str:
+        if self.epilog_factory is not None:
+            self.epilog = self.epilog_factory() + (self.epilog or "")
+            self.epilog_factory = None
+        return super().format_help()
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def _placement_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("placement on a MovingAI .map (see `warehouse layout --help`)")
+    g.add_argument("--desks", type=int, default=3, help="desks on the desk border")
+    g.add_argument("--goals", type=int, default=3, help="goals, drawn among aisle cells beside shelves")
+    g.add_argument("--robots", type=int, help="robot start cells, one step inside the desks (default: one per desk)")
+    g.add_argument("--humans", type=int, default=2, help="human start cells, drawn among free cells")
+    g.add_argument("--seed", type=int, default=0, help="seed of the goal and human draw")
+    g.add_argument("--desk-side", choices=("left", "right", "top", "bottom"), default="left",
+                   help="the border the desks stand on")
+    g.add_argument("--scen", help="a MovingAI .scen: robot starts and goals from its first lines (default: none)")
+
+
+LAYOUT_HELP = """Check, show, generate and convert warehouse layouts.
+
+Layout files are text, one character per cell: '.' floor, '#' shelf, 'D' desk,
+'G' goal, 'R' robot start, 'H' human start ('; ' starts a comment line).
+
+MovingAI .map files (the MAPF benchmark format: 'type octile', 'height N',
+'width N', 'map', then rows of '.'/'G'/'S' free and '@'/'O'/'T'/'W' blocked)
+hold only a floor plan, so desks, goals and start cells are placed by this rule:
+only the largest connected free region is used; desks spread evenly over the
+free cells of the first line on --desk-side (default left); robot i starts one
+line inside, beside desk i mod desks; goals are drawn (numpy seed --seed) among
+aisle cells beside a blocked cell at least 3 lines from the desk border; humans
+likewise among the remaining free cells. `--layout FILE.map` of train and
+evaluate uses this rule with its defaults (3 desks, 3 goals, 3 robots,
+2 humans, seed 0); for other counts convert the map to a layout file first.
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from curricula.stages import STRATEGY_NAMES
+    p = _Parser(prog="warehouse", description=__doc__.split("\n\n")[0], formatter_class=_Formatter,
+                epilog=_examples("warehouse train --out policy.npz", "warehouse evaluate policy.npz",
+                                 "warehouse demo", "warehouse SUBCOMMAND --help"))
+    p.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="SUBCOMMAND")
 
-    p = argparse.ArgumentParser(prog="warehouse", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+    def add(name: str, helptext: str, description: str | None = None, epilog: str | None = None,
+            parent: Any = sub) -> _Parser:
+        parser: _Parser = parent.add_parser(name, help=helptext, description=description or helptext,
+                                            epilog=epilog, formatter_class=_Formatter)
+        return parser
 
-    t = sub.add_parser("train", help="train Q-tables with a curriculum strategy and write a policy file")
-    t.add_argument("--layout", help="layout file (default: the built-in 21x21 warehouse)")
-    t.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES)
+    t = add("train", "train Q-tables with a curriculum strategy and write a policy file",
+            epilog=_strategy_help() + "\n\n" + _examples(
+                "warehouse train --out policy.npz",
+                "warehouse train --strategy rl --seed 3 --out rl.npz",
+                "warehouse train --episodes 90,140,180,190 --out quick.npz   # a short run",
+                "warehouse train --layout ../shared/maps/warehouse-10-20-10-2-1.map --max-steps 600 --out big.npz"))
+    t.add_argument("--layout", help="layout file, or a MovingAI .map (default: the built-in 21x21 warehouse)")
+    t.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES, help="curriculum strategy (see below)")
     t.add_argument("--episodes", help="episodes per stage, comma-separated (default: the thesis schedule)")
     t.add_argument("--robots", type=int, help="robots in stage 4 (default: the layout's robot start cells)")
     t.add_argument("--humans", type=int, help="humans from stage 3 (default: the layout's human start cells)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
     t.add_argument("--max-steps", type=int, default=200, help="steps per episode before truncation")
-    t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (see README)")
-    t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots")
+    t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (default: tuned; see README)")
+    t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots (default: one per robot)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
                    help="Q-table initialisation of the first stage (default: zeros)")
     t.add_argument("--init-value", type=float,
                    help="value of the initialised action (heuristic/dijkstra, default 50) or of the goal (shortest-path, default 100)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
+                                                        "one line per stage when redirected)")
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate", help="greedy evaluation of a policy on unseen episodes")
-    e.add_argument("policy")
-    e.add_argument("--episodes", type=int, default=200)
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--robots", type=int)
-    e.add_argument("--humans", type=int)
-    e.add_argument("--layout", help="check the policy against this layout file")
-    e.add_argument("--json", action="store_true")
+    e = add("evaluate", "greedy evaluation of a policy on unseen episodes",
+            epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json"))
+    e.add_argument("policy", help="policy file (.npz) from `warehouse train`")
+    e.add_argument("--episodes", type=int, default=200, help="greedy episodes")
+    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans)")
+    e.add_argument("--robots", type=int, help="robots (default: as trained)")
+    e.add_argument("--humans", type=int, help="humans (default: as trained)")
+    e.add_argument("--layout", help="check the policy against this layout file (default: no check)")
+    e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.set_defaults(func=cmd_evaluate)
 
-    x = sub.add_parser("experiment", help="thesis experiments")
-    xs = x.add_subparsers(dest="experiment", required=True)
-    t12 = xs.add_parser("table12", help="all six strategies of thesis Table 12 over N seeds")
-    t12.add_argument("--seeds", type=int, default=5)
-    t12.add_argument("--out", default="out/table12")
-    t12.add_argument("--config", choices=("both", "tuned", "faithful"), default="both")
+    x = add("experiment", "thesis experiments (Table 12, ablation, grid, scalability)",
+            epilog=_examples("warehouse experiment table12 --seeds 5", "warehouse experiment scalability --reps 15"))
+    xs = x.add_subparsers(dest="experiment", required=True, parser_class=_Parser, metavar="EXPERIMENT")
+    t12 = add("table12", "all six strategies of thesis Table 12 over N seeds", parent=xs,
+              epilog=_strategy_help() + "\n\n" + _examples(
+                  "warehouse experiment table12 --seeds 5 --out out/table12",
+                  "warehouse experiment table12 --seeds 2 --scale 0.05 --config tuned   # a smoke run"))
+    t12.add_argument("--seeds", type=int, default=5, help="seeds per strategy and configuration")
+    t12.add_argument("--out", default="out/table12", help="output folder")
+    t12.add_argument("--config", choices=("both", "tuned", "faithful"), default="both",
+                     help="hyperparameter configuration(s)")
     t12.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
     _sweep_options(t12)
     t12.set_defaults(func=cmd_table12)
 
-    ab = xs.add_parser("ablation", help="tl-cl with each tuned choice undone in turn, over N seeds")
-    ab.add_argument("--seeds", type=int, default=5)
-    ab.add_argument("--out", default="out/ablation")
-    ab.add_argument("--scale", type=float, default=1.0)
+    ab = add("ablation", "tl-cl with each tuned choice undone in turn, over N seeds", parent=xs,
+             epilog=_examples("warehouse experiment ablation --seeds 5"))
+    ab.add_argument("--seeds", type=int, default=5, help="seeds per configuration")
+    ab.add_argument("--out", default="out/ablation", help="output folder")
+    ab.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
     _sweep_options(ab)
     ab.set_defaults(func=cmd_ablation)
 
-    gr = xs.add_parser("grid", help="a hyperparameter grid (appendix A.1): every combination over N seeds")
-    gr.add_argument("--alpha", help="learning rates, e.g. 0.1,0.2,0.5")
-    gr.add_argument("--alpha-end", dest="alpha_end", help="final learning rates (linear α decay)")
-    gr.add_argument("--epsilon-end", dest="epsilon_end", help="final ε values, e.g. 0.05,0.1,0.2")
-    gr.add_argument("--gamma", help="discount factors")
-    gr.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES)
-    gr.add_argument("--seeds", type=int, default=5)
-    gr.add_argument("--out", default="out/grid")
-    gr.add_argument("--scale", type=float, default=1.0)
+    gr = add("grid", "a hyperparameter grid (appendix A.1): every combination over N seeds", parent=xs,
+             epilog=_examples("warehouse experiment grid --alpha 0.1,0.2,0.5 --epsilon-end 0.05,0.1 --seeds 3"))
+    gr.add_argument("--alpha", help="learning rates, e.g. 0.1,0.2,0.5 (default: the tuned value only)")
+    gr.add_argument("--alpha-end", dest="alpha_end", help="final learning rates, linear decay (default: the tuned value)")
+    gr.add_argument("--epsilon-end", dest="epsilon_end", help="final epsilon values, e.g. 0.05,0.1,0.2 (default: the tuned value)")
+    gr.add_argument("--gamma", help="discount factors (default: the tuned value)")
+    gr.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES, help="curriculum strategy")
+    gr.add_argument("--seeds", type=int, default=5, help="seeds per combination")
+    gr.add_argument("--out", default="out/grid", help="output folder")
+    gr.add_argument("--scale", type=float, default=1.0, help="multiply the schedule (smoke runs)")
     _sweep_options(gr)
     gr.set_defaults(func=cmd_grid)
 
-    sc = xs.add_parser("scalability", help="2-7 robots deliver 10 objects: CL vs TL+CL vs the baseline planner")
+    sc = add("scalability", "2-7 robots deliver 10 objects: CL vs TL+CL vs the baseline planner", parent=xs,
+             epilog=_examples("warehouse experiment scalability --robots 2-7 --reps 15",
+                              "warehouse experiment scalability --robots 2,4 --reps 3 --scale 0.1   # a smoke run",
+                              "warehouse experiment scalability --via-service http://127.0.0.1:8000"))
     sc.add_argument("--robots", default="2-7", help="a range like 2-7 or a list like 2,4,6")
-    sc.add_argument("--deliveries", type=int, default=10)
-    sc.add_argument("--reps", type=int, default=15)
-    sc.add_argument("--methods", default="cl,tl-cl,baseline")
-    sc.add_argument("--out", default="out/scalability")
-    sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service")
+    sc.add_argument("--deliveries", type=int, default=10, help="objects to deliver per run")
+    sc.add_argument("--reps", type=int, default=15, help="repetitions per robot count and method")
+    sc.add_argument("--methods", default="cl,tl-cl,baseline",
+                    help="cl and tl-cl: trained Q-table fleets; baseline: the classical planner")
+    sc.add_argument("--out", default="out/scalability", help="output folder")
+    sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service (default: in process)")
     sc.add_argument("--scale", type=float, default=1.0, help="multiply the training schedule (smoke runs)")
     _sweep_options(sc)
     sc.set_defaults(func=cmd_scalability)
 
-    r = sub.add_parser("render", help="render a greedy episode of a policy: PNG frame or GIF")
-    r.add_argument("policy")
-    r.add_argument("--out", required=True, help="FILE.png or FILE.gif")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--robots", type=int)
-    r.add_argument("--frame", type=int, default=0, help="which tick a PNG shows")
-    r.add_argument("--fps", type=int, default=8)
-    r.add_argument("--cell-px", type=int, default=16)
+    r = add("render", "render a greedy episode of a policy: a PNG or JPEG frame, or a GIF",
+            epilog=_examples("warehouse render policy.npz --out episode.gif",
+                             "warehouse render policy.npz --out tick5.png --frame 5 --cell-px 24"))
+    r.add_argument("policy", help="policy file (.npz)")
+    r.add_argument("--out", required=True, help="FILE.png, FILE.jpg or FILE.gif")
+    r.add_argument("--seed", type=int, default=0, help="seed of the episode")
+    r.add_argument("--robots", type=int, help="robots (default: as trained)")
+    r.add_argument("--frame", type=int, default=0, help="which tick a PNG or JPEG shows")
+    r.add_argument("--fps", type=int, default=8, help="GIF frames per second")
+    r.add_argument("--cell-px", type=int, default=16, help="pixels per grid cell")
     r.set_defaults(func=cmd_render)
 
-    s = sub.add_parser("serve", help="run the delivery service (uvicorn)")
-    s.add_argument("--host", default="127.0.0.1")
-    s.add_argument("--port", type=int, default=8000)
+    lay = add("layout", "check, show, generate or convert layouts (text or MovingAI .map)",
+              description=LAYOUT_HELP,
+              epilog=_examples("warehouse layout check my.txt", "warehouse layout show ../shared/maps/warehouse-10-20-10-2-1.map",
+                               "warehouse layout generate --width 41 --height 41 --robots 8 --out big.txt",
+                               "warehouse layout convert big.txt --out big.map",
+                               "warehouse layout convert ../shared/maps/warehouse-10-20-10-2-1.map --desks 10 --goals 50 "
+                               "--out mapf.txt"))
+    ls = lay.add_subparsers(dest="layout_command", required=True, parser_class=_Parser, metavar="ACTION")
+    lc = add("check", "validate a layout or .map; print its size and counts", parent=ls,
+             epilog=_examples("warehouse layout check my.txt"))
+    lc.add_argument("file", help="layout file (.txt) or MovingAI .map")
+    _placement_options(lc)
+    lc.set_defaults(func=cmd_layout_check)
+    lsh = add("show", "print a layout (a .map with its placed desks, goals and starts)", parent=ls,
+              epilog=_examples("warehouse layout show ../shared/maps/warehouse-10-20-10-2-1.map --desks 5"))
+    lsh.add_argument("file", help="layout file (.txt) or MovingAI .map")
+    _placement_options(lsh)
+    lsh.set_defaults(func=cmd_layout_show)
+    lg = add("generate", "a seeded warehouse (the parameters of warehouse.layout.generate_layout)", parent=ls,
+             epilog=_examples("warehouse layout generate --width 31 --height 31 --robots 5 --out w31.txt",
+                              "warehouse layout generate --out w.map   # the floor plan as a MovingAI map"))
+    lg.add_argument("--width", type=int, default=21, help="columns (at least 7)")
+    lg.add_argument("--height", type=int, default=21, help="rows (at least 9)")
+    lg.add_argument("--desks", type=int, default=3, help="desks along the top wall")
+    lg.add_argument("--goals", type=int, default=3, help="goals beside randomly chosen shelves")
+    lg.add_argument("--robots", type=int, default=3, help="robot start cells below the desks")
+    lg.add_argument("--humans", type=int, default=2, help="human start cells on random floor")
+    lg.add_argument("--shelf-length", type=int, default=5, help="cells per shelf unit")
+    lg.add_argument("--seed", type=int, default=0, help="seed of the goal and human draw")
+    lg.add_argument("--out", help="file to write, .txt or .map (default: print the layout)")
+    lg.set_defaults(func=cmd_layout_generate)
+    lv = add("convert", "a layout to a MovingAI .map, or a .map to a layout", parent=ls,
+             epilog=_examples("warehouse layout convert my.txt --out my.map",
+                              "warehouse layout convert ../shared/maps/warehouse-10-20-10-2-1.map --robots 10 "
+                              "--desks 10 --goals 40 --out mapf.txt"))
+    lv.add_argument("file", help="the file to convert (.txt or .map)")
+    lv.add_argument("--out", required=True, help="the file to write (.map or .txt)")
+    _placement_options(lv)
+    lv.set_defaults(func=cmd_layout_convert)
+
+    s = add("serve", "run the delivery service (uvicorn)",
+            epilog=_examples("warehouse serve", "WAREHOUSE_API_KEY=s3cret warehouse serve --port 8080",
+                             "warehouse serve --database-url postgresql+psycopg://user:pw@127.0.0.1:5432/warehouse"))
+    s.epilog_factory = _settings_help
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    s.add_argument("--port", type=int, default=8000, help="port to listen on")
     s.add_argument("--database-url", help="SQLAlchemy URL (default: WAREHOUSE_DATABASE_URL or embedded SQLite)")
     s.set_defaults(func=cmd_serve)
 
-    d = sub.add_parser("demo", help="train (or reuse), serve, and run 10 deliveries through the client")
-    d.add_argument("--policy", help="use this policy file instead of training")
-    d.add_argument("--out", default="out/demo")
+    d = add("demo", "train (or reuse), serve, and run 10 deliveries through the client",
+            epilog=_examples("warehouse demo", "warehouse demo --policy policy.npz --out out/demo2"))
+    d.add_argument("--policy", help="use this policy file instead of training (default: train or reuse OUT/policy.npz)")
+    d.add_argument("--out", default="out/demo", help="output folder")
     d.set_defaults(func=cmd_demo)
     return p
+
+
+def _user_error(exc: BaseException) -> str | None:
+    """The one-line message for an error caused by the user's input or environment, else None."""
+    if isinstance(exc, UsageError | ValueError):  # LayoutError, PolicyError and settings errors are ValueErrors
+        return str(exc)
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror or exc}"
+    if isinstance(exc, ImportError):
+        return f"a module is missing: {exc.name} ({exc}); reinstall with `make install`"
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        rc: int = args.func(args)
-        return rc
-    except (UsageError, LayoutError, PolicyError, ValueError) as exc:
-        print(f"warehouse {args.command}: error: {exc}", file=sys.stderr)
+    if args.version:
+        return cmd_version(args)
+    if args.command is None:
+        parser.print_help()
         return 2
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.parse_args([*(argv if argv is not None else sys.argv[1:]), "--help"])
+        return 2
+    name = " ".join(x for x in (args.command, getattr(args, "experiment", None),
+                                getattr(args, "layout_command", None)) if x)
+    try:
+        rc: int = func(args)
+        return rc
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        message = _user_error(exc)
+        if message is None:
+            raise
+        print(f"warehouse {name}: error: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -207,9 +207,22 @@ def parse_layout(text: str, name: str = "custom") -> Layout:
 
 
 def load_layout(path: str) -> Layout:
-    """Read a layout file; errors carry the file name."""
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
+    """Read a layout file; errors carry the file name.
+
+    A file ending in ``.map`` is read as a MovingAI map, with desks, goals and
+    start cells placed by the default rule of `warehouse.movingai`.
+    """
+    if str(path).lower().endswith(".map"):
+        from warehouse.movingai import load_map_layout
+
+        return load_map_layout(str(path))
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise LayoutError(f"cannot read the layout file: {exc.strerror}", source=str(path)) from None
+    except UnicodeDecodeError:
+        raise LayoutError("not a text file (layouts are UTF-8 text)", source=str(path)) from None
     try:
         return parse_layout(text, name=path)
     except LayoutError as exc:

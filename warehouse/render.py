@@ -206,6 +206,20 @@ def save_png(path: str | os.PathLike[str], frame: Frame) -> None:
     Image.fromarray(frame).save(path, format="PNG")
 
 
+IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
+
+
+def save_image(path: str | os.PathLike[str], frame: Frame) -> None:
+    """Write one RGB frame as PNG or JPEG, chosen by the file's suffix (.png, .jpg, .jpeg)."""
+    _check_frame(frame)
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    fmt = IMAGE_FORMATS.get(suffix)
+    if fmt is None:
+        raise ValueError(f"path: expected a .png, .jpg or .jpeg file name, got {os.fspath(path)!r}")
+    options = {"quality": 92} if fmt == "JPEG" else {}
+    Image.fromarray(frame).save(path, format=fmt, **options)
+
+
 def save_gif(path: str | os.PathLike[str], frames: Sequence[Frame], fps: float = 8) -> None:
     """Write RGB frames as a looping animated GIF at `fps` frames per second.
 
