@@ -70,7 +70,7 @@ def test_the_placement_rule_on_a_small_map():
     m = parse_map((DATA / "small.map").read_text())
     for r, c in layout.goals:  # beside a blocked cell, at least 3 columns from the desk border
         assert c >= 3 and any(n in m.blocked for n in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)))
-    for r, c in layout.human_starts:
+    for _r, c in layout.human_starts:
         assert c >= 3
     # Seeded: the same seed gives the same layout, another seed another draw of goals.
     assert load_map_layout(str(DATA / "small.map")).text == layout.text
