@@ -349,7 +349,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     from warehouse.policy import load_policy
     from warehouse.qlearning import run_episodes
-    from warehouse.render import frame_rgb, save_gif, save_image
+    from warehouse.render import frame_picture, save_gif, save_image
     from warehouse.sim import WarehouseConfig
 
     out = Path(args.out)
@@ -370,7 +370,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     stats = run_episodes(
         policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
         policy.hyperparameters, 1, np.random.default_rng([2, args.seed]), learn=False,
-        on_tick=lambda sim: frames.append(frame_rgb(sim, args.cell_px)),
+        on_tick=lambda sim: frames.append(frame_picture(sim, args.cell_px)),
     )
     if kind == "GIF":
         save_gif(out, frames, fps=args.fps)
@@ -677,7 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--robots", type=int, help="robots (default: as trained)")
     r.add_argument("--frame", type=int, default=0, help="which tick a PNG or JPEG shows")
     r.add_argument("--fps", type=int, default=8, help="GIF frames per second")
-    r.add_argument("--cell-px", type=int, default=16, help="pixels per grid cell")
+    r.add_argument("--cell-px", type=int, default=24, help="pixels per grid cell (numbers from 12)")
     r.set_defaults(func=cmd_render)
 
     lay = add("layout", "check, show, generate or convert layouts (text or MovingAI .map)",

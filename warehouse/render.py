@@ -3,7 +3,8 @@
 No window, no pyglet: frames are strings and numpy arrays, written with Pillow.
 The static part of a picture (floor, shelves, desks, goals, grid lines) is
 built once per layout and copied; only robots, humans and destinations are
-drawn per frame.
+drawn per frame. `frame_picture` is the explained picture `warehouse render`
+writes: a status line, numbered desks, goals and robots, and a legend.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,9 +30,14 @@ SHELF_RGB: Colour = (128, 82, 45)
 DESK_RGB: Colour = (240, 128, 24)
 GOAL_RGB: Colour = (255, 186, 92)
 HUMAN_RGB: Colour = (46, 160, 67)
-# Robots are shades of blue from dark to light, one per robot.
-ROBOT_DARK_RGB: Colour = (16, 48, 140)
-ROBOT_LIGHT_RGB: Colour = (110, 178, 255)
+# Robots get distinct hues (none of them the orange of desks and goals, the green of humans or
+# the brown of shelves); beyond the palette, further hues from cyan to magenta.
+ROBOT_PALETTE: tuple[Colour, ...] = (
+    (31, 90, 200), (214, 39, 40), (148, 83, 199), (0, 170, 200), (220, 60, 170),
+    (20, 30, 110), (120, 120, 130), (150, 20, 80), (70, 150, 255), (90, 40, 140),
+)
+TEXT_RGB: Colour = (20, 20, 20)
+PANEL_RGB: Colour = (250, 250, 250)
 
 # Robot i is drawn as ROBOT_GLYPHS[i]; the letters are lower case so they never read as D, G or H.
 ROBOT_GLYPHS = "0123456789abcdefghijklmnopqrstuvwxyz"
@@ -45,9 +52,16 @@ def robot_glyph(i: int) -> str:
 
 @functools.cache
 def robot_colours(n: int) -> tuple[Colour, ...]:
-    """`n` distinct shades of blue, dark to light."""
-    shares = [0.5] if n == 1 else [k / (n - 1) for k in range(n)]
-    return tuple(_mix(ROBOT_DARK_RGB, ROBOT_LIGHT_RGB, s) for s in shares)
+    """`n` distinct colours, one per robot: `ROBOT_PALETTE`, then evenly spaced hues."""
+    import colorsys
+
+    out = list(ROBOT_PALETTE[:n])
+    extra = n - len(out)
+    for k in range(extra):
+        # Hues from cyan through blue and purple to magenta only: no orange, green or brown.
+        r, g, b = colorsys.hsv_to_rgb(0.45 + 0.5 * k / extra, 0.8, 0.95 if k % 2 else 0.7)
+        out.append((int(r * 255), int(g * 255), int(b * 255)))
+    return tuple(out)
 
 
 def _mix(a: Colour, b: Colour, share: float) -> Colour:
@@ -151,9 +165,10 @@ def frame_rgb(sim: WarehouseSim, cell_px: int = 16) -> Frame:
     """The floor as an RGB image (uint8, height·cell_px × width·cell_px × 3).
 
     Light grey floor with grid lines, brown shelves (stages 2–4 only), orange
-    desks, orange-ish squares on the goals, green diamonds for humans, a blue
-    disc per robot on the floor (a different shade each) and a ring of the
-    same shade around that robot's current destination.
+    desks, orange-ish squares on the goals, green diamonds for humans, a disc
+    per robot on the floor (a colour each, `robot_colours`) and a ring of the
+    same colour around that robot's current destination. `frame_picture` adds
+    numbers, a status line and a legend.
     """
     if cell_px < MIN_CELL_PX:
         raise ValueError(f"cell_px: must be at least {MIN_CELL_PX}, got {cell_px}")
@@ -183,6 +198,98 @@ def frame_rgb(sim: WarehouseSim, cell_px: int = 16) -> Frame:
             r, c = divmod(pos, width)
             img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["robot"]] = colours[i]
     return img
+
+
+# ----------------------------------------------------------------- annotated picture
+def _font(size: int) -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: one fixed-size bitmap font
+        return ImageFont.load_default()
+
+
+def _destination_name(layout: Layout, d: int) -> str:
+    n_desks = len(layout.desks)
+    return f"desk {d}" if d < n_desks else f"goal {d - n_desks}"
+
+
+def frame_picture(sim: WarehouseSim, cell_px: int = 24, legend: bool = True) -> Frame:
+    """`frame_rgb` with a status line (tick, deliveries, collisions) above, desk, goal and robot
+    numbers in their cells, and (with `legend`) a panel naming every colour and each robot's
+    destination. Numbers are drawn when cells are at least 12 pixels wide."""
+    from PIL import ImageDraw
+
+    layout = sim.layout
+    grid = frame_rgb(sim, cell_px)
+    p = cell_px
+    colours = robot_colours(sim.n_robots)
+    font_px = max(10, min(16, p - 4))
+    font = _font(font_px)
+    cell_font = _font(max(8, int(p * 0.62)))
+    line_h = font_px + 6
+    header_h = line_h + 6
+    rows: list[tuple[str, Colour | None, str]] = [
+        ("square", FLOOR_RGB, "floor"), ("square", SHELF_RGB, "shelf"),
+        ("square", DESK_RGB, "desk (its number)"), ("goal", GOAL_RGB, "goal (its number)"),
+        ("human", HUMAN_RGB, "human"), ("ring", (90, 90, 90), "ring: a robot's destination"),
+    ]
+    outcome_text = {1: "done", 2: "hit a shelf or wall", 3: "hit a human", 4: "hit a robot"}
+    max_robot_rows = max(1, (grid.shape[0] + header_h) // line_h - len(rows) - 2)
+    for i in range(min(sim.n_robots, max_robot_rows)):
+        if sim.active[i]:
+            what = f"robot {i} -> {_destination_name(layout, sim.destination(i))}"
+        else:
+            what = f"robot {i}: {outcome_text.get(sim.metrics[i].outcome, 'off the floor')}"
+        rows.append(("robot", colours[i], what))
+    if sim.n_robots > max_robot_rows:
+        rows.append(("", None, f"... and {sim.n_robots - max_robot_rows} more robots"))
+    panel_w = 0
+    if legend:
+        measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+        panel_w = 24 + line_h + max(int(measure.textlength(text, font=font)) for _, _, text in rows)
+    height = max(header_h + grid.shape[0], header_h + line_h * len(rows) + 8 if legend else 0)
+    img = Image.new("RGB", (grid.shape[1] + panel_w, height), PANEL_RGB)
+    img.paste(Image.fromarray(grid), (0, header_h))
+    draw = ImageDraw.Draw(img)
+    deliveries = sum(m.deliveries for m in sim.metrics)
+    collisions = sum(m.collisions for m in sim.metrics)
+    on_floor = sum(1 for a in sim.active if a)
+    draw.text((6, 4), f"tick {sim.t}/{sim.config.max_steps}   stage {sim.config.stage}   deliveries {deliveries}   "
+              f"collisions {collisions}   robots on the floor {on_floor}/{sim.n_robots}", fill=TEXT_RGB, font=font)
+    if p >= 12:
+        def label(cell: tuple[int, int], text: str, fill: Colour) -> None:
+            r, c = cell
+            draw.text((c * p + p / 2, header_h + r * p + p / 2), text, fill=fill, font=cell_font, anchor="mm")
+
+        for k, cell in enumerate(layout.desks):
+            label(cell, str(k), TEXT_RGB)
+        for k, cell in enumerate(layout.goals):
+            label(cell, str(k), TEXT_RGB)
+        for i, (pos, active) in enumerate(zip(sim.pos, sim.active, strict=True)):
+            if active:
+                label(divmod(pos, layout.width), robot_glyph(i), (255, 255, 255))
+    if legend:
+        x0 = grid.shape[1] + 12
+        s = line_h - 6
+        for n, (kind, colour, text) in enumerate(rows):
+            y = header_h + 4 + n * line_h
+            box = (x0, y, x0 + s, y + s)
+            if kind == "square" and colour is not None:
+                draw.rectangle(box, fill=colour, outline=GRID_RGB)
+            elif kind == "goal" and colour is not None:
+                draw.rectangle(box, fill=FLOOR_RGB)
+                draw.rectangle((x0 + 2, y + 2, x0 + s - 2, y + s - 2), fill=colour)
+            elif kind == "human" and colour is not None:
+                m = s / 2
+                draw.polygon([(x0 + m, y), (x0 + s, y + m), (x0 + m, y + s), (x0, y + m)], fill=colour)
+            elif kind == "ring" and colour is not None:
+                draw.rectangle(box, outline=colour, width=2)
+            elif kind == "robot" and colour is not None:
+                draw.ellipse(box, fill=colour)
+            draw.text((x0 + s + 8, y + s / 2), text, fill=TEXT_RGB, font=font, anchor="lm")
+    return np.asarray(img, dtype=np.uint8).copy()
 
 
 # ----------------------------------------------------------------- files

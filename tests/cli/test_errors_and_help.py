@@ -166,3 +166,11 @@ def test_redirected_training_writes_one_line_per_stage(tmp_path):
     stage_lines = [line for line in res.stderr.splitlines() if line.startswith("stage ")]
     assert [line.split(" ")[1] for line in stage_lines] == ["1/4", "2/4", "3/4", "4/4"]
     assert Path(tmp_path / "p.npz").exists()
+
+
+def test_render_writes_jpeg_and_the_asked_frame(policy, tmp_path, capsys):
+    from PIL import Image
+
+    assert main(["render", str(policy), "--out", str(tmp_path / "f.jpg"), "--frame", "2"]) == 0
+    assert "frame 2 of" in capsys.readouterr().out
+    assert Image.open(tmp_path / "f.jpg").format == "JPEG"

@@ -17,10 +17,12 @@ from warehouse.render import (
     HUMAN_RGB,
     SHELF_RGB,
     frame_ansi,
+    frame_picture,
     frame_rgb,
     robot_colours,
     robot_glyph,
     save_gif,
+    save_image,
     save_png,
 )
 from warehouse.sim import Stage, WarehouseConfig, WarehouseSim
@@ -117,11 +119,50 @@ def test_rgb_stage_1_has_no_shelves() -> None:
         assert centre(frame, shelf) == FLOOR_RGB
 
 
-def test_robot_colours_are_distinct_blues() -> None:
-    for n in (1, 3, 7):
+def test_robot_colours_are_distinct_and_unlike_the_cells() -> None:
+    cells = (FLOOR_RGB, GRID_RGB, SHELF_RGB, DESK_RGB, GOAL_RGB, HUMAN_RGB)
+    for n in (1, 3, 7, 10, 25):
         colours = robot_colours(n)
         assert len(set(colours)) == n
-        assert all(b > r and b > g for r, g, b in colours)
+        for colour in colours:
+            for cell in cells:  # far from every cell colour, so a robot never blends into the floor plan
+                assert sum(abs(a - b) for a, b in zip(colour, cell, strict=True)) > 90, (colour, cell)
+    first = robot_colours(10)
+    for i in range(len(first)):  # the palette's colours are far apart from each other
+        for j in range(i):
+            assert sum(abs(a - b) for a, b in zip(first[i], first[j], strict=True)) > 80
+
+
+def test_picture_has_status_line_numbers_and_legend() -> None:
+    sim = sim_at(stage=4)
+    grid = frame_rgb(sim, 24)
+    pic = frame_picture(sim, 24)
+    assert pic.dtype == np.uint8 and pic.shape[2] == 3
+    assert pic.shape[0] > grid.shape[0] and pic.shape[1] > grid.shape[1] + 100  # header and legend panel
+    header = pic.shape[0] - grid.shape[0]
+    assert (pic[:header] < 100).any()  # text in the status line
+    below = pic[header:header + grid.shape[0], :grid.shape[1]]
+    for k, (r, c) in enumerate(sim.layout.desks):  # a dark number inside each desk cell
+        cell = below[r * 24 + 4:(r + 1) * 24 - 4, c * 24 + 4:(c + 1) * 24 - 4]
+        assert (cell.sum(axis=2) < 200).any(), k
+    for i, p in enumerate(sim.pos):  # a white number on each robot's disc
+        r, c = divmod(p, 21)
+        cell = below[r * 24 + 6:(r + 1) * 24 - 6, c * 24 + 6:(c + 1) * 24 - 6]
+        assert (cell.min(axis=2) > 240).any(), i
+    legend = pic[header:, grid.shape[1]:]
+    for colour in robot_colours(3):  # each robot's colour swatch
+        assert (legend == np.array(colour, dtype=np.uint8)).all(axis=2).any()
+    assert frame_picture(sim, 24, legend=False).shape[1] == grid.shape[1]
+
+
+def test_save_image_writes_png_and_jpeg(tmp_path: Path) -> None:
+    frame = frame_picture(sim_at(stage=4), 16)
+    save_image(tmp_path / "a.jpg", frame)
+    save_image(tmp_path / "a.png", frame)
+    assert Image.open(tmp_path / "a.jpg").format == "JPEG"
+    assert Image.open(tmp_path / "a.png").format == "PNG"
+    with pytest.raises(ValueError, match="png, .jpg"):
+        save_image(tmp_path / "a.bmp", frame)
 
 
 def test_frames_are_fresh_arrays() -> None:
