@@ -44,6 +44,8 @@ VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
 # Live robots from which `_report_numpy` beats `_report_python` (measured; see benchmarks/README.md).
 VECTORISE_FROM = 16
+TRUNCATED_OUTCOME = "truncated"
+"""`infos[agent]["outcome"]` of a robot stopped by the time limit."""
 # Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
 _MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
 
@@ -145,7 +147,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     ``infos[agent]`` holds ``"deliveries"`` (objects delivered), ``"collisions"``,
     ``"steps"`` (ticks the robot moved), ``"outcome"`` (one of
     `warehouse.sim.OUTCOME_NAMES`: ``"running"``, ``"success"``, ``"hit shelf
-    or wall"``, ``"hit human"``, ``"hit robot"``), ``"destination"`` (index as
+    or wall"``, ``"hit human"``, ``"hit robot"``; ``"truncated"`` for a robot
+    stopped by the time limit), ``"destination"`` (index as
     in the state), ``"leg"`` (stage 4: 0 to the desk, 1 to the goal, 2 back)
     and ``"cell"`` ([row, column]).
 
@@ -384,6 +387,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             m = metrics[i]
             infos[agent] = _info(m, dest, now, row, col)
         truncations = _truncations(agents, robots, active, out_of_time)
+        _mark_truncated(infos, truncations)
         return observations, rewards, terminations, truncations, infos
 
     def _report_numpy(
@@ -414,6 +418,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             m = metrics[i]
             infos[agent] = _info(m, dest, leg[i], rows[cell], cols[cell])
         truncations = _truncations(agents, robots, active, out_of_time)
+        _mark_truncated(infos, truncations)
         return observations, rewards, terminations, truncations, infos
 
     def _observe_numpy(
@@ -501,6 +506,13 @@ def _truncations(
     if out_of_time:
         return {agent: active[i] for agent, i in zip(agents, robots, strict=True)}
     return dict.fromkeys(agents, False)
+
+
+def _mark_truncated(infos: dict[str, dict[str, Any]], truncations: dict[str, bool]) -> None:
+    """A robot stopped by the time limit reports ``outcome`` ``"truncated"`` (not ``"running"``)."""
+    for agent, cut in truncations.items():
+        if cut:
+            infos[agent]["outcome"] = TRUNCATED_OUTCOME
 
 
 def _checked_action(actions: dict[str, Any], agent: str) -> int:

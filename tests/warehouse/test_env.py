@@ -146,7 +146,7 @@ def check_matches(
             "deliveries": m.deliveries,
             "collisions": m.collisions,
             "steps": m.steps,
-            "outcome": OUTCOME_NAMES[m.outcome],
+            "outcome": "truncated" if sim.active[i] and sim.t >= sim.config.max_steps else OUTCOME_NAMES[m.outcome],
             "destination": sim.destination(i),
             "leg": sim.leg[i],
             "cell": list(divmod(sim.pos[i], width)),
@@ -448,3 +448,31 @@ def test_more_destinations_than_an_int8_can_number() -> None:
         check_matches(e, sim, code, obs, infos, live)
         assert all(o["local_view"].dtype == np.int8 for o in obs.values())
         live = [i for i in live if sim.active[i] and not sim.truncated]
+
+
+@pytest.mark.parametrize("vectorise_from", (16, 1))  # the Python and the numpy report paths
+def test_a_truncated_robot_reports_outcome_truncated(vectorise_from: int) -> None:
+    e = parallel_env(config=WarehouseConfig(stage=4, max_steps=3))
+    e.vectorise_from = vectorise_from
+    e.reset(seed=0)
+    rng = np.random.default_rng(0)
+    while e.agents:
+        _, _, terms, truncs, infos = e.step(random_actions(e, rng))
+        for agent in truncs:
+            if truncs[agent]:
+                assert infos[agent]["outcome"] == "truncated"
+            elif not terms[agent]:
+                assert infos[agent]["outcome"] == "running"
+    assert any(truncs.values())
+
+
+def test_pettingzoo_style_module_name() -> None:
+    from warehouse import warehouse_v0
+
+    e = warehouse_v0.parallel_env(render_mode="ansi")
+    assert isinstance(e, WarehouseEnv)
+    e.reset(seed=0)
+    assert "tick 0" in e.render()
+    aec = warehouse_v0.env()
+    aec.reset(seed=0)
+    assert aec.agents
