@@ -208,32 +208,54 @@ def moving_mean(x: np.ndarray, window: int = MOVING_WINDOW) -> np.ndarray:
 
 
 def plot_curves(path: Path, results: list[RepetitionResult], config: str) -> None:
-    """Learning curves like thesis Figs. 46/48: moving success per strategy, one marker per stage change."""
+    """Learning curves like thesis Figs. 46/48, one panel per strategy so that no curve hides another.
+
+    Each panel: the mean over seeds of the moving success rate, the band between the lowest and
+    highest seed, and a dashed vertical line at every stage boundary, labelled with the stage that
+    begins there. All panels share the axes, so strategies compare at a glance.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 5))
-    for strategy in STRATEGY_NAMES:
+    present = [st for st in STRATEGY_NAMES if any(r.config == config and r.strategy == st for r in results)]
+    if not present:
+        raise ValueError(f"config: no results for configuration {config!r}")
+    cols = min(3, len(present))
+    rows = -(-len(present) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), sharex=True, sharey=True,
+                             squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, strategy in enumerate(present):
+        ax = axes[k // cols][k % cols]
         group = [r for r in results if r.config == config and r.strategy == strategy]
-        if not group:
-            continue
         n = min(len(r.curve) for r in group)
         curves = np.array([moving_mean(np.array(r.curve[:n])) for r in group])
         mean = curves.mean(axis=0)
         x = np.arange(1, n + 1)
-        (line,) = ax.plot(x, mean, label=f"{strategy} ({group[0].schedule})", linewidth=1.2)
+        colour = colours[k % len(colours)]
+        ax.plot(x, mean, color=colour, linewidth=1.3, label=f"mean of {len(group)} seed(s)")
         if len(group) > 1:
-            ax.fill_between(x, curves.min(axis=0), curves.max(axis=0), color=line.get_color(), alpha=0.12)
-        ends = [e for e in group[0].stage_ends[:-1] if e <= n]
-        ax.plot(ends, [mean[e - 1] for e in ends], "o", color=line.get_color(), markersize=6)
-    ax.set_xlabel("training episode")
-    ax.set_ylabel(f"success rate (mean of last {MOVING_WINDOW} episodes)")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_title(f"Training success by strategy ({config}); markers: stage changes")
-    ax.legend(loc="lower right", fontsize=8)
-    ax.grid(alpha=0.3)
+            ax.fill_between(x, curves.min(axis=0), curves.max(axis=0), color=colour, alpha=0.18,
+                            label="lowest to highest seed")
+        for stage_no, end in enumerate(group[0].stage_ends[:-1], start=2):
+            if end <= n:
+                ax.axvline(end, color="0.35", linestyle="--", linewidth=0.9)
+                ax.text(end, 1.0, f" stage {stage_no}", rotation=90, va="top", ha="left", fontsize=7,
+                        color="0.25")
+        ax.set_title(f"{strategy}  ({group[0].schedule})", fontsize=9)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if k % cols == 0:
+            ax.set_ylabel(f"success (last {MOVING_WINDOW} ep.)", fontsize=8)
+        if k // cols == rows - 1:
+            ax.set_xlabel("training episode", fontsize=8)
+        if k == 0:
+            ax.legend(loc="lower right", fontsize=7)
+    for k in range(len(present), rows * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    fig.suptitle(f"Training success by strategy ({config}); dashed lines: stage boundaries", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -189,6 +189,8 @@ def summarise(results: list[ScalabilityResult]) -> list[dict[str, Any]]:
             rows.append({
                 "robots": n, "method": m, "reps": len(group),
                 "ticks_mean": float(ticks.mean()), "ticks_std": float(ticks.std(ddof=1)) if len(group) > 1 else 0.0,
+                "ticks_median": float(np.median(ticks)), "ticks_q1": float(np.percentile(ticks, 25)),
+                "ticks_q3": float(np.percentile(ticks, 75)),
                 "ticks_min": int(ticks.min()), "ticks_max": int(ticks.max()),
                 "completed": float(np.mean([r.deliveries_completed for r in group])),
                 "requested": group[0].deliveries_requested,
@@ -203,12 +205,13 @@ def summarise(results: list[ScalabilityResult]) -> list[dict[str, Any]]:
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["| robots | method | reps | ticks to finish (mean ± std) | min–max | delivered | per 100 ticks "
-             "| collisions | waits | fallback steps | unfinished | sim s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| robots | method | reps | ticks to finish (mean ± std) | median [IQR] | min–max | delivered "
+             "| per 100 ticks | collisions | waits | fallback steps | unfinished | sim s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
             f"| {r['robots']} | {r['method']} | {r['reps']} | {r['ticks_mean']:.1f} ± {r['ticks_std']:.1f} | "
+            f"{r['ticks_median']:.0f} [{r['ticks_q1']:.0f}–{r['ticks_q3']:.0f}] | "
             f"{r['ticks_min']}–{r['ticks_max']} | {r['completed']:.1f}/{r['requested']} | {r['per_100_ticks']:.2f} | "
             f"{r['collisions']} | {r['waits']:.1f} | {r['fallbacks']:.1f} | {r['unfinished']} | {r['sim_seconds']:.2f} |")
     return "\n".join(lines) + "\n"
@@ -223,7 +226,9 @@ def write_csv(path: Path, results: list[ScalabilityResult]) -> None:
 
 
 def plot(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Fig. 47 style: mean ticks to finish per robot count and method, with the spread."""
+    """Fig. 47 style: the median ticks to finish per robot count and method, with the interquartile
+    range (25th to 75th percentile) as a band; the spread never leaves the data's range, unlike
+    mean ± std, which went below zero for skewed runs."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -235,14 +240,32 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
         if not sel:
             continue
         x = [r["robots"] for r in sel]
-        y = np.array([r["ticks_mean"] for r in sel])
-        err = np.array([r["ticks_std"] for r in sel])
-        ax.errorbar(x, y, yerr=err, marker=marker, capsize=3, label=m)
+        median = np.array([r["ticks_median"] for r in sel])
+        q1 = np.array([r["ticks_q1"] for r in sel])
+        q3 = np.array([r["ticks_q3"] for r in sel])
+        (line,) = ax.plot(x, median, marker=marker, label=f"{m} (median)")
+        ax.fill_between(x, q1, q3, color=line.get_color(), alpha=0.18)
+        ax.errorbar(x, median, yerr=[median - q1, q3 - median], fmt="none", ecolor=line.get_color(), capsize=3)
     ax.set_xlabel("robots")
-    ax.set_ylabel("ticks to deliver all objects (mean ± std)")
-    ax.set_title("Scalability: 10 deliveries on the default warehouse")
+    ax.set_ylabel("ticks to deliver all objects\n(median; band and bars: interquartile range)")
+    ax.set_title("Scalability: deliveries on the default warehouse")
+    ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def read_csv(path: Path) -> list[ScalabilityResult]:
+    """The results `write_csv` wrote (so a table or plot can be remade without rerunning)."""
+    out = []
+    with path.open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            values: dict[str, Any] = {}
+            for f in fields(ScalabilityResult):
+                text = row[f.name]
+                values[f.name] = (text == "True") if f.type in (bool, "bool") else \
+                    float(text) if f.type in (float, "float") else int(text) if f.type in (int, "int") else text
+            out.append(ScalabilityResult(**values))
+    return out
