@@ -2,17 +2,23 @@
 
 A repetition is a frozen dataclass (its configuration and seed) handed to a
 pure function that returns a result dataclass. Finished results are stored
-as JSON under `cache_dir`, keyed by the function and the repetition's
-fields, so an interrupted sweep resumes where it stopped. The same seeds
+as JSON under `cache_dir`, keyed by the function, the repetition's fields
+(its configuration), the package version and a fingerprint of the training
+code (`code_fingerprint`), so an interrupted sweep resumes where it stopped
+and a sweep after a code change or upgrade recomputes instead of returning
+old results. `cache_dir/fingerprint.json` records what made the cache; when
+it differs, the sweep says so on stderr. The same seeds
 give the same results whichever backend ran them: each repetition builds
 all of its randomness from its own seed.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, is_dataclass
@@ -27,12 +33,75 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
+# Modules whose code cannot change a repetition's result (front ends and pictures).
+NOT_FINGERPRINTED = frozenset({"cli.py", "render.py", "client.py", "demo.py", "__init__.py"})
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 (first 16 hex digits) of the training and simulation code: every module of the
+    `warehouse` and `curricula` packages but the front ends in `NOT_FINGERPRINTED`."""
+    import curricula
+    import warehouse
+
+    return fingerprint_of([Path(p.__file__ or "").parent for p in (warehouse, curricula)])
+
+
+def fingerprint_of(roots: list[Path]) -> str:
+    """The fingerprint of the ``*.py`` modules in `roots` (names and bytes), front ends left out."""
+    digest = hashlib.sha256()
+    for root in roots:
+        for path in sorted(root.glob("*.py")):
+            if path.name not in NOT_FINGERPRINTED:
+                digest.update(f"{root.name}/{path.name}\0".encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def package_version() -> str:
+    from warehouse import __version__
+
+    return __version__
+
+
+def cache_identity() -> dict[str, str | int]:
+    """What a cached result was made with; part of every key and of `fingerprint.json`."""
+    return {"package_version": package_version(), "code_fingerprint": code_fingerprint(), "cache_version": CACHE_VERSION}
+
+
 def cache_key(fn: Callable[..., Any], item: Any) -> str:
-    """Stable key of (function, repetition): the file name of its cached result."""
+    """Stable key of (function, repetition, package version, code fingerprint): its cache file name."""
     payload = asdict(item) if is_dataclass(item) and not isinstance(item, type) else item
-    text = json.dumps({"fn": f"{fn.__module__}.{fn.__qualname__}", "item": payload, "v": CACHE_VERSION},
+    text = json.dumps({"fn": f"{fn.__module__}.{fn.__qualname__}", "item": payload, "v": cache_identity()},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def check_cache_identity(cache: Path) -> str | None:
+    """Compare `cache/fingerprint.json` with this code; record the current identity.
+
+    Returns a message when the cache was made by another version or other code (its results
+    will not be reused), else None.
+    """
+    manifest = cache / "fingerprint.json"
+    now = cache_identity()
+    message = None
+    try:
+        before = json.loads(manifest.read_text())
+    except (OSError, ValueError):
+        before = None
+    old_results = [p for p in cache.glob("*.json") if p.name != manifest.name]
+    if old_results and before != now:
+        if isinstance(before, dict):
+            made = (f"warehouse-sim {before.get('package_version')}, code {before.get('code_fingerprint')}")
+        else:
+            made = "an older version that recorded no fingerprint"
+        message = (f"sweep cache {cache}: {len(old_results)} cached result(s) were made by {made}; this is "
+                   f"warehouse-sim {now['package_version']}, code {now['code_fingerprint']}: recomputing "
+                   "(the old files are not reused)")
+    if before != now:
+        manifest.write_text(json.dumps(now, sort_keys=True))
+    return message
 
 
 def _load(path: Path, result_type: type[R]) -> R | None:
@@ -64,6 +133,9 @@ def run_sweep(
     cache = Path(cache_dir) if cache_dir is not None else None
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
+        note = check_cache_identity(cache)
+        if note is not None:
+            print(note, file=sys.stderr, flush=True)
     results: dict[int, R] = {}
     todo: list[int] = []
     for k, item in enumerate(items):

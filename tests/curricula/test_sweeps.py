@@ -72,3 +72,44 @@ def test_cache_resumes_a_sweep(tmp_path):
 def test_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
         run_sweep(square, [Item(1)], Out, backend="dask")  # type: ignore[arg-type]
+
+
+def test_a_code_change_or_new_version_invalidates_the_cache_and_says_so(tmp_path, monkeypatch, capsys):
+    from curricula import sweeps
+
+    calls.clear()
+    run_sweep(square, [Item(3)], Out, workers=1, cache_dir=tmp_path)
+    run_sweep(square, [Item(3)], Out, workers=1, cache_dir=tmp_path)
+    assert calls == [3]  # the second run is a cache hit, silently
+    assert capsys.readouterr().err == ""
+    ident = json.loads((tmp_path / "fingerprint.json").read_text())
+    assert ident["code_fingerprint"] == sweeps.code_fingerprint() and ident["package_version"]
+
+    monkeypatch.setattr(sweeps, "code_fingerprint", lambda: "0123456789abcdef")
+    run_sweep(square, [Item(3)], Out, workers=1, cache_dir=tmp_path)
+    assert calls == [3, 3]
+    err = capsys.readouterr().err
+    assert "1 cached result(s) were made by" in err and "code 0123456789abcdef: recomputing" in err
+
+    monkeypatch.setattr(sweeps, "package_version", lambda: "9.9.9")
+    run_sweep(square, [Item(3)], Out, workers=1, cache_dir=tmp_path)
+    assert calls == [3, 3, 3] and "this is warehouse-sim 9.9.9" in capsys.readouterr().err
+
+
+def test_the_fingerprint_covers_the_training_code_but_not_the_front_ends(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from curricula import sweeps
+
+    root = Path(sweeps.__file__).resolve().parents[1]
+    for pkg in ("warehouse", "curricula"):
+        shutil.copytree(root / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    roots = [tmp_path / "warehouse", tmp_path / "curricula"]
+    assert sweeps.fingerprint_of(roots) == sweeps.code_fingerprint()
+    with (tmp_path / "warehouse" / "cli.py").open("a") as fh:
+        fh.write("\n# a front-end edit\n")
+    assert sweeps.fingerprint_of(roots) == sweeps.code_fingerprint()
+    with (tmp_path / "warehouse" / "qlearning.py").open("a") as fh:
+        fh.write("\n# a training-code edit\n")
+    assert sweeps.fingerprint_of(roots) != sweeps.code_fingerprint()
