@@ -3,17 +3,17 @@
 Trains the default TL+CL curriculum unless `out_dir/policy.npz` exists (or
 `policy_path` is given) and writes its learning curve
 (`out_dir/learning_curve.png`); evaluates the policy greedily on 200 unseen
-episodes and renders one (`out_dir/episode.gif`); then starts the service on a temporary SQLite database
+episodes and renders one (`out_dir/episode.gif`); then starts the service on a fresh SQLite database `out_dir/demo.db` (kept
+afterwards, with the server's info-level log `out_dir/server.log`)
 as a subprocess on a free loopback port, uploads the policy, creates a fleet
 of 3 robots and 2 humans, submits 10 deliveries through the Python client,
 waits for them, prints each task's robot and timeline and the fleet's
-totals, then stops the server.
+totals, stops the server and prints what to do next.
 """
 
 from __future__ import annotations
 
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -84,7 +84,7 @@ def _evaluate_and_render(policy_file: Path, out: Path) -> None:
     from warehouse.evaluation import evaluate
     from warehouse.policy import load_policy
     from warehouse.qlearning import run_episodes
-    from warehouse.render import frame_rgb, save_gif
+    from warehouse.render import frame_picture, save_gif
     from warehouse.sim import WarehouseConfig
 
     policy = load_policy(policy_file)
@@ -95,7 +95,7 @@ def _evaluate_and_render(policy_file: Path, out: Path) -> None:
     env = WarehouseConfig(layout=policy.layout, stage=4, robots=int(policy.metadata["robots"]))
     run_episodes(policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
                  policy.hyperparameters, 1, np.random.default_rng([2, 0]), learn=False,
-                 on_tick=lambda sim: frames.append(frame_rgb(sim)))
+                 on_tick=lambda sim: frames.append(frame_picture(sim, 16)))
     save_gif(out / "episode.gif", frames)
     print(f"Rendered a greedy episode ({len(frames)} frames): {out / 'episode.gif'}")
 
@@ -109,17 +109,35 @@ def main(policy_path: str | None = None, out_dir: str = "out/demo") -> int:
     policy_file = _policy_file(policy_path, out)
     out.mkdir(parents=True, exist_ok=True)
     _evaluate_and_render(policy_file, out)
-    with tempfile.TemporaryDirectory(prefix="warehouse-demo-") as tmp:
-        db_url = f"sqlite:///{tmp}/demo.db"
-        log_path = out / "server.log"
-        print(f"Starting the service on {db_url} (log: {log_path})")
-        server = start_server_process(db_url, log_path=log_path, env={"WAREHOUSE_LOG_LEVEL": "warning"})
-        try:
-            print(f"  serving at {server.url}")
-            return _run(server.url, policy_file, default_layout().desks, default_layout().goals)
-        finally:
-            server.stop()
-            print("Service stopped.")
+    db_path = (out / "demo.db").resolve()
+    for stale in (db_path, Path(f"{db_path}-wal"), Path(f"{db_path}-shm")):
+        stale.unlink(missing_ok=True)  # a fresh database each run, kept afterwards to look at
+    db_url = f"sqlite:///{db_path}"
+    log_path = out / "server.log"
+    log_path.unlink(missing_ok=True)
+    print(f"Starting the service on {db_url} (its log, at info level: {log_path})")
+    server = start_server_process(db_url, log_path=log_path, env={"WAREHOUSE_LOG_LEVEL": "info"})
+    try:
+        print(f"  serving at {server.url}")
+        rc = _run(server.url, policy_file, default_layout().desks, default_layout().goals)
+    finally:
+        server.stop()
+        print("Service stopped.")
+    _next_steps(db_url, out, log_path, policy_file)
+    return rc
+
+
+def _next_steps(db_url: str, out: Path, log_path: Path, policy_file: Path) -> None:
+    warehouse = Path(sys.executable).with_name("warehouse")
+    cmd = str(warehouse) if warehouse.exists() else "warehouse"
+    print(f"""
+Kept: the database {db_url}, the server log {log_path}, the policy and pictures in {out}/.
+What next:
+  source .venv/bin/activate            # then `warehouse ...` works in this shell (or call {cmd})
+  warehouse serve --database-url {db_url}
+      then open http://127.0.0.1:8000/ (the dashboard) or http://127.0.0.1:8000/docs (the API)
+  warehouse render {policy_file} --out {out / 'frame.png'} --frame 10
+  warehouse --help                     # every command, with examples""")
 
 
 def _run(url: str, policy_file: Path, desks: tuple[tuple[int, int], ...], goals: tuple[tuple[int, int], ...]) -> int:
