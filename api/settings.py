@@ -18,6 +18,19 @@ class Settings(BaseSettings):
 
     database_url: str = "sqlite:///./warehouse.db"
     """SQLAlchemy URL: embedded SQLite by default, postgresql+psycopg://... for PostgreSQL."""
+    db_host: str | None = None
+    """When set, the URL is built from the WAREHOUSE_DB_* parts instead (and wins over database_url):
+    the password is URL-encoded there, so it may hold @ : / # and any other character."""
+    db_port: int = Field(default=5432, ge=1, le=65535)
+    """Port of WAREHOUSE_DB_HOST."""
+    db_user: str = "warehouse"
+    """Database user (with WAREHOUSE_DB_HOST)."""
+    db_password: str | None = None
+    """Database password (with WAREHOUSE_DB_HOST), as it is: no URL-encoding needed."""
+    db_name: str = "warehouse"
+    """Database name (with WAREHOUSE_DB_HOST)."""
+    db_driver: str = "postgresql+psycopg"
+    """SQLAlchemy driver name (with WAREHOUSE_DB_HOST)."""
     environment: Literal["development", "test", "production"] = "development"
     """In production a real api_key is required (placeholders are refused)."""
     api_key: str | None = None
@@ -45,6 +58,16 @@ class Settings(BaseSettings):
     """Upgrade the database schema to the newest Alembic revision at start-up."""
     log_level: str = "info"
     """uvicorn's log level."""
+
+    @model_validator(mode="after")
+    def _url_from_parts(self) -> Settings:
+        if self.db_host:
+            from sqlalchemy.engine import URL
+
+            url = URL.create(self.db_driver, username=self.db_user or None, password=self.db_password,
+                             host=self.db_host, port=self.db_port, database=self.db_name or None)
+            self.database_url = url.render_as_string(hide_password=False)
+        return self
 
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:
