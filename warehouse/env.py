@@ -179,7 +179,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     either way (benchmarks/README.md has the speeds).
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version. Within v0, infos of robots stopped by the time limit report
+      ``outcome`` ``"truncated"`` (they said ``"running"`` before); observations,
+      rewards and transitions are unchanged.
     """
 
     metadata: dict[str, Any] = {
