@@ -61,7 +61,7 @@ def fingerprint_of(roots: list[Path]) -> str:
 def package_version() -> str:
     from warehouse import __version__
 
-    return __version__
+    return str(__version__)
 
 
 def cache_identity() -> dict[str, str | int]:

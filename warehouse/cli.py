@@ -501,7 +501,7 @@ def cmd_version(_args: argparse.Namespace) -> int:
 def _version() -> str:
     from warehouse import __version__
 
-    return __version__
+    return str(__version__)
 
 
 def _settings_help() -> str:
