@@ -174,3 +174,12 @@ def test_render_writes_jpeg_and_the_asked_frame(policy, tmp_path, capsys):
     assert main(["render", str(policy), "--out", str(tmp_path / "f.jpg"), "--frame", "2"]) == 0
     assert "frame 2 of" in capsys.readouterr().out
     assert Image.open(tmp_path / "f.jpg").format == "JPEG"
+
+
+def test_python_m_api_fails_the_same_way(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "api"], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "WAREHOUSE_TICK_RATE_HZ": "fast",
+                              "WAREHOUSE_DATABASE_URL": f"sqlite:///{tmp_path}/never.db"})
+    assert res.returncode != 0 and "Traceback" not in res.stderr
+    assert res.stderr.strip() == ("python -m api: error: bad setting: WAREHOUSE_TICK_RATE_HZ: Input should be a "
+                                  "valid number, unable to parse string as a number (got 'fast')")
