@@ -248,7 +248,14 @@ def frame_picture(sim: WarehouseSim, cell_px: int = 24, legend: bool = True) -> 
     panel_w = 0
     if legend:
         measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
-        panel_w = 24 + line_h + max(int(measure.textlength(text, font=font)) for _, _, text in rows)
+        # Sized for the longest text any frame of this episode can show, so every frame of a GIF
+        # has the same size.
+        last = min(sim.n_robots, max_robot_rows) - 1
+        longest = [text for _, _, text in rows] + [
+            f"robot {last}: {max(outcome_text.values(), key=len)}",
+            f"robot {last} -> goal {len(layout.goals) - 1}", f"robot {last} -> desk {len(layout.desks) - 1}",
+        ]
+        panel_w = 24 + line_h + max(int(measure.textlength(text, font=font)) for text in longest)
     height = max(header_h + grid.shape[0], header_h + line_h * len(rows) + 8 if legend else 0)
     img = Image.new("RGB", (grid.shape[1] + panel_w, height), PANEL_RGB)
     img.paste(Image.fromarray(grid), (0, header_h))

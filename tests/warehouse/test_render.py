@@ -210,3 +210,14 @@ def test_save_refuses_bad_input(tmp_path: Path) -> None:
         save_gif(tmp_path / "x.gif", [])
     with pytest.raises(ValueError, match="fps"):
         save_gif(tmp_path / "x.gif", [np.zeros((4, 4, 3), dtype=np.uint8)], fps=0)
+
+
+def test_picture_size_stays_the_same_through_an_episode() -> None:
+    sim = sim_at(stage=4, seed=3)
+    rng = np.random.default_rng(0)
+    shapes = {frame_picture(sim, 16).shape}
+    while not sim.done:
+        sim.step([int(a) for a in rng.integers(0, 4, size=sim.n_robots)])
+        shapes.add(frame_picture(sim, 16).shape)
+    assert len(shapes) == 1
+    assert not any(sim.active)  # robots left the floor (crashed or done) and the legend text changed
