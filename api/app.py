@@ -8,12 +8,15 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
 from api.routes import ROUTERS
+from api.security import RequestGuard, install_log_redaction
 from api.services.fleet_runtime import FleetManager
+from api.services.keys import KeyStore, RateLimiter
 from api.services.supervisor import Supervisor
 from api.services.training import TrainingPool
 from api.settings import Settings, get_settings
@@ -28,6 +31,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        install_log_redaction()
         if settings.run_migrations:
             upgrade(settings.database_url)
         db = Database(settings.database_url)
@@ -35,7 +39,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         fleets = FleetManager(db, settings, owner)
         training = TrainingPool(settings, owner)
         supervisor = Supervisor(db, settings, owner, fleets, training)
-        app.state.warehouse = AppState(settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor)
+        keys = KeyStore(db, settings.api_key, settings.keys_refresh_seconds)
+        limiter = RateLimiter(settings.rate_limit_per_second, settings.rate_limit_burst)
+        app.state.warehouse = AppState(
+            settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor, keys=keys, limiter=limiter,
+        )
         supervisor.pass_once()  # take back what was live before a restart, before serving
         supervisor.start()
         try:
@@ -60,4 +68,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     for router in ROUTERS:
         app.include_router(router)
+    # The guard runs inside CORS, so that a browser's preflight (OPTIONS) is answered before it.
+    app.add_middleware(RequestGuard)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["X-API-Key", "Authorization", "Content-Type", "Idempotency-Key"],
+            expose_headers=["Retry-After", "X-Policy-Sha256"],
+        )
     return app

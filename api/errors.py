@@ -13,6 +13,7 @@ class ServiceError(Exception):
     """An error the client caused (or must know about), with the HTTP status to answer it with."""
 
     status_code = 400
+    headers: dict[str, str] | None = None
 
     def __init__(self, message: str, field: str | None = None, **extra: Any) -> None:
         super().__init__(f"{field}: {message}" if field else message)
@@ -39,6 +40,30 @@ class Conflict(ServiceError):
 
 class Unauthorized(ServiceError):
     status_code = 401
+    headers = {"WWW-Authenticate": "Bearer"}
+
+
+class Forbidden(ServiceError):
+    """A known key whose role does not allow the request."""
+
+    status_code = 403
+
+
+class UnsupportedMediaType(ServiceError):
+    status_code = 415
+
+
+class TooManyRequests(ServiceError):
+    status_code = 429
+
+    def __init__(self, message: str, retry_after: float, field: str | None = None) -> None:
+        super().__init__(message, field=field)
+        self.headers = {"Retry-After": str(max(1, int(retry_after + 0.999)))}
+
+
+class ServiceUnavailable(ServiceError):
+    status_code = 503
+    headers = {"Retry-After": "1"}
 
 
 def _field_of(loc: Any) -> str:
@@ -52,8 +77,7 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ServiceError)
     async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
         body: dict[str, Any] = {"detail": exc.detail, "field": exc.field, **exc.extra}
-        headers = {"WWW-Authenticate": "Bearer"} if isinstance(exc, Unauthorized) else None
-        return JSONResponse(body, status_code=exc.status_code, headers=headers)
+        return JSONResponse(body, status_code=exc.status_code, headers=exc.headers)
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:

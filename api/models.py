@@ -158,3 +158,18 @@ class TaskEventRow(Base):
     robot_index: Mapped[int | None] = mapped_column(default=None)
     note: Mapped[str | None] = mapped_column(Text, default=None)
     at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ApiKeyRow(Base):
+    """A named API key: only the sha256 of its token is stored (the token is shown once, at creation)."""
+
+    __tablename__ = "api_keys"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    role: Mapped[str] = mapped_column(String(20))
+    """api.services.keys.Role: "viewer", "operator" or "admin"."""
+    token_sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    prefix: Mapped[str] = mapped_column(String(16))
+    """The token's first characters, to tell keys apart in listings (not enough to guess the rest)."""
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)

@@ -234,3 +234,25 @@ class TaskDetail(TaskOut):
 class TaskPage(BaseModel):
     items: list[TaskOut]
     next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last page.")
+
+
+# ---------------------------------------------------------------- API keys
+KeyRole = Literal["viewer", "operator", "admin"]
+
+
+class KeyCreate(BaseModel):
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$",
+                      description="Letters, digits, '.', '_' or '-'; unique.")
+    role: KeyRole = Field(description="viewer: reads and streams; operator: also tasks and fleets; "
+                                      "admin: also policies, layouts, training runs and keys.")
+
+
+class KeyOut(ORMModel):
+    name: str
+    role: KeyRole
+    prefix: str = Field(description="The token's first characters, to tell keys apart.")
+    created_at: datetime
+
+
+class KeyCreated(KeyOut):
+    token: str = Field(description="The key to send as X-API-Key; shown only now.")

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 PLACEHOLDER_SECRETS = frozenset({"", "changeme", "change-me", "secret", "placeholder", "dev"})
 
@@ -21,7 +21,18 @@ class Settings(BaseSettings):
     environment: Literal["development", "test", "production"] = "development"
     """In production a real api_key is required (placeholders are refused)."""
     api_key: str | None = None
-    """When set, every endpoint but /healthz needs `X-API-Key: <key>` or `Authorization: Bearer <key>`."""
+    """The admin key. When set (or once named keys exist in the database, see `warehouse keys`), every
+    endpoint but /healthz needs `X-API-Key: <key>` or `Authorization: Bearer <key>`."""
+    keys_refresh_seconds: float = Field(default=2.0, ge=0.0)
+    """How long a process trusts its copy of the named keys; a key created or revoked elsewhere
+    (the CLI, another process) takes effect within this time (at once in the process that did it)."""
+    rate_limit_per_second: float = Field(default=0.0, ge=0.0)
+    """Requests a second each key may make (each client address while the service is open); 0: no limit."""
+    rate_limit_burst: int = Field(default=20, ge=1)
+    """How many requests a key may make at once before the per-second rate applies (token bucket size)."""
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    """Origins (scheme://host[:port], comma-separated) whose pages may call the API from a browser;
+    empty: CORS is off and only same-origin pages may send writing requests."""
     tick_rate_hz: float = Field(default=10.0, ge=0.0)
     """Default fleet tick rate; 0 ticks as fast as possible."""
     idle_tick_hz: float = Field(default=20.0, gt=0.0)
@@ -45,6 +56,13 @@ class Settings(BaseSettings):
     """Upgrade the database schema to the newest Alembic revision at start-up."""
     log_level: str = "info"
     """uvicorn's log level."""
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [o.strip().rstrip("/") for o in value.split(",") if o.strip()]
+        return value
 
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:

@@ -374,6 +374,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--policy", help="use this policy file instead of training")
     d.add_argument("--out", default="out/demo")
     d.set_defaults(func=cmd_demo)
+
+    from api.keys_cli import add_parser as add_keys_parser
+
+    add_keys_parser(sub)
     return p
 
 

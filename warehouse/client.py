@@ -468,7 +468,7 @@ class Client:
                 for raw in ws:
                     message: dict[str, Any] = json.loads(raw)
                     if message.get("type") == "error":
-                        raise ApiError(404, str(message.get("detail")), message.get("field"), message)
+                        raise ApiError(int(message.get("status", 404)), str(message.get("detail")), message.get("field"), message)
                     yield message
             except ConnectionClosed:
                 return
@@ -595,7 +595,7 @@ class AsyncClient:
                 async for raw in ws:
                     message: dict[str, Any] = json.loads(raw)
                     if message.get("type") == "error":
-                        raise ApiError(404, str(message.get("detail")), message.get("field"), message)
+                        raise ApiError(int(message.get("status", 404)), str(message.get("detail")), message.get("field"), message)
                     yield message
             except ConnectionClosed:
                 return

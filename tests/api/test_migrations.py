@@ -9,7 +9,7 @@ from alembic.migration import MigrationContext
 from fastapi.testclient import TestClient
 
 from api.app import create_app
-from api.db import downgrade, upgrade
+from api.db import alembic_config, downgrade, upgrade
 from api.models import Base
 from api.settings import Settings
 from warehouse.layout import default_layout
@@ -56,6 +56,14 @@ def _insert_fleet_at_0001(url: str, policy_bytes: bytes) -> dict[str, int]:
     return {"layout": layout_id, "policy": policy_id, "fleet": fleet_id, "task": task_id}
 
 
+def _head() -> str:
+    from alembic.script import ScriptDirectory
+
+    head = ScriptDirectory.from_config(alembic_config("sqlite://")).get_current_head()
+    assert head is not None
+    return head
+
+
 def _revision(url: str) -> str:
     engine = sa.create_engine(url)
     try:
@@ -70,7 +78,7 @@ def test_startup_upgrades_a_database_from_the_previous_revision(blank_db_url, po
     ids = _insert_fleet_at_0001(blank_db_url, policy_bytes)
     settings = Settings(database_url=blank_db_url, tick_rate_hz=0.0, environment="test", lease_seconds=2.0)
     with TestClient(create_app(settings)) as client:  # run_migrations: the lifespan upgrades to head
-        assert _revision(blank_db_url) == "0002"
+        assert _revision(blank_db_url) == _head()
         fleet = client.get(f"/fleets/{ids['fleet']}").json()
         assert fleet["planner"] == "qtable" and fleet["policy_id"] == ids["policy"] and fleet["layout_id"] == ids["layout"]
         assert [r["index"] for r in fleet["robots"]] == [0, 1]
@@ -95,7 +103,7 @@ def test_startup_upgrades_a_database_from_the_previous_revision(blank_db_url, po
     assert next(c for c in planner if c["name"] == "planner")["default"] is not None  # the server default 'qtable'
     with pytest.raises(RuntimeError, match="baseline planner without a policy"):
         downgrade(blank_db_url, "0001")
-    assert _revision(blank_db_url) == "0002"
+    assert _revision(blank_db_url) == _head()  # the refused downgrade changed nothing
 
 
 def test_downgrade_to_the_previous_revision_keeps_the_fleets(blank_db_url, policy_bytes):
@@ -111,5 +119,18 @@ def test_downgrade_to_the_previous_revision_keeps_the_fleets(blank_db_url, polic
         with engine.connect() as conn:
             assert conn.execute(sa.select(fleets.c.id, fleets.c.policy_id, fleets.c.tick)).all() == [(ids["fleet"], ids["policy"], 7)]
             assert conn.scalar(sa.text("SELECT count(*) FROM robots WHERE fleet_id = :f"), {"f": ids["fleet"]}) == 2
+    finally:
+        engine.dispose()
+
+
+def test_api_keys_table_comes_and_goes_with_its_revision(blank_db_url):
+    upgrade(blank_db_url, "0002")
+    upgrade(blank_db_url, "0004")
+    engine = sa.create_engine(blank_db_url)
+    try:
+        assert "api_keys" in sa.inspect(engine).get_table_names()
+        downgrade(blank_db_url, "0002")
+        assert "api_keys" not in sa.inspect(engine).get_table_names()
+        assert {"fleets", "tasks"} <= set(sa.inspect(engine).get_table_names())
     finally:
         engine.dispose()
