@@ -7,14 +7,14 @@ import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
 from api.routes import ROUTERS
-from api.security import RequestGuard, install_log_redaction
+from api.security import RequestGuard, install_log_redaction, require_json_body
 from api.services.fleet_runtime import FleetManager
 from api.services.keys import KeyStore, RateLimiter
 from api.services.supervisor import Supervisor
@@ -64,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=VERSION,
         description="Trained Q-learning robots deliver objects from desks to goals in a live warehouse simulation.",
         lifespan=lifespan,
+        dependencies=[Depends(require_json_body)],
     )
     install_error_handlers(app)
     for router in ROUTERS:

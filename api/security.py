@@ -20,7 +20,6 @@ from fastapi.routing import APIRoute
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 from starlette.responses import JSONResponse
-from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.deps import (
@@ -30,10 +29,11 @@ from api.deps import (
     AppState,
     authorize,
 )
-from api.errors import ServiceError, TooManyRequests
+from api.errors import ServiceError, TooManyRequests, UnsupportedMediaType
 
 UNSAFE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
-FORM_TYPES = frozenset({"application/x-www-form-urlencoded", "multipart/form-data"})
+FORM_TYPES = frozenset({"multipart/form-data", "application/x-www-form-urlencoded"})
+"""What a route taking files accepts (its cross-site protection is the Origin check: a page can post these anyway)."""
 WS_POLICY_VIOLATION = 1008
 WS_TRY_AGAIN_LATER = 1013
 
@@ -59,12 +59,37 @@ def origin_allowed(origin: str, host: str | None, allowed: list[str]) -> bool:
     return bool(netloc) and host is not None and netloc == host.lower()
 
 
+async def require_json_body(conn: HTTPConnection) -> None:
+    """App dependency (it runs after routing, before the route): a writing request's body is JSON, or
+    multipart on a route that takes files; 415 naming Content-Type otherwise, before anything is done.
+    (`async` only because it does no blocking work: no hop to the threadpool for it.)"""
+    if conn.scope["type"] != "http" or conn.scope["method"] not in UNSAFE_METHODS:
+        return
+    route = conn.scope.get("route")
+    if not isinstance(route, APIRoute):
+        return
+    method, headers = conn.scope["method"], conn.headers
+    content_type = headers.get("content-type")
+    if _takes_form(route):
+        if content_type is not None and _media_type(content_type) not in FORM_TYPES:
+            raise UnsupportedMediaType(f"{_media_type(content_type)[:80]} is not accepted by {method} {route.path}; "
+                                       "send multipart/form-data", field="Content-Type")
+        return
+    if content_type is None:
+        if headers.get("content-length", "0") not in ("", "0") or "transfer-encoding" in headers:
+            raise UnsupportedMediaType(f"missing on a body sent to {method} {route.path}; send application/json",
+                                       field="Content-Type")
+        return
+    if not _is_json(_media_type(content_type)):
+        raise UnsupportedMediaType(f"{_media_type(content_type)[:80]} is not accepted by {method} {route.path}; "
+                                   "send application/json", field="Content-Type")
+
+
 class RequestGuard:
     """Pure ASGI middleware (a BaseHTTPMiddleware would buffer streamed bodies and WebSockets)."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
-        self._form_routes: dict[int, bool] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http":
@@ -91,37 +116,7 @@ class RequestGuard:
                                "list the site in WAREHOUSE_CORS_ORIGINS to allow it", "Origin")
         if origin is None and headers.get("sec-fetch-site") == "cross-site":
             return _error(403, f"Sec-Fetch-Site: {method} from another site is refused", "Sec-Fetch-Site")
-        content_type = headers.get("content-type")
-        has_body = headers.get("content-length", "0") not in ("", "0") or "transfer-encoding" in headers
-        route = self._route(scope)
-        if route is None:
-            return None  # 404 or 405, answered by the router
-        if self._accepts_form(route):
-            if content_type is not None and _media_type(content_type) != "multipart/form-data":
-                return _error(415, f"Content-Type: {_media_type(content_type)[:80]} is not accepted by {method} "
-                                   f"{route.path}; send multipart/form-data", "Content-Type")
-            return None
-        if content_type is None:
-            if has_body:
-                return _error(415, f"Content-Type: missing on a body sent to {method} {route.path}; send application/json",
-                              "Content-Type")
-            return None
-        if not _is_json(_media_type(content_type)):
-            return _error(415, f"Content-Type: {_media_type(content_type)[:80]} is not accepted by {method} {route.path}; "
-                               "send application/json", "Content-Type")
         return None
-
-    def _route(self, scope: Scope) -> APIRoute | None:
-        for route in scope["app"].router.routes:
-            if isinstance(route, APIRoute) and route.matches(scope)[0] == Match.FULL:
-                return route
-        return None
-
-    def _accepts_form(self, route: APIRoute) -> bool:
-        found = self._form_routes.get(id(route))
-        if found is None:
-            found = self._form_routes[id(route)] = _takes_form(route)
-        return found
 
     # ---------------------------------------------------------------- WebSocket
     async def _websocket(self, scope: Scope, receive: Receive, send: Send) -> None:
