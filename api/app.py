@@ -70,7 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in ROUTERS:
         app.include_router(router)
     # The guard runs inside CORS, so that a browser's preflight (OPTIONS) is answered before it.
-    app.add_middleware(RequestGuard)
+    app.add_middleware(RequestGuard, allowed_origins=settings.cors_origins)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],

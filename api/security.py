@@ -88,8 +88,9 @@ async def require_json_body(conn: HTTPConnection) -> None:
 class RequestGuard:
     """Pure ASGI middleware (a BaseHTTPMiddleware would buffer streamed bodies and WebSockets)."""
 
-    def __init__(self, app: ASGIApp) -> None:
+    def __init__(self, app: ASGIApp, allowed_origins: list[str]) -> None:
         self.app = app
+        self.allowed_origins = allowed_origins
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http":
@@ -109,9 +110,8 @@ class RequestGuard:
             return None
         conn = HTTPConnection(scope)
         headers = conn.headers
-        allowed: list[str] = scope["app"].state.warehouse.settings.cors_origins
         origin = headers.get("origin")
-        if origin is not None and not origin_allowed(origin, headers.get("host"), allowed):
+        if origin is not None and not origin_allowed(origin, headers.get("host"), self.allowed_origins):
             return _error(403, f"Origin: {method} from another site ({origin[:100]}) is refused; "
                                "list the site in WAREHOUSE_CORS_ORIGINS to allow it", "Origin")
         if origin is None and headers.get("sec-fetch-site") == "cross-site":
@@ -130,7 +130,7 @@ class RequestGuard:
             (p for p in offered if p.startswith(KEY_SUBPROTOCOL_PREFIX)), None)
         origin = conn.headers.get("origin")
         try:
-            if origin is not None and not origin_allowed(origin, conn.headers.get("host"), state.settings.cors_origins):
+            if origin is not None and not origin_allowed(origin, conn.headers.get("host"), self.allowed_origins):
                 raise _OriginRefused(f"a stream opened by another site ({origin[:80]}) is refused", field="Origin")
             principal = await run_in_threadpool(authorize, conn, state)
         except ServiceError as exc:
