@@ -19,7 +19,8 @@ examples:
 roles: viewer (reads and the live stream), operator (also tasks and fleets),
 admin (also policies, layouts, training runs and keys). WAREHOUSE_API_KEY, when
 set, is an admin key too. While no key exists and WAREHOUSE_API_KEY is unset the
-service is open; the first key created switches authentication on.
+service is open; the first key, created here (an open service refuses POST /keys),
+switches authentication on.
 """
 
 

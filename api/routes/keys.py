@@ -2,7 +2,8 @@
 
 from fastapi import APIRouter, Response, status
 
-from api.deps import ApiKeyDep, SessionDep, StateDep
+from api.deps import ApiKeyDep, PrincipalDep, SessionDep, StateDep
+from api.errors import Forbidden
 from api.schemas import KeyCreate, KeyCreated, KeyOut
 from api.services import keys as service
 
@@ -10,10 +11,14 @@ router = APIRouter(prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep])
 
 
 @router.post("", response_model=KeyCreated, status_code=status.HTTP_201_CREATED)
-def create_key(body: KeyCreate, session: SessionDep, state: StateDep) -> KeyCreated:
+def create_key(body: KeyCreate, session: SessionDep, state: StateDep, caller: PrincipalDep) -> KeyCreated:
     """Create a key; the answer's `token` is the only copy (the database keeps its sha256).
 
-    On an open service (no WAREHOUSE_API_KEY, no key yet) the first key switches authentication on."""
+    An open service (no WAREHOUSE_API_KEY, no key yet) refuses (403): an anonymous request must not be
+    able to lock everyone out. Its first key comes from `warehouse keys create` or WAREHOUSE_API_KEY."""
+    if caller.open:
+        raise Forbidden("the service is open: create its first key with `warehouse keys create` (or set "
+                        "WAREHOUSE_API_KEY), then manage keys here with an admin key", field="X-API-Key")
     created = service.create_key(session, body.name, body.role)
     state.keys.invalidate()
     return KeyCreated.model_validate(created)

@@ -124,12 +124,20 @@ def test_keys_are_stored_hashed(locked, db_url):
     assert token not in [str(v) for v in row.values()] and len(token) >= 40
 
 
-def test_the_service_is_open_until_a_key_exists(client):
+def test_the_service_is_open_until_a_key_exists(client, db_url, capsys, row_counts):
     assert client.get("/fleets").status_code == 200  # no WAREHOUSE_API_KEY, no named key: open, as before
+    assert client.get("/keys").json() == []
+    # An anonymous request cannot create the first key (and so lock everyone else out).
+    before = row_counts()
     r = client.post("/keys", json={"name": "first", "role": "admin"})
-    assert r.status_code == 201
+    assert r.status_code == 403 and "warehouse keys create" in r.json()["detail"] and r.json()["field"] == "X-API-Key"
+    assert row_counts() == before
+    assert cli_main(["keys", "create", "--name", "first", "--role", "admin", "--database-url", db_url]) == 0
+    token = capsys.readouterr().out.strip()
+    client.app.state.warehouse.keys.invalidate()  # as if WAREHOUSE_KEYS_REFRESH_SECONDS had passed
     assert client.get("/fleets").status_code == 401  # the first key switches authentication on
-    assert client.get("/fleets", headers={"X-API-Key": r.json()["token"]}).status_code == 200
+    assert client.get("/fleets", headers={"X-API-Key": token}).status_code == 200
+    assert client.post("/keys", json={"name": "second", "role": "viewer"}, headers={"X-API-Key": token}).status_code == 201
 
 
 def test_cli_create_list_revoke(db_url, settings, capsys):
