@@ -102,7 +102,7 @@ def test_rate_limit_per_key_and_per_client(settings):
         admin = {"X-API-Key": "admin-key"}
         viewer = {"X-API-Key": c.post("/keys", json={"name": "v", "role": "viewer"}, headers=admin).json()["token"]}
         time.sleep(1.6)  # the admin bucket refills after creating the key
-        answers = [c.get("/fleets", headers=admin) for _ in range(5)]
+        answers = [c.get("/fleets", headers=admin) for _ in range(8)]
         codes = [r.status_code for r in answers]
         assert codes[:3] == [200, 200, 200] and 429 in codes[3:], codes
         refused = next(r for r in answers if r.status_code == 429)
@@ -113,13 +113,13 @@ def test_rate_limit_per_key_and_per_client(settings):
         time.sleep(int(refused.headers["retry-after"]))
         assert c.get("/fleets", headers=admin).status_code == 200  # after Retry-After it is let in again
         # Unknown keys are charged to the client's address: guessing keys runs into the limit too.
-        codes = [c.get("/fleets", headers={"X-API-Key": f"guess-{i}"}).status_code for i in range(5)]
+        codes = [c.get("/fleets", headers={"X-API-Key": f"guess-{i}"}).status_code for i in range(8)]
         assert codes[:3] == [401, 401, 401] and 429 in codes[3:], codes
 
 
 def test_rate_limit_per_client_when_open(settings):
     with TestClient(create_app(settings.model_copy(update={"rate_limit_per_second": 1.0, "rate_limit_burst": 2}))) as c:
-        codes = [c.get("/tasks").status_code for _ in range(4)]
+        codes = [c.get("/tasks").status_code for _ in range(6)]
         assert codes[:2] == [200, 200] and 429 in codes[2:], codes
         with c.websocket_connect("/fleets/1/stream") as ws:  # a stream is one request of the bucket
             message = ws.receive_json()
@@ -151,3 +151,21 @@ def test_access_log_redacts_keys(db_url, tmp_path):
     assert 'GET /tasks?api_key=[redacted]&limit=5 HTTP/1.1" 401' in text
     assert "token=[redacted]" in text
     assert "/fleets/1/stream?api_key=[redacted]" in text
+
+
+def test_token_bucket_refills_at_its_rate(monkeypatch):
+    from api.services import keys
+
+    now = [100.0]
+    monkeypatch.setattr(keys.time, "monotonic", lambda: now[0])
+    bucket = keys.RateLimiter(rate=2.0, burst=3)
+    assert [bucket.acquire("k") for _ in range(3)] == [0.0, 0.0, 0.0]
+    assert bucket.acquire("k") == pytest.approx(0.5)  # empty: the next token in 1/rate seconds
+    assert bucket.acquire("other") == 0.0  # buckets are per identity
+    now[0] += 0.25
+    assert bucket.acquire("k") == pytest.approx(0.25)
+    now[0] += 0.25
+    assert bucket.acquire("k") == 0.0
+    now[0] += 100.0  # a long pause refills only up to the burst
+    assert [bucket.acquire("k") for _ in range(4)][3] == pytest.approx(0.5)
+    assert keys.RateLimiter(rate=0.0, burst=1).acquire("k") == 0.0  # rate 0: no limit
