@@ -7,10 +7,18 @@ from api.errors import Forbidden
 from api.schemas import KeyCreate, KeyCreated, KeyOut
 from api.services import keys as service
 
-router = APIRouter(prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep])
+router = APIRouter(
+    prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep],
+    responses={
+        401: {"description": "Missing or unknown API key"},
+        403: {"description": "The key is not an admin key, or (POST) the service is open"},
+        429: {"description": "Rate limit exceeded (header Retry-After)"},
+    },
+)
 
 
-@router.post("", response_model=KeyCreated, status_code=status.HTTP_201_CREATED)
+@router.post("", response_model=KeyCreated, status_code=status.HTTP_201_CREATED,
+             responses={409: {"description": "A key with this name exists"}})
 def create_key(body: KeyCreate, session: SessionDep, state: StateDep, caller: PrincipalDep) -> KeyCreated:
     """Create a key; the answer's `token` is the only copy (the database keeps its sha256).
 
@@ -29,7 +37,8 @@ def list_keys(session: SessionDep) -> list[KeyOut]:
     return [KeyOut.model_validate(k) for k in service.list_keys(session)]
 
 
-@router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response)
+@router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
+               responses={404: {"description": "No key with this name"}})
 def revoke_key(name: str, session: SessionDep, state: StateDep) -> Response:
     """Revoke a key: its token stops working at once here, within WAREHOUSE_KEYS_REFRESH_SECONDS elsewhere."""
     service.revoke_key(session, name)
