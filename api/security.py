@@ -4,7 +4,7 @@ WebSocket streams checked before they are accepted, and API keys kept out of the
 A browser lets any page send a "simple" cross-origin request (a form post: url-encoded, multipart or
 text/plain, or a body without a content type) without asking the server first. The guard refuses
 such requests before a route runs: a writing request whose `Origin` is another site (403), and a
-body that is not JSON on a route that reads JSON (415; multipart only where a route takes files).
+body that is not JSON on a route that reads JSON (415; forms only where a route takes files).
 """
 
 from __future__ import annotations
