@@ -7,13 +7,16 @@ import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
 from api.routes import ROUTERS
+from api.security import RequestGuard, install_log_redaction, require_json_body
 from api.services.fleet_runtime import FleetManager
+from api.services.keys import KeyStore, RateLimiter
 from api.services.supervisor import Supervisor
 from api.services.training import TrainingPool
 from api.settings import Settings, get_settings
@@ -28,6 +31,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        install_log_redaction()
         if settings.run_migrations:
             upgrade(settings.database_url)
         db = Database(settings.database_url)
@@ -35,7 +39,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         fleets = FleetManager(db, settings, owner)
         training = TrainingPool(settings, owner)
         supervisor = Supervisor(db, settings, owner, fleets, training)
-        app.state.warehouse = AppState(settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor)
+        keys = KeyStore(db, settings.api_key, settings.keys_refresh_seconds)
+        limiter = RateLimiter(settings.rate_limit_per_second, settings.rate_limit_burst)
+        app.state.warehouse = AppState(
+            settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor, keys=keys, limiter=limiter,
+        )
         supervisor.pass_once()  # take back what was live before a restart, before serving
         supervisor.start()
         try:
@@ -56,8 +64,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=VERSION,
         description="Trained Q-learning robots deliver objects from desks to goals in a live warehouse simulation.",
         lifespan=lifespan,
+        dependencies=[Depends(require_json_body)],
     )
     install_error_handlers(app)
     for router in ROUTERS:
         app.include_router(router)
+    # The guard runs inside CORS, so that a browser's preflight (OPTIONS) is answered before it.
+    app.add_middleware(RequestGuard, allowed_origins=settings.cors_origins)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["X-API-Key", "Authorization", "Content-Type", "Idempotency-Key"],
+            expose_headers=["Retry-After", "X-Policy-Sha256"],
+        )
     return app
