@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 EPILOG = """\
 examples:
@@ -24,24 +25,28 @@ switches authentication on.
 """
 
 
-def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse.ArgumentParser:
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add `keys` and its subcommands to the `warehouse` parser's subparsers."""
-    k = subparsers.add_parser(
+    k: argparse.ArgumentParser = subparsers.add_parser(
         "keys", help="create, list and revoke named API keys (viewer, operator, admin)",
         description=__doc__.split("\n\n")[0], epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ks = k.add_subparsers(dest="keys_command", required=True)
     url_help = "SQLAlchemy URL of the service's database (default: WAREHOUSE_DATABASE_URL, else sqlite:///./warehouse.db)"
 
-    c = ks.add_parser("create", help="create a key and print its token (shown only this once)")
+    raw = argparse.RawDescriptionHelpFormatter
+    c = ks.add_parser("create", help="create a key and print its token (shown only this once)", formatter_class=raw,
+                      epilog="examples:\n  warehouse keys create --name dashboard --role viewer")
     c.add_argument("--name", required=True, help="a unique name: letters, digits, '.', '_' or '-'")
     c.add_argument("--role", required=True, choices=("viewer", "operator", "admin"), help="what the key may do")
     c.add_argument("--database-url", help=url_help)
 
-    ls = ks.add_parser("list", help="the keys: name, role, the token's first characters, creation time")
+    ls = ks.add_parser("list", help="the keys: name, role, the token's first characters, creation time",
+                       formatter_class=raw, epilog="examples:\n  warehouse keys list")
     ls.add_argument("--database-url", help=url_help)
 
-    r = ks.add_parser("revoke", help="delete a key: its token stops working (within WAREHOUSE_KEYS_REFRESH_SECONDS)")
+    r = ks.add_parser("revoke", help="delete a key: its token stops working (within WAREHOUSE_KEYS_REFRESH_SECONDS)",
+                      formatter_class=raw, epilog="examples:\n  warehouse keys revoke dashboard")
     r.add_argument("name")
     r.add_argument("--database-url", help=url_help)
     k.set_defaults(func=run)
