@@ -8,11 +8,14 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
+from api.metrics import Metrics, MetricsMiddleware
 from api.routes import ROUTERS
+from api.routes.pages import STATIC_DIR
 from api.services.fleet_runtime import FleetManager
 from api.services.supervisor import Supervisor
 from api.services.training import TrainingPool
@@ -20,6 +23,57 @@ from api.settings import Settings, get_settings
 
 log = logging.getLogger("api")
 VERSION = "0.1.0"
+
+DESCRIPTION = """
+Trained Q-learning robots deliver objects from desks to goals in a live warehouse simulation.
+
+The live dashboard is at [`/`](/); these docs are also at [`/redoc`](/redoc); Prometheus metrics at `/metrics`.
+
+## Live stream: `WS /fleets/{fleet_id}/stream`
+
+OpenAPI has no words for a WebSocket, so the stream is described here. Open
+`ws://HOST:PORT/fleets/{fleet_id}/stream` (`wss://` behind TLS). When the
+service has an API key, send it as the `X-API-Key` or `Authorization: Bearer`
+header; a browser, which cannot set headers on a WebSocket, may pass
+`?api_key=KEY` instead (the service's logs show that value as `***`). A
+missing or wrong key closes the connection with code 1008.
+
+The server sends JSON text frames; the client sends nothing.
+
+1. Once, on connecting: `{"type": "snapshot", "fleet": FleetDetail, "last_event": int}`,
+   where `fleet` is exactly what `GET /fleets/{fleet_id}` answers.
+2. Then one message per tick:
+
+```json
+{"type": "tick", "fleet_id": 1, "tick": 412,
+ "robots": [{"id": 7, "index": 0, "cell": [3, 5], "status": "delivering", "task_id": 12,
+             "waits": 4, "fallbacks": 0, "deliveries": 3, "collisions": 0}],
+ "humans": [[10, 2], [18, 17]],
+ "tasks": [{"task_id": 12, "status": "delivering", "previous": "picking",
+            "robot_index": 0, "tick": 412, "note": null}],
+ "collisions": 0}
+```
+
+`cell` is `[row, column]` from the top left; `tasks` lists the task status
+changes of that tick (often none). A client that reads too slowly loses the
+oldest ticks, not the connection; ticks never go backwards. When another
+process of a shared database runs the fleet, the stream follows it through the
+database: messages may then skip ticks, and robots come without `status`
+and task changes without `previous`.
+
+An unknown fleet gets `{"type": "error", "detail": "...", "field": "fleet_id"}`
+and the close code 4404.
+"""
+
+TAGS = [
+    {"name": "health", "description": "Liveness and the database in use."},
+    {"name": "layouts", "description": "Warehouse grids in the ASCII format."},
+    {"name": "policies", "description": "Trained Q-table policy files."},
+    {"name": "training", "description": "Training in worker processes, with progress."},
+    {"name": "fleets", "description": "Live simulations. Their per-tick stream is the WebSocket described above."},
+    {"name": "tasks", "description": "Delivery requests, their history and cancellation."},
+    {"name": "metrics", "description": "Prometheus text exposition."},
+]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -29,18 +83,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.run_migrations:
-            upgrade(settings.database_url)
+            before, after = upgrade(settings.database_url)
+            if before == after:
+                log.info("database schema up to date (revision %s)", after)
+            else:
+                log.info("migrations run: database schema upgraded from %s to %s", before or "an empty database", after)
         db = Database(settings.database_url)
         owner = settings.instance_name or f"api-{uuid.uuid4().hex[:12]}"
-        fleets = FleetManager(db, settings, owner)
+        fleets = FleetManager(db, settings, owner, metrics)
         training = TrainingPool(settings, owner)
         supervisor = Supervisor(db, settings, owner, fleets, training)
         app.state.warehouse = AppState(settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor)
         supervisor.pass_once()  # take back what was live before a restart, before serving
         supervisor.start()
+        metrics.watch(db, fleets)
+        url = getattr(app.state, "public_url", None)
+        if url is not None:
+            log.info("ready: dashboard %s/ · API docs %s/docs (ReDoc %s/redoc) · metrics %s/metrics", url, url, url, url)
         try:
             yield
         finally:
+            metrics.unwatch()
             supervisor.stop_event.set()
             supervisor.join(5.0)
             fleets.stop_all()
@@ -51,13 +114,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             training.shutdown()
             db.dispose()
 
+    metrics = Metrics()
     app = FastAPI(
         title="Warehouse delivery service",
         version=VERSION,
-        description="Trained Q-learning robots deliver objects from desks to goals in a live warehouse simulation.",
+        description=DESCRIPTION,
+        openapi_tags=TAGS,
         lifespan=lifespan,
+        docs_url=None,  # served from the package by api.routes.pages (no CDN)
+        redoc_url=None,
     )
+    app.state.metrics = metrics
     install_error_handlers(app)
     for router in ROUTERS:
         app.include_router(router)
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app

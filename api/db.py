@@ -161,24 +161,31 @@ def migration_connection(engine: Engine) -> Iterator[Connection]:
                 connection.connection.driver_connection.execute("PRAGMA foreign_keys=ON")  # type: ignore[union-attr]
 
 
-def _alembic(url: str, action: str, revision: str) -> None:
+def _alembic(url: str, action: str, revision: str) -> tuple[str | None, str | None]:
     from alembic import command
+    from alembic.runtime.migration import MigrationContext
 
     engine = make_engine(url)
     try:
         with migration_connection(engine) as connection:
+            before = MigrationContext.configure(connection).get_current_revision()
             cfg = alembic_config(url)
             cfg.attributes["connection"] = connection
             getattr(command, action)(cfg, revision)
+            after = MigrationContext.configure(connection).get_current_revision()
     finally:
         engine.dispose()
+    return before, after
 
 
-def upgrade(url: str, revision: str = "head") -> None:
-    """Bring the schema at `url` up to `revision` (Alembic's upgrade, run programmatically)."""
-    _alembic(url, "upgrade", revision)
+def upgrade(url: str, revision: str = "head") -> tuple[str | None, str | None]:
+    """Bring the schema at `url` up to `revision` (Alembic's upgrade, run programmatically).
+
+    Returns the revision before and after (None: no schema yet).
+    """
+    return _alembic(url, "upgrade", revision)
 
 
-def downgrade(url: str, revision: str) -> None:
-    """Take the schema at `url` back down to `revision` (Alembic's downgrade)."""
-    _alembic(url, "downgrade", revision)
+def downgrade(url: str, revision: str) -> tuple[str | None, str | None]:
+    """Take the schema at `url` back down to `revision` (Alembic's downgrade); the revisions before and after."""
+    return _alembic(url, "downgrade", revision)

@@ -7,6 +7,8 @@ load benchmark all use it.
 
 from __future__ import annotations
 
+import errno
+import logging
 import os
 import signal
 import socket
@@ -21,16 +23,106 @@ import httpx
 
 from api.settings import Settings, get_settings
 
+log = logging.getLogger("api")
+
 
 def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = None) -> None:
-    """Run the service with uvicorn until interrupted (settings from WAREHOUSE_* variables)."""
+    """Run the service with uvicorn until interrupted (settings from WAREHOUSE_* variables).
+
+    The listening socket is bound first: a port already in use ends the process
+    (SystemExit with a one-line message) before any migration runs or any fleet
+    is taken over.
+    """
     import uvicorn
 
     from api.app import create_app
+    from api.logs import configure_logging
 
     base = get_settings()
     settings = base if database_url is None else Settings(**{**base.model_dump(), "database_url": database_url})
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=settings.log_level, ws="websockets-sansio")
+    configure_logging(settings.log_level, settings.log_format)
+    sock = listen_socket(host, port)
+    url = public_url(host, sock.getsockname()[1])
+    for line in startup_lines(settings, url):
+        log.info(line)
+    app = create_app(settings)
+    app.state.public_url = url
+    config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio")
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
+    finally:
+        sock.close()
+
+
+def listen_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to host:port and listening, or SystemExit with one line saying why not."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    # As uvicorn does: a restarted service may reuse a port whose old connections linger in TIME_WAIT.
+    # (On Linux this never lets two processes listen on one port.)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+        sock.listen(2048)
+    except OSError as exc:
+        sock.close()
+        raise SystemExit(f"error: cannot listen on {host}:{port}: {_bind_reason(exc, port)}") from None
+    except OverflowError:
+        sock.close()
+        raise SystemExit(f"error: cannot listen on {host}:{port}: a port is a number from 0 to 65535") from None
+    sock.set_inheritable(True)
+    return sock
+
+
+def _bind_reason(exc: OSError, port: int) -> str:
+    if exc.errno == errno.EADDRINUSE:
+        return f"port {port} is already in use (another `warehouse serve`?); stop it or choose another --port"
+    if exc.errno == errno.EACCES:
+        return "permission denied (ports below 1024 need root)"
+    if exc.errno == errno.EADDRNOTAVAIL:
+        return "that address is not one of this machine's"
+    if isinstance(exc, socket.gaierror):
+        return f"unknown host ({exc.strerror})"
+    return exc.strerror or str(exc)
+
+
+def public_url(host: str, port: int) -> str:
+    """The base URL to print for a service listening on host:port (loopback for the wildcard addresses)."""
+    shown = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "[::1]"}.get(host, f"[{host}]" if ":" in host else host)
+    return f"http://{shown}:{port}"
+
+
+def describe_database(url: str) -> str:
+    """The database URL with its password hidden; for SQLite, the absolute path of the file."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        return "an unparseable WAREHOUSE_DATABASE_URL (not shown: it may hold a password)"
+    if parsed.get_backend_name() == "sqlite":
+        name = parsed.database
+        if not name or name == ":memory:":
+            return "SQLite in memory (nothing is kept after the service stops)"
+        return f"SQLite file {Path(name).expanduser().resolve()}"
+    return parsed.render_as_string(hide_password=True)
+
+
+def startup_lines(settings: Settings, url: str) -> list[str]:
+    """What the service says before it starts: where it listens, its database, whether a key is needed."""
+    from api.app import VERSION
+
+    auth = (
+        "on: every endpoint but /healthz, the dashboard and the docs needs the API key (X-API-Key or Authorization: Bearer)"
+        if settings.api_key is not None
+        else "off: WAREHOUSE_API_KEY is not set, anyone who reaches the port may use the API"
+    )
+    return [
+        f"warehouse service {VERSION} listening on {url}",
+        f"database: {describe_database(settings.database_url)}",
+        f"auth: {auth}",
+    ]
 
 
 def free_port(host: str = "127.0.0.1") -> int:

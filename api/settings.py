@@ -44,7 +44,9 @@ class Settings(BaseSettings):
     run_migrations: bool = True
     """Upgrade the database schema to the newest Alembic revision at start-up."""
     log_level: str = "info"
-    """uvicorn's log level."""
+    """Log level of the service and of uvicorn: critical, error, warning, info, debug or trace."""
+    log_format: Literal["text", "json"] = "text"
+    """Log lines as text (timestamp, level, logger, message) or as one JSON object a line."""
 
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:

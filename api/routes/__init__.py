@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from api.routes import fleets, health, layouts, policies, tasks, training_runs
+from api.routes import fleets, health, layouts, metrics, pages, policies, tasks, training_runs
 
 ROUTERS: tuple[APIRouter, ...] = (
     health.router,
@@ -11,4 +11,6 @@ ROUTERS: tuple[APIRouter, ...] = (
     training_runs.router,
     fleets.router,
     tasks.router,
+    metrics.router,
+    pages.router,
 )

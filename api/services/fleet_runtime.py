@@ -16,9 +16,10 @@ import asyncio
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy import insert, select, update
@@ -29,11 +30,13 @@ from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, T
 from api.services.fleets import stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
+    ASSIGNED,
     CANCELLED,
     COMPLETED,
     FAILED,
     IN_FLIGHT,
     QUEUED,
+    RETURNING,
     FleetSim,
     QueuedTask,
     RobotState,
@@ -43,7 +46,25 @@ from warehouse.fleet import (
 from warehouse.layout import Layout, parse_layout
 from warehouse.policy import Policy, load_policy_bytes
 
+if TYPE_CHECKING:
+    from api.metrics import Metrics
+
 log = logging.getLogger("api.fleets")
+tasks_log = logging.getLogger("api.tasks")
+RATE_WINDOW_SECONDS = 5.0
+
+
+@dataclass(frozen=True)
+class TickStats:
+    """What /metrics reports about one fleet's tick loop."""
+
+    tick: int
+    rate_hz: float
+    """Ticks per second over the last RATE_WINDOW_SECONDS."""
+    target_hz: float
+    """The fleet's tick rate (0 = as fast as possible)."""
+    lag_seconds: float
+    """How long ago the next tick was due (0 while on schedule)."""
 
 
 class LeaseLost(RuntimeError):
@@ -104,8 +125,13 @@ class PolicyCache:
 class FleetRuntime(threading.Thread):
     """Ticks one fleet until stopped (or until its lease is lost)."""
 
-    def __init__(self, db: Database, fleet_id: int, settings: Settings, owner: str, cache: PolicyCache) -> None:
+    def __init__(
+        self, db: Database, fleet_id: int, settings: Settings, owner: str, cache: PolicyCache, metrics: Metrics | None = None,
+    ) -> None:
         super().__init__(name=f"fleet-{fleet_id}", daemon=True)
+        self.metrics = metrics
+        self._tick_times: deque[float] = deque(maxlen=512)
+        self._next_due = time.monotonic()
         self.db = db
         self.fleet_id = fleet_id
         self.settings = settings
@@ -121,6 +147,18 @@ class FleetRuntime(threading.Thread):
         self._robot_ids: list[int] = []
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
+
+    # ------------------------------------------------------------ metrics
+    def tick_stats(self, now: float | None = None) -> TickStats:
+        """Tick, measured rate and lag (read from another thread: a slightly stale view is fine)."""
+        now = time.monotonic() if now is None else now
+        times = [t for t in list(self._tick_times) if now - t <= RATE_WINDOW_SECONDS]
+        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
+        sim = self.sim
+        return TickStats(
+            tick=sim.tick_count if sim is not None else 0, rate_hz=rate, target_hz=self.rate,
+            lag_seconds=max(0.0, now - self._next_due) if sim is not None else 0.0,
+        )
 
     # ------------------------------------------------------------ subscribers
     def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = 256) -> Subscriber:
@@ -210,14 +248,31 @@ class FleetRuntime(threading.Thread):
             self.ready.set()
             return
         self.ready.set()
+        sim = self.sim
+        log.info(
+            "fleet %s started at tick %s: planner %s, %d robots, %d humans, %s",
+            self.fleet_id, sim.tick_count, sim.planner, len(sim.robots), len(sim.humans),
+            f"{self.rate:g} ticks/s" if self.rate > 0 else "as fast as possible",
+            extra={"fleet_id": self.fleet_id, "tick": sim.tick_count},
+        )
+        try:
+            self._loop()
+        finally:
+            tick = self.sim.tick_count if self.sim is not None else None
+            log.info("fleet %s stopped at tick %s", self.fleet_id, tick, extra={"fleet_id": self.fleet_id, "tick": tick})
+
+    def _loop(self) -> None:
+        assert self.sim is not None
         period = 1.0 / self.rate if self.rate > 0 else 0.0
         idle_period = 1.0 / self.settings.idle_tick_hz
         next_at = time.monotonic()
+        self._next_due = next_at
         while not self.stop_event.is_set():
+            started = time.monotonic()
             try:
                 active = self._tick_once(self.sim)
             except LeaseLost:
-                log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id)
+                log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id, extra={"fleet_id": self.fleet_id})
                 return
             except Exception as exc:  # a database hiccup: retry the tick after a pause
                 log.exception("fleet %s: tick failed", self.fleet_id)
@@ -228,16 +283,24 @@ class FleetRuntime(threading.Thread):
                 if self.sim is None:
                     return
                 continue
+            finished = time.monotonic()
+            self._tick_times.append(finished)
+            if self.metrics is not None:
+                self.metrics.tick_seconds.observe(finished - started)
             if period > 0:
                 next_at += period
                 delay = next_at - time.monotonic()
                 if delay < -period:  # fell far behind: do not try to catch up in a burst
                     next_at = time.monotonic()
+                self._next_due = next_at
                 if delay > 0 and self.stop_event.wait(delay):
                     return
             elif not active:
+                self._next_due = finished + idle_period
                 self.wake.wait(idle_period)
                 self.wake.clear()
+            else:
+                self._next_due = finished
 
     def _reload_or_none(self) -> FleetSim | None:
         try:
@@ -267,14 +330,16 @@ class FleetRuntime(threading.Thread):
         with self.db.session(read_only=True) as s:
             queued: list[QueuedTask] = []
             n_idle = sim.idle_robots()
+            created: dict[int, datetime] = {}
             if n_idle:
                 rows = s.execute(
-                    select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts)
+                    select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts, TaskRow.created_at)
                     .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
                     .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
                     .limit(n_idle)
                 ).all()
                 queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
+                created = {r.id: r.created_at for r in rows}
             held = sim.held_task_ids()
             cancelled: set[int] = set()
             if held:
@@ -284,6 +349,8 @@ class FleetRuntime(threading.Thread):
         with self.db.session() as s, s.begin():
             applied = self._apply_changes(s, sim, changes, now)
             self._write_state(s, sim, now)
+        if applied:
+            self._report(applied, created, now)
         if self._subscribers:
             self._publish(self.snapshot(sim, applied))
         return sim.busy or bool(queued)
@@ -317,6 +384,28 @@ class FleetRuntime(threading.Thread):
         if events:
             s.execute(insert(TaskEventRow), events)
         return applied
+
+    def _report(self, applied: list[TaskChange], created: dict[int, datetime], now: datetime) -> None:
+        """Log and count the task changes of a committed tick."""
+        metrics = self.metrics
+        for ch in applied:
+            extra = {"fleet_id": self.fleet_id, "task_id": ch.task_id, "status": ch.status, "robot": ch.robot, "tick": ch.tick}
+            if ch.status == ASSIGNED:
+                tasks_log.info("task %s dispatched to robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+                if metrics is not None and ch.task_id in created:
+                    metrics.dispatch_seconds.observe(max(0.0, (now - created[ch.task_id]).total_seconds()))
+            elif ch.status == COMPLETED:
+                tasks_log.info("task %s completed by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+            elif ch.status == FAILED:
+                tasks_log.warning("task %s failed on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
+            elif ch.status == QUEUED:
+                tasks_log.warning("task %s re-queued on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
+            elif ch.status == RETURNING:
+                tasks_log.debug("task %s delivered by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+            if metrics is not None:
+                metrics.task_transitions.labels(ch.status).inc()
+                if ch.status == RETURNING:
+                    metrics.deliveries.labels(str(self.fleet_id)).inc()
 
     def _write_state(self, s: Session, sim: FleetSim, now: datetime) -> None:
         result = s.execute(
@@ -368,10 +457,11 @@ class FleetRuntime(threading.Thread):
 class FleetManager:
     """The fleets this process runs."""
 
-    def __init__(self, db: Database, settings: Settings, owner: str) -> None:
+    def __init__(self, db: Database, settings: Settings, owner: str, metrics: Metrics | None = None) -> None:
         self.db = db
         self.settings = settings
         self.owner = owner
+        self.metrics = metrics
         self.cache = PolicyCache()
         self._runtimes: dict[int, FleetRuntime] = {}
         self._lock = threading.Lock()
@@ -381,7 +471,7 @@ class FleetManager:
             rt = self._runtimes.get(fleet_id)
             if rt is not None and rt.is_alive():
                 return rt
-            rt = FleetRuntime(self.db, fleet_id, self.settings, self.owner, self.cache)
+            rt = FleetRuntime(self.db, fleet_id, self.settings, self.owner, self.cache, self.metrics)
             self._runtimes[fleet_id] = rt
         rt.start()
         return rt
@@ -390,6 +480,11 @@ class FleetManager:
         with self._lock:
             rt = self._runtimes.get(fleet_id)
         return rt if rt is not None and rt.is_alive() else None
+
+    def runtimes(self) -> list[FleetRuntime]:
+        """The live runtimes of this process."""
+        with self._lock:
+            return [rt for rt in self._runtimes.values() if rt.is_alive()]
 
     def local_ids(self) -> list[int]:
         with self._lock:

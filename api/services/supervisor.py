@@ -68,7 +68,7 @@ class Supervisor(threading.Thread):
                     .values(owner=self.owner, lease_until=until)
                 )
             if getattr(got, "rowcount", 0) == 1:
-                log.info("taking over fleet %s", fid)
+                log.info("fleet %s taken over by %s (its lease had expired or was released)", fid, self.owner, extra={"fleet_id": fid})
                 self.fleets.start(fid)
         run_claimable = or_(TrainingRunRow.owner.is_(None), TrainingRunRow.lease_until < now, TrainingRunRow.owner == self.owner)
         with self.db.transaction() as s:
@@ -83,7 +83,7 @@ class Supervisor(threading.Thread):
                     .values(owner=self.owner, lease_until=until, status="queued")
                 )
             if getattr(got, "rowcount", 0) == 1:
-                log.info("taking over training run %s", rid)
+                log.info("training run %s taken over by %s", rid, self.owner, extra={"training_run_id": rid})
                 self.training.submit(rid)
 
     def release_all(self) -> None:

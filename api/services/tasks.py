@@ -10,6 +10,7 @@ import base64
 import binascii
 import hashlib
 import json
+import logging
 from datetime import datetime
 
 from sqlalchemy import select, update
@@ -24,6 +25,7 @@ from api.settings import Settings
 from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 
 MAX_PAGE = 500
+log = logging.getLogger("api.tasks")
 
 
 def _request_hash(body: TaskCreate) -> str:
@@ -68,6 +70,10 @@ def create_task(session: Session, body: TaskCreate, settings: Settings, idempote
         if existing is None:
             raise
         return existing, False
+    log.info(
+        "task %s queued on fleet %s: desk %s to goal %s, priority %s", task.id, fleet.id, body.desk, body.goal, body.priority,
+        extra={"fleet_id": fleet.id, "task_id": task.id, "status": QUEUED},
+    )
     return task, True
 
 
@@ -170,5 +176,6 @@ def cancel_task(session: Session, task_id: int) -> TaskRow:
         raise Conflict(f"task {task_id} is already {task.status}", field="status")
     session.add(TaskEventRow(task_id=task_id, status=CANCELLED, tick=fleet_tick, robot_index=task.robot_index, note=f"cancelled while {previous}", at=now))
     session.commit()
+    log.info("task %s cancelled while %s", task_id, previous, extra={"fleet_id": task.fleet_id, "task_id": task_id, "status": CANCELLED})
     session.refresh(task)
     return task

@@ -1,0 +1,99 @@
+"""The service's log lines: a timestamp, a level, the logger and the message; JSON lines on request.
+
+`configure_logging` is called once by the process that serves (`api.server.serve`),
+never by `create_app`, so tests and embedding programs keep their own logging.
+uvicorn's loggers propagate to the same handler, and a filter blanks any
+`api_key=` query parameter before a line is written (the browser's WebSocket
+can only send the key in the URL, and access lines print URLs).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import sys
+from datetime import UTC, datetime
+from typing import Any, Literal, TextIO
+
+LogFormat = Literal["text", "json"]
+
+_KEY_IN_URL = re.compile(r"(api_key=)[^&\s\"']+", re.IGNORECASE)
+# Attributes every LogRecord has; anything else on a record came from `extra=` and goes into the JSON line.
+_STANDARD = frozenset(vars(logging.LogRecord("", 0, "", 0, "", None, None))) | {"message", "asctime", "taskName"}
+
+
+def redact(text: str) -> str:
+    """`text` with the value of every `api_key=` query parameter replaced by `***`."""
+    return _KEY_IN_URL.sub(r"\1***", text)
+
+
+class RedactKeys(logging.Filter):
+    """Rewrites a record's message so that no API key from a URL reaches the log."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if "api_key=" in message.lower():
+            record.msg, record.args = redact(message), None
+        return True
+
+
+def _timestamp(record: logging.LogRecord) -> str:
+    return datetime.fromtimestamp(record.created, UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+class TextFormatter(logging.Formatter):
+    """`2024-05-01T12:00:00.123Z INFO    api.fleets: fleet 3 started ...`"""
+
+    def format(self, record: logging.LogRecord) -> str:
+        line = f"{_timestamp(record)} {record.levelname:<7} {record.name}: {record.getMessage()}"
+        if record.exc_info:
+            line += "\n" + self.formatException(record.exc_info)
+        return line
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object a line: time, level, logger, message, the record's extra fields, and any exception."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        entry: dict[str, Any] = {
+            "time": _timestamp(record),
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "message": record.getMessage(),
+        }
+        for key, value in vars(record).items():
+            if key not in _STANDARD and not key.startswith("_"):
+                entry[key] = value if isinstance(value, str | int | float | bool | type(None)) else str(value)
+        if record.exc_info:
+            entry["exception"] = self.formatException(record.exc_info)
+        return json.dumps(entry, ensure_ascii=False)
+
+
+def level_number(level: str) -> int:
+    """`info` → logging.INFO; uvicorn's `trace` counts as DEBUG; unknown names are refused."""
+    name = level.strip().upper()
+    if name == "TRACE":
+        return logging.DEBUG
+    number = logging.getLevelName(name)
+    if not isinstance(number, int):
+        raise ValueError(f"unknown log level {level!r} (expected critical, error, warning, info, debug or trace)")
+    return number
+
+
+def configure_logging(level: str = "info", fmt: LogFormat = "text", stream: TextIO | None = None) -> None:
+    """Send every logger (ours, uvicorn's, alembic's) to one handler on `stream` (stderr by default)."""
+    handler = logging.StreamHandler(stream if stream is not None else sys.stderr)
+    handler.setFormatter(JsonFormatter() if fmt == "json" else TextFormatter())
+    handler.addFilter(RedactKeys())
+    root = logging.getLogger()
+    for old in list(root.handlers):
+        root.removeHandler(old)
+    root.addHandler(handler)
+    root.setLevel(level_number(level))
+    for name in ("uvicorn", "uvicorn.error", "uvicorn.access", "uvicorn.asgi"):
+        logger = logging.getLogger(name)
+        logger.handlers.clear()
+        logger.propagate = True
+    # Alembic narrates every migration context at INFO; the service logs one line per upgrade itself.
+    logging.getLogger("alembic").setLevel(max(logging.WARNING, root.level))

@@ -1,0 +1,184 @@
+"""Prometheus metrics: one registry per app, an ASGI middleware for requests, collectors for fleets and tasks.
+
+Requests are counted and timed by route template (`/tasks/{task_id}`, never
+the raw path, so a scan of ids cannot grow the series without bound). Fleet
+gauges come from the runtimes of this process (in memory); task gauges are
+read from the database when /metrics is scraped, which is a plain `def`
+route, so that query runs in the threadpool, never on the event loop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import TYPE_CHECKING, Any
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from prometheus_client.core import GaugeMetricFamily, Metric
+from sqlalchemy import func, select
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+if TYPE_CHECKING:
+    from api.db import Database
+    from api.services.fleet_runtime import FleetManager
+
+LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
+DISPATCH_BUCKETS = (0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 900.0)
+TICK_BUCKETS = (0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0)
+UNMATCHED = "unmatched"
+METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+
+
+class Metrics:
+    """Everything /metrics shows for one app."""
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        r = self.registry
+        self.requests = Counter(
+            "warehouse_http_requests", "HTTP requests answered, by route template, method and status code.",
+            ["route", "method", "status"], registry=r,
+        )
+        self.request_seconds = Histogram(
+            "warehouse_http_request_duration_seconds", "Time to answer an HTTP request, by route template, method and status code.",
+            ["route", "method", "status"], buckets=LATENCY_BUCKETS, registry=r,
+        )
+        self.streams = Gauge("warehouse_stream_connections", "Open WebSocket connections (fleet streams).", registry=r)
+        self.dispatch_seconds = Histogram(
+            "warehouse_dispatch_latency_seconds", "From a task's creation to its assignment to a robot (fleets of this process).",
+            buckets=DISPATCH_BUCKETS, registry=r,
+        )
+        self.deliveries = Counter(
+            "warehouse_deliveries", "Objects delivered at their goal, by fleet (fleets of this process).", ["fleet_id"], registry=r,
+        )
+        self.task_transitions = Counter(
+            "warehouse_task_transitions", "Task status changes made by the fleets of this process, by new status.",
+            ["status"], registry=r,
+        )
+        self.tick_seconds = Histogram(
+            "warehouse_fleet_tick_duration_seconds", "Time to compute and store one fleet tick (fleets of this process).",
+            buckets=TICK_BUCKETS, registry=r,
+        )
+        self._watched: list[Any] = []
+
+    def watch(self, db: Database, fleets: FleetManager) -> None:
+        """From app start-up on, also report the fleets of this process and the tasks in the database."""
+        for collector in (FleetCollector(fleets), TaskCollector(db.session)):
+            self.registry.register(collector)
+            self._watched.append(collector)
+
+    def unwatch(self) -> None:
+        for collector in self._watched:
+            self.registry.unregister(collector)
+        self._watched.clear()
+
+
+class FleetCollector:
+    """Tick, measured and target tick rate, and lag of each fleet this process ticks (in memory, no I/O)."""
+
+    def __init__(self, fleets: FleetManager) -> None:
+        self.fleets = fleets
+
+    @staticmethod
+    def _families() -> tuple[GaugeMetricFamily, ...]:
+        return (
+            GaugeMetricFamily("warehouse_fleet_tick", "The fleet's current tick.", labels=["fleet_id"]),
+            GaugeMetricFamily("warehouse_fleet_tick_rate_hz", "Ticks per second over the last few seconds.", labels=["fleet_id"]),
+            GaugeMetricFamily(
+                "warehouse_fleet_target_tick_rate_hz", "The tick rate the fleet runs at (0 = as fast as possible).", labels=["fleet_id"],
+            ),
+            GaugeMetricFamily(
+                "warehouse_fleet_lag_seconds", "How late the fleet is on its tick schedule (0 when on time).", labels=["fleet_id"],
+            ),
+        )
+
+    def describe(self) -> Iterable[Metric]:
+        return self._families()
+
+    def collect(self) -> Iterator[Metric]:
+        tick, rate, target, lag = self._families()
+        now = time.monotonic()
+        for runtime in self.fleets.runtimes():
+            stats = runtime.tick_stats(now)
+            label = [str(runtime.fleet_id)]
+            tick.add_metric(label, stats.tick)
+            rate.add_metric(label, stats.rate_hz)
+            target.add_metric(label, stats.target_hz)
+            lag.add_metric(label, stats.lag_seconds)
+        yield from (tick, rate, target, lag)
+
+
+class TaskCollector:
+    """Tasks by fleet and status, and each fleet's queue length, read from the database at scrape time."""
+
+    def __init__(self, session: Callable[..., Any]) -> None:
+        self.session = session
+
+    @staticmethod
+    def _families() -> tuple[GaugeMetricFamily, GaugeMetricFamily]:
+        return (
+            GaugeMetricFamily("warehouse_tasks", "Tasks in the database, by fleet and status.", labels=["fleet_id", "status"]),
+            GaugeMetricFamily("warehouse_queue_length", "Queued tasks waiting for a robot, by fleet.", labels=["fleet_id"]),
+        )
+
+    def describe(self) -> Iterable[Metric]:
+        return self._families()
+
+    def collect(self) -> Iterator[Metric]:
+        from api.models import FleetRow, TaskRow
+        from warehouse.fleet import QUEUED, TASK_STATUSES
+
+        tasks, queue = self._families()
+        with self.session(read_only=True) as s:
+            fleet_ids = list(s.scalars(select(FleetRow.id).order_by(FleetRow.id)))
+            counts = {(f, st): n for f, st, n in s.execute(
+                select(TaskRow.fleet_id, TaskRow.status, func.count()).group_by(TaskRow.fleet_id, TaskRow.status)
+            )}
+        for fleet_id in fleet_ids:
+            for status in TASK_STATUSES:
+                tasks.add_metric([str(fleet_id), status], counts.get((fleet_id, status), 0))
+            queue.add_metric([str(fleet_id)], counts.get((fleet_id, QUEUED), 0))
+        yield from (tasks, queue)
+
+
+def route_template(scope: Scope) -> str:
+    """The path template of the route that answered (`/fleets/{fleet_id}`), or "unmatched"."""
+    route = scope.get("route")
+    path = getattr(route, "path", None)
+    return path if isinstance(path, str) and path else UNMATCHED
+
+
+class MetricsMiddleware:
+    """Counts and times every HTTP request; counts open WebSockets."""
+
+    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
+        self.app = app
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "websocket":
+            self.metrics.streams.inc()
+            try:
+                await self.app(scope, receive, send)
+            finally:
+                self.metrics.streams.dec()
+            return
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        status = 500
+        started = time.perf_counter()
+
+        async def send_status(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_status)
+        finally:
+            method = scope["method"] if scope["method"] in METHODS else "other"
+            labels = (route_template(scope), method, str(status))
+            self.metrics.requests.labels(*labels).inc()
+            self.metrics.request_seconds.labels(*labels).observe(time.perf_counter() - started)

@@ -1,0 +1,538 @@
+// The live dashboard: pick a fleet, watch it on the map, follow and create its tasks.
+//
+// It reads the same API as any client: GET /fleets, /fleets/{id}, /layouts/{id}, /tasks,
+// the WebSocket /fleets/{id}/stream for every tick, POST /tasks and /tasks/{id}/cancel,
+// and POST /fleets/{id}/stop|start. `window.dashboard.state` holds what is shown.
+
+import { allTasks, ApiError, forgetKey, apiKey, get, newIdempotencyKey, openStream, post } from "./api.js";
+import { FloorMap, parseLayout } from "./map.js";
+import { ACTIVE, ROBOT_STATUSES, STATUS_COLOURS, STATUS_HELP, TERMINAL, badge, clock, duration, h } from "./view.js";
+
+const POLL_MS = 2000;
+const FLEETS_POLL_MS = 5000;
+const RATE_WINDOW_TICKS = 500;
+const MAX_ROWS = 200;
+const RANK = { queued: 0, assigned: 1, picking: 2, delivering: 3, returning: 4, completed: 5, cancelled: 5, failed: 5 };
+
+const $ = (id) => document.getElementById(id);
+
+const state = {
+  fleets: [],
+  fleetId: null,
+  fleet: null,
+  layout: null,
+  tick: 0,
+  collisions: 0,
+  robots: [],
+  humans: [],
+  tasks: new Map(),
+  history: [],
+  selectedTask: null,
+  connection: "connecting",
+  stream: null,
+  generation: 0,
+};
+
+const floor = new FloorMap($("map"));
+let renderQueued = false;
+let tasksDirty = true;
+
+// ------------------------------------------------------------------ notices
+let noticeTimer = null;
+function notice(text, kind = "info", sticky = false) {
+  const box = $("notice");
+  box.textContent = text;
+  box.dataset.kind = kind;
+  box.hidden = false;
+  clearTimeout(noticeTimer);
+  if (!sticky) noticeTimer = setTimeout(() => { box.hidden = true; }, 6000);
+}
+
+function reportError(what, err) {
+  const detail = err instanceof ApiError ? err.detail : String(err);
+  notice(`${what}: ${detail}`, "error");
+}
+
+// ------------------------------------------------------------------ tasks
+function upsertTask(task) {
+  const known = state.tasks.get(task.id);
+  if (!known) {
+    state.tasks.set(task.id, { ...task });
+    tasksDirty = true;
+    return;
+  }
+  // A poll may answer with an older view than the stream already gave: never go back in the
+  // lifecycle, except a re-queue (which counts one more attempt) or the end of a task.
+  const forward = RANK[task.status] >= RANK[known.status] || (task.attempts ?? 0) > (known.attempts ?? 0);
+  if (TERMINAL.includes(known.status) && !TERMINAL.includes(task.status)) return;
+  if (forward || TERMINAL.includes(task.status)) {
+    Object.assign(known, task);
+    tasksDirty = true;
+  }
+}
+
+function applyChange(change) {
+  const task = state.tasks.get(change.task_id);
+  if (!task) {
+    fetchTask(change.task_id);
+    return;
+  }
+  if (TERMINAL.includes(task.status)) return;
+  if (change.status === "queued" && task.status !== "queued") task.attempts = (task.attempts ?? 0) + 1;
+  task.status = change.status;
+  if (change.status === "queued") task.robot_index = null;
+  else if (change.robot_index !== null && change.robot_index !== undefined) task.robot_index = change.robot_index;
+  if (TERMINAL.includes(change.status)) task.finished_at = new Date().toISOString();
+  tasksDirty = true;
+  if (state.selectedTask === change.task_id) scheduleTimeline();
+}
+
+const fetching = new Set();
+async function fetchTask(id) {
+  if (fetching.has(id)) return;
+  fetching.add(id);
+  try {
+    const task = await get(`tasks/${id}`);
+    if (task.fleet_id === state.fleetId) {
+      upsertTask(task);
+      scheduleRender();
+    }
+  } catch (err) {
+    if (!(err instanceof ApiError && err.status === 404)) console.warn("task", id, err);
+  } finally {
+    fetching.delete(id);
+  }
+}
+
+async function loadTasks(generation) {
+  const since = new Date(Date.now() - 15 * 60 * 1000).toISOString();
+  const [active, recent] = await Promise.all([
+    allTasks({ fleet_id: state.fleetId, status: ACTIVE.join(","), limit: 500 }),
+    allTasks({ fleet_id: state.fleetId, created_after: since, limit: 500 }),
+  ]);
+  if (generation !== state.generation) return;
+  for (const task of [...recent, ...active]) upsertTask(task);
+  scheduleRender();
+}
+
+/** Tasks created by other clients, and active tasks that ended without a tick saying so (cancelled elsewhere). */
+async function pollTasks(generation) {
+  let newest = null;
+  for (const task of state.tasks.values()) if (!newest || task.created_at > newest) newest = task.created_at;
+  const since = newest ?? new Date(Date.now() - 15 * 60 * 1000).toISOString();
+  const [fresh, active] = await Promise.all([
+    allTasks({ fleet_id: state.fleetId, created_after: since, limit: 500 }, 2),
+    allTasks({ fleet_id: state.fleetId, status: ACTIVE.join(","), limit: 500 }),
+  ]);
+  if (generation !== state.generation) return;
+  for (const task of [...fresh, ...active]) upsertTask(task);
+  const stillActive = new Set(active.map((t) => t.id));
+  for (const task of state.tasks.values()) {
+    if (ACTIVE.includes(task.status) && !stillActive.has(task.id)) fetchTask(task.id);
+  }
+}
+
+// ------------------------------------------------------------------ robots
+function robotView(robot) {
+  const task = robot.task_id != null ? state.tasks.get(robot.task_id) : null;
+  if (robot.task_id != null && !task) fetchTask(robot.task_id);
+  let status = robot.status;
+  if (!status) status = task && ROBOT_STATUSES.includes(task.status) ? task.status : "idle";
+  const lay = state.layout;
+  let target = null;
+  if (lay && task) {
+    if (status === "assigned" || status === "picking") target = lay.desks[task.desk];
+    else if (status === "delivering") target = lay.goals[task.goal];
+  }
+  if (lay && status === "returning") {
+    const home = state.fleet?.robots?.find((r) => r.index === robot.index)?.home_desk ?? robot.index % lay.desks.length;
+    target = lay.desks[home];
+  }
+  return {
+    index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null,
+    carrying: status === "delivering", waits: robot.waits ?? 0, deliveries: robot.deliveries ?? 0,
+    collisions: robot.collisions ?? 0,
+  };
+}
+
+// ------------------------------------------------------------------ the stream
+function onMessage(msg) {
+  if (msg.type === "snapshot") {
+    applyFleetDetail(msg.fleet);
+  } else if (msg.type === "tick") {
+    if (msg.tick < state.tick) return;
+    state.tick = msg.tick;
+    state.robots = msg.robots;
+    state.humans = msg.humans;
+    state.collisions = msg.collisions;
+    for (const change of msg.tasks) applyChange(change);
+  } else if (msg.type === "error") {
+    notice(`stream: ${msg.detail}`, "error", true);
+    return;
+  }
+  const deliveries = state.robots.reduce((sum, r) => sum + (r.deliveries ?? 0), 0);
+  const last = state.history[state.history.length - 1];
+  if (!last || last.tick !== state.tick) state.history.push({ tick: state.tick, deliveries });
+  while (state.history.length > 2 && state.tick - state.history[1].tick >= RATE_WINDOW_TICKS) state.history.shift();
+  scheduleRender();
+}
+
+function applyFleetDetail(fleet) {
+  state.fleet = fleet;
+  if (fleet.tick >= state.tick) {
+    state.tick = fleet.tick;
+    state.robots = fleet.robots.map((r) => ({ ...r, cell: [...r.cell] }));
+    state.humans = fleet.humans.map((c) => [...c]);
+    state.collisions = fleet.collisions;
+  }
+  renderFleetHeader();
+}
+
+function setConnection(value) {
+  state.connection = value;
+  const el = $("connection");
+  el.dataset.state = value;
+  el.textContent = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", gone: "fleet gone" }[value] || value;
+}
+
+// ------------------------------------------------------------------ choosing a fleet
+async function loadFleets() {
+  state.fleets = await get("fleets");
+  const select = $("fleet-select");
+  const chosen = state.fleetId;
+  select.replaceChildren(
+    ...state.fleets
+      .slice()
+      .reverse()
+      .map((f) => h("option", { value: f.id, selected: f.id === chosen }, `#${f.id} · ${f.planner} · ${f.n_robots} robots · ${f.status}`)),
+  );
+  $("no-fleet").hidden = state.fleets.length > 0;
+  $("fleet-area").hidden = state.fleets.length === 0;
+  return state.fleets;
+}
+
+function preferredFleet() {
+  const fromHash = Number(new URLSearchParams(location.hash.slice(1)).get("fleet"));
+  if (state.fleets.some((f) => f.id === fromHash)) return fromHash;
+  const running = state.fleets.filter((f) => f.status === "running");
+  const pool = running.length ? running : state.fleets;
+  return pool.length ? pool[pool.length - 1].id : null;
+}
+
+async function selectFleet(id) {
+  if (state.stream) state.stream.close();
+  state.generation += 1;
+  const generation = state.generation;
+  Object.assign(state, {
+    fleetId: id, fleet: null, layout: null, tick: 0, collisions: 0, robots: [], humans: [], history: [], selectedTask: null,
+  });
+  state.tasks = new Map();
+  tasksDirty = true;
+  $("timeline").hidden = true;
+  history.replaceState(null, "", `#fleet=${id}`);
+  $("fleet-select").value = String(id);
+  const fleet = await get(`fleets/${id}`);
+  const layoutRow = await get(`layouts/${fleet.layout_id}`);
+  if (generation !== state.generation) return;
+  state.layout = parseLayout(layoutRow.text);
+  state.layoutName = layoutRow.name;
+  floor.setLayout(state.layout);
+  fillTaskForm();
+  applyFleetDetail(fleet);
+  state.stream = openStream(id, { onMessage, onState: setConnection });
+  scheduleRender();
+  await loadTasks(generation);
+}
+
+function fillTaskForm() {
+  const lay = state.layout;
+  const options = (cells, letter) =>
+    cells.map((cell, i) => h("option", { value: i, title: `row ${cell[0]}, column ${cell[1]}` }, `${letter}${i}`));
+  $("task-desk").replaceChildren(...options(lay.desks, "D"));
+  $("task-goal").replaceChildren(...options(lay.goals, "G"));
+}
+
+// ------------------------------------------------------------------ rendering
+function scheduleRender() {
+  if (renderQueued) return;
+  renderQueued = true;
+  requestAnimationFrame(() => {
+    renderQueued = false;
+    render();
+  });
+}
+
+function render() {
+  const robots = state.robots.map(robotView);
+  floor.update(state.tick, robots, state.humans);
+  $("tick").textContent = state.tick.toLocaleString("en");
+  renderCounters(robots);
+  renderRobots(robots);
+  if (tasksDirty) renderTasks();
+}
+
+function renderFleetHeader() {
+  const f = state.fleet;
+  if (!f) return;
+  const status = $("fleet-status");
+  status.textContent = f.status;
+  status.dataset.status = f.status;
+  $("planner").textContent = f.planner === "qtable" ? `planner: Q-table (policy ${f.policy_id})` : `planner: ${f.planner}`;
+  $("planner").title = f.planner === "qtable"
+    ? "each robot acts on its trained Q-table, behind the safety layer"
+    : "prioritised space-time A* with a reservation table, behind the safety layer";
+  $("rate").textContent = f.tick_rate_hz > 0 ? `${f.tick_rate_hz} ticks/s` : "as fast as possible";
+  $("layout-name").textContent = `${state.layoutName ?? "layout"} · ${state.layout ? `${state.layout.width}×${state.layout.height}` : ""}`;
+  $("stop-btn").disabled = f.status !== "running";
+  $("start-btn").disabled = f.status === "running";
+  if (f.error) notice(`fleet ${f.id}: ${f.error}`, "error", true);
+}
+
+function renderCounters(robots) {
+  const first = state.history[0];
+  const last = state.history[state.history.length - 1];
+  const span = first && last ? last.tick - first.tick : 0;
+  const rate = span >= 20 ? ((last.deliveries - first.deliveries) / span) * 100 : null;
+  const counts = { queued: 0, inFlight: 0 };
+  for (const t of state.tasks.values()) {
+    if (t.status === "queued") counts.queued += 1;
+    else if (ACTIVE.includes(t.status)) counts.inFlight += 1;
+  }
+  const totals = {
+    deliveries: robots.reduce((s, r) => s + r.deliveries, 0),
+    waits: robots.reduce((s, r) => s + r.waits, 0),
+  };
+  const set = (id, value, title) => {
+    const el = $(id);
+    el.textContent = value;
+    if (title) el.title = title;
+  };
+  set("c-rate", rate === null ? "–" : rate.toFixed(1), span ? `over the last ${span} ticks` : "");
+  $("c-rate-span").textContent = span >= 20 ? `last ${span} ticks` : "measuring…";
+  set("c-deliveries", totals.deliveries);
+  set("c-waits", totals.waits);
+  set("c-collisions", state.collisions);
+  $("c-collisions").closest(".counter").classList.toggle("alarm", state.collisions > 0);
+  set("c-queue", counts.queued);
+  set("c-flight", counts.inFlight);
+}
+
+function renderRobots(robots) {
+  const rows = robots.map((r) =>
+    h("tr", { dataset: { robot: r.index, status: r.status } },
+      h("td", {}, h("span", { class: "dot", style: `background:${STATUS_COLOURS[r.status]}` }), `R${r.index}`),
+      h("td", {}, badge(r.status)),
+      h("td", {}, r.taskId != null ? `#${r.taskId}` : "–"),
+      h("td", { class: "num" }, r.deliveries),
+      h("td", { class: "num" }, r.waits)),
+  );
+  $("robots-body").replaceChildren(...rows);
+}
+
+function taskAge(task, now) {
+  const created = Date.parse(task.created_at);
+  if (TERMINAL.includes(task.status)) {
+    const end = task.finished_at ? Date.parse(task.finished_at) : Date.parse(task.updated_at);
+    return { text: duration((end - created) / 1000), title: `took ${duration((end - created) / 1000)}` };
+  }
+  return { text: duration((now - created) / 1000), title: `waiting since ${clock(task.created_at)}` };
+}
+
+function renderTasks() {
+  tasksDirty = false;
+  const hideFinished = $("hide-finished").checked;
+  const now = Date.now();
+  const all = [...state.tasks.values()].sort((a, b) => b.id - a.id);
+  const shown = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status))).slice(0, MAX_ROWS);
+  const rows = shown.map((t) => {
+    const age = taskAge(t, now);
+    const cancel = ACTIVE.includes(t.status)
+      ? h("button", { class: "small cancel", type: "button", "data-cancel": t.id, onclick: (e) => { e.stopPropagation(); cancelTask(t.id); } }, "Cancel")
+      : null;
+    return h("tr", {
+      dataset: { taskId: t.id, status: t.status }, class: t.id === state.selectedTask ? "selected" : null,
+      onclick: () => selectTask(t.id), title: "show its timeline",
+    },
+    h("td", { class: "num" }, `#${t.id}`),
+    h("td", {}, badge(t.status)),
+    h("td", {}, t.robot_index != null ? `R${t.robot_index}` : "–"),
+    h("td", {}, `D${t.desk} → G${t.goal}`),
+    h("td", { class: "num" }, t.priority),
+    h("td", { class: "num age", title: age.title }, age.text),
+    h("td", { class: "act" }, cancel));
+  });
+  $("tasks-body").replaceChildren(...rows);
+  $("tasks-empty").hidden = rows.length > 0;
+  $("tasks-count").textContent = `${all.length} shown of the last 15 min and all active`;
+}
+
+function refreshAges() {
+  const now = Date.now();
+  for (const row of $("tasks-body").children) {
+    const task = state.tasks.get(Number(row.dataset.taskId));
+    if (!task) continue;
+    const cell = row.querySelector(".age");
+    const age = taskAge(task, now);
+    cell.textContent = age.text;
+    cell.title = age.title;
+  }
+}
+
+// ------------------------------------------------------------------ timeline
+let timelineTimer = null;
+function scheduleTimeline() {
+  clearTimeout(timelineTimer);
+  timelineTimer = setTimeout(() => state.selectedTask && showTimeline(state.selectedTask), 150);
+}
+
+function selectTask(id) {
+  state.selectedTask = id;
+  tasksDirty = true;
+  scheduleRender();
+  showTimeline(id);
+}
+
+async function showTimeline(id) {
+  let task;
+  try {
+    task = await get(`tasks/${id}`);
+  } catch (err) {
+    reportError(`task ${id}`, err);
+    return;
+  }
+  if (state.selectedTask !== id) return;
+  upsertTask(task);
+  const panel = $("timeline");
+  panel.hidden = false;
+  panel.dataset.taskId = id;
+  $("timeline-title").replaceChildren(`Task #${task.id} `, badge(task.status));
+  $("timeline-sub").textContent =
+    `desk D${task.desk} → goal G${task.goal} · priority ${task.priority} · attempts ${task.attempts}/${task.max_attempts}` +
+    (task.error ? ` · ${task.error}` : "");
+  const first = task.events.length ? Date.parse(task.events[0].at) : 0;
+  $("timeline-list").replaceChildren(
+    ...task.events.map((e) =>
+      h("li", { dataset: { status: e.status } },
+        h("span", { class: "mark", style: `background:${STATUS_COLOURS[e.status]}` }),
+        h("div", {},
+          h("div", { class: "line1" }, badge(e.status), h("span", { class: "muted" }, ` tick ${e.tick}`),
+            e.robot_index != null ? h("span", { class: "muted" }, ` · robot R${e.robot_index}`) : null),
+          h("div", { class: "line2 muted" }, `${clock(e.at)} (+${duration((Date.parse(e.at) - first) / 1000)})`,
+            e.note ? ` · ${e.note}` : ""))),
+    ),
+  );
+}
+
+// ------------------------------------------------------------------ actions
+async function createTask(event) {
+  event.preventDefault();
+  if (state.fleetId === null) return;
+  const button = $("task-submit");
+  button.disabled = true;
+  const body = {
+    fleet_id: state.fleetId,
+    desk: Number($("task-desk").value),
+    goal: Number($("task-goal").value),
+    priority: Number($("task-priority").value || 0),
+  };
+  try {
+    const task = await post("tasks", body, { "Idempotency-Key": newIdempotencyKey() });
+    upsertTask(task);
+    $("form-result").textContent = `Task #${task.id} queued: D${task.desk} → G${task.goal}.`;
+    $("form-result").dataset.kind = "ok";
+    scheduleRender();
+  } catch (err) {
+    $("form-result").textContent = err instanceof ApiError ? err.detail : String(err);
+    $("form-result").dataset.kind = "error";
+  } finally {
+    button.disabled = false;
+  }
+}
+
+async function cancelTask(id) {
+  try {
+    const task = await post(`tasks/${id}/cancel`);
+    upsertTask(task);
+    notice(`task #${id} cancelled`);
+  } catch (err) {
+    reportError(`cancel task #${id}`, err);
+    fetchTask(id);
+  }
+  scheduleRender();
+  if (state.selectedTask === id) scheduleTimeline();
+}
+
+async function fleetAction(action) {
+  const id = state.fleetId;
+  if (id === null) return;
+  try {
+    await post(`fleets/${id}/${action}`);
+    notice(`fleet #${id}: ${action === "stop" ? "stopped" : "started"}`);
+  } catch (err) {
+    // A service without fleet controls answers 404 (no such route) or 405; an unknown fleet's 404 names fleet_id.
+    const missingRoute = err instanceof ApiError && (err.status === 405 || (err.status === 404 && !err.field));
+    if (missingRoute) notice(`This service cannot ${action} fleets (POST /fleets/${id}/${action} answered ${err.status}).`, "warn");
+    else reportError(`${action} fleet #${id}`, err);
+  }
+  await refreshFleet(state.generation).catch(() => {});
+  await loadFleets().catch(() => {});
+}
+
+async function refreshFleet(generation) {
+  if (state.fleetId === null) return;
+  const fleet = await get(`fleets/${state.fleetId}`);
+  if (generation !== state.generation) return;
+  state.fleet = fleet;
+  renderFleetHeader();
+}
+
+// ------------------------------------------------------------------ start-up
+function legend() {
+  const item = (cls, label, colour) =>
+    h("span", { class: "item" }, h("span", { class: `swatch ${cls}`, style: colour ? `background:${colour}` : null }), label);
+  $("legend").replaceChildren(
+    item("shelf", "shelf"), item("desk", "desk Dn"), item("goal", "goal Gn"), item("human", "human"),
+    ...ROBOT_STATUSES.map((s) => item("robot", `robot: ${s}`, STATUS_COLOURS[s])),
+    h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot → destination"),
+  );
+  for (const el of $("legend").querySelectorAll(".item")) {
+    const status = el.textContent.replace("robot: ", "");
+    if (STATUS_HELP[status]) el.title = STATUS_HELP[status];
+  }
+}
+
+async function start() {
+  legend();
+  $("task-form").addEventListener("submit", createTask);
+  $("stop-btn").addEventListener("click", () => fleetAction("stop"));
+  $("start-btn").addEventListener("click", () => fleetAction("start"));
+  $("fleet-select").addEventListener("change", (e) => selectFleet(Number(e.target.value)).catch((err) => reportError("fleet", err)));
+  $("hide-finished").addEventListener("change", () => { tasksDirty = true; scheduleRender(); });
+  $("timeline-close").addEventListener("click", () => { state.selectedTask = null; $("timeline").hidden = true; tasksDirty = true; scheduleRender(); });
+  $("forget-key").addEventListener("click", () => { forgetKey(); location.reload(); });
+  setConnection("connecting");
+  try {
+    await loadFleets();
+  } catch (err) {
+    reportError("fleets", err);
+    return;
+  }
+  $("forget-key").hidden = !apiKey();
+  const first = preferredFleet();
+  if (first !== null) await selectFleet(first).catch((err) => reportError("fleet", err));
+  setInterval(() => {
+    const generation = state.generation;
+    if (state.fleetId === null) return;
+    refreshFleet(generation).catch(() => {});
+    pollTasks(generation).then(scheduleRender).catch(() => {});
+  }, POLL_MS);
+  setInterval(async () => {
+    const had = state.fleets.length;
+    await loadFleets().catch(() => {});
+    if (!had && state.fleets.length) await selectFleet(preferredFleet()).catch(() => {});
+  }, FLEETS_POLL_MS);
+  setInterval(refreshAges, 1000);
+}
+
+window.dashboard = { state, selectFleet, render };
+start();
