@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install demo test lint types pytest postgres bench clean
+.PHONY: install demo test lint types pytest postgres chromium bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,7 +26,10 @@ types: install
 postgres:
 	bash scripts/ensure_postgres.sh
 
-pytest: install postgres
+chromium:
+	bash scripts/ensure_chromium.sh
+
+pytest: install postgres chromium
 	$(BIN)/pytest -q
 
 test: lint types pytest
