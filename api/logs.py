@@ -20,7 +20,8 @@ LogFormat = Literal["text", "json"]
 
 _KEY_IN_URL = re.compile(r"(api_key=)[^&\s\"']+", re.IGNORECASE)
 # Attributes every LogRecord has; anything else on a record came from `extra=` and goes into the JSON line.
-_STANDARD = frozenset(vars(logging.LogRecord("", 0, "", 0, "", None, None))) | {"message", "asctime", "taskName"}
+# (uvicorn adds `color_message`, the message with terminal colours: not for a log file.)
+_STANDARD = frozenset(vars(logging.LogRecord("", 0, "", 0, "", None, None))) | {"message", "asctime", "taskName", "color_message"}
 
 
 def redact(text: str) -> str:

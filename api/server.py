@@ -70,7 +70,6 @@ def listen_socket(host: str, port: int) -> socket.socket:
     except OverflowError:
         sock.close()
         raise SystemExit(f"error: cannot listen on {host}:{port}: a port is a number from 0 to 65535") from None
-    sock.set_inheritable(True)
     return sock
 
 

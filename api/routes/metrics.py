@@ -11,7 +11,10 @@ router = APIRouter(tags=["metrics"], dependencies=[ApiKeyDep])
 @router.get(
     "/metrics",
     response_class=Response,
-    responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format 0.0.4"}},
+    responses={
+        200: {"content": {"text/plain": {}}, "description": "Prometheus text format 0.0.4"},
+        401: {"description": "Missing or wrong API key (when the service has one)"},
+    },
 )
 def metrics(request: Request) -> Response:
     """Requests, tasks by status, queue lengths, fleet tick rate and lag, dispatch latency, deliveries.

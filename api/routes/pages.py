@@ -21,7 +21,7 @@ router = APIRouter(include_in_schema=False)
 
 STATIC_DIR = Path(str(resources.files("api").joinpath("static")))
 # Swagger UI would otherwise offer a validator badge fetched from an outside server.
-SWAGGER_PARAMETERS = {"validatorUrl": None, "persistAuthorization": True, "tryItOutEnabled": True}
+SWAGGER_PARAMETERS = {"validatorUrl": None, "tryItOutEnabled": True}
 # The dashboard loads nothing but its own files and talks only to this service.
 DASHBOARD_CSP = (
     "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; connect-src 'self'; "

@@ -527,9 +527,10 @@ async function start() {
     pollTasks(generation).then(scheduleRender).catch(() => {});
   }, POLL_MS);
   setInterval(async () => {
-    const had = state.fleets.length;
     await loadFleets().catch(() => {});
-    if (!had && state.fleets.length) await selectFleet(preferredFleet()).catch(() => {});
+    // A first fleet appeared, or the one shown was deleted: show another.
+    const shown = state.fleetId !== null && state.fleets.some((f) => f.id === state.fleetId);
+    if (!shown && state.fleets.length) await selectFleet(preferredFleet()).catch(() => {});
   }, FLEETS_POLL_MS);
   setInterval(refreshAges, 1000);
 }

@@ -115,6 +115,7 @@ def test_json_start_up_lines_with_auth_on(tmp_path: Path) -> None:
     messages = [r["message"] for r in records]
     assert any(m.startswith("auth: on") for m in messages), messages
     assert all({"time", "level", "logger", "message"} <= r.keys() for r in records)
+    assert not any("\\u001b" in line or "\x1b" in line for line in lines), "terminal colours in a JSON log"
     assert "startup-key-123" not in "\n".join(lines)
 
 
