@@ -78,7 +78,6 @@ function applyChange(change) {
     return;
   }
   if (TERMINAL.includes(task.status)) return;
-  if (change.status === "queued" && task.status !== "queued") task.attempts = (task.attempts ?? 0) + 1;
   task.status = change.status;
   if (change.status === "queued") task.robot_index = null;
   else if (change.robot_index !== null && change.robot_index !== undefined) task.robot_index = change.robot_index;
@@ -192,7 +191,8 @@ function setConnection(value) {
   state.connection = value;
   const el = $("connection");
   el.dataset.state = value;
-  el.textContent = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", gone: "fleet gone" }[value] || value;
+  const words = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", gone: "fleet gone", none: "no fleet" };
+  el.textContent = words[value] || value;
 }
 
 // ------------------------------------------------------------------ choosing a fleet
@@ -208,6 +208,7 @@ async function loadFleets() {
   );
   $("no-fleet").hidden = state.fleets.length > 0;
   $("fleet-area").hidden = state.fleets.length === 0;
+  if (!state.fleets.length) setConnection("none");
   return state.fleets;
 }
 
