@@ -52,6 +52,24 @@ def test_a_port_in_use_fails_at_once_with_one_line_before_touching_the_database(
     assert elapsed < 30
 
 
+def test_warehouse_serve_says_the_same_one_line(tmp_path: Path) -> None:
+    warehouse = Path(sys.executable).with_name("warehouse")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run(
+            [str(warehouse), "serve", "--port", str(port), "--database-url", f"sqlite:///{tmp_path / 'never.db'}"],
+            env=_env(), capture_output=True, text=True, timeout=60,
+        )
+    assert result.returncode == 1
+    assert [line for line in result.stderr.splitlines() if line.strip()] == [
+        f"error: cannot listen on 127.0.0.1:{port}: port {port} is already in use "
+        "(another `warehouse serve`?); stop it or choose another --port"
+    ], result.stderr
+    assert not (tmp_path / "never.db").exists()
+
+
 def test_a_second_serve_on_a_used_port_takes_no_fleet_over(start_server, tmp_path: Path) -> None:
     db = tmp_path / "shared.db"
     first = start_server(f"sqlite:///{db}", WAREHOUSE_INSTANCE_NAME="api-main")
