@@ -364,7 +364,8 @@ function renderTasks() {
   });
   $("tasks-body").replaceChildren(...rows);
   $("tasks-empty").hidden = rows.length > 0;
-  $("tasks-count").textContent = `${all.length} shown of the last 15 min and all active`;
+  const more = all.length > rows.length ? `, ${rows.length} shown` : "";
+  $("tasks-count").textContent = `${all.length} tasks: every active one, and the finished ones of the last 15 min${more}`;
 }
 
 function refreshAges() {
