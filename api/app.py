@@ -29,10 +29,10 @@ Trained Q-learning robots deliver objects from desks to goals in a live warehous
 
 The live dashboard is at [`/`](/); these docs are also at [`/redoc`](/redoc); Prometheus metrics at `/metrics`.
 
-## Live stream: `WS /fleets/{fleet_id}/stream`
+## Live stream (WebSocket)
 
-OpenAPI has no words for a WebSocket, so the stream is described here. Open
-`ws://HOST:PORT/fleets/{fleet_id}/stream` (`wss://` behind TLS). When the
+`WS /fleets/{fleet_id}/stream`: OpenAPI has no words for a WebSocket, so the
+stream is described here. Open `ws://HOST:PORT/fleets/{fleet_id}/stream` (`wss://` behind TLS). When the
 service has an API key, send it as the `X-API-Key` or `Authorization: Bearer`
 header; a browser, which cannot set headers on a WebSocket, may pass
 `?api_key=KEY` instead (the service's logs show that value as `***`). A
