@@ -138,6 +138,8 @@ def test_live_map_task_form_cancel_and_timeline(browser, start_server, tmp_path:
 
         page.wait_for_selector(f"#tasks-body tr[data-task-id='{first}'][data-status='completed']", timeout=TIMEOUT_MS)
         assert int(page.text_content("#c-deliveries") or 0) >= 1
+        assert float(page.text_content("#c-rate") or "nan") > 0  # deliveries per 100 ticks, over the ticks seen
+        assert page.locator("#robots-body tr").count() == 2
         assert page.text_content("#c-collisions") == "0"
         with httpx.Client(base_url=server.url) as api:
             assert api.get(f"/tasks/{second}").json()["status"] == "cancelled"
