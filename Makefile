@@ -13,7 +13,7 @@ RUNTIME_STAMP := $(VENV)/.runtime-stamp
 TEST_STAMP    := $(VENV)/.test-stamp
 PIP := $(BIN)/python -m pip install --disable-pip-version-check --progress-bar on
 
-.PHONY: help install install-runtime demo test quick lint types pytest postgres bench clean
+.PHONY: help install install-runtime demo test quick lint types pytest postgres chromium bench clean
 
 help:
 	@sed -n 's/^#   //p' Makefile
@@ -51,7 +51,10 @@ types: install
 postgres:
 	bash scripts/ensure_postgres.sh
 
-pytest: install postgres
+chromium:
+	bash scripts/ensure_chromium.sh
+
+pytest: install postgres chromium
 	$(BIN)/pytest -q
 
 test:
@@ -59,7 +62,7 @@ test:
 	@echo "           make quick (lint + types + $(BIN)/pytest -m \"not slow\"), or $(BIN)/pytest tests/cli -q"
 	@$(MAKE) --no-print-directory lint types pytest
 
-quick: lint types postgres
+quick: lint types postgres chromium
 	$(BIN)/pytest -q -m "not slow"
 
 bench: install

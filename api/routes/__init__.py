@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from api.routes import fleets, health, keys, layouts, policies, tasks, training_runs
+from api.routes import fleets, health, keys, layouts, metrics, pages, policies, tasks, training_runs
 
 ROUTERS: tuple[APIRouter, ...] = (
     health.router,
@@ -12,4 +12,6 @@ ROUTERS: tuple[APIRouter, ...] = (
     fleets.router,
     tasks.router,
     keys.router,
+    metrics.router,
+    pages.router,
 )
