@@ -11,32 +11,15 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 import sys
 from datetime import UTC, datetime
 from typing import Any, Literal, TextIO
 
 LogFormat = Literal["text", "json"]
 
-_KEY_IN_URL = re.compile(r"(api_key=)[^&\s\"']+", re.IGNORECASE)
 # Attributes every LogRecord has; anything else on a record came from `extra=` and goes into the JSON line.
 # (uvicorn adds `color_message`, the message with terminal colours: not for a log file.)
 _STANDARD = frozenset(vars(logging.LogRecord("", 0, "", 0, "", None, None))) | {"message", "asctime", "taskName", "color_message"}
-
-
-def redact(text: str) -> str:
-    """`text` with the value of every `api_key=` query parameter replaced by `***`."""
-    return _KEY_IN_URL.sub(r"\1***", text)
-
-
-class RedactKeys(logging.Filter):
-    """Rewrites a record's message so that no API key from a URL reaches the log."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        message = record.getMessage()
-        if "api_key=" in message.lower():
-            record.msg, record.args = redact(message), None
-        return True
 
 
 def _timestamp(record: logging.LogRecord) -> str:
@@ -86,7 +69,9 @@ def configure_logging(level: str = "info", fmt: LogFormat = "text", stream: Text
     """Send every logger (ours, uvicorn's, alembic's) to one handler on `stream` (stderr by default)."""
     handler = logging.StreamHandler(stream if stream is not None else sys.stderr)
     handler.setFormatter(JsonFormatter() if fmt == "json" else TextFormatter())
-    handler.addFilter(RedactKeys())
+    from api.security import RedactSecrets
+
+    handler.addFilter(RedactSecrets())  # every logger through this handler, not only uvicorn's
     root = logging.getLogger()
     for old in list(root.handlers):
         root.removeHandler(old)

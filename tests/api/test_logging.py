@@ -12,7 +12,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from api.app import create_app
-from api.logs import configure_logging, level_number, redact
+from api.logs import configure_logging, level_number
+from api.security import redact
 from api.settings import Settings
 from warehouse.layout import default_layout
 
@@ -62,8 +63,8 @@ def test_an_api_key_in_a_url_never_reaches_the_log(restore_logging) -> None:
     configure_logging("info", "text", stream=out)
     logging.getLogger("uvicorn.error").info('%s - "WebSocket %s" [accepted]', "127.0.0.1:5000", "/fleets/1/stream?api_key=s3cret&x=1")
     text = out.getvalue()
-    assert "s3cret" not in text and "/fleets/1/stream?api_key=***&x=1" in text
-    assert redact("GET /x?API_KEY=abc HTTP/1.1") == "GET /x?API_KEY=*** HTTP/1.1"
+    assert "s3cret" not in text and "/fleets/1/stream?api_key=[redacted]&x=1" in text
+    assert redact("GET /x?API_KEY=abc HTTP/1.1") == "GET /x?API_KEY=[redacted] HTTP/1.1"
 
 
 def test_log_levels_are_checked() -> None:

@@ -211,7 +211,9 @@ def test_the_page_asks_for_the_key_once_per_tab(browser, start_server) -> None:
     finally:
         view.close()
     log = server.log_text()
-    assert "WebSocket /fleets/1/stream?api_key=***" in log
+    # The stream was opened with the key as a subprotocol: no key in its URL, and none anywhere in the log.
+    assert 'WebSocket /fleets/1/stream" [accepted]' in log
+    assert "api_key=" not in log
     assert key not in log
 
 
