@@ -38,18 +38,19 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
 
     from api.app import create_app
     from api.logs import configure_logging
-    from api.startup import load_settings, wait_for_database
+    from api.startup import check_database_url, load_settings, wait_for_database
 
     # Bad settings and an unreachable database end here with one line (StartupError), not in uvicorn.
     settings = load_settings() if database_url is None else load_settings(database_url=database_url)
+    check_database_url(settings.database_url)
     configure_logging(settings.log_level, settings.log_format)
     sock = listen_socket(host, port)
     try:
-        wait_for_database(settings.database_url, on_retry=lambda n, why: print(
-            f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
         url = public_url(host, sock.getsockname()[1])
         for line in startup_lines(settings, url):
             log.info(line)
+        wait_for_database(settings.database_url, on_retry=lambda n, why: print(
+            f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
         app = create_app(settings)
         app.state.public_url = url
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio")

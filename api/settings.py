@@ -68,7 +68,7 @@ class Settings(BaseSettings):
     run_migrations: bool = True
     """Upgrade the database schema to the newest Alembic revision at start-up."""
     log_level: str = "info"
-    """Log level of the service and of uvicorn: critical, error, warning, info, debug or trace."""
+    """Log level of the service and uvicorn's log level: critical, error, warning, info, debug or trace."""
     log_format: Literal["text", "json"] = "text"
     """Log lines as text (timestamp, level, logger, message) or as one JSON object a line."""
 

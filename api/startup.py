@@ -62,6 +62,28 @@ def safe_url(url: str) -> str:
         return "<unparseable URL>"
 
 
+def database_engine(url: str) -> Any:
+    """An engine for `url`, or `StartupError` naming the variable for a malformed URL or a missing driver."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    shown = safe_url(url)
+    try:
+        return create_engine(url)
+    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
+        raise StartupError(
+            f"WAREHOUSE_DATABASE_URL: cannot use {shown}: {_first_line(exc)} "
+            "(expected e.g. sqlite:///./warehouse.db or postgresql+psycopg://user:password@host:5432/db)"
+        ) from None
+    except ImportError as exc:
+        raise StartupError(f"WAREHOUSE_DATABASE_URL: the driver for {shown} is not installed ({exc.name})") from None
+
+
+def check_database_url(url: str) -> None:
+    """Fail at once (StartupError) for a URL no engine can be made of; connects to nothing."""
+    database_engine(url).dispose()
+
+
 def wait_for_database(
     url: str,
     *,
@@ -74,21 +96,13 @@ def wait_for_database(
     A malformed URL or a missing driver fails at once; a refused or timed-out
     connection is retried. Raises `StartupError` with the URL, password hidden.
     """
-    from sqlalchemy import create_engine, text
-    from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
+    from sqlalchemy import text
+    from sqlalchemy.exc import OperationalError
 
     shown = safe_url(url)
     if url.startswith("sqlite"):
         attempts = 1  # a file: retrying cannot help
-    try:
-        engine = create_engine(url)
-    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
-        raise StartupError(
-            f"WAREHOUSE_DATABASE_URL: cannot use {shown}: {_first_line(exc)} "
-            "(expected e.g. sqlite:///./warehouse.db or postgresql+psycopg://user:password@host:5432/db)"
-        ) from None
-    except ImportError as exc:
-        raise StartupError(f"WAREHOUSE_DATABASE_URL: the driver for {shown} is not installed ({exc.name})") from None
+    engine = database_engine(url)
     try:
         wait = delay
         for attempt in range(1, attempts + 1):
