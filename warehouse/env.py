@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 import gymnasium
 import numpy as np
@@ -21,6 +21,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
+from warehouse.observation import FlatLayout, flat_layout, flatten
 from warehouse.render import frame_ansi, frame_rgb
 from warehouse.sim import (
     N_ACTIONS,
@@ -30,7 +31,8 @@ from warehouse.sim import (
     WarehouseSim,
 )
 
-Observation = dict[str, Any]
+Observation = dict[str, Any] | NDArray[np.float32]
+ObservationForm = Literal["dict", "flat"]
 # What `step` returns: observations, rewards, terminations, truncations, infos.
 Report = tuple[
     dict[str, Observation],
@@ -118,6 +120,29 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     The observation that comes with a robot's last step describes the cell it
     ended on (the cell it tried to leave, if it collided).
 
+    With ``observation="flat"`` each robot observes one
+    ``Box(low, high, (n,), float32)`` instead, for learners and wrappers that
+    take a single Box (SuperSuit's ``black_death_v3``, Stable-Baselines3). Its
+    elements, in order (``k = 2r + 1``, ``D`` = desks + goals, ``H`` × ``W``
+    the grid; `warehouse.observation` builds it and `flat_layout` names every
+    field's slice):
+
+    | Field | Length | Range | Meaning |
+    |---|---|---|---|
+    | ``local_view`` | 4·k·k | {0, 1} | ``local_view`` above, flattened in C order (channel, view row, view column). |
+    | ``action_mask`` | 4 | {0, 1} | ``action_mask`` above. |
+    | ``contested`` | 4 | {0, 1} | Bit k of `WarehouseSim.occupancy_bits` (whatever the `encoding`): the neighbour in direction k holds a human or robot, or a robot of lower index stands next to it. |
+    | ``position`` | 2 | [0, 1] | row / (H − 1), column / (W − 1). |
+    | ``destination_offset`` | 2 | [−1, 1] | (destination row − row) / (H − 1), (destination column − column) / (W − 1). |
+    | ``destination`` | D | {0, 1} | One-hot destination index, as in the state. |
+    | ``leg`` | 3 | {0, 1} | One-hot leg (stage 4: 0 to the desk, 1 to the goal, 2 back; stages 1–3: always 0). |
+    | ``time`` | 1 | [0, 1] | Ticks elapsed / ``max_steps``. |
+
+    On the default 21×21 layout with ``r = 2`` that is 100 + 4 + 4 + 2 + 2 + 6
+    + 3 + 1 = 122 elements. The action mask stays reachable as PettingZoo's
+    masked-action examples expect: ``infos[agent]["action_mask"]`` (int8, flat
+    form only) and ``env.action_mask(agent)`` (either form).
+
     ## Reward
     With K = `WarehouseConfig.reward_k` (100 by default), per robot and tick:
 
@@ -147,7 +172,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     `warehouse.sim.OUTCOME_NAMES`: ``"running"``, ``"success"``, ``"hit shelf
     or wall"``, ``"hit human"``, ``"hit robot"``), ``"destination"`` (index as
     in the state), ``"leg"`` (stage 4: 0 to the desk, 1 to the goal, 2 back)
-    and ``"cell"`` ([row, column]).
+    and ``"cell"`` ([row, column]); with ``observation="flat"`` also
+    ``"action_mask"`` (the Dict form's ``action_mask``).
 
     ## Arguments
     ```python
@@ -162,6 +188,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     - `encoding`: ``"cell-dest-occ4"`` (default) or ``"cell-dest"``, the
       tabular state in ``obs["state"]``.
     - `view_radius`: cells the local view reaches on each side (default 2).
+    - `observation`: ``"dict"`` (default) or ``"flat"`` (one float32 Box, above).
 
     ``reset(seed=...)`` seeds the simulation's one generator (starts,
     destinations, goals, humans); ``reset()`` without a seed continues it, so
@@ -176,7 +203,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     either way (benchmarks/README.md has the speeds).
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version; the ``observation="flat"`` option leaves the
+      default Dict form unchanged.
     """
 
     metadata: dict[str, Any] = {
@@ -196,9 +224,12 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         render_mode: str | None = None,
         encoding: EncodingName = "cell-dest-occ4",
         view_radius: int = 2,
+        observation: ObservationForm = "dict",
     ) -> None:
         if view_radius < 0:
             raise ValueError(f"view_radius: must not be negative, got {view_radius}")
+        if observation not in ("dict", "flat"):
+            raise ValueError(f"observation: expected 'dict' or 'flat', got {observation!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             # A warning, not an error: PettingZoo's render_test builds the env with "human" first.
             gymnasium.logger.warn(
@@ -208,6 +239,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.config = config if config is not None else WarehouseConfig()
         self.render_mode = render_mode
         self.view_radius = view_radius
+        self.observation = observation
         self.sim = WarehouseSim(self.config)
         layout = self.sim.layout
         self.encoding = StateEncoding.for_layout(encoding, layout)
@@ -227,13 +259,17 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         # Cell -> index of the robot on it, robots for a human, robots + 1 if empty; the last
         # entry is the sentinel cell off the grid (`_Tables.neighbours`), always empty.
         self._occupant = np.zeros(layout.n_cells + 1, dtype=np.int32)
+        self.flat_layout: FlatLayout = flat_layout(layout, view_radius)
+        """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
     # the cache holds the env alive, an accepted cost for a handful of envs per process.
     @functools.cache  # noqa: B019
-    def observation_space(self, agent: str) -> spaces.Dict:
+    def observation_space(self, agent: str) -> spaces.Dict | spaces.Box:
         self._check_agent(agent)
+        if self.observation == "flat":
+            return self.flat_layout.space()
         k = 2 * self.view_radius + 1
         return spaces.Dict(
             {
@@ -247,6 +283,15 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def action_space(self, agent: str) -> spaces.Discrete:
         self._check_agent(agent)
         return spaces.Discrete(N_ACTIONS)
+
+    def action_mask(self, agent: str) -> NDArray[np.int8]:
+        """1 for each move of `agent` that neither runs into a shelf nor leaves the grid.
+
+        The mask of the cell the robot stands on now (for a robot that left the floor, the
+        cell it left from): the ``action_mask`` of its latest observation or info entry.
+        """
+        self._check_agent(agent)
+        return np.array(self.sim.static_mask(self.agent_index[agent]), dtype=np.int8)
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.agent_index:
@@ -265,6 +310,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         observations, _, _, _, infos = self._report(
             self.agents, self._live, self._live, [0.0] * sim.n_robots, False
         )
+        if self.observation == "flat":
+            observations = self._flatten(observations, infos)
         return observations, infos
 
     def step(self, actions: dict[str, Any]) -> Report:
@@ -287,6 +334,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         active = sim.active
         on_floor = [i for i in live if active[i]]
         result = self._report(agents, live, on_floor, sim_rewards, out_of_time)
+        if self.observation == "flat":
+            result = (self._flatten(result[0], result[4]), *result[1:])
         if out_of_time:
             self._live, self.agents = [], []
         elif len(on_floor) < len(live):
@@ -478,6 +527,37 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             states = states * 16 + contested @ _BITS
         return views, masks, states.tolist()
 
+    def _flatten(
+        self, observations: dict[str, Observation], infos: dict[str, dict[str, Any]]
+    ) -> dict[str, Observation]:
+        """The Dict observations as flat vectors (`warehouse.observation.flatten`); each
+        robot's action mask moves into its info entry as ``"action_mask"``."""
+        agents = list(observations)
+        if not agents:
+            return {}
+        parts = [cast(dict[str, Any], observations[agent]) for agent in agents]
+        masks = np.stack([p["action_mask"] for p in parts])
+        if self._with_occ:
+            # The occupancy states end in the contested bits.
+            bits = [p["state"] % 16 for p in parts]
+        else:
+            bits = [self.sim.occupancy_bits(self.agent_index[agent]) for agent in agents]
+        entries = [infos[agent] for agent in agents]
+        flat = flatten(
+            self.flat_layout,
+            np.stack([p["local_view"] for p in parts]),
+            masks,
+            bits,
+            [e["cell"][0] for e in entries],
+            [e["cell"][1] for e in entries],
+            [e["destination"] for e in entries],
+            [e["leg"] for e in entries],
+            self.sim.t / self.config.max_steps,
+        )
+        for n, entry in enumerate(entries):
+            entry["action_mask"] = masks[n]
+        return {agent: flat[n] for n, agent in enumerate(agents)}
+
     # ----------------------------------------------------------------- rendering
     def render(self) -> str | NDArray[np.uint8] | None:
         if self.render_mode == "ansi":
@@ -639,7 +719,8 @@ def _windows(
 
 
 def parallel_env(**kwargs: Any) -> WarehouseEnv:
-    """The parallel environment: ``parallel_env(config=..., render_mode=..., encoding=..., view_radius=...)``."""
+    """The parallel environment: ``parallel_env(config=..., render_mode=..., encoding=...,
+    view_radius=..., observation="dict" | "flat")``."""
     return WarehouseEnv(**kwargs)
 
 
