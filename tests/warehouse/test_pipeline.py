@@ -81,7 +81,10 @@ def test_supersuit_chain_equals_parallel_env() -> None:
                         )
                 o, reset_infos = e.reset()
                 # The vector env merges the new episode's first info into the last one.
-                slot_infos = [{**s, **reset_infos.get(a, {})} for s, a in zip(slot_infos, agents)]
+                slot_infos = [
+                    {**s, **reset_infos.get(a, {})}
+                    for s, a in zip(slot_infos, agents, strict=True)
+                ]
                 ended += 1
             want_obs.append(o)
             want_infos += slot_infos
