@@ -18,7 +18,7 @@ demo: install
 	$(BIN)/warehouse demo
 
 lint: install
-	$(BIN)/ruff check warehouse curricula api tests benchmarks
+	$(BIN)/ruff check warehouse curricula api tests benchmarks examples
 
 types: install
 	$(BIN)/mypy
