@@ -535,28 +535,29 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         agents = list(observations)
         if not agents:
             return {}
+        sim, index = self.sim, self.agent_index
+        robots = [index[agent] for agent in agents]
         parts = [cast(dict[str, Any], observations[agent]) for agent in agents]
         masks = np.stack([p["action_mask"] for p in parts])
         if self._with_occ:
             # The occupancy states end in the contested bits.
-            bits = [p["state"] % 16 for p in parts]
+            bits = [p["state"] & 15 for p in parts]
         else:
-            bits = [self.sim.occupancy_bits(self.agent_index[agent]) for agent in agents]
-        entries = [infos[agent] for agent in agents]
+            bits = [sim.occupancy_bits(i) for i in robots]
+        pos, legs, leg = sim.pos, sim.legs, sim.leg
         flat = flatten(
             self.flat_layout,
             np.stack([p["local_view"] for p in parts]),
             masks,
             bits,
-            [e["cell"][0] for e in entries],
-            [e["cell"][1] for e in entries],
-            [e["destination"] for e in entries],
-            [e["leg"] for e in entries],
-            self.sim.t / self.config.max_steps,
+            [pos[i] for i in robots],
+            [legs[i][leg[i]] for i in robots],
+            [leg[i] for i in robots],
+            sim.t / self.config.max_steps,
         )
-        for n, entry in enumerate(entries):
-            entry["action_mask"] = masks[n]
-        return {agent: flat[n] for n, agent in enumerate(agents)}
+        for agent, mask in zip(agents, masks, strict=True):
+            infos[agent]["action_mask"] = mask
+        return dict(zip(agents, flat, strict=True))
 
     # ----------------------------------------------------------------- rendering
     def render(self) -> str | NDArray[np.uint8] | None:

@@ -60,12 +60,14 @@ class FlatLayout:
     width: int
     view_radius: int
     n_destinations: int
-    dest_rows: NDArray[np.float32]
-    """Row of every destination."""
-    dest_cols: NDArray[np.float32]
-    """Column of every destination."""
+    cell_positions: NDArray[np.float32]
+    """(cells, 2): the ``position`` field of a robot on every flat cell (row·W + column)."""
+    dest_positions: NDArray[np.float32]
+    """(D, 2): the ``position`` field of every destination's cell."""
     fields: tuple[FlatField, ...]
     """Every field in order; together they cover the vector exactly once."""
+    start: dict[str, int]
+    """First element of every field, by name."""
 
     @property
     def size(self) -> int:
@@ -114,6 +116,7 @@ def flat_layout(layout: Layout, view_radius: int = 2) -> FlatLayout:
         ("leg", N_LEGS, 0.0, 1.0, "one-hot leg: to the desk, to the goal, back to the desk"),
         ("time", 1, 0.0, 1.0, "ticks elapsed / max_steps"),
     )
+    rows_cols = np.stack(np.divmod(np.arange(layout.n_cells), layout.width), axis=1)
     fields = []
     start = 0
     for name, length, low, high, meaning in runs:
@@ -124,10 +127,24 @@ def flat_layout(layout: Layout, view_radius: int = 2) -> FlatLayout:
         width=layout.width,
         view_radius=view_radius,
         n_destinations=n_dest,
-        dest_rows=np.array([r for r, _ in layout.destinations], dtype=np.float32),
-        dest_cols=np.array([c for _, c in layout.destinations], dtype=np.float32),
+        cell_positions=_positions(rows_cols, layout),
+        dest_positions=_positions(np.array(layout.destinations).reshape(n_dest, 2), layout),
         fields=tuple(fields),
+        start={f.name: f.start for f in fields},
     )
+
+
+def _positions(cells: NDArray[np.int_], layout: Layout) -> NDArray[np.float32]:
+    """(row / (H - 1), column / (W - 1)) of (row, column) pairs, read-only."""
+    spans = np.array([max(layout.height - 1, 1), max(layout.width - 1, 1)], dtype=np.float32)
+    # Divisions, not products with a reciprocal: (H - 1) / (H - 1) is exactly 1 in float32.
+    positions = cells.astype(np.float32) / spans
+    positions.setflags(write=False)
+    return positions
+
+
+# Row b: the four contested bits of b as floats; one gather fills the field.
+_BIT_ROWS = ((np.arange(16)[:, None] >> np.arange(N_ACTIONS)) & 1).astype(np.float32)
 
 
 def flatten(
@@ -135,8 +152,7 @@ def flatten(
     views: ArrayLike,
     masks: ArrayLike,
     contested: ArrayLike,
-    rows: ArrayLike,
-    cols: ArrayLike,
+    cells: ArrayLike,
     destinations: ArrayLike,
     legs: ArrayLike,
     time: ArrayLike,
@@ -145,7 +161,8 @@ def flatten(
     """The flat observations of ``n`` robots as an (n, `spec.size`) float32 array.
 
     `views`: (n, 4, k, k) local views; `masks`: (n, 4) static action masks; `contested`:
-    (n,) contested-neighbour bits (bit k for direction k); `rows`, `cols`: (n,) cells;
+    (n,) contested-neighbour bits (bit k for direction k); `cells`: (n,) flat cells
+    (row·W + column);
     `destinations`: (n,) destination indices; `legs`: (n,) legs 0–2; `time`: ticks elapsed
     over ``max_steps``, a scalar or one per robot. `out`, if given, is filled and returned.
     """
@@ -154,28 +171,24 @@ def flatten(
     if out is None:
         out = np.zeros((n, spec.size), dtype=np.float32)
     else:
-        out[:] = 0.0
-    f = {fl.name: fl for fl in spec.fields}
-    out[:, f["local_view"].slice] = view_arr.reshape(n, -1)
-    out[:, f["action_mask"].slice] = np.asarray(masks).reshape(n, N_ACTIONS)
-    bits = np.asarray(contested, dtype=np.int64).reshape(n, 1)
-    out[:, f["contested"].slice] = (bits >> np.arange(N_ACTIONS)) & 1
-    row = np.asarray(rows, dtype=np.float32).reshape(n)
-    col = np.asarray(cols, dtype=np.float32).reshape(n)
-    dest = np.asarray(destinations, dtype=np.intp).reshape(n)
-    # Divisions, not products with a reciprocal: (H - 1) / (H - 1) is exactly 1 in float32.
-    row_span = np.float32(max(spec.height - 1, 1))
-    col_span = np.float32(max(spec.width - 1, 1))
-    position = f["position"].start
-    out[:, position] = row / row_span
-    out[:, position + 1] = col / col_span
-    offset = f["destination_offset"].start
-    out[:, offset] = (spec.dest_rows[dest] - row) / row_span
-    out[:, offset + 1] = (spec.dest_cols[dest] - col) / col_span
+        out.fill(0.0)
+    at = spec.start
+    out[:, : at["action_mask"]] = view_arr.reshape(n, -1)
+    mask = at["action_mask"]
+    out[:, mask : mask + N_ACTIONS] = masks
+    contested_at = at["contested"]
+    out[:, contested_at : contested_at + N_ACTIONS] = _BIT_ROWS[np.asarray(contested, dtype=np.intp)]
+    dest = np.asarray(destinations, dtype=np.intp)
+    here = spec.cell_positions[np.asarray(cells, dtype=np.intp)]
+    position = at["position"]
+    out[:, position : position + 2] = here
+    offset = at["destination_offset"]
+    # Both positions lie in [0, 1], so their difference stays in [-1, 1].
+    out[:, offset : offset + 2] = spec.dest_positions[dest] - here
     everyone = np.arange(n)
-    out[everyone, f["destination"].start + dest] = 1.0
-    out[everyone, f["leg"].start + np.asarray(legs, dtype=np.intp).reshape(n)] = 1.0
-    out[:, f["time"].start] = np.broadcast_to(np.asarray(time, dtype=np.float32), (n,))
+    out[everyone, at["destination"] + dest] = 1.0
+    out[everyone, at["leg"] + np.asarray(legs, dtype=np.intp)] = 1.0
+    out[:, at["time"]] = time
     return out
 
 

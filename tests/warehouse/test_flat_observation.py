@@ -129,8 +129,9 @@ def test_flatten_is_one_call_for_any_batch() -> None:
     views = rng.integers(0, 2, size=(n, 4, 3, 3)).astype(np.int8)
     masks = rng.integers(0, 2, size=(n, 4)).astype(np.int8)
     out = np.full((n, spec.size), 7.0, dtype=np.float32)
-    got = flatten(spec, views, masks, [0, 1, 2, 4, 15], [0, 20, 3, 4, 5], [0, 20, 7, 8, 9],
-                  [0, 1, 2, 3, 5], [0, 1, 2, 0, 1], 0.5, out=out)
+    cells = [0, 20 * 21 + 20, 3 * 21 + 7, 4 * 21 + 8, 5 * 21 + 9]
+    got = flatten(spec, views, masks, [0, 1, 2, 4, 15], cells, [0, 1, 2, 3, 5], [0, 1, 2, 0, 1],
+                  0.5, out=out)
     assert got is out
     assert got.dtype == np.float32 and got.shape == (n, spec.size)
     assert spec.space().contains(got[0]) and spec.space().contains(got[1])
