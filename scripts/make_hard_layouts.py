@@ -1,0 +1,160 @@
+"""Write the hard benchmark layouts of `warehouse/layouts/` from the rules in docs/hard_layouts.md.
+
+Run from the repository root: ``python scripts/make_hard_layouts.py [--check]``.
+Every layout is built by a fixed rule (and, for goals and humans on the big
+map, a seeded draw), so the files can be regenerated and compared; with
+``--check`` nothing is written and the exit code says whether the files
+match. The MovingAI-derived layout is made by `warehouse layout convert`
+(see docs/hard_layouts.md), not here.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from warehouse.layout import DESK, FREE, GOAL, HUMAN, ROBOT, SHELF, parse_layout
+
+Grid = list[list[str]]
+OUT = Path(__file__).resolve().parent.parent / "warehouse" / "layouts"
+
+
+def _grid(h: int, w: int) -> Grid:
+    return [[FREE] * w for _ in range(h)]
+
+
+def _put(grid: Grid, cells: list[tuple[int, int]], ch: str) -> None:
+    for r, c in cells:
+        if grid[r][c] != FREE:
+            raise ValueError(f"cell {(r, c)} is {grid[r][c]!r}, cannot put {ch!r} there")
+        grid[r][c] = ch
+
+
+def pockets_21() -> tuple[str, Grid]:
+    """21x21, Table 11's 3 robots / 2 humans / 3 desks / 3 goals; 1-wide aisles and dead-end pockets."""
+    g = _grid(21, 21)
+    # Rows 0-3: the desk area. Rows 4-18: shelf columns on every odd column, so
+    # every aisle (even columns) is one cell wide; rows 19-20: a bottom corridor.
+    for c in range(1, 21, 2):
+        for r in range(4, 19):
+            g[r][c] = SHELF
+    # Dead-end pockets: three aisles closed at one end, one cut in the middle.
+    g[18][2] = SHELF   # aisle 2: open at the top only, goal at its bottom
+    g[15][18] = SHELF  # aisle 18: a pocket from the top, goal at its end; below it a pocket from the bottom
+    g[11][10] = SHELF  # aisle 10: two pockets, rows 4-10 from the top and 12-18 from the bottom
+    _put(g, [(0, 4), (0, 10), (0, 16)], DESK)
+    _put(g, [(1, 4), (1, 10), (1, 16)], ROBOT)
+    _put(g, [(17, 2), (10, 10), (14, 18)], GOAL)
+    _put(g, [(12, 6), (20, 13)], HUMAN)
+    return "; pockets_21: 21x21, 3 robots, 2 humans, 3 desks, 3 goals; 1-wide aisles, goals at dead ends", g
+
+
+def aisles_31() -> tuple[str, Grid]:
+    """31x31, desks on the left and right walls, 1-wide horizontal aisles between shelf rows."""
+    g = _grid(31, 31)
+    # Shelf rows on every odd row, columns 3-27 with one 1-wide cross aisle at column 15.
+    for r in range(1, 31, 2):
+        for c in range(3, 28):
+            if c != 15:
+                g[r][c] = SHELF
+    # Two aisles end in a dead end at the cross aisle (a shelf cell closes them).
+    g[10][14] = SHELF
+    g[20][16] = SHELF
+    _put(g, [(8, 0), (8, 30), (22, 0), (22, 30)], DESK)
+    _put(g, [(8, 1), (8, 29), (22, 1), (22, 29), (24, 1), (24, 29)], ROBOT)
+    _put(g, [(2, 20), (10, 8), (14, 24), (20, 22), (26, 6), (30, 15)], GOAL)
+    _put(g, [(4, 15), (16, 10), (28, 20)], HUMAN)
+    return "; aisles_31: 31x31, 6 robots, 3 humans, 4 desks (left and right walls), 6 goals; 1-wide aisles", g
+
+
+def cross_41() -> tuple[str, Grid]:
+    """41x41, two desks on each wall, 8 robots; four mirrored quadrants of 2-deep shelf rows."""
+    n = 41
+    q = _grid(20, 20)  # the top-left quadrant, rows/cols 0-19; row/col 20 is the cross corridor
+    for r0 in (4, 7, 10, 13, 16):
+        for r in (r0, r0 + 1):
+            for c in range(4, 20):
+                q[r][c] = SHELF
+    for c in range(4, 20):
+        q[19][c] = SHELF
+    q[9][3] = SHELF   # aisle 9 reachable from the cross corridor only: a 16-cell dead end
+    q[15][19] = SHELF  # aisle 15 reachable from the outer margin only
+    g = _grid(n, n)
+    for r in range(n):
+        for c in range(n):
+            qr, qc = min(r, n - 1 - r), min(c, n - 1 - c)
+            if qr < 20 and qc < 20:
+                g[r][c] = q[qr][qc]
+    # Two desks per wall; robot k starts just inside desk k, so reading order matches (robot k -> desk k).
+    _put(g, [(0, 12), (0, 28), (12, 0), (12, 40), (28, 0), (28, 40), (40, 12), (40, 28)], DESK)
+    _put(g, [(1, 12), (1, 28), (12, 1), (12, 39), (28, 1), (28, 39), (39, 12), (39, 28)], ROBOT)
+    _put(g, [(9, 12), (15, 28), (31, 8), (25, 33), (12, 15), (28, 25)], GOAL)
+    _put(g, [(20, 10), (20, 30), (6, 20), (34, 20)], HUMAN)
+    return "; cross_41: 41x41, 8 robots, 4 humans, 8 desks (two on each wall), 6 goals; 1-wide aisles, dead ends", g
+
+
+def big_64() -> tuple[str, Grid]:
+    """64x64, 10 desks on the top wall, 50 robots, 20 goals and 8 humans drawn with seed 64."""
+    g = _grid(64, 64)
+    blocks = [(2 + 10 * k, 10 + 10 * k) for k in range(6)]  # shelf blocks 9 long, 1-wide gaps between
+    shelf_rows = [8 + 3 * k for k in range(18)]  # 2-deep block rows 8-9, 11-12, ..., 59-60
+    for r0 in shelf_rows:
+        for r in (r0, r0 + 1):
+            for a, b in blocks:
+                for c in range(a, b + 1):
+                    g[r][c] = SHELF
+    # Every third aisle is cut at one gap column, making a 9-cell dead end beside it.
+    gaps = [11, 21, 31, 41, 51]
+    aisles = [r0 + 2 for r0 in shelf_rows[:-1]]
+    for k, r in enumerate(aisles):
+        if k % 3 == 1:
+            g[r][gaps[k % 5]] = SHELF
+    desk_cols = [3 + 6 * k for k in range(10)]
+    _put(g, [(0, c) for c in desk_cols], DESK)
+    _put(g, [(r, c) for r in range(1, 6) for c in desk_cols], ROBOT)
+    rng = np.random.default_rng(64)
+    beside = [(r, c) for r in aisles for c in range(64)
+              if g[r][c] == FREE and (g[r - 1][c] == SHELF or g[r + 1][c] == SHELF)]
+    for k in rng.choice(len(beside), size=20, replace=False):
+        _put(g, [beside[int(k)]], GOAL)
+    floor = [(r, c) for r in range(7, 64) for c in range(64) if g[r][c] == FREE]
+    for k in rng.choice(len(floor), size=8, replace=False):
+        _put(g, [floor[int(k)]], HUMAN)
+    return "; big_64: 64x64, 50 robots, 8 humans, 10 desks (top wall), 20 goals; 1-wide aisles, dead ends", g
+
+
+BUILDERS: dict[str, Callable[[], tuple[str, Grid]]] = {
+    "pockets_21": pockets_21, "aisles_31": aisles_31, "cross_41": cross_41, "big_64": big_64,
+}
+
+
+def render(name: str) -> str:
+    header, grid = BUILDERS[name]()
+    body = "\n".join("".join(row) for row in grid)
+    parse_layout(body, name=name)  # raises on anything unreachable
+    return f"{header}\n; made by scripts/make_hard_layouts.py (rules in docs/hard_layouts.md)\n{body}\n"
+
+
+def main(argv: list[str]) -> int:
+    check = "--check" in argv
+    stale = []
+    for name in BUILDERS:
+        text = render(name)
+        path = OUT / f"{name}.txt"
+        if check:
+            if not path.exists() or path.read_text(encoding="utf-8") != text:
+                stale.append(str(path))
+        else:
+            path.write_text(text, encoding="utf-8")
+            print(f"wrote {path}")
+    if stale:
+        print("out of date: " + ", ".join(stale), file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

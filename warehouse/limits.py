@@ -1,0 +1,108 @@
+"""Episode step limits derived from the map instead of a constant.
+
+A stage-4 robot walks from its start cell to its desk, from the desk to one
+of the goals and back to the desk. The *longest route* of a layout is the
+largest such walk, in shortest-path steps around the shelves, over the
+robots and every goal a robot may be sent to:
+
+    longest = max over robots i, goals g of
+              lead(i) + dist(desk(i), g) + dist(g, desk(i))
+
+where ``desk(i)`` is desk ``i mod desks`` and ``lead(i)`` is the walk from
+robot i's start cell to its desk (fixed starts), or the farthest floor cell
+from that desk (random starts: a robot may start anywhere). The default
+step limit is
+
+    max_steps = max(floor, ceil(factor * longest))
+
+with ``factor = 3`` (room for waiting and detours around robots and
+humans) and ``floor = 200`` (the thesis's limit, so the 21×21 default
+layout keeps its 200 steps and short routes on small maps still get time to
+learn in).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from warehouse.layout import Layout, LayoutError
+
+DEFAULT_FACTOR = 3.0
+"""Multiple of the longest route (see the module docstring)."""
+DEFAULT_FLOOR = 200
+"""The least step limit (the thesis's constant)."""
+
+Starts = Literal["fixed", "random"]
+
+
+@dataclass(frozen=True)
+class RouteBound:
+    """The longest stage-4 route of a layout and the robot/goal it belongs to."""
+
+    steps: int
+    """Shortest-path steps of the longest start → desk → goal → desk walk."""
+    robot: int
+    """The robot whose walk it is."""
+    goal: int
+    """Index of the goal (in `Layout.goals`) on that walk."""
+    lead: int
+    """Steps of the first leg (start cell → desk) within `steps`."""
+
+
+def longest_route(layout: Layout, robots: int | None = None, starts: Starts = "fixed") -> RouteBound:
+    """The longest start → desk → goal → desk shortest route of `layout` (module docstring).
+
+    `robots` defaults to the layout's robot start cells (at least one robot,
+    for layouts without start cells). With fixed starts, robots beyond the
+    layout's start cells are not allowed (they have no start cell).
+    """
+    n_desks = len(layout.desks)
+    n = robots if robots is not None else max(1, len(layout.robot_starts))
+    if n < 1:
+        raise LayoutError(f"robots: must be at least 1, got {n}")
+    if starts == "fixed" and n > len(layout.robot_starts):
+        raise LayoutError(
+            f"robots: {n} robots but the layout has only {len(layout.robot_starts)} robot start cells ('R') "
+            "(use random starts to place more)"
+        )
+    if starts not in ("fixed", "random"):
+        raise ValueError(f"starts: expected 'fixed' or 'random', got {starts!r}")
+    desk_dist = [layout.distances_to(layout.index(d)) for d in layout.desks]
+    goal_cells = [layout.index(g) for g in layout.goals]
+    best: RouteBound | None = None
+    for i in range(n):
+        dist = desk_dist[i % n_desks]
+        if starts == "fixed":
+            lead = int(dist[layout.index(layout.robot_starts[i])])
+        else:
+            lead = int(dist.max())  # the farthest reachable floor cell (unreachable cells are -1)
+        # Shortest paths are symmetric on the grid: desk → goal equals goal → desk.
+        round_trips = [2 * int(dist[g]) for g in goal_cells]
+        g = int(np.argmax(round_trips))
+        if min(lead, round_trips[g]) < 0:  # parse_layout rules this out; guard hand-built layouts
+            raise LayoutError(f"robot {i}: its desk, start cell or goal {g} is unreachable")
+        steps = lead + round_trips[g]
+        if best is None or steps > best.steps:
+            best = RouteBound(steps=steps, robot=i, goal=g, lead=lead)
+    assert best is not None
+    return best
+
+
+def default_max_steps(
+    layout: Layout,
+    robots: int | None = None,
+    *,
+    starts: Starts = "fixed",
+    factor: float = DEFAULT_FACTOR,
+    floor: int = DEFAULT_FLOOR,
+) -> int:
+    """The step limit of `layout`: ``max(floor, ceil(factor * longest route))`` (module docstring)."""
+    if factor <= 0:
+        raise ValueError(f"factor: must be positive, got {factor}")
+    if floor < 1:
+        raise ValueError(f"floor: must be at least 1, got {floor}")
+    return max(floor, math.ceil(factor * longest_route(layout, robots, starts).steps))
