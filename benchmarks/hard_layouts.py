@@ -1,0 +1,236 @@
+"""tl-cl on the default layout and on the hard layouts: greedy success, collisions and truncations per seed.
+
+    .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
+        [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
+        [--max-steps N|map] [--out out/hard_layouts]
+
+For each layout and seed, train tl-cl exactly as ``warehouse train --layout
+L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
+tuned hyperparameters, the thesis schedule, the layout's robots and humans,
+the CLI's step limit unless ``--max-steps`` says otherwise), then evaluate
+the greedy policy as ``warehouse evaluate`` does (`warehouse.evaluation.evaluate`,
+episodes seeded apart from training). Prints one line per run and a table of
+mean / min / max per layout; writes ``runs.csv``, ``summary.csv`` and
+``summary.md`` to ``--out``.
+
+Layout names are the files of ``warehouse/layouts/`` without ``.txt``
+(``default`` is the thesis's 21×21), or paths to layout / ``.map`` files.
+``--starts random`` needs an evaluator with random starts
+(``evaluate(..., starts="random")``); with one that has none the script
+stops before training and says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import inspect
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from curricula.stages import make_strategy
+from curricula.train import train_policy
+from warehouse.evaluation import evaluate
+from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
+from warehouse.limits import default_max_steps
+
+ALL_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
+STARTS = ("fixed", "random")
+
+
+def builtin_layouts() -> list[str]:
+    """Names of the layouts shipped in the package (``warehouse/layouts/*.txt``)."""
+    folder = resources.files("warehouse").joinpath("layouts")
+    return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".txt"))
+
+
+def read_layout(name: str) -> Layout:
+    """A built-in layout by name, or a layout / MovingAI ``.map`` file by path."""
+    if name == "default":
+        return default_layout()
+    if name in builtin_layouts():
+        text = resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text()
+        return parse_layout(text, name=name)
+    if Path(name).exists():
+        return load_layout(name)
+    raise LayoutError(f"--layouts: {name!r} is neither a built-in layout ({', '.join(builtin_layouts())}) "
+                      "nor a layout file")
+
+
+def evaluator_supports_random_starts() -> bool:
+    return "starts" in inspect.signature(evaluate).parameters
+
+
+@dataclass(frozen=True)
+class Run:
+    layout: str
+    seed: int
+    starts: str
+    robots: int
+    max_steps: int
+    train_seconds: float
+    success_rate: float
+    episode_success_rate: float
+    collision_rate: float
+    truncation_rate: float
+    mean_steps: float
+
+
+def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
+            max_steps: int | None, scale: float = 1.0) -> list[Run]:
+    kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
+    schedule = None
+    if scale != 1.0:
+        schedule = tuple(max(1, round(e * scale)) for e in make_strategy("tl-cl").schedule)
+    policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, **kwargs)
+    limit = int(policy.metadata.get("max_steps", result.max_steps))
+    out = []
+    for mode in starts:
+        extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
+        ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
+        out.append(Run(name, seed, mode, ev.robots, limit, round(result.wall_seconds, 2), ev.success_rate,
+                       ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1)))
+    return out
+
+
+def summarise(runs: list[Run]) -> list[dict[str, Any]]:
+    rows = []
+    keys = sorted({(r.layout, r.starts) for r in runs}, key=lambda k: ([r.layout for r in runs].index(k[0]), k[1]))
+    for layout, starts in keys:
+        group = [r for r in runs if r.layout == layout and r.starts == starts]
+        succ = [r.success_rate for r in group]
+        rows.append({
+            "layout": layout, "starts": starts, "seeds": len(group), "robots": group[0].robots,
+            "max_steps": group[0].max_steps,
+            "success_mean": statistics.fmean(succ), "success_min": min(succ), "success_max": max(succ),
+            "success_sd": statistics.stdev(succ) if len(succ) > 1 else 0.0,
+            "collisions_mean": statistics.fmean(r.collision_rate for r in group),
+            "collisions_max": max(r.collision_rate for r in group),
+            "truncations_mean": statistics.fmean(r.truncation_rate for r in group),
+            "truncations_max": max(r.truncation_rate for r in group),
+            "train_seconds_mean": statistics.fmean(r.train_seconds for r in group),
+        })
+    return rows
+
+
+HEADER = ("layout", "starts", "seeds", "robots", "max steps", "success mean", "min", "max",
+          "collisions mean", "max", "truncations mean", "max", "train s")
+
+
+def _cells(row: dict[str, Any]) -> list[str]:
+    return [row["layout"], row["starts"], str(row["seeds"]), str(row["robots"]), str(row["max_steps"]),
+            f"{row['success_mean']:.3f}", f"{row['success_min']:.3f}", f"{row['success_max']:.3f}",
+            f"{row['collisions_mean']:.3f}", f"{row['collisions_max']:.3f}",
+            f"{row['truncations_mean']:.3f}", f"{row['truncations_max']:.3f}", f"{row['train_seconds_mean']:.1f}"]
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + " --- |" * len(HEADER)]
+    lines += ["| " + " | ".join(_cells(r)) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def text_table(rows: list[dict[str, Any]]) -> str:
+    table = [list(HEADER)] + [_cells(r) for r in rows]
+    widths = [max(len(t[k]) for t in table) for k in range(len(HEADER))]
+    return "\n".join("  ".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(t, widths, strict=True)))
+                     for t in table)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--layouts", default=",".join(ALL_LAYOUTS),
+                    help="comma-separated layout names or files (default: all hard layouts and the default)")
+    ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (seeds 0..N-1)")
+    ap.add_argument("--episodes-eval", type=int, default=200, help="greedy evaluation episodes per run")
+    ap.add_argument("--starts", default="fixed",
+                    help="evaluation start cells: fixed, random or fixed,random (random needs evaluator support)")
+    ap.add_argument("--max-steps", default=None,
+                    help="step limit for training and evaluation: N, or 'map' for warehouse.limits.default_max_steps "
+                         "(default: what `warehouse train` uses)")
+    ap.add_argument("--scale", type=float, default=1.0, help="multiply the tl-cl schedule (smoke runs only)")
+    ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.seeds < 1:
+        sys.exit("--seeds: must be at least 1")
+    if args.scale <= 0:
+        sys.exit("--scale: must be positive")
+    if args.episodes_eval < 1:
+        sys.exit("--episodes-eval: must be at least 1")
+    starts = [s.strip() for s in args.starts.split(",") if s.strip()]
+    bad = [s for s in starts if s not in STARTS]
+    if bad or not starts:
+        sys.exit(f"--starts: expected fixed, random or fixed,random, got {args.starts!r}")
+    if "random" in starts and not evaluator_supports_random_starts():
+        sys.exit("--starts random: warehouse.evaluation.evaluate in this version has no `starts` parameter, "
+                 "so random-start evaluation is unavailable; use --starts fixed")
+    try:
+        layouts = [(n.strip(), read_layout(n.strip())) for n in args.layouts.split(",") if n.strip()]
+    except LayoutError as exc:
+        sys.exit(str(exc))
+    limits: dict[str, int | None] = {}
+    for name, lay in layouts:
+        if args.max_steps is None:
+            limits[name] = None
+        elif args.max_steps == "map":
+            limits[name] = default_max_steps(lay)
+        else:
+            try:
+                limits[name] = int(args.max_steps)
+            except ValueError:
+                sys.exit(f"--max-steps: expected a number or 'map', got {args.max_steps!r}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    total = len(layouts) * args.seeds
+    bar: Any = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True)
+    runs: list[Run] = []
+    t0 = time.perf_counter()
+    for name, lay in layouts:
+        for seed in range(args.seeds):
+            if bar is not None:
+                bar.set_description(f"{name} seed {seed}")
+            for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale):
+                runs.append(r)
+                msg = (f"{name} seed {seed} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
+                       f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
+                       f"truncations {r.truncation_rate:.3f}, training {r.train_seconds:.1f} s")
+                (bar.write if bar is not None else print)(msg)
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    rows = summarise(runs)
+    with open(out / "runs.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(Run.__dataclass_fields__))
+        w.writeheader()
+        for r in runs:
+            w.writerow(r.__dict__)
+    with open(out / "summary.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    scaled = "" if args.scale == 1.0 else f" (schedule scaled by {args.scale})"
+    md = (f"tl-cl{scaled}, CLI defaults, {args.seeds} seeds, {args.episodes_eval} greedy evaluation episodes per run\n\n"
+          + markdown(rows))
+    (out / "summary.md").write_text(md, encoding="utf-8")
+    print(text_table(rows))
+    print(f"{len(runs)} evaluations in {time.perf_counter() - t0:.0f} s; wrote {out}/runs.csv, summary.csv, summary.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

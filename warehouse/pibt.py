@@ -1,0 +1,310 @@
+"""PIBT: one collision-free step for a whole fleet (Okumura et al. 2022, AIJ 310).
+
+Priority inheritance with backtracking ("Priority inheritance with
+backtracking for iterative multi-agent path finding", Artificial
+Intelligence 310, 2022) decides every robot's next cell for one tick. Robots
+are taken in priority order; each tries its candidate cells (its own cell
+and the free neighbours) in its preference order. A robot that wants a cell
+held by a robot that has not decided yet lends that robot its priority
+(*inheritance*): the other robot must now move out of the way, may not
+swap into the asker's cell, and in turn may push others. If it cannot move
+at all, the answer goes back up (*backtracking*) and the asker tries its
+next candidate; a robot with no candidate left stays where it is.
+
+What it guarantees:
+
+* **Collision-free by construction**, whatever the preferences: after
+  `pibt_step` no two robots share a cell (no vertex conflict) and no two
+  robots swap cells (no edge conflict); nobody enters a shelf, leaves the
+  grid or enters a cell a human stands on this tick (humans are treated as
+  blocked cells for this tick; they move after the robots, as in
+  `warehouse.sim`, and never into a robot). The tests check this on many
+  random instances.
+* **Reachability** (Okumura et al., Theorem 2) needs more: preferences by
+  shortest distance to each robot's goal (`distance_preferences`) and
+  priorities that rise with the time since a robot's last goal and are
+  reset when it reaches one (`Priorities`), ties broken by a fixed order.
+  Then the robot of highest priority moves one step closer to its goal
+  every tick, so it arrives; its priority drops, another robot becomes the
+  highest, and so on: *every robot reaches its goal in finite time*, in
+  lifelong operation too, **provided every pair of adjacent cells lies on a
+  simple cycle** (the floor graph is biconnected: no dead ends, no 1-wide
+  corridor that is a bridge) and there are fewer robots than floor cells.
+* **Where it does not hold.** In a dead-end pocket or a 1-wide corridor that
+  is a bridge of the floor graph, the highest-priority robot can be pushed
+  back out by inheritance and re-enter later; two robots needing each other's
+  side of a corridor can then trade places back and forth: a livelock, not
+  a collision. The warehouse layouts of `warehouse/layouts/` (pockets_21,
+  aisles_31, cross_41, big_64) have such pockets on purpose. Humans standing
+  still in a corridor block it for as long as they stand there; nothing
+  here can guarantee progress through a cell a human never leaves. With
+  Q-value preferences (`q_preferences`) nothing beyond collision-freedom is
+  guaranteed: the order may not point toward the goal.
+
+The module is pure: it reads the layout's neighbours, shelves and shortest
+distances (`Layout.neighbours`, `Layout.shelf_mask`, `Layout.distances_to`)
+and keeps no state between ticks apart from what the caller passes in.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from warehouse.layout import Layout
+
+STAY = 4
+"""Action index of waiting in place in a 5-action Q-table (0–3: up, down, left, right)."""
+
+QSource = np.ndarray | Callable[[int], Sequence[float]]
+"""Q-values per robot: an (n_robots, 4 or 5) array, or a function robot -> its row."""
+
+
+class PibtGrid:
+    """The static part of a layout that PIBT needs: moves around shelves and cached shortest distances."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.nbrs = layout.neighbours
+        self.blocked: list[bool] = layout.shelf_mask.tolist()
+        self._dist: dict[int, list[int]] = {}
+
+    def moves(self, cell: int) -> list[tuple[int, int]]:
+        """(action, cell) for each move from `cell` that stays on the grid and off the shelves."""
+        return [(a, j) for a, j in enumerate(self.nbrs[cell]) if j >= 0 and not self.blocked[j]]
+
+    def candidates(self, cell: int) -> list[int]:
+        """Cells a robot on `cell` may occupy next tick: `cell` itself, then its free neighbours in action order."""
+        return [cell] + [j for _, j in self.moves(cell)]
+
+    def distances(self, goal: int) -> list[int]:
+        """Shortest-path steps from every cell to `goal` around shelves (-1: unreachable), cached."""
+        dist = self._dist.get(goal)
+        if dist is None:
+            dist = self.layout.distances_to(goal).tolist()
+            self._dist[goal] = dist
+        return dist
+
+    def check_cells(self, what: str, cells: Sequence[int]) -> None:
+        n = self.layout.n_cells
+        for i, c in enumerate(cells):
+            if not 0 <= c < n or self.blocked[c]:
+                raise ValueError(f"{what}[{i}]: cell {c} is not a floor cell of the layout")
+
+
+@dataclass
+class Priorities:
+    """PIBT's priorities: ticks since each robot's last goal, ties broken by a fixed order.
+
+    ``value(i) = waiting[i] + tie[i]`` with ``tie[i]`` in [0, 1), distinct per
+    robot: by default robot 0 highest (``tie[i] = (n - i) / (n + 1)``), or a
+    seeded permutation (`shuffled`). `update` adds one tick to every robot
+    that did not reach its goal and resets the others to 0.
+    """
+
+    n: int
+    waiting: list[int] = field(default_factory=list)
+    tie: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.n < 0:
+            raise ValueError(f"n: must not be negative, got {self.n}")
+        if not self.waiting:
+            self.waiting = [0] * self.n
+        if not self.tie:
+            self.tie = [(self.n - i) / (self.n + 1) for i in range(self.n)]
+        if len(self.waiting) != self.n or len(self.tie) != self.n:
+            raise ValueError(f"waiting and tie: need {self.n} entries each")
+
+    @classmethod
+    def shuffled(cls, n: int, rng: np.random.Generator) -> Priorities:
+        order = rng.permutation(n)
+        return cls(n, tie=[(int(order[i]) + 1) / (n + 1) for i in range(n)])
+
+    def values(self) -> list[float]:
+        return [w + t for w, t in zip(self.waiting, self.tie, strict=True)]
+
+    def update(self, reached: Sequence[bool]) -> None:
+        if len(reached) != self.n:
+            raise ValueError(f"reached: need {self.n} entries, got {len(reached)}")
+        self.waiting = [0 if r else w + 1 for w, r in zip(self.waiting, reached, strict=True)]
+
+
+def pibt_step(
+    grid: PibtGrid,
+    positions: Sequence[int],
+    preferences: Sequence[Sequence[int]],
+    priorities: Sequence[float],
+    humans: Sequence[int] = (),
+) -> list[int]:
+    """Every robot's cell for the next tick: no two on one cell, no swaps, no shelf, no human's cell.
+
+    `preferences[i]` lists robot i's candidate cells, best first (its own cell
+    for staying, or neighbours); candidates it leaves out are tried last, in
+    `PibtGrid.candidates` order, so the search is always complete. Higher
+    `priorities` go first; equal priorities go by robot index (lower first).
+    Cells in `humans` are blocked for this tick.
+    """
+    n = len(positions)
+    if len(preferences) != n or len(priorities) != n:
+        raise ValueError(f"preferences and priorities: need one entry per robot ({n}), "
+                         f"got {len(preferences)} and {len(priorities)}")
+    grid.check_cells("positions", positions)
+    at: dict[int, int] = {}
+    for i, c in enumerate(positions):
+        if c in at:
+            raise ValueError(f"positions[{i}]: cell {c} already holds robot {at[c]}")
+        at[c] = i
+    human_cells = set(humans)
+    order_of: list[list[int]] = []
+    for i, cell in enumerate(positions):
+        allowed = grid.candidates(cell)
+        allowed_set = set(allowed)
+        seen: set[int] = set()
+        order: list[int] = []
+        for v in preferences[i]:
+            if v not in allowed_set:
+                raise ValueError(f"preferences[{i}]: cell {v} is neither robot {i}'s cell {cell} nor a free neighbour")
+            if v not in seen:
+                seen.add(v)
+                order.append(v)
+        order += [v for v in allowed if v not in seen]
+        order_of.append([v for v in order if v == cell or v not in human_cells])
+
+    nxt: list[int] = [-1] * n
+    reserved: dict[int, int] = {}
+
+    def decide(i: int, parent: int) -> bool:
+        for v in order_of[i]:
+            if v in reserved:
+                continue
+            if parent >= 0 and v == positions[parent]:
+                continue  # no swap with the robot that is pushing this one
+            nxt[i] = v
+            reserved[v] = i
+            k = at.get(v, -1)
+            if k >= 0 and k != i and nxt[k] < 0 and not decide(k, i):
+                # k could not leave, so it stays on v (it now holds the reservation); try the next cell.
+                continue
+            return True
+        nxt[i] = positions[i]
+        reserved[positions[i]] = i
+        return False
+
+    limit = sys.getrecursionlimit()
+    if n + 100 > limit:
+        sys.setrecursionlimit(n + 100)
+    try:
+        for i in sorted(range(n), key=lambda a: (-priorities[a], a)):
+            if nxt[i] < 0:
+                decide(i, -1)
+    finally:
+        sys.setrecursionlimit(limit)
+    return nxt
+
+
+def distance_preferences(
+    grid: PibtGrid, positions: Sequence[int], goals: Sequence[int], rng: np.random.Generator | None = None
+) -> list[list[int]]:
+    """Plain PIBT's preferences: candidates by shortest distance to each robot's goal, nearest first.
+
+    Ties (equal distance) go by `PibtGrid.candidates` order, or at random
+    with `rng`. Unreachable cells (distance -1) come last.
+    """
+    if len(goals) != len(positions):
+        raise ValueError(f"goals: need one per robot ({len(positions)}), got {len(goals)}")
+    grid.check_cells("goals", goals)
+    out = []
+    for cell, goal in zip(positions, goals, strict=True):
+        dist = grid.distances(goal)
+        cands = grid.candidates(cell)
+        noise = rng.random(len(cands)).tolist() if rng is not None else [0.0] * len(cands)
+        keyed = sorted(range(len(cands)),
+                       key=lambda k: (dist[cands[k]] < 0, dist[cands[k]], noise[k], k))
+        out.append([cands[k] for k in keyed])
+    return out
+
+
+def q_preferences(
+    grid: PibtGrid,
+    positions: Sequence[int],
+    q_values: QSource,
+    masks: np.ndarray | Sequence[Sequence[bool]] | None = None,
+    rng: np.random.Generator | None = None,
+) -> list[list[int]]:
+    """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
+
+    Rows have 4 values (up, down, left, right) or 5 (the fifth, `STAY`, is
+    waiting). Moves into shelves or off the grid are never candidates. With
+    `masks` (same shape, True = allowed), a masked move ranks after every
+    allowed one. Waiting ranks by its Q-value with 5 actions; with 4 it comes
+    right after the allowed moves (before the masked ones). Ties go by
+    action order, or at random with `rng`; NaN counts as the lowest value.
+    """
+    out = []
+    for i, cell in enumerate(positions):
+        row = np.asarray(q_values(i) if callable(q_values) else q_values[i], dtype=float)
+        if row.shape not in ((4,), (5,)):
+            raise ValueError(f"q_values[{i}]: expected 4 or 5 values (up, down, left, right[, wait]), got {row.shape}")
+        row = np.where(np.isnan(row), -np.inf, row)
+        mask = np.ones(row.shape, dtype=bool) if masks is None else np.asarray(masks[i], dtype=bool)
+        if mask.shape != row.shape:
+            raise ValueError(f"masks[{i}]: expected shape {row.shape}, got {mask.shape}")
+        noise = rng.random(5).tolist() if rng is not None else [0.0] * 5
+        # (tier, -Q, tie, action): tier 0 allowed, 1 masked; 4-action stay sits between the tiers.
+        keyed: list[tuple[float, float, float, int, int]] = []
+        for a, j in grid.moves(cell):
+            keyed.append((0.0 if mask[a] else 2.0, -float(row[a]), noise[a], a, j))
+        if row.shape == (5,):
+            keyed.append((0.0 if mask[STAY] else 2.0, -float(row[STAY]), noise[STAY], STAY, cell))
+        else:
+            keyed.append((1.0, 0.0, 0.0, STAY, cell))
+        keyed.sort()
+        out.append([j for *_, j in keyed])
+    return out
+
+
+@dataclass(frozen=True)
+class LifelongResult:
+    reached: list[int]
+    """Goals reached per robot."""
+    ticks: int
+    max_wait: list[int]
+    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+
+
+def run_lifelong(
+    grid: PibtGrid,
+    starts: Sequence[int],
+    next_goal: Callable[[int, int], int],
+    ticks: int,
+    rng: np.random.Generator | None = None,
+    humans: Sequence[int] = (),
+) -> LifelongResult:
+    """Plain PIBT in lifelong operation: a robot on its goal gets its next one from `next_goal(robot, cell)`.
+
+    `humans` stand still (they are blocked cells on every tick). Returns how
+    many goals each robot reached and its longest wait between two goals.
+    """
+    pos = list(starts)
+    goals = [next_goal(i, c) for i, c in enumerate(pos)]
+    prio = Priorities(len(pos))
+    reached = [0] * len(pos)
+    since = [0] * len(pos)
+    max_wait = [0] * len(pos)
+    for _ in range(ticks):
+        prefs = distance_preferences(grid, pos, goals, rng)
+        pos = pibt_step(grid, pos, prefs, prio.values(), humans)
+        arrived = [p == g for p, g in zip(pos, goals, strict=True)]
+        for i, hit in enumerate(arrived):
+            since[i] += 1
+            max_wait[i] = max(max_wait[i], since[i])
+            if hit:
+                reached[i] += 1
+                since[i] = 0
+                goals[i] = next_goal(i, pos[i])
+        prio.update(arrived)
+    return LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)
