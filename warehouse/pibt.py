@@ -31,14 +31,19 @@ What it guarantees:
   simple cycle** (the floor graph is biconnected: no dead ends, no 1-wide
   corridor that is a bridge) and there are fewer robots than floor cells.
 * **Where it does not hold.** In a dead-end pocket or a 1-wide corridor that
-  is a bridge of the floor graph, the highest-priority robot can be pushed
-  back out by inheritance and re-enter later; two robots needing each other's
-  side of a corridor can then trade places back and forth: a livelock, not
-  a collision. The warehouse layouts of `warehouse/layouts/` (pockets_21,
-  aisles_31, cross_41, big_64) have such pockets on purpose. Humans standing
-  still in a corridor block it for as long as they stand there; nothing
-  here can guarantee progress through a cell a human never leaves. With
-  Q-value preferences (`q_preferences`) nothing beyond collision-freedom is
+  is a bridge of the floor graph, a robot that must come out can be walled in
+  by robots going in: the highest-priority robot pushes the next, which
+  pushes the one at the closed end, which has nowhere to go but its
+  pusher's cell (a swap) — so nobody moves, and since every waiting robot's
+  priority rises by one per tick the order never changes: a *deadlock*,
+  never a collision. Where the pushed robots can step aside and come back,
+  the same pattern repeats as a *livelock*. The layouts of
+  `warehouse/layouts/` (pockets_21, aisles_31, cross_41, big_64) have such
+  pockets on purpose; `benchmarks/pibt_lifelong.py` measures it (on
+  pockets_21 three robots deadlock in a goal pocket within a few hundred
+  ticks). Humans standing still in a corridor block it for as long as they
+  stand there. With Q-value preferences (`q_preferences`) nothing beyond
+  collision-freedom is
   guaranteed: the order may not point toward the goal.
 
 The module is pure: it reads the layout's neighbours, shelves and shortest

@@ -239,3 +239,14 @@ def test_dead_end_corridor_can_livelock_as_documented():
     targets = {0: lay.index((0, 5)), 1: lay.index((0, 0))}
     res = run_lifelong(grid, [a, b], lambda i, c: targets[i], ticks=50)
     assert res.reached == [0, 0]
+
+
+def test_robots_in_a_dead_end_pocket_deadlock_as_documented():
+    # Robot 1 stands at the closed end of a pocket and must leave; robots 0 and 2 are in the pocket heading in.
+    grid = _grid("D...\n##.#\n##.#\n##G#")
+    lay = grid.layout
+    goal, desk = lay.index((3, 2)), lay.index((0, 0))
+    starts = [lay.index((1, 2)), goal, lay.index((2, 2))]
+    res = run_lifelong(grid, starts, lambda i, c: desk if i == 1 else goal, ticks=50)
+    assert res.reached == [0, 0, 0]
+    assert res.max_wait == [50, 50, 50]

@@ -1,0 +1,64 @@
+"""Smoke test of benchmarks/hard_layouts.py: the real training and evaluation path with a tiny schedule."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "benchmarks" / "hard_layouts.py"
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+
+def test_tiny_run_writes_runs_and_summary(tmp_path):
+    out = _run("--layouts", "pockets_21,default", "--seeds", "2", "--episodes-eval", "5", "--scale", "0.01",
+               "--out", str(tmp_path), "--quiet")
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "runs.csv") as fh:
+        runs = list(csv.DictReader(fh))
+    assert [(r["layout"], r["seed"]) for r in runs] == [("pockets_21", "0"), ("pockets_21", "1"),
+                                                        ("default", "0"), ("default", "1")]
+    for r in runs:
+        assert 0.0 <= float(r["success_rate"]) <= 1.0
+        assert r["max_steps"] == "200"
+    with open(tmp_path / "summary.csv") as fh:
+        summary = list(csv.DictReader(fh))
+    assert [s["layout"] for s in summary] == ["pockets_21", "default"]
+    p = [float(r["success_rate"]) for r in runs[:2]]
+    assert float(summary[0]["success_min"]) == min(p)
+    assert abs(float(summary[0]["success_mean"]) - sum(p) / 2) < 1e-9
+    assert "| pockets_21 | fixed | 2 |" in (tmp_path / "summary.md").read_text()
+    assert "pockets_21" in out.stdout
+
+
+def test_map_step_limit_and_bad_options(tmp_path):
+    out = _run("--layouts", "aisles_31", "--seeds", "1", "--episodes-eval", "2", "--scale", "0.005",
+               "--max-steps", "map", "--out", str(tmp_path), "--quiet")
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "runs.csv") as fh:
+        assert next(csv.DictReader(fh))["max_steps"] == "327"
+    bad = _run("--layouts", "nowhere_99", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "nowhere_99" in bad.stderr
+    bad = _run("--starts", "sometimes", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--starts" in bad.stderr
+
+
+def test_random_starts_run_or_stop_before_training(tmp_path):
+    import inspect
+
+    from warehouse.evaluation import evaluate
+
+    supported = "starts" in inspect.signature(evaluate).parameters
+    out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "2", "--scale", "0.005",
+               "--starts", "fixed,random", "--out", str(tmp_path), "--quiet")
+    if supported:
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / "runs.csv") as fh:
+            assert [r["starts"] for r in csv.DictReader(fh)] == ["fixed", "random"]
+    else:
+        assert out.returncode != 0
+        assert "--starts random" in out.stderr and "no `starts` parameter" in out.stderr
+        assert not (tmp_path / "runs.csv").exists()
