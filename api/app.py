@@ -30,7 +30,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.run_migrations:
             upgrade(settings.database_url)
-        db = Database(settings.database_url)
+        db = Database(settings.database_url, lock_timeout=settings.db_lock_timeout_seconds)
         owner = settings.instance_name or f"api-{uuid.uuid4().hex[:12]}"
         fleets = FleetManager(db, settings, owner)
         training = TrainingPool(settings, owner)

@@ -3,7 +3,10 @@
 SQLite runs in WAL mode, and writing transactions start with BEGIN IMMEDIATE
 so that a read-then-write transaction never fails on a lock upgrade while a
 fleet thread writes; reads (sessions opened with ``read_only``) start a plain
-deferred BEGIN and never wait for writers.
+deferred BEGIN and never wait for writers. Writers of one process queue on an
+in-process lock that waits at most ``lock_timeout`` seconds: past that the
+transaction is refused with `DatabaseBusy` (a 503 for a request, a retry for
+the fleet threads and the lease supervisor), so no thread can wait for ever.
 """
 
 from __future__ import annotations
@@ -50,7 +53,14 @@ def is_sqlite(url: str) -> bool:
     return url.startswith("sqlite")
 
 
-def make_engine(url: str) -> Engine:
+DEFAULT_LOCK_TIMEOUT = 10.0
+
+
+class DatabaseBusy(RuntimeError):
+    """SQLite's write lock stayed taken for longer than the lock timeout: try again later."""
+
+
+def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
     """An engine for `url`, with the SQLite pragmas and transaction handling described above."""
     if not is_sqlite(url):
         return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
@@ -75,7 +85,8 @@ def make_engine(url: str) -> Engine:
         if conn.get_execution_options().get("warehouse_read_only"):
             conn.exec_driver_sql("BEGIN DEFERRED")
             return
-        write_lock.acquire()
+        if not write_lock.acquire(timeout=lock_timeout):
+            raise DatabaseBusy(f"the database stayed locked by other writers for {lock_timeout:g} s")
         conn.info["warehouse_write_lock"] = True
         try:
             conn.exec_driver_sql("BEGIN IMMEDIATE")
@@ -95,9 +106,9 @@ def make_engine(url: str) -> Engine:
 class Database:
     """One engine and its session factories; owned by an app (or a training worker)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> None:
         self.url = url
-        self.engine = make_engine(url)
+        self.engine = make_engine(url, lock_timeout)
         self._write = sessionmaker(bind=self.engine, expire_on_commit=False)
         # Reads see one snapshot: on SQLite a deferred transaction is one; on PostgreSQL, REPEATABLE READ
         # (READ COMMITTED would let the fleet row and the robots of one answer come from different ticks).

@@ -42,13 +42,22 @@ StateDep = Annotated[AppState, Depends(get_state)]
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    """A session per request; GET requests read without taking SQLite's write lock."""
+    """A session per request; GET requests read without taking SQLite's write lock.
+
+    Closed (its transaction rolled back unless committed, SQLite's write lock
+    released) as soon as the route function returns or raises, in a worker
+    thread (never on the event loop) and before the answer is sent
+    (scope="function"), whatever the answer is.
+    """
     state = get_state(request)
-    with state.db.session(read_only=request.method in ("GET", "HEAD")) as session:
+    session = state.db.session(read_only=request.method in ("GET", "HEAD"))
+    try:
         yield session
+    finally:
+        session.close()
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
 def key_matches(settings: Settings, presented: str | None) -> bool:

@@ -1,12 +1,26 @@
-"""Service errors and their JSON form: ``{"detail": "<field>: <what is wrong>", "field": "<field>"}``."""
+"""Service errors and their JSON form: ``{"detail": "<field>: <what is wrong>", "field": "<field>"}``.
+
+Every answer other than 2xx has this body, whatever raised it: a service
+error, a request that fails validation, a route or method that does not
+exist, a busy database (503 with Retry-After), or a bug (500, with nothing of
+the internals: no SQL, no traceback; those go to the log).
+"""
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from sqlalchemy.exc import OperationalError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from api.db import DatabaseBusy
+
+log = logging.getLogger("api.errors")
 
 
 class ServiceError(Exception):
@@ -41,6 +55,58 @@ class Unauthorized(ServiceError):
     status_code = 401
 
 
+class TooLarge(ServiceError):
+    status_code = 413
+
+
+class TooMany(ServiceError):
+    """A bounded queue is full: try again later (429 with Retry-After)."""
+
+    status_code = 429
+
+
+# ---------------------------------------------------------------- the documented body
+class FieldError(BaseModel):
+    field: str = Field(description="The field at fault (dotted path for nested ones).")
+    message: str
+
+
+class ErrorBody(BaseModel):
+    """The body of every error answer."""
+
+    detail: str = Field(description="What is wrong, starting with the field at fault: '<field>: <reason>'.")
+    field: str | None = Field(description="The field at fault (body field, query or path parameter, header, form field); null when none is.")
+    errors: list[FieldError] | None = Field(default=None, description="Validation errors (422): one per field at fault.")
+    line: int | None = Field(default=None, description="Layout errors: the 1-based line at fault.")
+    column: int | None = Field(default=None, description="Layout errors: the 1-based column at fault.")
+    task_id: int | None = Field(default=None, description="An Idempotency-Key reused with another body (409): the task it names.")
+
+
+_DESCRIPTIONS = {
+    400: "Malformed request",
+    401: "Missing or wrong API key",
+    403: "The key may not do this",
+    404: "No such resource (an id in the path or body names nothing)",
+    409: "Conflicts with the resource's state",
+    413: "Request body or headers larger than the service's limit",
+    422: "Invalid value (the field at fault is named)",
+    429: "A bounded queue is full; retry after Retry-After seconds",
+    503: "The database is busy or unreachable; retry after Retry-After seconds",
+}
+_RETRY_AFTER = {"Retry-After": {"description": "Seconds to wait before retrying", "schema": {"type": "integer", "minimum": 1}}}
+
+
+def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` entries declaring ErrorBody for each status in `codes`."""
+    out: dict[int | str, dict[str, Any]] = {}
+    for code in codes:
+        entry: dict[str, Any] = {"model": ErrorBody, "description": _DESCRIPTIONS[code]}
+        if code in (429, 503):
+            entry["headers"] = _RETRY_AFTER
+        out[code] = entry
+    return out
+
+
 def _field_of(loc: Any) -> str:
     parts = [str(p) for p in loc]
     if parts and parts[0] in ("body", "query", "path", "header", "form", "file"):
@@ -48,12 +114,24 @@ def _field_of(loc: Any) -> str:
     return ".".join(parts) or "body"
 
 
+def _retry_after(request: Request) -> str:
+    state = getattr(request.app.state, "warehouse", None)
+    return str(state.settings.retry_after_seconds if state is not None else 1)
+
+
+def _body(detail: str, field: str | None, **extra: Any) -> dict[str, Any]:
+    return {"detail": detail, "field": field, **extra}
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ServiceError)
-    async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
-        body: dict[str, Any] = {"detail": exc.detail, "field": exc.field, **exc.extra}
-        headers = {"WWW-Authenticate": "Bearer"} if isinstance(exc, Unauthorized) else None
-        return JSONResponse(body, status_code=exc.status_code, headers=headers)
+    async def _service_error(request: Request, exc: ServiceError) -> JSONResponse:
+        headers: dict[str, str] | None = None
+        if isinstance(exc, Unauthorized):
+            headers = {"WWW-Authenticate": "Bearer"}
+        elif isinstance(exc, TooMany):
+            headers = {"Retry-After": _retry_after(request)}
+        return JSONResponse(_body(exc.detail, exc.field, **exc.extra), status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -62,4 +140,28 @@ def install_error_handlers(app: FastAPI) -> None:
         field = _field_of(first.get("loc", ()))
         message = "; ".join(f"{_field_of(e.get('loc', ()))}: {e.get('msg', 'invalid')}" for e in errors)
         simple = [{"field": _field_of(e.get("loc", ())), "message": str(e.get("msg", ""))} for e in errors]
-        return JSONResponse({"detail": message, "field": field, "errors": simple}, status_code=422)
+        return JSONResponse(_body(message, field, errors=simple), status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        # Unknown routes (404), methods a route does not have (405, with Allow), and the like.
+        return JSONResponse(_body(str(exc.detail), None), status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(DatabaseBusy)
+    async def _busy(request: Request, exc: DatabaseBusy) -> JSONResponse:
+        log.warning("answering 503: %s", exc)
+        return JSONResponse(_body(f"the database is busy ({exc}); retry later", None), status_code=503,
+                            headers={"Retry-After": _retry_after(request)})
+
+    @app.exception_handler(OperationalError)
+    async def _database_unavailable(request: Request, exc: OperationalError) -> JSONResponse:
+        # Locked (SQLite's busy timeout), connection lost, deadlock or serialisation failure (PostgreSQL):
+        # transient; the statement and the driver's message stay in the log.
+        log.warning("answering 503 after a database error: %s", exc)
+        return JSONResponse(_body("the database is busy or unreachable; retry later", None), status_code=503,
+                            headers={"Retry-After": _retry_after(request)})
+
+    @app.exception_handler(Exception)
+    async def _internal(_request: Request, exc: Exception) -> JSONResponse:
+        log.error("internal error: %s: %s", type(exc).__name__, exc)
+        return JSONResponse(_body("internal error: the service could not complete this request (see its log)", None), status_code=500)

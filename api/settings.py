@@ -46,6 +46,26 @@ class Settings(BaseSettings):
     log_level: str = "info"
     """uvicorn's log level."""
 
+    # ------------------------------------------------------------ limits
+    db_lock_timeout_seconds: float = Field(default=10.0, gt=0.0, le=3600.0)
+    """SQLite: how long a writing request waits for the write lock before answering 503 with Retry-After."""
+    retry_after_seconds: int = Field(default=1, ge=1, le=3600)
+    """The Retry-After of a 503 (database busy) or 429 (queue full) answer."""
+    max_body_bytes: int = Field(default=1024 * 1024, ge=1024)
+    """Largest request body, except a policy upload (413 past it)."""
+    max_upload_bytes: int = Field(default=256 * 1024 * 1024, ge=1024)
+    """Largest policy upload (the multipart body of POST /policies; 413 past it)."""
+    max_header_bytes: int = Field(default=16 * 1024, ge=1024)
+    """Largest total size of a request's headers (413 past it)."""
+    max_policy_inflated_bytes: int = Field(default=512 * 1024 * 1024, ge=1024)
+    """Largest total size of a policy file's arrays once decompressed (422 past it, checked before inflating)."""
+    max_layout_cells: int = Field(default=250_000, ge=100)
+    """Largest layout, in cells (height x width), checked before parsing; LoRR-size maps (~140 x 500) fit."""
+    max_training_episodes: int = Field(default=1_000_000, ge=1)
+    """Most episodes a training run's stage may have."""
+    max_queued_training_runs: int = Field(default=8, ge=1)
+    """Training runs queued or running at once in the whole service; more are refused with 429."""
+
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:
         if self.environment == "production" and (self.api_key is None or self.api_key.strip().lower() in PLACEHOLDER_SECRETS):

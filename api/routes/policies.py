@@ -4,7 +4,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Response, UploadFile, status
 
-from api.deps import ApiKeyDep, SessionDep
+from api.deps import ApiKeyDep, SessionDep, StateDep
 from api.schemas import PolicyDetail, PolicyOut
 from api.services import policies as service
 
@@ -12,16 +12,18 @@ router = APIRouter(prefix="/policies", tags=["policies"], dependencies=[ApiKeyDe
 
 
 @router.post("", response_model=PolicyDetail, status_code=status.HTTP_201_CREATED)
-async def upload_policy(
+def upload_policy(
     file: Annotated[UploadFile, File(description="The .npz policy file")],
     session: SessionDep,
+    state: StateDep,
     response: Response,
     name: Annotated[str | None, Form()] = None,
     layout_id: Annotated[int | None, Form(description="Check the policy was trained on this stored layout")] = None,
 ) -> PolicyDetail:
     """Upload a policy (multipart field `file`); 422 naming the field at fault, and nothing stored, if it is not usable."""
-    data = await file.read()
-    row, created = service.upload_policy(session, data, name, layout_id)
+    # A plain def: reading the spooled upload, unzipping and hashing it run in a worker thread, never on the event loop.
+    data = service.read_upload(file.file, state.settings.max_upload_bytes)
+    row, created = service.upload_policy(session, data, name, layout_id, state.settings)
     if not created:
         response.status_code = status.HTTP_200_OK
     return PolicyDetail.model_validate(row)

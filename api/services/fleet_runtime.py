@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import insert, select, update
+from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
 
-from api.db import Database, utcnow
+from api.db import Database, DatabaseBusy, utcnow
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.services.fleets import stored_planner
 from api.settings import Settings
@@ -46,8 +47,17 @@ from warehouse.policy import Policy, load_policy_bytes
 log = logging.getLogger("api.fleets")
 
 
+MAX_TICK_FAILURES = 3
+"""Consecutive failed ticks (other than a busy or lost database) after which a fleet is out of service."""
+
+
 class LeaseLost(RuntimeError):
     """Another process took the fleet over: stop ticking it."""
+
+
+def is_transient(exc: BaseException) -> bool:
+    """A busy, locked or unreachable database: worth retrying as it is."""
+    return isinstance(exc, DatabaseBusy | OperationalError) or (isinstance(exc, DBAPIError) and exc.connection_invalidated)
 
 
 @dataclass
@@ -202,31 +212,48 @@ class FleetRuntime(threading.Thread):
     # ------------------------------------------------------------ the loop
     def run(self) -> None:
         try:
-            self.sim = self._load()
-        except Exception as exc:  # a fleet that cannot start is marked, the others go on
-            log.exception("fleet %s could not start", self.fleet_id)
-            self.error = f"could not start: {exc}"
+            self._run()
+        except Exception as exc:  # a fleet that cannot run is taken out of service with the reason, the others go on
+            log.exception("fleet %s cannot run", self.fleet_id)
+            self.error = f"{'could not start' if self.sim is None else 'stopped'}: {type(exc).__name__}: {exc}"
             self._mark_error(self.error)
+        finally:
             self.ready.set()
+
+    def _run(self) -> None:
+        self.sim = self._load_retrying()
+        if self.sim is None:  # stopped while the database was busy
             return
         self.ready.set()
         period = 1.0 / self.rate if self.rate > 0 else 0.0
         idle_period = 1.0 / self.settings.idle_tick_hz
         next_at = time.monotonic()
+        failures = 0
         while not self.stop_event.is_set():
             try:
                 active = self._tick_once(self.sim)
+                failures = 0
             except LeaseLost:
                 log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id)
                 return
-            except Exception as exc:  # a database hiccup: retry the tick after a pause
-                log.exception("fleet %s: tick failed", self.fleet_id)
+            except Exception as exc:
+                # A busy or lost database: retry for as long as it takes. Anything else: a few times, then
+                # the fleet is out of service (status "error") instead of failing the same way for ever.
+                if is_transient(exc):
+                    log.warning("fleet %s: tick not written (%s); retrying", self.fleet_id, exc)
+                else:
+                    failures += 1
+                    log.exception("fleet %s: tick failed (%d of %d)", self.fleet_id, failures, MAX_TICK_FAILURES)
+                    if failures >= MAX_TICK_FAILURES:
+                        raise
                 self.error = str(exc)
                 if self.stop_event.wait(0.5):
                     return
-                self.sim = self._reload_or_none()
+                # The sim may be ahead of what was committed: start again from the database.
+                self.sim = self._load_retrying()
                 if self.sim is None:
                     return
+                next_at = time.monotonic()
                 continue
             if period > 0:
                 next_at += period
@@ -239,12 +266,19 @@ class FleetRuntime(threading.Thread):
                 self.wake.wait(idle_period)
                 self.wake.clear()
 
-    def _reload_or_none(self) -> FleetSim | None:
-        try:
-            return self._load()
-        except Exception:
-            log.exception("fleet %s: reload failed", self.fleet_id)
-            return None
+    def _load_retrying(self) -> FleetSim | None:
+        """Load the fleet, waiting out a busy or unreachable database; None if stopped meanwhile."""
+        pause = 0.25
+        while True:
+            try:
+                return self._load()
+            except Exception as exc:
+                if not is_transient(exc):
+                    raise
+                log.warning("fleet %s: cannot load yet (%s); retrying in %.2f s", self.fleet_id, exc, pause)
+            if self.stop_event.wait(pause):
+                return None
+            pause = min(pause * 2, 5.0)
 
     def _mark_error(self, message: str) -> None:
         """A fleet that cannot start is taken out of service (status "error") rather than retried for ever."""

@@ -10,6 +10,22 @@ from api.models import LayoutRow
 from warehouse.layout import Layout, LayoutError, default_layout, parse_layout
 
 
+def check_layout_size(text: str, max_cells: int, field: str = "text") -> None:
+    """Refuse, before parsing, a layout of more than `max_cells` cells (rows x widest row, comments left out)."""
+    rows = width = 0
+    for line in text.splitlines():
+        stripped = line.rstrip()
+        if stripped.startswith(";"):
+            continue
+        rows += 1
+        width = max(width, len(stripped))
+    if rows * width > max_cells:
+        raise Invalid(
+            f"the layout has up to {rows} x {width} = {rows * width} cells, more than the limit of {max_cells} "
+            "(WAREHOUSE_MAX_LAYOUT_CELLS)", field=field,
+        )
+
+
 def parse_or_422(text: str, field: str = "text") -> Layout:
     try:
         return parse_layout(text)
@@ -32,7 +48,8 @@ def store_layout(session: Session, layout: Layout, name: str | None = None) -> t
     return row, True
 
 
-def create_layout(session: Session, text: str, name: str | None) -> tuple[LayoutRow, bool]:
+def create_layout(session: Session, text: str, name: str | None, max_cells: int) -> tuple[LayoutRow, bool]:
+    check_layout_size(text, max_cells)
     layout = parse_or_422(text)
     row, created = store_layout(session, layout, name or "custom")
     session.commit()

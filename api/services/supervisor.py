@@ -18,7 +18,7 @@ from sqlalchemy import or_, select, update
 
 from api.db import Database, utcnow
 from api.models import FleetRow, TrainingRunRow
-from api.services.fleet_runtime import FleetManager
+from api.services.fleet_runtime import FleetManager, is_transient
 from api.services.training import ACTIVE, TrainingPool
 from api.settings import Settings
 
@@ -40,8 +40,11 @@ class Supervisor(threading.Thread):
         while not self.stop_event.is_set():
             try:
                 self.pass_once()
-            except Exception:
-                log.exception("lease pass failed")
+            except Exception as exc:  # the next pass tries again; a busy database is no reason to stop
+                if is_transient(exc):
+                    log.warning("lease pass skipped: %s", exc)
+                else:
+                    log.exception("lease pass failed")
             self.stop_event.wait(self.interval)
 
     def pass_once(self) -> None:
