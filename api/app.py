@@ -6,12 +6,16 @@ import logging
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
+from api.limits import SizeLimits
 from api.routes import ROUTERS
 from api.services.fleet_runtime import FleetManager
 from api.services.supervisor import Supervisor
@@ -56,8 +60,33 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=VERSION,
         description="Trained Q-learning robots deliver objects from desks to goals in a live warehouse simulation.",
         lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
     )
     install_error_handlers(app)
+    app.add_middleware(SizeLimits, settings=settings)
     for router in ROUTERS:
         app.include_router(router)
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = _with_settings(
+                get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes), settings
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
+
+
+def _operation_id(route: APIRoute) -> str:
+    """The route function's name (create_task, get_task, ...): what OpenAPI links and generated clients refer to."""
+    return route.name
+
+
+def _with_settings(spec: dict[str, Any], settings: Settings) -> dict[str, Any]:
+    """The limits in force where the document states them (a stage's episodes: WAREHOUSE_MAX_TRAINING_EPISODES)."""
+    episodes = spec.get("components", {}).get("schemas", {}).get("TrainingRunCreate", {}).get("properties", {}).get("episodes", {})
+    for branch in episodes.get("anyOf", []):
+        if branch.get("type") == "array":
+            branch["items"]["maximum"] = settings.max_training_episodes
+    return spec

@@ -7,12 +7,13 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Depends, Request, WebSocketException, status
+from fastapi import Depends, Path, Request, WebSocketException, status
 from sqlalchemy.orm import Session
 from starlette.requests import HTTPConnection
 
 from api.db import Database
 from api.errors import Unauthorized
+from api.schemas import MAX_ID
 from api.settings import Settings
 
 if TYPE_CHECKING:
@@ -58,6 +59,8 @@ def get_session(request: Request) -> Iterator[Session]:
 
 
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
+
+PathId = Annotated[int, Path(ge=1, le=MAX_ID, description="An id (1 to 2**31 - 1); an unknown one is 404.")]
 
 
 def key_matches(settings: Settings, presented: str | None) -> bool:

@@ -9,13 +9,15 @@ the internals: no SQL, no traceback; those go to the log).
 from __future__ import annotations
 
 import logging
+import re
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import OperationalError, SQLAlchemyError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.db import DatabaseBusy
@@ -63,6 +65,22 @@ class TooMany(ServiceError):
     """A bounded queue is full: try again later (429 with Retry-After)."""
 
     status_code = 429
+
+
+def public_message(exc: BaseException) -> str:
+    """What a client may read about an unexpected error: its kind and message, never SQL or driver internals."""
+    if isinstance(exc, SQLAlchemyError):
+        original = getattr(exc, "orig", None)
+        return f"database error ({type(original if original is not None else exc).__name__}; details in the service log)"
+    text = f"{type(exc).__name__}: {exc}"
+    return text if len(text) <= 500 else text[:497] + "..."
+
+
+class BodyTooLarge(StarletteHTTPException):
+    """Raised from `receive` while a route reads its body (api.limits); an HTTPException, which FastAPI lets through."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, f"the request body is larger than {limit} bytes")
 
 
 # ---------------------------------------------------------------- the documented body
@@ -119,6 +137,15 @@ def _retry_after(request: Request) -> str:
     return str(state.settings.retry_after_seconds if state is not None else 1)
 
 
+def _allowed_methods(request: Request) -> list[str]:
+    """The methods the OpenAPI document lists for this path (Starlette's Allow names only its first route's)."""
+    methods: set[str] = set()
+    for template, operations in request.app.openapi().get("paths", {}).items():
+        if re.fullmatch(re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)), request.url.path):
+            methods |= {m.upper() for m in operations if m in ("get", "put", "post", "delete", "patch")}
+    return sorted(methods)
+
+
 def _body(detail: str, field: str | None, **extra: Any) -> dict[str, Any]:
     return {"detail": detail, "field": field, **extra}
 
@@ -143,9 +170,14 @@ def install_error_handlers(app: FastAPI) -> None:
         return JSONResponse(_body(message, field, errors=simple), status_code=422)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        # Unknown routes (404), methods a route does not have (405, with Allow), and the like.
-        return JSONResponse(_body(str(exc.detail), None), status_code=exc.status_code, headers=exc.headers)
+    async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        # Unknown routes (404), methods a route does not have (405, with Allow), a body past its limit (413).
+        if isinstance(exc, BodyTooLarge):
+            return JSONResponse(_body(f"body: {exc.detail}", "body"), status_code=413, headers={"Connection": "close"})
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(_allowed_methods(request))
+        return JSONResponse(_body(str(exc.detail), None), status_code=exc.status_code, headers=headers or None)
 
     @app.exception_handler(DatabaseBusy)
     async def _busy(request: Request, exc: DatabaseBusy) -> JSONResponse:
@@ -154,7 +186,8 @@ def install_error_handlers(app: FastAPI) -> None:
                             headers={"Retry-After": _retry_after(request)})
 
     @app.exception_handler(OperationalError)
-    async def _database_unavailable(request: Request, exc: OperationalError) -> JSONResponse:
+    @app.exception_handler(PoolTimeout)
+    async def _database_unavailable(request: Request, exc: OperationalError | PoolTimeout) -> JSONResponse:
         # Locked (SQLite's busy timeout), connection lost, deadlock or serialisation failure (PostgreSQL):
         # transient; the statement and the driver's message stay in the log.
         log.warning("answering 503 after a database error: %s", exc)

@@ -3,9 +3,18 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationInfo,
+    WithJsonSchema,
+    field_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from warehouse.fleet import Planner
@@ -14,6 +23,45 @@ TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning",
 RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
 TrainingStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 Strategy = Literal["tl-cl", "tl", "cl-homogeneous", "cl-increasing", "cl-decreasing", "rl"]
+
+
+# ---------------------------------------------------------------- request values
+# Bounds that hold on SQLite and PostgreSQL alike: ids fit the id columns (INTEGER: 32 bits on PostgreSQL;
+# anything larger is a 422, never an overflow), strings fit their columns and hold no NUL (PostgreSQL refuses
+# it), numbers are finite, and integers are integers (strict: `true` or `1.0` is not a desk number).
+MAX_INT32 = 2**31 - 1
+MAX_ID = MAX_INT32
+MAX_COUNT = 10_000
+"""Most robots or humans a request may ask for (a layout bounds them further)."""
+NAME_LENGTH = 200
+"""layouts.name and policies.name are varchar(200)."""
+MAX_LAYOUT_TEXT = 500_000
+"""Characters of a layout's text (cells are capped further by WAREHOUSE_MAX_LAYOUT_CELLS)."""
+MAX_EPISODES = 10_000_000
+"""Hard ceiling of a stage's episodes; WAREHOUSE_MAX_TRAINING_EPISODES (at most this) is the one in force."""
+MIN_TICK_RATE_HZ = 0.1
+MAX_TICK_RATE_HZ = 1000.0
+NO_NUL = r"^[^\x00]*$"
+
+Id = Annotated[int, Strict(), Field(ge=1, le=MAX_ID)]
+Count = Annotated[int, Strict(), Field(ge=0, le=MAX_COUNT)]
+Seed = Annotated[int, Strict(), Field(ge=0, le=MAX_INT32)]
+Name = Annotated[str, Field(max_length=NAME_LENGTH, pattern=NO_NUL)]
+
+
+def check_tick_rate(value: float) -> float:
+    if 0 < value < MIN_TICK_RATE_HZ:
+        raise PydanticCustomError(
+            "tick_rate", "must be 0 (as fast as possible) or between {low} and {high} ticks per second",
+            {"low": MIN_TICK_RATE_HZ, "high": MAX_TICK_RATE_HZ},
+        )
+    return value
+
+
+TickRate = Annotated[
+    float, Strict(), Field(ge=0.0, le=MAX_TICK_RATE_HZ, allow_inf_nan=False), AfterValidator(check_tick_rate),
+    WithJsonSchema({"anyOf": [{"type": "number", "const": 0}, {"type": "number", "minimum": MIN_TICK_RATE_HZ, "maximum": MAX_TICK_RATE_HZ}]}),
+]
 
 
 class ORMModel(BaseModel):
@@ -28,8 +76,12 @@ class Health(BaseModel):
 
 # ---------------------------------------------------------------- layouts
 class LayoutCreate(BaseModel):
-    text: str = Field(description="The layout in the ASCII format of warehouse.layout ('.', '#', 'D', 'G', 'R', 'H').")
-    name: str | None = Field(default=None, max_length=200)
+    text: str = Field(
+        max_length=MAX_LAYOUT_TEXT, pattern=NO_NUL,
+        description="The layout in the ASCII format of warehouse.layout ('.', '#', 'D', 'G', 'R', 'H'); "
+        "at most WAREHOUSE_MAX_LAYOUT_CELLS cells (rows x widest row).",
+    )
+    name: Name | None = None
 
 
 class LayoutOut(ORMModel):
@@ -68,12 +120,16 @@ class PolicyDetail(PolicyOut):
 
 # ---------------------------------------------------------------- training
 class TrainingRunCreate(BaseModel):
-    layout_id: int | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
+    layout_id: Id | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
     strategy: Strategy = "tl-cl"
-    episodes: list[int] | None = Field(default=None, description="Episodes per stage; the thesis schedule when omitted.")
-    seed: int = Field(default=0, ge=0, le=2**31 - 1)
-    robots: int | None = Field(default=None, ge=1)
-    humans: int | None = Field(default=None, ge=0)
+    episodes: list[Annotated[int, Strict(), Field(ge=1, le=MAX_EPISODES)]] | None = Field(
+        default=None, min_length=1, max_length=4,
+        description="Episodes per stage (one count per stage of the strategy: 1 for rl, 2 for tl, 4 for the others), "
+        "each at most WAREHOUSE_MAX_TRAINING_EPISODES; the thesis schedule when omitted.",
+    )
+    seed: Seed = 0
+    robots: Annotated[int, Strict(), Field(ge=1, le=MAX_COUNT)] | None = None
+    humans: Count | None = None
 
 
 class TrainingRunOut(ORMModel):
@@ -118,19 +174,22 @@ class FleetCreate(BaseModel):
         description="Who chooses the robots' moves: 'qtable', each robot's Q-table from the policy; 'baseline', a "
         "prioritised space-time A* planner with a reservation table, which needs no policy. The safety layer applies to both.",
     )
-    policy_id: int | None = Field(
+    policy_id: Id | None = Field(
         default=None, validate_default=True,
         description="The stored policy the robots act on. Required with planner 'qtable'; optional with 'baseline'.",
     )
-    layout_id: int | None = Field(
+    layout_id: Id | None = Field(
         default=None, validate_default=True,
         description="With a policy: must be the policy's layout (the policy's layout when omitted). "
         "Required with planner 'baseline' and no policy.",
     )
-    robots: int = Field(default=3, ge=1)
-    humans: int = Field(default=2, ge=0)
-    tick_rate_hz: float | None = Field(default=None, ge=0.0, le=1000.0, description="Ticks per second; 0 = as fast as possible; the service default when omitted.")
-    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    robots: Annotated[int, Strict(), Field(ge=1, le=MAX_COUNT)] = 3
+    humans: Count = 2
+    tick_rate_hz: TickRate | None = Field(
+        default=None, description=f"Ticks per second: 0 = as fast as possible, else {MIN_TICK_RATE_HZ} to {MAX_TICK_RATE_HZ:g}; "
+        "the service default when omitted.",
+    )
+    seed: Seed = 0
 
     @field_validator("policy_id")
     @classmethod
@@ -196,10 +255,10 @@ class FleetDetail(FleetOut):
 
 # ---------------------------------------------------------------- tasks
 class TaskCreate(BaseModel):
-    fleet_id: int = Field(ge=1, le=2**31 - 1)
-    desk: int = Field(ge=0, description="Desk number in the layout's reading order, from 0.")
-    goal: int = Field(ge=0, description="Goal number in the layout's reading order, from 0.")
-    priority: int = Field(default=0, ge=-1_000_000, le=1_000_000, description="Higher goes first.")
+    fleet_id: Id
+    desk: int = Field(ge=0, le=MAX_INT32, strict=True, description="Desk number in the layout's reading order, from 0.")
+    goal: int = Field(ge=0, le=MAX_INT32, strict=True, description="Goal number in the layout's reading order, from 0.")
+    priority: int = Field(default=0, ge=-1_000_000, le=1_000_000, strict=True, description="Higher goes first.")
 
 
 class TaskOut(ORMModel):

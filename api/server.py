@@ -30,7 +30,11 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
 
     base = get_settings()
     settings = base if database_url is None else Settings(**{**base.model_dump(), "database_url": database_url})
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=settings.log_level, ws="websockets-sansio")
+    # h11 refuses (400) a request whose headers exceed this before the app sees it; leave room for the app's own 413.
+    uvicorn.run(
+        create_app(settings), host=host, port=port, log_level=settings.log_level, ws="websockets-sansio",
+        h11_max_incomplete_event_size=settings.max_header_bytes + 64 * 1024,
+    )
 
 
 def free_port(host: str = "127.0.0.1") -> int:

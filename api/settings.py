@@ -22,8 +22,8 @@ class Settings(BaseSettings):
     """In production a real api_key is required (placeholders are refused)."""
     api_key: str | None = None
     """When set, every endpoint but /healthz needs `X-API-Key: <key>` or `Authorization: Bearer <key>`."""
-    tick_rate_hz: float = Field(default=10.0, ge=0.0)
-    """Default fleet tick rate; 0 ticks as fast as possible."""
+    tick_rate_hz: float = Field(default=10.0, ge=0.0, le=1000.0, allow_inf_nan=False)
+    """Default fleet tick rate; 0 ticks as fast as possible, else 0.1 to 1000."""
     idle_tick_hz: float = Field(default=20.0, gt=0.0)
     """With tick_rate_hz 0, how often an idle fleet (no task queued or in flight) ticks."""
     fallback_after_ticks: int = Field(default=6, ge=1)
@@ -57,14 +57,20 @@ class Settings(BaseSettings):
     """Largest policy upload (the multipart body of POST /policies; 413 past it)."""
     max_header_bytes: int = Field(default=16 * 1024, ge=1024)
     """Largest total size of a request's headers (413 past it)."""
-    max_policy_inflated_bytes: int = Field(default=512 * 1024 * 1024, ge=1024)
+    max_policy_inflated_bytes: int = Field(default=256 * 1024 * 1024, ge=1024)
     """Largest total size of a policy file's arrays once decompressed (422 past it, checked before inflating)."""
     max_layout_cells: int = Field(default=250_000, ge=100)
     """Largest layout, in cells (height x width), checked before parsing; LoRR-size maps (~140 x 500) fit."""
-    max_training_episodes: int = Field(default=1_000_000, ge=1)
+    max_training_episodes: int = Field(default=1_000_000, ge=1, le=10_000_000)
     """Most episodes a training run's stage may have."""
     max_queued_training_runs: int = Field(default=8, ge=1)
     """Training runs queued or running at once in the whole service; more are refused with 429."""
+
+    @model_validator(mode="after")
+    def _tick_rate_runs(self) -> Settings:
+        if 0 < self.tick_rate_hz < 0.1:
+            raise ValueError("tick_rate_hz: must be 0 (as fast as possible) or between 0.1 and 1000")
+        return self
 
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:

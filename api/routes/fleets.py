@@ -6,15 +6,23 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import ApiKeyDep, AppState, SessionDep, StateDep
-from api.errors import NotFound
+from api.deps import ApiKeyDep, AppState, PathId, SessionDep, StateDep
+from api.errors import NotFound, error_responses
 from api.schemas import FleetCreate, FleetDetail, FleetOut
 from api.services import fleets as service
 
-router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep])
+router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep], responses=error_responses(401, 413, 503))
+
+_FLEET_LINKS = {
+    "GetFleet": {"operationId": "get_fleet", "parameters": {"fleet_id": "$response.body#/id"}},
+    "CreateTask": {"operationId": "create_task", "requestBody": {"fleet_id": "$response.body#/id"}, "description": "A delivery for this fleet."},
+}
 
 
-@router.post("", response_model=FleetDetail, status_code=status.HTTP_201_CREATED)
+@router.post(
+    "", response_model=FleetDetail, status_code=status.HTTP_201_CREATED,
+    responses={201: {"description": "Started", "links": _FLEET_LINKS}, **error_responses(404, 422)},
+)
 def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> FleetDetail:
     """Start a live fleet: robots on the layout's 'R' cells acting on the policy, humans on its 'H' cells."""
     fleet = service.create_fleet(session, body, state.settings, state.owner)
@@ -27,8 +35,8 @@ def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
     return service.list_fleets(session, state.settings)
 
 
-@router.get("/{fleet_id}", response_model=FleetDetail)
-def get_fleet(fleet_id: int, session: SessionDep, state: StateDep) -> FleetDetail:
+@router.get("/{fleet_id}", response_model=FleetDetail, responses=error_responses(404, 422))
+def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> FleetDetail:
     return service.fleet_detail(session, fleet_id, state.settings)
 
 
@@ -45,7 +53,7 @@ def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any]
 
 
 @router.websocket("/{fleet_id}/stream")
-async def stream(websocket: WebSocket, fleet_id: int) -> None:
+async def stream(websocket: WebSocket, fleet_id: PathId) -> None:
     """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick."""
     state: AppState = websocket.app.state.warehouse
     await websocket.accept()

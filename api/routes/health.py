@@ -3,12 +3,13 @@
 from fastapi import APIRouter
 
 from api.deps import SessionDep
+from api.errors import error_responses
 from api.schemas import Health
 from api.services import health as service
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", response_model=Health)
+@router.get("/healthz", response_model=Health, responses=error_responses(413, 503))
 def healthz(session: SessionDep) -> Health:
     return Health(database=service.database_dialect(session), version="0.1.0")

@@ -4,21 +4,42 @@ from datetime import datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response, status
+from pydantic import Field, WithJsonSchema
 
-from api.deps import ApiKeyDep, SessionDep, StateDep
-from api.schemas import TaskCreate, TaskDetail, TaskOut, TaskPage
+from api.deps import ApiKeyDep, PathId, SessionDep, StateDep
+from api.errors import error_responses
+from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskOut, TaskPage
 from api.services import tasks as service
+from warehouse.fleet import TASK_STATUSES
 
-router = APIRouter(prefix="/tasks", tags=["tasks"], dependencies=[ApiKeyDep])
+router = APIRouter(prefix="/tasks", tags=["tasks"], dependencies=[ApiKeyDep], responses=error_responses(401, 413, 503))
+
+_TASK_LINKS = {
+    "GetTask": {"operationId": "get_task", "parameters": {"task_id": "$response.body#/id"}, "description": "The task and its history."},
+    "CancelTask": {"operationId": "cancel_task", "parameters": {"task_id": "$response.body#/id"}, "description": "Cancel the task."},
+}
+_ONE_STATUS = "|".join(TASK_STATUSES)
+STATUS_PATTERN = f"^(?:{_ONE_STATUS}|)(?:,(?:{_ONE_STATUS}|))*$"
+# The pattern is stated in the document; the service checks it and names the unknown status.
+StatusList = Annotated[str, Field(max_length=200), WithJsonSchema({"type": "string", "pattern": STATUS_PATTERN, "maxLength": 200})]
 
 
-@router.post("", response_model=TaskOut, status_code=status.HTTP_201_CREATED)
+@router.post(
+    "", response_model=TaskOut, status_code=status.HTTP_201_CREATED,
+    responses={
+        201: {"description": "Stored and queued", "links": _TASK_LINKS},
+        200: {"model": TaskOut, "description": "The task a repeated Idempotency-Key names", "links": _TASK_LINKS},
+        **error_responses(404, 409, 422),
+    },
+)
 def create_task(
     body: TaskCreate,
     session: SessionDep,
     state: StateDep,
     response: Response,
-    idempotency_key: Annotated[str | None, Header(alias="Idempotency-Key")] = None,
+    idempotency_key: Annotated[
+        str | None, Header(alias="Idempotency-Key", min_length=1, max_length=200, description="Retries with the same key and body return the first task.")
+    ] = None,
 ) -> TaskOut:
     """Queue a delivery from `desk` to `goal`. Stored before the answer; a repeated Idempotency-Key returns the first task (200)."""
     task, created = service.create_task(session, body, state.settings, idempotency_key)
@@ -29,15 +50,20 @@ def create_task(
     return TaskOut.model_validate(task)
 
 
-@router.get("", response_model=TaskPage)
+@router.get("", response_model=TaskPage, responses=error_responses(422))
 def list_tasks(
     session: SessionDep,
-    status_: Annotated[list[str] | None, Query(alias="status", description="One or more statuses (repeat, or comma-separated)")] = None,
-    fleet_id: int | None = None,
-    robot_id: int | None = None,
-    created_after: datetime | None = None,
-    created_before: datetime | None = None,
-    cursor: str | None = None,
+    status_: Annotated[
+        list[StatusList] | None,
+        Query(alias="status", max_length=20, description=f"One or more of {', '.join(TASK_STATUSES)} (repeat, or comma-separated)"),
+    ] = None,
+    fleet_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
+    robot_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
+    created_after: Annotated[datetime | None, Query(description="ISO 8601 with a timezone")] = None,
+    created_before: Annotated[datetime | None, Query(description="ISO 8601 with a timezone")] = None,
+    cursor: Annotated[
+        str | None, Query(max_length=200, description="A `next_cursor` of an earlier page; empty or omitted: the first page.")
+    ] = None,
     limit: Annotated[int, Query(ge=1, le=service.MAX_PAGE)] = 50,
 ) -> TaskPage:
     return service.list_tasks(
@@ -46,11 +72,12 @@ def list_tasks(
     )
 
 
-@router.get("/{task_id}", response_model=TaskDetail)
-def get_task(task_id: int, session: SessionDep) -> TaskDetail:
+@router.get("/{task_id}", response_model=TaskDetail, responses=error_responses(404, 422))
+def get_task(task_id: PathId, session: SessionDep) -> TaskDetail:
     return service.task_detail(session, task_id)
 
 
-@router.post("/{task_id}/cancel", response_model=TaskOut)
-def cancel_task(task_id: int, session: SessionDep) -> TaskOut:
+@router.post("/{task_id}/cancel", response_model=TaskOut, responses=error_responses(404, 409, 422))
+def cancel_task(task_id: PathId, session: SessionDep) -> TaskOut:
+    """Cancel a task that has not finished (again: harmless, 200); a finished task is 409."""
     return TaskOut.model_validate(service.cancel_task(session, task_id))

@@ -26,7 +26,9 @@ from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
 
 from api.db import Database, DatabaseBusy, utcnow
+from api.errors import public_message
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
 from api.services.fleets import stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
@@ -164,7 +166,10 @@ class FleetRuntime(threading.Thread):
             # A baseline fleet started from a layout alone has no policy; one started from a policy keeps it.
             policy = self.cache.policy(s, fleet.policy_id) if fleet.policy_id is not None else None
             if fleet.tick_rate_hz is not None:
-                self.rate = fleet.tick_rate_hz
+                rate = fleet.tick_rate_hz
+                if not (rate == 0 or MIN_TICK_RATE_HZ <= rate <= MAX_TICK_RATE_HZ):  # NaN fails both
+                    raise ValueError(f"tick_rate_hz {rate!r} cannot run: it must be 0 or between {MIN_TICK_RATE_HZ} and {MAX_TICK_RATE_HZ:g}")
+                self.rate = rate
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
             self._robot_ids = [r.id for r in rows]
             held = [r.task_id for r in rows if r.task_id is not None]
@@ -215,7 +220,7 @@ class FleetRuntime(threading.Thread):
             self._run()
         except Exception as exc:  # a fleet that cannot run is taken out of service with the reason, the others go on
             log.exception("fleet %s cannot run", self.fleet_id)
-            self.error = f"{'could not start' if self.sim is None else 'stopped'}: {type(exc).__name__}: {exc}"
+            self.error = f"{'could not start' if self.sim is None else 'stopped'}: {public_message(exc)}"
             self._mark_error(self.error)
         finally:
             self.ready.set()
@@ -246,7 +251,7 @@ class FleetRuntime(threading.Thread):
                     log.exception("fleet %s: tick failed (%d of %d)", self.fleet_id, failures, MAX_TICK_FAILURES)
                     if failures >= MAX_TICK_FAILURES:
                         raise
-                self.error = str(exc)
+                self.error = public_message(exc)
                 if self.stop_event.wait(0.5):
                     return
                 # The sim may be ahead of what was committed: start again from the database.

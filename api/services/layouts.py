@@ -48,7 +48,7 @@ def store_layout(session: Session, layout: Layout, name: str | None = None) -> t
     return row, True
 
 
-def create_layout(session: Session, text: str, name: str | None, max_cells: int) -> tuple[LayoutRow, bool]:
+def create_layout(session: Session, text: str, name: str | None, max_cells: int = 250_000) -> tuple[LayoutRow, bool]:
     check_layout_size(text, max_cells)
     layout = parse_or_422(text)
     row, created = store_layout(session, layout, name or "custom")

@@ -123,7 +123,9 @@ def _check_text(text: str, where: str) -> None:
         raise Invalid("is not valid Unicode (unpaired surrogate)", field=where) from None
 
 
-def validate_policy(data: bytes, settings: Settings, layout_text: str | None = None) -> Policy:
+def validate_policy(data: bytes, settings: Settings | None = None, layout_text: str | None = None) -> Policy:
+    """The policy in `data`, or Invalid naming the field at fault (limits from `settings`, the defaults when None)."""
+    settings = settings if settings is not None else Settings.model_construct()
     if not data:
         raise Invalid("the uploaded file is empty", field="file")
     check_archive(data, settings.max_policy_inflated_bytes)
@@ -164,7 +166,9 @@ def store_policy(session: Session, data: bytes, policy: Policy, name: str | None
     return row, True
 
 
-def upload_policy(session: Session, data: bytes, name: str | None, layout_id: int | None, settings: Settings) -> tuple[PolicyRow, bool]:
+def upload_policy(
+    session: Session, data: bytes, name: str | None, layout_id: int | None, settings: Settings | None = None
+) -> tuple[PolicyRow, bool]:
     layout_text = get_layout(session, layout_id).text if layout_id is not None else None
     session.rollback()  # SQLite: no write lock held while the file is inflated and checked
     policy = validate_policy(data, settings, layout_text)

@@ -10,7 +10,7 @@ import base64
 import binascii
 import hashlib
 import json
-from datetime import datetime
+from datetime import UTC, datetime
 
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 from api.db import utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
-from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
+from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
 from api.settings import Settings
 from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 
@@ -99,11 +99,21 @@ def decode_cursor(cursor: str) -> int:
     try:
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
         value = json.loads(raw)["after"]
-    except (binascii.Error, ValueError, KeyError, TypeError, UnicodeDecodeError):
+    except (binascii.Error, ValueError, KeyError, TypeError, UnicodeDecodeError, RecursionError):
         raise Invalid("not a cursor this service issued", field="cursor") from None
-    if not isinstance(value, int):
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_ID:
         raise Invalid("not a cursor this service issued", field="cursor")
     return value
+
+
+def _utc_bound(value: datetime, name: str) -> datetime | bool:
+    """`value` in UTC; or, when UTC cannot hold it (beyond year 1 or 9999), whether it lies after every timestamp."""
+    if value.tzinfo is None:
+        raise Invalid("must include a timezone (e.g. 2024-01-01T00:00:00Z)", field=name)
+    try:
+        return value.astimezone(UTC)
+    except OverflowError:
+        return value.year > 1
 
 
 def list_tasks(
@@ -120,6 +130,7 @@ def list_tasks(
     """Tasks oldest first, filtered; `next_cursor` continues after the last one returned."""
     if not 1 <= limit <= MAX_PAGE:
         raise Invalid(f"must be between 1 and {MAX_PAGE}", field="limit")
+    after_id = decode_cursor(cursor) if cursor else None  # an empty cursor is the first page
     query = select(TaskRow)
     if status:
         wanted = [s for part in status for s in part.split(",") if s]
@@ -131,15 +142,20 @@ def list_tasks(
         query = query.where(TaskRow.fleet_id == fleet_id)
     if robot_id is not None:
         query = query.where(TaskRow.robot_id == robot_id)
-    for name, value in (("created_after", created_after), ("created_before", created_before)):
-        if value is not None and value.tzinfo is None:
-            raise Invalid("must include a timezone (e.g. 2024-01-01T00:00:00Z)", field=name)
     if created_after is not None:
-        query = query.where(TaskRow.created_at >= created_after)
+        after = _utc_bound(created_after, "created_after")
+        if after is True:  # after the end of time: nothing
+            return TaskPage(items=[], next_cursor=None)
+        if isinstance(after, datetime):
+            query = query.where(TaskRow.created_at >= after)
     if created_before is not None:
-        query = query.where(TaskRow.created_at < created_before)
-    if cursor is not None:
-        query = query.where(TaskRow.id > decode_cursor(cursor))
+        before = _utc_bound(created_before, "created_before")
+        if before is False:  # before the start of time: nothing
+            return TaskPage(items=[], next_cursor=None)
+        if isinstance(before, datetime):
+            query = query.where(TaskRow.created_at < before)
+    if after_id is not None:
+        query = query.where(TaskRow.id > after_id)
     rows = list(session.scalars(query.order_by(TaskRow.id).limit(limit + 1)))
     more = len(rows) > limit
     rows = rows[:limit]

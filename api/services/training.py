@@ -18,11 +18,11 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from datetime import timedelta
 from functools import partial
 
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
-from api.errors import Conflict, Invalid, NotFound
+from api.errors import Conflict, Invalid, NotFound, TooMany, public_message
 from api.models import LayoutRow, TrainingRunRow
 from api.schemas import TrainingRunCreate
 from api.services.layouts import default_layout_row, get_layout
@@ -41,6 +41,10 @@ ACTIVE = ("queued", "running")
 def create_run(session: Session, body: TrainingRunCreate, settings: Settings, owner: str) -> TrainingRunRow:
     """Validate and store a queued run leased to this process. Commits."""
     layout = get_layout(session, body.layout_id) if body.layout_id is not None else default_layout_row(session)
+    for i, n in enumerate(body.episodes or ()):
+        if n > settings.max_training_episodes:
+            raise Invalid(f"{n} episodes: a stage may have at most {settings.max_training_episodes} (WAREHOUSE_MAX_TRAINING_EPISODES)",
+                          field=f"episodes.{i}")
     try:
         make_strategy(body.strategy, tuple(body.episodes) if body.episodes is not None else None)
     except ValueError as exc:
@@ -51,6 +55,12 @@ def create_run(session: Session, body: TrainingRunCreate, settings: Settings, ow
         raise Invalid(f"{body.robots} robots but the layout has {layout.n_robot_starts} robot start cells ('R')", field="robots")
     if body.humans is not None and body.humans > layout.n_human_starts:
         raise Invalid(f"{body.humans} humans but the layout has {layout.n_human_starts} human start cells ('H')", field="humans")
+    active = session.scalar(select(func.count()).select_from(TrainingRunRow).where(TrainingRunRow.status.in_(ACTIVE))) or 0
+    if active >= settings.max_queued_training_runs:
+        raise TooMany(
+            f"{active} training runs are queued or running, the most the service takes (WAREHOUSE_MAX_QUEUED_TRAINING_RUNS); "
+            "retry when one has finished", field=None,
+        )
     now = utcnow()
     run = TrainingRunRow(
         layout_id=layout.id, strategy=body.strategy, episodes=body.episodes, seed=body.seed, robots=body.robots,
@@ -177,10 +187,12 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             layout_id = run.layout_id
         last = [0.0]
         cancelled = [False]
+        latest: list[Progress | None] = [None]
 
         def on_progress(p: Progress) -> bool:
             if os.getppid() != parent_pid:
                 raise _Abandon("the service process that started this run is gone")
+            latest[0] = p  # written below at most every PROGRESS_SECONDS, and always at the end
             now_s = time.monotonic()
             if now_s - last[0] < PROGRESS_SECONDS:
                 return cancelled[0]
@@ -205,27 +217,36 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             log.warning("training run %s abandoned: %s", run_id, exc)
             return "abandoned"
         except Exception as exc:
+            log.exception("training run %s failed", run_id)
             with db.transaction() as s:
-                _finish(s, run_id, owner, "failed", error=f"{type(exc).__name__}: {exc}")
+                _finish(s, run_id, owner, "failed", error=public_message(exc), **_progress_values(latest[0]))
             return "failed"
         with db.transaction() as s:
             if result.cancelled:
-                _finish(s, run_id, owner, "cancelled")
+                _finish(s, run_id, owner, "cancelled", **_progress_values(latest[0]))
                 return "cancelled"
             data = policy.to_bytes()
             row, _ = store_policy(s, data, policy, f"run{run_id}-{strategy}-seed{seed}", training_run_id=run_id)
             if row.layout_id != layout_id:  # pragma: no cover - same text, same row
                 log.warning("training run %s: policy layout %s differs from run layout %s", run_id, row.layout_id, layout_id)
-            final: dict[str, object] = {}
-            if result.stages:
+            final = _progress_values(latest[0])
+            if result.stages:  # the trained result itself is the truth for where the run ended
                 last_stage = result.stages[-1]
-                final = {"stage_index": len(result.stages) - 1, "stage": int(last_stage.spec.stage),
-                         "episode": len(last_stage.success), "stage_episodes": last_stage.spec.episodes,
-                         "moving_success": last_stage.final_success}
+                final.update(stage_index=len(result.stages) - 1, stage=int(last_stage.spec.stage),
+                             episode=len(last_stage.success), stage_episodes=last_stage.spec.episodes,
+                             moving_success=last_stage.final_success)
             _finish(s, run_id, owner, "succeeded", policy_id=row.id, **final)
         return "succeeded"
     finally:
         db.dispose()
+
+
+def _progress_values(p: Progress | None) -> dict[str, object]:
+    """The columns of the last progress report (the final state of the run, not the last one written)."""
+    if p is None:
+        return {}
+    return {"stage_index": p.stage_index, "stage": p.stage, "episode": p.episode, "stage_episodes": p.episodes,
+            "epsilon": float(p.epsilon), "moving_success": float(p.moving_success)}
 
 
 def _finish(s: Session, run_id: int, owner: str, status: str, **values: object) -> None:

@@ -43,6 +43,47 @@ def test_bad_training_requests(client, row_counts, body, code, field):
     before = row_counts()
     r = client.post("/training-runs", json=body)
     assert r.status_code == code, r.text
-    assert r.json()["field"] == field
+    assert r.json()["field"].split(".")[0] == field  # a stage's count is named by its index: episodes.1
     assert row_counts() == before
     assert client.get("/training-runs/5").status_code == 404
+
+
+def test_a_finished_run_stores_its_final_progress(client, db_url, monkeypatch):
+    """The record of a finished run shows where it ended (episode, epsilon), not the last report written mid-run.
+
+    The worker writes progress at most every PROGRESS_SECONDS; with that made longer than the run, only the first
+    report is written on the way, so the final record can only be right if the end itself is stored.
+    """
+    import os
+    from datetime import UTC, datetime, timedelta
+
+    from api.db import Database
+    from api.models import TrainingRunRow
+    from api.services import training
+    from curricula.train import train_policy
+    from warehouse.layout import default_layout
+
+    episodes = [20, 20, 20, 40]
+    db = Database(db_url)
+    try:
+        with db.transaction() as s:  # a run owned by this test, so the service's supervisor leaves it alone
+            layout_id = training.default_layout_row(s).id
+            row = TrainingRunRow(layout_id=layout_id, strategy="tl-cl", episodes=episodes, seed=5, status="queued",
+                                 owner="this-test", lease_until=datetime.now(UTC) + timedelta(hours=1))
+            s.add(row)
+            s.flush()
+            run_id = row.id
+    finally:
+        db.dispose()
+    monkeypatch.setattr(training, "PROGRESS_SECONDS", 3600.0)
+    assert training.run_training(db_url, run_id, "this-test", os.getppid()) == "succeeded"
+    done = client.get(f"/training-runs/{run_id}").json()
+    # The same run trained again (runs are deterministic): its last progress report is the final state.
+    reports = []
+    train_policy(default_layout(), "tl-cl", tuple(episodes), seed=5, on_progress=reports.append)
+    first, last = reports[0], reports[-1]
+    assert first.epsilon != last.epsilon  # otherwise a stale record could not be told apart
+    assert (last.stage_index, last.stage, last.episode, last.episodes) == (3, 4, 40, 40)
+    assert (done["stage_index"], done["stage"], done["episode"], done["stage_episodes"]) == (3, 4, 40, 40)
+    assert done["epsilon"] == pytest.approx(last.epsilon)
+    assert done["moving_success"] == pytest.approx(last.moving_success)
