@@ -84,9 +84,19 @@ def _operation_id(route: APIRoute) -> str:
 
 
 def _with_settings(spec: dict[str, Any], settings: Settings) -> dict[str, Any]:
-    """The limits in force where the document states them (a stage's episodes: WAREHOUSE_MAX_TRAINING_EPISODES)."""
-    episodes = spec.get("components", {}).get("schemas", {}).get("TrainingRunCreate", {}).get("properties", {}).get("episodes", {})
+    """The document as the service behaves: the limits in force, and form fields as forms carry them."""
+    schemas = spec.get("components", {}).get("schemas", {})
+    episodes = schemas.get("TrainingRunCreate", {}).get("properties", {}).get("episodes", {})
     for branch in episodes.get("anyOf", []):
         if branch.get("type") == "array":
-            branch["items"]["maximum"] = settings.max_training_episodes
+            branch["items"]["maximum"] = settings.max_training_episodes  # WAREHOUSE_MAX_TRAINING_EPISODES
+    # A multipart form has no null: an optional field is one left out (FastAPI writes `anyOf [..., null]`).
+    for name, schema in schemas.items():
+        if not name.startswith("Body_"):
+            continue
+        for key, prop in schema.get("properties", {}).items():
+            branches = [b for b in prop.get("anyOf", []) if b.get("type") != "null"]
+            if "anyOf" in prop and len(branches) == 1:
+                rest = {k: v for k, v in prop.items() if k not in ("anyOf", "default")}
+                schema["properties"][key] = {**branches[0], **rest}
     return spec

@@ -101,7 +101,7 @@ class ErrorBody(BaseModel):
 
 
 _DESCRIPTIONS = {
-    400: "Malformed request",
+    400: "Malformed request: the body could not be read (not UTF-8 JSON text, or not a well-formed form)",
     401: "Missing or wrong API key",
     403: "The key may not do this",
     404: "No such resource (an id in the path or body names nothing)",
@@ -174,6 +174,8 @@ def install_error_handlers(app: FastAPI) -> None:
         # Unknown routes (404), methods a route does not have (405, with Allow), a body past its limit (413).
         if isinstance(exc, BodyTooLarge):
             return JSONResponse(_body(f"body: {exc.detail}", "body"), status_code=413, headers={"Connection": "close"})
+        if exc.status_code == 400 and exc.detail == "There was an error parsing the body":  # FastAPI's, for undecodable bytes
+            return JSONResponse(_body("body: could not be read (not UTF-8 JSON text, or not a well-formed form)", "body"), status_code=400)
         headers = dict(exc.headers or {})
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(_allowed_methods(request))

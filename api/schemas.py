@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     Strict,
@@ -43,9 +45,29 @@ MIN_TICK_RATE_HZ = 0.1
 MAX_TICK_RATE_HZ = 1000.0
 NO_NUL = r"^[^\x00]*$"
 
-Id = Annotated[int, Strict(), Field(ge=1, le=MAX_ID)]
-Count = Annotated[int, Strict(), Field(ge=0, le=MAX_COUNT)]
-Seed = Annotated[int, Strict(), Field(ge=0, le=MAX_INT32)]
+def _json_integer(value: Any) -> Any:
+    """JSON Schema's integer: a number without a fractional part (2 or 2.0); never a boolean or a string."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PydanticCustomError("int_type", "Input should be a valid integer (a JSON number, not {kind})",
+                                  {"kind": "a boolean" if isinstance(value, bool) else type(value).__name__})
+    return value
+
+
+JsonInt = Annotated[int, BeforeValidator(_json_integer)]
+
+
+def _date_time_text(value: Any) -> Any:
+    """A date-time as text (pydantic would also read a bare number such as 0.5 as a Unix time)."""
+    if isinstance(value, int | float) or (isinstance(value, str) and re.fullmatch(r"\s*[-+]?[\d.]+([eE][-+]?\d+)?\s*", value)):
+        raise PydanticCustomError("datetime_type", "Input should be an ISO 8601 date-time with a timezone, not a number")
+    return value
+
+
+DateTimeText = Annotated[datetime, BeforeValidator(_date_time_text)]
+"""An integer as JSON Schema defines one (2.0 counts, true and "2" do not); lax int then refuses 2.5."""
+Id = Annotated[JsonInt, Field(ge=1, le=MAX_ID)]
+Count = Annotated[JsonInt, Field(ge=0, le=MAX_COUNT)]
+Seed = Annotated[JsonInt, Field(ge=0, le=MAX_INT32)]
 Name = Annotated[str, Field(max_length=NAME_LENGTH, pattern=NO_NUL)]
 
 
@@ -75,7 +97,12 @@ class Health(BaseModel):
 
 
 # ---------------------------------------------------------------- layouts
+EXAMPLE_LAYOUT = "D..D.\nR...R\n.#.#.\n.G.G.\nH...H"
+
+
 class LayoutCreate(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"text": EXAMPLE_LAYOUT, "name": "small"}]})
+
     text: str = Field(
         max_length=MAX_LAYOUT_TEXT, pattern=NO_NUL,
         description="The layout in the ASCII format of warehouse.layout ('.', '#', 'D', 'G', 'R', 'H'); "
@@ -120,15 +147,17 @@ class PolicyDetail(PolicyOut):
 
 # ---------------------------------------------------------------- training
 class TrainingRunCreate(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"strategy": "rl", "episodes": [20], "seed": 0}]})
+
     layout_id: Id | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
     strategy: Strategy = "tl-cl"
-    episodes: list[Annotated[int, Strict(), Field(ge=1, le=MAX_EPISODES)]] | None = Field(
+    episodes: list[Annotated[JsonInt, Field(ge=1, le=MAX_EPISODES)]] | None = Field(
         default=None, min_length=1, max_length=4,
         description="Episodes per stage (one count per stage of the strategy: 1 for rl, 2 for tl, 4 for the others), "
         "each at most WAREHOUSE_MAX_TRAINING_EPISODES; the thesis schedule when omitted.",
     )
     seed: Seed = 0
-    robots: Annotated[int, Strict(), Field(ge=1, le=MAX_COUNT)] | None = None
+    robots: Annotated[JsonInt, Field(ge=1, le=MAX_COUNT)] | None = None
     humans: Count | None = None
 
 
@@ -161,6 +190,7 @@ class FleetCreate(BaseModel):
     # Either a policy, or the baseline planner with a layout (field order matters: each check reads the fields before it).
     model_config = ConfigDict(
         json_schema_extra={
+            "examples": [{"planner": "baseline", "layout_id": 1, "robots": 2, "humans": 1, "tick_rate_hz": 10}],
             "anyOf": [
                 {"required": ["policy_id"], "properties": {"policy_id": {"type": "integer"}}},
                 {"required": ["planner", "layout_id"],
@@ -183,7 +213,7 @@ class FleetCreate(BaseModel):
         description="With a policy: must be the policy's layout (the policy's layout when omitted). "
         "Required with planner 'baseline' and no policy.",
     )
-    robots: Annotated[int, Strict(), Field(ge=1, le=MAX_COUNT)] = 3
+    robots: Annotated[JsonInt, Field(ge=1, le=MAX_COUNT)] = 3
     humans: Count = 2
     tick_rate_hz: TickRate | None = Field(
         default=None, description=f"Ticks per second: 0 = as fast as possible, else {MIN_TICK_RATE_HZ} to {MAX_TICK_RATE_HZ:g}; "
@@ -255,10 +285,12 @@ class FleetDetail(FleetOut):
 
 # ---------------------------------------------------------------- tasks
 class TaskCreate(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"fleet_id": 1, "desk": 0, "goal": 1, "priority": 0}]})
+
     fleet_id: Id
-    desk: int = Field(ge=0, le=MAX_INT32, strict=True, description="Desk number in the layout's reading order, from 0.")
-    goal: int = Field(ge=0, le=MAX_INT32, strict=True, description="Goal number in the layout's reading order, from 0.")
-    priority: int = Field(default=0, ge=-1_000_000, le=1_000_000, strict=True, description="Higher goes first.")
+    desk: JsonInt = Field(ge=0, le=MAX_INT32, description="Desk number in the layout's reading order, from 0.")
+    goal: JsonInt = Field(ge=0, le=MAX_INT32, description="Goal number in the layout's reading order, from 0.")
+    priority: JsonInt = Field(default=0, ge=-1_000_000, le=1_000_000, description="Higher goes first.")
 
 
 class TaskOut(ORMModel):

@@ -21,7 +21,7 @@ _FLEET_LINKS = {
 
 @router.post(
     "", response_model=FleetDetail, status_code=status.HTTP_201_CREATED,
-    responses={201: {"description": "Started", "links": _FLEET_LINKS}, **error_responses(404, 422)},
+    responses={201: {"description": "Started", "links": _FLEET_LINKS}, **error_responses(400, 404, 422)},
 )
 def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> FleetDetail:
     """Start a live fleet: robots on the layout's 'R' cells acting on the policy, humans on its 'H' cells."""

@@ -23,7 +23,7 @@ _LAYOUT_LINKS = {
     responses={
         201: {"description": "Stored", "links": _LAYOUT_LINKS},
         200: {"model": LayoutDetail, "description": "The same text was stored before: that layout", "links": _LAYOUT_LINKS},
-        **error_responses(422),
+        **error_responses(400, 422),
     },
 )
 def create_layout(body: LayoutCreate, session: SessionDep, state: StateDep, response: Response) -> LayoutDetail:

@@ -23,7 +23,7 @@ _POLICY_LINKS = {
     responses={
         201: {"description": "Stored", "links": _POLICY_LINKS},
         200: {"model": PolicyDetail, "description": "The same bytes were stored before: that policy", "links": _POLICY_LINKS},
-        **error_responses(404, 422),
+        **error_responses(400, 404, 422),
     },
 )
 def upload_policy(

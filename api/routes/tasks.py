@@ -1,6 +1,5 @@
 """/tasks: delivery requests, their history, and cancellation."""
 
-from datetime import datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response, status
@@ -8,7 +7,7 @@ from pydantic import Field, WithJsonSchema
 
 from api.deps import ApiKeyDep, PathId, SessionDep, StateDep
 from api.errors import error_responses
-from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskOut, TaskPage
+from api.schemas import MAX_ID, DateTimeText, TaskCreate, TaskDetail, TaskOut, TaskPage
 from api.services import tasks as service
 from warehouse.fleet import TASK_STATUSES
 
@@ -29,7 +28,7 @@ StatusList = Annotated[str, Field(max_length=200), WithJsonSchema({"type": "stri
     responses={
         201: {"description": "Stored and queued", "links": _TASK_LINKS},
         200: {"model": TaskOut, "description": "The task a repeated Idempotency-Key names", "links": _TASK_LINKS},
-        **error_responses(404, 409, 422),
+        **error_responses(400, 404, 409, 422),
     },
 )
 def create_task(
@@ -59,8 +58,8 @@ def list_tasks(
     ] = None,
     fleet_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     robot_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
-    created_after: Annotated[datetime | None, Query(description="ISO 8601 with a timezone")] = None,
-    created_before: Annotated[datetime | None, Query(description="ISO 8601 with a timezone")] = None,
+    created_after: Annotated[DateTimeText | None, Query(description="ISO 8601 with a timezone")] = None,
+    created_before: Annotated[DateTimeText | None, Query(description="ISO 8601 with a timezone")] = None,
     cursor: Annotated[
         str | None, Query(max_length=200, description="A `next_cursor` of an earlier page; empty or omitted: the first page.")
     ] = None,

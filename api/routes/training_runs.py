@@ -17,7 +17,7 @@ _RUN_LINKS = {
 
 @router.post(
     "", response_model=TrainingRunOut, status_code=status.HTTP_202_ACCEPTED,
-    responses={202: {"description": "Queued", "links": _RUN_LINKS}, **error_responses(404, 422, 429)},
+    responses={202: {"description": "Queued", "links": _RUN_LINKS}, **error_responses(400, 404, 422, 429)},
 )
 def create_run(body: TrainingRunCreate, session: SessionDep, state: StateDep) -> TrainingRunOut:
     """Queue a training run (429 while WAREHOUSE_MAX_QUEUED_TRAINING_RUNS runs are queued or running)."""

@@ -128,15 +128,18 @@ def test_strings_are_bounded_at_the_schema_and_nul_nan_refused(client, policy_by
 
 # ---------------------------------------------------------------- strict integers, bounded numbers
 def test_integers_are_strict(client, make_fleet, row_counts):
+    """Integers as JSON Schema has them: 1 and 1.0 are integers; true, 1.5 and "1" are not."""
     fleet = make_fleet(robots=1, humans=0)
     before = row_counts()
-    for change, field in [({"desk": True}, "desk"), ({"desk": 1.0}, "desk"), ({"goal": "1"}, "goal"),
+    for change, field in [({"desk": True}, "desk"), ({"desk": 1.5}, "desk"), ({"goal": "1"}, "goal"),
                           ({"fleet_id": str(fleet["id"])}, "fleet_id"), ({"priority": False}, "priority")]:
         r = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 0, **change})
         assert r.status_code == 422 and r.json()["field"] == field, (change, r.text)
     r = client.post("/fleets", json={"policy_id": fleet["policy_id"], "robots": True})
     assert r.status_code == 422 and r.json()["field"] == "robots"
     assert row_counts() == before
+    r = client.post("/tasks", json={"fleet_id": float(fleet["id"]), "desk": 0.0, "goal": 1.0})
+    assert r.status_code == 201 and (r.json()["desk"], r.json()["goal"]) == (0, 1)
 
 
 def test_tick_rate_is_bounded(client, policy_bytes, row_counts):
