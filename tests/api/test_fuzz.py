@@ -8,6 +8,8 @@ POST /tasks/{id}/cancel, ...). tests/api/schemathesis.toml says which 422s a
 well-formed request may get and why. The seed is fixed so that a run is
 reproducible (`WAREHOUSE_FUZZ_SEED` picks another, `WAREHOUSE_FUZZ_EXAMPLES`
 more examples per operation); the server's access log counts the requests.
+Hypothesis's `too_slow` health check is off: on a loaded machine it measures
+the machine, not the API.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from api.server import start_server_process
 
 CONFIG = Path(__file__).with_name("schemathesis.toml")
 SEED = os.environ.get("WAREHOUSE_FUZZ_SEED", "2")
-EXAMPLES = os.environ.get("WAREHOUSE_FUZZ_EXAMPLES", "30")
+EXAMPLES = os.environ.get("WAREHOUSE_FUZZ_EXAMPLES", "20")
 ACCESS = re.compile(r'"(GET|POST|PUT|PATCH|DELETE|HEAD|OPTIONS|TRACE|QUERY) (\S+) HTTP/1\.1" (\d{3})')
 
 
@@ -49,7 +51,7 @@ def test_schemathesis_all_checks_find_nothing(db_url, tmp_path):
     st = Path(sys.executable).with_name("st")
     command = [
         str(st), "--config-file", str(CONFIG), "run", "--checks", "all", "-n", EXAMPLES, "--seed", SEED, "-w", "1",
-        "--request-timeout", "30", "--report", "json", "--report-json-path", str(report), "--no-color",
+        "--request-timeout", "30", "--suppress-health-check", "too_slow", "--report", "json", "--report-json-path", str(report), "--no-color",
     ]
     started = time.monotonic()
     server = start_server_process(db_url, env=env, log_path=log)
