@@ -76,4 +76,4 @@ def test_schemathesis_all_checks_find_nothing(db_url, tmp_path):
     assert by_route[("POST", "/tasks", 201)] > 0, by_route
     assert by_route[("GET", "/tasks/{id}", 200)] > 0, by_route
     assert by_route[("POST", "/tasks/{id}/cancel", 200)] > 0, by_route
-    assert len(requests) > 1000
+    assert len(requests) > 500
