@@ -6,14 +6,18 @@ import logging
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 from api.db import Database, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
+from api.limits import SizeLimits
 from api.metrics import Metrics, MetricsMiddleware
 from api.routes import ROUTERS
 from api.routes.pages import STATIC_DIR
@@ -37,9 +41,12 @@ The live dashboard is at [`/`](/); these docs are also at [`/redoc`](/redoc); Pr
 `WS /fleets/{fleet_id}/stream`: OpenAPI has no words for a WebSocket, so the
 stream is described here. Open `ws://HOST:PORT/fleets/{fleet_id}/stream` (`wss://` behind TLS). When the
 service has an API key, send it as the `X-API-Key` or `Authorization: Bearer`
-header; a browser, which cannot set headers on a WebSocket, may pass
-`?api_key=KEY` instead (the service's logs show that value as `***`). A
-missing or wrong key closes the connection with code 1008.
+header; a browser, which cannot set headers on a WebSocket, offers the
+subprotocols `["warehouse", "warehouse.api-key.KEY"]` (the service answers
+`warehouse`), or passes `?api_key=KEY` (the service's logs show that value as
+`[redacted]`). A missing or wrong key is accepted, sent one
+`{"type": "error", "status": 401, ...}` message and closed with code 1008; a
+key whose rate limit is spent gets code 1013.
 
 The server sends JSON text frames; the client sends nothing.
 
@@ -92,7 +99,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 log.info("database schema up to date (revision %s)", after)
             else:
                 log.info("migrations run: database schema upgraded from %s to %s", before or "an empty database", after)
-        db = Database(settings.database_url)
+        db = Database(settings.database_url, lock_timeout=settings.db_lock_timeout_seconds)
         owner = settings.instance_name or f"api-{uuid.uuid4().hex[:12]}"
         fleets = FleetManager(db, settings, owner, metrics)
         training = TrainingPool(settings, owner)
@@ -132,9 +139,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         dependencies=[Depends(require_json_body)],
         docs_url=None,  # served from the package by api.routes.pages (no CDN)
         redoc_url=None,
+        generate_unique_id_function=_operation_id,
     )
     app.state.metrics = metrics
     install_error_handlers(app)
+    app.add_middleware(SizeLimits, settings=settings)
     for router in ROUTERS:
         app.include_router(router)
     # The guard runs inside CORS, so that a browser's preflight (OPTIONS) is answered before it.
@@ -147,4 +156,38 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = _with_settings(
+                get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes,
+                            tags=app.openapi_tags), settings
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
+
+
+def _operation_id(route: APIRoute) -> str:
+    """The route function's name (create_task, get_task, ...): what OpenAPI links and generated clients refer to."""
+    return route.name
+
+
+def _with_settings(spec: dict[str, Any], settings: Settings) -> dict[str, Any]:
+    """The document as the service behaves: the limits in force, and form fields as forms carry them."""
+    schemas = spec.get("components", {}).get("schemas", {})
+    episodes = schemas.get("TrainingRunCreate", {}).get("properties", {}).get("episodes", {})
+    for branch in episodes.get("anyOf", []):
+        if branch.get("type") == "array":
+            branch["items"]["maximum"] = settings.max_training_episodes  # WAREHOUSE_MAX_TRAINING_EPISODES
+    # A multipart form has no null: an optional field is one left out (FastAPI writes `anyOf [..., null]`).
+    for name, schema in schemas.items():
+        if not name.startswith("Body_"):
+            continue
+        for key, prop in schema.get("properties", {}).items():
+            branches = [b for b in prop.get("anyOf", []) if b.get("type") != "null"]
+            if "anyOf" in prop and len(branches) == 1:
+                rest = {k: v for k, v in prop.items() if k not in ("anyOf", "default")}
+                schema["properties"][key] = {**branches[0], **rest}
+    return spec

@@ -6,13 +6,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Depends, Request, Security, WebSocketException, status
+from fastapi import Depends, Path, Request, Security, WebSocketException, status
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 from starlette.requests import HTTPConnection
 
 from api.db import Database
 from api.errors import Forbidden, ServiceError, TooManyRequests, Unauthorized
+from api.schemas import MAX_ID
 from api.services.keys import KeyStore, Principal, RateLimiter, Role, role_allows
 from api.settings import Settings
 
@@ -45,13 +46,24 @@ StateDep = Annotated[AppState, Depends(get_state)]
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    """A session per request; GET requests read without taking SQLite's write lock."""
+    """A session per request; GET requests read without taking SQLite's write lock.
+
+    Closed (its transaction rolled back unless committed, SQLite's write lock
+    released) as soon as the route function returns or raises, in a worker
+    thread (never on the event loop) and before the answer is sent
+    (scope="function"), whatever the answer is.
+    """
     state = get_state(request)
-    with state.db.session(read_only=request.method in ("GET", "HEAD")) as session:
+    session = state.db.session(read_only=request.method in ("GET", "HEAD"))
+    try:
         yield session
+    finally:
+        session.close()
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
+
+PathId = Annotated[int, Path(ge=1, le=MAX_ID, description="An id (1 to 2**31 - 1); an unknown one is 404.")]
 
 
 API_KEY_HEADER = APIKeyHeader(

@@ -23,10 +23,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy import insert, select, update
+from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
 
-from api.db import Database, utcnow
+from api.db import Database, DatabaseBusy, utcnow
+from api.errors import public_message
 from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
 from api.services.fleets import stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
@@ -67,8 +70,17 @@ class TickStats:
     """How long ago the next tick was due (0 while on schedule)."""
 
 
+MAX_TICK_FAILURES = 3
+"""Consecutive failed ticks (other than a busy or lost database) after which a fleet is out of service."""
+
+
 class LeaseLost(RuntimeError):
     """Another process took the fleet over: stop ticking it."""
+
+
+def is_transient(exc: BaseException) -> bool:
+    """A busy, locked or unreachable database: worth retrying as it is."""
+    return isinstance(exc, DatabaseBusy | OperationalError) or (isinstance(exc, DBAPIError) and exc.connection_invalidated)
 
 
 @dataclass
@@ -192,7 +204,10 @@ class FleetRuntime(threading.Thread):
             # A baseline fleet started from a layout alone has no policy; one started from a policy keeps it.
             policy = self.cache.policy(s, fleet.policy_id) if fleet.policy_id is not None else None
             if fleet.tick_rate_hz is not None:
-                self.rate = fleet.tick_rate_hz
+                rate = fleet.tick_rate_hz
+                if not (rate == 0 or MIN_TICK_RATE_HZ <= rate <= MAX_TICK_RATE_HZ):  # NaN fails both
+                    raise ValueError(f"tick_rate_hz {rate!r} cannot run: it must be 0 or between {MIN_TICK_RATE_HZ} and {MAX_TICK_RATE_HZ:g}")
+                self.rate = rate
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
             self._robot_ids = [r.id for r in rows]
             held = [r.task_id for r in rows if r.task_id is not None]
@@ -240,12 +255,17 @@ class FleetRuntime(threading.Thread):
     # ------------------------------------------------------------ the loop
     def run(self) -> None:
         try:
-            self.sim = self._load()
-        except Exception as exc:  # a fleet that cannot start is marked, the others go on
-            log.exception("fleet %s could not start", self.fleet_id)
-            self.error = f"could not start: {exc}"
+            self._run()
+        except Exception as exc:  # a fleet that cannot run is taken out of service with the reason, the others go on
+            log.exception("fleet %s cannot run", self.fleet_id)
+            self.error = f"{'could not start' if self.sim is None else 'stopped'}: {public_message(exc)}"
             self._mark_error(self.error)
+        finally:
             self.ready.set()
+
+    def _run(self) -> None:
+        self.sim = self._load_retrying()
+        if self.sim is None:  # stopped while the database was busy
             return
         self.ready.set()
         sim = self.sim
@@ -267,21 +287,33 @@ class FleetRuntime(threading.Thread):
         idle_period = 1.0 / self.settings.idle_tick_hz
         next_at = time.monotonic()
         self._next_due = next_at
+        failures = 0
         while not self.stop_event.is_set():
             started = time.monotonic()
             try:
                 active = self._tick_once(self.sim)
+                failures = 0
             except LeaseLost:
                 log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id, extra={"fleet_id": self.fleet_id})
                 return
-            except Exception as exc:  # a database hiccup: retry the tick after a pause
-                log.exception("fleet %s: tick failed", self.fleet_id)
-                self.error = str(exc)
+            except Exception as exc:
+                # A busy or lost database: retry for as long as it takes. Anything else: a few times, then
+                # the fleet is out of service (status "error") instead of failing the same way for ever.
+                if is_transient(exc):
+                    log.warning("fleet %s: tick not written (%s); retrying", self.fleet_id, exc)
+                else:
+                    failures += 1
+                    log.exception("fleet %s: tick failed (%d of %d)", self.fleet_id, failures, MAX_TICK_FAILURES)
+                    if failures >= MAX_TICK_FAILURES:
+                        raise
+                self.error = public_message(exc)
                 if self.stop_event.wait(0.5):
                     return
-                self.sim = self._reload_or_none()
+                # The sim may be ahead of what was committed: start again from the database.
+                self.sim = self._load_retrying()
                 if self.sim is None:
                     return
+                next_at = time.monotonic()
                 continue
             finished = time.monotonic()
             self._tick_times.append(finished)
@@ -302,12 +334,19 @@ class FleetRuntime(threading.Thread):
             else:
                 self._next_due = finished
 
-    def _reload_or_none(self) -> FleetSim | None:
-        try:
-            return self._load()
-        except Exception:
-            log.exception("fleet %s: reload failed", self.fleet_id)
-            return None
+    def _load_retrying(self) -> FleetSim | None:
+        """Load the fleet, waiting out a busy or unreachable database; None if stopped meanwhile."""
+        pause = 0.25
+        while True:
+            try:
+                return self._load()
+            except Exception as exc:
+                if not is_transient(exc):
+                    raise
+                log.warning("fleet %s: cannot load yet (%s); retrying in %.2f s", self.fleet_id, exc, pause)
+            if self.stop_event.wait(pause):
+                return None
+            pause = min(pause * 2, 5.0)
 
     def _mark_error(self, message: str) -> None:
         """A fleet that cannot start is taken out of service (status "error") rather than retried for ever."""
