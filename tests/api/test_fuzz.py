@@ -30,6 +30,7 @@ from api.server import start_server_process
 CONFIG = Path(__file__).with_name("schemathesis.toml")
 SEED = os.environ.get("WAREHOUSE_FUZZ_SEED", "2")
 EXAMPLES = os.environ.get("WAREHOUSE_FUZZ_EXAMPLES", "20")
+FUZZ_KEY = "fuzz-admin-key-0123456789"
 ACCESS = re.compile(r'"(GET|POST|PUT|PATCH|DELETE|HEAD|OPTIONS|TRACE|QUERY) (\S+) HTTP/1\.1" (\d{3})')
 
 
@@ -46,12 +47,14 @@ def test_schemathesis_all_checks_find_nothing(db_url, tmp_path):
         "WAREHOUSE_TICK_RATE_HZ": "0",
         "WAREHOUSE_MAX_TRAINING_EPISODES": "50",  # the fuzzer's training runs stay short
         "WAREHOUSE_LEASE_SECONDS": "2",
+        # With a key, the ignored_auth check sends every operation without it too and expects 401.
+        "WAREHOUSE_API_KEY": FUZZ_KEY,
     }
     report = tmp_path / "report.json"
     st = Path(sys.executable).with_name("st")
     command = [
         str(st), "--config-file", str(CONFIG), "run", "--checks", "all", "-n", EXAMPLES, "--seed", SEED, "-w", "1",
-        "--request-timeout", "30", "--suppress-health-check", "too_slow", "--report", "json", "--report-json-path", str(report), "--no-color",
+        "--request-timeout", "30", "-H", f"X-API-Key: {FUZZ_KEY}", "--suppress-health-check", "too_slow", "--report", "json", "--report-json-path", str(report), "--no-color",
     ]
     started = time.monotonic()
     server = start_server_process(db_url, env=env, log_path=log)
