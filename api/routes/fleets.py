@@ -3,7 +3,7 @@
 import asyncio
 from typing import Any
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, Response, WebSocket, WebSocketDisconnect, status
 from starlette.concurrency import run_in_threadpool
 
 from api.deps import ApiKeyDep, AppState, SessionDep, StateDep
@@ -20,6 +20,36 @@ def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> Fle
     fleet = service.create_fleet(session, body, state.settings, state.owner)
     state.fleets.start(fleet.id)
     return service.fleet_detail(session, fleet.id, state.settings)
+
+
+def _detail(state: AppState, fleet_id: int) -> FleetDetail:
+    with state.db.session(read_only=True) as s:
+        return service.fleet_detail(s, fleet_id, state.settings)
+
+
+@router.post("/{fleet_id}/stop", response_model=FleetDetail)
+def stop_fleet(fleet_id: int, state: StateDep) -> FleetDetail:
+    """Stop the fleet: it no longer ticks (across restarts too); its tasks in flight go back to the queue.
+
+    Queued tasks stay queued, and tasks may still be posted to it; they run when the fleet starts again.
+    Stopping a stopped fleet changes nothing.
+    """
+    service.stop_fleet(state.db, state.fleets, fleet_id)
+    return _detail(state, fleet_id)
+
+
+@router.post("/{fleet_id}/start", response_model=FleetDetail)
+def start_fleet(fleet_id: int, state: StateDep) -> FleetDetail:
+    """Start a stopped fleet (or one in error) where it stopped; starting a running fleet changes nothing."""
+    service.start_fleet(state.db, state.fleets, state.settings, state.owner, fleet_id)
+    return _detail(state, fleet_id)
+
+
+@router.delete("/{fleet_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_fleet(fleet_id: int, state: StateDep) -> Response:
+    """Delete a stopped fleet, its robots, its tasks and their history (409 unless stopped)."""
+    service.delete_fleet(state.db, state.fleets, fleet_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.get("", response_model=list[FleetOut])

@@ -1,13 +1,25 @@
-"""Live fleets: one thread per fleet ticks its `FleetSim` and writes every tick to the database.
+"""Live fleets: one thread per fleet ticks its `FleetSim` in memory and writes it to the database.
 
 The sim is rebuilt from the fleet row (planner, policy if any, layout), its robots and
-their tasks, so a fleet comes back after a restart exactly as it was created.
+their tasks, so a fleet comes back after a restart as it was last written.
 
-Each tick is one transaction: the task status changes (each an UPDATE
-conditioned on the status the fleet last saw, so a cancel from another
-request or process always wins), their events, the robots and the fleet row
-(conditioned on this process still owning the fleet's lease). After the
-commit, the tick is published to the WebSocket subscribers of this process.
+A tick that changes a task status is written at once, in one transaction:
+the fleet row first (conditioned on this process still owning the fleet's
+lease and the fleet still running, so a stop or a takeover always wins),
+then the task status changes (each an UPDATE conditioned on the status the
+fleet last saw, so a cancel from another request or process always wins),
+their events, and the robots whose row changed. A tick without a task
+change is written only as a periodic snapshot (every
+`Settings.snapshot_seconds`): robot and human positions, counters, the tick
+number and the random generator's state. A crash can thus lose the last
+second of positions but never a task change, and the robot rows committed
+with a task change always agree with it.
+
+The fleet reads its queued tasks when told a task arrived (`FleetManager.notify`),
+while the last read may have left some behind, and otherwise every
+`Settings.task_poll_seconds` (tasks posted to another process); an idle fleet
+does no database work between snapshots. After each tick, it is published to
+the WebSocket subscribers of this process.
 """
 
 from __future__ import annotations
@@ -47,7 +59,10 @@ log = logging.getLogger("api.fleets")
 
 
 class LeaseLost(RuntimeError):
-    """Another process took the fleet over: stop ticking it."""
+    """Another process took the fleet over, or the fleet was stopped: stop ticking it."""
+
+
+RobotValues = tuple[int, int | None, int, int, int, int, int, int, int, int, int, int]
 
 
 @dataclass
@@ -113,12 +128,18 @@ class FleetRuntime(threading.Thread):
         self.cache = cache
         self.stop_event = threading.Event()
         self.wake = threading.Event()
+        self.pending = threading.Event()
+        """Set when a task for this fleet arrived: read the queue on the next tick."""
         self.ready = threading.Event()
         self.error: str | None = None
         self.sim: FleetSim | None = None
         self.layout: Layout | None = None
         self.rate = settings.tick_rate_hz
         self._robot_ids: list[int] = []
+        self._written: list[RobotValues | None] = []
+        self._uncommitted: list[tuple[int, RobotValues]] = []
+        self._next_poll = 0.0
+        self._next_snapshot = 0.0
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
 
@@ -157,6 +178,7 @@ class FleetRuntime(threading.Thread):
                 self.rate = fleet.tick_rate_hz
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
             self._robot_ids = [r.id for r in rows]
+            self._written = [None] * len(rows)
             held = [r.task_id for r in rows if r.task_id is not None]
             tasks = {t.id: t for t in s.scalars(select(TaskRow).where(TaskRow.id.in_(held)))} if held else {}
             robots: list[RobotState] = []
@@ -182,6 +204,8 @@ class FleetRuntime(threading.Thread):
                 sim.set_rng_state(fleet.rng_state)
             self._reconcile(s, sim)
         self.layout = layout
+        self._next_poll = 0.0  # read the queue on the first tick
+        self._next_snapshot = time.monotonic() + self.settings.snapshot_seconds
         return sim
 
     def _reconcile(self, s: Session, sim: FleetSim) -> None:
@@ -210,23 +234,32 @@ class FleetRuntime(threading.Thread):
             self.ready.set()
             return
         self.ready.set()
+        try:
+            self._loop()
+        except LeaseLost:
+            log.info("fleet %s: lease lost (stopped, or another process runs it now)", self.fleet_id)
+            return
+        self._final_write()
+
+    def _loop(self) -> None:
+        """Tick until stopped; returns on a stop, raises LeaseLost when the fleet is no longer ours."""
         period = 1.0 / self.rate if self.rate > 0 else 0.0
         idle_period = 1.0 / self.settings.idle_tick_hz
         next_at = time.monotonic()
         while not self.stop_event.is_set():
-            try:
-                active = self._tick_once(self.sim)
-            except LeaseLost:
-                log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id)
+            sim = self.sim
+            if sim is None:
                 return
+            try:
+                active = self._tick_once(sim)
+            except LeaseLost:
+                raise
             except Exception as exc:  # a database hiccup: retry the tick after a pause
                 log.exception("fleet %s: tick failed", self.fleet_id)
                 self.error = str(exc)
                 if self.stop_event.wait(0.5):
                     return
                 self.sim = self._reload_or_none()
-                if self.sim is None:
-                    return
                 continue
             if period > 0:
                 next_at += period
@@ -238,6 +271,19 @@ class FleetRuntime(threading.Thread):
             elif not active:
                 self.wake.wait(idle_period)
                 self.wake.clear()
+
+    def _final_write(self) -> None:
+        """On a clean stop of this thread (a shutdown): write the last state, if the fleet is still ours and running."""
+        if self.sim is None:
+            return
+        try:
+            with self.db.session() as s, s.begin():
+                self._write(s, self.sim, [], utcnow())
+            self._committed()
+        except LeaseLost:
+            pass
+        except Exception:
+            log.exception("fleet %s: could not write its last snapshot", self.fleet_id)
 
     def _reload_or_none(self) -> FleetSim | None:
         try:
@@ -258,35 +304,82 @@ class FleetRuntime(threading.Thread):
             log.exception("fleet %s: could not record the error", self.fleet_id)
 
     def _tick_once(self, sim: FleetSim) -> bool:
-        """One tick: read what changed, compute, then write it all in one transaction.
+        """One tick: read what may have changed, compute, then write if a task changed or a snapshot is due.
 
         Reading happens outside the writing transaction (so SQLite's write lock
         is held only while writing); what changed in between is caught by the
         conditional updates. Returns whether the fleet has work (queued or in flight).
         """
-        with self.db.session(read_only=True) as s:
-            queued: list[QueuedTask] = []
-            n_idle = sim.idle_robots()
-            if n_idle:
-                rows = s.execute(
-                    select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts)
-                    .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
-                    .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
-                    .limit(n_idle)
-                ).all()
-                queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
-            held = sim.held_task_ids()
-            cancelled: set[int] = set()
-            if held:
-                cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
+        clock = time.monotonic()
+        n_idle = sim.idle_robots()
+        poll = n_idle > 0 and (self.pending.is_set() or clock >= self._next_poll)
+        held = sim.held_task_ids()
+        queued: list[QueuedTask] = []
+        cancelled: set[int] = set()
+        if poll or held:
+            with self.db.session(read_only=True) as s:
+                if poll:
+                    self.pending.clear()  # a task arriving from now on sets it again
+                    self._next_poll = clock + self.settings.task_poll_seconds
+                    rows = s.execute(
+                        select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts)
+                        .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
+                        .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
+                        .limit(n_idle)
+                    ).all()
+                    queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
+                    if len(rows) == n_idle:  # there may be more waiting: look again on the next tick
+                        self.pending.set()
+                if held:
+                    cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
         changes = sim.tick(queued, cancelled)
-        now = utcnow()
-        with self.db.session() as s, s.begin():
-            applied = self._apply_changes(s, sim, changes, now)
-            self._write_state(s, sim, now)
+        applied = changes
+        if changes or clock >= self._next_snapshot:
+            with self.db.session() as s, s.begin():
+                applied = self._write(s, sim, changes, utcnow())
+            self._committed()
+            self._next_snapshot = clock + self.settings.snapshot_seconds
         if self._subscribers:
             self._publish(self.snapshot(sim, applied))
         return sim.busy or bool(queued)
+
+    def _write(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
+        """The fleet row (which checks the lease), the task changes, then the robot rows that changed; returns the changes applied.
+
+        The fleet row is locked first, as a stop does, so the two never deadlock on PostgreSQL.
+        """
+        result = s.execute(
+            update(FleetRow)
+            .where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner, FleetRow.status == "running")
+            .values(tick=sim.tick_count, humans=list(sim.humans), rng_state=sim.rng_state(), collisions=sim.collisions, updated_at=now, error=None)
+        )
+        if getattr(result, "rowcount", 1) != 1:
+            s.rollback()
+            raise LeaseLost(str(self.fleet_id))
+        applied = self._apply_changes(s, sim, changes, now) if changes else []
+        values = [self._robot_values(r) for r in sim.robots]
+        dirty = [i for i, v in enumerate(values) if v != self._written[i]]
+        if dirty:
+            s.execute(update(RobotRow), [self._robot_params(i, values[i]) for i in dirty])
+        self._uncommitted = [(i, values[i]) for i in dirty]
+        return applied
+
+    def _committed(self) -> None:
+        """The transaction of `_write` committed: remember what the robot rows now hold."""
+        for i, v in self._uncommitted:
+            self._written[i] = v
+        self._uncommitted = []
+
+    @staticmethod
+    def _robot_values(r: RobotState) -> RobotValues:
+        return (r.cell, r.task.id if r.task else None, r.last_action, r.best_distance, r.stall, r.moves, r.waits,
+                r.fallbacks, r.step_asides, r.deliveries, r.collisions, r.index)
+
+    def _robot_params(self, i: int, v: RobotValues) -> dict[str, Any]:
+        return {
+            "id": self._robot_ids[i], "cell": v[0], "task_id": v[1], "last_action": v[2], "best_distance": v[3], "stall": v[4],
+            "moves": v[5], "waits": v[6], "fallbacks": v[7], "step_asides": v[8], "deliveries": v[9], "collisions": v[10],
+        }
 
     def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
         refused: set[int] = set()
@@ -317,28 +410,6 @@ class FleetRuntime(threading.Thread):
         if events:
             s.execute(insert(TaskEventRow), events)
         return applied
-
-    def _write_state(self, s: Session, sim: FleetSim, now: datetime) -> None:
-        result = s.execute(
-            update(FleetRow)
-            .where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner)
-            .values(tick=sim.tick_count, humans=list(sim.humans), rng_state=sim.rng_state(), collisions=sim.collisions, updated_at=now, error=None)
-        )
-        if getattr(result, "rowcount", 1) != 1:
-            s.rollback()
-            raise LeaseLost(str(self.fleet_id))
-        s.execute(
-            update(RobotRow),
-            [
-                {
-                    "id": self._robot_ids[r.index], "cell": r.cell, "task_id": r.task.id if r.task else None,
-                    "last_action": r.last_action, "best_distance": r.best_distance, "stall": r.stall,
-                    "moves": r.moves, "waits": r.waits, "fallbacks": r.fallbacks, "step_asides": r.step_asides,
-                    "deliveries": r.deliveries, "collisions": r.collisions,
-                }
-                for r in sim.robots
-            ],
-        )
 
     # ------------------------------------------------------------ views
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
@@ -404,10 +475,27 @@ class FleetManager:
         return dead
 
     def notify(self, fleet_id: int) -> None:
-        """A task arrived: wake an idle fleet now instead of at its next idle tick."""
+        """A task arrived: the fleet reads its queue on its next tick (and an idle fleet at rate 0 ticks now)."""
         rt = self.get(fleet_id)
         if rt is not None:
+            rt.pending.set()
             rt.wake.set()
+
+    def stop(self, fleet_id: int, timeout: float = 10.0) -> bool:
+        """End this process's thread of the fleet, if any; returns False if it is still running after `timeout` s."""
+        with self._lock:
+            rt = self._runtimes.pop(fleet_id, None)
+        if rt is None:
+            return True
+        rt.stop_event.set()
+        rt.wake.set()
+        if rt is not threading.current_thread():
+            rt.join(timeout)
+        if rt.is_alive():
+            with self._lock:  # keep it known, so that a start waits for it rather than running the fleet twice
+                self._runtimes.setdefault(fleet_id, rt)
+            return False
+        return True
 
     def stop_all(self, timeout: float = 5.0) -> list[int]:
         with self._lock:

@@ -3,20 +3,27 @@
 from __future__ import annotations
 
 from datetime import timedelta
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
-from api.db import utcnow
-from api.errors import Invalid, NotFound
-from api.models import FleetRow, LayoutRow, RobotRow, TaskRow
+from api.db import Database, utcnow
+from api.errors import Conflict, Invalid, NotFound
+from api.models import FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
 from warehouse.fleet import IDLE, IN_FLIGHT, PLANNERS, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
+
+if TYPE_CHECKING:
+    from api.services.fleet_runtime import FleetManager
+
+RUNNING, STOPPED, ERROR = "running", "stopped", "error"
+FLEET_STATUSES = (RUNNING, STOPPED, ERROR)
+STOP_NOTE = "re-queued: its fleet was stopped"
 
 
 def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner: str) -> FleetRow:
@@ -40,6 +47,78 @@ def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner:
         session.add(RobotRow(fleet_id=fleet.id, index=i, home_desk=i % layout.n_desks, cell=lay.index(lay.robot_starts[i])))
     session.commit()
     return fleet
+
+
+def stop_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
+    """Stop a fleet (running or in error); stopping a stopped fleet changes nothing.
+
+    One transaction: the fleet becomes `stopped` and is released (no process
+    takes it over, across restarts too), its tasks in flight go back to
+    `queued` with their attempt given back (a stop is not the task's failure),
+    each with an event, and its robots let go of them where they stand. Then
+    this process's thread of the fleet, if any, ends; a thread elsewhere ends
+    at its next write, which the fleet row refuses.
+    """
+    now = utcnow()
+    with db.transaction() as s:
+        # The fleet row first, as a fleet's tick does: the two never deadlock on PostgreSQL.
+        result = s.execute(
+            update(FleetRow).where(FleetRow.id == fleet_id, FleetRow.status != STOPPED)
+            .values(status=STOPPED, owner=None, lease_until=None, updated_at=now)
+        )
+        if getattr(result, "rowcount", 0) != 1:
+            get_fleet_row(s, fleet_id)  # 404 when there is none; otherwise it was stopped already
+        else:
+            tick = s.scalar(select(FleetRow.tick).where(FleetRow.id == fleet_id)) or 0
+            in_flight = s.execute(
+                select(TaskRow.id, TaskRow.status, TaskRow.attempts, TaskRow.robot_index)
+                .where(TaskRow.fleet_id == fleet_id, TaskRow.status.in_(IN_FLIGHT))
+            ).all()
+            events = []
+            for task_id, status, attempts, robot_index in in_flight:
+                s.execute(
+                    update(TaskRow).where(TaskRow.id == task_id, TaskRow.status == status)
+                    .values(status="queued", robot_id=None, robot_index=None, attempts=max(0, attempts - 1), updated_at=now)
+                )
+                events.append({"task_id": task_id, "status": "queued", "tick": tick, "robot_index": robot_index,
+                               "note": f"{STOP_NOTE} while {status}", "at": now})
+            if events:
+                s.execute(insert(TaskEventRow), events)
+            s.execute(update(RobotRow).where(RobotRow.fleet_id == fleet_id).values(task_id=None, stall=0, best_distance=-1, last_action=-1))
+    fleets.stop(fleet_id)
+
+
+def start_fleet(db: Database, fleets: FleetManager, settings: Settings, owner: str, fleet_id: int) -> None:
+    """Start a stopped fleet (or one in error) in this process; starting a running fleet changes nothing."""
+    with db.session(read_only=True) as s:
+        if get_fleet_row(s, fleet_id).status == RUNNING:
+            return
+    if not fleets.stop(fleet_id):  # a thread of this process still ending after a stop
+        raise Conflict(f"fleet {fleet_id} is still stopping; try again in a moment", field="fleet_id")
+    now = utcnow()
+    with db.transaction() as s:
+        result = s.execute(
+            update(FleetRow).where(FleetRow.id == fleet_id, FleetRow.status != RUNNING)
+            .values(status=RUNNING, error=None, owner=owner, lease_until=now + timedelta(seconds=settings.lease_seconds), updated_at=now)
+        )
+        started = getattr(result, "rowcount", 0) == 1
+    if started:
+        fleets.start(fleet_id)
+
+
+def delete_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
+    """Delete a stopped fleet with its robots, its tasks and their history; any other fleet answers 409."""
+    with db.transaction() as s:
+        locked = s.execute(update(FleetRow).where(FleetRow.id == fleet_id, FleetRow.status == STOPPED).values(updated_at=utcnow()))
+        if getattr(locked, "rowcount", 0) != 1:
+            fleet = get_fleet_row(s, fleet_id)
+            raise Conflict(f"fleet {fleet_id} is {fleet.status}: stop it first (POST /fleets/{fleet_id}/stop)", field="status")
+        task_ids = select(TaskRow.id).where(TaskRow.fleet_id == fleet_id).scalar_subquery()
+        s.execute(delete(TaskEventRow).where(TaskEventRow.task_id.in_(task_ids)))
+        s.execute(delete(TaskRow).where(TaskRow.fleet_id == fleet_id))
+        s.execute(delete(RobotRow).where(RobotRow.fleet_id == fleet_id))
+        s.execute(delete(FleetRow).where(FleetRow.id == fleet_id))
+    fleets.stop(fleet_id)
 
 
 def _layout_and_policy(session: Session, body: FleetCreate) -> tuple[LayoutRow, int | None]:

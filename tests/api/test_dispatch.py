@@ -57,7 +57,9 @@ def test_reload_resumes_tasks_in_flight_and_requeues_orphans(db_url, settings, p
     try:
         a = _task(db, settings, fid, desk=0, goal=2)
         b = _task(db, settings, fid, desk=1, goal=2)
-        rt = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())
+        # A snapshot on every tick, so the reload below starts from the very last tick.
+        every_tick = settings.model_copy(update={"snapshot_seconds": 1e-9})
+        rt = FleetRuntime(db, fid, every_tick, "test-owner", PolicyCache())
         sim = rt._load()
         for _ in range(5):
             rt._tick_once(sim)

@@ -1,0 +1,93 @@
+"""What idle fleets cost: server CPU and /healthz latency with N fleets ticking and no tasks.
+
+    .venv/bin/python benchmarks/idle_fleets.py [--fleets 60] [--rate 10] [--seconds 15] [--database-url URL]
+
+Starts the service in a uvicorn subprocess on a temporary SQLite database (or
+`--database-url`), uploads a tiny policy, then measures twice over
+`--seconds`: with no fleet, and after creating `--fleets` fleets (3 robots, 2
+humans, `--rate` Hz, no task). Each phase reports the server process's CPU
+(user + system time from /proc/PID/stat over wall time; 100 % is one core)
+and the /healthz latency, sampled 10 times a second. Linux only (/proc).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+from api.server import start_server_process
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process `pid` (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, round(q * (len(ordered) - 1))))]
+
+
+def measure(http: httpx.Client, pid: int, seconds: float) -> tuple[float, list[float]]:
+    """(CPU % of one core, /healthz latencies in ms) over `seconds`."""
+    latencies: list[float] = []
+    c0, t0 = cpu_seconds(pid), time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        s = time.perf_counter()
+        r = http.get("/healthz")
+        latencies.append(1000 * (time.perf_counter() - s))
+        r.raise_for_status()
+        time.sleep(0.1)
+    c1, t1 = cpu_seconds(pid), time.monotonic()
+    return 100.0 * (c1 - c0) / (t1 - t0), latencies
+
+
+def report(name: str, cpu: float, lat: list[float]) -> None:
+    print(f"{name:<28} CPU {cpu:6.1f} % of a core   /healthz p50 {statistics.median(lat):7.2f} ms  "
+          f"p99 {percentile(lat, 0.99):7.2f} ms  max {max(lat):7.2f} ms  ({len(lat)} samples)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fleets", type=int, default=60)
+    parser.add_argument("--rate", type=float, default=10.0, help="tick rate of each fleet, Hz")
+    parser.add_argument("--seconds", type=float, default=15.0, help="length of each measured phase")
+    parser.add_argument("--database-url", default=None)
+    args = parser.parse_args(argv)
+
+    from curricula.train import train_policy
+
+    policy, _ = train_policy(episodes=(5, 5, 5, 5), seed=0)
+    with tempfile.TemporaryDirectory(prefix="warehouse-idle-") as tmp:
+        db_url = args.database_url or f"sqlite:///{tmp}/idle.db"
+        server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=Path(tmp) / "server.log")
+        try:
+            pid = server.process.pid
+            with httpx.Client(base_url=server.url, timeout=30) as http:
+                policy_id = http.post("/policies", files={"file": ("p.npz", policy.to_bytes())}).json()["id"]
+                print(f"database {db_url.split(':')[0]}, {args.fleets} fleets at {args.rate:g} Hz, {args.seconds:g} s per phase, "
+                      f"{os.cpu_count()} cores (shared machine: figures are noisy)")
+                time.sleep(1.0)
+                report("no fleet", *measure(http, pid, args.seconds))
+                for _ in range(args.fleets):
+                    r = http.post("/fleets", json={"policy_id": policy_id, "robots": 3, "humans": 2, "tick_rate_hz": args.rate})
+                    r.raise_for_status()
+                time.sleep(2.0)  # let every fleet thread start and settle
+                report(f"{args.fleets} idle fleets", *measure(http, pid, args.seconds))
+                ticks = [f["tick"] for f in http.get("/fleets").json()]
+            print(f"fleet ticks stored so far: min {min(ticks)}, max {max(ticks)}")
+        finally:
+            server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
