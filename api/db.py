@@ -50,11 +50,17 @@ def is_sqlite(url: str) -> bool:
     return url.startswith("sqlite")
 
 
+# Connections kept open: as many as the request threadpool (40 threads) and a few fleets use at once. With
+# fewer, each request beyond the pool's size opens a connection and closes it again when done, which costs a
+# PostgreSQL backend start every time.
+POOL_SIZE, MAX_OVERFLOW = 40, 20
+
+
 def make_engine(url: str) -> Engine:
     """An engine for `url`, with the SQLite pragmas and transaction handling described above."""
     if not is_sqlite(url):
-        return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=10, max_overflow=20)
+        return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:

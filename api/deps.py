@@ -33,7 +33,7 @@ class AppState:
     supervisor: Supervisor
 
 
-def get_state(request: Request) -> AppState:
+async def get_state(request: Request) -> AppState:  # async: no work to hand to the threadpool
     state: AppState = request.app.state.warehouse
     return state
 
@@ -43,7 +43,7 @@ StateDep = Annotated[AppState, Depends(get_state)]
 
 def get_session(request: Request) -> Iterator[Session]:
     """A session per request; GET requests read without taking SQLite's write lock."""
-    state = get_state(request)
+    state: AppState = request.app.state.warehouse
     with state.db.session(read_only=request.method in ("GET", "HEAD")) as session:
         yield session
 
@@ -67,8 +67,11 @@ def presented_key(headers: Mapping[str, str], query_key: str | None = None) -> s
     return key if key is not None else query_key
 
 
-def require_api_key(conn: HTTPConnection) -> None:
-    """Router dependency: the API key, when one is configured (WebSockets may also pass ?api_key=)."""
+async def require_api_key(conn: HTTPConnection) -> None:
+    """Router dependency: the API key, when one is configured (WebSockets may also pass ?api_key=).
+
+    Async because it does no I/O: a sync dependency costs every request a threadpool round trip.
+    """
     settings = conn.app.state.warehouse.settings
     websocket = conn.scope["type"] == "websocket"
     if key_matches(settings, presented_key(conn.headers, conn.query_params.get("api_key") if websocket else None)):

@@ -1,15 +1,19 @@
 """A bounded load on loopback: POST /tasks and GET /tasks/{id} against the service in a uvicorn subprocess.
 
-    .venv/bin/python benchmarks/service_load.py [--clients 20] [--requests 5000] [--database-url URL]
+    .venv/bin/python benchmarks/service_load.py [--clients 20] [--requests 5000] [--databases sqlite,postgresql]
+    .venv/bin/python benchmarks/service_load.py --database-url postgresql+psycopg://...   # an existing, empty database
 
-Starts the service on a temporary SQLite database (or `--database-url`), on
+For each database (by default a temporary SQLite file, then a throwaway
+PostgreSQL cluster started here, as the API tests do), starts the service on
 a free 127.0.0.1 port, uploads a tiny policy, creates one fleet (ticking at
 10 Hz while the load runs, so dispatch writes compete with the API the way
 they do in use), then `--clients` concurrent httpx.AsyncClient loops send
-`--requests` requests in total: each POSTs a task and GETs it back. Beside
-it, the same number of requests hits a bare FastAPI app with one trivial
-endpoint in its own uvicorn subprocess: the ceiling that the framework and
-server alone allow on this machine. Prints requests/s and p50/p99 latency.
+`--requests` requests in total: each POSTs a task and GETs it back. Right
+before it, the same number of requests hits a bare FastAPI app with one
+trivial endpoint in its own uvicorn subprocess: the ceiling that the
+framework and server alone allow on this machine at that moment. Prints
+requests/s, p50/p99 latency (all requests, and POST /tasks alone), the ratio
+to the bare app, and the fleet's tick rate during the load.
 Only loopback traffic; bounded in count, and every phase has a time limit.
 """
 
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import statistics
 import subprocess
 import sys
@@ -56,9 +61,12 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[k]
 
 
-async def _load(url: str, clients: int, requests: int, make_pair: str, fleet_id: int | None, deadline_s: float) -> tuple[float, list[float], int]:
-    """Run `requests` requests from `clients` workers; returns (seconds, latencies, errors)."""
+async def _load(
+    url: str, clients: int, requests: int, make_pair: str, fleet_id: int | None, deadline_s: float, posts: list[float] | None = None,
+) -> tuple[float, list[float], int]:
+    """Run `requests` requests from `clients` workers; returns (seconds, latencies, errors); POST latencies also go to `posts`."""
     latencies: list[float] = []
+    posts = posts if posts is not None else []
     errors = 0
     remaining = requests
     lock = asyncio.Lock()
@@ -82,6 +90,7 @@ async def _load(url: str, clients: int, requests: int, make_pair: str, fleet_id:
                     t0 = time.perf_counter()
                     r = await http.post("/tasks", json={"fleet_id": fleet_id, "desk": seq % 3, "goal": (seq + i) % 3, "priority": seq % 2})
                     latencies.append(time.perf_counter() - t0)
+                    posts.append(latencies[-1])
                     if r.status_code != 201:
                         errors += 1
                         continue
@@ -95,6 +104,7 @@ async def _load(url: str, clients: int, requests: int, make_pair: str, fleet_id:
                     t0 = time.perf_counter()
                     r = await http.post("/echo", json={"seq": seq})
                     latencies.append(time.perf_counter() - t0)
+                    posts.append(latencies[-1])
                     errors += r.status_code != 200
                     t0 = time.perf_counter()
                     g = await http.get("/healthz")
@@ -107,50 +117,85 @@ async def _load(url: str, clients: int, requests: int, make_pair: str, fleet_id:
     return time.perf_counter() - started, latencies, errors
 
 
-def _report(name: str, seconds: float, latencies: list[float], errors: int) -> None:
+def _report(name: str, seconds: float, latencies: list[float], errors: int, posts: list[float]) -> float:
     n = len(latencies)
-    print(f"{name:<34} {n:>6} req  {n / seconds:>8.0f} req/s  p50 {1000 * statistics.median(latencies):7.2f} ms  "
-          f"p99 {1000 * _percentile(latencies, 0.99):7.2f} ms  errors {errors}")
+    print(f"  {name:<40} {n:>6} req {n / seconds:>7.0f} req/s  p50 {1000 * statistics.median(latencies):6.1f} ms  "
+          f"p99 {1000 * _percentile(latencies, 0.99):6.1f} ms | POST p50 {1000 * statistics.median(posts):6.1f} ms  "
+          f"p99 {1000 * _percentile(posts, 0.99):6.1f} ms  errors {errors}")
+    return n / seconds
+
+
+def _wait_bare(url: str) -> None:
+    for _ in range(300):
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    raise RuntimeError("the bare FastAPI app did not start")
+
+
+def _run_database(db_url: str, label: str, bare_url: str, policy_bytes: bytes, args: argparse.Namespace, log: Path) -> None:
+    server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=log)
+    try:
+        with httpx.Client(base_url=server.url, timeout=30) as http:
+            pid = http.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()["id"]
+            fleet = http.post("/fleets", json={"policy_id": pid, "robots": 3, "humans": 2, "tick_rate_hz": 10}).json()
+        print(f"{label}: {args.clients} concurrent clients, {args.requests} requests per target, loopback")
+        rates: dict[str, float] = {}
+        tick_rate = 0.0
+        for name, url, kind in (("bare FastAPI (POST /echo + GET /healthz)", bare_url, "bare"),
+                                ("service (POST /tasks + GET /tasks/{id})", server.url, "tasks")):
+            asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60))  # warm-up
+            with httpx.Client(base_url=server.url, timeout=30) as http:
+                tick0 = http.get(f"/fleets/{fleet['id']}").json()["tick"]
+            posts: list[float] = []
+            seconds, lat, errors = asyncio.run(_load(url, args.clients, args.requests, kind, fleet["id"], args.time_limit, posts))
+            with httpx.Client(base_url=server.url, timeout=30) as http:
+                detail = http.get(f"/fleets/{fleet['id']}").json()
+            rates[kind] = _report(name, seconds, lat, errors, posts)
+            tick_rate = (detail["tick"] - tick0) / seconds
+        print(f"  service / bare throughput: {rates['tasks'] / rates['bare']:.2f}x; fleet ticked at {tick_rate:.1f} ticks/s "
+              f"(rate 10) during the service load; tasks now {detail['totals']['tasks']}, collisions {detail['collisions']}")
+    finally:
+        server.stop()
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--requests", type=int, default=5000, help="total requests per target (half POST, half GET)")
-    parser.add_argument("--database-url", default=None)
+    parser.add_argument("--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (throwaway cluster)")
+    parser.add_argument("--database-url", default=None, help="instead of --databases: one existing, empty database")
     parser.add_argument("--time-limit", type=float, default=300.0, help="seconds per phase at most")
     args = parser.parse_args(argv)
+
+    from throwaway_pg import throwaway_postgres  # beside this script
 
     from curricula.train import train_policy
 
     policy, _ = train_policy(episodes=(5, 5, 5, 5), seed=0)
+    print(f"{os.cpu_count()} cores, shared: figures are noisy; compare the two lines of one database, taken one after the other")
     with tempfile.TemporaryDirectory(prefix="warehouse-load-") as tmp:
-        db_url = args.database_url or f"sqlite:///{tmp}/load.db"
         bare_port = free_port()
         bare = subprocess.Popen([sys.executable, "-c", BARE_APP, str(bare_port)])
-        server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=Path(tmp) / "server.log")
         try:
             bare_url = f"http://127.0.0.1:{bare_port}"
-            for _ in range(300):
-                try:
-                    if httpx.get(f"{bare_url}/healthz", timeout=1).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    time.sleep(0.05)
-            with httpx.Client(base_url=server.url, timeout=30) as http:
-                pid = http.post("/policies", files={"file": ("p.npz", policy.to_bytes())}).json()["id"]
-                fleet = http.post("/fleets", json={"policy_id": pid, "robots": 3, "humans": 2, "tick_rate_hz": 10}).json()
-            print(f"database {db_url.split(':')[0]}, {args.clients} concurrent clients, {args.requests} requests per target, loopback")
-            for name, url, kind in (("bare FastAPI (POST /echo + GET /healthz)", bare_url, "bare"),
-                                    ("service (POST /tasks + GET /tasks/{id})", server.url, "tasks")):
-                asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60))  # warm-up
-                seconds, lat, errors = asyncio.run(_load(url, args.clients, args.requests, kind, fleet["id"], args.time_limit))
-                _report(name, seconds, lat, errors)
-            with httpx.Client(base_url=server.url, timeout=30) as http:
-                detail = http.get(f"/fleets/{fleet['id']}").json()
-            print(f"fleet during the load: tick {detail['tick']}, tasks {detail['totals']['tasks']}, collisions {detail['collisions']}")
+            _wait_bare(bare_url)
+            if args.database_url:
+                _run_database(args.database_url, args.database_url.split(":")[0], bare_url, policy.to_bytes(), args, Path(tmp) / "server.log")
+                return 0
+            for name in [n.strip() for n in args.databases.split(",") if n.strip()]:
+                if name == "sqlite":
+                    _run_database(f"sqlite:///{tmp}/load.db", "sqlite (WAL, synchronous=NORMAL)", bare_url, policy.to_bytes(), args,
+                                  Path(tmp) / "sqlite.log")
+                elif name == "postgresql":
+                    with throwaway_postgres() as url:
+                        _run_database(url, "postgresql (throwaway cluster, default durability settings)", bare_url, policy.to_bytes(),
+                                      args, Path(tmp) / "pg.log")
+                else:
+                    parser.error(f"--databases: unknown database {name!r} (expected sqlite or postgresql)")
         finally:
-            server.stop()
             bare.terminate()
             bare.wait(10)
     return 0

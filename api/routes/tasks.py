@@ -15,18 +15,17 @@ router = APIRouter(prefix="/tasks", tags=["tasks"], dependencies=[ApiKeyDep])
 @router.post("", response_model=TaskOut, status_code=status.HTTP_201_CREATED)
 def create_task(
     body: TaskCreate,
-    session: SessionDep,
     state: StateDep,
     response: Response,
     idempotency_key: Annotated[str | None, Header(alias="Idempotency-Key")] = None,
 ) -> TaskOut:
     """Queue a delivery from `desk` to `goal`. Stored before the answer; a repeated Idempotency-Key returns the first task (200)."""
-    task, created = service.create_task(session, body, state.settings, idempotency_key)
+    task, created = service.create_task(state.db, body, state.settings, idempotency_key)
     if created:
         state.fleets.notify(task.fleet_id)
     else:
         response.status_code = status.HTTP_200_OK
-    return TaskOut.model_validate(task)
+    return task
 
 
 @router.get("", response_model=TaskPage)
@@ -47,8 +46,9 @@ def list_tasks(
 
 
 @router.get("/{task_id}", response_model=TaskDetail)
-def get_task(task_id: int, session: SessionDep) -> TaskDetail:
-    return service.task_detail(session, task_id)
+def get_task(task_id: int, state: StateDep) -> TaskDetail:
+    with state.db.session(read_only=True) as session:
+        return service.task_detail(session, task_id)
 
 
 @router.post("/{task_id}/cancel", response_model=TaskOut)

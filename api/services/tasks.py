@@ -11,12 +11,13 @@ import binascii
 import hashlib
 import json
 from datetime import datetime
+from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import insert, literal, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from api.db import utcnow
+from api.db import Database, UtcDateTime, utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
 from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
@@ -30,15 +31,62 @@ def _request_hash(body: TaskCreate) -> str:
     return hashlib.sha256(json.dumps(body.model_dump(), sort_keys=True).encode()).hexdigest()
 
 
-def create_task(session: Session, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskRow, bool]:
-    """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409."""
+def create_task(db: Database, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskOut, bool]:
+    """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409.
+
+    The happy path is one short write transaction of two statements: an
+    INSERT … SELECT that stores the task only if its fleet exists and the desk
+    and goal are on the fleet's layout, and the `queued` event at the fleet's
+    tick. Only when that inserts nothing is the reason looked up (404 or 422).
+    """
     digest = _request_hash(body)
     if idempotency_key is not None:
         if not idempotency_key or len(idempotency_key) > 200:
             raise Invalid("must be 1 to 200 characters", field="Idempotency-Key")
-        existing = _by_key(session, idempotency_key, digest)
+        with db.session(read_only=True) as s:
+            existing = _by_key(s, idempotency_key, digest)
         if existing is not None:
-            return existing, False
+            return TaskOut.model_validate(existing), False
+    now = utcnow()
+    values: dict[str, Any] = {
+        "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
+        "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": idempotency_key, "request_hash": digest,
+        "created_at": now, "updated_at": now,
+    }
+    source = (
+        select(*(literal(v, TaskRow.__table__.c[k].type).label(k) for k, v in values.items() if k != "fleet_id"), FleetRow.id)
+        .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
+        .where(FleetRow.id == body.fleet_id, LayoutRow.n_desks > body.desk, LayoutRow.n_goals > body.goal)
+    )
+    columns = [k for k in values if k != "fleet_id"] + ["fleet_id"]
+    try:
+        with db.engine.begin() as conn:
+            task_id = conn.scalar(insert(TaskRow).from_select(columns, source).returning(TaskRow.id))
+            if task_id is not None:
+                conn.execute(
+                    insert(TaskEventRow).from_select(
+                        ["task_id", "status", "tick", "note", "at"],
+                        select(literal(task_id), literal(QUEUED), FleetRow.tick, literal("accepted"), literal(now, UtcDateTime()))
+                        .where(FleetRow.id == body.fleet_id),
+                    )
+                )
+    except IntegrityError:
+        # Another request with the same key won the race (answer with its task), or the fleet was just deleted.
+        if idempotency_key is not None:
+            with db.session(read_only=True) as s:
+                existing = _by_key(s, idempotency_key, digest)
+            if existing is not None:
+                return TaskOut.model_validate(existing), False
+        task_id = None
+    if task_id is None:
+        with db.session(read_only=True) as s:
+            _refusal(s, body)
+        raise RuntimeError("the task was not stored, and no reason was found")  # pragma: no cover - raced with a delete and a re-create
+    return TaskOut.model_validate({"id": task_id, "robot_id": None, "robot_index": None, "error": None, "finished_at": None, **values}), True
+
+
+def _refusal(session: Session, body: TaskCreate) -> None:
+    """Raise the reason a task for `body` cannot be stored: no such fleet, or no such desk or goal on its layout."""
     fleet = session.get(FleetRow, body.fleet_id)
     if fleet is None:
         raise NotFound(f"no fleet with id {body.fleet_id}", field="fleet_id")
@@ -48,27 +96,6 @@ def create_task(session: Session, body: TaskCreate, settings: Settings, idempote
         raise Invalid(f"desk {body.desk} does not exist: the layout has {layout.n_desks} desks, numbered 0 to {layout.n_desks - 1}", field="desk")
     if body.goal >= layout.n_goals:
         raise Invalid(f"goal {body.goal} does not exist: the layout has {layout.n_goals} goals, numbered 0 to {layout.n_goals - 1}", field="goal")
-    now = utcnow()
-    task = TaskRow(
-        fleet_id=fleet.id, desk=body.desk, goal=body.goal, priority=body.priority, status=QUEUED,
-        max_attempts=settings.max_attempts, idempotency_key=idempotency_key, request_hash=digest,
-        created_at=now, updated_at=now,
-    )
-    session.add(task)
-    try:
-        session.flush()
-        session.add(TaskEventRow(task_id=task.id, status=QUEUED, tick=fleet.tick, note="accepted", at=now))
-        session.commit()
-    except IntegrityError:
-        # Another request with the same key won the race: answer with its task.
-        session.rollback()
-        if idempotency_key is None:
-            raise
-        existing = _by_key(session, idempotency_key, digest)
-        if existing is None:
-            raise
-        return existing, False
-    return task, True
 
 
 def _by_key(session: Session, key: str, digest: str) -> TaskRow | None:

@@ -18,9 +18,8 @@ def _setup(db_url, settings, policy_bytes, robots=3):
 
 
 def _task(db, settings, fleet_id, desk, goal, priority=0):
-    with db.session() as s:
-        task, _ = tasks.create_task(s, TaskCreate(fleet_id=fleet_id, desk=desk, goal=goal, priority=priority), settings, None)
-        return task.id
+    task, _ = tasks.create_task(db, TaskCreate(fleet_id=fleet_id, desk=desk, goal=goal, priority=priority), settings, None)
+    return task.id
 
 
 def test_priority_then_age_then_nearest_robot(db_url, settings, policy_bytes):
