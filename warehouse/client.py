@@ -214,6 +214,7 @@ _A_RUNS = TypeAdapter(list[TrainingRun])
 _A_FLEET = TypeAdapter(Fleet)
 _A_FLEETS = TypeAdapter(list[Fleet])
 _A_TASK = TypeAdapter(Task)
+_A_NONE: TypeAdapter[None] = TypeAdapter(type(None))
 _A_TASK_PAGE = TypeAdapter(TaskPage)
 
 
@@ -302,6 +303,18 @@ class _Calls:
         return _Call("GET", f"/fleets/{fleet_id}", _A_FLEET)
 
     @staticmethod
+    def stop_fleet(fleet_id: int) -> _Call[Fleet]:
+        return _Call("POST", f"/fleets/{fleet_id}/stop", _A_FLEET)
+
+    @staticmethod
+    def start_fleet(fleet_id: int) -> _Call[Fleet]:
+        return _Call("POST", f"/fleets/{fleet_id}/start", _A_FLEET)
+
+    @staticmethod
+    def delete_fleet(fleet_id: int) -> _Call[None]:
+        return _Call("DELETE", f"/fleets/{fleet_id}", _A_NONE)
+
+    @staticmethod
     def create_task(fleet_id: int, desk: int, goal: int, priority: int, idempotency_key: str | None) -> _Call[Task]:
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key is not None else {}
         return _Call("POST", "/tasks", _A_TASK, json={"fleet_id": fleet_id, "desk": desk, "goal": goal, "priority": priority}, headers=headers)
@@ -345,6 +358,8 @@ def _read(call: _Call[T], response: httpx.Response) -> T:
     _raise_for(response)
     if call.adapter is None:
         return response.content  # type: ignore[return-value]  # the bytes endpoint
+    if response.status_code == 204:
+        return call.adapter.validate_python(None)
     return call.adapter.validate_python(response.json())
 
 
@@ -452,6 +467,18 @@ class Client:
 
     def get_fleet(self, fleet_id: int) -> Fleet:
         return self._run(_Calls.get_fleet(fleet_id))
+
+    def stop_fleet(self, fleet_id: int) -> Fleet:
+        """Stop ticking the fleet (for good, across restarts, until started); its tasks in flight go back to the queue."""
+        return self._run(_Calls.stop_fleet(fleet_id))
+
+    def start_fleet(self, fleet_id: int) -> Fleet:
+        """Start a stopped fleet again, where it stopped."""
+        return self._run(_Calls.start_fleet(fleet_id))
+
+    def delete_fleet(self, fleet_id: int) -> None:
+        """Delete a stopped fleet with its robots, tasks and their history (ApiError 409 if it is not stopped)."""
+        self._run(_Calls.delete_fleet(fleet_id))
 
     def stream(self, fleet_id: int, *, open_timeout: float | None = None) -> Iterator[dict[str, Any]]:
         """The fleet's WebSocket messages (a `snapshot`, then one `tick` per tick) until the server closes.
@@ -585,6 +612,15 @@ class AsyncClient:
 
     async def get_fleet(self, fleet_id: int) -> Fleet:
         return await self._run(_Calls.get_fleet(fleet_id))
+
+    async def stop_fleet(self, fleet_id: int) -> Fleet:
+        return await self._run(_Calls.stop_fleet(fleet_id))
+
+    async def start_fleet(self, fleet_id: int) -> Fleet:
+        return await self._run(_Calls.start_fleet(fleet_id))
+
+    async def delete_fleet(self, fleet_id: int) -> None:
+        await self._run(_Calls.delete_fleet(fleet_id))
 
     async def stream(self, fleet_id: int) -> AsyncIterator[dict[str, Any]]:
         from websockets.asyncio.client import connect
