@@ -112,10 +112,17 @@ def get_task_row(session: Session, task_id: int) -> TaskRow:
     return task
 
 
+_TASK_COLUMNS = [TaskRow.__table__.c[name] for name in TaskOut.model_fields]
+_EVENT_COLUMNS = [TaskEventRow.__table__.c[name] for name in TaskEventOut.model_fields]
+
+
 def task_detail(session: Session, task_id: int) -> TaskDetail:
-    task = get_task_row(session, task_id)
-    events = session.scalars(select(TaskEventRow).where(TaskEventRow.task_id == task.id).order_by(TaskEventRow.id))
-    return TaskDetail(**TaskOut.model_validate(task).model_dump(), events=[TaskEventOut.model_validate(e) for e in events])
+    """The task and its events, read with two plain SELECTs (no ORM objects: this is on the intake path)."""
+    task = session.execute(select(*_TASK_COLUMNS).where(TaskRow.id == task_id)).mappings().first()
+    if task is None:
+        raise NotFound(f"no task with id {task_id}", field="task_id")
+    events = session.execute(select(*_EVENT_COLUMNS).where(TaskEventRow.task_id == task_id).order_by(TaskEventRow.id)).mappings()
+    return TaskDetail.model_validate({**task, "events": [dict(e) for e in events]})
 
 
 def encode_cursor(last_id: int) -> str:
