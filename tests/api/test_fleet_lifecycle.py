@@ -2,6 +2,7 @@
 
 import time
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, func, select
 
@@ -154,3 +155,53 @@ def test_task_changes_are_written_at_once_positions_as_snapshots(db_url, setting
         last_tick = runtime.sim.tick_count if runtime.sim is not None else 0
     # A clean shutdown writes the last state.
     assert _db_fleet_tick(db_url, fid) >= last_tick
+
+
+def _owner(db_url, fleet_id):
+    engine = create_engine(db_url)
+    try:
+        with engine.connect() as conn:
+            return conn.execute(select(FleetRow.owner, FleetRow.status).where(FleetRow.id == fleet_id)).one()
+    finally:
+        engine.dispose()
+
+
+@pytest.mark.slow
+def test_two_processes_stop_on_one_start_on_the_other(db_url, policy_bytes, tmp_path, wait_until):
+    """Two uvicorn processes on one database: a stop sent to either ends the fleet; a start moves it; tasks posted anywhere run."""
+    from api.server import start_server_process
+    from warehouse.client import Client
+
+    env = {"WAREHOUSE_LOG_LEVEL": "warning", "WAREHOUSE_LEASE_SECONDS": "2"}
+    a = start_server_process(db_url, env={**env, "WAREHOUSE_INSTANCE_NAME": "proc-a"}, log_path=tmp_path / "a.log")
+    try:
+        b = start_server_process(db_url, env={**env, "WAREHOUSE_INSTANCE_NAME": "proc-b", "WAREHOUSE_RUN_MIGRATIONS": "false"},
+                                 log_path=tmp_path / "b.log")
+        try:
+            with Client(a.url, timeout=30) as api_a, Client(b.url, timeout=30) as api_b:
+                policy = api_a.upload_policy(policy_bytes)
+                fleet = api_a.create_fleet(policy.id, robots=3, humans=2, tick_rate_hz=25)
+                assert _owner(db_url, fleet.id) == ("proc-a", "running")
+                first = [api_b.create_task(fleet.id, desk=i % 3, goal=(i + 2) % 3) for i in range(4)]  # posted to B, run by A
+                wait_until(lambda: any(api_a.get_task(t.id).status in IN_FLIGHT for t in first))
+                stopped = api_b.stop_fleet(fleet.id)  # B stops A's fleet
+                assert stopped.status == "stopped" and _owner(db_url, fleet.id) == (None, "stopped")
+                time.sleep(2.5)  # A's thread ends at its next write; nobody takes the fleet over
+                assert _owner(db_url, fleet.id) == (None, "stopped")
+                assert api_a.get_fleet(fleet.id).tick == stopped.tick
+                assert api_b.start_fleet(fleet.id).status == "running"
+                assert _owner(db_url, fleet.id) == ("proc-b", "running")
+                second = [api_a.create_task(fleet.id, desk=i % 3, goal=i % 3) for i in range(3)]  # posted to A, run by B
+                done = [api_a.wait(t.id, timeout=120) for t in first + second]
+                assert [t.status for t in done] == ["completed"] * len(done)
+                for t in done:
+                    statuses = [e.status for e in t.events]
+                    # One robot at a time: every assignment is followed by its own steps, never a second "assigned" in a row.
+                    assert all(not (x == "assigned" and y == "assigned") for x, y in zip(statuses, statuses[1:], strict=False)), statuses
+                assert _owner(db_url, fleet.id) == ("proc-b", "running")
+                detail = api_b.get_fleet(fleet.id)
+                assert detail.collisions == 0 and detail.totals is not None and detail.totals.deliveries == len(done)
+        finally:
+            b.stop()
+    finally:
+        a.stop()
