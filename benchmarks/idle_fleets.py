@@ -1,9 +1,10 @@
 """What idle fleets cost: server CPU and /healthz latency with N fleets ticking and no tasks.
 
-    .venv/bin/python benchmarks/idle_fleets.py [--fleets 60] [--rate 10] [--seconds 15] [--database-url URL]
+    .venv/bin/python benchmarks/idle_fleets.py [--fleets 60] [--rate 10] [--seconds 15] [--postgresql | --database-url URL]
 
 Starts the service in a uvicorn subprocess on a temporary SQLite database (or
-`--database-url`), uploads a tiny policy, then measures twice over
+a throwaway PostgreSQL cluster with `--postgresql`, or `--database-url`, an
+existing empty database), uploads a tiny policy, then measures twice over
 `--seconds`: with no fleet, and after creating `--fleets` fleets (3 robots, 2
 humans, `--rate` Hz, no task). Each phase reports the server process's CPU
 (user + system time from /proc/PID/stat over wall time; 100 % is one core)
@@ -61,13 +62,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=10.0, help="tick rate of each fleet, Hz")
     parser.add_argument("--seconds", type=float, default=15.0, help="length of each measured phase")
     parser.add_argument("--database-url", default=None)
+    parser.add_argument("--postgresql", action="store_true", help="on a throwaway PostgreSQL cluster started here")
     args = parser.parse_args(argv)
+    if args.postgresql:
+        from throwaway_pg import throwaway_postgres  # beside this script
 
+        with throwaway_postgres() as url:
+            return run(args, url)
+    return run(args, args.database_url)
+
+
+def run(args: argparse.Namespace, database_url: str | None) -> int:
     from curricula.train import train_policy
 
     policy, _ = train_policy(episodes=(5, 5, 5, 5), seed=0)
     with tempfile.TemporaryDirectory(prefix="warehouse-idle-") as tmp:
-        db_url = args.database_url or f"sqlite:///{tmp}/idle.db"
+        db_url = database_url or f"sqlite:///{tmp}/idle.db"
         server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=Path(tmp) / "server.log")
         try:
             pid = server.process.pid

@@ -33,11 +33,11 @@ from datetime import datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import insert, select, update
+from sqlalchemy import bindparam, insert, select, update
 from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
-from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.models import Base, FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.services.fleets import stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
@@ -114,6 +114,19 @@ class PolicyCache:
         with self._lock:
             self._layouts[layout_id] = layout
         return layout
+
+
+_tasks, _fleets, _robots = (Base.metadata.tables[name] for name in ("tasks", "fleets", "robots"))
+_QUEUED = (
+    select(_tasks.c.id, _tasks.c.desk, _tasks.c.goal, _tasks.c.attempts, _tasks.c.max_attempts)
+    .where(_tasks.c.fleet_id == bindparam("b_fleet"), _tasks.c.status == QUEUED)
+    .order_by(_tasks.c.priority.desc(), _tasks.c.created_at, _tasks.c.id)
+    .limit(bindparam("b_limit"))
+)
+_CANCELLED = select(_tasks.c.id).where(_tasks.c.id.in_(bindparam("b_ids", expanding=True)), _tasks.c.status == CANCELLED)
+# The SET columns come from the parameters of each execution.
+_FLEET_WRITE = update(_fleets).where(_fleets.c.id == bindparam("b_id"), _fleets.c.owner == bindparam("b_owner"), _fleets.c.status == "running")
+_ROBOT_WRITE = update(_robots).where(_robots.c.id == bindparam("b_id"))
 
 
 class FleetRuntime(threading.Thread):
@@ -318,20 +331,16 @@ class FleetRuntime(threading.Thread):
         cancelled: set[int] = set()
         if poll or held:
             with self.db.session(read_only=True) as s:
+                conn = s.connection()  # Core statements built once: no ORM work on the tick path
                 if poll:
                     self.pending.clear()  # a task arriving from now on sets it again
                     self._next_poll = clock + self.settings.task_poll_seconds
-                    rows = s.execute(
-                        select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts)
-                        .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
-                        .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
-                        .limit(n_idle)
-                    ).all()
+                    rows = conn.execute(_QUEUED, {"b_fleet": self.fleet_id, "b_limit": n_idle}).all()
                     queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
                     if len(rows) == n_idle:  # there may be more waiting: look again on the next tick
                         self.pending.set()
                 if held:
-                    cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
+                    cancelled = set(conn.execute(_CANCELLED, {"b_ids": held}).scalars())
         changes = sim.tick(queued, cancelled)
         applied = changes
         if changes or clock >= self._next_snapshot:
@@ -348,19 +357,20 @@ class FleetRuntime(threading.Thread):
 
         The fleet row is locked first, as a stop does, so the two never deadlock on PostgreSQL.
         """
-        result = s.execute(
-            update(FleetRow)
-            .where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner, FleetRow.status == "running")
-            .values(tick=sim.tick_count, humans=list(sim.humans), rng_state=sim.rng_state(), collisions=sim.collisions, updated_at=now, error=None)
+        conn = s.connection()
+        result = conn.execute(
+            _FLEET_WRITE,
+            {"b_id": self.fleet_id, "b_owner": self.owner, "tick": sim.tick_count, "humans": list(sim.humans),
+             "rng_state": sim.rng_state(), "collisions": sim.collisions, "updated_at": now, "error": None},
         )
-        if getattr(result, "rowcount", 1) != 1:
+        if result.rowcount != 1:
             s.rollback()
             raise LeaseLost(str(self.fleet_id))
         applied = self._apply_changes(s, sim, changes, now) if changes else []
         values = [self._robot_values(r) for r in sim.robots]
         dirty = [i for i, v in enumerate(values) if v != self._written[i]]
         if dirty:
-            s.execute(update(RobotRow), [self._robot_params(i, values[i]) for i in dirty])
+            conn.execute(_ROBOT_WRITE, [self._robot_params(i, values[i]) for i in dirty])
         self._uncommitted = [(i, values[i]) for i in dirty]
         return applied
 
@@ -377,7 +387,7 @@ class FleetRuntime(threading.Thread):
 
     def _robot_params(self, i: int, v: RobotValues) -> dict[str, Any]:
         return {
-            "id": self._robot_ids[i], "cell": v[0], "task_id": v[1], "last_action": v[2], "best_distance": v[3], "stall": v[4],
+            "b_id": self._robot_ids[i], "cell": v[0], "task_id": v[1], "last_action": v[2], "best_distance": v[3], "stall": v[4],
             "moves": v[5], "waits": v[6], "fallbacks": v[7], "step_asides": v[8], "deliveries": v[9], "collisions": v[10],
         }
 
