@@ -12,8 +12,12 @@ they do in use), then `--clients` concurrent httpx.AsyncClient loops send
 before it, the same number of requests hits a bare FastAPI app with one
 trivial endpoint in its own uvicorn subprocess: the ceiling that the
 framework and server alone allow on this machine at that moment. Prints
-requests/s, p50/p99 latency (all requests, and POST /tasks alone), the ratio
-to the bare app, and the fleet's tick rate during the load.
+requests/s, p50/p99 latency (all requests, and POST /tasks alone), the
+server process's CPU time per request (less its CPU time when idle, measured
+for 3 s first), the ratios to the bare app, and the
+fleet's tick rate during the load. The bare and service loads alternate in
+`--rounds` rounds, so that a busy moment of a shared machine falls on both;
+CPU per request is the steadiest figure when the machine is shared.
 Only loopback traffic; bounded in count, and every phase has a time limit.
 """
 
@@ -28,6 +32,7 @@ import sys
 import tempfile
 import textwrap
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
@@ -117,12 +122,26 @@ async def _load(
     return time.perf_counter() - started, latencies, errors
 
 
-def _report(name: str, seconds: float, latencies: list[float], errors: int, posts: list[float]) -> float:
-    n = len(latencies)
-    print(f"  {name:<40} {n:>6} req {n / seconds:>7.0f} req/s  p50 {1000 * statistics.median(latencies):6.1f} ms  "
-          f"p99 {1000 * _percentile(latencies, 0.99):6.1f} ms | POST p50 {1000 * statistics.median(posts):6.1f} ms  "
-          f"p99 {1000 * _percentile(posts, 0.99):6.1f} ms  errors {errors}")
-    return n / seconds
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process `pid` (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class _Tally:
+    seconds: float = 0.0
+    cpu: float = 0.0
+    errors: int = 0
+    latencies: list[float] = field(default_factory=list)
+    posts: list[float] = field(default_factory=list)
+
+    def report(self, name: str) -> float:
+        n = len(self.latencies)
+        print(f"  {name:<40} {n:>6} req {n / self.seconds:>7.0f} req/s  p50 {1000 * statistics.median(self.latencies):6.1f} ms  "
+              f"p99 {1000 * _percentile(self.latencies, 0.99):6.1f} ms | POST p50 {1000 * statistics.median(self.posts):6.1f} ms  "
+              f"p99 {1000 * _percentile(self.posts, 0.99):6.1f} ms | server CPU {1000 * self.cpu / n:5.2f} ms/req  errors {self.errors}")
+        return n / self.seconds
 
 
 def _wait_bare(url: str) -> None:
@@ -135,27 +154,44 @@ def _wait_bare(url: str) -> None:
     raise RuntimeError("the bare FastAPI app did not start")
 
 
-def _run_database(db_url: str, label: str, bare_url: str, policy_bytes: bytes, args: argparse.Namespace, log: Path) -> None:
+def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: bytes, args: argparse.Namespace, log: Path) -> None:
     server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=log)
     try:
         with httpx.Client(base_url=server.url, timeout=30) as http:
             pid = http.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()["id"]
             fleet = http.post("/fleets", json={"policy_id": pid, "robots": 3, "humans": 2, "tick_rate_hz": 10}).json()
-        print(f"{label}: {args.clients} concurrent clients, {args.requests} requests per target, loopback")
-        rates: dict[str, float] = {}
-        tick_rate = 0.0
-        for name, url, kind in (("bare FastAPI (POST /echo + GET /healthz)", bare_url, "bare"),
-                                ("service (POST /tasks + GET /tasks/{id})", server.url, "tasks")):
-            asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60))  # warm-up
-            with httpx.Client(base_url=server.url, timeout=30) as http:
-                tick0 = http.get(f"/fleets/{fleet['id']}").json()["tick"]
-            posts: list[float] = []
-            seconds, lat, errors = asyncio.run(_load(url, args.clients, args.requests, kind, fleet["id"], args.time_limit, posts))
-            with httpx.Client(base_url=server.url, timeout=30) as http:
-                detail = http.get(f"/fleets/{fleet['id']}").json()
-            rates[kind] = _report(name, seconds, lat, errors, posts)
-            tick_rate = (detail["tick"] - tick0) / seconds
-        print(f"  service / bare throughput: {rates['tasks'] / rates['bare']:.2f}x; fleet ticked at {tick_rate:.1f} ticks/s "
+        print(f"{label}: {args.clients} concurrent clients, {args.requests} requests per target in {args.rounds} alternating rounds, loopback")
+        targets = {"bare": (bare[0], bare[1]), "tasks": (server.url, server.process.pid)}
+        tallies = {kind: _Tally() for kind in targets}
+        ticks = 0
+        for kind, (url, _) in targets.items():  # warm-up
+            asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60))
+        idle_rate = {}  # CPU seconds per second without requests (the fleet ticking, the lease supervisor), left out below
+        for kind, (_, target_pid) in targets.items():
+            cpu0, t0 = _cpu_seconds(target_pid), time.monotonic()
+            time.sleep(3.0)
+            idle_rate[kind] = (_cpu_seconds(target_pid) - cpu0) / (time.monotonic() - t0)
+        per_round = max(2, args.requests // args.rounds)
+        for _ in range(args.rounds):
+            for kind, (url, target_pid) in targets.items():
+                with httpx.Client(base_url=server.url, timeout=30) as http:
+                    tick0 = http.get(f"/fleets/{fleet['id']}").json()["tick"]
+                tally = tallies[kind]
+                cpu0 = _cpu_seconds(target_pid)
+                seconds, lat, errors = asyncio.run(_load(url, args.clients, per_round, kind, fleet["id"], args.time_limit, tally.posts))
+                tally.cpu += max(0.0, _cpu_seconds(target_pid) - cpu0 - idle_rate[kind] * seconds)
+                tally.seconds += seconds
+                tally.latencies += lat
+                tally.errors += errors
+                with httpx.Client(base_url=server.url, timeout=30) as http:
+                    detail = http.get(f"/fleets/{fleet['id']}").json()
+                if kind == "tasks":
+                    ticks += detail["tick"] - tick0
+        rate_bare = tallies["bare"].report("bare FastAPI (POST /echo + GET /healthz)")
+        rate_service = tallies["tasks"].report("service (POST /tasks + GET /tasks/{id})")
+        cpu_ratio = (tallies["bare"].cpu / len(tallies["bare"].latencies)) / (tallies["tasks"].cpu / len(tallies["tasks"].latencies))
+        print(f"  service / bare: throughput {rate_service / rate_bare:.2f}x, CPU per request {1 / cpu_ratio:.2f}x (so at most "
+              f"{cpu_ratio:.2f}x the bare rate when CPU-bound); the fleet ticked at {ticks / tallies['tasks'].seconds:.1f} ticks/s "
               f"(rate 10) during the service load; tasks now {detail['totals']['tasks']}, collisions {detail['collisions']}")
     finally:
         server.stop()
@@ -168,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (throwaway cluster)")
     parser.add_argument("--database-url", default=None, help="instead of --databases: one existing, empty database")
     parser.add_argument("--time-limit", type=float, default=300.0, help="seconds per phase at most")
+    parser.add_argument("--rounds", type=int, default=5, help="bare and service loads alternate this many times (the machine's noise hits both)")
     args = parser.parse_args(argv)
 
     from throwaway_pg import throwaway_postgres  # beside this script
@@ -183,15 +220,16 @@ def main(argv: list[str] | None = None) -> int:
             bare_url = f"http://127.0.0.1:{bare_port}"
             _wait_bare(bare_url)
             if args.database_url:
-                _run_database(args.database_url, args.database_url.split(":")[0], bare_url, policy.to_bytes(), args, Path(tmp) / "server.log")
+                _run_database(args.database_url, args.database_url.split(":")[0], (bare_url, bare.pid), policy.to_bytes(), args, Path(tmp) / "server.log")
                 return 0
             for name in [n.strip() for n in args.databases.split(",") if n.strip()]:
                 if name == "sqlite":
-                    _run_database(f"sqlite:///{tmp}/load.db", "sqlite (WAL, synchronous=NORMAL)", bare_url, policy.to_bytes(), args,
+                    _run_database(f"sqlite:///{tmp}/load.db", "sqlite (WAL, synchronous=NORMAL)", (bare_url, bare.pid), policy.to_bytes(), args,
                                   Path(tmp) / "sqlite.log")
                 elif name == "postgresql":
                     with throwaway_postgres() as url:
-                        _run_database(url, "postgresql (throwaway cluster, default durability settings)", bare_url, policy.to_bytes(),
+                        _run_database(url, "postgresql (throwaway cluster, default durability settings)", (bare_url, bare.pid),
+                                      policy.to_bytes(),
                                       args, Path(tmp) / "pg.log")
                 else:
                     parser.error(f"--databases: unknown database {name!r} (expected sqlite or postgresql)")
