@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 from fastapi import Depends, Path, Request, Security, WebSocketException, status
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
 from api.db import Database
@@ -37,7 +38,7 @@ class AppState:
     limiter: RateLimiter
 
 
-def get_state(request: Request) -> AppState:
+async def get_state(request: Request) -> AppState:  # async: no work to hand to the threadpool
     state: AppState = request.app.state.warehouse
     return state
 
@@ -53,7 +54,7 @@ def get_session(request: Request) -> Iterator[Session]:
     thread (never on the event loop) and before the answer is sent
     (scope="function"), whatever the answer is.
     """
-    state = get_state(request)
+    state: AppState = request.app.state.warehouse
     session = state.db.session(read_only=request.method in ("GET", "HEAD"))
     try:
         yield session
@@ -141,13 +142,17 @@ def authorize(conn: HTTPConnection, state: AppState) -> Principal:
     return principal
 
 
-def require_api_key(
+async def require_api_key(
     conn: HTTPConnection,
     _header: Annotated[str | None, Security(API_KEY_HEADER)],
     _bearer: Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)],
 ) -> Principal:
     """Router dependency: who is calling, with the role the request needs (the two security parameters
     declare the key in the OpenAPI document; `presented_key` reads the same headers).
+
+    Async, and on the event loop while the process's copy of the keys is fresh (then it only hashes and
+    compares): a sync dependency would cost every request a threadpool round trip. When the copy must be
+    re-read from the database, that happens in a worker thread.
 
     A WebSocket was checked by api.security's middleware before it was accepted (so that a refusal is
     a close with code 1008 a browser can see, not an HTTP 403); its principal is in the scope.
@@ -157,7 +162,9 @@ def require_api_key(
         return found
     state: AppState = conn.app.state.warehouse
     try:
-        return authorize(conn, state)
+        if state.keys.fresh():
+            return authorize(conn, state)
+        return await run_in_threadpool(authorize, conn, state)
     except ServiceError as exc:
         if conn.scope["type"] == "websocket":
             raise WebSocketException(code=status.WS_1008_POLICY_VIOLATION, reason=exc.detail[:120]) from None

@@ -33,7 +33,6 @@ StatusList = Annotated[str, Field(max_length=200), WithJsonSchema({"type": "stri
 )
 def create_task(
     body: TaskCreate,
-    session: SessionDep,
     state: StateDep,
     response: Response,
     idempotency_key: Annotated[
@@ -41,12 +40,12 @@ def create_task(
     ] = None,
 ) -> TaskOut:
     """Queue a delivery from `desk` to `goal`. Stored before the answer; a repeated Idempotency-Key returns the first task (200)."""
-    task, created = service.create_task(session, body, state.settings, idempotency_key)
+    task, created = service.create_task(state.db, body, state.settings, idempotency_key)
     if created:
         state.fleets.notify(task.fleet_id)
     else:
         response.status_code = status.HTTP_200_OK
-    return TaskOut.model_validate(task)
+    return task
 
 
 @router.get("", response_model=TaskPage, responses=error_responses(422))
@@ -72,8 +71,9 @@ def list_tasks(
 
 
 @router.get("/{task_id}", response_model=TaskDetail, responses=error_responses(404, 422))
-def get_task(task_id: PathId, session: SessionDep) -> TaskDetail:
-    return service.task_detail(session, task_id)
+def get_task(task_id: PathId, state: StateDep) -> TaskDetail:
+    with state.db.session(read_only=True) as session:
+        return service.task_detail(session, task_id)
 
 
 @router.post("/{task_id}/cancel", response_model=TaskOut, responses=error_responses(404, 409, 422))

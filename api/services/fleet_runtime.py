@@ -1,13 +1,25 @@
-"""Live fleets: one thread per fleet ticks its `FleetSim` and writes every tick to the database.
+"""Live fleets: one thread per fleet ticks its `FleetSim` in memory and writes it to the database.
 
 The sim is rebuilt from the fleet row (planner, policy if any, layout), its robots and
-their tasks, so a fleet comes back after a restart exactly as it was created.
+their tasks, so a fleet comes back after a restart as it was last written.
 
-Each tick is one transaction: the task status changes (each an UPDATE
-conditioned on the status the fleet last saw, so a cancel from another
-request or process always wins), their events, the robots and the fleet row
-(conditioned on this process still owning the fleet's lease). After the
-commit, the tick is published to the WebSocket subscribers of this process.
+A tick that changes a task status is written at once, in one transaction:
+the fleet row first (conditioned on this process still owning the fleet's
+lease and the fleet still running, so a stop or a takeover always wins),
+then the task status changes (each an UPDATE conditioned on the status the
+fleet last saw, so a cancel from another request or process always wins),
+their events, and the robots whose row changed. A tick without a task
+change is written only as a periodic snapshot (every
+`Settings.snapshot_seconds`): robot and human positions, counters, the tick
+number and the random generator's state. A crash can thus lose the last
+second of positions but never a task change, and the robot rows committed
+with a task change always agree with it.
+
+The fleet reads its queued tasks when told a task arrived (`FleetManager.notify`),
+while the last read may have left some behind, and otherwise every
+`Settings.task_poll_seconds` (tasks posted to another process); an idle fleet
+does no database work between snapshots. After each tick, it is published to
+the WebSocket subscribers of this process.
 """
 
 from __future__ import annotations
@@ -22,13 +34,13 @@ from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sqlalchemy import insert, select, update
+from sqlalchemy import bindparam, insert, select, update
 from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
 
 from api.db import Database, DatabaseBusy, utcnow
 from api.errors import public_message
-from api.models import FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
+from api.models import Base, FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
 from api.services.fleets import stored_planner
 from api.settings import Settings
@@ -74,13 +86,16 @@ MAX_TICK_FAILURES = 3
 """Consecutive failed ticks (other than a busy or lost database) after which a fleet is out of service."""
 
 
-class LeaseLost(RuntimeError):
-    """Another process took the fleet over: stop ticking it."""
-
-
 def is_transient(exc: BaseException) -> bool:
     """A busy, locked or unreachable database: worth retrying as it is."""
     return isinstance(exc, DatabaseBusy | OperationalError) or (isinstance(exc, DBAPIError) and exc.connection_invalidated)
+
+
+class LeaseLost(RuntimeError):
+    """Another process took the fleet over, or the fleet was stopped: stop ticking it."""
+
+
+RobotValues = tuple[int, int | None, int, int, int, int, int, int, int, int, int, int]
 
 
 @dataclass
@@ -134,6 +149,19 @@ class PolicyCache:
         return layout
 
 
+_tasks, _fleets, _robots = (Base.metadata.tables[name] for name in ("tasks", "fleets", "robots"))
+_QUEUED = (
+    select(_tasks.c.id, _tasks.c.desk, _tasks.c.goal, _tasks.c.attempts, _tasks.c.max_attempts, _tasks.c.created_at)
+    .where(_tasks.c.fleet_id == bindparam("b_fleet"), _tasks.c.status == QUEUED)
+    .order_by(_tasks.c.priority.desc(), _tasks.c.created_at, _tasks.c.id)
+    .limit(bindparam("b_limit"))
+)
+_CANCELLED = select(_tasks.c.id).where(_tasks.c.id.in_(bindparam("b_ids", expanding=True)), _tasks.c.status == CANCELLED)
+# The SET columns come from the parameters of each execution.
+_FLEET_WRITE = update(_fleets).where(_fleets.c.id == bindparam("b_id"), _fleets.c.owner == bindparam("b_owner"), _fleets.c.status == "running")
+_ROBOT_WRITE = update(_robots).where(_robots.c.id == bindparam("b_id"))
+
+
 class FleetRuntime(threading.Thread):
     """Ticks one fleet until stopped (or until its lease is lost)."""
 
@@ -141,22 +169,28 @@ class FleetRuntime(threading.Thread):
         self, db: Database, fleet_id: int, settings: Settings, owner: str, cache: PolicyCache, metrics: Metrics | None = None,
     ) -> None:
         super().__init__(name=f"fleet-{fleet_id}", daemon=True)
+        self.db = db
         self.metrics = metrics
         self._tick_times: deque[float] = deque(maxlen=512)
         self._next_due = time.monotonic()
-        self.db = db
         self.fleet_id = fleet_id
         self.settings = settings
         self.owner = owner
         self.cache = cache
         self.stop_event = threading.Event()
         self.wake = threading.Event()
+        self.pending = threading.Event()
+        """Set when a task for this fleet arrived: read the queue on the next tick."""
         self.ready = threading.Event()
         self.error: str | None = None
         self.sim: FleetSim | None = None
         self.layout: Layout | None = None
         self.rate = settings.tick_rate_hz
         self._robot_ids: list[int] = []
+        self._written: list[RobotValues | None] = []
+        self._uncommitted: list[tuple[int, RobotValues]] = []
+        self._next_poll = 0.0
+        self._next_snapshot = 0.0
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
 
@@ -210,6 +244,7 @@ class FleetRuntime(threading.Thread):
                 self.rate = rate
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
             self._robot_ids = [r.id for r in rows]
+            self._written = [None] * len(rows)
             held = [r.task_id for r in rows if r.task_id is not None]
             tasks = {t.id: t for t in s.scalars(select(TaskRow).where(TaskRow.id.in_(held)))} if held else {}
             robots: list[RobotState] = []
@@ -235,6 +270,8 @@ class FleetRuntime(threading.Thread):
                 sim.set_rng_state(fleet.rng_state)
             self._reconcile(s, sim)
         self.layout = layout
+        self._next_poll = 0.0  # read the queue on the first tick
+        self._next_snapshot = time.monotonic() + self.settings.snapshot_seconds
         return sim
 
     def _reconcile(self, s: Session, sim: FleetSim) -> None:
@@ -256,6 +293,9 @@ class FleetRuntime(threading.Thread):
     def run(self) -> None:
         try:
             self._run()
+        except LeaseLost:
+            log.info("fleet %s: lease lost (stopped, or another process runs it now)", self.fleet_id,
+                     extra={"fleet_id": self.fleet_id})
         except Exception as exc:  # a fleet that cannot run is taken out of service with the reason, the others go on
             log.exception("fleet %s cannot run", self.fleet_id)
             self.error = f"{'could not start' if self.sim is None else 'stopped'}: {public_message(exc)}"
@@ -280,22 +320,25 @@ class FleetRuntime(threading.Thread):
         finally:
             tick = self.sim.tick_count if self.sim is not None else None
             log.info("fleet %s stopped at tick %s", self.fleet_id, tick, extra={"fleet_id": self.fleet_id, "tick": tick})
+        self._final_write()
 
     def _loop(self) -> None:
-        assert self.sim is not None
+        """Tick until stopped; returns on a stop, raises LeaseLost when the fleet is no longer ours."""
         period = 1.0 / self.rate if self.rate > 0 else 0.0
         idle_period = 1.0 / self.settings.idle_tick_hz
         next_at = time.monotonic()
         self._next_due = next_at
         failures = 0
         while not self.stop_event.is_set():
+            sim = self.sim
+            if sim is None:
+                return
             started = time.monotonic()
             try:
-                active = self._tick_once(self.sim)
+                active = self._tick_once(sim)
                 failures = 0
             except LeaseLost:
-                log.warning("fleet %s: lease lost, another process runs it now", self.fleet_id, extra={"fleet_id": self.fleet_id})
-                return
+                raise
             except Exception as exc:
                 # A busy or lost database: retry for as long as it takes. Anything else: a few times, then
                 # the fleet is out of service (status "error") instead of failing the same way for ever.
@@ -311,8 +354,6 @@ class FleetRuntime(threading.Thread):
                     return
                 # The sim may be ahead of what was committed: start again from the database.
                 self.sim = self._load_retrying()
-                if self.sim is None:
-                    return
                 next_at = time.monotonic()
                 continue
             finished = time.monotonic()
@@ -333,6 +374,19 @@ class FleetRuntime(threading.Thread):
                 self.wake.clear()
             else:
                 self._next_due = finished
+
+    def _final_write(self) -> None:
+        """On a clean stop of this thread (a shutdown): write the last state, if the fleet is still ours and running."""
+        if self.sim is None:
+            return
+        try:
+            with self.db.session() as s, s.begin():
+                self._write(s, self.sim, [], utcnow())
+            self._committed()
+        except LeaseLost:
+            pass
+        except Exception:
+            log.exception("fleet %s: could not write its last snapshot", self.fleet_id)
 
     def _load_retrying(self) -> FleetSim | None:
         """Load the fleet, waiting out a busy or unreachable database; None if stopped meanwhile."""
@@ -360,39 +414,106 @@ class FleetRuntime(threading.Thread):
             log.exception("fleet %s: could not record the error", self.fleet_id)
 
     def _tick_once(self, sim: FleetSim) -> bool:
-        """One tick: read what changed, compute, then write it all in one transaction.
+        """One tick: read what may have changed, compute, then write if a task changed or a snapshot is due.
 
         Reading happens outside the writing transaction (so SQLite's write lock
         is held only while writing); what changed in between is caught by the
         conditional updates. Returns whether the fleet has work (queued or in flight).
         """
-        with self.db.session(read_only=True) as s:
-            queued: list[QueuedTask] = []
-            n_idle = sim.idle_robots()
-            created: dict[int, datetime] = {}
-            if n_idle:
-                rows = s.execute(
-                    select(TaskRow.id, TaskRow.desk, TaskRow.goal, TaskRow.attempts, TaskRow.max_attempts, TaskRow.created_at)
-                    .where(TaskRow.fleet_id == self.fleet_id, TaskRow.status == QUEUED)
-                    .order_by(TaskRow.priority.desc(), TaskRow.created_at, TaskRow.id)
-                    .limit(n_idle)
-                ).all()
-                queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
-                created = {r.id: r.created_at for r in rows}
-            held = sim.held_task_ids()
-            cancelled: set[int] = set()
-            if held:
-                cancelled = set(s.scalars(select(TaskRow.id).where(TaskRow.id.in_(held), TaskRow.status == CANCELLED)))
+        clock = time.monotonic()
+        n_idle = sim.idle_robots()
+        poll = n_idle > 0 and (self.pending.is_set() or clock >= self._next_poll)
+        held = sim.held_task_ids()
+        queued: list[QueuedTask] = []
+        cancelled: set[int] = set()
+        created: dict[int, datetime] = {}
+        if poll or held:
+            with self.db.session(read_only=True) as s:
+                conn = s.connection()  # Core statements built once: no ORM work on the tick path
+                if poll:
+                    self.pending.clear()  # a task arriving from now on sets it again
+                    self._next_poll = clock + self.settings.task_poll_seconds
+                    rows = conn.execute(_QUEUED, {"b_fleet": self.fleet_id, "b_limit": n_idle}).all()
+                    queued = [QueuedTask(r.id, r.desk, r.goal, r.attempts, r.max_attempts) for r in rows]
+                    created = {r.id: r.created_at for r in rows}
+                    if len(rows) == n_idle:  # there may be more waiting: look again on the next tick
+                        self.pending.set()
+                if held:
+                    cancelled = set(conn.execute(_CANCELLED, {"b_ids": held}).scalars())
         changes = sim.tick(queued, cancelled)
-        now = utcnow()
-        with self.db.session() as s, s.begin():
-            applied = self._apply_changes(s, sim, changes, now)
-            self._write_state(s, sim, now)
-        if applied:
-            self._report(applied, created, now)
+        applied = changes
+        if changes or clock >= self._next_snapshot:
+            now = utcnow()
+            with self.db.session() as s, s.begin():
+                applied = self._write(s, sim, changes, now)
+            self._committed()
+            self._next_snapshot = clock + self.settings.snapshot_seconds
+            if applied:
+                self._report(applied, created, now)
         if self._subscribers:
             self._publish(self.snapshot(sim, applied))
         return sim.busy or bool(queued)
+
+    def _report(self, applied: list[TaskChange], created: dict[int, datetime], now: datetime) -> None:
+        """Log and count the task changes of a committed tick."""
+        metrics = self.metrics
+        for ch in applied:
+            extra = {"fleet_id": self.fleet_id, "task_id": ch.task_id, "status": ch.status, "robot": ch.robot, "tick": ch.tick}
+            if ch.status == ASSIGNED:
+                tasks_log.info("task %s dispatched to robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+                if metrics is not None and ch.task_id in created:
+                    metrics.dispatch_seconds.observe(max(0.0, (now - created[ch.task_id]).total_seconds()))
+            elif ch.status == COMPLETED:
+                tasks_log.info("task %s completed by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+            elif ch.status == FAILED:
+                tasks_log.warning("task %s failed on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
+            elif ch.status == QUEUED:
+                tasks_log.warning("task %s re-queued on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
+            elif ch.status == RETURNING:
+                tasks_log.debug("task %s delivered by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+            if metrics is not None:
+                metrics.task_transitions.labels(ch.status).inc()
+                if ch.status == RETURNING:
+                    metrics.deliveries.labels(str(self.fleet_id)).inc()
+
+    def _write(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
+        """The fleet row (which checks the lease), the task changes, then the robot rows that changed; returns the changes applied.
+
+        The fleet row is locked first, as a stop does, so the two never deadlock on PostgreSQL.
+        """
+        conn = s.connection()
+        result = conn.execute(
+            _FLEET_WRITE,
+            {"b_id": self.fleet_id, "b_owner": self.owner, "tick": sim.tick_count, "humans": list(sim.humans),
+             "rng_state": sim.rng_state(), "collisions": sim.collisions, "updated_at": now, "error": None},
+        )
+        if result.rowcount != 1:
+            s.rollback()
+            raise LeaseLost(str(self.fleet_id))
+        applied = self._apply_changes(s, sim, changes, now) if changes else []
+        values = [self._robot_values(r) for r in sim.robots]
+        dirty = [i for i, v in enumerate(values) if v != self._written[i]]
+        if dirty:
+            conn.execute(_ROBOT_WRITE, [self._robot_params(i, values[i]) for i in dirty])
+        self._uncommitted = [(i, values[i]) for i in dirty]
+        return applied
+
+    def _committed(self) -> None:
+        """The transaction of `_write` committed: remember what the robot rows now hold."""
+        for i, v in self._uncommitted:
+            self._written[i] = v
+        self._uncommitted = []
+
+    @staticmethod
+    def _robot_values(r: RobotState) -> RobotValues:
+        return (r.cell, r.task.id if r.task else None, r.last_action, r.best_distance, r.stall, r.moves, r.waits,
+                r.fallbacks, r.step_asides, r.deliveries, r.collisions, r.index)
+
+    def _robot_params(self, i: int, v: RobotValues) -> dict[str, Any]:
+        return {
+            "b_id": self._robot_ids[i], "cell": v[0], "task_id": v[1], "last_action": v[2], "best_distance": v[3], "stall": v[4],
+            "moves": v[5], "waits": v[6], "fallbacks": v[7], "step_asides": v[8], "deliveries": v[9], "collisions": v[10],
+        }
 
     def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
         refused: set[int] = set()
@@ -423,50 +544,6 @@ class FleetRuntime(threading.Thread):
         if events:
             s.execute(insert(TaskEventRow), events)
         return applied
-
-    def _report(self, applied: list[TaskChange], created: dict[int, datetime], now: datetime) -> None:
-        """Log and count the task changes of a committed tick."""
-        metrics = self.metrics
-        for ch in applied:
-            extra = {"fleet_id": self.fleet_id, "task_id": ch.task_id, "status": ch.status, "robot": ch.robot, "tick": ch.tick}
-            if ch.status == ASSIGNED:
-                tasks_log.info("task %s dispatched to robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
-                if metrics is not None and ch.task_id in created:
-                    metrics.dispatch_seconds.observe(max(0.0, (now - created[ch.task_id]).total_seconds()))
-            elif ch.status == COMPLETED:
-                tasks_log.info("task %s completed by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
-            elif ch.status == FAILED:
-                tasks_log.warning("task %s failed on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
-            elif ch.status == QUEUED:
-                tasks_log.warning("task %s re-queued on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
-            elif ch.status == RETURNING:
-                tasks_log.debug("task %s delivered by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
-            if metrics is not None:
-                metrics.task_transitions.labels(ch.status).inc()
-                if ch.status == RETURNING:
-                    metrics.deliveries.labels(str(self.fleet_id)).inc()
-
-    def _write_state(self, s: Session, sim: FleetSim, now: datetime) -> None:
-        result = s.execute(
-            update(FleetRow)
-            .where(FleetRow.id == self.fleet_id, FleetRow.owner == self.owner)
-            .values(tick=sim.tick_count, humans=list(sim.humans), rng_state=sim.rng_state(), collisions=sim.collisions, updated_at=now, error=None)
-        )
-        if getattr(result, "rowcount", 1) != 1:
-            s.rollback()
-            raise LeaseLost(str(self.fleet_id))
-        s.execute(
-            update(RobotRow),
-            [
-                {
-                    "id": self._robot_ids[r.index], "cell": r.cell, "task_id": r.task.id if r.task else None,
-                    "last_action": r.last_action, "best_distance": r.best_distance, "stall": r.stall,
-                    "moves": r.moves, "waits": r.waits, "fallbacks": r.fallbacks, "step_asides": r.step_asides,
-                    "deliveries": r.deliveries, "collisions": r.collisions,
-                }
-                for r in sim.robots
-            ],
-        )
 
     # ------------------------------------------------------------ views
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
@@ -538,10 +615,27 @@ class FleetManager:
         return dead
 
     def notify(self, fleet_id: int) -> None:
-        """A task arrived: wake an idle fleet now instead of at its next idle tick."""
+        """A task arrived: the fleet reads its queue on its next tick (and an idle fleet at rate 0 ticks now)."""
         rt = self.get(fleet_id)
         if rt is not None:
+            rt.pending.set()
             rt.wake.set()
+
+    def stop(self, fleet_id: int, timeout: float = 10.0) -> bool:
+        """End this process's thread of the fleet, if any; returns False if it is still running after `timeout` s."""
+        with self._lock:
+            rt = self._runtimes.pop(fleet_id, None)
+        if rt is None:
+            return True
+        rt.stop_event.set()
+        rt.wake.set()
+        if rt is not threading.current_thread():
+            rt.join(timeout)
+        if rt.is_alive():
+            with self._lock:  # keep it known, so that a start waits for it rather than running the fleet twice
+                self._runtimes.setdefault(fleet_id, rt)
+            return False
+        return True
 
     def stop_all(self, timeout: float = 5.0) -> list[int]:
         with self._lock:

@@ -146,6 +146,10 @@ class KeyStore:
         """Forget the copy (after creating or revoking a key here): the next lookup reads the database."""
         self._loaded_at = -math.inf
 
+    def fresh(self) -> bool:
+        """Whether `authenticate` can answer from the copy in memory, without reading the database."""
+        return self._by_hash is not None and time.monotonic() - self._loaded_at < self.refresh_seconds
+
     def _named(self) -> dict[str, Principal]:
         """Blocking (reads the database when the copy is stale): call it from a worker thread."""
         now = time.monotonic()
