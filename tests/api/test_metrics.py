@@ -46,7 +46,7 @@ def test_requests_are_counted_by_route_template_method_and_status(client) -> Non
 
 
 def test_tasks_by_status_and_queue_length_per_fleet(client) -> None:
-    fleet = _baseline_fleet(client, rate=0.05)  # one tick at start, the next in 20 s: the tasks stay queued
+    fleet = _baseline_fleet(client, rate=0.1)  # one tick at start, the next in 10 s (the slowest rate allowed): the tasks stay queued
     ids = [client.post("/tasks", json={"fleet_id": fleet, "desk": 0, "goal": 1}).json()["id"] for _ in range(3)]
     assert client.post(f"/tasks/{ids[0]}/cancel").status_code == 200
     s = _samples(client)
@@ -55,7 +55,7 @@ def test_tasks_by_status_and_queue_length_per_fleet(client) -> None:
     assert _value(s, "warehouse_tasks", fleet_id=label, status="cancelled") == 1
     assert _value(s, "warehouse_tasks", fleet_id=label, status="completed") == 0
     assert _value(s, "warehouse_queue_length", fleet_id=label) == 2
-    assert _value(s, "warehouse_fleet_target_tick_rate_hz", fleet_id=label) == 0.05
+    assert _value(s, "warehouse_fleet_target_tick_rate_hz", fleet_id=label) == 0.1
     assert (_value(s, "warehouse_fleet_tick", fleet_id=label) or 0) >= 1
     assert (_value(s, "warehouse_fleet_lag_seconds", fleet_id=label) or 0) >= 0
 
