@@ -26,8 +26,11 @@ types: install
 postgres:
 	bash scripts/ensure_postgres.sh
 
+# Compiled kernels are cached on disk; tests keep their cache in a temporary folder.
+NUMBA_CACHE_DIR ?= $(or $(TMPDIR),/tmp)/warehouse-numba-cache
+
 pytest: install postgres
-	$(BIN)/pytest -q
+	NUMBA_CACHE_DIR=$(NUMBA_CACHE_DIR) $(BIN)/pytest -q
 
 test: lint types pytest
 

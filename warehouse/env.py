@@ -260,7 +260,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     ) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
         sim = self.sim
         sim.reset(seed=seed)
-        self._live = [i for i in range(sim.n_robots) if sim.active[i]]
+        self._live = sim.live
         self.agents = [self.possible_agents[i] for i in self._live]
         observations, _, _, _, infos = self._report(
             self.agents, self._live, self._live, [0.0] * sim.n_robots, False
@@ -284,7 +284,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 moves[i] = _checked_action(actions, agent)
         sim_rewards = sim.step(moves)
         out_of_time = sim.t >= self.config.max_steps
-        active = sim.active
+        active = sim.active.tolist()
         on_floor = [i for i in live if active[i]]
         result = self._report(agents, live, on_floor, sim_rewards, out_of_time)
         if out_of_time:
@@ -330,7 +330,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         """
         sim = self.sim
         tables = self._tables
-        pos, active, legs, leg, metrics = sim.pos, sim.active, sim.legs, sim.leg, sim.metrics
+        pos, active, legs, leg, metrics = (
+            sim.pos.tolist(), sim.active.tolist(), sim.legs.tolist(), sim.leg.tolist(), sim.metrics
+        )
         rows, cols = tables.rows, tables.cols
         radius = self.view_radius
         reach = max(radius, 2)
@@ -396,7 +398,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     ) -> Report:
         """`_report` with the observations of all robots computed at once."""
         sim = self.sim
-        pos, active, legs, leg, metrics = sim.pos, sim.active, sim.legs, sim.leg, sim.metrics
+        pos, active, legs, leg, metrics = (
+            sim.pos.tolist(), sim.active.tolist(), sim.legs.tolist(), sim.leg.tolist(), sim.metrics
+        )
         cells = [pos[i] for i in robots]
         dests = [legs[i][leg[i]] for i in robots]
         views, masks, states = self._observe_numpy(robots, cells, dests, on_floor)

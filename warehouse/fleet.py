@@ -23,7 +23,7 @@ from warehouse.layout import Layout
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import allowed_moves, greedy
-from warehouse.sim import N_ACTIONS, contested_bits, move_humans
+from warehouse.sim import N_ACTIONS, contested_bits, move_humans, neighbour_array
 
 QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
 COMPLETED, CANCELLED, FAILED = "completed", "cancelled", "failed"
@@ -139,7 +139,8 @@ class FleetSim:
         self._nbrs = lay.neighbours
         self._shelf: list[bool] = lay.shelf_mask.tolist()
         desk_cells = {lay.index(d) for d in lay.desks}
-        self._human_forbidden = [self._shelf[i] or i in desk_cells for i in range(lay.n_cells)]
+        self._human_forbidden = np.array([self._shelf[i] or i in desk_cells for i in range(lay.n_cells)], np.bool_)
+        self._nbr_array = neighbour_array(lay)
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
@@ -220,7 +221,7 @@ class FleetSim:
         self._apply(intents)
         if self.humans:
             occ = self._occupancy()
-            move_humans(self.humans, occ, self._human_forbidden, self._nbrs, self.rng, self.human_move_prob)
+            move_humans(self.humans, occ, self._human_forbidden, self._nbr_array, self.rng, self.human_move_prob)
         for r in self.robots:
             self._arrive(r, t, changes)
         self._dispatch(queued, t, changes)
@@ -268,7 +269,7 @@ class FleetSim:
     # ------------------------------------------------------------ choosing moves
     def _observe(self, r: RobotState, dest: int, occ: list[int], robot_at: list[int]) -> tuple[int, list[int] | None]:
         """The robot's table row and the moves it may choose from (as in training)."""
-        bits = contested_bits(r.cell, r.index, occ, robot_at, self._nbrs) if (self._with_occ or self._dyn_mask) else 0
+        bits = contested_bits(r.cell, r.index, occ, robot_at, self._nbr_array) if (self._with_occ or self._dyn_mask) else 0
         s = self.encoding.encode(r.cell, dest, bits)
         if not self._use_mask:
             return s, None

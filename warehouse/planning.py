@@ -38,8 +38,9 @@ from typing import Any
 
 import numpy as np
 
+from warehouse.core import RawStream
 from warehouse.layout import Layout, LayoutError
-from warehouse.sim import UniformStream, move_humans
+from warehouse.sim import move_humans, neighbour_array
 
 HUMAN = -2
 """Owner recorded for a cell reserved because a human stands on it."""
@@ -427,7 +428,7 @@ def run_delivery_episode(
     wall = time.perf_counter()
     root = np.random.default_rng(seed)
     start_rng, human_gen = root.spawn(2)
-    human_rng = UniformStream(human_gen, block=256)  # as WarehouseSim draws for its humans
+    human_rng = RawStream(human_gen)  # read on, as WarehouseSim reads its humans' generator
     desk_cells = [layout.index(c) for c in layout.desks]
     goal_cells = [layout.index(c) for c in layout.goals]
     humans = [layout.index(c) for c in layout.human_starts[:n_humans]]
@@ -435,7 +436,8 @@ def run_delivery_episode(
     nbrs = layout.neighbours
     blocked = layout.shelf_mask.tolist()
     desk_set = set(desk_cells)
-    human_forbidden = [blocked[i] or i in desk_set for i in range(layout.n_cells)]
+    human_forbidden = np.array([blocked[i] or i in desk_set for i in range(layout.n_cells)], np.bool_)
+    nbr_array = neighbour_array(layout)
     occ = [0] * layout.n_cells
     for c in pos + humans:
         occ[c] += 1
@@ -474,7 +476,7 @@ def run_delivery_episode(
             occ[pos[i]] += 1
             arrive(i)
         if humans:
-            move_humans(humans, occ, human_forbidden, nbrs, human_rng, human_move_prob)
+            move_humans(humans, occ, human_forbidden, nbr_array, human_rng, human_move_prob)
         t += 1
     finished = not pending and not any(legs)
     return {

@@ -2,31 +2,28 @@
 
 Updates follow thesis eqs. 3.23 (the episode goes on) and 3.24 (it ended).
 A time-limit truncation is not an end: it bootstraps with eq. 3.23. The same
-loop runs training (ε-greedy, learning) and greedy evaluation, so both see
-exactly the transitions of `warehouse.sim`.
+compiled loop (`warehouse.core.run_chunk`) runs training (ε-greedy,
+learning) and greedy evaluation, so both see exactly the transitions of the
+simulation's kernels.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import gc
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding
 from warehouse.layout import MOVES, Layout
-from warehouse.sim import (
-    N_ACTIONS,
-    SUCCESS,
-    UniformStream,
-    WarehouseConfig,
-    WarehouseSim,
-    contested_bits,
-)
+from warehouse.sim import N_ACTIONS, REVERSE, WarehouseConfig, WarehouseSim, make_grid
 
-REVERSE = (1, 0, 3, 2)
-"""The action that undoes each action (up/down, left/right)."""
+__all__ = ["REVERSE"]
+_REVERSE = np.array(REVERSE, np.int64)
 InitName = Literal["zeros", "heuristic", "dijkstra", "shortest-path"]
 
 
@@ -145,56 +142,42 @@ def initial_q_table(
 
 def q_update(q: np.ndarray, s: int, a: int, r: float, target_value: float | None, alpha: float, gamma: float) -> None:
     """Eq. 3.23 when `target_value` (max_a Q(s', a)) is given, eq. 3.24 when it is None (episode ended)."""
-    old = q.item(s, a)  # a Python float: the same IEEE arithmetic without numpy scalar overhead
-    if target_value is None:
-        q[s, a] = (1.0 - alpha) * old + alpha * r
-    else:
-        q[s, a] = (1.0 - alpha) * old + alpha * (r + gamma * target_value)
+    core.q_update_table(q, s, a, r, 0.0 if target_value is None else target_value, target_value is None, alpha, gamma)
 
 
-def greedy(row: list[float], mask: list[int] | None, rng: np.random.Generator | UniformStream) -> int:
-    """Arg-max of `row` over the allowed actions, ties broken at random with `rng`."""
-    best = -np.inf
-    ties: list[int] = []
-    for a in range(N_ACTIONS):
-        if mask is not None and not mask[a]:
-            continue
-        v = row[a]
-        if v > best:
-            best, ties = v, [a]
-        elif v == best:
-            ties.append(a)
-    if not ties:  # boxed in: every move is blocked
-        ties = list(range(N_ACTIONS))
-    if len(ties) == 1:
-        return ties[0]
-    return ties[rng.below(len(ties))] if isinstance(rng, UniformStream) else ties[int(rng.integers(len(ties)))]
+def _mask_array(mask: list[int] | np.ndarray | None, n: int) -> np.ndarray:
+    return np.ones(n, np.int8) if mask is None else np.asarray(mask, np.int8)
 
 
-def allowed_moves(static: list[int], bits: int, last_action: int, dynamic_mask: bool, no_reversal: bool) -> list[int]:
-    """The moves a robot may choose from: the map's `static` mask, then (while another move stays
-    open) no contested cell (`bits`, see `contested_bits`) and no undoing of `last_action` (-1: none).
+def greedy(row: list[float] | np.ndarray, mask: list[int] | np.ndarray | None,
+           rng: np.random.Generator | core.RawStream) -> int:
+    """Arg-max of `row` over the allowed actions, ties broken with `rng.integers` (`core.greedy_action`)."""
+    values = np.asarray(row, np.float64)
+    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng)
+    r = stream.reserve(64)
+    a = int(core.greedy_row(values, _mask_array(mask, len(values)), r.raw, r.st))
+    if not isinstance(rng, core.RawStream):
+        stream.sync()
+    return a
 
-    Shared by training (`run_episodes`) and the served fleet (`warehouse.fleet`). `static` is never modified.
+
+def allowed_moves(static: list[int] | np.ndarray, bits: int, last_action: int, dynamic_mask: bool,
+                  no_reversal: bool) -> list[int]:
+    """The moves a robot may choose from (`core.allowed_mask`): the map's `static` mask, then (while
+    another move stays open) no contested cell (`bits`, see `contested_bits`) and no undoing of
+    `last_action` (-1: none).
+
+    Shared by training (`run_episodes`) and the served fleet (`warehouse.fleet`).
     """
-    mask = static
-    if dynamic_mask and bits:
-        free = [m if not bits >> a & 1 else 0 for a, m in enumerate(mask)]
-        if any(free):
-            mask = free
-    if no_reversal and last_action >= 0:
-        back = REVERSE[last_action]
-        if mask[back] and sum(mask) > 1:
-            mask = mask.copy()
-            mask[back] = 0
-    return mask
+    st = np.asarray(static, np.int8)
+    out = np.empty_like(st)
+    core.allowed_mask_entry(st, bits, last_action, dynamic_mask, no_reversal, _REVERSE, out)
+    return out.tolist()  # type: ignore[no-any-return]
 
 
-def best_value(row: list[float], mask: list[int] | None) -> float:
-    if mask is None:
-        return max(row)
-    vals = [v for v, m in zip(row, mask) if m]  # noqa: B905 - both have one entry per action
-    return max(vals) if vals else max(row)
+def best_value(row: list[float] | np.ndarray, mask: list[int] | np.ndarray | None) -> float:
+    values = np.asarray(row, np.float64)
+    return float(core.best_value_row(values, _mask_array(mask, len(values))))
 
 
 @dataclass
@@ -227,99 +210,148 @@ def run_episodes(
     on_episode: Callable[[int, float, EpisodeStats], bool | None] | None = None,
     on_tick: Callable[[WarehouseSim], None] | None = None,
     on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None = None,
+    stop_every: int = 0,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
     Training uses ε-greedy with ε (and optionally α) decaying linearly over
-    the episodes; `learn=False` acts greedily and changes nothing.
-    `on_episode(index, epsilon, stats)` may return True to stop early;
-    `on_tick(sim)` sees the simulation after every reset and every step;
-    `on_step(sim, actions, rewards)` after every step, with what was played.
+    the episodes; `learn=False` acts greedily and changes nothing. `tables`
+    (float64 or float32) are updated in place.
+
+    `on_episode(index, epsilon, stats)` may return True to stop: episodes run
+    compiled in chunks and the callbacks see each chunk once it is done, so
+    the run stops at the end of the chunk. `stop_every` > 0 makes a chunk end
+    after every episode whose index is a multiple of it (and after the last),
+    so that a stop asked for there is exact. `on_tick(sim)` sees the
+    simulation after every reset and every step and `on_step(sim, actions,
+    rewards)` after every step: with either, the episodes are played tick by
+    tick (the same kernels, called from Python).
     """
+    if tables.ndim != 3 or tables.dtype not in (np.float64, np.float32):
+        raise ValueError(f"tables: expected a float64 or float32 (tables, states, actions) array, got "
+                         f"{tables.dtype} {tables.shape}")
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
-    n_dest = enc.n_destinations
     with_occ = enc.occupancy_states > 1
     use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
-    no_rev = hp.no_reversal
-    last: list[int] = []
-    dyn_mask = hp.dynamic_mask
-    gamma = hp.gamma
-    sims = [WarehouseSim(env)]
-    if learn and hp.exploring_starts and env.stage == 4:
-        sims.append(WarehouseSim(_with_random_starts(env)))
     n = env.n_robots
+    grid = make_grid(env)
+    n_actions = grid.nbrs.shape[1]
+    if tables.shape[1:] != (enc.n_states, n_actions):
+        raise ValueError(f"tables: expected (tables, {enc.n_states}, {n_actions}), got {tables.shape}")
+    lr = core.new_learner(n, n_actions, np.array(table_of, np.int64), with_occ=with_occ,
+                          need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
+                          no_reversal=hp.no_reversal, gamma=hp.gamma)
+    eps = np.array([linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
+                    for ep in range(episodes)], np.float64)
+    alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
+                       for ep in range(episodes)], np.float64)
+    explore_every = hp.exploring_starts if (learn and env.stage == 4) else 0
+    stream = core.RawStream(rng)
+    state = core.new_state(n, env.n_humans, env.layout.n_cells)
+    per_episode = core.episode_reserve(n, env.max_steps)
     out: list[EpisodeStats] = []
-    q_of = [tables[table_of[i]] for i in range(n)]
-    draw = UniformStream(rng)
-
-    need_bits = with_occ or dyn_mask
-
-    def observe(sim: WarehouseSim, i: int) -> tuple[int, list[int] | None]:
-        """Robot i's table row and the moves it may choose from."""
-        cell = sim.pos[i]
-        s = cell * n_dest + sim.legs[i][sim.leg[i]]
-        bits = contested_bits(cell, i, sim.occ, sim.robot_at, sim.neighbours) if need_bits else 0
-        if with_occ:
-            s = s * 16 + bits
-        if not use_mask:
-            return s, None
-        return s, allowed_moves(sim.static_masks[cell], bits, last[i], dyn_mask, no_rev)
-
-    for ep in range(episodes):
-        eps = linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
-        alpha = linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
-        sim = sims[1] if len(sims) > 1 and ep % hp.exploring_starts == hp.exploring_starts - 1 else sims[0]
-        sim.reset(rng=rng)
-        last = [-1] * n
-        if on_tick is not None:
-            on_tick(sim)
-        obs = [observe(sim, i) for i in range(n)]
-        states = [o[0] for o in obs]
-        masks = [o[1] for o in obs]
-        while not sim.done:
-            active = list(sim.live)
-            actions = [0] * n
-            for i in active:
-                mask = masks[i]
-                if learn and draw.random() < eps:
-                    if mask is None:
-                        actions[i] = draw.below(N_ACTIONS)
-                    else:
-                        allowed = [a for a in range(N_ACTIONS) if mask[a]] or list(range(N_ACTIONS))
-                        actions[i] = allowed[draw.below(len(allowed))]
-                else:
-                    actions[i] = greedy(q_of[i][states[i]].tolist(), mask, draw)
-            legs = [sim.leg[i] for i in active]
-            rewards = sim.step(actions)
-            if on_tick is not None:
-                on_tick(sim)
-            if on_step is not None:
-                on_step(sim, actions, rewards)
-            for k, i in enumerate(active):
-                last[i] = actions[i] if sim.leg[i] == legs[k] else -1
-                if sim.active[i]:
-                    s_next, masks[i] = observe(sim, i)
-                    if learn:
-                        q = q_of[i]
-                        q_update(q, states[i], actions[i], rewards[i], best_value(q[s_next].tolist(), masks[i]), alpha, gamma)
-                    states[i] = s_next
-                elif learn:
-                    q_update(q_of[i], states[i], actions[i], rewards[i], None, alpha, gamma)
-        stats = EpisodeStats(
-            success=[m.outcome == SUCCESS for m in sim.metrics],
-            deliveries=[m.deliveries for m in sim.metrics],
-            collisions=[m.collisions for m in sim.metrics],
-            steps=sim.t,
-            agent_steps=sum(m.steps for m in sim.metrics),
-            truncated=sim.truncated,
-        )
-        out.append(stats)
-        if on_episode is not None and on_episode(ep, eps, stats):
-            break
+    if on_tick is not None or on_step is not None:
+        return _run_ticks(tables, env, grid, lr, eps, alphas, explore_every, learn, rng, stream, on_episode,
+                          on_tick, on_step)
+    bounds = _chunks(episodes, stop_every)
+    hst = np.zeros(5, np.int64)
+    first = 0
+    with _no_gc():
+        for last in bounds:
+            m = last - first
+            human_raw = core.human_streams(rng, m, env.n_humans, env.max_steps)
+            success = np.zeros((m, n), np.bool_)
+            deliveries = np.zeros((m, n), np.int64)
+            collisions = np.zeros((m, n), np.int64)
+            ticks = np.zeros(m, np.int64)
+            agent_steps = np.zeros(m, np.int64)
+            truncated = np.zeros(m, np.bool_)
+            done = 0
+            while done < m:
+                r = stream.reserve(per_episode)
+                done += core.play(grid, state, tables, lr, eps[first + done:last], alphas[first + done:last],
+                                  first + done, learn, explore_every, r, human_raw[done:], hst, success[done:],
+                                  deliveries[done:], collisions[done:], ticks[done:], agent_steps[done:],
+                                  truncated[done:], 0, False, per_episode)
+                stream.check()
+            stop = False
+            for e in range(m):
+                stats = EpisodeStats(success=success[e].tolist(), deliveries=deliveries[e].tolist(),
+                                     collisions=collisions[e].tolist(), steps=int(ticks[e]),
+                                     agent_steps=int(agent_steps[e]), truncated=bool(truncated[e]))
+                out.append(stats)
+                if on_episode is not None and not stop and on_episode(first + e, float(eps[first + e]), stats):
+                    stop = True
+            first = last
+            if stop:
+                break
+    stream.sync()
     return out
 
 
-def _with_random_starts(env: WarehouseConfig) -> WarehouseConfig:
-    from dataclasses import replace
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """The collector off while the episodes' small objects pile up (it would scan them over and over)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
-    return replace(env, random_starts=True)
+
+def _chunks(episodes: int, stop_every: int, size: int = 512) -> list[int]:
+    """Episode indices at which a compiled chunk ends."""
+    ends = set(range(size, episodes, size)) | {episodes}
+    if stop_every > 0:
+        ends |= {ep + 1 for ep in range(0, episodes, stop_every)}
+    return sorted(e for e in ends if e > 0)
+
+
+def _run_ticks(
+    tables: np.ndarray, env: WarehouseConfig, grid: core.Grid, lr: core.Learner, eps: np.ndarray,
+    alphas: np.ndarray, explore_every: int, learn: bool, rng: np.random.Generator, stream: core.RawStream,
+    on_episode: Callable[[int, float, EpisodeStats], bool | None] | None,
+    on_tick: Callable[[WarehouseSim], None] | None,
+    on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None,
+) -> list[EpisodeStats]:
+    """`run_episodes` tick by tick (`core.play` with a budget of one tick), for callbacks that look at every tick."""
+    sim = WarehouseSim(env)
+    sim.rng = rng
+    s = sim.state
+    n = env.n_robots
+    out: list[EpisodeStats] = []
+    hst = np.zeros(5, np.int64)
+    success = np.zeros((1, n), np.bool_)
+    deliveries = np.zeros((1, n), np.int64)
+    collisions = np.zeros((1, n), np.int64)
+    ticks = np.zeros(1, np.int64)
+    agent_steps = np.zeros(1, np.int64)
+    truncated = np.zeros(1, np.bool_)
+    for ep in range(len(eps)):
+        human_raw = core.human_streams(rng, 1, env.n_humans, env.max_steps)
+        sim.human_rng = core.Rng(human_raw[0], hst, np.zeros(0))
+        r = stream.reserve(core.episode_reserve(n, env.max_steps))
+        args = (grid, s, tables, lr, eps[ep:ep + 1], alphas[ep:ep + 1], ep, learn, explore_every, r, human_raw, hst,
+                success, deliveries, collisions, ticks, agent_steps, truncated, 1)
+        core.play(*args, False, 0)
+        if on_tick is not None:
+            on_tick(sim)
+        done = False
+        while not done:
+            done = core.play(*args, True, 0) == 1
+            stream.check()
+            if on_tick is not None:
+                on_tick(sim)
+            if on_step is not None:
+                on_step(sim, lr.actions.tolist(), s.rewards.tolist())
+        stats = EpisodeStats(
+            success=success[0].tolist(), deliveries=deliveries[0].tolist(), collisions=collisions[0].tolist(),
+            steps=int(ticks[0]), agent_steps=int(agent_steps[0]), truncated=bool(truncated[0]),
+        )
+        out.append(stats)
+        if on_episode is not None and on_episode(ep, float(eps[ep]), stats):
+            break
+    stream.sync()
+    return out

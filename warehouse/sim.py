@@ -1,8 +1,9 @@
-"""The warehouse simulation core: pure Python/numpy state and transitions.
+"""The warehouse simulation: its configuration and `WarehouseSim`, the state of one episode.
 
-This is the one truth for "what happens when a robot moves"; the PettingZoo
-adapter (`warehouse.env`), the Q-learning trainer and the benchmarks all drive
-`WarehouseSim`. No gymnasium or pettingzoo import here.
+The rules themselves are the compiled kernels of `warehouse.core`;
+`WarehouseSim` holds one episode's arrays and calls them. The PettingZoo
+adapter (`warehouse.env`), rendering, the trainer's per-tick path and the
+benchmarks drive it. No gymnasium or pettingzoo import here.
 
 Rules (thesis 3.4.1–3.4.4, eqs. 3.20–3.22):
 
@@ -26,11 +27,13 @@ Rules (thesis 3.4.1–3.4.4, eqs. 3.20–3.22):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
+from warehouse import core
 from warehouse.layout import Layout, LayoutError, default_layout
 
 Stage = Literal[1, 2, 3, 4]
@@ -39,7 +42,8 @@ N_ACTIONS = 4
 ACTION_NAMES = ("up", "down", "left", "right")
 
 # Why a robot's episode ended (or 0 while it runs).
-RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = 0, 1, 2, 3, 4
+RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = (
+    core.RUNNING, core.SUCCESS, core.CRASH_STATIC, core.CRASH_HUMAN, core.CRASH_ROBOT)
 OUTCOME_NAMES = {RUNNING: "running", SUCCESS: "success", CRASH_STATIC: "hit shelf or wall",
                  CRASH_HUMAN: "hit human", CRASH_ROBOT: "hit robot"}
 # Legs of a stage-4 delivery.
@@ -118,34 +122,67 @@ class RobotMetrics:
     outcome: int = RUNNING
 
 
-class UniformStream:
-    """Uniform [0, 1) draws from a `Generator`, fetched in blocks: one numpy call per `block` draws.
+REVERSE = (1, 0, 3, 2)
+"""The action that undoes each move (up/down, left/right)."""
 
-    Per-draw calls into numpy cost more than the simulation step itself; the
-    stream keeps every draw a pure function of the generator's state.
-    """
 
-    def __init__(self, rng: np.random.Generator, block: int = 2048) -> None:
-        self.rng = rng
-        self.block = block
-        self._buf: list[float] = []
-        self._i = 0
+def neighbour_array(layout: Layout) -> np.ndarray:
+    """(cells, 4) int64: `Layout.neighbours` as an array (-1 off the grid)."""
+    return _neighbour_array(layout)
 
-    def random(self) -> float:
-        i = self._i
-        if i >= len(self._buf):
-            self._buf = self.rng.random(self.block).tolist()
-            i = 0
-        self._i = i + 1
-        return self._buf[i]
 
-    def below(self, n: int) -> int:
-        """A uniform integer in [0, n)."""
-        return int(self.random() * n)
+@functools.lru_cache(maxsize=64)
+def _neighbour_array(layout: Layout) -> np.ndarray:
+    a = np.array(layout.neighbours, dtype=np.int64).reshape(layout.n_cells, N_ACTIONS)
+    a.setflags(write=False)
+    return a
+
+
+@functools.lru_cache(maxsize=64)
+def make_grid(config: WarehouseConfig) -> core.Grid:
+    """The kernels' static arrays for `config` (cached: configs are frozen)."""
+    lay = config.layout
+    nbrs = _neighbour_array(lay)
+    blocked = lay.shelf_mask.astype(np.bool_) if config.has_shelves else np.zeros(lay.n_cells, np.bool_)
+    static = ((nbrs >= 0) & ~blocked[np.clip(nbrs, 0, None)]).astype(np.int8)
+    forbidden = blocked.copy()
+    for d in lay.desks:
+        forbidden[lay.index(d)] = True
+    n = config.n_robots
+    return core.Grid(
+        nbrs=nbrs, blocked=blocked, human_forbidden=forbidden, static_mask=static,
+        dest_cells=np.array([lay.index(d) for d in lay.destinations], np.int64),
+        floor=np.flatnonzero(~blocked).astype(np.int64),
+        starts=np.array([lay.index(c) for c in lay.robot_starts], np.int64),
+        human_starts=np.array([lay.index(c) for c in lay.human_starts[: config.n_humans]], np.int64),
+        desk_of=np.arange(n, dtype=np.int64) % len(lay.desks),
+        reverse=np.array(REVERSE, np.int64),
+        stage=int(config.stage), n_desks=len(lay.desks), n_goals=len(lay.goals),
+        reward_k=float(config.reward_k), max_steps=int(config.max_steps),
+        human_walk=config.human_motion == "random_walk", human_move_prob=float(config.human_move_prob),
+        random_starts=bool(config.random_starts),
+    )
+
+
+class Cells(np.ndarray):
+    """An episode array as `WarehouseSim` hands it out: writable in place, and compared as a whole
+    (``sim.pos == [3, 4]`` is one bool, as it was when these were lists)."""
+
+    def __eq__(self, other: object) -> bool:
+        return bool(np.array_equal(np.asarray(self), np.asarray(other)))
+
+    def __ne__(self, other: object) -> bool:
+        return not self.__eq__(other)
+
+    __hash__ = None
+
+
+def _cells(a: np.ndarray) -> np.ndarray:
+    return a.view(Cells)
 
 
 class WarehouseSim:
-    """Mutable state of one warehouse episode; `reset` then `step` until `done`."""
+    """One warehouse episode's arrays; `reset` then `step` until `done` (the rules: `warehouse.core`)."""
 
     def __init__(self, config: WarehouseConfig | None = None) -> None:
         self.config = config if config is not None else WarehouseConfig()
@@ -153,21 +190,12 @@ class WarehouseSim:
         self.layout = lay
         self.n_robots = self.config.n_robots
         self.n_humans = self.config.n_humans
-        self._nbrs = lay.neighbours
+        self.grid = make_grid(self.config)
         self.neighbours = lay.neighbours
         """Per flat cell, the cell each action leads to (-1: off the grid)."""
-        self._blocked = lay.shelf_mask.tolist() if self.config.has_shelves else [False] * lay.n_cells
-        self.static_masks: list[list[int]] = [
-            [1 if (j >= 0 and not self._blocked[j]) else 0 for j in self._nbrs[c]] for c in range(lay.n_cells)
-        ]
-        desk_cells = {lay.index(d) for d in lay.desks}
-        self._human_forbidden = [self._blocked[i] or i in desk_cells for i in range(lay.n_cells)]
-        self._desk_dest = [i % len(lay.desks) for i in range(self.n_robots)]
-        self._dest_cells = [lay.index(d) for d in lay.destinations]
-        self._n_desks = len(lay.desks)
-        self._start_cells = [lay.index(c) for c in lay.robot_starts]
-        self._floor = [i for i in range(lay.n_cells) if not self._blocked[i]]
-        self._human_floor = [i for i in range(lay.n_cells) if not self._human_forbidden[i]]
+        self.static_masks: list[list[int]] = self.grid.static_mask.tolist()
+        self.state = core.new_state(self.n_robots, self.n_humans, lay.n_cells)
+        self._actions = np.zeros(self.n_robots, np.int64)
         self.rng = np.random.default_rng()
         self.reset()
 
@@ -179,240 +207,143 @@ class WarehouseSim:
         elif seed is not None or not hasattr(self, "_seeded"):
             self.rng = np.random.default_rng(seed)
         self._seeded = True
-        self.human_rng = UniformStream(self.rng.spawn(1)[0], block=256)
-        cfg = self.config
-        self.t = 0
-        self.metrics = [RobotMetrics() for _ in range(self.n_robots)]
-        self.active = [True] * self.n_robots
-        self.live: list[int] = list(range(self.n_robots))
-        """Indices of the robots still on the floor (kept in step with `active`)."""
-        self.occ = [0] * self.layout.n_cells
-        self.robot_at = [-1] * self.layout.n_cells
-        self.pos: list[int] = [-1] * self.n_robots
-        self.legs: list[list[int]] = []
-        self.leg = [0] * self.n_robots
-        # Humans first, so that no robot starts on a human (or on another robot).
-        self.humans: list[int] = [self.layout.index(c) for c in self.layout.human_starts[: self.n_humans]]
-        for h in self.humans:
-            self.occ[h] += 1
-        if cfg.stage < 4:
-            for i in range(self.n_robots):
-                dest = int(self.rng.integers(len(self._dest_cells)))
-                self.legs.append([dest])
-                self._place(i, self._random_free_cell(avoid=self._dest_cells[dest]))
-        else:
-            starts = self._stage4_starts()
-            goal_draw = self.rng.integers(len(self.layout.goals), size=self.n_robots)
-            for i in range(self.n_robots):
-                desk = self._desk_dest[i]
-                goal = self._n_desks + int(goal_draw[i])
-                self._place(i, starts[i])
-                self.legs.append([desk, goal, desk])
-                if starts[i] == self._dest_cells[desk]:
-                    self.leg[i] = LEG_DELIVER
+        raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps)
+        self.human_rng = core.new_rng(raw[0])
+        stream = core.RawStream(self.rng)
+        r = stream.reserve(core.reset_reserve(self.n_robots))
+        core.reset(self.grid, self.state, r, self.config.random_starts)
+        stream.sync()
 
-    def _place(self, i: int, cell: int) -> None:
-        self.pos[i] = cell
-        self.occ[cell] += 1
-        self.robot_at[cell] = i
+    # ----------------------------------------------------------------- views of the arrays
+    # The episode's own arrays (writing to them changes the episode, as the tests' set-ups do).
+    @property
+    def pos(self) -> np.ndarray:
+        """Flat cell of every robot (a robot that left keeps its last cell)."""
+        return _cells(self.state.pos)
 
-    def _random_free_cell(self, avoid: int) -> int:
-        while True:
-            cell = self._floor[int(self.rng.integers(len(self._floor)))]
-            if cell != avoid and self.occ[cell] == 0:
-                return cell
+    @property
+    def active(self) -> np.ndarray:
+        """Whether each robot is still on the floor."""
+        return _cells(self.state.active)
 
-    def _stage4_starts(self) -> list[int]:
-        if not self.config.random_starts:
-            return self._start_cells[: self.n_robots]
-        floor = [c for c in self._floor if not self.occ[c]]
-        picks = self.rng.choice(len(floor), size=self.n_robots, replace=False)
-        return [floor[int(k)] for k in picks]
+    @property
+    def live(self) -> list[int]:
+        """Indices of the robots still on the floor."""
+        return np.flatnonzero(self.state.active).tolist()
+
+    @property
+    def leg(self) -> np.ndarray:
+        """Index into `legs` of each robot's current destination."""
+        return _cells(self.state.leg)
+
+    @property
+    def legs(self) -> np.ndarray:
+        """Each robot's destinations: (robots, 1) in stages 1–3, (robots, 3) desk, goal, desk in stage 4."""
+        return _cells(self.state.legs if self.config.stage == 4 else self.state.legs[:, :1])
+
+    @property
+    def humans(self) -> np.ndarray:
+        return _cells(self.state.humans)
+
+    @property
+    def occ(self) -> np.ndarray:
+        """Robots and humans per cell."""
+        return _cells(self.state.occ)
+
+    @property
+    def robot_at(self) -> np.ndarray:
+        """The robot on each cell, or -1."""
+        return _cells(self.state.robot_at)
+
+    @property
+    def t(self) -> int:
+        return int(self.state.t[0])
+
+    @property
+    def metrics(self) -> list[RobotMetrics]:
+        s = self.state
+        return [RobotMetrics(int(d), int(c), int(n), int(o))
+                for d, c, n, o in zip(s.deliveries, s.collisions, s.steps, s.outcome, strict=True)]
 
     # ----------------------------------------------------------------- queries
     def destination(self, i: int) -> int:
         """Index (into `layout.destinations`) of where robot `i` is heading now."""
-        return self.legs[i][self.leg[i]]
+        return int(self.state.legs[i, self.state.leg[i]])
 
     def occupancy_bits(self, i: int) -> int:
         """Contested-neighbour bits of robot `i` (see `contested_bits`)."""
-        return contested_bits(self.pos[i], i, self.occ, self.robot_at, self._nbrs)
+        s = self.state
+        return int(core.contested_bits_entry(self.grid.nbrs, s.occ, s.robot_at, int(s.pos[i]), i))
 
     def static_mask(self, i: int) -> list[int]:
         """1 for each action that does not run robot `i` into a shelf or off the grid (a shared list: do not modify)."""
-        return self.static_masks[self.pos[i]]
+        return self.static_masks[int(self.state.pos[i])]
 
     @property
     def done(self) -> bool:
-        return not self.live or self.t >= self.config.max_steps
+        return bool(core.episode_over(self.grid, self.state))
 
     @property
     def truncated(self) -> bool:
-        return self.t >= self.config.max_steps and bool(self.live)
+        return self.t >= self.config.max_steps and bool(self.state.active.any())
 
     # ----------------------------------------------------------------- step
-    def step(self, actions: list[int]) -> list[float]:
+    def step(self, actions: list[int] | np.ndarray) -> list[float]:
         """Apply one action per robot (ignored for inactive robots); return each robot's reward."""
-        k = self.config.reward_k
-        n = self.n_robots
-        rewards = [0.0] * n
-        nbrs, blocked, occ, pos, active = self._nbrs, self._blocked, self.occ, self.pos, self.active
-        robot_at = self.robot_at
-        humans = set(self.humans)
-        stage1 = self.config.stage == 1
-        targets = [-1] * n
-        crashed = [0] * n
-        live = self.live
-        for i in live:
-            target = nbrs[pos[i]][actions[i]]
-            if target < 0:
-                if stage1:
-                    target = pos[i]
-                else:
-                    crashed[i] = CRASH_STATIC
-            elif blocked[target]:
-                crashed[i] = CRASH_STATIC
-            elif target in humans:
-                crashed[i] = CRASH_HUMAN
-            targets[i] = target
-        self._robot_collisions(targets, crashed)
-        for i in live:
-            m = self.metrics[i]
-            m.steps += 1
-            occ[pos[i]] -= 1
-            if robot_at[pos[i]] == i:
-                robot_at[pos[i]] = -1
-            if crashed[i]:
-                rewards[i] = -k
-                m.collisions += 1
-                m.outcome = crashed[i]
-                active[i] = False
-                continue
-            pos[i] = targets[i]
-            occ[pos[i]] += 1
-            robot_at[pos[i]] = i
-            rewards[i] = self._arrive(i)
-        self.live = [i for i in live if active[i]]
-        if self.humans and self.config.human_motion == "random_walk":
-            self._move_humans()
-        self.t += 1
-        return rewards
-
-    def _robot_collisions(self, targets: list[int], crashed: list[int]) -> None:
-        """Mark robots entering the same cell, or swapping cells, as crashed."""
-        pos = self.pos
-        movers = [i for i in self.live if not crashed[i]]
-        if len(movers) < 2:
-            return
-        seen: dict[int, int] = {}
-        for i in movers:
-            j = seen.get(targets[i])
-            if j is not None:
-                crashed[i] = crashed[j] = CRASH_ROBOT
-            else:
-                seen[targets[i]] = i
-        at = {pos[i]: i for i in movers}
-        for i in movers:
-            j = at.get(targets[i])
-            if j is not None and j != i and targets[j] == pos[i]:
-                crashed[i] = crashed[j] = CRASH_ROBOT
-
-    def _arrive(self, i: int) -> float:
-        """Reward for robot `i` now standing on its cell; advances its delivery legs."""
-        legs = self.legs[i]
-        if self.pos[i] != self._dest_cells[legs[self.leg[i]]]:
-            return 0.0
-        k = self.config.reward_k
-        m = self.metrics[i]
-        if self.config.stage < 4:
-            m.outcome = SUCCESS
-            self._leave(i)
-            return k
-        leg = self.leg[i]
-        if leg == LEG_PICK:
-            self.leg[i] = LEG_DELIVER
-            return 0.0
-        if leg == LEG_DELIVER:
-            m.deliveries += 1
-            self.leg[i] = LEG_RETURN
-            return k
-        m.outcome = SUCCESS
-        self._leave(i)
-        return k
-
-    def _leave(self, i: int) -> None:
-        self.active[i] = False
-        self.occ[self.pos[i]] -= 1
-        self.robot_at[self.pos[i]] = -1
-
-    def _move_humans(self) -> None:
-        move_humans(self.humans, self.occ, self._human_forbidden, self._nbrs, self.human_rng, self.config.human_move_prob)
+        self._actions[:] = actions
+        core.step(self.grid, self.state, self._actions, self.human_rng)
+        if self.human_rng.st[0] > self.human_rng.raw.size:
+            raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
+        return self.state.rewards.tolist()  # type: ignore[no-any-return]
 
     # ----------------------------------------------------------------- views
     def robot_cells(self) -> list[int]:
         """Flat cells of the robots still on the floor."""
-        return [p for p, a in zip(self.pos, self.active, strict=True) if a]
+        return self.state.pos[self.state.active].tolist()  # type: ignore[no-any-return]
 
     def success(self, i: int) -> bool:
-        return self.metrics[i].outcome == SUCCESS
+        return bool(self.state.outcome[i] == SUCCESS)
 
 
-def contested_bits(
-    cell: int, robot: int, occ: list[int], robot_at: list[int], nbrs: tuple[tuple[int, int, int, int], ...]
-) -> int:
-    """Bit k set when the cell in direction k of `robot` (standing on `cell`) is contested.
+def contested_bits(cell: int, robot: int, occ: np.ndarray | list[int], robot_at: np.ndarray | list[int],
+                   nbrs: np.ndarray) -> int:
+    """Bit k set when the cell in direction k of `robot` (standing on `cell`) is contested (`core.contested_bits`).
 
     A cell is contested when a human or another robot stands on it (`occ`
     counts both), or a robot of higher priority (a lower index, from
     `robot_at`: cell -> robot index or -1) stands next to it and so could
     enter it on this tick. Yielding only to higher priorities makes the bits
     asymmetric, which breaks the livelock of two robots that each back away
-    from the other forever.
+    from the other forever. `nbrs`: `neighbour_array(layout)`.
     """
-    bits = 0
-    if robot == 0:  # nobody outranks robot 0: only occupied cells count
-        for k, j in enumerate(nbrs[cell]):
-            if j >= 0 and occ[j]:
-                bits |= 1 << k
-        return bits
-    for k, j in enumerate(nbrs[cell]):
-        if j < 0:
-            continue
-        if occ[j]:
-            bits |= 1 << k
-            continue
-        for jj in nbrs[j]:
-            if jj >= 0 and 0 <= robot_at[jj] < robot:
-                bits |= 1 << k
-                break
-    return bits
+    return int(core.contested_bits_entry(nbrs, np.asarray(occ, np.int64), np.asarray(robot_at, np.int64), cell, robot))
 
 
 def move_humans(
     humans: list[int],
     occ: list[int],
-    forbidden: list[bool],
-    nbrs: tuple[tuple[int, int, int, int], ...],
-    rng: UniformStream | np.random.Generator,
+    forbidden: np.ndarray,
+    nbrs: np.ndarray,
+    rng: np.random.Generator | core.RawStream,
     move_prob: float,
 ) -> None:
-    """One tick of the humans' seeded random walk, in place.
+    """One tick of the humans' seeded random walk (`core.human_walk`), in place on the lists.
 
     Each human tries a step with probability `move_prob` in a random
     direction, and takes it only if the cell is on the grid, not `forbidden`
     (shelves, desks) and not occupied (`occ`: humans and robots per cell,
-    updated as humans move). A plain `Generator` is accepted and drawn from
-    one number at a time.
+    updated as humans move). A `Generator` is drawn from as if one number at
+    a time and left where the walk stopped; a `RawStream` is read on (its
+    Generator is not synced: use it for a stream only the humans read).
     """
-    if not isinstance(rng, UniformStream):
-        rng = UniformStream(rng, block=1)
-    for h in range(len(humans)):
-        if rng.random() >= move_prob:
-            continue
-        cur = humans[h]
-        target = nbrs[cur][rng.below(N_ACTIONS)]
-        if target < 0 or forbidden[target] or occ[target]:
-            continue
-        occ[cur] -= 1
-        occ[target] += 1
-        humans[h] = target
+    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng)
+    r = stream.reserve(2 * len(humans) + 1)
+    h = np.array(humans, np.int64)
+    o = np.array(occ, np.int64)
+    hocc = np.zeros(len(occ), np.int64)
+    np.add.at(hocc, h, 1)
+    core.human_walk(nbrs, np.asarray(forbidden, np.bool_), o, hocc, h, r.raw, r.st, move_prob)
+    if not isinstance(rng, core.RawStream):
+        stream.sync()
+    humans[:] = h.tolist()
+    occ[:] = o.tolist()

@@ -76,7 +76,7 @@ def test_two_robots_swapping_cells_collide():
 def test_following_a_robot_is_not_a_collision():
     s = sim_at("RR..\nD..G\n", stage=4)
     assert s.step([RIGHT, RIGHT]) == [0.0, 0.0]
-    assert s.active == [True, True]
+    assert list(s.active) == [True, True]
 
 
 def test_stage4_desk_reward_only_after_goal():
@@ -95,7 +95,7 @@ def test_stage4_desk_reward_only_after_goal():
 
 def test_picking_at_the_desk_gives_no_reward():
     s = sim_at("D.G\nR..\n", stage=4)
-    assert s.legs[0] == [0, 1, 0] and s.leg[0] == 0
+    assert s.legs[0].tolist() == [0, 1, 0] and s.leg[0] == 0
     assert s.step([UP]) == [0.0]
     assert s.leg[0] == 1
 

@@ -1,0 +1,904 @@
+"""The compiled core: the warehouse's rules, the Q-learning episode loop and greedy play over arrays.
+
+Everything that decides what happens when a robot moves lives here, once,
+as numba kernels (``@njit(cache=True)``, compiled on first use and cached on
+disk; ``NUMBA_DISABLE_JIT=1`` runs the same code as plain Python). The
+classes around it only hold and wrap arrays: `warehouse.sim.WarehouseSim`
+(the PettingZoo env, rendering), `warehouse.qlearning.run_episodes` (the
+trainer, the evaluator), `warehouse.vec_env.WarehouseVecEnv` (N warehouses
+at once) and `warehouse.fleet` (contested bits, allowed moves, the humans'
+walk).
+
+One kernel per rule family:
+
+* `robot_moves`: each robot's target cell; shelves, walls and humans hit;
+* `robot_collisions`: two robots entering one cell or swapping cells;
+* `arrivals`: moves applied, arrivals, the delivery legs, rewards (eqs. 3.20–3.22);
+* `human_walk`: the humans' seeded random walk;
+* `contested_bits` and `allowed_mask`: the contested neighbours, the static
+  and dynamic masks and the no-reversal rule;
+* `reset_episode`: starts, destinations and goals;
+* `choose_action`, `q_update`, `best_value`, `run_chunk`: ε-greedy with
+  random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop.
+
+The number of actions is the width of the neighbour table (``Grid.nbrs``),
+not a constant: the four moves come first (the contested bits and the
+humans' walk use those); a later action such as waiting can be a fifth
+column that leads to the robot's own cell.
+
+Random numbers. The kernels reproduce `numpy.random.Generator` (PCG64)
+draw for draw: a `Rng` holds a block of the bit generator's raw 64-bit
+outputs and the Generator's buffered 32-bit half, and `uniform`,
+`integers` and `choice_no_replace` turn raw outputs into exactly the
+numbers `Generator.random`, `Generator.integers` and
+`Generator.choice(..., replace=False)` return. `RawStream` (Python) fills
+the block from a Generator and puts the Generator back where the kernels
+left it, so Python and compiled code can share one generator.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+N_MOVES = 4
+"""Directional moves (up, down, left, right): the first columns of the action set."""
+N_BITS_STATES = 16
+"""Contested-neighbour patterns: one bit per directional move."""
+RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = 0, 1, 2, 3, 4
+LEG_PICK, LEG_DELIVER, LEG_RETURN = 0, 1, 2
+DRAW_BLOCK = 2048
+"""Uniforms fetched at a time by the learner's action stream (as the pure-Python loop's block)."""
+MASK32 = np.uint64(0xFFFFFFFF)
+SHIFT32 = np.uint64(32)
+SHIFT11 = np.uint64(11)
+TO_UNIT = 1.0 / 9007199254740992.0
+
+inlined = njit(cache=True, inline="always")
+"""A helper kernel: inlined into its callers (numba IR). A plain call to a small kernel with
+branches and loops costs here tens of nanoseconds, more than its work."""
+
+
+class Grid(NamedTuple):
+    """The static part of one warehouse configuration (never written by a kernel)."""
+
+    nbrs: np.ndarray
+    """(cells, actions) int64: the cell each action leads to, -1 off the grid."""
+    blocked: np.ndarray
+    """(cells,) bool: shelves (from stage 2)."""
+    human_forbidden: np.ndarray
+    """(cells,) bool: cells humans never enter (shelves, desks)."""
+    static_mask: np.ndarray
+    """(cells, actions) int8: 1 where the action neither hits a shelf nor leaves the grid."""
+    dest_cells: np.ndarray
+    """(destinations,) int64: desks then goals."""
+    floor: np.ndarray
+    """(floor cells,) int64: cells that are not blocked, ascending."""
+    starts: np.ndarray
+    """(robot starts,) int64: the layout's robot start cells."""
+    human_starts: np.ndarray
+    """(humans,) int64: where the humans start."""
+    desk_of: np.ndarray
+    """(robots,) int64: each robot's desk (robot i mod desks)."""
+    reverse: np.ndarray
+    """(actions,) int64: the action undoing each action, -1 for none."""
+    stage: int
+    n_desks: int
+    n_goals: int
+    reward_k: float
+    max_steps: int
+    human_walk: bool
+    human_move_prob: float
+    random_starts: bool
+
+
+class State(NamedTuple):
+    """The mutable state of one episode, plus per-step scratch space."""
+
+    pos: np.ndarray
+    """(robots,) int64 flat cell (a robot that left keeps its last cell)."""
+    active: np.ndarray
+    """(robots,) bool: still on the floor."""
+    leg: np.ndarray
+    """(robots,) int64: index into `legs` of the current destination."""
+    legs: np.ndarray
+    """(robots, 3) int64: destinations (stage 4: desk, goal, desk; before: one destination)."""
+    deliveries: np.ndarray
+    collisions: np.ndarray
+    steps: np.ndarray
+    outcome: np.ndarray
+    occ: np.ndarray
+    """(cells,) int64: robots and humans per cell."""
+    robot_at: np.ndarray
+    """(cells,) int64: robot on the cell or -1."""
+    human_occ: np.ndarray
+    """(cells,) int64: humans per cell."""
+    humans: np.ndarray
+    """(humans,) int64 flat cells."""
+    t: np.ndarray
+    """(1,) int64: ticks so far."""
+    rewards: np.ndarray
+    """(robots,) float64: the last step's rewards."""
+    targets: np.ndarray
+    crashed: np.ndarray
+    seen: np.ndarray
+    mover_at: np.ndarray
+
+
+class Rng(NamedTuple):
+    """A position in a block of raw PCG64 outputs, and the learner's block of uniforms."""
+
+    raw: np.ndarray
+    """uint64 raw outputs of the bit generator."""
+    st: np.ndarray
+    """int64 [next raw index, has buffered 32-bit half, the half, ran out (1), next index into `block`]."""
+    block: np.ndarray
+    """float64 (DRAW_BLOCK,) uniforms of the learner's action stream."""
+
+
+def new_state(n_robots: int, n_humans: int, n_cells: int) -> State:
+    return State(
+        pos=np.full(n_robots, -1, np.int64), active=np.zeros(n_robots, np.bool_),
+        leg=np.zeros(n_robots, np.int64), legs=np.zeros((n_robots, 3), np.int64),
+        deliveries=np.zeros(n_robots, np.int64), collisions=np.zeros(n_robots, np.int64),
+        steps=np.zeros(n_robots, np.int64), outcome=np.zeros(n_robots, np.int64),
+        occ=np.zeros(n_cells, np.int64), robot_at=np.full(n_cells, -1, np.int64),
+        human_occ=np.zeros(n_cells, np.int64), humans=np.zeros(n_humans, np.int64),
+        t=np.zeros(1, np.int64), rewards=np.zeros(n_robots, np.float64),
+        targets=np.full(n_robots, -1, np.int64), crashed=np.zeros(n_robots, np.int64),
+        seen=np.full(n_cells, -1, np.int64), mover_at=np.full(n_cells, -1, np.int64),
+    )
+
+
+def new_rng(raw: np.ndarray | None = None, has32: int = 0, half: int = 0) -> Rng:
+    st = np.array([0, has32, half, 0, DRAW_BLOCK], dtype=np.int64)
+    return Rng(raw if raw is not None else np.zeros(0, np.uint64), st, np.zeros(DRAW_BLOCK, np.float64))
+
+
+# --------------------------------------------------------------------------- random numbers
+# The kernels pass arrays as arguments, not NamedTuples: numba reference-counts an array taken
+# out of a tuple on every use, which in a hot loop costs a hundred times the work itself. Only the
+# entry points (`run_chunk`, `step`, `reset`, ...) unpack the tuples, once per call.
+@inlined
+def next64(raw: np.ndarray, st: np.ndarray) -> Any:
+    """The next raw output. Past the end of the block the index keeps counting (`RawStream.check`
+    raises) and the last output is repeated: a branch here would cost more than the draw."""
+    p = st[0]
+    st[0] = p + 1
+    return raw[min(p, raw.size - 1)]
+
+
+@inlined
+def next32(raw: np.ndarray, st: np.ndarray) -> Any:
+    """PCG64's 32-bit draw: the low half of a fresh output, then its buffered high half."""
+    if st[1]:
+        st[1] = 0
+        return np.uint64(st[2])
+    v = next64(raw, st)
+    st[1] = 1
+    st[2] = np.int64(v >> SHIFT32)
+    return v & MASK32
+
+
+@inlined
+def uniform(raw: np.ndarray, st: np.ndarray) -> float:
+    """`Generator.random()`: a float64 in [0, 1) from one raw output."""
+    return float(next64(raw, st) >> SHIFT11) * TO_UNIT
+
+
+@inlined
+def integers(raw: np.ndarray, st: np.ndarray, n: int) -> Any:
+    """`Generator.integers(n)` (n < 2**32): Lemire's bounded draw on 32-bit halves, as numpy does."""
+    if n <= 1:
+        return 0
+    excl = np.uint64(n)
+    m = next32(raw, st) * excl
+    left = m & MASK32
+    if left < excl:
+        threshold = (MASK32 - np.uint64(n - 1)) % excl
+        while left < threshold:
+            m = next32(raw, st) * excl
+            left = m & MASK32
+    return np.int64(m >> SHIFT32)
+
+
+@inlined
+def choice_no_replace(raw: np.ndarray, st: np.ndarray, pop: int, size: int, out: np.ndarray) -> None:
+    """`Generator.choice(pop, size, replace=False)` into `out[:size]` (Floyd's algorithm or a tail shuffle)."""
+    if pop > 10000 and size > pop // 50:
+        idx = np.arange(pop)
+        for i in range(pop - 1, max(pop - size, 1) - 1, -1):
+            j = integers(raw, st, i + 1)
+            idx[i], idx[j] = idx[j], idx[i]
+        out[:size] = idx[pop - size:]
+        return
+    for j in range(pop - size, pop):
+        val = integers(raw, st, j + 1)
+        k = j - pop + size
+        for q in range(k):
+            if out[q] == val:
+                val = j
+                break
+        out[k] = val
+    for i in range(size - 1, 0, -1):
+        j = integers(raw, st, i + 1)
+        out[i], out[j] = out[j], out[i]
+
+
+@inlined
+def block_uniform(raw: np.ndarray, st: np.ndarray, block: np.ndarray) -> Any:
+    """The learner's stream: uniforms fetched DRAW_BLOCK at a time from the same raw outputs."""
+    i = st[4]
+    if i >= block.size:
+        for k in range(block.size):
+            block[k] = uniform(raw, st)
+        i = 0
+    st[4] = i + 1
+    return block[i]
+
+
+# --------------------------------------------------------------------------- the rules
+@inlined
+def reset_episode(stage: int, dest_cells: np.ndarray, floor: np.ndarray, start_cells: np.ndarray,
+                  human_starts: np.ndarray, desk_of: np.ndarray, n_desks: int, n_goals: int,
+                  pos: np.ndarray, active: np.ndarray, leg: np.ndarray, legs: np.ndarray, deliveries: np.ndarray,
+                  collisions: np.ndarray, steps: np.ndarray, outcome: np.ndarray, occ: np.ndarray,
+                  robot_at: np.ndarray, human_occ: np.ndarray, humans: np.ndarray, t: np.ndarray,
+                  raw: np.ndarray, st: np.ndarray, random_starts: bool) -> None:
+    """Humans on their starts, then each robot's start and destination(s) (thesis 3.4.1–3.4.4).
+
+    Stages 1–3: per robot a random destination, then a random free floor cell other than it.
+    Stage 4: the start cells (or random free floor cells), a random goal each; legs desk, goal, desk.
+    """
+    n = pos.size
+    t[0] = 0
+    deliveries[:] = 0
+    collisions[:] = 0
+    steps[:] = 0
+    outcome[:] = RUNNING
+    active[:] = True
+    occ[:] = 0
+    human_occ[:] = 0
+    robot_at[:] = -1
+    pos[:] = -1
+    leg[:] = 0
+    legs[:] = 0
+    for h in range(humans.size):
+        c = human_starts[h]
+        humans[h] = c
+        occ[c] += 1
+        human_occ[c] += 1
+    if stage < 4:
+        n_dest = dest_cells.size
+        n_floor = floor.size
+        for i in range(n):
+            dest = integers(raw, st, n_dest)
+            legs[i, 0] = dest
+            avoid = dest_cells[dest]
+            cell = floor[integers(raw, st, n_floor)]
+            while (cell == avoid or occ[cell] != 0) and st[0] <= raw.size:
+                cell = floor[integers(raw, st, n_floor)]
+            pos[i] = cell
+            occ[cell] += 1
+            robot_at[cell] = i
+    else:
+        starts = np.empty(n, np.int64)
+        if random_starts:
+            free = np.empty(floor.size, np.int64)
+            n_free = 0
+            for c in floor:
+                if occ[c] == 0:
+                    free[n_free] = c
+                    n_free += 1
+            picks = np.empty(n, np.int64)
+            choice_no_replace(raw, st, n_free, n, picks)
+            for i in range(n):
+                starts[i] = free[picks[i]]
+        else:
+            starts[:] = start_cells[:n]
+        goals = np.empty(n, np.int64)
+        for i in range(n):
+            goals[i] = integers(raw, st, n_goals)
+        for i in range(n):
+            desk = desk_of[i]
+            cell = starts[i]
+            pos[i] = cell
+            occ[cell] += 1
+            robot_at[cell] = i
+            legs[i, 0] = desk
+            legs[i, 1] = n_desks + goals[i]
+            legs[i, 2] = desk
+            if cell == dest_cells[desk]:
+                leg[i] = LEG_DELIVER
+
+
+@inlined
+def robot_moves(nbrs: np.ndarray, blocked: np.ndarray, stage1: bool, pos: np.ndarray, active: np.ndarray,
+                human_occ: np.ndarray, actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray) -> None:
+    """Each robot's target; a move off the grid or into a shelf (from stage 2) or a human crashes.
+
+    In stage 1 a move off the grid leaves the robot where it is, without penalty.
+    """
+    for i in range(pos.size):
+        crashed[i] = 0
+        targets[i] = -1
+        if not active[i]:
+            continue
+        target = nbrs[pos[i], actions[i]]
+        if target < 0:
+            if stage1:
+                target = pos[i]
+            else:
+                crashed[i] = CRASH_STATIC
+        elif blocked[target]:
+            crashed[i] = CRASH_STATIC
+        elif human_occ[target]:
+            crashed[i] = CRASH_HUMAN
+        targets[i] = target
+
+
+@inlined
+def robot_collisions(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray,
+                     seen: np.ndarray, mover_at: np.ndarray) -> None:
+    """Robots (not already crashed) entering the same cell, or swapping cells, crash.
+
+    `seen` and `mover_at` are per-cell scratch arrays holding -1, left so.
+    """
+    n = pos.size
+    movers = 0
+    for i in range(n):
+        if active[i] and not crashed[i]:
+            movers += 1
+    if movers >= 2:
+        first_crash = np.empty(n, np.bool_)  # who moves (decided before any robot crash is marked)
+        for i in range(n):
+            first_crash[i] = active[i] and not crashed[i]
+        for i in range(n):
+            if first_crash[i]:
+                j = seen[targets[i]]
+                if j >= 0:
+                    crashed[i] = CRASH_ROBOT
+                    crashed[j] = CRASH_ROBOT
+                else:
+                    seen[targets[i]] = i
+                mover_at[pos[i]] = i
+        for i in range(n):
+            if first_crash[i]:
+                j = mover_at[targets[i]]
+                if j >= 0 and j != i and targets[j] == pos[i]:
+                    crashed[i] = CRASH_ROBOT
+                    crashed[j] = CRASH_ROBOT
+        for i in range(n):
+            if first_crash[i]:
+                seen[targets[i]] = -1
+                mover_at[pos[i]] = -1
+
+
+@inlined
+def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, active: np.ndarray,
+             targets: np.ndarray, crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray,
+             robot_at: np.ndarray, steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray,
+             outcome: np.ndarray, rewards: np.ndarray) -> None:
+    """Apply the moves: −K and out for a crash; else the move, and +K on the arrivals that pay (eqs. 3.20–3.22).
+
+    Stages 1–3: arriving at the destination ends the robot's episode (+K). Stage 4: the desk
+    (no reward), the goal (+K, a delivery), the desk again (+K, the end).
+    """
+    for i in range(pos.size):
+        rewards[i] = 0.0
+        if not active[i]:
+            continue
+        steps[i] += 1
+        here = pos[i]
+        occ[here] -= 1
+        if robot_at[here] == i:
+            robot_at[here] = -1
+        if crashed[i]:
+            rewards[i] = -k
+            collisions[i] += 1
+            outcome[i] = crashed[i]
+            active[i] = False
+            continue
+        cell = targets[i]
+        pos[i] = cell
+        occ[cell] += 1
+        robot_at[cell] = i
+        now = leg[i]
+        if cell != dest_cells[legs[i, now]]:
+            continue
+        if not stage4 or now == LEG_RETURN:
+            outcome[i] = SUCCESS
+            active[i] = False
+            occ[cell] -= 1
+            robot_at[cell] = -1
+            rewards[i] = k
+        elif now == LEG_PICK:
+            leg[i] = LEG_DELIVER
+        else:
+            deliveries[i] += 1
+            leg[i] = LEG_RETURN
+            rewards[i] = k
+
+
+@inlined
+def human_walk(nbrs: np.ndarray, forbidden: np.ndarray, occ: np.ndarray, human_occ: np.ndarray,
+               humans: np.ndarray, raw: np.ndarray, st: np.ndarray, move_prob: float) -> None:
+    """One tick of the humans' walk: each tries, with chance `move_prob`, a step in a random direction,
+    taken only onto a free cell on the grid that is not `forbidden`."""
+    for h in range(humans.size):
+        if uniform(raw, st) >= move_prob:
+            continue
+        cur = humans[h]
+        target = nbrs[cur, int(uniform(raw, st) * N_MOVES)]
+        if target < 0 or forbidden[target] or occ[target]:
+            continue
+        occ[cur] -= 1
+        occ[target] += 1
+        human_occ[cur] -= 1
+        human_occ[target] += 1
+        humans[h] = target
+
+
+@njit(cache=True)
+def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
+    """One tick (entry point): the robots move (rewards in `s.rewards`), then the humans."""
+    pos, active, targets, crashed = s.pos, s.active, s.targets, s.crashed
+    robot_moves(g.nbrs, g.blocked, g.stage == 1, pos, active, s.human_occ, actions, targets, crashed)
+    robot_collisions(pos, active, targets, crashed, s.seen, s.mover_at)
+    arrivals(g.dest_cells, g.stage == 4, g.reward_k, pos, active, targets, crashed, s.leg, s.legs, s.occ,
+             s.robot_at, s.steps, s.collisions, s.deliveries, s.outcome, s.rewards)
+    if s.humans.size and g.human_walk:
+        human_walk(g.nbrs, g.human_forbidden, s.occ, s.human_occ, s.humans, hr.raw, hr.st, g.human_move_prob)
+    s.t[0] += 1
+
+
+@njit(cache=True)
+def reset(g: Grid, s: State, r: Rng, random_starts: bool) -> None:
+    """A new episode (entry point): see `reset_episode`."""
+    reset_episode(g.stage, g.dest_cells, g.floor, g.starts, g.human_starts, g.desk_of, g.n_desks, g.n_goals,
+                  s.pos, s.active, s.leg, s.legs, s.deliveries, s.collisions, s.steps, s.outcome, s.occ,
+                  s.robot_at, s.human_occ, s.humans, s.t, r.raw, r.st, random_starts)
+
+
+@njit(cache=True)
+def contested_bits_entry(nbrs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, cell: int, robot: int) -> int:
+    """`contested_bits` (entry point)."""
+    return contested_bits(nbrs, occ, robot_at, cell, robot)
+
+
+@inlined
+def contested_bits(nbrs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, cell: int, robot: int) -> int:
+    """Bit k set when the cell in direction k of `robot` (on `cell`) is contested: someone stands on it,
+    or a robot of higher priority (lower index) stands next to it and so could enter it on this tick.
+    Yielding only to higher priorities makes the bits asymmetric, which breaks the livelock of two
+    robots that each back away from the other forever."""
+    bits = 0
+    for k in range(N_MOVES):
+        j = nbrs[cell, k]
+        if j < 0:
+            continue
+        if occ[j]:
+            bits |= 1 << k
+            continue
+        if robot == 0:
+            continue
+        for q in range(N_MOVES):
+            jj = nbrs[j, q]
+            if jj >= 0 and 0 <= robot_at[jj] < robot:
+                bits |= 1 << k
+                break
+    return bits
+
+
+@inlined
+def allowed_mask(static_mask: np.ndarray, cell: int, bits: int, last_action: int, dynamic_mask: bool,
+                 no_reversal: bool, reverse: np.ndarray, masks: np.ndarray, i: int) -> None:
+    """The moves robot i on `cell` may choose from, into `masks[i]`: the static mask; then, while
+    another move stays open, no contested cell (`bits`) and no undoing of `last_action` (-1: none)."""
+    n = static_mask.shape[1]
+    for a in range(n):
+        masks[i, a] = static_mask[cell, a]
+    if dynamic_mask and bits:
+        open_moves = 0
+        for a in range(n):
+            if static_mask[cell, a] and not (bits >> a) & 1:
+                open_moves += 1
+        if open_moves:
+            for a in range(n):
+                if (bits >> a) & 1:
+                    masks[i, a] = 0
+    if no_reversal and last_action >= 0:
+        back = reverse[last_action]
+        if back >= 0 and masks[i, back]:
+            total = 0
+            for a in range(n):
+                total += masks[i, a]
+            if total > 1:
+                masks[i, back] = 0
+
+
+@njit(cache=True)
+def allowed_mask_entry(static: np.ndarray, bits: int, last_action: int, dynamic_mask: bool, no_reversal: bool,
+                       reverse: np.ndarray, out: np.ndarray) -> None:
+    """`allowed_mask` for one static mask row into `out` (entry point)."""
+    allowed_mask(static.reshape(1, static.size), 0, bits, last_action, dynamic_mask, no_reversal, reverse,
+                 out.reshape(1, out.size), 0)
+
+
+@inlined
+def observe(nbrs: np.ndarray, static_mask: np.ndarray, reverse: np.ndarray, n_dest: int, pos: np.ndarray,
+            leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, i: int, last_action: int,
+            with_occ: bool, need_bits: bool, use_mask: bool, dynamic_mask: bool, no_reversal: bool,
+            masks: np.ndarray) -> Any:
+    """Robot i's Q-table row (`warehouse.encoding`) and, in `masks[i]`, the moves it may choose from."""
+    cell = pos[i]
+    state = cell * n_dest + legs[i, leg[i]]
+    bits = contested_bits(nbrs, occ, robot_at, cell, i) if need_bits else 0
+    if with_occ:
+        state = state * N_BITS_STATES + bits
+    if use_mask:
+        allowed_mask(static_mask, cell, bits, last_action, dynamic_mask, no_reversal, reverse, masks, i)
+    else:
+        for a in range(masks.shape[1]):
+            masks[i, a] = 1
+    return state
+
+
+# --------------------------------------------------------------------------- learning
+# Rows are addressed as (tables, table, state) and masks as (masks, robot), not as views:
+# a view costs a reference-count round trip.
+@inlined
+def choose_action(tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int, epsilon: float,
+                  explore: bool, raw: np.ndarray, st: np.ndarray, block: np.ndarray) -> int:
+    """ε-greedy over the allowed actions; greedy ties broken at random; no allowed action: any action."""
+    n = masks.shape[1]
+    action = -1
+    if explore and block_uniform(raw, st, block) < epsilon:
+        count = 0
+        for a in range(n):
+            count += masks[i, a]
+        if count == 0:
+            action = int(block_uniform(raw, st, block) * n)
+        else:
+            pick = int(block_uniform(raw, st, block) * count)
+            for a in range(n):
+                if masks[i, a]:
+                    if pick == 0:
+                        action = a
+                        break
+                    pick -= 1
+    else:
+        best, ties, first = _best(tables, tab, row, masks, i)
+        if ties == 0:
+            action = int(block_uniform(raw, st, block) * n)
+        elif ties == 1:
+            action = first
+        else:
+            action = _tie(tables, tab, row, masks, i, best, int(block_uniform(raw, st, block) * ties))
+    return action
+
+
+@inlined
+def greedy_action(tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int, raw: np.ndarray,
+                  st: np.ndarray) -> int:
+    """Arg-max over the allowed actions, ties broken by `Generator.integers(ties)` (the served
+    fleet's draw); no allowed action: any action."""
+    best, ties, first = _best(tables, tab, row, masks, i)
+    action = first
+    if ties == 0:
+        action = integers(raw, st, masks.shape[1])
+    elif ties > 1:
+        action = _tie(tables, tab, row, masks, i, best, integers(raw, st, ties))
+    return action
+
+
+@njit(cache=True)
+def greedy_row(row: np.ndarray, mask: np.ndarray, raw: np.ndarray, st: np.ndarray) -> int:
+    """`greedy_action` for one row and mask (entry point)."""
+    return greedy_action(row.reshape(1, 1, row.size), 0, 0, mask.reshape(1, mask.size), 0, raw, st)
+
+
+@inlined
+def _best(tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int) -> tuple[float, int, int]:
+    """(best allowed value, how many allowed actions have it, the first of them)."""
+    best = -np.inf
+    ties = 0
+    first = -1
+    for a in range(masks.shape[1]):
+        if not masks[i, a]:
+            continue
+        v = float(tables[tab, row, a])
+        if v > best:
+            best = v
+            ties = 1
+            first = a
+        elif v == best:
+            ties += 1
+    return best, ties, first
+
+
+@inlined
+def _tie(tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int, best: float, pick: int) -> int:
+    """The `pick`-th (0-based) allowed action whose value is `best`."""
+    found = -1
+    for a in range(masks.shape[1]):
+        if masks[i, a] and tables[tab, row, a] == best:
+            if pick == 0:
+                found = a
+                break
+            pick -= 1
+    return found
+
+
+@inlined
+def best_value(tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int) -> float:
+    """max over the allowed actions of the row (all of them when none is allowed)."""
+    best = -np.inf
+    found = False
+    n = masks.shape[1]
+    for a in range(n):
+        if masks[i, a] and (not found or tables[tab, row, a] > best):
+            best = float(tables[tab, row, a])
+            found = True
+    if not found:
+        best = float(tables[tab, row, 0])
+        for a in range(1, n):
+            if tables[tab, row, a] > best:
+                best = float(tables[tab, row, a])
+    return best
+
+
+@njit(cache=True)
+def best_value_row(row: np.ndarray, mask: np.ndarray) -> float:
+    """`best_value` for one row and mask (entry point)."""
+    return best_value(row.reshape(1, 1, row.size), 0, 0, mask.reshape(1, mask.size), 0)
+
+
+@inlined
+def q_update(tables: np.ndarray, tab: int, s: int, a: int, reward: float, target: float, terminal: bool,
+             alpha: float, gamma: float) -> None:
+    """Eq. 3.23 (the episode goes on: bootstrap on `target`) or eq. 3.24 (`terminal`)."""
+    old = float(tables[tab, s, a])
+    if terminal:
+        tables[tab, s, a] = (1.0 - alpha) * old + alpha * reward
+    else:
+        tables[tab, s, a] = (1.0 - alpha) * old + alpha * (reward + gamma * target)
+
+
+@njit(cache=True)
+def q_update_table(q: np.ndarray, s: int, a: int, reward: float, target: float, terminal: bool,
+                   alpha: float, gamma: float) -> None:
+    """`q_update` on one (states, actions) table (entry point)."""
+    q_update(q.reshape(1, q.shape[0], q.shape[1]), 0, s, a, reward, target, terminal, alpha, gamma)
+
+
+class Learner(NamedTuple):
+    """The learner's switches and per-robot working arrays."""
+
+    with_occ: bool
+    need_bits: bool
+    use_mask: bool
+    dynamic_mask: bool
+    no_reversal: bool
+    gamma: float
+    table_of: np.ndarray
+    """(robots,) int64: the table each robot reads and updates."""
+    states: np.ndarray
+    masks: np.ndarray
+    """(robots, actions) int8."""
+    last: np.ndarray
+    actions: np.ndarray
+    legs_before: np.ndarray
+    was_live: np.ndarray
+
+
+def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
+                use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float) -> Learner:
+    return Learner(
+        with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
+        np.asarray(table_of, np.int64), np.zeros(n_robots, np.int64), np.zeros((n_robots, n_actions), np.int8),
+        np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64), np.zeros(n_robots, np.int64),
+        np.zeros(n_robots, np.bool_),
+    )
+
+
+@njit(cache=True)
+def episode_over(g: Grid, s: State) -> bool:
+    return _over(s.t, g.max_steps, s.active)
+
+
+@inlined
+def _over(t: np.ndarray, max_steps: int, active: np.ndarray) -> bool:
+    over = True
+    if t[0] < max_steps:
+        for i in range(active.size):
+            if active[i]:
+                over = False
+                break
+    return over
+
+
+@njit(cache=True)
+def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarray, alphas: np.ndarray,
+         first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
+         out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
+         out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray,
+         tick_budget: int, resume: bool, min_raw: int) -> int:
+    """Play episodes ``first .. first + len(epsilons) - 1``: reset, ticks until done, each episode's stats.
+
+    A tick: each robot on the floor chooses (ε-greedy when `learn`, else greedily), the world steps
+    (`robot_moves`, `robot_collisions`, `arrivals`, `human_walk`), each robot observes its next state
+    and, when `learn`, updates its table (eq. 3.23, or 3.24 when its episode ended).
+
+    `explore_every` > 0: every that-many-th episode (1-based) starts the robots on random floor cells.
+    `human_raw[e]`: the raw outputs of episode e's human generator (its 32-bit state in `hst`).
+    The per-tick path for callbacks: `tick_budget` > 0 returns after the reset (unless `resume`)
+    or after that many ticks; `resume` continues the episode in progress. Before each reset, fewer
+    than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes finished.
+    """
+    nbrs, blocked, forbidden, static_mask, reverse, dest_cells = (
+        g.nbrs, g.blocked, g.human_forbidden, g.static_mask, g.reverse, g.dest_cells)
+    floor, start_cells, human_starts, desk_of = g.floor, g.starts, g.human_starts, g.desk_of
+    stage, k, walk, move_prob, max_steps, n_desks, n_goals = (
+        g.stage, g.reward_k, g.human_walk, g.human_move_prob, g.max_steps, g.n_desks, g.n_goals)
+    pos, active, leg, legs, occ, robot_at, human_occ, humans = (
+        s.pos, s.active, s.leg, s.legs, s.occ, s.robot_at, s.human_occ, s.humans)
+    steps, collisions, deliveries, outcome, rewards, targets, crashed, seen, mover_at, t = (
+        s.steps, s.collisions, s.deliveries, s.outcome, s.rewards, s.targets, s.crashed, s.seen, s.mover_at, s.t)
+    with_occ, need_bits, use_mask, dyn, no_rev, gamma = (
+        lr.with_occ, lr.need_bits, lr.use_mask, lr.dynamic_mask, lr.no_reversal, lr.gamma)
+    table_of, states, masks, last, actions, legs_before, was_live = (
+        lr.table_of, lr.states, lr.masks, lr.last, lr.actions, lr.legs_before, lr.was_live)
+    raw, st, block = r.raw, r.st, r.block
+    n = active.size
+    n_dest = dest_cells.size
+    stage1 = stage == 1
+    stage4 = stage == 4
+    random_starts = g.random_starts
+    ticks = 0
+    for e in range(epsilons.size):
+        ep = first + e
+        hraw = human_raw[e]
+        if not resume:
+            if raw.size - st[0] < min_raw:
+                return e
+            rs = random_starts or (explore_every > 0 and ep % explore_every == explore_every - 1)
+            hst[0] = 0
+            hst[1] = 0
+            reset_episode(stage, dest_cells, floor, start_cells, human_starts, desk_of, n_desks, n_goals, pos,
+                          active, leg, legs, deliveries, collisions, steps, outcome, occ, robot_at, human_occ,
+                          humans, t, raw, st, rs)
+            for i in range(n):
+                last[i] = -1
+                states[i] = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, -1,
+                                    with_occ, need_bits, use_mask, dyn, no_rev, masks)
+            if tick_budget > 0:
+                return e
+        resume = False
+        epsilon = epsilons[e]
+        alpha = alphas[e]
+        while not _over(t, max_steps, active):
+            if tick_budget > 0 and ticks >= tick_budget:
+                return e
+            ticks += 1
+            for i in range(n):
+                was_live[i] = active[i]
+                actions[i] = 0
+                if active[i]:
+                    actions[i] = choose_action(tables, table_of[i], states[i], masks, i, epsilon, learn, raw, st,
+                                               block)
+                    legs_before[i] = leg[i]
+            robot_moves(nbrs, blocked, stage1, pos, active, human_occ, actions, targets, crashed)
+            robot_collisions(pos, active, targets, crashed, seen, mover_at)
+            arrivals(dest_cells, stage4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
+                     collisions, deliveries, outcome, rewards)
+            if humans.size and walk:
+                human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
+            t[0] += 1
+            for i in range(n):
+                if not was_live[i]:
+                    continue
+                a = actions[i]
+                last[i] = a if leg[i] == legs_before[i] else -1
+                tab = table_of[i]
+                if active[i]:
+                    nxt = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, last[i],
+                                  with_occ, need_bits, use_mask, dyn, no_rev, masks)
+                    if learn:
+                        q_update(tables, tab, states[i], a, rewards[i], best_value(tables, tab, nxt, masks, i),
+                                 False, alpha, gamma)
+                    states[i] = nxt
+                elif learn:
+                    q_update(tables, tab, states[i], a, rewards[i], 0.0, True, alpha, gamma)
+        agent_steps = 0
+        any_active = False
+        for i in range(n):
+            out_success[e, i] = outcome[i] == SUCCESS
+            out_deliveries[e, i] = deliveries[i]
+            out_collisions[e, i] = collisions[i]
+            agent_steps += steps[i]
+            any_active = any_active or active[i]
+        out_ticks[e] = t[0]
+        out_agent_steps[e] = agent_steps
+        out_truncated[e] = t[0] >= max_steps and any_active
+    return epsilons.size
+
+
+# --------------------------------------------------------------------------- Python side
+class RawStream:
+    """Lends a PCG64 `Generator`'s raw outputs to the kernels and puts the Generator back in step.
+
+    `reserve(k)` makes sure `rng` holds at least k unread raw outputs (drawing
+    more from the bit generator); `sync()` rewinds the bit generator to just
+    after the last output the kernels read and restores the 32-bit half they
+    left buffered, so the Generator continues exactly as if it had been
+    drawn from directly.
+    """
+
+    refill = 1 << 16
+    """Raw outputs drawn at a time (at least)."""
+
+    def __init__(self, gen: np.random.Generator) -> None:
+        bg = gen.bit_generator
+        if not isinstance(bg, np.random.PCG64):
+            raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
+        self.gen = gen
+        self._bg = bg
+        state = bg.state
+        self.rng = new_rng(None, int(state["has_uint32"]), int(state["uinteger"]))
+
+    def reserve(self, k: int) -> Rng:
+        r = self.rng
+        at = int(r.st[0])
+        left = r.raw.size - at
+        if left < k:
+            fresh = self._bg.random_raw(max(k - left, self.refill))
+            r.st[0] = 0
+            self.rng = Rng(np.concatenate([r.raw[at:], fresh]), r.st, r.block)
+        return self.rng
+
+    def check(self) -> None:
+        if self.rng.st[0] > self.rng.raw.size:
+            raise RuntimeError("rng: the compiled core ran out of reserved random numbers (a bug: please report)")
+
+    def sync(self) -> None:
+        r = self.rng
+        self.check()
+        ahead = r.raw.size - int(r.st[0])
+        if ahead:
+            self._bg.advance(-ahead)
+        state = self._bg.state
+        state["has_uint32"] = int(r.st[1])
+        state["uinteger"] = int(r.st[2])
+        self._bg.state = state
+        r.st[0] = 0
+        self.rng = Rng(np.zeros(0, np.uint64), r.st, r.block)
+
+
+def reset_reserve(n_robots: int) -> int:
+    """Raw outputs a reset may read: two per integer draw, with room for many rejections."""
+    return 64 * n_robots + 256
+
+
+def episode_reserve(n_robots: int, max_steps: int) -> int:
+    """Raw outputs one learning episode may read: its reset, and whole blocks of the action stream."""
+    return reset_reserve(n_robots) + DRAW_BLOCK * (-(-2 * n_robots * max_steps // DRAW_BLOCK) + 1)
+
+
+def human_raw_count(n_humans: int, max_steps: int) -> int:
+    """Raw outputs the humans' walk can read in one episode: two per human and tick at most."""
+    return 2 * n_humans * max_steps + 1
+
+
+def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int) -> np.ndarray:
+    """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset)."""
+    width = human_raw_count(n_humans, max_steps) if n_humans else 1
+    if not n_humans:
+        gen.spawn(episodes)  # keep the spawn count as one child per reset
+        return np.zeros((episodes, width), np.uint64)
+    out = np.empty((episodes, width), np.uint64)
+    for e, child in enumerate(gen.spawn(episodes)):
+        out[e] = child.bit_generator.random_raw(width)
+    return out
