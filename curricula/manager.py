@@ -111,7 +111,8 @@ class CurriculumManager:
         )
 
     def _initial(self) -> np.ndarray:
-        return initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma)
+        q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma)
+        return q.astype(self.hp.q_dtype, copy=False)
 
     def _enter(self, spec: StageSpec, prev: np.ndarray | None, prev_dynamic: bool, n_tables: int, dynamic: bool) -> np.ndarray:
         """This stage's tables, made from the previous stage's according to `spec.entry`."""
@@ -122,11 +123,11 @@ class CurriculumManager:
             return np.stack([prev[i % len(prev)] for i in range(n_tables)])
         # Thesis 3.4.5: only the first stage is initialised; what transfer does not carry starts at zero.
         mapping = self.encoding.stage_mapping(prev_dynamic, dynamic)
-        base = np.zeros((self.encoding.n_states, 4))
+        base = np.zeros((self.encoding.n_states, 4), dtype=self.hp.q_dtype)
         return np.stack([
             transfer_q(prev[i % len(prev)], mapping, base, self.hp.threshold, self.hp.attenuation)
             for i in range(n_tables)
-        ])
+        ]).astype(self.hp.q_dtype, copy=False)
 
     def _run_stage(
         self, k: int, spec: StageSpec, env: WarehouseConfig, tables: np.ndarray, rng: np.random.Generator

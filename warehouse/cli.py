@@ -82,6 +82,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     hp = FAITHFUL if args.faithful else QLearningConfig()
     if args.shared_table:
         hp = replace(hp, shared_table=True)
+    if args.float32:
+        hp = replace(hp, q_dtype="float32")
     if args.init is not None:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
@@ -295,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-steps", type=int, default=200, help="steps per episode before truncation")
     t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (see README)")
+    t.add_argument("--float32", action="store_true", help="keep the Q-tables as float32 (half the memory)")
     t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
                    help="Q-table initialisation of the first stage (default: zeros)")

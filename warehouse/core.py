@@ -837,10 +837,9 @@ class RawStream:
     drawn from directly.
     """
 
-    refill = 1 << 16
-    """Raw outputs drawn at a time (at least)."""
-
-    def __init__(self, gen: np.random.Generator) -> None:
+    def __init__(self, gen: np.random.Generator, refill: int = 1 << 16) -> None:
+        self.refill = refill
+        """Raw outputs drawn at a time (at least): large for long runs, small for a few draws."""
         bg = gen.bit_generator
         if not isinstance(bg, np.random.PCG64):
             raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
@@ -896,9 +895,10 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
     """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset)."""
     width = human_raw_count(n_humans, max_steps) if n_humans else 1
     if not n_humans:
-        gen.spawn(episodes)  # keep the spawn count as one child per reset
+        gen.bit_generator.seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
         return np.zeros((episodes, width), np.uint64)
     out = np.empty((episodes, width), np.uint64)
-    for e, child in enumerate(gen.spawn(episodes)):
-        out[e] = child.bit_generator.random_raw(width)
+    seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
+    for e, child in enumerate(seed_seq.spawn(episodes)):  # type: ignore[attr-defined]
+        out[e] = np.random.PCG64(child).random_raw(width)
     return out

@@ -2,14 +2,17 @@
 
 Format (``.npz``, no pickles):
 
-* ``q_tables``: float64 array ``(n_tables, n_states, 4)``; robot *i* uses
-  table ``i mod n_tables`` (one per robot, or one shared);
+* ``q_tables``: float64 (or, trained with ``q_dtype="float32"``, float32)
+  array ``(n_tables, n_states, 4)``; robot *i* uses table ``i mod n_tables``
+  (one per robot, or one shared);
 * ``metadata``: uint8 array holding UTF-8 JSON with ``format``
   (``"warehouse-policy"``), ``format_version``, ``layout_text``,
   ``layout_sha256``, ``encoding``, ``encoding_version``, ``hyperparameters``,
   ``strategy``, ``schedule``, ``seed``, ``robots``, ``humans``,
   ``max_steps``, ``stage_success`` (per stage: its final moving success
-  rate), ``created`` (ISO 8601, UTC) and ``training_seconds``.
+  rate), ``created`` (ISO 8601, UTC), ``training_seconds`` and ``q_dtype``
+  (``"float64"`` or ``"float32"``: the dtype of ``q_tables``; files without
+  it hold float64).
 
 Loading checks every field and refuses a file whose layout, encoding or
 array shapes do not match.
@@ -122,7 +125,9 @@ def make_policy(
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "training_seconds": round(training_seconds, 3),
     }
-    return Policy(q_tables=np.ascontiguousarray(q_tables, dtype=np.float64), metadata=meta, layout=layout)
+    dtype = np.float32 if q_tables.dtype == np.float32 else np.float64
+    meta["q_dtype"] = np.dtype(dtype).name
+    return Policy(q_tables=np.ascontiguousarray(q_tables, dtype=dtype), metadata=meta, layout=layout)
 
 
 def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
@@ -180,7 +185,12 @@ def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
         raise PolicyError("q_tables", f"{bad} values are not finite (NaN or infinite)")
     if not isinstance(meta["robots"], int) or meta["robots"] < 1 or math.isnan(meta["robots"]):
         raise PolicyError("metadata.robots", f"must be a positive integer, got {meta['robots']!r}")
-    return Policy(q_tables=q.astype(np.float64), metadata=meta, layout=own)
+    q_dtype = meta.get("q_dtype", "float64")
+    if q_dtype not in ("float64", "float32"):
+        raise PolicyError("metadata.q_dtype", f"must be float64 or float32, got {q_dtype!r}")
+    if q.dtype != np.dtype(q_dtype):
+        raise PolicyError("q_tables", f"metadata.q_dtype says {q_dtype}, the array holds {q.dtype}")
+    return Policy(q_tables=np.ascontiguousarray(q), metadata=meta, layout=own)
 
 
 def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:

@@ -25,6 +25,7 @@ from warehouse.sim import N_ACTIONS, REVERSE, WarehouseConfig, WarehouseSim, mak
 __all__ = ["REVERSE"]
 _REVERSE = np.array(REVERSE, np.int64)
 InitName = Literal["zeros", "heuristic", "dijkstra", "shortest-path"]
+QDtype = Literal["float64", "float32"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class QLearningConfig:
     """Transfer: carry only Q-values above this fraction of the state's best value."""
     attenuation: float = 0.6
     """Transfer: carried Q-values are multiplied by this."""
+    q_dtype: QDtype = "float64"
+    """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
 
     def __post_init__(self) -> None:
         for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "threshold", "attenuation"):
@@ -72,6 +75,8 @@ class QLearningConfig:
             raise ValueError(f"alpha_end: must be in [0, 1], got {self.alpha_end}")
         if self.init not in ("zeros", "heuristic", "dijkstra", "shortest-path"):
             raise ValueError(f"init: must be zeros, heuristic, dijkstra or shortest-path, got {self.init!r}")
+        if self.q_dtype not in ("float64", "float32"):
+            raise ValueError(f"q_dtype: must be float64 or float32, got {self.q_dtype!r}")
         if self.exploring_starts < 0:
             raise ValueError(f"exploring_starts: must be >= 0, got {self.exploring_starts}")
 
@@ -153,7 +158,7 @@ def greedy(row: list[float] | np.ndarray, mask: list[int] | np.ndarray | None,
            rng: np.random.Generator | core.RawStream) -> int:
     """Arg-max of `row` over the allowed actions, ties broken with `rng.integers` (`core.greedy_action`)."""
     values = np.asarray(row, np.float64)
-    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng)
+    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng, refill=64)
     r = stream.reserve(64)
     a = int(core.greedy_row(values, _mask_array(mask, len(values)), r.raw, r.st))
     if not isinstance(rng, core.RawStream):

@@ -209,7 +209,7 @@ class WarehouseSim:
         self._seeded = True
         raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps)
         self.human_rng = core.new_rng(raw[0])
-        stream = core.RawStream(self.rng)
+        stream = core.RawStream(self.rng, refill=core.reset_reserve(self.n_robots))
         r = stream.reserve(core.reset_reserve(self.n_robots))
         core.reset(self.grid, self.state, r, self.config.random_starts)
         stream.sync()
@@ -336,7 +336,7 @@ def move_humans(
     a time and left where the walk stopped; a `RawStream` is read on (its
     Generator is not synced: use it for a stream only the humans read).
     """
-    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng)
+    stream = rng if isinstance(rng, core.RawStream) else core.RawStream(rng, refill=2 * len(humans) + 1)
     r = stream.reserve(2 * len(humans) + 1)
     h = np.array(humans, np.int64)
     o = np.array(occ, np.int64)
