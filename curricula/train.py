@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 from curricula.manager import CurriculumManager, Progress, TrainingResult
 from curricula.stages import make_strategy
+from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -22,16 +23,20 @@ def train_policy(
     max_steps: int = 200,
     hp: QLearningConfig | None = None,
     on_progress: Callable[[Progress], bool | None] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
     `on_progress` is called every few episodes; returning True cancels the
     run (the result then has ``cancelled`` set and the policy holds the
-    tables as they were).
+    tables as they were). The compiled kernels are loaded (or, the first
+    time, compiled) before training starts, so that the recorded training
+    time is training only; `notify` hears when they are being compiled.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
     strat = make_strategy(strategy, episodes)
+    warm_up(notify, hp.q_dtype)
     manager = CurriculumManager(
         layout, hp, robots=robots, humans=humans, max_steps=max_steps, seed=seed, on_progress=on_progress
     )

@@ -102,6 +102,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
+        notify=lambda msg: bar.write(msg, file=sys.stderr),
     )
     bar.close()
     out = Path(args.out)

@@ -38,6 +38,9 @@ left it, so Python and compiled code can share one generator.
 
 from __future__ import annotations
 
+import os
+import time
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -827,6 +830,42 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
 
 
 # --------------------------------------------------------------------------- Python side
+def kernels_cached() -> bool:
+    """Whether the episode kernel's compiled code is on disk and current (else the first call compiles it)."""
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return True
+    try:
+        return bool(play._cache._cache_file._load_index())  # type: ignore[attr-defined]
+    except Exception:  # numba internals moved: say nothing rather than fail
+        return True
+
+
+def warm_up(notify: Callable[[str], None] | None = None, dtype: str = "float64") -> float:
+    """Compile (or load from the disk cache) the episode kernel for `dtype` Q-tables; returns seconds.
+
+    `notify` hears "compiling kernels (first run only)…" when they are not cached yet.
+    """
+    from warehouse.qlearning import QLearningConfig, run_episodes  # noqa: PLC0415 - qlearning imports this module
+    from warehouse.sim import WarehouseConfig  # noqa: PLC0415
+
+    cold = not kernels_cached()
+    if cold and notify is not None:
+        notify("compiling kernels (first run only)…")
+    start = time.perf_counter()
+    from warehouse.layout import parse_layout  # noqa: PLC0415
+
+    env = WarehouseConfig(layout=parse_layout("RD.G\n.#H.\n"), stage=4, max_steps=5)
+    from warehouse.encoding import StateEncoding  # noqa: PLC0415
+
+    hp = QLearningConfig(q_dtype=dtype)  # type: ignore[arg-type]
+    n_states = StateEncoding.for_layout(hp.encoding, env.layout).n_states
+    run_episodes(np.zeros((1, n_states, N_MOVES), dtype=dtype), [0], env, hp, 1, np.random.default_rng(0))
+    seconds = time.perf_counter() - start
+    if cold and notify is not None:
+        notify(f"compiled in {seconds:.1f} s (cached for later runs)")
+    return seconds
+
+
 class RawStream:
     """Lends a PCG64 `Generator`'s raw outputs to the kernels and puts the Generator back in step.
 

@@ -1,0 +1,244 @@
+"""`WarehouseVecEnv`: N warehouses stepped at once by the compiled core, numpy arrays in and out.
+
+For learners that bring their own algorithm and want many transitions per
+second: one call steps every warehouse (`warehouse.core` kernels, no Python
+per robot), and resets finished ones in the same call.
+
+## Arrays
+
+``N`` = `num_envs`, ``R`` = robots per warehouse, ``A`` = actions (4).
+
+| name | shape, dtype | meaning |
+|---|---|---|
+| ``obs["state"]`` | (N, R) int64 | the tabular state of `warehouse.encoding` (as the PettingZoo env's ``obs["state"]``) |
+| ``obs["action_mask"]`` | (N, R, A) int8 | 1 where the move neither hits a shelf nor leaves the grid (as the PettingZoo env's) |
+| ``obs["cell"]`` | (N, R) int64 | the robot's flat cell (row · width + column) |
+| ``obs["destination"]`` | (N, R) int64 | where it is heading (desks then goals) |
+| ``obs["active"]`` | (N, R) bool | still on the floor; robots off the floor ignore their actions and get reward 0 |
+| ``rewards`` | (N, R) float64 | this step's reward (eqs. 3.20–3.22) |
+| ``terminations`` | (N, R) bool | the robot left the floor on this step (delivered and returned, or collided) |
+| ``truncations`` | (N, R) bool | the step limit ended the episode with the robot still on the floor |
+
+Auto-reset (same step): when a warehouse's episode ends (no robot on the
+floor, or ``max_steps`` ticks), the returned ``obs`` already belong to its
+next episode; ``infos["final_obs"]`` holds the observations the episode
+ended with and ``infos["_final"]`` (N,) marks the warehouses that reset.
+
+Seeding: ``reset(seed=s)`` gives warehouse i the generator
+``np.random.default_rng([s, i])`` (or pass one seed per warehouse); every
+start, destination, goal and human step of that warehouse comes from it, so
+each warehouse's run is reproducible on its own. (The PettingZoo env draws
+its humans from a child generator per episode instead; the two do not give
+identical streams.)
+
+Gymnasium's vector API, where it fits PettingZoo's many agents: `num_envs`,
+`single_action_space`, `single_observation_space` (per robot), `reset`,
+`step`, `close`; actions are one (N, R) integer array.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+from warehouse import core
+from warehouse.encoding import EncodingName, StateEncoding
+from warehouse.sim import WarehouseConfig, make_grid
+
+
+class _Batch(NamedTuple):
+    """`core.State` fields with a leading warehouse axis."""
+
+    pos: np.ndarray
+    active: np.ndarray
+    leg: np.ndarray
+    legs: np.ndarray
+    deliveries: np.ndarray
+    collisions: np.ndarray
+    steps: np.ndarray
+    outcome: np.ndarray
+    occ: np.ndarray
+    robot_at: np.ndarray
+    human_occ: np.ndarray
+    humans: np.ndarray
+    t: np.ndarray
+    rewards: np.ndarray
+    targets: np.ndarray
+    crashed: np.ndarray
+    seen: np.ndarray
+    mover_at: np.ndarray
+
+
+def _batch(n_envs: int, n_robots: int, n_humans: int, n_cells: int) -> _Batch:
+    one = core.new_state(n_robots, n_humans, n_cells)
+    return _Batch(*[np.repeat(a[None], n_envs, axis=0) for a in one])
+
+
+@njit(cache=True)
+def _observe_env(g: core.Grid, s: core.State, with_occ: bool, states: np.ndarray, masks: np.ndarray,
+                 cells: np.ndarray, dests: np.ndarray, live: np.ndarray) -> None:
+    for i in range(s.pos.size):
+        states[i] = core.observe(g.nbrs, g.static_mask, g.reverse, g.dest_cells.size, s.pos, s.leg, s.legs, s.occ,
+                                 s.robot_at, i, -1, with_occ, with_occ, True, False, False, masks)
+        cells[i] = s.pos[i]
+        dests[i] = s.legs[i, s.leg[i]]
+        live[i] = s.active[i]
+        if not s.active[i]:
+            masks[i, :] = 0
+
+
+@njit(cache=True)
+def _env_state(b: _Batch, e: int) -> core.State:
+    return core.State(b.pos[e], b.active[e], b.leg[e], b.legs[e], b.deliveries[e], b.collisions[e], b.steps[e],
+                      b.outcome[e], b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.t[e], b.rewards[e],
+                      b.targets[e], b.crashed[e], b.seen[e], b.mover_at[e])
+
+
+@njit(cache=True)
+def _reset_all(g: core.Grid, b: _Batch, raw: np.ndarray, st: np.ndarray, with_occ: bool, states: np.ndarray,
+               masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray) -> None:
+    empty = np.zeros(0, np.float64)
+    for e in range(b.pos.shape[0]):
+        s = _env_state(b, e)
+        core.reset(g, s, core.Rng(raw[e], st[e], empty), g.random_starts)
+        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+
+
+@njit(cache=True)
+def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st: np.ndarray, with_occ: bool,
+              states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray,
+              rewards: np.ndarray, terms: np.ndarray, truncs: np.ndarray, final: np.ndarray,
+              f_states: np.ndarray, f_masks: np.ndarray, f_cells: np.ndarray, f_dests: np.ndarray,
+              f_live: np.ndarray) -> None:
+    empty = np.zeros(0, np.float64)
+    n = b.pos.shape[1]
+    for e in range(b.pos.shape[0]):
+        s = _env_state(b, e)
+        r = core.Rng(raw[e], st[e], empty)
+        was = live[e].copy()
+        core.step(g, s, actions[e], r)
+        over = core.episode_over(g, s)
+        out_of_time = s.t[0] >= g.max_steps
+        for i in range(n):
+            rewards[e, i] = s.rewards[i] if was[i] else 0.0
+            terms[e, i] = was[i] and not s.active[i]
+            truncs[e, i] = out_of_time and s.active[i]
+        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+        final[e] = over
+        if over:
+            f_states[e] = states[e]
+            f_masks[e] = masks[e]
+            f_cells[e] = cells[e]
+            f_dests[e] = dests[e]
+            f_live[e] = live[e]
+            core.reset(g, s, r, g.random_starts)
+            _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+
+
+class WarehouseVecEnv:
+    """`num_envs` copies of one `WarehouseConfig`, stepped together (see the module docstring)."""
+
+    metadata: dict[str, Any] = {"autoreset_mode": "same-step"}
+
+    def __init__(self, num_envs: int, config: WarehouseConfig | None = None,
+                 encoding: EncodingName = "cell-dest-occ4") -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs: must be at least 1, got {num_envs}")
+        self.config = config if config is not None else WarehouseConfig()
+        self.num_envs = num_envs
+        self.num_agents = self.config.n_robots
+        self.encoding = StateEncoding.for_layout(encoding, self.config.layout)
+        self._grid = make_grid(self.config)
+        self._with_occ = self.encoding.occupancy_states > 1
+        n_actions = self._grid.nbrs.shape[1]
+        self.single_action_space = spaces.Discrete(n_actions)
+        self.single_observation_space = spaces.Dict({
+            "state": spaces.Discrete(self.encoding.n_states),
+            "action_mask": spaces.Box(0, 1, (n_actions,), np.int8),
+        })
+        self._batch = _batch(num_envs, self.num_agents, self.config.n_humans, self.config.layout.n_cells)
+        n, r = num_envs, self.num_agents
+        self._obs = self._obs_arrays(n, r, n_actions)
+        self._final = self._obs_arrays(n, r, n_actions)
+        self._final_flag = np.zeros(n, np.bool_)
+        self._rewards = np.zeros((n, r), np.float64)
+        self._terms = np.zeros((n, r), np.bool_)
+        self._truncs = np.zeros((n, r), np.bool_)
+        # Per warehouse: a block of raw generator outputs and its position (see `core.Rng`).
+        self._per_step = 2 * self.config.n_humans + core.reset_reserve(r) + 1
+        self._width = max(1 << 14, 64 * self._per_step)
+        self._raw = np.zeros((n, self._width), np.uint64)
+        self._st = np.zeros((n, 5), np.int64)
+        self._gens: list[np.random.Generator] = []
+        self._started = False
+
+    @staticmethod
+    def _obs_arrays(n: int, r: int, a: int) -> dict[str, np.ndarray]:
+        return {"state": np.zeros((n, r), np.int64), "action_mask": np.zeros((n, r, a), np.int8),
+                "cell": np.zeros((n, r), np.int64), "destination": np.zeros((n, r), np.int64),
+                "active": np.zeros((n, r), np.bool_)}
+
+    def _refill(self, rows: np.ndarray) -> None:
+        for e in rows:
+            at = int(self._st[e, 0])
+            left = self._raw[e, at:].copy()
+            self._raw[e, : left.size] = left
+            self._raw[e, left.size:] = self._gens[e].bit_generator.random_raw(self._width - left.size)
+            self._st[e, 0] = 0
+
+    def _obs_args(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        return obs["state"], obs["action_mask"], obs["cell"], obs["destination"], obs["active"]
+
+    def reset(self, seed: int | list[int] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start every warehouse; `seed`: one int (warehouse i uses ``[seed, i]``) or one seed per warehouse."""
+        if seed is None and self._gens:
+            seeds: list[Any] = [None] * self.num_envs
+        elif isinstance(seed, (list, tuple, np.ndarray)):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seed)}")
+            seeds = list(seed)
+        else:
+            seeds = [None if seed is None else [int(seed), i] for i in range(self.num_envs)]
+        if not self._gens or any(s is not None for s in seeds):
+            self._gens = [np.random.default_rng(s) for s in seeds]
+            self._st[:] = 0
+            self._st[:, 0] = self._width
+        self._refill(np.flatnonzero(self._width - self._st[:, 0] < self._per_step))
+        _reset_all(self._grid, self._batch, self._raw, self._st, self._with_occ, *self._obs_args(self._obs))
+        self._started = True
+        return self._copy(self._obs), {}
+
+    def step(self, actions: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray,
+                                                   dict[str, Any]]:
+        """One tick of every warehouse; `actions` (N, R) integers in 0..A-1 (ignored for robots off the floor)."""
+        if not self._started:
+            raise RuntimeError("step: call reset() first")
+        acts = np.asarray(actions)
+        if acts.shape != (self.num_envs, self.num_agents):
+            raise ValueError(f"actions: expected shape ({self.num_envs}, {self.num_agents}), got {acts.shape}")
+        acts = acts.astype(np.int64, copy=False)
+        n_actions = self.single_action_space.n
+        if acts.size and (acts.min() < 0 or acts.max() >= n_actions):
+            bad = np.argwhere((acts < 0) | (acts >= n_actions))[0]
+            raise ValueError(f"actions: warehouse {bad[0]} robot {bad[1]} got {acts[tuple(bad)]}, "
+                             f"expected 0–{n_actions - 1}")
+        low = np.flatnonzero(self._width - self._st[:, 0] < self._per_step)
+        if low.size:
+            self._refill(low)
+        _step_all(self._grid, self._batch, acts, self._raw, self._st, self._with_occ, *self._obs_args(self._obs),  # type: ignore[call-arg]
+                  self._rewards, self._terms, self._truncs, self._final_flag, *self._obs_args(self._final))
+        infos: dict[str, Any] = {}
+        if self._final_flag.any():
+            infos = {"final_obs": self._copy(self._final), "_final": self._final_flag.copy()}
+        return self._copy(self._obs), self._rewards.copy(), self._terms.copy(), self._truncs.copy(), infos
+
+    @staticmethod
+    def _copy(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {k: v.copy() for k, v in obs.items()}
+
+    def close(self) -> None:
+        """Nothing to release."""
