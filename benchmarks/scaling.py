@@ -2,6 +2,11 @@
 
     .venv/bin/python benchmarks/scaling.py                 # the README table (several minutes)
     .venv/bin/python benchmarks/scaling.py --quick         # small sizes only
+    .venv/bin/python benchmarks/scaling.py --only 64x64    # one size
+
+The "old train s" column is the pure-Python core's figure, recorded in
+docs/results/scaling.md before the compiled core (same rows, same seeds);
+"Q float32" is the memory of the same tables kept as float32 (`--float32`).
 
 Each row: a `generate_layout` warehouse, the tl-cl curriculum with the
 thesis schedule (900, 1400, 1800, 1900 episodes) and the shortest-path
@@ -23,6 +28,9 @@ from warehouse.evaluation import evaluate
 from warehouse.layout import default_layout, generate_layout
 from warehouse.qlearning import QLearningConfig
 
+OLD_TRAIN_SECONDS = {(21, 21): 11.4, (32, 32): 57.0, (48, 48): 156.6, (64, 64): 416.4}
+"""docs/results/scaling.md, measured with the pure-Python core (before warehouse/core.py)."""
+
 SIZES = [
     # (width, height, robots, desks, goals, humans)
     (21, 21, 3, 3, 3, 2),
@@ -38,10 +46,16 @@ def main() -> None:
     ap.add_argument("--init", default="shortest-path", choices=("zeros", "shortest-path"),
                     help="Q-table initialisation (zero tables cannot cover large maps in 6000 episodes)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", default="", help="one size, e.g. 64x64")
     args = ap.parse_args()
     rows = SIZES[:2] if args.quick else SIZES
-    print("| map | robots | states | tables | Q memory | train s | agent-steps/s | success | collisions | deliveries / 100 ticks |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    if args.only:
+        rows = [r for r in SIZES if f"{r[0]}x{r[1]}" == args.only]
+        if not rows:
+            ap.error(f"--only: no size {args.only!r} (expected one of {', '.join(f'{r[0]}x{r[1]}' for r in SIZES)})")
+    print("| map | robots | states | tables | Q memory | Q float32 | train s | train CPU s | old train s | agent-steps/s "
+          "| success | collisions | deliveries / 100 ticks |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for w, h, robots, desks, goals, humans in rows:
         layout = (default_layout() if (w, h, robots) == (21, 21, 3)
                   else generate_layout(w, h, desks=desks, goals=goals, robots=robots, humans=humans, seed=args.seed))
@@ -49,13 +63,14 @@ def main() -> None:
         if robots > 8:
             hp = replace(hp, shared_table=True)
         max_steps = 200 if (w, h) == (21, 21) else 4 * (w + h)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         policy, res = train_policy(layout, "tl-cl", seed=args.seed, robots=robots, max_steps=max_steps, hp=hp)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         ev = evaluate(policy, episodes=20, seed=args.seed)
         throughput = 100.0 * ev.deliveries / (ev.mean_steps * ev.episodes)
         print(f"| {w}×{h} | {robots} | {policy.q_tables.shape[1]:,} | {policy.q_tables.shape[0]} | "
-              f"{policy.nbytes / 2**20:.1f} MiB | {wall:.1f} | {res.agent_steps / res.wall_seconds:,.0f} | "
+              f"{policy.nbytes / 2**20:.1f} MiB | {policy.nbytes / 2**21:.1f} MiB | {wall:.1f} | {cpu:.1f} | "
+              f"{OLD_TRAIN_SECONDS[(w, h)]:.1f} | {res.agent_steps / res.wall_seconds:,.0f} | "
               f"{ev.success_rate:.3f} | {ev.collision_rate:.3f} | {throughput:.1f} |", flush=True)
 
 
