@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 PLACEHOLDER_SECRETS = frozenset({"", "changeme", "change-me", "secret", "placeholder", "dev"})
 
@@ -18,10 +18,34 @@ class Settings(BaseSettings):
 
     database_url: str = "sqlite:///./warehouse.db"
     """SQLAlchemy URL: embedded SQLite by default, postgresql+psycopg://... for PostgreSQL."""
+    db_host: str | None = None
+    """When set, the URL is built from the WAREHOUSE_DB_* parts instead (and wins over database_url):
+    the password is URL-encoded there, so it may hold @ : / # and any other character."""
+    db_port: int = Field(default=5432, ge=1, le=65535)
+    """Port of WAREHOUSE_DB_HOST."""
+    db_user: str = "warehouse"
+    """Database user (with WAREHOUSE_DB_HOST)."""
+    db_password: str | None = None
+    """Database password (with WAREHOUSE_DB_HOST), as it is: no URL-encoding needed."""
+    db_name: str = "warehouse"
+    """Database name (with WAREHOUSE_DB_HOST)."""
+    db_driver: str = "postgresql+psycopg"
+    """SQLAlchemy driver name (with WAREHOUSE_DB_HOST)."""
     environment: Literal["development", "test", "production"] = "development"
     """In production a real api_key is required (placeholders are refused)."""
     api_key: str | None = None
-    """When set, every endpoint but /healthz needs `X-API-Key: <key>` or `Authorization: Bearer <key>`."""
+    """The admin key. When set (or once named keys exist in the database, see `warehouse keys`), every
+    endpoint but /healthz needs `X-API-Key: <key>` or `Authorization: Bearer <key>`."""
+    keys_refresh_seconds: float = Field(default=2.0, ge=0.0)
+    """How long a process trusts its copy of the named keys; a key created or revoked elsewhere
+    (the CLI, another process) takes effect within this time (at once in the process that did it)."""
+    rate_limit_per_second: float = Field(default=0.0, ge=0.0)
+    """Requests a second each key may make (each client address while the service is open); 0: no limit."""
+    rate_limit_burst: int = Field(default=20, ge=1)
+    """How many requests a key may make at once before the per-second rate applies (token bucket size)."""
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    """Origins (scheme://host[:port], comma-separated) whose pages may call the API from a browser;
+    empty: CORS is off and only same-origin pages may send writing requests."""
     tick_rate_hz: float = Field(default=10.0, ge=0.0)
     """Default fleet tick rate; 0 ticks as fast as possible."""
     idle_tick_hz: float = Field(default=20.0, gt=0.0)
@@ -44,7 +68,26 @@ class Settings(BaseSettings):
     run_migrations: bool = True
     """Upgrade the database schema to the newest Alembic revision at start-up."""
     log_level: str = "info"
-    """uvicorn's log level."""
+    """Log level of the service and of uvicorn: critical, error, warning, info, debug or trace."""
+    log_format: Literal["text", "json"] = "text"
+    """Log lines as text (timestamp, level, logger, message) or as one JSON object a line."""
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [o.strip().rstrip("/") for o in value.split(",") if o.strip()]
+        return value
+
+    @model_validator(mode="after")
+    def _url_from_parts(self) -> Settings:
+        if self.db_host:
+            from sqlalchemy.engine import URL
+
+            url = URL.create(self.db_driver, username=self.db_user or None, password=self.db_password,
+                             host=self.db_host, port=self.db_port, database=self.db_name or None)
+            self.database_url = url.render_as_string(hide_password=False)
+        return self
 
     @model_validator(mode="after")
     def _no_placeholder_secret_in_production(self) -> Settings:
