@@ -11,10 +11,14 @@ per robot), and resets finished ones in the same call.
 | name | shape, dtype | meaning |
 |---|---|---|
 | ``obs["state"]`` | (N, R) int64 | the tabular state of `warehouse.encoding` (as the PettingZoo env's ``obs["state"]``) |
-| ``obs["action_mask"]`` | (N, R, A) int8 | 1 where the move neither hits a shelf nor leaves the grid (as the PettingZoo env's) |
+| ``obs["action_mask"]`` | (N, R, A) int8 | 1 where the move neither hits a shelf nor leaves the grid (as the PettingZoo env's; also for robots off the floor, whose actions are ignored) |
 | ``obs["cell"]`` | (N, R) int64 | the robot's flat cell (row · width + column) |
 | ``obs["destination"]`` | (N, R) int64 | where it is heading (desks then goals) |
 | ``obs["active"]`` | (N, R) bool | still on the floor; robots off the floor ignore their actions and get reward 0 |
+| ``obs["leg"]``, ``obs["tick"]`` | (N, R), (N,) int64 | the robot's leg (0 desk, 1 goal, 2 back), the warehouse's ticks so far |
+| ``obs["contested"]`` | (N, R) int64 | the contested-neighbour bits (bit k: direction k), as `WarehouseSim.occupancy_bits` |
+| ``obs["local_view"]`` | (N, R, 4, k, k) int8 | ``observation="flat"`` only: the PettingZoo env's local view (``k = 2·view_radius + 1``) |
+| ``obs["flat"]`` | (N, R, F) float32 | ``observation="flat"`` only: the PettingZoo env's flat observation, `warehouse.observation.flatten`'s layout (F elements) |
 | ``rewards`` | (N, R) float64 | this step's reward (eqs. 3.20–3.22) |
 | ``terminations`` | (N, R) bool | the robot left the floor on this step (delivered and returned, or collided) |
 | ``truncations`` | (N, R) bool | the step limit ended the episode with the robot still on the floor |
@@ -46,6 +50,7 @@ from numba import njit
 
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding
+from warehouse.observation import flat_layout, flatten
 from warehouse.sim import WarehouseConfig, make_grid
 
 
@@ -79,15 +84,42 @@ def _batch(n_envs: int, n_robots: int, n_humans: int, n_cells: int) -> _Batch:
 
 @njit(cache=True)
 def _observe_env(g: core.Grid, s: core.State, with_occ: bool, states: np.ndarray, masks: np.ndarray,
-                 cells: np.ndarray, dests: np.ndarray, live: np.ndarray) -> None:
+                 cells: np.ndarray, dests: np.ndarray, live: np.ndarray, bits: np.ndarray, views: np.ndarray,
+                 legs_out: np.ndarray, tick_out: np.ndarray, width: int) -> None:
+    tick_out[0] = s.t[0]
+    radius = (views.shape[3] - 1) // 2
+    height = g.nbrs.shape[0] // width
     for i in range(s.pos.size):
         states[i] = core.observe(g.nbrs, g.static_mask, g.reverse, g.dest_cells.size, s.pos, s.leg, s.legs, s.occ,
                                  s.robot_at, i, -1, with_occ, with_occ, True, False, False, masks)
-        cells[i] = s.pos[i]
+        cell = s.pos[i]
+        cells[i] = cell
         dests[i] = s.legs[i, s.leg[i]]
+        legs_out[i] = s.leg[i]
         live[i] = s.active[i]
-        if not s.active[i]:
-            masks[i, :] = 0
+        bits[i] = core.contested_bits(g.nbrs, s.occ, s.robot_at, cell, i)
+        if views.shape[1] == 0:
+            continue
+        # The local view, as the PettingZoo env draws it: off-grid and shelves, other robots on
+        # the floor, humans, this robot's destination.
+        row, col = cell // width, cell % width
+        goal = g.dest_cells[dests[i]]
+        for dr in range(-radius, radius + 1):
+            for dc in range(-radius, radius + 1):
+                rr, cc = row + dr, col + dc
+                vr, vc = dr + radius, dc + radius
+                if rr < 0 or rr >= height or cc < 0 or cc >= width:
+                    views[i, 0, vr, vc] = 1
+                    views[i, 1, vr, vc] = 0
+                    views[i, 2, vr, vc] = 0
+                    views[i, 3, vr, vc] = 0
+                    continue
+                c = rr * width + cc
+                views[i, 0, vr, vc] = 1 if g.blocked[c] else 0
+                other = s.robot_at[c]
+                views[i, 1, vr, vc] = 1 if (other >= 0 and other != i) else 0
+                views[i, 2, vr, vc] = 1 if s.human_occ[c] > 0 else 0
+                views[i, 3, vr, vc] = 1 if c == goal else 0
 
 
 @njit(cache=True)
@@ -98,21 +130,24 @@ def _env_state(b: _Batch, e: int) -> core.State:
 
 
 @njit(cache=True)
-def _reset_all(g: core.Grid, b: _Batch, raw: np.ndarray, st: np.ndarray, with_occ: bool, states: np.ndarray,
-               masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray) -> None:
+def _reset_all(g: core.Grid, b: _Batch, raw: np.ndarray, st: np.ndarray, with_occ: bool, width: int,
+               states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray,
+               bits: np.ndarray, views: np.ndarray, legs_out: np.ndarray, ticks: np.ndarray) -> None:
     empty = np.zeros(0, np.float64)
     for e in range(b.pos.shape[0]):
         s = _env_state(b, e)
         core.reset(g, s, core.Rng(raw[e], st[e], empty), g.random_starts)
-        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
+                     legs_out[e], ticks[e:e + 1], width)
 
 
 @njit(cache=True)
 def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st: np.ndarray, with_occ: bool,
-              states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray,
-              rewards: np.ndarray, terms: np.ndarray, truncs: np.ndarray, final: np.ndarray,
-              f_states: np.ndarray, f_masks: np.ndarray, f_cells: np.ndarray, f_dests: np.ndarray,
-              f_live: np.ndarray) -> None:
+              width: int, states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray,
+              live: np.ndarray, bits: np.ndarray, views: np.ndarray, legs_out: np.ndarray, ticks: np.ndarray,
+              rewards: np.ndarray, terms: np.ndarray, truncs: np.ndarray, final: np.ndarray, f_states: np.ndarray,
+              f_masks: np.ndarray, f_cells: np.ndarray, f_dests: np.ndarray, f_live: np.ndarray, f_bits: np.ndarray,
+              f_views: np.ndarray, f_legs: np.ndarray, f_ticks: np.ndarray) -> None:
     empty = np.zeros(0, np.float64)
     n = b.pos.shape[1]
     for e in range(b.pos.shape[0]):
@@ -126,7 +161,8 @@ def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st:
             rewards[e, i] = s.rewards[i] if was[i] else 0.0
             terms[e, i] = was[i] and not s.active[i]
             truncs[e, i] = out_of_time and s.active[i]
-        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
+                     legs_out[e], ticks[e:e + 1], width)
         final[e] = over
         if over:
             f_states[e] = states[e]
@@ -134,8 +170,13 @@ def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st:
             f_cells[e] = cells[e]
             f_dests[e] = dests[e]
             f_live[e] = live[e]
+            f_bits[e] = bits[e]
+            f_views[e] = views[e]
+            f_legs[e] = legs_out[e]
+            f_ticks[e] = ticks[e]
             core.reset(g, s, r, g.random_starts)
-            _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e])
+            _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
+                         legs_out[e], ticks[e:e + 1], width)
 
 
 class WarehouseVecEnv:
@@ -144,10 +185,15 @@ class WarehouseVecEnv:
     metadata: dict[str, Any] = {"autoreset_mode": "same-step"}
 
     def __init__(self, num_envs: int, config: WarehouseConfig | None = None,
-                 encoding: EncodingName = "cell-dest-occ4") -> None:
+                 encoding: EncodingName = "cell-dest-occ4", observation: str = "dict", view_radius: int = 2) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs: must be at least 1, got {num_envs}")
+        if observation not in ("dict", "flat"):
+            raise ValueError(f"observation: expected 'dict' or 'flat', got {observation!r}")
+        if view_radius < 0:
+            raise ValueError(f"view_radius: must not be negative, got {view_radius}")
         self.config = config if config is not None else WarehouseConfig()
+        self.observation = observation
         self.num_envs = num_envs
         self.num_agents = self.config.n_robots
         self.encoding = StateEncoding.for_layout(encoding, self.config.layout)
@@ -155,14 +201,22 @@ class WarehouseVecEnv:
         self._with_occ = self.encoding.occupancy_states > 1
         n_actions = self._grid.nbrs.shape[1]
         self.single_action_space = spaces.Discrete(n_actions)
-        self.single_observation_space = spaces.Dict({
+        self.single_observation_space: spaces.Space[Any] = spaces.Dict({
             "state": spaces.Discrete(self.encoding.n_states),
             "action_mask": spaces.Box(0, 1, (n_actions,), np.int8),
         })
         self._batch = _batch(num_envs, self.num_agents, self.config.n_humans, self.config.layout.n_cells)
         n, r = num_envs, self.num_agents
-        self._obs = self._obs_arrays(n, r, n_actions)
-        self._final = self._obs_arrays(n, r, n_actions)
+        self._k = 2 * view_radius + 1 if observation == "flat" else 0
+        self.flat_layout = flat_layout(self.config.layout, view_radius) if observation == "flat" else None
+        if self.flat_layout is not None:
+            spec = self.flat_layout
+            self.single_observation_space = spaces.Box(
+                np.array([f.low for f in spec.fields for _ in range(f.start, f.stop)], np.float32),
+                np.array([f.high for f in spec.fields for _ in range(f.start, f.stop)], np.float32),
+                dtype=np.float32)
+        self._obs = self._obs_arrays(n, r, n_actions, self._k)
+        self._final = self._obs_arrays(n, r, n_actions, self._k)
         self._final_flag = np.zeros(n, np.bool_)
         self._rewards = np.zeros((n, r), np.float64)
         self._terms = np.zeros((n, r), np.bool_)
@@ -176,10 +230,12 @@ class WarehouseVecEnv:
         self._started = False
 
     @staticmethod
-    def _obs_arrays(n: int, r: int, a: int) -> dict[str, np.ndarray]:
+    def _obs_arrays(n: int, r: int, a: int, k: int) -> dict[str, np.ndarray]:
         return {"state": np.zeros((n, r), np.int64), "action_mask": np.zeros((n, r, a), np.int8),
                 "cell": np.zeros((n, r), np.int64), "destination": np.zeros((n, r), np.int64),
-                "active": np.zeros((n, r), np.bool_)}
+                "active": np.zeros((n, r), np.bool_), "contested": np.zeros((n, r), np.int64),
+                "local_view": np.zeros((n, r if k else 0, 4, k, k), np.int8),
+                "leg": np.zeros((n, r), np.int64), "tick": np.zeros(n, np.int64)}
 
     def _refill(self, rows: np.ndarray) -> None:
         for e in rows:
@@ -190,7 +246,8 @@ class WarehouseVecEnv:
             self._st[e, 0] = 0
 
     def _obs_args(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-        return obs["state"], obs["action_mask"], obs["cell"], obs["destination"], obs["active"]
+        return (obs["state"], obs["action_mask"], obs["cell"], obs["destination"], obs["active"], obs["contested"],
+                obs["local_view"], obs["leg"], obs["tick"])
 
     def reset(self, seed: int | list[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -208,7 +265,8 @@ class WarehouseVecEnv:
             self._st[:] = 0
             self._st[:, 0] = self._width
         self._refill(np.flatnonzero(self._width - self._st[:, 0] < self._per_step))
-        _reset_all(self._grid, self._batch, self._raw, self._st, self._with_occ, *self._obs_args(self._obs))
+        _reset_all(self._grid, self._batch, self._raw, self._st, self._with_occ, self.config.layout.width,
+                   *self._obs_args(self._obs))
         self._started = True
         return self._copy(self._obs), {}
 
@@ -229,16 +287,24 @@ class WarehouseVecEnv:
         low = np.flatnonzero(self._width - self._st[:, 0] < self._per_step)
         if low.size:
             self._refill(low)
-        _step_all(self._grid, self._batch, acts, self._raw, self._st, self._with_occ, *self._obs_args(self._obs),  # type: ignore[call-arg]
-                  self._rewards, self._terms, self._truncs, self._final_flag, *self._obs_args(self._final))
+        _step_all(self._grid, self._batch, acts, self._raw, self._st, self._with_occ,  # type: ignore[call-arg]
+                  self.config.layout.width, *self._obs_args(self._obs), self._rewards, self._terms, self._truncs, self._final_flag, *self._obs_args(self._final))
         infos: dict[str, Any] = {}
         if self._final_flag.any():
             infos = {"final_obs": self._copy(self._final), "_final": self._final_flag.copy()}
         return self._copy(self._obs), self._rewards.copy(), self._terms.copy(), self._truncs.copy(), infos
 
-    @staticmethod
-    def _copy(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {k: v.copy() for k, v in obs.items()}
+    def _copy(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {k: v.copy() for k, v in obs.items() if k != "local_view" or self._k}
+        if self.flat_layout is not None:
+            n, r = self.num_envs, self.num_agents
+            t = obs["tick"] / self.config.max_steps
+            flat = flatten(self.flat_layout, obs["local_view"].reshape(n * r, 4, self._k, self._k),
+                           obs["action_mask"].reshape(n * r, -1), obs["contested"].reshape(-1),
+                           obs["cell"].reshape(-1), obs["destination"].reshape(-1), obs["leg"].reshape(-1),
+                           np.repeat(t, r))
+            out["flat"] = flat.reshape(n, r, -1)
+        return out
 
     def close(self) -> None:
         """Nothing to release."""

@@ -82,3 +82,39 @@ def test_bad_actions_are_refused():
         env.step(np.zeros((3, 3), np.int64))
     with pytest.raises(ValueError, match="warehouse 1 robot 2 got 7"):
         env.step(np.array([[0, 0, 0], [0, 0, 7]]))
+
+
+def test_flat_observations_equal_the_pettingzoo_envs():
+    """observation="flat": the same vectors as parallel_env(observation="flat") (no humans: same streams)."""
+    from warehouse.env import WarehouseEnv
+
+    cfg = WarehouseConfig(stage=2, robots=3, humans=0)  # stage 2: robots leave the floor often, one by one
+    vec = WarehouseVecEnv(2, cfg, observation="flat")
+    obs, _ = vec.reset(seed=5)
+    envs = [WarehouseEnv(cfg, observation="flat") for _ in range(2)]
+    outs = [e.reset(seed=[5, i]) for i, e in enumerate(envs)]
+    rng = np.random.default_rng(2)
+    checked = 0
+    partial = 0
+    for _ in range(80):
+        for i, (o, _) in enumerate(outs):
+            for agent, vector in o.items():
+                k = envs[i].agent_index[agent]
+                assert np.array_equal(obs["flat"][i, k], vector), (i, agent)
+                checked += 1
+        actions = _random_masked(obs, rng)
+        obs, rew, term, trunc, info = vec.step(actions)
+        partial += int((term.any(axis=1) & obs["active"].any(axis=1)).sum())
+        new = []
+        for i, e in enumerate(envs):
+            if not e.agents:
+                new.append(e.reset())
+                continue
+            o, *_rest, infos = e.step({a: int(actions[i, e.agent_index[a]]) for a in e.agents})
+            if not e.agents:
+                assert info["_final"][i]
+                o, infos = e.reset()
+            new.append((o, infos))
+        outs = new
+    assert checked > 100 and partial > 0
+    assert vec.single_observation_space.shape == (vec.flat_layout.size,)
