@@ -3,7 +3,10 @@
 SQLite runs in WAL mode, and writing transactions start with BEGIN IMMEDIATE
 so that a read-then-write transaction never fails on a lock upgrade while a
 fleet thread writes; reads (sessions opened with ``read_only``) start a plain
-deferred BEGIN and never wait for writers.
+deferred BEGIN and never wait for writers. Writers of one process queue on an
+in-process lock that waits at most ``lock_timeout`` seconds: past that the
+transaction is refused with `DatabaseBusy` (a 503 for a request, a retry for
+the fleet threads and the lease supervisor), so no thread can wait for ever.
 """
 
 from __future__ import annotations
@@ -50,11 +53,22 @@ def is_sqlite(url: str) -> bool:
     return url.startswith("sqlite")
 
 
-def make_engine(url: str) -> Engine:
+DEFAULT_LOCK_TIMEOUT = 10.0
+# Connections kept open: as many as the request threadpool (40 threads) and a few fleets use at once. With
+# fewer, each request beyond the pool's size opens a connection and closes it again when done, which costs a
+# PostgreSQL backend start every time.
+POOL_SIZE, MAX_OVERFLOW = 40, 20
+
+
+class DatabaseBusy(RuntimeError):
+    """SQLite's write lock stayed taken for longer than the lock timeout: try again later."""
+
+
+def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
     """An engine for `url`, with the SQLite pragmas and transaction handling described above."""
     if not is_sqlite(url):
-        return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=10, max_overflow=20)
+        return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
@@ -75,7 +89,8 @@ def make_engine(url: str) -> Engine:
         if conn.get_execution_options().get("warehouse_read_only"):
             conn.exec_driver_sql("BEGIN DEFERRED")
             return
-        write_lock.acquire()
+        if not write_lock.acquire(timeout=lock_timeout):
+            raise DatabaseBusy(f"the database stayed locked by other writers for {lock_timeout:g} s")
         conn.info["warehouse_write_lock"] = True
         try:
             conn.exec_driver_sql("BEGIN IMMEDIATE")
@@ -95,9 +110,9 @@ def make_engine(url: str) -> Engine:
 class Database:
     """One engine and its session factories; owned by an app (or a training worker)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> None:
         self.url = url
-        self.engine = make_engine(url)
+        self.engine = make_engine(url, lock_timeout)
         self._write = sessionmaker(bind=self.engine, expire_on_commit=False)
         # Reads see one snapshot: on SQLite a deferred transaction is one; on PostgreSQL, REPEATABLE READ
         # (READ COMMITTED would let the fleet row and the robots of one answer come from different ticks).

@@ -6,13 +6,15 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Depends, Request, Security, WebSocketException, status
+from fastapi import Depends, Path, Request, Security, WebSocketException, status
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
 from api.db import Database
 from api.errors import Forbidden, ServiceError, TooManyRequests, Unauthorized
+from api.schemas import MAX_ID
 from api.services.keys import KeyStore, Principal, RateLimiter, Role, role_allows
 from api.settings import Settings
 
@@ -36,7 +38,7 @@ class AppState:
     limiter: RateLimiter
 
 
-def get_state(request: Request) -> AppState:
+async def get_state(request: Request) -> AppState:  # async: no work to hand to the threadpool
     state: AppState = request.app.state.warehouse
     return state
 
@@ -45,13 +47,24 @@ StateDep = Annotated[AppState, Depends(get_state)]
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    """A session per request; GET requests read without taking SQLite's write lock."""
-    state = get_state(request)
-    with state.db.session(read_only=request.method in ("GET", "HEAD")) as session:
+    """A session per request; GET requests read without taking SQLite's write lock.
+
+    Closed (its transaction rolled back unless committed, SQLite's write lock
+    released) as soon as the route function returns or raises, in a worker
+    thread (never on the event loop) and before the answer is sent
+    (scope="function"), whatever the answer is.
+    """
+    state: AppState = request.app.state.warehouse
+    session = state.db.session(read_only=request.method in ("GET", "HEAD"))
+    try:
         yield session
+    finally:
+        session.close()
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
+
+PathId = Annotated[int, Path(ge=1, le=MAX_ID, description="An id (1 to 2**31 - 1); an unknown one is 404.")]
 
 
 API_KEY_HEADER = APIKeyHeader(
@@ -129,13 +142,17 @@ def authorize(conn: HTTPConnection, state: AppState) -> Principal:
     return principal
 
 
-def require_api_key(
+async def require_api_key(
     conn: HTTPConnection,
     _header: Annotated[str | None, Security(API_KEY_HEADER)],
     _bearer: Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)],
 ) -> Principal:
     """Router dependency: who is calling, with the role the request needs (the two security parameters
     declare the key in the OpenAPI document; `presented_key` reads the same headers).
+
+    Async, and on the event loop while the process's copy of the keys is fresh (then it only hashes and
+    compares): a sync dependency would cost every request a threadpool round trip. When the copy must be
+    re-read from the database, that happens in a worker thread.
 
     A WebSocket was checked by api.security's middleware before it was accepted (so that a refusal is
     a close with code 1008 a browser can see, not an HTTP 403); its principal is in the scope.
@@ -145,7 +162,9 @@ def require_api_key(
         return found
     state: AppState = conn.app.state.warehouse
     try:
-        return authorize(conn, state)
+        if state.keys.fresh():
+            return authorize(conn, state)
+        return await run_in_threadpool(authorize, conn, state)
     except ServiceError as exc:
         if conn.scope["type"] == "websocket":
             raise WebSocketException(code=status.WS_1008_POLICY_VIOLATION, reason=exc.detail[:120]) from None

@@ -46,8 +46,8 @@ class Settings(BaseSettings):
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
     """Origins (scheme://host[:port], comma-separated) whose pages may call the API from a browser;
     empty: CORS is off and only same-origin pages may send writing requests."""
-    tick_rate_hz: float = Field(default=10.0, ge=0.0)
-    """Default fleet tick rate; 0 ticks as fast as possible."""
+    tick_rate_hz: float = Field(default=10.0, ge=0.0, le=1000.0, allow_inf_nan=False)
+    """Default fleet tick rate; 0 ticks as fast as possible, else 0.1 to 1000."""
     idle_tick_hz: float = Field(default=20.0, gt=0.0)
     """With tick_rate_hz 0, how often an idle fleet (no task queued or in flight) ticks."""
     fallback_after_ticks: int = Field(default=6, ge=1)
@@ -60,6 +60,10 @@ class Settings(BaseSettings):
     """Chance that a human tries a step on a tick (as in training)."""
     lease_seconds: float = Field(default=5.0, gt=0.0)
     """A fleet or training run belongs to one service process for this long after its last renewal."""
+    snapshot_seconds: float = Field(default=1.0, gt=0.0, le=3600.0)
+    """A fleet writes its robot and human positions at least this often; task status changes are written at once."""
+    task_poll_seconds: float = Field(default=1.0, gt=0.0, le=3600.0)
+    """How often an idle fleet looks for tasks posted to another process (this process's tasks wake it at once)."""
     instance_name: str | None = None
     """A stable name for this process: on restart it takes its fleets back at once instead of
     waiting for their leases to expire (leave unset when several processes share the database)."""
@@ -87,6 +91,32 @@ class Settings(BaseSettings):
             url = URL.create(self.db_driver, username=self.db_user or None, password=self.db_password,
                              host=self.db_host, port=self.db_port, database=self.db_name or None)
             self.database_url = url.render_as_string(hide_password=False)
+        return self
+
+    # ------------------------------------------------------------ limits
+    db_lock_timeout_seconds: float = Field(default=10.0, gt=0.0, le=3600.0)
+    """SQLite: how long a writing request waits for the write lock before answering 503 with Retry-After."""
+    retry_after_seconds: int = Field(default=1, ge=1, le=3600)
+    """The Retry-After of a 503 (database busy) or 429 (queue full) answer."""
+    max_body_bytes: int = Field(default=1024 * 1024, ge=1024)
+    """Largest request body, except a policy upload (413 past it)."""
+    max_upload_bytes: int = Field(default=256 * 1024 * 1024, ge=1024)
+    """Largest policy upload (the multipart body of POST /policies; 413 past it)."""
+    max_header_bytes: int = Field(default=16 * 1024, ge=1024)
+    """Largest total size of a request's headers (413 past it)."""
+    max_policy_inflated_bytes: int = Field(default=256 * 1024 * 1024, ge=1024)
+    """Largest total size of a policy file's arrays once decompressed (422 past it, checked before inflating)."""
+    max_layout_cells: int = Field(default=250_000, ge=100)
+    """Largest layout, in cells (height x width), checked before parsing; LoRR-size maps (~140 x 500) fit."""
+    max_training_episodes: int = Field(default=1_000_000, ge=1, le=10_000_000)
+    """Most episodes a training run's stage may have."""
+    max_queued_training_runs: int = Field(default=8, ge=1)
+    """Training runs queued or running at once in the whole service; more are refused with 429."""
+
+    @model_validator(mode="after")
+    def _tick_rate_runs(self) -> Settings:
+        if 0 < self.tick_rate_hz < 0.1:
+            raise ValueError("tick_rate_hz: must be 0 (as fast as possible) or between 0.1 and 1000")
         return self
 
     @model_validator(mode="after")

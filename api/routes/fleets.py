@@ -3,18 +3,26 @@
 import asyncio
 from typing import Any
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, Response, WebSocket, WebSocketDisconnect, status
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import ApiKeyDep, AppState, SessionDep, StateDep
-from api.errors import NotFound
+from api.deps import ApiKeyDep, AppState, PathId, SessionDep, StateDep
+from api.errors import NotFound, error_responses
 from api.schemas import FleetCreate, FleetDetail, FleetOut
 from api.services import fleets as service
 
-router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep])
+router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 413, 415, 429, 503))
+
+_FLEET_LINKS = {
+    "GetFleet": {"operationId": "get_fleet", "parameters": {"fleet_id": "$response.body#/id"}},
+    "CreateTask": {"operationId": "create_task", "requestBody": {"fleet_id": "$response.body#/id"}, "description": "A delivery for this fleet."},
+}
 
 
-@router.post("", response_model=FleetDetail, status_code=status.HTTP_201_CREATED)
+@router.post(
+    "", response_model=FleetDetail, status_code=status.HTTP_201_CREATED,
+    responses={201: {"description": "Started", "links": _FLEET_LINKS}, **error_responses(400, 404, 422)},
+)
 def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> FleetDetail:
     """Start a live fleet: robots on the layout's 'R' cells acting on the policy, humans on its 'H' cells."""
     fleet = service.create_fleet(session, body, state.settings, state.owner)
@@ -22,13 +30,44 @@ def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> Fle
     return service.fleet_detail(session, fleet.id, state.settings)
 
 
+def _detail(state: AppState, fleet_id: int) -> FleetDetail:
+    with state.db.session(read_only=True) as s:
+        return service.fleet_detail(s, fleet_id, state.settings)
+
+
+@router.post("/{fleet_id}/stop", response_model=FleetDetail, responses=error_responses(404, 422))
+def stop_fleet(fleet_id: PathId, state: StateDep) -> FleetDetail:
+    """Stop the fleet: it no longer ticks (across restarts too); its tasks in flight go back to the queue.
+
+    Queued tasks stay queued, and tasks may still be posted to it; they run when the fleet starts again.
+    Stopping a stopped fleet changes nothing.
+    """
+    service.stop_fleet(state.db, state.fleets, fleet_id)
+    return _detail(state, fleet_id)
+
+
+@router.post("/{fleet_id}/start", response_model=FleetDetail, responses=error_responses(404, 409, 422))
+def start_fleet(fleet_id: PathId, state: StateDep) -> FleetDetail:
+    """Start a stopped fleet (or one in error) where it stopped; starting a running fleet changes nothing."""
+    service.start_fleet(state.db, state.fleets, state.settings, state.owner, fleet_id)
+    return _detail(state, fleet_id)
+
+
+@router.delete("/{fleet_id}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
+               responses=error_responses(404, 409, 422))
+def delete_fleet(fleet_id: PathId, state: StateDep) -> Response:
+    """Delete a stopped fleet, its robots, its tasks and their history (409 unless stopped)."""
+    service.delete_fleet(state.db, state.fleets, fleet_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
 @router.get("", response_model=list[FleetOut])
 def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
     return service.list_fleets(session, state.settings)
 
 
-@router.get("/{fleet_id}", response_model=FleetDetail)
-def get_fleet(fleet_id: int, session: SessionDep, state: StateDep) -> FleetDetail:
+@router.get("/{fleet_id}", response_model=FleetDetail, responses=error_responses(404, 422))
+def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> FleetDetail:
     return service.fleet_detail(session, fleet_id, state.settings)
 
 
@@ -45,7 +84,7 @@ def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any]
 
 
 @router.websocket("/{fleet_id}/stream")
-async def stream(websocket: WebSocket, fleet_id: int) -> None:
+async def stream(websocket: WebSocket, fleet_id: PathId) -> None:
     """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick."""
     state: AppState = websocket.app.state.warehouse
     await websocket.accept()

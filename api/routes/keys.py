@@ -3,22 +3,18 @@
 from fastapi import APIRouter, Response, status
 
 from api.deps import ApiKeyDep, PrincipalDep, SessionDep, StateDep
-from api.errors import Forbidden
+from api.errors import Forbidden, error_responses
 from api.schemas import KeyCreate, KeyCreated, KeyOut
 from api.services import keys as service
 
 router = APIRouter(
     prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep],
-    responses={
-        401: {"description": "Missing or unknown API key"},
-        403: {"description": "The key is not an admin key, or (POST) the service is open"},
-        429: {"description": "Rate limit exceeded (header Retry-After)"},
-    },
+    responses=error_responses(401, 403, 413, 415, 429, 503),
 )
 
 
 @router.post("", response_model=KeyCreated, status_code=status.HTTP_201_CREATED,
-             responses={409: {"description": "A key with this name exists"}})
+             responses=error_responses(409, 422))
 def create_key(body: KeyCreate, session: SessionDep, state: StateDep, caller: PrincipalDep) -> KeyCreated:
     """Create a key; the answer's `token` is the only copy (the database keeps its sha256).
 
@@ -38,7 +34,7 @@ def list_keys(session: SessionDep) -> list[KeyOut]:
 
 
 @router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
-               responses={404: {"description": "No key with this name"}})
+               responses=error_responses(404, 422))
 def revoke_key(name: str, session: SessionDep, state: StateDep) -> Response:
     """Revoke a key: its token stops working at once here, within WAREHOUSE_KEYS_REFRESH_SECONDS elsewhere."""
     service.revoke_key(session, name)

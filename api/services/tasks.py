@@ -11,36 +11,89 @@ import binascii
 import hashlib
 import json
 import logging
-from datetime import datetime
+from datetime import UTC, datetime
+from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import insert, literal, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from api.db import utcnow
+from api.db import Database, UtcDateTime, utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
-from api.schemas import TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
+from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
 from api.settings import Settings
 from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 
-MAX_PAGE = 500
 log = logging.getLogger("api.tasks")
+
+MAX_PAGE = 500
 
 
 def _request_hash(body: TaskCreate) -> str:
     return hashlib.sha256(json.dumps(body.model_dump(), sort_keys=True).encode()).hexdigest()
 
 
-def create_task(session: Session, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskRow, bool]:
-    """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409."""
+def create_task(db: Database, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskOut, bool]:
+    """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409.
+
+    The happy path is one short write transaction of two statements: an
+    INSERT … SELECT that stores the task only if its fleet exists and the desk
+    and goal are on the fleet's layout, and the `queued` event at the fleet's
+    tick. Only when that inserts nothing is the reason looked up (404 or 422).
+    """
     digest = _request_hash(body)
     if idempotency_key is not None:
         if not idempotency_key or len(idempotency_key) > 200:
             raise Invalid("must be 1 to 200 characters", field="Idempotency-Key")
-        existing = _by_key(session, idempotency_key, digest)
+        with db.session(read_only=True) as s:
+            existing = _by_key(s, idempotency_key, digest)
         if existing is not None:
-            return existing, False
+            return TaskOut.model_validate(existing), False
+    now = utcnow()
+    values: dict[str, Any] = {
+        "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
+        "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": idempotency_key, "request_hash": digest,
+        "created_at": now, "updated_at": now,
+    }
+    source = (
+        select(*(literal(v, TaskRow.__table__.c[k].type).label(k) for k, v in values.items() if k != "fleet_id"), FleetRow.id)
+        .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
+        .where(FleetRow.id == body.fleet_id, LayoutRow.n_desks > body.desk, LayoutRow.n_goals > body.goal)
+    )
+    columns = [k for k in values if k != "fleet_id"] + ["fleet_id"]
+    try:
+        with db.engine.begin() as conn:
+            task_id = conn.scalar(insert(TaskRow).from_select(columns, source).returning(TaskRow.id))
+            if task_id is not None:
+                conn.execute(
+                    insert(TaskEventRow).from_select(
+                        ["task_id", "status", "tick", "note", "at"],
+                        select(literal(task_id), literal(QUEUED), FleetRow.tick, literal("accepted"), literal(now, UtcDateTime()))
+                        .where(FleetRow.id == body.fleet_id),
+                    )
+                )
+    except IntegrityError:
+        # Another request with the same key won the race (answer with its task), or the fleet was just deleted.
+        if idempotency_key is not None:
+            with db.session(read_only=True) as s:
+                existing = _by_key(s, idempotency_key, digest)
+            if existing is not None:
+                return TaskOut.model_validate(existing), False
+        task_id = None
+    if task_id is None:
+        with db.session(read_only=True) as s:
+            _refusal(s, body)
+        raise RuntimeError("the task was not stored, and no reason was found")  # pragma: no cover - raced with a delete and a re-create
+    log.info(
+        "task %s queued on fleet %s: desk %s to goal %s, priority %s", task_id, body.fleet_id, body.desk, body.goal, body.priority,
+        extra={"fleet_id": body.fleet_id, "task_id": task_id, "status": QUEUED},
+    )
+    return TaskOut.model_validate({"id": task_id, "robot_id": None, "robot_index": None, "error": None, "finished_at": None, **values}), True
+
+
+def _refusal(session: Session, body: TaskCreate) -> None:
+    """Raise the reason a task for `body` cannot be stored: no such fleet, or no such desk or goal on its layout."""
     fleet = session.get(FleetRow, body.fleet_id)
     if fleet is None:
         raise NotFound(f"no fleet with id {body.fleet_id}", field="fleet_id")
@@ -50,31 +103,6 @@ def create_task(session: Session, body: TaskCreate, settings: Settings, idempote
         raise Invalid(f"desk {body.desk} does not exist: the layout has {layout.n_desks} desks, numbered 0 to {layout.n_desks - 1}", field="desk")
     if body.goal >= layout.n_goals:
         raise Invalid(f"goal {body.goal} does not exist: the layout has {layout.n_goals} goals, numbered 0 to {layout.n_goals - 1}", field="goal")
-    now = utcnow()
-    task = TaskRow(
-        fleet_id=fleet.id, desk=body.desk, goal=body.goal, priority=body.priority, status=QUEUED,
-        max_attempts=settings.max_attempts, idempotency_key=idempotency_key, request_hash=digest,
-        created_at=now, updated_at=now,
-    )
-    session.add(task)
-    try:
-        session.flush()
-        session.add(TaskEventRow(task_id=task.id, status=QUEUED, tick=fleet.tick, note="accepted", at=now))
-        session.commit()
-    except IntegrityError:
-        # Another request with the same key won the race: answer with its task.
-        session.rollback()
-        if idempotency_key is None:
-            raise
-        existing = _by_key(session, idempotency_key, digest)
-        if existing is None:
-            raise
-        return existing, False
-    log.info(
-        "task %s queued on fleet %s: desk %s to goal %s, priority %s", task.id, fleet.id, body.desk, body.goal, body.priority,
-        extra={"fleet_id": fleet.id, "task_id": task.id, "status": QUEUED},
-    )
-    return task, True
 
 
 def _by_key(session: Session, key: str, digest: str) -> TaskRow | None:
@@ -91,10 +119,17 @@ def get_task_row(session: Session, task_id: int) -> TaskRow:
     return task
 
 
+_TASK_COLUMNS = [TaskRow.__table__.c[name] for name in TaskOut.model_fields]
+_EVENT_COLUMNS = [TaskEventRow.__table__.c[name] for name in TaskEventOut.model_fields]
+
+
 def task_detail(session: Session, task_id: int) -> TaskDetail:
-    task = get_task_row(session, task_id)
-    events = session.scalars(select(TaskEventRow).where(TaskEventRow.task_id == task.id).order_by(TaskEventRow.id))
-    return TaskDetail(**TaskOut.model_validate(task).model_dump(), events=[TaskEventOut.model_validate(e) for e in events])
+    """The task and its events, read with two plain SELECTs (no ORM objects: this is on the intake path)."""
+    task = session.execute(select(*_TASK_COLUMNS).where(TaskRow.id == task_id)).mappings().first()
+    if task is None:
+        raise NotFound(f"no task with id {task_id}", field="task_id")
+    events = session.execute(select(*_EVENT_COLUMNS).where(TaskEventRow.task_id == task_id).order_by(TaskEventRow.id)).mappings()
+    return TaskDetail.model_validate({**task, "events": [dict(e) for e in events]})
 
 
 def encode_cursor(last_id: int) -> str:
@@ -105,11 +140,21 @@ def decode_cursor(cursor: str) -> int:
     try:
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
         value = json.loads(raw)["after"]
-    except (binascii.Error, ValueError, KeyError, TypeError, UnicodeDecodeError):
+    except (binascii.Error, ValueError, KeyError, TypeError, UnicodeDecodeError, RecursionError):
         raise Invalid("not a cursor this service issued", field="cursor") from None
-    if not isinstance(value, int):
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_ID:
         raise Invalid("not a cursor this service issued", field="cursor")
     return value
+
+
+def _utc_bound(value: datetime, name: str) -> datetime | bool:
+    """`value` in UTC; or, when UTC cannot hold it (beyond year 1 or 9999), whether it lies after every timestamp."""
+    if value.tzinfo is None:
+        raise Invalid("must include a timezone (e.g. 2024-01-01T00:00:00Z)", field=name)
+    try:
+        return value.astimezone(UTC)
+    except OverflowError:
+        return value.year > 1
 
 
 def list_tasks(
@@ -126,6 +171,7 @@ def list_tasks(
     """Tasks oldest first, filtered; `next_cursor` continues after the last one returned."""
     if not 1 <= limit <= MAX_PAGE:
         raise Invalid(f"must be between 1 and {MAX_PAGE}", field="limit")
+    after_id = decode_cursor(cursor) if cursor else None  # an empty cursor is the first page
     query = select(TaskRow)
     if status:
         wanted = [s for part in status for s in part.split(",") if s]
@@ -137,15 +183,20 @@ def list_tasks(
         query = query.where(TaskRow.fleet_id == fleet_id)
     if robot_id is not None:
         query = query.where(TaskRow.robot_id == robot_id)
-    for name, value in (("created_after", created_after), ("created_before", created_before)):
-        if value is not None and value.tzinfo is None:
-            raise Invalid("must include a timezone (e.g. 2024-01-01T00:00:00Z)", field=name)
     if created_after is not None:
-        query = query.where(TaskRow.created_at >= created_after)
+        after = _utc_bound(created_after, "created_after")
+        if after is True:  # after the end of time: nothing
+            return TaskPage(items=[], next_cursor=None)
+        if isinstance(after, datetime):
+            query = query.where(TaskRow.created_at >= after)
     if created_before is not None:
-        query = query.where(TaskRow.created_at < created_before)
-    if cursor is not None:
-        query = query.where(TaskRow.id > decode_cursor(cursor))
+        before = _utc_bound(created_before, "created_before")
+        if before is False:  # before the start of time: nothing
+            return TaskPage(items=[], next_cursor=None)
+        if isinstance(before, datetime):
+            query = query.where(TaskRow.created_at < before)
+    if after_id is not None:
+        query = query.where(TaskRow.id > after_id)
     rows = list(session.scalars(query.order_by(TaskRow.id).limit(limit + 1)))
     more = len(rows) > limit
     rows = rows[:limit]

@@ -18,9 +18,8 @@ def _setup(db_url, settings, policy_bytes, robots=3):
 
 
 def _task(db, settings, fleet_id, desk, goal, priority=0):
-    with db.session() as s:
-        task, _ = tasks.create_task(s, TaskCreate(fleet_id=fleet_id, desk=desk, goal=goal, priority=priority), settings, None)
-        return task.id
+    task, _ = tasks.create_task(db, TaskCreate(fleet_id=fleet_id, desk=desk, goal=goal, priority=priority), settings, None)
+    return task.id
 
 
 def test_priority_then_age_then_nearest_robot(db_url, settings, policy_bytes):
@@ -57,7 +56,9 @@ def test_reload_resumes_tasks_in_flight_and_requeues_orphans(db_url, settings, p
     try:
         a = _task(db, settings, fid, desk=0, goal=2)
         b = _task(db, settings, fid, desk=1, goal=2)
-        rt = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())
+        # A snapshot on every tick, so the reload below starts from the very last tick.
+        every_tick = settings.model_copy(update={"snapshot_seconds": 1e-9})
+        rt = FleetRuntime(db, fid, every_tick, "test-owner", PolicyCache())
         sim = rt._load()
         for _ in range(5):
             rt._tick_once(sim)
