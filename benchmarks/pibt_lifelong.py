@@ -30,7 +30,7 @@ from hard_layouts import read_layout  # noqa: E402
 
 from warehouse.layout import Layout  # noqa: E402
 from warehouse.pibt import PibtGrid, Priorities, distance_preferences, pibt_step  # noqa: E402
-from warehouse.sim import move_humans  # noqa: E402
+from warehouse.sim import move_humans, neighbour_array  # noqa: E402
 
 DEFAULT_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
 
@@ -62,7 +62,8 @@ def run(layout: Layout, seed: int, ticks: int, robots: int | None) -> dict[str, 
     to_goal = [False] * n  # False: heading to the desk, True: heading to a goal
     humans = [layout.index(h) for h in layout.human_starts]
     desk_set = set(desks)
-    forbidden = [bool(b) or i in desk_set for i, b in enumerate(layout.shelf_mask)]
+    forbidden = np.array([bool(b) or i in desk_set for i, b in enumerate(layout.shelf_mask)], dtype=np.bool_)
+    nbrs = neighbour_array(layout)
     prio = Priorities(n)
     delivered = [0] * n
     since = [0] * n
@@ -95,7 +96,7 @@ def run(layout: Layout, seed: int, ticks: int, robots: int | None) -> dict[str, 
             occ[c] += 1
         for h in humans:
             occ[h] += 1
-        move_humans(humans, occ, forbidden, layout.neighbours, rng, 0.5)
+        move_humans(humans, occ, forbidden, nbrs, rng, 0.5)
     return {
         "robots": n, "deliveries_per_100": 100 * sum(delivered) / ticks,
         "robots_never_delivered": sum(1 for d in delivered if d == 0),
