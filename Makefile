@@ -54,6 +54,10 @@ postgres:
 chromium:
 	bash scripts/ensure_chromium.sh
 
+# Compiled kernels are cached on disk; tests keep their cache in a temporary folder.
+NUMBA_CACHE_DIR ?= $(or $(TMPDIR),/tmp)/warehouse-numba-cache
+export NUMBA_CACHE_DIR
+
 pytest: install postgres chromium
 	$(BIN)/pytest -q
 
