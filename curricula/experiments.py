@@ -70,7 +70,7 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
     """Train one strategy with one configuration and seed, then evaluate it."""
     hp = QLearningConfig(**json.loads(rep.hyperparameters)) if rep.hyperparameters else CONFIGS[rep.config]
     policy, result = train_policy(strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
-    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed)
+    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0)  # the thesis's plain greedy play
     curve = result.curve
     return RepetitionResult(
         strategy=rep.strategy, config=rep.config, seed=rep.seed,

@@ -13,6 +13,7 @@ from curricula.stages import StageSpec, Strategy
 from curricula.transfer import transfer_q
 from warehouse.encoding import StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import Layout, default_layout
+from warehouse.limits import resolve_max_steps, route_robots
 from warehouse.qlearning import EpisodeStats, QLearningConfig, initial_q_table, run_episodes
 from warehouse.sim import WarehouseConfig
 
@@ -86,7 +87,7 @@ class CurriculumManager:
         *,
         robots: int | None = None,
         humans: int | None = None,
-        max_steps: int = 200,
+        max_steps: int | None = None,
         reward_k: float = 100.0,
         seed: int = 0,
         on_progress: Callable[[Progress], bool | None] | None = None,
@@ -96,7 +97,9 @@ class CurriculumManager:
         self.hp = hp if hp is not None else QLearningConfig()
         self.robots = robots
         self.humans = humans
-        self.max_steps = max_steps
+        # None: the layout's step limit (warehouse.limits, fixed starts, the stage-4 robots).
+        self.max_steps, self.max_steps_source = resolve_max_steps(
+            self.layout, route_robots(self.layout, robots), max_steps)
         self.reward_k = reward_k
         self.seed = seed
         self.on_progress = on_progress

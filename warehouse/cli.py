@@ -133,6 +133,7 @@ def _human_bytes(n: int) -> str:
 def cmd_train(args: argparse.Namespace) -> int:
     from curricula.stages import make_strategy
     from curricula.train import train_policy
+    from warehouse.limits import longest_route, route_robots
     from warehouse.qlearning import FAITHFUL, QLearningConfig
 
     layout = _layout(args.layout)
@@ -147,6 +148,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
     _check_writable(Path(args.out))
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
     progress = _train_progress(args, strategy.schedule)
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
@@ -162,6 +165,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     for k, st in enumerate(result.stages):
         print(f"  stage {k + 1}: env stage {st.spec.stage}, {st.spec.episodes} episodes, {st.robots} robot(s), "
               f"entry {st.spec.entry}, final moving success {st.final_success:.2f}")
+    print(f"max steps {policy.metadata['max_steps']} ({policy.metadata['max_steps_source']}"
+          + (f", L = {longest_route(layout, route_robots(layout, args.robots)).steps}"
+             if args.max_steps is None else "") + ")")
     print(f"training: {result.wall_seconds:.2f} s, {result.agent_steps:,} agent-steps ({rate:,.0f}/s)")
     print(f"Q-tables: {policy.q_tables.shape[0]} x {policy.q_tables.shape[1]:,} states x 4 actions, "
           f"{_human_bytes(policy.nbytes)} in memory; policy file {out}: {_human_bytes(size)}")
@@ -234,7 +240,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     layout = load_layout(args.layout) if args.layout else None
     policy = load_policy(args.policy, layout)
     start = time.perf_counter()
-    ev = evaluate(policy, episodes=args.episodes, seed=args.seed, robots=args.robots, humans=args.humans)
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
+    if args.loop_break < 0:
+        raise UsageError(f"--loop-break: must be >= 0, got {args.loop_break}")
+    ev = evaluate(policy, episodes=args.episodes, seed=args.seed, robots=args.robots, humans=args.humans,
+                  starts=args.starts, max_steps=args.max_steps, loop_break=args.loop_break)
     data = ev.as_dict()
     data["seconds"] = round(time.perf_counter() - start, 3)
     data["policy"] = str(args.policy)
@@ -244,7 +255,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         print(f"{args.episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
               f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
-              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}")
+              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} starts, "
+              f"max steps {ev.max_steps} ({ev.max_steps_source}), loops broken {ev.loops_broken}")
     return 0
 
 
@@ -597,7 +609,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--robots", type=int, help="robots in stage 4 (default: the layout's robot start cells)")
     t.add_argument("--humans", type=int, help="humans from stage 3 (default: the layout's human start cells)")
     t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
-    t.add_argument("--max-steps", type=int, default=200, help="steps per episode before truncation")
+    t.add_argument("--max-steps", type=int, help="steps per episode before truncation (default: from the map, "
+                   "max(200, ceil(3 x L)), L the longest start -> desk -> goal -> desk shortest route)")
     t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (default: tuned; see README)")
     t.add_argument("--float32", action="store_true", help="keep the Q-tables as float32 (half the memory; default: float64)")
     t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots (default: one per robot)")
@@ -618,6 +631,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--robots", type=int, help="robots (default: as trained)")
     e.add_argument("--humans", type=int, help="humans (default: as trained)")
     e.add_argument("--layout", help="check the policy against this layout file (default: no check)")
+    e.add_argument("--starts", choices=("fixed", "random"), default="fixed",
+                   help="robot start cells: the layout's, or random free cells")
+    e.add_argument("--max-steps", type=int, help="steps per episode (default: the policy's; with --starts random "
+                   "the map's random-starts limit when larger, unless the policy's came from --max-steps)")
+    e.add_argument("--loop-break", type=int, default=3, metavar="K",
+                   help="a robot about to enter a cell it entered K times this leg takes its least-visited "
+                        "allowed neighbour instead (ties by Q-value); 0: plain greedy play")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.set_defaults(func=cmd_evaluate)
 

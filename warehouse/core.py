@@ -695,16 +695,61 @@ class Learner(NamedTuple):
     actions: np.ndarray
     legs_before: np.ndarray
     was_live: np.ndarray
+    loop_break: int
+    """Greedy play only: a robot about to enter a cell it has entered this many times this leg takes
+    the allowed move to its least-visited neighbour instead (`break_loop`); 0: off."""
+    visits: np.ndarray
+    """(robots, cells) int64: cells entered since the robot's leg began ((robots, 1) when off)."""
+    loops_broken: np.ndarray
+    """(1,) int64: moves replaced by `break_loop` in the current episode."""
+    dest_dist: np.ndarray
+    """(destinations, cells) int64: shortest-path steps to each destination (-1: unreachable;
+    (1, 1) when loop breaking is off)."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
-                use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float) -> Learner:
+                use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float, loop_break: int = 0,
+                n_cells: int = 1, dest_dist: np.ndarray | None = None) -> Learner:
+    if loop_break > 0 and (dest_dist is None or dest_dist.shape[1] != n_cells):
+        raise ValueError("loop_break: needs dest_dist, (destinations, n_cells) shortest-path steps")
     return Learner(
         with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
         np.asarray(table_of, np.int64), np.zeros(n_robots, np.int64), np.zeros((n_robots, n_actions), np.int8),
         np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64), np.zeros(n_robots, np.int64),
-        np.zeros(n_robots, np.bool_),
+        np.zeros(n_robots, np.bool_), int(loop_break),
+        np.zeros((n_robots, n_cells if loop_break > 0 else 1), np.int64), np.zeros(1, np.int64),
+        np.asarray(dest_dist, np.int64) if loop_break > 0 and dest_dist is not None else np.zeros((1, 1), np.int64),
     )
+
+
+@inlined
+def break_loop(nbrs: np.ndarray, blocked: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: np.ndarray,
+               i: int, cell: int, action: int, visits: np.ndarray, k: int, dist: np.ndarray, dest: int) -> int:
+    """The loop-breaking rule of greedy play: if `action` leads robot i into a cell it has already
+    entered `k` or more times this leg, the allowed move (mask 1, on the grid, not a shelf) into
+    its least-visited neighbour; among those, the one nearest (shortest path) its destination
+    `dest`, then the higher Q-value, then the lower action index. Else `action`."""
+    nxt = nbrs[cell, action]
+    found = action
+    if nxt >= 0 and visits[i, nxt] >= k:
+        best_visits = -1
+        best_dist = 0
+        best_q = -np.inf
+        far = dist.shape[1] + 1
+        for a in range(masks.shape[1]):
+            c = nbrs[cell, a]
+            if not masks[i, a] or c < 0 or blocked[c]:
+                continue
+            v = visits[i, c]
+            d = dist[dest, c] if dist[dest, c] >= 0 else far
+            q = float(tables[tab, row, a])
+            if (best_visits < 0 or v < best_visits or (v == best_visits and d < best_dist)
+                    or (v == best_visits and d == best_dist and q > best_q)):
+                best_visits = v
+                best_dist = d
+                best_q = q
+                found = a
+    return found
 
 
 @njit(cache=True)
@@ -727,7 +772,7 @@ def _over(t: np.ndarray, max_steps: int, active: np.ndarray) -> bool:
 def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarray, alphas: np.ndarray,
          first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
          out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
-         out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray,
+         out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray, out_loops: np.ndarray,
          tick_budget: int, resume: bool, min_raw: int) -> int:
     """Play episodes ``first .. first + len(epsilons) - 1``: reset, ticks until done, each episode's stats.
 
@@ -738,7 +783,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     `explore_every` > 0: every that-many-th episode (1-based) starts the robots on random floor cells.
     `human_raw[e]`: the raw outputs of episode e's human generator (its 32-bit state in `hst`).
     The per-tick path for callbacks: `tick_budget` > 0 returns after the reset (unless `resume`)
-    or after that many ticks; `resume` continues the episode in progress. Before each reset, fewer
+    or after that many ticks; `resume` continues the episode in progress. `out_loops[e]`: moves the
+    loop-breaking rule replaced in episode e (`lr.loop_break`, greedy play only). Before each reset, fewer
     than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes finished.
     """
     nbrs, blocked, forbidden, static_mask, reverse, dest_cells = (
@@ -754,6 +800,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         lr.with_occ, lr.need_bits, lr.use_mask, lr.dynamic_mask, lr.no_reversal, lr.gamma)
     table_of, states, masks, last, actions, legs_before, was_live = (
         lr.table_of, lr.states, lr.masks, lr.last, lr.actions, lr.legs_before, lr.was_live)
+    visits, loops_broken, dest_dist = lr.visits, lr.loops_broken, lr.dest_dist
+    loop_k = lr.loop_break if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
     n_dest = dest_cells.size
@@ -773,7 +821,11 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             reset_episode(stage, dest_cells, floor, start_cells, human_starts, desk_of, n_desks, n_goals, pos,
                           active, leg, legs, deliveries, collisions, steps, outcome, occ, robot_at, human_occ,
                           humans, t, raw, st, rs)
+            loops_broken[0] = 0
             for i in range(n):
+                if loop_k > 0:
+                    visits[i, :] = 0
+                    visits[i, pos[i]] = 1
                 last[i] = -1
                 states[i] = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, -1,
                                     with_occ, need_bits, use_mask, dyn, no_rev, masks)
@@ -792,6 +844,12 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                 if active[i]:
                     actions[i] = choose_action(tables, table_of[i], states[i], masks, i, epsilon, learn, raw, st,
                                                block)
+                    if loop_k > 0:
+                        a0 = actions[i]
+                        actions[i] = break_loop(nbrs, blocked, tables, table_of[i], states[i], masks, i, pos[i], a0,
+                                                visits, loop_k, dest_dist, legs[i, leg[i]])
+                        if actions[i] != a0:
+                            loops_broken[0] += 1
                     legs_before[i] = leg[i]
             robot_moves(nbrs, blocked, stage1, pos, active, human_occ, actions, targets, crashed)
             robot_collisions(pos, active, targets, crashed, seen, mover_at)
@@ -805,6 +863,10 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                     continue
                 a = actions[i]
                 last[i] = a if leg[i] == legs_before[i] else -1
+                if loop_k > 0 and active[i]:
+                    if leg[i] != legs_before[i]:
+                        visits[i, :] = 0
+                    visits[i, pos[i]] += 1
                 tab = table_of[i]
                 if active[i]:
                     nxt = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, last[i],
@@ -826,6 +888,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         out_ticks[e] = t[0]
         out_agent_steps[e] = agent_steps
         out_truncated[e] = t[0] >= max_steps and any_active
+        out_loops[e] = loops_broken[0]
     return epsilons.size
 
 

@@ -7,9 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from warehouse.limits import DEFAULT_FLOOR, Starts, default_max_steps, max_steps_rule
 from warehouse.policy import Policy
 from warehouse.qlearning import run_episodes
 from warehouse.sim import WarehouseConfig
+
+LOOP_BREAK_VISITS = 3
+"""Greedy evaluation's loop-breaking threshold: entering a cell a fourth time in one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1)."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:
@@ -32,9 +36,40 @@ class Evaluation:
     mean_steps: float
     """Mean episode length in ticks."""
     deliveries: int
+    starts: str = "fixed"
+    """Where the robots start: their layout start cells ("fixed") or random free cells ("random")."""
+    max_steps: int = 200
+    """The step limit the episodes ran with."""
+    max_steps_source: str = "policy"
+    """Where the limit came from (module docstring of `evaluate`)."""
+    loop_break: int = 0
+    """The loop-breaking threshold (0: off)."""
+    loops_broken: int = 0
+    """Greedy moves the loop-breaking rule replaced, over all episodes."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
+
+
+def eval_max_steps(policy: Policy, robots: int, starts: Starts, max_steps: int | None = None) -> tuple[int, str]:
+    """The step limit of an evaluation and where it came from.
+
+    `max_steps` given: that (``"--max-steps"``). Else the policy's limit (``"policy"``), except
+    with random starts when the policy's limit was not set by hand (its ``max_steps_source`` is
+    not ``"--max-steps"``): then the larger of the policy's and the map's random-starts limit
+    (`warehouse.limits.default_max_steps` with ``starts="random"``), source ``"map (random starts): ..."``.
+    """
+    if max_steps is not None:
+        if max_steps < 1:
+            raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
+        return max_steps, "--max-steps"
+    meta = policy.metadata
+    own = int(meta.get("max_steps", DEFAULT_FLOOR))
+    if starts == "random" and meta.get("max_steps_source") != "--max-steps":
+        mapped = default_max_steps(policy.layout, robots, starts="random")
+        if mapped > own:
+            return mapped, f"{max_steps_rule()} (random starts)"
+    return own, "policy"
 
 
 def evaluate(
@@ -43,21 +78,39 @@ def evaluate(
     seed: int = 0,
     robots: int | None = None,
     humans: int | None = None,
+    *,
+    starts: Starts = "fixed",
+    max_steps: int | None = None,
+    loop_break: int = LOOP_BREAK_VISITS,
 ) -> Evaluation:
-    """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed."""
+    """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
+
+    `starts` "random": every robot starts on a random free floor cell (else its layout start
+    cell). The step limit is `eval_max_steps`. `loop_break` k > 0: a robot about to enter a cell
+    it has entered k times since its leg began takes the allowed move into its least-visited
+    neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
+    policy (the thesis's evaluation, as Table 12 uses).
+    """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
+    if starts not in ("fixed", "random"):
+        raise ValueError(f"starts: expected 'fixed' or 'random', got {starts!r}")
+    if loop_break < 0:
+        raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
     meta = policy.metadata
+    n_robots = robots if robots is not None else int(meta["robots"])
+    limit, source = eval_max_steps(policy, n_robots, starts, max_steps)
     env = WarehouseConfig(
         layout=policy.layout, stage=4,
-        robots=robots if robots is not None else int(meta["robots"]),
+        robots=n_robots,
         humans=humans if humans is not None else meta.get("humans"),
-        max_steps=int(meta.get("max_steps", 200)),
+        max_steps=limit, random_starts=starts == "random",
     )
     hp = replace(policy.hyperparameters, exploring_starts=0)
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
-    stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False)
+    stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
+                         loop_break=loop_break)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -68,4 +121,6 @@ def evaluate(
         truncation_rate=sum(s.truncated for s in stats) / episodes,
         mean_steps=float(np.mean([s.steps for s in stats])),
         deliveries=sum(sum(s.deliveries) for s in stats),
+        starts=starts, max_steps=limit, max_steps_source=source, loop_break=loop_break,
+        loops_broken=sum(s.loops_broken for s in stats),
     )

@@ -106,3 +106,29 @@ def default_max_steps(
     if floor < 1:
         raise ValueError(f"floor: must be at least 1, got {floor}")
     return max(floor, math.ceil(factor * longest_route(layout, robots, starts).steps))
+
+
+def max_steps_rule(factor: float = DEFAULT_FACTOR, floor: int = DEFAULT_FLOOR) -> str:
+    """The rule `default_max_steps` applies, as recorded in a policy's ``max_steps_source``."""
+    return f"map: max({floor}, ceil({factor:g} x L))"
+
+
+def resolve_max_steps(
+    layout: Layout, robots: int | None, max_steps: int | None, *, starts: Starts = "fixed"
+) -> tuple[int, str]:
+    """(step limit, where it came from): `max_steps` as given (``"--max-steps"``), else the map's
+    `default_max_steps` with its rule (`max_steps_rule`) and the longest route L."""
+    if max_steps is not None:
+        if max_steps < 1:
+            raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
+        return int(max_steps), "--max-steps"
+    value = default_max_steps(layout, robots, starts=starts)
+    return value, max_steps_rule()
+
+
+def route_robots(layout: Layout, robots: int | None) -> int | None:
+    """The robots whose routes bound a training run's step limit: `robots` capped at the layout's
+    start cells (fixed starts have no start cell for more); None: every start cell."""
+    if robots is None:
+        return None
+    return max(1, min(robots, len(layout.robot_starts)))

@@ -9,7 +9,8 @@ Format (``.npz``, no pickles):
   (``"warehouse-policy"``), ``format_version``, ``layout_text``,
   ``layout_sha256``, ``encoding``, ``encoding_version``, ``hyperparameters``,
   ``strategy``, ``schedule``, ``seed``, ``robots``, ``humans``,
-  ``max_steps``, ``stage_success`` (per stage: its final moving success
+  ``max_steps``, ``max_steps_source`` (``"--max-steps"`` when given, else the
+  map's rule, e.g. ``"map: max(200, ceil(3 x L))"``, `warehouse.limits`), ``stage_success`` (per stage: its final moving success
   rate), ``created`` (ISO 8601, UTC), ``training_seconds`` and ``q_dtype``
   (``"float64"`` or ``"float32"``: the dtype of ``q_tables``; files without
   it hold float64).
@@ -104,6 +105,7 @@ def make_policy(
     max_steps: int,
     stage_success: list[float],
     training_seconds: float,
+    max_steps_source: str = "--max-steps",
 ) -> Policy:
     enc = StateEncoding.for_layout(hp.encoding, layout)
     meta: dict[str, Any] = {
@@ -121,6 +123,7 @@ def make_policy(
         "robots": robots,
         "humans": humans,
         "max_steps": max_steps,
+        "max_steps_source": max_steps_source,
         "stage_success": [round(float(s), 4) for s in stage_success],
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "training_seconds": round(training_seconds, 3),

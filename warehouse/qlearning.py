@@ -197,6 +197,8 @@ class EpisodeStats:
     agent_steps: int
     """Robot moves made, summed over the robots."""
     truncated: bool
+    loops_broken: int = 0
+    """Greedy moves the loop-breaking rule replaced (`run_episodes(loop_break=...)`)."""
 
     @property
     def success_rate(self) -> float:
@@ -216,6 +218,7 @@ def run_episodes(
     on_tick: Callable[[WarehouseSim], None] | None = None,
     on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None = None,
     stop_every: int = 0,
+    loop_break: int = 0,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
@@ -245,7 +248,8 @@ def run_episodes(
         raise ValueError(f"tables: expected (tables, {enc.n_states}, {n_actions}), got {tables.shape}")
     lr = core.new_learner(n, n_actions, np.array(table_of, np.int64), with_occ=with_occ,
                           need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
-                          no_reversal=hp.no_reversal, gamma=hp.gamma)
+                          no_reversal=hp.no_reversal, gamma=hp.gamma, loop_break=loop_break,
+                          n_cells=env.layout.n_cells, dest_dist=_dest_dist(grid) if loop_break > 0 else None)
     eps = np.array([linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
                     for ep in range(episodes)], np.float64)
     alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
@@ -271,19 +275,21 @@ def run_episodes(
             ticks = np.zeros(m, np.int64)
             agent_steps = np.zeros(m, np.int64)
             truncated = np.zeros(m, np.bool_)
+            loops = np.zeros(m, np.int64)
             done = 0
             while done < m:
                 r = stream.reserve(per_episode)
                 done += core.play(grid, state, tables, lr, eps[first + done:last], alphas[first + done:last],
                                   first + done, learn, explore_every, r, human_raw[done:], hst, success[done:],
                                   deliveries[done:], collisions[done:], ticks[done:], agent_steps[done:],
-                                  truncated[done:], 0, False, per_episode)
+                                  truncated[done:], loops[done:], 0, False, per_episode)
                 stream.check()
             stop = False
             for e in range(m):
                 stats = EpisodeStats(success=success[e].tolist(), deliveries=deliveries[e].tolist(),
                                      collisions=collisions[e].tolist(), steps=int(ticks[e]),
-                                     agent_steps=int(agent_steps[e]), truncated=bool(truncated[e]))
+                                     agent_steps=int(agent_steps[e]), truncated=bool(truncated[e]),
+                                     loops_broken=int(loops[e]))
                 out.append(stats)
                 if on_episode is not None and not stop and on_episode(first + e, float(eps[first + e]), stats):
                     stop = True
@@ -291,6 +297,24 @@ def run_episodes(
             if stop:
                 break
     stream.sync()
+    return out
+
+
+def _dest_dist(grid: core.Grid) -> np.ndarray:
+    """(destinations, cells) shortest-path steps to each of `grid.dest_cells` around the blocked cells."""
+    n_cells = grid.nbrs.shape[0]
+    out = np.full((grid.dest_cells.size, n_cells), -1, np.int64)
+    for d, target in enumerate(grid.dest_cells.tolist()):
+        out[d, target] = 0
+        frontier = [target]
+        while frontier:
+            nxt = []
+            for c in frontier:
+                for n in grid.nbrs[c].tolist():
+                    if n >= 0 and out[d, n] < 0 and not grid.blocked[n]:
+                        out[d, n] = out[d, c] + 1
+                        nxt.append(n)
+            frontier = nxt
     return out
 
 
@@ -334,12 +358,13 @@ def _run_ticks(
     ticks = np.zeros(1, np.int64)
     agent_steps = np.zeros(1, np.int64)
     truncated = np.zeros(1, np.bool_)
+    loops = np.zeros(1, np.int64)
     for ep in range(len(eps)):
         human_raw = core.human_streams(rng, 1, env.n_humans, env.max_steps)
         sim.human_rng = core.Rng(human_raw[0], hst, np.zeros(0))
         r = stream.reserve(core.episode_reserve(n, env.max_steps))
         args = (grid, s, tables, lr, eps[ep:ep + 1], alphas[ep:ep + 1], ep, learn, explore_every, r, human_raw, hst,
-                success, deliveries, collisions, ticks, agent_steps, truncated, 1)
+                success, deliveries, collisions, ticks, agent_steps, truncated, loops, 1)
         core.play(*args, False, 0)
         if on_tick is not None:
             on_tick(sim)
@@ -354,6 +379,7 @@ def _run_ticks(
         stats = EpisodeStats(
             success=success[0].tolist(), deliveries=deliveries[0].tolist(), collisions=collisions[0].tolist(),
             steps=int(ticks[0]), agent_steps=int(agent_steps[0]), truncated=bool(truncated[0]),
+            loops_broken=int(loops[0]),
         )
         out.append(stats)
         if on_episode is not None and on_episode(ep, float(eps[ep]), stats):

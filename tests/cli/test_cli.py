@@ -98,3 +98,39 @@ def test_train_init_option_is_recorded(tmp_path):
     assert main(["train", "--episodes", "3,3,3,3", "--init", "dijkstra", "--init-value", "5", "--out", str(out), "--quiet"]) == 0
     hp = load_policy(out).metadata["hyperparameters"]
     assert (hp["init"], hp["init_value"]) == ("dijkstra", 5.0)
+
+
+def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "20,20,20,40", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "max steps 200 (map: max(200, ceil(3 x L)), L = 47)" in text
+    assert main(["evaluate", str(out), "--episodes", "10", "--json"]) == 0
+    fixed = json.loads(capsys.readouterr().out)
+    assert (fixed["starts"], fixed["max_steps"], fixed["max_steps_source"]) == ("fixed", 200, "policy")
+    assert fixed["loop_break"] == 3 and fixed["loops_broken"] >= 0
+    assert main(["evaluate", str(out), "--episodes", "10", "--json", "--starts", "random", "--loop-break", "0"]) == 0
+    rand = json.loads(capsys.readouterr().out)
+    assert rand["starts"] == "random" and rand["max_steps"] == 246 and rand["loops_broken"] == 0
+    assert main(["evaluate", str(out), "--episodes", "5", "--max-steps", "60"]) == 0
+    assert "max steps 60 (--max-steps)" in capsys.readouterr().out
+    # A hand-set training limit is recorded as such.
+    hand = tmp_path / "h.npz"
+    assert main(["train", "--episodes", "2,2,2,2", "--max-steps", "150", "--out", str(hand), "--quiet"]) == 0
+    assert "max steps 150 (--max-steps)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["evaluate", "P", "--max-steps", "0"], "--max-steps: must be at least 1, got 0"),
+    (["evaluate", "P", "--loop-break", "-1"], "--loop-break: must be >= 0, got -1"),
+    (["train", "--max-steps", "0", "--out", "OUT"], "--max-steps: must be at least 1, got 0"),
+])
+def test_bad_step_limit_and_loop_break(tmp_path, capsys, argv, message):
+    out = tmp_path / "p.npz"
+    if argv[0] == "evaluate":
+        assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
+        capsys.readouterr()
+    argv = [str(out) if a == "P" else str(tmp_path / "o.npz") if a == "OUT" else a for a in argv]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o.npz").exists()
