@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
-        [--max-steps N|map] [--out out/hard_layouts]
+        [--max-steps N|map] [--loop-break K] [--out out/hard_layouts]
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
@@ -17,7 +17,9 @@ Layout names are the files of ``warehouse/layouts/`` without ``.txt``
 (``default`` is the thesis's 21×21), or paths to layout / ``.map`` files.
 ``--starts random`` needs an evaluator with random starts
 (``evaluate(..., starts="random")``); with one that has none the script
-stops before training and says so.
+stops before training and says so. ``--loop-break K`` is passed to the
+evaluator (its default: ``warehouse evaluate``'s; 0 plays the plain greedy
+policy); each run reports the loops the rule broke.
 """
 
 from __future__ import annotations
@@ -79,10 +81,12 @@ class Run:
     collision_rate: float
     truncation_rate: float
     mean_steps: float
+    eval_max_steps: int = 0
+    loops_broken: int = 0
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
-            max_steps: int | None, scale: float = 1.0) -> list[Run]:
+            max_steps: int | None, scale: float = 1.0, loop_break: int | None = None) -> list[Run]:
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
     schedule = None
     if scale != 1.0:
@@ -92,9 +96,12 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
     out = []
     for mode in starts:
         extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
+        if loop_break is not None:
+            extra["loop_break"] = loop_break
         ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(result.wall_seconds, 2), ev.success_rate,
-                       ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1)))
+                       ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
+                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0))))
     return out
 
 
@@ -106,7 +113,7 @@ def summarise(runs: list[Run]) -> list[dict[str, Any]]:
         succ = [r.success_rate for r in group]
         rows.append({
             "layout": layout, "starts": starts, "seeds": len(group), "robots": group[0].robots,
-            "max_steps": group[0].max_steps,
+            "max_steps": group[0].max_steps, "eval_max_steps": group[0].eval_max_steps,
             "success_mean": statistics.fmean(succ), "success_min": min(succ), "success_max": max(succ),
             "success_sd": statistics.stdev(succ) if len(succ) > 1 else 0.0,
             "collisions_mean": statistics.fmean(r.collision_rate for r in group),
@@ -114,19 +121,22 @@ def summarise(runs: list[Run]) -> list[dict[str, Any]]:
             "truncations_mean": statistics.fmean(r.truncation_rate for r in group),
             "truncations_max": max(r.truncation_rate for r in group),
             "train_seconds_mean": statistics.fmean(r.train_seconds for r in group),
+            "loops_broken_mean": statistics.fmean(r.loops_broken for r in group),
         })
     return rows
 
 
-HEADER = ("layout", "starts", "seeds", "robots", "max steps", "success mean", "min", "max",
-          "collisions mean", "max", "truncations mean", "max", "train s")
+HEADER = ("layout", "starts", "seeds", "robots", "max steps (train/eval)", "success mean", "min", "max",
+          "collisions mean", "max", "truncations mean", "max", "loops broken", "train s")
 
 
 def _cells(row: dict[str, Any]) -> list[str]:
-    return [row["layout"], row["starts"], str(row["seeds"]), str(row["robots"]), str(row["max_steps"]),
+    return [row["layout"], row["starts"], str(row["seeds"]), str(row["robots"]),
+            f"{row['max_steps']}/{row['eval_max_steps']}",
             f"{row['success_mean']:.3f}", f"{row['success_min']:.3f}", f"{row['success_max']:.3f}",
             f"{row['collisions_mean']:.3f}", f"{row['collisions_max']:.3f}",
-            f"{row['truncations_mean']:.3f}", f"{row['truncations_max']:.3f}", f"{row['train_seconds_mean']:.1f}"]
+            f"{row['truncations_mean']:.3f}", f"{row['truncations_max']:.3f}", f"{row['loops_broken_mean']:.0f}",
+            f"{row['train_seconds_mean']:.1f}"]
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -153,6 +163,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--max-steps", default=None,
                     help="step limit for training and evaluation: N, or 'map' for warehouse.limits.default_max_steps "
                          "(default: what `warehouse train` uses)")
+    ap.add_argument("--loop-break", type=int, default=None, metavar="K",
+                    help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the tl-cl schedule (smoke runs only)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -163,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.seeds < 1:
         sys.exit("--seeds: must be at least 1")
+    if args.loop_break is not None and args.loop_break < 0:
+        sys.exit("--loop-break: must be >= 0")
     if args.scale <= 0:
         sys.exit("--scale: must be positive")
     if args.episodes_eval < 1:
@@ -203,11 +217,12 @@ def main(argv: list[str] | None = None) -> int:
         for seed in range(args.seeds):
             if bar is not None:
                 bar.set_description(f"{name} seed {seed}")
-            for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale):
+            for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break):
                 runs.append(r)
                 msg = (f"{name} seed {seed} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
-                       f"truncations {r.truncation_rate:.3f}, training {r.train_seconds:.1f} s")
+                       f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
+                       f"training {r.train_seconds:.1f} s")
                 (bar.write if bar is not None else print)(msg)
             if bar is not None:
                 bar.update(1)
@@ -224,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     scaled = "" if args.scale == 1.0 else f" (schedule scaled by {args.scale})"
+    if args.loop_break is not None:
+        scaled += f", loop break {args.loop_break}"
     md = (f"tl-cl{scaled}, CLI defaults, {args.seeds} seeds, {args.episodes_eval} greedy evaluation episodes per run\n\n"
           + markdown(rows))
     (out / "summary.md").write_text(md, encoding="utf-8")

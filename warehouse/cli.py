@@ -624,7 +624,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_train)
 
     e = add("evaluate", "greedy evaluation of a policy on unseen episodes",
-            epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json"))
+            epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
+                             "warehouse evaluate policy.npz --starts random --loop-break 0   # plain greedy play"))
     e.add_argument("policy", help="policy file (.npz) from `warehouse train`")
     e.add_argument("--episodes", type=int, default=200, help="greedy episodes")
     e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans)")
@@ -637,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "the map's random-starts limit when larger, unless the policy's came from --max-steps)")
     e.add_argument("--loop-break", type=int, default=3, metavar="K",
                    help="a robot about to enter a cell it entered K times this leg takes its least-visited "
-                        "allowed neighbour instead (ties by Q-value); 0: plain greedy play")
+                        "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy play")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.set_defaults(func=cmd_evaluate)
 

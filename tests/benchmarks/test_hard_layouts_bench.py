@@ -62,3 +62,18 @@ def test_random_starts_run_or_stop_before_training(tmp_path):
         assert out.returncode != 0
         assert "--starts random" in out.stderr and "no `starts` parameter" in out.stderr
         assert not (tmp_path / "runs.csv").exists()
+
+
+def test_loop_break_option_reaches_the_evaluator(tmp_path):
+    rows = {}
+    for k in ("0", "3"):
+        out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.01",
+                   "--loop-break", k, "--out", str(tmp_path / k), "--quiet")
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / k / "runs.csv") as fh:
+            rows[k] = next(csv.DictReader(fh))
+    assert rows["0"]["loops_broken"] == "0"
+    assert int(rows["3"]["loops_broken"]) > 0  # a barely trained policy circles
+    assert rows["0"]["eval_max_steps"] == "200"
+    bad = _run("--loop-break", "-2", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--loop-break" in bad.stderr
