@@ -1,13 +1,38 @@
-"""The fleet simulation the service runs: robots acting on their Q-tables behind a safety layer, humans walking.
+"""The fleet simulation the service runs: robots moved by a planner, humans walking.
 
 Pure logic, no database: `FleetSim.tick` takes the queued tasks and the
 cancelled task ids and returns the task status changes of the tick; the
-fleet runtime persists them. What a robot sees and may choose mirrors
-`warehouse.qlearning.run_episodes`' ``observe`` (same encoding, contested
-bits, static mask, dynamic mask, no-reversal). Unlike training, a robot may
-wait: the safety layer turns every move into a cell that a shelf, a human or
-another robot holds, or that another robot has already claimed this tick,
-into a wait, so the served simulation has no collisions.
+fleet runtime persists them. Planners (`FleetSim.planner`):
+
+* ``qtable`` (default): PIBT (`warehouse.pibt`, priority inheritance with
+  backtracking) decides every robot's next cell at once, and each busy
+  robot's preference order over its candidate cells comes from its Q-row
+  (`warehouse.pibt.q_preferences`). What a robot sees mirrors
+  `warehouse.qlearning.run_episodes`' ``observe`` (same encoding, contested
+  bits, static mask, dynamic mask, no-reversal): moves the training masks
+  forbid rank after the allowed ones, equal Q-values go by shortest
+  distance to the destination. A robot that has not come closer to its
+  destination for `fallback_after` ticks takes shortest-distance
+  preferences until it does (counted in ``fallbacks``).
+* ``pibt``: plain PIBT, shortest-distance preferences
+  (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
+* ``baseline``: prioritised space-time A* (`warehouse.planning`), behind the
+  reservation safety layer (`_apply`); no policy needed.
+* ``qtable-greedy`` (not served; kept for comparison in the scalability
+  study): each robot takes its greedy Q-move, the reservation safety layer
+  turns a move into a held or claimed cell into a wait, and stalled robots
+  take shortest-path fallback steps.
+
+With both PIBT planners priorities are the ticks since a robot started its
+leg (ties by robot index, lower first), idle robots rank below every busy
+one and stay put unless a busy robot pushes them (a ``step_aside``), and
+humans are blocked cells for the tick; humans then walk, never into a
+robot. No two robots share a cell or swap cells, nobody enters a shelf or a
+human, by construction (`warehouse.pibt.pibt_step`). On deadlocks see
+`warehouse.pibt` and docs/service.md: the highest-priority robot reaches its
+goal on floors without dead ends or bridges; in pockets and 1-wide
+corridors robots can block each other (never collide), and the stall rule
+gives the task up after `stuck_after` ticks as before.
 """
 
 from __future__ import annotations
@@ -20,6 +45,7 @@ import numpy as np
 
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
+from warehouse.pibt import PibtGrid, distance_preferences, pibt_step, q_preferences
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import allowed_moves, greedy
@@ -31,8 +57,13 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
-Planner = Literal["qtable", "baseline"]
-PLANNERS: tuple[Planner, ...] = ("qtable", "baseline")
+Planner = Literal["qtable", "pibt", "baseline"]
+"""The planners the service runs."""
+PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
+SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
+"""`Planner`, plus the greedy Q-moves behind the reservation layer (for comparisons only)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
+NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
 
 
 @dataclass
@@ -82,6 +113,8 @@ class RobotState:
     """Closest the robot has come to its current destination on this leg (-1: leg not started)."""
     stall: int = 0
     """Ticks since the robot last came closer to its destination."""
+    leg_ticks: int = 0
+    """Ticks since the robot started its leg: its PIBT priority (not persisted; a restart starts it at 0)."""
     moves: int = 0
     waits: int = 0
     fallbacks: int = 0
@@ -116,18 +149,19 @@ class FleetSim:
     human_move_prob: float = 0.5
     fallback_after: int = 6
     stuck_after: int = 400
-    planner: Planner = "qtable"
-    """Who chooses the moves: the stored Q-tables, or the baseline prioritised space-time A* planner."""
+    planner: SimPlanner = "qtable"
+    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
     _tables: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
         lay = self.layout
-        if self.planner not in PLANNERS:
-            raise ValueError(f"planner: expected one of {', '.join(PLANNERS)}, got {self.planner!r}")
+        if self.planner not in SIM_PLANNERS:
+            raise ValueError(f"planner: expected one of {', '.join(SIM_PLANNERS)}, got {self.planner!r}")
         self._controller = BaselineController(lay) if self.planner == "baseline" else None
+        self._grid = PibtGrid(lay) if self.planner in ("qtable", "pibt") else None
         if self.policy is None:
-            if self.planner == "qtable":
-                raise ValueError("policy: the qtable planner needs a policy")
+            if self.planner in NEEDS_POLICY:
+                raise ValueError(f"policy: the {self.planner} planner needs a policy")
             self._with_occ = self._dyn_mask = self._use_mask = self._no_rev = False
         else:
             self.encoding: StateEncoding = self.policy.encoding
@@ -217,8 +251,10 @@ class FleetSim:
                 self._set_status(r, PICKING, t, changes)
         for r in self.robots:
             self._arrive(r, t, changes)
-        intents = self._plan(t, changes)
-        self._apply(intents)
+        if self._grid is not None:
+            self._step_pibt(t, changes)
+        else:
+            self._apply(self._plan(t, changes))
         if self.humans:
             occ = self._occupancy()
             move_humans(self.humans, occ, self._human_forbidden, self._nbr_array, self.rng, self.human_move_prob)
@@ -249,6 +285,7 @@ class FleetSim:
         r.best_distance = -1
         r.stall = 0
         r.last_action = -1
+        r.leg_ticks = 0
 
     def _arrive(self, r: RobotState, t: int, changes: list[TaskChange]) -> None:
         """Advance the robot's legs while it stands on its destination (stage 4's pick, deliver, return)."""
@@ -275,6 +312,64 @@ class FleetSim:
             return s, None
         static = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]]
         return s, allowed_moves(static, bits, r.last_action, self._dyn_mask, self._no_rev)
+
+    def _step_pibt(self, t: int, changes: list[TaskChange]) -> None:
+        """One PIBT step for the whole fleet (planners ``qtable`` and ``pibt``): choose and move at once."""
+        grid = self._grid
+        assert grid is not None
+        n = len(self.robots)
+        positions = [r.cell for r in self.robots]
+        goals = list(positions)
+        priorities = [(n - i) / (n + 1) - 1.0 for i in range(n)]  # idle: below every busy robot
+        busy: list[int] = []
+        for r in self.robots:
+            dest = self.destination(r)
+            if dest is None or self._stuck(r, dest, t, changes):
+                continue
+            r.leg_ticks += 1
+            goals[r.index] = self._dest_cells[dest]
+            priorities[r.index] += 1.0 + r.leg_ticks
+            busy.append(r.index)
+        by_q: list[int] = []
+        if self.planner == "qtable":
+            by_q = [i for i in busy if self.robots[i].stall < self.fallback_after]
+        prefs = distance_preferences(grid, positions, goals, self.rng)
+        if by_q:
+            occ = self._occupancy()
+            robot_at = [-1] * self.layout.n_cells
+            for r in self.robots:
+                robot_at[r.cell] = r.index
+            rows, masks = [], []
+            for i in by_q:
+                r = self.robots[i]
+                dest = self.destination(r)
+                assert dest is not None
+                s, mask = self._observe(r, dest, occ, robot_at)
+                row = self._tables[i][s]
+                allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
+                rows.append(row)
+                masks.append(allowed)
+            q_prefs = q_preferences(grid, [positions[i] for i in by_q], np.asarray(rows, dtype=float),
+                                    masks=masks, rng=self.rng, goals=[goals[i] for i in by_q])
+            for i, p in zip(by_q, q_prefs, strict=True):
+                prefs[i] = p
+        by_distance = set(busy) - set(by_q) if self.planner == "qtable" else set()
+        nxt = pibt_step(grid, positions, prefs, priorities, self.humans)
+        for r, cell in zip(self.robots, nxt, strict=True):
+            if cell == r.cell:
+                if r.task is not None:
+                    r.waits += 1
+                continue
+            action = self._nbrs[r.cell].index(cell)
+            r.cell = cell
+            r.moves += 1
+            if r.task is None:
+                r.step_asides += 1
+                r.last_action = -1
+            else:
+                r.last_action = action
+                if r.index in by_distance:
+                    r.fallbacks += 1
 
     def _plan(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
         if self._controller is not None:

@@ -239,6 +239,7 @@ def q_preferences(
     q_values: QSource,
     masks: np.ndarray | Sequence[Sequence[bool]] | None = None,
     rng: np.random.Generator | None = None,
+    goals: Sequence[int] | None = None,
 ) -> list[list[int]]:
     """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
 
@@ -248,7 +249,14 @@ def q_preferences(
     allowed one. Waiting ranks by its Q-value with 5 actions; with 4 it comes
     right after the allowed moves (before the masked ones). Ties go by
     action order, or at random with `rng`; NaN counts as the lowest value.
+    With `goals` (one cell per robot), equal Q-values go first by shortest
+    distance to the robot's goal (a table that knows nothing then orders
+    like `distance_preferences`), and only then by `rng` or action order.
     """
+    if goals is not None:
+        if len(goals) != len(positions):
+            raise ValueError(f"goals: need one per robot ({len(positions)}), got {len(goals)}")
+        grid.check_cells("goals", goals)
     out = []
     for i, cell in enumerate(positions):
         row = np.asarray(q_values(i) if callable(q_values) else q_values[i], dtype=float)
@@ -259,14 +267,21 @@ def q_preferences(
         if mask.shape != row.shape:
             raise ValueError(f"masks[{i}]: expected shape {row.shape}, got {mask.shape}")
         noise = rng.random(5).tolist() if rng is not None else [0.0] * 5
-        # (tier, -Q, tie, action): tier 0 allowed, 1 masked; 4-action stay sits between the tiers.
-        keyed: list[tuple[float, float, float, int, int]] = []
+        dist = grid.distances(goals[i]) if goals is not None else None
+
+        def near(j: int, dist: list[int] | None = dist) -> float:
+            if dist is None:
+                return 0.0
+            return float(dist[j]) if dist[j] >= 0 else float("inf")
+
+        # (tier, -Q, distance, tie, action): tier 0 allowed, 1 masked; 4-action stay sits between the tiers.
+        keyed: list[tuple[float, float, float, float, int, int]] = []
         for a, j in grid.moves(cell):
-            keyed.append((0.0 if mask[a] else 2.0, -float(row[a]), noise[a], a, j))
+            keyed.append((0.0 if mask[a] else 2.0, -float(row[a]), near(j), noise[a], a, j))
         if row.shape == (5,):
-            keyed.append((0.0 if mask[STAY] else 2.0, -float(row[STAY]), noise[STAY], STAY, cell))
+            keyed.append((0.0 if mask[STAY] else 2.0, -float(row[STAY]), near(cell), noise[STAY], STAY, cell))
         else:
-            keyed.append((1.0, 0.0, 0.0, STAY, cell))
+            keyed.append((1.0, 0.0, 0.0, 0.0, STAY, cell))
         keyed.sort()
         out.append([j for *_, j in keyed])
     return out

@@ -1,4 +1,4 @@
-"""The served simulation without a database: safety layer, fallback, step-aside, failures in flight, dispatch."""
+"""The served simulation without a database: PIBT and the safety layer, fallback, step-aside, failures in flight, dispatch."""
 
 import numpy as np
 import pytest
@@ -46,11 +46,16 @@ def _safety_check(sim, before):
         assert lay.cell(r.cell) not in lay.shelves, "a robot on a shelf"
         moved = abs(lay.cell(r.cell)[0] - lay.cell(before[r.index])[0]) + abs(lay.cell(r.cell)[1] - lay.cell(before[r.index])[1])
         assert moved <= 1
+    for r in sim.robots:
+        for o in sim.robots:
+            if o.index != r.index and r.cell != before[r.index]:
+                assert not (r.cell == before[o.index] and o.cell == before[r.index]), "two robots swapped cells"
 
 
-def test_many_deliveries_without_a_collision(policy):
+@pytest.mark.parametrize("planner", ["qtable", "pibt", "qtable-greedy"])
+def test_many_deliveries_without_a_collision(policy, planner):
     rng = np.random.default_rng(3)
-    sim = FleetSim.new(default_layout(), policy, 3, 2, seed=3)
+    sim = FleetSim.new(default_layout(), policy if planner != "pibt" else None, 3, 2, seed=3, planner=planner)
     tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(3)), 0, 3) for i in range(60)]
     done, requeued = _run(sim, tasks, check=_safety_check)
     assert len(done) == 60 and set(done.values()) == {COMPLETED}
@@ -104,14 +109,15 @@ def test_dispatch_takes_the_nearest_idle_robot(policy):
     assert assigned == {1: 2, 2: 0}  # robot i starts under desk i
 
 
-def test_one_cell_aisles_with_humans_do_not_deadlock():
+@pytest.mark.parametrize("planner", ["qtable", "pibt", "qtable-greedy"])
+def test_one_cell_aisles_with_humans_do_not_deadlock(planner):
     """Robots in a one-cell aisle step aside for each other and for a human boxed in between them."""
     from curricula.train import train_policy
 
     lay = parse_layout("D.D.D.\nR.R.R.\n.##.#.\n.#..#.\n.#G.#H\n.##.#.\nG....H")
     pol, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
     rng = np.random.default_rng(0)
-    sim = FleetSim.new(lay, pol, 3, 2, seed=0, stuck_after=400)
+    sim = FleetSim.new(lay, pol, 3, 2, seed=0, stuck_after=400, planner=planner)
     tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(2)), 0, 3) for i in range(40)]
     done, _ = _run(sim, tasks, check=_safety_check)
     assert len(done) == 40 and set(done.values()) == {COMPLETED}
@@ -146,3 +152,71 @@ def test_qtable_planner_needs_a_policy():
 
     with pytest.raises(ValueError, match="policy"):
         FleetSim.new(default_layout(), None, 3, 2, seed=0)
+
+
+@pytest.mark.parametrize("planner", ["qtable", "pibt"])
+def test_pibt_fleets_of_many_robots_among_humans_never_collide(policy, planner):
+    """Seven robots and four walking humans on the default warehouse, every tick checked."""
+    from warehouse.layout import with_robot_starts
+
+    lay = with_robot_starts(default_layout(), 7)
+    pol = policy if planner == "qtable" else None
+    if pol is not None:
+        pol = type(policy)(q_tables=policy.q_tables, metadata=policy.metadata, layout=lay)
+    rng = np.random.default_rng(11)
+    sim = FleetSim.new(lay, pol, 7, min(4, len(lay.human_starts)), seed=11, planner=planner)
+    tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(3)), 0, 3) for i in range(40)]
+    done, _ = _run(sim, tasks, check=_safety_check)
+    assert len(done) == 40 and set(done.values()) == {COMPLETED}
+    assert sim.collisions == 0 and sum(r.deliveries for r in sim.robots) == 40
+
+
+def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(policy):
+    """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step."""
+    rng = np.random.default_rng(5)
+    scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
+    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6)
+    sim.tick([QueuedTask(1, 2, 1, 0, 3)])
+    assert sim.robots[0].task is not None
+    sim.robots[0].task.status = "picking"  # what the next tick would do first
+    checked = off_shortest = 0
+    for _ in range(30):
+        r = sim.robots[0]
+        if r.task is None:
+            break
+        dest = sim.destination(r)
+        assert dest is not None
+        occ = sim._occupancy()
+        robot_at = [-1] * sim.layout.n_cells
+        robot_at[r.cell] = 0
+        s, mask = sim._observe(r, dest, occ, robot_at)
+        row = sim._tables[0][s]
+        allowed = [a for a in range(4) if (mask is None or mask[a]) and sim._nbrs[r.cell][a] >= 0
+                   and not sim._shelf[sim._nbrs[r.cell][a]]]
+        best = max(allowed, key=lambda a: row[a])
+        target = sim._nbrs[r.cell][best]
+        dist = sim._dist[dest]
+        off_shortest += dist[target] >= dist[r.cell]
+        before = r.cell
+        sim.tick()
+        assert sim.robots[0].cell == target, (before, target, sim.robots[0].cell)
+        checked += 1
+    assert checked >= 10 and off_shortest >= 1
+
+
+def test_plain_pibt_needs_no_policy_and_the_greedy_planner_does():
+    with pytest.raises(ValueError, match="qtable-greedy planner needs a policy"):
+        FleetSim.new(default_layout(), None, 2, 0, seed=0, planner="qtable-greedy")
+    with pytest.raises(ValueError, match="planner: expected one of"):
+        FleetSim.new(default_layout(), None, 2, 0, seed=0, planner="astar")  # type: ignore[arg-type]
+    sim = FleetSim.new(default_layout(), None, 2, 0, seed=0, planner="pibt")
+    done, _ = _run(sim, [QueuedTask(1, 0, 2, 0, 3), QueuedTask(2, 1, 0, 0, 3)], check=_safety_check)
+    assert done == {1: COMPLETED, 2: COMPLETED}
+    # Plain PIBT with one robot and nobody in the way takes a shortest route: desk -> goal -> desk.
+    lay = default_layout()
+    solo = FleetSim.new(lay, None, 1, 0, seed=0, planner="pibt")
+    _run(solo, [QueuedTask(1, 0, 1, 0, 3)])
+    start = lay.index(lay.robot_starts[0])
+    desk, goal = lay.index(lay.desks[0]), lay.index(lay.goals[1])
+    route = lay.distances_to(desk)[start] + lay.distances_to(goal)[desk] + lay.distances_to(desk)[goal]
+    assert solo.robots[0].moves == route

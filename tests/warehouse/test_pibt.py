@@ -134,6 +134,21 @@ def test_q_preferences_order_and_masks():
     assert STAY == 4
 
 
+def test_q_preferences_break_equal_values_by_distance_to_the_goal():
+    grid = _grid("...\n.D.\n..G")
+    lay = grid.layout
+    c = lay.index((1, 1))
+    up, down, left, right = (lay.index(x) for x in ((0, 1), (2, 1), (1, 0), (1, 2)))
+    goal = lay.index((2, 2))
+    q = np.array([[0.0, 0.0, 0.0, 0.0]])
+    # down and right are one step from (2, 2), up and left three: the nearer go first, action order within.
+    assert q_preferences(grid, [c], q, goals=[goal]) == [[down, right, up, left, c]]
+    # a higher value still wins over distance
+    assert q_preferences(grid, [c], np.array([[0.0, 0.0, 1.0, 0.0]]), goals=[goal]) == [[left, down, right, up, c]]
+    with pytest.raises(ValueError, match="goals: need one per robot"):
+        q_preferences(grid, [c], q, goals=[])
+
+
 def test_q_planner_follows_the_values_when_free_and_stays_safe_when_not():
     grid = _grid(".....\n..D..\n....G")
     lay = grid.layout
