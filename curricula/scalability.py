@@ -3,13 +3,17 @@
 For each robot count, method and repetition: train the method's policy on
 the default warehouse with that many robots (or reuse the policy cached for
 that configuration and seed), then run the fleet simulation the service runs
-(`warehouse.fleet.FleetSim`, with its safety layer) on 10 delivery tasks
-drawn from the repetition's seed, all queued at tick 0, and measure the
-ticks and wall seconds until the last robot is back at its desk. Methods:
-``cl`` (curriculum alone: cl-increasing, 900/1400/1800/1900 with the table
-reused), ``tl-cl`` (the same schedule with transfer) and ``baseline``
-(prioritised space-time A*, no learning). The same repetition can run
-through the REST service (`via_service`).
+(`warehouse.fleet.FleetSim`) on 10 delivery tasks drawn from the
+repetition's seed, all queued at tick 0, and measure the ticks and wall
+seconds until the last robot is back at its desk. Methods: ``cl``
+(curriculum alone: cl-increasing, 900/1400/1800/1900 with the table
+reused) and ``tl-cl`` (the same schedule with transfer), both served by the
+``qtable`` planner (PIBT with Q-value preferences); ``tl-cl-greedy`` (the
+tl-cl policy, greedy Q-moves behind the reservation safety layer: the
+served planner before PIBT, for comparison); ``baseline`` (prioritised
+space-time A*, no learning) and ``pibt`` (plain PIBT, shortest-distance
+preferences, no learning). The same repetition can run through the REST
+service (`via_service`; not ``tl-cl-greedy``, which the service does not run).
 """
 
 from __future__ import annotations
@@ -25,13 +29,17 @@ import numpy as np
 
 from curricula.stages import THESIS_SCHEDULES
 from curricula.train import train_policy
-from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask
+from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, SimPlanner
 from warehouse.layout import Layout, default_layout, with_robot_starts
 from warehouse.policy import Policy, load_policy
 from warehouse.qlearning import QLearningConfig
 
-METHODS = ("cl", "tl-cl", "baseline")
-STRATEGY_OF = {"cl": "cl-increasing", "tl-cl": "tl-cl"}
+METHODS = ("cl", "tl-cl", "tl-cl-greedy", "baseline", "pibt")
+STRATEGY_OF = {"cl": "cl-increasing", "tl-cl": "tl-cl", "tl-cl-greedy": "tl-cl"}
+POLICY_OF = {"tl-cl-greedy": "tl-cl"}
+"""Methods that serve another method's policy (and share its cache file)."""
+PLANNER_OF: dict[str, SimPlanner] = {"cl": "qtable", "tl-cl": "qtable", "tl-cl-greedy": "qtable-greedy",
+                                     "baseline": "baseline", "pibt": "pibt"}
 MAX_ATTEMPTS = 3
 
 
@@ -82,9 +90,10 @@ def delivery_tasks(layout: Layout, n: int, rep: int) -> list[tuple[int, int]]:
 
 
 def _policy(run: ScalabilityRun, layout: Layout) -> tuple[Policy | None, float]:
-    if run.method == "baseline":
+    if run.method not in STRATEGY_OF:
         return None, 0.0
-    path = Path(run.policy_dir) / f"{run.method}-r{run.robots}-s{run.rep}.npz" if run.policy_dir else None
+    trained = POLICY_OF.get(run.method, run.method)
+    path = Path(run.policy_dir) / f"{trained}-r{run.robots}-s{run.rep}.npz" if run.policy_dir else None
     if path is not None and path.exists():
         return load_policy(path, layout), 0.0
     hp = QLearningConfig(**json.loads(run.hyperparameters)) if run.hyperparameters else QLearningConfig()
@@ -104,8 +113,7 @@ def run_scalability(run: ScalabilityRun) -> ScalabilityResult:
     tasks = delivery_tasks(layout, run.deliveries, run.rep)
     if run.via_service:
         return _via_service(run, layout, policy, tasks, train_seconds)
-    sim = FleetSim.new(layout, policy, run.robots, run.humans, seed=run.rep,
-                       planner="baseline" if run.method == "baseline" else "qtable")
+    sim = FleetSim.new(layout, policy, run.robots, run.humans, seed=run.rep, planner=PLANNER_OF[run.method])
     queue = [QueuedTask(id=k, desk=d, goal=g, attempts=0, max_attempts=MAX_ATTEMPTS) for k, (d, g) in enumerate(tasks)]
     by_id = {q.id: q for q in queue}
     ended: dict[int, str] = {}
@@ -136,6 +144,9 @@ def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tas
     """The same repetition through the REST API with the Python client."""
     from warehouse.client import Client
 
+    planner = PLANNER_OF[run.method]
+    if planner == "qtable-greedy":
+        raise ValueError(f"method {run.method!r}: the service does not run the greedy planner")
     with Client(run.via_service) as client:
         layout_out = client.create_layout(layout.text, name=layout.name)
         policy_id = None
@@ -143,7 +154,7 @@ def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tas
             policy_id = client.upload_policy(policy.to_bytes(), name=f"{run.method}-r{run.robots}-s{run.rep}").id
         fleet = client.create_fleet(
             policy_id=policy_id, layout_id=layout_out.id, robots=run.robots, humans=run.humans, seed=run.rep,
-            tick_rate_hz=0.0, planner="baseline" if run.method == "baseline" else "qtable",
+            tick_rate_hz=0.0, planner=planner,
         )
         t0 = time.perf_counter()
         ids = [client.create_task(fleet_id=fleet.id, desk=d, goal=g).id for d, g in tasks]
@@ -235,7 +246,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m, marker in zip(METHODS, "osD", strict=True):
+    for m, marker in zip(METHODS, "os^Dv", strict=True):
         sel = [r for r in rows if r["method"] == m]
         if not sel:
             continue

@@ -5,7 +5,7 @@
     with Client("http://127.0.0.1:8000") as api:
         policy = api.upload_policy("out/policy.npz")
         fleet = api.create_fleet(policy.id, robots=3, humans=2)
-        # or, with no policy: api.create_fleet(planner="baseline", layout_id=api.create_layout(text).id)
+        # or, with no policy: api.create_fleet(planner="pibt", layout_id=api.create_layout(text).id)  # or "baseline"
         task = api.create_task(fleet.id, desk=0, goal=2)
         done = api.wait(task.id, timeout=60)
         print(done.status, [(e.status, e.tick) for e in done.events])
@@ -32,8 +32,9 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 TERMINAL_STATUSES = frozenset({"completed", "cancelled", "failed"})
 TRAINING_TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
-Planner = Literal["qtable", "baseline"]
-"""Who moves a fleet's robots: its policy's Q-tables, or the baseline space-time A* planner (no policy needed)."""
+Planner = Literal["qtable", "pibt", "baseline"]
+"""Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, or the baseline space-time A* planner
+(the last two need no policy)."""
 
 
 class ApiError(Exception):
@@ -459,7 +460,7 @@ class Client:
         self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
         tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
     ) -> Fleet:
-        """Start a fleet. Planner "qtable" needs `policy_id`; "baseline" needs `policy_id` or `layout_id`."""
+        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt" and "baseline" need `policy_id` or `layout_id`."""
         return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
 
     def list_fleets(self) -> list[Fleet]:

@@ -122,10 +122,10 @@ def delete_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
 
 
 def _layout_and_policy(session: Session, body: FleetCreate) -> tuple[LayoutRow, int | None]:
-    """The layout the fleet runs on and its policy id: the policy's layout, or (baseline, no policy) the one named."""
+    """The layout the fleet runs on and its policy id: the policy's layout, or (pibt or baseline, no policy) the one named."""
     if body.policy_id is None:
-        if body.planner != "baseline" or body.layout_id is None:  # FleetCreate refuses these; callers may bypass it
-            field = "policy_id" if body.planner != "baseline" else "layout_id"
+        if body.planner == "qtable" or body.layout_id is None:  # FleetCreate refuses these; callers may bypass it
+            field = "policy_id" if body.planner == "qtable" else "layout_id"
             raise Invalid(f"required with planner {body.planner!r}", field=field)
         return get_layout(session, body.layout_id), None
     policy = get_policy(session, body.policy_id)

@@ -279,9 +279,10 @@ function renderFleetHeader() {
   status.textContent = f.status;
   status.dataset.status = f.status;
   $("planner").textContent = f.planner === "qtable" ? `planner: Q-table (policy ${f.policy_id})` : `planner: ${f.planner}`;
-  $("planner").title = f.planner === "qtable"
-    ? "each robot acts on its trained Q-table, behind the safety layer"
-    : "prioritised space-time A* with a reservation table, behind the safety layer";
+  $("planner").title = {
+    qtable: "PIBT (priority inheritance with backtracking), each robot's preferences from its trained Q-table",
+    pibt: "plain PIBT, shortest-distance preferences",
+  }[f.planner] ?? "prioritised space-time A* with a reservation table, behind the safety layer";
   $("rate").textContent = f.tick_rate_hz > 0 ? `${f.tick_rate_hz} ticks/s` : "as fast as possible";
   $("layout-name").textContent = `${state.layoutName ?? "layout"} · ${state.layout ? `${state.layout.width}×${state.layout.height}` : ""}`;
   $("stop-btn").disabled = f.status !== "running";

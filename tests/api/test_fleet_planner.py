@@ -1,5 +1,6 @@
-"""Fleets choose their planner: the policy's Q-tables ("qtable") or the baseline space-time A* planner ("baseline")."""
+"""Fleets choose their planner: PIBT on the policy's Q-tables ("qtable"), plain PIBT ("pibt") or space-time A* ("baseline")."""
 
+import pytest
 from fastapi.testclient import TestClient
 
 from api.app import create_app
@@ -19,12 +20,13 @@ def _all_done(client, task_ids):
     return tasks if all(t["status"] in ("completed", "cancelled", "failed") for t in tasks) else None
 
 
-def test_baseline_fleet_without_a_policy_completes_deliveries_without_collisions(client, wait_until):
+@pytest.mark.parametrize("planner", ["baseline", "pibt"])
+def test_fleet_without_a_policy_completes_deliveries_without_collisions(client, wait_until, planner):
     layout_id = _layout_id(client)
-    r = client.post("/fleets", json={"planner": "baseline", "layout_id": layout_id, "robots": 3, "humans": 2, "tick_rate_hz": 0})
+    r = client.post("/fleets", json={"planner": planner, "layout_id": layout_id, "robots": 3, "humans": 2, "tick_rate_hz": 0})
     assert r.status_code == 201, r.text
     fleet = r.json()
-    assert fleet["planner"] == "baseline" and fleet["policy_id"] is None and fleet["layout_id"] == layout_id
+    assert fleet["planner"] == planner and fleet["policy_id"] is None and fleet["layout_id"] == layout_id
     assert [tuple(rb["cell"]) for rb in fleet["robots"]] == list(default_layout().robot_starts)
     task_ids = []
     for i in range(10):
@@ -36,11 +38,11 @@ def test_baseline_fleet_without_a_policy_completes_deliveries_without_collisions
         assert t["status"] == "completed", t
         assert [e["status"] for e in t["events"]] == LIFECYCLE
     detail = client.get(f"/fleets/{fleet['id']}").json()
-    assert detail["planner"] == "baseline" and detail["policy_id"] is None
+    assert detail["planner"] == planner and detail["policy_id"] is None
     assert detail["collisions"] == 0 and detail["totals"]["collisions"] == 0
     assert all(rb["collisions"] == 0 for rb in detail["robots"])
     assert detail["totals"]["deliveries"] == 10 and detail["totals"]["tasks"]["completed"] == 10
-    assert [(f["id"], f["planner"], f["policy_id"]) for f in client.get("/fleets").json()] == [(fleet["id"], "baseline", None)]
+    assert [(f["id"], f["planner"], f["policy_id"]) for f in client.get("/fleets").json()] == [(fleet["id"], planner, None)]
 
 
 def test_planner_defaults_to_qtable_and_baseline_may_take_a_policy(client, make_fleet, policy_bytes):
@@ -66,6 +68,11 @@ def test_bad_planner_requests_name_the_field_and_write_nothing(client, policy_by
         ({"planner": "baseline", "policy_id": policy_id, "layout_id": small}, 422, "layout_id", "trained on layout"),
         ({"planner": "baseline", "layout_id": small, "robots": 3}, 422, "robots", "robot start cells"),
         ({"planner": "baseline", "layout_id": small, "robots": 2, "humans": 3}, 422, "humans", "human start cells"),
+        ({"planner": "pibt"}, 422, "layout_id", "planner 'pibt'"),
+        ({"planner": "pibt", "layout_id": 999}, 404, "layout_id", "999"),
+        ({"planner": "pibt", "policy_id": policy_id, "layout_id": small}, 422, "layout_id", "trained on layout"),
+        ({"planner": "pibt", "layout_id": small, "robots": 3}, 422, "robots", "robot start cells"),
+        ({"planner": "PIBT", "layout_id": layout_id}, 422, "planner", "pibt"),
         ({"planner": "qtable", "layout_id": layout_id}, 422, "policy_id", "planner 'qtable'"),
         ({"layout_id": layout_id}, 422, "policy_id", "planner 'qtable'"),
         ({"planner": "astar", "layout_id": layout_id}, 422, "planner", "qtable"),
@@ -87,6 +94,7 @@ def test_restart_rebuilds_each_fleet_with_its_planner_and_policy(settings, polic
             "baseline, no policy": {"planner": "baseline", "layout_id": layout_id},
             "baseline, policy": {"planner": "baseline", "policy_id": policy_id},
             "qtable": {"policy_id": policy_id},
+            "pibt, no policy": {"planner": "pibt", "layout_id": layout_id},
         }
         ids = {}
         for name, body in bodies.items():
@@ -99,7 +107,8 @@ def test_restart_rebuilds_each_fleet_with_its_planner_and_policy(settings, polic
     # A new process on the same database takes the fleets back (the first released its leases at shutdown).
     with TestClient(create_app(settings)) as client:
         state = client.app.state.warehouse
-        expected = {"baseline, no policy": ("baseline", False), "baseline, policy": ("baseline", True), "qtable": ("qtable", True)}
+        expected = {"baseline, no policy": ("baseline", False), "baseline, policy": ("baseline", True), "qtable": ("qtable", True),
+                    "pibt, no policy": ("pibt", False)}
         for name, (planner, has_policy) in expected.items():
             runtime = wait_until(lambda fid=ids[name]: state.fleets.get(fid))
             assert runtime.ready.wait(10) and runtime.error is None, runtime.error
@@ -116,14 +125,29 @@ def test_restart_rebuilds_each_fleet_with_its_planner_and_policy(settings, polic
 def test_openapi_describes_the_planner(client):
     schemas = client.get("/openapi.json").json()["components"]["schemas"]
     create = schemas["FleetCreate"]
-    assert create["properties"]["planner"]["enum"] == ["qtable", "baseline"]
+    assert create["properties"]["planner"]["enum"] == ["qtable", "pibt", "baseline"]
     assert create["properties"]["planner"]["default"] == "qtable"
     assert "policy_id" not in create.get("required", [])
     assert {"type": "null"} in create["properties"]["policy_id"]["anyOf"]
-    # Either a policy, or the baseline planner with a layout.
+    # Either a policy, or a planner that needs none with a layout.
     assert [sorted(alt["required"]) for alt in create["anyOf"]] == [["policy_id"], ["layout_id", "planner"]]
     for out in ("FleetOut", "FleetDetail"):
         props = schemas[out]["properties"]
-        assert props["planner"]["enum"] == ["qtable", "baseline"]
+        assert props["planner"]["enum"] == ["qtable", "pibt", "baseline"]
         assert {"type": "null"} in props["policy_id"]["anyOf"]
         assert {"planner", "policy_id"} <= set(schemas[out]["required"])
+
+
+def test_a_pibt_fleet_may_take_a_policy_and_a_qtable_fleet_moves_by_pibt(client, make_fleet, policy_bytes, wait_until):
+    policy_id = client.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()["id"]
+    r = client.post("/fleets", json={"planner": "pibt", "policy_id": policy_id, "robots": 2, "humans": 1, "tick_rate_hz": 0})
+    assert r.status_code == 201, r.text
+    assert r.json()["planner"] == "pibt" and r.json()["policy_id"] == policy_id
+    qtable = make_fleet(robots=3, humans=2)
+    task_ids = [client.post("/tasks", json={"fleet_id": fid, "desk": i % 3, "goal": (i + 1) % 3}).json()["id"]
+                for fid in (r.json()["id"], qtable["id"]) for i in range(4)]
+    done = wait_until(lambda: _all_done(client, task_ids), timeout=120)
+    assert [t["status"] for t in done] == ["completed"] * 8
+    for fid in (r.json()["id"], qtable["id"]):
+        detail = client.get(f"/fleets/{fid}").json()
+        assert detail["collisions"] == 0 and detail["totals"]["deliveries"] == 4

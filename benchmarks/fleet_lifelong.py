@@ -1,0 +1,122 @@
+"""Served planners in lifelong operation: the service's fleet simulation with a queue that never runs dry.
+
+    .venv/bin/python benchmarks/fleet_lifelong.py --layout big_64 --robots 50 --ticks 1000 \\
+        [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N]
+
+Runs `warehouse.fleet.FleetSim` (the simulation the service ticks) for each
+planner on the same layout, robots, humans and seeded task stream: every
+tick the idle robots are offered new tasks (desk and goal drawn uniformly
+from the seed), so the fleet is always busy. Prints, per planner, deliveries
+per 100 ticks, tasks completed / re-queued / failed by the stall rule,
+collisions (0 by construction; counted by the simulation, not assumed) and
+the wall time per tick (planning and bookkeeping; noisy on a shared
+machine: compare planners within one run). ``qtable`` needs ``--policy``
+(trained on the same layout, e.g. ``warehouse train --layout
+warehouse/layouts/big_64.txt --init shortest-path --out /tmp/big.npz``);
+``qtable-greedy`` runs the same policy with greedy moves behind the
+reservation layer (the served planner before PIBT). Writes
+``fleet_lifelong.csv`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from hard_layouts import read_layout  # noqa: E402
+
+from warehouse.fleet import COMPLETED, FAILED, QUEUED, SIM_PLANNERS, FleetSim, QueuedTask  # noqa: E402
+from warehouse.layout import Layout, with_robot_starts  # noqa: E402
+from warehouse.policy import Policy, load_policy  # noqa: E402
+
+
+def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int, ticks: int,
+        seed: int) -> dict[str, float | int | str]:
+    sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner)  # type: ignore[arg-type]
+    rng = np.random.default_rng([5, seed])
+    next_id = 0
+    queue: list[QueuedTask] = []
+    completed = requeued = failed = 0
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        while len(queue) < sim.idle_robots():
+            queue.append(QueuedTask(next_id, int(rng.integers(len(layout.desks))), int(rng.integers(len(layout.goals))), 0, 3))
+            next_id += 1
+        changes = sim.tick(queue)
+        for c in changes:
+            if c.status == "assigned":
+                queue = [q for q in queue if q.id != c.task_id]
+            elif c.status == COMPLETED:
+                completed += 1
+            elif c.status == FAILED:
+                failed += 1
+            elif c.status == QUEUED:
+                requeued += 1
+    seconds = time.perf_counter() - t0
+    return {
+        "planner": planner, "seed": seed, "robots": robots, "humans": len(sim.humans), "ticks": ticks,
+        "deliveries_per_100": 100.0 * sum(r.deliveries for r in sim.robots) / ticks,
+        "completed": completed, "requeued": requeued, "failed": failed, "collisions": sim.collisions,
+        "waits": sum(r.waits for r in sim.robots), "fallbacks": sum(r.fallbacks for r in sim.robots),
+        "ms_per_tick": 1000.0 * seconds / ticks,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--layout", default="default", help="a built-in layout name or a layout file")
+    ap.add_argument("--robots", type=int, help="robots (default: the layout's robot start cells; more are added by "
+                    "warehouse.layout.with_robot_starts)")
+    ap.add_argument("--humans", type=int, help="humans (default: the layout's human start cells)")
+    ap.add_argument("--ticks", type=int, default=1000, help="ticks per run")
+    ap.add_argument("--seeds", type=int, default=1, help="seeds per planner (tasks, humans, ties)")
+    ap.add_argument("--planners", default="qtable,pibt,baseline", help=f"comma-separated, of {', '.join(SIM_PLANNERS)}")
+    ap.add_argument("--policy", help="policy .npz trained on the layout (for qtable and qtable-greedy)")
+    ap.add_argument("--out", default="out/fleet_lifelong", help="folder for fleet_lifelong.csv")
+    args = ap.parse_args(argv)
+    if args.ticks < 1 or args.seeds < 1:
+        sys.exit("--ticks and --seeds: must be at least 1")
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    for p in planners:
+        if p not in SIM_PLANNERS:
+            sys.exit(f"--planners: unknown planner {p!r} (expected some of {', '.join(SIM_PLANNERS)})")
+    layout = read_layout(args.layout)
+    robots = args.robots if args.robots is not None else len(layout.robot_starts)
+    if robots > len(layout.robot_starts):
+        layout = with_robot_starts(layout, robots)
+    humans = min(args.humans if args.humans is not None else len(layout.human_starts), len(layout.human_starts))
+    policy = None
+    if any(p.startswith("qtable") for p in planners):
+        if not args.policy:
+            sys.exit("--policy: the qtable planners need a policy trained on the layout")
+        policy = load_policy(args.policy, layout)
+    rows = []
+    for p in planners:
+        per_seed = [run(layout, policy, p, robots, humans, args.ticks, seed) for seed in range(args.seeds)]
+        rows += per_seed
+        thr = [float(r["deliveries_per_100"]) for r in per_seed]
+        print(f"{layout.name} {robots} robots {humans} humans {args.ticks} ticks  {p:14s} deliveries/100 ticks "
+              f"{statistics.fmean(thr):6.2f} (min {min(thr):.2f})  completed {sum(int(r['completed']) for r in per_seed)}"
+              f"  re-queued {sum(int(r['requeued']) for r in per_seed)}  failed {sum(int(r['failed']) for r in per_seed)}"
+              f"  collisions {sum(int(r['collisions']) for r in per_seed)}"
+              f"  {statistics.fmean(float(r['ms_per_tick']) for r in per_seed):.2f} ms/tick", flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "fleet_lifelong.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {out / 'fleet_lifelong.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
