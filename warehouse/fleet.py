@@ -7,11 +7,14 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
 * ``qtable`` (default): PIBT (`warehouse.pibt`, priority inheritance with
   backtracking) decides every robot's next cell at once, and each busy
   robot's preference order over its candidate cells comes from its Q-row
-  (`warehouse.pibt.q_preferences`). What a robot sees mirrors
-  `warehouse.qlearning.run_episodes`' ``observe`` (same encoding, contested
-  bits, static mask, dynamic mask, no-reversal): moves the training masks
-  forbid rank after the allowed ones, equal Q-values go by shortest
-  distance to the destination. A robot that has not come closer to its
+  (`warehouse.pibt.q_preferences`), read at the state training would see
+  (`warehouse.qlearning.run_episodes`' ``observe``: same encoding and
+  contested bits). By default (`q_mask` ``"static"``) only shelves and the
+  grid's edge restrict the order: PIBT itself settles who gets a contested
+  cell, so the dynamic mask and the no-reversal rule, which stand in for
+  that in training, are left out (with ``"training"`` the moves they forbid
+  rank after the allowed ones). Equal Q-values go by shortest distance to
+  the destination. A robot that has not come closer to its
   destination for `fallback_after` ticks takes shortest-distance
   preferences until it does (counted in ``fallbacks``).
 * ``pibt``: plain PIBT, shortest-distance preferences
@@ -149,6 +152,8 @@ class FleetSim:
     human_move_prob: float = 0.5
     fallback_after: int = 6
     stuck_after: int = 400
+    q_mask: Literal["static", "training"] = "static"
+    """qtable planner: rank by Q-values over every move the map allows, or put the moves training's masks forbid last."""
     planner: SimPlanner = "qtable"
     """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
     _tables: list[np.ndarray] = field(default_factory=list, repr=False)
@@ -346,6 +351,8 @@ class FleetSim:
                 assert dest is not None
                 s, mask = self._observe(r, dest, occ, robot_at)
                 row = self._tables[i][s]
+                if self.q_mask == "static":
+                    mask = None  # q_preferences never offers a shelf or an off-grid move
                 allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
                 rows.append(row)
                 masks.append(allowed)

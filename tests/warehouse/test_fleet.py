@@ -65,7 +65,26 @@ def test_many_deliveries_without_a_collision(policy, planner):
 
 def test_a_policy_that_knows_nothing_still_delivers_through_the_fallback(policy):
     blank = type(policy)(q_tables=np.zeros_like(policy.q_tables), metadata=policy.metadata, layout=policy.layout)
-    sim = FleetSim.new(default_layout(), blank, 3, 2, seed=0, fallback_after=4)
+    sim = FleetSim.new(default_layout(), blank, 3, 2, seed=0, fallback_after=4, planner="qtable-greedy")
+    done, _ = _run(sim, [QueuedTask(i, i % 3, (i + 1) % 3, 0, 3) for i in range(6)], check=_safety_check)
+    assert set(done.values()) == {COMPLETED}
+    assert sum(r.fallbacks for r in sim.robots) > 0 and sim.collisions == 0
+
+
+def test_under_pibt_a_blank_policy_moves_by_distance_and_a_misleading_one_falls_back(policy):
+    lay = default_layout()
+    blank = type(policy)(q_tables=np.zeros_like(policy.q_tables), metadata=policy.metadata, layout=policy.layout)
+    solo = FleetSim.new(lay, blank, 1, 0, seed=0)
+    done, _ = _run(solo, [QueuedTask(1, 0, 1, 0, 3)], check=_safety_check)
+    start = lay.index(lay.robot_starts[0])
+    desk, goal = lay.index(lay.desks[0]), lay.index(lay.goals[1])
+    route = lay.distances_to(desk)[start] + lay.distances_to(goal)[desk] + lay.distances_to(desk)[goal]
+    assert done == {1: COMPLETED} and solo.robots[0].moves == route and solo.robots[0].fallbacks == 0
+    # Every state prefers "up": robots run into the top wall, stall, and shortest-distance preferences take over.
+    up = np.zeros_like(policy.q_tables)
+    up[..., 0] = 1.0
+    misleading = type(policy)(q_tables=up, metadata=policy.metadata, layout=policy.layout)
+    sim = FleetSim.new(lay, misleading, 3, 2, seed=0, fallback_after=4)
     done, _ = _run(sim, [QueuedTask(i, i % 3, (i + 1) % 3, 0, 3) for i in range(6)], check=_safety_check)
     assert set(done.values()) == {COMPLETED}
     assert sum(r.fallbacks for r in sim.robots) > 0 and sim.collisions == 0
@@ -171,11 +190,12 @@ def test_pibt_fleets_of_many_robots_among_humans_never_collide(policy, planner):
     assert sim.collisions == 0 and sum(r.deliveries for r in sim.robots) == 40
 
 
-def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(policy):
+@pytest.mark.parametrize("q_mask", ["static", "training"])
+def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(policy, q_mask):
     """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step."""
     rng = np.random.default_rng(5)
     scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
-    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6)
+    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask)
     sim.tick([QueuedTask(1, 2, 1, 0, 3)])
     assert sim.robots[0].task is not None
     sim.robots[0].task.status = "picking"  # what the next tick would do first
@@ -190,6 +210,8 @@ def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(poli
         robot_at = [-1] * sim.layout.n_cells
         robot_at[r.cell] = 0
         s, mask = sim._observe(r, dest, occ, robot_at)
+        if q_mask == "static":
+            mask = None
         row = sim._tables[0][s]
         allowed = [a for a in range(4) if (mask is None or mask[a]) and sim._nbrs[r.cell][a] >= 0
                    and not sim._shelf[sim._nbrs[r.cell][a]]]
