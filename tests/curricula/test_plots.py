@@ -12,7 +12,7 @@ RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results" / "scalabilit
 
 def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path):
     results = sc.read_csv(RESULTS)
-    assert len(results) == 6 * 3 * 15 and isinstance(results[0].finished, bool)
+    assert len(results) == 6 * len(sc.METHODS) * 15 and isinstance(results[0].finished, bool)
     rows = sc.summarise(results)
     for row in rows:
         group = [r.ticks for r in results if r.robots == row["robots"] and r.method == row["method"]]
@@ -22,7 +22,8 @@ def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path)
     assert sc.read_csv(tmp_path / "again.csv") == results
     sc.plot(tmp_path / "s.png", rows)
     assert (tmp_path / "s.png").stat().st_size > 10_000
-    assert "| 7 | tl-cl | 15 | 206.6 ± 136.1 | 155 [130–218] |" in sc.markdown(rows)
+    assert "| 7 | tl-cl | 15 | 101.4 ± 6.9 | 102 [98–105] |" in sc.markdown(rows)
+    assert "| 7 | tl-cl-greedy | 15 | 206.6 ± 136.1 | 155 [130–218] |" in sc.markdown(rows)
 
 
 def _result(strategy: str, seed: int, schedule: list[int]) -> RepetitionResult:
