@@ -7,7 +7,7 @@ from curricula.scalability import ScalabilityRun, run_scalability
 
 def test_scalability_repetition_through_the_service(start_server, tmp_path):
     server = start_server()
-    for method in ("baseline", "tl-cl"):
+    for method in ("baseline", "pibt", "tl-cl"):
         run = ScalabilityRun(robots=3, method=method, rep=0, episodes=(20, 20, 20, 40), policy_dir=str(tmp_path),
                              via_service=server.url)
         res = run_scalability(run)
