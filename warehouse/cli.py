@@ -685,8 +685,10 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--robots", default="2-7", help="a range like 2-7 or a list like 2,4,6")
     sc.add_argument("--deliveries", type=int, default=10, help="objects to deliver per run")
     sc.add_argument("--reps", type=int, default=15, help="repetitions per robot count and method")
-    sc.add_argument("--methods", default="cl,tl-cl,baseline",
-                    help="cl and tl-cl: trained Q-table fleets; baseline: the classical planner")
+    sc.add_argument("--methods", default="cl,tl-cl,baseline,pibt",
+                    help="cl and tl-cl: trained Q-table fleets (PIBT with Q-value preferences); tl-cl-greedy: the "
+                         "same policies moved greedily with reservations; baseline: prioritised space-time A*; "
+                         "pibt: plain PIBT")
     sc.add_argument("--out", default="out/scalability", help="output folder")
     sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service (default: in process)")
     sc.add_argument("--scale", type=float, default=1.0, help="multiply the training schedule (smoke runs)")
