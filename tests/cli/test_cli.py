@@ -67,10 +67,10 @@ def test_scalability_smoke(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     md = (tmp_path / "scalability.md").read_text()
-    for method in ("cl", "tl-cl", "baseline"):
+    for method in ("cl", "tl-cl", "baseline", "pibt"):  # the default methods
         assert f"| 2 | {method} | 2 |" in md and f"| 3 | {method} | 2 |" in md
     rows = (tmp_path / "scalability.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 3 * 2
+    assert len(rows) == 1 + 2 * 4 * 2
     assert (tmp_path / "scalability.png").stat().st_size > 1000
     assert len(list((tmp_path / "policies").glob("*.npz"))) == 2 * 2 * 2
     # A second run reuses the cached repetitions and policies.
