@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -325,3 +326,27 @@ def with_robot_starts(layout: Layout, robots: int) -> Layout:
     if list(out.robot_starts) != wanted:
         raise LayoutError(f"robots: cannot add {robots} robot start cells in desk order to this layout")
     return out
+
+
+class StaticGrid:
+    """The static part of a layout the planners share: neighbours, shelves, cached shortest distances."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.nbrs: tuple[tuple[int, int, int, int], ...] = layout.neighbours
+        self.blocked: list[bool] = layout.shelf_mask.tolist()
+        self._dist: dict[int, list[int]] = {}
+
+    def heuristic(self, goal: int) -> list[int]:
+        """Shortest-path distance from every cell to `goal` around shelves (-1: unreachable)."""
+        dist = self._dist.get(goal)
+        if dist is None:
+            dist = self.layout.distances_to(goal).tolist()
+            self._dist[goal] = dist
+        return dist
+
+    def check_cells(self, what: str, cells: Sequence[int]) -> None:
+        n = self.layout.n_cells
+        for i, c in enumerate(cells):
+            if not 0 <= c < n or self.blocked[c]:
+                raise ValueError(f"{what}[{i}]: cell {c} is not a floor cell of the layout")

@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from warehouse.layout import Layout
+from warehouse.layout import StaticGrid
 
 STAY = 4
 """Action index of waiting in place in a 5-action Q-table (0–3: up, down, left, right)."""
@@ -68,14 +68,8 @@ QSource = np.ndarray | Callable[[int], Sequence[float]]
 """Q-values per robot: an (n_robots, 4 or 5) array, or a function robot -> its row."""
 
 
-class PibtGrid:
+class PibtGrid(StaticGrid):
     """The static part of a layout that PIBT needs: moves around shelves and cached shortest distances."""
-
-    def __init__(self, layout: Layout) -> None:
-        self.layout = layout
-        self.nbrs = layout.neighbours
-        self.blocked: list[bool] = layout.shelf_mask.tolist()
-        self._dist: dict[int, list[int]] = {}
 
     def moves(self, cell: int) -> list[tuple[int, int]]:
         """(action, cell) for each move from `cell` that stays on the grid and off the shelves."""
@@ -87,17 +81,7 @@ class PibtGrid:
 
     def distances(self, goal: int) -> list[int]:
         """Shortest-path steps from every cell to `goal` around shelves (-1: unreachable), cached."""
-        dist = self._dist.get(goal)
-        if dist is None:
-            dist = self.layout.distances_to(goal).tolist()
-            self._dist[goal] = dist
-        return dist
-
-    def check_cells(self, what: str, cells: Sequence[int]) -> None:
-        n = self.layout.n_cells
-        for i, c in enumerate(cells):
-            if not 0 <= c < n or self.blocked[c]:
-                raise ValueError(f"{what}[{i}]: cell {c} is not a floor cell of the layout")
+        return self.heuristic(goal)
 
 
 @dataclass

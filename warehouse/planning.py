@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from warehouse.core import RawStream
-from warehouse.layout import Layout, LayoutError
+from warehouse.layout import Layout, LayoutError, StaticGrid
 from warehouse.sim import move_humans, neighbour_array
 
 HUMAN = -2
@@ -179,28 +179,8 @@ def _route(parent: dict[int, int], cell: int, t: int, n_cells: int) -> list[int]
     return out
 
 
-class _Grid:
-    """The static part shared by planner and controller: neighbours, shelves, cached BFS heuristics."""
-
-    def __init__(self, layout: Layout) -> None:
-        self.layout = layout
-        self.nbrs: Neighbours = layout.neighbours
-        self.blocked: list[bool] = layout.shelf_mask.tolist()
-        self._dist: dict[int, list[int]] = {}
-
-    def heuristic(self, goal: int) -> list[int]:
-        """Shortest-path distance from every cell to `goal` around shelves (-1: unreachable)."""
-        dist = self._dist.get(goal)
-        if dist is None:
-            dist = self.layout.distances_to(goal).tolist()
-            self._dist[goal] = dist
-        return dist
-
-    def check_cells(self, what: str, cells: Sequence[int]) -> None:
-        n = self.layout.n_cells
-        for i, c in enumerate(cells):
-            if not 0 <= c < n or self.blocked[c]:
-                raise ValueError(f"{what}[{i}]: cell {c} is not a floor cell of the layout")
+_Grid = StaticGrid
+"""The static part shared by planner and controller (see `warehouse.layout.StaticGrid`)."""
 
 
 class PrioritizedPlanner:
