@@ -93,7 +93,7 @@ def test_delete_only_a_stopped_fleet(client, make_fleet, row_counts):
 def test_a_stopped_fleet_stays_stopped_across_a_restart(settings, policy_bytes, wait_until):
     with TestClient(create_app(settings)) as client:
         pid = client.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()["id"]
-        stopped = client.post("/fleets", json={"policy_id": pid, "robots": 2, "humans": 1, "tick_rate_hz": 0}).json()
+        stopped = client.post("/fleets", json={"policy_id": pid, "robots": 2, "humans": 1, "tick_rate_hz": 20}).json()  # slow enough that the task is still in flight when stopped
         running = client.post("/fleets", json={"policy_id": pid, "robots": 2, "humans": 1, "tick_rate_hz": 0}).json()
         task = client.post("/tasks", json={"fleet_id": stopped["id"], "desk": 0, "goal": 1}).json()
         wait_until(lambda: client.get(f"/tasks/{task['id']}").json()["status"] != "queued")

@@ -78,7 +78,7 @@ def test_the_service_logs_its_own_events(tmp_path: Path, caplog, wait_until) -> 
     settings = Settings(database_url=f"sqlite:///{tmp_path / 'events.db'}", tick_rate_hz=0.0, environment="test", lease_seconds=2.0)
     with TestClient(create_app(settings)) as client:
         layout = client.post("/layouts", json={"text": default_layout().text}).json()
-        fleet = client.post("/fleets", json={"planner": "baseline", "layout_id": layout["id"], "robots": 1, "humans": 0}).json()
+        fleet = client.post("/fleets", json={"planner": "baseline", "layout_id": layout["id"], "robots": 1, "humans": 0, "tick_rate_hz": 20}).json()  # slow enough to cancel a task before it completes
         done = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1}).json()
         wait_until(lambda: client.get(f"/tasks/{done['id']}").json()["status"] == "completed", timeout=60)
         dropped = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1}).json()
