@@ -233,6 +233,9 @@ class FleetRuntime(threading.Thread):
             fleet = s.get(FleetRow, self.fleet_id)
             if fleet is None:
                 raise LookupError(f"fleet {self.fleet_id} is not in the database")
+            if fleet.owner != self.owner or fleet.status != "running":
+                # Stopped, or another process runs it now: a thread reloading after an error must not touch its tasks.
+                raise LeaseLost(str(self.fleet_id))
             layout = self.cache.layout(s, fleet.layout_id)
             planner = stored_planner(fleet)
             # A baseline fleet started from a layout alone has no policy; one started from a policy keeps it.
@@ -583,13 +586,20 @@ class FleetManager:
         self._lock = threading.Lock()
 
     def start(self, fleet_id: int) -> FleetRuntime:
+        """This process's thread of the fleet: the running one, or a new one.
+
+        The thread is started under the lock: a thread not yet started is not
+        alive, and a second caller in between (a start request and the lease
+        supervisor's take-over, say) would otherwise start a second thread of
+        the same fleet, and the two would overwrite each other's robot rows.
+        """
         with self._lock:
             rt = self._runtimes.get(fleet_id)
             if rt is not None and rt.is_alive():
                 return rt
             rt = FleetRuntime(self.db, fleet_id, self.settings, self.owner, self.cache, self.metrics)
             self._runtimes[fleet_id] = rt
-        rt.start()
+            rt.start()
         return rt
 
     def get(self, fleet_id: int) -> FleetRuntime | None:

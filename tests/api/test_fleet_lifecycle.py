@@ -131,6 +131,43 @@ def test_a_fleet_run_by_another_process_ends_when_stopped(client, make_fleet, se
         raise AssertionError("the stopped fleet's row accepted a write")
 
 
+def test_concurrent_starts_run_one_thread_of_a_fleet(client, make_fleet, wait_until):
+    """A start request and the lease supervisor's take-over at the same moment: one thread, not two."""
+    import threading
+
+    fleet = make_fleet(robots=2, humans=1)
+    manager = client.app.state.warehouse.fleets
+    assert manager.stop(fleet["id"])
+    barrier = threading.Barrier(8)
+    got = []
+
+    def start():
+        barrier.wait()
+        got.append(manager.start(fleet["id"]))
+
+    threads = [threading.Thread(target=start) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len({id(rt) for rt in got}) == 1
+    assert [t.name for t in threading.enumerate()].count(got[0].name) == 1
+
+
+def test_a_thread_reloading_after_a_stop_leaves_the_tasks_alone(client, make_fleet, settings, wait_until):
+    """A thread that reloads (after a database error) a fleet stopped or taken over meanwhile ends without touching it."""
+    from api.services.fleet_runtime import FleetRuntime, LeaseLost, PolicyCache
+
+    fleet = make_fleet(robots=2, humans=1)
+    state = client.app.state.warehouse
+    assert client.post(f"/fleets/{fleet['id']}/stop").status_code == 200
+    task = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1}).json()
+    stale = FleetRuntime(state.db, fleet["id"], settings, state.owner, PolicyCache())
+    with pytest.raises(LeaseLost):
+        stale._load()
+    assert client.get(f"/tasks/{task['id']}").json()["status"] == "queued"
+
+
 def test_task_changes_are_written_at_once_positions_as_snapshots(db_url, settings, policy_bytes, wait_until):
     rare = settings.model_copy(update={"snapshot_seconds": 3600.0})
     with TestClient(create_app(rare)) as client:
