@@ -470,7 +470,7 @@ class Client:
         return self._run(_Calls.get_fleet(fleet_id))
 
     def stop_fleet(self, fleet_id: int) -> Fleet:
-        """Stop ticking the fleet (for good, across restarts, until started); its tasks in flight go back to the queue."""
+        """Stop ticking the fleet (for good, across restarts, until started); its tasks in flight go back to the queue (delivered ones are completed)."""
         return self._run(_Calls.stop_fleet(fleet_id))
 
     def start_fleet(self, fleet_id: int) -> Fleet:

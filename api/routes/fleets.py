@@ -37,7 +37,8 @@ def _detail(state: AppState, fleet_id: int) -> FleetDetail:
 
 @router.post("/{fleet_id}/stop", response_model=FleetDetail, responses=error_responses(404, 422))
 def stop_fleet(fleet_id: PathId, state: StateDep) -> FleetDetail:
-    """Stop the fleet: it no longer ticks (across restarts too); its tasks in flight go back to the queue.
+    """Stop the fleet: it no longer ticks (across restarts too); its tasks in flight go back to the queue
+    (those already delivered, `returning`, are completed).
 
     Queued tasks stay queued, and tasks may still be posted to it; they run when the fleet starts again.
     Stopping a stopped fleet changes nothing.

@@ -285,6 +285,11 @@ class FleetRuntime(threading.Thread):
         for task in orphans:
             if task.id in held:
                 continue
+            if task.status == RETURNING:  # its object was delivered: completed, not delivered twice
+                status, note = COMPLETED, "completed: its object was delivered; the robot's return was cut short when the service stopped"
+                task.status, task.updated_at, task.finished_at = status, now, now
+                s.add(TaskEventRow(task_id=task.id, status=status, tick=sim.tick_count, robot_index=task.robot_index, note=note, at=now))
+                continue
             status = FAILED if task.attempts >= task.max_attempts else QUEUED
             note = "its robot lost the task when the service stopped; " + ("attempts used up" if status == FAILED else "re-queued")
             task.status, task.robot_id, task.robot_index, task.updated_at = status, None, None, now

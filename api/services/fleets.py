@@ -15,7 +15,7 @@ from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOu
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
-from warehouse.fleet import IDLE, IN_FLIGHT, PLANNERS, TASK_STATUSES, Planner
+from warehouse.fleet import COMPLETED, IDLE, IN_FLIGHT, PLANNERS, RETURNING, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
 
 if TYPE_CHECKING:
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 RUNNING, STOPPED, ERROR = "running", "stopped", "error"
 FLEET_STATUSES = (RUNNING, STOPPED, ERROR)
 STOP_NOTE = "re-queued: its fleet was stopped"
+STOP_DONE_NOTE = "completed: its object was delivered; the robot's return to its desk was cut short by a stop"
 
 
 def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner: str) -> FleetRow:
@@ -55,9 +56,12 @@ def stop_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
     One transaction: the fleet becomes `stopped` and is released (no process
     takes it over, across restarts too), its tasks in flight go back to
     `queued` with their attempt given back (a stop is not the task's failure),
-    each with an event, and its robots let go of them where they stand. Then
-    this process's thread of the fleet, if any, ends; a thread elsewhere ends
-    at its next write, which the fleet row refuses.
+    each with an event, and its robots let go of them where they stand. A
+    task whose robot was already on its way back (`returning`) has had its
+    object delivered: it is completed rather than re-queued, so that nothing
+    is delivered twice. Then this process's thread of the fleet, if any,
+    ends; a thread elsewhere ends at its next write, which the fleet row
+    refuses.
     """
     now = utcnow()
     with db.transaction() as s:
@@ -76,6 +80,14 @@ def stop_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
             ).all()
             events = []
             for task_id, status, attempts, robot_index in in_flight:
+                if status == RETURNING:
+                    s.execute(
+                        update(TaskRow).where(TaskRow.id == task_id, TaskRow.status == status)
+                        .values(status=COMPLETED, finished_at=now, updated_at=now)
+                    )
+                    events.append({"task_id": task_id, "status": COMPLETED, "tick": tick, "robot_index": robot_index,
+                                   "note": STOP_DONE_NOTE, "at": now})
+                    continue
                 s.execute(
                     update(TaskRow).where(TaskRow.id == task_id, TaskRow.status == status)
                     .values(status="queued", robot_id=None, robot_index=None, attempts=max(0, attempts - 1), updated_at=now)

@@ -66,6 +66,23 @@ def test_stop_requeues_tasks_in_flight_and_the_fleet_stays_still(client, make_fl
     assert detail["tick"] > tick and detail["collisions"] == 0
 
 
+def test_a_task_stopped_on_its_way_back_is_completed_not_delivered_twice(client, make_fleet, wait_until):
+    fleet = make_fleet(robots=1, humans=0, tick_rate_hz=20)
+    fid = fleet["id"]
+    task = client.post("/tasks", json={"fleet_id": fid, "desk": 0, "goal": 2}).json()
+    wait_until(lambda: client.get(f"/tasks/{task['id']}").json()["status"] == "returning", timeout=60, interval=0.02)
+    stopped = client.post(f"/fleets/{fid}/stop").json()
+    detail = client.get(f"/tasks/{task['id']}").json()
+    assert detail["status"] == "completed" and detail["finished_at"] is not None
+    assert [e["status"] for e in detail["events"]] == ["queued", "assigned", "picking", "delivering", "returning", "completed"]
+    assert detail["events"][-1]["note"].startswith("completed: its object was delivered")
+    assert stopped["totals"]["deliveries"] == 1 and stopped["robots"][0]["status"] == "idle"
+    assert client.post(f"/fleets/{fid}/start").json()["status"] == "running"
+    time.sleep(0.5)  # nothing left to do: the robot does not fetch the object again
+    assert client.get(f"/fleets/{fid}").json()["totals"]["deliveries"] == 1
+    assert client.get(f"/tasks/{task['id']}").json()["status"] == "completed"
+
+
 def test_delete_only_a_stopped_fleet(client, make_fleet, row_counts):
     keep = make_fleet(robots=2, humans=1)
     fleet = make_fleet(robots=2, humans=1)
