@@ -23,6 +23,7 @@ from api.routes import ROUTERS
 from api.routes.pages import STATIC_DIR
 from api.security import RequestGuard, install_log_redaction, require_json_body
 from api.services.fleet_runtime import FleetManager
+from api.services.intake import TaskIntake
 from api.services.keys import KeyStore, RateLimiter
 from api.services.supervisor import Supervisor
 from api.services.training import TrainingPool
@@ -106,9 +107,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         supervisor = Supervisor(db, settings, owner, fleets, training)
         keys = KeyStore(db, settings.api_key, settings.keys_refresh_seconds)
         limiter = RateLimiter(settings.rate_limit_per_second, settings.rate_limit_burst)
+        intake = TaskIntake(db, settings)
         app.state.warehouse = AppState(
             settings=settings, db=db, owner=owner, fleets=fleets, training=training, supervisor=supervisor, keys=keys, limiter=limiter,
+            intake=intake,
         )
+        intake.start()
         supervisor.pass_once()  # take back what was live before a restart, before serving
         supervisor.start()
         metrics.watch(db, fleets)
@@ -119,6 +123,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             metrics.unwatch()
+            intake.stop()
             supervisor.stop_event.set()
             supervisor.join(5.0)
             fleets.stop_all()

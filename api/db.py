@@ -4,7 +4,8 @@ SQLite runs in WAL mode, and writing transactions start with BEGIN IMMEDIATE
 so that a read-then-write transaction never fails on a lock upgrade while a
 fleet thread writes; reads (sessions opened with ``read_only``) start a plain
 deferred BEGIN and never wait for writers. Writers of one process queue on an
-in-process lock that waits at most ``lock_timeout`` seconds: past that the
+in-process lock that waits at most ``lock_timeout`` seconds (or the execution
+option ``warehouse_lock_timeout``, what a request still may wait): past that the
 transaction is refused with `DatabaseBusy` (a 503 for a request, a retry for
 the fleet threads and the lease supervisor), so no thread can wait for ever.
 """
@@ -89,7 +90,8 @@ def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
         if conn.get_execution_options().get("warehouse_read_only"):
             conn.exec_driver_sql("BEGIN DEFERRED")
             return
-        if not write_lock.acquire(timeout=lock_timeout):
+        timeout = conn.get_execution_options().get("warehouse_lock_timeout", lock_timeout)
+        if not write_lock.acquire(timeout=timeout):
             raise DatabaseBusy(f"the database stayed locked by other writers for {lock_timeout:g} s")
         conn.info["warehouse_write_lock"] = True
         try:
@@ -119,7 +121,9 @@ class Database:
         read_options: dict[str, Any] = {"warehouse_read_only": True}
         if not is_sqlite(url):
             read_options["isolation_level"] = "REPEATABLE READ"
-        self._read = sessionmaker(bind=self.engine.execution_options(**read_options), expire_on_commit=False)
+        self.read_engine = self.engine.execution_options(**read_options)
+        """The engine of read-only transactions (one snapshot each; on SQLite they never take the write lock)."""
+        self._read = sessionmaker(bind=self.read_engine, expire_on_commit=False)
 
     def session(self, *, read_only: bool = False) -> Session:
         return (self._read if read_only else self._write)()

@@ -20,6 +20,7 @@ from api.settings import Settings
 
 if TYPE_CHECKING:
     from api.services.fleet_runtime import FleetManager
+    from api.services.intake import TaskIntake
     from api.services.supervisor import Supervisor
     from api.services.training import TrainingPool
 
@@ -36,6 +37,7 @@ class AppState:
     supervisor: Supervisor
     keys: KeyStore
     limiter: RateLimiter
+    intake: TaskIntake
 
 
 async def get_state(request: Request) -> AppState:  # async: no work to hand to the threadpool

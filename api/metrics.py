@@ -154,6 +154,8 @@ class MetricsMiddleware:
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
+        # The labelled children, looked up once per (route, method, status): `labels()` checks and locks each time.
+        self._children: dict[tuple[str, str, str], tuple[Any, Any]] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "websocket":
@@ -180,5 +182,9 @@ class MetricsMiddleware:
         finally:
             method = scope["method"] if scope["method"] in METHODS else "other"
             labels = (route_template(scope), method, str(status))
-            self.metrics.requests.labels(*labels).inc()
-            self.metrics.request_seconds.labels(*labels).observe(time.perf_counter() - started)
+            children = self._children.get(labels)
+            if children is None:
+                children = self._children.setdefault(
+                    labels, (self.metrics.requests.labels(*labels), self.metrics.request_seconds.labels(*labels)))
+            children[0].inc()
+            children[1].observe(time.perf_counter() - started)

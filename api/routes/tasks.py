@@ -31,7 +31,7 @@ StatusList = Annotated[str, Field(max_length=200), WithJsonSchema({"type": "stri
         **error_responses(400, 404, 409, 422),
     },
 )
-def create_task(
+async def create_task(
     body: TaskCreate,
     state: StateDep,
     response: Response,
@@ -40,7 +40,8 @@ def create_task(
     ] = None,
 ) -> TaskOut:
     """Queue a delivery from `desk` to `goal`. Stored before the answer; a repeated Idempotency-Key returns the first task (200)."""
-    task, created = service.create_task(state.db, body, state.settings, idempotency_key)
+    # async: the task is stored by the intake's writer thread (with the tasks that arrive meanwhile); this only waits.
+    task, created = await state.intake.create(body, idempotency_key)
     if created:
         state.fleets.notify(task.fleet_id)
     else:
@@ -71,9 +72,9 @@ def list_tasks(
 
 
 @router.get("/{task_id}", response_model=TaskDetail, responses=error_responses(404, 422))
-def get_task(task_id: PathId, state: StateDep) -> TaskDetail:
-    with state.db.session(read_only=True) as session:
-        return service.task_detail(session, task_id)
+async def get_task(task_id: PathId, state: StateDep) -> TaskDetail:
+    # async: read by the intake's reader thread (with the reads that arrive meanwhile); this only waits.
+    return await state.intake.detail(task_id)
 
 
 @router.post("/{task_id}/cancel", response_model=TaskOut, responses=error_responses(404, 409, 422))

@@ -14,12 +14,12 @@ import logging
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import insert, literal, select, update
+from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from api.db import Database, UtcDateTime, utcnow
-from api.errors import Conflict, Invalid, NotFound
+from api.errors import Conflict, Invalid, NotFound, ServiceError
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
 from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
 from api.settings import Settings
@@ -30,6 +30,28 @@ log = logging.getLogger("api.tasks")
 MAX_PAGE = 500
 
 
+# The intake statements, built once (each request only binds its values; the compiled form is cached).
+_STORED_COLUMNS = ["desk", "goal", "priority", "status", "attempts", "max_attempts", "idempotency_key", "request_hash",
+                   "created_at", "updated_at"]
+_INSERT_TASK = (
+    insert(TaskRow)
+    .from_select(
+        [*_STORED_COLUMNS, "fleet_id"],
+        select(*(bindparam(c, type_=TaskRow.__table__.c[c].type).label(c) for c in _STORED_COLUMNS), FleetRow.id)
+        .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
+        .where(FleetRow.id == bindparam("fleet_id"), LayoutRow.n_desks > bindparam("desk"), LayoutRow.n_goals > bindparam("goal")),
+    )
+    .returning(TaskRow.id)
+)
+"""Stores the task only if its fleet exists and the desk and goal are on the fleet's layout."""
+_INSERT_QUEUED_EVENT = insert(TaskEventRow).from_select(
+    ["task_id", "status", "tick", "note", "at"],
+    select(bindparam("task_id", type_=Integer), literal(QUEUED), FleetRow.tick, literal("accepted"), bindparam("at", type_=UtcDateTime()))
+    .where(FleetRow.id == bindparam("fleet_id")),
+)
+"""The `queued` event at the fleet's tick."""
+
+
 def _request_hash(body: TaskCreate) -> str:
     return hashlib.sha256(json.dumps(body.model_dump(), sort_keys=True).encode()).hexdigest()
 
@@ -37,59 +59,91 @@ def _request_hash(body: TaskCreate) -> str:
 def create_task(db: Database, body: TaskCreate, settings: Settings, idempotency_key: str | None) -> tuple[TaskOut, bool]:
     """Store a queued task; returns (task, created). Same key and body: the first task; other body: 409.
 
-    The happy path is one short write transaction of two statements: an
-    INSERT … SELECT that stores the task only if its fleet exists and the desk
-    and goal are on the fleet's layout, and the `queued` event at the fleet's
-    tick. Only when that inserts nothing is the reason looked up (404 or 422).
+    One short write transaction of two statements (see `store_tasks`); only when
+    that inserts nothing is the reason looked up (404 or 422).
     """
-    digest = _request_hash(body)
-    if idempotency_key is not None:
-        if not idempotency_key or len(idempotency_key) > 200:
-            raise Invalid("must be 1 to 200 characters", field="Idempotency-Key")
-        with db.session(read_only=True) as s:
-            existing = _by_key(s, idempotency_key, digest)
-        if existing is not None:
-            return TaskOut.model_validate(existing), False
-    now = utcnow()
-    values: dict[str, Any] = {
-        "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
-        "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": idempotency_key, "request_hash": digest,
-        "created_at": now, "updated_at": now,
-    }
-    source = (
-        select(*(literal(v, TaskRow.__table__.c[k].type).label(k) for k, v in values.items() if k != "fleet_id"), FleetRow.id)
-        .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
-        .where(FleetRow.id == body.fleet_id, LayoutRow.n_desks > body.desk, LayoutRow.n_goals > body.goal)
-    )
-    columns = [k for k in values if k != "fleet_id"] + ["fleet_id"]
     try:
-        with db.engine.begin() as conn:
-            task_id = conn.scalar(insert(TaskRow).from_select(columns, source).returning(TaskRow.id))
-            if task_id is not None:
-                conn.execute(
-                    insert(TaskEventRow).from_select(
-                        ["task_id", "status", "tick", "note", "at"],
-                        select(literal(task_id), literal(QUEUED), FleetRow.tick, literal("accepted"), literal(now, UtcDateTime()))
-                        .where(FleetRow.id == body.fleet_id),
-                    )
-                )
+        result = store_tasks(db, [(body, idempotency_key)], settings)[0]
     except IntegrityError:
         # Another request with the same key won the race (answer with its task), or the fleet was just deleted.
         if idempotency_key is not None:
-            with db.session(read_only=True) as s:
-                existing = _by_key(s, idempotency_key, digest)
+            with db.read_engine.connect() as conn:
+                existing = _by_key(conn, idempotency_key, _request_hash(body))
             if existing is not None:
-                return TaskOut.model_validate(existing), False
-        task_id = None
+                return existing, False
+        result = _refused(db, body)
+    if isinstance(result, BaseException):
+        raise result
+    return result
+
+
+def store_tasks(
+    db: Database, requests: list[tuple[TaskCreate, str | None]], settings: Settings, lock_timeout: float | None = None,
+) -> list[tuple[TaskOut, bool] | Exception]:
+    """Store the queued tasks of `requests` (body, Idempotency-Key) in one transaction; one result each, in order.
+
+    A result is (task, created) or the ServiceError that refuses the request (404, 409, 422). Each
+    task is two statements: an INSERT … SELECT that stores it only if its fleet exists and the desk
+    and goal are on the fleet's layout, and the `queued` event at the fleet's tick. A repeated
+    Idempotency-Key (also one repeated within `requests`) answers the first task. Raises what ends
+    the whole transaction (DatabaseBusy past `lock_timeout` on SQLite, an IntegrityError when another
+    process stored the same key meanwhile): nothing of it is stored then.
+    """
+    results: list[tuple[TaskOut, bool] | ServiceError | None] = []
+    now = utcnow()
+    with db.engine.connect() as conn:
+        if lock_timeout is not None:
+            conn.execution_options(warehouse_lock_timeout=lock_timeout)
+        with conn.begin():
+            for body, key in requests:
+                try:
+                    results.append(_store(conn, body, key, settings, now))
+                except ServiceError as exc:
+                    results.append(exc)
+    answers: list[tuple[TaskOut, bool] | Exception] = []  # nothing below may raise: the tasks are committed
+    for (body, _), result in zip(requests, results, strict=True):
+        if result is None:
+            answers.append(_refused(db, body))
+            continue
+        if not isinstance(result, ServiceError) and result[1]:
+            task = result[0]
+            log.info(
+                "task %s queued on fleet %s: desk %s to goal %s, priority %s", task.id, body.fleet_id, body.desk, body.goal,
+                body.priority, extra={"fleet_id": body.fleet_id, "task_id": task.id, "status": QUEUED},
+            )
+        answers.append(result)
+    return answers
+
+
+def _store(conn: Connection, body: TaskCreate, key: str | None, settings: Settings, now: datetime) -> tuple[TaskOut, bool] | None:
+    """One task of `store_tasks` (None: not stored, its fleet, desk or goal does not exist)."""
+    digest = _request_hash(body)
+    if key is not None:
+        if not key or len(key) > 200:
+            raise Invalid("must be 1 to 200 characters", field="Idempotency-Key")
+        existing = _by_key(conn, key, digest)
+        if existing is not None:
+            return existing, False
+    values: dict[str, Any] = {
+        "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
+        "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": key, "request_hash": digest,
+        "created_at": now, "updated_at": now,
+    }
+    task_id = conn.scalar(_INSERT_TASK, values)
     if task_id is None:
-        with db.session(read_only=True) as s:
-            _refusal(s, body)
-        raise RuntimeError("the task was not stored, and no reason was found")  # pragma: no cover - raced with a delete and a re-create
-    log.info(
-        "task %s queued on fleet %s: desk %s to goal %s, priority %s", task_id, body.fleet_id, body.desk, body.goal, body.priority,
-        extra={"fleet_id": body.fleet_id, "task_id": task_id, "status": QUEUED},
-    )
+        return None
+    conn.execute(_INSERT_QUEUED_EVENT, {"task_id": task_id, "fleet_id": body.fleet_id, "at": now})
     return TaskOut.model_validate({"id": task_id, "robot_id": None, "robot_index": None, "error": None, "finished_at": None, **values}), True
+
+
+def _refused(db: Database, body: TaskCreate) -> Exception:
+    """Why a task for `body` was not stored (a RuntimeError, a 500, if no reason is found: it raced a delete)."""
+    with db.session(read_only=True) as s:
+        try:
+            _refusal(s, body)
+        except ServiceError as exc:
+            return exc
+    return RuntimeError("the task was not stored, and no reason was found")  # pragma: no cover - raced with a delete and a re-create
 
 
 def _refusal(session: Session, body: TaskCreate) -> None:
@@ -105,11 +159,13 @@ def _refusal(session: Session, body: TaskCreate) -> None:
         raise Invalid(f"goal {body.goal} does not exist: the layout has {layout.n_goals} goals, numbered 0 to {layout.n_goals - 1}", field="goal")
 
 
-def _by_key(session: Session, key: str, digest: str) -> TaskRow | None:
-    task = session.scalar(select(TaskRow).where(TaskRow.idempotency_key == key))
-    if task is not None and task.request_hash != digest:
-        raise Conflict("this Idempotency-Key was already used for a different request", field="Idempotency-Key", task_id=task.id)
-    return task
+def _by_key(conn: Connection, key: str, digest: str) -> TaskOut | None:
+    task = conn.execute(_BY_KEY, {"key": key}).mappings().first()
+    if task is None:
+        return None
+    if task["request_hash"] != digest:
+        raise Conflict("this Idempotency-Key was already used for a different request", field="Idempotency-Key", task_id=task["id"])
+    return TaskOut.model_validate(task)
 
 
 def get_task_row(session: Session, task_id: int) -> TaskRow:
@@ -121,15 +177,24 @@ def get_task_row(session: Session, task_id: int) -> TaskRow:
 
 _TASK_COLUMNS = [TaskRow.__table__.c[name] for name in TaskOut.model_fields]
 _EVENT_COLUMNS = [TaskEventRow.__table__.c[name] for name in TaskEventOut.model_fields]
+_BY_KEY = select(*_TASK_COLUMNS, TaskRow.request_hash).where(TaskRow.idempotency_key == bindparam("key"))
+_TASKS_BY_ID = select(*_TASK_COLUMNS).where(TaskRow.id.in_(bindparam("ids", expanding=True)))
+_EVENTS_BY_TASK = (
+    select(TaskEventRow.task_id, *_EVENT_COLUMNS).where(TaskEventRow.task_id.in_(bindparam("ids", expanding=True))).order_by(TaskEventRow.id)
+)
 
 
-def task_detail(session: Session, task_id: int) -> TaskDetail:
-    """The task and its events, read with two plain SELECTs (no ORM objects: this is on the intake path)."""
-    task = session.execute(select(*_TASK_COLUMNS).where(TaskRow.id == task_id)).mappings().first()
-    if task is None:
-        raise NotFound(f"no task with id {task_id}", field="task_id")
-    events = session.execute(select(*_EVENT_COLUMNS).where(TaskEventRow.task_id == task_id).order_by(TaskEventRow.id)).mappings()
-    return TaskDetail.model_validate({**task, "events": [dict(e) for e in events]})
+def task_details(db: Database, task_ids: list[int]) -> list[TaskDetail | NotFound]:
+    """Each task with its events (or NotFound), all read from one snapshot with two plain SELECTs (no ORM
+    objects: this is on the intake path)."""
+    wanted = list(dict.fromkeys(task_ids))
+    with db.read_engine.connect() as conn, conn.begin():
+        tasks = {row["id"]: dict(row) for row in conn.execute(_TASKS_BY_ID, {"ids": wanted}).mappings()}
+        events: dict[int, list[dict[str, Any]]] = {task_id: [] for task_id in tasks}
+        for row in conn.execute(_EVENTS_BY_TASK, {"ids": list(tasks)}).mappings() if tasks else ():
+            events[row["task_id"]].append(dict(row))
+    details = {task_id: TaskDetail.model_validate({**task, "events": events[task_id]}) for task_id, task in tasks.items()}
+    return [details.get(task_id) or NotFound(f"no task with id {task_id}", field="task_id") for task_id in task_ids]
 
 
 def encode_cursor(last_id: int) -> str:

@@ -1,0 +1,190 @@
+"""Task intake in batches: one writer thread stores the tasks that arrive together in one transaction
+(a group commit), one reader thread answers the task reads that arrive together from one snapshot.
+
+`POST /tasks` and `GET /tasks/{id}` are the service's hot path. Handing each of them to the request
+threadpool costs two thread hops (the route, then FastAPI's response validation), and twenty threads
+contending for the GIL and for SQLite's write lock cost more than the statements themselves. Here the
+routes are `async def` and only wait: the database work happens in the two threads below, which drain
+their queue in one go. A request is answered only after the transaction holding its task committed,
+so a 201 still means "stored" (a crash loses no acknowledged task).
+
+A batch that fails for a reason other than a busy database (an idempotency key that another process
+stored meanwhile, a fleet deleted meanwhile) is stored again request by request, each in its own
+transaction, so that one request's error never becomes another's. A busy SQLite write lock keeps
+its rule: a request waits at most `lock_timeout` seconds for it from the moment it arrived, then gets
+`DatabaseBusy` (503).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Generic, TypeVar
+
+from api.db import Database, DatabaseBusy
+from api.errors import ServiceError
+from api.schemas import TaskCreate, TaskDetail, TaskOut
+from api.services import tasks as service
+from api.settings import Settings
+
+log = logging.getLogger("api.intake")
+
+MAX_BATCH = 128
+"""Requests stored (or read) in one transaction at most."""
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+
+@dataclass(slots=True)
+class Pending(Generic[Item, Result]):
+    """One request waiting for its batch: what to do, when it arrived, and where to send the answer."""
+
+    item: Item
+    future: asyncio.Future[Result]
+    loop: asyncio.AbstractEventLoop
+    arrived: float = field(default_factory=time.monotonic)
+
+
+class BatchWorker(Generic[Item, Result]):
+    """A thread that runs `run_batch` on every request queued meanwhile and answers each on its event loop.
+
+    `run_batch(batch)` returns one result or exception per request, in order; it may leave some
+    requests out of its answer (it returns fewer) to have them queued again at the front.
+    """
+
+    def __init__(self, name: str, run_batch: Callable[[list[Pending[Item, Result]]], Sequence[Result | BaseException]]) -> None:
+        self.name = name
+        self._run_batch = run_batch
+        self._queue: deque[Pending[Item, Result]] = deque()
+        self._ready = threading.Condition(threading.Lock())
+        self._idle = False
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Answer what is queued, then end the thread."""
+        with self._ready:
+            self._stopping = True
+            self._ready.notify()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    async def submit(self, item: Item) -> Result:
+        """Queue `item` and wait for its result (raised if it is an exception)."""
+        loop = asyncio.get_running_loop()
+        pending: Pending[Item, Result] = Pending(item, loop.create_future(), loop)
+        with self._ready:
+            if self._stopping:
+                raise RuntimeError(f"{self.name} has stopped")
+            self._queue.append(pending)
+            if self._idle:  # a busy worker takes it with its next batch: no wake-up needed
+                self._idle = False
+                self._ready.notify()
+        return await pending.future
+
+    def _run(self) -> None:
+        while True:
+            with self._ready:
+                while not self._queue:
+                    if self._stopping:
+                        return
+                    self._idle = True
+                    self._ready.wait()
+                batch = [self._queue.popleft() for _ in range(min(MAX_BATCH, len(self._queue)))]
+            try:
+                results = self._run_batch(batch)
+            except BaseException as exc:  # noqa: BLE001 - every waiting request gets the error
+                results = [exc] * len(batch)
+            if len(results) < len(batch):
+                with self._ready:
+                    self._queue.extendleft(reversed(batch[len(results):]))
+            self._answer(batch[: len(results)], results)
+
+    @staticmethod
+    def _answer(batch: list[Pending[Item, Result]], results: Sequence[Result | BaseException]) -> None:
+        by_loop: dict[asyncio.AbstractEventLoop, list[tuple[asyncio.Future[Result], Result | BaseException]]] = {}
+        for pending, result in zip(batch, results, strict=True):
+            by_loop.setdefault(pending.loop, []).append((pending.future, result))
+        for loop, answers in by_loop.items():  # one wake-up of each event loop per batch
+            with contextlib.suppress(RuntimeError):  # that loop has closed: nobody is waiting any more
+                loop.call_soon_threadsafe(_resolve, answers)
+
+
+def _resolve(answers: list[tuple[asyncio.Future[Result], Result | BaseException]]) -> None:
+    for future, result in answers:
+        if future.done():  # the request was cancelled (its client went away); its task is stored all the same
+            continue
+        if isinstance(result, BaseException):
+            future.set_exception(result)
+        else:
+            future.set_result(result)
+
+
+TaskRequest = tuple[TaskCreate, str | None]
+"""A task to store and its Idempotency-Key."""
+Stored = tuple[TaskOut, bool]
+"""The task, and whether this request created it (False: an earlier request with the same key did)."""
+
+
+class TaskIntake:
+    """The writer and the reader of tasks for one app."""
+
+    def __init__(self, db: Database, settings: Settings) -> None:
+        self.db = db
+        self.settings = settings
+        self.lock_timeout = settings.db_lock_timeout_seconds
+        self.writer: BatchWorker[TaskRequest, Stored] = BatchWorker("task-writer", self._store)
+        self.reader: BatchWorker[int, TaskDetail] = BatchWorker("task-reader", self._read)
+
+    def start(self) -> None:
+        self.writer.start()
+        self.reader.start()
+
+    def stop(self) -> None:
+        self.writer.stop()
+        self.reader.stop()
+
+    async def create(self, body: TaskCreate, idempotency_key: str | None) -> Stored:
+        return await self.writer.submit((body, idempotency_key))
+
+    async def detail(self, task_id: int) -> TaskDetail:
+        return await self.reader.submit(task_id)
+
+    def _store(self, batch: list[Pending[TaskRequest, Stored]]) -> Sequence[Stored | BaseException]:
+        # Wait for SQLite's write lock no longer than the request that arrived first may still wait.
+        wait = self.lock_timeout - (time.monotonic() - batch[0].arrived)
+        try:
+            return service.store_tasks(self.db, [p.item for p in batch], self.settings, lock_timeout=max(wait, 0.001))
+        except DatabaseBusy as exc:
+            now = time.monotonic()
+            expired = [p for p in batch if now - p.arrived >= self.lock_timeout * 0.99]
+            if not expired:  # nobody has waited long enough yet: try again
+                return []
+            # The first requests of the batch are the oldest: they are answered, the others go back to the queue.
+            return [exc for _ in expired] if len(expired) < len(batch) else [exc] * len(batch)
+        except ServiceError:
+            raise  # pragma: no cover - store_tasks answers refusals per request
+        except Exception:
+            log.info("a batch of %d tasks failed; storing them one by one", len(batch), exc_info=True)
+            return [self._store_one(*p.item) for p in batch]
+
+    def _store_one(self, body: TaskCreate, idempotency_key: str | None) -> Stored | BaseException:
+        try:
+            return service.create_task(self.db, body, self.settings, idempotency_key)
+        except Exception as exc:
+            return exc
+
+    def _read(self, batch: list[Pending[int, TaskDetail]]) -> Sequence[TaskDetail | BaseException]:
+        return service.task_details(self.db, [p.item for p in batch])
+
+

@@ -1,0 +1,182 @@
+"""Task intake in batches: tasks that arrive together are stored in one transaction, each request is
+answered only once its task is committed, and a batch answers each request as a request alone would."""
+
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+from sqlalchemy import create_engine, event, func, select, text
+
+from api.errors import Conflict, Invalid, NotFound
+from api.models import TaskEventRow, TaskRow
+from api.schemas import TaskCreate, TaskDetail
+from api.services import tasks as service
+
+
+def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
+    """A list that grows by one for every commit of the intake's writer thread."""
+    commits: list[int] = []
+
+    @event.listens_for(state.db.engine, "commit")
+    def _count(_conn) -> None:  # type: ignore[no-untyped-def]
+        if threading.current_thread().name == "task-writer":
+            commits.append(1)
+
+    return commits
+
+
+def _block_task_inserts(state, db_url: str, seconds: float) -> threading.Thread:  # type: ignore[no-untyped-def]
+    """Another writer holding up inserts into `tasks` for `seconds` (SQLite's write lock; a table lock on PostgreSQL)."""
+    taken = threading.Event()
+
+    def hold() -> None:
+        with state.db.transaction() as s:
+            if not db_url.startswith("sqlite"):
+                s.execute(text("LOCK TABLE tasks IN EXCLUSIVE MODE"))
+            s.execute(text("SELECT 1"))
+            taken.set()
+            time.sleep(seconds)
+
+    t = threading.Thread(target=hold, daemon=True)
+    t.start()
+    assert taken.wait(5)
+    return t
+
+
+def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(client, make_fleet, db_url):
+    fleet = make_fleet(robots=1, humans=0)
+    state = client.app.state.warehouse
+    commits = _writer_commits(state)
+    observer = create_engine(db_url)  # another connection: sees only what is committed
+    n = 24
+
+    def post(i: int) -> tuple[int, bool, bool]:
+        r = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": i % 3, "goal": (i + 1) % 3, "priority": i % 2})
+        assert r.status_code == 201, r.text
+        task_id = r.json()["id"]
+        with observer.connect() as conn:  # the answer is in: the task and its `queued` event must be stored
+            stored = conn.scalar(select(TaskRow.desk).where(TaskRow.id == task_id)) == i % 3
+            event_stored = conn.scalar(select(func.count()).where(TaskEventRow.task_id == task_id, TaskEventRow.status == "queued")) == 1
+        return task_id, stored, event_stored
+
+    try:
+        holder = _block_task_inserts(state, db_url, 1.0)
+        with ThreadPoolExecutor(n) as pool:
+            results = list(pool.map(post, range(n)))
+        holder.join()
+    finally:
+        observer.dispose()
+    ids = [task_id for task_id, _, _ in results]
+    assert len(set(ids)) == n
+    assert all(stored and event_stored for _, stored, event_stored in results)
+    # The requests queued while the writer waited were stored by a few transactions, not one each.
+    assert 1 <= len(commits) <= n // 3, commits
+    details = [client.get(f"/tasks/{i}").json() for i in ids]
+    assert all(d["events"][0]["status"] == "queued" and d["events"][0]["note"] == "accepted" for d in details)
+
+
+def test_a_batch_answers_each_request_as_if_it_were_alone(client, make_fleet, settings, row_counts):
+    fleet = make_fleet(robots=1, humans=0)
+    state = client.app.state.warehouse
+    ok = TaskCreate(fleet_id=fleet["id"], desk=0, goal=1)
+    other = TaskCreate(fleet_id=fleet["id"], desk=1, goal=2)
+    before = row_counts()
+    results = service.store_tasks(state.db, [
+        (ok, "k1"),
+        (TaskCreate(fleet_id=9999, desk=0, goal=0), None),  # no such fleet
+        (TaskCreate(fleet_id=fleet["id"], desk=99, goal=0), None),  # no such desk
+        (ok, "k1"),  # the same key and body again, in the same transaction
+        (other, "k1"),  # the same key, another body
+        (other, None),
+    ], settings)
+    first, created = results[0]
+    assert created and first.status == "queued"
+    assert isinstance(results[1], NotFound) and results[1].field == "fleet_id"
+    assert isinstance(results[2], Invalid) and results[2].field == "desk" and "desk 99" in results[2].detail
+    assert results[3] == (first, False)
+    assert isinstance(results[4], Conflict) and results[4].field == "Idempotency-Key"
+    last, created = results[5]
+    assert created and last.id != first.id and (last.desk, last.goal) == (1, 2)
+    after = row_counts()
+    assert after["tasks"] == before["tasks"] + 2 and after["task_events"] == before["task_events"] + 2
+    # And through HTTP the key keeps its meaning: the first task (200), or 409 for another body.
+    again = client.post("/tasks", json=ok.model_dump(), headers={"Idempotency-Key": "k1"})
+    assert again.status_code == 200 and again.json()["id"] == first.id
+    assert client.post("/tasks", json=other.model_dump(), headers={"Idempotency-Key": "k1"}).status_code == 409
+
+
+def test_a_failing_batch_is_stored_request_by_request(client, make_fleet, monkeypatch):
+    """A batch that ends in an error (here: a constraint another process could break meanwhile) is
+    rolled back whole and stored again one request at a time: each gets its own answer."""
+    fleet = make_fleet(robots=1, humans=0)
+    state = client.app.state.warehouse
+    real = service.store_tasks
+    failed: list[int] = []
+
+    def store_tasks(db, requests, settings, lock_timeout=None):  # type: ignore[no-untyped-def]
+        if len(requests) > 1:
+            failed.append(len(requests))
+            raise RuntimeError("a batch that cannot be stored")
+        return real(db, requests, settings, lock_timeout)
+
+    monkeypatch.setattr(service, "store_tasks", store_tasks)
+    holder = _block_task_inserts(state, str(state.db.url), 0.5)
+    bodies = [{"fleet_id": fleet["id"], "desk": i % 3, "goal": 0} for i in range(8)] + [{"fleet_id": 4242, "desk": 0, "goal": 0}]
+    with ThreadPoolExecutor(len(bodies)) as pool:
+        answers = list(pool.map(lambda b: client.post("/tasks", json=b), bodies))
+    holder.join()
+    assert failed, "the requests were never stored together"
+    assert [a.status_code for a in answers] == [201] * 8 + [404]
+    assert answers[-1].json()["field"] == "fleet_id"
+    assert len({a.json()["id"] for a in answers[:8]}) == 8
+
+
+def test_reads_of_one_batch_each_get_their_task(client, make_fleet):
+    fleet = make_fleet(robots=1, humans=0)
+    state = client.app.state.warehouse
+    ids = [client.post("/tasks", json={"fleet_id": fleet["id"], "desk": i, "goal": 0}).json()["id"] for i in range(3)]
+    found = service.task_details(state.db, [ids[2], 2**31 - 1, ids[0], ids[2]])
+    assert isinstance(found[0], TaskDetail) and found[0].id == ids[2] and found[0].desk == 2
+    assert isinstance(found[1], NotFound) and found[1].field == "task_id"
+    assert found[2].id == ids[0] and found[3] == found[0]
+    assert [e.status for e in found[0].events] == ["queued", *[e.status for e in found[0].events[1:]]]
+    with ThreadPoolExecutor(8) as pool:
+        answers = list(pool.map(lambda i: client.get(f"/tasks/{i}"), [*ids, 2**31 - 1] * 2))
+    assert [a.status_code for a in answers] == [200, 200, 200, 404] * 2
+    assert [a.json().get("id") for a in answers[:3]] == ids
+
+
+def test_a_request_waits_for_the_write_lock_no_longer_than_the_timeout_from_its_arrival(db_url, policy_bytes):
+    """SQLite: requests that queue behind a batch waiting for the write lock are refused (503) once
+    they have waited the lock timeout themselves, not the writer's wait plus theirs."""
+    if not db_url.startswith("sqlite"):
+        pytest.skip("the in-process write lock exists on SQLite only")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from fastapi.testclient import TestClient
+
+    from api.app import create_app
+    from api.settings import Settings
+
+    settings = Settings(database_url=db_url, tick_rate_hz=0.0, environment="test", db_lock_timeout_seconds=0.6)
+    with TestClient(create_app(settings)) as client:
+        policy = client.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()
+        fleet = client.post("/fleets", json={"policy_id": policy["id"], "robots": 1, "humans": 0, "tick_rate_hz": 0}).json()
+        state = client.app.state.warehouse
+        holder = _block_task_inserts(state, db_url, 3.0)
+
+        def post(delay: float) -> tuple[int, float]:
+            time.sleep(delay)
+            started = time.monotonic()
+            r = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1})
+            return r.status_code, time.monotonic() - started
+
+        with ThreadPoolExecutor(3) as pool:
+            answers = list(pool.map(post, [0.0, 0.3, 0.45]))
+        holder.join()
+        assert [status for status, _ in answers] == [503] * 3
+        assert all(waited < 1.2 for _, waited in answers), answers  # 0.6 s each, not 1.2 s or more
+        assert client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1}).status_code == 201
