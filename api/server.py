@@ -64,7 +64,11 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
 def listen_socket(host: str, port: int) -> socket.socket:
     """A TCP socket bound to host:port and listening, or SystemExit with one line saying why not."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    # IPPROTO_TCP, not the default 0: asyncio turns Nagle's algorithm off (TCP_NODELAY) only on the connections
+    # of a socket that says it is TCP. With it on, the body of an answer, written after its headers, waited for
+    # the client's delayed ACK: 40 ms added to every request.
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     # As uvicorn does: a restarted service may reuse a port whose old connections linger in TIME_WAIT.
     # (On Linux this never lets two processes listen on one port.)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

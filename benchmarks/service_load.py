@@ -1,20 +1,23 @@
 """A bounded load on loopback: POST /tasks and GET /tasks/{id} against the service in a uvicorn subprocess.
 
-    .venv/bin/python benchmarks/service_load.py [--clients 20] [--requests 5000] [--databases sqlite,postgresql]
+    .venv/bin/python benchmarks/service_load.py [--clients 20] [--requests 5000] [--rounds 5] [--databases sqlite,postgresql] [--client raw|httpx]
     .venv/bin/python benchmarks/service_load.py --database-url postgresql+psycopg://...   # an existing, empty database
 
 For each database (by default a temporary SQLite file, then a throwaway
 PostgreSQL cluster started here, as the API tests do), starts the service on
 a free 127.0.0.1 port, uploads a tiny policy, creates one fleet (ticking at
 10 Hz while the load runs, so dispatch writes compete with the API the way
-they do in use), then `--clients` concurrent httpx.AsyncClient loops send
-`--requests` requests in total: each POSTs a task and GETs it back. Right
+they do in use), then `--clients` concurrent keep-alive connections send `--requests`
+requests in total: each POSTs a task and GETs it back. The client is a lean
+HTTP/1.1 loop on asyncio streams (`--client httpx` uses httpx.AsyncClient,
+which costs about twice the bare server's CPU per request: on a small
+machine the load generator then takes most of the CPU the servers need). Right
 before it, the same number of requests hits a bare FastAPI app with one
 trivial endpoint in its own uvicorn subprocess: the ceiling that the
 framework and server alone allow on this machine at that moment. Prints
 requests/s, p50/p99 latency (all requests, and POST /tasks alone), the
 server process's CPU time per request (less its CPU time when idle, measured
-for 3 s first), the ratios to the bare app, and the
+for 3 s first) beside the client's, the ratios to the bare app, and the
 fleet's tick rate during the load. The bare and service loads alternate in
 `--rounds` rounds, so that a busy moment of a shared machine falls on both;
 CPU per request is the steadiest figure when the machine is shared.
@@ -25,6 +28,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
+import json
 import os
 import statistics
 import subprocess
@@ -34,6 +39,7 @@ import textwrap
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import httpx
 
@@ -66,55 +72,120 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[k]
 
 
+class RawConnection:
+    """One keep-alive HTTP/1.1 connection over asyncio streams, for JSON requests and answers.
+
+    The load generator shares the machine with the servers it measures: httpx costs about twice a
+    bare FastAPI server's CPU per request, so with it the client, not the servers, takes most of the
+    CPU. This costs a fraction of that. Answers must carry a Content-Length (every answer here does).
+    """
+
+    def __init__(self, url: str) -> None:
+        parts = urlsplit(url)
+        self.host, self.port = parts.hostname or "127.0.0.1", parts.port or 80
+        self._host_header = f"Host: {self.host}:{self.port}\r\n".encode()
+        self._reader: asyncio.StreamReader | None = None
+        self._writer: asyncio.StreamWriter | None = None
+
+    async def __aenter__(self) -> RawConnection:
+        self._reader, self._writer = await asyncio.open_connection(self.host, self.port)
+        return self
+
+    async def __aexit__(self, *_exc: object) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            with contextlib.suppress(OSError):
+                await self._writer.wait_closed()
+
+    async def request(self, method: str, path: str, body: bytes | None = None) -> tuple[int, bytes]:
+        assert self._reader is not None and self._writer is not None
+        head = f"{method} {path} HTTP/1.1\r\n".encode() + self._host_header
+        if body is not None:
+            head += b"Content-Type: application/json\r\nContent-Length: " + str(len(body)).encode() + b"\r\n"
+        self._writer.write(head + b"\r\n" + (body or b""))
+        header = await self._reader.readuntil(b"\r\n\r\n")
+        status, length = int(header[9:12]), None
+        for line in header.split(b"\r\n")[1:]:
+            name, _, value = line.partition(b":")
+            name = name.strip().lower()
+            if name == b"content-length":
+                length = int(value)
+            elif name == b"transfer-encoding":
+                raise RuntimeError(f"{method} {path}: a chunked answer (this client reads Content-Length bodies only)")
+        if length is None:
+            raise RuntimeError(f"{method} {path}: an answer without Content-Length")
+        return status, await self._reader.readexactly(length)
+
+
+class HttpxConnection:
+    """The same requests through httpx.AsyncClient (`--client httpx`): what a Python client costs."""
+
+    def __init__(self, url: str) -> None:
+        self._client = httpx.AsyncClient(base_url=url, timeout=30.0, limits=httpx.Limits(max_connections=1))
+
+    async def __aenter__(self) -> HttpxConnection:
+        await self._client.__aenter__()
+        return self
+
+    async def __aexit__(self, *_exc: object) -> None:
+        await self._client.__aexit__(None, None, None)
+
+    async def request(self, method: str, path: str, body: bytes | None = None) -> tuple[int, bytes]:
+        headers = {"Content-Type": "application/json"} if body is not None else None
+        r = await self._client.request(method, path, content=body, headers=headers)
+        return r.status_code, r.content
+
+
+CLIENTS = {"raw": RawConnection, "httpx": HttpxConnection}
+
+
 async def _load(
     url: str, clients: int, requests: int, make_pair: str, fleet_id: int | None, deadline_s: float, posts: list[float] | None = None,
+    client: str = "raw",
 ) -> tuple[float, list[float], int]:
     """Run `requests` requests from `clients` workers; returns (seconds, latencies, errors); POST latencies also go to `posts`."""
     latencies: list[float] = []
     posts = posts if posts is not None else []
     errors = 0
     remaining = requests
-    lock = asyncio.Lock()
     deadline = time.monotonic() + deadline_s
+    connection = CLIENTS[client]
 
-    async def take(n: int) -> int:
+    def take(n: int) -> bool:  # one event loop: no lock needed between the check and the update
         nonlocal remaining
-        async with lock:
-            got = min(n, remaining)
-            remaining -= got
-            return got
+        if remaining < n:
+            return False
+        remaining -= n
+        return True
 
     async def worker(i: int) -> None:
         nonlocal errors
-        async with httpx.AsyncClient(base_url=url, timeout=30.0, limits=httpx.Limits(max_connections=1)) as http:
+        async with connection(url) as http:
             seq = 0
-            while time.monotonic() < deadline:
+            while time.monotonic() < deadline and take(2):
                 if make_pair == "tasks":
-                    if await take(2) < 2:
-                        return
+                    body = json.dumps({"fleet_id": fleet_id, "desk": seq % 3, "goal": (seq + i) % 3, "priority": seq % 2}).encode()
                     t0 = time.perf_counter()
-                    r = await http.post("/tasks", json={"fleet_id": fleet_id, "desk": seq % 3, "goal": (seq + i) % 3, "priority": seq % 2})
+                    status, answer = await http.request("POST", "/tasks", body)
                     latencies.append(time.perf_counter() - t0)
                     posts.append(latencies[-1])
-                    if r.status_code != 201:
+                    if status != 201:
                         errors += 1
                         continue
                     t0 = time.perf_counter()
-                    g = await http.get(f"/tasks/{r.json()['id']}")
+                    status, _ = await http.request("GET", f"/tasks/{json.loads(answer)['id']}")
                     latencies.append(time.perf_counter() - t0)
-                    errors += g.status_code != 200
+                    errors += status != 200
                 else:
-                    if await take(2) < 2:
-                        return
                     t0 = time.perf_counter()
-                    r = await http.post("/echo", json={"seq": seq})
+                    status, _ = await http.request("POST", "/echo", json.dumps({"seq": seq}).encode())
                     latencies.append(time.perf_counter() - t0)
                     posts.append(latencies[-1])
-                    errors += r.status_code != 200
+                    errors += status != 200
                     t0 = time.perf_counter()
-                    g = await http.get("/healthz")
+                    status, _ = await http.request("GET", "/healthz")
                     latencies.append(time.perf_counter() - t0)
-                    errors += g.status_code != 200
+                    errors += status != 200
                 seq += 1
 
     started = time.perf_counter()
@@ -132,6 +203,7 @@ def _cpu_seconds(pid: int) -> float:
 class _Tally:
     seconds: float = 0.0
     cpu: float = 0.0
+    client_cpu: float = 0.0
     errors: int = 0
     latencies: list[float] = field(default_factory=list)
     posts: list[float] = field(default_factory=list)
@@ -140,7 +212,7 @@ class _Tally:
         n = len(self.latencies)
         print(f"  {name:<40} {n:>6} req {n / self.seconds:>7.0f} req/s  p50 {1000 * statistics.median(self.latencies):6.1f} ms  "
               f"p99 {1000 * _percentile(self.latencies, 0.99):6.1f} ms | POST p50 {1000 * statistics.median(self.posts):6.1f} ms  "
-              f"p99 {1000 * _percentile(self.posts, 0.99):6.1f} ms | server CPU {1000 * self.cpu / n:5.2f} ms/req  errors {self.errors}")
+              f"p99 {1000 * _percentile(self.posts, 0.99):6.1f} ms | server CPU {1000 * self.cpu / n:5.2f} ms/req  (client {1000 * self.client_cpu / n:4.2f})  errors {self.errors}")
         return n / self.seconds
 
 
@@ -160,12 +232,13 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
         with httpx.Client(base_url=server.url, timeout=30) as http:
             pid = http.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()["id"]
             fleet = http.post("/fleets", json={"policy_id": pid, "robots": 3, "humans": 2, "tick_rate_hz": 10}).json()
-        print(f"{label}: {args.clients} concurrent clients, {args.requests} requests per target in {args.rounds} alternating rounds, loopback")
+        print(f"{label}: {args.clients} concurrent clients ({args.client}), {args.requests} requests per target in {args.rounds} alternating "
+              f"rounds, loopback; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         targets = {"bare": (bare[0], bare[1]), "tasks": (server.url, server.process.pid)}
         tallies = {kind: _Tally() for kind in targets}
         ticks = 0
         for kind, (url, _) in targets.items():  # warm-up
-            asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60))
+            asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60, client=args.client))
         idle_rate = {}  # CPU seconds per second without requests (the fleet ticking, the lease supervisor), left out below
         for kind, (_, target_pid) in targets.items():
             cpu0, t0 = _cpu_seconds(target_pid), time.monotonic()
@@ -177,9 +250,11 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
                 with httpx.Client(base_url=server.url, timeout=30) as http:
                     tick0 = http.get(f"/fleets/{fleet['id']}").json()["tick"]
                 tally = tallies[kind]
-                cpu0 = _cpu_seconds(target_pid)
-                seconds, lat, errors = asyncio.run(_load(url, args.clients, per_round, kind, fleet["id"], args.time_limit, tally.posts))
+                cpu0, client_cpu0 = _cpu_seconds(target_pid), time.process_time()
+                seconds, lat, errors = asyncio.run(
+                    _load(url, args.clients, per_round, kind, fleet["id"], args.time_limit, tally.posts, client=args.client))
                 tally.cpu += max(0.0, _cpu_seconds(target_pid) - cpu0 - idle_rate[kind] * seconds)
+                tally.client_cpu += time.process_time() - client_cpu0
                 tally.seconds += seconds
                 tally.latencies += lat
                 tally.errors += errors
@@ -205,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--database-url", default=None, help="instead of --databases: one existing, empty database")
     parser.add_argument("--time-limit", type=float, default=300.0, help="seconds per phase at most")
     parser.add_argument("--rounds", type=int, default=5, help="bare and service loads alternate this many times (the machine's noise hits both)")
+    parser.add_argument("--client", choices=sorted(CLIENTS), default="raw",
+                        help="raw: a lean HTTP/1.1 client on asyncio streams (default); httpx: httpx.AsyncClient, which costs more CPU "
+                             "per request than the bare server")
     args = parser.parse_args(argv)
 
     from throwaway_pg import throwaway_postgres  # beside this script

@@ -180,3 +180,38 @@ def test_a_request_waits_for_the_write_lock_no_longer_than_the_timeout_from_its_
         assert [status for status, _ in answers] == [503] * 3
         assert all(waited < 1.2 for _, waited in answers), answers  # 0.6 s each, not 1.2 s or more
         assert client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1}).status_code == 201
+
+
+def test_served_connections_send_without_waiting_for_acks():
+    """The served socket is TCP with Nagle's algorithm off on every connection: an answer's body, written
+    after its headers, goes out at once instead of waiting for the client's delayed ACK (40 ms on Linux)."""
+    import asyncio
+    import socket
+
+    from api.server import listen_socket
+
+    sock = listen_socket("127.0.0.1", 0)
+    try:
+        assert sock.proto == socket.IPPROTO_TCP
+        port = sock.getsockname()[1]
+
+        async def served_nodelay() -> int:
+            flags: list[int] = []
+
+            async def on_connect(_reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+                flags.append(writer.get_extra_info("socket").getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY))
+                writer.close()
+
+            server = await asyncio.start_server(on_connect, sock=sock)
+            async with server:
+                _, writer = await asyncio.open_connection("127.0.0.1", port)
+                for _ in range(100):
+                    if flags:
+                        break
+                    await asyncio.sleep(0.02)
+                writer.close()
+            return flags[0]
+
+        assert asyncio.run(served_nodelay()) != 0
+    finally:
+        sock.close()
