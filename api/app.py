@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import logging
+import threading
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -116,6 +118,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         supervisor.pass_once()  # take back what was live before a restart, before serving
         supervisor.start()
         metrics.watch(db, fleets)
+        if getattr(app.state, "freeze_gc", False):
+            freeze_long_lived_objects()
+            # The first tick of a fleet loads numba's compiled kernels: tens of thousands of objects more.
+            fleets.after_first_tick = _freeze_once_after_first_tick
         url = getattr(app.state, "public_url", None)
         if url is not None:
             log.info("ready: dashboard %s/ · API docs %s/docs (ReDoc %s/redoc) · metrics %s/metrics", url, url, url, url)
@@ -172,6 +178,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.openapi = openapi  # type: ignore[method-assign]
     return app
+
+
+def freeze_long_lived_objects() -> None:
+    """Move every object alive now (modules, the app, numba's and Alembic's state: hundreds of thousands)
+    out of the garbage collector's sight. A full collection walks them all, holding the GIL meanwhile:
+    100 to 200 ms here during which no request was answered, the tail of the intake's latency. This is
+    CPython's `gc.freeze`, for long-lived processes; frozen objects are still freed by reference counting,
+    only reference cycles among them stay. The serving process does it (`api.server.serve`), after start-up
+    and after the first tick of its first fleet; not every app: a test process creates and drops hundreds.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+_first_tick_frozen = threading.Event()
+
+
+def _freeze_once_after_first_tick() -> None:
+    if not _first_tick_frozen.is_set():
+        _first_tick_frozen.set()
+        freeze_long_lived_objects()
 
 
 def _operation_id(route: APIRoute) -> str:

@@ -124,6 +124,10 @@ class Database:
         self.read_engine = self.engine.execution_options(**read_options)
         """The engine of read-only transactions (one snapshot each; on SQLite they never take the write lock)."""
         self._read = sessionmaker(bind=self.read_engine, expire_on_commit=False)
+        # On PostgreSQL a single statement sees one snapshot in any isolation level; in autocommit it costs
+        # no BEGIN and no ROLLBACK round trip. SQLite's read transactions cost no round trip at all.
+        self.statement_engine = self.read_engine if is_sqlite(url) else self.engine.execution_options(isolation_level="AUTOCOMMIT")
+        """The engine of reads made of one statement."""
 
     def session(self, *, read_only: bool = False) -> Session:
         return (self._read if read_only else self._write)()

@@ -53,6 +53,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
             f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
         app = create_app(settings)
         app.state.public_url = url
+        app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects
         # h11 refuses (400) a request whose headers exceed this before the app sees it; leave room for the app's own 413.
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio",
                                 h11_max_incomplete_event_size=settings.max_header_bytes + 64 * 1024)

@@ -29,6 +29,7 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
@@ -193,6 +194,7 @@ class FleetRuntime(threading.Thread):
         self._next_snapshot = 0.0
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
+        self.after_first_tick: Callable[[], None] | None = None
 
     # ------------------------------------------------------------ metrics
     def tick_stats(self, now: float | None = None) -> TickStats:
@@ -361,6 +363,9 @@ class FleetRuntime(threading.Thread):
                 continue
             finished = time.monotonic()
             self._tick_times.append(finished)
+            if self.after_first_tick is not None:
+                hook, self.after_first_tick = self.after_first_tick, None
+                hook()
             if self.metrics is not None:
                 self.metrics.tick_seconds.observe(finished - started)
             if period > 0:
@@ -584,6 +589,8 @@ class FleetManager:
         self.cache = PolicyCache()
         self._runtimes: dict[int, FleetRuntime] = {}
         self._lock = threading.Lock()
+        self.after_first_tick: Callable[[], None] | None = None
+        """Called by each fleet's thread once, after its first tick (the serving process freezes its heap then)."""
 
     def start(self, fleet_id: int) -> FleetRuntime:
         """This process's thread of the fleet: the running one, or a new one.
@@ -598,6 +605,7 @@ class FleetManager:
             if rt is not None and rt.is_alive():
                 return rt
             rt = FleetRuntime(self.db, fleet_id, self.settings, self.owner, self.cache, self.metrics)
+            rt.after_first_tick = self.after_first_tick
             self._runtimes[fleet_id] = rt
             rt.start()
         return rt

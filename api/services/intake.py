@@ -1,5 +1,6 @@
-"""Task intake in batches: one writer thread stores the tasks that arrive together in one transaction
-(a group commit), one reader thread answers the task reads that arrive together from one snapshot.
+"""Task intake in batches: a writer thread stores the tasks that arrive together in one transaction
+(a group commit), a reader thread answers the task reads that arrive together from one snapshot (on
+PostgreSQL a few of each, so that their round trips to the server overlap).
 
 `POST /tasks` and `GET /tasks/{id}` are the service's hot path. Handing each of them to the request
 threadpool costs two thread hops (the route, then FastAPI's response validation), and twenty threads
@@ -37,6 +38,8 @@ log = logging.getLogger("api.intake")
 
 MAX_BATCH = 128
 """Requests stored (or read) in one transaction at most."""
+POSTGRESQL_WRITERS, POSTGRESQL_READERS = 3, 2
+"""Threads (each with its own connection at a time) that store and read tasks on PostgreSQL; one each on SQLite."""
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -59,25 +62,30 @@ class BatchWorker(Generic[Item, Result]):
     requests out of its answer (it returns fewer) to have them queued again at the front.
     """
 
-    def __init__(self, name: str, run_batch: Callable[[list[Pending[Item, Result]]], Sequence[Result | BaseException]]) -> None:
+    def __init__(
+        self, name: str, run_batch: Callable[[list[Pending[Item, Result]]], Sequence[Result | BaseException]], threads: int = 1,
+    ) -> None:
         self.name = name
         self._run_batch = run_batch
         self._queue: deque[Pending[Item, Result]] = deque()
         self._ready = threading.Condition(threading.Lock())
-        self._idle = False
+        self._idle = 0  # threads waiting for work and not yet woken
         self._stopping = False
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._threads = [threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True) for i in range(threads)]
 
     def start(self) -> None:
-        self._thread.start()
+        for thread in self._threads:
+            thread.start()
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Answer what is queued, then end the thread."""
+        """Answer what is queued, then end the threads."""
         with self._ready:
             self._stopping = True
-            self._ready.notify()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
+            self._ready.notify_all()
+        deadline = time.monotonic() + timeout
+        for thread in self._threads:
+            if thread.is_alive():
+                thread.join(max(0.0, deadline - time.monotonic()))
 
     async def submit(self, item: Item) -> Result:
         """Queue `item` and wait for its result (raised if it is an exception)."""
@@ -87,8 +95,8 @@ class BatchWorker(Generic[Item, Result]):
             if self._stopping:
                 raise RuntimeError(f"{self.name} has stopped")
             self._queue.append(pending)
-            if self._idle:  # a busy worker takes it with its next batch: no wake-up needed
-                self._idle = False
+            if self._idle:  # else a busy thread takes it with its next batch: no wake-up needed
+                self._idle -= 1
                 self._ready.notify()
         return await pending.future
 
@@ -98,7 +106,7 @@ class BatchWorker(Generic[Item, Result]):
                 while not self._queue:
                     if self._stopping:
                         return
-                    self._idle = True
+                    self._idle += 1
                     self._ready.wait()
                 batch = [self._queue.popleft() for _ in range(min(MAX_BATCH, len(self._queue)))]
             try:
@@ -143,8 +151,10 @@ class TaskIntake:
         self.db = db
         self.settings = settings
         self.lock_timeout = settings.db_lock_timeout_seconds
-        self.writer: BatchWorker[TaskRequest, Stored] = BatchWorker("task-writer", self._store)
-        self.reader: BatchWorker[int, TaskDetail] = BatchWorker("task-reader", self._read)
+        # SQLite has one writer at a time anyway; PostgreSQL overlaps the round trips and commits of a few.
+        writers, readers = (1, 1) if db.engine.dialect.name == "sqlite" else (POSTGRESQL_WRITERS, POSTGRESQL_READERS)
+        self.writer: BatchWorker[TaskRequest, Stored] = BatchWorker("task-writer", self._store, writers)
+        self.reader: BatchWorker[int, TaskDetail] = BatchWorker("task-reader", self._read, readers)
 
     def start(self) -> None:
         self.writer.start()

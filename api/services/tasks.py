@@ -33,23 +33,28 @@ MAX_PAGE = 500
 # The intake statements, built once (each request only binds its values; the compiled form is cached).
 _STORED_COLUMNS = ["desk", "goal", "priority", "status", "attempts", "max_attempts", "idempotency_key", "request_hash",
                    "created_at", "updated_at"]
-_INSERT_TASK = (
-    insert(TaskRow)
-    .from_select(
-        [*_STORED_COLUMNS, "fleet_id"],
-        select(*(bindparam(c, type_=TaskRow.__table__.c[c].type).label(c) for c in _STORED_COLUMNS), FleetRow.id)
-        .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
-        .where(FleetRow.id == bindparam("fleet_id"), LayoutRow.n_desks > bindparam("desk"), LayoutRow.n_goals > bindparam("goal")),
-    )
-    .returning(TaskRow.id)
+_TASK_IF_VALID = insert(TaskRow).from_select(
+    [*_STORED_COLUMNS, "fleet_id"],
+    select(*(bindparam(c, type_=TaskRow.__table__.c[c].type).label(c) for c in _STORED_COLUMNS), FleetRow.id)
+    .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
+    .where(FleetRow.id == bindparam("fleet_id"), LayoutRow.n_desks > bindparam("desk"), LayoutRow.n_goals > bindparam("goal")),
 )
 """Stores the task only if its fleet exists and the desk and goal are on the fleet's layout."""
+_INSERT_TASK = _TASK_IF_VALID.returning(TaskRow.id)
 _INSERT_QUEUED_EVENT = insert(TaskEventRow).from_select(
     ["task_id", "status", "tick", "note", "at"],
     select(bindparam("task_id", type_=Integer), literal(QUEUED), FleetRow.tick, literal("accepted"), bindparam("at", type_=UtcDateTime()))
     .where(FleetRow.id == bindparam("fleet_id")),
 )
 """The `queued` event at the fleet's tick."""
+_STORED_TASK = _TASK_IF_VALID.returning(TaskRow.id, TaskRow.fleet_id).cte("stored_task")
+_INSERT_TASK_AND_EVENT = insert(TaskEventRow).from_select(
+    ["task_id", "status", "tick", "note", "at"],
+    select(_STORED_TASK.c.id, literal(QUEUED), FleetRow.tick, literal("accepted"), bindparam("at", type_=UtcDateTime()))
+    .select_from(_STORED_TASK)
+    .join(FleetRow, FleetRow.id == _STORED_TASK.c.fleet_id),
+).returning(TaskEventRow.task_id)
+"""Both in one statement (PostgreSQL: an INSERT in a WITH clause), so one round trip to the server."""
 
 
 def _request_hash(body: TaskCreate) -> str:
@@ -129,10 +134,15 @@ def _store(conn: Connection, body: TaskCreate, key: str | None, settings: Settin
         "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": key, "request_hash": digest,
         "created_at": now, "updated_at": now,
     }
-    task_id = conn.scalar(_INSERT_TASK, values)
-    if task_id is None:
-        return None
-    conn.execute(_INSERT_QUEUED_EVENT, {"task_id": task_id, "fleet_id": body.fleet_id, "at": now})
+    if conn.dialect.name == "postgresql":
+        task_id = conn.scalar(_INSERT_TASK_AND_EVENT, {**values, "at": now})
+        if task_id is None:
+            return None
+    else:
+        task_id = conn.scalar(_INSERT_TASK, values)
+        if task_id is None:
+            return None
+        conn.execute(_INSERT_QUEUED_EVENT, {"task_id": task_id, "fleet_id": body.fleet_id, "at": now})
     return TaskOut.model_validate({"id": task_id, "robot_id": None, "robot_index": None, "error": None, "finished_at": None, **values}), True
 
 
@@ -178,22 +188,28 @@ def get_task_row(session: Session, task_id: int) -> TaskRow:
 _TASK_COLUMNS = [TaskRow.__table__.c[name] for name in TaskOut.model_fields]
 _EVENT_COLUMNS = [TaskEventRow.__table__.c[name] for name in TaskEventOut.model_fields]
 _BY_KEY = select(*_TASK_COLUMNS, TaskRow.request_hash).where(TaskRow.idempotency_key == bindparam("key"))
-_TASKS_BY_ID = select(*_TASK_COLUMNS).where(TaskRow.id.in_(bindparam("ids", expanding=True)))
-_EVENTS_BY_TASK = (
-    select(TaskEventRow.task_id, *_EVENT_COLUMNS).where(TaskEventRow.task_id.in_(bindparam("ids", expanding=True))).order_by(TaskEventRow.id)
+_EVENT_LABELS = {name: f"event_{name}" for name in TaskEventOut.model_fields}
+_DETAILS = (
+    select(*_TASK_COLUMNS, *(c.label(_EVENT_LABELS[c.name]) for c in _EVENT_COLUMNS), TaskEventRow.id.label("event_id"))
+    .outerjoin(TaskEventRow, TaskEventRow.task_id == TaskRow.id)
+    .where(TaskRow.id.in_(bindparam("ids", expanding=True)))
+    .order_by(TaskRow.id, TaskEventRow.id)
 )
+"""Tasks and their events in one statement (one row per event): one snapshot on every database, in any isolation."""
 
 
 def task_details(db: Database, task_ids: list[int]) -> list[TaskDetail | NotFound]:
-    """Each task with its events (or NotFound), all read from one snapshot with two plain SELECTs (no ORM
-    objects: this is on the intake path)."""
-    wanted = list(dict.fromkeys(task_ids))
-    with db.read_engine.connect() as conn, conn.begin():
-        tasks = {row["id"]: dict(row) for row in conn.execute(_TASKS_BY_ID, {"ids": wanted}).mappings()}
-        events: dict[int, list[dict[str, Any]]] = {task_id: [] for task_id in tasks}
-        for row in conn.execute(_EVENTS_BY_TASK, {"ids": list(tasks)}).mappings() if tasks else ():
-            events[row["task_id"]].append(dict(row))
-    details = {task_id: TaskDetail.model_validate({**task, "events": events[task_id]}) for task_id, task in tasks.items()}
+    """Each task with its events (or NotFound), read by one plain SELECT (no ORM objects: this is on the
+    intake path), so from one snapshot; on PostgreSQL outside a transaction (one round trip, no BEGIN)."""
+    tasks: dict[int, dict[str, Any]] = {}
+    with db.statement_engine.connect() as conn:
+        for row in conn.execute(_DETAILS, {"ids": list(dict.fromkeys(task_ids))}).mappings():
+            task = tasks.get(row["id"])
+            if task is None:
+                task = tasks[row["id"]] = {name: row[name] for name in TaskOut.model_fields} | {"events": []}
+            if row["event_id"] is not None:
+                task["events"].append({name: row[label] for name, label in _EVENT_LABELS.items()})
+    details = {task_id: TaskDetail.model_validate(task) for task_id, task in tasks.items()}
     return [details.get(task_id) or NotFound(f"no task with id {task_id}", field="task_id") for task_id in task_ids]
 
 

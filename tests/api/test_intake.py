@@ -20,7 +20,7 @@ def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
 
     @event.listens_for(state.db.engine, "commit")
     def _count(_conn) -> None:  # type: ignore[no-untyped-def]
-        if threading.current_thread().name == "task-writer":
+        if threading.current_thread().name.startswith("task-writer"):
             commits.append(1)
 
     return commits
@@ -215,3 +215,34 @@ def test_served_connections_send_without_waiting_for_acks():
         assert asyncio.run(served_nodelay()) != 0
     finally:
         sock.close()
+
+
+def test_the_serving_process_freezes_its_long_lived_heap(settings, policy_bytes, wait_until):
+    """A full garbage collection walks every tracked object with the GIL held (100-200 ms of no answers
+    with the start-up heap and numba's kernels); the serving process freezes them after start-up and
+    after a fleet's first tick, so that collections only walk what came later."""
+    import gc
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from fastapi.testclient import TestClient
+
+    from api import app as app_module
+
+    app = app_module.create_app(settings)
+    app.state.freeze_gc = True  # what api.server.serve sets
+    gc.unfreeze()
+    app_module._first_tick_frozen.clear()
+    try:
+        with TestClient(app) as client:
+            after_start = gc.get_freeze_count()
+            assert after_start > 10_000
+            policy = client.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()
+            fleet = client.post("/fleets", json={"policy_id": policy["id"], "robots": 1, "humans": 0, "tick_rate_hz": 0}).json()
+            wait_until(lambda: client.get(f"/fleets/{fleet['id']}").json()["tick"] > 0, timeout=30)
+            wait_until(app_module._first_tick_frozen.is_set, timeout=30)
+            assert gc.get_freeze_count() > after_start
+    finally:
+        gc.unfreeze()
+        app_module._first_tick_frozen.clear()
