@@ -236,7 +236,7 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
               f"rounds, loopback; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         targets = {"bare": (bare[0], bare[1]), "tasks": (server.url, server.process.pid)}
         tallies = {kind: _Tally() for kind in targets}
-        ticks = 0
+        ticks, tick_seconds = 0, 0.0
         for kind, (url, _) in targets.items():  # warm-up
             asyncio.run(_load(url, args.clients, min(200, args.requests), kind, fleet["id"], 60, client=args.client))
         idle_rate = {}  # CPU seconds per second without requests (the fleet ticking, the lease supervisor), left out below
@@ -249,6 +249,7 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
             for kind, (url, target_pid) in targets.items():
                 with httpx.Client(base_url=server.url, timeout=30) as http:
                     tick0 = http.get(f"/fleets/{fleet['id']}").json()["tick"]
+                tick_started = time.monotonic()
                 tally = tallies[kind]
                 cpu0, client_cpu0 = _cpu_seconds(target_pid), time.process_time()
                 seconds, lat, errors = asyncio.run(
@@ -262,11 +263,12 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
                     detail = http.get(f"/fleets/{fleet['id']}").json()
                 if kind == "tasks":
                     ticks += detail["tick"] - tick0
+                    tick_seconds += time.monotonic() - tick_started
         rate_bare = tallies["bare"].report("bare FastAPI (POST /echo + GET /healthz)")
         rate_service = tallies["tasks"].report("service (POST /tasks + GET /tasks/{id})")
         cpu_ratio = (tallies["bare"].cpu / len(tallies["bare"].latencies)) / (tallies["tasks"].cpu / len(tallies["tasks"].latencies))
         print(f"  service / bare: throughput {rate_service / rate_bare:.2f}x, CPU per request {1 / cpu_ratio:.2f}x (so at most "
-              f"{cpu_ratio:.2f}x the bare rate when CPU-bound); the fleet ticked at {ticks / tallies['tasks'].seconds:.1f} ticks/s "
+              f"{cpu_ratio:.2f}x the bare rate when CPU-bound); the fleet ticked at {ticks / tick_seconds:.1f} ticks/s "
               f"(rate 10) during the service load; tasks now {detail['totals']['tasks']}, collisions {detail['collisions']}")
     finally:
         server.stop()

@@ -14,7 +14,7 @@ import logging
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, update
+from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -89,22 +89,26 @@ def store_tasks(
 
     A result is (task, created) or the ServiceError that refuses the request (404, 409, 422). Each
     task is two statements: an INSERT … SELECT that stores it only if its fleet exists and the desk
-    and goal are on the fleet's layout, and the `queued` event at the fleet's tick. A repeated
+    and goal are on the fleet's layout, and the `queued` event at the fleet's tick (on PostgreSQL one
+    statement, and for a batch without Idempotency-Keys one statement for all). A repeated
     Idempotency-Key (also one repeated within `requests`) answers the first task. Raises what ends
     the whole transaction (DatabaseBusy past `lock_timeout` on SQLite, an IntegrityError when another
     process stored the same key meanwhile): nothing of it is stored then.
     """
     results: list[tuple[TaskOut, bool] | ServiceError | None] = []
     now = utcnow()
-    with db.engine.connect() as conn:
-        if lock_timeout is not None:
-            conn.execution_options(warehouse_lock_timeout=lock_timeout)
-        with conn.begin():
-            for body, key in requests:
-                try:
-                    results.append(_store(conn, body, key, settings, now))
-                except ServiceError as exc:
-                    results.append(exc)
+    if db.engine.dialect.name == "postgresql" and all(key is None for _, key in requests):
+        results.extend(_store_in_one_statement(db, [body for body, _ in requests], settings, now))
+    else:
+        with db.engine.connect() as conn:
+            if lock_timeout is not None:
+                conn.execution_options(warehouse_lock_timeout=lock_timeout)
+            with conn.begin():
+                for body, key in requests:
+                    try:
+                        results.append(_store(conn, body, key, settings, now))
+                    except ServiceError as exc:
+                        results.append(exc)
     answers: list[tuple[TaskOut, bool] | Exception] = []  # nothing below may raise: the tasks are committed
     for (body, _), result in zip(requests, results, strict=True):
         if result is None:
@@ -118,6 +122,53 @@ def store_tasks(
             )
         answers.append(result)
     return answers
+
+
+# PostgreSQL: every task of a batch without Idempotency-Keys, and its `queued` event, in one statement (one
+# round trip, its own transaction). Ids are drawn from the tasks' sequence for the requests that pass the
+# checks, so that each answer finds its task; the refused ones are those without an id.
+_STORE_BATCH = text("""
+WITH request AS (
+    SELECT r.ord, r.fleet_id, r.desk, r.goal, r.priority, r.request_hash, nextval(pg_get_serial_sequence('tasks', 'id')) AS id
+    FROM unnest(CAST(:fleet_ids AS integer[]), CAST(:desks AS integer[]), CAST(:goals AS integer[]),
+                CAST(:priorities AS integer[]), CAST(:hashes AS varchar[]))
+         WITH ORDINALITY AS r(fleet_id, desk, goal, priority, request_hash, ord)
+    JOIN fleets ON fleets.id = r.fleet_id
+    JOIN layouts ON layouts.id = fleets.layout_id
+    WHERE layouts.n_desks > r.desk AND layouts.n_goals > r.goal
+), stored AS (
+    INSERT INTO tasks (id, fleet_id, desk, goal, priority, status, attempts, max_attempts, idempotency_key, request_hash,
+                       created_at, updated_at)
+    SELECT id, fleet_id, desk, goal, priority, :queued, 0, :max_attempts, NULL, request_hash, :now, :now FROM request
+    RETURNING id, fleet_id
+), queued_events AS (
+    INSERT INTO task_events (task_id, status, tick, note, at)
+    SELECT stored.id, :queued, fleets.tick, 'accepted', :now FROM stored JOIN fleets ON fleets.id = stored.fleet_id
+)
+SELECT ord, id FROM request
+""")
+
+
+def _store_in_one_statement(db: Database, bodies: list[TaskCreate], settings: Settings, now: datetime) -> list[tuple[TaskOut, bool] | None]:
+    hashes = [_request_hash(body) for body in bodies]
+    params = {
+        "fleet_ids": [b.fleet_id for b in bodies], "desks": [b.desk for b in bodies], "goals": [b.goal for b in bodies],
+        "priorities": [b.priority for b in bodies], "hashes": hashes, "queued": QUEUED, "max_attempts": settings.max_attempts, "now": now,
+    }
+    with db.statement_engine.connect() as conn:  # autocommit: the statement is its own transaction
+        ids: dict[int, int] = {ord_: task_id for ord_, task_id in conn.execute(_STORE_BATCH, params)}
+    results: list[tuple[TaskOut, bool] | None] = []
+    for i, body in enumerate(bodies, start=1):
+        task_id = ids.get(i)
+        if task_id is None:
+            results.append(None)
+            continue
+        results.append((TaskOut.model_validate({
+            "id": task_id, "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
+            "robot_id": None, "robot_index": None, "attempts": 0, "max_attempts": settings.max_attempts, "error": None,
+            "created_at": now, "updated_at": now, "finished_at": None,
+        }), True))
+    return results
 
 
 def _store(conn: Connection, body: TaskCreate, key: str | None, settings: Settings, now: datetime) -> tuple[TaskOut, bool] | None:

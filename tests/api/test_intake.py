@@ -4,6 +4,7 @@ answered only once its task is committed, and a batch answers each request as a 
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from datetime import datetime, timedelta
 
 import pytest
 from sqlalchemy import create_engine, event, func, select, text
@@ -15,12 +16,18 @@ from api.services import tasks as service
 
 
 def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
-    """A list that grows by one for every commit of the intake's writer thread."""
+    """A list that grows by one for every transaction of the intake's writer threads that stored tasks: a
+    commit, or a statement that stores a batch in autocommit (PostgreSQL, requests without keys)."""
     commits: list[int] = []
 
     @event.listens_for(state.db.engine, "commit")
     def _count(_conn) -> None:  # type: ignore[no-untyped-def]
         if threading.current_thread().name.startswith("task-writer"):
+            commits.append(1)
+
+    @event.listens_for(state.db.engine, "after_cursor_execute")
+    def _count_autocommit(conn, _cursor, statement, *_args) -> None:  # type: ignore[no-untyped-def]
+        if conn.get_execution_options().get("isolation_level") == "AUTOCOMMIT" and "INSERT INTO tasks" in statement:
             commits.append(1)
 
     return commits
@@ -246,3 +253,30 @@ def test_the_serving_process_freezes_its_long_lived_heap(settings, policy_bytes,
     finally:
         gc.unfreeze()
         app_module._first_tick_frozen.clear()
+
+
+def test_a_batch_without_keys_stores_the_valid_tasks_and_refuses_the_others(client, make_fleet, settings, row_counts):
+    """On PostgreSQL such a batch is one statement; the answers must be those of requests made one by one."""
+    fleet = make_fleet(robots=1, humans=0)
+    state = client.app.state.warehouse
+    before = row_counts()
+    bodies = [
+        TaskCreate(fleet_id=fleet["id"], desk=0, goal=1, priority=3),
+        TaskCreate(fleet_id=4242, desk=0, goal=0),
+        TaskCreate(fleet_id=fleet["id"], desk=7, goal=0),
+        TaskCreate(fleet_id=fleet["id"], desk=2, goal=0, priority=-1),
+        TaskCreate(fleet_id=fleet["id"], desk=0, goal=9),
+    ]
+    results = service.store_tasks(state.db, [(b, None) for b in bodies], settings)
+    assert [type(r).__name__ for r in results] == ["tuple", "NotFound", "Invalid", "tuple", "Invalid"]
+    assert results[4].field == "goal" and results[2].field == "desk" and results[1].field == "fleet_id"
+    stored = [results[0][0], results[3][0]]
+    assert stored[0].id != stored[1].id and all(r[1] for r in (results[0], results[3]))
+    after = row_counts()
+    assert after["tasks"] == before["tasks"] + 2 and after["task_events"] == before["task_events"] + 2
+    for task, body in zip(stored, (bodies[0], bodies[3]), strict=True):
+        detail = client.get(f"/tasks/{task.id}").json()
+        assert (detail["desk"], detail["goal"], detail["priority"], detail["fleet_id"]) == (body.desk, body.goal, body.priority, body.fleet_id)
+        assert detail["events"][0]["status"] == "queued" and detail["events"][0]["note"] == "accepted"
+        assert detail["max_attempts"] == settings.max_attempts and detail["attempts"] == 0
+        assert abs(datetime.fromisoformat(detail["created_at"]) - task.created_at) < timedelta(milliseconds=1)
