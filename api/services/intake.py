@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from typing import Generic, TypeVar
 
 from api.db import Database, DatabaseBusy
-from api.errors import ServiceError
 from api.schemas import TaskCreate, TaskDetail, TaskOut
 from api.services import tasks as service
 from api.settings import Settings
@@ -181,10 +180,8 @@ class TaskIntake:
             if not expired:  # nobody has waited long enough yet: try again
                 return []
             # The first requests of the batch are the oldest: they are answered, the others go back to the queue.
-            return [exc for _ in expired] if len(expired) < len(batch) else [exc] * len(batch)
-        except ServiceError:
-            raise  # pragma: no cover - store_tasks answers refusals per request
-        except Exception:
+            return [exc] * len(expired)
+        except Exception:  # nothing of the batch is stored (store_tasks raises only before its commit)
             log.info("a batch of %d tasks failed; storing them one by one", len(batch), exc_info=True)
             return [self._store_one(*p.item) for p in batch]
 

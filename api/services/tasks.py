@@ -198,12 +198,15 @@ def _store(conn: Connection, body: TaskCreate, key: str | None, settings: Settin
 
 
 def _refused(db: Database, body: TaskCreate) -> Exception:
-    """Why a task for `body` was not stored (a RuntimeError, a 500, if no reason is found: it raced a delete)."""
-    with db.session(read_only=True) as s:
-        try:
+    """Why a task for `body` was not stored (a RuntimeError, a 500, if no reason is found: it raced a delete).
+
+    Never raises: it runs after the commit of the tasks stored beside it, which must not be stored again.
+    """
+    try:
+        with db.session(read_only=True) as s:
             _refusal(s, body)
-        except ServiceError as exc:
-            return exc
+    except Exception as exc:  # the reason (404, 422), or the database error that kept it from being read
+        return exc
     return RuntimeError("the task was not stored, and no reason was found")  # pragma: no cover - raced with a delete and a re-create
 
 
