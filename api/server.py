@@ -53,6 +53,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
             f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
         app = create_app(settings)
         app.state.public_url = url
+        app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects
         # h11 refuses (400) a request whose headers exceed this before the app sees it; leave room for the app's own 413.
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio",
                                 h11_max_incomplete_event_size=settings.max_header_bytes + 64 * 1024)
@@ -64,7 +65,11 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
 def listen_socket(host: str, port: int) -> socket.socket:
     """A TCP socket bound to host:port and listening, or SystemExit with one line saying why not."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    # IPPROTO_TCP, not the default 0: asyncio turns Nagle's algorithm off (TCP_NODELAY) only on the connections
+    # of a socket that says it is TCP. With it on, the body of an answer, written after its headers, waited for
+    # the client's delayed ACK: 40 ms added to every request.
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     # As uvicorn does: a restarted service may reuse a port whose old connections linger in TIME_WAIT.
     # (On Linux this never lets two processes listen on one port.)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
