@@ -41,7 +41,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numba import njit
@@ -62,6 +62,17 @@ TO_UNIT = 1.0 / 9007199254740992.0
 inlined = njit(cache=True, inline="always")
 """A helper kernel: inlined into its callers (numba IR). A plain call to a small kernel with
 branches and loops costs here tens of nanoseconds, more than its work."""
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def hot(fn: _F) -> _F:
+    """An entry kernel compiled without numba's reference counting (NRT off): every array it touches
+    comes from its arguments (no allocation inside; scratch space is passed in, e.g. `State.work`),
+    so nothing needs counting, and the atomic increments and decrements numba would otherwise put
+    around every array handed to an inlined helper (half the time of the episode loop) are gone.
+    A kernel that allocates (``np.empty``, a copy, an array-to-array slice assignment) fails to
+    compile here ("NRT required but not enabled")."""
+    return njit(cache=True, _nrt=False)(fn)  # type: ignore[call-overload,no-any-return]
 
 
 class Grid(NamedTuple):
@@ -128,6 +139,8 @@ class State(NamedTuple):
     crashed: np.ndarray
     seen: np.ndarray
     mover_at: np.ndarray
+    work: np.ndarray
+    """(3 robots + 2 cells,) int64 scratch space of `reset_episode` and `robot_collisions`."""
 
 
 class Rng(NamedTuple):
@@ -152,6 +165,7 @@ def new_state(n_robots: int, n_humans: int, n_cells: int) -> State:
         t=np.zeros(1, np.int64), rewards=np.zeros(n_robots, np.float64),
         targets=np.full(n_robots, -1, np.int64), crashed=np.zeros(n_robots, np.int64),
         seen=np.full(n_cells, -1, np.int64), mover_at=np.full(n_cells, -1, np.int64),
+        work=np.zeros(3 * n_robots + 2 * n_cells, np.int64),
     )
 
 
@@ -210,12 +224,20 @@ def integers(raw: np.ndarray, st: np.ndarray, n: int) -> Any:
 @inlined
 def choice_no_replace(raw: np.ndarray, st: np.ndarray, pop: int, size: int, out: np.ndarray) -> None:
     """`Generator.choice(pop, size, replace=False)` into `out[:size]` (Floyd's algorithm or a tail shuffle)."""
+    choice_into(raw, st, pop, size, out, np.empty(pop, np.int64))
+
+
+@inlined
+def choice_into(raw: np.ndarray, st: np.ndarray, pop: int, size: int, out: np.ndarray, idx: np.ndarray) -> None:
+    """`choice_no_replace` with `idx` (at least `pop` entries) as scratch space."""
     if pop > 10000 and size > pop // 50:
-        idx = np.arange(pop)
+        for q in range(pop):
+            idx[q] = q
         for i in range(pop - 1, max(pop - size, 1) - 1, -1):
             j = integers(raw, st, i + 1)
             idx[i], idx[j] = idx[j], idx[i]
-        out[:size] = idx[pop - size:]
+        for q in range(size):
+            out[q] = idx[pop - size + q]
         return
     for j in range(pop - size, pop):
         val = integers(raw, st, j + 1)
@@ -249,7 +271,7 @@ def reset_episode(stage: int, dest_cells: np.ndarray, floor: np.ndarray, start_c
                   pos: np.ndarray, active: np.ndarray, leg: np.ndarray, legs: np.ndarray, deliveries: np.ndarray,
                   collisions: np.ndarray, steps: np.ndarray, outcome: np.ndarray, occ: np.ndarray,
                   robot_at: np.ndarray, human_occ: np.ndarray, humans: np.ndarray, t: np.ndarray,
-                  raw: np.ndarray, st: np.ndarray, random_starts: bool) -> None:
+                  raw: np.ndarray, st: np.ndarray, random_starts: bool, work: np.ndarray) -> None:
     """Humans on their starts, then each robot's start and destination(s) (thesis 3.4.1–3.4.4).
 
     Stages 1–3: per robot a random destination, then a random free floor cell other than it.
@@ -287,21 +309,22 @@ def reset_episode(stage: int, dest_cells: np.ndarray, floor: np.ndarray, start_c
             occ[cell] += 1
             robot_at[cell] = i
     else:
-        starts = np.empty(n, np.int64)
+        starts = work[0:n]
         if random_starts:
-            free = np.empty(floor.size, np.int64)
+            free = work[3 * n:3 * n + floor.size]
             n_free = 0
             for c in floor:
                 if occ[c] == 0:
                     free[n_free] = c
                     n_free += 1
-            picks = np.empty(n, np.int64)
-            choice_no_replace(raw, st, n_free, n, picks)
+            picks = work[2 * n:3 * n]
+            choice_into(raw, st, n_free, n, picks, work[3 * n + floor.size:])
             for i in range(n):
                 starts[i] = free[picks[i]]
         else:
-            starts[:] = start_cells[:n]
-        goals = np.empty(n, np.int64)
+            for q in range(n):
+                starts[q] = start_cells[q]
+        goals = work[n:2 * n]
         for i in range(n):
             goals[i] = integers(raw, st, n_goals)
         for i in range(n):
@@ -344,10 +367,11 @@ def robot_moves(nbrs: np.ndarray, blocked: np.ndarray, stage1: bool, pos: np.nda
 
 @inlined
 def robot_collisions(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray,
-                     seen: np.ndarray, mover_at: np.ndarray) -> None:
+                     seen: np.ndarray, mover_at: np.ndarray, first_crash: np.ndarray) -> None:
     """Robots (not already crashed) entering the same cell, or swapping cells, crash.
 
-    `seen` and `mover_at` are per-cell scratch arrays holding -1, left so.
+    `seen` and `mover_at` are per-cell scratch arrays holding -1, left so; `first_crash` (robots,)
+    scratch: who moves (decided before any robot crash is marked).
     """
     n = pos.size
     movers = 0
@@ -355,7 +379,6 @@ def robot_collisions(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, c
         if active[i] and not crashed[i]:
             movers += 1
     if movers >= 2:
-        first_crash = np.empty(n, np.bool_)  # who moves (decided before any robot crash is marked)
         for i in range(n):
             first_crash[i] = active[i] and not crashed[i]
         for i in range(n):
@@ -444,25 +467,39 @@ def human_walk(nbrs: np.ndarray, forbidden: np.ndarray, occ: np.ndarray, human_o
         humans[h] = target
 
 
-@njit(cache=True)
+@inlined
+def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, dest_cells: np.ndarray, stage: int,
+               k: float, walk: bool, move_prob: float, pos: np.ndarray, active: np.ndarray, targets: np.ndarray,
+               crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
+               human_occ: np.ndarray, humans: np.ndarray, seen: np.ndarray, mover_at: np.ndarray, work: np.ndarray,
+               steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray, outcome: np.ndarray,
+               rewards: np.ndarray, t: np.ndarray, hraw: np.ndarray, hst: np.ndarray, actions: np.ndarray) -> None:
+    """One tick: the robots move (`robot_moves`, `robot_collisions`, `arrivals`; rewards in `rewards`),
+    then the humans walk (`human_walk`, from `hraw`/`hst`), then the clock `t` advances."""
+    robot_moves(nbrs, blocked, stage == 1, pos, active, human_occ, actions, targets, crashed)
+    robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
+    arrivals(dest_cells, stage == 4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
+             collisions, deliveries, outcome, rewards)
+    if humans.size and walk:
+        human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
+    t[0] += 1
+
+
+@hot
 def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
-    """One tick (entry point): the robots move (rewards in `s.rewards`), then the humans."""
-    pos, active, targets, crashed = s.pos, s.active, s.targets, s.crashed
-    robot_moves(g.nbrs, g.blocked, g.stage == 1, pos, active, s.human_occ, actions, targets, crashed)
-    robot_collisions(pos, active, targets, crashed, s.seen, s.mover_at)
-    arrivals(g.dest_cells, g.stage == 4, g.reward_k, pos, active, targets, crashed, s.leg, s.legs, s.occ,
-             s.robot_at, s.steps, s.collisions, s.deliveries, s.outcome, s.rewards)
-    if s.humans.size and g.human_walk:
-        human_walk(g.nbrs, g.human_forbidden, s.occ, s.human_occ, s.humans, hr.raw, hr.st, g.human_move_prob)
-    s.t[0] += 1
+    """One tick (entry point): `world_tick` on one episode's state."""
+    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
+               g.human_move_prob, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
+               s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
+               s.rewards, s.t, hr.raw, hr.st, actions)
 
 
-@njit(cache=True)
+@hot
 def reset(g: Grid, s: State, r: Rng, random_starts: bool) -> None:
     """A new episode (entry point): see `reset_episode`."""
     reset_episode(g.stage, g.dest_cells, g.floor, g.starts, g.human_starts, g.desk_of, g.n_desks, g.n_goals,
                   s.pos, s.active, s.leg, s.legs, s.deliveries, s.collisions, s.steps, s.outcome, s.occ,
-                  s.robot_at, s.human_occ, s.humans, s.t, r.raw, r.st, random_starts)
+                  s.robot_at, s.human_occ, s.humans, s.t, r.raw, r.st, random_starts, s.work)
 
 
 @njit(cache=True)
@@ -768,7 +805,7 @@ def _over(t: np.ndarray, max_steps: int, active: np.ndarray) -> bool:
     return over
 
 
-@njit(cache=True)
+@hot
 def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarray, alphas: np.ndarray,
          first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
          out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
@@ -796,6 +833,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         s.pos, s.active, s.leg, s.legs, s.occ, s.robot_at, s.human_occ, s.humans)
     steps, collisions, deliveries, outcome, rewards, targets, crashed, seen, mover_at, t = (
         s.steps, s.collisions, s.deliveries, s.outcome, s.rewards, s.targets, s.crashed, s.seen, s.mover_at, s.t)
+    work = s.work
     with_occ, need_bits, use_mask, dyn, no_rev, gamma = (
         lr.with_occ, lr.need_bits, lr.use_mask, lr.dynamic_mask, lr.no_reversal, lr.gamma)
     table_of, states, masks, last, actions, legs_before, was_live = (
@@ -805,8 +843,6 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     raw, st, block = r.raw, r.st, r.block
     n = active.size
     n_dest = dest_cells.size
-    stage1 = stage == 1
-    stage4 = stage == 4
     random_starts = g.random_starts
     ticks = 0
     for e in range(epsilons.size):
@@ -820,7 +856,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             hst[1] = 0
             reset_episode(stage, dest_cells, floor, start_cells, human_starts, desk_of, n_desks, n_goals, pos,
                           active, leg, legs, deliveries, collisions, steps, outcome, occ, robot_at, human_occ,
-                          humans, t, raw, st, rs)
+                          humans, t, raw, st, rs, work)
             loops_broken[0] = 0
             for i in range(n):
                 if loop_k > 0:
@@ -851,13 +887,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                         if actions[i] != a0:
                             loops_broken[0] += 1
                     legs_before[i] = leg[i]
-            robot_moves(nbrs, blocked, stage1, pos, active, human_occ, actions, targets, crashed)
-            robot_collisions(pos, active, targets, crashed, seen, mover_at)
-            arrivals(dest_cells, stage4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
-                     collisions, deliveries, outcome, rewards)
-            if humans.size and walk:
-                human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
-            t[0] += 1
+            world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, walk, move_prob, pos, active, targets, crashed,
+                       leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work, steps, collisions,
+                       deliveries, outcome, rewards, t, hraw, hst, actions)
             for i in range(n):
                 if not was_live[i]:
                     continue
@@ -892,7 +924,140 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     return epsilons.size
 
 
+# --------------------------------------------------------------------------- child generators
+# The humans of each episode walk on a child generator (`Generator.spawn`, one per reset): a
+# `SeedSequence` child of the trainer's generator seeding a PCG64. The kernels below compute a
+# child's raw outputs as numpy does (`SeedSequence.generate_state`, `pcg64_set_seed`, the XSL-RR
+# output of the 128-bit LCG), so the trainer only advances the parent's spawn count.
+_INIT_A, _MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
+_INIT_B, _MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)
+_MIX_L, _MIX_R = np.uint64(0xCA01F9DD), np.uint64(0x4973F715)
+_XSHIFT = np.uint64(16)
+_PCG_MUL_HI, _PCG_MUL_LO = np.uint64(2549297995355413924), np.uint64(4865540595714422341)
+_ONE = np.uint64(1)
+_SHIFT63, _SHIFT58, _SHIFT64_MASK = np.uint64(63), np.uint64(58), np.uint64(63)
+
+
+@inlined
+def _hashmix(value: Any, hc: np.ndarray) -> Any:
+    value = (value ^ hc[0]) & MASK32
+    hc[0] = (hc[0] * _MULT_A) & MASK32
+    value = (value * hc[0]) & MASK32
+    return value ^ (value >> _XSHIFT)
+
+
+@inlined
+def _mix(x: Any, y: Any) -> Any:
+    result = ((_MIX_L * x) - (_MIX_R * y)) & MASK32
+    return result ^ (result >> _XSHIFT)
+
+
+@inlined
+def _mul_hi(a: Any, b: Any) -> Any:
+    """The high 64 bits of the 128-bit product of two uint64."""
+    a_lo, a_hi = a & MASK32, a >> SHIFT32
+    b_lo, b_hi = b & MASK32, b >> SHIFT32
+    ll = a_lo * b_lo
+    mid1 = a_hi * b_lo + (ll >> SHIFT32)
+    mid2 = a_lo * b_hi + (mid1 & MASK32)
+    return a_hi * b_hi + (mid1 >> SHIFT32) + (mid2 >> SHIFT32)
+
+
+@inlined
+def _pcg_step(s: np.ndarray) -> None:
+    """state = state · multiplier + increment (mod 2**128); `s` = [state hi, state lo, inc hi, inc lo]."""
+    hi, lo = s[0], s[1]
+    new_lo = lo * _PCG_MUL_LO
+    new_hi = _mul_hi(lo, _PCG_MUL_LO) + hi * _PCG_MUL_LO + lo * _PCG_MUL_HI
+    lo2 = new_lo + s[3]
+    carry = _ONE if lo2 < new_lo else np.uint64(0)
+    s[0] = new_hi + s[2] + carry
+    s[1] = lo2
+
+
+@inlined
+def child_raw(prefix: np.ndarray, child: int, pool: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+    """The first ``out.size`` raw outputs of ``PCG64(SeedSequence(entropy, spawn_key=key + (child,)))``.
+
+    `prefix`: the child's assembled entropy without the last word (uint64 holding uint32 words: the
+    parent's entropy padded to the pool size, then its spawn key); `child` < 2**32 the last word.
+    `pool` (pool size,) and `s` (4,) uint64 scratch.
+    """
+    n_pool = pool.size
+    n_ent = prefix.size + 1
+    hc = s[0:1]
+    hc[0] = _INIT_A
+    for i in range(n_pool):
+        w = np.uint64(0)
+        if i < n_ent:
+            w = prefix[i] if i < prefix.size else np.uint64(child)
+        pool[i] = _hashmix(w, hc)
+    for i_src in range(n_pool):
+        for i_dst in range(n_pool):
+            if i_src != i_dst:
+                pool[i_dst] = _mix(pool[i_dst], _hashmix(pool[i_src], hc))
+    for i_src in range(n_pool, n_ent):
+        w = prefix[i_src] if i_src < prefix.size else np.uint64(child)
+        for i_dst in range(n_pool):
+            pool[i_dst] = _mix(pool[i_dst], _hashmix(w, hc))
+    # generate_state(4, uint64): 8 uint32 words cycling over the pool, paired little-endian.
+    h = _INIT_B
+    words = np.uint64(0)
+    seed_hi = seed_lo = inc_hi = inc_lo = np.uint64(0)
+    for k in range(8):
+        v = (pool[k % n_pool] ^ h) & MASK32
+        h = (h * _MULT_B) & MASK32
+        v = (v * h) & MASK32
+        v = v ^ (v >> _XSHIFT)
+        if k % 2 == 0:
+            words = v
+        else:
+            words = words | (v << SHIFT32)
+            if k == 1:
+                seed_hi = words
+            elif k == 3:
+                seed_lo = words
+            elif k == 5:
+                inc_hi = words
+            else:
+                inc_lo = words
+    # pcg64_set_seed: inc = (initseq << 1) | 1; state = 0; step; state += initstate; step.
+    s[2] = (inc_hi << _ONE) | (inc_lo >> _SHIFT63)
+    s[3] = (inc_lo << _ONE) | _ONE
+    s[0] = np.uint64(0)
+    s[1] = np.uint64(0)
+    _pcg_step(s)
+    lo = s[1] + seed_lo
+    s[0] = s[0] + seed_hi + (_ONE if lo < s[1] else np.uint64(0))
+    s[1] = lo
+    _pcg_step(s)
+    for k in range(out.size):
+        _pcg_step(s)
+        x = s[0] ^ s[1]
+        rot = s[0] >> _SHIFT58
+        out[k] = (x >> rot) | (x << ((np.uint64(64) - rot) & _SHIFT64_MASK))
+
+
+@hot
+def children_raw(prefix: np.ndarray, first: int, pool: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+    """Row e of `out`: the raw outputs of child ``first + e`` (`child_raw`, entry point)."""
+    for e in range(out.shape[0]):
+        child_raw(prefix, first + e, pool, s, out[e])
+
+
 # --------------------------------------------------------------------------- Python side
+def compiled(kernel: Any, args: tuple[Any, ...]) -> Callable[..., Any]:
+    """`kernel`'s compiled code for exactly the types of `args` (compiled or loaded from the cache now).
+
+    Calling it skips the dispatcher's type resolution of every argument (microseconds for a few dozen
+    arrays): for a caller that passes the same arrays on every call, written in place. It checks no
+    types: call it only with arguments of the types of `args`. Under ``NUMBA_DISABLE_JIT=1``: `kernel`.
+    """
+    if not hasattr(kernel, "compile"):
+        return kernel  # type: ignore[no-any-return]
+    return kernel.compile(tuple(kernel.typeof_pyval(a) for a in args))  # type: ignore[no-any-return]
+
+
 def kernels_cached() -> bool:
     """Whether the episode kernel's compiled code is on disk and current (else the first call compiles it)."""
     if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
@@ -994,13 +1159,48 @@ def human_raw_count(n_humans: int, max_steps: int) -> int:
 
 
 def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int) -> np.ndarray:
-    """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset)."""
+    """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset).
+
+    The children's streams are computed by `children_raw`; the parent's `SeedSequence` spawns them
+    only to advance its count, as `Generator.spawn` would.
+    """
     width = human_raw_count(n_humans, max_steps) if n_humans else 1
-    if not n_humans:
-        gen.bit_generator.seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
-        return np.zeros((episodes, width), np.uint64)
-    out = np.empty((episodes, width), np.uint64)
     seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
-    for e, child in enumerate(seed_seq.spawn(episodes)):  # type: ignore[attr-defined]
-        out[e] = np.random.PCG64(child).random_raw(width)
+    if not n_humans:
+        seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
+        return np.zeros((episodes, width), np.uint64)
+    first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]
+    prefix = _child_prefix(seed_seq)
+    children = seed_seq.spawn(episodes)  # type: ignore[attr-defined]
+    out = np.empty((episodes, width), np.uint64)
+    if prefix is None or first + episodes >= 1 << 32:  # not a plain SeedSequence: numpy's own way
+        for e, child in enumerate(children):
+            out[e] = np.random.PCG64(child).random_raw(width)
+        return out
+    children_raw(prefix, first, np.empty(int(seed_seq.pool_size), np.uint64), np.empty(4, np.uint64), out)  # type: ignore[attr-defined]
     return out
+
+
+_PREFIXES: dict[int, tuple[Any, np.ndarray]] = {}
+
+
+def _child_prefix(seed_seq: Any) -> np.ndarray | None:
+    """A child's assembled entropy but its last word (`child_raw`), for a `numpy.random.SeedSequence`."""
+    hit = _PREFIXES.get(id(seed_seq))
+    if hit is not None and hit[0] is seed_seq:
+        return hit[1]
+    if type(seed_seq) is not np.random.SeedSequence:
+        return None
+    try:
+        from numpy.random.bit_generator import _coerce_to_uint32_array  # type: ignore[attr-defined]  # noqa: PLC0415
+    except ImportError:
+        return None
+    run = _coerce_to_uint32_array(seed_seq.entropy)
+    if len(run) < seed_seq.pool_size:
+        run = np.concatenate([run, np.zeros(seed_seq.pool_size - len(run), np.uint32)])
+    key = _coerce_to_uint32_array(seed_seq.spawn_key) if seed_seq.spawn_key else np.zeros(0, np.uint32)
+    prefix = np.concatenate([run, key]).astype(np.uint64)
+    if len(_PREFIXES) > 256:
+        _PREFIXES.clear()
+    _PREFIXES[id(seed_seq)] = (seed_seq, prefix)
+    return prefix

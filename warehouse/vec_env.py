@@ -46,7 +46,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
 
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding
@@ -75,35 +74,67 @@ class _Batch(NamedTuple):
     crashed: np.ndarray
     seen: np.ndarray
     mover_at: np.ndarray
+    work: np.ndarray
+
+
+_PER_CELL = ("occ", "robot_at", "human_occ", "seen", "mover_at")
 
 
 def _batch(n_envs: int, n_robots: int, n_humans: int, n_cells: int) -> _Batch:
+    """The episode arrays of `n_envs` warehouses; the per-cell ones as int16 (a quarter of the memory
+    an int64 row takes, so that many warehouses' cells stay in the caches) when the counts fit."""
     one = core.new_state(n_robots, n_humans, n_cells)
-    return _Batch(*[np.repeat(a[None], n_envs, axis=0) for a in one])
+    small = n_robots + n_humans < np.iinfo(np.int16).max
+    return _Batch(*[np.repeat(a[None], n_envs, axis=0).astype(np.int16 if small and name in _PER_CELL else a.dtype)
+                    for name, a in zip(core.State._fields, one, strict=True)])
 
 
-@njit(cache=True)
-def _observe_env(g: core.Grid, s: core.State, with_occ: bool, states: np.ndarray, masks: np.ndarray,
-                 cells: np.ndarray, dests: np.ndarray, live: np.ndarray, bits: np.ndarray, views: np.ndarray,
-                 legs_out: np.ndarray, tick_out: np.ndarray, width: int) -> None:
-    tick_out[0] = s.t[0]
-    radius = (views.shape[3] - 1) // 2
-    height = g.nbrs.shape[0] // width
-    for i in range(s.pos.size):
-        states[i] = core.observe(g.nbrs, g.static_mask, g.reverse, g.dest_cells.size, s.pos, s.leg, s.legs, s.occ,
-                                 s.robot_at, i, -1, with_occ, with_occ, True, False, False, masks)
-        cell = s.pos[i]
+class _Out(NamedTuple):
+    """The observation arrays the kernels write (one set for the current, one for the final observations)."""
+
+    states: np.ndarray
+    masks: np.ndarray
+    cells: np.ndarray
+    dests: np.ndarray
+    live: np.ndarray
+    bits: np.ndarray
+    views: np.ndarray
+    legs: np.ndarray
+    ticks: np.ndarray
+
+
+@core.inlined
+def _observe_env(g: core.Grid, b: _Batch, e: int, with_occ: bool, o: _Out, width: int) -> None:
+    """Warehouse e's observations into row e of `o` (the robots' state rows, masks, cells, ...)."""
+    pos, leg, legs, occ, robot_at, active = b.pos[e], b.leg[e], b.legs[e], b.occ[e], b.robot_at[e], b.active[e]
+    nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
+    states, masks, cells, dests, live, bits = o.states[e], o.masks[e], o.cells[e], o.dests[e], o.live[e], o.bits[e]
+    views, legs_out, human_occ = o.views[e], o.legs[e], b.human_occ[e]
+    o.ticks[e] = b.t[e, 0]
+    n_dest = dest_cells.size
+    radius = (views.shape[2] - 1) // 2
+    height = nbrs.shape[0] // width
+    for i in range(pos.size):
+        cell = pos[i]
+        dest = legs[i, leg[i]]
+        c_bits = core.contested_bits(nbrs, occ, robot_at, cell, i)
+        state = cell * n_dest + dest
+        if with_occ:
+            state = state * core.N_BITS_STATES + c_bits
+        states[i] = state
+        for a in range(masks.shape[1]):
+            masks[i, a] = static_mask[cell, a]
         cells[i] = cell
-        dests[i] = s.legs[i, s.leg[i]]
-        legs_out[i] = s.leg[i]
-        live[i] = s.active[i]
-        bits[i] = core.contested_bits(g.nbrs, s.occ, s.robot_at, cell, i)
-        if views.shape[1] == 0:
+        dests[i] = dest
+        legs_out[i] = leg[i]
+        live[i] = active[i]
+        bits[i] = c_bits
+        if views.shape[0] == 0:
             continue
         # The local view, as the PettingZoo env draws it: off-grid and shelves, other robots on
         # the floor, humans, this robot's destination.
         row, col = cell // width, cell % width
-        goal = g.dest_cells[dests[i]]
+        goal = dest_cells[dest]
         for dr in range(-radius, radius + 1):
             for dc in range(-radius, radius + 1):
                 rr, cc = row + dr, col + dc
@@ -115,68 +146,78 @@ def _observe_env(g: core.Grid, s: core.State, with_occ: bool, states: np.ndarray
                     views[i, 3, vr, vc] = 0
                     continue
                 c = rr * width + cc
-                views[i, 0, vr, vc] = 1 if g.blocked[c] else 0
-                other = s.robot_at[c]
+                views[i, 0, vr, vc] = 1 if blocked[c] else 0
+                other = robot_at[c]
                 views[i, 1, vr, vc] = 1 if (other >= 0 and other != i) else 0
-                views[i, 2, vr, vc] = 1 if s.human_occ[c] > 0 else 0
+                views[i, 2, vr, vc] = 1 if human_occ[c] > 0 else 0
                 views[i, 3, vr, vc] = 1 if c == goal else 0
 
 
-@njit(cache=True)
-def _env_state(b: _Batch, e: int) -> core.State:
-    return core.State(b.pos[e], b.active[e], b.leg[e], b.legs[e], b.deliveries[e], b.collisions[e], b.steps[e],
-                      b.outcome[e], b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.t[e], b.rewards[e],
-                      b.targets[e], b.crashed[e], b.seen[e], b.mover_at[e])
+@core.inlined
+def _reset_env(g: core.Grid, b: _Batch, e: int, raw: np.ndarray, st: np.ndarray) -> None:
+    core.reset_episode(g.stage, g.dest_cells, g.floor, g.starts, g.human_starts, g.desk_of, g.n_desks, g.n_goals,
+                       b.pos[e], b.active[e], b.leg[e], b.legs[e], b.deliveries[e], b.collisions[e], b.steps[e],
+                       b.outcome[e], b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.t[e], raw[e], st[e],
+                       g.random_starts, b.work[e])
 
 
-@njit(cache=True)
+@core.inlined
+def _low(st: np.ndarray, width: int, per_step: int) -> bool:
+    """Whether some warehouse has fewer than `per_step` unread raw outputs left."""
+    low = False
+    for e in range(st.shape[0]):
+        if width - st[e, 0] < per_step:
+            low = True
+    return low
+
+
+@core.hot
 def _reset_all(g: core.Grid, b: _Batch, raw: np.ndarray, st: np.ndarray, with_occ: bool, width: int,
-               states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray, live: np.ndarray,
-               bits: np.ndarray, views: np.ndarray, legs_out: np.ndarray, ticks: np.ndarray) -> None:
-    empty = np.zeros(0, np.float64)
+               o: _Out) -> None:
     for e in range(b.pos.shape[0]):
-        s = _env_state(b, e)
-        core.reset(g, s, core.Rng(raw[e], st[e], empty), g.random_starts)
-        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
-                     legs_out[e], ticks[e:e + 1], width)
+        _reset_env(g, b, e, raw, st)
+        _observe_env(g, b, e, with_occ, o, width)
 
 
-@njit(cache=True)
+@core.hot
 def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st: np.ndarray, with_occ: bool,
-              width: int, states: np.ndarray, masks: np.ndarray, cells: np.ndarray, dests: np.ndarray,
-              live: np.ndarray, bits: np.ndarray, views: np.ndarray, legs_out: np.ndarray, ticks: np.ndarray,
-              rewards: np.ndarray, terms: np.ndarray, truncs: np.ndarray, final: np.ndarray, f_states: np.ndarray,
-              f_masks: np.ndarray, f_cells: np.ndarray, f_dests: np.ndarray, f_live: np.ndarray, f_bits: np.ndarray,
-              f_views: np.ndarray, f_legs: np.ndarray, f_ticks: np.ndarray) -> None:
-    empty = np.zeros(0, np.float64)
+              width: int, o: _Out, rewards: np.ndarray, terms: np.ndarray, truncs: np.ndarray, final: np.ndarray,
+              f: _Out, per_step: int) -> int:
+    """Every warehouse one tick (`core.world_tick`), its observations, and a reset where the episode ended
+    (the observations it ended with into `f`).
+
+    Returns the flat index of the first action outside 0..A-1 (then nothing is stepped); else -1, or
+    -2 when some warehouse is left with fewer than `per_step` raw outputs (refill before the next step).
+    """
     n = b.pos.shape[1]
-    for e in range(b.pos.shape[0]):
-        s = _env_state(b, e)
-        r = core.Rng(raw[e], st[e], empty)
-        was = live[e].copy()
-        core.step(g, s, actions[e], r)
-        over = core.episode_over(g, s)
-        out_of_time = s.t[0] >= g.max_steps
+    n_actions = g.nbrs.shape[1]
+    for e in range(actions.shape[0]):
         for i in range(n):
-            rewards[e, i] = s.rewards[i] if was[i] else 0.0
-            terms[e, i] = was[i] and not s.active[i]
-            truncs[e, i] = out_of_time and s.active[i]
-        _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
-                     legs_out[e], ticks[e:e + 1], width)
+            if actions[e, i] < 0 or actions[e, i] >= n_actions:
+                return int(e * n + i)
+    max_steps = g.max_steps
+    for e in range(b.pos.shape[0]):
+        active, t = b.active[e], b.t[e]
+        for i in range(n):
+            terms[e, i] = active[i]  # on the floor before the tick
+        core.world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
+                        g.human_move_prob, b.pos[e], active, b.targets[e], b.crashed[e], b.leg[e], b.legs[e],
+                        b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.seen[e], b.mover_at[e], b.work[e],
+                        b.steps[e], b.collisions[e], b.deliveries[e], b.outcome[e], b.rewards[e], t, raw[e], st[e],
+                        actions[e])
+        out_of_time = t[0] >= max_steps
+        over = core._over(t, max_steps, active)
+        for i in range(n):
+            was = terms[e, i]
+            rewards[e, i] = b.rewards[e, i] if was else 0.0
+            terms[e, i] = was and not active[i]
+            truncs[e, i] = out_of_time and active[i]
         final[e] = over
         if over:
-            f_states[e] = states[e]
-            f_masks[e] = masks[e]
-            f_cells[e] = cells[e]
-            f_dests[e] = dests[e]
-            f_live[e] = live[e]
-            f_bits[e] = bits[e]
-            f_views[e] = views[e]
-            f_legs[e] = legs_out[e]
-            f_ticks[e] = ticks[e]
-            core.reset(g, s, r, g.random_starts)
-            _observe_env(g, s, with_occ, states[e], masks[e], cells[e], dests[e], live[e], bits[e], views[e],
-                         legs_out[e], ticks[e:e + 1], width)
+            _observe_env(g, b, e, with_occ, f, width)
+            _reset_env(g, b, e, raw, st)
+        _observe_env(g, b, e, with_occ, o, width)
+    return -2 if _low(st, raw.shape[1], per_step) else -1
 
 
 class WarehouseVecEnv:
@@ -217,6 +258,7 @@ class WarehouseVecEnv:
                 dtype=np.float32)
         self._obs = self._obs_arrays(n, r, n_actions, self._k)
         self._final = self._obs_arrays(n, r, n_actions, self._k)
+        self._out_now, self._out_final = self._out(self._obs), self._out(self._final)
         self._final_flag = np.zeros(n, np.bool_)
         self._rewards = np.zeros((n, r), np.float64)
         self._terms = np.zeros((n, r), np.bool_)
@@ -228,6 +270,13 @@ class WarehouseVecEnv:
         self._st = np.zeros((n, 5), np.int64)
         self._gens: list[np.random.Generator] = []
         self._started = False
+        self._actions = np.zeros((n, r), np.int64)
+        # The step kernel's arguments never change (the same arrays, written in place), so its compiled
+        # code is looked up once and called without the dispatcher's per-call type resolution.
+        self._step_args = (self._grid, self._batch, self._actions, self._raw, self._st, self._with_occ,
+                           self.config.layout.width, self._out_now, self._rewards, self._terms, self._truncs,
+                           self._final_flag, self._out_final, self._per_step)
+        self._step_kernel = core.compiled(_step_all, self._step_args)
 
     @staticmethod
     def _obs_arrays(n: int, r: int, a: int, k: int) -> dict[str, np.ndarray]:
@@ -245,9 +294,10 @@ class WarehouseVecEnv:
             self._raw[e, left.size:] = self._gens[e].bit_generator.random_raw(self._width - left.size)
             self._st[e, 0] = 0
 
-    def _obs_args(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-        return (obs["state"], obs["action_mask"], obs["cell"], obs["destination"], obs["active"], obs["contested"],
-                obs["local_view"], obs["leg"], obs["tick"])
+    @staticmethod
+    def _out(obs: dict[str, np.ndarray]) -> _Out:
+        return _Out(obs["state"], obs["action_mask"], obs["cell"], obs["destination"], obs["active"], obs["contested"],
+                    obs["local_view"], obs["leg"], obs["tick"])
 
     def reset(self, seed: int | list[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -266,7 +316,8 @@ class WarehouseVecEnv:
             self._st[:, 0] = self._width
         self._refill(np.flatnonzero(self._width - self._st[:, 0] < self._per_step))
         _reset_all(self._grid, self._batch, self._raw, self._st, self._with_occ, self.config.layout.width,
-                   *self._obs_args(self._obs))
+                   self._out_now)
+        self._refill(np.flatnonzero(self._width - self._st[:, 0] < self._per_step))
         self._started = True
         return self._copy(self._obs), {}
 
@@ -276,19 +327,18 @@ class WarehouseVecEnv:
         if not self._started:
             raise RuntimeError("step: call reset() first")
         acts = np.asarray(actions)
-        if acts.shape != (self.num_envs, self.num_agents):
+        if acts.shape != self._actions.shape:
             raise ValueError(f"actions: expected shape ({self.num_envs}, {self.num_agents}), got {acts.shape}")
-        acts = acts.astype(np.int64, copy=False)
-        n_actions = self.single_action_space.n
-        if acts.size and (acts.min() < 0 or acts.max() >= n_actions):
-            bad = np.argwhere((acts < 0) | (acts >= n_actions))[0]
-            raise ValueError(f"actions: warehouse {bad[0]} robot {bad[1]} got {acts[tuple(bad)]}, "
-                             f"expected 0–{n_actions - 1}")
-        low = np.flatnonzero(self._width - self._st[:, 0] < self._per_step)
-        if low.size:
-            self._refill(low)
-        _step_all(self._grid, self._batch, acts, self._raw, self._st, self._with_occ,  # type: ignore[call-arg]
-                  self.config.layout.width, *self._obs_args(self._obs), self._rewards, self._terms, self._truncs, self._final_flag, *self._obs_args(self._final))
+        if acts.dtype.kind not in "iub":
+            raise ValueError(f"actions: expected integers, got {acts.dtype}")
+        self._actions[...] = acts
+        bad = self._step_kernel(*self._step_args)
+        if bad >= 0:
+            e, i = divmod(int(bad), self.num_agents)
+            raise ValueError(f"actions: warehouse {e} robot {i} got {acts[e, i]}, "
+                             f"expected 0–{self.single_action_space.n - 1}")
+        if bad == -2:
+            self._refill(np.flatnonzero(self._width - self._st[:, 0] < self._per_step))
         infos: dict[str, Any] = {}
         if self._final_flag.any():
             infos = {"final_obs": self._copy(self._final), "_final": self._final_flag.copy()}
