@@ -263,9 +263,12 @@ class WarehouseVecEnv:
         self._rewards = np.zeros((n, r), np.float64)
         self._terms = np.zeros((n, r), np.bool_)
         self._truncs = np.zeros((n, r), np.bool_)
-        # Per warehouse: a block of raw generator outputs and its position (see `core.Rng`).
+        # Per warehouse: a block of raw generator outputs and its position (see `core.Rng`), refilled
+        # when fewer than a step and a reset may read are left. Small blocks (8 steps' worth) keep
+        # the warehouses' blocks in the caches: with 16,384 outputs each, 256 warehouses' blocks span
+        # 32 MiB, and the step took half again as long.
         self._per_step = 2 * self.config.n_humans + core.reset_reserve(r) + 1
-        self._width = max(1 << 14, 64 * self._per_step)
+        self._width = 8 * self._per_step
         self._raw = np.zeros((n, self._width), np.uint64)
         self._st = np.zeros((n, 5), np.int64)
         self._gens: list[np.random.Generator] = []
