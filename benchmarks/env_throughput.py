@@ -122,7 +122,7 @@ def run_core(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tu
     t0 = time.perf_counter()
     sim.reset(seed=seed)
     for moves in actions:
-        agent_steps += sim.active.count(True)
+        agent_steps += int(sim.state.active.sum())
         sim.step(moves)
         if sim.done:
             sim.reset()

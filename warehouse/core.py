@@ -586,6 +586,95 @@ def observe(nbrs: np.ndarray, static_mask: np.ndarray, reverse: np.ndarray, n_de
     return state
 
 
+@inlined
+def local_view(blocked: np.ndarray, robot_at: np.ndarray, human_occ: np.ndarray, width: int, height: int,
+               cell: int, i: int, goal: int, views: np.ndarray, row_out: int) -> None:
+    """Robot i's local view (on `cell`, heading to cell `goal`) into ``views[row_out]`` ((4, k, k)):
+    channel 0 off the grid or a shelf, 1 another robot on the floor, 2 a human, 3 the destination."""
+    radius = (views.shape[2] - 1) // 2
+    row, col = cell // width, cell % width
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            rr, cc = row + dr, col + dc
+            vr, vc = dr + radius, dc + radius
+            if rr < 0 or rr >= height or cc < 0 or cc >= width:
+                views[row_out, 0, vr, vc] = 1
+                views[row_out, 1, vr, vc] = 0
+                views[row_out, 2, vr, vc] = 0
+                views[row_out, 3, vr, vc] = 0
+                continue
+            c = rr * width + cc
+            views[row_out, 0, vr, vc] = 1 if blocked[c] else 0
+            other = robot_at[c]
+            views[row_out, 1, vr, vc] = 1 if (other >= 0 and other != i) else 0
+            views[row_out, 2, vr, vc] = 1 if human_occ[c] > 0 else 0
+            views[row_out, 3, vr, vc] = 1 if c == goal else 0
+
+
+@inlined
+def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarray, blocked: np.ndarray,
+                pos: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
+                human_occ: np.ndarray, width: int, with_occ: bool, states: np.ndarray, masks: np.ndarray,
+                bits: np.ndarray, dests: np.ndarray, views: np.ndarray) -> None:
+    """Every robot's observation (those off the floor too: of the cell they left from): its state row
+    (`warehouse.encoding`), static mask, contested bits, destination index and, when ``views`` has
+    a row per robot, its local view (`local_view`)."""
+    n_dest = dest_cells.size
+    height = nbrs.shape[0] // width
+    for i in range(pos.size):
+        cell = pos[i]
+        dest = legs[i, leg[i]]
+        b = contested_bits(nbrs, occ, robot_at, cell, i)
+        state = cell * n_dest + dest
+        if with_occ:
+            state = state * N_BITS_STATES + b
+        states[i] = state
+        bits[i] = b
+        dests[i] = dest
+        for a in range(masks.shape[1]):
+            masks[i, a] = static_mask[cell, a]
+        if views.shape[0]:
+            local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, i)
+
+
+OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_CELL, \
+    OBS_ACTIVE = range(10)
+"""Columns of `observe_robots`' integer rows."""
+N_OBS_INTS = 10
+
+
+@hot
+def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
+                   ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
+    """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
+    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+    nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
+    pos, leg, legs, occ, robot_at, human_occ = s.pos, s.leg, s.legs, s.occ, s.robot_at, s.human_occ
+    n_dest = dest_cells.size
+    height = nbrs.shape[0] // width
+    for k in range(count[0]):
+        i = which[k]
+        cell = pos[i]
+        dest = legs[i, leg[i]]
+        b = contested_bits(nbrs, occ, robot_at, cell, i)
+        state = cell * n_dest + dest
+        if with_occ:
+            state = state * N_BITS_STATES + b
+        ints[k, OBS_STATE] = state
+        ints[k, OBS_BITS] = b
+        ints[k, OBS_DEST] = dest
+        ints[k, OBS_DELIVERIES] = s.deliveries[i]
+        ints[k, OBS_COLLISIONS] = s.collisions[i]
+        ints[k, OBS_STEPS] = s.steps[i]
+        ints[k, OBS_OUTCOME] = s.outcome[i]
+        ints[k, OBS_LEG] = leg[i]
+        ints[k, OBS_CELL] = cell
+        ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
+        for a in range(masks.shape[1]):
+            masks[k, a] = static_mask[cell, a]
+        local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, k)
+
+
 # --------------------------------------------------------------------------- learning
 # Rows are addressed as (tables, table, state) and masks as (masks, robot), not as views:
 # a view costs a reference-count round trip.

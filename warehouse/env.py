@@ -1,32 +1,29 @@
 """The PettingZoo adapter: `WarehouseEnv` wraps one `WarehouseSim` as a `ParallelEnv`.
 
 Movement, collisions and rewards all happen in `warehouse.sim`; this module
-only turns the simulation's state into observations, infos and spaces: robot
-by robot for a few robots, from whole-grid numpy planes for many.
+only turns the simulation's state into observations, infos and spaces (the
+observations of all robots from one compiled call, `warehouse.core.observe_robots`).
 """
 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 from typing import Any, Literal, cast
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import NDArray
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding
-from warehouse.layout import MOVES, Layout
 from warehouse.observation import FlatLayout, flat_layout, flatten
 from warehouse.render import frame_ansi, frame_rgb
 from warehouse.sim import (
     N_ACTIONS,
     OUTCOME_NAMES,
-    RobotMetrics,
     WarehouseConfig,
     WarehouseSim,
 )
@@ -44,36 +41,10 @@ Report = tuple[
 # Local-view channels.
 VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
-# Live robots from which `_report_numpy` beats `_report_python` (measured; see benchmarks/README.md).
-VECTORISE_FROM = 16
 TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
 # Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
 _MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
-
-
-def _contested_by(lower: bool) -> tuple[tuple[int, ...], ...]:
-    """Contested-neighbour bits caused by a robot or human at offset (dr, dc), as ``[dr + 2][dc + 2]``.
-
-    Anyone on neighbour k sets bit k; a robot of lower index also sets the bit of every
-    neighbour it stands next to (it could enter it), as in `warehouse.sim.contested_bits`.
-    """
-    table = []
-    for dr in range(-2, 3):
-        row = []
-        for dc in range(-2, 3):
-            bits = 0
-            for k, (mr, mc) in enumerate(MOVES):
-                if (dr, dc) == (mr, mc) or (lower and abs(dr - mr) + abs(dc - mc) == 1):
-                    bits |= 1 << k
-            row.append(bits)
-        table.append(tuple(row))
-    return tuple(table)
-
-
-_CONTESTED_BY_ANY = _contested_by(lower=False)
-_CONTESTED_BY_LOWER = _contested_by(lower=True)
-_BITS = np.array([1 << k for k in range(N_ACTIONS)], dtype=np.intp)
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -198,12 +169,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     a seed given only to the first reset makes a whole run reproducible.
     ``options`` are accepted and ignored.
 
+    - `infos`: True (default) fills ``infos[agent]`` as described above;
+      False leaves every entry an empty dict (PettingZoo's minimum) and saves
+      building them on every step, for learners that never read them.
+
     Every step hands out fresh arrays: the local views of one tick are views
-    into one new (agents, 4, 2r+1, 2r+1) block, the action masks into one new
-    (agents, 4) block. With fewer than `vectorise_from` (16) robots observed
-    on a tick the observations are computed robot by robot in Python, from
-    that many on with numpy over the whole grid; the values are the same
-    either way (benchmarks/README.md has the speeds).
+    into one new (robots, 4, 2r+1, 2r+1) block, the action masks into one new
+    (robots, 4) block. All robots' observations come from one compiled call
+    (`warehouse.core.observe_robots`) into buffers the env owns.
 
     ## Version History
     - v0: initial version. Within v0, infos of robots stopped by the time limit report
@@ -219,10 +192,6 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         "render_fps": 8,
     }
 
-    vectorise_from: int = VECTORISE_FROM
-    """Robots observed on a tick from which observations come from whole-grid numpy planes
-    instead of a Python loop per robot; both give the same values, the switch is for speed."""
-
     def __init__(
         self,
         config: WarehouseConfig | None = None,
@@ -230,6 +199,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         encoding: EncodingName = "cell-dest-occ4",
         view_radius: int = 2,
         observation: ObservationForm = "dict",
+        infos: bool = True,
     ) -> None:
         if view_radius < 0:
             raise ValueError(f"view_radius: must not be negative, got {view_radius}")
@@ -245,6 +215,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.render_mode = render_mode
         self.view_radius = view_radius
         self.observation = observation
+        self.infos = infos
+        """Whether `step` and `reset` fill ``infos[agent]`` (else each is an empty dict)."""
         self.sim = WarehouseSim(self.config)
         layout = self.sim.layout
         self.encoding = StateEncoding.for_layout(encoding, layout)
@@ -252,20 +224,32 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._live: list[int] = []
-        self._tables = _tables(layout, self.config.has_shelves, view_radius)
         self._with_occ = self.encoding.occupancy_states > 1
-        # The numpy path's per-tick scratch, owned by this env: the planes (see `_Tables`), the
-        # robot and human marks last written into them, and every view window over them.
-        self._planes = self._tables.planes.copy()
-        self._plane_cells = self._planes.reshape(-1)
-        self._marked_robots: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
-        self._marked_humans: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
-        self._windows = _windows(self._planes, layout, view_radius)
-        # Cell -> index of the robot on it, robots for a human, robots + 1 if empty; the last
-        # entry is the sentinel cell off the grid (`_Tables.neighbours`), always empty.
-        self._occupant = np.zeros(layout.n_cells + 1, dtype=np.int32)
+        self._rows = tuple(c // layout.width for c in range(layout.n_cells))
+        self._cols = tuple(c % layout.width for c in range(layout.n_cells))
+        # Every robot's observation, written in place by one kernel call per tick; its compiled
+        # code is looked up once (the arguments are always these arrays).
+        n, k = self.sim.n_robots, 2 * view_radius + 1
+        self._which = np.zeros(n, np.int64)
+        self._count = np.zeros(1, np.int64)
+        self._obs_ints = np.zeros((n, core.N_OBS_INTS), np.int64)
+        self._obs_masks = np.zeros((n, N_ACTIONS), np.int8)
+        self._obs_views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
+        self._active = [False] * n
+        self._observe_args = (self.sim.grid, self.sim.state, layout.width, self._with_occ, self._which,
+                              self._count, self._obs_ints, self._obs_masks, self._obs_views)
+        self._observe = core.compiled(core.observe_robots, self._observe_args)
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("_observe", None)  # compiled code does not pickle: looked up again on load
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._observe = core.compiled(core.observe_robots, self._observe_args)
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
@@ -361,182 +345,43 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     ) -> Report:
         """Observations, rewards, terminations, truncations and infos of `robots`, in one pass.
 
-        `on_floor`: those of `robots` still on the floor (the others left on earlier ticks).
-        A few robots are cheapest one by one in Python; many, with numpy over the whole grid.
+        `on_floor`: those of `robots` still on the floor (the others left on earlier ticks). The
+        observations of every robot come from one kernel call (`warehouse.core.observe_robots`)
+        into this env's buffers; the views and masks handed out are rows of fresh copies.
         """
-        if len(robots) >= self.vectorise_from:
-            return self._report_numpy(agents, robots, on_floor, sim_rewards, out_of_time)
-        return self._report_python(agents, robots, on_floor, sim_rewards, out_of_time)
-
-    def _report_python(
-        self,
-        agents: list[str],
-        robots: list[int],
-        on_floor: list[int],
-        sim_rewards: list[float],
-        out_of_time: bool,
-    ) -> Report:
-        """`_report` robot by robot, each looking at the few robots and humans near it.
-
-        Only robots on the floor and humans within the view radius (for the view) or two cells
-        (for the contested bits) matter, so each robot checks the others' offsets instead of
-        reading cells: the same bits as `warehouse.sim.contested_bits`, fewer look-ups.
-        """
-        sim = self.sim
-        tables = self._tables
-        pos, active, legs, leg, metrics = (
-            sim.pos.tolist(), sim.active.tolist(), sim.legs.tolist(), sim.leg.tolist(), sim.metrics
-        )
-        rows, cols = tables.rows, tables.cols
-        radius = self.view_radius
-        reach = max(radius, 2)
-        cells = [pos[i] for i in robots]
-        # `take` copies: each tick hands out fresh arrays, channel 0 already filled in.
-        views = tables.views.take(cells, axis=0)
-        masks = tables.masks.take(cells, axis=0)
-        others = [(j, rows[pos[j]], cols[pos[j]]) for j in on_floor]
-        humans = [(rows[h], cols[h]) for h in sim.humans]
-        dest_rows, dest_cols = tables.dest_rows, tables.dest_cols
-        on_grid = tables.on_grid_bits
-        n_dest = self.encoding.n_destinations
-        with_occ = self._with_occ
+        n = len(robots)
+        self._which[:n] = robots
+        self._count[0] = n
+        self._observe(*self._observe_args)
+        rows = self._obs_ints[:n].tolist()
+        views, masks = self._obs_views[:n].copy(), self._obs_masks[:n].copy()
         observations: dict[str, Observation] = {}
         rewards: dict[str, float] = {}
         terminations: dict[str, bool] = {}
         infos: dict[str, dict[str, Any]] = {}
-        for n, agent in enumerate(agents):
-            i = robots[n]
-            cell = cells[n]
-            row, col = rows[cell], cols[cell]
-            bits = 0
-            for j, r, c in others:
-                dr, dc = r - row, c - col
-                if -reach <= dr <= reach and -reach <= dc <= reach and j != i:
-                    if -radius <= dr <= radius and -radius <= dc <= radius:
-                        views[n, VIEW_ROBOTS, dr + radius, dc + radius] = 1
-                    if -2 <= dr <= 2 and -2 <= dc <= 2:
-                        bits |= (_CONTESTED_BY_LOWER if j < i else _CONTESTED_BY_ANY)[dr + 2][
-                            dc + 2
-                        ]
-            for r, c in humans:
-                dr, dc = r - row, c - col
-                if -reach <= dr <= reach and -reach <= dc <= reach:
-                    if -radius <= dr <= radius and -radius <= dc <= radius:
-                        views[n, VIEW_HUMANS, dr + radius, dc + radius] = 1
-                    if -2 <= dr <= 2 and -2 <= dc <= 2:
-                        bits |= _CONTESTED_BY_ANY[dr + 2][dc + 2]
-            now = leg[i]
-            dest = legs[i][now]
-            dr, dc = dest_rows[dest] - row, dest_cols[dest] - col
-            if -radius <= dr <= radius and -radius <= dc <= radius:
-                views[n, VIEW_DESTINATION, dr + radius, dc + radius] = 1
-            # StateEncoding.encode, inlined.
-            state = cell * n_dest + dest
-            if with_occ:
-                state = state * 16 + (bits & on_grid[cell])
-            observations[agent] = {"state": state, "local_view": views[n], "action_mask": masks[n]}
+        active = self._active
+        with_infos = self.infos
+        grid_rows, grid_cols = self._rows, self._cols
+        for k, agent in enumerate(agents):
+            i = robots[k]
+            state, _, dest, deliveries, collisions, steps, outcome, leg, cell, on = rows[k]
+            observations[agent] = {"state": state, "local_view": views[k], "action_mask": masks[k]}
             rewards[agent] = sim_rewards[i]
-            terminations[agent] = not active[i]
-            m = metrics[i]
-            infos[agent] = _info(m, dest, now, row, col)
+            terminations[agent] = not on
+            active[i] = on
+            infos[agent] = {
+                "deliveries": deliveries,
+                "collisions": collisions,
+                "steps": steps,
+                "outcome": OUTCOME_NAMES[outcome],
+                "destination": dest,
+                "leg": leg,
+                "cell": [grid_rows[cell], grid_cols[cell]],
+            } if with_infos else {}
         truncations = _truncations(agents, robots, active, out_of_time)
-        _mark_truncated(infos, truncations)
+        if with_infos:
+            _mark_truncated(infos, truncations)
         return observations, rewards, terminations, truncations, infos
-
-    def _report_numpy(
-        self,
-        agents: list[str],
-        robots: list[int],
-        on_floor: list[int],
-        sim_rewards: list[float],
-        out_of_time: bool,
-    ) -> Report:
-        """`_report` with the observations of all robots computed at once."""
-        sim = self.sim
-        pos, active, legs, leg, metrics = (
-            sim.pos.tolist(), sim.active.tolist(), sim.legs.tolist(), sim.leg.tolist(), sim.metrics
-        )
-        cells = [pos[i] for i in robots]
-        dests = [legs[i][leg[i]] for i in robots]
-        views, masks, states = self._observe_numpy(robots, cells, dests, on_floor)
-        rows, cols = self._tables.rows, self._tables.cols
-        observations: dict[str, Observation] = {}
-        rewards: dict[str, float] = {}
-        terminations: dict[str, bool] = {}
-        infos: dict[str, dict[str, Any]] = {}
-        for agent, i, cell, dest, state, view, mask in zip(
-            agents, robots, cells, dests, states, views, masks, strict=True
-        ):
-            observations[agent] = {"state": state, "local_view": view, "action_mask": mask}
-            rewards[agent] = sim_rewards[i]
-            terminations[agent] = not active[i]
-            m = metrics[i]
-            infos[agent] = _info(m, dest, leg[i], rows[cell], cols[cell])
-        truncations = _truncations(agents, robots, active, out_of_time)
-        _mark_truncated(infos, truncations)
-        return observations, rewards, terminations, truncations, infos
-
-    def _observe_numpy(
-        self, robots: list[int], cells: list[int], dests: list[int], on_floor: list[int]
-    ) -> tuple[NDArray[np.int8], NDArray[np.int8], list[int]]:
-        """(views, masks, states) for all robots at once, read out of per-tick planes."""
-        sim = self.sim
-        tables = self._tables
-        radius = self.view_radius
-        ids = np.array(robots, dtype=np.intp)
-        here = np.array(cells, dtype=np.intp)
-        codes = np.array(dests, dtype=np.intp)
-        if len(on_floor) == len(robots):
-            floor_ids, floor = ids, here
-        else:
-            pos = sim.pos
-            floor_ids = np.array(on_floor, dtype=np.intp)
-            floor = np.array([pos[j] for j in on_floor], dtype=np.intp)
-        humans = np.array(sim.humans, dtype=np.intp)
-        # Robots and humans onto their planes, in place of last time's marks.
-        plane_cells = self._plane_cells
-        plane_cells[self._marked_robots] = 0
-        plane_cells[self._marked_humans] = 0
-        self._marked_robots = tables.robot_spots.take(floor)
-        self._marked_humans = tables.human_spots.take(humans)
-        plane_cells[self._marked_robots] = 1
-        plane_cells[self._marked_humans] = 1
-        # One gather copies every window: fresh arrays, channels 0–2 final.
-        gathered = self._windows[tables.corner.take(here)]
-        # Channel 3 holds each destination's number + 1 at its cell: keep this robot's only.
-        destination = gathered[:, VIEW_DESTINATION]
-        np.equal(destination, tables.dest_codes.take(codes)[:, None, None], out=destination)
-        # int16 planes only for more than 126 destinations.
-        views = cast(
-            NDArray[np.int8], gathered if gathered.dtype == np.int8 else gathered.astype(np.int8)
-        )
-        # A robot on the floor is alone on its cell, so its own mark is the only one there;
-        # a robot that left keeps seeing any robot that has since entered its cell.
-        views[:, VIEW_ROBOTS, radius, radius] = 0
-        if len(on_floor) < len(robots):
-            active, robot_at = sim.active, sim.robot_at
-            for n, i in enumerate(robots):
-                if not active[i] and robot_at[cells[n]] >= 0:
-                    views[n, VIEW_ROBOTS, radius, radius] = 1
-        masks = tables.masks.take(here, axis=0)
-        states = here * self.encoding.n_destinations + codes
-        if self._with_occ:
-            # contested_bits for all: neighbour j is contested when someone stands on it
-            # (occupant <= robots) or a robot of lower index stands next to it.
-            occupant = self._occupant
-            occupant[:] = sim.n_robots + 1
-            occupant[humans] = sim.n_robots
-            occupant[floor] = floor_ids  # after the humans: a robot's index wins
-            contested = occupant[tables.neighbours.take(here, axis=0)] <= sim.n_robots
-            # [n, q, k]: who stands on neighbour q of neighbour k; four (n, 4) minima, not a
-            # reduction over a short axis (ten times slower).
-            second = occupant[tables.second_neighbours.take(here, axis=0)]
-            nearest = np.minimum(
-                np.minimum(second[:, 0], second[:, 1]), np.minimum(second[:, 2], second[:, 3])
-            )
-            contested |= nearest < ids[:, None]
-            states = states * 16 + contested @ _BITS
-        return views, masks, states.tolist()
 
     def _flatten(
         self, observations: dict[str, Observation], infos: dict[str, dict[str, Any]]
@@ -550,11 +395,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         robots = [index[agent] for agent in agents]
         parts = [cast(dict[str, Any], observations[agent]) for agent in agents]
         masks = np.stack([p["action_mask"] for p in parts])
-        if self._with_occ:
-            # The occupancy states end in the contested bits.
-            bits = [p["state"] & 15 for p in parts]
-        else:
-            bits = [sim.occupancy_bits(i) for i in robots]
+        bits = self._obs_ints[: len(robots), core.OBS_BITS].tolist()  # this tick's, from `_report`
         pos, legs, leg = sim.pos, sim.legs, sim.leg
         flat = flatten(
             self.flat_layout,
@@ -614,129 +455,6 @@ def _checked_action(actions: dict[str, Any], agent: str) -> int:
     return move
 
 
-@dataclass(frozen=True, eq=False)
-class _Tables:
-    """Read-only look-ups for one (layout, shelves, view radius), shared by every env on it.
-
-    The numpy path reads local views out of `planes`: the grid padded by the view radius,
-    one int8 per cell and view channel, channel last. Channel 0 holds the static obstacles
-    (the padding included), 1 and 2 the robots and humans of the tick (each env fills its
-    own copy), 3 the number + 1 of the destination on each destination cell. The window of
-    the view at ``cell`` starts at padded cell ``corner[cell]``.
-    """
-
-    views: NDArray[np.int8]
-    """(cells, 4, 2r+1, 2r+1): the view of an empty floor around every cell, channel 0 filled."""
-    masks: NDArray[np.int8]
-    """(cells, 4): `WarehouseSim.static_mask` for a robot on every cell."""
-    rows: tuple[int, ...]
-    """Row of every flat cell."""
-    cols: tuple[int, ...]
-    """Column of every flat cell."""
-    on_grid_bits: tuple[int, ...]
-    """Bit k set for every cell whose neighbour in direction k is on the grid."""
-    dest_rows: tuple[int, ...]
-    """Row of every destination."""
-    dest_cols: tuple[int, ...]
-    """Column of every destination."""
-    planes: NDArray[np.int8 | np.int16]
-    """(height + 2r, width + 2r, 4), robots and humans empty; int16 for over 126 destinations."""
-    robot_spots: NDArray[np.intp]
-    """Flat index into `planes` of every cell's robot mark."""
-    human_spots: NDArray[np.intp]
-    """Flat index into `planes` of every cell's human mark."""
-    dest_codes: NDArray[np.int8 | np.int16]
-    """Every destination's mark on channel 3 of `planes`: its number + 1."""
-    corner: NDArray[np.intp]
-    """Padded flat cell of the top-left corner of every cell's view window."""
-    neighbours: NDArray[np.intp]
-    """(cells + 1, 4): `Layout.neighbours` with -1 replaced by the sentinel cell ``cells``."""
-    second_neighbours: NDArray[np.intp]
-    """(cells + 1, 4, 4): [c, q, k] is neighbour q of neighbour k of c (sentinel: sentinel)."""
-
-
-@functools.lru_cache(maxsize=32)
-def _tables(layout: Layout, has_shelves: bool, radius: int) -> _Tables:
-    height, width, n_cells = layout.height, layout.width, layout.n_cells
-    k = 2 * radius + 1
-    padded = np.ones((height + 2 * radius, width + 2 * radius), dtype=np.int8)
-    inner = padded[radius : radius + height, radius : radius + width]
-    inner[:] = layout.shelf_mask.reshape(height, width) if has_shelves else 0
-    views = np.zeros((n_cells, N_VIEW_CHANNELS, k, k), dtype=np.int8)
-    views[:, VIEW_STATIC] = sliding_window_view(padded, (k, k)).reshape(n_cells, k, k)
-
-    shelf = layout.shelf_mask
-    masks = np.array(
-        [
-            [1 if j >= 0 and not (has_shelves and shelf[j]) else 0 for j in nbrs]
-            for nbrs in layout.neighbours
-        ],
-        dtype=np.int8,
-    )
-
-    padded_width = padded.shape[1]
-    rows, cols = np.divmod(np.arange(n_cells), width)
-    at = (rows + radius) * padded_width + cols + radius  # every cell, padded
-    n_dest = len(layout.destinations)
-    code_type = np.int8 if n_dest < np.iinfo(np.int8).max else np.int16
-    planes = np.zeros((*padded.shape, N_VIEW_CHANNELS), dtype=code_type)
-    planes[:, :, VIEW_STATIC] = padded
-    flat = planes.reshape(-1)
-    for d, cell in enumerate(layout.destinations):
-        flat[at[layout.index(cell)] * N_VIEW_CHANNELS + VIEW_DESTINATION] = d + 1
-
-    neighbours = np.array(layout.neighbours + ((-1,) * N_ACTIONS,), dtype=np.intp)
-    neighbours[neighbours < 0] = n_cells
-    tables = _Tables(
-        views=views,
-        masks=masks,
-        rows=tuple(rows.tolist()),
-        cols=tuple(cols.tolist()),
-        on_grid_bits=tuple(
-            sum(1 << k for k, j in enumerate(nbrs) if j >= 0) for nbrs in layout.neighbours
-        ),
-        dest_rows=tuple(r for r, _ in layout.destinations),
-        dest_cols=tuple(c for _, c in layout.destinations),
-        planes=planes,
-        robot_spots=at * N_VIEW_CHANNELS + VIEW_ROBOTS,
-        human_spots=at * N_VIEW_CHANNELS + VIEW_HUMANS,
-        dest_codes=np.arange(1, n_dest + 1, dtype=code_type),
-        corner=rows * padded_width + cols,
-        neighbours=neighbours,
-        second_neighbours=neighbours[neighbours].transpose(0, 2, 1).copy(),
-    )
-    for array in (
-        tables.views,
-        tables.masks,
-        tables.planes,
-        tables.robot_spots,
-        tables.human_spots,
-        tables.dest_codes,
-        tables.corner,
-        tables.neighbours,
-        tables.second_neighbours,
-    ):
-        array.setflags(write=False)
-    return tables
-
-
-def _windows(
-    planes: NDArray[np.int8 | np.int16], layout: Layout, radius: int
-) -> NDArray[np.int8 | np.int16]:
-    """A read-only (corners, 4, 2r+1, 2r+1) view of `planes`: [p] is the view window whose
-    top-left corner is padded flat cell p (see `_Tables.corner`)."""
-    k = 2 * radius + 1
-    padded_width = planes.shape[1]
-    n_corners = (layout.height - 1) * padded_width + layout.width
-    channel = planes.strides[2]
-    return as_strided(
-        planes,
-        shape=(n_corners, N_VIEW_CHANNELS, k, k),
-        strides=(N_VIEW_CHANNELS * channel, channel, planes.strides[0], planes.strides[1]),
-        writeable=False,
-    )
-
-
 def parallel_env(**kwargs: Any) -> WarehouseEnv:
     """The parallel environment: ``parallel_env(config=..., render_mode=..., encoding=...,
     view_radius=..., observation="dict" | "flat")``."""
@@ -746,16 +464,3 @@ def parallel_env(**kwargs: Any) -> WarehouseEnv:
 def env(**kwargs: Any) -> AECEnv[str, Observation, Any]:
     """The same environment with turn-by-turn (AEC) stepping, order-enforced by PettingZoo."""
     return parallel_to_aec(WarehouseEnv(**kwargs))
-
-
-def _info(m: RobotMetrics, dest: int, leg: int, row: int, col: int) -> dict[str, Any]:
-    """One robot's info entry (see the class docstring)."""
-    return {
-        "deliveries": m.deliveries,
-        "collisions": m.collisions,
-        "steps": m.steps,
-        "outcome": OUTCOME_NAMES[m.outcome],
-        "destination": dest,
-        "leg": leg,
-        "cell": [row, col],
-    }

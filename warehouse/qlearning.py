@@ -285,11 +285,11 @@ def run_episodes(
                                   truncated[done:], loops[done:], 0, False, per_episode)
                 stream.check()
             stop = False
-            for e in range(m):
-                stats = EpisodeStats(success=success[e].tolist(), deliveries=deliveries[e].tolist(),
-                                     collisions=collisions[e].tolist(), steps=int(ticks[e]),
-                                     agent_steps=int(agent_steps[e]), truncated=bool(truncated[e]),
-                                     loops_broken=int(loops[e]))
+            rows = zip(success.tolist(), deliveries.tolist(), collisions.tolist(), ticks.tolist(),
+                       agent_steps.tolist(), truncated.tolist(), loops.tolist(), strict=True)
+            for e, (succ, deliv, coll, tick, steps, trunc, loop) in enumerate(rows):
+                stats = EpisodeStats(success=succ, deliveries=deliv, collisions=coll, steps=tick,
+                                     agent_steps=steps, truncated=trunc, loops_broken=loop)
                 out.append(stats)
                 if on_episode is not None and not stop and on_episode(first + e, float(eps[first + e]), stats):
                     stop = True

@@ -197,7 +197,32 @@ class WarehouseSim:
         self.state = core.new_state(self.n_robots, self.n_humans, lay.n_cells)
         self._actions = np.zeros(self.n_robots, np.int64)
         self.rng = np.random.default_rng()
+        # The humans' stream of the episode: one buffer, refilled at every reset.
+        width = core.human_raw_count(self.n_humans, self.config.max_steps) if self.n_humans else 1
+        self._human_raw = np.zeros(width, np.uint64)
+        self.human_rng = core.new_rng(self._human_raw)
         self.reset()
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        state.pop("_step", None)  # compiled code does not pickle: looked up again on load
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._step = core.compiled(core.step, self._step_args)
+
+    @property
+    def human_rng(self) -> core.Rng:
+        """The humans' raw stream of the current episode (`step` reads it)."""
+        return self._human_rng
+
+    @human_rng.setter
+    def human_rng(self, rng: core.Rng) -> None:
+        self._human_rng = rng
+        # `step` passes the same arrays every tick: its compiled code is called directly.
+        self._step_args = (self.grid, self.state, self._actions, rng)
+        self._step = core.compiled(core.step, self._step_args)
 
     # ----------------------------------------------------------------- reset
     def reset(self, seed: int | np.random.SeedSequence | None = None, rng: np.random.Generator | None = None) -> None:
@@ -208,7 +233,10 @@ class WarehouseSim:
             self.rng = np.random.default_rng(seed)
         self._seeded = True
         raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps)
-        self.human_rng = core.new_rng(raw[0])
+        if self._human_rng.raw is not self._human_raw:
+            self.human_rng = core.new_rng(self._human_raw)
+        self._human_raw[:] = raw[0]
+        self._human_rng.st[:] = core.new_rng().st
         stream = core.RawStream(self.rng, refill=core.reset_reserve(self.n_robots))
         r = stream.reserve(core.reset_reserve(self.n_robots))
         core.reset(self.grid, self.state, r, self.config.random_starts)
@@ -281,7 +309,8 @@ class WarehouseSim:
 
     @property
     def done(self) -> bool:
-        return bool(core.episode_over(self.grid, self.state))
+        s = self.state
+        return bool(s.t[0] >= self.config.max_steps or not s.active.any())
 
     @property
     def truncated(self) -> bool:
@@ -291,8 +320,8 @@ class WarehouseSim:
     def step(self, actions: list[int] | np.ndarray) -> list[float]:
         """Apply one action per robot (ignored for inactive robots); return each robot's reward."""
         self._actions[:] = actions
-        core.step(self.grid, self.state, self._actions, self.human_rng)
-        if self.human_rng.st[0] > self.human_rng.raw.size:
+        self._step(*self._step_args)
+        if self._human_rng.st[0] > self._human_rng.raw.size:
             raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
         return self.state.rewards.tolist()  # type: ignore[no-any-return]
 

@@ -105,52 +105,16 @@ class _Out(NamedTuple):
 
 @core.inlined
 def _observe_env(g: core.Grid, b: _Batch, e: int, with_occ: bool, o: _Out, width: int) -> None:
-    """Warehouse e's observations into row e of `o` (the robots' state rows, masks, cells, ...)."""
-    pos, leg, legs, occ, robot_at, active = b.pos[e], b.leg[e], b.legs[e], b.occ[e], b.robot_at[e], b.active[e]
-    nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
-    states, masks, cells, dests, live, bits = o.states[e], o.masks[e], o.cells[e], o.dests[e], o.live[e], o.bits[e]
-    views, legs_out, human_occ = o.views[e], o.legs[e], b.human_occ[e]
+    """Warehouse e's observations into row e of `o` (`core.observe_all`, plus cells, legs, on-floor flags)."""
     o.ticks[e] = b.t[e, 0]
-    n_dest = dest_cells.size
-    radius = (views.shape[2] - 1) // 2
-    height = nbrs.shape[0] // width
+    core.observe_all(g.nbrs, g.static_mask, g.dest_cells, g.blocked, b.pos[e], b.leg[e], b.legs[e], b.occ[e],
+                     b.robot_at[e], b.human_occ[e], width, with_occ, o.states[e], o.masks[e], o.bits[e],
+                     o.dests[e], o.views[e])
+    pos, leg, active, cells, legs_out, live = b.pos[e], b.leg[e], b.active[e], o.cells[e], o.legs[e], o.live[e]
     for i in range(pos.size):
-        cell = pos[i]
-        dest = legs[i, leg[i]]
-        c_bits = core.contested_bits(nbrs, occ, robot_at, cell, i)
-        state = cell * n_dest + dest
-        if with_occ:
-            state = state * core.N_BITS_STATES + c_bits
-        states[i] = state
-        for a in range(masks.shape[1]):
-            masks[i, a] = static_mask[cell, a]
-        cells[i] = cell
-        dests[i] = dest
+        cells[i] = pos[i]
         legs_out[i] = leg[i]
         live[i] = active[i]
-        bits[i] = c_bits
-        if views.shape[0] == 0:
-            continue
-        # The local view, as the PettingZoo env draws it: off-grid and shelves, other robots on
-        # the floor, humans, this robot's destination.
-        row, col = cell // width, cell % width
-        goal = dest_cells[dest]
-        for dr in range(-radius, radius + 1):
-            for dc in range(-radius, radius + 1):
-                rr, cc = row + dr, col + dc
-                vr, vc = dr + radius, dc + radius
-                if rr < 0 or rr >= height or cc < 0 or cc >= width:
-                    views[i, 0, vr, vc] = 1
-                    views[i, 1, vr, vc] = 0
-                    views[i, 2, vr, vc] = 0
-                    views[i, 3, vr, vc] = 0
-                    continue
-                c = rr * width + cc
-                views[i, 0, vr, vc] = 1 if blocked[c] else 0
-                other = robot_at[c]
-                views[i, 1, vr, vc] = 1 if (other >= 0 and other != i) else 0
-                views[i, 2, vr, vc] = 1 if human_occ[c] > 0 else 0
-                views[i, 3, vr, vc] = 1 if c == goal else 0
 
 
 @core.inlined
@@ -279,6 +243,15 @@ class WarehouseVecEnv:
         self._step_args = (self._grid, self._batch, self._actions, self._raw, self._st, self._with_occ,
                            self.config.layout.width, self._out_now, self._rewards, self._terms, self._truncs,
                            self._final_flag, self._out_final, self._per_step)
+        self._step_kernel = core.compiled(_step_all, self._step_args)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("_step_kernel", None)  # compiled code does not pickle: looked up again on load
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
         self._step_kernel = core.compiled(_step_all, self._step_args)
 
     @staticmethod

@@ -318,10 +318,9 @@ def test_render_modes() -> None:
     silent.close()
 
 
-# ----------------------------------------------------------------- the two observation paths
-# `WarehouseEnv.vectorise_from` switches between a Python loop per robot and whole-grid numpy
-# planes; these force each path on crowded floors and hold both to the core and to each other.
-ALWAYS_NUMPY, NEVER_NUMPY = 0, 10**9
+# ----------------------------------------------------------------- the compiled observations
+# All robots' observations come from `warehouse.core.observe_robots`; these hold them, on crowded
+# floors, to the core and to the brute-force view.
 CROWDED: tuple[WarehouseConfig, ...] = (
     WarehouseConfig(stage=1, robots=12, max_steps=40),
     WarehouseConfig(stage=2, robots=30, max_steps=40),
@@ -331,15 +330,11 @@ CROWDED: tuple[WarehouseConfig, ...] = (
 )
 
 
-@pytest.mark.parametrize("vectorise_from", (ALWAYS_NUMPY, NEVER_NUMPY))
 @pytest.mark.parametrize("encoding", ("cell-dest-occ4", "cell-dest"))
 @pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
-def test_both_observation_paths_equal_the_core(
-    config: WarehouseConfig, encoding: Any, vectorise_from: int
-) -> None:
+def test_observations_equal_the_core(config: WarehouseConfig, encoding: Any) -> None:
     for radius in (0, 2):
         e = WarehouseEnv(config, encoding=encoding, view_radius=radius)
-        e.vectorise_from = vectorise_from
         sim = WarehouseSim(config)
         code = StateEncoding.for_layout(encoding, config.layout)
         # Mostly legal moves, so that crowds stay on the floor for a while.
@@ -367,15 +362,14 @@ def test_both_observation_paths_equal_the_core(
 
 
 @pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
-def test_both_observation_paths_give_the_same_rollout(config: WarehouseConfig) -> None:
-    runs = []
-    for vectorise_from in (ALWAYS_NUMPY, NEVER_NUMPY):
-        e = WarehouseEnv(config)
-        e.vectorise_from = vectorise_from
-        runs.append(rollout(e, seed=3, action_seed=4, episodes=3))
-    assert len(runs[0]) == len(runs[1])
-    for step, (a, b) in enumerate(zip(*runs, strict=True)):
-        assert data_equivalence(a, b, exact=True), f"step {step} differs"
+def test_without_infos_the_rollout_is_the_same_and_infos_are_empty(config: WarehouseConfig) -> None:
+    full = rollout(WarehouseEnv(config), seed=3, action_seed=4, episodes=3)
+    bare = rollout(WarehouseEnv(config, infos=False), seed=3, action_seed=4, episodes=3)
+    assert len(full) == len(bare)
+    for step, (a, b) in enumerate(zip(full, bare, strict=True)):
+        assert data_equivalence(a[:-1], b[:-1], exact=True), f"step {step} differs"
+        assert set(a[-1]) == set(b[-1]) and all(info == {} for info in b[-1].values())
+        assert all(info for info in a[-1].values())
 
 
 TWO_ROBOTS = parse_layout(
@@ -388,10 +382,8 @@ TWO_ROBOTS = parse_layout(
 )
 
 
-@pytest.mark.parametrize("vectorise_from", (ALWAYS_NUMPY, NEVER_NUMPY))
-def test_a_robot_that_left_sees_the_robot_that_took_its_cell(vectorise_from: int) -> None:
+def test_a_robot_that_left_sees_the_robot_that_took_its_cell() -> None:
     e = WarehouseEnv(WarehouseConfig(layout=TWO_ROBOTS, stage=4))
-    e.vectorise_from = vectorise_from
     e.reset(seed=0)
     # robot_0 walks off the grid and stays on (1, 0); robot_1 steps onto that cell.
     obs, _, terms, _, infos = e.step({"robot_0": LEFT, "robot_1": LEFT})
@@ -404,17 +396,15 @@ def test_a_robot_that_left_sees_the_robot_that_took_its_cell(vectorise_from: int
 
 
 def test_observations_are_fresh_arrays_every_tick() -> None:
-    for vectorise_from in (ALWAYS_NUMPY, NEVER_NUMPY):
-        e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=5))
-        e.vectorise_from = vectorise_from
-        first, _ = e.reset(seed=0)
-        kept = {a: {k: np.copy(v) for k, v in o.items()} for a, o in first.items()}
-        second, *_ = e.step(dict.fromkeys(e.agents, DOWN))
-        for agent, o in first.items():
-            assert o["local_view"].flags.writeable and o["action_mask"].flags.writeable
-            assert not np.shares_memory(o["local_view"], second[agent]["local_view"])
-            assert not np.shares_memory(o["action_mask"], second[agent]["action_mask"])
-            np.testing.assert_array_equal(o["local_view"], kept[agent]["local_view"])
+    e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=5))
+    first, _ = e.reset(seed=0)
+    kept = {a: {k: np.copy(v) for k, v in o.items()} for a, o in first.items()}
+    second, *_ = e.step(dict.fromkeys(e.agents, DOWN))
+    for agent, o in first.items():
+        assert o["local_view"].flags.writeable and o["action_mask"].flags.writeable
+        assert not np.shares_memory(o["local_view"], second[agent]["local_view"])
+        assert not np.shares_memory(o["action_mask"], second[agent]["action_mask"])
+        np.testing.assert_array_equal(o["local_view"], kept[agent]["local_view"])
 
 
 def test_int_like_actions_are_accepted_as_before() -> None:
@@ -427,13 +417,12 @@ def test_int_like_actions_are_accepted_as_before() -> None:
 
 
 def test_more_destinations_than_an_int8_can_number() -> None:
-    # 140 desks and goals: the numpy path numbers destinations in int16 planes.
+    # 140 desks and goals: more destinations than an int8 numbers.
     rows = ["D" * 14 for _ in range(5)] + ["G" * 14 for _ in range(5)] + ["." * 14] * 4
     layout = parse_layout("\n".join(rows), name="many-destinations")
     config = WarehouseConfig(layout=layout, stage=3, robots=20, humans=0, max_steps=30)
     assert len(layout.destinations) == 140
     e = WarehouseEnv(config)
-    e.vectorise_from = ALWAYS_NUMPY
     sim = WarehouseSim(config)
     code = StateEncoding.for_layout("cell-dest-occ4", layout)
     rng = np.random.default_rng(0)
@@ -450,10 +439,8 @@ def test_more_destinations_than_an_int8_can_number() -> None:
         live = [i for i in live if sim.active[i] and not sim.truncated]
 
 
-@pytest.mark.parametrize("vectorise_from", (16, 1))  # the Python and the numpy report paths
-def test_a_truncated_robot_reports_outcome_truncated(vectorise_from: int) -> None:
+def test_a_truncated_robot_reports_outcome_truncated() -> None:
     e = parallel_env(config=WarehouseConfig(stage=4, max_steps=3))
-    e.vectorise_from = vectorise_from
     e.reset(seed=0)
     rng = np.random.default_rng(0)
     while e.agents:

@@ -118,3 +118,18 @@ def test_flat_observations_equal_the_pettingzoo_envs():
         outs = new
     assert checked > 100 and partial > 0
     assert vec.single_observation_space.shape == (vec.flat_layout.size,)
+
+
+def test_a_pickled_vec_env_steps_on_as_the_original():
+    import pickle
+
+    env = WarehouseVecEnv(3)
+    obs, _ = env.reset(seed=2)
+    twin = pickle.loads(pickle.dumps(env))
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        actions = _random_masked(obs, rng)
+        obs, rew, term, trunc, _ = env.step(actions)
+        obs2, rew2, term2, trunc2, _ = twin.step(actions)
+        assert np.array_equal(obs["state"], obs2["state"]) and np.array_equal(rew, rew2)
+        assert np.array_equal(term, term2) and np.array_equal(trunc, trunc2)
