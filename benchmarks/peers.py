@@ -186,9 +186,11 @@ def main(argv: list[str] | None = None) -> None:
         peer = pogema.get((row["grid"], row["robots"]))
         if peer:
             ratio = mine / peer["agent_steps_per_s"]
-            verdict = "meets" if ratio >= 1 else f"misses by {100 * (1 - ratio):.0f}%"
+            # The compiled core's targets: 6x POGEMA at 3 agents, 4x at 32 and 256 (the first was 1x).
+            goal = 6.0 if row["robots"] <= 3 else 4.0
+            verdict = "meets" if ratio >= goal else f"misses by {100 * (1 - ratio / goal):.0f}%"
             print(f"  {what} {row['name']:<10} vs POGEMA {peer['grid']} {peer['agents']:>3} agents: "
-                  f"{ratio:6.2f}x  (target >= 1x: {verdict})")
+                  f"{ratio:6.2f}x  (target >= {goal:g}x: {verdict})")
         for p in rware:
             ratio = mine / p["agent_steps_per_s"]
             verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
