@@ -1266,10 +1266,16 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
         for e, child in enumerate(children):
             out[e] = np.random.PCG64(child).random_raw(width)
         return out
-    children_raw(prefix, first, np.empty(int(seed_seq.pool_size), np.uint64), np.empty(4, np.uint64), out)  # type: ignore[attr-defined]
+    args = (prefix, first, np.empty(int(seed_seq.pool_size), np.uint64), np.empty(4, np.uint64), out)  # type: ignore[attr-defined]
+    if _NO_JIT:  # as Python, numpy's uint64 scalars warn where the compiled code wraps around silently
+        with np.errstate(over="ignore"):
+            children_raw(*args)
+    else:
+        children_raw(*args)
     return out
 
 
+_NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 _PREFIXES: dict[int, tuple[Any, np.ndarray]] = {}
 
 

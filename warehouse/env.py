@@ -236,6 +236,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._obs_masks = np.zeros((n, N_ACTIONS), np.int8)
         self._obs_views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
         self._active = [False] * n
+        self._observed: list[int] | None = None
+        self._firsts = self._first_rows()
         self._observe_args = (self.sim.grid, self.sim.state, layout.width, self._with_occ, self._which,
                               self._count, self._obs_ints, self._obs_masks, self._obs_views)
         self._observe = core.compiled(core.observe_robots, self._observe_args)
@@ -245,11 +247,19 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state.pop("_observe", None)  # compiled code does not pickle: looked up again on load
+        state.pop("_firsts", None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._observe = core.compiled(core.observe_robots, self._observe_args)
+        self._firsts = self._first_rows()  # views of this copy's buffers (pickle copies views)
+
+    def _first_rows(self) -> list[tuple[NDArray[np.int64], NDArray[np.int8], NDArray[np.int8]]]:
+        """The first n rows of the observation buffers, for every n (slicing anew each tick costs
+        more than the copies)."""
+        ints, views, masks = self._obs_ints, self._obs_views, self._obs_masks
+        return [(ints[:m], views[:m], masks[:m]) for m in range(len(ints) + 1)]
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
@@ -296,9 +306,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         sim.reset(seed=seed)
         self._live = sim.live
         self.agents = [self.possible_agents[i] for i in self._live]
-        observations, _, _, _, infos = self._report(
-            self.agents, self._live, self._live, [0.0] * sim.n_robots, False
-        )
+        observations, _, _, _, infos = self._report(self.agents, self._live, [0.0] * sim.n_robots, False)
         if self.observation == "flat":
             observations = self._flatten(observations, infos)
         return observations, infos
@@ -310,7 +318,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             )
         sim = self.sim
         agents, live = self.agents, self._live
-        moves = [0] * sim.n_robots
+        moves = sim.action_buffer  # robots off the floor ignore theirs
         for agent, i in zip(agents, live, strict=True):
             try:
                 # Anything equal to 0–3 (int, numpy integer, bool, 2.0) maps to the plain int,
@@ -318,11 +326,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 moves[i] = _MOVES[actions[agent]]
             except (KeyError, TypeError):
                 moves[i] = _checked_action(actions, agent)
-        sim_rewards = sim.step(moves)
+        sim_rewards = sim.step_in_place()
         out_of_time = sim.t >= self.config.max_steps
-        active = sim.active.tolist()
+        result = self._report(agents, live, sim_rewards, out_of_time)
+        active = self._active  # this tick's, for the robots in `live` (from `_report`)
         on_floor = [i for i in live if active[i]]
-        result = self._report(agents, live, on_floor, sim_rewards, out_of_time)
         if self.observation == "flat":
             result = (self._flatten(result[0], result[4]), *result[1:])
         if out_of_time:
@@ -336,25 +344,22 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
 
     # ----------------------------------------------------------------- observations
     def _report(
-        self,
-        agents: list[str],
-        robots: list[int],
-        on_floor: list[int],
-        sim_rewards: list[float],
-        out_of_time: bool,
+        self, agents: list[str], robots: list[int], sim_rewards: list[float], out_of_time: bool
     ) -> Report:
         """Observations, rewards, terminations, truncations and infos of `robots`, in one pass.
 
-        `on_floor`: those of `robots` still on the floor (the others left on earlier ticks). The
-        observations of every robot come from one kernel call (`warehouse.core.observe_robots`)
+        The observations of these robots come from one kernel call (`warehouse.core.observe_robots`)
         into this env's buffers; the views and masks handed out are rows of fresh copies.
         """
         n = len(robots)
-        self._which[:n] = robots
-        self._count[0] = n
+        if robots is not self._observed:  # the same list as last tick while nobody leaves
+            self._which[:n] = robots
+            self._count[0] = n
+            self._observed = robots
         self._observe(*self._observe_args)
-        rows = self._obs_ints[:n].tolist()
-        views, masks = self._obs_views[:n].copy(), self._obs_masks[:n].copy()
+        ints, all_views, all_masks = self._firsts[n]
+        rows = ints.tolist()
+        views, masks = list(all_views.copy()), list(all_masks.copy())
         observations: dict[str, Observation] = {}
         rewards: dict[str, float] = {}
         terminations: dict[str, bool] = {}

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -201,11 +201,13 @@ class WarehouseSim:
         width = core.human_raw_count(self.n_humans, self.config.max_steps) if self.n_humans else 1
         self._human_raw = np.zeros(width, np.uint64)
         self.human_rng = core.new_rng(self._human_raw)
+        self._reset: Any = None
         self.reset()
 
     def __getstate__(self) -> dict[str, object]:
         state = self.__dict__.copy()
         state.pop("_step", None)  # compiled code does not pickle: looked up again on load
+        state["_reset"] = None
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
@@ -239,7 +241,10 @@ class WarehouseSim:
         self._human_rng.st[:] = core.new_rng().st
         stream = core.RawStream(self.rng, refill=core.reset_reserve(self.n_robots))
         r = stream.reserve(core.reset_reserve(self.n_robots))
-        core.reset(self.grid, self.state, r, self.config.random_starts)
+        args = (self.grid, self.state, r, self.config.random_starts)
+        if self._reset is None:  # the argument types never change: look the compiled code up once
+            self._reset = core.compiled(core.reset, args)
+        self._reset(*args)
         stream.sync()
 
     # ----------------------------------------------------------------- views of the arrays
@@ -320,6 +325,16 @@ class WarehouseSim:
     def step(self, actions: list[int] | np.ndarray) -> list[float]:
         """Apply one action per robot (ignored for inactive robots); return each robot's reward."""
         self._actions[:] = actions
+        return self.step_in_place()
+
+    @property
+    def action_buffer(self) -> np.ndarray:
+        """(robots,) int64: the actions `step_in_place` applies (write them here; robots off the floor
+        ignore theirs)."""
+        return self._actions
+
+    def step_in_place(self) -> list[float]:
+        """`step` with the actions already in `action_buffer` (saves converting an action list)."""
         self._step(*self._step_args)
         if self._human_rng.st[0] > self._human_rng.raw.size:
             raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")

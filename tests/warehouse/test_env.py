@@ -463,3 +463,19 @@ def test_pettingzoo_style_module_name() -> None:
     aec = warehouse_v0.env()
     aec.reset(seed=0)
     assert aec.agents
+
+
+def test_a_pickled_env_steps_on_as_the_original() -> None:
+    import pickle
+
+    e = WarehouseEnv(WarehouseConfig(stage=4, max_steps=60))
+    e.reset(seed=5)
+    twin = pickle.loads(pickle.dumps(e))
+    rng = np.random.default_rng(3)
+    steps = 0
+    while e.agents:
+        actions = random_actions(e, rng)
+        a, b = e.step(actions), twin.step(actions)
+        assert data_equivalence(a, b, exact=True)
+        steps += 1
+    assert steps > 0 and not twin.agents
