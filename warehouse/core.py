@@ -17,9 +17,19 @@ One kernel per rule family:
 * `human_walk`: the humans' seeded random walk;
 * `contested_bits` and `allowed_mask`: the contested neighbours, the static
   and dynamic masks and the no-reversal rule;
+* `world_tick`: one tick (the above in order, then the clock), called by
+  `step`, `play` and the batched simulator alike;
 * `reset_episode`: starts, destinations and goals;
-* `choose_action`, `q_update`, `best_value`, `run_chunk`: ε-greedy with
-  random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop.
+* `observe_all`, `local_view`, `observe_robots`: state rows, masks, contested
+  bits and local views (the PettingZoo env and the batched simulator);
+* `choose_action`, `q_update`, `best_value`, `play`: ε-greedy with
+  random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop;
+* `child_raw`, `children_raw`: the humans' child generators' raw outputs
+  (`SeedSequence` spawning and PCG64 seeding, as numpy computes them).
+
+Entry kernels (`hot`) compile without numba's reference counting and
+allocate nothing; `compiled` hands a caller that always passes the same
+arrays the compiled code itself, without the dispatcher's type resolution.
 
 The number of actions is the width of the neighbour table (``Grid.nbrs``),
 not a constant: the four moves come first (the contested bits and the
@@ -177,7 +187,7 @@ def new_rng(raw: np.ndarray | None = None, has32: int = 0, half: int = 0) -> Rng
 # --------------------------------------------------------------------------- random numbers
 # The kernels pass arrays as arguments, not NamedTuples: numba reference-counts an array taken
 # out of a tuple on every use, which in a hot loop costs a hundred times the work itself. Only the
-# entry points (`run_chunk`, `step`, `reset`, ...) unpack the tuples, once per call.
+# entry points (`play`, `step`, `reset`, ...) unpack the tuples, once per call.
 @inlined
 def next64(raw: np.ndarray, st: np.ndarray) -> Any:
     """The next raw output. Past the end of the block the index keeps counting (`RawStream.check`

@@ -2,7 +2,7 @@
 
 Updates follow thesis eqs. 3.23 (the episode goes on) and 3.24 (it ended).
 A time-limit truncation is not an end: it bootstraps with eq. 3.23. The same
-compiled loop (`warehouse.core.run_chunk`) runs training (ε-greedy,
+compiled loop (`warehouse.core.play`) runs training (ε-greedy,
 learning) and greedy evaluation, so both see exactly the transitions of the
 simulation's kernels.
 """
