@@ -4,9 +4,10 @@
         [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N]
 
 Runs `warehouse.fleet.FleetSim` (the simulation the service ticks) for each
-planner on the same layout, robots, humans and seeded task stream: every
-tick the idle robots are offered new tasks (desk and goal drawn uniformly
-from the seed), so the fleet is always busy. Prints, per planner, deliveries
+planner on the same layout, robots, humans and seeded task stream, through
+`warehouse.lifelong.run_lifelong` (the loop of ``warehouse evaluate
+--lifelong``; its docstring has the task rule): every tick the idle robots
+are offered new tasks, so the fleet is always busy. Prints, per planner, deliveries
 per 100 ticks, tasks completed / re-queued / failed by the stall rule,
 collisions (0 by construction; counted by the simulation, not assumed) and
 the wall time per tick (planning and bookkeeping; noisy on a shared
@@ -24,50 +25,25 @@ import argparse
 import csv
 import statistics
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hard_layouts import read_layout  # noqa: E402
 
-from warehouse.fleet import COMPLETED, FAILED, QUEUED, SIM_PLANNERS, FleetSim, QueuedTask  # noqa: E402
+from warehouse.fleet import SIM_PLANNERS  # noqa: E402
 from warehouse.layout import Layout, with_robot_starts  # noqa: E402
+from warehouse.lifelong import run_lifelong  # noqa: E402
 from warehouse.policy import Policy, load_policy  # noqa: E402
 
 
 def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int, ticks: int,
         seed: int) -> dict[str, float | int | str]:
-    sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner)  # type: ignore[arg-type]
-    rng = np.random.default_rng([5, seed])
-    next_id = 0
-    queue: list[QueuedTask] = []
-    completed = requeued = failed = 0
-    t0 = time.perf_counter()
-    for _ in range(ticks):
-        while len(queue) < sim.idle_robots():
-            queue.append(QueuedTask(next_id, int(rng.integers(len(layout.desks))), int(rng.integers(len(layout.goals))), 0, 3))
-            next_id += 1
-        changes = sim.tick(queue)
-        for c in changes:
-            if c.status == "assigned":
-                queue = [q for q in queue if q.id != c.task_id]
-            elif c.status == COMPLETED:
-                completed += 1
-            elif c.status == FAILED:
-                failed += 1
-            elif c.status == QUEUED:
-                requeued += 1
-    seconds = time.perf_counter() - t0
-    return {
-        "planner": planner, "seed": seed, "robots": robots, "humans": len(sim.humans), "ticks": ticks,
-        "deliveries_per_100": 100.0 * sum(r.deliveries for r in sim.robots) / ticks,
-        "completed": completed, "requeued": requeued, "failed": failed, "collisions": sim.collisions,
-        "waits": sum(r.waits for r in sim.robots), "fallbacks": sum(r.fallbacks for r in sim.robots),
-        "ms_per_tick": 1000.0 * seconds / ticks,
-    }
+    """One run: `warehouse.lifelong.run_lifelong` (the same loop as ``warehouse evaluate --lifelong``)."""
+    r = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=ticks, seed=seed)
+    row = r.as_dict()
+    del row["layout"]
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:

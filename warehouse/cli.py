@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from warehouse.layout import Layout
@@ -233,19 +233,31 @@ def _check_writable(out: Path) -> None:
 
 # ----------------------------------------------------------------------- evaluate
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    if args.lifelong is not None:
+        return _evaluate_lifelong(args)
     from warehouse.evaluation import evaluate
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
 
+    if args.planner is not None:
+        raise UsageError("--planner: only with --lifelong (episodic evaluation plays the policy's greedy moves)")
+    if args.policy is None:
+        raise UsageError("policy: give a policy file (.npz) from `warehouse train` (only --lifelong with "
+                         "--planner pibt or baseline runs without one)")
+    episodes = 200 if args.episodes is None else args.episodes
+    starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
+    loop_break = 3 if args.loop_break is None else args.loop_break
+    if episodes < 1:
+        raise UsageError(f"--episodes: must be at least 1, got {episodes}")
     layout = load_layout(args.layout) if args.layout else None
     policy = load_policy(args.policy, layout)
     start = time.perf_counter()
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
-    if args.loop_break < 0:
-        raise UsageError(f"--loop-break: must be >= 0, got {args.loop_break}")
-    ev = evaluate(policy, episodes=args.episodes, seed=args.seed, robots=args.robots, humans=args.humans,
-                  starts=args.starts, max_steps=args.max_steps, loop_break=args.loop_break)
+    if loop_break < 0:
+        raise UsageError(f"--loop-break: must be >= 0, got {loop_break}")
+    ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
+                  starts=starts, max_steps=args.max_steps, loop_break=loop_break)
     data = ev.as_dict()
     data["seconds"] = round(time.perf_counter() - start, 3)
     data["policy"] = str(args.policy)
@@ -253,10 +265,64 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2))
     else:
-        print(f"{args.episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
+        print(f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
               f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
               f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} starts, "
               f"max steps {ev.max_steps} ({ev.max_steps_source}), loops broken {ev.loops_broken}")
+    return 0
+
+
+def _evaluate_lifelong(args: argparse.Namespace) -> int:
+    """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
+    for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
+                        ("--loop-break", args.loop_break)):
+        if value is not None:
+            raise UsageError(f"{flag}: not used with --lifelong (robots start on their start cells and take "
+                             "tasks until the last tick)")
+    if args.lifelong < 1:
+        raise UsageError(f"--lifelong: must be at least 1 tick, got {args.lifelong}")
+    planner = args.planner or "qtable"
+    from warehouse.fleet import NEEDS_POLICY
+    from warehouse.layout import load_layout
+    from warehouse.lifelong import check_fleet, run_lifelong
+    from warehouse.policy import load_policy
+
+    layout = load_layout(args.layout) if args.layout else None
+    if args.policy is None and planner in NEEDS_POLICY:
+        raise UsageError(f"policy: the {planner} planner needs a policy file (.npz) from `warehouse train` "
+                         "(pibt and baseline run without one, on --layout)")
+    policy = load_policy(args.policy, layout) if args.policy is not None else None
+    if policy is not None:
+        layout = policy.layout
+    if layout is None:
+        layout = _layout(None)
+    robots = len(layout.robot_starts) if args.robots is None else args.robots
+    humans = len(layout.human_starts) if args.humans is None else args.humans
+    check_fleet(layout, planner, policy, robots, humans, args.lifelong)  # before any work
+    bar: Any = None
+    if sys.stderr.isatty() and not args.json:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.lifelong, unit="tick", dynamic_ncols=True, file=sys.stderr, desc=planner)
+    start = time.perf_counter()
+    try:
+        res = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=args.lifelong,
+                           seed=args.seed, on_tick=(lambda t: bar.update(1)) if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    data = res.as_dict()
+    data["seconds"] = round(time.perf_counter() - start, 3)
+    data["policy"] = None if args.policy is None else str(args.policy)
+    data["strategy"] = None if policy is None else policy.metadata["strategy"]
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner {planner}: "
+              f"{res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} deliveries, "
+              f"{res.completed} tasks completed, {res.requeued} re-queued, {res.failed} failed), "
+              f"collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
+              f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
     return 0
 
 
@@ -623,22 +689,36 @@ def build_parser() -> argparse.ArgumentParser:
                                                         "one line per stage when redirected)")
     t.set_defaults(func=cmd_train)
 
-    e = add("evaluate", "greedy evaluation of a policy on unseen episodes",
+    e = add("evaluate", "greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet",
             epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
-                             "warehouse evaluate policy.npz --starts random --loop-break 0   # plain greedy play"))
-    e.add_argument("policy", help="policy file (.npz) from `warehouse train`")
-    e.add_argument("--episodes", type=int, default=200, help="greedy episodes")
-    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans)")
-    e.add_argument("--robots", type=int, help="robots (default: as trained)")
-    e.add_argument("--humans", type=int, help="humans (default: as trained)")
-    e.add_argument("--layout", help="check the policy against this layout file (default: no check)")
-    e.add_argument("--starts", choices=("fixed", "random"), default="fixed",
-                   help="robot start cells: the layout's, or random free cells")
+                             "warehouse evaluate policy.npz --starts random --loop-break 0   # plain greedy play",
+                             "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
+                             "warehouse evaluate --lifelong 1000 --planner baseline --layout my.txt --json")
+            + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
+              "see warehouse.lifelong);\nreports deliveries per 100 ticks, collisions and planning time per tick.")
+    e.add_argument("policy", nargs="?", help="policy file (.npz) from `warehouse train` (not needed for "
+                   "--lifelong with --planner pibt or baseline)")
+    e.add_argument("--episodes", type=int, help="greedy episodes (default: 200)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans) or of the lifelong tasks")
+    e.add_argument("--robots", type=int, help="robots (default: as trained; --lifelong: the layout's robot start cells)")
+    e.add_argument("--humans", type=int, help="humans (default: as trained; --lifelong: the layout's human start cells)")
+    e.add_argument("--layout", help="check the policy against this layout file (default: no check); --lifelong "
+                   "without a policy: the layout to run on (default: the built-in 21x21)")
+    e.add_argument("--starts", choices=("fixed", "random"),
+                   help="robot start cells: the layout's, or random free cells (default: fixed)")
     e.add_argument("--max-steps", type=int, help="steps per episode (default: the policy's; with --starts random "
                    "the map's random-starts limit when larger, unless the policy's came from --max-steps)")
-    e.add_argument("--loop-break", type=int, default=3, metavar="K",
+    e.add_argument("--loop-break", type=int, metavar="K",
                    help="a robot about to enter a cell it entered K times this leg takes its least-visited "
-                        "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy play")
+                        "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy "
+                        "play (default: 3)")
+    e.add_argument("--lifelong", type=int, metavar="TICKS",
+                   help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
+                        "(default: episodes)")
+    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "qtable-greedy"),
+                   help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
+                        "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; qtable-greedy: greedy "
+                        "Q-moves behind reservations)")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.set_defaults(func=cmd_evaluate)
 

@@ -134,3 +134,45 @@ def test_bad_step_limit_and_loop_break(tmp_path, capsys, argv, message):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_evaluate_lifelong_text_and_json(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "20,20,20,40", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--lifelong", "60"]) == 0
+    text = capsys.readouterr().out
+    assert "60 lifelong ticks, 3 robots, 2 humans, planner qtable:" in text and "deliveries per 100 ticks" in text
+    runs = []
+    for _ in range(2):
+        assert main(["evaluate", str(out), "--lifelong", "60", "--seed", "2", "--json"]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    for key in ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "seconds"):
+        for r in runs:
+            assert r.pop(key) >= 0
+    assert runs[0] == runs[1]
+    assert runs[0]["planner"] == "qtable" and runs[0]["ticks"] == 60 and runs[0]["collisions"] == 0
+    assert runs[0]["deliveries_per_100"] == pytest.approx(100 * runs[0]["deliveries"] / 60)
+    assert main(["evaluate", "--lifelong", "60", "--planner", "baseline", "--json"]) == 0
+    base = json.loads(capsys.readouterr().out)
+    assert base["planner"] == "baseline" and base["policy"] is None and base["robots"] == 3
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["evaluate", "--lifelong", "10"], "policy: the qtable planner needs a policy file"),
+    (["evaluate", "--lifelong", "0", "--planner", "pibt"], "--lifelong: must be at least 1 tick, got 0"),
+    (["evaluate", "--lifelong", "10", "--planner", "pibt", "--robots", "9"], "robots: 9 robots but"),
+    (["evaluate", "--lifelong", "10", "--planner", "pibt", "--humans", "5"], "humans: 5 humans but"),
+    (["evaluate", "--lifelong", "10", "--planner", "pibt", "--starts", "random"], "--starts: not used with --lifelong"),
+    (["evaluate", "--lifelong", "10", "--planner", "pibt", "--episodes", "5"], "--episodes: not used with --lifelong"),
+    (["evaluate", "P", "--planner", "pibt"], "--planner: only with --lifelong"),
+    (["evaluate"], "policy: give a policy file"),
+])
+def test_evaluate_lifelong_bad_arguments(tmp_path, capsys, argv, message):
+    out = tmp_path / "p.npz"
+    if "P" in argv:
+        assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
+        capsys.readouterr()
+    assert main([str(out) if a == "P" else a for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
