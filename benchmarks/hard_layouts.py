@@ -6,7 +6,8 @@
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
-tuned hyperparameters, the thesis schedule, the layout's robots and humans,
+tuned hyperparameters, the thesis schedule scaled to the map
+(`curricula.train.default_schedule`), the layout's robots and humans,
 the CLI's step limit unless ``--max-steps`` says otherwise), then evaluate
 the greedy policy as ``warehouse evaluate`` does (`warehouse.evaluation.evaluate`,
 episodes seeded apart from training). Prints one line per run and a table of
@@ -35,8 +36,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from curricula.stages import make_strategy
-from curricula.train import train_policy
+from curricula.train import default_schedule, train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
 from warehouse.limits import default_max_steps
@@ -89,8 +89,8 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
             max_steps: int | None, scale: float = 1.0, loop_break: int | None = None) -> list[Run]:
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
     schedule = None
-    if scale != 1.0:
-        schedule = tuple(max(1, round(e * scale)) for e in make_strategy("tl-cl").schedule)
+    if scale != 1.0:  # smoke runs: the map's default schedule, scaled
+        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl")[0].schedule)
     policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, **kwargs)
     limit = int(policy.metadata.get("max_steps", result.max_steps))
     out = []
@@ -165,7 +165,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "(default: what `warehouse train` uses)")
     ap.add_argument("--loop-break", type=int, default=None, metavar="K",
                     help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
-    ap.add_argument("--scale", type=float, default=1.0, help="multiply the tl-cl schedule (smoke runs only)")
+    ap.add_argument("--scale", type=float, default=1.0, help="multiply the map's tl-cl schedule (smoke runs only)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)

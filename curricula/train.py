@@ -5,10 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from curricula.manager import CurriculumManager, Progress, TrainingResult
-from curricula.stages import make_strategy
+from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
-from warehouse.limits import resolve_max_steps, route_robots
+from warehouse.limits import (
+    longest_route,
+    map_schedule,
+    resolve_max_steps,
+    route_robots,
+    schedule_rule,
+)
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
 
@@ -25,6 +31,7 @@ def train_policy(
     hp: QLearningConfig | None = None,
     on_progress: Callable[[Progress], bool | None] | None = None,
     notify: Callable[[str], None] | None = None,
+    init_source: str = "default",
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -35,10 +42,13 @@ def train_policy(
     time is training only; `notify` hears when they are being compiled.
     `max_steps` None: the layout's step limit (`warehouse.limits.resolve_max_steps`, fixed starts);
     the policy records it and its source (``max_steps``, ``max_steps_source``).
+    `episodes` None: the strategy's thesis schedule scaled to the map (`default_schedule`); the
+    policy records ``schedule_source`` and ``schedule_scale``, and `init_source` (where the
+    caller took ``hp.init`` from: ``"--init"`` or ``"default"``) as ``init_source``.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
-    strat = make_strategy(strategy, episodes)
+    strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
     manager = CurriculumManager(
@@ -51,5 +61,25 @@ def train_policy(
         max_steps=limit, max_steps_source=source, stage_success=[s.final_success for s in result.stages],
         training_seconds=result.wall_seconds,
     )
+    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source)
     return policy, result
+
+
+def default_schedule(
+    layout: Layout, strategy: str, episodes: tuple[int, ...] | None = None, robots: int | None = None
+) -> tuple[Strategy, str, float]:
+    """(strategy, where its schedule came from, scale factor) for a training run on `layout`.
+
+    `episodes` given: that schedule (``"--episodes"``, factor 1). Else the thesis schedule times
+    `warehouse.limits.schedule_scale` (``max(1, L / 47)``, rounded up per stage): ``"thesis"`` when
+    the factor is 1 (the default layout), else the rule with L and the factor.
+    """
+    strat = make_strategy(strategy, episodes)  # validates the name and a given schedule
+    if episodes is not None:
+        return strat, "--episodes", 1.0
+    sched, factor = map_schedule(strat.schedule, layout, robots)
+    if factor == 1.0:
+        return strat, "thesis", 1.0
+    route = longest_route(layout, route_robots(layout, robots)).steps
+    return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
 

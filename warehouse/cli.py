@@ -131,14 +131,13 @@ def _human_bytes(n: int) -> str:
 
 # ----------------------------------------------------------------------- train
 def cmd_train(args: argparse.Namespace) -> int:
-    from curricula.stages import make_strategy
-    from curricula.train import train_policy
+    from curricula.train import default_schedule, train_policy
     from warehouse.limits import longest_route, route_robots
     from warehouse.qlearning import FAITHFUL, QLearningConfig
 
     layout = _layout(args.layout)
     episodes = _episodes(args.episodes)
-    strategy = make_strategy(args.strategy, episodes)  # validates before any work
+    strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots)  # validates first
     hp = FAITHFUL if args.faithful else QLearningConfig()
     if args.shared_table:
         hp = replace(hp, shared_table=True)
@@ -150,18 +149,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     _check_writable(Path(args.out))
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
+    if not args.quiet:
+        print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
+              f"{' (--init)' if args.init else ' (default)'}", file=sys.stderr, flush=True)
     progress = _train_progress(args, strategy.schedule)
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
-        notify=lambda msg: print(msg, file=sys.stderr, flush=True),
+        notify=lambda msg: print(msg, file=sys.stderr, flush=True), init_source="--init" if args.init else "default",
     )
     progress.close()
     out = Path(args.out)
     size = policy.save(out)
     rate = result.agent_steps / result.wall_seconds if result.wall_seconds else 0.0
     print(f"strategy {args.strategy} ({'faithful' if args.faithful else 'tuned'}), schedule "
-          f"{','.join(map(str, strategy.schedule))}, seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
+          f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
+          f"({policy.metadata['init_source']}), seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         print(f"  stage {k + 1}: env stage {st.spec.stage}, {st.spec.episodes} episodes, {st.robots} robot(s), "
               f"entry {st.spec.entry}, final moving success {st.final_success:.2f}")
@@ -671,7 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
                 "warehouse train --layout ../shared/maps/warehouse-10-20-10-2-1.map --max-steps 600 --out big.npz"))
     t.add_argument("--layout", help="layout file, or a MovingAI .map (default: the built-in 21x21 warehouse)")
     t.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES, help="curriculum strategy (see below)")
-    t.add_argument("--episodes", help="episodes per stage, comma-separated (default: the thesis schedule)")
+    t.add_argument("--episodes", help="episodes per stage, comma-separated (default: the thesis schedule times "
+                   "max(1, L / 47), L the longest start -> desk -> goal -> desk route; 47 on the built-in 21x21)")
     t.add_argument("--robots", type=int, help="robots in stage 4 (default: the layout's robot start cells)")
     t.add_argument("--humans", type=int, help="humans from stage 3 (default: the layout's human start cells)")
     t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
@@ -681,7 +685,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--float32", action="store_true", help="keep the Q-tables as float32 (half the memory; default: float64)")
     t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots (default: one per robot)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
-                   help="Q-table initialisation of the first stage (default: zeros)")
+                   help="Q-table initialisation of the first stage (default: zeros, on every map)")
     t.add_argument("--init-value", type=float,
                    help="value of the initialised action (heuristic/dijkstra, default 50) or of the goal (shortest-path, default 100)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")

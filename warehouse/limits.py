@@ -132,3 +132,37 @@ def route_robots(layout: Layout, robots: int | None) -> int | None:
     if robots is None:
         return None
     return max(1, min(robots, len(layout.robot_starts)))
+
+
+# ----------------------------------------------------------------------- schedules
+REFERENCE_ROUTE = 47
+"""The longest route of the default 21×21 layout (thesis Table 11), the yardstick of `schedule_scale`."""
+
+
+def schedule_scale(layout: Layout, robots: int | None = None) -> float:
+    """How much longer the default schedule is on `layout`: ``max(1, L / REFERENCE_ROUTE)``.
+
+    L is the layout's longest start → desk → goal → desk shortest route (`longest_route`, fixed
+    starts, the robots `route_robots` names). On the default layout L = 47, so the factor is 1
+    and the thesis schedule is kept exactly; a map whose routes are five times as long gets five
+    times the episodes per stage (zero tables learn from rewards that must travel back along the
+    route one update at a time, so longer routes need more episodes; chosen on big_64 and
+    cross_41, see docs/hard_layouts.md).
+    """
+    return max(1.0, longest_route(layout, route_robots(layout, robots)).steps / REFERENCE_ROUTE)
+
+
+def schedule_rule() -> str:
+    """The rule `map_schedule` applies, as recorded in a policy's ``schedule_source``."""
+    return f"map: thesis schedule x max(1, L / {REFERENCE_ROUTE})"
+
+
+def map_schedule(schedule: tuple[int, ...], layout: Layout, robots: int | None = None) -> tuple[tuple[int, ...], float]:
+    """The default schedule on `layout`: every stage's episodes times `schedule_scale`, rounded up.
+
+    Returns (schedule, factor); with factor 1 the schedule comes back unchanged.
+    """
+    factor = schedule_scale(layout, robots)
+    if factor == 1.0:
+        return tuple(schedule), 1.0
+    return tuple(math.ceil(e * factor) for e in schedule), factor

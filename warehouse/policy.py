@@ -10,7 +10,11 @@ Format (``.npz``, no pickles):
   ``layout_sha256``, ``encoding``, ``encoding_version``, ``hyperparameters``,
   ``strategy``, ``schedule``, ``seed``, ``robots``, ``humans``,
   ``max_steps``, ``max_steps_source`` (``"--max-steps"`` when given, else the
-  map's rule, e.g. ``"map: max(200, ceil(3 x L))"``, `warehouse.limits`), ``stage_success`` (per stage: its final moving success
+  map's rule, e.g. ``"map: max(200, ceil(3 x L))"``, `warehouse.limits`), ``schedule_source``
+  (``"--episodes"``, ``"thesis"``, or the map's rule with L and the factor, e.g.
+  ``"map: thesis schedule x max(1, L / 47), L = 235: x5.00"``, `curricula.train.default_schedule`),
+  ``schedule_scale`` (that factor, 1 when not scaled), ``init_source`` (``"--init"`` or
+  ``"default"``: where ``hyperparameters.init`` came from), ``stage_success`` (per stage: its final moving success
   rate), ``created`` (ISO 8601, UTC), ``training_seconds`` and ``q_dtype``
   (``"float64"`` or ``"float32"``: the dtype of ``q_tables``; files without
   it hold float64).
