@@ -17,6 +17,7 @@ HARD = {
     "cross_41": (41, 41, 8, 4, 8, 6),
     "big_64": (64, 64, 50, 8, 10, 20),
     "movingai_warehouse": (63, 161, 8, 4, 4, 8),
+    "movingai_warehouse_100": (63, 161, 100, 4, 10, 20),
 }
 
 
@@ -83,3 +84,14 @@ def test_generated_layouts_match_their_rules():
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_hard_layouts.py"), "--check"],
                          capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize(("name", "desks", "goals", "robots", "humans"), [
+    ("movingai_warehouse", 4, 8, 8, 4), ("movingai_warehouse_100", 10, 20, 100, 4)])
+def test_movingai_layouts_are_the_documented_placement(name, desks, goals, robots, humans):
+    from warehouse.movingai import MapPlacement, load_map_layout
+
+    # tests/data/maps holds a copy of ../shared/maps/warehouse-10-20-10-2-1.map (the MAPF benchmark's map).
+    placed = load_map_layout(str(ROOT / "tests" / "data" / "maps" / "warehouse-10-20-10-2-1.map"),
+                             MapPlacement(desks=desks, goals=goals, robots=robots, humans=humans, seed=0))
+    assert placed.text == _load(name).text
