@@ -1,4 +1,4 @@
-"""Episode step limits derived from the map instead of a constant.
+"""Episode step limits and training schedules derived from the map instead of constants.
 
 A stage-4 robot walks from its start cell to its desk, from the desk to one
 of the goals and back to the desk. The *longest route* of a layout is the
@@ -19,6 +19,10 @@ with ``factor = 3`` (room for waiting and detours around robots and
 humans) and ``floor = 200`` (the thesis's limit, so the 21×21 default
 layout keeps its 200 steps and short routes on small maps still get time to
 learn in).
+
+The default training schedule scales the same way (`schedule_scale`,
+`map_schedule`): every stage's thesis episodes times ``max(1, L / 47)``, 47
+being the default layout's longest route, rounded up.
 """
 
 from __future__ import annotations
