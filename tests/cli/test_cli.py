@@ -176,3 +176,14 @@ def test_evaluate_lifelong_bad_arguments(tmp_path, capsys, argv, message):
     assert main([str(out) if a == "P" else a for a in argv]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_lifelong_planner_choices_are_the_fleets():
+    import argparse
+
+    from warehouse.cli import build_parser
+    from warehouse.fleet import SIM_PLANNERS
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    planner = next(a for a in sub.choices["evaluate"]._actions if a.dest == "planner")
+    assert tuple(planner.choices) == SIM_PLANNERS
