@@ -83,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{statistics.fmean(thr):6.2f} (min {min(thr):.2f})  completed {sum(int(r['completed']) for r in per_seed)}"
               f"  re-queued {sum(int(r['requeued']) for r in per_seed)}  failed {sum(int(r['failed']) for r in per_seed)}"
               f"  collisions {sum(int(r['collisions']) for r in per_seed)}"
-              f"  {statistics.fmean(float(r['ms_per_tick']) for r in per_seed):.2f} ms/tick", flush=True)
+              f"  {statistics.fmean(float(r['ms_per_tick']) for r in per_seed):.2f} ms/tick"
+              f" (p95 {statistics.fmean(float(r['ms_per_tick_p95']) for r in per_seed):.2f})", flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "fleet_lifelong.csv", "w", newline="", encoding="utf-8") as fh:
