@@ -622,6 +622,19 @@ def local_view(blocked: np.ndarray, robot_at: np.ndarray, human_occ: np.ndarray,
 
 
 @inlined
+def robot_row(nbrs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, pos: np.ndarray, leg: np.ndarray,
+              legs: np.ndarray, n_dest: int, with_occ: bool, i: int) -> tuple[int, int, int]:
+    """Robot i's Q-table row (`warehouse.encoding`), its contested bits and its destination index."""
+    cell = pos[i]
+    dest = legs[i, leg[i]]
+    b = contested_bits(nbrs, occ, robot_at, cell, i)
+    state = cell * n_dest + dest
+    if with_occ:
+        state = state * N_BITS_STATES + b
+    return state, b, dest
+
+
+@inlined
 def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarray, blocked: np.ndarray,
                 pos: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
                 human_occ: np.ndarray, width: int, with_occ: bool, states: np.ndarray, masks: np.ndarray,
@@ -633,11 +646,7 @@ def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarra
     height = nbrs.shape[0] // width
     for i in range(pos.size):
         cell = pos[i]
-        dest = legs[i, leg[i]]
-        b = contested_bits(nbrs, occ, robot_at, cell, i)
-        state = cell * n_dest + dest
-        if with_occ:
-            state = state * N_BITS_STATES + b
+        state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
         states[i] = state
         bits[i] = b
         dests[i] = dest
@@ -665,11 +674,7 @@ def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndar
     for k in range(count[0]):
         i = which[k]
         cell = pos[i]
-        dest = legs[i, leg[i]]
-        b = contested_bits(nbrs, occ, robot_at, cell, i)
-        state = cell * n_dest + dest
-        if with_occ:
-            state = state * N_BITS_STATES + b
+        state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
         ints[k, OBS_STATE] = state
         ints[k, OBS_BITS] = b
         ints[k, OBS_DEST] = dest
