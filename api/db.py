@@ -68,7 +68,11 @@ class DatabaseBusy(RuntimeError):
 def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
     """An engine for `url`, with the SQLite pragmas and transaction handling described above."""
     if not is_sqlite(url):
-        return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
+        # No server-side prepared statements: the intake's batch statements differ in length from batch to
+        # batch, so psycopg's prepare bookkeeping (after 5 runs of a text, up to 100 kept) was client CPU spent
+        # on statements seldom run again (py-spy: psycopg's prepare path was a top cost of the intake threads).
+        return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW,
+                             connect_args={"prepare_threshold": None})
     engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
 
     @event.listens_for(engine, "connect")
