@@ -85,6 +85,8 @@ def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(clie
 
 def test_a_batch_answers_each_request_as_if_it_were_alone(client, make_fleet, settings, row_counts):
     fleet = make_fleet(robots=1, humans=0)
+    # Stopped, so that no dispatch adds an event of its own between the counts (tasks still go to a stopped fleet).
+    assert client.post(f"/fleets/{fleet['id']}/stop").status_code == 200
     state = client.app.state.warehouse
     ok = TaskCreate(fleet_id=fleet["id"], desk=0, goal=1)
     other = TaskCreate(fleet_id=fleet["id"], desk=1, goal=2)
@@ -258,6 +260,8 @@ def test_the_serving_process_freezes_its_long_lived_heap(settings, policy_bytes,
 def test_a_batch_without_keys_stores_the_valid_tasks_and_refuses_the_others(client, make_fleet, settings, row_counts):
     """On PostgreSQL such a batch is one statement; the answers must be those of requests made one by one."""
     fleet = make_fleet(robots=1, humans=0)
+    # Stopped, so that no dispatch adds an event of its own between the counts (tasks still go to a stopped fleet).
+    assert client.post(f"/fleets/{fleet['id']}/stop").status_code == 200
     state = client.app.state.warehouse
     before = row_counts()
     bodies = [
