@@ -15,6 +15,7 @@ import shutil
 import socket
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -25,7 +26,7 @@ import pytest
 with warnings.catch_warnings():  # Starlette's notice about its httpx-based TestClient
     warnings.simplefilter("ignore", DeprecationWarning)
     from fastapi.testclient import TestClient
-from sqlalchemy import create_engine, func, select
+from sqlalchemy import create_engine, func, select, text
 
 from api.app import create_app
 from api.db import upgrade
@@ -202,6 +203,31 @@ def _wait_until(predicate, timeout: float = 30.0, interval: float = 0.05):  # ty
         if time.monotonic() > deadline:
             raise AssertionError(f"condition not met within {timeout} s")
         time.sleep(interval)
+
+
+def _hold_writes(state, db_url: str, seconds: float) -> threading.Thread:  # type: ignore[no-untyped-def]
+    """Another writer of this process holding up inserts into `tasks` for `seconds` (SQLite's write lock;
+    a table lock on PostgreSQL). Returns once the lock is taken."""
+    taken = threading.Event()
+
+    def hold() -> None:
+        with state.db.transaction() as s:
+            if not db_url.startswith("sqlite"):
+                s.execute(text("LOCK TABLE tasks IN EXCLUSIVE MODE"))
+            s.execute(text("SELECT 1"))
+            taken.set()
+            time.sleep(seconds)
+
+    t = threading.Thread(target=hold, daemon=True)
+    t.start()
+    assert taken.wait(5)
+    return t
+
+
+@pytest.fixture
+def hold_writes():  # type: ignore[no-untyped-def]
+    """`hold_writes(state, db_url, seconds)`: another writer holding the tasks table (see `_hold_writes`)."""
+    return _hold_writes
 
 
 @pytest.fixture

@@ -1,12 +1,10 @@
 """SQLite's write lock waits at most WAREHOUSE_DB_LOCK_TIMEOUT_SECONDS: a request answers 503 with Retry-After,
 a fleet thread retries, and both go on once the lock is free."""
 
-import threading
 import time
 import warnings
 
 import pytest
-from sqlalchemy import text
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -23,28 +21,12 @@ def sqlite_url(db_url):
     return db_url
 
 
-def _hold_write_lock(state, seconds: float) -> threading.Thread:
-    """Another writer of this process: holds SQLite's write lock for `seconds`."""
-    taken = threading.Event()
-
-    def hold() -> None:
-        with state.db.transaction() as s:
-            s.execute(text("SELECT 1"))
-            taken.set()
-            time.sleep(seconds)
-
-    t = threading.Thread(target=hold, daemon=True)
-    t.start()
-    assert taken.wait(5)
-    return t
-
-
-def test_a_writer_waiting_too_long_gets_503_with_retry_after(sqlite_url, make_fleet_on):
+def test_a_writer_waiting_too_long_gets_503_with_retry_after(sqlite_url, make_fleet_on, hold_writes):
     settings = Settings(database_url=sqlite_url, tick_rate_hz=0.0, environment="test", db_lock_timeout_seconds=0.3, retry_after_seconds=2)
     with TestClient(create_app(settings)) as client:
         fleet = make_fleet_on(client)
         state = client.app.state.warehouse
-        holder = _hold_write_lock(state, 2.0)
+        holder = hold_writes(state, sqlite_url, 2.0)
         started = time.monotonic()
         r = client.post("/tasks", json={"fleet_id": fleet["id"], "desk": 0, "goal": 1})
         waited = time.monotonic() - started

@@ -7,7 +7,7 @@ from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timedelta
 
 import pytest
-from sqlalchemy import create_engine, event, func, select, text
+from sqlalchemy import create_engine, event, func, select
 
 from api.errors import Conflict, Invalid, NotFound
 from api.models import TaskEventRow, TaskRow
@@ -33,25 +33,7 @@ def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
     return commits
 
 
-def _block_task_inserts(state, db_url: str, seconds: float) -> threading.Thread:  # type: ignore[no-untyped-def]
-    """Another writer holding up inserts into `tasks` for `seconds` (SQLite's write lock; a table lock on PostgreSQL)."""
-    taken = threading.Event()
-
-    def hold() -> None:
-        with state.db.transaction() as s:
-            if not db_url.startswith("sqlite"):
-                s.execute(text("LOCK TABLE tasks IN EXCLUSIVE MODE"))
-            s.execute(text("SELECT 1"))
-            taken.set()
-            time.sleep(seconds)
-
-    t = threading.Thread(target=hold, daemon=True)
-    t.start()
-    assert taken.wait(5)
-    return t
-
-
-def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(client, make_fleet, db_url):
+def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(client, make_fleet, db_url, hold_writes):
     fleet = make_fleet(robots=1, humans=0)
     state = client.app.state.warehouse
     commits = _writer_commits(state)
@@ -68,7 +50,7 @@ def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(clie
         return task_id, stored, event_stored
 
     try:
-        holder = _block_task_inserts(state, db_url, 1.0)
+        holder = hold_writes(state, db_url, 1.0)
         with ThreadPoolExecutor(n) as pool:
             results = list(pool.map(post, range(n)))
         holder.join()
@@ -115,7 +97,7 @@ def test_a_batch_answers_each_request_as_if_it_were_alone(client, make_fleet, se
     assert client.post("/tasks", json=other.model_dump(), headers={"Idempotency-Key": "k1"}).status_code == 409
 
 
-def test_a_failing_batch_is_stored_request_by_request(client, make_fleet, monkeypatch):
+def test_a_failing_batch_is_stored_request_by_request(client, make_fleet, monkeypatch, hold_writes):
     """A batch that ends in an error (here: a constraint another process could break meanwhile) is
     rolled back whole and stored again one request at a time: each gets its own answer."""
     fleet = make_fleet(robots=1, humans=0)
@@ -130,7 +112,7 @@ def test_a_failing_batch_is_stored_request_by_request(client, make_fleet, monkey
         return real(db, requests, settings, lock_timeout)
 
     monkeypatch.setattr(service, "store_tasks", store_tasks)
-    holder = _block_task_inserts(state, str(state.db.url), 0.5)
+    holder = hold_writes(state, str(state.db.url), 0.5)
     bodies = [{"fleet_id": fleet["id"], "desk": i % 3, "goal": 0} for i in range(8)] + [{"fleet_id": 4242, "desk": 0, "goal": 0}]
     with ThreadPoolExecutor(len(bodies)) as pool:
         answers = list(pool.map(lambda b: client.post("/tasks", json=b), bodies))
@@ -156,7 +138,7 @@ def test_reads_of_one_batch_each_get_their_task(client, make_fleet):
     assert [a.json().get("id") for a in answers[:3]] == ids
 
 
-def test_a_request_waits_for_the_write_lock_no_longer_than_the_timeout_from_its_arrival(db_url, policy_bytes):
+def test_a_request_waits_for_the_write_lock_no_longer_than_the_timeout_from_its_arrival(db_url, policy_bytes, hold_writes):
     """SQLite: requests that queue behind a batch waiting for the write lock are refused (503) once
     they have waited the lock timeout themselves, not the writer's wait plus theirs."""
     if not db_url.startswith("sqlite"):
@@ -175,7 +157,7 @@ def test_a_request_waits_for_the_write_lock_no_longer_than_the_timeout_from_its_
         policy = client.post("/policies", files={"file": ("p.npz", policy_bytes)}).json()
         fleet = client.post("/fleets", json={"policy_id": policy["id"], "robots": 1, "humans": 0, "tick_rate_hz": 0}).json()
         state = client.app.state.warehouse
-        holder = _block_task_inserts(state, db_url, 3.0)
+        holder = hold_writes(state, db_url, 3.0)
 
         def post(delay: float) -> tuple[int, float]:
             time.sleep(delay)
