@@ -110,7 +110,7 @@ def test_live_map_task_form_cancel_and_timeline(browser, start_server, tmp_path:
     try:
         page.goto(f"{server.url}/")
         page.wait_for_selector("#connection[data-state=live]")
-        page.wait_for_function("Number(document.querySelector('#map').dataset.tick) > 0")
+        page.wait_for_function("() => Number(document.querySelector('#map').dataset.tick) > 0")
         # The floor: numbered desks and goals, the robots and humans of the fleet, the planner in use.
         assert page.locator("#map g.desk").count() == len(layout.desks)
         assert page.locator("#map g.goal").count() == len(layout.goals)
@@ -166,7 +166,7 @@ def test_live_map_task_form_cancel_and_timeline(browser, start_server, tmp_path:
             page.click("#stop-btn")
             page.wait_for_selector("#notice[data-kind='warn']:not([hidden])")
             assert "cannot stop" in (page.text_content("#notice") or "")
-        page.wait_for_function(f"Number(document.querySelector('#map').dataset.tick) > {tick_before}")
+        page.wait_for_function("before => Number(document.querySelector('#map').dataset.tick) > before", arg=tick_before)
 
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         assert view.outside == [], f"the page fetched from outside the service: {view.outside}"
@@ -193,13 +193,13 @@ def test_the_page_asks_for_the_key_once_per_tab(browser, start_server) -> None:
         page.fill("#key-dialog input[name=key]", key)
         page.click("#key-dialog button[type=submit]")
         page.wait_for_selector("#connection[data-state=live]")
-        page.wait_for_function("Number(document.querySelector('#map').dataset.tick) > 0")
+        page.wait_for_function("() => Number(document.querySelector('#map').dataset.tick) > 0")
         assert page.evaluate("sessionStorage.getItem('warehouse.apiKey')") == key
         # Kept for the tab: a reload does not ask again.
         page.reload()
         page.wait_for_selector("#connection[data-state=live]")
         assert page.locator("#key-dialog[open]").count() == 0
-        page.wait_for_function("Number(document.querySelector('#map').dataset.tick) > 0")
+        page.wait_for_function("() => Number(document.querySelector('#map').dataset.tick) > 0")
         # Another tab (a fresh context) has no key and asks.
         other = Page(browser, server.url)
         try:
@@ -229,7 +229,7 @@ def test_docs_and_redoc_render_offline(browser, start_server) -> None:
         assert "/fleets/{fleet_id}/stream" in (page.text_content(".swagger-ui .info .description") or "")
         page.goto(f"{server.url}/redoc")
         page.wait_for_selector("redoc h1, [role=main] h1, h1")
-        page.wait_for_function("document.body.innerText.includes('Live stream')")
+        page.wait_for_function("() => document.body.innerText.includes('Live stream')")
         assert "Warehouse delivery service" in page.inner_text("body")
         assert view.outside == [], f"the docs fetched from outside the service: {view.outside}"
     finally:
