@@ -1,7 +1,12 @@
 """Experiments: thesis Table 12 (every strategy over several seeds), with CSV, Markdown and learning curves.
 
 Repetitions run on a local process pool; each is (strategy, configuration,
-seed) → train, then evaluate greedily on 200 unseen episodes.
+seed) → train, then evaluate greedily on 200 unseen episodes. A repetition
+may name a layout other than the default (`table12_repetitions(layout=...)`):
+it then carries the layout's text, trains with the schedule and step limit
+`warehouse train --layout` would take on it (`curricula.train.default_schedule`,
+`warehouse.limits.resolve_max_steps`) and records the layout and step limit
+in its result.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from curricula.stages import STRATEGY_NAMES, THESIS_SCHEDULES, THESIS_SUCCESS
 from curricula.sweeps import Backend, run_sweep
 from curricula.train import train_policy
 from warehouse.evaluation import evaluate
+from warehouse.layout import Layout, default_layout, parse_layout
 from warehouse.qlearning import FAITHFUL, QLearningConfig
 
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
@@ -46,6 +52,11 @@ class Repetition:
     eval_episodes: int = 200
     hyperparameters: str = ""
     """JSON of the configuration's hyperparameters: part of the cache key, so an edited configuration is rerun."""
+    layout: str = "default"
+    """The layout's name, as reported."""
+    layout_text: str = ""
+    """The layout's canonical text ("": the built-in default layout); part of the cache key, so a
+    repetition on another or an edited layout is rerun, and what a worker (or a Ray node) trains on."""
 
 
 @dataclass
@@ -64,12 +75,16 @@ class RepetitionResult:
     mean_steps: float
     stage_ends: list[int]
     curve: list[float]
+    layout: str = "default"
+    max_steps: int = 0
+    """The episode step limit of training and evaluation (from the map, as `warehouse train`)."""
 
 
 def run_repetition(rep: Repetition) -> RepetitionResult:
     """Train one strategy with one configuration and seed, then evaluate it."""
     hp = QLearningConfig(**json.loads(rep.hyperparameters)) if rep.hyperparameters else CONFIGS[rep.config]
-    policy, result = train_policy(strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
+    layout = parse_layout(rep.layout_text, name=rep.layout) if rep.layout_text else default_layout()
+    policy, result = train_policy(layout, strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
     ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0)  # the thesis's plain greedy play
     curve = result.curve
     return RepetitionResult(
@@ -79,6 +94,7 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
         success_rate=ev.success_rate, episode_success_rate=ev.episode_success_rate,
         collision_rate=ev.collision_rate, truncation_rate=ev.truncation_rate, mean_steps=ev.mean_steps,
         stage_ends=list(np.cumsum(rep.episodes).tolist()), curve=curve.tolist(),
+        layout=rep.layout, max_steps=int(policy.metadata["max_steps"]),
     )
 
 
@@ -96,18 +112,56 @@ def run_all(
 
 
 def table12_repetitions(
-    seeds: int, configs: Iterable[str] = ("tuned", "faithful"), scale: float = 1.0, strategies: Iterable[str] = STRATEGY_NAMES
+    seeds: int,
+    configs: Iterable[str] = ("tuned", "faithful"),
+    scale: float = 1.0,
+    strategies: Iterable[str] = STRATEGY_NAMES,
+    layout: Layout | None = None,
 ) -> list[Repetition]:
-    """Every strategy × configuration × seed, with the thesis schedules (optionally scaled down for smoke runs)."""
+    """Every strategy × configuration × seed, with the thesis schedules (optionally scaled down for smoke runs).
+
+    `layout` None (or the default layout): the thesis schedules as they are. Another layout: every
+    schedule is the one `warehouse train --layout` takes there (`default_schedule`: the thesis's
+    times ``max(1, L / 47)``), then times `scale`; the step limit follows the map in training.
+    """
+    from curricula.train import default_schedule
+
+    default = layout is None or layout.text == default_layout().text
+    name = "default" if layout is None else layout.name
+    text = "" if default or layout is None else layout.text
     reps: list[Repetition] = []
     for config in configs:
         if config not in CONFIGS:
             raise ValueError(f"config: unknown configuration {config!r} (expected one of {', '.join(CONFIGS)})")
         for strategy in strategies:
-            sched = tuple(max(1, int(round(e * scale))) for e in THESIS_SCHEDULES[strategy])  # type: ignore[index]
+            base = (THESIS_SCHEDULES[strategy] if default or layout is None  # type: ignore[index]
+                    else default_schedule(layout, strategy)[0].schedule)
+            sched = tuple(max(1, int(round(e * scale))) for e in base)
             hp = json.dumps(asdict(CONFIGS[config]), sort_keys=True)
-            reps.extend(Repetition(strategy, config, seed, sched, hyperparameters=hp) for seed in range(seeds))
+            reps.extend(Repetition(strategy, config, seed, sched, hyperparameters=hp, layout=name, layout_text=text)
+                        for seed in range(seeds))
     return reps
+
+
+def parse_configs(text: str) -> list[str]:
+    """A comma-separated list of `CONFIGS` names (``both``: tuned and faithful), in the order given.
+
+    Raises ValueError naming the unknown name and every known one.
+    """
+    names: list[str] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        expanded = ["tuned", "faithful"] if part == "both" else [part]
+        for name in expanded:
+            if name not in CONFIGS:
+                raise ValueError(f"--config: unknown configuration {name!r} (expected a comma-separated list of "
+                                 f"{', '.join(repr(c) for c in ['both', *CONFIGS])})")
+            if name not in names:
+                names.append(name)
+    if not names:
+        raise ValueError("--config: no configuration given")
+    return names
 
 
 def grid_repetitions(
@@ -190,7 +244,12 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
 
 
 def write_csv(path: Path, results: list[RepetitionResult]) -> None:
-    fields = [k for k in asdict(results[0]) if k not in ("curve", "stage_ends")]
+    """One row per repetition; the ``layout`` and ``max_steps`` columns only when a run is on another
+    layout than the default (the default layout's CSV keeps its columns)."""
+    skip = {"curve", "stage_ends"}
+    if all(r.layout == "default" for r in results):
+        skip |= {"layout", "max_steps"}
+    fields = [k for k in asdict(results[0]) if k not in skip]
     with path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()

@@ -347,14 +347,22 @@ def _run_repetitions(
     if args.seeds < 1:
         raise UsageError(f"--seeds: must be at least 1, got {args.seeds}")
     _check_backend(args)
+    note = ""
     if reps is None:
-        reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES)
+        layout = _experiment_layout(args)
+        reps = table12_repetitions(args.seeds, configs, scale=args.scale, strategies=strategies or STRATEGY_NAMES,
+                                   layout=layout)
+        note = _layout_note(layout, reps, args.scale)
+        if not getattr(args, "quiet", False):
+            print(note, file=sys.stderr, flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with _counter(args, len(reps), "run") as bar:
         results = run_all(reps, workers=args.workers, on_done=lambda r: bar.update(1), backend=args.backend,
                           cache_dir=_cache(args, out))
     md = markdown_table(summarise(results))
+    if reps and reps[0].layout != "default":  # the default layout's table stays as it always was
+        md = note + "\n\n" + md
     write_csv(out / f"{name}.csv", results)
     (out / f"{name}.md").write_text(md)
     written = [f"{name}.csv", f"{name}.md"]
@@ -365,6 +373,28 @@ def _run_repetitions(
     print(md)
     print(f"wrote {', '.join(str(out / w) for w in written)}")
     return 0
+
+
+def _experiment_layout(args: argparse.Namespace) -> Layout:
+    """`--layout` of table12 / ablation: a built-in name or a file (`warehouse.layout.resolve_layout`)."""
+    from warehouse.layout import resolve_layout
+
+    return resolve_layout(getattr(args, "layout", None))
+
+
+def _layout_note(layout: Layout, reps: list[Any], scale: float) -> str:
+    """One line: the layout, its longest route, the schedule rule and the step limit the runs train with."""
+    from curricula.train import default_schedule
+    from warehouse.limits import longest_route, resolve_max_steps
+
+    route = longest_route(layout).steps
+    limit, source = resolve_max_steps(layout, None, None)
+    _, schedule_source, factor = default_schedule(layout, "tl-cl")
+    scaled = f", then x{scale:g} (--scale)" if scale != 1.0 else ""
+    tlcl = next((r.episodes for r in reps if r.strategy == "tl-cl"), reps[0].episodes if reps else ())
+    return (f"layout {layout.name} ({layout.height}x{layout.width}, {len(layout.robot_starts)} robots, "
+            f"{len(layout.human_starts)} humans), L = {route}; schedules: thesis x{factor:.2f} ({schedule_source})"
+            f"{scaled}, tl-cl {','.join(map(str, tlcl))}; max steps {limit} ({source})")
 
 
 def cmd_grid(args: argparse.Namespace) -> int:
@@ -385,7 +415,12 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
 
 def cmd_table12(args: argparse.Namespace) -> int:
-    configs = ["tuned", "faithful"] if args.config == "both" else [args.config]
+    from curricula.experiments import parse_configs
+
+    try:
+        configs = parse_configs(args.config)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     return _run_repetitions(args, configs, None, "table12")
 
 
@@ -653,6 +688,12 @@ evaluate uses this rule with its defaults (3 desks, 3 goals, 3 robots,
 """
 
 
+_EXPERIMENT_LAYOUT_HELP = (
+    "a built-in layout (default, pockets_21, aisles_31, cross_41, big_64, ...: warehouse/layouts/) or a layout / "
+    ".map file; as warehouse train --layout, schedules are the thesis's x max(1, L / 47) and the step limit "
+    "max(200, ceil(3 x L)) (default: the built-in 21x21, thesis schedules, 200 steps)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="warehouse", description=__doc__.split("\n\n")[0], formatter_class=_Formatter,
                 epilog=_examples("warehouse train --out policy.npz", "warehouse evaluate policy.npz",
@@ -732,20 +773,25 @@ def build_parser() -> argparse.ArgumentParser:
     t12 = add("table12", "all six strategies of thesis Table 12 over N seeds", parent=xs,
               epilog=_strategy_help() + "\n\n" + _examples(
                   "warehouse experiment table12 --seeds 5 --out out/table12",
-                  "warehouse experiment table12 --seeds 2 --scale 0.05 --config tuned   # a smoke run"))
+                  "warehouse experiment table12 --seeds 2 --scale 0.05 --config tuned   # a smoke run",
+                  "warehouse experiment table12 --seeds 5 --config faithful,tuned --layout pockets_21"))
     t12.add_argument("--seeds", type=int, default=5, help="seeds per strategy and configuration")
     t12.add_argument("--out", default="out/table12", help="output folder")
-    t12.add_argument("--config", choices=("both", "tuned", "faithful"), default="both",
-                     help="hyperparameter configuration(s)")
+    t12.add_argument("--config", default="both",
+                     help="hyperparameter configuration(s): comma-separated names of curricula.experiments.CONFIGS "
+                          "(tuned, faithful, or an ablation's, e.g. 'without no-reversal'); both = tuned,faithful")
     t12.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
+    t12.add_argument("--layout", metavar="NAME_OR_PATH", help=_EXPERIMENT_LAYOUT_HELP)
     _sweep_options(t12)
     t12.set_defaults(func=cmd_table12)
 
     ab = add("ablation", "tl-cl with each tuned choice undone in turn, over N seeds", parent=xs,
-             epilog=_examples("warehouse experiment ablation --seeds 5"))
+             epilog=_examples("warehouse experiment ablation --seeds 5",
+                              "warehouse experiment ablation --seeds 5 --layout pockets_21 --out out/ablation_pockets"))
     ab.add_argument("--seeds", type=int, default=5, help="seeds per configuration")
     ab.add_argument("--out", default="out/ablation", help="output folder")
     ab.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
+    ab.add_argument("--layout", metavar="NAME_OR_PATH", help=_EXPERIMENT_LAYOUT_HELP)
     _sweep_options(ab)
     ab.set_defaults(func=cmd_ablation)
 

@@ -236,6 +236,32 @@ def default_layout() -> Layout:
     return parse_layout(text, name="default")
 
 
+def builtin_layouts() -> list[str]:
+    """Names of the layouts shipped in the package (``warehouse/layouts/*.txt`` without ``.txt``)."""
+    folder = resources.files("warehouse").joinpath("layouts")
+    return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".txt"))
+
+
+def resolve_layout(name_or_path: str | None, flag: str = "--layout") -> Layout:
+    """A built-in layout by name (``default``, ``pockets_21``, ... see `builtin_layouts`), else a
+    layout or MovingAI ``.map`` file by path; None or ``""``: the default layout.
+
+    A name that is neither is refused with a `LayoutError` naming `flag` and the built-in names.
+    A built-in name wins over a file of the same name in the working directory.
+    """
+    if not name_or_path or name_or_path == "default":
+        return default_layout()
+    if name_or_path in builtin_layouts():
+        text = resources.files("warehouse").joinpath(f"layouts/{name_or_path}.txt").read_text()
+        return parse_layout(text, name=name_or_path)
+    import os
+
+    if os.path.exists(name_or_path):
+        return load_layout(name_or_path)
+    raise LayoutError(f"{flag}: {name_or_path!r} is neither a built-in layout ({', '.join(builtin_layouts())}) "
+                      "nor a layout file")
+
+
 def generate_layout(
     width: int = 21,
     height: int = 21,
