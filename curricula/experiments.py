@@ -146,17 +146,24 @@ def table12_repetitions(
 def parse_configs(text: str) -> list[str]:
     """A comma-separated list of `CONFIGS` names (``both``: tuned and faithful), in the order given.
 
-    Raises ValueError naming the unknown name and every known one.
+    A name that itself holds a comma (``dijkstra init (A.4, 50)``) is recognised whole. Raises
+    ValueError naming the unknown name and every known one.
     """
+    known = {"both", *CONFIGS}
+    parts = text.split(",")
     names: list[str] = []
-    for part in (p.strip() for p in text.split(",")):
+    i = 0
+    while i < len(parts):
+        # The longest run of comma-separated pieces from here that is a known name, else one piece.
+        j = next((j for j in range(len(parts), i, -1) if ",".join(parts[i:j]).strip() in known), i + 1)
+        part = ",".join(parts[i:j]).strip()
+        i = j
         if not part:
             continue
-        expanded = ["tuned", "faithful"] if part == "both" else [part]
-        for name in expanded:
-            if name not in CONFIGS:
-                raise ValueError(f"--config: unknown configuration {name!r} (expected a comma-separated list of "
-                                 f"{', '.join(repr(c) for c in ['both', *CONFIGS])})")
+        if part not in known:
+            raise ValueError(f"--config: unknown configuration {part!r} (expected a comma-separated list of "
+                             f"{', '.join(repr(c) for c in ['both', *CONFIGS])})")
+        for name in ["tuned", "faithful"] if part == "both" else [part]:
             if name not in names:
                 names.append(name)
     if not names:
