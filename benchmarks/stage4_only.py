@@ -1,7 +1,7 @@
 """Control for Table 12: `rl` (plain Q-learning on stage 4) with only the stage-4 episodes tl-cl gets.
 
     .venv/bin/python benchmarks/stage4_only.py [--layouts default,pockets_21] [--seeds 5]
-        [--config tuned[,faithful]] [--out out/stage4_only]
+        [--config tuned[,faithful]] [--scale 1] [--out out/stage4_only]
 
 Table 12's `rl` trains 6,000 episodes (times the map's factor) on stage 4; tl-cl
 spends most of its budget on the easier stages 1–3 and only its last stage
@@ -40,11 +40,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--layouts", default="default,pockets_21", help="comma-separated layout names or files")
     ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (0..N-1)")
     ap.add_argument("--config", default="tuned", help="configuration(s) from curricula.experiments.CONFIGS")
+    ap.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs only)")
     ap.add_argument("--workers", type=int, help="parallel repetitions (default: one per core)")
     ap.add_argument("--out", default="out/stage4_only", help="output folder")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         sys.exit("--seeds: must be at least 1")
+    if args.scale <= 0:
+        sys.exit("--scale: must be positive")
     try:
         configs = parse_configs(args.config)
         layouts = [resolve_layout(n.strip(), "--layouts") for n in args.layouts.split(",") if n.strip()]
@@ -58,8 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     for layout in layouts:
         reps = []
         for config in configs:
-            stage4 = table12_repetitions(1, [config], strategies=["tl-cl"], layout=layout)[0].episodes[-1]
-            base = table12_repetitions(args.seeds, [config], strategies=["rl"], layout=layout)
+            stage4 = table12_repetitions(1, [config], args.scale, ["tl-cl"], layout=layout)[0].episodes[-1]
+            base = table12_repetitions(args.seeds, [config], args.scale, ["rl"], layout=layout)
             reps += [replace(r, episodes=(stage4,)) for r in base]
         done = run_all(reps, workers=args.workers, cache_dir=out / "cache",
                        on_done=lambda r: print(f"{r.layout} {r.config} rl {r.schedule} seed {r.seed}: "
