@@ -31,6 +31,10 @@ class Progress:
     episodes: int
     epsilon: float
     moving_success: float
+    lifelong: bool = False
+    """The lifelong stage: `moving_throughput` is its measure (`moving_success` stays 0)."""
+    moving_throughput: float = 0.0
+    """Deliveries per 100 ticks over the last `MOVING_WINDOW` episodes."""
 
 
 @dataclass
@@ -40,11 +44,19 @@ class StageResult:
     success: np.ndarray
     """Robot-level success rate of every training episode."""
     agent_steps: int
+    throughput: np.ndarray | None = None
+    """Deliveries per 100 ticks of every training episode (every stage; the lifelong stage's measure)."""
 
     @property
     def final_success(self) -> float:
         """Mean success over the stage's last `MOVING_WINDOW` episodes."""
         return float(self.success[-MOVING_WINDOW:].mean()) if len(self.success) else 0.0
+
+    @property
+    def final_throughput(self) -> float:
+        """Mean deliveries per 100 ticks over the stage's last `MOVING_WINDOW` episodes."""
+        t = self.throughput
+        return float(t[-MOVING_WINDOW:].mean()) if t is not None and len(t) else 0.0
 
 
 @dataclass
@@ -110,8 +122,20 @@ class CurriculumManager:
         robots = spec.robots if spec.robots is not None else (self.robots if spec.stage == 4 else None)
         return WarehouseConfig(
             layout=self.layout, stage=spec.stage, robots=robots, humans=self.humans,
-            reward_k=self.reward_k, max_steps=self.max_steps,
+            reward_k=self.reward_k, max_steps=self.max_steps, lifelong=spec.lifelong,
         )
+
+    def stages_of(self, strategy: Strategy) -> tuple[StageSpec, ...]:
+        """The strategy's stages, then the lifelong stage (`hp.lifelong_episodes` > 0 after a stage 4).
+
+        The lifelong stage is stage 4's world in lifelong mode for the step limit's ticks per episode,
+        entered by transfer (the 60 %/60 % rule, identity mapping: stage 4's states).
+        """
+        stages = strategy.stages
+        if self.hp.lifelong_episodes > 0 and stages and stages[-1].stage == 4:
+            last = stages[-1]
+            stages = stages + (StageSpec(4, self.hp.lifelong_episodes, "transfer", last.robots, lifelong=True),)
+        return stages
 
     def _initial(self) -> np.ndarray:
         q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma)
@@ -138,23 +162,28 @@ class CurriculumManager:
         """Train one stage in place on `tables`; returns its result and whether progress asked to stop."""
         table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
         window: deque[float] = deque(maxlen=MOVING_WINDOW)
+        rates: deque[float] = deque(maxlen=MOVING_WINDOW)
         steps = 0
         cancelled = False
 
         def on_episode(ep: int, eps: float, stats: EpisodeStats) -> bool:
             nonlocal steps, cancelled
             window.append(stats.success_rate)
+            rates.append(stats.throughput)
             steps += stats.agent_steps
             last = ep == spec.episodes - 1
             if self.on_progress is not None and (last or ep % self.progress_every == 0):
-                progress = Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window))
+                progress = Progress(k, spec.stage, ep + 1, spec.episodes, eps, sum(window) / len(window),
+                                    spec.lifelong, sum(rates) / len(rates))
                 if self.on_progress(progress):
                     cancelled = True
             return cancelled
 
         episodes = run_episodes(tables, table_of, env, self.hp, spec.episodes, rng, on_episode=on_episode)
         success = np.array([e.success_rate for e in episodes])
-        return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps), cancelled
+        throughput = np.array([e.throughput for e in episodes])
+        return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps,
+                           throughput=throughput), cancelled
 
     def run(self, strategy: Strategy) -> TrainingResult:
         rng = training_rng(self.seed)
@@ -166,7 +195,7 @@ class CurriculumManager:
             robots=self.env_config(StageSpec(4, 1, "fresh")).n_robots, humans=self.humans,
             max_steps=self.max_steps, tables=np.zeros((0, 0, 4)),
         )
-        for k, spec in enumerate(strategy.stages):
+        for k, spec in enumerate(self.stages_of(strategy)):
             env = self.env_config(spec)
             n_tables = 1 if self.hp.shared_table else env.n_robots
             dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)

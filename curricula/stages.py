@@ -33,6 +33,8 @@ class StageSpec:
     """How this stage's Q-table comes from the previous stage's."""
     robots: int | None = None
     """Robots (None: the stage's default, see `WarehouseConfig`)."""
+    lifelong: bool = False
+    """Stage 4 in lifelong mode (`WarehouseConfig.lifelong`): tasks keep coming for the episode's ticks."""
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,11 @@ def train_policy(
         training_seconds=result.wall_seconds,
     )
     policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source)
+    lifelong = [s for s in result.stages if s.spec.lifelong]
+    if lifelong:
+        # The stage after the strategy's: its episodes, ticks per episode and final deliveries per 100 ticks.
+        policy.metadata["lifelong_stage"] = {"episodes": lifelong[0].spec.episodes, "ticks": limit,
+                                             "throughput": round(lifelong[0].final_throughput, 3)}
     return policy, result
 
 

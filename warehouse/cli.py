@@ -146,13 +146,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.init is not None:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
+    if args.lifelong_stage is not None:
+        if args.lifelong_stage < 0:
+            raise UsageError(f"--lifelong-stage: must be >= 0 episodes, got {args.lifelong_stage}")
+        hp = replace(hp, lifelong_episodes=args.lifelong_stage)
     _check_writable(Path(args.out))
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
               f"{' (--init)' if args.init else ' (default)'}", file=sys.stderr, flush=True)
-    progress = _train_progress(args, strategy.schedule)
+    schedule = strategy.schedule + ((hp.lifelong_episodes,) if hp.lifelong_episodes and strategy.stages[-1].stage == 4
+                                    else ())
+    progress = _train_progress(args, schedule)
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
@@ -166,8 +172,10 @@ def cmd_train(args: argparse.Namespace) -> int:
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
           f"({policy.metadata['init_source']}), seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
-        print(f"  stage {k + 1}: env stage {st.spec.stage}, {st.spec.episodes} episodes, {st.robots} robot(s), "
-              f"entry {st.spec.entry}, final moving success {st.final_success:.2f}")
+        measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
+                   else f"final moving success {st.final_success:.2f}")
+        print(f"  stage {k + 1}: env stage {st.spec.stage}{' lifelong' if st.spec.lifelong else ''}, "
+              f"{st.spec.episodes} episodes, {st.robots} robot(s), entry {st.spec.entry}, {measure}")
     print(f"max steps {policy.metadata['max_steps']} ({policy.metadata['max_steps_source']}"
           + (f", L = {longest_route(layout, route_robots(layout, args.robots)).steps}"
              if args.max_steps is None else "") + ")")
@@ -199,11 +207,14 @@ class _TrainProgress:
             self.bar.update(pos - self.done)
             self.done = pos
             self.bar.set_description(f"stage {p.stage} ({p.stage_index + 1}/{n})")
-            self.bar.set_postfix(episode=f"{p.episode}/{p.episodes}", eps=f"{p.epsilon:.2f}",
-                                 success=f"{p.moving_success:.2f}")
+            shown = ({"per100": f"{p.moving_throughput:.2f}"} if p.lifelong
+                     else {"success": f"{p.moving_success:.2f}"})
+            self.bar.set_postfix(episode=f"{p.episode}/{p.episodes}", eps=f"{p.epsilon:.2f}", **shown)
         elif not self.quiet and p.episode == p.episodes:
-            print(f"stage {p.stage_index + 1}/{n} (env stage {p.stage}): {p.episodes} episodes done, "
-                  f"epsilon {p.epsilon:.2f}, moving success {p.moving_success:.2f}, "
+            measure = (f"moving throughput {p.moving_throughput:.2f} per 100 ticks" if p.lifelong
+                       else f"moving success {p.moving_success:.2f}")
+            print(f"stage {p.stage_index + 1}/{n} (env stage {p.stage}{' lifelong' if p.lifelong else ''}): "
+                  f"{p.episodes} episodes done, epsilon {p.epsilon:.2f}, {measure}, "
                   f"{time.monotonic() - self.start:.1f} s", file=sys.stderr, flush=True)
 
     def close(self) -> None:
@@ -688,6 +699,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Q-table initialisation of the first stage (default: zeros, on every map)")
     t.add_argument("--init-value", type=float,
                    help="value of the initialised action (heuristic/dijkstra, default 50) or of the goal (shortest-path, default 100)")
+    t.add_argument("--lifelong-stage", type=int, metavar="EPISODES",
+                   help="after stage 4, this many episodes of the lifelong stage: stage 4's world with tasks that "
+                        "keep coming for the step limit's ticks, entered by transfer (0: none; default: the "
+                        "configuration's, 0 in both)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")

@@ -62,6 +62,8 @@ N_BITS_STATES = 16
 """Contested-neighbour patterns: one bit per directional move."""
 RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = 0, 1, 2, 3, 4
 LEG_PICK, LEG_DELIVER, LEG_RETURN = 0, 1, 2
+STAGE_LIFELONG = 5
+"""`Grid.stage` of the stage-4 world in lifelong mode (`WarehouseConfig.lifelong`)."""
 DRAW_BLOCK = 2048
 """Uniforms fetched at a time by the learner's action stream (as the pure-Python loop's block)."""
 MASK32 = np.uint64(0xFFFFFFFF)
@@ -413,14 +415,18 @@ def robot_collisions(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, c
 
 
 @inlined
-def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, active: np.ndarray,
-             targets: np.ndarray, crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray,
-             robot_at: np.ndarray, steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray,
-             outcome: np.ndarray, rewards: np.ndarray) -> None:
+def arrivals(dest_cells: np.ndarray, stage4: bool, lifelong: bool, n_desks: int, k: float, pos: np.ndarray,
+             active: np.ndarray, targets: np.ndarray, crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray,
+             occ: np.ndarray, robot_at: np.ndarray, steps: np.ndarray, collisions: np.ndarray,
+             deliveries: np.ndarray, outcome: np.ndarray, rewards: np.ndarray, raw: np.ndarray,
+             st: np.ndarray) -> None:
     """Apply the moves: −K and out for a crash; else the move, and +K on the arrivals that pay (eqs. 3.20–3.22).
 
     Stages 1–3: arriving at the destination ends the robot's episode (+K). Stage 4: the desk
     (no reward), the goal (+K, a delivery), the desk again (+K, the end).
+    `lifelong` (stage 4 only): a crash costs −K but the robot stays in its cell and in play
+    (`lifelong_holds` kept every other robot out of that cell), and a robot back at its desk
+    (+K) takes its next task at once: a goal drawn from `raw`/`st`, leg "deliver".
     """
     for i in range(pos.size):
         rewards[i] = 0.0
@@ -434,6 +440,10 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
         if crashed[i]:
             rewards[i] = -k
             collisions[i] += 1
+            if lifelong:
+                occ[here] += 1
+                robot_at[here] = i
+                continue
             outcome[i] = crashed[i]
             active[i] = False
             continue
@@ -444,7 +454,11 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
         now = leg[i]
         if cell != dest_cells[legs[i, now]]:
             continue
-        if not stage4 or now == LEG_RETURN:
+        if lifelong and now == LEG_RETURN:
+            rewards[i] = k
+            legs[i, 1] = n_desks + integers(raw, st, dest_cells.size - n_desks)
+            leg[i] = LEG_DELIVER
+        elif not stage4 or now == LEG_RETURN:
             outcome[i] = SUCCESS
             active[i] = False
             occ[cell] -= 1
@@ -456,6 +470,22 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
             deliveries[i] += 1
             leg[i] = LEG_RETURN
             rewards[i] = k
+
+
+@inlined
+def lifelong_holds(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray,
+                   robot_at: np.ndarray) -> None:
+    """Lifelong: a robot whose move was refused stays in its cell, so a move into that cell is refused
+    too (a crash, `CRASH_ROBOT`), and so on along the chain until no move is left that enters one."""
+    changed = True
+    while changed:
+        changed = False
+        for i in range(pos.size):
+            if active[i] and not crashed[i]:
+                j = robot_at[targets[i]]
+                if j >= 0 and j != i and crashed[j]:
+                    crashed[i] = CRASH_ROBOT
+                    changed = True
 
 
 @inlined
@@ -479,18 +509,27 @@ def human_walk(nbrs: np.ndarray, forbidden: np.ndarray, occ: np.ndarray, human_o
 
 @inlined
 def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, dest_cells: np.ndarray, stage: int,
-               k: float, walk: bool, move_prob: float, pos: np.ndarray, active: np.ndarray, targets: np.ndarray,
+               k: float, n_desks: int, move_prob: float, pos: np.ndarray, active: np.ndarray, targets: np.ndarray,
                crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
                human_occ: np.ndarray, humans: np.ndarray, seen: np.ndarray, mover_at: np.ndarray, work: np.ndarray,
                steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray, outcome: np.ndarray,
                rewards: np.ndarray, t: np.ndarray, hraw: np.ndarray, hst: np.ndarray, actions: np.ndarray) -> None:
     """One tick: the robots move (`robot_moves`, `robot_collisions`, `arrivals`; rewards in `rewards`),
-    then the humans walk (`human_walk`, from `hraw`/`hst`), then the clock `t` advances."""
+    then the humans walk (`human_walk`, from `hraw`/`hst`; `move_prob` < 0: they stand still), then the
+    clock `t` advances. (30 arguments at most: CPython passes a call with more as ``*args``, which numba
+    cannot inline.)
+
+    `stage` `STAGE_LIFELONG`: the stage-4 world in lifelong mode (`lifelong_holds`, `arrivals`); the next
+    tasks' goals are drawn from the humans' stream `hraw`/`hst`, before the humans walk.
+    """
+    lifelong = stage == STAGE_LIFELONG
     robot_moves(nbrs, blocked, stage == 1, pos, active, human_occ, actions, targets, crashed)
     robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
-    arrivals(dest_cells, stage == 4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
-             collisions, deliveries, outcome, rewards)
-    if humans.size and walk:
+    if lifelong:
+        lifelong_holds(pos, active, targets, crashed, robot_at)
+    arrivals(dest_cells, stage >= 4, lifelong, n_desks, k, pos, active, targets, crashed, leg, legs, occ,
+             robot_at, steps, collisions, deliveries, outcome, rewards, hraw, hst)
+    if humans.size and move_prob >= 0.0:
         human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
     t[0] += 1
 
@@ -498,8 +537,8 @@ def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, des
 @hot
 def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
     """One tick (entry point): `world_tick` on one episode's state."""
-    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
-               g.human_move_prob, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
+    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
+               g.human_move_prob if g.human_walk else -1.0, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
                s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
                s.rewards, s.t, hr.raw, hr.st, actions)
 
@@ -991,9 +1030,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                         if actions[i] != a0:
                             loops_broken[0] += 1
                     legs_before[i] = leg[i]
-            world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, walk, move_prob, pos, active, targets, crashed,
-                       leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work, steps, collisions,
-                       deliveries, outcome, rewards, t, hraw, hst, actions)
+            world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, n_desks, move_prob if walk else -1.0, pos,
+                       active, targets, crashed, leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work,
+                       steps, collisions, deliveries, outcome, rewards, t, hraw, hst, actions)
             for i in range(n):
                 if not was_live[i]:
                     continue
@@ -1257,20 +1296,24 @@ def episode_reserve(n_robots: int, max_steps: int) -> int:
     return reset_reserve(n_robots) + DRAW_BLOCK * (-(-2 * n_robots * max_steps // DRAW_BLOCK) + 1)
 
 
-def human_raw_count(n_humans: int, max_steps: int) -> int:
-    """Raw outputs the humans' walk can read in one episode: two per human and tick at most."""
-    return 2 * n_humans * max_steps + 1
+def human_raw_count(n_humans: int, max_steps: int, lifelong_robots: int = 0) -> int:
+    """Raw outputs the humans' walk can read in one episode: two per human and tick at most; in
+    lifelong mode also one per robot and tick for the next tasks' goals (a task takes 2 ticks at least)."""
+    return 2 * n_humans * max_steps + lifelong_robots * max_steps + 1
 
 
-def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int) -> np.ndarray:
+def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int,
+                  lifelong_robots: int = 0) -> np.ndarray:
     """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset).
 
     The children's streams are computed by `children_raw`; the parent's `SeedSequence` spawns them
-    only to advance its count, as `Generator.spawn` would.
+    only to advance its count, as `Generator.spawn` would. `lifelong_robots` > 0: room for the goals
+    that many lifelong robots draw (`human_raw_count`).
     """
-    width = human_raw_count(n_humans, max_steps) if n_humans else 1
+    drawn = n_humans or lifelong_robots
+    width = human_raw_count(n_humans, max_steps, lifelong_robots) if drawn else 1
     seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
-    if not n_humans:
+    if not drawn:
         seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
         return np.zeros((episodes, width), np.uint64)
     first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]

@@ -63,6 +63,8 @@ class QLearningConfig:
     """Transfer: carry only Q-values above this fraction of the state's best value."""
     attenuation: float = 0.6
     """Transfer: carried Q-values are multiplied by this."""
+    lifelong_episodes: int = 0
+    """Episodes of the lifelong stage run after a strategy's stage 4 (0: none; see `curricula.manager`)."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
 
@@ -77,6 +79,8 @@ class QLearningConfig:
             raise ValueError(f"init: must be zeros, heuristic, dijkstra or shortest-path, got {self.init!r}")
         if self.q_dtype not in ("float64", "float32"):
             raise ValueError(f"q_dtype: must be float64 or float32, got {self.q_dtype!r}")
+        if self.lifelong_episodes < 0:
+            raise ValueError(f"lifelong_episodes: must be >= 0, got {self.lifelong_episodes}")
         if self.exploring_starts < 0:
             raise ValueError(f"exploring_starts: must be >= 0, got {self.exploring_starts}")
 
@@ -204,6 +208,11 @@ class EpisodeStats:
     def success_rate(self) -> float:
         return sum(self.success) / len(self.success)
 
+    @property
+    def throughput(self) -> float:
+        """Deliveries per 100 ticks (the lifelong stage's measure)."""
+        return 100.0 * sum(self.deliveries) / self.steps if self.steps else 0.0
+
 
 def run_episodes(
     tables: np.ndarray,
@@ -263,12 +272,13 @@ def run_episodes(
         return _run_ticks(tables, env, grid, lr, eps, alphas, explore_every, learn, rng, stream, on_episode,
                           on_tick, on_step)
     bounds = _chunks(episodes, stop_every)
+    goal_draws = n if env.lifelong else 0
     hst = np.zeros(5, np.int64)
     first = 0
     with _no_gc():
         for last in bounds:
             m = last - first
-            human_raw = core.human_streams(rng, m, env.n_humans, env.max_steps)
+            human_raw = core.human_streams(rng, m, env.n_humans, env.max_steps, goal_draws)
             success = np.zeros((m, n), np.bool_)
             deliveries = np.zeros((m, n), np.int64)
             collisions = np.zeros((m, n), np.int64)
@@ -360,7 +370,7 @@ def _run_ticks(
     truncated = np.zeros(1, np.bool_)
     loops = np.zeros(1, np.int64)
     for ep in range(len(eps)):
-        human_raw = core.human_streams(rng, 1, env.n_humans, env.max_steps)
+        human_raw = core.human_streams(rng, 1, env.n_humans, env.max_steps, env.n_robots if env.lifelong else 0)
         sim.human_rng = core.Rng(human_raw[0], hst, np.zeros(0))
         r = stream.reserve(core.episode_reserve(n, env.max_steps))
         args = (grid, s, tables, lr, eps[ep:ep + 1], alphas[ep:ep + 1], ep, learn, explore_every, r, human_raw, hst,

@@ -72,6 +72,10 @@ class WarehouseConfig:
     """Chance that a walking human tries a step on a given tick."""
     random_starts: bool = False
     """Stage 4 only: robots start on random floor cells instead of their start cells (exploring starts)."""
+    lifelong: bool = False
+    """Stage 4 only: lifelong mode. A robot back at its desk takes its next task (a new goal) at once, and a
+    refused move (a crash) costs −K but leaves the robot in play in its cell; the episode lasts `max_steps`
+    ticks. See `warehouse.core.arrivals` and `lifelong_holds`."""
 
     def __post_init__(self) -> None:
         if self.stage not in (1, 2, 3, 4):
@@ -90,6 +94,8 @@ class WarehouseConfig:
             )
         if self.n_humans < 0:
             raise ValueError(f"humans: must not be negative, got {self.n_humans}")
+        if self.lifelong and self.stage != 4:
+            raise ValueError(f"lifelong: only stage 4 has a lifelong mode, got stage {self.stage}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps: must be at least 1, got {self.max_steps}")
         if not 0.0 <= self.human_move_prob <= 1.0:
@@ -157,7 +163,7 @@ def make_grid(config: WarehouseConfig) -> core.Grid:
         human_starts=np.array([lay.index(c) for c in lay.human_starts[: config.n_humans]], np.int64),
         desk_of=np.arange(n, dtype=np.int64) % len(lay.desks),
         reverse=np.array(REVERSE, np.int64),
-        stage=int(config.stage), n_desks=len(lay.desks), n_goals=len(lay.goals),
+        stage=core.STAGE_LIFELONG if config.lifelong else int(config.stage), n_desks=len(lay.desks), n_goals=len(lay.goals),
         reward_k=float(config.reward_k), max_steps=int(config.max_steps),
         human_walk=config.human_motion == "random_walk", human_move_prob=float(config.human_move_prob),
         random_starts=bool(config.random_starts),
@@ -198,7 +204,9 @@ class WarehouseSim:
         self._actions = np.zeros(self.n_robots, np.int64)
         self.rng = np.random.default_rng()
         # The humans' stream of the episode: one buffer, refilled at every reset.
-        width = core.human_raw_count(self.n_humans, self.config.max_steps) if self.n_humans else 1
+        self._goal_draws = self.n_robots if self.config.lifelong else 0
+        width = (core.human_raw_count(self.n_humans, self.config.max_steps, self._goal_draws)
+                 if self.n_humans or self._goal_draws else 1)
         self._human_raw = np.zeros(width, np.uint64)
         self.human_rng = core.new_rng(self._human_raw)
         self._reset: Any = None
@@ -234,7 +242,7 @@ class WarehouseSim:
         elif seed is not None or not hasattr(self, "_seeded"):
             self.rng = np.random.default_rng(seed)
         self._seeded = True
-        raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps)
+        raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps, self._goal_draws)
         if self._human_rng.raw is not self._human_raw:
             self.human_rng = core.new_rng(self._human_raw)
         self._human_raw[:] = raw[0]

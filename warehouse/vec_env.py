@@ -164,8 +164,8 @@ def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st:
         active, t = b.active[e], b.t[e]
         for i in range(n):
             terms[e, i] = active[i]  # on the floor before the tick
-        core.world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
-                        g.human_move_prob, b.pos[e], active, b.targets[e], b.crashed[e], b.leg[e], b.legs[e],
+        core.world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
+                        g.human_move_prob if g.human_walk else -1.0, b.pos[e], active, b.targets[e], b.crashed[e], b.leg[e], b.legs[e],
                         b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.seen[e], b.mover_at[e], b.work[e],
                         b.steps[e], b.collisions[e], b.deliveries[e], b.outcome[e], b.rewards[e], t, raw[e], st[e],
                         actions[e])
