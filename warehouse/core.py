@@ -357,12 +357,16 @@ def robot_moves(nbrs: np.ndarray, blocked: np.ndarray, stage1: bool, pos: np.nda
                 human_occ: np.ndarray, actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray) -> None:
     """Each robot's target; a move off the grid or into a shelf (from stage 2) or a human crashes.
 
-    In stage 1 a move off the grid leaves the robot where it is, without penalty.
+    In stage 1 a move off the grid leaves the robot where it is, without penalty. A negative action
+    (the served fleet's "stay", `move_fleet`) keeps the robot in its cell.
     """
     for i in range(pos.size):
         crashed[i] = 0
         targets[i] = -1
         if not active[i]:
+            continue
+        if actions[i] < 0:
+            targets[i] = pos[i]
             continue
         target = nbrs[pos[i], actions[i]]
         if target < 0:
@@ -425,7 +429,7 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, lifelong: bool, n_desks: int,
     Stages 1–3: arriving at the destination ends the robot's episode (+K). Stage 4: the desk
     (no reward), the goal (+K, a delivery), the desk again (+K, the end).
     `lifelong` (stage 4 only): a crash costs −K but the robot stays in its cell and in play
-    (`lifelong_holds` kept every other robot out of that cell), and a robot back at its desk
+    (`settle_moves` kept every other robot out of that cell), and a robot back at its desk
     (+K) takes its next task at once: a goal drawn from `raw`/`st`, leg "deliver".
     """
     for i in range(pos.size):
@@ -473,17 +477,41 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, lifelong: bool, n_desks: int,
 
 
 @inlined
-def lifelong_holds(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray,
-                   robot_at: np.ndarray) -> None:
-    """Lifelong: a robot whose move was refused stays in its cell, so a move into that cell is refused
-    too (a crash, `CRASH_ROBOT`), and so on along the chain until no move is left that enters one."""
+def settle_moves(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray, robot_at: np.ndarray,
+                 seen: np.ndarray, mover_at: np.ndarray) -> None:
+    """The lifelong world's rule (training's lifelong stage and the served fleet): a refused move leaves
+    the robot in its cell, and nothing collides.
+
+    After `robot_moves` (a move off the grid, into a shelf or into a human is refused), a move is
+    refused (`CRASH_ROBOT`) when a robot of lower index claimed the same cell, when two robots would
+    swap cells (both), and then, repeated until none is left, when it enters the cell of a robot that
+    stays (refused, or not moving). `seen` and `mover_at` are per-cell scratch arrays holding -1, left so.
+    """
+    n = pos.size
+    for i in range(n):
+        if active[i] and not crashed[i] and targets[i] != pos[i]:
+            if seen[targets[i]] >= 0:
+                crashed[i] = CRASH_ROBOT
+            else:
+                seen[targets[i]] = i
+            mover_at[pos[i]] = i
+    for i in range(n):
+        if active[i] and not crashed[i] and targets[i] != pos[i]:
+            j = mover_at[targets[i]]
+            if j >= 0 and j != i and targets[j] == pos[i]:
+                crashed[i] = CRASH_ROBOT
+                crashed[j] = CRASH_ROBOT
+    for i in range(n):
+        if active[i] and targets[i] >= 0:
+            seen[targets[i]] = -1
+            mover_at[pos[i]] = -1
     changed = True
     while changed:
         changed = False
-        for i in range(pos.size):
-            if active[i] and not crashed[i]:
+        for i in range(n):
+            if active[i] and not crashed[i] and targets[i] != pos[i]:
                 j = robot_at[targets[i]]
-                if j >= 0 and j != i and crashed[j]:
+                if j >= 0 and j != i and (crashed[j] or targets[j] == pos[j]):
                     crashed[i] = CRASH_ROBOT
                     changed = True
 
@@ -519,19 +547,50 @@ def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, des
     clock `t` advances. (30 arguments at most: CPython passes a call with more as ``*args``, which numba
     cannot inline.)
 
-    `stage` `STAGE_LIFELONG`: the stage-4 world in lifelong mode (`lifelong_holds`, `arrivals`); the next
+    `stage` `STAGE_LIFELONG`: the stage-4 world in lifelong mode (`settle_moves`, `arrivals`); the next
     tasks' goals are drawn from the humans' stream `hraw`/`hst`, before the humans walk.
     """
     lifelong = stage == STAGE_LIFELONG
     robot_moves(nbrs, blocked, stage == 1, pos, active, human_occ, actions, targets, crashed)
-    robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
     if lifelong:
-        lifelong_holds(pos, active, targets, crashed, robot_at)
+        settle_moves(pos, active, targets, crashed, robot_at, seen, mover_at)
+    else:
+        robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
     arrivals(dest_cells, stage >= 4, lifelong, n_desks, k, pos, active, targets, crashed, leg, legs, occ,
              robot_at, steps, collisions, deliveries, outcome, rewards, hraw, hst)
     if humans.size and move_prob >= 0.0:
         human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
     t[0] += 1
+
+
+@hot
+def move_fleet(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, pos: np.ndarray, active: np.ndarray,
+               actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
+               human_occ: np.ndarray, humans: np.ndarray, seen: np.ndarray, mover_at: np.ndarray, hraw: np.ndarray,
+               hst: np.ndarray, move_prob: float) -> None:
+    """One tick of the served fleet's world (entry point): the lifelong world's moves, then the humans walk.
+
+    `actions[i]` < 0: robot i stays. The moves follow `robot_moves` and `settle_moves`, the rule of
+    training's lifelong stage: a refused move (`crashed[i]` says why) leaves the robot in its cell, so
+    no two robots ever share or swap cells and no robot enters a shelf or a human. Then `human_walk`
+    from `hraw`/`hst` (`move_prob` < 0: the humans stand still). Task bookkeeping (arrivals, rewards)
+    is the caller's (`warehouse.fleet`).
+    """
+    robot_moves(nbrs, blocked, False, pos, active, human_occ, actions, targets, crashed)
+    settle_moves(pos, active, targets, crashed, robot_at, seen, mover_at)
+    for i in range(pos.size):
+        if not active[i] or crashed[i] or targets[i] == pos[i]:
+            continue
+        here = pos[i]
+        occ[here] -= 1
+        if robot_at[here] == i:
+            robot_at[here] = -1
+        cell = targets[i]
+        pos[i] = cell
+        occ[cell] += 1
+        robot_at[cell] = i
+    if humans.size and move_prob >= 0.0:
+        human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
 
 
 @hot

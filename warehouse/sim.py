@@ -75,7 +75,7 @@ class WarehouseConfig:
     lifelong: bool = False
     """Stage 4 only: lifelong mode. A robot back at its desk takes its next task (a new goal) at once, and a
     refused move (a crash) costs −K but leaves the robot in play in its cell; the episode lasts `max_steps`
-    ticks. See `warehouse.core.arrivals` and `lifelong_holds`."""
+    ticks. See `warehouse.core.arrivals` and `settle_moves`."""
 
     def __post_init__(self) -> None:
         if self.stage not in (1, 2, 3, 4):

@@ -138,3 +138,18 @@ def test_cli_lifelong_stage(tmp_path, capsys):
     assert main(["train", "--lifelong-stage", "-1", "--quiet", "--out", str(tmp_path / "o.npz")]) == 2
     assert "--lifelong-stage: must be >= 0 episodes, got -1" in capsys.readouterr().err
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_a_contested_cell_goes_to_the_lower_index_and_the_other_stays():
+    s = sim_at("R.R\nD.G\n")
+    assert s.step([RIGHT, LEFT]) == [0.0, -K]
+    assert s.layout.cell(int(s.pos[0])) == (0, 1) and s.layout.cell(int(s.pos[1])) == (0, 2)
+    assert list(s.active) == [True, True] and s.metrics[1].collisions == 1 and s.metrics[0].collisions == 0
+
+
+def test_following_a_robot_that_moves_on_is_allowed():
+    s = sim_at("RR..\nD..G\n")
+    assert s.step([RIGHT, RIGHT]) == [0.0, 0.0]
+    assert [s.layout.cell(int(p)) for p in s.pos] == [(0, 1), (0, 2)]
+    assert s.robot_at[s.layout.index((0, 1))] == 0 and s.robot_at[s.layout.index((0, 2))] == 1
+    assert s.robot_at[s.layout.index((0, 0))] == -1
