@@ -574,8 +574,18 @@ def move_fleet(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, pos
     training's lifelong stage: a refused move (`crashed[i]` says why) leaves the robot in its cell, so
     no two robots ever share or swap cells and no robot enters a shelf or a human. Then `human_walk`
     from `hraw`/`hst` (`move_prob` < 0: the humans stand still). Task bookkeeping (arrivals, rewards)
-    is the caller's (`warehouse.fleet`).
+    is the caller's (`warehouse.fleet`). `occ`, `robot_at` and `human_occ` are filled here from `pos`
+    and `humans` (per-cell scratch the caller keeps; any contents).
     """
+    occ[:] = 0
+    human_occ[:] = 0
+    robot_at[:] = -1
+    for h in range(humans.size):
+        occ[humans[h]] += 1
+        human_occ[humans[h]] += 1
+    for i in range(pos.size):
+        occ[pos[i]] += 1
+        robot_at[pos[i]] = i
     robot_moves(nbrs, blocked, False, pos, active, human_occ, actions, targets, crashed)
     settle_moves(pos, active, targets, crashed, robot_at, seen, mover_at)
     for i in range(pos.size):

@@ -19,12 +19,19 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
   preferences until it does (counted in ``fallbacks``).
 * ``pibt``: plain PIBT, shortest-distance preferences
   (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
-* ``baseline``: prioritised space-time A* (`warehouse.planning`), behind the
-  reservation safety layer (`_apply`); no policy needed.
+* ``baseline``: prioritised space-time A* (`warehouse.planning`); no policy
+  needed.
 * ``qtable-greedy`` (not served; kept for comparison in the scalability
-  study): each robot takes its greedy Q-move, the reservation safety layer
-  turns a move into a held or claimed cell into a wait, and stalled robots
-  take shortest-path fallback steps.
+  study): each robot takes its greedy Q-move, and stalled robots take
+  shortest-path fallback steps.
+
+One world: whatever the planner chose, the robots move and the humans walk
+by the compiled core's step of the lifelong world (`_move`,
+`warehouse.core.move_fleet`), the rule training's lifelong stage learns in
+(`warehouse.core.settle_moves`): a move off the grid, into a shelf, a human,
+a cell a lower-index robot claimed, a swap, or into the cell of a robot that
+stays is refused, and the robot waits in its cell. This module keeps
+dispatch and task bookkeeping.
 
 With both PIBT planners priorities are the ticks since a robot started its
 leg (ties by robot index, lower first), idle robots rank below every busy
@@ -46,13 +53,14 @@ from typing import Any, Literal
 
 import numpy as np
 
+from warehouse import core
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
 from warehouse.pibt import PibtGrid, distance_preferences, pibt_step, q_preferences
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import allowed_moves, greedy
-from warehouse.sim import N_ACTIONS, contested_bits, move_humans, neighbour_array
+from warehouse.sim import N_ACTIONS, contested_bits, neighbour_array
 
 QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
 COMPLETED, CANCELLED, FAILED = "completed", "cancelled", "failed"
@@ -180,6 +188,18 @@ class FleetSim:
         desk_cells = {lay.index(d) for d in lay.desks}
         self._human_forbidden = np.array([self._shelf[i] or i in desk_cells for i in range(lay.n_cells)], np.bool_)
         self._nbr_array = neighbour_array(lay)
+        self._blocked = np.array(self._shelf, np.bool_)
+        self._seen = np.full(lay.n_cells, -1, np.int64)  # scratch of core.settle_moves, left at -1
+        self._mover_at = np.full(lay.n_cells, -1, np.int64)
+        n, cells = len(self.robots), lay.n_cells
+        # The arrays of `_move` (core.move_fleet), kept from tick to tick.
+        self._world: dict[str, np.ndarray] = {
+            "pos": np.zeros(n, np.int64), "active": np.ones(n, np.bool_), "actions": np.zeros(n, np.int64),
+            "targets": np.zeros(n, np.int64), "crashed": np.zeros(n, np.int64), "occ": np.zeros(cells, np.int64),
+            "robot_at": np.zeros(cells, np.int64), "human_occ": np.zeros(cells, np.int64),
+            "humans": np.zeros(len(self.humans), np.int64), "hraw": np.zeros(1, np.uint64),
+            "hst": np.zeros(5, np.int64)}
+        self._move_kernel: Any = None
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
@@ -260,9 +280,6 @@ class FleetSim:
             self._step_pibt(t, changes)
         else:
             self._apply(self._plan(t, changes))
-        if self.humans:
-            occ = self._occupancy()
-            move_humans(self.humans, occ, self._human_forbidden, self._nbr_array, self.rng, self.human_move_prob)
         for r in self.robots:
             self._arrive(r, t, changes)
         self._dispatch(queued, t, changes)
@@ -362,13 +379,13 @@ class FleetSim:
                 prefs[i] = p
         by_distance = set(busy) - set(by_q) if self.planner == "qtable" else set()
         nxt = pibt_step(grid, positions, prefs, priorities, self.humans)
-        for r, cell in zip(self.robots, nxt, strict=True):
-            if cell == r.cell:
+        actions = [-1 if cell == r.cell else self._nbrs[r.cell].index(cell) for r, cell in zip(self.robots, nxt, strict=True)]
+        refused = self._move(actions)
+        for r, action, no in zip(self.robots, actions, refused, strict=True):
+            if action < 0 or no:
                 if r.task is not None:
                     r.waits += 1
                 continue
-            action = self._nbrs[r.cell].index(cell)
-            r.cell = cell
             r.moves += 1
             if r.task is None:
                 r.step_asides += 1
@@ -481,21 +498,46 @@ class FleetSim:
             return -1
         return side[int(self.rng.integers(len(side)))]
 
+    def _move(self, actions: list[int]) -> list[int]:
+        """Move the robots (`actions[i]` < 0: stay) and walk the humans: `warehouse.core.move_fleet`, the
+        world of training's lifelong stage (`core.settle_moves`: a refused move leaves the robot in its
+        cell). Returns each robot's refusal (0: it moved, or stayed as asked; else `core.CRASH_*`)."""
+        w = self._world
+        w["pos"][:] = [r.cell for r in self.robots]
+        w["actions"][:] = actions
+        if len(self.humans) != w["humans"].size:
+            w["humans"] = np.zeros(len(self.humans), np.int64)
+            self._move_kernel = None
+        w["humans"][:] = self.humans
+        stream = core.RawStream(self.rng, refill=2 * len(self.humans) + 1) if self.humans else None
+        if stream is not None:
+            r = stream.reserve(2 * len(self.humans) + 1)
+            w["hraw"], w["hst"] = r.raw, r.st
+        args = (self._nbr_array, self._blocked, self._human_forbidden, w["pos"], w["active"], w["actions"],
+                w["targets"], w["crashed"], w["occ"], w["robot_at"], w["human_occ"], w["humans"], self._seen,
+                self._mover_at, w["hraw"], w["hst"], self.human_move_prob)
+        if self._move_kernel is None:  # the argument types never change: look the compiled code up once
+            self._move_kernel = core.compiled(core.move_fleet, args)
+        self._move_kernel(*args)
+        if stream is not None:
+            stream.sync()
+        for robot, cell in zip(self.robots, w["pos"].tolist(), strict=True):
+            robot.cell = cell
+        self.humans[:] = w["humans"].tolist()
+        return w["crashed"].tolist()  # type: ignore[no-any-return]
+
     def _apply(self, intents: list[_Intent | None]) -> None:
-        """The safety layer: a move into a held or claimed cell becomes a wait."""
-        held = {r.cell for r in self.robots} | set(self.humans)
-        claimed: set[int] = set()
+        """The planners' intents through the world's move rule (`_move`): a refused move becomes a wait."""
+        actions = [-1 if (intent := intents[r.index]) is None else intent.action for r in self.robots]
+        refused = self._move(actions)
         for r in self.robots:
             intent = intents[r.index]
             if intent is None:
                 continue
-            target = self._nbrs[r.cell][intent.action]
-            if target < 0 or self._shelf[target] or target in held or target in claimed:
+            if refused[r.index]:
                 if r.task is not None:
                     r.waits += 1
                 continue
-            claimed.add(target)
-            r.cell = target
             r.moves += 1
             if intent.fallback:
                 r.fallbacks += 1

@@ -153,3 +153,32 @@ def test_following_a_robot_that_moves_on_is_allowed():
     assert [s.layout.cell(int(p)) for p in s.pos] == [(0, 1), (0, 2)]
     assert s.robot_at[s.layout.index((0, 1))] == 0 and s.robot_at[s.layout.index((0, 2))] == 1
     assert s.robot_at[s.layout.index((0, 0))] == -1
+
+
+def test_the_served_fleet_moves_robots_by_the_lifelong_worlds_rule():
+    """One world: from the same cells and actions, `FleetSim` and the lifelong `WarehouseSim` move alike."""
+    from warehouse.fleet import FleetSim
+    from warehouse.layout import default_layout
+
+    layout = default_layout()
+    rng = np.random.default_rng(5)
+    floor = [c for c in range(layout.n_cells) if not layout.shelf_mask[c]]
+    n = 3
+    refusals = 0
+    for _ in range(300):
+        cells = rng.choice(floor, size=n, replace=False).tolist()
+        actions = rng.integers(0, 4, size=n).tolist()
+        sim = WarehouseSim(WarehouseConfig(layout=layout, stage=4, robots=n, humans=0, lifelong=True))
+        sim.reset(seed=0)
+        for i, c in enumerate(cells):
+            place(sim, i, layout.cell(c))
+        rewards = sim.step(actions)
+        fleet = FleetSim.new(layout, None, n, 0, seed=0, planner="pibt")
+        for r, c in zip(fleet.robots, cells, strict=True):
+            r.cell = c
+        refused = fleet._move(actions)
+        assert [r.cell for r in fleet.robots] == sim.pos.tolist()
+        assert [bool(x) for x in refused] == [r == -K for r in rewards]
+        assert len({r.cell for r in fleet.robots}) == n  # never two robots on a cell
+        refusals += sum(bool(x) for x in refused)
+    assert refusals > 0  # the trials did exercise the rule
