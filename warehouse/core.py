@@ -62,6 +62,8 @@ N_BITS_STATES = 16
 """Contested-neighbour patterns: one bit per directional move."""
 RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = 0, 1, 2, 3, 4
 LEG_PICK, LEG_DELIVER, LEG_RETURN = 0, 1, 2
+STAGE_LIFELONG = 5
+"""`Grid.stage` of the stage-4 world in lifelong mode (`WarehouseConfig.lifelong`)."""
 DRAW_BLOCK = 2048
 """Uniforms fetched at a time by the learner's action stream (as the pure-Python loop's block)."""
 MASK32 = np.uint64(0xFFFFFFFF)
@@ -355,12 +357,16 @@ def robot_moves(nbrs: np.ndarray, blocked: np.ndarray, stage1: bool, pos: np.nda
                 human_occ: np.ndarray, actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray) -> None:
     """Each robot's target; a move off the grid or into a shelf (from stage 2) or a human crashes.
 
-    In stage 1 a move off the grid leaves the robot where it is, without penalty.
+    In stage 1 a move off the grid leaves the robot where it is, without penalty. A negative action
+    (the served fleet's "stay", `move_fleet`) keeps the robot in its cell.
     """
     for i in range(pos.size):
         crashed[i] = 0
         targets[i] = -1
         if not active[i]:
+            continue
+        if actions[i] < 0:
+            targets[i] = pos[i]
             continue
         target = nbrs[pos[i], actions[i]]
         if target < 0:
@@ -413,14 +419,18 @@ def robot_collisions(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, c
 
 
 @inlined
-def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, active: np.ndarray,
-             targets: np.ndarray, crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray,
-             robot_at: np.ndarray, steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray,
-             outcome: np.ndarray, rewards: np.ndarray) -> None:
+def arrivals(dest_cells: np.ndarray, stage4: bool, lifelong: bool, n_desks: int, k: float, pos: np.ndarray,
+             active: np.ndarray, targets: np.ndarray, crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray,
+             occ: np.ndarray, robot_at: np.ndarray, steps: np.ndarray, collisions: np.ndarray,
+             deliveries: np.ndarray, outcome: np.ndarray, rewards: np.ndarray, raw: np.ndarray,
+             st: np.ndarray) -> None:
     """Apply the moves: −K and out for a crash; else the move, and +K on the arrivals that pay (eqs. 3.20–3.22).
 
     Stages 1–3: arriving at the destination ends the robot's episode (+K). Stage 4: the desk
     (no reward), the goal (+K, a delivery), the desk again (+K, the end).
+    `lifelong` (stage 4 only): a crash costs −K but the robot stays in its cell and in play
+    (`settle_moves` kept every other robot out of that cell), and a robot back at its desk
+    (+K) takes its next task at once: a goal drawn from `raw`/`st`, leg "deliver".
     """
     for i in range(pos.size):
         rewards[i] = 0.0
@@ -434,6 +444,10 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
         if crashed[i]:
             rewards[i] = -k
             collisions[i] += 1
+            if lifelong:
+                occ[here] += 1
+                robot_at[here] = i
+                continue
             outcome[i] = crashed[i]
             active[i] = False
             continue
@@ -444,7 +458,11 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
         now = leg[i]
         if cell != dest_cells[legs[i, now]]:
             continue
-        if not stage4 or now == LEG_RETURN:
+        if lifelong and now == LEG_RETURN:
+            rewards[i] = k
+            legs[i, 1] = n_desks + integers(raw, st, dest_cells.size - n_desks)
+            leg[i] = LEG_DELIVER
+        elif not stage4 or now == LEG_RETURN:
             outcome[i] = SUCCESS
             active[i] = False
             occ[cell] -= 1
@@ -456,6 +474,46 @@ def arrivals(dest_cells: np.ndarray, stage4: bool, k: float, pos: np.ndarray, ac
             deliveries[i] += 1
             leg[i] = LEG_RETURN
             rewards[i] = k
+
+
+@inlined
+def settle_moves(pos: np.ndarray, active: np.ndarray, targets: np.ndarray, crashed: np.ndarray, robot_at: np.ndarray,
+                 seen: np.ndarray, mover_at: np.ndarray) -> None:
+    """The lifelong world's rule (training's lifelong stage and the served fleet): a refused move leaves
+    the robot in its cell, and nothing collides.
+
+    After `robot_moves` (a move off the grid, into a shelf or into a human is refused), a move is
+    refused (`CRASH_ROBOT`) when a robot of lower index claimed the same cell, when two robots would
+    swap cells (both), and then, repeated until none is left, when it enters the cell of a robot that
+    stays (refused, or not moving). `seen` and `mover_at` are per-cell scratch arrays holding -1, left so.
+    """
+    n = pos.size
+    for i in range(n):
+        if active[i] and not crashed[i] and targets[i] != pos[i]:
+            if seen[targets[i]] >= 0:
+                crashed[i] = CRASH_ROBOT
+            else:
+                seen[targets[i]] = i
+            mover_at[pos[i]] = i
+    for i in range(n):
+        if active[i] and not crashed[i] and targets[i] != pos[i]:
+            j = mover_at[targets[i]]
+            if j >= 0 and j != i and targets[j] == pos[i]:
+                crashed[i] = CRASH_ROBOT
+                crashed[j] = CRASH_ROBOT
+    for i in range(n):
+        if active[i] and targets[i] >= 0:
+            seen[targets[i]] = -1
+            mover_at[pos[i]] = -1
+    changed = True
+    while changed:
+        changed = False
+        for i in range(n):
+            if active[i] and not crashed[i] and targets[i] != pos[i]:
+                j = robot_at[targets[i]]
+                if j >= 0 and j != i and (crashed[j] or targets[j] == pos[j]):
+                    crashed[i] = CRASH_ROBOT
+                    changed = True
 
 
 @inlined
@@ -479,27 +537,77 @@ def human_walk(nbrs: np.ndarray, forbidden: np.ndarray, occ: np.ndarray, human_o
 
 @inlined
 def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, dest_cells: np.ndarray, stage: int,
-               k: float, walk: bool, move_prob: float, pos: np.ndarray, active: np.ndarray, targets: np.ndarray,
+               k: float, n_desks: int, move_prob: float, pos: np.ndarray, active: np.ndarray, targets: np.ndarray,
                crashed: np.ndarray, leg: np.ndarray, legs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
                human_occ: np.ndarray, humans: np.ndarray, seen: np.ndarray, mover_at: np.ndarray, work: np.ndarray,
                steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray, outcome: np.ndarray,
                rewards: np.ndarray, t: np.ndarray, hraw: np.ndarray, hst: np.ndarray, actions: np.ndarray) -> None:
     """One tick: the robots move (`robot_moves`, `robot_collisions`, `arrivals`; rewards in `rewards`),
-    then the humans walk (`human_walk`, from `hraw`/`hst`), then the clock `t` advances."""
+    then the humans walk (`human_walk`, from `hraw`/`hst`; `move_prob` < 0: they stand still), then the
+    clock `t` advances. (30 arguments at most: CPython passes a call with more as ``*args``, which numba
+    cannot inline.)
+
+    `stage` `STAGE_LIFELONG`: the stage-4 world in lifelong mode (`settle_moves`, `arrivals`); the next
+    tasks' goals are drawn from the humans' stream `hraw`/`hst`, before the humans walk.
+    """
+    lifelong = stage == STAGE_LIFELONG
     robot_moves(nbrs, blocked, stage == 1, pos, active, human_occ, actions, targets, crashed)
-    robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
-    arrivals(dest_cells, stage == 4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
-             collisions, deliveries, outcome, rewards)
-    if humans.size and walk:
+    if lifelong:
+        settle_moves(pos, active, targets, crashed, robot_at, seen, mover_at)
+    else:
+        robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
+    arrivals(dest_cells, stage >= 4, lifelong, n_desks, k, pos, active, targets, crashed, leg, legs, occ,
+             robot_at, steps, collisions, deliveries, outcome, rewards, hraw, hst)
+    if humans.size and move_prob >= 0.0:
         human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
     t[0] += 1
 
 
 @hot
+def move_fleet(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, pos: np.ndarray, active: np.ndarray,
+               actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray, occ: np.ndarray, robot_at: np.ndarray,
+               human_occ: np.ndarray, humans: np.ndarray, seen: np.ndarray, mover_at: np.ndarray, hraw: np.ndarray,
+               hst: np.ndarray, move_prob: float) -> None:
+    """One tick of the served fleet's world (entry point): the lifelong world's moves, then the humans walk.
+
+    `actions[i]` < 0: robot i stays. The moves follow `robot_moves` and `settle_moves`, the rule of
+    training's lifelong stage: a refused move (`crashed[i]` says why) leaves the robot in its cell, so
+    no two robots ever share or swap cells and no robot enters a shelf or a human. Then `human_walk`
+    from `hraw`/`hst` (`move_prob` < 0: the humans stand still). Task bookkeeping (arrivals, rewards)
+    is the caller's (`warehouse.fleet`). `occ`, `robot_at` and `human_occ` are filled here from `pos`
+    and `humans` (per-cell scratch the caller keeps; any contents).
+    """
+    occ[:] = 0
+    human_occ[:] = 0
+    robot_at[:] = -1
+    for h in range(humans.size):
+        occ[humans[h]] += 1
+        human_occ[humans[h]] += 1
+    for i in range(pos.size):
+        occ[pos[i]] += 1
+        robot_at[pos[i]] = i
+    robot_moves(nbrs, blocked, False, pos, active, human_occ, actions, targets, crashed)
+    settle_moves(pos, active, targets, crashed, robot_at, seen, mover_at)
+    for i in range(pos.size):
+        if not active[i] or crashed[i] or targets[i] == pos[i]:
+            continue
+        here = pos[i]
+        occ[here] -= 1
+        if robot_at[here] == i:
+            robot_at[here] = -1
+        cell = targets[i]
+        pos[i] = cell
+        occ[cell] += 1
+        robot_at[cell] = i
+    if humans.size and move_prob >= 0.0:
+        human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
+
+
+@hot
 def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
     """One tick (entry point): `world_tick` on one episode's state."""
-    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
-               g.human_move_prob, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
+    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
+               g.human_move_prob if g.human_walk else -1.0, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
                s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
                s.rewards, s.t, hr.raw, hr.st, actions)
 
@@ -991,9 +1099,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                         if actions[i] != a0:
                             loops_broken[0] += 1
                     legs_before[i] = leg[i]
-            world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, walk, move_prob, pos, active, targets, crashed,
-                       leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work, steps, collisions,
-                       deliveries, outcome, rewards, t, hraw, hst, actions)
+            world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, n_desks, move_prob if walk else -1.0, pos,
+                       active, targets, crashed, leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work,
+                       steps, collisions, deliveries, outcome, rewards, t, hraw, hst, actions)
             for i in range(n):
                 if not was_live[i]:
                     continue
@@ -1257,20 +1365,24 @@ def episode_reserve(n_robots: int, max_steps: int) -> int:
     return reset_reserve(n_robots) + DRAW_BLOCK * (-(-2 * n_robots * max_steps // DRAW_BLOCK) + 1)
 
 
-def human_raw_count(n_humans: int, max_steps: int) -> int:
-    """Raw outputs the humans' walk can read in one episode: two per human and tick at most."""
-    return 2 * n_humans * max_steps + 1
+def human_raw_count(n_humans: int, max_steps: int, lifelong_robots: int = 0) -> int:
+    """Raw outputs the humans' walk can read in one episode: two per human and tick at most; in
+    lifelong mode also one per robot and tick for the next tasks' goals (a task takes 2 ticks at least)."""
+    return 2 * n_humans * max_steps + lifelong_robots * max_steps + 1
 
 
-def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int) -> np.ndarray:
+def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int,
+                  lifelong_robots: int = 0) -> np.ndarray:
     """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset).
 
     The children's streams are computed by `children_raw`; the parent's `SeedSequence` spawns them
-    only to advance its count, as `Generator.spawn` would.
+    only to advance its count, as `Generator.spawn` would. `lifelong_robots` > 0: room for the goals
+    that many lifelong robots draw (`human_raw_count`).
     """
-    width = human_raw_count(n_humans, max_steps) if n_humans else 1
+    drawn = n_humans or lifelong_robots
+    width = human_raw_count(n_humans, max_steps, lifelong_robots) if drawn else 1
     seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
-    if not n_humans:
+    if not drawn:
         seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
         return np.zeros((episodes, width), np.uint64)
     first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]
