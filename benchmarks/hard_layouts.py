@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
-        [--max-steps N|map] [--loop-break K] [--out out/hard_layouts]
+        [--max-steps N|map] [--loop-break K] [--configs tuned,tuned4] [--out out/hard_layouts]
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
@@ -20,7 +20,9 @@ Layout names are the files of ``warehouse/layouts/`` without ``.txt``
 (``evaluate(..., starts="random")``); with one that has none the script
 stops before training and says so. ``--loop-break K`` is passed to the
 evaluator (its default: ``warehouse evaluate``'s; 0 plays the plain greedy
-policy); each run reports the loops the rule broke.
+policy); each run reports the loops the rule broke. ``--configs`` trains each
+seed once per named configuration (`curricula.experiments.CONFIGS`: ``tuned``
+with the wait action, ``tuned4`` without it, ``faithful``), on the same seeds.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from curricula.experiments import CONFIGS
 from curricula.train import default_schedule, train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
@@ -83,11 +86,14 @@ class Run:
     mean_steps: float
     eval_max_steps: int = 0
     loops_broken: int = 0
+    config: str = "tuned"
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
-            max_steps: int | None, scale: float = 1.0, loop_break: int | None = None) -> list[Run]:
+            max_steps: int | None, scale: float = 1.0, loop_break: int | None = None,
+            config: str = "tuned") -> list[Run]:
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
+    kwargs["hp"] = CONFIGS[config]
     schedule = None
     if scale != 1.0:  # smoke runs: the map's default schedule, scaled
         schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl")[0].schedule)
@@ -101,18 +107,21 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
         ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(result.wall_seconds, 2), ev.success_rate,
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
-                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0))))
+                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config))
     return out
 
 
 def summarise(runs: list[Run]) -> list[dict[str, Any]]:
     rows = []
-    keys = sorted({(r.layout, r.starts) for r in runs}, key=lambda k: ([r.layout for r in runs].index(k[0]), k[1]))
-    for layout, starts in keys:
-        group = [r for r in runs if r.layout == layout and r.starts == starts]
+    names = [r.layout for r in runs]
+    configs = list(dict.fromkeys(r.config for r in runs))
+    keys = sorted({(r.layout, r.starts, r.config) for r in runs},
+                  key=lambda k: (names.index(k[0]), k[1], configs.index(k[2])))
+    for layout, starts, config in keys:
+        group = [r for r in runs if r.layout == layout and r.starts == starts and r.config == config]
         succ = [r.success_rate for r in group]
         rows.append({
-            "layout": layout, "starts": starts, "seeds": len(group), "robots": group[0].robots,
+            "layout": layout, "starts": starts, "config": config, "seeds": len(group), "robots": group[0].robots,
             "max_steps": group[0].max_steps, "eval_max_steps": group[0].eval_max_steps,
             "success_mean": statistics.fmean(succ), "success_min": min(succ), "success_max": max(succ),
             "success_sd": statistics.stdev(succ) if len(succ) > 1 else 0.0,
@@ -126,12 +135,12 @@ def summarise(runs: list[Run]) -> list[dict[str, Any]]:
     return rows
 
 
-HEADER = ("layout", "starts", "seeds", "robots", "max steps (train/eval)", "success mean", "min", "max",
+HEADER = ("layout", "starts", "config", "seeds", "robots", "max steps (train/eval)", "success mean", "min", "max",
           "collisions mean", "max", "truncations mean", "max", "loops broken", "train s")
 
 
 def _cells(row: dict[str, Any]) -> list[str]:
-    return [row["layout"], row["starts"], str(row["seeds"]), str(row["robots"]),
+    return [row["layout"], row["starts"], row["config"], str(row["seeds"]), str(row["robots"]),
             f"{row['max_steps']}/{row['eval_max_steps']}",
             f"{row['success_mean']:.3f}", f"{row['success_min']:.3f}", f"{row['success_max']:.3f}",
             f"{row['collisions_mean']:.3f}", f"{row['collisions_max']:.3f}",
@@ -166,6 +175,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--loop-break", type=int, default=None, metavar="K",
                     help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the map's tl-cl schedule (smoke runs only)")
+    ap.add_argument("--configs", default="tuned",
+                    help="comma-separated configurations to train (curricula.experiments.CONFIGS; default: tuned)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
@@ -188,6 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     if "random" in starts and not evaluator_supports_random_starts():
         sys.exit("--starts random: warehouse.evaluation.evaluate in this version has no `starts` parameter, "
                  "so random-start evaluation is unavailable; use --starts fixed")
+    configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+    unknown = [c for c in configs if c not in CONFIGS]
+    if unknown or not configs:
+        sys.exit(f"--configs: unknown configuration(s) {unknown or args.configs!r} (expected some of {', '.join(CONFIGS)})")
     try:
         layouts = [(n.strip(), read_layout(n.strip())) for n in args.layouts.split(",") if n.strip()]
     except LayoutError as exc:
@@ -205,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                 sys.exit(f"--max-steps: expected a number or 'map', got {args.max_steps!r}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    total = len(layouts) * args.seeds
+    total = len(layouts) * args.seeds * len(configs)
     bar: Any = None
     if not args.quiet:
         from tqdm import tqdm
@@ -214,12 +229,13 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[Run] = []
     t0 = time.perf_counter()
     for name, lay in layouts:
-        for seed in range(args.seeds):
+        for seed, config in [(sd, c) for sd in range(args.seeds) for c in configs]:
             if bar is not None:
-                bar.set_description(f"{name} seed {seed}")
-            for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break):
+                bar.set_description(f"{name} seed {seed} {config}")
+            for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
+                             config):
                 runs.append(r)
-                msg = (f"{name} seed {seed} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
+                msg = (f"{name} seed {seed} {config} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
                        f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
                        f"training {r.train_seconds:.1f} s")

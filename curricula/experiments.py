@@ -20,11 +20,14 @@ from curricula.stages import STRATEGY_NAMES, THESIS_SCHEDULES, THESIS_SUCCESS
 from curricula.sweeps import Backend, run_sweep
 from curricula.train import train_policy
 from warehouse.evaluation import evaluate
-from warehouse.qlearning import FAITHFUL, QLearningConfig
+from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
-CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
+CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "tuned4": TUNED4, "faithful": FAITHFUL}
+"""tuned: the default (with the wait action); tuned4: the same with the four moves only (the tuned
+configuration before the wait); faithful: the literal thesis."""
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
+    "tuned4": TUNED4,
     "shortest-path init": replace(QLearningConfig(), init="shortest-path", init_value=100.0),
     "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
     "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),

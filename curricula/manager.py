@@ -5,16 +5,22 @@ from __future__ import annotations
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from curricula.stages import StageSpec, Strategy
-from curricula.transfer import transfer_q
+from curricula.transfer import transfer_q, widen
 from warehouse.encoding import StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import resolve_max_steps, route_robots
-from warehouse.qlearning import EpisodeStats, QLearningConfig, initial_q_table, run_episodes
+from warehouse.qlearning import (
+    EpisodeStats,
+    QLearningConfig,
+    initial_q_table,
+    run_episodes,
+    stage_action_count,
+)
 from warehouse.sim import WarehouseConfig
 
 MOVING_WINDOW = 10
@@ -57,7 +63,7 @@ class TrainingResult:
     humans: int | None
     max_steps: int
     tables: np.ndarray
-    """(n_tables, n_states, 4): one table per robot, or one shared."""
+    """(n_tables, n_states, actions): one table per robot, or one shared; 4 or 5 actions (the last stage's)."""
     stages: list[StageResult] = field(default_factory=list)
     wall_seconds: float = 0.0
     cancelled: bool = False
@@ -107,26 +113,36 @@ class CurriculumManager:
         self.encoding = StateEncoding.for_layout(self.hp.encoding, self.layout)
 
     def env_config(self, spec: StageSpec) -> WarehouseConfig:
+        """The stage's environment; with `hp.wait`, a wait action when the stage has dynamic obstacles
+        (`warehouse.qlearning.stage_action_count`)."""
         robots = spec.robots if spec.robots is not None else (self.robots if spec.stage == 4 else None)
-        return WarehouseConfig(
+        env = WarehouseConfig(
             layout=self.layout, stage=spec.stage, robots=robots, humans=self.humans,
             reward_k=self.reward_k, max_steps=self.max_steps,
         )
+        if stage_action_count(self.hp, spec.stage, env.n_robots) > env.n_actions:
+            env = replace(env, wait=True, wait_cost=self.hp.wait_cost)
+        return env
 
-    def _initial(self) -> np.ndarray:
-        q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma)
+    def _initial(self, n_actions: int) -> np.ndarray:
+        q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma, n_actions)
         return q.astype(self.hp.q_dtype, copy=False)
 
-    def _enter(self, spec: StageSpec, prev: np.ndarray | None, prev_dynamic: bool, n_tables: int, dynamic: bool) -> np.ndarray:
-        """This stage's tables, made from the previous stage's according to `spec.entry`."""
+    def _enter(self, spec: StageSpec, prev: np.ndarray | None, prev_dynamic: bool, n_tables: int, dynamic: bool,
+               n_actions: int) -> np.ndarray:
+        """This stage's tables (`n_actions` wide), made from the previous stage's according to `spec.entry`.
+
+        A 4-action stage entering a 5-action one: "reuse" widens the tables (`widen`: the wait
+        column gets each row's minimum), "transfer" carries the moves and then widens (`transfer_q`).
+        """
         if prev is None or spec.entry == "fresh":
-            base = self._initial()
+            base = self._initial(n_actions)
             return np.stack([base] * n_tables)
         if spec.entry == "reuse":
-            return np.stack([prev[i % len(prev)] for i in range(n_tables)])
+            return np.stack([widen(prev[i % len(prev)], n_actions) for i in range(n_tables)])
         # Thesis 3.4.5: only the first stage is initialised; what transfer does not carry starts at zero.
         mapping = self.encoding.stage_mapping(prev_dynamic, dynamic)
-        base = np.zeros((self.encoding.n_states, 4), dtype=self.hp.q_dtype)
+        base = np.zeros((self.encoding.n_states, n_actions), dtype=self.hp.q_dtype)
         return np.stack([
             transfer_q(prev[i % len(prev)], mapping, base, self.hp.threshold, self.hp.attenuation)
             for i in range(n_tables)
@@ -170,7 +186,7 @@ class CurriculumManager:
             env = self.env_config(spec)
             n_tables = 1 if self.hp.shared_table else env.n_robots
             dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)
-            tables = self._enter(spec, tables, prev_dynamic, n_tables, dynamic)
+            tables = self._enter(spec, tables, prev_dynamic, n_tables, dynamic, env.n_actions)
             prev_dynamic = dynamic
             stage_result, cancelled = self._run_stage(k, spec, env, tables, rng)
             result.stages.append(stage_result)

@@ -11,6 +11,13 @@ and its final Q-tables; a greedy evaluation of those tables; short
 curriculum runs of all six Table 12 strategies; exploring starts; and the
 PettingZoo env stepped with random actions. `tests/warehouse/test_golden.py`
 replays every case and asserts the same numbers, bit for bit.
+
+Configurations: ``tuned`` (the default, with the wait action in the stages
+with dynamic obstacles), ``tuned4`` (the same with the four moves: the files
+recorded before the wait action, renamed, unchanged bit for bit) and
+``faithful``. Exploring starts, the shortest-path run and the full-schedule
+tl-cl case use ``tuned4``; ``env_s4_wait`` steps the env with the wait.
+Re-record only the cases whose rules changed, e.g. ``--only _tuned_``.
 """
 
 from __future__ import annotations
@@ -30,11 +37,19 @@ sys.path.insert(0, str(ROOT))
 from curricula.manager import CurriculumManager  # noqa: E402
 from curricula.stages import STRATEGY_NAMES, make_strategy  # noqa: E402
 from warehouse.encoding import StateEncoding  # noqa: E402
-from warehouse.qlearning import FAITHFUL, QLearningConfig, initial_q_table, run_episodes  # noqa: E402
+from warehouse.qlearning import (  # noqa: E402
+    FAITHFUL,
+    TUNED,
+    TUNED4,
+    QLearningConfig,
+    initial_q_table,
+    run_episodes,
+    stage_action_count,
+)
 from warehouse.sim import WarehouseConfig  # noqa: E402
 
 GOLDEN = ROOT / "tests" / "data" / "golden"
-CONFIGS = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
+CONFIGS: dict[str, QLearningConfig] = {"tuned": TUNED, "tuned4": TUNED4, "faithful": FAITHFUL}
 EPISODES = 25
 CURRICULUM = (100, 150, 200, 250)
 
@@ -104,8 +119,10 @@ def record_episodes(env: WarehouseConfig, hp: QLearningConfig, tables: np.ndarra
 
 def case_episodes(cfg_name: str, env: WarehouseConfig, seed: int) -> dict[str, np.ndarray]:
     hp = CONFIGS[cfg_name]
+    if stage_action_count(hp, env.stage, env.n_robots) > env.n_actions:  # as CurriculumManager.env_config
+        env = replace(env, wait=True, wait_cost=hp.wait_cost)
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
-    base = initial_q_table(enc, env.layout, hp.init, hp.init_value, hp.gamma)
+    base = initial_q_table(enc, env.layout, hp.init, hp.init_value, hp.gamma, env.n_actions)
     tables = np.stack([base] * env.n_robots)
     out = record_episodes(env, hp, tables, seed, True, EPISODES)
     greedy = record_episodes(env, hp, tables.copy(), seed + 100, False, 5)
@@ -126,7 +143,7 @@ def case_curriculum(cfg_name: str, strategy: str, seed: int) -> dict[str, np.nda
 
 
 def case_exploring(seed: int) -> dict[str, np.ndarray]:
-    hp = replace(QLearningConfig(), exploring_starts=3)
+    hp = replace(TUNED4, exploring_starts=3)
     env = WarehouseConfig(stage=4)
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
     tables = np.stack([initial_q_table(enc, env.layout, hp.init, hp.init_value, hp.gamma)] * env.n_robots)
@@ -136,25 +153,25 @@ def case_exploring(seed: int) -> dict[str, np.ndarray]:
 
 
 def case_shortest_path(seed: int) -> dict[str, np.ndarray]:
-    hp = replace(QLearningConfig(), init="shortest-path", alpha_end=0.05)
+    hp = replace(TUNED4, init="shortest-path", alpha_end=0.05)
     result = CurriculumManager(hp=hp, seed=seed).run(make_strategy("tl-cl", CURRICULUM))
     out = _sparse(result.tables)
     out["curve"] = result.curve
     return out
 
 
-def case_env(stage: int, seed: int, steps: int = 120) -> dict[str, np.ndarray]:
+def case_env(stage: int, seed: int, steps: int = 120, wait: bool = False) -> dict[str, np.ndarray]:
     """The PettingZoo env stepped with seeded random masked actions (resets when the episode ends)."""
     from warehouse.env import WarehouseEnv
 
-    env = WarehouseEnv(WarehouseConfig(stage=stage))  # type: ignore[arg-type]
+    env = WarehouseEnv(WarehouseConfig(stage=stage, wait=wait))  # type: ignore[arg-type]
     act_rng = np.random.default_rng(seed + 1000)
     obs, _ = env.reset(seed=seed)
     n = len(env.possible_agents)
     rec: dict[str, list[Any]] = {k: [] for k in ("state", "mask", "view", "reward", "term", "trunc", "live", "humans")}
 
     def put(obs: dict[str, Any], rewards: dict[str, float], terms: dict[str, bool], truncs: dict[str, bool]) -> None:
-        state, mask, view = [-1] * n, np.zeros((n, 4), np.int8), np.zeros((n, *env.observation_space("robot_0")["local_view"].shape), np.int8)
+        state, mask, view = [-1] * n, np.zeros((n, env.config.n_actions), np.int8), np.zeros((n, *env.observation_space("robot_0")["local_view"].shape), np.int8)
         reward, term, trunc, live = [0.0] * n, [False] * n, [False] * n, [False] * n
         for a, o in obs.items():
             i = env.agent_index[a]
@@ -186,11 +203,13 @@ def all_cases() -> dict[str, Callable[[], dict[str, np.ndarray]]]:
     for cfg_name in CONFIGS:
         for strategy in STRATEGY_NAMES:
             cases[f"curriculum_{cfg_name}_{strategy}"] = lambda c=cfg_name, s=strategy: case_curriculum(c, s, 5)  # type: ignore[misc]
-    cases["curriculum_tuned_tl-cl_thesis"] = lambda: _sparse(CurriculumManager(seed=0).run(make_strategy("tl-cl")).tables)
+    cases["curriculum_tuned4_tl-cl_thesis"] = lambda: _sparse(
+        CurriculumManager(hp=TUNED4, seed=0).run(make_strategy("tl-cl")).tables)
     cases["exploring_starts"] = lambda: case_exploring(31)
     cases["shortest_path_alpha_decay"] = lambda: case_shortest_path(4)
     for stage in (1, 2, 3, 4):
         cases[f"env_s{stage}"] = lambda st=stage: case_env(st, 40 + st)  # type: ignore[misc]
+    cases["env_s4_wait"] = lambda: case_env(4, 44, wait=True)
     return cases
 
 

@@ -133,12 +133,15 @@ def _human_bytes(n: int) -> str:
 def cmd_train(args: argparse.Namespace) -> int:
     from curricula.train import default_schedule, train_policy
     from warehouse.limits import longest_route, route_robots
-    from warehouse.qlearning import FAITHFUL, QLearningConfig
+    from warehouse.qlearning import FAITHFUL, TUNED, TUNED4
 
     layout = _layout(args.layout)
     episodes = _episodes(args.episodes)
     strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots)  # validates first
-    hp = FAITHFUL if args.faithful else QLearningConfig()
+    if args.faithful and args.config not in (None, "faithful"):
+        raise UsageError(f"--faithful: conflicts with --config {args.config}")
+    config = "faithful" if args.faithful else (args.config or "tuned")
+    hp = {"tuned": TUNED, "tuned4": TUNED4, "faithful": FAITHFUL}[config]
     if args.shared_table:
         hp = replace(hp, shared_table=True)
     if args.float32:
@@ -162,7 +165,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.out)
     size = policy.save(out)
     rate = result.agent_steps / result.wall_seconds if result.wall_seconds else 0.0
-    print(f"strategy {args.strategy} ({'faithful' if args.faithful else 'tuned'}), schedule "
+    print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
           f"({policy.metadata['init_source']}), seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
@@ -172,7 +175,8 @@ def cmd_train(args: argparse.Namespace) -> int:
           + (f", L = {longest_route(layout, route_robots(layout, args.robots)).steps}"
              if args.max_steps is None else "") + ")")
     print(f"training: {result.wall_seconds:.2f} s, {result.agent_steps:,} agent-steps ({rate:,.0f}/s)")
-    print(f"Q-tables: {policy.q_tables.shape[0]} x {policy.q_tables.shape[1]:,} states x 4 actions, "
+    print(f"Q-tables: {policy.q_tables.shape[0]} x {policy.q_tables.shape[1]:,} states x {policy.n_actions} actions"
+          f"{' (the moves and a wait)' if policy.wait else ''}, "
           f"{_human_bytes(policy.nbytes)} in memory; policy file {out}: {_human_bytes(size)}")
     return 0
 
@@ -385,7 +389,7 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
 
 def cmd_table12(args: argparse.Namespace) -> int:
-    configs = ["tuned", "faithful"] if args.config == "both" else [args.config]
+    configs = {"both": ["tuned", "faithful"], "all": ["tuned", "tuned4", "faithful"]}.get(args.config, [args.config])
     return _run_repetitions(args, configs, None, "table12")
 
 
@@ -449,7 +453,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     _check_writable(out)
     policy = load_policy(args.policy)
     env = WarehouseConfig(layout=policy.layout, stage=4, robots=args.robots or int(policy.metadata["robots"]),
-                          max_steps=int(policy.metadata.get("max_steps", 200)))
+                          max_steps=int(policy.metadata.get("max_steps", 200)), wait=policy.wait)
     frames: list[np.ndarray] = []
     stats = run_episodes(
         policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
@@ -681,7 +685,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
     t.add_argument("--max-steps", type=int, help="steps per episode before truncation (default: from the map, "
                    "max(200, ceil(3 x L)), L the longest start -> desk -> goal -> desk shortest route)")
-    t.add_argument("--faithful", action="store_true", help="the literal thesis configuration (default: tuned; see README)")
+    t.add_argument("--config", choices=("tuned", "tuned4", "faithful"),
+                   help="hyperparameters: tuned (default: masks, contested bits, a wait action where there are "
+                        "dynamic obstacles), tuned4 (the same with the four moves only), faithful (the literal thesis)")
+    t.add_argument("--faithful", action="store_true", help="the same as --config faithful")
     t.add_argument("--float32", action="store_true", help="keep the Q-tables as float32 (half the memory; default: float64)")
     t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots (default: one per robot)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
@@ -735,8 +742,9 @@ def build_parser() -> argparse.ArgumentParser:
                   "warehouse experiment table12 --seeds 2 --scale 0.05 --config tuned   # a smoke run"))
     t12.add_argument("--seeds", type=int, default=5, help="seeds per strategy and configuration")
     t12.add_argument("--out", default="out/table12", help="output folder")
-    t12.add_argument("--config", choices=("both", "tuned", "faithful"), default="both",
-                     help="hyperparameter configuration(s)")
+    t12.add_argument("--config", choices=("both", "all", "tuned", "tuned4", "faithful"), default="both",
+                     help="hyperparameter configuration(s): both = tuned and faithful; all = tuned, tuned4 "
+                          "(tuned without the wait action) and faithful")
     t12.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
     _sweep_options(t12)
     t12.set_defaults(func=cmd_table12)

@@ -33,8 +33,12 @@ arrays the compiled code itself, without the dispatcher's type resolution.
 
 The number of actions is the width of the neighbour table (``Grid.nbrs``),
 not a constant: the four moves come first (the contested bits and the
-humans' walk use those); a later action such as waiting can be a fifth
-column that leads to the robot's own cell.
+humans' walk use those); waiting, when configured
+(`warehouse.sim.WarehouseConfig.wait`), is a fifth column that leads to the
+robot's own cell. The rules need nothing else for it: a waiting robot's
+target is its own cell, so a robot moving onto it is two robots entering one
+cell (both crash), a swap needs two movers, humans never step onto a robot,
+and the wait's reversal is -1 (none).
 
 Random numbers. The kernels reproduce `numpy.random.Generator` (PCG64)
 draw for draw: a `Rng` holds a block of the bit generator's raw 64-bit
@@ -116,6 +120,8 @@ class Grid(NamedTuple):
     human_walk: bool
     human_move_prob: float
     random_starts: bool
+    wait_cost: float
+    """Reward subtracted for a wait (0: waiting costs time only through discounting)."""
 
 
 class State(NamedTuple):
@@ -485,7 +491,9 @@ def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, des
                steps: np.ndarray, collisions: np.ndarray, deliveries: np.ndarray, outcome: np.ndarray,
                rewards: np.ndarray, t: np.ndarray, hraw: np.ndarray, hst: np.ndarray, actions: np.ndarray) -> None:
     """One tick: the robots move (`robot_moves`, `robot_collisions`, `arrivals`; rewards in `rewards`),
-    then the humans walk (`human_walk`, from `hraw`/`hst`), then the clock `t` advances."""
+    then the humans walk (`human_walk`, from `hraw`/`hst`), then the clock `t` advances. (30
+    arguments at most: a call with more compiles to ``f(*args)``, which numba cannot inline; the
+    wait's cost is therefore `wait_costs`, called right after.)"""
     robot_moves(nbrs, blocked, stage == 1, pos, active, human_occ, actions, targets, crashed)
     robot_collisions(pos, active, targets, crashed, seen, mover_at, work)
     arrivals(dest_cells, stage == 4, k, pos, active, targets, crashed, leg, legs, occ, robot_at, steps,
@@ -495,6 +503,17 @@ def world_tick(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, des
     t[0] += 1
 
 
+@inlined
+def wait_costs(n_actions: int, wait_cost: float, actions: np.ndarray, targets: np.ndarray, crashed: np.ndarray,
+               rewards: np.ndarray) -> None:
+    """After `world_tick`: a robot that waited (action `N_MOVES` of a 5-action set) and did not crash
+    gets ``-wait_cost`` (robots off the floor have no target)."""
+    if wait_cost != 0.0 and n_actions > N_MOVES:
+        for i in range(actions.size):
+            if actions[i] == N_MOVES and targets[i] >= 0 and not crashed[i]:
+                rewards[i] -= wait_cost
+
+
 @hot
 def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
     """One tick (entry point): `world_tick` on one episode's state."""
@@ -502,6 +521,7 @@ def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
                g.human_move_prob, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
                s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
                s.rewards, s.t, hr.raw, hr.st, actions)
+    wait_costs(g.nbrs.shape[1], g.wait_cost, actions, s.targets, s.crashed, s.rewards)
 
 
 @hot
@@ -546,10 +566,16 @@ def contested_bits(nbrs: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, cell
 def allowed_mask(static_mask: np.ndarray, cell: int, bits: int, last_action: int, dynamic_mask: bool,
                  no_reversal: bool, reverse: np.ndarray, masks: np.ndarray, i: int) -> None:
     """The moves robot i on `cell` may choose from, into `masks[i]`: the static mask; then, while
-    another move stays open, no contested cell (`bits`) and no undoing of `last_action` (-1: none)."""
+    another action stays open, no contested cell (`bits`); and, while another directional move stays
+    open, no undoing of `last_action` (-1: none). With a fifth action (waiting, always open) the
+    dynamic mask therefore always applies, and a wait is no alternative to a needed reversal: a
+    robot in a dead end backs out at once, as with four actions. `reverse` of a wait is -1, so
+    after a wait no move is forbidden."""
     n = static_mask.shape[1]
     for a in range(n):
         masks[i, a] = static_mask[cell, a]
+    if dynamic_mask and n > N_MOVES and not bits:
+        masks[i, N_MOVES] = 0  # nothing contested: nothing to wait for
     if dynamic_mask and bits:
         open_moves = 0
         for a in range(n):
@@ -563,7 +589,7 @@ def allowed_mask(static_mask: np.ndarray, cell: int, bits: int, last_action: int
         back = reverse[last_action]
         if back >= 0 and masks[i, back]:
             total = 0
-            for a in range(n):
+            for a in range(min(n, N_MOVES)):
                 total += masks[i, a]
             if total > 1:
                 masks[i, back] = 0
@@ -869,17 +895,18 @@ def break_loop(nbrs: np.ndarray, blocked: np.ndarray, tables: np.ndarray, tab: i
     """The loop-breaking rule of greedy play: if `action` leads robot i into a cell it has already
     entered `k` or more times this leg, the allowed move (mask 1, on the grid, not a shelf) into
     its least-visited neighbour; among those, the one nearest (shortest path) its destination
-    `dest`, then the higher Q-value, then the lower action index. Else `action`."""
+    `dest`, then the higher Q-value, then the lower action index. Else `action`. A wait (the
+    column leading to `cell` itself) enters no cell: it is never replaced nor chosen here."""
     nxt = nbrs[cell, action]
     found = action
-    if nxt >= 0 and visits[i, nxt] >= k:
+    if nxt >= 0 and nxt != cell and visits[i, nxt] >= k:
         best_visits = -1
         best_dist = 0
         best_q = -np.inf
         far = dist.shape[1] + 1
         for a in range(masks.shape[1]):
             c = nbrs[cell, a]
-            if not masks[i, a] or c < 0 or blocked[c]:
+            if not masks[i, a] or c < 0 or c == cell or blocked[c]:
                 continue
             v = visits[i, c]
             d = dist[dest, c] if dist[dest, c] >= 0 else far
@@ -948,6 +975,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     n = active.size
     n_dest = dest_cells.size
     random_starts = g.random_starts
+    wait_cost = g.wait_cost
     ticks = 0
     for e in range(epsilons.size):
         ep = first + e
@@ -994,6 +1022,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             world_tick(nbrs, blocked, forbidden, dest_cells, stage, k, walk, move_prob, pos, active, targets, crashed,
                        leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work, steps, collisions,
                        deliveries, outcome, rewards, t, hraw, hst, actions)
+            wait_costs(nbrs.shape[1], wait_cost, actions, targets, crashed, rewards)
             for i in range(n):
                 if not was_live[i]:
                     continue
@@ -1002,7 +1031,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                 if loop_k > 0 and active[i]:
                     if leg[i] != legs_before[i]:
                         visits[i, :] = 0
-                    visits[i, pos[i]] += 1
+                    if a < N_MOVES:  # a wait enters no cell
+                        visits[i, pos[i]] += 1
                 tab = table_of[i]
                 if active[i]:
                     nxt = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, last[i],
@@ -1191,7 +1221,7 @@ def warm_up(notify: Callable[[str], None] | None = None, dtype: str = "float64")
 
     hp = QLearningConfig(q_dtype=dtype)  # type: ignore[arg-type]
     n_states = StateEncoding.for_layout(hp.encoding, env.layout).n_states
-    run_episodes(np.zeros((1, n_states, N_MOVES), dtype=dtype), [0], env, hp, 1, np.random.default_rng(0))
+    run_episodes(np.zeros((1, n_states, env.n_actions), dtype=dtype), [0], env, hp, 1, np.random.default_rng(0))
     seconds = time.perf_counter() - start
     if cold and notify is not None:
         notify(f"compiled in {seconds:.1f} s (cached for later runs)")

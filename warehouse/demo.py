@@ -92,7 +92,7 @@ def _evaluate_and_render(policy_file: Path, out: Path) -> None:
     print(f"Greedy evaluation on 200 unseen episodes: success {ev.success_rate:.3f}, "
           f"collisions {ev.collision_rate:.3f}, mean {ev.mean_steps:.1f} steps")
     frames: list[np.ndarray] = []
-    env = WarehouseConfig(layout=policy.layout, stage=4, robots=int(policy.metadata["robots"]))
+    env = WarehouseConfig(layout=policy.layout, stage=4, robots=int(policy.metadata["robots"]), wait=policy.wait)
     run_episodes(policy.q_tables.copy(), [i % len(policy.q_tables) for i in range(env.n_robots)], env,
                  policy.hyperparameters, 1, np.random.default_rng([2, 0]), learn=False,
                  on_tick=lambda sim: frames.append(frame_picture(sim, 16)))

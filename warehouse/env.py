@@ -45,6 +45,8 @@ TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
 # Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
 _MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
+_MOVES_WAIT: dict[Any, int] = {a: a for a in range(N_ACTIONS + 1)}
+"""The same with the wait (4), for ``WarehouseConfig(wait=True)``."""
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -69,12 +71,13 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     rules live in `warehouse.sim.WarehouseSim`, which this class wraps.
 
     ## Action Space
-    ``Discrete(4)`` for every robot:
+    ``Discrete(4)`` for every robot (``Discrete(5)`` with ``WarehouseConfig(wait=True)``):
 
     - 0: move up (row − 1)
     - 1: move down (row + 1)
     - 2: move left (column − 1)
     - 3: move right (column + 1)
+    - 4: wait (stay on the cell; only with ``wait=True``; ``action_mask`` always allows it)
 
     ## Observation Space
     A ``gymnasium.spaces.Dict`` per robot; ``r`` is `view_radius`, cells are
@@ -233,7 +236,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._which = np.zeros(n, np.int64)
         self._count = np.zeros(1, np.int64)
         self._obs_ints = np.zeros((n, core.N_OBS_INTS), np.int64)
-        self._obs_masks = np.zeros((n, N_ACTIONS), np.int8)
+        self._n_actions = self.config.n_actions
+        self._moves = _MOVES_WAIT if self.config.wait else _MOVES
+        self._obs_masks = np.zeros((n, self._n_actions), np.int8)
         self._obs_views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
         self._active = [False] * n
         self._observed: list[int] | None = None
@@ -241,7 +246,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._observe_args = (self.sim.grid, self.sim.state, layout.width, self._with_occ, self._which,
                               self._count, self._obs_ints, self._obs_masks, self._obs_views)
         self._observe = core.compiled(core.observe_robots, self._observe_args)
-        self.flat_layout: FlatLayout = flat_layout(layout, view_radius)
+        self.flat_layout: FlatLayout = flat_layout(layout, view_radius, self._n_actions)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
 
     def __getstate__(self) -> dict[str, Any]:
@@ -274,14 +279,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             {
                 "state": spaces.Discrete(self.encoding.n_states),
                 "local_view": spaces.Box(0, 1, (N_VIEW_CHANNELS, k, k), np.int8),
-                "action_mask": spaces.Box(0, 1, (N_ACTIONS,), np.int8),
+                "action_mask": spaces.Box(0, 1, (self._n_actions,), np.int8),
             }
         )
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
         self._check_agent(agent)
-        return spaces.Discrete(N_ACTIONS)
+        return spaces.Discrete(self._n_actions)
 
     def action_mask(self, agent: str) -> NDArray[np.int8]:
         """1 for each move of `agent` that neither runs into a shelf nor leaves the grid.
@@ -323,9 +328,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             try:
                 # Anything equal to 0–3 (int, numpy integer, bool, 2.0) maps to the plain int,
                 # as int() would; the rest takes the checked conversion.
-                moves[i] = _MOVES[actions[agent]]
+                moves[i] = self._moves[actions[agent]]
             except (KeyError, TypeError):
-                moves[i] = _checked_action(actions, agent)
+                moves[i] = _checked_action(actions, agent, self._n_actions)
         sim_rewards = sim.step_in_place()
         out_of_time = sim.t >= self.config.max_steps
         result = self._report(agents, live, sim_rewards, out_of_time)
@@ -448,15 +453,15 @@ def _mark_truncated(infos: dict[str, dict[str, Any]], truncations: dict[str, boo
             infos[agent]["outcome"] = TRUNCATED_OUTCOME
 
 
-def _checked_action(actions: dict[str, Any], agent: str) -> int:
-    """``actions[agent]`` as an int in 0–3, or the error saying why not."""
+def _checked_action(actions: dict[str, Any], agent: str, n_actions: int = N_ACTIONS) -> int:
+    """``actions[agent]`` as an int in 0–(n_actions - 1), or the error saying why not."""
     try:
         action = actions[agent]
     except KeyError:
         raise KeyError(f"actions: no action for live agent {agent!r}") from None
     move = int(action)
-    if not 0 <= move < N_ACTIONS:
-        raise ValueError(f"actions: {agent} got {move}, expected 0–{N_ACTIONS - 1}")
+    if not 0 <= move < n_actions:
+        raise ValueError(f"actions: {agent} got {move}, expected 0–{n_actions - 1}")
     return move
 
 

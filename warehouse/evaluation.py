@@ -104,7 +104,7 @@ def evaluate(
         layout=policy.layout, stage=4,
         robots=n_robots,
         humans=humans if humans is not None else meta.get("humans"),
-        max_steps=limit, random_starts=starts == "random",
+        max_steps=limit, random_starts=starts == "random", wait=policy.wait,
     )
     hp = replace(policy.hyperparameters, exploring_starts=0)
     tables = policy.q_tables.copy()

@@ -48,7 +48,7 @@ import numpy as np
 
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
-from warehouse.pibt import PibtGrid, distance_preferences, pibt_step, q_preferences
+from warehouse.pibt import STAY, PibtGrid, distance_preferences, pibt_step, q_preferences
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import allowed_moves, greedy
@@ -184,6 +184,9 @@ class FleetSim:
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
         self._tables = [self.policy.table_for(r.index) for r in self.robots] if self.policy is not None else []
+        self._wait_col = self.policy is not None and self.policy.wait
+        """5-action tables: column 4 (`warehouse.pibt.STAY`) is waiting; always allowed, and a wait clears
+        the no-reversal rule (``last_action`` -1), as in training."""
 
     # ------------------------------------------------------------ construction
     @classmethod
@@ -315,7 +318,7 @@ class FleetSim:
         s = self.encoding.encode(r.cell, dest, bits)
         if not self._use_mask:
             return s, None
-        static = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]]
+        static = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]] + [1] * self._wait_col
         return s, allowed_moves(static, bits, r.last_action, self._dyn_mask, self._no_rev)
 
     def _step_pibt(self, t: int, changes: list[TaskChange]) -> None:
@@ -366,6 +369,8 @@ class FleetSim:
             if cell == r.cell:
                 if r.task is not None:
                     r.waits += 1
+                if self._wait_col:
+                    r.last_action = -1
                 continue
             action = self._nbrs[r.cell].index(cell)
             r.cell = cell
@@ -403,7 +408,12 @@ class FleetSim:
                 intents[r.index] = _Intent(action, fallback=True)
             else:
                 s, mask = self._observe(r, dest, occ, robot_at)
-                intents[r.index] = _Intent(greedy(self._tables[r.index][s].tolist(), mask, self.rng))
+                action = greedy(self._tables[r.index][s].tolist(), mask, self.rng)
+                if action == STAY:  # the policy's wait
+                    r.waits += 1
+                    r.last_action = -1
+                    continue
+                intents[r.index] = _Intent(action)
             intent = intents[r.index]
             if intent is not None:
                 target = self._nbrs[r.cell][intent.action]

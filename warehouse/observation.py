@@ -99,16 +99,20 @@ class FlatLayout:
 
 
 @functools.lru_cache(maxsize=32)
-def flat_layout(layout: Layout, view_radius: int = 2) -> FlatLayout:
-    """The flat observation layout of `layout` with a local view of `view_radius` cells."""
+def flat_layout(layout: Layout, view_radius: int = 2, n_actions: int = N_ACTIONS) -> FlatLayout:
+    """The flat observation layout of `layout` with a local view of `view_radius` cells; the action
+    mask has `n_actions` entries (4 moves, or 5 with the wait; the contested bits stay 4)."""
     if view_radius < 0:
         raise ValueError(f"view_radius: must not be negative, got {view_radius}")
+    if n_actions not in (N_ACTIONS, N_ACTIONS + 1):
+        raise ValueError(f"n_actions: expected 4 or 5, got {n_actions}")
     k = 2 * view_radius + 1
     n_dest = len(layout.destinations)
     runs = (
         ("local_view", N_VIEW_CHANNELS * k * k, 0.0, 1.0,
          "local view flattened (channel, view row, view column): shelf/off-grid, robots, humans, destination"),
-        ("action_mask", N_ACTIONS, 0.0, 1.0, "1 when the move hits no shelf and stays on the grid"),
+        ("action_mask", n_actions, 0.0, 1.0, "1 when the move hits no shelf and stays on the grid"
+         + ("; the fifth, the wait, always 1" if n_actions > N_ACTIONS else "")),
         ("contested", N_ACTIONS, 0.0, 1.0, "1 when the neighbour in that direction is contested"),
         ("position", 2, 0.0, 1.0, "row / (H - 1), column / (W - 1)"),
         ("destination_offset", 2, -1.0, 1.0, "(destination - robot) row / (H - 1), column / (W - 1)"),
@@ -160,7 +164,7 @@ def flatten(
 ) -> NDArray[np.float32]:
     """The flat observations of ``n`` robots as an (n, `spec.size`) float32 array.
 
-    `views`: (n, 4, k, k) local views; `masks`: (n, 4) static action masks; `contested`:
+    `views`: (n, 4, k, k) local views; `masks`: (n, 4 or 5) static action masks; `contested`:
     (n,) contested-neighbour bits (bit k for direction k); `cells`: (n,) flat cells
     (row·W + column);
     `destinations`: (n,) destination indices; `legs`: (n,) legs 0–2; `time`: ticks elapsed
@@ -175,7 +179,8 @@ def flatten(
     at = spec.start
     out[:, : at["action_mask"]] = view_arr.reshape(n, -1)
     mask = at["action_mask"]
-    out[:, mask : mask + N_ACTIONS] = masks
+    mask_arr = np.asarray(masks)
+    out[:, mask : mask + mask_arr.shape[1]] = mask_arr
     contested_at = at["contested"]
     out[:, contested_at : contested_at + N_ACTIONS] = _BIT_ROWS[np.asarray(contested, dtype=np.intp)]
     dest = np.asarray(destinations, dtype=np.intp)

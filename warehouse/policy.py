@@ -3,8 +3,9 @@
 Format (``.npz``, no pickles):
 
 * ``q_tables``: float64 (or, trained with ``q_dtype="float32"``, float32)
-  array ``(n_tables, n_states, 4)``; robot *i* uses table ``i mod n_tables``
-  (one per robot, or one shared);
+  array ``(n_tables, n_states, n_actions)``; robot *i* uses table ``i mod n_tables``
+  (one per robot, or one shared); ``n_actions`` is 4 (up, down, left, right)
+  or 5 (the same and a wait, `warehouse.sim.WAIT`);
 * ``metadata``: uint8 array holding UTF-8 JSON with ``format``
   (``"warehouse-policy"``), ``format_version``, ``layout_text``,
   ``layout_sha256``, ``encoding``, ``encoding_version``, ``hyperparameters``,
@@ -17,7 +18,12 @@ Format (``.npz``, no pickles):
   ``"default"``: where ``hyperparameters.init`` came from), ``stage_success`` (per stage: its final moving success
   rate), ``created`` (ISO 8601, UTC), ``training_seconds`` and ``q_dtype``
   (``"float64"`` or ``"float32"``: the dtype of ``q_tables``; files without
-  it hold float64).
+  it hold float64), and ``n_actions`` (4 or 5, the width of ``q_tables``).
+
+Versions: format 2 (written now) records ``n_actions`` and
+``hyperparameters.wait``; format 1 files (before the wait action) hold 4
+actions and no ``wait``, and still load: they read as ``n_actions`` 4 and
+``wait`` false, and evaluate and serve as before.
 
 Loading checks every field and refuses a file whose layout, encoding or
 array shapes do not match.
@@ -41,7 +47,9 @@ from warehouse.layout import Layout, LayoutError, parse_layout
 from warehouse.qlearning import QLearningConfig
 
 FORMAT = "warehouse-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Written now; `READ_VERSIONS` are read."""
+READ_VERSIONS = (1, 2)
 REQUIRED = ("format", "format_version", "layout_text", "layout_sha256", "encoding", "encoding_version",
             "hyperparameters", "strategy", "schedule", "seed", "robots")
 
@@ -69,7 +77,17 @@ class Policy:
 
     @property
     def hyperparameters(self) -> QLearningConfig:
-        return QLearningConfig(**self.metadata["hyperparameters"])
+        return hyperparameters_of(self.metadata)
+
+    @property
+    def n_actions(self) -> int:
+        """4 (the moves) or 5 (the moves and a wait, `warehouse.sim.WAIT`)."""
+        return int(self.q_tables.shape[2])
+
+    @property
+    def wait(self) -> bool:
+        """Whether the tables have the wait action (the stage-4 world to run them in: ``WarehouseConfig(wait=...)``)."""
+        return self.n_actions > 4
 
     def table_for(self, robot: int) -> np.ndarray:
         table: np.ndarray = self.q_tables[robot % len(self.q_tables)]
@@ -94,6 +112,12 @@ class Policy:
     @property
     def sha256(self) -> str:
         return hashlib.sha256(self.to_bytes()).hexdigest()
+
+
+def hyperparameters_of(meta: dict[str, Any]) -> QLearningConfig:
+    """The `QLearningConfig` a policy's metadata records; files from before the wait action (no
+    ``wait`` entry) were trained without it."""
+    return QLearningConfig(**{"wait": False, **meta["hyperparameters"]})
 
 
 def make_policy(
@@ -131,6 +155,7 @@ def make_policy(
         "stage_success": [round(float(s), 4) for s in stage_success],
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "training_seconds": round(training_seconds, 3),
+        "n_actions": int(q_tables.shape[2]),
     }
     dtype = np.float32 if q_tables.dtype == np.float32 else np.float64
     meta["q_dtype"] = np.dtype(dtype).name
@@ -164,8 +189,8 @@ def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
             raise PolicyError(f"metadata.{key}", "missing")
     if meta["format"] != FORMAT:
         raise PolicyError("metadata.format", f"expected {FORMAT!r}, got {meta['format']!r}")
-    if meta["format_version"] != FORMAT_VERSION:
-        raise PolicyError("metadata.format_version", f"this version reads format {FORMAT_VERSION}, got {meta['format_version']!r}")
+    if meta["format_version"] not in READ_VERSIONS or isinstance(meta["format_version"], bool):
+        raise PolicyError("metadata.format_version", f"this version reads formats 1 and {FORMAT_VERSION}, got {meta['format_version']!r}")
     if meta["encoding"] not in ENCODINGS:
         raise PolicyError("metadata.encoding", f"unknown encoding {meta['encoding']!r}")
     if meta["encoding_version"] != ENCODING_VERSION:
@@ -178,13 +203,26 @@ def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
         raise PolicyError("metadata.layout_sha256", "does not match the layout text stored beside it")
     if layout is not None and layout.sha256 != own.sha256:
         raise PolicyError("layout", f"the policy was trained on another layout (sha256 {own.sha256[:12]}…, this one is {layout.sha256[:12]}…)")
+    if not isinstance(meta["hyperparameters"], dict):
+        raise PolicyError("metadata.hyperparameters", "must be a JSON object")
     try:
-        QLearningConfig(**meta["hyperparameters"])
+        hp = hyperparameters_of(meta)
     except (TypeError, ValueError) as exc:
         raise PolicyError("metadata.hyperparameters", str(exc)) from None
+    if meta["format_version"] == 1:
+        n_actions: Any = 4
+    elif "n_actions" not in meta:
+        raise PolicyError("metadata.n_actions", "missing")
+    else:
+        n_actions = meta["n_actions"]
+    if n_actions not in (4, 5) or isinstance(n_actions, bool):
+        raise PolicyError("metadata.n_actions", f"must be 4 or 5, got {n_actions!r}")
+    if n_actions == 5 and not hp.wait:
+        raise PolicyError("metadata.n_actions", "5 actions (with a wait) but hyperparameters.wait is false")
     enc = StateEncoding.for_layout(meta["encoding"], own)
-    if q.ndim != 3 or q.shape[1:] != (enc.n_states, 4) or q.shape[0] < 1:
-        raise PolicyError("q_tables", f"expected shape (tables, {enc.n_states}, 4) for this layout and encoding, got {q.shape}")
+    if q.ndim != 3 or q.shape[1:] != (enc.n_states, n_actions) or q.shape[0] < 1:
+        raise PolicyError("q_tables", f"expected shape (tables, {enc.n_states}, {n_actions}) for this layout, encoding "
+                                      f"and action set, got {q.shape}")
     if q.dtype.kind != "f":
         raise PolicyError("q_tables", f"expected floating-point values, got {q.dtype}")
     if not np.isfinite(q).all():

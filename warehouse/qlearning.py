@@ -18,12 +18,20 @@ from typing import Literal
 import numpy as np
 
 from warehouse import core
-from warehouse.encoding import EncodingName, StateEncoding
+from warehouse.encoding import EncodingName, StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import MOVES, Layout
-from warehouse.sim import N_ACTIONS, REVERSE, WarehouseConfig, WarehouseSim, make_grid
+from warehouse.sim import (
+    N_ACTIONS,
+    REVERSE,
+    WarehouseConfig,
+    WarehouseSim,
+    make_grid,
+    neighbour_array,
+    reverse_array,
+)
 
 __all__ = ["REVERSE"]
-_REVERSE = np.array(REVERSE, np.int64)
+_REVERSE = (reverse_array(False), reverse_array(True))
 InitName = Literal["zeros", "heuristic", "dijkstra", "shortest-path"]
 QDtype = Literal["float64", "float32"]
 
@@ -65,6 +73,18 @@ class QLearningConfig:
     """Transfer: carried Q-values are multiplied by this."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
+    wait: bool = True
+    """A fifth action, waiting in place (`warehouse.sim.WAIT`), in every stage with dynamic obstacles
+    (humans or other robots: `stage_action_count`); stages without them keep the four moves, since
+    there is nothing to wait for. A wait earns ``-wait_cost`` (a move earns 0, eqs. 3.20–3.22), and
+    with the dynamic mask it is allowed only while a neighbouring cell is contested
+    (`warehouse.core.allowed_mask`). A 4-action stage enters a 5-action one by
+    `curricula.transfer.transfer_q`'s widening rule."""
+    wait_cost: float = 1.0
+    """Reward subtracted for each wait in training (`WarehouseConfig.wait_cost`): 1 % of K. With 0
+    (discounting only) a wait's value sustains itself (each update moves it only by a factor γ
+    towards the state's value) and greedy robots learned to wait for ever in free cells; 1 was
+    chosen from 0, 1 and 5 on the default layout (5 seeds) and pockets_21 (3 seeds), README "Wait action"."""
 
     def __post_init__(self) -> None:
         for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "threshold", "attenuation"):
@@ -82,13 +102,25 @@ class QLearningConfig:
 
 
 FAITHFUL = QLearningConfig(
-    encoding="cell-dest", init="zeros", action_mask=False, dynamic_mask=False, no_reversal=False, exploring_starts=0
+    encoding="cell-dest", init="zeros", action_mask=False, dynamic_mask=False, no_reversal=False, exploring_starts=0,
+    wait=False,
 )
-"""The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts."""
+"""The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts,
+the four moves only."""
 
 TUNED = QLearningConfig()
 """The default: contested-neighbour encoding, zero tables (as the thesis), static and dynamic
-action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure")."""
+action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure"),
+and a wait action in the stages with dynamic obstacles (README, "Wait action")."""
+
+TUNED4 = QLearningConfig(wait=False)
+"""The tuned configuration before the wait action: the four moves in every stage."""
+
+
+def stage_action_count(hp: QLearningConfig, stage: int, robots: int = 1) -> int:
+    """Actions of a stage under `hp`: 5 (the moves and a wait) when `hp.wait` and the stage has dynamic
+    obstacles (`warehouse.encoding.stage_has_dynamic_obstacles`), else the 4 moves."""
+    return N_ACTIONS + 1 if hp.wait and stage_has_dynamic_obstacles(stage, robots) else N_ACTIONS
 
 
 def linear(start: float, end: float, i: int, n: int) -> float:
@@ -99,9 +131,10 @@ def linear(start: float, end: float, i: int, n: int) -> float:
 
 
 def initial_q_table(
-    encoding: StateEncoding, layout: Layout, init: InitName, value: float, gamma: float = 0.95
+    encoding: StateEncoding, layout: Layout, init: InitName, value: float, gamma: float = 0.95,
+    n_actions: int = N_ACTIONS,
 ) -> np.ndarray:
-    """A fresh (n_states, 4) table.
+    """A fresh (n_states, n_actions) table (4 moves, or 5 with the wait: `n_actions`).
 
     ``dijkstra`` raises to `value` the first move of a shortest path around
     the shelves to the state's destination; ``heuristic`` the move that most
@@ -110,20 +143,24 @@ def initial_q_table(
     would have in a warehouse without humans or other robots,
     ``value * gamma ** d`` with ``d`` the steps left after the move, so the
     table starts Bellman-consistent: no state looks better than it is, and
-    greedy play cannot circle between optimistic states.
+    greedy play cannot circle between optimistic states. The wait column is a move to the
+    robot's own cell: ``shortest-path`` gives it ``value * gamma ** d`` with d its own cell's
+    distance; ``dijkstra`` and ``heuristic`` never pick it (a neighbour is always nearer).
     """
-    q = np.zeros((encoding.n_states, N_ACTIONS), dtype=np.float64)
+    if n_actions not in (N_ACTIONS, N_ACTIONS + 1):
+        raise ValueError(f"n_actions: expected 4 or 5, got {n_actions}")
+    q = np.zeros((encoding.n_states, n_actions), dtype=np.float64)
     if init == "zeros":
         return q
-    nbrs = np.array(layout.neighbours, dtype=np.int64)  # (cells, 4)
+    nbrs = np.array(neighbour_array(layout, n_actions > N_ACTIONS), dtype=np.int64)  # (cells, n_actions)
     occ = encoding.occupancy_states
     n_dest = len(layout.destinations)
     if init == "shortest-path":
         for d, dest in enumerate(layout.destinations):
             dist = layout.distances_to(layout.index(dest)).astype(np.float64)
             reach = np.where(nbrs >= 0, dist[np.clip(nbrs, 0, None)], -1.0)
-            vals = np.where(reach >= 0, value * gamma ** np.maximum(reach, 0.0), 0.0)  # (cells, 4)
-            view = q.reshape(layout.n_cells, n_dest, occ, N_ACTIONS)
+            vals = np.where(reach >= 0, value * gamma ** np.maximum(reach, 0.0), 0.0)  # (cells, n_actions)
+            view = q.reshape(layout.n_cells, n_dest, occ, n_actions)
             view[:, d, :, :] = vals[:, None, :]
         return q
     best = np.empty((layout.n_cells, n_dest), dtype=np.int64)
@@ -134,8 +171,8 @@ def initial_q_table(
             dist[dist < 0] = np.inf
             cand = np.where(nbrs >= 0, dist[np.clip(nbrs, 0, None)], np.inf)
         else:
-            dr = np.array([m[0] for m in MOVES])
-            dc = np.array([m[1] for m in MOVES])
+            dr = np.array([m[0] for m in MOVES] + [0] * (n_actions - N_ACTIONS))
+            dc = np.array([m[1] for m in MOVES] + [0] * (n_actions - N_ACTIONS))
             cand = np.abs(rows[:, None] + dr[None, :] - dest[0]) + np.abs(cols[:, None] + dc[None, :] - dest[1])
             cand = np.where(nbrs >= 0, cand, np.inf).astype(np.float64)
         best[:, d] = np.argmin(cand, axis=1)
@@ -170,13 +207,13 @@ def allowed_moves(static: list[int] | np.ndarray, bits: int, last_action: int, d
                   no_reversal: bool) -> list[int]:
     """The moves a robot may choose from (`core.allowed_mask`): the map's `static` mask, then (while
     another move stays open) no contested cell (`bits`, see `contested_bits`) and no undoing of
-    `last_action` (-1: none).
+    `last_action` (-1: none). A `static` of 5 entries includes the wait (`warehouse.sim.WAIT`).
 
     Shared by training (`run_episodes`) and the served fleet (`warehouse.fleet`).
     """
     st = np.asarray(static, np.int8)
     out = np.empty_like(st)
-    core.allowed_mask_entry(st, bits, last_action, dynamic_mask, no_reversal, _REVERSE, out)
+    core.allowed_mask_entry(st, bits, last_action, dynamic_mask, no_reversal, _REVERSE[st.size > N_ACTIONS], out)
     return out.tolist()  # type: ignore[no-any-return]
 
 
@@ -245,7 +282,8 @@ def run_episodes(
     grid = make_grid(env)
     n_actions = grid.nbrs.shape[1]
     if tables.shape[1:] != (enc.n_states, n_actions):
-        raise ValueError(f"tables: expected (tables, {enc.n_states}, {n_actions}), got {tables.shape}")
+        raise ValueError(f"tables: expected (tables, {enc.n_states}, {n_actions}) for this layout, encoding and "
+                         f"action set (WarehouseConfig.wait={env.wait}), got {tables.shape}")
     lr = core.new_learner(n, n_actions, np.array(table_of, np.int64), with_occ=with_occ,
                           need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
                           no_reversal=hp.no_reversal, gamma=hp.gamma, loop_break=loop_break,

@@ -7,7 +7,12 @@ benchmarks drive it. No gymnasium or pettingzoo import here.
 
 Rules (thesis 3.4.1–3.4.4, eqs. 3.20–3.22):
 
-* Actions 0–3 move a robot up, down, left, right by one cell.
+* Actions 0–3 move a robot up, down, left, right by one cell. With
+  ``WarehouseConfig(wait=True)`` action 4 (`WAIT`) keeps it on its cell for
+  the tick: reward ``-wait_cost`` (default 0: like a move, eqs. 3.20–3.22,
+  waiting then costs time only through discounting; the tuned learner trains
+  with 1), never an arrival, and no reversal to forbid afterwards. A robot moving onto a waiting robot's cell is two robots on one
+  cell: both collide. Humans never step onto a robot, waiting or not.
 * Stage 1 has no obstacles: shelves are absent and a move off the grid
   leaves the robot where it is, with no penalty.
 * From stage 2 a move into a shelf or off the grid is a collision: −K and
@@ -39,7 +44,10 @@ from warehouse.layout import Layout, LayoutError, default_layout
 Stage = Literal[1, 2, 3, 4]
 HumanMotion = Literal["random_walk", "static"]
 N_ACTIONS = 4
-ACTION_NAMES = ("up", "down", "left", "right")
+"""The four moves (the thesis's action set); `WAIT` is a fifth action when `WarehouseConfig.wait`."""
+WAIT = 4
+"""Action index of waiting in place (`WarehouseConfig.wait`)."""
+ACTION_NAMES = ("up", "down", "left", "right", "wait")
 
 # Why a robot's episode ended (or 0 while it runs).
 RUNNING, SUCCESS, CRASH_STATIC, CRASH_HUMAN, CRASH_ROBOT = (
@@ -72,6 +80,15 @@ class WarehouseConfig:
     """Chance that a walking human tries a step on a given tick."""
     random_starts: bool = False
     """Stage 4 only: robots start on random floor cells instead of their start cells (exploring starts)."""
+    wait: bool = False
+    """A fifth action, `WAIT` (stay on the cell for a tick), beside the four moves."""
+    wait_cost: float = 0.0
+    """Reward subtracted for each wait (0: waiting costs time only through discounting)."""
+
+    @property
+    def n_actions(self) -> int:
+        """Actions per robot: 4 moves, plus the wait when `wait`."""
+        return N_ACTIONS + 1 if self.wait else N_ACTIONS
 
     def __post_init__(self) -> None:
         if self.stage not in (1, 2, 3, 4):
@@ -92,6 +109,8 @@ class WarehouseConfig:
             raise ValueError(f"humans: must not be negative, got {self.n_humans}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps: must be at least 1, got {self.max_steps}")
+        if not 0.0 <= self.wait_cost <= self.reward_k:
+            raise ValueError(f"wait_cost: must be in [0, reward_k], got {self.wait_cost}")
         if not 0.0 <= self.human_move_prob <= 1.0:
             raise ValueError(f"human_move_prob: must be in [0, 1], got {self.human_move_prob}")
 
@@ -123,26 +142,35 @@ class RobotMetrics:
 
 
 REVERSE = (1, 0, 3, 2)
-"""The action that undoes each move (up/down, left/right)."""
+"""The action that undoes each move (up/down, left/right); a wait (`WAIT`) has none (-1): after a
+wait the no-reversal rule forbids nothing."""
 
 
-def neighbour_array(layout: Layout) -> np.ndarray:
-    """(cells, 4) int64: `Layout.neighbours` as an array (-1 off the grid)."""
-    return _neighbour_array(layout)
+def neighbour_array(layout: Layout, wait: bool = False) -> np.ndarray:
+    """(cells, 4) int64: `Layout.neighbours` as an array (-1 off the grid); with `wait`, (cells, 5):
+    a fifth column holding each cell itself (waiting leads to the robot's own cell)."""
+    return _neighbour_array(layout, wait)
 
 
 @functools.lru_cache(maxsize=64)
-def _neighbour_array(layout: Layout) -> np.ndarray:
+def _neighbour_array(layout: Layout, wait: bool = False) -> np.ndarray:
     a = np.array(layout.neighbours, dtype=np.int64).reshape(layout.n_cells, N_ACTIONS)
+    if wait:
+        a = np.concatenate([a, np.arange(layout.n_cells, dtype=np.int64)[:, None]], axis=1)
     a.setflags(write=False)
     return a
+
+
+def reverse_array(wait: bool = False) -> np.ndarray:
+    """`REVERSE` as an array, with -1 for the wait when `wait`."""
+    return np.array(REVERSE + ((-1,) if wait else ()), np.int64)
 
 
 @functools.lru_cache(maxsize=64)
 def make_grid(config: WarehouseConfig) -> core.Grid:
     """The kernels' static arrays for `config` (cached: configs are frozen)."""
     lay = config.layout
-    nbrs = _neighbour_array(lay)
+    nbrs = _neighbour_array(lay, config.wait)
     blocked = lay.shelf_mask.astype(np.bool_) if config.has_shelves else np.zeros(lay.n_cells, np.bool_)
     static = ((nbrs >= 0) & ~blocked[np.clip(nbrs, 0, None)]).astype(np.int8)
     forbidden = blocked.copy()
@@ -156,11 +184,11 @@ def make_grid(config: WarehouseConfig) -> core.Grid:
         starts=np.array([lay.index(c) for c in lay.robot_starts], np.int64),
         human_starts=np.array([lay.index(c) for c in lay.human_starts[: config.n_humans]], np.int64),
         desk_of=np.arange(n, dtype=np.int64) % len(lay.desks),
-        reverse=np.array(REVERSE, np.int64),
+        reverse=reverse_array(config.wait),
         stage=int(config.stage), n_desks=len(lay.desks), n_goals=len(lay.goals),
         reward_k=float(config.reward_k), max_steps=int(config.max_steps),
         human_walk=config.human_motion == "random_walk", human_move_prob=float(config.human_move_prob),
-        random_starts=bool(config.random_starts),
+        random_starts=bool(config.random_starts), wait_cost=float(config.wait_cost),
     )
 
 

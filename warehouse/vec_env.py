@@ -169,6 +169,7 @@ def _step_all(g: core.Grid, b: _Batch, actions: np.ndarray, raw: np.ndarray, st:
                         b.occ[e], b.robot_at[e], b.human_occ[e], b.humans[e], b.seen[e], b.mover_at[e], b.work[e],
                         b.steps[e], b.collisions[e], b.deliveries[e], b.outcome[e], b.rewards[e], t, raw[e], st[e],
                         actions[e])
+        core.wait_costs(g.nbrs.shape[1], g.wait_cost, actions[e], b.targets[e], b.crashed[e], b.rewards[e])
         out_of_time = t[0] >= max_steps
         over = core._over(t, max_steps, active)
         for i in range(n):
@@ -213,7 +214,7 @@ class WarehouseVecEnv:
         self._batch = _batch(num_envs, self.num_agents, self.config.n_humans, self.config.layout.n_cells)
         n, r = num_envs, self.num_agents
         self._k = 2 * view_radius + 1 if observation == "flat" else 0
-        self.flat_layout = flat_layout(self.config.layout, view_radius) if observation == "flat" else None
+        self.flat_layout = flat_layout(self.config.layout, view_radius, n_actions) if observation == "flat" else None
         if self.flat_layout is not None:
             spec = self.flat_layout
             self.single_observation_space = spaces.Box(

@@ -11,7 +11,7 @@ def test_train_then_evaluate_json(tmp_path, capsys):
     out = tmp_path / "p.npz"
     assert main(["train", "--strategy", "tl-cl", "--episodes", "20,20,20,40", "--seed", "1", "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "Q-tables: 3 x 42,336 states x 4 actions" in text and "policy file" in text
+    assert "Q-tables: 3 x 42,336 states x 5 actions (the moves and a wait)" in text and "policy file" in text
     assert main(["evaluate", str(out), "--episodes", "10", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     for key in ("success_rate", "episode_success_rate", "collision_rate", "mean_steps"):

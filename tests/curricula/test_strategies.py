@@ -29,7 +29,7 @@ def test_bad_schedules_are_refused():
 def test_every_strategy_runs_with_a_tiny_budget(name):
     sched = tuple(3 for _ in THESIS_SCHEDULES[name])
     res = CurriculumManager(seed=1).run(make_strategy(name, sched))
-    assert res.tables.shape == (3, 42_336, 4)
+    assert res.tables.shape == (3, 42_336, 5)  # stage 4 has the wait action (the tuned default)
     assert len(res.curve) == sum(sched)
     assert res.agent_steps > 0
 
@@ -45,17 +45,17 @@ def test_same_seed_same_tables_and_different_seed_differs():
 
 def test_transfer_attenuates_between_stages():
     """The stage-2 entry table holds exactly the stage-1 values above 60 % of their state's best, at 60 %."""
-    hp = QLearningConfig(init="zeros", encoding="cell-dest")
+    hp = QLearningConfig(init="zeros", encoding="cell-dest", wait=False)  # 4 actions in every stage
     first = CurriculumManager(hp=hp, seed=2).run(make_strategy("rl", (300,)))
     src = first.tables[:1]
     m = CurriculumManager(hp=hp, seed=2)
-    entry = m._enter(make_strategy("tl-cl").stages[1], src, False, 1, False)[0]
+    entry = m._enter(make_strategy("tl-cl").stages[1], src, False, 1, False, 4)[0]
     best = src[0].max(axis=1, keepdims=True)
     carried = (best > 0) & (src[0] > 0.6 * best)
     assert carried.any()
     assert np.allclose(entry[carried], 0.6 * src[0][carried])
     assert (entry[~carried] == 0).all()
-    reused = m._enter(make_strategy("cl-increasing").stages[1], src, False, 3, False)
+    reused = m._enter(make_strategy("cl-increasing").stages[1], src, False, 3, False, 4)
     assert all(np.array_equal(t, src[0]) for t in reused)
 
 

@@ -5,6 +5,7 @@ import pytest
 
 from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, TaskState
 from warehouse.layout import default_layout, parse_layout
+from warehouse.pibt import STAY
 from warehouse.policy import load_policy_bytes
 
 
@@ -213,10 +214,11 @@ def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(poli
         if q_mask == "static":
             mask = None
         row = sim._tables[0][s]
-        allowed = [a for a in range(4) if (mask is None or mask[a]) and sim._nbrs[r.cell][a] >= 0
-                   and not sim._shelf[sim._nbrs[r.cell][a]]]
+        # The policy has 5 actions: the fifth (STAY) is waiting, ranked by its Q-value like the moves.
+        allowed = [a for a in range(len(row)) if (mask is None or mask[a])
+                   and (a == STAY or (sim._nbrs[r.cell][a] >= 0 and not sim._shelf[sim._nbrs[r.cell][a]]))]
         best = max(allowed, key=lambda a: row[a])
-        target = sim._nbrs[r.cell][best]
+        target = r.cell if best == STAY else sim._nbrs[r.cell][best]
         dist = sim._dist[dest]
         off_shortest += dist[target] >= dist[r.cell]
         before = r.cell

@@ -12,7 +12,7 @@ from warehouse.sim import WarehouseConfig
 @pytest.mark.parametrize("stage,learn", [(4, False), (4, True), (3, True), (2, True)])
 def test_trainer_and_env_give_the_same_transitions(stage, learn):
     policy, _ = train_policy(episodes=(30, 30, 30, 60), seed=3)
-    cfg = WarehouseConfig(layout=policy.layout, stage=stage)
+    cfg = WarehouseConfig(layout=policy.layout, stage=stage, wait=policy.wait)  # the tuned default: 5 actions
     hp = QLearningConfig()
     played: list[tuple[list[int], list[float], list[int], list[int], list[bool]]] = []
     start: list[tuple[list[int], list[int]]] = []
