@@ -30,7 +30,7 @@ def test_tiny_run_writes_runs_and_summary(tmp_path):
     p = [float(r["success_rate"]) for r in runs[:2]]
     assert float(summary[0]["success_min"]) == min(p)
     assert abs(float(summary[0]["success_mean"]) - sum(p) / 2) < 1e-9
-    assert "| pockets_21 | fixed | 2 |" in (tmp_path / "summary.md").read_text()
+    assert "| pockets_21 | fixed | tuned | 2 |" in (tmp_path / "summary.md").read_text()  # config column: --configs default
     assert "pockets_21" in out.stdout
 
 
