@@ -26,11 +26,14 @@ from curricula.sweeps import Backend, run_sweep
 from curricula.train import train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import Layout, default_layout, parse_layout
-from warehouse.qlearning import FAITHFUL, QLearningConfig
+from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
-CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "faithful": FAITHFUL}
+CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "tuned4": TUNED4, "faithful": FAITHFUL}
+"""tuned: the default (with the wait action); tuned4: the same with the four moves only (the tuned
+configuration before the wait); faithful: the literal thesis."""
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
+    "tuned4": TUNED4,
     "shortest-path init": replace(QLearningConfig(), init="shortest-path", init_value=100.0),
     "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
     "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),
@@ -144,12 +147,14 @@ def table12_repetitions(
 
 
 def parse_configs(text: str) -> list[str]:
-    """A comma-separated list of `CONFIGS` names (``both``: tuned and faithful), in the order given.
+    """A comma-separated list of `CONFIGS` names (``both``: tuned and faithful; ``all``: tuned, tuned4 and
+    faithful), in the order given.
 
     A name that itself holds a comma (``dijkstra init (A.4, 50)``) is recognised whole. Raises
     ValueError naming the unknown name and every known one.
     """
-    known = {"both", *CONFIGS}
+    aliases = {"both": ["tuned", "faithful"], "all": ["tuned", "tuned4", "faithful"]}
+    known = {*aliases, *CONFIGS}
     parts = text.split(",")
     names: list[str] = []
     i = 0
@@ -162,8 +167,8 @@ def parse_configs(text: str) -> list[str]:
             continue
         if part not in known:
             raise ValueError(f"--config: unknown configuration {part!r} (expected a comma-separated list of "
-                             f"{', '.join(repr(c) for c in ['both', *CONFIGS])})")
-        for name in ["tuned", "faithful"] if part == "both" else [part]:
+                             f"{', '.join(repr(c) for c in [*aliases, *CONFIGS])})")
+        for name in aliases.get(part, [part]):
             if name not in names:
                 names.append(name)
     if not names:
