@@ -37,6 +37,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
     import uvicorn
 
     from api.app import create_app
+    from api.http_protocol import bounded_http_protocol
     from api.logs import configure_logging
     from api.startup import check_database_url, load_settings, wait_for_database
 
@@ -54,9 +55,9 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
         app = create_app(settings)
         app.state.public_url = url
         app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects
-        # h11 refuses (400) a request whose headers exceed this before the app sees it; leave room for the app's own 413.
+        # httptools, with request heads bounded (413) past the app's own header limit plus some room: see api.http_protocol.
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio",
-                                h11_max_incomplete_event_size=settings.max_header_bytes + 64 * 1024)
+                                http=bounded_http_protocol(settings.max_header_bytes))
         uvicorn.Server(config).run(sockets=[sock])
     finally:
         sock.close()

@@ -51,6 +51,8 @@ BARE_APP = textwrap.dedent(
     import uvicorn
     from fastapi import FastAPI
 
+    from api.http_protocol import bounded_http_protocol
+
     app = FastAPI()
 
     @app.get("/healthz")
@@ -61,7 +63,8 @@ BARE_APP = textwrap.dedent(
     def echo(body: dict[str, int]) -> dict[str, int]:
         return body
 
-    uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
+    # The same HTTP protocol (httptools, bounded heads) as `warehouse serve`, so that the ratio compares apps, not parsers.
+    uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning", http=bounded_http_protocol(16 * 1024))
     """
 )
 
