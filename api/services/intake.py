@@ -26,12 +26,17 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from api.db import Database, DatabaseBusy
 from api.schemas import TaskCreate, TaskDetail, TaskOut
 from api.services import tasks as service
 from api.settings import Settings
+
+if TYPE_CHECKING:
+    import psycopg
+
+    PgConnection = psycopg.Connection[Any]
 
 log = logging.getLogger("api.intake")
 
@@ -137,6 +142,46 @@ def _resolve(answers: list[tuple[asyncio.Future[Result], Result | BaseException]
             future.set_result(result)
 
 
+class _OwnConnections:
+    """On PostgreSQL, one psycopg connection (autocommit) per intake thread, kept open for the thread's
+    statements of one text each (prepared on the server once per connection).
+
+    From the pool, every batch cost a checkout with its liveness ping (a round trip of its own) and
+    SQLAlchemy's per-statement work. A connection that broke (the server restarted, the network went) is
+    replaced at the thread's next batch; the batch it failed is stored again one by one (pooled sessions).
+    """
+
+    def __init__(self, db: Database) -> None:
+        self.db = db
+        self.enabled = db.engine.dialect.name == "postgresql"
+        self._local = threading.local()
+        self._all: list[PgConnection] = []
+        self._lock = threading.Lock()
+
+    def get(self) -> PgConnection | None:
+        """This thread's connection (opened now if it has none or its last one broke); None on SQLite."""
+        if not self.enabled:
+            return None
+        conn: PgConnection | None = getattr(self._local, "conn", None)
+        if conn is None or conn.closed or conn.broken:
+            import psycopg
+
+            if conn is not None:
+                conn.close()
+            args, kwargs = self.db.engine.dialect.create_connect_args(self.db.engine.url)
+            conn = psycopg.connect(*args, **{**kwargs, "autocommit": True})
+            self._local.conn = conn
+            with self._lock:
+                self._all = [c for c in self._all if not c.closed] + [conn]
+        return conn
+
+    def close(self) -> None:
+        with self._lock:
+            for conn in self._all:
+                conn.close()
+            self._all = []
+
+
 TaskRequest = tuple[TaskCreate, str | None]
 """A task to store and its Idempotency-Key."""
 Stored = tuple[TaskOut, bool]
@@ -154,6 +199,7 @@ class TaskIntake:
         writers, readers = (1, 1) if db.engine.dialect.name == "sqlite" else (POSTGRESQL_WRITERS, POSTGRESQL_READERS)
         self.writer: BatchWorker[TaskRequest, Stored] = BatchWorker("task-writer", self._store, writers)
         self.reader: BatchWorker[int, TaskDetail] = BatchWorker("task-reader", self._read, readers)
+        self._connections = _OwnConnections(db)
 
     def start(self) -> None:
         self.writer.start()
@@ -162,6 +208,7 @@ class TaskIntake:
     def stop(self) -> None:
         self.writer.stop()
         self.reader.stop()
+        self._connections.close()
 
     async def create(self, body: TaskCreate, idempotency_key: str | None) -> Stored:
         return await self.writer.submit((body, idempotency_key))
@@ -173,7 +220,8 @@ class TaskIntake:
         # Wait for SQLite's write lock no longer than the request that arrived first may still wait.
         wait = self.lock_timeout - (time.monotonic() - batch[0].arrived)
         try:
-            return service.store_tasks(self.db, [p.item for p in batch], self.settings, lock_timeout=max(wait, 0.001))
+            return service.store_tasks(self.db, [p.item for p in batch], self.settings, lock_timeout=max(wait, 0.001),
+                                       pg=self._connections.get())
         except DatabaseBusy as exc:
             now = time.monotonic()
             expired = [p for p in batch if now - p.arrived >= self.lock_timeout * 0.99]
@@ -192,6 +240,14 @@ class TaskIntake:
             return exc
 
     def _read(self, batch: list[Pending[int, TaskDetail]]) -> Sequence[TaskDetail | BaseException]:
-        return service.task_details(self.db, [p.item for p in batch])
+        pg = self._connections.get()
+        try:
+            return service.task_details(self.db, [p.item for p in batch], pg=pg)
+        except Exception:
+            if pg is None or not pg.broken:
+                raise
+            # The connection broke (the server ended it): a read is safe to repeat, on a new connection.
+            log.info("an intake connection broke; reading again on a new one", exc_info=True)
+            return service.task_details(self.db, [p.item for p in batch], pg=self._connections.get())
 
 

@@ -11,10 +11,12 @@ import binascii
 import hashlib
 import json
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, text, update
+from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -24,6 +26,11 @@ from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
 from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
 from api.settings import Settings
 from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
+
+if TYPE_CHECKING:
+    import psycopg
+
+    PgConnection = psycopg.Connection[Any]
 
 log = logging.getLogger("api.tasks")
 
@@ -84,6 +91,7 @@ def create_task(db: Database, body: TaskCreate, settings: Settings, idempotency_
 
 def store_tasks(
     db: Database, requests: list[tuple[TaskCreate, str | None]], settings: Settings, lock_timeout: float | None = None,
+    pg: PgConnection | None = None,
 ) -> list[tuple[TaskOut, bool] | Exception]:
     """Store the queued tasks of `requests` (body, Idempotency-Key) in one transaction; one result each, in order.
 
@@ -93,12 +101,13 @@ def store_tasks(
     statement, and for a batch without Idempotency-Keys one statement for all). A repeated
     Idempotency-Key (also one repeated within `requests`) answers the first task. Raises what ends
     the whole transaction (DatabaseBusy past `lock_timeout` on SQLite, an IntegrityError when another
-    process stored the same key meanwhile): nothing of it is stored then.
+    process stored the same key meanwhile): nothing of it is stored then. `pg`: on PostgreSQL, a psycopg
+    connection in autocommit to use instead of one from the pool (the intake threads keep their own).
     """
     results: list[tuple[TaskOut, bool] | ServiceError | None] = []
     now = utcnow()
     if db.engine.dialect.name == "postgresql" and all(key is None for _, key in requests):
-        results.extend(_store_in_one_statement(db, [body for body, _ in requests], settings, now))
+        results.extend(_store_in_one_statement(db, [body for body, _ in requests], settings, now, pg))
     else:
         with db.engine.connect() as conn:
             if lock_timeout is not None:
@@ -126,12 +135,14 @@ def store_tasks(
 
 # PostgreSQL: every task of a batch without Idempotency-Keys, and its `queued` event, in one statement (one
 # round trip, its own transaction). Ids are drawn from the tasks' sequence for the requests that pass the
-# checks, so that each answer finds its task; the refused ones are those without an id.
-_STORE_BATCH = text("""
+# checks, so that each answer finds its task; the refused ones are those without an id. Run through psycopg
+# directly (the intake's own connection, see api.services.intake): its text never changes, so it is prepared
+# on the server once per connection, and nothing of SQLAlchemy's per-statement work is on this path.
+_STORE_BATCH = """
 WITH request AS (
     SELECT r.ord, r.fleet_id, r.desk, r.goal, r.priority, r.request_hash, nextval(pg_get_serial_sequence('tasks', 'id')) AS id
-    FROM unnest(CAST(:fleet_ids AS integer[]), CAST(:desks AS integer[]), CAST(:goals AS integer[]),
-                CAST(:priorities AS integer[]), CAST(:hashes AS varchar[]))
+    FROM unnest(CAST(%(fleet_ids)s AS integer[]), CAST(%(desks)s AS integer[]), CAST(%(goals)s AS integer[]),
+                CAST(%(priorities)s AS integer[]), CAST(%(hashes)s AS varchar[]))
          WITH ORDINALITY AS r(fleet_id, desk, goal, priority, request_hash, ord)
     JOIN fleets ON fleets.id = r.fleet_id
     JOIN layouts ON layouts.id = fleets.layout_id
@@ -139,24 +150,37 @@ WITH request AS (
 ), stored AS (
     INSERT INTO tasks (id, fleet_id, desk, goal, priority, status, attempts, max_attempts, idempotency_key, request_hash,
                        created_at, updated_at)
-    SELECT id, fleet_id, desk, goal, priority, :queued, 0, :max_attempts, NULL, request_hash, :now, :now FROM request
+    SELECT id, fleet_id, desk, goal, priority, %(queued)s, 0, %(max_attempts)s, NULL, request_hash, %(now)s, %(now)s FROM request
     RETURNING id, fleet_id
 ), queued_events AS (
     INSERT INTO task_events (task_id, status, tick, note, at)
-    SELECT stored.id, :queued, fleets.tick, 'accepted', :now FROM stored JOIN fleets ON fleets.id = stored.fleet_id
+    SELECT stored.id, %(queued)s, fleets.tick, 'accepted', %(now)s FROM stored JOIN fleets ON fleets.id = stored.fleet_id
 )
 SELECT ord, id FROM request
-""")
+"""
 
 
-def _store_in_one_statement(db: Database, bodies: list[TaskCreate], settings: Settings, now: datetime) -> list[tuple[TaskOut, bool] | None]:
+@contextmanager
+def _psycopg(db: Database, pg: PgConnection | None) -> Iterator[PgConnection]:
+    """`pg`, or else a pooled connection's psycopg connection (autocommit) for as long as the block runs."""
+    if pg is not None:
+        yield pg
+        return
+    with db.statement_engine.connect() as conn:
+        yield conn.connection.driver_connection  # type: ignore[misc]
+
+
+def _store_in_one_statement(
+    db: Database, bodies: list[TaskCreate], settings: Settings, now: datetime, pg: PgConnection | None,
+) -> list[tuple[TaskOut, bool] | None]:
     hashes = [_request_hash(body) for body in bodies]
     params = {
         "fleet_ids": [b.fleet_id for b in bodies], "desks": [b.desk for b in bodies], "goals": [b.goal for b in bodies],
         "priorities": [b.priority for b in bodies], "hashes": hashes, "queued": QUEUED, "max_attempts": settings.max_attempts, "now": now,
     }
-    with db.statement_engine.connect() as conn:  # autocommit: the statement is its own transaction
-        ids: dict[int, int] = {ord_: task_id for ord_, task_id in conn.execute(_STORE_BATCH, params)}
+    with _psycopg(db, pg) as conn, conn.cursor() as cur:  # autocommit: the statement is its own transaction
+        cur.execute(_STORE_BATCH, params, prepare=pg is not None)
+        ids: dict[int, int] = {ord_: task_id for ord_, task_id in cur.fetchall()}
     results: list[tuple[TaskOut, bool] | None] = []
     for i, body in enumerate(bodies, start=1):
         task_id = ids.get(i)
@@ -252,17 +276,43 @@ _DETAILS = (
 """Tasks and their events in one statement (one row per event): one snapshot on every database, in any isolation."""
 
 
-def task_details(db: Database, task_ids: list[int]) -> list[TaskDetail | NotFound]:
+_PG_DETAILS = (
+    f"SELECT {', '.join(f't.{name}' for name in TaskOut.model_fields)}, e.id, {', '.join(f'e.{name}' for name in TaskEventOut.model_fields)} "
+    "FROM tasks AS t LEFT JOIN task_events AS e ON e.task_id = t.id WHERE t.id = ANY(CAST(%(ids)s AS integer[])) ORDER BY t.id, e.id"
+)
+"""The same on PostgreSQL through psycopg: one text for any number of ids (an array), so prepared once per connection."""
+_N_TASK = len(TaskOut.model_fields)
+
+
+def task_details(db: Database, task_ids: list[int], pg: PgConnection | None = None) -> list[TaskDetail | NotFound]:
     """Each task with its events (or NotFound), read by one plain SELECT (no ORM objects: this is on the
-    intake path), so from one snapshot; on PostgreSQL outside a transaction (one round trip, no BEGIN)."""
+    intake path), so from one snapshot; on PostgreSQL outside a transaction (one round trip, no BEGIN),
+    through psycopg (`pg`, or a pooled connection's)."""
     tasks: dict[int, dict[str, Any]] = {}
-    with db.statement_engine.connect() as conn:
-        for row in conn.execute(_DETAILS, {"ids": list(dict.fromkeys(task_ids))}).mappings():
-            task = tasks.get(row["id"])
+    unique = list(dict.fromkeys(task_ids))
+    if db.engine.dialect.name == "postgresql":
+        with _psycopg(db, pg) as conn, conn.cursor() as cur:
+            cur.execute(_PG_DETAILS, {"ids": unique}, prepare=pg is not None)
+            rows = cur.fetchall()
+        for row in rows:
+            task = tasks.get(row[0])
             if task is None:
-                task = tasks[row["id"]] = {name: row[name] for name in TaskOut.model_fields} | {"events": []}
-            if row["event_id"] is not None:
-                task["events"].append({name: row[label] for name, label in _EVENT_LABELS.items()})
+                task = tasks[row[0]] = dict(zip(TaskOut.model_fields, row[:_N_TASK], strict=True)) | {"events": []}
+                for name in ("created_at", "updated_at", "finished_at"):
+                    if task[name] is not None:
+                        task[name] = task[name].astimezone(UTC)
+            if row[_N_TASK] is not None:
+                event = dict(zip(TaskEventOut.model_fields, row[_N_TASK + 1:], strict=True))
+                event["at"] = event["at"].astimezone(UTC)
+                task["events"].append(event)
+    else:
+        with db.statement_engine.connect() as sa_conn:
+            for row in sa_conn.execute(_DETAILS, {"ids": unique}).mappings():
+                task = tasks.get(row["id"])
+                if task is None:
+                    task = tasks[row["id"]] = {name: row[name] for name in TaskOut.model_fields} | {"events": []}
+                if row["event_id"] is not None:
+                    task["events"].append({name: row[label] for name, label in _EVENT_LABELS.items()})
     details = {task_id: TaskDetail.model_validate(task) for task_id, task in tasks.items()}
     return [details.get(task_id) or NotFound(f"no task with id {task_id}", field="task_id") for task_id in task_ids]
 

@@ -7,7 +7,7 @@ from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timedelta
 
 import pytest
-from sqlalchemy import create_engine, event, func, select
+from sqlalchemy import create_engine, event, func, select, text
 
 from api.errors import Conflict, Invalid, NotFound
 from api.models import TaskEventRow, TaskRow
@@ -16,8 +16,8 @@ from api.services import tasks as service
 
 
 def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
-    """A list that grows by one for every transaction of the intake's writer threads that stored tasks: a
-    commit, or a statement that stores a batch in autocommit (PostgreSQL, requests without keys)."""
+    """A list that grows by one for every commit of the intake's writer threads (SQLite; on PostgreSQL the
+    writers' batches go through psycopg directly: see `_inserting_transactions`)."""
     commits: list[int] = []
 
     @event.listens_for(state.db.engine, "commit")
@@ -25,12 +25,14 @@ def _writer_commits(state) -> list[int]:  # type: ignore[no-untyped-def]
         if threading.current_thread().name.startswith("task-writer"):
             commits.append(1)
 
-    @event.listens_for(state.db.engine, "after_cursor_execute")
-    def _count_autocommit(conn, _cursor, statement, *_args) -> None:  # type: ignore[no-untyped-def]
-        if conn.get_execution_options().get("isolation_level") == "AUTOCOMMIT" and "INSERT INTO tasks" in statement:
-            commits.append(1)
-
     return commits
+
+
+def _inserting_transactions(conn, task_ids: list[int]) -> int:  # type: ignore[no-untyped-def]
+    """PostgreSQL: how many transactions stored the `queued` events of `task_ids` (each event is stored with
+    its task and never updated, so its xmin is the id of the transaction that stored both)."""
+    return int(conn.scalar(text(
+        "SELECT count(DISTINCT xmin::text) FROM task_events WHERE status = 'queued' AND task_id = ANY(:ids)"), {"ids": task_ids}))
 
 
 def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(client, make_fleet, db_url, hold_writes):
@@ -54,13 +56,18 @@ def test_concurrent_tasks_are_committed_together_and_each_before_its_answer(clie
         with ThreadPoolExecutor(n) as pool:
             results = list(pool.map(post, range(n)))
         holder.join()
+        ids = [task_id for task_id, _, _ in results]
+        if state.db.engine.dialect.name == "postgresql":
+            with observer.connect() as conn:
+                transactions = _inserting_transactions(conn, ids)
+        else:
+            transactions = len(commits)
     finally:
         observer.dispose()
-    ids = [task_id for task_id, _, _ in results]
     assert len(set(ids)) == n
     assert all(stored and event_stored for _, stored, event_stored in results)
     # The requests queued while the writer waited were stored by a few transactions, not one each.
-    assert 1 <= len(commits) <= n // 3, commits
+    assert 1 <= transactions <= n // 3, transactions
     details = [client.get(f"/tasks/{i}").json() for i in ids]
     assert all(d["events"][0]["status"] == "queued" and d["events"][0]["note"] == "accepted" for d in details)
 
@@ -105,11 +112,11 @@ def test_a_failing_batch_is_stored_request_by_request(client, make_fleet, monkey
     real = service.store_tasks
     failed: list[int] = []
 
-    def store_tasks(db, requests, settings, lock_timeout=None):  # type: ignore[no-untyped-def]
+    def store_tasks(db, requests, settings, lock_timeout=None, pg=None):  # type: ignore[no-untyped-def]
         if len(requests) > 1:
             failed.append(len(requests))
             raise RuntimeError("a batch that cannot be stored")
-        return real(db, requests, settings, lock_timeout)
+        return real(db, requests, settings, lock_timeout, pg)
 
     monkeypatch.setattr(service, "store_tasks", store_tasks)
     holder = hold_writes(state, str(state.db.url), 0.5)
@@ -266,3 +273,32 @@ def test_a_batch_without_keys_stores_the_valid_tasks_and_refuses_the_others(clie
         assert detail["events"][0]["status"] == "queued" and detail["events"][0]["note"] == "accepted"
         assert detail["max_attempts"] == settings.max_attempts and detail["attempts"] == 0
         assert abs(datetime.fromisoformat(detail["created_at"]) - task.created_at) < timedelta(milliseconds=1)
+
+
+def test_the_intake_replaces_a_postgresql_connection_that_broke(client, make_fleet, db_url):
+    """PostgreSQL: each intake thread keeps its own connection; one that the server ended (a restart, an
+    administrator) fails its batch, which is then stored one by one, and the thread opens a new one."""
+    state = client.app.state.warehouse
+    if state.db.engine.dialect.name != "postgresql":
+        pytest.skip("the intake threads keep their own connections on PostgreSQL only")
+    fleet = make_fleet(robots=1, humans=0)
+    body = {"fleet_id": fleet["id"], "desk": 0, "goal": 1}
+    ids = [client.post("/tasks", json=body).json()["id"] for _ in range(6)]  # every writer and reader has its connection now
+    assert [client.get(f"/tasks/{i}").status_code for i in ids] == [200] * 6
+    own = [conn.info.backend_pid for conn in state.intake._connections._all if not conn.closed]
+    assert own
+    observer = create_engine(db_url)
+    try:
+        with observer.connect() as conn:
+            ended = conn.scalar(text("SELECT count(*) FROM (SELECT pg_terminate_backend(pid) AS ok FROM unnest(CAST(:pids AS integer[])) AS pid) t "
+                                     "WHERE ok"), {"pids": own})
+        assert ended == len(own)
+        after = [client.post("/tasks", json=body) for _ in range(6)]
+        assert [r.status_code for r in after] == [201] * 6, [r.text for r in after]
+        assert [client.get(f"/tasks/{r.json()['id']}").status_code for r in after] == [200] * 6
+        with observer.connect() as conn:
+            stored = conn.scalar(select(func.count()).select_from(TaskRow).where(TaskRow.id.in_([r.json()["id"] for r in after])))
+        assert stored == 6
+    finally:
+        observer.dispose()
+    assert not set(own) & {conn.info.backend_pid for conn in state.intake._connections._all if not conn.closed}
