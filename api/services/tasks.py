@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, update
+from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -98,7 +98,8 @@ def store_tasks(
     A result is (task, created) or the ServiceError that refuses the request (404, 409, 422). Each
     task is two statements: an INSERT … SELECT that stores it only if its fleet exists and the desk
     and goal are on the fleet's layout, and the `queued` event at the fleet's tick (on PostgreSQL one
-    statement, and for a batch without Idempotency-Keys one statement for all). A repeated
+    statement, and for a batch without Idempotency-Keys one statement for all; on SQLite such a batch
+    is three statements). A repeated
     Idempotency-Key (also one repeated within `requests`) answers the first task. Raises what ends
     the whole transaction (DatabaseBusy past `lock_timeout` on SQLite, an IntegrityError when another
     process stored the same key meanwhile): nothing of it is stored then. `pg`: on PostgreSQL, a psycopg
@@ -106,8 +107,15 @@ def store_tasks(
     """
     results: list[tuple[TaskOut, bool] | ServiceError | None] = []
     now = utcnow()
-    if db.engine.dialect.name == "postgresql" and all(key is None for _, key in requests):
+    without_keys = all(key is None for _, key in requests)
+    if db.engine.dialect.name == "postgresql" and without_keys:
         results.extend(_store_in_one_statement(db, [body for body, _ in requests], settings, now, pg))
+    elif without_keys:
+        with db.engine.connect() as conn:
+            if lock_timeout is not None:
+                conn.execution_options(warehouse_lock_timeout=lock_timeout)
+            with conn.begin():
+                results.extend(_store_batch_sqlite(conn, [body for body, _ in requests], settings, now))
     else:
         with db.engine.connect() as conn:
             if lock_timeout is not None:
@@ -160,6 +168,15 @@ SELECT ord, id FROM request
 """
 
 
+def _queued_task(task_id: int, body: TaskCreate, settings: Settings, now: datetime) -> TaskOut:
+    """The answer for a task just stored from `body` by a batch statement."""
+    return TaskOut.model_validate({
+        "id": task_id, "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
+        "robot_id": None, "robot_index": None, "attempts": 0, "max_attempts": settings.max_attempts, "error": None,
+        "created_at": now, "updated_at": now, "finished_at": None,
+    })
+
+
 @contextmanager
 def _psycopg(db: Database, pg: PgConnection | None) -> Iterator[PgConnection]:
     """`pg`, or else a pooled connection's psycopg connection (autocommit) for as long as the block runs."""
@@ -187,11 +204,45 @@ def _store_in_one_statement(
         if task_id is None:
             results.append(None)
             continue
-        results.append((TaskOut.model_validate({
-            "id": task_id, "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
-            "robot_id": None, "robot_index": None, "attempts": 0, "max_attempts": settings.max_attempts, "error": None,
-            "created_at": now, "updated_at": now, "finished_at": None,
-        }), True))
+        results.append((_queued_task(task_id, body, settings, now), True))
+    return results
+
+
+# SQLite: a batch without Idempotency-Keys in three statements, whatever its size, inside the transaction
+# that holds the write lock (so no other writer inserts meanwhile): the largest task id, the tasks that pass
+# the checks with ids of their own (that id plus their place in the batch), and their `queued` events.
+_MAX_TASK_ID = text("SELECT coalesce(max(id), 0) FROM tasks")
+_STORE_BATCH_SQLITE = text("""
+INSERT INTO tasks (id, fleet_id, desk, goal, priority, status, attempts, max_attempts, idempotency_key, request_hash,
+                   created_at, updated_at)
+SELECT :base + r.key + 1, fleets.id, json_extract(r.value, '$[1]'), json_extract(r.value, '$[2]'), json_extract(r.value, '$[3]'),
+       :queued, 0, :max_attempts, NULL, json_extract(r.value, '$[4]'), :now, :now
+FROM json_each(:batch) AS r
+JOIN fleets ON fleets.id = json_extract(r.value, '$[0]')
+JOIN layouts ON layouts.id = fleets.layout_id
+WHERE layouts.n_desks > json_extract(r.value, '$[1]') AND layouts.n_goals > json_extract(r.value, '$[2]')
+RETURNING id
+""").bindparams(bindparam("now", type_=UtcDateTime()))
+_QUEUED_EVENTS_SQLITE = text("""
+INSERT INTO task_events (task_id, status, tick, note, at)
+SELECT tasks.id, :queued, fleets.tick, 'accepted', :now FROM tasks JOIN fleets ON fleets.id = tasks.fleet_id WHERE tasks.id > :base
+ORDER BY tasks.id
+""").bindparams(bindparam("now", type_=UtcDateTime()))
+
+
+def _store_batch_sqlite(conn: Connection, bodies: list[TaskCreate], settings: Settings, now: datetime) -> list[tuple[TaskOut, bool] | None]:
+    base = int(conn.scalar(_MAX_TASK_ID) or 0)
+    batch = json.dumps([[b.fleet_id, b.desk, b.goal, b.priority, _request_hash(b)] for b in bodies])
+    stored = set(conn.scalars(_STORE_BATCH_SQLITE, {"base": base, "batch": batch, "queued": QUEUED, "max_attempts": settings.max_attempts,
+                                                    "now": now}))
+    if stored:
+        conn.execute(_QUEUED_EVENTS_SQLITE, {"base": base, "queued": QUEUED, "now": now})
+    results: list[tuple[TaskOut, bool] | None] = []
+    for i, body in enumerate(bodies, start=1):
+        if base + i not in stored:
+            results.append(None)
+            continue
+        results.append((_queued_task(base + i, body, settings, now), True))
     return results
 
 
