@@ -7,16 +7,35 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
 * ``qtable`` (default): PIBT (`warehouse.pibt`, priority inheritance with
   backtracking) decides every robot's next cell at once, and each busy
   robot's preference order over its candidate cells comes from its Q-row
-  (`warehouse.pibt.q_preferences`), read at the state training would see
-  (`warehouse.qlearning.run_episodes`' ``observe``: same encoding and
-  contested bits). By default (`q_mask` ``"static"``) only shelves and the
-  grid's edge restrict the order: PIBT itself settles who gets a contested
-  cell, so the dynamic mask and the no-reversal rule, which stand in for
-  that in training, are left out (with ``"training"`` the moves they forbid
-  rank after the allowed ones). Equal Q-values go by shortest distance to
-  the destination. A robot that has not come closer to its
-  destination for `fallback_after` ticks takes shortest-distance
-  preferences until it does (counted in ``fallbacks``).
+  (`warehouse.pibt.q_preferences`). The rules, in order:
+
+  1. **Which row** (`q_row`): by default (``"uncontested"``) the row of the
+     robot's cell and destination with no neighbour contested (contested
+     bits 0, the same encoding as training). In training the contested bits
+     and the dynamic mask are how a robot avoids others; under PIBT that is
+     PIBT's job, and the rows of rarely seen bit patterns are the least
+     trained (served from them, 13 % of the robots' first choices on the
+     default layout at 7 robots pointed away from the destination, against
+     4 % from the uncontested rows). ``"observed"`` reads the row of the
+     bits the robot observes, as `warehouse.qlearning.run_episodes`'
+     ``observe`` does (the served rule before).
+  2. **Which moves** (`q_mask`): by default (``"static"``) only shelves and
+     the grid's edge restrict the order; with ``"training"`` the moves
+     training's dynamic mask and no-reversal rule forbid rank after the
+     allowed ones.
+  3. **Rows training never changed** (all values equal, e.g. all zero): the
+     robot takes plain PIBT's shortest-distance order instead (counted in
+     `unvisited_rows`, not persisted).
+  4. **Ties**: equal Q-values go by shortest distance to the destination,
+     then at random.
+  5. **Waiting** (`q_wait`): a table with a fifth column ranks staying by
+     that column (`warehouse.pibt.STAY`). With 4 columns staying ranks after
+     every allowed move by default (``"last"``); ``"discounted"`` ranks it as
+     if its value were gamma × the row's best allowed value (waiting a tick,
+     then taking the best move; measured slightly worse, so not the default).
+  6. **Stalled robots**: a robot that has not come closer to its destination
+     for `fallback_after` ticks takes shortest-distance preferences until it
+     does (counted in ``fallbacks``).
 * ``pibt``: plain PIBT, shortest-distance preferences
   (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
 * ``baseline``: prioritised space-time A* (`warehouse.planning`), behind the
@@ -26,11 +45,15 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
   turns a move into a held or claimed cell into a wait, and stalled robots
   take shortest-path fallback steps.
 
-With both PIBT planners priorities are the ticks since a robot started its
-leg (ties by robot index, lower first), idle robots rank below every busy
-one and stay put unless a busy robot pushes them (a ``step_aside``), and
-humans are blocked cells for the tick; humans then walk, never into a
-robot. No two robots share a cell or swap cells, nobody enters a shelf or a
+With both PIBT planners priorities are PIBT's own rule: the ticks since a
+robot started its leg, i.e. since it last reached a destination (ties by
+robot index, lower first); idle robots rank below every busy one and stay
+put unless a busy robot pushes them (a ``step_aside``), and humans are
+blocked cells for the tick; humans then walk, never into a robot. **Long
+stall**: a busy robot that has not come closer for 3 × `fallback_after`
+ticks ranks staying last (it steps back rather than wait), so that a human
+boxed in a 1-wide aisle between robots gets a way out (a heuristic: no
+guarantee). No two robots share a cell or swap cells, nobody enters a shelf or a
 human, by construction (`warehouse.pibt.pibt_step`). On deadlocks see
 `warehouse.pibt` and docs/service.md: the highest-priority robot reaches its
 goal on floors without dead ends or bridges; in pockets and 1-wide
@@ -154,6 +177,12 @@ class FleetSim:
     stuck_after: int = 400
     q_mask: Literal["static", "training"] = "static"
     """qtable planner: rank by Q-values over every move the map allows, or put the moves training's masks forbid last."""
+    q_wait: Literal["last", "discounted"] = "last"
+    """qtable planner, 4-column tables: staying ranks as if worth gamma x the best allowed Q-value, or after every allowed move."""
+    q_row: Literal["uncontested", "observed"] = "uncontested"
+    """qtable planner: read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
+    unvisited_rows: int = 0
+    """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
     """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
     _tables: list[np.ndarray] = field(default_factory=list, repr=False)
@@ -168,6 +197,7 @@ class FleetSim:
             if self.planner in NEEDS_POLICY:
                 raise ValueError(f"policy: the {self.planner} planner needs a policy")
             self._with_occ = self._dyn_mask = self._use_mask = self._no_rev = False
+            self._gamma = 0.95
         else:
             self.encoding: StateEncoding = self.policy.encoding
             hp = self.policy.hyperparameters
@@ -175,6 +205,7 @@ class FleetSim:
             self._dyn_mask = hp.dynamic_mask
             self._use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
             self._no_rev = hp.no_reversal
+            self._gamma = hp.gamma
         self._nbrs = lay.neighbours
         self._shelf: list[bool] = lay.shelf_mask.tolist()
         desk_cells = {lay.index(d) for d in lay.desks}
@@ -344,22 +375,36 @@ class FleetSim:
             robot_at = [-1] * self.layout.n_cells
             for r in self.robots:
                 robot_at[r.cell] = r.index
-            rows, masks = [], []
+            rows, masks, read = [], [], []
             for i in by_q:
                 r = self.robots[i]
                 dest = self.destination(r)
                 assert dest is not None
-                s, mask = self._observe(r, dest, occ, robot_at)
+                if self.q_mask == "static" and self.q_row == "uncontested":
+                    s, mask = self.encoding.encode(r.cell, dest, 0), None  # nothing observed is needed
+                else:
+                    s, mask = self._observe(r, dest, occ, robot_at)
+                    if self.q_row == "uncontested" and self._with_occ:
+                        s = self.encoding.encode(r.cell, dest, 0)
+                    if self.q_mask == "static":
+                        mask = None  # q_preferences never offers a shelf or an off-grid move
                 row = self._tables[i][s]
-                if self.q_mask == "static":
-                    mask = None  # q_preferences never offers a shelf or an off-grid move
+                if not row.size or bool(np.all(row == row[0])):
+                    self.unvisited_rows += 1  # a row training never changed: keep the distance order
+                    continue
                 allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
                 rows.append(row)
                 masks.append(allowed)
-            q_prefs = q_preferences(grid, [positions[i] for i in by_q], np.asarray(rows, dtype=float),
-                                    masks=masks, rng=self.rng, goals=[goals[i] for i in by_q])
-            for i, p in zip(by_q, q_prefs, strict=True):
-                prefs[i] = p
+                read.append(i)
+            if read:
+                q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
+                                        masks=masks, rng=self.rng, goals=[goals[i] for i in read],
+                                        wait_discount=self._gamma if self.q_wait == "discounted" else None)
+                for i, p in zip(read, q_prefs, strict=True):
+                    prefs[i] = p
+        for i in busy:
+            if self.robots[i].stall >= 3 * self.fallback_after:
+                prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
         by_distance = set(busy) - set(by_q) if self.planner == "qtable" else set()
         nxt = pibt_step(grid, positions, prefs, priorities, self.humans)
         for r, cell in zip(self.robots, nxt, strict=True):

@@ -110,6 +110,8 @@ class LifelongResult:
     """Moves of stalled robots taken by shortest distance instead of their Q-values (qtable planners)."""
     step_asides: int
     """Moves of idle robots pushed out of a busy robot's way."""
+    unvisited_rows: int
+    """qtable planner: robot-ticks whose Q-row training never changed, ordered by distance instead."""
     ms_per_tick: float
     """Mean planning time per tick (wall time of `FleetSim.tick`), milliseconds."""
     ms_per_tick_p95: float
@@ -166,7 +168,7 @@ def run_lifelong(
     """Run the fleet for `ticks` ticks on a task queue that never runs dry (module docstring).
 
     `robots` / `humans` None: the layout's robot / human start cells. `options` go to `FleetSim`
-    (``fallback_after``, ``stuck_after``, ``q_mask``, ``human_move_prob``). `on_tick(t)` is called
+    (``fallback_after``, ``stuck_after``, ``q_mask``, ``q_row``, ``q_wait``, ``human_move_prob``). `on_tick(t)` is called
     after every tick (progress bars).
     """
     n_robots = len(layout.robot_starts) if robots is None else robots
@@ -205,7 +207,7 @@ def run_lifelong(
         deliveries=deliveries, deliveries_per_100=100.0 * deliveries / ticks,
         completed=completed, requeued=requeued, failed=failed, collisions=sim.collisions,
         waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
-        step_asides=sum(r.step_asides for r in sim.robots),
+        step_asides=sum(r.step_asides for r in sim.robots), unvisited_rows=sim.unvisited_rows,
         ms_per_tick=statistics.fmean(ms), ms_per_tick_p95=ms[min(len(ms) - 1, int(0.95 * len(ms)))],
         ms_per_tick_max=ms[-1],
     )

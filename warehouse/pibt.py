@@ -44,7 +44,9 @@ What it guarantees:
   ticks). Humans standing still in a corridor block it for as long as they
   stand there. With Q-value preferences (`q_preferences`) nothing beyond
   collision-freedom is
-  guaranteed: the order may not point toward the goal.
+  guaranteed: the order may not point toward the goal (the served fleet's
+  rules that bring it back to distance order — stalled robots, rows training
+  never changed — are in `warehouse.fleet`).
 
 The module is pure: it reads the layout's neighbours, shelves and shortest
 distances (`Layout.neighbours`, `Layout.shelf_mask`, `Layout.distances_to`)
@@ -224,14 +226,19 @@ def q_preferences(
     masks: np.ndarray | Sequence[Sequence[bool]] | None = None,
     rng: np.random.Generator | None = None,
     goals: Sequence[int] | None = None,
+    wait_discount: float | None = None,
 ) -> list[list[int]]:
     """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
 
     Rows have 4 values (up, down, left, right) or 5 (the fifth, `STAY`, is
     waiting). Moves into shelves or off the grid are never candidates. With
     `masks` (same shape, True = allowed), a masked move ranks after every
-    allowed one. Waiting ranks by its Q-value with 5 actions; with 4 it comes
-    right after the allowed moves (before the masked ones). Ties go by
+    allowed one. The number of actions is read from the row: with 5 columns
+    waiting ranks by its Q-value (column `STAY`); with 4 it comes right
+    after the allowed moves (before the masked ones), or, with
+    `wait_discount` (the learner's gamma), it ranks as if its Q-value were
+    ``wait_discount * max(allowed Q-values)``: the value of waiting one tick
+    and then taking the best move when steps cost nothing but discounting. Ties go by
     action order, or at random with `rng`; NaN counts as the lowest value.
     With `goals` (one cell per robot), equal Q-values go first by shortest
     distance to the robot's goal (a table that knows nothing then orders
@@ -264,6 +271,11 @@ def q_preferences(
             keyed.append((0.0 if mask[a] else 2.0, -float(row[a]), near(j), noise[a], a, j))
         if row.shape == (5,):
             keyed.append((0.0 if mask[STAY] else 2.0, -float(row[STAY]), near(cell), noise[STAY], STAY, cell))
+        elif wait_discount is not None:
+            allowed_q = [float(row[a]) for a, _ in grid.moves(cell) if mask[a]]
+            best = max(allowed_q) if allowed_q else 0.0
+            wait_q = wait_discount * best if np.isfinite(best) else best
+            keyed.append((0.0, -wait_q, near(cell), noise[STAY], STAY, cell))
         else:
             keyed.append((1.0, 0.0, 0.0, 0.0, STAY, cell))
         keyed.sort()

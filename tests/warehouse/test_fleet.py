@@ -242,3 +242,69 @@ def test_plain_pibt_needs_no_policy_and_the_greedy_planner_does():
     desk, goal = lay.index(lay.desks[0]), lay.index(lay.goals[1])
     route = lay.distances_to(desk)[start] + lay.distances_to(goal)[desk] + lay.distances_to(desk)[goal]
     assert solo.robots[0].moves == route
+
+
+def _blank(lay):
+    from curricula.train import train_policy
+
+    trained, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
+    return type(trained)(q_tables=np.zeros_like(trained.q_tables), metadata=trained.metadata, layout=lay)
+
+
+def test_an_unvisited_row_falls_back_to_the_distance_order_and_a_long_stall_ranks_staying_last():
+    """A row training never changed gives plain PIBT's order (wait before stepping back); after 3 x fallback_after
+    ticks without progress, staying ranks last, so a robot facing a human that does not move steps back."""
+    lay = parse_layout("RD.HG")
+    sim = FleetSim.new(lay, _blank(lay), 1, 1, seed=0, human_move_prob=0.0, fallback_after=6, stuck_after=10**6)
+    sim.tick([QueuedTask(1, 0, 0, 0, 3)])
+    r = sim.robots[0]
+    for _ in range(10):
+        sim.tick()
+        if r.cell == lay.index((0, 2)):
+            break
+    assert r.cell == lay.index((0, 2)) and r.task is not None and r.task.status == "delivering"
+    assert sim.unvisited_rows > 0 and r.fallbacks == 0
+    cells = []
+    for _ in range(3 * sim.fallback_after + 2):
+        sim.tick()
+        cells.append(r.cell)
+    here = lay.index((0, 2))
+    # the human blocks the only shortest step: the robot waits (the distance order puts staying before stepping
+    # back), until its stall reaches 3 x fallback_after; then it steps back toward its desk
+    assert cells[: 3 * sim.fallback_after - 2] == [here] * (3 * sim.fallback_after - 2)
+    assert lay.index((0, 1)) in cells[3 * sim.fallback_after - 2:]
+    assert sim.collisions == 0
+
+
+@pytest.mark.parametrize("q_row", ["uncontested", "observed"])
+def test_the_qtable_planner_reads_the_uncontested_row_by_default(policy, q_row):
+    """With an occupancy encoding the served order comes from the robot's row with no neighbour contested
+    (q_row="uncontested"), not from the row of the bits it observes (q_row="observed")."""
+    lay = default_layout()
+    tables = np.zeros_like(policy.q_tables)
+    pol = type(policy)(q_tables=tables, metadata=policy.metadata, layout=lay)
+    sim = FleetSim.new(lay, pol, 2, 0, seed=0, q_row=q_row, fallback_after=10**6, stuck_after=10**6)
+    start = lay.index((5, 5))
+    sim.robots[0].cell = start
+    sim.robots[0].task = TaskState(1, 0, 0, "picking", 1, 3)  # heading to desk 0
+    sim.robots[1].cell = sim._nbrs[start][3]  # a robot on its right: a contested neighbour
+    r = sim.robots[0]
+    dest = sim.destination(r)
+    assert dest is not None
+    occ = sim._occupancy()
+    robot_at = [-1] * lay.n_cells
+    for x in sim.robots:
+        robot_at[x.cell] = x.index
+    s, _ = sim._observe(r, dest, occ, robot_at)
+    clear = sim.encoding.encode(start, dest, 0)
+    assert s != clear  # the observed row is not the uncontested one
+    dist = sim._dist[dest]
+    toward = next(a for a in range(4) if (j := sim._nbrs[start][a]) >= 0 and dist[j] == dist[start] - 1)
+    away = next(a for a in range(4) if (j := sim._nbrs[start][a]) >= 0 and not sim._shelf[j] and a != toward
+                and j != sim.robots[1].cell)
+    tables[0, s, away] = 1.0
+    tables[0, clear, toward] = 1.0
+    sim._tables = [pol.table_for(i) for i in range(2)]
+    sim.tick()
+    expected = toward if q_row == "uncontested" else away
+    assert r.cell == sim._nbrs[start][expected]

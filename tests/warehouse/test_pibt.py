@@ -265,3 +265,16 @@ def test_robots_in_a_dead_end_pocket_deadlock_as_documented():
     res = run_lifelong(grid, starts, lambda i, c: desk if i == 1 else goal, ticks=50)
     assert res.reached == [0, 0, 0]
     assert res.max_wait == [50, 50, 50]
+
+
+def test_a_discounted_wait_ranks_staying_between_closer_and_farther_moves():
+    """4-column rows with wait_discount: staying is worth gamma x the best allowed Q-value, so it ranks after a
+    move as good as the best and before one a discount step or more worse; without it staying comes last."""
+    lay = parse_layout("....D\n.....\n..R..\n.....\n....G")
+    grid = PibtGrid(lay)
+    c = lay.index((2, 2))
+    up, down, left, right = (grid.nbrs[c][a] for a in range(4))
+    g = 0.95
+    row = np.array([[1.0, g * g, g * g * g, g - 0.01]])  # up best; right just under gamma x best
+    assert q_preferences(grid, [c], row, wait_discount=g) == [[up, c, right, down, left]]
+    assert q_preferences(grid, [c], row) == [[up, right, down, left, c]]
