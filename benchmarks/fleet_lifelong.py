@@ -1,7 +1,7 @@
 """Served planners in lifelong operation: the service's fleet simulation with a queue that never runs dry.
 
     .venv/bin/python benchmarks/fleet_lifelong.py --layout big_64 --robots 50 --ticks 1000 \\
-        [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N]
+        [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N] [--q-row observed]
 
 Runs `warehouse.fleet.FleetSim` (the simulation the service ticks) for each
 planner on the same layout, robots, humans and seeded task stream, through
@@ -26,6 +26,7 @@ import csv
 import statistics
 import sys
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -38,9 +39,9 @@ from warehouse.policy import Policy, load_policy  # noqa: E402
 
 
 def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int, ticks: int,
-        seed: int) -> dict[str, float | int | str]:
+        seed: int, **options: Any) -> dict[str, float | int | str]:
     """One run: `warehouse.lifelong.run_lifelong` (the same loop as ``warehouse evaluate --lifelong``)."""
-    r = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=ticks, seed=seed)
+    r = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=ticks, seed=seed, **options)
     row = r.as_dict()
     del row["layout"]
     return row
@@ -56,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=1, help="seeds per planner (tasks, humans, ties)")
     ap.add_argument("--planners", default="qtable,pibt,baseline", help=f"comma-separated, of {', '.join(SIM_PLANNERS)}")
     ap.add_argument("--policy", help="policy .npz trained on the layout (for qtable and qtable-greedy)")
+    ap.add_argument("--q-row", choices=("uncontested", "observed"), default="uncontested",
+                    help="qtable planners: which Q-row the preferences come from (warehouse.fleet, FleetSim.q_row)")
     ap.add_argument("--out", default="out/fleet_lifelong", help="folder for fleet_lifelong.csv")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.seeds < 1:
@@ -76,13 +79,16 @@ def main(argv: list[str] | None = None) -> int:
         policy = load_policy(args.policy, layout)
     rows = []
     for p in planners:
-        per_seed = [run(layout, policy, p, robots, humans, args.ticks, seed) for seed in range(args.seeds)]
+        options = {"q_row": args.q_row} if p.startswith("qtable") else {}
+        per_seed = [run(layout, policy, p, robots, humans, args.ticks, seed, **options) for seed in range(args.seeds)]
         rows += per_seed
         thr = [float(r["deliveries_per_100"]) for r in per_seed]
         print(f"{layout.name} {robots} robots {humans} humans {args.ticks} ticks  {p:14s} deliveries/100 ticks "
               f"{statistics.fmean(thr):6.2f} (min {min(thr):.2f})  completed {sum(int(r['completed']) for r in per_seed)}"
               f"  re-queued {sum(int(r['requeued']) for r in per_seed)}  failed {sum(int(r['failed']) for r in per_seed)}"
               f"  collisions {sum(int(r['collisions']) for r in per_seed)}"
+              f"  fallback moves {sum(int(r['fallbacks']) for r in per_seed)}"
+              f"  unvisited rows {sum(int(r['unvisited_rows']) for r in per_seed)}"
               f"  {statistics.fmean(float(r['ms_per_tick']) for r in per_seed):.2f} ms/tick"
               f" (p95 {statistics.fmean(float(r['ms_per_tick_p95']) for r in per_seed):.2f})", flush=True)
     out = Path(args.out)

@@ -26,8 +26,14 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
   3. **Rows training never changed** (all values equal, e.g. all zero): the
      robot takes plain PIBT's shortest-distance order instead (counted in
      `unvisited_rows`, not persisted).
-  4. **Ties**: equal Q-values go by shortest distance to the destination,
-     then at random.
+  4. **Ties and near-ties** (`near_tie_steps`, default 2): moves whose
+     Q-value is at least gamma ** 2 × the row's best (positive) value count
+     as equal to the best; equal values go by shortest distance to the
+     destination, then at random. gamma ** 2 is what a detour of one step
+     out and one back costs in a converged table (rewards only at the
+     destinations, discount gamma per step), so a smaller gap is no real
+     detour in the values, only training noise; a converged row's order is
+     unchanged (its best moves all lead closer). 0: exact ties only.
   5. **Waiting** (`q_wait`): a table with a fifth column ranks staying by
      that column (`warehouse.pibt.STAY`). With 4 columns staying ranks after
      every allowed move by default (``"last"``); ``"discounted"`` ranks it as
@@ -181,6 +187,8 @@ class FleetSim:
     """qtable planner, 4-column tables: staying ranks as if worth gamma x the best allowed Q-value, or after every allowed move."""
     q_row: Literal["uncontested", "observed"] = "uncontested"
     """qtable planner: read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
+    near_tie_steps: int = 2
+    """qtable planner: moves within gamma ** near_tie_steps of the row's best positive value tie (by distance); 0: exact ties only."""
     unvisited_rows: int = 0
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
@@ -399,7 +407,8 @@ class FleetSim:
             if read:
                 q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
                                         masks=masks, rng=self.rng, goals=[goals[i] for i in read],
-                                        wait_discount=self._gamma if self.q_wait == "discounted" else None)
+                                        wait_discount=self._gamma if self.q_wait == "discounted" else None,
+                                        near_tie=self._gamma ** self.near_tie_steps if self.near_tie_steps > 0 else None)
                 for i, p in zip(read, q_prefs, strict=True):
                     prefs[i] = p
         for i in busy:

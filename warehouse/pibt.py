@@ -227,6 +227,7 @@ def q_preferences(
     rng: np.random.Generator | None = None,
     goals: Sequence[int] | None = None,
     wait_discount: float | None = None,
+    near_tie: float | None = None,
 ) -> list[list[int]]:
     """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
 
@@ -243,6 +244,9 @@ def q_preferences(
     With `goals` (one cell per robot), equal Q-values go first by shortest
     distance to the robot's goal (a table that knows nothing then orders
     like `distance_preferences`), and only then by `rng` or action order.
+    With `near_tie` (a fraction, e.g. gamma ** 2), every allowed candidate
+    whose Q-value is at least ``near_tie`` × the best (positive) one counts
+    as equal to the best, so among those the nearest to the goal goes first.
     """
     if goals is not None:
         if len(goals) != len(positions):
@@ -278,6 +282,10 @@ def q_preferences(
             keyed.append((0.0, -wait_q, near(cell), noise[STAY], STAY, cell))
         else:
             keyed.append((1.0, 0.0, 0.0, 0.0, STAY, cell))
+        if near_tie is not None:
+            top = max((-k[1] for k in keyed if k[0] == 0.0), default=0.0)
+            if top > 0 and np.isfinite(top):
+                keyed = [(k[0], -top, *k[2:]) if k[0] == 0.0 and -k[1] >= near_tie * top else k for k in keyed]
         keyed.sort()
         out.append([j for *_, j in keyed])
     return out

@@ -195,7 +195,8 @@ def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(poli
     """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step."""
     rng = np.random.default_rng(5)
     scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
-    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask)
+    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask,
+                       near_tie_steps=0)
     sim.tick([QueuedTask(1, 2, 1, 0, 3)])
     assert sim.robots[0].task is not None
     sim.robots[0].task.status = "picking"  # what the next tick would do first
@@ -308,3 +309,33 @@ def test_the_qtable_planner_reads_the_uncontested_row_by_default(policy, q_row):
     sim.tick()
     expected = toward if q_row == "uncontested" else away
     assert r.cell == sim._nbrs[start][expected]
+
+
+@pytest.mark.parametrize("steps", [0, 2])
+def test_a_near_tie_within_gamma_squared_goes_to_the_nearer_move(policy, steps):
+    """near_tie_steps=2 (the default): a move within gamma ** 2 of the row's best counts as equal, so the robot
+    takes the nearer one; with 0 it follows the higher Q-value."""
+    lay = default_layout()
+    tables = np.zeros_like(policy.q_tables)
+    pol = type(policy)(q_tables=tables, metadata=policy.metadata, layout=lay)
+    sim = FleetSim.new(lay, pol, 1, 0, seed=0, near_tie_steps=steps, fallback_after=10**6, stuck_after=10**6)
+    r = sim.robots[0]
+    r.task = TaskState(1, 0, 0, "picking", 1, 3)
+    dest = sim.destination(r)
+    assert dest is not None
+    dist = sim._dist[dest]
+
+    def step(cell, change):
+        return [a for a in range(4) if (j := sim._nbrs[cell][a]) >= 0 and not sim._shelf[j] and dist[j] == dist[cell] + change]
+
+    # a cell with exactly one move closer to desk 0 and one farther
+    start = next(c for c in range(lay.n_cells) if not sim._shelf[c] and dist[c] > 2 and len(step(c, -1)) == 1 and step(c, 1))
+    r.cell = start
+    toward, away = step(start, -1)[0], step(start, 1)[0]
+    gamma = pol.hyperparameters.gamma
+    row = sim.encoding.encode(start, dest, 0)
+    tables[0, row, away] = 1.0
+    tables[0, row, toward] = gamma ** 2 + 1e-6
+    sim._tables = [pol.table_for(0)]
+    sim.tick()
+    assert r.cell == sim._nbrs[start][toward if steps == 2 else away]

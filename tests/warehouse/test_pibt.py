@@ -278,3 +278,21 @@ def test_a_discounted_wait_ranks_staying_between_closer_and_farther_moves():
     row = np.array([[1.0, g * g, g * g * g, g - 0.01]])  # up best; right just under gamma x best
     assert q_preferences(grid, [c], row, wait_discount=g) == [[up, c, right, down, left]]
     assert q_preferences(grid, [c], row) == [[up, right, down, left, c]]
+
+
+def test_near_ties_go_to_the_move_nearest_the_goal():
+    """With near_tie, a move within that fraction of the best Q-value counts as equal to it; equal values go by
+    distance to the goal. A move below the fraction keeps its place by Q-value."""
+    lay = parse_layout("....D\n.....\n..R..\n.....\n....G")
+    grid = PibtGrid(lay)
+    c = lay.index((2, 2))
+    goal = lay.index((4, 4))
+    up, down, left, right = (grid.nbrs[c][a] for a in range(4))
+    row = np.array([[1.0, 0.95, 0.5, 0.2]])  # up best, but down (closer to the goal) is within 0.9 of it
+    assert q_preferences(grid, [c], row, goals=[goal]) == [[up, down, left, right, c]]
+    assert q_preferences(grid, [c], row, goals=[goal], near_tie=0.9) == [[down, up, left, right, c]]
+    far = np.array([[1.0, 0.85, 0.5, 0.2]])  # down below 0.9 x best: the Q-order stands
+    assert q_preferences(grid, [c], far, goals=[goal], near_tie=0.9) == [[up, down, left, right, c]]
+    # a row with no positive value has nothing to be near: only exact ties go by distance
+    neg = np.array([[-1.0, -1.05, -2.0, -3.0]])
+    assert q_preferences(grid, [c], neg, goals=[goal], near_tie=0.9) == [[up, down, left, right, c]]
