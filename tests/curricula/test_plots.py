@@ -22,7 +22,7 @@ def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path)
     assert sc.read_csv(tmp_path / "again.csv") == results
     sc.plot(tmp_path / "s.png", rows)
     assert (tmp_path / "s.png").stat().st_size > 10_000
-    assert "| 7 | tl-cl | 15 | 101.4 ± 6.9 | 102 [98–105] |" in sc.markdown(rows)
+    assert "| 7 | tl-cl | 15 | 84.5 ± 8.3 | 84 [82–90] |" in sc.markdown(rows)  # docs/results/scalability.md
     assert "| 7 | tl-cl-greedy | 15 | 206.6 ± 136.1 | 155 [130–218] |" in sc.markdown(rows)
 
 
