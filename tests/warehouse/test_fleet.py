@@ -339,3 +339,20 @@ def test_a_near_tie_within_gamma_squared_goes_to_the_nearer_move(policy, steps):
     sim._tables = [pol.table_for(0)]
     sim.tick()
     assert r.cell == sim._nbrs[start][toward if steps == 2 else away]
+
+
+@pytest.mark.parametrize("planner", ["qtable", "pibt"])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_one_cell_aisles_with_humans_on_more_seeds_need_no_re_queue(planner, seed):
+    """The long-stall rule (waiting ranks last after 3 x fallback_after ticks) lets a boxed-in human out: without it
+    seeds 1, 3 and 5 failed tasks for qtable and seeds 3, 4 and 5 re-queued (or failed) tasks for plain PIBT."""
+    from curricula.train import train_policy
+
+    lay = parse_layout("D.D.D.\nR.R.R.\n.##.#.\n.#..#.\n.#G.#H\n.##.#.\nG....H")
+    pol, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
+    rng = np.random.default_rng(seed)
+    sim = FleetSim.new(lay, pol, 3, 2, seed=seed, stuck_after=400, planner=planner)
+    tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(2)), 0, 3) for i in range(40)]
+    done, requeued = _run(sim, tasks, check=_safety_check)
+    assert len(done) == 40 and set(done.values()) == {COMPLETED} and requeued == 0
+    assert sim.collisions == 0
