@@ -196,7 +196,8 @@ def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(poli
     """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step."""
     rng = np.random.default_rng(5)
     scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
-    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask)
+    sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask,
+                       near_tie_steps=0)
     sim.tick([QueuedTask(1, 2, 1, 0, 3)])
     assert sim.robots[0].task is not None
     sim.robots[0].task.status = "picking"  # what the next tick would do first
@@ -244,3 +245,116 @@ def test_plain_pibt_needs_no_policy_and_the_greedy_planner_does():
     desk, goal = lay.index(lay.desks[0]), lay.index(lay.goals[1])
     route = lay.distances_to(desk)[start] + lay.distances_to(goal)[desk] + lay.distances_to(desk)[goal]
     assert solo.robots[0].moves == route
+
+
+def _blank(lay):
+    from curricula.train import train_policy
+
+    trained, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
+    return type(trained)(q_tables=np.zeros_like(trained.q_tables), metadata=trained.metadata, layout=lay)
+
+
+def test_an_unvisited_row_falls_back_to_the_distance_order_and_a_long_stall_ranks_staying_last():
+    """A row training never changed gives plain PIBT's order (wait before stepping back); after 3 x fallback_after
+    ticks without progress, staying ranks last, so a robot facing a human that does not move steps back."""
+    lay = parse_layout("RD.HG")
+    sim = FleetSim.new(lay, _blank(lay), 1, 1, seed=0, human_move_prob=0.0, fallback_after=6, stuck_after=10**6)
+    sim.tick([QueuedTask(1, 0, 0, 0, 3)])
+    r = sim.robots[0]
+    for _ in range(10):
+        sim.tick()
+        if r.cell == lay.index((0, 2)):
+            break
+    assert r.cell == lay.index((0, 2)) and r.task is not None and r.task.status == "delivering"
+    assert sim.unvisited_rows > 0 and r.fallbacks == 0
+    cells = []
+    for _ in range(3 * sim.fallback_after + 2):
+        sim.tick()
+        cells.append(r.cell)
+    here = lay.index((0, 2))
+    # the human blocks the only shortest step: the robot waits (the distance order puts staying before stepping
+    # back), until its stall reaches 3 x fallback_after; then it steps back toward its desk
+    assert cells[: 3 * sim.fallback_after - 2] == [here] * (3 * sim.fallback_after - 2)
+    assert lay.index((0, 1)) in cells[3 * sim.fallback_after - 2:]
+    assert sim.collisions == 0
+
+
+@pytest.mark.parametrize("q_row", ["uncontested", "observed"])
+def test_the_qtable_planner_reads_the_uncontested_row_by_default(policy, q_row):
+    """With an occupancy encoding the served order comes from the robot's row with no neighbour contested
+    (q_row="uncontested"), not from the row of the bits it observes (q_row="observed")."""
+    lay = default_layout()
+    tables = np.zeros_like(policy.q_tables)
+    pol = type(policy)(q_tables=tables, metadata=policy.metadata, layout=lay)
+    sim = FleetSim.new(lay, pol, 2, 0, seed=0, q_row=q_row, fallback_after=10**6, stuck_after=10**6)
+    start = lay.index((5, 5))
+    sim.robots[0].cell = start
+    sim.robots[0].task = TaskState(1, 0, 0, "picking", 1, 3)  # heading to desk 0
+    sim.robots[1].cell = sim._nbrs[start][3]  # a robot on its right: a contested neighbour
+    r = sim.robots[0]
+    dest = sim.destination(r)
+    assert dest is not None
+    occ = sim._occupancy()
+    robot_at = [-1] * lay.n_cells
+    for x in sim.robots:
+        robot_at[x.cell] = x.index
+    s, _ = sim._observe(r, dest, occ, robot_at)
+    clear = sim.encoding.encode(start, dest, 0)
+    assert s != clear  # the observed row is not the uncontested one
+    dist = sim._dist[dest]
+    toward = next(a for a in range(4) if (j := sim._nbrs[start][a]) >= 0 and dist[j] == dist[start] - 1)
+    away = next(a for a in range(4) if (j := sim._nbrs[start][a]) >= 0 and not sim._shelf[j] and a != toward
+                and j != sim.robots[1].cell)
+    tables[0, s, away] = 1.0
+    tables[0, clear, toward] = 1.0
+    sim._tables = [pol.table_for(i) for i in range(2)]
+    sim.tick()
+    expected = toward if q_row == "uncontested" else away
+    assert r.cell == sim._nbrs[start][expected]
+
+
+@pytest.mark.parametrize("steps", [0, 2])
+def test_a_near_tie_within_gamma_squared_goes_to_the_nearer_move(policy, steps):
+    """near_tie_steps=2 (the default): a move within gamma ** 2 of the row's best counts as equal, so the robot
+    takes the nearer one; with 0 it follows the higher Q-value."""
+    lay = default_layout()
+    tables = np.zeros_like(policy.q_tables)
+    pol = type(policy)(q_tables=tables, metadata=policy.metadata, layout=lay)
+    sim = FleetSim.new(lay, pol, 1, 0, seed=0, near_tie_steps=steps, fallback_after=10**6, stuck_after=10**6)
+    r = sim.robots[0]
+    r.task = TaskState(1, 0, 0, "picking", 1, 3)
+    dest = sim.destination(r)
+    assert dest is not None
+    dist = sim._dist[dest]
+
+    def step(cell, change):
+        return [a for a in range(4) if (j := sim._nbrs[cell][a]) >= 0 and not sim._shelf[j] and dist[j] == dist[cell] + change]
+
+    # a cell with exactly one move closer to desk 0 and one farther
+    start = next(c for c in range(lay.n_cells) if not sim._shelf[c] and dist[c] > 2 and len(step(c, -1)) == 1 and step(c, 1))
+    r.cell = start
+    toward, away = step(start, -1)[0], step(start, 1)[0]
+    gamma = pol.hyperparameters.gamma
+    row = sim.encoding.encode(start, dest, 0)
+    tables[0, row, away] = 1.0
+    tables[0, row, toward] = gamma ** 2 + 1e-6
+    sim._tables = [pol.table_for(0)]
+    sim.tick()
+    assert r.cell == sim._nbrs[start][toward if steps == 2 else away]
+
+
+@pytest.mark.parametrize("planner", ["qtable", "pibt"])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_one_cell_aisles_with_humans_on_more_seeds_need_no_re_queue(planner, seed):
+    """The long-stall rule (waiting ranks last after 3 x fallback_after ticks) lets a boxed-in human out: without it
+    seeds 1, 3 and 5 failed tasks for qtable and seeds 3, 4 and 5 re-queued (or failed) tasks for plain PIBT."""
+    from curricula.train import train_policy
+
+    lay = parse_layout("D.D.D.\nR.R.R.\n.##.#.\n.#..#.\n.#G.#H\n.##.#.\nG....H")
+    pol, _ = train_policy(lay, episodes=(5, 5, 5, 5), seed=0)
+    rng = np.random.default_rng(seed)
+    sim = FleetSim.new(lay, pol, 3, 2, seed=seed, stuck_after=400, planner=planner)
+    tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(2)), 0, 3) for i in range(40)]
+    done, requeued = _run(sim, tasks, check=_safety_check)
+    assert len(done) == 40 and set(done.values()) == {COMPLETED} and requeued == 0
+    assert sim.collisions == 0
