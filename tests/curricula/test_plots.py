@@ -22,8 +22,8 @@ def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path)
     assert sc.read_csv(tmp_path / "again.csv") == results
     sc.plot(tmp_path / "s.png", rows)
     assert (tmp_path / "s.png").stat().st_size > 10_000
-    assert "| 7 | tl-cl | 15 | 84.5 ± 8.3 | 84 [82–90] |" in sc.markdown(rows)  # docs/results/scalability.md
-    assert "| 7 | tl-cl-greedy | 15 | 206.6 ± 136.1 | 155 [130–218] |" in sc.markdown(rows)
+    assert "| 7 | tl-cl | 15 | 86.5 ± 6.0 | 85 [82–90] |" in sc.markdown(rows)  # docs/results/scalability.md
+    assert "| 7 | tl-cl-greedy | 15 | 173.1 ± 119.9 | 117 [104–230] |" in sc.markdown(rows)
 
 
 def _result(strategy: str, seed: int, schedule: list[int]) -> RepetitionResult:
