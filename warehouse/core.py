@@ -656,22 +656,23 @@ def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarra
             local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, i)
 
 
-OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_CELL, \
-    OBS_ACTIVE = range(10)
-"""Columns of `observe_robots`' integer rows."""
-N_OBS_INTS = 10
+OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_ROW, \
+    OBS_COL, OBS_ACTIVE = range(11)
+"""Columns of `observe_robots`' integer rows (`OBS_ROW`, `OBS_COL`: the robot's cell)."""
+N_OBS_INTS = 11
+STEPPED, OUT_OF_TIME, SOMEONE_LEFT, HUMANS_RAN_OUT = 0, 1, 2, 4
+"""`step_observe`'s result bits (a negative result: the move of row ``-result - 1`` is no action)."""
 
 
-@hot
-def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
-                   ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
-    """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
-    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+@inlined
+def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, n: int,
+                 ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
+    """Rows 0 … n-1 of `observe_robots`."""
     nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
     pos, leg, legs, occ, robot_at, human_occ = s.pos, s.leg, s.legs, s.occ, s.robot_at, s.human_occ
     n_dest = dest_cells.size
     height = nbrs.shape[0] // width
-    for k in range(count[0]):
+    for k in range(n):
         i = which[k]
         cell = pos[i]
         state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
@@ -683,11 +684,63 @@ def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndar
         ints[k, OBS_STEPS] = s.steps[i]
         ints[k, OBS_OUTCOME] = s.outcome[i]
         ints[k, OBS_LEG] = leg[i]
-        ints[k, OBS_CELL] = cell
+        ints[k, OBS_ROW] = cell // width
+        ints[k, OBS_COL] = cell % width
         ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
         for a in range(masks.shape[1]):
             masks[k, a] = static_mask[cell, a]
         local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, k)
+
+
+@hot
+def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
+                   ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
+    """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
+    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+    observe_rows(g, s, width, with_occ, which, count[0], ints, masks, views)
+
+
+@hot
+def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_occ: bool, which: np.ndarray,
+                 count: np.ndarray, moves: np.ndarray, ints: np.ndarray, rewards: np.ndarray, gone: np.ndarray,
+                 masks: np.ndarray, views: np.ndarray) -> int:
+    """One tick of the PettingZoo env (entry point): robot ``which[k]`` takes action ``moves[k]``
+    (k < ``count[0]``; the others keep ``actions``, ignored off the floor), `step`, then
+    `observe_robots`' rows of the same robots, their rewards in ``rewards[k]`` and, in ``gone[k]``,
+    whether they left the floor. Then ``which`` and ``count`` keep only the robots still on it.
+
+    Returns the `STEPPED` … `HUMANS_RAN_OUT` bits, or ``-k - 1`` (and changes nothing) when
+    ``moves[k]`` is not an action."""
+    n = count[0]
+    n_actions = g.nbrs.shape[1]
+    for k in range(n):
+        if moves[k] >= n_actions:
+            return -k - 1
+    for k in range(n):
+        actions[which[k]] = moves[k]
+    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.human_walk,
+               g.human_move_prob, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs, s.occ, s.robot_at,
+               s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
+               s.rewards, s.t, hr.raw, hr.st, actions)
+    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    result = STEPPED
+    if s.t[0] >= g.max_steps:
+        result |= OUT_OF_TIME
+    if hr.st[0] > hr.raw.size:
+        result |= HUMANS_RAN_OUT
+    left = 0
+    for k in range(n):
+        i = which[k]
+        rewards[k] = s.rewards[i]
+        gone[k] = not s.active[i]
+        if s.active[i]:
+            which[k - left] = i
+        else:
+            left += 1
+    if left:
+        result |= SOMEONE_LEFT
+        count[0] = n - left
+    return result
 
 
 # --------------------------------------------------------------------------- learning

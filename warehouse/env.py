@@ -8,7 +8,7 @@ observations of all robots from one compiled call, `warehouse.core.observe_robot
 from __future__ import annotations
 
 import functools
-from typing import Any, Literal, cast
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
@@ -43,8 +43,6 @@ VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
 TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
-# Action values as a dict: one look-up accepts any int-like 0–3 and yields the plain int.
-_MOVES: dict[Any, int] = {a: a for a in range(N_ACTIONS)}
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -223,43 +221,53 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.possible_agents = [f"robot_{i}" for i in range(self.sim.n_robots)]
         self.agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
-        self._live: list[int] = []
         self._with_occ = self.encoding.occupancy_states > 1
-        self._rows = tuple(c // layout.width for c in range(layout.n_cells))
-        self._cols = tuple(c % layout.width for c in range(layout.n_cells))
-        # Every robot's observation, written in place by one kernel call per tick; its compiled
-        # code is looked up once (the arguments are always these arrays).
+        # Every robot's observation integers, reward and leaving flag, written in place by one kernel
+        # call per tick (`warehouse.core.step_observe`: the step and the observations at once); its
+        # compiled code is looked up once (the arguments are always arrays of these types).
         n, k = self.sim.n_robots, 2 * view_radius + 1
         self._which = np.zeros(n, np.int64)
+        """Robots on the floor, in `agents` order (the first ``_count[0]``; the kernel keeps them)."""
         self._count = np.zeros(1, np.int64)
         self._obs_ints = np.zeros((n, core.N_OBS_INTS), np.int64)
-        self._obs_masks = np.zeros((n, N_ACTIONS), np.int8)
-        self._obs_views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
-        self._active = [False] * n
-        self._observed: list[int] | None = None
-        self._firsts = self._first_rows()
-        self._observe_args = (self.sim.grid, self.sim.state, layout.width, self._with_occ, self._which,
-                              self._count, self._obs_ints, self._obs_masks, self._obs_views)
-        self._observe = core.compiled(core.observe_robots, self._observe_args)
+        self._obs_rewards = np.zeros(n, np.float64)
+        self._obs_gone = np.zeros(n, np.bool_)
+        self._move_bytes = bytearray(n)
+        """The live robots' actions, in `agents` order (one slice assignment checks 0–255 ints)."""
+        # The shapes of the fresh view and mask blocks, for every number of robots.
+        self._view_shapes = [(m, N_VIEW_CHANNELS, k, k) for m in range(n + 1)]
+        self._mask_shapes = [(m, N_ACTIONS) for m in range(n + 1)]
+        self._compile()
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
 
+    def _compile(self) -> None:
+        """Look up the compiled kernels for this env's arrays, and make the views of its buffers
+        (again after unpickling: pickle copies views)."""
+        sim = self.sim
+        self._moves = np.frombuffer(self._move_bytes, np.uint8)
+        # The first m rows of the per-tick buffers, for every m (slicing anew each tick costs more).
+        self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m])
+                      for m in range(sim.n_robots + 1)]
+        self._observe_head = (sim.grid, sim.state, sim.layout.width, self._with_occ, self._which,
+                              self._count, self._obs_ints)
+        self._step_tail = (sim.layout.width, self._with_occ, self._which, self._count, self._moves,
+                           self._obs_ints, self._obs_rewards, self._obs_gone)
+        n = sim.n_robots
+        views = np.zeros(self._view_shapes[n], np.int8)
+        masks = np.zeros(self._mask_shapes[n], np.int8)
+        self._observe = core.compiled(core.observe_robots, (*self._observe_head, masks, views))
+        self._step_observe = core.compiled(core.step_observe, (*sim._step_args, *self._step_tail, masks, views))
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state.pop("_observe", None)  # compiled code does not pickle: looked up again on load
-        state.pop("_firsts", None)
+        for name in ("_observe", "_step_observe", "_moves", "_cuts", "_observe_head", "_step_tail"):
+            state.pop(name, None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._observe = core.compiled(core.observe_robots, self._observe_args)
-        self._firsts = self._first_rows()  # views of this copy's buffers (pickle copies views)
-
-    def _first_rows(self) -> list[tuple[NDArray[np.int64], NDArray[np.int8], NDArray[np.int8]]]:
-        """The first n rows of the observation buffers, for every n (slicing anew each tick costs
-        more than the copies)."""
-        ints, views, masks = self._obs_ints, self._obs_views, self._obs_masks
-        return [(ints[:m], views[:m], masks[:m]) for m in range(len(ints) + 1)]
+        self._compile()  # compiled code does not pickle; views of this copy's buffers
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
@@ -304,107 +312,95 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     ) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
         sim = self.sim
         sim.reset(seed=seed)
-        self._live = sim.live
-        self.agents = [self.possible_agents[i] for i in self._live]
-        observations, _, _, _, infos = self._report(self.agents, self._live, [0.0] * sim.n_robots, False)
+        live = sim.live
+        self.agents = agents = [self.possible_agents[i] for i in live]
+        n = len(live)
+        self._which[:n] = live
+        self._count[0] = n
+        views = np.empty(self._view_shapes[n], np.int8)
+        masks = np.empty(self._mask_shapes[n], np.int8)
+        self._observe(*self._observe_head, masks, views)
+        rows = self._cuts[n][0].tolist()
+        observations = _observations(agents, rows, views, masks)
+        infos = self._infos(agents, rows, False)
         if self.observation == "flat":
-            observations = self._flatten(observations, infos)
+            observations = self._flatten(agents, views, masks, infos)
         return observations, infos
 
     def step(self, actions: dict[str, Any]) -> Report:
-        if not self.agents:
+        agents = self.agents
+        if not agents:
             raise RuntimeError(
                 "step: the episode is over (no robot left on the floor); call reset()"
             )
-        sim = self.sim
-        agents, live = self.agents, self._live
-        moves = sim.action_buffer  # robots off the floor ignore theirs
-        for agent, i in zip(agents, live, strict=True):
-            try:
-                # Anything equal to 0–3 (int, numpy integer, bool, 2.0) maps to the plain int,
-                # as int() would; the rest takes the checked conversion.
-                moves[i] = _MOVES[actions[agent]]
-            except (KeyError, TypeError):
-                moves[i] = _checked_action(actions, agent)
-        sim_rewards = sim.step_in_place()
-        out_of_time = sim.t >= self.config.max_steps
-        result = self._report(agents, live, sim_rewards, out_of_time)
-        active = self._active  # this tick's, for the robots in `live` (from `_report`)
-        on_floor = [i for i in live if active[i]]
+        n = len(agents)
+        try:
+            # Ints 0–255 (and numpy integers, bools) go straight in; the kernel rejects 4–255.
+            self._move_bytes[:n] = [actions[agent] for agent in agents]
+        except (KeyError, TypeError, ValueError):  # a missing agent, a float, a negative number ...
+            self._move_bytes[:n] = [_checked_action(actions, agent) for agent in agents]
+        views = np.empty(self._view_shapes[n], np.int8)
+        masks = np.empty(self._mask_shapes[n], np.int8)
+        result = self._step_observe(*self.sim._step_args, *self._step_tail, masks, views)
+        if result < 0:  # nothing stepped
+            _checked_action(actions, agents[-result - 1])  # raises: not an action
+            raise AssertionError("step: the kernel rejected a valid action")  # pragma: no cover
+        if result & core.HUMANS_RAN_OUT:
+            raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
+        ints, rewards, gone = self._cuts[n]
+        rows = ints.tolist()
+        left = gone.tolist()
+        out_of_time = bool(result & core.OUT_OF_TIME)
+        observations = _observations(agents, rows, views, masks)
+        infos = self._infos(agents, rows, out_of_time)
+        if out_of_time:  # every robot still on the floor
+            truncations = {agent: not out for agent, out in zip(agents, left, strict=True)}
+        else:
+            truncations = dict.fromkeys(agents, False)
+        report = (observations, dict(zip(agents, rewards.tolist(), strict=True)),
+                  dict(zip(agents, left, strict=True)), truncations, infos)
         if self.observation == "flat":
-            result = (self._flatten(result[0], result[4]), *result[1:])
+            report = (self._flatten(agents, views, masks, infos), *report[1:])
         if out_of_time:
-            self._live, self.agents = [], []
-        elif len(on_floor) < len(live):
-            names = self.possible_agents
-            self._live = on_floor
-            self.agents = [names[i] for i in on_floor]
-        # else nobody left: `agents` and `_live` stay as they are.
-        return result
+            self.agents = []
+        elif result & core.SOMEONE_LEFT:
+            self.agents = [agent for agent, out in zip(agents, left, strict=True) if not out]
+        # else nobody left: `agents` stays as it is (the kernel kept `_which`).
+        return report
 
     # ----------------------------------------------------------------- observations
-    def _report(
-        self, agents: list[str], robots: list[int], sim_rewards: list[float], out_of_time: bool
-    ) -> Report:
-        """Observations, rewards, terminations, truncations and infos of `robots`, in one pass.
-
-        The observations of these robots come from one kernel call (`warehouse.core.observe_robots`)
-        into this env's buffers; the views and masks handed out are rows of fresh copies.
-        """
-        n = len(robots)
-        if robots is not self._observed:  # the same list as last tick while nobody leaves
-            self._which[:n] = robots
-            self._count[0] = n
-            self._observed = robots
-        self._observe(*self._observe_args)
-        ints, all_views, all_masks = self._firsts[n]
-        rows = ints.tolist()
-        views, masks = list(all_views.copy()), list(all_masks.copy())
-        observations: dict[str, Observation] = {}
-        rewards: dict[str, float] = {}
-        terminations: dict[str, bool] = {}
-        infos: dict[str, dict[str, Any]] = {}
-        active = self._active
-        with_infos = self.infos
-        grid_rows, grid_cols = self._rows, self._cols
-        for k, agent in enumerate(agents):
-            i = robots[k]
-            state, _, dest, deliveries, collisions, steps, outcome, leg, cell, on = rows[k]
-            observations[agent] = {"state": state, "local_view": views[k], "action_mask": masks[k]}
-            rewards[agent] = sim_rewards[i]
-            terminations[agent] = not on
-            active[i] = on
-            infos[agent] = {
-                "deliveries": deliveries,
-                "collisions": collisions,
-                "steps": steps,
-                "outcome": OUTCOME_NAMES[outcome],
-                "destination": dest,
-                "leg": leg,
-                "cell": [grid_rows[cell], grid_cols[cell]],
-            } if with_infos else {}
-        truncations = _truncations(agents, robots, active, out_of_time)
-        if with_infos:
-            _mark_truncated(infos, truncations)
-        return observations, rewards, terminations, truncations, infos
+    def _infos(self, agents: list[str], rows: list[list[int]], out_of_time: bool) -> dict[str, dict[str, Any]]:
+        """``infos`` of `agents` from their `observe_robots` rows (empty dicts with ``infos=False``)."""
+        if not self.infos:
+            return {agent: {} for agent in agents}
+        names = OUTCOME_NAMES
+        infos = {
+            agent: {"deliveries": deliveries, "collisions": collisions, "steps": steps,
+                    "outcome": names[outcome], "destination": dest, "leg": leg, "cell": [row, col]}
+            for agent, (_, _, dest, deliveries, collisions, steps, outcome, leg, row, col, _) in zip(
+                agents, rows, strict=True)
+        }
+        if out_of_time:
+            for agent, row in zip(agents, rows, strict=True):
+                if row[core.OBS_ACTIVE]:
+                    infos[agent]["outcome"] = TRUNCATED_OUTCOME
+        return infos
 
     def _flatten(
-        self, observations: dict[str, Observation], infos: dict[str, dict[str, Any]]
+        self, agents: list[str], views: NDArray[np.int8], masks: NDArray[np.int8],
+        infos: dict[str, dict[str, Any]],
     ) -> dict[str, Observation]:
-        """The Dict observations as flat vectors (`warehouse.observation.flatten`); each
+        """This tick's views and masks as flat vectors (`warehouse.observation.flatten`); each
         robot's action mask moves into its info entry as ``"action_mask"``."""
-        agents = list(observations)
         if not agents:
             return {}
         sim, index = self.sim, self.agent_index
         robots = [index[agent] for agent in agents]
-        parts = [cast(dict[str, Any], observations[agent]) for agent in agents]
-        masks = np.stack([p["action_mask"] for p in parts])
-        bits = self._obs_ints[: len(robots), core.OBS_BITS].tolist()  # this tick's, from `_report`
+        bits = self._obs_ints[: len(robots), core.OBS_BITS].tolist()  # this tick's, from the kernel
         pos, legs, leg = sim.pos, sim.legs, sim.leg
         flat = flatten(
             self.flat_layout,
-            np.stack([p["local_view"] for p in parts]),
+            views,
             masks,
             bits,
             [pos[i] for i in robots],
@@ -432,20 +428,15 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         """Nothing to release: rendering is headless."""
 
 
-def _truncations(
-    agents: list[str], robots: list[int], active: list[bool], out_of_time: bool
-) -> dict[str, bool]:
-    """Time-limit truncation: every robot still on the floor once ``max_steps`` ticks have passed."""
-    if out_of_time:
-        return {agent: active[i] for agent, i in zip(agents, robots, strict=True)}
-    return dict.fromkeys(agents, False)
-
-
-def _mark_truncated(infos: dict[str, dict[str, Any]], truncations: dict[str, bool]) -> None:
-    """A robot stopped by the time limit reports ``outcome`` ``"truncated"`` (not ``"running"``)."""
-    for agent, cut in truncations.items():
-        if cut:
-            infos[agent]["outcome"] = TRUNCATED_OUTCOME
+def _observations(
+    agents: list[str], rows: list[list[int]], views: NDArray[np.int8], masks: NDArray[np.int8]
+) -> dict[str, Observation]:
+    """The Dict observations of `agents`: state from their `observe_robots` rows, rows of the
+    tick's fresh view and mask blocks."""
+    return {
+        agent: {"state": row[0], "local_view": view, "action_mask": mask}
+        for agent, row, view, mask in zip(agents, rows, views, masks, strict=True)
+    }
 
 
 def _checked_action(actions: dict[str, Any], agent: str) -> int:
