@@ -1,6 +1,6 @@
 """Our environment's speed against its peers, RWARE and POGEMA, in agent-steps per second.
 
-    .venv/bin/python benchmarks/peers.py [--steps 20000] [--reps 3] [--seed 0]
+    .venv/bin/python benchmarks/peers.py [--steps 20000] [--reps 3] [--seed 0] [--baseline DIR]
 
 RWARE and POGEMA pin other gymnasium/numpy/pydantic versions than ours, so
 each gets its own virtual environment under .cache/peers/ (python -m venv,
@@ -28,6 +28,12 @@ one step of one agent still in play:
   Five actions (idle, up, down, left, right); default (3, 11, 11) views.
 * Ours: stage 4, see `env_throughput.py` (a crash removes a robot, so few
   robots stay on the floor under random actions).
+
+`--baseline DIR` also runs DIR's `benchmarks/env_throughput.py` (another
+checkout of this project, e.g. ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``; it
+imports DIR's own `warehouse`) right after ours, in the same invocation, and
+prints our ParallelEnv against it: a change's gain measured under the same
+machine load as the peers.
 
 Ratios are ours / peer: our ParallelEnv against POGEMA at the same grid size
 and agent count, and against RWARE (a different task and grid: only a rough
@@ -141,10 +147,11 @@ def run_peer(name: str, script: str, steps: int, reps: int, seed: int) -> list[d
     return rows
 
 
-def run_ours(steps: int, reps: int, seed: int) -> dict[str, Any]:
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "env_throughput.py"), "--json",
+def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT) -> dict[str, Any]:
+    """`env_throughput.py --json` of the checkout at `root` (its script imports that checkout's code)."""
+    out = subprocess.run([sys.executable, str(root / "benchmarks" / "env_throughput.py"), "--json",
                           "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)],
-                         check=True, capture_output=True, text=True, cwd=ROOT)
+                         check=True, capture_output=True, text=True, cwd=root)
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 
@@ -154,11 +161,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--baseline", type=Path, metavar="DIR",
+                    help="another checkout whose ParallelEnv is measured after ours and compared to it")
     args = ap.parse_args(argv)
     CACHE.mkdir(parents=True, exist_ok=True)
     peers = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
     peers += run_peer("pogema", POGEMA_SCRIPT, args.steps, args.reps, args.seed)
     ours = run_ours(args.steps, args.reps, args.seed)
+    base = run_ours(args.steps, args.reps, args.seed, args.baseline.resolve()) if args.baseline else None
 
     print(f"{args.steps:,} random-action steps per run, median of {args.reps}, resets included")
     print(f"{'environment':<34} {'grid':>6} {'agents':>6} {'episodes':>8} {'agent-steps':>11} {'agent-steps/s':>13} {'ticks/s':>9}")
@@ -175,6 +185,14 @@ def main(argv: list[str] | None = None) -> None:
                       f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
     if ours["env_skipped"]:
         print(f"our ParallelEnv skipped: {ours['env_skipped']}")
+    base_rows = {row["name"]: row for row in base["rows"]} if base else {}
+    for row in base["rows"] if base else []:
+        for kind in ("core", "env"):
+            if kind in row:
+                r = row[kind]
+                label = f"baseline {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
+                print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
+                      f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
 
     print("\nratios, ours / peer (agent-steps/s)")
     pogema = {(p["grid"], p["agents"]): p for p in peers if p["peer"] == "pogema"}
@@ -195,6 +213,10 @@ def main(argv: list[str] | None = None) -> None:
             ratio = mine / p["agent_steps_per_s"]
             verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
             print(f"  {what} {row['name']:<10} vs {p['name']:<20}: {ratio:6.2f}x  (target >= 10x: {verdict})")
+        old = base_rows.get(row["name"])
+        if old and "env" in old and kind == "env":
+            print(f"  ParallelEnv {row['name']:<10} vs baseline {args.baseline}: "
+                  f"{mine / old['env']['agent_steps_per_s']:6.2f}x")
         if "adapter_overhead" in row:
             ov = row["adapter_overhead"]
             verdict = "meets" if ov < 0.15 else "misses"

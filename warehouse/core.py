@@ -20,7 +20,8 @@ One kernel per rule family:
 * `world_tick`: one tick (the above in order, then the clock), called by
   `step`, `play` and the batched simulator alike;
 * `reset_episode`: starts, destinations and goals;
-* `observe_all`, `local_view`, `observe_robots`: state rows, masks, contested
+* `observe_all`, `local_view`, `observe_robots`, `step_observe` (the PettingZoo env's tick and
+  observations in one call): state rows, masks, contested
   bits and local views (the PettingZoo env and the batched simulator);
 * `choose_action`, `q_update`, `best_value`, `play`: ε-greedy with
   random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop;
@@ -1315,21 +1316,25 @@ def human_raw_count(n_humans: int, max_steps: int) -> int:
     return 2 * n_humans * max_steps + 1
 
 
-def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int) -> np.ndarray:
+def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int,
+                  out: np.ndarray | None = None) -> np.ndarray:
     """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset).
 
     The children's streams are computed by `children_raw`; the parent's `SeedSequence` spawns them
-    only to advance its count, as `Generator.spawn` would.
+    only to advance its count, as `Generator.spawn` would. `out`, if given (C-contiguous uint64 of
+    that shape), is filled and returned.
     """
     width = human_raw_count(n_humans, max_steps) if n_humans else 1
     seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
+    if out is None:
+        out = np.empty((episodes, width), np.uint64)
     if not n_humans:
         seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
-        return np.zeros((episodes, width), np.uint64)
+        out[:] = 0
+        return out
     first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]
     prefix = _child_prefix(seed_seq)
     children = seed_seq.spawn(episodes)  # type: ignore[attr-defined]
-    out = np.empty((episodes, width), np.uint64)
     if prefix is None or first + episodes >= 1 << 32:  # not a plain SeedSequence: numpy's own way
         for e, child in enumerate(children):
             out[e] = np.random.PCG64(child).random_raw(width)
@@ -1339,8 +1344,14 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
         with np.errstate(over="ignore"):
             children_raw(*args)
     else:
-        children_raw(*args)
+        global _children_raw  # noqa: PLW0603 - looked up once: the argument types never change
+        if _children_raw is None:
+            _children_raw = compiled(children_raw, args)
+        _children_raw(*args)
     return out
+
+
+_children_raw: Callable[..., None] | None = None
 
 
 _NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")

@@ -2,7 +2,7 @@
 
 Movement, collisions and rewards all happen in `warehouse.sim`; this module
 only turns the simulation's state into observations, infos and spaces (the
-observations of all robots from one compiled call, `warehouse.core.observe_robots`).
+step and the observations of all robots from one compiled call, `warehouse.core.step_observe`).
 """
 
 from __future__ import annotations
@@ -173,8 +173,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
 
     Every step hands out fresh arrays: the local views of one tick are views
     into one new (robots, 4, 2r+1, 2r+1) block, the action masks into one new
-    (robots, 4) block. All robots' observations come from one compiled call
-    (`warehouse.core.observe_robots`) into buffers the env owns.
+    (robots, 4) block. A step is one compiled call (`warehouse.core.step_observe`:
+    the tick, then every live robot's observation, reward and leaving flag);
+    a reset observes with `warehouse.core.observe_robots`.
 
     ## Version History
     - v0: initial version. Within v0, infos of robots stopped by the time limit report

@@ -122,6 +122,9 @@ class RobotMetrics:
     outcome: int = RUNNING
 
 
+_FRESH_ST = core.new_rng().st
+"""A fresh `core.Rng` position: nothing read, no 32-bit half buffered."""
+
 REVERSE = (1, 0, 3, 2)
 """The action that undoes each move (up/down, left/right)."""
 
@@ -202,6 +205,7 @@ class WarehouseSim:
         self._human_raw = np.zeros(width, np.uint64)
         self.human_rng = core.new_rng(self._human_raw)
         self._reset: Any = None
+        self._reset_rng = core.new_rng()  # its position and 32-bit half, reused by every reset
         self.reset()
 
     def __getstate__(self) -> dict[str, object]:
@@ -234,18 +238,32 @@ class WarehouseSim:
         elif seed is not None or not hasattr(self, "_seeded"):
             self.rng = np.random.default_rng(seed)
         self._seeded = True
-        raw = core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps)
         if self._human_rng.raw is not self._human_raw:
             self.human_rng = core.new_rng(self._human_raw)
-        self._human_raw[:] = raw[0]
-        self._human_rng.st[:] = core.new_rng().st
-        stream = core.RawStream(self.rng, refill=core.reset_reserve(self.n_robots))
-        r = stream.reserve(core.reset_reserve(self.n_robots))
-        args = (self.grid, self.state, r, self.config.random_starts)
+        core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps, out=self._human_raw.reshape(1, -1))
+        self._human_rng.st[:] = _FRESH_ST
+        # The reset's draws: a block of the generator's raw outputs, then the generator put back just
+        # after the ones read, with the 32-bit half the kernel left (as `core.RawStream` does).
+        bg = self.rng.bit_generator
+        if not isinstance(bg, np.random.PCG64):
+            raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
+        before = bg.state
+        count = core.reset_reserve(self.n_robots)
+        r = self._reset_rng
+        r.st[:] = _FRESH_ST
+        r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
+        args = (self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block), self.config.random_starts)
         if self._reset is None:  # the argument types never change: look the compiled code up once
             self._reset = core.compiled(core.reset, args)
         self._reset(*args)
-        stream.sync()
+        used = int(r.st[0])
+        if used > count:
+            raise RuntimeError("rng: the compiled core ran out of reserved random numbers (a bug: please report)")
+        if used < count:
+            bg.advance(used - count)
+        after = bg.state
+        after["has_uint32"], after["uinteger"] = int(r.st[1]), int(r.st[2])
+        bg.state = after
 
     # ----------------------------------------------------------------- views of the arrays
     # The episode's own arrays (writing to them changes the episode, as the tests' set-ups do).
