@@ -31,9 +31,9 @@ one step of one agent still in play:
 
 `--baseline DIR` also runs DIR's `benchmarks/env_throughput.py` (another
 checkout of this project, e.g. ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``; it
-imports DIR's own `warehouse`) right after ours, in the same invocation, and
-prints our ParallelEnv against it: a change's gain measured under the same
-machine load as the peers.
+imports DIR's own `warehouse`) in the same invocation, one run of each in
+turn (`--reps` times; the median run is kept), and prints our ParallelEnv
+against it: a change's gain measured under the same machine load.
 
 Ratios are ours / peer: our ParallelEnv against POGEMA at the same grid size
 and agent count, and against RWARE (a different task and grid: only a rough
@@ -156,6 +156,19 @@ def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT) -> dict[str, A
     return result
 
 
+def merge_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One `run_ours` result from several single runs: per row and kind, the run of median speed."""
+    merged = runs[0]
+    for k, row in enumerate(merged["rows"]):
+        for kind in ("core", "env"):
+            if kind in row:
+                picks = sorted((r["rows"][k][kind] for r in runs), key=lambda m: m["agent_steps_per_s"])
+                row[kind] = picks[len(picks) // 2]
+        if "core" in row and "env" in row:
+            row["adapter_overhead"] = row["core"]["agent_steps_per_s"] / row["env"]["agent_steps_per_s"] - 1.0
+    return merged
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000)
@@ -167,8 +180,15 @@ def main(argv: list[str] | None = None) -> None:
     CACHE.mkdir(parents=True, exist_ok=True)
     peers = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
     peers += run_peer("pogema", POGEMA_SCRIPT, args.steps, args.reps, args.seed)
-    ours = run_ours(args.steps, args.reps, args.seed)
-    base = run_ours(args.steps, args.reps, args.seed, args.baseline.resolve()) if args.baseline else None
+    if args.baseline:
+        # One run each in turn, so that a busy spell on the shared machine hits both alike.
+        ours_runs, base_runs = [], []
+        for _ in range(args.reps):
+            ours_runs.append(run_ours(args.steps, 1, args.seed))
+            base_runs.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve()))
+        ours, base = merge_runs(ours_runs), merge_runs(base_runs)
+    else:
+        ours, base = run_ours(args.steps, args.reps, args.seed), None
 
     print(f"{args.steps:,} random-action steps per run, median of {args.reps}, resets included")
     print(f"{'environment':<34} {'grid':>6} {'agents':>6} {'episodes':>8} {'agent-steps':>11} {'agent-steps/s':>13} {'ticks/s':>9}")
