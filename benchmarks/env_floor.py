@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/env_floor.py [--robots 3] [--live 2] [--number 200000]
 
 For `--live` robots on the floor of the default 21x21 warehouse (stage 4,
-`--robots` robots, two humans), `timeit` (best of 5) of:
+`--robots` robots, two humans), `timeit` (best of 15 short repeats) of:
 
 * the env's own pieces: the compiled step-and-observe call
   (`warehouse.core.step_observe`), the two fresh view and mask blocks, the
@@ -40,17 +40,17 @@ from warehouse.sim import WarehouseConfig  # noqa: E402
 
 
 def best(fn: Callable[[], Any], number: int) -> float:
-    """Nanoseconds per call, best of 5."""
-    return min(timeit.repeat(fn, number=number, repeat=5)) / number * 1e9
+    """Nanoseconds per call, best of 15 short repeats (on a shared machine the best is the least disturbed)."""
+    return min(timeit.repeat(fn, number=number, repeat=15)) / number * 1e9
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robots", type=int, default=3)
     ap.add_argument("--live", type=int, default=2, help="robots on the floor (random-action runs average 1.6 of 3)")
-    ap.add_argument("--number", type=int, default=200_000, help="calls per timing")
+    ap.add_argument("--number", type=int, default=20_000, help="calls per repeat")
     args = ap.parse_args(argv)
-    env = WarehouseEnv(WarehouseConfig(stage=4, robots=args.robots, humans=2, max_steps=10**9))
+    env = WarehouseEnv(WarehouseConfig(stage=4, robots=args.robots, humans=2))
     env.reset(seed=0)
     live, n = env.agents[: args.live], args.live
     sim = env.sim
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
         ("the caller's action dict", lambda: {a: moves[index[a]] for a in live}),
     ]
 
-    print(f"{n} of {args.robots} robots on the floor, default 21x21 layout, stage 4; ns per call, best of 5")
+    print(f"{n} of {args.robots} robots on the floor, default 21x21 layout, stage 4; ns per call, best of 15")
     for label, fn in pieces:
         print(f"  {label:<44} {best(fn, args.number):8.0f}")
     print("floor of any dict-per-agent ParallelEnv:")
