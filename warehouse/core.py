@@ -20,7 +20,8 @@ One kernel per rule family:
 * `world_tick`: one tick (the above in order, then the clock), called by
   `step`, `play` and the batched simulator alike;
 * `reset_episode`: starts, destinations and goals;
-* `observe_all`, `local_view`, `observe_robots`: state rows, masks, contested
+* `observe_all`, `local_view`, `observe_robots`, `step_observe` (the PettingZoo env's tick and
+  observations in one call): state rows, masks, contested
   bits and local views (the PettingZoo env and the batched simulator);
 * `choose_action`, `q_update`, `best_value`, `play`: ε-greedy with
   random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop;
@@ -788,22 +789,23 @@ def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarra
             local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, i)
 
 
-OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_CELL, \
-    OBS_ACTIVE = range(10)
-"""Columns of `observe_robots`' integer rows."""
-N_OBS_INTS = 10
+OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_ROW, \
+    OBS_COL, OBS_ACTIVE = range(11)
+"""Columns of `observe_robots`' integer rows (`OBS_ROW`, `OBS_COL`: the robot's cell)."""
+N_OBS_INTS = 11
+STEPPED, OUT_OF_TIME, SOMEONE_LEFT, HUMANS_RAN_OUT = 0, 1, 2, 4
+"""`step_observe`'s result bits (a negative result: the move of row ``-result - 1`` is no action)."""
 
 
-@hot
-def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
-                   ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
-    """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
-    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+@inlined
+def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, n: int,
+                 ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
+    """Rows 0 … n-1 of `observe_robots`."""
     nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
     pos, leg, legs, occ, robot_at, human_occ = s.pos, s.leg, s.legs, s.occ, s.robot_at, s.human_occ
     n_dest = dest_cells.size
     height = nbrs.shape[0] // width
-    for k in range(count[0]):
+    for k in range(n):
         i = which[k]
         cell = pos[i]
         state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
@@ -815,11 +817,64 @@ def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndar
         ints[k, OBS_STEPS] = s.steps[i]
         ints[k, OBS_OUTCOME] = s.outcome[i]
         ints[k, OBS_LEG] = leg[i]
-        ints[k, OBS_CELL] = cell
+        ints[k, OBS_ROW] = cell // width
+        ints[k, OBS_COL] = cell % width
         ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
         for a in range(masks.shape[1]):
             masks[k, a] = static_mask[cell, a]
         local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, k)
+
+
+@hot
+def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
+                   ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
+    """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
+    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+    observe_rows(g, s, width, with_occ, which, count[0], ints, masks, views)
+
+
+@hot
+def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_occ: bool, which: np.ndarray,
+                 count: np.ndarray, moves: np.ndarray, ints: np.ndarray, rewards: np.ndarray, gone: np.ndarray,
+                 masks: np.ndarray, views: np.ndarray) -> int:
+    """One tick of the PettingZoo env (entry point): robot ``which[k]`` takes action ``moves[k]``
+    (k < ``count[0]``; the others keep ``actions``, ignored off the floor), `step`, then
+    `observe_robots`' rows of the same robots, their rewards in ``rewards[k]`` and, in ``gone[k]``,
+    whether they left the floor. Then ``which`` and ``count`` keep only the robots still on it.
+
+    Returns the `STEPPED` … `HUMANS_RAN_OUT` bits, or ``-k - 1`` (and changes nothing) when
+    ``moves[k]`` is not an action."""
+    n = count[0]
+    n_actions = g.nbrs.shape[1]
+    for k in range(n):
+        if moves[k] >= n_actions:
+            return -k - 1
+    for k in range(n):
+        actions[which[k]] = moves[k]
+    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
+               g.human_move_prob if g.human_walk else -1.0, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs,
+               s.occ, s.robot_at, s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions,
+               s.deliveries, s.outcome, s.rewards, s.t, hr.raw, hr.st, actions)
+    wait_costs(n_actions, g.wait_cost, actions, s.targets, s.crashed, s.rewards)
+    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    result = STEPPED
+    if s.t[0] >= g.max_steps:
+        result |= OUT_OF_TIME
+    if hr.st[0] > hr.raw.size:
+        result |= HUMANS_RAN_OUT
+    left = 0
+    for k in range(n):
+        i = which[k]
+        rewards[k] = s.rewards[i]
+        gone[k] = not s.active[i]
+        if s.active[i]:
+            which[k - left] = i
+        else:
+            left += 1
+    if left:
+        result |= SOMEONE_LEFT
+        count[0] = n - left
+    return result
 
 
 # --------------------------------------------------------------------------- learning
@@ -1400,23 +1455,26 @@ def human_raw_count(n_humans: int, max_steps: int, lifelong_robots: int = 0) -> 
 
 
 def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_steps: int,
-                  lifelong_robots: int = 0) -> np.ndarray:
+                  lifelong_robots: int = 0, out: np.ndarray | None = None) -> np.ndarray:
     """(episodes, k) raw outputs of the next `episodes` child generators of `gen` (one spawned per reset).
 
     The children's streams are computed by `children_raw`; the parent's `SeedSequence` spawns them
     only to advance its count, as `Generator.spawn` would. `lifelong_robots` > 0: room for the goals
-    that many lifelong robots draw (`human_raw_count`).
+    that many lifelong robots draw (`human_raw_count`). `out`, if given (C-contiguous uint64 of
+    that shape), is filled and returned.
     """
     drawn = n_humans or lifelong_robots
     width = human_raw_count(n_humans, max_steps, lifelong_robots) if drawn else 1
     seed_seq = gen.bit_generator.seed_seq  # Generator.spawn spawns from it: same children, no Generators
+    if out is None:
+        out = np.empty((episodes, width), np.uint64)
     if not drawn:
         seed_seq.spawn(episodes)  # type: ignore[attr-defined]  # one child per reset, as before
-        return np.zeros((episodes, width), np.uint64)
+        out[:] = 0
+        return out
     first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]
     prefix = _child_prefix(seed_seq)
     children = seed_seq.spawn(episodes)  # type: ignore[attr-defined]
-    out = np.empty((episodes, width), np.uint64)
     if prefix is None or first + episodes >= 1 << 32:  # not a plain SeedSequence: numpy's own way
         for e, child in enumerate(children):
             out[e] = np.random.PCG64(child).random_raw(width)
@@ -1426,8 +1484,14 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
         with np.errstate(over="ignore"):
             children_raw(*args)
     else:
-        children_raw(*args)
+        global _children_raw  # noqa: PLW0603 - looked up once: the argument types never change
+        if _children_raw is None:
+            _children_raw = compiled(children_raw, args)
+        _children_raw(*args)
     return out
+
+
+_children_raw: Callable[..., None] | None = None
 
 
 _NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
