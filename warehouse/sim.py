@@ -396,6 +396,17 @@ class WarehouseSim:
             raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
         return self.state.rewards.tolist()  # type: ignore[no-any-return]
 
+    def place(self, i: int, cell: tuple[int, int]) -> None:
+        """Put robot i on `cell` (row, column), occupancy kept in step: to set up a situation by hand."""
+        s = self.state
+        here = int(s.pos[i])
+        s.occ[here] -= 1
+        s.robot_at[here] = -1
+        there = self.layout.index(cell)
+        s.pos[i] = there
+        s.occ[there] += 1
+        s.robot_at[there] = i
+
     # ----------------------------------------------------------------- views
     def robot_cells(self) -> list[int]:
         """Flat cells of the robots still on the floor."""

@@ -25,11 +25,7 @@ def sim_at(text, robots=None, **kw):
 
 
 def place(sim, i, cell):
-    sim.occ[sim.pos[i]] -= 1
-    sim.robot_at[sim.pos[i]] = -1
-    sim.pos[i] = sim.layout.index(cell)
-    sim.occ[sim.pos[i]] += 1
-    sim.robot_at[sim.pos[i]] = i
+    sim.place(i, cell)
 
 
 def test_back_at_the_desk_a_robot_takes_its_next_task_and_stays_in_play():

@@ -22,11 +22,7 @@ def sim_at(text, stage, robots=None, humans=None, **kw):
 
 
 def place(sim, i, cell, dest_leg=None):
-    sim.occ[sim.pos[i]] -= 1
-    sim.robot_at[sim.pos[i]] = -1
-    sim.pos[i] = sim.layout.index(cell)
-    sim.occ[sim.pos[i]] += 1
-    sim.robot_at[sim.pos[i]] = i
+    sim.place(i, cell)
 
 
 def test_stage1_off_grid_stays_without_penalty_and_shelves_absent():
