@@ -785,7 +785,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "qtable-greedy"),
                    help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
                         "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; qtable-greedy: greedy "
-                        "Q-moves behind reservations)")
+                        "Q-moves behind the world's move rule)")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.set_defaults(func=cmd_evaluate)
 
@@ -840,7 +840,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--reps", type=int, default=15, help="repetitions per robot count and method")
     sc.add_argument("--methods", default="cl,tl-cl,baseline,pibt",
                     help="cl and tl-cl: trained Q-table fleets (PIBT with Q-value preferences); tl-cl-greedy: the "
-                         "same policies moved greedily with reservations; baseline: prioritised space-time A*; "
+                         "same policies moved greedily (refused moves wait); baseline: prioritised space-time A*; "
                          "pibt: plain PIBT")
     sc.add_argument("--out", default="out/scalability", help="output folder")
     sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service (default: in process)")

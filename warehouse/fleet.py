@@ -101,7 +101,7 @@ Planner = Literal["qtable", "pibt", "baseline"]
 """The planners the service runs."""
 PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
 SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
-"""`Planner`, plus the greedy Q-moves behind the reservation layer (for comparisons only)."""
+"""`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
 SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
 
