@@ -60,9 +60,9 @@ class Settings(BaseSettings):
     """Chance that a human tries a step on a tick (as in training)."""
     lease_seconds: float = Field(default=5.0, gt=0.0)
     """A fleet or training run belongs to one service process for this long after its last renewal."""
-    snapshot_seconds: float = Field(default=1.0, gt=0.0, le=3600.0)
+    snapshot_seconds: float = Field(default=2.0, gt=0.0, le=3600.0)
     """A fleet writes its robot and human positions at least this often; task status changes are written at once."""
-    task_poll_seconds: float = Field(default=1.0, gt=0.0, le=3600.0)
+    task_poll_seconds: float = Field(default=2.0, gt=0.0, le=3600.0)
     """How often an idle fleet looks for tasks posted to another process (this process's tasks wake it at once)."""
     instance_name: str | None = None
     """A stable name for this process: on restart it takes its fleets back at once instead of

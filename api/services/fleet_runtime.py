@@ -12,7 +12,7 @@ their events, and the robots whose row changed. A tick without a task
 change is written only as a periodic snapshot (every
 `Settings.snapshot_seconds`): robot and human positions, counters, the tick
 number and the random generator's state. A crash can thus lose the last
-second of positions but never a task change, and the robot rows committed
+snapshot period of positions (2 s by default) but never a task change, and the robot rows committed
 with a task change always agree with it.
 
 The fleet reads its queued tasks when told a task arrived (`FleetManager.notify`),

@@ -82,8 +82,12 @@ def test_a_second_serve_on_a_used_port_takes_no_fleet_over(start_server, tmp_pat
         # the old bug was that it took the fleet over before failing on the port.
         result = _serve("--port", port, env={"WAREHOUSE_DATABASE_URL": f"sqlite:///{db}", "WAREHOUSE_INSTANCE_NAME": "api-main"})
         assert result.returncode == 1 and "already in use" in result.stderr
-        time.sleep(0.5)
+        # The fleet's tick reaches the database with its next snapshot (every WAREHOUSE_SNAPSHOT_SECONDS).
+        deadline = time.monotonic() + 10.0
         owner_after, tick_after = _owner_and_tick(db, fleet["id"])
+        while tick_after <= tick_before and time.monotonic() < deadline:
+            time.sleep(0.2)
+            owner_after, tick_after = _owner_and_tick(db, fleet["id"])
         assert owner_after == owner_before == "api-main"
         assert tick_after > tick_before, "the first service stopped ticking its fleet"
         assert api.get("/healthz").status_code == 200
