@@ -621,14 +621,20 @@ def move_fleet(nbrs: np.ndarray, blocked: np.ndarray, forbidden: np.ndarray, pos
         human_walk(nbrs, forbidden, occ, human_occ, humans, hraw, hst, move_prob)
 
 
-@hot
-def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
-    """One tick (entry point): `world_tick` on one episode's state."""
+@inlined
+def episode_tick(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
+    """`world_tick` on one episode's state, then `wait_costs`."""
     world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
                g.human_move_prob if g.human_walk else -1.0, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs,
-               s.occ, s.robot_at, s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions, s.deliveries, s.outcome,
-               s.rewards, s.t, hr.raw, hr.st, actions)
+               s.occ, s.robot_at, s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions,
+               s.deliveries, s.outcome, s.rewards, s.t, hr.raw, hr.st, actions)
     wait_costs(g.nbrs.shape[1], g.wait_cost, actions, s.targets, s.crashed, s.rewards)
+
+
+@hot
+def step(g: Grid, s: State, actions: np.ndarray, hr: Rng) -> None:
+    """One tick (entry point): `episode_tick`."""
+    episode_tick(g, s, actions, hr)
 
 
 @hot
@@ -851,11 +857,7 @@ def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, wi
             return -k - 1
     for k in range(n):
         actions[which[k]] = moves[k]
-    world_tick(g.nbrs, g.blocked, g.human_forbidden, g.dest_cells, g.stage, g.reward_k, g.n_desks,
-               g.human_move_prob if g.human_walk else -1.0, s.pos, s.active, s.targets, s.crashed, s.leg, s.legs,
-               s.occ, s.robot_at, s.human_occ, s.humans, s.seen, s.mover_at, s.work, s.steps, s.collisions,
-               s.deliveries, s.outcome, s.rewards, s.t, hr.raw, hr.st, actions)
-    wait_costs(n_actions, g.wait_cost, actions, s.targets, s.crashed, s.rewards)
+    episode_tick(g, s, actions, hr)
     observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
     result = STEPPED
     if s.t[0] >= g.max_steps:
@@ -1389,6 +1391,34 @@ def warm_up(notify: Callable[[str], None] | None = None, dtype: str = "float64")
     return seconds
 
 
+def pcg64(gen: np.random.Generator) -> np.random.PCG64:
+    """`gen`'s bit generator, which must be PCG64 (the streams the kernels reproduce)."""
+    bg = gen.bit_generator
+    if not isinstance(bg, np.random.PCG64):
+        raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
+    return bg
+
+
+def check_read(st: np.ndarray, size: int) -> None:
+    """Raise if the kernels read past the `size` raw outputs lent to them (position `st[0]`)."""
+    if st[0] > size:
+        raise RuntimeError("rng: the compiled core ran out of reserved random numbers (a bug: please report)")
+
+
+def put_back(bg: np.random.PCG64, st: np.ndarray, size: int) -> None:
+    """After the kernels read `st[0]` of `size` raw outputs drawn from `bg`: rewind `bg` to just after
+    the last one read and restore the 32-bit half they left buffered (`st[1]`, `st[2]`), so its
+    Generator continues exactly as if it had been drawn from directly."""
+    check_read(st, size)
+    ahead = size - int(st[0])
+    if ahead:
+        bg.advance(-ahead)
+    state = bg.state
+    state["has_uint32"] = int(st[1])
+    state["uinteger"] = int(st[2])
+    bg.state = state
+
+
 class RawStream:
     """Lends a PCG64 `Generator`'s raw outputs to the kernels and puts the Generator back in step.
 
@@ -1402,9 +1432,7 @@ class RawStream:
     def __init__(self, gen: np.random.Generator, refill: int = 1 << 16) -> None:
         self.refill = refill
         """Raw outputs drawn at a time (at least): large for long runs, small for a few draws."""
-        bg = gen.bit_generator
-        if not isinstance(bg, np.random.PCG64):
-            raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
+        bg = pcg64(gen)
         self.gen = gen
         self._bg = bg
         state = bg.state
@@ -1421,19 +1449,11 @@ class RawStream:
         return self.rng
 
     def check(self) -> None:
-        if self.rng.st[0] > self.rng.raw.size:
-            raise RuntimeError("rng: the compiled core ran out of reserved random numbers (a bug: please report)")
+        check_read(self.rng.st, self.rng.raw.size)
 
     def sync(self) -> None:
         r = self.rng
-        self.check()
-        ahead = r.raw.size - int(r.st[0])
-        if ahead:
-            self._bg.advance(-ahead)
-        state = self._bg.state
-        state["has_uint32"] = int(r.st[1])
-        state["uinteger"] = int(r.st[2])
-        self._bg.state = state
+        put_back(self._bg, r.st, r.raw.size)
         r.st[0] = 0
         self.rng = Rng(np.zeros(0, np.uint64), r.st, r.block)
 

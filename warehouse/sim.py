@@ -281,10 +281,8 @@ class WarehouseSim:
                            out=self._human_raw.reshape(1, -1))
         self._human_rng.st[:] = _FRESH_ST
         # The reset's draws: a block of the generator's raw outputs, then the generator put back just
-        # after the ones read, with the 32-bit half the kernel left (as `core.RawStream` does).
-        bg = self.rng.bit_generator
-        if not isinstance(bg, np.random.PCG64):
-            raise TypeError(f"rng: the compiled core reproduces PCG64 streams only, got {type(bg).__name__}")
+        # after the ones read (`core.put_back`, as `core.RawStream` does, without its object per reset).
+        bg = core.pcg64(self.rng)
         before = bg.state
         count = core.reset_reserve(self.n_robots)
         r = self._reset_rng
@@ -294,14 +292,7 @@ class WarehouseSim:
         if self._reset is None:  # the argument types never change: look the compiled code up once
             self._reset = core.compiled(core.reset, args)
         self._reset(*args)
-        used = int(r.st[0])
-        if used > count:
-            raise RuntimeError("rng: the compiled core ran out of reserved random numbers (a bug: please report)")
-        if used < count:
-            bg.advance(used - count)
-        after = bg.state
-        after["has_uint32"], after["uinteger"] = int(r.st[1]), int(r.st[2])
-        bg.state = after
+        core.put_back(bg, r.st, count)
 
     # ----------------------------------------------------------------- views of the arrays
     # The episode's own arrays (writing to them changes the episode, as the tests' set-ups do).
