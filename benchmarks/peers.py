@@ -169,6 +169,17 @@ def merge_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return merged
 
 
+def _print_rows(who: str, rows: list[dict[str, Any]]) -> None:
+    """One table line per environment kind (core `WarehouseSim`, `ParallelEnv`) of `rows` (`run_ours`)."""
+    for row in rows:
+        for kind in ("core", "env"):
+            if kind in row:
+                r = row[kind]
+                label = f"{who} {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
+                print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
+                      f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000)
@@ -196,23 +207,11 @@ def main(argv: list[str] | None = None) -> None:
         label = f"{p['peer']} {p['version']} {p['name'].removeprefix('pogema-')}"
         print(f"{label:<34} {p['grid']:>6} {p['agents']:>6} {p['episodes']:>8,} {p['agent_steps']:>11,} "
               f"{p['agent_steps_per_s']:>13,.0f} {p['steps'] / p['seconds']:>9,.0f}")
-    for row in ours["rows"]:
-        for kind in ("core", "env"):
-            if kind in row:
-                r = row[kind]
-                label = f"ours {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
-                print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
-                      f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+    _print_rows("ours", ours["rows"])
     if ours["env_skipped"]:
         print(f"our ParallelEnv skipped: {ours['env_skipped']}")
     base_rows = {row["name"]: row for row in base["rows"]} if base else {}
-    for row in base["rows"] if base else []:
-        for kind in ("core", "env"):
-            if kind in row:
-                r = row[kind]
-                label = f"baseline {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
-                print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
-                      f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+    _print_rows("baseline", base["rows"] if base else [])
 
     print("\nratios, ours / peer (agent-steps/s)")
     pogema = {(p["grid"], p["agents"]): p for p in peers if p["peer"] == "pogema"}
