@@ -276,17 +276,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--loop-break: must be >= 0, got {loop_break}")
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
                   starts=starts, max_steps=args.max_steps, loop_break=loop_break)
-    data = ev.as_dict()
+    return _print_evaluation(args, ev.as_dict(), start, policy,
+                             f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
+                             f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
+                             f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
+                             f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
+                             f"{ev.loops_broken}")
+
+
+def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: float, policy: Any, line: str) -> int:
+    """`warehouse evaluate`'s output: `data` with the seconds since `start`, the policy file and its
+    strategy, as JSON with ``--json``, else the one `line`."""
     data["seconds"] = round(time.perf_counter() - start, 3)
-    data["policy"] = str(args.policy)
-    data["strategy"] = policy.metadata["strategy"]
-    if args.json:
-        print(json.dumps(data, indent=2))
-    else:
-        print(f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
-              f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
-              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} starts, "
-              f"max steps {ev.max_steps} ({ev.max_steps_source}), loops broken {ev.loops_broken}")
+    data["policy"] = None if args.policy is None else str(args.policy)
+    data["strategy"] = None if policy is None else policy.metadata["strategy"]
+    print(json.dumps(data, indent=2) if args.json else line)
     return 0
 
 
@@ -329,19 +333,12 @@ def _evaluate_lifelong(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    data = res.as_dict()
-    data["seconds"] = round(time.perf_counter() - start, 3)
-    data["policy"] = None if args.policy is None else str(args.policy)
-    data["strategy"] = None if policy is None else policy.metadata["strategy"]
-    if args.json:
-        print(json.dumps(data, indent=2))
-    else:
-        print(f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner {planner}: "
-              f"{res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} deliveries, "
-              f"{res.completed} tasks completed, {res.requeued} re-queued, {res.failed} failed), "
-              f"collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
-              f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
-    return 0
+    return _print_evaluation(args, res.as_dict(), start, policy,
+                             f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner "
+                             f"{planner}: {res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} "
+                             f"deliveries, {res.completed} tasks completed, {res.requeued} re-queued, {res.failed} "
+                             f"failed), collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
+                             f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
 
 
 # ----------------------------------------------------------------------- experiment
