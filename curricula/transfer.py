@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-N_MOVES = 4
+from warehouse.core import N_MOVES
 
 
 def widen(table: np.ndarray, n_actions: int) -> np.ndarray:
