@@ -198,14 +198,14 @@ def _store_in_one_statement(
     with _psycopg(db, pg) as conn, conn.cursor() as cur:  # autocommit: the statement is its own transaction
         cur.execute(_STORE_BATCH, params, prepare=pg is not None)
         ids: dict[int, int] = {ord_: task_id for ord_, task_id in cur.fetchall()}
-    results: list[tuple[TaskOut, bool] | None] = []
-    for i, body in enumerate(bodies, start=1):
-        task_id = ids.get(i)
-        if task_id is None:
-            results.append(None)
-            continue
-        results.append((_queued_task(task_id, body, settings, now), True))
-    return results
+    return _batch_results(bodies, [ids.get(i) for i in range(1, len(bodies) + 1)], settings, now)
+
+
+def _batch_results(bodies: list[TaskCreate], ids: list[int | None], settings: Settings, now: datetime,
+                   ) -> list[tuple[TaskOut, bool] | None]:
+    """A batch statement's answers: each body's stored task (created), or None where `ids` has none."""
+    return [None if task_id is None else (_queued_task(task_id, body, settings, now), True)
+            for body, task_id in zip(bodies, ids, strict=True)]
 
 
 # SQLite: a batch without Idempotency-Keys in three statements, whatever its size, inside the transaction
@@ -237,13 +237,8 @@ def _store_batch_sqlite(conn: Connection, bodies: list[TaskCreate], settings: Se
                                                     "now": now}))
     if stored:
         conn.execute(_QUEUED_EVENTS_SQLITE, {"base": base, "queued": QUEUED, "now": now})
-    results: list[tuple[TaskOut, bool] | None] = []
-    for i, body in enumerate(bodies, start=1):
-        if base + i not in stored:
-            results.append(None)
-            continue
-        results.append((_queued_task(base + i, body, settings, now), True))
-    return results
+    ids = [base + i if base + i in stored else None for i in range(1, len(bodies) + 1)]
+    return _batch_results(bodies, ids, settings, now)
 
 
 def _store(conn: Connection, body: TaskCreate, key: str | None, settings: Settings, now: datetime) -> tuple[TaskOut, bool] | None:
