@@ -236,8 +236,7 @@ class FleetSim:
             "pos": np.zeros(n, np.int64), "active": np.ones(n, np.bool_), "actions": np.zeros(n, np.int64),
             "targets": np.zeros(n, np.int64), "crashed": np.zeros(n, np.int64), "occ": np.zeros(cells, np.int64),
             "robot_at": np.zeros(cells, np.int64), "human_occ": np.zeros(cells, np.int64),
-            "humans": np.zeros(len(self.humans), np.int64), "hraw": np.zeros(1, np.uint64),
-            "hst": np.zeros(5, np.int64)}
+            "hraw": np.zeros(1, np.uint64), "hst": np.zeros(5, np.int64)}
         self._move_kernel: Any = None
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
@@ -569,10 +568,7 @@ class FleetSim:
         w = self._world
         w["pos"][:] = [r.cell for r in self.robots]
         w["actions"][:] = actions
-        if len(self.humans) != w["humans"].size:
-            w["humans"] = np.zeros(len(self.humans), np.int64)
-            self._move_kernel = None
-        w["humans"][:] = self.humans
+        w["humans"] = np.array(self.humans, np.int64)  # the compiled code depends on the arrays' types, not sizes
         stream = core.RawStream(self.rng, refill=2 * len(self.humans) + 1) if self.humans else None
         if stream is not None:
             r = stream.reserve(2 * len(self.humans) + 1)
