@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/env_throughput.py [--steps 20000] [--reps 3] [--seed 0] [--json]
     .venv/bin/python benchmarks/env_throughput.py --policy masked-random
+    .venv/bin/python benchmarks/env_throughput.py --flat       # also the flat-observation env, infos off
     .venv/bin/python benchmarks/env_throughput.py --profile 64x64-256   # cProfile of the core loop
 
 Stage 4, resets included in the clock. An agent-step is one step of one robot
@@ -130,11 +131,17 @@ def run_core(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tu
     return agent_steps, episodes, time.perf_counter() - t0
 
 
-def run_env(config: WarehouseConfig, actions: list[list[int]], seed: int) -> tuple[int, int, float]:
-    """(agent-steps, episodes, seconds) of stepping the PettingZoo `ParallelEnv`."""
+FLAT = {"observation": "flat", "infos": False}
+"""The ``env_flat`` rows' env: flat observations, no info entries beyond the action mask (what a
+deep-RL pipeline asks for)."""
+
+
+def run_env(config: WarehouseConfig, actions: list[list[int]], seed: int,
+            env_kwargs: dict[str, Any] | None = None) -> tuple[int, int, float]:
+    """(agent-steps, episodes, seconds) of stepping the PettingZoo `ParallelEnv` (made with `env_kwargs`)."""
     from warehouse.env import parallel_env
 
-    env = parallel_env(config=config)
+    env = parallel_env(config=config, **(env_kwargs or {}))
     index = env.agent_index
     agent_steps = 0
     episodes = 1
@@ -175,26 +182,30 @@ def run_core_masked(config: WarehouseConfig, draws: list[list[float]], seed: int
     return agent_steps, episodes, time.perf_counter() - t0
 
 
-def run_env_masked(config: WarehouseConfig, draws: list[list[float]], seed: int) -> tuple[int, int, float]:
-    """`run_env` with the masked-random policy, reading each robot's ``obs["action_mask"]``."""
+def run_env_masked(config: WarehouseConfig, draws: list[list[float]], seed: int,
+                   env_kwargs: dict[str, Any] | None = None) -> tuple[int, int, float]:
+    """`run_env` with the masked-random policy, reading each robot's action mask (``obs["action_mask"]``,
+    or ``infos[agent]["action_mask"]`` with flat observations)."""
     from warehouse.env import parallel_env
 
-    env = parallel_env(config=config)
+    env = parallel_env(config=config, **(env_kwargs or {}))
+    flat = env.observation == "flat"
     index = env.agent_index
     agent_steps = 0
     episodes = 1
     t0 = time.perf_counter()
-    obs, _ = env.reset(seed=seed)
+    obs, infos = env.reset(seed=seed)
     for u in draws:
         agents = env.agents
         agent_steps += len(agents)
         actions = {}
         for a in agents:
-            allowed = ALLOWED_BY_BYTES[obs[a]["action_mask"].tobytes()]
+            mask = infos[a]["action_mask"] if flat else obs[a]["action_mask"]
+            allowed = ALLOWED_BY_BYTES[mask.tobytes()]
             actions[a] = allowed[int(u[index[a]] * len(allowed))]
-        obs, _, _, _, _ = env.step(actions)
+        obs, _, _, _, infos = env.step(actions)
         if not env.agents:
-            obs, _ = env.reset()
+            obs, infos = env.reset()
             episodes += 1
     return agent_steps, episodes, time.perf_counter() - t0
 
@@ -219,7 +230,8 @@ def env_available() -> str | None:
     return None
 
 
-def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool, policy: str = "random") -> dict[str, Any]:
+def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool, policy: str = "random",
+            flat: bool = False) -> dict[str, Any]:
     config = setup.build()
     actions = draws_for(policy, config.n_robots, steps, seed)
     row: dict[str, Any] = {
@@ -231,13 +243,17 @@ def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool, poli
         "policy": policy,
     }
     core_runner, env_runner = RUNNERS[policy]
-    runners = [("core", core_runner)] + ([("env", env_runner)] if with_env else [])
-    results_by_label: dict[str, list[tuple[int, int, float]]] = {label: [] for label, _ in runners}
+    runners: list[tuple[str, Callable[..., tuple[int, int, float]], dict[str, Any]]] = [("core", core_runner, {})]
+    if with_env:
+        runners.append(("env", env_runner, {}))
+        if flat:
+            runners.append(("env_flat", env_runner, {"env_kwargs": FLAT}))
+    results_by_label: dict[str, list[tuple[int, int, float]]] = {label: [] for label, _, _ in runners}
     # Core and env runs alternate, so that a busy spell on a shared machine hits both alike.
     for _ in range(reps):
-        for label, runner in runners:
-            results_by_label[label].append(runner(config, actions, seed))
-    for label, _ in runners:
+        for label, runner, kwargs in runners:
+            results_by_label[label].append(runner(config, actions, seed, **kwargs))
+    for label, _, _ in runners:
         results = results_by_label[label]
         agent_steps, episodes, _ = results[0]
         seconds = statistics.median(r[2] for r in results)
@@ -267,6 +283,9 @@ def print_table(rows: list[dict[str, Any]], env_skipped: str | None) -> None:
         print(f"{row['name']:<10} {row['grid']:>6} {row['robots']:>6} {row['humans']:>6} {core['episodes']:>8,} "
               f"{core['agent_steps']:>11,} {core['live_per_tick']:>9.1f} {core['agent_steps_per_s']:>11,.0f} "
               f"{env_rate} {overhead}")
+        if "env_flat" in row:
+            print(f"  {'':<8} ParallelEnv(observation='flat', infos=False): "
+                  f"{row['env_flat']['agent_steps_per_s']:,.0f} agent-steps/s")
         if env and not row["same_episodes"]:
             print(f"  note: core and env played different episodes ({core['agent_steps']} vs {env['agent_steps']} agent-steps)")
     if env_skipped:
@@ -298,6 +317,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--policy", choices=tuple(RUNNERS), default="random",
                     help="random: uniform actions (default); masked-random: uniform among the action mask's moves")
     ap.add_argument("--only", nargs="*", default=None, help="configuration names to run (default: all)")
+    ap.add_argument("--flat", action="store_true",
+                    help="also time the env with observation='flat', infos=False (rows 'env_flat')")
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
     ap.add_argument("--profile", metavar="CONFIG", help="cProfile the core (and env) loop of one configuration")
     ap.add_argument("--top", type=int, default=25, help="functions shown by --profile")
@@ -308,7 +329,8 @@ def main(argv: list[str] | None = None) -> None:
         return
     chosen = [by_name[n] for n in args.only] if args.only else list(SETUPS)
     skipped = env_available()
-    rows = [measure(s, args.steps, args.reps, args.seed, with_env=skipped is None, policy=args.policy) for s in chosen]
+    rows = [measure(s, args.steps, args.reps, args.seed, with_env=skipped is None, policy=args.policy, flat=args.flat)
+            for s in chosen]
     if args.json:
         print(json.dumps({"python": platform.python_version(), "policy": args.policy, "env_skipped": skipped,
                           "rows": rows}))

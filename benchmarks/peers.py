@@ -45,6 +45,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import venv
@@ -147,20 +148,27 @@ def run_peer(name: str, script: str, steps: int, reps: int, seed: int) -> list[d
     return rows
 
 
-def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT) -> dict[str, Any]:
-    """`env_throughput.py --json` of the checkout at `root` (its script imports that checkout's code)."""
-    out = subprocess.run([sys.executable, str(root / "benchmarks" / "env_throughput.py"), "--json",
-                          "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)],
-                         check=True, capture_output=True, text=True, cwd=root)
+def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT, flat: bool = False) -> dict[str, Any]:
+    """`env_throughput.py --json` of the checkout at `root` (its script imports that checkout's code);
+    with `flat`, also its flat-observation env (``--flat``: rows ``env_flat``)."""
+    cmd = [sys.executable, str(root / "benchmarks" / "env_throughput.py"), "--json",
+           "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)]
+    out = subprocess.run(cmd + (["--flat"] if flat else []), check=True, capture_output=True, text=True, cwd=root)
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
+
+
+KINDS = ("core", "env", "env_flat")
+"""`env_throughput.py`'s row kinds: the bare `WarehouseSim`, the default `ParallelEnv`, and the
+`ParallelEnv` with flat observations and infos off."""
+KIND_LABELS = {"core": "WarehouseSim", "env": "ParallelEnv", "env_flat": "ParallelEnv flat"}
 
 
 def merge_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """One `run_ours` result from several single runs: per row and kind, the run of median speed."""
     merged = runs[0]
     for k, row in enumerate(merged["rows"]):
-        for kind in ("core", "env"):
+        for kind in KINDS:
             if kind in row:
                 picks = sorted((r["rows"][k][kind] for r in runs), key=lambda m: m["agent_steps_per_s"])
                 row[kind] = picks[len(picks) // 2]
@@ -172,36 +180,56 @@ def merge_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
 def _print_rows(who: str, rows: list[dict[str, Any]]) -> None:
     """One table line per environment kind (core `WarehouseSim`, `ParallelEnv`) of `rows` (`run_ours`)."""
     for row in rows:
-        for kind in ("core", "env"):
+        for kind in KINDS:
             if kind in row:
                 r = row[kind]
-                label = f"{who} {'WarehouseSim' if kind == 'core' else 'ParallelEnv'} {row['name']}"
+                label = f"{who} {KIND_LABELS[kind]} {row['name']}"
                 print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
                       f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+
+
+def merge_peer(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One `run_peer` result from several single runs: per row, the run of median speed."""
+    return [sorted(rows, key=lambda r: r["agent_steps_per_s"])[len(rows) // 2] for rows in zip(*runs, strict=True)]
+
+
+def pogema_ratios(ours_runs: list[dict[str, Any]], pogema_runs: list[list[dict[str, Any]]],
+                  name: str, kind: str) -> list[float]:
+    """Per round, our `kind` row `name` over POGEMA's row of the same grid and agent count (that round's)."""
+    ratios = []
+    for ours, peer in zip(ours_runs, pogema_runs, strict=True):
+        row = next(r for r in ours["rows"] if r["name"] == name)
+        match = [p for p in peer if (p["grid"], p["agents"]) == (row["grid"], row["robots"])]
+        if match and kind in row:
+            ratios.append(row[kind]["agent_steps_per_s"] / match[0]["agent_steps_per_s"])
+    return ratios
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=5, help="rounds: one POGEMA run, then one of ours, in turn")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-flat", action="store_true", help="skip the flat-observation ParallelEnv rows")
     ap.add_argument("--baseline", type=Path, metavar="DIR",
                     help="another checkout whose ParallelEnv is measured after ours and compared to it")
     args = ap.parse_args(argv)
     CACHE.mkdir(parents=True, exist_ok=True)
-    peers = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
-    peers += run_peer("pogema", POGEMA_SCRIPT, args.steps, args.reps, args.seed)
-    if args.baseline:
-        # One run each in turn, so that a busy spell on the shared machine hits both alike.
-        ours_runs, base_runs = [], []
-        for _ in range(args.reps):
-            ours_runs.append(run_ours(args.steps, 1, args.seed))
+    rware = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
+    # Rounds of POGEMA, ours (and the baseline) in turn, one run each, so that a busy spell on the
+    # shared machine hits all alike; the ratios are taken round by round.
+    pogema_runs, ours_runs, base_runs = [], [], []
+    for _ in range(args.reps):
+        pogema_runs.append(run_peer("pogema", POGEMA_SCRIPT, args.steps, 1, args.seed))
+        ours_runs.append(run_ours(args.steps, 1, args.seed, flat=not args.no_flat))
+        if args.baseline:
             base_runs.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve()))
-        ours, base = merge_runs(ours_runs), merge_runs(base_runs)
-    else:
-        ours, base = run_ours(args.steps, args.reps, args.seed), None
+    peers = rware + merge_peer(pogema_runs)
+    ours = merge_runs(ours_runs)
+    base = merge_runs(base_runs) if base_runs else None
 
-    print(f"{args.steps:,} random-action steps per run, median of {args.reps}, resets included")
+    print(f"{args.steps:,} random-action steps per run; {args.reps} rounds of POGEMA, ours"
+          f"{', baseline' if base else ''} in turn; the median run of each; resets included")
     print(f"{'environment':<34} {'grid':>6} {'agents':>6} {'episodes':>8} {'agent-steps':>11} {'agent-steps/s':>13} {'ticks/s':>9}")
     for p in peers:
         label = f"{p['peer']} {p['version']} {p['name'].removeprefix('pogema-')}"
@@ -213,29 +241,32 @@ def main(argv: list[str] | None = None) -> None:
     base_rows = {row["name"]: row for row in base["rows"]} if base else {}
     _print_rows("baseline", base["rows"] if base else [])
 
-    print("\nratios, ours / peer (agent-steps/s)")
-    pogema = {(p["grid"], p["agents"]): p for p in peers if p["peer"] == "pogema"}
-    rware = [p for p in peers if p["peer"] == "rware"]
+    print("\nratios, ours / peer (agent-steps/s); against POGEMA: the median of the rounds' ratios, each "
+          "round's in brackets")
+    rware_rows = [p for p in peers if p["peer"] == "rware"]
     for row in ours["rows"]:
-        kind = "env" if "env" in row else "core"
-        mine = row[kind]["agent_steps_per_s"]
-        what = "ParallelEnv" if kind == "env" else "WarehouseSim (env skipped)"
-        peer = pogema.get((row["grid"], row["robots"]))
-        if peer:
-            ratio = mine / peer["agent_steps_per_s"]
-            # The compiled core's targets: 6x POGEMA at 3 agents, 4x at 32 and 256 (the first was 1x).
-            goal = 6.0 if row["robots"] <= 3 else 4.0
-            verdict = "meets" if ratio >= goal else f"misses by {100 * (1 - ratio / goal):.0f}%"
-            print(f"  {what} {row['name']:<10} vs POGEMA {peer['grid']} {peer['agents']:>3} agents: "
-                  f"{ratio:6.2f}x  (target >= {goal:g}x: {verdict})")
-        for p in rware:
-            ratio = mine / p["agent_steps_per_s"]
-            verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
-            print(f"  {what} {row['name']:<10} vs {p['name']:<20}: {ratio:6.2f}x  (target >= 10x: {verdict})")
+        for kind in ("env", "env_flat") if "env" in row else ("core",):
+            if kind not in row:
+                continue
+            mine = row[kind]["agent_steps_per_s"]
+            what = KIND_LABELS[kind] if "env" in row else "WarehouseSim (env skipped)"
+            ratios = pogema_ratios(ours_runs, pogema_runs, row["name"], kind)
+            if ratios:
+                ratio = statistics.median(ratios)
+                # The compiled core's targets: 6x POGEMA at 3 agents, 4x at 32 and 256 (the first was 1x).
+                goal = 6.0 if row["robots"] <= 3 else 4.0
+                verdict = "meets" if ratio >= goal else f"misses by {100 * (1 - ratio / goal):.0f}%"
+                each = ", ".join(f"{r:.2f}" for r in ratios)
+                print(f"  {what:<16} {row['name']:<10} vs POGEMA: {ratio:6.2f}x [{each}]  "
+                      f"(target >= {goal:g}x: {verdict})")
+            for p in rware_rows:
+                ratio = mine / p["agent_steps_per_s"]
+                verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
+                print(f"  {what:<16} {row['name']:<10} vs {p['name']:<20}: {ratio:6.2f}x  (target >= 10x: {verdict})")
         old = base_rows.get(row["name"])
-        if old and "env" in old and kind == "env":
-            print(f"  ParallelEnv {row['name']:<10} vs baseline {args.baseline}: "
-                  f"{mine / old['env']['agent_steps_per_s']:6.2f}x")
+        if old and "env" in old and "env" in row:
+            print(f"  ParallelEnv      {row['name']:<10} vs baseline {args.baseline}: "
+                  f"{row['env']['agent_steps_per_s'] / old['env']['agent_steps_per_s']:6.2f}x")
         if "adapter_overhead" in row:
             ov = row["adapter_overhead"]
             verdict = "meets" if ov < 0.15 else "misses"

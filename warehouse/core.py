@@ -850,6 +850,33 @@ def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, wi
 
     Returns the `STEPPED` … `HUMANS_RAN_OUT` bits, or ``-k - 1`` (and changes nothing) when
     ``moves[k]`` is not an action."""
+    return step_rows(g, s, actions, hr, width, with_occ, which, count, moves, ints, rewards, gone, masks, views)
+
+
+@hot
+def step_observe_flat(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_occ: bool,
+                      which: np.ndarray, count: np.ndarray, moves: np.ndarray, ints: np.ndarray, rewards: np.ndarray,
+                      gone: np.ndarray, masks: np.ndarray, views: np.ndarray, cell_positions: np.ndarray,
+                      dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> int:
+    """`step_observe`, then the same robots' flat observations in ``out[k]`` (`flat_observe`; the
+    time field is the ticks after the step over the step limit): the PettingZoo env's tick with
+    ``observation="flat"`` in one call (entry point)."""
+    n = count[0]
+    result = step_rows(g, s, actions, hr, width, with_occ, which, count, moves, ints, rewards, gone, masks, views)
+    if result >= 0:
+        time = s.t[0] / g.max_steps
+        for k in range(n):
+            cell = ints[k, OBS_ROW] * width + ints[k, OBS_COL]
+            flat_row(out, k, views, masks, ints[k, OBS_BITS], cell, ints[k, OBS_DEST], ints[k, OBS_LEG], time,
+                     cell_positions, dest_positions, at)
+    return result
+
+
+@inlined
+def step_rows(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_occ: bool, which: np.ndarray,
+              count: np.ndarray, moves: np.ndarray, ints: np.ndarray, rewards: np.ndarray, gone: np.ndarray,
+              masks: np.ndarray, views: np.ndarray) -> int:
+    """The body of `step_observe`."""
     n = count[0]
     n_actions = g.nbrs.shape[1]
     for k in range(n):
@@ -877,6 +904,63 @@ def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, wi
         result |= SOMEONE_LEFT
         count[0] = n - left
     return result
+
+
+FLAT_MASK, FLAT_CONTESTED, FLAT_POSITION, FLAT_OFFSET, FLAT_DESTINATION, FLAT_LEG, FLAT_TIME = range(7)
+"""Entries of the `flat_observe` / `flat_arrays` ``at`` array: the first element of each field after
+the local view (`warehouse.observation.FlatLayout.start`)."""
+
+
+@inlined
+def flat_row(out: np.ndarray, k: int, views: np.ndarray, masks: np.ndarray, bits: int, cell: int, dest: int,
+             leg: int, time: float, cell_positions: np.ndarray, dest_positions: np.ndarray,
+             at: np.ndarray) -> None:
+    """Row k of a flat observation block (`warehouse.observation`'s layout) from robot k's view,
+    mask, contested bits, flat cell, destination index, leg and time."""
+    for j in range(out.shape[1]):
+        out[k, j] = 0.0
+    v = 0
+    for c in range(views.shape[1]):
+        for r in range(views.shape[2]):
+            for q in range(views.shape[3]):
+                out[k, v] = views[k, c, r, q]
+                v += 1
+    m = at[FLAT_MASK]
+    for a in range(masks.shape[1]):
+        out[k, m + a] = masks[k, a]
+    b = at[FLAT_CONTESTED]
+    for d in range(4):
+        out[k, b + d] = (bits >> d) & 1
+    p, o = at[FLAT_POSITION], at[FLAT_OFFSET]
+    row, col = cell_positions[cell, 0], cell_positions[cell, 1]
+    out[k, p] = row
+    out[k, p + 1] = col
+    out[k, o] = dest_positions[dest, 0] - row  # float32 minus float32, as numpy computes it
+    out[k, o + 1] = dest_positions[dest, 1] - col
+    out[k, at[FLAT_DESTINATION] + dest] = 1.0
+    out[k, at[FLAT_LEG] + leg] = 1.0
+    out[k, at[FLAT_TIME]] = time
+
+
+@hot
+def flat_observe(ints: np.ndarray, n: int, width: int, views: np.ndarray, masks: np.ndarray, time: float,
+                 cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
+    """Rows 0 … n-1 of a flat observation block from `observe_robots`' rows ``ints`` and blocks
+    (the PettingZoo env's ``observation="flat"``, entry point)."""
+    for k in range(n):
+        cell = ints[k, OBS_ROW] * width + ints[k, OBS_COL]
+        flat_row(out, k, views, masks, ints[k, OBS_BITS], cell, ints[k, OBS_DEST], ints[k, OBS_LEG], time,
+                 cell_positions, dest_positions, at)
+
+
+@hot
+def flat_arrays(views: np.ndarray, masks: np.ndarray, bits: np.ndarray, cells: np.ndarray, dests: np.ndarray,
+                legs: np.ndarray, times: np.ndarray, cell_positions: np.ndarray, dest_positions: np.ndarray,
+                at: np.ndarray, out: np.ndarray) -> None:
+    """`flat_observe` from one array per field (`warehouse.observation.flatten`, entry point)."""
+    for k in range(out.shape[0]):
+        flat_row(out, k, views, masks, bits[k], cells[k], dests[k], legs[k], times[k], cell_positions,
+                 dest_positions, at)
 
 
 # --------------------------------------------------------------------------- learning

@@ -19,7 +19,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding
-from warehouse.observation import FlatLayout, flat_layout, flatten
+from warehouse.observation import FlatLayout, flat_layout
 from warehouse.render import frame_ansi, frame_rgb
 from warehouse.sim import (
     N_ACTIONS,
@@ -240,9 +240,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._view_shapes = [(m, N_VIEW_CHANNELS, k, k) for m in range(n + 1)]
         self._n_actions = self.config.n_actions
         self._mask_shapes = [(m, self._n_actions) for m in range(n + 1)]
-        self._compile()
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius, self._n_actions)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
+        self._flat = observation == "flat"
+        self._flat_shapes = [(m, self.flat_layout.size) for m in range(n + 1)]
+        self._compile()
 
     def _compile(self) -> None:
         """Look up the compiled kernels for this env's arrays, and make the views of its buffers
@@ -261,10 +263,22 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         masks = np.zeros(self._mask_shapes[n], np.int8)
         self._observe = core.compiled(core.observe_robots, (*self._observe_head, masks, views))
         self._step_observe = core.compiled(core.step_observe, (*sim._step_args, *self._step_tail, masks, views))
+        spec = self.flat_layout
+        self._width = sim.layout.width
+        self._flat_size = spec.size
+        self._flat_tail = (spec.cell_positions, spec.dest_positions, spec.at)
+        flat = np.zeros((n, spec.size), np.float32)
+        self._flat_fill = core.compiled(core.flat_observe, (
+            self._obs_ints, n, self._width, views, masks, 0.0, *self._flat_tail, flat))
+        self._step_observe_flat = core.compiled(core.step_observe_flat, (
+            *sim._step_args, *self._step_tail, masks, views, *self._flat_tail, flat))
+        self._scratch_views = views
+        """The views of ``observation="flat"``'s steps: written by the kernel, read only by it."""
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_observe", "_step_observe", "_moves", "_cuts", "_observe_head", "_step_tail"):
+        for name in ("_observe", "_step_observe", "_flat_fill", "_step_observe_flat", "_moves", "_cuts",
+                     "_observe_head", "_step_tail"):
             state.pop(name, None)
         return state
 
@@ -324,11 +338,10 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         masks = np.empty(self._mask_shapes[n], np.int8)
         self._observe(*self._observe_head, masks, views)
         rows = self._cuts[n][0].tolist()
-        observations = _observations(agents, rows, views, masks)
         infos = self._infos(agents, rows, False)
         if self.observation == "flat":
-            observations = self._flatten(agents, views, masks, infos)
-        return observations, infos
+            return self._flatten(agents, views, masks, infos), infos
+        return _observations(agents, rows, views, masks), infos
 
     def step(self, actions: dict[str, Any]) -> Report:
         agents = self.agents
@@ -343,28 +356,42 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             self._move_bytes[:n] = [actions[agent] for agent in agents]
         except (KeyError, TypeError, ValueError):  # a missing agent, a float, a negative number ...
             self._move_bytes[:n] = [_checked_action(actions, agent, self._n_actions) for agent in agents]
-        views = np.empty(self._view_shapes[n], np.int8)
         masks = np.empty(self._mask_shapes[n], np.int8)
-        result = self._step_observe(*self.sim._step_args, *self._step_tail, masks, views)
+        if self._flat:  # step, observe and flatten in one call; the views stay in a scratch block
+            flat = np.empty(self._flat_shapes[n], np.float32)
+            result = self._step_observe_flat(*self.sim._step_args, *self._step_tail, masks, self._scratch_views,
+                                             *self._flat_tail, flat)
+        else:
+            views = np.empty(self._view_shapes[n], np.int8)
+            result = self._step_observe(*self.sim._step_args, *self._step_tail, masks, views)
         if result < 0:  # nothing stepped
             _checked_action(actions, agents[-result - 1], self._n_actions)  # raises: not an action
             raise AssertionError("step: the kernel rejected a valid action")  # pragma: no cover
         if result & core.HUMANS_RAN_OUT:
             raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
         ints, rewards, gone = self._cuts[n]
-        rows = ints.tolist()
         left = gone.tolist()
         out_of_time = bool(result & core.OUT_OF_TIME)
-        observations = _observations(agents, rows, views, masks)
-        infos = self._infos(agents, rows, out_of_time)
+        observations: dict[str, Observation]
+        infos: dict[str, dict[str, Any]]
+        if self._flat:
+            if self.infos:
+                infos = self._infos(agents, ints.tolist(), out_of_time)
+                for agent, mask in zip(agents, masks, strict=True):
+                    infos[agent]["action_mask"] = mask
+            else:
+                infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, masks, strict=True)}
+            observations = dict(zip(agents, flat, strict=True))
+        else:
+            rows = ints.tolist()
+            infos = self._infos(agents, rows, out_of_time)
+            observations = _observations(agents, rows, views, masks)
         if out_of_time:  # every robot still on the floor
             truncations = {agent: not out for agent, out in zip(agents, left, strict=True)}
         else:
             truncations = dict.fromkeys(agents, False)
-        report = (observations, dict(zip(agents, rewards.tolist(), strict=True)),
-                  dict(zip(agents, left, strict=True)), truncations, infos)
-        if self.observation == "flat":
-            report = (self._flatten(agents, views, masks, infos), *report[1:])
+        report: Report = (observations, dict(zip(agents, rewards.tolist(), strict=True)),
+                          dict(zip(agents, left, strict=True)), truncations, infos)
         if out_of_time:
             self.agents = []
         elif result & core.SOMEONE_LEFT:
@@ -394,24 +421,13 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self, agents: list[str], views: NDArray[np.int8], masks: NDArray[np.int8],
         infos: dict[str, dict[str, Any]],
     ) -> dict[str, Observation]:
-        """This tick's views and masks as flat vectors (`warehouse.observation.flatten`); each
-        robot's action mask moves into its info entry as ``"action_mask"``."""
-        if not agents:
-            return {}
-        sim, index = self.sim, self.agent_index
-        robots = [index[agent] for agent in agents]
-        bits = self._obs_ints[: len(robots), core.OBS_BITS].tolist()  # this tick's, from the kernel
-        pos, legs, leg = sim.pos, sim.legs, sim.leg
-        flat = flatten(
-            self.flat_layout,
-            views,
-            masks,
-            bits,
-            [pos[i] for i in robots],
-            [legs[i][leg[i]] for i in robots],
-            [leg[i] for i in robots],
-            sim.t / self.config.max_steps,
-        )
+        """This tick's flat vectors (`warehouse.observation`'s layout), rows of one fresh block filled
+        by one compiled call (`warehouse.core.flat_observe`) from the kernel's integer rows and
+        blocks; each robot's action mask moves into its info entry as ``"action_mask"``."""
+        n = len(agents)
+        flat = np.empty((n, self._flat_size), np.float32)
+        self._flat_fill(self._obs_ints, n, self._width, views, masks, self.sim.t / self.config.max_steps,
+                        *self._flat_tail, flat)
         for agent, mask in zip(agents, masks, strict=True):
             infos[agent]["action_mask"] = mask
         return dict(zip(agents, flat, strict=True))

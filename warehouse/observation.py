@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from warehouse import core
 from warehouse.layout import Layout
 from warehouse.sim import N_ACTIONS
 
@@ -68,6 +69,9 @@ class FlatLayout:
     """Every field in order; together they cover the vector exactly once."""
     start: dict[str, int]
     """First element of every field, by name."""
+    at: NDArray[np.int64]
+    """The first elements of the fields after the local view, in `warehouse.core`'s ``FLAT_*`` order
+    (what the compiled fill, `core.flat_observe` / `core.flat_arrays`, reads)."""
 
     @property
     def size(self) -> int:
@@ -135,6 +139,7 @@ def flat_layout(layout: Layout, view_radius: int = 2, n_actions: int = N_ACTIONS
         dest_positions=_positions(np.array(layout.destinations).reshape(n_dest, 2), layout),
         fields=tuple(fields),
         start={f.name: f.start for f in fields},
+        at=np.array([f.start for f in fields[1:]], dtype=np.int64),
     )
 
 
@@ -145,10 +150,6 @@ def _positions(cells: NDArray[np.int_], layout: Layout) -> NDArray[np.float32]:
     positions = cells.astype(np.float32) / spans
     positions.setflags(write=False)
     return positions
-
-
-# Row b: the four contested bits of b as floats; one gather fills the field.
-_BIT_ROWS = ((np.arange(16)[:, None] >> np.arange(N_ACTIONS)) & 1).astype(np.float32)
 
 
 def flatten(
@@ -170,30 +171,21 @@ def flatten(
     `destinations`: (n,) destination indices; `legs`: (n,) legs 0–2; `time`: ticks elapsed
     over ``max_steps``, a scalar or one per robot. `out`, if given, is filled and returned.
     """
-    view_arr = np.asarray(views)
+    k = 2 * spec.view_radius + 1
+    view_arr = np.ascontiguousarray(views, dtype=np.int8)
     n = view_arr.shape[0]
+    view_arr = view_arr.reshape(n, N_VIEW_CHANNELS, k, k)
     if out is None:
-        out = np.zeros((n, spec.size), dtype=np.float32)
-    else:
-        out.fill(0.0)
-    at = spec.start
-    out[:, : at["action_mask"]] = view_arr.reshape(n, -1)
-    mask = at["action_mask"]
-    mask_arr = np.asarray(masks)
-    out[:, mask : mask + mask_arr.shape[1]] = mask_arr
-    contested_at = at["contested"]
-    out[:, contested_at : contested_at + N_ACTIONS] = _BIT_ROWS[np.asarray(contested, dtype=np.intp)]
-    dest = np.asarray(destinations, dtype=np.intp)
-    here = spec.cell_positions[np.asarray(cells, dtype=np.intp)]
-    position = at["position"]
-    out[:, position : position + 2] = here
-    offset = at["destination_offset"]
-    # Both positions lie in [0, 1], so their difference stays in [-1, 1].
-    out[:, offset : offset + 2] = spec.dest_positions[dest] - here
-    everyone = np.arange(n)
-    out[everyone, at["destination"] + dest] = 1.0
-    out[everyone, at["leg"] + np.asarray(legs, dtype=np.intp)] = 1.0
-    out[:, at["time"]] = time
+        out = np.empty((n, spec.size), dtype=np.float32)
+
+    def ints(values: ArrayLike) -> NDArray[np.int64]:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(values, dtype=np.int64), (n,)))
+
+    core.flat_arrays(
+        view_arr, np.ascontiguousarray(masks, dtype=np.int8), ints(contested), ints(cells), ints(destinations),
+        ints(legs), np.ascontiguousarray(np.broadcast_to(np.asarray(time, dtype=np.float64), (n,))),
+        spec.cell_positions, spec.dest_positions, spec.at, out,
+    )
     return out
 
 

@@ -372,6 +372,21 @@ def test_without_infos_the_rollout_is_the_same_and_infos_are_empty(config: Wareh
         assert all(info for info in a[-1].values())
 
 
+@pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
+def test_flat_without_infos_is_the_flat_rollout_with_only_the_masks_in_infos(config: WarehouseConfig) -> None:
+    # The flat form steps by its own compiled call (step, observe and flatten at once); with infos off
+    # it must still give the flat form's observations, rewards and ends, and each robot's mask.
+    full = rollout(WarehouseEnv(config, observation="flat"), seed=3, action_seed=4, episodes=3)
+    bare = rollout(WarehouseEnv(config, observation="flat", infos=False), seed=3, action_seed=4, episodes=3)
+    assert len(full) == len(bare)
+    for step, (a, b) in enumerate(zip(full, bare, strict=True)):
+        assert data_equivalence(a[:-1], b[:-1], exact=True), f"step {step} differs"
+        assert set(a[-1]) == set(b[-1])
+        for agent, info in b[-1].items():
+            assert set(info) == {"action_mask"} and info["action_mask"].dtype == np.int8
+            np.testing.assert_array_equal(info["action_mask"], a[-1][agent]["action_mask"])
+
+
 TWO_ROBOTS = parse_layout(
     """
     D..G
