@@ -93,8 +93,11 @@ import numpy as np, pogema
 from pogema import GridConfig, pogema_v0
 
 steps, reps, seed = (int(a) for a in sys.argv[1:4])
+only = sys.argv[4].split(",") if len(sys.argv) > 4 else None  # e.g. "21x21-3"
 rows = []
 for size, agents in ((21, 3), (21, 32), (64, 256)):
+    if only and f"{size}x{size}-{agents}" not in only:
+        continue
     cfg = GridConfig(size=size, density=0.2, num_agents=agents, seed=seed, max_episode_steps=200)
     env = pogema_v0(grid_config=cfg)
     acts = np.random.default_rng([2, seed]).integers(0, 5, size=(steps, agents)).tolist()
@@ -137,22 +140,24 @@ def peer_python(name: str) -> Path:
     return python
 
 
-def run_peer(name: str, script: str, steps: int, reps: int, seed: int) -> list[dict[str, Any]]:
+def run_peer(name: str, script: str, steps: int, reps: int, seed: int, only: str | None = None) -> list[dict[str, Any]]:
+    """The peer's measurement rows (POGEMA's: only the configuration `only`, e.g. ``21x21-3``, if given)."""
     python = peer_python(name)
     path = CACHE / f"measure_{name}.py"
     path.write_text(script)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([str(python), str(path), str(steps), str(reps), str(seed)], check=True,
-                         capture_output=True, text=True, cwd=CACHE, env=env)
+    out = subprocess.run([str(python), str(path), str(steps), str(reps), str(seed)] + ([only] if only else []),
+                         check=True, capture_output=True, text=True, cwd=CACHE, env=env)
     rows: list[dict[str, Any]] = json.loads(out.stdout.strip().splitlines()[-1])
     return rows
 
 
-def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT, flat: bool = False) -> dict[str, Any]:
+def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT, flat: bool = False,
+             only: str | None = None) -> dict[str, Any]:
     """`env_throughput.py --json` of the checkout at `root` (its script imports that checkout's code);
-    with `flat`, also its flat-observation env (``--flat``: rows ``env_flat``)."""
+    with `flat`, also its flat-observation env (``--flat``: rows ``env_flat``); `only`: one configuration."""
     cmd = [sys.executable, str(root / "benchmarks" / "env_throughput.py"), "--json",
-           "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)]
+           "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)] + (["--only", only] if only else [])
     out = subprocess.run(cmd + (["--flat"] if flat else []), check=True, capture_output=True, text=True, cwd=root)
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
@@ -188,6 +193,17 @@ def _print_rows(who: str, rows: list[dict[str, Any]]) -> None:
                       f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
 
 
+CONFIGS = ("21x21-3", "21x21-32", "64x64-256")
+"""The configurations measured for POGEMA and for us (`env_throughput.SETUPS`' names)."""
+
+
+def join_rows(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """One `run_ours` result from runs of one configuration each."""
+    joined = dict(results[0])
+    joined["rows"] = [row for r in results for row in r["rows"]]
+    return joined
+
+
 def merge_peer(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """One `run_peer` result from several single runs: per row, the run of median speed."""
     return [sorted(rows, key=lambda r: r["agent_steps_per_s"])[len(rows) // 2] for rows in zip(*runs, strict=True)]
@@ -218,12 +234,21 @@ def main(argv: list[str] | None = None) -> None:
     rware = run_peer("rware", RWARE_SCRIPT, args.steps, args.reps, args.seed)
     # Rounds of POGEMA, ours (and the baseline) in turn, one run each, so that a busy spell on the
     # shared machine hits all alike; the ratios are taken round by round.
+    # Within a round, configuration by configuration, so that POGEMA's run and ours are seconds apart.
     pogema_runs, ours_runs, base_runs = [], [], []
     for _ in range(args.reps):
-        pogema_runs.append(run_peer("pogema", POGEMA_SCRIPT, args.steps, 1, args.seed))
-        ours_runs.append(run_ours(args.steps, 1, args.seed, flat=not args.no_flat))
-        if args.baseline:
-            base_runs.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve()))
+        peer_round: list[dict[str, Any]] = []
+        ours_round: list[dict[str, Any]] = []
+        base_round: list[dict[str, Any]] = []
+        for name in CONFIGS:
+            peer_round += run_peer("pogema", POGEMA_SCRIPT, args.steps, 1, args.seed, only=name)
+            ours_round.append(run_ours(args.steps, 1, args.seed, flat=not args.no_flat, only=name))
+            if args.baseline:
+                base_round.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve(), only=name))
+        pogema_runs.append(peer_round)
+        ours_runs.append(join_rows(ours_round))
+        if base_round:
+            base_runs.append(join_rows(base_round))
     peers = rware + merge_peer(pogema_runs)
     ours = merge_runs(ours_runs)
     base = merge_runs(base_runs) if base_runs else None
