@@ -126,8 +126,66 @@ def big_64() -> tuple[str, Grid]:
     return "; big_64: 64x64, 50 robots, 8 humans, 10 desks (top wall), 20 goals; 1-wide aisles, dead ends", g
 
 
+def rooms_33() -> tuple[str, Grid]:
+    """33x33, four rooms joined by 1-wide doorways; desks on the left and top walls; dead-end pockets."""
+    g = _grid(33, 33)
+    for k in range(33):  # the walls between the rooms: row 16 and column 16, two doorways each
+        if k not in (8, 24):
+            g[16][k] = SHELF
+            g[k][16] = SHELF
+    # In every room two shelf rows with 1-wide aisles; in the top-right and bottom-left room the
+    # aisle between them is closed at one end (a dead-end pocket with a goal at its end).
+    for r0, c0 in ((0, 0), (0, 17), (17, 0), (17, 17)):
+        for dr in (4, 5, 9, 10):
+            for dc in range(3, 13):
+                g[r0 + dr][c0 + dc] = SHELF
+    for r in range(6, 9):
+        g[r][29] = SHELF  # top-right: rows 6-8 closed on the right ...
+    for c in range(20, 29):
+        g[7][c] = SHELF  # ... and split by a shelf row: two 1-wide, 9-deep pockets open on the left
+    for r in range(23, 26):
+        g[r][3] = SHELF  # bottom-left: the same, closed on the left, open on the right
+    for c in range(4, 13):
+        g[24][c] = SHELF
+    _put(g, [(4, 0), (28, 0), (0, 28)], DESK)
+    _put(g, [(3, 1), (5, 1), (27, 1), (29, 1), (1, 28)], ROBOT)
+    _put(g, [(8, 28), (25, 4), (13, 8), (30, 26), (20, 24)], GOAL)
+    _put(g, [(8, 16), (19, 10), (14, 22)], HUMAN)
+    return ("; rooms_33: 33x33, 5 robots, 3 humans, 3 desks (left and top walls), 5 goals; four rooms, "
+            "1-wide doorways, dead-end pockets", g)
+
+
+def fishbone_48() -> tuple[str, Grid]:
+    """48x48, a 2-wide central spine with 1-wide aisles off both sides, half of them dead ends;
+    4 desks on the bottom wall, 16 robots."""
+    n = 48
+    g = _grid(n, n)
+    rows = list(range(2, 41, 3))  # 2-deep shelf rows 2-3, 5-6, ..., 38-39; aisles on rows 4, 7, ..., 40
+    for r0 in rows:
+        for r in (r0, r0 + 1):
+            for c in list(range(2, 22)) + list(range(26, 46)):
+                g[r][c] = SHELF
+    aisles = [r0 + 2 for r0 in rows[:-1]]
+    # Every other aisle is closed at its outer end on both sides: reachable from the spine only.
+    for k, r in enumerate(aisles):
+        if k % 2 == 0:
+            g[r][2] = SHELF
+            g[r][45] = SHELF
+    desk_cols = [6, 18, 29, 41]
+    _put(g, [(47, c) for c in desk_cols], DESK)
+    _put(g, [(r, c) for r in (44, 45, 46) for c in desk_cols] + [(43, c) for c in desk_cols], ROBOT)
+    dead = [r for k, r in enumerate(aisles) if k % 2 == 0]
+    through = [r for k, r in enumerate(aisles) if k % 2 == 1]
+    _put(g, [(dead[1], 3), (dead[3], 44), (dead[4], 10), (dead[5], 36)], GOAL)
+    _put(g, [(through[0], 12), (through[2], 33), (through[4], 5), (through[5], 40)], GOAL)
+    _put(g, [(10, 23), (30, 24), (through[1], 15), (through[3], 30), (42, 10), (42, 38)], HUMAN)
+    return ("; fishbone_48: 48x48, 16 robots, 6 humans, 4 desks (bottom wall), 8 goals; a 2-wide spine, "
+            "1-wide aisles, half of them dead ends", g)
+
+
 BUILDERS: dict[str, Callable[[], tuple[str, Grid]]] = {
     "pockets_21": pockets_21, "aisles_31": aisles_31, "cross_41": cross_41, "big_64": big_64,
+    "rooms_33": rooms_33, "fishbone_48": fishbone_48,
 }
 
 

@@ -18,6 +18,8 @@ HARD = {
     "big_64": (64, 64, 50, 8, 10, 20),
     "movingai_warehouse": (63, 161, 8, 4, 4, 8),
     "movingai_warehouse_100": (63, 161, 100, 4, 10, 20),
+    "rooms_33": (33, 33, 5, 3, 3, 5),
+    "fishbone_48": (48, 48, 16, 6, 4, 8),
 }
 
 
@@ -66,11 +68,20 @@ def _narrow_cells(lay: Layout) -> int:
                or (blocked(lay.neighbours[i][2]) and blocked(lay.neighbours[i][3])))
 
 
-@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64"])
+@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48"])
 def test_hard_layouts_have_dead_ends_and_one_wide_aisles(name):
     lay = _load(name)
     assert _dead_ends(lay) >= 2
     assert _narrow_cells(lay) >= lay.n_cells // 10
+
+
+def test_rooms_are_joined_by_one_wide_doorways_and_have_dead_end_pockets():
+    lay = _load("rooms_33")
+    assert _dead_ends(lay) >= 2
+    doorways = [(16, 8), (16, 24), (8, 16), (24, 16)]
+    assert all(not lay.shelf_mask[lay.index(d)] for d in doorways)
+    assert sum(1 for k in range(33) if not lay.shelf_mask[lay.index((16, k))]) == 2  # the wall's two doorways
+    assert {c for _, c in lay.desks} == {0, 28} and {r for r, _ in lay.desks} == {0, 4, 28}  # left and top walls
 
 
 def test_desks_on_different_walls():
