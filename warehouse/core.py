@@ -796,9 +796,10 @@ def observe_all(nbrs: np.ndarray, static_mask: np.ndarray, dest_cells: np.ndarra
 
 
 OBS_STATE, OBS_BITS, OBS_DEST, OBS_DELIVERIES, OBS_COLLISIONS, OBS_STEPS, OBS_OUTCOME, OBS_LEG, OBS_ROW, \
-    OBS_COL, OBS_ACTIVE = range(11)
-"""Columns of `observe_robots`' integer rows (`OBS_ROW`, `OBS_COL`: the robot's cell)."""
-N_OBS_INTS = 11
+    OBS_COL, OBS_ACTIVE, OBS_CELL = range(12)
+"""Columns of `observe_robots`' integer rows (`OBS_ROW`, `OBS_COL`: the robot's cell; `OBS_CELL`: the
+same cell as a flat index)."""
+N_OBS_INTS = 12
 STEPPED, OUT_OF_TIME, SOMEONE_LEFT, HUMANS_RAN_OUT = 0, 1, 2, 4
 """`step_observe`'s result bits (a negative result: the move of row ``-result - 1`` is no action)."""
 
@@ -826,6 +827,7 @@ def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarra
         ints[k, OBS_ROW] = cell // width
         ints[k, OBS_COL] = cell % width
         ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
+        ints[k, OBS_CELL] = cell
         for a in range(masks.shape[1]):
             masks[k, a] = static_mask[cell, a]
         local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, k)

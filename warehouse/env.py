@@ -172,17 +172,23 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
       False leaves every entry an empty dict (PettingZoo's minimum) and saves
       building them on every step, for learners that never read them.
 
-    Every step hands out fresh arrays: the local views of one tick are views
-    into one new (robots, 4, 2r+1, 2r+1) block, the action masks into one new
-    (robots, 4) block. A step is one compiled call (`warehouse.core.step_observe`:
-    the tick, then every live robot's observation, reward and leaving flag);
-    a reset observes with `warehouse.core.observe_robots`.
+    Every step hands out fresh arrays for what changes: the local views of one
+    tick are views into one new (robots, 4, 2r+1, 2r+1) block, and the flat
+    vectors rows of one new (robots, F) block. An action mask depends on the
+    robot's cell only, so it is that cell's own **read-only** int8 array, the
+    same object every time a robot stands there (it never changes, so it can
+    be kept; writing to it raises ``ValueError``; `action_mask` gives a
+    writable copy). A step is one compiled call (`warehouse.core.step_observe`:
+    the tick, then every live robot's observation, reward and leaving flag;
+    `warehouse.core.step_observe_flat` also writes the flat vectors); a reset
+    observes with `warehouse.core.observe_robots`.
 
     ## Version History
     - v0: initial version. Within v0, infos of robots stopped by the time limit report
       ``outcome`` ``"truncated"`` (they said ``"running"`` before), and the
       ``observation="flat"`` option was added; the default Dict observations,
-      rewards and transitions are unchanged.
+      rewards and transitions are unchanged. Since the compiled flat step, action masks
+      are their cell's read-only arrays (same values; they were writable copies).
     """
 
     metadata: dict[str, Any] = {
@@ -243,6 +249,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius, self._n_actions)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
         self._flat = observation == "flat"
+        # A robot's action mask depends on its cell only: one read-only array per cell, handed out as is.
+        self._cell_masks = [_frozen(row) for row in self.sim.grid.static_mask[:, : self._n_actions]]
         self._flat_shapes = [(m, self.flat_layout.size) for m in range(n + 1)]
         self._compile()
 
@@ -274,11 +282,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             *sim._step_args, *self._step_tail, masks, views, *self._flat_tail, flat))
         self._scratch_views = views
         """The views of ``observation="flat"``'s steps: written by the kernel, read only by it."""
+        self._scratch_masks = masks
+        """Every step's masks, written by the kernel (read by its flat fill); robots get `_cell_masks`."""
+        self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for name in ("_observe", "_step_observe", "_flat_fill", "_step_observe_flat", "_moves", "_cuts",
-                     "_observe_head", "_step_tail"):
+                     "_cut_cells", "_observe_head", "_step_tail", "_scratch_views", "_scratch_masks"):
             state.pop(name, None)
         return state
 
@@ -335,13 +346,13 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._which[:n] = live
         self._count[0] = n
         views = np.empty(self._view_shapes[n], np.int8)
-        masks = np.empty(self._mask_shapes[n], np.int8)
+        masks = self._scratch_masks
         self._observe(*self._observe_head, masks, views)
         rows = self._cuts[n][0].tolist()
         infos = self._infos(agents, rows, False)
         if self.observation == "flat":
-            return self._flatten(agents, views, masks, infos), infos
-        return _observations(agents, rows, views, masks), infos
+            return self._flatten(agents, rows, views, masks, infos), infos
+        return _observations(agents, rows, views, self._cell_masks), infos
 
     def step(self, actions: dict[str, Any]) -> Report:
         agents = self.agents
@@ -356,14 +367,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             self._move_bytes[:n] = [actions[agent] for agent in agents]
         except (KeyError, TypeError, ValueError):  # a missing agent, a float, a negative number ...
             self._move_bytes[:n] = [_checked_action(actions, agent, self._n_actions) for agent in agents]
-        masks = np.empty(self._mask_shapes[n], np.int8)
-        if self._flat:  # step, observe and flatten in one call; the views stay in a scratch block
+        # The kernel writes the masks into a scratch block; robots get their cell's read-only mask.
+        if self._flat:  # step, observe and flatten in one call; the views stay in a scratch block too
             flat = np.empty(self._flat_shapes[n], np.float32)
-            result = self._step_observe_flat(*self.sim._step_args, *self._step_tail, masks, self._scratch_views,
-                                             *self._flat_tail, flat)
+            result = self._step_observe_flat(*self.sim._step_args, *self._step_tail, self._scratch_masks,
+                                             self._scratch_views, *self._flat_tail, flat)
         else:
             views = np.empty(self._view_shapes[n], np.int8)
-            result = self._step_observe(*self.sim._step_args, *self._step_tail, masks, views)
+            result = self._step_observe(*self.sim._step_args, *self._step_tail, self._scratch_masks, views)
         if result < 0:  # nothing stepped
             _checked_action(actions, agents[-result - 1], self._n_actions)  # raises: not an action
             raise AssertionError("step: the kernel rejected a valid action")  # pragma: no cover
@@ -374,18 +385,21 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         out_of_time = bool(result & core.OUT_OF_TIME)
         observations: dict[str, Observation]
         infos: dict[str, dict[str, Any]]
+        cell_masks = self._cell_masks
         if self._flat:
             if self.infos:
-                infos = self._infos(agents, ints.tolist(), out_of_time)
-                for agent, mask in zip(agents, masks, strict=True):
-                    infos[agent]["action_mask"] = mask
+                rows = ints.tolist()
+                infos = self._infos(agents, rows, out_of_time)
+                for agent, row in zip(agents, rows, strict=True):
+                    infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
             else:
-                infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, masks, strict=True)}
+                infos = {agent: {"action_mask": cell_masks[cell]}
+                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=True)}
             observations = dict(zip(agents, flat, strict=True))
         else:
             rows = ints.tolist()
             infos = self._infos(agents, rows, out_of_time)
-            observations = _observations(agents, rows, views, masks)
+            observations = _observations(agents, rows, views, cell_masks)
         if out_of_time:  # every robot still on the floor
             truncations = {agent: not out for agent, out in zip(agents, left, strict=True)}
         else:
@@ -408,7 +422,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         infos = {
             agent: {"deliveries": deliveries, "collisions": collisions, "steps": steps,
                     "outcome": names[outcome], "destination": dest, "leg": leg, "cell": [row, col]}
-            for agent, (_, _, dest, deliveries, collisions, steps, outcome, leg, row, col, _) in zip(
+            for agent, (_, _, dest, deliveries, collisions, steps, outcome, leg, row, col, _, _) in zip(
                 agents, rows, strict=True)
         }
         if out_of_time:
@@ -418,18 +432,19 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         return infos
 
     def _flatten(
-        self, agents: list[str], views: NDArray[np.int8], masks: NDArray[np.int8],
+        self, agents: list[str], rows: list[list[int]], views: NDArray[np.int8], masks: NDArray[np.int8],
         infos: dict[str, dict[str, Any]],
     ) -> dict[str, Observation]:
-        """This tick's flat vectors (`warehouse.observation`'s layout), rows of one fresh block filled
+        """The reset's flat vectors (`warehouse.observation`'s layout), rows of one fresh block filled
         by one compiled call (`warehouse.core.flat_observe`) from the kernel's integer rows and
-        blocks; each robot's action mask moves into its info entry as ``"action_mask"``."""
+        blocks; each robot's action mask goes into its info entry as ``"action_mask"``."""
         n = len(agents)
         flat = np.empty((n, self._flat_size), np.float32)
         self._flat_fill(self._obs_ints, n, self._width, views, masks, self.sim.t / self.config.max_steps,
                         *self._flat_tail, flat)
-        for agent, mask in zip(agents, masks, strict=True):
-            infos[agent]["action_mask"] = mask
+        cell_masks = self._cell_masks
+        for agent, row in zip(agents, rows, strict=True):
+            infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
         return dict(zip(agents, flat, strict=True))
 
     # ----------------------------------------------------------------- rendering
@@ -449,14 +464,22 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
 
 
 def _observations(
-    agents: list[str], rows: list[list[int]], views: NDArray[np.int8], masks: NDArray[np.int8]
+    agents: list[str], rows: list[list[int]], views: NDArray[np.int8], cell_masks: list[NDArray[np.int8]]
 ) -> dict[str, Observation]:
     """The Dict observations of `agents`: state from their `observe_robots` rows, rows of the
-    tick's fresh view and mask blocks."""
+    tick's fresh view block, and their cells' read-only masks."""
+    cell = core.OBS_CELL
     return {
-        agent: {"state": row[0], "local_view": view, "action_mask": mask}
-        for agent, row, view, mask in zip(agents, rows, views, masks, strict=True)
+        agent: {"state": row[0], "local_view": view, "action_mask": cell_masks[row[cell]]}
+        for agent, row, view in zip(agents, rows, views, strict=True)
     }
+
+
+def _frozen(mask: NDArray[Any]) -> NDArray[np.int8]:
+    """`mask` as a read-only int8 array of its own."""
+    out = np.array(mask, dtype=np.int8)
+    out.setflags(write=False)
+    return out
 
 
 def _checked_action(actions: dict[str, Any], agent: str, n_actions: int = N_ACTIONS) -> int:

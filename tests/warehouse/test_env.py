@@ -416,10 +416,16 @@ def test_observations_are_fresh_arrays_every_tick() -> None:
     kept = {a: {k: np.copy(v) for k, v in o.items()} for a, o in first.items()}
     second, *_ = e.step(dict.fromkeys(e.agents, DOWN))
     for agent, o in first.items():
-        assert o["local_view"].flags.writeable and o["action_mask"].flags.writeable
+        assert o["local_view"].flags.writeable
         assert not np.shares_memory(o["local_view"], second[agent]["local_view"])
-        assert not np.shares_memory(o["action_mask"], second[agent]["action_mask"])
         np.testing.assert_array_equal(o["local_view"], kept[agent]["local_view"])
+        # The mask is its cell's read-only array: it never changes, so it can be kept as is, and
+        # writing to it is refused (env.action_mask gives a writable copy).
+        np.testing.assert_array_equal(o["action_mask"], kept[agent]["action_mask"])
+        assert not o["action_mask"].flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            o["action_mask"][0] = 0
+        assert e.action_mask(agent).flags.writeable
 
 
 def test_int_like_actions_are_accepted_as_before() -> None:
