@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
-        [--max-steps N|map] [--loop-break K] [--configs tuned,tuned4] [--out out/hard_layouts]
+        [--max-steps N|map] [--loop-break K] [--wait-break W] [--configs tuned,tuned4] [--out out/hard_layouts]
+        [--policies DIR]
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
@@ -20,9 +21,16 @@ Layout names are the files of ``warehouse/layouts/`` without ``.txt``
 (``evaluate(..., starts="random")``); with one that has none the script
 stops before training and says so. ``--loop-break K`` is passed to the
 evaluator (its default: ``warehouse evaluate``'s; 0 plays the plain greedy
-policy); each run reports the loops the rule broke. ``--configs`` trains each
+policy); each run reports the loops the rule broke. ``--wait-break W`` likewise
+(`warehouse.core.break_wait`; 0: off); each run reports the waits it broke. ``--configs`` trains each
 seed once per named configuration (`curricula.experiments.CONFIGS`: ``tuned``
 with the wait action, ``tuned4`` without it, ``faithful``), on the same seeds.
+``--policies DIR`` keeps each trained policy as ``DIR/LAYOUT-CONFIG-SEED.npz``
+(with the step limit and scale in the name when they are not the defaults) and
+loads it instead of training when it is there, so that evaluation rules
+(``--loop-break``, ``--wait-break``) can be compared on the same policies
+without retraining; training is deterministic by seed, so a loaded policy is
+the one a new training would give (its training seconds are the recorded ones).
 """
 
 from __future__ import annotations
@@ -43,6 +51,7 @@ from curricula.train import default_schedule, train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
 from warehouse.limits import default_max_steps
+from warehouse.policy import Policy, load_policy
 
 ALL_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
 STARTS = ("fixed", "random")
@@ -87,28 +96,52 @@ class Run:
     eval_max_steps: int = 0
     loops_broken: int = 0
     config: str = "tuned"
+    waits_broken: int = 0
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
             max_steps: int | None, scale: float = 1.0, loop_break: int | None = None,
-            config: str = "tuned") -> list[Run]:
+            config: str = "tuned", policies: Path | None = None, wait_break: int | None = None) -> list[Run]:
+    policy, train_seconds = trained(name, layout, seed, max_steps, scale, config, policies)
+    limit = int(policy.metadata["max_steps"])
+    out = []
+    for mode in starts:
+        extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
+        if loop_break is not None:
+            extra["loop_break"] = loop_break
+        if wait_break is not None:
+            extra["wait_break"] = wait_break
+        ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
+        out.append(Run(name, seed, mode, ev.robots, limit, round(train_seconds, 2), ev.success_rate,
+                       ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
+                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config,
+                       int(getattr(ev, "waits_broken", 0))))
+    return out
+
+
+def policy_file(folder: Path, name: str, seed: int, max_steps: int | None, scale: float, config: str) -> Path:
+    stem = Path(name).stem if Path(name).suffix else name
+    extra = ("" if max_steps is None else f"-steps{max_steps}") + ("" if scale == 1.0 else f"-scale{scale:g}")
+    return folder / f"{stem}-{config}-{seed}{extra}.npz"
+
+
+def trained(name: str, layout: Layout, seed: int, max_steps: int | None, scale: float, config: str,
+            policies: Path | None) -> tuple[Policy, float]:
+    """The tl-cl policy of `seed` (and its training seconds): from `policies` when kept there, else trained."""
+    path = policy_file(policies, name, seed, max_steps, scale, config) if policies is not None else None
+    if path is not None and path.exists():
+        policy = load_policy(path, layout)
+        return policy, float(policy.metadata.get("training_seconds", 0.0))
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
     kwargs["hp"] = CONFIGS[config]
     schedule = None
     if scale != 1.0:  # smoke runs: the map's default schedule, scaled
         schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl")[0].schedule)
     policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, **kwargs)
-    limit = int(policy.metadata.get("max_steps", result.max_steps))
-    out = []
-    for mode in starts:
-        extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
-        if loop_break is not None:
-            extra["loop_break"] = loop_break
-        ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
-        out.append(Run(name, seed, mode, ev.robots, limit, round(result.wall_seconds, 2), ev.success_rate,
-                       ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
-                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config))
-    return out
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        policy.save(path)
+    return policy, result.wall_seconds
 
 
 def summarise(runs: list[Run]) -> list[dict[str, Any]]:
@@ -131,12 +164,14 @@ def summarise(runs: list[Run]) -> list[dict[str, Any]]:
             "truncations_max": max(r.truncation_rate for r in group),
             "train_seconds_mean": statistics.fmean(r.train_seconds for r in group),
             "loops_broken_mean": statistics.fmean(r.loops_broken for r in group),
+            "waits_broken_mean": statistics.fmean(r.waits_broken for r in group),
         })
     return rows
 
 
 HEADER = ("layout", "starts", "config", "seeds", "robots", "max steps (train/eval)", "success mean", "min", "max",
-          "collisions mean", "max", "truncations mean", "max", "loops broken", "train s")
+          "collisions mean", "max", "truncations mean", "max", "loops broken", "waits broken",
+          "train s")
 
 
 def _cells(row: dict[str, Any]) -> list[str]:
@@ -145,6 +180,7 @@ def _cells(row: dict[str, Any]) -> list[str]:
             f"{row['success_mean']:.3f}", f"{row['success_min']:.3f}", f"{row['success_max']:.3f}",
             f"{row['collisions_mean']:.3f}", f"{row['collisions_max']:.3f}",
             f"{row['truncations_mean']:.3f}", f"{row['truncations_max']:.3f}", f"{row['loops_broken_mean']:.0f}",
+            f"{row['waits_broken_mean']:.0f}",
             f"{row['train_seconds_mean']:.1f}"]
 
 
@@ -174,9 +210,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "(default: what `warehouse train` uses)")
     ap.add_argument("--loop-break", type=int, default=None, metavar="K",
                     help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
+    ap.add_argument("--wait-break", type=int, default=None, metavar="W",
+                    help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the map's tl-cl schedule (smoke runs only)")
     ap.add_argument("--configs", default="tuned",
                     help="comma-separated configurations to train (curricula.experiments.CONFIGS; default: tuned)")
+    ap.add_argument("--policies", default=None, metavar="DIR",
+                    help="keep trained policies in DIR and load them from there when present (default: train every run)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
@@ -188,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit("--seeds: must be at least 1")
     if args.loop_break is not None and args.loop_break < 0:
         sys.exit("--loop-break: must be >= 0")
+    if args.wait_break is not None and args.wait_break < 0:
+        sys.exit("--wait-break: must be >= 0")
     if args.scale <= 0:
         sys.exit("--scale: must be positive")
     if args.episodes_eval < 1:
@@ -233,11 +275,12 @@ def main(argv: list[str] | None = None) -> int:
             if bar is not None:
                 bar.set_description(f"{name} seed {seed} {config}")
             for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
-                             config):
+                             config, None if args.policies is None else Path(args.policies), args.wait_break):
                 runs.append(r)
                 msg = (f"{name} seed {seed} {config} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
                        f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
+                       f"waits broken {r.waits_broken}, "
                        f"training {r.train_seconds:.1f} s")
                 (bar.write if bar is not None else print)(msg)
             if bar is not None:
@@ -257,6 +300,8 @@ def main(argv: list[str] | None = None) -> int:
     scaled = "" if args.scale == 1.0 else f" (schedule scaled by {args.scale})"
     if args.loop_break is not None:
         scaled += f", loop break {args.loop_break}"
+    if args.wait_break is not None:
+        scaled += f", wait break {args.wait_break}"
     md = (f"tl-cl{scaled}, CLI defaults, {args.seeds} seeds, {args.episodes_eval} greedy evaluation episodes per run\n\n"
           + markdown(rows))
     (out / "summary.md").write_text(md, encoding="utf-8")

@@ -88,7 +88,8 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
     hp = QLearningConfig(**json.loads(rep.hyperparameters)) if rep.hyperparameters else CONFIGS[rep.config]
     layout = parse_layout(rep.layout_text, name=rep.layout) if rep.layout_text else default_layout()
     policy, result = train_policy(layout, strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
-    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0)  # the thesis's plain greedy play
+    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0,
+                  wait_break=0)  # the thesis's plain greedy play
     curve = result.curve
     return RepetitionResult(
         strategy=rep.strategy, config=rep.config, seed=rep.seed,

@@ -253,7 +253,7 @@ def _check_writable(out: Path) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.lifelong is not None:
         return _evaluate_lifelong(args)
-    from warehouse.evaluation import evaluate
+    from warehouse.evaluation import LOOP_BREAK_VISITS, WAIT_BREAK_TICKS, evaluate
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
 
@@ -264,7 +264,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                          "--planner pibt or baseline runs without one)")
     episodes = 200 if args.episodes is None else args.episodes
     starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
-    loop_break = 3 if args.loop_break is None else args.loop_break
+    loop_break = LOOP_BREAK_VISITS if args.loop_break is None else args.loop_break
+    wait_break = WAIT_BREAK_TICKS if args.wait_break is None else args.wait_break
     if episodes < 1:
         raise UsageError(f"--episodes: must be at least 1, got {episodes}")
     layout = load_layout(args.layout) if args.layout else None
@@ -274,14 +275,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
     if loop_break < 0:
         raise UsageError(f"--loop-break: must be >= 0, got {loop_break}")
+    if wait_break < 0:
+        raise UsageError(f"--wait-break: must be >= 0, got {wait_break}")
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
-                  starts=starts, max_steps=args.max_steps, loop_break=loop_break)
+                  starts=starts, max_steps=args.max_steps, loop_break=loop_break, wait_break=wait_break)
     return _print_evaluation(args, ev.as_dict(), start, policy,
                              f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
                              f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
                              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
                              f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
-                             f"{ev.loops_broken}")
+                             f"{ev.loops_broken}, waits broken {ev.waits_broken}")
 
 
 def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: float, policy: Any, line: str) -> int:
@@ -297,7 +300,7 @@ def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: flo
 def _evaluate_lifelong(args: argparse.Namespace) -> int:
     """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
     for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
-                        ("--loop-break", args.loop_break)):
+                        ("--loop-break", args.loop_break), ("--wait-break", args.wait_break)):
         if value is not None:
             raise UsageError(f"{flag}: not used with --lifelong (robots start on their start cells and take "
                              "tasks until the last tick)")
@@ -755,7 +758,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = add("evaluate", "greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet",
             epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
-                             "warehouse evaluate policy.npz --starts random --loop-break 0   # plain greedy play",
+                             "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0   # plain "
+                             "greedy play",
                              "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
                              "warehouse evaluate --lifelong 1000 --planner baseline --layout my.txt --json")
             + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
@@ -776,6 +780,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a robot about to enter a cell it entered K times this leg takes its least-visited "
                         "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy "
                         "play (default: 3)")
+    e.add_argument("--wait-break", type=int, metavar="W",
+                   help="a robot whose greedy choice is the wait after W waits in a row takes its allowed move with "
+                        "the highest Q-value instead, when it has one (ties: nearest its destination); 0: off "
+                        "(default: 5)")
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")

@@ -1034,22 +1034,89 @@ class Learner(NamedTuple):
     """(1,) int64: moves replaced by `break_loop` in the current episode."""
     dest_dist: np.ndarray
     """(destinations, cells) int64: shortest-path steps to each destination (-1: unreachable;
-    (1, 1) when loop breaking is off)."""
+    (1, 1) when loop and wait breaking are off)."""
+    wait_break: int
+    """Greedy play only: a robot whose greedy choice is the wait after this many waits in a row takes
+    its best allowed move instead, when it has one (`break_wait`); 0: off."""
+    waited: np.ndarray
+    """(robots,) int64: the waits each robot made in a row, up to its last tick."""
+    waits_broken: np.ndarray
+    """(1,) int64: waits replaced by `break_wait` in the current episode."""
+    broke: np.ndarray
+    """(robots,) bool: the robot's wait was replaced on the current tick."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
                 use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float, loop_break: int = 0,
-                n_cells: int = 1, dest_dist: np.ndarray | None = None) -> Learner:
-    if loop_break > 0 and (dest_dist is None or dest_dist.shape[1] != n_cells):
-        raise ValueError("loop_break: needs dest_dist, (destinations, n_cells) shortest-path steps")
+                n_cells: int = 1, dest_dist: np.ndarray | None = None, wait_break: int = 0) -> Learner:
+    need_dist = loop_break > 0 or wait_break > 0
+    if need_dist and (dest_dist is None or dest_dist.shape[1] != n_cells):
+        raise ValueError("loop_break, wait_break: need dest_dist, (destinations, n_cells) shortest-path steps")
     return Learner(
         with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
         np.asarray(table_of, np.int64), np.zeros(n_robots, np.int64), np.zeros((n_robots, n_actions), np.int8),
         np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64), np.zeros(n_robots, np.int64),
         np.zeros(n_robots, np.bool_), int(loop_break),
         np.zeros((n_robots, n_cells if loop_break > 0 else 1), np.int64), np.zeros(1, np.int64),
-        np.asarray(dest_dist, np.int64) if loop_break > 0 and dest_dist is not None else np.zeros((1, 1), np.int64),
+        np.asarray(dest_dist, np.int64) if need_dist and dest_dist is not None else np.zeros((1, 1), np.int64),
+        int(wait_break), np.zeros(n_robots, np.int64), np.zeros(1, np.int64), np.zeros(n_robots, np.bool_),
     )
+
+
+@inlined
+def near_breaker(nbrs: np.ndarray, pos: np.ndarray, active: np.ndarray, broke: np.ndarray, i: int) -> bool:
+    """Whether a robot of higher priority (lower index) than i, within two steps of robot i, has had
+    its wait replaced on this tick: then robot i keeps its wait (`break_wait` is not applied), so that
+    of two robots waiting on each other one gives way and the other does not copy it."""
+    near = False
+    cell = pos[i]
+    for j in range(i):
+        if not (broke[j] and active[j]):
+            continue
+        other = pos[j]
+        for a in range(N_MOVES):
+            c = nbrs[cell, a]
+            if c < 0:
+                continue
+            if c == other:
+                near = True
+                break
+            for b in range(N_MOVES):
+                if nbrs[c, b] == other:
+                    near = True
+                    break
+            if near:
+                break
+        if near:
+            break
+    return near
+
+
+@inlined
+def break_wait(nbrs: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int, cell: int,
+               action: int, waited: int, w: int, dist: np.ndarray, dest: int) -> int:
+    """The wait-breaking rule of greedy play: if `action` is the wait (the column leading to `cell`
+    itself) and robot i has already waited `w` or more ticks in a row, its allowed move (mask 1) with
+    the highest Q-value; among equal values the one nearest (shortest path) its destination `dest`,
+    then the lower action index. No allowed move (every neighbour contested, a shelf or off the
+    grid): the wait. Else `action`. The allowed moves enter no contested cell (the dynamic mask), so
+    the rule adds no collision the greedy policy could not make."""
+    found = action
+    if waited >= w and action < nbrs.shape[1] and nbrs[cell, action] == cell:
+        best_q = -np.inf
+        best_dist = 0
+        far = dist.shape[1] + 1
+        for a in range(masks.shape[1]):
+            c = nbrs[cell, a]
+            if not masks[i, a] or c < 0 or c == cell:
+                continue
+            d = dist[dest, c] if dist[dest, c] >= 0 else far
+            q = float(tables[tab, row, a])
+            if found == action or q > best_q or (q == best_q and d < best_dist):
+                best_q = q
+                best_dist = d
+                found = a
+    return found
 
 
 @inlined
@@ -1104,7 +1171,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
          first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
          out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
          out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray, out_loops: np.ndarray,
-         tick_budget: int, resume: bool, min_raw: int) -> int:
+         out_waits: np.ndarray, tick_budget: int, resume: bool, min_raw: int) -> int:
     """Play episodes ``first .. first + len(epsilons) - 1``: reset, ticks until done, each episode's stats.
 
     A tick: each robot on the floor chooses (ε-greedy when `learn`, else greedily), the world steps
@@ -1115,7 +1182,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     `human_raw[e]`: the raw outputs of episode e's human generator (its 32-bit state in `hst`).
     The per-tick path for callbacks: `tick_budget` > 0 returns after the reset (unless `resume`)
     or after that many ticks; `resume` continues the episode in progress. `out_loops[e]`: moves the
-    loop-breaking rule replaced in episode e (`lr.loop_break`, greedy play only). Before each reset, fewer
+    loop-breaking rule replaced in episode e (`lr.loop_break`, greedy play only), `out_waits[e]` the
+    waits the wait-breaking rule replaced (`lr.wait_break`, greedy play only: `break_wait`, not for a
+    robot `near_breaker`; applied before the loop-breaking rule, which may then replace the move it chose). Before each reset, fewer
     than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes finished.
     """
     nbrs, blocked, forbidden, static_mask, reverse, dest_cells = (
@@ -1134,6 +1203,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         lr.table_of, lr.states, lr.masks, lr.last, lr.actions, lr.legs_before, lr.was_live)
     visits, loops_broken, dest_dist = lr.visits, lr.loops_broken, lr.dest_dist
     loop_k = lr.loop_break if not learn else 0
+    waited, waits_broken, broke = lr.waited, lr.waits_broken, lr.broke
+    wait_w = lr.wait_break if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
     n_dest = dest_cells.size
@@ -1153,7 +1224,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                           active, leg, legs, deliveries, collisions, steps, outcome, occ, robot_at, human_occ,
                           humans, t, raw, st, rs, work)
             loops_broken[0] = 0
+            waits_broken[0] = 0
             for i in range(n):
+                waited[i] = 0
                 if loop_k > 0:
                     visits[i, :] = 0
                     visits[i, pos[i]] = 1
@@ -1175,6 +1248,15 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                 if active[i]:
                     actions[i] = choose_action(tables, table_of[i], states[i], masks, i, epsilon, learn, raw, st,
                                                block)
+                    if wait_w > 0:
+                        a0 = actions[i]
+                        broke[i] = False
+                        if a0 >= N_MOVES and waited[i] >= wait_w and not near_breaker(nbrs, pos, active, broke, i):
+                            actions[i] = break_wait(nbrs, tables, table_of[i], states[i], masks, i, pos[i], a0,
+                                                    waited[i], wait_w, dest_dist, legs[i, leg[i]])
+                        if actions[i] != a0:
+                            broke[i] = True
+                            waits_broken[0] += 1
                     if loop_k > 0:
                         a0 = actions[i]
                         actions[i] = break_loop(nbrs, blocked, tables, table_of[i], states[i], masks, i, pos[i], a0,
@@ -1191,6 +1273,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                     continue
                 a = actions[i]
                 last[i] = a if leg[i] == legs_before[i] else -1
+                waited[i] = waited[i] + 1 if a >= N_MOVES else 0
                 if loop_k > 0 and active[i]:
                     if leg[i] != legs_before[i]:
                         visits[i, :] = 0
@@ -1218,6 +1301,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         out_agent_steps[e] = agent_steps
         out_truncated[e] = t[0] >= max_steps and any_active
         out_loops[e] = loops_broken[0]
+        out_waits[e] = waits_broken[0]
     return epsilons.size
 
 

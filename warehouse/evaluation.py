@@ -9,11 +9,15 @@ import numpy as np
 
 from warehouse.limits import DEFAULT_FLOOR, Starts, default_max_steps, max_steps_rule
 from warehouse.policy import Policy
-from warehouse.qlearning import run_episodes
+from warehouse.qlearning import QLearningConfig, run_episodes
 from warehouse.sim import WarehouseConfig
 
 LOOP_BREAK_VISITS = 3
 """Greedy evaluation's loop-breaking threshold: entering a cell a fourth time in one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1)."""
+
+WAIT_BREAK_TICKS = 5
+"""Greedy evaluation's wait-breaking threshold: a robot that has waited this many ticks in a row moves on
+when it can (`warehouse.core.break_wait`; 0: off)."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:
@@ -46,6 +50,10 @@ class Evaluation:
     """The loop-breaking threshold (0: off)."""
     loops_broken: int = 0
     """Greedy moves the loop-breaking rule replaced, over all episodes."""
+    wait_break: int = 0
+    """The wait-breaking threshold (0: off)."""
+    waits_broken: int = 0
+    """Greedy waits the wait-breaking rule replaced, over all episodes."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -72,6 +80,25 @@ def eval_max_steps(policy: Policy, robots: int, starts: Starts, max_steps: int |
     return own, "policy"
 
 
+def evaluation_world(policy: Policy, robots: int | None = None, humans: int | None = None, *,
+                     starts: Starts = "fixed", max_steps: int | None = None
+                     ) -> tuple[WarehouseConfig, QLearningConfig, str]:
+    """The stage-4 world `evaluate` plays in, the hyperparameters it plays with, and where its step
+    limit came from (`eval_max_steps`)."""
+    if starts not in ("fixed", "random"):
+        raise ValueError(f"starts: expected 'fixed' or 'random', got {starts!r}")
+    meta = policy.metadata
+    n_robots = robots if robots is not None else int(meta["robots"])
+    limit, source = eval_max_steps(policy, n_robots, starts, max_steps)
+    env = WarehouseConfig(
+        layout=policy.layout, stage=4,
+        robots=n_robots,
+        humans=humans if humans is not None else meta.get("humans"),
+        max_steps=limit, random_starts=starts == "random", wait=policy.wait,
+    )
+    return env, replace(policy.hyperparameters, exploring_starts=0), source
+
+
 def evaluate(
     policy: Policy,
     episodes: int = 200,
@@ -82,6 +109,7 @@ def evaluate(
     starts: Starts = "fixed",
     max_steps: int | None = None,
     loop_break: int = LOOP_BREAK_VISITS,
+    wait_break: int = WAIT_BREAK_TICKS,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
@@ -89,28 +117,23 @@ def evaluate(
     cell). The step limit is `eval_max_steps`. `loop_break` k > 0: a robot about to enter a cell
     it has entered k times since its leg began takes the allowed move into its least-visited
     neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
-    policy (the thesis's evaluation, as Table 12 uses).
+    policy (the thesis's evaluation, as Table 12 uses). `wait_break` w > 0: a robot whose greedy
+    choice is the wait after w waits in a row takes its allowed move with the highest Q-value instead
+    (ties: nearer its destination, then lower action index), when it has one
+    (`warehouse.core.break_wait`; applied before loop breaking); 0: off.
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
-    if starts not in ("fixed", "random"):
-        raise ValueError(f"starts: expected 'fixed' or 'random', got {starts!r}")
     if loop_break < 0:
         raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
-    meta = policy.metadata
-    n_robots = robots if robots is not None else int(meta["robots"])
-    limit, source = eval_max_steps(policy, n_robots, starts, max_steps)
-    env = WarehouseConfig(
-        layout=policy.layout, stage=4,
-        robots=n_robots,
-        humans=humans if humans is not None else meta.get("humans"),
-        max_steps=limit, random_starts=starts == "random", wait=policy.wait,
-    )
-    hp = replace(policy.hyperparameters, exploring_starts=0)
+    if wait_break < 0:
+        raise ValueError(f"wait_break: must be >= 0, got {wait_break}")
+    env, hp, source = evaluation_world(policy, robots, humans, starts=starts, max_steps=max_steps)
+    limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         loop_break=loop_break)
+                         loop_break=loop_break, wait_break=wait_break)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -123,4 +146,5 @@ def evaluate(
         deliveries=sum(sum(s.deliveries) for s in stats),
         starts=starts, max_steps=limit, max_steps_source=source, loop_break=loop_break,
         loops_broken=sum(s.loops_broken for s in stats),
+        wait_break=wait_break, waits_broken=sum(s.waits_broken for s in stats),
     )

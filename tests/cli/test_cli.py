@@ -109,6 +109,10 @@ def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
     fixed = json.loads(capsys.readouterr().out)
     assert (fixed["starts"], fixed["max_steps"], fixed["max_steps_source"]) == ("fixed", 200, "policy")
     assert fixed["loop_break"] == 3 and fixed["loops_broken"] >= 0
+    assert fixed["wait_break"] == 5 and fixed["waits_broken"] >= 0
+    assert main(["evaluate", str(out), "--episodes", "10", "--json", "--wait-break", "0"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert plain["wait_break"] == 0 and plain["waits_broken"] == 0
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--starts", "random", "--loop-break", "0"]) == 0
     rand = json.loads(capsys.readouterr().out)
     assert rand["starts"] == "random" and rand["max_steps"] == 246 and rand["loops_broken"] == 0
@@ -123,6 +127,7 @@ def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
 @pytest.mark.parametrize(("argv", "message"), [
     (["evaluate", "P", "--max-steps", "0"], "--max-steps: must be at least 1, got 0"),
     (["evaluate", "P", "--loop-break", "-1"], "--loop-break: must be >= 0, got -1"),
+    (["evaluate", "P", "--wait-break", "-1"], "--wait-break: must be >= 0, got -1"),
     (["train", "--max-steps", "0", "--out", "OUT"], "--max-steps: must be at least 1, got 0"),
 ])
 def test_bad_step_limit_and_loop_break(tmp_path, capsys, argv, message):
@@ -165,6 +170,7 @@ def test_evaluate_lifelong_text_and_json(tmp_path, capsys):
     (["evaluate", "--lifelong", "10", "--planner", "pibt", "--humans", "5"], "humans: 5 humans but"),
     (["evaluate", "--lifelong", "10", "--planner", "pibt", "--starts", "random"], "--starts: not used with --lifelong"),
     (["evaluate", "--lifelong", "10", "--planner", "pibt", "--episodes", "5"], "--episodes: not used with --lifelong"),
+    (["evaluate", "--lifelong", "10", "--planner", "pibt", "--wait-break", "0"], "--wait-break: not used with --lifelong"),
     (["evaluate", "P", "--planner", "pibt"], "--planner: only with --lifelong"),
     (["evaluate"], "policy: give a policy file"),
 ])

@@ -236,3 +236,77 @@ def test_env_and_flat_observation_follow_the_action_count():
     flat = WarehouseEnv(WarehouseConfig(stage=4, wait=True), observation="flat")
     fobs, _ = flat.reset(seed=0)
     assert fobs["robot_0"].shape == (five.size,)
+
+
+def _waiting_policy(text: str, robots: int):
+    """Shortest-path move values (`initial_q_table`, "shortest-path") and a wait worth more than any
+    move: a greedy robot waits whenever the dynamic mask lets it (a neighbour is contested)."""
+    from warehouse.encoding import StateEncoding
+    from warehouse.policy import make_policy
+    from warehouse.qlearning import initial_q_table
+
+    lay = parse_layout(text)
+    enc = StateEncoding.for_layout(TUNED.encoding, lay)
+    q = initial_q_table(enc, lay, "shortest-path", 100.0, TUNED.gamma, n_actions=5)
+    q[:, WAIT] = 1000.0
+    return make_policy(np.stack([q] * robots), lay, TUNED, strategy="tl-cl", schedule=(1, 1, 1, 1), seed=0,
+                       robots=robots, humans=None, max_steps=120, stage_success=[0, 0, 0, 0], training_seconds=0.0)
+
+
+# Two robots start side by side: each one's neighbour cell holds the other, so both may wait, and
+# with this table both do, for ever (a mutual wait).
+SIDE_BY_SIDE = "D.......G\n.........\nRR.......\n.........\nD.......G\n"
+
+
+def test_a_mutual_wait_lasts_to_the_step_limit_without_wait_breaking():
+    policy = _waiting_policy(SIDE_BY_SIDE, 2)
+    ev = evaluate(policy, episodes=5, seed=0, wait_break=0, loop_break=0)
+    assert ev.wait_break == 0 and ev.waits_broken == 0
+    assert ev.success_rate == 0.0 and ev.truncation_rate == 1.0 and ev.mean_steps == 120
+
+
+def test_wait_breaking_moves_a_robot_on_after_w_waits_and_counts_it():
+    from warehouse.evaluation import WAIT_BREAK_TICKS
+
+    policy = _waiting_policy(SIDE_BY_SIDE, 2)
+    ev = evaluate(policy, episodes=5, seed=0, loop_break=0)
+    assert ev.wait_break == WAIT_BREAK_TICKS > 0
+    assert ev.waits_broken > 0
+    assert ev.success_rate == 1.0 and ev.collision_rate == 0.0 and ev.truncation_rate == 0.0
+    # Breaking after one wait instead of five: fewer ticks lost, and never more broken waits than waits.
+    quick = evaluate(policy, episodes=5, seed=0, loop_break=0, wait_break=1)
+    assert quick.success_rate == 1.0 and quick.mean_steps < ev.mean_steps
+
+
+def test_break_wait_takes_the_best_allowed_move_only_after_w_waits():
+    from warehouse import core
+
+    nbrs = np.array([[-1, -1, -1, 1, 0], [-1, -1, 0, 2, 1], [-1, -1, 1, -1, 2]], np.int64)  # a 1x3 corridor
+    tables = np.array([[[0.0, 0.0, 3.0, 2.0, 9.0]]])
+    dist = np.array([[2, 1, 0]], np.int64)  # destination: cell 2
+    masks = np.array([[0, 0, 1, 1, 1]], np.int8)
+    args = (nbrs, tables, 0, 0, masks, 0, 1)
+    assert core.break_wait(*args, WAIT, 4, 5, dist, 0) == WAIT  # not yet waited 5 ticks
+    assert core.break_wait(*args, WAIT, 5, 5, dist, 0) == LEFT  # the higher Q-value
+    assert core.break_wait(*args, RIGHT, 9, 5, dist, 0) == RIGHT  # a move is left alone
+    tables[0, 0, LEFT] = 2.0
+    assert core.break_wait(*args, WAIT, 5, 5, dist, 0) == RIGHT  # equal values: nearer the destination
+    masks[0, :4] = 0
+    assert core.break_wait(*args, WAIT, 50, 5, dist, 0) == WAIT  # no allowed move: the wait stays
+
+
+def test_wait_breaking_leaves_training_alone_and_rejects_negative_thresholds():
+    from warehouse.encoding import StateEncoding
+    from warehouse.qlearning import run_episodes
+
+    env = WarehouseConfig(layout=default_layout(), stage=4, wait=True)
+    enc = StateEncoding.for_layout(TUNED.encoding, env.layout)
+    a = np.zeros((3, enc.n_states, 5))
+    b = a.copy()
+    sa = run_episodes(a, [0, 1, 2], env, TUNED, 5, np.random.default_rng(1))
+    sb = run_episodes(b, [0, 1, 2], env, TUNED, 5, np.random.default_rng(1), wait_break=1)
+    assert np.array_equal(a, b)
+    assert [s.steps for s in sa] == [s.steps for s in sb]
+    assert all(s.waits_broken == 0 for s in sb)
+    with pytest.raises(ValueError, match="wait_break"):
+        evaluate(_waiting_policy(SIDE_BY_SIDE, 2), episodes=1, wait_break=-1)
