@@ -779,7 +779,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--loop-break", type=int, metavar="K",
                    help="a robot about to enter a cell it entered K times this leg takes its least-visited "
                         "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy "
-                        "play (default: 3)")
+                        "play (default: 8)")
     e.add_argument("--wait-break", type=int, metavar="W",
                    help="a robot whose greedy choice is the wait after W waits in a row takes its allowed move with "
                         "the highest Q-value instead, when it has one (ties: nearest its destination); 0: off "

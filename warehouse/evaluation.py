@@ -12,12 +12,13 @@ from warehouse.policy import Policy
 from warehouse.qlearning import QLearningConfig, run_episodes
 from warehouse.sim import WarehouseConfig
 
-LOOP_BREAK_VISITS = 3
-"""Greedy evaluation's loop-breaking threshold: entering a cell a fourth time in one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1)."""
+LOOP_BREAK_VISITS = 8
+"""Greedy evaluation's loop-breaking threshold: entering a cell a ninth time in one leg is a loop (chosen
+with wait breaking on, on pockets_21 and aisles_31, seeds 0-1; it was 3 before wait breaking)."""
 
 WAIT_BREAK_TICKS = 5
 """Greedy evaluation's wait-breaking threshold: a robot that has waited this many ticks in a row moves on
-when it can (`warehouse.core.break_wait`; 0: off)."""
+when it can (`warehouse.core.break_wait`; 0: off; chosen on pockets_21 and aisles_31, seeds 0-1)."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:

@@ -108,7 +108,7 @@ def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
     assert main(["evaluate", str(out), "--episodes", "10", "--json"]) == 0
     fixed = json.loads(capsys.readouterr().out)
     assert (fixed["starts"], fixed["max_steps"], fixed["max_steps_source"]) == ("fixed", 200, "policy")
-    assert fixed["loop_break"] == 3 and fixed["loops_broken"] >= 0
+    assert fixed["loop_break"] == 8 and fixed["loops_broken"] >= 0
     assert fixed["wait_break"] == 5 and fixed["waits_broken"] >= 0
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--wait-break", "0"]) == 0
     plain = json.loads(capsys.readouterr().out)

@@ -82,8 +82,10 @@ def test_plain_greedy_play_circles_and_loop_breaking_ends_it():
     policy = _circling_policy()
     plain = evaluate(policy, episodes=10, seed=0, loop_break=0)
     assert plain.success_rate == 0.0 and plain.truncation_rate == 1.0 and plain.loops_broken == 0
-    broken = evaluate(policy, episodes=10, seed=0)
-    assert broken.loop_break == LOOP_BREAK_VISITS
+    default = evaluate(policy, episodes=10, seed=0)
+    assert default.loop_break == LOOP_BREAK_VISITS and default.loops_broken > 0
+    # K = 3: the circle is left after three rounds (the default K = 8 lets it run eight).
+    broken = evaluate(policy, episodes=10, seed=0, loop_break=3)
     assert broken.loops_broken > 0
     assert broken.success_rate == 1.0 and broken.truncation_rate == 0.0
     assert broken.mean_steps < 200
