@@ -42,8 +42,8 @@ from hard_layouts import read_layout, trained  # noqa: E402
 
 from warehouse import core  # noqa: E402
 from warehouse.evaluation import (  # noqa: E402
-    LOOP_BREAK_VISITS,
     WAIT_BREAK_TICKS,
+    default_loop_break,
     evaluation_rng,
     evaluation_world,
 )
@@ -170,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--episodes-eval", type=int, default=200)
     ap.add_argument("--starts", default="fixed,random")
-    ap.add_argument("--loop-break", type=int, default=LOOP_BREAK_VISITS, metavar="K")
+    ap.add_argument("--loop-break", type=int, default=None, metavar="K",
+                    help="the evaluator's loop-breaking threshold (default: its own; 0: off)")
     ap.add_argument("--wait-break", type=int, default=WAIT_BREAK_TICKS, metavar="W",
                     help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
     ap.add_argument("--window", type=int, default=40, help="ticks of a truncated robot's past that classify it")
@@ -192,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
             for seed in range(args.seeds):
                 policy, _ = trained(name, layout, seed, None, 1.0, "tuned",
                                     None if args.policies is None else Path(args.policies))
-                t = trace(policy, args.episodes_eval, seed, mode, args.loop_break, args.window, extra)
+                k = default_loop_break(policy) if args.loop_break is None else args.loop_break
+                t = trace(policy, args.episodes_eval, seed, mode, k, args.window, extra)
                 robots.update(t.robots)
                 ticks.update(t.ticks)
                 truncated += t.truncated_robots

@@ -253,7 +253,7 @@ def _check_writable(out: Path) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.lifelong is not None:
         return _evaluate_lifelong(args)
-    from warehouse.evaluation import LOOP_BREAK_VISITS, WAIT_BREAK_TICKS, evaluate
+    from warehouse.evaluation import WAIT_BREAK_TICKS, default_loop_break, evaluate
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
 
@@ -264,12 +264,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                          "--planner pibt or baseline runs without one)")
     episodes = 200 if args.episodes is None else args.episodes
     starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
-    loop_break = LOOP_BREAK_VISITS if args.loop_break is None else args.loop_break
     wait_break = WAIT_BREAK_TICKS if args.wait_break is None else args.wait_break
     if episodes < 1:
         raise UsageError(f"--episodes: must be at least 1, got {episodes}")
     layout = load_layout(args.layout) if args.layout else None
     policy = load_policy(args.policy, layout)
+    loop_break = default_loop_break(policy) if args.loop_break is None else args.loop_break
     start = time.perf_counter()
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
@@ -779,7 +779,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--loop-break", type=int, metavar="K",
                    help="a robot about to enter a cell it entered K times this leg takes its least-visited "
                         "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy "
-                        "play (default: 8)")
+                        "play (default: 8 for a policy with the wait action, 3 for a four-action one)")
     e.add_argument("--wait-break", type=int, metavar="W",
                    help="a robot whose greedy choice is the wait after W waits in a row takes its allowed move with "
                         "the highest Q-value instead, when it has one (ties: nearest its destination); 0: off "

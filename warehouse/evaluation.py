@@ -12,9 +12,13 @@ from warehouse.policy import Policy
 from warehouse.qlearning import QLearningConfig, run_episodes
 from warehouse.sim import WarehouseConfig
 
-LOOP_BREAK_VISITS = 8
-"""Greedy evaluation's loop-breaking threshold: entering a cell a ninth time in one leg is a loop (chosen
-with wait breaking on, on pockets_21 and aisles_31, seeds 0-1; it was 3 before wait breaking)."""
+LOOP_BREAK_VISITS = 3
+"""Greedy evaluation's loop-breaking threshold for four-action policies: entering a cell a fourth time in
+one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1, before the wait action)."""
+
+LOOP_BREAK_VISITS_WAIT = 8
+"""The same for policies with the wait action, whose waits are broken too (`WAIT_BREAK_TICKS`): the ninth
+entry is a loop (chosen with wait breaking on, on pockets_21 and aisles_31, seeds 0-1)."""
 
 WAIT_BREAK_TICKS = 5
 """Greedy evaluation's wait-breaking threshold: a robot that has waited this many ticks in a row moves on
@@ -81,6 +85,12 @@ def eval_max_steps(policy: Policy, robots: int, starts: Starts, max_steps: int |
     return own, "policy"
 
 
+def default_loop_break(policy: Policy) -> int:
+    """`evaluate`'s loop-breaking threshold when none is given: `LOOP_BREAK_VISITS_WAIT` for a policy with
+    the wait action, `LOOP_BREAK_VISITS` for a four-action one."""
+    return LOOP_BREAK_VISITS_WAIT if policy.wait else LOOP_BREAK_VISITS
+
+
 def evaluation_world(policy: Policy, robots: int | None = None, humans: int | None = None, *,
                      starts: Starts = "fixed", max_steps: int | None = None
                      ) -> tuple[WarehouseConfig, QLearningConfig, str]:
@@ -109,13 +119,14 @@ def evaluate(
     *,
     starts: Starts = "fixed",
     max_steps: int | None = None,
-    loop_break: int = LOOP_BREAK_VISITS,
+    loop_break: int | None = None,
     wait_break: int = WAIT_BREAK_TICKS,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
     `starts` "random": every robot starts on a random free floor cell (else its layout start
-    cell). The step limit is `eval_max_steps`. `loop_break` k > 0: a robot about to enter a cell
+    cell). The step limit is `eval_max_steps`. `loop_break` k > 0 (None: `default_loop_break`, 8
+    with the wait action, 3 without): a robot about to enter a cell
     it has entered k times since its leg began takes the allowed move into its least-visited
     neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
     policy (the thesis's evaluation, as Table 12 uses). `wait_break` w > 0: a robot whose greedy
@@ -125,6 +136,8 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
+    if loop_break is None:
+        loop_break = default_loop_break(policy)
     if loop_break < 0:
         raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
     if wait_break < 0:

@@ -84,7 +84,7 @@ def test_plain_greedy_play_circles_and_loop_breaking_ends_it():
     assert plain.success_rate == 0.0 and plain.truncation_rate == 1.0 and plain.loops_broken == 0
     default = evaluate(policy, episodes=10, seed=0)
     assert default.loop_break == LOOP_BREAK_VISITS and default.loops_broken > 0
-    # K = 3: the circle is left after three rounds (the default K = 8 lets it run eight).
+    # The default for a four-action policy is K = 3 (8 with the wait): the circle is left after three rounds.
     broken = evaluate(policy, episodes=10, seed=0, loop_break=3)
     assert broken.loops_broken > 0
     assert broken.success_rate == 1.0 and broken.truncation_rate == 0.0

@@ -310,3 +310,14 @@ def test_wait_breaking_leaves_training_alone_and_rejects_negative_thresholds():
     assert all(s.waits_broken == 0 for s in sb)
     with pytest.raises(ValueError, match="wait_break"):
         evaluate(_waiting_policy(SIDE_BY_SIDE, 2), episodes=1, wait_break=-1)
+
+
+def test_the_default_loop_break_follows_the_action_set():
+    from warehouse.evaluation import LOOP_BREAK_VISITS, LOOP_BREAK_VISITS_WAIT, default_loop_break
+
+    five = _waiting_policy(SIDE_BY_SIDE, 2)
+    four = Policy(q_tables=five.q_tables[:, :, :4].copy(), metadata={**five.metadata, "n_actions": 4,
+                  "hyperparameters": {**five.metadata["hyperparameters"], "wait": False}}, layout=five.layout)
+    assert (default_loop_break(five), default_loop_break(four)) == (LOOP_BREAK_VISITS_WAIT, LOOP_BREAK_VISITS) == (8, 3)
+    assert evaluate(five, episodes=1, seed=0).loop_break == 8
+    assert evaluate(four, episodes=1, seed=0).loop_break == 3
