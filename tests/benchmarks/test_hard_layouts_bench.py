@@ -77,3 +77,42 @@ def test_loop_break_option_reaches_the_evaluator(tmp_path):
     assert rows["0"]["eval_max_steps"] == "200"
     bad = _run("--loop-break", "-2", "--out", str(tmp_path))
     assert bad.returncode != 0 and "--loop-break" in bad.stderr
+
+
+def test_wait_break_option_and_kept_policies(tmp_path):
+    pol = tmp_path / "pol"
+    rows = {}
+    for w in ("0", "1"):
+        out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
+                   "--wait-break", w, "--policies", str(pol), "--out", str(tmp_path / w), "--quiet")
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / w / "runs.csv") as fh:
+            rows[w] = next(csv.DictReader(fh))
+    assert [p.name for p in pol.iterdir()] == ["pockets_21-tuned-0-scale0.02.npz"]  # trained once, then loaded
+    assert rows["0"]["train_seconds"] == rows["1"]["train_seconds"]  # the kept policy's recorded seconds
+    assert rows["0"]["waits_broken"] == "0"
+    assert int(rows["1"]["waits_broken"]) >= 0
+    bad = _run("--wait-break", "-1", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--wait-break" in bad.stderr
+
+
+def test_truncations_script_classifies_the_truncated_robots(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from truncations import classify_robot
+
+    assert classify_robot(["wait-free"] * 6 + ["move"] * 4, [1, 2, 3, 4], 4) == "wait-free"
+    assert classify_robot(["mutual"] * 3 + ["wait-free"] * 2 + ["move"] * 5, [1, 2, 3, 4, 5], 5) == "mutual"
+    assert classify_robot(["move"] * 10, [1, 2, 1, 2, 1, 2, 1, 2, 1, 2], 0) == "looping"
+    assert classify_robot(["move"] * 10, list(range(10)), 8) == "too-far"
+    assert classify_robot(["move"] * 10, list(range(10)), 0) == "wandering"
+    pol = tmp_path / "pol"  # the script trains (pockets_21's full schedule takes about a second) and keeps it
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "truncations.py"), "--layouts", "pockets_21",
+                          "--seeds", "1", "--episodes-eval", "5", "--starts", "fixed", "--policies", str(pol),
+                          "--wait-break", "0", "--out", str(tmp_path / "t")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "t" / "truncations.csv") as fh:
+        row = next(csv.DictReader(fh))
+    kinds = ("wait-free", "mutual", "human", "robot", "looping", "too-far", "wandering")
+    assert sum(int(row[k]) for k in kinds) == int(row["truncated_robots"])
+    assert [p.name for p in pol.iterdir()] == ["pockets_21-tuned-0.npz"]
