@@ -9,11 +9,20 @@ import numpy as np
 
 from warehouse.limits import DEFAULT_FLOOR, Starts, default_max_steps, max_steps_rule
 from warehouse.policy import Policy
-from warehouse.qlearning import run_episodes
+from warehouse.qlearning import QLearningConfig, run_episodes
 from warehouse.sim import WarehouseConfig
 
 LOOP_BREAK_VISITS = 3
-"""Greedy evaluation's loop-breaking threshold: entering a cell a fourth time in one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1)."""
+"""Greedy evaluation's loop-breaking threshold for four-action policies: entering a cell a fourth time in
+one leg is a loop (chosen on pockets_21 and aisles_31, seeds 0-1, before the wait action)."""
+
+LOOP_BREAK_VISITS_WAIT = 8
+"""The same for policies with the wait action, whose waits are broken too (`WAIT_BREAK_TICKS`): the ninth
+entry is a loop (chosen with wait breaking on, on pockets_21 and aisles_31, seeds 0-1)."""
+
+WAIT_BREAK_TICKS = 5
+"""Greedy evaluation's wait-breaking threshold: a robot that has waited this many ticks in a row moves on
+when it can (`warehouse.core.break_wait`; 0: off; chosen on pockets_21 and aisles_31, seeds 0-1)."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:
@@ -46,6 +55,10 @@ class Evaluation:
     """The loop-breaking threshold (0: off)."""
     loops_broken: int = 0
     """Greedy moves the loop-breaking rule replaced, over all episodes."""
+    wait_break: int = 0
+    """The wait-breaking threshold (0: off)."""
+    waits_broken: int = 0
+    """Greedy waits the wait-breaking rule replaced, over all episodes."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -72,31 +85,19 @@ def eval_max_steps(policy: Policy, robots: int, starts: Starts, max_steps: int |
     return own, "policy"
 
 
-def evaluate(
-    policy: Policy,
-    episodes: int = 200,
-    seed: int = 0,
-    robots: int | None = None,
-    humans: int | None = None,
-    *,
-    starts: Starts = "fixed",
-    max_steps: int | None = None,
-    loop_break: int = LOOP_BREAK_VISITS,
-) -> Evaluation:
-    """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
+def default_loop_break(policy: Policy) -> int:
+    """`evaluate`'s loop-breaking threshold when none is given: `LOOP_BREAK_VISITS_WAIT` for a policy with
+    the wait action, `LOOP_BREAK_VISITS` for a four-action one."""
+    return LOOP_BREAK_VISITS_WAIT if policy.wait else LOOP_BREAK_VISITS
 
-    `starts` "random": every robot starts on a random free floor cell (else its layout start
-    cell). The step limit is `eval_max_steps`. `loop_break` k > 0: a robot about to enter a cell
-    it has entered k times since its leg began takes the allowed move into its least-visited
-    neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
-    policy (the thesis's evaluation, as Table 12 uses).
-    """
-    if episodes < 1:
-        raise ValueError(f"episodes: must be at least 1, got {episodes}")
+
+def evaluation_world(policy: Policy, robots: int | None = None, humans: int | None = None, *,
+                     starts: Starts = "fixed", max_steps: int | None = None
+                     ) -> tuple[WarehouseConfig, QLearningConfig, str]:
+    """The stage-4 world `evaluate` plays in, the hyperparameters it plays with, and where its step
+    limit came from (`eval_max_steps`)."""
     if starts not in ("fixed", "random"):
         raise ValueError(f"starts: expected 'fixed' or 'random', got {starts!r}")
-    if loop_break < 0:
-        raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
     meta = policy.metadata
     n_robots = robots if robots is not None else int(meta["robots"])
     limit, source = eval_max_steps(policy, n_robots, starts, max_steps)
@@ -106,11 +107,47 @@ def evaluate(
         humans=humans if humans is not None else meta.get("humans"),
         max_steps=limit, random_starts=starts == "random", wait=policy.wait,
     )
-    hp = replace(policy.hyperparameters, exploring_starts=0)
+    return env, replace(policy.hyperparameters, exploring_starts=0), source
+
+
+def evaluate(
+    policy: Policy,
+    episodes: int = 200,
+    seed: int = 0,
+    robots: int | None = None,
+    humans: int | None = None,
+    *,
+    starts: Starts = "fixed",
+    max_steps: int | None = None,
+    loop_break: int | None = None,
+    wait_break: int = WAIT_BREAK_TICKS,
+) -> Evaluation:
+    """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
+
+    `starts` "random": every robot starts on a random free floor cell (else its layout start
+    cell). The step limit is `eval_max_steps`. `loop_break` k > 0 (None: `default_loop_break`, 8
+    with the wait action, 3 without): a robot about to enter a cell
+    it has entered k times since its leg began takes the allowed move into its least-visited
+    neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
+    policy (the thesis's evaluation, as Table 12 uses). `wait_break` w > 0: a robot whose greedy
+    choice is the wait after w waits in a row takes its allowed move with the highest Q-value instead
+    (ties: nearer its destination, then lower action index), when it has one
+    (`warehouse.core.break_wait`; applied before loop breaking); 0: off.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes: must be at least 1, got {episodes}")
+    if loop_break is None:
+        loop_break = default_loop_break(policy)
+    if loop_break < 0:
+        raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
+    if wait_break < 0:
+        raise ValueError(f"wait_break: must be >= 0, got {wait_break}")
+    env, hp, source = evaluation_world(policy, robots, humans, starts=starts, max_steps=max_steps)
+    limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         loop_break=loop_break)
+                         loop_break=loop_break, wait_break=wait_break)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -123,4 +160,5 @@ def evaluate(
         deliveries=sum(sum(s.deliveries) for s in stats),
         starts=starts, max_steps=limit, max_steps_source=source, loop_break=loop_break,
         loops_broken=sum(s.loops_broken for s in stats),
+        wait_break=wait_break, waits_broken=sum(s.waits_broken for s in stats),
     )
