@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/fleet_lifelong.py --layout big_64 --robots 50 --ticks 1000 \\
         [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N] [--q-row observed]
+        [--planners qtable,qtable@0,pibt,pibt@10,baseline]
 
 Runs `warehouse.fleet.FleetSim` (the simulation the service ticks) for each
 planner on the same layout, robots, humans and seeded task stream, through
@@ -15,8 +16,11 @@ machine: compare planners within one run). ``qtable`` needs ``--policy``
 (trained on the same layout, e.g. ``warehouse train --layout
 warehouse/layouts/big_64.txt --init shortest-path --out /tmp/big.npz``);
 ``qtable-greedy`` runs the same policy with greedy moves behind the
-reservation layer (the served planner before PIBT). Writes
-``fleet_lifelong.csv`` to ``--out``.
+reservation layer (the served planner before PIBT). A PIBT planner written
+``NAME@COST`` runs with the jam rule's cost set to COST (`FleetSim.jam_cost`;
+``qtable@0``: qtable without the jam rule, ``pibt@10``: plain PIBT with it);
+plain names run each planner's default. Writes ``fleet_lifelong.csv`` to
+``--out``.
 """
 
 from __future__ import annotations
@@ -47,6 +51,13 @@ def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans
     return row
 
 
+def _is_cost(text: str) -> bool:
+    try:
+        return float(text) >= 0
+    except ValueError:
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--layout", default="default", help="a built-in layout name or a layout file")
@@ -65,8 +76,11 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit("--ticks and --seeds: must be at least 1")
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     for p in planners:
-        if p not in SIM_PLANNERS:
+        name, _, cost = p.partition("@")
+        if name not in SIM_PLANNERS:
             sys.exit(f"--planners: unknown planner {p!r} (expected some of {', '.join(SIM_PLANNERS)})")
+        if cost and (name not in ("qtable", "pibt") or not _is_cost(cost)):
+            sys.exit(f"--planners: {p!r}: only qtable@COST and pibt@COST, COST a number >= 0")
     layout = read_layout(args.layout)
     robots = args.robots if args.robots is not None else len(layout.robot_starts)
     if robots > len(layout.robot_starts):
@@ -79,8 +93,13 @@ def main(argv: list[str] | None = None) -> int:
         policy = load_policy(args.policy, layout)
     rows = []
     for p in planners:
-        options = {"q_row": args.q_row} if p.startswith("qtable") else {}
-        per_seed = [run(layout, policy, p, robots, humans, args.ticks, seed, **options) for seed in range(args.seeds)]
+        name, _, cost = p.partition("@")
+        options: dict[str, Any] = {"q_row": args.q_row} if name.startswith("qtable") else {}
+        if cost:
+            options["jam_cost"] = float(cost)
+        per_seed = [run(layout, policy, name, robots, humans, args.ticks, seed, **options) for seed in range(args.seeds)]
+        for r in per_seed:
+            r["planner"] = p
         rows += per_seed
         thr = [float(r["deliveries_per_100"]) for r in per_seed]
         print(f"{layout.name} {robots} robots {humans} humans {args.ticks} ticks  {p:14s} deliveries/100 ticks "

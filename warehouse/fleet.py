@@ -42,8 +42,24 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
   6. **Stalled robots**: a robot that has not come closer to its destination
      for `fallback_after` ticks takes shortest-distance preferences until it
      does (counted in ``fallbacks``).
+  7. **The jam rule** (`jam_cost`, default `JAM_COST` = 10 for ``qtable``;
+     `jam_after` = 10): wherever rules 3, 4 and 6 order by distance, the
+     distance is the cost of the cheapest route to the destination when
+     entering a cell a human stands on, or a busy robot that has not come
+     closer for `jam_after` ticks (*jammed*), costs `jam_cost` ticks more
+     than a free cell (`warehouse.pibt.PibtGrid.costs`, Dijkstra, this
+     tick's positions). Robots then route round a human standing in a 1-wide
+     aisle, and round a queue of robots stuck behind one, instead of joining
+     it. On big_64 (50 robots, 8 humans) without it a human boxed in a
+     1-wide aisle froze 30+ robots behind it for hundreds of ticks.
+     Guarantees: the same as the rest of the qtable rules (collision-freedom
+     by construction, nothing about deadlocks). Where nothing is jammed and
+     no human is in the way the order is unchanged.
 * ``pibt``: plain PIBT, shortest-distance preferences
   (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
+  The jam rule is off by default (plain PIBT keeps Okumura et al.'s
+  reachability guarantee, which needs shortest-distance preferences); with
+  ``jam_cost`` > 0 it orders by the same route costs as rule 7 above.
 * ``baseline``: prioritised space-time A* (`warehouse.planning`); no policy
   needed.
 * ``qtable-greedy`` (not served; kept for comparison in the scalability
@@ -104,6 +120,10 @@ SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
 """`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
 SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
+JAM_COST = 10.0
+"""The jam rule's default extra cost for the ``qtable`` planner (`FleetSim.jam_cost`)."""
+JAM_AFTER = 10
+"""Ticks without progress after which a busy robot counts as jammed (`FleetSim.jam_after`)."""
 
 
 @dataclass
@@ -197,6 +217,11 @@ class FleetSim:
     """qtable planner: read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
     near_tie_steps: int = 2
     """qtable planner: moves within gamma ** near_tie_steps of the row's best positive value tie (by distance); 0: exact ties only."""
+    jam_cost: float | None = None
+    """PIBT planners, the jam rule: extra ticks a route is charged for entering a cell a human or a jammed robot
+    stands on (0: off; None: the planner's default, `JAM_COST` for qtable, 0 for plain PIBT)."""
+    jam_after: int = JAM_AFTER
+    """PIBT planners, the jam rule: a busy robot counts as jammed after this many ticks without coming closer."""
     unvisited_rows: int = 0
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
@@ -209,6 +234,11 @@ class FleetSim:
             raise ValueError(f"planner: expected one of {', '.join(SIM_PLANNERS)}, got {self.planner!r}")
         self._controller = BaselineController(lay) if self.planner == "baseline" else None
         self._grid = PibtGrid(lay) if self.planner in ("qtable", "pibt") else None
+        if self.jam_cost is not None and not (self.jam_cost >= 0 and np.isfinite(self.jam_cost)):
+            raise ValueError(f"jam_cost: must be a finite number >= 0, got {self.jam_cost}")
+        if self.jam_after < 1:
+            raise ValueError(f"jam_after: must be at least 1, got {self.jam_after}")
+        self._jam_cost = (JAM_COST if self.planner == "qtable" else 0.0) if self.jam_cost is None else float(self.jam_cost)
         if self.policy is None:
             if self.planner in NEEDS_POLICY:
                 raise ValueError(f"policy: the {self.planner} planner needs a policy")
@@ -396,7 +426,23 @@ class FleetSim:
         by_q: list[int] = []
         if self.planner == "qtable":
             by_q = [i for i in busy if self.robots[i].stall < self.fallback_after]
-        prefs = distance_preferences(grid, positions, goals, self.rng)
+        dists: list[Sequence[float]] | None = None
+        if self._jam_cost > 0 and busy:
+            extra = np.zeros(self.layout.n_cells)
+            for h in self.humans:
+                extra[h] = self._jam_cost
+            for i in busy:
+                if self.robots[i].stall >= self.jam_after:
+                    extra[positions[i]] = self._jam_cost
+            if extra.any():
+                maps: dict[int, Sequence[float]] = {}
+                dists = [grid.distances(g) for g in goals]  # idle robots: unused
+                for i in busy:
+                    g = goals[i]
+                    if g not in maps:
+                        maps[g] = grid.costs(g, extra)
+                    dists[i] = maps[g]
+        prefs = distance_preferences(grid, positions, goals, self.rng, dists)
         if by_q:
             occ = self._occupancy()
             robot_at = [-1] * self.layout.n_cells
@@ -427,7 +473,8 @@ class FleetSim:
                 q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
                                         masks=masks, rng=self.rng, goals=[goals[i] for i in read],
                                         wait_discount=self._gamma if self.q_wait == "discounted" else None,
-                                        near_tie=self._gamma ** self.near_tie_steps if self.near_tie_steps > 0 else None)
+                                        near_tie=self._gamma ** self.near_tie_steps if self.near_tie_steps > 0 else None,
+                                        distances=None if dists is None else [dists[i] for i in read])
                 for i, p in zip(read, q_prefs, strict=True):
                     prefs[i] = p
         for i in busy:

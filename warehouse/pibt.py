@@ -47,6 +47,12 @@ What it guarantees:
   guaranteed: the order may not point toward the goal (the served fleet's
   rules that bring it back to distance order — stalled robots, rows training
   never changed — are in `warehouse.fleet`).
+* **Route costs instead of distances** (`PibtGrid.costs`, the served fleets'
+  jam rule, `warehouse.fleet`): preferences by the cost of the cheapest
+  route when some cells cost extra to enter (humans, jammed robots) keep
+  collision-freedom (it never depends on the preferences) but not the
+  reachability theorem, which needs shortest distances: a robot may take
+  the longer way round, and the charged cells change from tick to tick.
 
 The module is pure: it reads the layout's neighbours, shelves and shortest
 distances (`Layout.neighbours`, `Layout.shelf_mask`, `Layout.distances_to`)
@@ -55,13 +61,15 @@ and keeps no state between ticks apart from what the caller passes in.
 
 from __future__ import annotations
 
+import heapq
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from warehouse.layout import StaticGrid
+from warehouse.layout import Layout, StaticGrid
 
 STAY = 4
 """Action index of waiting in place in a 5-action Q-table (0–3: up, down, left, right)."""
@@ -72,6 +80,11 @@ QSource = np.ndarray | Callable[[int], Sequence[float]]
 
 class PibtGrid(StaticGrid):
     """The static part of a layout that PIBT needs: moves around shelves and cached shortest distances."""
+
+    def __init__(self, layout: Layout) -> None:
+        super().__init__(layout)
+        self._nbr_array: np.ndarray | None = None
+        self._blocked_array = np.zeros(0, np.bool_)
 
     def moves(self, cell: int) -> list[tuple[int, int]]:
         """(action, cell) for each move from `cell` that stays on the grid and off the shelves."""
@@ -84,6 +97,40 @@ class PibtGrid(StaticGrid):
     def distances(self, goal: int) -> list[int]:
         """Shortest-path steps from every cell to `goal` around shelves (-1: unreachable), cached."""
         return self.heuristic(goal)
+
+    def costs(self, goal: int, extra: np.ndarray) -> list[float]:
+        """Cost of the cheapest route from every cell to `goal` when entering cell c costs
+        ``1 + extra[c]`` (-1: unreachable); with `extra` all zero, `distances`."""
+        if self._nbr_array is None:
+            self._nbr_array = np.array(self.nbrs, np.int64)
+            self._blocked_array = np.array(self.blocked, np.bool_)
+        return _costs_to(self._nbr_array, self._blocked_array, extra, goal).tolist()  # type: ignore[no-any-return]
+
+
+@njit(cache=True)
+def _costs_to(nbrs: np.ndarray, blocked: np.ndarray, extra: np.ndarray, goal: int) -> np.ndarray:  # pragma: no cover
+    """Dijkstra from `goal` backwards: cost of the cheapest route from every cell to `goal` when entering
+    cell c costs 1 + extra[c] (-1: unreachable). Compiled (numba)."""
+    n = blocked.shape[0]
+    dist = np.full(n, -1.0)
+    done = np.zeros(n, np.bool_)
+    dist[goal] = 0.0
+    heap = [(0.0, goal)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        step = 1.0 + extra[u]
+        for a in range(4):
+            v = nbrs[u, a]
+            if v < 0 or blocked[v] or done[v]:
+                continue
+            nd = d + step
+            if dist[v] < 0 or nd < dist[v]:
+                dist[v] = nd
+                heapq.heappush(heap, (nd, v))
+    return dist
 
 
 @dataclass
@@ -198,19 +245,22 @@ def pibt_step(
 
 
 def distance_preferences(
-    grid: PibtGrid, positions: Sequence[int], goals: Sequence[int], rng: np.random.Generator | None = None
+    grid: PibtGrid, positions: Sequence[int], goals: Sequence[int], rng: np.random.Generator | None = None,
+    distances: Sequence[Sequence[float]] | None = None,
 ) -> list[list[int]]:
     """Plain PIBT's preferences: candidates by shortest distance to each robot's goal, nearest first.
 
     Ties (equal distance) go by `PibtGrid.candidates` order, or at random
-    with `rng`. Unreachable cells (distance -1) come last.
+    with `rng`. Unreachable cells (distance -1) come last. With `distances` (per
+    robot, a cost to its goal per cell, e.g. `PibtGrid.costs`), those
+    replace the shortest distances.
     """
     if len(goals) != len(positions):
         raise ValueError(f"goals: need one per robot ({len(positions)}), got {len(goals)}")
     grid.check_cells("goals", goals)
     out = []
-    for cell, goal in zip(positions, goals, strict=True):
-        dist = grid.distances(goal)
+    for i, (cell, goal) in enumerate(zip(positions, goals, strict=True)):
+        dist: Sequence[float] = grid.distances(goal) if distances is None else distances[i]
         cands = grid.candidates(cell)
         noise = rng.random(len(cands)).tolist() if rng is not None else [0.0] * len(cands)
         keyed = sorted(range(len(cands)),
@@ -228,6 +278,7 @@ def q_preferences(
     goals: Sequence[int] | None = None,
     wait_discount: float | None = None,
     near_tie: float | None = None,
+    distances: Sequence[Sequence[float]] | None = None,
 ) -> list[list[int]]:
     """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
 
@@ -247,6 +298,9 @@ def q_preferences(
     With `near_tie` (a fraction, e.g. gamma ** 2), every allowed candidate
     whose Q-value is at least ``near_tie`` × the best (positive) one counts
     as equal to the best, so among those the nearest to the goal goes first.
+    With `distances` (per robot, a cost to its goal per cell, e.g.
+    `PibtGrid.costs`; needs `goals`), those replace the shortest distances
+    in this tie-break.
     """
     if goals is not None:
         if len(goals) != len(positions):
@@ -262,9 +316,11 @@ def q_preferences(
         if mask.shape != row.shape:
             raise ValueError(f"masks[{i}]: expected shape {row.shape}, got {mask.shape}")
         noise = rng.random(5).tolist() if rng is not None else [0.0] * 5
-        dist = grid.distances(goals[i]) if goals is not None else None
+        dist: Sequence[float] | None = None
+        if goals is not None:
+            dist = grid.distances(goals[i]) if distances is None else distances[i]
 
-        def near(j: int, dist: list[int] | None = dist) -> float:
+        def near(j: int, dist: Sequence[float] | None = dist) -> float:
             if dist is None:
                 return 0.0
             return float(dist[j]) if dist[j] >= 0 else float("inf")

@@ -296,3 +296,47 @@ def test_near_ties_go_to_the_move_nearest_the_goal():
     # a row with no positive value has nothing to be near: only exact ties go by distance
     neg = np.array([[-1.0, -1.05, -2.0, -3.0]])
     assert q_preferences(grid, [c], neg, goals=[goal], near_tie=0.9) == [[up, down, left, right, c]]
+
+
+def test_costs_charge_the_extra_of_entered_cells_and_equal_distances_without_any():
+    """`PibtGrid.costs`: Dijkstra with entering cell c costing 1 + extra[c]; a charged cell makes the route go round."""
+    grid = _grid("D..G\n.##.\n....")
+    lay = grid.layout
+    goal = lay.index((0, 3))
+    zero = np.zeros(lay.n_cells)
+    assert grid.costs(goal, zero) == [float(d) for d in grid.distances(goal)]
+    extra = zero.copy()
+    extra[lay.index((0, 2))] = 10.0  # the short route's cell
+    costs = grid.costs(goal, extra)
+    desk = lay.index((0, 0))
+    assert costs[desk] == 7.0  # round the bottom: 7 steps, cheaper than 3 steps + 10
+    assert costs[lay.index((0, 1))] == 8.0  # next to the charged cell: back to the desk and round
+    assert costs[lay.index((1, 1))] == -1.0  # a shelf
+    prefs = distance_preferences(grid, [desk], [goal], distances=[costs])
+    assert prefs[0][0] == lay.index((1, 0))  # the first choice is the way round, not the shortest step
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_cost_preferences_stay_collision_free_on_random_instances(seed):
+    """Preferences from `PibtGrid.costs` with random charged cells: still no vertex or swap conflict."""
+    rng = np.random.default_rng(100 + seed)
+    rows = [["#" if rng.random() < 0.2 else "." for _ in range(9)] for _ in range(7)]
+    rows[0] = ["." for _ in range(9)]
+    for r in rows:
+        r[8] = "."
+    rows[0][0], rows[6][8] = "D", "G"
+    lay = parse_layout("\n".join("".join(r) for r in rows))
+    grid = PibtGrid(lay)
+    free = list(lay.free_cells)
+    n = int(rng.integers(2, min(20, len(free) - 1)))
+    pos = [int(c) for c in rng.choice(free, size=n, replace=False)]
+    humans = [int(c) for c in rng.choice([c for c in free if c not in pos], size=3, replace=False)]
+    for _ in range(30):
+        goals = [int(c) for c in rng.choice(free, size=n)]
+        extra = np.zeros(lay.n_cells)
+        extra[rng.choice(free, size=5)] = rng.integers(1, 20, size=5)
+        costs = [grid.costs(g, extra) for g in goals]
+        prefs = distance_preferences(grid, pos, goals, rng, distances=costs)
+        nxt = pibt_step(grid, pos, prefs, rng.random(n).tolist(), humans)
+        _assert_valid(grid, pos, nxt, humans)
+        pos = nxt
