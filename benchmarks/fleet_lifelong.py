@@ -52,10 +52,7 @@ def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans
 
 
 def _is_cost(text: str) -> bool:
-    try:
-        return float(text) >= 0
-    except ValueError:
-        return False
+    return text.isdigit()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         if name not in SIM_PLANNERS:
             sys.exit(f"--planners: unknown planner {p!r} (expected some of {', '.join(SIM_PLANNERS)})")
         if cost and (name not in ("qtable", "pibt") or not _is_cost(cost)):
-            sys.exit(f"--planners: {p!r}: only qtable@COST and pibt@COST, COST a number >= 0")
+            sys.exit(f"--planners: {p!r}: only qtable@COST and pibt@COST, COST a whole number of ticks >= 0")
     layout = read_layout(args.layout)
     robots = args.robots if args.robots is not None else len(layout.robot_starts)
     if robots > len(layout.robot_starts):
@@ -96,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         name, _, cost = p.partition("@")
         options: dict[str, Any] = {"q_row": args.q_row} if name.startswith("qtable") else {}
         if cost:
-            options["jam_cost"] = float(cost)
+            options["jam_cost"] = int(cost)
         per_seed = [run(layout, policy, name, robots, humans, args.ticks, seed, **options) for seed in range(args.seeds)]
         for r in per_seed:
             r["planner"] = p

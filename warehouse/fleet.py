@@ -101,7 +101,7 @@ import numpy as np
 from warehouse import core
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
-from warehouse.pibt import STAY, PibtGrid, distance_preferences, pibt_step, q_preferences
+from warehouse.pibt import STAY, Costs, PibtGrid, distance_preferences, pibt_step, q_preferences
 from warehouse.planning import BaselineController
 from warehouse.policy import Policy
 from warehouse.qlearning import allowed_moves, greedy
@@ -120,7 +120,7 @@ SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
 """`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
 SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
-JAM_COST = 10.0
+JAM_COST = 10
 """The jam rule's default extra cost for the ``qtable`` planner (`FleetSim.jam_cost`)."""
 JAM_AFTER = 10
 """Ticks without progress after which a busy robot counts as jammed (`FleetSim.jam_after`)."""
@@ -217,7 +217,7 @@ class FleetSim:
     """qtable planner: read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
     near_tie_steps: int = 2
     """qtable planner: moves within gamma ** near_tie_steps of the row's best positive value tie (by distance); 0: exact ties only."""
-    jam_cost: float | None = None
+    jam_cost: int | None = None
     """PIBT planners, the jam rule: extra ticks a route is charged for entering a cell a human or a jammed robot
     stands on (0: off; None: the planner's default, `JAM_COST` for qtable, 0 for plain PIBT)."""
     jam_after: int = JAM_AFTER
@@ -234,11 +234,11 @@ class FleetSim:
             raise ValueError(f"planner: expected one of {', '.join(SIM_PLANNERS)}, got {self.planner!r}")
         self._controller = BaselineController(lay) if self.planner == "baseline" else None
         self._grid = PibtGrid(lay) if self.planner in ("qtable", "pibt") else None
-        if self.jam_cost is not None and not (self.jam_cost >= 0 and np.isfinite(self.jam_cost)):
-            raise ValueError(f"jam_cost: must be a finite number >= 0, got {self.jam_cost}")
+        if self.jam_cost is not None and (not isinstance(self.jam_cost, int) or self.jam_cost < 0):
+            raise ValueError(f"jam_cost: must be a whole number of ticks >= 0, got {self.jam_cost!r}")
         if self.jam_after < 1:
             raise ValueError(f"jam_after: must be at least 1, got {self.jam_after}")
-        self._jam_cost = (JAM_COST if self.planner == "qtable" else 0.0) if self.jam_cost is None else float(self.jam_cost)
+        self._jam_cost = (JAM_COST if self.planner == "qtable" else 0) if self.jam_cost is None else self.jam_cost
         if self.policy is None:
             if self.planner in NEEDS_POLICY:
                 raise ValueError(f"policy: the {self.planner} planner needs a policy")
@@ -426,22 +426,19 @@ class FleetSim:
         by_q: list[int] = []
         if self.planner == "qtable":
             by_q = [i for i in busy if self.robots[i].stall < self.fallback_after]
-        dists: list[Sequence[float]] | None = None
+        dists: list[Costs] | None = None
         if self._jam_cost > 0 and busy:
-            extra = np.zeros(self.layout.n_cells)
+            extra = np.zeros(self.layout.n_cells, np.int64)
             for h in self.humans:
                 extra[h] = self._jam_cost
             for i in busy:
                 if self.robots[i].stall >= self.jam_after:
                     extra[positions[i]] = self._jam_cost
             if extra.any():
-                maps: dict[int, Sequence[float]] = {}
-                dists = [grid.distances(g) for g in goals]  # idle robots: unused
-                for i in busy:
-                    g = goals[i]
-                    if g not in maps:
-                        maps[g] = grid.costs(g, extra)
-                    dists[i] = maps[g]
+                targets = sorted({goals[i] for i in busy})
+                cost_rows = grid.costs(targets, extra)
+                row_of = {g: cost_rows[k] for k, g in enumerate(targets)}
+                dists = [row_of[g] if g in row_of else grid.distances(g) for g in goals]  # idle robots: unused
         prefs = distance_preferences(grid, positions, goals, self.rng, dists)
         if by_q:
             occ = self._occupancy()

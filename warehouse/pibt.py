@@ -61,7 +61,6 @@ and keeps no state between ticks apart from what the caller passes in.
 
 from __future__ import annotations
 
-import heapq
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -75,6 +74,8 @@ STAY = 4
 """Action index of waiting in place in a 5-action Q-table (0–3: up, down, left, right)."""
 
 QSource = np.ndarray | Callable[[int], Sequence[float]]
+Costs = Sequence[float] | np.ndarray
+"""A cost to the goal per cell (-1: unreachable): `PibtGrid.distances` or a row of `PibtGrid.costs`."""
 """Q-values per robot: an (n_robots, 4 or 5) array, or a function robot -> its row."""
 
 
@@ -98,39 +99,63 @@ class PibtGrid(StaticGrid):
         """Shortest-path steps from every cell to `goal` around shelves (-1: unreachable), cached."""
         return self.heuristic(goal)
 
-    def costs(self, goal: int, extra: np.ndarray) -> list[float]:
-        """Cost of the cheapest route from every cell to `goal` when entering cell c costs
-        ``1 + extra[c]`` (-1: unreachable); with `extra` all zero, `distances`."""
+    def costs(self, goals: Sequence[int], extra: np.ndarray) -> np.ndarray:
+        """Per goal (rows), the cost of the cheapest route from every cell to it (columns) when entering cell
+        c costs ``1 + extra[c]`` ticks (`extra`: non-negative integers per cell; -1: unreachable). With
+        `extra` all zero, row k is ``distances(goals[k])``. Dial's bucket Dijkstra, compiled (numba)."""
         if self._nbr_array is None:
             self._nbr_array = np.array(self.nbrs, np.int64)
             self._blocked_array = np.array(self.blocked, np.bool_)
-        return _costs_to(self._nbr_array, self._blocked_array, extra, goal).tolist()  # type: ignore[no-any-return]
+        self.check_cells("goals", goals)
+        extra = np.asarray(extra, np.int64)
+        if extra.shape != (len(self.blocked),) or (extra.size and extra.min() < 0):
+            raise ValueError(f"extra: need {len(self.blocked)} non-negative integers, one per cell")
+        return _costs_to(self._nbr_array, self._blocked_array, extra, np.asarray(goals, np.int64))
 
 
 @njit(cache=True)
-def _costs_to(nbrs: np.ndarray, blocked: np.ndarray, extra: np.ndarray, goal: int) -> np.ndarray:  # pragma: no cover
-    """Dijkstra from `goal` backwards: cost of the cheapest route from every cell to `goal` when entering
-    cell c costs 1 + extra[c] (-1: unreachable). Compiled (numba)."""
+def _costs_to(nbrs: np.ndarray, blocked: np.ndarray, extra: np.ndarray, goals: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """`PibtGrid.costs`: for each goal, Dijkstra backwards from it with integer step costs ``1 + extra``
+    (a bucket queue of ``max step + 1`` rings; a cell is queued once per improvement, at most 4n + 1 times)."""
     n = blocked.shape[0]
-    dist = np.full(n, -1.0)
-    done = np.zeros(n, np.bool_)
-    dist[goal] = 0.0
-    heap = [(0.0, goal)]
-    while heap:
-        d, u = heapq.heappop(heap)
-        if done[u]:
-            continue
-        done[u] = True
-        step = 1.0 + extra[u]
-        for a in range(4):
-            v = nbrs[u, a]
-            if v < 0 or blocked[v] or done[v]:
+    ring = 2 + (extra.max() if n else 0)
+    out = np.full((goals.shape[0], n), -1, np.int64)
+    head = np.empty(ring, np.int64)
+    node = np.empty(4 * n + 1, np.int64)
+    link = np.empty(4 * n + 1, np.int64)
+    done = np.empty(n, np.bool_)
+    for g in range(goals.shape[0]):
+        dist = out[g]
+        head[:] = -1
+        done[:] = False
+        goal = goals[g]
+        dist[goal] = 0
+        node[0], link[0], head[0] = goal, -1, 0
+        used, pending, d = 1, 1, 0
+        while pending > 0:
+            k = head[d % ring]
+            if k < 0:
+                d += 1
                 continue
-            nd = d + step
-            if dist[v] < 0 or nd < dist[v]:
-                dist[v] = nd
-                heapq.heappush(heap, (nd, v))
-    return dist
+            head[d % ring] = link[k]
+            pending -= 1
+            u = node[k]
+            if done[u]:
+                continue
+            done[u] = True
+            step = 1 + extra[u]
+            for a in range(4):
+                v = nbrs[u, a]
+                if v < 0 or blocked[v] or done[v]:
+                    continue
+                nd = d + step
+                if dist[v] < 0 or nd < dist[v]:
+                    dist[v] = nd
+                    b = nd % ring
+                    node[used], link[used], head[b] = v, head[b], used
+                    used += 1
+                    pending += 1
+    return out
 
 
 @dataclass
@@ -246,7 +271,7 @@ def pibt_step(
 
 def distance_preferences(
     grid: PibtGrid, positions: Sequence[int], goals: Sequence[int], rng: np.random.Generator | None = None,
-    distances: Sequence[Sequence[float]] | None = None,
+    distances: Sequence[Costs] | None = None,
 ) -> list[list[int]]:
     """Plain PIBT's preferences: candidates by shortest distance to each robot's goal, nearest first.
 
@@ -260,7 +285,7 @@ def distance_preferences(
     grid.check_cells("goals", goals)
     out = []
     for i, (cell, goal) in enumerate(zip(positions, goals, strict=True)):
-        dist: Sequence[float] = grid.distances(goal) if distances is None else distances[i]
+        dist: Costs = grid.distances(goal) if distances is None else distances[i]
         cands = grid.candidates(cell)
         noise = rng.random(len(cands)).tolist() if rng is not None else [0.0] * len(cands)
         keyed = sorted(range(len(cands)),
@@ -278,7 +303,7 @@ def q_preferences(
     goals: Sequence[int] | None = None,
     wait_discount: float | None = None,
     near_tie: float | None = None,
-    distances: Sequence[Sequence[float]] | None = None,
+    distances: Sequence[Costs] | None = None,
 ) -> list[list[int]]:
     """The Q-table planner's preferences: candidates by each robot's Q-values, highest first.
 
@@ -316,11 +341,11 @@ def q_preferences(
         if mask.shape != row.shape:
             raise ValueError(f"masks[{i}]: expected shape {row.shape}, got {mask.shape}")
         noise = rng.random(5).tolist() if rng is not None else [0.0] * 5
-        dist: Sequence[float] | None = None
+        dist: Costs | None = None
         if goals is not None:
             dist = grid.distances(goals[i]) if distances is None else distances[i]
 
-        def near(j: int, dist: Sequence[float] | None = dist) -> float:
+        def near(j: int, dist: Costs | None = dist) -> float:
             if dist is None:
                 return 0.0
             return float(dist[j]) if dist[j] >= 0 else float("inf")

@@ -360,13 +360,13 @@ def test_one_cell_aisles_with_humans_on_more_seeds_need_no_re_queue(planner, see
     assert sim.collisions == 0
 
 
-@pytest.mark.parametrize("jam_cost", [None, 0.0, 10.0])
+@pytest.mark.parametrize("jam_cost", [None, 0, 10])
 def test_the_jam_rule_routes_round_a_human_standing_in_a_one_cell_aisle(jam_cost):
     """The jam rule (`FleetSim.jam_cost`): a human standing in the short route's 1-wide aisle makes plain PIBT wait
     behind it, while with the rule the robot takes the longer route round and delivers. Default: off for plain PIBT."""
     lay = parse_layout("RD.H.G\n.####.\n......")
     sim = FleetSim.new(lay, None, 1, 1, seed=0, planner="pibt", human_move_prob=0.0, jam_cost=jam_cost)
-    assert sim._jam_cost == (0.0 if jam_cost is None else jam_cost)
+    assert sim._jam_cost == (0 if jam_cost is None else jam_cost)
     done, _ = _run(sim, [QueuedTask(1, 0, 0, 0, 3)], max_ticks=60, check=_safety_check)
     assert sim.humans == [lay.index((0, 3))]
     if sim._jam_cost > 0:
@@ -380,9 +380,10 @@ def test_the_qtable_planner_has_the_jam_rule_by_default_and_bad_values_are_named
 
     lay = default_layout()
     assert FleetSim.new(lay, policy, 2, 0, seed=0)._jam_cost == JAM_COST
-    assert FleetSim.new(lay, policy, 2, 0, seed=0, jam_cost=0)._jam_cost == 0.0
-    with pytest.raises(ValueError, match="jam_cost"):
-        FleetSim.new(lay, policy, 2, 0, seed=0, jam_cost=-1.0)
+    assert FleetSim.new(lay, policy, 2, 0, seed=0, jam_cost=0)._jam_cost == 0
+    for bad in (-1, 2.5):
+        with pytest.raises(ValueError, match="jam_cost"):
+            FleetSim.new(lay, policy, 2, 0, seed=0, jam_cost=bad)
     with pytest.raises(ValueError, match="jam_after"):
         FleetSim.new(lay, None, 2, 0, seed=0, planner="pibt", jam_after=0)
 
@@ -395,7 +396,7 @@ def test_jam_rule_fleets_among_walking_humans_never_collide(policy, planner):
     lay = with_robot_starts(default_layout(), 7)
     pol = None if planner == "pibt" else type(policy)(q_tables=policy.q_tables, metadata=policy.metadata, layout=lay)
     rng = np.random.default_rng(3)
-    sim = FleetSim.new(lay, pol, 7, min(4, len(lay.human_starts)), seed=3, planner=planner, jam_cost=10.0, jam_after=2)
+    sim = FleetSim.new(lay, pol, 7, min(4, len(lay.human_starts)), seed=3, planner=planner, jam_cost=10, jam_after=2)
     tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(3)), 0, 3) for i in range(30)]
     done, _ = _run(sim, tasks, check=_safety_check)
     assert len(done) == 30 and set(done.values()) == {COMPLETED} and sim.collisions == 0

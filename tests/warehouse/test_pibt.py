@@ -303,17 +303,38 @@ def test_costs_charge_the_extra_of_entered_cells_and_equal_distances_without_any
     grid = _grid("D..G\n.##.\n....")
     lay = grid.layout
     goal = lay.index((0, 3))
-    zero = np.zeros(lay.n_cells)
-    assert grid.costs(goal, zero) == [float(d) for d in grid.distances(goal)]
+    zero = np.zeros(lay.n_cells, np.int64)
+    assert grid.costs([goal], zero)[0].tolist() == grid.distances(goal)
     extra = zero.copy()
-    extra[lay.index((0, 2))] = 10.0  # the short route's cell
-    costs = grid.costs(goal, extra)
+    extra[lay.index((0, 2))] = 10  # the short route's cell
+    costs = grid.costs([goal, lay.index((0, 0))], extra)
     desk = lay.index((0, 0))
-    assert costs[desk] == 7.0  # round the bottom: 7 steps, cheaper than 3 steps + 10
-    assert costs[lay.index((0, 1))] == 8.0  # next to the charged cell: back to the desk and round
-    assert costs[lay.index((1, 1))] == -1.0  # a shelf
+    assert costs[0][desk] == 7  # round the bottom: 7 steps, cheaper than 3 steps + 10
+    assert costs[0][lay.index((0, 1))] == 8  # next to the charged cell: back to the desk and round
+    assert costs[0][lay.index((1, 1))] == -1  # a shelf
+    assert costs[1][goal] == 7 and costs[1][lay.index((0, 2))] == 2  # charged only when entered
+    with pytest.raises(ValueError, match="extra"):
+        grid.costs([goal], -zero - 1)
+    costs = costs[0]
     prefs = distance_preferences(grid, [desk], [goal], distances=[costs])
     assert prefs[0][0] == lay.index((1, 0))  # the first choice is the way round, not the shortest step
+
+
+def _dijkstra(grid, goal, extra):
+    import heapq
+
+    dist = {goal: 0}
+    heap = [(0, goal)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if d > dist[u]:
+            continue
+        for _, v in grid.moves(u):
+            nd = d + 1 + int(extra[u])
+            if nd < dist.get(v, 1 << 60):
+                dist[v] = nd
+                heapq.heappush(heap, (nd, v))
+    return [dist.get(c, -1) for c in range(grid.layout.n_cells)]
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -333,9 +354,12 @@ def test_cost_preferences_stay_collision_free_on_random_instances(seed):
     humans = [int(c) for c in rng.choice([c for c in free if c not in pos], size=3, replace=False)]
     for _ in range(30):
         goals = [int(c) for c in rng.choice(free, size=n)]
-        extra = np.zeros(lay.n_cells)
+        extra = np.zeros(lay.n_cells, np.int64)
         extra[rng.choice(free, size=5)] = rng.integers(1, 20, size=5)
-        costs = [grid.costs(g, extra) for g in goals]
+        rows = grid.costs(goals, extra)
+        costs = [rows[k] for k in range(n)]
+        for k in range(2):  # the bucket queue agrees with a plain Dijkstra
+            assert rows[k].tolist() == _dijkstra(grid, goals[k], extra)
         prefs = distance_preferences(grid, pos, goals, rng, distances=costs)
         nxt = pibt_step(grid, pos, prefs, rng.random(n).tolist(), humans)
         _assert_valid(grid, pos, nxt, humans)
