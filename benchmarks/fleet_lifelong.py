@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/fleet_lifelong.py --layout big_64 --robots 50 --ticks 1000 \\
         [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N] [--q-row observed]
-        [--planners qtable,qtable@0,pibt,pibt@10,baseline]
+        [--planners qtable,qtable@0,pibt,pibt@10,baseline] [--q-away q]
 
 Runs `warehouse.fleet.FleetSim` (the simulation the service ticks) for each
 planner on the same layout, robots, humans and seeded task stream, through
@@ -67,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", help="policy .npz trained on the layout (for qtable and qtable-greedy)")
     ap.add_argument("--q-row", choices=("uncontested", "observed"), default="uncontested",
                     help="qtable planners: which Q-row the preferences come from (warehouse.fleet, FleetSim.q_row)")
+    ap.add_argument("--q-away", choices=("after-wait", "q"), default="after-wait",
+                    help="qtable planners: moves that do not bring a robot closer rank after staying, or Q-order "
+                    "throughout (warehouse.fleet, FleetSim.q_away)")
     ap.add_argument("--out", default="out/fleet_lifelong", help="folder for fleet_lifelong.csv")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.seeds < 1:
@@ -91,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for p in planners:
         name, _, cost = p.partition("@")
-        options: dict[str, Any] = {"q_row": args.q_row} if name.startswith("qtable") else {}
+        options: dict[str, Any] = {"q_row": args.q_row, "q_away": args.q_away} if name.startswith("qtable") else {}
         if cost:
             options["jam_cost"] = int(cost)
         per_seed = [run(layout, policy, name, robots, humans, args.ticks, seed, **options) for seed in range(args.seeds)]

@@ -55,6 +55,19 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
      Guarantees: the same as the rest of the qtable rules (collision-freedom
      by construction, nothing about deadlocks). Where nothing is jammed and
      no human is in the way the order is unchanged.
+  8. **No step away by choice** (`q_away`, default ``"after-wait"``): in
+     a Q-ordered robot's list (rules 1–5; not stalled robots, whose order is
+     already by distance), the moves that bring it closer to its destination
+     (shorter route cost, rule 7's costs where the jam rule charges cells,
+     else shortest distance) keep their Q-order and come first, then
+     staying, then the other moves in Q-order. So a robot whose best move is
+     taken waits for it rather than step away (each step away costs two
+     ticks, out and back); it still steps away when pushed (PIBT then
+     offers it every other cell) or long-stalled. On big_64 (50 robots)
+     this took `qtable` from 27.20 to 29.50 deliveries per 100 ticks (4-action
+     tables, which rank staying after every move: 23.00 to 29.40).
+     ``"q"``: the Q-order throughout (before). Guarantees: collision-freedom,
+     as every PIBT order; nothing else.
 * ``pibt``: plain PIBT, shortest-distance preferences
   (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
   The jam rule is off by default (plain PIBT keeps Okumura et al.'s
@@ -217,6 +230,8 @@ class FleetSim:
     """qtable planner: read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
     near_tie_steps: int = 2
     """qtable planner: moves within gamma ** near_tie_steps of the row's best positive value tie (by distance); 0: exact ties only."""
+    q_away: Literal["after-wait", "q"] = "after-wait"
+    """qtable planner: moves that do not bring the robot closer rank after staying, or everything in Q order."""
     jam_cost: int | None = None
     """PIBT planners, the jam rule: extra ticks a route is charged for entering a cell a human or a jammed robot
     stands on (0: off; None: the planner's default, `JAM_COST` for qtable, 0 for plain PIBT)."""
@@ -236,6 +251,8 @@ class FleetSim:
         self._grid = PibtGrid(lay) if self.planner in ("qtable", "pibt") else None
         if self.jam_cost is not None and (not isinstance(self.jam_cost, int) or self.jam_cost < 0):
             raise ValueError(f"jam_cost: must be a whole number of ticks >= 0, got {self.jam_cost!r}")
+        if self.q_away not in ("after-wait", "q"):
+            raise ValueError(f"q_away: expected 'after-wait' or 'q', got {self.q_away!r}")
         if self.jam_after < 1:
             raise ValueError(f"jam_after: must be at least 1, got {self.jam_after}")
         self._jam_cost = (JAM_COST if self.planner == "qtable" else 0) if self.jam_cost is None else self.jam_cost
@@ -473,6 +490,11 @@ class FleetSim:
                                         near_tie=self._gamma ** self.near_tie_steps if self.near_tie_steps > 0 else None,
                                         distances=None if dists is None else [dists[i] for i in read])
                 for i, p in zip(read, q_prefs, strict=True):
+                    if self.q_away == "after-wait":  # rule 8: no step away while staying is possible
+                        here = positions[i]
+                        cost = grid.distances(goals[i]) if dists is None else dists[i]
+                        closer = [c for c in p if c != here and 0 <= cost[c] < cost[here]]
+                        p = closer + [here] + [c for c in p if c != here and c not in closer]
                     prefs[i] = p
         for i in busy:
             if self.robots[i].stall >= 3 * self.fallback_after:

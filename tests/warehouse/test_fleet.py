@@ -85,10 +85,14 @@ def test_under_pibt_a_blank_policy_moves_by_distance_and_a_misleading_one_falls_
     up = np.zeros_like(policy.q_tables)
     up[..., 0] = 1.0
     misleading = type(policy)(q_tables=up, metadata=policy.metadata, layout=policy.layout)
-    sim = FleetSim.new(lay, misleading, 3, 2, seed=0, fallback_after=4)
+    # (q_away="q": in Q-order throughout; by default rule 8 puts the closer moves first, so they need no fallback.)
+    sim = FleetSim.new(lay, misleading, 3, 2, seed=0, fallback_after=4, q_away="q")
     done, _ = _run(sim, [QueuedTask(i, i % 3, (i + 1) % 3, 0, 3) for i in range(6)], check=_safety_check)
     assert set(done.values()) == {COMPLETED}
     assert sum(r.fallbacks for r in sim.robots) > 0 and sim.collisions == 0
+    sim = FleetSim.new(lay, misleading, 3, 2, seed=0, fallback_after=4)
+    done, _ = _run(sim, [QueuedTask(i, i % 3, (i + 1) % 3, 0, 3) for i in range(6)], check=_safety_check)
+    assert set(done.values()) == {COMPLETED} and sim.collisions == 0
 
 
 def test_a_robot_waits_rather_than_enter_a_human_and_gives_up_after_max_attempts():
@@ -193,11 +197,12 @@ def test_pibt_fleets_of_many_robots_among_humans_never_collide(policy, planner):
 
 @pytest.mark.parametrize("q_mask", ["static", "training"])
 def test_the_qtable_planner_follows_the_q_values_when_nothing_is_in_the_way(policy, q_mask):
-    """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step."""
+    """A lone robot under PIBT takes the allowed move of highest Q-value, even where that is not the shortest step
+    (with ``q_away="q"``; the default's rule 8 is checked in the next test)."""
     rng = np.random.default_rng(5)
     scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
     sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6, q_mask=q_mask,
-                       near_tie_steps=0)
+                       near_tie_steps=0, q_away="q")
     sim.tick([QueuedTask(1, 2, 1, 0, 3)])
     assert sim.robots[0].task is not None
     sim.robots[0].task.status = "picking"  # what the next tick would do first
@@ -320,7 +325,8 @@ def test_a_near_tie_within_gamma_squared_goes_to_the_nearer_move(policy, steps):
     lay = default_layout()
     tables = np.zeros_like(policy.q_tables)
     pol = type(policy)(q_tables=tables, metadata=policy.metadata, layout=lay)
-    sim = FleetSim.new(lay, pol, 1, 0, seed=0, near_tie_steps=steps, fallback_after=10**6, stuck_after=10**6)
+    sim = FleetSim.new(lay, pol, 1, 0, seed=0, near_tie_steps=steps, fallback_after=10**6, stuck_after=10**6,
+                       q_away="q")  # the near-tie rule alone (rule 8 would put the closer move first anyway)
     r = sim.robots[0]
     r.task = TaskState(1, 0, 0, "picking", 1, 3)
     dest = sim.destination(r)
@@ -400,3 +406,36 @@ def test_jam_rule_fleets_among_walking_humans_never_collide(policy, planner):
     tasks = [QueuedTask(i, int(rng.integers(3)), int(rng.integers(3)), 0, 3) for i in range(30)]
     done, _ = _run(sim, tasks, check=_safety_check)
     assert len(done) == 30 and set(done.values()) == {COMPLETED} and sim.collisions == 0
+
+
+def test_by_default_a_q_ordered_robot_never_steps_away_by_choice(policy):
+    """Rule 8 (`FleetSim.q_away="after-wait"`): with scrambled Q-values a lone robot still comes closer every tick,
+    taking the closer move of highest Q-value; with ``"q"`` the same values send it away at least once."""
+    rng = np.random.default_rng(5)
+    scrambled = type(policy)(q_tables=rng.normal(size=policy.q_tables.shape), metadata=policy.metadata, layout=policy.layout)
+    away = {}
+    for rule in ("after-wait", "q"):
+        sim = FleetSim.new(default_layout(), scrambled, 1, 0, seed=0, fallback_after=10**6, stuck_after=10**6,
+                           near_tie_steps=0, q_away=rule)
+        sim.tick([QueuedTask(1, 2, 1, 0, 3)])
+        away[rule] = ticks = 0
+        while sim.robots[0].task is not None and ticks < 200:
+            r = sim.robots[0]
+            dest = sim.destination(r)
+            before, dist = r.cell, sim._dist[dest] if dest is not None else None
+            if rule == "after-wait" and dest is not None:
+                row = sim._tables[0][sim.encoding.encode(r.cell, dest, 0)]
+                closer = [a for a in range(4) if (j := sim._nbrs[r.cell][a]) >= 0 and not sim._shelf[j]
+                          and dist[j] < dist[r.cell]]
+                expected = sim._nbrs[r.cell][max(closer, key=lambda a: row[a])]
+            sim.tick()
+            ticks += 1
+            if dest is not None and sim.destination(sim.robots[0]) == dest:  # same leg: compare distances
+                away[rule] += dist[sim.robots[0].cell] >= dist[before]
+                if rule == "after-wait":
+                    assert sim.robots[0].cell == expected
+        if rule == "after-wait":
+            assert sim.robots[0].task is None and sim.robots[0].deliveries == 1
+    assert away["after-wait"] == 0 and away["q"] >= 1
+    with pytest.raises(ValueError, match="q_away"):
+        FleetSim.new(default_layout(), policy, 1, 0, seed=0, q_away="never")  # type: ignore[arg-type]
