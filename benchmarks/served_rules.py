@@ -15,7 +15,15 @@ rules below, and by plain PIBT and space-time A*:
 * ``uncontested``: the uncontested row, exact ties only;
 * ``near-ties``: the observed row, near-ties within gamma ** 2;
 * ``default``: both (the served defaults);
-* ``discounted-wait``: the defaults with ``q_wait="discounted"``.
+* ``discounted-wait``: the defaults with ``q_wait="discounted"``;
+* ``no-jam``: the defaults without the jam rule (``jam_cost=0``, rule 7 of
+  `warehouse.fleet`);
+* ``q-order``: the defaults without rule 8 (``q_away="q"``: moves that do
+  not bring a robot closer keep their Q-rank before staying);
+* ``rules-1-6``: neither rule 7 nor rule 8 (the defaults before them).
+
+Every variant but the last two has rules 7 and 8 (the defaults) unless it
+names them.
 
 Prints per variant deliveries per 100 ticks (mean over seeds of 100 x
 deliveries / ticks, as the scalability table), the ratio to the best
@@ -39,6 +47,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "near-ties": {"q_row": "observed", "near_tie_steps": 2},
     "default": {},
     "discounted-wait": {"q_wait": "discounted"},
+    "no-jam": {"jam_cost": 0},
+    "q-order": {"q_away": "q"},
+    "rules-1-6": {"jam_cost": 0, "q_away": "q"},
 }
 
 
