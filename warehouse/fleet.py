@@ -56,8 +56,8 @@ fleet runtime persists them. Planners (`FleetSim.planner`):
      by construction, nothing about deadlocks). Where nothing is jammed and
      no human is in the way the order is unchanged.
   8. **No step away by choice** (`q_away`, default ``"after-wait"``): in
-     a Q-ordered robot's list (rules 1–5; not stalled robots, whose order is
-     already by distance), the moves that bring it closer to its destination
+     a Q-ordered robot's list (rules 1, 2, 4, 5; rows of rule 3 and stalled
+     robots are already in distance order), the moves that bring it closer to its destination
      (shorter route cost, rule 7's costs where the jam rule charges cells,
      else shortest distance) keep their Q-order and come first, then
      staying, then the other moves in Q-order. So a robot whose best move is
