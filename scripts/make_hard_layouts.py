@@ -183,9 +183,38 @@ def fishbone_48() -> tuple[str, Grid]:
             "1-wide aisles, half of them dead ends", g)
 
 
+def ring_31() -> tuple[str, Grid]:
+    """31x31, a 1-wide ring corridor round a shelf core, 1-wide dead-end spurs into the core and one
+    cross aisle; desks on the bottom and right walls in an open strip, 6 robots."""
+    n = 31
+    g = [[SHELF] * n for _ in range(n)]
+    for r in range(n):
+        for c in range(n):
+            if r >= 28 or c >= 28:
+                g[r][c] = FREE  # the desk strips along the bottom and right walls
+            elif r in (2, 26) and 2 <= c <= 26 or c in (2, 26) and 2 <= r <= 26:
+                g[r][c] = FREE  # the ring, one cell wide
+    for r, c in ((27, 8), (27, 20), (8, 27), (20, 27)):  # 1-cell doors from the ring to the strips
+        g[r][c] = FREE
+    for k in range(3, 11):
+        g[9][k] = FREE  # spur from the ring's left side
+        g[k][21] = FREE  # spur from its top
+    for k in range(18, 26):
+        g[21][k] = FREE  # spur from its right side
+        g[k][9] = FREE  # spur from its bottom
+    for c in range(3, 26):
+        g[14][c] = FREE  # the cross aisle, open at both ends
+    _put(g, [(30, 8), (30, 20), (8, 30), (20, 30)], DESK)
+    _put(g, [(29, 8), (29, 20), (8, 29), (20, 29), (28, 12), (12, 28)], ROBOT)
+    _put(g, [(9, 10), (10, 21), (21, 18), (18, 9), (14, 14), (2, 14)], GOAL)
+    _put(g, [(26, 14), (14, 5), (2, 20)], HUMAN)
+    return ("; ring_31: 31x31, 6 robots, 3 humans, 4 desks (bottom and right walls), 6 goals; a 1-wide ring "
+            "round a shelf core, 1-wide dead-end spurs", g)
+
+
 BUILDERS: dict[str, Callable[[], tuple[str, Grid]]] = {
     "pockets_21": pockets_21, "aisles_31": aisles_31, "cross_41": cross_41, "big_64": big_64,
-    "rooms_33": rooms_33, "fishbone_48": fishbone_48,
+    "rooms_33": rooms_33, "fishbone_48": fishbone_48, "ring_31": ring_31,
 }
 
 

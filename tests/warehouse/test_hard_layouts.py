@@ -20,6 +20,7 @@ HARD = {
     "movingai_warehouse_100": (63, 161, 100, 4, 10, 20),
     "rooms_33": (33, 33, 5, 3, 3, 5),
     "fishbone_48": (48, 48, 16, 6, 4, 8),
+    "ring_31": (31, 31, 6, 3, 4, 6),
 }
 
 
@@ -68,7 +69,7 @@ def _narrow_cells(lay: Layout) -> int:
                or (blocked(lay.neighbours[i][2]) and blocked(lay.neighbours[i][3])))
 
 
-@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48"])
+@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48", "ring_31"])
 def test_hard_layouts_have_dead_ends_and_one_wide_aisles(name):
     lay = _load(name)
     assert _dead_ends(lay) >= 2
