@@ -33,7 +33,7 @@ import inspect
 import statistics
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -87,27 +87,45 @@ class Run:
     eval_max_steps: int = 0
     loops_broken: int = 0
     config: str = "tuned"
+    stage4_success: float = 0.0
+    """Final moving success of the last training stage."""
+    tables_mib: float = 0.0
+    """The policy's Q-tables in memory."""
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
             max_steps: int | None, scale: float = 1.0, loop_break: int | None = None,
-            config: str = "tuned") -> list[Run]:
+            config: str = "tuned", train: dict[str, Any] | None = None,
+            eval_robots: int | None = None) -> list[Run]:
+    """One training and its evaluations. `train`: overrides as `warehouse train` takes them
+    (``init``: an `InitName`, ``shared_table``: bool, ``robots``: stage-4 robots, ``epsilon_end``:
+    ε at the end of every stage); `eval_robots`:
+    robots in the evaluation (default: the policy's)."""
+    train = dict(train or {})
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
-    kwargs["hp"] = CONFIGS[config]
+    hp = CONFIGS[config]
+    if train.get("init") is not None:
+        hp = replace(hp, init=train["init"], init_value=100.0 if train["init"] == "shortest-path" else 50.0)
+        kwargs["init_source"] = "--init"
+    kwargs["shared_table"] = train.get("shared_table")  # None: the map's rule
+    kwargs["epsilon_end"] = train.get("epsilon_end")  # None: the configuration's, or the map's rule
+    kwargs["hp"] = hp
+    robots = train.get("robots")
     schedule = None
     if scale != 1.0:  # smoke runs: the map's default schedule, scaled
-        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl")[0].schedule)
-    policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, **kwargs)
+        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl", None, robots)[0].schedule)
+    policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, robots=robots, **kwargs)
     limit = int(policy.metadata.get("max_steps", result.max_steps))
     out = []
     for mode in starts:
         extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
         if loop_break is not None:
             extra["loop_break"] = loop_break
-        ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
+        ev = evaluate(policy, episodes=episodes, seed=seed, robots=eval_robots, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(result.wall_seconds, 2), ev.success_rate,
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
-                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config))
+                       int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config,
+                       round(result.stages[-1].final_success, 3), round(policy.nbytes / 2**20, 1)))
     return out
 
 
@@ -177,6 +195,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the map's tl-cl schedule (smoke runs only)")
     ap.add_argument("--configs", default="tuned",
                     help="comma-separated configurations to train (curricula.experiments.CONFIGS; default: tuned)")
+    ap.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"), default=None,
+                    help="Q-table initialisation, as `warehouse train --init` (default: the CLI's)")
+    ap.add_argument("--shared-table", choices=("on", "off"), default=None,
+                    help="one Q-table for all robots (on) or one each (off), as `warehouse train "
+                         "--shared-table / --no-shared-table` (default: the CLI's)")
+    ap.add_argument("--epsilon-end", type=float, default=None,
+                    help="ε at the end of every stage, as `warehouse train --epsilon-end` (default: the CLI's)")
+    ap.add_argument("--robots", type=int, default=None,
+                    help="robots in stage-4 training, as `warehouse train --robots` (default: the layout's)")
+    ap.add_argument("--eval-robots", type=int, default=None,
+                    help="robots in the evaluation (default: the policy's, i.e. the training's)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
@@ -232,13 +261,16 @@ def main(argv: list[str] | None = None) -> int:
         for seed, config in [(sd, c) for sd in range(args.seeds) for c in configs]:
             if bar is not None:
                 bar.set_description(f"{name} seed {seed} {config}")
+            train = {"init": args.init, "robots": args.robots,
+                     "shared_table": None if args.shared_table is None else args.shared_table == "on",
+                     "epsilon_end": args.epsilon_end}
             for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
-                             config):
+                             config, train, args.eval_robots):
                 runs.append(r)
                 msg = (f"{name} seed {seed} {config} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
                        f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
-                       f"training {r.train_seconds:.1f} s")
+                       f"training {r.train_seconds:.1f} s (stage 4 {r.stage4_success:.2f}, tables {r.tables_mib:,.0f} MiB)")
                 (bar.write if bar is not None else print)(msg)
             if bar is not None:
                 bar.update(1)

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 from curricula.manager import CurriculumManager, Progress, TrainingResult
 from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
+    epsilon_rule,
+    fleet_epsilon_end,
     longest_route,
     map_schedule,
     resolve_max_steps,
     route_robots,
     schedule_rule,
+    shares_table,
+    sharing_rule,
+    stage4_robots,
 )
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -32,6 +38,8 @@ def train_policy(
     on_progress: Callable[[Progress], bool | None] | None = None,
     notify: Callable[[str], None] | None = None,
     init_source: str = "default",
+    shared_table: bool | None = None,
+    epsilon_end: float | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -45,9 +53,15 @@ def train_policy(
     `episodes` None: the strategy's thesis schedule scaled to the map (`default_schedule`); the
     policy records ``schedule_source`` and ``schedule_scale``, and `init_source` (where the
     caller took ``hp.init`` from: ``"--init"`` or ``"default"``) as ``init_source``.
+    `shared_table` None: one Q-table for all robots when `hp.shared_table` says so or the map's rule
+    does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
+    `epsilon_end` None: `hp.epsilon_end`, or the map's rule for a fleet that shares one table
+    (`default_epsilon_end`); a number: that. The policy records ``epsilon_end_source``.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
+    hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
+    hp, epsilon_source = default_epsilon_end(layout, hp, robots, epsilon_end)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
@@ -61,7 +75,9 @@ def train_policy(
         max_steps=limit, max_steps_source=source, stage_success=[s.final_success for s in result.stages],
         training_seconds=result.wall_seconds,
     )
-    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source)
+    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
+                           shared_table=hp.shared_table, shared_table_source=sharing_source,
+                           epsilon_end=hp.epsilon_end, epsilon_end_source=epsilon_source)
     lifelong = [s for s in result.stages if s.spec.lifelong]
     if lifelong:
         # The stage after the strategy's: its episodes, ticks per episode and final deliveries per 100 ticks.
@@ -88,3 +104,43 @@ def default_schedule(
     route = longest_route(layout, route_robots(layout, robots)).steps
     return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
 
+
+
+def default_table_sharing(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, shared_table: bool | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``shared_table`` set, where that came from) for a training run on `layout`.
+
+    `shared_table` True / False: that (``"--shared-table"`` / ``"--no-shared-table"``). Else
+    `hp.shared_table` True is kept (``"hyperparameters"``), and otherwise the map's rule
+    (`warehouse.limits.shares_table`: one table when stage 4 trains more than 8 robots) decides:
+    ``"default"`` when it keeps one table per robot, else the rule with the robots.
+    """
+    if shared_table is not None:
+        return replace(hp, shared_table=shared_table), "--shared-table" if shared_table else "--no-shared-table"
+    if hp.shared_table:
+        return hp, "hyperparameters"
+    if shares_table(layout, robots):
+        return replace(hp, shared_table=True), f"{sharing_rule()}, {stage4_robots(layout, robots)} robots"
+    return hp, "default"
+
+
+def default_epsilon_end(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, epsilon_end: float | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``epsilon_end`` set, where it came from) for a training run on `layout`.
+
+    `epsilon_end` given: that (``"--epsilon-end"``). Else an `hp.epsilon_end` other than the
+    configurations' 0.1 is kept (``"hyperparameters"``); else, when `hp` shares one table and the
+    map's rule applies (`warehouse.limits.fleet_epsilon_end`: stage 4 trains more than 8 robots),
+    ``min(0.1, 0.5 / robots)`` with the rule; else 0.1 (``"default"``). Call it after
+    `default_table_sharing`: ``--no-shared-table`` keeps 0.1.
+    """
+    if epsilon_end is not None:
+        return replace(hp, epsilon_end=epsilon_end), "--epsilon-end"
+    if hp.epsilon_end != QLearningConfig.epsilon_end:
+        return hp, "hyperparameters"
+    fleet = fleet_epsilon_end(layout, robots, hp.epsilon_end) if hp.shared_table else None
+    if fleet is None:
+        return hp, "default"
+    return replace(hp, epsilon_end=fleet), f"{epsilon_rule()}, {stage4_robots(layout, robots)} robots: {fleet:g}"

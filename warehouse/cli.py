@@ -131,7 +131,12 @@ def _human_bytes(n: int) -> str:
 
 # ----------------------------------------------------------------------- train
 def cmd_train(args: argparse.Namespace) -> int:
-    from curricula.train import default_schedule, train_policy
+    from curricula.train import (
+        default_epsilon_end,
+        default_schedule,
+        default_table_sharing,
+        train_policy,
+    )
     from warehouse.limits import longest_route, route_robots
     from warehouse.qlearning import FAITHFUL, TUNED, TUNED4
 
@@ -142,8 +147,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--faithful: conflicts with --config {args.config}")
     config = "faithful" if args.faithful else (args.config or "tuned")
     hp = {"tuned": TUNED, "tuned4": TUNED4, "faithful": FAITHFUL}[config]
-    if args.shared_table:
-        hp = replace(hp, shared_table=True)
     if args.float32:
         hp = replace(hp, q_dtype="float32")
     if args.init is not None:
@@ -156,9 +159,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     _check_writable(Path(args.out))
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
+    if args.epsilon_end is not None and not 0.0 <= args.epsilon_end <= 1.0:
+        raise UsageError(f"--epsilon-end: must be in [0, 1], got {args.epsilon_end}")
+    shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
+    tables = "one shared table" if shared_hp.shared_table else "one table per robot"
+    eps_hp, eps_source = default_epsilon_end(layout, shared_hp, args.robots, args.epsilon_end)
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
-              f"{' (--init)' if args.init else ' (default)'}", file=sys.stderr, flush=True)
+              f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}), "
+              f"epsilon end {eps_hp.epsilon_end:g} ({eps_source})", file=sys.stderr, flush=True)
     schedule = strategy.schedule + ((hp.lifelong_episodes,) if hp.lifelong_episodes and strategy.stages[-1].stage == 4
                                     else ())
     progress = _train_progress(args, schedule)
@@ -166,6 +175,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
         notify=lambda msg: print(msg, file=sys.stderr, flush=True), init_source="--init" if args.init else "default",
+        shared_table=args.shared_table, epsilon_end=args.epsilon_end,
     )
     progress.close()
     out = Path(args.out)
@@ -173,7 +183,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     rate = result.agent_steps / result.wall_seconds if result.wall_seconds else 0.0
     print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
-          f"({policy.metadata['init_source']}), seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
+          f"({policy.metadata['init_source']}), {tables} ({policy.metadata['shared_table_source']}), "
+          f"epsilon end {policy.metadata['epsilon_end']:g} ({policy.metadata['epsilon_end_source']}), "
+          f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
                    else f"final moving success {st.final_success:.2f}")
@@ -739,7 +751,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "dynamic obstacles), tuned4 (the same with the four moves only), faithful (the literal thesis)")
     t.add_argument("--faithful", action="store_true", help="the same as --config faithful")
     t.add_argument("--float32", action="store_true", help="keep the Q-tables as float32 (half the memory; default: float64)")
-    t.add_argument("--shared-table", action="store_true", help="one Q-table shared by all robots (default: one per robot)")
+    t.add_argument("--shared-table", action=argparse.BooleanOptionalAction, default=None,
+                   help="one Q-table shared by all robots, or (--no-shared-table) one per robot (default: from the "
+                        "fleet, shared when stage 4 trains more than 8 robots)")
+    t.add_argument("--epsilon-end", type=float,
+                   help="exploration rate at the end of every stage (default: 0.1; a fleet that shares one table: "
+                        "min(0.1, 0.5 / robots))")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
                    help="Q-table initialisation of the first stage (default: zeros, on every map)")
     t.add_argument("--init-value", type=float,

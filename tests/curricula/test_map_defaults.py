@@ -1,15 +1,30 @@
 """Defaults from the map: the schedule follows the longest route (warehouse.limits.schedule_scale)."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
 from curricula.stages import THESIS_SCHEDULES, make_strategy
-from curricula.train import default_schedule, train_policy
+from curricula.train import (
+    default_epsilon_end,
+    default_schedule,
+    default_table_sharing,
+    train_policy,
+)
 from warehouse.cli import main
 from warehouse.layout import default_layout, load_layout, parse_layout
-from warehouse.limits import REFERENCE_ROUTE, longest_route, map_schedule, schedule_scale
+from warehouse.limits import (
+    REFERENCE_ROUTE,
+    SHARED_TABLE_ROBOTS,
+    fleet_epsilon_end,
+    longest_route,
+    map_schedule,
+    schedule_scale,
+    shares_table,
+)
 from warehouse.policy import load_policy
+from warehouse.qlearning import QLearningConfig
 
 # One robot, a desk at one end of a 1-wide corridor and the goal at the other: L = 1 + 2 * 34 = 69.
 CORRIDOR = "RD" + "." * 33 + "G"
@@ -71,3 +86,101 @@ def test_train_prints_the_rule_and_init_override_is_recorded(tmp_path, capsys):
     assert "schedule 50 (--episodes), init shortest-path (--init)" in capsys.readouterr().out
     meta = load_policy(out).metadata
     assert (meta["schedule"], meta["init_source"], meta["hyperparameters"]["init"]) == ([50], "--init", "shortest-path")
+
+
+# ----------------------------------------------------------------------- table sharing from the fleet
+# Nine robots (one more than warehouse.limits.SHARED_TABLE_ROBOTS) on a 4×9 floor: L = 29, thesis schedule.
+NINE = "DDD......\nRRRRRRRRR\n.........\nG.......G\n"
+
+
+def test_stage4_shares_one_table_above_eight_robots():
+    big = load_layout("warehouse/layouts/big_64.txt")
+    assert shares_table(big) and SHARED_TABLE_ROBOTS == 8
+    assert not shares_table(big, robots=8) and shares_table(big, robots=9)
+    for name in ("cross_41", "aisles_31", "movingai_warehouse"):  # 8, 6 and 8 robots: one table each, as before
+        assert not shares_table(load_layout(f"warehouse/layouts/{name}.txt"))
+    assert not shares_table(default_layout())
+    hp, source = default_table_sharing(big, QLearningConfig())
+    assert hp.shared_table and source == "map: one table when stage 4 trains more than 8 robots, 50 robots"
+    assert default_table_sharing(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
+
+
+def test_sharing_overrides():
+    big = load_layout("warehouse/layouts/big_64.txt")
+    hp, source = default_table_sharing(big, QLearningConfig(), shared_table=False)
+    assert (hp.shared_table, source) == (False, "--no-shared-table")
+    hp, source = default_table_sharing(default_layout(), QLearningConfig(), shared_table=True)
+    assert (hp.shared_table, source) == (True, "--shared-table")
+    hp, source = default_table_sharing(default_layout(), QLearningConfig(shared_table=True))
+    assert (hp.shared_table, source) == (True, "hyperparameters")
+
+
+def test_policy_records_table_sharing():
+    lay = parse_layout(NINE)
+    policy, result = train_policy(lay, "tl-cl", (3, 3, 3, 3), seed=0)
+    meta = policy.metadata
+    assert policy.q_tables.shape[0] == 1 and result.stages[-1].robots == 9
+    assert meta["shared_table"] is True and meta["hyperparameters"]["shared_table"] is True
+    assert meta["shared_table_source"] == "map: one table when stage 4 trains more than 8 robots, 9 robots"
+    own, _ = train_policy(lay, "tl-cl", (3, 3, 3, 3), seed=0, shared_table=False)
+    assert own.q_tables.shape[0] == 9
+    assert (own.metadata["shared_table"], own.metadata["shared_table_source"]) == (False, "--no-shared-table")
+    small, _ = train_policy(default_layout(), "tl-cl", (3, 3, 3, 3), seed=0)
+    assert small.q_tables.shape[0] == 3
+    assert (small.metadata["shared_table"], small.metadata["shared_table_source"]) == (False, "default")
+
+
+def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
+    lay = tmp_path / "nine.txt"
+    lay.write_text(NINE)
+    out = tmp_path / "p.npz"
+    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "one shared table (map: one table when stage 4 trains more than 8 robots, 9 robots)" in text
+    assert load_policy(out).q_tables.shape[0] == 1
+    assert main(args + ["--no-shared-table"]) == 0
+    assert "one table per robot (--no-shared-table)" in capsys.readouterr().out
+    meta = load_policy(out).metadata
+    assert (meta["shared_table"], meta["shared_table_source"]) == (False, "--no-shared-table")
+    assert load_policy(out).q_tables.shape[0] == 9
+    assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
+    assert "one table per robot (default)" in capsys.readouterr().out
+
+
+def test_a_shared_fleet_explores_less_at_the_end():
+    big = load_layout("warehouse/layouts/big_64.txt")
+    assert fleet_epsilon_end(big) == pytest.approx(0.01)  # min(0.1, 0.5 / 50)
+    assert fleet_epsilon_end(big, robots=9) == pytest.approx(0.5 / 9)
+    assert fleet_epsilon_end(big, robots=8) is None and fleet_epsilon_end(default_layout()) is None
+    shared, _ = default_table_sharing(big, QLearningConfig())
+    hp, source = default_epsilon_end(big, shared)
+    assert hp.epsilon_end == pytest.approx(0.01)
+    assert source == "map: epsilon_end = min(0.1, 0.5 / robots) when stage 4 shares one table, 50 robots: 0.01"
+    own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
+    assert default_epsilon_end(big, own) == (own, "default")  # --no-shared-table keeps 0.1
+    assert default_epsilon_end(big, shared, epsilon_end=0.2)[1] == "--epsilon-end"
+    assert default_epsilon_end(big, replace(shared, epsilon_end=0.05)) == (replace(shared, epsilon_end=0.05),
+                                                                          "hyperparameters")
+    assert default_epsilon_end(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
+
+
+def test_policy_and_cli_record_the_final_epsilon(tmp_path, capsys):
+    lay = tmp_path / "nine.txt"
+    lay.write_text(NINE)
+    out = tmp_path / "p.npz"
+    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    rule = "map: epsilon_end = min(0.1, 0.5 / robots) when stage 4 shares one table, 9 robots: 0.0555556"
+    assert f"epsilon end 0.0555556 ({rule})" in capsys.readouterr().out
+    meta = load_policy(out).metadata
+    assert meta["epsilon_end"] == pytest.approx(0.5 / 9) == meta["hyperparameters"]["epsilon_end"]
+    assert meta["epsilon_end_source"] == rule
+    assert main(args + ["--epsilon-end", "0.2"]) == 0
+    assert "epsilon end 0.2 (--epsilon-end)" in capsys.readouterr().out
+    meta = load_policy(out).metadata
+    assert (meta["epsilon_end"], meta["epsilon_end_source"]) == (0.2, "--epsilon-end")
+    assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
+    assert "epsilon end 0.1 (default)" in capsys.readouterr().out
+    assert main(args + ["--epsilon-end", "1.5"]) == 2
+    assert "--epsilon-end: must be in [0, 1], got 1.5" in capsys.readouterr().err
