@@ -99,7 +99,7 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
             eval_robots: int | None = None) -> list[Run]:
     """One training and its evaluations. `train`: overrides as `warehouse train` takes them
     (``init``: an `InitName`, ``shared_table``: bool, ``robots``: stage-4 robots, ``epsilon_end``:
-    ε at the end of every stage); `eval_robots`:
+    ε at the end of every stage, ``wait_cost``, ``exploring_starts``); `eval_robots`:
     robots in the evaluation (default: the policy's)."""
     train = dict(train or {})
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
@@ -109,6 +109,9 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
         kwargs["init_source"] = "--init"
     kwargs["shared_table"] = train.get("shared_table")  # None: the map's rule
     kwargs["epsilon_end"] = train.get("epsilon_end")  # None: the configuration's, or the map's rule
+    kwargs["wait_cost"] = train.get("wait_cost")  # None: the configuration's, or the map's rule
+    if train.get("exploring_starts") is not None:
+        hp = replace(hp, exploring_starts=int(train["exploring_starts"]))
     kwargs["hp"] = hp
     robots = train.get("robots")
     schedule = None
@@ -202,6 +205,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "--shared-table / --no-shared-table` (default: the CLI's)")
     ap.add_argument("--epsilon-end", type=float, default=None,
                     help="ε at the end of every stage, as `warehouse train --epsilon-end` (default: the CLI's)")
+    ap.add_argument("--wait-cost", type=float, default=None,
+                    help="reward subtracted per wait in training, as `warehouse train --wait-cost` (default: the CLI's)")
+    ap.add_argument("--exploring-starts", type=int, default=None, metavar="K",
+                    help="stage 4: every K-th training episode starts on random cells (default: the configuration's)")
     ap.add_argument("--robots", type=int, default=None,
                     help="robots in stage-4 training, as `warehouse train --robots` (default: the layout's)")
     ap.add_argument("--eval-robots", type=int, default=None,
@@ -263,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
                 bar.set_description(f"{name} seed {seed} {config}")
             train = {"init": args.init, "robots": args.robots,
                      "shared_table": None if args.shared_table is None else args.shared_table == "on",
-                     "epsilon_end": args.epsilon_end}
+                     "epsilon_end": args.epsilon_end, "wait_cost": args.wait_cost,
+                     "exploring_starts": args.exploring_starts}
             for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
                              config, train, args.eval_robots):
                 runs.append(r)

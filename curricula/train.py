@@ -12,6 +12,7 @@ from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
     epsilon_rule,
     fleet_epsilon_end,
+    fleet_wait_cost,
     longest_route,
     map_schedule,
     resolve_max_steps,
@@ -20,6 +21,7 @@ from warehouse.limits import (
     shares_table,
     sharing_rule,
     stage4_robots,
+    wait_cost_rule,
 )
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -40,6 +42,7 @@ def train_policy(
     init_source: str = "default",
     shared_table: bool | None = None,
     epsilon_end: float | None = None,
+    wait_cost: float | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -57,11 +60,13 @@ def train_policy(
     does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
     `epsilon_end` None: `hp.epsilon_end`, or the map's rule for a fleet that shares one table
     (`default_epsilon_end`); a number: that. The policy records ``epsilon_end_source``.
+    `wait_cost` likewise (`default_wait_cost`, ``wait_cost_source``).
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
     hp, epsilon_source = default_epsilon_end(layout, hp, robots, epsilon_end)
+    hp, wait_source = default_wait_cost(layout, hp, robots, wait_cost)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
@@ -77,7 +82,8 @@ def train_policy(
     )
     policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
                            shared_table=hp.shared_table, shared_table_source=sharing_source,
-                           epsilon_end=hp.epsilon_end, epsilon_end_source=epsilon_source)
+                           epsilon_end=hp.epsilon_end, epsilon_end_source=epsilon_source,
+                           wait_cost=hp.wait_cost, wait_cost_source=wait_source)
     lifelong = [s for s in result.stages if s.spec.lifelong]
     if lifelong:
         # The stage after the strategy's: its episodes, ticks per episode and final deliveries per 100 ticks.
@@ -144,3 +150,26 @@ def default_epsilon_end(
     if fleet is None:
         return hp, "default"
     return replace(hp, epsilon_end=fleet), f"{epsilon_rule()}, {stage4_robots(layout, robots)} robots: {fleet:g}"
+
+
+def default_wait_cost(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, wait_cost: float | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``wait_cost`` set, where it came from) for a training run on `layout`.
+
+    `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
+    configuration default is kept (``"hyperparameters"``); else, when `hp` has the wait action and
+    shares one table and the map's rule applies (`warehouse.limits.fleet_wait_cost`: stage 4 trains
+    more than 8 robots), 5 with the rule; else the default (``"default"``). Call it after
+    `default_table_sharing`.
+    """
+    if wait_cost is not None:
+        if wait_cost < 0:
+            raise ValueError(f"wait_cost: must be >= 0, got {wait_cost}")
+        return replace(hp, wait_cost=wait_cost), "--wait-cost"
+    if hp.wait_cost != QLearningConfig.wait_cost:
+        return hp, "hyperparameters"
+    fleet = fleet_wait_cost(layout, robots) if hp.shared_table and hp.wait else None
+    if fleet is None:
+        return hp, "default"
+    return replace(hp, wait_cost=fleet), f"{wait_cost_rule()}, {stage4_robots(layout, robots)} robots"

@@ -135,6 +135,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         default_epsilon_end,
         default_schedule,
         default_table_sharing,
+        default_wait_cost,
         train_policy,
     )
     from warehouse.limits import longest_route, route_robots
@@ -163,11 +164,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--epsilon-end: must be in [0, 1], got {args.epsilon_end}")
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     tables = "one shared table" if shared_hp.shared_table else "one table per robot"
+    if args.wait_cost is not None and args.wait_cost < 0:
+        raise UsageError(f"--wait-cost: must be >= 0, got {args.wait_cost}")
     eps_hp, eps_source = default_epsilon_end(layout, shared_hp, args.robots, args.epsilon_end)
+    wait_hp, wait_source = default_wait_cost(layout, eps_hp, args.robots, args.wait_cost)
+    waits = f", wait cost {wait_hp.wait_cost:g} ({wait_source})" if wait_hp.wait else ""
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
               f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}), "
-              f"epsilon end {eps_hp.epsilon_end:g} ({eps_source})", file=sys.stderr, flush=True)
+              f"epsilon end {eps_hp.epsilon_end:g} ({eps_source}){waits}", file=sys.stderr, flush=True)
     schedule = strategy.schedule + ((hp.lifelong_episodes,) if hp.lifelong_episodes and strategy.stages[-1].stage == 4
                                     else ())
     progress = _train_progress(args, schedule)
@@ -175,16 +180,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
         notify=lambda msg: print(msg, file=sys.stderr, flush=True), init_source="--init" if args.init else "default",
-        shared_table=args.shared_table, epsilon_end=args.epsilon_end,
+        shared_table=args.shared_table, epsilon_end=args.epsilon_end, wait_cost=args.wait_cost,
     )
     progress.close()
     out = Path(args.out)
     size = policy.save(out)
     rate = result.agent_steps / result.wall_seconds if result.wall_seconds else 0.0
+    meta = policy.metadata
+    waits = f", wait cost {meta['wait_cost']:g} ({meta['wait_cost_source']})" if policy.wait else ""
     print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
-          f"({policy.metadata['init_source']}), {tables} ({policy.metadata['shared_table_source']}), "
-          f"epsilon end {policy.metadata['epsilon_end']:g} ({policy.metadata['epsilon_end_source']}), "
+          f"({meta['init_source']}), {tables} ({meta['shared_table_source']}), "
+          f"epsilon end {meta['epsilon_end']:g} ({meta['epsilon_end_source']}){waits}, "
           f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
@@ -757,6 +764,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--epsilon-end", type=float,
                    help="exploration rate at the end of every stage (default: 0.1; a fleet that shares one table: "
                         "min(0.1, 0.5 / robots))")
+    t.add_argument("--wait-cost", type=float,
+                   help="reward subtracted per wait in training (default: 1; a fleet that shares one table: 5)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
                    help="Q-table initialisation of the first stage (default: zeros, on every map)")
     t.add_argument("--init-value", type=float,

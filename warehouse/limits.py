@@ -31,7 +31,9 @@ stage 4's experience (and n tables take n times the memory: 2.9 GiB for
 big_64's 50); the default layout's 3 robots keep their own tables. Such a
 fleet's exploration also ends lower (`fleet_epsilon_end`): ε decays to
 ``min(0.1, 0.5 / n)`` instead of 0.1, so that stage 4 ends with half a random
-move per tick over the whole fleet, as many as 5 robots make at ε = 0.1.
+move per tick over the whole fleet, as many as 5 robots make at ε = 0.1,
+and a wait costs 5 instead of 1 (`fleet_wait_cost`), so that a robot in a
+standoff gives way rather than waits the other out.
 """
 
 from __future__ import annotations
@@ -228,3 +230,24 @@ def fleet_epsilon_end(layout: Layout, robots: int | None = None, default: float 
 def epsilon_rule() -> str:
     """The rule `fleet_epsilon_end` applies, as recorded in a policy's ``epsilon_end_source``."""
     return f"map: epsilon_end = min(0.1, {FLEET_RANDOM_MOVES:g} / robots) when stage 4 shares one table"
+
+
+FLEET_WAIT_COST = 5.0
+"""The wait cost of a training run whose stage 4 shares one table (`fleet_wait_cost`)."""
+
+
+def fleet_wait_cost(layout: Layout, robots: int | None = None) -> float | None:
+    """The wait cost of a training run whose stage 4 shares one table (`shares_table`): 5 (5 % of K), else None.
+
+    Greedy big_64 robots (50, 1-wide aisles) that fail are nearly all stuck waiting beside another
+    waiting robot: at a cost of 1 a standoff is worth waiting out (the other robot moves soon in
+    training, never in greedy play). At 5, waiting a few ticks costs more than backing out or a
+    detour. Chosen from 1, 3 and 5 on big_64 (docs/hard_layouts.md); on the default layout and
+    pockets_21 5 was no better than 1 (README "Wait action"), so smaller fleets keep 1.
+    """
+    return FLEET_WAIT_COST if shares_table(layout, robots) else None
+
+
+def wait_cost_rule() -> str:
+    """The rule `fleet_wait_cost` applies, as recorded in a policy's ``wait_cost_source``."""
+    return f"map: wait_cost = {FLEET_WAIT_COST:g} when stage 4 shares one table"

@@ -87,3 +87,20 @@ def test_a_finished_run_stores_its_final_progress(client, db_url, monkeypatch):
     assert (done["stage_index"], done["stage"], done["episode"], done["stage_episodes"]) == (3, 4, 40, 40)
     assert done["epsilon"] == pytest.approx(last.epsilon)
     assert done["moving_success"] == pytest.approx(last.moving_success)
+
+
+def test_training_runs_take_the_fleet_defaults_of_warehouse_train(client, wait_until):
+    """A layout with nine robots: the service's run shares one table with the map's final epsilon, as the CLI."""
+    text = "DDD......\nRRRRRRRRR\n.........\nG.......G\n"
+    layout = client.post("/layouts", json={"text": text, "name": "nine"})
+    assert layout.status_code in (200, 201), layout.text
+    r = client.post("/training-runs", json={"layout_id": layout.json()["id"], "episodes": [3, 3, 3, 3], "seed": 0})
+    assert r.status_code == 202, r.text
+    run_id = r.json()["id"]
+    done = wait_until(lambda: (x := client.get(f"/training-runs/{run_id}").json())["status"] not in ("queued", "running") and x, timeout=90)
+    assert done["status"] == "succeeded", done
+    meta = client.get(f"/policies/{done['policy_id']}").json()["metadata"]
+    assert meta["shared_table"] is True and meta["hyperparameters"]["shared_table"] is True
+    assert meta["shared_table_source"] == "map: one table when stage 4 trains more than 8 robots, 9 robots"
+    assert meta["epsilon_end"] == pytest.approx(0.5 / 9) and meta["epsilon_end_source"].startswith("map: ")
+    assert meta["wait_cost"] == 5.0 and meta["wait_cost_source"].startswith("map: ")

@@ -10,6 +10,7 @@ from curricula.train import (
     default_epsilon_end,
     default_schedule,
     default_table_sharing,
+    default_wait_cost,
     train_policy,
 )
 from warehouse.cli import main
@@ -18,6 +19,7 @@ from warehouse.limits import (
     REFERENCE_ROUTE,
     SHARED_TABLE_ROBOTS,
     fleet_epsilon_end,
+    fleet_wait_cost,
     longest_route,
     map_schedule,
     schedule_scale,
@@ -184,3 +186,40 @@ def test_policy_and_cli_record_the_final_epsilon(tmp_path, capsys):
     assert "epsilon end 0.1 (default)" in capsys.readouterr().out
     assert main(args + ["--epsilon-end", "1.5"]) == 2
     assert "--epsilon-end: must be in [0, 1], got 1.5" in capsys.readouterr().err
+
+
+def test_a_shared_fleet_pays_more_for_a_wait():
+    big = load_layout("warehouse/layouts/big_64.txt")
+    assert fleet_wait_cost(big) == 5.0 and fleet_wait_cost(big, robots=8) is None
+    assert fleet_wait_cost(default_layout()) is None
+    shared, _ = default_table_sharing(big, QLearningConfig())
+    hp, source = default_wait_cost(big, shared)
+    assert (hp.wait_cost, source) == (5.0, "map: wait_cost = 5 when stage 4 shares one table, 50 robots")
+    own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
+    assert default_wait_cost(big, own) == (own, "default")
+    assert default_wait_cost(big, replace(shared, wait=False)) == (replace(shared, wait=False), "default")
+    assert default_wait_cost(big, shared, wait_cost=2.0)[0].wait_cost == 2.0
+    assert default_wait_cost(big, replace(shared, wait_cost=0.0))[1] == "hyperparameters"
+    assert default_wait_cost(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
+    with pytest.raises(ValueError, match="wait_cost: must be >= 0"):
+        default_wait_cost(big, shared, wait_cost=-1.0)
+
+
+def test_policy_and_cli_record_the_wait_cost(tmp_path, capsys):
+    lay = tmp_path / "nine.txt"
+    lay.write_text(NINE)
+    out = tmp_path / "p.npz"
+    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    assert "wait cost 5 (map: wait_cost = 5 when stage 4 shares one table, 9 robots)" in capsys.readouterr().out
+    meta = load_policy(out).metadata
+    assert meta["wait_cost"] == 5.0 == meta["hyperparameters"]["wait_cost"]
+    assert main(args + ["--wait-cost", "2"]) == 0
+    assert "wait cost 2 (--wait-cost)" in capsys.readouterr().out
+    assert (load_policy(out).metadata["wait_cost_source"], load_policy(out).metadata["wait_cost"]) == ("--wait-cost", 2.0)
+    assert main(args + ["--no-shared-table"]) == 0
+    assert "wait cost 1 (default)" in capsys.readouterr().out
+    assert main(args + ["--config", "tuned4"]) == 0
+    assert "wait cost" not in capsys.readouterr().out  # four moves: nothing to pay for
+    assert main(args + ["--wait-cost", "-1"]) == 2
+    assert "--wait-cost: must be >= 0, got -1.0" in capsys.readouterr().err
