@@ -108,7 +108,8 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
         hp = replace(hp, init=train["init"], init_value=100.0 if train["init"] == "shortest-path" else 50.0)
         kwargs["init_source"] = "--init"
     kwargs["shared_table"] = train.get("shared_table")  # None: the map's rule
-    kwargs["epsilon_end"] = train.get("epsilon_end")  # None: the configuration's, or the map's rule
+    if train.get("epsilon_end") is not None:
+        hp = replace(hp, epsilon_end=float(train["epsilon_end"]))
     kwargs["wait_cost"] = train.get("wait_cost")  # None: the configuration's, or the map's rule
     if train.get("exploring_starts") is not None:
         hp = replace(hp, exploring_starts=int(train["exploring_starts"]))
@@ -187,6 +188,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--layouts", default=",".join(ALL_LAYOUTS),
                     help="comma-separated layout names or files (default: all hard layouts and the default)")
     ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (seeds 0..N-1)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the first training seed (seeds F..F+N-1)")
     ap.add_argument("--episodes-eval", type=int, default=200, help="greedy evaluation episodes per run")
     ap.add_argument("--starts", default="fixed",
                     help="evaluation start cells: fixed, random or fixed,random (random needs evaluator support)")
@@ -204,7 +206,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="one Q-table for all robots (on) or one each (off), as `warehouse train "
                          "--shared-table / --no-shared-table` (default: the CLI's)")
     ap.add_argument("--epsilon-end", type=float, default=None,
-                    help="ε at the end of every stage, as `warehouse train --epsilon-end` (default: the CLI's)")
+                    help="ε at the end of every stage (default: the configuration's, 0.1)")
     ap.add_argument("--wait-cost", type=float, default=None,
                     help="reward subtracted per wait in training, as `warehouse train --wait-cost` (default: the CLI's)")
     ap.add_argument("--exploring-starts", type=int, default=None, metavar="K",
@@ -265,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[Run] = []
     t0 = time.perf_counter()
     for name, lay in layouts:
-        for seed, config in [(sd, c) for sd in range(args.seeds) for c in configs]:
+        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        for seed, config in [(sd, c) for sd in seeds for c in configs]:
             if bar is not None:
                 bar.set_description(f"{name} seed {seed} {config}")
             train = {"init": args.init, "robots": args.robots,

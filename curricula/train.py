@@ -10,8 +10,6 @@ from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
-    epsilon_rule,
-    fleet_epsilon_end,
     fleet_wait_cost,
     longest_route,
     map_schedule,
@@ -41,7 +39,6 @@ def train_policy(
     notify: Callable[[str], None] | None = None,
     init_source: str = "default",
     shared_table: bool | None = None,
-    epsilon_end: float | None = None,
     wait_cost: float | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
@@ -58,14 +55,12 @@ def train_policy(
     caller took ``hp.init`` from: ``"--init"`` or ``"default"``) as ``init_source``.
     `shared_table` None: one Q-table for all robots when `hp.shared_table` says so or the map's rule
     does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
-    `epsilon_end` None: `hp.epsilon_end`, or the map's rule for a fleet that shares one table
-    (`default_epsilon_end`); a number: that. The policy records ``epsilon_end_source``.
-    `wait_cost` likewise (`default_wait_cost`, ``wait_cost_source``).
+    `wait_cost` None: `hp.wait_cost`, or the map's rule for a fleet that shares one table
+    (`default_wait_cost`); a number: that. The policy records ``wait_cost_source``.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
-    hp, epsilon_source = default_epsilon_end(layout, hp, robots, epsilon_end)
     hp, wait_source = default_wait_cost(layout, hp, robots, wait_cost)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
@@ -82,7 +77,6 @@ def train_policy(
     )
     policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
                            shared_table=hp.shared_table, shared_table_source=sharing_source,
-                           epsilon_end=hp.epsilon_end, epsilon_end_source=epsilon_source,
                            wait_cost=hp.wait_cost, wait_cost_source=wait_source)
     lifelong = [s for s in result.stages if s.spec.lifelong]
     if lifelong:
@@ -129,27 +123,6 @@ def default_table_sharing(
     if shares_table(layout, robots):
         return replace(hp, shared_table=True), f"{sharing_rule()}, {stage4_robots(layout, robots)} robots"
     return hp, "default"
-
-
-def default_epsilon_end(
-    layout: Layout, hp: QLearningConfig, robots: int | None = None, epsilon_end: float | None = None
-) -> tuple[QLearningConfig, str]:
-    """(hyperparameters with ``epsilon_end`` set, where it came from) for a training run on `layout`.
-
-    `epsilon_end` given: that (``"--epsilon-end"``). Else an `hp.epsilon_end` other than the
-    configurations' 0.1 is kept (``"hyperparameters"``); else, when `hp` shares one table and the
-    map's rule applies (`warehouse.limits.fleet_epsilon_end`: stage 4 trains more than 8 robots),
-    ``min(0.1, 0.5 / robots)`` with the rule; else 0.1 (``"default"``). Call it after
-    `default_table_sharing`: ``--no-shared-table`` keeps 0.1.
-    """
-    if epsilon_end is not None:
-        return replace(hp, epsilon_end=epsilon_end), "--epsilon-end"
-    if hp.epsilon_end != QLearningConfig.epsilon_end:
-        return hp, "hyperparameters"
-    fleet = fleet_epsilon_end(layout, robots, hp.epsilon_end) if hp.shared_table else None
-    if fleet is None:
-        return hp, "default"
-    return replace(hp, epsilon_end=fleet), f"{epsilon_rule()}, {stage4_robots(layout, robots)} robots: {fleet:g}"
 
 
 def default_wait_cost(

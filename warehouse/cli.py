@@ -132,7 +132,6 @@ def _human_bytes(n: int) -> str:
 # ----------------------------------------------------------------------- train
 def cmd_train(args: argparse.Namespace) -> int:
     from curricula.train import (
-        default_epsilon_end,
         default_schedule,
         default_table_sharing,
         default_wait_cost,
@@ -160,19 +159,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     _check_writable(Path(args.out))
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
-    if args.epsilon_end is not None and not 0.0 <= args.epsilon_end <= 1.0:
-        raise UsageError(f"--epsilon-end: must be in [0, 1], got {args.epsilon_end}")
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     tables = "one shared table" if shared_hp.shared_table else "one table per robot"
     if args.wait_cost is not None and args.wait_cost < 0:
         raise UsageError(f"--wait-cost: must be >= 0, got {args.wait_cost}")
-    eps_hp, eps_source = default_epsilon_end(layout, shared_hp, args.robots, args.epsilon_end)
-    wait_hp, wait_source = default_wait_cost(layout, eps_hp, args.robots, args.wait_cost)
+    wait_hp, wait_source = default_wait_cost(layout, shared_hp, args.robots, args.wait_cost)
     waits = f", wait cost {wait_hp.wait_cost:g} ({wait_source})" if wait_hp.wait else ""
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
-              f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}), "
-              f"epsilon end {eps_hp.epsilon_end:g} ({eps_source}){waits}", file=sys.stderr, flush=True)
+              f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}){waits}", file=sys.stderr, flush=True)
     schedule = strategy.schedule + ((hp.lifelong_episodes,) if hp.lifelong_episodes and strategy.stages[-1].stage == 4
                                     else ())
     progress = _train_progress(args, schedule)
@@ -180,7 +175,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
         notify=lambda msg: print(msg, file=sys.stderr, flush=True), init_source="--init" if args.init else "default",
-        shared_table=args.shared_table, epsilon_end=args.epsilon_end, wait_cost=args.wait_cost,
+        shared_table=args.shared_table, wait_cost=args.wait_cost,
     )
     progress.close()
     out = Path(args.out)
@@ -190,8 +185,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     waits = f", wait cost {meta['wait_cost']:g} ({meta['wait_cost_source']})" if policy.wait else ""
     print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
-          f"({meta['init_source']}), {tables} ({meta['shared_table_source']}), "
-          f"epsilon end {meta['epsilon_end']:g} ({meta['epsilon_end_source']}){waits}, "
+          f"({meta['init_source']}), {tables} ({meta['shared_table_source']}){waits}, "
           f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
@@ -761,9 +755,6 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--shared-table", action=argparse.BooleanOptionalAction, default=None,
                    help="one Q-table shared by all robots, or (--no-shared-table) one per robot (default: from the "
                         "fleet, shared when stage 4 trains more than 8 robots)")
-    t.add_argument("--epsilon-end", type=float,
-                   help="exploration rate at the end of every stage (default: 0.1; a fleet that shares one table: "
-                        "min(0.1, 0.5 / robots))")
     t.add_argument("--wait-cost", type=float,
                    help="reward subtracted per wait in training (default: 1; a fleet that shares one table: 5)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),

@@ -28,12 +28,9 @@ The default table sharing follows the fleet (`shares_table`): stage 4 trains
 one Q-table for all robots when it has more than 8 robots, else one table per
 robot (the thesis's). With one table per robot each table learns from 1/n of
 stage 4's experience (and n tables take n times the memory: 2.9 GiB for
-big_64's 50); the default layout's 3 robots keep their own tables. Such a
-fleet's exploration also ends lower (`fleet_epsilon_end`): ε decays to
-``min(0.1, 0.5 / n)`` instead of 0.1, so that stage 4 ends with half a random
-move per tick over the whole fleet, as many as 5 robots make at ε = 0.1,
-and a wait costs 5 instead of 1 (`fleet_wait_cost`), so that a robot in a
-standoff gives way rather than waits the other out.
+big_64's 50); the default layout's 3 robots keep their own tables. In such a
+fleet a wait also costs 5 instead of 1 (`fleet_wait_cost`), so that a robot in
+a standoff gives way rather than waits the other out.
 """
 
 from __future__ import annotations
@@ -197,9 +194,10 @@ def shares_table(layout: Layout, robots: int | None = None) -> bool:
     """Whether stage 4 trains one shared Q-table by default: more than `SHARED_TABLE_ROBOTS` robots.
 
     One table per robot gives each table 1/n of stage 4's experience and costs n tables of
-    memory; on big_64 (50 robots) sharing lifts greedy success from 0.74 to 0.79 with a tenth
-    of the training time and 1/50 of the memory (docs/hard_layouts.md). Up to 8 robots (every
-    other shipped layout, the default's 3) the thesis's one table per robot stays.
+    memory; on big_64 (50 robots, seed 0) sharing lifts greedy success from 0.74 / 0.60 to
+    0.79 / 0.67 (fixed / random starts) with 79 s of training instead of 121-439 s and 75 MiB of
+    tables instead of 2.9 GiB (docs/hard_layouts.md). Up to 8 robots (every other shipped
+    layout, the default's 3) the thesis's one table per robot stays.
     """
     return stage4_robots(layout, robots) > SHARED_TABLE_ROBOTS
 
@@ -207,29 +205,6 @@ def shares_table(layout: Layout, robots: int | None = None) -> bool:
 def sharing_rule() -> str:
     """The rule `shares_table` applies, as recorded in a policy's ``shared_table_source``."""
     return f"map: one table when stage 4 trains more than {SHARED_TABLE_ROBOTS} robots"
-
-
-FLEET_RANDOM_MOVES = 0.5
-"""Random moves per tick over the whole fleet at the end of a large fleet's stages (`fleet_epsilon_end`)."""
-
-
-def fleet_epsilon_end(layout: Layout, robots: int | None = None, default: float = 0.1) -> float | None:
-    """The final ε of a training run whose stage 4 shares one table (`shares_table`), else None.
-
-    ``min(default, FLEET_RANDOM_MOVES / n)``, n the stage-4 robots: 0.01 for big_64's 50. At
-    ε = 0.1, 50 robots make 5 random moves a tick, which break every standoff in a 1-wide aisle
-    within a few ticks, so training never meets the standoffs greedy play gets stuck in (stage-4
-    training success 1.00, greedy 0.79 on big_64); chosen from 0, 0.01, 0.03 and 0.1 on big_64
-    (docs/hard_layouts.md).
-    """
-    if not shares_table(layout, robots):
-        return None
-    return min(default, FLEET_RANDOM_MOVES / stage4_robots(layout, robots))
-
-
-def epsilon_rule() -> str:
-    """The rule `fleet_epsilon_end` applies, as recorded in a policy's ``epsilon_end_source``."""
-    return f"map: epsilon_end = min(0.1, {FLEET_RANDOM_MOVES:g} / robots) when stage 4 shares one table"
 
 
 FLEET_WAIT_COST = 5.0

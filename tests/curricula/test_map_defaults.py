@@ -7,7 +7,6 @@ import pytest
 
 from curricula.stages import THESIS_SCHEDULES, make_strategy
 from curricula.train import (
-    default_epsilon_end,
     default_schedule,
     default_table_sharing,
     default_wait_cost,
@@ -18,7 +17,6 @@ from warehouse.layout import default_layout, load_layout, parse_layout
 from warehouse.limits import (
     REFERENCE_ROUTE,
     SHARED_TABLE_ROBOTS,
-    fleet_epsilon_end,
     fleet_wait_cost,
     longest_route,
     map_schedule,
@@ -148,44 +146,6 @@ def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
     assert load_policy(out).q_tables.shape[0] == 9
     assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
     assert "one table per robot (default)" in capsys.readouterr().out
-
-
-def test_a_shared_fleet_explores_less_at_the_end():
-    big = load_layout("warehouse/layouts/big_64.txt")
-    assert fleet_epsilon_end(big) == pytest.approx(0.01)  # min(0.1, 0.5 / 50)
-    assert fleet_epsilon_end(big, robots=9) == pytest.approx(0.5 / 9)
-    assert fleet_epsilon_end(big, robots=8) is None and fleet_epsilon_end(default_layout()) is None
-    shared, _ = default_table_sharing(big, QLearningConfig())
-    hp, source = default_epsilon_end(big, shared)
-    assert hp.epsilon_end == pytest.approx(0.01)
-    assert source == "map: epsilon_end = min(0.1, 0.5 / robots) when stage 4 shares one table, 50 robots: 0.01"
-    own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
-    assert default_epsilon_end(big, own) == (own, "default")  # --no-shared-table keeps 0.1
-    assert default_epsilon_end(big, shared, epsilon_end=0.2)[1] == "--epsilon-end"
-    assert default_epsilon_end(big, replace(shared, epsilon_end=0.05)) == (replace(shared, epsilon_end=0.05),
-                                                                          "hyperparameters")
-    assert default_epsilon_end(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
-
-
-def test_policy_and_cli_record_the_final_epsilon(tmp_path, capsys):
-    lay = tmp_path / "nine.txt"
-    lay.write_text(NINE)
-    out = tmp_path / "p.npz"
-    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
-    assert main(args) == 0
-    rule = "map: epsilon_end = min(0.1, 0.5 / robots) when stage 4 shares one table, 9 robots: 0.0555556"
-    assert f"epsilon end 0.0555556 ({rule})" in capsys.readouterr().out
-    meta = load_policy(out).metadata
-    assert meta["epsilon_end"] == pytest.approx(0.5 / 9) == meta["hyperparameters"]["epsilon_end"]
-    assert meta["epsilon_end_source"] == rule
-    assert main(args + ["--epsilon-end", "0.2"]) == 0
-    assert "epsilon end 0.2 (--epsilon-end)" in capsys.readouterr().out
-    meta = load_policy(out).metadata
-    assert (meta["epsilon_end"], meta["epsilon_end_source"]) == (0.2, "--epsilon-end")
-    assert main(["train", "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]) == 0
-    assert "epsilon end 0.1 (default)" in capsys.readouterr().out
-    assert main(args + ["--epsilon-end", "1.5"]) == 2
-    assert "--epsilon-end: must be in [0, 1], got 1.5" in capsys.readouterr().err
 
 
 def test_a_shared_fleet_pays_more_for_a_wait():
