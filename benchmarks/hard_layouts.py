@@ -3,11 +3,14 @@
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
         [--max-steps N|map] [--loop-break K] [--configs tuned,tuned4] [--out out/hard_layouts]
+        [--init NAME] [--shared-table on|off] [--wait-cost C] [--robots N] [--epsilon-end E]
+        [--exploring-starts K] [--eval-robots N] [--first-seed F]
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
 tuned hyperparameters, the thesis schedule scaled to the map
-(`curricula.train.default_schedule`), the layout's robots and humans,
+(`curricula.train.default_schedule`), table sharing and wait cost from the
+fleet (`default_table_sharing`, `default_wait_cost`), the layout's robots and humans,
 the CLI's step limit unless ``--max-steps`` says otherwise), then evaluate
 the greedy policy as ``warehouse evaluate`` does (`warehouse.evaluation.evaluate`,
 episodes seeded apart from training). Prints one line per run and a table of

@@ -27,7 +27,7 @@ being the default layout's longest route, rounded up.
 The default table sharing follows the fleet (`shares_table`): stage 4 trains
 one Q-table for all robots when it has more than 8 robots, else one table per
 robot (the thesis's). With one table per robot each table learns from 1/n of
-stage 4's experience (and n tables take n times the memory: 2.9 GiB for
+stage 4's experience (and n tables take n times the memory: 3.7 GiB for
 big_64's 50); the default layout's 3 robots keep their own tables. In such a
 fleet a wait also costs 5 instead of 1 (`fleet_wait_cost`), so that a robot in
 a standoff gives way rather than waits the other out.
@@ -196,7 +196,7 @@ def shares_table(layout: Layout, robots: int | None = None) -> bool:
     One table per robot gives each table 1/n of stage 4's experience and costs n tables of
     memory; on big_64 (50 robots, seed 0) sharing lifts greedy success from 0.74 / 0.60 to
     0.79 / 0.67 (fixed / random starts) with 79 s of training instead of 121-439 s and 75 MiB of
-    tables instead of 2.9 GiB (docs/hard_layouts.md). Up to 8 robots (every other shipped
+    tables instead of 3.7 GiB (docs/hard_layouts.md). Up to 8 robots (every other shipped
     layout, the default's 3) the thesis's one table per robot stays.
     """
     return stage4_robots(layout, robots) > SHARED_TABLE_ROBOTS
