@@ -77,3 +77,19 @@ def test_loop_break_option_reaches_the_evaluator(tmp_path):
     assert rows["0"]["eval_max_steps"] == "200"
     bad = _run("--loop-break", "-2", "--out", str(tmp_path))
     assert bad.returncode != 0 and "--loop-break" in bad.stderr
+
+
+def test_training_options_reach_the_trainer_and_the_evaluator(tmp_path):
+    """--shared-table, --robots, --eval-robots and --first-seed: one table (half the memory of two), the
+    training's 2 robots evaluated as 3, seed 4."""
+    mib = {}
+    for sharing in ("on", "off"):
+        out = _run("--layouts", "default", "--seeds", "1", "--first-seed", "4", "--episodes-eval", "2",
+                   "--scale", "0.01", "--shared-table", sharing, "--robots", "2", "--eval-robots", "3",
+                   "--wait-cost", "2", "--out", str(tmp_path / sharing), "--quiet")
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / sharing / "runs.csv") as fh:
+            (run,) = list(csv.DictReader(fh))
+        assert (run["seed"], run["robots"]) == ("4", "3")
+        mib[sharing] = float(run["tables_mib"])
+    assert mib["on"] > 0 and abs(mib["off"] - 2 * mib["on"]) <= 0.1  # (rounded to 0.1 MiB)
