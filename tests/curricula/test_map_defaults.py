@@ -150,11 +150,11 @@ def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
 
 def test_a_shared_fleet_pays_more_for_a_wait():
     big = load_layout("warehouse/layouts/big_64.txt")
-    assert fleet_wait_cost(big) == 5.0 and fleet_wait_cost(big, robots=8) is None
+    assert fleet_wait_cost(big) == 10.0 and fleet_wait_cost(big, robots=8) is None
     assert fleet_wait_cost(default_layout()) is None
     shared, _ = default_table_sharing(big, QLearningConfig())
     hp, source = default_wait_cost(big, shared)
-    assert (hp.wait_cost, source) == (5.0, "map: wait_cost = 5 when stage 4 shares one table, 50 robots")
+    assert (hp.wait_cost, source) == (10.0, "map: wait_cost = 10 when stage 4 shares one table, 50 robots")
     own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
     assert default_wait_cost(big, own) == (own, "default")
     assert default_wait_cost(big, replace(shared, wait=False)) == (replace(shared, wait=False), "default")
@@ -171,9 +171,9 @@ def test_policy_and_cli_record_the_wait_cost(tmp_path, capsys):
     out = tmp_path / "p.npz"
     args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
     assert main(args) == 0
-    assert "wait cost 5 (map: wait_cost = 5 when stage 4 shares one table, 9 robots)" in capsys.readouterr().out
+    assert "wait cost 10 (map: wait_cost = 10 when stage 4 shares one table, 9 robots)" in capsys.readouterr().out
     meta = load_policy(out).metadata
-    assert meta["wait_cost"] == 5.0 == meta["hyperparameters"]["wait_cost"]
+    assert meta["wait_cost"] == 10.0 == meta["hyperparameters"]["wait_cost"]
     assert main(args + ["--wait-cost", "2"]) == 0
     assert "wait cost 2 (--wait-cost)" in capsys.readouterr().out
     assert (load_policy(out).metadata["wait_cost_source"], load_policy(out).metadata["wait_cost"]) == ("--wait-cost", 2.0)
