@@ -372,6 +372,21 @@ def test_without_infos_the_rollout_is_the_same_and_infos_are_empty(config: Wareh
         assert all(info for info in a[-1].values())
 
 
+@pytest.mark.parametrize("config", CROWDED, ids=lambda c: f"stage{c.stage}-{c.n_robots}r")
+def test_flat_without_infos_is_the_flat_rollout_with_only_the_masks_in_infos(config: WarehouseConfig) -> None:
+    # The flat form steps by its own compiled call (step, observe and flatten at once); with infos off
+    # it must still give the flat form's observations, rewards and ends, and each robot's mask.
+    full = rollout(WarehouseEnv(config, observation="flat"), seed=3, action_seed=4, episodes=3)
+    bare = rollout(WarehouseEnv(config, observation="flat", infos=False), seed=3, action_seed=4, episodes=3)
+    assert len(full) == len(bare)
+    for step, (a, b) in enumerate(zip(full, bare, strict=True)):
+        assert data_equivalence(a[:-1], b[:-1], exact=True), f"step {step} differs"
+        assert set(a[-1]) == set(b[-1])
+        for agent, info in b[-1].items():
+            assert set(info) == {"action_mask"} and info["action_mask"].dtype == np.int8
+            np.testing.assert_array_equal(info["action_mask"], a[-1][agent]["action_mask"])
+
+
 TWO_ROBOTS = parse_layout(
     """
     D..G
@@ -401,10 +416,16 @@ def test_observations_are_fresh_arrays_every_tick() -> None:
     kept = {a: {k: np.copy(v) for k, v in o.items()} for a, o in first.items()}
     second, *_ = e.step(dict.fromkeys(e.agents, DOWN))
     for agent, o in first.items():
-        assert o["local_view"].flags.writeable and o["action_mask"].flags.writeable
+        assert o["local_view"].flags.writeable
         assert not np.shares_memory(o["local_view"], second[agent]["local_view"])
-        assert not np.shares_memory(o["action_mask"], second[agent]["action_mask"])
         np.testing.assert_array_equal(o["local_view"], kept[agent]["local_view"])
+        # The mask is its cell's read-only array: it never changes, so it can be kept as is, and
+        # writing to it is refused (env.action_mask gives a writable copy).
+        np.testing.assert_array_equal(o["action_mask"], kept[agent]["action_mask"])
+        assert not o["action_mask"].flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            o["action_mask"][0] = 0
+        assert e.action_mask(agent).flags.writeable
 
 
 def test_int_like_actions_are_accepted_as_before() -> None:
