@@ -3,12 +3,14 @@
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
         [--max-steps N|map] [--loop-break K] [--wait-break W] [--configs tuned,tuned4] [--out out/hard_layouts]
-        [--policies DIR]
+        [--policies DIR] [--init NAME] [--shared-table on|off] [--wait-cost C] [--robots N]
+        [--epsilon-end E] [--exploring-starts K] [--eval-robots N] [--first-seed F]
 
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
 tuned hyperparameters, the thesis schedule scaled to the map
-(`curricula.train.default_schedule`), the layout's robots and humans,
+(`curricula.train.default_schedule`), table sharing and wait cost from the
+fleet (`default_table_sharing`, `default_wait_cost`), the layout's robots and humans,
 the CLI's step limit unless ``--max-steps`` says otherwise), then evaluate
 the greedy policy as ``warehouse evaluate`` does (`warehouse.evaluation.evaluate`,
 episodes seeded apart from training). Prints one line per run and a table of
@@ -41,7 +43,7 @@ import inspect
 import statistics
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -97,12 +99,21 @@ class Run:
     loops_broken: int = 0
     config: str = "tuned"
     waits_broken: int = 0
+    stage4_success: float = 0.0
+    """Final moving success of the last training stage."""
+    tables_mib: float = 0.0
+    """The policy's Q-tables in memory."""
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
             max_steps: int | None, scale: float = 1.0, loop_break: int | None = None,
-            config: str = "tuned", policies: Path | None = None, wait_break: int | None = None) -> list[Run]:
-    policy, train_seconds = trained(name, layout, seed, max_steps, scale, config, policies)
+            config: str = "tuned", policies: Path | None = None, wait_break: int | None = None,
+            train: dict[str, Any] | None = None, eval_robots: int | None = None) -> list[Run]:
+    """One training (or a kept policy) and its evaluations. `train`: overrides as `warehouse train`
+    takes them (``init``: an `InitName`, ``shared_table``: bool, ``robots``: stage-4 robots,
+    ``wait_cost``) and hyperparameters (``epsilon_end``, ``exploring_starts``); `eval_robots`:
+    robots in the evaluation (default: the policy's)."""
+    policy, train_seconds = trained(name, layout, seed, max_steps, scale, config, policies, train)
     limit = int(policy.metadata["max_steps"])
     out = []
     for mode in starts:
@@ -111,33 +122,50 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
             extra["loop_break"] = loop_break
         if wait_break is not None:
             extra["wait_break"] = wait_break
-        ev = evaluate(policy, episodes=episodes, seed=seed, **extra)
+        ev = evaluate(policy, episodes=episodes, seed=seed, robots=eval_robots, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(train_seconds, 2), ev.success_rate,
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
                        int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config,
-                       int(getattr(ev, "waits_broken", 0))))
+                       int(getattr(ev, "waits_broken", 0)),
+                       round(float((policy.metadata.get("stage_success") or [0.0])[-1]), 3),
+                       round(policy.nbytes / 2**20, 1)))
     return out
 
 
-def policy_file(folder: Path, name: str, seed: int, max_steps: int | None, scale: float, config: str) -> Path:
+def policy_file(folder: Path, name: str, seed: int, max_steps: int | None, scale: float, config: str,
+                train: dict[str, Any] | None = None) -> Path:
     stem = Path(name).stem if Path(name).suffix else name
     extra = ("" if max_steps is None else f"-steps{max_steps}") + ("" if scale == 1.0 else f"-scale{scale:g}")
+    extra += "".join(f"-{k}{v}" for k, v in sorted((train or {}).items()) if v is not None)
     return folder / f"{stem}-{config}-{seed}{extra}.npz"
 
 
 def trained(name: str, layout: Layout, seed: int, max_steps: int | None, scale: float, config: str,
-            policies: Path | None) -> tuple[Policy, float]:
-    """The tl-cl policy of `seed` (and its training seconds): from `policies` when kept there, else trained."""
-    path = policy_file(policies, name, seed, max_steps, scale, config) if policies is not None else None
+            policies: Path | None, train: dict[str, Any] | None = None) -> tuple[Policy, float]:
+    """The tl-cl policy of `seed` (and its training seconds): from `policies` when kept there, else trained.
+    `train`: as `run_one`'s (the kept file's name records the overrides given)."""
+    train = dict(train or {})
+    path = policy_file(policies, name, seed, max_steps, scale, config, train) if policies is not None else None
     if path is not None and path.exists():
         policy = load_policy(path, layout)
         return policy, float(policy.metadata.get("training_seconds", 0.0))
     kwargs: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
-    kwargs["hp"] = CONFIGS[config]
+    hp = CONFIGS[config]
+    if train.get("init") is not None:
+        hp = replace(hp, init=train["init"], init_value=100.0 if train["init"] == "shortest-path" else 50.0)
+        kwargs["init_source"] = "--init"
+    kwargs["shared_table"] = train.get("shared_table")  # None: the map's rule
+    kwargs["wait_cost"] = train.get("wait_cost")  # None: the configuration's, or the map's rule
+    if train.get("epsilon_end") is not None:
+        hp = replace(hp, epsilon_end=float(train["epsilon_end"]))
+    if train.get("exploring_starts") is not None:
+        hp = replace(hp, exploring_starts=int(train["exploring_starts"]))
+    kwargs["hp"] = hp
+    robots = train.get("robots")
     schedule = None
     if scale != 1.0:  # smoke runs: the map's default schedule, scaled
-        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl")[0].schedule)
-    policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, **kwargs)
+        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl", None, robots)[0].schedule)
+    policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, robots=robots, **kwargs)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         policy.save(path)
@@ -202,6 +230,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--layouts", default=",".join(ALL_LAYOUTS),
                     help="comma-separated layout names or files (default: all hard layouts and the default)")
     ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (seeds 0..N-1)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the first training seed (seeds F..F+N-1)")
     ap.add_argument("--episodes-eval", type=int, default=200, help="greedy evaluation episodes per run")
     ap.add_argument("--starts", default="fixed",
                     help="evaluation start cells: fixed, random or fixed,random (random needs evaluator support)")
@@ -217,6 +246,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="comma-separated configurations to train (curricula.experiments.CONFIGS; default: tuned)")
     ap.add_argument("--policies", default=None, metavar="DIR",
                     help="keep trained policies in DIR and load them from there when present (default: train every run)")
+    ap.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"), default=None,
+                    help="Q-table initialisation, as `warehouse train --init` (default: the CLI's)")
+    ap.add_argument("--shared-table", choices=("on", "off"), default=None,
+                    help="one Q-table for all robots (on) or one each (off), as `warehouse train "
+                         "--shared-table / --no-shared-table` (default: the CLI's)")
+    ap.add_argument("--wait-cost", type=float, default=None,
+                    help="reward subtracted per wait in training, as `warehouse train --wait-cost` (default: the CLI's)")
+    ap.add_argument("--epsilon-end", type=float, default=None,
+                    help="ε at the end of every stage (default: the configuration's, 0.1)")
+    ap.add_argument("--exploring-starts", type=int, default=None, metavar="K",
+                    help="stage 4: every K-th training episode starts on random cells (default: the configuration's)")
+    ap.add_argument("--robots", type=int, default=None,
+                    help="robots in stage-4 training, as `warehouse train --robots` (default: the layout's)")
+    ap.add_argument("--eval-robots", type=int, default=None,
+                    help="robots in the evaluation (default: the policy's, i.e. the training's)")
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
@@ -271,17 +315,23 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[Run] = []
     t0 = time.perf_counter()
     for name, lay in layouts:
-        for seed, config in [(sd, c) for sd in range(args.seeds) for c in configs]:
+        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        train = {"init": args.init, "robots": args.robots,
+                 "shared_table": None if args.shared_table is None else args.shared_table == "on",
+                 "wait_cost": args.wait_cost, "epsilon_end": args.epsilon_end,
+                 "exploring_starts": args.exploring_starts}
+        for seed, config in [(sd, c) for sd in seeds for c in configs]:
             if bar is not None:
                 bar.set_description(f"{name} seed {seed} {config}")
             for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
-                             config, None if args.policies is None else Path(args.policies), args.wait_break):
+                             config, None if args.policies is None else Path(args.policies), args.wait_break,
+                             train, args.eval_robots):
                 runs.append(r)
                 msg = (f"{name} seed {seed} {config} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
                        f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
                        f"waits broken {r.waits_broken}, "
-                       f"training {r.train_seconds:.1f} s")
+                       f"training {r.train_seconds:.1f} s (stage 4 {r.stage4_success:.2f}, tables {r.tables_mib:,.0f} MiB)")
                 (bar.write if bar is not None else print)(msg)
             if bar is not None:
                 bar.update(1)

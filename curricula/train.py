@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 from curricula.manager import CurriculumManager, Progress, TrainingResult
 from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
+    fleet_wait_cost,
     longest_route,
     map_schedule,
     resolve_max_steps,
     route_robots,
     schedule_rule,
+    shares_table,
+    sharing_rule,
+    stage4_robots,
+    wait_cost_rule,
 )
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -32,6 +38,8 @@ def train_policy(
     on_progress: Callable[[Progress], bool | None] | None = None,
     notify: Callable[[str], None] | None = None,
     init_source: str = "default",
+    shared_table: bool | None = None,
+    wait_cost: float | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -45,9 +53,15 @@ def train_policy(
     `episodes` None: the strategy's thesis schedule scaled to the map (`default_schedule`); the
     policy records ``schedule_source`` and ``schedule_scale``, and `init_source` (where the
     caller took ``hp.init`` from: ``"--init"`` or ``"default"``) as ``init_source``.
+    `shared_table` None: one Q-table for all robots when `hp.shared_table` says so or the map's rule
+    does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
+    `wait_cost` None: `hp.wait_cost`, or the map's rule for a fleet that shares one table
+    (`default_wait_cost`); a number: that. The policy records ``wait_cost_source``.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
+    hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
+    hp, wait_source = default_wait_cost(layout, hp, robots, wait_cost)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
@@ -61,7 +75,9 @@ def train_policy(
         max_steps=limit, max_steps_source=source, stage_success=[s.final_success for s in result.stages],
         training_seconds=result.wall_seconds,
     )
-    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source)
+    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
+                           shared_table=hp.shared_table, shared_table_source=sharing_source,
+                           wait_cost=hp.wait_cost, wait_cost_source=wait_source)
     lifelong = [s for s in result.stages if s.spec.lifelong]
     if lifelong:
         # The stage after the strategy's: its episodes, ticks per episode and final deliveries per 100 ticks.
@@ -88,3 +104,45 @@ def default_schedule(
     route = longest_route(layout, route_robots(layout, robots)).steps
     return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
 
+
+
+def default_table_sharing(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, shared_table: bool | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``shared_table`` set, where that came from) for a training run on `layout`.
+
+    `shared_table` True / False: that (``"--shared-table"`` / ``"--no-shared-table"``). Else
+    `hp.shared_table` True is kept (``"hyperparameters"``), and otherwise the map's rule
+    (`warehouse.limits.shares_table`: one table when stage 4 trains more than 8 robots) decides:
+    ``"default"`` when it keeps one table per robot, else the rule with the robots.
+    """
+    if shared_table is not None:
+        return replace(hp, shared_table=shared_table), "--shared-table" if shared_table else "--no-shared-table"
+    if hp.shared_table:
+        return hp, "hyperparameters"
+    if shares_table(layout, robots):
+        return replace(hp, shared_table=True), f"{sharing_rule()}, {stage4_robots(layout, robots)} robots"
+    return hp, "default"
+
+
+def default_wait_cost(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, wait_cost: float | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``wait_cost`` set, where it came from) for a training run on `layout`.
+
+    `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
+    configuration default is kept (``"hyperparameters"``); else, when `hp` has the wait action and
+    shares one table and the map's rule applies (`warehouse.limits.fleet_wait_cost`: stage 4 trains
+    more than 8 robots), 5 with the rule; else the default (``"default"``). Call it after
+    `default_table_sharing`.
+    """
+    if wait_cost is not None:
+        if wait_cost < 0:
+            raise ValueError(f"wait_cost: must be >= 0, got {wait_cost}")
+        return replace(hp, wait_cost=wait_cost), "--wait-cost"
+    if hp.wait_cost != QLearningConfig.wait_cost:
+        return hp, "hyperparameters"
+    fleet = fleet_wait_cost(layout, robots) if hp.shared_table and hp.wait else None
+    if fleet is None:
+        return hp, "default"
+    return replace(hp, wait_cost=fleet), f"{wait_cost_rule()}, {stage4_robots(layout, robots)} robots"

@@ -23,6 +23,14 @@ learn in).
 The default training schedule scales the same way (`schedule_scale`,
 `map_schedule`): every stage's thesis episodes times ``max(1, L / 47)``, 47
 being the default layout's longest route, rounded up.
+
+The default table sharing follows the fleet (`shares_table`): stage 4 trains
+one Q-table for all robots when it has more than 8 robots, else one table per
+robot (the thesis's). With one table per robot each table learns from 1/n of
+stage 4's experience (and n tables take n times the memory: 3.7 GiB for
+big_64's 50); the default layout's 3 robots keep their own tables. In such a
+fleet a wait also costs 10 instead of 1 (`fleet_wait_cost`), so that a robot in
+a standoff gives way rather than waits the other out.
 """
 
 from __future__ import annotations
@@ -170,3 +178,51 @@ def map_schedule(schedule: tuple[int, ...], layout: Layout, robots: int | None =
     if factor == 1.0:
         return tuple(schedule), 1.0
     return tuple(math.ceil(e * factor) for e in schedule), factor
+
+
+# ----------------------------------------------------------------------- table sharing
+SHARED_TABLE_ROBOTS = 8
+"""Stage 4 shares one Q-table by default when it trains more robots than this (`shares_table`)."""
+
+
+def stage4_robots(layout: Layout, robots: int | None = None) -> int:
+    """The robots of a training run's stage 4: `robots`, else the layout's start cells (at least 1)."""
+    return robots if robots is not None else max(1, len(layout.robot_starts))
+
+
+def shares_table(layout: Layout, robots: int | None = None) -> bool:
+    """Whether stage 4 trains one shared Q-table by default: more than `SHARED_TABLE_ROBOTS` robots.
+
+    One table per robot gives each table 1/n of stage 4's experience and costs n tables of
+    memory; on big_64 (50 robots, seed 0) sharing lifts greedy success from 0.74 / 0.60 to
+    0.79 / 0.67 (fixed / random starts) with 79 s of training instead of 121-439 s and 75 MiB of
+    tables instead of 3.7 GiB (docs/hard_layouts.md). Up to 8 robots (every other shipped
+    layout, the default's 3) the thesis's one table per robot stays.
+    """
+    return stage4_robots(layout, robots) > SHARED_TABLE_ROBOTS
+
+
+def sharing_rule() -> str:
+    """The rule `shares_table` applies, as recorded in a policy's ``shared_table_source``."""
+    return f"map: one table when stage 4 trains more than {SHARED_TABLE_ROBOTS} robots"
+
+
+FLEET_WAIT_COST = 10.0
+"""The wait cost of a training run whose stage 4 shares one table (`fleet_wait_cost`)."""
+
+
+def fleet_wait_cost(layout: Layout, robots: int | None = None) -> float | None:
+    """The wait cost of a training run whose stage 4 shares one table (`shares_table`): 10 (10 % of K), else None.
+
+    Greedy big_64 robots (50, 1-wide aisles) that fail are nearly all stuck waiting beside another
+    waiting robot: at a cost of 1 a standoff is worth waiting out (the other robot moves soon in
+    training, never in greedy play). At 10, waiting more than a tick or two costs more than backing
+    out or a detour. Chosen from 1, 3, 5 and 10 on big_64 (docs/hard_layouts.md); on the default
+    layout and pockets_21 5 was no better than 1 (README "Wait action"), so smaller fleets keep 1.
+    """
+    return FLEET_WAIT_COST if shares_table(layout, robots) else None
+
+
+def wait_cost_rule() -> str:
+    """The rule `fleet_wait_cost` applies, as recorded in a policy's ``wait_cost_source``."""
+    return f"map: wait_cost = {FLEET_WAIT_COST:g} when stage 4 shares one table"
