@@ -130,11 +130,16 @@ def test_policy_records_table_sharing():
     assert (small.metadata["shared_table"], small.metadata["shared_table_source"]) == (False, "default")
 
 
-def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
+def nine_robot_train(tmp_path):
+    """`warehouse train` arguments for the 9-robot layout `NINE`, and the policy file they write."""
     lay = tmp_path / "nine.txt"
     lay.write_text(NINE)
     out = tmp_path / "p.npz"
-    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
+    return ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"], out
+
+
+def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
+    args, out = nine_robot_train(tmp_path)
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "one shared table (map: one table when stage 4 trains more than 8 robots, 9 robots)" in text
@@ -166,10 +171,7 @@ def test_a_shared_fleet_pays_more_for_a_wait():
 
 
 def test_policy_and_cli_record_the_wait_cost(tmp_path, capsys):
-    lay = tmp_path / "nine.txt"
-    lay.write_text(NINE)
-    out = tmp_path / "p.npz"
-    args = ["train", "--layout", str(lay), "--episodes", "2,2,2,2", "--out", str(out), "--quiet"]
+    args, out = nine_robot_train(tmp_path)
     assert main(args) == 0
     assert "wait cost 10 (map: wait_cost = 10 when stage 4 shares one table, 9 robots)" in capsys.readouterr().out
     meta = load_policy(out).metadata

@@ -91,17 +91,19 @@ def test_plain_greedy_play_circles_and_loop_breaking_ends_it():
     assert broken.mean_steps < 200
 
 
-def test_loop_breaking_leaves_training_alone():
-    """Training ignores the rule: the same seed gives the same tables with it on or off."""
+@pytest.mark.parametrize(("rule", "wait"), [("loop_break", False), ("wait_break", True)])
+def test_greedy_play_rules_leave_training_alone(rule, wait):
+    """Training ignores loop and wait breaking: the same seed gives the same tables with either on or off."""
     from warehouse.qlearning import run_episodes
 
-    env = WarehouseConfig(layout=default_layout(), stage=4)
+    env = WarehouseConfig(layout=default_layout(), stage=4, wait=wait)
     hp = QLearningConfig()
     enc = StateEncoding.for_layout(hp.encoding, env.layout)
-    a = np.zeros((3, enc.n_states, 4))
+    a = np.zeros((3, enc.n_states, 5 if wait else 4))
     b = a.copy()
     sa = run_episodes(a, [0, 1, 2], env, hp, 5, np.random.default_rng(1))
-    sb = run_episodes(b, [0, 1, 2], env, hp, 5, np.random.default_rng(1), loop_break=3)
+    sb = run_episodes(b, [0, 1, 2], env, hp, 5, np.random.default_rng(1), **{rule: 1})
     assert np.array_equal(a, b)
     assert [s.steps for s in sa] == [s.steps for s in sb]
-    assert all(s.loops_broken == 0 for s in sb)
+    broken = "waits_broken" if wait else "loops_broken"
+    assert all(getattr(s, broken) == 0 for s in sb)

@@ -295,19 +295,8 @@ def test_break_wait_takes_the_best_allowed_move_only_after_w_waits():
     assert core.break_wait(*args, WAIT, 50, 5, dist, 0) == WAIT  # no allowed move: the wait stays
 
 
-def test_wait_breaking_leaves_training_alone_and_rejects_negative_thresholds():
-    from warehouse.encoding import StateEncoding
-    from warehouse.qlearning import run_episodes
-
-    env = WarehouseConfig(layout=default_layout(), stage=4, wait=True)
-    enc = StateEncoding.for_layout(TUNED.encoding, env.layout)
-    a = np.zeros((3, enc.n_states, 5))
-    b = a.copy()
-    sa = run_episodes(a, [0, 1, 2], env, TUNED, 5, np.random.default_rng(1))
-    sb = run_episodes(b, [0, 1, 2], env, TUNED, 5, np.random.default_rng(1), wait_break=1)
-    assert np.array_equal(a, b)
-    assert [s.steps for s in sa] == [s.steps for s in sb]
-    assert all(s.waits_broken == 0 for s in sb)
+def test_wait_breaking_rejects_negative_thresholds():
+    # (That training ignores the rule is checked with loop breaking's in test_evaluation_generalises.py.)
     with pytest.raises(ValueError, match="wait_break"):
         evaluate(_waiting_policy(SIDE_BY_SIDE, 2), episodes=1, wait_break=-1)
 
