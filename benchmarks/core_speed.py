@@ -4,7 +4,8 @@
 
 Prints, each beside the old figure:
 
-* one `tl-cl` run, thesis schedule, default layout (tuned and faithful):
+* one `tl-cl` run, thesis schedule, default layout (tuned, tuned4 and faithful; the old core's
+  tuned is today's tuned4, today's tuned with the wait has no old figure):
   the `training: N s` figure of `warehouse train` (kernels already compiled),
   CPU seconds too, since the machine may be shared;
 * the batched simulator, `WarehouseVecEnv`: 256 warehouses × 3 robots,
@@ -66,12 +67,17 @@ def old_figures(ref: str, reps: int) -> dict[str, list[list[float]]] | None:
         return json.loads(done.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
+OLD_NAMES = {"tuned4": "tuned", "faithful": "faithful"}
+"""The old core's configuration of each new one: the old `tuned` is today's `tuned4` (four moves;
+the same transitions, checked), today's `tuned` (with the wait) has no old counterpart."""
+
+
 def new_figures(reps: int) -> dict[str, list[tuple[float, float, int]]]:
     from curricula.train import train_policy
-    from warehouse.qlearning import FAITHFUL, QLearningConfig
+    from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
     out: dict[str, list[tuple[float, float, int]]] = {}
-    for name, hp in (("tuned", QLearningConfig()), ("faithful", FAITHFUL)):
+    for name, hp in (("tuned", QLearningConfig()), ("tuned4", TUNED4), ("faithful", FAITHFUL)):
         train_policy(episodes=(5, 5, 5, 5), hp=hp)  # compile / load the kernels
         runs = []
         for seed in range(reps):
@@ -122,11 +128,12 @@ def main() -> None:
     for name, runs in new.items():
         wall = statistics.median(r[0] for r in runs)
         cpu = statistics.median(r[1] for r in runs)
-        if old is not None:
-            o_wall = statistics.median(r[0] for r in old[name])
-            o_cpu = statistics.median(r[1] for r in old[name])
+        old_runs = old.get(OLD_NAMES[name]) if old is not None and name in OLD_NAMES else None
+        if old_runs is not None:
+            o_wall = statistics.median(r[0] for r in old_runs)
+            o_cpu = statistics.median(r[1] for r in old_runs)
             ratio = f"{o_cpu / cpu:.1f}×"
-            assert [r[2] for r in old[name]] == [r[2] for r in runs[: len(old[name])]], "different transitions"
+            assert [r[2] for r in old_runs] == [r[2] for r in runs[: len(old_runs)]], "different transitions"
         else:
             o_wall = o_cpu = float("nan")
             ratio = "–"
