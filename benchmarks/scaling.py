@@ -23,10 +23,11 @@ import argparse
 import time
 from dataclasses import replace
 
+from curricula.experiments import CONFIGS
+from curricula.stages import THESIS_SCHEDULES
 from curricula.train import train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import default_layout, generate_layout
-from warehouse.qlearning import QLearningConfig
 
 OLD_TRAIN_SECONDS = {(21, 21): 11.4, (32, 32): 57.0, (48, 48): 156.6, (64, 64): 416.4}
 """docs/results/scaling.md, measured with the pure-Python core (before warehouse/core.py)."""
@@ -47,6 +48,12 @@ def main() -> None:
                     help="Q-table initialisation (zero tables cannot cover large maps in 6000 episodes)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", default="", help="one size, e.g. 64x64")
+    ap.add_argument("--schedule", default="thesis", choices=("thesis", "map"),
+                    help="thesis: tl-cl's 900,1400,1800,1900 on every map (the figures of README); "
+                         "map: `warehouse train`'s default, scaled by the map")
+    ap.add_argument("--config", default="tuned", choices=tuple(CONFIGS),
+                    help="hyperparameters (curricula.experiments.CONFIGS; the old train s were measured with "
+                         "today's tuned4, the tuned configuration before the wait)")
     args = ap.parse_args()
     rows = SIZES[:2] if args.quick else SIZES
     if args.only:
@@ -59,12 +66,14 @@ def main() -> None:
     for w, h, robots, desks, goals, humans in rows:
         layout = (default_layout() if (w, h, robots) == (21, 21, 3)
                   else generate_layout(w, h, desks=desks, goals=goals, robots=robots, humans=humans, seed=args.seed))
-        hp = QLearningConfig(init=args.init)
+        hp = replace(CONFIGS[args.config], init=args.init)
         if robots > 8:
             hp = replace(hp, shared_table=True)
         max_steps = 200 if (w, h) == (21, 21) else 4 * (w + h)
         t0, c0 = time.perf_counter(), time.process_time()
-        policy, res = train_policy(layout, "tl-cl", seed=args.seed, robots=robots, max_steps=max_steps, hp=hp)
+        episodes = THESIS_SCHEDULES["tl-cl"] if args.schedule == "thesis" else None
+        policy, res = train_policy(layout, "tl-cl", episodes, seed=args.seed, robots=robots, max_steps=max_steps,
+                                   hp=hp)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         ev = evaluate(policy, episodes=20, seed=args.seed)
         throughput = 100.0 * ev.deliveries / (ev.mean_steps * ev.episodes)
