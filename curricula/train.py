@@ -105,7 +105,6 @@ def default_schedule(
     return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
 
 
-
 def default_table_sharing(
     layout: Layout, hp: QLearningConfig, robots: int | None = None, shared_table: bool | None = None
 ) -> tuple[QLearningConfig, str]:
@@ -133,7 +132,7 @@ def default_wait_cost(
     `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
     configuration default is kept (``"hyperparameters"``); else, when `hp` has the wait action and
     shares one table and the map's rule applies (`warehouse.limits.fleet_wait_cost`: stage 4 trains
-    more than 8 robots), 5 with the rule; else the default (``"default"``). Call it after
+    more than 8 robots), its cost (`warehouse.limits.FLEET_WAIT_COST`, 10) with the rule; else the default (``"default"``). Call it after
     `default_table_sharing`.
     """
     if wait_cost is not None:

@@ -837,7 +837,7 @@ def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarra
 def observe_robots(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, count: np.ndarray,
                    ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
     """Row k, for robot ``which[k]`` (k < ``count[0]``): its observation (`observe_all`: ``views[k]``,
-    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_ACTIVE` columns (entry point)."""
+    ``masks[k]``) and, in ``ints[k]``, the `OBS_STATE` ... `OBS_CELL` columns (entry point)."""
     observe_rows(g, s, width, with_occ, which, count[0], ints, masks, views)
 
 
@@ -866,11 +866,7 @@ def step_observe_flat(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: in
     n = count[0]
     result = step_rows(g, s, actions, hr, width, with_occ, which, count, moves, ints, rewards, gone, masks, views)
     if result >= 0:
-        time = s.t[0] / g.max_steps
-        for k in range(n):
-            cell = ints[k, OBS_ROW] * width + ints[k, OBS_COL]
-            flat_row(out, k, views, masks, ints[k, OBS_BITS], cell, ints[k, OBS_DEST], ints[k, OBS_LEG], time,
-                     cell_positions, dest_positions, at)
+        flat_rows(ints, n, views, masks, s.t[0] / g.max_steps, cell_positions, dest_positions, at, out)
     return result
 
 
@@ -944,15 +940,20 @@ def flat_row(out: np.ndarray, k: int, views: np.ndarray, masks: np.ndarray, bits
     out[k, at[FLAT_TIME]] = time
 
 
-@hot
-def flat_observe(ints: np.ndarray, n: int, width: int, views: np.ndarray, masks: np.ndarray, time: float,
-                 cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
-    """Rows 0 … n-1 of a flat observation block from `observe_robots`' rows ``ints`` and blocks
-    (the PettingZoo env's ``observation="flat"``, entry point)."""
+@inlined
+def flat_rows(ints: np.ndarray, n: int, views: np.ndarray, masks: np.ndarray, time: float,
+              cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
+    """Rows 0 … n-1 of a flat observation block from `observe_robots`' rows ``ints`` and blocks."""
     for k in range(n):
-        cell = ints[k, OBS_ROW] * width + ints[k, OBS_COL]
-        flat_row(out, k, views, masks, ints[k, OBS_BITS], cell, ints[k, OBS_DEST], ints[k, OBS_LEG], time,
-                 cell_positions, dest_positions, at)
+        flat_row(out, k, views, masks, ints[k, OBS_BITS], ints[k, OBS_CELL], ints[k, OBS_DEST], ints[k, OBS_LEG],
+                 time, cell_positions, dest_positions, at)
+
+
+@hot
+def flat_observe(ints: np.ndarray, n: int, views: np.ndarray, masks: np.ndarray, time: float,
+                 cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
+    """`flat_rows` (the PettingZoo env's ``observation="flat"`` after a reset, entry point)."""
+    flat_rows(ints, n, views, masks, time, cell_positions, dest_positions, at, out)
 
 
 @hot
@@ -1154,28 +1155,26 @@ def near_breaker(nbrs: np.ndarray, pos: np.ndarray, active: np.ndarray, broke: n
     """Whether a robot of higher priority (lower index) than i, within two steps of robot i, has had
     its wait replaced on this tick: then robot i keeps its wait (`break_wait` is not applied), so that
     of two robots waiting on each other one gives way and the other does not copy it."""
-    near = False
     cell = pos[i]
-    for j in range(i):
-        if not (broke[j] and active[j]):
+    for j in range(i):  # noqa: SIM110 - a loop, not any() over a generator: compiled without NRT
+        if broke[j] and active[j] and within_two_moves(nbrs, cell, pos[j]):
+            return True
+    return False
+
+
+@inlined
+def within_two_moves(nbrs: np.ndarray, cell: int, other: int) -> bool:
+    """Whether `other` is a neighbour of `cell` or a neighbour of one of its neighbours."""
+    for a in range(N_MOVES):
+        c = nbrs[cell, a]
+        if c < 0:
             continue
-        other = pos[j]
-        for a in range(N_MOVES):
-            c = nbrs[cell, a]
-            if c < 0:
-                continue
-            if c == other:
-                near = True
-                break
-            for b in range(N_MOVES):
-                if nbrs[c, b] == other:
-                    near = True
-                    break
-            if near:
-                break
-        if near:
-            break
-    return near
+        if c == other:
+            return True
+        for b in range(N_MOVES):
+            if nbrs[c, b] == other:
+                return True
+    return False
 
 
 @inlined

@@ -242,10 +242,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._obs_gone = np.zeros(n, np.bool_)
         self._move_bytes = bytearray(n)
         """The live robots' actions, in `agents` order (one slice assignment checks 0–255 ints)."""
-        # The shapes of the fresh view and mask blocks, for every number of robots.
+        # The shapes of the fresh view blocks, for every number of robots.
         self._view_shapes = [(m, N_VIEW_CHANNELS, k, k) for m in range(n + 1)]
         self._n_actions = self.config.n_actions
-        self._mask_shapes = [(m, self._n_actions) for m in range(n + 1)]
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius, self._n_actions)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
         self._flat = observation == "flat"
@@ -268,16 +267,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                            self._obs_ints, self._obs_rewards, self._obs_gone)
         n = sim.n_robots
         views = np.zeros(self._view_shapes[n], np.int8)
-        masks = np.zeros(self._mask_shapes[n], np.int8)
+        masks = np.zeros((n, self._n_actions), np.int8)
         self._observe = core.compiled(core.observe_robots, (*self._observe_head, masks, views))
         self._step_observe = core.compiled(core.step_observe, (*sim._step_args, *self._step_tail, masks, views))
         spec = self.flat_layout
-        self._width = sim.layout.width
-        self._flat_size = spec.size
         self._flat_tail = (spec.cell_positions, spec.dest_positions, spec.at)
         flat = np.zeros((n, spec.size), np.float32)
         self._flat_fill = core.compiled(core.flat_observe, (
-            self._obs_ints, n, self._width, views, masks, 0.0, *self._flat_tail, flat))
+            self._obs_ints, n, views, masks, 0.0, *self._flat_tail, flat))
         self._step_observe_flat = core.compiled(core.step_observe_flat, (
             *sim._step_args, *self._step_tail, masks, views, *self._flat_tail, flat))
         self._scratch_views = views
@@ -439,9 +436,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         by one compiled call (`warehouse.core.flat_observe`) from the kernel's integer rows and
         blocks; each robot's action mask goes into its info entry as ``"action_mask"``."""
         n = len(agents)
-        flat = np.empty((n, self._flat_size), np.float32)
-        self._flat_fill(self._obs_ints, n, self._width, views, masks, self.sim.t / self.config.max_steps,
-                        *self._flat_tail, flat)
+        flat = np.empty(self._flat_shapes[n], np.float32)
+        self._flat_fill(self._obs_ints, n, views, masks, self.sim.t / self.config.max_steps, *self._flat_tail, flat)
         cell_masks = self._cell_masks
         for agent, row in zip(agents, rows, strict=True):
             infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
