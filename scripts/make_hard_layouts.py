@@ -212,9 +212,97 @@ def ring_31() -> tuple[str, Grid]:
             "round a shelf core, 1-wide dead-end spurs", g)
 
 
+def lshape_45() -> tuple[str, Grid]:
+    """45x45 L-shaped floor (the top-right quadrant is outside the building); desks on the top wall of
+    the upright arm and on the right wall of the foot; 1-wide aisles, vertical in the upright arm and
+    horizontal in the foot; 8 robots."""
+    n = 45
+    g = _grid(n, n)
+    for r in range(22):
+        for c in range(23, n):
+            g[r][c] = SHELF  # outside the L
+    for c in range(3, 20, 2):
+        for r in range(3, 20):
+            g[r][c] = SHELF  # upright arm: shelf columns, 1-wide aisles on the even columns
+    g[19][8] = SHELF   # aisle 8 closed at its bottom: open at the top only
+    g[3][14] = SHELF   # aisle 14 closed at its top: open at the bottom only
+    for r0 in (24, 27, 30, 33, 36, 39):
+        for r in (r0, r0 + 1):
+            for c in range(3, 41):
+                if c != 22:
+                    g[r][c] = SHELF  # the foot: 2-deep shelf rows, 1-wide aisles, a cross aisle at 22
+    g[32][3] = SHELF   # aisle 32 closed at both outer ends: reachable from the cross aisle only
+    g[32][40] = SHELF
+    _put(g, [(0, 6), (0, 16), (30, 44), (40, 44)], DESK)
+    _put(g, [(1, 6), (1, 16), (2, 6), (2, 16), (29, 43), (31, 43), (39, 43), (41, 43)], ROBOT)
+    _put(g, [(18, 8), (10, 12), (4, 14), (32, 10), (32, 35), (26, 30), (35, 6), (38, 20)], GOAL)
+    _put(g, [(22, 10), (23, 35), (15, 16), (42, 22)], HUMAN)
+    return ("; lshape_45: 45x45 L-shaped, 8 robots, 4 humans, 4 desks (top and right walls), 8 goals; "
+            "1-wide aisles both ways, dead ends", g)
+
+
+def blocks_56() -> tuple[str, Grid]:
+    """56x56, 2-deep shelf blocks 8 long with 1-wide aisles and gaps; desks on the bottom and left
+    walls; 30 robots; goals and humans drawn with seed 56."""
+    n = 56
+    g = _grid(n, n)
+    blocks = [(4, 11), (13, 20), (22, 29), (31, 38), (40, 47)]  # gap columns 12, 21, 30, 39
+    shelf_rows = list(range(3, 46, 3))  # 2-deep rows 3-4, 6-7, ..., 45-46; aisles on rows 5, 8, ..., 47
+    for r0 in shelf_rows:
+        for r in (r0, r0 + 1):
+            for a, b in blocks:
+                for c in range(a, b + 1):
+                    g[r][c] = SHELF
+    aisles = [r0 + 2 for r0 in shelf_rows[:-1]]
+    for k, r in enumerate(aisles):
+        if k % 3 == 1:
+            g[r][3] = SHELF   # the aisle's first block segment: an 8-deep dead end from gap column 12
+        elif k % 3 == 2:
+            g[r][48] = SHELF  # the last segment: an 8-deep dead end from gap column 39
+    _put(g, [(20, 0), (36, 0), (55, 10), (55, 22), (55, 34), (55, 46)], DESK)
+    _put(g, [(r, c) for r in (50, 51, 52) for c in range(8, 48, 4)], ROBOT)
+    rng = np.random.default_rng(56)
+    beside = [(r, c) for r in aisles for c in range(n)
+              if g[r][c] == FREE and (g[r - 1][c] == SHELF or g[r + 1][c] == SHELF)]
+    for k in rng.choice(len(beside), size=16, replace=False):
+        _put(g, [beside[int(k)]], GOAL)
+    floor = [(r, c) for r in range(3, 48) for c in range(n) if g[r][c] == FREE]
+    for k in rng.choice(len(floor), size=6, replace=False):
+        _put(g, [floor[int(k)]], HUMAN)
+    return ("; blocks_56: 56x56, 30 robots, 6 humans, 6 desks (bottom and left walls), 16 goals; "
+            "1-wide aisles, dead ends", g)
+
+
+def narrow_35() -> tuple[str, Grid]:
+    """35x35, 1-wide vertical aisles between shelf columns, joined by 1-wide corridors at the top and
+    bottom; desks on the top, right and bottom walls; 4 robots."""
+    n = 35
+    g = _grid(n, n)
+    for c in range(1, n, 2):
+        for r in range(3, 32):
+            g[r][c] = SHELF  # shelf columns on the odd columns, aisles on the even ones
+    for c in range(n):
+        for r in (0, 1, 33, 34):
+            g[r][c] = SHELF  # the outer rows: only the desk cells and the cells beside them are open
+    for r in range(n):
+        g[r][34] = SHELF
+    for r, c in ((0, 10), (1, 10), (34, 24), (33, 24), (17, 34), (17, 33)):
+        g[r][c] = FREE
+    g[31][6] = SHELF   # aisle 6 closed at its bottom: open at the top only
+    g[3][20] = SHELF   # aisle 20 closed at its top: open at the bottom only
+    g[17][28] = SHELF  # aisle 28 cut in the middle: two pockets
+    _put(g, [(0, 10), (17, 34), (34, 24)], DESK)
+    _put(g, [(1, 10), (17, 33), (33, 24), (32, 5)], ROBOT)
+    _put(g, [(30, 6), (4, 20), (16, 28), (25, 14)], GOAL)
+    _put(g, [(2, 30), (20, 16)], HUMAN)
+    return ("; narrow_35: 35x35, 4 robots, 2 humans, 3 desks (top, right and bottom walls), 4 goals; "
+            "1-wide aisles and corridors, dead ends", g)
+
+
 BUILDERS: dict[str, Callable[[], tuple[str, Grid]]] = {
     "pockets_21": pockets_21, "aisles_31": aisles_31, "cross_41": cross_41, "big_64": big_64,
     "rooms_33": rooms_33, "fishbone_48": fishbone_48, "ring_31": ring_31,
+    "lshape_45": lshape_45, "blocks_56": blocks_56, "narrow_35": narrow_35,
 }
 
 

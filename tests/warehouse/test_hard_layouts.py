@@ -21,6 +21,9 @@ HARD = {
     "rooms_33": (33, 33, 5, 3, 3, 5),
     "fishbone_48": (48, 48, 16, 6, 4, 8),
     "ring_31": (31, 31, 6, 3, 4, 6),
+    "lshape_45": (45, 45, 8, 4, 4, 8),
+    "blocks_56": (56, 56, 30, 6, 6, 16),
+    "narrow_35": (35, 35, 4, 2, 3, 4),
 }
 
 
@@ -69,7 +72,8 @@ def _narrow_cells(lay: Layout) -> int:
                or (blocked(lay.neighbours[i][2]) and blocked(lay.neighbours[i][3])))
 
 
-@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48", "ring_31"])
+@pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48", "ring_31",
+                                  "lshape_45", "blocks_56", "narrow_35"])
 def test_hard_layouts_have_dead_ends_and_one_wide_aisles(name):
     lay = _load(name)
     assert _dead_ends(lay) >= 2
