@@ -42,6 +42,7 @@ from hard_layouts import read_layout, trained  # noqa: E402
 
 from warehouse import core  # noqa: E402
 from warehouse.evaluation import (  # noqa: E402
+    GIVE_WAY_TICKS,
     WAIT_BREAK_TICKS,
     default_loop_break,
     evaluation_rng,
@@ -174,13 +175,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="the evaluator's loop-breaking threshold (default: its own; 0: off)")
     ap.add_argument("--wait-break", type=int, default=WAIT_BREAK_TICKS, metavar="W",
                     help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
+    ap.add_argument("--give-way", type=int, default=GIVE_WAY_TICKS, metavar="G",
+                    help="the evaluator's give-way threshold (default: its own; 0: off)")
     ap.add_argument("--window", type=int, default=40, help="ticks of a truncated robot's past that classify it")
     ap.add_argument("--policies", default=None, metavar="DIR", help="as benchmarks/hard_layouts.py --policies")
     ap.add_argument("--out", default="out/truncations")
     args = ap.parse_args(argv)
     if args.window < 1:
         sys.exit("--window: must be at least 1")
-    extra: dict[str, Any] = {"wait_break": args.wait_break}
+    extra: dict[str, Any] = {"wait_break": args.wait_break, "give_way": args.give_way}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []

@@ -299,10 +299,57 @@ def narrow_35() -> tuple[str, Grid]:
             "1-wide aisles and corridors, dead ends", g)
 
 
+# --------------------------------------------------------------------------- tuning layouts
+# Built for choosing the give-way rule of greedy play (docs/hard_layouts.md "Giving way"): small
+# instances of the two failure modes of the layouts kept back (head-on meetings on a 1-wide ring,
+# queues for dead-end 1-wide aisles). Rules may be tuned on these; they are not held out.
+
+
+def tune_ring_17() -> tuple[str, Grid]:
+    """17x17, a 1-wide ring corridor round a shelf core with two dead-end spurs and a through aisle."""
+    g = [[SHELF] * 17 for _ in range(17)]
+    for k in range(1, 16):  # the ring: rows 1 and 15, columns 1 and 15
+        g[1][k] = g[15][k] = g[k][1] = g[k][15] = FREE
+    for r in range(2, 8):  # a 6-deep spur down from the top of the ring at column 8
+        g[r][8] = FREE
+    for c in range(2, 7):  # a 5-deep spur in from the left of the ring at row 8
+        g[8][c] = FREE
+    for c in range(2, 15):  # a through aisle at row 11
+        g[11][c] = FREE
+    g[8][16] = g[16][5] = g[16][11] = FREE
+    _put(g, [(8, 16), (16, 5), (16, 11)], DESK)
+    _put(g, [(8, 15), (15, 5), (15, 11), (13, 15)], ROBOT)
+    _put(g, [(7, 8), (8, 2), (11, 8), (1, 3)], GOAL)
+    _put(g, [(11, 4)], HUMAN)
+    return ("; tune_ring_17: 17x17 tuning layout, 4 robots, 1 human, 3 desks (right and bottom walls), 4 goals; "
+            "a 1-wide ring, two dead-end spurs, a through aisle", g)
+
+
+def tune_comb_25() -> tuple[str, Grid]:
+    """25x25, a 2-wide spine with 8-deep dead-end 1-wide aisles off both sides, 12 robots below."""
+    g = _grid(25, 25)
+    for r in range(0, 19):
+        for c in range(25):
+            if c in (11, 12):
+                continue  # the spine
+            if r % 2 == 1 and (3 <= c <= 10 or 13 <= c <= 20):
+                continue  # a dead-end aisle, closed at its outer end
+            g[r][c] = SHELF
+    _put(g, [(24, 4), (24, 12), (24, 20)], DESK)
+    _put(g, [(20, c) for c in (3, 7, 16, 20)] + [(21, c) for c in (3, 7, 16, 20)]
+         + [(22, c) for c in (3, 7, 16, 20)], ROBOT)
+    _put(g, [(1, 3), (5, 20), (9, 6), (13, 16), (17, 3), (3, 17), (11, 20), (15, 8)], GOAL)
+    _put(g, [(0, 11)], HUMAN)  # one human, at the top of the spine
+    return ("; tune_comb_25: 25x25 tuning layout, 12 robots, 1 human, 3 desks (bottom wall), 8 goals; "
+            "a 2-wide spine, 8-deep dead-end 1-wide aisles", g)
+
+
 BUILDERS: dict[str, Callable[[], tuple[str, Grid]]] = {
     "pockets_21": pockets_21, "aisles_31": aisles_31, "cross_41": cross_41, "big_64": big_64,
     "rooms_33": rooms_33, "fishbone_48": fishbone_48, "ring_31": ring_31,
     "lshape_45": lshape_45, "blocks_56": blocks_56, "narrow_35": narrow_35,
+    # tuning layouts (the give-way rule was chosen on these and on default .. big_64)
+    "tune_ring_17": tune_ring_17, "tune_comb_25": tune_comb_25,
 }
 
 

@@ -266,7 +266,7 @@ def _check_writable(out: Path) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.lifelong is not None:
         return _evaluate_lifelong(args)
-    from warehouse.evaluation import WAIT_BREAK_TICKS, default_loop_break, evaluate
+    from warehouse.evaluation import GIVE_WAY_TICKS, WAIT_BREAK_TICKS, default_loop_break, evaluate
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
 
@@ -278,6 +278,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     episodes = 200 if args.episodes is None else args.episodes
     starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
     wait_break = WAIT_BREAK_TICKS if args.wait_break is None else args.wait_break
+    give_way = GIVE_WAY_TICKS if args.give_way is None else args.give_way
     if episodes < 1:
         raise UsageError(f"--episodes: must be at least 1, got {episodes}")
     layout = load_layout(args.layout) if args.layout else None
@@ -290,14 +291,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--loop-break: must be >= 0, got {loop_break}")
     if wait_break < 0:
         raise UsageError(f"--wait-break: must be >= 0, got {wait_break}")
+    if give_way < 0:
+        raise UsageError(f"--give-way: must be >= 0, got {give_way}")
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
-                  starts=starts, max_steps=args.max_steps, loop_break=loop_break, wait_break=wait_break)
+                  starts=starts, max_steps=args.max_steps, loop_break=loop_break, wait_break=wait_break,
+                  give_way=give_way)
     return _print_evaluation(args, ev.as_dict(), start, policy,
                              f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
                              f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
                              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
                              f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
-                             f"{ev.loops_broken}, waits broken {ev.waits_broken}")
+                             f"{ev.loops_broken}, waits broken {ev.waits_broken}, gave way {ev.gave_way}")
 
 
 def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: float, policy: Any, line: str) -> int:
@@ -313,7 +317,8 @@ def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: flo
 def _evaluate_lifelong(args: argparse.Namespace) -> int:
     """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
     for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
-                        ("--loop-break", args.loop_break), ("--wait-break", args.wait_break)):
+                        ("--loop-break", args.loop_break), ("--wait-break", args.wait_break),
+                        ("--give-way", args.give_way)):
         if value is not None:
             raise UsageError(f"{flag}: not used with --lifelong (robots start on their start cells and take "
                              "tasks until the last tick)")
@@ -775,8 +780,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = add("evaluate", "greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet",
             epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
-                             "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0   # plain "
-                             "greedy play",
+                             "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0 "
+                             "--give-way 0   # plain greedy play",
                              "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
                              "warehouse evaluate --lifelong 1000 --planner baseline --layout my.txt --json")
             + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
@@ -801,6 +806,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a robot whose greedy choice is the wait after W waits in a row takes its allowed move with "
                         "the highest Q-value instead, when it has one (ties: nearest its destination); 0: off "
                         "(default: 5)")
+    e.add_argument("--give-way", type=int, metavar="G",
+                   help="two robots facing each other (each one's next cell on its shortest route is the other's), "
+                        "one of them after G waits in a row: one steps off the other's route until it has passed "
+                        "(the lower-priority one when both can); 0: off (default: 5)")
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")

@@ -1131,14 +1131,36 @@ class Learner(NamedTuple):
     """(1,) int64: waits replaced by `break_wait` in the current episode."""
     broke: np.ndarray
     """(robots,) bool: the robot's wait was replaced on the current tick."""
+    give_way: int
+    """Greedy play only: two robots facing each other (each one's next cell on its shortest route is
+    the other's cell) after this many waits in a row: one of them gives way (`give_way_action`); 0: off."""
+    yield_to: np.ndarray
+    """(robots,) int64: the robot this one is giving way to, -1 none."""
+    yielders: np.ndarray
+    """(robots,) int64: how many robots are giving way to this one."""
+    gw_ticks: np.ndarray
+    """(robots,) int64: ticks since the robot began giving way."""
+    gw_cap: np.ndarray
+    """(robots,) int64: the most ticks its giving way may last."""
+    gw_from: np.ndarray
+    """(robots,) int64: the robot that asked it to give way in turn (-1: it met the other robot itself)."""
+    gave_way: np.ndarray
+    """(1,) int64: robots that began giving way in the current episode."""
+    gw_cells: np.ndarray
+    """(5, cells) int64 scratch of `give_way_action`: path marks, search marks, queue, parents, depths
+    ((5, 1) when off)."""
+    gw_stamp: np.ndarray
+    """(2,) int64: the last stamps written into the path and search marks."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
                 use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float, loop_break: int = 0,
-                n_cells: int = 1, dest_dist: np.ndarray | None = None, wait_break: int = 0) -> Learner:
-    need_dist = loop_break > 0 or wait_break > 0
+                n_cells: int = 1, dest_dist: np.ndarray | None = None, wait_break: int = 0,
+                give_way: int = 0) -> Learner:
+    need_dist = loop_break > 0 or wait_break > 0 or give_way > 0
     if need_dist and (dest_dist is None or dest_dist.shape[1] != n_cells):
-        raise ValueError("loop_break, wait_break: need dest_dist, (destinations, n_cells) shortest-path steps")
+        raise ValueError("loop_break, wait_break, give_way: need dest_dist, (destinations, n_cells) "
+                         "shortest-path steps")
     return Learner(
         with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
         np.asarray(table_of, np.int64), np.zeros(n_robots, np.int64), np.zeros((n_robots, n_actions), np.int8),
@@ -1147,6 +1169,9 @@ def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ
         np.zeros((n_robots, n_cells if loop_break > 0 else 1), np.int64), np.zeros(1, np.int64),
         np.asarray(dest_dist, np.int64) if need_dist and dest_dist is not None else np.zeros((1, 1), np.int64),
         int(wait_break), np.zeros(n_robots, np.int64), np.zeros(1, np.int64), np.zeros(n_robots, np.bool_),
+        int(give_way), np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64), np.zeros(n_robots, np.int64),
+        np.zeros(n_robots, np.int64), np.full(n_robots, -1, np.int64), np.zeros(1, np.int64),
+        np.full((5, n_cells if give_way > 0 else 1), -1, np.int64), np.zeros(2, np.int64),
     )
 
 
@@ -1204,6 +1229,225 @@ def break_wait(nbrs: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: 
     return found
 
 
+GIVE_WAY_RADIUS = 24
+"""`give_way_action`: the farthest (in moves) a robot looks for a cell off the other robot's route."""
+
+
+@inlined
+def wanted_cell(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: int, cell: int) -> int:
+    """The neighbour of `cell` (on the grid, not a shelf) nearest `dest` by shortest path, the lower
+    action index on ties; -1 when no neighbour reaches `dest`."""
+    best = -1
+    best_d = 0
+    for a in range(N_MOVES):
+        c = nbrs[cell, a]
+        if c < 0 or blocked[c]:
+            continue
+        d = dist[dest, c]
+        if d >= 0 and (best < 0 or d < best_d):
+            best = c
+            best_d = d
+    return best
+
+
+@inlined
+def mark_route(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: int, cell: int, mark: np.ndarray,
+               stamp: int) -> None:
+    """Write `stamp` into `mark` on `cell` and on every cell of its shortest route to `dest` (each step the
+    `wanted_cell`)."""
+    c = cell
+    mark[c] = stamp
+    for _ in range(mark.size):
+        if dist[dest, c] <= 0:
+            break
+        c = wanted_cell(nbrs, blocked, dist, dest, c)
+        if c < 0:
+            break
+        mark[c] = stamp
+
+
+@inlined
+def escape_route(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, pos: np.ndarray, y: int, p: int,
+                 pusher: int, cells: np.ndarray, stamp: np.ndarray, radius: int) -> tuple[int, int]:
+    """(first cell, moves) of the shortest way for robot y to a free cell off robot p's route (the cells
+    `cells[0]` marks with `stamp[0]`), at most `radius` moves away, not through p's cell nor through
+    the cell of robot `pusher` (the one that asked y to give way; -1: none); through other robots'
+    cells it may go (they are asked to give way in turn). (-1, 0) when there is none. Breadth-first,
+    neighbours in action order."""
+    mark, seen, queue, parent, depth = cells[0], cells[1], cells[2], cells[3], cells[4]
+    stamp[1] += 1
+    s = stamp[1]
+    start = pos[y]
+    seen[start] = s
+    seen[pos[p]] = s
+    if pusher >= 0:
+        seen[pos[pusher]] = s
+    head = 0
+    tail = 1
+    queue[0] = start
+    depth[start] = 0
+    parent[start] = -1
+    found = -1
+    while head < tail and found < 0:
+        c = queue[head]
+        head += 1
+        if depth[c] >= radius:
+            continue
+        for a in range(N_MOVES):
+            nxt = nbrs[c, a]
+            if nxt < 0 or blocked[nxt] or seen[nxt] == s:
+                continue
+            seen[nxt] = s
+            parent[nxt] = c
+            depth[nxt] = depth[c] + 1
+            if mark[nxt] != stamp[0] and occ[nxt] == 0:
+                found = nxt
+                break
+            queue[tail] = nxt
+            tail += 1
+    if found < 0:
+        return -1, 0
+    moves = depth[found]
+    c = found
+    while parent[c] != start:
+        c = parent[c]
+    return c, moves
+
+
+@inlined
+def stop_giving_way(y: int, yield_to: np.ndarray, yielders: np.ndarray, waited: np.ndarray) -> None:
+    p = yield_to[y]
+    if p >= 0:
+        yielders[p] -= 1
+    yield_to[y] = -1
+    waited[y] = 0
+
+
+@inlined
+def start_giving_way(y: int, p: int, pusher: int, moves: int, g: int, yield_to: np.ndarray, yielders: np.ndarray,
+                     gw_ticks: np.ndarray, gw_cap: np.ndarray, gw_from: np.ndarray, gave_way: np.ndarray) -> None:
+    yield_to[y] = p
+    gw_from[y] = pusher
+    yielders[p] += 1
+    gw_ticks[y] = 0
+    gw_cap[y] = 4 * max(moves, 1) + 2 * g
+    gave_way[0] += 1
+
+
+@inlined
+def free_now(nbrs: np.ndarray, occ: np.ndarray, pos: np.ndarray, active: np.ndarray, actions: np.ndarray, cell: int,
+             i: int) -> bool:
+    """Whether robot i may enter `cell` on this tick without a collision: nobody stands on it and no
+    robot of higher priority (lower index: those have chosen this tick's action already) moves into it.
+    Robots of lower priority will not (the cell is next to robot i, so contested for them)."""
+    if occ[cell]:
+        return False
+    for j in range(i):  # noqa: SIM110 - a loop, not any() over a generator: compiled without NRT
+        if active[j] and actions[j] >= 0 and nbrs[pos[j], actions[j]] == cell:
+            return False
+    return True
+
+
+@inlined
+def yielder_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, pos: np.ndarray,
+                   active: np.ndarray, leg: np.ndarray, legs: np.ndarray, waited: np.ndarray, dist: np.ndarray,
+                   actions: np.ndarray, yield_to: np.ndarray, yielders: np.ndarray, gw_ticks: np.ndarray,
+                   gw_cap: np.ndarray, gw_from: np.ndarray, gave_way: np.ndarray, cells: np.ndarray, stamp: np.ndarray,
+                   i: int) -> int:
+    """`give_way_action` for robot i while it gives way to robot ``yield_to[i]``."""
+    p = yield_to[i]
+    gw_ticks[i] += 1
+    if not active[p] or gw_ticks[i] > gw_cap[i]:
+        stop_giving_way(i, yield_to, yielders, waited)
+        return -1
+    stamp[0] += 1
+    mark_route(nbrs, blocked, dist, legs[p, leg[p]], pos[p], cells[0], stamp[0])
+    cell = pos[i]
+    if cells[0, cell] != stamp[0]:
+        w = wanted_cell(nbrs, blocked, dist, legs[i, leg[i]], cell)
+        if w >= 0 and cells[0, w] == stamp[0]:
+            return N_MOVES
+        stop_giving_way(i, yield_to, yielders, waited)
+        return -1
+    step, _ = escape_route(nbrs, blocked, occ, pos, i, p, gw_from[i], cells, stamp, GIVE_WAY_RADIUS)
+    if step < 0:
+        stop_giving_way(i, yield_to, yielders, waited)
+        return -1
+    if occ[step]:
+        k = robot_at[step]
+        if k >= 0 and k != p and active[k] and yield_to[k] < 0 and yielders[k] == 0:
+            start_giving_way(k, p, i, 0, 0, yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way)
+            gw_cap[k] = gw_cap[i]
+        return N_MOVES
+    if not free_now(nbrs, occ, pos, active, actions, step, i):
+        return N_MOVES
+    for a in range(N_MOVES):
+        if nbrs[cell, a] == step:
+            return a
+    return N_MOVES
+
+
+@inlined
+def give_way_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, pos: np.ndarray,
+                    active: np.ndarray, leg: np.ndarray, legs: np.ndarray, waited: np.ndarray, dist: np.ndarray,
+                    actions: np.ndarray, yield_to: np.ndarray, yielders: np.ndarray, gw_ticks: np.ndarray,
+                    gw_cap: np.ndarray, gw_from: np.ndarray, gave_way: np.ndarray, cells: np.ndarray,
+                    stamp: np.ndarray, i: int, g: int) -> int:
+    """The give-way rule of greedy play for robot i: the action it must take, or -1 (greedy play as usual).
+
+    * **Meeting.** Robot i has waited `g` ticks in a row (checked again every `g` ticks), the next
+      cell of its shortest route (`wanted_cell`) holds robot j, and j's next cell is i's: they face
+      each other. Each may give way if it has a free cell off the other's shortest route within
+      `GIVE_WAY_RADIUS` moves (`escape_route`); if both may, the lower priority (higher index) does.
+      Neither: -1 (wait breaking, as before).
+    * **Giving way.** The robot giving way (the yielder) walks, one move a tick, towards the nearest
+      such cell (reversals allowed), waiting when the next cell is held or contested (a robot of
+      higher priority next to it: the dynamic mask's rule, so nobody collides); a robot on that next
+      cell gives way to the same robot in turn (inheritance). Once off the other's route it waits
+      while its own next cell is on that route, then plays greedily again. It stops giving way, too,
+      when the other robot leaves the floor or after ``4 x moves + 2g`` ticks (moves: the way aside
+      when it began).
+    * **Passing.** A robot some other robot gives way to takes the move to its `wanted_cell` when no
+      robot stands there or moves there first (`free_now`: its mask is not asked, since the robots
+      giving way to it make the cells beside them look contested); it waits while a robot giving way
+      to it (or a human) is still on that cell; a robot that is not giving way there is met as above.
+    """
+    if yield_to[i] >= 0:
+        return yielder_action(nbrs, blocked, occ, robot_at, pos, active, leg, legs, waited, dist, actions,
+                              yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way, cells, stamp, i)
+    w = wanted_cell(nbrs, blocked, dist, legs[i, leg[i]], pos[i])
+    if w < 0:
+        return -1
+    j = robot_at[w]
+    if yielders[i] > 0:
+        if free_now(nbrs, occ, pos, active, actions, w, i):
+            for a in range(N_MOVES):
+                if nbrs[pos[i], a] == w:
+                    return a
+        if occ[w] and (j < 0 or yield_to[j] == i):
+            return N_MOVES  # a robot giving way to i (or a human) is still there
+    if waited[i] < g or waited[i] % g != 0:
+        return -1
+    if j < 0 or j == i or not active[j] or yield_to[j] >= 0:
+        return -1
+    if wanted_cell(nbrs, blocked, dist, legs[j, leg[j]], pos[j]) != pos[i]:
+        return -1
+    stamp[0] += 1
+    mark_route(nbrs, blocked, dist, legs[j, leg[j]], pos[j], cells[0], stamp[0])
+    step_i, moves_i = escape_route(nbrs, blocked, occ, pos, i, j, -1, cells, stamp, GIVE_WAY_RADIUS)
+    stamp[0] += 1
+    mark_route(nbrs, blocked, dist, legs[i, leg[i]], pos[i], cells[0], stamp[0])
+    step_j, moves_j = escape_route(nbrs, blocked, occ, pos, j, i, -1, cells, stamp, GIVE_WAY_RADIUS)
+    if step_i < 0 and step_j < 0:
+        return -1
+    if step_j >= 0 and (step_i < 0 or j > i):
+        start_giving_way(j, i, -1, moves_j, g, yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way)
+        return N_MOVES
+    start_giving_way(i, j, -1, moves_i, g, yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way)
+    return yielder_action(nbrs, blocked, occ, robot_at, pos, active, leg, legs, waited, dist, actions, yield_to,
+                          yielders, gw_ticks, gw_cap, gw_from, gave_way, cells, stamp, i)
+
+
 @inlined
 def break_loop(nbrs: np.ndarray, blocked: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: np.ndarray,
                i: int, cell: int, action: int, visits: np.ndarray, k: int, dist: np.ndarray, dest: int) -> int:
@@ -1256,7 +1500,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
          first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
          out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
          out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray, out_loops: np.ndarray,
-         out_waits: np.ndarray, tick_budget: int, resume: bool, min_raw: int) -> int:
+         out_waits: np.ndarray, out_gave: np.ndarray, tick_budget: int, resume: bool, min_raw: int) -> int:
     """Play episodes ``first .. first + len(epsilons) - 1``: reset, ticks until done, each episode's stats.
 
     A tick: each robot on the floor chooses (ε-greedy when `learn`, else greedily), the world steps
@@ -1269,8 +1513,11 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     or after that many ticks; `resume` continues the episode in progress. `out_loops[e]`: moves the
     loop-breaking rule replaced in episode e (`lr.loop_break`, greedy play only), `out_waits[e]` the
     waits the wait-breaking rule replaced (`lr.wait_break`, greedy play only: `break_wait`, not for a
-    robot `near_breaker`; applied before the loop-breaking rule, which may then replace the move it chose). Before each reset, fewer
-    than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes finished.
+    robot `near_breaker`; applied before the loop-breaking rule, which may then replace the move it chose),
+    `out_gave[e]` the robots that began giving way (`lr.give_way`, greedy play only: `give_way_action`,
+    applied first; a robot giving way or being given way to is left alone by the other two rules). Before
+    each reset, fewer than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes
+    finished.
     """
     nbrs, blocked, forbidden, static_mask, reverse, dest_cells = (
         g.nbrs, g.blocked, g.human_forbidden, g.static_mask, g.reverse, g.dest_cells)
@@ -1290,6 +1537,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     loop_k = lr.loop_break if not learn else 0
     waited, waits_broken, broke = lr.waited, lr.waits_broken, lr.broke
     wait_w = lr.wait_break if not learn else 0
+    yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way, gw_cells, gw_stamp = (
+        lr.yield_to, lr.yielders, lr.gw_ticks, lr.gw_cap, lr.gw_from, lr.gave_way, lr.gw_cells, lr.gw_stamp)
+    give_g = lr.give_way if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
     n_dest = dest_cells.size
@@ -1310,8 +1560,11 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                           humans, t, raw, st, rs, work)
             loops_broken[0] = 0
             waits_broken[0] = 0
+            gave_way[0] = 0
             for i in range(n):
                 waited[i] = 0
+                yield_to[i] = -1
+                yielders[i] = 0
                 if loop_k > 0:
                     visits[i, :] = 0
                     visits[i, pos[i]] = 1
@@ -1330,10 +1583,20 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             for i in range(n):
                 was_live[i] = active[i]
                 actions[i] = 0
+                if give_g > 0 and not active[i] and yield_to[i] >= 0:
+                    stop_giving_way(i, yield_to, yielders, waited)
                 if active[i]:
                     actions[i] = choose_action(tables, table_of[i], states[i], masks, i, epsilon, learn, raw, st,
                                                block)
-                    if wait_w > 0:
+                    gw = -1
+                    if give_g > 0:
+                        gw = give_way_action(nbrs, blocked, occ, robot_at, pos, active, leg, legs, waited, dest_dist,
+                                             actions, yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way,
+                                             gw_cells, gw_stamp, i, give_g)
+                        if gw >= 0:
+                            actions[i] = gw
+                            broke[i] = False
+                    if wait_w > 0 and gw < 0:
                         a0 = actions[i]
                         broke[i] = False
                         if a0 >= N_MOVES and waited[i] >= wait_w and not near_breaker(nbrs, pos, active, broke, i):
@@ -1342,7 +1605,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                         if actions[i] != a0:
                             broke[i] = True
                             waits_broken[0] += 1
-                    if loop_k > 0:
+                    if loop_k > 0 and gw < 0:
                         a0 = actions[i]
                         actions[i] = break_loop(nbrs, blocked, tables, table_of[i], states[i], masks, i, pos[i], a0,
                                                 visits, loop_k, dest_dist, legs[i, leg[i]])
@@ -1387,6 +1650,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         out_truncated[e] = t[0] >= max_steps and any_active
         out_loops[e] = loops_broken[0]
         out_waits[e] = waits_broken[0]
+        out_gave[e] = gave_way[0]
     return epsilons.size
 
 

@@ -25,6 +25,11 @@ WAIT_BREAK_TICKS = 5
 when it can (`warehouse.core.break_wait`; 0: off; chosen on pockets_21 and aisles_31, seeds 0-1)."""
 
 
+GIVE_WAY_TICKS = 5
+"""Greedy evaluation's give-way threshold: two robots facing each other, one of them having waited this many
+ticks in a row, one gives way (`warehouse.core.give_way_action`; 0: off; docs/hard_layouts.md "Giving way")."""
+
+
 def evaluation_rng(seed: int) -> np.random.Generator:
     """Evaluation episodes draw from stream 1 of `seed`; training draws from stream 0."""
     return np.random.default_rng([1, seed])
@@ -59,6 +64,10 @@ class Evaluation:
     """The wait-breaking threshold (0: off)."""
     waits_broken: int = 0
     """Greedy waits the wait-breaking rule replaced, over all episodes."""
+    give_way: int = 0
+    """The give-way threshold (0: off)."""
+    gave_way: int = 0
+    """Times a robot began giving way (the give-way rule's interventions), over all episodes."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -121,6 +130,7 @@ def evaluate(
     max_steps: int | None = None,
     loop_break: int | None = None,
     wait_break: int = WAIT_BREAK_TICKS,
+    give_way: int = GIVE_WAY_TICKS,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
@@ -132,7 +142,11 @@ def evaluate(
     policy (the thesis's evaluation, as Table 12 uses). `wait_break` w > 0: a robot whose greedy
     choice is the wait after w waits in a row takes its allowed move with the highest Q-value instead
     (ties: nearer its destination, then lower action index), when it has one
-    (`warehouse.core.break_wait`; applied before loop breaking); 0: off.
+    (`warehouse.core.break_wait`; applied before loop breaking); 0: off. `give_way` g > 0: two robots
+    that face each other (each one's next cell on its shortest route is the other's), one of them after
+    g waits in a row: one gives way, stepping off the other's route until it has passed
+    (`warehouse.core.give_way_action`; applied first); 0: off. Four-action policies never wait, so
+    neither waiting rule changes them.
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
@@ -142,12 +156,14 @@ def evaluate(
         raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
     if wait_break < 0:
         raise ValueError(f"wait_break: must be >= 0, got {wait_break}")
+    if give_way < 0:
+        raise ValueError(f"give_way: must be >= 0, got {give_way}")
     env, hp, source = evaluation_world(policy, robots, humans, starts=starts, max_steps=max_steps)
     limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         loop_break=loop_break, wait_break=wait_break)
+                         loop_break=loop_break, wait_break=wait_break, give_way=give_way)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -161,4 +177,5 @@ def evaluate(
         starts=starts, max_steps=limit, max_steps_source=source, loop_break=loop_break,
         loops_broken=sum(s.loops_broken for s in stats),
         wait_break=wait_break, waits_broken=sum(s.waits_broken for s in stats),
+        give_way=give_way, gave_way=sum(s.gave_way for s in stats),
     )

@@ -24,6 +24,9 @@ HARD = {
     "lshape_45": (45, 45, 8, 4, 4, 8),
     "blocks_56": (56, 56, 30, 6, 6, 16),
     "narrow_35": (35, 35, 4, 2, 3, 4),
+    # tuning layouts (docs/hard_layouts.md "Giving way"): the give-way rule was chosen on these
+    "tune_ring_17": (17, 17, 4, 1, 3, 4),
+    "tune_comb_25": (25, 25, 12, 1, 3, 8),
 }
 
 
@@ -73,7 +76,7 @@ def _narrow_cells(lay: Layout) -> int:
 
 
 @pytest.mark.parametrize("name", ["pockets_21", "aisles_31", "cross_41", "big_64", "fishbone_48", "ring_31",
-                                  "lshape_45", "blocks_56", "narrow_35"])
+                                  "lshape_45", "blocks_56", "narrow_35", "tune_ring_17", "tune_comb_25"])
 def test_hard_layouts_have_dead_ends_and_one_wide_aisles(name):
     lay = _load(name)
     assert _dead_ends(lay) >= 2
@@ -94,6 +97,14 @@ def test_desks_on_different_walls():
     desks = _load("cross_41").desks
     walls = {("top" if r == 0 else "bottom" if r == 40 else "left" if c == 0 else "right") for r, c in desks}
     assert walls == {"top", "bottom", "left", "right"}
+
+
+def test_the_ring_tuning_layout_is_a_one_wide_ring():
+    lay = _load("tune_ring_17")
+    ring = [(1, k) for k in range(1, 16)] + [(15, k) for k in range(1, 16)] + [(k, 1) for k in range(1, 16)] + [
+        (k, 15) for k in range(1, 16)]
+    assert all(not lay.shelf_mask[lay.index(c)] for c in ring)
+    assert all(lay.shelf_mask[lay.index((2, k))] for k in range(2, 15) if k != 8)  # inside the top of the ring: shelves
 
 
 def test_generated_layouts_match_their_rules():
