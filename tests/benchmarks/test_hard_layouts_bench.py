@@ -110,6 +110,13 @@ def test_wait_break_option_and_kept_policies(tmp_path):
     assert int(rows["1"]["waits_broken"]) >= 0
     bad = _run("--wait-break", "-1", "--out", str(tmp_path))
     assert bad.returncode != 0 and "--wait-break" in bad.stderr
+    out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
+               "--give-way", "0", "--policies", str(pol), "--out", str(tmp_path / "g0"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "g0" / "runs.csv") as fh:
+        assert next(csv.DictReader(fh))["gave_way"] == "0"
+    bad = _run("--give-way", "-1", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--give-way" in bad.stderr
 
 
 def test_truncations_script_classifies_the_truncated_robots(tmp_path):
