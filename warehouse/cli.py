@@ -809,7 +809,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--give-way", type=int, metavar="G",
                    help="two robots facing each other (each one's next cell on its shortest route is the other's), "
                         "one of them after G waits in a row: one steps off the other's route until it has passed "
-                        "(the lower-priority one when both can); 0: off (default: 5)")
+                        "(the lower-priority one when both can); 0: off (default: 2)")
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")

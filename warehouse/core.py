@@ -23,6 +23,8 @@ One kernel per rule family:
 * `observe_all`, `local_view`, `observe_robots`, `step_observe` (the PettingZoo env's tick and
   observations in one call): state rows, masks, contested
   bits and local views (the PettingZoo env and the batched simulator);
+* `break_loop`, `break_wait`, `give_way_action`: the rules of greedy play
+  (loop breaking, wait breaking, giving way; evaluation only, never in training);
 * `choose_action`, `q_update`, `best_value`, `play`: ε-greedy with
   random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop;
 * `child_raw`, `children_raw`: the humans' child generators' raw outputs

@@ -25,9 +25,11 @@ WAIT_BREAK_TICKS = 5
 when it can (`warehouse.core.break_wait`; 0: off; chosen on pockets_21 and aisles_31, seeds 0-1)."""
 
 
-GIVE_WAY_TICKS = 5
+GIVE_WAY_TICKS = 2
 """Greedy evaluation's give-way threshold: two robots facing each other, one of them having waited this many
-ticks in a row, one gives way (`warehouse.core.give_way_action`; 0: off; docs/hard_layouts.md "Giving way")."""
+ticks in a row, one gives way (`warehouse.core.give_way_action`; 0: off; chosen from 1, 2, 3, 5 on the tuning
+layouts default, pockets_21, aisles_31, cross_41, big_64, tune_ring_17 and tune_comb_25: docs/hard_layouts.md
+"Giving way")."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:

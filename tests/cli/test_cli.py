@@ -113,7 +113,7 @@ def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--wait-break", "0"]) == 0
     plain = json.loads(capsys.readouterr().out)
     assert plain["wait_break"] == 0 and plain["waits_broken"] == 0
-    assert fixed["give_way"] == 5 and fixed["gave_way"] >= 0
+    assert fixed["give_way"] == 2 and fixed["gave_way"] >= 0
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--give-way", "0"]) == 0
     off = json.loads(capsys.readouterr().out)
     assert off["give_way"] == 0 and off["gave_way"] == 0

@@ -52,7 +52,7 @@ def test_without_giving_way_two_robots_meeting_head_on_time_out():
 def test_with_giving_way_both_arrive_without_a_collision():
     policy = _waiting_policy(CORRIDOR, 2)
     ev = evaluate(policy, episodes=5, seed=0)
-    assert ev.give_way == GIVE_WAY_TICKS == 5
+    assert ev.give_way == GIVE_WAY_TICKS == 2
     assert ev.gave_way > 0
     assert ev.success_rate == 1.0 and ev.collision_rate == 0.0 and ev.truncation_rate == 0.0
     assert ev.mean_steps < 120
