@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/truncations.py [--layouts pockets_21,aisles_31,cross_41]
         [--seeds 5] [--episodes-eval 200] [--starts fixed,random] [--loop-break K]
-        [--wait-break W] [--window 40] [--policies DIR] [--out out/truncations]
+        [--wait-break W] [--give-way G] [--window 40] [--policies DIR] [--out out/truncations]
 
 Trains tl-cl with the CLI's defaults per layout and seed as ``benchmarks/hard_layouts.py`` does
 (``--policies DIR`` shares its kept policies), then plays the evaluation of ``warehouse evaluate``
