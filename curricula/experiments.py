@@ -29,11 +29,12 @@ from warehouse.layout import Layout, default_layout, parse_layout
 from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "tuned4": TUNED4, "faithful": FAITHFUL}
-"""tuned: the default (with the wait action); tuned4: the same with the four moves only (the tuned
-configuration before the wait); faithful: the literal thesis."""
+"""tuned: the default (with the wait action and the lifelong stage); tuned4: the same with the four
+moves only and no lifelong stage (the tuned configuration before the wait); faithful: the literal thesis."""
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
     "tuned4": TUNED4,
+    "without the lifelong stage": replace(QLearningConfig(), lifelong_episodes=0),
     "shortest-path init": replace(QLearningConfig(), init="shortest-path", init_value=100.0),
     "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
     "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),

@@ -13,7 +13,7 @@ from curricula.stages import StageSpec, Strategy
 from curricula.transfer import transfer_q, widen
 from warehouse.encoding import StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import Layout, default_layout
-from warehouse.limits import resolve_max_steps, route_robots
+from warehouse.limits import default_lifelong_episodes, resolve_max_steps, route_robots
 from warehouse.qlearning import (
     EpisodeStats,
     QLearningConfig,
@@ -137,16 +137,23 @@ class CurriculumManager:
         return env
 
     def stages_of(self, strategy: Strategy) -> tuple[StageSpec, ...]:
-        """The strategy's stages, then the lifelong stage (`hp.lifelong_episodes` > 0 after a stage 4).
+        """The strategy's stages, then the lifelong stage (`lifelong_episodes` > 0, after a stage 4).
 
         The lifelong stage is stage 4's world in lifelong mode for the step limit's ticks per episode,
         entered by transfer (the 60 %/60 % rule, identity mapping: stage 4's states).
         """
         stages = strategy.stages
-        if self.hp.lifelong_episodes > 0 and stages and stages[-1].stage == 4:
+        episodes = self.lifelong_episodes()
+        if episodes > 0 and stages and stages[-1].stage == 4:
             last = stages[-1]
-            stages = stages + (StageSpec(4, self.hp.lifelong_episodes, "transfer", last.robots, lifelong=True),)
+            stages = stages + (StageSpec(4, episodes, "transfer", last.robots, lifelong=True),)
         return stages
+
+    def lifelong_episodes(self) -> int:
+        """Episodes of the lifelong stage: `hp.lifelong_episodes`, or with None (the tuned default) the
+        map's rule (`warehouse.limits.default_lifelong_episodes`, the stage-4 robots)."""
+        n = self.hp.lifelong_episodes
+        return default_lifelong_episodes(self.layout, self.robots) if n is None else n
 
     def _initial(self, n_actions: int) -> np.ndarray:
         q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma, n_actions)

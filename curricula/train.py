@@ -10,7 +10,9 @@ from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
+    default_lifelong_episodes,
     fleet_wait_cost,
+    lifelong_rule,
     longest_route,
     map_schedule,
     resolve_max_steps,
@@ -40,6 +42,7 @@ def train_policy(
     init_source: str = "default",
     shared_table: bool | None = None,
     wait_cost: float | None = None,
+    lifelong_episodes: int | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -57,11 +60,15 @@ def train_policy(
     does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
     `wait_cost` None: `hp.wait_cost`, or the map's rule for a fleet that shares one table
     (`default_wait_cost`); a number: that. The policy records ``wait_cost_source``.
+    `lifelong_episodes` None: `hp.lifelong_episodes`, or with None there (the tuned default) the map's
+    rule (`default_lifelong_stage`); a number: that (0: no lifelong stage). The policy records
+    ``lifelong_stage_source`` and, when the stage ran, ``lifelong_stage``.
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
     hp, wait_source = default_wait_cost(layout, hp, robots, wait_cost)
+    hp, lifelong_source = default_lifelong_stage(layout, hp, robots, lifelong_episodes)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
@@ -77,7 +84,8 @@ def train_policy(
     )
     policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
                            shared_table=hp.shared_table, shared_table_source=sharing_source,
-                           wait_cost=hp.wait_cost, wait_cost_source=wait_source)
+                           wait_cost=hp.wait_cost, wait_cost_source=wait_source,
+                           lifelong_stage_source=lifelong_source)
     lifelong = [s for s in result.stages if s.spec.lifelong]
     if lifelong:
         # The stage after the strategy's: its episodes, ticks per episode and final deliveries per 100 ticks.
@@ -103,6 +111,26 @@ def default_schedule(
         return strat, "thesis", 1.0
     route = longest_route(layout, route_robots(layout, robots)).steps
     return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
+
+
+def default_lifelong_stage(
+    layout: Layout, hp: QLearningConfig, robots: int | None = None, lifelong_episodes: int | None = None
+) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``lifelong_episodes`` a number, where it came from) for a training run on `layout`.
+
+    `lifelong_episodes` given: that (``"--lifelong-stage"``; 0 turns the stage off). Else a number in
+    `hp` is kept (``"configuration"``: 0 in tuned4 and faithful); else, `hp.lifelong_episodes` None
+    (the tuned default), the map's rule (`warehouse.limits.default_lifelong_episodes`: 300
+    episodes when stage 4 shares one table, more than 8 robots; else none) with the robots.
+    """
+    if lifelong_episodes is not None:
+        if lifelong_episodes < 0:
+            raise ValueError(f"lifelong_episodes: must be >= 0, got {lifelong_episodes}")
+        return replace(hp, lifelong_episodes=lifelong_episodes), "--lifelong-stage"
+    if hp.lifelong_episodes is not None:
+        return hp, "configuration"
+    return (replace(hp, lifelong_episodes=default_lifelong_episodes(layout, robots)),
+            f"{lifelong_rule()}, {stage4_robots(layout, robots)} robots")
 
 
 def default_table_sharing(

@@ -132,6 +132,7 @@ def _human_bytes(n: int) -> str:
 # ----------------------------------------------------------------------- train
 def cmd_train(args: argparse.Namespace) -> int:
     from curricula.train import (
+        default_lifelong_stage,
         default_schedule,
         default_table_sharing,
         default_wait_cost,
@@ -152,10 +153,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.init is not None:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
-    if args.lifelong_stage is not None:
-        if args.lifelong_stage < 0:
-            raise UsageError(f"--lifelong-stage: must be >= 0 episodes, got {args.lifelong_stage}")
-        hp = replace(hp, lifelong_episodes=args.lifelong_stage)
+    if args.lifelong_stage is not None and args.lifelong_stage < 0:
+        raise UsageError(f"--lifelong-stage: must be >= 0 episodes, got {args.lifelong_stage}")
     _check_writable(Path(args.out))
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
@@ -165,17 +164,19 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UsageError(f"--wait-cost: must be >= 0, got {args.wait_cost}")
     wait_hp, wait_source = default_wait_cost(layout, shared_hp, args.robots, args.wait_cost)
     waits = f", wait cost {wait_hp.wait_cost:g} ({wait_source})" if wait_hp.wait else ""
+    lifelong_hp, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
+    n_lifelong = lifelong_hp.lifelong_episodes or 0
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
-              f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}){waits}", file=sys.stderr, flush=True)
-    schedule = strategy.schedule + ((hp.lifelong_episodes,) if hp.lifelong_episodes and strategy.stages[-1].stage == 4
-                                    else ())
+              f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}){waits}, "
+              f"{_lifelong_text(n_lifelong, lifelong_source)}", file=sys.stderr, flush=True)
+    schedule = strategy.schedule + ((n_lifelong,) if n_lifelong and strategy.stages[-1].stage == 4 else ())
     progress = _train_progress(args, schedule)
     policy, result = train_policy(
         layout, args.strategy, episodes, seed=args.seed, robots=args.robots, humans=args.humans,
         max_steps=args.max_steps, hp=hp, on_progress=progress,
         notify=lambda msg: print(msg, file=sys.stderr, flush=True), init_source="--init" if args.init else "default",
-        shared_table=args.shared_table, wait_cost=args.wait_cost,
+        shared_table=args.shared_table, wait_cost=args.wait_cost, lifelong_episodes=args.lifelong_stage,
     )
     progress.close()
     out = Path(args.out)
@@ -186,6 +187,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
           f"({meta['init_source']}), {tables} ({meta['shared_table_source']}){waits}, "
+          f"{_lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'])}, "
           f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
@@ -200,6 +202,11 @@ def cmd_train(args: argparse.Namespace) -> int:
           f"{' (the moves and a wait)' if policy.wait else ''}, "
           f"{_human_bytes(policy.nbytes)} in memory; policy file {out}: {_human_bytes(size)}")
     return 0
+
+
+def _lifelong_text(episodes: int, source: str) -> str:
+    """The lifelong stage as `warehouse train` prints it: its episodes (or off) and where that came from."""
+    return f"lifelong stage {episodes} episodes ({source})" if episodes else f"no lifelong stage ({source})"
 
 
 class _TrainProgress:
@@ -766,8 +773,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="value of the initialised action (heuristic/dijkstra, default 50) or of the goal (shortest-path, default 100)")
     t.add_argument("--lifelong-stage", type=int, metavar="EPISODES",
                    help="after stage 4, this many episodes of the lifelong stage: stage 4's world with tasks that "
-                        "keep coming for the step limit's ticks, entered by transfer (0: none; default: the "
-                        "configuration's, 0 in both)")
+                        "keep coming for the step limit's ticks, entered by transfer (0: none; default: tuned "
+                        "300 when stage 4 shares one table, more than 8 robots, else none; tuned4 and "
+                        "faithful none)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")

@@ -226,3 +226,28 @@ def fleet_wait_cost(layout: Layout, robots: int | None = None) -> float | None:
 def wait_cost_rule() -> str:
     """The rule `fleet_wait_cost` applies, as recorded in a policy's ``wait_cost_source``."""
     return f"map: wait_cost = {FLEET_WAIT_COST:g} when stage 4 shares one table"
+
+
+# ----------------------------------------------------------------------- the lifelong stage
+LIFELONG_EPISODES = 300
+"""Episodes of the tuned configuration's lifelong stage where the map's rule runs it (`default_lifelong_episodes`)."""
+
+
+def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
+    """Episodes of the tuned configuration's lifelong stage on `layout`: 300 when stage 4 shares one
+    table (`shares_table`: more than 8 robots), else 0 (no lifelong stage).
+
+    Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
+    the stage's experience already grows with the map. Chosen on the tuning layouts (README "The
+    lifelong stage in tuned"): on big_64 (50 robots, one table) 300 episodes raised greedy success
+    with fixed starts (mean and min) and kept the served throughput, where ``ceil(300 x L / 47)``
+    (1500 there) left the mean where it was. With one table per robot the stage cost pockets_21
+    fixed-start success (10 seeds: mean 0.981 -> 0.973, min 0.955 -> 0.947) and gave no served
+    throughput beyond the seeds' spread on any layout, so smaller fleets do without it.
+    """
+    return LIFELONG_EPISODES if shares_table(layout, robots) else 0
+
+
+def lifelong_rule() -> str:
+    """The rule `default_lifelong_episodes` applies, as recorded in a policy's ``lifelong_stage_source``."""
+    return f"map: {LIFELONG_EPISODES} episodes when stage 4 shares one table, else none"

@@ -71,8 +71,9 @@ class QLearningConfig:
     """Transfer: carry only Q-values above this fraction of the state's best value."""
     attenuation: float = 0.6
     """Transfer: carried Q-values are multiplied by this."""
-    lifelong_episodes: int = 0
-    """Episodes of the lifelong stage run after a strategy's stage 4 (0: none; see `curricula.manager`)."""
+    lifelong_episodes: int | None = None
+    """Episodes of the lifelong stage run after a strategy's stage 4 (see `curricula.manager`): 0 none;
+    None (the tuned default) the map's rule, `warehouse.limits.default_lifelong_episodes`."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
     wait: bool = True
@@ -99,7 +100,7 @@ class QLearningConfig:
             raise ValueError(f"init: must be zeros, heuristic, dijkstra or shortest-path, got {self.init!r}")
         if self.q_dtype not in ("float64", "float32"):
             raise ValueError(f"q_dtype: must be float64 or float32, got {self.q_dtype!r}")
-        if self.lifelong_episodes < 0:
+        if self.lifelong_episodes is not None and self.lifelong_episodes < 0:
             raise ValueError(f"lifelong_episodes: must be >= 0, got {self.lifelong_episodes}")
         if self.exploring_starts < 0:
             raise ValueError(f"exploring_starts: must be >= 0, got {self.exploring_starts}")
@@ -107,18 +108,19 @@ class QLearningConfig:
 
 FAITHFUL = QLearningConfig(
     encoding="cell-dest", init="zeros", action_mask=False, dynamic_mask=False, no_reversal=False, exploring_starts=0,
-    wait=False,
+    wait=False, lifelong_episodes=0,
 )
 """The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts,
-the four moves only."""
+the four moves only, no lifelong stage."""
 
 TUNED = QLearningConfig()
 """The default: contested-neighbour encoding, zero tables (as the thesis), static and dynamic
 action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure"),
-and a wait action in the stages with dynamic obstacles (README, "Wait action")."""
+a wait action in the stages with dynamic obstacles (README, "Wait action") and, after stage 4 of a
+fleet that shares one table, the lifelong stage (README, "The lifelong stage in tuned")."""
 
-TUNED4 = QLearningConfig(wait=False)
-"""The tuned configuration before the wait action: the four moves in every stage."""
+TUNED4 = QLearningConfig(wait=False, lifelong_episodes=0)
+"""The tuned configuration before the wait action: the four moves in every stage, no lifelong stage."""
 
 
 def stage_action_count(hp: QLearningConfig, stage: int, robots: int = 1) -> int:

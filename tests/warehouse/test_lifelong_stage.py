@@ -106,8 +106,9 @@ def test_the_lifelong_stage_follows_stage_4_by_transfer():
     assert [s.lifelong for s in stages] == [False, False, False, False, True]
     assert stages[-1].stage == 4 and stages[-1].entry == "transfer" and stages[-1].episodes == 5
     assert manager.stages_of(make_strategy("tl-cl", (3, 3, 3, 3))) == stages
-    # Without it (the configurations' default) the strategy's stages are all there is.
-    assert len(CurriculumManager(seed=1).stages_of(make_strategy("tl-cl", (3, 3, 3, 3)))) == 4
+    # Without it (0: tuned4's and faithful's, or --lifelong-stage 0) the strategy's stages are all there is.
+    off = replace(QLearningConfig(), lifelong_episodes=0)
+    assert len(CurriculumManager(hp=off, seed=1).stages_of(make_strategy("tl-cl", (3, 3, 3, 3)))) == 4
 
 
 def test_training_with_a_lifelong_stage_delivers_and_records_it():

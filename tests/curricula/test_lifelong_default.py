@@ -1,0 +1,119 @@
+"""The lifelong stage is part of the tuned configuration's schedule where the map's rule says so (stage 4
+shares one table: more than 8 robots), off in tuned4 and faithful; ``--lifelong-stage`` sets it anywhere."""
+
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from curricula.manager import CurriculumManager
+from curricula.stages import STRATEGY_NAMES, StageSpec, make_strategy
+from curricula.train import default_lifelong_stage, train_policy
+from warehouse.cli import main
+from warehouse.layout import default_layout, parse_layout
+from warehouse.limits import LIFELONG_EPISODES, default_lifelong_episodes, lifelong_rule
+from warehouse.qlearning import FAITHFUL, TUNED, TUNED4, QLearningConfig
+
+SHORT = (30, 30, 30, 40)
+NINE = "DDD......\nRRRRRRRRR\n.........\nG.......G\n"
+"""Nine robots: stage 4 shares one table, so the tuned default runs the lifelong stage."""
+
+
+def builtin(name):
+    return parse_layout(resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text(), name=name)
+
+
+def test_the_rule_runs_300_episodes_for_fleets_that_share_one_table():
+    assert LIFELONG_EPISODES == 300
+    assert default_lifelong_episodes(builtin("big_64")) == 300  # 50 robots
+    assert default_lifelong_episodes(parse_layout(NINE)) == 300
+    for name in ("pockets_21", "aisles_31", "cross_41"):  # 3 to 8 robots: one table each, no lifelong stage
+        assert default_lifelong_episodes(builtin(name)) == 0
+    assert default_lifelong_episodes(default_layout()) == 0
+    assert default_lifelong_episodes(default_layout(), robots=9) == 300  # the robots trained, not the start cells
+    assert lifelong_rule() == "map: 300 episodes when stage 4 shares one table, else none"
+
+
+@pytest.mark.parametrize("strategy", STRATEGY_NAMES)
+def test_tuned_runs_the_lifelong_stage_after_stage_4_and_the_others_do_not(strategy):
+    strat = make_strategy(strategy)
+    nine = parse_layout(NINE)
+    assert TUNED.lifelong_episodes is None and QLearningConfig().lifelong_episodes is None  # the map's rule
+    tuned = CurriculumManager(nine, hp=TUNED).stages_of(strat)
+    assert tuned[:-1] == strat.stages
+    assert tuned[-1] == StageSpec(4, 300, "transfer", strat.stages[-1].robots, lifelong=True)
+    assert CurriculumManager(hp=TUNED).stages_of(strat) == strat.stages  # 3 robots: the rule says none
+    for hp in (TUNED4, FAITHFUL):
+        assert hp.lifelong_episodes == 0
+        assert CurriculumManager(nine, hp=hp).stages_of(strat) == strat.stages
+
+
+def test_the_lifelong_stage_is_entered_by_the_60_60_transfer():
+    """Stage 4's tables enter the lifelong stage as every TL stage: values above 60 % of the state's best,
+    times 0.6; the rest start at zero (identity mapping: the same states)."""
+    assert (TUNED.threshold, TUNED.attenuation) == (0.6, 0.6)
+    manager = CurriculumManager(parse_layout(NINE), hp=TUNED)
+    spec = manager.stages_of(make_strategy("tl-cl"))[-1]
+    assert spec.lifelong and spec.entry == "transfer"
+    n_states = manager.encoding.n_states
+    prev = np.random.default_rng(3).normal(size=(1, n_states, 5)) * 50
+    got = manager._enter(spec, prev, True, 1, True, 5)
+    for i in range(1):
+        best = prev[i].max(axis=1, keepdims=True)
+        keep = (best > 0) & (prev[i] > 0.6 * best)
+        assert keep.any() and (~keep).any()
+        assert np.array_equal(got[i][keep], 0.6 * prev[i][keep])
+        assert (got[i][~keep] == 0).all()
+
+
+def test_train_records_the_stage_and_where_its_length_came_from():
+    policy, result = train_policy(parse_layout(NINE), episodes=SHORT, seed=0)
+    assert [s.spec.lifelong for s in result.stages] == [False] * 4 + [True]
+    assert len(result.stages[-1].success) == 300
+    assert policy.hyperparameters.lifelong_episodes == 300
+    assert policy.metadata["lifelong_stage"]["episodes"] == 300
+    assert policy.metadata["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 9 robots"
+    small, result = train_policy(episodes=SHORT, seed=0)  # the default layout's 3 robots
+    assert len(result.stages) == 4 and "lifelong_stage" not in small.metadata
+    assert small.hyperparameters.lifelong_episodes == 0
+    assert small.metadata["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 3 robots"
+
+
+def test_zero_turns_it_off_a_number_turns_it_on_and_tuned4_has_none():
+    nine = parse_layout(NINE)
+    off, result = train_policy(nine, episodes=SHORT, seed=0, lifelong_episodes=0)
+    assert len(result.stages) == 4 and "lifelong_stage" not in off.metadata
+    assert off.metadata["lifelong_stage_source"] == "--lifelong-stage" and off.hyperparameters.lifelong_episodes == 0
+    four, result = train_policy(nine, episodes=SHORT, seed=0, hp=TUNED4)
+    assert len(result.stages) == 4 and four.metadata["lifelong_stage_source"] == "configuration"
+    on, result = train_policy(episodes=SHORT, seed=0, lifelong_episodes=12)  # the default layout: on by request
+    assert len(result.stages) == 5 and on.metadata["lifelong_stage"]["episodes"] == 12
+    hp, source = default_lifelong_stage(default_layout(), TUNED, None, 25)
+    assert (hp.lifelong_episodes, source) == (25, "--lifelong-stage")
+    with pytest.raises(ValueError, match="lifelong_episodes: must be >= 0"):
+        default_lifelong_stage(default_layout(), TUNED, None, -1)
+
+
+def test_cli_prints_the_stage_and_its_source(tmp_path, capsys):
+    nine = tmp_path / "nine.txt"
+    nine.write_text(NINE)
+    out = tmp_path / "p.npz"
+    short = ",".join(map(str, SHORT))
+    assert main(["train", "--layout", str(nine), "--episodes", short, "--quiet", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "lifelong stage 300 episodes (map: 300 episodes when stage 4 shares one table, else none, 9 robots)" in text
+    assert "stage 5: env stage 4 lifelong, 300 episodes" in text
+    assert main(["train", "--layout", str(nine), "--episodes", short, "--lifelong-stage", "0", "--quiet",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "no lifelong stage (--lifelong-stage)" in text and "stage 5" not in text
+    assert main(["train", "--layout", str(nine), "--episodes", short, "--config", "tuned4", "--quiet",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "no lifelong stage (configuration)" in text and "stage 5" not in text
+    assert main(["train", "--episodes", short, "--quiet", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "no lifelong stage (map: 300 episodes when stage 4 shares one table, else none, 3 robots)" in text
+    assert main(["train", "--episodes", short, "--faithful", "--lifelong-stage", "7", "--quiet", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "lifelong stage 7 episodes (--lifelong-stage)" in text and "stage 5: env stage 4 lifelong, 7 episodes" in text
