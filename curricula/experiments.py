@@ -34,7 +34,6 @@ moves only and no lifelong stage (the tuned configuration before the wait); fait
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
     "tuned4": TUNED4,
-    "without the lifelong stage": replace(QLearningConfig(), lifelong_episodes=0),
     "shortest-path init": replace(QLearningConfig(), init="shortest-path", init_value=100.0),
     "dijkstra init (A.4, 50)": replace(QLearningConfig(), init="dijkstra", init_value=50.0),
     "without occupancy bits": replace(QLearningConfig(), encoding="cell-dest"),
@@ -45,6 +44,8 @@ ABLATIONS: dict[str, QLearningConfig] = {
 }
 """tl-cl with one choice of the tuned configuration undone at a time."""
 CONFIGS.update({k: v for k, v in ABLATIONS.items() if k not in CONFIGS})
+CONFIGS["without the lifelong stage"] = replace(QLearningConfig(), lifelong_episodes=0)
+"""tuned with ``--lifelong-stage 0``: the same as tuned where the map's rule runs no lifelong stage (up to 8 robots)."""
 
 
 @dataclass(frozen=True)
