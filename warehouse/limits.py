@@ -30,7 +30,9 @@ robot (the thesis's). With one table per robot each table learns from 1/n of
 stage 4's experience (and n tables take n times the memory: 3.7 GiB for
 big_64's 50); the default layout's 3 robots keep their own tables. In such a
 fleet a wait also costs 10 instead of 1 (`fleet_wait_cost`), so that a robot in
-a standoff gives way rather than waits the other out.
+a standoff gives way rather than waits the other out, and the tuned
+configuration trains 300 episodes of the lifelong stage after stage 4
+(`default_lifelong_episodes`); smaller fleets train without it.
 """
 
 from __future__ import annotations
@@ -239,9 +241,10 @@ def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
 
     Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
     the stage's experience already grows with the map. Chosen on the tuning layouts (README "The
-    lifelong stage in tuned"): on big_64 (50 robots, one table) 300 episodes raised greedy success
-    with fixed starts (mean and min) and kept the served throughput, where ``ceil(300 x L / 47)``
-    (1500 there) left the mean where it was. With one table per robot the stage cost pockets_21
+    lifelong stage in tuned"): on big_64 (50 robots, one table; 5 seeds) 300 episodes raised greedy
+    success with fixed starts from 0.993 to 0.999 (min 0.980 to 0.998) and kept the served
+    throughput (29.92 and 29.96 deliveries per 100 ticks), where ``ceil(300 x L / 47)`` (1500
+    episodes there) left the mean at 0.994. With one table per robot the stage cost pockets_21
     fixed-start success (10 seeds: mean 0.981 -> 0.973, min 0.955 -> 0.947) and gave no served
     throughput beyond the seeds' spread on any layout, so smaller fleets do without it.
     """
