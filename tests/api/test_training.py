@@ -90,7 +90,8 @@ def test_a_finished_run_stores_its_final_progress(client, db_url, monkeypatch):
 
 
 def test_training_runs_take_the_fleet_defaults_of_warehouse_train(client, wait_until):
-    """A layout with nine robots: the service's run shares one table and pays 10 for a wait, as the CLI's."""
+    """A layout with nine robots: the service's run shares one table, pays 10 for a wait and ends with the
+    lifelong stage, as the CLI's."""
     text = "DDD......\nRRRRRRRRR\n.........\nG.......G\n"
     layout = client.post("/layouts", json={"text": text, "name": "nine"})
     assert layout.status_code in (200, 201), layout.text
@@ -104,3 +105,7 @@ def test_training_runs_take_the_fleet_defaults_of_warehouse_train(client, wait_u
     assert meta["shared_table_source"] == "map: one table when stage 4 trains more than 8 robots, 9 robots"
     assert meta["hyperparameters"]["epsilon_end"] == pytest.approx(0.1)  # as every other run
     assert meta["wait_cost"] == 10.0 and meta["wait_cost_source"].startswith("map: ")
+    # and, as the CLI's, the tuned lifelong stage after stage 4 (300 episodes when stage 4 shares one table)
+    assert meta["lifelong_stage"]["episodes"] == 300 and meta["hyperparameters"]["lifelong_episodes"] == 300
+    assert meta["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 9 robots"
+    assert done["stage_index"] == 4 and done["stage"] == 4 and done["stage_episodes"] == 300
