@@ -29,8 +29,8 @@ from warehouse.layout import Layout, default_layout, parse_layout
 from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "tuned4": TUNED4, "faithful": FAITHFUL}
-"""tuned: the default (with the wait action); tuned4: the same with the four moves only (the tuned
-configuration before the wait); faithful: the literal thesis."""
+"""tuned: the default (with the wait action and the lifelong stage); tuned4: the same with the four
+moves only and no lifelong stage (the tuned configuration before the wait); faithful: the literal thesis."""
 ABLATIONS: dict[str, QLearningConfig] = {
     "tuned": QLearningConfig(),
     "tuned4": TUNED4,
@@ -44,6 +44,8 @@ ABLATIONS: dict[str, QLearningConfig] = {
 }
 """tl-cl with one choice of the tuned configuration undone at a time."""
 CONFIGS.update({k: v for k, v in ABLATIONS.items() if k not in CONFIGS})
+CONFIGS["without the lifelong stage"] = replace(QLearningConfig(), lifelong_episodes=0)
+"""tuned with ``--lifelong-stage 0``: the same as tuned where the map's rule runs no lifelong stage (up to 8 robots)."""
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,9 @@ robot (the thesis's). With one table per robot each table learns from 1/n of
 stage 4's experience (and n tables take n times the memory: 3.7 GiB for
 big_64's 50); the default layout's 3 robots keep their own tables. In such a
 fleet a wait also costs 10 instead of 1 (`fleet_wait_cost`), so that a robot in
-a standoff gives way rather than waits the other out.
+a standoff gives way rather than waits the other out, and the tuned
+configuration trains 300 episodes of the lifelong stage after stage 4
+(`default_lifelong_episodes`); smaller fleets train without it.
 """
 
 from __future__ import annotations
@@ -226,3 +228,29 @@ def fleet_wait_cost(layout: Layout, robots: int | None = None) -> float | None:
 def wait_cost_rule() -> str:
     """The rule `fleet_wait_cost` applies, as recorded in a policy's ``wait_cost_source``."""
     return f"map: wait_cost = {FLEET_WAIT_COST:g} when stage 4 shares one table"
+
+
+# ----------------------------------------------------------------------- the lifelong stage
+LIFELONG_EPISODES = 300
+"""Episodes of the tuned configuration's lifelong stage where the map's rule runs it (`default_lifelong_episodes`)."""
+
+
+def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
+    """Episodes of the tuned configuration's lifelong stage on `layout`: 300 when stage 4 shares one
+    table (`shares_table`: more than 8 robots), else 0 (no lifelong stage).
+
+    Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
+    the stage's experience already grows with the map. Chosen on the tuning layouts (README "The
+    lifelong stage in tuned"): on big_64 (50 robots, one table; 5 seeds) 300 episodes raised greedy
+    success with fixed starts from 0.993 to 0.999 (min 0.980 to 0.998) and kept the served
+    throughput (29.92 and 29.96 deliveries per 100 ticks), where ``ceil(300 x L / 47)`` (1500
+    episodes there) left the mean at 0.994. With one table per robot the stage cost pockets_21
+    fixed-start success (10 seeds: mean 0.981 -> 0.973, min 0.955 -> 0.947) and gave no served
+    throughput beyond the seeds' spread on any layout, so smaller fleets do without it.
+    """
+    return LIFELONG_EPISODES if shares_table(layout, robots) else 0
+
+
+def lifelong_rule() -> str:
+    """The rule `default_lifelong_episodes` applies, as recorded in a policy's ``lifelong_stage_source``."""
+    return f"map: {LIFELONG_EPISODES} episodes when stage 4 shares one table, else none"
