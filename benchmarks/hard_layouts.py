@@ -104,7 +104,8 @@ class Run:
     gave_way: int = 0
     """Times a robot began giving way (`warehouse evaluate`'s give-way rule)."""
     stage4_success: float = 0.0
-    """Final moving success of the last training stage."""
+    """Final moving success of stage 4 (the last curriculum stage: a lifelong stage after it counts
+    deliveries, not success)."""
     tables_mib: float = 0.0
     """The policy's Q-tables in memory."""
 
@@ -134,7 +135,7 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
                        int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config,
                        int(getattr(ev, "waits_broken", 0)), int(getattr(ev, "gave_way", 0)),
-                       round(float((policy.metadata.get("stage_success") or [0.0])[-1]), 3),
+                       round(float((policy.metadata.get("stage_success") or [0.0])[:4][-1]), 3),
                        round(policy.nbytes / 2**20, 1)))
     return out
 
