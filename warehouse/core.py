@@ -904,6 +904,42 @@ def step_rows(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_
     return result
 
 
+@inlined
+def reset_rows(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_occ: bool, which: np.ndarray,
+               count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> int:
+    """`reset`, then ``which`` and ``count`` set to the robots on the floor and their `observe_robots`
+    rows; returns how many there are."""
+    reset(g, s, r, random_starts)
+    n = 0
+    for i in range(s.active.size):
+        if s.active[i]:
+            which[n] = i
+            n += 1
+    count[0] = n
+    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    return n
+
+
+@hot
+def reset_observe(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_occ: bool, which: np.ndarray,
+                  count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> int:
+    """The PettingZoo env's reset in one call (entry point): `reset`, then ``which[:count[0]]`` the
+    robots on the floor and their `observe_robots` rows; returns ``count[0]``."""
+    return reset_rows(g, s, r, random_starts, width, with_occ, which, count, ints, masks, views)
+
+
+@hot
+def reset_observe_flat(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_occ: bool,
+                       which: np.ndarray, count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray,
+                       cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray,
+                       out: np.ndarray) -> int:
+    """`reset_observe`, then the same robots' flat observations in ``out[k]`` (`flat_observe`, time 0):
+    the env's reset with ``observation="flat"`` in one call (entry point)."""
+    n = reset_rows(g, s, r, random_starts, width, with_occ, which, count, ints, masks, views)
+    flat_rows(ints, n, views, masks, 0.0, cell_positions, dest_positions, at, out)
+    return n
+
+
 FLAT_MASK, FLAT_CONTESTED, FLAT_POSITION, FLAT_OFFSET, FLAT_DESTINATION, FLAT_LEG, FLAT_TIME = range(7)
 """Entries of the `flat_observe` / `flat_arrays` ``at`` array: the first element of each field after
 the local view (`warehouse.observation.FlatLayout.start`)."""

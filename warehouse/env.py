@@ -8,6 +8,8 @@ step and the observations of all robots from one compiled call, `warehouse.core.
 from __future__ import annotations
 
 import functools
+import operator
+from collections.abc import Iterator
 from typing import Any, Literal
 
 import gymnasium
@@ -43,6 +45,8 @@ VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
 TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
+_BLOCK_BYTES = 1 << 16
+"""About the size of the blocks the ticks' fresh observation blocks are cut from."""
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -242,57 +246,94 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._obs_gone = np.zeros(n, np.bool_)
         self._move_bytes = bytearray(n)
         """The live robots' actions, in `agents` order (one slice assignment checks 0–255 ints)."""
-        # The shapes of the fresh view blocks, for every number of robots.
-        self._view_shapes = [(m, N_VIEW_CHANNELS, k, k) for m in range(n + 1)]
         self._n_actions = self.config.n_actions
         self.flat_layout: FlatLayout = flat_layout(layout, view_radius, self._n_actions)
         """Where each field of the ``"flat"`` observation lies (`warehouse.observation`)."""
         self._flat = observation == "flat"
         # A robot's action mask depends on its cell only: one read-only array per cell, handed out as is.
         self._cell_masks = [_frozen(row) for row in self.sim.grid.static_mask[:, : self._n_actions]]
-        self._flat_shapes = [(m, self.flat_layout.size) for m in range(n + 1)]
+        # A tick's fresh observation block (its first `len(agents)` rows are handed out) is one of the
+        # ticks of a bigger block allocated every `_BLOCK_BYTES` or so: a step takes the next one.
+        row_shape = (self.flat_layout.size,) if self._flat else (N_VIEW_CHANNELS, k, k)
+        row_bytes = int(np.prod(row_shape)) * (4 if self._flat else 1)
+        self._block_shape = (max(1, _BLOCK_BYTES // max(1, n * row_bytes)), n, *row_shape)
+        self._block_dtype = np.float32 if self._flat else np.int8
         self._compile()
 
     def _compile(self) -> None:
         """Look up the compiled kernels for this env's arrays, and make the views of its buffers
         (again after unpickling: pickle copies views)."""
         sim = self.sim
+        n = sim.n_robots
         self._moves = np.frombuffer(self._move_bytes, np.uint8)
         # The first m rows of the per-tick buffers, for every m (slicing anew each tick costs more).
-        self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m])
-                      for m in range(sim.n_robots + 1)]
-        self._observe_head = (sim.grid, sim.state, sim.layout.width, self._with_occ, self._which,
-                              self._count, self._obs_ints)
-        self._step_tail = (sim.layout.width, self._with_occ, self._which, self._count, self._moves,
-                           self._obs_ints, self._obs_rewards, self._obs_gone)
-        n = sim.n_robots
-        views = np.zeros(self._view_shapes[n], np.int8)
-        masks = np.zeros((n, self._n_actions), np.int8)
-        self._observe = core.compiled(core.observe_robots, (*self._observe_head, masks, views))
-        self._step_observe = core.compiled(core.step_observe, (*sim._step_args, *self._step_tail, masks, views))
-        spec = self.flat_layout
-        self._flat_tail = (spec.cell_positions, spec.dest_positions, spec.at)
-        flat = np.zeros((n, spec.size), np.float32)
-        self._flat_fill = core.compiled(core.flat_observe, (
-            self._obs_ints, n, views, masks, 0.0, *self._flat_tail, flat))
-        self._step_observe_flat = core.compiled(core.step_observe_flat, (
-            *sim._step_args, *self._step_tail, masks, views, *self._flat_tail, flat))
+        self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m]) for m in range(n + 1)]
+        self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
+        k = 2 * self.view_radius + 1
+        views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
         self._scratch_views = views
         """The views of ``observation="flat"``'s steps: written by the kernel, read only by it."""
-        self._scratch_masks = masks
+        self._scratch_masks = np.zeros((n, self._n_actions), np.int8)
         """Every step's masks, written by the kernel (read by its flat fill); robots get `_cell_masks`."""
-        self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
+        self._blocks: Iterator[NDArray[Any]] = iter(())
+        """The fresh per-tick blocks left in the current big block (`_next_block`)."""
+        spec = self.flat_layout
+        # What the kernels take after the sim's own arrays, all but the tick's fresh block.
+        self._observe_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count, self._obs_ints,
+                              self._scratch_masks)
+        self._flat_tail = (views, spec.cell_positions, spec.dest_positions, spec.at)
+        self._step_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count, self._moves,
+                           self._obs_ints, self._obs_rewards, self._obs_gone, self._scratch_masks)
+        if self._flat:
+            self._step_tail += self._flat_tail
+            self._observe_tail += self._flat_tail
+        block = self._next_block()
+        reset_kernel = core.reset_observe_flat if self._flat else core.reset_observe
+        self._reset_observe = core.compiled(reset_kernel, (*sim._reset_types(), *self._observe_tail, block))
+        self._bind_step()
+        self._bind_agents([])
+
+    def _bind_step(self) -> None:
+        """The step kernel's compiled code and arguments, for the sim's current `_step_args`."""
+        sim = self.sim
+        self._step_args = sim._step_args
+        """The sim's arrays the step kernel was bound to (`WarehouseSim.human_rng` may replace them)."""
+        self._step_call = (*sim._step_args, *self._step_tail)
+        """The step kernel's arguments but the tick's fresh block."""
+        kernel = core.step_observe_flat if self._flat else core.step_observe
+        self._step_kernel = core.compiled(kernel, (*self._step_call, self._next_block()))
+
+    def _next_block(self) -> NDArray[Any]:
+        """A fresh (robots, ...) block for one tick's observations (flat vectors or local views)."""
+        block = next(self._blocks, None)
+        if block is None:
+            self._blocks = iter(np.empty(self._block_shape, self._block_dtype))
+            block = next(self._blocks)
+        return block
+
+    def _bind_agents(self, agents: list[str]) -> None:
+        """Make `agents` the live agents, with what `step` keeps per agents list."""
+        self.agents = agents
+        self._bound = agents
+        """The `agents` list the following are for (a step checks it is still `agents`)."""
+        self._pick: Any = operator.itemgetter(*agents) if len(agents) > 1 else None
+        """``actions`` → the live agents' actions as a tuple (two agents or more)."""
+        self._all_false = dict.fromkeys(agents, False)
+        """Terminations and truncations of a tick nobody left in (copied)."""
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_observe", "_step_observe", "_flat_fill", "_step_observe_flat", "_moves", "_cuts",
-                     "_cut_cells", "_observe_head", "_step_tail", "_scratch_views", "_scratch_masks"):
+        for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_moves", "_cuts", "_cut_cells",
+                     "_observe_tail", "_flat_tail", "_step_tail", "_scratch_views", "_scratch_masks", "_blocks",
+                     "_pick"):
             state.pop(name, None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        agents = self.agents
         self._compile()  # compiled code does not pickle; views of this copy's buffers
+        self._bind_agents(agents)
 
     # ----------------------------------------------------------------- spaces
     # Cached per (env, agent) so each agent keeps one space object (seeding it sticks);
@@ -335,80 +376,87 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
-        sim = self.sim
-        sim.reset(seed=seed)
-        live = sim.live
-        self.agents = agents = [self.possible_agents[i] for i in live]
-        n = len(live)
-        self._which[:n] = live
-        self._count[0] = n
-        views = np.empty(self._view_shapes[n], np.int8)
-        masks = self._scratch_masks
-        self._observe(*self._observe_head, masks, views)
+        # One compiled call: the sim's reset, then every robot's observation (and flat vector).
+        block = self._next_block()
+        n = self.sim.reset_with(self._reset_observe, (*self._observe_tail, block), seed)
+        possible = self.possible_agents
+        agents = possible.copy() if n == len(possible) else [possible[i] for i in self._which[:n].tolist()]
+        self._bind_agents(agents)
         rows = self._cuts[n][0].tolist()
         infos = self._infos(agents, rows, False)
-        if self.observation == "flat":
-            return self._flatten(agents, rows, views, masks, infos), infos
-        return _observations(agents, rows, views, self._cell_masks), infos
+        cell_masks = self._cell_masks
+        if self._flat:
+            for agent, row in zip(agents, rows, strict=False):
+                infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
+            return dict(zip(agents, block, strict=False)), infos
+        return _observations(agents, rows, block, cell_masks), infos
 
     def step(self, actions: dict[str, Any]) -> Report:
         agents = self.agents
-        if not agents:
+        if agents is not self._bound:  # someone assigned `agents`
+            self._bind_agents(agents)
+        n = len(agents)
+        if not n:
             raise RuntimeError(
                 "step: the episode is over (no robot left on the floor); call reset()"
             )
-        n = len(agents)
         try:
             # Ints 0–255 (and numpy integers, bools) go straight in; the kernel rejects those past the last
             # action.
-            self._move_bytes[:n] = [actions[agent] for agent in agents]
+            if n == 1:
+                self._move_bytes[0] = actions[agents[0]]
+            else:
+                self._move_bytes[:n] = self._pick(actions)
         except (KeyError, TypeError, ValueError):  # a missing agent, a float, a negative number ...
             self._move_bytes[:n] = [_checked_action(actions, agent, self._n_actions) for agent in agents]
-        # The kernel writes the masks into a scratch block; robots get their cell's read-only mask.
-        if self._flat:  # step, observe and flatten in one call; the views stay in a scratch block too
-            flat = np.empty(self._flat_shapes[n], np.float32)
-            result = self._step_observe_flat(*self.sim._step_args, *self._step_tail, self._scratch_masks,
-                                             self._scratch_views, *self._flat_tail, flat)
-        else:
-            views = np.empty(self._view_shapes[n], np.int8)
-            result = self._step_observe(*self.sim._step_args, *self._step_tail, self._scratch_masks, views)
-        if result < 0:  # nothing stepped
-            _checked_action(actions, agents[-result - 1], self._n_actions)  # raises: not an action
-            raise AssertionError("step: the kernel rejected a valid action")  # pragma: no cover
-        if result & core.HUMANS_RAN_OUT:
-            raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
+        if self.sim._step_args is not self._step_args:
+            self._bind_step()
+        # The kernel steps, observes and (flat) fills the first n rows of a fresh block; it writes the
+        # masks (and, flat, the views) into scratch blocks; robots get their cell's read-only mask.
+        block = next(self._blocks, None)
+        if block is None:
+            block = self._next_block()
+        result = self._step_kernel(*self._step_call, block)
         ints, rewards, gone = self._cuts[n]
-        left = gone.tolist()
-        out_of_time = bool(result & core.OUT_OF_TIME)
+        cell_masks = self._cell_masks
+        # zip without strict: the lengths agree by construction, `agents` comes first (the block's rows
+        # past n are not taken) and strict's end check costs more than the dicts themselves here.
+        if result:  # someone left, the time is up, or an error
+            if result < 0:  # nothing stepped
+                _checked_action(actions, agents[-result - 1], self._n_actions)  # raises: not an action
+                raise AssertionError("step: the kernel rejected a valid action")  # pragma: no cover
+            if result & core.HUMANS_RAN_OUT:
+                raise RuntimeError(f"step: the episode ran past max_steps ({self.config.max_steps}); call reset()")
+            left = gone.tolist()
+            terminations = dict(zip(agents, left, strict=False))
+            out_of_time = bool(result & core.OUT_OF_TIME)
+            if out_of_time:  # every robot still on the floor
+                truncations = {agent: not out for agent, out in zip(agents, left, strict=False)}
+                self._bind_agents([])
+            else:
+                truncations = self._all_false.copy()
+                self._bind_agents([agent for agent, out in zip(agents, left, strict=False) if not out])
+        else:  # the common tick: everyone stays (`agents` and the kernel's `_which` stay as they are)
+            out_of_time = False
+            terminations = self._all_false.copy()
+            truncations = self._all_false.copy()
         observations: dict[str, Observation]
         infos: dict[str, dict[str, Any]]
-        cell_masks = self._cell_masks
         if self._flat:
             if self.infos:
                 rows = ints.tolist()
                 infos = self._infos(agents, rows, out_of_time)
-                for agent, row in zip(agents, rows, strict=True):
+                for agent, row in zip(agents, rows, strict=False):
                     infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
             else:
                 infos = {agent: {"action_mask": cell_masks[cell]}
-                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=True)}
-            observations = dict(zip(agents, flat, strict=True))
+                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
+            observations = dict(zip(agents, block, strict=False))
         else:
             rows = ints.tolist()
             infos = self._infos(agents, rows, out_of_time)
-            observations = _observations(agents, rows, views, cell_masks)
-        if out_of_time:  # every robot still on the floor
-            truncations = {agent: not out for agent, out in zip(agents, left, strict=True)}
-        else:
-            truncations = dict.fromkeys(agents, False)
-        report: Report = (observations, dict(zip(agents, rewards.tolist(), strict=True)),
-                          dict(zip(agents, left, strict=True)), truncations, infos)
-        if out_of_time:
-            self.agents = []
-        elif result & core.SOMEONE_LEFT:
-            self.agents = [agent for agent, out in zip(agents, left, strict=True) if not out]
-        # else nobody left: `agents` stays as it is (the kernel kept `_which`).
-        return report
+            observations = _observations(agents, rows, block, cell_masks)
+        return observations, dict(zip(agents, rewards.tolist(), strict=False)), terminations, truncations, infos
 
     # ----------------------------------------------------------------- observations
     def _infos(self, agents: list[str], rows: list[list[int]], out_of_time: bool) -> dict[str, dict[str, Any]]:
@@ -420,28 +468,13 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             agent: {"deliveries": deliveries, "collisions": collisions, "steps": steps,
                     "outcome": names[outcome], "destination": dest, "leg": leg, "cell": [row, col]}
             for agent, (_, _, dest, deliveries, collisions, steps, outcome, leg, row, col, _, _) in zip(
-                agents, rows, strict=True)
+                agents, rows, strict=False)
         }
         if out_of_time:
-            for agent, row in zip(agents, rows, strict=True):
+            for agent, row in zip(agents, rows, strict=False):
                 if row[core.OBS_ACTIVE]:
                     infos[agent]["outcome"] = TRUNCATED_OUTCOME
         return infos
-
-    def _flatten(
-        self, agents: list[str], rows: list[list[int]], views: NDArray[np.int8], masks: NDArray[np.int8],
-        infos: dict[str, dict[str, Any]],
-    ) -> dict[str, Observation]:
-        """The reset's flat vectors (`warehouse.observation`'s layout), rows of one fresh block filled
-        by one compiled call (`warehouse.core.flat_observe`) from the kernel's integer rows and
-        blocks; each robot's action mask goes into its info entry as ``"action_mask"``."""
-        n = len(agents)
-        flat = np.empty(self._flat_shapes[n], np.float32)
-        self._flat_fill(self._obs_ints, n, views, masks, self.sim.t / self.config.max_steps, *self._flat_tail, flat)
-        cell_masks = self._cell_masks
-        for agent, row in zip(agents, rows, strict=True):
-            infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
-        return dict(zip(agents, flat, strict=True))
 
     # ----------------------------------------------------------------- rendering
     def render(self) -> str | NDArray[np.uint8] | None:
@@ -462,12 +495,12 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
 def _observations(
     agents: list[str], rows: list[list[int]], views: NDArray[np.int8], cell_masks: list[NDArray[np.int8]]
 ) -> dict[str, Observation]:
-    """The Dict observations of `agents`: state from their `observe_robots` rows, rows of the
+    """The Dict observations of `agents`: state from their `observe_robots` rows, the first rows of the
     tick's fresh view block, and their cells' read-only masks."""
     cell = core.OBS_CELL
     return {
         agent: {"state": row[0], "local_view": view, "action_mask": cell_masks[row[cell]]}
-        for agent, row, view in zip(agents, rows, views, strict=True)
+        for agent, row, view in zip(agents, rows, views, strict=False)
     }
 
 

@@ -270,6 +270,15 @@ class WarehouseSim:
     # ----------------------------------------------------------------- reset
     def reset(self, seed: int | np.random.SeedSequence | None = None, rng: np.random.Generator | None = None) -> None:
         """Start a new episode. `rng` (if given) is used as is; else a generator is made from `seed`."""
+        if self._reset is None:  # the argument types never change: look the compiled code up once
+            self._reset = core.compiled(core.reset, self._reset_types())
+        self.reset_with(self._reset, (), seed, rng)
+
+    def reset_with(self, kernel: Any, tail: tuple[Any, ...], seed: int | np.random.SeedSequence | None = None,
+                   rng: np.random.Generator | None = None) -> Any:
+        """`reset`, through ``kernel(grid, state, rng, random_starts, *tail)``: `core.reset` or an entry
+        kernel that starts with it (the PettingZoo env's `core.reset_observe` also observes the
+        robots in the same call); returns what `kernel` returns."""
         if rng is not None:
             self.rng = rng
         elif seed is not None or not hasattr(self, "_seeded"):
@@ -288,11 +297,15 @@ class WarehouseSim:
         r = self._reset_rng
         r.st[:] = _FRESH_ST
         r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
-        args = (self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block), self.config.random_starts)
-        if self._reset is None:  # the argument types never change: look the compiled code up once
-            self._reset = core.compiled(core.reset, args)
-        self._reset(*args)
+        out = kernel(self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block), self.config.random_starts,
+                     *tail)
         core.put_back(bg, r.st, count)
+        return out
+
+    def _reset_types(self) -> tuple[Any, ...]:
+        """Arguments of the types `reset_with` passes its kernel first (to look compiled code up by)."""
+        r = self._reset_rng
+        return self.grid, self.state, core.Rng(np.zeros(1, np.uint64), r.st, r.block), self.config.random_starts
 
     # ----------------------------------------------------------------- views of the arrays
     # The episode's own arrays (writing to them changes the episode, as the tests' set-ups do).
