@@ -269,6 +269,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         # The first m rows of the per-tick buffers, for every m (slicing anew each tick costs more).
         self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m]) for m in range(n + 1)]
         self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
+        self._row0 = self._obs_ints[0]
         k = 2 * self.view_radius + 1
         views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
         self._scratch_views = views
@@ -324,7 +325,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_moves", "_cuts", "_cut_cells",
-                     "_observe_tail", "_flat_tail", "_step_tail", "_scratch_views", "_scratch_masks", "_blocks",
+                     "_observe_tail", "_flat_tail", "_step_tail", "_row0", "_scratch_views", "_scratch_masks", "_blocks",
                      "_pick"):
             state.pop(name, None)
         return state
@@ -417,8 +418,23 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         if block is None:
             block = self._next_block()
         result = self._step_kernel(*self._step_call, block)
-        ints, rewards, gone = self._cuts[n]
         cell_masks = self._cell_masks
+        if n == 1 and not result:  # a lone robot that stays on the floor: the five dicts as literals
+            agent = agents[0]
+            row = self._row0.tolist()
+            mask = cell_masks[row[core.OBS_CELL]]
+            if self.infos:
+                _, _, dest, deliveries, collisions, steps, outcome, leg, r, c, _, _ = row
+                info = {"deliveries": deliveries, "collisions": collisions, "steps": steps,
+                        "outcome": OUTCOME_NAMES[outcome], "destination": dest, "leg": leg, "cell": [r, c]}
+                if self._flat:
+                    info["action_mask"] = mask
+            else:
+                info = {"action_mask": mask} if self._flat else {}
+            observation = block[0] if self._flat else {"state": row[0], "local_view": block[0], "action_mask": mask}
+            return ({agent: observation}, {agent: self._obs_rewards.item(0)}, {agent: False}, {agent: False},
+                    {agent: info})
+        ints, rewards, gone = self._cuts[n]
         # zip without strict: the lengths agree by construction, `agents` comes first (the block's rows
         # past n are not taken) and strict's end check costs more than the dicts themselves here.
         if result:  # someone left, the time is up, or an error
