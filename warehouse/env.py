@@ -45,7 +45,7 @@ VIEW_STATIC, VIEW_ROBOTS, VIEW_HUMANS, VIEW_DESTINATION = 0, 1, 2, 3
 N_VIEW_CHANNELS = 4
 TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
-_BLOCK_BYTES = 1 << 16
+_BLOCK_BYTES = 1 << 17
 """About the size of the blocks the ticks' fresh observation blocks are cut from."""
 
 
@@ -383,12 +383,17 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         possible = self.possible_agents
         agents = possible.copy() if n == len(possible) else [possible[i] for i in self._which[:n].tolist()]
         self._bind_agents(agents)
-        rows = self._cuts[n][0].tolist()
-        infos = self._infos(agents, rows, False)
         cell_masks = self._cell_masks
+        if self.infos or not self._flat:
+            rows = self._cuts[n][0].tolist()
+            infos = self._infos(agents, rows, False)
         if self._flat:
-            for agent, row in zip(agents, rows, strict=False):
-                infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
+            if self.infos:
+                for agent, row in zip(agents, rows, strict=False):
+                    infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
+            else:
+                infos = {agent: {"action_mask": cell_masks[cell]}
+                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
             return dict(zip(agents, block, strict=False)), infos
         return _observations(agents, rows, block, cell_masks), infos
 

@@ -243,6 +243,8 @@ class WarehouseSim:
         self.human_rng = core.new_rng(self._human_raw)
         self._reset: Any = None
         self._reset_rng = core.new_rng()  # its position and 32-bit half, reused by every reset
+        self._reset_guess = min(self.n_robots + 16, core.reset_reserve(self.n_robots))
+        """Raw outputs a reset draws first (`reset_with`)."""
         self.reset()
 
     def __getstate__(self) -> dict[str, object]:
@@ -291,14 +293,20 @@ class WarehouseSim:
         self._human_rng.st[:] = _FRESH_ST
         # The reset's draws: a block of the generator's raw outputs, then the generator put back just
         # after the ones read (`core.put_back`, as `core.RawStream` does, without its object per reset).
+        # A reset reads about one raw output per robot: a block of `_reset_guess` first, and only if
+        # that ran short (rejections) the generous `core.reset_reserve`, the reset done again from the
+        # same position (it rewrites the whole state, so the second one is the only one that counts).
         bg = core.pcg64(self.rng)
         before = bg.state
-        count = core.reset_reserve(self.n_robots)
         r = self._reset_rng
-        r.st[:] = _FRESH_ST
-        r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
-        out = kernel(self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block), self.config.random_starts,
-                     *tail)
+        for count in (self._reset_guess, core.reset_reserve(self.n_robots)):
+            r.st[:] = _FRESH_ST
+            r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
+            out = kernel(self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block),
+                         self.config.random_starts, *tail)
+            if r.st[0] <= count:
+                break
+            bg.advance(-count)
         core.put_back(bg, r.st, count)
         return out
 

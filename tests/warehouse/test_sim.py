@@ -150,3 +150,23 @@ def test_no_robot_starts_on_a_human_or_another_robot(stage, robots, random_start
         cells = s.robot_cells()
         assert len(set(cells)) == len(cells)
         assert not set(cells) & set(s.humans)
+
+
+@pytest.mark.parametrize("stage,random_starts", [(1, False), (3, False), (4, False), (4, True)])
+def test_a_reset_that_runs_short_of_draws_is_redone_the_same(stage, random_starts):
+    # A reset first draws a small block of raw outputs; one that reads past it is redone from the
+    # same generator position with the full reserve. Starved of draws (a first block of one
+    # output), every reset takes that second path and must give what a normal reset gives.
+    cfg = WarehouseConfig(stage=stage, robots=3, humans=2, random_starts=random_starts)
+    normal, starved = WarehouseSim(cfg), WarehouseSim(cfg)
+    starved._reset_guess = 1
+    normal.reset(seed=7)
+    starved.reset(seed=7)
+    for _ in range(20):
+        normal.reset()
+        starved.reset()
+        for field in ("pos", "active", "leg", "legs", "humans", "occ", "robot_at"):
+            np.testing.assert_array_equal(getattr(normal.state, field), getattr(starved.state, field), field)
+        assert normal.rng.bit_generator.state == starved.rng.bit_generator.state
+        np.testing.assert_array_equal(normal.human_rng.raw, starved.human_rng.raw)
+    assert normal.rng.integers(1 << 30) == starved.rng.integers(1 << 30)
