@@ -858,16 +858,17 @@ def step_observe(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, wi
 @hot
 def step_observe_flat(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_occ: bool,
                       which: np.ndarray, count: np.ndarray, moves: np.ndarray, ints: np.ndarray, rewards: np.ndarray,
-                      gone: np.ndarray, masks: np.ndarray, views: np.ndarray, cell_positions: np.ndarray,
-                      dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> int:
-    """`step_observe`, then the same robots' flat observations in ``out[k]`` (`flat_observe`; the
-    time field is the ticks after the step over the step limit): the PettingZoo env's tick with
-    ``observation="flat"`` in one call (entry point)."""
+                      gone: np.ndarray, cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray,
+                      out: np.ndarray) -> int:
+    """`step_observe` with the same robots' flat observations in ``out[k]`` instead of views and masks
+    (`observe_flat_rows`; the time field is the ticks after the step over the step limit): the
+    PettingZoo env's tick with ``observation="flat"`` in one call (entry point)."""
     n = count[0]
-    result = step_rows(g, s, actions, hr, width, with_occ, which, count, moves, ints, rewards, gone, masks, views)
-    if result >= 0:
-        flat_rows(ints, n, views, masks, s.t[0] / g.max_steps, cell_positions, dest_positions, at, out)
-    return result
+    if not step_start(g, s, actions, hr, which, n, moves):
+        return step_refused(g, n, moves)
+    observe_flat_rows(g, s, width, with_occ, which, n, ints, s.t[0] / g.max_steps, cell_positions,
+                      dest_positions, at, out)
+    return step_end(g, s, hr, which, count, rewards, gone)
 
 
 @inlined
@@ -876,14 +877,42 @@ def step_rows(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_
               masks: np.ndarray, views: np.ndarray) -> int:
     """The body of `step_observe`."""
     n = count[0]
+    if not step_start(g, s, actions, hr, which, n, moves):
+        return step_refused(g, n, moves)
+    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    return step_end(g, s, hr, which, count, rewards, gone)
+
+
+@inlined
+def step_start(g: Grid, s: State, actions: np.ndarray, hr: Rng, which: np.ndarray, n: int,
+               moves: np.ndarray) -> bool:
+    """The tick of `step_observe` (robot ``which[k]`` takes ``moves[k]``), if every move is an action."""
+    n_actions = g.nbrs.shape[1]
+    for k in range(n):
+        if moves[k] >= n_actions:
+            return False
+    for k in range(n):
+        actions[which[k]] = moves[k]
+    episode_tick(g, s, actions, hr)
+    return True
+
+
+@inlined
+def step_refused(g: Grid, n: int, moves: np.ndarray) -> int:
+    """``-k - 1`` for the first ``moves[k]`` that is not an action."""
     n_actions = g.nbrs.shape[1]
     for k in range(n):
         if moves[k] >= n_actions:
             return -k - 1
-    for k in range(n):
-        actions[which[k]] = moves[k]
-    episode_tick(g, s, actions, hr)
-    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    return -1
+
+
+@inlined
+def step_end(g: Grid, s: State, hr: Rng, which: np.ndarray, count: np.ndarray, rewards: np.ndarray,
+             gone: np.ndarray) -> int:
+    """After the tick and the observations: rewards, leaving flags, ``which``/``count`` cut to the robots
+    still on the floor, and the `STEPPED` … `HUMANS_RAN_OUT` bits."""
+    n = count[0]
     result = STEPPED
     if s.t[0] >= g.max_steps:
         result |= OUT_OF_TIME
@@ -905,10 +934,8 @@ def step_rows(g: Grid, s: State, actions: np.ndarray, hr: Rng, width: int, with_
 
 
 @inlined
-def reset_rows(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_occ: bool, which: np.ndarray,
-               count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> int:
-    """`reset`, then ``which`` and ``count`` set to the robots on the floor and their `observe_robots`
-    rows; returns how many there are."""
+def reset_which(g: Grid, s: State, r: Rng, random_starts: bool, which: np.ndarray, count: np.ndarray) -> int:
+    """`reset`, then ``which`` and ``count`` set to the robots on the floor; returns how many there are."""
     reset(g, s, r, random_starts)
     n = 0
     for i in range(s.active.size):
@@ -916,7 +943,6 @@ def reset_rows(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_
             which[n] = i
             n += 1
     count[0] = n
-    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
     return n
 
 
@@ -925,24 +951,25 @@ def reset_observe(g: Grid, s: State, r: Rng, random_starts: bool, width: int, wi
                   count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> int:
     """The PettingZoo env's reset in one call (entry point): `reset`, then ``which[:count[0]]`` the
     robots on the floor and their `observe_robots` rows; returns ``count[0]``."""
-    return reset_rows(g, s, r, random_starts, width, with_occ, which, count, ints, masks, views)
+    n = reset_which(g, s, r, random_starts, which, count)
+    observe_rows(g, s, width, with_occ, which, n, ints, masks, views)
+    return n
 
 
 @hot
 def reset_observe_flat(g: Grid, s: State, r: Rng, random_starts: bool, width: int, with_occ: bool,
-                       which: np.ndarray, count: np.ndarray, ints: np.ndarray, masks: np.ndarray, views: np.ndarray,
-                       cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray,
-                       out: np.ndarray) -> int:
-    """`reset_observe`, then the same robots' flat observations in ``out[k]`` (`flat_observe`, time 0):
-    the env's reset with ``observation="flat"`` in one call (entry point)."""
-    n = reset_rows(g, s, r, random_starts, width, with_occ, which, count, ints, masks, views)
-    flat_rows(ints, n, views, masks, 0.0, cell_positions, dest_positions, at, out)
+                       which: np.ndarray, count: np.ndarray, ints: np.ndarray, cell_positions: np.ndarray,
+                       dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> int:
+    """`reset_observe` with the robots' flat observations in ``out[k]`` (`observe_flat_rows`, time 0)
+    instead of views and masks: the env's reset with ``observation="flat"`` in one call (entry point)."""
+    n = reset_which(g, s, r, random_starts, which, count)
+    observe_flat_rows(g, s, width, with_occ, which, n, ints, 0.0, cell_positions, dest_positions, at, out)
     return n
 
 
-FLAT_MASK, FLAT_CONTESTED, FLAT_POSITION, FLAT_OFFSET, FLAT_DESTINATION, FLAT_LEG, FLAT_TIME = range(7)
+FLAT_MASK, FLAT_CONTESTED, FLAT_POSITION, FLAT_OFFSET, FLAT_DESTINATION, FLAT_LEG, FLAT_TIME, FLAT_RADIUS = range(8)
 """Entries of the `flat_observe` / `flat_arrays` ``at`` array: the first element of each field after
-the local view (`warehouse.observation.FlatLayout.start`)."""
+the local view (`warehouse.observation.FlatLayout.start`), then the view radius."""
 
 
 @inlined
@@ -951,8 +978,6 @@ def flat_row(out: np.ndarray, k: int, views: np.ndarray, masks: np.ndarray, bits
              at: np.ndarray) -> None:
     """Row k of a flat observation block (`warehouse.observation`'s layout) from robot k's view,
     mask, contested bits, flat cell, destination index, leg and time."""
-    for j in range(out.shape[1]):
-        out[k, j] = 0.0
     v = 0
     for c in range(views.shape[1]):
         for r in range(views.shape[2]):
@@ -962,7 +987,16 @@ def flat_row(out: np.ndarray, k: int, views: np.ndarray, masks: np.ndarray, bits
     m = at[FLAT_MASK]
     for a in range(masks.shape[1]):
         out[k, m + a] = masks[k, a]
+    flat_rest(out, k, bits, cell, dest, leg, time, cell_positions, dest_positions, at)
+
+
+@inlined
+def flat_rest(out: np.ndarray, k: int, bits: int, cell: int, dest: int, leg: int, time: float,
+              cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray) -> None:
+    """The fields of row k after the local view and the action mask (`FLAT_CONTESTED` on)."""
     b = at[FLAT_CONTESTED]
+    for j in range(b, out.shape[1]):
+        out[k, j] = 0.0
     for d in range(4):
         out[k, b + d] = (bits >> d) & 1
     p, o = at[FLAT_POSITION], at[FLAT_OFFSET]
@@ -974,6 +1008,69 @@ def flat_row(out: np.ndarray, k: int, views: np.ndarray, masks: np.ndarray, bits
     out[k, at[FLAT_DESTINATION] + dest] = 1.0
     out[k, at[FLAT_LEG] + leg] = 1.0
     out[k, at[FLAT_TIME]] = time
+
+
+@inlined
+def local_view_flat(blocked: np.ndarray, robot_at: np.ndarray, human_occ: np.ndarray, width: int, height: int,
+                    cell: int, i: int, goal: int, radius: int, out: np.ndarray, row_out: int) -> None:
+    """`local_view` written straight into a flat row, ``out[row_out, :4·k·k]`` (channel, view row,
+    view column in C order; k = 2·radius + 1)."""
+    k = 2 * radius + 1
+    view_cells = k * k
+    row, col = cell // width, cell % width
+    v = 0
+    for dr in range(-radius, radius + 1):
+        rr = row + dr
+        for dc in range(-radius, radius + 1):
+            cc = col + dc
+            if rr < 0 or rr >= height or cc < 0 or cc >= width:
+                out[row_out, v] = 1.0
+                out[row_out, view_cells + v] = 0.0
+                out[row_out, 2 * view_cells + v] = 0.0
+                out[row_out, 3 * view_cells + v] = 0.0
+            else:
+                c = rr * width + cc
+                other = robot_at[c]
+                out[row_out, v] = 1.0 if blocked[c] else 0.0
+                out[row_out, view_cells + v] = 1.0 if (other >= 0 and other != i) else 0.0
+                out[row_out, 2 * view_cells + v] = 1.0 if human_occ[c] > 0 else 0.0
+                out[row_out, 3 * view_cells + v] = 1.0 if c == goal else 0.0
+            v += 1
+
+
+@inlined
+def observe_flat_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, n: int, ints: np.ndarray,
+                      time: float, cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray,
+                      out: np.ndarray) -> None:
+    """`observe_rows`' integer rows, and the flat rows `flat_rows` would make of its views and masks,
+    written straight from the world (no view or mask block in between)."""
+    nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
+    pos, leg, legs, occ, robot_at, human_occ = s.pos, s.leg, s.legs, s.occ, s.robot_at, s.human_occ
+    n_dest = dest_cells.size
+    height = nbrs.shape[0] // width
+    m = at[FLAT_MASK]
+    radius = at[FLAT_RADIUS]
+    n_actions = at[FLAT_CONTESTED] - m
+    for k in range(n):
+        i = which[k]
+        cell = pos[i]
+        state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
+        ints[k, OBS_STATE] = state
+        ints[k, OBS_BITS] = b
+        ints[k, OBS_DEST] = dest
+        ints[k, OBS_DELIVERIES] = s.deliveries[i]
+        ints[k, OBS_COLLISIONS] = s.collisions[i]
+        ints[k, OBS_STEPS] = s.steps[i]
+        ints[k, OBS_OUTCOME] = s.outcome[i]
+        ints[k, OBS_LEG] = leg[i]
+        ints[k, OBS_ROW] = cell // width
+        ints[k, OBS_COL] = cell % width
+        ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
+        ints[k, OBS_CELL] = cell
+        local_view_flat(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], radius, out, k)
+        for a in range(n_actions):
+            out[k, m + a] = static_mask[cell, a]
+        flat_rest(out, k, b, cell, dest, leg[i], time, cell_positions, dest_positions, at)
 
 
 @inlined

@@ -270,24 +270,20 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m]) for m in range(n + 1)]
         self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
         self._row0 = self._obs_ints[0]
-        k = 2 * self.view_radius + 1
-        views = np.zeros((n, N_VIEW_CHANNELS, k, k), np.int8)
-        self._scratch_views = views
-        """The views of ``observation="flat"``'s steps: written by the kernel, read only by it."""
         self._scratch_masks = np.zeros((n, self._n_actions), np.int8)
-        """Every step's masks, written by the kernel (read by its flat fill); robots get `_cell_masks`."""
+        """The Dict form's masks, written by the kernel; robots get `_cell_masks`."""
         self._blocks: Iterator[NDArray[Any]] = iter(())
         """The fresh per-tick blocks left in the current big block (`_next_block`)."""
         spec = self.flat_layout
         # What the kernels take after the sim's own arrays, all but the tick's fresh block.
-        self._observe_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count, self._obs_ints,
-                              self._scratch_masks)
-        self._flat_tail = (views, spec.cell_positions, spec.dest_positions, spec.at)
-        self._step_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count, self._moves,
-                           self._obs_ints, self._obs_rewards, self._obs_gone, self._scratch_masks)
-        if self._flat:
-            self._step_tail += self._flat_tail
-            self._observe_tail += self._flat_tail
+        if self._flat:  # the flat vectors straight from the world: no view or mask block
+            ends: tuple[Any, ...] = (spec.cell_positions, spec.dest_positions, spec.at)
+        else:
+            ends = (self._scratch_masks,)
+        self._observe_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count,
+                                               self._obs_ints, *ends)
+        self._step_tail: tuple[Any, ...] = (sim.layout.width, self._with_occ, self._which, self._count,
+                                            self._moves, self._obs_ints, self._obs_rewards, self._obs_gone, *ends)
         block = self._next_block()
         reset_kernel = core.reset_observe_flat if self._flat else core.reset_observe
         self._reset_observe = core.compiled(reset_kernel, (*sim._reset_types(), *self._observe_tail, block))
@@ -325,7 +321,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_moves", "_cuts", "_cut_cells",
-                     "_observe_tail", "_flat_tail", "_step_tail", "_row0", "_scratch_views", "_scratch_masks", "_blocks",
+                     "_observe_tail", "_step_tail", "_row0", "_scratch_masks", "_blocks",
                      "_pick"):
             state.pop(name, None)
         return state

@@ -70,8 +70,9 @@ class FlatLayout:
     start: dict[str, int]
     """First element of every field, by name."""
     at: NDArray[np.int64]
-    """The first elements of the fields after the local view, in `warehouse.core`'s ``FLAT_*`` order
-    (what the compiled fill, `core.flat_observe` / `core.flat_arrays`, reads)."""
+    """The first elements of the fields after the local view, in `warehouse.core`'s ``FLAT_*`` order,
+    then the view radius (what the compiled fills, `core.flat_observe` / `core.flat_arrays` /
+    `core.observe_flat_rows`, read)."""
 
     @property
     def size(self) -> int:
@@ -139,7 +140,7 @@ def flat_layout(layout: Layout, view_radius: int = 2, n_actions: int = N_ACTIONS
         dest_positions=_positions(np.array(layout.destinations).reshape(n_dest, 2), layout),
         fields=tuple(fields),
         start={f.name: f.start for f in fields},
-        at=np.array([f.start for f in fields[1:]], dtype=np.int64),
+        at=np.array([*(f.start for f in fields[1:]), view_radius], dtype=np.int64),
     )
 
 
