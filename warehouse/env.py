@@ -47,6 +47,7 @@ TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
 _BLOCK_BYTES = 1 << 17
 """About the size of the blocks the ticks' fresh observation blocks are cut from."""
+_CELL = core.OBS_CELL
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.
@@ -313,10 +314,10 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         self.agents = agents
         self._bound = agents
         """The `agents` list the following are for (a step checks it is still `agents`)."""
-        self._pick: Any = operator.itemgetter(*agents) if len(agents) > 1 else None
-        """``actions`` → the live agents' actions as a tuple (two agents or more)."""
-        self._all_false = dict.fromkeys(agents, False)
-        """Terminations and truncations of a tick nobody left in (copied)."""
+        self._pick: Any = None
+        """``actions`` → the live agents' actions as a tuple (two agents or more; made on first use)."""
+        self._all_false: dict[str, bool] | None = None
+        """Terminations and truncations of a tick nobody left in (copied; made on first use)."""
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -408,7 +409,10 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             if n == 1:
                 self._move_bytes[0] = actions[agents[0]]
             else:
-                self._move_bytes[:n] = self._pick(actions)
+                pick = self._pick
+                if pick is None:
+                    pick = self._pick = operator.itemgetter(*agents)
+                self._move_bytes[:n] = pick(actions)
         except (KeyError, TypeError, ValueError):  # a missing agent, a float, a negative number ...
             self._move_bytes[:n] = [_checked_action(actions, agent, self._n_actions) for agent in agents]
         if self.sim._step_args is not self._step_args:
@@ -422,17 +426,22 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         cell_masks = self._cell_masks
         if n == 1 and not result:  # a lone robot that stays on the floor: the five dicts as literals
             agent = agents[0]
-            row = self._row0.tolist()
-            mask = cell_masks[row[core.OBS_CELL]]
+            ints0 = self._obs_ints
             if self.infos:
-                _, _, dest, deliveries, collisions, steps, outcome, leg, r, c, _, _ = row
+                row = self._row0.tolist()
+                state, _, dest, deliveries, collisions, steps, outcome, leg, r, c, _, cell = row
+                mask = cell_masks[cell]
                 info = {"deliveries": deliveries, "collisions": collisions, "steps": steps,
                         "outcome": OUTCOME_NAMES[outcome], "destination": dest, "leg": leg, "cell": [r, c]}
                 if self._flat:
                     info["action_mask"] = mask
             else:
+                mask = cell_masks[ints0.item(0, _CELL)]
                 info = {"action_mask": mask} if self._flat else {}
-            observation = block[0] if self._flat else {"state": row[0], "local_view": block[0], "action_mask": mask}
+            if self._flat:
+                observation = block[0]
+            else:
+                observation = {"state": ints0.item(0, 0), "local_view": block[0], "action_mask": mask}
             return ({agent: observation}, {agent: self._obs_rewards.item(0)}, {agent: False}, {agent: False},
                     {agent: info})
         ints, rewards, gone = self._cuts[n]
@@ -451,12 +460,15 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 truncations = {agent: not out for agent, out in zip(agents, left, strict=False)}
                 self._bind_agents([])
             else:
-                truncations = self._all_false.copy()
+                truncations = dict.fromkeys(agents, False)
                 self._bind_agents([agent for agent, out in zip(agents, left, strict=False) if not out])
         else:  # the common tick: everyone stays (`agents` and the kernel's `_which` stay as they are)
             out_of_time = False
-            terminations = self._all_false.copy()
-            truncations = self._all_false.copy()
+            all_false = self._all_false
+            if all_false is None:
+                all_false = self._all_false = dict.fromkeys(agents, False)
+            terminations = all_false.copy()
+            truncations = all_false.copy()
         observations: dict[str, Observation]
         infos: dict[str, dict[str, Any]]
         if self._flat:
