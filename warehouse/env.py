@@ -381,18 +381,20 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         agents = possible.copy() if n == len(possible) else [possible[i] for i in self._which[:n].tolist()]
         self._bind_agents(agents)
         cell_masks = self._cell_masks
-        if self.infos or not self._flat:
+        if not self._flat:
+            rows = self._cuts[n][0].tolist()
+            if self.infos:
+                return _observations_and_infos(agents, rows, block, cell_masks, False)
+            return _observations(agents, rows, block, cell_masks), {agent: {} for agent in agents}
+        if self.infos:
             rows = self._cuts[n][0].tolist()
             infos = self._infos(agents, rows, False)
-        if self._flat:
-            if self.infos:
-                for agent, row in zip(agents, rows, strict=False):
-                    infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
-            else:
-                infos = {agent: {"action_mask": cell_masks[cell]}
-                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
-            return dict(zip(agents, block, strict=False)), infos
-        return _observations(agents, rows, block, cell_masks), infos
+            for agent, row in zip(agents, rows, strict=False):
+                infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
+        else:
+            infos = {agent: {"action_mask": cell_masks[cell]}
+                     for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
+        return dict(zip(agents, block, strict=False)), infos
 
     def step(self, actions: dict[str, Any]) -> Report:
         agents = self.agents
@@ -481,10 +483,11 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 infos = {agent: {"action_mask": cell_masks[cell]}
                          for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
             observations = dict(zip(agents, block, strict=False))
+        elif self.infos:
+            observations, infos = _observations_and_infos(agents, ints.tolist(), block, cell_masks, out_of_time)
         else:
-            rows = ints.tolist()
-            infos = self._infos(agents, rows, out_of_time)
-            observations = _observations(agents, rows, block, cell_masks)
+            infos = {agent: {} for agent in agents}
+            observations = _observations(agents, ints.tolist(), block, cell_masks)
         return observations, dict(zip(agents, rewards.tolist(), strict=False)), terminations, truncations, infos
 
     # ----------------------------------------------------------------- observations
@@ -531,6 +534,23 @@ def _observations(
         agent: {"state": row[0], "local_view": view, "action_mask": cell_masks[row[cell]]}
         for agent, row, view in zip(agents, rows, views, strict=False)
     }
+
+
+def _observations_and_infos(
+    agents: list[str], rows: list[list[int]], views: NDArray[np.int8], cell_masks: list[NDArray[np.int8]],
+    out_of_time: bool,
+) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
+    """`_observations` and `WarehouseEnv._infos` (infos on) in one pass over the rows."""
+    names = OUTCOME_NAMES
+    observations: dict[str, Observation] = {}
+    infos: dict[str, dict[str, Any]] = {}
+    for agent, (state, _, dest, deliveries, collisions, steps, outcome, leg, r, c, active, cell), view in zip(
+            agents, rows, views, strict=False):
+        observations[agent] = {"state": state, "local_view": view, "action_mask": cell_masks[cell]}
+        infos[agent] = {"deliveries": deliveries, "collisions": collisions, "steps": steps,
+                        "outcome": TRUNCATED_OUTCOME if out_of_time and active else names[outcome],
+                        "destination": dest, "leg": leg, "cell": [r, c]}
+    return observations, infos
 
 
 def _frozen(mask: NDArray[Any]) -> NDArray[np.int8]:
