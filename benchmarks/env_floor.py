@@ -1,24 +1,28 @@
-"""What one `WarehouseEnv.step` costs, piece by piece, against the cost of PettingZoo's dicts alone.
+"""Where one tick of `WarehouseEnv` goes, microsecond by microsecond, in a random-action run.
 
-    .venv/bin/python benchmarks/env_floor.py [--robots 3] [--live 2] [--number 200000]
+    .venv/bin/python benchmarks/env_floor.py [--setup 21x21-3] [--form flat|dict] [--infos] [--steps 20000]
 
-For `--live` robots on the floor of the default 21x21 warehouse (stage 4,
-`--robots` robots, two humans), `timeit` (best of 15 short repeats) of:
+Runs `env_throughput.py`'s random-action loop (the same setup, draws and
+seed; the caller builds the action dict from ``env.agents`` each tick and
+resets when ``env.agents`` is empty) and clocks, per tick, with
+``time.perf_counter_ns`` (the timer's own cost, measured, taken off):
 
-* the env's own pieces: the compiled step-and-observe call
-  (`warehouse.core.step_observe`), the two fresh view and mask blocks, the
-  rows handed out as per-agent arrays, and the Python that builds the five
-  dicts (observations with their state and two arrays, rewards,
-  terminations, truncations, infos);
-* the floor any dict-per-agent `ParallelEnv` pays whatever its core: the
-  five dicts with constant values already at hand (``dict(zip(...))``,
-  ``dict.fromkeys``, one small dict per agent for the observation and one for
-  the info), and the action dict a caller builds;
-* `WarehouseEnv.step` and `WarehouseEnv.reset` in a random-action run as
-  `env_throughput.py`'s (default 21x21 layout, `--robots` robots, resets
-  every few dozen ticks), per tick and per reset.
+* the caller's action dict (and reading ``env.agents``);
+* ``env.step``, and inside it the compiled step call (`warehouse.core.step_observe`
+  or `step_observe_flat`, through a wrapper; unboxing its ~45 arrays included);
+  the rest of the step is Python: the actions into the kernel's byte buffer, the
+  tick's fresh block, the five PettingZoo dicts and the ``agents`` bookkeeping;
+* ``env.reset``, and inside it `WarehouseSim.reset_with` (the human streams,
+  the generator's draws, the compiled reset-and-observe call) and that call
+  alone;
+* then, with `timeit` (best of 15), the dict-building floor any dict-per-agent
+  `ParallelEnv` pays for one and for two live agents: the five dicts with
+  values at hand (``dict(zip(...))``, literals for one agent).
 
-Figures are printed, never asserted; see benchmarks/README.md.
+The per-tick figures are the run's means (1.6 of 3 robots on the floor per
+tick at 21x21-3); the clocks add a little to the run they measure, so the
+whole loop is also printed unclocked. Figures are printed, never asserted;
+see benchmarks/README.md.
 """
 
 from __future__ import annotations
@@ -34,99 +38,144 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from warehouse.env import WarehouseEnv, _observations  # noqa: E402
-from warehouse.sim import WarehouseConfig  # noqa: E402
+import env_throughput  # noqa: E402
+
+from warehouse.env import parallel_env  # noqa: E402
 
 
-def best(fn: Callable[[], Any], number: int) -> float:
+def best(fn: Callable[[], Any], number: int = 20_000) -> float:
     """Nanoseconds per call, best of 15 short repeats (on a shared machine the best is the least disturbed)."""
     return min(timeit.repeat(fn, number=number, repeat=15)) / number * 1e9
 
 
+class Clocked:
+    """A callable that adds the time spent in `fn` to `total` (ns)."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        self.total = 0
+        self.calls = 0
+
+    def __call__(self, *args: Any) -> Any:
+        t0 = time.perf_counter_ns()
+        out = self.fn(*args)
+        self.total += time.perf_counter_ns() - t0
+        self.calls += 1
+        return out
+
+
+def timer_cost() -> float:
+    """ns of one ``perf_counter_ns()`` pair as the clocks take it."""
+    clock = time.perf_counter_ns
+    return min(timeit.repeat(lambda: clock() - clock(), number=100_000, repeat=7)) / 100_000 * 1e9
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--robots", type=int, default=3)
-    ap.add_argument("--live", type=int, default=2, help="robots on the floor (random-action runs average 1.6 of 3)")
-    ap.add_argument("--number", type=int, default=20_000, help="calls per repeat")
+    ap.add_argument("--setup", default="21x21-3", choices=[s.name for s in env_throughput.SETUPS])
+    ap.add_argument("--form", default="flat", choices=("flat", "dict"))
+    ap.add_argument("--infos", action="store_true", help="infos on (default: off)")
+    ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    env = WarehouseEnv(WarehouseConfig(stage=4, robots=args.robots, humans=2))
-    env.reset(seed=0)
-    live, n = env.agents[: args.live], args.live
-    sim = env.sim
+    config = {s.name: s for s in env_throughput.SETUPS}[args.setup].build()
+    actions = env_throughput.random_actions(config.n_robots, args.steps, args.seed)
+    kwargs = {"observation": args.form, "infos": args.infos}
 
-    rng = np.random.default_rng(0)
-    views = np.empty(env._view_shapes[n], np.int8)
-    masks = np.empty(env._mask_shapes[n], np.int8)
-    env._move_bytes[:n] = bytes(n)
-    step_args = (*sim._step_args, *env._step_tail, masks, views)
+    # The whole loop, unclocked, as env_throughput.py runs it (best of 3, CPU time).
+    whole = []
+    for _ in range(3):
+        t0 = time.process_time()
+        agent_steps, _, _ = env_throughput.run_env(config, actions, args.seed, kwargs)
+        whole.append((time.process_time() - t0) * 1e9 / args.steps)
 
-    def kernel() -> None:
-        """One tick and `n` observation rows (the robots soon leave the floor; the rows stay)."""
-        env._count[0] = n
-        sim.state.t[0] = 0
-        env._step_observe(*step_args)
-
-    rows = env._cuts[n][0].tolist()
-    rewards = env._cuts[n][1].tolist()
-    gone = env._cuts[n][2].tolist()
-    view_rows, mask_rows = list(views), list(masks)
-    states = [r[0] for r in rows]
-    actions = {a: int(rng.integers(4)) for a in live}
+    env = parallel_env(config=config, **kwargs)
+    kernel = Clocked(env._step_kernel)
+    env._step_kernel = kernel
+    reset_kernel = Clocked(env._reset_observe)
+    env._reset_observe = reset_kernel
+    sim_reset = Clocked(env.sim.reset_with)
+    env.sim.reset_with = sim_reset  # type: ignore[method-assign]
     index = env.agent_index
-    moves = [0] * args.robots
-
-    pieces: list[tuple[str, Callable[[], Any]]] = [
-        ("compiled step + observe (one call)", kernel),
-        ("two fresh blocks (np.empty)", lambda: (np.empty(env._view_shapes[n], np.int8),
-                                                 np.empty(env._mask_shapes[n], np.int8))),
-        ("per-agent arrays (2 row views each)", lambda: (list(views), list(masks))),
-        ("rows to Python (3 tolist)", lambda: (env._cuts[n][0].tolist(), env._cuts[n][1].tolist(),
-                                               env._cuts[n][2].tolist())),
-        ("actions into the kernel's buffer", lambda: env._move_bytes.__setitem__(
-            slice(0, n), [actions[a] for a in live])),
-        ("observation dicts (env's code)", lambda: _observations(
-            live, rows, views, masks)),
-        ("info dicts (env's code)", lambda: env._infos(live, rows, False)),
-    ]
-    floor: list[tuple[str, Callable[[], Any]]] = [
-        ("five dicts, constant values, empty infos", lambda: (
-            {a: {"state": s, "local_view": v, "action_mask": m}
-             for a, s, v, m in zip(live, states, view_rows, mask_rows, strict=True)},
-            dict(zip(live, rewards, strict=True)), dict(zip(live, gone, strict=True)),
-            dict.fromkeys(live, False), {a: {} for a in live})),
-        ("the caller's action dict", lambda: {a: moves[index[a]] for a in live}),
-    ]
-
-    print(f"{n} of {args.robots} robots on the floor, default 21x21 layout, stage 4; ns per call, best of 15")
-    for label, fn in pieces:
-        print(f"  {label:<44} {best(fn, args.number):8.0f}")
-    print("floor of any dict-per-agent ParallelEnv:")
-    for label, fn in floor:
-        print(f"  {label:<44} {best(fn, args.number):8.0f}")
-    run = WarehouseEnv(WarehouseConfig(stage=4, robots=args.robots, humans=2))
-    draws = np.random.default_rng([2, 0]).integers(0, 4, size=(20_000, args.robots)).tolist()
     clock = time.perf_counter_ns
-    stepping = resetting = resets = agent_steps = 0
-    run.reset(seed=0)
-    for moves in draws:
-        acts = {a: moves[index[a]] for a in run.agents}
-        agent_steps += len(acts)
+    caller = stepping = resetting = resets = 0
+    env.reset(seed=args.seed)
+    sim_reset.total = reset_kernel.total = 0
+    for moves in actions:
         t0 = clock()
-        run.step(acts)
-        stepping += clock() - t0
-        if not run.agents:
+        acts = {a: moves[index[a]] for a in env.agents}
+        t1 = clock()
+        env.step(acts)
+        t2 = clock()
+        caller += t1 - t0
+        stepping += t2 - t1
+        if not env.agents:
             t0 = clock()
-            run.reset()
+            env.reset()
             resetting += clock() - t0
             resets += 1
-    ticks = len(draws)
-    print(f"random-action run, {ticks:,} ticks, {agent_steps / ticks:.2f} robots on the floor per tick:")
-    print(f"  {'WarehouseEnv.step, per tick':<44} {stepping / ticks:8.0f}")
-    print(f"  {'WarehouseEnv.reset, per reset':<44} {resetting / max(resets, 1):8.0f}  "
-          f"({resets:,} resets, {resetting / ticks:.0f} per tick)")
-    print(f"  {'  of which WarehouseSim.reset':<44} {best(run.sim.reset, max(args.number // 20, 1)):8.0f}")
+    ticks = len(actions)
+    pair = timer_cost()
 
+    def per_tick(total: float, clocked: int) -> float:
+        return (total - clocked * pair) / ticks / 1000
+
+    # What the kernel's wrapper costs outside its own clocks: a wrapped no-op with the same arguments.
+    nop = Clocked(lambda *_: 0)
+    call = (*env._step_call, env._next_block())
+    wrapped = best(lambda: nop(*call))
+    extra = wrapped - nop.total / nop.calls
+    kernel_us = per_tick(kernel.total, kernel.calls)
+    step_us = per_tick(stepping, ticks) - kernel_us - kernel.calls * extra / ticks / 1000
+    sim_us = per_tick(sim_reset.total, sim_reset.calls)
+    reset_us = per_tick(resetting, resets)
+    rk_us = per_tick(reset_kernel.total, reset_kernel.calls)
+    caller_us = per_tick(caller, ticks)
+    print(f"{args.setup}, ParallelEnv(observation={args.form!r}, infos={args.infos}); {ticks:,} random-action ticks, "
+          f"{agent_steps / ticks:.2f} robots on the floor per tick, {resets:,} resets; µs per tick")
+    rows = [
+        ("the caller's action dict (and env.agents)", caller_us),
+        ("step: the compiled call (unboxing included)", kernel_us),
+        ("step: the Python around it (actions in, block, five dicts, agents)", step_us),
+        ("reset: WarehouseSim.reset_with but its compiled call", sim_us - rk_us),
+        ("reset: the compiled reset-and-observe call", rk_us),
+        ("reset: the env's Python (agents, dicts)", reset_us - sim_us),
+    ]
+    for label, us in rows:
+        print(f"  {label:<68} {us:6.2f}")
+    print(f"  {'sum':<68} {sum(us for _, us in rows):6.2f}")
+    print(f"  {'the whole loop unclocked (CPU time, best of 3)':<68} {min(whole) / 1000:6.2f}"
+          f"  -> {agent_steps / ticks / min(whole) * 1e9:,.0f} agent-steps/s")
+    print(f"  per reset: {reset_us * ticks / max(resets, 1):.1f} µs (sim {sim_us * ticks / max(resets, 1):.1f}, "
+          f"compiled call {rk_us * ticks / max(resets, 1):.1f})")
+
+    print("floor of any dict-per-agent ParallelEnv, ns (best of 15):")
+    for n in (1, 2, 3):
+        print(f"  {n} agent(s), the five dicts, values at hand: "
+              f"dict(zip(...)) {best(five_dicts(n, literal=False)):5.0f}, literal displays {best(five_dicts(n)):5.0f}")
+
+
+def five_dicts(n: int, literal: bool = True) -> Callable[[], Any]:
+    """Building PettingZoo's five dicts for `n` agents from values at hand (rows of a block for the
+    observations, empty infos), by literal displays or by ``dict(zip(...))``."""
+    live = [f"robot_{i}" for i in range(n)]
+    rows = list(np.zeros((n, 122), np.float32))
+    rewards = [0.0] * n
+    false = [False] * n
+    if not literal:
+        return lambda: (dict(zip(live, rows, strict=False)), dict(zip(live, rewards, strict=False)),
+                        dict(zip(live, false, strict=False)), dict.fromkeys(live, False), {a: {} for a in live})
+    a, r = live, rows
+    if n == 1:
+        return lambda: ({a[0]: r[0]}, {a[0]: 0.0}, {a[0]: False}, {a[0]: False}, {a[0]: {}})
+    if n == 2:
+        return lambda: ({a[0]: r[0], a[1]: r[1]}, {a[0]: 0.0, a[1]: 0.0}, {a[0]: False, a[1]: False},
+                        {a[0]: False, a[1]: False}, {a[0]: {}, a[1]: {}})
+    return lambda: ({a[0]: r[0], a[1]: r[1], a[2]: r[2]}, {a[0]: 0.0, a[1]: 0.0, a[2]: 0.0},
+                    {a[0]: False, a[1]: False, a[2]: False}, {a[0]: False, a[1]: False, a[2]: False},
+                    {a[0]: {}, a[1]: {}, a[2]: {}})
 
 if __name__ == "__main__":
     main()

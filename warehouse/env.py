@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import functools
 import operator
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
 import gymnasium
@@ -270,7 +270,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         # The first m rows of the per-tick buffers, for every m (slicing anew each tick costs more).
         self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m]) for m in range(n + 1)]
         self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
-        self._row0 = self._obs_ints[0]
+        self._literal = {on: [_no_agents, *(_literal_tick(m, self._flat, on) for m in range(1, min(n, _LITERAL_TICKS) + 1))]
+                         for on in (False, True)}
+        """`_literal_tick` by `infos` and number of agents (generated functions do not pickle)."""
         self._scratch_masks = np.zeros((n, self._n_actions), np.int8)
         """The Dict form's masks, written by the kernel; robots get `_cell_masks`."""
         self._blocks: Iterator[NDArray[Any]] = iter(())
@@ -322,7 +324,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_moves", "_cuts", "_cut_cells",
-                     "_observe_tail", "_step_tail", "_row0", "_scratch_masks", "_blocks",
+                     "_observe_tail", "_step_tail", "_scratch_masks", "_blocks", "_literal",
                      "_pick"):
             state.pop(name, None)
         return state
@@ -426,27 +428,9 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             block = self._next_block()
         result = self._step_kernel(*self._step_call, block)
         cell_masks = self._cell_masks
-        if n == 1 and not result:  # a lone robot that stays on the floor: the five dicts as literals
-            agent = agents[0]
-            ints0 = self._obs_ints
-            if self.infos:
-                row = self._row0.tolist()
-                state, _, dest, deliveries, collisions, steps, outcome, leg, r, c, _, cell = row
-                mask = cell_masks[cell]
-                info = {"deliveries": deliveries, "collisions": collisions, "steps": steps,
-                        "outcome": OUTCOME_NAMES[outcome], "destination": dest, "leg": leg, "cell": [r, c]}
-                if self._flat:
-                    info["action_mask"] = mask
-            else:
-                mask = cell_masks[ints0.item(0, _CELL)]
-                info = {"action_mask": mask} if self._flat else {}
-            if self._flat:
-                observation = block[0]
-            else:
-                observation = {"state": ints0.item(0, 0), "local_view": block[0], "action_mask": mask}
-            return ({agent: observation}, {agent: self._obs_rewards.item(0)}, {agent: False}, {agent: False},
-                    {agent: info})
         ints, rewards, gone = self._cuts[n]
+        if not result and n <= _LITERAL_TICKS:  # nobody left: the five dicts as literal displays
+            return self._literal[self.infos][n](agents, block, rewards.tolist(), ints.tolist(), cell_masks)
         # zip without strict: the lengths agree by construction, `agents` comes first (the block's rows
         # past n are not taken) and strict's end check costs more than the dicts themselves here.
         if result:  # someone left, the time is up, or an error
@@ -534,6 +518,59 @@ def _observations(
         agent: {"state": row[0], "local_view": view, "action_mask": cell_masks[row[cell]]}
         for agent, row, view in zip(agents, rows, views, strict=False)
     }
+
+
+_LITERAL_TICKS = 16
+"""Ticks with up to this many agents on the floor and nobody leaving build their dicts by `_literal_tick`."""
+
+
+def _no_agents(*_: Any) -> Report:  # pragma: no cover - a step refuses an empty `agents` first
+    raise AssertionError("a tick without agents")
+
+
+@functools.cache
+def _literal_tick(n: int, flat: bool, infos: bool) -> Callable[..., Report]:
+    """What `WarehouseEnv.step` returns on a tick of `n` agents nobody leaves, as a function of the agents,
+    the tick's block, the rewards, the `observe_robots` rows and the cells' masks.
+
+    The same dicts as the general path, built as literal displays ``{a0: …, a1: …}`` by a function
+    written for `n` (``dict(zip(...))`` and comprehensions cost 3–4× as much for a few agents).
+    """
+    def row(k: int, col: int) -> str:
+        return f"w{k}[{col}]"
+
+    def obs(k: int) -> str:
+        if flat:
+            return f"b[{k}]"
+        return (f"{{'state': {row(k, core.OBS_STATE)}, 'local_view': b[{k}], "
+                f"'action_mask': m[{row(k, core.OBS_CELL)}]}}")
+
+    def info(k: int) -> str:
+        fields = []
+        if infos:
+            fields = [f"'deliveries': {row(k, core.OBS_DELIVERIES)}", f"'collisions': {row(k, core.OBS_COLLISIONS)}",
+                      f"'steps': {row(k, core.OBS_STEPS)}", f"'outcome': names[{row(k, core.OBS_OUTCOME)}]",
+                      f"'destination': {row(k, core.OBS_DEST)}", f"'leg': {row(k, core.OBS_LEG)}",
+                      f"'cell': [{row(k, core.OBS_ROW)}, {row(k, core.OBS_COL)}]"]
+        if flat:
+            fields.append(f"'action_mask': m[{row(k, core.OBS_CELL)}]")
+        return "{" + ", ".join(fields) + "}"
+
+    ks = range(n)
+    agents = ", ".join(f"a{k}" for k in ks)
+    rows = ", ".join(f"w{k}" for k in ks)
+    rewards = ", ".join(f"r{k}" for k in ks)
+
+    def display(value: Callable[[int], str]) -> str:
+        return "{" + ", ".join(f"a{k}: {value(k)}" for k in ks) + "}"
+
+    source = (f"def tick(a, b, r, w, m):\n"
+              f"    {agents}, = a\n    {rows}, = w\n    {rewards}, = r\n"
+              f"    return ({display(obs)}, {display(lambda k: f'r{k}')}, {display(lambda k: 'False')}, "
+              f"{display(lambda k: 'False')}, {display(info)})\n")
+    namespace: dict[str, Any] = {"names": OUTCOME_NAMES}
+    exec(source, namespace)  # noqa: S102 - our own source, from ints and fixed names
+    return namespace["tick"]  # type: ignore[no-any-return]
 
 
 def _observations_and_infos(
