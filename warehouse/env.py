@@ -2,7 +2,8 @@
 
 Movement, collisions and rewards all happen in `warehouse.sim`; this module
 only turns the simulation's state into observations, infos and spaces (the
-step and the observations of all robots from one compiled call, `warehouse.core.step_observe`).
+step and the observations of all robots from one compiled call, `warehouse.core.step_observe`;
+a reset likewise, `warehouse.core.reset_observe`).
 """
 
 from __future__ import annotations
@@ -178,15 +179,18 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
       building them on every step, for learners that never read them.
 
     Every step hands out fresh arrays for what changes: the local views of one
-    tick are views into one new (robots, 4, 2r+1, 2r+1) block, and the flat
-    vectors rows of one new (robots, F) block. An action mask depends on the
+    tick are rows of a (robots, 4, 2r+1, 2r+1) block, and the flat vectors
+    rows of a (robots, F) block, that no other tick writes (a tick's block is
+    one slice of a ~128 KiB block shared by consecutive ticks, so an
+    observation kept keeps that much memory alive). An action mask depends on the
     robot's cell only, so it is that cell's own **read-only** int8 array, the
     same object every time a robot stands there (it never changes, so it can
     be kept; writing to it raises ``ValueError``; `action_mask` gives a
     writable copy). A step is one compiled call (`warehouse.core.step_observe`:
     the tick, then every live robot's observation, reward and leaving flag;
-    `warehouse.core.step_observe_flat` also writes the flat vectors); a reset
-    observes with `warehouse.core.observe_robots`.
+    `warehouse.core.step_observe_flat` writes the flat vectors instead of the
+    views); a reset is one too (`warehouse.core.reset_observe`,
+    `reset_observe_flat`: the simulation's reset, then the same).
 
     ## Version History
     - v0: initial version. Within v0, infos of robots stopped by the time limit report
