@@ -425,8 +425,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             self._move_bytes[:n] = [_checked_action(actions, agent, self._n_actions) for agent in agents]
         if self.sim._step_args is not self._step_args:
             self._bind_step()
-        # The kernel steps, observes and (flat) fills the first n rows of a fresh block; it writes the
-        # masks (and, flat, the views) into scratch blocks; robots get their cell's read-only mask.
+        # The kernel steps, observes and fills the first n rows of a fresh block (views, or flat vectors);
+        # the Dict form's masks go to a scratch block: robots get their cell's read-only mask.
         block = next(self._blocks, None)
         if block is None:
             block = self._next_block()
