@@ -1,6 +1,6 @@
 """Where one tick of `WarehouseEnv` goes, microsecond by microsecond, in a random-action run.
 
-    .venv/bin/python benchmarks/env_floor.py [--setup 21x21-3] [--form flat|dict] [--infos] [--steps 20000]
+    .venv/bin/python benchmarks/env_floor.py [--setup 21x21-3] [--form flat|dict] [--infos] [--steps 20000] [--reps 3]
 
 Runs `env_throughput.py`'s random-action loop (the same setup, draws and
 seed; the caller builds the action dict from ``env.agents`` each tick and
@@ -19,7 +19,7 @@ resets when ``env.agents`` is empty) and clocks, per tick, with
   `ParallelEnv` pays for one and for two live agents: the five dicts with
   values at hand (``dict(zip(...))``, literals for one agent).
 
-The per-tick figures are the run's means (1.6 of 3 robots on the floor per
+The per-tick figures are the means over a run (each piece the smallest of `--reps` runs) (1.6 of 3 robots on the floor per
 tick at 21x21-3); the clocks add a little to the run they measure, so the
 whole loop is also printed unclocked. Figures are printed, never asserted;
 see benchmarks/README.md.
@@ -72,25 +72,8 @@ def timer_cost() -> float:
     return min(timeit.repeat(lambda: clock() - clock(), number=100_000, repeat=7)) / 100_000 * 1e9
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--setup", default="21x21-3", choices=[s.name for s in env_throughput.SETUPS])
-    ap.add_argument("--form", default="flat", choices=("flat", "dict"))
-    ap.add_argument("--infos", action="store_true", help="infos on (default: off)")
-    ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
-    config = {s.name: s for s in env_throughput.SETUPS}[args.setup].build()
-    actions = env_throughput.random_actions(config.n_robots, args.steps, args.seed)
-    kwargs = {"observation": args.form, "infos": args.infos}
-
-    # The whole loop, unclocked, as env_throughput.py runs it (best of 3, CPU time).
-    whole = []
-    for _ in range(3):
-        t0 = time.process_time()
-        agent_steps, _, _ = env_throughput.run_env(config, actions, args.seed, kwargs)
-        whole.append((time.process_time() - t0) * 1e9 / args.steps)
-
+def clocked_run(config: Any, actions: list[list[int]], seed: int, kwargs: dict[str, Any]) -> dict[str, float]:
+    """One random-action run with clocks on every piece: µs per tick of each, and the reset count."""
     env = parallel_env(config=config, **kwargs)
     kernel = Clocked(env._step_kernel)
     env._step_kernel = kernel
@@ -101,8 +84,9 @@ def main(argv: list[str] | None = None) -> None:
     index = env.agent_index
     clock = time.perf_counter_ns
     caller = stepping = resetting = resets = 0
-    env.reset(seed=args.seed)
+    env.reset(seed=seed)
     sim_reset.total = reset_kernel.total = 0
+    sim_reset.calls = reset_kernel.calls = 0
     for moves in actions:
         t0 = clock()
         acts = {a: moves[index[a]] for a in env.agents}
@@ -125,14 +109,45 @@ def main(argv: list[str] | None = None) -> None:
     # What the kernel's wrapper costs outside its own clocks: a wrapped no-op with the same arguments.
     nop = Clocked(lambda *_: 0)
     call = (*env._step_call, env._next_block())
-    wrapped = best(lambda: nop(*call))
-    extra = wrapped - nop.total / nop.calls
+    extra = best(lambda: nop(*call)) - nop.total / nop.calls
     kernel_us = per_tick(kernel.total, kernel.calls)
-    step_us = per_tick(stepping, ticks) - kernel_us - kernel.calls * extra / ticks / 1000
-    sim_us = per_tick(sim_reset.total, sim_reset.calls)
-    reset_us = per_tick(resetting, resets)
-    rk_us = per_tick(reset_kernel.total, reset_kernel.calls)
-    caller_us = per_tick(caller, ticks)
+    return {
+        "caller": per_tick(caller, ticks),
+        "kernel": kernel_us,
+        "step": per_tick(stepping, ticks) - kernel_us - kernel.calls * extra / ticks / 1000,
+        "sim": per_tick(sim_reset.total, sim_reset.calls),
+        "reset_kernel": per_tick(reset_kernel.total, reset_kernel.calls),
+        "reset": per_tick(resetting, resets),
+        "resets": resets,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--setup", default="21x21-3", choices=[s.name for s in env_throughput.SETUPS])
+    ap.add_argument("--form", default="flat", choices=("flat", "dict"))
+    ap.add_argument("--infos", action="store_true", help="infos on (default: off)")
+    ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reps", type=int, default=3, help="clocked runs; each piece's smallest figure is kept")
+    args = ap.parse_args(argv)
+    config = {s.name: s for s in env_throughput.SETUPS}[args.setup].build()
+    actions = env_throughput.random_actions(config.n_robots, args.steps, args.seed)
+    kwargs = {"observation": args.form, "infos": args.infos}
+
+    # The whole loop, unclocked, as env_throughput.py runs it (best of 3, CPU time).
+    whole = []
+    for _ in range(3):
+        t0 = time.process_time()
+        agent_steps, _, _ = env_throughput.run_env(config, actions, args.seed, kwargs)
+        whole.append((time.process_time() - t0) * 1e9 / args.steps)
+
+    runs = [clocked_run(config, actions, args.seed, kwargs) for _ in range(args.reps)]
+    ticks, resets = len(actions), runs[0]["resets"]
+    # Each piece's least disturbed run (they are the same episodes every time).
+    piece = {key: min(run[key] for run in runs) for key in runs[0]}
+    caller_us, kernel_us, step_us = piece["caller"], piece["kernel"], piece["step"]
+    sim_us, rk_us, reset_us = piece["sim"], piece["reset_kernel"], piece["reset"]
     print(f"{args.setup}, ParallelEnv(observation={args.form!r}, infos={args.infos}); {ticks:,} random-action ticks, "
           f"{agent_steps / ticks:.2f} robots on the floor per tick, {resets:,} resets; µs per tick")
     rows = [
