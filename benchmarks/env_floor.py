@@ -16,12 +16,13 @@ resets when ``env.agents`` is empty) and clocks, per tick, with
   the generator's draws, the compiled reset-and-observe call) and that call
   alone;
 * then, with `timeit` (best of 15), the dict-building floor any dict-per-agent
-  `ParallelEnv` pays for one and for two live agents: the five dicts with
-  values at hand (``dict(zip(...))``, literals for one agent).
+  `ParallelEnv` pays for one, two and three live agents: the five dicts with
+  values at hand, by ``dict(zip(...))`` and by literal displays.
 
-The per-tick figures are the means over a run (each piece the smallest of `--reps` runs) (1.6 of 3 robots on the floor per
-tick at 21x21-3); the clocks add a little to the run they measure, so the
-whole loop is also printed unclocked. Figures are printed, never asserted;
+The per-tick figures are means over a run, each piece the smallest of
+`--reps` runs (1.6 of 3 robots on the floor per tick at 21x21-3); the clocks
+add a little to the run they measure, so the whole loop is also printed
+unclocked. Figures are printed, never asserted;
 see benchmarks/README.md.
 """
 
