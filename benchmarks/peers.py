@@ -33,7 +33,8 @@ one step of one agent still in play:
 checkout of this project, e.g. ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``; it
 imports DIR's own `warehouse`) in the same invocation, one run of each in
 turn (`--reps` times; the median run is kept), and prints our ParallelEnv
-against it: a change's gain measured under the same machine load.
+against it (Dict and flat, the median of the rounds' ratios, each round's in brackets): a
+change's gain measured under the same machine load.
 
 Ratios are ours / peer: our ParallelEnv against POGEMA at the same grid size
 and agent count, and against RWARE (a different task and grid: only a rough
@@ -221,6 +222,18 @@ def pogema_ratios(ours_runs: list[dict[str, Any]], pogema_runs: list[list[dict[s
     return ratios
 
 
+def baseline_ratios(ours_runs: list[dict[str, Any]], base_runs: list[dict[str, Any]], name: str,
+                    kind: str) -> list[float]:
+    """Per round, our `kind` row `name` over the baseline's (that round's; none if either lacks it)."""
+    ratios = []
+    for ours, base in zip(ours_runs, base_runs, strict=False):
+        mine = next(r for r in ours["rows"] if r["name"] == name)
+        old = next((r for r in base["rows"] if r["name"] == name), None)
+        if old is not None and kind in mine and kind in old:
+            ratios.append(mine[kind]["agent_steps_per_s"] / old[kind]["agent_steps_per_s"])
+    return ratios
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000)
@@ -244,7 +257,8 @@ def main(argv: list[str] | None = None) -> None:
             peer_round += run_peer("pogema", POGEMA_SCRIPT, args.steps, 1, args.seed, only=name)
             ours_round.append(run_ours(args.steps, 1, args.seed, flat=not args.no_flat, only=name))
             if args.baseline:
-                base_round.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve(), only=name))
+                base_round.append(run_ours(args.steps, 1, args.seed, args.baseline.resolve(), flat=not args.no_flat,
+                                           only=name))
         pogema_runs.append(peer_round)
         ours_runs.append(join_rows(ours_round))
         if base_round:
@@ -263,7 +277,6 @@ def main(argv: list[str] | None = None) -> None:
     _print_rows("ours", ours["rows"])
     if ours["env_skipped"]:
         print(f"our ParallelEnv skipped: {ours['env_skipped']}")
-    base_rows = {row["name"]: row for row in base["rows"]} if base else {}
     _print_rows("baseline", base["rows"] if base else [])
 
     print("\nratios, ours / peer (agent-steps/s); against POGEMA: the median of the rounds' ratios, each "
@@ -288,10 +301,12 @@ def main(argv: list[str] | None = None) -> None:
                 ratio = mine / p["agent_steps_per_s"]
                 verdict = "meets" if ratio >= 10 else f"misses by {100 * (1 - ratio / 10):.0f}%"
                 print(f"  {what:<16} {row['name']:<10} vs {p['name']:<20}: {ratio:6.2f}x  (target >= 10x: {verdict})")
-        old = base_rows.get(row["name"])
-        if old and "env" in old and "env" in row:
-            print(f"  ParallelEnv      {row['name']:<10} vs baseline {args.baseline}: "
-                  f"{row['env']['agent_steps_per_s'] / old['env']['agent_steps_per_s']:6.2f}x")
+        for kind in ("env", "env_flat"):
+            ratios = baseline_ratios(ours_runs, base_runs, row["name"], kind)
+            if ratios:
+                each = ", ".join(f"{r:.2f}" for r in ratios)
+                print(f"  {KIND_LABELS[kind]:<16} {row['name']:<10} vs baseline {args.baseline}: "
+                      f"{statistics.median(ratios):6.2f}x [{each}]")
         if "adapter_overhead" in row:
             ov = row["adapter_overhead"]
             verdict = "meets" if ov < 0.15 else "misses"
