@@ -968,7 +968,7 @@ def reset_observe_flat(g: Grid, s: State, r: Rng, random_starts: bool, width: in
 
 
 FLAT_MASK, FLAT_CONTESTED, FLAT_POSITION, FLAT_OFFSET, FLAT_DESTINATION, FLAT_LEG, FLAT_TIME, FLAT_RADIUS = range(8)
-"""Entries of the `flat_observe` / `flat_arrays` ``at`` array: the first element of each field after
+"""Entries of the `flat_arrays` / `observe_flat_rows` ``at`` array: the first element of each field after
 the local view (`warehouse.observation.FlatLayout.start`), then the view radius."""
 
 
@@ -1042,7 +1042,7 @@ def local_view_flat(blocked: np.ndarray, robot_at: np.ndarray, human_occ: np.nda
 def observe_flat_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, n: int, ints: np.ndarray,
                       time: float, cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray,
                       out: np.ndarray) -> None:
-    """`observe_rows`' integer rows, and the flat rows `flat_rows` would make of its views and masks,
+    """`observe_rows`' integer rows, and the flat rows `flat_row` would make of its views and masks,
     written straight from the world (no view or mask block in between)."""
     nbrs, static_mask, dest_cells, blocked = g.nbrs, g.static_mask, g.dest_cells, g.blocked
     pos, leg, legs, occ, robot_at, human_occ = s.pos, s.leg, s.legs, s.occ, s.robot_at, s.human_occ
@@ -1073,27 +1073,12 @@ def observe_flat_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.n
         flat_rest(out, k, b, cell, dest, leg[i], time, cell_positions, dest_positions, at)
 
 
-@inlined
-def flat_rows(ints: np.ndarray, n: int, views: np.ndarray, masks: np.ndarray, time: float,
-              cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
-    """Rows 0 … n-1 of a flat observation block from `observe_robots`' rows ``ints`` and blocks."""
-    for k in range(n):
-        flat_row(out, k, views, masks, ints[k, OBS_BITS], ints[k, OBS_CELL], ints[k, OBS_DEST], ints[k, OBS_LEG],
-                 time, cell_positions, dest_positions, at)
-
-
-@hot
-def flat_observe(ints: np.ndarray, n: int, views: np.ndarray, masks: np.ndarray, time: float,
-                 cell_positions: np.ndarray, dest_positions: np.ndarray, at: np.ndarray, out: np.ndarray) -> None:
-    """`flat_rows` (the PettingZoo env's ``observation="flat"`` after a reset, entry point)."""
-    flat_rows(ints, n, views, masks, time, cell_positions, dest_positions, at, out)
-
-
 @hot
 def flat_arrays(views: np.ndarray, masks: np.ndarray, bits: np.ndarray, cells: np.ndarray, dests: np.ndarray,
                 legs: np.ndarray, times: np.ndarray, cell_positions: np.ndarray, dest_positions: np.ndarray,
                 at: np.ndarray, out: np.ndarray) -> None:
-    """`flat_observe` from one array per field (`warehouse.observation.flatten`, entry point)."""
+    """Flat observation rows (`flat_row`) from one array per field (`warehouse.observation.flatten`, entry
+    point)."""
     for k in range(out.shape[0]):
         flat_row(out, k, views, masks, bits[k], cells[k], dests[k], legs[k], times[k], cell_positions,
                  dest_positions, at)

@@ -48,7 +48,6 @@ TRUNCATED_OUTCOME = "truncated"
 """`infos[agent]["outcome"]` of a robot stopped by the time limit."""
 _BLOCK_BYTES = 1 << 17
 """About the size of the blocks the ticks' fresh observation blocks are cut from."""
-_CELL = core.OBS_CELL
 
 
 # pettingzoo ships no type information, so mypy sees ParallelEnv as Any.

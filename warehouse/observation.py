@@ -71,8 +71,8 @@ class FlatLayout:
     """First element of every field, by name."""
     at: NDArray[np.int64]
     """The first elements of the fields after the local view, in `warehouse.core`'s ``FLAT_*`` order,
-    then the view radius (what the compiled fills, `core.flat_observe` / `core.flat_arrays` /
-    `core.observe_flat_rows`, read)."""
+    then the view radius (what the compiled fills, `core.flat_arrays` and `core.observe_flat_rows`,
+    read)."""
 
     @property
     def size(self) -> int:
