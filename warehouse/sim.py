@@ -243,6 +243,8 @@ class WarehouseSim:
         self.human_rng = core.new_rng(self._human_raw)
         self._reset: Any = None
         self._reset_rng = core.new_rng()  # its position and 32-bit half, reused by every reset
+        self._reset_guess = min(self.n_robots + 16, core.reset_reserve(self.n_robots))
+        """Raw outputs a reset draws first (`reset_with`)."""
         self.reset()
 
     def __getstate__(self) -> dict[str, object]:
@@ -270,6 +272,15 @@ class WarehouseSim:
     # ----------------------------------------------------------------- reset
     def reset(self, seed: int | np.random.SeedSequence | None = None, rng: np.random.Generator | None = None) -> None:
         """Start a new episode. `rng` (if given) is used as is; else a generator is made from `seed`."""
+        if self._reset is None:  # the argument types never change: look the compiled code up once
+            self._reset = core.compiled(core.reset, self._reset_types())
+        self.reset_with(self._reset, (), seed, rng)
+
+    def reset_with(self, kernel: Any, tail: tuple[Any, ...], seed: int | np.random.SeedSequence | None = None,
+                   rng: np.random.Generator | None = None) -> Any:
+        """`reset`, through ``kernel(grid, state, rng, random_starts, *tail)``: `core.reset` or an entry
+        kernel that starts with it (the PettingZoo env's `core.reset_observe` also observes the
+        robots in the same call); returns what `kernel` returns."""
         if rng is not None:
             self.rng = rng
         elif seed is not None or not hasattr(self, "_seeded"):
@@ -282,17 +293,27 @@ class WarehouseSim:
         self._human_rng.st[:] = _FRESH_ST
         # The reset's draws: a block of the generator's raw outputs, then the generator put back just
         # after the ones read (`core.put_back`, as `core.RawStream` does, without its object per reset).
+        # A reset reads about one raw output per robot: a block of `_reset_guess` first, and only if
+        # that ran short (rejections) the generous `core.reset_reserve`, the reset done again from the
+        # same position (it rewrites the whole state, so the second one is the only one that counts).
         bg = core.pcg64(self.rng)
         before = bg.state
-        count = core.reset_reserve(self.n_robots)
         r = self._reset_rng
-        r.st[:] = _FRESH_ST
-        r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
-        args = (self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block), self.config.random_starts)
-        if self._reset is None:  # the argument types never change: look the compiled code up once
-            self._reset = core.compiled(core.reset, args)
-        self._reset(*args)
+        for count in (self._reset_guess, core.reset_reserve(self.n_robots)):
+            r.st[:] = _FRESH_ST
+            r.st[1], r.st[2] = before["has_uint32"], before["uinteger"]
+            out = kernel(self.grid, self.state, core.Rng(bg.random_raw(count), r.st, r.block),
+                         self.config.random_starts, *tail)
+            if r.st[0] <= count:
+                break
+            bg.advance(-count)
         core.put_back(bg, r.st, count)
+        return out
+
+    def _reset_types(self) -> tuple[Any, ...]:
+        """Arguments of the types `reset_with` passes its kernel first (to look compiled code up by)."""
+        r = self._reset_rng
+        return self.grid, self.state, core.Rng(np.zeros(1, np.uint64), r.st, r.block), self.config.random_starts
 
     # ----------------------------------------------------------------- views of the arrays
     # The episode's own arrays (writing to them changes the episode, as the tests' set-ups do).
