@@ -807,6 +807,24 @@ STEPPED, OUT_OF_TIME, SOMEONE_LEFT, HUMANS_RAN_OUT = 0, 1, 2, 4
 
 
 @inlined
+def obs_ints_row(s: State, ints: np.ndarray, k: int, i: int, cell: int, width: int, state: int, b: int,
+                 dest: int) -> None:
+    """Row k of `observe_robots`' integers for robot i on `cell` (its state, bits and destination given)."""
+    ints[k, OBS_STATE] = state
+    ints[k, OBS_BITS] = b
+    ints[k, OBS_DEST] = dest
+    ints[k, OBS_DELIVERIES] = s.deliveries[i]
+    ints[k, OBS_COLLISIONS] = s.collisions[i]
+    ints[k, OBS_STEPS] = s.steps[i]
+    ints[k, OBS_OUTCOME] = s.outcome[i]
+    ints[k, OBS_LEG] = s.leg[i]
+    ints[k, OBS_ROW] = cell // width
+    ints[k, OBS_COL] = cell % width
+    ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
+    ints[k, OBS_CELL] = cell
+
+
+@inlined
 def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarray, n: int,
                  ints: np.ndarray, masks: np.ndarray, views: np.ndarray) -> None:
     """Rows 0 … n-1 of `observe_robots`."""
@@ -818,18 +836,7 @@ def observe_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.ndarra
         i = which[k]
         cell = pos[i]
         state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
-        ints[k, OBS_STATE] = state
-        ints[k, OBS_BITS] = b
-        ints[k, OBS_DEST] = dest
-        ints[k, OBS_DELIVERIES] = s.deliveries[i]
-        ints[k, OBS_COLLISIONS] = s.collisions[i]
-        ints[k, OBS_STEPS] = s.steps[i]
-        ints[k, OBS_OUTCOME] = s.outcome[i]
-        ints[k, OBS_LEG] = leg[i]
-        ints[k, OBS_ROW] = cell // width
-        ints[k, OBS_COL] = cell % width
-        ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
-        ints[k, OBS_CELL] = cell
+        obs_ints_row(s, ints, k, i, cell, width, state, b, dest)
         for a in range(masks.shape[1]):
             masks[k, a] = static_mask[cell, a]
         local_view(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], views, k)
@@ -1057,18 +1064,7 @@ def observe_flat_rows(g: Grid, s: State, width: int, with_occ: bool, which: np.n
         i = which[k]
         cell = pos[i]
         state, b, dest = robot_row(nbrs, occ, robot_at, pos, leg, legs, n_dest, with_occ, i)
-        ints[k, OBS_STATE] = state
-        ints[k, OBS_BITS] = b
-        ints[k, OBS_DEST] = dest
-        ints[k, OBS_DELIVERIES] = s.deliveries[i]
-        ints[k, OBS_COLLISIONS] = s.collisions[i]
-        ints[k, OBS_STEPS] = s.steps[i]
-        ints[k, OBS_OUTCOME] = s.outcome[i]
-        ints[k, OBS_LEG] = leg[i]
-        ints[k, OBS_ROW] = cell // width
-        ints[k, OBS_COL] = cell % width
-        ints[k, OBS_ACTIVE] = 1 if s.active[i] else 0
-        ints[k, OBS_CELL] = cell
+        obs_ints_row(s, ints, k, i, cell, width, state, b, dest)
         local_view_flat(blocked, robot_at, human_occ, width, height, cell, i, dest_cells[dest], radius, out, k)
         for a in range(n_actions):
             out[k, m + a] = static_mask[cell, a]
