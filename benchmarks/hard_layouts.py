@@ -9,8 +9,8 @@
 For each layout and seed, train tl-cl exactly as ``warehouse train --layout
 L --seed S`` does (`curricula.train.train_policy` with the CLI's defaults:
 tuned hyperparameters, the thesis schedule scaled to the map
-(`curricula.train.default_schedule`), table sharing and wait cost from the
-fleet (`default_table_sharing`, `default_wait_cost`), the layout's robots and humans,
+(`curricula.train.default_schedule`), table sharing from the fleet
+(`default_table_sharing`), the wait cost (`default_wait_cost`), the layout's robots and humans,
 the CLI's step limit unless ``--max-steps`` says otherwise), then evaluate
 the greedy policy as ``warehouse evaluate`` does (`warehouse.evaluation.evaluate`,
 episodes seeded apart from training). Prints one line per run and a table of
@@ -163,7 +163,7 @@ def trained(name: str, layout: Layout, seed: int, max_steps: int | None, scale: 
         hp = replace(hp, init=train["init"], init_value=100.0 if train["init"] == "shortest-path" else 50.0)
         kwargs["init_source"] = "--init"
     kwargs["shared_table"] = train.get("shared_table")  # None: the map's rule
-    kwargs["wait_cost"] = train.get("wait_cost")  # None: the configuration's, or the map's rule
+    kwargs["wait_cost"] = train.get("wait_cost")  # None: the configuration's
     if train.get("epsilon_end") is not None:
         hp = replace(hp, epsilon_end=float(train["epsilon_end"]))
     if train.get("exploring_starts") is not None:

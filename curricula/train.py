@@ -11,7 +11,6 @@ from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
     default_lifelong_episodes,
-    fleet_wait_cost,
     lifelong_rule,
     longest_route,
     map_schedule,
@@ -21,7 +20,6 @@ from warehouse.limits import (
     shares_table,
     sharing_rule,
     stage4_robots,
-    wait_cost_rule,
 )
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -58,8 +56,8 @@ def train_policy(
     caller took ``hp.init`` from: ``"--init"`` or ``"default"``) as ``init_source``.
     `shared_table` None: one Q-table for all robots when `hp.shared_table` says so or the map's rule
     does (`default_table_sharing`); True / False: that. The policy records ``shared_table_source``.
-    `wait_cost` None: `hp.wait_cost`, or the map's rule for a fleet that shares one table
-    (`default_wait_cost`); a number: that. The policy records ``wait_cost_source``.
+    `wait_cost` None: `hp.wait_cost` (`default_wait_cost`: every fleet's, no map rule); a number:
+    that. The policy records ``wait_cost_source``.
     `lifelong_episodes` None: `hp.lifelong_episodes`, or with None there (the tuned default) the map's
     rule (`default_lifelong_stage`); a number: that (0: no lifelong stage). The policy records
     ``lifelong_stage_source`` and, when the stage ran, ``lifelong_stage``.
@@ -158,18 +156,17 @@ def default_wait_cost(
     """(hyperparameters with ``wait_cost`` set, where it came from) for a training run on `layout`.
 
     `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
-    configuration default is kept (``"hyperparameters"``); else, when `hp` has the wait action and
-    shares one table and the map's rule applies (`warehouse.limits.fleet_wait_cost`: stage 4 trains
-    more than 8 robots), its cost (`warehouse.limits.FLEET_WAIT_COST`, 10) with the rule; else the default (``"default"``). Call it after
-    `default_table_sharing`.
+    configuration default is kept (``"hyperparameters"``); else the default, 1 (``"default"``),
+    for every fleet. `layout` and `robots` are not read: a fleet that shares one table paid 10
+    until the rule was retired (on tune_comb_25, 12 robots, 10 left greedy success at 0.882 /
+    0.896 against 0.945 / 0.949 at 1; big_64 kept 0.999 / 1.000; docs/hard_layouts.md
+    "tune_comb_25: the fleet wait cost retired"). Call it after `default_table_sharing`.
     """
+    del layout, robots  # the same rule for every map and fleet
     if wait_cost is not None:
         if wait_cost < 0:
             raise ValueError(f"wait_cost: must be >= 0, got {wait_cost}")
         return replace(hp, wait_cost=wait_cost), "--wait-cost"
     if hp.wait_cost != QLearningConfig.wait_cost:
         return hp, "hyperparameters"
-    fleet = fleet_wait_cost(layout, robots) if hp.shared_table and hp.wait else None
-    if fleet is None:
-        return hp, "default"
-    return replace(hp, wait_cost=fleet), f"{wait_cost_rule()}, {stage4_robots(layout, robots)} robots"
+    return hp, "default"

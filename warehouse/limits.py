@@ -29,10 +29,11 @@ one Q-table for all robots when it has more than 8 robots, else one table per
 robot (the thesis's). With one table per robot each table learns from 1/n of
 stage 4's experience (and n tables take n times the memory: 3.7 GiB for
 big_64's 50); the default layout's 3 robots keep their own tables. In such a
-fleet a wait also costs 10 instead of 1 (`fleet_wait_cost`), so that a robot in
-a standoff gives way rather than waits the other out, and the tuned
-configuration trains 300 episodes of the lifelong stage after stage 4
-(`default_lifelong_episodes`); smaller fleets train without it.
+fleet the tuned configuration trains 300 episodes of the lifelong stage after
+stage 4 (`default_lifelong_episodes`); smaller fleets train without it. A wait
+costs the configuration's 1 in every fleet: the earlier rule of 10 for a fleet
+that shares one table is retired (docs/hard_layouts.md "tune_comb_25: the
+fleet wait cost retired").
 """
 
 from __future__ import annotations
@@ -207,27 +208,6 @@ def shares_table(layout: Layout, robots: int | None = None) -> bool:
 def sharing_rule() -> str:
     """The rule `shares_table` applies, as recorded in a policy's ``shared_table_source``."""
     return f"map: one table when stage 4 trains more than {SHARED_TABLE_ROBOTS} robots"
-
-
-FLEET_WAIT_COST = 10.0
-"""The wait cost of a training run whose stage 4 shares one table (`fleet_wait_cost`)."""
-
-
-def fleet_wait_cost(layout: Layout, robots: int | None = None) -> float | None:
-    """The wait cost of a training run whose stage 4 shares one table (`shares_table`): 10 (10 % of K), else None.
-
-    Greedy big_64 robots (50, 1-wide aisles) that fail are nearly all stuck waiting beside another
-    waiting robot: at a cost of 1 a standoff is worth waiting out (the other robot moves soon in
-    training, never in greedy play). At 10, waiting more than a tick or two costs more than backing
-    out or a detour. Chosen from 1, 3, 5 and 10 on big_64 (docs/hard_layouts.md); on the default
-    layout and pockets_21 5 was no better than 1 (README "Wait action"), so smaller fleets keep 1.
-    """
-    return FLEET_WAIT_COST if shares_table(layout, robots) else None
-
-
-def wait_cost_rule() -> str:
-    """The rule `fleet_wait_cost` applies, as recorded in a policy's ``wait_cost_source``."""
-    return f"map: wait_cost = {FLEET_WAIT_COST:g} when stage 4 shares one table"
 
 
 # ----------------------------------------------------------------------- the lifelong stage

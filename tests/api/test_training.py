@@ -104,7 +104,7 @@ def test_training_runs_take_the_fleet_defaults_of_warehouse_train(client, wait_u
     assert meta["shared_table"] is True and meta["hyperparameters"]["shared_table"] is True
     assert meta["shared_table_source"] == "map: one table when stage 4 trains more than 8 robots, 9 robots"
     assert meta["hyperparameters"]["epsilon_end"] == pytest.approx(0.1)  # as every other run
-    assert meta["wait_cost"] == 10.0 and meta["wait_cost_source"].startswith("map: ")
+    assert meta["wait_cost"] == 1.0 and meta["wait_cost_source"] == "default"  # every fleet's (no fleet rule)
     # and, as the CLI's, the tuned lifelong stage after stage 4 (300 episodes when stage 4 shares one table)
     assert meta["lifelong_stage"]["episodes"] == 300 and meta["hyperparameters"]["lifelong_episodes"] == 300
     assert meta["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 9 robots"

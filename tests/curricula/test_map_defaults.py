@@ -17,7 +17,6 @@ from warehouse.layout import default_layout, load_layout, parse_layout
 from warehouse.limits import (
     REFERENCE_ROUTE,
     SHARED_TABLE_ROBOTS,
-    fleet_wait_cost,
     longest_route,
     map_schedule,
     schedule_scale,
@@ -153,17 +152,16 @@ def test_train_prints_the_sharing_rule_and_the_override(tmp_path, capsys):
     assert "one table per robot (default)" in capsys.readouterr().out
 
 
-def test_a_shared_fleet_pays_more_for_a_wait():
+def test_every_fleet_pays_the_configurations_wait_cost():
+    # The fleet rule (10 for a shared table) is retired: 50 robots sharing one table pay 1, as 3 do.
     big = load_layout("warehouse/layouts/big_64.txt")
-    assert fleet_wait_cost(big) == 10.0 and fleet_wait_cost(big, robots=8) is None
-    assert fleet_wait_cost(default_layout()) is None
     shared, _ = default_table_sharing(big, QLearningConfig())
+    assert shared.shared_table
     hp, source = default_wait_cost(big, shared)
-    assert (hp.wait_cost, source) == (10.0, "map: wait_cost = 10 when stage 4 shares one table, 50 robots")
+    assert (hp.wait_cost, source) == (1.0, "default") == (QLearningConfig.wait_cost, "default")
     own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
     assert default_wait_cost(big, own) == (own, "default")
-    assert default_wait_cost(big, replace(shared, wait=False)) == (replace(shared, wait=False), "default")
-    assert default_wait_cost(big, shared, wait_cost=2.0)[0].wait_cost == 2.0
+    assert default_wait_cost(big, shared, wait_cost=2.0) == (replace(shared, wait_cost=2.0), "--wait-cost")
     assert default_wait_cost(big, replace(shared, wait_cost=0.0))[1] == "hyperparameters"
     assert default_wait_cost(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
     with pytest.raises(ValueError, match="wait_cost: must be >= 0"):
@@ -173,9 +171,11 @@ def test_a_shared_fleet_pays_more_for_a_wait():
 def test_policy_and_cli_record_the_wait_cost(tmp_path, capsys):
     args, out = nine_robot_train(tmp_path)
     assert main(args) == 0
-    assert "wait cost 10 (map: wait_cost = 10 when stage 4 shares one table, 9 robots)" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "one shared table (map: " in text and "wait cost 1 (default)" in text  # shared, yet the default cost
     meta = load_policy(out).metadata
-    assert meta["wait_cost"] == 10.0 == meta["hyperparameters"]["wait_cost"]
+    assert (meta["wait_cost"], meta["wait_cost_source"]) == (1.0, "default")
+    assert meta["hyperparameters"]["wait_cost"] == 1.0
     assert main(args + ["--wait-cost", "2"]) == 0
     assert "wait cost 2 (--wait-cost)" in capsys.readouterr().out
     assert (load_policy(out).metadata["wait_cost_source"], load_policy(out).metadata["wait_cost"]) == ("--wait-cost", 2.0)
