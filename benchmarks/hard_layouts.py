@@ -246,12 +246,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--max-steps", default=None,
                     help="step limit for training and evaluation: N, or 'map' for warehouse.limits.default_max_steps "
                          "(default: what `warehouse train` uses)")
-    ap.add_argument("--loop-break", type=int, default=None, metavar="K",
-                    help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
-    ap.add_argument("--wait-break", type=int, default=None, metavar="W",
-                    help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
-    ap.add_argument("--give-way", type=int, default=None, metavar="G",
-                    help="the evaluator's give-way threshold (default: its own; 0: off)")
+    add_greedy_play_options(ap)
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the map's tl-cl schedule (smoke runs only)")
     ap.add_argument("--configs", default="tuned",
                     help="comma-separated configurations to train (curricula.experiments.CONFIGS; default: tuned)")
@@ -275,6 +270,18 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", default="out/hard_layouts", help="folder for runs.csv, summary.csv, summary.md")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
+
+
+def add_greedy_play_options(ap: argparse.ArgumentParser, wait_break: int | None = None,
+                            give_way: int | None = None) -> None:
+    """``--loop-break K``, ``--wait-break W``, ``--give-way G``: the evaluator's rules of greedy play
+    (`warehouse.evaluation.evaluate`); `wait_break`, `give_way`: the defaults (None: the evaluator's)."""
+    ap.add_argument("--loop-break", type=int, default=None, metavar="K",
+                    help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
+    ap.add_argument("--wait-break", type=int, default=wait_break, metavar="W",
+                    help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
+    ap.add_argument("--give-way", type=int, default=give_way, metavar="G",
+                    help="the evaluator's give-way threshold (default: its own; 0: off)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from hard_layouts import read_layout, trained  # noqa: E402
+from hard_layouts import add_greedy_play_options, read_layout, trained  # noqa: E402
 
 from warehouse import core  # noqa: E402
 from warehouse.evaluation import (  # noqa: E402
@@ -171,12 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--episodes-eval", type=int, default=200)
     ap.add_argument("--starts", default="fixed,random")
-    ap.add_argument("--loop-break", type=int, default=None, metavar="K",
-                    help="the evaluator's loop-breaking threshold (default: its own; 0: off)")
-    ap.add_argument("--wait-break", type=int, default=WAIT_BREAK_TICKS, metavar="W",
-                    help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
-    ap.add_argument("--give-way", type=int, default=GIVE_WAY_TICKS, metavar="G",
-                    help="the evaluator's give-way threshold (default: its own; 0: off)")
+    add_greedy_play_options(ap, wait_break=WAIT_BREAK_TICKS, give_way=GIVE_WAY_TICKS)
     ap.add_argument("--window", type=int, default=40, help="ticks of a truncated robot's past that classify it")
     ap.add_argument("--policies", default=None, metavar="DIR", help="as benchmarks/hard_layouts.py --policies")
     ap.add_argument("--out", default="out/truncations")

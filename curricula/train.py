@@ -65,7 +65,7 @@ def train_policy(
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
-    hp, wait_source = default_wait_cost(layout, hp, robots, wait_cost)
+    hp, wait_source = default_wait_cost(hp, wait_cost)
     hp, lifelong_source = default_lifelong_stage(layout, hp, robots, lifelong_episodes)
     strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
@@ -150,19 +150,16 @@ def default_table_sharing(
     return hp, "default"
 
 
-def default_wait_cost(
-    layout: Layout, hp: QLearningConfig, robots: int | None = None, wait_cost: float | None = None
-) -> tuple[QLearningConfig, str]:
-    """(hyperparameters with ``wait_cost`` set, where it came from) for a training run on `layout`.
+def default_wait_cost(hp: QLearningConfig, wait_cost: float | None = None) -> tuple[QLearningConfig, str]:
+    """(hyperparameters with ``wait_cost`` set, where it came from) for a training run.
 
     `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
     configuration default is kept (``"hyperparameters"``); else the default, 1 (``"default"``),
-    for every fleet. `layout` and `robots` are not read: a fleet that shares one table paid 10
-    until the rule was retired (on tune_comb_25, 12 robots, 10 left greedy success at 0.882 /
-    0.896 against 0.945 / 0.949 at 1; big_64 kept 0.999 / 1.000; docs/hard_layouts.md
-    "tune_comb_25: the fleet wait cost retired"). Call it after `default_table_sharing`.
+    for every map and fleet: a fleet that shares one table paid 10 until the rule was retired
+    (on tune_comb_25, 12 robots, 10 left greedy success at 0.882 / 0.896 against 0.945 / 0.949
+    at 1; big_64 kept 0.999 / 1.000; docs/hard_layouts.md "tune_comb_25: the fleet wait cost
+    retired").
     """
-    del layout, robots  # the same rule for every map and fleet
     if wait_cost is not None:
         if wait_cost < 0:
             raise ValueError(f"wait_cost: must be >= 0, got {wait_cost}")

@@ -162,7 +162,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     tables = "one shared table" if shared_hp.shared_table else "one table per robot"
     if args.wait_cost is not None and args.wait_cost < 0:
         raise UsageError(f"--wait-cost: must be >= 0, got {args.wait_cost}")
-    wait_hp, wait_source = default_wait_cost(layout, shared_hp, args.robots, args.wait_cost)
+    wait_hp, wait_source = default_wait_cost(shared_hp, args.wait_cost)
     waits = f", wait cost {wait_hp.wait_cost:g} ({wait_source})" if wait_hp.wait else ""
     lifelong_hp, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
     n_lifelong = lifelong_hp.lifelong_episodes or 0

@@ -157,15 +157,15 @@ def test_every_fleet_pays_the_configurations_wait_cost():
     big = load_layout("warehouse/layouts/big_64.txt")
     shared, _ = default_table_sharing(big, QLearningConfig())
     assert shared.shared_table
-    hp, source = default_wait_cost(big, shared)
+    hp, source = default_wait_cost(shared)
     assert (hp.wait_cost, source) == (1.0, "default") == (QLearningConfig.wait_cost, "default")
     own, _ = default_table_sharing(big, QLearningConfig(), shared_table=False)
-    assert default_wait_cost(big, own) == (own, "default")
-    assert default_wait_cost(big, shared, wait_cost=2.0) == (replace(shared, wait_cost=2.0), "--wait-cost")
-    assert default_wait_cost(big, replace(shared, wait_cost=0.0))[1] == "hyperparameters"
-    assert default_wait_cost(default_layout(), QLearningConfig()) == (QLearningConfig(), "default")
+    assert default_wait_cost(own) == (own, "default")
+    assert default_wait_cost(shared, wait_cost=2.0) == (replace(shared, wait_cost=2.0), "--wait-cost")
+    assert default_wait_cost(replace(shared, wait_cost=0.0))[1] == "hyperparameters"
+    assert default_wait_cost(QLearningConfig()) == (QLearningConfig(), "default")
     with pytest.raises(ValueError, match="wait_cost: must be >= 0"):
-        default_wait_cost(big, shared, wait_cost=-1.0)
+        default_wait_cost(shared, wait_cost=-1.0)
 
 
 def test_policy_and_cli_record_the_wait_cost(tmp_path, capsys):
