@@ -385,21 +385,7 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         possible = self.possible_agents
         agents = possible.copy() if n == len(possible) else [possible[i] for i in self._which[:n].tolist()]
         self._bind_agents(agents)
-        cell_masks = self._cell_masks
-        if not self._flat:
-            rows = self._cuts[n][0].tolist()
-            if self.infos:
-                return _observations_and_infos(agents, rows, block, cell_masks, False)
-            return _observations(agents, rows, block, cell_masks), {agent: {} for agent in agents}
-        if self.infos:
-            rows = self._cuts[n][0].tolist()
-            infos = self._infos(agents, rows, False)
-            for agent, row in zip(agents, rows, strict=False):
-                infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
-        else:
-            infos = {agent: {"action_mask": cell_masks[cell]}
-                     for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
-        return dict(zip(agents, block, strict=False)), infos
+        return self._observations_infos(agents, block, False)
 
     def step(self, actions: dict[str, Any]) -> Report:
         agents = self.agents
@@ -458,24 +444,30 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
                 all_false = self._all_false = dict.fromkeys(agents, False)
             terminations = all_false.copy()
             truncations = all_false.copy()
-        observations: dict[str, Observation]
-        infos: dict[str, dict[str, Any]]
-        if self._flat:
-            if self.infos:
-                rows = ints.tolist()
-                infos = self._infos(agents, rows, out_of_time)
-                for agent, row in zip(agents, rows, strict=False):
-                    infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
-            else:
-                infos = {agent: {"action_mask": cell_masks[cell]}
-                         for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
-            observations = dict(zip(agents, block, strict=False))
-        elif self.infos:
-            observations, infos = _observations_and_infos(agents, ints.tolist(), block, cell_masks, out_of_time)
-        else:
-            infos = {agent: {} for agent in agents}
-            observations = _observations(agents, ints.tolist(), block, cell_masks)
+        observations, infos = self._observations_infos(agents, block, out_of_time)
         return observations, dict(zip(agents, rewards.tolist(), strict=False)), terminations, truncations, infos
+
+    def _observations_infos(self, agents: list[str], block: NDArray[Any], out_of_time: bool
+                            ) -> tuple[dict[str, Observation], dict[str, dict[str, Any]]]:
+        """The observations and infos of `agents` (the robots the kernel observed into the first
+        rows of `_obs_ints` and of `block`), for a reset or a tick (`out_of_time`: the step limit
+        was reached)."""
+        n = len(agents)
+        cell_masks = self._cell_masks
+        if not self._flat:
+            rows = self._cuts[n][0].tolist()
+            if self.infos:
+                return _observations_and_infos(agents, rows, block, cell_masks, out_of_time)
+            return _observations(agents, rows, block, cell_masks), {agent: {} for agent in agents}
+        if self.infos:
+            rows = self._cuts[n][0].tolist()
+            infos = self._infos(agents, rows, out_of_time)
+            for agent, row in zip(agents, rows, strict=False):
+                infos[agent]["action_mask"] = cell_masks[row[core.OBS_CELL]]
+        else:
+            infos = {agent: {"action_mask": cell_masks[cell]}
+                     for agent, cell in zip(agents, self._cut_cells[n].tolist(), strict=False)}
+        return dict(zip(agents, block, strict=False)), infos
 
     # ----------------------------------------------------------------- observations
     def _infos(self, agents: list[str], rows: list[list[int]], out_of_time: bool) -> dict[str, dict[str, Any]]:
