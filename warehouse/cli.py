@@ -771,7 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one Q-table shared by all robots, or (--no-shared-table) one per robot (default: from the "
                         "fleet, shared when stage 4 trains more than 8 robots)")
     t.add_argument("--wait-cost", type=float,
-                   help="reward subtracted per wait in training (default: 1; a fleet that shares one table: 10)")
+                   help="reward subtracted per wait in training (default: 1, the configuration's, for every fleet)")
     t.add_argument("--init", choices=("zeros", "heuristic", "dijkstra", "shortest-path"),
                    help="Q-table initialisation of the first stage (default: zeros, on every map)")
     t.add_argument("--init-value", type=float,
