@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
-        [--max-steps N|map] [--loop-break K] [--wait-break W] [--give-way G] [--configs tuned,tuned4] [--out out/hard_layouts]
+        [--max-steps N|map] [--loop-break K] [--wait-break W] [--give-way G] [--hold-back H]
+        [--configs tuned,tuned4] [--out out/hard_layouts]
         [--policies DIR] [--init NAME] [--shared-table on|off] [--wait-cost C] [--robots N]
         [--epsilon-end E] [--exploring-starts K] [--eval-robots N] [--first-seed F]
 
@@ -26,13 +27,14 @@ evaluator (its default: ``warehouse evaluate``'s; 0 plays the plain greedy
 policy); each run reports the loops the rule broke. ``--wait-break W`` likewise
 (`warehouse.core.break_wait`; 0: off); each run reports the waits it broke. ``--give-way G``
 likewise (`warehouse.core.give_way_action`; 0: off); each run reports how often a robot began
-giving way. ``--configs`` trains each
+giving way. ``--hold-back H`` likewise (`warehouse.core.hold_back_action`; 0: off); each run reports the
+greedy moves it replaced by a wait. ``--configs`` trains each
 seed once per named configuration (`curricula.experiments.CONFIGS`: ``tuned``
 with the wait action, ``tuned4`` without it, ``faithful``), on the same seeds.
 ``--policies DIR`` keeps each trained policy as ``DIR/LAYOUT-CONFIG-SEED.npz``
 (with the step limit and scale in the name when they are not the defaults) and
 loads it instead of training when it is there, so that evaluation rules
-(``--loop-break``, ``--wait-break``, ``--give-way``) can be compared on the same policies
+(``--loop-break``, ``--wait-break``, ``--give-way``, ``--hold-back``) can be compared on the same policies
 without retraining; training is deterministic by seed, so a loaded policy is
 the one a new training would give (its training seconds are the recorded ones).
 """
@@ -108,13 +110,15 @@ class Run:
     deliveries, not success)."""
     tables_mib: float = 0.0
     """The policy's Q-tables in memory."""
+    held_back: int = 0
+    """Greedy moves `warehouse evaluate`'s hold-back rule replaced by a wait."""
 
 
 def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: int,
             max_steps: int | None, scale: float = 1.0, loop_break: int | None = None,
             config: str = "tuned", policies: Path | None = None, wait_break: int | None = None,
             train: dict[str, Any] | None = None, eval_robots: int | None = None,
-            give_way: int | None = None) -> list[Run]:
+            give_way: int | None = None, hold_back: int | None = None) -> list[Run]:
     """One training (or a kept policy) and its evaluations. `train`: overrides as `warehouse train`
     takes them (``init``: an `InitName`, ``shared_table``: bool, ``robots``: stage-4 robots,
     ``wait_cost``) and hyperparameters (``epsilon_end``, ``exploring_starts``); `eval_robots`:
@@ -130,13 +134,15 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
             extra["wait_break"] = wait_break
         if give_way is not None:
             extra["give_way"] = give_way
+        if hold_back is not None:
+            extra["hold_back"] = hold_back
         ev = evaluate(policy, episodes=episodes, seed=seed, robots=eval_robots, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(train_seconds, 2), ev.success_rate,
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),
                        int(getattr(ev, "max_steps", limit)), int(getattr(ev, "loops_broken", 0)), config,
                        int(getattr(ev, "waits_broken", 0)), int(getattr(ev, "gave_way", 0)),
                        round(float((policy.metadata.get("stage_success") or [0.0])[:4][-1]), 3),
-                       round(policy.nbytes / 2**20, 1)))
+                       round(policy.nbytes / 2**20, 1), int(getattr(ev, "held_back", 0))))
     return out
 
 
@@ -202,13 +208,14 @@ def summarise(runs: list[Run]) -> list[dict[str, Any]]:
             "loops_broken_mean": statistics.fmean(r.loops_broken for r in group),
             "waits_broken_mean": statistics.fmean(r.waits_broken for r in group),
             "gave_way_mean": statistics.fmean(r.gave_way for r in group),
+            "held_back_mean": statistics.fmean(r.held_back for r in group),
         })
     return rows
 
 
 HEADER = ("layout", "starts", "config", "seeds", "robots", "max steps (train/eval)", "success mean", "min", "max",
           "collisions mean", "max", "truncations mean", "max", "loops broken", "waits broken",
-          "gave way", "train s")
+          "gave way", "held back", "train s")
 
 
 def _cells(row: dict[str, Any]) -> list[str]:
@@ -217,7 +224,7 @@ def _cells(row: dict[str, Any]) -> list[str]:
             f"{row['success_mean']:.3f}", f"{row['success_min']:.3f}", f"{row['success_max']:.3f}",
             f"{row['collisions_mean']:.3f}", f"{row['collisions_max']:.3f}",
             f"{row['truncations_mean']:.3f}", f"{row['truncations_max']:.3f}", f"{row['loops_broken_mean']:.0f}",
-            f"{row['waits_broken_mean']:.0f}", f"{row['gave_way_mean']:.0f}",
+            f"{row['waits_broken_mean']:.0f}", f"{row['gave_way_mean']:.0f}", f"{row['held_back_mean']:.0f}",
             f"{row['train_seconds_mean']:.1f}"]
 
 
@@ -273,15 +280,18 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def add_greedy_play_options(ap: argparse.ArgumentParser, wait_break: int | None = None,
-                            give_way: int | None = None) -> None:
-    """``--loop-break K``, ``--wait-break W``, ``--give-way G``: the evaluator's rules of greedy play
-    (`warehouse.evaluation.evaluate`); `wait_break`, `give_way`: the defaults (None: the evaluator's)."""
+                            give_way: int | None = None, hold_back: int | None = None) -> None:
+    """``--loop-break K``, ``--wait-break W``, ``--give-way G``, ``--hold-back H``: the evaluator's rules of
+    greedy play (`warehouse.evaluation.evaluate`); `wait_break`, `give_way`, `hold_back`: the defaults (None:
+    the evaluator's)."""
     ap.add_argument("--loop-break", type=int, default=None, metavar="K",
                     help="the evaluator's loop-breaking threshold (default: its own; 0: plain greedy play)")
     ap.add_argument("--wait-break", type=int, default=wait_break, metavar="W",
                     help="the evaluator's wait-breaking threshold (default: its own; 0: off)")
     ap.add_argument("--give-way", type=int, default=give_way, metavar="G",
                     help="the evaluator's give-way threshold (default: its own; 0: off)")
+    ap.add_argument("--hold-back", type=int, default=hold_back, metavar="H",
+                    help="the evaluator's hold-back threshold (default: its own; 0: off)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -294,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit("--wait-break: must be >= 0")
     if args.give_way is not None and args.give_way < 0:
         sys.exit("--give-way: must be >= 0")
+    if args.hold_back is not None and args.hold_back < 0:
+        sys.exit("--hold-back: must be >= 0")
     if args.scale <= 0:
         sys.exit("--scale: must be positive")
     if args.episodes_eval < 1:
@@ -345,12 +357,12 @@ def main(argv: list[str] | None = None) -> int:
                 bar.set_description(f"{name} seed {seed} {config}")
             for r in run_one(name, lay, seed, starts, args.episodes_eval, limits[name], args.scale, args.loop_break,
                              config, None if args.policies is None else Path(args.policies), args.wait_break,
-                             train, args.eval_robots, args.give_way):
+                             train, args.eval_robots, args.give_way, args.hold_back):
                 runs.append(r)
                 msg = (f"{name} seed {seed} {config} ({r.starts} starts, {r.robots} robots, max steps {r.max_steps}): "
                        f"success {r.success_rate:.3f}, collisions {r.collision_rate:.3f}, "
                        f"truncations {r.truncation_rate:.3f}, loops broken {r.loops_broken}, "
-                       f"waits broken {r.waits_broken}, gave way {r.gave_way}, "
+                       f"waits broken {r.waits_broken}, gave way {r.gave_way}, held back {r.held_back}, "
                        f"training {r.train_seconds:.1f} s (stage 4 {r.stage4_success:.2f}, tables {r.tables_mib:,.0f} MiB)")
                 (bar.write if bar is not None else print)(msg)
             if bar is not None:
@@ -374,6 +386,8 @@ def main(argv: list[str] | None = None) -> int:
         scaled += f", wait break {args.wait_break}"
     if args.give_way is not None:
         scaled += f", give way {args.give_way}"
+    if args.hold_back is not None:
+        scaled += f", hold back {args.hold_back}"
     md = (f"tl-cl{scaled}, CLI defaults, {args.seeds} seeds, {args.episodes_eval} greedy evaluation episodes per run\n\n"
           + markdown(rows))
     (out / "summary.md").write_text(md, encoding="utf-8")

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/truncations.py [--layouts pockets_21,aisles_31,cross_41]
         [--seeds 5] [--episodes-eval 200] [--starts fixed,random] [--loop-break K]
-        [--wait-break W] [--give-way G] [--window 40] [--policies DIR] [--out out/truncations]
+        [--wait-break W] [--give-way G] [--hold-back H] [--window 40] [--policies DIR] [--out out/truncations]
 
 Trains tl-cl with the CLI's defaults per layout and seed as ``benchmarks/hard_layouts.py`` does
 (``--policies DIR`` shares its kept policies), then plays the evaluation of ``warehouse evaluate``
@@ -43,6 +43,7 @@ from hard_layouts import add_greedy_play_options, read_layout, trained  # noqa: 
 from warehouse import core  # noqa: E402
 from warehouse.evaluation import (  # noqa: E402
     GIVE_WAY_TICKS,
+    HOLD_BACK_TICKS,
     WAIT_BREAK_TICKS,
     default_loop_break,
     evaluation_rng,
@@ -171,14 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--episodes-eval", type=int, default=200)
     ap.add_argument("--starts", default="fixed,random")
-    add_greedy_play_options(ap, wait_break=WAIT_BREAK_TICKS, give_way=GIVE_WAY_TICKS)
+    add_greedy_play_options(ap, wait_break=WAIT_BREAK_TICKS, give_way=GIVE_WAY_TICKS, hold_back=HOLD_BACK_TICKS)
     ap.add_argument("--window", type=int, default=40, help="ticks of a truncated robot's past that classify it")
     ap.add_argument("--policies", default=None, metavar="DIR", help="as benchmarks/hard_layouts.py --policies")
     ap.add_argument("--out", default="out/truncations")
     args = ap.parse_args(argv)
     if args.window < 1:
         sys.exit("--window: must be at least 1")
-    extra: dict[str, Any] = {"wait_break": args.wait_break, "give_way": args.give_way}
+    extra: dict[str, Any] = {"wait_break": args.wait_break, "give_way": args.give_way, "hold_back": args.hold_back}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []

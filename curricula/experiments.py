@@ -91,7 +91,7 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
     layout = parse_layout(rep.layout_text, name=rep.layout) if rep.layout_text else default_layout()
     policy, result = train_policy(layout, strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
     ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0,
-                  wait_break=0, give_way=0)  # the thesis's plain greedy play
+                  wait_break=0, give_way=0, hold_back=0)  # the thesis's plain greedy play
     curve = result.curve
     return RepetitionResult(
         strategy=rep.strategy, config=rep.config, seed=rep.seed,

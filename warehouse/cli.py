@@ -273,7 +273,13 @@ def _check_writable(out: Path) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.lifelong is not None:
         return _evaluate_lifelong(args)
-    from warehouse.evaluation import GIVE_WAY_TICKS, WAIT_BREAK_TICKS, default_loop_break, evaluate
+    from warehouse.evaluation import (
+        GIVE_WAY_TICKS,
+        HOLD_BACK_TICKS,
+        WAIT_BREAK_TICKS,
+        default_loop_break,
+        evaluate,
+    )
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
 
@@ -286,6 +292,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
     wait_break = WAIT_BREAK_TICKS if args.wait_break is None else args.wait_break
     give_way = GIVE_WAY_TICKS if args.give_way is None else args.give_way
+    hold_back = HOLD_BACK_TICKS if args.hold_back is None else args.hold_back
     if episodes < 1:
         raise UsageError(f"--episodes: must be at least 1, got {episodes}")
     layout = load_layout(args.layout) if args.layout else None
@@ -300,15 +307,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--wait-break: must be >= 0, got {wait_break}")
     if give_way < 0:
         raise UsageError(f"--give-way: must be >= 0, got {give_way}")
+    if hold_back < 0:
+        raise UsageError(f"--hold-back: must be >= 0, got {hold_back}")
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
                   starts=starts, max_steps=args.max_steps, loop_break=loop_break, wait_break=wait_break,
-                  give_way=give_way)
+                  give_way=give_way, hold_back=hold_back)
     return _print_evaluation(args, ev.as_dict(), start, policy,
                              f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
                              f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
                              f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
                              f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
-                             f"{ev.loops_broken}, waits broken {ev.waits_broken}, gave way {ev.gave_way}")
+                             f"{ev.loops_broken}, waits broken {ev.waits_broken}, gave way {ev.gave_way}, "
+                             f"held back {ev.held_back}")
 
 
 def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: float, policy: Any, line: str) -> int:
@@ -325,7 +335,7 @@ def _evaluate_lifelong(args: argparse.Namespace) -> int:
     """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
     for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
                         ("--loop-break", args.loop_break), ("--wait-break", args.wait_break),
-                        ("--give-way", args.give_way)):
+                        ("--give-way", args.give_way), ("--hold-back", args.hold_back)):
         if value is not None:
             raise UsageError(f"{flag}: not used with --lifelong (robots start on their start cells and take "
                              "tasks until the last tick)")
@@ -789,7 +799,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = add("evaluate", "greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet",
             epilog=_examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
                              "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0 "
-                             "--give-way 0   # plain greedy play",
+                             "--give-way 0 --hold-back 0   # plain greedy play",
                              "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
                              "warehouse evaluate --lifelong 1000 --planner baseline --layout my.txt --json")
             + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
@@ -818,6 +828,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="two robots facing each other (each one's next cell on its shortest route is the other's), "
                         "one of them after G waits in a row: one steps off the other's route until it has passed "
                         "(the lower-priority one when both can); 0: off (default: 2)")
+    e.add_argument("--hold-back", type=int, metavar="H",
+                   help="a robot whose greedy move brings it no nearer its destination (shortest path) while a "
+                        "neighbour is contested (the wait is open) waits instead, unless it has waited H ticks in a "
+                        "row; 0: off (default: 3)")
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")

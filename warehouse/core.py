@@ -23,8 +23,8 @@ One kernel per rule family:
 * `observe_all`, `local_view`, `observe_robots`, `step_observe` (the PettingZoo env's tick and
   observations in one call): state rows, masks, contested
   bits and local views (the PettingZoo env and the batched simulator);
-* `break_loop`, `break_wait`, `give_way_action`: the rules of greedy play
-  (loop breaking, wait breaking, giving way; evaluation only, never in training);
+* `break_loop`, `break_wait`, `give_way_action`, `hold_back_action`: the rules of greedy play
+  (loop breaking, wait breaking, giving way, holding back; evaluation only, never in training);
 * `choose_action`, `q_update`, `best_value`, `play`: ε-greedy with
   random tie-breaks, eqs. 3.23/3.24, the ε/α schedules, the episode loop;
 * `child_raw`, `children_raw`: the humans' child generators' raw outputs
@@ -1267,15 +1267,21 @@ class Learner(NamedTuple):
     ((5, 1) when off)."""
     gw_stamp: np.ndarray
     """(2,) int64: the last stamps written into the path and search marks."""
+    hold_back: int
+    """Greedy play only: a robot whose greedy move brings it no nearer its destination, while the wait is
+    open (a neighbour contested), waits instead unless it has waited this many ticks in a row
+    (`hold_back_action`); 0: off."""
+    held_back: np.ndarray
+    """(1,) int64: moves replaced by a wait by `hold_back_action` in the current episode."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
                 use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float, loop_break: int = 0,
                 n_cells: int = 1, dest_dist: np.ndarray | None = None, wait_break: int = 0,
-                give_way: int = 0) -> Learner:
-    need_dist = loop_break > 0 or wait_break > 0 or give_way > 0
+                give_way: int = 0, hold_back: int = 0) -> Learner:
+    need_dist = loop_break > 0 or wait_break > 0 or give_way > 0 or hold_back > 0
     if need_dist and (dest_dist is None or dest_dist.shape[1] != n_cells):
-        raise ValueError("loop_break, wait_break, give_way: need dest_dist, (destinations, n_cells) "
+        raise ValueError("loop_break, wait_break, give_way, hold_back: need dest_dist, (destinations, n_cells) "
                          "shortest-path steps")
     return Learner(
         with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
@@ -1288,6 +1294,7 @@ def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ
         int(give_way), np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64), np.zeros(n_robots, np.int64),
         np.zeros(n_robots, np.int64), np.full(n_robots, -1, np.int64), np.zeros(1, np.int64),
         np.full((5, n_cells if give_way > 0 else 1), -1, np.int64), np.zeros(2, np.int64),
+        int(hold_back), np.zeros(1, np.int64),
     )
 
 
@@ -1342,6 +1349,24 @@ def break_wait(nbrs: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: 
                 best_q = q
                 best_dist = d
                 found = a
+    return found
+
+
+@inlined
+def hold_back_action(nbrs: np.ndarray, masks: np.ndarray, i: int, cell: int, action: int, waited: int, h: int,
+                     dist: np.ndarray, dest: int) -> int:
+    """The hold-back rule of greedy play: if `action` is a move of robot i into a cell no nearer (shortest
+    path) its destination `dest` than `cell`, the wait is open to it (mask 1: with the dynamic mask,
+    some neighbour is contested) and it has waited fewer than `h` ticks in a row: the wait. Else
+    `action`. When greedy play's best move is contested (masked), its next-best Q-value often leads
+    away, round a block or into a dead end the no-reversal rule then carries it to the end of; waiting
+    lets the contested cell clear. A wait enters no cell, so the rule adds no collision."""
+    found = action
+    if masks.shape[1] > N_MOVES and action < N_MOVES and waited < h and masks[i, N_MOVES]:
+        nxt = nbrs[cell, action]
+        here = dist[dest, cell]
+        if nxt >= 0 and here >= 0 and (dist[dest, nxt] < 0 or dist[dest, nxt] >= here):
+            found = N_MOVES
     return found
 
 
@@ -1616,7 +1641,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
          first: int, learn: bool, explore_every: int, r: Rng, human_raw: np.ndarray, hst: np.ndarray,
          out_success: np.ndarray, out_deliveries: np.ndarray, out_collisions: np.ndarray,
          out_ticks: np.ndarray, out_agent_steps: np.ndarray, out_truncated: np.ndarray, out_loops: np.ndarray,
-         out_waits: np.ndarray, out_gave: np.ndarray, tick_budget: int, resume: bool, min_raw: int) -> int:
+         out_waits: np.ndarray, out_gave: np.ndarray, out_held: np.ndarray, tick_budget: int, resume: bool,
+         min_raw: int) -> int:
     """Play episodes ``first .. first + len(epsilons) - 1``: reset, ticks until done, each episode's stats.
 
     A tick: each robot on the floor chooses (ε-greedy when `learn`, else greedily), the world steps
@@ -1631,7 +1657,9 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     waits the wait-breaking rule replaced (`lr.wait_break`, greedy play only: `break_wait`, not for a
     robot `near_breaker`; applied before the loop-breaking rule, which may then replace the move it chose),
     `out_gave[e]` the robots that began giving way (`lr.give_way`, greedy play only: `give_way_action`,
-    applied first; a robot giving way or being given way to is left alone by the other two rules). Before
+    applied after holding back; a robot giving way or being given way to is left alone by the other two
+    rules), `out_held[e]` the moves the hold-back rule replaced by a wait (`lr.hold_back`, greedy play only:
+    `hold_back_action`, applied first, right after the greedy choice). Before
     each reset, fewer than `min_raw` unread raw outputs in `r` end the call. Returns the number of episodes
     finished.
     """
@@ -1656,6 +1684,8 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
     yield_to, yielders, gw_ticks, gw_cap, gw_from, gave_way, gw_cells, gw_stamp = (
         lr.yield_to, lr.yielders, lr.gw_ticks, lr.gw_cap, lr.gw_from, lr.gave_way, lr.gw_cells, lr.gw_stamp)
     give_g = lr.give_way if not learn else 0
+    held_back = lr.held_back
+    hold_h = lr.hold_back if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
     n_dest = dest_cells.size
@@ -1677,6 +1707,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             loops_broken[0] = 0
             waits_broken[0] = 0
             gave_way[0] = 0
+            held_back[0] = 0
             for i in range(n):
                 waited[i] = 0
                 yield_to[i] = -1
@@ -1704,6 +1735,12 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                 if active[i]:
                     actions[i] = choose_action(tables, table_of[i], states[i], masks, i, epsilon, learn, raw, st,
                                                block)
+                    if hold_h > 0:
+                        a0 = actions[i]
+                        actions[i] = hold_back_action(nbrs, masks, i, pos[i], a0, waited[i], hold_h, dest_dist,
+                                                      legs[i, leg[i]])
+                        if actions[i] != a0:
+                            held_back[0] += 1
                     gw = -1
                     if give_g > 0:
                         gw = give_way_action(nbrs, blocked, occ, robot_at, pos, active, leg, legs, waited, dest_dist,
@@ -1767,6 +1804,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         out_loops[e] = loops_broken[0]
         out_waits[e] = waits_broken[0]
         out_gave[e] = gave_way[0]
+        out_held[e] = held_back[0]
     return epsilons.size
 
 

@@ -31,6 +31,12 @@ ticks in a row, one gives way (`warehouse.core.give_way_action`; 0: off; chosen 
 layouts default, pockets_21, aisles_31, cross_41, big_64, tune_ring_17 and tune_comb_25: docs/hard_layouts.md
 "Giving way")."""
 
+HOLD_BACK_TICKS = 3
+"""Greedy evaluation's hold-back threshold: a robot whose greedy move brings it no nearer its destination
+while a neighbour is contested waits instead, up to this many ticks in a row (`warehouse.core.hold_back_action`;
+0: off; tried against the "q" fallback and shortest-route fallbacks on the tuning layouts default, pockets_21,
+aisles_31, cross_41, big_64, tune_ring_17 and tune_comb_25: docs/hard_layouts.md "Holding back")."""
+
 
 def evaluation_rng(seed: int) -> np.random.Generator:
     """Evaluation episodes draw from stream 1 of `seed`; training draws from stream 0."""
@@ -70,6 +76,10 @@ class Evaluation:
     """The give-way threshold (0: off)."""
     gave_way: int = 0
     """Times a robot began giving way (the give-way rule's interventions), over all episodes."""
+    hold_back: int = 0
+    """The hold-back threshold (0: off)."""
+    held_back: int = 0
+    """Greedy moves the hold-back rule replaced by a wait, over all episodes."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -133,6 +143,7 @@ def evaluate(
     loop_break: int | None = None,
     wait_break: int = WAIT_BREAK_TICKS,
     give_way: int = GIVE_WAY_TICKS,
+    hold_back: int = HOLD_BACK_TICKS,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
@@ -147,8 +158,11 @@ def evaluate(
     (`warehouse.core.break_wait`; applied before loop breaking); 0: off. `give_way` g > 0: two robots
     that face each other (each one's next cell on its shortest route is the other's), one of them after
     g waits in a row: one gives way, stepping off the other's route until it has passed
-    (`warehouse.core.give_way_action`; applied first); 0: off. Four-action policies never wait, so
-    neither waiting rule changes them.
+    (`warehouse.core.give_way_action`; applied after holding back); 0: off. `hold_back` h > 0: a robot
+    whose greedy move brings it no nearer its destination (shortest path) while the wait is open to it
+    (a neighbour contested) waits instead, unless it has waited h ticks in a row
+    (`warehouse.core.hold_back_action`; applied first); 0: off. Four-action policies never wait, so
+    none of the three waiting rules changes them.
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
@@ -160,12 +174,14 @@ def evaluate(
         raise ValueError(f"wait_break: must be >= 0, got {wait_break}")
     if give_way < 0:
         raise ValueError(f"give_way: must be >= 0, got {give_way}")
+    if hold_back < 0:
+        raise ValueError(f"hold_back: must be >= 0, got {hold_back}")
     env, hp, source = evaluation_world(policy, robots, humans, starts=starts, max_steps=max_steps)
     limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         loop_break=loop_break, wait_break=wait_break, give_way=give_way)
+                         loop_break=loop_break, wait_break=wait_break, give_way=give_way, hold_back=hold_back)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -180,4 +196,5 @@ def evaluate(
         loops_broken=sum(s.loops_broken for s in stats),
         wait_break=wait_break, waits_broken=sum(s.waits_broken for s in stats),
         give_way=give_way, gave_way=sum(s.gave_way for s in stats),
+        hold_back=hold_back, held_back=sum(s.held_back for s in stats),
     )

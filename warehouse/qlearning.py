@@ -246,6 +246,8 @@ class EpisodeStats:
     """Greedy waits the wait-breaking rule replaced (`run_episodes(wait_break=...)`)."""
     gave_way: int = 0
     """Robots that began giving way (`run_episodes(give_way=...)`)."""
+    held_back: int = 0
+    """Greedy moves the hold-back rule replaced by a wait (`run_episodes(hold_back=...)`)."""
 
     @property
     def success_rate(self) -> float:
@@ -273,6 +275,7 @@ def run_episodes(
     loop_break: int = 0,
     wait_break: int = 0,
     give_way: int = 0,
+    hold_back: int = 0,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
@@ -287,9 +290,9 @@ def run_episodes(
     so that a stop asked for there is exact. `on_tick(sim)` sees the
     simulation after every reset and every step and `on_step(sim, actions,
     rewards)` after every step: with either, the episodes are played tick by
-    tick (the same kernels, called from Python). `loop_break`, `wait_break` and `give_way` (greedy
-    play only, 0: off) are `warehouse.core.break_loop`'s, `warehouse.core.break_wait`'s and
-    `warehouse.core.give_way_action`'s thresholds.
+    tick (the same kernels, called from Python). `loop_break`, `wait_break`, `give_way` and `hold_back`
+    (greedy play only, 0: off) are `warehouse.core.break_loop`'s, `warehouse.core.break_wait`'s,
+    `warehouse.core.give_way_action`'s and `warehouse.core.hold_back_action`'s thresholds.
     """
     if tables.ndim != 3 or tables.dtype not in (np.float64, np.float32):
         raise ValueError(f"tables: expected a float64 or float32 (tables, states, actions) array, got "
@@ -307,8 +310,9 @@ def run_episodes(
                           need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
                           no_reversal=hp.no_reversal, gamma=hp.gamma, loop_break=loop_break,
                           n_cells=env.layout.n_cells,
-                          dest_dist=_dest_dist(grid) if loop_break > 0 or wait_break > 0 or give_way > 0 else None,
-                          wait_break=wait_break, give_way=give_way)
+                          dest_dist=(_dest_dist(grid) if loop_break > 0 or wait_break > 0 or give_way > 0
+                                     or hold_back > 0 else None),
+                          wait_break=wait_break, give_way=give_way, hold_back=hold_back)
     eps = np.array([linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
                     for ep in range(episodes)], np.float64)
     alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
@@ -338,23 +342,24 @@ def run_episodes(
             loops = np.zeros(m, np.int64)
             waits = np.zeros(m, np.int64)
             gave = np.zeros(m, np.int64)
+            held = np.zeros(m, np.int64)
             done = 0
             while done < m:
                 r = stream.reserve(per_episode)
                 done += core.play(grid, state, tables, lr, eps[first + done:last], alphas[first + done:last],
                                   first + done, learn, explore_every, r, human_raw[done:], hst, success[done:],
                                   deliveries[done:], collisions[done:], ticks[done:], agent_steps[done:],
-                                  truncated[done:], loops[done:], waits[done:], gave[done:], 0, False,
-                                  per_episode)
+                                  truncated[done:], loops[done:], waits[done:], gave[done:], held[done:], 0,
+                                  False, per_episode)
                 stream.check()
             stop = False
             rows = zip(success.tolist(), deliveries.tolist(), collisions.tolist(), ticks.tolist(),
                        agent_steps.tolist(), truncated.tolist(), loops.tolist(), waits.tolist(), gave.tolist(),
-                       strict=True)
-            for e, (succ, deliv, coll, tick, steps, trunc, loop, wait, gv) in enumerate(rows):
+                       held.tolist(), strict=True)
+            for e, (succ, deliv, coll, tick, steps, trunc, loop, wait, gv, hb) in enumerate(rows):
                 stats = EpisodeStats(success=succ, deliveries=deliv, collisions=coll, steps=tick,
                                      agent_steps=steps, truncated=trunc, loops_broken=loop, waits_broken=wait,
-                                     gave_way=gv)
+                                     gave_way=gv, held_back=hb)
                 out.append(stats)
                 if on_episode is not None and not stop and on_episode(first + e, float(eps[first + e]), stats):
                     stop = True
@@ -426,12 +431,13 @@ def _run_ticks(
     loops = np.zeros(1, np.int64)
     waits = np.zeros(1, np.int64)
     gave = np.zeros(1, np.int64)
+    held = np.zeros(1, np.int64)
     for ep in range(len(eps)):
         human_raw = core.human_streams(rng, 1, env.n_humans, env.max_steps, env.n_robots if env.lifelong else 0)
         sim.human_rng = core.Rng(human_raw[0], hst, np.zeros(0))
         r = stream.reserve(core.episode_reserve(n, env.max_steps))
         args = (grid, s, tables, lr, eps[ep:ep + 1], alphas[ep:ep + 1], ep, learn, explore_every, r, human_raw, hst,
-                success, deliveries, collisions, ticks, agent_steps, truncated, loops, waits, gave, 1)
+                success, deliveries, collisions, ticks, agent_steps, truncated, loops, waits, gave, held, 1)
         core.play(*args, False, 0)
         if on_tick is not None:
             on_tick(sim)
@@ -447,6 +453,7 @@ def _run_ticks(
             success=success[0].tolist(), deliveries=deliveries[0].tolist(), collisions=collisions[0].tolist(),
             steps=int(ticks[0]), agent_steps=int(agent_steps[0]), truncated=bool(truncated[0]),
             loops_broken=int(loops[0]), waits_broken=int(waits[0]), gave_way=int(gave[0]),
+            held_back=int(held[0]),
         )
         out.append(stats)
         if on_episode is not None and on_episode(ep, float(eps[ep]), stats):

@@ -117,6 +117,13 @@ def test_wait_break_option_and_kept_policies(tmp_path):
         assert next(csv.DictReader(fh))["gave_way"] == "0"
     bad = _run("--give-way", "-1", "--out", str(tmp_path))
     assert bad.returncode != 0 and "--give-way" in bad.stderr
+    out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
+               "--hold-back", "0", "--policies", str(pol), "--out", str(tmp_path / "h0"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "h0" / "runs.csv") as fh:
+        assert next(csv.DictReader(fh))["held_back"] == "0"
+    bad = _run("--hold-back", "-1", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--hold-back" in bad.stderr
 
 
 def test_truncations_script_classifies_the_truncated_robots(tmp_path):

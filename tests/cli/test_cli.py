@@ -117,6 +117,14 @@ def test_step_limit_starts_and_loops_broken(tmp_path, capsys):
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--give-way", "0"]) == 0
     off = json.loads(capsys.readouterr().out)
     assert off["give_way"] == 0 and off["gave_way"] == 0
+    assert fixed["hold_back"] == 3 and fixed["held_back"] >= 0
+    assert main(["evaluate", str(out), "--episodes", "10", "--json", "--hold-back", "0"]) == 0
+    unheld = json.loads(capsys.readouterr().out)
+    assert unheld["hold_back"] == 0 and unheld["held_back"] == 0
+    assert main(["evaluate", str(out), "--episodes", "10", "--hold-back", "1"]) == 0
+    assert "held back" in capsys.readouterr().out
+    assert main(["evaluate", str(out), "--hold-back", "-1"]) == 2
+    assert "--hold-back: must be >= 0, got -1" in capsys.readouterr().err
     assert main(["evaluate", str(out), "--episodes", "10", "--json", "--starts", "random", "--loop-break", "0"]) == 0
     rand = json.loads(capsys.readouterr().out)
     assert rand["starts"] == "random" and rand["max_steps"] == 246 and rand["loops_broken"] == 0

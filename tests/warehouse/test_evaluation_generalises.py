@@ -91,7 +91,8 @@ def test_plain_greedy_play_circles_and_loop_breaking_ends_it():
     assert broken.mean_steps < 200
 
 
-@pytest.mark.parametrize(("rule", "wait"), [("loop_break", False), ("wait_break", True), ("give_way", True)])
+@pytest.mark.parametrize(("rule", "wait"), [("loop_break", False), ("wait_break", True), ("give_way", True),
+                                            ("hold_back", True)])
 def test_greedy_play_rules_leave_training_alone(rule, wait):
     """Training ignores loop and wait breaking and giving way: the same seed gives the same tables with
     each on or off."""
@@ -106,5 +107,6 @@ def test_greedy_play_rules_leave_training_alone(rule, wait):
     sb = run_episodes(b, [0, 1, 2], env, hp, 5, np.random.default_rng(1), **{rule: 1})
     assert np.array_equal(a, b)
     assert [s.steps for s in sa] == [s.steps for s in sb]
-    broken = {"loop_break": "loops_broken", "wait_break": "waits_broken", "give_way": "gave_way"}[rule]
+    broken = {"loop_break": "loops_broken", "wait_break": "waits_broken", "give_way": "gave_way",
+              "hold_back": "held_back"}[rule]
     assert all(getattr(s, broken) == 0 for s in sb)
