@@ -289,7 +289,8 @@ def run_episodes(
     after every episode whose index is a multiple of it (and after the last),
     so that a stop asked for there is exact. `on_tick(sim)` sees the
     simulation after every reset and every step and `on_step(sim, actions,
-    rewards)` after every step: with either, the episodes are played tick by
+    rewards)` after every step, before that step's `on_tick` (so what `on_tick` saw last is the
+    state the step started from): with either, the episodes are played tick by
     tick (the same kernels, called from Python). `loop_break`, `wait_break`, `give_way` and `hold_back`
     (greedy play only, 0: off) are `warehouse.core.break_loop`'s, `warehouse.core.break_wait`'s,
     `warehouse.core.give_way_action`'s and `warehouse.core.hold_back_action`'s thresholds.
@@ -445,10 +446,10 @@ def _run_ticks(
         while not done:
             done = core.play(*args, True, 0) == 1
             stream.check()
-            if on_tick is not None:
-                on_tick(sim)
             if on_step is not None:
                 on_step(sim, lr.actions.tolist(), s.rewards.tolist())
+            if on_tick is not None:
+                on_tick(sim)
         stats = EpisodeStats(
             success=success[0].tolist(), deliveries=deliveries[0].tolist(), collisions=collisions[0].tolist(),
             steps=int(ticks[0]), agent_steps=int(agent_steps[0]), truncated=bool(truncated[0]),

@@ -37,3 +37,24 @@ def test_trainer_and_env_give_the_same_transitions(stage, learn):
             assert terms[a] == (not active[i])
         assert list(env.sim.pos) == pos and list(env.sim.humans) == humans
     assert env.sim.done and env.agents == []
+
+
+def test_on_step_sees_the_tick_it_follows_before_on_tick_sees_the_next():
+    """`run_episodes` calls `on_tick` after the reset and after every step, and `on_step` after every
+    step before that step's `on_tick`: what `on_tick` saw last is the state the step started from."""
+    from warehouse.layout import default_layout
+
+    cfg = WarehouseConfig(layout=default_layout(), stage=4, wait=True)
+    hp = QLearningConfig()
+    tables = np.zeros((cfg.n_robots, 42336, 5))
+    seen: list[tuple[str, list[int]]] = []
+    run_episodes(tables, list(range(cfg.n_robots)), cfg, hp, 1, np.random.default_rng(3), learn=True,
+                 on_tick=lambda sim: seen.append(("tick", list(sim.pos))),
+                 on_step=lambda sim, acts, rew: seen.append(("step", list(sim.pos))))
+    kinds = [k for k, _ in seen]
+    assert kinds[0] == "tick" and kinds[1:] == ["step", "tick"] * (len(kinds[1:]) // 2)
+    assert len(kinds) > 3
+    moved = [i for i in range(0, len(seen) - 2, 2) if seen[i][1] != seen[i + 2][1]]
+    assert moved, "no robot moved in the episode"
+    for i in moved[:5]:  # the step's callback sees the state after it, which the previous tick did not
+        assert seen[i + 1][1] == seen[i + 2][1] != seen[i][1]
