@@ -6,8 +6,9 @@
 
 For each layout and seed, train tl-cl as ``warehouse train --layout L --seed S`` does (tuned, the
 map's schedule, step limit, table sharing and wait cost), once per variant of the lifelong stage:
-``0`` (``--lifelong-stage 0``: no lifelong stage), ``map`` (the tuned default, the map's rule
-`warehouse.limits.default_lifelong_episodes`) or a number of episodes (``--lifelong-stage N``).
+``0`` (``--lifelong-stage 0``: no lifelong stage), ``map`` (the tuned default,
+`warehouse.limits.default_lifelong_episodes`: 300 for every fleet) or a number of episodes
+(``--lifelong-stage N``), each at the tuned stage's learning rate (`QLearningConfig.lifelong_alpha`).
 Each policy is evaluated as ``warehouse evaluate`` does (fixed and random starts: robot-level
 success and collisions) and as ``warehouse evaluate --lifelong TICKS --planner qtable`` does
 (deliveries per 100 ticks of the served fleet). The classical planners on the same tasks

@@ -45,7 +45,7 @@ ABLATIONS: dict[str, QLearningConfig] = {
 """tl-cl with one choice of the tuned configuration undone at a time."""
 CONFIGS.update({k: v for k, v in ABLATIONS.items() if k not in CONFIGS})
 CONFIGS["without the lifelong stage"] = replace(QLearningConfig(), lifelong_episodes=0)
-"""tuned with ``--lifelong-stage 0``: the same as tuned where the map's rule runs no lifelong stage (up to 8 robots)."""
+"""tuned with ``--lifelong-stage 0``: tuned without the lifelong stage it runs after stage 4 of every fleet."""
 
 
 @dataclass(frozen=True)

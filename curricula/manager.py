@@ -20,6 +20,7 @@ from warehouse.qlearning import (
     initial_q_table,
     run_episodes,
     stage_action_count,
+    stage_hyperparameters,
 )
 from warehouse.sim import WarehouseConfig
 
@@ -140,7 +141,8 @@ class CurriculumManager:
         """The strategy's stages, then the lifelong stage (`lifelong_episodes` > 0, after a stage 4).
 
         The lifelong stage is stage 4's world in lifelong mode for the step limit's ticks per episode,
-        entered by transfer (the 60 %/60 % rule, identity mapping: stage 4's states).
+        entered by transfer (the 60 %/60 % rule, identity mapping: stage 4's states), learning with
+        `hp.lifelong_alpha` (`warehouse.qlearning.stage_hyperparameters`).
         """
         stages = strategy.stages
         episodes = self.lifelong_episodes()
@@ -151,7 +153,7 @@ class CurriculumManager:
 
     def lifelong_episodes(self) -> int:
         """Episodes of the lifelong stage: `hp.lifelong_episodes`, or with None (the tuned default) the
-        map's rule (`warehouse.limits.default_lifelong_episodes`, the stage-4 robots)."""
+        default rule (`warehouse.limits.default_lifelong_episodes`: 300 for every fleet)."""
         n = self.hp.lifelong_episodes
         return default_lifelong_episodes(self.layout, self.robots) if n is None else n
 
@@ -202,7 +204,8 @@ class CurriculumManager:
                     cancelled = True
             return cancelled
 
-        episodes = run_episodes(tables, table_of, env, self.hp, spec.episodes, rng, on_episode=on_episode)
+        hp = stage_hyperparameters(self.hp, spec.lifelong)  # the lifelong stage's own learning rate
+        episodes = run_episodes(tables, table_of, env, hp, spec.episodes, rng, on_episode=on_episode)
         success = np.array([e.success_rate for e in episodes])
         throughput = np.array([e.throughput for e in episodes])
         return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps,

@@ -118,8 +118,8 @@ def default_lifelong_stage(
 
     `lifelong_episodes` given: that (``"--lifelong-stage"``; 0 turns the stage off). Else a number in
     `hp` is kept (``"configuration"``: 0 in tuned4 and faithful); else, `hp.lifelong_episodes` None
-    (the tuned default), the map's rule (`warehouse.limits.default_lifelong_episodes`: 300
-    episodes when stage 4 shares one table, more than 8 robots; else none) with the robots.
+    (the tuned default), the default rule (`warehouse.limits.default_lifelong_episodes`: 300
+    episodes for every fleet) with the robots. The stage's learning rate is `hp.lifelong_alpha`.
     """
     if lifelong_episodes is not None:
         if lifelong_episodes < 0:

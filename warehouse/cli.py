@@ -169,7 +169,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"schedule {','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init}"
               f"{' (--init)' if args.init else ' (default)'}, {tables} ({sharing}){waits}, "
-              f"{_lifelong_text(n_lifelong, lifelong_source)}", file=sys.stderr, flush=True)
+              f"{_lifelong_text(n_lifelong, lifelong_source, hp.lifelong_alpha)}", file=sys.stderr, flush=True)
     schedule = strategy.schedule + ((n_lifelong,) if n_lifelong and strategy.stages[-1].stage == 4 else ())
     progress = _train_progress(args, schedule)
     policy, result = train_policy(
@@ -187,7 +187,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"strategy {args.strategy} ({config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({schedule_source}), init {hp.init} "
           f"({meta['init_source']}), {tables} ({meta['shared_table_source']}){waits}, "
-          f"{_lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'])}, "
+          f"{_lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'], policy.hyperparameters.lifelong_alpha)}, "
           f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
@@ -204,9 +204,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _lifelong_text(episodes: int, source: str) -> str:
-    """The lifelong stage as `warehouse train` prints it: its episodes (or off) and where that came from."""
-    return f"lifelong stage {episodes} episodes ({source})" if episodes else f"no lifelong stage ({source})"
+def _lifelong_text(episodes: int, source: str, alpha: float | None = None) -> str:
+    """The lifelong stage as `warehouse train` prints it: its episodes (or off), its own learning rate
+    (`QLearningConfig.lifelong_alpha`, when set) and where the episodes came from."""
+    if not episodes:
+        return f"no lifelong stage ({source})"
+    return f"lifelong stage {episodes} episodes{'' if alpha is None else f' at alpha {alpha:g}'} ({source})"
 
 
 class _TrainProgress:

@@ -28,9 +28,10 @@ The default table sharing follows the fleet (`shares_table`): stage 4 trains
 one Q-table for all robots when it has more than 8 robots, else one table per
 robot (the thesis's). With one table per robot each table learns from 1/n of
 stage 4's experience (and n tables take n times the memory: 3.7 GiB for
-big_64's 50); the default layout's 3 robots keep their own tables. In such a
-fleet the tuned configuration trains 300 episodes of the lifelong stage after
-stage 4 (`default_lifelong_episodes`); smaller fleets train without it. A wait
+big_64's 50); the default layout's 3 robots keep their own tables. Every
+fleet, sharing or not, trains 300 episodes of the tuned configuration's
+lifelong stage after stage 4 (`default_lifelong_episodes`, at the stage's
+learning rate 0.02, `QLearningConfig.lifelong_alpha`). A wait
 costs the configuration's 1 in every fleet: the earlier rule of 10 for a fleet
 that shares one table is retired (docs/hard_layouts.md "tune_comb_25: the
 fleet wait cost retired").
@@ -212,25 +213,29 @@ def sharing_rule() -> str:
 
 # ----------------------------------------------------------------------- the lifelong stage
 LIFELONG_EPISODES = 300
-"""Episodes of the tuned configuration's lifelong stage where the map's rule runs it (`default_lifelong_episodes`)."""
+"""Episodes of the tuned configuration's lifelong stage (`default_lifelong_episodes`)."""
 
 
 def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
-    """Episodes of the tuned configuration's lifelong stage on `layout`: 300 when stage 4 shares one
-    table (`shares_table`: more than 8 robots), else 0 (no lifelong stage).
+    """Episodes of the tuned configuration's lifelong stage on `layout` with `robots`: 300 for every
+    fleet, whether stage 4 shares one table (`shares_table`) or trains one per robot.
 
     Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
-    the stage's experience already grows with the map. Chosen on the tuning layouts (README "The
-    lifelong stage in tuned"): on big_64 (50 robots, one table; 5 seeds) 300 episodes raised greedy
-    success with fixed starts from 0.993 to 0.999 (min 0.980 to 0.998) and kept the served
-    throughput (29.92 and 29.96 deliveries per 100 ticks), where ``ceil(300 x L / 47)`` (1500
-    episodes there) left the mean at 0.994. With one table per robot the stage cost pockets_21
-    fixed-start success (10 seeds: mean 0.981 -> 0.973, min 0.955 -> 0.947) and gave no served
-    throughput beyond the seeds' spread on any layout, so smaller fleets do without it.
+    the stage's experience already grows with the map; it learns at its own rate
+    (`QLearningConfig.lifelong_alpha`, 0.02 in tuned). Chosen on the tuning layouts (README "The
+    lifelong stage in tuned"). Until this rule the stage ran only when stage 4 shares one table
+    (more than 8 robots: on big_64 300 episodes raised greedy success with fixed starts from 0.993
+    to 0.999) and at the other stages' α 0.2, with which one table per robot moved greedy success by
+    up to ±0.2 a seed (tune_ring_17, fixed starts, 15 seeds: 0.960 -> 0.944). At α 0.02 the stage
+    costs no tuning layout anything beyond the seeds' spread and lifts tune_ring_17 (5 seeds, fixed /
+    random starts: 0.960 (min 0.930) / 0.971 (0.956) -> 0.981 (0.974) / 0.978 (0.971)), cross_41 and
+    tune_comb_25. The layout and robots are kept as arguments for the callers (the rule is the same
+    for every map).
     """
-    return LIFELONG_EPISODES if shares_table(layout, robots) else 0
+    del layout, robots  # the same for every fleet
+    return LIFELONG_EPISODES
 
 
 def lifelong_rule() -> str:
     """The rule `default_lifelong_episodes` applies, as recorded in a policy's ``lifelong_stage_source``."""
-    return f"map: {LIFELONG_EPISODES} episodes when stage 4 shares one table, else none"
+    return f"default: {LIFELONG_EPISODES} episodes for every fleet"

@@ -116,8 +116,9 @@ class Policy:
 
 def hyperparameters_of(meta: dict[str, Any]) -> QLearningConfig:
     """The `QLearningConfig` a policy's metadata records; files from before the wait action (no
-    ``wait`` entry) were trained without it."""
-    return QLearningConfig(**{"wait": False, **meta["hyperparameters"]})
+    ``wait`` entry) were trained without it, and files from before the lifelong stage's own learning
+    rate (no ``lifelong_alpha``) ran any lifelong stage with the other stages' (None)."""
+    return QLearningConfig(**{"wait": False, "lifelong_alpha": None, **meta["hyperparameters"]})
 
 
 def make_policy(

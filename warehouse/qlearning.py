@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import gc
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -73,7 +73,12 @@ class QLearningConfig:
     """Transfer: carried Q-values are multiplied by this."""
     lifelong_episodes: int | None = None
     """Episodes of the lifelong stage run after a strategy's stage 4 (see `curricula.manager`): 0 none;
-    None (the tuned default) the map's rule, `warehouse.limits.default_lifelong_episodes`."""
+    None (the tuned default) the default rule, `warehouse.limits.default_lifelong_episodes` (300)."""
+    lifelong_alpha: float | None = 0.02
+    """Learning rate α of the lifelong stage, constant over it (`stage_hyperparameters`); None: the other
+    stages' (`alpha`, `alpha_end`). The tuned 0.02 was chosen on the tuning layouts (README "The lifelong
+    stage in tuned"): with 0.2 the stage moved greedy success of small fleets by up to ±0.2 a seed;
+    tuned4 and faithful keep None."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
     wait: bool = True
@@ -100,6 +105,8 @@ class QLearningConfig:
             raise ValueError(f"init: must be zeros, heuristic, dijkstra or shortest-path, got {self.init!r}")
         if self.q_dtype not in ("float64", "float32"):
             raise ValueError(f"q_dtype: must be float64 or float32, got {self.q_dtype!r}")
+        if self.lifelong_alpha is not None and not 0.0 <= self.lifelong_alpha <= 1.0:
+            raise ValueError(f"lifelong_alpha: must be in [0, 1], got {self.lifelong_alpha}")
         if self.lifelong_episodes is not None and self.lifelong_episodes < 0:
             raise ValueError(f"lifelong_episodes: must be >= 0, got {self.lifelong_episodes}")
         if self.exploring_starts < 0:
@@ -108,7 +115,7 @@ class QLearningConfig:
 
 FAITHFUL = QLearningConfig(
     encoding="cell-dest", init="zeros", action_mask=False, dynamic_mask=False, no_reversal=False, exploring_starts=0,
-    wait=False, lifelong_episodes=0,
+    wait=False, lifelong_episodes=0, lifelong_alpha=None,
 )
 """The literal reading of the thesis: cell × destination, zero tables, no masks, no exploring starts,
 the four moves only, no lifelong stage."""
@@ -116,11 +123,19 @@ the four moves only, no lifelong stage."""
 TUNED = QLearningConfig()
 """The default: contested-neighbour encoding, zero tables (as the thesis), static and dynamic
 action masks, no immediate reversals (see README, "What it takes to reach the thesis's figure"),
-a wait action in the stages with dynamic obstacles (README, "Wait action") and, after stage 4 of a
-fleet that shares one table, the lifelong stage (README, "The lifelong stage in tuned")."""
+a wait action in the stages with dynamic obstacles (README, "Wait action") and, after stage 4 of
+every fleet, the lifelong stage at its own learning rate 0.02 (README, "The lifelong stage in tuned")."""
 
-TUNED4 = QLearningConfig(wait=False, lifelong_episodes=0)
+TUNED4 = QLearningConfig(wait=False, lifelong_episodes=0, lifelong_alpha=None)
 """The tuned configuration before the wait action: the four moves in every stage, no lifelong stage."""
+
+
+def stage_hyperparameters(hp: QLearningConfig, lifelong: bool) -> QLearningConfig:
+    """The hyperparameters a stage trains with: `hp`, and in the lifelong stage (`lifelong`) with
+    ``lifelong_alpha`` as its constant learning rate when it is set."""
+    if not lifelong or hp.lifelong_alpha is None:
+        return hp
+    return replace(hp, alpha=hp.lifelong_alpha, alpha_end=None)
 
 
 def stage_action_count(hp: QLearningConfig, stage: int, robots: int = 1) -> int:

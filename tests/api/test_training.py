@@ -83,8 +83,9 @@ def test_a_finished_run_stores_its_final_progress(client, db_url, monkeypatch):
     train_policy(default_layout(), "tl-cl", tuple(episodes), seed=5, on_progress=reports.append)
     first, last = reports[0], reports[-1]
     assert first.epsilon != last.epsilon  # otherwise a stale record could not be told apart
-    assert (last.stage_index, last.stage, last.episode, last.episodes) == (3, 4, 40, 40)
-    assert (done["stage_index"], done["stage"], done["episode"], done["stage_episodes"]) == (3, 4, 40, 40)
+    # the tuned lifelong stage (300 episodes for every fleet) is the run's last stage
+    assert (last.stage_index, last.stage, last.episode, last.episodes, last.lifelong) == (4, 4, 300, 300, True)
+    assert (done["stage_index"], done["stage"], done["episode"], done["stage_episodes"]) == (4, 4, 300, 300)
     assert done["epsilon"] == pytest.approx(last.epsilon)
     assert done["moving_success"] == pytest.approx(last.moving_success)
 
@@ -105,7 +106,8 @@ def test_training_runs_take_the_fleet_defaults_of_warehouse_train(client, wait_u
     assert meta["shared_table_source"] == "map: one table when stage 4 trains more than 8 robots, 9 robots"
     assert meta["hyperparameters"]["epsilon_end"] == pytest.approx(0.1)  # as every other run
     assert meta["wait_cost"] == 1.0 and meta["wait_cost_source"] == "default"  # every fleet's (no fleet rule)
-    # and, as the CLI's, the tuned lifelong stage after stage 4 (300 episodes when stage 4 shares one table)
+    # and, as the CLI's, the tuned lifelong stage after stage 4 (300 episodes for every fleet, at alpha 0.02)
     assert meta["lifelong_stage"]["episodes"] == 300 and meta["hyperparameters"]["lifelong_episodes"] == 300
-    assert meta["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 9 robots"
+    assert meta["hyperparameters"]["lifelong_alpha"] == pytest.approx(0.02)
+    assert meta["lifelong_stage_source"] == "default: 300 episodes for every fleet, 9 robots"
     assert done["stage_index"] == 4 and done["stage"] == 4 and done["stage_episodes"] == 300

@@ -16,9 +16,9 @@ def test_variants_train_the_lifelong_stage_they_name(tmp_path):
     assert out.returncode == 0, out.stderr
     with open(tmp_path / "runs.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert [(r["variant"], r["lifelong_episodes"]) for r in rows] == [("0", "0"), ("map", "0"), ("5", "5")]
+    assert [(r["variant"], r["lifelong_episodes"]) for r in rows] == [("0", "0"), ("map", "300"), ("5", "5")]
     assert rows[0]["lifelong_source"] == rows[2]["lifelong_source"] == "--lifelong-stage"
-    assert rows[1]["lifelong_source"] == "map: 300 episodes when stage 4 shares one table, else none, 3 robots"
+    assert rows[1]["lifelong_source"] == "default: 300 episodes for every fleet, 3 robots"
     assert all(0.0 <= float(r["success_fixed"]) <= 1.0 and float(r["served_qtable"]) >= 0.0 for r in rows)
     assert "| default | 5 | 5 | 1 |" in (tmp_path / "summary.md").read_text()
 

@@ -164,7 +164,8 @@ def test_redirected_training_writes_one_line_per_stage(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "\r" not in res.stderr
     stage_lines = [line for line in res.stderr.splitlines() if line.startswith("stage ")]
-    assert [line.split(" ")[1] for line in stage_lines] == ["1/4", "2/4", "3/4", "4/4"]
+    # the four curriculum stages and the tuned lifelong stage
+    assert [line.split(" ")[1] for line in stage_lines] == ["1/5", "2/5", "3/5", "4/5", "5/5"]
     assert Path(tmp_path / "p.npz").exists()
 
 

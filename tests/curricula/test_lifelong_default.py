@@ -1,6 +1,7 @@
-"""The lifelong stage is part of the tuned configuration's schedule where the map's rule says so (stage 4
-shares one table: more than 8 robots), off in tuned4 and faithful; ``--lifelong-stage`` sets it anywhere."""
+"""The lifelong stage is part of the tuned configuration's schedule for every fleet (300 episodes at its own
+learning rate 0.02), off in tuned4 and faithful; ``--lifelong-stage`` sets it anywhere."""
 
+from dataclasses import replace
 from importlib import resources
 
 import numpy as np
@@ -12,37 +13,74 @@ from curricula.train import default_lifelong_stage, train_policy
 from warehouse.cli import main
 from warehouse.layout import default_layout, parse_layout
 from warehouse.limits import LIFELONG_EPISODES, default_lifelong_episodes, lifelong_rule
-from warehouse.qlearning import FAITHFUL, TUNED, TUNED4, QLearningConfig
+from warehouse.policy import hyperparameters_of
+from warehouse.qlearning import FAITHFUL, TUNED, TUNED4, QLearningConfig, stage_hyperparameters
 
 SHORT = (30, 30, 30, 40)
 NINE = "DDD......\nRRRRRRRRR\n.........\nG.......G\n"
-"""Nine robots: stage 4 shares one table, so the tuned default runs the lifelong stage."""
+"""Nine robots: stage 4 shares one table."""
 
 
 def builtin(name):
     return parse_layout(resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text(), name=name)
 
 
-def test_the_rule_runs_300_episodes_for_fleets_that_share_one_table():
+def test_the_rule_runs_300_episodes_for_every_fleet():
     assert LIFELONG_EPISODES == 300
-    assert default_lifelong_episodes(builtin("big_64")) == 300  # 50 robots
+    assert default_lifelong_episodes(builtin("big_64")) == 300  # 50 robots, one shared table
     assert default_lifelong_episodes(parse_layout(NINE)) == 300
-    for name in ("pockets_21", "aisles_31", "cross_41"):  # 3 to 8 robots: one table each, no lifelong stage
-        assert default_lifelong_episodes(builtin(name)) == 0
-    assert default_lifelong_episodes(default_layout()) == 0
-    assert default_lifelong_episodes(default_layout(), robots=9) == 300  # the robots trained, not the start cells
-    assert lifelong_rule() == "map: 300 episodes when stage 4 shares one table, else none"
+    for name in ("pockets_21", "aisles_31", "cross_41", "tune_ring_17"):  # 3 to 8 robots: one table each
+        assert default_lifelong_episodes(builtin(name)) == 300
+    assert default_lifelong_episodes(default_layout()) == 300
+    assert default_lifelong_episodes(default_layout(), robots=1) == 300
+    assert lifelong_rule() == "default: 300 episodes for every fleet"
+
+
+def test_the_lifelong_stage_learns_at_its_own_rate_in_tuned_only():
+    assert TUNED.lifelong_alpha == 0.02 and QLearningConfig().lifelong_alpha == 0.02
+    assert TUNED4.lifelong_alpha is None and FAITHFUL.lifelong_alpha is None  # those configurations unchanged
+    stage = stage_hyperparameters(TUNED, lifelong=True)
+    assert (stage.alpha, stage.alpha_end) == (0.02, None)
+    assert stage == replace(TUNED, alpha=0.02)  # nothing else changes
+    assert stage_hyperparameters(TUNED, lifelong=False) is TUNED  # the curriculum's stages keep alpha 0.2
+    decaying = replace(TUNED, alpha_end=0.05)
+    assert stage_hyperparameters(decaying, lifelong=True).alpha_end is None  # constant over the stage
+    assert stage_hyperparameters(TUNED4, lifelong=True) is TUNED4  # None: the other stages' rate
+    with pytest.raises(ValueError, match="lifelong_alpha: must be in"):
+        QLearningConfig(lifelong_alpha=1.5)
+    # policy files from before the field ran their lifelong stage (if any) at the other stages' rate
+    assert hyperparameters_of({"hyperparameters": {"wait": True}}).lifelong_alpha is None
+
+
+def test_the_lifelong_stage_trains_with_its_rate():
+    """The same run with lifelong_alpha 0.02 and with None (alpha 0.2) differs only from the lifelong stage on."""
+    layout = default_layout()
+    slow, rs = train_policy(layout, episodes=SHORT, seed=1, lifelong_episodes=20)
+    fast, rf = train_policy(layout, episodes=SHORT, seed=1, lifelong_episodes=20,
+                            hp=replace(TUNED, lifelong_alpha=None))
+    assert [s.spec.lifelong for s in rs.stages] == [False] * 4 + [True]
+    for a, b in zip(rs.stages[:4], rf.stages[:4], strict=True):
+        assert np.array_equal(a.success, b.success)
+    assert not np.array_equal(slow.q_tables, fast.q_tables)
+    assert slow.hyperparameters.lifelong_alpha == 0.02 and fast.hyperparameters.lifelong_alpha is None
+    # alpha 0.02 moves the values the stage starts from (stage 4's, by the 60/60 transfer) less than 0.2
+    four, _ = train_policy(layout, episodes=SHORT, seed=1, lifelong_episodes=0)
+    manager = CurriculumManager(layout, hp=TUNED)
+    spec = manager.stages_of(make_strategy("tl-cl", SHORT))[-1]
+    entry = manager._enter(spec, four.q_tables, True, len(four.q_tables), True, four.n_actions)
+    moved_slow, moved_fast = np.abs(slow.q_tables - entry).sum(), np.abs(fast.q_tables - entry).sum()
+    assert 0 < moved_slow < 0.5 * moved_fast
 
 
 @pytest.mark.parametrize("strategy", STRATEGY_NAMES)
 def test_tuned_runs_the_lifelong_stage_after_stage_4_and_the_others_do_not(strategy):
     strat = make_strategy(strategy)
     nine = parse_layout(NINE)
-    assert TUNED.lifelong_episodes is None and QLearningConfig().lifelong_episodes is None  # the map's rule
-    tuned = CurriculumManager(nine, hp=TUNED).stages_of(strat)
-    assert tuned[:-1] == strat.stages
-    assert tuned[-1] == StageSpec(4, 300, "transfer", strat.stages[-1].robots, lifelong=True)
-    assert CurriculumManager(hp=TUNED).stages_of(strat) == strat.stages  # 3 robots: the rule says none
+    assert TUNED.lifelong_episodes is None and QLearningConfig().lifelong_episodes is None  # the rule
+    for layout in (nine, default_layout()):  # one shared table (9 robots) and one table per robot (3)
+        tuned = CurriculumManager(layout, hp=TUNED).stages_of(strat)
+        assert tuned[:-1] == strat.stages
+        assert tuned[-1] == StageSpec(4, 300, "transfer", strat.stages[-1].robots, lifelong=True)
     for hp in (TUNED4, FAITHFUL):
         assert hp.lifelong_episodes == 0
         assert CurriculumManager(nine, hp=hp).stages_of(strat) == strat.stages
@@ -72,11 +110,12 @@ def test_train_records_the_stage_and_where_its_length_came_from():
     assert len(result.stages[-1].success) == 300
     assert policy.hyperparameters.lifelong_episodes == 300
     assert policy.metadata["lifelong_stage"]["episodes"] == 300
-    assert policy.metadata["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 9 robots"
-    small, result = train_policy(episodes=SHORT, seed=0)  # the default layout's 3 robots
-    assert len(result.stages) == 4 and "lifelong_stage" not in small.metadata
-    assert small.hyperparameters.lifelong_episodes == 0
-    assert small.metadata["lifelong_stage_source"] == "map: 300 episodes when stage 4 shares one table, else none, 3 robots"
+    assert policy.metadata["lifelong_stage_source"] == "default: 300 episodes for every fleet, 9 robots"
+    small, result = train_policy(episodes=SHORT, seed=0)  # the default layout's 3 robots: one table each
+    assert [s.spec.lifelong for s in result.stages] == [False] * 4 + [True]
+    assert small.metadata["lifelong_stage"]["episodes"] == 300 and small.hyperparameters.lifelong_episodes == 300
+    assert small.hyperparameters.lifelong_alpha == 0.02
+    assert small.metadata["lifelong_stage_source"] == "default: 300 episodes for every fleet, 3 robots"
 
 
 def test_zero_turns_it_off_a_number_turns_it_on_and_tuned4_has_none():
@@ -101,7 +140,7 @@ def test_cli_prints_the_stage_and_its_source(tmp_path, capsys):
     short = ",".join(map(str, SHORT))
     assert main(["train", "--layout", str(nine), "--episodes", short, "--quiet", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "lifelong stage 300 episodes (map: 300 episodes when stage 4 shares one table, else none, 9 robots)" in text
+    assert "lifelong stage 300 episodes at alpha 0.02 (default: 300 episodes for every fleet, 9 robots)" in text
     assert "stage 5: env stage 4 lifelong, 300 episodes" in text
     assert main(["train", "--layout", str(nine), "--episodes", short, "--lifelong-stage", "0", "--quiet",
                  "--out", str(out)]) == 0
@@ -113,7 +152,7 @@ def test_cli_prints_the_stage_and_its_source(tmp_path, capsys):
     assert "no lifelong stage (configuration)" in text and "stage 5" not in text
     assert main(["train", "--episodes", short, "--quiet", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "no lifelong stage (map: 300 episodes when stage 4 shares one table, else none, 3 robots)" in text
+    assert "lifelong stage 300 episodes at alpha 0.02 (default: 300 episodes for every fleet, 3 robots)" in text
     assert main(["train", "--episodes", short, "--faithful", "--lifelong-stage", "7", "--quiet", "--out", str(out)]) == 0
-    text = capsys.readouterr().out
+    text = capsys.readouterr().out  # faithful: the other stages' rate
     assert "lifelong stage 7 episodes (--lifelong-stage)" in text and "stage 5: env stage 4 lifelong, 7 episodes" in text

@@ -30,7 +30,7 @@ def test_every_strategy_runs_with_a_tiny_budget(name):
     sched = tuple(3 for _ in THESIS_SCHEDULES[name])
     res = CurriculumManager(seed=1).run(make_strategy(name, sched))
     assert res.tables.shape == (3, 42_336, 5)  # stage 4 has the wait action (the tuned default)
-    assert len(res.curve) == sum(sched)
+    assert len(res.curve) == sum(sched) + 300  # and the tuned lifelong stage after stage 4, 300 episodes
     assert res.agent_steps > 0
 
 
