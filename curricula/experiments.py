@@ -92,11 +92,14 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
     policy, result = train_policy(layout, strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
     ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0,
                   wait_break=0, give_way=0)  # the thesis's plain greedy play
-    curve = result.curve
+    # The strategy's stages: a lifelong stage after them measures deliveries per 100 ticks, not success,
+    # so it is left out of the learning curve and of the final training success.
+    stages = [s for s in result.stages if not s.spec.lifelong]
+    curve = np.concatenate([s.success for s in stages]) if stages else np.zeros(0)
     return RepetitionResult(
         strategy=rep.strategy, config=rep.config, seed=rep.seed,
         schedule=",".join(map(str, rep.episodes)), train_seconds=result.wall_seconds,
-        agent_steps=result.agent_steps, final_training_success=result.stages[-1].final_success,
+        agent_steps=result.agent_steps, final_training_success=stages[-1].final_success if stages else 0.0,
         success_rate=ev.success_rate, episode_success_rate=ev.episode_success_rate,
         collision_rate=ev.collision_rate, truncation_rate=ev.truncation_rate, mean_steps=ev.mean_steps,
         stage_ends=list(np.cumsum(rep.episodes).tolist()), curve=curve.tolist(),

@@ -156,3 +156,18 @@ def test_cli_prints_the_stage_and_its_source(tmp_path, capsys):
     assert main(["train", "--episodes", short, "--faithful", "--lifelong-stage", "7", "--quiet", "--out", str(out)]) == 0
     text = capsys.readouterr().out  # faithful: the other stages' rate
     assert "lifelong stage 7 episodes (--lifelong-stage)" in text and "stage 5: env stage 4 lifelong, 7 episodes" in text
+
+
+def test_table12_reports_the_curriculum_and_not_the_lifelong_stage_as_training_success():
+    """`run_repetition`'s learning curve and final training success are the strategy's stages (success);
+    the lifelong stage after them (deliveries per 100 ticks) is left out."""
+    from curricula.experiments import Repetition, run_repetition
+
+    sched = (30, 30, 30, 60)
+    got = run_repetition(Repetition("tl-cl", "tuned", 2, sched, eval_episodes=5))
+    _, result = train_policy(default_layout(), episodes=sched, seed=2)
+    assert [s.spec.lifelong for s in result.stages] == [False] * 4 + [True]
+    assert len(got.curve) == sum(sched) == got.stage_ends[-1]
+    assert got.curve == np.concatenate([s.success for s in result.stages[:4]]).tolist()
+    assert got.final_training_success == result.stages[3].final_success
+    assert got.final_training_success > 0  # stage 4 of the default layout learns something in 150 episodes
