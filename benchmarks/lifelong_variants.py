@@ -166,23 +166,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default="0,300")
     ap.add_argument("--episodes-eval", type=int, default=200)
     ap.add_argument("--served", type=int, default=0, metavar="TICKS", help="served qtable ticks (0: skip)")
-    ap.add_argument("--check", action="store_true", help="check the snapshot against train_policy first (short run)")
+    ap.add_argument("--check", action="store_true", help="first check the snapshot against train_policy (tune_ring_17, seed 0)")
     ap.add_argument("--out", default="out/lifelong_variants")
     args = ap.parse_args(argv)
+    layouts = [(name, read_layout(name)) for name in args.layouts.split(",")]
+    variants = {}  # checked before any training
+    for name, layout in layouts:
+        limit, _ = resolve_max_steps(layout, route_robots(layout, None), None)
+        variants[name] = [(label, *parse_variant(label, layout, limit)) for label in args.variants.split(",")]
     if args.check:
         check_same_as_train(read_layout("tune_ring_17"), 0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
     t_all = time.perf_counter()
-    for name in args.layouts.split(","):
-        layout = read_layout(name)
+    for name, layout in layouts:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             trainer = Trainer(layout, seed)
             print(f"{name} seed {seed}: stages 1-4 in {trainer.seconds:.1f} s (step limit {trainer.limit})", flush=True)
-            for label in args.variants.split(","):
+            for label, episodes, opts in variants[name]:
                 t0 = time.perf_counter()
-                episodes, opts = parse_variant(label, layout, trainer.limit)
                 policy, throughput = trainer.variant(episodes, opts)
                 fixed = evaluate(policy, episodes=args.episodes_eval, seed=seed, starts="fixed")
                 rand = evaluate(policy, episodes=args.episodes_eval, seed=seed, starts="random")
@@ -213,15 +216,12 @@ def main(argv: list[str] | None = None) -> int:
     for (name, label), rs in groups.items():
         sf, sr = [r["success_fixed"] for r in rs], [r["success_random"] for r in rs]
         sv = [float(r["served_qtable"]) for r in rs if r["served_qtable"] != ""]
-        lines.append(f"| {name} | {label} | {','.join(sorted({str(r['lifelong_episodes']) for r in rs}))} | {len(rs)} "
-                     f"| {statistics.fmean(sf):.3f} ({min(sf):.3f}) | {statistics.fmean(sr):.3f} ({min(sr):.3f}) "
-                     f"| {statistics.fmean(r['collisions_fixed'] for r in rs):.4f} / "
-                     f"{statistics.fmean(r['collisions_random'] for r in rs):.4f} "
-                     f"| {statistics.fmean(sv):.2f} |" if sv else
-                     f"| {name} | {label} | {','.join(sorted({str(r['lifelong_episodes']) for r in rs}))} | {len(rs)} "
-                     f"| {statistics.fmean(sf):.3f} ({min(sf):.3f}) | {statistics.fmean(sr):.3f} ({min(sr):.3f}) "
-                     f"| {statistics.fmean(r['collisions_fixed'] for r in rs):.4f} / "
-                     f"{statistics.fmean(r['collisions_random'] for r in rs):.4f} | |")
+        episodes = ",".join(sorted({str(r["lifelong_episodes"]) for r in rs}))
+        collisions = (f"{statistics.fmean(r['collisions_fixed'] for r in rs):.4f} / "
+                      f"{statistics.fmean(r['collisions_random'] for r in rs):.4f}")
+        lines.append(f"| {name} | {label} | {episodes} | {len(rs)} | {statistics.fmean(sf):.3f} ({min(sf):.3f}) "
+                     f"| {statistics.fmean(sr):.3f} ({min(sr):.3f}) | {collisions} "
+                     f"| {f'{statistics.fmean(sv):.2f}' if sv else ''} |")
     md = "\n".join(lines)
     (out / "summary.md").write_text(md + "\n")
     print("\n" + md)
