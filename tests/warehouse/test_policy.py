@@ -26,7 +26,8 @@ def test_round_trip_keeps_tables_and_metadata(policy, tmp_path):
                 "hyperparameters", "strategy", "seed", "stage_success", "created"):
         assert key in meta
     assert meta["strategy"] == "tl-cl" and meta["schedule"] == [5, 5, 5, 5]
-    assert len(meta["stage_success"]) == 4
+    assert len(meta["stage_success"]) == 5  # the four stages and the tuned lifelong stage after them
+    assert meta["lifelong_stage"]["episodes"] == 300
 
 
 def _rewrite(policy, **changes):
