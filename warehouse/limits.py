@@ -225,8 +225,8 @@ def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
     (`QLearningConfig.lifelong_alpha`, 0.02 in tuned). Chosen on the tuning layouts (README "The
     lifelong stage in tuned"). Until this rule the stage ran only when stage 4 shares one table
     (more than 8 robots: on big_64 300 episodes raised greedy success with fixed starts from 0.993
-    to 0.999) and at the other stages' α 0.2, with which one table per robot moved greedy success by
-    up to ±0.2 a seed (tune_ring_17, fixed starts, 15 seeds: 0.960 -> 0.944). At α 0.02 the stage
+    to 0.999) and at the other stages' α 0.2, with which one table per robot lost up to 0.2 of greedy
+    success on a seed (tune_ring_17, fixed starts, 15 seeds: mean 0.960 -> 0.944). At α 0.02 the stage
     costs no tuning layout anything beyond the seeds' spread and lifts tune_ring_17 (5 seeds, fixed /
     random starts: 0.960 (min 0.930) / 0.971 (0.956) -> 0.981 (0.974) / 0.978 (0.971)), cross_41 and
     tune_comb_25. The layout and robots are kept as arguments for the callers (the rule is the same

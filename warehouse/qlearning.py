@@ -77,8 +77,8 @@ class QLearningConfig:
     lifelong_alpha: float | None = 0.02
     """Learning rate α of the lifelong stage, constant over it (`stage_hyperparameters`); None: the other
     stages' (`alpha`, `alpha_end`). The tuned 0.02 was chosen on the tuning layouts (README "The lifelong
-    stage in tuned"): with 0.2 the stage moved greedy success of small fleets by up to ±0.2 a seed;
-    tuned4 and faithful keep None."""
+    stage in tuned"): with 0.2 the stage lowered greedy success of a small fleet by as much as 0.2 on one
+    seed (tune_ring_17); tuned4 and faithful keep None."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
     wait: bool = True
