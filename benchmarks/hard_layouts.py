@@ -177,7 +177,8 @@ def trained(name: str, layout: Layout, seed: int, max_steps: int | None, scale: 
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         policy.save(path)
-    return policy, result.wall_seconds
+    # the seconds the policy records (rounded to 3 places), as a kept policy reports them when loaded
+    return policy, float(policy.metadata["training_seconds"])
 
 
 def summarise(runs: list[Run]) -> list[dict[str, Any]]:
