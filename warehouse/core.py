@@ -2042,13 +2042,22 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
         out[:] = 0
         return out
     first = int(seed_seq.n_children_spawned)  # type: ignore[attr-defined]
-    prefix = _child_prefix(seed_seq)
     children = seed_seq.spawn(episodes)  # type: ignore[attr-defined]
-    if prefix is None or first + episodes >= 1 << 32:  # not a plain SeedSequence: numpy's own way
+    if not child_streams(seed_seq, first, out):  # not a plain SeedSequence: numpy's own way
         for e, child in enumerate(children):
             out[e] = np.random.PCG64(child).random_raw(width)
-        return out
-    args = (prefix, first, np.empty(int(seed_seq.pool_size), np.uint64), np.empty(4, np.uint64), out)  # type: ignore[attr-defined]
+    return out
+
+
+def child_streams(seed_seq: Any, first: int, out: np.ndarray) -> bool:
+    """Row e of `out` (C-contiguous uint64): the first raw outputs of the PCG64 seeded by child
+    ``first + e`` of `seed_seq`, as ``PCG64(seed_seq.spawn(...)[e]).random_raw(width)`` gives them,
+    without spawning anything (`children_raw`). False, and `out` untouched, when `seed_seq` is not a
+    plain `numpy.random.SeedSequence` or the child indices pass 2**32 (numpy's own way is needed)."""
+    prefix = _child_prefix(seed_seq)
+    if prefix is None or first + out.shape[0] >= 1 << 32:
+        return False
+    args = (prefix, first, np.empty(int(seed_seq.pool_size), np.uint64), np.empty(4, np.uint64), out)
     if _NO_JIT:  # as Python, numpy's uint64 scalars warn where the compiled code wraps around silently
         with np.errstate(over="ignore"):
             children_raw(*args)
@@ -2057,13 +2066,15 @@ def human_streams(gen: np.random.Generator, episodes: int, n_humans: int, max_st
         if _children_raw is None:
             _children_raw = compiled(children_raw, args)
         _children_raw(*args)
-    return out
+    return True
 
 
 _children_raw: Callable[..., None] | None = None
 
 
 _NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+ARGUMENT_TABLES = not _NO_JIT
+"""Whether the `*_at` entry kernels run (`step_table`; not as Python: their arrays come from addresses)."""
 _PREFIXES: dict[int, tuple[Any, np.ndarray]] = {}
 
 

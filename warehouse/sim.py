@@ -150,6 +150,11 @@ class RobotMetrics:
 _FRESH_ST = core.new_rng().st
 """A fresh `core.Rng` position: nothing read, no 32-bit half buffered."""
 
+_AHEAD = 4096
+"""Raw outputs the own generator's resets draw ahead at a time (`WarehouseSim._reset_ahead`)."""
+_NOT_OWN = object()
+"""`WarehouseSim._reset_ahead`: this generator cannot be read ahead of."""
+
 REVERSE = (1, 0, 3, 2)
 """The action that undoes each move (up/down, left/right); a wait (`WAIT`) has none (-1): after a
 wait the no-reversal rule forbids nothing."""
@@ -234,7 +239,15 @@ class WarehouseSim:
         self.static_masks: list[list[int]] = self.grid.static_mask.tolist()
         self.state = core.new_state(self.n_robots, self.n_humans, lay.n_cells)
         self._actions = np.zeros(self.n_robots, np.int64)
-        self.rng = np.random.default_rng()
+        self._rng = np.random.default_rng()
+        self._own_rng = True
+        """Whether `_rng` is the sim's own generator, held by nobody else (made by `reset` from an int
+        seed or none): its resets then read ahead of it (`_ahead`, `_unspawned`)."""
+        self._ahead: core.Rng | None = None
+        """Own generator: raw outputs drawn from it but not yet read by a reset, at ``st[0]`` (with the
+        32-bit half buffered in ``st[1:3]``); None when the generator is in step."""
+        self._unspawned = 0
+        """Own generator: children of its `SeedSequence` the humans' streams used but not spawned yet."""
         # The humans' stream of the episode: one buffer, refilled at every reset.
         self._goal_draws = self.n_robots if self.config.lifelong else 0
         width = (core.human_raw_count(self.n_humans, self.config.max_steps, self._goal_draws)
@@ -248,6 +261,7 @@ class WarehouseSim:
         self.reset()
 
     def __getstate__(self) -> dict[str, object]:
+        self._sync_rng()
         state = self.__dict__.copy()
         state.pop("_step", None)  # compiled code does not pickle: looked up again on load
         state["_reset"] = None
@@ -256,6 +270,32 @@ class WarehouseSim:
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
         self._step = core.compiled(core.step, self._step_args)
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The simulation's generator (starts, destinations, goals; the humans' streams are spawned
+        from its seed sequence, one child per reset). Handed out exactly where a reset drawing from it
+        directly would have left it; from then on resets do draw from it directly, until a seeded reset."""
+        self._sync_rng()
+        self._own_rng = False
+        return self._rng
+
+    @rng.setter
+    def rng(self, gen: np.random.Generator) -> None:
+        self._sync_rng()
+        self._rng = gen
+        self._own_rng = False
+
+    def _sync_rng(self) -> None:
+        """Put the own generator in step: rewound to just after the last raw output a reset read, its
+        32-bit half restored, and the children the humans' streams used spawned from its seed sequence."""
+        r = self._ahead
+        if r is not None:
+            core.put_back(core.pcg64(self._rng), r.st, r.raw.size)
+            self._ahead = None
+        if self._unspawned:
+            self._rng.bit_generator.seed_seq.spawn(self._unspawned)  # type: ignore[attr-defined]
+            self._unspawned = 0
 
     @property
     def human_rng(self) -> core.Rng:
@@ -284,11 +324,19 @@ class WarehouseSim:
         if rng is not None:
             self.rng = rng
         elif seed is not None or not hasattr(self, "_seeded"):
-            self.rng = np.random.default_rng(seed)
+            # A new generator: the old one's read-ahead is dropped (nobody else holds an own generator).
+            self._ahead, self._unspawned = None, 0
+            self._rng = np.random.default_rng(seed)
+            self._own_rng = not isinstance(seed, np.random.SeedSequence)  # a caller's sequence may spawn more
         self._seeded = True
         if self._human_rng.raw is not self._human_raw:
             self.human_rng = core.new_rng(self._human_raw)
-        core.human_streams(self.rng, 1, self.n_humans, self.config.max_steps, self._goal_draws,
+        if self._own_rng:
+            out = self._reset_ahead(kernel, tail)
+            if out is not _NOT_OWN:
+                return out
+        self._sync_rng()
+        core.human_streams(self._rng, 1, self.n_humans, self.config.max_steps, self._goal_draws,
                            out=self._human_raw.reshape(1, -1))
         self._human_rng.st[:] = _FRESH_ST
         # The reset's draws: a block of the generator's raw outputs, then the generator put back just
@@ -296,7 +344,7 @@ class WarehouseSim:
         # A reset reads about one raw output per robot: a block of `_reset_guess` first, and only if
         # that ran short (rejections) the generous `core.reset_reserve`, the reset done again from the
         # same position (it rewrites the whole state, so the second one is the only one that counts).
-        bg = core.pcg64(self.rng)
+        bg = core.pcg64(self._rng)
         before = bg.state
         r = self._reset_rng
         for count in (self._reset_guess, core.reset_reserve(self.n_robots)):
@@ -309,6 +357,44 @@ class WarehouseSim:
             bg.advance(-count)
         core.put_back(bg, r.st, count)
         return out
+
+    def _reset_ahead(self, kernel: Any, tail: tuple[Any, ...]) -> Any:
+        """`reset_with` for the sim's own generator, with the same draws and streams: the humans' stream
+        is the next child of its seed sequence, computed without spawning it (`core.child_streams`;
+        spawned when the generator is handed out, `_sync_rng`), and the reset reads a block of raw outputs
+        drawn ahead (`_ahead`, refilled when fewer than `core.reset_reserve` are left) instead of drawing
+        and putting the generator back every time. `_NOT_OWN` (nothing done) for a seed sequence that is
+        not numpy's own."""
+        seq = self._rng.bit_generator.seed_seq
+        first = seq.n_children_spawned + self._unspawned  # type: ignore[attr-defined]
+        if self.n_humans or self._goal_draws:
+            if not core.child_streams(seq, first, self._human_raw.reshape(1, -1)):
+                return _NOT_OWN
+        elif type(seq) is not np.random.SeedSequence:
+            return _NOT_OWN
+        self._unspawned += 1
+        self._human_rng.st[:] = _FRESH_ST
+        r = self._ahead
+        need = core.reset_reserve(self.n_robots)
+        if r is None or r.raw.size - r.st[0] < need:
+            r = self._ahead = self._draw_ahead(r, need)
+        r.st[3], r.st[4] = _FRESH_ST[3], _FRESH_ST[4]
+        out = kernel(self.grid, self.state, r, self.config.random_starts, *tail)
+        core.check_read(r.st, r.raw.size)
+        return out
+
+    def _draw_ahead(self, r: core.Rng | None, need: int) -> core.Rng:
+        """`_ahead` with at least `need` raw outputs left: the unread ones, then fresh ones."""
+        bg = core.pcg64(self._rng)
+        if r is None:
+            state = bg.state
+            st = _FRESH_ST.copy()
+            st[1], st[2] = state["has_uint32"], state["uinteger"]
+            return core.Rng(bg.random_raw(max(need, _AHEAD)), st, self._reset_rng.block)
+        fresh = bg.random_raw(max(need, _AHEAD))
+        at = int(r.st[0])
+        r.st[0] = 0
+        return core.Rng(np.concatenate([r.raw[at:], fresh]), r.st, r.block)
 
     def _reset_types(self) -> tuple[Any, ...]:
         """Arguments of the types `reset_with` passes its kernel first (to look compiled code up by)."""

@@ -1,3 +1,5 @@
+import pickle
+
 import numpy as np
 import pytest
 
@@ -170,3 +172,49 @@ def test_a_reset_that_runs_short_of_draws_is_redone_the_same(stage, random_start
         assert normal.rng.bit_generator.state == starved.rng.bit_generator.state
         np.testing.assert_array_equal(normal.human_rng.raw, starved.human_rng.raw)
     assert normal.rng.integers(1 << 30) == starved.rng.integers(1 << 30)
+
+
+@pytest.mark.parametrize("stage,humans,lifelong", [(1, 0, False), (3, 2, False), (4, 2, False), (4, 0, True)])
+def test_resets_that_read_ahead_of_their_own_generator_draw_as_resets_that_do_not(stage, humans, lifelong):
+    # A sim's own generator (made by a reset from an int seed) is read ahead of: its resets take raw
+    # outputs from a block drawn in advance and number the humans' child streams themselves. A
+    # generator handed out (`sim.rng`) is drawn from directly at every reset. Both must give the same
+    # episodes, and the handed-out generator must be where the direct draws would have left it.
+    cfg = WarehouseConfig(stage=stage, robots=3, humans=humans, lifelong=lifelong)
+    ahead, direct = WarehouseSim(cfg), WarehouseSim(cfg)
+    ahead.reset(seed=11)
+    direct.reset(seed=11)
+    handed = direct.rng  # from now on direct's resets draw from it directly
+    assert direct._ahead is None and not direct._unspawned
+    for episode in range(300):  # more than one block drawn ahead (4,096 raw outputs)
+        ahead.reset()
+        direct.reset()
+        for field in ("pos", "active", "leg", "legs", "humans", "occ", "robot_at"):
+            np.testing.assert_array_equal(getattr(ahead.state, field), getattr(direct.state, field), field)
+        np.testing.assert_array_equal(ahead.human_rng.raw, direct.human_rng.raw)
+        if episode % 50 == 0:  # a few ticks too: the humans walk on the same streams
+            for _ in range(3):
+                actions = [0] * cfg.n_robots
+                assert ahead.step(actions) == direct.step(actions)
+                np.testing.assert_array_equal(ahead.state.humans, direct.state.humans)
+    assert ahead._unspawned == 301  # the first reset (seeded) and 300 more, none spawned yet
+    own = ahead.rng  # puts it in step
+    assert own.bit_generator.state == handed.bit_generator.state
+    assert own.bit_generator.seed_seq.n_children_spawned == handed.bit_generator.seed_seq.n_children_spawned == 301
+    assert own.integers(1 << 30, size=5).tolist() == handed.integers(1 << 30, size=5).tolist()
+    assert own.spawn(1)[0].integers(1 << 30) == handed.spawn(1)[0].integers(1 << 30)
+
+
+def test_a_pickled_sim_continues_its_own_generator_exactly():
+    cfg = WarehouseConfig(stage=4, robots=3, humans=2)
+    sim = WarehouseSim(cfg)
+    sim.reset(seed=3)
+    for _ in range(5):
+        sim.reset()
+    copy = pickle.loads(pickle.dumps(sim))
+    for _ in range(5):
+        sim.reset()
+        copy.reset()
+        np.testing.assert_array_equal(sim.state.pos, copy.state.pos)
+        np.testing.assert_array_equal(sim.human_rng.raw, copy.human_rng.raw)
+    assert sim.rng.bit_generator.state == copy.rng.bit_generator.state
