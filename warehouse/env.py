@@ -301,9 +301,16 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         sim = self.sim
         self._step_args = sim._step_args
         """The sim's arrays the step kernel was bound to (`WarehouseSim.human_rng` may replace them)."""
-        self._step_call = (*sim._step_args, *self._step_tail)
-        """The step kernel's arguments but the tick's fresh block."""
-        kernel = core.step_observe_flat if self._flat else core.step_observe
+        call = (*sim._step_args, *self._step_tail)
+        if core.ARGUMENT_TABLES:  # the ~45 arrays as one table (`core.step_table`), unboxed at once
+            self._step_arrays = call
+            """The arrays the step table points into (kept alive with it)."""
+            self._step_call: tuple[Any, ...] = core.step_table(call)
+            """The step kernel's arguments but the tick's fresh block."""
+            kernel: Any = core.step_observe_flat_at if self._flat else core.step_observe_at
+        else:
+            self._step_call = call
+            kernel = core.step_observe_flat if self._flat else core.step_observe
         self._step_kernel = core.compiled(kernel, (*self._step_call, self._next_block()))
 
     def _next_block(self) -> NDArray[Any]:
@@ -326,7 +333,8 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_moves", "_cuts", "_cut_cells",
+        for name in ("_reset_observe", "_step_kernel", "_step_call", "_step_args", "_step_arrays", "_moves", "_cuts",
+                     "_cut_cells",
                      "_observe_tail", "_step_tail", "_scratch_masks", "_blocks", "_literal",
                      "_pick"):
             state.pop(name, None)

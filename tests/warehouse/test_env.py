@@ -500,3 +500,41 @@ def test_a_pickled_env_steps_on_as_the_original() -> None:
         assert data_equivalence(a, b, exact=True)
         steps += 1
     assert steps > 0 and not twin.agents
+
+
+# ----------------------------------------------------------------- the step's argument table
+@pytest.mark.parametrize("observation", ("dict", "flat"))
+@pytest.mark.parametrize("stage", (3, 4))
+def test_the_table_kernel_steps_as_the_kernel_it_stands_for(
+    monkeypatch: pytest.MonkeyPatch, observation: str, stage: Stage
+) -> None:
+    # The env's tick passes its ~45 arrays as one table (`core.step_table`) to `step_observe_at` /
+    # `step_observe_flat_at`; with the tables off it calls `step_observe` / `step_observe_flat` with
+    # the arrays themselves. Both must give the same run, over episodes of every length.
+    from warehouse import core
+
+    config = WarehouseConfig(stage=stage, robots=3, humans=2)
+    tabled = parallel_env(config=config, observation=observation)
+    table, scalars = tabled._step_call  # the table and the scalars, nothing else
+    assert table.shape == (42 if observation == "flat" else 40, 3) and scalars.dtype == np.float64
+    monkeypatch.setattr(core, "ARGUMENT_TABLES", False)
+    plain = parallel_env(config=config, observation=observation)
+    assert len(plain._step_call) > 10  # the arrays themselves
+    want = rollout(plain, seed=5, action_seed=9, episodes=30)
+    got = rollout(tabled, seed=5, action_seed=9, episodes=30)
+    assert len(got) == len(want) > 300
+    assert data_equivalence(got, want)
+
+
+def test_a_step_table_refuses_arrays_of_another_dtype() -> None:
+    from warehouse import core
+
+    e = parallel_env(observation="flat")
+    call = (*e.sim._step_args, *e._step_tail)
+    core.step_table(call)  # as the env made it
+    wrong = list(call)
+    wrong[8] = np.zeros(3, np.int64)  # the moves: bytes expected
+    with pytest.raises(TypeError, match="row 35"):
+        core.step_table(tuple(wrong))
+    with pytest.raises(TypeError, match="expected 40 arrays, got 41"):  # read as the Dict form's
+        core.step_table(tuple(call[:-1]))
