@@ -273,9 +273,14 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
         # The first m rows of the per-tick buffers, for every m (slicing anew each tick costs more).
         self._cuts = [(self._obs_ints[:m], self._obs_rewards[:m], self._obs_gone[:m]) for m in range(n + 1)]
         self._cut_cells = [self._obs_ints[:m, core.OBS_CELL] for m in range(n + 1)]
-        self._literal = {on: [_no_agents, *(_literal_tick(m, self._flat, on) for m in range(1, min(n, _LITERAL_TICKS) + 1))]
-                         for on in (False, True)}
-        """`_literal_tick` by `infos` and number of agents (generated functions do not pickle)."""
+        # The flat form without infos reads only the robots' cells (for their masks): one short row to convert.
+        self._literal = {(on, leaving): [(_no_agents, self._obs_ints[:0]),
+                                         *((_literal_tick(m, self._flat, on, leaving),
+                                            self._cut_cells[m] if self._flat and not on else self._obs_ints[:m])
+                                           for m in range(1, min(n, _LITERAL_TICKS) + 1))]
+                         for on in (False, True) for leaving in (False, True)}
+        """`_literal_tick` by `infos`, leaving and number of agents, each with the rows it reads (`_obs_ints`'
+        first rows, or their cells) (generated functions do not pickle)."""
         self._scratch_masks = np.zeros((n, self._n_actions), np.int8)
         """The Dict form's masks, written by the kernel; robots get `_cell_masks`."""
         self._blocks: Iterator[NDArray[Any]] = iter(())
@@ -425,9 +430,17 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
             block = self._next_block()
         result = self._step_kernel(*self._step_call, block)
         cell_masks = self._cell_masks
-        ints, rewards, gone = self._cuts[n]
-        if not result and n <= _LITERAL_TICKS:  # nobody left: the five dicts as literal displays
-            return self._literal[self.infos][n](agents, block, rewards.tolist(), ints.tolist(), cell_masks)
+        _, rewards, gone = self._cuts[n]
+        if n <= _LITERAL_TICKS:
+            if not result:  # nobody left: the five dicts as literal displays
+                tick, rows = self._literal[self.infos, False][n]
+                return tick(agents, block, rewards.tolist(), rows.tolist(), cell_masks)
+            if result == core.SOMEONE_LEFT:  # the same, the terminations from the leaving flags
+                tick, rows = self._literal[self.infos, True][n]
+                left = gone.tolist()
+                report = tick(agents, block, rewards.tolist(), rows.tolist(), cell_masks, left)
+                self._bind_agents([agent for agent, out in zip(agents, left, strict=False) if not out])
+                return report
         # zip without strict: the lengths agree by construction, `agents` comes first (the block's rows
         # past n are not taken) and strict's end check costs more than the dicts themselves here.
         if result:  # someone left, the time is up, or an error
@@ -532,14 +545,19 @@ def _no_agents(*_: Any) -> Report:  # pragma: no cover - a step refuses an empty
 
 
 @functools.cache
-def _literal_tick(n: int, flat: bool, infos: bool) -> Callable[..., Report]:
+def _literal_tick(n: int, flat: bool, infos: bool, leaving: bool = False) -> Callable[..., Report]:
     """What `WarehouseEnv.step` returns on a tick of `n` agents nobody leaves, as a function of the agents,
-    the tick's block, the rewards, the `observe_robots` rows and the cells' masks.
+    the tick's block, the rewards, the `observe_robots` rows (the flat form without infos: only their
+    `OBS_CELL` entries) and the cells' masks. With `leaving`: a tick before the step limit that some
+    leave, the terminations from one more argument, the agents' leaving flags.
 
     The same dicts as the general path, built as literal displays ``{a0: …, a1: …}`` by a function
     written for `n` (``dict(zip(...))`` and comprehensions cost 3–4× as much for a few agents).
     """
     def row(k: int, col: int) -> str:
+        if flat and not infos:  # the rows are the cells
+            assert col == core.OBS_CELL
+            return f"w{k}"
         return f"w{k}[{col}]"
 
     def obs(k: int) -> str:
@@ -567,9 +585,12 @@ def _literal_tick(n: int, flat: bool, infos: bool) -> Callable[..., Report]:
     def display(value: Callable[[int], str]) -> str:
         return "{" + ", ".join(f"a{k}: {value(k)}" for k in ks) + "}"
 
-    source = (f"def tick(a, b, r, w, m):\n"
+    leaves = ", ".join(f"d{k}" for k in ks)
+    source = (f"def tick(a, b, r, w, m{', d' if leaving else ''}):\n"
               f"    {agents}, = a\n    {rows}, = w\n    {rewards}, = r\n"
-              f"    return ({display(obs)}, {display(lambda k: f'r{k}')}, {display(lambda k: 'False')}, "
+              + (f"    {leaves}, = d\n" if leaving else "")
+              + f"    return ({display(obs)}, {display(lambda k: f'r{k}')}, "
+              f"{display(lambda k: f'd{k}' if leaving else 'False')}, "
               f"{display(lambda k: 'False')}, {display(info)})\n")
     namespace: dict[str, Any] = {"names": OUTCOME_NAMES}
     exec(source, namespace)  # noqa: S102 - our own source, from ints and fixed names

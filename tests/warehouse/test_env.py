@@ -538,3 +538,25 @@ def test_a_step_table_refuses_arrays_of_another_dtype() -> None:
         core.step_table(tuple(wrong))
     with pytest.raises(TypeError, match="expected 40 arrays, got 41"):  # read as the Dict form's
         core.step_table(tuple(call[:-1]))
+
+
+@pytest.mark.parametrize("observation", ("dict", "flat"))
+@pytest.mark.parametrize("infos", (True, False))
+def test_ticks_by_literal_displays_give_what_the_general_path_gives(
+    monkeypatch: pytest.MonkeyPatch, observation: str, infos: bool
+) -> None:
+    # Ticks of up to `_LITERAL_TICKS` agents that nobody leaves, or that some leave before the step
+    # limit, build their dicts by generated literal displays; with the limit at 0 every tick takes the
+    # general path. Same runs, with ticks of every kind (short max_steps: some end by the limit).
+    import warehouse.env as env_module
+
+    config = WarehouseConfig(stage=4, robots=3, humans=2, max_steps=25)
+    literal = parallel_env(config=config, observation=observation, infos=infos)
+    want_general = parallel_env(config=config, observation=observation, infos=infos)
+    got = rollout(literal, seed=2, action_seed=4, episodes=40)
+    monkeypatch.setattr(env_module, "_LITERAL_TICKS", 0)
+    want = rollout(want_general, seed=2, action_seed=4, episodes=40)
+    steps = [step for step in want if len(step) == 5]
+    left = [step for step in steps if any(step[2].values())]
+    assert len(left) > 40 and any(any(step[3].values()) for step in steps)  # leaving and truncated ticks
+    assert data_equivalence(got, want)
