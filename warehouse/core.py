@@ -61,6 +61,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
+from llvmlite import ir as _llvm_ir
 from numba import njit, types
 from numba.core.typing import templates as _nb_templates
 from numba.extending import intrinsic
@@ -964,6 +965,7 @@ def step_end(g: Grid, s: State, hr: Rng, which: np.ndarray, count: np.ndarray, r
 _signature: Callable[..., Any] = _nb_templates.signature
 _np_cfarray: Callable[..., Any] = _nb_arrayobj.np_cfarray  # numba's own `carray` code
 _c_pointer: Callable[..., Any] = types.CPointer
+_uni_tuple: Callable[..., Any] = types.UniTuple
 
 
 def _array_at(typingctx: Any, address: Any, shape: Any, dtype: Any) -> Any:
@@ -1945,27 +1947,48 @@ def _mix(x: Any, y: Any) -> Any:
     return result ^ (result >> _XSHIFT)
 
 
-@inlined
-def _mul_hi(a: Any, b: Any) -> Any:
-    """The high 64 bits of the 128-bit product of two uint64."""
-    a_lo, a_hi = a & MASK32, a >> SHIFT32
-    b_lo, b_hi = b & MASK32, b >> SHIFT32
-    ll = a_lo * b_lo
-    mid1 = a_hi * b_lo + (ll >> SHIFT32)
-    mid2 = a_lo * b_hi + (mid1 & MASK32)
-    return a_hi * b_hi + (mid1 >> SHIFT32) + (mid2 >> SHIFT32)
+_PCG_MUL = (int(_PCG_MUL_HI) << 64) | int(_PCG_MUL_LO)
+_MASK64 = (1 << 64) - 1
+
+
+def _pcg_next_typing(typingctx: Any, hi: Any, lo: Any, inc_hi: Any, inc_lo: Any) -> Any:
+    """`_pcg_next`'s typing and code: one 128-bit multiply and add (LLVM's i128: a few instructions,
+    where 64-bit halves took a dozen multiplies)."""
+    if not all(a == types.uint64 for a in (hi, lo, inc_hi, inc_lo)):
+        return None
+    pair = _uni_tuple(types.uint64, 2)
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        i64, i128 = _llvm_ir.IntType(64), _llvm_ir.IntType(128)
+        sixty_four = _llvm_ir.Constant(i128, 64)
+
+        def join(high: Any, low: Any) -> Any:
+            return builder.or_(builder.shl(builder.zext(high, i128), sixty_four), builder.zext(low, i128))
+
+        state = builder.add(builder.mul(join(args[0], args[1]), _llvm_ir.Constant(i128, _PCG_MUL)),
+                            join(args[2], args[3]))
+        return context.make_tuple(builder, pair, [builder.trunc(builder.lshr(state, sixty_four), i64),
+                                                  builder.trunc(state, i64)])
+
+    return _signature(pair, hi, lo, inc_hi, inc_lo), codegen
+
+
+def _pcg_next_python(hi: Any, lo: Any, inc_hi: Any, inc_lo: Any) -> tuple[Any, Any]:
+    """`_pcg_next` as Python (``NUMBA_DISABLE_JIT=1``), on Python ints."""
+    state = (((int(hi) << 64) | int(lo)) * _PCG_MUL + ((int(inc_hi) << 64) | int(inc_lo))) & ((1 << 128) - 1)
+    return np.uint64(state >> 64), np.uint64(state & _MASK64)
+
+
+_pcg_next: Callable[..., tuple[Any, Any]] = (
+    _pcg_next_python if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0") else intrinsic(_pcg_next_typing))
+"""``_pcg_next(hi, lo, inc_hi, inc_lo)``: PCG64's next state (hi, lo) = state · multiplier + increment
+(mod 2**128), all uint64."""
 
 
 @inlined
 def _pcg_step(s: np.ndarray) -> None:
     """state = state · multiplier + increment (mod 2**128); `s` = [state hi, state lo, inc hi, inc lo]."""
-    hi, lo = s[0], s[1]
-    new_lo = lo * _PCG_MUL_LO
-    new_hi = _mul_hi(lo, _PCG_MUL_LO) + hi * _PCG_MUL_LO + lo * _PCG_MUL_HI
-    lo2 = new_lo + s[3]
-    carry = _ONE if lo2 < new_lo else np.uint64(0)
-    s[0] = new_hi + s[2] + carry
-    s[1] = lo2
+    s[0], s[1] = _pcg_next(s[0], s[1], s[2], s[3])
 
 
 @inlined
@@ -2024,11 +2047,13 @@ def child_raw(prefix: np.ndarray, child: int, pool: np.ndarray, s: np.ndarray, o
     s[0] = s[0] + seed_hi + (_ONE if lo < s[1] else np.uint64(0))
     s[1] = lo
     _pcg_step(s)
+    hi, lo, inc_hi, inc_lo = s[0], s[1], s[2], s[3]  # the state in locals: out and s may alias as far as LLVM knows
     for k in range(out.size):
-        _pcg_step(s)
-        x = s[0] ^ s[1]
-        rot = s[0] >> _SHIFT58
+        hi, lo = _pcg_next(hi, lo, inc_hi, inc_lo)
+        x = hi ^ lo
+        rot = hi >> _SHIFT58
         out[k] = (x >> rot) | (x << ((np.uint64(64) - rot) & _SHIFT64_MASK))
+    s[0], s[1] = hi, lo
 
 
 @hot

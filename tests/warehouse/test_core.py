@@ -69,3 +69,25 @@ def test_golden_cases_pass_without_the_compiler():
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "all golden cases identical" in done.stdout
+
+
+@pytest.mark.parametrize("seed_seq", [np.random.SeedSequence(0), np.random.SeedSequence(2**70 + 12345),
+                                      np.random.SeedSequence(7).spawn(3)[2],
+                                      np.random.SeedSequence([1, 2, 3, 4, 5, 6], pool_size=8)])
+def test_children_streams_are_numpys_pcg64_of_the_spawned_children(seed_seq):
+    # core.child_streams computes the children's raw outputs from their indices (the SeedSequence
+    # hashing and PCG64's seeding and steps as compiled code): exactly what numpy draws.
+    out = np.zeros((3, 801), np.uint64)
+    assert core.child_streams(seed_seq, 5, out)
+    assert seed_seq.n_children_spawned == 0  # nothing spawned
+    children = seed_seq.spawn(8)
+    for e in range(3):
+        np.testing.assert_array_equal(out[e], np.random.PCG64(children[5 + e]).random_raw(801))
+    # human_streams spawns the children it uses: the next ones.
+    gen = np.random.Generator(np.random.PCG64(seed_seq))
+    rows = core.human_streams(gen, 2, 2, 200)
+    assert seed_seq.n_children_spawned == 10
+    for e in range(2):
+        child = np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, 8 + e),
+                                       pool_size=seed_seq.pool_size)
+        np.testing.assert_array_equal(rows[e], np.random.PCG64(child).random_raw(801))
