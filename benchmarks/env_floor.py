@@ -8,12 +8,14 @@ resets when ``env.agents`` is empty) and clocks, per tick, with
 ``time.perf_counter_ns`` (the timer's own cost, measured, taken off):
 
 * the caller's action dict (and reading ``env.agents``);
-* ``env.step``, and inside it the compiled step call (`warehouse.core.step_observe`
-  or `step_observe_flat`, through a wrapper; unboxing its ~45 arrays included);
+* ``env.step``, and inside it the compiled step call (`warehouse.core.step_observe_at`
+  or `step_observe_flat_at`, through a wrapper; unboxing its table of the ~45 arrays
+  included, `warehouse.core.step_table`; `step_observe` / `step_observe_flat`, the
+  arrays one by one, under ``NUMBA_DISABLE_JIT=1``);
   the rest of the step is Python: the actions into the kernel's byte buffer, the
   tick's fresh block, the five PettingZoo dicts and the ``agents`` bookkeeping;
 * ``env.reset``, and inside it `WarehouseSim.reset_with` (the human streams,
-  the generator's draws, the compiled reset-and-observe call) and that call
+  the generator's draws read ahead, the compiled reset-and-observe call) and that call
   alone;
 * then, with `timeit` (best of 15), the dict-building floor any dict-per-agent
   `ParallelEnv` pays for one, two and three live agents: the five dicts with

@@ -188,8 +188,10 @@ class WarehouseEnv(ParallelEnv[str, Observation, Any]):  # type: ignore[misc]
     writable copy). A step is one compiled call (`warehouse.core.step_observe`:
     the tick, then every live robot's observation, reward and leaving flag;
     `warehouse.core.step_observe_flat` writes the flat vectors instead of the
-    views); a reset is one too (`warehouse.core.reset_observe`,
-    `reset_observe_flat`: the simulation's reset, then the same).
+    views; both through their ``_at`` forms, which take the ~45 arrays as one
+    table, `warehouse.core.step_table`); a reset is one too
+    (`warehouse.core.reset_observe`, `reset_observe_flat`: the simulation's
+    reset, then the same).
 
     ## Version History
     - v0: initial version. Within v0, infos of robots stopped by the time limit report

@@ -362,8 +362,9 @@ class WarehouseSim:
         """`reset_with` for the sim's own generator, with the same draws and streams: the humans' stream
         is the next child of its seed sequence, computed without spawning it (`core.child_streams`;
         spawned when the generator is handed out, `_sync_rng`), and the reset reads a block of raw outputs
-        drawn ahead (`_ahead`, refilled when fewer than `core.reset_reserve` are left) instead of drawing
-        and putting the generator back every time. `_NOT_OWN` (nothing done) for a seed sequence that is
+        drawn ahead (`_ahead`, refilled when fewer than `_reset_guess` are left, and to `core.reset_reserve`
+        for a reset that reads past them, done again) instead of drawing and putting the generator back
+        every time. `_NOT_OWN` (nothing done) for a seed sequence that is
         not numpy's own."""
         seq = self._rng.bit_generator.seed_seq
         first = seq.n_children_spawned + self._unspawned  # type: ignore[attr-defined]
@@ -374,12 +375,19 @@ class WarehouseSim:
             return _NOT_OWN
         self._unspawned += 1
         self._human_rng.st[:] = _FRESH_ST
+        # As `reset_with` does: `_reset_guess` raw outputs at hand first; a reset that reads past them (many
+        # rejections) is done again from the same position with the generous `core.reset_reserve`.
         r = self._ahead
-        need = core.reset_reserve(self.n_robots)
-        if r is None or r.raw.size - r.st[0] < need:
-            r = self._ahead = self._draw_ahead(r, need)
+        if r is None or r.raw.size - r.st[0] < self._reset_guess:
+            r = self._ahead = self._draw_ahead(r, self._reset_guess)
         r.st[3], r.st[4] = _FRESH_ST[3], _FRESH_ST[4]
+        at = r.st[:3].tolist()
         out = kernel(self.grid, self.state, r, self.config.random_starts, *tail)
+        if r.st[0] > r.raw.size:
+            r.st[:3] = at
+            r = self._ahead = self._draw_ahead(r, core.reset_reserve(self.n_robots))
+            r.st[3], r.st[4] = _FRESH_ST[3], _FRESH_ST[4]
+            out = kernel(self.grid, self.state, r, self.config.random_starts, *tail)
         core.check_read(r.st, r.raw.size)
         return out
 
@@ -391,7 +399,7 @@ class WarehouseSim:
             st = _FRESH_ST.copy()
             st[1], st[2] = state["has_uint32"], state["uinteger"]
             return core.Rng(bg.random_raw(max(need, _AHEAD)), st, self._reset_rng.block)
-        fresh = bg.random_raw(max(need, _AHEAD))
+        fresh = bg.random_raw(max(need - (r.raw.size - int(r.st[0])), _AHEAD))
         at = int(r.st[0])
         r.st[0] = 0
         return core.Rng(np.concatenate([r.raw[at:], fresh]), r.st, r.block)

@@ -3,6 +3,7 @@ import pickle
 import numpy as np
 import pytest
 
+from warehouse import core
 from warehouse.layout import parse_layout
 from warehouse.sim import (
     CRASH_HUMAN,
@@ -218,3 +219,31 @@ def test_a_pickled_sim_continues_its_own_generator_exactly():
         np.testing.assert_array_equal(sim.state.pos, copy.state.pos)
         np.testing.assert_array_equal(sim.human_rng.raw, copy.human_rng.raw)
     assert sim.rng.bit_generator.state == copy.rng.bit_generator.state
+
+
+@pytest.mark.parametrize("stage,random_starts", [(3, False), (4, True)])
+def test_a_reset_that_reads_past_the_draws_at_hand_is_redone_the_same(monkeypatch, stage, random_starts):
+    # The own generator's resets keep `_reset_guess` raw outputs at hand, drawn ahead `_AHEAD` at a
+    # time; one that reads past them is done again from the same position with the full reserve.
+    # Starved (one output at hand, one drawn at a time), every reset takes that path.
+    import warehouse.sim as sim_module
+
+    cfg = WarehouseConfig(stage=stage, robots=3, humans=2, random_starts=random_starts)
+    normal, starved = WarehouseSim(cfg), WarehouseSim(cfg)
+    normal.reset(seed=7)
+    assert normal.rng is not None  # handed out: normal's resets draw from it directly
+    monkeypatch.setattr(sim_module, "_AHEAD", 1)
+    starved._reset_guess = 1
+    draws = []
+    draw_ahead = starved._draw_ahead
+    starved._draw_ahead = lambda r, need: (draws.append(need), draw_ahead(r, need))[1]
+    starved.reset(seed=7)
+    for _ in range(30):
+        normal.reset()
+        starved.reset()
+        assert starved._own_rng and starved._ahead is not None
+        for field in ("pos", "active", "leg", "legs", "humans", "occ", "robot_at"):
+            np.testing.assert_array_equal(getattr(normal.state, field), getattr(starved.state, field), field)
+    assert core.reset_reserve(3) in draws  # it did run short and was redone
+    assert normal.rng.bit_generator.state == starved.rng.bit_generator.state
+    assert normal.rng.integers(1 << 30) == starved.rng.integers(1 << 30)
