@@ -364,8 +364,7 @@ class WarehouseSim:
         spawned when the generator is handed out, `_sync_rng`), and the reset reads a block of raw outputs
         drawn ahead (`_ahead`, refilled when fewer than `_reset_guess` are left, and to `core.reset_reserve`
         for a reset that reads past them, done again) instead of drawing and putting the generator back
-        every time. `_NOT_OWN` (nothing done) for a seed sequence that is
-        not numpy's own."""
+        every time. `_NOT_OWN` (nothing done) for a seed sequence that is not numpy's own."""
         seq = self._rng.bit_generator.seed_seq
         first = seq.n_children_spawned + self._unspawned  # type: ignore[attr-defined]
         if self.n_humans or self._goal_draws:
