@@ -963,7 +963,9 @@ def step_end(g: Grid, s: State, hr: Rng, which: np.ndarray, count: np.ndarray, r
 # each array's address and shape, made once) and rebuild the same arrays, views of the same memory, in
 # the kernel (`array_at`); then they run the same inlined bodies as the kernels they stand for.
 _signature: Callable[..., Any] = _nb_templates.signature
-_np_cfarray: Callable[..., Any] = _nb_arrayobj.np_cfarray  # numba's own `carray` code
+# numba's own `carray` code: an internal of numba (0.60-0.68 have it); where a numba lacks it the env
+# steps through the plain kernels (`ARGUMENT_TABLES` False), slower but the same.
+_np_cfarray: Callable[..., Any] | None = getattr(_nb_arrayobj, "np_cfarray", None)
 _c_pointer: Callable[..., Any] = types.CPointer
 _uni_tuple: Callable[..., Any] = types.UniTuple
 
@@ -983,6 +985,7 @@ def _array_at(typingctx: Any, address: Any, shape: Any, dtype: Any) -> Any:
 
     def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
         data = builder.inttoptr(args[0], context.get_value_type(pointer))
+        assert _np_cfarray is not None  # `ARGUMENT_TABLES` keeps the `*_at` kernels from compiling without it
         return _np_cfarray(context, builder, _signature(array, pointer, sig.args[1]), [data, args[1]])
 
     return _signature(array, address, shape, dtype), codegen
@@ -2283,7 +2286,7 @@ _children_raw: Callable[..., None] | None = None
 
 
 _NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
-ARGUMENT_TABLES = not _NO_JIT
+ARGUMENT_TABLES = not _NO_JIT and _np_cfarray is not None
 """Whether the `*_at` entry kernels run (`step_table`; not as Python: their arrays come from addresses)."""
 _PREFIXES: dict[int, tuple[Any, np.ndarray]] = {}
 
