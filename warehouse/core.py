@@ -94,7 +94,13 @@ def hot(fn: _F) -> _F:
     so nothing needs counting, and the atomic increments and decrements numba would otherwise put
     around every array handed to an inlined helper (half the time of the episode loop) are gone.
     A kernel that allocates (``np.empty``, a copy, an array-to-array slice assignment) fails to
-    compile here ("NRT required but not enabled")."""
+    compile here ("NRT required but not enabled").
+
+    The helpers of greedy play's rules (`break_loop`, `break_wait`, `near_breaker`,
+    `within_two_moves`, `hold_back_action`, `wanted_cell`, `give_way_action` and the give-way
+    helpers) are `hot` kernels that `play` calls rather than `inlined` ones: they run in greedy
+    evaluation only, where a call's cost is small beside the tick, and inlined they made `play`'s
+    first compile 36 s instead of 21 s on this machine."""
     return njit(cache=True, _nrt=False)(fn)  # type: ignore[call-overload,no-any-return]
 
 
@@ -1450,7 +1456,7 @@ def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ
     )
 
 
-@inlined
+@hot
 def near_breaker(nbrs: np.ndarray, pos: np.ndarray, active: np.ndarray, broke: np.ndarray, i: int) -> bool:
     """Whether a robot of higher priority (lower index) than i, within two steps of robot i, has had
     its wait replaced on this tick: then robot i keeps its wait (`break_wait` is not applied), so that
@@ -1462,7 +1468,7 @@ def near_breaker(nbrs: np.ndarray, pos: np.ndarray, active: np.ndarray, broke: n
     return False
 
 
-@inlined
+@hot
 def within_two_moves(nbrs: np.ndarray, cell: int, other: int) -> bool:
     """Whether `other` is a neighbour of `cell` or a neighbour of one of its neighbours."""
     for a in range(N_MOVES):
@@ -1477,7 +1483,7 @@ def within_two_moves(nbrs: np.ndarray, cell: int, other: int) -> bool:
     return False
 
 
-@inlined
+@hot
 def break_wait(nbrs: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: np.ndarray, i: int, cell: int,
                action: int, waited: int, w: int, dist: np.ndarray, dest: int) -> int:
     """The wait-breaking rule of greedy play: if `action` is the wait (the column leading to `cell`
@@ -1504,7 +1510,7 @@ def break_wait(nbrs: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: 
     return found
 
 
-@inlined
+@hot
 def hold_back_action(nbrs: np.ndarray, masks: np.ndarray, i: int, cell: int, action: int, waited: int, h: int,
                      dist: np.ndarray, dest: int) -> int:
     """The hold-back rule of greedy play: if `action` is a move of robot i into a cell no nearer (shortest
@@ -1526,7 +1532,7 @@ GIVE_WAY_RADIUS = 24
 """`give_way_action`: the farthest (in moves) a robot looks for a cell off the other robot's route."""
 
 
-@inlined
+@hot
 def wanted_cell(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: int, cell: int) -> int:
     """The neighbour of `cell` (on the grid, not a shelf) nearest `dest` by shortest path, the lower
     action index on ties; -1 when no neighbour reaches `dest`."""
@@ -1543,7 +1549,7 @@ def wanted_cell(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: i
     return best
 
 
-@inlined
+@hot
 def mark_route(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: int, cell: int, mark: np.ndarray,
                stamp: int) -> None:
     """Write `stamp` into `mark` on `cell` and on every cell of its shortest route to `dest` (each step the
@@ -1559,7 +1565,7 @@ def mark_route(nbrs: np.ndarray, blocked: np.ndarray, dist: np.ndarray, dest: in
         mark[c] = stamp
 
 
-@inlined
+@hot
 def escape_route(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, pos: np.ndarray, y: int, p: int,
                  pusher: int, cells: np.ndarray, stamp: np.ndarray, radius: int) -> tuple[int, int]:
     """(first cell, moves) of the shortest way for robot y to a free cell off robot p's route (the cells
@@ -1607,7 +1613,7 @@ def escape_route(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, pos: np
     return c, moves
 
 
-@inlined
+@hot
 def stop_giving_way(y: int, yield_to: np.ndarray, yielders: np.ndarray, waited: np.ndarray) -> None:
     p = yield_to[y]
     if p >= 0:
@@ -1616,7 +1622,7 @@ def stop_giving_way(y: int, yield_to: np.ndarray, yielders: np.ndarray, waited: 
     waited[y] = 0
 
 
-@inlined
+@hot
 def start_giving_way(y: int, p: int, pusher: int, moves: int, g: int, yield_to: np.ndarray, yielders: np.ndarray,
                      gw_ticks: np.ndarray, gw_cap: np.ndarray, gw_from: np.ndarray, gave_way: np.ndarray) -> None:
     yield_to[y] = p
@@ -1627,7 +1633,7 @@ def start_giving_way(y: int, p: int, pusher: int, moves: int, g: int, yield_to: 
     gave_way[0] += 1
 
 
-@inlined
+@hot
 def free_now(nbrs: np.ndarray, occ: np.ndarray, pos: np.ndarray, active: np.ndarray, actions: np.ndarray, cell: int,
              i: int) -> bool:
     """Whether robot i may enter `cell` on this tick without a collision: nobody stands on it and no
@@ -1641,7 +1647,7 @@ def free_now(nbrs: np.ndarray, occ: np.ndarray, pos: np.ndarray, active: np.ndar
     return True
 
 
-@inlined
+@hot
 def yielder_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, pos: np.ndarray,
                    active: np.ndarray, leg: np.ndarray, legs: np.ndarray, waited: np.ndarray, dist: np.ndarray,
                    actions: np.ndarray, yield_to: np.ndarray, yielders: np.ndarray, gw_ticks: np.ndarray,
@@ -1680,7 +1686,7 @@ def yielder_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robot
     return N_MOVES
 
 
-@inlined
+@hot
 def give_way_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robot_at: np.ndarray, pos: np.ndarray,
                     active: np.ndarray, leg: np.ndarray, legs: np.ndarray, waited: np.ndarray, dist: np.ndarray,
                     actions: np.ndarray, yield_to: np.ndarray, yielders: np.ndarray, gw_ticks: np.ndarray,
@@ -1741,7 +1747,7 @@ def give_way_action(nbrs: np.ndarray, blocked: np.ndarray, occ: np.ndarray, robo
                           yielders, gw_ticks, gw_cap, gw_from, gave_way, cells, stamp, i)
 
 
-@inlined
+@hot
 def break_loop(nbrs: np.ndarray, blocked: np.ndarray, tables: np.ndarray, tab: int, row: int, masks: np.ndarray,
                i: int, cell: int, action: int, visits: np.ndarray, k: int, dist: np.ndarray, dest: int) -> int:
     """The loop-breaking rule of greedy play: if `action` leads robot i into a cell it has already
