@@ -100,7 +100,8 @@ def hot(fn: _F) -> _F:
     `within_two_moves`, `hold_back_action`, `wanted_cell`, `give_way_action` and the give-way
     helpers) are `hot` kernels that `play` calls rather than `inlined` ones: they run in greedy
     evaluation only, where a call's cost is small beside the tick, and inlined they made `play`'s
-    first compile 36 s instead of 21 s on this machine."""
+    first compile 36 s instead of 21 s on this machine. `reset_episode` (once per episode) is one
+    too: 21 s -> 16 s."""
     return njit(cache=True, _nrt=False)(fn)  # type: ignore[call-overload,no-any-return]
 
 
@@ -296,7 +297,7 @@ def block_uniform(raw: np.ndarray, st: np.ndarray, block: np.ndarray) -> Any:
 
 
 # --------------------------------------------------------------------------- the rules
-@inlined
+@hot
 def reset_episode(stage: int, dest_cells: np.ndarray, floor: np.ndarray, start_cells: np.ndarray,
                   human_starts: np.ndarray, desk_of: np.ndarray, n_desks: int, n_goals: int,
                   pos: np.ndarray, active: np.ndarray, leg: np.ndarray, legs: np.ndarray, deliveries: np.ndarray,
