@@ -47,7 +47,12 @@ def test_a_cross_site_form_post_cannot_cancel_a_task(client, queued_task, row_co
     r = client.post("/tasks", content=b'{"fleet_id": 1, "desk": 0, "goal": 1}', headers={"Content-Type": "text/plain;charset=UTF-8"})
     assert r.status_code == 415
     after = row_counts()
-    assert {k: v for k, v in after.items() if k not in ("robots", "fleets")} == {k: v for k, v in before.items() if k not in ("robots", "fleets")}
+    # The fleet's dispatcher may assign the task meanwhile (one more task event): the
+    # refused requests themselves write nothing, and no cancellation was recorded (checked above).
+    moving = ("robots", "fleets", "task_events")
+    assert {k: v for k, v in after.items() if k not in moving} == {k: v for k, v in before.items() if k not in moving}
+    events = client.get(f"/tasks/{task_id}").json()["events"]
+    assert len(events) == after["task_events"] and "cancelled" not in {e["status"] for e in events}
     # The service's own pages (same origin) and ordinary clients are unaffected.
     assert client.post(f"/tasks/{task_id}/cancel", headers={"Origin": "http://testserver"}).json()["status"] == "cancelled"
 
