@@ -110,20 +110,14 @@ def test_wait_break_option_and_kept_policies(tmp_path):
     assert int(rows["1"]["waits_broken"]) >= 0
     bad = _run("--wait-break", "-1", "--out", str(tmp_path))
     assert bad.returncode != 0 and "--wait-break" in bad.stderr
-    out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
-               "--give-way", "0", "--policies", str(pol), "--out", str(tmp_path / "g0"), "--quiet")
-    assert out.returncode == 0, out.stderr
-    with open(tmp_path / "g0" / "runs.csv") as fh:
-        assert next(csv.DictReader(fh))["gave_way"] == "0"
-    bad = _run("--give-way", "-1", "--out", str(tmp_path))
-    assert bad.returncode != 0 and "--give-way" in bad.stderr
-    out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
-               "--hold-back", "0", "--policies", str(pol), "--out", str(tmp_path / "h0"), "--quiet")
-    assert out.returncode == 0, out.stderr
-    with open(tmp_path / "h0" / "runs.csv") as fh:
-        assert next(csv.DictReader(fh))["held_back"] == "0"
-    bad = _run("--hold-back", "-1", "--out", str(tmp_path))
-    assert bad.returncode != 0 and "--hold-back" in bad.stderr
+    for option, column in (("--give-way", "gave_way"), ("--hold-back", "held_back")):
+        out = _run("--layouts", "pockets_21", "--seeds", "1", "--episodes-eval", "5", "--scale", "0.02",
+                   option, "0", "--policies", str(pol), "--out", str(tmp_path / column), "--quiet")
+        assert out.returncode == 0, out.stderr
+        with open(tmp_path / column / "runs.csv") as fh:
+            assert next(csv.DictReader(fh))[column] == "0"
+        bad = _run(option, "-1", "--out", str(tmp_path))
+        assert bad.returncode != 0 and option in bad.stderr
 
 
 def test_truncations_script_classifies_the_truncated_robots(tmp_path):
