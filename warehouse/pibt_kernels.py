@@ -1,0 +1,724 @@
+"""PIBT compiled: the moves of `warehouse.pibt`, as numba kernels over arrays.
+
+`pibt_step`, `distance_preferences` and `q_preferences` here take and return
+exactly what the functions of the same name in `warehouse.pibt` do, and
+return the same cells in the same order for the same inputs (the same
+random generator state included: the noise that breaks ties is drawn from
+`rng` in the same amount and order as the pure-Python functions draw it).
+`PibtKernels` is the array interface behind them, for callers that keep
+positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
+PIBT (distance preferences, the priority-inheritance search and the
+`Priorities.update` of `run_lifelong`) in one compiled call, and
+`run_lifelong` is `warehouse.pibt.run_lifelong` on top of it.
+
+The search (`_pibt_core`) is the recursive `decide` of `warehouse.pibt.pibt_step`
+written as a loop over an explicit stack (numba compiles no recursion
+cheaply, and Python's recursion limit does not apply): each frame is a robot,
+the robot pushing it, and how far down its candidate list it has got.
+
+Distances. The shortest distance to a goal is a breadth-first search over
+the whole floor. `PibtKernels` keeps one table row (int32, one entry per
+cell) per distinct goal in a least-recently-used cache of at most
+`max_tables` rows, so memory stays bounded in lifelong operation where goals
+keep changing: a goal that is not cached costs one compiled BFS over the
+floor (linear in the number of cells), and a row is evicted only when no
+robot used it in the current call. A single call that needs more distinct
+goals than `max_tables` grows the cache to fit that call.
+"""
+
+from __future__ import annotations
+
+import itertools
+import weakref
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numba import njit
+
+from warehouse.layout import StaticGrid
+from warehouse.pibt import STAY, Costs, LifelongResult, PibtGrid, QSource
+
+DEFAULT_TABLE_BYTES = 64 * 1024 * 1024
+"""Default memory budget of the distance cache: ``max_tables`` = this // (4 bytes × cells)."""
+
+_ERR_NOT_FLOOR, _ERR_TWICE, _ERR_PREFERENCE = 1, 2, 3
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True)
+def _first_not_floor(cells: np.ndarray, blocked: np.ndarray) -> int:  # pragma: no cover
+    """Index of the first cell off the grid or on a shelf, or -1."""
+    for i in range(cells.shape[0]):
+        c = cells[i]
+        if c < 0 or c >= blocked.shape[0] or blocked[c]:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def _candidates(nbrs: np.ndarray, blocked: np.ndarray, cell: int, out: np.ndarray) -> int:  # pragma: no cover
+    """`PibtGrid.candidates` into `out`: the cell itself, then its free neighbours in action order."""
+    out[0] = cell
+    m = 1
+    for a in range(4):
+        v = nbrs[cell, a]
+        if v >= 0 and not blocked[v]:
+            out[m] = v
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _bfs_into(nbrs: np.ndarray, blocked: np.ndarray, goal: int, out: np.ndarray, queue: np.ndarray) -> None:  # pragma: no cover
+    """Shortest-path steps from every cell to `goal` around shelves into `out` (-1: unreachable)."""
+    out[:] = -1
+    out[goal] = 0
+    queue[0] = goal
+    head, tail = 0, 1
+    while head < tail:
+        u = queue[head]
+        head += 1
+        du = out[u] + 1
+        for a in range(4):
+            v = nbrs[u, a]
+            if v >= 0 and not blocked[v] and out[v] < 0:
+                out[v] = du
+                queue[tail] = v
+                tail += 1
+
+
+@njit(cache=True)
+def _table_rows(nbrs: np.ndarray, blocked: np.ndarray, goals: np.ndarray, slot_of: np.ndarray,
+                goal_of: np.ndarray, used: np.ndarray, clock: int, table: np.ndarray,
+                may_grow: bool) -> tuple[np.ndarray, int]:  # pragma: no cover
+    """The cache row holding each goal's distances, filling missing rows by BFS (least recently used
+    row out, never one used at `clock`). Returns (rows, k): k < len(goals) when goal k found no row
+    (the cache is full and `may_grow`, or every row is in use at `clock`), so the caller must grow it."""
+    n = goals.shape[0]
+    rows = np.empty(n, np.int64)
+    queue = np.empty(blocked.shape[0], np.int64)
+    cap = table.shape[0]
+    for i in range(n):
+        g = goals[i]
+        s = slot_of[g]
+        if s < 0:
+            for k in range(cap):
+                if goal_of[k] < 0:
+                    s = k
+                    break
+            if s < 0:
+                if may_grow:
+                    return rows, i
+                for k in range(cap):
+                    if used[k] < clock and (s < 0 or used[k] < used[s]):
+                        s = k
+                if s < 0:
+                    return rows, i
+                slot_of[goal_of[s]] = -1
+            goal_of[s] = g
+            slot_of[g] = s
+            _bfs_into(nbrs, blocked, g, table[s], queue)
+        used[s] = clock
+        rows[i] = s
+    return rows, n
+
+
+@njit(cache=True)
+def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, table: np.ndarray,
+                    rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """`warehouse.pibt.distance_preferences`: each robot's candidates sorted by (unreachable, distance,
+    noise, candidate index); `table[rows[i]]` is robot i's cost per cell, `noise[noise_start[i] + k]`
+    the tie-break of its k-th candidate. Returns (order, count) with order[i, :count[i]] the list."""
+    n = positions.shape[0]
+    order = np.empty((n, 5), np.int64)
+    count = np.empty(n, np.int64)
+    cand = np.empty(5, np.int64)
+    idx = np.empty(5, np.int64)
+    for i in range(n):
+        m = _candidates(nbrs, blocked, positions[i], cand)
+        dist = table[rows[i]]
+        base = noise_start[i]
+        for a in range(m):
+            idx[a] = a
+            j = a
+            while j > 0:
+                p, q = idx[j], idx[j - 1]
+                dp, dq = dist[cand[p]], dist[cand[q]]
+                if (dp < 0) != (dq < 0):
+                    less = dq < 0
+                elif dp != dq:
+                    less = dp < dq
+                elif noise[base + p] != noise[base + q]:
+                    less = noise[base + p] < noise[base + q]
+                else:
+                    less = p < q
+                if not less:
+                    break
+                idx[j], idx[j - 1] = q, p
+                j -= 1
+        for a in range(m):
+            order[i, a] = cand[idx[a]]
+        count[i] = m
+    return order, count
+
+
+@njit(cache=True)
+def _q_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, q: np.ndarray, width: np.ndarray,
+             mask: np.ndarray, noise: np.ndarray, table: np.ndarray, rows: np.ndarray, with_goals: bool,
+             wait_discount: float, with_discount: bool, near_tie: float, with_near_tie: bool
+             ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """`warehouse.pibt.q_preferences`: each robot's candidates sorted by (tier, -Q, distance, noise,
+    action); `q[i, :width[i]]` is its row (NaN already -inf), `mask` True = allowed."""
+    n = positions.shape[0]
+    order = np.empty((n, 5), np.int64)
+    count = np.empty(n, np.int64)
+    tier = np.empty(5, np.float64)
+    negq = np.empty(5, np.float64)
+    near = np.empty(5, np.float64)
+    tie = np.empty(5, np.float64)
+    act = np.empty(5, np.int64)
+    cell_of = np.empty(5, np.int64)
+    idx = np.empty(5, np.int64)
+    for i in range(n):
+        cell = positions[i]
+        m = 0
+        best = -np.inf
+        any_allowed = False
+        for a in range(4):
+            j = nbrs[cell, a]
+            if j < 0 or blocked[j]:
+                continue
+            tier[m] = 0.0 if mask[i, a] else 2.0
+            negq[m] = -q[i, a]
+            act[m], cell_of[m], tie[m] = a, j, noise[i, a]
+            m += 1
+            if mask[i, a]:
+                any_allowed = True
+                best = max(best, q[i, a])
+        act[m], cell_of[m], tie[m] = STAY, cell, noise[i, STAY]
+        if width[i] == 5:
+            tier[m] = 0.0 if mask[i, STAY] else 2.0
+            negq[m] = -q[i, STAY]
+        elif with_discount:
+            if not any_allowed:
+                best = 0.0
+            tier[m] = 0.0
+            negq[m] = -(wait_discount * best) if np.isfinite(best) else -best
+        else:
+            tier[m], negq[m], tie[m] = 1.0, 0.0, 0.0
+        m += 1
+        for k in range(m):
+            if tier[k] == 1.0 or not with_goals:
+                near[k] = 0.0
+            else:
+                d = table[rows[i], cell_of[k]]
+                near[k] = np.float64(d) if d >= 0 else np.inf
+        if with_near_tie:
+            top = 0.0
+            first = True
+            for k in range(m):
+                if tier[k] == 0.0 and (first or -negq[k] > top):
+                    top = -negq[k]
+                    first = False
+            if top > 0 and np.isfinite(top):
+                for k in range(m):
+                    if tier[k] == 0.0 and -negq[k] >= near_tie * top:
+                        negq[k] = -top
+        for a in range(m):
+            idx[a] = a
+            j = a
+            while j > 0:
+                p, r = idx[j], idx[j - 1]
+                if tier[p] != tier[r]:
+                    less = tier[p] < tier[r]
+                elif negq[p] != negq[r]:
+                    less = negq[p] < negq[r]
+                elif near[p] != near[r]:
+                    less = near[p] < near[r]
+                elif tie[p] != tie[r]:
+                    less = tie[p] < tie[r]
+                else:
+                    less = act[p] < act[r]
+                if not less:
+                    break
+                idx[j], idx[j - 1] = r, p
+                j -= 1
+        for a in range(m):
+            order[i, a] = cell_of[idx[a]]
+        count[i] = m
+    return order, count
+
+
+@njit(cache=True)
+def _merge_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, prefs: np.ndarray,
+                 lengths: np.ndarray, human: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:  # pragma: no cover
+    """Each robot's full try order: its preferences without repeats, then its other candidates in
+    `PibtGrid.candidates` order, without cells humans stand on (its own cell always stays).
+    Returns (order, count, bad robot, bad cell) with bad robot >= 0 for a preference that is not
+    one of the robot's candidates."""
+    n = positions.shape[0]
+    order = np.empty((n, 5), np.int64)
+    count = np.zeros(n, np.int64)
+    cand = np.empty(5, np.int64)
+    seen = np.empty(5, np.bool_)
+    for i in range(n):
+        cell = positions[i]
+        m = _candidates(nbrs, blocked, cell, cand)
+        seen[:] = False
+        k = 0
+        for p in range(lengths[i]):
+            v = prefs[i, p]
+            found = -1
+            for a in range(m):
+                if cand[a] == v:
+                    found = a
+                    break
+            if found < 0:
+                return order, count, i, v
+            if not seen[found]:
+                seen[found] = True
+                if v == cell or not human[v]:
+                    order[i, k] = v
+                    k += 1
+        for a in range(m):
+            v = cand[a]
+            if not seen[a] and (v == cell or not human[v]):
+                order[i, k] = v
+                k += 1
+        count[i] = k
+    return order, count, -1, 0
+
+
+@njit(cache=True)
+def _pibt_core(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: np.ndarray,
+               priorities: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """The priority-inheritance search of `warehouse.pibt.pibt_step`; `at[c]`: robot on cell c or -1.
+
+    Robots in decreasing priority (ties: lower index first) each run `decide`: take the first
+    candidate not reserved and not the pusher's cell; if a robot that has not decided stands
+    there, it must decide now with this robot as its pusher; when it cannot move, it keeps its
+    cell (and that reservation) and the pusher tries its next candidate. A robot with no
+    candidate left stays. The stack holds (robot, pusher, next candidate index) per level."""
+    n = positions.shape[0]
+    nxt = np.full(n, -1, np.int64)
+    reserved = np.full(at.shape[0], -1, np.int64)
+    robot = np.empty(n, np.int64)
+    pusher = np.empty(n, np.int64)
+    cursor = np.empty(n, np.int64)
+    ranking = np.argsort(-priorities, kind="mergesort")
+    for r in range(n):
+        root = ranking[r]
+        if nxt[root] >= 0:
+            continue
+        robot[0], pusher[0], cursor[0] = root, -1, 0
+        depth = 1
+        returning, ok = False, False
+        while depth > 0:
+            top = depth - 1
+            i, parent = robot[top], pusher[top]
+            if returning:
+                returning = False
+                if ok:
+                    depth -= 1
+                    returning = True
+                    continue
+            pushed, found = False, False
+            while cursor[top] < count[i]:
+                v = order[i, cursor[top]]
+                cursor[top] += 1
+                if reserved[v] >= 0:
+                    continue
+                if parent >= 0 and v == positions[parent]:
+                    continue  # no swap with the robot pushing this one
+                nxt[i] = v
+                reserved[v] = i
+                k = at[v]
+                if k >= 0 and k != i and nxt[k] < 0:
+                    robot[depth], pusher[depth], cursor[depth] = k, i, 0
+                    depth += 1
+                    pushed = True
+                else:
+                    found = True
+                break
+            if pushed:
+                continue
+            depth -= 1
+            returning = True
+            ok = found
+            if not found:
+                nxt[i] = positions[i]
+                reserved[positions[i]] = i
+    return nxt
+
+
+@njit(cache=True)
+def _occupancy(positions: np.ndarray, blocked: np.ndarray) -> tuple[np.ndarray, int, int, int]:  # pragma: no cover
+    """Robot per cell (-1: none), and the first fault: (code, robot, cell or other robot), code 0 = none."""
+    at = np.full(blocked.shape[0], -1, np.int64)
+    bad = _first_not_floor(positions, blocked)
+    if bad >= 0:
+        return at, _ERR_NOT_FLOOR, bad, positions[bad]
+    for i in range(positions.shape[0]):
+        c = positions[i]
+        if at[c] >= 0:
+            return at, _ERR_TWICE, i, at[c]
+        at[c] = i
+    return at, 0, 0, 0
+
+
+@njit(cache=True)
+def _pibt_lists(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, prefs: np.ndarray,
+                lengths: np.ndarray, priorities: np.ndarray, human: np.ndarray
+                ) -> tuple[np.ndarray, int, int, int]:  # pragma: no cover
+    """`warehouse.pibt.pibt_step` on arrays: (next cells, fault code, robot, cell) — code 0 = none."""
+    at, code, a, b = _occupancy(positions, blocked)
+    if code != 0:
+        return np.empty(0, np.int64), code, a, b
+    order, count, bad, cell = _merge_order(nbrs, blocked, positions, prefs, lengths, human)
+    if bad >= 0:
+        return np.empty(0, np.int64), _ERR_PREFERENCE, bad, cell
+    return _pibt_core(positions, at, order, count, priorities), 0, 0, 0
+
+
+@njit(cache=True)
+def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, goals: np.ndarray,
+                   table: np.ndarray, rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray,
+                   waiting: np.ndarray, tie: np.ndarray, human: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, int, int, int]:  # pragma: no cover
+    """One tick of `warehouse.pibt.run_lifelong`: distance preferences, PIBT with priorities
+    ``waiting + tie``, then ``waiting`` reset to 0 for robots on their goal and +1 for the others.
+    Returns (next cells, next waiting, fault code, robot, cell)."""
+    at, code, a, b = _occupancy(positions, blocked)
+    if code != 0:
+        return np.empty(0, np.int64), waiting, code, a, b
+    order, count = _distance_order(nbrs, blocked, positions, table, rows, noise, noise_start)
+    order, count, _, _ = _merge_order(nbrs, blocked, positions, order, count, human)
+    nxt = _pibt_core(positions, at, order, count, waiting + tie)
+    after = np.empty_like(waiting)
+    for i in range(nxt.shape[0]):
+        after[i] = 0 if nxt[i] == goals[i] else waiting[i] + 1
+    return nxt, after, 0, 0, 0
+
+
+# --------------------------------------------------------------------------- Python side
+
+
+class PibtKernels:
+    """A layout's arrays for the kernels (neighbours, shelves, candidate counts) and its distance cache.
+
+    Build one per layout (`for_grid` keeps one per `PibtGrid`). `max_tables` bounds the cached
+    distance rows (default: `DEFAULT_TABLE_BYTES` worth, at most one per cell)."""
+
+    def __init__(self, grid: StaticGrid, max_tables: int | None = None) -> None:
+        self.grid = grid
+        self.nbrs = np.array(grid.nbrs, np.int64).reshape(-1, 4)
+        self.blocked = np.array(grid.blocked, np.bool_)
+        n_cells = self.blocked.shape[0]
+        free = np.concatenate([self.nbrs >= 0, np.ones((n_cells, 1), np.bool_)], axis=1)
+        free[:, :4] &= ~self.blocked[np.maximum(self.nbrs, 0)]
+        self.degree = free.sum(axis=1).astype(np.int64)
+        """Candidates per cell: the cell itself and its free neighbours."""
+        if max_tables is None:
+            max_tables = max(1, min(n_cells, DEFAULT_TABLE_BYTES // (4 * max(n_cells, 1))))
+        if max_tables < 1:
+            raise ValueError(f"max_tables: need at least 1, got {max_tables}")
+        self.max_tables = max_tables
+        self.table = np.empty((min(max_tables, 64), n_cells), np.int32)
+        self._slot_of = np.full(n_cells, -1, np.int64)
+        self._goal_of = np.full(self.table.shape[0], -1, np.int64)
+        self._used = np.zeros(self.table.shape[0], np.int64)
+        self._clock = 0
+        self._no_humans = np.zeros(n_cells, np.bool_)
+
+    _by_grid: weakref.WeakKeyDictionary[StaticGrid, PibtKernels] = weakref.WeakKeyDictionary()
+
+    @classmethod
+    def for_grid(cls, grid: StaticGrid) -> PibtKernels:
+        """The kernels of `grid`, made on first use and kept as long as the grid lives."""
+        kernels = cls._by_grid.get(grid)
+        if kernels is None:
+            kernels = cls(grid)
+            cls._by_grid[grid] = kernels
+        return kernels
+
+    # ---- inputs
+
+    def cells(self, what: str, cells: Sequence[int] | np.ndarray) -> np.ndarray:
+        """`cells` as an int64 array; ValueError naming the first that is not a floor cell."""
+        arr = np.asarray(cells, dtype=np.int64).reshape(-1) if len(cells) else np.zeros(0, np.int64)
+        bad = int(_first_not_floor(arr, self.blocked))
+        if bad >= 0:
+            raise ValueError(f"{what}[{bad}]: cell {int(arr[bad])} is not a floor cell of the layout")
+        return arr
+
+    def humans(self, humans: Sequence[int] | np.ndarray) -> np.ndarray:
+        """A blocked-for-this-tick mask over the cells; cells off the grid are ignored."""
+        if not len(humans):
+            return self._no_humans
+        h = np.asarray(humans, dtype=np.int64).reshape(-1)
+        mask = np.zeros(self.blocked.shape[0], np.bool_)
+        mask[h[(h >= 0) & (h < mask.shape[0])]] = True
+        return mask
+
+    def noise(self, positions: np.ndarray, rng: np.random.Generator | None) -> tuple[np.ndarray, np.ndarray]:
+        """Tie-break noise per candidate, drawn as `warehouse.pibt.distance_preferences` draws it
+        (``rng.random(candidates)`` robot after robot, in one call), and each robot's offset in it."""
+        counts = self.degree[positions]
+        start = np.zeros(positions.shape[0] + 1, np.int64)
+        np.cumsum(counts, out=start[1:])
+        total = int(start[-1])
+        noise = rng.random(total) if rng is not None else np.zeros(total)
+        return noise, start
+
+    def distance_rows(self, goals: np.ndarray) -> np.ndarray:
+        """For each goal (already checked), its row in `table`, computing missing rows by BFS."""
+        self._clock += 1
+        while True:
+            may_grow = self.table.shape[0] < self.max_tables
+            rows, done = _table_rows(self.nbrs, self.blocked, goals, self._slot_of, self._goal_of,
+                                     self._used, self._clock, self.table, may_grow)
+            if done == goals.shape[0]:
+                return np.asarray(rows)
+            cap = self.table.shape[0]
+            grown = min(2 * cap, self.max_tables) if may_grow else cap + len(np.unique(goals))
+            self._grow(max(grown, cap + 1))
+
+    def _grow(self, cap: int) -> None:
+        old = self.table.shape[0]
+        table = np.empty((cap, self.blocked.shape[0]), np.int32)
+        table[:old] = self.table
+        self.table = table
+        self._goal_of = np.concatenate([self._goal_of, np.full(cap - old, -1, np.int64)])
+        self._used = np.concatenate([self._used, np.zeros(cap - old, np.int64)])
+
+    def distances(self, goal: int) -> np.ndarray:
+        """Shortest-path steps from every cell to `goal` (a copy of its cache row; -1: unreachable)."""
+        goals = self.cells("goal", [goal])
+        row: np.ndarray = self.table[self.distance_rows(goals)[0]].copy()
+        return row
+
+    def cost_rows(self, what: str, costs: Sequence[Costs], n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per-robot cost rows (`distances=` of the preference functions) as (table, row per robot):
+        rows shared between robots (the same object) are stored once."""
+        if len(costs) != n:
+            raise ValueError(f"{what}: need one cost row per robot ({n}), got {len(costs)}")
+        index: dict[int, int] = {}
+        unique: list[Costs] = []
+        rows = np.empty(n, np.int64)
+        for i, row in enumerate(costs):
+            k = index.get(id(row))
+            if k is None:
+                k = index[id(row)] = len(unique)
+                unique.append(row)
+            rows[i] = k
+        table = np.asarray(unique, dtype=np.float64) if unique else np.zeros((0, self.blocked.shape[0]))
+        if table.ndim != 2 or table.shape[1] != self.blocked.shape[0]:
+            raise ValueError(f"{what}: every row needs one cost per cell ({self.blocked.shape[0]})")
+        return table, rows
+
+    # ---- array interface
+
+    def distance_order(self, positions: np.ndarray, goals: np.ndarray, rng: np.random.Generator | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """`distance_preferences` on checked int64 arrays: (order (n, 5), count (n,))."""
+        noise, start = self.noise(positions, rng)
+        rows = self.distance_rows(goals)
+        order, count = _distance_order(self.nbrs, self.blocked, positions, self.table, rows, noise, start)
+        return order, count
+
+    def step(self, positions: np.ndarray, goals: np.ndarray, waiting: np.ndarray, tie: np.ndarray,
+             rng: np.random.Generator | None = None, humans: Sequence[int] | np.ndarray = ()
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """One tick of plain PIBT in lifelong operation, compiled: distance preferences (ties by `rng`),
+        the step with priorities ``waiting + tie`` (`warehouse.pibt.Priorities`), and the
+        `Priorities.update` (0 on the goal, +1 otherwise). Returns (next cells, next waiting)."""
+        positions = self.cells("positions", positions)
+        goals = self.cells("goals", goals)
+        waiting = np.asarray(waiting, dtype=np.int64)
+        tie = np.asarray(tie, dtype=np.float64)
+        n = positions.shape[0]
+        if goals.shape != (n,) or waiting.shape != (n,) or tie.shape != (n,):
+            raise ValueError(f"goals, waiting and tie: need one entry per robot ({n}), "
+                             f"got {goals.shape[0]}, {waiting.shape} and {tie.shape}")
+        noise, start = self.noise(positions, rng)
+        rows = self.distance_rows(goals)
+        nxt, after, code, a, b = _lifelong_tick(self.nbrs, self.blocked, positions, goals, self.table, rows,
+                                                noise, start, waiting, tie, self.humans(humans))
+        _raise_fault(code, a, b, positions)
+        return nxt, after
+
+
+def _raise_fault(code: int, a: int, b: int, positions: np.ndarray) -> None:
+    """The ValueError for a kernel's fault code (robot `a`; `b` a cell or the other robot)."""
+    if code == _ERR_NOT_FLOOR:
+        raise ValueError(f"positions[{a}]: cell {b} is not a floor cell of the layout")
+    if code == _ERR_TWICE:
+        raise ValueError(f"positions[{a}]: cell {int(positions[a])} already holds robot {b}")
+    if code == _ERR_PREFERENCE:
+        raise ValueError(f"preferences[{a}]: cell {b} is neither robot {a}'s cell {int(positions[a])} "
+                         "nor a free neighbour")
+
+
+def _lists(order: np.ndarray, count: np.ndarray) -> list[list[int]]:
+    return [row[:k] for row, k in zip(order.tolist(), count.tolist(), strict=True)]
+
+
+def pibt_step(
+    grid: PibtGrid,
+    positions: Sequence[int],
+    preferences: Sequence[Sequence[int]],
+    priorities: Sequence[float],
+    humans: Sequence[int] = (),
+) -> list[int]:
+    """`warehouse.pibt.pibt_step`, compiled: the same next cells for the same inputs."""
+    n = len(positions)
+    if len(preferences) != n or len(priorities) != n:
+        raise ValueError(f"preferences and priorities: need one entry per robot ({n}), "
+                         f"got {len(preferences)} and {len(priorities)}")
+    k = PibtKernels.for_grid(grid)
+    pos = k.cells("positions", positions)
+    prio = np.asarray(priorities, dtype=np.float64).reshape(-1)
+    if np.isnan(prio).any():
+        raise ValueError(f"priorities[{int(np.flatnonzero(np.isnan(prio))[0])}]: NaN")
+    lengths = np.fromiter(map(len, preferences), np.int64, n)
+    flat = np.fromiter(itertools.chain.from_iterable(preferences), np.int64, int(lengths.sum()))
+    width = max(int(lengths.max()) if n else 0, 1)
+    prefs = np.full((n, width), -1, np.int64)
+    prefs[np.arange(width) < lengths[:, None]] = flat
+    nxt, code, a, b = _pibt_lists(k.nbrs, k.blocked, pos, prefs, lengths, prio, k.humans(humans))
+    _raise_fault(code, a, b, pos)
+    return nxt.tolist()  # type: ignore[no-any-return]
+
+
+def distance_preferences(
+    grid: PibtGrid, positions: Sequence[int], goals: Sequence[int], rng: np.random.Generator | None = None,
+    distances: Sequence[Costs] | None = None,
+) -> list[list[int]]:
+    """`warehouse.pibt.distance_preferences`, compiled: the same lists, the same draws from `rng`."""
+    if len(goals) != len(positions):
+        raise ValueError(f"goals: need one per robot ({len(positions)}), got {len(goals)}")
+    k = PibtKernels.for_grid(grid)
+    goal = k.cells("goals", goals)
+    pos = k.cells("positions", positions)
+    if distances is None:
+        return _lists(*k.distance_order(pos, goal, rng))
+    table, rows = k.cost_rows("distances", distances, len(pos))
+    noise, start = k.noise(pos, rng)
+    return _lists(*_distance_order(k.nbrs, k.blocked, pos, table, rows, noise, start))
+
+
+def q_preferences(
+    grid: PibtGrid,
+    positions: Sequence[int],
+    q_values: QSource,
+    masks: np.ndarray | Sequence[Sequence[bool]] | None = None,
+    rng: np.random.Generator | None = None,
+    goals: Sequence[int] | None = None,
+    wait_discount: float | None = None,
+    near_tie: float | None = None,
+    distances: Sequence[Costs] | None = None,
+) -> list[list[int]]:
+    """`warehouse.pibt.q_preferences`, compiled: the same lists, the same draws from `rng`."""
+    k = PibtKernels.for_grid(grid)
+    n = len(positions)
+    rows = np.zeros(n, np.int64)
+    table: np.ndarray = np.zeros((1, 1), np.int32)
+    if goals is not None:
+        if len(goals) != n:
+            raise ValueError(f"goals: need one per robot ({n}), got {len(goals)}")
+        goal = k.cells("goals", goals)
+        if distances is None:
+            rows = k.distance_rows(goal)
+            table = k.table
+        else:
+            table, rows = k.cost_rows("distances", distances, n)
+    pos = k.cells("positions", positions)
+    q, width = _q_rows(q_values, n)
+    mask = _q_masks(masks, width)
+    noise = rng.random((n, 5)) if rng is not None else np.zeros((n, 5))
+    order, count = _q_order(k.nbrs, k.blocked, pos, q, width, mask, noise, table, rows, goals is not None,
+                            0.0 if wait_discount is None else float(wait_discount), wait_discount is not None,
+                            0.0 if near_tie is None else float(near_tie), near_tie is not None)
+    return _lists(order, count)
+
+
+def _q_rows(q_values: QSource, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Q rows as an (n, 5) float array (NaN -> -inf; 4-column rows padded) and each row's width."""
+    if not callable(q_values):
+        try:
+            arr = np.asarray(q_values, dtype=float)
+        except ValueError:  # ragged rows: checked one by one below
+            arr = np.zeros(0)
+        if arr.ndim == 2 and arr.shape[0] >= n and arr.shape[1] in (4, 5):
+            q = np.full((n, 5), -np.inf)
+            q[:, :arr.shape[1]] = arr[:n]
+            q[np.isnan(q)] = -np.inf
+            return q, np.full(n, arr.shape[1], np.int64)
+    q = np.full((n, 5), -np.inf)
+    width = np.empty(n, np.int64)
+    for i in range(n):
+        if not callable(q_values) and i >= len(q_values):
+            raise ValueError(f"q_values: need a row per robot ({n}), got {len(q_values)}")
+        row = np.asarray(q_values(i) if callable(q_values) else q_values[i], dtype=float)
+        if row.shape not in ((4,), (5,)):
+            raise ValueError(f"q_values[{i}]: expected 4 or 5 values (up, down, left, right[, wait]), got {row.shape}")
+        q[i, :row.shape[0]] = np.where(np.isnan(row), -np.inf, row)
+        width[i] = row.shape[0]
+    return q, width
+
+
+def _q_masks(masks: np.ndarray | Sequence[Sequence[bool]] | None, width: np.ndarray) -> np.ndarray:
+    """Masks as an (n, 5) bool array, each row checked against its Q row's width."""
+    n = width.shape[0]
+    out = np.ones((n, 5), np.bool_)
+    if masks is None:
+        return out
+    if n and bool((width == width[0]).all()):
+        try:
+            arr = np.asarray(masks, dtype=bool)
+        except ValueError:  # ragged rows: checked one by one below
+            arr = np.zeros(0, np.bool_)
+        if arr.ndim == 2 and arr.shape[0] >= n and arr.shape[1] == width[0]:
+            out[:, :arr.shape[1]] = arr[:n]
+            return out
+    for i in range(n):
+        if i >= len(masks):
+            raise ValueError(f"masks: need a row per robot ({n}), got {len(masks)}")
+        m = np.asarray(masks[i], dtype=bool)
+        if m.shape != (int(width[i]),):
+            raise ValueError(f"masks[{i}]: expected shape {(int(width[i]),)}, got {m.shape}")
+        out[i, :m.shape[0]] = m
+    return out
+
+
+def run_lifelong(
+    grid: PibtGrid,
+    starts: Sequence[int],
+    next_goal: Callable[[int, int], int],
+    ticks: int,
+    rng: np.random.Generator | None = None,
+    humans: Sequence[int] = (),
+) -> LifelongResult:
+    """`warehouse.pibt.run_lifelong` on `PibtKernels.step`: the same result for the same inputs."""
+    k = PibtKernels.for_grid(grid)
+    n = len(starts)
+    pos = np.asarray(starts, dtype=np.int64)
+    goals = np.array([next_goal(i, int(c)) for i, c in enumerate(pos)], np.int64)
+    waiting = np.zeros(n, np.int64)
+    tie = np.array([(n - i) / (n + 1) for i in range(n)], np.float64)
+    reached = [0] * n
+    since = [0] * n
+    max_wait = [0] * n
+    for _ in range(ticks):
+        pos, waiting = k.step(pos, goals, waiting, tie, rng, humans)
+        for i in range(n):
+            since[i] += 1
+            max_wait[i] = max(max_wait[i], since[i])
+            if pos[i] == goals[i]:
+                reached[i] += 1
+                since[i] = 0
+                goals[i] = next_goal(i, int(pos[i]))
+    return LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)
