@@ -254,11 +254,12 @@ def _q_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, q: np
 
 @njit(cache=True)
 def _merge_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, prefs: np.ndarray,
-                 lengths: np.ndarray, human: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:  # pragma: no cover
-    """Each robot's full try order: its preferences without repeats, then its other candidates in
-    `PibtGrid.candidates` order, without cells humans stand on (its own cell always stays).
-    Returns (order, count, bad robot, bad cell) with bad robot >= 0 for a preference that is not
-    one of the robot's candidates."""
+                 start: np.ndarray, lengths: np.ndarray, human: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, int, int]:  # pragma: no cover
+    """Each robot's full try order: its preferences (``prefs[start[i]:start[i] + lengths[i]]``) without
+    repeats, then its other candidates in `PibtGrid.candidates` order, without cells humans stand on
+    (its own cell always stays). Returns (order, count, bad robot, bad cell) with bad robot >= 0
+    for a preference that is not one of the robot's candidates."""
     n = positions.shape[0]
     order = np.empty((n, 5), np.int64)
     count = np.zeros(n, np.int64)
@@ -269,8 +270,8 @@ def _merge_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, p
         m = _candidates(nbrs, blocked, cell, cand)
         seen[:] = False
         k = 0
-        for p in range(lengths[i]):
-            v = prefs[i, p]
+        for p in range(start[i], start[i] + lengths[i]):
+            v = prefs[p]
             found = -1
             for a in range(m):
                 if cand[a] == v:
@@ -371,13 +372,13 @@ def _occupancy(positions: np.ndarray, blocked: np.ndarray) -> tuple[np.ndarray, 
 
 @njit(cache=True)
 def _pibt_lists(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, prefs: np.ndarray,
-                lengths: np.ndarray, priorities: np.ndarray, human: np.ndarray
+                start: np.ndarray, lengths: np.ndarray, priorities: np.ndarray, human: np.ndarray
                 ) -> tuple[np.ndarray, int, int, int]:  # pragma: no cover
     """`warehouse.pibt.pibt_step` on arrays: (next cells, fault code, robot, cell) — code 0 = none."""
     at, code, a, b = _occupancy(positions, blocked)
     if code != 0:
         return np.empty(0, np.int64), code, a, b
-    order, count, bad, cell = _merge_order(nbrs, blocked, positions, prefs, lengths, human)
+    order, count, bad, cell = _merge_order(nbrs, blocked, positions, prefs, start, lengths, human)
     if bad >= 0:
         return np.empty(0, np.int64), _ERR_PREFERENCE, bad, cell
     return _pibt_core(positions, at, order, count, priorities), 0, 0, 0
@@ -395,7 +396,8 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
     if code != 0:
         return np.empty(0, np.int64), waiting, code, a, b
     order, count = _distance_order(nbrs, blocked, positions, table, rows, noise, noise_start)
-    order, count, _, _ = _merge_order(nbrs, blocked, positions, order, count, human)
+    start = np.arange(positions.shape[0]) * 5
+    order, count, _, _ = _merge_order(nbrs, blocked, positions, order.reshape(-1), start, count, human)
     nxt = _pibt_core(positions, at, order, count, waiting + tie)
     after = np.empty_like(waiting)
     for i in range(nxt.shape[0]):
@@ -563,7 +565,13 @@ def _raise_fault(code: int, a: int, b: int, positions: np.ndarray) -> None:
 
 
 def _lists(order: np.ndarray, count: np.ndarray) -> list[list[int]]:
-    return [row[:k] for row, k in zip(order.tolist(), count.tolist(), strict=True)]
+    """Rows ``order[i, :count[i]]`` as lists (sliced from one flat list: fewer Python objects)."""
+    flat = order[np.arange(order.shape[1]) < count[:, None]].tolist()
+    out, begin = [], 0
+    for end in np.cumsum(count).tolist():
+        out.append(flat[begin:end])
+        begin = end
+    return out
 
 
 def pibt_step(
@@ -584,11 +592,9 @@ def pibt_step(
     if np.isnan(prio).any():
         raise ValueError(f"priorities[{int(np.flatnonzero(np.isnan(prio))[0])}]: NaN")
     lengths = np.fromiter(map(len, preferences), np.int64, n)
+    start = np.cumsum(lengths) - lengths
     flat = np.fromiter(itertools.chain.from_iterable(preferences), np.int64, int(lengths.sum()))
-    width = max(int(lengths.max()) if n else 0, 1)
-    prefs = np.full((n, width), -1, np.int64)
-    prefs[np.arange(width) < lengths[:, None]] = flat
-    nxt, code, a, b = _pibt_lists(k.nbrs, k.blocked, pos, prefs, lengths, prio, k.humans(humans))
+    nxt, code, a, b = _pibt_lists(k.nbrs, k.blocked, pos, flat, start, lengths, prio, k.humans(humans))
     _raise_fault(code, a, b, pos)
     return nxt.tolist()  # type: ignore[no-any-return]
 

@@ -1,0 +1,216 @@
+"""PIBT in pure Python (`warehouse.pibt`) against the compiled one (`warehouse.pibt_kernels`).
+
+    .venv/bin/python -m benchmarks.pibt_speed [--ticks 60] [--repeat 3] [--pool 512] [--csv out.csv] [--skip-compile]
+
+One lifelong tick is what `warehouse.pibt.run_lifelong` does per tick: distance preferences
+(ties at random), the PIBT step with the `Priorities` values, and the priority update; a robot
+on its goal gets the next goal from a fixed pool of `--pool` random floor cells. Every variant
+runs the same ticks from the same seed, and the run checks they end on the same cells.
+
+* ``python``: `warehouse.pibt` (`distance_preferences`, `pibt_step`, `Priorities`);
+* ``lists``: `warehouse.pibt_kernels`' functions of the same signatures (lists in, lists out);
+* ``arrays``: `PibtKernels.step`, the same tick on numpy arrays in one compiled call.
+
+Times are CPU seconds of this process (`time.process_time`: the machine may be shared), the
+best of `--repeat` runs. Distances are warmed up first (Python's per-goal cache and the compiled LRU cache both hold
+the whole pool), so the figures are the steady per-tick cost; what a goal outside the cache
+costs (one BFS over the floor) is printed per map. Maps: POGEMA's warehouse (`wfi_warehouse`
+of the LMAPF benchmark's 03-warehouse, '#' blocked) at 32, 64, 128 and 192 robots, and the
+MovingAI 161 × 63 warehouse at 1,000. Also the first-compile time of the kernels: a fresh
+interpreter with an empty NUMBA_CACHE_DIR making its first call of each, then one with the
+cache filled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from warehouse import pibt
+from warehouse import pibt_kernels as pk
+from warehouse.layout import Layout
+from warehouse.movingai import parse_map
+
+SHARED = Path("/work/shared")
+POGEMA_MAPS = SHARED / "benchmarks/pogema-lmapf/03-warehouse/maps.yaml"
+MOVINGAI_MAP = SHARED / "maps/warehouse-10-20-10-2-1.map"
+RUNS = (("wfi_warehouse", 32), ("wfi_warehouse", 64), ("wfi_warehouse", 128), ("wfi_warehouse", 192),
+        ("warehouse-10-20-10-2-1", 1000))
+
+FIRST_CALLS = """
+import time
+t = time.process_time()
+import numpy as np
+from warehouse import pibt, pibt_kernels as pk
+from warehouse.layout import default_layout
+grid = pibt.PibtGrid(default_layout())
+free = list(grid.layout.free_cells)
+pos, goals = free[:4], free[-4:]
+prefs = pk.distance_preferences(grid, pos, goals, np.random.default_rng(0))
+pk.distance_preferences(grid, pos, goals, None, [grid.distances(g) for g in goals])
+pk.q_preferences(grid, pos, np.zeros((4, 5)), goals=goals, near_tie=0.9)
+pk.pibt_step(grid, pos, prefs, [1.0, 0.5, 0.25, 0.0])
+pk.PibtKernels.for_grid(grid).step(np.array(pos), np.array(goals), np.zeros(4, np.int64), np.zeros(4))
+print(time.process_time() - t)
+"""
+
+
+def _layout(name: str, free: np.ndarray) -> Layout:
+    h, w = free.shape
+    text = "\n".join("".join("." if free[r, c] else "#" for c in range(w)) for r in range(h))
+    shelves = frozenset((r, c) for r in range(h) for c in range(w) if not free[r, c])
+    return Layout(text=text, height=h, width=w, shelves=shelves, desks=(), goals=(), robot_starts=(),
+                  human_starts=(), name=name)
+
+
+def load_map(name: str) -> Layout:
+    """The POGEMA warehouse ('#' blocked, every other character free) or the MovingAI map."""
+    if name == "wfi_warehouse":
+        rows = yaml.safe_load(POGEMA_MAPS.read_text())[name].splitlines()
+        return _layout(name, np.array([[ch != "#" for ch in row] for row in rows]))
+    m = parse_map(MOVINGAI_MAP.read_text(), source=str(MOVINGAI_MAP))
+    free = np.ones((m.height, m.width), bool)
+    for r, c in m.blocked:
+        free[r, c] = False
+    return _layout(name, free)
+
+
+def _instance(lay: Layout, robots: int, pool_size: int, seed: int) -> tuple[list[int], list[int], list[int]]:
+    rng = np.random.default_rng(seed)
+    free = np.array(lay.free_cells)
+    if robots >= len(free):
+        raise SystemExit(f"{lay.name}: {robots} robots need more than {len(free)} floor cells")
+    starts = [int(c) for c in rng.choice(free, size=robots, replace=False)]
+    pool = [int(c) for c in rng.choice(free, size=min(pool_size, len(free)), replace=False)]
+    goals = [pool[int(k)] for k in rng.integers(0, len(pool), robots)]
+    return starts, goals, pool
+
+
+def _next(pool: list[int], i: int, tick: int) -> int:
+    return pool[(i * 7919 + tick * 104729) % len(pool)]
+
+
+def run_python(grid: pibt.PibtGrid, starts: list[int], goals: list[int], pool: list[int], ticks: int,
+               seed: int, compiled: bool) -> tuple[float, list[int]]:
+    dp = pk.distance_preferences if compiled else pibt.distance_preferences
+    step = pk.pibt_step if compiled else pibt.pibt_step
+    rng = np.random.default_rng(seed)
+    pos, goals = list(starts), list(goals)
+    prio = pibt.Priorities(len(pos))
+    t = time.process_time()
+    for tick in range(ticks):
+        pos = step(grid, pos, dp(grid, pos, goals, rng), prio.values())
+        arrived = [p == g for p, g in zip(pos, goals, strict=True)]
+        prio.update(arrived)
+        goals = [_next(pool, i, tick) if hit else g for i, (hit, g) in enumerate(zip(arrived, goals, strict=True))]
+    return (time.process_time() - t) / ticks * 1e3, pos
+
+
+def run_arrays(grid: pibt.PibtGrid, starts: list[int], goals: list[int], pool: list[int], ticks: int,
+               seed: int) -> tuple[float, list[int]]:
+    kernels = pk.PibtKernels.for_grid(grid)
+    rng = np.random.default_rng(seed)
+    n = len(starts)
+    pos, goal = np.array(starts, np.int64), np.array(goals, np.int64)
+    waiting = np.zeros(n, np.int64)
+    tie = np.array(pibt.Priorities(n).tie)
+    pool_arr = np.array(pool, np.int64)
+    index = np.arange(n, dtype=np.int64)
+    t = time.process_time()
+    for tick in range(ticks):
+        pos, waiting = kernels.step(pos, goal, waiting, tie, rng)
+        hit = pos == goal
+        goal[hit] = pool_arr[(index[hit] * 7919 + tick * 104729) % len(pool)]
+    return (time.process_time() - t) / ticks * 1e3, pos.tolist()
+
+
+def bfs_cost(grid: pibt.PibtGrid, goal: int, reps: int = 20) -> tuple[float, float]:
+    """CPU ms of one shortest-distance table: compiled BFS (a cache miss) and `Layout.distances_to`."""
+    kernels = pk.PibtKernels(grid, max_tables=1)
+    kernels.distances(goal)
+    t = time.process_time()
+    for k in range(reps):
+        kernels.distances(grid.layout.free_cells[k])  # a new goal each time: the one row is replaced
+    compiled = (time.process_time() - t) / reps * 1e3
+    t = time.process_time()
+    grid.layout.distances_to(goal)
+    return compiled, (time.process_time() - t) * 1e3
+
+
+def first_compile() -> tuple[float, float]:
+    """CPU seconds of the first calls in a fresh interpreter: empty NUMBA_CACHE_DIR, then filled."""
+    root = Path(__file__).resolve().parents[1]
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for _ in range(2):
+            done = subprocess.run([sys.executable, "-c", FIRST_CALLS], env=env, cwd=root, capture_output=True,
+                                  text=True, check=True)
+            out.append(float(done.stdout.strip().splitlines()[-1]))
+    return out[0], out[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ticks", type=int, default=60, help="timed lifelong ticks per run (default 60)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per variant, the best counts (default 3)")
+    ap.add_argument("--pool", type=int, default=512, help="distinct goal cells (default 512)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--csv", help="also write the table to this CSV file")
+    ap.add_argument("--skip-compile", action="store_true", help="do not measure the first-compile time")
+    args = ap.parse_args(argv)
+    if args.ticks < 1 or args.pool < 1 or args.repeat < 1:
+        ap.error("--ticks, --repeat and --pool: need at least 1")
+    if not args.skip_compile:
+        cold, warm = first_compile()
+        print(f"first calls of every kernel in a fresh interpreter: {cold:.1f} CPU s with an empty "
+              f"NUMBA_CACHE_DIR, {warm:.2f} CPU s from the cache")
+    grids: dict[str, pibt.PibtGrid] = {}
+    rows = []
+    header = ("map", "cells", "floor", "robots", "python_ms", "lists_ms", "arrays_ms", "lists_x", "arrays_x")
+    print(" ".join(f"{h:>10}" for h in header))
+    for name, robots in RUNS:
+        if name not in grids:
+            grids[name] = pibt.PibtGrid(load_map(name))
+            grid = grids[name]
+            miss, py_bfs = bfs_cost(grid, grid.layout.free_cells[0])
+            kernels = pk.PibtKernels.for_grid(grid)
+            print(f"{name}: one BFS table (a goal outside the cache) {miss:.3f} ms compiled, {py_bfs:.2f} ms "
+                  f"in Python; cache bound {kernels.max_tables} tables x {4 * grid.layout.n_cells} bytes")
+        grid = grids[name]
+        starts, goals, pool = _instance(grid.layout, robots, args.pool, args.seed)
+        for g in pool:  # warm both distance caches with the whole pool
+            grid.distances(g)
+        pk.PibtKernels.for_grid(grid).distance_rows(np.array(pool, np.int64))
+        run_python(grid, starts, goals, pool, 1, args.seed, compiled=True)  # compile outside the clock
+        run_arrays(grid, starts, goals, pool, 1, args.seed)
+        py = [run_python(grid, starts, goals, pool, args.ticks, args.seed, False) for _ in range(args.repeat)]
+        li = [run_python(grid, starts, goals, pool, args.ticks, args.seed, True) for _ in range(args.repeat)]
+        ar = [run_arrays(grid, starts, goals, pool, args.ticks, args.seed) for _ in range(args.repeat)]
+        (py_ms, py_end), (li_ms, li_end), (ar_ms, ar_end) = min(py), min(li), min(ar)
+        if not py_end == li_end == ar_end:
+            raise SystemExit(f"{name}, {robots} robots: the compiled runs ended on other cells than Python's")
+        lay = grid.layout
+        row = (name, lay.n_cells, len(lay.free_cells), robots, round(py_ms, 3), round(li_ms, 3), round(ar_ms, 3),
+               round(py_ms / li_ms, 1), round(py_ms / ar_ms, 1))
+        rows.append(row)
+        print(" ".join(f"{v:>10}" for v in row))
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
