@@ -100,19 +100,24 @@ def _next(pool: list[int], i: int, tick: int) -> int:
 
 
 def run_python(grid: pibt.PibtGrid, starts: list[int], goals: list[int], pool: list[int], ticks: int,
-               seed: int, compiled: bool) -> tuple[float, list[int]]:
+               seed: int, compiled: bool) -> tuple[float, float, list[int]]:
+    """(ms per tick, ms per tick in the two calls `distance_preferences` + `pibt_step`, final cells)."""
     dp = pk.distance_preferences if compiled else pibt.distance_preferences
     step = pk.pibt_step if compiled else pibt.pibt_step
     rng = np.random.default_rng(seed)
     pos, goals = list(starts), list(goals)
     prio = pibt.Priorities(len(pos))
+    calls = 0.0
     t = time.process_time()
     for tick in range(ticks):
-        pos = step(grid, pos, dp(grid, pos, goals, rng), prio.values())
+        values = prio.values()
+        c = time.process_time()
+        pos = step(grid, pos, dp(grid, pos, goals, rng), values)
+        calls += time.process_time() - c
         arrived = [p == g for p, g in zip(pos, goals, strict=True)]
         prio.update(arrived)
         goals = [_next(pool, i, tick) if hit else g for i, (hit, g) in enumerate(zip(arrived, goals, strict=True))]
-    return (time.process_time() - t) / ticks * 1e3, pos
+    return (time.process_time() - t) / ticks * 1e3, calls / ticks * 1e3, pos
 
 
 def run_arrays(grid: pibt.PibtGrid, starts: list[int], goals: list[int], pool: list[int], ticks: int,
@@ -176,8 +181,12 @@ def main(argv: list[str] | None = None) -> int:
               f"NUMBA_CACHE_DIR, {warm:.2f} CPU s from the cache")
     grids: dict[str, pibt.PibtGrid] = {}
     rows = []
-    header = ("map", "cells", "floor", "robots", "python_ms", "lists_ms", "arrays_ms", "lists_x", "arrays_x")
-    print(" ".join(f"{h:>10}" for h in header))
+    header = ("map", "cells", "floor", "robots", "py_tick_ms", "py_calls_ms", "lists_calls_ms", "arrays_tick_ms",
+              "lists_x", "arrays_x")
+    print("py_tick: a whole tick in Python; py_calls / lists_calls: its distance_preferences + pibt_step calls,\n"
+          "Python / compiled with the same signatures; arrays_tick: PibtKernels.step, the whole tick;\n"
+          "lists_x = py_calls / lists_calls, arrays_x = py_tick / arrays_tick")
+    print(" ".join(f"{h:>14}" for h in header))
     for name, robots in RUNS:
         if name not in grids:
             grids[name] = pibt.PibtGrid(load_map(name))
@@ -196,14 +205,16 @@ def main(argv: list[str] | None = None) -> int:
         py = [run_python(grid, starts, goals, pool, args.ticks, args.seed, False) for _ in range(args.repeat)]
         li = [run_python(grid, starts, goals, pool, args.ticks, args.seed, True) for _ in range(args.repeat)]
         ar = [run_arrays(grid, starts, goals, pool, args.ticks, args.seed) for _ in range(args.repeat)]
-        (py_ms, py_end), (li_ms, li_end), (ar_ms, ar_end) = min(py), min(li), min(ar)
-        if not py_end == li_end == ar_end:
+        py_ms, py_calls = min(r[0] for r in py), min(r[1] for r in py)
+        li_calls = min(r[1] for r in li)
+        ar_ms = min(r[0] for r in ar)
+        if not py[0][2] == li[0][2] == ar[0][1]:
             raise SystemExit(f"{name}, {robots} robots: the compiled runs ended on other cells than Python's")
         lay = grid.layout
-        row = (name, lay.n_cells, len(lay.free_cells), robots, round(py_ms, 3), round(li_ms, 3), round(ar_ms, 3),
-               round(py_ms / li_ms, 1), round(py_ms / ar_ms, 1))
+        row = (name, lay.n_cells, len(lay.free_cells), robots, round(py_ms, 3), round(py_calls, 3),
+               round(li_calls, 3), round(ar_ms, 3), round(py_calls / li_calls, 1), round(py_ms / ar_ms, 1))
         rows.append(row)
-        print(" ".join(f"{v:>10}" for v in row))
+        print(" ".join(f"{v:>14}" for v in row))
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)
