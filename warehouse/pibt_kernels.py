@@ -516,10 +516,17 @@ class PibtKernels:
                 k = index[id(row)] = len(unique)
                 unique.append(row)
             rows[i] = k
-        table = np.asarray(unique, dtype=np.float64) if unique else np.zeros((0, self.blocked.shape[0]))
+        try:
+            table = np.asarray(unique) if unique else np.zeros((0, self.blocked.shape[0]), np.int32)
+        except ValueError:  # ragged rows
+            table = np.zeros(0)
         if table.ndim != 2 or table.shape[1] != self.blocked.shape[0]:
             raise ValueError(f"{what}: every row needs one cost per cell ({self.blocked.shape[0]})")
-        return table, rows
+        # Whole costs that fit go in as int32, the type of the distance cache, so the kernels
+        # compile once for both; other costs as float64 (exact for integers up to 2**53).
+        if table.dtype.kind in "iub" and (not table.size or (table.min() >= -(2**31) and table.max() < 2**31)):
+            return table.astype(np.int32), rows
+        return table.astype(np.float64), rows
 
     # ---- array interface
 

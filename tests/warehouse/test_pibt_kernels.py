@@ -74,6 +74,9 @@ def test_the_same_preferences_and_moves_on_random_grids(seed):
         r_c = _twin(rng)
         by_cost = pibt.distance_preferences(grid, pos, goals, rng, dists)
         _same(by_cost, pk.distance_preferences(grid, pos, goals, r_c, dists), rng, r_c)
+        halves = [[c / 2 if c >= 0 else -1.0 for c in row.tolist()] for row in dists]  # fractional costs, as lists
+        assert pk.distance_preferences(grid, pos, goals, None, halves) == pibt.distance_preferences(
+            grid, pos, goals, None, halves)
         # arbitrary orders: partial lists, repeats
         arbitrary = []
         for c in pos:
