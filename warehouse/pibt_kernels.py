@@ -476,7 +476,10 @@ class PibtKernels:
         return noise, start
 
     def distance_rows(self, goals: np.ndarray) -> np.ndarray:
-        """For each goal (already checked), its row in `table`, computing missing rows by BFS."""
+        """For each goal (int64 cells), its row in `table`, computing missing rows by BFS."""
+        bad = int(_first_not_floor(goals, self.blocked))
+        if bad >= 0:  # the kernels index without bounds checks: never let a bad cell in
+            raise ValueError(f"goals[{bad}]: cell {int(goals[bad])} is not a floor cell of the layout")
         self._clock += 1
         while True:
             may_grow = self.table.shape[0] < self.max_tables
@@ -532,7 +535,11 @@ class PibtKernels:
 
     def distance_order(self, positions: np.ndarray, goals: np.ndarray, rng: np.random.Generator | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
-        """`distance_preferences` on checked int64 arrays: (order (n, 5), count (n,))."""
+        """`distance_preferences` on arrays: (order (n, 5), count (n,)), row i ``order[i, :count[i]]``."""
+        positions = self.cells("positions", positions)
+        goals = self.cells("goals", goals)
+        if goals.shape != positions.shape:
+            raise ValueError(f"goals: need one per robot ({positions.shape[0]}), got {goals.shape[0]}")
         noise, start = self.noise(positions, rng)
         rows = self.distance_rows(goals)
         order, count = _distance_order(self.nbrs, self.blocked, positions, self.table, rows, noise, start)

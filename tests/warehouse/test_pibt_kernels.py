@@ -302,6 +302,12 @@ def test_bad_input_gets_the_same_errors():
         for module in (pibt, pk):
             with pytest.raises(ValueError, match=message):
                 getattr(module, name)(*args)
+    for module in (pibt, pk):  # no robots
+        assert module.pibt_step(grid, [], [], []) == []
+        assert module.distance_preferences(grid, [], []) == []
+        assert module.q_preferences(grid, [], np.zeros((0, 5)), goals=[]) == []
+    with pytest.raises(ValueError, match=r"goals\[0\]: cell -1 is not a floor cell"):
+        pk.PibtKernels.for_grid(grid).distance_rows(np.array([-1]))
     with pytest.raises(ValueError, match=r"priorities\[0\]: NaN"):
         pk.pibt_step(grid, [a], [[a]], [float("nan")])
     kernels = pk.PibtKernels.for_grid(grid)
