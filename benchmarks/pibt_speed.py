@@ -1,6 +1,7 @@
 """PIBT in pure Python (`warehouse.pibt`) against the compiled one (`warehouse.pibt_kernels`).
 
-    .venv/bin/python -m benchmarks.pibt_speed [--ticks 60] [--repeat 3] [--pool 512] [--csv out.csv] [--skip-compile]
+    .venv/bin/python -m benchmarks.pibt_speed [--ticks 60] [--repeat 3] [--pool 512] [--cache-ticks 300] [--csv out.csv]
+        [--skip-compile]
 
 One lifelong tick is what `warehouse.pibt.run_lifelong` does per tick: distance preferences
 (ties at random), the PIBT step with the `Priorities` values, and the priority update; a robot
@@ -12,13 +13,15 @@ runs the same ticks from the same seed, and the run checks they end on the same 
 * ``arrays``: `PibtKernels.step`, the same tick on numpy arrays in one compiled call.
 
 Times are CPU seconds of this process (`time.process_time`: the machine may be shared), the
-best of `--repeat` runs. Distances are warmed up first (Python's per-goal cache and the compiled LRU cache both hold
-the whole pool), so the figures are the steady per-tick cost; what a goal outside the cache
+best of `--repeat` runs. Distances are warmed up first (Python's per-goal cache and the compiled
+LRU cache both hold the whole pool), so the figures are the steady per-tick cost; what a goal outside the cache
 costs (one BFS over the floor) is printed per map. Maps: POGEMA's warehouse (`wfi_warehouse`
 of the LMAPF benchmark's 03-warehouse, '#' blocked) at 32, 64, 128 and 192 robots, and the
-MovingAI 161 × 63 warehouse at 1,000. Also the first-compile time of the kernels: a fresh
-interpreter with an empty NUMBA_CACHE_DIR making its first call of each, then one with the
-cache filled.
+MovingAI 161 × 63 warehouse at 1,000. Then what bounding the distance cache costs: the
+1,000 robots with goals anywhere on the MovingAI floor (more distinct goals than the cache
+holds), `PibtKernels.step` per tick and BFS runs per tick at the default bound and a smaller
+one. Also the first-compile time of the kernels: a fresh interpreter with an empty
+NUMBA_CACHE_DIR making its first call of each, then one with the cache filled.
 """
 
 from __future__ import annotations
@@ -138,6 +141,21 @@ def run_arrays(grid: pibt.PibtGrid, starts: list[int], goals: list[int], pool: l
     return (time.process_time() - t) / ticks * 1e3, pos.tolist()
 
 
+def cache_cost(grid: pibt.PibtGrid, robots: int, ticks: int, seed: int, max_tables: int | None
+               ) -> tuple[float, float, int, int]:
+    """Lifelong ticks of `PibtKernels.step` with goals anywhere on the floor (every floor cell in the
+    pool) and a cache of at most `max_tables` rows, filled with the first goals by an untimed tick:
+    (CPU ms per tick, BFS runs per tick, bound, rows held at the end)."""
+    kernels = pk.PibtKernels(grid, max_tables)
+    pk.PibtKernels._by_grid[grid] = kernels
+    lay = grid.layout
+    starts, goals, pool = _instance(lay, robots, len(lay.free_cells), seed)
+    run_arrays(grid, starts, goals, pool, 1, seed)  # compile outside the clock
+    kernels.bfs_runs = 0
+    ms, _ = run_arrays(grid, starts, goals, pool, ticks, seed)
+    return ms, kernels.bfs_runs / ticks, kernels.max_tables, kernels.table.shape[0]
+
+
 def bfs_cost(grid: pibt.PibtGrid, goal: int, reps: int = 20) -> tuple[float, float]:
     """CPU ms of one shortest-distance table: compiled BFS (a cache miss) and `Layout.distances_to`."""
     kernels = pk.PibtKernels(grid, max_tables=1)
@@ -169,12 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ticks", type=int, default=60, help="timed lifelong ticks per run (default 60)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per variant, the best counts (default 3)")
     ap.add_argument("--pool", type=int, default=512, help="distinct goal cells (default 512)")
+    ap.add_argument("--cache-ticks", type=int, default=300, help="ticks of the cache-cost runs (default 300)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--csv", help="also write the table to this CSV file")
     ap.add_argument("--skip-compile", action="store_true", help="do not measure the first-compile time")
     args = ap.parse_args(argv)
-    if args.ticks < 1 or args.pool < 1 or args.repeat < 1:
-        ap.error("--ticks, --repeat and --pool: need at least 1")
+    if min(args.ticks, args.pool, args.repeat, args.cache_ticks) < 1:
+        ap.error("--ticks, --repeat, --pool and --cache-ticks: need at least 1")
     if not args.skip_compile:
         cold, warm = first_compile()
         print(f"first calls of every kernel in a fresh interpreter: {cold:.1f} CPU s with an empty "
@@ -215,6 +234,13 @@ def main(argv: list[str] | None = None) -> int:
                round(li_calls, 3), round(ar_ms, 3), round(py_calls / li_calls, 1), round(py_ms / ar_ms, 1))
         rows.append(row)
         print(" ".join(f"{v:>14}" for v in row))
+    grid = grids[RUNS[-1][0]]
+    print(f"{RUNS[-1][0]}, {RUNS[-1][1]} robots, goals anywhere on the floor, {args.cache_ticks} ticks "
+          "(PibtKernels.step; what the bounded distance cache costs):")
+    for bound in (None, 1024):
+        ms, per_tick, tables, held = cache_cost(grid, RUNS[-1][1], args.cache_ticks, args.seed, bound)
+        print(f"  bound {tables} rows: {held} rows held ({held * 4 * grid.layout.n_cells / 2**20:.0f} MiB), "
+              f"{ms:.3f} ms per tick, {per_tick:.1f} BFS per tick")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)

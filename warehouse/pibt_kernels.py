@@ -92,14 +92,15 @@ def _bfs_into(nbrs: np.ndarray, blocked: np.ndarray, goal: int, out: np.ndarray,
 @njit(cache=True)
 def _table_rows(nbrs: np.ndarray, blocked: np.ndarray, goals: np.ndarray, slot_of: np.ndarray,
                 goal_of: np.ndarray, used: np.ndarray, clock: int, table: np.ndarray,
-                may_grow: bool) -> tuple[np.ndarray, int]:  # pragma: no cover
+                may_grow: bool) -> tuple[np.ndarray, int, int]:  # pragma: no cover
     """The cache row holding each goal's distances, filling missing rows by BFS (least recently used
-    row out, never one used at `clock`). Returns (rows, k): k < len(goals) when goal k found no row
-    (the cache is full and `may_grow`, or every row is in use at `clock`), so the caller must grow it."""
+    row out, never one used at `clock`). Returns (rows, k, BFS runs): k < len(goals) when goal k found
+    no row (the cache is full and `may_grow`, or every row is in use at `clock`): grow it, call again."""
     n = goals.shape[0]
     rows = np.empty(n, np.int64)
     queue = np.empty(blocked.shape[0], np.int64)
     cap = table.shape[0]
+    filled = 0
     for i in range(n):
         g = goals[i]
         s = slot_of[g]
@@ -110,19 +111,20 @@ def _table_rows(nbrs: np.ndarray, blocked: np.ndarray, goals: np.ndarray, slot_o
                     break
             if s < 0:
                 if may_grow:
-                    return rows, i
+                    return rows, i, filled
                 for k in range(cap):
                     if used[k] < clock and (s < 0 or used[k] < used[s]):
                         s = k
                 if s < 0:
-                    return rows, i
+                    return rows, i, filled
                 slot_of[goal_of[s]] = -1
             goal_of[s] = g
             slot_of[g] = s
             _bfs_into(nbrs, blocked, g, table[s], queue)
+            filled += 1
         used[s] = clock
         rows[i] = s
-    return rows, n
+    return rows, n, filled
 
 
 @njit(cache=True)
@@ -433,6 +435,8 @@ class PibtKernels:
         self._goal_of = np.full(self.table.shape[0], -1, np.int64)
         self._used = np.zeros(self.table.shape[0], np.int64)
         self._clock = 0
+        self.bfs_runs = 0
+        """Distance rows computed so far (cache misses)."""
         self._no_humans = np.zeros(n_cells, np.bool_)
 
     _by_grid: weakref.WeakKeyDictionary[StaticGrid, PibtKernels] = weakref.WeakKeyDictionary()
@@ -483,8 +487,9 @@ class PibtKernels:
         self._clock += 1
         while True:
             may_grow = self.table.shape[0] < self.max_tables
-            rows, done = _table_rows(self.nbrs, self.blocked, goals, self._slot_of, self._goal_of,
-                                     self._used, self._clock, self.table, may_grow)
+            rows, done, filled = _table_rows(self.nbrs, self.blocked, goals, self._slot_of, self._goal_of,
+                                             self._used, self._clock, self.table, may_grow)
+            self.bfs_runs += filled
             if done == goals.shape[0]:
                 return np.asarray(rows)
             cap = self.table.shape[0]
