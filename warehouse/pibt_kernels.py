@@ -9,7 +9,10 @@ random generator state included: the noise that breaks ties is drawn from
 positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
 PIBT (distance preferences, the priority-inheritance search and the
 `Priorities.update` of `run_lifelong`) in one compiled call, and
-`run_lifelong` is `warehouse.pibt.run_lifelong` on top of it.
+`run_lifelong` is `warehouse.pibt.run_lifelong` on top of it. Converting
+Python lists to arrays and back is most of what the list functions cost, so a
+caller that can keep arrays (a planner behind `step(positions, goals)`) should
+use `PibtKernels` directly.
 
 The search (`_pibt_core`) is the recursive `decide` of `warehouse.pibt.pibt_step`
 written as a loop over an explicit stack (numba compiles no recursion
@@ -23,7 +26,12 @@ cell) per distinct goal in a least-recently-used cache of at most
 keep changing: a goal that is not cached costs one compiled BFS over the
 floor (linear in the number of cells), and a row is evicted only when no
 robot used it in the current call. A single call that needs more distinct
-goals than `max_tables` grows the cache to fit that call.
+goals than `max_tables` grows the cache to fit that call (and it keeps that
+size: at most max(`max_tables`, distinct goals of one call) rows). The compiled
+functions read distances only from this cache (or from the `distances=` rows
+given), never from `PibtGrid`'s own per-goal cache, which they leave alone.
+
+`NUMBA_DISABLE_JIT=1` runs the same kernels as plain Python.
 """
 
 from __future__ import annotations
@@ -480,7 +488,8 @@ class PibtKernels:
         return noise, start
 
     def distance_rows(self, goals: np.ndarray) -> np.ndarray:
-        """For each goal (int64 cells), its row in `table`, computing missing rows by BFS."""
+        """For each goal cell, its row in `table`, computing missing rows by BFS."""
+        goals = np.asarray(goals, dtype=np.int64).reshape(-1)
         bad = int(_first_not_floor(goals, self.blocked))
         if bad >= 0:  # the kernels index without bounds checks: never let a bad cell in
             raise ValueError(f"goals[{bad}]: cell {int(goals[bad])} is not a floor cell of the layout")
