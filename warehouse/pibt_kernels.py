@@ -305,10 +305,11 @@ def _merge_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, p
 
 @njit(cache=True)
 def _pibt_core(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: np.ndarray,
-               priorities: np.ndarray) -> np.ndarray:  # pragma: no cover
+               ranking: np.ndarray) -> np.ndarray:  # pragma: no cover
     """The priority-inheritance search of `warehouse.pibt.pibt_step`; `at[c]`: robot on cell c or -1.
 
-    Robots in decreasing priority (ties: lower index first) each run `decide`: take the first
+    Robots in `ranking` order (decreasing priority, ties: lower index first; sorted by the caller
+    with numpy, which keeps numba's sort out of the compile) each run `decide`: take the first
     candidate not reserved and not the pusher's cell; if a robot that has not decided stands
     there, it must decide now with this robot as its pusher; when it cannot move, it keeps its
     cell (and that reservation) and the pusher tries its next candidate. A robot with no
@@ -319,7 +320,6 @@ def _pibt_core(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: 
     robot = np.empty(n, np.int64)
     pusher = np.empty(n, np.int64)
     cursor = np.empty(n, np.int64)
-    ranking = np.argsort(-priorities, kind="mergesort")
     for r in range(n):
         root = ranking[r]
         if nxt[root] >= 0:
@@ -382,7 +382,7 @@ def _occupancy(positions: np.ndarray, blocked: np.ndarray) -> tuple[np.ndarray, 
 
 @njit(cache=True)
 def _pibt_lists(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, prefs: np.ndarray,
-                start: np.ndarray, lengths: np.ndarray, priorities: np.ndarray, human: np.ndarray
+                start: np.ndarray, lengths: np.ndarray, ranking: np.ndarray, human: np.ndarray
                 ) -> tuple[np.ndarray, int, int, int]:  # pragma: no cover
     """`warehouse.pibt.pibt_step` on arrays: (next cells, fault code, robot, cell) — code 0 = none."""
     at, code, a, b = _occupancy(positions, blocked)
@@ -391,16 +391,16 @@ def _pibt_lists(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, pr
     order, count, bad, cell = _merge_order(nbrs, blocked, positions, prefs, start, lengths, human)
     if bad >= 0:
         return np.empty(0, np.int64), _ERR_PREFERENCE, bad, cell
-    return _pibt_core(positions, at, order, count, priorities), 0, 0, 0
+    return _pibt_core(positions, at, order, count, ranking), 0, 0, 0
 
 
 @njit(cache=True)
 def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, goals: np.ndarray,
                    table: np.ndarray, rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray,
-                   waiting: np.ndarray, tie: np.ndarray, human: np.ndarray
+                   waiting: np.ndarray, ranking: np.ndarray, human: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, int, int, int]:  # pragma: no cover
-    """One tick of `warehouse.pibt.run_lifelong`: distance preferences, PIBT with priorities
-    ``waiting + tie``, then ``waiting`` reset to 0 for robots on their goal and +1 for the others.
+    """One tick of `warehouse.pibt.run_lifelong`: distance preferences, PIBT in `ranking` order (of
+    priorities ``waiting + tie``), then ``waiting`` reset to 0 for robots on their goal and +1 for the others.
     Returns (next cells, next waiting, fault code, robot, cell)."""
     at, code, a, b = _occupancy(positions, blocked)
     if code != 0:
@@ -408,7 +408,7 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
     order, count = _distance_order(nbrs, blocked, positions, table, rows, noise, noise_start)
     start = np.arange(positions.shape[0]) * 5
     order, count, _, _ = _merge_order(nbrs, blocked, positions, order.reshape(-1), start, count, human)
-    nxt = _pibt_core(positions, at, order, count, waiting + tie)
+    nxt = _pibt_core(positions, at, order, count, ranking)
     after = np.empty_like(waiting)
     for i in range(nxt.shape[0]):
         after[i] = 0 if nxt[i] == goals[i] else waiting[i] + 1
@@ -576,9 +576,17 @@ class PibtKernels:
         noise, start = self.noise(positions, rng)
         rows = self.distance_rows(goals)
         nxt, after, code, a, b = _lifelong_tick(self.nbrs, self.blocked, positions, goals, self.table, rows,
-                                                noise, start, waiting, tie, self.humans(humans))
+                                                noise, start, waiting, _ranking(waiting + tie),
+                                                self.humans(humans))
         _raise_fault(code, a, b, positions)
         return nxt, after
+
+
+def _ranking(priorities: np.ndarray) -> np.ndarray:
+    """Robots by decreasing priority, equal priorities by index (`warehouse.pibt.pibt_step`'s order)."""
+    if np.isnan(priorities).any():
+        raise ValueError(f"priorities[{int(np.flatnonzero(np.isnan(priorities))[0])}]: NaN")
+    return np.argsort(-priorities, kind="stable")
 
 
 def _raise_fault(code: int, a: int, b: int, positions: np.ndarray) -> None:
@@ -617,12 +625,10 @@ def pibt_step(
     k = PibtKernels.for_grid(grid)
     pos = k.cells("positions", positions)
     prio = np.asarray(priorities, dtype=np.float64).reshape(-1)
-    if np.isnan(prio).any():
-        raise ValueError(f"priorities[{int(np.flatnonzero(np.isnan(prio))[0])}]: NaN")
     lengths = np.fromiter(map(len, preferences), np.int64, n)
     start = np.cumsum(lengths) - lengths
     flat = np.fromiter(itertools.chain.from_iterable(preferences), np.int64, int(lengths.sum()))
-    nxt, code, a, b = _pibt_lists(k.nbrs, k.blocked, pos, flat, start, lengths, prio, k.humans(humans))
+    nxt, code, a, b = _pibt_lists(k.nbrs, k.blocked, pos, flat, start, lengths, _ranking(prio), k.humans(humans))
     _raise_fault(code, a, b, pos)
     return nxt.tolist()  # type: ignore[no-any-return]
 
