@@ -43,7 +43,8 @@ from warehouse import pibt_kernels as pk
 from warehouse.layout import Layout
 from warehouse.movingai import parse_map
 
-SHARED = Path("/work/shared")
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+"""The shared data folder beside the checkout (``../shared``), as for the other benchmarks' maps."""
 POGEMA_MAPS = SHARED / "benchmarks/pogema-lmapf/03-warehouse/maps.yaml"
 MOVINGAI_MAP = SHARED / "maps/warehouse-10-20-10-2-1.map"
 RUNS = (("wfi_warehouse", 32), ("wfi_warehouse", 64), ("wfi_warehouse", 128), ("wfi_warehouse", 192),
