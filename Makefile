@@ -3,6 +3,7 @@
 #   make test      test extras, ruff, mypy and the whole suite (a throwaway PostgreSQL included)
 #   make lint      ruff only            make types    mypy --strict only
 #   make quick     lint, types and `pytest -m "not slow"` (the fast part of the suite)
+#   make results   rebuild docs/results.md and the README's results tables from docs/results/
 #   make help      this list
 PYTHON ?= python3
 VENV   := .venv
@@ -13,7 +14,7 @@ RUNTIME_STAMP := $(VENV)/.runtime-stamp
 TEST_STAMP    := $(VENV)/.test-stamp
 PIP := $(BIN)/python -m pip install --disable-pip-version-check --progress-bar on
 
-.PHONY: help install install-runtime demo test quick lint types pytest postgres chromium bench clean
+.PHONY: help install install-runtime demo test quick lint types pytest postgres chromium bench results clean
 
 help:
 	@sed -n 's/^#   //p' Makefile
@@ -71,6 +72,9 @@ quick: lint types postgres chromium
 
 bench: install
 	$(BIN)/python benchmarks/train_speed.py
+
+results: $(RUNTIME_STAMP)
+	$(BIN)/python -m warehouse.report
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache out

@@ -1,0 +1,630 @@
+"""The results tables of README.md and docs/, rebuilt from the studies' raw files in docs/results/.
+
+Each study's folder under ``docs/results/`` holds its raw output (CSV files, or the printed log of a
+benchmark that writes none) and a ``manifest.json`` naming the command, the commit, the date and the
+machine load of the run. A page carries generated blocks between markers::
+
+    <!-- results:NAME begin -->
+    ...
+    <!-- results:NAME end -->
+
+and ``python -m warehouse.report`` (or ``make results``, or ``warehouse report``) rewrites every
+block from the raw files; ``--check`` only reports the blocks that differ. ``docs/results.md`` is
+written whole. Every table ends with the line naming its source, so a reader can re-run it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import statistics
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MANIFEST_KEYS = ("command", "commit", "date", "load")
+PAGES = ("README.md", "docs/method.md", "docs/environment.md", "docs/hard_layouts.md", "docs/benchmarks.md",
+         "docs/development.md", "docs/design-notes.md")
+RESULTS_PAGE = "docs/results.md"
+MARKER = re.compile(r"<!-- results:([a-z0-9_-]+) (begin|end) -->")
+
+
+class ReportError(Exception):
+    """A raw file, a manifest or a page is not what the generator needs; the message names it."""
+
+
+# ----------------------------------------------------------------------------------------------- reading
+
+
+@dataclass(frozen=True)
+class Source:
+    """One study's folder under docs/results/ and its manifest."""
+
+    folder: Path
+    rel: str
+    manifest: dict[str, object]
+
+    def line(self) -> str:
+        m = self.manifest
+        return (f"*Source: [`{self.rel}/`]({self.rel}/) — `{m['command']}` · commit `{m['commit']}` · "
+                f"{m['date']} · load {m['load']}.*")
+
+
+def source(root: Path, rel: str) -> Source:
+    """The folder ``rel`` (relative to the repository) with its manifest, checked for every key."""
+    folder = root / rel
+    path = folder / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ReportError(f"{path}: no manifest (needs {', '.join(MANIFEST_KEYS)})") from None
+    except json.JSONDecodeError as exc:
+        raise ReportError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(manifest, dict):
+        raise ReportError(f"{path}: expected a JSON object")
+    missing = [k for k in MANIFEST_KEYS if k not in manifest]
+    if missing:
+        raise ReportError(f"{path}: missing {', '.join(missing)}")
+    return Source(folder, rel, manifest)
+
+
+def read_csv(path: Path, columns: Sequence[str]) -> list[dict[str, str]]:
+    """The rows of ``path``; a missing file or column is an error naming both."""
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+            header = reader.fieldnames or []
+    except FileNotFoundError:
+        raise ReportError(f"{path}: no such file") from None
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(missing)}")
+    if not rows:
+        raise ReportError(f"{path}: no rows")
+    return rows
+
+
+def _float(row: dict[str, str], key: str, path: Path) -> float:
+    try:
+        return float(row[key])
+    except ValueError:
+        raise ReportError(f"{path}: column {key}: not a number: {row[key]!r}") from None
+
+
+def _sd(values: Sequence[float]) -> float:
+    return statistics.stdev(values) if len(values) > 1 else 0.0
+
+
+def _mean(values: Sequence[float]) -> float:
+    return math.fsum(values) / len(values)
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], align: str | None = None) -> str:
+    rule = align or "|".join("---" for _ in header)
+    lines = ["| " + " | ".join(header) + " |", f"|{rule}|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------- Table 12
+
+TABLE12 = "docs/results/table12"
+ABLATION = "docs/results/ablation"
+TABLE12_COLUMNS = ("strategy", "config", "seed", "schedule", "final_training_success", "success_rate",
+                   "collision_rate", "truncation_rate")
+STRATEGIES = ("tl-cl", "tl", "cl-homogeneous", "cl-increasing", "cl-decreasing", "rl")
+
+
+def _thesis(root: Path) -> dict[str, float]:
+    path = root / TABLE12 / "thesis.csv"
+    return {r["strategy"]: _float(r, "success", path) for r in read_csv(path, ("strategy", "success"))}
+
+
+def _groups(path: Path) -> list[dict[str, object]]:
+    """One summary per (configuration, strategy) in the CSV's order: the experiment's own statistics
+    (sample standard deviation over seeds, means of the rates)."""
+    rows = read_csv(path, TABLE12_COLUMNS)
+    keys = list(dict.fromkeys((r["config"], r["strategy"]) for r in rows))
+    out: list[dict[str, object]] = []
+    for config, strategy in keys:
+        group = [r for r in rows if r["config"] == config and r["strategy"] == strategy]
+        sr = [_float(r, "success_rate", path) for r in group]
+        out.append({
+            "config": config, "strategy": strategy, "schedule": group[0]["schedule"], "seeds": len(group),
+            "mean": _mean(sr), "sd": _sd(sr), "min": min(sr), "max": max(sr),
+            "collisions": _mean([_float(r, "collision_rate", path) for r in group]),
+            "truncations": _mean([_float(r, "truncation_rate", path) for r in group]),
+            "training": _mean([_float(r, "final_training_success", path) for r in group]),
+        })
+    return out
+
+
+def _full_table(groups: list[dict[str, object]], thesis: dict[str, float]) -> str:
+    rows = []
+    for g in groups:
+        t = thesis.get(str(g["strategy"]))
+        rows.append([str(g["config"]), str(g["strategy"]), str(g["schedule"]), str(g["seeds"]),
+                     f"{g['mean']:.3f} ± {g['sd']:.3f}", f"{g['min']:.2f}–{g['max']:.2f}",
+                     f"{g['collisions']:.3f}", f"{g['truncations']:.3f}", f"{g['training']:.2f}",
+                     f"{t:.2f}" if t is not None else "–"])
+    return _table(["configuration", "strategy", "schedule", "seeds", "greedy success (mean ± sd)", "min–max",
+                   "collisions", "truncations", "training success, last 10 ep.", "thesis"], rows)
+
+
+def table12_full(root: Path) -> str:
+    src = source(root, TABLE12)
+    return _full_table(_groups(src.folder / "table12.csv"), _thesis(root)) + "\n\n" + src.line()
+
+
+def table12_headline(root: Path) -> str:
+    """One row per strategy: the thesis's figure beside each configuration's greedy success."""
+    src = source(root, TABLE12)
+    groups = _groups(src.folder / "table12.csv")
+    thesis = _thesis(root)
+    configs = list(dict.fromkeys(str(g["config"]) for g in groups))
+    by = {(g["config"], g["strategy"]): g for g in groups}
+    rows = []
+    for s in STRATEGIES:
+        cells = [f"`{s}`", f"{thesis[s]:.2f}" if s in thesis else "–"]
+        for c in configs:
+            g = by.get((c, s))
+            cells.append(f"{g['mean']:.3f} ± {g['sd']:.3f}" if g else "–")
+        rows.append(cells)
+    return _table(["strategy", "thesis", *configs], rows) + "\n\n" + src.line()
+
+
+def ablation(root: Path) -> str:
+    src = source(root, ABLATION)
+    return _full_table(_groups(src.folder / "ablation.csv"), _thesis(root)) + "\n\n" + src.line()
+
+
+# ---------------------------------------------------------------------------------------- scalability
+
+SCALABILITY = "docs/results/scalability"
+SCAL_COLUMNS = ("robots", "method", "rep", "deliveries_requested", "deliveries_completed", "ticks", "collisions",
+                "waits", "finished")
+
+
+def _quantile(values: Sequence[float], q: float) -> float:
+    """numpy's default (linear) percentile, the one the study prints."""
+    xs = sorted(values)
+    pos = (len(xs) - 1) * q
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+
+
+def _scalability(root: Path) -> tuple[Source, list[dict[str, object]]]:
+    src = source(root, SCALABILITY)
+    path = src.folder / "scalability.csv"
+    rows = read_csv(path, SCAL_COLUMNS)
+    out: list[dict[str, object]] = []
+    for n, m in dict.fromkeys((int(r["robots"]), r["method"]) for r in rows):
+        group = [r for r in rows if int(r["robots"]) == n and r["method"] == m]
+        ticks = [_float(r, "ticks", path) for r in group]
+        done = [_float(r, "deliveries_completed", path) for r in group]
+        out.append({
+            "robots": n, "method": m, "reps": len(group), "mean": _mean(ticks), "sd": _sd(ticks),
+            "median": statistics.median(ticks), "q1": _quantile(ticks, 0.25), "q3": _quantile(ticks, 0.75),
+            "per100": _mean([100.0 * d / max(t, 1.0) for d, t in zip(done, ticks, strict=True)]),
+            "completed": _mean(done), "requested": group[0]["deliveries_requested"],
+            "collisions": int(sum(_float(r, "collisions", path) for r in group)),
+            "waits": _mean([_float(r, "waits", path) for r in group]),
+            "unfinished": sum(1 for r in group if r["finished"] != "True"),
+        })
+    return src, out
+
+
+def scalability_full(root: Path) -> str:
+    src, groups = _scalability(root)
+    rows = [[str(g["robots"]), str(g["method"]), str(g["reps"]), f"{g['mean']:.1f} ± {g['sd']:.1f}",
+             f"{g['median']:.0f} [{g['q1']:.0f}–{g['q3']:.0f}]", f"{g['completed']:.1f}/{g['requested']}",
+             f"{g['per100']:.2f}", str(g["collisions"]), f"{g['waits']:.1f}", str(g["unfinished"])]
+            for g in groups]
+    return _table(["robots", "method", "reps", "ticks to finish (mean ± sd)", "median [IQR]", "delivered",
+                   "per 100 ticks", "collisions", "waits", "unfinished"], rows) + "\n\n" + src.line()
+
+
+def scalability_headline(root: Path) -> str:
+    """Ticks to deliver the objects (mean) per robot count, one column per method."""
+    src, groups = _scalability(root)
+    methods = list(dict.fromkeys(str(g["method"]) for g in groups))
+    by = {(g["robots"], g["method"]): g for g in groups}
+    rows = []
+    for n in dict.fromkeys(int(str(g["robots"])) for g in groups):
+        rows.append([str(n)] + [f"{by[(n, m)]['mean']:.1f}" if (n, m) in by else "–" for m in methods])
+    collisions = sum(int(str(g["collisions"])) for g in groups)
+    unfinished = sum(int(str(g["unfinished"])) for g in groups)
+    runs = sum(int(str(g["reps"])) for g in groups)
+    note = f"Collisions over all {runs} runs: {collisions}; runs left unfinished: {unfinished}."
+    return (_table(["robots", *[f"`{m}`" for m in methods]], rows) + "\n\n" + note + "\n\n" + src.line())
+
+
+# ------------------------------------------------------------------------------------------- layouts
+
+LAYOUT_SETS = (("tuning", "docs/results/layouts/tuning"), ("held out", "docs/results/layouts/held_out"))
+LAYOUT_COLUMNS = ("layout", "seed", "starts", "robots", "success_rate", "collision_rate")
+
+
+def _layout_summary(path: Path) -> dict[tuple[str, str], dict[str, float]]:
+    """(layout, starts) -> mean and min robot-level success over seeds, the largest collision rate."""
+    rows = read_csv(path, LAYOUT_COLUMNS)
+    out: dict[tuple[str, str], dict[str, float]] = {}
+    for key in dict.fromkeys((r["layout"], r["starts"]) for r in rows):
+        group = [r for r in rows if (r["layout"], r["starts"]) == key]
+        sr = [_float(r, "success_rate", path) for r in group]
+        out[key] = {"mean": _mean(sr), "min": min(sr), "seeds": len(group), "robots": _float(group[0], "robots", path),
+                    "collisions": max(_float(r, "collision_rate", path) for r in group)}
+    return out
+
+
+def layouts(root: Path) -> str:
+    rows = []
+    lines = []
+    for kind, rel in LAYOUT_SETS:
+        src = source(root, rel)
+        summary = _layout_summary(src.folder / "runs.csv")
+        for name in dict.fromkeys(k[0] for k in summary):
+            fixed, rand = summary.get((name, "fixed")), summary.get((name, "random"))
+            first = fixed or rand
+            assert first is not None
+            cells = [f"`{name}`", kind, f"{first['robots']:.0f}"]
+            for s in (fixed, rand):
+                cells.append(f"{s['mean']:.3f} ({s['min']:.3f})" if s else "–")
+            cells.append(f"{max(s['collisions'] for s in (fixed, rand) if s):.3f}")
+            rows.append(cells)
+        lines.append(src.line())
+    return (_table(["layout", "kind", "robots", "success, fixed starts: mean (worst seed)", "random starts",
+                    "collisions (worst seed)"], rows) + "\n\n" + "\n\n".join(lines))
+
+
+def _compare(root: Path, sets: Sequence[tuple[str, str, str]], starts: str = "fixed") -> str:
+    """Success mean (worst seed) per layout, one column per (label, folder, runs file)."""
+    summaries = []
+    lines = []
+    for label, rel, name in sets:
+        src = source(root, rel)
+        summaries.append((label, _layout_summary(src.folder / name)))
+        lines.append(src.line())
+    names = list(dict.fromkeys(k[0] for _, s in summaries for k in s if k[1] == starts))
+    rows = []
+    for n in names:
+        cells = [f"`{n}`"]
+        for _, s in summaries:
+            v = s.get((n, starts))
+            cells.append(f"{v['mean']:.3f} ({v['min']:.3f})" if v else "–")
+        rows.append(cells)
+    header = ["layout", *[f"{label}: mean (worst seed)" for label, _ in summaries]]
+    return _table(header, rows) + f"\n\n{starts.capitalize()} starts.\n\n" + "\n\n".join(dict.fromkeys(lines))
+
+
+def note_hold_back(root: Path) -> str:
+    return _compare(root, [("holding back off", "docs/results/hold_back", "runs_h0.csv"),
+                           ("H = 3", "docs/results/hold_back", "runs_h3.csv")])
+
+
+def note_wait_cost(root: Path) -> str:
+    return _compare(root, [("fleet wait cost 10", "docs/results/comb_wait_cost/before", "runs_tune_comb_25.csv"),
+                           ("wait cost 1", "docs/results/comb_wait_cost/after", "runs_tune_comb_25.csv")])
+
+
+def note_turn_back(root: Path) -> str:
+    return _compare(root, [("off", "docs/results/turn_back/off", "runs.csv"),
+                           ("turning back", "docs/results/turn_back/on", "runs.csv")])
+
+
+def note_held_out_rules(root: Path) -> str:
+    return _compare(root, [("without holding back and the lifelong stage for every fleet",
+                            "docs/results/held_out_before_rules", "runs.csv"),
+                           ("with both", "docs/results/layouts/held_out", "runs.csv")])
+
+
+def builtin_layouts_table(root: Path) -> str:
+    """The built-in layouts' sizes, counts and step limits, computed from the layout files themselves
+    (`warehouse.limits`: the longest start -> desk -> goal -> desk route L and the limit from it)."""
+    from warehouse.layout import builtin_layouts, resolve_layout
+    from warehouse.limits import default_max_steps, longest_route
+
+    rows = []
+    for name in builtin_layouts():
+        lay = resolve_layout(name)
+        free = {(r, c) for r in range(lay.height) for c in range(lay.width)} - set(lay.shelves)
+        dead_ends = sum(1 for (r, c) in free
+                        if sum((r + dr, c + dc) in free for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))) == 1)
+        rows.append([f"`{name}`", f"{lay.height}×{lay.width}", str(len(lay.robot_starts)), str(len(lay.human_starts)),
+                     str(len(lay.desks)), str(len(lay.goals)), f"{len(lay.shelves):,}", str(dead_ends),
+                     str(longest_route(lay).steps),
+                     f"{default_max_steps(lay)} / {default_max_steps(lay, starts='random')}"])
+    return _table(["layout", "size", "robots", "humans", "desks", "goals", "shelf cells", "dead-end cells",
+                   "longest route L", "step limit, fixed / random starts"], rows)
+
+
+# ------------------------------------------------------------------------------------------- lifelong
+
+LIFELONG_SETS = (("big_64, 50 robots", "docs/results/lifelong/big_64"),
+                 ("movingai_warehouse_100, 100 robots", "docs/results/lifelong/movingai_warehouse_100"))
+LIFELONG_COLUMNS = ("planner", "seed", "ticks", "deliveries_per_100", "collisions", "requeued", "ms_per_tick")
+PLANNER_NAMES = {"qtable": "`qtable`", "pibt": "plain PIBT", "pibt@10": "`pibt@10`", "baseline": "space-time A*"}
+
+
+def _lifelong(root: Path) -> tuple[list[str], list[tuple[str, dict[str, dict[str, float]]]], list[str]]:
+    sets = []
+    lines = []
+    planners: list[str] = []
+    for label, rel in LIFELONG_SETS:
+        src = source(root, rel)
+        path = src.folder / "fleet_lifelong.csv"
+        rows = read_csv(path, LIFELONG_COLUMNS)
+        by: dict[str, dict[str, float]] = {}
+        for p in dict.fromkeys(r["planner"] for r in rows):
+            group = [r for r in rows if r["planner"] == p]
+            by[p] = {"per100": _mean([_float(r, "deliveries_per_100", path) for r in group]),
+                     "ms": _mean([_float(r, "ms_per_tick", path) for r in group]),
+                     "collisions": sum(_float(r, "collisions", path) for r in group),
+                     "seeds": len(group), "ticks": _float(group[0], "ticks", path)}
+            planners = list(dict.fromkeys([*planners, p]))
+        sets.append((label, by))
+        lines.append(src.line())
+    return planners, sets, lines
+
+
+def lifelong(root: Path) -> str:
+    """Deliveries per 100 ticks with the queue kept full (ms of planning per tick in brackets)."""
+    planners, sets, lines = _lifelong(root)
+    rows = []
+    for label, by in sets:
+        any_row = next(iter(by.values()))
+        cells = [f"{label}, {any_row['ticks']:.0f} ticks, {any_row['seeds']:.0f} seeds"]
+        for p in planners:
+            v = by.get(p)
+            cells.append(f"{v['per100']:.2f} ({v['ms']:.2f} ms)" if v else "–")
+        cells.append(f"{sum(v['collisions'] for v in by.values()):.0f}")
+        rows.append(cells)
+    header = ["set-up", *[PLANNER_NAMES.get(p, f"`{p}`") for p in planners], "collisions"]
+    return _table(header, rows) + "\n\n" + "\n\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------- peers
+
+PEERS = "docs/results/peers"
+PEER_RATIO = re.compile(r"^\s+(ParallelEnv(?: flat)?)\s+(\S+)\s+vs POGEMA:\s+([\d.]+)x \[([^\]]*)\]")
+PEER_ROW = re.compile(r"^(pogema \S+|ours ParallelEnv(?: flat)?) (\S+)\s+\S+\s+(\d+)\s+[\d,]+\s+[\d,]+\s+([\d,]+)")
+
+
+def peers(root: Path) -> str:
+    """Agent-steps per second of POGEMA and of our PettingZoo env, and the ratio (median of the rounds),
+    parsed from benchmarks/peers.py's printed output (it writes no CSV)."""
+    src = source(root, PEERS)
+    path = src.folder / "peers.log"
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ReportError(f"{path}: no such file") from None
+    speed: dict[tuple[str, str], str] = {}
+    ratio: dict[tuple[str, str], str] = {}
+    agents: dict[str, str] = {}
+    for line in text.splitlines():
+        if m := PEER_ROW.match(line):
+            who = "pogema" if m.group(1).startswith("pogema") else m.group(1).removeprefix("ours ")
+            speed[(who, m.group(2))] = m.group(4)
+            agents[m.group(2)] = m.group(3)
+        elif m := PEER_RATIO.match(line):
+            ratio[(m.group(1), m.group(2))] = f"{float(m.group(3)):.2f}×"
+    configs = [c for c in agents if ("pogema", c) in speed]
+    if not configs or not ratio:
+        raise ReportError(f"{path}: no POGEMA rows or ratios found (is it benchmarks/peers.py's output?)")
+    rows = []
+    for c in configs:
+        rows.append([c.replace("x", "×", 1).split("-")[0] + f", {agents[c]} agents", speed[("pogema", c)],
+                     speed.get(("ParallelEnv", c), "–"), ratio.get(("ParallelEnv", c), "–"),
+                     speed.get(("ParallelEnv flat", c), "–"), ratio.get(("ParallelEnv flat", c), "–")])
+    header = ["map", "POGEMA agent-steps/s", "ours, Dict observations", "ratio", "ours, flat observations",
+              "ratio"]
+    return _table(header, rows, "---|---:|---:|---:|---:|---:") + "\n\n" + src.line()
+
+
+# -------------------------------------------------------------------------------------------- timings
+
+TIMED = (("`warehouse train` right after an install (compiles the kernels once)", "docs/results/first_train"),
+         ("`warehouse train` (tl-cl, thesis schedule, default layout)", "docs/results/train"),
+         ("`warehouse demo` (train, evaluate, render, serve 10 deliveries)", "docs/results/demo"),
+         ("`warehouse demo` again (the policy is reused)", "docs/results/demo_again"),
+         ("`warehouse experiment table12 --seeds 5 --config all` (6 strategies × 3 configurations × 5 seeds)",
+          TABLE12),
+         ("`warehouse experiment ablation --seeds 5` (9 configurations × 5 seeds)", ABLATION),
+         ("`warehouse experiment scalability --robots 2-7 --reps 15` (360 runs)", SCALABILITY),
+         ("`python -m benchmarks.peers --reps 5`", PEERS))
+"""The runs of the README's timing table; a folder that is missing is left out of the table, so a
+timing is only ever shown from a run that was recorded."""
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.1f} s" if seconds < 10 else f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min"
+
+
+def timings(root: Path) -> str:
+    rows = []
+    for label, rel in TIMED:
+        if not (root / rel).exists():
+            continue
+        src = source(root, rel)
+        wall = src.manifest.get("wall_seconds")
+        if not isinstance(wall, (int, float)):
+            raise ReportError(f"{src.folder / 'manifest.json'}: wall_seconds missing or not a number")
+        rows.append([label, _duration(float(wall)), str(src.manifest["load"]),
+                     f"[`{src.rel.removeprefix('docs/results/')}/`]({src.rel}/), commit `{src.manifest['commit']}`"])
+    if not rows:
+        raise ReportError("no timed run found: " + ", ".join(rel for _, rel in TIMED))
+    return _table(["command", "wall time", "load (start–end)", "run"], rows)
+
+
+# ---------------------------------------------------------------------------------------------- pages
+
+BLOCKS: dict[str, Callable[[Path], str]] = {
+    "table12": table12_headline,
+    "table12-full": table12_full,
+    "ablation": ablation,
+    "scalability": scalability_headline,
+    "scalability-full": scalability_full,
+    "layouts": layouts,
+    "builtin-layouts": builtin_layouts_table,
+    "lifelong": lifelong,
+    "peers": peers,
+    "timings": timings,
+    "note-hold-back": note_hold_back,
+    "note-wait-cost": note_wait_cost,
+    "note-turn-back": note_turn_back,
+    "note-held-out-rules": note_held_out_rules,
+}
+
+RESULTS_SECTIONS = (
+    ("Table 12 (thesis section 4.6)", "table12-full",
+     "tl-cl and the five other strategies of thesis Table 12 on the default 21×21 warehouse, thesis "
+     "schedules; robot-level success of greedy play on 200 unseen episodes per seed."),
+    ("Ablation of the tuned configuration", "ablation",
+     "tl-cl with one choice of the tuned configuration undone at a time (docs/method.md)."),
+    ("Scalability (thesis 4.6.4, Fig. 47)", "scalability-full",
+     "2 to 7 robots deliver 10 objects queued at tick 0, until every robot is back at its desk; the same "
+     "tasks and seeds for every method."),
+    ("Hard and held-out layouts", "layouts",
+     "tl-cl with the CLI's defaults on each layout, 5 seeds × 200 greedy episodes, fixed and random starts."),
+    ("Lifelong throughput of the served planners", "lifelong",
+     "The service's fleet simulation with the task queue kept full."),
+    ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
+)
+
+
+RESULTS_PICTURES = (
+    ("table12-full", "Learning curves of the tuned configuration, one panel per strategy",
+     "table12/learning_curves_tuned.png"),
+    ("table12-full", "Learning curves of the faithful configuration", "table12/learning_curves_faithful.png"),
+    ("scalability-full", "Ticks to finish against robots: median and interquartile range per method",
+     "scalability/scalability.png"),
+)
+"""Pictures the studies draw beside their CSV, shown under their table on the results page."""
+
+
+def block(name: str, root: Path) -> str:
+    try:
+        make = BLOCKS[name]
+    except KeyError:
+        raise ReportError(f"unknown results block {name!r} (known: {', '.join(sorted(BLOCKS))})") from None
+    return make(root).rstrip("\n") + "\n"
+
+
+def fill(text: str, root: Path, where: str) -> str:
+    """``text`` with every generated block rewritten; unbalanced or unknown markers are errors."""
+    out: list[str] = []
+    pos = 0
+    open_name: str | None = None
+    for m in MARKER.finditer(text):
+        name, kind = m.group(1), m.group(2)
+        line = text.count("\n", 0, m.start()) + 1
+        if kind == "begin":
+            if open_name is not None:
+                raise ReportError(f"{where}:{line}: block {name!r} begins inside block {open_name!r}")
+            out.append(text[pos:m.end()])
+            try:
+                out.append("\n" + block(name, root))
+            except ReportError as exc:
+                raise ReportError(f"{where}:{line}: {exc}") from None
+            open_name = name
+        else:
+            if open_name != name:
+                raise ReportError(f"{where}:{line}: end of block {name!r} without its begin")
+            open_name = None
+            out.append(m.group(0))
+        pos = m.end()
+    if open_name is not None:
+        raise ReportError(f"{where}: block {open_name!r} has no end marker")
+    out.append(text[pos:])
+    return "".join(out)
+
+
+def results_page(root: Path) -> str:
+    parts = ["# Results\n",
+             "Generated by `make results` (`python -m warehouse.report`) from the raw files under "
+             "[docs/results/](results/); do not edit by hand. Each table names the command, commit, date and "
+             "machine load of the run behind it (the 1-minute load average at its start and end); the machine "
+             "has 2 cores shared with other jobs, so times are upper bounds. What each study measures: [benchmarks.md](benchmarks.md).\n"]
+    for title, name, intro in RESULTS_SECTIONS:
+        body = block(name, root).replace("](docs/results/", "](results/")
+        pictures = "".join(f"\n![{alt}](results/{rel})\n" for key, alt, rel in RESULTS_PICTURES
+                           if key == name and (root / "docs" / "results" / rel).exists())
+        parts.append(f"## {title}\n\n{intro}\n\n{body}{pictures}")
+    return "\n".join(parts)
+
+
+def render_all(root: Path) -> dict[Path, str]:
+    """Every page's generated text, keyed by path; pages without markers are left out."""
+    pages: dict[Path, str] = {root / RESULTS_PAGE: results_page(root)}
+    for rel in PAGES:
+        path = root / rel
+        if not path.exists():
+            continue
+        text = path.read_text()
+        if MARKER.search(text):
+            filled = fill(text, root, rel)
+            if rel.startswith("docs/"):
+                filled = _relink(filled)
+            pages[path] = filled
+    return pages
+
+
+def _relink(text: str) -> str:
+    """Source links inside docs/ pages point into results/ rather than docs/results/."""
+    return text.replace("](docs/results/", "](results/")
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("report", help="rebuild docs/results.md and the README's results tables",
+                       description=__doc__.split("\n\n")[0] if __doc__ else None)
+    _options(p)
+    p.set_defaults(func=run)
+
+
+def _options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--check", action="store_true", help="write nothing; exit 1 when a page is out of date")
+    p.add_argument("--root", type=Path, default=ROOT, help="the repository (default: this checkout)")
+
+
+def run(args: argparse.Namespace) -> int:
+    root: Path = args.root
+    try:
+        pages = render_all(root)
+    except ReportError as exc:
+        print(f"warehouse report: error: {exc}", file=sys.stderr)
+        return 2
+    stale = [p for p, text in pages.items() if not p.exists() or p.read_text() != text]
+    if args.check:
+        for p in stale:
+            print(f"{p.relative_to(root)} is out of date: run make results", file=sys.stderr)
+        return 1 if stale else 0
+    for p in stale:
+        p.write_text(pages[p])
+        print(f"wrote {p.relative_to(root)}")
+    if not stale:
+        print("every results table is up to date")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m warehouse.report", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    _options(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
