@@ -310,8 +310,8 @@ def note_hold_back(root: Path) -> str:
 
 
 def note_wait_cost(root: Path) -> str:
-    return _compare(root, [("fleet wait cost 10", "docs/results/comb_wait_cost/before", "runs_tune_comb_25.csv"),
-                           ("wait cost 1", "docs/results/comb_wait_cost/after", "runs_tune_comb_25.csv")])
+    return _compare(root, [("fleet wait cost 10", "docs/results/comb_wait_cost/wait_cost_10", "runs_tune_comb_25.csv"),
+                           ("wait cost 1", "docs/results/comb_wait_cost/wait_cost_1", "runs_tune_comb_25.csv")])
 
 
 def note_turn_back(root: Path) -> str:
