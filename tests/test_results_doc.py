@@ -140,3 +140,14 @@ def test_every_result_folder_has_a_manifest_and_is_cited():
             assert manifest.get(key), f"{owner.relative_to(ROOT)}/manifest.json: no {key}"
         rel = owner.relative_to(base).as_posix()
         assert f"results/{rel}/" in cited, f"docs/results/{rel}/ is cited by no page"
+
+
+def test_the_report_command_registers_as_a_subcommand(capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="warehouse")
+    report.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["report", "--check"])
+    assert args.func is report.run
+    assert args.func(args) == 0
+    assert capsys.readouterr().err == ""
