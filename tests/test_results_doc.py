@@ -24,7 +24,7 @@ def test_every_generated_block_is_what_the_raw_files_give():
 
 def test_the_readme_carries_the_headline_blocks():
     text = (ROOT / "README.md").read_text()
-    for name in ("table12", "scalability", "layouts", "lifelong", "timings"):
+    for name in ("table12", "scalability", "layouts", "lifelong", "peers", "timings"):
         assert f"<!-- results:{name} begin -->" in text, f"README.md lacks the {name} block"
 
 

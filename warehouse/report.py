@@ -415,7 +415,9 @@ def peers(root: Path) -> str:
             speed[(who, m.group(2))] = m.group(4)
             agents[m.group(2)] = m.group(3)
         elif m := PEER_RATIO.match(line):
-            ratio[(m.group(1), m.group(2))] = f"{float(m.group(3)):.2f}×"
+            rounds = [float(x) for x in m.group(4).split(",") if x.strip()]
+            spread = f" ({min(rounds):.2f}–{max(rounds):.2f})" if rounds else ""
+            ratio[(m.group(1), m.group(2))] = f"{float(m.group(3)):.2f}×{spread}"
     configs = [c for c in agents if ("pogema", c) in speed]
     if not configs or not ratio:
         raise ReportError(f"{path}: no POGEMA rows or ratios found (is it benchmarks/peers.py's output?)")
@@ -424,8 +426,8 @@ def peers(root: Path) -> str:
         rows.append([c.replace("x", "×", 1).split("-")[0] + f", {agents[c]} agents", speed[("pogema", c)],
                      speed.get(("ParallelEnv", c), "–"), ratio.get(("ParallelEnv", c), "–"),
                      speed.get(("ParallelEnv flat", c), "–"), ratio.get(("ParallelEnv flat", c), "–")])
-    header = ["map", "POGEMA agent-steps/s", "ours, Dict observations", "ratio", "ours, flat observations",
-              "ratio"]
+    header = ["map", "POGEMA agent-steps/s", "ours, Dict observations", "ratio (rounds)", "ours, flat observations",
+              "ratio (rounds)"]
     return _table(header, rows, "---|---:|---:|---:|---:|---:") + "\n\n" + src.line()
 
 
@@ -439,7 +441,7 @@ TIMED = (("`warehouse train` right after an install (compiles the kernels once)"
           TABLE12),
          ("`warehouse experiment ablation --seeds 5` (9 configurations × 5 seeds)", ABLATION),
          ("`warehouse experiment scalability --robots 2-7 --reps 15` (360 runs)", SCALABILITY),
-         ("`python -m benchmarks.peers --reps 5`", PEERS))
+         ("`python -m benchmarks.peers --reps 5` (the first run, building the peers' venvs)", PEERS))
 """The runs of the README's timing table; a folder that is missing is left out of the table, so a
 timing is only ever shown from a run that was recorded."""
 
@@ -498,6 +500,8 @@ RESULTS_SECTIONS = (
      "tl-cl with the CLI's defaults on each layout, 5 seeds × 200 greedy episodes, fixed and random starts."),
     ("Lifelong throughput of the served planners", "lifelong",
      "The service's fleet simulation with the task queue kept full."),
+    ("Speed against the peers", "peers",
+     "Uniformly random actions, resets included, the median of 5 rounds of POGEMA and ours in turn."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 
