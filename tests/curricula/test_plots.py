@@ -7,7 +7,9 @@ import numpy as np
 from curricula import scalability as sc
 from curricula.experiments import RepetitionResult, plot_curves
 
-RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results" / "scalability.csv"
+RESULTS = Path(__file__).resolve().parents[2] / "tests" / "data" / "scalability_runs.csv"
+"""A recorded scalability CSV (5 methods, 2-7 robots, 15 repetitions), read as a fixture: its figures
+are fixed, whatever the current results under docs/results/ say."""
 
 
 def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path):
@@ -22,7 +24,7 @@ def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path)
     assert sc.read_csv(tmp_path / "again.csv") == results
     sc.plot(tmp_path / "s.png", rows)
     assert (tmp_path / "s.png").stat().st_size > 10_000
-    assert "| 7 | tl-cl | 15 | 86.5 ± 6.0 | 85 [82–90] |" in sc.markdown(rows)  # docs/results/scalability.md
+    assert "| 7 | tl-cl | 15 | 86.5 ± 6.0 | 85 [82–90] |" in sc.markdown(rows)
     assert "| 7 | tl-cl-greedy | 15 | 173.1 ± 119.9 | 117 [104–230] |" in sc.markdown(rows)
 
 
