@@ -151,3 +151,8 @@ def test_the_report_command_registers_as_a_subcommand(capsys):
     assert args.func is report.run
     assert args.func(args) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_root_without_results_is_refused(tmp_path, capsys):
+    assert report.main(["--root", str(tmp_path)]) == 2
+    assert "no docs/results/ folder" in capsys.readouterr().err

@@ -605,6 +605,10 @@ def _options(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     root: Path = args.root
+    if not (root / "docs" / "results").is_dir():
+        print(f"warehouse report: error: --root {root}: no docs/results/ folder there (not a checkout?)",
+              file=sys.stderr)
+        return 2
     try:
         pages = render_all(root)
     except ReportError as exc:
