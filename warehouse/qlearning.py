@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -19,7 +20,7 @@ import numpy as np
 
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding, stage_has_dynamic_obstacles
-from warehouse.layout import MOVES, Layout
+from warehouse.layout import MOVES, Layout, parse_layout
 from warehouse.sim import (
     N_ACTIONS,
     REVERSE,
@@ -476,3 +477,23 @@ def _run_ticks(
             break
     stream.sync()
     return out
+
+
+def warm_up(notify: Callable[[str], None] | None = None, dtype: str = "float64") -> float:
+    """Compile (or load from the disk cache) the episode kernel for `dtype` Q-tables; returns seconds.
+
+    `notify` hears "compiling kernels (first run only)…" when they are not cached yet
+    (`warehouse.core.kernels_cached`). Also reachable as `warehouse.core.warm_up`.
+    """
+    cold = not core.kernels_cached()
+    if cold and notify is not None:
+        notify("compiling kernels (first run only)…")
+    start = time.perf_counter()
+    env = WarehouseConfig(layout=parse_layout("RD.G\n.#H.\n"), stage=4, max_steps=5)
+    hp = QLearningConfig(q_dtype=dtype)  # type: ignore[arg-type]
+    n_states = StateEncoding.for_layout(hp.encoding, env.layout).n_states
+    run_episodes(np.zeros((1, n_states, env.n_actions), dtype=dtype), [0], env, hp, 1, np.random.default_rng(0))
+    seconds = time.perf_counter() - start
+    if cold and notify is not None:
+        notify(f"compiled in {seconds:.1f} s (cached for later runs)")
+    return seconds
