@@ -54,7 +54,7 @@ from typing import Any
 
 from curricula.experiments import CONFIGS
 from curricula.train import default_schedule, train_policy
-from warehouse.evaluation import evaluate
+from warehouse.evaluation import default_rules, evaluate
 from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
 from warehouse.limits import default_max_steps
 from warehouse.policy import Policy, load_policy
@@ -128,14 +128,8 @@ def run_one(name: str, layout: Layout, seed: int, starts: list[str], episodes: i
     out = []
     for mode in starts:
         extra: dict[str, Any] = {"starts": mode} if mode != "fixed" else {}
-        if loop_break is not None:
-            extra["loop_break"] = loop_break
-        if wait_break is not None:
-            extra["wait_break"] = wait_break
-        if give_way is not None:
-            extra["give_way"] = give_way
-        if hold_back is not None:
-            extra["hold_back"] = hold_back
+        given = {"loop_break": loop_break, "wait_break": wait_break, "give_way": give_way, "hold_back": hold_back}
+        extra["rules"] = replace(default_rules(policy), **{k: v for k, v in given.items() if v is not None})
         ev = evaluate(policy, episodes=episodes, seed=seed, robots=eval_robots, **extra)
         out.append(Run(name, seed, mode, ev.robots, limit, round(train_seconds, 2), ev.success_rate,
                        ev.episode_success_rate, ev.collision_rate, ev.truncation_rate, round(ev.mean_steps, 1),

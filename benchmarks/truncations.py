@@ -51,6 +51,7 @@ from warehouse.evaluation import (  # noqa: E402
 )
 from warehouse.policy import Policy  # noqa: E402
 from warehouse.qlearning import _dest_dist, run_episodes  # noqa: E402
+from warehouse.rules import GreedyRules  # noqa: E402
 from warehouse.sim import WarehouseSim, make_grid  # noqa: E402
 
 TICK_KINDS = ("move", "wait-free", "mutual", "human", "robot")
@@ -161,8 +162,8 @@ def trace(policy: Policy, episodes: int, seed: int, starts: str, loop_break: int
     tracer = Tracer(grid, _dest_dist(grid), window)
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
-    run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False, loop_break=loop_break,
-                 on_tick=tracer.on_tick, on_step=tracer.on_step, **extra)
+    run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
+                 rules=GreedyRules(loop_break=loop_break, **extra), on_tick=tracer.on_tick, on_step=tracer.on_step)
     return tracer
 
 

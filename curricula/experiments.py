@@ -27,6 +27,7 @@ from curricula.train import train_policy
 from warehouse.evaluation import evaluate
 from warehouse.layout import Layout, default_layout, parse_layout
 from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
+from warehouse.rules import GreedyRules
 
 CONFIGS: dict[str, QLearningConfig] = {"tuned": QLearningConfig(), "tuned4": TUNED4, "faithful": FAITHFUL}
 """tuned: the default (with the wait action and the lifelong stage); tuned4: the same with the four
@@ -90,8 +91,8 @@ def run_repetition(rep: Repetition) -> RepetitionResult:
     hp = QLearningConfig(**json.loads(rep.hyperparameters)) if rep.hyperparameters else CONFIGS[rep.config]
     layout = parse_layout(rep.layout_text, name=rep.layout) if rep.layout_text else default_layout()
     policy, result = train_policy(layout, strategy=rep.strategy, episodes=rep.episodes, seed=rep.seed, hp=hp)
-    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed, loop_break=0,
-                  wait_break=0, give_way=0, hold_back=0)  # the thesis's plain greedy play
+    ev = evaluate(policy, episodes=rep.eval_episodes, seed=rep.seed,
+                  rules=GreedyRules.off())  # the thesis's plain greedy play
     # The strategy's stages: a lifelong stage after them measures deliveries per 100 ticks, not success,
     # so it is left out of the learning curve and of the final training success.
     stages = [s for s in result.stages if not s.spec.lifelong]

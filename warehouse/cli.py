@@ -285,6 +285,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     from warehouse.layout import load_layout
     from warehouse.policy import load_policy
+    from warehouse.rules import GreedyRules
 
     if args.planner is not None:
         raise UsageError("--planner: only with --lifelong (episodic evaluation plays the policy's greedy moves)")
@@ -313,8 +314,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if hold_back < 0:
         raise UsageError(f"--hold-back: must be >= 0, got {hold_back}")
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
-                  starts=starts, max_steps=args.max_steps, loop_break=loop_break, wait_break=wait_break,
-                  give_way=give_way, hold_back=hold_back)
+                  starts=starts, max_steps=args.max_steps,
+                  rules=GreedyRules(loop_break=loop_break, wait_break=wait_break, give_way=give_way, hold_back=hold_back))
     return _print_evaluation(args, ev.as_dict(), start, policy,
                              f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
                              f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "

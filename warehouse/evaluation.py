@@ -10,6 +10,7 @@ import numpy as np
 from warehouse.limits import DEFAULT_FLOOR, Starts, default_max_steps, max_steps_rule
 from warehouse.policy import Policy
 from warehouse.qlearning import QLearningConfig, run_episodes
+from warehouse.rules import RULE_NAMES, GreedyRules
 from warehouse.sim import WarehouseConfig
 
 LOOP_BREAK_VISITS = 3
@@ -64,25 +65,47 @@ class Evaluation:
     """The step limit the episodes ran with."""
     max_steps_source: str = "policy"
     """Where the limit came from (module docstring of `evaluate`)."""
-    loop_break: int = 0
-    """The loop-breaking threshold (0: off)."""
+    rules: GreedyRules = GreedyRules()
+    """The greedy-play rules the episodes were played with (their thresholds; 0: off)."""
     loops_broken: int = 0
     """Greedy moves the loop-breaking rule replaced, over all episodes."""
-    wait_break: int = 0
-    """The wait-breaking threshold (0: off)."""
     waits_broken: int = 0
     """Greedy waits the wait-breaking rule replaced, over all episodes."""
-    give_way: int = 0
-    """The give-way threshold (0: off)."""
     gave_way: int = 0
     """Times a robot began giving way (the give-way rule's interventions), over all episodes."""
-    hold_back: int = 0
-    """The hold-back threshold (0: off)."""
     held_back: int = 0
     """Greedy moves the hold-back rule replaced by a wait, over all episodes."""
 
+    @property
+    def loop_break(self) -> int:
+        """The loop-breaking threshold (0: off)."""
+        return self.rules.loop_break
+
+    @property
+    def wait_break(self) -> int:
+        """The wait-breaking threshold (0: off)."""
+        return self.rules.wait_break
+
+    @property
+    def give_way(self) -> int:
+        """The give-way threshold (0: off)."""
+        return self.rules.give_way
+
+    @property
+    def hold_back(self) -> int:
+        """The hold-back threshold (0: off)."""
+        return self.rules.hold_back
+
     def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        """The fields as JSON-ready values; the rules as their four thresholds, each before its count."""
+        data = dict(self.__dict__)
+        data.pop("rules")
+        counts = {"loop_break": "loops_broken", "wait_break": "waits_broken", "give_way": "gave_way",
+                  "hold_back": "held_back"}
+        for name in RULE_NAMES:
+            data[name] = getattr(self.rules, name)
+            data[counts[name]] = data.pop(counts[name])
+        return data
 
 
 def eval_max_steps(policy: Policy, robots: int, starts: Starts, max_steps: int | None = None) -> tuple[int, str]:
@@ -110,6 +133,14 @@ def default_loop_break(policy: Policy) -> int:
     """`evaluate`'s loop-breaking threshold when none is given: `LOOP_BREAK_VISITS_WAIT` for a policy with
     the wait action, `LOOP_BREAK_VISITS` for a four-action one."""
     return LOOP_BREAK_VISITS_WAIT if policy.wait else LOOP_BREAK_VISITS
+
+
+def default_rules(policy: Policy) -> GreedyRules:
+    """The greedy-play rules `evaluate` plays with when none are given: loop breaking at
+    `default_loop_break`, wait breaking at `WAIT_BREAK_TICKS`, giving way at `GIVE_WAY_TICKS`, holding
+    back at `HOLD_BACK_TICKS` (`dataclasses.replace` changes one of them)."""
+    return GreedyRules(loop_break=default_loop_break(policy), wait_break=WAIT_BREAK_TICKS, give_way=GIVE_WAY_TICKS,
+                       hold_back=HOLD_BACK_TICKS)
 
 
 def evaluation_world(policy: Policy, robots: int | None = None, humans: int | None = None, *,
@@ -140,25 +171,23 @@ def evaluate(
     *,
     starts: Starts = "fixed",
     max_steps: int | None = None,
-    loop_break: int | None = None,
-    wait_break: int = WAIT_BREAK_TICKS,
-    give_way: int = GIVE_WAY_TICKS,
-    hold_back: int = HOLD_BACK_TICKS,
+    rules: GreedyRules | None = None,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
     `starts` "random": every robot starts on a random free floor cell (else its layout start
-    cell). The step limit is `eval_max_steps`. `loop_break` k > 0 (None: `default_loop_break`, 8
+    cell). The step limit is `eval_max_steps`. `rules` (`warehouse.rules.GreedyRules`; None:
+    `default_rules`) are greedy play's rules; `GreedyRules.off()` plays the plain greedy policy (the
+    thesis's evaluation, as Table 12 uses). `rules.loop_break` k > 0 (default `default_loop_break`, 8
     with the wait action, 3 without): a robot about to enter a cell
     it has entered k times since its leg began takes the allowed move into its least-visited
-    neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0 plays the plain greedy
-    policy (the thesis's evaluation, as Table 12 uses). `wait_break` w > 0: a robot whose greedy
+    neighbour instead, ties by Q-value (`warehouse.core.break_loop`); 0: off. `rules.wait_break` w > 0: a robot whose greedy
     choice is the wait after w waits in a row takes its allowed move with the highest Q-value instead
     (ties: nearer its destination, then lower action index), when it has one
-    (`warehouse.core.break_wait`; applied before loop breaking); 0: off. `give_way` g > 0: two robots
+    (`warehouse.core.break_wait`; applied before loop breaking); 0: off. `rules.give_way` g > 0: two robots
     that face each other (each one's next cell on its shortest route is the other's), one of them after
     g waits in a row: one gives way, stepping off the other's route until it has passed
-    (`warehouse.core.give_way_action`; applied after holding back); 0: off. `hold_back` h > 0: a robot
+    (`warehouse.core.give_way_action`; applied after holding back); 0: off. `rules.hold_back` h > 0: a robot
     whose greedy move brings it no nearer its destination (shortest path) while the wait is open to it
     (a neighbour contested) waits instead, unless it has waited h ticks in a row
     (`warehouse.core.hold_back_action`; applied first); 0: off. Four-action policies never wait, so
@@ -166,22 +195,16 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
-    if loop_break is None:
-        loop_break = default_loop_break(policy)
-    if loop_break < 0:
-        raise ValueError(f"loop_break: must be >= 0, got {loop_break}")
-    if wait_break < 0:
-        raise ValueError(f"wait_break: must be >= 0, got {wait_break}")
-    if give_way < 0:
-        raise ValueError(f"give_way: must be >= 0, got {give_way}")
-    if hold_back < 0:
-        raise ValueError(f"hold_back: must be >= 0, got {hold_back}")
+    if rules is None:
+        rules = default_rules(policy)
+    elif not isinstance(rules, GreedyRules):
+        raise TypeError(f"rules: expected a warehouse.rules.GreedyRules, got {type(rules).__name__}")
     env, hp, source = evaluation_world(policy, robots, humans, starts=starts, max_steps=max_steps)
     limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         loop_break=loop_break, wait_break=wait_break, give_way=give_way, hold_back=hold_back)
+                         rules=rules)
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -192,9 +215,7 @@ def evaluate(
         truncation_rate=sum(s.truncated for s in stats) / episodes,
         mean_steps=float(np.mean([s.steps for s in stats])),
         deliveries=sum(sum(s.deliveries) for s in stats),
-        starts=starts, max_steps=limit, max_steps_source=source, loop_break=loop_break,
-        loops_broken=sum(s.loops_broken for s in stats),
-        wait_break=wait_break, waits_broken=sum(s.waits_broken for s in stats),
-        give_way=give_way, gave_way=sum(s.gave_way for s in stats),
-        hold_back=hold_back, held_back=sum(s.held_back for s in stats),
+        starts=starts, max_steps=limit, max_steps_source=source, rules=rules,
+        loops_broken=sum(s.loops_broken for s in stats), waits_broken=sum(s.waits_broken for s in stats),
+        gave_way=sum(s.gave_way for s in stats), held_back=sum(s.held_back for s in stats),
     )

@@ -21,6 +21,7 @@ import numpy as np
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import MOVES, Layout, parse_layout
+from warehouse.rules import GreedyRules
 from warehouse.sim import (
     N_ACTIONS,
     REVERSE,
@@ -257,13 +258,13 @@ class EpisodeStats:
     """Robot moves made, summed over the robots."""
     truncated: bool
     loops_broken: int = 0
-    """Greedy moves the loop-breaking rule replaced (`run_episodes(loop_break=...)`)."""
+    """Greedy moves the loop-breaking rule replaced (`GreedyRules.loop_break`)."""
     waits_broken: int = 0
-    """Greedy waits the wait-breaking rule replaced (`run_episodes(wait_break=...)`)."""
+    """Greedy waits the wait-breaking rule replaced (`GreedyRules.wait_break`)."""
     gave_way: int = 0
-    """Robots that began giving way (`run_episodes(give_way=...)`)."""
+    """Robots that began giving way (`GreedyRules.give_way`)."""
     held_back: int = 0
-    """Greedy moves the hold-back rule replaced by a wait (`run_episodes(hold_back=...)`)."""
+    """Greedy moves the hold-back rule replaced by a wait (`GreedyRules.hold_back`)."""
 
     @property
     def success_rate(self) -> float:
@@ -288,10 +289,7 @@ def run_episodes(
     on_tick: Callable[[WarehouseSim], None] | None = None,
     on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None = None,
     stop_every: int = 0,
-    loop_break: int = 0,
-    wait_break: int = 0,
-    give_way: int = 0,
-    hold_back: int = 0,
+    rules: GreedyRules | None = None,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
@@ -307,9 +305,8 @@ def run_episodes(
     simulation after every reset and every step and `on_step(sim, actions,
     rewards)` after every step, before that step's `on_tick` (so what `on_tick` saw last is the
     state the step started from): with either, the episodes are played tick by
-    tick (the same kernels, called from Python). `loop_break`, `wait_break`, `give_way` and `hold_back`
-    (greedy play only, 0: off) are `warehouse.core.break_loop`'s, `warehouse.core.break_wait`'s,
-    `warehouse.core.give_way_action`'s and `warehouse.core.hold_back_action`'s thresholds.
+    tick (the same kernels, called from Python). `rules` (greedy play only; None: all off) are the
+    thresholds of the greedy-play rules (`warehouse.rules.GreedyRules`); training ignores them.
     """
     if tables.ndim != 3 or tables.dtype not in (np.float64, np.float32):
         raise ValueError(f"tables: expected a float64 or float32 (tables, states, actions) array, got "
@@ -325,11 +322,9 @@ def run_episodes(
                          f"action set (WarehouseConfig.wait={env.wait}), got {tables.shape}")
     lr = core.new_learner(n, n_actions, np.array(table_of, np.int64), with_occ=with_occ,
                           need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
-                          no_reversal=hp.no_reversal, gamma=hp.gamma, loop_break=loop_break,
+                          no_reversal=hp.no_reversal, gamma=hp.gamma, rules=rules,
                           n_cells=env.layout.n_cells,
-                          dest_dist=(_dest_dist(grid) if loop_break > 0 or wait_break > 0 or give_way > 0
-                                     or hold_back > 0 else None),
-                          wait_break=wait_break, give_way=give_way, hold_back=hold_back)
+                          dest_dist=_dest_dist(grid) if rules is not None and rules.any_on else None)
     eps = np.array([linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
                     for ep in range(episodes)], np.float64)
     alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from curricula.train import train_policy
 from warehouse.encoding import StateEncoding
-from warehouse.evaluation import LOOP_BREAK_VISITS, eval_max_steps, evaluate
+from warehouse.evaluation import LOOP_BREAK_VISITS, default_rules, eval_max_steps, evaluate
 from warehouse.layout import default_layout, parse_layout
 from warehouse.limits import default_max_steps, max_steps_rule
 from warehouse.policy import make_policy
 from warehouse.qlearning import QLearningConfig
+from warehouse.rules import GreedyRules
 from warehouse.sim import WarehouseConfig, make_grid
 
 QUICK = (20, 20, 20, 40)
@@ -47,8 +50,8 @@ def test_random_starts_use_the_larger_map_limit(quick_policy):
 
 
 def test_random_starts_change_the_episodes(quick_policy):
-    fixed = evaluate(quick_policy, episodes=20, seed=3, loop_break=0)
-    rand = evaluate(quick_policy, episodes=20, seed=3, starts="random", loop_break=0)
+    fixed = evaluate(quick_policy, episodes=20, seed=3, rules=replace(default_rules(quick_policy), loop_break=0))
+    rand = evaluate(quick_policy, episodes=20, seed=3, starts="random", rules=replace(default_rules(quick_policy), loop_break=0))
     assert (fixed.starts, rand.starts) == ("fixed", "random")
     assert rand.max_steps == default_max_steps(default_layout(), 3, starts="random")
     assert fixed.as_dict() != rand.as_dict()
@@ -56,7 +59,7 @@ def test_random_starts_change_the_episodes(quick_policy):
     with pytest.raises(ValueError, match="starts"):
         evaluate(quick_policy, episodes=1, starts="anywhere")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="loop_break"):
-        evaluate(quick_policy, episodes=1, loop_break=-1)
+        GreedyRules(loop_break=-1)
 
 
 def _circling_policy():
@@ -80,12 +83,12 @@ def _circling_policy():
 
 def test_plain_greedy_play_circles_and_loop_breaking_ends_it():
     policy = _circling_policy()
-    plain = evaluate(policy, episodes=10, seed=0, loop_break=0)
+    plain = evaluate(policy, episodes=10, seed=0, rules=replace(default_rules(policy), loop_break=0))
     assert plain.success_rate == 0.0 and plain.truncation_rate == 1.0 and plain.loops_broken == 0
     default = evaluate(policy, episodes=10, seed=0)
     assert default.loop_break == LOOP_BREAK_VISITS and default.loops_broken > 0
     # The default for a four-action policy is K = 3 (8 with the wait): the circle is left after three rounds.
-    broken = evaluate(policy, episodes=10, seed=0, loop_break=3)
+    broken = evaluate(policy, episodes=10, seed=0, rules=replace(default_rules(policy), loop_break=3))
     assert broken.loops_broken > 0
     assert broken.success_rate == 1.0 and broken.truncation_rate == 0.0
     assert broken.mean_steps < 200
@@ -104,7 +107,7 @@ def test_greedy_play_rules_leave_training_alone(rule, wait):
     a = np.zeros((3, enc.n_states, 5 if wait else 4))
     b = a.copy()
     sa = run_episodes(a, [0, 1, 2], env, hp, 5, np.random.default_rng(1))
-    sb = run_episodes(b, [0, 1, 2], env, hp, 5, np.random.default_rng(1), **{rule: 1})
+    sb = run_episodes(b, [0, 1, 2], env, hp, 5, np.random.default_rng(1), rules=GreedyRules(**{rule: 1}))
     assert np.array_equal(a, b)
     assert [s.steps for s in sa] == [s.steps for s in sb]
     broken = {"loop_break": "loops_broken", "wait_break": "waits_broken", "give_way": "gave_way",

@@ -1,14 +1,17 @@
 """The give-way rule of greedy play (`warehouse.core.give_way_action`): two robots meeting head-on in a
 1-wide corridor, one steps aside off the other's route and both arrive."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from warehouse import core
-from warehouse.evaluation import GIVE_WAY_TICKS, evaluate
+from warehouse.evaluation import GIVE_WAY_TICKS, default_rules, evaluate
 from warehouse.layout import parse_layout
 from warehouse.policy import make_policy
 from warehouse.qlearning import TUNED, initial_q_table
+from warehouse.rules import GreedyRules
 from warehouse.sim import WAIT
 
 # A 1-wide corridor (row 1) with one side cell, the goal (2, 5). Robot 0 starts at the left end and
@@ -42,10 +45,10 @@ def _waiting_policy(text: str, robots: int, max_steps: int = 120):
 
 def test_without_giving_way_two_robots_meeting_head_on_time_out():
     policy = _waiting_policy(CORRIDOR, 2)
-    plain = evaluate(policy, episodes=5, seed=0, give_way=0, wait_break=0, loop_break=0)
+    plain = evaluate(policy, episodes=5, seed=0, rules=replace(default_rules(policy), give_way=0, wait_break=0, loop_break=0))
     assert plain.success_rate == 0.0 and plain.truncation_rate == 1.0 and plain.gave_way == 0
     # Wait breaking alone turns the waits into moves that do not help (they meet again).
-    breaking = evaluate(policy, episodes=5, seed=0, give_way=0)
+    breaking = evaluate(policy, episodes=5, seed=0, rules=replace(default_rules(policy), give_way=0))
     assert breaking.waits_broken > 0 and breaking.truncation_rate == 1.0 and breaking.success_rate < 1.0
 
 
@@ -60,13 +63,13 @@ def test_with_giving_way_both_arrive_without_a_collision():
 
 def test_with_no_cell_to_step_aside_to_nobody_gives_way():
     policy = _waiting_policy(NO_SIDE_CELL, 2)
-    ev = evaluate(policy, episodes=3, seed=0, wait_break=0, loop_break=0)
+    ev = evaluate(policy, episodes=3, seed=0, rules=replace(default_rules(policy), wait_break=0, loop_break=0))
     assert ev.gave_way == 0 and ev.success_rate == 0.0 and ev.collision_rate == 0.0
 
 
 def test_give_way_rejects_negative_thresholds():
     with pytest.raises(ValueError, match="give_way"):
-        evaluate(_waiting_policy(CORRIDOR, 2), episodes=1, give_way=-1)
+        GreedyRules(give_way=-1)
 
 
 def _corridor_arrays(text: str):

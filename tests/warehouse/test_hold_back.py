@@ -1,14 +1,17 @@
 """The hold-back rule of greedy play (`warehouse.core.hold_back_action`): a robot whose greedy move
 brings it no nearer its destination while a neighbour is contested waits instead, a few ticks at most."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from warehouse import core
-from warehouse.evaluation import HOLD_BACK_TICKS, evaluate
+from warehouse.evaluation import HOLD_BACK_TICKS, default_rules, evaluate
 from warehouse.layout import parse_layout
 from warehouse.policy import make_policy
 from warehouse.qlearning import TUNED, _dest_dist, initial_q_table, run_episodes
+from warehouse.rules import GreedyRules
 from warehouse.sim import WAIT, WarehouseConfig, make_grid
 
 # A 1-wide corridor (row 1) with a dead-end pocket below it (column 2): the goal at the right end.
@@ -71,7 +74,7 @@ def _away_policy(robots: int = 2, max_steps: int = 60):
 def test_evaluate_counts_the_moves_held_back_and_adds_no_collision():
     policy = _away_policy()
     on = evaluate(policy, episodes=20, seed=0)
-    off = evaluate(policy, episodes=20, seed=0, hold_back=0)
+    off = evaluate(policy, episodes=20, seed=0, rules=replace(default_rules(policy), hold_back=0))
     assert on.hold_back == HOLD_BACK_TICKS == 3 and on.held_back > 0
     assert off.hold_back == 0 and off.held_back == 0
     assert on.collision_rate == 0.0 and off.collision_rate == 0.0
@@ -83,7 +86,7 @@ def test_evaluate_counts_the_moves_held_back_and_adds_no_collision():
 
 def test_hold_back_rejects_negative_thresholds():
     with pytest.raises(ValueError, match="hold_back"):
-        evaluate(_away_policy(), episodes=1, hold_back=-1)
+        GreedyRules(hold_back=-1)
 
 
 def test_training_ignores_holding_back():
@@ -92,7 +95,7 @@ def test_training_ignores_holding_back():
     a = pol.q_tables.copy()
     b = a.copy()
     sa = run_episodes(a, [0, 1], env, TUNED, 5, np.random.default_rng(1))
-    sb = run_episodes(b, [0, 1], env, TUNED, 5, np.random.default_rng(1), hold_back=3)
+    sb = run_episodes(b, [0, 1], env, TUNED, 5, np.random.default_rng(1), rules=GreedyRules(hold_back=3))
     assert np.array_equal(a, b)
     assert [s.steps for s in sa] == [s.steps for s in sb]
     assert all(s.held_back == 0 for s in sb)

@@ -10,12 +10,13 @@ from curricula.manager import CurriculumManager
 from curricula.stages import make_strategy
 from curricula.train import train_policy
 from curricula.transfer import transfer_q, widen
-from warehouse.evaluation import evaluate
+from warehouse.evaluation import default_rules, evaluate
 from warehouse.fleet import FleetSim, QueuedTask
 from warehouse.layout import default_layout, parse_layout
 from warehouse.observation import flat_layout
 from warehouse.policy import FORMAT_VERSION, Policy, PolicyError, load_policy_bytes
 from warehouse.qlearning import FAITHFUL, TUNED, TUNED4, allowed_moves, stage_action_count
+from warehouse.rules import GreedyRules
 from warehouse.sim import CRASH_ROBOT, WAIT, WarehouseConfig, WarehouseSim, make_grid
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
@@ -187,7 +188,7 @@ def test_policy_file_records_the_action_count_and_checks_it():
 
 def test_greedy_evaluation_with_five_actions_waits_and_works():
     trained, _ = train_policy(default_layout(), seed=0)  # the thesis schedule: about a second
-    ev = evaluate(trained, episodes=50, seed=0, loop_break=0)
+    ev = evaluate(trained, episodes=50, seed=0, rules=replace(default_rules(trained), loop_break=0))
     assert ev.success_rate > 0.9 and ev.collision_rate < 0.05
     from warehouse.qlearning import run_episodes
 
@@ -260,7 +261,7 @@ SIDE_BY_SIDE = "D.......G\n.........\nRR.......\n.........\nD.......G\n"
 
 def test_a_mutual_wait_lasts_to_the_step_limit_without_wait_breaking():
     policy = _waiting_policy(SIDE_BY_SIDE, 2)
-    ev = evaluate(policy, episodes=5, seed=0, wait_break=0, loop_break=0)
+    ev = evaluate(policy, episodes=5, seed=0, rules=replace(default_rules(policy), wait_break=0, loop_break=0))
     assert ev.wait_break == 0 and ev.waits_broken == 0
     assert ev.success_rate == 0.0 and ev.truncation_rate == 1.0 and ev.mean_steps == 120
 
@@ -269,12 +270,12 @@ def test_wait_breaking_moves_a_robot_on_after_w_waits_and_counts_it():
     from warehouse.evaluation import WAIT_BREAK_TICKS
 
     policy = _waiting_policy(SIDE_BY_SIDE, 2)
-    ev = evaluate(policy, episodes=5, seed=0, loop_break=0)
+    ev = evaluate(policy, episodes=5, seed=0, rules=replace(default_rules(policy), loop_break=0))
     assert ev.wait_break == WAIT_BREAK_TICKS > 0
     assert ev.waits_broken > 0
     assert ev.success_rate == 1.0 and ev.collision_rate == 0.0 and ev.truncation_rate == 0.0
     # Breaking after one wait instead of five: fewer ticks lost, and never more broken waits than waits.
-    quick = evaluate(policy, episodes=5, seed=0, loop_break=0, wait_break=1)
+    quick = evaluate(policy, episodes=5, seed=0, rules=replace(default_rules(policy), loop_break=0, wait_break=1))
     assert quick.success_rate == 1.0 and quick.mean_steps < ev.mean_steps
 
 
@@ -298,7 +299,7 @@ def test_break_wait_takes_the_best_allowed_move_only_after_w_waits():
 def test_wait_breaking_rejects_negative_thresholds():
     # (That training ignores the rule is checked with loop breaking's in test_evaluation_generalises.py.)
     with pytest.raises(ValueError, match="wait_break"):
-        evaluate(_waiting_policy(SIDE_BY_SIDE, 2), episodes=1, wait_break=-1)
+        GreedyRules(wait_break=-1)
 
 
 def test_the_default_loop_break_follows_the_action_set():

@@ -11,6 +11,7 @@ from numba import njit
 
 from warehouse.core.jit import inlined
 from warehouse.core.streams import block_uniform, integers
+from warehouse.rules import GreedyRules
 
 
 # --------------------------------------------------------------------------- learning
@@ -207,12 +208,19 @@ class Learner(NamedTuple):
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
-                use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float, loop_break: int = 0,
-                n_cells: int = 1, dest_dist: np.ndarray | None = None, wait_break: int = 0,
-                give_way: int = 0, hold_back: int = 0) -> Learner:
-    need_dist = loop_break > 0 or wait_break > 0 or give_way > 0 or hold_back > 0
+                use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float,
+                rules: GreedyRules | None = None, n_cells: int = 1,
+                dest_dist: np.ndarray | None = None) -> Learner:
+    """The `Learner` for `n_robots` robots; `rules` (None: all off) are greedy play's thresholds, unpacked
+    here into the ints the episode kernel reads. Any rule on needs `dest_dist`, (destinations,
+    `n_cells`) shortest-path steps."""
+    rules = GreedyRules.off() if rules is None else rules
+    if not isinstance(rules, GreedyRules):
+        raise TypeError(f"rules: expected a warehouse.rules.GreedyRules, got {type(rules).__name__}")
+    loop_break, wait_break, give_way, hold_back = rules.loop_break, rules.wait_break, rules.give_way, rules.hold_back
+    need_dist = rules.any_on
     if need_dist and (dest_dist is None or dest_dist.shape[1] != n_cells):
-        raise ValueError("loop_break, wait_break, give_way, hold_back: need dest_dist, (destinations, n_cells) "
+        raise ValueError("rules: a greedy-play rule is on, which needs dest_dist, (destinations, n_cells) "
                          "shortest-path steps")
     return Learner(
         with_occ, need_bits, use_mask, dynamic_mask, no_reversal, gamma,
