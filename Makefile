@@ -43,7 +43,7 @@ demo: $(RUNTIME_STAMP)
 	$(BIN)/warehouse demo
 
 lint: install
-	$(BIN)/ruff check warehouse curricula api tests benchmarks examples
+	$(BIN)/ruff check warehouse curricula api tests benchmarks experiments examples
 
 types: install
 	$(BIN)/mypy

@@ -1,6 +1,6 @@
 """The compiled core against the pure-Python core it replaced, in one run.
 
-    .venv/bin/python benchmarks/core_speed.py [--reps 3] [--old-ref 62e96ef] [--skip-old]
+    .venv/bin/python -m benchmarks.core_speed [--reps 3] [--old-ref 62e96ef] [--skip-old] [--csv PATH]
 
 Prints, each beside the old figure:
 
@@ -14,12 +14,12 @@ Prints, each beside the old figure:
 
 The old figures come from running the code at `--old-ref` (the last commit
 before `warehouse/core.py`; `git archive`d into a temporary folder) in a
-subprocess, on the same machine in the same run.
+subprocess, on the same machine in the same run. The tl-cl rows are written as a CSV (with the
+manifest beside it, `benchmarks.harness`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -27,12 +27,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
+from functools import partial
+from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.harness import ROOT, Session, machine_line, measure, parser, positive_int
 
 OLD_SNIPPET = """
 import json, sys, time
@@ -72,19 +72,22 @@ OLD_NAMES = {"tuned4": "tuned", "faithful": "faithful"}
 the same transitions, checked), today's `tuned` (with the wait) has no old counterpart."""
 
 
+def train_result(hp: Any, seed: int) -> Any:
+    """The `TrainingResult` of one tl-cl run with `hp` and `seed` (thesis schedule, default layout)."""
+    from curricula.train import train_policy
+
+    return train_policy(strategy="tl-cl", seed=seed, hp=hp)[1]
+
+
 def new_figures(reps: int) -> dict[str, list[tuple[float, float, int]]]:
     from curricula.train import train_policy
     from warehouse.qlearning import FAITHFUL, TUNED4, QLearningConfig
 
     out: dict[str, list[tuple[float, float, int]]] = {}
     for name, hp in (("tuned", QLearningConfig()), ("tuned4", TUNED4), ("faithful", FAITHFUL)):
-        train_policy(episodes=(5, 5, 5, 5), hp=hp)  # compile / load the kernels
-        runs = []
-        for seed in range(reps):
-            c = time.process_time()
-            _, res = train_policy(strategy="tl-cl", seed=seed, hp=hp)
-            runs.append((res.wall_seconds, time.process_time() - c, res.agent_steps))
-        out[name] = runs
+        runs = measure(partial(train_result, hp), reps,
+                       warmup_fn=partial(train_policy, episodes=(5, 5, 5, 5), hp=hp))  # load the kernels
+        out[name] = [(res.wall_seconds, cpu, res.agent_steps) for res, cpu in zip(runs.results, runs.cpu, strict=True)]
     return out
 
 
@@ -113,18 +116,20 @@ def vec_env_rate(n_envs: int = 256, steps: int = 400) -> tuple[float, float]:
     return agent_steps / wall, agent_steps / cpu
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--reps", type=int, default=3)
+def main(argv: list[str] | None = None) -> int:
+    session = Session(argv, "benchmarks.core_speed")
+    ap = parser(__doc__, csv_default="out/benchmarks/core_speed.csv")
+    ap.add_argument("--reps", type=positive_int, default=3)
     ap.add_argument("--old-ref", default="62e96ef", help="the commit of the pure-Python core")
     ap.add_argument("--skip-old", action="store_true", help="do not run the old core (it takes ~15 s per run)")
-    args = ap.parse_args()
-    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    args = ap.parse_args(argv)
+    print(machine_line())
     new = new_figures(args.reps)
     old = None if args.skip_old else old_figures(args.old_ref, max(1, min(args.reps, 2)))
     print("\n| tl-cl, thesis schedule | new: training s (median) | new: CPU s | old: training s | old: CPU s | "
           "speed-up (CPU) | agent-steps |")
     print("|---|---|---|---|---|---|---|")
+    rows = []
     for name, runs in new.items():
         wall = statistics.median(r[0] for r in runs)
         cpu = statistics.median(r[1] for r in runs)
@@ -138,10 +143,13 @@ def main() -> None:
             o_wall = o_cpu = float("nan")
             ratio = "–"
         print(f"| {name} | {wall:.2f} | {cpu:.2f} | {o_wall:.2f} | {o_cpu:.2f} | {ratio} | {runs[0][2]:,} |")
+        rows.append({"config": name, "reps": len(runs), "train_s": round(wall, 3), "cpu_s": round(cpu, 3),
+                     "old_train_s": "" if old_runs is None else round(o_wall, 3),
+                     "old_cpu_s": "" if old_runs is None else round(o_cpu, 3), "agent_steps": runs[0][2]})
     rate_wall, rate_cpu = vec_env_rate()
     print(f"\nWarehouseVecEnv, 256 warehouses × 3 robots, random masked actions: {rate_wall / 1e6:.2f} M "
           f"agent-steps/s wall, {rate_cpu / 1e6:.2f} M per CPU second (goal: 10 M/s; the pure-Python "
-          "ParallelEnv: see benchmarks/env_throughput.py)")
+          "ParallelEnv: python -m benchmarks.env_throughput)")
     from warehouse.encoding import StateEncoding
     from warehouse.layout import generate_layout
 
@@ -151,7 +159,13 @@ def main() -> None:
         f64 = tables * n_states * 4 * 8
         print(f"64×64 / 50 robots Q-tables ({label}, {tables} × {n_states:,} states × 4): "
               f"float64 {f64 / 2**20:,.1f} MiB, float32 {f64 / 2 / 2**20:,.1f} MiB")
+    written = session.write_csv(args.csv, rows, extra={
+        "vec_env_agent_steps_per_s": round(rate_wall), "vec_env_agent_steps_per_cpu_s": round(rate_cpu),
+        "q_tables_64x64_50_robots_states": n_states})
+    if written is not None:
+        print(f"wrote {written}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

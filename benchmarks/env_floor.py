@@ -1,6 +1,7 @@
 """Where one tick of `WarehouseEnv` goes, microsecond by microsecond, in a random-action run.
 
-    .venv/bin/python benchmarks/env_floor.py [--setup 21x21-3] [--form flat|dict] [--infos] [--steps 20000] [--reps 3]
+    .venv/bin/python -m benchmarks.env_floor [--setup 21x21-3] [--form flat|dict] [--infos] [--steps 20000] [--reps 3]
+        [--csv out/benchmarks/env_floor.csv]
 
 Runs `env_throughput.py`'s random-action loop (the same setup, draws and
 seed; the caller builds the action dict from ``env.agents`` each tick and
@@ -24,28 +25,22 @@ resets when ``env.agents`` is empty) and clocks, per tick, with
 The per-tick figures are means over a run, each piece the smallest of
 `--reps` runs (1.6 of 3 robots on the floor per tick at 21x21-3); the clocks
 add a little to the run they measure, so the whole loop is also printed
-unclocked. Figures are printed, never asserted;
-see benchmarks/README.md.
+unclocked. Figures are printed (and the per-tick pieces written as a CSV,
+the manifest beside it), never asserted; see benchmarks/README.md.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 import timeit
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import env_throughput  # noqa: E402
-
-from warehouse.env import parallel_env  # noqa: E402
+from benchmarks import env_throughput
+from benchmarks.harness import Session, parser
+from warehouse.env import parallel_env
 
 
 def best(fn: Callable[[], Any], number: int = 20_000) -> float:
@@ -126,7 +121,8 @@ def clocked_run(config: Any, actions: list[list[int]], seed: int, kwargs: dict[s
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "benchmarks.env_floor")
+    ap = parser(__doc__, csv_default="out/benchmarks/env_floor.csv")
     ap.add_argument("--setup", default="21x21-3", choices=[s.name for s in env_throughput.SETUPS])
     ap.add_argument("--form", default="flat", choices=("flat", "dict"))
     ap.add_argument("--infos", action="store_true", help="infos on (default: off)")
@@ -170,9 +166,19 @@ def main(argv: list[str] | None = None) -> None:
           f"compiled call {rk_us * ticks / max(resets, 1):.1f})")
 
     print("floor of any dict-per-agent ParallelEnv, ns (best of 15):")
+    floors = {}
     for n in (1, 2, 3):
+        floors[n] = (best(five_dicts(n, literal=False)), best(five_dicts(n)))
         print(f"  {n} agent(s), the five dicts, values at hand: "
-              f"dict(zip(...)) {best(five_dicts(n, literal=False)):5.0f}, literal displays {best(five_dicts(n)):5.0f}")
+              f"dict(zip(...)) {floors[n][0]:5.0f}, literal displays {floors[n][1]:5.0f}")
+    table = [{"piece": label, "us_per_tick": round(us, 4)} for label, us in rows]
+    table.append({"piece": "the whole loop unclocked (CPU time, best of 3)", "us_per_tick": round(min(whole) / 1000, 4)})
+    written = session.write_csv(args.csv, table, ("piece", "us_per_tick"), extra={
+        "setup": args.setup, "form": args.form, "infos": args.infos, "ticks": ticks, "resets": resets,
+        "robots_on_floor_per_tick": round(agent_steps / ticks, 4),
+        "five_dicts_ns": {f"{n}_agents": {"dict_zip": round(z), "literal": round(lit)} for n, (z, lit) in floors.items()}})
+    if written is not None:
+        print(f"wrote {written}")
 
 
 def five_dicts(n: int, literal: bool = True) -> Callable[[], Any]:

@@ -1,16 +1,18 @@
 """Environment throughput: random-action agent-steps per second, core `WarehouseSim` vs the PettingZoo adapter.
 
-    .venv/bin/python benchmarks/env_throughput.py [--steps 20000] [--reps 3] [--seed 0] [--json]
-    .venv/bin/python benchmarks/env_throughput.py --policy masked-random
-    .venv/bin/python benchmarks/env_throughput.py --flat       # also the flat-observation env, infos off
-    .venv/bin/python benchmarks/env_throughput.py --profile 64x64-256   # cProfile of the core loop
+    .venv/bin/python -m benchmarks.env_throughput [--steps 20000] [--reps 3] [--seed 0] [--json] [--csv PATH]
+    .venv/bin/python -m benchmarks.env_throughput --policy masked-random
+    .venv/bin/python -m benchmarks.env_throughput --flat       # also the flat-observation env, infos off
+    .venv/bin/python -m benchmarks.env_throughput --profile 64x64-256   # cProfile of the core loop
 
 Stage 4, resets included in the clock. An agent-step is one step of one robot
 still on the floor, counted from the live robots before every step, not from
 robots × steps. Core and adapter are fed the same seed and the same draws, so
 they play the same episodes; the adapter overhead is the extra time per
-agent-step. The median of `--reps` runs is printed. Figures are printed,
-never asserted; see benchmarks/README.md.
+agent-step. The median of `--reps` runs is printed, and written as a CSV
+(one row per configuration and kind, the manifest beside it; not with
+``--json``, which prints one JSON document for `benchmarks.peers`). Figures
+are printed, never asserted; see benchmarks/README.md.
 
 Two policies (`--policy`):
 
@@ -29,26 +31,22 @@ Two policies (`--policy`):
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import itertools
 import json
 import platform
 import pstats
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from warehouse.layout import FREE, ROBOT, Layout, default_layout, generate_layout, parse_layout  # noqa: E402
-from warehouse.sim import WarehouseConfig, WarehouseSim  # noqa: E402
+from benchmarks.harness import Session, parser
+from warehouse.layout import FREE, ROBOT, Layout, default_layout, generate_layout, parse_layout
+from warehouse.sim import WarehouseConfig, WarehouseSim
 
 
 def spread_layout(width: int, height: int, robots: int, *, desks: int, goals: int, humans: int, seed: int) -> Layout:
@@ -272,6 +270,28 @@ def measure(setup: Setup, steps: int, reps: int, seed: int, with_env: bool, poli
     return row
 
 
+CSV_FIELDS = ("config", "policy", "kind", "grid", "robots", "humans", "steps", "episodes", "agent_steps",
+              "live_per_tick", "seconds", "agent_steps_per_s", "steps_per_s", "adapter_overhead")
+"""Columns of the CSV: one row per configuration and kind (``core``, ``env``, ``env_flat``)."""
+
+
+def csv_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """`measure`'s rows flattened for the CSV: one per configuration and kind of run."""
+    out = []
+    for row in rows:
+        for kind in ("core", "env", "env_flat"):
+            if kind not in row:
+                continue
+            r = row[kind]
+            out.append({"config": row["name"], "policy": row["policy"], "kind": kind, "grid": row["grid"],
+                        "robots": row["robots"], "humans": row["humans"], "steps": row["steps"],
+                        "episodes": r["episodes"], "agent_steps": r["agent_steps"],
+                        "live_per_tick": round(r["live_per_tick"], 3), "seconds": round(r["seconds"], 4),
+                        "agent_steps_per_s": round(r["agent_steps_per_s"]), "steps_per_s": round(r["steps_per_s"]),
+                        "adapter_overhead": round(row["adapter_overhead"], 4) if kind == "env" else ""})
+    return out
+
+
 def print_table(rows: list[dict[str, Any]], env_skipped: str | None) -> None:
     print(f"{'config':<10} {'grid':>6} {'robots':>6} {'humans':>6} {'episodes':>8} {'agent-steps':>11} "
           f"{'live/tick':>9} {'core a-s/s':>11} {'env a-s/s':>11} {'adapter':>8}")
@@ -310,7 +330,8 @@ def profile(setup: Setup, steps: int, seed: int, top: int, policy: str = "random
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "benchmarks.env_throughput")
+    ap = parser(__doc__, csv_default="out/benchmarks/env_throughput.csv")
     ap.add_argument("--steps", type=int, default=20_000, help="env steps (ticks) per configuration and run")
     ap.add_argument("--reps", type=int, default=3, help="runs per measurement; the median time is reported")
     ap.add_argument("--seed", type=int, default=0)
@@ -338,6 +359,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"python {platform.python_version()} on {platform.machine()}; {args.steps:,} {args.policy}-policy steps "
           f"per run, median of {args.reps}, stage 4, resets included")
     print_table(rows, skipped)
+    written = session.write_csv(args.csv, csv_rows(rows), CSV_FIELDS, extra={"env_skipped": skipped})
+    if written is not None:
+        print(f"wrote {written}")
 
 
 if __name__ == "__main__":

@@ -1,13 +1,13 @@
 """Our environment's speed against its peers, RWARE and POGEMA, in agent-steps per second.
 
-    .venv/bin/python benchmarks/peers.py [--steps 20000] [--reps 3] [--seed 0] [--baseline DIR]
+    .venv/bin/python -m benchmarks.peers [--steps 20000] [--reps 3] [--seed 0] [--baseline DIR] [--csv PATH]
 
 RWARE and POGEMA pin other gymnasium/numpy/pydantic versions than ours, so
 each gets its own virtual environment under .cache/peers/ (python -m venv,
 then pip install of the pinned release; made once, reused). In the same
 invocation a small measurement script runs inside each of them through
-subprocess, then `env_throughput.py` runs for ours, and one table compares
-them all.
+subprocess, then `benchmarks.env_throughput` runs for ours, and one table compares
+them all (also written as a CSV, the ratios in the manifest beside it).
 
 What is measured, for everyone: uniformly random actions drawn in advance
 from a seeded numpy generator (outside the clock), resets included in the
@@ -29,7 +29,7 @@ one step of one agent still in play:
 * Ours: stage 4, see `env_throughput.py` (a crash removes a robot, so few
   robots stay on the floor under random actions).
 
-`--baseline DIR` also runs DIR's `benchmarks/env_throughput.py` (another
+`--baseline DIR` also runs DIR's `benchmarks.env_throughput` (another
 checkout of this project, e.g. ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``; it
 imports DIR's own `warehouse`) in the same invocation, one run of each in
 turn (`--reps` times; the median run is kept), and prints our ParallelEnv
@@ -43,7 +43,6 @@ scale). Figures are printed, never asserted; see benchmarks/README.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -53,7 +52,8 @@ import venv
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+from benchmarks.harness import ROOT, Session, parser
+
 CACHE = ROOT / ".cache" / "peers"
 PEERS = {"rware": "rware==2.0.0", "pogema": "pogema==1.4.0"}
 
@@ -155,9 +155,12 @@ def run_peer(name: str, script: str, steps: int, reps: int, seed: int, only: str
 
 def run_ours(steps: int, reps: int, seed: int, root: Path = ROOT, flat: bool = False,
              only: str | None = None) -> dict[str, Any]:
-    """`env_throughput.py --json` of the checkout at `root` (its script imports that checkout's code);
-    with `flat`, also its flat-observation env (``--flat``: rows ``env_flat``); `only`: one configuration."""
-    cmd = [sys.executable, str(root / "benchmarks" / "env_throughput.py"), "--json",
+    """`benchmarks.env_throughput --json` of the checkout at `root`, run in `root` so that it imports that
+    checkout's code (as ``python -m``, or by file path in a checkout without `benchmarks.harness`); with
+    `flat`, also its flat-observation env (``--flat``: rows ``env_flat``); `only`: one configuration."""
+    script = (["-m", "benchmarks.env_throughput"] if (root / "benchmarks" / "harness.py").exists()
+              else [str(root / "benchmarks" / "env_throughput.py")])
+    cmd = [sys.executable, *script, "--json",
            "--steps", str(steps), "--reps", str(reps), "--seed", str(seed)] + (["--only", only] if only else [])
     out = subprocess.run(cmd + (["--flat"] if flat else []), check=True, capture_output=True, text=True, cwd=root)
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
@@ -183,8 +186,13 @@ def merge_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return merged
 
 
-def _print_rows(who: str, rows: list[dict[str, Any]]) -> None:
-    """One table line per environment kind (core `WarehouseSim`, `ParallelEnv`) of `rows` (`run_ours`)."""
+CSV_FIELDS = ("environment", "grid", "agents", "episodes", "agent_steps", "agent_steps_per_s", "ticks_per_s")
+"""Columns of the CSV: the printed table's, one row per environment and configuration."""
+
+
+def _print_rows(who: str, rows: list[dict[str, Any]], table: list[dict[str, Any]]) -> None:
+    """One table line per environment kind (core `WarehouseSim`, `ParallelEnv`) of `rows` (`run_ours`),
+    also appended to `table` (the CSV's rows)."""
     for row in rows:
         for kind in KINDS:
             if kind in row:
@@ -192,6 +200,10 @@ def _print_rows(who: str, rows: list[dict[str, Any]]) -> None:
                 label = f"{who} {KIND_LABELS[kind]} {row['name']}"
                 print(f"{label:<34} {row['grid']:>6} {row['robots']:>6} {r['episodes']:>8,} {r['agent_steps']:>11,} "
                       f"{r['agent_steps_per_s']:>13,.0f} {r['steps_per_s']:>9,.0f}")
+                table.append({"environment": label, "grid": row["grid"], "agents": row["robots"],
+                              "episodes": r["episodes"], "agent_steps": r["agent_steps"],
+                              "agent_steps_per_s": round(r["agent_steps_per_s"]),
+                              "ticks_per_s": round(r["steps_per_s"])})
 
 
 CONFIGS = ("21x21-3", "21x21-32", "64x64-256")
@@ -235,7 +247,8 @@ def baseline_ratios(ours_runs: list[dict[str, Any]], base_runs: list[dict[str, A
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "benchmarks.peers")
+    ap = parser(__doc__, csv_default="out/benchmarks/peers.csv")
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--reps", type=int, default=5, help="rounds: one POGEMA run, then one of ours, in turn")
     ap.add_argument("--seed", type=int, default=0)
@@ -270,14 +283,19 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{args.steps:,} random-action steps per run; {args.reps} rounds of POGEMA, ours"
           f"{', baseline' if base else ''} in turn; the median run of each; resets included")
     print(f"{'environment':<34} {'grid':>6} {'agents':>6} {'episodes':>8} {'agent-steps':>11} {'agent-steps/s':>13} {'ticks/s':>9}")
+    table: list[dict[str, Any]] = []
     for p in peers:
         label = f"{p['peer']} {p['version']} {p['name'].removeprefix('pogema-')}"
         print(f"{label:<34} {p['grid']:>6} {p['agents']:>6} {p['episodes']:>8,} {p['agent_steps']:>11,} "
               f"{p['agent_steps_per_s']:>13,.0f} {p['steps'] / p['seconds']:>9,.0f}")
-    _print_rows("ours", ours["rows"])
+        table.append({"environment": label, "grid": p["grid"], "agents": p["agents"], "episodes": p["episodes"],
+                      "agent_steps": p["agent_steps"], "agent_steps_per_s": round(p["agent_steps_per_s"]),
+                      "ticks_per_s": round(p["steps"] / p["seconds"])})
+    _print_rows("ours", ours["rows"], table)
     if ours["env_skipped"]:
         print(f"our ParallelEnv skipped: {ours['env_skipped']}")
-    _print_rows("baseline", base["rows"] if base else [])
+    _print_rows("baseline", base["rows"] if base else [], table)
+    ratios_out: dict[str, list[float]] = {}
 
     print("\nratios, ours / peer (agent-steps/s); against POGEMA: the median of the rounds' ratios, each "
           "round's in brackets")
@@ -290,6 +308,7 @@ def main(argv: list[str] | None = None) -> None:
             what = KIND_LABELS[kind] if "env" in row else "WarehouseSim (env skipped)"
             ratios = pogema_ratios(ours_runs, pogema_runs, row["name"], kind)
             if ratios:
+                ratios_out[f"{kind} {row['name']} / pogema"] = [round(r, 4) for r in ratios]
                 ratio = statistics.median(ratios)
                 # The compiled core's targets: 6x POGEMA at 3 agents, 4x at 32 and 256 (the first was 1x).
                 goal = 6.0 if row["robots"] <= 3 else 4.0
@@ -304,6 +323,7 @@ def main(argv: list[str] | None = None) -> None:
         for kind in ("env", "env_flat"):
             ratios = baseline_ratios(ours_runs, base_runs, row["name"], kind)
             if ratios:
+                ratios_out[f"{kind} {row['name']} / baseline"] = [round(r, 4) for r in ratios]
                 each = ", ".join(f"{r:.2f}" for r in ratios)
                 print(f"  {KIND_LABELS[kind]:<16} {row['name']:<10} vs baseline {args.baseline}: "
                       f"{statistics.median(ratios):6.2f}x [{each}]")
@@ -312,6 +332,11 @@ def main(argv: list[str] | None = None) -> None:
             verdict = "meets" if ov < 0.15 else "misses"
             print(f"  adapter overhead {row['name']:<10} (ParallelEnv vs WarehouseSim): {100 * ov:6.1f}%  "
                   f"(target < 15%: {verdict})")
+    written = session.write_csv(args.csv, table, CSV_FIELDS, extra={
+        "steps": args.steps, "rounds": args.reps, "seed": args.seed,
+        "baseline": None if args.baseline is None else str(args.baseline), "ratios_by_round": ratios_out})
+    if written is not None:
+        print(f"wrote {written}")
 
 
 if __name__ == "__main__":

@@ -24,13 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from hard_layouts import read_layout  # noqa: E402
-
-from warehouse.layout import Layout  # noqa: E402
-from warehouse.pibt import PibtGrid, Priorities, distance_preferences, pibt_step  # noqa: E402
-from warehouse.sim import move_humans, neighbour_array  # noqa: E402
+from benchmarks.harness import read_layout
+from warehouse.layout import Layout
+from warehouse.pibt import PibtGrid, Priorities, distance_preferences, pibt_step
+from warehouse.sim import move_humans, neighbour_array
 
 DEFAULT_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
 

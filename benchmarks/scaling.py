@@ -1,8 +1,8 @@
 """How training time, Q-table memory, success and delivery throughput grow with map size and robot count.
 
-    .venv/bin/python benchmarks/scaling.py                 # the README table (several minutes)
-    .venv/bin/python benchmarks/scaling.py --quick         # small sizes only
-    .venv/bin/python benchmarks/scaling.py --only 64x64    # one size
+    .venv/bin/python -m benchmarks.scaling                 # the README table (several minutes)
+    .venv/bin/python -m benchmarks.scaling --quick         # small sizes only
+    .venv/bin/python -m benchmarks.scaling --only 64x64    # one size
 
 The "old train s" column is the pure-Python core's figure, recorded in
 docs/results/scaling.md before the compiled core (same rows, same seeds);
@@ -15,17 +15,19 @@ episodes on unseen seeds. Above 8 robots the robots share one Q-table
 (`shared_table`): one table per robot would need robots × states × 4 × 8
 bytes (2.5 GB at 64×64 with 50 robots). The step limit grows with the map
 (4 × (height + width)) so a robot can cross it twice and come back.
+The rows are also written as a CSV (``--csv``, the manifest beside it).
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import replace
 
+from benchmarks.harness import Session, parser
 from curricula.experiments import CONFIGS
 from curricula.stages import THESIS_SCHEDULES
 from curricula.train import train_policy
+from warehouse.core import warm_up
 from warehouse.evaluation import evaluate
 from warehouse.layout import default_layout, generate_layout
 
@@ -41,8 +43,13 @@ SIZES = [
 ]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+CSV_FIELDS = ("map", "robots", "states", "tables", "q_mib", "q_float32_mib", "train_s", "train_cpu_s", "old_train_s",
+              "agent_steps_per_s", "success", "collisions", "deliveries_per_100")
+
+
+def main(argv: list[str] | None = None) -> int:
+    session = Session(argv, "benchmarks.scaling")
+    ap = parser(__doc__, csv_default="out/benchmarks/scaling.csv")
     ap.add_argument("--quick", action="store_true", help="only the two smallest sizes")
     ap.add_argument("--init", default="shortest-path", choices=("zeros", "shortest-path"),
                     help="Q-table initialisation (zero tables cannot cover large maps in 6000 episodes)")
@@ -54,15 +61,17 @@ def main() -> None:
     ap.add_argument("--config", default="tuned", choices=tuple(CONFIGS),
                     help="hyperparameters (curricula.experiments.CONFIGS; the old train s were measured with "
                          "today's tuned4, the tuned configuration before the wait)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     rows = SIZES[:2] if args.quick else SIZES
     if args.only:
         rows = [r for r in SIZES if f"{r[0]}x{r[1]}" == args.only]
         if not rows:
             ap.error(f"--only: no size {args.only!r} (expected one of {', '.join(f'{r[0]}x{r[1]}' for r in SIZES)})")
+    warm_up(None, CONFIGS[args.config].q_dtype)  # load the compiled kernels before the first row's clock
     print("| map | robots | states | tables | Q memory | Q float32 | train s | train CPU s | old train s | agent-steps/s "
           "| success | collisions | deliveries / 100 ticks |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    table = []
     for w, h, robots, desks, goals, humans in rows:
         layout = (default_layout() if (w, h, robots) == (21, 21, 3)
                   else generate_layout(w, h, desks=desks, goals=goals, robots=robots, humans=humans, seed=args.seed))
@@ -81,7 +90,19 @@ def main() -> None:
               f"{policy.nbytes / 2**20:.1f} MiB | {policy.nbytes / 2**21:.1f} MiB | {wall:.1f} | {cpu:.1f} | "
               f"{OLD_TRAIN_SECONDS[(w, h)]:.1f} | {res.agent_steps / res.wall_seconds:,.0f} | "
               f"{ev.success_rate:.3f} | {ev.collision_rate:.3f} | {throughput:.1f} |", flush=True)
+        table.append({"map": f"{w}x{h}", "robots": robots, "states": policy.q_tables.shape[1],
+                      "tables": policy.q_tables.shape[0], "q_mib": round(policy.nbytes / 2**20, 2),
+                      "q_float32_mib": round(policy.nbytes / 2**21, 2), "train_s": round(wall, 2),
+                      "train_cpu_s": round(cpu, 2), "old_train_s": OLD_TRAIN_SECONDS[(w, h)],
+                      "agent_steps_per_s": round(res.agent_steps / res.wall_seconds),
+                      "success": ev.success_rate, "collisions": ev.collision_rate,
+                      "deliveries_per_100": round(throughput, 3)})
+    written = session.write_csv(args.csv, table, CSV_FIELDS, extra={
+        "init": args.init, "seed": args.seed, "schedule": args.schedule, "config": args.config})
+    if written is not None:
+        print(f"wrote {written}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """A bounded load on loopback: POST /tasks and GET /tasks/{id} against the service in a uvicorn subprocess.
 
-    .venv/bin/python benchmarks/service_load.py [--clients 20] [--requests 5000] [--rounds 5] [--databases sqlite,postgresql] [--client raw|httpx]
-    .venv/bin/python benchmarks/service_load.py --database-url postgresql+psycopg://...   # an existing, empty database
+    .venv/bin/python -m benchmarks.service_load [--clients 20] [--requests 5000] [--rounds 5] [--databases sqlite,postgresql] [--client raw|httpx]
+    .venv/bin/python -m benchmarks.service_load --database-url postgresql+psycopg://...   # an existing, empty database
 
 For each database (by default a temporary SQLite file, then a throwaway
 PostgreSQL cluster started here, as the API tests do), starts the service on
@@ -22,6 +22,7 @@ fleet's tick rate during the load. The bare and service loads alternate in
 `--rounds` rounds, so that a busy moment of a shared machine falls on both;
 CPU per request is the steadiest figure when the machine is shared.
 Only loopback traffic; bounded in count, and every phase has a time limit.
+One CSV row per database and target (``--csv``, the manifest beside it).
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ from urllib.parse import urlsplit
 import httpx
 
 from api.server import free_port, start_server_process
+from benchmarks.harness import Session
+from benchmarks.harness import parser as make_parser
 
 BARE_APP = textwrap.dedent(
     """
@@ -211,8 +214,16 @@ class _Tally:
     latencies: list[float] = field(default_factory=list)
     posts: list[float] = field(default_factory=list)
 
-    def report(self, name: str) -> float:
+    def report(self, name: str, database: str, rows: list[dict[str, object]]) -> float:
+        """Prints the target's line and appends it to `rows` (the CSV); returns requests per second."""
         n = len(self.latencies)
+        rows.append({"database": database, "target": name, "requests": n, "requests_per_s": round(n / self.seconds, 1),
+                     "p50_ms": round(1000 * statistics.median(self.latencies), 3),
+                     "p99_ms": round(1000 * _percentile(self.latencies, 0.99), 3),
+                     "post_p50_ms": round(1000 * statistics.median(self.posts), 3),
+                     "post_p99_ms": round(1000 * _percentile(self.posts, 0.99), 3),
+                     "server_cpu_ms_per_request": round(1000 * self.cpu / n, 4),
+                     "client_cpu_ms_per_request": round(1000 * self.client_cpu / n, 4), "errors": self.errors})
         print(f"  {name:<40} {n:>6} req {n / self.seconds:>7.0f} req/s  p50 {1000 * statistics.median(self.latencies):6.1f} ms  "
               f"p99 {1000 * _percentile(self.latencies, 0.99):6.1f} ms | POST p50 {1000 * statistics.median(self.posts):6.1f} ms  "
               f"p99 {1000 * _percentile(self.posts, 0.99):6.1f} ms | server CPU {1000 * self.cpu / n:5.2f} ms/req  (client {1000 * self.client_cpu / n:4.2f})  errors {self.errors}")
@@ -229,7 +240,8 @@ def _wait_bare(url: str) -> None:
     raise RuntimeError("the bare FastAPI app did not start")
 
 
-def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: bytes, args: argparse.Namespace, log: Path) -> None:
+def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: bytes, args: argparse.Namespace, log: Path,
+                  rows: list[dict[str, object]]) -> None:
     server = start_server_process(db_url, env={"WAREHOUSE_LOG_LEVEL": "warning"}, log_path=log)
     try:
         with httpx.Client(base_url=server.url, timeout=30) as http:
@@ -267,8 +279,9 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
                 if kind == "tasks":
                     ticks += detail["tick"] - tick0
                     tick_seconds += time.monotonic() - tick_started
-        rate_bare = tallies["bare"].report("bare FastAPI (POST /echo + GET /healthz)")
-        rate_service = tallies["tasks"].report("service (POST /tasks + GET /tasks/{id})")
+        database = db_url.split(":")[0]
+        rate_bare = tallies["bare"].report("bare FastAPI (POST /echo + GET /healthz)", database, rows)
+        rate_service = tallies["tasks"].report("service (POST /tasks + GET /tasks/{id})", database, rows)
         cpu_ratio = (tallies["bare"].cpu / len(tallies["bare"].latencies)) / (tallies["tasks"].cpu / len(tallies["tasks"].latencies))
         print(f"  service / bare: throughput {rate_service / rate_bare:.2f}x, CPU per request {1 / cpu_ratio:.2f}x (so at most "
               f"{cpu_ratio:.2f}x the bare rate when CPU-bound); the fleet ticked at {ticks / tick_seconds:.1f} ticks/s "
@@ -278,7 +291,8 @@ def _run_database(db_url: str, label: str, bare: tuple[str, int], policy_bytes: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    session = Session(argv, "benchmarks.service_load")
+    parser = make_parser(__doc__, csv_default="out/benchmarks/service_load.csv")
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--requests", type=int, default=5000, help="total requests per target (half POST, half GET)")
     parser.add_argument("--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (throwaway cluster)")
@@ -290,12 +304,12 @@ def main(argv: list[str] | None = None) -> int:
                              "per request than the bare server")
     args = parser.parse_args(argv)
 
-    from throwaway_pg import throwaway_postgres  # beside this script
-
+    from benchmarks.throwaway_pg import throwaway_postgres
     from curricula.train import train_policy
 
     policy, _ = train_policy(episodes=(5, 5, 5, 5), seed=0)
     print(f"{os.cpu_count()} cores, shared: figures are noisy; compare the two lines of one database, taken one after the other")
+    rows: list[dict[str, object]] = []
     with tempfile.TemporaryDirectory(prefix="warehouse-load-") as tmp:
         bare_port = free_port()
         bare = subprocess.Popen([sys.executable, "-c", BARE_APP, str(bare_port)])
@@ -303,22 +317,26 @@ def main(argv: list[str] | None = None) -> int:
             bare_url = f"http://127.0.0.1:{bare_port}"
             _wait_bare(bare_url)
             if args.database_url:
-                _run_database(args.database_url, args.database_url.split(":")[0], (bare_url, bare.pid), policy.to_bytes(), args, Path(tmp) / "server.log")
-                return 0
-            for name in [n.strip() for n in args.databases.split(",") if n.strip()]:
+                _run_database(args.database_url, args.database_url.split(":")[0], (bare_url, bare.pid), policy.to_bytes(), args,
+                              Path(tmp) / "server.log", rows)
+            for name in [] if args.database_url else [n.strip() for n in args.databases.split(",") if n.strip()]:
                 if name == "sqlite":
                     _run_database(f"sqlite:///{tmp}/load.db", "sqlite (WAL, synchronous=NORMAL)", (bare_url, bare.pid), policy.to_bytes(), args,
-                                  Path(tmp) / "sqlite.log")
+                                  Path(tmp) / "sqlite.log", rows)
                 elif name == "postgresql":
                     with throwaway_postgres() as url:
                         _run_database(url, "postgresql (throwaway cluster, default durability settings)", (bare_url, bare.pid),
                                       policy.to_bytes(),
-                                      args, Path(tmp) / "pg.log")
+                                      args, Path(tmp) / "pg.log", rows)
                 else:
                     parser.error(f"--databases: unknown database {name!r} (expected sqlite or postgresql)")
         finally:
             bare.terminate()
             bare.wait(10)
+    written = session.write_csv(args.csv, rows, extra={
+        "clients": args.clients, "requests": args.requests, "rounds": args.rounds, "client": args.client})
+    if written is not None:
+        print(f"wrote {written}")
     return 0
 
 

@@ -1,6 +1,6 @@
 """Soak: tasks through 3 fleets for N minutes against a real uvicorn; does the server's memory or fd count grow?
 
-    .venv/bin/python benchmarks/soak.py [--minutes 10] [--warmup 0.2] [--fleets 3] [--database-url URL]
+    .venv/bin/python -m benchmarks.soak [--minutes 10] [--warmup 0.2] [--fleets 3] [--database-url URL] [--csv PATH]
 
 Starts the service in a uvicorn subprocess on a temporary SQLite database (or
 `--database-url`, an existing empty database), uploads a tiny policy and
@@ -15,11 +15,12 @@ and open file descriptors (/proc/PID/fd). Linux only (/proc).
 Prints one line a minute, then the growth after warm-up (the first
 `--warmup` fraction of the run): the mean of the last minute's samples
 against the mean of the minute that follows warm-up. Target: under 10 %.
+Every sample (seconds since the start, RSS, open fds) is written as a CSV,
+the growth and the task counts in the manifest beside it.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -32,6 +33,8 @@ from pathlib import Path
 import httpx
 
 from api.server import start_server_process
+from benchmarks.harness import Session
+from benchmarks.harness import parser as make_parser
 
 SAMPLE_EVERY = 5.0
 
@@ -107,7 +110,8 @@ def feed(http: httpx.Client, fleet_ids: list[int], counts: Counts, seq: int) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    session = Session(argv, "benchmarks.soak")
+    parser = make_parser(__doc__, csv_default="out/benchmarks/soak.csv")
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--warmup", type=float, default=0.2, help="fraction of the run left out as warm-up")
     parser.add_argument("--fleets", type=int, default=3)
@@ -171,15 +175,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tasks: posted {counts.posted}, repeated keys answered with the same task {counts.repeats_same}, cancelled {counts.cancelled}, "
           f"reads {counts.reads}, streams {counts.streams}; by status at the end: "
           + ", ".join(f"{k} {sum(t[k] for t in totals)}" for k in totals[0]))
+    growth = {}
     for name, col in (("RSS", 1), ("open fds", 2)):
         a = statistics.mean(s[col] for s in first)
         b = statistics.mean(s[col] for s in last)
+        growth[name] = round((b - a) / a, 4)
         unit = " MiB" if col == 1 else ""
         scale = 1024 if col == 1 else 1
         print(f"{name:<9} after warm-up {a / scale:8.1f}{unit}  at the end {b / scale:8.1f}{unit}  growth {100 * (b - a) / a:+6.1f} %  "
               f"(max {max(s[col] for s in samples) / scale:.1f}{unit}, {len(samples)} samples)")
     if counts.errors:
         print(f"{len(counts.errors)} errors, first: {counts.errors[:3]}")
+    written = session.write_csv(
+        args.csv, [{"seconds": round(t, 1), "rss_kib": rss, "open_fds": fds} for t, rss, fds in samples],
+        ("seconds", "rss_kib", "open_fds"),
+        extra={"growth_after_warmup": growth, "posted": counts.posted, "cancelled": counts.cancelled,
+               "reads": counts.reads, "streams": counts.streams, "errors": len(counts.errors),
+               "tasks_by_status": {k: sum(t[k] for t in totals) for k in totals[0]}})
+    if written is not None:
+        print(f"wrote {written}")
     return 1 if counts.errors else 0
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -91,6 +91,32 @@ class TrainingResult:
         return np.concatenate([s.success for s in self.stages]) if self.stages else np.zeros(0)
 
 
+@dataclass(frozen=True)
+class StageEnd:
+    """What `CurriculumManager.run_stages` yields after each stage.
+
+    `tables` and `rng` are the live training state, not copies: the next stage enters from these
+    tables and draws on from this generator when the iteration resumes. A caller that branches off
+    (trains something else from this point) copies both first.
+    """
+
+    index: int
+    """The stage's position in the run (0 for the first)."""
+    spec: StageSpec
+    env: WarehouseConfig
+    """The environment the stage trained in."""
+    result: StageResult
+    tables: np.ndarray
+    """(n_tables, n_states, actions): the tables as the stage left them."""
+    rng: np.random.Generator
+    """The training generator as the stage left it."""
+    dynamic: bool
+    """Whether the stage had dynamic obstacles (`stage_has_dynamic_obstacles`): the next stage's entry
+    by transfer maps states from this kind."""
+    cancelled: bool = False
+    """Progress asked to stop during this stage; it is the last one yielded."""
+
+
 def training_rng(seed: int) -> np.random.Generator:
     """The generator of a training run: stream 0 of `seed` (evaluation draws from stream 1)."""
     return np.random.default_rng([0, seed])
@@ -157,6 +183,15 @@ class CurriculumManager:
         n = self.hp.lifelong_episodes
         return default_lifelong_episodes(self.layout, self.robots) if n is None else n
 
+    def enter(self, spec: StageSpec, prev: np.ndarray | None = None, prev_dynamic: bool = False) -> np.ndarray:
+        """The tables `spec` starts with: fresh ones, or made from `prev` (the tables of a stage whose
+        dynamic-obstacle kind is `prev_dynamic`, e.g. `StageEnd.tables` and `StageEnd.dynamic`) by
+        `spec.entry`, as `run` makes them. `prev` is left as it is."""
+        env = self.env_config(spec)
+        n_tables = 1 if self.hp.shared_table else env.n_robots
+        dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)
+        return self._enter(spec, prev, prev_dynamic, n_tables, dynamic, env.n_actions)
+
     def _initial(self, n_actions: int) -> np.ndarray:
         q = initial_q_table(self.encoding, self.layout, self.hp.init, self.hp.init_value, self.hp.gamma, n_actions)
         return q.astype(self.hp.q_dtype, copy=False)
@@ -211,16 +246,18 @@ class CurriculumManager:
         return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps,
                            throughput=throughput), cancelled
 
-    def run(self, strategy: Strategy) -> TrainingResult:
+    def run_stages(self, strategy: Strategy, result: TrainingResult | None = None) -> Iterator[StageEnd]:
+        """Trains `strategy` (and its lifelong stage, `stages_of`) stage by stage, yielding a `StageEnd`
+        after each one; the next stage starts when the iteration resumes. `run` is this loop run to the
+        end, so a caller that only watches the stages (reads their results, snapshots copies of the
+        tables and the generator) trains exactly what `run` trains.
+
+        With `result` (a `TrainingResult` of this manager), each stage's result is appended to
+        ``result.stages`` and ``result.cancelled`` is set when progress asks to stop.
+        """
         rng = training_rng(self.seed)
-        start = time.perf_counter()
         tables: np.ndarray | None = None
         prev_dynamic = False
-        result = TrainingResult(
-            strategy=strategy, layout=self.layout, hp=self.hp, seed=self.seed,
-            robots=self.env_config(StageSpec(4, 1, "fresh")).n_robots, humans=self.humans,
-            max_steps=self.max_steps, tables=np.zeros((0, 0, 4)),
-        )
         for k, spec in enumerate(self.stages_of(strategy)):
             env = self.env_config(spec)
             n_tables = 1 if self.hp.shared_table else env.n_robots
@@ -228,10 +265,23 @@ class CurriculumManager:
             tables = self._enter(spec, tables, prev_dynamic, n_tables, dynamic, env.n_actions)
             prev_dynamic = dynamic
             stage_result, cancelled = self._run_stage(k, spec, env, tables, rng)
-            result.stages.append(stage_result)
+            if result is not None:
+                result.stages.append(stage_result)
+                result.cancelled = cancelled
+            yield StageEnd(k, spec, env, stage_result, tables, rng, dynamic, cancelled)
             if cancelled:
-                result.cancelled = True
-                break
+                return
+
+    def run(self, strategy: Strategy) -> TrainingResult:
+        start = time.perf_counter()
+        result = TrainingResult(
+            strategy=strategy, layout=self.layout, hp=self.hp, seed=self.seed,
+            robots=self.env_config(StageSpec(4, 1, "fresh")).n_robots, humans=self.humans,
+            max_steps=self.max_steps, tables=np.zeros((0, 0, 4)),
+        )
+        tables: np.ndarray | None = None
+        for end in self.run_stages(strategy, result):
+            tables = end.tables
         assert tables is not None
         result.tables = tables
         result.wall_seconds = time.perf_counter() - start

@@ -1,6 +1,6 @@
 """tl-cl with and without the lifelong stage: episodic greedy success and served lifelong throughput.
 
-    .venv/bin/python benchmarks/lifelong_stage.py [--layouts default,pockets_21,aisles_31]
+    .venv/bin/python -m experiments.lifelong_stage [--layouts default,pockets_21,aisles_31]
         [--seeds 3] [--first-seed 0] [--variants 0,map] [--ticks 1000] [--episodes-eval 200]
         [--classical pibt,baseline] [--out out/lifelong_stage]
 
@@ -20,19 +20,14 @@ machine runs it (noisy when it is shared).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import statistics
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from hard_layouts import read_layout  # noqa: E402
-
-from curricula.train import train_policy  # noqa: E402
-from warehouse.evaluation import evaluate  # noqa: E402
-from warehouse.lifelong import run_lifelong  # noqa: E402
+from benchmarks.harness import Session, parser, read_layout
+from curricula.train import train_policy
+from warehouse.evaluation import evaluate
+from warehouse.lifelong import run_lifelong
 
 FIELDS = ("layout", "variant", "seed", "lifelong_episodes", "lifelong_source", "train_seconds", "success_fixed",
           "success_random", "collisions_fixed", "collisions_random", "served_qtable", "pibt", "baseline")
@@ -47,7 +42,8 @@ def _variant(text: str) -> int | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    session = Session(argv, "experiments.lifelong_stage")
+    ap = parser(__doc__)
     ap.add_argument("--layouts", default="default,pockets_21,aisles_31")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0)
@@ -96,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(runs)
+    session.write_manifest(out / "runs.csv")
     lines = ["| layout | lifelong stage | episodes | seeds | success fixed mean / min | success random mean / min "
              "| collisions fixed / random | served qtable | plain PIBT / A* | training s |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]

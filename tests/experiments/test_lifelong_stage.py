@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/lifelong_stage.py: one short run per variant, the CSV says which stage ran."""
+"""Smoke test of `python -m experiments.lifelong_stage`: one short run per variant, the CSV says which stage ran."""
 
 import csv
 import subprocess
@@ -6,11 +6,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "lifelong_stage.py"
+MODULE = "experiments.lifelong_stage"
 
 
 def test_variants_train_the_lifelong_stage_they_name(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--layouts", "default", "--seeds", "1", "--variants", "0,map,5",
+    out = subprocess.run([sys.executable, "-m", MODULE, "--layouts", "default", "--seeds", "1", "--variants", "0,map,5",
                           "--ticks", "50", "--episodes-eval", "5", "--classical", "none", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
@@ -24,6 +24,6 @@ def test_variants_train_the_lifelong_stage_they_name(tmp_path):
 
 
 def test_a_bad_variant_is_refused(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--variants", "lots", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "-m", MODULE, "--variants", "lots", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--variants: expected 'map' or a number of episodes, got 'lots'" in out.stderr

@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/lifelong_variants.py: the snapshot check, one short run per variant, bad variants refused."""
+"""Smoke test of `python -m experiments.lifelong_variants`: the snapshot check, one short run per variant, bad variants refused."""
 
 import csv
 import subprocess
@@ -6,11 +6,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "lifelong_variants.py"
+MODULE = "experiments.lifelong_variants"
 
 
 def test_variants_from_one_stage_4_snapshot(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--check", "--layouts", "default", "--seeds", "1",
+    out = subprocess.run([sys.executable, "-m", MODULE, "--check", "--layouts", "default", "--seeds", "1",
                           "--variants", "0,20,20:alpha=0.02,1:alpha=0,20:entry=reuse:eps_start=0.5",
                           "--episodes-eval", "5", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=600)
@@ -29,6 +29,6 @@ def test_variants_from_one_stage_4_snapshot(tmp_path):
 def test_a_bad_variant_is_refused(tmp_path):
     for bad, msg in (("lots", "expected EPISODES, map or ticksN"), ("30:beta=1", "unknown option 'beta=1'"),
                      ("30:entry=copy", "entry must be transfer or reuse")):
-        out = subprocess.run([sys.executable, str(SCRIPT), "--layouts", "default", "--seeds", "1", "--variants", bad,
+        out = subprocess.run([sys.executable, "-m", MODULE, "--layouts", "default", "--seeds", "1", "--variants", bad,
                               "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=300)
         assert out.returncode != 0 and msg in out.stderr, (bad, out.stderr)

@@ -1,6 +1,6 @@
 """tl-cl on the default layout and on the hard layouts: greedy success, collisions and truncations per seed.
 
-    .venv/bin/python benchmarks/hard_layouts.py [--layouts default,pockets_21,aisles_31]
+    .venv/bin/python -m experiments.hard_layouts [--layouts default,pockets_21,aisles_31]
         [--seeds 5] [--episodes-eval 200] [--starts fixed|random|fixed,random]
         [--max-steps N|map] [--loop-break K] [--wait-break W] [--give-way G] [--hold-back H]
         [--configs tuned,tuned4] [--out out/hard_layouts]
@@ -48,38 +48,19 @@ import statistics
 import sys
 import time
 from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from benchmarks.harness import Session, parser, read_layout
 from curricula.experiments import CONFIGS
 from curricula.train import default_schedule, train_policy
 from warehouse.evaluation import evaluate
-from warehouse.layout import Layout, LayoutError, default_layout, load_layout, parse_layout
+from warehouse.layout import Layout, LayoutError
 from warehouse.limits import default_max_steps
 from warehouse.policy import Policy, load_policy
 
 ALL_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
 STARTS = ("fixed", "random")
-
-
-def builtin_layouts() -> list[str]:
-    """Names of the layouts shipped in the package (``warehouse/layouts/*.txt``)."""
-    folder = resources.files("warehouse").joinpath("layouts")
-    return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".txt"))
-
-
-def read_layout(name: str) -> Layout:
-    """A built-in layout by name, or a layout / MovingAI ``.map`` file by path."""
-    if name == "default":
-        return default_layout()
-    if name in builtin_layouts():
-        text = resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text()
-        return parse_layout(text, name=name)
-    if Path(name).exists():
-        return load_layout(name)
-    raise LayoutError(f"--layouts: {name!r} is neither a built-in layout ({', '.join(builtin_layouts())}) "
-                      "nor a layout file")
 
 
 def evaluator_supports_random_starts() -> bool:
@@ -243,7 +224,7 @@ def text_table(rows: list[dict[str, Any]]) -> str:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = parser(__doc__)
     ap.add_argument("--layouts", default=",".join(ALL_LAYOUTS),
                     help="comma-separated layout names or files (default: all hard layouts and the default)")
     ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (seeds 0..N-1)")
@@ -296,6 +277,7 @@ def add_greedy_play_options(ap: argparse.ArgumentParser, wait_break: int | None 
 
 
 def main(argv: list[str] | None = None) -> int:
+    session = Session(argv, "experiments.hard_layouts")
     args = parse_args(argv)
     if args.seeds < 1:
         sys.exit("--seeds: must be at least 1")
@@ -380,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    session.write_manifest(out / "runs.csv")
+    session.write_manifest(out / "summary.csv")
     scaled = "" if args.scale == 1.0 else f" (schedule scaled by {args.scale})"
     if args.loop_break is not None:
         scaled += f", loop break {args.loop_break}"

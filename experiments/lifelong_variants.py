@@ -1,6 +1,6 @@
 """Variants of the lifelong stage on the same stage-4 tables: greedy success with fixed and random starts.
 
-    .venv/bin/python benchmarks/lifelong_variants.py [--layouts default,pockets_21,aisles_31,cross_41,tune_ring_17]
+    .venv/bin/python -m experiments.lifelong_variants [--layouts default,pockets_21,aisles_31,cross_41,tune_ring_17]
         [--seeds 5] [--first-seed 0] [--variants 0,300,100,300:alpha=0.05] [--episodes-eval 200]
         [--served TICKS] [--out out/lifelong_variants]
 
@@ -24,12 +24,9 @@ mean and min per layout and variant; writes ``runs.csv`` and ``summary.md`` to `
 
 from __future__ import annotations
 
-import argparse
 import copy
-import csv
 import math
 import statistics
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -37,21 +34,17 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from hard_layouts import read_layout  # noqa: E402
-
-from curricula.manager import CurriculumManager, training_rng  # noqa: E402
-from curricula.stages import StageSpec  # noqa: E402
-from curricula.train import default_schedule, default_table_sharing, default_wait_cost, train_policy  # noqa: E402
-from warehouse.core import warm_up  # noqa: E402
-from warehouse.encoding import stage_has_dynamic_obstacles  # noqa: E402
-from warehouse.evaluation import evaluate  # noqa: E402
-from warehouse.layout import Layout  # noqa: E402
-from warehouse.lifelong import run_lifelong  # noqa: E402
-from warehouse.limits import longest_route, resolve_max_steps, route_robots  # noqa: E402
-from warehouse.policy import Policy, make_policy  # noqa: E402
-from warehouse.qlearning import QLearningConfig, run_episodes  # noqa: E402
+from benchmarks.harness import Session, parser, read_layout
+from curricula.manager import CurriculumManager
+from curricula.stages import StageSpec
+from curricula.train import default_schedule, default_table_sharing, default_wait_cost, train_policy
+from warehouse.core import warm_up
+from warehouse.evaluation import evaluate
+from warehouse.layout import Layout
+from warehouse.lifelong import run_lifelong
+from warehouse.limits import longest_route, resolve_max_steps, route_robots
+from warehouse.policy import Policy, make_policy
+from warehouse.qlearning import QLearningConfig, run_episodes
 
 FIELDS = ("layout", "variant", "seed", "lifelong_episodes", "success_fixed", "success_random",
           "collisions_fixed", "collisions_random", "truncations_fixed", "truncations_random",
@@ -105,21 +98,12 @@ class Trainer:
         self.manager = CurriculumManager(layout, self.hp, max_steps=self.limit, seed=seed)
         self.robots = self.manager.env_config(StageSpec(4, 1, "fresh")).n_robots
         t0 = time.perf_counter()
-        m = self.manager
-        rng = training_rng(seed)
-        tables: np.ndarray | None = None
-        prev_dynamic = False
         self.success: list[float] = []
-        for k, spec in enumerate(m.stages_of(self.strategy)):  # the manager's `run`, stage by stage
-            env = m.env_config(spec)
-            n_tables = 1 if self.hp.shared_table else env.n_robots
-            dynamic = stage_has_dynamic_obstacles(spec.stage, env.n_robots)
-            tables = m._enter(spec, tables, prev_dynamic, n_tables, dynamic, env.n_actions)
-            prev_dynamic = dynamic
-            result, _ = m._run_stage(k, spec, env, tables, rng)
-            self.success.append(result.final_success)
-        assert tables is not None
-        self.tables, self.rng, self.dynamic = tables, rng, prev_dynamic
+        last = None
+        for last in self.manager.run_stages(self.strategy):  # stages 1-4 (the hp has no lifelong stage)
+            self.success.append(last.result.final_success)
+        assert last is not None
+        self.tables, self.rng, self.dynamic = last.tables, last.rng, last.dynamic
         self.seconds = time.perf_counter() - t0
 
     def variant(self, episodes: int, opts: dict[str, Any]) -> tuple[Policy, float]:
@@ -131,7 +115,7 @@ class Trainer:
                              lifelong=True)
             env = m.env_config(spec)
             rng = copy.deepcopy(self.rng)
-            tables = m._enter(spec, tables, self.dynamic, len(tables), True, env.n_actions)
+            tables = m.enter(spec, tables, self.dynamic)
             table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
             stats = run_episodes(tables, table_of, env, stage_hp(self.hp, opts), episodes, rng)
             throughput = statistics.fmean(s.throughput for s in stats[-10:])
@@ -159,7 +143,8 @@ def check_same_as_train(layout: Layout, seed: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    session = Session(argv, "experiments.lifelong_variants")
+    ap = parser(__doc__)
     ap.add_argument("--layouts", default="default,pockets_21,aisles_31,cross_41,tune_ring_17")
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--first-seed", type=int, default=0)
@@ -204,10 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {label} ({episodes} episodes): success fixed {fixed.success_rate:.4f} / random "
                       f"{rand.success_rate:.4f}, collisions {fixed.collision_rate:.4f} / {rand.collision_rate:.4f}"
                       + (f", served {served:.2f}" if served != "" else "") + f" ({row['seconds']} s)", flush=True)
-            with open(out / "runs.csv", "w", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=FIELDS)
-                w.writeheader()
-                w.writerows(runs)
+            session.write_csv(out / "runs.csv", runs, FIELDS)  # after every seed: a partial run keeps its rows
     lines = ["| layout | variant | episodes | seeds | success fixed mean (min) | random mean (min) "
              "| collisions fixed / random | served qtable |", "|---|---|---:|---:|---:|---:|---:|---:|"]
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}

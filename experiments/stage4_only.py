@@ -1,6 +1,6 @@
 """Control for Table 12: `rl` (plain Q-learning on stage 4) with only the stage-4 episodes tl-cl gets.
 
-    .venv/bin/python benchmarks/stage4_only.py [--layouts default,pockets_21] [--seeds 5]
+    .venv/bin/python -m experiments.stage4_only [--layouts default,pockets_21] [--seeds 5]
         [--config tuned[,faithful]] [--scale 1] [--out out/stage4_only]
 
 Table 12's `rl` trains 6,000 episodes (times the map's factor) on stage 4; tl-cl
@@ -17,12 +17,12 @@ episodes seeded by the training seed), so the figures sit beside
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
+from benchmarks.harness import Session, parser
 from curricula.experiments import (
     RepetitionResult,
     markdown_table,
@@ -36,7 +36,8 @@ from warehouse.layout import LayoutError, resolve_layout
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "experiments.stage4_only")
+    ap = parser(__doc__)
     ap.add_argument("--layouts", default="default,pockets_21", help="comma-separated layout names or files")
     ap.add_argument("--seeds", type=int, default=5, help="training seeds per layout (0..N-1)")
     ap.add_argument("--config", default="tuned", help="configuration(s) from curricula.experiments.CONFIGS")
@@ -71,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         sections.append(f"layout {layout.name}: rl with tl-cl's stage-4 episodes\n\n"
                         + markdown_table(summarise(done)))
     write_csv(out / "stage4_only.csv", results)
+    session.write_manifest(out / "stage4_only.csv")
     md = "\n".join(sections)
     (out / "stage4_only.md").write_text(md)
     print(md)

@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/served_rules.py: its default variant is the scalability study's tl-cl run."""
+"""Smoke test of `python -m experiments.served_rules`: its default variant is the scalability study's tl-cl run."""
 
 import subprocess
 import sys
@@ -7,11 +7,11 @@ from pathlib import Path
 from curricula import scalability as sc
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "served_rules.py"
+MODULE = "experiments.served_rules"
 
 
 def test_the_default_variant_measures_what_the_scalability_study_does(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--robots", "2", "--reps", "1", "--scale", "0.05",
+    out = subprocess.run([sys.executable, "-m", MODULE, "--robots", "2", "--reps", "1", "--scale", "0.05",
                           "--variants", "before,default", "--policy-dir", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert out.returncode == 0, out.stderr
@@ -24,6 +24,6 @@ def test_the_default_variant_measures_what_the_scalability_study_does(tmp_path):
 
 
 def test_an_unknown_variant_is_refused(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--variants", "magic", "--policy-dir", str(tmp_path)],
+    out = subprocess.run([sys.executable, "-m", MODULE, "--variants", "magic", "--policy-dir", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode != 0 and "unknown variant 'magic'" in out.stderr

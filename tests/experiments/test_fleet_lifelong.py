@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/fleet_lifelong.py: it runs `warehouse.lifelong.run_lifelong` and writes its CSV."""
+"""Smoke test of `python -m experiments.fleet_lifelong`: it runs `warehouse.lifelong.run_lifelong` and writes its CSV."""
 
 import csv
 import subprocess
@@ -9,11 +9,11 @@ from warehouse.layout import default_layout
 from warehouse.lifelong import run_lifelong
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "fleet_lifelong.py"
+MODULE = "experiments.fleet_lifelong"
 
 
 def test_the_benchmark_reports_what_the_package_loop_measures(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--layout", "default", "--ticks", "80", "--planners",
+    out = subprocess.run([sys.executable, "-m", MODULE, "--layout", "default", "--ticks", "80", "--planners",
                           "pibt,baseline", "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT,
                          timeout=300)
     assert out.returncode == 0, out.stderr
@@ -27,6 +27,6 @@ def test_the_benchmark_reports_what_the_package_loop_measures(tmp_path):
 
 
 def test_unknown_planner_is_refused(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--planners", "astar", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "-m", MODULE, "--planners", "astar", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--planners: unknown planner 'astar'" in out.stderr

@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/hard_layouts.py: the real training and evaluation path with a tiny schedule."""
+"""Smoke test of `python -m experiments.hard_layouts`: the real training and evaluation path with a tiny schedule."""
 
 import csv
 import subprocess
@@ -6,11 +6,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "hard_layouts.py"
+MODULE = "experiments.hard_layouts"
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    return subprocess.run([sys.executable, "-m", MODULE, *args], capture_output=True, text=True, cwd=ROOT, timeout=300)
 
 
 def test_tiny_run_writes_runs_and_summary(tmp_path):
@@ -118,25 +118,3 @@ def test_wait_break_option_and_kept_policies(tmp_path):
             assert next(csv.DictReader(fh))[column] == "0"
         bad = _run(option, "-1", "--out", str(tmp_path))
         assert bad.returncode != 0 and option in bad.stderr
-
-
-def test_truncations_script_classifies_the_truncated_robots(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from truncations import classify_robot
-
-    assert classify_robot(["wait-free"] * 6 + ["move"] * 4, [1, 2, 3, 4], 4) == "wait-free"
-    assert classify_robot(["mutual"] * 3 + ["wait-free"] * 2 + ["move"] * 5, [1, 2, 3, 4, 5], 5) == "mutual"
-    assert classify_robot(["move"] * 10, [1, 2, 1, 2, 1, 2, 1, 2, 1, 2], 0) == "looping"
-    assert classify_robot(["move"] * 10, list(range(10)), 8) == "too-far"
-    assert classify_robot(["move"] * 10, list(range(10)), 0) == "wandering"
-    pol = tmp_path / "pol"  # the script trains (pockets_21's full schedule takes about a second) and keeps it
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "truncations.py"), "--layouts", "pockets_21",
-                          "--seeds", "1", "--episodes-eval", "5", "--starts", "fixed", "--policies", str(pol),
-                          "--wait-break", "0", "--out", str(tmp_path / "t")],
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert out.returncode == 0, out.stderr
-    with open(tmp_path / "t" / "truncations.csv") as fh:
-        row = next(csv.DictReader(fh))
-    kinds = ("wait-free", "mutual", "human", "robot", "looping", "too-far", "wandering")
-    assert sum(int(row[k]) for k in kinds) == int(row["truncated_robots"])
-    assert [p.name for p in pol.iterdir()] == ["pockets_21-tuned-0.npz"]

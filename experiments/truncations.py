@@ -1,10 +1,10 @@
 """Why greedy robots run out of time: the truncated robots of greedy evaluation, classified.
 
-    .venv/bin/python benchmarks/truncations.py [--layouts pockets_21,aisles_31,cross_41]
+    .venv/bin/python -m experiments.truncations [--layouts pockets_21,aisles_31,cross_41]
         [--seeds 5] [--episodes-eval 200] [--starts fixed,random] [--loop-break K]
         [--wait-break W] [--give-way G] [--hold-back H] [--window 40] [--policies DIR] [--out out/truncations]
 
-Trains tl-cl with the CLI's defaults per layout and seed as ``benchmarks/hard_layouts.py`` does
+Trains tl-cl with the CLI's defaults per layout and seed as ``experiments/hard_layouts.py`` does
 (``--policies DIR`` shares its kept policies), then plays the evaluation of ``warehouse evaluate``
 (`warehouse.evaluation.evaluation_world`, the same episodes, seeds and rules) tick by tick and
 looks at every robot still on the floor when an episode hits its step limit. Each tick of such a
@@ -27,7 +27,6 @@ moves (it was on its way but ran out of time), and ``wandering`` otherwise (new 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections import Counter
@@ -36,12 +35,10 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from hard_layouts import add_greedy_play_options, read_layout, trained  # noqa: E402
-
-from warehouse import core  # noqa: E402
-from warehouse.evaluation import (  # noqa: E402
+from benchmarks.harness import Session, parser, read_layout
+from experiments.hard_layouts import add_greedy_play_options, trained
+from warehouse import core
+from warehouse.evaluation import (
     GIVE_WAY_TICKS,
     HOLD_BACK_TICKS,
     WAIT_BREAK_TICKS,
@@ -49,9 +46,9 @@ from warehouse.evaluation import (  # noqa: E402
     evaluation_rng,
     evaluation_world,
 )
-from warehouse.policy import Policy  # noqa: E402
-from warehouse.qlearning import _dest_dist, run_episodes  # noqa: E402
-from warehouse.sim import WarehouseSim, make_grid  # noqa: E402
+from warehouse.policy import Policy
+from warehouse.qlearning import _dest_dist, run_episodes
+from warehouse.sim import WarehouseSim, make_grid
 
 TICK_KINDS = ("move", "wait-free", "mutual", "human", "robot")
 ROBOT_KINDS = ("wait-free", "mutual", "human", "robot", "looping", "too-far", "wandering")
@@ -167,14 +164,15 @@ def trace(policy: Policy, episodes: int, seed: int, starts: str, loop_break: int
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "experiments.truncations")
+    ap = parser(__doc__)
     ap.add_argument("--layouts", default="pockets_21,aisles_31,cross_41")
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--episodes-eval", type=int, default=200)
     ap.add_argument("--starts", default="fixed,random")
     add_greedy_play_options(ap, wait_break=WAIT_BREAK_TICKS, give_way=GIVE_WAY_TICKS, hold_back=HOLD_BACK_TICKS)
     ap.add_argument("--window", type=int, default=40, help="ticks of a truncated robot's past that classify it")
-    ap.add_argument("--policies", default=None, metavar="DIR", help="as benchmarks/hard_layouts.py --policies")
+    ap.add_argument("--policies", default=None, metavar="DIR", help="as experiments/hard_layouts.py --policies")
     ap.add_argument("--out", default="out/truncations")
     args = ap.parse_args(argv)
     if args.window < 1:
@@ -208,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    session.write_manifest(out / "truncations.csv")
     print(f"wrote {out}/truncations.csv")
     return 0
 

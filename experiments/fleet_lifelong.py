@@ -1,6 +1,6 @@
 """Served planners in lifelong operation: the service's fleet simulation with a queue that never runs dry.
 
-    .venv/bin/python benchmarks/fleet_lifelong.py --layout big_64 --robots 50 --ticks 1000 \\
+    .venv/bin/python -m experiments.fleet_lifelong --layout big_64 --robots 50 --ticks 1000 \\
         [--policy /tmp/big.npz] [--planners qtable,pibt,baseline] [--seeds 1] [--humans N] [--q-row observed]
         [--planners qtable,qtable@0,pibt,pibt@10,baseline] [--q-away q]
 
@@ -25,21 +25,17 @@ plain names run each planner's default. Writes ``fleet_lifelong.csv`` to
 
 from __future__ import annotations
 
-import argparse
 import csv
 import statistics
 import sys
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from hard_layouts import read_layout  # noqa: E402
-
-from warehouse.fleet import SIM_PLANNERS  # noqa: E402
-from warehouse.layout import Layout, with_robot_starts  # noqa: E402
-from warehouse.lifelong import run_lifelong  # noqa: E402
-from warehouse.policy import Policy, load_policy  # noqa: E402
+from benchmarks.harness import Session, parser, read_layout
+from warehouse.fleet import SIM_PLANNERS
+from warehouse.layout import Layout, with_robot_starts
+from warehouse.lifelong import run_lifelong
+from warehouse.policy import Policy, load_policy
 
 
 def run(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int, ticks: int,
@@ -56,7 +52,8 @@ def _is_cost(text: str) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "experiments.fleet_lifelong")
+    ap = parser(__doc__)
     ap.add_argument("--layout", default="default", help="a built-in layout name or a layout file")
     ap.add_argument("--robots", type=int, help="robots (default: the layout's robot start cells; more are added by "
                     "warehouse.layout.with_robot_starts)")
@@ -81,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             sys.exit(f"--planners: unknown planner {p!r} (expected some of {', '.join(SIM_PLANNERS)})")
         if cost and (name not in ("qtable", "pibt") or not _is_cost(cost)):
             sys.exit(f"--planners: {p!r}: only qtable@COST and pibt@COST, COST a whole number of ticks >= 0")
-    layout = read_layout(args.layout)
+    layout = read_layout(args.layout, "--layout")
     robots = args.robots if args.robots is not None else len(layout.robot_starts)
     if robots > len(layout.robot_starts):
         layout = with_robot_starts(layout, robots)
@@ -116,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    session.write_manifest(out / "fleet_lifelong.csv")
     print(f"wrote {out / 'fleet_lifelong.csv'}")
     return 0
 

@@ -1,6 +1,6 @@
 """The served qtable planner's rules one at a time, on the scalability set-up (thesis Fig. 47 tasks).
 
-    .venv/bin/python benchmarks/served_rules.py [--robots 7] [--reps 15] [--policy-dir DIR] [--scale 1.0]
+    .venv/bin/python -m experiments.served_rules [--robots 7] [--reps 15] [--policy-dir DIR] [--scale 1.0]
 
 For every repetition (seed 0..reps-1): the tl-cl policy of ``warehouse
 experiment scalability`` for that robot count and seed (read from
@@ -33,11 +33,11 @@ and reads of rows training never changed.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 from typing import Any
 
+from benchmarks.harness import Session, parser
 from curricula import scalability as sc
 from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, SimPlanner
 
@@ -81,8 +81,25 @@ def run(robots: int, rep: int, planner: SimPlanner, options: dict[str, Any], pol
             "fallbacks": sum(r.fallbacks for r in sim.robots), "unvisited": sim.unvisited_rows}
 
 
+SUMMARY_FIELDS = ("planner", "variant", "reps", "deliveries_per_100", "vs_best_classical", "moves_away",
+                  "fallbacks", "unvisited_rows")
+"""Columns of ``--csv``: one row per planner and variant, means over the repetitions."""
+
+
+def summary_row(planner: str, variant: str, rows: list[dict[str, float]], best: float | None) -> dict[str, Any]:
+    """One ``--csv`` row: the means over the repetitions' `run` rows (`best`: the best classical planner's
+    deliveries per 100 ticks, for the ratio; None for a classical planner)."""
+    thr = statistics.fmean(r["per_100"] for r in rows)
+    return {"planner": planner, "variant": variant, "reps": len(rows), "deliveries_per_100": round(thr, 4),
+            "vs_best_classical": "" if best is None else round(thr / best, 4),
+            "moves_away": round(statistics.fmean(r["away"] for r in rows), 2),
+            "fallbacks": round(statistics.fmean(r["fallbacks"] for r in rows), 2),
+            "unvisited_rows": round(statistics.fmean(r["unvisited"] for r in rows), 2)}
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    session = Session(argv, "experiments.served_rules")
+    ap = parser(__doc__, csv_default="")
     ap.add_argument("--robots", type=int, default=7)
     ap.add_argument("--reps", type=int, default=15, help="seeds 0..reps-1")
     ap.add_argument("--policy-dir", default="out/scalability/policies",
@@ -97,19 +114,25 @@ def main(argv: list[str] | None = None) -> int:
         if v not in VARIANTS:
             sys.exit(f"--variants: unknown variant {v!r} (expected some of {', '.join(VARIANTS)})")
     classical = {}
+    table: list[dict[str, Any]] = []
     for planner in ("pibt", "baseline"):
         rows = [run(args.robots, rep, planner, {}, args.policy_dir, args.scale) for rep in range(args.reps)]
         classical[planner] = statistics.fmean(r["per_100"] for r in rows)
+        table.append(summary_row(planner, "", rows, None))
         print(f"{planner:22s} deliveries/100 ticks {classical[planner]:6.2f}  moves away per run "
               f"{statistics.fmean(r['away'] for r in rows):6.1f}", flush=True)
     best = max(classical.values())
     for v in names:
         rows = [run(args.robots, rep, "qtable", VARIANTS[v], args.policy_dir, args.scale) for rep in range(args.reps)]
         thr = statistics.fmean(r["per_100"] for r in rows)
+        table.append(summary_row("qtable", v, rows, best))
         print(f"qtable {v:15s} deliveries/100 ticks {thr:6.2f} ({thr / best:.2f}x the best classical)  moves away "
               f"per run {statistics.fmean(r['away'] for r in rows):6.1f}  fallback moves "
               f"{statistics.fmean(r['fallbacks'] for r in rows):5.1f}  unvisited rows "
               f"{statistics.fmean(r['unvisited'] for r in rows):5.1f}", flush=True)
+    written = session.write_csv(args.csv, table, SUMMARY_FIELDS)
+    if written is not None:
+        print(f"wrote {written}", file=sys.stderr)
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/stage4_only.py: rl with tl-cl's stage-4 episodes, on the default and another layout."""
+"""Smoke test of `python -m experiments.stage4_only`: rl with tl-cl's stage-4 episodes, on the default and another layout."""
 
 import csv
 import subprocess
@@ -6,11 +6,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "benchmarks" / "stage4_only.py"
+MODULE = "experiments.stage4_only"
 
 
 def test_rl_gets_tl_cl_stage4_episodes_of_each_layout(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--layouts", "default,aisles_31", "--seeds", "1",
+    out = subprocess.run([sys.executable, "-m", MODULE, "--layouts", "default,aisles_31", "--seeds", "1",
                           "--scale", "0.02", "--out", str(tmp_path), "--workers", "1"],
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
@@ -24,7 +24,7 @@ def test_rl_gets_tl_cl_stage4_episodes_of_each_layout(tmp_path):
 
 
 def test_unknown_layout_is_refused(tmp_path):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--layouts", "nope", "--out", str(tmp_path / "x")],
+    out = subprocess.run([sys.executable, "-m", MODULE, "--layouts", "nope", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--layouts: 'nope' is neither a built-in layout" in out.stderr
     assert not (tmp_path / "x").exists()
