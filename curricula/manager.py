@@ -1,4 +1,11 @@
-"""The curriculum manager: runs a strategy's stages in order, moving the Q-tables between them."""
+"""The curriculum manager: runs a strategy's stages in order, moving the Q-tables between them.
+
+`CurriculumManager.run` trains a strategy to the end. `CurriculumManager.run_stages` is the same
+training as an iterator that yields a `StageEnd` (the stage, its result, the tables, the generator)
+after each stage, for callers that look at or branch off from a stage's end (e.g.
+experiments/lifelong_variants.py trains several lifelong stages from one stage-4 snapshot);
+`CurriculumManager.enter` makes a stage's starting tables from a previous stage's, as `run` does.
+"""
 
 from __future__ import annotations
 
