@@ -1,6 +1,7 @@
 """Smoke test of `python -m experiments.truncations`: the classification rule, and a short run's CSV."""
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -28,3 +29,5 @@ def test_truncations_script_classifies_the_truncated_robots(tmp_path, monkeypatc
     kinds = ("wait-free", "mutual", "human", "robot", "looping", "too-far", "wandering")
     assert sum(int(row[k]) for k in kinds) == int(row["truncated_robots"])
     assert [p.name for p in pol.iterdir()] == ["pockets_21-tuned-0.npz"]
+    manifest = json.loads((tmp_path / "t" / "truncations.manifest.json").read_text())
+    assert manifest["command"].startswith("python -m experiments.truncations --layouts pockets_21")
