@@ -106,7 +106,7 @@ gives the task up after `stuck_after` ticks as before.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -114,11 +114,14 @@ import numpy as np
 from warehouse import core
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
-from warehouse.pibt import STAY, Costs, PibtGrid, distance_preferences, pibt_step, q_preferences
-from warehouse.planning import BaselineController
+from warehouse.lifelong import world_tick
+from warehouse.planners import Planner as PlannerProtocol
+from warehouse.planners import RobotProgress, StepReport, build_planner
+from warehouse.planners.pibt import JAM_AFTER as JAM_AFTER  # the jam rule's defaults, re-exported
+from warehouse.planners.pibt import JAM_COST as JAM_COST
+from warehouse.planners.qrows import QRows
 from warehouse.policy import Policy
-from warehouse.qlearning import allowed_moves, greedy
-from warehouse.sim import N_ACTIONS, contested_bits, neighbour_array
+from warehouse.sim import neighbour_array
 
 QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
 COMPLETED, CANCELLED, FAILED = "completed", "cancelled", "failed"
@@ -133,10 +136,7 @@ SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
 """`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
 SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
-JAM_COST = 10
-"""The jam rule's default extra cost for the ``qtable`` planner (`FleetSim.jam_cost`)."""
-JAM_AFTER = 10
-"""Ticks without progress after which a busy robot counts as jammed (`FleetSim.jam_after`)."""
+
 
 
 @dataclass
@@ -241,34 +241,23 @@ class FleetSim:
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
     """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
-    _tables: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
         lay = self.layout
         if self.planner not in SIM_PLANNERS:
             raise ValueError(f"planner: expected one of {', '.join(SIM_PLANNERS)}, got {self.planner!r}")
-        self._controller = BaselineController(lay) if self.planner == "baseline" else None
-        self._grid = PibtGrid(lay) if self.planner in ("qtable", "pibt") else None
         if self.jam_cost is not None and (not isinstance(self.jam_cost, int) or self.jam_cost < 0):
             raise ValueError(f"jam_cost: must be a whole number of ticks >= 0, got {self.jam_cost!r}")
         if self.q_away not in ("after-wait", "q"):
             raise ValueError(f"q_away: expected 'after-wait' or 'q', got {self.q_away!r}")
         if self.jam_after < 1:
             raise ValueError(f"jam_after: must be at least 1, got {self.jam_after}")
-        self._jam_cost = (JAM_COST if self.planner == "qtable" else 0) if self.jam_cost is None else self.jam_cost
         if self.policy is None:
             if self.planner in NEEDS_POLICY:
                 raise ValueError(f"policy: the {self.planner} planner needs a policy")
-            self._with_occ = self._dyn_mask = self._use_mask = self._no_rev = False
-            self._gamma = 0.95
         else:
             self.encoding: StateEncoding = self.policy.encoding
-            hp = self.policy.hyperparameters
-            self._with_occ = self.encoding.occupancy_states > 1
-            self._dyn_mask = hp.dynamic_mask
-            self._use_mask = hp.action_mask or hp.dynamic_mask or hp.no_reversal
-            self._no_rev = hp.no_reversal
-            self._gamma = hp.gamma
+        self._planner: PlannerProtocol = build_planner(self.planner, lay, self.rng, **self.planner_options())
         self._nbrs = lay.neighbours
         self._shelf: list[bool] = lay.shelf_mask.tolist()
         desk_cells = {lay.index(d) for d in lay.desks}
@@ -288,10 +277,29 @@ class FleetSim:
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
-        self._tables = [self.policy.table_for(r.index) for r in self.robots] if self.policy is not None else []
+        self._jam_cost = int(getattr(self._planner.config, "jam_cost", 0))
+        """The jam rule's extra cost in force (0: off)."""
         self._wait_col = self.policy is not None and self.policy.wait
         """5-action tables: column 4 (`warehouse.pibt.STAY`) is waiting; always allowed, and a wait clears
         the no-reversal rule (``last_action`` -1), as in training."""
+        self._routes: list[list[int]] = [[] for _ in self.robots]
+        self._tick_in: tuple[Sequence[QueuedTask], set[int] | frozenset[int]] = ((), frozenset())
+        self._changes: list[TaskChange] = []
+
+    def planner_options(self) -> dict[str, Any]:
+        """The options of this fleet's planner (`warehouse.planners.PLANNERS`), from the fleet's fields."""
+        long_stall = 3 * self.fallback_after
+        if self.planner == "qtable":
+            return {"policy": self.policy, "fallback_after": self.fallback_after, "q_mask": self.q_mask,
+                    "q_wait": self.q_wait, "q_row": self.q_row, "near_tie_steps": self.near_tie_steps,
+                    "q_away": self.q_away, "jam_cost": JAM_COST if self.jam_cost is None else self.jam_cost,
+                    "jam_after": self.jam_after, "long_stall": long_stall}
+        if self.planner == "pibt":
+            return {"jam_cost": 0 if self.jam_cost is None else self.jam_cost, "jam_after": self.jam_after,
+                    "long_stall": long_stall}
+        if self.planner == "qtable-greedy":
+            return {"policy": self.policy, "fallback_after": self.fallback_after}
+        return {}
 
     # ------------------------------------------------------------ construction
     @classmethod
@@ -354,9 +362,27 @@ class FleetSim:
 
     # ------------------------------------------------------------ the tick
     def tick(self, queued: Sequence[QueuedTask] = (), cancelled: set[int] | frozenset[int] = frozenset()) -> list[TaskChange]:
-        """Advance one tick; return the task status changes it made (in order)."""
+        """Advance one tick (`warehouse.lifelong.world_tick`); return the task status changes it made (in order)."""
+        self.offer(queued, cancelled)
+        world_tick(self, self._planner)
+        return self._changes
+
+    def offer(self, queued: Sequence[QueuedTask] = (), cancelled: set[int] | frozenset[int] = frozenset()) -> None:
+        """The queued tasks (in dispatch order) and the cancelled task ids the next tick works with."""
+        self._tick_in = (queued, cancelled)
+
+    @property
+    def changes(self) -> list[TaskChange]:
+        """The task status changes of the last tick, in order."""
+        return self._changes
+
+    def begin_tick(self) -> tuple[list[int], list[int], list[int], Sequence[RobotProgress]]:
+        """The world loop's first half: cancellations, legs advanced on arrival, the stall rule, then what
+        the planner needs: robot cells, goals (an idle robot's goal is its own cell), humans, progress."""
         t = self.tick_count + 1
         changes: list[TaskChange] = []
+        self._changes = changes
+        queued, cancelled = self._tick_in
         for task_id in cancelled:
             self.drop_task(task_id)
         for r in self.robots:
@@ -364,24 +390,94 @@ class FleetSim:
                 self._set_status(r, PICKING, t, changes)
         for r in self.robots:
             self._arrive(r, t, changes)
-        if self._grid is not None:
-            self._step_pibt(t, changes)
+        positions = [r.cell for r in self.robots]
+        goals = list(positions)
+        for r in self.robots:
+            dest = self.destination(r)
+            if dest is None or self._stuck(r, dest, t, changes):
+                continue
+            r.leg_ticks += 1
+            goals[r.index] = self._dest_cells[dest]
+        return positions, goals, list(self.humans), self.robots
+
+    def end_tick(self, next_cells: list[int], report: StepReport) -> None:
+        """The world loop's second half: the planner's moves through the world's move rule (`_move`), the
+        robots' counters, legs advanced on arrival, dispatch, and the collision count."""
+        t = self.tick_count + 1
+        changes = self._changes
+        queued, _ = self._tick_in
+        self._tick_in = ((), frozenset())
+        self.unvisited_rows += report.unvisited_rows
+        self._routes = [list(r) for r in report.routes] if report.routes else [[] for _ in self.robots]
+        pibt_family = self.planner in ("qtable", "pibt")
+        if pibt_family:
+            actions = [-1 if cell == r.cell else self._nbrs[r.cell].index(cell)
+                       for r, cell in zip(self.robots, next_cells, strict=True)]
         else:
-            self._apply(self._plan(t, changes))
+            actions = list(report.actions)  # chosen moves, refused by the world's rule where they conflict
+            for r in self.robots:
+                if actions[r.index] < 0 and r.task is not None:
+                    r.waits += 1  # held back, or the policy's wait
+                if r.index in report.cleared:
+                    r.last_action = -1
+        reset_on_wait = pibt_family and self._wait_col
+        refused = self._move(actions)
+        for r, action, no in zip(self.robots, actions, refused, strict=True):
+            if action < 0 or no:
+                if r.task is not None and (pibt_family or no):
+                    r.waits += 1
+                if reset_on_wait:
+                    r.last_action = -1
+                continue
+            r.moves += 1
+            if r.task is None:
+                r.step_asides += 1
+                r.last_action = -1
+            else:
+                r.last_action = action
+                if r.index in report.fallback:
+                    r.fallbacks += 1
         for r in self.robots:
             self._arrive(r, t, changes)
         self._dispatch(queued, t, changes)
         self._check_collisions()
         self.tick_count = t
-        return changes
+
+    @property
+    def _tables(self) -> list[np.ndarray]:
+        """The Q-table of each robot (qtable planners), as the planner reads them; assignable."""
+        q = self._q_rows()
+        return [q.table(r.index) for r in self.robots]
+
+    @_tables.setter
+    def _tables(self, tables: list[np.ndarray]) -> None:
+        self._q_rows().set_tables(tables)
+
+    def _q_rows(self) -> QRows:
+        q = getattr(self._planner, "q", None)
+        if not isinstance(q, QRows):
+            raise ValueError(f"the {self.planner} planner reads no Q-tables")
+        return q
 
     def _occupancy(self) -> list[int]:
-        occ = [0] * self.layout.n_cells
-        for h in self.humans:
-            occ[h] += 1
-        for r in self.robots:
-            occ[r.cell] += 1
-        return occ
+        """Humans and robots per cell."""
+        return QRows.occupancy(self.layout.n_cells, [r.cell for r in self.robots], self.humans)[0]
+
+    def _observe(self, r: RobotState, dest: int, occ: list[int], robot_at: list[int]) -> tuple[int, list[int] | None]:
+        """The robot's table row and the moves it may choose from (as in training; qtable planners)."""
+        return self._q_rows().observe(r.index, r.cell, dest, r.last_action, occ, robot_at)
+
+    @property
+    def planner_object(self) -> PlannerProtocol:
+        """The planner deciding this fleet's moves (`warehouse.planners`, built from `planner_options`)."""
+        return self._planner
+
+    def route(self, robot: int) -> list[int]:
+        """The flat cells robot `robot`'s last plan puts it on, one per tick, starting with the cell planned
+        for the last tick (space-time A*: its windowed route; PIBT: its next cell; empty when it stayed)."""
+        if not 0 <= robot < len(self.robots):
+            raise ValueError(f"robot: expected 0 to {len(self.robots) - 1}, got {robot}")
+        return list(self._routes[robot])
 
     def _set_status(self, r: RobotState, status: str, t: int, changes: list[TaskChange], note: str | None = None) -> None:
         task = r.task
@@ -413,158 +509,7 @@ class FleetSim:
                 self._set_status(r, COMPLETED, t, changes)
                 r.task = None
 
-    # ------------------------------------------------------------ choosing moves
-    def _observe(self, r: RobotState, dest: int, occ: list[int], robot_at: list[int]) -> tuple[int, list[int] | None]:
-        """The robot's table row and the moves it may choose from (as in training)."""
-        bits = contested_bits(r.cell, r.index, occ, robot_at, self._nbr_array) if (self._with_occ or self._dyn_mask) else 0
-        s = self.encoding.encode(r.cell, dest, bits)
-        if not self._use_mask:
-            return s, None
-        static = [1 if (j >= 0 and not self._shelf[j]) else 0 for j in self._nbrs[r.cell]] + [1] * self._wait_col
-        return s, allowed_moves(static, bits, r.last_action, self._dyn_mask, self._no_rev)
-
-    def _step_pibt(self, t: int, changes: list[TaskChange]) -> None:
-        """One PIBT step for the whole fleet (planners ``qtable`` and ``pibt``): choose and move at once."""
-        grid = self._grid
-        assert grid is not None
-        n = len(self.robots)
-        positions = [r.cell for r in self.robots]
-        goals = list(positions)
-        priorities = [(n - i) / (n + 1) - 1.0 for i in range(n)]  # idle: below every busy robot
-        busy: list[int] = []
-        for r in self.robots:
-            dest = self.destination(r)
-            if dest is None or self._stuck(r, dest, t, changes):
-                continue
-            r.leg_ticks += 1
-            goals[r.index] = self._dest_cells[dest]
-            priorities[r.index] += 1.0 + r.leg_ticks
-            busy.append(r.index)
-        by_q: list[int] = []
-        if self.planner == "qtable":
-            by_q = [i for i in busy if self.robots[i].stall < self.fallback_after]
-        dists: list[Costs] | None = None
-        if self._jam_cost > 0 and busy:
-            extra = np.zeros(self.layout.n_cells, np.int64)
-            for h in self.humans:
-                extra[h] = self._jam_cost
-            for i in busy:
-                if self.robots[i].stall >= self.jam_after:
-                    extra[positions[i]] = self._jam_cost
-            if extra.any():
-                targets = sorted({goals[i] for i in busy})
-                cost_rows = grid.costs(targets, extra)
-                row_of = {g: cost_rows[k] for k, g in enumerate(targets)}
-                dists = [row_of[g] if g in row_of else grid.distances(g) for g in goals]  # idle robots: unused
-        prefs = distance_preferences(grid, positions, goals, self.rng, dists)
-        if by_q:
-            occ = self._occupancy()
-            robot_at = [-1] * self.layout.n_cells
-            for r in self.robots:
-                robot_at[r.cell] = r.index
-            rows, masks, read = [], [], []
-            for i in by_q:
-                r = self.robots[i]
-                dest = self.destination(r)
-                assert dest is not None
-                if self.q_mask == "static" and self.q_row == "uncontested":
-                    s, mask = self.encoding.encode(r.cell, dest, 0), None  # nothing observed is needed
-                else:
-                    s, mask = self._observe(r, dest, occ, robot_at)
-                    if self.q_row == "uncontested" and self._with_occ:
-                        s = self.encoding.encode(r.cell, dest, 0)
-                    if self.q_mask == "static":
-                        mask = None  # q_preferences never offers a shelf or an off-grid move
-                row = self._tables[i][s]
-                if not row.size or bool(np.all(row == row[0])):
-                    self.unvisited_rows += 1  # a row training never changed: keep the distance order
-                    continue
-                allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
-                rows.append(row)
-                masks.append(allowed)
-                read.append(i)
-            if read:
-                q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
-                                        masks=masks, rng=self.rng, goals=[goals[i] for i in read],
-                                        wait_discount=self._gamma if self.q_wait == "discounted" else None,
-                                        near_tie=self._gamma ** self.near_tie_steps if self.near_tie_steps > 0 else None,
-                                        distances=None if dists is None else [dists[i] for i in read])
-                for i, p in zip(read, q_prefs, strict=True):
-                    if self.q_away == "after-wait":  # rule 8: no step away while staying is possible
-                        here = positions[i]
-                        cost = grid.distances(goals[i]) if dists is None else dists[i]
-                        closer = [c for c in p if c != here and 0 <= cost[c] < cost[here]]
-                        p = closer + [here] + [c for c in p if c != here and c not in closer]
-                    prefs[i] = p
-        for i in busy:
-            if self.robots[i].stall >= 3 * self.fallback_after:
-                prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
-        by_distance = set(busy) - set(by_q) if self.planner == "qtable" else set()
-        nxt = pibt_step(grid, positions, prefs, priorities, self.humans)
-        actions = [-1 if cell == r.cell else self._nbrs[r.cell].index(cell) for r, cell in zip(self.robots, nxt, strict=True)]
-        refused = self._move(actions)
-        for r, action, no in zip(self.robots, actions, refused, strict=True):
-            if action < 0 or no:
-                if r.task is not None:
-                    r.waits += 1
-                if self._wait_col:
-                    r.last_action = -1
-                continue
-            r.moves += 1
-            if r.task is None:
-                r.step_asides += 1
-                r.last_action = -1
-            else:
-                r.last_action = action
-                if r.index in by_distance:
-                    r.fallbacks += 1
-
-    def _plan(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
-        if self._controller is not None:
-            return self._plan_baseline(t, changes)
-        occ = self._occupancy()
-        robot_at = [-1] * self.layout.n_cells
-        for r in self.robots:
-            robot_at[r.cell] = r.index
-        human_cells = set(self.humans)
-        intents: list[_Intent | None] = [None] * len(self.robots)
-        wanted: set[int] = set()
-        for r in self.robots:
-            dest = self.destination(r)
-            if dest is None:
-                continue
-            if self._stuck(r, dest, t, changes):
-                continue
-            wanted.add(self._dest_cells[dest])
-            if r.stall >= self.fallback_after:
-                action = self._fallback_action(r, dest, human_cells, robot_at)
-                if action < 0:
-                    r.waits += 1  # held back by a human or a higher-priority robot
-                    continue
-                intents[r.index] = _Intent(action, fallback=True)
-            else:
-                s, mask = self._observe(r, dest, occ, robot_at)
-                action = greedy(self._tables[r.index][s].tolist(), mask, self.rng)
-                if action == STAY:  # the policy's wait
-                    r.waits += 1
-                    r.last_action = -1
-                    continue
-                intents[r.index] = _Intent(action)
-            intent = intents[r.index]
-            if intent is not None:
-                target = self._nbrs[r.cell][intent.action]
-                if target >= 0:
-                    wanted.add(target)
-        # Idle robots parked where a busy robot needs to go step aside.
-        for r in self.robots:
-            if r.task is None and r.cell in wanted:
-                free = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at) and self._nbrs[r.cell][a] not in wanted]
-                if not free:
-                    free = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
-                if free:
-                    intents[r.index] = _Intent(free[int(self.rng.integers(len(free)))], step_aside=True)
-        return intents
-
+    # ------------------------------------------------------------ the world's rules
     def _stuck(self, r: RobotState, dest: int, t: int, changes: list[TaskChange]) -> bool:
         """Track the robot's progress on its leg; after `stuck_after` ticks without any, give its task up."""
         steps_left = self._dist[dest][r.cell]
@@ -576,56 +521,6 @@ class FleetSim:
             self._give_up(r, t, changes)
             return True
         return False
-
-    def _plan_baseline(self, t: int, changes: list[TaskChange]) -> list[_Intent | None]:
-        """Moves from the baseline planner (it also moves idle robots out of the way)."""
-        assert self._controller is not None
-        for r in self.robots:
-            dest = self.destination(r)
-            if dest is None:
-                continue
-            self._stuck(r, dest, t, changes)
-        dests = [-1 if (k := self.destination(r)) is None else self._dest_cells[k] for r in self.robots]
-        actions = self._controller.actions([r.cell for r in self.robots], dests, list(self.humans))
-        intents: list[_Intent | None] = [None] * len(self.robots)
-        for r, a in zip(self.robots, actions, strict=True):
-            if a is not None:
-                intents[r.index] = _Intent(a, step_aside=r.task is None)
-            elif r.task is not None:
-                r.waits += 1
-        return intents
-
-    def _open(self, cell: int, human_cells: set[int], robot_at: list[int]) -> bool:
-        return cell >= 0 and not self._shelf[cell] and cell not in human_cells and robot_at[cell] < 0
-
-    def _fallback_action(self, r: RobotState, dest: int, human_cells: set[int], robot_at: list[int]) -> int:
-        """A shortest-path step (layout.distances_to) for a robot that stopped making progress.
-
-        If every shortest step is held by a human, wait for it to move on. If
-        it is held by another robot of higher priority (lower index), step to
-        a free neighbour instead, so that two robots blocking each other
-        cannot wait forever. Once the stall has lasted three times as long,
-        any blocked robot steps aside on every other tick or so (at random):
-        a human boxed in between robots in a one-cell aisle can then get out.
-        Returns -1 to wait.
-        """
-        dist = self._dist[dest]
-        here = dist[r.cell]
-        steps = [a for a in range(N_ACTIONS) if (j := self._nbrs[r.cell][a]) >= 0 and not self._shelf[j] and dist[j] == here - 1]
-        open_steps = [a for a in steps if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
-        if open_steps:
-            return open_steps[int(self.rng.integers(len(open_steps)))]
-        if not steps:
-            return -1
-        blockers = [robot_at[self._nbrs[r.cell][a]] for a in steps]
-        long_stall = r.stall >= 3 * self.fallback_after
-        yield_now = any(0 <= b < r.index for b in blockers) or (long_stall and self.rng.random() < 0.5)
-        if not yield_now:
-            return -1  # humans walk on, lower-priority robots make way: wait for them
-        side = [a for a in range(N_ACTIONS) if self._open(self._nbrs[r.cell][a], human_cells, robot_at)]
-        if not side:
-            return -1
-        return side[int(self.rng.integers(len(side)))]
 
     def _move(self, actions: list[int]) -> list[int]:
         """Move the robots (`actions[i]` < 0: stay) and walk the humans: `warehouse.core.move_fleet`, the
@@ -651,25 +546,6 @@ class FleetSim:
             robot.cell = cell
         self.humans[:] = w["humans"].tolist()
         return w["crashed"].tolist()  # type: ignore[no-any-return]
-
-    def _apply(self, intents: list[_Intent | None]) -> None:
-        """The planners' intents through the world's move rule (`_move`): a refused move becomes a wait."""
-        actions = [-1 if (intent := intents[r.index]) is None else intent.action for r in self.robots]
-        refused = self._move(actions)
-        for r in self.robots:
-            intent = intents[r.index]
-            if intent is None:
-                continue
-            if refused[r.index]:
-                if r.task is not None:
-                    r.waits += 1
-                continue
-            r.moves += 1
-            if intent.fallback:
-                r.fallbacks += 1
-            if intent.step_aside:
-                r.step_asides += 1
-            r.last_action = intent.action if r.task is not None else -1
 
     def _give_up(self, r: RobotState, t: int, changes: list[TaskChange]) -> None:
         """A failure in flight: re-queue the task, or fail it once it has used its attempts."""

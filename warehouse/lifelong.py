@@ -1,6 +1,24 @@
-"""Lifelong operation of a served fleet: tasks arrive continuously for a fixed number of ticks.
+"""The one world loop: every lifelong and delivery run, and every tick of the served fleet.
 
-The fleet is the service's (`warehouse.fleet.FleetSim`, any of its planners:
+A tick of any world is `world_tick`: the world says where the robots are and
+where they are heading (`World.begin_tick`), the planner decides every
+robot's next cell through the planner protocol (`warehouse.planners`), and
+the world carries the moves out (`World.end_tick`); `run_world` repeats it.
+The worlds:
+
+* the served fleet, `warehouse.fleet.FleetSim`: `FleetSim.tick` is one
+  `world_tick` (tasks, the stall rule, the compiled move rule
+  `warehouse.core.move_fleet`, humans walking, dispatch);
+* `TaskWorld`: a `FleetSim` fed by a `TaskQueue` instead of the database:
+  lifelong runs (`run_lifelong`, ``warehouse evaluate --lifelong``) and
+  delivery runs (`run_deliveries`, the scalability study);
+* `GoalWorld`: robots that get their next goal from a function whenever they
+  reach one (no tasks, no dispatch), humans standing still or walking the
+  seeded random walk (`warehouse.sim.move_humans`): `run_goals`, the PIBT
+  studies (`benchmarks/pibt_lifelong.py`).
+
+Lifelong runs (`run_lifelong`): tasks arrive continuously for a fixed number
+of ticks. The fleet is the service's (`warehouse.fleet.FleetSim`, any of its planners:
 ``qtable``, ``pibt``, ``baseline``, ``qtable-greedy``); only the task queue is
 simulated here instead of read from the database. The rules:
 
@@ -36,24 +54,19 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from typing import Any
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from warehouse.fleet import (
-    ASSIGNED,
-    COMPLETED,
-    FAILED,
-    NEEDS_POLICY,
-    QUEUED,
-    SIM_PLANNERS,
-    FleetSim,
-    QueuedTask,
-)
-from warehouse.layout import Layout
+from warehouse.layout import Layout, StaticGrid
+from warehouse.planners import Planner, RobotProgress, StepReport, build_planner
 from warehouse.policy import Policy
+from warehouse.sim import move_humans, neighbour_array
+
+if TYPE_CHECKING:  # warehouse.fleet runs its ticks through this module: imported where needed, not at load
+    from warehouse.fleet import FleetSim, QueuedTask, TaskChange
 
 TASK_STREAM = 5
 """First word of the task generator's seed: ``numpy.random.default_rng([TASK_STREAM, seed])``."""
@@ -61,6 +74,56 @@ MAX_ATTEMPTS = 3
 """Tries of a task before the stall rule fails it."""
 
 
+# ------------------------------------------------------------------ the loop
+class World(Protocol):
+    """What the world loop needs from a world."""
+
+    def begin_tick(self) -> tuple[list[int], list[int], list[int], Sequence[RobotProgress] | None]:
+        """Robot cells, goals (a robot with nothing to do has its own cell), blocked cells (humans), and
+        each robot's progress when the world counts it (None: the planner counts it), all flat cells."""
+        ...
+
+    def end_tick(self, next_cells: list[int], report: StepReport) -> None:
+        """Carry out the planner's answer (`report`: what it decided beyond the cells)."""
+        ...
+
+
+def world_tick(world: World, planner: Planner) -> float:
+    """One tick of `world` planned by `planner`; returns the seconds the planner took."""
+    positions, goals, blocked, progress = world.begin_tick()
+    t0 = time.perf_counter()
+    next_cells = planner.step_cells(positions, goals, blocked, progress)
+    spent = time.perf_counter() - t0
+    world.end_tick(next_cells, planner.last)
+    return spent
+
+
+@dataclass
+class RunTimes:
+    """Wall times of a `run_world`, per tick (seconds)."""
+
+    tick_seconds: list[float] = field(default_factory=list)
+    """Each whole tick (the world's work and the planner's)."""
+    plan_seconds: list[float] = field(default_factory=list)
+    """The planner's part of each tick."""
+
+
+def run_world(world: World, planner: Planner, ticks: int, until: Callable[[], bool] | None = None,
+              on_tick: Callable[[int], None] | None = None) -> RunTimes:
+    """`world_tick` `ticks` times, or until `until()` is true before a tick; `on_tick(t)` after tick t."""
+    times = RunTimes()
+    for t in range(ticks):
+        if until is not None and until():
+            break
+        t0 = time.perf_counter()
+        times.plan_seconds.append(world_tick(world, planner))
+        times.tick_seconds.append(time.perf_counter() - t0)
+        if on_tick is not None:
+            on_tick(t + 1)
+    return times
+
+
+# ------------------------------------------------------------------ fleets fed by a task queue
 class TaskStream:
     """The seeded stream of delivery tasks of a lifelong run (module docstring)."""
 
@@ -70,6 +133,8 @@ class TaskStream:
         self.issued: list[QueuedTask] = []
 
     def next(self) -> QueuedTask:
+        from warehouse.fleet import QueuedTask
+
         desk = int(self.rng.integers(self.n_desks))
         goal = int(self.rng.integers(self.n_goals))
         task = QueuedTask(len(self.issued), desk, goal, 0, MAX_ATTEMPTS)
@@ -78,8 +143,79 @@ class TaskStream:
 
     def again(self, task_id: int, attempts: int) -> QueuedTask:
         """Task `task_id` queued again after `attempts` tries (it keeps its desk, goal and age)."""
+        from warehouse.fleet import QueuedTask
+
         old = self.issued[task_id]
         return QueuedTask(old.id, old.desk, old.goal, attempts, MAX_ATTEMPTS)
+
+
+class TaskQueue:
+    """The waiting tasks of a run without a database, and what became of them.
+
+    With a `stream` (lifelong runs) the queue is topped up before every tick
+    to one waiting task per idle robot, and a task given up by the stall rule
+    goes back in age order (the service dispatches the oldest first).
+    Without one (delivery runs) it starts with `tasks`, and a task given up
+    goes to the back of the queue.
+    """
+
+    def __init__(self, tasks: Sequence[QueuedTask] = (), stream: TaskStream | None = None) -> None:
+        self.waiting: list[QueuedTask] = list(tasks)
+        self.stream = stream
+        self.requested = len(self.waiting)
+        self._by_id = {q.id: q for q in self.waiting}
+        self.ended: dict[int, str] = {}
+        """Task id -> completed or failed."""
+        self.completed = self.failed = self.requeued = 0
+
+    def top_up(self, idle: int) -> None:
+        if self.stream is not None:
+            while len(self.waiting) < idle:
+                self.waiting.append(self.stream.next())
+
+    def record(self, changes: Sequence[TaskChange]) -> None:
+        from warehouse.fleet import ASSIGNED, COMPLETED, FAILED, QUEUED, QueuedTask
+
+        taken = {c.task_id for c in changes if c.status == ASSIGNED}
+        if taken:
+            self.waiting = [q for q in self.waiting if q.id not in taken]
+        for c in changes:
+            if c.status == COMPLETED:
+                self.completed += 1
+                self.ended[c.task_id] = c.status
+            elif c.status == FAILED:
+                self.failed += 1
+                self.ended[c.task_id] = c.status
+            elif c.status == QUEUED:
+                self.requeued += 1
+                if self.stream is not None:
+                    self.waiting.append(self.stream.again(c.task_id, c.attempts))
+                    self.waiting.sort(key=lambda q: q.id)
+                else:
+                    old = self._by_id[c.task_id]
+                    self.waiting.append(QueuedTask(old.id, old.desk, old.goal, c.attempts, old.max_attempts))
+
+    @property
+    def all_ended(self) -> bool:
+        """Every task of a delivery run completed or failed."""
+        return len(self.ended) == self.requested
+
+
+class TaskWorld:
+    """A `FleetSim` whose tasks come from a `TaskQueue` (a world for `run_world`)."""
+
+    def __init__(self, sim: FleetSim, tasks: TaskQueue) -> None:
+        self.sim = sim
+        self.tasks = tasks
+
+    def begin_tick(self) -> tuple[list[int], list[int], list[int], Sequence[RobotProgress] | None]:
+        self.tasks.top_up(self.sim.idle_robots())
+        self.sim.offer(self.tasks.waiting)
+        return self.sim.begin_tick()
+
+    def end_tick(self, next_cells: list[int], report: StepReport) -> None:
+        self.sim.end_tick(next_cells, report)
+        self.tasks.record(self.sim.changes)
 
 
 @dataclass(frozen=True)
@@ -125,6 +261,8 @@ class LifelongResult:
 
 def check_fleet(layout: Layout, planner: str, policy: Policy | None, robots: int, humans: int, ticks: int) -> None:
     """Refuse a run that cannot start, with the argument at fault (ValueError)."""
+    from warehouse.fleet import NEEDS_POLICY, SIM_PLANNERS
+
     if planner not in SIM_PLANNERS:
         raise ValueError(f"planner: expected one of {', '.join(SIM_PLANNERS)}, got {planner!r}")
     if planner in NEEDS_POLICY and policy is None:
@@ -147,10 +285,10 @@ def check_fleet(layout: Layout, planner: str, policy: Policy | None, robots: int
 def _warm_up(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int,
              options: dict[str, Any]) -> None:
     """A few ticks of a throwaway fleet, so that loading the compiled kernels is not timed as planning."""
+    from warehouse.fleet import FleetSim
+
     sim = FleetSim.new(layout, policy, robots, humans, seed=0, planner=planner, **options)
-    stream = TaskStream(layout, 0)
-    for _ in range(2):
-        sim.tick([stream.next() for _ in range(sim.idle_robots())])
+    run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0))), sim.planner_object, 2)
 
 
 def run_lifelong(
@@ -171,43 +309,179 @@ def run_lifelong(
     (``fallback_after``, ``stuck_after``, ``q_mask``, ``q_row``, ``q_wait``, ``human_move_prob``). `on_tick(t)` is called
     after every tick (progress bars).
     """
+    from warehouse.fleet import FleetSim
+
     n_robots = len(layout.robot_starts) if robots is None else robots
     n_humans = len(layout.human_starts) if humans is None else humans
     check_fleet(layout, planner, policy, n_robots, n_humans, ticks)
     _warm_up(layout, policy, planner, n_robots, n_humans, options)
     sim = FleetSim.new(layout, policy, n_robots, n_humans, seed=seed, planner=planner, **options)
-    stream = TaskStream(layout, seed)
-    queue: list[QueuedTask] = []
-    completed = requeued = failed = 0
-    spent: list[float] = []
-    for t in range(ticks):
-        while len(queue) < sim.idle_robots():
-            queue.append(stream.next())
-        t0 = time.perf_counter()
-        changes = sim.tick(queue)
-        spent.append(time.perf_counter() - t0)
-        taken = {c.task_id for c in changes if c.status == ASSIGNED}
-        if taken:
-            queue = [q for q in queue if q.id not in taken]
-        for c in changes:
-            if c.status == COMPLETED:
-                completed += 1
-            elif c.status == FAILED:
-                failed += 1
-            elif c.status == QUEUED:
-                requeued += 1
-                queue.append(stream.again(c.task_id, c.attempts))
-                queue.sort(key=lambda q: q.id)  # the service dispatches the oldest first
-        if on_tick is not None:
-            on_tick(t + 1)
-    ms = sorted(1000.0 * s for s in spent)
+    tasks = TaskQueue(stream=TaskStream(layout, seed))
+    times = run_world(TaskWorld(sim, tasks), sim.planner_object, ticks, on_tick=on_tick)
+    ms = sorted(1000.0 * s for s in times.tick_seconds)
     deliveries = sum(r.deliveries for r in sim.robots)
     return LifelongResult(
         layout=layout.name, planner=planner, seed=seed, robots=n_robots, humans=len(sim.humans), ticks=ticks,
         deliveries=deliveries, deliveries_per_100=100.0 * deliveries / ticks,
-        completed=completed, requeued=requeued, failed=failed, collisions=sim.collisions,
+        completed=tasks.completed, requeued=tasks.requeued, failed=tasks.failed, collisions=sim.collisions,
         waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
         step_asides=sum(r.step_asides for r in sim.robots), unvisited_rows=sim.unvisited_rows,
         ms_per_tick=statistics.fmean(ms), ms_per_tick_p95=ms[min(len(ms) - 1, int(0.95 * len(ms)))],
         ms_per_tick_max=ms[-1],
     )
+
+
+@dataclass(frozen=True)
+class DeliveryResult:
+    """What a delivery run measured (`run_deliveries`)."""
+
+    requested: int
+    completed: int
+    """Tasks finished (delivered and back at the home desk)."""
+    failed: int
+    requeued: int
+    """Tasks given up by the stall rule and queued again."""
+    ticks: int
+    """Ticks until every task ended (or the limit)."""
+    finished: bool
+    """Every task completed or failed within the limit."""
+    deliveries: int
+    """Goals reached."""
+    collisions: int
+    waits: int
+    fallbacks: int
+    seconds: float
+    """Wall time of the ticks."""
+
+
+def run_deliveries(sim: FleetSim, deliveries: Sequence[tuple[int, int]], max_ticks: int,
+                   max_attempts: int = MAX_ATTEMPTS) -> DeliveryResult:
+    """`deliveries` ((desk index, goal index) pairs, all queued at tick 0, task k has id k) done by the fleet
+    `sim`, ticking until every task completed or failed or `sim.tick_count` reaches `max_ticks`."""
+    from warehouse.fleet import QueuedTask
+
+    for k, (d, g) in enumerate(deliveries):
+        if not (0 <= d < len(sim.layout.desks) and 0 <= g < len(sim.layout.goals)):
+            raise ValueError(f"deliveries[{k}]: ({d}, {g}) names no desk/goal of the layout")
+    tasks = TaskQueue([QueuedTask(id=k, desk=d, goal=g, attempts=0, max_attempts=max_attempts)
+                       for k, (d, g) in enumerate(deliveries)])
+    t0 = time.perf_counter()
+    run_world(TaskWorld(sim, tasks), sim.planner_object, max(0, max_ticks - sim.tick_count),
+              until=lambda: tasks.all_ended)
+    return DeliveryResult(
+        requested=tasks.requested, completed=tasks.completed, failed=tasks.failed, requeued=tasks.requeued,
+        ticks=sim.tick_count, finished=tasks.all_ended, deliveries=sum(r.deliveries for r in sim.robots),
+        collisions=sim.collisions, waits=sum(r.waits for r in sim.robots),
+        fallbacks=sum(r.fallbacks for r in sim.robots), seconds=time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------ robots with a goal function
+class GoalWorld:
+    """Robots that each get a new goal from `next_goal(robot, cell)` whenever they reach theirs.
+
+    The planner's cells are taken as they are (the protocol promises no
+    conflict; `conflicts` counts any vertex, swap or human conflict all the
+    same). Humans stand still, or with `human_rng` walk after the robots each
+    tick (`warehouse.sim.move_humans`, never onto shelves, desks or robots).
+    """
+
+    def __init__(self, layout: Layout, starts: Sequence[int], next_goal: Callable[[int, int], int],
+                 humans: Sequence[int] = (), human_rng: np.random.Generator | None = None,
+                 human_move_prob: float = 0.5) -> None:
+        self.layout = layout
+        self.positions = list(starts)
+        self.next_goal = next_goal
+        self.goals = [next_goal(i, c) for i, c in enumerate(self.positions)]
+        self.humans = list(humans)
+        self.human_rng = human_rng
+        self.human_move_prob = human_move_prob
+        n = len(self.positions)
+        self.reached = [0] * n
+        """Goals reached per robot."""
+        self.max_wait = [0] * n
+        """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+        self.conflicts = 0
+        self.ticks = 0
+        self._since = [0] * n
+        if human_rng is not None:
+            desks = {layout.index(d) for d in layout.desks}
+            self._forbidden = np.array([bool(b) or i in desks for i, b in enumerate(layout.shelf_mask)], np.bool_)
+            self._nbrs = neighbour_array(layout)
+
+    def begin_tick(self) -> tuple[list[int], list[int], list[int], Sequence[RobotProgress] | None]:
+        return list(self.positions), list(self.goals), list(self.humans), None
+
+    def end_tick(self, next_cells: list[int], report: StepReport) -> None:
+        before, humans = self.positions, set(self.humans)
+        self.conflicts += count_conflicts(before, next_cells, humans)
+        self.positions = pos = list(next_cells)
+        for i in range(len(pos)):
+            self._since[i] += 1
+            self.max_wait[i] = max(self.max_wait[i], self._since[i])
+            if pos[i] == self.goals[i]:
+                self.reached[i] += 1
+                self._since[i] = 0
+                self.goals[i] = self.next_goal(i, pos[i])
+        if self.human_rng is not None and self.humans:
+            occ = [0] * self.layout.n_cells
+            for c in pos:
+                occ[c] += 1
+            for h in self.humans:
+                occ[h] += 1
+            move_humans(self.humans, occ, self._forbidden, self._nbrs, self.human_rng, self.human_move_prob)
+        self.ticks += 1
+
+
+def count_conflicts(before: Sequence[int], after: Sequence[int], humans: set[int]) -> int:
+    """Vertex conflicts (1 if any two robots share a cell), swaps, and moves onto a human's cell."""
+    n = int(len(set(after)) != len(after))
+    back = {c: i for i, c in enumerate(before)}
+    for i, (a, b) in enumerate(zip(before, after, strict=True)):
+        j = back.get(b)
+        if j is not None and j != i and after[j] == a:
+            n += 1
+        if b != a and b in humans:
+            n += 1
+    return n
+
+
+@dataclass(frozen=True)
+class GoalRunResult:
+    """What `run_goals` measured."""
+
+    reached: list[int]
+    """Goals reached per robot."""
+    ticks: int
+    max_wait: list[int]
+    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+    conflicts: int = 0
+    """Vertex, swap and human conflicts counted in the planner's answers (0 by the protocol)."""
+    plan_seconds: float = 0.0
+    """Wall time the planner took, all ticks."""
+
+
+def run_goals(
+    grid: Layout | StaticGrid,
+    starts: Sequence[int],
+    next_goal: Callable[[int, int], int],
+    ticks: int,
+    rng: np.random.Generator | None = None,
+    humans: Sequence[int] = (),
+    planner: str = "pibt",
+    human_rng: np.random.Generator | None = None,
+    **options: Any,
+) -> GoalRunResult:
+    """A `GoalWorld` on `grid` for `ticks` ticks, planned by `planner` (default plain PIBT).
+
+    With `rng` the planner breaks ties at random from it (PIBT: equal distances), else in a fixed order.
+    `humans` stand still, or walk with `human_rng` (which may be `rng`: one stream for both).
+    `options` go to the planner (`warehouse.planners.PLANNERS`).
+    """
+    layout = grid.layout if isinstance(grid, StaticGrid) else grid
+    if planner == "pibt":
+        options.setdefault("ties", "random" if rng is not None else "fixed")
+    plan = build_planner(planner, layout, rng if rng is not None else np.random.default_rng(0), **options)
+    world = GoalWorld(layout, starts, next_goal, humans, human_rng)
+    times = run_world(world, plan, ticks)
+    return GoalRunResult(reached=world.reached, ticks=world.ticks, max_wait=world.max_wait,
+                         conflicts=world.conflicts, plan_seconds=sum(times.plan_seconds))

@@ -1,0 +1,64 @@
+"""``baseline``: prioritised space-time A* replanned every tick (`warehouse.planning.BaselineController`).
+
+Every tick each robot with a goal is planned by windowed space-time A*
+around the routes of the robots planned before it (robot index order), then
+robots without a goal park out of the way; humans' cells are obstacles for
+the next tick. A conflict pass (`warehouse.planning.resolve_moves`) turns
+into waits any move that would still collide. Each robot's planned route is
+kept in `StepReport.routes` (the served fleet shows it on the dashboard).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from warehouse.layout import Layout
+from warehouse.planners.base import Cell, RobotProgress, StepReport, check_step
+from warehouse.planners.pibt import _check_ticks
+from warehouse.planning import BaselineController, resolve_moves
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """Options of the ``baseline`` planner."""
+
+    window: int = 24
+    """Planning horizon in ticks (windowed HCA*); beyond it robots are not coordinated."""
+
+    def __post_init__(self) -> None:
+        _check_ticks("window", self.window, 1)
+
+
+class BaselinePlanner:
+    """Prioritised space-time A* with a reservation table and a conflict pass (module docstring)."""
+
+    name = "baseline"
+
+    def __init__(self, layout: Layout, config: BaselineConfig, rng: np.random.Generator) -> None:
+        self.layout = layout
+        self.config = config
+        self.controller = BaselineController(layout, window=config.window)
+        self.last = StepReport()
+
+    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
+        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
+        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
+
+    def step_cells(
+        self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
+        progress: Sequence[RobotProgress] | None = None,
+    ) -> list[int]:
+        cells = list(positions)
+        dests = [-1 if g == c else g for c, g in zip(cells, goals, strict=True)]  # no goal: park out of the way
+        grid = self.controller.grid
+        routes = self.controller.plans(cells, dests, list(blocked))
+        wanted = [r[1] if len(r) > 1 else c for r, c in zip(routes, cells, strict=True)]
+        nxt = resolve_moves(cells, wanted, blocked, grid.nbrs, grid.blocked)
+        nbrs = self.layout.neighbours
+        self.last = StepReport(
+            actions=[-1 if c == p else nbrs[p].index(c) for p, c in zip(cells, nxt, strict=True)],
+            routes=[r[1:] if any(c != r[0] for c in r) else [] for r in routes])
+        return nxt

@@ -1,0 +1,241 @@
+"""The PIBT planners: plain PIBT (``pibt``) and PIBT with Q-value preferences (``qtable``).
+
+Both decide every robot's next cell at once with `warehouse.pibt.pibt_step`,
+so their steps are collision-free by construction whatever the preference
+orders; they differ in where the orders come from. The rules of the
+``qtable`` orders (which row, which moves, untrained rows, near-ties,
+waiting, stalled robots, the jam rule, no step away by choice) are those of
+the served fleet, documented in `warehouse.fleet`.
+
+Priorities are PIBT's own rule: a busy robot (goal not its cell) ranks by the
+ticks since it started its leg (`RobotProgress.leg_ticks`), ties by robot
+index, lower first; idle robots rank below every busy one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from warehouse.layout import Layout
+from warehouse.pibt import Costs, PibtGrid, distance_preferences, pibt_step, q_preferences
+from warehouse.planners.base import Cell, RobotProgress, StepReport, Tracker, check_step
+from warehouse.planners.qrows import QRows
+from warehouse.policy import Policy
+
+JAM_COST = 10
+"""The jam rule's default extra cost for the ``qtable`` planner."""
+JAM_AFTER = 10
+"""Ticks without progress after which a busy robot counts as jammed."""
+
+
+@dataclass(frozen=True)
+class PibtConfig:
+    """Options of the ``pibt`` planner (plain PIBT, shortest-distance preferences)."""
+
+    ties: Literal["random", "fixed"] = "random"
+    """Candidates at equal distance: in random order (the planner's generator), or in action order."""
+    jam_cost: int = 0
+    """The jam rule: extra ticks a route is charged for entering a cell a human or a jammed robot stands on
+    (0: off, so plain PIBT keeps Okumura et al.'s reachability guarantee)."""
+    jam_after: int = JAM_AFTER
+    """The jam rule: a busy robot counts as jammed after this many ticks without coming closer."""
+    long_stall: int | None = None
+    """A busy robot that has not come closer for this many ticks ranks staying last, so it steps back
+    rather than wait (None: never; the served fleet uses 3 x its ``fallback_after``)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("ties", self.ties, ("random", "fixed"))
+        _check_ticks("jam_cost", self.jam_cost, 0)
+        _check_ticks("jam_after", self.jam_after, 1)
+        if self.long_stall is not None:
+            _check_ticks("long_stall", self.long_stall, 0)
+
+
+@dataclass(frozen=True)
+class QTableConfig:
+    """Options of the ``qtable`` planner (PIBT with Q-value preferences, the served fleet's default)."""
+
+    policy: Policy | None = None
+    """The trained policy whose Q-tables order the moves (required; robot i reads table i mod tables)."""
+    fallback_after: int = 6
+    """A busy robot that has not come closer for this many ticks takes shortest-distance preferences."""
+    q_mask: Literal["static", "training"] = "static"
+    """Rank by Q-values over every move the map allows, or put the moves training's masks forbid last."""
+    q_wait: Literal["last", "discounted"] = "last"
+    """4-column tables: staying ranks after every allowed move, or as if worth gamma x the best allowed Q-value."""
+    q_row: Literal["uncontested", "observed"] = "uncontested"
+    """Read the robot's row with no neighbour contested, or the row of the contested bits it observes."""
+    near_tie_steps: int = 2
+    """Moves within gamma ** near_tie_steps of the row's best positive value tie (by distance); 0: exact ties only."""
+    q_away: Literal["after-wait", "q"] = "after-wait"
+    """Moves that do not bring the robot closer rank after staying, or everything in Q order."""
+    jam_cost: int = JAM_COST
+    """The jam rule (as `PibtConfig.jam_cost`); on by default for this planner."""
+    jam_after: int = JAM_AFTER
+    """The jam rule: a busy robot counts as jammed after this many ticks without coming closer."""
+    long_stall: int | None = None
+    """A busy robot that has not come closer for this many ticks ranks staying last (None: 3 x
+    `fallback_after`, the served fleet's rule)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.policy, Policy):
+            raise ValueError("policy: the qtable planners need a trained policy (policy=Policy), got "
+                             f"{type(self.policy).__name__}")
+        _check_ticks("fallback_after", self.fallback_after, 0)
+        _check_choice("q_mask", self.q_mask, ("static", "training"))
+        _check_choice("q_wait", self.q_wait, ("last", "discounted"))
+        _check_choice("q_row", self.q_row, ("uncontested", "observed"))
+        _check_ticks("near_tie_steps", self.near_tie_steps, 0)
+        _check_choice("q_away", self.q_away, ("after-wait", "q"))
+        _check_ticks("jam_cost", self.jam_cost, 0)
+        _check_ticks("jam_after", self.jam_after, 1)
+        if self.long_stall is not None:
+            _check_ticks("long_stall", self.long_stall, 0)
+
+
+def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name}: expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+
+
+def _check_ticks(name: str, value: object, least: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < least:
+        raise ValueError(f"{name}: must be a whole number >= {least}, got {value!r}")
+
+
+class PibtPlanner:
+    """Plain PIBT (Okumura et al. 2022): preferences by shortest distance (or the jam rule's route costs)."""
+
+    name = "pibt"
+
+    def __init__(self, layout: Layout, config: PibtConfig, rng: np.random.Generator) -> None:
+        self.layout = layout
+        self.config = config
+        self.rng = rng
+        self.grid = PibtGrid(layout)
+        self.tracker = Tracker(layout)
+        self.last = StepReport()
+
+    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
+        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
+        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
+
+    def step_cells(
+        self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
+        progress: Sequence[RobotProgress] | None = None,
+    ) -> list[int]:
+        tracked = progress is None
+        robots: Sequence[RobotProgress] = self.tracker.update(positions, goals) if progress is None else progress
+        nxt = self._choose(list(positions), list(goals), list(blocked), robots)
+        if tracked:
+            self.tracker.moved(positions, goals, self.last, self._reset_on_wait())
+        return nxt
+
+    def _reset_on_wait(self) -> bool:
+        return False
+
+    def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
+                     robots: Sequence[RobotProgress], dists: list[Costs] | None, report: StepReport) -> list[list[int]]:
+        rng = self.rng if self.config.ties == "random" else None
+        return distance_preferences(self.grid, positions, goals, rng, dists)
+
+    def _choose(self, positions: list[int], goals: list[int], humans: list[int],
+                robots: Sequence[RobotProgress]) -> list[int]:
+        grid = self.grid
+        n = len(positions)
+        priorities = [(n - i) / (n + 1) - 1.0 for i in range(n)]  # idle: below every busy robot
+        busy: list[int] = []
+        for i in range(n):
+            if goals[i] != positions[i]:
+                priorities[i] += 1.0 + robots[i].leg_ticks
+                busy.append(i)
+        dists: list[Costs] | None = None
+        jam_cost = self.config.jam_cost
+        if jam_cost > 0 and busy:
+            extra = np.zeros(self.layout.n_cells, np.int64)
+            for h in humans:
+                extra[h] = jam_cost
+            for i in busy:
+                if robots[i].stall >= self.config.jam_after:
+                    extra[positions[i]] = jam_cost
+            if extra.any():
+                targets = sorted({goals[i] for i in busy})
+                cost_rows = grid.costs(targets, extra)
+                row_of = {g: cost_rows[k] for k, g in enumerate(targets)}
+                dists = [row_of[g] if g in row_of else grid.distances(g) for g in goals]  # idle robots: unused
+        report = StepReport()
+        prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
+        long_stall = self.config.long_stall
+        if long_stall is not None:
+            for i in busy:
+                if robots[i].stall >= long_stall:
+                    prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
+        nxt = pibt_step(grid, positions, prefs, priorities, humans)
+        nbrs = self.layout.neighbours
+        report.actions = [-1 if c == p else nbrs[p].index(c) for p, c in zip(positions, nxt, strict=True)]
+        report.routes = [[c] if c != p else [] for p, c in zip(positions, nxt, strict=True)]
+        self.last = report
+        return nxt
+
+
+class QTablePlanner(PibtPlanner):
+    """PIBT with each busy robot's preference order read from its Q-row (the served fleet's rules)."""
+
+    name = "qtable"
+
+    def __init__(self, layout: Layout, config: QTableConfig, rng: np.random.Generator) -> None:
+        assert config.policy is not None  # QTableConfig refuses None
+        self.q = QRows(config.policy)
+        long_stall = 3 * config.fallback_after if config.long_stall is None else config.long_stall
+        super().__init__(layout, PibtConfig(jam_cost=config.jam_cost, jam_after=config.jam_after,
+                                                   long_stall=long_stall), rng)
+        self.qconfig = config
+
+    def _reset_on_wait(self) -> bool:
+        return self.q.wait_col
+
+    def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
+                     robots: Sequence[RobotProgress], dists: list[Costs] | None, report: StepReport) -> list[list[int]]:
+        cfg, q, grid = self.qconfig, self.q, self.grid
+        by_q = [i for i in busy if robots[i].stall < cfg.fallback_after and goals[i] in q.dest_of]
+        prefs = distance_preferences(grid, positions, goals, self.rng, dists)
+        if by_q:
+            occ, robot_at = q.occupancy(self.layout.n_cells, positions, humans)
+            rows, masks, read = [], [], []
+            for i in by_q:
+                cell, dest = positions[i], q.dest_of[goals[i]]
+                if cfg.q_mask == "static" and cfg.q_row == "uncontested":
+                    s, mask = q.encoding.encode(cell, dest, 0), None  # nothing observed is needed
+                else:
+                    s, mask = q.observe(i, cell, dest, robots[i].last_action, occ, robot_at)
+                    if cfg.q_row == "uncontested" and q.with_occ:
+                        s = q.encoding.encode(cell, dest, 0)
+                    if cfg.q_mask == "static":
+                        mask = None  # q_preferences never offers a shelf or an off-grid move
+                row = q.table(i)[s]
+                if not row.size or bool(np.all(row == row[0])):
+                    report.unvisited_rows += 1  # a row training never changed: keep the distance order
+                    continue
+                allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
+                rows.append(row)
+                masks.append(allowed)
+                read.append(i)
+            if read:
+                q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
+                                        masks=masks, rng=self.rng, goals=[goals[i] for i in read],
+                                        wait_discount=q.gamma if cfg.q_wait == "discounted" else None,
+                                        near_tie=q.gamma ** cfg.near_tie_steps if cfg.near_tie_steps > 0 else None,
+                                        distances=None if dists is None else [dists[i] for i in read])
+                for i, p in zip(read, q_prefs, strict=True):
+                    if cfg.q_away == "after-wait":  # no step away while staying is possible
+                        here = positions[i]
+                        cost = grid.distances(goals[i]) if dists is None else dists[i]
+                        closer = [c for c in p if c != here and 0 <= cost[c] < cost[here]]
+                        p = closer + [here] + [c for c in p if c != here and c not in closer]
+                    prefs[i] = p
+        report.fallback = set(busy) - set(by_q)
+        return prefs
