@@ -277,7 +277,7 @@ class FleetSim:
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
         self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
-        self._jam_cost = int(getattr(self._planner.config, "jam_cost", 0))
+        self._jam_cost = int(getattr(getattr(self._planner, "config", None), "jam_cost", 0))
         """The jam rule's extra cost in force (0: off)."""
         self._wait_col = self.policy is not None and self.policy.wait
         """5-action tables: column 4 (`warehouse.pibt.STAY`) is waiting; always allowed, and a wait clears

@@ -11,12 +11,8 @@ vertex conflict and no swap conflict (`Planner`); an optional third argument
 served fleet (`warehouse.fleet.FleetSim`), `warehouse evaluate --lifelong`,
 the scalability study and the benchmarks all reach planners through it.
 
-`DEFAULT` is ``"pibt"``: of the planners that need no trained policy, plain
-PIBT delivered the most in lifelong runs on a layout not used for any
-reported figure (cross_41, 8 robots, 8 humans, 1,000 ticks, seeds 0-2: 6.27
-deliveries per 100 ticks against 4.90 for ``baseline``; the command is in
-`warehouse.planners.registry`). ``qtable`` is stronger on the layouts it was
-tuned on but needs a policy trained on the layout.
+`DEFAULT` names the strongest lifelong planner that needs no trained policy
+(how it was chosen: `warehouse.planners.registry`).
 """
 
 from warehouse.planners.base import Planner, RobotProgress, StepReport, layout_from_free
