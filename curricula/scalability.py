@@ -4,7 +4,8 @@ For each robot count, method and repetition: train the method's policy on
 the default warehouse with that many robots (or reuse the policy cached for
 that configuration and seed), then run the fleet simulation the service runs
 (`warehouse.fleet.FleetSim`) on 10 delivery tasks drawn from the
-repetition's seed, all queued at tick 0, and measure the ticks and wall
+repetition's seed, all queued at tick 0, through the one world loop
+(`warehouse.lifelong.run_deliveries`), and measure the ticks and wall
 seconds until the last robot is back at its desk. Methods: ``cl``
 (curriculum alone: cl-increasing, 900/1400/1800/1900 with the table
 reused) and ``tl-cl`` (the same schedule with transfer), both served by the
@@ -29,8 +30,9 @@ import numpy as np
 
 from curricula.stages import THESIS_SCHEDULES
 from curricula.train import train_policy
-from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, QueuedTask, SimPlanner
+from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, SimPlanner
 from warehouse.layout import Layout, default_layout, with_robot_starts
+from warehouse.lifelong import run_deliveries
 from warehouse.policy import Policy, load_policy
 from warehouse.qlearning import QLearningConfig
 
@@ -114,28 +116,12 @@ def run_scalability(run: ScalabilityRun) -> ScalabilityResult:
     if run.via_service:
         return _via_service(run, layout, policy, tasks, train_seconds)
     sim = FleetSim.new(layout, policy, run.robots, run.humans, seed=run.rep, planner=PLANNER_OF[run.method])
-    queue = [QueuedTask(id=k, desk=d, goal=g, attempts=0, max_attempts=MAX_ATTEMPTS) for k, (d, g) in enumerate(tasks)]
-    by_id = {q.id: q for q in queue}
-    ended: dict[int, str] = {}
-    requeued = 0
-    t0 = time.perf_counter()
-    while len(ended) < len(tasks) and sim.tick_count < run.max_ticks:
-        changes = sim.tick(queue)
-        for c in changes:
-            if c.status == "assigned":
-                queue = [q for q in queue if q.id != c.task_id]
-            elif c.status == QUEUED:
-                requeued += 1
-                old = by_id[c.task_id]
-                queue.append(QueuedTask(old.id, old.desk, old.goal, c.attempts, MAX_ATTEMPTS))
-            elif c.status in (COMPLETED, FAILED):
-                ended[c.task_id] = c.status
+    done = run_deliveries(sim, tasks, run.max_ticks, MAX_ATTEMPTS)
     return ScalabilityResult(
-        robots=run.robots, method=run.method, rep=run.rep, deliveries_requested=len(tasks),
-        deliveries_completed=sum(1 for s in ended.values() if s == COMPLETED), ticks=sim.tick_count,
-        sim_seconds=time.perf_counter() - t0, train_seconds=train_seconds, collisions=sim.collisions,
-        waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
-        requeued=requeued, finished=len(ended) == len(tasks),
+        robots=run.robots, method=run.method, rep=run.rep, deliveries_requested=done.requested,
+        deliveries_completed=done.completed, ticks=done.ticks, sim_seconds=done.seconds,
+        train_seconds=train_seconds, collisions=done.collisions, waits=done.waits, fallbacks=done.fallbacks,
+        requeued=done.requeued, finished=done.finished,
     )
 
 
