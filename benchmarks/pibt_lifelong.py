@@ -6,7 +6,8 @@
 Every robot starts on its start cell and repeats its task: to its desk, to a
 goal drawn uniformly (seeded), back to its desk, and so on. Humans walk the
 seeded random walk of `warehouse.sim.move_humans` after the robots each
-tick; PIBT treats their cells as blocked for the tick. Per layout and seed it
+tick; PIBT treats their cells as blocked for the tick. The runs go through
+the one world loop (`warehouse.lifelong.run_goals`, planner ``pibt``). Per layout and seed it
 prints deliveries (goal reached) per 100 ticks, robots that never delivered,
 the longest a robot went without reaching a destination, the planning time
 per tick, and a count of vertex / swap / human conflicts (0 by construction;
@@ -19,7 +20,6 @@ import argparse
 import csv
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,78 +29,50 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_layouts import read_layout  # noqa: E402
 
 from warehouse.layout import Layout  # noqa: E402
-from warehouse.pibt import PibtGrid, Priorities, distance_preferences, pibt_step  # noqa: E402
-from warehouse.sim import move_humans, neighbour_array  # noqa: E402
+from warehouse.lifelong import run_goals  # noqa: E402
 
 DEFAULT_LAYOUTS = ("default", "pockets_21", "aisles_31", "cross_41", "big_64", "movingai_warehouse")
 
 
-def conflicts(before: list[int], after: list[int], humans: set[int]) -> int:
-    n = len(set(after)) != len(after)
-    back = {c: i for i, c in enumerate(before)}
-    for i, (a, b) in enumerate(zip(before, after, strict=True)):
-        j = back.get(b)
-        if j is not None and j != i and after[j] == a:
-            n += 1
-        if b != a and b in humans:
-            n += 1
-    return int(n)
+class DeskGoalCycle:
+    """Each robot's goals: its home desk, then a goal drawn uniformly from `rng`, then its desk, and so on."""
+
+    def __init__(self, layout: Layout, n: int, rng: np.random.Generator) -> None:
+        desks = [layout.index(d) for d in layout.desks]
+        self.goals = [layout.index(g) for g in layout.goals]
+        self.home = [desks[i % len(desks)] for i in range(n)]
+        self.rng = rng
+        self.started = [False] * n
+        self.to_goal = [False] * n  # False: heading to the desk, True: heading to a goal
+        self.delivered = [0] * n
+
+    def __call__(self, robot: int, cell: int) -> int:
+        if not self.started[robot]:
+            self.started[robot] = True
+            return self.home[robot]
+        self.to_goal[robot] = not self.to_goal[robot]
+        if self.to_goal[robot]:
+            return self.goals[int(self.rng.integers(len(self.goals)))]
+        self.delivered[robot] += 1
+        return self.home[robot]
 
 
 def run(layout: Layout, seed: int, ticks: int, robots: int | None) -> dict[str, float]:
-    grid = PibtGrid(layout)
+    """One run through the world loop (`warehouse.lifelong.run_goals`): plain PIBT, ties at random, one
+    generator for the ties, the goal draws and the humans' walk."""
     rng = np.random.default_rng([2, seed])
     n = robots if robots is not None else len(layout.robot_starts)
     starts = [layout.index(c) for c in layout.robot_starts[:n]]
     if len(starts) < n:
         raise SystemExit(f"--robots: {layout.name} has only {len(layout.robot_starts)} robot start cells")
-    desks = [layout.index(d) for d in layout.desks]
-    goals = [layout.index(g) for g in layout.goals]
-    home = [desks[i % len(desks)] for i in range(n)]
-    pos = list(starts)
-    target = list(home)
-    to_goal = [False] * n  # False: heading to the desk, True: heading to a goal
     humans = [layout.index(h) for h in layout.human_starts]
-    desk_set = set(desks)
-    forbidden = np.array([bool(b) or i in desk_set for i, b in enumerate(layout.shelf_mask)], dtype=np.bool_)
-    nbrs = neighbour_array(layout)
-    prio = Priorities(n)
-    delivered = [0] * n
-    since = [0] * n
-    longest = [0] * n
-    bad = 0
-    plan_s = 0.0
-    for _ in range(ticks):
-        hset = set(humans)
-        t0 = time.perf_counter()
-        prefs = distance_preferences(grid, pos, target, rng)
-        nxt = pibt_step(grid, pos, prefs, prio.values(), humans)
-        plan_s += time.perf_counter() - t0
-        bad += conflicts(pos, nxt, hset)
-        pos = nxt
-        arrived = [p == t for p, t in zip(pos, target, strict=True)]
-        for i, hit in enumerate(arrived):
-            since[i] += 1
-            longest[i] = max(longest[i], since[i])
-            if hit:
-                since[i] = 0
-                if to_goal[i]:
-                    delivered[i] += 1
-                    target[i] = home[i]
-                else:
-                    target[i] = goals[int(rng.integers(len(goals)))]
-                to_goal[i] = not to_goal[i]
-        prio.update(arrived)
-        occ = [0] * layout.n_cells
-        for c in pos:
-            occ[c] += 1
-        for h in humans:
-            occ[h] += 1
-        move_humans(humans, occ, forbidden, nbrs, rng, 0.5)
+    cycle = DeskGoalCycle(layout, n, rng)
+    res = run_goals(layout, starts, cycle, ticks, rng=rng, humans=humans, human_rng=rng)
     return {
-        "robots": n, "deliveries_per_100": 100 * sum(delivered) / ticks,
-        "robots_never_delivered": sum(1 for d in delivered if d == 0),
-        "longest_without_arrival": max(longest), "plan_ms_per_tick": 1000 * plan_s / ticks, "conflicts": bad,
+        "robots": n, "deliveries_per_100": 100 * sum(cycle.delivered) / ticks,
+        "robots_never_delivered": sum(1 for d in cycle.delivered if d == 0),
+        "longest_without_arrival": max(res.max_wait), "plan_ms_per_tick": 1000 * res.plan_seconds / ticks,
+        "conflicts": res.conflicts,
     }
 
 

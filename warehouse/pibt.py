@@ -39,7 +39,8 @@ What it guarantees:
   never a collision. Where the pushed robots can step aside and come back,
   the same pattern repeats as a *livelock*. The layouts of
   `warehouse/layouts/` (pockets_21, aisles_31, cross_41, big_64) have such
-  pockets on purpose; `benchmarks/pibt_lifelong.py` measures it (on
+  pockets on purpose; `benchmarks/pibt_lifelong.py` measures it (through the
+  world loop, `warehouse.lifelong.run_goals`) (on
   pockets_21 three robots deadlock in a goal pocket within a few hundred
   ticks). Humans standing still in a corridor block it for as long as they
   stand there. With Q-value preferences (`q_preferences`) nothing beyond
@@ -56,7 +57,8 @@ What it guarantees:
 
 The module is pure: it reads the layout's neighbours, shelves and shortest
 distances (`Layout.neighbours`, `Layout.shelf_mask`, `Layout.distances_to`)
-and keeps no state between ticks apart from what the caller passes in.
+and keeps no state between ticks apart from what the caller passes in. The
+planners built on it (``pibt``, ``qtable``) are in `warehouse.planners`.
 """
 
 from __future__ import annotations
@@ -370,46 +372,3 @@ def q_preferences(
         keyed.sort()
         out.append([j for *_, j in keyed])
     return out
-
-
-@dataclass(frozen=True)
-class LifelongResult:
-    reached: list[int]
-    """Goals reached per robot."""
-    ticks: int
-    max_wait: list[int]
-    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
-
-
-def run_lifelong(
-    grid: PibtGrid,
-    starts: Sequence[int],
-    next_goal: Callable[[int, int], int],
-    ticks: int,
-    rng: np.random.Generator | None = None,
-    humans: Sequence[int] = (),
-) -> LifelongResult:
-    """Plain PIBT in lifelong operation: a robot on its goal gets its next one from `next_goal(robot, cell)`.
-
-    `humans` stand still (they are blocked cells on every tick). Returns how
-    many goals each robot reached and its longest wait between two goals.
-    """
-    pos = list(starts)
-    goals = [next_goal(i, c) for i, c in enumerate(pos)]
-    prio = Priorities(len(pos))
-    reached = [0] * len(pos)
-    since = [0] * len(pos)
-    max_wait = [0] * len(pos)
-    for _ in range(ticks):
-        prefs = distance_preferences(grid, pos, goals, rng)
-        pos = pibt_step(grid, pos, prefs, prio.values(), humans)
-        arrived = [p == g for p, g in zip(pos, goals, strict=True)]
-        for i, hit in enumerate(arrived):
-            since[i] += 1
-            max_wait[i] = max(max_wait[i], since[i])
-            if hit:
-                reached[i] += 1
-                since[i] = 0
-                goals[i] = next_goal(i, pos[i])
-        prio.update(arrived)
-    return LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)

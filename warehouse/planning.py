@@ -1,8 +1,9 @@
 """Classical baseline: prioritised planning with space-time A* over a reservation table.
 
 Owns the baseline fleet's collision-free routes, offline (`PrioritizedPlanner.plan`)
-and online among walking humans (`BaselineController`), and `run_delivery_episode`,
-the baseline fleet working through a list of deliveries.
+and online among walking humans (`BaselineController`, behind the planner protocol as
+``baseline`` in `warehouse.planners`; deliveries run in the one world loop,
+`warehouse.lifelong.run_deliveries`).
 
 Cost model. A robot's route is a list of flat cells, one per tick; every tick
 it either moves to a 4-neighbour or waits in place, and both cost one tick, so
@@ -31,16 +32,10 @@ for the others) and names it in `PrioritizedPlanner.unreached`.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from heapq import heappop, heappush
-from typing import Any
 
-import numpy as np
-
-from warehouse.core import RawStream
-from warehouse.layout import Layout, LayoutError, StaticGrid
-from warehouse.sim import move_humans, neighbour_array
+from warehouse.layout import Layout, StaticGrid
 
 HUMAN = -2
 """Owner recorded for a cell reserved because a human stands on it."""
@@ -367,163 +362,3 @@ def resolve_moves(
                 taken[t] = i
         if not reverted:
             return nxt
-
-
-def run_delivery_episode(
-    layout: Layout,
-    n_robots: int,
-    n_humans: int,
-    deliveries: list[tuple[int, int]],
-    seed: int,
-    max_ticks: int = 2000,
-    window: int = 24,
-    human_move_prob: float = 0.5,
-) -> dict[str, Any]:
-    """The baseline fleet doing `deliveries` ((desk index, goal index) pairs) among walking humans.
-
-    Robot `i` belongs to desk ``i mod len(desks)`` (as in `warehouse.sim`).
-    The first robots start on the layout's robot start cells; any beyond
-    those start on distinct random floor cells that are no desk, goal or
-    start cell. Idle robots take the next delivery in order (lowest index
-    first); a robot with a delivery goes to its desk, picks, goes to its goal
-    (a delivery completed), and returns to its own desk (the task ends).
-    Humans walk as in stage 4 (`warehouse.sim.move_humans`, never onto robots
-    or desks). Starts and humans draw from child generators of
-    ``np.random.default_rng(seed)``.
-
-    Collisions are counted by this loop, not trusted to the controller:
-    robots per tick whose move goes off the grid or into a shelf, into a
-    human, into the same cell as another robot, or swaps with one. A
-    colliding move is not carried out. ``waits`` counts ticks in which a
-    robot with a task did not move. ``makespan`` is the tick at which the
-    last task ended (or `max_ticks` if unfinished, with ``finished`` False).
-    """
-    if n_robots < 1:
-        raise ValueError(f"n_robots: must be at least 1, got {n_robots}")
-    if n_humans > len(layout.human_starts):
-        raise LayoutError(f"n_humans: {n_humans} humans but the layout has only {len(layout.human_starts)} human start cells")
-    for k, (d, g) in enumerate(deliveries):
-        if not (0 <= d < len(layout.desks) and 0 <= g < len(layout.goals)):
-            raise ValueError(f"deliveries[{k}]: ({d}, {g}) names no desk/goal of the layout")
-    wall = time.perf_counter()
-    root = np.random.default_rng(seed)
-    start_rng, human_gen = root.spawn(2)
-    human_rng = RawStream(human_gen)  # read on, as WarehouseSim reads its humans' generator
-    desk_cells = [layout.index(c) for c in layout.desks]
-    goal_cells = [layout.index(c) for c in layout.goals]
-    humans = [layout.index(c) for c in layout.human_starts[:n_humans]]
-    pos = _start_cells(layout, n_robots, humans, start_rng)
-    nbrs = layout.neighbours
-    blocked = layout.shelf_mask.tolist()
-    desk_set = set(desk_cells)
-    human_forbidden = np.array([blocked[i] or i in desk_set for i in range(layout.n_cells)], np.bool_)
-    nbr_array = neighbour_array(layout)
-    occ = [0] * layout.n_cells
-    for c in pos + humans:
-        occ[c] += 1
-    home = [desk_cells[i % len(desk_cells)] for i in range(n_robots)]
-    legs: list[list[int]] = [[] for _ in range(n_robots)]
-    pending = list(deliveries)
-    pending.reverse()
-    controller = BaselineController(layout, window=window)
-    counts = {"robot_robot": 0, "robot_human": 0, "robot_static": 0}
-    delivered = waits = 0
-    t = 0
-
-    def arrive(i: int) -> None:
-        nonlocal delivered
-        while legs[i] and legs[i][0] == pos[i]:
-            legs[i].pop(0)
-            if len(legs[i]) == 1:  # just left the goal leg behind: the object is delivered
-                delivered += 1
-
-    while t < max_ticks:
-        for i in range(n_robots):
-            if not legs[i] and pending:
-                d, g = pending.pop()
-                legs[i] = [desk_cells[d], goal_cells[g], home[i]]
-                arrive(i)
-        if not pending and not any(legs):
-            break
-        dest = [legs[i][0] if legs[i] else -1 for i in range(n_robots)]
-        acts = controller.actions(pos, dest, humans)
-        targets = _apply(pos, acts, humans, nbrs, blocked, counts)
-        for i in range(n_robots):
-            if targets[i] == pos[i] and legs[i]:
-                waits += 1
-            occ[pos[i]] -= 1
-            pos[i] = targets[i]
-            occ[pos[i]] += 1
-            arrive(i)
-        if humans:
-            move_humans(humans, occ, human_forbidden, nbr_array, human_rng, human_move_prob)
-        t += 1
-    finished = not pending and not any(legs)
-    return {
-        "makespan": t,
-        "finished": finished,
-        "deliveries": delivered,
-        "collisions": sum(counts.values()),
-        **counts,
-        "waits": waits,
-        "wall_seconds": time.perf_counter() - wall,
-        "robots": n_robots,
-        "humans": n_humans,
-    }
-
-
-def _start_cells(layout: Layout, n_robots: int, humans: list[int], rng: np.random.Generator) -> list[int]:
-    starts = [layout.index(c) for c in layout.robot_starts[:n_robots]]
-    extra = n_robots - len(starts)
-    if extra <= 0:
-        return starts
-    taken = set(starts) | set(humans) | {layout.index(c) for c in layout.destinations + layout.robot_starts}
-    floor = [c for c in layout.free_cells if c not in taken]
-    if len(floor) < extra:
-        raise LayoutError(f"n_robots: no room for {n_robots} robots")
-    picks = rng.choice(len(floor), size=extra, replace=False)
-    return starts + [floor[int(k)] for k in picks]
-
-
-def _apply(
-    pos: list[int],
-    acts: list[int | None],
-    humans: list[int],
-    nbrs: Neighbours,
-    blocked: list[bool],
-    counts: dict[str, int],
-) -> list[int]:
-    """Where each robot ends the tick; counts and cancels every colliding move."""
-    n = len(pos)
-    targets = list(pos)
-    hset = set(humans)
-    for i, a in enumerate(acts):
-        if a is None:
-            continue
-        target = nbrs[pos[i]][a]
-        if target < 0 or blocked[target]:
-            counts["robot_static"] += 1
-        elif target in hset:
-            counts["robot_human"] += 1
-        else:
-            targets[i] = target
-    at = {c: i for i, c in enumerate(pos)}
-    bad: set[int] = set()
-    seen: dict[int, int] = {}
-    for i in range(n):
-        j = seen.get(targets[i])
-        if j is not None:
-            bad.update((i, j))
-        seen[targets[i]] = i
-        k = at.get(targets[i])
-        if k is not None and k != i and targets[k] == pos[i]:
-            bad.add(i)
-    counts["robot_robot"] += len(bad)
-    while bad:  # cancel the colliding moves, and any move into a cell a cancelled robot keeps
-        for i in bad:
-            targets[i] = pos[i]
-        cells: dict[int, list[int]] = {}
-        for i in range(n):
-            cells.setdefault(targets[i], []).append(i)
-        bad = {i for group in cells.values() if len(group) > 1 for i in group if targets[i] != pos[i]}
-    return targets

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from warehouse.layout import default_layout, parse_layout
+from warehouse.lifelong import run_goals as run_lifelong
 from warehouse.pibt import (
     STAY,
     PibtGrid,
@@ -11,7 +12,6 @@ from warehouse.pibt import (
     distance_preferences,
     pibt_step,
     q_preferences,
-    run_lifelong,
 )
 
 

@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from warehouse.layout import Layout, default_layout, generate_layout, parse_layout
+from warehouse.fleet import FleetSim
+from warehouse.layout import (
+    Layout,
+    default_layout,
+    generate_layout,
+    parse_layout,
+    with_robot_starts,
+)
+from warehouse.lifelong import DeliveryResult, run_deliveries
 from warehouse.planning import (
     BaselineController,
     PrioritizedPlanner,
     ReservationTable,
     resolve_moves,
-    run_delivery_episode,
 )
 
 # A one-cell-wide corridor with two side pockets (the desk above, the goal below).
@@ -164,24 +173,36 @@ def test_controller_solves_the_corridor_online() -> None:
 DELIVERIES = [(k % 3, (2 * k + 1) % 3) for k in range(10)]
 
 
+def _baseline_deliveries(layout: Layout, robots: int, humans: int, deliveries: list[tuple[int, int]], seed: int,
+                         max_ticks: int) -> DeliveryResult:
+    """The baseline fleet doing `deliveries` among walking humans, in the one world loop."""
+    sim = FleetSim.new(layout, None, robots, humans, seed=seed, planner="baseline")
+    return run_deliveries(sim, deliveries, max_ticks)
+
+
 @pytest.mark.parametrize("robots", range(2, 8))
 def test_delivery_episode_default_layout(robots: int) -> None:
-    result = run_delivery_episode(default_layout(), robots, 2, DELIVERIES, seed=robots, max_ticks=2000)
-    assert result["finished"]
-    assert result["deliveries"] == 10
-    assert result["collisions"] == 0
-    assert result["robot_robot"] == result["robot_human"] == result["robot_static"] == 0
-    assert 0 < result["makespan"] < 2000
+    result = _baseline_deliveries(with_robot_starts(default_layout(), robots), robots, 2, DELIVERIES, seed=robots,
+                                  max_ticks=2000)
+    assert result.finished
+    assert result.deliveries == result.completed == 10
+    assert result.collisions == 0
+    assert 0 < result.ticks < 2000
 
 
 def test_delivery_episode_is_reproducible() -> None:
-    runs = [run_delivery_episode(default_layout(), 5, 2, DELIVERIES, seed=3, max_ticks=2000) for _ in range(2)]
-    for r in runs:
-        r.pop("wall_seconds")
-    assert runs[0] == runs[1]
+    lay = with_robot_starts(default_layout(), 5)
+    runs = [_baseline_deliveries(lay, 5, 2, DELIVERIES, seed=3, max_ticks=2000) for _ in range(2)]
+    assert replace(runs[0], seconds=0.0) == replace(runs[1], seconds=0.0)
 
 
 def test_delivery_episode_generated_32x32() -> None:
     layout = generate_layout(32, 32, robots=10, desks=5, goals=5, seed=1)
-    result = run_delivery_episode(layout, 10, 2, [(k % 5, k % 5) for k in range(10)], seed=0, max_ticks=2000)
-    assert result["finished"] and result["deliveries"] == 10 and result["collisions"] == 0
+    result = _baseline_deliveries(layout, 10, 2, [(k % 5, k % 5) for k in range(10)], seed=0, max_ticks=2000)
+    assert result.finished and result.deliveries == 10 and result.collisions == 0
+
+
+def test_a_delivery_naming_no_desk_is_refused() -> None:
+    sim = FleetSim.new(default_layout(), None, 2, 0, seed=0, planner="baseline")
+    with pytest.raises(ValueError, match=r"deliveries\[1\]: \(0, 7\) names no desk/goal"):
+        run_deliveries(sim, [(0, 0), (0, 7)], 100)
