@@ -560,7 +560,8 @@ class FleetRuntime(threading.Thread):
 
     # ------------------------------------------------------------ views
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
-        """The WebSocket message of one tick."""
+        """The WebSocket message of one tick. Each robot's ``route`` lists the ``[row, col]`` cells its planner's
+        last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed)."""
         lay = sim.layout
         return {
             "type": "tick",
@@ -571,6 +572,7 @@ class FleetRuntime(threading.Thread):
                     "id": self._robot_ids[r.index], "index": r.index, "cell": list(lay.cell(r.cell)), "status": r.status,
                     "task_id": r.task.id if r.task else None, "waits": r.waits, "fallbacks": r.fallbacks,
                     "deliveries": r.deliveries, "collisions": r.collisions,
+                    "route": [list(lay.cell(c)) for c in sim.route(r.index)],
                 }
                 for r in sim.robots
             ],

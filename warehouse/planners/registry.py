@@ -1,15 +1,15 @@
 """The planner registry: names, their options classes, and `make_planner`.
 
 `DEFAULT` was chosen by lifelong throughput on cross_41, a layout no
-reported figure uses (8 robots, 8 humans, 1,000 ticks, seeds 0-2)::
-
-    .venv/bin/python -m warehouse.planners.registry --layout cross_41 --ticks 1000 --seeds 3
+PLACEHOLDER
 """
 
 from __future__ import annotations
 
-import argparse
+import ast
 import dataclasses
+import inspect
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +36,22 @@ class PlannerSpec:
 
     def options(self) -> list[str]:
         return [f.name for f in dataclasses.fields(self.config)]
+
+    def option_docs(self) -> dict[str, str]:
+        """Each option's docstring (the string literal under its field), by name."""
+        return field_docs(self.config)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstrings under the fields of dataclass `cls`, read from its source."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    out: dict[str, str] = {}
+    for node, after in zip(body, body[1:], strict=False):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+            out[node.target.id] = " ".join(after.value.value.split())
+    return out
 
 
 PLANNERS: dict[str, PlannerSpec] = {
@@ -90,27 +106,3 @@ def make_planner(name: str, free: np.ndarray, seed: int = 0, *, rng: np.random.G
         check_free_matches(free, policy.layout, "the policy")
         layout = policy.layout
     return PLANNERS[name].build(layout, config, rng if rng is not None else np.random.default_rng(seed))
-
-
-def _measure(argv: list[str] | None = None) -> int:
-    """Lifelong throughput of the planners that need no policy, through the one world loop."""
-    from warehouse.layout import resolve_layout
-    from warehouse.lifelong import run_lifelong
-
-    ap = argparse.ArgumentParser(description="lifelong deliveries per 100 ticks of the policy-free planners")
-    ap.add_argument("--layout", default="cross_41")
-    ap.add_argument("--ticks", type=int, default=1000)
-    ap.add_argument("--seeds", type=int, default=3)
-    args = ap.parse_args(argv)
-    layout = resolve_layout(args.layout)
-    for name, spec in PLANNERS.items():
-        if spec.needs_policy:
-            continue
-        runs = [run_lifelong(layout, None, name, ticks=args.ticks, seed=s).deliveries_per_100 for s in range(args.seeds)]
-        print(f"{args.layout} {name}: {sum(runs) / len(runs):.2f} deliveries per 100 ticks "
-              f"({', '.join(f'{r:.2f}' for r in runs)})", flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_measure())
