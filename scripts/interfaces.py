@@ -119,8 +119,40 @@ def rest_section() -> str:
     return "\n".join(lines)
 
 
+def planner_section() -> str:
+    """The planner protocol and every registered planner with its options, from `warehouse.planners`."""
+    import dataclasses
+    import inspect
+
+    from warehouse.planners import DEFAULT, PLANNERS, Planner, registry
+
+    def doc(obj: object) -> str:
+        return " ".join((inspect.getdoc(obj) or "").split())
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    chosen = " ".join((registry.__doc__ or "").split("\n\n")[1].split()).rstrip(":")
+    lines = ["## Planner protocol", "",
+             "`from warehouse.planners import make_planner, DEFAULT, PLANNERS`; "
+             "`planner = make_planner(name, free, seed=0, **options)` with `free` a boolean H x W array "
+             "(True = traversable); `planner.step(positions, goals, blocked=None)` takes and returns one "
+             "`(row, col)` per robot. Unknown names and options are refused with the valid ones listed.", "",
+             doc(Planner), "", f"`DEFAULT` is `{DEFAULT}`. {chosen}.", ""]
+    for name, spec in PLANNERS.items():
+        needs = " Needs `policy=`, a policy trained on the grid." if spec.needs_policy else ""
+        lines += [f"### `{name}`", "", spec.summary + needs, "",
+                  "| option | type | default | meaning |", "| --- | --- | --- | --- |"]
+        docs = spec.option_docs()
+        for f in dataclasses.fields(spec.config):
+            default = "" if f.default is dataclasses.MISSING else f"`{f.default!r}`"
+            lines.append(f"| `{f.name}` | `{cell(str(f.type))}` | {default} | {cell(docs.get(f.name, ''))} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def render() -> str:
-    return "\n".join([HEADER, cli_section(), rest_section(), POLICY_SECTION])
+    return "\n".join([HEADER, cli_section(), rest_section(), planner_section(), POLICY_SECTION])
 
 
 def main(argv: list[str] | None = None) -> int:
