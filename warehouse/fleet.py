@@ -2,12 +2,19 @@
 
 Pure logic, no database: `FleetSim.tick` takes the queued tasks and the
 cancelled task ids and returns the task status changes of the tick; the
-fleet runtime persists them. Planners (`FleetSim.planner`):
+fleet runtime persists them. A tick is one `warehouse.lifelong.world_tick`:
+`FleetSim.begin_tick` (tasks, the stall rule, goals), the planner's step
+through the planner protocol (`warehouse.planners`, built from the fleet's
+fields by `FleetSim.planner_options`; the fleet passes its robots' progress,
+which it stores across restarts), then `FleetSim.end_tick` (the world's move
+rule, counters, dispatch). Each robot's planned route is `FleetSim.route`.
+Planners (`FleetSim.planner`):
 
 * ``qtable`` (default): PIBT (`warehouse.pibt`, priority inheritance with
   backtracking) decides every robot's next cell at once, and each busy
   robot's preference order over its candidate cells comes from its Q-row
-  (`warehouse.pibt.q_preferences`). The rules, in order:
+  (`warehouse.pibt.q_preferences`; `warehouse.planners.QTablePlanner`). The
+  rules, in order:
 
   1. **Which row** (`q_row`): by default (``"uncontested"``) the row of the
      robot's cell and destination with no neighbour contested (contested
@@ -85,7 +92,7 @@ by the compiled core's step of the lifelong world (`_move`,
 (`warehouse.core.settle_moves`): a move off the grid, into a shelf, a human,
 a cell a lower-index robot claimed, a swap, or into the cell of a robot that
 stays is refused, and the robot waits in its cell. This module keeps
-dispatch and task bookkeeping.
+dispatch and task bookkeeping; the planners are in `warehouse.planners`.
 
 With both PIBT planners priorities are PIBT's own rule: the ticks since a
 robot started its leg, i.e. since it last reached a destination (ties by
