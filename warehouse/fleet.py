@@ -289,7 +289,7 @@ class FleetSim:
         self._wait_col = self.policy is not None and self.policy.wait
         """5-action tables: column 4 (`warehouse.pibt.STAY`) is waiting; always allowed, and a wait clears
         the no-reversal rule (``last_action`` -1), as in training."""
-        self._routes: list[list[int]] = [[] for _ in self.robots]
+        self._report: StepReport | None = None
         self._tick_in: tuple[Sequence[QueuedTask], set[int] | frozenset[int]] = ((), frozenset())
         self._changes: list[TaskChange] = []
 
@@ -415,13 +415,12 @@ class FleetSim:
         queued, _ = self._tick_in
         self._tick_in = ((), frozenset())
         self.unvisited_rows += report.unvisited_rows
-        self._routes = [list(r) for r in report.routes] if report.routes else [[] for _ in self.robots]
+        self._report = report
         pibt_family = self.planner in ("qtable", "pibt")
-        if pibt_family:
-            actions = [-1 if cell == r.cell else self._nbrs[r.cell].index(cell)
-                       for r, cell in zip(self.robots, next_cells, strict=True)]
-        else:
-            actions = list(report.actions)  # chosen moves, refused by the world's rule where they conflict
+        # The chosen moves: for PIBT those of `next_cells`; qtable-greedy's may conflict, and the world's
+        # move rule refuses those.
+        actions = list(report.actions)
+        if not pibt_family:
             for r in self.robots:
                 if actions[r.index] < 0 and r.task is not None:
                     r.waits += 1  # held back, or the policy's wait
@@ -484,7 +483,7 @@ class FleetSim:
         for the last tick (space-time A*: its windowed route; PIBT: its next cell; empty when it stayed)."""
         if not 0 <= robot < len(self.robots):
             raise ValueError(f"robot: expected 0 to {len(self.robots) - 1}, got {robot}")
-        return list(self._routes[robot])
+        return [] if self._report is None else self._report.route(robot)
 
     def _set_status(self, r: RobotState, status: str, t: int, changes: list[TaskChange], note: str | None = None) -> None:
         task = r.task

@@ -57,9 +57,23 @@ class StepReport:
     """Robots that chose the policy's own wait action (their last move no longer counts for no-reversal)."""
     unvisited_rows: int = 0
     """Robots whose Q-row training never changed (all values equal), ordered by distance instead."""
-    routes: list[list[int]] = field(default_factory=list)
-    """Per robot the flat cells it plans to be on, one per tick, starting with this tick's next cell
-    (space-time A*: its windowed route; PIBT: its next cell, or nothing when it stays)."""
+    next_cells: list[int] = field(default_factory=list)
+    """Per robot the flat cell the step returned."""
+    plans: list[list[int]] | None = None
+    """Planners with a route (space-time A*): per robot its planned cells from its current one, one per tick."""
+
+    def route(self, robot: int) -> list[int]:
+        """The flat cells `robot` is planned to be on, one per tick, starting with this tick's next cell
+        (space-time A*: its windowed route; PIBT: its next cell); empty when it plans to stay put."""
+        if self.plans is not None:
+            plan = self.plans[robot]
+            return plan[1:] if any(c != plan[0] for c in plan) else []
+        return [self.next_cells[robot]] if self.actions[robot] >= 0 else []
+
+    @property
+    def routes(self) -> list[list[int]]:
+        """`route` of every robot."""
+        return [self.route(i) for i in range(len(self.actions))]
 
 
 @runtime_checkable

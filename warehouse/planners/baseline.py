@@ -5,7 +5,7 @@ around the routes of the robots planned before it (robot index order), then
 robots without a goal park out of the way; humans' cells are obstacles for
 the next tick. A conflict pass (`warehouse.planning.resolve_moves`) turns
 into waits any move that would still collide. Each robot's planned route is
-kept in `StepReport.routes` (the served fleet shows it on the dashboard).
+kept in the step's report (`StepReport.route`) (the served fleet shows it on the dashboard).
 """
 
 from __future__ import annotations
@@ -60,5 +60,5 @@ class BaselinePlanner:
         nbrs = self.layout.neighbours
         self.last = StepReport(
             actions=[-1 if c == p else nbrs[p].index(c) for p, c in zip(cells, nxt, strict=True)],
-            routes=[r[1:] if any(c != r[0] for c in r) else [] for r in routes])
+            next_cells=nxt, plans=routes)
         return nxt

@@ -71,7 +71,7 @@ class GreedyPlanner:
         nbrs = self.layout.neighbours
         wanted = [c if a < 0 else nbrs[c][a] for c, a in zip(positions, actions, strict=True)]
         nxt = resolve_moves(positions, wanted, blocked, nbrs, self.q.shelf)
-        self.last.routes = [[c] if c != p else [] for p, c in zip(positions, nxt, strict=True)]
+        self.last.next_cells = nxt  # a chosen move the conflict pass turned into a wait: its route is its own cell
         if tracked:
             kept = StepReport(actions=[-1 if c == p else nbrs[p].index(c) for p, c in zip(positions, nxt, strict=True)],
                               cleared=self.last.cleared)

@@ -177,7 +177,7 @@ class PibtPlanner:
         nxt = pibt_step(grid, positions, prefs, priorities, humans)
         nbrs = self.layout.neighbours
         report.actions = [-1 if c == p else nbrs[p].index(c) for p, c in zip(positions, nxt, strict=True)]
-        report.routes = [[c] if c != p else [] for p, c in zip(positions, nxt, strict=True)]
+        report.next_cells = nxt
         self.last = report
         return nxt
 
