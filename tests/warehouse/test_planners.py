@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from warehouse.fleet import SIM_PLANNERS, FleetSim, QueuedTask
-from warehouse.layout import Layout, default_layout, parse_layout
+from warehouse.layout import Layout, default_layout, parse_layout, with_robot_starts
 from warehouse.planners import DEFAULT, PLANNERS, Planner, make_planner
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig
@@ -210,3 +210,52 @@ def test_the_fleet_exposes_each_robots_planned_route(planner: str) -> None:
         assert len(route) == 1
     with pytest.raises(ValueError, match="robot: expected 0 to 1, got 5"):
         sim.route(5)
+
+
+class _Recorder:
+    """A planner that passes every call on and keeps the calls (to replay them through the protocol)."""
+
+    def __init__(self, inner: Planner) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.calls: list[tuple[list[int], list[int], list[int]]] = []
+        self.answers: list[list[int]] = []
+
+    @property
+    def last(self):  # type: ignore[no-untyped-def]
+        return self.inner.last
+
+    def step_cells(self, positions, goals, blocked=(), progress=None):  # type: ignore[no-untyped-def]
+        self.calls.append((list(positions), list(goals), list(blocked)))
+        self.answers.append(self.inner.step_cells(positions, goals, blocked, progress))
+        return self.answers[-1]
+
+
+@pytest.mark.parametrize("name", ["pibt", "qtable"])
+def test_a_planner_counting_progress_itself_moves_as_the_fleet_that_counts_it(name: str) -> None:
+    """The fleet passes its robots' stall and leg counts; a planner called through `step` alone counts them
+    itself (`Tracker`) and, drawing from a generator seeded alike, makes the same moves."""
+    from curricula.train import train_policy
+
+    lay = with_robot_starts(default_layout(), 7)
+    policy = train_policy(lay, episodes=(20, 20, 20, 40), seed=0, robots=7)[0] if name == "qtable" else None
+    # No humans: the fleet's generator is then the planner's alone.
+    sim = FleetSim.new(lay, policy, 7, 0, seed=5, planner=name, fallback_after=1)
+    recorder = _Recorder(sim.planner_object)
+    sim._planner = recorder  # type: ignore[assignment]
+    tasks = [QueuedTask(k, k % 3, (k + 1) % 3, 0, 3) for k in range(30)]
+    for _ in range(150):
+        sim.tick(tasks[: sim.idle_robots()])
+        taken = {c.task_id for c in sim.changes if c.status == "assigned"}
+        tasks = [t for t in tasks if t.id not in taken]
+    assert sum(r.deliveries for r in sim.robots) >= 3
+    # Robots stalled long enough to change their order (staying last; qtable: the distance order too),
+    # so the replay depends on the stall counts.
+    assert max(r.stall for r in sim.robots) >= 3 or sum(r.fallbacks for r in sim.robots) > 0
+    free = ~lay.shelf_mask.reshape(lay.height, lay.width)
+    options = {"long_stall": 3} if name == "pibt" else {"policy": policy, "fallback_after": 1, "long_stall": 3}
+    planner = make_planner(name, free, seed=5, **options)
+    for (positions, goals, blocked), answer in zip(recorder.calls, recorder.answers, strict=True):
+        cells = planner.step([lay.cell(c) for c in positions], [lay.cell(c) for c in goals],
+                             [lay.cell(c) for c in blocked])
+        assert [lay.index(c) for c in cells] == answer
