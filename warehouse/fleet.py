@@ -294,7 +294,8 @@ class FleetSim:
         self._changes: list[TaskChange] = []
 
     def planner_options(self) -> dict[str, Any]:
-        """The options of this fleet's planner (`warehouse.planners.PLANNERS`), from the fleet's fields."""
+        """The options of this fleet's planner (`warehouse.planners.PLANNERS`), from the fleet's fields (read once,
+        when the fleet is built)."""
         long_stall = 3 * self.fallback_after
         if self.planner == "qtable":
             return {"policy": self.policy, "fallback_after": self.fallback_after, "q_mask": self.q_mask,
