@@ -54,9 +54,8 @@ postgres:
 chromium:
 	bash scripts/ensure_chromium.sh
 
-# Compiled kernels are cached on disk; tests keep their cache in a temporary folder.
-NUMBA_CACHE_DIR ?= $(or $(TMPDIR),/tmp)/warehouse-numba-cache
-export NUMBA_CACHE_DIR
+# Compiled kernels are cached on disk in one place for every entry point: NUMBA_CACHE_DIR when set,
+# else $XDG_CACHE_HOME/warehouse/numba or ~/.cache/warehouse/numba (set by warehouse/__init__.py).
 
 pytest: install postgres chromium
 	$(BIN)/pytest -q

@@ -61,6 +61,8 @@ A `.npz` archive (numpy, no pickles) with two entries:
 
 
 def _option_row(action: argparse.Action) -> str:
+    from warehouse.cli import expand_help
+
     names = ", ".join(f"`{o}`" for o in action.option_strings) or f"`{action.dest}`"
     if action.choices is not None and not isinstance(action, argparse._SubParsersAction):
         value = " \\| ".join(str(c) for c in action.choices)
@@ -70,9 +72,7 @@ def _option_row(action: argparse.Action) -> str:
         value = str(action.metavar or action.dest.upper())
     default = action.default
     shown = "" if default is None or default is False or default == argparse.SUPPRESS else f"`{default}`"
-    text = (action.help or "").replace("|", "\\|").replace("\n", " ")
-    if "%(default)s" in text:
-        text = text.replace("%(default)s", str(default))
+    text = expand_help(action).replace("|", "\\|").replace("\n", " ")
     return f"| {names} | {value} | {shown} | {text} |"
 
 

@@ -232,8 +232,7 @@ def load_layout(path: str) -> Layout:
 
 def default_layout() -> Layout:
     """The 21×21 warehouse of thesis Table 11: 3 robots, 2 humans, 3 desks, 20 shelves, 3 goals."""
-    text = resources.files("warehouse").joinpath("layouts/default.txt").read_text()
-    return parse_layout(text, name="default")
+    return builtin_layout("default")
 
 
 def builtin_layouts() -> list[str]:
@@ -242,21 +241,32 @@ def builtin_layouts() -> list[str]:
     return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".txt"))
 
 
+def builtin_layout(name: str) -> Layout:
+    """The shipped layout `name` (one of `builtin_layouts`), labelled with its name."""
+    if name not in builtin_layouts():
+        raise LayoutError(f"{name!r} is not a built-in layout ({', '.join(builtin_layouts())})")
+    text = resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text()
+    return parse_layout(text, name=name)
+
+
 def resolve_layout(name_or_path: str | None, flag: str = "--layout") -> Layout:
     """A built-in layout by name (``default``, ``pockets_21``, ... see `builtin_layouts`), else a
     layout or MovingAI ``.map`` file by path; None or ``""``: the default layout.
 
-    A name that is neither is refused with a `LayoutError` naming `flag` and the built-in names.
-    A built-in name wins over a file of the same name in the working directory.
+    Every command that takes a layout resolves it here. A built-in name wins over a file of the
+    same name in the working directory. Something that looks like a path (a folder separator or a
+    file suffix) is read as a file, so a missing or unreadable file is reported as such (with its
+    name); a bare word that is neither a built-in name nor a file is refused with a `LayoutError`
+    naming `flag` and the built-in names.
     """
-    if not name_or_path or name_or_path == "default":
+    if not name_or_path:
         return default_layout()
     if name_or_path in builtin_layouts():
-        text = resources.files("warehouse").joinpath(f"layouts/{name_or_path}.txt").read_text()
-        return parse_layout(text, name=name_or_path)
+        return builtin_layout(name_or_path)
     import os
 
-    if os.path.exists(name_or_path):
+    if os.path.exists(name_or_path) or os.sep in name_or_path or "/" in name_or_path \
+            or os.path.splitext(name_or_path)[1]:
         return load_layout(name_or_path)
     raise LayoutError(f"{flag}: {name_or_path!r} is neither a built-in layout ({', '.join(builtin_layouts())}) "
                       "nor a layout file")

@@ -1,6 +1,5 @@
 """`warehouse keys create|list|revoke`: named API keys in the service's database.
 
-Registered by warehouse/cli.py with `add_parser(subparsers)`; the parsed arguments go to `run`.
 Imports of the database layer wait until a command runs, so `warehouse --help` stays fast.
 """
 
@@ -8,7 +7,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+
+from warehouse.cli import Parser
 
 EPILOG = """\
 examples:
@@ -25,9 +25,9 @@ switches authentication on.
 """
 
 
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add `keys` and its subcommands to the `warehouse` parser's subparsers."""
-    k: argparse.ArgumentParser = subparsers.add_parser(
+    k: Parser = sub.add_parser(
         "keys", help="create, list and revoke named API keys (viewer, operator, admin)",
         description=__doc__.split("\n\n")[0], epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -50,7 +50,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     r.add_argument("name")
     r.add_argument("--database-url", help=url_help)
     k.set_defaults(func=run)
-    return k
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,197 @@
+"""`warehouse evaluate`: greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any, Literal
+
+from warehouse.cli import UsageError, add_command, examples, help_value, warm_up
+
+
+def _evaluation() -> Any:
+    import warehouse.evaluation
+
+    return warehouse.evaluation
+
+
+help_value("loop_break_wait", lambda: _evaluation().LOOP_BREAK_VISITS_WAIT)
+help_value("loop_break_four", lambda: _evaluation().LOOP_BREAK_VISITS)
+help_value("wait_break", lambda: _evaluation().WAIT_BREAK_TICKS)
+help_value("give_way", lambda: _evaluation().GIVE_WAY_TICKS)
+help_value("hold_back", lambda: _evaluation().HOLD_BACK_TICKS)
+
+GREEDY_OPTIONS = (("--loop-break", "loop_break"), ("--wait-break", "wait_break"), ("--give-way", "give_way"),
+                  ("--hold-back", "hold_back"))
+"""The options of greedy play's rules: (option, the `warehouse.evaluation.evaluate` parameter)."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    e = add_command(sub, "evaluate", "greedy evaluation of a policy on unseen episodes, or lifelong throughput of a fleet",
+                    epilog=examples("warehouse evaluate policy.npz", "warehouse evaluate policy.npz --episodes 500 --json",
+                                    "warehouse evaluate policy.npz --verbose   # what each counter means",
+                                    "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0 "
+                                    "--give-way 0 --hold-back 0   # plain greedy play",
+                                    "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
+                                    "warehouse evaluate --lifelong 1000 --planner baseline --layout pockets_21 --json")
+                    + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
+                      "see warehouse.lifelong);\nreports deliveries per 100 ticks, collisions and planning time per tick.")
+    e.add_argument("policy", nargs="?", help="policy file (.npz) from `warehouse train` (not needed for "
+                   "--lifelong with --planner pibt or baseline)")
+    e.add_argument("--episodes", type=int, help="greedy episodes (default: 200)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans) or of the lifelong tasks")
+    e.add_argument("--robots", type=int, help="robots (default: as trained; --lifelong: the layout's robot start cells)")
+    e.add_argument("--humans", type=int, help="humans (default: as trained; --lifelong: the layout's human start cells)")
+    e.add_argument("--layout", metavar="NAME_OR_PATH",
+                   help="check the policy against this layout (a built-in name, a layout file or a .map; default: "
+                        "no check); --lifelong without a policy: the layout to run on (default: the built-in 21x21)")
+    e.add_argument("--starts", choices=("fixed", "random"),
+                   help="robot start cells: the layout's, or random free cells (default: fixed)")
+    e.add_argument("--max-steps", type=int, help="steps per episode (default: the policy's; with --starts random "
+                   "the map's random-starts limit when larger, unless the policy's came from --max-steps)")
+    e.add_argument("--loop-break", type=int, metavar="K",
+                   help="a robot about to enter a cell it entered K times this leg takes its least-visited "
+                        "allowed neighbour instead (ties: nearest its destination, then by Q-value); 0: plain greedy "
+                        "play (default: %(loop_break_wait)s for a policy with the wait action, %(loop_break_four)s "
+                        "for a four-action one)")
+    e.add_argument("--wait-break", type=int, metavar="W",
+                   help="a robot whose greedy choice is the wait after W waits in a row takes its allowed move with "
+                        "the highest Q-value instead, when it has one (ties: nearest its destination); 0: off "
+                        "(default: %(wait_break)s)")
+    e.add_argument("--give-way", type=int, metavar="G",
+                   help="two robots facing each other (each one's next cell on its shortest route is the other's), "
+                        "one of them after G waits in a row: one steps off the other's route until it has passed "
+                        "(the lower-priority one when both can); 0: off (default: %(give_way)s)")
+    e.add_argument("--hold-back", type=int, metavar="H",
+                   help="a robot whose greedy move brings it no nearer its destination (shortest path) while a "
+                        "neighbour is contested (the wait is open) waits instead, unless it has waited H ticks in a "
+                        "row; 0: off (default: %(hold_back)s)")
+    e.add_argument("--lifelong", type=int, metavar="TICKS",
+                   help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
+                        "(default: episodes)")
+    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "qtable-greedy"),
+                   help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
+                        "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; qtable-greedy: greedy "
+                        "Q-moves behind the world's move rule)")
+    e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
+    e.add_argument("--verbose", action="store_true",
+                   help="after the line, one sentence per greedy-play counter saying what it counts (default: the line only)")
+    e.set_defaults(func=run)
+
+
+def greedy_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The greedy-play rules the options ask for, as `warehouse.evaluation.evaluate` keywords; a rule
+    whose option is not given is left out, so the library's default applies (and is checked there)."""
+    return {param: getattr(args, param) for _, param in GREEDY_OPTIONS if getattr(args, param) is not None}
+
+
+def explain_counters(data: dict[str, Any]) -> list[str]:
+    """One sentence per greedy-play counter of an evaluation (`Evaluation.as_dict()`): what it counted,
+    and the option that sets its threshold."""
+    def rule(option: str, value: int, text: str) -> str:
+        return f"{text} ({option} {value})" if value else f"never: the rule is off ({option} 0)"
+
+    return [
+        f"loops broken {data['loops_broken']}: times a robot about to enter a cell it had already entered "
+        + rule("--loop-break", data["loop_break"], f"{data['loop_break']} times on this leg took its least-visited "
+               "allowed neighbour instead"),
+        f"waits broken {data['waits_broken']}: times a robot whose greedy choice was another wait "
+        + rule("--wait-break", data["wait_break"], f"after {data['wait_break']} waits in a row took its best "
+               "allowed move instead"),
+        f"gave way {data['gave_way']}: times one of two robots facing each other "
+        + rule("--give-way", data["give_way"], "stepped off the other's route to let it pass"),
+        f"held back {data['held_back']}: times a robot "
+        + rule("--hold-back", data["hold_back"], "waited instead of a move that brought it no nearer its "
+               "destination beside a contested cell"),
+    ]
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.lifelong is not None:
+        return _run_lifelong(args)
+    from warehouse.evaluation import evaluate
+    from warehouse.layout import resolve_layout
+    from warehouse.policy import load_policy
+
+    if args.planner is not None:
+        raise UsageError("--planner: only with --lifelong (episodic evaluation plays the policy's greedy moves)")
+    if args.policy is None:
+        raise UsageError("policy: give a policy file (.npz) from `warehouse train` (only --lifelong with "
+                         "--planner pibt or baseline runs without one)")
+    episodes = 200 if args.episodes is None else args.episodes
+    starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
+    layout = resolve_layout(args.layout) if args.layout else None
+    policy = load_policy(args.policy, layout)
+    warm_up(str(policy.q_tables.dtype))
+    start = time.perf_counter()
+    ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
+                  starts=starts, max_steps=args.max_steps, **greedy_options(args))
+    data = ev.as_dict()
+    line = (f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
+            f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
+            f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
+            f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
+            f"{ev.loops_broken}, waits broken {ev.waits_broken}, gave way {ev.gave_way}, "
+            f"held back {ev.held_back}")
+    if args.verbose:
+        line += "\n" + "\n".join(f"  {sentence}" for sentence in explain_counters(data))
+    return _print_evaluation(args, data, start, policy, line)
+
+
+def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: float, policy: Any, line: str) -> int:
+    """`warehouse evaluate`'s output: `data` with the seconds since `start`, the policy file and its
+    strategy, as JSON with ``--json``, else the `line`."""
+    data["seconds"] = round(time.perf_counter() - start, 3)
+    data["policy"] = None if args.policy is None else str(args.policy)
+    data["strategy"] = None if policy is None else policy.metadata["strategy"]
+    print(json.dumps(data, indent=2) if args.json else line)
+    return 0
+
+
+def _run_lifelong(args: argparse.Namespace) -> int:
+    """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
+    for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
+                        *((option, getattr(args, param)) for option, param in GREEDY_OPTIONS)):
+        if value is not None:
+            raise UsageError(f"{flag}: not used with --lifelong (robots start on their start cells and take "
+                             "tasks until the last tick)")
+    if args.lifelong < 1:
+        raise UsageError(f"--lifelong: must be at least 1 tick, got {args.lifelong}")
+    planner = args.planner or "qtable"
+    from warehouse.fleet import NEEDS_POLICY
+    from warehouse.layout import resolve_layout
+    from warehouse.lifelong import check_fleet, run_lifelong
+    from warehouse.policy import load_policy
+
+    layout = resolve_layout(args.layout) if args.layout else None
+    if args.policy is None and planner in NEEDS_POLICY:
+        raise UsageError(f"policy: the {planner} planner needs a policy file (.npz) from `warehouse train` "
+                         "(pibt and baseline run without one, on --layout)")
+    policy = load_policy(args.policy, layout) if args.policy is not None else None
+    if policy is not None:
+        layout = policy.layout
+    if layout is None:
+        layout = resolve_layout(None)
+    robots = len(layout.robot_starts) if args.robots is None else args.robots
+    humans = len(layout.human_starts) if args.humans is None else args.humans
+    check_fleet(layout, planner, policy, robots, humans, args.lifelong)  # before any work
+    bar: Any = None
+    if sys.stderr.isatty() and not args.json:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.lifelong, unit="tick", dynamic_ncols=True, file=sys.stderr, desc=planner)
+    start = time.perf_counter()
+    try:
+        res = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=args.lifelong,
+                           seed=args.seed, on_tick=(lambda t: bar.update(1)) if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    return _print_evaluation(args, res.as_dict(), start, policy,
+                             f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner "
+                             f"{planner}: {res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} "
+                             f"deliveries, {res.completed} tasks completed, {res.requeued} re-queued, {res.failed} "
+                             f"failed), collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
+                             f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
