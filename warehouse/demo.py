@@ -248,4 +248,10 @@ def _run(url: str, policy_file: Path, desks: tuple[tuple[int, int], ...], goals:
 
 
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:2]))
+    from warehouse.cli.serve import DatabaseInUse
+
+    try:
+        sys.exit(main(*sys.argv[1:2]))
+    except DatabaseInUse as exc:
+        print(f"warehouse demo: error: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -197,13 +197,9 @@ def _command_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         parser = sub.choices[name]
 
 
-def _as_option(message: str, parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+def _as_option(message: str, parser: argparse.ArgumentParser) -> str:
     """A library error names the parameter (``wait_cost: must be >= 0``); on the command line it is
-    shown with the option the user typed (``--wait-cost: must be >= 0``).
-
-    A command whose option is named differently from the library parameter says so with
-    ``set_defaults(param_options={"lifelong_episodes": "--lifelong-stage"})``.
-    """
+    shown with the option the user typed (``--wait-cost: must be >= 0``)."""
     head, sep, rest = message.partition(": ")
     if not sep or not head.isidentifier():
         return message
@@ -211,7 +207,6 @@ def _as_option(message: str, parser: argparse.ArgumentParser, args: argparse.Nam
         a.dest: next(o for o in a.option_strings if o.startswith("--"))
         for a in parser._actions if any(o.startswith("--") for o in a.option_strings)
     }
-    options.update(getattr(args, "param_options", {}))
     return f"{options[head]}: {rest}" if head in options else message
 
 
@@ -276,6 +271,6 @@ def main(argv: list[str] | None = None) -> int:
         message = user_error(exc)
         if message is None:
             raise
-        message = _as_option(message, _command_parser(parser, args), args)
+        message = _as_option(message, _command_parser(parser, args))
         print(f"warehouse {name}: error: {message}", file=sys.stderr)
         return 2

@@ -89,23 +89,27 @@ def greedy_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def explain_counters(data: dict[str, Any]) -> list[str]:
     """One sentence per greedy-play counter of an evaluation (`Evaluation.as_dict()`): what it counted,
-    and the option that sets its threshold."""
-    def rule(option: str, value: int, text: str) -> str:
-        return f"{text} ({option} {value})" if value else f"never: the rule is off ({option} 0)"
-
-    return [
-        f"loops broken {data['loops_broken']}: times a robot about to enter a cell it had already entered "
-        + rule("--loop-break", data["loop_break"], f"{data['loop_break']} times on this leg took its least-visited "
-               "allowed neighbour instead"),
-        f"waits broken {data['waits_broken']}: times a robot whose greedy choice was another wait "
-        + rule("--wait-break", data["wait_break"], f"after {data['wait_break']} waits in a row took its best "
-               "allowed move instead"),
-        f"gave way {data['gave_way']}: times one of two robots facing each other "
-        + rule("--give-way", data["give_way"], "stepped off the other's route to let it pass"),
-        f"held back {data['held_back']}: times a robot "
-        + rule("--hold-back", data["hold_back"], "waited instead of a move that brought it no nearer its "
-               "destination beside a contested cell"),
-    ]
+    and the option that sets its threshold (or that the rule is off)."""
+    rules = (
+        ("loops broken", "loops_broken", "--loop-break", "loop_break",
+         "times a robot about to enter a cell it had already entered {k} times on this leg took its "
+         "least-visited allowed neighbour instead"),
+        ("waits broken", "waits_broken", "--wait-break", "wait_break",
+         "times a robot whose greedy choice was another wait after {k} waits in a row took its best allowed "
+         "move instead"),
+        ("gave way", "gave_way", "--give-way", "give_way",
+         "times one of two robots facing each other, after {k} waits in a row, stepped off the other's route "
+         "to let it pass"),
+        ("held back", "held_back", "--hold-back", "hold_back",
+         "times a robot waited (at most {k} ticks in a row) instead of a move that brought it no nearer its "
+         "destination beside a contested cell"),
+    )
+    lines = []
+    for name, counter, option, param, text in rules:
+        k = data[param]
+        what = text.format(k=k) + f" ({option} {k})" if k else f"the rule is off ({option} 0)"
+        lines.append(f"{name} {data[counter]}: {what}")
+    return lines
 
 
 def run(args: argparse.Namespace) -> int:

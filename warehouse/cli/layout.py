@@ -132,8 +132,9 @@ def _summary(layout: Layout) -> str:
 
 def list_line(name: str, layout: Layout, width: int = 0) -> str:
     """One line of `warehouse layout list`."""
-    return (f"{name:<{width}}  {layout.height:>3}x{layout.width:<3}  {len(layout.robot_starts):>2} robots, "
-            f"{len(layout.desks):>2} desks, {len(layout.goals):>2} goals, {len(layout.human_starts):>2} humans")
+    size = f"{layout.height}x{layout.width}"
+    return (f"{name:<{width}}  {size:<7}  {len(layout.robot_starts):>3} robots, {len(layout.desks):>2} desks, "
+            f"{len(layout.goals):>2} goals, {len(layout.human_starts):>2} humans")
 
 
 def run_list(args: argparse.Namespace) -> int:

@@ -107,7 +107,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")
-    t.set_defaults(func=run, param_options={"lifelong_episodes": "--lifelong-stage"})
+    t.set_defaults(func=run)
 
 
 def parse_episodes(text: str | None) -> tuple[int, ...] | None:
@@ -179,6 +179,8 @@ def configure(args: argparse.Namespace) -> Setup:
     if args.init is not None:
         value = args.init_value if args.init_value is not None else (100.0 if args.init == "shortest-path" else 50.0)
         hp = replace(hp, init=args.init, init_value=value)
+    if args.lifelong_stage is not None and args.lifelong_stage < 0:  # the library says "lifelong_episodes"
+        raise UsageError(f"--lifelong-stage: must be >= 0 episodes, got {args.lifelong_stage}")
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     wait_hp, wait_source = default_wait_cost(shared_hp, args.wait_cost)
     resolved, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
