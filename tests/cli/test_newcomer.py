@@ -238,3 +238,17 @@ def test_evaluate_verbose_explains_each_counter(policy, capsys):
     assert f"--loop-break {data['loop_break']})" in explained["loops broken"]
     assert f"--wait-break {data['wait_break']})" in explained["waits broken"]
     assert explained["gave way"].strip() == "gave way 0: the rule is off (--give-way 0)"
+
+
+def test_evaluate_help_states_the_greedy_defaults_the_run_uses(policy, capsys):
+    import argparse
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    text = " ".join(sub.choices["evaluate"].format_help().split("\noptions:\n", 1)[1].split())
+    assert main(["evaluate", str(policy), "--episodes", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for option, key in (("wait-break", "wait_break"), ("give-way", "give_way"), ("hold-back", "hold_back")):
+        shown = re.search(rf"--{option} [A-Z] .*?\(default: (\d+)\)", text)
+        assert shown is not None and int(shown.group(1)) == data[key], option
+    loop = re.search(r"0: plain greedy play \(default: (\d+) for a policy with the wait action", text)
+    assert int(loop.group(1)) == data["loop_break"]  # the fixture's policy has the wait action

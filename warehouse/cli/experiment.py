@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -44,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t12.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
     t12.add_argument("--layout", metavar="NAME_OR_PATH", help=_EXPERIMENT_LAYOUT_HELP)
     _sweep_options(t12)
-    t12.set_defaults(func=run_table12)
+    t12.set_defaults(func=run)
 
     ab = add_command(xs, "ablation", "tl-cl with each tuned choice undone in turn, over N seeds",
              epilog=examples("warehouse experiment ablation --seeds 5",
@@ -54,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     ab.add_argument("--scale", type=float, default=1.0, help="multiply every schedule (smoke runs)")
     ab.add_argument("--layout", metavar="NAME_OR_PATH", help=_EXPERIMENT_LAYOUT_HELP)
     _sweep_options(ab)
-    ab.set_defaults(func=run_ablation)
+    ab.set_defaults(func=run)
 
     gr = add_command(xs, "grid", "a hyperparameter grid (appendix A.1): every combination over N seeds",
              epilog=examples("warehouse experiment grid --alpha 0.1,0.2,0.5 --epsilon-end 0.05,0.1 --seeds 3"))
@@ -67,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     gr.add_argument("--out", default="out/grid", help="output folder")
     gr.add_argument("--scale", type=float, default=1.0, help="multiply the schedule (smoke runs)")
     _sweep_options(gr)
-    gr.set_defaults(func=run_grid)
+    gr.set_defaults(func=run)
 
     sc = add_command(xs, "scalability", "2-7 robots deliver 10 objects: CL vs TL+CL vs the baseline planner",
              epilog=examples("warehouse experiment scalability --robots 2-7 --reps 15",
@@ -84,7 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service (default: in process)")
     sc.add_argument("--scale", type=float, default=1.0, help="multiply the training schedule (smoke runs)")
     _sweep_options(sc)
-    sc.set_defaults(func=run_scalability)
+    sc.set_defaults(func=run)
 
 
 def _range(text: str) -> list[int]:
@@ -277,3 +278,9 @@ def run_scalability(args: argparse.Namespace) -> int:
     print(md)
     print(f"wrote {out / 'scalability.csv'}, {out / 'scalability.md'} and {out / 'scalability.png'}")
     return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand `args.experiment` names."""
+    actions: dict[str, Callable[[argparse.Namespace], int]] = {"table12": run_table12, "ablation": run_ablation, "grid": run_grid, "scalability": run_scalability}
+    return actions[args.experiment](args)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -53,17 +54,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     ls = add_subcommands(lay, "layout_command", "ACTION")
     ll = add_command(ls, "list", "the built-in layouts, one line each: name, size, robots, desks, goals, humans",
                      epilog=examples("warehouse layout list", "warehouse train --layout pockets_21 --out p.npz"))
-    ll.set_defaults(func=run_list)
+    ll.set_defaults(func=run)
     lc = add_command(ls, "check", "validate a layout or .map; print its size and counts",
              epilog=examples("warehouse layout check my.txt"))
     lc.add_argument("file", metavar="NAME_OR_FILE", help=_FILE_HELP)
     _placement_options(lc)
-    lc.set_defaults(func=run_check)
+    lc.set_defaults(func=run)
     lsh = add_command(ls, "show", "print a layout (a .map with its placed desks, goals and starts)",
               epilog=examples("warehouse layout show default", "warehouse layout show ../shared/maps/warehouse-10-20-10-2-1.map --desks 5"))
     lsh.add_argument("file", metavar="NAME_OR_FILE", help=_FILE_HELP)
     _placement_options(lsh)
-    lsh.set_defaults(func=run_show)
+    lsh.set_defaults(func=run)
     lg = add_command(ls, "generate", "a seeded warehouse (the parameters of warehouse.layout.generate_layout)",
              epilog=examples("warehouse layout generate --width 31 --height 31 --robots 5 --out w31.txt",
                               "warehouse layout generate --out w.map   # the floor plan as a MovingAI map"))
@@ -76,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     lg.add_argument("--shelf-length", type=int, default=5, help="cells per shelf unit")
     lg.add_argument("--seed", type=int, default=0, help="seed of the goal and human draw")
     lg.add_argument("--out", help="file to write, .txt or .map (default: print the layout)")
-    lg.set_defaults(func=run_generate)
+    lg.set_defaults(func=run)
     lv = add_command(ls, "convert", "a layout to a MovingAI .map, or a .map to a layout",
              epilog=examples("warehouse layout convert my.txt --out my.map",
                               "warehouse layout convert ../shared/maps/warehouse-10-20-10-2-1.map --robots 10 "
@@ -85,7 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                     "file (.txt) or a .map")
     lv.add_argument("--out", required=True, help="the file to write (.map or .txt)")
     _placement_options(lv)
-    lv.set_defaults(func=run_convert)
+    lv.set_defaults(func=run)
 
 
 def _placement_options(p: argparse.ArgumentParser) -> None:
@@ -204,3 +205,9 @@ def run_convert(args: argparse.Namespace) -> int:
         _write_text(dst, "; converted from " + src + " by `warehouse layout convert`\n" + layout.text)
         print(f"wrote {dst}: {_summary(layout)}")
     return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand `args.layout_command` names."""
+    actions: dict[str, Callable[[argparse.Namespace], int]] = {"list": run_list, "check": run_check, "show": run_show, "generate": run_generate, "convert": run_convert}
+    return actions[args.layout_command](args)
