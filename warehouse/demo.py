@@ -119,6 +119,7 @@ def learning_curve_figure(stages: list[Any]) -> Figure:
                 lifelong_ax.tick_params(axis="y", colors="tab:orange")
             values = np.asarray(st.throughput if st.throughput is not None else np.zeros(n), dtype=float)
             lifelong_ax.plot(x, moving_mean(values), color="tab:orange", linewidth=1.2)
+            lifelong_ax.set_ylim(bottom=0)
         else:
             ax.plot(x, moving_mean(np.asarray(st.success, dtype=float)), color="tab:blue", linewidth=1.2)
         if start:

@@ -110,7 +110,7 @@ def add_command(parent: Any, name: str, helptext: str, description: str | None =
 
 
 def add_subcommands(parser: argparse.ArgumentParser, dest: str, metavar: str) -> Any:
-    """The subparsers of a command with subcommands (`experiment`, `layout`, `keys`)."""
+    """The subparsers of a command with subcommands (`experiment`, `layout`)."""
     return parser.add_subparsers(dest=dest, required=True, parser_class=Parser, metavar=metavar)
 
 
