@@ -33,8 +33,8 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-# Modules whose code cannot change a repetition's result (front ends and pictures).
-NOT_FINGERPRINTED = frozenset({"cli.py", "render.py", "client.py", "demo.py", "__init__.py"})
+# Modules and subpackages whose code cannot change a repetition's result (front ends and pictures).
+NOT_FINGERPRINTED = frozenset({"cli", "render.py", "client.py", "demo.py", "report.py", "palette.py"})
 
 
 @functools.cache
@@ -48,13 +48,16 @@ def code_fingerprint() -> str:
 
 
 def fingerprint_of(roots: list[Path]) -> str:
-    """The fingerprint of the ``*.py`` modules in `roots` (names and bytes), front ends left out."""
+    """The fingerprint of the ``*.py`` modules in `roots` and their subpackages (names and bytes), front
+    ends left out: a top-level module or subpackage named in `NOT_FINGERPRINTED`."""
     digest = hashlib.sha256()
     for root in roots:
-        for path in sorted(root.glob("*.py")):
-            if path.name not in NOT_FINGERPRINTED:
-                digest.update(f"{root.name}/{path.name}\0".encode())
-                digest.update(path.read_bytes())
+        for path in sorted(root.rglob("*.py")):
+            rel = path.relative_to(root)
+            if rel.parts[0] in NOT_FINGERPRINTED or "__pycache__" in rel.parts:
+                continue
+            digest.update(f"{root.name}/{rel.as_posix()}\0".encode())
+            digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

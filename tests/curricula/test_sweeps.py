@@ -107,9 +107,15 @@ def test_the_fingerprint_covers_the_training_code_but_not_the_front_ends(tmp_pat
         shutil.copytree(root / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     roots = [tmp_path / "warehouse", tmp_path / "curricula"]
     assert sweeps.fingerprint_of(roots) == sweeps.code_fingerprint()
-    with (tmp_path / "warehouse" / "cli.py").open("a") as fh:
-        fh.write("\n# a front-end edit\n")
-    assert sweeps.fingerprint_of(roots) == sweeps.code_fingerprint()
-    with (tmp_path / "warehouse" / "qlearning.py").open("a") as fh:
-        fh.write("\n# a training-code edit\n")
-    assert sweeps.fingerprint_of(roots) != sweeps.code_fingerprint()
+    for front_end in ("cli/train.py", "render.py"):
+        with (tmp_path / "warehouse" / front_end).open("a") as fh:
+            fh.write("\n# a front-end edit\n")
+        assert sweeps.fingerprint_of(roots) == sweeps.code_fingerprint()
+    for training_code in ("qlearning.py", "core/world.py"):
+        edited = [tmp_path / "edited" / pkg for pkg in ("warehouse", "curricula")]
+        for src, dst in zip(roots, edited, strict=True):
+            shutil.copytree(src, dst)
+        with (tmp_path / "edited" / "warehouse" / training_code).open("a") as fh:
+            fh.write("\n# a training-code edit\n")
+        assert sweeps.fingerprint_of(edited) != sweeps.code_fingerprint(), training_code
+        shutil.rmtree(tmp_path / "edited")
