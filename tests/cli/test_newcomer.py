@@ -88,8 +88,12 @@ def _cache_dir_seen(env):
 
 
 def test_the_kernel_cache_lives_under_the_user_cache(tmp_path):
-    assert _cache_dir_seen({"XDG_CACHE_HOME": str(tmp_path / "xdg")}) == str(tmp_path / "xdg" / "warehouse" / "numba")
-    assert _cache_dir_seen({"HOME": str(tmp_path)}) == str(tmp_path / ".cache" / "warehouse" / "numba")
+    from warehouse import _core_digest
+
+    digest = _core_digest()
+    assert len(digest) == 12
+    assert _cache_dir_seen({"XDG_CACHE_HOME": str(tmp_path / "xdg")}) == str(tmp_path / "xdg" / "warehouse" / "numba" / digest)
+    assert _cache_dir_seen({"HOME": str(tmp_path)}) == str(tmp_path / ".cache" / "warehouse" / "numba" / digest)
     assert _cache_dir_seen({"NUMBA_CACHE_DIR": str(tmp_path / "own"),
                             "XDG_CACHE_HOME": str(tmp_path / "xdg")}) == str(tmp_path / "own")
 
