@@ -150,7 +150,7 @@ def test_energy_weight_straightens_the_route() -> None:
 
 
 def test_cli_json_and_errors(tmp_path: object) -> None:
-    cmd = [sys.executable, "-m", "warehouse.cli_route", "map1", "--goal", "19,19", "--start", "0,0",
+    cmd = [sys.executable, "-m", "warehouse.cli", "route", "map1", "--goal", "19,19", "--start", "0,0",
            "--priorities", "length=2,safety=1,energy=2", "--episodes", "30000", "--json"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     data = json.loads(out.stdout)
@@ -159,5 +159,5 @@ def test_cli_json_and_errors(tmp_path: object) -> None:
     assert data["priorities"] == {"length": 2.0, "safety": 1.0, "energy": 2.0, "min_dist": 3.0, "obstacles": 10}
     bad = subprocess.run([*cmd[:-1], "--min-dist", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and "min_dist must be a finite number > 0" in bad.stderr
-    bad = subprocess.run([*cmd[:4], "--goal", "19"], capture_output=True, text=True)
+    bad = subprocess.run([*cmd[:5], "--goal", "19"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--goal must be ROW,COL" in bad.stderr
