@@ -18,26 +18,27 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
+from warehouse import palette
 from warehouse.layout import DESK, FREE, GOAL, HUMAN, SHELF, Layout
 from warehouse.sim import WarehouseSim
 
 Colour = tuple[int, int, int]
 Frame = NDArray[np.uint8]
 
-FLOOR_RGB: Colour = (224, 224, 224)
-GRID_RGB: Colour = (184, 184, 184)
-SHELF_RGB: Colour = (128, 82, 45)
-DESK_RGB: Colour = (240, 128, 24)
-GOAL_RGB: Colour = (255, 186, 92)
-HUMAN_RGB: Colour = (46, 160, 67)
-# Robots get distinct hues (none of them the orange of desks and goals, the green of humans or
-# the brown of shelves); beyond the palette, further hues from cyan to magenta.
-ROBOT_PALETTE: tuple[Colour, ...] = (
-    (31, 90, 200), (214, 39, 40), (148, 83, 199), (0, 170, 200), (220, 60, 170),
-    (20, 30, 110), (120, 120, 130), (150, 20, 80), (70, 150, 255), (90, 40, 140),
-)
-TEXT_RGB: Colour = (20, 20, 20)
-PANEL_RGB: Colour = (250, 250, 250)
+# Every colour comes from `warehouse.palette`, the scheme the live dashboard draws with too.
+FLOOR_RGB: Colour = palette.rgb(palette.CELLS["floor"])
+GRID_RGB: Colour = palette.rgb(palette.CELLS["grid"])
+SHELF_RGB: Colour = palette.rgb(palette.CELLS["shelf"])
+SHELF_EDGE_RGB: Colour = palette.rgb(palette.CELLS["shelf_edge"])
+DESK_RGB: Colour = palette.rgb(palette.CELLS["desk"])
+DESK_EDGE_RGB: Colour = palette.rgb(palette.CELLS["desk_edge"])
+GOAL_RGB: Colour = palette.rgb(palette.CELLS["goal"])
+GOAL_EDGE_RGB: Colour = palette.rgb(palette.CELLS["goal_edge"])
+HUMAN_RGB: Colour = palette.rgb(palette.CELLS["human"])
+TEXT_RGB: Colour = palette.rgb(palette.CELLS["text"])
+PANEL_RGB: Colour = palette.rgb(palette.CELLS["panel"])
+STATUS_RGB: dict[str, Colour] = {name: palette.rgb(c) for name, c in palette.STATUSES.items()}
+"""Colour of each robot status, as the dashboard draws its robots."""
 
 # Robot i is drawn as ROBOT_GLYPHS[i]; the letters are lower case so they never read as D, G or H.
 ROBOT_GLYPHS = "0123456789abcdefghijklmnopqrstuvwxyz"
@@ -50,18 +51,17 @@ def robot_glyph(i: int) -> str:
     return ROBOT_GLYPHS[i] if i < len(ROBOT_GLYPHS) else MANY_ROBOTS_GLYPH
 
 
-@functools.cache
-def robot_colours(n: int) -> tuple[Colour, ...]:
-    """`n` distinct colours, one per robot: `ROBOT_PALETTE`, then evenly spaced hues."""
-    import colorsys
+def robot_status(sim: WarehouseSim, i: int) -> str:
+    """The dashboard's name for what robot `i` is doing: heading for a goal is ``delivering``,
+    heading for a desk is ``picking`` on its first leg and ``returning`` after a delivery."""
+    if sim.destination(i) >= len(sim.layout.desks):
+        return "delivering"
+    return "picking" if int(sim.leg[i]) == 0 else "returning"
 
-    out = list(ROBOT_PALETTE[:n])
-    extra = n - len(out)
-    for k in range(extra):
-        # Hues from cyan through blue and purple to magenta only: no orange, green or brown.
-        r, g, b = colorsys.hsv_to_rgb(0.45 + 0.5 * k / extra, 0.8, 0.95 if k % 2 else 0.7)
-        out.append((int(r * 255), int(g * 255), int(b * 255)))
-    return tuple(out)
+
+def robot_colours(sim: WarehouseSim) -> tuple[Colour, ...]:
+    """The colour of every robot of `sim`: the colour of its status (`robot_status`)."""
+    return tuple(STATUS_RGB[robot_status(sim, i)] for i in range(sim.n_robots))
 
 
 def _mix(a: Colour, b: Colour, share: float) -> Colour:
@@ -123,7 +123,7 @@ def _sprites(cell_px: int) -> dict[str, NDArray[np.bool_]]:
     from_edge = np.minimum(np.minimum(y, x), np.minimum(cell_px - 1 - y, cell_px - 1 - x))
     sprites = {
         "cell": from_edge >= 1,  # the cell inside its grid line
-        "goal": from_edge >= inset + 1,
+        "inner": from_edge >= inset + 1,  # inside the edge of a shelf, desk or goal
         "robot": dx * dx + dy * dy <= (0.36 * cell_px) ** 2,
         "human": np.abs(dx) + np.abs(dy) <= 0.42 * cell_px,
     }
@@ -150,13 +150,15 @@ def _rgb_background(layout: Layout, has_shelves: bool, cell_px: int) -> Frame:
     for r in range(h):
         for c in range(w):
             img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = FLOOR_RGB
+    # Shelves, desks and goals as the dashboard draws them: a fill inside an edge of a darker shade.
+    kinds = [(layout.desks, DESK_EDGE_RGB, DESK_RGB), (layout.goals, GOAL_EDGE_RGB, GOAL_RGB)]
     if has_shelves:
-        for r, c in layout.shelves:
-            img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = SHELF_RGB
-    for r, c in layout.desks:
-        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["cell"]] = DESK_RGB
-    for r, c in layout.goals:
-        img[r * p : (r + 1) * p, c * p : (c + 1) * p][sprites["goal"]] = GOAL_RGB
+        kinds.insert(0, (tuple(sorted(layout.shelves)), SHELF_EDGE_RGB, SHELF_RGB))
+    for cells, edge, fill in kinds:
+        for r, c in cells:
+            block = img[r * p : (r + 1) * p, c * p : (c + 1) * p]
+            block[sprites["cell"]] = edge
+            block[sprites["inner"]] = fill
     img.setflags(write=False)
     return img
 
@@ -164,11 +166,12 @@ def _rgb_background(layout: Layout, has_shelves: bool, cell_px: int) -> Frame:
 def frame_rgb(sim: WarehouseSim, cell_px: int = 16) -> Frame:
     """The floor as an RGB image (uint8, height·cell_px × width·cell_px × 3).
 
-    Light grey floor with grid lines, brown shelves (stages 2–4 only), orange
-    desks, orange-ish squares on the goals, green diamonds for humans, a disc
-    per robot on the floor (a colour each, `robot_colours`) and a ring of the
-    same colour around that robot's current destination. `frame_picture` adds
-    numbers, a status line and a legend.
+    The colours of `warehouse.palette`, as on the dashboard: a light floor with
+    grid lines, brown shelves (stages 2–4 only), blue-edged desks, green-edged
+    goals, diamonds for humans, a disc per robot on the floor in the colour of
+    its status (`robot_status`: picking, delivering, returning) and a ring of
+    the same colour around that robot's current destination. `frame_picture`
+    adds numbers, a status line and a legend.
     """
     if cell_px < MIN_CELL_PX:
         raise ValueError(f"cell_px: must be at least {MIN_CELL_PX}, got {cell_px}")
@@ -176,7 +179,7 @@ def frame_rgb(sim: WarehouseSim, cell_px: int = 16) -> Frame:
     img = _rgb_background(layout, sim.config.has_shelves, cell_px).copy()
     sprites = _sprites(cell_px)
     p, width = cell_px, layout.width
-    colours = robot_colours(sim.n_robots)
+    colours = robot_colours(sim)
     destinations = layout.destinations
     rings: dict[int, int] = {}
     n_rings = _max_rings(cell_px)
@@ -224,7 +227,7 @@ def frame_picture(sim: WarehouseSim, cell_px: int = 24, legend: bool = True) -> 
     layout = sim.layout
     grid = frame_rgb(sim, cell_px)
     p = cell_px
-    colours = robot_colours(sim.n_robots)
+    colours = robot_colours(sim)
     font_px = max(10, min(16, p - 4))
     font = _font(font_px)
     cell_font = _font(max(8, int(p * 0.62)))
@@ -233,7 +236,9 @@ def frame_picture(sim: WarehouseSim, cell_px: int = 24, legend: bool = True) -> 
     rows: list[tuple[str, Colour | None, str]] = [
         ("square", FLOOR_RGB, "floor"), ("square", SHELF_RGB, "shelf"),
         ("square", DESK_RGB, "desk (its number)"), ("goal", GOAL_RGB, "goal (its number)"),
-        ("human", HUMAN_RGB, "human"), ("ring", (90, 90, 90), "ring: a robot's destination"),
+        ("human", HUMAN_RGB, "human"),
+        *(("robot", STATUS_RGB[st], f"robot: {st}") for st in ("picking", "delivering", "returning")),
+        ("ring", STATUS_RGB["idle"], "ring: a robot's destination"),
     ]
     outcome_text = {1: "done", 2: "hit a shelf or wall", 3: "hit a human", 4: "hit a robot"}
     max_robot_rows = max(1, (grid.shape[0] + header_h) // line_h - len(rows) - 2)
@@ -283,11 +288,9 @@ def frame_picture(sim: WarehouseSim, cell_px: int = 24, legend: bool = True) -> 
         for n, (kind, colour, text) in enumerate(rows):
             y = header_h + 4 + n * line_h
             box = (x0, y, x0 + s, y + s)
-            if kind == "square" and colour is not None:
-                draw.rectangle(box, fill=colour, outline=GRID_RGB)
-            elif kind == "goal" and colour is not None:
-                draw.rectangle(box, fill=FLOOR_RGB)
-                draw.rectangle((x0 + 2, y + 2, x0 + s - 2, y + s - 2), fill=colour)
+            if kind in ("square", "goal") and colour is not None:
+                edge = {SHELF_RGB: SHELF_EDGE_RGB, DESK_RGB: DESK_EDGE_RGB, GOAL_RGB: GOAL_EDGE_RGB}
+                draw.rectangle(box, fill=colour, outline=edge.get(colour, GRID_RGB), width=2)
             elif kind == "human" and colour is not None:
                 m = s / 2
                 draw.polygon([(x0 + m, y), (x0 + s, y + m), (x0 + m, y + s), (x0, y + m)], fill=colour)

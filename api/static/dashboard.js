@@ -6,7 +6,7 @@
 
 import { allTasks, ApiError, forgetKey, apiKey, get, newIdempotencyKey, openStream, post } from "./api.js";
 import { FloorMap, parseLayout } from "./map.js";
-import { ACTIVE, ROBOT_STATUSES, STATUS_COLOURS, STATUS_HELP, TERMINAL, badge, clock, duration, h } from "./view.js";
+import { ACTIVE, ROBOT_STATUSES, STATUS_COLOURS, STATUS_HELP, TERMINAL, applyPalette, badge, clock, duration, h } from "./view.js";
 
 const POLL_MS = 2000;
 const FLEETS_POLL_MS = 5000;
@@ -148,7 +148,7 @@ function robotView(robot) {
     target = lay.desks[home];
   }
   return {
-    index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null,
+    index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null, route: robot.route,
     carrying: status === "delivering", waits: robot.waits ?? 0, deliveries: robot.deliveries ?? 0,
     collisions: robot.collisions ?? 0,
   };
@@ -195,6 +195,45 @@ function setConnection(value) {
   el.textContent = words[value] || value;
 }
 
+// ------------------------------------------------------------------ the empty page's hint
+// A small layout with two robot and two human start cells (the same example the API documents).
+const HINT_LAYOUT = { name: "small", text: "D..D.\nR...R\n.#.#.\n.G.G.\nH...H" };
+
+/** A curl command line for POST `path` with the JSON `body`, copy-pastable into a shell. */
+function curlPost(path, body) {
+  const url = new URL(path, document.baseURI).href;
+  const key = apiKey() ? ` -H "X-API-Key: $WAREHOUSE_API_KEY"` : "";
+  const json = JSON.stringify(body).replaceAll("'", "'\\''");
+  return `curl -sS -X POST ${url} -H 'Content-Type: application/json'${key} -d '${json}'`;
+}
+
+/**
+ * The steps of the empty page's hint: store a layout unless one is stored already, then start a
+ * baseline fleet on it. Each step is a <li> with the command in <pre><code data-command>.
+ */
+async function renderHint() {
+  let layouts = [];
+  try {
+    layouts = await get("layouts");
+  } catch (err) {
+    console.warn("layouts", err);
+  }
+  const fits = layouts.find((l) => l.n_robot_starts >= 1 && l.n_desks >= 1 && l.n_goals >= 1);
+  const steps = [];
+  let [layoutId, robots, humans] = [1, 2, 1];
+  if (fits) {
+    [layoutId, robots, humans] = [fits.id, Math.min(2, fits.n_robot_starts), Math.min(1, fits.n_human_starts)];
+  } else {
+    steps.push(["Store a layout (on a fresh database it gets id 1; otherwise use the id it answers with):",
+      curlPost("layouts", HINT_LAYOUT)]);
+  }
+  steps.push([fits ? `Start a fleet on the stored layout #${layoutId} (${fits.name}):` : "Start a fleet on it:",
+    curlPost("fleets", { planner: "baseline", layout_id: layoutId, robots, humans })]);
+  $("hint-steps").replaceChildren(
+    ...steps.map(([what, command]) => h("li", {}, what, h("pre", {}, h("code", { "data-command": "" }, command)))),
+  );
+}
+
 // ------------------------------------------------------------------ choosing a fleet
 async function loadFleets() {
   state.fleets = await get("fleets");
@@ -206,9 +245,11 @@ async function loadFleets() {
       .reverse()
       .map((f) => h("option", { value: f.id, selected: f.id === chosen }, `#${f.id} · ${f.planner} · ${f.n_robots} robots · ${f.status}`)),
   );
-  $("no-fleet").hidden = state.fleets.length > 0;
-  $("fleet-area").hidden = state.fleets.length === 0;
-  if (!state.fleets.length) setConnection("none");
+  const empty = state.fleets.length === 0;
+  if (empty && $("no-fleet").hidden) await renderHint();
+  $("no-fleet").hidden = !empty;
+  $("fleet-area").hidden = empty;
+  if (empty) setConnection("none");
   return state.fleets;
 }
 
@@ -496,7 +537,8 @@ function legend() {
   $("legend").replaceChildren(
     item("shelf", "shelf"), item("desk", "desk Dn"), item("goal", "goal Gn"), item("human", "human"),
     ...ROBOT_STATUSES.map((s) => item("robot", `robot: ${s}`, STATUS_COLOURS[s])),
-    h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot → destination"),
+    h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot's planned route"),
+    h("span", { class: "item" }, h("span", { class: "swatch target" }), "its destination"),
   );
   for (const el of $("legend").querySelectorAll(".item")) {
     const status = el.textContent.replace("robot: ", "");
@@ -505,6 +547,7 @@ function legend() {
 }
 
 async function start() {
+  applyPalette();
   legend();
   $("task-form").addEventListener("submit", createTask);
   $("stop-btn").addEventListener("click", () => fleetAction("stop"));

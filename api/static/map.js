@@ -1,10 +1,12 @@
 // The warehouse floor in SVG: shelves, desks and goals with their numbers, humans, and robots
-// numbered and coloured by the status of their task, each with a dashed line to where it is going.
+// numbered and coloured by the status of their task, each with its planned route (the cells the
+// fleet's planner will take it through) as a dashed line, and a ring on where it is going.
 //
 // What is drawn is also readable by a test or a script: every robot is a <g class="robot">
-// with data-index, data-row, data-col and data-status; the <svg> carries data-tick.
+// with data-index, data-row, data-col and data-status; each route a <polyline class="route">
+// with data-robot and data-cells (JSON [[row, col], ...]); the <svg> carries data-tick.
 
-import { STATUS_COLOURS } from "./view.js";
+import { CELL_COLOURS, STATUS_COLOURS } from "./view.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const C = 32; // one cell in SVG units
@@ -36,6 +38,29 @@ export function parseLayout(text) {
 
 const centre = ([r, c]) => [c * C + C / 2, r * C + C / 2];
 
+/**
+ * The cells of `route` (a robot's planned route, [[row, col], ...] from the fleet's stream) that
+ * can be drawn from `cell`: each a 4-connected step onto the floor of `layout`. Waits and the
+ * robot's own cell are skipped; the route is cut at the first entry that is malformed, off the
+ * floor, on a shelf or not next to the cell before it, so a line never cuts across the floor.
+ * A missing or empty route gives [] (nothing is drawn).
+ */
+export function routeCells(cell, route, layout) {
+  if (!Array.isArray(route) || !Array.isArray(cell)) return [];
+  const out = [];
+  let [pr, pc] = cell;
+  for (const step of route) {
+    if (!Array.isArray(step) || step.length !== 2) break;
+    const [r, c] = step;
+    if (!Number.isInteger(r) || !Number.isInteger(c) || r < 0 || c < 0 || r >= layout.height || c >= layout.width) break;
+    if (r === pr && c === pc) continue;
+    if (Math.abs(r - pr) + Math.abs(c - pc) !== 1 || layout.rows[r][c] === "#") break;
+    out.push([r, c]);
+    [pr, pc] = [r, c];
+  }
+  return out;
+}
+
 export class FloorMap {
   constructor(svg) {
     this.svg = svg;
@@ -55,8 +80,8 @@ export class FloorMap {
 
     const defs = el("defs", {}, svg);
     const grid = el("pattern", { id: "floor-grid", width: C, height: C, patternUnits: "userSpaceOnUse" }, defs);
-    el("rect", { width: C, height: C, fill: "#f8fafc" }, grid);
-    el("path", { d: `M ${C} 0 L 0 0 0 ${C}`, fill: "none", stroke: "#e2e8f0", "stroke-width": 1 }, grid);
+    el("rect", { width: C, height: C, fill: CELL_COLOURS.floor }, grid);
+    el("path", { d: `M ${C} 0 L 0 0 0 ${C}`, fill: "none", stroke: CELL_COLOURS.grid, "stroke-width": 1 }, grid);
     el("rect", { x: 0, y: 0, width: layout.width * C, height: layout.height * C, fill: "url(#floor-grid)", class: "floor" }, svg);
 
     const statics = el("g", { class: "statics" }, svg);
@@ -98,7 +123,8 @@ export class FloorMap {
   }
 
   /**
-   * Move the robots and humans. robots: [{index, cell: [r, c], status, target: [r, c] | null, carrying}].
+   * Move the robots and humans.
+   * robots: [{index, cell: [r, c], status, target: [r, c] | null, route: [[r, c], ...] | undefined, carrying}].
    */
   update(tick, robots, humans) {
     if (!this.layout) return;
@@ -152,10 +178,16 @@ export class FloorMap {
       node.dataset.status = robot.status;
       node.querySelector("title").textContent =
         `robot ${robot.index}: ${robot.status}${robot.taskId != null ? `, task ${robot.taskId}` : ""}`;
+      const cells = routeCells(robot.cell, robot.route, this.layout);
+      if (cells.length) {
+        const points = [robot.cell, ...cells].map((c) => centre(c).join(",")).join(" ");
+        el("polyline", {
+          points, stroke: colour, class: "route", "data-robot": robot.index, "data-cells": JSON.stringify(cells),
+        }, this.routes);
+      }
       if (robot.target) {
         const [tx, ty] = centre(robot.target);
-        el("line", { x1: x, y1: y, x2: tx, y2: ty, stroke: colour, class: "route" }, this.routes);
-        el("circle", { cx: tx, cy: ty, r: C * 0.47, stroke: colour, class: "target" }, this.routes);
+        el("circle", { cx: tx, cy: ty, r: C * 0.47, stroke: colour, class: "target", "data-robot": robot.index }, this.routes);
       }
     }
     for (const [index, node] of this.robotNodes) {

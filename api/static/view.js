@@ -1,16 +1,17 @@
-// Colours and wording shared by the map, the tables and the legend.
+// Colours and wording shared by the map, the tables and the legend. The colours are the scheme
+// `warehouse render` uses too (palette.js, generated from warehouse/palette.py).
 
-export const STATUS_COLOURS = {
-  idle: "#64748b",
-  queued: "#94a3b8",
-  assigned: "#d97706",
-  picking: "#2563eb",
-  delivering: "#9333ea",
-  returning: "#0d9488",
-  completed: "#16a34a",
-  cancelled: "#6b7280",
-  failed: "#dc2626",
-};
+import { PALETTE } from "./palette.js";
+
+export const STATUS_COLOURS = PALETTE.statuses;
+export const CELL_COLOURS = PALETTE.cells;
+
+/** Publish the palette as CSS custom properties (--floor, --shelf-edge, --picking, ...) on `root`. */
+export function applyPalette(root = document.documentElement) {
+  for (const [name, colour] of [...Object.entries(PALETTE.cells), ...Object.entries(PALETTE.statuses)]) {
+    root.style.setProperty(`--${name.replaceAll("_", "-")}`, colour);
+  }
+}
 
 export const ROBOT_STATUSES = ["idle", "assigned", "picking", "delivering", "returning"];
 export const ACTIVE = ["queued", "assigned", "picking", "delivering", "returning"];

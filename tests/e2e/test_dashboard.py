@@ -7,8 +7,11 @@ page makes to another host is refused and recorded: the page must need none.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import subprocess
+from collections import deque
 from collections.abc import Iterator
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -16,7 +19,8 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
-from warehouse.layout import default_layout
+from warehouse import palette
+from warehouse.layout import Layout, default_layout
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -242,3 +246,137 @@ def test_docs_and_redoc_render_offline(browser, start_server) -> None:
     assert "cdn.jsdelivr" not in html and "fonts.googleapis" not in html
     spec = httpx.get(f"{server.url}/openapi.json").json()
     assert "WS /fleets/{fleet_id}/stream" in spec["info"]["description"]
+
+
+def _rgb_css(colour: str) -> str:
+    r, g, b = palette.rgb(colour)
+    return f"rgb({r}, {g}, {b})"
+
+
+def _shortest_path(layout: Layout, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]]:
+    """The cells after `start` up to `goal` on a shortest 4-connected path around the shelves."""
+    before: dict[tuple[int, int], tuple[int, int] | None] = {start: None}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        if cell == goal:
+            break
+        r, c = cell
+        for nxt in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if 0 <= nxt[0] < layout.height and 0 <= nxt[1] < layout.width and nxt not in layout.shelves and nxt not in before:
+                before[nxt] = cell
+                queue.append(nxt)
+    path = [goal]
+    while before[path[-1]] != start:
+        path.append(before[path[-1]])  # type: ignore[arg-type]
+    return path[::-1]
+
+
+def test_map_draws_each_robots_planned_route_in_the_shared_colours(browser, start_server) -> None:
+    """A snapshot and a tick with `route` per robot (stream mocked): a polyline through exactly those
+    cells; no route, an empty one or one that cuts through a shelf never draws a line through shelves."""
+    server = start_server()
+    fleet = _baseline_fleet(server, robots=3, humans=1, rate=10.0)
+    layout = default_layout()
+    # Stopped, so that the page's own GET /fleets/{id} shows no later tick than the snapshot sent below.
+    assert httpx.post(f"{server.url}/fleets/{fleet['id']}/stop").status_code == 200
+    detail = httpx.get(f"{server.url}/fleets/{fleet['id']}").json()
+    starts = [tuple(r["cell"]) for r in detail["robots"]]
+    # Robot 0: a route around the shelves to a goal that a straight line would reach through a shelf.
+
+    def crosses_a_shelf(goal: tuple[int, int]) -> bool:
+        (r0, c0), (r1, c1) = starts[0], goal
+        return bool({(round(r0 + (r1 - r0) * t / 64), round(c0 + (c1 - c0) * t / 64)) for t in range(65)} & layout.shelves)
+
+    goal = next(g for g in layout.goals if crosses_a_shelf(g))
+    route = _shortest_path(layout, starts[0], goal)
+    # Robot 1: a route whose third step is a shelf: drawn up to the cell before it.
+    shelf = sorted(layout.shelves)[0]
+    beside = next(n for n in ((shelf[0] - 1, shelf[1]), (shelf[0] + 1, shelf[1])) if n not in layout.shelves)
+    to_beside = _shortest_path(layout, starts[1], beside) if beside != starts[1] else []
+    bad_route = [*to_beside, shelf, (shelf[0] + 1, shelf[1])]
+    detail["robots"][0]["route"] = [list(c) for c in route]
+    detail["robots"][0]["status"] = "delivering"
+    detail["robots"][1]["route"] = [list(c) for c in bad_route]
+    detail["robots"][2].pop("route", None)  # robot 2: no route at all
+
+    sockets: list = []  # type: ignore[type-arg]
+    view = Page(browser, server.url)
+    page = view.page
+    try:
+        page.route_web_socket("**/fleets/*/stream", lambda ws: sockets.append(ws))
+        page.goto(f"{server.url}/")
+        page.wait_for_selector("#connection[data-state=live]")
+        sockets[0].send(json.dumps({"type": "snapshot", "fleet": detail, "last_event": None}))
+        page.wait_for_selector("#map polyline.route[data-robot='0']")
+
+        def drawn(robot: int) -> tuple[list[tuple[int, int]], list[tuple[float, float]]]:
+            node = page.locator(f"#map polyline.route[data-robot='{robot}']")
+            cells = [tuple(c) for c in json.loads(node.get_attribute("data-cells") or "[]")]
+            points = [tuple(float(v) for v in p.split(",")) for p in (node.get_attribute("points") or "").split()]
+            return cells, points  # type: ignore[return-value]
+
+        cells, points = drawn(0)
+        assert cells == route
+        assert points == [(c * 32 + 16.0, r * 32 + 16.0) for r, c in [starts[0], *route]]
+        cells, points = drawn(1)
+        assert cells == to_beside and shelf not in cells
+        assert page.locator("#map polyline.route[data-robot='1']").count() == (1 if to_beside else 0)
+        assert page.locator("#map polyline.route[data-robot='2']").count() == 0
+        assert page.locator("#map .routes line").count() == 0  # no straight line to a destination, ever
+
+        # A tick moves robot 0 one cell along its route, with the rest of it; an empty route draws nothing.
+        robots = [dict(r, route=r.get("route", [])) for r in detail["robots"]]
+        robots[0] = dict(robots[0], cell=list(route[0]), route=[list(c) for c in route[1:]])
+        robots[1] = dict(robots[1], route=[])
+        sockets[0].send(json.dumps({"type": "tick", "fleet_id": fleet["id"], "tick": detail["tick"] + 1, "robots": robots,
+                                    "humans": detail["humans"], "tasks": [], "collisions": 0}))
+        page.wait_for_function("t => Number(document.querySelector('#map').dataset.tick) === t", arg=detail["tick"] + 1)
+        cells, points = drawn(0)
+        assert cells == route[1:]
+        assert points[0] == (route[0][1] * 32 + 16.0, route[0][0] * 32 + 16.0)
+        assert page.locator("#map polyline.route[data-robot='1']").count() == 0
+
+        # The colours are warehouse.palette's, the ones `warehouse render` draws with.
+        style = "([sel, prop]) => getComputedStyle(document.querySelector(sel))[prop]"
+        cells_palette = palette.CELLS
+        assert page.evaluate(style, ["#map .shelf", "fill"]) == _rgb_css(cells_palette["shelf"])
+        assert page.evaluate(style, ["#map .desk rect", "fill"]) == _rgb_css(cells_palette["desk"])
+        assert page.evaluate(style, ["#map .desk rect", "stroke"]) == _rgb_css(cells_palette["desk_edge"])
+        assert page.evaluate(style, ["#map .goal rect", "fill"]) == _rgb_css(cells_palette["goal"])
+        assert page.evaluate(style, ["#map .goal rect", "stroke"]) == _rgb_css(cells_palette["goal_edge"])
+        assert page.evaluate(style, ["#map .human .body", "fill"]) == _rgb_css(cells_palette["human"])
+        disc = page.get_attribute("#map g.robot[data-index='0'] .disc", "fill")
+        assert disc == palette.STATUSES["delivering"]
+        assert page.get_attribute("#map polyline.route[data-robot='0']", "stroke") == palette.STATUSES["delivering"]
+        assert view.outside == [] and view.errors == [], (view.outside, view.errors)
+    finally:
+        view.close()
+
+
+def test_empty_page_hint_works_on_a_fresh_database(browser, start_server) -> None:
+    """The page of a service with no fleet shows commands; run as they are, with curl, they start one."""
+    server = start_server()
+    view = Page(browser, server.url)
+    page = view.page
+    try:
+        page.goto(f"{server.url}/")
+        page.wait_for_selector("#no-fleet:not([hidden]) #hint-steps code[data-command]")
+        commands = page.eval_on_selector_all("#hint-steps code[data-command]", "els => els.map(e => e.textContent)")
+        assert len(commands) == 2, commands  # store a layout, then start a fleet on it
+        for command in commands:
+            assert command.startswith(f"curl -sS -X POST {server.url}/"), command
+            done = subprocess.run(
+                ["bash", "-c", command + " -o /dev/null -w '%{http_code}'"],
+                capture_output=True, text=True, timeout=60, check=False,
+            )
+            assert done.returncode == 0, (command, done.stderr)
+            assert done.stdout.startswith("2"), (command, done.stdout)
+        # The page picks the new fleet up by itself.
+        page.wait_for_selector("#no-fleet[hidden]", state="attached", timeout=TIMEOUT_MS)
+        page.wait_for_selector("#map g.robot")
+        fleets = httpx.get(f"{server.url}/fleets").json()
+        assert len(fleets) == 1 and fleets[0]["planner"] == "baseline"
+        assert view.errors == [], view.errors
+    finally:
+        view.close()

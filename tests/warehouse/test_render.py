@@ -9,18 +9,24 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from warehouse import palette
 from warehouse.render import (
+    DESK_EDGE_RGB,
     DESK_RGB,
     FLOOR_RGB,
+    GOAL_EDGE_RGB,
     GOAL_RGB,
     GRID_RGB,
     HUMAN_RGB,
+    SHELF_EDGE_RGB,
     SHELF_RGB,
+    STATUS_RGB,
     frame_ansi,
     frame_picture,
     frame_rgb,
     robot_colours,
     robot_glyph,
+    robot_status,
     save_gif,
     save_image,
     save_png,
@@ -96,19 +102,36 @@ def test_rgb_colours_mark_each_kind_of_cell() -> None:
     sim = sim_at(stage=4)
     frame = frame_rgb(sim)
     layout = sim.layout
+
+    def edge(cell: tuple[int, int]) -> tuple[int, ...]:
+        return tuple(int(v) for v in frame[cell[0] * 16 + 1, cell[1] * 16 + 8])
+
     assert centre(frame, (10, 10)) == FLOOR_RGB
     assert tuple(int(v) for v in frame[10 * 16, 10 * 16]) == GRID_RGB
-    assert centre(frame, sorted(layout.shelves)[0]) == SHELF_RGB
-    assert centre(frame, layout.goals[0]) == GOAL_RGB
+    shelf = sorted(layout.shelves)[0]
+    assert centre(frame, shelf) == SHELF_RGB and edge(shelf) == SHELF_EDGE_RGB
+    assert centre(frame, layout.goals[0]) == GOAL_RGB and edge(layout.goals[0]) == GOAL_EDGE_RGB
     for h in sim.humans:
         assert centre(frame, divmod(h, 21)) == HUMAN_RGB
-    colours = robot_colours(3)
     for i, p in enumerate(sim.pos):
-        assert centre(frame, divmod(p, 21)) == colours[i]
-        # Each robot heads for its own desk first: a ring of its colour inside the desk's cell.
+        # Each robot heads for its own desk first (picking): a disc and a ring in that status's colour.
+        assert robot_status(sim, i) == "picking"
+        assert centre(frame, divmod(p, 21)) == STATUS_RGB["picking"]
         r, c = layout.destinations[sim.destination(i)]
-        assert tuple(int(v) for v in frame[r * 16 + 1, c * 16 + 8]) == colours[i]
+        assert edge((r, c)) == STATUS_RGB["picking"]
         assert centre(frame, (r, c)) == DESK_RGB
+    untargeted = [d for d in layout.desks if d not in {layout.destinations[sim.destination(i)] for i in range(3)}]
+    for desk in untargeted:
+        assert edge(desk) == DESK_EDGE_RGB
+
+
+def test_robot_colour_follows_its_leg() -> None:
+    sim = sim_at(stage=4)
+    for leg, status in ((0, "picking"), (1, "delivering"), (2, "returning")):
+        sim.leg[0] = leg
+        assert robot_status(sim, 0) == status
+        assert robot_colours(sim)[0] == STATUS_RGB[status]
+        assert centre(frame_rgb(sim), divmod(int(sim.pos[0]), 21)) == STATUS_RGB[status]
 
 
 def test_rgb_stage_1_has_no_shelves() -> None:
@@ -119,18 +142,28 @@ def test_rgb_stage_1_has_no_shelves() -> None:
         assert centre(frame, shelf) == FLOOR_RGB
 
 
+def test_render_colours_are_the_palette() -> None:
+    """`warehouse render` draws with `warehouse.palette`, the scheme the dashboard uses."""
+    cells = {"floor": FLOOR_RGB, "grid": GRID_RGB, "shelf": SHELF_RGB, "shelf_edge": SHELF_EDGE_RGB,
+             "desk": DESK_RGB, "desk_edge": DESK_EDGE_RGB, "goal": GOAL_RGB, "goal_edge": GOAL_EDGE_RGB,
+             "human": HUMAN_RGB}
+    for name, colour in cells.items():
+        assert colour == palette.rgb(palette.CELLS[name]), name
+    assert {name: palette.rgb(c) for name, c in palette.STATUSES.items()} == STATUS_RGB
+    with pytest.raises(ValueError, match="colour: expected '#rrggbb'"):
+        palette.rgb("red")
+
+
 def test_robot_colours_are_distinct_and_unlike_the_cells() -> None:
     cells = (FLOOR_RGB, GRID_RGB, SHELF_RGB, DESK_RGB, GOAL_RGB, HUMAN_RGB)
-    for n in (1, 3, 7, 10, 25):
-        colours = robot_colours(n)
-        assert len(set(colours)) == n
-        for colour in colours:
-            for cell in cells:  # far from every cell colour, so a robot never blends into the floor plan
-                assert sum(abs(a - b) for a, b in zip(colour, cell, strict=True)) > 90, (colour, cell)
-    first = robot_colours(10)
-    for i in range(len(first)):  # the palette's colours are far apart from each other
+    moving = [STATUS_RGB[s] for s in palette.ROBOT_STATUSES]
+    assert len(set(moving)) == len(moving)
+    for colour in moving:
+        for cell in cells:  # far from every cell colour, so a robot never blends into the floor plan
+            assert sum(abs(a - b) for a, b in zip(colour, cell, strict=True)) > 90, (colour, cell)
+    for i in range(len(moving)):  # and the statuses far from each other
         for j in range(i):
-            assert sum(abs(a - b) for a, b in zip(first[i], first[j], strict=True)) > 80
+            assert sum(abs(a - b) for a, b in zip(moving[i], moving[j], strict=True)) > 80
 
 
 def test_picture_has_status_line_numbers_and_legend() -> None:
@@ -150,8 +183,8 @@ def test_picture_has_status_line_numbers_and_legend() -> None:
         cell = below[r * 24 + 6:(r + 1) * 24 - 6, c * 24 + 6:(c + 1) * 24 - 6]
         assert (cell.min(axis=2) > 240).any(), i
     legend = pic[header:, grid.shape[1]:]
-    for colour in robot_colours(3):  # each robot's colour swatch
-        assert (legend == np.array(colour, dtype=np.uint8)).all(axis=2).any()
+    for status in ("picking", "delivering", "returning"):  # each status's colour swatch
+        assert (legend == np.array(STATUS_RGB[status], dtype=np.uint8)).all(axis=2).any(), status
     assert frame_picture(sim, 24, legend=False).shape[1] == grid.shape[1]
 
 
