@@ -80,7 +80,7 @@ class Policy(_Model):
     size_bytes: int
     layout_id: int
     strategy: str
-    training_run_id: int | None = None
+    training_run_id: int | None
     created_at: datetime
     metadata: dict[str, Any] | None = None
 
@@ -136,8 +136,8 @@ class FleetTotals(_Model):
 class Fleet(_Model):
     id: int
     layout_id: int
-    planner: str = "qtable"
-    policy_id: int | None = None
+    planner: str
+    policy_id: int | None
     n_robots: int
     n_humans: int
     tick_rate_hz: float
