@@ -107,7 +107,9 @@ def _create_task_through_form(page, desk: int, goal: int, priority: int = 0) -> 
 
 def test_live_map_task_form_cancel_and_timeline(browser, start_server, tmp_path: Path) -> None:
     server = start_server()
-    fleet = _baseline_fleet(server, robots=2, humans=2, rate=10.0)
+    # 3 ticks a second: a delivery takes some 15 s, time enough for the form and the Cancel button
+    # to be used while the tasks are still active on a busy machine.
+    fleet = _baseline_fleet(server, robots=2, humans=2, rate=3.0)
     layout = default_layout()
     view = Page(browser, server.url)
     page = view.page
@@ -125,20 +127,26 @@ def test_live_map_task_form_cancel_and_timeline(browser, start_server, tmp_path:
         assert page.input_value("#fleet-select") == str(fleet["id"])
 
         # A task through the form appears in the table; robots move on the map while it runs.
+        # (The robots are read before the first task: it may be done, and its robot back at its desk,
+        # before the next steps are over; that robot ends on another cell than it starts on.)
+        before = _robots_drawn(page)
         first = _create_task_through_form(page, desk=0, goal=1)
         page.wait_for_selector(f"#tasks-body tr[data-task-id='{first}']")
         second = _create_task_through_form(page, desk=1, goal=2, priority=1)
         page.click(f"#tasks-body tr[data-task-id='{second}'] button[data-cancel]")
         page.wait_for_selector(f"#tasks-body tr[data-task-id='{second}'][data-status='cancelled']")
-        before = _robots_drawn(page)
         page.wait_for_function(
             "before => JSON.stringify([...document.querySelectorAll('#map g.robot')]"
             ".map(e => [e.dataset.index, e.dataset.row, e.dataset.col])) !== JSON.stringify(before)",
             arg=[list(r) for r in before],
         )
         assert _robots_drawn(page) != before
-        state_cells = page.evaluate("window.dashboard.state.robots.map(r => r.cell)")
-        assert sorted(tuple(c) for c in state_cells) == sorted((int(r), int(c)) for _, r, c in _robots_drawn(page))
+        # The state and the map read in one go, after a render (a tick may arrive between two reads).
+        state_cells, drawn_cells = page.evaluate(
+            "() => { window.dashboard.render(); return [window.dashboard.state.robots.map(r => r.cell),"
+            " [...document.querySelectorAll('#map g.robot')].map(e => [Number(e.dataset.row), Number(e.dataset.col)])]; }"
+        )
+        assert sorted(tuple(c) for c in state_cells) == sorted(tuple(c) for c in drawn_cells)
 
         page.wait_for_selector(f"#tasks-body tr[data-task-id='{first}'][data-status='completed']", timeout=TIMEOUT_MS)
         assert int(page.text_content("#c-deliveries") or 0) >= 1
