@@ -83,7 +83,9 @@ def to_js() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m warehouse.palette", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m warehouse.palette", description="Print (or --write) api/static/palette.js from this palette."
+    )
     parser.add_argument("--write", action="store_true", help=f"rewrite {JS_PATH} instead of printing it")
     args = parser.parse_args(argv)
     if args.write:
