@@ -468,6 +468,30 @@ def timings(root: Path) -> str:
     return _table(["command", "wall time", "load (start–end)", "run"], rows)
 
 
+# ------------------------------------------------------------------------------------- route priorities
+
+ROUTE = "docs/results/route"
+ROUTE_COLUMNS = ("map", "priorities", "k_d", "k_s", "k_t", "reached", "path_length", "obstacle_distance", "turns",
+                 "coverage", "seconds")
+
+
+def route_priorities(root: Path) -> str:
+    """The section-3.1 planner on Maps 1-4 with the priority sets of thesis 4.1.1."""
+    src = source(root, ROUTE)
+    path = src.folder / "route_priorities.csv"
+    rows = []
+    for row in read_csv(path, ROUTE_COLUMNS):
+        rows.append([
+            row["map"], f"{row['priorities']} (K_d {row['k_d']}, K_s {row['k_s']}, K_t {row['k_t']})",
+            "yes" if row["reached"] == "True" else "no", f"{_float(row, 'path_length', path):.2f}",
+            f"{_float(row, 'obstacle_distance', path):.2f}", row["turns"],
+            f"{_float(row, 'coverage', path):.0%}", f"{_float(row, 'seconds', path):.2f}",
+        ])
+    header = ("map", "priorities", "reached", "path length", "distance to the 10 closest obstacles", "turns",
+              "cells the policy leads home from", "planning s")
+    return _table(header, rows, "---|---|:-:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+
+
 # ---------------------------------------------------------------------------------------------- pages
 
 BLOCKS: dict[str, Callable[[Path], str]] = {
@@ -481,6 +505,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "lifelong": lifelong,
     "peers": peers,
     "timings": timings,
+    "route": route_priorities,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -502,6 +527,9 @@ RESULTS_SECTIONS = (
      "The service's fleet simulation with the task queue kept full."),
     ("Speed against the peers", "peers",
      "Uniformly random actions, resets included, the median of 5 rounds of POGEMA and ours in turn."),
+    ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
+     "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
+     "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 
@@ -512,6 +540,10 @@ RESULTS_PICTURES = (
     ("table12-full", "Learning curves of the faithful configuration", "table12/learning_curves_faithful.png"),
     ("scalability-full", "Ticks to finish against robots: median and interquartile range per method",
      "scalability/scalability.png"),
+    ("route", "Map 1: red length and energy, green all three priorities; arrows: the first set's policy",
+     "route/map1.png"),
+    ("route", "Map 3", "route/map3.png"),
+    ("route", "Map 4", "route/map4.png"),
 )
 """Pictures the studies draw beside their CSV, shown under their table on the results page."""
 
