@@ -21,11 +21,10 @@ Planners (`FleetSim.planner`):
      bits 0, the same encoding as training). In training the contested bits
      and the dynamic mask are how a robot avoids others; under PIBT that is
      PIBT's job, and the rows of rarely seen bit patterns are the least
-     trained (served from them, 13 % of the robots' first choices on the
-     default layout at 7 robots pointed away from the destination, against
-     4 % from the uncontested rows). ``"observed"`` reads the row of the
-     bits the robot observes, as `warehouse.qlearning.run_episodes`'
-     ``observe`` does (the served rule before).
+     trained, so their first choices point away from the destination more
+     often (docs/design-notes.md). ``"observed"`` reads the row of the bits
+     the robot observes, as `warehouse.qlearning.run_episodes`' ``observe``
+     does.
   2. **Which moves** (`q_mask`): by default (``"static"``) only shelves and
      the grid's edge restrict the order; with ``"training"`` the moves
      training's dynamic mask and no-reversal rule forbid rank after the
@@ -45,7 +44,7 @@ Planners (`FleetSim.planner`):
      that column (`warehouse.pibt.STAY`). With 4 columns staying ranks after
      every allowed move by default (``"last"``); ``"discounted"`` ranks it as
      if its value were gamma × the row's best allowed value (waiting a tick,
-     then taking the best move; measured slightly worse, so not the default).
+     then taking the best move; not the default, see docs/design-notes.md).
   6. **Stalled robots**: a robot that has not come closer to its destination
      for `fallback_after` ticks takes shortest-distance preferences until it
      does (counted in ``fallbacks``).
@@ -57,8 +56,7 @@ Planners (`FleetSim.planner`):
      than a free cell (`warehouse.pibt.PibtGrid.costs`, Dijkstra, this
      tick's positions). Robots then route round a human standing in a 1-wide
      aisle, and round a queue of robots stuck behind one, instead of joining
-     it. On big_64 (50 robots, 8 humans) without it a human boxed in a
-     1-wide aisle froze 30+ robots behind it for hundreds of ticks.
+     it, which a human boxed in a 1-wide aisle otherwise makes them do.
      Guarantees: the same as the rest of the qtable rules (collision-freedom
      by construction, nothing about deadlocks). Where nothing is jammed and
      no human is in the way the order is unchanged.
@@ -70,10 +68,9 @@ Planners (`FleetSim.planner`):
      staying, then the other moves in Q-order. So a robot whose best move is
      taken waits for it rather than step away (each step away costs two
      ticks, out and back); it still steps away when pushed (PIBT then
-     offers it every other cell) or long-stalled. On big_64 (50 robots)
-     this took `qtable` from 27.20 to 29.50 deliveries per 100 ticks (4-action
-     tables, which rank staying after every move: 23.00 to 29.40).
-     ``"q"``: the Q-order throughout (before). Guarantees: collision-freedom,
+     offers it every other cell) or long-stalled (docs/design-notes.md has
+     the throughput it gains). ``"q"``: the Q-order throughout.
+     Guarantees: collision-freedom,
      as every PIBT order; nothing else.
 * ``pibt``: plain PIBT, shortest-distance preferences
   (`warehouse.pibt.distance_preferences`, ties at random); no policy needed.
@@ -107,7 +104,7 @@ human, by construction (`warehouse.pibt.pibt_step`). On deadlocks see
 `warehouse.pibt` and docs/service.md: the highest-priority robot reaches its
 goal on floors without dead ends or bridges; in pockets and 1-wide
 corridors robots can block each other (never collide), and the stall rule
-gives the task up after `stuck_after` ticks as before.
+gives the task up after `stuck_after` ticks.
 """
 
 from __future__ import annotations
