@@ -16,7 +16,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
-from api.db import Database, upgrade
+from api.db import Database, DatabaseLimits, upgrade
 from api.deps import AppState
 from api.errors import install_error_handlers
 from api.limits import SizeLimits
@@ -102,7 +102,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 log.info("database schema up to date (revision %s)", after)
             else:
                 log.info("migrations run: database schema upgraded from %s to %s", before or "an empty database", after)
-        db = Database(settings.database_url, lock_timeout=settings.db_lock_timeout_seconds)
+        db = Database(settings.database_url, lock_timeout=settings.db_lock_timeout_seconds, limits=DatabaseLimits.from_settings(settings))
         owner = settings.instance_name or f"api-{uuid.uuid4().hex[:12]}"
         fleets = FleetManager(db, settings, owner, metrics)
         training = TrainingPool(settings, owner)

@@ -8,22 +8,42 @@ in-process lock that waits at most ``lock_timeout`` seconds (or the execution
 option ``warehouse_lock_timeout``, what a request still may wait): past that the
 transaction is refused with `DatabaseBusy` (a 503 for a request, a retry for
 the fleet threads and the lease supervisor), so no thread can wait for ever.
+
+Every other wait is bounded too (`DatabaseLimits`, from the settings): on PostgreSQL the connection
+timeout, `lock_timeout`, `statement_timeout` and `idle_in_transaction_session_timeout` of every
+connection (so a stopped peer's open transaction is ended by the server and cannot block this process);
+on SQLite the busy timeout. SQLite's write-ahead log is kept short by a small `wal_autocheckpoint`, a
+`journal_size_limit` and a periodic `wal_checkpoint(TRUNCATE)` (`Database.start_checkpoints`), so that
+it cannot fill a small volume. `database_failure` says which of these failures an exception is.
 """
 
 from __future__ import annotations
 
+import logging
+import sqlite3
 import threading
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import Connection, Dialect
+from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.types import DateTime, TypeDecorator
+
+from api.logs import BUSY, DISK_FULL, UNREACHABLE, OutageLog
+
+if TYPE_CHECKING:
+    from api.settings import Settings
+
+log = logging.getLogger("api.db")
 
 
 def utcnow() -> datetime:
@@ -61,19 +81,58 @@ DEFAULT_LOCK_TIMEOUT = 10.0
 POOL_SIZE, MAX_OVERFLOW = 40, 20
 
 
+_WRITE_LOCKS: weakref.WeakKeyDictionary[Engine, threading.Lock] = weakref.WeakKeyDictionary()
+"""Each SQLite engine's in-process write lock (see `make_engine`)."""
+
+
 class DatabaseBusy(RuntimeError):
     """SQLite's write lock stayed taken for longer than the lock timeout: try again later."""
 
 
-def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
+@dataclass(frozen=True)
+class DatabaseLimits:
+    """The bounds on database waits and on SQLite's journal (see the module docstring); 0 turns a PostgreSQL one off."""
+
+    connect_timeout: int = 5
+    statement_timeout: float = 30.0
+    pg_lock_timeout: float = 2.0
+    idle_in_transaction: float = 5.0
+    sqlite_busy_timeout: float = 30.0
+    wal_autocheckpoint_pages: int = 200
+    journal_size_limit: int = 4 * 1024 * 1024
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> DatabaseLimits:
+        return cls(connect_timeout=settings.db_connect_timeout_seconds, statement_timeout=settings.db_statement_timeout_seconds,
+                   pg_lock_timeout=settings.db_pg_lock_timeout_seconds, idle_in_transaction=settings.db_idle_in_transaction_seconds,
+                   sqlite_busy_timeout=settings.sqlite_busy_timeout_seconds,
+                   wal_autocheckpoint_pages=settings.sqlite_wal_autocheckpoint_pages,
+                   journal_size_limit=settings.sqlite_journal_size_limit_bytes)
+
+    @classmethod
+    def for_migrations(cls) -> DatabaseLimits:
+        """No statement or lock timeout: a migration may rewrite a large table."""
+        return cls(statement_timeout=0.0, pg_lock_timeout=0.0, idle_in_transaction=0.0)
+
+    def pg_connect_args(self) -> dict[str, Any]:
+        """libpq connection arguments: the connection timeout, and the server-side timeouts as startup options."""
+        options = " ".join(f"-c {name}={int(seconds * 1000)}" for name, seconds in (
+            ("lock_timeout", self.pg_lock_timeout), ("statement_timeout", self.statement_timeout),
+            ("idle_in_transaction_session_timeout", self.idle_in_transaction)))
+        return {"connect_timeout": self.connect_timeout, "options": options}
+
+
+def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT, limits: DatabaseLimits | None = None) -> Engine:
     """An engine for `url`, with the SQLite pragmas and transaction handling described above."""
+    limits = limits if limits is not None else DatabaseLimits.for_migrations()
     if not is_sqlite(url):
         # No server-side prepared statements: the intake's batch statements differ in length from batch to
         # batch, so psycopg's prepare bookkeeping (after 5 runs of a text, up to 100 kept) was client CPU spent
         # on statements seldom run again (py-spy: psycopg's prepare path was a top cost of the intake threads).
         return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW,
-                             connect_args={"prepare_threshold": None})
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30.0}, pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
+                             connect_args={"prepare_threshold": None, **limits.pg_connect_args()})
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": limits.sqlite_busy_timeout},
+                           pool_size=POOL_SIZE, max_overflow=MAX_OVERFLOW)
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
@@ -82,12 +141,15 @@ def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
         cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA synchronous=NORMAL")
         cur.execute("PRAGMA foreign_keys=ON")
-        cur.execute("PRAGMA busy_timeout=30000")
+        cur.execute(f"PRAGMA busy_timeout={int(limits.sqlite_busy_timeout * 1000)}")
+        cur.execute(f"PRAGMA wal_autocheckpoint={int(limits.wal_autocheckpoint_pages)}")
+        cur.execute(f"PRAGMA journal_size_limit={int(limits.journal_size_limit)}")
         cur.close()
 
     # Writers queue on a lock in this process instead of in SQLite's busy handler, whose
     # growing sleeps (up to 100 ms a retry) would set the latency of every contended write.
     write_lock = threading.Lock()
+    _WRITE_LOCKS[engine] = write_lock
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Connection) -> None:
@@ -113,12 +175,64 @@ def make_engine(url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> Engine:
     return engine
 
 
+_PG_BUSY = frozenset({"55P03", "57014", "40001", "40P01"})  # lock_timeout, statement_timeout/cancel, serialisation, deadlock
+_PG_DISK_FULL = frozenset({"53100"})
+
+
+def database_failure(exc: BaseException) -> tuple[str, str] | None:
+    """(kind, reason) when `exc` is a transient database failure a request answers with 503, else None.
+
+    kind is `api.logs.UNREACHABLE` (connection refused, lost or timed out, server shutting down),
+    `BUSY` (a lock or statement timeout, SQLite's busy lock, a full pool, a serialisation failure) or
+    `DISK_FULL`. Recognises SQLAlchemy's wrapped errors and the drivers' own (psycopg, sqlite3), which
+    the intake's own connections raise unwrapped. reason is one line, without SQL.
+    """
+    if isinstance(exc, DatabaseBusy):
+        return BUSY, str(exc)
+    if isinstance(exc, PoolTimeout):
+        return BUSY, "no database connection free in the pool"
+    original: BaseException = exc.orig if isinstance(exc, DBAPIError) and exc.orig is not None else exc
+    if isinstance(exc, DBAPIError) and exc.connection_invalidated:
+        return UNREACHABLE, _first_line(original)
+    if isinstance(original, sqlite3.OperationalError):
+        name = getattr(original, "sqlite_errorname", "")
+        if name.startswith("SQLITE_FULL") or "disk is full" in str(original):
+            return DISK_FULL, "the disk holding the SQLite database is full"
+        if name.startswith(("SQLITE_IOERR", "SQLITE_CANTOPEN")):
+            return UNREACHABLE, _first_line(original)
+        return BUSY, _first_line(original)
+    try:
+        import psycopg
+    except ImportError:  # pragma: no cover - PostgreSQL support not installed
+        return None
+    if isinstance(original, psycopg.OperationalError | psycopg.InterfaceError):
+        state = getattr(original, "sqlstate", None)
+        if state in _PG_DISK_FULL:
+            return DISK_FULL, "the disk holding the PostgreSQL database is full"
+        if state in _PG_BUSY:
+            return BUSY, _first_line(original)
+        return UNREACHABLE, _first_line(original)
+    return None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return f"{type(exc).__name__}: {text.splitlines()[0]}"
+
+
 class Database:
     """One engine and its session factories; owned by an app (or a training worker)."""
 
-    def __init__(self, url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT) -> None:
+    def __init__(self, url: str, lock_timeout: float = DEFAULT_LOCK_TIMEOUT, limits: DatabaseLimits | None = None) -> None:
         self.url = url
-        self.engine = make_engine(url, lock_timeout)
+        self.limits = limits if limits is not None else DatabaseLimits()
+        self.engine = make_engine(url, lock_timeout, self.limits)
+        self.outage = OutageLog(logging.getLogger("api.db"))
+        """One warning line when the database becomes unavailable, one when it is back."""
+        if not is_sqlite(url):  # a new connection: the server is reachable again
+            event.listen(self.engine, "connect", lambda *_: self.outage.succeeded(wrote=False))
+        self._checkpoints: threading.Thread | None = None
+        self._stop_checkpoints = threading.Event()
         self._write = sessionmaker(bind=self.engine, expire_on_commit=False)
         # Reads see one snapshot: on SQLite a deferred transaction is one; on PostgreSQL, REPEATABLE READ
         # (READ COMMITTED would let the fleet row and the robots of one answer come from different ticks).
@@ -142,7 +256,47 @@ class Database:
         with self._write() as session, session.begin():
             yield session
 
+    def pg_connect_args(self) -> dict[str, Any]:
+        """The libpq arguments this database's own psycopg connections use (the timeouts of `limits`)."""
+        return self.limits.pg_connect_args()
+
+    def start_checkpoints(self, every: float) -> None:
+        """SQLite: checkpoint and truncate the write-ahead log every `every` seconds in a thread (nothing elsewhere)."""
+        if not is_sqlite(self.url) or self._checkpoints is not None:
+            return
+        self._stop_checkpoints.clear()
+        self._checkpoints = threading.Thread(target=self._checkpoint_loop, args=(every,), name="sqlite-checkpoint", daemon=True)
+        self._checkpoints.start()
+
+    def stop_checkpoints(self) -> None:
+        self._stop_checkpoints.set()
+        if self._checkpoints is not None:
+            self._checkpoints.join(5.0)
+            self._checkpoints = None
+
+    def checkpoint(self) -> tuple[int, int, int] | None:
+        """SQLite: `PRAGMA wal_checkpoint(TRUNCATE)` under the write lock (busy, log pages, pages checkpointed);
+        None when a writer kept the lock for a second (the next period tries again)."""
+        write_lock = _WRITE_LOCKS[self.engine]
+        if not write_lock.acquire(timeout=1.0):
+            return None
+        try:
+            with self.engine.connect() as conn:
+                driver = conn.connection.driver_connection
+                row = driver.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()  # type: ignore[union-attr]
+                return (int(row[0]), int(row[1]), int(row[2])) if row is not None else None
+        finally:
+            write_lock.release()
+
+    def _checkpoint_loop(self, every: float) -> None:
+        while not self._stop_checkpoints.wait(every):
+            try:
+                self.checkpoint()
+            except Exception as exc:  # a full disk, a missing file: the next period tries again
+                log.debug("WAL checkpoint failed: %s", exc)
+
     def dispose(self) -> None:
+        self.stop_checkpoints()
         self.engine.dispose()
 
 
@@ -192,7 +346,7 @@ def _alembic(url: str, action: str, revision: str) -> tuple[str | None, str | No
     from alembic import command
     from alembic.runtime.migration import MigrationContext
 
-    engine = make_engine(url)
+    engine = make_engine(url, limits=DatabaseLimits.for_migrations())
     try:
         with migration_connection(engine) as connection:
             before = MigrationContext.configure(connection).get_current_revision()

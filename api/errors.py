@@ -2,7 +2,8 @@
 
 Every answer other than 2xx has this body, whatever raised it: a service
 error, a request that fails validation, a route or method that does not
-exist, a busy database (503 with Retry-After), or a bug (500, with nothing of
+exist, a database that is busy, unreachable or on a full disk (503 with Retry-After, whether SQLAlchemy
+or a driver's own connection raised it: see `api.db.database_failure`), or a bug (500, with nothing of
 the internals: no SQL, no traceback; those go to the log).
 """
 
@@ -10,19 +11,23 @@ from __future__ import annotations
 
 import logging
 import re
+import sqlite3
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
-from sqlalchemy.exc import OperationalError, SQLAlchemyError
+from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from api.db import DatabaseBusy
+from api.db import DatabaseBusy, database_failure
+from api.logs import DISK_FULL, UNREACHABLE, RateLimitedLog
 
 log = logging.getLogger("api.errors")
+LOG_EVERY_SECONDS = 30.0
+"""The 503 warnings and internal errors of an app: at most one line of each kind this often (with the count of the others)."""
 
 
 class ServiceError(Exception):
@@ -131,11 +136,12 @@ _DESCRIPTIONS = {
     403: "The key may not do this",
     404: "No such resource (an id in the path or body names nothing)",
     409: "Conflicts with the resource's state",
+    408: "The request's head or body did not arrive within the service's time limit (the connection is closed)",
     413: "Request body or headers larger than the service's limit",
     415: "A body that is not JSON sent to a JSON route (form and text bodies are refused)",
     422: "Invalid value (the field at fault is named)",
     429: "Rate limited, or a bounded queue is full; retry after Retry-After seconds",
-    503: "The database is busy or unreachable; retry after Retry-After seconds",
+    503: "The database is busy, unreachable, or its disk is full; retry after Retry-After seconds",
 }
 _RETRY_AFTER = {"Retry-After": {"description": "Seconds to wait before retrying", "schema": {"type": "integer", "minimum": 1}}}
 
@@ -177,6 +183,8 @@ def _body(detail: str, field: str | None, **extra: Any) -> dict[str, Any]:
 
 
 def install_error_handlers(app: FastAPI) -> None:
+    rate_limited = RateLimitedLog(log, every=LOG_EVERY_SECONDS)
+
     @app.exception_handler(ServiceError)
     async def _service_error(request: Request, exc: ServiceError) -> JSONResponse:
         headers = dict(exc.headers or {})
@@ -205,22 +213,35 @@ def install_error_handlers(app: FastAPI) -> None:
             headers["Allow"] = ", ".join(_allowed_methods(request))
         return JSONResponse(_body(str(exc.detail), None), status_code=exc.status_code, headers=headers or None)
 
-    @app.exception_handler(DatabaseBusy)
-    async def _busy(request: Request, exc: DatabaseBusy) -> JSONResponse:
-        log.warning("answering 503: %s", exc)
-        return JSONResponse(_body(f"the database is busy ({exc}); retry later", None), status_code=503,
-                            headers={"Retry-After": _retry_after(request)})
+    database_errors: list[type[Exception]] = [DatabaseBusy, PoolTimeout, DBAPIError, sqlite3.Error]
+    try:
+        import psycopg
 
-    @app.exception_handler(OperationalError)
-    @app.exception_handler(PoolTimeout)
-    async def _database_unavailable(request: Request, exc: OperationalError | PoolTimeout) -> JSONResponse:
-        # Locked (SQLite's busy timeout), connection lost, deadlock or serialisation failure (PostgreSQL):
-        # transient; the statement and the driver's message stay in the log.
-        log.warning("answering 503 after a database error: %s", exc)
-        return JSONResponse(_body("the database is busy or unreachable; retry later", None), status_code=503,
-                            headers={"Retry-After": _retry_after(request)})
+        database_errors.append(psycopg.Error)
+    except ImportError:  # pragma: no cover - PostgreSQL support not installed
+        pass
+
+    async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
+        # Connection refused or lost, a lock or statement timeout, SQLite's busy lock, a full pool or a full
+        # disk: transient, so 503 with Retry-After; the driver's message stays in the log (rate-limited).
+        failure = database_failure(exc)
+        if failure is None:
+            return await _internal(request, exc)
+        kind, reason = failure
+        state = getattr(request.app.state, "warehouse", None)
+        if state is not None and kind in (UNREACHABLE, DISK_FULL):
+            state.db.outage.failed(kind, reason)
+        rate_limited.log(logging.WARNING, kind, "answering 503 (%s): %s", kind, reason)
+        detail = {
+            UNREACHABLE: "the database is unreachable; retry later",
+            DISK_FULL: "the disk holding the database is full: nothing can be stored until space is freed; retry later",
+        }.get(kind, "the database is busy; retry later")
+        return JSONResponse(_body(detail, None), status_code=503, headers={"Retry-After": _retry_after(request)})
+
+    for error in database_errors:
+        app.add_exception_handler(error, _database_unavailable)
 
     @app.exception_handler(Exception)
     async def _internal(_request: Request, exc: Exception) -> JSONResponse:
-        log.error("internal error: %s: %s", type(exc).__name__, exc)
+        rate_limited.log(logging.ERROR, f"internal {type(exc).__name__}", "internal error: %s: %s", type(exc).__name__, exc)
         return JSONResponse(_body("internal error: the service could not complete this request (see its log)", None), status_code=500)

@@ -96,6 +96,35 @@ class Settings(BaseSettings):
     # ------------------------------------------------------------ limits
     db_lock_timeout_seconds: float = Field(default=10.0, gt=0.0, le=3600.0)
     """SQLite: how long a writing request waits for the write lock before answering 503 with Retry-After."""
+    db_connect_timeout_seconds: int = Field(default=5, ge=2, le=3600)
+    """PostgreSQL: how long opening a connection may take (an unreachable host answers 503 after it, not never)."""
+    db_statement_timeout_seconds: float = Field(default=30.0, ge=0.0, le=86400.0)
+    """PostgreSQL `statement_timeout`: a statement running longer is cancelled (503 with Retry-After); 0: no limit.
+    Schema migrations run without it."""
+    db_pg_lock_timeout_seconds: float = Field(default=2.0, ge=0.0, le=3600.0)
+    """PostgreSQL `lock_timeout`: how long a statement waits for a row or table lock another transaction holds
+    (503 with Retry-After past it), so that a frozen peer's open transaction (the same Idempotency-Key inserted
+    and not yet committed, a fleet row being written) cannot block this process's writers; 0: no limit."""
+    db_idle_in_transaction_seconds: float = Field(default=5.0, ge=0.0, le=86400.0)
+    """PostgreSQL `idle_in_transaction_session_timeout`: a session that stays inside a transaction without a
+    statement for longer (a stopped or partitioned process) is ended by the server, and its locks with it; 0: no limit."""
+    sqlite_busy_timeout_seconds: float = Field(default=30.0, gt=0.0, le=3600.0)
+    """SQLite's busy timeout: how long a statement waits for a lock another process holds (503 past it)."""
+    sqlite_wal_autocheckpoint_pages: int = Field(default=200, ge=1, le=100_000)
+    """SQLite `wal_autocheckpoint`: a commit that leaves the write-ahead log longer than this many pages
+    (4 KiB each) copies it into the database file, so the log stays small on a small volume."""
+    sqlite_journal_size_limit_bytes: int = Field(default=4 * 1024 * 1024, ge=0)
+    """SQLite `journal_size_limit`: after a checkpoint the write-ahead log file is cut back to this size."""
+    sqlite_checkpoint_seconds: float = Field(default=5.0, gt=0.0, le=3600.0)
+    """How often the service checkpoints SQLite's write-ahead log in full and truncates it (`wal_checkpoint(TRUNCATE)`),
+    whatever its length, so that the log cannot grow while readers keep the automatic checkpoints from finishing."""
+    http_head_timeout_seconds: float = Field(default=10.0, gt=0.0, le=3600.0)
+    """How long a client may take to send a request's head (request line and headers), counted from the
+    connection (or the end of the previous answer); past it the request gets 408 and the connection is closed."""
+    http_body_timeout_seconds: float = Field(default=60.0, gt=0.0, le=86400.0)
+    """How long a client may take to send a request's body once its head is in; past it 408 and the connection is closed."""
+    max_connections_per_client: int = Field(default=256, ge=1)
+    """Open connections one client address may hold at once; more are answered 429 and closed."""
     retry_after_seconds: int = Field(default=1, ge=1, le=3600)
     """The Retry-After of a 503 (database busy) or 429 (queue full) answer."""
     max_body_bytes: int = Field(default=1024 * 1024, ge=1024)

@@ -39,8 +39,9 @@ from sqlalchemy import bindparam, insert, select, update
 from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
 
-from api.db import Database, DatabaseBusy, utcnow
+from api.db import Database, DatabaseBusy, database_failure, utcnow
 from api.errors import public_message
+from api.logs import RateLimitedLog
 from api.models import Base, FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
 from api.services.fleets import stored_planner
@@ -88,8 +89,13 @@ MAX_TICK_FAILURES = 3
 
 
 def is_transient(exc: BaseException) -> bool:
-    """A busy, locked or unreachable database: worth retrying as it is."""
-    return isinstance(exc, DatabaseBusy | OperationalError) or (isinstance(exc, DBAPIError) and exc.connection_invalidated)
+    """A busy, locked or unreachable database, or its disk full: worth retrying as it is."""
+    return (isinstance(exc, DatabaseBusy | OperationalError) or (isinstance(exc, DBAPIError) and exc.connection_invalidated)
+            or database_failure(exc) is not None)
+
+
+_transient_log = RateLimitedLog(log, every=30.0)
+"""A database outage makes every fleet retry twice a second: one line of each kind per 30 s, with a count."""
 
 
 class LeaseLost(RuntimeError):
@@ -353,7 +359,8 @@ class FleetRuntime(threading.Thread):
                 # A busy or lost database: retry for as long as it takes. Anything else: a few times, then
                 # the fleet is out of service (status "error") instead of failing the same way for ever.
                 if is_transient(exc):
-                    log.warning("fleet %s: tick not written (%s); retrying", self.fleet_id, exc)
+                    _transient_log.log(logging.WARNING, f"tick {self.fleet_id}", "fleet %s: tick not written (%s); retrying",
+                                       self.fleet_id, exc)
                 else:
                     failures += 1
                     log.exception("fleet %s: tick failed (%d of %d)", self.fleet_id, failures, MAX_TICK_FAILURES)

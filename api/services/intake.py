@@ -13,7 +13,10 @@ A batch that fails for a reason other than a busy database (an idempotency key t
 stored meanwhile, a fleet deleted meanwhile) is stored again request by request, each in its own
 transaction, so that one request's error never becomes another's. A busy SQLite write lock keeps
 its rule: a request waits at most `lock_timeout` seconds for it from the moment it arrived, then gets
-`DatabaseBusy` (503).
+`DatabaseBusy` (503). A database that is unreachable, a lock or statement timeout (PostgreSQL) or a
+full disk answers the batch's requests with that error (503, see `api.db.database_failure`) without a
+traceback per batch; a batch that failed on a lock timeout is tried again request by request, so that
+only the requests whose Idempotency-Key another transaction holds get the 503.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
-from api.db import Database, DatabaseBusy
+from api.db import Database, DatabaseBusy, database_failure
+from api.logs import BUSY, DISK_FULL, UNREACHABLE, RateLimitedLog
 from api.schemas import TaskCreate, TaskDetail, TaskOut
 from api.services import tasks as service
 from api.settings import Settings
@@ -39,6 +43,7 @@ if TYPE_CHECKING:
     PgConnection = psycopg.Connection[Any]
 
 log = logging.getLogger("api.intake")
+_rate_limited = RateLimitedLog(log, every=30.0)
 
 MAX_BATCH = 128
 """Requests stored (or read) in one transaction at most."""
@@ -169,7 +174,9 @@ class _OwnConnections:
             if conn is not None:
                 conn.close()
             args, kwargs = self.db.engine.dialect.create_connect_args(self.db.engine.url)
-            conn = psycopg.connect(*args, **{**kwargs, "autocommit": True})
+            # The same timeouts as the pool's connections (api.db.DatabaseLimits): no wait of these threads is unbounded.
+            conn = psycopg.connect(*args, **{**kwargs, **self.db.pg_connect_args(), "autocommit": True})
+            self.db.outage.succeeded(wrote=False)
             self._local.conn = conn
             with self._lock:
                 self._all = [c for c in self._all if not c.closed] + [conn]
@@ -204,11 +211,13 @@ class TaskIntake:
     def start(self) -> None:
         self.writer.start()
         self.reader.start()
+        self.db.start_checkpoints(self.settings.sqlite_checkpoint_seconds)
 
     def stop(self) -> None:
         self.writer.stop()
         self.reader.stop()
         self._connections.close()
+        self.db.stop_checkpoints()
 
     async def create(self, body: TaskCreate, idempotency_key: str | None) -> Stored:
         return await self.writer.submit((body, idempotency_key))
@@ -219,9 +228,12 @@ class TaskIntake:
     def _store(self, batch: list[Pending[TaskRequest, Stored]]) -> Sequence[Stored | BaseException]:
         # Wait for SQLite's write lock no longer than the request that arrived first may still wait.
         wait = self.lock_timeout - (time.monotonic() - batch[0].arrived)
+        pg = None
         try:
-            return service.store_tasks(self.db, [p.item for p in batch], self.settings, lock_timeout=max(wait, 0.001),
-                                       pg=self._connections.get())
+            pg = self._connections.get()
+            stored = service.store_tasks(self.db, [p.item for p in batch], self.settings, lock_timeout=max(wait, 0.001), pg=pg)
+            self.db.outage.succeeded()
+            return stored
         except DatabaseBusy as exc:
             now = time.monotonic()
             expired = [p for p in batch if now - p.arrived >= self.lock_timeout * 0.99]
@@ -229,9 +241,19 @@ class TaskIntake:
                 return []
             # The first requests of the batch are the oldest: they are answered, the others go back to the queue.
             return [exc] * len(expired)
-        except Exception:  # nothing of the batch is stored (store_tasks raises only before its commit)
-            log.info("a batch of %d tasks failed; storing them one by one", len(batch), exc_info=True)
-            return [self._store_one(*p.item) for p in batch]
+        except Exception as exc:  # nothing of the batch is stored (store_tasks raises only before its commit)
+            failure = database_failure(exc)
+            if failure is None:
+                log.info("a batch of %d tasks failed; storing them one by one", len(batch), exc_info=True)
+                return [self._store_one(*p.item) for p in batch]
+            kind, reason = failure
+            if kind in (UNREACHABLE, DISK_FULL):
+                self.db.outage.failed(kind, reason)
+            _rate_limited.log(logging.WARNING, kind, "a batch of %d tasks was not stored (%s): %s", len(batch), kind, reason)
+            retry_one_by_one = (kind == BUSY and len(batch) > 1) or (kind == UNREACHABLE and pg is not None and pg.broken)
+            if retry_one_by_one:  # only the requests that meet the lock again fail; a broken connection is replaced
+                return [self._store_one(*p.item) for p in batch]
+            return [exc] * len(batch)
 
     def _store_one(self, body: TaskCreate, idempotency_key: str | None) -> Stored | BaseException:
         try:
@@ -240,14 +262,26 @@ class TaskIntake:
             return exc
 
     def _read(self, batch: list[Pending[int, TaskDetail]]) -> Sequence[TaskDetail | BaseException]:
-        pg = self._connections.get()
         try:
-            return service.task_details(self.db, [p.item for p in batch], pg=pg)
-        except Exception:
-            if pg is None or not pg.broken:
+            pg = self._connections.get()
+            try:
+                details = service.task_details(self.db, [p.item for p in batch], pg=pg)
+            except Exception as exc:
+                if pg is None or not pg.broken:
+                    raise
+                # The connection broke (the server ended it): a read is safe to repeat, on a new connection.
+                _rate_limited.log(logging.INFO, "broken connection", "an intake connection broke (%s); reading again on a new one", exc)
+                details = service.task_details(self.db, [p.item for p in batch], pg=self._connections.get())
+        except Exception as exc:
+            failure = database_failure(exc)
+            if failure is None:
                 raise
-            # The connection broke (the server ended it): a read is safe to repeat, on a new connection.
-            log.info("an intake connection broke; reading again on a new one", exc_info=True)
-            return service.task_details(self.db, [p.item for p in batch], pg=self._connections.get())
+            kind, reason = failure
+            if kind == UNREACHABLE:
+                self.db.outage.failed(kind, reason)
+            _rate_limited.log(logging.WARNING, kind, "a batch of %d task reads failed (%s): %s", len(batch), kind, reason)
+            raise
+        self.db.outage.succeeded(wrote=False)
+        return details
 
 
