@@ -198,7 +198,7 @@ def database_failure(exc: BaseException) -> tuple[str, str] | None:
         name = getattr(original, "sqlite_errorname", "")
         if name.startswith("SQLITE_FULL") or "disk is full" in str(original):
             return DISK_FULL, "the disk holding the SQLite database is full"
-        if name.startswith(("SQLITE_IOERR", "SQLITE_CANTOPEN")):
+        if name.startswith(("SQLITE_IOERR", "SQLITE_CANTOPEN")) or str(original).startswith(("disk I/O error", "unable to open")):
             return UNREACHABLE, _first_line(original)
         return BUSY, _first_line(original)
     try:
