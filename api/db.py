@@ -205,12 +205,16 @@ def database_failure(exc: BaseException) -> tuple[str, str] | None:
         import psycopg
     except ImportError:  # pragma: no cover - PostgreSQL support not installed
         return None
-    if isinstance(original, psycopg.OperationalError | psycopg.InterfaceError):
-        state = getattr(original, "sqlstate", None)
-        if state in _PG_DISK_FULL:
-            return DISK_FULL, "the disk holding the PostgreSQL database is full"
-        if state in _PG_BUSY:
-            return BUSY, _first_line(original)
+    if not isinstance(original, psycopg.Error):
+        return None
+    state = original.sqlstate or ""
+    if state in _PG_DISK_FULL:
+        return DISK_FULL, "the disk holding the PostgreSQL database is full"
+    if state in _PG_BUSY:
+        return BUSY, _first_line(original)
+    # Connection exceptions (08), the server ending the session (57P: shut down, crashed, idle in transaction
+    # too long: 25P03), or no server state at all (refused, lost): the database cannot be reached.
+    if state.startswith(("08", "57P")) or state == "25P03" or isinstance(original, psycopg.OperationalError | psycopg.InterfaceError):
         return UNREACHABLE, _first_line(original)
     return None
 
