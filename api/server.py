@@ -55,9 +55,12 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
         app = create_app(settings)
         app.state.public_url = url
         app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects
-        # httptools, with request heads bounded (413) past the app's own header limit plus some room: see api.http_protocol.
+        # httptools, with request heads bounded (413) past the app's own header limit plus some room, heads and bodies
+        # bounded in time (408) and connections per client address in number (429): see api.http_protocol.
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio",
-                                http=bounded_http_protocol(settings.max_header_bytes))
+                                http=bounded_http_protocol(settings.max_header_bytes, head_timeout=settings.http_head_timeout_seconds,
+                                                           body_timeout=settings.http_body_timeout_seconds,
+                                                           max_per_client=settings.max_connections_per_client))
         uvicorn.Server(config).run(sockets=[sock])
     finally:
         sock.close()

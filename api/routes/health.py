@@ -10,6 +10,6 @@ from api.services import health as service
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", response_model=Health, responses=error_responses(413, 503))
+@router.get("/healthz", response_model=Health, responses=error_responses(408, 413, 429, 503))
 def healthz(session: SessionDep) -> Health:
     return Health(database=service.database_dialect(session), version="0.1.0")

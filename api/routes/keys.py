@@ -9,7 +9,7 @@ from api.services import keys as service
 
 router = APIRouter(
     prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep],
-    responses=error_responses(401, 403, 413, 415, 429, 503),
+    responses=error_responses(401, 403, 408, 413, 415, 429, 503),
 )
 
 

@@ -14,7 +14,7 @@ router = APIRouter(tags=["metrics"], dependencies=[ApiKeyDep])
     response_class=Response,
     responses={
         200: {"content": {"text/plain": {}}, "description": "Prometheus text format 0.0.4"},
-        **error_responses(401, 403, 413, 429, 503),
+        **error_responses(401, 403, 408, 413, 429, 503),
     },
 )
 def metrics(request: Request) -> Response:
