@@ -31,15 +31,15 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
 
     The listening socket is bound first: a port already in use ends the process
     (SystemExit with a one-line message) before any migration runs or any fleet
-    is taken over. Raises `api.startup.StartupError` (one line) for a bad setting
-    or a database that stays unreachable.
+    is taken over. Raises `api.startup.StartupError` (one line) for a bad setting,
+    a database that stays unreachable, or an SQLite database on a full disk.
     """
     import uvicorn
 
     from api.app import create_app
     from api.http_protocol import bounded_http_protocol
     from api.logs import configure_logging
-    from api.startup import check_database_url, load_settings, wait_for_database
+    from api.startup import check_database_url, check_sqlite_disk, load_settings, wait_for_database
 
     # Bad settings and an unreachable database end here with one line (StartupError), not in uvicorn.
     settings = load_settings() if database_url is None else load_settings(database_url=database_url)
@@ -52,6 +52,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
             log.info(line)
         wait_for_database(settings.database_url, on_retry=lambda n, why: print(
             f"database not reachable yet (attempt {n}): {why}; retrying", file=sys.stderr, flush=True))
+        check_sqlite_disk(settings.database_url)  # a full disk ends here, in one line, not in a migration's traceback
         app = create_app(settings)
         app.state.public_url = url
         app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects

@@ -9,8 +9,11 @@ reach with its password hidden.
 
 from __future__ import annotations
 
+import os
+import shutil
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
@@ -122,6 +125,53 @@ def wait_for_database(
                 wait = min(wait * 2, 5.0)
     finally:
         engine.dispose()
+
+
+MIN_FREE_DISK_BYTES = 64 * 1024
+"""Free space the disk of an SQLite database must have for the service to start (a few pages to write)."""
+
+
+def _mount_point(path: Path) -> Path:
+    path = path.resolve()
+    while not os.path.ismount(path) and path.parent != path:
+        path = path.parent
+    return path
+
+
+def check_sqlite_disk(url: str, min_free: int = MIN_FREE_DISK_BYTES) -> None:
+    """For an SQLite file: checkpoint and truncate its write-ahead log (what a stop on a full disk may have
+    left), then `StartupError` naming the disk and the file when the disk is full (less than `min_free`
+    bytes free, or SQLite says so). Nothing for PostgreSQL or an in-memory database."""
+    from sqlalchemy.engine import make_url
+
+    name = make_url(url).database if url.startswith("sqlite") else None
+    if not name or name == ":memory:" or name.startswith("file:"):
+        return
+    path = Path(name).expanduser().resolve()
+    if not path.parent.is_dir():
+        return  # sqlite3 names the missing folder itself
+    mount = _mount_point(path.parent)
+
+    def full(why: str) -> StartupError:
+        return StartupError(f"the disk holding the database file {path} is full ({mount}: {why}); "
+                            "free some space on it (or move the database) and start again")
+
+    if path.exists():
+        import sqlite3
+
+        try:
+            conn = sqlite3.connect(path, timeout=5.0, isolation_level=None)
+            try:
+                conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            finally:
+                conn.close()
+        except sqlite3.OperationalError as exc:  # on a full disk SQLite may say "disk I/O error" (no room for its -shm file)
+            if "full" in str(exc) or shutil.disk_usage(path.parent).free < min_free:
+                raise full(f"{shutil.disk_usage(path.parent).free} bytes free; SQLite: {exc}") from None
+            raise StartupError(f"cannot open the database file {path}: {_first_line(exc)}") from None
+    free = shutil.disk_usage(path.parent).free
+    if free < min_free:
+        raise full(f"{free} bytes free")
 
 
 def _first_line(exc: BaseException) -> str:
