@@ -7,7 +7,6 @@ and the database file. Skipped, with the reason, where this process may not moun
 from __future__ import annotations
 
 import contextlib
-import os
 import subprocess
 import time
 from collections.abc import Iterator
