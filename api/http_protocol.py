@@ -31,7 +31,11 @@ from uvicorn.config import Config
 from uvicorn.protocols.http.httptools_impl import STATUS_LINE, HttpToolsProtocol
 from uvicorn.server import ServerState
 
+from api.logs import RateLimitedLog
+
 log = logging.getLogger("api")
+_rate_limited = RateLimitedLog(log, every=30.0)
+"""Slow or too many connections come in floods: one line of each kind per 30 s, with the count of the others."""
 
 HEAD_SLACK = 64 * 1024
 """How far past the app's header limit the server itself reads a request head before refusing it."""
@@ -67,7 +71,7 @@ class BoundedHttpToolsProtocol(HttpToolsProtocol):
         if address is not None:
             count = self.per_client.get(address, 0)
             if count >= self.max_per_client:
-                log.warning("refused a connection from %s: it already has %d open", address, count)
+                _rate_limited.log(logging.WARNING, "connections", "refused a connection from %s: it already has %d open", address, count)
                 self._answer_and_close(429, f"connection: too many connections from this address (at most {self.max_per_client} at once)",
                                        "connection", extra=b"retry-after: 1\r\n")
                 return
@@ -102,14 +106,16 @@ class BoundedHttpToolsProtocol(HttpToolsProtocol):
         if not self._head_bytes:  # nothing of a new request: an idle connection, closed without an answer
             self.transport.close()
             return
-        log.warning("closed a connection from %s: its request head took longer than %g s", self.client, self.head_timeout)
+        _rate_limited.log(logging.WARNING, "slow head", "closed a connection from %s: its request head took longer than %g s",
+                          self.client, self.head_timeout)
         self._answer_and_close(408, f"headers: the request head did not arrive within {self.head_timeout:g} s", "headers")
 
     def _body_timed_out(self) -> None:
         self._timer = None
         if self.transport.is_closing():
             return
-        log.warning("closed a connection from %s: its request body took longer than %g s", self.client, self.body_timeout)
+        _rate_limited.log(logging.WARNING, "slow body", "closed a connection from %s: its request body took longer than %g s",
+                          self.client, self.body_timeout)
         if self.cycle is not None and self.cycle.response_started:
             self.transport.close()  # an answer is on its way already: only the connection can end
             return

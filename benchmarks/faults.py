@@ -367,9 +367,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", default="all", help=f"all, or a comma-separated subset of {', '.join(SCENARIOS)}")
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}, with short phases and one SIGKILL")
     parser.add_argument("--clients", type=int, default=4)
-    parser.add_argument("--rate", type=float, default=5.0, help="tasks a second each client posts")
+    parser.add_argument("--rate", type=float, default=1.0, help="tasks a second each client posts")
     parser.add_argument("--outage-seconds", type=float, default=10.0)
-    parser.add_argument("--tick-rate", type=float, default=20.0, help="the fleet's ticks a second")
+    parser.add_argument("--tick-rate", type=float, default=50.0, help="the fleet's ticks a second")
     parser.add_argument("--kills", type=int, default=3, help="SIGKILLs of sqlite_sigkill")
     parser.add_argument("--warmup", type=float, default=3.0)
     parser.add_argument("--after", type=float, default=5.0, help="seconds of load after the fault")
@@ -384,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         names = list(QUICK)
         args.outage_seconds, args.warmup, args.after, args.clients, args.kills = min(args.outage_seconds, 3.0), 1.0, 2.0, min(args.clients, 2), 1
-        args.rate, args.tick_rate = min(args.rate, 2.0), max(args.tick_rate, 50.0)
+        args.rate = min(args.rate, 2.0)
     else:
         names = list(SCENARIOS) if args.scenarios == "all" else [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in SCENARIOS]
