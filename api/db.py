@@ -94,7 +94,7 @@ class DatabaseLimits:
     """The bounds on database waits and on SQLite's journal (see the module docstring); 0 turns a PostgreSQL one off."""
 
     connect_timeout: int = 5
-    statement_timeout: float = 30.0
+    statement_timeout: float = 120.0
     pg_lock_timeout: float = 2.0
     idle_in_transaction: float = 5.0
     sqlite_busy_timeout: float = 30.0

@@ -119,7 +119,7 @@ class RateLimitedLog:
             self._last[kind] = now
             skipped = self._suppressed.pop(kind, 0)
         if skipped:
-            self.logger.log(level, message + " (and %d more of this kind in the last %.0f s)", *args, skipped, now - (last or now))
+            self.logger.log(level, message + " (and %d more of this kind in the last %.0f s)", *args, skipped, now - last if last is not None else 0.0)
         else:
             self.logger.log(level, message, *args)
         return True

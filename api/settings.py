@@ -98,9 +98,9 @@ class Settings(BaseSettings):
     """SQLite: how long a writing request waits for the write lock before answering 503 with Retry-After."""
     db_connect_timeout_seconds: int = Field(default=5, ge=2, le=3600)
     """PostgreSQL: how long opening a connection may take (an unreachable host answers 503 after it, not never)."""
-    db_statement_timeout_seconds: float = Field(default=30.0, ge=0.0, le=86400.0)
+    db_statement_timeout_seconds: float = Field(default=120.0, ge=0.0, le=86400.0)
     """PostgreSQL `statement_timeout`: a statement running longer is cancelled (503 with Retry-After); 0: no limit.
-    Schema migrations run without it."""
+    Long enough for the largest policy upload to be stored; schema migrations run without it."""
     db_pg_lock_timeout_seconds: float = Field(default=2.0, ge=0.0, le=3600.0)
     """PostgreSQL `lock_timeout`: how long a statement waits for a row or table lock another transaction holds
     (503 with Retry-After past it), so that a frozen peer's open transaction (the same Idempotency-Key inserted

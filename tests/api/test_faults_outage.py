@@ -175,3 +175,25 @@ def test_a_driver_error_from_the_intake_answers_503_on_both_databases(client: Te
     assert len(started) >= len(errors) and len(ended) == len(started), (started, ended)
     warnings_503 = [r for r in caplog.records if "answering 503" in r.getMessage() or "task reads failed" in r.getMessage()]
     assert len(warnings_503) <= 2 * len(errors), [r.getMessage() for r in warnings_503]  # rate-limited: not one per request
+
+
+def test_the_rate_limited_log_writes_the_first_line_and_then_a_count() -> None:
+    from api.logs import RateLimitedLog
+
+    now = [0.0]
+    records: list[str] = []
+
+    class Capture(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record.getMessage())
+
+    logger = logging.getLogger("test.rate_limited")
+    logger.addHandler(Capture())
+    logger.setLevel(logging.INFO)
+    limited = RateLimitedLog(logger, every=10.0, clock=lambda: now[0])
+    for step in range(25):  # one line a second, for 25 s, of one kind; another kind once
+        now[0] = float(step)
+        limited.log(logging.WARNING, "a", "kind a: %s", step)
+    limited.log(logging.WARNING, "b", "kind b")
+    assert records == ["kind a: 0", "kind a: 10 (and 9 more of this kind in the last 10 s)",
+                       "kind a: 20 (and 9 more of this kind in the last 10 s)", "kind b"]

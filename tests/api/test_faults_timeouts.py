@@ -114,3 +114,45 @@ def test_postgresql_ends_a_frozen_peers_transaction_and_its_lock(bounded_client:
             peer.commit()
     finally:
         peer.close()
+
+
+def test_the_timeouts_reach_the_server_and_their_errors_are_503s(db_url: str) -> None:
+    """Each connection carries the limits; the error past one is classified busy (503) or unreachable (503)."""
+    from sqlalchemy import text
+
+    from api.db import Database, database_failure
+    from api.logs import BUSY
+
+    db = Database(db_url, limits=DatabaseLimits(statement_timeout=0.3, pg_lock_timeout=0.2, idle_in_transaction=4.0,
+                                               sqlite_busy_timeout=0.2))
+    try:
+        if db_url.startswith("sqlite"):
+            with db.engine.connect() as conn:
+                assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 200
+                assert conn.exec_driver_sql("PRAGMA wal_autocheckpoint").scalar() == 200
+                assert conn.exec_driver_sql("PRAGMA journal_size_limit").scalar() == 4 * 1024 * 1024
+            holder = sqlite3.connect(db_url.removeprefix("sqlite:///"), isolation_level=None)
+            holder.execute("BEGIN IMMEDIATE")
+            try:
+                started = time.monotonic()
+                with pytest.raises(Exception) as raised, db.engine.connect() as conn:
+                    conn.execution_options(warehouse_lock_timeout=5.0)
+                    with conn.begin():  # another process holds the write lock: SQLite's busy timeout ends the wait
+                        pass
+                assert time.monotonic() - started < 3.0
+            finally:
+                holder.rollback()
+                holder.close()
+            assert database_failure(raised.value) == (BUSY, "OperationalError: database is locked")
+            assert db.checkpoint() is not None and db.checkpoint()[0] == 0  # type: ignore[index]
+        else:
+            with db.engine.connect() as conn:
+                shown = {name: conn.execute(text(f"SHOW {name}")).scalar() for name in
+                         ("lock_timeout", "statement_timeout", "idle_in_transaction_session_timeout")}
+                assert shown == {"lock_timeout": "200ms", "statement_timeout": "300ms", "idle_in_transaction_session_timeout": "4s"}
+                with pytest.raises(Exception) as raised:
+                    conn.execute(text("SELECT pg_sleep(2)"))
+            failure = database_failure(raised.value)
+            assert failure is not None and failure[0] == BUSY and "statement timeout" in failure[1]
+    finally:
+        db.dispose()
