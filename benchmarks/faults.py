@@ -376,6 +376,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/results/faults"))
     parser.add_argument("--table-only", action="store_true", help="only generate OUT/README.md again from OUT/faults.csv")
     args = parser.parse_args(argv)
+    load_start = os.getloadavg()[0]
     if args.table_only:
         if not (args.out / "faults.csv").exists():
             parser.error(f"--table-only: {args.out / 'faults.csv'} does not exist (run the suite first)")
@@ -408,7 +409,8 @@ def main(argv: list[str] | None = None) -> int:
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False).stdout.strip() or None
     manifest = {"command": " ".join(["python -m benchmarks.faults", *(argv if argv is not None else sys.argv[1:])]), "commit": commit,
                 "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(), "scenarios": names,
-                "clients": args.clients, "rate": args.rate, "outage_seconds": args.outage_seconds, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+                "clients": args.clients, "rate": args.rate, "outage_seconds": args.outage_seconds, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "date": time.strftime("%Y-%m-%d", time.gmtime()), "load": f"{load_start:.2f}-{os.getloadavg()[0]:.2f}"}
     (args.out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     write_table(args.out)
     bad = [r for r in rows if r.get("lost") or r.get("duplicated") or r.get("server_errors")]

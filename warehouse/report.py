@@ -492,6 +492,24 @@ def route_priorities(root: Path) -> str:
     return _table(header, rows, "---|---|:-:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
 
 
+# ------------------------------------------------------------------------------------------ fault suite
+
+FAULTS = "docs/results/faults"
+FAULT_COLUMNS = ("scenario", "database", "acknowledged", "completed", "lost", "duplicated", "server_errors",
+                 "statuses", "recovery_seconds")
+
+
+def faults(root: Path) -> str:
+    """The service's fault suite: per scenario, tasks acknowledged, completed, lost, duplicated, what clients saw."""
+    src = source(root, FAULTS)
+    rows = [[r["scenario"], r["database"], r["acknowledged"], r["completed"], r["lost"], r["duplicated"],
+             r["server_errors"], r["statuses"], r["recovery_seconds"]]
+            for r in read_csv(src.folder / "faults.csv", FAULT_COLUMNS)]
+    header = ("scenario", "database", "acknowledged", "completed", "lost", "duplicated", "5xx other than 503",
+              "statuses clients saw", "recovery s")
+    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:") + "\n\n" + src.line() + "\n"
+
+
 # ---------------------------------------------------------------------------------------------- pages
 
 BLOCKS: dict[str, Callable[[Path], str]] = {
@@ -506,6 +524,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "peers": peers,
     "timings": timings,
     "route": route_priorities,
+    "faults": faults,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -530,6 +549,9 @@ RESULTS_SECTIONS = (
     ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
      "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
+    ("Faults the service survives", "faults",
+     "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
+     "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 
