@@ -115,13 +115,17 @@ def _cells(value: Any, what: str) -> list[Cell]:
 
 
 class PogemaEnv:
-    """One POGEMA lifelong environment in a child process; use as a context manager."""
+    """One POGEMA lifelong environment in a child process; use as a context manager.
 
-    def __init__(self, python: str | Path, timeout: float = 120.0) -> None:
+    `python` is the POGEMA environment's interpreter, `script` the child
+    (`warehouse.pogema.child`; another script speaking the same protocol
+    will do, as in the tests).
+    """
+
+    def __init__(self, python: str | Path, script: str | Path = CHILD) -> None:
         self._stderr = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 (closed in close())
-        self.timeout = timeout
         try:
-            self._proc = subprocess.Popen([str(python), "-u", str(CHILD)], stdin=subprocess.PIPE,
+            self._proc = subprocess.Popen([str(python), "-u", str(script)], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1)
         except OSError as exc:
             self._stderr.close()

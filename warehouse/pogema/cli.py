@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     started = time.time()
     load_before = os.getloadavg()
+    commit = _commit()
     try:
         python = ensure_venv(lambda line: print(line, file=sys.stderr, flush=True))
     except VenvError as exc:
@@ -184,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     write_csv(summary_path, rows, list(rows[0]))
     manifest = {
         "command": "warehouse benchmark pogema " + " ".join(_argv(args)),
-        "commit": _commit(), "date": datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds"),
+        "commit": commit, "date": datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds"),
         "wall_s": round(time.time() - started, 1),
         "load": {"before_1_5_15min": [round(x, 2) for x in load_before],
                  "after_1_5_15min": [round(x, 2) for x in os.getloadavg()], "cpus": os.cpu_count()},
