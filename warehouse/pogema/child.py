@@ -96,11 +96,11 @@ class Session:
         list on every call); the environment itself is left as it was, and
         the bridge checks every target the environment issues against it.
         """
+        if self.env is None:
+            raise RuntimeError("targets before reset")
         import numpy as np
         from pogema.generator import generate_from_possible_targets, generate_new_target
 
-        if self.env is None:
-            raise RuntimeError("targets before reset")
         count = int(msg["count"])
         env = self.env.unwrapped
         r = env.grid_config.obs_radius
