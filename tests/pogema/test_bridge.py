@@ -316,3 +316,48 @@ def test_the_command_on_one_random_map(pogema_python, tmp_path):
     assert manifest["command"].startswith("warehouse benchmark pogema --suite random --agents 8 --maps 0")
     assert manifest["pogema"] == "1.3.0" and manifest["instances"] == 2
     assert "planner ms/step" in done.stdout and "RHCR" in done.stdout
+    again = subprocess.run([sys.executable, "-m", "warehouse.pogema", "benchmark", "pogema", "--suite", "random",
+                            "--from", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.splitlines()[:3] == done.stdout.splitlines()[:3]  # the same table from the CSV
+
+
+def _result_row(planner: str, seed: int) -> dict[str, object]:
+    return {"suite": "warehouse", "map_name": "wfi_warehouse", "seed": seed, "num_agents": 32, "planner": planner,
+            "avg_throughput": 1.0, "planner_ms_median": 1.0, "planner_ms_p95": 2.0, "refused_moves": 0,
+            "steps": 256, "targets_reached": 256, "ceiling_throughput": 1.3, "planner_ms_mean": 1.0, "wall_s": 1.0}
+
+
+def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
+    from warehouse.pogema.cli import write_csv
+
+    for name, planner, seeds in [("a", "pibt", [0, 1]), ("b", "baseline", [0, 1]), ("c", "pibt-fleet", [0])]:
+        (tmp_path / name).mkdir()
+        rows = [_result_row(planner, s) for s in seeds]
+        write_csv(tmp_path / name / "pogema_warehouse.csv", rows, list(rows[0]))
+    cmd = [sys.executable, "-m", "warehouse.pogema", "benchmark", "pogema", "--suite", "warehouse", "--from"]
+    ok = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "m")],
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    line = next(ln for ln in ok.stdout.splitlines() if ln.strip().startswith("32 "))
+    assert line.split()[1:3] == ["1.000", "1.000"]  # pibt, baseline
+    with open(tmp_path / "m" / "summary_warehouse.csv", newline="") as fh:
+        rhcr = next(r for r in csv.DictReader(fh) if r["name"] == "RHCR")
+    table = published.load("warehouse", "RHCR")
+    assert float(rhcr["avg_throughput"]) == pytest.approx(
+        (table[published.Key("wfi_warehouse", 0, 32)] + table[published.Key("wfi_warehouse", 1, 32)]) / 2)
+    bad = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "c")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "pibt-fleet ran on other instances than pibt" in bad.stderr
+
+
+@pytest.mark.slow
+def test_the_command_on_ray(pogema_python, tmp_path):
+    pytest.importorskip("ray")
+    done = subprocess.run([sys.executable, "-m", "warehouse.pogema", "benchmark", "pogema", "--suite", "random",
+                           "--maps", "0-1", "--agents", "8", "--planner", "pibt", "--jobs", "2", "--backend", "ray",
+                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "pogema_random.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["map_name"][-3:] for r in rows] == ["000", "001"] and {r["refused_moves"] for r in rows} == {"0"}

@@ -60,7 +60,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--jobs", type=int, help="instances in parallel (default: one per core)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
-    p.add_argument("--out", required=True, help="folder for the CSVs and manifest.json")
+    p.add_argument("--out", help="folder for the CSVs and manifest.json (required unless --from)")
+    p.add_argument("--from", dest="from_dirs", nargs="+", metavar="DIR",
+                   help="run nothing: print the table of finished runs (their pogema_SUITE.csv, every planner on "
+                        "the same instances) and, with --out, write their merged summary_SUITE.csv there")
     p.add_argument("--quiet", action="store_true", help="no line per finished instance")
     p.set_defaults(func=run)
 
@@ -134,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
     from warehouse.pogema.bridge import BridgeError, Instance, InstanceResult, run_instance
     from warehouse.pogema.venv import POGEMA_VERSION, VenvError, ensure_venv
 
+    if args.from_dirs:
+        return report(args)
+    if not args.out:
+        raise UsageError("--out: required (the folder for the CSVs), unless --from is given")
     keys, planners = select(args)
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be at least 1, got {args.jobs}")
@@ -203,6 +210,51 @@ def run(args: argparse.Namespace) -> int:
               f"conflicts); most: {worst.refused_moves} on {worst.map_name} seed {worst.seed}, "
               f"{worst.num_agents} agents, {worst.planner}", file=sys.stderr)
         return 1
+    return 0
+
+
+def read_results(path: Path) -> list[Any]:
+    """The rows of a ``pogema_SUITE.csv`` as `InstanceResult` objects; a bad file names itself and the row."""
+    from warehouse.pogema.bridge import InstanceResult
+
+    types = {f.name: f.type for f in fields(InstanceResult)}
+    cast = {"int": int, "float": float, "str": str}
+    out = []
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            for k, row in enumerate(csv.DictReader(fh), start=2):
+                try:
+                    out.append(InstanceResult(**{n: cast[str(types[n])](row[n]) for n in types}))
+                except (KeyError, TypeError, ValueError):
+                    raise UsageError(f"{path}: line {k} is not a row of InstanceResult's columns") from None
+    except OSError as exc:
+        raise UsageError(f"--from: cannot read {path}: {exc.strerror}") from None
+    return out
+
+
+def report(args: argparse.Namespace) -> int:
+    """``--from DIR ...``: the table of finished runs, merged (every planner must cover the same instances)."""
+    results: list[Any] = []
+    for folder in args.from_dirs:
+        results += read_results(Path(folder) / f"pogema_{args.suite}.csv")
+    planners = list(dict.fromkeys(r.planner for r in results))
+    covered = {p: sorted((r.map_name, r.seed, r.num_agents) for r in results if r.planner == p) for p in planners}
+    first = covered[planners[0]] if planners else []
+    for p in planners:
+        if covered[p] != first:
+            raise UsageError(f"--from: {p} ran on other instances than {planners[0]} ({len(covered[p])} against "
+                             f"{len(first)}): their means would not compare")
+    if not results:
+        raise UsageError(f"--from: no results in {', '.join(args.from_dirs)}")
+    rows = summary(args.suite, results, planners)
+    from warehouse.pogema.published import Key
+
+    print(table(args.suite, [Key(m, s, n) for m, s, n in first], rows, planners))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / f"summary_{args.suite}.csv", rows, list(rows[0]))
+        print(f"wrote {out / f'summary_{args.suite}.csv'}")
     return 0
 
 
