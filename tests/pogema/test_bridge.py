@@ -301,6 +301,7 @@ def test_the_command_on_one_random_map(pogema_python, tmp_path):
                            "--maps", "0", "--agents", "8", "--planner", "pibt,pibt-fleet", "--jobs", "1",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert done.returncode == 0, done.stderr
+    assert not (tmp_path / "pogema_random.partial.csv").exists()  # only while the run goes on
     with open(tmp_path / "pogema_random.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert list(rows[0])[:9] == ["suite", "map_name", "seed", "num_agents", "planner", "avg_throughput",

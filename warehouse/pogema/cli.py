@@ -17,6 +17,9 @@ the other sweeps). Writes, in DIR:
   algorithm (mean over the same instances) and the no-interaction ceiling;
 * ``manifest.json``: the command, commit, date, machine load, versions.
 
+While it runs, each finished instance is appended to ``pogema_SUITE.partial.csv``
+(removed at the end), so an interrupted run keeps what it finished.
+
 and prints the summary table, with our planners' time per step.
 """
 
@@ -165,10 +168,15 @@ def run(args: argparse.Namespace) -> int:
              for p in planners for k in keys]
     total = len(items)
     finished = 0
+    columns = [f.name for f in fields(InstanceResult)]
+    partial = out / f"pogema_{args.suite}.partial.csv"
+    write_csv(partial, [], columns)
 
     def done(r: InstanceResult) -> None:
         nonlocal finished
         finished += 1
+        with open(partial, "a", newline="", encoding="utf-8") as fh:  # an interrupted run keeps what it finished
+            csv.DictWriter(fh, fieldnames=columns).writerow(asdict(r))
         if not args.quiet:
             print(f"[{finished}/{total}] {r.map_name} seed {r.seed}, {r.num_agents} agents, {r.planner}: "
                   f"avg_throughput {r.avg_throughput:.3f} (ceiling {r.ceiling_throughput:.3f}), planner "
@@ -188,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
     results.sort(key=lambda r: (planners.index(r.planner), r.num_agents, r.map_name, r.seed))
     rows = summary(args.suite, results, planners)
     csv_path, summary_path = out / f"pogema_{args.suite}.csv", out / f"summary_{args.suite}.csv"
-    write_csv(csv_path, [asdict(r) for r in results], [f.name for f in fields(InstanceResult)])
+    write_csv(csv_path, [asdict(r) for r in results], columns)
+    partial.unlink()
     write_csv(summary_path, rows, list(rows[0]))
     manifest = {
         "command": "warehouse benchmark pogema " + " ".join(_argv(args)),
