@@ -262,6 +262,17 @@ def test_venv_location_follows_the_cache_variables(monkeypatch, tmp_path):
     assert venv_dir() == tmp_path / "other"
 
 
+def test_a_failed_build_says_which_step_failed(monkeypatch, tmp_path):
+    from warehouse.pogema import venv
+
+    monkeypatch.setattr(venv, "base_python", lambda: str(tmp_path / "no-python"))
+    lines: list[str] = []
+    with pytest.raises(VenvError, match="building the POGEMA environment: could not create the virtual environment"):
+        ensure_venv(lines.append, root=tmp_path / "env")
+    assert lines == [f"building the POGEMA 1.3.0 environment in {tmp_path / 'env'} (once; about a minute)..."]
+    assert not is_ready(tmp_path / "env")
+
+
 @pytest.fixture(scope="module")
 def pogema_python() -> str:
     try:
