@@ -361,6 +361,13 @@ def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
     bad = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "c")], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "pibt-fleet ran on other instances than pibt" in bad.stderr
+    # An interrupted run's partial CSV, on the instances both cover.
+    (tmp_path / "c" / "pogema_warehouse.csv").rename(tmp_path / "c" / "pogema_warehouse.partial.csv")
+    part = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "c"), "--seeds", "0"], capture_output=True,
+                          text=True, timeout=120)
+    assert part.returncode == 0, part.stderr
+    assert "an interrupted run; using the instances it finished" in part.stderr
+    assert "seeds 0:" in part.stdout and "pibt-fleet" in part.stdout
 
 
 @pytest.mark.slow

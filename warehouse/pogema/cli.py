@@ -65,8 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="local processes, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
     p.add_argument("--out", help="folder for the CSVs and manifest.json (required unless --from)")
     p.add_argument("--from", dest="from_dirs", nargs="+", metavar="DIR",
-                   help="run nothing: print the table of finished runs (their pogema_SUITE.csv, every planner on "
-                        "the same instances) and, with --out, write their merged summary_SUITE.csv there")
+                   help="run nothing: print the table of finished runs (their pogema_SUITE.csv, or the partial "
+                        "CSV of an interrupted one) over the instances --seeds/--maps/--agents name, every planner "
+                        "on the same ones; with --out, write their merged summary_SUITE.csv there")
     p.add_argument("--quiet", action="store_true", help="no line per finished instance")
     p.set_defaults(func=run)
 
@@ -96,6 +97,18 @@ def parse_numbers(text: str, flag: str) -> list[int]:
 def select(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
     """The published instances the options name, and the planners; `UsageError` on anything unknown."""
     from warehouse.pogema.bridge import DEFAULT_PLANNER, PLANNERS
+
+    chosen = select_instances(args)
+    planners = [p.strip() for p in (args.planner or DEFAULT_PLANNER).split(",") if p.strip()]
+    unknown = [p for p in planners if p not in PLANNERS]
+    if unknown or not planners:
+        raise UsageError(f"--planner: unknown planner {unknown[0] if unknown else args.planner!r} "
+                         f"(expected one of {', '.join(PLANNERS)})")
+    return chosen, planners
+
+
+def select_instances(args: argparse.Namespace) -> list[Any]:
+    """The published instances --seeds / --maps / --agents name (default seeds or maps 0-9, every count)."""
     from warehouse.pogema.published import instances
 
     suite = args.suite
@@ -128,12 +141,7 @@ def select(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
             raise UsageError(f"--agents: the {suite} suite has no instances with {bad} agents "
                              f"(it has {', '.join(map(str, counts))})")
         chosen = [k for k in chosen if k.num_agents in agents]
-    planners = [p.strip() for p in (args.planner or DEFAULT_PLANNER).split(",") if p.strip()]
-    unknown = [p for p in planners if p not in PLANNERS]
-    if unknown or not planners:
-        raise UsageError(f"--planner: unknown planner {unknown[0] if unknown else args.planner!r} "
-                         f"(expected one of {', '.join(PLANNERS)})")
-    return chosen, planners
+    return chosen
 
 
 def run(args: argparse.Namespace) -> int:
@@ -243,9 +251,19 @@ def read_results(path: Path) -> list[Any]:
 
 def report(args: argparse.Namespace) -> int:
     """``--from DIR ...``: the table of finished runs, merged (every planner must cover the same instances)."""
+    from warehouse.pogema.published import Key
+
+    wanted = set(select_instances(args))
     results: list[Any] = []
     for folder in args.from_dirs:
-        results += read_results(Path(folder) / f"pogema_{args.suite}.csv")
+        path = Path(folder) / f"pogema_{args.suite}.csv"
+        partial = path.with_suffix(".partial.csv")
+        if not path.exists() and partial.exists():
+            path = partial
+            print(f"{folder}: an interrupted run; using the instances it finished ({path.name})", file=sys.stderr)
+        results += [r for r in read_results(path) if Key(r.map_name, r.seed, r.num_agents) in wanted]
+    if args.planner:
+        results = [r for r in results if r.planner in args.planner.split(",")]
     planners = list(dict.fromkeys(r.planner for r in results))
     covered = {p: sorted((r.map_name, r.seed, r.num_agents) for r in results if r.planner == p) for p in planners}
     first = covered[planners[0]] if planners else []
@@ -256,8 +274,6 @@ def report(args: argparse.Namespace) -> int:
     if not results:
         raise UsageError(f"--from: no results in {', '.join(args.from_dirs)}")
     rows = summary(args.suite, results, planners)
-    from warehouse.pogema.published import Key
-
     print(table(args.suite, [Key(m, s, n) for m, s, n in first], rows, planners))
     if args.out:
         out = Path(args.out)
