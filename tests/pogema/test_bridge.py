@@ -326,7 +326,8 @@ def test_the_command_on_one_random_map(pogema_python, tmp_path):
     assert float(summary["pibt"]["avg_throughput"]) == float(rows[0]["avg_throughput"])
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["command"].startswith("warehouse benchmark pogema --suite random --agents 8 --maps 0")
-    assert manifest["pogema"] == "1.3.0" and manifest["instances"] == 2
+    assert manifest["pogema"] == "1.3.0" and manifest["instances"] == 2 and manifest["finished"] is True
+    assert len(manifest["load"]["before_1_5_15min"]) == 3 and manifest["commit"]
     assert "planner ms/step" in done.stdout and "RHCR" in done.stdout
     again = subprocess.run([sys.executable, "-m", "warehouse.pogema", "benchmark", "pogema", "--suite", "random",
                             "--from", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT)

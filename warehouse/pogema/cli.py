@@ -15,7 +15,8 @@ the other sweeps). Writes, in DIR:
   planner_ms_p95, refused_moves, then the recount, the ceiling and times);
 * ``summary_SUITE.csv``: per agent count, each of ours, each published
   algorithm (mean over the same instances) and the no-interaction ceiling;
-* ``manifest.json``: the command, commit, date, machine load, versions.
+* ``manifest.json``: the command, commit, date, machine load, versions
+  (written at the start with ``"finished": false``, completed at the end).
 
 While it runs, each finished instance is appended to ``pogema_SUITE.partial.csv``
 (removed at the end), so an interrupted run keeps what it finished.
@@ -175,6 +176,15 @@ def run(args: argparse.Namespace) -> int:
     items = [Instance(args.suite, k.map_name, k.seed, k.num_agents, p, str(python))
              for p in planners for k in keys]
     total = len(items)
+    jobs = min(args.jobs or os.cpu_count() or 1, total)
+    manifest: dict[str, Any] = {
+        "command": "warehouse benchmark pogema " + " ".join(_argv(args)),
+        "commit": commit, "date": datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds"),
+        "finished": False, "load": {"before_1_5_15min": [round(x, 2) for x in load_before], "cpus": os.cpu_count()},
+        "jobs": jobs, "backend": args.backend, "pogema": POGEMA_VERSION, "python": platform.python_version(),
+        "instances": total,
+    }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")  # an interrupted run keeps it
     finished = 0
     columns = [f.name for f in fields(InstanceResult)]
     partial = out / f"pogema_{args.suite}.partial.csv"
@@ -197,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
           f"{args.jobs or os.cpu_count()} job(s), backend {args.backend}", file=sys.stderr, flush=True)
     try:
         results = run_sweep(run_instance, items, InstanceResult, backend=backend,  # type: ignore[arg-type]
-                            workers=min(args.jobs or os.cpu_count() or 1, total), on_done=done)
+                            workers=jobs, on_done=done)
     except BridgeError as exc:
         print(f"warehouse benchmark pogema: error: {exc}", file=sys.stderr)
         return 1
@@ -207,16 +217,9 @@ def run(args: argparse.Namespace) -> int:
     write_csv(csv_path, [asdict(r) for r in results], columns)
     partial.unlink()
     write_csv(summary_path, rows, list(rows[0]))
-    manifest = {
-        "command": "warehouse benchmark pogema " + " ".join(_argv(args)),
-        "commit": commit, "date": datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds"),
-        "wall_s": round(time.time() - started, 1),
-        "load": {"before_1_5_15min": [round(x, 2) for x in load_before],
-                 "after_1_5_15min": [round(x, 2) for x in os.getloadavg()], "cpus": os.cpu_count()},
-        "jobs": min(args.jobs or os.cpu_count() or 1, total), "backend": args.backend,
-        "pogema": POGEMA_VERSION, "python": platform.python_version(), "instances": total,
-        "files": [csv_path.name, summary_path.name],
-    }
+    manifest.update(finished=True, wall_s=round(time.time() - started, 1),
+                    files=[csv_path.name, summary_path.name])
+    manifest["load"]["after_1_5_15min"] = [round(x, 2) for x in os.getloadavg()]
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     print(table(args.suite, keys, rows, planners))
     refused = [r for r in results if r.refused_moves]
