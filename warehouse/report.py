@@ -492,6 +492,37 @@ def route_priorities(root: Path) -> str:
     return _table(header, rows, "---|---|:-:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
 
 
+# ------------------------------------------------------------------------------------------------ POGEMA
+
+POGEMA = "docs/results/pogema"
+POGEMA_COLUMNS = ("suite", "num_agents", "instances", "name", "kind", "avg_throughput", "planner_ms_median")
+
+
+def pogema(root: Path) -> str:
+    """Ours beside the published algorithms on POGEMA's lifelong warehouse suite (seeds 0-9)."""
+    src = source(root, POGEMA)
+    path = src.folder / "summary_warehouse.csv"
+    rows = read_csv(path, POGEMA_COLUMNS)
+    ours = [n for n in dict.fromkeys(r["name"] for r in rows if r["kind"] == "ours")]
+    shown = [*ours, "RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"]
+    by = {(r["num_agents"], r["name"]): r for r in rows}
+    agents = sorted({r["num_agents"] for r in rows}, key=int)
+    names = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as the fleet runs it", "pibt": "plain `pibt`",
+             "ceiling": "no-interaction ceiling"}
+    body = []
+    for a in agents:
+        cells = [a]
+        for n in shown:
+            r = by.get((a, n))
+            cells.append(f"{_float(r, 'avg_throughput', path):.3f}" if r else "–")
+        cells.append(", ".join(f"{by[(a, n)]['name']} {_float(by[(a, n)], 'planner_ms_median', path):.1f}"
+                               for n in ours if (a, n) in by))
+        body.append(cells)
+    header = ("agents", *[names.get(n, n) for n in shown], "ours: planner ms per step (median)")
+    return (_table(header, body, "|".join(["--:"] * (len(header) - 1) + ["---"])) + "\n\n" + src.line()
+            + " Per-instance rows: [`pibt/`](docs/results/pogema/pibt/), [`baseline/`](docs/results/pogema/baseline/).\n")
+
+
 # ------------------------------------------------------------------------------------------ fault suite
 
 FAULTS = "docs/results/faults"
@@ -525,6 +556,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "timings": timings,
     "route": route_priorities,
     "faults": faults,
+    "pogema": pogema,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -549,6 +581,10 @@ RESULTS_SECTIONS = (
     ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
      "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
+    ("POGEMA's lifelong benchmark (warehouse suite)", "pogema",
+     "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
+     "steps) on `wfi_warehouse`, seeds 0–9, the published algorithms' means on the same instances; every run "
+     "checks itself (0 refused moves, POGEMA's metric equals a recount)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),

@@ -1,4 +1,4 @@
-"""The `warehouse` command line: train, evaluate, experiment, render, layout, route, serve, demo, keys, report.
+"""The `warehouse` command line: train, evaluate, experiment, render, layout, route, benchmark, serve, demo, keys, report.
 
 Importing this package is cheap (no numpy, no matplotlib, no service code): every command
 module imports what it needs when it runs, so `warehouse --help` is fast. Each command lives
@@ -32,7 +32,8 @@ STRATEGIES: dict[str, str] = {
 }
 STRATEGY_NAMES = tuple(STRATEGIES)
 
-COMMANDS = ("train", "evaluate", "experiment", "render", "layout", "route", "serve", "demo", "keys", "report")
+COMMANDS = ("train", "evaluate", "experiment", "render", "layout", "route", "benchmark", "serve", "demo", "keys",
+            "report")
 """The command modules, in the order `warehouse --help` lists them."""
 
 
