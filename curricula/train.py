@@ -155,10 +155,8 @@ def default_wait_cost(hp: QLearningConfig, wait_cost: float | None = None) -> tu
 
     `wait_cost` given: that (``"--wait-cost"``). Else an `hp.wait_cost` other than the
     configuration default is kept (``"hyperparameters"``); else the default, 1 (``"default"``),
-    for every map and fleet: a fleet that shares one table paid 10 until the rule was retired
-    (on tune_comb_25, 12 robots, 10 left greedy success at 0.882 / 0.896 against 0.945 / 0.949
-    at 1; big_64 kept 0.999 / 1.000; docs/hard_layouts.md "tune_comb_25: the fleet wait cost
-    retired").
+    for every map and fleet (a higher cost for fleets sharing one table was tried and left out:
+    docs/design-notes.md, "a wait costs 1 in every fleet").
     """
     if wait_cost is not None:
         if wait_cost < 0:

@@ -36,7 +36,7 @@ HOLD_BACK_TICKS = 3
 """Greedy evaluation's hold-back threshold: a robot whose greedy move brings it no nearer its destination
 while a neighbour is contested waits instead, up to this many ticks in a row (`warehouse.core.hold_back_action`;
 0: off; tried against the "q" fallback and shortest-route fallbacks on the tuning layouts default, pockets_21,
-aisles_31, cross_41, big_64, tune_ring_17 and tune_comb_25: docs/hard_layouts.md "Holding back")."""
+aisles_31, cross_41, big_64, tune_ring_17 and tune_comb_25: docs/design-notes.md, holding back)."""
 
 
 def evaluation_rng(seed: int) -> np.random.Generator:

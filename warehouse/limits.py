@@ -32,9 +32,8 @@ big_64's 50); the default layout's 3 robots keep their own tables. Every
 fleet, sharing or not, trains 300 episodes of the tuned configuration's
 lifelong stage after stage 4 (`default_lifelong_episodes`, at the stage's
 learning rate 0.02, `QLearningConfig.lifelong_alpha`). A wait
-costs the configuration's 1 in every fleet: the earlier rule of 10 for a fleet
-that shares one table is retired (docs/hard_layouts.md "tune_comb_25: the
-fleet wait cost retired").
+costs the configuration's 1 in every fleet (docs/design-notes.md, "a wait costs
+1 in every fleet").
 """
 
 from __future__ import annotations
@@ -222,15 +221,9 @@ def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
 
     Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
     the stage's experience already grows with the map; it learns at its own rate
-    (`QLearningConfig.lifelong_alpha`, 0.02 in tuned). Chosen on the tuning layouts (README "The
-    lifelong stage in tuned"). Until this rule the stage ran only when stage 4 shares one table
-    (more than 8 robots: on big_64 300 episodes raised greedy success with fixed starts from 0.993
-    to 0.999) and at the other stages' α 0.2, with which one table per robot lost up to 0.2 of greedy
-    success on a seed (tune_ring_17, fixed starts, 15 seeds: mean 0.960 -> 0.944). At α 0.02 the stage
-    costs no tuning layout anything beyond the seeds' spread and lifts tune_ring_17 (5 seeds, fixed /
-    random starts: 0.960 (min 0.930) / 0.971 (0.956) -> 0.981 (0.974) / 0.978 (0.971)), cross_41 and
-    tune_comb_25. The layout and robots are kept as arguments for the callers (the rule is the same
-    for every map).
+    (`QLearningConfig.lifelong_alpha`, 0.02 in tuned), for every fleet; both were chosen on the tuning
+    layouts (docs/design-notes.md, the lifelong stage). The layout and robots are kept as arguments
+    for the callers (the rule is the same for every map).
     """
     del layout, robots  # the same for every fleet
     return LIFELONG_EPISODES

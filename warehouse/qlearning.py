@@ -78,9 +78,8 @@ class QLearningConfig:
     None (the tuned default) the default rule, `warehouse.limits.default_lifelong_episodes` (300)."""
     lifelong_alpha: float | None = 0.02
     """Learning rate α of the lifelong stage, constant over it (`stage_hyperparameters`); None: the other
-    stages' (`alpha`, `alpha_end`). The tuned 0.02 was chosen on the tuning layouts (README "The lifelong
-    stage in tuned"): with 0.2 the stage lowered greedy success of a small fleet by as much as 0.2 on one
-    seed (tune_ring_17); tuned4 and faithful keep None."""
+    stages' (`alpha`, `alpha_end`). The tuned 0.02 was chosen on the tuning layouts (docs/design-notes.md,
+    the lifelong stage); tuned4 and faithful keep None."""
     q_dtype: QDtype = "float64"
     """Q-table values: float64, or float32 (half the memory; updates still computed in float64, stored rounded)."""
     wait: bool = True
@@ -94,7 +93,7 @@ class QLearningConfig:
     """Reward subtracted for each wait in training (`WarehouseConfig.wait_cost`): 1 % of K. With 0
     (discounting only) a wait's value sustains itself (each update moves it only by a factor γ
     towards the state's value) and greedy robots learned to wait for ever in free cells; 1 was
-    chosen from 0, 1 and 5 on the default layout (5 seeds) and pockets_21 (3 seeds), README "Wait action"."""
+    chosen from 0, 1 and 5 on the default layout and pockets_21 (docs/design-notes.md)."""
 
     def __post_init__(self) -> None:
         for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "threshold", "attenuation"):

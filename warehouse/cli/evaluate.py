@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from warehouse.cli import UsageError, add_command, examples, help_value, warm_up
 
-
 if TYPE_CHECKING:
     from warehouse.policy import Policy
     from warehouse.rules import GreedyRules

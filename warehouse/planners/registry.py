@@ -1,19 +1,10 @@
 """The planner registry: names, their options classes, and `make_planner`.
 
 `DEFAULT` is the planner with the most lifelong deliveries per 100 ticks, relative to the best
-planner on each layout and averaged over three layouts (two generated warehouses that no reported
-figure uses, and the hard layout cross_41), among the planners that need no trained policy (``qtable`` needs a policy trained on the layout, so it is no
-candidate): `warehouse.lifelong.run_lifelong`, 1,000 ticks, seeds 0-4, the layouts' own robots and
-humans. ``pibt`` 20.38 / 23.96 / 5.20 deliveries per 100 ticks, ``baseline`` 20.82 / 24.30 / 4.80
-on two generated warehouses and cross_41: the baseline is ahead by under 2 % on the open
-generated floors and behind by 8 % on cross_41, where one seed fell to 2.10 (robots blocked in its
-pockets); relative to each layout's best, ``pibt`` averages 0.988 and ``baseline`` 0.974::
-
-    .venv/bin/warehouse layout generate --width 33 --height 29 --desks 4 --goals 6 --robots 12 \\
-        --humans 4 --seed 11 --out gen33.txt
-    .venv/bin/warehouse layout generate --width 41 --height 25 --desks 5 --goals 8 --robots 16 \\
-        --humans 6 --shelf-length 7 --seed 23 --out gen41.txt
-    .venv/bin/python -m warehouse.planners --layout gen33.txt --ticks 1000 --seeds 5   # and gen41.txt, cross_41
+planner on each layout and averaged over three layouts that no reported figure uses for this choice
+(two generated warehouses and the hard layout cross_41), among the planners that need no trained
+policy (``qtable`` needs a policy trained on the layout, so it is no candidate); the figures and the
+commands that measured them are in docs/design-notes.md ("The default planner").
 """
 
 from __future__ import annotations
