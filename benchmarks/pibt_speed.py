@@ -2,8 +2,10 @@
 
     .venv/bin/python -m benchmarks.pibt_speed [--ticks 60] [--repeat 3] [--pool 512] [--cache-ticks 300] [--csv out.csv]
         [--skip-compile]
+    .venv/bin/python -m benchmarks.pibt_speed --fleet big_64 movingai_warehouse_100 my.txt:1000 [--fleet-ticks 300]
+        [--planner pibt] [--seed 0] [--csv out.csv]
 
-One lifelong tick is what `warehouse.pibt.run_lifelong` does per tick: distance preferences
+One lifelong tick is what `warehouse.pibt_kernels.run_lifelong` does per tick: distance preferences
 (ties at random), the PIBT step with the `Priorities` values, and the priority update; a robot
 on its goal gets the next goal from a fixed pool of `--pool` random floor cells. Every variant
 runs the same ticks from the same seed, and the run checks they end on the same cells.
@@ -22,6 +24,13 @@ MovingAI 161 × 63 warehouse at 1,000. Then what bounding the distance cache cos
 holds), `PibtKernels.step` per tick and BFS runs per tick at the default bound and a smaller
 one. Also the first-compile time of the kernels: a fresh interpreter with an empty
 NUMBA_CACHE_DIR making its first call of each, then one with the cache filled.
+
+``--fleet``: whole served fleets instead (`FleetSim` on a never-empty task queue, humans walking:
+a ``warehouse evaluate --lifelong`` run, `warehouse.lifelong.run_lifelong`), each layout (a
+built-in name or a layout / MovingAI file, ``:N`` for N robots, default the layout's own) with
+the planner on the compiled kernels and on the Python reference (``compiled_pibt``). Printed: wall
+ms per tick (the whole tick) and the planner's ms per tick, and the deliveries; the run checks
+both variants end on the same cells with the same deliveries.
 """
 
 from __future__ import annotations
@@ -183,6 +192,74 @@ def first_compile() -> tuple[float, float]:
     return out[0], out[1]
 
 
+def load_kernels() -> None:
+    """Call every kernel the PIBT planners use once (the jam rule's costs too), so loading them is not timed."""
+    from warehouse.layout import default_layout
+
+    grid = pibt.PibtGrid(default_layout())
+    free = list(grid.layout.free_cells)
+    pos, goals = free[:4], free[-4:]
+    prefs = pk.distance_preferences(grid, pos, goals, np.random.default_rng(0))
+    pk.distance_preferences(grid, pos, goals, None, list(grid.costs(goals, np.zeros(grid.layout.n_cells, np.int64))))
+    pk.q_preferences(grid, pos, np.zeros((4, 5)), goals=goals, near_tie=0.9)
+    pk.pibt_step(grid, pos, prefs, [1.0, 0.5, 0.25, 0.0])
+    pk.PibtKernels.for_grid(grid).step(np.array(pos), np.array(goals), np.zeros(4, np.int64), np.zeros(4))
+
+
+def fleet_run(layout: Layout, robots: int, planner: str, ticks: int, seed: int, compiled: bool
+              ) -> tuple[float, float, int, list[int]]:
+    """(wall ms per tick, planner ms per tick, deliveries, final cells) of one lifelong fleet run."""
+    from warehouse.fleet import FleetSim
+    from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
+
+    def world() -> tuple[FleetSim, TaskWorld]:
+        sim = FleetSim.new(layout, None, robots, len(layout.human_starts), seed=seed, planner=planner,
+                           compiled_pibt=compiled)
+        return sim, TaskWorld(sim, TaskQueue(stream=TaskStream(layout, seed)))
+
+    sim, w = world()
+    run_world(w, sim.planner_object, 2)  # load the kernels outside the clock
+    sim, w = world()
+    times = run_world(w, sim.planner_object, ticks)
+    return (1000.0 * sum(times.tick_seconds) / ticks, 1000.0 * sum(times.plan_seconds) / ticks,
+            sum(r.deliveries for r in sim.robots), [r.cell for r in sim.robots])
+
+
+def fleet_main(specs: list[str], planner: str, ticks: int, seed: int, csv_path: str | None) -> int:
+    from benchmarks.harness import read_layout
+    from warehouse.layout import with_robot_starts
+
+    load_kernels()
+    header = ("layout", "floor", "robots", "humans", "planner", "ticks", "compiled_tick_ms", "compiled_plan_ms",
+              "python_tick_ms", "python_plan_ms", "plan_x", "deliveries")
+    print("wall ms per tick (whole tick) and planner ms per tick, compiled kernels vs the Python reference")
+    print(" ".join(f"{h:>16}" for h in header))
+    rows = []
+    for spec in specs:
+        name, _, count = spec.partition(":")
+        layout = read_layout(name, "--fleet")
+        if count and not count.isdigit():
+            raise SystemExit(f"--fleet {spec}: the robot count after ':' must be a whole number")
+        robots = int(count) if count else len(layout.robot_starts)
+        if robots > len(layout.robot_starts):
+            layout = with_robot_starts(layout, robots)
+        c_tick, c_plan, c_del, c_cells = fleet_run(layout, robots, planner, ticks, seed, True)
+        p_tick, p_plan, p_del, p_cells = fleet_run(layout, robots, planner, ticks, seed, False)
+        if (c_del, c_cells) != (p_del, p_cells):
+            raise SystemExit(f"--fleet {spec}: the compiled and Python fleets ended differently")
+        row = (layout.name, len(layout.free_cells), robots, len(layout.human_starts), planner, ticks,
+               round(c_tick, 3), round(c_plan, 3), round(p_tick, 3), round(p_plan, 3), round(p_plan / c_plan, 1),
+               c_del)
+        rows.append(row)
+        print(" ".join(f"{v:>16}" for v in row), flush=True)
+    if csv_path:
+        with open(csv_path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(rows)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ticks", type=int, default=60, help="timed lifelong ticks per run (default 60)")
@@ -192,7 +269,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--csv", help="also write the table to this CSV file")
     ap.add_argument("--skip-compile", action="store_true", help="do not measure the first-compile time")
+    ap.add_argument("--fleet", nargs="+", metavar="LAYOUT[:ROBOTS]",
+                    help="time whole lifelong fleets on these layouts instead (compiled vs Python PIBT)")
+    ap.add_argument("--fleet-ticks", type=int, default=300, help="ticks per fleet run (default 300)")
+    ap.add_argument("--planner", choices=("pibt",), default="pibt",
+                    help="the fleet's planner (qtable needs a policy trained on each layout)")
     args = ap.parse_args(argv)
+    if args.fleet:
+        if args.fleet_ticks < 1:
+            ap.error("--fleet-ticks: need at least 1")
+        return fleet_main(args.fleet, args.planner, args.fleet_ticks, args.seed, args.csv)
     if min(args.ticks, args.pool, args.repeat, args.cache_ticks) < 1:
         ap.error("--ticks, --repeat, --pool and --cache-ticks: need at least 1")
     if not args.skip_compile:

@@ -248,6 +248,9 @@ class FleetSim:
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
     """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
+    compiled_pibt: bool = True
+    """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
+    (`warehouse.pibt`); the same moves either way."""
 
     def __post_init__(self) -> None:
         lay = self.layout
@@ -301,10 +304,10 @@ class FleetSim:
             return {"policy": self.policy, "fallback_after": self.fallback_after, "q_mask": self.q_mask,
                     "q_wait": self.q_wait, "q_row": self.q_row, "near_tie_steps": self.near_tie_steps,
                     "q_away": self.q_away, "jam_cost": JAM_COST if self.jam_cost is None else self.jam_cost,
-                    "jam_after": self.jam_after, "long_stall": long_stall}
+                    "jam_after": self.jam_after, "long_stall": long_stall, "compiled": self.compiled_pibt}
         if self.planner == "pibt":
             return {"jam_cost": 0 if self.jam_cost is None else self.jam_cost, "jam_after": self.jam_after,
-                    "long_stall": long_stall}
+                    "long_stall": long_stall, "compiled": self.compiled_pibt}
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         return {}

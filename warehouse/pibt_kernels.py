@@ -8,8 +8,9 @@ random generator state included: the noise that breaks ties is drawn from
 `PibtKernels` is the array interface behind them, for callers that keep
 positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
 PIBT (distance preferences, the priority-inheritance search and the
-`Priorities.update` of `run_lifelong`) in one compiled call, and
-`run_lifelong` is `warehouse.pibt.run_lifelong` on top of it. Converting
+`Priorities.update`) in one compiled call, and `run_lifelong` is plain
+PIBT in lifelong operation on top of it (fixed start order, no world: the
+speed benchmark's loop). Converting
 Python lists to arrays and back is most of what the list functions cost, so a
 caller that can keep arrays (a planner behind `step(positions, goals)`) should
 use `PibtKernels` directly.
@@ -39,12 +40,13 @@ from __future__ import annotations
 import itertools
 import weakref
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from warehouse.layout import StaticGrid
-from warehouse.pibt import STAY, Costs, LifelongResult, PibtGrid, QSource
+from warehouse.pibt import STAY, Costs, PibtGrid, QSource
 
 DEFAULT_TABLE_BYTES = 64 * 1024 * 1024
 """Default memory budget of the distance cache: ``max_tables`` = this // (4 bytes × cells)."""
@@ -399,7 +401,7 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
                    table: np.ndarray, rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray,
                    waiting: np.ndarray, ranking: np.ndarray, human: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, int, int, int]:  # pragma: no cover
-    """One tick of `warehouse.pibt.run_lifelong`: distance preferences, PIBT in `ranking` order (of
+    """One lifelong tick of plain PIBT: distance preferences, PIBT in `ranking` order (of
     priorities ``waiting + tie``), then ``waiting`` reset to 0 for robots on their goal and +1 for the others.
     Returns (next cells, next waiting, fault code, robot, cell)."""
     at, code, a, b = _occupancy(positions, blocked)
@@ -734,6 +736,17 @@ def _q_masks(masks: np.ndarray | Sequence[Sequence[bool]] | None, width: np.ndar
     return out
 
 
+@dataclass(frozen=True)
+class LifelongResult:
+    """What `run_lifelong` returns."""
+
+    reached: list[int]
+    """Goals reached per robot."""
+    ticks: int
+    max_wait: list[int]
+    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+
+
 def run_lifelong(
     grid: PibtGrid,
     starts: Sequence[int],
@@ -742,7 +755,10 @@ def run_lifelong(
     rng: np.random.Generator | None = None,
     humans: Sequence[int] = (),
 ) -> LifelongResult:
-    """`warehouse.pibt.run_lifelong` on `PibtKernels.step`: the same result for the same inputs."""
+    """Plain PIBT in lifelong operation on `PibtKernels.step`: a robot on its goal gets its next one from
+    `next_goal(robot, cell)`; priorities are `warehouse.pibt.Priorities` (robot 0 first on ties), ties
+    between equal distances at random from `rng`; `humans` stand still. The same moves as a loop of
+    `warehouse.pibt.distance_preferences`, `pibt_step` and `Priorities.update` on the same inputs."""
     k = PibtKernels.for_grid(grid)
     n = len(starts)
     pos = np.asarray(starts, dtype=np.int64)

@@ -8,7 +8,7 @@ updates and the same generator state afterwards (the same number of draws).
 import numpy as np
 import pytest
 
-from warehouse import fleet, pibt
+from warehouse import pibt
 from warehouse import pibt_kernels as pk
 from warehouse.fleet import FleetSim, QueuedTask
 from warehouse.layout import Layout, default_layout, parse_layout, with_robot_starts
@@ -160,7 +160,7 @@ def test_the_same_lifelong_runs_and_priority_updates(seed):
         return free[(cell * 7 + i * 13 + 5) % len(free)]
 
     starts = list(pos)
-    expected = pibt.run_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
+    expected = _python_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
     got = pk.run_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
     assert got == expected
     assert sum(expected.reached) > 0
@@ -185,13 +185,34 @@ def test_a_full_floor_and_the_builtin_layouts():
         def next_goal(i: int, cell: int, free=free) -> int:
             return free[(cell * 31 + i) % len(free)]
 
-        expected = pibt.run_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1))
+        expected = _python_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1))
         assert pk.run_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1)) == expected
 
 
+def _python_lifelong(grid, starts, next_goal, ticks, rng=None, humans=()):
+    """The reference of `pk.run_lifelong`: the same loop on the pure-Python functions of `warehouse.pibt`."""
+    pos = list(starts)
+    goals = [next_goal(i, c) for i, c in enumerate(pos)]
+    prio = pibt.Priorities(len(pos))
+    reached, since, max_wait = [0] * len(pos), [0] * len(pos), [0] * len(pos)
+    for _ in range(ticks):
+        prefs = pibt.distance_preferences(grid, pos, goals, rng)
+        pos = pibt.pibt_step(grid, pos, prefs, prio.values(), humans)
+        arrived = [p == g for p, g in zip(pos, goals, strict=True)]
+        for i, hit in enumerate(arrived):
+            since[i] += 1
+            max_wait[i] = max(max_wait[i], since[i])
+            if hit:
+                reached[i] += 1
+                since[i] = 0
+                goals[i] = next_goal(i, pos[i])
+        prio.update(arrived)
+    return pk.LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)
+
+
 def _shadow(monkeypatch):
-    """Run the compiled functions beside the Python ones inside `warehouse.fleet`, on the same
-    inputs and generator state, and record how many calls agreed."""
+    """Run the compiled functions beside the Python ones that a fleet on the Python reference
+    (``compiled_pibt=False``) calls, on the same inputs and generator state, and record how many calls agreed."""
     calls = {"pibt_step": 0, "distance_preferences": 0, "q_preferences": 0}
 
     def twin_call(name):
@@ -214,7 +235,7 @@ def _shadow(monkeypatch):
         return both
 
     for name in calls:
-        monkeypatch.setattr(fleet, name, twin_call(name))
+        monkeypatch.setattr(pibt, name, twin_call(name))
     return calls
 
 
@@ -232,10 +253,10 @@ def _drive(sim: FleetSim, ticks: int, n_tasks: int, seed: int) -> None:
 def test_a_lifelong_fleet_under_plain_pibt_step_by_step(monkeypatch):
     calls = _shadow(monkeypatch)
     lay = with_robot_starts(parse_layout(_builtin("big_64")), 40)
-    sim = FleetSim.new(lay, None, 40, len(lay.human_starts), seed=4, planner="pibt")
+    sim = FleetSim.new(lay, None, 40, len(lay.human_starts), seed=4, planner="pibt", compiled_pibt=False)
     _drive(sim, 300, 400, seed=4)
     assert calls["pibt_step"] == 300 and calls["distance_preferences"] == 300
-    jam = FleetSim.new(default_layout(), None, 3, 2, seed=2, planner="pibt", jam_cost=3)
+    jam = FleetSim.new(default_layout(), None, 3, 2, seed=2, planner="pibt", jam_cost=3, compiled_pibt=False)
     _drive(jam, 200, 80, seed=2)
     assert calls["pibt_step"] == 500
 
@@ -247,7 +268,7 @@ def test_a_fleet_under_the_q_table_planner_step_by_step(monkeypatch):
     trained, _ = train_policy(default_layout(), episodes=(5, 5, 5, 5), seed=0)
     policy = load_policy_bytes(trained.to_bytes())
     calls = _shadow(monkeypatch)
-    sim = FleetSim.new(default_layout(), policy, 3, 2, seed=3, planner="qtable")
+    sim = FleetSim.new(default_layout(), policy, 3, 2, seed=3, planner="qtable", compiled_pibt=False)
     _drive(sim, 300, 80, seed=3)
     assert calls["pibt_step"] == 300 and calls["q_preferences"] > 0
 

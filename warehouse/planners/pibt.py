@@ -1,8 +1,17 @@
 """The PIBT planners: plain PIBT (``pibt``) and PIBT with Q-value preferences (``qtable``).
 
-Both decide every robot's next cell at once with `warehouse.pibt.pibt_step`,
+Both decide every robot's next cell at once with PIBT's step (`pibt_step`),
 so their steps are collision-free by construction whatever the preference
-orders; they differ in where the orders come from. The rules of the
+orders; they differ in where the orders come from.
+
+By default (``compiled=True``) they run the numba kernels of
+`warehouse.pibt_kernels`: plain PIBT without the jam rule or the long-stall
+rule takes one compiled call per tick (`PibtKernels.step`, preferences and
+search over arrays); everything else takes the compiled list functions
+(`distance_preferences`, `q_preferences`, `pibt_step`). Those return the
+same cells in the same order, drawing the same random numbers, as the
+pure-Python reference `warehouse.pibt`, which ``compiled=False`` runs: the
+moves and the random stream are the same either way. The rules of the
 ``qtable`` orders (which row, which moves, untrained rows, near-ties,
 waiting, stalled robots, the jam rule, no step away by choice) are those of
 the served fleet, documented in `warehouse.fleet`.
@@ -20,8 +29,10 @@ from typing import Literal
 
 import numpy as np
 
+from warehouse import pibt as python_pibt
+from warehouse import pibt_kernels
 from warehouse.layout import Layout
-from warehouse.pibt import Costs, PibtGrid, distance_preferences, pibt_step, q_preferences
+from warehouse.pibt import Costs, PibtGrid
 from warehouse.planners.base import Cell, RobotProgress, StepReport, Tracker, check_step
 from warehouse.planners.qrows import QRows
 from warehouse.policy import Policy
@@ -46,6 +57,9 @@ class PibtConfig:
     long_stall: int | None = None
     """A busy robot that has not come closer for this many ticks ranks staying last, so it steps back
     rather than wait (None: never; the served fleet uses 3 x its ``fallback_after``)."""
+    compiled: bool = True
+    """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
+    the same moves either way."""
 
     def __post_init__(self) -> None:
         _check_choice("ties", self.ties, ("random", "fixed"))
@@ -53,6 +67,7 @@ class PibtConfig:
         _check_ticks("jam_after", self.jam_after, 1)
         if self.long_stall is not None:
             _check_ticks("long_stall", self.long_stall, 0)
+        _check_flag("compiled", self.compiled)
 
 
 @dataclass(frozen=True)
@@ -80,6 +95,9 @@ class QTableConfig:
     long_stall: int | None = None
     """A busy robot that has not come closer for this many ticks ranks staying last (None: 3 x
     `fallback_after`, the served fleet's rule)."""
+    compiled: bool = True
+    """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
+    the same moves either way."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, Policy):
@@ -95,6 +113,12 @@ class QTableConfig:
         _check_ticks("jam_after", self.jam_after, 1)
         if self.long_stall is not None:
             _check_ticks("long_stall", self.long_stall, 0)
+        _check_flag("compiled", self.compiled)
+
+
+def _check_flag(name: str, value: object) -> None:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}: must be True or False, got {value!r}")
 
 
 def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
@@ -119,6 +143,16 @@ class PibtPlanner:
         self.grid = PibtGrid(layout)
         self.tracker = Tracker(layout)
         self.last = StepReport()
+        self.kernels = pibt_kernels.PibtKernels.for_grid(self.grid) if config.compiled else None
+        """The compiled kernels of this grid (None: the pure-Python reference runs)."""
+        # The same three functions with the same signatures, compiled or the reference.
+        self.distance_preferences = python_pibt.distance_preferences
+        self.q_preferences = python_pibt.q_preferences
+        self.pibt_step = python_pibt.pibt_step
+        if config.compiled:
+            self.distance_preferences = pibt_kernels.distance_preferences
+            self.q_preferences = pibt_kernels.q_preferences
+            self.pibt_step = pibt_kernels.pibt_step
 
     def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
         pos, goal, humans = check_step(self.layout, positions, goals, blocked)
@@ -138,10 +172,14 @@ class PibtPlanner:
     def _reset_on_wait(self) -> bool:
         return False
 
+    def _plain(self) -> bool:
+        """Whether the preferences are plain distance orders (`PibtKernels.step` computes them itself)."""
+        return True
+
     def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
                      robots: Sequence[RobotProgress], dists: list[Costs] | None, report: StepReport) -> list[list[int]]:
         rng = self.rng if self.config.ties == "random" else None
-        return distance_preferences(self.grid, positions, goals, rng, dists)
+        return self.distance_preferences(self.grid, positions, goals, rng, dists)
 
     def _choose(self, positions: list[int], goals: list[int], humans: list[int],
                 robots: Sequence[RobotProgress]) -> list[int]:
@@ -168,13 +206,20 @@ class PibtPlanner:
                 row_of = {g: cost_rows[k] for k, g in enumerate(targets)}
                 dists = [row_of[g] if g in row_of else grid.distances(g) for g in goals]  # idle robots: unused
         report = StepReport()
-        prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
         long_stall = self.config.long_stall
-        if long_stall is not None:
-            for i in busy:
-                if robots[i].stall >= long_stall:
-                    prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
-        nxt = pibt_step(grid, positions, prefs, priorities, humans)
+        stalled = [] if long_stall is None else [i for i in busy if robots[i].stall >= long_stall]
+        if self.kernels is not None and dists is None and not stalled and self._plain():
+            # Plain distance preferences and the search in one compiled call over arrays; priorities
+            # enter as ``tie`` (waiting 0) so the ranking is that of the very same float values.
+            rng = self.rng if self.config.ties == "random" else None
+            arr, _ = self.kernels.step(np.asarray(positions, np.int64), np.asarray(goals, np.int64),
+                                       np.zeros(n, np.int64), np.asarray(priorities, np.float64), rng, humans)
+            nxt: list[int] = arr.tolist()
+        else:
+            prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
+            for i in stalled:
+                prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
+            nxt = self.pibt_step(grid, positions, prefs, priorities, humans)
         nbrs = self.layout.neighbours
         report.actions = [-1 if c == p else nbrs[p].index(c) for p, c in zip(positions, nxt, strict=True)]
         report.next_cells = nxt
@@ -192,17 +237,20 @@ class QTablePlanner(PibtPlanner):
         self.q = QRows(config.policy)
         long_stall = 3 * config.fallback_after if config.long_stall is None else config.long_stall
         super().__init__(layout, PibtConfig(jam_cost=config.jam_cost, jam_after=config.jam_after,
-                                                   long_stall=long_stall), rng)
+                                            long_stall=long_stall, compiled=config.compiled), rng)
         self.qconfig = config
 
     def _reset_on_wait(self) -> bool:
         return self.q.wait_col
 
+    def _plain(self) -> bool:
+        return False
+
     def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
                      robots: Sequence[RobotProgress], dists: list[Costs] | None, report: StepReport) -> list[list[int]]:
         cfg, q, grid = self.qconfig, self.q, self.grid
         by_q = [i for i in busy if robots[i].stall < cfg.fallback_after and goals[i] in q.dest_of]
-        prefs = distance_preferences(grid, positions, goals, self.rng, dists)
+        prefs = self.distance_preferences(grid, positions, goals, self.rng, dists)
         if by_q:
             occ, robot_at = q.occupancy(self.layout.n_cells, positions, humans)
             rows, masks, read = [], [], []
@@ -225,7 +273,7 @@ class QTablePlanner(PibtPlanner):
                 masks.append(allowed)
                 read.append(i)
             if read:
-                q_prefs = q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
+                q_prefs = self.q_preferences(grid, [positions[i] for i in read], np.asarray(rows, dtype=float),
                                         masks=masks, rng=self.rng, goals=[goals[i] for i in read],
                                         wait_discount=q.gamma if cfg.q_wait == "discounted" else None,
                                         near_tie=q.gamma ** cfg.near_tie_steps if cfg.near_tie_steps > 0 else None,
