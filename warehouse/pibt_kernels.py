@@ -583,6 +583,36 @@ class PibtKernels:
         _raise_fault(code, a, b, positions)
         return nxt, after
 
+    def plan(self, positions: np.ndarray, goals: np.ndarray, priorities: np.ndarray,
+             rng: np.random.Generator | None = None, humans: Sequence[int] | np.ndarray = (),
+             costs: Sequence[Costs] | None = None, stay_last: np.ndarray | None = None) -> np.ndarray:
+        """One PIBT step on arrays: `distance_preferences` (ties by `rng`; with `costs`, per robot a cost
+        row replacing the distances), robots flagged in `stay_last` with their own cell moved to the end
+        of their order, then `pibt_step` with `priorities`. The cells `warehouse.pibt` gives for the same
+        calls, drawing the same random numbers."""
+        positions = self.cells("positions", positions)
+        goals = self.cells("goals", goals)
+        prio = np.asarray(priorities, dtype=np.float64).reshape(-1)
+        n = positions.shape[0]
+        if goals.shape != (n,) or prio.shape != (n,):
+            raise ValueError(f"goals and priorities: need one entry per robot ({n}), "
+                             f"got {goals.shape[0]} and {prio.shape[0]}")
+        if costs is None:
+            rows = self.distance_rows(goals)
+            table = self.table  # after distance_rows, which may grow it
+        else:
+            table, rows = self.cost_rows("costs", costs, n)
+        noise, start = self.noise(positions, rng)
+        order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, noise, start)
+        if stay_last is not None:
+            for i in np.flatnonzero(np.asarray(stay_last, dtype=np.bool_)).tolist():
+                row = [int(c) for c in order[i, :count[i]] if c != positions[i]] + [int(positions[i])]
+                order[i, :count[i]] = row
+        nxt, code, a, b = _pibt_lists(self.nbrs, self.blocked, positions, order.reshape(-1),
+                                      np.arange(n, dtype=np.int64) * 5, count, _ranking(prio), self.humans(humans))
+        _raise_fault(code, a, b, positions)
+        return nxt
+
 
 def _ranking(priorities: np.ndarray) -> np.ndarray:
     """Robots by decreasing priority, equal priorities by index (`warehouse.pibt.pibt_step`'s order)."""

@@ -336,3 +336,32 @@ def test_bad_input_gets_the_same_errors():
         kernels.step(np.array([a, a]), np.array([a, b]), np.zeros(2, np.int64), np.array([0.5, 0.25]))
     with pytest.raises(ValueError, match="goals, waiting and tie: need one entry per robot"):
         kernels.step(np.array([a, b]), np.array([a, b]), np.zeros(3, np.int64), np.array([0.5, 0.25]))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_plan_on_arrays_matches_the_python_calls(seed):
+    lay = parse_layout(_builtin("big_64"))
+    grid = pibt.PibtGrid(lay)
+    kernels = pk.PibtKernels(grid)
+    free = np.array(lay.free_cells)
+    rng = np.random.default_rng(seed)
+    pos = rng.choice(free, size=60, replace=False)
+    goals = rng.choice(free, size=60)
+    humans = [int(c) for c in rng.choice(np.setdiff1d(free, pos), size=5, replace=False)]
+    prio = rng.random(60)
+    stay_last = rng.random(60) < 0.3
+    extra = np.zeros(lay.n_cells, np.int64)
+    extra[humans] = 4
+    for costs in (None, list(grid.costs(goals.tolist(), extra))):
+        r_py = np.random.default_rng(seed + 10)
+        r_c = np.random.default_rng(seed + 10)
+        prefs = pibt.distance_preferences(grid, pos.tolist(), goals.tolist(), r_py, costs)
+        for i in np.flatnonzero(stay_last).tolist():
+            prefs[i] = [c for c in prefs[i] if c != pos[i]] + [int(pos[i])]
+        expected = pibt.pibt_step(grid, pos.tolist(), prefs, prio.tolist(), humans)
+        got = kernels.plan(pos, goals, prio, r_c, humans, costs, stay_last)
+        assert got.tolist() == expected
+        assert r_c.bit_generator.state == r_py.bit_generator.state
+        assert got.tolist() != pos.tolist()  # robots moved
+    with pytest.raises(ValueError, match="goals and priorities: need one entry per robot"):
+        kernels.plan(pos, goals, prio[:3])

@@ -5,9 +5,9 @@ so their steps are collision-free by construction whatever the preference
 orders; they differ in where the orders come from.
 
 By default (``compiled=True``) they run the numba kernels of
-`warehouse.pibt_kernels`: plain PIBT without the jam rule or the long-stall
-rule takes one compiled call per tick (`PibtKernels.step`, preferences and
-search over arrays); everything else takes the compiled list functions
+`warehouse.pibt_kernels`: plain PIBT (its jam rule and long-stall rule
+included) plans on arrays (`PibtKernels.plan`); the ``qtable`` planner,
+whose Q-row reading is Python, takes the compiled list functions
 (`distance_preferences`, `q_preferences`, `pibt_step`). Those return the
 same cells in the same order, drawing the same random numbers, as the
 pure-Python reference `warehouse.pibt`, which ``compiled=False`` runs: the
@@ -173,7 +173,7 @@ class PibtPlanner:
         return False
 
     def _plain(self) -> bool:
-        """Whether the preferences are plain distance orders (`PibtKernels.step` computes them itself)."""
+        """Whether the preferences are plain distance orders (`PibtKernels.plan` computes them itself)."""
         return True
 
     def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
@@ -208,12 +208,16 @@ class PibtPlanner:
         report = StepReport()
         long_stall = self.config.long_stall
         stalled = [] if long_stall is None else [i for i in busy if robots[i].stall >= long_stall]
-        if self.kernels is not None and dists is None and not stalled and self._plain():
-            # Plain distance preferences and the search in one compiled call over arrays; priorities
-            # enter as ``tie`` (waiting 0) so the ranking is that of the very same float values.
+        if self.kernels is not None and self._plain():
+            # Plain PIBT on arrays: distance (or jam-rule cost) preferences, the long-stall rule and
+            # the search, each a compiled call (`PibtKernels.plan`).
             rng = self.rng if self.config.ties == "random" else None
-            arr, _ = self.kernels.step(np.asarray(positions, np.int64), np.asarray(goals, np.int64),
-                                       np.zeros(n, np.int64), np.asarray(priorities, np.float64), rng, humans)
+            stay_last = None
+            if stalled:
+                stay_last = np.zeros(n, np.bool_)
+                stay_last[stalled] = True
+            arr = self.kernels.plan(np.asarray(positions, np.int64), np.asarray(goals, np.int64),
+                                    np.asarray(priorities, np.float64), rng, humans, dists, stay_last)
             nxt: list[int] = arr.tolist()
         else:
             prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
