@@ -8,7 +8,9 @@ random generator state included: the noise that breaks ties is drawn from
 `PibtKernels` is the array interface behind them, for callers that keep
 positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
 PIBT (distance preferences, the priority-inheritance search and the
-`Priorities.update`) in one compiled call, and `run_lifelong` is plain
+`Priorities.update`) in one compiled call, `PibtKernels.plan` is the step of
+the ``pibt`` planner (`warehouse.planners`: distance or jam-rule cost
+preferences, the long-stall rule, any priorities), and `run_lifelong` is plain
 PIBT in lifelong operation on top of it (fixed start order, no world: the
 speed benchmark's loop). Converting
 Python lists to arrays and back is most of what the list functions cost, so a
