@@ -8,8 +8,11 @@ random generator state included: the noise that breaks ties is drawn from
 `PibtKernels` is the array interface behind them, for callers that keep
 positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
 PIBT (distance preferences, the priority-inheritance search and the
-`Priorities.update` of `run_lifelong`) in one compiled call, and
-`run_lifelong` is `warehouse.pibt.run_lifelong` on top of it. Converting
+`Priorities.update`) in one compiled call, `PibtKernels.plan` is the step of
+the ``pibt`` planner (`warehouse.planners`: distance or jam-rule cost
+preferences, the long-stall rule, any priorities), and `run_lifelong` is plain
+PIBT in lifelong operation on top of it (fixed start order, no world: the
+speed benchmark's loop). Converting
 Python lists to arrays and back is most of what the list functions cost, so a
 caller that can keep arrays (a planner behind `step(positions, goals)`) should
 use `PibtKernels` directly.
@@ -39,12 +42,13 @@ from __future__ import annotations
 import itertools
 import weakref
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from warehouse.layout import StaticGrid
-from warehouse.pibt import STAY, Costs, LifelongResult, PibtGrid, QSource
+from warehouse.pibt import STAY, Costs, PibtGrid, QSource
 
 DEFAULT_TABLE_BYTES = 64 * 1024 * 1024
 """Default memory budget of the distance cache: ``max_tables`` = this // (4 bytes × cells)."""
@@ -399,7 +403,7 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
                    table: np.ndarray, rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray,
                    waiting: np.ndarray, ranking: np.ndarray, human: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, int, int, int]:  # pragma: no cover
-    """One tick of `warehouse.pibt.run_lifelong`: distance preferences, PIBT in `ranking` order (of
+    """One lifelong tick of plain PIBT: distance preferences, PIBT in `ranking` order (of
     priorities ``waiting + tie``), then ``waiting`` reset to 0 for robots on their goal and +1 for the others.
     Returns (next cells, next waiting, fault code, robot, cell)."""
     at, code, a, b = _occupancy(positions, blocked)
@@ -581,6 +585,36 @@ class PibtKernels:
         _raise_fault(code, a, b, positions)
         return nxt, after
 
+    def plan(self, positions: np.ndarray, goals: np.ndarray, priorities: np.ndarray,
+             rng: np.random.Generator | None = None, humans: Sequence[int] | np.ndarray = (),
+             costs: Sequence[Costs] | None = None, stay_last: np.ndarray | None = None) -> np.ndarray:
+        """One PIBT step on arrays: `distance_preferences` (ties by `rng`; with `costs`, per robot a cost
+        row replacing the distances), robots flagged in `stay_last` with their own cell moved to the end
+        of their order, then `pibt_step` with `priorities`. The cells `warehouse.pibt` gives for the same
+        calls, drawing the same random numbers."""
+        positions = self.cells("positions", positions)
+        goals = self.cells("goals", goals)
+        prio = np.asarray(priorities, dtype=np.float64).reshape(-1)
+        n = positions.shape[0]
+        if goals.shape != (n,) or prio.shape != (n,):
+            raise ValueError(f"goals and priorities: need one entry per robot ({n}), "
+                             f"got {goals.shape[0]} and {prio.shape[0]}")
+        if costs is None:
+            rows = self.distance_rows(goals)
+            table = self.table  # after distance_rows, which may grow it
+        else:
+            table, rows = self.cost_rows("costs", costs, n)
+        noise, start = self.noise(positions, rng)
+        order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, noise, start)
+        if stay_last is not None:
+            for i in np.flatnonzero(np.asarray(stay_last, dtype=np.bool_)).tolist():
+                row = [int(c) for c in order[i, :count[i]] if c != positions[i]] + [int(positions[i])]
+                order[i, :count[i]] = row
+        nxt, code, a, b = _pibt_lists(self.nbrs, self.blocked, positions, order.reshape(-1),
+                                      np.arange(n, dtype=np.int64) * 5, count, _ranking(prio), self.humans(humans))
+        _raise_fault(code, a, b, positions)
+        return nxt
+
 
 def _ranking(priorities: np.ndarray) -> np.ndarray:
     """Robots by decreasing priority, equal priorities by index (`warehouse.pibt.pibt_step`'s order)."""
@@ -734,6 +768,17 @@ def _q_masks(masks: np.ndarray | Sequence[Sequence[bool]] | None, width: np.ndar
     return out
 
 
+@dataclass(frozen=True)
+class LifelongResult:
+    """What `run_lifelong` returns."""
+
+    reached: list[int]
+    """Goals reached per robot."""
+    ticks: int
+    max_wait: list[int]
+    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+
+
 def run_lifelong(
     grid: PibtGrid,
     starts: Sequence[int],
@@ -742,7 +787,10 @@ def run_lifelong(
     rng: np.random.Generator | None = None,
     humans: Sequence[int] = (),
 ) -> LifelongResult:
-    """`warehouse.pibt.run_lifelong` on `PibtKernels.step`: the same result for the same inputs."""
+    """Plain PIBT in lifelong operation on `PibtKernels.step`: a robot on its goal gets its next one from
+    `next_goal(robot, cell)`; priorities are `warehouse.pibt.Priorities` (robot 0 first on ties), ties
+    between equal distances at random from `rng`; `humans` stand still. The same moves as a loop of
+    `warehouse.pibt.distance_preferences`, `pibt_step` and `Priorities.update` on the same inputs."""
     k = PibtKernels.for_grid(grid)
     n = len(starts)
     pos = np.asarray(starts, dtype=np.int64)
