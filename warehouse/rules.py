@@ -41,7 +41,7 @@ class GreedyRules:
             if isinstance(value, bool) or not isinstance(value, Integral):
                 raise TypeError(f"GreedyRules.{f.name}: expected an int (0: off), got {value!r}")
             if value < 0:
-                raise ValueError(f"GreedyRules.{f.name}: must be >= 0 (0: off), got {value}")
+                raise ValueError(f"GreedyRules.{f.name}: must be >= 0, got {value} (0: off)")
             object.__setattr__(self, f.name, int(value))  # numpy integers become plain ints
 
     @classmethod

@@ -30,7 +30,7 @@ from warehouse.pogema.bridge import (
     cell_after,
     no_interaction_ceiling,
 )
-from warehouse.pogema.cli import UsageError, parse_numbers
+from warehouse.cli.benchmark import UsageError, parse_numbers
 from warehouse.pogema.venv import VenvError, ensure_venv, is_ready, venv_dir
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -342,7 +342,7 @@ def _result_row(planner: str, seed: int) -> dict[str, object]:
 
 
 def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
-    from warehouse.pogema.cli import write_csv
+    from warehouse.cli.benchmark import write_csv
 
     for name, planner, seeds in [("a", "pibt", [0, 1]), ("b", "baseline", [0, 1]), ("c", "pibt-fleet", [0])]:
         (tmp_path / name).mkdir()

@@ -1,17 +1,385 @@
-"""`warehouse benchmark`: benchmarks against published results (`warehouse benchmark pogema`)."""
+"""`warehouse benchmark pogema`: the project's planners on POGEMA's lifelong benchmark, beside the published ones.
+
+    warehouse benchmark pogema --suite {warehouse,random} [--agents 32,64,...] [--seeds 0-9 | --maps 0-9]
+        [--planner NAME[,NAME...]] [--jobs N] [--backend local|ray] --out DIR
+
+(also ``python -m warehouse.pogema benchmark pogema ...``). Every instance is
+one of the published ones (`warehouse.pogema.published`), played in POGEMA
+1.3.0's own environment with its own metric through the bridge
+(`warehouse.pogema.bridge`, which checks itself every step). Instances run
+in parallel on local processes or on Ray (`curricula.sweeps.run_sweep`, as
+the other sweeps). Writes, in DIR:
+
+* ``pogema_SUITE.csv``: one row per instance and planner (suite, map_name,
+  seed, num_agents, planner, avg_throughput, planner_ms_median,
+  planner_ms_p95, refused_moves, then the recount, the ceiling and times);
+* ``summary_SUITE.csv``: per agent count, each of ours, each published
+  algorithm (mean over the same instances) and the no-interaction ceiling;
+* ``manifest.json``: the command, commit, date, machine load, versions
+  (written at the start with ``"finished": false``, completed at the end).
+
+While it runs, each finished instance is appended to ``pogema_SUITE.partial.csv``
+(removed at the end), so an interrupted run keeps what it finished.
+
+and prints the summary table, with our planners' time per step.
+"""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import asdict, fields
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from warehouse.cli import add_command, add_subcommands, examples
+
+MAP_PREFIX = "validation-random-seed-"
+
+
+class UsageError(ValueError):
+    """A bad option value; printed as ``warehouse benchmark pogema: error: ...`` with exit code 2."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from warehouse.pogema import cli
+    """Add ``benchmark`` with its ``pogema`` subcommand to the `warehouse` command's subparsers."""
+    bench = add_command(sub, "benchmark", "benchmarks against published results (pogema)",
+                        description="Benchmarks against published results.",
+                        epilog=examples("warehouse benchmark pogema --suite warehouse --seeds 0-9 --out out/pogema"))
+    kinds = add_subcommands(bench, "benchmark", "BENCHMARK")
+    p = add_command(kinds, "pogema", "POGEMA's lifelong MAPF benchmark, in POGEMA 1.3.0's own environment",
+                    description=__doc__,
+                    epilog=examples("warehouse benchmark pogema --suite warehouse --seeds 0-9 --planner pibt --out out/pw",
+                                    "warehouse benchmark pogema --suite random --maps 0-9 --agents 8,16 --out out/pr",
+                                    "warehouse benchmark pogema --suite warehouse --from out/pw --out out/pw"))
+    p.add_argument("--suite", required=True, choices=("warehouse", "random"),
+                   help="wfi_warehouse (seeds 0-127, 32-192 agents) or the random maps (000-127, 8-64 agents)")
+    p.add_argument("--agents", help="comma-separated agent counts (default: all the suite's)")
+    p.add_argument("--seeds", help="warehouse seeds, e.g. 0-9 or 0,3,5 (default 0-9)")
+    p.add_argument("--maps", help="random maps by number, e.g. 0-9 (default 0-9)")
+    p.add_argument("--planner", help="planner name(s), comma-separated: baseline, pibt, pibt-fleet "
+                                     "(default: the strongest, baseline)")
+    p.add_argument("--jobs", type=int, help="instances in parallel (default: one per core)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local processes, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
+    p.add_argument("--out", help="folder for the CSVs and manifest.json (default: none; required unless --from)")
+    p.add_argument("--from", dest="from_dirs", nargs="+", metavar="DIR",
+                   help="run nothing: print the table of finished runs (their pogema_SUITE.csv, or the partial "
+                        "CSV of an interrupted one) over the instances --seeds/--maps/--agents name, every planner "
+                        "on the same ones; with --out, write their merged summary_SUITE.csv there (default: run)")
+    p.add_argument("--quiet", action="store_true", help="no line per finished instance")
+    p.set_defaults(func=run)
 
-    cli.register(sub)
+
+def parse_numbers(text: str, flag: str) -> list[int]:
+    """``0-9``, ``0,3,5`` or a mix (``0-4,7``) as a sorted list without repeats."""
+    out: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(x) for x in part.split("-", 1))
+                if hi < lo:
+                    raise UsageError(f"{flag}: the range {part} runs backwards")
+                out.update(range(lo, hi + 1))
+            elif part:
+                out.add(int(part))
+        except ValueError as exc:
+            if isinstance(exc, UsageError):
+                raise
+            raise UsageError(f"{flag}: expected numbers like 0-9 or 0,3,5, got {text!r}") from None
+    if not out:
+        raise UsageError(f"{flag}: no numbers given")
+    return sorted(out)
+
+
+def select(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
+    """The published instances the options name, and the planners; `UsageError` on anything unknown."""
+    from warehouse.pogema.bridge import DEFAULT_PLANNER, PLANNERS
+
+    chosen = select_instances(args)
+    planners = [p.strip() for p in (args.planner or DEFAULT_PLANNER).split(",") if p.strip()]
+    unknown = [p for p in planners if p not in PLANNERS]
+    if unknown or not planners:
+        raise UsageError(f"--planner: unknown planner {unknown[0] if unknown else args.planner!r} "
+                         f"(expected one of {', '.join(PLANNERS)})")
+    return chosen, planners
+
+
+def select_instances(args: argparse.Namespace) -> list[Any]:
+    """The published instances --seeds / --maps / --agents name (default seeds or maps 0-9, every count)."""
+    from warehouse.pogema.published import instances
+
+    suite = args.suite
+    known = instances(suite)
+    if suite == "warehouse":
+        if args.maps:
+            raise UsageError("--maps: the warehouse suite has one map; choose instances with --seeds")
+        seeds = parse_numbers(args.seeds or "0-9", "--seeds")
+        have = sorted({k.seed for k in known})
+        missing = [s for s in seeds if s not in have]
+        if missing:
+            raise UsageError(f"--seeds: no published instances for seed(s) {missing} (the suite has "
+                             f"{have[0]}-{have[-1]})")
+        chosen = [k for k in known if k.seed in seeds]
+    else:
+        if args.seeds:
+            raise UsageError("--seeds: the random suite has one seed per map; choose instances with --maps")
+        maps = [f"{MAP_PREFIX}{m:03d}" for m in parse_numbers(args.maps or "0-9", "--maps")]
+        have_maps = sorted({k.map_name for k in known})
+        missing_maps = [m for m in maps if m not in have_maps]
+        if missing_maps:
+            raise UsageError(f"--maps: no published instances for {missing_maps[0]} (the suite has "
+                             f"{have_maps[0]} to {have_maps[-1]})")
+        chosen = [k for k in known if k.map_name in maps]
+    counts = sorted({k.num_agents for k in known})
+    if args.agents:
+        agents = parse_numbers(args.agents, "--agents")
+        bad = [a for a in agents if a not in counts]
+        if bad:
+            raise UsageError(f"--agents: the {suite} suite has no instances with {bad} agents "
+                             f"(it has {', '.join(map(str, counts))})")
+        chosen = [k for k in chosen if k.num_agents in agents]
+    return chosen
 
 
 def run(args: argparse.Namespace) -> int:
-    from warehouse.pogema import cli
+    from warehouse.pogema.bridge import BridgeError, Instance, InstanceResult, run_instance
+    from warehouse.pogema.venv import POGEMA_VERSION, VenvError, ensure_venv
 
-    return cli.run(args)
+    if args.from_dirs:
+        return report(args)
+    if not args.out:
+        raise UsageError("--out: required (the folder for the CSVs), unless --from is given")
+    keys, planners = select(args)
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs: must be at least 1, got {args.jobs}")
+    backend = "ray" if args.backend == "ray" else "process"
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--backend ray: Ray is not installed (pip install -e '.[ray]', "
+                             "or use --backend local)") from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    load_before = os.getloadavg()
+    commit = _commit()
+    try:
+        python = ensure_venv(lambda line: print(line, file=sys.stderr, flush=True))
+    except VenvError as exc:
+        print(f"warehouse benchmark pogema: error: {exc}", file=sys.stderr)
+        return 2
+    items = [Instance(args.suite, k.map_name, k.seed, k.num_agents, p, str(python))
+             for p in planners for k in keys]
+    total = len(items)
+    jobs = min(args.jobs or os.cpu_count() or 1, total)
+    manifest: dict[str, Any] = {
+        "command": "warehouse benchmark pogema " + " ".join(_argv(args)),
+        "commit": commit, "date": datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds"),
+        "finished": False, "load": {"before_1_5_15min": [round(x, 2) for x in load_before], "cpus": os.cpu_count()},
+        "jobs": jobs, "backend": args.backend, "pogema": POGEMA_VERSION, "python": platform.python_version(),
+        "instances": total,
+    }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")  # an interrupted run keeps it
+    finished = 0
+    columns = [f.name for f in fields(InstanceResult)]
+    partial = out / f"pogema_{args.suite}.partial.csv"
+    write_csv(partial, [], columns)
+
+    def done(r: InstanceResult) -> None:
+        nonlocal finished
+        finished += 1
+        with open(partial, "a", newline="", encoding="utf-8") as fh:  # an interrupted run keeps what it finished
+            csv.DictWriter(fh, fieldnames=columns).writerow(asdict(r))
+        if not args.quiet:
+            print(f"[{finished}/{total}] {r.map_name} seed {r.seed}, {r.num_agents} agents, {r.planner}: "
+                  f"avg_throughput {r.avg_throughput:.3f} (ceiling {r.ceiling_throughput:.3f}), planner "
+                  f"{r.planner_ms_median:.2f} ms/step (p95 {r.planner_ms_p95:.2f}), refused moves "
+                  f"{r.refused_moves}", file=sys.stderr, flush=True)
+
+    from curricula.sweeps import run_sweep
+
+    print(f"{total} instance(s) on {args.suite} ({len(keys)} x {len(planners)} planner(s)), "
+          f"{args.jobs or os.cpu_count()} job(s), backend {args.backend}", file=sys.stderr, flush=True)
+    try:
+        results = run_sweep(run_instance, items, InstanceResult, backend=backend,  # type: ignore[arg-type]
+                            workers=jobs, on_done=done)
+    except BridgeError as exc:
+        print(f"warehouse benchmark pogema: error: {exc}", file=sys.stderr)
+        return 1
+    results.sort(key=lambda r: (planners.index(r.planner), r.num_agents, r.map_name, r.seed))
+    rows = summary(args.suite, results, planners)
+    csv_path, summary_path = out / f"pogema_{args.suite}.csv", out / f"summary_{args.suite}.csv"
+    write_csv(csv_path, [asdict(r) for r in results], columns)
+    partial.unlink()
+    write_csv(summary_path, rows, list(rows[0]))
+    manifest.update(finished=True, wall_s=round(time.time() - started, 1),
+                    files=[csv_path.name, summary_path.name])
+    manifest["load"]["after_1_5_15min"] = [round(x, 2) for x in os.getloadavg()]
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    print(table(args.suite, keys, rows, planners))
+    refused = [r for r in results if r.refused_moves]
+    print(f"wrote {csv_path}, {summary_path} and {out / 'manifest.json'}")
+    if refused:
+        worst = max(refused, key=lambda r: r.refused_moves)
+        print(f"warehouse benchmark pogema: {len(refused)} instance(s) had refused moves (a planner output with "
+              f"conflicts); most: {worst.refused_moves} on {worst.map_name} seed {worst.seed}, "
+              f"{worst.num_agents} agents, {worst.planner}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def read_results(path: Path) -> list[Any]:
+    """The rows of a ``pogema_SUITE.csv`` as `InstanceResult` objects; a bad file names itself and the row."""
+    from warehouse.pogema.bridge import InstanceResult
+
+    types = {f.name: f.type for f in fields(InstanceResult)}
+    cast = {"int": int, "float": float, "str": str}
+    out = []
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            for k, row in enumerate(csv.DictReader(fh), start=2):
+                try:
+                    out.append(InstanceResult(**{n: cast[str(types[n])](row[n]) for n in types}))
+                except (KeyError, TypeError, ValueError):
+                    raise UsageError(f"{path}: line {k} is not a row of InstanceResult's columns") from None
+    except OSError as exc:
+        raise UsageError(f"--from: cannot read {path}: {exc.strerror}") from None
+    return out
+
+
+def report(args: argparse.Namespace) -> int:
+    """``--from DIR ...``: the table of finished runs, merged (every planner must cover the same instances)."""
+    from warehouse.pogema.published import Key
+
+    wanted = set(select_instances(args))
+    results: list[Any] = []
+    for folder in args.from_dirs:
+        path = Path(folder) / f"pogema_{args.suite}.csv"
+        partial = path.with_suffix(".partial.csv")
+        if not path.exists() and partial.exists():
+            path = partial
+            print(f"{folder}: an interrupted run; using the instances it finished ({path.name})", file=sys.stderr)
+        results += [r for r in read_results(path) if Key(r.map_name, r.seed, r.num_agents) in wanted]
+    if args.planner:
+        results = [r for r in results if r.planner in args.planner.split(",")]
+    planners = list(dict.fromkeys(r.planner for r in results))
+    covered = {p: sorted((r.map_name, r.seed, r.num_agents) for r in results if r.planner == p) for p in planners}
+    first = covered[planners[0]] if planners else []
+    for p in planners:
+        if covered[p] != first:
+            raise UsageError(f"--from: {p} ran on other instances than {planners[0]} ({len(covered[p])} against "
+                             f"{len(first)}): their means would not compare")
+    if not results:
+        raise UsageError(f"--from: no results in {', '.join(args.from_dirs)}")
+    rows = summary(args.suite, results, planners)
+    print(table(args.suite, [Key(m, s, n) for m, s, n in first], rows, planners))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / f"summary_{args.suite}.csv", rows, list(rows[0]))
+        print(f"wrote {out / f'summary_{args.suite}.csv'}")
+    return 0
+
+
+def summary(suite: str, results: list[Any], planners: list[str]) -> list[dict[str, Any]]:
+    """Per agent count: one row per planner of ours, per published algorithm, and the ceiling."""
+    from warehouse.pogema.published import Key, means
+
+    by_agents: dict[int, list[Any]] = {}
+    for r in results:
+        by_agents.setdefault(r.num_agents, []).append(r)
+    keys = {Key(r.map_name, r.seed, r.num_agents) for r in results}
+    published = means(suite, keys)
+    rows: list[dict[str, Any]] = []
+    for agents, rs in sorted(by_agents.items()):
+        n_inst = len({(r.map_name, r.seed) for r in rs})
+        for p in planners:
+            mine = [r for r in rs if r.planner == p]
+            rows.append({"suite": suite, "num_agents": agents, "instances": len(mine), "name": p, "kind": "ours",
+                         "avg_throughput": statistics.fmean(r.avg_throughput for r in mine),
+                         "planner_ms_median": statistics.fmean(r.planner_ms_median for r in mine),
+                         "planner_ms_p95": max(r.planner_ms_p95 for r in mine),
+                         "refused_moves": sum(r.refused_moves for r in mine)})
+        for name, per_agents in published.items():
+            value = per_agents.get(agents)
+            rows.append({"suite": suite, "num_agents": agents, "instances": n_inst, "name": name,
+                         "kind": "published", "avg_throughput": "" if value is None else value,
+                         "planner_ms_median": "", "planner_ms_p95": "", "refused_moves": ""})
+        ceiling = {(r.map_name, r.seed): r.ceiling_throughput for r in rs}
+        rows.append({"suite": suite, "num_agents": agents, "instances": n_inst, "name": "ceiling",
+                     "kind": "no-interaction ceiling", "avg_throughput": statistics.fmean(ceiling.values()),
+                     "planner_ms_median": "", "planner_ms_p95": "", "refused_moves": ""})
+    return rows
+
+
+def table(suite: str, keys: list[Any], rows: list[dict[str, Any]], planners: list[str]) -> str:
+    """The summary as a text table: agents, ours, every published algorithm, ceiling, our ms per step."""
+    names = list(dict.fromkeys(r["name"] for r in rows))
+    published = [n for n in names if n not in planners and n != "ceiling"]
+    cols = [*planners, *published, "ceiling"]
+    width = max(9, *(len(c) + 1 for c in cols))
+    which = (f"seeds {_span(sorted({k.seed for k in keys}))}" if suite == "warehouse" else
+             f"maps {_span(sorted(int(k.map_name.removeprefix(MAP_PREFIX)) for k in keys))}")
+    lines = [f"POGEMA lifelong, {suite}, {which}: avg_throughput (targets reached / 256 steps), mean over "
+             "the same instances; ours first, then the published algorithms, then the no-interaction ceiling",
+             "agents " + "".join(f"{c:>{width}}" for c in cols) + "   planner ms/step (median; p95 max)"]
+    for agents in sorted({r["num_agents"] for r in rows}):
+        at = {r["name"]: r for r in rows if r["num_agents"] == agents}
+        cells = []
+        for c in cols:
+            v = at[c]["avg_throughput"] if c in at else ""
+            cells.append(f"{v:>{width}.3f}" if isinstance(v, float) else f"{'-':>{width}}")
+        ms = ", ".join(f"{p} {at[p]['planner_ms_median']:.2f} ({at[p]['planner_ms_p95']:.2f})" for p in planners)
+        lines.append(f"{agents:>6} " + "".join(cells) + f"   {ms}")
+    if any(r["kind"] == "published" and r["avg_throughput"] == "" for r in rows):
+        lines.append("-: the algorithm's published file lacks some of these instances")
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _span(values: list[int]) -> str:
+    if values and values == list(range(values[0], values[-1] + 1)) and len(values) > 2:
+        return f"{values[0]}-{values[-1]}"
+    return ",".join(map(str, values))
+
+
+def _argv(args: argparse.Namespace) -> list[str]:
+    out = [f"--suite {args.suite}"]
+    for flag in ("agents", "seeds", "maps", "planner", "jobs"):
+        value = getattr(args, flag)
+        if value is not None:
+            out.append(f"--{flag} {value}")
+    out += [f"--backend {args.backend}", f"--out {args.out}"]
+    return out
+
+
+def _commit() -> str:
+    """The checkout's commit (with ``-dirty`` when files differ from it), or "unknown" outside git."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+

@@ -96,7 +96,7 @@ def greedy_options(args: argparse.Namespace, policy: Policy) -> GreedyRules:
         return replace(default_rules(policy), **given)
     except (TypeError, ValueError) as exc:
         option = next((o for o, param in GREEDY_OPTIONS if f".{param}:" in str(exc)), None)
-        reason = str(exc).partition(": ")[2] or str(exc)
+        reason = (str(exc).partition(": ")[2] or str(exc)).removesuffix(" (0: off)")
         raise UsageError(f"{option}: {reason}" if option else str(exc)) from None
 
 

@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--explore-every", type=int,
                    help="exploring starts: a new random start every K episodes, 0: never (default: %(route_explore)s)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("--out", metavar="FILE.png", help="write the policy-arrow picture with the path")
+    p.add_argument("--out", metavar="FILE.png", help="write the policy-arrow picture with the path (default: no picture)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from warehouse.pogema.cli import register
+from warehouse.cli.benchmark import register
 
 
 def main(argv: list[str] | None = None) -> int:
