@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from warehouse.cli.benchmark import UsageError, parse_numbers
 from warehouse.pogema import bridge, published
 from warehouse.pogema.bridge import (
     ACTIONS,
@@ -30,7 +31,6 @@ from warehouse.pogema.bridge import (
     cell_after,
     no_interaction_ceiling,
 )
-from warehouse.cli.benchmark import UsageError, parse_numbers
 from warehouse.pogema.venv import VenvError, ensure_venv, is_ready, venv_dir
 
 ROOT = Path(__file__).resolve().parents[2]
