@@ -112,6 +112,21 @@ class Planner(Protocol):
         ...
 
 
+class CellPlanner:
+    """What every planner shares: `step` on ``(row, col)`` cells, checked, over its own `step_cells`."""
+
+    layout: Layout
+
+    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
+        """Next cell per robot, ``(row, col)``; bad input raises ValueError naming the entry at fault."""
+        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
+        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
+
+    def step_cells(self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
+                   progress: Sequence[RobotProgress] | None = None) -> list[int]:
+        raise NotImplementedError
+
+
 def layout_from_free(free: np.ndarray) -> Layout:
     """A layout with shelves wherever `free` is False (no desks, goals or starts): the grid a planner needs."""
     grid = np.asarray(free)

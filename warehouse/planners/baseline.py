@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warehouse.layout import Layout
-from warehouse.planners.base import Cell, RobotProgress, StepReport, check_step
+from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
 from warehouse.planners.pibt import _check_ticks
 from warehouse.planning import BaselineController, resolve_moves
 
@@ -32,7 +32,7 @@ class BaselineConfig:
         _check_ticks("window", self.window, 1)
 
 
-class BaselinePlanner:
+class BaselinePlanner(CellPlanner):
     """Prioritised space-time A* with a reservation table and a conflict pass (module docstring)."""
 
     name = "baseline"
@@ -42,10 +42,6 @@ class BaselinePlanner:
         self.config = config
         self.controller = BaselineController(layout, window=config.window)
         self.last = StepReport()
-
-    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
-        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
-        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
 
     def step_cells(
         self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),

@@ -17,7 +17,12 @@ import numpy as np
 
 from warehouse.layout import Layout
 from warehouse.pibt import STAY
-from warehouse.planners.base import Cell, RobotProgress, StepReport, Tracker, check_step
+from warehouse.planners.base import (
+    CellPlanner,
+    RobotProgress,
+    StepReport,
+    Tracker,
+)
 from warehouse.planners.pibt import _check_ticks
 from warehouse.planners.qrows import QRows
 from warehouse.planning import resolve_moves
@@ -42,7 +47,7 @@ class GreedyConfig:
         _check_ticks("fallback_after", self.fallback_after, 0)
 
 
-class GreedyPlanner:
+class GreedyPlanner(CellPlanner):
     """Greedy Q-moves per robot; idle robots in a busy robot's way step aside (module docstring)."""
 
     name = "qtable-greedy"
@@ -56,10 +61,6 @@ class GreedyPlanner:
         self.tracker = Tracker(self.layout)
         self.last = StepReport()
         self._dist: dict[int, list[int]] = {}
-
-    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
-        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
-        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
 
     def step_cells(
         self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),

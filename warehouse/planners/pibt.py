@@ -33,7 +33,12 @@ from warehouse import pibt as python_pibt
 from warehouse import pibt_kernels
 from warehouse.layout import Layout
 from warehouse.pibt import Costs, PibtGrid
-from warehouse.planners.base import Cell, RobotProgress, StepReport, Tracker, check_step
+from warehouse.planners.base import (
+    CellPlanner,
+    RobotProgress,
+    StepReport,
+    Tracker,
+)
 from warehouse.planners.qrows import QRows
 from warehouse.policy import Policy
 
@@ -131,7 +136,7 @@ def _check_ticks(name: str, value: object, least: int) -> None:
         raise ValueError(f"{name}: must be a whole number >= {least}, got {value!r}")
 
 
-class PibtPlanner:
+class PibtPlanner(CellPlanner):
     """Plain PIBT (Okumura et al. 2022): preferences by shortest distance (or the jam rule's route costs)."""
 
     name = "pibt"
@@ -153,10 +158,6 @@ class PibtPlanner:
             self.distance_preferences = pibt_kernels.distance_preferences
             self.q_preferences = pibt_kernels.q_preferences
             self.pibt_step = pibt_kernels.pibt_step
-
-    def step(self, positions: Sequence[Cell], goals: Sequence[Cell], blocked: Sequence[Cell] | None = None) -> list[Cell]:
-        pos, goal, humans = check_step(self.layout, positions, goals, blocked)
-        return [self.layout.cell(c) for c in self.step_cells(pos, goal, humans)]
 
     def step_cells(
         self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
