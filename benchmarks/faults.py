@@ -84,7 +84,7 @@ class Cluster:
         opts = f"-p {self.port} -k {self.data} -c listen_addresses=127.0.0.1 -c max_connections=200"
         self._ctl("-o", opts, "-l", f"{self.data}/server.log", "-w", "start")
 
-    def stop(self, mode: str) -> None:
+    def stop(self, mode: str = "fast") -> None:
         self._ctl("-m", mode, "-w", "stop")
 
 

@@ -8,18 +8,13 @@ intake reads, as a failing disk raises it.
 
 from __future__ import annotations
 
-import glob
 import logging
-import os
-import shutil
-import socket
 import sqlite3
-import subprocess
-import tempfile
 import time
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -32,60 +27,22 @@ from api.db import upgrade
 from api.services import tasks as task_service
 from api.settings import Settings
 
-
-def _pg_bin(name: str) -> str:
-    found = shutil.which(name) or next(iter(sorted(glob.glob(f"/usr/lib/postgresql/*/bin/{name}"), reverse=True)), None)
-    if found is None:
-        pytest.fail(f"PostgreSQL server binary {name} not found (make postgres)", pytrace=False)
-    return found
-
-
-@dataclass
-class Cluster:
-    """A PostgreSQL cluster that a test may stop and start again."""
-
-    data: str
-    port: int
-    prefix: list[str]
-
-    @property
-    def url(self) -> str:
-        return f"postgresql+psycopg://postgres@127.0.0.1:{self.port}/faults"
-
-    def _ctl(self, *args: str) -> None:
-        subprocess.run([*self.prefix, _pg_bin("pg_ctl"), "-D", self.data, *args], check=True, capture_output=True, timeout=60)
-
-    def start(self) -> None:
-        opts = f"-p {self.port} -k {self.data} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=200"
-        self._ctl("-o", opts, "-l", f"{self.data}/server.log", "-w", "start")
-
-    def stop(self, mode: str = "fast") -> None:
-        self._ctl("-m", mode, "-w", "stop")
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
-def cluster() -> Iterator[Cluster]:
-    root = os.geteuid() == 0
-    data = tempfile.mkdtemp(prefix="warehouse-faults-pg-")
-    if root:
-        shutil.chown(data, "postgres", "postgres")
-    prefix = ["runuser", "-u", "postgres", "--"] if root else []
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    subprocess.run([*prefix, _pg_bin("initdb"), "-D", data, "-U", "postgres", "--auth=trust", "-E", "UTF8"], check=True, capture_output=True)
-    c = Cluster(data, port, prefix)
-    c.start()
-    try:
-        import psycopg
+def cluster(monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
+    """The fault suite's throwaway PostgreSQL cluster (`benchmarks.faults.postgres_cluster`), migrated;
+    the test may stop and start it."""
+    monkeypatch.syspath_prepend(str(ROOT))  # the repository root, where `benchmarks` lives
+    from benchmarks.faults import postgres_cluster
 
-        with psycopg.connect(f"postgresql://postgres@127.0.0.1:{port}/postgres", autocommit=True) as conn:
-            conn.execute("CREATE DATABASE faults")
-        upgrade(c.url)
-        yield c
-    finally:
-        subprocess.run([*prefix, _pg_bin("pg_ctl"), "-D", data, "-m", "immediate", "-w", "stop"], check=False, capture_output=True)
-        shutil.rmtree(data, ignore_errors=True)
+    try:
+        with postgres_cluster() as c:
+            upgrade(c.url)
+            yield c
+    except SystemExit as exc:  # the server binaries are missing
+        pytest.fail(str(exc), pytrace=False)
 
 
 def _outage_lines(caplog: pytest.LogCaptureFixture) -> tuple[list[str], list[str]]:
@@ -110,7 +67,7 @@ def _requests(client: TestClient, fleet_id: int, task_id: int, key: str) -> list
 
 @pytest.mark.postgres
 @pytest.mark.parametrize("mode", ["fast", "immediate"])
-def test_every_request_answers_503_while_postgresql_is_down(cluster: Cluster, policy_bytes: bytes, mode: str,
+def test_every_request_answers_503_while_postgresql_is_down(cluster: Any, policy_bytes: bytes, mode: str,
                                                             caplog: pytest.LogCaptureFixture) -> None:
     settings = Settings(database_url=cluster.url, tick_rate_hz=0.0, environment="test", lease_seconds=2.0, db_connect_timeout_seconds=2)
     caplog.set_level(logging.INFO)
