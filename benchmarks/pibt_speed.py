@@ -5,7 +5,7 @@
     .venv/bin/python -m benchmarks.pibt_speed --fleet big_64 movingai_warehouse_100 my.txt:1000 [--fleet-ticks 300]
         [--planner pibt] [--seed 0] [--csv out.csv]
 
-One lifelong tick is what `warehouse.pibt_kernels.run_lifelong` does per tick: distance preferences
+One lifelong tick of plain PIBT (`PibtKernels.step` on arrays): distance preferences
 (ties at random), the PIBT step with the `Priorities` values, and the priority update; a robot
 on its goal gets the next goal from a fixed pool of `--pool` random floor cells. Every variant
 runs the same ticks from the same seed, and the run checks they end on the same cells.

@@ -10,9 +10,9 @@ positions and goals as numpy arrays: `PibtKernels.step` is one tick of plain
 PIBT (distance preferences, the priority-inheritance search and the
 `Priorities.update`) in one compiled call, `PibtKernels.plan` is the step of
 the ``pibt`` planner (`warehouse.planners`: distance or jam-rule cost
-preferences, the long-stall rule, any priorities), and `run_lifelong` is plain
-PIBT in lifelong operation on top of it (fixed start order, no world: the
-speed benchmark's loop). Converting
+preferences, the long-stall rule, any priorities). Lifelong runs go through
+the one world loop (`warehouse.lifelong`) with a planner of
+`warehouse.planners`, which calls these kernels. Converting
 Python lists to arrays and back is most of what the list functions cost, so a
 caller that can keep arrays (a planner behind `step(positions, goals)`) should
 use `PibtKernels` directly.
@@ -41,8 +41,7 @@ from __future__ import annotations
 
 import itertools
 import weakref
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -766,47 +765,3 @@ def _q_masks(masks: np.ndarray | Sequence[Sequence[bool]] | None, width: np.ndar
             raise ValueError(f"masks[{i}]: expected shape {(int(width[i]),)}, got {m.shape}")
         out[i, :m.shape[0]] = m
     return out
-
-
-@dataclass(frozen=True)
-class LifelongResult:
-    """What `run_lifelong` returns."""
-
-    reached: list[int]
-    """Goals reached per robot."""
-    ticks: int
-    max_wait: list[int]
-    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
-
-
-def run_lifelong(
-    grid: PibtGrid,
-    starts: Sequence[int],
-    next_goal: Callable[[int, int], int],
-    ticks: int,
-    rng: np.random.Generator | None = None,
-    humans: Sequence[int] = (),
-) -> LifelongResult:
-    """Plain PIBT in lifelong operation on `PibtKernels.step`: a robot on its goal gets its next one from
-    `next_goal(robot, cell)`; priorities are `warehouse.pibt.Priorities` (robot 0 first on ties), ties
-    between equal distances at random from `rng`; `humans` stand still. The same moves as a loop of
-    `warehouse.pibt.distance_preferences`, `pibt_step` and `Priorities.update` on the same inputs."""
-    k = PibtKernels.for_grid(grid)
-    n = len(starts)
-    pos = np.asarray(starts, dtype=np.int64)
-    goals = np.array([next_goal(i, int(c)) for i, c in enumerate(pos)], np.int64)
-    waiting = np.zeros(n, np.int64)
-    tie = np.array([(n - i) / (n + 1) for i in range(n)], np.float64)
-    reached = [0] * n
-    since = [0] * n
-    max_wait = [0] * n
-    for _ in range(ticks):
-        pos, waiting = k.step(pos, goals, waiting, tie, rng, humans)
-        for i in range(n):
-            since[i] += 1
-            max_wait[i] = max(max_wait[i], since[i])
-            if pos[i] == goals[i]:
-                reached[i] += 1
-                since[i] = 0
-                goals[i] = next_goal(i, int(pos[i]))
-    return LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)

@@ -5,6 +5,9 @@ the same state, and asserts the same next cells, the same preference lists, the 
 updates and the same generator state afterwards (the same number of draws).
 """
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
@@ -161,7 +164,7 @@ def test_the_same_lifelong_runs_and_priority_updates(seed):
 
     starts = list(pos)
     expected = _python_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
-    got = pk.run_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
+    got = kernel_lifelong(grid, starts, next_goal, 60, np.random.default_rng(seed), humans)
     assert got == expected
     assert sum(expected.reached) > 0
 
@@ -186,7 +189,7 @@ def test_a_full_floor_and_the_builtin_layouts():
             return free[(cell * 31 + i) % len(free)]
 
         expected = _python_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1))
-        assert pk.run_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1)) == expected
+        assert kernel_lifelong(grid, starts, next_goal, 40, np.random.default_rng(1)) == expected
 
 
 def _python_lifelong(grid, starts, next_goal, ticks, rng=None, humans=()):
@@ -207,7 +210,7 @@ def _python_lifelong(grid, starts, next_goal, ticks, rng=None, humans=()):
                 since[i] = 0
                 goals[i] = next_goal(i, pos[i])
         prio.update(arrived)
-    return pk.LifelongResult(reached=reached, ticks=ticks, max_wait=max_wait)
+    return KernelRun(reached=reached, ticks=ticks, max_wait=max_wait)
 
 
 def _shadow(monkeypatch):
@@ -365,3 +368,47 @@ def test_plan_on_arrays_matches_the_python_calls(seed):
         assert got.tolist() != pos.tolist()  # robots moved
     with pytest.raises(ValueError, match="goals and priorities: need one entry per robot"):
         kernels.plan(pos, goals, prio[:3])
+
+
+@dataclass(frozen=True)
+class KernelRun:
+    """What `kernel_lifelong` returns."""
+
+    reached: list[int]
+    """Goals reached per robot."""
+    ticks: int
+    max_wait: list[int]
+    """Per robot, the longest stretch of ticks between two goals (or since the start)."""
+
+
+def kernel_lifelong(
+    grid: pibt.PibtGrid,
+    starts: Sequence[int],
+    next_goal: Callable[[int, int], int],
+    ticks: int,
+    rng: np.random.Generator | None = None,
+    humans: Sequence[int] = (),
+) -> KernelRun:
+    """Plain PIBT in lifelong operation on `PibtKernels.step` (a goal loop for comparing the kernels only): a robot on its goal gets its next one from
+    `next_goal(robot, cell)`; priorities are `warehouse.pibt.Priorities` (robot 0 first on ties), ties
+    between equal distances at random from `rng`; `humans` stand still. The same moves as a loop of
+    `warehouse.pibt.distance_preferences`, `pibt_step` and `Priorities.update` on the same inputs."""
+    k = pk.PibtKernels.for_grid(grid)
+    n = len(starts)
+    pos = np.asarray(starts, dtype=np.int64)
+    goals = np.array([next_goal(i, int(c)) for i, c in enumerate(pos)], np.int64)
+    waiting = np.zeros(n, np.int64)
+    tie = np.array([(n - i) / (n + 1) for i in range(n)], np.float64)
+    reached = [0] * n
+    since = [0] * n
+    max_wait = [0] * n
+    for _ in range(ticks):
+        pos, waiting = k.step(pos, goals, waiting, tie, rng, humans)
+        for i in range(n):
+            since[i] += 1
+            max_wait[i] = max(max_wait[i], since[i])
+            if pos[i] == goals[i]:
+                reached[i] += 1
+                since[i] = 0
+                goals[i] = next_goal(i, int(pos[i]))
+    return KernelRun(reached=reached, ticks=ticks, max_wait=max_wait)
