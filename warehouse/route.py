@@ -513,10 +513,10 @@ def _load_kernels() -> None:
         return
     free = np.array([[True, True], [True, False]])
     q = np.zeros((4, len(ACTIONS)))
-    dists = _closest_obstacles(free, 1)
+    _closest_obstacles(free, 1)
     _train(free, 1, 0, 0, 0, np.zeros((2, 2)), 1.0, 1.0, 1, 0.1, 0.9, 1.0, 0.1, 1, 4, 0, _DR, _DC, q)
     _reaches(free, _policy(q), 1, 0, _DR, _DC)
-    del dists
+    _step(free, 0, 0, 3, _DR, _DC)
     _LOADED.append(True)
 
 
@@ -556,12 +556,10 @@ def plan_route(grid: RouteMap, goal: tuple[int, int], start: tuple[int, int] | N
     seen = {start}
     reached = False
     while True:
-        a = int(policy[r * grid.width + c])
-        nr, nc = r + ACTIONS[a][0], c + ACTIONS[a][1]
-        if not (0 <= nr < grid.height and 0 <= nc < grid.width) or not free[nr, nc]:
+        nr, nc, hit = _step(free, r, c, int(policy[r * grid.width + c]), _DR, _DC)
+        if hit:
             break
-        if ACTIONS[a][0] and ACTIONS[a][1] and not (free[r + ACTIONS[a][0], c] and free[r, c + ACTIONS[a][1]]):
-            break
+        nr, nc = int(nr), int(nc)
         path.append((nr, nc))
         if (nr, nc) == goal:
             reached = True
