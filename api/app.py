@@ -18,7 +18,7 @@ from fastapi.staticfiles import StaticFiles
 
 from api.db import Database, DatabaseLimits, upgrade
 from api.deps import AppState
-from api.errors import install_error_handlers
+from api.errors import declare_common_statuses, install_error_handlers
 from api.limits import SizeLimits
 from api.metrics import Metrics, MetricsMiddleware
 from api.routes import ROUTERS
@@ -170,10 +170,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            app.openapi_schema = _with_settings(
-                get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes,
-                            tags=app.openapi_tags), settings
-            )
+            spec = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes,
+                               tags=app.openapi_tags)
+            app.openapi_schema = _with_settings(declare_common_statuses(spec, app.routes), settings)
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

@@ -12,15 +12,19 @@ from __future__ import annotations
 import logging
 import re
 import sqlite3
+from collections.abc import Iterable
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, routing
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.constants import REF_PREFIX
+from fastapi.routing import APIRoute
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import BaseRoute
 
 from api.db import DatabaseBusy, database_failure
 from api.logs import DISK_FULL, UNREACHABLE, RateLimitedLog
@@ -155,6 +159,67 @@ def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
             entry["headers"] = _RETRY_AFTER
         out[code] = entry
     return out
+
+
+UNSAFE_METHODS = frozenset({"post", "put", "patch", "delete"})
+
+
+def _needs_api_key(dependant: Any) -> bool:
+    from api.deps import require_api_key  # api.deps imports this module
+
+    return any(d.call is require_api_key or _needs_api_key(d) for d in dependant.dependencies)
+
+
+def common_statuses(route: Any, method: str) -> list[int]:
+    """The error statuses the service's common machinery can answer `method route.path` with, whatever the route does
+(`route` an APIRoute, or FastAPI's context of one included through a router).
+
+    Every request: 408 (head or body too slow, api.http_protocol), 413 (headers past their limit, api.limits)
+    and 503 (the database busy, unreachable or full: every operation reads it, the keys at least). A route
+    behind the API key: 401 (no or unknown key), 403 (the key's role), 429 (its rate limit). A writing method:
+    403 (a cross-site Origin, api.security), 415 (a body that is not JSON, or not a form where files are
+    taken) and 413 (a body past its limit). A route with a body: 400 (bytes that are not UTF-8 JSON, or not a
+    well-formed form) and 422. Any parameter: 422 (a value its schema forbids). A path parameter: 404 (it
+    names nothing).
+    """
+    codes = {408, 413, 503}
+    dependant = route.dependant
+    if _needs_api_key(dependant):
+        codes |= {401, 403, 429}
+    if method.lower() in UNSAFE_METHODS:
+        codes |= {403, 415}
+    if dependant.body_params:
+        codes |= {400, 422}
+    if dependant.path_params or dependant.query_params or dependant.header_params or dependant.cookie_params:
+        codes.add(422)
+    if dependant.path_params:
+        codes.add(404)
+    return sorted(codes)
+
+
+def declare_common_statuses(spec: dict[str, Any], routes: Iterable[BaseRoute]) -> dict[str, Any]:
+    """`spec` (an OpenAPI document of `routes`) with `common_statuses` declared on every operation, beside what
+    each route declares itself (a route's own description of a status is kept: it says more)."""
+    ref = {"application/json": {"schema": {"$ref": f"{REF_PREFIX}ErrorBody"}}}
+    paths = spec.get("paths", {})
+    for route in routing.iter_route_contexts(list(routes)):
+        if not isinstance(route.original_route, APIRoute) or not route.include_in_schema or route.path_format not in paths:
+            continue
+        for method in route.methods:
+            operation = paths[route.path_format].get(method.lower())
+            if operation is None:
+                continue
+            responses = operation.setdefault("responses", {})
+            for code in common_statuses(route, method):
+                entry = responses.setdefault(str(code), {"description": _DESCRIPTIONS[code], "content": ref})
+                if code in (429, 503):
+                    entry.setdefault("headers", _RETRY_AFTER)
+    schemas = spec.setdefault("components", {}).setdefault("schemas", {})
+    if "ErrorBody" not in schemas:  # no route named it in its own responses
+        body = ErrorBody.model_json_schema(ref_template=REF_PREFIX + "{model}")
+        schemas.update(body.pop("$defs", {}))
+        schemas["ErrorBody"] = body
+    return spec
 
 
 def _field_of(loc: Any) -> str:

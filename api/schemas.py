@@ -19,12 +19,14 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from curricula.stages import THESIS_SCHEDULES
 from warehouse.fleet import Planner
 
 TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning", "completed", "cancelled", "failed"]
 RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
 TrainingStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 Strategy = Literal["tl-cl", "tl", "cl-homogeneous", "cl-increasing", "cl-decreasing", "rl"]
+DEFAULT_STRATEGY: Strategy = "tl-cl"
 
 
 # ---------------------------------------------------------------- request values
@@ -53,7 +55,13 @@ def _json_integer(value: Any) -> Any:
     return value
 
 
-JsonInt = Annotated[int, BeforeValidator(_json_integer)]
+_JSON_INTEGER = BeforeValidator(_json_integer)
+JsonInt = Annotated[int, _JSON_INTEGER]
+"""An integer as JSON Schema defines one (2.0 counts, true and "2" do not); lax int then refuses 2.5.
+
+A bounded one names its bounds before the validator (`Annotated[int, Field(ge=...), _JSON_INTEGER]`): bounds
+added after it (`Annotated[JsonInt, Field(ge=...)]`) validate the same but reach the document as `ge` and `le`,
+words JSON Schema does not have, so the document would state no bound at all."""
 
 
 def _date_time_text(value: Any) -> Any:
@@ -64,10 +72,11 @@ def _date_time_text(value: Any) -> Any:
 
 
 DateTimeText = Annotated[datetime, BeforeValidator(_date_time_text)]
-"""An integer as JSON Schema defines one (2.0 counts, true and "2" do not); lax int then refuses 2.5."""
-Id = Annotated[JsonInt, Field(ge=1, le=MAX_ID)]
-Count = Annotated[JsonInt, Field(ge=0, le=MAX_COUNT)]
-Seed = Annotated[JsonInt, Field(ge=0, le=MAX_INT32)]
+Id = Annotated[int, Field(ge=1, le=MAX_ID), _JSON_INTEGER]
+Count = Annotated[int, Field(ge=0, le=MAX_COUNT), _JSON_INTEGER]
+Seed = Annotated[int, Field(ge=0, le=MAX_INT32), _JSON_INTEGER]
+Robots = Annotated[int, Field(ge=1, le=MAX_COUNT), _JSON_INTEGER]
+Episodes = Annotated[int, Field(ge=1, le=MAX_EPISODES), _JSON_INTEGER]
 Name = Annotated[str, Field(max_length=NAME_LENGTH, pattern=NO_NUL)]
 
 
@@ -146,25 +155,39 @@ class PolicyDetail(PolicyOut):
 
 
 # ---------------------------------------------------------------- training
+def _stages_of(strategy: str) -> dict[str, Any]:
+    n = len(THESIS_SCHEDULES[strategy])  # type: ignore[index]
+    return {"properties": {"episodes": {"minItems": n, "maxItems": n}}}
+
+
+# A strategy fixes its number of stages, so the number of episode counts (stated as if/then: one per strategy,
+# and the default strategy's when `strategy` is omitted; `episodes` null or omitted is the thesis schedule).
+_EPISODES_PER_STRATEGY = [
+    {"if": {"required": ["strategy"], "properties": {"strategy": {"const": name}}}, "then": _stages_of(name)}
+    for name in THESIS_SCHEDULES
+] + [{"if": {"not": {"required": ["strategy"]}}, "then": _stages_of(DEFAULT_STRATEGY)}]
+
+
 class TrainingRunCreate(BaseModel):
-    model_config = ConfigDict(json_schema_extra={"examples": [{"strategy": "rl", "episodes": [20], "seed": 0}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"strategy": "rl", "episodes": [20], "seed": 0}],
+                                                 "allOf": _EPISODES_PER_STRATEGY})
 
     layout_id: Id | None = Field(default=None, description="A stored layout; the default warehouse when omitted.")
-    strategy: Strategy = "tl-cl"
-    episodes: list[Annotated[JsonInt, Field(ge=1, le=MAX_EPISODES)]] | None = Field(
+    strategy: Strategy = DEFAULT_STRATEGY
+    episodes: list[Episodes] | None = Field(
         default=None, min_length=1, max_length=4,
         description="Episodes per stage (one count per stage of the strategy: 1 for rl, 2 for tl, 4 for the others), "
         "each at most WAREHOUSE_MAX_TRAINING_EPISODES; the thesis schedule when omitted.",
     )
     seed: Seed = 0
-    robots: Annotated[JsonInt, Field(ge=1, le=MAX_COUNT)] | None = None
+    robots: Robots | None = None
     humans: Count | None = None
 
 
 class TrainingRunOut(ORMModel):
     id: int
     layout_id: int
-    strategy: str
+    strategy: Strategy
     episodes: list[int] | None
     seed: int
     robots: int | None
@@ -215,7 +238,7 @@ class FleetCreate(BaseModel):
         description="With a policy: must be the policy's layout (the policy's layout when omitted). "
         "Required with planners 'pibt' and 'baseline' when there is no policy.",
     )
-    robots: Annotated[JsonInt, Field(ge=1, le=MAX_COUNT)] = 3
+    robots: Robots = 3
     humans: Count = 2
     tick_rate_hz: TickRate | None = Field(
         default=None, description=f"Ticks per second: 0 = as fast as possible, else {MIN_TICK_RATE_HZ} to {MAX_TICK_RATE_HZ:g}; "
@@ -332,10 +355,13 @@ class TaskPage(BaseModel):
 
 # ---------------------------------------------------------------- API keys
 KeyRole = Literal["viewer", "operator", "admin"]
+KEY_NAME_LENGTH = 100
+KEY_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
+"""A key's name, as api.services.keys.check_name takes it (and `warehouse keys create`)."""
 
 
 class KeyCreate(BaseModel):
-    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$",
+    name: str = Field(min_length=1, max_length=KEY_NAME_LENGTH, pattern=KEY_NAME_PATTERN,
                       description="Letters, digits, '.', '_' or '-'; unique.")
     role: KeyRole = Field(description="viewer: reads and streams; operator: also tasks and fleets; "
                                       "admin: also policies, layouts, training runs and keys.")

@@ -11,7 +11,7 @@ from api.errors import NotFound, error_responses
 from api.schemas import FleetCreate, FleetDetail, FleetOut
 from api.services import fleets as service
 
-router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 408, 413, 415, 429, 503))
+router = APIRouter(prefix="/fleets", tags=["fleets"], dependencies=[ApiKeyDep])
 
 _FLEET_LINKS = {
     "GetFleet": {"operationId": "get_fleet", "parameters": {"fleet_id": "$response.body#/id"}},

@@ -1,16 +1,15 @@
 """/keys: named API keys with roles (admin only). A key's token is shown once, when it is created."""
 
-from fastapi import APIRouter, Response, status
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Response, status
 
 from api.deps import ApiKeyDep, PrincipalDep, SessionDep, StateDep
 from api.errors import Forbidden, error_responses
-from api.schemas import KeyCreate, KeyCreated, KeyOut
+from api.schemas import KEY_NAME_LENGTH, KEY_NAME_PATTERN, KeyCreate, KeyCreated, KeyOut
 from api.services import keys as service
 
-router = APIRouter(
-    prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep],
-    responses=error_responses(401, 403, 408, 413, 415, 429, 503),
-)
+router = APIRouter(prefix="/keys", tags=["keys"], dependencies=[ApiKeyDep])
 
 
 @router.post("", response_model=KeyCreated, status_code=status.HTTP_201_CREATED,
@@ -35,7 +34,11 @@ def list_keys(session: SessionDep) -> list[KeyOut]:
 
 @router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
                responses=error_responses(404, 422))
-def revoke_key(name: str, session: SessionDep, state: StateDep) -> Response:
+def revoke_key(
+    name: Annotated[str, Path(min_length=1, max_length=KEY_NAME_LENGTH, pattern=KEY_NAME_PATTERN, description="The key's name.")],
+    session: SessionDep,
+    state: StateDep,
+) -> Response:
     """Revoke a key: its token stops working at once here, within WAREHOUSE_KEYS_REFRESH_SECONDS elsewhere."""
     service.revoke_key(session, name)
     state.keys.invalidate()

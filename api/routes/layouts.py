@@ -7,7 +7,7 @@ from api.errors import error_responses
 from api.schemas import LayoutCreate, LayoutDetail, LayoutOut
 from api.services import layouts as service
 
-router = APIRouter(prefix="/layouts", tags=["layouts"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 408, 413, 415, 429, 503))
+router = APIRouter(prefix="/layouts", tags=["layouts"], dependencies=[ApiKeyDep])
 
 _LAYOUT_LINKS = {
     "GetLayout": {"operationId": "get_layout", "parameters": {"layout_id": "$response.body#/id"}},

@@ -4,7 +4,6 @@ from fastapi import APIRouter, Request, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from api.deps import ApiKeyDep
-from api.errors import error_responses
 
 router = APIRouter(tags=["metrics"], dependencies=[ApiKeyDep])
 
@@ -14,7 +13,6 @@ router = APIRouter(tags=["metrics"], dependencies=[ApiKeyDep])
     response_class=Response,
     responses={
         200: {"content": {"text/plain": {}}, "description": "Prometheus text format 0.0.4"},
-        **error_responses(401, 403, 408, 413, 429, 503),
     },
 )
 def metrics(request: Request) -> Response:

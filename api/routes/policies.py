@@ -9,7 +9,7 @@ from api.errors import error_responses
 from api.schemas import MAX_ID, NAME_LENGTH, NO_NUL, PolicyDetail, PolicyOut
 from api.services import policies as service
 
-router = APIRouter(prefix="/policies", tags=["policies"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 408, 413, 415, 429, 503))
+router = APIRouter(prefix="/policies", tags=["policies"], dependencies=[ApiKeyDep])
 
 _POLICY_LINKS = {
     "GetPolicy": {"operationId": "get_policy", "parameters": {"policy_id": "$response.body#/id"}},

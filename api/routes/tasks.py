@@ -11,7 +11,7 @@ from api.schemas import MAX_ID, DateTimeText, TaskCreate, TaskDetail, TaskOut, T
 from api.services import tasks as service
 from warehouse.fleet import TASK_STATUSES
 
-router = APIRouter(prefix="/tasks", tags=["tasks"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 408, 413, 415, 429, 503))
+router = APIRouter(prefix="/tasks", tags=["tasks"], dependencies=[ApiKeyDep])
 
 _TASK_LINKS = {
     "GetTask": {"operationId": "get_task", "parameters": {"task_id": "$response.body#/id"}, "description": "The task and its history."},

@@ -7,7 +7,7 @@ from api.errors import error_responses
 from api.schemas import TrainingRunCreate, TrainingRunOut
 from api.services import training as service
 
-router = APIRouter(prefix="/training-runs", tags=["training"], dependencies=[ApiKeyDep], responses=error_responses(401, 403, 408, 413, 415, 429, 503))
+router = APIRouter(prefix="/training-runs", tags=["training"], dependencies=[ApiKeyDep])
 
 _RUN_LINKS = {
     "GetRun": {"operationId": "get_run", "parameters": {"run_id": "$response.body#/id"}},
