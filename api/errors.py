@@ -18,8 +18,8 @@ from typing import Any
 from fastapi import FastAPI, Request, routing
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.constants import REF_PREFIX
-from fastapi.routing import APIRoute
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from pydantic import BaseModel, Field
 from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
@@ -205,7 +205,7 @@ def declare_common_statuses(spec: dict[str, Any], routes: Iterable[BaseRoute]) -
     for route in routing.iter_route_contexts(list(routes)):
         if not isinstance(route.original_route, APIRoute) or not route.include_in_schema or route.path_format not in paths:
             continue
-        for method in route.methods:
+        for method in route.methods or ():
             operation = paths[route.path_format].get(method.lower())
             if operation is None:
                 continue

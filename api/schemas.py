@@ -162,7 +162,7 @@ def _stages_of(strategy: str) -> dict[str, Any]:
 
 # A strategy fixes its number of stages, so the number of episode counts (stated as if/then: one per strategy,
 # and the default strategy's when `strategy` is omitted; `episodes` null or omitted is the thesis schedule).
-_EPISODES_PER_STRATEGY = [
+_EPISODES_PER_STRATEGY: list[Any] = [
     {"if": {"required": ["strategy"], "properties": {"strategy": {"const": name}}}, "then": _stages_of(name)}
     for name in THESIS_SCHEDULES
 ] + [{"if": {"not": {"required": ["strategy"]}}, "then": _stages_of(DEFAULT_STRATEGY)}]

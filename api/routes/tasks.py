@@ -20,6 +20,8 @@ _TASK_LINKS = {
 _ONE_STATUS = "|".join(TASK_STATUSES)
 STATUS_PATTERN = f"^(?:{_ONE_STATUS}|)(?:,(?:{_ONE_STATUS}|))*$"
 # The pattern is stated in the document; the service checks it and names the unknown status.
+CURSOR_PATTERN = r"^[A-Za-z0-9_=-]*$"
+"""A cursor is URL-safe base64 (api.services.tasks.encode_cursor); which ones the service issued, no schema can say."""
 StatusList = Annotated[str, Field(max_length=200), WithJsonSchema({"type": "string", "pattern": STATUS_PATTERN, "maxLength": 200})]
 
 
@@ -61,7 +63,7 @@ def list_tasks(
     created_after: Annotated[DateTimeText | None, Query(description="ISO 8601 with a timezone")] = None,
     created_before: Annotated[DateTimeText | None, Query(description="ISO 8601 with a timezone")] = None,
     cursor: Annotated[
-        str | None, Query(max_length=200, description="A `next_cursor` of an earlier page; empty or omitted: the first page.")
+        str | None, Query(max_length=200, pattern=CURSOR_PATTERN, description="A `next_cursor` of an earlier page; empty or omitted: the first page.")
     ] = None,
     limit: Annotated[int, Query(ge=1, le=service.MAX_PAGE)] = 50,
 ) -> TaskPage:
