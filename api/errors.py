@@ -162,6 +162,7 @@ def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 UNSAFE_METHODS = frozenset({"post", "put", "patch", "delete"})
+"""Methods api.security checks for a cross-site Origin and a body's media type."""
 
 
 def _needs_api_key(dependant: Any) -> bool:
@@ -171,8 +172,8 @@ def _needs_api_key(dependant: Any) -> bool:
 
 
 def common_statuses(route: Any, method: str) -> list[int]:
-    """The error statuses the service's common machinery can answer `method route.path` with, whatever the route does
-(`route` an APIRoute, or FastAPI's context of one included through a router).
+    """The error statuses the service's common machinery can answer `method route.path` with, whatever the
+    route does (`route`: an APIRoute, or FastAPI's context of one included through a router).
 
     Every request: 408 (head or body too slow, api.http_protocol), 413 (headers past their limit, api.limits)
     and 503 (the database busy, unreachable or full: every operation reads it, the keys at least). A route

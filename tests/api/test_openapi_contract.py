@@ -411,5 +411,6 @@ def test_each_stated_bound_is_the_one_the_service_enforces(spec: dict[str, Any],
                     wrong.append(f"{shown}: forbidden by the document, answered {status} {response.text[:200]}")
                     if status < 300:
                         _clean_up(client, label, response)
+    print(f"\n{cases} boundary requests, {len(wrong)} answered against the document")
     assert not wrong, "\n".join(wrong)
     assert cases > 150, cases  # every operation's bounds were tried
