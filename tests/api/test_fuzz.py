@@ -70,6 +70,7 @@ def _failures_by_check(summary: dict[str, Any]) -> Counter[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(TIMEOUT + 180)  # the run, and the server's start and stop around it
 def test_schemathesis_all_checks_find_nothing(db_url, tmp_path):
     log = tmp_path / "server.log"
     env = {
