@@ -254,6 +254,13 @@ class LifelongResult:
     """95th percentile of the planning time per tick, milliseconds."""
     ms_per_tick_max: float
     """Longest tick, milliseconds."""
+    ms_per_tick_median: float = 0.0
+    """Median planning time per tick, milliseconds."""
+    first_tick_ms: float = 0.0
+    """The first tick of a fresh fleet in this process (the warm-up fleet's: loading the compiled kernels,
+    building the distance rows its robots need), milliseconds."""
+    deliveries_per_tick: float = 0.0
+    """Throughput: deliveries per tick."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -283,12 +290,14 @@ def check_fleet(layout: Layout, planner: str, policy: Policy | None, robots: int
 
 
 def _warm_up(layout: Layout, policy: Policy | None, planner: str, robots: int, humans: int,
-             options: dict[str, Any]) -> None:
-    """A few ticks of a throwaway fleet, so that loading the compiled kernels is not timed as planning."""
+             options: dict[str, Any]) -> float:
+    """A few ticks of a throwaway fleet, so that loading the compiled kernels is not timed as planning.
+    Returns the seconds of its first tick."""
     from warehouse.fleet import FleetSim
 
     sim = FleetSim.new(layout, policy, robots, humans, seed=0, planner=planner, **options)
-    run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0))), sim.planner_object, 2)
+    times = run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0))), sim.planner_object, 2)
+    return times.tick_seconds[0]
 
 
 def run_lifelong(
@@ -314,7 +323,7 @@ def run_lifelong(
     n_robots = len(layout.robot_starts) if robots is None else robots
     n_humans = len(layout.human_starts) if humans is None else humans
     check_fleet(layout, planner, policy, n_robots, n_humans, ticks)
-    _warm_up(layout, policy, planner, n_robots, n_humans, options)
+    first = _warm_up(layout, policy, planner, n_robots, n_humans, options)
     sim = FleetSim.new(layout, policy, n_robots, n_humans, seed=seed, planner=planner, **options)
     tasks = TaskQueue(stream=TaskStream(layout, seed))
     times = run_world(TaskWorld(sim, tasks), sim.planner_object, ticks, on_tick=on_tick)
@@ -327,7 +336,8 @@ def run_lifelong(
         waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
         step_asides=sum(r.step_asides for r in sim.robots), unvisited_rows=sim.unvisited_rows,
         ms_per_tick=statistics.fmean(ms), ms_per_tick_p95=ms[min(len(ms) - 1, int(0.95 * len(ms)))],
-        ms_per_tick_max=ms[-1],
+        ms_per_tick_max=ms[-1], ms_per_tick_median=statistics.median(ms), first_tick_ms=1000.0 * first,
+        deliveries_per_tick=deliveries / ticks,
     )
 
 

@@ -160,16 +160,21 @@ def test_evaluate_lifelong_text_and_json(tmp_path, capsys):
     assert main(["evaluate", str(out), "--lifelong", "60"]) == 0
     text = capsys.readouterr().out
     assert "60 lifelong ticks, 3 robots, 2 humans, planner qtable:" in text and "deliveries per 100 ticks" in text
+    assert " per tick; " in text and "first tick " in text and "peak memory " in text
     runs = []
     for _ in range(2):
         assert main(["evaluate", str(out), "--lifelong", "60", "--seed", "2", "--json"]) == 0
         runs.append(json.loads(capsys.readouterr().out))
-    for key in ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "seconds"):
+    assert runs[0]["peak_rss_mib"] > 10 and runs[0]["first_tick_ms"] > 0
+    assert runs[0]["ms_per_tick_max"] >= runs[0]["ms_per_tick_median"] > 0
+    for key in ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "ms_per_tick_median", "first_tick_ms",
+                "peak_rss_mib", "seconds"):
         for r in runs:
             assert r.pop(key) >= 0
     assert runs[0] == runs[1]
     assert runs[0]["planner"] == "qtable" and runs[0]["ticks"] == 60 and runs[0]["collisions"] == 0
     assert runs[0]["deliveries_per_100"] == pytest.approx(100 * runs[0]["deliveries"] / 60)
+    assert runs[0]["deliveries_per_tick"] == pytest.approx(runs[0]["deliveries"] / 60)
     assert main(["evaluate", "--lifelong", "60", "--planner", "baseline", "--json"]) == 0
     base = json.loads(capsys.readouterr().out)
     assert base["planner"] == "baseline" and base["policy"] is None and base["robots"] == 3

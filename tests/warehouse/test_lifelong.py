@@ -7,7 +7,7 @@ from warehouse.layout import default_layout, parse_layout
 from warehouse.lifelong import TaskStream, run_lifelong
 from warehouse.policy import load_policy_bytes
 
-TIMINGS = ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max")
+TIMINGS = ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "ms_per_tick_median", "first_tick_ms")
 
 
 @pytest.fixture(scope="module")

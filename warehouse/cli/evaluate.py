@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                     "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
                                     "warehouse evaluate --lifelong 1000 --planner baseline --layout pockets_21 --json")
                     + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
-                      "see warehouse.lifelong);\nreports deliveries per 100 ticks, collisions and planning time per tick.")
+                      "see warehouse.lifelong);\nreports deliveries per 100 ticks and per tick, collisions, planning time per tick "
+                      "(mean, median, p95,\nmax, first tick) and the peak memory of the process (peak_rss_mib).")
     e.add_argument("policy", nargs="?", help="policy file (.npz) from `warehouse train` (not needed for "
                    "--lifelong with --planner pibt or baseline)")
     e.add_argument("--episodes", type=int, help="greedy episodes (default: 200)")
@@ -206,9 +207,23 @@ def _run_lifelong(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    return _print_evaluation(args, res.as_dict(), start, policy,
+    data = res.as_dict()
+    data["peak_rss_mib"] = peak_rss_mib()
+    return _print_evaluation(args, data, start, policy,
                              f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner "
-                             f"{planner}: {res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} "
+                             f"{planner}: {res.deliveries_per_100:.2f} deliveries per 100 ticks "
+                             f"({res.deliveries_per_tick:.3f} per tick; {res.deliveries} "
                              f"deliveries, {res.completed} tasks completed, {res.requeued} re-queued, {res.failed} "
                              f"failed), collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
-                             f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
+                             f"(median {res.ms_per_tick_median:.2f}, p95 {res.ms_per_tick_p95:.2f}, max "
+                             f"{res.ms_per_tick_max:.2f}; first tick {res.first_tick_ms:.1f}), "
+                             f"peak memory {data['peak_rss_mib']:.0f} MiB")
+
+
+def peak_rss_mib() -> float:
+    """The largest resident set this process has had so far, MiB (``getrusage`` ``ru_maxrss``: KiB on Linux,
+    bytes on macOS)."""
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(peak / (1024 * 1024) if sys.platform == "darwin" else peak / 1024, 1)
