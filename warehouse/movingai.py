@@ -34,6 +34,25 @@ With a `.scen` file (`read_scen`), robot starts are the start cells and goals
 the goal cells of its first scenario lines instead (rules 3 and 4); desks and
 humans follow rules 2 and 5.
 
+**Marked maps.** Some maps mark where work happens (the League of Robot
+Runners' warehouse maps): ``E`` emitter cells, where errands start, and
+``S`` service cells beside the shelves, where items are picked or delivered;
+both are free to travel. When a map has such marks (`MovingAIMap.marked`)
+they replace rules 2 to 4:
+
+2'. **Desks** are the ``E`` cells of the region (all of them; with a
+    ``desks`` count, that many spread evenly over them in reading order).
+    Without ``E`` cells, rule 2.
+3'. **Robot starts** are drawn with ``numpy.random.default_rng(seed)``
+    without replacement among the region's cells that are not desks
+    (``robots``; default one per desk), as the League's instances place agents.
+4'. **Goals** are the ``S`` cells of the region that hold no robot start
+    (all of them; with a ``goals`` count, that many spread evenly over them in
+    reading order). Without ``S`` cells, rule 4 (its margin counted from the
+    desk border only when the desks came from rule 2).
+5'. **Humans** are drawn with the same generator, afterwards, among the
+    remaining cells of the region.
+
 Writing a layout as `.map` keeps the floor plan only: shelves become ``@``,
 everything else ``.`` (the format has no desks or goals).
 """
@@ -59,7 +78,9 @@ from warehouse.layout import (
     parse_layout,
 )
 
-PASSABLE = frozenset(".GS")
+PASSABLE = frozenset(".GSE")
+EMITTER, SERVICE = "E", "S"
+"""The marks of a marked map: where errands start (our desks), where items are picked or delivered (our goals)."""
 BLOCKED = frozenset("@OTW")
 Side = Literal["left", "right", "top", "bottom"]
 SIDES: tuple[Side, ...] = ("left", "right", "top", "bottom")
@@ -69,8 +90,10 @@ SIDES: tuple[Side, ...] = ("left", "right", "top", "bottom")
 class MapPlacement:
     """How desks, goals, robots and humans are put on a `.map` (see the module docstring)."""
 
-    desks: int = 3
-    goals: int = 3
+    desks: int | None = None
+    """None: 3 on a plain map, every ``E`` cell on a marked one."""
+    goals: int | None = None
+    """None: 3 on a plain map, every ``S`` cell (without a robot start) on a marked one."""
     robots: int | None = None
     """None: as many robots as desks."""
     humans: int = 2
@@ -88,6 +111,15 @@ class MovingAIMap:
     width: int
     blocked: frozenset[Cell]
     map_type: str = "octile"
+    emitters: frozenset[Cell] = frozenset()
+    """``E`` cells (free): where errands start."""
+    service: frozenset[Cell] = frozenset()
+    """``S`` cells (free): pick or delivery points beside the shelves."""
+
+    @property
+    def marked(self) -> bool:
+        """Whether the map marks its own desks or goals (``E`` or ``S`` cells)."""
+        return bool(self.emitters or self.service)
 
 
 def parse_map(text: str, source: str = "") -> MovingAIMap:
@@ -125,6 +157,7 @@ def parse_map(text: str, source: str = "") -> MovingAIMap:
         at = lineno + len(rows) + 1 if len(rows) < height else lineno + height + 1
         raise LayoutError(f"height {height} in the header, but {len(rows)} map rows follow", at, 0, source)
     blocked: set[Cell] = set()
+    marks: dict[str, set[Cell]] = {EMITTER: set(), SERVICE: set()}
     for r, row in enumerate(rows):
         row = row.rstrip("\r")
         at = lineno + r + 1
@@ -134,10 +167,13 @@ def parse_map(text: str, source: str = "") -> MovingAIMap:
         for c, ch in enumerate(row):
             if ch in BLOCKED:
                 blocked.add((r, c))
+            elif ch in marks:
+                marks[ch].add((r, c))
             elif ch not in PASSABLE:
-                raise LayoutError(f"unknown map character {ch!r} (passable: . G S; blocked: @ O T W)", at, c + 1,
+                raise LayoutError(f"unknown map character {ch!r} (passable: . G S E; blocked: @ O T W)", at, c + 1,
                                   source)
-    return MovingAIMap(height=height, width=width, blocked=frozenset(blocked), map_type=header.get("type", "octile"))
+    return MovingAIMap(height=height, width=width, blocked=frozenset(blocked), map_type=header.get("type", "octile"),
+                       emitters=frozenset(marks[EMITTER]), service=frozenset(marks[SERVICE]))
 
 
 def _largest_region(m: MovingAIMap) -> set[Cell]:
@@ -190,9 +226,11 @@ def place_on_map(
     p = placement
     if p.desk_side not in SIDES:
         raise LayoutError(f"desk side: expected one of {', '.join(SIDES)}, got {p.desk_side!r}")
-    n_robots = p.desks if p.robots is None else p.robots
-    for what, n, least in (("desks", p.desks, 1), ("goals", p.goals, 1), ("robots", n_robots, 0),
-                           ("humans", p.humans, 0)):
+    emitters = m.emitters
+    n_desks = p.desks if p.desks is not None else (len(emitters) if emitters else 3)
+    n_robots = n_desks if p.robots is None else p.robots
+    for what, n, least in (("desks", n_desks, 1), ("goals", 1 if p.goals is None else p.goals, 1),
+                           ("robots", n_robots, 0), ("humans", p.humans, 0)):
         if n < least:
             raise LayoutError(f"{what}: must be at least {least}, got {n}")
     region = _largest_region(m)
@@ -204,17 +242,30 @@ def place_on_map(
     for free in region:
         by_depth.setdefault(_depth(free, side, m), []).append(free)
     depths = sorted(by_depth)
-    border = sorted(by_depth[depths[0]], key=lambda cl: _along(cl, side))
-    if len(border) < p.desks:
-        raise LayoutError(f"desks: {p.desks} do not fit on the {side} border line ({len(border)} free cells)")
-    desks = _spread_pick(border, p.desks)
+    marked_desks = sorted(emitters & region)
+    if marked_desks:
+        if len(marked_desks) < n_desks:
+            raise LayoutError(f"desks: {n_desks} but the map marks {len(marked_desks)} E cells in its largest region")
+        desks = _spread_pick(marked_desks, n_desks)
+    else:
+        border = sorted(by_depth[depths[0]], key=lambda cl: _along(cl, side))
+        if len(border) < n_desks:
+            raise LayoutError(f"desks: {n_desks} do not fit on the {side} border line ({len(border)} free cells)")
+        desks = _spread_pick(border, n_desks)
     taken = set(desks)
     for r, c in desks:
         grid[r][c] = DESK
-    if robot_starts is None:
+    rng = np.random.default_rng(p.seed)
+    if robot_starts is None and marked_desks:
+        pool = [cl for cl in sorted(region) if cl not in taken]
+        if len(pool) < n_robots:
+            raise LayoutError(f"robots: {n_robots} do not fit on the {len(pool)} free cells beside the desks")
+        robot_starts = sorted(pool[int(k)] for k in rng.choice(len(pool), size=n_robots, replace=False))
+        taken.update(robot_starts)
+    elif robot_starts is None:
         robot_starts = []
         for i in range(n_robots):
-            dr, dc = desks[i % p.desks]
+            dr, dc = desks[i % n_desks]
             along = _along((dr, dc), side)
             cell: Cell | None = None
             for d in depths[1:]:
@@ -226,16 +277,26 @@ def place_on_map(
                 raise LayoutError(f"robots: no free cell left for robot {i} beside the desks")
             robot_starts.append(cell)
             taken.add(cell)
-    rng = np.random.default_rng(p.seed)
-    inner = [cl for cl in sorted(region) if _depth(cl, side, m) >= p.goal_margin and cl not in taken]
-    if goals is None:
+    else:
+        taken.update(robot_starts)
+    margin = 0 if marked_desks else p.goal_margin
+    inner = [cl for cl in sorted(region) if _depth(cl, side, m) >= margin and cl not in taken]
+    marked_goals = sorted((m.service & region) - taken) if goals is None else []
+    if marked_goals:
+        n_goals = len(marked_goals) if p.goals is None else p.goals
+        if len(marked_goals) < n_goals:
+            raise LayoutError(f"goals: {n_goals} but the map marks {len(marked_goals)} S cells free of robots "
+                              "in its largest region")
+        goals = _spread_pick(marked_goals, n_goals)
+    elif goals is None:
+        n_goals = 3 if p.goals is None else p.goals
         beside = [cl for cl in inner if any((ny, nx) in m.blocked for ny, nx in
                                             ((cl[0] - 1, cl[1]), (cl[0] + 1, cl[1]), (cl[0], cl[1] - 1),
                                              (cl[0], cl[1] + 1)))]
-        pool = beside if len(beside) >= p.goals else inner
-        if len(pool) < p.goals:
-            raise LayoutError(f"goals: no room for {p.goals} goals on this map")
-        goals = [pool[int(k)] for k in rng.choice(len(pool), size=p.goals, replace=False)]
+        pool = beside if len(beside) >= n_goals else inner
+        if len(pool) < n_goals:
+            raise LayoutError(f"goals: no room for {n_goals} goals on this map")
+        goals = [pool[int(k)] for k in rng.choice(len(pool), size=n_goals, replace=False)]
     for cell in goals:
         if cell in m.blocked:
             raise LayoutError(f"goal at row {cell[0]}, column {cell[1]} is a blocked cell")
@@ -296,11 +357,13 @@ def load_map_layout(
                 pairs = read_scen(fh.read(), m, source=scen)
         except OSError as exc:
             raise LayoutError(f"cannot read the scenario file: {exc.strerror}", source=scen) from None
-        n_robots = placement.desks if placement.robots is None else placement.robots
-        if len(pairs) < max(n_robots, placement.goals):
-            raise LayoutError(f"{len(pairs)} scenario lines, need {max(n_robots, placement.goals)}", source=scen)
+        n_desks = 3 if placement.desks is None else placement.desks
+        n_robots = n_desks if placement.robots is None else placement.robots
+        n_goals = 3 if placement.goals is None else placement.goals
+        if len(pairs) < max(n_robots, n_goals):
+            raise LayoutError(f"{len(pairs)} scenario lines, need {max(n_robots, n_goals)}", source=scen)
         robot_starts = list(dict.fromkeys(s for s, _ in pairs))[:n_robots]
-        goals = list(dict.fromkeys(g for _, g in pairs if g not in robot_starts))[: placement.goals]
+        goals = list(dict.fromkeys(g for _, g in pairs if g not in robot_starts))[:n_goals]
     return place_on_map(m, placement, robot_starts=robot_starts, goals=goals, name=path)
 
 

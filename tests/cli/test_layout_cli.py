@@ -143,3 +143,46 @@ def test_train_and_show_accept_a_map(tmp_path, capsys):
     assert main(["evaluate", str(out), "--episodes", "3", "--layout", str(DATA / "small.map")]) == 0
     assert main(["layout", "show", str(DATA / "small.map")]) == 0
     assert "\n############\n#DRHH" in capsys.readouterr().out
+
+
+MARKED = ("type octile\nheight 5\nwidth 8\nmap\n"
+          "E......E\n"
+          ".S@@@@S.\n"
+          ".S@@@@S.\n"
+          "......@.\n"
+          "..E..@.@\n")
+
+
+def test_a_marked_map_uses_its_own_desks_and_goals():
+    m = parse_map(MARKED)
+    assert m.marked and m.emitters == {(0, 0), (0, 7), (4, 2)} and len(m.service) == 4
+    layout = place_on_map(m, MapPlacement(robots=5, humans=1, seed=3))
+    assert layout.desks == ((0, 0), (0, 7), (4, 2))  # every E cell, reading order
+    assert len(layout.robot_starts) == 5 and not set(layout.robot_starts) & set(layout.desks)
+    assert (4, 6) not in layout.robot_starts  # the lone cell outside the largest region is never used
+    # goals: every S cell that holds no robot start
+    assert set(layout.goals) == set(m.service) - set(layout.robot_starts)
+    again = place_on_map(m, MapPlacement(robots=5, humans=1, seed=3))
+    assert again.text == layout.text
+    assert place_on_map(m, MapPlacement(robots=5, humans=1, seed=4)).robot_starts != layout.robot_starts
+    two = place_on_map(m, MapPlacement(desks=2, goals=1, robots=2, humans=0))
+    assert two.desks == ((0, 0), (4, 2)) and len(two.goals) == 1 and set(two.goals) <= m.service
+
+
+def test_a_marked_map_refuses_more_desks_or_goals_than_marked():
+    m = parse_map(MARKED)
+    with pytest.raises(LayoutError, match="desks: 4 but the map marks 3 E cells"):
+        place_on_map(m, MapPlacement(desks=4))
+    with pytest.raises(LayoutError, match="goals: 9 but the map marks"):
+        place_on_map(m, MapPlacement(goals=9, robots=1, humans=0))
+
+
+def test_convert_a_marked_map(tmp_path, capsys):
+    src = tmp_path / "m.map"
+    src.write_text(MARKED)
+    out = tmp_path / "m.txt"
+    assert main(["layout", "convert", str(src), "--out", str(out), "--robots", "4", "--humans", "0"]) == 0
+    assert "3 desks" in capsys.readouterr().out
+    lay = load_layout(str(out))
+    assert len(lay.desks) == 3 and len(lay.robot_starts) == 4 and len(lay.goals) == 4 - len(
+        set(lay.robot_starts) & parse_map(MARKED).service)

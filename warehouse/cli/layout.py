@@ -28,13 +28,17 @@ Layout files are text, one character per cell: '.' floor, '#' shelf, 'D' desk,
 'G' goal, 'R' robot start, 'H' human start ('; ' starts a comment line).
 
 MovingAI .map files (the MAPF benchmark format: 'type octile', 'height N',
-'width N', 'map', then rows of '.'/'G'/'S' free and '@'/'O'/'T'/'W' blocked)
+'width N', 'map', then rows of '.'/'G'/'S'/'E' free and '@'/'O'/'T'/'W' blocked)
 hold only a floor plan, so desks, goals and start cells are placed by this rule:
 only the largest connected free region is used; desks spread evenly over the
 free cells of the first line on --desk-side (default left); robot i starts one
 line inside, beside desk i mod desks; goals are drawn (numpy seed --seed) among
 aisle cells beside a blocked cell at least 3 lines from the desk border; humans
-likewise among the remaining free cells. `--layout FILE.map` of train and
+likewise among the remaining free cells. A map that marks its own cells ('E'
+where errands start, 'S' pick or delivery points, as the League of Robot
+Runners' maps do) uses them: desks are its E cells, robots are drawn among the
+other cells, goals are its S cells without a robot (--desks/--goals N: N of them,
+spread evenly in reading order). `--layout FILE.map` of train and
 evaluate uses this rule with its defaults (3 desks, 3 goals, 3 robots,
 2 humans, seed 0); for other counts convert the map to a layout file first.
 """
@@ -91,9 +95,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _placement_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("placement on a MovingAI .map (see `warehouse layout --help`)")
-    g.add_argument("--desks", type=int, default=3, help="desks on the desk border")
-    g.add_argument("--goals", type=int, default=3, help="goals, drawn among aisle cells beside shelves")
-    g.add_argument("--robots", type=int, help="robot start cells, one step inside the desks (default: one per desk)")
+    g.add_argument("--desks", type=int, help="desks on the desk border, or spread over a marked map's E cells "
+                   "(default: 3; a map with E cells: every E cell)")
+    g.add_argument("--goals", type=int, help="goals, drawn among aisle cells beside shelves, or spread over a marked "
+                   "map's S cells (default: 3; a map with S cells: every S cell without a robot)")
+    g.add_argument("--robots", type=int, help="robot start cells, one step inside the desks; on a map with E cells "
+                   "drawn among the cells that are not desks (default: one per desk)")
     g.add_argument("--humans", type=int, default=2, help="human start cells, drawn among free cells")
     g.add_argument("--seed", type=int, default=0, help="seed of the goal and human draw")
     g.add_argument("--desk-side", choices=("left", "right", "top", "bottom"), default="left",
