@@ -116,6 +116,7 @@ from typing import Any, Literal
 import numpy as np
 
 from warehouse import core
+from warehouse.distances import DistanceCache, nearest_in_order, steps_between
 from warehouse.encoding import StateEncoding
 from warehouse.layout import Layout
 from warehouse.lifelong import world_tick
@@ -283,7 +284,9 @@ class FleetSim:
         self._move_kernel: Any = None
         self._n_desks = len(lay.desks)
         self._dest_cells = [lay.index(d) for d in lay.destinations]
-        self._dist: list[list[int]] = [lay.distances_to(c).tolist() for c in self._dest_cells]
+        self._distances = DistanceCache.for_layout(lay)
+        """Shortest distances to the destinations, computed when first needed (`warehouse.distances`)."""
+        self._dist = _DestinationRows(self._distances, self._dest_cells)
         self._jam_cost = int(getattr(getattr(self._planner, "config", None), "jam_cost", 0))
         """The jam rule's extra cost in force (0: off)."""
         self._wait_col = self.policy is not None and self.policy.wait
@@ -349,7 +352,7 @@ class FleetSim:
         return None
 
     def distance(self, dest: int, cell: int) -> int:
-        return self._dist[dest][cell]
+        return self._distances.distance(self._dest_cells[dest], cell)
 
     @property
     def busy(self) -> bool:
@@ -400,9 +403,11 @@ class FleetSim:
             self._arrive(r, t, changes)
         positions = [r.cell for r in self.robots]
         goals = list(positions)
-        for r in self.robots:
-            dest = self.destination(r)
-            if dest is None or self._stuck(r, dest, t, changes):
+        heading = [(r, dest) for r in self.robots if (dest := self.destination(r)) is not None]
+        left = steps_between(self._distances, np.array([self._dest_cells[d] for _, d in heading], np.int64),
+                             np.array([r.cell for r, _ in heading], np.int64)).tolist()
+        for (r, dest), steps_left in zip(heading, left, strict=True):
+            if self._stuck(r, dest, t, changes, steps_left):
                 continue
             r.leg_ticks += 1
             goals[r.index] = self._dest_cells[dest]
@@ -517,9 +522,11 @@ class FleetSim:
                 r.task = None
 
     # ------------------------------------------------------------ the world's rules
-    def _stuck(self, r: RobotState, dest: int, t: int, changes: list[TaskChange]) -> bool:
-        """Track the robot's progress on its leg; after `stuck_after` ticks without any, give its task up."""
-        steps_left = self._dist[dest][r.cell]
+    def _stuck(self, r: RobotState, dest: int, t: int, changes: list[TaskChange], steps_left: int | None = None) -> bool:
+        """Track the robot's progress on its leg (`steps_left`: its distance to `dest`, looked up when None);
+        after `stuck_after` ticks without any, give its task up."""
+        if steps_left is None:
+            steps_left = self.distance(dest, r.cell)
         if r.best_distance < 0 or steps_left < r.best_distance:
             r.best_distance, r.stall = steps_left, 0
         else:
@@ -568,14 +575,19 @@ class FleetSim:
 
     # ------------------------------------------------------------ dispatch
     def _dispatch(self, queued: Sequence[QueuedTask], t: int, changes: list[TaskChange]) -> None:
-        """Queued tasks (priority, then age) each go to the idle robot nearest to the task's desk."""
+        """Queued tasks (priority, then age) each go to the idle robot nearest to the task's desk (ties: the
+        lower robot index), one compiled pass over the idle robots per task (`distances.nearest_in_order`)."""
         idle = [r for r in self.robots if r.task is None]
-        for q in queued:
-            if not idle:
-                return
-            dist = self._dist[q.desk]
-            best = min(idle, key=lambda r: (dist[r.cell] if dist[r.cell] >= 0 else 1 << 30, r.index))
-            idle.remove(best)
+        tasks = list(queued)[:len(idle)]
+        if not tasks:
+            return
+        cache = self._distances
+        with cache.lock:
+            rows = cache.rows(np.array([self._dest_cells[q.desk] for q in tasks], np.int64))
+            chosen = nearest_in_order(cache.table, rows, cache.col, cache.unreachable,
+                                      np.array([r.cell for r in idle], np.int64)).tolist()
+        for q, k in zip(tasks, chosen, strict=True):
+            best = idle[k]
             best.task = TaskState(q.id, q.desk, q.goal, ASSIGNED, q.attempts + 1, q.max_attempts)
             self._end_leg(best)
             changes.append(TaskChange(q.id, QUEUED, ASSIGNED, best.index, t, q.attempts + 1))
@@ -595,3 +607,18 @@ class FleetSim:
                 r.collisions += 1
                 self.collisions += 1
             seen[r.cell] = r
+
+
+class _DestinationRows:
+    """``rows[dest][cell]``: steps from `cell` to destination `dest` (one int32 per cell, -1: unreachable),
+    each row made from the shared distance cache when asked for (not kept here)."""
+
+    def __init__(self, cache: DistanceCache, dest_cells: list[int]) -> None:
+        self._cache = cache
+        self._cells = dest_cells
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    def __getitem__(self, dest: int) -> np.ndarray:
+        return self._cache.full(self._cells[dest])

@@ -121,15 +121,35 @@ class Layout:
         """Flat indices of every cell without a shelf."""
         return tuple(i for i in range(self.n_cells) if not self.shelf_mask[i])
 
+    @cached_property
+    def neighbour_array(self) -> np.ndarray:
+        """`neighbours` as a read-only (cells, 4) int64 array (-1 off the grid)."""
+        idx = np.arange(self.n_cells, dtype=np.int64)
+        r, c = idx // self.width, idx % self.width
+        out = np.full((self.n_cells, len(MOVES)), -1, np.int64)
+        for a, (dr, dc) in enumerate(MOVES):
+            nr, nc = r + dr, c + dc
+            ok = (nr >= 0) & (nr < self.height) & (nc >= 0) & (nc < self.width)
+            out[ok, a] = (nr * self.width + nc)[ok]
+        out.setflags(write=False)
+        return out
+
     def distances_to(self, target: int) -> np.ndarray:
-        """Shortest-path step counts from every cell to flat cell `target` around shelves (-1: unreachable)."""
-        return _bfs(self, target)
+        """Shortest-path step counts from every cell to flat cell `target` around shelves (-1: unreachable);
+        one compiled breadth-first search (`warehouse.distances.full_distances`)."""
+        from warehouse.distances import full_distances
+
+        if not 0 <= target < self.n_cells:
+            raise ValueError(f"target: cell {target} is outside the {self.height} x {self.width} grid")
+        dist: np.ndarray = full_distances(self.neighbour_array, self.shelf_mask, int(target))
+        return dist
 
     def __str__(self) -> str:
         return self.text
 
 
 def _bfs(layout: Layout, target: int) -> np.ndarray:
+    """`Layout.distances_to` in plain Python (the reference the compiled search is tested against)."""
     dist = np.full(layout.n_cells, -1, dtype=np.int32)
     dist[target] = 0
     queue = deque([target])
@@ -365,13 +385,23 @@ def with_robot_starts(layout: Layout, robots: int) -> Layout:
 
 
 class StaticGrid:
-    """The static part of a layout the planners share: neighbours, shelves, cached shortest distances."""
+    """The static part of a layout the planners share: neighbours, shelves, cached shortest distances.
+
+    `heuristic` keeps its rows (Python lists, for the pure-Python planners) least recently used first
+    out, within the distance cache's budget (`warehouse.distances.default_cache_bytes`, counted at 8
+    bytes an entry)."""
 
     def __init__(self, layout: Layout) -> None:
+        from collections import OrderedDict
+
+        from warehouse.distances import default_cache_bytes
+
         self.layout = layout
         self.nbrs: tuple[tuple[int, int, int, int], ...] = layout.neighbours
         self.blocked: list[bool] = layout.shelf_mask.tolist()
-        self._dist: dict[int, list[int]] = {}
+        self._dist: OrderedDict[int, list[int]] = OrderedDict()
+        self.max_heuristics = max(1, default_cache_bytes() // (8 * max(1, layout.n_cells)))
+        """Rows `heuristic` keeps."""
 
     def heuristic(self, goal: int) -> list[int]:
         """Shortest-path distance from every cell to `goal` around shelves (-1: unreachable)."""
@@ -379,6 +409,10 @@ class StaticGrid:
         if dist is None:
             dist = self.layout.distances_to(goal).tolist()
             self._dist[goal] = dist
+            if len(self._dist) > self.max_heuristics:
+                self._dist.popitem(last=False)
+        else:
+            self._dist.move_to_end(goal)
         return dist
 
     def check_cells(self, what: str, cells: Sequence[int]) -> None:

@@ -23,16 +23,12 @@ cheaply, and Python's recursion limit does not apply): each frame is a robot,
 the robot pushing it, and how far down its candidate list it has got.
 
 Distances. The shortest distance to a goal is a breadth-first search over
-the whole floor. `PibtKernels` keeps one table row (int32, one entry per
-cell) per distinct goal in a least-recently-used cache of at most
-`max_tables` rows, so memory stays bounded in lifelong operation where goals
-keep changing: a goal that is not cached costs one compiled BFS over the
-floor (linear in the number of cells), and a row is evicted only when no
-robot used it in the current call. A single call that needs more distinct
-goals than `max_tables` grows the cache to fit that call (and it keeps that
-size: at most max(`max_tables`, distinct goals of one call) rows). The compiled
-functions read distances only from this cache (or from the `distances=` rows
-given), never from `PibtGrid`'s own per-goal cache, which they leave alone.
+the whole floor. `PibtKernels` reads them from the layout's shared, bounded
+`warehouse.distances.DistanceCache` (compact rows, one entry per free cell,
+least recently used out past its byte budget; robots with the same goal, the
+world's stall rule and the dispatcher share one row), or with ``max_tables``
+from a cache of its own holding that many rows. Cost rows given as
+``distances=`` / ``costs=`` are read as given (one entry per cell).
 
 `NUMBA_DISABLE_JIT=1` runs the same kernels as plain Python.
 """
@@ -46,11 +42,10 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
+from warehouse.distances import DistanceCache
 from warehouse.layout import StaticGrid
 from warehouse.pibt import STAY, Costs, PibtGrid, QSource
 
-DEFAULT_TABLE_BYTES = 64 * 1024 * 1024
-"""Default memory budget of the distance cache: ``max_tables`` = this // (4 bytes × cells)."""
 
 _ERR_NOT_FLOOR, _ERR_TWICE, _ERR_PREFERENCE = 1, 2, 3
 
@@ -82,69 +77,13 @@ def _candidates(nbrs: np.ndarray, blocked: np.ndarray, cell: int, out: np.ndarra
 
 
 @njit(cache=True)
-def _bfs_into(nbrs: np.ndarray, blocked: np.ndarray, goal: int, out: np.ndarray, queue: np.ndarray) -> None:  # pragma: no cover
-    """Shortest-path steps from every cell to `goal` around shelves into `out` (-1: unreachable)."""
-    out[:] = -1
-    out[goal] = 0
-    queue[0] = goal
-    head, tail = 0, 1
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = out[u] + 1
-        for a in range(4):
-            v = nbrs[u, a]
-            if v >= 0 and not blocked[v] and out[v] < 0:
-                out[v] = du
-                queue[tail] = v
-                tail += 1
-
-
-@njit(cache=True)
-def _table_rows(nbrs: np.ndarray, blocked: np.ndarray, goals: np.ndarray, slot_of: np.ndarray,
-                goal_of: np.ndarray, used: np.ndarray, clock: int, table: np.ndarray,
-                may_grow: bool) -> tuple[np.ndarray, int, int]:  # pragma: no cover
-    """The cache row holding each goal's distances, filling missing rows by BFS (least recently used
-    row out, never one used at `clock`). Returns (rows, k, BFS runs): k < len(goals) when goal k found
-    no row (the cache is full and `may_grow`, or every row is in use at `clock`): grow it, call again."""
-    n = goals.shape[0]
-    rows = np.empty(n, np.int64)
-    queue = np.empty(blocked.shape[0], np.int64)
-    cap = table.shape[0]
-    filled = 0
-    for i in range(n):
-        g = goals[i]
-        s = slot_of[g]
-        if s < 0:
-            for k in range(cap):
-                if goal_of[k] < 0:
-                    s = k
-                    break
-            if s < 0:
-                if may_grow:
-                    return rows, i, filled
-                for k in range(cap):
-                    if used[k] < clock and (s < 0 or used[k] < used[s]):
-                        s = k
-                if s < 0:
-                    return rows, i, filled
-                slot_of[goal_of[s]] = -1
-            goal_of[s] = g
-            slot_of[g] = s
-            _bfs_into(nbrs, blocked, g, table[s], queue)
-            filled += 1
-        used[s] = clock
-        rows[i] = s
-    return rows, n, filled
-
-
-@njit(cache=True)
 def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, table: np.ndarray,
-                    rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray
+                    rows: np.ndarray, col: np.ndarray, unreach: int, noise: np.ndarray, noise_start: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """`warehouse.pibt.distance_preferences`: each robot's candidates sorted by (unreachable, distance,
-    noise, candidate index); `table[rows[i]]` is robot i's cost per cell, `noise[noise_start[i] + k]`
-    the tie-break of its k-th candidate. Returns (order, count) with order[i, :count[i]] the list."""
+    noise, candidate index); ``table[rows[i], col[c]]`` is robot i's cost of cell c (negative or
+    `unreach`: unreachable), `noise[noise_start[i] + k]` the tie-break of its k-th candidate.
+    Returns (order, count) with order[i, :count[i]] the list."""
     n = positions.shape[0]
     order = np.empty((n, 5), np.int64)
     count = np.empty(n, np.int64)
@@ -159,9 +98,10 @@ def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray
             j = a
             while j > 0:
                 p, q = idx[j], idx[j - 1]
-                dp, dq = dist[cand[p]], dist[cand[q]]
-                if (dp < 0) != (dq < 0):
-                    less = dq < 0
+                dp, dq = dist[col[cand[p]]], dist[col[cand[q]]]
+                up, uq = dp < 0 or dp == unreach, dq < 0 or dq == unreach
+                if up != uq:
+                    less = uq
                 elif dp != dq:
                     less = dp < dq
                 elif noise[base + p] != noise[base + q]:
@@ -180,7 +120,8 @@ def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray
 
 @njit(cache=True)
 def _q_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, q: np.ndarray, width: np.ndarray,
-             mask: np.ndarray, noise: np.ndarray, table: np.ndarray, rows: np.ndarray, with_goals: bool,
+             mask: np.ndarray, noise: np.ndarray, table: np.ndarray, rows: np.ndarray, col: np.ndarray,
+             unreach: int, with_goals: bool,
              wait_discount: float, with_discount: bool, near_tie: float, with_near_tie: bool
              ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """`warehouse.pibt.q_preferences`: each robot's candidates sorted by (tier, -Q, distance, noise,
@@ -227,8 +168,8 @@ def _q_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, q: np
             if tier[k] == 1.0 or not with_goals:
                 near[k] = 0.0
             else:
-                d = table[rows[i], cell_of[k]]
-                near[k] = np.float64(d) if d >= 0 else np.inf
+                d = table[rows[i], col[cell_of[k]]]
+                near[k] = np.float64(d) if d >= 0 and d != unreach else np.inf
         if with_near_tie:
             top = 0.0
             first = True
@@ -399,7 +340,8 @@ def _pibt_lists(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, pr
 
 @njit(cache=True)
 def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, goals: np.ndarray,
-                   table: np.ndarray, rows: np.ndarray, noise: np.ndarray, noise_start: np.ndarray,
+                   table: np.ndarray, rows: np.ndarray, col: np.ndarray, unreach: int, noise: np.ndarray,
+                   noise_start: np.ndarray,
                    waiting: np.ndarray, ranking: np.ndarray, human: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, int, int, int]:  # pragma: no cover
     """One lifelong tick of plain PIBT: distance preferences, PIBT in `ranking` order (of
@@ -408,7 +350,7 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
     at, code, a, b = _occupancy(positions, blocked)
     if code != 0:
         return np.empty(0, np.int64), waiting, code, a, b
-    order, count = _distance_order(nbrs, blocked, positions, table, rows, noise, noise_start)
+    order, count = _distance_order(nbrs, blocked, positions, table, rows, col, unreach, noise, noise_start)
     start = np.arange(positions.shape[0]) * 5
     order, count, _, _ = _merge_order(nbrs, blocked, positions, order.reshape(-1), start, count, human)
     nxt = _pibt_core(positions, at, order, count, ranking)
@@ -424,12 +366,12 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
 class PibtKernels:
     """A layout's arrays for the kernels (neighbours, shelves, candidate counts) and its distance cache.
 
-    Build one per layout (`for_grid` keeps one per `PibtGrid`). `max_tables` bounds the cached
-    distance rows (default: `DEFAULT_TABLE_BYTES` worth, at most one per cell)."""
+    Build one per layout (`for_grid` keeps one per `PibtGrid`). Distances come from the layout's shared
+    `DistanceCache`; with `max_tables`, from a cache of this object's own holding that many rows."""
 
     def __init__(self, grid: StaticGrid, max_tables: int | None = None) -> None:
         self.grid = grid
-        self.nbrs = np.array(grid.nbrs, np.int64).reshape(-1, 4)
+        self.nbrs = np.ascontiguousarray(grid.layout.neighbour_array, np.int64)
         self.blocked = np.array(grid.blocked, np.bool_)
         n_cells = self.blocked.shape[0]
         free = np.concatenate([self.nbrs >= 0, np.ones((n_cells, 1), np.bool_)], axis=1)
@@ -437,18 +379,34 @@ class PibtKernels:
         self.degree = free.sum(axis=1).astype(np.int64)
         """Candidates per cell: the cell itself and its free neighbours."""
         if max_tables is None:
-            max_tables = max(1, min(n_cells, DEFAULT_TABLE_BYTES // (4 * max(n_cells, 1))))
-        if max_tables < 1:
-            raise ValueError(f"max_tables: need at least 1, got {max_tables}")
-        self.max_tables = max_tables
-        self.table = np.empty((min(max_tables, 64), n_cells), np.int32)
-        self._slot_of = np.full(n_cells, -1, np.int64)
-        self._goal_of = np.full(self.table.shape[0], -1, np.int64)
-        self._used = np.zeros(self.table.shape[0], np.int64)
-        self._clock = 0
-        self.bfs_runs = 0
-        """Distance rows computed so far (cache misses)."""
+            self.cache = DistanceCache.for_layout(grid.layout)
+        else:
+            if not isinstance(max_tables, int) or max_tables < 1:
+                raise ValueError(f"max_tables: need at least 1, got {max_tables}")
+            probe = DistanceCache(self.nbrs, self.blocked, max_bytes=1)
+            self.cache = DistanceCache(self.nbrs, self.blocked, max_bytes=max_tables * probe.row_bytes)
+        self._identity = np.arange(n_cells, dtype=np.int64)
+        self._bfs_base = 0
         self._no_humans = np.zeros(n_cells, np.bool_)
+
+    @property
+    def max_tables(self) -> int:
+        """Distance rows the cache's budget holds."""
+        return self.cache.max_rows
+
+    @property
+    def table(self) -> np.ndarray:
+        """The cache's rows (``table[row, cache.col[cell]]``)."""
+        return self.cache.table
+
+    @property
+    def bfs_runs(self) -> int:
+        """Distance rows computed (cache misses) since this object was made or the count was set."""
+        return self.cache.misses - self._bfs_base
+
+    @bfs_runs.setter
+    def bfs_runs(self, value: int) -> None:
+        self._bfs_base = self.cache.misses - value
 
     _by_grid: weakref.WeakKeyDictionary[StaticGrid, PibtKernels] = weakref.WeakKeyDictionary()
 
@@ -491,36 +449,14 @@ class PibtKernels:
         return noise, start
 
     def distance_rows(self, goals: np.ndarray) -> np.ndarray:
-        """For each goal cell, its row in `table`, computing missing rows by BFS."""
-        goals = np.asarray(goals, dtype=np.int64).reshape(-1)
-        bad = int(_first_not_floor(goals, self.blocked))
-        if bad >= 0:  # the kernels index without bounds checks: never let a bad cell in
-            raise ValueError(f"goals[{bad}]: cell {int(goals[bad])} is not a floor cell of the layout")
-        self._clock += 1
-        while True:
-            may_grow = self.table.shape[0] < self.max_tables
-            rows, done, filled = _table_rows(self.nbrs, self.blocked, goals, self._slot_of, self._goal_of,
-                                             self._used, self._clock, self.table, may_grow)
-            self.bfs_runs += filled
-            if done == goals.shape[0]:
-                return np.asarray(rows)
-            cap = self.table.shape[0]
-            grown = min(2 * cap, self.max_tables) if may_grow else cap + len(np.unique(goals))
-            self._grow(max(grown, cap + 1))
-
-    def _grow(self, cap: int) -> None:
-        old = self.table.shape[0]
-        table = np.empty((cap, self.blocked.shape[0]), np.int32)
-        table[:old] = self.table
-        self.table = table
-        self._goal_of = np.concatenate([self._goal_of, np.full(cap - old, -1, np.int64)])
-        self._used = np.concatenate([self._used, np.zeros(cap - old, np.int64)])
+        """For each goal cell, its row in `table` (read through ``cache.col``), computing missing rows by BFS;
+        hold ``cache.lock`` while reading them when other threads share the cache."""
+        return self.cache.rows(goals)
 
     def distances(self, goal: int) -> np.ndarray:
-        """Shortest-path steps from every cell to `goal` (a copy of its cache row; -1: unreachable)."""
+        """Shortest-path steps from every cell to `goal` (int32 per cell, a new array; -1: unreachable)."""
         goals = self.cells("goal", [goal])
-        row: np.ndarray = self.table[self.distance_rows(goals)[0]].copy()
-        return row
+        return self.cache.full(int(goals[0]))
 
     def cost_rows(self, what: str, costs: Sequence[Costs], n: int) -> tuple[np.ndarray, np.ndarray]:
         """Per-robot cost rows (`distances=` of the preference functions) as (table, row per robot):
@@ -558,8 +494,11 @@ class PibtKernels:
         if goals.shape != positions.shape:
             raise ValueError(f"goals: need one per robot ({positions.shape[0]}), got {goals.shape[0]}")
         noise, start = self.noise(positions, rng)
-        rows = self.distance_rows(goals)
-        order, count = _distance_order(self.nbrs, self.blocked, positions, self.table, rows, noise, start)
+        c = self.cache
+        with c.lock:
+            rows = c.rows(goals)
+            order, count = _distance_order(self.nbrs, self.blocked, positions, c.table, rows, c.col,
+                                           c.unreachable, noise, start)
         return order, count
 
     def step(self, positions: np.ndarray, goals: np.ndarray, waiting: np.ndarray, tie: np.ndarray,
@@ -577,10 +516,12 @@ class PibtKernels:
             raise ValueError(f"goals, waiting and tie: need one entry per robot ({n}), "
                              f"got {goals.shape[0]}, {waiting.shape} and {tie.shape}")
         noise, start = self.noise(positions, rng)
-        rows = self.distance_rows(goals)
-        nxt, after, code, a, b = _lifelong_tick(self.nbrs, self.blocked, positions, goals, self.table, rows,
-                                                noise, start, waiting, _ranking(waiting + tie),
-                                                self.humans(humans))
+        c = self.cache
+        with c.lock:
+            rows = c.rows(goals)
+            nxt, after, code, a, b = _lifelong_tick(self.nbrs, self.blocked, positions, goals, c.table, rows, c.col,
+                                                    c.unreachable, noise, start, waiting, _ranking(waiting + tie),
+                                                    self.humans(humans))
         _raise_fault(code, a, b, positions)
         return nxt, after
 
@@ -598,13 +539,15 @@ class PibtKernels:
         if goals.shape != (n,) or prio.shape != (n,):
             raise ValueError(f"goals and priorities: need one entry per robot ({n}), "
                              f"got {goals.shape[0]} and {prio.shape[0]}")
-        if costs is None:
-            rows = self.distance_rows(goals)
-            table = self.table  # after distance_rows, which may grow it
-        else:
-            table, rows = self.cost_rows("costs", costs, n)
         noise, start = self.noise(positions, rng)
-        order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, noise, start)
+        c = self.cache
+        with c.lock:
+            if costs is None:
+                rows = c.rows(goals)
+                table, col, unreach = c.table, c.col, c.unreachable  # after rows(), which may grow it
+            else:
+                (table, rows), col, unreach = self.cost_rows("costs", costs, n), self._identity, -1
+            order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, col, unreach, noise, start)
         if stay_last is not None:
             for i in np.flatnonzero(np.asarray(stay_last, dtype=np.bool_)).tolist():
                 row = [int(c) for c in order[i, :count[i]] if c != positions[i]] + [int(positions[i])]
@@ -680,7 +623,7 @@ def distance_preferences(
         return _lists(*k.distance_order(pos, goal, rng))
     table, rows = k.cost_rows("distances", distances, len(pos))
     noise, start = k.noise(pos, rng)
-    return _lists(*_distance_order(k.nbrs, k.blocked, pos, table, rows, noise, start))
+    return _lists(*_distance_order(k.nbrs, k.blocked, pos, table, rows, k._identity, -1, noise, start))
 
 
 def q_preferences(
@@ -699,22 +642,28 @@ def q_preferences(
     n = len(positions)
     rows = np.zeros(n, np.int64)
     table: np.ndarray = np.zeros((1, 1), np.int32)
+    col, unreach = np.zeros(k.blocked.shape[0], np.int64), -1
+    goal = None
     if goals is not None:
         if len(goals) != n:
             raise ValueError(f"goals: need one per robot ({n}), got {len(goals)}")
         goal = k.cells("goals", goals)
-        if distances is None:
-            rows = k.distance_rows(goal)
-            table = k.table
-        else:
+        if distances is not None:
             table, rows = k.cost_rows("distances", distances, n)
+            col = k._identity
     pos = k.cells("positions", positions)
     q, width = _q_rows(q_values, n)
     mask = _q_masks(masks, width)
     noise = rng.random((n, 5)) if rng is not None else np.zeros((n, 5))
-    order, count = _q_order(k.nbrs, k.blocked, pos, q, width, mask, noise, table, rows, goals is not None,
-                            0.0 if wait_discount is None else float(wait_discount), wait_discount is not None,
-                            0.0 if near_tie is None else float(near_tie), near_tie is not None)
+    c = k.cache
+    with c.lock:
+        if goal is not None and distances is None:
+            rows = c.rows(goal)
+            table, col, unreach = c.table, c.col, c.unreachable
+        order, count = _q_order(k.nbrs, k.blocked, pos, q, width, mask, noise, table, rows, col, unreach,
+                                goals is not None, 0.0 if wait_discount is None else float(wait_discount),
+                                wait_discount is not None, 0.0 if near_tie is None else float(near_tie),
+                                near_tie is not None)
     return _lists(order, count)
 
 
