@@ -186,12 +186,15 @@ class PibtPlanner(CellPlanner):
                 robots: Sequence[RobotProgress]) -> list[int]:
         grid = self.grid
         n = len(positions)
-        priorities = [(n - i) / (n + 1) - 1.0 for i in range(n)]  # idle: below every busy robot
-        busy: list[int] = []
-        for i in range(n):
-            if goals[i] != positions[i]:
-                priorities[i] += 1.0 + robots[i].leg_ticks
-                busy.append(i)
+        pos_arr = np.asarray(positions, np.int64).reshape(-1)
+        goal_arr = np.asarray(goals, np.int64).reshape(-1)
+        # idle: below every busy robot; busy: + 1 + ticks on the leg (the same float operations, per robot)
+        prio_arr = (n - np.arange(n, dtype=np.float64)) / (n + 1) - 1.0
+        busy_mask = goal_arr != pos_arr
+        busy: list[int] = np.flatnonzero(busy_mask).tolist()
+        if busy:
+            legs = np.fromiter((robots[i].leg_ticks for i in busy), np.float64, len(busy))
+            prio_arr[busy_mask] += 1.0 + legs
         dists: list[Costs] | None = None
         jam_cost = self.config.jam_cost
         if jam_cost > 0 and busy:
@@ -217,16 +220,16 @@ class PibtPlanner(CellPlanner):
             if stalled:
                 stay_last = np.zeros(n, np.bool_)
                 stay_last[stalled] = True
-            arr = self.kernels.plan(np.asarray(positions, np.int64), np.asarray(goals, np.int64),
-                                    np.asarray(priorities, np.float64), rng, humans, dists, stay_last)
-            nxt: list[int] = arr.tolist()
+            arr = self.kernels.plan(pos_arr, goal_arr, prio_arr, rng, humans, dists, stay_last)
         else:
             prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
             for i in stalled:
                 prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
-            nxt = self.pibt_step(grid, positions, prefs, priorities, humans)
-        nbrs = self.layout.neighbours
-        report.actions = [-1 if c == p else nbrs[p].index(c) for p, c in zip(positions, nxt, strict=True)]
+            arr = np.asarray(self.pibt_step(grid, positions, prefs, prio_arr.tolist(), humans), np.int64)
+        nxt: list[int] = arr.tolist()
+        if n:  # each robot's move: the action whose neighbour is its next cell, -1 to stay
+            hit = self.layout.neighbour_array[pos_arr] == arr.reshape(-1, 1)
+            report.actions = np.where(arr == pos_arr, -1, hit.argmax(axis=1)).tolist()
         report.next_cells = nxt
         self.last = report
         return nxt
