@@ -271,8 +271,8 @@ class DistanceCache:
                                                       self._goal_of, self._used, clock, self.table,
                                                       self.unreachable, may_grow)
                 self.misses += filled
-                self.hits += hits
                 if done == goals.shape[0]:
+                    self.hits += hits  # the last pass's: a pass cut short for room is tried again whole
                     if filled:
                         self.bfs_seconds += time.perf_counter() - t0
                     return np.asarray(rows)

@@ -78,11 +78,13 @@ def _candidates(nbrs: np.ndarray, blocked: np.ndarray, cell: int, out: np.ndarra
 
 @njit(cache=True)
 def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray, table: np.ndarray,
-                    rows: np.ndarray, col: np.ndarray, unreach: int, noise: np.ndarray, noise_start: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+                    rows: np.ndarray, col: np.ndarray, unreach: int, noise: np.ndarray, noise_start: np.ndarray,
+                    goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """`warehouse.pibt.distance_preferences`: each robot's candidates sorted by (unreachable, distance,
     noise, candidate index); ``table[rows[i], col[c]]`` is robot i's cost of cell c (negative or
     `unreach`: unreachable), `noise[noise_start[i] + k]` the tie-break of its k-th candidate.
+    A robot with ``goals[i]`` its own cell reads no row: its distances are 0 for its cell and 1 for
+    each free neighbour, what the row would say (pass goals of -1 to read every row).
     Returns (order, count) with order[i, :count[i]] the list."""
     n = positions.shape[0]
     order = np.empty((n, 5), np.int64)
@@ -92,13 +94,17 @@ def _distance_order(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray
     for i in range(n):
         m = _candidates(nbrs, blocked, positions[i], cand)
         dist = table[rows[i]]
+        home = goals[i] == positions[i]
         base = noise_start[i]
         for a in range(m):
             idx[a] = a
             j = a
             while j > 0:
                 p, q = idx[j], idx[j - 1]
-                dp, dq = dist[col[cand[p]]], dist[col[cand[q]]]
+                if home:
+                    dp, dq = np.int64(p != 0), np.int64(q != 0)  # candidate 0 is the robot's cell
+                else:
+                    dp, dq = dist[col[cand[p]]], dist[col[cand[q]]]
                 up, uq = dp < 0 or dp == unreach, dq < 0 or dq == unreach
                 if up != uq:
                     less = uq
@@ -350,7 +356,8 @@ def _lifelong_tick(nbrs: np.ndarray, blocked: np.ndarray, positions: np.ndarray,
     at, code, a, b = _occupancy(positions, blocked)
     if code != 0:
         return np.empty(0, np.int64), waiting, code, a, b
-    order, count = _distance_order(nbrs, blocked, positions, table, rows, col, unreach, noise, noise_start)
+    order, count = _distance_order(nbrs, blocked, positions, table, rows, col, unreach, noise, noise_start,
+                                   np.full(positions.shape[0], -1, np.int64))
     start = np.arange(positions.shape[0]) * 5
     order, count, _, _ = _merge_order(nbrs, blocked, positions, order.reshape(-1), start, count, human)
     nxt = _pibt_core(positions, at, order, count, ranking)
@@ -496,10 +503,21 @@ class PibtKernels:
         noise, start = self.noise(positions, rng)
         c = self.cache
         with c.lock:
-            rows = c.rows(goals)
+            rows = self._busy_rows(positions, goals)
             order, count = _distance_order(self.nbrs, self.blocked, positions, c.table, rows, c.col,
-                                           c.unreachable, noise, start)
+                                           c.unreachable, noise, start, goals)
         return order, count
+
+    def _busy_rows(self, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """The cache row of each robot's goal; robots on their goal get row 0 (`_distance_order` reads none
+        for them), so a fleet of idle robots costs no search."""
+        rows = np.zeros(positions.shape[0], np.int64)
+        busy = goals != positions
+        if busy.all():
+            return self.cache.rows(goals)
+        if busy.any():
+            rows[busy] = self.cache.rows(goals[busy])
+        return rows
 
     def step(self, positions: np.ndarray, goals: np.ndarray, waiting: np.ndarray, tie: np.ndarray,
              rng: np.random.Generator | None = None, humans: Sequence[int] | np.ndarray = ()
@@ -543,11 +561,14 @@ class PibtKernels:
         c = self.cache
         with c.lock:
             if costs is None:
-                rows = c.rows(goals)
+                rows = self._busy_rows(positions, goals)
                 table, col, unreach = c.table, c.col, c.unreachable  # after rows(), which may grow it
+                home = goals
             else:
                 (table, rows), col, unreach = self.cost_rows("costs", costs, n), self._identity, -1
-            order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, col, unreach, noise, start)
+                home = np.full(n, -1, np.int64)
+            order, count = _distance_order(self.nbrs, self.blocked, positions, table, rows, col, unreach, noise,
+                                           start, home)
         if stay_last is not None:
             for i in np.flatnonzero(np.asarray(stay_last, dtype=np.bool_)).tolist():
                 row = [int(c) for c in order[i, :count[i]] if c != positions[i]] + [int(positions[i])]
@@ -623,7 +644,8 @@ def distance_preferences(
         return _lists(*k.distance_order(pos, goal, rng))
     table, rows = k.cost_rows("distances", distances, len(pos))
     noise, start = k.noise(pos, rng)
-    return _lists(*_distance_order(k.nbrs, k.blocked, pos, table, rows, k._identity, -1, noise, start))
+    return _lists(*_distance_order(k.nbrs, k.blocked, pos, table, rows, k._identity, -1, noise, start,
+                                   np.full(pos.shape[0], -1, np.int64)))
 
 
 def q_preferences(
