@@ -177,7 +177,7 @@ def steps_between(cache: DistanceCache, goals: np.ndarray, cells: np.ndarray) ->
     """Steps from ``cells[i]`` to ``goals[i]`` for every i (-1: unreachable), one cache call."""
     with cache.lock:
         rows = cache.rows(goals)
-        d = cache.table[rows, cache.col[np.asarray(cells, np.int64)]].astype(np.int64)
+        d: np.ndarray = cache.table[rows, cache.col[np.asarray(cells, np.int64)]].astype(np.int64)
     d[d == cache.unreachable] = -1
     return d
 

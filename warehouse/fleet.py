@@ -595,6 +595,9 @@ class FleetSim:
     # ------------------------------------------------------------ invariants
     def _check_collisions(self) -> None:
         """Count what must never happen: two robots on one cell, a robot on a shelf or on a human."""
+        cells = self._world["pos"]  # the cells `_move` just gave every robot
+        if not self.humans and np.unique(cells).shape[0] == cells.shape[0] and not self._blocked[cells].any():
+            return  # nothing to count (the usual case), checked on arrays
         seen: dict[int, RobotState] = {}
         human_cells = set(self.humans)
         for r in self.robots:

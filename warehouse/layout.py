@@ -106,15 +106,7 @@ class Layout:
     @cached_property
     def neighbours(self) -> tuple[tuple[int, int, int, int], ...]:
         """For every flat cell, the flat cell each action leads to, or -1 off the grid."""
-        out = []
-        for i in range(self.n_cells):
-            r, c = divmod(i, self.width)
-            row = []
-            for dr, dc in MOVES:
-                nr, nc = r + dr, c + dc
-                row.append(nr * self.width + nc if 0 <= nr < self.height and 0 <= nc < self.width else -1)
-            out.append((row[0], row[1], row[2], row[3]))
-        return tuple(out)
+        return tuple((a, b, c, d) for a, b, c, d in self.neighbour_array.tolist())
 
     @cached_property
     def free_cells(self) -> tuple[int, ...]:

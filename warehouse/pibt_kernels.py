@@ -46,7 +46,6 @@ from warehouse.distances import DistanceCache
 from warehouse.layout import StaticGrid
 from warehouse.pibt import STAY, Costs, PibtGrid, QSource
 
-
 _ERR_NOT_FLOOR, _ERR_TWICE, _ERR_PREFERENCE = 1, 2, 3
 
 
