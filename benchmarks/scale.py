@@ -158,6 +158,14 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def _short(commit: str | None) -> str:
+    """A commit as the docs' manifests give it: 7 hex digits, ``-dirty`` kept."""
+    if not commit:
+        return "unknown"
+    head, dirty, _ = commit.partition("-dirty")
+    return head[:7] + dirty
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", default=DEFAULT_CASES, help=f"map:robots,... cases (default: {DEFAULT_CASES})")
@@ -209,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / "scale.manifest.json").unlink(missing_ok=True)  # the report's manifest.json below says it all
         start, end = session.load_start[0], load_average()[0]
         (out / "manifest.json").write_text(json.dumps({
-            "command": session.command, "commit": git_commit(), "date": session.started.date().isoformat(),
+            "command": session.command, "commit": _short(git_commit()), "date": session.started.date().isoformat(),
             "load": f"{start:.2f}-{end:.2f}", "wall_seconds": round(time.time() - session.started.timestamp())},
             indent=2) + "\n")
         plot(rows, out / "scale.png")

@@ -543,6 +543,36 @@ def faults(root: Path) -> str:
 
 # ---------------------------------------------------------------------------------------------- pages
 
+# ------------------------------------------------------------------------------------------- scaling
+
+SCALING = "docs/results/scaling"
+SCALING_COLUMNS = ("map", "planner", "robots", "ticks", "first_tick_ms", "tick_ms_median", "tick_ms_p95",
+                   "plan_ms_median", "world_ms_median", "cpu_ms_median", "deliveries_per_tick", "peak_rss_mib",
+                   "cache_hit_rate", "bfs_ms_per_goal", "cache_mib")
+SCALING_MAPS = {"movingai": "MovingAI warehouse-10-20-10-2-1", "lorr": "LoRR warehouse (500 × 140)"}
+
+
+def scaling(root: Path) -> str:
+    """`python -m benchmarks.scale`: per planner and fleet size, planning time (whole tick, the planner's
+    part, CPU), the first tick, throughput, peak memory and the distance cache's figures."""
+    src = source(root, SCALING)
+    path = src.folder / "scale.csv"
+    rows = read_csv(path, SCALING_COLUMNS)
+    out = []
+    for r in rows:
+        out.append([SCALING_MAPS.get(r["map"], r["map"]), PLANNER_NAMES.get(r["planner"], f"`{r['planner']}`"),
+                    f"{_float(r, 'robots', path):,.0f}", f"{_float(r, 'ticks', path):.0f}",
+                    f"{_float(r, 'tick_ms_median', path):,.1f}", f"{_float(r, 'tick_ms_p95', path):,.1f}",
+                    f"{_float(r, 'plan_ms_median', path):,.1f}", f"{_float(r, 'world_ms_median', path):,.1f}",
+                    f"{_float(r, 'cpu_ms_median', path):,.1f}", f"{_float(r, 'first_tick_ms', path) / 1000:,.2f}",
+                    f"{_float(r, 'deliveries_per_tick', path):.3f}", f"{_float(r, 'peak_rss_mib', path):,.0f}",
+                    f"{100 * _float(r, 'cache_hit_rate', path):.1f}%", f"{_float(r, 'bfs_ms_per_goal', path):.2f}",
+                    f"{_float(r, 'cache_mib', path):,.0f}"])
+    header = ["map", "planner", "robots", "ticks", "ms/tick median", "p95", "planner ms", "world ms", "CPU ms",
+              "first tick s", "deliveries/tick", "peak MiB", "cache hits", "BFS ms/goal", "cache MiB"]
+    return _table(header, out, "|".join(["---"] * 2 + ["--:"] * 13)) + "\n\n" + src.line()
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "table12": table12_headline,
     "table12-full": table12_full,
@@ -557,6 +587,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "route": route_priorities,
     "faults": faults,
     "pogema": pogema,
+    "scaling": scaling,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -588,6 +619,14 @@ RESULTS_SECTIONS = (
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
+    ("Simulation at scale", "scaling",
+     "`python -m benchmarks.scale`: the served fleet's lifelong world (seed 0, no humans) on the MovingAI map "
+     "(50 desks, 500 goals) and on the League of Robot Runners' map with its own E/S marks, each case in a fresh "
+     "process. ms/tick is the whole tick's wall time (median and p95 over the ticks after the first): the "
+     "planner's part plus the world's (arrivals, the stall rule, moves, dispatch); CPU ms is the process's CPU "
+     "time per tick, which moves less with the machine's load than wall time. First tick: a new process's, "
+     "loading the compiled kernels from numba's disk cache. Cache: the shared distance rows "
+     "(`warehouse.distances`)."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 
@@ -602,6 +641,8 @@ RESULTS_PICTURES = (
      "route/map1.png"),
     ("route", "Map 3", "route/map3.png"),
     ("route", "Map 4", "route/map4.png"),
+    ("scaling", "Median ms per tick and deliveries per tick against robots (log scales; dotted: 1 s)",
+     "scaling/scale.png"),
 )
 """Pictures the studies draw beside their CSV, shown under their table on the results page."""
 
