@@ -46,7 +46,6 @@ CACHE_ENV = "WAREHOUSE_DISTANCE_CACHE_MIB"
 """Environment variable: another default budget, in MiB."""
 UNREACHABLE16 = np.uint16(0xFFFF)
 """Unreachable in a ``uint16`` row."""
-_FIRST_ROWS = 64
 
 
 def default_cache_bytes() -> int:
@@ -67,23 +66,28 @@ def default_cache_bytes() -> int:
 
 
 @njit(cache=True)
-def bfs_into(nbrs: np.ndarray, blocked: np.ndarray, col: np.ndarray, goal: int, out: np.ndarray,
-             unreachable: int, queue: np.ndarray) -> None:  # pragma: no cover
-    """Steps from every free cell to `goal` around shelves into ``out[col[cell]]`` (`unreachable`: none)."""
-    out[:] = unreachable
-    out[col[goal]] = 0
+def bfs_into(nbrs: np.ndarray, blocked: np.ndarray, free: np.ndarray, goal: int, out: np.ndarray,
+             unreachable: int, scratch: np.ndarray, queue: np.ndarray) -> None:  # pragma: no cover
+    """Steps from every free cell ``free[k]`` to `goal` around shelves into ``out[k]`` (`unreachable`: none):
+    the search runs over the whole grid in `scratch` (one int32 per cell, left at -1), then is packed."""
+    scratch[goal] = 0
     queue[0] = goal
     head, tail = 0, 1
     while head < tail:
         u = queue[head]
         head += 1
-        du = out[col[u]] + 1
+        du = scratch[u] + 1
         for a in range(4):
             v = nbrs[u, a]
-            if v >= 0 and not blocked[v] and out[col[v]] == unreachable:
-                out[col[v]] = du
+            if v >= 0 and not blocked[v] and scratch[v] < 0:
+                scratch[v] = du
                 queue[tail] = v
                 tail += 1
+    for k in range(free.shape[0]):
+        d = scratch[free[k]]
+        out[k] = d if d >= 0 else unreachable
+    for k in range(tail):  # only the cells reached were written
+        scratch[queue[k]] = -1
 
 
 @njit(cache=True)
@@ -109,7 +113,7 @@ def full_distances(nbrs: np.ndarray, blocked: np.ndarray, goal: int) -> np.ndarr
 
 
 @njit(cache=True)
-def _fill_rows(nbrs: np.ndarray, blocked: np.ndarray, col: np.ndarray, goals: np.ndarray, slot_of: np.ndarray,
+def _fill_rows(nbrs: np.ndarray, blocked: np.ndarray, free: np.ndarray, goals: np.ndarray, slot_of: np.ndarray,
                goal_of: np.ndarray, used: np.ndarray, clock: int, table: np.ndarray, unreachable: int,
                may_grow: bool) -> tuple[np.ndarray, int, int, int]:  # pragma: no cover
     """The cache row holding each goal's distances, filling missing rows by BFS (least recently used
@@ -118,6 +122,7 @@ def _fill_rows(nbrs: np.ndarray, blocked: np.ndarray, col: np.ndarray, goals: np
     n = goals.shape[0]
     rows = np.empty(n, np.int64)
     queue = np.empty(blocked.shape[0], np.int64)
+    scratch = np.full(blocked.shape[0], -1, np.int32)
     cap = table.shape[0]
     filled = 0
     hits = 0
@@ -140,7 +145,7 @@ def _fill_rows(nbrs: np.ndarray, blocked: np.ndarray, col: np.ndarray, goals: np
                 slot_of[goal_of[s]] = -1
             goal_of[s] = g
             slot_of[g] = s
-            bfs_into(nbrs, blocked, col, g, table[s], unreachable, queue)
+            bfs_into(nbrs, blocked, free, g, table[s], unreachable, scratch, queue)
             filled += 1
         else:
             hits += 1
@@ -208,7 +213,9 @@ class DistanceCache:
         if self.nbrs.shape[0] != self.blocked.shape[0]:
             raise ValueError(f"nbrs: need one row per cell ({self.blocked.shape[0]}), got {self.nbrs.shape[0]}")
         n_cells = self.blocked.shape[0]
-        free = np.flatnonzero(~self.blocked)
+        free = np.flatnonzero(~self.blocked).astype(np.int64)
+        self.free = free
+        """The free cells, in the order of a row's entries."""
         self.col = np.full(n_cells, 0, np.int64)
         """Column of each free cell in a row (shelves: 0, never read for them)."""
         self.col[free] = np.arange(free.shape[0])
@@ -221,9 +228,10 @@ class DistanceCache:
             raise ValueError(f"max_bytes: must be a whole number of bytes >= 1, got {budget!r}")
         self.max_bytes = budget
         self.row_bytes = max(1, self.n_free) * self.dtype.itemsize
-        self.max_rows = max(1, budget // self.row_bytes)
-        """Rows the budget holds (a single call may grow past it: `rows`)."""
-        cap = min(self.max_rows, _FIRST_ROWS)
+        self.max_rows = max(1, min(budget // self.row_bytes, self.n_free))
+        """Rows the budget holds, at most one per free cell (a single call may grow past it: `rows`)."""
+        cap = self.max_rows
+        # Reserved whole and never copied: the pages of a row are only touched (resident) once it is filled.
         self.table = np.empty((cap, max(1, self.n_free)), self.dtype)
         self._slot_of = np.full(n_cells, -1, np.int64)
         self._goal_of = np.full(cap, -1, np.int64)
@@ -265,14 +273,18 @@ class DistanceCache:
             t0 = time.perf_counter()
             self._clock += 1 if keep else 0
             clock = self._clock
+            searched = 0
             while True:
                 may_grow = self.table.shape[0] < self.max_rows
-                rows, done, filled, hits = _fill_rows(self.nbrs, self.blocked, self.col, goals, self._slot_of,
+                rows, done, filled, hits = _fill_rows(self.nbrs, self.blocked, self.free, goals, self._slot_of,
                                                       self._goal_of, self._used, clock, self.table,
                                                       self.unreachable, may_grow)
                 self.misses += filled
+                searched += filled
                 if done == goals.shape[0]:
-                    self.hits += hits  # the last pass's: a pass cut short for room is tried again whole
+                    # the last pass's hits, less the rows earlier passes of this call filled (a pass cut
+                    # short for room is tried again whole, and growing evicts nothing)
+                    self.hits += hits - (searched - filled)
                     if filled:
                         self.bfs_seconds += time.perf_counter() - t0
                     return np.asarray(rows)
@@ -314,5 +326,6 @@ class DistanceCache:
         return {"hits": self.hits, "misses": self.misses, "hit_rate": self.hits / asked if asked else 0.0,
                 "bfs_seconds": self.bfs_seconds,
                 "bfs_ms_per_goal": 1000.0 * self.bfs_seconds / self.misses if self.misses else 0.0,
-                "rows": int(self.table.shape[0]), "mib": self.table.nbytes / (1 << 20),
+                "rows": int((self._goal_of >= 0).sum()),
+                "mib": int((self._goal_of >= 0).sum()) * self.row_bytes / (1 << 20),
                 "max_mib": self.max_bytes / (1 << 20)}

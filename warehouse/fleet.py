@@ -400,7 +400,8 @@ class FleetSim:
             if r.task is not None and r.task.status == ASSIGNED:
                 self._set_status(r, PICKING, t, changes)
         for r in self.robots:
-            self._arrive(r, t, changes)
+            if r.task is not None:  # `_arrive` advances legs of robots with a task only
+                self._arrive(r, t, changes)
         positions = [r.cell for r in self.robots]
         goals = list(positions)
         heading = [(r, dest) for r in self.robots if (dest := self.destination(r)) is not None]
@@ -450,7 +451,8 @@ class FleetSim:
                 if r.index in report.fallback:
                     r.fallbacks += 1
         for r in self.robots:
-            self._arrive(r, t, changes)
+            if r.task is not None:  # `_arrive` advances legs of robots with a task only
+                self._arrive(r, t, changes)
         self._dispatch(queued, t, changes)
         self._check_collisions()
         self.tick_count = t
