@@ -191,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (Path(args.maps) / MAPS[name]).exists():
             ap.error(f"--maps: {Path(args.maps) / MAPS[name]} does not exist")
     session = Session(argv, module="benchmarks.scale")
+    commit = _short(git_commit())  # before this run writes its own files into the checkout
     rows: list[dict[str, Any]] = []
     env = dict(os.environ)
     for planner in filter(None, (p.strip() for p in args.planners.split(","))):
@@ -217,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / "scale.manifest.json").unlink(missing_ok=True)  # the report's manifest.json below says it all
         start, end = session.load_start[0], load_average()[0]
         (out / "manifest.json").write_text(json.dumps({
-            "command": session.command, "commit": _short(git_commit()), "date": session.started.date().isoformat(),
+            "command": session.command, "commit": commit, "date": session.started.date().isoformat(),
             "load": f"{start:.2f}-{end:.2f}", "wall_seconds": round(time.time() - session.started.timestamp())},
             indent=2) + "\n")
         plot(rows, out / "scale.png")
