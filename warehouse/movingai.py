@@ -9,7 +9,7 @@ The format (https://movingai.com/benchmarks/formats.html)::
     @@@@@@...
     @.....@..
 
-``.``, ``G`` and ``S`` are passable; ``@``, ``O``, ``T`` and ``W`` are
+``.``, ``G``, ``S`` and ``E`` are passable; ``@``, ``O``, ``T`` and ``W`` are
 blocked (our shelves). A `.map` holds only the floor plan, so desks, goals
 and start cells are placed on it by one documented, seeded rule
 (`place_on_map`, the defaults of `MapPlacement`):
