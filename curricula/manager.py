@@ -29,6 +29,7 @@ from warehouse.qlearning import (
     stage_action_count,
     stage_hyperparameters,
 )
+from warehouse.route import Priorities
 from warehouse.sim import WarehouseConfig
 
 MOVING_WINDOW = 10
@@ -144,7 +145,10 @@ class CurriculumManager:
         seed: int = 0,
         on_progress: Callable[[Progress], bool | None] | None = None,
         progress_every: int = 50,
+        priorities: Priorities | None = None,
     ) -> None:
+        self.priorities = priorities
+        """Reward shaping by path length, safety and energy in every stage (None: eqs. 3.20–3.22 as they are)."""
         self.layout = layout if layout is not None else default_layout()
         self.hp = hp if hp is not None else QLearningConfig()
         self.robots = robots
@@ -247,7 +251,8 @@ class CurriculumManager:
             return cancelled
 
         hp = stage_hyperparameters(self.hp, spec.lifelong)  # the lifelong stage's own learning rate
-        episodes = run_episodes(tables, table_of, env, hp, spec.episodes, rng, on_episode=on_episode)
+        episodes = run_episodes(tables, table_of, env, hp, spec.episodes, rng, on_episode=on_episode,
+                                priorities=self.priorities)
         success = np.array([e.success_rate for e in episodes])
         throughput = np.array([e.throughput for e in episodes])
         return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps,

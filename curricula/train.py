@@ -22,7 +22,8 @@ from warehouse.limits import (
     stage4_robots,
 )
 from warehouse.policy import Policy, make_policy
-from warehouse.qlearning import QLearningConfig
+from warehouse.qlearning import FAITHFUL, QLearningConfig
+from warehouse.route import Priorities
 
 
 def train_policy(
@@ -41,6 +42,7 @@ def train_policy(
     shared_table: bool | None = None,
     wait_cost: float | None = None,
     lifelong_episodes: int | None = None,
+    priorities: Priorities | None = None,
 ) -> tuple[Policy, TrainingResult]:
     """Train `strategy` (Table 12 names) and wrap the Q-tables as a `Policy`.
 
@@ -61,9 +63,12 @@ def train_policy(
     `lifelong_episodes` None: `hp.lifelong_episodes`, or with None there (the tuned default) the map's
     rule (`default_lifelong_stage`); a number: that (0: no lifelong stage). The policy records
     ``lifelong_stage_source`` and, when the stage ran, ``lifelong_stage``.
+    `priorities` (None: off) shape every stage's rewards by path length, safety and energy
+    (`warehouse.core.shaping`); the policy records them as ``priorities`` (`check_priorities`).
     """
     layout = layout if layout is not None else default_layout()
     hp = hp if hp is not None else QLearningConfig()
+    check_priorities(hp, priorities)
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
     hp, wait_source = default_wait_cost(hp, wait_cost)
     hp, lifelong_source = default_lifelong_stage(layout, hp, robots, lifelong_episodes)
@@ -71,14 +76,15 @@ def train_policy(
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
     manager = CurriculumManager(
-        layout, hp, robots=robots, humans=humans, max_steps=limit, seed=seed, on_progress=on_progress
+        layout, hp, robots=robots, humans=humans, max_steps=limit, seed=seed, on_progress=on_progress,
+        priorities=priorities,
     )
     result = manager.run(strat)
     policy = make_policy(
         result.tables, layout, hp,
         strategy=strategy, schedule=strat.schedule, seed=seed, robots=result.robots, humans=humans,
         max_steps=limit, max_steps_source=source, stage_success=[s.final_success for s in result.stages],
-        training_seconds=result.wall_seconds,
+        training_seconds=result.wall_seconds, priorities=priorities,
     )
     policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
                            shared_table=hp.shared_table, shared_table_source=sharing_source,
@@ -90,6 +96,18 @@ def train_policy(
         policy.metadata["lifelong_stage"] = {"episodes": lifelong[0].spec.episodes, "ticks": limit,
                                              "throughput": round(lifelong[0].final_throughput, 3)}
     return policy, result
+
+
+def check_priorities(hp: QLearningConfig, priorities: Priorities | None) -> None:
+    """Priorities need a configuration that may change its rewards: the faithful one (`FAITHFUL`: the
+    literal thesis's cell x destination learner) keeps eqs. 3.20–3.22 untouched and refuses them."""
+    if priorities is None:
+        return
+    if not isinstance(priorities, Priorities):
+        raise TypeError(f"priorities: expected a warehouse.route.Priorities, got {type(priorities).__name__}")
+    if hp.encoding == FAITHFUL.encoding and not hp.action_mask:
+        raise ValueError("priorities: the faithful configuration keeps the thesis's warehouse rewards "
+                         "(eqs. 3.20-3.22) untouched; train tuned or tuned4 with priorities")
 
 
 def default_schedule(

@@ -18,7 +18,10 @@ Format (``.npz``, no pickles):
   ``"default"``: where ``hyperparameters.init`` came from), ``stage_success`` (per stage: its final moving success
   rate), ``created`` (ISO 8601, UTC), ``training_seconds`` and ``q_dtype``
   (``"float64"`` or ``"float32"``: the dtype of ``q_tables``; files without
-  it hold float64), and ``n_actions`` (4 or 5, the width of ``q_tables``).
+  it hold float64), and ``n_actions`` (4 or 5, the width of ``q_tables``); ``priorities``
+  (only in a policy trained with priorities, `warehouse.route.Priorities`): ``length``, ``safety``,
+  ``energy`` (K_d, K_s, K_t), ``min_dist``, ``obstacles`` (N) and ``human_weight``, the weights that
+  shaped its training rewards (`warehouse.core.shaping`).
 
 Versions: format 2 (written now) records ``n_actions`` and
 ``hyperparameters.wait``; format 1 files (before the wait action) hold 4
@@ -45,6 +48,7 @@ import numpy as np
 from warehouse.encoding import ENCODING_VERSION, ENCODINGS, StateEncoding
 from warehouse.layout import Layout, LayoutError, parse_layout
 from warehouse.qlearning import QLearningConfig
+from warehouse.route import Priorities, RouteError
 
 FORMAT = "warehouse-policy"
 FORMAT_VERSION = 2
@@ -88,6 +92,12 @@ class Policy:
     def wait(self) -> bool:
         """Whether the tables have the wait action (the stage-4 world to run them in: ``WarehouseConfig(wait=...)``)."""
         return self.n_actions > 4
+
+    @property
+    def priorities(self) -> Priorities | None:
+        """The priorities its training rewards were shaped by (None: trained without)."""
+        data = self.metadata.get("priorities")
+        return None if data is None else Priorities.from_dict(data)
 
     def table_for(self, robot: int) -> np.ndarray:
         table: np.ndarray = self.q_tables[robot % len(self.q_tables)]
@@ -135,6 +145,7 @@ def make_policy(
     stage_success: list[float],
     training_seconds: float,
     max_steps_source: str = "--max-steps",
+    priorities: Priorities | None = None,
 ) -> Policy:
     enc = StateEncoding.for_layout(hp.encoding, layout)
     meta: dict[str, Any] = {
@@ -158,6 +169,8 @@ def make_policy(
         "training_seconds": round(training_seconds, 3),
         "n_actions": int(q_tables.shape[2]),
     }
+    if priorities is not None:
+        meta["priorities"] = priorities.as_dict()
     dtype = np.float32 if q_tables.dtype == np.float32 else np.float64
     meta["q_dtype"] = np.dtype(dtype).name
     return Policy(q_tables=np.ascontiguousarray(q_tables, dtype=dtype), metadata=meta, layout=layout)
@@ -231,6 +244,11 @@ def load_policy_bytes(data: bytes, layout: Layout | None = None) -> Policy:
         raise PolicyError("q_tables", f"{bad} values are not finite (NaN or infinite)")
     if not isinstance(meta["robots"], int) or meta["robots"] < 1 or math.isnan(meta["robots"]):
         raise PolicyError("metadata.robots", f"must be a positive integer, got {meta['robots']!r}")
+    if meta.get("priorities") is not None:
+        try:
+            Priorities.from_dict(meta["priorities"], "metadata.priorities")
+        except (RouteError, TypeError) as exc:
+            raise PolicyError("metadata.priorities", str(exc)) from None
     q_dtype = meta.get("q_dtype", "float64")
     if q_dtype not in ("float64", "float32"):
         raise PolicyError("metadata.q_dtype", f"must be float64 or float32, got {q_dtype!r}")

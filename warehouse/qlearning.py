@@ -21,6 +21,7 @@ import numpy as np
 from warehouse import core
 from warehouse.encoding import EncodingName, StateEncoding, stage_has_dynamic_obstacles
 from warehouse.layout import MOVES, Layout, parse_layout
+from warehouse.route import Priorities
 from warehouse.rules import GreedyRules
 from warehouse.sim import (
     N_ACTIONS,
@@ -289,6 +290,7 @@ def run_episodes(
     on_step: Callable[[WarehouseSim, list[int], list[float]], None] | None = None,
     stop_every: int = 0,
     rules: GreedyRules | None = None,
+    priorities: Priorities | None = None,
 ) -> list[EpisodeStats]:
     """Run `episodes` episodes of `env`; robot i acts on (and, if `learn`, updates) `tables[table_of[i]]`.
 
@@ -306,6 +308,8 @@ def run_episodes(
     state the step started from): with either, the episodes are played tick by
     tick (the same kernels, called from Python). `rules` (greedy play only; None: all off) are the
     thresholds of the greedy-play rules (`warehouse.rules.GreedyRules`); training ignores them.
+    `priorities` (None, or no weight above 0: the rewards of eqs. 3.20–3.22 as they are) shapes the
+    rewards by path length, safety and energy (`stage_shaping`, `warehouse.core.shaping`).
     """
     if tables.ndim != 3 or tables.dtype not in (np.float64, np.float32):
         raise ValueError(f"tables: expected a float64 or float32 (tables, states, actions) array, got "
@@ -323,7 +327,8 @@ def run_episodes(
                           need_bits=with_occ or hp.dynamic_mask, use_mask=use_mask, dynamic_mask=hp.dynamic_mask,
                           no_reversal=hp.no_reversal, gamma=hp.gamma, rules=rules,
                           n_cells=env.layout.n_cells,
-                          dest_dist=_dest_dist(grid) if rules is not None and rules.any_on else None)
+                          dest_dist=_dest_dist(grid) if rules is not None and rules.any_on else None,
+                          shaping=stage_shaping(env, grid, priorities))
     eps = np.array([linear(hp.epsilon_start, hp.epsilon_end, ep, episodes) if learn else 0.0
                     for ep in range(episodes)], np.float64)
     alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
@@ -379,6 +384,17 @@ def run_episodes(
                 break
     stream.sync()
     return out
+
+
+def stage_shaping(env: WarehouseConfig, grid: core.Grid, priorities: Priorities | None) -> core.Shaping | None:
+    """The reward shaping of `priorities` in `env`'s world (None: off). Static obstacles are the stage's
+    shelves and, from stage 2 (where leaving the map is a crash), the walls around the map."""
+    if priorities is None or not priorities.any_weight:
+        return None
+    lay = env.layout
+    return core.new_shaping(lay.height, lay.width, grid.blocked, env.has_shelves, length=priorities.length,
+                            energy=priorities.energy, safety=priorities.safety, min_dist=priorities.min_dist,
+                            obstacles=priorities.obstacles, human_weight=priorities.human_weight)
 
 
 def _dest_dist(grid: core.Grid) -> np.ndarray:

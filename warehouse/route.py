@@ -73,21 +73,46 @@ class Priorities:
     """MinDist: obstacles at this Euclidean distance (cells) or farther cost nothing."""
     obstacles: int = 10
     """N: how many of the closest obstacles the safety term and the distance metric count."""
+    human_weight: float = 3.0
+    """The warehouse's safety term only: a human nearer than `min_dist` counts this many times a
+    static obstacle at the same distance (humans matter more). The single-robot planner has no humans."""
 
     def __post_init__(self) -> None:
-        for name in ("length", "safety", "energy"):
+        for name in ("length", "safety", "energy", "human_weight"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
                 raise RouteError(f"priorities: {name} must be a finite number, got {value!r}")
             if value < 0:
                 raise RouteError(f"priorities: {name} must be >= 0, got {value}")
-        if not math.isfinite(self.min_dist) or self.min_dist <= 0:
-            raise RouteError(f"min_dist must be a finite number > 0, got {self.min_dist}")
+        if (not isinstance(self.min_dist, int | float) or isinstance(self.min_dist, bool)
+                or not math.isfinite(self.min_dist) or self.min_dist <= 0):
+            raise RouteError(f"min_dist must be a finite number > 0, got {self.min_dist!r}")
         if isinstance(self.obstacles, bool) or not isinstance(self.obstacles, int) or self.obstacles < 1:
             raise RouteError(f"obstacles must be an integer >= 1, got {self.obstacles!r}")
 
+    @property
+    def any_weight(self) -> bool:
+        """Whether any of the three weights is above 0 (all 0 shapes nothing)."""
+        return self.length > 0 or self.safety > 0 or self.energy > 0
 
-def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10) -> Priorities:
+    def as_dict(self) -> dict[str, float | int]:
+        """The JSON form (policy metadata, the service): every field by name."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "priorities") -> Priorities:
+        """`as_dict`'s inverse; a missing field takes its default, an unknown one is an error naming it."""
+        if not isinstance(data, dict):
+            raise RouteError(f"{where}: must be a JSON object, got {type(data).__name__}")
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise RouteError(f"{where}: unknown field {unknown[0]!r} (fields: {', '.join(sorted(known))})")
+        return cls(**data)
+
+
+def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10,
+                     human_weight: float = 3.0) -> Priorities:
     """``"length=2,safety=1,energy=2"`` → `Priorities`; names not given weigh 0."""
     values = {"length": 0.0, "safety": 0.0, "energy": 0.0}
     seen: set[str] = set()
@@ -110,7 +135,7 @@ def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10) -
             raise RouteError(f"priorities: {name} must be a number, got {raw.strip()!r}") from None
     if not seen:
         raise RouteError("priorities: give at least one of length=, safety=, energy=")
-    return Priorities(values["length"], values["safety"], values["energy"], min_dist, obstacles)
+    return Priorities(values["length"], values["safety"], values["energy"], min_dist, obstacles, human_weight)
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from warehouse.cli import (
 
 if TYPE_CHECKING:
     from curricula.stages import Strategy
+    from warehouse.route import Priorities
     from warehouse.layout import Layout
     from warehouse.qlearning import QLearningConfig
 
@@ -70,7 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "warehouse train --layout pockets_21 --out pockets.npz   # a built-in layout "
                         "(warehouse layout list)",
                         "warehouse train --layout ../shared/maps/warehouse-10-20-10-2-1.map --max-steps 600 "
-                        "--out big.npz"))
+                        "--out big.npz",
+                        "warehouse train --priorities length=0.5,safety=0.5,energy=1 --human-weight 3 "
+                        "--out careful.npz   # rewards shaped by priorities (thesis 3.1)"))
     t.add_argument("--layout", metavar="NAME_OR_PATH",
                    help="a built-in layout (`warehouse layout list`), a layout file, or a MovingAI .map "
                         "(default: the built-in 21x21 warehouse, 'default')")
@@ -104,6 +107,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "keep coming for the step limit's ticks, entered by transfer (0: none; default: tuned "
                         "%(lifelong_episodes)s episodes at alpha %(lifelong_alpha)s for every fleet; tuned4 and "
                         "faithful none)")
+    t.add_argument("--priorities", metavar="length=K,safety=K,energy=K",
+                   help="shape the rewards of every stage by path length (K_d per move, eq. 3.1), safety "
+                        "(K_s, eq. 3.2: shelves, walls and humans nearer than --min-dist) and energy (K_t per half "
+                        "turn, eq. 3.3); names left out weigh 0; tuned and tuned4 only (default: none, the "
+                        "rewards of eqs. 3.20-3.22)")
+    t.add_argument("--min-dist", type=float, default=3.0,
+                   help="with --priorities: MinDist of eq. 3.2, in cells (default: %(default)s)")
+    t.add_argument("--obstacles", type=int, default=10,
+                   help="with --priorities: N of eq. 3.2, how many of the closest obstacles count (default: %(default)s)")
+    t.add_argument("--human-weight", type=float, default=3.0,
+                   help="with --priorities: a human counts this many times a shelf at the same distance "
+                        "(default: %(default)s)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")
@@ -139,6 +154,7 @@ class Setup:
     sharing_source: str
     wait_source: str
     lifelong_source: str
+    priorities: Priorities | None = None
 
     @property
     def tables(self) -> str:
@@ -153,7 +169,8 @@ class Setup:
         waits = f", wait cost {self.resolved.wait_cost:g} ({self.wait_source})" if self.resolved.wait else ""
         return (f"schedule {','.join(map(str, self.strategy.schedule))} ({self.schedule_source}), init "
                 f"{self.hp.init}{' (--init)' if init_given else ' (default)'}, {self.tables} ({self.sharing_source})"
-                f"{waits}, {lifelong_text(self.lifelong_episodes, self.lifelong_source, self.hp.lifelong_alpha)}")
+                f"{waits}, {lifelong_text(self.lifelong_episodes, self.lifelong_source, self.hp.lifelong_alpha)}"
+                f"{priorities_text(self.priorities)}")
 
 
 def configure(args: argparse.Namespace) -> Setup:
@@ -184,8 +201,45 @@ def configure(args: argparse.Namespace) -> Setup:
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     wait_hp, wait_source = default_wait_cost(shared_hp, args.wait_cost)
     resolved, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
+    priorities = parse_priority_options(args, config)
     return Setup(layout, episodes, strategy, schedule_source, config, hp, resolved, sharing, wait_source,
-                 lifelong_source)
+                 lifelong_source, priorities)
+
+
+def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities | None:
+    """`--priorities` with `--min-dist`, `--obstacles` and `--human-weight` (None without `--priorities`);
+    refused with the faithful configuration, which keeps the thesis's rewards."""
+    from warehouse.route import RouteError, parse_priorities
+
+    if args.priorities is None:
+        given = [flag for flag, value, default in (("--min-dist", args.min_dist, 3.0), ("--obstacles", args.obstacles, 10),
+                                                   ("--human-weight", args.human_weight, 3.0)) if value != default]
+        if given:
+            raise UsageError(f"{given[0]}: only with --priorities")
+        return None
+    if config == "faithful":
+        raise UsageError("--priorities: the faithful configuration keeps the thesis's warehouse rewards "
+                         "(eqs. 3.20-3.22) untouched; use --config tuned or tuned4 with priorities")
+    try:
+        return parse_priorities(args.priorities, min_dist=args.min_dist, obstacles=args.obstacles,
+                                human_weight=args.human_weight)
+    except RouteError as exc:
+        message = str(exc)
+        for name, flag in (("min_dist", "--min-dist"), ("obstacles", "--obstacles")):
+            if message.startswith(name + " "):
+                raise UsageError(f"{flag}: {message[len(name) + 1:]}") from None
+        if message.startswith("priorities: human_weight "):
+            raise UsageError(f"--human-weight: {message[len('priorities: human_weight '):]}") from None
+        raise UsageError(f"--{message}") from None
+
+
+def priorities_text(priorities: Priorities | None) -> str:
+    """The priorities as `warehouse train` prints them (nothing without)."""
+    if priorities is None:
+        return ""
+    p = priorities
+    return (f", priorities length {p.length:g}, safety {p.safety:g}, energy {p.energy:g} (MinDist {p.min_dist:g}, "
+            f"N {p.obstacles}, human weight {p.human_weight:g})")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -205,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps, hp=hp, on_progress=progress, notify=compile_notice(),
         init_source="--init" if args.init else "default",
         shared_table=args.shared_table, wait_cost=args.wait_cost, lifelong_episodes=args.lifelong_stage,
+        priorities=setup.priorities,
     )
     progress.close()
     out = Path(args.out)
@@ -216,7 +271,7 @@ def run(args: argparse.Namespace) -> int:
           f"{','.join(map(str, strategy.schedule))} ({setup.schedule_source}), init {hp.init} "
           f"({meta['init_source']}), {setup.tables} ({meta['shared_table_source']}){waits}, "
           f"{lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'], policy.hyperparameters.lifelong_alpha)}, "
-          f"seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
+          f"{priorities_text(setup.priorities)}, seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
                    else f"final moving success {st.final_success:.2f}")

@@ -19,6 +19,8 @@ One module per concern; every name is re-exported here (``from warehouse import 
   PettingZoo env's tick and reset in one call (`step_observe`, `reset_observe`);
 * `warehouse.core.table`: the argument table (`step_table`, the `*_at` kernels, `ARGUMENT_TABLES`);
 * `warehouse.core.learning`: `choose_action`, `greedy_action`, `q_update` (eqs. 3.23/3.24), `Learner`;
+* `warehouse.core.shaping`: training's priority shaping of the rewards (thesis eqs. 3.1–3.3:
+  `Shaping`, `new_shaping`, `priority_costs`; off unless priorities are set);
 * `warehouse.core.greedy`: the rules of greedy play (`break_loop`, `break_wait`, `give_way_action`,
   `hold_back_action`; evaluation only, never in training);
 * `warehouse.core.episode`: the episode loop `play`, `episode_over`, `kernels_cached`.
@@ -147,6 +149,14 @@ from warehouse.core.observe import (
     step_rows,
     step_start,
 )
+from warehouse.core.shaping import (
+    Shaping,
+    new_shaping,
+    no_shaping,
+    priority_costs,
+    safety_cost,
+    static_distances,
+)
 from warehouse.core.streams import (
     RawStream,
     block_uniform,
@@ -250,6 +260,7 @@ __all__ = [
     "STAGE_LIFELONG",
     "STEPPED",
     "SUCCESS",
+    "Shaping",
     "State",
     "TO_UNIT",
     "_over",
@@ -300,9 +311,11 @@ __all__ = [
     "near_breaker",
     "new_learner",
     "new_rng",
+    "new_shaping",
     "new_state",
     "next32",
     "next64",
+    "no_shaping",
     "obs_ints_row",
     "observe",
     "observe_all",
@@ -311,6 +324,7 @@ __all__ = [
     "observe_rows",
     "pcg64",
     "play",
+    "priority_costs",
     "put_back",
     "q_update",
     "q_update_table",
@@ -321,12 +335,14 @@ __all__ = [
     "reset_reserve",
     "reset_which",
     "rng_at",
+    "safety_cost",
     "robot_collisions",
     "robot_moves",
     "robot_row",
     "settle_moves",
     "start_giving_way",
     "state_at",
+    "static_distances",
     "step",
     "step_end",
     "step_flat_rows",

@@ -21,6 +21,7 @@ from warehouse.core.greedy import (
 from warehouse.core.jit import hot, inlined
 from warehouse.core.learning import Learner, best_value, choose_action, q_update
 from warehouse.core.observe import observe
+from warehouse.core.shaping import priority_costs
 from warehouse.core.world import reset_episode, wait_costs, world_tick
 
 
@@ -89,6 +90,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         lr.yield_to, lr.yielders, lr.gw_ticks, lr.gw_cap, lr.gw_from, lr.gave_way, lr.gw_cells, lr.gw_stamp)
     give_g = lr.give_way if not learn else 0
     held_back = lr.held_back
+    shaping, heading, prev_pos = lr.shaping, lr.heading, lr.prev_pos
     hold_h = lr.hold_back if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
@@ -120,6 +122,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                     visits[i, :] = 0
                     visits[i, pos[i]] = 1
                 last[i] = -1
+                heading[i] = -1
                 states[i] = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, -1,
                                     with_occ, need_bits, use_mask, dyn, no_rev, masks)
             if tick_budget > 0:
@@ -134,6 +137,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
             for i in range(n):
                 was_live[i] = active[i]
                 actions[i] = 0
+                prev_pos[i] = pos[i]
                 if give_g > 0 and not active[i] and yield_to[i] >= 0:
                     stop_giving_way(i, yield_to, yielders, waited)
                 if active[i]:
@@ -173,6 +177,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                        active, targets, crashed, leg, legs, occ, robot_at, human_occ, humans, seen, mover_at, work,
                        steps, collisions, deliveries, outcome, rewards, t, hraw, hst, actions)
             wait_costs(nbrs.shape[1], wait_cost, actions, targets, crashed, rewards)
+            priority_costs(shaping, was_live, actions, crashed, prev_pos, pos, humans, heading, rewards)
             for i in range(n):
                 if not was_live[i]:
                     continue

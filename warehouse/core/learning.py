@@ -10,6 +10,7 @@ import numpy as np
 from numba import njit
 
 from warehouse.core.jit import inlined
+from warehouse.core.shaping import Shaping, no_shaping
 from warehouse.core.streams import block_uniform, integers
 from warehouse.rules import GreedyRules
 
@@ -205,15 +206,22 @@ class Learner(NamedTuple):
     (`hold_back_action`); 0: off."""
     held_back: np.ndarray
     """(1,) int64: moves replaced by a wait by `hold_back_action` in the current episode."""
+    shaping: Shaping
+    """Training's priority shaping (`warehouse.core.shaping`; off: today's rewards)."""
+    heading: np.ndarray
+    """(robots,) int64: each robot's last move in the episode (-1: none yet), for the energy term."""
+    prev_pos: np.ndarray
+    """(robots,) int64: each robot's cell before the current tick."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
                 use_mask: bool, dynamic_mask: bool, no_reversal: bool, gamma: float,
                 rules: GreedyRules | None = None, n_cells: int = 1,
-                dest_dist: np.ndarray | None = None) -> Learner:
+                dest_dist: np.ndarray | None = None, shaping: Shaping | None = None) -> Learner:
     """The `Learner` for `n_robots` robots; `rules` (None: all off) are greedy play's thresholds, unpacked
     here into the ints the episode kernel reads. Any rule on needs `dest_dist`, (destinations,
-    `n_cells`) shortest-path steps."""
+    `n_cells`) shortest-path steps. `shaping` (None: off) shapes the rewards by priorities
+    (`warehouse.core.shaping.new_shaping`)."""
     rules = GreedyRules.off() if rules is None else rules
     if not isinstance(rules, GreedyRules):
         raise TypeError(f"rules: expected a warehouse.rules.GreedyRules, got {type(rules).__name__}")
@@ -234,4 +242,5 @@ def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ
         np.zeros(n_robots, np.int64), np.full(n_robots, -1, np.int64), np.zeros(1, np.int64),
         np.full((5, n_cells if give_way > 0 else 1), -1, np.int64), np.zeros(2, np.int64),
         int(hold_back), np.zeros(1, np.int64),
+        no_shaping() if shaping is None else shaping, np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64),
     )
