@@ -57,6 +57,8 @@ class TrainingRunRow(Base):
     seed: Mapped[int] = mapped_column(default=0)
     robots: Mapped[int | None] = mapped_column(default=None)
     humans: Mapped[int | None] = mapped_column(default=None)
+    priorities: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    """`warehouse.route.Priorities` as a dict: the reward shaping of the run (None: none)."""
     status: Mapped[str] = mapped_column(String(20), default="queued", index=True)
     stage_index: Mapped[int | None] = mapped_column(default=None)
     stage: Mapped[int | None] = mapped_column(default=None)

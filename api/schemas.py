@@ -16,6 +16,7 @@ from pydantic import (
     ValidationInfo,
     WithJsonSchema,
     field_validator,
+    model_validator,
 )
 from pydantic_core import PydanticCustomError
 
@@ -146,6 +147,32 @@ class PolicyDetail(PolicyOut):
 
 
 # ---------------------------------------------------------------- training
+MAX_WEIGHT = 1000.0
+"""Largest priority weight a training run takes (the rewards it shapes are of the order of K = 100)."""
+Weight = Annotated[float, Strict(), Field(ge=0.0, le=MAX_WEIGHT, allow_inf_nan=False)]
+
+
+class PrioritiesIn(BaseModel):
+    """The weights of thesis 3.1 that shape a training run's rewards (`warehouse.route.Priorities`)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"length": 0.5, "safety": 0.5, "energy": 1}]})
+
+    length: Weight = Field(default=0.0, description="K_d: cost of a move (eq. 3.1).")
+    safety: Weight = Field(default=0.0, description="K_s: cost per cell an obstacle is nearer than min_dist (eq. 3.2).")
+    energy: Weight = Field(default=0.0, description="K_t: cost of a half turn, half of it for a quarter turn (eq. 3.3).")
+    min_dist: Annotated[float, Strict(), Field(gt=0.0, le=MAX_WEIGHT, allow_inf_nan=False)] = Field(
+        default=3.0, description="MinDist of eq. 3.2, in cells: obstacles this far or farther cost nothing.")
+    obstacles: Annotated[JsonInt, Field(ge=1, le=1000)] = Field(
+        default=10, description="N of eq. 3.2: how many of the closest obstacles count.")
+    human_weight: Weight = Field(default=3.0, description="A human counts this many times a shelf at the same distance.")
+
+    @model_validator(mode="after")
+    def _some_weight(self) -> PrioritiesIn:
+        if self.length == 0.0 and self.safety == 0.0 and self.energy == 0.0:
+            raise PydanticCustomError("priorities", "give at least one of length, safety, energy above 0")
+        return self
+
+
 class TrainingRunCreate(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{"strategy": "rl", "episodes": [20], "seed": 0}]})
 
@@ -159,6 +186,10 @@ class TrainingRunCreate(BaseModel):
     seed: Seed = 0
     robots: Annotated[JsonInt, Field(ge=1, le=MAX_COUNT)] | None = None
     humans: Count | None = None
+    priorities: PrioritiesIn | None = Field(
+        default=None, description="Shape every stage's rewards by path length, safety and energy (thesis 3.1); "
+        "recorded in the policy's metadata as `priorities`. None: the rewards of eqs. 3.20-3.22.",
+    )
 
 
 class TrainingRunOut(ORMModel):
@@ -169,6 +200,7 @@ class TrainingRunOut(ORMModel):
     seed: int
     robots: int | None
     humans: int | None
+    priorities: dict[str, Any] | None = None
     status: TrainingStatus
     stage_index: int | None
     stage: int | None

@@ -32,6 +32,7 @@ from curricula.manager import Progress
 from curricula.stages import make_strategy
 from curricula.train import train_policy
 from warehouse.layout import parse_layout
+from warehouse.route import Priorities, RouteError
 
 log = logging.getLogger("api.training")
 PROGRESS_SECONDS = 0.25
@@ -61,10 +62,18 @@ def create_run(session: Session, body: TrainingRunCreate, settings: Settings, ow
             f"{active} training runs are queued or running, the most the service takes (WAREHOUSE_MAX_QUEUED_TRAINING_RUNS); "
             "retry when one has finished", field=None,
         )
+    priorities = None
+    if body.priorities is not None:
+        try:
+            priorities = Priorities.from_dict(body.priorities.model_dump()).as_dict()
+        except RouteError as exc:  # the schema's bounds are the same; this names any it missed
+            text = str(exc)
+            head, _, reason = text.partition(": ")
+            raise Invalid(reason or text, field=f"priorities.{head.split()[-1]}" if reason else "priorities") from None
     now = utcnow()
     run = TrainingRunRow(
         layout_id=layout.id, strategy=body.strategy, episodes=body.episodes, seed=body.seed, robots=body.robots,
-        humans=body.humans, status="queued", owner=owner, lease_until=now + timedelta(seconds=settings.lease_seconds),
+        humans=body.humans, priorities=priorities, status="queued", owner=owner, lease_until=now + timedelta(seconds=settings.lease_seconds),
         created_at=now, updated_at=now,
     )
     session.add(run)
@@ -183,6 +192,7 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             run.error = None
             layout = parse_layout(layout_row.text, name=layout_row.name)
             strategy, seed, robots, humans = run.strategy, run.seed, run.robots, run.humans
+            priorities = Priorities.from_dict(run.priorities) if run.priorities is not None else None
             episodes = tuple(run.episodes) if run.episodes is not None else None
             layout_id = run.layout_id
         last = [0.0]
@@ -212,7 +222,8 @@ def run_training(database_url: str, run_id: int, owner: str, parent_pid: int) ->
             return cancelled[0]
 
         try:
-            policy, result = train_policy(layout, strategy, episodes, seed=seed, robots=robots, humans=humans, on_progress=on_progress)
+            policy, result = train_policy(layout, strategy, episodes, seed=seed, robots=robots, humans=humans,
+                                          on_progress=on_progress, priorities=priorities)
         except _Abandon as exc:
             log.warning("training run %s abandoned: %s", run_id, exc)
             return "abandoned"

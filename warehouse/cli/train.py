@@ -28,9 +28,9 @@ from warehouse.cli import (
 
 if TYPE_CHECKING:
     from curricula.stages import Strategy
-    from warehouse.route import Priorities
     from warehouse.layout import Layout
     from warehouse.qlearning import QLearningConfig
+    from warehouse.route import Priorities
 
 
 def _limits() -> Any:
