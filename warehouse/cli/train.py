@@ -270,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"strategy {args.strategy} ({setup.config}), schedule "
           f"{','.join(map(str, strategy.schedule))} ({setup.schedule_source}), init {hp.init} "
           f"({meta['init_source']}), {setup.tables} ({meta['shared_table_source']}){waits}, "
-          f"{lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'], policy.hyperparameters.lifelong_alpha)}, "
+          f"{lifelong_text(policy.hyperparameters.lifelong_episodes or 0, meta['lifelong_stage_source'], policy.hyperparameters.lifelong_alpha)}"
           f"{priorities_text(setup.priorities)}, seed {args.seed}, layout {layout.name} ({layout.height}x{layout.width})")
     for k, st in enumerate(result.stages):
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
