@@ -1,0 +1,196 @@
+"""The trade-off of priority-shaped training (thesis 3.1 in the warehouse): throughput against route figures.
+
+For every layout, priority set and seed: train the tuned configuration (`warehouse train` defaults, the
+map's schedule) with the set's weights, run the trained fleet for `--ticks` ticks of lifelong deliveries in
+the one world loop (`warehouse.lifelong.run_world` on a `TaskWorld`, planner `--planner`, default
+``qtable``: PIBT on the Q-values), and measure with `warehouse.path_metrics.PathMetrics` every tick:
+deliveries per 100 ticks, path length and turns per delivery, mean and minimum distance to the nearest
+human, robot-ticks within MinDist of a human, mean distance to the ten closest obstacles.
+
+The sets: ``none`` (the rewards of eqs. 3.20-3.22), ``length``, ``length+energy``, ``length+safety``,
+``all three``, and ``safety K`` for the rising K_s of the trade-off curve (``length`` and K_s = K). The
+weights (`WEIGHTS`) were chosen on the tuning layouts `TUNING` (``--tune`` runs the study there), never on
+the reported ones. Writes ``priority_tradeoff.csv`` (one row per layout, set and seed),
+``manifest.json`` and ``tradeoff.png`` (deliveries per 100 ticks against mean distance to the nearest
+human as K_s rises, one line per layout) to ``--out``.
+
+Run: ``python -m experiments.priority_tradeoff --out docs/results/priority_tradeoff``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+from warehouse.route import Priorities
+
+REPORTED = ("default", "pockets_21", "aisles_31", "movingai_warehouse")
+"""The layouts reported: the default, two hard layouts and the MovingAI map (as a built-in layout)."""
+TUNING = ("tune_ring_17", "tune_comb_25")
+"""The layouts the weights were chosen on (`--tune`)."""
+MIN_DIST = 3.0
+OBSTACLES = 10
+HUMAN_WEIGHT = 3.0
+WEIGHTS = {"length": 0.5, "energy": 1.0, "safety": 0.5}
+"""K_d, K_t and K_s of the sets, chosen on `TUNING`."""
+SAFETY_CURVE = (0.25, 0.5, 1.0, 2.0)
+"""K_s of the trade-off curve (with ``length``); 0 is the ``length`` set itself."""
+COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "robots", "humans", "ticks", "planner", "deliveries",
+           "deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
+           "human_distance_min", "ticks_near_humans", "obstacle_distance_mean", "train_seconds")
+
+
+def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] = SAFETY_CURVE) -> dict[str, Priorities | None]:
+    """The sets of the study by name (None: no priorities)."""
+    kd, kt, ks = weights["length"], weights["energy"], weights["safety"]
+
+    def make(length: float, safety: float, energy: float) -> Priorities:
+        return Priorities(length, safety, energy, MIN_DIST, OBSTACLES, HUMAN_WEIGHT)
+
+    sets: dict[str, Priorities | None] = {
+        "none": None, "length": make(kd, 0.0, 0.0), "length+energy": make(kd, 0.0, kt),
+        "length+safety": make(kd, ks, 0.0), "all three": make(kd, ks, kt),
+    }
+    for k in curve:
+        if k != ks:
+            sets[f"safety {k:g}"] = make(kd, k, 0.0)
+    return sets
+
+
+def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int) -> dict[str, Any]:
+    """`ticks` ticks of lifelong deliveries of `policy`'s fleet (the layout's robots and humans), measured."""
+    from warehouse.fleet import FleetSim
+    from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
+    from warehouse.path_metrics import PathMetrics
+
+    robots, humans = len(layout.robot_starts), len(layout.human_starts)
+    sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner)
+    metrics = PathMetrics.for_layout(layout, robots, min_dist=MIN_DIST, obstacles=OBSTACLES)
+    metrics.update([r.cell for r in sim.robots], sim.humans)
+    done = [0]
+
+    def on_tick(_t: int) -> None:
+        total = sum(r.deliveries for r in sim.robots)
+        metrics.update([r.cell for r in sim.robots], sim.humans, deliveries=total - done[0])
+        done[0] = total
+
+    run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(layout, seed))), sim.planner_object, ticks, on_tick=on_tick)
+    out = {"robots": robots, "humans": humans, "deliveries": done[0], "deliveries_per_100": 100.0 * done[0] / ticks}
+    out.update(metrics.summary())
+    return out
+
+
+def run_one(layout_name: str, label: str, priorities: Priorities | None, seed: int, ticks: int,
+            planner: str) -> dict[str, Any]:
+    from curricula.train import train_policy
+    from warehouse.layout import resolve_layout
+
+    layout = resolve_layout(layout_name)
+    start = time.perf_counter()
+    policy, _ = train_policy(layout, "tl-cl", seed=seed, priorities=priorities)
+    seconds = time.perf_counter() - start
+    row: dict[str, Any] = {
+        "layout": layout_name, "set": label, "k_d": priorities.length if priorities else 0.0,
+        "k_s": priorities.safety if priorities else 0.0, "k_t": priorities.energy if priorities else 0.0,
+        "seed": seed, "ticks": ticks, "planner": planner, "train_seconds": round(seconds, 2),
+    }
+    row.update(measure(layout, policy, planner, ticks, seed))
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    """Deliveries per 100 ticks against mean distance to the nearest human as K_s rises, per layout."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name in dict.fromkeys(r["layout"] for r in rows):
+        curve: dict[float, list[dict[str, Any]]] = {}
+        for r in rows:
+            if r["layout"] == name and r["set"] in ("length", "length+safety") or (
+                    r["layout"] == name and str(r["set"]).startswith("safety ")):
+                curve.setdefault(float(r["k_s"]), []).append(r)
+        points = []
+        for ks in sorted(curve):
+            group = [r for r in curve[ks] if r["human_distance_mean"] not in (None, "")]
+            if not group:
+                continue
+            x = sum(float(r["human_distance_mean"]) for r in group) / len(group)
+            y = sum(float(r["deliveries_per_100"]) for r in group) / len(group)
+            points.append((ks, x, y))
+        if not points:
+            continue
+        line = ax.plot([p[1] for p in points], [p[2] for p in points], marker="o", label=name)[0]
+        for ks, x, y in points:
+            ax.annotate(f"{ks:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
+                        color=line.get_color())
+    ax.set_xlabel("mean distance to the nearest human (cells)")
+    ax.set_ylabel("deliveries per 100 ticks")
+    ax.set_title("Safety weight K_s (labels) against throughput")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="docs/results/priority_tradeoff", help="output folder (default: %(default)s)")
+    parser.add_argument("--layouts", default=",".join(REPORTED), help="layouts (default: %(default)s)")
+    parser.add_argument("--tune", action="store_true", help="run on the tuning layouts instead (default: the reported ones)")
+    parser.add_argument("--seeds", type=int, default=2, help="training seeds per layout and set (default: %(default)s)")
+    parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks measured per run (default: %(default)s)")
+    parser.add_argument("--planner", default="qtable", choices=("qtable", "qtable-greedy"),
+                        help="the served planner that runs the trained fleet (default: %(default)s)")
+    parser.add_argument("--sets", default="", help="comma-separated set names (default: every set)")
+    args = parser.parse_args(argv)
+    layouts = list(TUNING) if args.tune else [x for x in args.layouts.split(",") if x]
+    sets = priority_sets()
+    chosen = [s for s in args.sets.split(",") if s] or list(sets)
+    unknown = [s for s in chosen if s not in sets]
+    if unknown:
+        parser.error(f"--sets: unknown set {unknown[0]!r} (sets: {', '.join(sets)})")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    started = time.time()
+    for name in layouts:
+        for label in chosen:
+            for seed in range(args.seeds):
+                row = run_one(name, label, sets[label], seed, args.ticks, args.planner)
+                rows.append(row)
+                print(f"{name:20} {label:14} seed {seed}: {row['deliveries_per_100']:6.2f} per 100 ticks, path "
+                      f"{row['path_length_mean']}, turns {row['turns_per_delivery']}, human distance "
+                      f"{row['human_distance_mean']} (min {row['human_distance_min']}), near {row['ticks_near_humans']}",
+                      flush=True)
+    with open(out / "priority_tradeoff.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    plot(rows, out / "tradeoff.png")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    command = (f"python -m experiments.priority_tradeoff --out {args.out} --layouts {','.join(layouts)} "
+               f"--seeds {args.seeds} --ticks {args.ticks} --planner {args.planner}"
+               + (f" --sets {','.join(chosen)}" if args.sets else ""))
+    manifest = {
+        "command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
+        "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "wall_seconds": round(time.time() - started, 1),
+        "weights_chosen_on": list(TUNING), "weights": WEIGHTS, "min_dist": MIN_DIST, "obstacles": OBSTACLES,
+        "human_weight": HUMAN_WEIGHT, "safety_curve": list(SAFETY_CURVE),
+    }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    print(f"wrote {out / 'priority_tradeoff.csv'} ({len(rows)} rows) and {out / 'tradeoff.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
