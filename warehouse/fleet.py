@@ -125,6 +125,7 @@ from warehouse.planners.pibt import JAM_AFTER as JAM_AFTER  # the jam rule's def
 from warehouse.planners.pibt import JAM_COST as JAM_COST
 from warehouse.planners.qrows import QRows
 from warehouse.policy import Policy
+from warehouse.route import Priorities
 from warehouse.sim import neighbour_array
 
 QUEUED, ASSIGNED, PICKING, DELIVERING, RETURNING = "queued", "assigned", "picking", "delivering", "returning"
@@ -248,6 +249,9 @@ class FleetSim:
     compiled_pibt: bool = True
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""
+    priorities: Priorities | None = None
+    """PIBT planners: route costs by the safety priority (`warehouse.planners.pibt.SafetyCosts`); None: the
+    policy's own priorities (`Policy.priorities`, None for a policy trained without), else off."""
 
     def __post_init__(self) -> None:
         lay = self.layout
@@ -297,14 +301,17 @@ class FleetSim:
         """The options of this fleet's planner (`warehouse.planners.PLANNERS`), from the fleet's fields (read once,
         when the fleet is built)."""
         long_stall = 3 * self.fallback_after
+        priorities = self.priorities if self.priorities is not None else (
+            self.policy.priorities if self.policy is not None else None)
+        extra: dict[str, Any] = {} if priorities is None else {"priorities": priorities}
         if self.planner == "qtable":
             return {"policy": self.policy, "fallback_after": self.fallback_after, "q_mask": self.q_mask,
                     "q_wait": self.q_wait, "q_row": self.q_row, "near_tie_steps": self.near_tie_steps,
                     "q_away": self.q_away, "jam_cost": JAM_COST if self.jam_cost is None else self.jam_cost,
-                    "jam_after": self.jam_after, "long_stall": long_stall, "compiled": self.compiled_pibt}
+                    "jam_after": self.jam_after, "long_stall": long_stall, "compiled": self.compiled_pibt, **extra}
         if self.planner == "pibt":
             return {"jam_cost": 0 if self.jam_cost is None else self.jam_cost, "jam_after": self.jam_after,
-                    "long_stall": long_stall, "compiled": self.compiled_pibt}
+                    "long_stall": long_stall, "compiled": self.compiled_pibt, **extra}
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         return {}

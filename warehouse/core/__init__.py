@@ -155,6 +155,7 @@ from warehouse.core.shaping import (
     no_shaping,
     priority_costs,
     safety_cost,
+    safety_map,
     static_distances,
 )
 from warehouse.core.streams import (
@@ -336,6 +337,7 @@ __all__ = [
     "reset_which",
     "rng_at",
     "safety_cost",
+    "safety_map",
     "robot_collisions",
     "robot_moves",
     "robot_row",

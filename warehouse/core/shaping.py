@@ -25,6 +25,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from warehouse.core.arrays import N_MOVES
 from warehouse.core.jit import inlined
@@ -173,3 +174,11 @@ def priority_costs(sh: Shaping, was_live: np.ndarray, actions: np.ndarray, crash
         if sh.safety > 0.0:
             cost += safety_cost(sh, pos[i], humans)
         rewards[i] -= cost
+
+
+@njit(cache=True)
+def safety_map(sh: Shaping, free: np.ndarray, humans: np.ndarray, out: np.ndarray) -> None:
+    """`safety_cost` of every free cell with the humans on `humans` (entry point; `out` (cells,) float64,
+    0 on the cells that are not `free`): the served planners' safety costs per cell (`warehouse.planners`)."""
+    for c in range(out.size):
+        out[c] = safety_cost(sh, c, humans) if free[c] else 0.0

@@ -41,6 +41,7 @@ from warehouse.planners.base import (
 )
 from warehouse.planners.qrows import QRows
 from warehouse.policy import Policy
+from warehouse.route import Priorities
 
 JAM_COST = 10
 """The jam rule's default extra cost for the ``qtable`` planner."""
@@ -65,9 +66,13 @@ class PibtConfig:
     compiled: bool = True
     """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
     the same moves either way."""
+    priorities: Priorities | None = None
+    """Route costs by the safety priority (`SafetyCosts`): entering a cell costs one tick plus its safety cost
+    (shelves, walls and humans nearer than MinDist, eq. 3.2) in units of one move's length cost (None: off)."""
 
     def __post_init__(self) -> None:
         _check_choice("ties", self.ties, ("random", "fixed"))
+        _check_priorities(self.priorities)
         _check_ticks("jam_cost", self.jam_cost, 0)
         _check_ticks("jam_after", self.jam_after, 1)
         if self.long_stall is not None:
@@ -103,8 +108,12 @@ class QTableConfig:
     compiled: bool = True
     """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
     the same moves either way."""
+    priorities: Priorities | None = None
+    """Route costs by the safety priority, as `PibtConfig.priorities` (None: off; the served fleet passes the
+    policy's own, `Policy.priorities`)."""
 
     def __post_init__(self) -> None:
+        _check_priorities(self.priorities)
         if not isinstance(self.policy, Policy):
             raise ValueError("policy: the qtable planners need a trained policy (policy=Policy), got "
                              f"{type(self.policy).__name__}")
@@ -119,6 +128,40 @@ class QTableConfig:
         if self.long_stall is not None:
             _check_ticks("long_stall", self.long_stall, 0)
         _check_flag("compiled", self.compiled)
+
+
+def _check_priorities(value: object) -> None:
+    if value is not None and not isinstance(value, Priorities):
+        raise ValueError(f"priorities: expected a warehouse.route.Priorities or None, got {type(value).__name__}")
+
+
+class SafetyCosts:
+    """The safety priority as route costs: per cell, eq. 3.2's cost of standing there (`core.safety_map`: the
+    N closest of the shelves, the walls around the map and the humans, nearer than MinDist, humans weighted),
+    in units of one move's cost K_d (1 when K_d is 0), rounded to whole ticks."""
+
+    def __init__(self, layout: Layout, priorities: Priorities) -> None:
+        from warehouse import core  # noqa: PLC0415 - the compiled core loads only for a fleet with priorities
+
+        self.priorities = priorities
+        shelves = layout.shelf_mask.astype(np.bool_)
+        p = priorities
+        self.shaping = core.new_shaping(layout.height, layout.width, shelves, True, length=p.length, energy=0.0,
+                                        safety=p.safety, min_dist=p.min_dist, obstacles=p.obstacles,
+                                        human_weight=p.human_weight)
+        self.free = ~shelves
+        self.unit = p.length if p.length > 0 else 1.0
+        self._map = np.zeros(layout.n_cells, np.float64)
+        self._safety_map = core.safety_map
+
+    @property
+    def on(self) -> bool:
+        return self.priorities.safety > 0
+
+    def extra(self, humans: Sequence[int]) -> np.ndarray:
+        """(cells,) int64 extra ticks of entering each cell with the humans on `humans`."""
+        self._safety_map(self.shaping, self.free, np.asarray(humans, np.int64), self._map)
+        return np.rint(self._map / self.unit).astype(np.int64)
 
 
 def _check_flag(name: str, value: object) -> None:
@@ -150,6 +193,9 @@ class PibtPlanner(CellPlanner):
         self.last = StepReport()
         self.kernels = pibt_kernels.PibtKernels.for_grid(self.grid) if config.compiled else None
         """The compiled kernels of this grid (None: the pure-Python reference runs)."""
+        self.safety = (SafetyCosts(layout, config.priorities)
+                       if config.priorities is not None and config.priorities.safety > 0 else None)
+        """The safety priority's route costs (None: off)."""
         # The same three functions with the same signatures, compiled or the reference.
         self.distance_preferences = python_pibt.distance_preferences
         self.q_preferences = python_pibt.q_preferences
@@ -194,13 +240,14 @@ class PibtPlanner(CellPlanner):
                 busy.append(i)
         dists: list[Costs] | None = None
         jam_cost = self.config.jam_cost
-        if jam_cost > 0 and busy:
-            extra = np.zeros(self.layout.n_cells, np.int64)
-            for h in humans:
-                extra[h] = jam_cost
-            for i in busy:
+        if (jam_cost > 0 or self.safety is not None) and busy:
+            extra = (self.safety.extra(humans) if self.safety is not None
+                     else np.zeros(self.layout.n_cells, np.int64))
+            for h in (humans if jam_cost > 0 else ()):
+                extra[h] = max(extra[h], jam_cost)
+            for i in (busy if jam_cost > 0 else ()):
                 if robots[i].stall >= self.config.jam_after:
-                    extra[positions[i]] = jam_cost
+                    extra[positions[i]] = max(extra[positions[i]], jam_cost)
             if extra.any():
                 targets = sorted({goals[i] for i in busy})
                 cost_rows = grid.costs(targets, extra)
@@ -242,7 +289,8 @@ class QTablePlanner(PibtPlanner):
         self.q = QRows(config.policy)
         long_stall = 3 * config.fallback_after if config.long_stall is None else config.long_stall
         super().__init__(layout, PibtConfig(jam_cost=config.jam_cost, jam_after=config.jam_after,
-                                            long_stall=long_stall, compiled=config.compiled), rng)
+                                            long_stall=long_stall, compiled=config.compiled,
+                                            priorities=config.priorities), rng)
         self.qconfig = config
 
     def _reset_on_wait(self) -> bool:
