@@ -82,7 +82,7 @@ def test_length_costs_k_d_per_move_and_energy_by_the_turn_angle():
     seen, _ = _steps(Priorities(length=2.0, safety=0.0, energy=3.0))
     heading = -1
     checked = 0
-    for pos, actions, rewards, outcome, active in seen:
+    for _pos, actions, rewards, outcome, active in seen:
         a, r = actions[0], rewards[0]
         if outcome[0] == core.CRASH_STATIC:
             assert r == -100.0
