@@ -492,6 +492,86 @@ def route_priorities(root: Path) -> str:
     return _table(header, rows, "---|---|:-:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
 
 
+# ------------------------------------------------------------------------------------ priority trade-off
+
+PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tradeoff/movingai")
+PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "deliveries_per_100", "path_length_mean",
+                    "turns_per_delivery", "human_distance_mean", "human_distance_min", "ticks_near_humans")
+_PRIORITY_FIGURES = ("deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
+                     "human_distance_min", "ticks_near_humans")
+
+
+def _priority_means(rows: list[dict[str, str]], path: Path) -> dict[tuple[str, str], dict[str, float]]:
+    """Per (layout, set): the mean over seeds of each figure (minimum for the minimum distance)."""
+    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for r in rows:
+        groups.setdefault((r["layout"], r["set"]), []).append(r)
+    out: dict[tuple[str, str], dict[str, float]] = {}
+    for key, group in groups.items():
+        figures: dict[str, float] = {"seeds": float(len(group)), "k_d": _float(group[0], "k_d", path),
+                                     "k_s": _float(group[0], "k_s", path), "k_t": _float(group[0], "k_t", path)}
+        for name in _PRIORITY_FIGURES:
+            values = [_float(r, name, path) for r in group if r[name] not in ("", "None")]
+            if not values:
+                figures[name] = math.nan
+            else:
+                figures[name] = min(values) if name == "human_distance_min" else statistics.fmean(values)
+        out[key] = figures
+    return out
+
+
+def _change(new: float, old: float) -> str:
+    return "–" if not (math.isfinite(new) and math.isfinite(old)) or old == 0 else f"{100.0 * (new - old) / old:+.0f} %"
+
+
+def priority_tradeoff(root: Path) -> str:
+    """The priority sets of training, per layout: throughput and route figures, and the goals' changes."""
+    rows: list[dict[str, str]] = []
+    lines = []
+    for rel in PRIORITY_TRADEOFF:
+        if rel != PRIORITY_TRADEOFF[0] and not (root / rel / "manifest.json").is_file():
+            continue  # the MovingAI map's run is optional
+        src = source(root, rel)
+        path = src.folder / "priority_tradeoff.csv"
+        rows += read_csv(path, PRIORITY_COLUMNS)
+        lines.append(src.line())
+    means = _priority_means(rows, root / PRIORITY_TRADEOFF[0] / "priority_tradeoff.csv")
+    body = []
+    for (layout, label), f in means.items():
+        body.append([f"`{layout}`", f"{label} (K_d {f['k_d']:g}, K_s {f['k_s']:g}, K_t {f['k_t']:g})",
+                     f"{f['seeds']:.0f}", f"{f['deliveries_per_100']:.2f}", f"{f['path_length_mean']:.1f}",
+                     f"{f['turns_per_delivery']:.1f}", f"{f['human_distance_mean']:.2f}",
+                     f"{f['human_distance_min']:.2f}", f"{f['ticks_near_humans']:.0f}"])
+    table = _table(["layout", "set", "seeds", "deliveries per 100 ticks", "path length per delivery",
+                    "turns per delivery", "distance to nearest human: mean", "min", "robot-ticks within MinDist"],
+                   body, "---|---|--:|--:|--:|--:|--:|--:|--:")
+    goals = []
+    for layout in dict.fromkeys(k[0] for k in means):
+        base = means.get((layout, "length"))
+        safe = means.get((layout, "length+safety"))
+        energy = means.get((layout, "length+energy"))
+        if base is None:
+            continue
+        cells = [f"`{layout}`"]
+        if safe is not None:
+            near = (f"{safe['ticks_near_humans'] / base['ticks_near_humans']:.2f}x" if base["ticks_near_humans"] else "–")
+            cells += [_change(safe["human_distance_mean"], base["human_distance_mean"]), near,
+                      _change(safe["deliveries_per_100"], base["deliveries_per_100"])]
+        else:
+            cells += ["–", "–", "–"]
+        if energy is not None:
+            cells += [_change(energy["turns_per_delivery"], base["turns_per_delivery"]),
+                      _change(energy["path_length_mean"], base["path_length_mean"])]
+        else:
+            cells += ["–", "–"]
+        goals.append(cells)
+    goal_table = _table(["layout", "length+safety vs length: mean distance to nearest human (goal >= +30 %)",
+                         "ticks within MinDist (goal <= 0.50x)", "throughput (goal >= -10 %)",
+                         "length+energy vs length: turns per delivery (goal <= -25 %)",
+                         "path length (goal <= +5 %)"], goals, "---|--:|--:|--:|--:|--:")
+    return table + "\n\n" + goal_table + "\n\n" + "\n\n".join(lines) + "\n"
+
+
 # ------------------------------------------------------------------------------------------------ POGEMA
 
 POGEMA = "docs/results/pogema"
@@ -555,6 +635,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "peers": peers,
     "timings": timings,
     "route": route_priorities,
+    "priority-tradeoff": priority_tradeoff,
     "faults": faults,
     "pogema": pogema,
     "note-hold-back": note_hold_back,
@@ -581,6 +662,10 @@ RESULTS_SECTIONS = (
     ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
      "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
+    ("Priorities in warehouse training: the trade-off", "priority-tradeoff",
+     "`python -m experiments.priority_tradeoff`: tl-cl (tuned) trained with each priority set, then the served "
+     "fleet (planner `qtable`) on 1,000 lifelong ticks; weights chosen on the tuning layouts tune_ring_17 and "
+     "tune_comb_25."),
     ("POGEMA's lifelong benchmark (warehouse suite)", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse`, seeds 0–9, the published algorithms' means on the same instances; every run "
@@ -602,6 +687,8 @@ RESULTS_PICTURES = (
      "route/map1.png"),
     ("route", "Map 3", "route/map3.png"),
     ("route", "Map 4", "route/map4.png"),
+    ("priority-tradeoff", "Deliveries per 100 ticks against the mean distance to the nearest human as K_s rises",
+     "priority_tradeoff/tradeoff.png"),
 )
 """Pictures the studies draw beside their CSV, shown under their table on the results page."""
 
