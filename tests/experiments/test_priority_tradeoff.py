@@ -1,0 +1,69 @@
+"""experiments.priority_tradeoff on a tiny budget: the sets, one measured run, the files it writes."""
+
+import csv
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from warehouse.layout import resolve_layout
+from warehouse.route import Priorities
+
+ROOT = Path(__file__).resolve().parents[2]
+_spec = importlib.util.spec_from_file_location("priority_tradeoff", ROOT / "experiments" / "priority_tradeoff.py")
+assert _spec is not None and _spec.loader is not None
+pt = importlib.util.module_from_spec(_spec)
+sys.modules["priority_tradeoff"] = pt
+_spec.loader.exec_module(pt)
+
+
+def test_the_sets_are_the_study_and_the_curve():
+    sets = pt.priority_sets()
+    assert sets["none"] is None
+    assert sets["length"] == Priorities(0.5, 0.0, 0.0, 3.0, 10, 3.0)
+    assert sets["length+energy"].energy > 0 and sets["length+energy"].safety == 0
+    assert sets["length+safety"].safety > 0 and sets["length+safety"].energy == 0
+    assert sets["all three"].safety > 0 and sets["all three"].energy > 0
+    assert [sets[f"safety {k:g}"].safety for k in pt.SAFETY_CURVE if k != pt.WEIGHTS["safety"]] == [
+        k for k in pt.SAFETY_CURVE if k != pt.WEIGHTS["safety"]]
+    assert not set(pt.TUNING) & set(pt.REPORTED)  # the weights are never chosen on a reported layout
+
+
+def test_measure_counts_the_deliveries_of_the_world_loop():
+    from curricula.train import train_policy
+
+    layout = resolve_layout("default")
+    policy, _ = train_policy(layout, "tl-cl", (20, 20, 20, 20), lifelong_episodes=2,
+                             priorities=Priorities(0.5, 0.5, 0.0))
+    row = pt.measure(layout, policy, "qtable", 60, 0)
+    assert row["robots"] == 3 and row["humans"] == 2
+    assert row["deliveries_per_100"] == pytest.approx(100.0 * row["deliveries"] / 60)
+    assert row["human_distance_min"] is not None and row["human_distance_min"] <= row["human_distance_mean"]
+
+
+def test_main_writes_the_csv_manifest_and_plot(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_run(layout, label, priorities, seed, ticks, planner):
+        calls.append((layout, label, seed))
+        ks = priorities.safety if priorities else 0.0
+        return {"layout": layout, "set": label, "k_d": 0.5, "k_s": ks, "k_t": 0.0, "seed": seed, "robots": 3,
+                "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0 - ks,
+                "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0 + ks,
+                "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0,
+                "train_seconds": 0.1}
+
+    monkeypatch.setattr(pt, "run_one", fake_run)
+    out = tmp_path / "study"
+    assert pt.main(["--out", str(out), "--layouts", "default", "--seeds", "1", "--ticks", "10",
+                    "--sets", "length,length+safety,safety 2"]) == 0
+    assert calls == [("default", "length", 0), ("default", "length+safety", 0), ("default", "safety 2", 0)]
+    rows = list(csv.DictReader((out / "priority_tradeoff.csv").open()))
+    assert [r["set"] for r in rows] == ["length", "length+safety", "safety 2"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["weights_chosen_on"] == list(pt.TUNING) and "--sets" in manifest["command"]
+    assert (out / "tradeoff.png").stat().st_size > 1000
+    with pytest.raises(SystemExit):
+        pt.main(["--out", str(out), "--sets", "fastest"])
