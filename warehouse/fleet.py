@@ -250,7 +250,7 @@ class FleetSim:
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""
     priorities: Priorities | None = None
-    """PIBT planners: route costs by the safety priority (`warehouse.planners.pibt.SafetyCosts`); None: the
+    """PIBT and baseline planners: route costs by the safety priority (`warehouse.planners.pibt.SafetyCosts`); None: the
     policy's own priorities (`Policy.priorities`, None for a policy trained without), else off."""
 
     def __post_init__(self) -> None:
@@ -312,6 +312,8 @@ class FleetSim:
         if self.planner == "pibt":
             return {"jam_cost": 0 if self.jam_cost is None else self.jam_cost, "jam_after": self.jam_after,
                     "long_stall": long_stall, "compiled": self.compiled_pibt, **extra}
+        if self.planner == "baseline":
+            return extra
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         return {}

@@ -109,6 +109,7 @@ def space_time_astar(
     table: ReservationTable,
     horizon: int,
     window: int | None = None,
+    cell_cost: Sequence[int] | None = None,
 ) -> list[int] | None:
     """Shortest route from `start` (tick 0) to `goal` that respects `table`; None if none within `horizon`.
 
@@ -119,7 +120,13 @@ def space_time_astar(
     (windowed HCA*) the search also stops at tick `window`, scoring a route
     ending there on `window` + its remaining distance, so it always returns
     a route unless the robot is boxed in at tick 1.
+
+    With `cell_cost` (non-negative whole ticks per cell) every tick spent on cell c, moving there or
+    waiting there, costs ``1 + cell_cost[c]`` instead of 1: the cheapest route, not the shortest
+    (`_weighted_astar`; the distance heuristic stays admissible).
     """
+    if cell_cost is not None:
+        return _weighted_astar(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost)
     park = goal < 0
     h = heuristic
     if not park:
@@ -161,6 +168,65 @@ def space_time_astar(
                 continue
             parent[key] = cell
             heappush(heap, (nt + hn, hn, nt, nxt))
+    return None
+
+
+def _weighted_astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbours,
+                    blocked: Sequence[bool], table: ReservationTable, horizon: int, window: int | None,
+                    cell_cost: Sequence[int]) -> list[int] | None:
+    """`space_time_astar` with a cost per tick on each cell: A* over (tick, cell) keeping each state's
+    cheapest cost so far, a state closed when popped (the same reservation rules and ends)."""
+    park = goal < 0
+    h = heuristic
+    if not park:
+        if h is None:
+            raise ValueError("space_time_astar: a goal needs a heuristic")
+        if h[start] < 0 or blocked[goal]:
+            return None
+        if window is None and goal in table.holds:
+            return None
+    vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
+    limit = horizon if window is None else min(horizon, window)
+    n_cells = len(nbrs)
+    h0 = 0 if park or h is None else h[start]
+    parent: dict[int, int] = {start: -1}
+    best: dict[int, int] = {start: 0}
+    closed: set[int] = set()
+    heap: list[tuple[int, int, int, int, int]] = [(h0, h0, 0, 0, start)]
+    while heap:
+        _, _, t, g, cell = heappop(heap)
+        key = t * n_cells + cell
+        if key in closed:
+            continue
+        closed.add(key)
+        if (park or cell == goal) and t > last.get(cell, -1):
+            return _route(parent, cell, t, n_cells)
+        if t >= limit:
+            if window is not None and t >= window:
+                return _route(parent, cell, t, n_cells)
+            continue
+        nt = t + 1
+        base = nt * n_cells
+        for nxt in (cell, *nbrs[cell]):
+            if nxt < 0 or blocked[nxt]:
+                continue
+            nkey = base + nxt
+            if nkey in closed or (nxt, nt) in vertex:
+                continue
+            held = holds.get(nxt)
+            if held is not None and held <= nt:
+                continue
+            if nxt != cell and (nxt, cell, t) in edges:
+                continue
+            hn = 0 if park or h is None else h[nxt]
+            if hn < 0:
+                continue
+            ng = g + 1 + int(cell_cost[nxt])
+            if nkey in best and best[nkey] <= ng:
+                continue
+            best[nkey] = ng
+            parent[nkey] = cell
+            heappush(heap, (ng + hn, hn, nt, ng, nxt))
     return None
 
 
@@ -278,12 +344,14 @@ class BaselineController:
         self.window = window
         """Planning horizon in ticks; beyond it robots are not coordinated."""
 
-    def plans(self, robot_cells: list[int], destinations: list[int], human_cells: list[int]) -> list[list[int]]:
+    def plans(self, robot_cells: list[int], destinations: list[int], human_cells: list[int],
+              cell_cost: Sequence[int] | None = None) -> list[list[int]]:
         """This tick's windowed routes (tick 0 = now) per robot, before the conflict pass.
 
         `destinations[i]` is the flat cell robot `i` heads for, or -1 when it
         has none (it then stays put unless in the way). A robot with
         `robot_cells[i]` < 0 is off the floor and gets an empty route.
+        `cell_cost`: extra ticks per tick spent on each cell (`space_time_astar`; None: none).
         """
         if len(robot_cells) != len(destinations):
             raise ValueError(f"actions: {len(robot_cells)} robots but {len(destinations)} destinations")
@@ -300,9 +368,10 @@ class BaselineController:
         for i in busy + rest:
             cell, dest = robot_cells[i], destinations[i]
             heur = g.heuristic(dest) if dest >= 0 else None
-            route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window)
+            route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window, cell_cost)
             if route is None and dest >= 0:
-                route = space_time_astar(cell, -1, None, g.nbrs, g.blocked, table, self.window, self.window)
+                route = space_time_astar(cell, -1, None, g.nbrs, g.blocked, table, self.window, self.window,
+                                         cell_cost)
             if route is None:
                 route = [cell]  # boxed in: wait
             table.reserve_path(route, i)

@@ -51,3 +51,31 @@ def test_a_pibt_fleet_with_the_safety_priority_runs_without_collisions():
     safe = run_lifelong(lay, None, "pibt", ticks=150, seed=1, priorities=SAFE)
     assert safe.collisions == 0 and safe.deliveries > 0
     assert (plain.deliveries, plain.waits) != (safe.deliveries, safe.waits)  # the costs changed the routes
+
+
+def test_weighted_space_time_astar_is_the_shortest_with_zero_costs_and_goes_round_a_costly_cell():
+    from warehouse.layout import StaticGrid, parse_layout
+    from warehouse.planning import ReservationTable, space_time_astar
+
+    lay = parse_layout("R....\n.....\n....G\nD....\n")
+    g = StaticGrid(lay)
+    start, goal = lay.index((0, 0)), lay.index((2, 4))
+    plain = space_time_astar(start, goal, g.heuristic(goal), g.nbrs, g.blocked, ReservationTable(), 40)
+    zero = space_time_astar(start, goal, g.heuristic(goal), g.nbrs, g.blocked, ReservationTable(), 40,
+                            cell_cost=[0] * lay.n_cells)
+    assert plain is not None and zero is not None and len(zero) == len(plain) == 7
+    cost = [0] * lay.n_cells
+    for c in range(5):  # row 1 is costly: the cheapest route keeps to row 0 and crosses row 1 once
+        cost[lay.index((1, c))] = 5
+    route = space_time_astar(start, goal, g.heuristic(goal), g.nbrs, g.blocked, ReservationTable(), 40,
+                             cell_cost=cost)
+    assert route is not None and route[-1] == goal
+    assert sum(1 for c in route if lay.cell(c)[0] == 1) == 1
+
+
+def test_a_baseline_fleet_with_the_safety_priority_runs_without_collisions():
+    lay = resolve_layout("default")
+    plain = run_lifelong(lay, None, "baseline", ticks=120, seed=2)
+    safe = run_lifelong(lay, None, "baseline", ticks=120, seed=2, priorities=SAFE)
+    assert safe.collisions == 0 and safe.deliveries > 0
+    assert (plain.deliveries, plain.waits) != (safe.deliveries, safe.waits)

@@ -17,8 +17,9 @@ import numpy as np
 
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
-from warehouse.planners.pibt import _check_ticks
+from warehouse.planners.pibt import SafetyCosts, _check_priorities, _check_ticks
 from warehouse.planning import BaselineController, resolve_moves
+from warehouse.route import Priorities
 
 
 @dataclass(frozen=True)
@@ -27,9 +28,13 @@ class BaselineConfig:
 
     window: int = 24
     """Planning horizon in ticks (windowed HCA*); beyond it robots are not coordinated."""
+    priorities: Priorities | None = None
+    """Route costs by the safety priority, as `PibtConfig.priorities`: every tick on a cell costs one tick
+    plus its safety cost (`SafetyCosts`), so routes are the cheapest, not the shortest (None: off)."""
 
     def __post_init__(self) -> None:
         _check_ticks("window", self.window, 1)
+        _check_priorities(self.priorities)
 
 
 class BaselinePlanner(CellPlanner):
@@ -41,6 +46,9 @@ class BaselinePlanner(CellPlanner):
         self.layout = layout
         self.config = config
         self.controller = BaselineController(layout, window=config.window)
+        self.safety = (SafetyCosts(layout, config.priorities)
+                       if config.priorities is not None and config.priorities.safety > 0 else None)
+        """The safety priority's route costs (None: off)."""
         self.last = StepReport()
 
     def step_cells(
@@ -50,7 +58,8 @@ class BaselinePlanner(CellPlanner):
         cells = list(positions)
         dests = [-1 if g == c else g for c, g in zip(cells, goals, strict=True)]  # no goal: park out of the way
         grid = self.controller.grid
-        routes = self.controller.plans(cells, dests, list(blocked))
+        cost = None if self.safety is None else self.safety.extra(blocked).tolist()
+        routes = self.controller.plans(cells, dests, list(blocked), cost)
         wanted = [r[1] if len(r) > 1 else c for r, c in zip(routes, cells, strict=True)]
         nxt = resolve_moves(cells, wanted, blocked, grid.nbrs, grid.blocked)
         nbrs = self.layout.neighbours
