@@ -494,7 +494,8 @@ class RouteResult:
             "map": self.map_name,
             "goal": list(self.goal),
             "start": list(self.start),
-            "priorities": asdict(self.priorities),
+            # the single-robot planner has no humans: human_weight plays no part in its routes
+            "priorities": {k: v for k, v in asdict(self.priorities).items() if k != "human_weight"},
             "episodes": self.config.episodes,
             "seed": self.config.seed,
             "reached": self.reached,
