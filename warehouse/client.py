@@ -93,6 +93,8 @@ class TrainingRun(_Model):
     seed: int
     robots: int | None
     humans: int | None
+    priorities: dict[str, Any] | None = None
+    """The reward shaping of the run (length, safety, energy, min_dist, obstacles, human_weight), or None."""
     status: str
     stage_index: int | None
     stage: int | None
@@ -269,10 +271,11 @@ class _Calls:
 
     @staticmethod
     def create_training_run(
-        strategy: str, episodes: tuple[int, ...] | list[int] | None, layout_id: int | None, seed: int, robots: int | None, humans: int | None
+        strategy: str, episodes: tuple[int, ...] | list[int] | None, layout_id: int | None, seed: int, robots: int | None, humans: int | None,
+        priorities: dict[str, Any] | None = None,
     ) -> _Call[TrainingRun]:
         body = _drop_none({"strategy": strategy, "episodes": list(episodes) if episodes is not None else None, "layout_id": layout_id,
-                           "seed": seed, "robots": robots, "humans": humans})
+                           "seed": seed, "robots": robots, "humans": humans, "priorities": priorities})
         return _Call("POST", "/training-runs", _A_RUN, json=body)
 
     @staticmethod
@@ -431,9 +434,10 @@ class Client:
     # -- training
     def create_training_run(
         self, strategy: str = "tl-cl", episodes: tuple[int, ...] | list[int] | None = None, *, layout_id: int | None = None,
-        seed: int = 0, robots: int | None = None, humans: int | None = None,
+        seed: int = 0, robots: int | None = None, humans: int | None = None, priorities: dict[str, Any] | None = None,
     ) -> TrainingRun:
-        return self._run(_Calls.create_training_run(strategy, episodes, layout_id, seed, robots, humans))
+        """`priorities`: e.g. ``{"length": 0.5, "safety": 0.5}`` (POST /training-runs; None: none)."""
+        return self._run(_Calls.create_training_run(strategy, episodes, layout_id, seed, robots, humans, priorities))
 
     def list_training_runs(self) -> list[TrainingRun]:
         return self._run(_Calls.list_training_runs())
@@ -589,9 +593,10 @@ class AsyncClient:
 
     async def create_training_run(
         self, strategy: str = "tl-cl", episodes: tuple[int, ...] | list[int] | None = None, *, layout_id: int | None = None,
-        seed: int = 0, robots: int | None = None, humans: int | None = None,
+        seed: int = 0, robots: int | None = None, humans: int | None = None, priorities: dict[str, Any] | None = None,
     ) -> TrainingRun:
-        return await self._run(_Calls.create_training_run(strategy, episodes, layout_id, seed, robots, humans))
+        """`priorities`: e.g. ``{"length": 0.5, "safety": 0.5}`` (POST /training-runs; None: none)."""
+        return await self._run(_Calls.create_training_run(strategy, episodes, layout_id, seed, robots, humans, priorities))
 
     async def list_training_runs(self) -> list[TrainingRun]:
         return await self._run(_Calls.list_training_runs())
