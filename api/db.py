@@ -15,11 +15,18 @@ connection (so a stopped peer's open transaction is ended by the server and cann
 on SQLite the busy timeout. SQLite's write-ahead log is kept short by a small `wal_autocheckpoint`, a
 `journal_size_limit` and a periodic `wal_checkpoint(TRUNCATE)` (`Database.start_checkpoints`), so that
 it cannot fill a small volume. `database_failure` says which of these failures an exception is.
+
+Test-only: a process started with `WAREHOUSE_TEST_PAUSE_FILE` set (read once, at import) stops itself
+with SIGSTOP at a named point inside a writing transaction, once, when that file exists and names the
+point (`PAUSE_POINTS`); the fault tests and the fault suite use it to freeze a service exactly while it
+holds a written, uncommitted transaction. Without the variable no hook is installed.
 """
 
 from __future__ import annotations
 
 import logging
+import os
+import signal
 import sqlite3
 import threading
 import weakref
@@ -224,6 +231,46 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text.splitlines()[0]}"
 
 
+PAUSE_FILE_ENV = "WAREHOUSE_TEST_PAUSE_FILE"
+_PAUSE_FILE = os.environ.get(PAUSE_FILE_ENV) or None
+PAUSE_POINTS = {
+    "task_insert": "after a task row is inserted (a request with an Idempotency-Key), before its transaction commits",
+    "fleet_write": "after a fleet's tick has written (and locked) its fleet row, before that transaction commits",
+}
+"""The test-only pause points (see the module docstring): a name, and where the process stops."""
+
+
+def _pause_point(statement: str, rowcount: int) -> str | None:
+    head = statement.lstrip()[:40].upper()
+    if head.startswith(("INSERT INTO TASKS ", "WITH ")) and "INSERT INTO tasks " in statement:  # PostgreSQL: in a WITH clause
+        return "task_insert"
+    if head.startswith("UPDATE FLEETS SET") and "rng_state=" in statement and rowcount == 1:
+        return "fleet_write"
+    return None
+
+
+def install_pause_points(engine: Engine, trigger: Path) -> None:
+    """Test-only: SIGSTOP this process at the point `trigger` names, once, when it exists (see `PAUSE_POINTS`)."""
+    lock = threading.Lock()
+
+    @event.listens_for(engine, "after_cursor_execute")
+    def _maybe_pause(conn: Connection, cursor: Any, statement: str, *_args: Any) -> None:
+        if not trigger.exists() or not conn.in_transaction():
+            return
+        point = _pause_point(statement, getattr(cursor, "rowcount", -1))
+        if point is None:
+            return
+        with lock:
+            try:
+                if trigger.read_text().strip() != point:
+                    return
+                trigger.unlink()
+            except OSError:  # another thread took it first
+                return
+        log.warning("test pause point %s reached: this process stops itself (SIGSTOP) inside the transaction", point)
+        os.kill(os.getpid(), signal.SIGSTOP)
+
+
 class Database:
     """One engine and its session factories; owned by an app (or a training worker)."""
 
@@ -231,6 +278,8 @@ class Database:
         self.url = url
         self.limits = limits if limits is not None else DatabaseLimits()
         self.engine = make_engine(url, lock_timeout, self.limits)
+        if _PAUSE_FILE is not None:
+            install_pause_points(self.engine, Path(_PAUSE_FILE))
         self.outage = OutageLog(logging.getLogger("api.db"))
         """One warning line when the database becomes unavailable, one when it is back."""
         if not is_sqlite(url):  # a new connection: the server is reachable again
