@@ -15,6 +15,14 @@ lost connection until it is acknowledged. Meanwhile the fault:
     sqlite_full_disk                        SQLite on a 16 MB tmpfs filled up for --outage-seconds, then freed
                                             (skipped, with the reason, where mounting a tmpfs is not allowed)
     slow_clients                            40 slowloris heads and 10 bodies at a byte a second, for --outage-seconds
+    owner_sigstop                           two services on one PostgreSQL, the clients posting to both; the one that
+                                            runs the fleet SIGSTOPped for --outage-seconds: the other takes it over
+    owner_sigstop_in_transaction            the same, the owner frozen inside its fleet write (the fleet row locked);
+                                            then the new owner frozen inside a task insert (an Idempotency-Key row
+                                            written, uncommitted): the clients' retries of that key on the other
+                                            process meet the lock (test-only pause points, api.db.PAUSE_POINTS)
+    sqlite_small_disk                       SQLite on a 3 MB tmpfs under the load for --small-disk-seconds (60):
+                                            the write-ahead log stays bounded and the fleet keeps ticking
 
 Then the load stops and every acknowledged task is waited for (up to 90 s). Printed and written to
 OUT/faults.csv per scenario: tasks acknowledged, completed, lost (acknowledged, then not found),
@@ -35,13 +43,14 @@ import json
 import os
 import platform
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -50,11 +59,12 @@ import httpx
 
 from api.server import ServerProcess, free_port, start_server_process
 
-SCENARIOS = ("pg_restart_fast", "pg_restart_immediate", "pg_outage", "sqlite_sigkill", "sqlite_full_disk", "slow_clients")
+SCENARIOS = ("pg_restart_fast", "pg_restart_immediate", "pg_outage", "sqlite_sigkill", "sqlite_full_disk", "slow_clients",
+             "owner_sigstop", "owner_sigstop_in_transaction", "sqlite_small_disk")
 QUICK = ("sqlite_sigkill", "slow_clients")
-"""The subset `--quick` runs (no PostgreSQL, no mount)."""
+"""The subset `--quick` runs (no PostgreSQL, no mount; a small volume under load is tests/e2e/test_faults_disk.py's)."""
 COLUMNS = ["scenario", "database", "acknowledged", "completed", "lost", "duplicated", "server_errors", "statuses",
-           "recovery_seconds", "fault_seconds", "note"]
+           "recovery_seconds", "takeover_seconds", "fault_seconds", "note"]
 SCHEDULE, QUICK_SCHEDULE = (100, 100, 100, 300), (5, 5, 5, 5)
 """Training episodes of the policy the fleets run (`--quick`: a tiny one; robots without progress take shortest-path steps)."""
 
@@ -124,8 +134,11 @@ class Observations:
 
 
 class Load:
-    def __init__(self, url: str, fleet_id: int, clients: int, rate: float, prefix: str) -> None:
-        self.url, self.fleet_id, self.rate, self.prefix = url, fleet_id, rate, prefix
+    """`clients` threads posting tasks; with several `urls` (services behind a load balancer) client i posts to
+    url i first and retries on the next one after a lost connection or a timeout."""
+
+    def __init__(self, urls: list[str], fleet_id: int, clients: int, rate: float, prefix: str, timeout: float = 10.0) -> None:
+        self.urls, self.fleet_id, self.rate, self.prefix, self.timeout = urls, fleet_id, rate, prefix, timeout
         self.seen = Observations()
         self.stopping = threading.Event()
         self.threads = [threading.Thread(target=self._client, args=(i,), daemon=True) for i in range(clients)]
@@ -140,8 +153,8 @@ class Load:
             t.join(90)
 
     def _client(self, index: int) -> None:
-        n = 0
-        with httpx.Client(base_url=self.url, timeout=10) as client:
+        n, at = 0, index % len(self.urls)
+        with httpx.Client(timeout=self.timeout) as client:
             while not self.stopping.is_set():
                 key = f"{self.prefix}-{index}-{n}"
                 n += 1
@@ -151,10 +164,11 @@ class Load:
                 give_up = time.monotonic() + 60
                 while time.monotonic() < give_up:  # the same key and body until acknowledged
                     try:
-                        r = client.post("/tasks", json=body, headers={"Idempotency-Key": key})
+                        r = client.post(f"{self.urls[at]}/tasks", json=body, headers={"Idempotency-Key": key})
                         status, wait = r.status_code, float(r.headers.get("Retry-After", "0.2"))
                     except httpx.HTTPError:
                         status, wait = 0, 0.2
+                        at = (at + 1) % len(self.urls)
                     with self.seen.lock:
                         self.seen.answers.append((time.monotonic(), status))
                         if status in (200, 201):
@@ -279,7 +293,129 @@ def _fill(directory: Path) -> Path:
     return filler
 
 
+def _mount_tmpfs(mount: Path, size: str) -> str | None:
+    """Mount a tmpfs of `size` on `mount`; the reason when that is not allowed here."""
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True, text=True, check=False)
+    return None if done.returncode == 0 else f"skipped: cannot mount a tmpfs here ({done.stderr.strip()})"
+
+
+def _tick(url: str, fleet_id: int) -> int | None:
+    try:
+        tick: int = httpx.get(f"{url}/fleets/{fleet_id}", timeout=10).json()["tick"]
+    except (httpx.HTTPError, ValueError, KeyError):
+        return None
+    return tick
+
+
+def _wait_for(predicate: Callable[[], object], timeout: float, what: str) -> float:
+    """Seconds until `predicate()` holds (polled every 50 ms); SystemExit naming `what` after `timeout`."""
+    started = time.monotonic()
+    while not predicate():
+        if time.monotonic() - started > timeout:
+            raise SystemExit(f"fault suite: {what} did not happen within {timeout:.0f} s")
+        time.sleep(0.05)
+    return time.monotonic() - started
+
+
+class _WalWatch(threading.Thread):
+    """Samples the size of SQLite's write-ahead log every 50 ms; `largest` is the largest seen."""
+
+    def __init__(self, wal: Path) -> None:
+        super().__init__(daemon=True)
+        self.wal, self.largest, self.stopping = wal, 0, threading.Event()
+
+    def run(self) -> None:
+        while not self.stopping.wait(0.05):
+            with contextlib.suppress(OSError):
+                self.largest = max(self.largest, self.wal.stat().st_size)
+
+
+def _frozen(pid: int) -> bool:
+    """The process is stopped (SIGSTOP): state T in /proc."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "T"
+    except OSError:
+        return False
+
+
+def run_owner_scenario(name: str, policy: bytes, args: argparse.Namespace, work: Path) -> dict[str, object]:
+    """owner_sigstop and owner_sigstop_in_transaction: two services on one PostgreSQL, the fleet's owner frozen."""
+    env = {"WAREHOUSE_TICK_RATE_HZ": str(args.tick_rate), "WAREHOUSE_LOG_LEVEL": "warning", "WAREHOUSE_LEASE_SECONDS": "2"}
+    note = ""
+    with contextlib.ExitStack() as stack:
+        cluster = stack.enter_context(postgres_cluster())
+        pauses = {n: work / name / f"pause-{n}" for n in "ab"}
+        services = {}
+        for n in "ab":
+            (work / name / n).mkdir(parents=True)
+            services[n] = Service(cluster.url, work / name / n, {**env, "WAREHOUSE_TEST_PAUSE_FILE": str(pauses[n])})
+            services[n].start()
+            stack.callback(services[n].stop)
+            stack.callback(_resume, services[n])
+        a, b = services["a"], services["b"]
+        fleet_id = _setup_fleet(a.url, policy)
+        warm = _setup_fleet(b.url, policy)  # a fleet of B's own: both processes load the planner's kernels before the fault
+        for url, fid in ((a.url, fleet_id), (b.url, warm)):
+            _wait_for(lambda url=url, fid=fid: (_tick(url, fid) or 0) > 0, 180, f"fleet {fid} ticking")  # type: ignore[misc]
+
+        def owner() -> str | None:
+            import psycopg
+
+            with psycopg.connect(cluster.url.replace("postgresql+psycopg://", "postgresql://"), autocommit=True) as conn:
+                row = conn.execute("SELECT owner FROM fleets WHERE id = %s", (fleet_id,)).fetchone()
+            return row[0] if row is not None else None
+
+        load = Load([a.url, b.url], fleet_id, args.clients, args.rate, name, timeout=3.0)
+        load.start()
+        time.sleep(args.warmup)
+        freezes = [("a", None)] if name == "owner_sigstop" else [("a", "fleet_write"), ("b", "task_insert")]
+        takeovers: list[float] = []
+        fault_start = time.monotonic()
+        for victim, point in freezes:
+            service = services[victim]
+            assert service.process is not None
+            pid, before = service.process.process.pid, owner()
+            if point is None:
+                os.kill(pid, signal.SIGSTOP)
+            else:
+                pauses[victim].write_text(point)
+                _wait_for(lambda pid=pid: _frozen(pid), 60, f"service {victim} stopping at its pause point {point}")  # type: ignore[misc]
+            frozen_at = time.monotonic()
+            takeovers.append(_wait_for(lambda before=before: owner() not in (before, None), 60, "the takeover"))  # type: ignore[misc]
+            time.sleep(max(0.0, frozen_at + args.outage_seconds - time.monotonic()))
+            taken_by = owner()
+            os.kill(pid, signal.SIGCONT)
+            time.sleep(3.0)  # the woken process's late writes are refused: the fleet stays with the new owner
+            if owner() != taken_by:
+                note = f"the fleet went back to the woken process after freeze {len(takeovers)}"
+        fault_end = time.monotonic()
+        ticks_before = _tick(b.url, fleet_id) or 0
+        time.sleep(args.after)
+        load.stop()
+        completed, lost, stored = _drain(b.url, load.seen, fleet_id, 90.0)
+        if (_tick(b.url, fleet_id) or 0) <= ticks_before:
+            note = note or "the fleet did not tick after the faults"
+        statuses, server_errors = _statuses(load.seen, 0.0)
+        if any("Traceback" in s.log_text() for s in services.values()):
+            note = note or "tracebacks in the service log"
+    return {
+        "scenario": name, "database": "postgresql", "acknowledged": len(load.seen.acknowledged), "completed": completed, "lost": lost,
+        "duplicated": max(0, stored - load.seen.keys_sent), "server_errors": server_errors, "statuses": statuses,
+        "recovery_seconds": _recovery(load.seen, fault_end), "takeover_seconds": "; ".join(f"{t:.1f}" for t in takeovers),
+        "fault_seconds": round(fault_end - fault_start, 1), "note": note,
+    }
+
+
+def _resume(service: Service) -> None:
+    """SIGCONT, so that a service left stopped by a failed scenario can be stopped."""
+    if service.process is not None and service.process.process.poll() is None:
+        os.kill(service.process.process.pid, signal.SIGCONT)
+
+
 def run_scenario(name: str, policy: bytes, args: argparse.Namespace, work: Path) -> dict[str, object]:
+    if name.startswith("owner_"):
+        return run_owner_scenario(name, policy, args, work)
     env = {"WAREHOUSE_TICK_RATE_HZ": str(args.tick_rate), "WAREHOUSE_LOG_LEVEL": "warning", "WAREHOUSE_LEASE_SECONDS": "2"}
     log_dir = work / name
     log_dir.mkdir(parents=True)
@@ -290,12 +426,11 @@ def run_scenario(name: str, policy: bytes, args: argparse.Namespace, work: Path)
         if name.startswith("pg_"):
             cluster = stack.enter_context(postgres_cluster())
             db_url, database = cluster.url, "postgresql"
-        elif name == "sqlite_full_disk":
-            mount = work / "volume"
-            mount.mkdir()
-            done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", str(mount)], capture_output=True, text=True, check=False)
-            if done.returncode != 0:
-                return {"scenario": name, "database": "sqlite", "note": f"skipped: cannot mount a tmpfs here ({done.stderr.strip()})"}
+        elif name in ("sqlite_full_disk", "sqlite_small_disk"):
+            mount = work / f"volume-{name}"
+            refused = _mount_tmpfs(mount, "16m" if name == "sqlite_full_disk" else "3m")
+            if refused is not None:
+                return {"scenario": name, "database": "sqlite", "note": refused}
             stack.callback(lambda: subprocess.run(["umount", "-l", str(mount)], capture_output=True, check=False))
             db_url, database = f"sqlite:///{mount}/warehouse.db", "sqlite"
         else:
@@ -304,7 +439,7 @@ def run_scenario(name: str, policy: bytes, args: argparse.Namespace, work: Path)
         service.start()
         stack.callback(service.stop)
         fleet_id = _setup_fleet(service.url, policy)
-        load = Load(service.url, fleet_id, args.clients, args.rate, name)
+        load = Load([service.url], fleet_id, args.clients, args.rate, name)
         load.start()
         time.sleep(args.warmup)
         fault_start = time.monotonic()
@@ -328,17 +463,30 @@ def run_scenario(name: str, policy: bytes, args: argparse.Namespace, work: Path)
             filler.unlink()
         elif name == "slow_clients":
             _slow_clients(service.url, args.outage_seconds)
+        elif name == "sqlite_small_disk":
+            assert mount is not None
+            watch = _WalWatch(mount / "warehouse.db-wal")
+            watch.start()
+            first = _tick(service.url, fleet_id)
+            time.sleep(args.small_disk_seconds)
+            last = _tick(service.url, fleet_id)
+            watch.stopping.set()
+            watch.join()
+            used = shutil.disk_usage(mount)
+            note = (f"largest WAL {watch.largest / 1024:.0f} KiB; fleet tick {first} to {last}; "
+                    f"{used.used / 2**20:.1f} of {used.total / 2**20:.1f} MiB used at the end")
         fault_end = time.monotonic()
         time.sleep(args.after)
         load.stop()
         completed, lost, stored = _drain(service.url, load.seen, fleet_id, 90.0)
         statuses, server_errors = _statuses(load.seen, 0.0)
         if "Traceback" in service.log_text():
-            note = "tracebacks in the service log"
+            note = "; ".join(n for n in (note, "tracebacks in the service log") if n)
     return {
         "scenario": name, "database": database, "acknowledged": len(load.seen.acknowledged), "completed": completed, "lost": lost,
         "duplicated": max(0, stored - load.seen.keys_sent), "server_errors": server_errors, "statuses": statuses,
-        "recovery_seconds": _recovery(load.seen, fault_end), "fault_seconds": round(fault_end - fault_start, 1), "note": note,
+        "recovery_seconds": _recovery(load.seen, fault_end), "takeover_seconds": "", "fault_seconds": round(fault_end - fault_start, 1),
+        "note": note,
     }
 
 
@@ -371,6 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--outage-seconds", type=float, default=10.0)
     parser.add_argument("--tick-rate", type=float, default=50.0, help="the fleet's ticks a second")
     parser.add_argument("--kills", type=int, default=3, help="SIGKILLs of sqlite_sigkill")
+    parser.add_argument("--small-disk-seconds", type=float, default=60.0, help="seconds of load on the 3 MB volume of sqlite_small_disk")
     parser.add_argument("--warmup", type=float, default=3.0)
     parser.add_argument("--after", type=float, default=5.0, help="seconds of load after the fault")
     parser.add_argument("--out", type=Path, default=Path("docs/results/faults"))
@@ -391,8 +540,8 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
         parser.error(f"--scenarios: unknown scenario {unknown[0]!r} (expected {', '.join(SCENARIOS)})")
-    if args.clients < 1 or args.kills < 1 or args.rate <= 0 or args.outage_seconds <= 0:
-        parser.error("--clients and --kills must be at least 1, --rate and --outage-seconds more than 0")
+    if args.clients < 1 or args.kills < 1 or args.rate <= 0 or args.outage_seconds <= 0 or args.small_disk_seconds <= 0:
+        parser.error("--clients and --kills must be at least 1, --rate, --outage-seconds and --small-disk-seconds more than 0")
     policy = _policy(QUICK_SCHEDULE if args.quick else SCHEDULE)
     rows = []
     with tempfile.TemporaryDirectory(prefix="warehouse-faults-") as tmp:

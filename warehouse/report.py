@@ -534,11 +534,11 @@ def faults(root: Path) -> str:
     """The service's fault suite: per scenario, tasks acknowledged, completed, lost, duplicated, what clients saw."""
     src = source(root, FAULTS)
     rows = [[r["scenario"], r["database"], r["acknowledged"], r["completed"], r["lost"], r["duplicated"],
-             r["server_errors"], r["statuses"], r["recovery_seconds"]]
+             r["server_errors"], r["statuses"], r["recovery_seconds"], r.get("takeover_seconds") or "", r.get("note") or ""]
             for r in read_csv(src.folder / "faults.csv", FAULT_COLUMNS)]
     header = ("scenario", "database", "acknowledged", "completed", "lost", "duplicated", "5xx other than 503",
-              "statuses clients saw", "recovery s")
-    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:") + "\n\n" + src.line() + "\n"
+              "statuses clients saw", "recovery s", "takeover s", "note")
+    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:|--:|---") + "\n\n" + src.line() + "\n"
 
 
 # ---------------------------------------------------------------------------------------------- pages
