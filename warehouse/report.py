@@ -587,7 +587,9 @@ RESULTS_SECTIONS = (
      "checks itself (0 refused moves, POGEMA's metric equals a recount)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
-     "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
+     "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "
+     "scenarios run two services on one PostgreSQL, the clients posting to both; takeover s is the time from a freeze of "
+     "the fleet's owner to the other process owning the fleet, one figure per freeze."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 

@@ -185,7 +185,10 @@ def test_a_frozen_owner_is_taken_over_and_fenced(cluster: Any, trained_policy_fi
             retries.append(clients.post(b, "held-key"))
             assert clients.post(b)[0] == 201
         assert retries and all(s == 503 and ra == "1" and t < PROMPT for s, ra, t in retries), retries
-        clients.keep_acknowledging(b, lambda: _owner(cluster, fleet_id) == owner_b, timeout=LEASE + TAKEOVER_SLACK + 5)
+        clients.keep_acknowledging(b, lambda: _owner(cluster, fleet_id) == owner_b, timeout=LEASE + IDLE_IN_TRANSACTION + TAKEOVER_SLACK + 5)
+        took = time.monotonic() - frozen_at
+        # Within the lease; or the idle-in-transaction limit, when the stop also caught A's fleet thread inside its write.
+        assert took < max(LEASE, IDLE_IN_TRANSACTION) + TAKEOVER_SLACK, took
         _wait(lambda: clients.post(b, "held-key")[0] in (200, 201), IDLE_IN_TRANSACTION + TAKEOVER_SLACK, "the held key freed")
         os.kill(a.process.pid, signal.SIGCONT)
         poster.join(30)
