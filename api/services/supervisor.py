@@ -98,8 +98,8 @@ class Supervisor(threading.Thread):
                     .with_for_update(skip_locked=True, key_share=True))
             with self.db.transaction() as s:
                 got = s.execute(update(FleetRow).where(FleetRow.id.in_(free)).values(owner=self.owner, lease_until=until))
-            wrote = True
             if getattr(got, "rowcount", 0) == 1:
+                wrote = True
                 log.info("fleet %s taken over by %s (its lease had expired or was released)", fid, self.owner, extra={"fleet_id": fid})
                 self.fleets.start(fid)
             else:
@@ -117,8 +117,8 @@ class Supervisor(threading.Thread):
             with self.db.transaction() as s:
                 got = s.execute(update(TrainingRunRow).where(TrainingRunRow.id.in_(free_run))
                                 .values(owner=self.owner, lease_until=until, status="queued"))
-            wrote = True
             if getattr(got, "rowcount", 0) == 1:
+                wrote = True
                 log.info("training run %s taken over by %s", rid, self.owner, extra={"training_run_id": rid})
                 self.training.submit(rid)
         return wrote
