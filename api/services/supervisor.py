@@ -51,6 +51,8 @@ class Supervisor(threading.Thread):
         self.stop_event = threading.Event()
         self.interval = max(0.05, settings.lease_seconds / 3.0)
         self.limited = RateLimitedLog(log, every=LOG_EVERY_SECONDS)
+        self._in_outage = False
+        """A pass met the outage: the next pass that succeeds may end it (in the outage log)."""
 
     def run(self) -> None:
         while not self.stop_event.is_set():
@@ -69,9 +71,12 @@ class Supervisor(threading.Thread):
             kind, reason = failure if failure is not None else (BUSY, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
             if kind != BUSY:
                 self.db.outage.failed(kind, reason)
+                self._in_outage = True
             self.limited.log(logging.WARNING, kind, "lease pass skipped (%s): %s", kind, reason)
             return False
-        self.db.outage.succeeded(wrote=wrote)
+        if self._in_outage:  # only an outage this supervisor met: a failure other threads saw is theirs to end
+            self.db.outage.succeeded(wrote=wrote)
+            self._in_outage = self.db.outage.ongoing
         return True
 
     def pass_once(self) -> bool:
