@@ -249,16 +249,25 @@ def _pause_point(statement: str, rowcount: int) -> str | None:
     return None
 
 
+def _driver_in_transaction(conn: Connection) -> bool:
+    """The driver's own connection is inside an open transaction (not autocommit: the statement is not yet committed)."""
+    driver = conn.connection.driver_connection
+    info = getattr(driver, "info", None)
+    if info is not None and hasattr(info, "transaction_status"):  # psycopg
+        return bool(info.transaction_status == 2)  # psycopg.pq.TransactionStatus.INTRANS
+    return bool(getattr(driver, "in_transaction", False))  # sqlite3
+
+
 def install_pause_points(engine: Engine, trigger: Path) -> None:
     """Test-only: SIGSTOP this process at the point `trigger` names, once, when it exists (see `PAUSE_POINTS`)."""
     lock = threading.Lock()
 
     @event.listens_for(engine, "after_cursor_execute")
     def _maybe_pause(conn: Connection, cursor: Any, statement: str, *_args: Any) -> None:
-        if not trigger.exists() or not conn.in_transaction():
+        if not trigger.exists():
             return
         point = _pause_point(statement, getattr(cursor, "rowcount", -1))
-        if point is None:
+        if point is None or not _driver_in_transaction(conn):
             return
         with lock:
             try:
@@ -267,7 +276,8 @@ def install_pause_points(engine: Engine, trigger: Path) -> None:
                 trigger.unlink()
             except OSError:  # another thread took it first
                 return
-        log.warning("test pause point %s reached: this process stops itself (SIGSTOP) inside the transaction", point)
+        log.warning("test pause point %s reached: this process stops itself (SIGSTOP) inside the transaction (thread %s)", point,
+                    threading.current_thread().name)
         os.kill(os.getpid(), signal.SIGSTOP)
 
 

@@ -90,7 +90,8 @@ class Clients:
         if key is None:
             self.n += 1
             key = f"task-{self.n}"
-        body = {"fleet_id": self.fleet_id, "desk": self.n % 2, "goal": self.n % 3 % 2}
+        digest = sum(key.encode())  # the same key always has the same body (a retry), different keys vary
+        body = {"fleet_id": self.fleet_id, "desk": digest % 2, "goal": digest // 2 % 2}
         started = time.monotonic()
         r = httpx.post(f"{server.url}/tasks", json=body, headers={"Idempotency-Key": key}, timeout=timeout)
         took = time.monotonic() - started
@@ -139,6 +140,8 @@ def test_a_frozen_owner_is_taken_over_and_fenced(cluster: Any, trained_policy_fi
         assert other.status_code == 201, other.text
         for server, fid in ((a, fleet_id), (b, other.json()["id"])):
             _wait(lambda server=server, fid=fid: _ticks(server, fid) > 0, 120, f"fleet {fid} ticking")  # type: ignore[misc]
+        # Stopped again: from now on the only fleet write there is to freeze in is fleet 1's.
+        assert httpx.post(f"{b.url}/fleets/{other.json()['id']}/stop", timeout=30).status_code == 200
         clients = Clients(fleet_id)
         for _ in range(3):
             assert clients.post(b)[0] == 201
