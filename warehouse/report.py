@@ -614,11 +614,11 @@ def faults(root: Path) -> str:
     """The service's fault suite: per scenario, tasks acknowledged, completed, lost, duplicated, what clients saw."""
     src = source(root, FAULTS)
     rows = [[r["scenario"], r["database"], r["acknowledged"], r["completed"], r["lost"], r["duplicated"],
-             r["server_errors"], r["statuses"], r["recovery_seconds"]]
+             r["server_errors"], r["statuses"], r["recovery_seconds"], r.get("takeover_seconds") or "", r.get("note") or ""]
             for r in read_csv(src.folder / "faults.csv", FAULT_COLUMNS)]
     header = ("scenario", "database", "acknowledged", "completed", "lost", "duplicated", "5xx other than 503",
-              "statuses clients saw", "recovery s")
-    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:") + "\n\n" + src.line() + "\n"
+              "statuses clients saw", "recovery s", "takeover s", "note")
+    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:|--:|---") + "\n\n" + src.line() + "\n"
 
 
 # ---------------------------------------------------------------------------------------------- pages
@@ -703,7 +703,9 @@ RESULTS_SECTIONS = (
      "checks itself (0 refused moves, POGEMA's metric equals a recount)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
-     "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
+     "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "
+     "scenarios run two services on one PostgreSQL, the clients posting to both; takeover s is the time from a freeze of "
+     "the fleet's owner to the other process owning the fleet, one figure per freeze."),
     ("Simulation at scale", "scaling",
      "`python -m benchmarks.scale`: the served fleet's lifelong world (seed 0, no humans) on the MovingAI map "
      "(50 desks, 500 goals) and on the League of Robot Runners' map with its own E/S marks, each case in a fresh "
