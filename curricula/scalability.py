@@ -15,6 +15,10 @@ served planner before PIBT, for comparison); ``baseline`` (prioritised
 space-time A*, no learning) and ``pibt`` (plain PIBT, shortest-distance
 preferences, no learning). The same repetition can run through the REST
 service (`via_service`; not ``tl-cl-greedy``, which the service does not run).
+In process, each run also reports the route metrics (`warehouse.path_metrics`:
+path length and turns per delivery, distance to the nearest human, robot-ticks
+within MinDist of one, distance to the closest shelves); through the service
+they are left empty.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from curricula.train import train_policy
 from warehouse.fleet import COMPLETED, FAILED, QUEUED, FleetSim, SimPlanner
 from warehouse.layout import Layout, default_layout, with_robot_starts
 from warehouse.lifelong import run_deliveries
+from warehouse.path_metrics import METRIC_KEYS
 from warehouse.policy import Policy, load_policy
 from warehouse.qlearning import QLearningConfig
 
@@ -78,6 +83,17 @@ class ScalabilityResult:
     fallbacks: int
     requeued: int
     finished: bool
+    path_length_mean: float | None = None
+    """Cells moved per delivery (`warehouse.path_metrics`; None: not measured, or no delivery)."""
+    turns_per_delivery: float | None = None
+    human_distance_mean: float | None = None
+    human_distance_min: float | None = None
+    ticks_near_humans: int | None = None
+    obstacle_distance_mean: float | None = None
+
+
+ROUTE_COLUMNS = METRIC_KEYS
+"""The route metrics' columns of a `ScalabilityResult` (and of `summarise`'s rows: their mean over the runs)."""
 
 
 def scenario_layout(robots: int) -> Layout:
@@ -121,7 +137,7 @@ def run_scalability(run: ScalabilityRun) -> ScalabilityResult:
         robots=run.robots, method=run.method, rep=run.rep, deliveries_requested=done.requested,
         deliveries_completed=done.completed, ticks=done.ticks, sim_seconds=done.seconds,
         train_seconds=train_seconds, collisions=done.collisions, waits=done.waits, fallbacks=done.fallbacks,
-        requeued=done.requeued, finished=done.finished,
+        requeued=done.requeued, finished=done.finished, **{k: done.route.get(k) for k in ROUTE_COLUMNS},
     )
 
 
@@ -197,20 +213,40 @@ def summarise(results: list[ScalabilityResult]) -> list[dict[str, Any]]:
                 "fallbacks": float(np.mean([r.fallbacks for r in group])),
                 "unfinished": sum(1 for r in group if not r.finished),
                 "sim_seconds": float(np.mean([r.sim_seconds for r in group])),
+                **{k: _mean([getattr(r, k) for r in group]) for k in ROUTE_COLUMNS},
             })
     return rows
 
 
+def _mean(values: list[float | int | None]) -> float | None:
+    """The mean of the measured values (None when none was)."""
+    known = [float(v) for v in values if v is not None]
+    return float(np.mean(known)) if known else None
+
+
+ROUTE_HEADERS = ("path per delivery", "turns per delivery", "human distance (mean)", "human distance (min)",
+                 "ticks near humans", "shelf distance")
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["| robots | method | reps | ticks to finish (mean ± std) | median [IQR] | min–max | delivered "
-             "| per 100 ticks | collisions | waits | fallback steps | unfinished | sim s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    """The summary table; the route metrics' columns only when some run measured them."""
+    route = any(r.get(k) is not None for r in rows for k in ROUTE_COLUMNS)
+    head = ("| robots | method | reps | ticks to finish (mean ± std) | median [IQR] | min–max | delivered "
+            "| per 100 ticks | collisions | waits | fallback steps | unfinished | sim s |")
+    rule = "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    if route:
+        head += "".join(f" {h} |" for h in ROUTE_HEADERS)
+        rule += "---|" * len(ROUTE_HEADERS)
+    lines = [head, rule]
     for r in rows:
-        lines.append(
+        line = (
             f"| {r['robots']} | {r['method']} | {r['reps']} | {r['ticks_mean']:.1f} ± {r['ticks_std']:.1f} | "
             f"{r['ticks_median']:.0f} [{r['ticks_q1']:.0f}–{r['ticks_q3']:.0f}] | "
             f"{r['ticks_min']}–{r['ticks_max']} | {r['completed']:.1f}/{r['requested']} | {r['per_100_ticks']:.2f} | "
             f"{r['collisions']} | {r['waits']:.1f} | {r['fallbacks']:.1f} | {r['unfinished']} | {r['sim_seconds']:.2f} |")
+        if route:
+            line += "".join(" – |" if r.get(k) is None else f" {r[k]:.2f} |" for k in ROUTE_COLUMNS)
+        lines.append(line)
     return "\n".join(lines) + "\n"
 
 
@@ -261,7 +297,13 @@ def read_csv(path: Path) -> list[ScalabilityResult]:
         for row in csv.DictReader(fh):
             values: dict[str, Any] = {}
             for f in fields(ScalabilityResult):
-                text = row[f.name]
+                text = row.get(f.name)
+                if f.name in ROUTE_COLUMNS:  # absent from older files, empty when not measured
+                    if text:
+                        values[f.name] = int(text) if f.name == "ticks_near_humans" else float(text)
+                    continue
+                if text is None:
+                    raise ValueError(f"{path}: no column {f.name!r}")
                 values[f.name] = (text == "True") if f.type in (bool, "bool") else \
                     float(text) if f.type in (float, "float") else int(text) if f.type in (int, "int") else text
             out.append(ScalabilityResult(**values))

@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 
 from warehouse.limits import DEFAULT_FLOOR, Starts, default_max_steps, max_steps_rule
+from warehouse.path_metrics import METRIC_KEYS, MIN_DIST, PathMetrics
 from warehouse.policy import Policy
 from warehouse.qlearning import QLearningConfig, run_episodes
 from warehouse.rules import RULE_NAMES, GreedyRules
-from warehouse.sim import WarehouseConfig
+from warehouse.sim import WarehouseConfig, WarehouseSim
 
 LOOP_BREAK_VISITS = 3
 """Greedy evaluation's loop-breaking threshold for four-action policies: entering a cell a fourth time in
@@ -75,6 +76,9 @@ class Evaluation:
     """Times a robot began giving way (the give-way rule's interventions), over all episodes."""
     held_back: int = 0
     """Greedy moves the hold-back rule replaced by a wait, over all episodes."""
+    route: dict[str, Any] | None = None
+    """The route metrics over all episodes (`warehouse.path_metrics.METRIC_KEYS`, robots measured while on
+    the floor; ``min_dist`` their MinDist); None: not measured."""
 
     @property
     def loop_break(self) -> int:
@@ -100,11 +104,14 @@ class Evaluation:
         """The fields as JSON-ready values; the rules as their four thresholds, each before its count."""
         data = dict(self.__dict__)
         data.pop("rules")
+        route = data.pop("route")
         counts = {"loop_break": "loops_broken", "wait_break": "waits_broken", "give_way": "gave_way",
                   "hold_back": "held_back"}
         for name in RULE_NAMES:
             data[name] = getattr(self.rules, name)
             data[counts[name]] = data.pop(counts[name])
+        if route is not None:
+            data.update(route)
         return data
 
 
@@ -172,6 +179,8 @@ def evaluate(
     starts: Starts = "fixed",
     max_steps: int | None = None,
     rules: GreedyRules | None = None,
+    measure_routes: bool = False,
+    min_dist: float = MIN_DIST,
 ) -> Evaluation:
     """Run `episodes` greedy stage-4 episodes; the Q-tables are not changed.
 
@@ -192,6 +201,9 @@ def evaluate(
     (a neighbour contested) waits instead, unless it has waited h ticks in a row
     (`warehouse.core.hold_back_action`; applied first); 0: off. Four-action policies never wait, so
     none of the three waiting rules changes them.
+
+    `measure_routes`: also the route metrics (`warehouse.path_metrics`, MinDist `min_dist`), read after
+    every tick; the episodes then run tick by tick (the same kernels and draws, so the same results, slower).
     """
     if episodes < 1:
         raise ValueError(f"episodes: must be at least 1, got {episodes}")
@@ -203,8 +215,21 @@ def evaluate(
     limit = env.max_steps
     tables = policy.q_tables.copy()
     table_of = [i % len(tables) for i in range(env.n_robots)]
+    metrics = PathMetrics.for_layout(env.layout, env.n_robots, min_dist=min_dist) if measure_routes else None
+
+    def measure(sim: WarehouseSim) -> None:
+        assert metrics is not None
+        if sim.t == 0:
+            metrics.start_episode()
+        metrics.update(sim.pos, sim.humans, active=sim.active)
+
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
-                         rules=rules)
+                         rules=rules, on_tick=measure if metrics is not None else None)
+    deliveries = sum(sum(s.deliveries) for s in stats)
+    route = None
+    if metrics is not None:
+        figures = metrics.summary(deliveries)
+        route = {key: figures[key] for key in METRIC_KEYS} | {"min_dist": float(min_dist)}
     robot_eps = sum(len(s.success) for s in stats)
     return Evaluation(
         episodes=episodes,
@@ -214,8 +239,8 @@ def evaluate(
         collision_rate=sum(sum(1 for c in s.collisions if c) for s in stats) / robot_eps,
         truncation_rate=sum(s.truncated for s in stats) / episodes,
         mean_steps=float(np.mean([s.steps for s in stats])),
-        deliveries=sum(sum(s.deliveries) for s in stats),
+        deliveries=deliveries,
         starts=starts, max_steps=limit, max_steps_source=source, rules=rules,
         loops_broken=sum(s.loops_broken for s in stats), waits_broken=sum(s.waits_broken for s in stats),
-        gave_way=sum(s.gave_way for s in stats), held_back=sum(s.held_back for s in stats),
+        gave_way=sum(s.gave_way for s in stats), held_back=sum(s.held_back for s in stats), route=route,
     )

@@ -46,6 +46,13 @@ simulated here instead of read from the database. The rules:
   that loading the compiled kernels is not counted). Collisions are counted by the simulation every
   tick (`FleetSim._check_collisions`), never assumed.
 
+Route metrics (`warehouse.path_metrics`): a `TaskWorld` given a
+`PathMetrics` feeds it every tick's robot and human cells and deliveries, so
+lifelong and delivery runs report path length and turns per delivery, the
+distance from the robots to the nearest human, the robot-ticks within MinDist
+of one and the distance to the closest shelves (shelves are the static
+obstacles). Measuring changes no move.
+
 Same layout, planner, policy, robots, humans, ticks and seed: the same result
 (apart from the timings).
 """
@@ -61,6 +68,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from warehouse.layout import Layout, StaticGrid
+from warehouse.path_metrics import MIN_DIST, OBSTACLES, PathMetrics
 from warehouse.planners import Planner, RobotProgress, StepReport, build_planner
 from warehouse.policy import Policy
 from warehouse.sim import move_humans, neighbour_array
@@ -202,11 +210,15 @@ class TaskQueue:
 
 
 class TaskWorld:
-    """A `FleetSim` whose tasks come from a `TaskQueue` (a world for `run_world`)."""
+    """A `FleetSim` whose tasks come from a `TaskQueue` (a world for `run_world`); with `metrics`, every tick
+    also feeds the route metrics."""
 
-    def __init__(self, sim: FleetSim, tasks: TaskQueue) -> None:
+    def __init__(self, sim: FleetSim, tasks: TaskQueue, metrics: PathMetrics | None = None) -> None:
         self.sim = sim
         self.tasks = tasks
+        self.metrics = metrics
+        if metrics is not None:
+            metrics.update([r.cell for r in sim.robots], sim.humans)
 
     def begin_tick(self) -> tuple[list[int], list[int], list[int], Sequence[RobotProgress] | None]:
         self.tasks.top_up(self.sim.idle_robots())
@@ -214,8 +226,23 @@ class TaskWorld:
         return self.sim.begin_tick()
 
     def end_tick(self, next_cells: list[int], report: StepReport) -> None:
-        self.sim.end_tick(next_cells, report)
-        self.tasks.record(self.sim.changes)
+        sim = self.sim
+        sim.end_tick(next_cells, report)
+        self.tasks.record(sim.changes)
+        if self.metrics is not None:
+            self.metrics.update([r.cell for r in sim.robots], sim.humans, deliveries=delivered(sim.changes))
+
+
+def delivered(changes: Sequence[TaskChange]) -> int:
+    """Deliveries among a tick's task changes (a task turning to ``returning`` has reached its goal)."""
+    from warehouse.fleet import RETURNING
+
+    return sum(1 for c in changes if c.status == RETURNING)
+
+
+def route_metrics(layout: Layout, robots: int, min_dist: float = MIN_DIST, obstacles: int = OBSTACLES) -> PathMetrics:
+    """The route metrics of a fleet of `robots` on `layout` (shelves are the static obstacles)."""
+    return PathMetrics.for_layout(layout, robots, min_dist=min_dist, obstacles=obstacles)
 
 
 @dataclass(frozen=True)
@@ -254,6 +281,20 @@ class LifelongResult:
     """95th percentile of the planning time per tick, milliseconds."""
     ms_per_tick_max: float
     """Longest tick, milliseconds."""
+    path_length_mean: float | None = None
+    """Cells moved by the robots per delivery (`warehouse.path_metrics`; None: no delivery or not measured)."""
+    turns_per_delivery: float | None = None
+    """Quarter turns (90° = 1, 180° = 2) per delivery."""
+    human_distance_mean: float | None = None
+    """Mean over the robot-ticks of the Euclidean distance to the nearest human (None: no human)."""
+    human_distance_min: float | None = None
+    """Smallest distance from a robot to a human over the run."""
+    ticks_near_humans: int | None = None
+    """Robot-ticks with a human closer than `min_dist`."""
+    obstacle_distance_mean: float | None = None
+    """Mean over the robot-ticks of the mean distance to the 10 closest shelf cells."""
+    min_dist: float = MIN_DIST
+    """The MinDist of `ticks_near_humans`."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -301,25 +342,30 @@ def run_lifelong(
     ticks: int = 1000,
     seed: int = 0,
     on_tick: Callable[[int], None] | None = None,
+    measure_routes: bool = True,
+    min_dist: float = MIN_DIST,
     **options: Any,
 ) -> LifelongResult:
     """Run the fleet for `ticks` ticks on a task queue that never runs dry (module docstring).
 
     `robots` / `humans` None: the layout's robot / human start cells. `options` go to `FleetSim`
     (``fallback_after``, ``stuck_after``, ``q_mask``, ``q_row``, ``q_wait``, ``human_move_prob``). `on_tick(t)` is called
-    after every tick (progress bars).
+    after every tick (progress bars). `measure_routes` False leaves the route metrics out (None), `min_dist` is
+    their MinDist (`warehouse.path_metrics`).
     """
     from warehouse.fleet import FleetSim
 
     n_robots = len(layout.robot_starts) if robots is None else robots
     n_humans = len(layout.human_starts) if humans is None else humans
     check_fleet(layout, planner, policy, n_robots, n_humans, ticks)
+    metrics = route_metrics(layout, n_robots, min_dist) if measure_routes else None
     _warm_up(layout, policy, planner, n_robots, n_humans, options)
     sim = FleetSim.new(layout, policy, n_robots, n_humans, seed=seed, planner=planner, **options)
     tasks = TaskQueue(stream=TaskStream(layout, seed))
-    times = run_world(TaskWorld(sim, tasks), sim.planner_object, ticks, on_tick=on_tick)
+    times = run_world(TaskWorld(sim, tasks, metrics), sim.planner_object, ticks, on_tick=on_tick)
     ms = sorted(1000.0 * s for s in times.tick_seconds)
     deliveries = sum(r.deliveries for r in sim.robots)
+    figures = metrics.summary(deliveries) if metrics is not None else {}
     return LifelongResult(
         layout=layout.name, planner=planner, seed=seed, robots=n_robots, humans=len(sim.humans), ticks=ticks,
         deliveries=deliveries, deliveries_per_100=100.0 * deliveries / ticks,
@@ -327,7 +373,7 @@ def run_lifelong(
         waits=sum(r.waits for r in sim.robots), fallbacks=sum(r.fallbacks for r in sim.robots),
         step_asides=sum(r.step_asides for r in sim.robots), unvisited_rows=sim.unvisited_rows,
         ms_per_tick=statistics.fmean(ms), ms_per_tick_p95=ms[min(len(ms) - 1, int(0.95 * len(ms)))],
-        ms_per_tick_max=ms[-1],
+        ms_per_tick_max=ms[-1], min_dist=float(min_dist), **figures,
     )
 
 
@@ -352,12 +398,16 @@ class DeliveryResult:
     fallbacks: int
     seconds: float
     """Wall time of the ticks."""
+    route: dict[str, Any] = field(default_factory=dict)
+    """The route metrics (`warehouse.path_metrics.METRIC_KEYS`; empty: not measured)."""
 
 
 def run_deliveries(sim: FleetSim, deliveries: Sequence[tuple[int, int]], max_ticks: int,
-                   max_attempts: int = MAX_ATTEMPTS) -> DeliveryResult:
+                   max_attempts: int = MAX_ATTEMPTS, measure_routes: bool = True,
+                   min_dist: float = MIN_DIST) -> DeliveryResult:
     """`deliveries` ((desk index, goal index) pairs, all queued at tick 0, task k has id k) done by the fleet
-    `sim`, ticking until every task completed or failed or `sim.tick_count` reaches `max_ticks`."""
+    `sim`, ticking until every task completed or failed or `sim.tick_count` reaches `max_ticks`; with
+    `measure_routes`, the route metrics too (MinDist `min_dist`)."""
     from warehouse.fleet import QueuedTask
 
     for k, (d, g) in enumerate(deliveries):
@@ -365,14 +415,16 @@ def run_deliveries(sim: FleetSim, deliveries: Sequence[tuple[int, int]], max_tic
             raise ValueError(f"deliveries[{k}]: ({d}, {g}) names no desk/goal of the layout")
     tasks = TaskQueue([QueuedTask(id=k, desk=d, goal=g, attempts=0, max_attempts=max_attempts)
                        for k, (d, g) in enumerate(deliveries)])
+    metrics = route_metrics(sim.layout, len(sim.robots), min_dist) if measure_routes else None
     t0 = time.perf_counter()
-    run_world(TaskWorld(sim, tasks), sim.planner_object, max(0, max_ticks - sim.tick_count),
+    run_world(TaskWorld(sim, tasks, metrics), sim.planner_object, max(0, max_ticks - sim.tick_count),
               until=lambda: tasks.all_ended)
     return DeliveryResult(
         requested=tasks.requested, completed=tasks.completed, failed=tasks.failed, requeued=tasks.requeued,
         ticks=sim.tick_count, finished=tasks.all_ended, deliveries=sum(r.deliveries for r in sim.robots),
         collisions=sim.collisions, waits=sum(r.waits for r in sim.robots),
-        fallbacks=sum(r.fallbacks for r in sim.robots), seconds=time.perf_counter() - t0)
+        fallbacks=sum(r.fallbacks for r in sim.robots), seconds=time.perf_counter() - t0,
+        route=metrics.summary() if metrics is not None else {})
 
 
 # ------------------------------------------------------------------ robots with a goal function

@@ -68,6 +68,79 @@ def nearest_distances(rr: np.ndarray, rc: np.ndarray, hr: np.ndarray, hc: np.nda
     return out
 
 
+_ACC = 9
+"""Totals of `PathMetrics`: length, turns, human distance sum, its robot-ticks, near robot-ticks, obstacle
+distance sum, its robot-ticks, robot-ticks, smallest human distance."""
+
+
+@njit(cache=True)
+def _first_off(cells: np.ndarray, n: int) -> int:  # pragma: no cover - compiled
+    """Index of the first cell outside 0..n-1, or -1."""
+    for i in range(cells.shape[0]):
+        if cells[i] < 0 or cells[i] >= n:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def _tick(pos: np.ndarray, prev: np.ndarray, prev_live: np.ndarray, live: np.ndarray, has_prev: bool,
+          humans: np.ndarray, width: int, head_r: np.ndarray, head_c: np.ndarray, route_length: np.ndarray,
+          route_turns: np.ndarray, route_human_min: np.ndarray, cell_obstacle: np.ndarray, min_dist: float,
+          near: np.ndarray, nearest: np.ndarray, acc: np.ndarray) -> None:  # pragma: no cover - compiled
+    """One tick of `PathMetrics.update`, in place on its arrays (`_ACC` for `acc`)."""
+    n_h = humans.shape[0]
+    hr = np.empty(n_h)
+    hc = np.empty(n_h)
+    for j in range(n_h):
+        hr[j] = humans[j] // width
+        hc[j] = humans[j] % width
+    for i in range(pos.shape[0]):
+        r = pos[i] // width
+        c = pos[i] % width
+        if has_prev and prev_live[i] and pos[i] != prev[i]:
+            mr = r - prev[i] // width
+            mc = c - prev[i] % width
+            step = math.sqrt(mr * mr + mc * mc)
+            turn = 0.0
+            if head_r[i] != 0 or head_c[i] != 0:
+                cos = (head_r[i] * mr + head_c[i] * mc) / (math.sqrt(head_r[i] ** 2 + head_c[i] ** 2) * step)
+                turn = math.acos(min(1.0, max(-1.0, cos))) / (math.pi / 2)
+                turn = math.floor(turn * 1e9 + 0.5) / 1e9  # exact quarters on the four-connected grid
+            acc[0] += step
+            acc[1] += turn
+            route_length[i] += step
+            route_turns[i] += turn
+            head_r[i] = mr
+            head_c[i] = mc
+        near[i] = False
+        nearest[i] = np.inf
+        if not live[i]:
+            continue
+        acc[7] += 1
+        ob = cell_obstacle[pos[i]]
+        if not math.isnan(ob):
+            acc[5] += ob
+            acc[6] += 1
+        if n_h == 0:
+            continue
+        best = np.inf
+        for j in range(n_h):
+            d = (r - hr[j]) ** 2 + (c - hc[j]) ** 2
+            if d < best:
+                best = d
+        best = math.sqrt(best)
+        nearest[i] = best
+        acc[2] += best
+        acc[3] += 1
+        if best < acc[8]:
+            acc[8] = best
+        if best < min_dist:
+            near[i] = True
+            acc[4] += 1
+        if best < route_human_min[i]:
+            route_human_min[i] = best
+
+
 def cell_obstacle_distance(free: np.ndarray, n: int = OBSTACLES) -> np.ndarray:
     """H x W: per cell the mean Euclidean distance to its `n` closest obstacle (non-free) cells; NaN on a map
     without obstacles."""
@@ -123,18 +196,11 @@ class PathMetrics:
         self.min_dist = float(min_dist)
         self.obstacles = obstacles
         self.n_robots = robots
-        self._cell_obstacle = cell_obstacle_distance(free, obstacles).ravel()
-        self.length = 0.0
-        self.turns = 0.0
+        self._cell_obstacle = np.ascontiguousarray(cell_obstacle_distance(free, obstacles).ravel())
         self.deliveries = 0
-        self.robot_ticks = 0
-        """Robot-ticks measured (every robot, every `update`)."""
-        self.near_ticks = 0
-        self._human_sum = 0.0
-        self._human_ticks = 0
-        self.human_min = math.inf
-        self._obstacle_sum = 0.0
-        self._obstacle_ticks = 0
+        self._acc = np.zeros(_ACC)
+        self._acc[8] = np.inf
+        self._all_live = np.ones(robots, np.bool_)
         self.route_length = np.zeros(robots)
         self.route_turns = np.zeros(robots)
         self.route_human_min = np.full(robots, np.inf)
@@ -154,17 +220,17 @@ class PathMetrics:
     def start_episode(self) -> None:
         """The next `update` places the robots again: no move, no turn, headings forgotten."""
         self._prev: np.ndarray | None = None
-        self._prev_live: np.ndarray | None = None
+        self._prev_live = self._all_live
         self._head_r = np.zeros(self.n_robots, np.int64)
         self._head_c = np.zeros(self.n_robots, np.int64)
 
     def _cells(self, cells: Sequence[int] | np.ndarray, what: str, count: int | None) -> np.ndarray:
-        arr = np.asarray(cells, dtype=np.int64).reshape(-1)
+        arr = np.array(cells, dtype=np.int64).reshape(-1)  # a copy: callers may pass arrays they change in place
         if count is not None and arr.shape[0] != count:
             raise ValueError(f"{what}: expected {count} cells, got {arr.shape[0]}")
-        if arr.size and (int(arr.min()) < 0 or int(arr.max()) >= self.n_cells):
-            bad = int(arr[(arr < 0) | (arr >= self.n_cells)][0])
-            raise ValueError(f"{what}: cell {bad} is off the {self.n_cells}-cell grid")
+        bad = _first_off(arr, self.n_cells)
+        if bad >= 0:
+            raise ValueError(f"{what}: cell {int(arr[bad])} is off the {self.n_cells}-cell grid")
         return arr
 
     def update(self, robots: Sequence[int] | np.ndarray, humans: Sequence[int] | np.ndarray = (),
@@ -174,61 +240,46 @@ class PathMetrics:
         last tick (its last move may take it off); its distances count while it is on the floor."""
         pos = self._cells(robots, "robots", self.n_robots)
         hum = self._cells(humans, "humans", None)
-        live = None if active is None else np.asarray(active, dtype=np.bool_).reshape(-1)
-        if live is not None and live.shape[0] != self.n_robots:
-            raise ValueError(f"active: expected {self.n_robots} flags, got {live.shape[0]}")
+        if active is None:
+            live = self._all_live
+        else:
+            live = np.array(active, dtype=np.bool_).reshape(-1)
+            if live.shape[0] != self.n_robots:
+                raise ValueError(f"active: expected {self.n_robots} flags, got {live.shape[0]}")
         if deliveries < 0:
             raise ValueError(f"deliveries: must be 0 or more, got {deliveries}")
         self.deliveries += int(deliveries)
-        rr, rc = np.divmod(pos, self.width)
-        if self._prev is not None:
-            pr, pc = np.divmod(self._prev, self.width)
-            dr, dc = rr - pr, rc - pc
-            moved = (dr != 0) | (dc != 0)
-            if self._prev_live is not None:  # a robot on the floor at the last tick made this tick's move
-                moved &= self._prev_live
-            if moved.any():
-                idx = np.flatnonzero(moved)
-                mr, mc = dr[idx], dc[idx]
-                step = np.hypot(mr, mc)
-                hr, hc = self._head_r[idx], self._head_c[idx]
-                had = (hr != 0) | (hc != 0)
-                cos = (hr * mr + hc * mc) / np.where(had, np.hypot(hr, hc) * step, 1.0)
-                turn = np.where(had, np.arccos(np.clip(cos, -1.0, 1.0)) / (math.pi / 2), 0.0)
-                turn = np.round(turn, 9)  # exact quarters on the four-connected grid
-                self.length += float(step.sum())
-                self.turns += float(turn.sum())
-                self.route_length[idx] += step
-                self.route_turns[idx] += turn
-                self._head_r[idx] = mr
-                self._head_c[idx] = mc
+        has_prev = self._prev is not None
+        _tick(pos, self._prev if self._prev is not None else pos, self._prev_live, live, has_prev, hum, self.width,
+              self._head_r, self._head_c, self.route_length, self.route_turns, self.route_human_min,
+              self._cell_obstacle, self.min_dist, self.near, self.nearest_human, self._acc)
         self._prev = pos
         self._prev_live = live
-        sel = slice(None) if live is None else live
-        n_live = self.n_robots if live is None else int(live.sum())
-        self.robot_ticks += n_live
-        obst = self._cell_obstacle[pos[sel]]
-        ok = np.isfinite(obst)
-        self._obstacle_sum += float(obst[ok].sum())
-        self._obstacle_ticks += int(ok.sum())
-        if hum.size and n_live:
-            hr_, hc_ = np.divmod(hum, self.width)
-            dist = nearest_distances(rr.astype(np.float64), rc.astype(np.float64), hr_.astype(np.float64),
-                                     hc_.astype(np.float64))
-            if live is not None:
-                dist = np.where(live, dist, np.inf)
-            near = dist < self.min_dist
-            counted = dist[sel]
-            self._human_sum += float(counted.sum())
-            self._human_ticks += n_live
-            self.human_min = min(self.human_min, float(counted.min()))
-            self.near_ticks += int(near.sum())
-            np.minimum(self.route_human_min, dist, out=self.route_human_min)
-            self.near = near
-            self.nearest_human = dist
-        else:
-            self.near = np.zeros(self.n_robots, np.bool_)
-            self.nearest_human = np.full(self.n_robots, np.inf)
+
+    @property
+    def length(self) -> float:
+        """Cells moved, all robots."""
+        return float(self._acc[0])
+
+    @property
+    def turns(self) -> float:
+        """Quarter turns, all robots."""
+        return float(self._acc[1])
+
+    @property
+    def near_ticks(self) -> int:
+        """Robot-ticks with a human closer than `min_dist`."""
+        return int(self._acc[4])
+
+    @property
+    def robot_ticks(self) -> int:
+        """Robot-ticks measured (robots on the floor, every `update`)."""
+        return int(self._acc[7])
+
+    @property
+    def human_min(self) -> float:
+        """Smallest robot-to-human distance seen (inf: none)."""
+        return float(self._acc[8])
 
     def take_route(self, robot: int) -> RouteFigures:
         """Robot `robot`'s figures since its last `take_route` (or the start), and restart its counters."""
@@ -246,24 +297,18 @@ class PathMetrics:
         """The figures of `METRIC_KEYS` (None where undefined: no delivery, no human, no obstacle).
         `deliveries` overrides the count fed to `update`."""
         n = self.deliveries if deliveries is None else int(deliveries)
+        a = self._acc
         return {
-            "path_length_mean": self.length / n if n else None,
-            "turns_per_delivery": self.turns / n if n else None,
-            "human_distance_mean": self._human_sum / self._human_ticks if self._human_ticks else None,
+            "path_length_mean": float(a[0]) / n if n else None,
+            "turns_per_delivery": float(a[1]) / n if n else None,
+            "human_distance_mean": float(a[2] / a[3]) if a[3] else None,
             "human_distance_min": self.human_min if math.isfinite(self.human_min) else None,
             "ticks_near_humans": self.near_ticks,
-            "obstacle_distance_mean": self._obstacle_sum / self._obstacle_ticks if self._obstacle_ticks else None,
+            "obstacle_distance_mean": float(a[5] / a[6]) if a[6] else None,
         }
 
     def merge(self, other: PathMetrics) -> None:
         """Add `other`'s totals (another run on the same grid) to these; the per-robot counters are kept."""
-        self.length += other.length
-        self.turns += other.turns
         self.deliveries += other.deliveries
-        self.robot_ticks += other.robot_ticks
-        self.near_ticks += other.near_ticks
-        self._human_sum += other._human_sum
-        self._human_ticks += other._human_ticks
-        self.human_min = min(self.human_min, other.human_min)
-        self._obstacle_sum += other._obstacle_sum
-        self._obstacle_ticks += other._obstacle_ticks
+        self._acc[:8] += other._acc[:8]
+        self._acc[8] = min(self._acc[8], other._acc[8])

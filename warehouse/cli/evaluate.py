@@ -27,6 +27,7 @@ help_value("loop_break_four", lambda: _evaluation().LOOP_BREAK_VISITS)
 help_value("wait_break", lambda: _evaluation().WAIT_BREAK_TICKS)
 help_value("give_way", lambda: _evaluation().GIVE_WAY_TICKS)
 help_value("hold_back", lambda: _evaluation().HOLD_BACK_TICKS)
+help_value("min_dist", lambda: f"{_evaluation().MIN_DIST:g}")
 
 GREEDY_OPTIONS = (("--loop-break", "loop_break"), ("--wait-break", "wait_break"), ("--give-way", "give_way"),
                   ("--hold-back", "hold_back"))
@@ -80,6 +81,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
                         "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; qtable-greedy: greedy "
                         "Q-moves behind the world's move rule)")
+    e.add_argument("--min-dist", type=float, metavar="D",
+                   help="route metrics: a robot-tick with a human closer than D cells (Euclidean) counts in "
+                        "ticks_near_humans (default: %(min_dist)s, the thesis's MinDist)")
+    e.add_argument("--no-route-metrics", action="store_true",
+                   help="leave out the route metrics (path length and turns per delivery, distances to humans and "
+                        "shelves); episodes then run compiled in chunks, faster (default: measured)")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.add_argument("--verbose", action="store_true",
                    help="after the line, one sentence per greedy-play counter saying what it counts (default: the line only)")
@@ -125,9 +132,38 @@ def explain_counters(data: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _min_dist(args: argparse.Namespace) -> float:
+    """``--min-dist``, checked (a finite number > 0), or the default MinDist."""
+    from warehouse.path_metrics import MIN_DIST
+
+    if args.min_dist is None:
+        return MIN_DIST
+    if not (args.min_dist > 0 and args.min_dist != float("inf")):  # NaN fails too
+        raise UsageError(f"--min-dist: must be a finite number > 0, got {args.min_dist}")
+    if args.no_route_metrics:
+        raise UsageError("--min-dist: not used with --no-route-metrics")
+    return float(args.min_dist)
+
+
+def route_line(data: dict[str, Any]) -> str:
+    """The route metrics of an evaluation's JSON as the text output's last clause ('' when not measured)."""
+    if "ticks_near_humans" not in data or data["ticks_near_humans"] is None:
+        return ""
+
+    def num(key: str, fmt: str = ".2f") -> str:
+        value = data.get(key)
+        return "n/a" if value is None else format(value, fmt)
+
+    return (f"; route: {num('path_length_mean')} cells and {num('turns_per_delivery')} turns per delivery, "
+            f"distance to the nearest human {num('human_distance_mean')} (min {num('human_distance_min')}), "
+            f"{data['ticks_near_humans']} robot-ticks within {data['min_dist']:g} of a human, "
+            f"distance to the closest shelves {num('obstacle_distance_mean')}")
+
+
 def run(args: argparse.Namespace) -> int:
+    min_dist = _min_dist(args)
     if args.lifelong is not None:
-        return _run_lifelong(args)
+        return _run_lifelong(args, min_dist)
     from warehouse.evaluation import evaluate
     from warehouse.layout import resolve_layout
     from warehouse.policy import load_policy
@@ -144,14 +180,15 @@ def run(args: argparse.Namespace) -> int:
     warm_up(str(policy.q_tables.dtype))
     start = time.perf_counter()
     ev = evaluate(policy, episodes=episodes, seed=args.seed, robots=args.robots, humans=args.humans,
-                  starts=starts, max_steps=args.max_steps, rules=greedy_options(args, policy))
+                  starts=starts, max_steps=args.max_steps, rules=greedy_options(args, policy),
+                  measure_routes=not args.no_route_metrics, min_dist=min_dist)
     data = ev.as_dict()
     line = (f"{episodes} greedy episodes, {ev.robots} robots: success {ev.success_rate:.3f} "
             f"(every robot: {ev.episode_success_rate:.3f}), collisions {ev.collision_rate:.3f}, "
             f"truncations {ev.truncation_rate:.3f}, mean steps {ev.mean_steps:.1f}; {ev.starts} "
             f"starts, max steps {ev.max_steps} ({ev.max_steps_source}), loops broken "
             f"{ev.loops_broken}, waits broken {ev.waits_broken}, gave way {ev.gave_way}, "
-            f"held back {ev.held_back}")
+            f"held back {ev.held_back}") + route_line(data)
     if args.verbose:
         line += "\n" + "\n".join(f"  {sentence}" for sentence in explain_counters(data))
     return _print_evaluation(args, data, start, policy, line)
@@ -167,7 +204,7 @@ def _print_evaluation(args: argparse.Namespace, data: dict[str, Any], start: flo
     return 0
 
 
-def _run_lifelong(args: argparse.Namespace) -> int:
+def _run_lifelong(args: argparse.Namespace, min_dist: float) -> int:
     """`warehouse evaluate --lifelong TICKS`: throughput of the served fleet (`warehouse.lifelong`)."""
     for flag, value in (("--episodes", args.episodes), ("--starts", args.starts), ("--max-steps", args.max_steps),
                         *((option, getattr(args, param)) for option, param in GREEDY_OPTIONS)):
@@ -202,13 +239,15 @@ def _run_lifelong(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         res = run_lifelong(layout, policy, planner, robots=robots, humans=humans, ticks=args.lifelong,
-                           seed=args.seed, on_tick=(lambda t: bar.update(1)) if bar is not None else None)
+                           seed=args.seed, on_tick=(lambda t: bar.update(1)) if bar is not None else None,
+                           measure_routes=not args.no_route_metrics, min_dist=min_dist)
     finally:
         if bar is not None:
             bar.close()
-    return _print_evaluation(args, res.as_dict(), start, policy,
+    data = res.as_dict()
+    return _print_evaluation(args, data, start, policy,
                              f"{res.ticks} lifelong ticks, {res.robots} robots, {res.humans} humans, planner "
                              f"{planner}: {res.deliveries_per_100:.2f} deliveries per 100 ticks ({res.deliveries} "
                              f"deliveries, {res.completed} tasks completed, {res.requeued} re-queued, {res.failed} "
                              f"failed), collisions {res.collisions}, planning {res.ms_per_tick:.2f} ms per tick "
-                             f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})")
+                             f"(p95 {res.ms_per_tick_p95:.2f}, max {res.ms_per_tick_max:.2f})" + route_line(data))
