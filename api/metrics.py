@@ -25,6 +25,9 @@ if TYPE_CHECKING:
 LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
 DISPATCH_BUCKETS = (0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 900.0)
 TICK_BUCKETS = (0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0)
+ROUTE_LENGTH_BUCKETS = (5.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0, 1280.0)
+ROUTE_TURN_BUCKETS = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
+HUMAN_DISTANCE_BUCKETS = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
 UNMATCHED = "unmatched"
 METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
 
@@ -59,7 +62,27 @@ class Metrics:
             "warehouse_fleet_tick_duration_seconds", "Time to compute and store one fleet tick (fleets of this process).",
             buckets=TICK_BUCKETS, registry=r,
         )
+        self.route_length = Histogram(
+            "warehouse_task_route_length_cells", "Cells a robot moved for one completed task, from its assignment on.",
+            buckets=ROUTE_LENGTH_BUCKETS, registry=r,
+        )
+        self.route_turns = Histogram(
+            "warehouse_task_route_turns", "Quarter turns (90 degrees = 1) of the route of one completed task.",
+            buckets=ROUTE_TURN_BUCKETS, registry=r,
+        )
+        self.route_human_min = Histogram(
+            "warehouse_task_route_human_distance_min_cells",
+            "Smallest distance from the robot to a human along the route of one completed task (tasks with humans "
+            "on the floor).", buckets=HUMAN_DISTANCE_BUCKETS, registry=r,
+        )
         self._watched: list[Any] = []
+
+    def observe_route(self, length: float, turns: float, human_min: float | None) -> None:
+        """One completed task's route (`warehouse.path_metrics.RouteFigures`)."""
+        self.route_length.observe(length)
+        self.route_turns.observe(turns)
+        if human_min is not None:
+            self.route_human_min.observe(human_min)
 
     def watch(self, db: Database, fleets: FleetManager) -> None:
         """From app start-up on, also report the fleets of this process and the tasks in the database."""
@@ -73,8 +96,24 @@ class Metrics:
         self._watched.clear()
 
 
+ROUTE_GAUGES = (
+    ("path_length_mean", "warehouse_fleet_path_length_per_delivery", "Cells moved by the fleet's robots per delivery."),
+    ("turns_per_delivery", "warehouse_fleet_turns_per_delivery", "Quarter turns (90 degrees = 1) per delivery."),
+    ("human_distance_mean", "warehouse_fleet_human_distance_mean",
+     "Mean over the robot-ticks of the Euclidean distance (cells) from a robot to its nearest human."),
+    ("human_distance_min", "warehouse_fleet_human_distance_min", "Smallest robot-to-human distance (cells) seen."),
+    ("ticks_near_humans", "warehouse_fleet_ticks_near_humans", "Robot-ticks with a human closer than MinDist."),
+    ("obstacle_distance_mean", "warehouse_fleet_obstacle_distance_mean",
+     "Mean over the robot-ticks of the mean distance (cells) to the 10 closest shelf cells."),
+    ("robots_near_humans", "warehouse_fleet_robots_near_humans", "Robots closer than MinDist to a human now."),
+)
+"""Route-metric gauges of a fleet: (key of `FleetRuntime.route_figures`, metric name, help). Figures are from the
+fleet's start in this process; one not defined yet (no delivery, no human) is left out."""
+
+
 class FleetCollector:
-    """Tick, measured and target tick rate, and lag of each fleet this process ticks (in memory, no I/O)."""
+    """Tick, measured and target tick rate, and lag of each fleet this process ticks, and its route metrics
+    (in memory, no I/O)."""
 
     def __init__(self, fleets: FleetManager) -> None:
         self.fleets = fleets
@@ -82,6 +121,7 @@ class FleetCollector:
     @staticmethod
     def _families() -> tuple[GaugeMetricFamily, ...]:
         return (
+            *(GaugeMetricFamily(name, text, labels=["fleet_id"]) for _, name, text in ROUTE_GAUGES),
             GaugeMetricFamily("warehouse_fleet_tick", "The fleet's current tick.", labels=["fleet_id"]),
             GaugeMetricFamily("warehouse_fleet_tick_rate_hz", "Ticks per second over the last few seconds.", labels=["fleet_id"]),
             GaugeMetricFamily(
@@ -96,7 +136,8 @@ class FleetCollector:
         return self._families()
 
     def collect(self) -> Iterator[Metric]:
-        tick, rate, target, lag = self._families()
+        families = self._families()
+        route, (tick, rate, target, lag) = families[:len(ROUTE_GAUGES)], families[len(ROUTE_GAUGES):]
         now = time.monotonic()
         for runtime in self.fleets.runtimes():
             stats = runtime.tick_stats(now)
@@ -105,7 +146,12 @@ class FleetCollector:
             rate.add_metric(label, stats.rate_hz)
             target.add_metric(label, stats.target_hz)
             lag.add_metric(label, stats.lag_seconds)
-        yield from (tick, rate, target, lag)
+            figures = runtime.route_figures() or {}
+            for family, (key, _, _) in zip(route, ROUTE_GAUGES, strict=True):
+                value = figures.get(key)
+                if value is not None:
+                    family.add_metric(label, float(value))
+        yield from families
 
 
 class TaskCollector:

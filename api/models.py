@@ -146,6 +146,13 @@ class TaskRow(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
+    route_length: Mapped[float | None] = mapped_column(default=None)
+    """Cells the robot moved from the task's assignment to its completion (warehouse.path_metrics); None until
+    completed, or when the fleet restarted meanwhile (the part before the restart is not known)."""
+    route_turns: Mapped[float | None] = mapped_column(default=None)
+    """Quarter turns (90 degrees = 1) along that route."""
+    route_human_min: Mapped[float | None] = mapped_column(default=None)
+    """Smallest Euclidean distance from the robot to a human along that route (None: no human on the floor)."""
 
 
 class TaskEventRow(Base):

@@ -280,10 +280,28 @@ class FleetOut(BaseModel):
     collisions: int
 
 
+class FleetRoute(BaseModel):
+    """A fleet's route metrics (warehouse.path_metrics) since it started in the serving process."""
+
+    ticks: int = Field(description="Ticks measured.")
+    deliveries: int = Field(description="Deliveries in those ticks.")
+    min_dist: float = Field(description="MinDist (cells): a robot closer than this to a human is near one.")
+    path_length_mean: float | None = Field(description="Cells moved by the robots per delivery (null: no delivery yet).")
+    turns_per_delivery: float | None = Field(description="Quarter turns (90 degrees = 1) per delivery.")
+    human_distance_mean: float | None = Field(description="Mean over the robot-ticks of the distance to the nearest human.")
+    human_distance_min: float | None = Field(description="Smallest robot-to-human distance seen.")
+    ticks_near_humans: int = Field(description="Robot-ticks with a human closer than min_dist.")
+    obstacle_distance_mean: float | None = Field(
+        description="Mean over the robot-ticks of the mean distance to the 10 closest shelf cells.")
+    robots_near_humans: int = Field(description="Robots closer than min_dist to a human at the last tick.")
+
+
 class FleetDetail(FleetOut):
     robots: list[RobotOut]
     humans: list[tuple[int, int]]
     totals: FleetTotals
+    route: FleetRoute | None = Field(
+        default=None, description="The fleet's route metrics, while a process of this service runs it (null otherwise).")
 
 
 # ---------------------------------------------------------------- tasks
@@ -311,6 +329,13 @@ class TaskOut(ORMModel):
     created_at: datetime
     updated_at: datetime
     finished_at: datetime | None
+    route_length: float | None = Field(
+        default=None, description="Cells the robot moved from the task's assignment to its completion; null until "
+                                  "completed (or when the fleet restarted while the task was in flight).")
+    route_turns: float | None = Field(default=None, description="Quarter turns (90 degrees = 1, 180 = 2) along that route.")
+    route_human_min: float | None = Field(
+        default=None, description="Smallest Euclidean distance (cells) from the robot to a human along that route; "
+                                  "null without humans.")
 
 
 class TaskEventOut(ORMModel):

@@ -133,6 +133,21 @@ class FleetTotals(_Model):
     tasks: dict[str, int]
 
 
+class FleetRoute(_Model):
+    """A fleet's route metrics since it started in the serving process (`warehouse.path_metrics`)."""
+
+    ticks: int
+    deliveries: int
+    min_dist: float
+    path_length_mean: float | None
+    turns_per_delivery: float | None
+    human_distance_mean: float | None
+    human_distance_min: float | None
+    ticks_near_humans: int
+    obstacle_distance_mean: float | None
+    robots_near_humans: int
+
+
 class Fleet(_Model):
     id: int
     layout_id: int
@@ -151,6 +166,7 @@ class Fleet(_Model):
     robots: list[Robot] = Field(default_factory=list)
     humans: list[tuple[int, int]] = Field(default_factory=list)
     totals: FleetTotals | None = None
+    route: FleetRoute | None = None
 
 
 class TaskEvent(_Model):
@@ -176,6 +192,9 @@ class Task(_Model):
     created_at: datetime
     updated_at: datetime
     finished_at: datetime | None
+    route_length: float | None = None
+    route_turns: float | None = None
+    route_human_min: float | None = None
     events: list[TaskEvent] = Field(default_factory=list)
 
     @property

@@ -27,12 +27,12 @@ def create_fleet(body: FleetCreate, session: SessionDep, state: StateDep) -> Fle
     """Start a live fleet: robots on the layout's 'R' cells acting on the policy, humans on its 'H' cells."""
     fleet = service.create_fleet(session, body, state.settings, state.owner)
     state.fleets.start(fleet.id)
-    return service.fleet_detail(session, fleet.id, state.settings)
+    return service.fleet_detail(session, fleet.id, state.settings, state.fleets)
 
 
 def _detail(state: AppState, fleet_id: int) -> FleetDetail:
     with state.db.session(read_only=True) as s:
-        return service.fleet_detail(s, fleet_id, state.settings)
+        return service.fleet_detail(s, fleet_id, state.settings, state.fleets)
 
 
 @router.post("/{fleet_id}/stop", response_model=FleetDetail, responses=error_responses(404, 422))
@@ -69,12 +69,12 @@ def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
 
 @router.get("/{fleet_id}", response_model=FleetDetail, responses=error_responses(404, 422))
 def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> FleetDetail:
-    return service.fleet_detail(session, fleet_id, state.settings)
+    return service.fleet_detail(session, fleet_id, state.settings, state.fleets)
 
 
 def _snapshot(state: AppState, fleet_id: int) -> dict[str, Any]:
     with state.db.session(read_only=True) as s:
-        detail = service.fleet_detail(s, fleet_id, state.settings)
+        detail = service.fleet_detail(s, fleet_id, state.settings, state.fleets)
         last = service.last_event_id(s, fleet_id)
     return {"type": "snapshot", "fleet": detail.model_dump(mode="json"), "last_event": last}
 

@@ -20,6 +20,13 @@ while the last read may have left some behind, and otherwise every
 `Settings.task_poll_seconds` (tasks posted to another process); an idle fleet
 does no database work between snapshots. After each tick, it is published to
 the WebSocket subscribers of this process.
+
+Every tick also feeds the fleet's route metrics (`warehouse.path_metrics`,
+in memory, from the fleet's start in this process): a completed task stores
+its robot's route (cells moved, turns, smallest distance to a human, from
+the task's assignment on), /metrics and the fleet's JSON show the fleet's
+figures, and each robot of a tick message says whether a human is nearer
+than MinDist (``near_human``).
 """
 
 from __future__ import annotations
@@ -61,6 +68,8 @@ from warehouse.fleet import (
     TaskState,
 )
 from warehouse.layout import Layout, parse_layout
+from warehouse.lifelong import delivered
+from warehouse.path_metrics import MIN_DIST, PathMetrics, RouteFigures
 from warehouse.policy import Policy, load_policy_bytes
 
 if TYPE_CHECKING:
@@ -201,6 +210,11 @@ class FleetRuntime(threading.Thread):
         self._subscribers: list[Subscriber] = []
         self._sub_lock = threading.Lock()
         self.after_first_tick: Callable[[], None] | None = None
+        self.route: PathMetrics | None = None
+        """The fleet's route metrics since it was (re)loaded in this process."""
+        self._route_of: dict[int, RouteFigures] = {}
+        """The routes of the tasks the tick being written completed, by task id."""
+        self._route_ticks = 0
 
     # ------------------------------------------------------------ metrics
     def tick_stats(self, now: float | None = None) -> TickStats:
@@ -281,6 +295,9 @@ class FleetRuntime(threading.Thread):
                 sim.set_rng_state(fleet.rng_state)
             self._reconcile(s, sim)
         self.layout = layout
+        self.route = PathMetrics.for_layout(layout, len(sim.robots), min_dist=MIN_DIST)
+        self.route.update([r.cell for r in sim.robots], sim.humans)
+        self._route_ticks = 0
         self._next_poll = 0.0  # read the queue on the first tick
         self._next_snapshot = time.monotonic() + self.settings.snapshot_seconds
         return sim
@@ -461,6 +478,7 @@ class FleetRuntime(threading.Thread):
                 if held:
                     cancelled = set(conn.execute(_CANCELLED, {"b_ids": held}).scalars())
         changes = sim.tick(queued, cancelled)
+        self._measure_routes(sim, changes)
         applied = changes
         if changes or clock >= self._next_snapshot:
             now = utcnow()
@@ -474,6 +492,31 @@ class FleetRuntime(threading.Thread):
             self._publish(self.snapshot(sim, applied))
         return sim.busy or bool(queued)
 
+    def _measure_routes(self, sim: FleetSim, changes: list[TaskChange]) -> None:
+        """Feed the tick to the route metrics; a task assigned starts its robot's route, a task completed takes it."""
+        route = self.route
+        self._route_of = {}
+        if route is None:
+            return
+        route.update([r.cell for r in sim.robots], sim.humans, deliveries=delivered(changes))
+        self._route_ticks += 1
+        for ch in changes:
+            if ch.robot is None:
+                continue
+            if ch.status == ASSIGNED:
+                route.take_route(ch.robot)
+            elif ch.status == COMPLETED:
+                self._route_of[ch.task_id] = route.take_route(ch.robot)
+
+    def route_figures(self) -> dict[str, Any] | None:
+        """The fleet's route metrics (`api.schemas.FleetRoute`), read from another thread: a slightly stale view
+        is fine. None before the fleet is loaded."""
+        route = self.route
+        if route is None:
+            return None
+        return {"ticks": self._route_ticks, "deliveries": route.deliveries, "min_dist": route.min_dist,
+                **route.summary(), "robots_near_humans": int(route.near.sum())}
+
     def _report(self, applied: list[TaskChange], created: dict[int, datetime], now: datetime) -> None:
         """Log and count the task changes of a committed tick."""
         metrics = self.metrics
@@ -485,6 +528,9 @@ class FleetRuntime(threading.Thread):
                     metrics.dispatch_seconds.observe(max(0.0, (now - created[ch.task_id]).total_seconds()))
             elif ch.status == COMPLETED:
                 tasks_log.info("task %s completed by robot %s of fleet %s at tick %s", ch.task_id, ch.robot, self.fleet_id, ch.tick, extra=extra)
+                route = self._route_of.get(ch.task_id)
+                if metrics is not None and route is not None:
+                    metrics.observe_route(route.length, route.turns, route.human_min)
             elif ch.status == FAILED:
                 tasks_log.warning("task %s failed on fleet %s at tick %s: %s", ch.task_id, self.fleet_id, ch.tick, ch.note, extra=extra)
             elif ch.status == QUEUED:
@@ -549,6 +595,9 @@ class FleetRuntime(threading.Thread):
                 values.update(robot_id=self._robot_ids[ch.robot], robot_index=ch.robot)
             if ch.status in (COMPLETED, FAILED):
                 values["finished_at"] = now
+            route = self._route_of.get(ch.task_id) if ch.status == COMPLETED else None
+            if route is not None:
+                values.update(route_length=route.length, route_turns=route.turns, route_human_min=route.human_min)
             if ch.status == FAILED:
                 values["error"] = ch.note
             result = s.execute(
@@ -568,8 +617,10 @@ class FleetRuntime(threading.Thread):
     # ------------------------------------------------------------ views
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
         """The WebSocket message of one tick. Each robot's ``route`` lists the ``[row, col]`` cells its planner's
-        last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed)."""
+        last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed); ``near_human`` is true when
+        a human stands closer than MinDist (`warehouse.path_metrics.MIN_DIST`, Euclidean)."""
         lay = sim.layout
+        near = self.route.near.tolist() if self.route is not None else [False] * len(sim.robots)
         return {
             "type": "tick",
             "fleet_id": self.fleet_id,
@@ -580,6 +631,7 @@ class FleetRuntime(threading.Thread):
                     "task_id": r.task.id if r.task else None, "waits": r.waits, "fallbacks": r.fallbacks,
                     "deliveries": r.deliveries, "collisions": r.collisions,
                     "route": [list(lay.cell(c)) for c in sim.route(r.index)],
+                    "near_human": near[r.index],
                 }
                 for r in sim.robots
             ],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import timedelta
 from typing import TYPE_CHECKING, Any
 
@@ -11,12 +12,13 @@ from sqlalchemy.orm import Session
 from api.db import Database, utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
-from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetTotals, RobotOut
+from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetRoute, FleetTotals, RobotOut
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
 from warehouse.fleet import COMPLETED, IDLE, IN_FLIGHT, PLANNERS, RETURNING, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
+from warehouse.path_metrics import MIN_DIST
 
 if TYPE_CHECKING:
     from api.services.fleet_runtime import FleetManager
@@ -179,7 +181,8 @@ def list_fleets(session: Session, settings: Settings) -> list[FleetOut]:
     return [fleet_out(f, settings) for f in session.scalars(select(FleetRow).order_by(FleetRow.id))]
 
 
-def fleet_detail(session: Session, fleet_id: int, settings: Settings) -> FleetDetail:
+def fleet_detail(session: Session, fleet_id: int, settings: Settings, fleets: FleetManager | None = None) -> FleetDetail:
+    """The fleet as GET /fleets/{id} shows it; its route metrics when `fleets` (this process) runs it."""
     fleet = get_fleet_row(session, fleet_id)
     layout = session.get(LayoutRow, fleet.layout_id)
     assert layout is not None
@@ -213,8 +216,11 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings) -> FleetDe
         collisions=fleet.collisions, tasks=counts,
     )
     base = fleet_out(fleet, settings)
+    runtime = fleets.get(fleet.id) if fleets is not None else None
+    figures = runtime.route_figures() if runtime is not None else None
     return FleetDetail(
-        **base.model_dump(), robots=robot_out, humans=[divmod(int(h), width) for h in fleet.humans], totals=totals
+        **base.model_dump(), robots=robot_out, humans=[divmod(int(h), width) for h in fleet.humans], totals=totals,
+        route=FleetRoute.model_validate(figures) if figures is not None else None,
     )
 
 
@@ -235,16 +241,19 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
         )
     )
     last = events[-1][0] if events else after_event
+    humans = [divmod(int(h), layout.width) for h in fleet.humans]
+    near = [any(math.dist(divmod(r.cell, layout.width), h) < MIN_DIST for h in humans) for r in robots]
     message: dict[str, Any] = {
         "type": "tick",
         "fleet_id": fleet.id,
         "tick": fleet.tick,
         "robots": [
             {"id": r.id, "index": r.index, "cell": list(divmod(r.cell, layout.width)), "task_id": r.task_id,
-             "waits": r.waits, "fallbacks": r.fallbacks, "deliveries": r.deliveries, "collisions": r.collisions}
-            for r in robots
+             "waits": r.waits, "fallbacks": r.fallbacks, "deliveries": r.deliveries, "collisions": r.collisions,
+             "near_human": near[i]}
+            for i, r in enumerate(robots)
         ],
-        "humans": [list(divmod(int(h), layout.width)) for h in fleet.humans],
+        "humans": [list(h) for h in humans],
         "tasks": [{"task_id": e[1], "status": e[2], "robot_index": e[3], "tick": e[4], "note": e[5]} for e in events],
         "collisions": fleet.collisions,
     }

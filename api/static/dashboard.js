@@ -150,7 +150,7 @@ function robotView(robot) {
   return {
     index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null, route: robot.route,
     carrying: status === "delivering", waits: robot.waits ?? 0, deliveries: robot.deliveries ?? 0,
-    collisions: robot.collisions ?? 0,
+    collisions: robot.collisions ?? 0, nearHuman: Boolean(robot.near_human),
   };
 }
 
@@ -329,6 +329,22 @@ function renderFleetHeader() {
   $("stop-btn").disabled = f.status !== "running";
   $("start-btn").disabled = f.status === "running";
   if (f.error) notice(`fleet ${f.id}: ${f.error}`, "error", true);
+  renderRouteFigures(f.route);
+}
+
+/** The fleet's route metrics (GET /fleets/{id} `route`; null while no process of the service runs it). */
+function renderRouteFigures(route) {
+  const fmt = (v, digits = 1) => (v === null || v === undefined ? "–" : Number(v).toFixed(digits));
+  const set = (id, text) => { $(id).textContent = text; };
+  set("r-since", route ? `${route.ticks.toLocaleString("en")} ticks, ${route.deliveries} deliveries` : "not running here");
+  set("r-path", fmt(route?.path_length_mean));
+  set("r-turns", fmt(route?.turns_per_delivery));
+  set("r-human-mean", fmt(route?.human_distance_mean));
+  set("r-human-min", fmt(route?.human_distance_min));
+  set("r-near-label", route ? `robot-ticks within ${route.min_dist} of a human` : "robot-ticks near a human");
+  set("r-near-ticks", route ? route.ticks_near_humans.toLocaleString("en") : "–");
+  set("r-near-now", route ? String(route.robots_near_humans) : "–");
+  set("r-shelves", fmt(route?.obstacle_distance_mean));
 }
 
 function renderCounters(robots) {
@@ -539,6 +555,8 @@ function legend() {
     ...ROBOT_STATUSES.map((s) => item("robot", `robot: ${s}`, STATUS_COLOURS[s])),
     h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot's planned route"),
     h("span", { class: "item" }, h("span", { class: "swatch target" }), "its destination"),
+    h("span", { class: "item", title: "a human closer than MinDist (3 cells)" }, h("span", { class: "swatch near-human" }),
+      "robot near a human"),
   );
   for (const el of $("legend").querySelectorAll(".item")) {
     const status = el.textContent.replace("robot: ", "");

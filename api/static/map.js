@@ -124,7 +124,8 @@ export class FloorMap {
 
   /**
    * Move the robots and humans.
-   * robots: [{index, cell: [r, c], status, target: [r, c] | null, route: [[r, c], ...] | undefined, carrying}].
+   * robots: [{index, cell: [r, c], status, target: [r, c] | null, route: [[r, c], ...] | undefined, carrying,
+   *   nearHuman}] (nearHuman: a human closer than MinDist, drawn with the class "near-human").
    */
   update(tick, robots, humans) {
     if (!this.layout) return;
@@ -173,11 +174,14 @@ export class FloorMap {
       node.style.transform = `translate(${x}px, ${y}px)`;
       node.querySelector(".disc").setAttribute("fill", colour);
       node.classList.toggle("carrying", Boolean(robot.carrying));
+      node.classList.toggle("near-human", Boolean(robot.nearHuman));
+      node.dataset.nearHuman = robot.nearHuman ? "true" : "false";
       node.dataset.row = robot.cell[0];
       node.dataset.col = robot.cell[1];
       node.dataset.status = robot.status;
       node.querySelector("title").textContent =
-        `robot ${robot.index}: ${robot.status}${robot.taskId != null ? `, task ${robot.taskId}` : ""}`;
+        `robot ${robot.index}: ${robot.status}${robot.taskId != null ? `, task ${robot.taskId}` : ""}` +
+        (robot.nearHuman ? ", near a human" : "");
       const cells = routeCells(robot.cell, robot.route, this.layout);
       if (cells.length) {
         const points = [robot.cell, ...cells].map((c) => centre(c).join(",")).join(" ");

@@ -31,6 +31,7 @@ READS: dict[type[BaseModel], tuple[str, ...]] = {
     client.TrainingRun: ("TrainingRunOut",),
     client.Robot: ("RobotOut",),
     client.FleetTotals: ("FleetTotals",),
+    client.FleetRoute: ("FleetRoute",),
     client.Fleet: ("FleetOut", "FleetDetail"),
     client.TaskEvent: ("TaskEventOut",),
     client.Task: ("TaskOut", "TaskDetail"),

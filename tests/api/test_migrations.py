@@ -134,3 +134,29 @@ def test_api_keys_table_comes_and_goes_with_its_revision(blank_db_url):
         assert {"fleets", "tasks"} <= set(sa.inspect(engine).get_table_names())
     finally:
         engine.dispose()
+
+
+def test_task_route_columns_come_and_go_with_their_revision(blank_db_url, policy_bytes):
+    upgrade(blank_db_url, "0001")
+    ids = _insert_fleet_at_0001(blank_db_url, policy_bytes)
+    upgrade(blank_db_url, "0004")
+    route = {"route_length", "route_turns", "route_human_min"}
+    engine = sa.create_engine(blank_db_url)
+    try:
+        assert not route & {c["name"] for c in sa.inspect(engine).get_columns("tasks")}
+        upgrade(blank_db_url, "0005")
+        columns = {c["name"]: c for c in sa.inspect(engine).get_columns("tasks")}
+        assert route <= set(columns) and all(columns[name]["nullable"] for name in route)
+        with engine.begin() as conn:  # the task written before the revision has no route yet
+            assert conn.execute(sa.text("SELECT route_length, route_turns, route_human_min FROM tasks WHERE id = :t"),
+                                {"t": ids["task"]}).one() == (None, None, None)
+            conn.execute(sa.text("UPDATE tasks SET route_length = 12, route_turns = 3, route_human_min = 1.5"))
+        downgrade(blank_db_url, "0004")
+        assert _revision(blank_db_url) == "0004"
+        inspector = sa.inspect(engine)
+        assert not route & {c["name"] for c in inspector.get_columns("tasks")}
+        assert {"ix_tasks_dispatch", "ix_tasks_created_at"} <= {i["name"] for i in inspector.get_indexes("tasks")}
+        with engine.connect() as conn:
+            assert conn.execute(sa.text("SELECT id, status FROM tasks")).all() == [(ids["task"], "queued")]
+    finally:
+        engine.dispose()

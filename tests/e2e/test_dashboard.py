@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from collections import deque
 from collections.abc import Iterator
 from pathlib import Path
@@ -357,6 +358,44 @@ def test_map_draws_each_robots_planned_route_in_the_shared_colours(browser, star
         disc = page.get_attribute("#map g.robot[data-index='0'] .disc", "fill")
         assert disc == palette.STATUSES["delivering"]
         assert page.get_attribute("#map polyline.route[data-robot='0']", "stroke") == palette.STATUSES["delivering"]
+        assert view.outside == [] and view.errors == [], (view.outside, view.errors)
+    finally:
+        view.close()
+
+
+def test_robots_near_a_human_get_their_class_and_the_route_figures_show(browser, start_server) -> None:
+    """A tick (stream mocked) flags robot 0 near a human: its disc gets the class "near-human", the others do
+    not; the routes panel shows the fleet's figures from GET /fleets/{id}."""
+    server = start_server()
+    fleet = _baseline_fleet(server, robots=3, humans=1, rate=10.0)
+    deadline = time.monotonic() + 30
+    while (detail := httpx.get(f"{server.url}/fleets/{fleet['id']}").json())["route"] is None:  # the fleet loading
+        assert time.monotonic() < deadline, "the fleet never showed its route figures"
+        time.sleep(0.1)
+    assert detail["route"]["min_dist"] == 3.0
+    sockets: list = []  # type: ignore[type-arg]
+    view = Page(browser, server.url)
+    page = view.page
+    try:
+        page.route_web_socket("**/fleets/*/stream", lambda ws: sockets.append(ws))
+        page.goto(f"{server.url}/")
+        page.wait_for_selector("#connection[data-state=live]")
+        sockets[0].send(json.dumps({"type": "snapshot", "fleet": detail, "last_event": None}))
+        page.wait_for_selector("#map g.robot[data-index='2']")
+        robots = [dict(r, route=[], near_human=r["index"] == 0) for r in detail["robots"]]
+        tick = detail["tick"] + 1_000_000  # later than any tick the running fleet reaches meanwhile
+        sockets[0].send(json.dumps({"type": "tick", "fleet_id": fleet["id"], "tick": tick, "robots": robots,
+                                    "humans": detail["humans"], "tasks": [], "collisions": 0}))
+        page.wait_for_function("t => Number(document.querySelector('#map').dataset.tick) === t", arg=tick)
+        assert page.locator("#map g.robot.near-human").count() == 1
+        assert page.get_attribute("#map g.robot[data-index='0']", "data-near-human") == "true"
+        assert page.get_attribute("#map g.robot[data-index='1']", "data-near-human") == "false"
+        style = "([sel, prop]) => getComputedStyle(document.querySelector(sel))[prop]"
+        assert page.evaluate(style, ["#map g.robot[data-index='0'] .disc", "stroke"]) != \
+            page.evaluate(style, ["#map g.robot[data-index='1'] .disc", "stroke"])
+        page.wait_for_function("() => document.querySelector('#r-since').textContent.includes('ticks')")
+        assert page.text_content("#r-near-label") == "robot-ticks within 3 of a human"
+        assert page.text_content("#r-near-ticks") != "–"
         assert view.outside == [] and view.errors == [], (view.outside, view.errors)
     finally:
         view.close()
