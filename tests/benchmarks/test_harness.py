@@ -13,7 +13,7 @@ import pytest
 from warehouse.layout import LayoutError
 
 ROOT = Path(__file__).resolve().parents[2]
-BENCHMARKS = ("core_speed", "env_floor", "env_throughput", "idle_fleets", "peers", "pibt_lifelong", "scaling",
+BENCHMARKS = ("core_speed", "env_floor", "env_throughput", "idle_fleets", "peers", "pibt_lifelong", "route_metrics_cost", "scaling",
               "service_load", "soak", "train_speed")
 EXPERIMENTS = ("fleet_lifelong", "hard_layouts", "lifelong_stage", "lifelong_variants", "served_rules",
                "stage4_only", "truncations")
