@@ -217,14 +217,21 @@ def evaluate(
     table_of = [i % len(tables) for i in range(env.n_robots)]
     metrics = PathMetrics.for_layout(env.layout, env.n_robots, min_dist=min_dist) if measure_routes else None
 
+    ticks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def flush() -> None:  # one compiled pass over the episode's ticks
+        if metrics is not None and ticks:
+            metrics.update_episode(*(np.stack(column) for column in zip(*ticks, strict=True)))
+            ticks.clear()
+
     def measure(sim: WarehouseSim) -> None:
-        assert metrics is not None
         if sim.t == 0:
-            metrics.start_episode()
-        metrics.update(sim.pos, sim.humans, active=sim.active)
+            flush()
+        ticks.append((sim.pos.copy(), sim.humans.copy(), sim.active.copy()))
 
     stats = run_episodes(tables, table_of, env, hp, episodes, evaluation_rng(seed), learn=False,
                          rules=rules, on_tick=measure if metrics is not None else None)
+    flush()
     deliveries = sum(sum(s.deliveries) for s in stats)
     route = None
     if metrics is not None:

@@ -141,6 +141,18 @@ def _tick(pos: np.ndarray, prev: np.ndarray, prev_live: np.ndarray, live: np.nda
             route_human_min[i] = best
 
 
+@njit(cache=True)
+def _episode(pos: np.ndarray, humans: np.ndarray, live: np.ndarray, width: int, head_r: np.ndarray,
+             head_c: np.ndarray, route_length: np.ndarray, route_turns: np.ndarray, route_human_min: np.ndarray,
+             cell_obstacle: np.ndarray, min_dist: float, near: np.ndarray, nearest: np.ndarray,
+             acc: np.ndarray) -> None:  # pragma: no cover - compiled
+    """`_tick` for every tick of an episode (rows of `pos`, `humans`, `live`), the first tick placing the robots."""
+    for t in range(pos.shape[0]):
+        p = t - 1 if t > 0 else 0
+        _tick(pos[t], pos[p], live[p], live[t], t > 0, humans[t], width, head_r, head_c, route_length, route_turns,
+              route_human_min, cell_obstacle, min_dist, near, nearest, acc)
+
+
 def cell_obstacle_distance(free: np.ndarray, n: int = OBSTACLES) -> np.ndarray:
     """H x W: per cell the mean Euclidean distance to its `n` closest obstacle (non-free) cells; NaN on a map
     without obstacles."""
@@ -255,6 +267,31 @@ class PathMetrics:
               self._cell_obstacle, self.min_dist, self.near, self.nearest_human, self._acc)
         self._prev = pos
         self._prev_live = live
+
+    def update_episode(self, robots: np.ndarray, humans: np.ndarray, active: np.ndarray | None = None) -> None:
+        """A whole episode at once: `start_episode`, then `update` for every tick t with ``robots[t]``,
+        ``humans[t]`` and ``active[t]`` (ticks x robots, ticks x humans, ticks x robots arrays); one compiled
+        call instead of one per tick. Deliveries are not counted (give them to `summary`)."""
+        pos = np.array(robots, dtype=np.int64)
+        hum = np.array(humans, dtype=np.int64)
+        if pos.ndim != 2 or pos.shape[1] != self.n_robots:
+            raise ValueError(f"robots: expected ticks x {self.n_robots} cells, got shape {pos.shape}")
+        if hum.ndim != 2 or hum.shape[0] != pos.shape[0]:
+            raise ValueError(f"humans: expected {pos.shape[0]} ticks of human cells, got shape {hum.shape}")
+        live = np.ones(pos.shape, np.bool_) if active is None else np.array(active, dtype=np.bool_)
+        if live.shape != pos.shape:
+            raise ValueError(f"active: expected shape {pos.shape}, got {live.shape}")
+        for what, cells in (("robots", pos), ("humans", hum)):
+            bad = _first_off(cells.reshape(-1), self.n_cells)
+            if bad >= 0:
+                raise ValueError(f"{what}: cell {int(cells.reshape(-1)[bad])} is off the {self.n_cells}-cell grid")
+        self.start_episode()
+        if not pos.shape[0]:
+            return
+        _episode(pos, hum, live, self.width, self._head_r, self._head_c, self.route_length, self.route_turns,
+                 self.route_human_min, self._cell_obstacle, self.min_dist, self.near, self.nearest_human, self._acc)
+        self._prev = pos[-1].copy()
+        self._prev_live = live[-1].copy()
 
     @property
     def length(self) -> float:

@@ -133,3 +133,22 @@ def test_bad_ticks_name_the_argument_and_change_nothing():
     with pytest.raises(ValueError, match="deliveries"):
         m.update([0, 1], deliveries=-1)
     assert m.robot_ticks == 2 and m.length == 0.0
+
+
+def test_a_whole_episode_at_once_is_the_same_as_tick_by_tick():
+    rng = np.random.default_rng(4)
+    free = _grid(6, 6, walls=((2, 2), (3, 3)))
+    cells = np.flatnonzero(free.ravel())
+    pos = [rng.choice(cells, 3) for _ in range(40)]
+    hum = [rng.choice(cells, 2) for _ in range(40)]
+    act = [rng.random(3) < 0.8 for _ in range(40)]
+    one, many = PathMetrics(free, 3), PathMetrics(free, 3)
+    one.start_episode()
+    for p, h, a in zip(pos, hum, act, strict=True):
+        one.update(p, h, active=a)
+    many.update_episode(np.array(pos), np.array(hum), np.array(act))
+    assert one.summary(5) == many.summary(5)
+    assert one.route_length.tolist() == many.route_length.tolist()
+    assert one.near.tolist() == many.near.tolist()
+    with pytest.raises(ValueError, match="humans: expected 40 ticks"):
+        many.update_episode(np.array(pos), np.array(hum[:3]))
