@@ -215,6 +215,8 @@ class FleetRuntime(threading.Thread):
         self._route_of: dict[int, RouteFigures] = {}
         """The routes of the tasks the tick being written completed, by task id."""
         self._route_ticks = 0
+        self._routes_begun: set[int] = set()
+        """Tasks whose route began (their assignment) since the fleet was loaded in this process."""
 
     # ------------------------------------------------------------ metrics
     def tick_stats(self, now: float | None = None) -> TickStats:
@@ -298,6 +300,7 @@ class FleetRuntime(threading.Thread):
         self.route = PathMetrics.for_layout(layout, len(sim.robots), min_dist=MIN_DIST)
         self.route.update([r.cell for r in sim.robots], sim.humans)
         self._route_ticks = 0
+        self._routes_begun = set()  # a task in flight across the (re)load has no whole route: it stores none
         self._next_poll = 0.0  # read the queue on the first tick
         self._next_snapshot = time.monotonic() + self.settings.snapshot_seconds
         return sim
@@ -501,12 +504,13 @@ class FleetRuntime(threading.Thread):
         route.update([r.cell for r in sim.robots], sim.humans, deliveries=delivered(changes))
         self._route_ticks += 1
         for ch in changes:
-            if ch.robot is None:
-                continue
-            if ch.status == ASSIGNED:
+            if ch.status == ASSIGNED and ch.robot is not None:
                 route.take_route(ch.robot)
-            elif ch.status == COMPLETED:
+                self._routes_begun.add(ch.task_id)
+            elif ch.status == COMPLETED and ch.robot is not None and ch.task_id in self._routes_begun:
                 self._route_of[ch.task_id] = route.take_route(ch.robot)
+            if ch.status in (COMPLETED, FAILED, QUEUED, CANCELLED):
+                self._routes_begun.discard(ch.task_id)
 
     def route_figures(self) -> dict[str, Any] | None:
         """The fleet's route metrics (`api.schemas.FleetRoute`), read from another thread: a slightly stale view
