@@ -25,8 +25,9 @@ keeps running totals and per-robot route counters, so a run reports
 
 The per-robot route counters (``route_length``, ``route_turns``,
 ``route_human_min``) are what a task record stores: `take_route` reads and
-restarts them when a robot finishes a route. Every tick costs a few numpy
-operations over the robots plus one compiled robots × humans pass.
+restarts them when a robot finishes a route. A tick is one compiled pass over
+the robots (robots × humans for the nearest human); `update_episode` runs a
+whole episode's ticks in one call.
 """
 
 from __future__ import annotations
@@ -49,23 +50,6 @@ OBSTACLES = 10
 METRIC_KEYS = ("path_length_mean", "turns_per_delivery", "human_distance_mean", "human_distance_min",
                "ticks_near_humans", "obstacle_distance_mean")
 """The figures `PathMetrics.summary` reports, in order."""
-
-
-@njit(cache=True)
-def nearest_distances(rr: np.ndarray, rc: np.ndarray, hr: np.ndarray, hc: np.ndarray) -> np.ndarray:  # pragma: no cover
-    """Euclidean distance from each robot (rows `rr`, columns `rc`) to its nearest human (`hr`, `hc`); inf
-    without humans."""
-    out = np.empty(rr.shape[0])
-    for i in range(rr.shape[0]):
-        best = np.inf
-        for j in range(hr.shape[0]):
-            dr = rr[i] - hr[j]
-            dc = rc[i] - hc[j]
-            d = dr * dr + dc * dc
-            if d < best:
-                best = d
-        out[i] = math.sqrt(best)
-    return out
 
 
 _ACC = 9
