@@ -350,3 +350,45 @@ class KeyOut(ORMModel):
 
 class KeyCreated(KeyOut):
     token: str = Field(description="The key to send as X-API-Key; shown only now.")
+
+
+# ---------------------------------------------------------------- bulk task intake
+MAX_BATCH_TASKS = 1000
+"""Most tasks one POST /tasks/batch may carry."""
+IdempotencyKey = Annotated[str, Field(min_length=1, max_length=200, pattern=NO_NUL)]
+
+
+class TaskBatchItem(TaskCreate):
+    """One task of a batch: what POST /tasks takes, plus that request's Idempotency-Key as a field."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"fleet_id": 1, "desk": 0, "goal": 1, "priority": 0, "idempotency_key": "order-0001"}]})
+
+    idempotency_key: IdempotencyKey | None = Field(
+        default=None, description="This item's Idempotency-Key (what the header is for POST /tasks): a retried batch creates this task once.")
+
+
+class TaskBatchCreate(BaseModel):
+    tasks: list[TaskBatchItem] = Field(min_length=1, max_length=MAX_BATCH_TASKS, description=f"1 to {MAX_BATCH_TASKS} tasks, stored all or none.")
+
+
+class TaskBatchItemOut(TaskOut):
+    created: bool = Field(description="False: an earlier request with this item's idempotency_key created the task (a replay).")
+
+
+class TaskBatchOut(BaseModel):
+    tasks: list[TaskBatchItemOut] = Field(description="One per item, in the order of the request.")
+
+
+class TaskBatchItemError(BaseModel):
+    index: int = Field(description="The item's place in `tasks`, from 0.")
+    field: str = Field(description="The field at fault, as `tasks.<index>.<field>`.")
+    status: int = Field(description="What POST /tasks would answer for this item alone (404, 409 or 422).")
+    message: str
+
+
+class TaskBatchRefused(BaseModel):
+    """A batch with bad items (422): nothing of it is stored."""
+
+    detail: str = Field(description="The first bad item's field and reason, and how many items are bad.")
+    field: str = Field(description="The first bad item's field, as `tasks.<index>.<field>`.")
+    errors: list[TaskBatchItemError] = Field(description="One per bad item, in the order of the request.")

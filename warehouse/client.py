@@ -21,7 +21,7 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -183,6 +183,16 @@ class Task(_Model):
         return self.status in TERMINAL_STATUSES
 
 
+class SubmittedTask(Task):
+    """A task of `submit_tasks`: `created` is False when an earlier request with its idempotency_key created it."""
+
+    created: bool
+
+
+class _SubmittedBatch(_Model):
+    tasks: list[SubmittedTask]
+
+
 class TaskPage(_Model):
     items: list[Task]
     next_cursor: str | None
@@ -217,6 +227,8 @@ _A_FLEETS = TypeAdapter(list[Fleet])
 _A_TASK = TypeAdapter(Task)
 _A_NONE: TypeAdapter[None] = TypeAdapter(type(None))
 _A_TASK_PAGE = TypeAdapter(TaskPage)
+_A_SUBMITTED = TypeAdapter(_SubmittedBatch)
+_BATCH_FIELDS = ("fleet_id", "desk", "goal", "priority", "idempotency_key")
 
 
 def _drop_none(d: dict[str, Any]) -> dict[str, Any]:
@@ -319,6 +331,16 @@ class _Calls:
     def create_task(fleet_id: int, desk: int, goal: int, priority: int, idempotency_key: str | None) -> _Call[Task]:
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key is not None else {}
         return _Call("POST", "/tasks", _A_TASK, json={"fleet_id": fleet_id, "desk": desk, "goal": goal, "priority": priority}, headers=headers)
+
+    @staticmethod
+    def submit_tasks(tasks: Iterable[Mapping[str, Any]]) -> _Call[_SubmittedBatch]:
+        items = []
+        for i, task in enumerate(tasks):
+            unknown = sorted(set(task) - set(_BATCH_FIELDS))
+            if unknown:
+                raise ValueError(f"tasks[{i}]: unknown field {unknown[0]!r} (expected {', '.join(_BATCH_FIELDS)})")
+            items.append(_drop_none(dict(task)))
+        return _Call("POST", "/tasks/batch", _A_SUBMITTED, json={"tasks": items})
 
     @staticmethod
     def list_tasks(
@@ -505,6 +527,12 @@ class Client:
     def create_task(self, fleet_id: int, desk: int, goal: int, priority: int = 0, *, idempotency_key: str | None = None) -> Task:
         return self._run(_Calls.create_task(fleet_id, desk, goal, priority, idempotency_key))
 
+    def submit_tasks(self, tasks: Iterable[Mapping[str, Any]]) -> list[SubmittedTask]:
+        """Queue 1 to 1,000 tasks in one request (POST /tasks/batch): all are stored, or none (ApiError 422
+        naming each bad item, `body["errors"]`). Each task: `fleet_id`, `desk`, `goal`, optional `priority`
+        and `idempotency_key` (a retried batch creates each keyed task once; `created` says which were new)."""
+        return self._run(_Calls.submit_tasks(tasks)).tasks
+
     def list_tasks(
         self, *, status: str | list[str] | None = None, fleet_id: int | None = None, robot_id: int | None = None,
         created_after: datetime | None = None, created_before: datetime | None = None, cursor: str | None = None, limit: int = 50,
@@ -639,6 +667,10 @@ class AsyncClient:
 
     async def create_task(self, fleet_id: int, desk: int, goal: int, priority: int = 0, *, idempotency_key: str | None = None) -> Task:
         return await self._run(_Calls.create_task(fleet_id, desk, goal, priority, idempotency_key))
+
+    async def submit_tasks(self, tasks: Iterable[Mapping[str, Any]]) -> list[SubmittedTask]:
+        """`Client.submit_tasks` as a coroutine."""
+        return (await self._run(_Calls.submit_tasks(tasks))).tasks
 
     async def list_tasks(
         self, *, status: str | list[str] | None = None, fleet_id: int | None = None, robot_id: int | None = None,

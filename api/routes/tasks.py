@@ -7,7 +7,18 @@ from pydantic import Field, WithJsonSchema
 
 from api.deps import ApiKeyDep, PathId, SessionDep, StateDep
 from api.errors import error_responses
-from api.schemas import MAX_ID, DateTimeText, TaskCreate, TaskDetail, TaskOut, TaskPage
+from api.schemas import (
+    MAX_ID,
+    DateTimeText,
+    TaskBatchCreate,
+    TaskBatchItemOut,
+    TaskBatchOut,
+    TaskBatchRefused,
+    TaskCreate,
+    TaskDetail,
+    TaskOut,
+    TaskPage,
+)
 from api.services import tasks as service
 from warehouse.fleet import TASK_STATUSES
 
@@ -47,6 +58,33 @@ async def create_task(
     else:
         response.status_code = status.HTTP_200_OK
     return task
+
+
+@router.post(
+    "/batch", response_model=TaskBatchOut, status_code=status.HTTP_201_CREATED,
+    responses={
+        201: {"description": "Every task stored (some may be replays of earlier requests, `created: false`)"},
+        200: {"model": TaskBatchOut, "description": "Every item repeated an earlier request's idempotency_key: nothing new was stored"},
+        **error_responses(400),
+        422: {"model": TaskBatchRefused, "description": "Bad items (each named by index and field, with the status POST /tasks would "
+                                                         "answer for it alone), or a malformed body; nothing was stored"},
+    },
+)
+def create_tasks(body: TaskBatchCreate, state: StateDep, response: Response) -> TaskBatchOut:
+    """Queue 1 to 1,000 deliveries in one transaction: all are stored, or none.
+
+    Each item is what POST /tasks takes, plus its own optional `idempotency_key` (the header of POST /tasks
+    as a field): an item whose key an earlier request used with the same body answers that task
+    (`created: false`); with another body the batch is refused. Any bad item refuses the whole batch
+    (422) with one error per bad item.
+    """
+    items = [(TaskCreate(fleet_id=t.fleet_id, desk=t.desk, goal=t.goal, priority=t.priority), t.idempotency_key) for t in body.tasks]
+    stored = service.store_batch(state.db, items, state.settings)
+    for fleet_id in sorted({task.fleet_id for task, created in stored if created}):
+        state.fleets.notify(fleet_id)
+    if not any(created for _, created in stored):
+        response.status_code = status.HTTP_200_OK
+    return TaskBatchOut(tasks=[TaskBatchItemOut(**task.model_dump(), created=created) for task, created in stored])
 
 
 @router.get("", response_model=TaskPage, responses=error_responses(422))

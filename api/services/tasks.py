@@ -461,3 +461,122 @@ def cancel_task(session: Session, task_id: int) -> TaskRow:
     log.info("task %s cancelled while %s", task_id, previous, extra={"fleet_id": task.fleet_id, "task_id": task_id, "status": CANCELLED})
     session.refresh(task)
     return task
+
+
+# ---------------------------------------------------------------- bulk intake (POST /tasks/batch)
+class BatchRefused(ServiceError):
+    """Some items of a batch cannot be stored (422): nothing of it is. `errors`: one per bad item."""
+
+    status_code = 422
+
+    def __init__(self, errors: list[dict[str, Any]]) -> None:
+        first = errors[0]
+        more = f" ({len(errors)} items are bad; nothing was stored)" if len(errors) > 1 else " (nothing was stored)"
+        super().__init__(first["message"] + more, field=first["field"], errors=errors)
+
+
+BatchItem = tuple[TaskCreate, str | None]
+"""A task of a batch and its idempotency key."""
+
+_FLEET_LIMITS = (
+    select(FleetRow.id, FleetRow.tick, LayoutRow.n_desks, LayoutRow.n_goals)
+    .join(LayoutRow, LayoutRow.id == FleetRow.layout_id)
+    .where(FleetRow.id.in_(bindparam("ids", expanding=True)))
+)
+_BY_KEYS = select(*_TASK_COLUMNS, TaskRow.request_hash, TaskRow.idempotency_key).where(
+    TaskRow.idempotency_key.in_(bindparam("keys", expanding=True)))
+_INSERT_BATCH = insert(TaskRow).returning(TaskRow.id, sort_by_parameter_order=True)
+_INSERT_BATCH_EVENTS = insert(TaskEventRow)
+BATCH_ATTEMPTS = 3
+"""Transactions a batch may take: another process storing one of its keys, or deleting its fleet, meanwhile ends one."""
+
+
+def _item_error(index: int, field: str, status: int, message: str) -> dict[str, Any]:
+    return {"index": index, "field": f"tasks.{index}.{field}", "status": status, "message": message}
+
+
+def store_batch(db: Database, items: list[BatchItem], settings: Settings) -> list[tuple[TaskOut, bool]]:
+    """Store every task of `items` in one transaction, or none: (task, created) per item, in order.
+
+    Each item is checked as POST /tasks checks one (its fleet exists, its desk and goal are on the
+    fleet's layout, its idempotency key was not used for another body, within the batch either); any
+    bad item raises BatchRefused naming each bad item's index and field, and nothing is stored. An item
+    whose key names a stored task with the same body answers that task (created False), as does a
+    second item of the batch with the first's key and body. A transaction that another process ended
+    (it stored one of the keys, or deleted a fleet, meanwhile) is tried again from the checks.
+    """
+    for attempt in range(BATCH_ATTEMPTS):
+        try:
+            return _store_batch_once(db, items, settings)
+        except IntegrityError:
+            if attempt == BATCH_ATTEMPTS - 1:
+                raise
+            log.info("a batch of %d tasks met a concurrent change; checking it again", len(items))
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _store_batch_once(db: Database, items: list[BatchItem], settings: Settings) -> list[tuple[TaskOut, bool]]:
+    now = utcnow()
+    digests = [_request_hash(body) for body, _ in items]
+    with db.engine.connect() as conn, conn.begin():
+        fleets = {row.id: row for row in conn.execute(_FLEET_LIMITS, {"ids": sorted({body.fleet_id for body, _ in items})})}
+        keys = sorted({key for _, key in items if key is not None})
+        existing = {row["idempotency_key"]: row for row in conn.execute(_BY_KEYS, {"keys": keys}).mappings()} if keys else {}
+        errors: list[dict[str, Any]] = []
+        first_with_key: dict[str, int] = {}
+        replays: dict[int, TaskOut | int] = {}  # item -> the stored task it repeats, or the earlier item it repeats
+        for i, ((body, key), digest) in enumerate(zip(items, digests, strict=True)):
+            fleet = fleets.get(body.fleet_id)
+            if fleet is None:
+                errors.append(_item_error(i, "fleet_id", 404, f"no fleet with id {body.fleet_id}"))
+                continue
+            if body.desk >= fleet.n_desks:
+                errors.append(_item_error(i, "desk", 422, f"desk {body.desk} does not exist: the layout has {fleet.n_desks} desks, "
+                                                         f"numbered 0 to {fleet.n_desks - 1}"))
+                continue
+            if body.goal >= fleet.n_goals:
+                errors.append(_item_error(i, "goal", 422, f"goal {body.goal} does not exist: the layout has {fleet.n_goals} goals, "
+                                                         f"numbered 0 to {fleet.n_goals - 1}"))
+                continue
+            if key is None:
+                continue
+            stored = existing.get(key)
+            if stored is not None:
+                if stored["request_hash"] != digest:
+                    errors.append(_item_error(i, "idempotency_key", 409, f"idempotency key {key!r} was already used for a different "
+                                                                         f"request (task {stored['id']})"))
+                else:
+                    replays[i] = TaskOut.model_validate(stored)
+                continue
+            earlier = first_with_key.setdefault(key, i)
+            if earlier != i:
+                if digests[earlier] != digest:
+                    errors.append(_item_error(i, "idempotency_key", 409, f"idempotency key {key!r} is used by item {earlier} of this "
+                                                                         "batch for a different task"))
+                else:
+                    replays[i] = earlier
+        if errors:
+            conn.rollback()
+            raise BatchRefused(errors)
+        new = [i for i in range(len(items)) if i not in replays]
+        rows = [{"fleet_id": items[i][0].fleet_id, "desk": items[i][0].desk, "goal": items[i][0].goal, "priority": items[i][0].priority,
+                 "status": QUEUED, "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": items[i][1],
+                 "request_hash": digests[i], "created_at": now, "updated_at": now} for i in new]
+        ids = list(conn.execute(_INSERT_BATCH, rows).scalars()) if rows else []
+        if rows:
+            conn.execute(_INSERT_BATCH_EVENTS, [
+                {"task_id": task_id, "status": QUEUED, "tick": fleets[row["fleet_id"]].tick, "robot_index": None, "note": "accepted", "at": now}
+                for task_id, row in zip(ids, rows, strict=True)])
+    answers: list[tuple[TaskOut, bool] | None] = [None] * len(items)
+    for i, task_id in zip(new, ids, strict=True):
+        answers[i] = (_queued_task(task_id, items[i][0], settings, now), True)
+    for i, replay in replays.items():
+        if isinstance(replay, int):
+            first = answers[replay]
+            assert first is not None
+            answers[i] = (first[0], False)
+        else:
+            answers[i] = (replay, False)
+    log.info("a batch of %d tasks stored: %d new, %d replays", len(items), len(new), len(replays),
+             extra={"fleet_id": items[0][0].fleet_id})
+    return [a for a in answers if a is not None]
