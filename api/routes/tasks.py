@@ -11,7 +11,6 @@ from api.schemas import (
     MAX_ID,
     DateTimeText,
     TaskBatchCreate,
-    TaskBatchItemOut,
     TaskBatchOut,
     TaskBatchRefused,
     TaskCreate,
@@ -70,7 +69,7 @@ async def create_task(
                                                          "answer for it alone), or a malformed body; nothing was stored"},
     },
 )
-def create_tasks(body: TaskBatchCreate, state: StateDep, response: Response) -> TaskBatchOut:
+def create_tasks(body: TaskBatchCreate, state: StateDep) -> Response:
     """Queue 1 to 1,000 deliveries in one transaction: all are stored, or none.
 
     Each item is what POST /tasks takes, plus its own optional `idempotency_key` (the header of POST /tasks
@@ -78,13 +77,14 @@ def create_tasks(body: TaskBatchCreate, state: StateDep, response: Response) -> 
     (`created: false`); with another body the batch is refused. Any bad item refuses the whole batch
     (422) with one error per bad item.
     """
-    items = [(TaskCreate(fleet_id=t.fleet_id, desk=t.desk, goal=t.goal, priority=t.priority), t.idempotency_key) for t in body.tasks]
+    items: list[tuple[TaskCreate, str | None]] = [(t, t.idempotency_key) for t in body.tasks]  # an item is a TaskCreate with its key
     stored = service.store_batch(state.db, items, state.settings)
     for fleet_id in sorted({task.fleet_id for task, created in stored if created}):
         state.fleets.notify(fleet_id)
-    if not any(created for _, created in stored):
-        response.status_code = status.HTTP_200_OK
-    return TaskBatchOut(tasks=[TaskBatchItemOut(**task.model_dump(), created=created) for task, created in stored])
+    answer = TaskBatchOut.model_validate({"tasks": [{**task.__dict__, "created": created} for task, created in stored]})
+    # Serialised here in one call (pydantic-core) rather than validated again as the response model.
+    return Response(answer.model_dump_json(), media_type="application/json",
+                    status_code=status.HTTP_201_CREATED if any(created for _, created in stored) else status.HTTP_200_OK)
 
 
 @router.get("", response_model=TaskPage, responses=error_responses(422))

@@ -487,8 +487,51 @@ _BY_KEYS = select(*_TASK_COLUMNS, TaskRow.request_hash, TaskRow.idempotency_key)
     TaskRow.idempotency_key.in_(bindparam("keys", expanding=True)))
 _INSERT_BATCH = insert(TaskRow).returning(TaskRow.id, sort_by_parameter_order=True)
 _INSERT_BATCH_EVENTS = insert(TaskEventRow)
+_INSERT_BATCH_SQLITE = (
+    "INSERT INTO tasks (id, fleet_id, desk, goal, priority, status, attempts, max_attempts, idempotency_key, request_hash, created_at, "
+    "updated_at) VALUES (?, ?, ?, ?, ?, ?, 0, ?, ?, ?, ?, ?)"
+)
+_INSERT_BATCH_EVENTS_SQLITE = "INSERT INTO task_events (task_id, status, tick, robot_index, note, at) VALUES (?, ?, ?, NULL, 'accepted', ?)"
 BATCH_ATTEMPTS = 3
 """Transactions a batch may take: another process storing one of its keys, or deleting its fleet, meanwhile ends one."""
+
+
+def _insert_batch(conn: Connection, rows: list[tuple[TaskCreate, str | None, str]], ticks: dict[int, int], settings: Settings,
+                  now: datetime) -> list[int]:
+    """Insert the tasks of `rows` (body, key, request hash) and their `queued` events; their ids, in order.
+
+    SQLite: inside the transaction that holds the write lock, so ids follow the largest one, and two
+    plain executemany statements (no RETURNING, no per-row SQL compilation). PostgreSQL: ids from the
+    sequence (other processes insert meanwhile), one multi-row INSERT … RETURNING per page of rows.
+    """
+    if conn.dialect.name == "sqlite":
+        stamp = now.astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S.%f")  # as SQLAlchemy stores a DateTime on SQLite
+        base = int(conn.scalar(_MAX_TASK_ID) or 0)
+        ids = list(range(base + 1, base + 1 + len(rows)))
+        cursor = conn.connection.driver_connection.cursor()  # type: ignore[union-attr]
+        try:
+            cursor.executemany(_INSERT_BATCH_SQLITE, [
+                (task_id, b.fleet_id, b.desk, b.goal, b.priority, QUEUED, settings.max_attempts, key, digest, stamp, stamp)
+                for task_id, (b, key, digest) in zip(ids, rows, strict=True)])
+            cursor.executemany(_INSERT_BATCH_EVENTS_SQLITE, [
+                (task_id, QUEUED, ticks[b.fleet_id], stamp) for task_id, (b, _, _) in zip(ids, rows, strict=True)])
+        finally:
+            cursor.close()
+        return ids
+    values = [{"fleet_id": b.fleet_id, "desk": b.desk, "goal": b.goal, "priority": b.priority, "status": QUEUED, "attempts": 0,
+               "max_attempts": settings.max_attempts, "idempotency_key": key, "request_hash": digest, "created_at": now, "updated_at": now}
+              for b, key, digest in rows]
+    ids = list(conn.execute(_INSERT_BATCH, values).scalars())
+    conn.execute(_INSERT_BATCH_EVENTS, [
+        {"task_id": task_id, "status": QUEUED, "tick": ticks[b.fleet_id], "robot_index": None, "note": "accepted", "at": now}
+        for task_id, (b, _, _) in zip(ids, rows, strict=True)])
+    return ids
+
+
+def _hash_of(body: TaskCreate) -> str:
+    """`_request_hash` of `body` (the same text: its fields, sorted), without pydantic's dump on the bulk path."""
+    text_ = json.dumps({"desk": body.desk, "fleet_id": body.fleet_id, "goal": body.goal, "priority": body.priority})
+    return hashlib.sha256(text_.encode()).hexdigest()
 
 
 def _item_error(index: int, field: str, status: int, message: str) -> dict[str, Any]:
@@ -517,7 +560,7 @@ def store_batch(db: Database, items: list[BatchItem], settings: Settings) -> lis
 
 def _store_batch_once(db: Database, items: list[BatchItem], settings: Settings) -> list[tuple[TaskOut, bool]]:
     now = utcnow()
-    digests = [_request_hash(body) for body, _ in items]
+    digests = [_hash_of(body) for body, _ in items]
     with db.engine.connect() as conn, conn.begin():
         fleets = {row.id: row for row in conn.execute(_FLEET_LIMITS, {"ids": sorted({body.fleet_id for body, _ in items})})}
         keys = sorted({key for _, key in items if key is not None})
@@ -559,14 +602,8 @@ def _store_batch_once(db: Database, items: list[BatchItem], settings: Settings) 
             conn.rollback()
             raise BatchRefused(errors)
         new = [i for i in range(len(items)) if i not in replays]
-        rows = [{"fleet_id": items[i][0].fleet_id, "desk": items[i][0].desk, "goal": items[i][0].goal, "priority": items[i][0].priority,
-                 "status": QUEUED, "attempts": 0, "max_attempts": settings.max_attempts, "idempotency_key": items[i][1],
-                 "request_hash": digests[i], "created_at": now, "updated_at": now} for i in new]
-        ids = list(conn.execute(_INSERT_BATCH, rows).scalars()) if rows else []
-        if rows:
-            conn.execute(_INSERT_BATCH_EVENTS, [
-                {"task_id": task_id, "status": QUEUED, "tick": fleets[row["fleet_id"]].tick, "robot_index": None, "note": "accepted", "at": now}
-                for task_id, row in zip(ids, rows, strict=True)])
+        ids = _insert_batch(conn, [(items[i][0], items[i][1], digests[i]) for i in new],
+                            {fid: row.tick for fid, row in fleets.items()}, settings, now) if new else []
     answers: list[tuple[TaskOut, bool] | None] = [None] * len(items)
     for i, task_id in zip(new, ids, strict=True):
         answers[i] = (_queued_task(task_id, items[i][0], settings, now), True)

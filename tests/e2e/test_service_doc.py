@@ -39,7 +39,7 @@ def doc_blocks(text: str) -> list[str]:
 def test_the_section_covers_the_common_calls() -> None:
     text = "\n".join(doc_blocks(DOC.read_text(encoding="utf-8")))
     for call in ("-X POST \"$BASE/layouts\"", "-F file=@policy.npz", "-X POST \"$BASE/fleets\"",
-                 "-X POST \"$BASE/tasks\"", "\"$BASE/tasks/1\"", "/fleets/1/stream", "\"$BASE/metrics\""):
+                 "-X POST \"$BASE/tasks\"", "-X POST \"$BASE/tasks/batch\"", "\"$BASE/tasks/1\"", "/fleets/1/stream", "\"$BASE/metrics\""):
         assert call in text, call
 
 
