@@ -1,9 +1,9 @@
 """/fleets: live simulations, their state, and the per-tick WebSocket stream."""
 
 import asyncio
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Response, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, Query, Response, WebSocket, WebSocketDisconnect, status
 from starlette.concurrency import run_in_threadpool
 
 from api.deps import ApiKeyDep, AppState, PathId, SessionDep, StateDep
@@ -85,8 +85,18 @@ def _from_db(state: AppState, fleet_id: int, after: int) -> tuple[dict[str, Any]
 
 
 @router.websocket("/{fleet_id}/stream")
-async def stream(websocket: WebSocket, fleet_id: PathId) -> None:
-    """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick."""
+async def stream(
+    websocket: WebSocket, fleet_id: PathId,
+    deltas: Annotated[bool, Query(description="Send what changed: a full `tick` message, then deltas (default: false, every tick full)")] = False,
+) -> None:
+    """First a `snapshot` message (the fleet as GET /fleets/{id} shows it), then one `tick` message per tick.
+
+    Each `tick` carries `seq` (one more per message of this process's fleet thread) and `full`. With
+    `?deltas=true` only the first `tick` and those after a resync are full; the others carry only the
+    robots whose entry changed (their changed fields, `route_drop: k` for a route that advanced k
+    cells), `humans` only when they moved, and the task changes. A client that falls behind has its
+    waiting messages dropped and gets the newest full message (a jump in `seq`).
+    """
     state: AppState = websocket.app.state.warehouse
     await websocket.accept()
     try:
@@ -102,14 +112,14 @@ async def stream(websocket: WebSocket, fleet_id: PathId) -> None:
         while True:
             runtime = state.fleets.get(fleet_id)
             if runtime is not None:
-                sub = runtime.subscribe(asyncio.get_running_loop())
+                sub = runtime.subscribe(asyncio.get_running_loop(), deltas=deltas)
                 try:
                     while runtime.is_alive():
                         try:
                             message = await asyncio.wait_for(sub.queue.get(), timeout=1.0)
                         except TimeoutError:
                             continue
-                        if int(message["tick"]) <= last_tick:
+                        if int(message["tick"]) <= last_tick and not deltas:  # deltas: each message builds on the one before
                             continue
                         last_tick = int(message["tick"])
                         await websocket.send_json(message)
@@ -119,6 +129,7 @@ async def stream(websocket: WebSocket, fleet_id: PathId) -> None:
                 continue
             # Another process runs this fleet: follow it through the database.
             message, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
+            message["full"] = True  # read from the database: every robot, every time
             if int(message["tick"]) > last_tick or message["tasks"]:
                 last_tick, last_event = max(last_tick, int(message["tick"])), newest
                 await websocket.send_json(message)

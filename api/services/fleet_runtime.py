@@ -105,20 +105,91 @@ class LeaseLost(RuntimeError):
 RobotValues = tuple[int, int | None, int, int, int, int, int, int, int, int, int, int]
 
 
+STREAM_QUEUE = 32
+"""Messages a stream subscriber may have waiting; one that falls further behind is resynchronised (see `_offer`)."""
+
+
 @dataclass
 class Subscriber:
+    """One stream client of this process: its event loop, its bounded queue, and whether it takes deltas.
+
+    A delta subscriber gets a full message first, then deltas; whenever its queue is full (a slow client),
+    what waits is dropped and it gets the newest full message instead (drop to latest, then a resync).
+    The fleet's thread never waits for a subscriber: it only hands each message to the subscriber's loop.
+    """
+
     loop: asyncio.AbstractEventLoop
     queue: asyncio.Queue[dict[str, Any]]
+    deltas: bool = False
+    resync: bool = True
+    dropped: int = 0
+    """Messages dropped because the client fell behind."""
 
 
-def _offer(queue: asyncio.Queue[dict[str, Any]], message: dict[str, Any]) -> None:
-    """Put without blocking; a subscriber that fell behind loses its oldest messages."""
-    while queue.full():
-        try:
-            queue.get_nowait()
-        except asyncio.QueueEmpty:  # pragma: no cover - raced with the consumer
-            break
-    queue.put_nowait(message)
+def _offer(sub: Subscriber, full: dict[str, Any], delta: dict[str, Any] | None) -> None:
+    """On the subscriber's loop: queue this tick's message without blocking (drop to latest when full)."""
+    queue = sub.queue
+    if queue.full():
+        while not queue.empty():
+            try:
+                queue.get_nowait()
+            except asyncio.QueueEmpty:  # pragma: no cover - raced with the consumer
+                break
+            sub.dropped += 1
+        sub.resync = True
+    if sub.deltas and delta is not None and not sub.resync:
+        queue.put_nowait(delta)
+    else:
+        queue.put_nowait(full)
+        sub.resync = False
+
+
+_MISSING = object()
+
+
+def robot_delta(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any] | None:
+    """The fields of a robot's stream entry that changed from `old` to `new` (with its `index`), or None.
+
+    A route that only advanced (the new route is the old one without its first k cells) is sent as
+    `route_drop: k` instead of the cells; `apply_delta` undoes both exactly.
+    """
+    changed: dict[str, Any] = {}
+    for key, value in new.items():
+        if old.get(key, _MISSING) != value:
+            changed[key] = value
+    route = changed.get("route")
+    if route is not None:
+        previous = old.get("route") or []
+        drop = len(previous) - len(route)
+        if drop > 0 and previous[drop:] == route:
+            del changed["route"]
+            changed["route_drop"] = drop
+    gone = [key for key in old if key not in new]
+    if gone:
+        changed["removed"] = gone
+    if not changed:
+        return None
+    changed["index"] = new["index"]
+    return changed
+
+
+
+def apply_delta(robots: list[dict[str, Any]], message: dict[str, Any]) -> None:
+    """Apply a delta stream message to `robots` (the robot entries of the last full message, updated in place).
+
+    What a client does with the stream (the dashboard does the same in JavaScript): a full message
+    replaces the state; a delta changes, per robot it names, the fields it carries.
+    """
+    for change in message["robots"]:
+        entry = robots[change["index"]]
+        for key, value in change.items():
+            if key == "route_drop":
+                entry["route"] = entry["route"][value:]
+            elif key == "removed":
+                for gone in value:
+                    entry.pop(gone, None)
+            else:
+                entry[key] = value
 
 
 @dataclass
@@ -199,6 +270,10 @@ class FleetRuntime(threading.Thread):
         self._next_poll = 0.0
         self._next_snapshot = 0.0
         self._subscribers: list[Subscriber] = []
+        self._published: dict[str, Any] | None = None
+        """The last full stream message (deltas are taken against it)."""
+        self._seq = 0
+        """The stream's sequence number: one per message published, full or delta."""
         self._sub_lock = threading.Lock()
         self.after_first_tick: Callable[[], None] | None = None
 
@@ -215,8 +290,9 @@ class FleetRuntime(threading.Thread):
         )
 
     # ------------------------------------------------------------ subscribers
-    def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = 256) -> Subscriber:
-        sub = Subscriber(loop, asyncio.Queue(maxsize=maxsize))
+    def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = STREAM_QUEUE, *, deltas: bool = False) -> Subscriber:
+        """A new subscriber; `deltas`: a full message first and after each resync, else deltas (else every message is full)."""
+        sub = Subscriber(loop, asyncio.Queue(maxsize=maxsize), deltas=deltas)
         with self._sub_lock:
             self._subscribers.append(sub)
         return sub
@@ -226,12 +302,26 @@ class FleetRuntime(threading.Thread):
             if sub in self._subscribers:
                 self._subscribers.remove(sub)
 
-    def _publish(self, message: dict[str, Any]) -> None:
+    def _publish(self, sim: FleetSim, changes: list[TaskChange]) -> None:
+        """Hand this tick to every subscriber: the full message, and (for delta subscribers) what changed since the last one."""
         with self._sub_lock:
             subs = list(self._subscribers)
+        full = self.snapshot(sim, changes)
+        self._seq += 1
+        full["seq"], full["full"] = self._seq, True
+        delta: dict[str, Any] | None = None
+        previous = self._published
+        if previous is not None and any(sub.deltas for sub in subs):
+            old_robots = previous["robots"]
+            robots = [d for old, new in zip(old_robots, full["robots"], strict=True) if (d := robot_delta(old, new)) is not None]
+            delta = {"type": "tick", "seq": self._seq, "full": False, "fleet_id": self.fleet_id, "tick": full["tick"], "robots": robots,
+                     "tasks": full["tasks"], "collisions": full["collisions"]}
+            if full["humans"] != previous["humans"]:
+                delta["humans"] = full["humans"]
+        self._published = full
         for sub in subs:
             try:
-                sub.loop.call_soon_threadsafe(_offer, sub.queue, message)
+                sub.loop.call_soon_threadsafe(_offer, sub, full, delta)
             except RuntimeError:  # the subscriber's loop is closed
                 self.unsubscribe(sub)
 
@@ -471,7 +561,9 @@ class FleetRuntime(threading.Thread):
             if applied:
                 self._report(applied, created, now)
         if self._subscribers:
-            self._publish(self.snapshot(sim, applied))
+            self._publish(sim, applied)
+        else:
+            self._published = None  # nobody follows the deltas: the next subscriber starts from a full message anyway
         return sim.busy or bool(queued)
 
     def _report(self, applied: list[TaskChange], created: dict[int, datetime], now: datetime) -> None:
