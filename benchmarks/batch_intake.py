@@ -1,7 +1,7 @@
 """Tasks accepted per second: POST /tasks/batch beside single POST /tasks, against the service in a uvicorn subprocess.
 
     .venv/bin/python -m benchmarks.batch_intake [--tasks 20000] [--batch 1000] [--clients 20] [--batch-clients 2] [--rounds 3]
-                                                [--databases sqlite,postgresql]
+                                                [--databases sqlite,postgresql] [--out DIR]
 
 For each database (a temporary SQLite file; a throwaway PostgreSQL cluster started here, as the API
 tests do), starts the service on a free 127.0.0.1 port, uploads a tiny policy and creates one fleet
@@ -10,7 +10,7 @@ alternating rounds (so that a busy moment of a shared machine falls on both), `-
 total are posted one per request by `--clients` keep-alive connections, and as many in batches of
 `--batch` by `--batch-clients` connections (every item with its own idempotency key, as a client
 that retries would send them). A task counts as accepted when its answer (201) is in: it is stored.
-Prints and writes (``--csv``) tasks/s, request latency p50/p99, and the server's CPU time per task.
+Prints and writes (``--out``: batch_intake.csv and manifest.json) tasks/s, request latency p50/p99, and the server's CPU time per task.
 Only loopback traffic; bounded in count, and every phase has a time limit.
 """
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import csv
 import json
 import os
 import statistics
@@ -66,6 +67,22 @@ async def _post_load(url: str, clients: int, tasks: int, batch: int, fleet_id: i
     started = time.perf_counter()
     await asyncio.gather(*(worker() for _ in range(clients)))
     return time.perf_counter() - started, accepted, latencies, errors
+
+
+def write_study(session: Session, out: Path, name: str, rows: list[dict[str, object]], extra: dict[str, object]) -> Path:
+    """OUT/NAME (the rows as CSV) and OUT/manifest.json with the keys warehouse/report.py reads (command, commit, date, load)."""
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / name
+    with open(csv_path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    m = session.manifest(extra)
+    start, end = m["load_average_start"], m["load_average_end"]
+    manifest = {"command": m["command"], "commit": m["git_commit"], "date": str(m["date"])[:10],
+                "load": f"{start[0]:.1f} at the start, {end[0]:.1f} at the end (1-minute load average, {m['cpus']} cores)", **m}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    return csv_path
 
 
 @dataclass
@@ -117,7 +134,9 @@ def _run_database(db_url: str, database: str, policy_bytes: bytes, a: argparse.N
 
 def main(argv: list[str] | None = None) -> int:
     session = Session(argv, "benchmarks.batch_intake")
-    parser = make_parser(__doc__, csv_default="out/benchmarks/batch_intake.csv")
+    parser = make_parser(__doc__)
+    parser.add_argument("--out", default="out/benchmarks/batch_intake", help="folder of batch_intake.csv and manifest.json "
+                        "(default: out/benchmarks/batch_intake; '' for none)")
     parser.add_argument("--tasks", type=positive_int, default=20000, help="tasks per mode, over all rounds (default: 20000)")
     parser.add_argument("--batch", type=positive_int, default=1000, help="tasks per POST /tasks/batch, at most 1000 (default: 1000)")
     parser.add_argument("--clients", type=positive_int, default=20, help="connections posting single tasks (default: 20)")
@@ -146,9 +165,9 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 with throwaway_postgres() as url:
                     _run_database(url, "postgresql", policy.to_bytes(), args, Path(tmp) / "pg.log", rows)
-    written = session.write_csv(args.csv, rows, extra={"tasks": args.tasks, "batch": args.batch, "clients": args.clients,
-                                                       "batch_clients": args.batch_clients, "rounds": args.rounds})
-    if written is not None:
+    if args.out:
+        written = write_study(session, Path(args.out), "batch_intake.csv", rows, {
+            "tasks": args.tasks, "batch": args.batch, "clients": args.clients, "batch_clients": args.batch_clients, "rounds": args.rounds})
         print(f"wrote {written}")
     return 0
 

@@ -153,6 +153,8 @@ def robot_delta(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any] | No
     A route that only advanced (the new route is the old one without its first k cells) is sent as
     `route_drop: k` instead of the cells; `apply_delta` undoes both exactly.
     """
+    if old == new:
+        return None
     changed: dict[str, Any] = {}
     for key, value in new.items():
         if old.get(key, _MISSING) != value:
@@ -272,6 +274,8 @@ class FleetRuntime(threading.Thread):
         self._subscribers: list[Subscriber] = []
         self._published: dict[str, Any] | None = None
         """The last full stream message (deltas are taken against it)."""
+        self._xy: list[list[int]] = []
+        """[row, col] of every cell of the fleet's layout, shared by the stream messages (never changed)."""
         self._seq = 0
         """The stream's sequence number: one per message published, full or delta."""
         self._sub_lock = threading.Lock()
@@ -661,21 +665,25 @@ class FleetRuntime(threading.Thread):
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
         """The WebSocket message of one tick. Each robot's ``route`` lists the ``[row, col]`` cells its planner's
         last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed)."""
-        lay = sim.layout
+        xy = self._xy
+        if len(xy) != sim.layout.height * sim.layout.width:  # each cell's [row, col], built once per layout
+            width = sim.layout.width
+            xy = self._xy = [[i // width, i % width] for i in range(sim.layout.height * width)]
+        ids = self._robot_ids
         return {
             "type": "tick",
             "fleet_id": self.fleet_id,
             "tick": sim.tick_count,
             "robots": [
                 {
-                    "id": self._robot_ids[r.index], "index": r.index, "cell": list(lay.cell(r.cell)), "status": r.status,
+                    "id": ids[r.index], "index": r.index, "cell": xy[r.cell], "status": r.status,
                     "task_id": r.task.id if r.task else None, "waits": r.waits, "fallbacks": r.fallbacks,
                     "deliveries": r.deliveries, "collisions": r.collisions,
-                    "route": [list(lay.cell(c)) for c in sim.route(r.index)],
+                    "route": [xy[c] for c in sim.route(r.index)],
                 }
                 for r in sim.robots
             ],
-            "humans": [list(lay.cell(h)) for h in sim.humans],
+            "humans": [xy[h] for h in sim.humans],
             "tasks": [
                 {"task_id": c.task_id, "status": c.status, "previous": c.old_status, "robot_index": c.robot, "tick": c.tick, "note": c.note}
                 for c in changes

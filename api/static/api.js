@@ -112,7 +112,7 @@ export async function allTasks(params, maxPages = 4) {
  * Follow WS /fleets/{id}/stream; reconnects with back-off until closed.
  * onMessage(msg) gets every JSON message; onState(state) gets "connecting" | "live" | "reconnecting" | "gone".
  */
-export function openStream(fleetId, { onMessage, onState }) {
+export function openStream(fleetId, { onMessage, onState, deltas = false }) {
   let socket = null;
   let closed = false;
   let delay = 400;
@@ -122,6 +122,7 @@ export function openStream(fleetId, { onMessage, onState }) {
     if (closed) return;
     const url = new URL(`fleets/${fleetId}/stream`, document.baseURI);
     url.protocol = url.protocol === "https:" ? "wss:" : "ws:";
+    if (deltas) url.searchParams.set("deltas", "true"); // a full tick, then only what changed (see applyDelta)
     const key = apiKey();
     onState("connecting");
     try {

@@ -3,15 +3,22 @@
 // It reads the same API as any client: GET /fleets, /fleets/{id}, /layouts/{id}, /tasks,
 // the WebSocket /fleets/{id}/stream for every tick, POST /tasks and /tasks/{id}/cancel,
 // and POST /fleets/{id}/stop|start. `window.dashboard.state` holds what is shown.
+//
+// The stream is read as deltas (`?deltas=true`): a full tick message, then per tick only the robot
+// fields that changed, applied by `applyDelta`; a delta whose `seq` does not follow the last one is
+// ignored until the next full message (the service sends one after dropping messages for a slow page).
+// `state.frameMs` keeps how long the last renders took (performance.now()), for the tests.
 
 import { allTasks, ApiError, forgetKey, apiKey, get, newIdempotencyKey, openStream, post } from "./api.js";
-import { FloorMap, parseLayout } from "./map.js";
+import { FloorMap, NEAR_HUMAN, parseLayout } from "./map.js";
 import { ACTIVE, ROBOT_STATUSES, STATUS_COLOURS, STATUS_HELP, TERMINAL, applyPalette, badge, clock, duration, h } from "./view.js";
 
 const POLL_MS = 2000;
 const FLEETS_POLL_MS = 5000;
 const RATE_WINDOW_TICKS = 500;
-const MAX_ROWS = 200;
+const TASK_PAGE = 100;
+const ROBOT_PAGE = 50;
+const FRAME_SAMPLES = 300;
 const RANK = { queued: 0, assigned: 1, picking: 2, delivering: 3, returning: 4, completed: 5, cancelled: 5, failed: 5 };
 
 const $ = (id) => document.getElementById(id);
@@ -31,9 +38,15 @@ const state = {
   connection: "connecting",
   stream: null,
   generation: 0,
+  seq: null,
+  homeDesk: new Map(),
+  selectedRobot: null,
+  taskPage: 0,
+  robotPage: 0,
+  frameMs: [],
 };
 
-const floor = new FloorMap($("map"));
+const floor = new FloorMap($("map"), { onSelect: selectRobot });
 let renderQueued = false;
 let tasksDirty = true;
 
@@ -144,14 +157,31 @@ function robotView(robot) {
     else if (status === "delivering") target = lay.goals[task.goal];
   }
   if (lay && status === "returning") {
-    const home = state.fleet?.robots?.find((r) => r.index === robot.index)?.home_desk ?? robot.index % lay.desks.length;
+    const home = state.homeDesk.get(robot.index) ?? robot.index % lay.desks.length;
     target = lay.desks[home];
   }
   return {
     index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null, route: robot.route,
     carrying: status === "delivering", waits: robot.waits ?? 0, deliveries: robot.deliveries ?? 0,
-    collisions: robot.collisions ?? 0,
+    collisions: robot.collisions ?? 0, nearHuman: robot.near_human === true,
   };
+}
+
+/**
+ * Apply a delta's robot changes to `robots` (the entries of the last full message), in place: each
+ * change names its robot's `index` and carries the fields that changed; `route_drop: k` means the
+ * route lost its first k cells, `removed` lists fields the entry no longer has.
+ */
+export function applyDelta(robots, changes) {
+  for (const change of changes) {
+    const entry = robots[change.index];
+    if (!entry) continue;
+    for (const [key, value] of Object.entries(change)) {
+      if (key === "route_drop") entry.route = (entry.route ?? []).slice(value);
+      else if (key === "removed") for (const gone of value) delete entry[gone];
+      else entry[key] = value;
+    }
+  }
 }
 
 // ------------------------------------------------------------------ the stream
@@ -159,10 +189,18 @@ function onMessage(msg) {
   if (msg.type === "snapshot") {
     applyFleetDetail(msg.fleet);
   } else if (msg.type === "tick") {
-    if (msg.tick < state.tick) return;
+    if (msg.full === false) {
+      if (state.seq === null || msg.seq !== state.seq + 1) return; // a gap: wait for the next full message
+      applyDelta(state.robots, msg.robots);
+      if (msg.humans) state.humans = msg.humans;
+    } else {
+      // A full message of the live fleet always counts (deltas build on it); one read from the database only if newer.
+      if (msg.seq === undefined && msg.tick < state.tick) return;
+      state.robots = msg.robots;
+      state.humans = msg.humans;
+    }
+    state.seq = msg.seq ?? null;
     state.tick = msg.tick;
-    state.robots = msg.robots;
-    state.humans = msg.humans;
     state.collisions = msg.collisions;
     for (const change of msg.tasks) applyChange(change);
   } else if (msg.type === "error") {
@@ -178,6 +216,7 @@ function onMessage(msg) {
 
 function applyFleetDetail(fleet) {
   state.fleet = fleet;
+  state.homeDesk = new Map(fleet.robots.map((r) => [r.index, r.home_desk]));
   if (fleet.tick >= state.tick) {
     state.tick = fleet.tick;
     state.robots = fleet.robots.map((r) => ({ ...r, cell: [...r.cell] }));
@@ -267,6 +306,7 @@ async function selectFleet(id) {
   const generation = state.generation;
   Object.assign(state, {
     fleetId: id, fleet: null, layout: null, tick: 0, collisions: 0, robots: [], humans: [], history: [], selectedTask: null,
+    seq: null, selectedRobot: null, taskPage: 0, robotPage: 0,
   });
   state.tasks = new Map();
   tasksDirty = true;
@@ -281,7 +321,7 @@ async function selectFleet(id) {
   floor.setLayout(state.layout);
   fillTaskForm();
   applyFleetDetail(fleet);
-  state.stream = openStream(id, { onMessage, onState: setConnection });
+  state.stream = openStream(id, { onMessage, onState: setConnection, deltas: true });
   scheduleRender();
   await loadTasks(generation);
 }
@@ -305,12 +345,50 @@ function scheduleRender() {
 }
 
 function render() {
+  const started = performance.now();
   const robots = state.robots.map(robotView);
   floor.update(state.tick, robots, state.humans);
   $("tick").textContent = state.tick.toLocaleString("en");
   renderCounters(robots);
   renderRobots(robots);
+  renderRobotInfo(robots);
   if (tasksDirty) renderTasks();
+  state.frameMs.push(performance.now() - started);
+  if (state.frameMs.length > FRAME_SAMPLES) state.frameMs.shift();
+}
+
+/** A pager: "‹ page i of n ›" buttons into `box`; `onPage(page)` on a click. Hidden when one page holds all. */
+function pager(box, page, pages, onPage) {
+  box.hidden = pages <= 1;
+  if (pages <= 1) return;
+  const button = (label, to, title) =>
+    h("button", { type: "button", class: "small", disabled: to < 0 || to >= pages, title, "data-page": to, onclick: () => onPage(to) }, label);
+  box.replaceChildren(button("‹", page - 1, "previous page"), h("span", { class: "muted tiny" }, ` page ${page + 1} of ${pages} `),
+    button("›", page + 1, "next page"));
+}
+
+function selectRobot(index) {
+  state.selectedRobot = index;
+  const robot = index === null ? null : state.robots[index];
+  if (robot && robot.task_id != null) selectTask(robot.task_id);
+  scheduleRender();
+}
+
+function renderRobotInfo(robots) {
+  const box = $("robot-info");
+  const robot = state.selectedRobot === null ? null : robots[state.selectedRobot];
+  box.hidden = !robot;
+  if (!robot) return;
+  const task = robot.taskId != null ? state.tasks.get(robot.taskId) : null;
+  const route = robot.route ?? [];
+  box.dataset.robot = robot.index;
+  box.replaceChildren(
+    h("strong", {}, `R${robot.index}`), " ", badge(robot.status),
+    robot.nearHuman ? h("span", { class: "near-human-tag" }, " near a human") : null,
+    ` · cell (${robot.cell[0]}, ${robot.cell[1]})`,
+    task ? ` · task #${task.id}: D${task.desk} → G${task.goal}` : robot.taskId != null ? ` · task #${robot.taskId}` : " · no task",
+    ` · route: ${route.length} cells${route.length ? ` to (${route[route.length - 1][0]}, ${route[route.length - 1][1]})` : ""}`,
+  );
 }
 
 function renderFleetHeader() {
@@ -361,7 +439,10 @@ function renderCounters(robots) {
 }
 
 function renderRobots(robots) {
-  const rows = robots.map((r) =>
+  const pages = Math.max(1, Math.ceil(robots.length / ROBOT_PAGE));
+  state.robotPage = Math.min(state.robotPage, pages - 1);
+  pager($("robots-pager"), state.robotPage, pages, (page) => { state.robotPage = page; scheduleRender(); });
+  const rows = robots.slice(state.robotPage * ROBOT_PAGE, (state.robotPage + 1) * ROBOT_PAGE).map((r) =>
     h("tr", { dataset: { robot: r.index, status: r.status } },
       h("td", {}, h("span", { class: "dot", style: `background:${STATUS_COLOURS[r.status]}` }), `R${r.index}`),
       h("td", {}, badge(r.status)),
@@ -386,7 +467,11 @@ function renderTasks() {
   const hideFinished = $("hide-finished").checked;
   const now = Date.now();
   const all = [...state.tasks.values()].sort((a, b) => b.id - a.id);
-  const shown = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status))).slice(0, MAX_ROWS);
+  const listed = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status)));
+  const pages = Math.max(1, Math.ceil(listed.length / TASK_PAGE));
+  state.taskPage = Math.min(state.taskPage, pages - 1);
+  pager($("tasks-pager"), state.taskPage, pages, (page) => { state.taskPage = page; tasksDirty = true; scheduleRender(); });
+  const shown = listed.slice(state.taskPage * TASK_PAGE, (state.taskPage + 1) * TASK_PAGE);
   const rows = shown.map((t) => {
     const age = taskAge(t, now);
     const cancel = ACTIVE.includes(t.status)
@@ -406,7 +491,7 @@ function renderTasks() {
   });
   $("tasks-body").replaceChildren(...rows);
   $("tasks-empty").hidden = rows.length > 0;
-  const more = all.length > rows.length ? `, ${rows.length} shown` : "";
+  const more = all.length > rows.length ? `, ${rows.length} shown (${TASK_PAGE} a page)` : "";
   $("tasks-count").textContent = `${all.length} tasks: every active one, and the finished ones of the last 15 min${more}`;
 }
 
@@ -539,6 +624,7 @@ function legend() {
     ...ROBOT_STATUSES.map((s) => item("robot", `robot: ${s}`, STATUS_COLOURS[s])),
     h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot's planned route"),
     h("span", { class: "item" }, h("span", { class: "swatch target" }), "its destination"),
+    item("robot near-human", "robot near a human", NEAR_HUMAN),
   );
   for (const el of $("legend").querySelectorAll(".item")) {
     const status = el.textContent.replace("robot: ", "");
@@ -581,5 +667,5 @@ async function start() {
   setInterval(refreshAges, 1000);
 }
 
-window.dashboard = { state, selectFleet, render };
+window.dashboard = { state, selectFleet, render, floor, applyDelta };
 start();

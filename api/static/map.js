@@ -5,11 +5,20 @@
 // What is drawn is also readable by a test or a script: every robot is a <g class="robot">
 // with data-index, data-row, data-col and data-status; each route a <polyline class="route">
 // with data-robot and data-cells (JSON [[row, col], ...]); the <svg> carries data-tick.
+//
+// Above CANVAS_ABOVE robots, the robots are painted on a <canvas> over the SVG floor instead
+// (thousands of SVG elements cost more than a frame); the <svg> then carries
+// data-renderer="canvas" and data-robots-drawn, and only the selected robot's route is drawn.
+// The floor zooms (wheel) and pans (drag) in both modes; a click on a robot selects it.
 
 import { CELL_COLOURS, STATUS_COLOURS } from "./view.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const C = 32; // one cell in SVG units
+/** Robots beyond which they are painted on a canvas, not drawn as SVG elements. */
+export const CANVAS_ABOVE = 300;
+/** A robot whose stream entry says `near_human: true`: this fill, ringed in the humans' colour. */
+export const NEAR_HUMAN = "#111827";
 
 function el(name, attrs = {}, parent = null) {
   const node = document.createElementNS(SVG, name);
@@ -62,11 +71,102 @@ export function routeCells(cell, route, layout) {
 }
 
 export class FloorMap {
-  constructor(svg) {
+  constructor(svg, { onSelect = null } = {}) {
     this.svg = svg;
     this.layout = null;
     this.robotNodes = new Map();
     this.humanNodes = [];
+    this.mode = "svg";
+    this.robots = [];
+    this.selected = null;
+    this.onSelect = onSelect;
+    this.view = null; // the visible part of the floor, in SVG units: {x, y, w, h}
+    this.canvas = document.createElement("canvas");
+    this.canvas.className = "robots-canvas";
+    this.canvas.hidden = true;
+    svg.after(this.canvas);
+    this._listen();
+  }
+
+  /** Wheel zooms about the pointer, a drag pans, a click (without a drag) selects the robot on that cell. */
+  _listen() {
+    const svg = this.svg;
+    let drag = null;
+    svg.addEventListener("wheel", (event) => {
+      if (!this.view) return;
+      event.preventDefault();
+      const [px, py] = this._toFloor(event.clientX, event.clientY);
+      const factor = event.deltaY > 0 ? 1.25 : 0.8;
+      this.zoom(factor, px, py);
+    }, { passive: false });
+    svg.addEventListener("pointerdown", (event) => {
+      if (!this.view) return;
+      drag = { x: event.clientX, y: event.clientY, view: { ...this.view }, moved: false };
+      svg.setPointerCapture?.(event.pointerId);
+    });
+    svg.addEventListener("pointermove", (event) => {
+      if (!drag) return;
+      const dx = event.clientX - drag.x;
+      const dy = event.clientY - drag.y;
+      if (!drag.moved && Math.abs(dx) + Math.abs(dy) < 4) return;
+      drag.moved = true;
+      const scale = this._scale();
+      this.setView({ ...drag.view, x: drag.view.x - dx / scale, y: drag.view.y - dy / scale });
+    });
+    svg.addEventListener("pointerup", (event) => {
+      const wasDrag = drag && drag.moved;
+      drag = null;
+      if (wasDrag || !this.layout) return;
+      const [px, py] = this._toFloor(event.clientX, event.clientY);
+      const cell = [Math.floor(py / C), Math.floor(px / C)];
+      const robot = this.robots.find((r) => r.cell[0] === cell[0] && r.cell[1] === cell[1]);
+      this.select(robot ? robot.index : null);
+    });
+    new ResizeObserver(() => this._paint()).observe(svg);
+  }
+
+  /** Show the floor's rectangle `view` (SVG units), kept on the floor and at least 4 cells wide. */
+  setView(view) {
+    const W = this.layout.width * C;
+    const H = this.layout.height * C;
+    const w = Math.min(Math.max(view.w, 4 * C), W);
+    const h = Math.min(Math.max(view.h, (4 * C * H) / W), H);
+    const x = Math.min(Math.max(view.x, 0), W - w);
+    const y = Math.min(Math.max(view.y, 0), H - h);
+    this.view = { x, y, w, h };
+    this.svg.setAttribute("viewBox", `${x} ${y} ${w} ${h}`);
+    this.svg.dataset.zoom = (W / w).toFixed(3);
+    this._paint();
+  }
+
+  /** Zoom by `factor` (< 1 closer) about the floor point (px, py), in SVG units. */
+  zoom(factor, px, py) {
+    const v = this.view;
+    this.setView({ x: px - (px - v.x) * factor, y: py - (py - v.y) * factor, w: v.w * factor, h: v.h * factor });
+  }
+
+  /** Select robot `index` (null: none): its route is drawn, and `onSelect(index)` is told. */
+  select(index) {
+    this.selected = index;
+    this.svg.dataset.selected = index ?? "";
+    for (const [i, node] of this.robotNodes) node.classList.toggle("selected", i === index);
+    this._paint();
+    if (this.onSelect) this.onSelect(index);
+  }
+
+  /** SVG units per CSS pixel inverted: CSS pixels per SVG unit, as preserveAspectRatio "meet" scales. */
+  _scale() {
+    const rect = this.svg.getBoundingClientRect();
+    return Math.min(rect.width / this.view.w, rect.height / this.view.h);
+  }
+
+  /** The floor point (SVG units) under the client point (x, y). */
+  _toFloor(x, y) {
+    const rect = this.svg.getBoundingClientRect();
+    const scale = this._scale();
+    const ox = (rect.width - this.view.w * scale) / 2;
+    const oy = (rect.height - this.view.h * scale) / 2;
+    return [this.view.x + (x - rect.left - ox) / scale, this.view.y + (y - rect.top - oy) / scale];
   }
 
   /** Draw the static floor of `layout` (from parseLayout) and forget the robots and humans drawn before. */
@@ -74,7 +174,9 @@ export class FloorMap {
     this.layout = layout;
     const svg = this.svg;
     svg.replaceChildren();
+    this.view = { x: 0, y: 0, w: layout.width * C, h: layout.height * C };
     svg.setAttribute("viewBox", `0 0 ${layout.width * C} ${layout.height * C}`);
+    svg.dataset.zoom = "1.000";
     svg.dataset.width = layout.width;
     svg.dataset.height = layout.height;
 
@@ -120,6 +222,8 @@ export class FloorMap {
     this.robotsLayer = el("g", { class: "robots" }, svg);
     this.robotNodes.clear();
     this.humanNodes = [];
+    this.robots = [];
+    this.selected = null;
   }
 
   /**
@@ -129,8 +233,92 @@ export class FloorMap {
   update(tick, robots, humans) {
     if (!this.layout) return;
     this.svg.dataset.tick = tick;
+    this.robots = robots;
     this._humans(humans);
-    this._robots(robots);
+    const mode = robots.length > CANVAS_ABOVE ? "canvas" : "svg";
+    if (mode !== this.mode) {
+      this.mode = mode;
+      this.svg.dataset.renderer = mode;
+      this.canvas.hidden = mode !== "canvas";
+      this.routes.replaceChildren();
+      this.robotsLayer.replaceChildren();
+      this.robotNodes.clear();
+    }
+    if (mode === "svg") this._robots(robots);
+    else this._paint();
+  }
+
+  /** Canvas mode: paint every robot (one path per colour), and the selected robot's route and destination. */
+  _paint() {
+    if (this.mode !== "canvas" || !this.layout || !this.view) return;
+    const canvas = this.canvas;
+    const rect = this.svg.getBoundingClientRect();
+    const ratio = window.devicePixelRatio || 1;
+    const width = Math.round(rect.width * ratio);
+    const height = Math.round(rect.height * ratio);
+    if (canvas.width !== width || canvas.height !== height) [canvas.width, canvas.height] = [width, height];
+    const ctx = canvas.getContext("2d");
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, width, height);
+    const scale = this._scale() * ratio;
+    const ox = (width - this.view.w * scale) / 2;
+    const oy = (height - this.view.h * scale) / 2;
+    ctx.setTransform(scale, 0, 0, scale, ox - this.view.x * scale, oy - this.view.y * scale);
+    const byColour = new Map();
+    let selected = null;
+    for (const robot of this.robots) {
+      const colour = robot.nearHuman ? NEAR_HUMAN : STATUS_COLOURS[robot.status] || STATUS_COLOURS.idle;
+      let list = byColour.get(colour);
+      if (!list) byColour.set(colour, (list = []));
+      list.push(robot);
+      if (robot.index === this.selected) selected = robot;
+    }
+    const r = C * 0.42;
+    for (const [colour, list] of byColour) {
+      ctx.beginPath();
+      for (const robot of list) {
+        const [x, y] = centre(robot.cell);
+        ctx.moveTo(x + r, y);
+        ctx.arc(x, y, r, 0, 2 * Math.PI);
+      }
+      ctx.fillStyle = colour;
+      ctx.fill();
+      if (colour === NEAR_HUMAN) {
+        ctx.lineWidth = 4;
+        ctx.strokeStyle = CELL_COLOURS.human;
+        ctx.stroke();
+      }
+    }
+    this.svg.dataset.robotsDrawn = this.robots.length;
+    if (!selected) return;
+    const colour = STATUS_COLOURS[selected.status] || STATUS_COLOURS.idle;
+    const cells = routeCells(selected.cell, selected.route, this.layout);
+    ctx.lineWidth = 5;
+    ctx.strokeStyle = colour;
+    ctx.setLineDash([10, 6]);
+    if (cells.length) {
+      ctx.beginPath();
+      [selected.cell, ...cells].forEach((cell, i) => {
+        const [x, y] = centre(cell);
+        if (i === 0) ctx.moveTo(x, y);
+        else ctx.lineTo(x, y);
+      });
+      ctx.stroke();
+    }
+    if (selected.target) {
+      const [tx, ty] = centre(selected.target);
+      ctx.beginPath();
+      ctx.arc(tx, ty, C * 0.6, 0, 2 * Math.PI);
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+    const [x, y] = centre(selected.cell);
+    ctx.beginPath();
+    ctx.arc(x, y, C * 0.62, 0, 2 * Math.PI);
+    ctx.lineWidth = 4;
+    ctx.strokeStyle = CELL_COLOURS.text;
+    ctx.stroke();
+    this.svg.dataset.routeDrawn = JSON.stringify(cells);
   }
 
   _humans(humans) {
@@ -171,7 +359,9 @@ export class FloorMap {
       const colour = STATUS_COLOURS[robot.status] || STATUS_COLOURS.idle;
       const [x, y] = centre(robot.cell);
       node.style.transform = `translate(${x}px, ${y}px)`;
-      node.querySelector(".disc").setAttribute("fill", colour);
+      node.querySelector(".disc").setAttribute("fill", robot.nearHuman ? NEAR_HUMAN : colour);
+      node.classList.toggle("near-human", Boolean(robot.nearHuman));
+      node.classList.toggle("selected", robot.index === this.selected);
       node.classList.toggle("carrying", Boolean(robot.carrying));
       node.dataset.row = robot.cell[0];
       node.dataset.col = robot.cell[1];

@@ -223,8 +223,9 @@ def test_the_page_asks_for_the_key_once_per_tab(browser, start_server) -> None:
     finally:
         view.close()
     log = server.log_text()
-    # The stream was opened with the key as a subprotocol: no key in its URL, and none anywhere in the log.
-    assert 'WebSocket /fleets/1/stream" [accepted]' in log
+    # The stream was opened with the key as a subprotocol: no key in its URL (only the delta stream's query), and none
+    # anywhere in the log.
+    assert 'WebSocket /fleets/1/stream?deltas=true" [accepted]' in log
     assert "api_key=" not in log
     assert key not in log
 
@@ -312,7 +313,7 @@ def test_map_draws_each_robots_planned_route_in_the_shared_colours(browser, star
     view = Page(browser, server.url)
     page = view.page
     try:
-        page.route_web_socket("**/fleets/*/stream", lambda ws: sockets.append(ws))
+        page.route_web_socket("**/fleets/*/stream?*", lambda ws: sockets.append(ws))
         page.goto(f"{server.url}/")
         page.wait_for_selector("#connection[data-state=live]")
         sockets[0].send(json.dumps({"type": "snapshot", "fleet": detail, "last_event": None}))
