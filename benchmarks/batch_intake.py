@@ -79,8 +79,8 @@ def write_study(session: Session, out: Path, name: str, rows: list[dict[str, obj
         writer.writerows(rows)
     m = session.manifest(extra)
     start, end = m["load_average_start"], m["load_average_end"]
-    manifest = {"command": m["command"], "commit": m["git_commit"], "date": str(m["date"])[:10],
-                "load": f"{start[0]:.1f} at the start, {end[0]:.1f} at the end (1-minute load average, {m['cpus']} cores)", **m}
+    manifest = {**m, "command": m["command"], "commit": str(m["git_commit"])[:12], "date": str(m["date"])[:10],
+                "load": f"{start[0]:.1f} at the start, {end[0]:.1f} at the end (1-minute load average, {m['cpus']} cores)"}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return csv_path
 

@@ -541,6 +541,45 @@ def faults(root: Path) -> str:
     return _table(header, rows, "---|---|--:|--:|--:|--:|--:|---|--:") + "\n\n" + src.line() + "\n"
 
 
+# ------------------------------------------------------------------------------------ the service at scale
+
+BATCH_INTAKE = "docs/results/batch_intake"
+BATCH_COLUMNS = ("database", "mode", "clients", "tasks", "tasks_per_s", "request_p50_ms", "request_p99_ms", "server_cpu_us_per_task",
+                 "errors")
+
+
+def batch_intake(root: Path) -> str:
+    """Tasks accepted per second through POST /tasks/batch beside single POST /tasks, and what a task costs the server."""
+    src = source(root, BATCH_INTAKE)
+    path = src.folder / "batch_intake.csv"
+    rows = []
+    for r in read_csv(path, BATCH_COLUMNS):
+        cpu = _float(r, "server_cpu_us_per_task", path)
+        rows.append([r["database"], r["mode"], r["clients"], r["tasks"], f"{_float(r, 'tasks_per_s', path):,.0f}",
+                     r["request_p50_ms"], r["request_p99_ms"], f"{cpu:,.1f}", f"{1e6 / cpu:,.0f}" if cpu > 0 else "–", r["errors"]])
+    header = ("database", "mode", "connections", "tasks", "tasks/s", "request p50 ms", "request p99 ms", "server CPU µs/task",
+              "tasks/s on one free core", "errors")
+    return _table(header, rows, "---|---|--:|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+
+
+SERVED_SCALE = "docs/results/served_scale"
+SERVED_COLUMNS = ("database", "robots", "planner", "target_hz", "minutes", "tick_hz", "healthz_p50_ms", "healthz_p95_ms",
+                  "server_cpu_percent", "rss_mib_max", "delta_bytes_per_tick", "full_bytes_per_tick", "slow_client_resyncs",
+                  "tasks_acknowledged", "tasks_completed", "tasks_lost")
+
+
+def served_scale(root: Path) -> str:
+    """A served fleet of 1,000 robots: tick rate, /healthz, server CPU and memory, stream bytes per tick, tasks."""
+    src = source(root, SERVED_SCALE)
+    rows = [[r["database"], r["robots"], r["planner"], r["target_hz"], r["minutes"], r["tick_hz"], r["healthz_p50_ms"], r["healthz_p95_ms"],
+             r["server_cpu_percent"], r["rss_mib_max"], r["delta_bytes_per_tick"], r["full_bytes_per_tick"], r["slow_client_resyncs"],
+             r["tasks_acknowledged"], r["tasks_completed"], r["tasks_lost"]]
+            for r in read_csv(src.folder / "served_scale.csv", SERVED_COLUMNS)]
+    header = ("database", "robots", "planner", "target Hz", "minutes", "ticks/s", "/healthz p50 ms", "p95 ms", "server CPU %",
+              "RSS MiB (max)", "delta bytes/tick", "full bytes/tick", "slow client resyncs", "tasks acknowledged", "completed", "lost")
+    return _table(header, rows, "---|--:|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+
+
 # ---------------------------------------------------------------------------------------------- pages
 
 BLOCKS: dict[str, Callable[[Path], str]] = {
@@ -556,6 +595,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "timings": timings,
     "route": route_priorities,
     "faults": faults,
+    "batch-intake": batch_intake,
+    "served-scale": served_scale,
     "pogema": pogema,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
@@ -588,6 +629,13 @@ RESULTS_SECTIONS = (
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
+    ("Bulk task intake", "batch-intake",
+     "`python -m benchmarks.batch_intake`: tasks accepted (answered 201, so stored) per second through POST /tasks/batch "
+     "(1,000 tasks a request, each with an idempotency key) beside single POST /tasks, one fleet ticking at 10 Hz meanwhile; "
+     "the last column divides a second of CPU by the server's CPU per task (docs/service.md, bulk intake)."),
+    ("A served fleet of 1,000 robots", "served-scale",
+     "`python -m benchmarks.served_scale`: POST /fleets with 1,000 robots on the MovingAI warehouse-10-20-10-2-1 map, "
+     "tasks topped up by POST /tasks/batch, a delta and a full stream client and a slow one (docs/service.md, the stream)."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 

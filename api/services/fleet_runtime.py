@@ -240,6 +240,10 @@ _CANCELLED = select(_tasks.c.id).where(_tasks.c.id.in_(bindparam("b_ids", expand
 # The SET columns come from the parameters of each execution.
 _FLEET_WRITE = update(_fleets).where(_fleets.c.id == bindparam("b_id"), _fleets.c.owner == bindparam("b_owner"), _fleets.c.status == "running")
 _ROBOT_WRITE = update(_robots).where(_robots.c.id == bindparam("b_id"))
+_TASK_STATUSES = select(_tasks.c.id, _tasks.c.status).where(_tasks.c.id.in_(bindparam("b_ids", expanding=True))).with_for_update()
+"""The statuses of a tick's changed tasks, locked until the tick's commit (FOR UPDATE; SQLite: the write lock covers it)."""
+_TASK_CHANGE = update(_tasks).where(_tasks.c.id == bindparam("b_id"), _tasks.c.status == bindparam("b_old"))
+"""A task change, only from the status the fleet last saw; the SET columns come from the parameters of each execution."""
 
 
 class FleetRuntime(threading.Thread):
@@ -632,11 +636,29 @@ class FleetRuntime(threading.Thread):
         }
 
     def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
-        refused: set[int] = set()
+        """Write the tick's task changes: each applies only if its task still has the status the fleet last saw.
+
+        The tasks' statuses are read first, locked (PostgreSQL: FOR UPDATE, so a cancel waits for this
+        commit; SQLite: this transaction holds the write lock), so the changes that apply are known
+        before writing: a task cancelled (or otherwise changed) since the fleet looked is dropped from
+        the sim, as are its later changes of this tick. The others are merged per task (a task may change
+        twice in one tick) and written as one executemany per set of columns, their events as one more.
+        """
+        conn = s.connection()
+        ids = sorted({ch.task_id for ch in changes})
+        current = dict(conn.execute(_TASK_STATUSES, {"b_ids": ids}).all())
         applied: list[TaskChange] = []
         events: list[dict[str, Any]] = []
+        merged: dict[int, dict[str, Any]] = {}
+        expected: dict[int, str] = {}
+        refused: set[int] = set()
         for ch in changes:
             if ch.task_id in refused:
+                continue
+            if current.get(ch.task_id) != ch.old_status:
+                # Cancelled (or otherwise changed, or deleted) since the fleet last looked: let it go.
+                refused.add(ch.task_id)
+                sim.drop_task(ch.task_id)
                 continue
             values: dict[str, Any] = {"status": ch.status, "updated_at": now, "attempts": ch.attempts}
             if ch.status == QUEUED:
@@ -647,18 +669,20 @@ class FleetRuntime(threading.Thread):
                 values["finished_at"] = now
             if ch.status == FAILED:
                 values["error"] = ch.note
-            result = s.execute(
-                update(TaskRow).where(TaskRow.id == ch.task_id, TaskRow.status == ch.old_status).values(**values)
-            )
-            if getattr(result, "rowcount", 1) != 1:
-                # Cancelled (or otherwise changed) since the fleet last looked: let it go.
-                refused.add(ch.task_id)
-                sim.drop_task(ch.task_id)
-                continue
+            expected.setdefault(ch.task_id, ch.old_status)
+            merged.setdefault(ch.task_id, {}).update(values)
+            current[ch.task_id] = ch.status
             applied.append(ch)
             events.append({"task_id": ch.task_id, "status": ch.status, "tick": ch.tick, "robot_index": ch.robot, "note": ch.note, "at": now})
+        by_columns: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+        for task_id, values in merged.items():
+            by_columns.setdefault(tuple(sorted(values)), []).append({"b_id": task_id, "b_old": expected[task_id], **values})
+        for params in by_columns.values():
+            result = conn.execute(_TASK_CHANGE, params)  # the SET columns are the parameters' other keys
+            if conn.dialect.supports_sane_multi_rowcount and result.rowcount != len(params):  # the rows were locked above
+                raise RuntimeError(f"fleet {self.fleet_id}: {len(params) - result.rowcount} task changes met a concurrent change")
         if events:
-            s.execute(insert(TaskEventRow), events)
+            conn.execute(insert(TaskEventRow), events)
         return applied
 
     # ------------------------------------------------------------ views
