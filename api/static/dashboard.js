@@ -344,15 +344,32 @@ function scheduleRender() {
   });
 }
 
+const TABLES_MS = 500;
+let lastTables = -Infinity;
+let tablesNow = false;
+let tablesTimer = null;
+/** Render again once TABLES_MS have passed, so that the tables catch up even when no tick comes. */
+function scheduleTables() {
+  if (tablesTimer) return;
+  tablesTimer = setTimeout(() => { tablesTimer = null; scheduleRender(); }, TABLES_MS);
+}
+
 function render() {
   const started = performance.now();
   const robots = state.robots.map(robotView);
   floor.update(state.tick, robots, state.humans);
   $("tick").textContent = state.tick.toLocaleString("en");
   renderCounters(robots);
-  renderRobots(robots);
   renderRobotInfo(robots);
-  if (tasksDirty) renderTasks();
+  // The tables are rebuilt at most every TABLES_MS (a page of rows is more work than the rest of a tick's frame).
+  if (started - lastTables >= TABLES_MS || tablesNow) {
+    lastTables = started;
+    tablesNow = false;
+    renderRobots(robots);
+    if (tasksDirty) renderTasks();
+  } else if (tasksDirty || robots.length) {
+    scheduleTables();
+  }
   state.frameMs.push(performance.now() - started);
   if (state.frameMs.length > FRAME_SAMPLES) state.frameMs.shift();
 }
@@ -441,7 +458,7 @@ function renderCounters(robots) {
 function renderRobots(robots) {
   const pages = Math.max(1, Math.ceil(robots.length / ROBOT_PAGE));
   state.robotPage = Math.min(state.robotPage, pages - 1);
-  pager($("robots-pager"), state.robotPage, pages, (page) => { state.robotPage = page; scheduleRender(); });
+  pager($("robots-pager"), state.robotPage, pages, (page) => { state.robotPage = page; tablesNow = true; scheduleRender(); });
   const rows = robots.slice(state.robotPage * ROBOT_PAGE, (state.robotPage + 1) * ROBOT_PAGE).map((r) =>
     h("tr", { dataset: { robot: r.index, status: r.status } },
       h("td", {}, h("span", { class: "dot", style: `background:${STATUS_COLOURS[r.status]}` }), `R${r.index}`),
@@ -470,7 +487,7 @@ function renderTasks() {
   const listed = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status)));
   const pages = Math.max(1, Math.ceil(listed.length / TASK_PAGE));
   state.taskPage = Math.min(state.taskPage, pages - 1);
-  pager($("tasks-pager"), state.taskPage, pages, (page) => { state.taskPage = page; tasksDirty = true; scheduleRender(); });
+  pager($("tasks-pager"), state.taskPage, pages, (page) => { state.taskPage = page; tasksDirty = true; tablesNow = true; scheduleRender(); });
   const shown = listed.slice(state.taskPage * TASK_PAGE, (state.taskPage + 1) * TASK_PAGE);
   const rows = shown.map((t) => {
     const age = taskAge(t, now);
@@ -517,6 +534,7 @@ function scheduleTimeline() {
 function selectTask(id) {
   state.selectedTask = id;
   tasksDirty = true;
+  tablesNow = true;
   scheduleRender();
   showTimeline(id);
 }
@@ -639,7 +657,7 @@ async function start() {
   $("stop-btn").addEventListener("click", () => fleetAction("stop"));
   $("start-btn").addEventListener("click", () => fleetAction("start"));
   $("fleet-select").addEventListener("change", (e) => selectFleet(Number(e.target.value)).catch((err) => reportError("fleet", err)));
-  $("hide-finished").addEventListener("change", () => { tasksDirty = true; scheduleRender(); });
+  $("hide-finished").addEventListener("change", () => { tasksDirty = true; tablesNow = true; scheduleRender(); });
   $("timeline-close").addEventListener("click", () => { state.selectedTask = null; $("timeline").hidden = true; tasksDirty = true; scheduleRender(); });
   $("forget-key").addEventListener("click", () => { forgetKey(); location.reload(); });
   setConnection("connecting");

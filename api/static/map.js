@@ -122,7 +122,9 @@ export class FloorMap {
       const robot = this.robots.find((r) => r.cell[0] === cell[0] && r.cell[1] === cell[1]);
       this.select(robot ? robot.index : null);
     });
-    new ResizeObserver(() => this._paint()).observe(svg);
+    // The SVG's box, kept from the resize observer: reading it in a frame would force a layout of the page.
+    this.rect = svg.getBoundingClientRect();
+    new ResizeObserver(() => { this.rect = svg.getBoundingClientRect(); this._paint(); }).observe(svg);
   }
 
   /** Show the floor's rectangle `view` (SVG units), kept on the floor and at least 4 cells wide. */
@@ -156,13 +158,13 @@ export class FloorMap {
 
   /** SVG units per CSS pixel inverted: CSS pixels per SVG unit, as preserveAspectRatio "meet" scales. */
   _scale() {
-    const rect = this.svg.getBoundingClientRect();
+    const rect = this.rect;
     return Math.min(rect.width / this.view.w, rect.height / this.view.h);
   }
 
   /** The floor point (SVG units) under the client point (x, y). */
   _toFloor(x, y) {
-    const rect = this.svg.getBoundingClientRect();
+    const rect = this.svg.getBoundingClientRect(); // the page may have scrolled: its position now
     const scale = this._scale();
     const ox = (rect.width - this.view.w * scale) / 2;
     const oy = (rect.height - this.view.h * scale) / 2;
@@ -252,7 +254,7 @@ export class FloorMap {
   _paint() {
     if (this.mode !== "canvas" || !this.layout || !this.view) return;
     const canvas = this.canvas;
-    const rect = this.svg.getBoundingClientRect();
+    const rect = this.rect;
     const ratio = window.devicePixelRatio || 1;
     const width = Math.round(rect.width * ratio);
     const height = Math.round(rect.height * ratio);

@@ -14,7 +14,7 @@ from warehouse.layout import LayoutError
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCHMARKS = ("core_speed", "env_floor", "env_throughput", "idle_fleets", "peers", "pibt_lifelong", "scaling",
-              "service_load", "soak", "train_speed")
+              "service_load", "soak", "train_speed", "batch_intake", "served_scale")
 EXPERIMENTS = ("fleet_lifelong", "hard_layouts", "lifelong_stage", "lifelong_variants", "served_rules",
                "stage4_only", "truncations")
 
