@@ -161,7 +161,7 @@ class TaskEvent(_Model):
     at: datetime
 
 
-class Task(_Model):
+class _TaskFields(_Model):
     id: int
     fleet_id: int
     desk: int
@@ -176,20 +176,25 @@ class Task(_Model):
     created_at: datetime
     updated_at: datetime
     finished_at: datetime | None
-    events: list[TaskEvent] = Field(default_factory=list)
 
     @property
     def done(self) -> bool:
         return self.status in TERMINAL_STATUSES
 
 
-class SubmittedTask(Task):
+class Task(_TaskFields):
+    events: list[TaskEvent] = Field(default_factory=list)
+
+
+class SubmittedTask(_TaskFields):
     """A task of `submit_tasks`: `created` is False when an earlier request with its idempotency_key created it."""
 
     created: bool
 
 
-class _SubmittedBatch(_Model):
+class SubmittedBatch(_Model):
+    """The answer of POST /tasks/batch: one task per item, in order."""
+
     tasks: list[SubmittedTask]
 
 
@@ -227,7 +232,7 @@ _A_FLEETS = TypeAdapter(list[Fleet])
 _A_TASK = TypeAdapter(Task)
 _A_NONE: TypeAdapter[None] = TypeAdapter(type(None))
 _A_TASK_PAGE = TypeAdapter(TaskPage)
-_A_SUBMITTED = TypeAdapter(_SubmittedBatch)
+_A_SUBMITTED = TypeAdapter(SubmittedBatch)
 _BATCH_FIELDS = ("fleet_id", "desk", "goal", "priority", "idempotency_key")
 
 
@@ -333,7 +338,7 @@ class _Calls:
         return _Call("POST", "/tasks", _A_TASK, json={"fleet_id": fleet_id, "desk": desk, "goal": goal, "priority": priority}, headers=headers)
 
     @staticmethod
-    def submit_tasks(tasks: Iterable[Mapping[str, Any]]) -> _Call[_SubmittedBatch]:
+    def submit_tasks(tasks: Iterable[Mapping[str, Any]]) -> _Call[SubmittedBatch]:
         items = []
         for i, task in enumerate(tasks):
             unknown = sorted(set(task) - set(_BATCH_FIELDS))

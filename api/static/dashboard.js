@@ -459,15 +459,32 @@ function renderRobots(robots) {
   const pages = Math.max(1, Math.ceil(robots.length / ROBOT_PAGE));
   state.robotPage = Math.min(state.robotPage, pages - 1);
   pager($("robots-pager"), state.robotPage, pages, (page) => { state.robotPage = page; tablesNow = true; scheduleRender(); });
-  const rows = robots.slice(state.robotPage * ROBOT_PAGE, (state.robotPage + 1) * ROBOT_PAGE).map((r) =>
+  const shown = robots.slice(state.robotPage * ROBOT_PAGE, (state.robotPage + 1) * ROBOT_PAGE);
+  syncRows($("robots-body"), shown, (r) => `${r.index}|${r.status}|${r.taskId}|${r.deliveries}|${r.waits}`, (r) =>
     h("tr", { dataset: { robot: r.index, status: r.status } },
       h("td", {}, h("span", { class: "dot", style: `background:${STATUS_COLOURS[r.status]}` }), `R${r.index}`),
       h("td", {}, badge(r.status)),
       h("td", {}, r.taskId != null ? `#${r.taskId}` : "–"),
       h("td", { class: "num" }, r.deliveries),
-      h("td", { class: "num" }, r.waits)),
-  );
-  $("robots-body").replaceChildren(...rows);
+      h("td", { class: "num" }, r.waits)));
+}
+
+/**
+ * Make `tbody`'s rows show `items`, in order, rebuilding (with `build`) only the rows whose item's
+ * `keyOf` changed: a page of rows costs a few replaced rows a frame, not a new table.
+ */
+function syncRows(tbody, items, keyOf, build) {
+  const rows = tbody.children;
+  items.forEach((item, i) => {
+    const key = keyOf(item);
+    const row = rows[i];
+    if (row && row.dataset.key === key) return;
+    const fresh = build(item);
+    fresh.dataset.key = key;
+    if (row) tbody.replaceChild(fresh, row);
+    else tbody.appendChild(fresh);
+  });
+  while (rows.length > items.length) tbody.lastElementChild.remove();
 }
 
 function taskAge(task, now) {
@@ -489,7 +506,7 @@ function renderTasks() {
   state.taskPage = Math.min(state.taskPage, pages - 1);
   pager($("tasks-pager"), state.taskPage, pages, (page) => { state.taskPage = page; tasksDirty = true; tablesNow = true; scheduleRender(); });
   const shown = listed.slice(state.taskPage * TASK_PAGE, (state.taskPage + 1) * TASK_PAGE);
-  const rows = shown.map((t) => {
+  syncRows($("tasks-body"), shown, (t) => `${t.id}|${t.status}|${t.robot_index}|${t.priority}|${t.id === state.selectedTask}`, (t) => {
     const age = taskAge(t, now);
     const cancel = ACTIVE.includes(t.status)
       ? h("button", { class: "small cancel", type: "button", "data-cancel": t.id, onclick: (e) => { e.stopPropagation(); cancelTask(t.id); } }, "Cancel")
@@ -506,9 +523,8 @@ function renderTasks() {
     h("td", { class: "num age", title: age.title }, age.text),
     h("td", { class: "act" }, cancel));
   });
-  $("tasks-body").replaceChildren(...rows);
-  $("tasks-empty").hidden = rows.length > 0;
-  const more = all.length > rows.length ? `, ${rows.length} shown (${TASK_PAGE} a page)` : "";
+  $("tasks-empty").hidden = shown.length > 0;
+  const more = all.length > shown.length ? `, ${shown.length} shown (${TASK_PAGE} a page)` : "";
   $("tasks-count").textContent = `${all.length} tasks: every active one, and the finished ones of the last 15 min${more}`;
 }
 

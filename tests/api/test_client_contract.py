@@ -35,6 +35,8 @@ READS: dict[type[BaseModel], tuple[str, ...]] = {
     client.TaskEvent: ("TaskEventOut",),
     client.Task: ("TaskOut", "TaskDetail"),
     client.TaskPage: ("TaskPage",),
+    client.SubmittedTask: ("TaskBatchItemOut",),
+    client.SubmittedBatch: ("TaskBatchOut",),
 }
 MODEL_OF = {schema: model for model, schemas in READS.items() for schema in schemas}
 # Responses the Python client does not decode: API keys are managed with `warehouse keys`.

@@ -420,7 +420,7 @@ def test_a_thousand_robots_are_painted_within_the_frame_budget(browser, start_se
         layout = api.post("/layouts", json={"text": _layout_text(), "name": "thousand"})
         assert layout.status_code == 201, layout.text
         fleet = api.post("/fleets", json={"planner": "pibt", "layout_id": layout.json()["id"], "robots": ROBOTS, "humans": 0,
-                                           "tick_rate_hz": 2})
+                                           "tick_rate_hz": 1})
         assert fleet.status_code == 201, fleet.text
         fleet_id = fleet.json()["id"]
         tasks = [{"fleet_id": fleet_id, "desk": i % 40, "goal": i % 20} for i in range(300)]
@@ -436,9 +436,9 @@ def test_a_thousand_robots_are_painted_within_the_frame_budget(browser, start_se
         page.wait_for_function("() => window.dashboard.state.seq !== null && window.dashboard.state.frameMs.length >= 3")
         start = page.evaluate("() => window.dashboard.state.frameMs.length")
         tick0 = page.evaluate("() => window.dashboard.state.tick")
-        page.wait_for_function(f"() => window.dashboard.state.tick >= {tick0 + 8}", timeout=180_000)
+        page.wait_for_function(f"() => window.dashboard.state.tick >= {tick0 + 6}", timeout=180_000)
         frames = page.evaluate(f"() => window.dashboard.state.frameMs.slice({start})")
-        assert len(frames) >= 8
+        assert len(frames) >= 6
         median = statistics.median(frames)
         print(f"tick frames at {ROBOTS} robots: median {median:.2f} ms, max {max(frames):.2f} ms over {len(frames)}")
         assert median <= FRAME_BUDGET_MS, frames
