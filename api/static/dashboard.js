@@ -701,5 +701,5 @@ async function start() {
   setInterval(refreshAges, 1000);
 }
 
-window.dashboard = { state, selectFleet, render, floor, applyDelta };
+window.dashboard = { state, selectFleet, render, floor, applyDelta, NEAR_HUMAN };
 start();

@@ -480,8 +480,7 @@ def test_a_thousand_robots_are_painted_within_the_frame_budget(browser, start_se
         assert page.get_attribute("#timeline", "data-task-id") is not None
 
         # A robot whose entry says near_human is painted in its own colour (on the canvas: read its centre pixel).
-        colour = page.evaluate("""async () => {
-            const { NEAR_HUMAN } = await import('./map.js');
+        colour = page.evaluate("""() => {
             const d = window.dashboard;
             const robot = d.state.robots[7];
             robot.near_human = true;
@@ -494,9 +493,55 @@ def test_a_thousand_robots_are_painted_within_the_frame_budget(browser, start_se
             const ratio = canvas.width / rect.width;
             const px = canvas.getContext('2d').getImageData(Math.round((p.x - rect.left) * ratio), Math.round((p.y - rect.top) * ratio), 1, 1).data;
             const hex = '#' + [px[0], px[1], px[2]].map(v => v.toString(16).padStart(2, '0')).join('');
-            return {hex, want: NEAR_HUMAN};
+            return {hex, want: d.NEAR_HUMAN};
         }""")
         assert colour["hex"] == colour["want"], colour
+        assert view.outside == [] and view.errors == [], (view.outside, view.errors)
+    finally:
+        view.close()
+
+
+def test_the_delta_stream_and_a_robot_near_a_human_in_the_svg_map(browser, start_server) -> None:
+    """(Stream mocked.) A full tick, then deltas applied field by field; a delta that does not follow the last
+    `seq` is ignored; a robot whose entry says near_human is drawn in its own colour."""
+    server = start_server()
+    fleet = _baseline_fleet(server, robots=2, humans=1, rate=10.0)
+    assert httpx.post(f"{server.url}/fleets/{fleet['id']}/stop").status_code == 200
+    detail = httpx.get(f"{server.url}/fleets/{fleet['id']}").json()
+    tick = detail["tick"]
+    sockets: list = []  # type: ignore[type-arg]
+    view = Page(browser, server.url)
+    page = view.page
+
+    def wait_tick(t: int) -> None:
+        page.wait_for_function("t => Number(document.querySelector('#map').dataset.tick) === t", arg=t)
+
+    try:
+        page.route_web_socket("**/fleets/*/stream?*", lambda ws: sockets.append(ws))
+        page.goto(f"{server.url}/")
+        page.wait_for_selector("#connection[data-state=live]")
+        sockets[0].send(json.dumps({"type": "snapshot", "fleet": detail, "last_event": None}))
+        robots = [{"id": r["id"], "index": r["index"], "cell": r["cell"], "status": r["status"], "task_id": None, "route": [],
+                   "near_human": r["index"] == 1} for r in detail["robots"]]
+        base = {"type": "tick", "fleet_id": fleet["id"], "humans": detail["humans"], "tasks": [], "collisions": 0}
+        sockets[0].send(json.dumps({**base, "seq": 1, "full": True, "tick": tick + 1, "robots": robots}))
+        wait_tick(tick + 1)
+        near = page.evaluate("() => window.dashboard.NEAR_HUMAN")
+        assert page.get_attribute("#map g.robot[data-index='1'] .disc", "fill") == near
+        assert page.get_attribute("#map g.robot[data-index='0'] .disc", "fill") != near
+        # A delta: only robot 1, only the field that changed.
+        sockets[0].send(json.dumps({**base, "seq": 2, "full": False, "tick": tick + 2, "robots": [{"index": 1, "near_human": False}]}))
+        wait_tick(tick + 2)
+        assert page.locator("#map g.robot.near-human").count() == 0
+        cell = [robots[0]["cell"][0], robots[0]["cell"][1]]
+        # A delta after a gap in seq is not applied; the next full message is.
+        sockets[0].send(json.dumps({**base, "seq": 5, "full": False, "tick": tick + 3, "robots": [{"index": 0, "near_human": True}]}))
+        sockets[0].send(json.dumps({**base, "seq": 6, "full": True, "tick": tick + 4, "robots": robots}))
+        wait_tick(tick + 4)
+        assert page.evaluate("() => window.dashboard.state.robots[0].near_human") is False
+        assert page.get_attribute("#map g.robot[data-index='1'] .disc", "fill") == near
+        assert [page.get_attribute("#map g.robot[data-index='0']", "data-row"), page.get_attribute("#map g.robot[data-index='0']", "data-col")] \
+            == [str(cell[0]), str(cell[1])]
         assert view.outside == [] and view.errors == [], (view.outside, view.errors)
     finally:
         view.close()
