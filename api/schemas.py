@@ -380,14 +380,16 @@ class TaskBatchOut(BaseModel):
 
 
 class TaskBatchItemError(BaseModel):
-    index: int = Field(description="The item's place in `tasks`, from 0.")
+    index: int | None = Field(default=None, description="The item's place in `tasks`, from 0 (absent when the body is malformed "
+                                                        "in form: then `field` names the place).")
     field: str = Field(description="The field at fault, as `tasks.<index>.<field>`.")
-    status: int = Field(description="What POST /tasks would answer for this item alone (404, 409 or 422).")
+    status: int | None = Field(default=None, description="What POST /tasks would answer for this item alone (404, 409 or 422); "
+                                                         "absent when the body is malformed in form.")
     message: str
 
 
 class TaskBatchRefused(BaseModel):
-    """A batch with bad items (422): nothing of it is stored."""
+    """A batch with bad items, or a malformed body (422): nothing of it is stored."""
 
     detail: str = Field(description="The first bad item's field and reason, and how many items are bad.")
     field: str = Field(description="The first bad item's field, as `tasks.<index>.<field>`.")
