@@ -171,11 +171,13 @@ def _retry_after(request: Request) -> str:
 
 def _allowed_methods(request: Request) -> list[str]:
     """The methods the OpenAPI document lists for this path (Starlette's Allow names only its first route's)."""
-    methods: set[str] = set()
-    for template, operations in request.app.openapi().get("paths", {}).items():
-        if re.fullmatch(re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)), request.url.path):
-            methods |= {m.upper() for m in operations if m in ("get", "put", "post", "delete", "patch")}
-    return sorted(methods)
+    paths = request.app.openapi().get("paths", {})
+    if request.url.path in paths:  # a path of its own (/tasks/batch) is not also one of a template's (/tasks/{task_id})
+        matching = [paths[request.url.path]]
+    else:
+        matching = [ops for template, ops in paths.items()
+                    if re.fullmatch(re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)), request.url.path)]
+    return sorted({m.upper() for operations in matching for m in operations if m in ("get", "put", "post", "delete", "patch")})
 
 
 def _body(detail: str, field: str | None, **extra: Any) -> dict[str, Any]:

@@ -4,6 +4,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response, status
 from pydantic import Field, WithJsonSchema
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.deps import ApiKeyDep, PathId, SessionDep, StateDep
 from api.errors import error_responses
@@ -85,6 +86,12 @@ def create_tasks(body: TaskBatchCreate, state: StateDep) -> Response:
     # Serialised here in one call (pydantic-core) rather than validated again as the response model.
     return Response(answer.model_dump_json(), media_type="application/json",
                     status_code=status.HTTP_201_CREATED if any(created for _, created in stored) else status.HTTP_200_OK)
+
+
+@router.api_route("/batch", methods=["GET", "PUT", "PATCH", "DELETE"], include_in_schema=False)
+def tasks_batch_other_methods() -> None:
+    """Only POST: without this, GET /tasks/batch would reach GET /tasks/{task_id} and answer 422 instead of 405."""
+    raise StarletteHTTPException(status_code=status.HTTP_405_METHOD_NOT_ALLOWED)
 
 
 @router.get("", response_model=TaskPage, responses=error_responses(422))
