@@ -171,3 +171,10 @@ def test_the_async_clients_submit_tasks(client, make_fleet):
     tasks = asyncio.run(submit())
     assert tasks[0].created and tasks[0].status == "queued"
     assert client.get(f"/tasks/{tasks[0].id}").json()["goal"] == 1
+
+
+def test_only_post_reaches_the_batch(client):
+    for method in ("GET", "PUT", "DELETE"):
+        r = client.request(method, "/tasks/batch")
+        assert r.status_code == 405, (method, r.text)
+        assert r.headers["Allow"] == "POST"
