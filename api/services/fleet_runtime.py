@@ -114,20 +114,93 @@ class LeaseLost(RuntimeError):
 RobotValues = tuple[int, int | None, int, int, int, int, int, int, int, int, int, int]
 
 
+STREAM_QUEUE = 32
+"""Messages a stream subscriber may have waiting; one that falls further behind is resynchronised (see `_offer`)."""
+
+
 @dataclass
 class Subscriber:
+    """One stream client of this process: its event loop, its bounded queue, and whether it takes deltas.
+
+    A delta subscriber gets a full message first, then deltas; whenever its queue is full (a slow client),
+    what waits is dropped and it gets the newest full message instead (drop to latest, then a resync).
+    The fleet's thread never waits for a subscriber: it only hands each message to the subscriber's loop.
+    """
+
     loop: asyncio.AbstractEventLoop
     queue: asyncio.Queue[dict[str, Any]]
+    deltas: bool = False
+    resync: bool = True
+    dropped: int = 0
+    """Messages dropped because the client fell behind."""
 
 
-def _offer(queue: asyncio.Queue[dict[str, Any]], message: dict[str, Any]) -> None:
-    """Put without blocking; a subscriber that fell behind loses its oldest messages."""
-    while queue.full():
-        try:
-            queue.get_nowait()
-        except asyncio.QueueEmpty:  # pragma: no cover - raced with the consumer
-            break
-    queue.put_nowait(message)
+def _offer(sub: Subscriber, full: dict[str, Any], delta: dict[str, Any] | None) -> None:
+    """On the subscriber's loop: queue this tick's message without blocking (drop to latest when full)."""
+    queue = sub.queue
+    if queue.full():
+        while not queue.empty():
+            try:
+                queue.get_nowait()
+            except asyncio.QueueEmpty:  # pragma: no cover - raced with the consumer
+                break
+            sub.dropped += 1
+        sub.resync = True
+    if sub.deltas and delta is not None and not sub.resync:
+        queue.put_nowait(delta)
+    else:
+        queue.put_nowait(full)
+        sub.resync = False
+
+
+_MISSING = object()
+
+
+def robot_delta(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any] | None:
+    """The fields of a robot's stream entry that changed from `old` to `new` (with its `index`), or None.
+
+    A route that only advanced (the new route is the old one without its first k cells) is sent as
+    `route_drop: k` instead of the cells; `apply_delta` undoes both exactly.
+    """
+    if old == new:
+        return None
+    changed: dict[str, Any] = {}
+    for key, value in new.items():
+        if old.get(key, _MISSING) != value:
+            changed[key] = value
+    route = changed.get("route")
+    if route is not None:
+        previous = old.get("route") or []
+        drop = len(previous) - len(route)
+        if drop > 0 and previous[drop:] == route:
+            del changed["route"]
+            changed["route_drop"] = drop
+    gone = [key for key in old if key not in new]
+    if gone:
+        changed["removed"] = gone
+    if not changed:
+        return None
+    changed["index"] = new["index"]
+    return changed
+
+
+
+def apply_delta(robots: list[dict[str, Any]], message: dict[str, Any]) -> None:
+    """Apply a delta stream message to `robots` (the robot entries of the last full message, updated in place).
+
+    What a client does with the stream (the dashboard does the same in JavaScript): a full message
+    replaces the state; a delta changes, per robot it names, the fields it carries.
+    """
+    for change in message["robots"]:
+        entry = robots[change["index"]]
+        for key, value in change.items():
+            if key == "route_drop":
+                entry["route"] = entry["route"][value:]
+            elif key == "removed":
+                for gone in value:
+                    entry.pop(gone, None)
+            else:
+                entry[key] = value
 
 
 @dataclass
@@ -176,6 +249,10 @@ _CANCELLED = select(_tasks.c.id).where(_tasks.c.id.in_(bindparam("b_ids", expand
 # The SET columns come from the parameters of each execution.
 _FLEET_WRITE = update(_fleets).where(_fleets.c.id == bindparam("b_id"), _fleets.c.owner == bindparam("b_owner"), _fleets.c.status == "running")
 _ROBOT_WRITE = update(_robots).where(_robots.c.id == bindparam("b_id"))
+_TASK_STATUSES = select(_tasks.c.id, _tasks.c.status).where(_tasks.c.id.in_(bindparam("b_ids", expanding=True))).with_for_update()
+"""The statuses of a tick's changed tasks, locked until the tick's commit (FOR UPDATE; SQLite: the write lock covers it)."""
+_TASK_CHANGE = update(_tasks).where(_tasks.c.id == bindparam("b_id"), _tasks.c.status == bindparam("b_old"))
+"""A task change, only from the status the fleet last saw; the SET columns come from the parameters of each execution."""
 
 
 class FleetRuntime(threading.Thread):
@@ -208,6 +285,12 @@ class FleetRuntime(threading.Thread):
         self._next_poll = 0.0
         self._next_snapshot = 0.0
         self._subscribers: list[Subscriber] = []
+        self._published: dict[str, Any] | None = None
+        """The last full stream message (deltas are taken against it)."""
+        self._xy: list[list[int]] = []
+        """[row, col] of every cell of the fleet's layout, shared by the stream messages (never changed)."""
+        self._seq = 0
+        """The stream's sequence number: one per message published, full or delta."""
         self._sub_lock = threading.Lock()
         self.after_first_tick: Callable[[], None] | None = None
         self.route: PathMetrics | None = None
@@ -231,8 +314,9 @@ class FleetRuntime(threading.Thread):
         )
 
     # ------------------------------------------------------------ subscribers
-    def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = 256) -> Subscriber:
-        sub = Subscriber(loop, asyncio.Queue(maxsize=maxsize))
+    def subscribe(self, loop: asyncio.AbstractEventLoop, maxsize: int = STREAM_QUEUE, *, deltas: bool = False) -> Subscriber:
+        """A new subscriber; `deltas`: a full message first and after each resync, else deltas (else every message is full)."""
+        sub = Subscriber(loop, asyncio.Queue(maxsize=maxsize), deltas=deltas)
         with self._sub_lock:
             self._subscribers.append(sub)
         return sub
@@ -242,12 +326,26 @@ class FleetRuntime(threading.Thread):
             if sub in self._subscribers:
                 self._subscribers.remove(sub)
 
-    def _publish(self, message: dict[str, Any]) -> None:
+    def _publish(self, sim: FleetSim, changes: list[TaskChange]) -> None:
+        """Hand this tick to every subscriber: the full message, and (for delta subscribers) what changed since the last one."""
         with self._sub_lock:
             subs = list(self._subscribers)
+        full = self.snapshot(sim, changes)
+        self._seq += 1
+        full["seq"], full["full"] = self._seq, True
+        delta: dict[str, Any] | None = None
+        previous = self._published
+        if previous is not None and any(sub.deltas for sub in subs):
+            old_robots = previous["robots"]
+            robots = [d for old, new in zip(old_robots, full["robots"], strict=True) if (d := robot_delta(old, new)) is not None]
+            delta = {"type": "tick", "seq": self._seq, "full": False, "fleet_id": self.fleet_id, "tick": full["tick"], "robots": robots,
+                     "tasks": full["tasks"], "collisions": full["collisions"]}
+            if full["humans"] != previous["humans"]:
+                delta["humans"] = full["humans"]
+        self._published = full
         for sub in subs:
             try:
-                sub.loop.call_soon_threadsafe(_offer, sub.queue, message)
+                sub.loop.call_soon_threadsafe(_offer, sub, full, delta)
             except RuntimeError:  # the subscriber's loop is closed
                 self.unsubscribe(sub)
 
@@ -492,7 +590,9 @@ class FleetRuntime(threading.Thread):
             if applied:
                 self._report(applied, created, now)
         if self._subscribers:
-            self._publish(self.snapshot(sim, applied))
+            self._publish(sim, applied)
+        else:
+            self._published = None  # nobody follows the deltas: the next subscriber starts from a full message anyway
         return sim.busy or bool(queued)
 
     def _measure_routes(self, sim: FleetSim, changes: list[TaskChange]) -> None:
@@ -586,11 +686,29 @@ class FleetRuntime(threading.Thread):
         }
 
     def _apply_changes(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
-        refused: set[int] = set()
+        """Write the tick's task changes: each applies only if its task still has the status the fleet last saw.
+
+        The tasks' statuses are read first, locked (PostgreSQL: FOR UPDATE, so a cancel waits for this
+        commit; SQLite: this transaction holds the write lock), so the changes that apply are known
+        before writing: a task cancelled (or otherwise changed) since the fleet looked is dropped from
+        the sim, as are its later changes of this tick. The others are merged per task (a task may change
+        twice in one tick) and written as one executemany per set of columns, their events as one more.
+        """
+        conn = s.connection()
+        ids = sorted({ch.task_id for ch in changes})
+        current = dict(conn.execute(_TASK_STATUSES, {"b_ids": ids}).all())
         applied: list[TaskChange] = []
         events: list[dict[str, Any]] = []
+        merged: dict[int, dict[str, Any]] = {}
+        expected: dict[int, str] = {}
+        refused: set[int] = set()
         for ch in changes:
             if ch.task_id in refused:
+                continue
+            if current.get(ch.task_id) != ch.old_status:
+                # Cancelled (or otherwise changed, or deleted) since the fleet last looked: let it go.
+                refused.add(ch.task_id)
+                sim.drop_task(ch.task_id)
                 continue
             values: dict[str, Any] = {"status": ch.status, "updated_at": now, "attempts": ch.attempts}
             if ch.status == QUEUED:
@@ -604,18 +722,20 @@ class FleetRuntime(threading.Thread):
                 values.update(route_length=route.length, route_turns=route.turns, route_human_min=route.human_min)
             if ch.status == FAILED:
                 values["error"] = ch.note
-            result = s.execute(
-                update(TaskRow).where(TaskRow.id == ch.task_id, TaskRow.status == ch.old_status).values(**values)
-            )
-            if getattr(result, "rowcount", 1) != 1:
-                # Cancelled (or otherwise changed) since the fleet last looked: let it go.
-                refused.add(ch.task_id)
-                sim.drop_task(ch.task_id)
-                continue
+            expected.setdefault(ch.task_id, ch.old_status)
+            merged.setdefault(ch.task_id, {}).update(values)
+            current[ch.task_id] = ch.status
             applied.append(ch)
             events.append({"task_id": ch.task_id, "status": ch.status, "tick": ch.tick, "robot_index": ch.robot, "note": ch.note, "at": now})
+        by_columns: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+        for task_id, values in merged.items():
+            by_columns.setdefault(tuple(sorted(values)), []).append({"b_id": task_id, "b_old": expected[task_id], **values})
+        for params in by_columns.values():
+            result = conn.execute(_TASK_CHANGE, params)  # the SET columns are the parameters' other keys
+            if conn.dialect.supports_sane_multi_rowcount and result.rowcount != len(params):  # the rows were locked above
+                raise RuntimeError(f"fleet {self.fleet_id}: {len(params) - result.rowcount} task changes met a concurrent change")
         if events:
-            s.execute(insert(TaskEventRow), events)
+            conn.execute(insert(TaskEventRow), events)
         return applied
 
     # ------------------------------------------------------------ views
@@ -623,23 +743,27 @@ class FleetRuntime(threading.Thread):
         """The WebSocket message of one tick. Each robot's ``route`` lists the ``[row, col]`` cells its planner's
         last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed); ``near_human`` is true when
         a human stands closer than MinDist (`warehouse.path_metrics.MIN_DIST`, Euclidean)."""
-        lay = sim.layout
         near = self.route.near.tolist() if self.route is not None else [False] * len(sim.robots)
+        xy = self._xy
+        if len(xy) != sim.layout.height * sim.layout.width:  # each cell's [row, col], built once per layout
+            width = sim.layout.width
+            xy = self._xy = [[i // width, i % width] for i in range(sim.layout.height * width)]
+        ids = self._robot_ids
         return {
             "type": "tick",
             "fleet_id": self.fleet_id,
             "tick": sim.tick_count,
             "robots": [
                 {
-                    "id": self._robot_ids[r.index], "index": r.index, "cell": list(lay.cell(r.cell)), "status": r.status,
+                    "id": ids[r.index], "index": r.index, "cell": xy[r.cell], "status": r.status,
                     "task_id": r.task.id if r.task else None, "waits": r.waits, "fallbacks": r.fallbacks,
                     "deliveries": r.deliveries, "collisions": r.collisions,
-                    "route": [list(lay.cell(c)) for c in sim.route(r.index)],
+                    "route": [xy[c] for c in sim.route(r.index)],
                     "near_human": near[r.index],
                 }
                 for r in sim.robots
             ],
-            "humans": [list(lay.cell(h)) for h in sim.humans],
+            "humans": [xy[h] for h in sim.humans],
             "tasks": [
                 {"task_id": c.task_id, "status": c.status, "previous": c.old_status, "robot_index": c.robot, "tick": c.tick, "note": c.note}
                 for c in changes

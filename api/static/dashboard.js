@@ -3,15 +3,22 @@
 // It reads the same API as any client: GET /fleets, /fleets/{id}, /layouts/{id}, /tasks,
 // the WebSocket /fleets/{id}/stream for every tick, POST /tasks and /tasks/{id}/cancel,
 // and POST /fleets/{id}/stop|start. `window.dashboard.state` holds what is shown.
+//
+// The stream is read as deltas (`?deltas=true`): a full tick message, then per tick only the robot
+// fields that changed, applied by `applyDelta`; a delta whose `seq` does not follow the last one is
+// ignored until the next full message (the service sends one after dropping messages for a slow page).
+// `state.frameMs` keeps how long the last renders took (performance.now()), for the tests.
 
 import { allTasks, ApiError, forgetKey, apiKey, get, newIdempotencyKey, openStream, post } from "./api.js";
-import { FloorMap, parseLayout } from "./map.js";
+import { FloorMap, NEAR_HUMAN, parseLayout } from "./map.js";
 import { ACTIVE, ROBOT_STATUSES, STATUS_COLOURS, STATUS_HELP, TERMINAL, applyPalette, badge, clock, duration, h } from "./view.js";
 
 const POLL_MS = 2000;
 const FLEETS_POLL_MS = 5000;
 const RATE_WINDOW_TICKS = 500;
-const MAX_ROWS = 200;
+const TASK_PAGE = 100;
+const ROBOT_PAGE = 50;
+const FRAME_SAMPLES = 300;
 const RANK = { queued: 0, assigned: 1, picking: 2, delivering: 3, returning: 4, completed: 5, cancelled: 5, failed: 5 };
 
 const $ = (id) => document.getElementById(id);
@@ -31,9 +38,15 @@ const state = {
   connection: "connecting",
   stream: null,
   generation: 0,
+  seq: null,
+  homeDesk: new Map(),
+  selectedRobot: null,
+  taskPage: 0,
+  robotPage: 0,
+  frameMs: [],
 };
 
-const floor = new FloorMap($("map"));
+const floor = new FloorMap($("map"), { onSelect: selectRobot });
 let renderQueued = false;
 let tasksDirty = true;
 
@@ -144,14 +157,31 @@ function robotView(robot) {
     else if (status === "delivering") target = lay.goals[task.goal];
   }
   if (lay && status === "returning") {
-    const home = state.fleet?.robots?.find((r) => r.index === robot.index)?.home_desk ?? robot.index % lay.desks.length;
+    const home = state.homeDesk.get(robot.index) ?? robot.index % lay.desks.length;
     target = lay.desks[home];
   }
   return {
     index: robot.index, cell: robot.cell, status, taskId: robot.task_id ?? null, target: target ?? null, route: robot.route,
     carrying: status === "delivering", waits: robot.waits ?? 0, deliveries: robot.deliveries ?? 0,
-    collisions: robot.collisions ?? 0, nearHuman: Boolean(robot.near_human),
+    collisions: robot.collisions ?? 0, nearHuman: robot.near_human === true,
   };
+}
+
+/**
+ * Apply a delta's robot changes to `robots` (the entries of the last full message), in place: each
+ * change names its robot's `index` and carries the fields that changed; `route_drop: k` means the
+ * route lost its first k cells, `removed` lists fields the entry no longer has.
+ */
+export function applyDelta(robots, changes) {
+  for (const change of changes) {
+    const entry = robots[change.index];
+    if (!entry) continue;
+    for (const [key, value] of Object.entries(change)) {
+      if (key === "route_drop") entry.route = (entry.route ?? []).slice(value);
+      else if (key === "removed") for (const gone of value) delete entry[gone];
+      else entry[key] = value;
+    }
+  }
 }
 
 // ------------------------------------------------------------------ the stream
@@ -159,10 +189,18 @@ function onMessage(msg) {
   if (msg.type === "snapshot") {
     applyFleetDetail(msg.fleet);
   } else if (msg.type === "tick") {
-    if (msg.tick < state.tick) return;
+    if (msg.full === false) {
+      if (state.seq === null || msg.seq !== state.seq + 1) return; // a gap: wait for the next full message
+      applyDelta(state.robots, msg.robots);
+      if (msg.humans) state.humans = msg.humans;
+    } else {
+      // A full message of the live fleet always counts (deltas build on it); one read from the database only if newer.
+      if (msg.seq === undefined && msg.tick < state.tick) return;
+      state.robots = msg.robots;
+      state.humans = msg.humans;
+    }
+    state.seq = msg.seq ?? null;
     state.tick = msg.tick;
-    state.robots = msg.robots;
-    state.humans = msg.humans;
     state.collisions = msg.collisions;
     for (const change of msg.tasks) applyChange(change);
   } else if (msg.type === "error") {
@@ -178,6 +216,7 @@ function onMessage(msg) {
 
 function applyFleetDetail(fleet) {
   state.fleet = fleet;
+  state.homeDesk = new Map(fleet.robots.map((r) => [r.index, r.home_desk]));
   if (fleet.tick >= state.tick) {
     state.tick = fleet.tick;
     state.robots = fleet.robots.map((r) => ({ ...r, cell: [...r.cell] }));
@@ -267,6 +306,7 @@ async function selectFleet(id) {
   const generation = state.generation;
   Object.assign(state, {
     fleetId: id, fleet: null, layout: null, tick: 0, collisions: 0, robots: [], humans: [], history: [], selectedTask: null,
+    seq: null, selectedRobot: null, taskPage: 0, robotPage: 0,
   });
   state.tasks = new Map();
   tasksDirty = true;
@@ -281,7 +321,7 @@ async function selectFleet(id) {
   floor.setLayout(state.layout);
   fillTaskForm();
   applyFleetDetail(fleet);
-  state.stream = openStream(id, { onMessage, onState: setConnection });
+  state.stream = openStream(id, { onMessage, onState: setConnection, deltas: true });
   scheduleRender();
   await loadTasks(generation);
 }
@@ -304,13 +344,68 @@ function scheduleRender() {
   });
 }
 
+const TABLES_MS = 500;
+let lastTables = -Infinity;
+let tablesNow = false;
+let tablesTimer = null;
+/** Render again once TABLES_MS have passed, so that the tables catch up even when no tick comes. */
+function scheduleTables() {
+  if (tablesTimer) return;
+  tablesTimer = setTimeout(() => { tablesTimer = null; scheduleRender(); }, TABLES_MS);
+}
+
 function render() {
+  const started = performance.now();
   const robots = state.robots.map(robotView);
   floor.update(state.tick, robots, state.humans);
   $("tick").textContent = state.tick.toLocaleString("en");
   renderCounters(robots);
-  renderRobots(robots);
-  if (tasksDirty) renderTasks();
+  renderRobotInfo(robots);
+  // The tables are rebuilt at most every TABLES_MS (a page of rows is more work than the rest of a tick's frame).
+  if (started - lastTables >= TABLES_MS || tablesNow) {
+    lastTables = started;
+    tablesNow = false;
+    renderRobots(robots);
+    if (tasksDirty) renderTasks();
+  } else if (tasksDirty || robots.length) {
+    scheduleTables();
+  }
+  state.frameMs.push(performance.now() - started);
+  if (state.frameMs.length > FRAME_SAMPLES) state.frameMs.shift();
+}
+
+/** A pager: "‹ page i of n ›" buttons into `box`; `onPage(page)` on a click. Hidden when one page holds all. */
+function pager(box, page, pages, onPage) {
+  box.hidden = pages <= 1;
+  if (pages <= 1) return;
+  const button = (label, to, title) =>
+    h("button", { type: "button", class: "small", disabled: to < 0 || to >= pages, title, "data-page": to, onclick: () => onPage(to) }, label);
+  box.replaceChildren(button("‹", page - 1, "previous page"), h("span", { class: "muted tiny" }, ` page ${page + 1} of ${pages} `),
+    button("›", page + 1, "next page"));
+}
+
+function selectRobot(index) {
+  state.selectedRobot = index;
+  const robot = index === null ? null : state.robots[index];
+  if (robot && robot.task_id != null) selectTask(robot.task_id);
+  scheduleRender();
+}
+
+function renderRobotInfo(robots) {
+  const box = $("robot-info");
+  const robot = state.selectedRobot === null ? null : robots[state.selectedRobot];
+  box.hidden = !robot;
+  if (!robot) return;
+  const task = robot.taskId != null ? state.tasks.get(robot.taskId) : null;
+  const route = robot.route ?? [];
+  box.dataset.robot = robot.index;
+  box.replaceChildren(
+    h("strong", {}, `R${robot.index}`), " ", badge(robot.status),
+    robot.nearHuman ? h("span", { class: "near-human-tag" }, " near a human") : null,
+    ` · cell (${robot.cell[0]}, ${robot.cell[1]})`,
+    task ? ` · task #${task.id}: D${task.desk} → G${task.goal}` : robot.taskId != null ? ` · task #${robot.taskId}` : " · no task",
+    ` · route: ${route.length} cells${route.length ? ` to (${route[route.length - 1][0]}, ${route[route.length - 1][1]})` : ""}`,
+  );
 }
 
 function renderFleetHeader() {
@@ -377,15 +472,35 @@ function renderCounters(robots) {
 }
 
 function renderRobots(robots) {
-  const rows = robots.map((r) =>
+  const pages = Math.max(1, Math.ceil(robots.length / ROBOT_PAGE));
+  state.robotPage = Math.min(state.robotPage, pages - 1);
+  pager($("robots-pager"), state.robotPage, pages, (page) => { state.robotPage = page; tablesNow = true; scheduleRender(); });
+  const shown = robots.slice(state.robotPage * ROBOT_PAGE, (state.robotPage + 1) * ROBOT_PAGE);
+  syncRows($("robots-body"), shown, (r) => `${r.index}|${r.status}|${r.taskId}|${r.deliveries}|${r.waits}`, (r) =>
     h("tr", { dataset: { robot: r.index, status: r.status } },
       h("td", {}, h("span", { class: "dot", style: `background:${STATUS_COLOURS[r.status]}` }), `R${r.index}`),
       h("td", {}, badge(r.status)),
       h("td", {}, r.taskId != null ? `#${r.taskId}` : "–"),
       h("td", { class: "num" }, r.deliveries),
-      h("td", { class: "num" }, r.waits)),
-  );
-  $("robots-body").replaceChildren(...rows);
+      h("td", { class: "num" }, r.waits)));
+}
+
+/**
+ * Make `tbody`'s rows show `items`, in order, rebuilding (with `build`) only the rows whose item's
+ * `keyOf` changed: a page of rows costs a few replaced rows a frame, not a new table.
+ */
+function syncRows(tbody, items, keyOf, build) {
+  const rows = tbody.children;
+  items.forEach((item, i) => {
+    const key = keyOf(item);
+    const row = rows[i];
+    if (row && row.dataset.key === key) return;
+    const fresh = build(item);
+    fresh.dataset.key = key;
+    if (row) tbody.replaceChild(fresh, row);
+    else tbody.appendChild(fresh);
+  });
+  while (rows.length > items.length) tbody.lastElementChild.remove();
 }
 
 function taskAge(task, now) {
@@ -402,8 +517,12 @@ function renderTasks() {
   const hideFinished = $("hide-finished").checked;
   const now = Date.now();
   const all = [...state.tasks.values()].sort((a, b) => b.id - a.id);
-  const shown = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status))).slice(0, MAX_ROWS);
-  const rows = shown.map((t) => {
+  const listed = all.filter((t) => !(hideFinished && TERMINAL.includes(t.status)));
+  const pages = Math.max(1, Math.ceil(listed.length / TASK_PAGE));
+  state.taskPage = Math.min(state.taskPage, pages - 1);
+  pager($("tasks-pager"), state.taskPage, pages, (page) => { state.taskPage = page; tasksDirty = true; tablesNow = true; scheduleRender(); });
+  const shown = listed.slice(state.taskPage * TASK_PAGE, (state.taskPage + 1) * TASK_PAGE);
+  syncRows($("tasks-body"), shown, (t) => `${t.id}|${t.status}|${t.robot_index}|${t.priority}|${t.id === state.selectedTask}`, (t) => {
     const age = taskAge(t, now);
     const cancel = ACTIVE.includes(t.status)
       ? h("button", { class: "small cancel", type: "button", "data-cancel": t.id, onclick: (e) => { e.stopPropagation(); cancelTask(t.id); } }, "Cancel")
@@ -420,9 +539,8 @@ function renderTasks() {
     h("td", { class: "num age", title: age.title }, age.text),
     h("td", { class: "act" }, cancel));
   });
-  $("tasks-body").replaceChildren(...rows);
-  $("tasks-empty").hidden = rows.length > 0;
-  const more = all.length > rows.length ? `, ${rows.length} shown` : "";
+  $("tasks-empty").hidden = shown.length > 0;
+  const more = all.length > shown.length ? `, ${shown.length} shown (${TASK_PAGE} a page)` : "";
   $("tasks-count").textContent = `${all.length} tasks: every active one, and the finished ones of the last 15 min${more}`;
 }
 
@@ -448,6 +566,7 @@ function scheduleTimeline() {
 function selectTask(id) {
   state.selectedTask = id;
   tasksDirty = true;
+  tablesNow = true;
   scheduleRender();
   showTimeline(id);
 }
@@ -555,8 +674,7 @@ function legend() {
     ...ROBOT_STATUSES.map((s) => item("robot", `robot: ${s}`, STATUS_COLOURS[s])),
     h("span", { class: "item" }, h("span", { class: "swatch route" }), "robot's planned route"),
     h("span", { class: "item" }, h("span", { class: "swatch target" }), "its destination"),
-    h("span", { class: "item", title: "a human closer than MinDist (3 cells)" }, h("span", { class: "swatch near-human" }),
-      "robot near a human"),
+    item("robot near-human", "robot near a human", NEAR_HUMAN),
   );
   for (const el of $("legend").querySelectorAll(".item")) {
     const status = el.textContent.replace("robot: ", "");
@@ -571,7 +689,7 @@ async function start() {
   $("stop-btn").addEventListener("click", () => fleetAction("stop"));
   $("start-btn").addEventListener("click", () => fleetAction("start"));
   $("fleet-select").addEventListener("change", (e) => selectFleet(Number(e.target.value)).catch((err) => reportError("fleet", err)));
-  $("hide-finished").addEventListener("change", () => { tasksDirty = true; scheduleRender(); });
+  $("hide-finished").addEventListener("change", () => { tasksDirty = true; tablesNow = true; scheduleRender(); });
   $("timeline-close").addEventListener("click", () => { state.selectedTask = null; $("timeline").hidden = true; tasksDirty = true; scheduleRender(); });
   $("forget-key").addEventListener("click", () => { forgetKey(); location.reload(); });
   setConnection("connecting");
@@ -599,5 +717,5 @@ async function start() {
   setInterval(refreshAges, 1000);
 }
 
-window.dashboard = { state, selectFleet, render };
+window.dashboard = { state, selectFleet, render, floor, applyDelta, NEAR_HUMAN };
 start();
