@@ -116,7 +116,11 @@ def test_every_operation_declares_the_statuses_the_service_can_answer(spec: dict
         for code, response in operation["responses"].items():
             if int(code) >= 400:
                 schema = response.get("content", {}).get("application/json", {}).get("schema", {})
-                assert schema.get("$ref", "").endswith("/ErrorBody"), (method, path, code, response)
+                # ErrorBody, or an operation's own error body of the same shape (POST /tasks/batch's per-item errors)
+                body = _resolve(spec, schema)
+                assert schema.get("$ref", "").endswith("/ErrorBody") or (
+                    {"detail", "field"} <= set(body.get("properties", {})) and "detail" in body.get("required", [])
+                ), (method, path, code, response)
             if code in ("429", "503"):
                 assert "Retry-After" in response.get("headers", {}), (method, path, code)
     assert not missing, missing
@@ -337,6 +341,7 @@ def _bases(service: dict[str, Any]) -> dict[str, dict[str, Any]]:
     ids = service["ids"]
     return {
         "POST /tasks": {"json": {"fleet_id": ids["fleet_id"], "desk": 0, "goal": 0, "priority": 0}},
+        "POST /tasks/batch": {"json": {"tasks": [{"fleet_id": ids["fleet_id"], "desk": 0, "goal": 0, "priority": 0}]}},
         "POST /layouts": {"json": {"text": service["small_layout_text"], "name": "small"}},
         "POST /policies": {"data": {}, "files": {"file": ("p.npz", service["policy_bytes"])}},
         "POST /training-runs": {"json": {"layout_id": ids["layout_id"], "strategy": "rl", "episodes": [1], "seed": 0,

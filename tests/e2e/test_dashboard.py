@@ -379,7 +379,7 @@ def test_robots_near_a_human_get_their_class_and_the_route_figures_show(browser,
     view = Page(browser, server.url)
     page = view.page
     try:
-        page.route_web_socket("**/fleets/*/stream", lambda ws: sockets.append(ws))
+        page.route_web_socket("**/fleets/*/stream?*", lambda ws: sockets.append(ws))
         page.goto(f"{server.url}/")
         page.wait_for_selector("#connection[data-state=live]")
         sockets[0].send(json.dumps({"type": "snapshot", "fleet": detail, "last_event": None}))
