@@ -25,6 +25,8 @@ from warehouse.fleet import Planner
 
 TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning", "completed", "cancelled", "failed"]
 RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
+FleetStatus = Literal["running", "stopped", "error"]
+"""api.services.fleets.FLEET_STATUSES, as the document states them."""
 TrainingStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 Strategy = Literal["tl-cl", "tl", "cl-homogeneous", "cl-increasing", "cl-decreasing", "rl"]
 DEFAULT_STRATEGY: Strategy = "tl-cl"
@@ -331,7 +333,7 @@ class FleetOut(BaseModel):
     n_humans: int
     tick_rate_hz: float
     seed: int
-    status: str
+    status: FleetStatus
     tick: int
     error: str | None
     created_at: datetime

@@ -419,3 +419,10 @@ def test_each_stated_bound_is_the_one_the_service_enforces(spec: dict[str, Any],
     print(f"\n{cases} boundary requests, {len(wrong)} answered against the document")
     assert not wrong, "\n".join(wrong)
     assert cases > 150, cases  # every operation's bounds were tried
+
+
+def test_the_fleet_status_enum_is_the_one_the_service_writes(spec: dict[str, Any]) -> None:
+    from api.services.fleets import FLEET_STATUSES
+
+    status = _resolve(spec, spec["components"]["schemas"]["FleetOut"]["properties"]["status"])
+    assert tuple(status["enum"]) == FLEET_STATUSES
