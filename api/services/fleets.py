@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from datetime import timedelta
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from api.db import Database, utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
-from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetRoute, FleetTotals, RobotOut
+from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetRoute, FleetStatus, FleetTotals, RobotOut
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
@@ -172,7 +172,7 @@ def fleet_out(fleet: FleetRow, settings: Settings) -> FleetOut:
     return FleetOut(
         id=fleet.id, layout_id=fleet.layout_id, planner=stored_planner(fleet), policy_id=fleet.policy_id, n_robots=fleet.n_robots,
         n_humans=fleet.n_humans, tick_rate_hz=fleet.tick_rate_hz if fleet.tick_rate_hz is not None else settings.tick_rate_hz,
-        seed=fleet.seed, status=fleet.status, tick=fleet.tick, error=fleet.error, created_at=fleet.created_at,
+        seed=fleet.seed, status=cast(FleetStatus, fleet.status), tick=fleet.tick, error=fleet.error, created_at=fleet.created_at,
         updated_at=fleet.updated_at, collisions=fleet.collisions,
     )
 
