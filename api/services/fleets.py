@@ -12,7 +12,15 @@ from sqlalchemy.orm import Session
 from api.db import Database, utcnow
 from api.errors import Conflict, Invalid, NotFound
 from api.models import FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
-from api.schemas import FleetCreate, FleetDetail, FleetOut, FleetRoute, FleetStatus, FleetTotals, RobotOut
+from api.schemas import (
+    FleetCreate,
+    FleetDetail,
+    FleetOut,
+    FleetRoute,
+    FleetStatus,
+    FleetTotals,
+    RobotOut,
+)
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
 from api.settings import Settings
