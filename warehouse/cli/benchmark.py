@@ -65,8 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--agents", help="comma-separated agent counts (default: all the suite's)")
     p.add_argument("--seeds", help="warehouse seeds, e.g. 0-9 or 0,3,5 (default 0-9)")
     p.add_argument("--maps", help="random maps by number, e.g. 0-9 (default 0-9)")
-    p.add_argument("--planner", help="planner name(s), comma-separated: baseline, pibt, pibt-fleet "
-                                     "(default: the strongest, baseline)")
+    p.add_argument("--planner", help="planner(s), comma-separated: the bridge's baseline, pibt, pibt-fleet, or "
+                                     "any registry planner needing no policy, with options as NAME:KEY=VALUE:... "
+                                     "(e.g. gpibt:contra=0; default: warehouse.planners.DEFAULT)")
     p.add_argument("--jobs", type=int, help="instances in parallel (default: one per core)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
@@ -103,14 +104,17 @@ def parse_numbers(text: str, flag: str) -> list[int]:
 
 def select(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
     """The published instances the options name, and the planners; `UsageError` on anything unknown."""
-    from warehouse.pogema.bridge import DEFAULT_PLANNER, PLANNERS
+    from warehouse.pogema.bridge import default_planner, parse_planner
 
     chosen = select_instances(args)
-    planners = [p.strip() for p in (args.planner or DEFAULT_PLANNER).split(",") if p.strip()]
-    unknown = [p for p in planners if p not in PLANNERS]
-    if unknown or not planners:
-        raise UsageError(f"--planner: unknown planner {unknown[0] if unknown else args.planner!r} "
-                         f"(expected one of {', '.join(PLANNERS)})")
+    planners = [p.strip() for p in (args.planner or default_planner()).split(",") if p.strip()]
+    if not planners:
+        raise UsageError(f"--planner: no planner named in {args.planner!r}")
+    for p in planners:
+        try:
+            parse_planner(p)
+        except ValueError as exc:
+            raise UsageError(f"--planner: {exc}") from None
     return chosen, planners
 
 

@@ -17,6 +17,7 @@ the scalability study and the benchmarks all reach planners through it.
 
 from warehouse.planners.base import Planner, RobotProgress, StepReport, layout_from_free
 from warehouse.planners.baseline import BaselineConfig, BaselinePlanner
+from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
 from warehouse.planners.registry import DEFAULT, PLANNERS, PlannerSpec, build_planner, make_planner
@@ -26,6 +27,8 @@ __all__ = [
     "PLANNERS",
     "BaselineConfig",
     "BaselinePlanner",
+    "GpibtConfig",
+    "GpibtPlanner",
     "GreedyConfig",
     "GreedyPlanner",
     "PibtConfig",

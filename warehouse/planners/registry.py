@@ -22,6 +22,7 @@ import numpy as np
 from warehouse.layout import Layout
 from warehouse.planners.base import Planner, check_free_matches, layout_from_free
 from warehouse.planners.baseline import BaselineConfig, BaselinePlanner
+from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
 
@@ -64,6 +65,8 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "PIBT with each busy robot's moves ordered by its Q-row (the served fleet's default)."),
         PlannerSpec("pibt", PibtConfig, PibtPlanner, False,
                     "Plain PIBT: moves ordered by shortest distance to the goal; no policy needed."),
+        PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
+                    "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
         PlannerSpec("baseline", BaselineConfig, BaselinePlanner, False,
                     "Prioritised space-time A* over a reservation table, replanned every tick; no policy needed."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,

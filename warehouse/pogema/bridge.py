@@ -334,15 +334,60 @@ class Baseline(_OnLayout):
 
 
 PLANNERS: dict[str, Callable[[np.ndarray, int], Planner]] = {"baseline": Baseline, "pibt": PlainPibt, "pibt-fleet": FleetPibt}
-DEFAULT_PLANNER = "baseline"
-"""The strongest of `PLANNERS` on this benchmark (space-time A*), used when no planner is named."""
+"""The bridge's own adapters (today's planners as `pibt.run_lifelong` and the served fleet ran them); every
+other name is a planner of the registry (`warehouse.planners.PLANNERS`), built with `make_planner`."""
 
 
-def _make_planner(name: str, free: np.ndarray, seed: int = 0) -> Planner:
-    """Today's planners behind the planner protocol (`warehouse.planners.make_planner`'s signature)."""
-    if name not in PLANNERS:
-        raise ValueError(f"planner: expected one of {', '.join(PLANNERS)}, got {name!r}")
-    return PLANNERS[name](free, seed)
+def planner_names() -> list[str]:
+    """Every name `--planner` takes: the bridge's adapters, then the registry's planners that need no policy."""
+    from warehouse.planners import PLANNERS as REGISTRY
+
+    return [*PLANNERS, *(n for n, spec in REGISTRY.items() if n not in PLANNERS and not spec.needs_policy)]
+
+
+def default_planner() -> str:
+    """The planner used when none is named: `warehouse.planners.DEFAULT`."""
+    from warehouse.planners import DEFAULT
+
+    return DEFAULT
+
+
+def parse_planner(spec: str) -> tuple[str, dict[str, Any]]:
+    """``NAME`` or ``NAME:KEY=VALUE:KEY=VALUE`` (a registry planner with options) as (name, options).
+
+    Values are Python literals (``0.5``, ``None``, ``True``) or else strings; ValueError names what is wrong."""
+    import ast
+
+    name, *parts = spec.split(":")
+    if name not in planner_names():
+        raise ValueError(f"planner: expected one of {', '.join(planner_names())}, got {name!r}")
+    if parts and name in PLANNERS:
+        raise ValueError(f"planner {name!r}: the bridge's own adapter takes no options, got {spec!r}")
+    options: dict[str, Any] = {}
+    for part in parts:
+        key, eq, text = part.partition("=")
+        if not eq or not key:
+            raise ValueError(f"planner {spec!r}: expected KEY=VALUE after ':', got {part!r}")
+        try:
+            options[key] = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            options[key] = text
+    if options:
+        from warehouse.planners.registry import planner_config
+
+        planner_config(name, **options)  # unknown or bad options fail here, before any instance runs
+    return name, options
+
+
+def _make_planner(spec: str, free: np.ndarray, seed: int = 0) -> Planner:
+    """Planner `spec` (`parse_planner`) behind the planner protocol: a bridge adapter, or
+    `warehouse.planners.make_planner` with the spec's options."""
+    name, options = parse_planner(spec)
+    if name in PLANNERS:
+        return PLANNERS[name](free, seed)
+    from warehouse.planners import make_planner
+
+    return make_planner(name, np.asarray(free, dtype=bool), seed=seed, **options)
 
 
 # ---------------------------------------------------------------- one instance

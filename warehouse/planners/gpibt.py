@@ -1,0 +1,150 @@
+"""The ``gpibt`` planner: guided PIBT, PIBT over cost-to-go maps that spread traffic (compiled).
+
+What it does each tick (kernels and rules in `warehouse.gpibt_kernels`):
+
+1. Edge costs from the fleet's recent traffic: an edge costs more when robots
+   recently crossed it the other way (``contra``) or waited at its end
+   (``wait``); the counts decay by ``decay`` per tick.
+2. Per robot a cost-to-go map to its goal over those costs (reverse
+   Dijkstra): always for a robot whose goal changed, and for up to
+   ``refresh`` others, the oldest maps first, while the tick's time budget
+   (``budget_ms``) lasts. With ``budget_ms=None`` exactly ``refresh`` maps
+   are refreshed per tick, so a run depends on nothing but its seed.
+3. PIBT: each robot ranks its cell and its free neighbours by its map (ties
+   at random from the planner's generator; an occupied cell after a free
+   one of the same cost with ``occupied_last``), and PIBT's
+   priority-inheritance search decides every robot's next cell, so the step
+   has no vertex or swap conflict whatever the maps say.
+
+Priorities are PIBT's: a busy robot ranks by the ticks since its leg started
+(`RobotProgress.leg_ticks` when the caller gives it, else counted here), ties
+by a random order drawn once; idle robots (goal = cell) rank below every busy one.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from warehouse import gpibt_kernels as k
+from warehouse.layout import Layout
+from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
+
+REFRESH_CHUNK = 8
+"""Maps refreshed between two looks at the clock when a time budget is set."""
+
+
+@dataclass(frozen=True)
+class GpibtConfig:
+    """Options of the ``gpibt`` planner (guided PIBT). Defaults chosen on POGEMA warehouse seeds 10-29 and
+    random maps 010-029 (docs/results/pogema/ablation), never on the instances reported."""
+
+    contra: float = 1.0
+    """Extra cost of an edge per robot (decayed count) that recently crossed it the other way (0: off)."""
+    wait: float = 0.0
+    """Extra cost of entering a cell per busy robot (decayed count) that recently waited on it (0: off)."""
+    decay: float = 0.9
+    """Per-tick factor of the traffic counts (0: only the last tick counts; must be below 1)."""
+    refresh: int = 32
+    """Cost-to-go maps refreshed per tick beyond those of robots with a new goal, oldest first (0: none)."""
+    budget_ms: float | None = 20.0
+    """Time budget per tick in milliseconds: map refreshing stops when it is spent (None: no clock, so the run
+    depends only on the seed and ``refresh``)."""
+    occupied_last: bool = True
+    """Among candidates of equal cost, a cell another robot stands on ranks after a free one."""
+
+    def __post_init__(self) -> None:
+        for name in ("contra", "wait"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+                raise ValueError(f"{name}: must be a number >= 0, got {value!r}")
+        if isinstance(self.decay, bool) or not isinstance(self.decay, int | float) or not 0 <= self.decay < 1:
+            raise ValueError(f"decay: must be a number in [0, 1), got {self.decay!r}")
+        if isinstance(self.refresh, bool) or not isinstance(self.refresh, int) or self.refresh < 0:
+            raise ValueError(f"refresh: must be a whole number >= 0, got {self.refresh!r}")
+        if self.budget_ms is not None and (isinstance(self.budget_ms, bool) or not isinstance(self.budget_ms, int | float)
+                                           or not self.budget_ms > 0):
+            raise ValueError(f"budget_ms: must be a number > 0 or None, got {self.budget_ms!r}")
+        if not isinstance(self.occupied_last, bool):
+            raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
+
+
+class GpibtPlanner(CellPlanner):
+    """Guided PIBT (module docstring): compiled, with a per-tick time budget."""
+
+    name = "gpibt"
+
+    def __init__(self, layout: Layout, config: GpibtConfig, rng: np.random.Generator) -> None:
+        self.layout = layout
+        self.config = config
+        self.rng = rng
+        self.free = ~np.asarray(layout.shelf_mask, dtype=bool)
+        self.nbrs = k.neighbour_table(self.free, layout.height, layout.width)
+        n_cells = layout.n_cells
+        self.flow = np.zeros((n_cells, 4))
+        self.waits = np.zeros(n_cells)
+        self.table = np.zeros((0, n_cells))
+        """Row i: robot i's cost-to-go map to `goal_of[i]`."""
+        self.goal_of = np.zeros(0, np.int64)
+        self.age = np.zeros(0, np.int64)
+        """Ticks since each robot's map was computed."""
+        self.leg_ticks = np.zeros(0, np.int64)
+        self.tie = np.zeros(0)
+        self.last = StepReport()
+
+    def _resize(self, n: int) -> None:
+        self.table = np.zeros((n, self.layout.n_cells))
+        self.goal_of = np.full(n, -1, np.int64)
+        self.age = np.zeros(n, np.int64)
+        self.leg_ticks = np.zeros(n, np.int64)
+        self.tie = self.rng.permutation(n).astype(np.float64) / (n + 1)
+
+    def step_cells(self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
+                   progress: Sequence[RobotProgress] | None = None) -> list[int]:
+        start = time.perf_counter()
+        cfg = self.config
+        pos = np.asarray(positions, np.int64)
+        goal = np.asarray(goals, np.int64)
+        n = pos.shape[0]
+        if self.goal_of.shape[0] != n:
+            self._resize(n)
+        # Priorities: ticks since the leg started (a new leg on a new goal or on reaching it).
+        new_leg = (goal != self.goal_of) | (goal == pos)
+        self.leg_ticks[new_leg] = 0
+        busy = goal != pos
+        self.leg_ticks[busy] += 1
+        legs = self.leg_ticks if progress is None else np.array([p.leg_ticks for p in progress], np.int64)
+        priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
+        ranking = np.argsort(-priority, kind="stable")
+        # Cost-to-go maps: robots with a new goal always, then the oldest maps while the budget lasts.
+        weights = k.edge_weights(self.nbrs, self.flow, self.waits, float(cfg.contra), float(cfg.wait))
+        self.age += 1
+        must = np.flatnonzero(goal != self.goal_of)
+        if must.size:
+            k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
+            self.goal_of[must] = goal[must]
+            self.age[must] = 0
+        if cfg.refresh > 0 and (cfg.contra > 0 or cfg.wait > 0):
+            stale = np.flatnonzero((self.age > 0) & busy)
+            stale = stale[np.argsort(-self.age[stale], kind="stable")][: cfg.refresh]
+            step = max(1, stale.shape[0]) if cfg.budget_ms is None else REFRESH_CHUNK
+            for a in range(0, stale.shape[0], step):
+                if cfg.budget_ms is not None and 1000 * (time.perf_counter() - start) > 0.5 * cfg.budget_ms:
+                    break
+                rows = stale[a:a + step]
+                k.cost_rows(self.nbrs, weights, goal[rows], rows, self.table)
+                self.age[rows] = 0
+        human = np.zeros(self.layout.n_cells, np.bool_)
+        if len(blocked):
+            human[np.asarray(blocked, np.int64)] = True
+        noise = self.rng.random((n, 5)) * 1e-3
+        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last)
+        k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
+        out: list[int] = nxt.tolist()
+        nb = self.layout.neighbours
+        self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
+                               next_cells=out)
+        return out
