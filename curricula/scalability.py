@@ -36,12 +36,12 @@ from warehouse.lifelong import run_deliveries
 from warehouse.policy import Policy, load_policy
 from warehouse.qlearning import QLearningConfig
 
-METHODS = ("cl", "tl-cl", "tl-cl-greedy", "baseline", "pibt")
+METHODS = ("cl", "tl-cl", "tl-cl-greedy", "baseline", "pibt", "gpibt")
 STRATEGY_OF = {"cl": "cl-increasing", "tl-cl": "tl-cl", "tl-cl-greedy": "tl-cl"}
 POLICY_OF = {"tl-cl-greedy": "tl-cl"}
 """Methods that serve another method's policy (and share its cache file)."""
 PLANNER_OF: dict[str, SimPlanner] = {"cl": "qtable", "tl-cl": "qtable", "tl-cl-greedy": "qtable-greedy",
-                                     "baseline": "baseline", "pibt": "pibt"}
+                                     "baseline": "baseline", "pibt": "pibt", "gpibt": "gpibt"}
 MAX_ATTEMPTS = 3
 
 
@@ -232,7 +232,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m, marker in zip(METHODS, "os^Dv", strict=True):
+    for m, marker in zip(METHODS, "os^DvP", strict=True):
         sel = [r for r in rows if r["method"] == m]
         if not sel:
             continue

@@ -133,10 +133,10 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
-Planner = Literal["qtable", "pibt", "baseline"]
+Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
 """The planners the service runs."""
-PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
-SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
+PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
+SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-greedy"]
 """`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
 SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
@@ -244,7 +244,8 @@ class FleetSim:
     unvisited_rows: int = 0
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
-    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
+    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, prioritised space-time A*, or guided PIBT
+    (``gpibt``, `warehouse.planners.gpibt`; see the module)."""
     compiled_pibt: bool = True
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""
@@ -307,6 +308,8 @@ class FleetSim:
                     "long_stall": long_stall, "compiled": self.compiled_pibt}
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
+        if self.planner == "gpibt":
+            return {"budget_ms": None}  # by iteration count: a fleet's run depends on its seed, never the clock
         return {}
 
     # ------------------------------------------------------------ construction

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from warehouse.cli.benchmark import UsageError, parse_numbers
+from warehouse.planners import DEFAULT
 from warehouse.pogema import bridge, published
 from warehouse.pogema.bridge import (
     ACTIONS,
@@ -192,7 +193,7 @@ def test_ceiling_counts_free_path_steps_and_own_cell_targets():
         no_interaction_ceiling(walled, [(0, 0)], [[(0, 2)]], 10)
 
 
-@pytest.mark.parametrize("name", sorted(bridge.PLANNERS))
+@pytest.mark.parametrize("name", [*bridge.planner_names(), "gpibt:budget_ms=None:contra=2"])
 def test_planners_make_conflict_free_4_connected_moves(name):
     rng = np.random.default_rng(7)
     free = rng.random((9, 11)) > 0.2
@@ -225,6 +226,19 @@ def test_planner_inputs_are_checked():
         planner.step([(0, 0)], [])
     with pytest.raises(ValueError, match="planner: expected one of baseline, pibt, pibt-fleet"):
         bridge._make_planner("nope", free)
+
+
+def test_registry_planners_and_their_options_reach_the_bridge():
+    assert bridge.planner_names()[:3] == ["baseline", "pibt", "pibt-fleet"]  # the bridge's own adapters first
+    assert "gpibt" in bridge.planner_names() and "qtable" not in bridge.planner_names()  # needs a policy
+    assert bridge.parse_planner("gpibt:contra=0.5:budget_ms=None") == ("gpibt", {"contra": 0.5, "budget_ms": None})
+    for spec, message in [("gpibt:colour=1", "colour: not an option of planner 'gpibt'"),
+                          ("gpibt:contra", "expected KEY=VALUE after ':'"),
+                          ("gpibt:contra=-1", "contra: must be a number >= 0"),
+                          ("pibt:ties=fixed", "the bridge's own adapter takes no options")]:
+        with pytest.raises(ValueError, match=message):
+            bridge.parse_planner(spec)
+    assert bridge.default_planner() == DEFAULT
 
 
 # ---------------------------------------------------------------- the command's options
@@ -290,6 +304,15 @@ def test_one_warehouse_instance_end_to_end(pogema_python):
     assert 0.5 < r.avg_throughput < r.ceiling_throughput
     assert r.ceiling_throughput == pytest.approx(1.285, abs=0.001)
     assert r.planner_ms_median > 0 and r.planner_ms_p95 >= r.planner_ms_median
+
+
+def test_gpibt_on_one_random_instance_end_to_end(pogema_python):
+    """A registry planner through the bridge: gpibt by iteration count on map 000, 8 agents, 64 steps."""
+    inst = Instance("random", "validation-random-seed-000", 0, 8, "gpibt:budget_ms=None", pogema_python, steps=64)
+    r = bridge.run_instance(inst)
+    assert r.steps == 64 and r.refused_moves == 0 and r.planner == "gpibt:budget_ms=None"
+    assert 0 < r.avg_throughput <= r.ceiling_throughput
+    assert bridge.run_instance(inst).targets_reached == r.targets_reached  # no clock: the same run again
 
 
 def test_the_published_map_and_targets_come_through(pogema_python):

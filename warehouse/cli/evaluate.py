@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                     + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
                       "see warehouse.lifelong);\nreports deliveries per 100 ticks, collisions and planning time per tick.")
     e.add_argument("policy", nargs="?", help="policy file (.npz) from `warehouse train` (not needed for "
-                   "--lifelong with --planner pibt or baseline)")
+                   "--lifelong with --planner pibt, baseline or gpibt)")
     e.add_argument("--episodes", type=int, help="greedy episodes (default: 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans) or of the lifelong tasks")
     e.add_argument("--robots", type=int, help="robots (default: as trained; --lifelong: the layout's robot start cells)")
@@ -76,10 +76,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")
-    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "qtable-greedy"),
+    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "gpibt", "qtable-greedy"),
                    help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
-                        "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; qtable-greedy: greedy "
-                        "Q-moves behind the world's move rule)")
+                        "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; gpibt: guided PIBT "
+                        "with traffic costs; qtable-greedy: greedy Q-moves behind the world's move rule)")
     e.add_argument("--json", action="store_true", help="print JSON (default: one line of text)")
     e.add_argument("--verbose", action="store_true",
                    help="after the line, one sentence per greedy-play counter saying what it counts (default: the line only)")
@@ -185,7 +185,7 @@ def _run_lifelong(args: argparse.Namespace) -> int:
     layout = resolve_layout(args.layout) if args.layout else None
     if args.policy is None and planner in NEEDS_POLICY:
         raise UsageError(f"policy: the {planner} planner needs a policy file (.npz) from `warehouse train` "
-                         "(pibt and baseline run without one, on --layout)")
+                         "(pibt, baseline and gpibt run without one, on --layout)")
     policy = load_policy(args.policy, layout) if args.policy is not None else None
     if policy is not None:
         layout = policy.layout

@@ -65,10 +65,10 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "PIBT with each busy robot's moves ordered by its Q-row (the served fleet's default)."),
         PlannerSpec("pibt", PibtConfig, PibtPlanner, False,
                     "Plain PIBT: moves ordered by shortest distance to the goal; no policy needed."),
-        PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
-                    "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
         PlannerSpec("baseline", BaselineConfig, BaselinePlanner, False,
                     "Prioritised space-time A* over a reservation table, replanned every tick; no policy needed."),
+        PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
+                    "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,
                     "Each robot's greedy Q-move, conflicts turned into waits (for comparison; not served)."),
     )
