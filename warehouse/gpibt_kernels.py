@@ -20,7 +20,7 @@ the congestion-aware costs of POGEMA's Follower:
 * **Preferences and search** (`plan_step`): each robot ranks its cell and
   its free neighbours by its map (ties by noise drawn by the caller, a cell
   another robot stands on after a free one at the same cost when
-  ``occupied_last``), then PIBT's priority-inheritance search runs in
+  ``occupied_last``; a robot stalled too long ranks staying last), then PIBT's priority-inheritance search runs in
   priority order, written as a loop over an explicit stack (numba compiles
   no recursion cheaply).
 
@@ -36,6 +36,8 @@ from numba import njit
 
 UNREACHABLE = 1e18
 """Cost-to-go of a cell from which the goal cannot be reached."""
+STAY_LAST = 1e15
+"""Added to a stalled robot's own cell: after every reachable neighbour, before unreachable ones."""
 
 
 @njit(cache=True)
@@ -157,8 +159,10 @@ def decay_flow(nbrs: np.ndarray, flow: np.ndarray, waits: np.ndarray, positions:
 
 @njit(cache=True)
 def _preferences(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise: np.ndarray,
-                 human: np.ndarray, at: np.ndarray, occupied_last: bool) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-    """Per robot its candidates (own cell and free, human-free neighbours) from cheapest to dearest."""
+                 human: np.ndarray, at: np.ndarray, occupied_last: bool, stay_last: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """Per robot its candidates (own cell and free, human-free neighbours) from cheapest to dearest; a robot
+    with `stay_last` set ranks its own cell after every move (a stalled robot steps aside rather than wait)."""
     n = positions.shape[0]
     order = np.full((n, 5), -1, np.int64)
     count = np.zeros(n, np.int64)
@@ -172,6 +176,8 @@ def _preferences(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noi
             if v < 0 or (v != c and human[v]):
                 continue
             key = row[v] + noise[i, d]
+            if v == c and stay_last[i]:
+                key += STAY_LAST
             if occupied_last and v != c and at[v] >= 0:
                 key += 0.5
             j = m
@@ -247,10 +253,10 @@ def _pibt(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: np.nd
 
 @njit(cache=True)
 def plan_step(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise: np.ndarray, human: np.ndarray,
-              ranking: np.ndarray, occupied_last: bool) -> np.ndarray:  # pragma: no cover
+              ranking: np.ndarray, occupied_last: bool, stay_last: np.ndarray) -> np.ndarray:  # pragma: no cover
     """One tick: preferences by each robot's cost-to-go row (``table[i]``), then PIBT in `ranking` order."""
     at = np.full(nbrs.shape[0], -1, np.int64)
     for i in range(positions.shape[0]):
         at[positions[i]] = i
-    order, count = _preferences(nbrs, positions, table, noise, human, at, occupied_last)
+    order, count = _preferences(nbrs, positions, table, noise, human, at, occupied_last, stay_last)
     return _pibt(positions, at, order, count, ranking)

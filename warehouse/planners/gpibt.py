@@ -11,8 +11,10 @@ What it does each tick (kernels and rules in `warehouse.gpibt_kernels`):
    (``budget_ms``) lasts. With ``budget_ms=None`` exactly ``refresh`` maps
    are refreshed per tick, so a run depends on nothing but its seed.
 3. PIBT: each robot ranks its cell and its free neighbours by its map (ties
-   at random from the planner's generator; an occupied cell after a free
-   one of the same cost with ``occupied_last``), and PIBT's
+   at random from the planner's generator; an occupied cell 0.5 dearer with
+   ``occupied_last``; staying last for a robot whose shortest distance to its
+   goal has not improved for ``long_stall`` ticks, the served fleet's rule),
+   and PIBT's
    priority-inheritance search decides every robot's next cell, so the step
    has no vertex or swap conflict whatever the maps say.
 
@@ -33,8 +35,10 @@ from warehouse import gpibt_kernels as k
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
 
-REFRESH_CHUNK = 8
+REFRESH_CHUNK = 4
 """Maps refreshed between two looks at the clock when a time budget is set."""
+REFRESH_SHARE = 0.6
+"""Map refreshing stops once this share of the tick's budget is spent (the rest is for PIBT and the bookkeeping)."""
 
 
 @dataclass(frozen=True)
@@ -44,17 +48,20 @@ class GpibtConfig:
 
     contra: float = 1.0
     """Extra cost of an edge per robot (decayed count) that recently crossed it the other way (0: off)."""
-    wait: float = 0.0
+    wait: float = 0.5
     """Extra cost of entering a cell per busy robot (decayed count) that recently waited on it (0: off)."""
     decay: float = 0.9
     """Per-tick factor of the traffic counts (0: only the last tick counts; must be below 1)."""
-    refresh: int = 32
+    refresh: int = 64
     """Cost-to-go maps refreshed per tick beyond those of robots with a new goal, oldest first (0: none)."""
     budget_ms: float | None = 20.0
-    """Time budget per tick in milliseconds: map refreshing stops when it is spent (None: no clock, so the run
+    """Time budget per tick in milliseconds: map refreshing stops once 60 % of it is spent (None: no clock, so the run
     depends only on the seed and ``refresh``)."""
     occupied_last: bool = True
-    """Among candidates of equal cost, a cell another robot stands on ranks after a free one."""
+    """A cell another robot stands on costs 0.5 more than its map says (a free cell first at about equal cost)."""
+    long_stall: int | None = 18
+    """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
+    staying last, so it steps aside rather than wait (None: never)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -68,6 +75,9 @@ class GpibtConfig:
         if self.budget_ms is not None and (isinstance(self.budget_ms, bool) or not isinstance(self.budget_ms, int | float)
                                            or not self.budget_ms > 0):
             raise ValueError(f"budget_ms: must be a number > 0 or None, got {self.budget_ms!r}")
+        if self.long_stall is not None and (isinstance(self.long_stall, bool) or not isinstance(self.long_stall, int)
+                                            or self.long_stall < 1):
+            raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
         if not isinstance(self.occupied_last, bool):
             raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
 
@@ -93,6 +103,11 @@ class GpibtPlanner(CellPlanner):
         """Ticks since each robot's map was computed."""
         self.leg_ticks = np.zeros(0, np.int64)
         self.tie = np.zeros(0)
+        self.dist = np.zeros((0, n_cells))
+        """Row i: shortest distance (unit costs) to robot i's goal, for the long-stall rule."""
+        self.best = np.zeros(0)
+        self.stall = np.zeros(0, np.int64)
+        self.unit = k.edge_weights(self.nbrs, self.flow, self.waits, 0.0, 0.0)
         self.last = StepReport()
 
     def _resize(self, n: int) -> None:
@@ -101,6 +116,9 @@ class GpibtPlanner(CellPlanner):
         self.age = np.zeros(n, np.int64)
         self.leg_ticks = np.zeros(n, np.int64)
         self.tie = self.rng.permutation(n).astype(np.float64) / (n + 1)
+        self.dist = np.zeros((n, self.layout.n_cells))
+        self.best = np.full(n, k.UNREACHABLE)
+        self.stall = np.zeros(n, np.int64)
 
     def step_cells(self, positions: Sequence[int], goals: Sequence[int], blocked: Sequence[int] = (),
                    progress: Sequence[RobotProgress] | None = None) -> list[int]:
@@ -125,14 +143,25 @@ class GpibtPlanner(CellPlanner):
         must = np.flatnonzero(goal != self.goal_of)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
+            if cfg.long_stall is not None:
+                k.cost_rows(self.nbrs, self.unit, goal[must], must, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0
+        stay_last = np.zeros(n, np.bool_)
+        if cfg.long_stall is not None:
+            self.best[new_leg] = k.UNREACHABLE
+            left = self.dist[np.arange(n), pos]
+            closer = left < self.best
+            self.best[closer] = left[closer]
+            self.stall[closer | ~busy] = 0
+            self.stall[~closer & busy] += 1
+            stay_last = busy & (self.stall >= cfg.long_stall)
         if cfg.refresh > 0 and (cfg.contra > 0 or cfg.wait > 0):
             stale = np.flatnonzero((self.age > 0) & busy)
             stale = stale[np.argsort(-self.age[stale], kind="stable")][: cfg.refresh]
             step = max(1, stale.shape[0]) if cfg.budget_ms is None else REFRESH_CHUNK
             for a in range(0, stale.shape[0], step):
-                if cfg.budget_ms is not None and 1000 * (time.perf_counter() - start) > 0.5 * cfg.budget_ms:
+                if cfg.budget_ms is not None and 1000 * (time.perf_counter() - start) > REFRESH_SHARE * cfg.budget_ms:
                     break
                 rows = stale[a:a + step]
                 k.cost_rows(self.nbrs, weights, goal[rows], rows, self.table)
@@ -141,7 +170,7 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
-        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last)
+        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
