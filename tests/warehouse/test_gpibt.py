@@ -30,7 +30,7 @@ def _run(planner, free, positions, goals, ticks, blocked=None):
             assert j < 0 or j == i or nxt[j] != a  # no swap conflict
         trail.append(nxt)
         positions = nxt
-        goals = [g if g != p else positions[(k + 1) % len(positions)] for k, (g, p) in enumerate(zip(goals, positions))]
+        goals = [g if g != p else positions[(k + 1) % len(positions)] for k, (g, p) in enumerate(zip(goals, positions, strict=True))]
     return trail
 
 

@@ -104,13 +104,15 @@ def parse_numbers(text: str, flag: str) -> list[int]:
 
 def select(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
     """The published instances the options name, and the planners; `UsageError` on anything unknown."""
-    from warehouse.pogema.bridge import default_planner, parse_planner
+    from warehouse.pogema.bridge import default_planner, parse_planner, planner_names
 
     chosen = select_instances(args)
     planners = [p.strip() for p in (args.planner or default_planner()).split(",") if p.strip()]
     if not planners:
         raise UsageError(f"--planner: no planner named in {args.planner!r}")
     for p in planners:
+        if p.split(":")[0] not in planner_names():
+            raise UsageError(f"--planner: unknown planner {p.split(':')[0]!r} (expected one of {', '.join(planner_names())})")
         try:
             parse_planner(p)
         except ValueError as exc:
