@@ -496,19 +496,28 @@ def route_priorities(root: Path) -> str:
 
 POGEMA = "docs/results/pogema"
 POGEMA_COLUMNS = ("suite", "num_agents", "instances", "name", "kind", "avg_throughput", "planner_ms_median")
+POGEMA_SUITES = (("warehouse", "`wfi_warehouse`, seeds 0–9"), ("random", "random maps 000–009, seed 0"))
+POGEMA_NAMES = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as the fleet runs it", "pibt": "plain `pibt`",
+                "gpibt": "guided PIBT (`gpibt`)", "ceiling": "no-interaction ceiling"}
+POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random")
+"""The folders of per-instance rows the summaries merge."""
+POGEMA_ABLATION = {
+    "gpibt:contra=0:wait=0:occupied_last=False:long_stall=None:refresh=0": "PIBT on shortest distances (all off)",
+    "gpibt:contra=0:wait=0:long_stall=None:refresh=0": "+ occupied cells 0.5 dearer",
+    "gpibt:contra=0:wait=0:refresh=0": "+ long-stall rule (18 ticks)",
+    "gpibt:wait=0:refresh=0": "+ head-on traffic costs (maps made at each new goal)",
+    "gpibt:wait=0": "+ maps refreshed within the budget",
+    "gpibt": "+ queue costs: `gpibt` as shipped",
+}
+"""The ablation's planner specs, one ingredient added per row, and what each row adds."""
 
 
-def pogema(root: Path) -> str:
-    """Ours beside the published algorithms on POGEMA's lifelong warehouse suite (seeds 0-9)."""
-    src = source(root, POGEMA)
-    path = src.folder / "summary_warehouse.csv"
+def _pogema_table(path: Path, shown_extra: Sequence[str]) -> str:
     rows = read_csv(path, POGEMA_COLUMNS)
     ours = [n for n in dict.fromkeys(r["name"] for r in rows if r["kind"] == "ours")]
-    shown = [*ours, "RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"]
+    shown = [*ours, *shown_extra]
     by = {(r["num_agents"], r["name"]): r for r in rows}
     agents = sorted({r["num_agents"] for r in rows}, key=int)
-    names = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as the fleet runs it", "pibt": "plain `pibt`",
-             "ceiling": "no-interaction ceiling"}
     body = []
     for a in agents:
         cells = [a]
@@ -518,9 +527,46 @@ def pogema(root: Path) -> str:
         cells.append(", ".join(f"{by[(a, n)]['name']} {_float(by[(a, n)], 'planner_ms_median', path):.1f}"
                                for n in ours if (a, n) in by))
         body.append(cells)
-    header = ("agents", *[names.get(n, n) for n in shown], "ours: planner ms per step (median)")
-    return (_table(header, body, "|".join(["--:"] * (len(header) - 1) + ["---"])) + "\n\n" + src.line()
-            + " Per-instance rows: [`pibt/`](docs/results/pogema/pibt/), [`baseline/`](docs/results/pogema/baseline/).\n")
+    header = ("agents", *[POGEMA_NAMES.get(n, n) for n in shown], "ours: planner ms per step (median)")
+    return _table(header, body, "|".join(["--:"] * (len(header) - 1) + ["---"]))
+
+
+def pogema(root: Path) -> str:
+    """Ours beside the published algorithms on POGEMA's lifelong warehouse suite (seeds 0-9) and random maps (000-009)."""
+    src = source(root, POGEMA)
+    parts = []
+    for suite, what in POGEMA_SUITES:
+        table = _pogema_table(src.folder / f"summary_{suite}.csv", ("RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"))
+        parts.append(f"**{suite.capitalize()}** ({what}):\n\n{table}")
+    runs = ", ".join(f"[`{r}/`]({POGEMA}/{r}/)" for r in POGEMA_RUNS)
+    return "\n\n".join(parts) + "\n\n" + src.line() + f" Per-instance rows: {runs}.\n"
+
+
+def pogema_ablation(root: Path) -> str:
+    """`gpibt` with its ingredients added one at a time, on the instances that chose its parameters."""
+    parts, lines = [], []
+    for suite, what in (("warehouse", "`wfi_warehouse`, seeds 10–12"), ("random", "random maps 010–013")):
+        src = source(root, f"{POGEMA}/ablation/{suite}")
+        path = src.folder / f"summary_{suite}.csv"
+        rows = read_csv(path, POGEMA_COLUMNS)
+        agents = sorted({r["num_agents"] for r in rows}, key=int)
+        by = {(r["num_agents"], r["name"]): r for r in rows}
+        names = [*dict.fromkeys(r["name"] for r in rows if r["kind"] == "ours"), "RHCR", "Follower"]
+        body = []
+        for n in names:
+            cells = [POGEMA_ABLATION.get(n, n), f"`{n}`" if n in POGEMA_ABLATION else "published"]
+            for a in agents:
+                r = by.get((a, n))
+                cells.append(f"{_float(r, 'avg_throughput', path):.3f}" if r else "–")
+            ms = [_float(by[(a, n)], "planner_ms_median", path) for a in agents
+                  if (a, n) in by and by[(a, n)]["planner_ms_median"]]
+            cells.append(f"{max(ms):.1f}" if ms else "")
+            body.append(cells)
+        header = ("configuration", "planner", *[f"{a} agents" for a in agents], "planner ms per step (median, worst count)")
+        parts.append(f"**{suite.capitalize()}** ({what}):\n\n"
+                     + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+        lines.append(src.line())
+    return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
 # ------------------------------------------------------------------------------------------ fault suite
@@ -557,6 +603,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "route": route_priorities,
     "faults": faults,
     "pogema": pogema,
+    "pogema-ablation": pogema_ablation,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -581,10 +628,12 @@ RESULTS_SECTIONS = (
     ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
      "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
-    ("POGEMA's lifelong benchmark (warehouse suite)", "pogema",
+    ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
-     "steps) on `wfi_warehouse`, seeds 0–9, the published algorithms' means on the same instances; every run "
-     "checks itself (0 refused moves, POGEMA's metric equals a recount)."),
+     "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "
+     "same instances; every run checks itself (0 refused moves, POGEMA's metric equals a recount). `gpibt`'s "
+     "parameters were chosen on other instances (warehouse seeds 10–12, random maps 010–017). Planning times "
+     "were measured with other jobs running on the 2 cores (the manifests record the load)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
