@@ -75,7 +75,7 @@ PLANNERS: dict[str, PlannerSpec] = {
 }
 """Every planner `make_planner` builds, by name."""
 
-DEFAULT = "pibt"
+DEFAULT = "gpibt"
 """The strongest lifelong planner that needs no policy (see the package docstring for the measurement)."""
 
 
