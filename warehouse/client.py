@@ -32,9 +32,9 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 TERMINAL_STATUSES = frozenset({"completed", "cancelled", "failed"})
 TRAINING_TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
-Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
-"""Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, the baseline space-time A* planner, or
-guided PIBT (the last three need no policy)."""
+Planner = Literal["qtable", "pibt", "baseline"]
+"""Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, or the baseline space-time A* planner
+(the last two need no policy)."""
 
 
 class ApiError(Exception):

@@ -133,12 +133,12 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
-Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
+Planner = Literal["qtable", "pibt", "baseline"]
 """The planners the service runs."""
-PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
+PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
 SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-greedy"]
-"""`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
+"""`Planner`, plus guided PIBT and the greedy Q-moves behind the world's move rule (lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "gpibt", "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
 
 

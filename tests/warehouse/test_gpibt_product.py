@@ -1,5 +1,5 @@
-"""The ``gpibt`` planner wherever the registry's planners are: a served fleet (POST /fleets), `warehouse
-evaluate --lifelong --planner`, the scalability study's methods."""
+"""The ``gpibt`` planner in the lifelong world loop (`FleetSim`, `run_lifelong`), `warehouse evaluate --lifelong
+--planner` and the scalability study's methods."""
 
 from __future__ import annotations
 
@@ -7,31 +7,10 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from curricula.scalability import METHODS, ScalabilityRun, run_scalability
 from warehouse.fleet import FleetSim
 from warehouse.layout import default_layout
 from warehouse.lifelong import run_lifelong
-
-
-def test_a_served_fleet_runs_gpibt(tmp_path):
-    pytest.importorskip("fastapi")
-    from fastapi.testclient import TestClient
-
-    from api.app import create_app
-    from api.db import upgrade
-    from api.settings import Settings
-
-    url = f"sqlite:///{tmp_path / 'w.db'}"
-    upgrade(url)
-    settings = Settings(database_url=url, tick_rate_hz=0.0, environment="test", lease_seconds=2.0, idle_tick_hz=20.0)
-    with TestClient(create_app(settings)) as client:
-        layout_id = client.post("/layouts", json={"text": default_layout().text}).json()["id"]
-        r = client.post("/fleets", json={"planner": "gpibt", "layout_id": layout_id, "robots": 3, "humans": 1,
-                                         "tick_rate_hz": 0})
-        assert r.status_code == 201, r.text
-        assert r.json()["planner"] == "gpibt" and r.json()["policy_id"] is None
 
 
 def test_lifelong_runs_reproduce_with_gpibt():
