@@ -43,8 +43,8 @@ REFRESH_SHARE = 0.6
 
 @dataclass(frozen=True)
 class GpibtConfig:
-    """Options of the ``gpibt`` planner (guided PIBT). Defaults chosen on POGEMA warehouse seeds 10-29 and
-    random maps 010-029 (docs/results/pogema/ablation), never on the instances reported."""
+    """Options of the ``gpibt`` planner (guided PIBT). Defaults chosen on POGEMA's warehouse seeds 10-12 and
+    random maps 010-017, never on the instances reported (docs/results/pogema/ablation: each ingredient's part)."""
 
     contra: float = 1.0
     """Extra cost of an edge per robot (decayed count) that recently crossed it the other way (0: off)."""
