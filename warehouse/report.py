@@ -545,7 +545,7 @@ def pogema(root: Path) -> str:
 def pogema_ablation(root: Path) -> str:
     """`gpibt` with its ingredients added one at a time, on the instances that chose its parameters."""
     parts, lines = [], []
-    for suite, what in (("warehouse", "`wfi_warehouse`, seeds 10–12"), ("random", "random maps 010–013")):
+    for suite, what in (("warehouse", "`wfi_warehouse`, seeds 10–12"), ("random", "random maps 010–012")):
         src = source(root, f"{POGEMA}/ablation/{suite}")
         path = src.folder / f"summary_{suite}.csv"
         rows = read_csv(path, POGEMA_COLUMNS)
@@ -634,6 +634,9 @@ RESULTS_SECTIONS = (
      "same instances; every run checks itself (0 refused moves, POGEMA's metric equals a recount). `gpibt`'s "
      "parameters were chosen on other instances (warehouse seeds 10–12, random maps 010–017). Planning times "
      "were measured with other jobs running on the 2 cores (the manifests record the load)."),
+    ("What each ingredient of guided PIBT gives", "pogema-ablation",
+     "`gpibt` with its ingredients added one at a time, on the instances its parameters were chosen on (none of "
+     "them reported above)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations)."),
