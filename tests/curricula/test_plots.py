@@ -14,7 +14,7 @@ are fixed, whatever the current results under docs/results/ say."""
 
 def test_scalability_summary_has_median_and_iqr_and_the_csv_reads_back(tmp_path):
     results = sc.read_csv(RESULTS)
-    assert len(results) == 6 * len(sc.METHODS) * 15 and isinstance(results[0].finished, bool)
+    assert len(results) == 6 * 5 * 15 and isinstance(results[0].finished, bool)  # the fixture's 5 methods
     rows = sc.summarise(results)
     for row in rows:
         group = [r.ticks for r in results if r.robots == row["robots"] and r.method == row["method"]]
