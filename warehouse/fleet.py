@@ -138,9 +138,9 @@ IDLE = "idle"
 Planner = Literal["qtable", "pibt", "baseline"]
 """The planners the service runs."""
 PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
-SimPlanner = Literal["qtable", "pibt", "baseline", "qtable-greedy"]
-"""`Planner`, plus the greedy Q-moves behind the world's move rule (for comparisons only)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
+SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-greedy"]
+"""`Planner`, plus guided PIBT and the greedy Q-moves behind the world's move rule (lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "gpibt", "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
 
 
@@ -246,7 +246,8 @@ class FleetSim:
     unvisited_rows: int = 0
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
-    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, or prioritised space-time A* (see the module)."""
+    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, prioritised space-time A*, or guided PIBT
+    (``gpibt``, `warehouse.planners.gpibt`; see the module)."""
     compiled_pibt: bool = True
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""
@@ -319,6 +320,8 @@ class FleetSim:
             return extra
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
+        if self.planner == "gpibt":
+            return {"budget_ms": None}  # by iteration count: a fleet's run depends on its seed, never the clock
         return {}
 
     # ------------------------------------------------------------ construction

@@ -22,6 +22,7 @@ import numpy as np
 from warehouse.layout import Layout
 from warehouse.planners.base import Planner, check_free_matches, layout_from_free
 from warehouse.planners.baseline import BaselineConfig, BaselinePlanner
+from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
 
@@ -66,13 +67,15 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "Plain PIBT: moves ordered by shortest distance to the goal; no policy needed."),
         PlannerSpec("baseline", BaselineConfig, BaselinePlanner, False,
                     "Prioritised space-time A* over a reservation table, replanned every tick; no policy needed."),
+        PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
+                    "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,
                     "Each robot's greedy Q-move, conflicts turned into waits (for comparison; not served)."),
     )
 }
 """Every planner `make_planner` builds, by name."""
 
-DEFAULT = "pibt"
+DEFAULT = "gpibt"
 """The strongest lifelong planner that needs no policy (see the package docstring for the measurement)."""
 
 
