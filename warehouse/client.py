@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 TERMINAL_STATUSES = frozenset({"completed", "cancelled", "failed"})
 TRAINING_TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
-Planner = Literal["qtable", "pibt", "baseline"]
+Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
 """Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, or the baseline space-time A* planner
 (the last two need no policy)."""
 
@@ -510,7 +510,7 @@ class Client:
         self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
         tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
     ) -> Fleet:
-        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt" and "baseline" need `policy_id` or `layout_id`."""
+        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt", "baseline" and "gpibt" need `policy_id` or `layout_id`."""
         return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
 
     def list_fleets(self) -> list[Fleet]:

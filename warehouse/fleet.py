@@ -135,12 +135,12 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
-Planner = Literal["qtable", "pibt", "baseline"]
+Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
 """The planners the service runs."""
-PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline")
+PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
 SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-greedy"]
-"""`Planner`, plus guided PIBT and the greedy Q-moves behind the world's move rule (lifelong runs and studies)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "gpibt", "qtable-greedy")
+"""`Planner`, plus the greedy Q-moves behind the world's move rule (lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
 
 

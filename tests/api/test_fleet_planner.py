@@ -20,7 +20,7 @@ def _all_done(client, task_ids):
     return tasks if all(t["status"] in ("completed", "cancelled", "failed") for t in tasks) else None
 
 
-@pytest.mark.parametrize("planner", ["baseline", "pibt"])
+@pytest.mark.parametrize("planner", ["baseline", "pibt", "gpibt"])
 def test_fleet_without_a_policy_completes_deliveries_without_collisions(client, wait_until, planner):
     layout_id = _layout_id(client)
     r = client.post("/fleets", json={"planner": planner, "layout_id": layout_id, "robots": 3, "humans": 2, "tick_rate_hz": 0})
@@ -125,7 +125,7 @@ def test_restart_rebuilds_each_fleet_with_its_planner_and_policy(settings, polic
 def test_openapi_describes_the_planner(client):
     schemas = client.get("/openapi.json").json()["components"]["schemas"]
     create = schemas["FleetCreate"]
-    assert create["properties"]["planner"]["enum"] == ["qtable", "pibt", "baseline"]
+    assert create["properties"]["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt"]
     assert create["properties"]["planner"]["default"] == "qtable"
     assert "policy_id" not in create.get("required", [])
     assert {"type": "null"} in create["properties"]["policy_id"]["anyOf"]
@@ -133,7 +133,7 @@ def test_openapi_describes_the_planner(client):
     assert [sorted(alt["required"]) for alt in create["anyOf"]] == [["policy_id"], ["layout_id", "planner"]]
     for out in ("FleetOut", "FleetDetail"):
         props = schemas[out]["properties"]
-        assert props["planner"]["enum"] == ["qtable", "pibt", "baseline"]
+        assert props["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt"]
         assert {"type": "null"} in props["policy_id"]["anyOf"]
         assert {"planner", "policy_id"} <= set(schemas[out]["required"])
 
