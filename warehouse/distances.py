@@ -189,6 +189,7 @@ def steps_between(cache: DistanceCache, goals: np.ndarray, cells: np.ndarray) ->
 
 @njit(cache=True)
 def _first_not_floor(cells: np.ndarray, blocked: np.ndarray) -> int:  # pragma: no cover
+    """Index of the first cell off the grid or on a shelf, or -1."""
     for i in range(cells.shape[0]):
         c = cells[i]
         if c < 0 or c >= blocked.shape[0] or blocked[c]:

@@ -34,6 +34,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from warehouse.pibt_kernels import _pibt_core as pibt_search  # the one PIBT search: plain PIBT's
+
 UNREACHABLE = 1e18
 """Cost-to-go of a cell from which the goal cannot be reached."""
 STAY_LAST = 1e15
@@ -193,65 +195,6 @@ def _preferences(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noi
 
 
 @njit(cache=True)
-def _pibt(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: np.ndarray,
-          ranking: np.ndarray) -> np.ndarray:  # pragma: no cover
-    """PIBT's priority-inheritance search over the candidate lists, robots in `ranking` order.
-
-    Each robot takes its first candidate that is not reserved and not its pusher's cell; a robot
-    that has not decided and stands there must decide now, pushed; when it cannot move it keeps
-    its cell and the pusher tries its next candidate. Stack frames: (robot, pusher, next index)."""
-    n = positions.shape[0]
-    nxt = np.full(n, -1, np.int64)
-    reserved = np.full(at.shape[0], -1, np.int64)
-    robot = np.empty(n, np.int64)
-    pusher = np.empty(n, np.int64)
-    cursor = np.empty(n, np.int64)
-    for r in range(n):
-        root = ranking[r]
-        if nxt[root] >= 0:
-            continue
-        robot[0], pusher[0], cursor[0] = root, -1, 0
-        depth = 1
-        returning, ok = False, False
-        while depth > 0:
-            top = depth - 1
-            i, parent = robot[top], pusher[top]
-            if returning:
-                returning = False
-                if ok:
-                    depth -= 1
-                    returning = True
-                    continue
-            pushed, found = False, False
-            while cursor[top] < count[i]:
-                v = order[i, cursor[top]]
-                cursor[top] += 1
-                if reserved[v] >= 0:
-                    continue
-                if parent >= 0 and v == positions[parent]:
-                    continue
-                nxt[i] = v
-                reserved[v] = i
-                k = at[v]
-                if k >= 0 and k != i and nxt[k] < 0:
-                    robot[depth], pusher[depth], cursor[depth] = k, i, 0
-                    depth += 1
-                    pushed = True
-                else:
-                    found = True
-                break
-            if pushed:
-                continue
-            depth -= 1
-            returning = True
-            ok = found
-            if not found:
-                nxt[i] = positions[i]
-                reserved[positions[i]] = i
-    return nxt
-
-
-@njit(cache=True)
 def plan_step(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise: np.ndarray, human: np.ndarray,
               ranking: np.ndarray, occupied_last: bool, stay_last: np.ndarray) -> np.ndarray:  # pragma: no cover
     """One tick: preferences by each robot's cost-to-go row (``table[i]``), then PIBT in `ranking` order."""
@@ -259,4 +202,4 @@ def plan_step(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise:
     for i in range(positions.shape[0]):
         at[positions[i]] = i
     order, count = _preferences(nbrs, positions, table, noise, human, at, occupied_last, stay_last)
-    return _pibt(positions, at, order, count, ranking)
+    return pibt_search(positions, at, order, count, ranking)

@@ -42,7 +42,10 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from warehouse.distances import DistanceCache
+from warehouse.distances import (
+    DistanceCache,
+    _first_not_floor,  # index of the first cell off the grid or on a shelf, or -1
+)
 from warehouse.layout import StaticGrid
 from warehouse.pibt import STAY, Costs, PibtGrid, QSource
 
@@ -50,16 +53,6 @@ _ERR_NOT_FLOOR, _ERR_TWICE, _ERR_PREFERENCE = 1, 2, 3
 
 
 # --------------------------------------------------------------------------- kernels
-
-
-@njit(cache=True)
-def _first_not_floor(cells: np.ndarray, blocked: np.ndarray) -> int:  # pragma: no cover
-    """Index of the first cell off the grid or on a shelf, or -1."""
-    for i in range(cells.shape[0]):
-        c = cells[i]
-        if c < 0 or c >= blocked.shape[0] or blocked[c]:
-            return i
-    return -1
 
 
 @njit(cache=True)

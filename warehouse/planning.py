@@ -123,59 +123,17 @@ def space_time_astar(
 
     With `cell_cost` (non-negative whole ticks per cell) every tick spent on cell c, moving there or
     waiting there, costs ``1 + cell_cost[c]`` instead of 1: the cheapest route, not the shortest
-    (`_weighted_astar`; the distance heuristic stays admissible).
+    (the distance heuristic stays admissible).
     """
-    if cell_cost is not None:
-        return _weighted_astar(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost)
-    park = goal < 0
-    h = heuristic
-    if not park:
-        if h is None:
-            raise ValueError("space_time_astar: a goal needs a heuristic")
-        if h[start] < 0 or blocked[goal]:
-            return None
-        if window is None and goal in table.holds:
-            return None  # another robot stays there for good; windowed search hovers nearby instead
-    vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
-    limit = horizon if window is None else min(horizon, window)
-    n_cells = len(nbrs)
-    h0 = 0 if park or h is None else h[start]
-    parent: dict[int, int] = {start: -1}  # key t * n_cells + cell -> previous cell
-    heap: list[tuple[int, int, int, int]] = [(h0, h0, 0, start)]
-    while heap:
-        _, hc, t, cell = heappop(heap)
-        if (park or cell == goal) and t > last.get(cell, -1):
-            return _route(parent, cell, t, n_cells)
-        if t >= limit:
-            if window is not None and t >= window:
-                return _route(parent, cell, t, n_cells)
-            continue
-        nt = t + 1
-        base = nt * n_cells
-        for nxt in (cell, *nbrs[cell]):
-            if nxt < 0 or blocked[nxt]:
-                continue
-            key = base + nxt
-            if key in parent or (nxt, nt) in vertex:
-                continue
-            held = holds.get(nxt)
-            if held is not None and held <= nt:
-                continue
-            if nxt != cell and (nxt, cell, t) in edges:
-                continue
-            hn = 0 if park or h is None else h[nxt]
-            if hn < 0:
-                continue
-            parent[key] = cell
-            heappush(heap, (nt + hn, hn, nt, nxt))
-    return None
+    return _astar(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost)
 
 
-def _weighted_astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbours,
+def _astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbours,
                     blocked: Sequence[bool], table: ReservationTable, horizon: int, window: int | None,
-                    cell_cost: Sequence[int]) -> list[int] | None:
-    """`space_time_astar` with a cost per tick on each cell: A* over (tick, cell) keeping each state's
-    cheapest cost so far, a state closed when popped (the same reservation rules and ends)."""
+                    cell_cost: Sequence[int] | None) -> list[int] | None:
+    """`space_time_astar`: A* over (tick, cell) keeping each state's cheapest cost so far, a state closed when
+    popped. Without `cell_cost` every tick costs 1, so a state's cost is its tick and the first route found to it
+    is kept (ties in the heap: lower f, then lower h, then earlier tick, then lower cell)."""
     park = goal < 0
     h = heuristic
     if not park:
@@ -221,7 +179,7 @@ def _weighted_astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs
             hn = 0 if park or h is None else h[nxt]
             if hn < 0:
                 continue
-            ng = g + 1 + int(cell_cost[nxt])
+            ng = g + 1 if cell_cost is None else g + 1 + int(cell_cost[nxt])
             if nkey in best and best[nkey] <= ng:
                 continue
             best[nkey] = ng
