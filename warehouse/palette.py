@@ -34,6 +34,7 @@ CELLS: Final = MappingProxyType({
     "goal_edge": "#16a34a",
     "human": "#e11d48",
     "human_head": "#fff1f2",
+    "near_human": "#111827",
     "text": "#0f172a",
     "panel": "#ffffff",
 })

@@ -18,7 +18,7 @@ const C = 32; // one cell in SVG units
 /** Robots beyond which they are painted on a canvas, not drawn as SVG elements. */
 export const CANVAS_ABOVE = 300;
 /** A robot whose stream entry says `near_human: true`: this fill, ringed in the humans' colour. */
-export const NEAR_HUMAN = "#111827";
+export const NEAR_HUMAN = CELL_COLOURS.near_human;  // a robot closer than MinDist to a human
 
 function el(name, attrs = {}, parent = null) {
   const node = document.createElementNS(SVG, name);

@@ -49,16 +49,18 @@ def _route(path: str) -> str:
 def _undocumented(document: dict[str, Any], requests: list[tuple[str, str, int]]) -> Counter[str]:
     """Answers of an operation the document has whose status it does not declare, by operation and status
     (requests the document has no operation for, such as the fuzzer's unsupported methods, are not counted)."""
-    templates = [(re.compile("^" + re.sub(r"\\\{[^}]+\\\}", "[^/]+", re.escape(path)) + "$"), item)
-                 for path, item in document["paths"].items()]
+    # A literal path wins over a template it also fits (/tasks/batch is not /tasks/{task_id}), as in the router.
+    paths = sorted(document["paths"].items(), key=lambda kv: kv[0].count("{"))
+    templates = [(re.compile("^" + re.sub(r"\\\{[^}]+\\\}", "[^/]+", re.escape(path)) + "$"), item) for path, item in paths]
     found: Counter[str] = Counter()
     for method, path, status in requests:
         for pattern, item in templates:
+            if not pattern.match(path):
+                continue
             operation = item.get(method.lower())
-            if operation is not None and pattern.match(path):
-                if str(status) not in operation["responses"]:
-                    found[f"{method} {path} {status}"] += 1
-                break
+            if operation is not None and str(status) not in operation["responses"]:
+                found[f"{method} {path} {status}"] += 1
+            break
     return found
 
 
