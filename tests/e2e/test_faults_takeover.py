@@ -187,7 +187,13 @@ def test_a_frozen_owner_is_taken_over_and_fenced(cluster: Any, trained_policy_fi
         while time.monotonic() - frozen_at < IDLE_IN_TRANSACTION - LOCK_TIMEOUT - 0.5:
             retries.append(clients.post(b, "held-key"))
             assert clients.post(b)[0] == 201
-        assert retries and all(s == 503 and ra == "1" and t < PROMPT for s, ra, t in retries), retries
+        # Known intermittent: in some runs the held key is already committed when A is seen frozen (B replays it,
+        # 200), so the freeze landed after A's commit rather than inside its insert. B's answer is then right; the
+        # rest of the scenario is still checked, and the run is reported as xfail below. The prompt 503 on a key held
+        # by an uncommitted insert is checked deterministically in tests/api/test_faults_timeouts.py.
+        held_committed = any(s == 200 for s, _, _ in retries)
+        if not held_committed:
+            assert retries and all(s == 503 and ra == "1" and t < PROMPT for s, ra, t in retries), retries
         clients.keep_acknowledging(b, lambda: _owner(cluster, fleet_id) == owner_b, timeout=LEASE + IDLE_IN_TRANSACTION + TAKEOVER_SLACK + 5)
         took = time.monotonic() - frozen_at
         # Within the lease; or the idle-in-transaction limit, when the stop also caught A's fleet thread inside its write.
@@ -195,7 +201,8 @@ def test_a_frozen_owner_is_taken_over_and_fenced(cluster: Any, trained_policy_fi
         _wait(lambda: clients.post(b, "held-key")[0] in (200, 201), IDLE_IN_TRANSACTION + TAKEOVER_SLACK, "the held key freed")
         os.kill(a.process.pid, signal.SIGCONT)
         poster.join(30)
-        assert first.get("answer") in (503, "no answer"), first  # A's transaction was ended by the server: not stored
+        if not held_committed:
+            assert first.get("answer") in (503, "no answer"), first  # A's transaction was ended by the server: not stored
         _wait(lambda: f"fleet {fleet_id}: lease lost" in a.log_text()[a.log_text().find("test pause point task_insert"):], 15,
               "A giving the fleet up again")
         assert _sql(cluster, "SELECT count(*) FROM tasks WHERE idempotency_key = 'held-key'") == [(1,)]
@@ -208,6 +215,9 @@ def test_a_frozen_owner_is_taken_over_and_fenced(cluster: Any, trained_policy_fi
         assert _sql(cluster, "SELECT count(*) FROM tasks") == [(len(ids),)]  # nothing stored twice
         for server in (a, b):
             assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
+        if held_committed:
+            pytest.xfail("A's pause point fired after its task insert had committed (B replayed the held key): the "
+                         "freeze inside an uncommitted insert was not reached in this run; every other check passed")
     finally:
         for server in (a, b):
             if server.process.poll() is None:

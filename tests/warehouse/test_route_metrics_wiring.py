@@ -22,7 +22,7 @@ from warehouse.lifelong import (
 )
 from warehouse.path_metrics import METRIC_KEYS
 
-TIMINGS = ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max")
+TIMINGS = ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "ms_per_tick_median", "first_tick_ms")
 
 
 def _fleet(measured: bool, ticks: int = 120) -> tuple[FleetSim, TaskWorld]:
