@@ -66,23 +66,31 @@ def default_cache_bytes() -> int:
 
 
 @njit(cache=True)
-def bfs_into(nbrs: np.ndarray, blocked: np.ndarray, free: np.ndarray, goal: int, out: np.ndarray,
-             unreachable: int, scratch: np.ndarray, queue: np.ndarray) -> None:  # pragma: no cover
-    """Steps from every free cell ``free[k]`` to `goal` around shelves into ``out[k]`` (`unreachable`: none):
-    the search runs over the whole grid in `scratch` (one int32 per cell, left at -1), then is packed."""
-    scratch[goal] = 0
+def _search(nbrs: np.ndarray, blocked: np.ndarray, goal: int, dist: np.ndarray, queue: np.ndarray) -> int:  # pragma: no cover
+    """Breadth-first search from `goal` around shelves into `dist` (one entry per cell, -1 where not yet reached);
+    returns how many cells it reached, which are ``queue[:n]``."""
+    dist[goal] = 0
     queue[0] = goal
     head, tail = 0, 1
     while head < tail:
         u = queue[head]
         head += 1
-        du = scratch[u] + 1
+        du = dist[u] + 1
         for a in range(4):
             v = nbrs[u, a]
-            if v >= 0 and not blocked[v] and scratch[v] < 0:
-                scratch[v] = du
+            if v >= 0 and not blocked[v] and dist[v] < 0:
+                dist[v] = du
                 queue[tail] = v
                 tail += 1
+    return tail
+
+
+@njit(cache=True)
+def bfs_into(nbrs: np.ndarray, blocked: np.ndarray, free: np.ndarray, goal: int, out: np.ndarray,
+             unreachable: int, scratch: np.ndarray, queue: np.ndarray) -> None:  # pragma: no cover
+    """Steps from every free cell ``free[k]`` to `goal` around shelves into ``out[k]`` (`unreachable`: none):
+    the search runs over the whole grid in `scratch` (one int32 per cell, left at -1), then is packed."""
+    tail = _search(nbrs, blocked, goal, scratch, queue)
     for k in range(free.shape[0]):
         d = scratch[free[k]]
         out[k] = d if d >= 0 else unreachable
@@ -95,20 +103,7 @@ def full_distances(nbrs: np.ndarray, blocked: np.ndarray, goal: int) -> np.ndarr
     """Steps from every cell to `goal` around shelves, one int32 per cell (-1: unreachable or a shelf)."""
     n = blocked.shape[0]
     out = np.full(n, -1, np.int32)
-    queue = np.empty(n, np.int64)
-    out[goal] = 0
-    queue[0] = goal
-    head, tail = 0, 1
-    while head < tail:
-        u = queue[head]
-        head += 1
-        du = out[u] + 1
-        for a in range(4):
-            v = nbrs[u, a]
-            if v >= 0 and not blocked[v] and out[v] < 0:
-                out[v] = du
-                queue[tail] = v
-                tail += 1
+    _search(nbrs, blocked, goal, out, np.empty(n, np.int64))
     return out
 
 
