@@ -95,3 +95,41 @@ def test_bad_options_are_named():
         with pytest.raises(ValueError, match=message):
             make_planner("gpibt", free, **options)
     assert "gpibt" in PLANNERS and not PLANNERS["gpibt"].needs_policy
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_shared_maps_mode_steps_are_conflict_free(seed):
+    free, positions, goals = _instance(seed, 30)
+    planner = make_planner("gpibt", free, seed=seed, budget_ms=None, maps="shared")
+    trail = _run(planner, free, positions, goals, 40)
+    assert planner.shared and planner.table.size == 0  # no per-robot map kept
+    assert sum(a != b for a, b in zip(positions, trail[0], strict=True)) > 0
+
+
+def test_shared_maps_mode_lone_robot_walks_a_shortest_path_and_keeps_blocked_cells_free():
+    free = np.ones((5, 7), dtype=bool)
+    free[1:4, 3] = False
+    planner = make_planner("gpibt", free, budget_ms=None, maps="shared")
+    pos, steps = [(2, 0)], 0
+    while pos != [(2, 6)]:
+        pos = planner.step(pos, [(2, 6)])
+        steps += 1
+        assert steps <= 10
+    assert steps == 10
+    f2, positions, goals = _instance(4, 20)
+    cells = [tuple(int(x) for x in c) for c in np.argwhere(f2) if tuple(int(x) for x in c) not in positions]
+    _run(make_planner("gpibt", f2, seed=4, budget_ms=None, maps="shared"), f2, positions, goals, 20, blocked=cells[:6])
+
+
+def test_auto_maps_are_per_robot_until_they_outgrow_the_byte_bound():
+    from warehouse.planners.gpibt import MAP_BYTES
+
+    free = np.ones((33, 46), dtype=bool)  # POGEMA's warehouse size: its fleets keep per-robot maps
+    planner = make_planner("gpibt", free, budget_ms=None)
+    assert not planner.uses_shared_maps(192) and not planner.uses_shared_maps(2000)
+    cells = free.size
+    assert planner.uses_shared_maps(MAP_BYTES // (16 * cells) + 1)
+    assert make_planner("gpibt", free, maps="shared").uses_shared_maps(1)
+    assert not make_planner("gpibt", free, maps="robot").uses_shared_maps(10**6)
+    with pytest.raises(ValueError, match="maps: expected one of auto, robot, shared"):
+        make_planner("gpibt", free, maps="goal")

@@ -39,6 +39,9 @@ REFRESH_CHUNK = 4
 """Maps refreshed between two looks at the clock when a time budget is set."""
 REFRESH_SHARE = 0.6
 """Map refreshing stops once this share of the tick's budget is spent (the rest is for PIBT and the bookkeeping)."""
+MAP_BYTES = 512 << 20
+"""``maps="auto"``: per-robot maps while they take at most this many bytes (16 per robot and cell), else shared."""
+MAP_MODES = ("auto", "robot", "shared")
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,10 @@ class GpibtConfig:
     long_stall: int | None = 18
     """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
     staying last, so it steps aside rather than wait (None: never)."""
+    maps: str = "auto"
+    """Where the guidance comes from: ``robot``, a cost-to-go map per robot (above); ``shared``, for fleets too
+    large for those, the layout's shared distance rows plus the traffic on the first step
+    (`warehouse.planners.gpibt_shared`); ``auto``, per-robot maps while they fit in `MAP_BYTES`, else shared."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -78,6 +85,8 @@ class GpibtConfig:
         if self.long_stall is not None and (isinstance(self.long_stall, bool) or not isinstance(self.long_stall, int)
                                             or self.long_stall < 1):
             raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
+        if self.maps not in MAP_MODES:
+            raise ValueError(f"maps: expected one of {', '.join(MAP_MODES)}, got {self.maps!r}")
         if not isinstance(self.occupied_last, bool):
             raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
 
@@ -108,9 +117,21 @@ class GpibtPlanner(CellPlanner):
         self.best = np.zeros(0)
         self.stall = np.zeros(0, np.int64)
         self.unit = k.edge_weights(self.nbrs, self.flow, self.waits, 0.0, 0.0)
+        self.shared = False
+        """Shared-maps mode in force (`GpibtConfig.maps`), decided when the fleet's size is known."""
         self.last = StepReport()
 
+    def uses_shared_maps(self, n: int) -> bool:
+        """Whether `n` robots run in shared-maps mode (`GpibtConfig.maps`)."""
+        if self.config.maps == "auto":
+            return 16 * n * self.layout.n_cells > MAP_BYTES
+        return self.config.maps == "shared"
+
     def _resize(self, n: int) -> None:
+        self.shared = self.uses_shared_maps(n)
+        if self.shared:
+            self._resize_shared(n)
+            return
         self.table = np.zeros((n, self.layout.n_cells))
         self.goal_of = np.full(n, -1, np.int64)
         self.age = np.zeros(n, np.int64)
@@ -129,6 +150,8 @@ class GpibtPlanner(CellPlanner):
         n = pos.shape[0]
         if self.goal_of.shape[0] != n:
             self._resize(n)
+        if self.shared:
+            return self._step_shared(positions, pos, goal, blocked, progress)
         # Priorities: ticks since the leg started (a new leg on a new goal or on reaching it).
         new_leg = (goal != self.goal_of) | (goal == pos)
         self.leg_ticks[new_leg] = 0
@@ -171,6 +194,63 @@ class GpibtPlanner(CellPlanner):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
         nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+        k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
+        out: list[int] = nxt.tolist()
+        nb = self.layout.neighbours
+        self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
+                               next_cells=out)
+        return out
+
+    # ------------------------------------------------------------------ shared-maps mode
+
+    def _resize_shared(self, n: int) -> None:
+        from warehouse.distances import DistanceCache
+
+        self.cache = DistanceCache.for_layout(self.layout)
+        self.table = np.zeros((0, self.layout.n_cells))
+        self.dist = np.zeros((0, self.layout.n_cells))
+        self.goal_of = np.full(n, -1, np.int64)
+        self.age = np.zeros(n, np.int64)
+        self.leg_ticks = np.zeros(n, np.int64)
+        self.tie = self.rng.permutation(n).astype(np.float64) / (n + 1)
+        self.best = np.full(n, k.UNREACHABLE)
+        self.stall = np.zeros(n, np.int64)
+
+    def _step_shared(self, positions: Sequence[int], pos: np.ndarray, goal: np.ndarray, blocked: Sequence[int],
+                     progress: Sequence[RobotProgress] | None) -> list[int]:
+        """`step_cells` in shared-maps mode: the same priorities and rules, distances from the shared cache."""
+        from warehouse.planners.gpibt_shared import shared_step
+
+        cfg = self.config
+        n = pos.shape[0]
+        new_leg = (goal != self.goal_of) | (goal == pos)
+        self.leg_ticks[new_leg] = 0
+        busy = goal != pos
+        self.leg_ticks[busy] += 1
+        legs = self.leg_ticks if progress is None else np.array([p.leg_ticks for p in progress], np.int64)
+        priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
+        ranking = np.argsort(-priority, kind="stable")
+        self.goal_of[:] = goal
+        cache = self.cache
+        human = np.zeros(self.layout.n_cells, np.bool_)
+        if len(blocked):
+            human[np.asarray(blocked, np.int64)] = True
+        noise = self.rng.random((n, 5)) * 1e-3
+        with cache.lock:
+            rows = cache.rows(goal)
+            stay_last = np.zeros(n, np.bool_)
+            if cfg.long_stall is not None:
+                raw = cache.table[rows, cache.col[pos]]
+                left = np.where(raw == cache.unreachable, k.UNREACHABLE, raw.astype(np.float64))
+                self.best[new_leg] = k.UNREACHABLE
+                closer = left < self.best
+                self.best[closer] = left[closer]
+                self.stall[closer | ~busy] = 0
+                self.stall[~closer & busy] += 1
+                stay_last = busy & (self.stall >= cfg.long_stall)
+            nxt = shared_step(self.nbrs, pos, cache.table, rows, cache.col, cache.unreachable, self.flow,
+                              self.waits, float(cfg.contra), float(cfg.wait), noise, human, ranking,
+                              cfg.occupied_last, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
