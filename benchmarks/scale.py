@@ -23,8 +23,15 @@ search (`warehouse.distances.DistanceCache.stats`) come from the same run. On a 
 wall times move with the load (the manifest records it; CPU time moves less).
 
 ``--out DIR`` writes ``scale.csv``, ``manifest.json`` (command, commit, date, load) and
-``scale.png`` (planning ms and deliveries per tick against robots, one line per planner and map),
-the files `warehouse.report`'s ``scaling`` block renders.
+``scale.png`` (the planner's ms and deliveries per tick against robots, one line per planner and map),
+the files `warehouse.report`'s ``scaling`` block renders. With ``--add`` the run's rows join those
+already in ``DIR/scale.csv`` (a row of the same map, planner and robots is replaced) and the manifest
+lists every run's command, so a long table can be measured in several shorter runs.
+
+``gpibt`` plans with one cost-to-go map per robot while those fit in
+`warehouse.planners.gpibt.MAP_BYTES`, and from the shared distance rows beyond
+(`GpibtConfig.maps`, ``auto``): on these maps per-robot maps up to 1,000
+robots on the MovingAI map, shared maps on the LoRR map.
 """
 
 from __future__ import annotations
@@ -43,9 +50,10 @@ from benchmarks.harness import ROOT, Session, git_commit, load_average, print_ta
 
 MAPS_DIR = ROOT.parent / "shared" / "maps"
 MAPS = {"movingai": "warehouse-10-20-10-2-1.map", "lorr": "lorr-warehouse_long_corridor_large.map"}
-DEFAULT_CASES = "movingai:10,100,1000;lorr:2500,10000"
-DEFAULT_PLANNERS = "pibt,baseline"
-DEFAULT_CAPS = "baseline=1000"
+DEFAULT_CASES = "movingai:10,30,100,300,1000;lorr:2500,5000,10000"
+DEFAULT_PLANNERS = "pibt,gpibt,baseline"
+DEFAULT_CAPS = "baseline=100"
+"""Space-time A* replans every robot every tick: at 100 robots it already spends tens of times PIBT's time."""
 COLUMNS = ("map", "planner", "robots", "ticks", "setup_s", "first_tick_ms", "tick_ms_median", "tick_ms_p95",
            "plan_ms_median", "world_ms_median", "cpu_ms_median", "deliveries", "deliveries_per_tick",
            "peak_rss_mib", "cache_hit_rate", "bfs_searches", "bfs_ms_per_goal", "cache_mib")
@@ -132,7 +140,7 @@ def parse_caps(text: str) -> dict[str, int]:
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
-    """Planning ms (median tick) and deliveries per tick against robots, log-log, one line per map and planner."""
+    """The planner's ms (median tick) and deliveries per tick against robots, log-log, one line per map and planner."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,10 +151,10 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         group = sorted((r for r in rows if (r["map"], r["planner"]) == key), key=lambda r: int(r["robots"]))
         xs = [int(r["robots"]) for r in group]
         label = f"{key[1]} ({key[0]})"
-        a.plot(xs, [float(r["tick_ms_median"]) for r in group], marker="o", label=label)
+        a.plot(xs, [max(float(r["plan_ms_median"]), 1e-2) for r in group], marker="o", label=label)
         b.plot(xs, [max(float(r["deliveries_per_tick"]), 1e-3) for r in group], marker="o", label=label)
     a.axhline(1000, color="grey", linestyle=":", linewidth=1)
-    for ax, title in ((a, "median ms per tick"), (b, "deliveries per tick")):
+    for ax, title in ((a, "planner ms per tick (median)"), (b, "deliveries per tick")):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("robots")
@@ -166,6 +174,27 @@ def _short(commit: str | None) -> str:
     return head[:7] + dirty
 
 
+def _added(out: Path, rows: list[dict[str, Any]], manifest: dict[str, Any]
+           ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """``--add``: the rows of ``out/scale.csv`` not measured again, then `rows`; the manifests joined (commands and
+    loads in run order, the latest commit and date, the wall seconds summed)."""
+    import csv
+
+    path = out / "scale.csv"
+    if not path.exists():
+        return rows, manifest
+    with open(path, newline="", encoding="utf-8") as fh:
+        old = list(csv.DictReader(fh))
+    fresh = {(r["map"], r["planner"], str(r["robots"])) for r in rows}
+    kept: list[dict[str, Any]] = [r for r in old if (r["map"], r["planner"], r["robots"]) not in fresh]
+    before = json.loads((out / "manifest.json").read_text()) if (out / "manifest.json").exists() else {}
+    if before:
+        manifest = {**manifest, "command": f"{before['command']}; {manifest['command']}",
+                    "load": f"{before['load']}; {manifest['load']}",
+                    "wall_seconds": int(before.get("wall_seconds", 0)) + int(manifest["wall_seconds"])}
+    return [*kept, *rows], manifest
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", default=DEFAULT_CASES, help=f"map:robots,... cases (default: {DEFAULT_CASES})")
@@ -176,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--maps", default=str(MAPS_DIR), help=f"folder of the maps (default: {MAPS_DIR})")
     ap.add_argument("--out", default="docs/results/scaling", help="folder for scale.csv, manifest.json and "
                     "scale.png; '' writes nothing (default: docs/results/scaling)")
+    ap.add_argument("--add", action="store_true", help="add the rows to the scale.csv already in --out, replacing "
+                    "those of the same map, planner and robots (default: off, a new table)")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # map:planner:robots:ticks, run here, print the JSON row
     args = ap.parse_args(argv)
     if args.one:
@@ -214,13 +245,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         out = ROOT / args.out if not Path(args.out).is_absolute() else Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
+        start, end = session.load_start[0], load_average()[0]
+        manifest = {"command": session.command, "commit": commit, "date": session.started.date().isoformat(),
+                    "load": f"{start:.2f}-{end:.2f}", "wall_seconds": round(time.time() - session.started.timestamp())}
+        if args.add:
+            rows, manifest = _added(out, rows, manifest)
         session.write_csv(out / "scale.csv", rows, [*COLUMNS, "load"])
         (out / "scale.manifest.json").unlink(missing_ok=True)  # the report's manifest.json below says it all
-        start, end = session.load_start[0], load_average()[0]
-        (out / "manifest.json").write_text(json.dumps({
-            "command": session.command, "commit": commit, "date": session.started.date().isoformat(),
-            "load": f"{start:.2f}-{end:.2f}", "wall_seconds": round(time.time() - session.started.timestamp())},
-            indent=2) + "\n")
+        (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
         plot(rows, out / "scale.png")
     return 0
 

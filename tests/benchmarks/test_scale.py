@@ -64,3 +64,21 @@ def test_bad_options_are_refused(scale, argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
         scale.main([*argv, "--out", ""])
     assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_add_joins_a_second_run_to_the_table(scale, tmp_path):
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    shutil.copy(DATA / scale.MAPS["movingai"], maps / scale.MAPS["movingai"])
+    (maps / scale.MAPS["lorr"]).write_text(MARKED)
+    out = tmp_path / "scaling"
+    common = ["--ticks", "3", "--ticks-lorr", "3", "--maps", str(maps), "--out", str(out)]
+    assert scale.main(["--cases", "movingai:10;lorr:5", "--planners", "pibt", *common]) == 0
+    assert scale.main(["--cases", "lorr:5", "--planners", "pibt,gpibt", "--add", *common]) == 0
+    with open(out / "scale.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["map"], r["planner"], r["robots"]) for r in rows] == [
+        ("movingai", "pibt", "10"), ("lorr", "pibt", "5"), ("lorr", "gpibt", "5")]  # lorr pibt measured again
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"].count("benchmarks.scale") == 2 and "--add" in manifest["command"]
+    assert manifest["load"].count(";") == 1
