@@ -68,7 +68,8 @@ class GpibtConfig:
     maps: str = "auto"
     """Where the guidance comes from: ``robot``, a cost-to-go map per robot (above); ``shared``, for fleets too
     large for those, the layout's shared distance rows plus the traffic on the first step
-    (`warehouse.planners.gpibt_shared`); ``auto``, per-robot maps while they fit in `MAP_BYTES`, else shared."""
+    (`warehouse.planners.gpibt_shared`); ``auto``, per-robot maps while they fit in 512 MiB (`MAP_BYTES`; 16 bytes
+    per robot and cell), else shared."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
