@@ -17,7 +17,7 @@ Every case runs in a fresh Python process (``--one``), so the first tick is what
 pays (loading the compiled kernels from numba's on-disk cache, the first distance rows) and the
 peak resident memory (``ru_maxrss``) is that case's own. Per tick it records the wall time of the
 whole tick (`world_tick`), the planner's part of it (the rest is the world: arrivals, the stall rule,
-the move rule, dispatch, bookkeeping) and the process's CPU time; medians and 95th percentiles are
+the move rule, dispatch, bookkeeping), the process's CPU time over the tick and over the planner's part; medians and 95th percentiles are
 over the ticks after the first. The distance cache's hit rate, searches and milliseconds per
 search (`warehouse.distances.DistanceCache.stats`) come from the same run. On a shared machine
 wall times move with the load (the manifest records it; CPU time moves less).
@@ -55,7 +55,7 @@ DEFAULT_PLANNERS = "pibt,gpibt,baseline"
 DEFAULT_CAPS = "baseline=100"
 """Space-time A* replans every robot every tick: at 100 robots it already spends tens of times PIBT's time."""
 COLUMNS = ("map", "planner", "robots", "ticks", "setup_s", "first_tick_ms", "tick_ms_median", "tick_ms_p95",
-           "plan_ms_median", "world_ms_median", "cpu_ms_median", "deliveries", "deliveries_per_tick",
+           "plan_ms_median", "plan_cpu_ms_median", "world_ms_median", "cpu_ms_median", "deliveries", "deliveries_per_tick",
            "peak_rss_mib", "cache_hit_rate", "bfs_searches", "bfs_ms_per_goal", "cache_mib")
 
 
@@ -73,6 +73,24 @@ def _p95(values: list[float]) -> float:
     return ordered[min(len(ordered) - 1, int(0.95 * len(ordered)))]
 
 
+class _CpuTimed:
+    """A planner whose `step_cells` also records the process's CPU seconds it took (`cpu`, one per call)."""
+
+    def __init__(self, planner: Any) -> None:
+        self.planner = planner
+        self.cpu: list[float] = []
+
+    @property
+    def last(self) -> Any:
+        return self.planner.last
+
+    def step_cells(self, *args: Any) -> Any:
+        c0 = time.process_time()
+        out = self.planner.step_cells(*args)
+        self.cpu.append(time.process_time() - c0)
+        return out
+
+
 def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) -> dict[str, Any]:
     """One case in this process (module docstring); the row of the CSV."""
     import resource
@@ -88,9 +106,10 @@ def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) ->
     world = TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0)))
     setup = time.perf_counter() - t0
     tick_ms, plan_ms, cpu_ms = [], [], []
+    planner = _CpuTimed(sim.planner_object)
     for _ in range(ticks):
         w0, c0 = time.perf_counter(), time.process_time()
-        plan = world_tick(world, sim.planner_object)
+        plan = world_tick(world, planner)  # type: ignore[arg-type]
         tick_ms.append(1000.0 * (time.perf_counter() - w0))
         cpu_ms.append(1000.0 * (time.process_time() - c0))
         plan_ms.append(1000.0 * plan)
@@ -102,6 +121,7 @@ def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) ->
         "first_tick_ms": round(tick_ms[0], 1),
         "tick_ms_median": round(statistics.median(tick_ms[rest]), 2), "tick_ms_p95": round(_p95(tick_ms[rest]), 2),
         "plan_ms_median": round(statistics.median(plan_ms[rest]), 2),
+        "plan_cpu_ms_median": round(1000.0 * statistics.median(planner.cpu[rest]), 2),
         "world_ms_median": round(statistics.median([a - b for a, b in zip(tick_ms[rest], plan_ms[rest],
                                                                             strict=True)]), 2),
         "cpu_ms_median": round(statistics.median(cpu_ms[rest]), 2),

@@ -712,7 +712,8 @@ def served_scale(root: Path) -> str:
 
 SCALING = "docs/results/scaling"
 SCALING_COLUMNS = ("map", "planner", "robots", "ticks", "first_tick_ms", "tick_ms_median", "tick_ms_p95",
-                   "plan_ms_median", "world_ms_median", "cpu_ms_median", "deliveries_per_tick", "peak_rss_mib",
+                   "plan_ms_median", "plan_cpu_ms_median", "world_ms_median", "cpu_ms_median", "deliveries_per_tick",
+                   "peak_rss_mib",
                    "cache_hit_rate", "bfs_ms_per_goal", "cache_mib")
 SCALING_MAPS = {"movingai": "MovingAI warehouse-10-20-10-2-1", "lorr": "LoRR warehouse (500 × 140)"}
 
@@ -728,14 +729,16 @@ def scaling(root: Path) -> str:
         out.append([SCALING_MAPS.get(r["map"], r["map"]), PLANNER_NAMES.get(r["planner"], f"`{r['planner']}`"),
                     f"{_float(r, 'robots', path):,.0f}", f"{_float(r, 'ticks', path):.0f}",
                     f"{_float(r, 'tick_ms_median', path):,.1f}", f"{_float(r, 'tick_ms_p95', path):,.1f}",
-                    f"{_float(r, 'plan_ms_median', path):,.1f}", f"{_float(r, 'world_ms_median', path):,.1f}",
+                    f"{_float(r, 'plan_ms_median', path):,.1f}", f"{_float(r, 'plan_cpu_ms_median', path):,.1f}",
+                    f"{_float(r, 'world_ms_median', path):,.1f}",
                     f"{_float(r, 'cpu_ms_median', path):,.1f}", f"{_float(r, 'first_tick_ms', path) / 1000:,.2f}",
                     f"{_float(r, 'deliveries_per_tick', path):.3f}", f"{_float(r, 'peak_rss_mib', path):,.0f}",
                     f"{100 * _float(r, 'cache_hit_rate', path):.1f}%", f"{_float(r, 'bfs_ms_per_goal', path):.2f}",
                     f"{_float(r, 'cache_mib', path):,.0f}"])
-    header = ["map", "planner", "robots", "ticks", "ms/tick median", "p95", "planner ms", "world ms", "CPU ms",
+    header = ["map", "planner", "robots", "ticks", "ms/tick median", "p95", "planner ms", "planner CPU ms", "world ms",
+              "CPU ms",
               "first tick s", "deliveries/tick", "peak MiB", "cache hits", "BFS ms/goal", "cache MiB"]
-    return _table(header, out, "|".join(["---"] * 2 + ["--:"] * 13)) + "\n\n" + src.line()
+    return _table(header, out, "|".join(["---"] * 2 + ["--:"] * 14)) + "\n\n" + src.line()
 
 
 BLOCKS: dict[str, Callable[[Path], str]] = {
@@ -803,8 +806,11 @@ RESULTS_SECTIONS = (
      "`python -m benchmarks.scale`: the served fleet's lifelong world (seed 0, no humans) on the MovingAI map "
      "(50 desks, 500 goals) and on the League of Robot Runners' map with its own E/S marks, each case in a fresh "
      "process. ms/tick is the whole tick's wall time (median and p95 over the ticks after the first): the "
-     "planner's part plus the world's (arrivals, the stall rule, moves, dispatch); CPU ms is the process's CPU "
-     "time per tick, which moves less with the machine's load than wall time. First tick: a new process's, "
+     "planner's part plus the world's (arrivals, the stall rule, moves, dispatch); planner ms is the planner's part "
+     "(wall), planner CPU ms and CPU ms the process's CPU time over the planner's part and over the whole tick, "
+     "which move less with the machine's load than wall time. `gpibt` keeps a cost-to-go map per robot while those "
+     "fit in 512 MiB and plans from the shared distance rows beyond (`maps=auto`: per-robot maps on the MovingAI "
+     "map, shared on the LoRR map). Space-time A* stops at the 100 robots of `--caps`. First tick: a new process's, "
      "loading the compiled kernels from numba's disk cache. Cache: the shared distance rows "
      "(`warehouse.distances`)."),
     ("Bulk task intake", "batch-intake",
@@ -828,7 +834,7 @@ RESULTS_PICTURES = (
      "route/map1.png"),
     ("route", "Map 3", "route/map3.png"),
     ("route", "Map 4", "route/map4.png"),
-    ("scaling", "Median ms per tick and deliveries per tick against robots (log scales; dotted: 1 s)",
+    ("scaling", "The planner's median ms per tick and deliveries per tick against robots (log scales; dotted: 1 s)",
      "scaling/scale.png"),
     ("priority-tradeoff", "Deliveries per 100 ticks against the mean distance to the nearest human as K_s rises",
      "priority_tradeoff/tradeoff.png"),
