@@ -106,10 +106,10 @@ def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) ->
     world = TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0)))
     setup = time.perf_counter() - t0
     tick_ms, plan_ms, cpu_ms = [], [], []
-    planner = _CpuTimed(sim.planner_object)
+    timed = _CpuTimed(sim.planner_object)
     for _ in range(ticks):
         w0, c0 = time.perf_counter(), time.process_time()
-        plan = world_tick(world, planner)  # type: ignore[arg-type]
+        plan = world_tick(world, timed)  # type: ignore[arg-type]
         tick_ms.append(1000.0 * (time.perf_counter() - w0))
         cpu_ms.append(1000.0 * (time.process_time() - c0))
         plan_ms.append(1000.0 * plan)
@@ -121,7 +121,7 @@ def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) ->
         "first_tick_ms": round(tick_ms[0], 1),
         "tick_ms_median": round(statistics.median(tick_ms[rest]), 2), "tick_ms_p95": round(_p95(tick_ms[rest]), 2),
         "plan_ms_median": round(statistics.median(plan_ms[rest]), 2),
-        "plan_cpu_ms_median": round(1000.0 * statistics.median(planner.cpu[rest]), 2),
+        "plan_cpu_ms_median": round(1000.0 * statistics.median(timed.cpu[rest]), 2),
         "world_ms_median": round(statistics.median([a - b for a, b in zip(tick_ms[rest], plan_ms[rest],
                                                                             strict=True)]), 2),
         "cpu_ms_median": round(statistics.median(cpu_ms[rest]), 2),

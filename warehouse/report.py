@@ -350,7 +350,8 @@ def builtin_layouts_table(root: Path) -> str:
 LIFELONG_SETS = (("big_64, 50 robots", "docs/results/lifelong/big_64"),
                  ("movingai_warehouse_100, 100 robots", "docs/results/lifelong/movingai_warehouse_100"))
 LIFELONG_COLUMNS = ("planner", "seed", "ticks", "deliveries_per_100", "collisions", "requeued", "ms_per_tick")
-PLANNER_NAMES = {"qtable": "`qtable`", "pibt": "plain PIBT", "pibt@10": "`pibt@10`", "baseline": "space-time A*"}
+PLANNER_NAMES = {"qtable": "`qtable`", "pibt": "plain PIBT", "pibt@10": "`pibt@10`", "baseline": "space-time A*",
+                 "gpibt": "`gpibt` (guided PIBT)"}
 
 
 def _lifelong(root: Path) -> tuple[list[str], list[tuple[str, dict[str, dict[str, float]]]], list[str]]:
@@ -440,7 +441,8 @@ TIMED = (("`warehouse train` right after an install (compiles the kernels once)"
          ("`warehouse experiment table12 --seeds 5 --config all` (6 strategies × 3 configurations × 5 seeds)",
           TABLE12),
          ("`warehouse experiment ablation --seeds 5` (9 configurations × 5 seeds)", ABLATION),
-         ("`warehouse experiment scalability --robots 2-7 --reps 15` (360 runs)", SCALABILITY),
+         ("`warehouse experiment scalability --robots 2-7 --reps 15` with `gpibt` among its methods "
+          "(6 robot counts × 5 methods × 15 repetitions)", SCALABILITY),
          ("`python -m benchmarks.peers --reps 5` (the first run, building the peers' venvs)", PEERS))
 """The runs of the README's timing table; a folder that is missing is left out of the table, so a
 timing is only ever shown from a run that was recorded."""
