@@ -196,8 +196,8 @@ def _short(commit: str | None) -> str:
 
 def _added(out: Path, rows: list[dict[str, Any]], manifest: dict[str, Any]
            ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """``--add``: the rows of ``out/scale.csv`` not measured again, then `rows`; the manifests joined (commands and
-    loads in run order, the latest commit and date, the wall seconds summed)."""
+    """``--add``: the rows of ``out/scale.csv`` not measured again, then `rows`; the manifests joined (commands,
+    commits and loads in run order, the latest date, the wall seconds summed)."""
     import csv
 
     path = out / "scale.csv"
@@ -209,7 +209,8 @@ def _added(out: Path, rows: list[dict[str, Any]], manifest: dict[str, Any]
     kept: list[dict[str, Any]] = [r for r in old if (r["map"], r["planner"], r["robots"]) not in fresh]
     before = json.loads((out / "manifest.json").read_text()) if (out / "manifest.json").exists() else {}
     if before:
-        manifest = {**manifest, "command": f"{before['command']}; {manifest['command']}",
+        commits = list(dict.fromkeys([*str(before["commit"]).split("; "), str(manifest["commit"])]))
+        manifest = {**manifest, "command": f"{before['command']}; {manifest['command']}", "commit": "; ".join(commits),
                     "load": f"{before['load']}; {manifest['load']}",
                     "wall_seconds": int(before.get("wall_seconds", 0)) + int(manifest["wall_seconds"])}
     return [*kept, *rows], manifest

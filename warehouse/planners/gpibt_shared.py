@@ -9,7 +9,10 @@ bounded, one row per goal, shared by robots heading for the same goal and by the
 world), and the traffic guidance is local: a move from ``c`` into neighbour
 ``v`` ranks by ``distance(v) + contra * flow[v, opposite] + wait * waits[v]``
 (the traffic part of the edge weight of `warehouse.gpibt_kernels.edge_weights`
-on the first step), staying by ``distance(c)``. Everything else is the
+on the first step), staying by one more than the cheapest move (0 at the goal), as a cost-to-go map
+ranks a cell after its cheapest neighbour: traffic changes which move is best, never makes waiting
+better than the best move (a penalty on cells where robots wait that made waiting better would
+feed itself into a standstill). Everything else is the
 per-robot mode's: ties by the caller's noise, an occupied cell 0.5 dearer with
 ``occupied_last``, staying last for a stalled robot, and PIBT's
 priority-inheritance search (`warehouse.pibt_kernels._pibt_core`) decides, so
@@ -40,30 +43,44 @@ def shared_step(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, rows
     order = np.full((n, 5), -1, np.int64)
     count = np.zeros(n, np.int64)
     keys = np.empty(5)
+    base = np.empty(5)
+    cells = np.empty(5, np.int64)
     for i in range(n):
         c = positions[i]
         row = table[rows[i]]
         m = 0
-        for d in range(5):
-            v = c if d == 4 else nbrs[c, d]
-            if v < 0 or (v != c and human[v]):
+        best = UNREACHABLE
+        for d in range(4):  # the moves: distance from the cell entered plus the traffic on the step
+            v = nbrs[c, d]
+            if v < 0 or human[v]:
                 continue
             raw = row[col[v]]
-            key = UNREACHABLE if raw == unreach else float(raw)
-            if v != c:
-                key += contra * flow[v, d ^ 1] + wait * waits[v]
-            key += noise[i, d]
+            b = UNREACHABLE if raw == unreach else float(raw) + contra * flow[v, d ^ 1] + wait * waits[v]
+            base[m] = b
+            cells[m] = d
+            best = min(best, b)
+            m += 1
+        raw = row[col[c]]
+        # Staying: 0 at the goal, else one more than the best move, as a cost-to-go map ranks a cell after
+        # its cheapest neighbour (traffic changes which move is best, never makes waiting better than it).
+        stay = 0.0 if raw == 0 else (best + 1.0 if best < UNREACHABLE else UNREACHABLE)
+        base[m] = stay
+        cells[m] = 4
+        m += 1
+        for j0 in range(m):
+            d = cells[j0]
+            v = c if d == 4 else nbrs[c, d]
+            key = base[j0] + noise[i, d]
             if v == c and stay_last[i]:
                 key += STAY_LAST
             if occupied_last and v != c and at[v] >= 0:
                 key += 0.5
-            j = m
+            j = j0
             while j > 0 and keys[j - 1] > key:
                 keys[j] = keys[j - 1]
                 order[i, j] = order[i, j - 1]
                 j -= 1
             keys[j] = key
             order[i, j] = v
-            m += 1
         count[i] = m
     return pibt_search(positions, at, order, count, ranking)
