@@ -812,7 +812,9 @@ RESULTS_SECTIONS = (
      "(wall), planner CPU ms and CPU ms the process's CPU time over the planner's part and over the whole tick, "
      "which move less with the machine's load than wall time. `gpibt` keeps a cost-to-go map per robot while those "
      "fit in 512 MiB and plans from the shared distance rows beyond (`maps=auto`: per-robot maps on the MovingAI "
-     "map, shared on the LoRR map). Space-time A* stops at the 100 robots of `--caps`. First tick: a new process's, "
+     "map, shared on the LoRR map). Space-time A* stops at the 100 robots of `--caps` (it replans every robot every "
+     "tick). `qtable` is not in this table: it needs a Q-table trained on each map and fleet, which this benchmark "
+     "does not do; its largest fleet here is the 100-robot lifelong run above. First tick: a new process's, "
      "loading the compiled kernels from numba's disk cache. Cache: the shared distance rows "
      "(`warehouse.distances`)."),
     ("Bulk task intake", "batch-intake",
