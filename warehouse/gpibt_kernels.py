@@ -203,3 +203,203 @@ def plan_step(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise:
         at[positions[i]] = i
     order, count = _preferences(nbrs, positions, table, noise, human, at, occupied_last, stay_last)
     return pibt_search(positions, at, order, count, ranking)
+
+
+# --------------------------------------------------------------------------- PIBT with swap (LaCAM3)
+#
+# Plain PIBT cannot pass two robots that face each other in a corridor: the higher one pushes the
+# lower one back, step after step, until a side cell appears, and in a dead end it never does. The
+# swap rule of LaCAM3 (Okumura 2023, `PIBT::is_swap_required_and_possible`) detects that case with
+# the robots' shortest distances and, when a swap is both needed and possible (a cell of degree 3 or
+# more lies ahead on the puller's side), reverses the robot's preference order and pulls the other
+# robot into its cell after it: the two rotate through the junction instead of pushing each other
+# back. Distances here are unit shortest distances (``dist[i]``: robot i's to its goal), not the
+# guidance costs, since the rule reasons about who must give way in a corridor.
+
+
+@njit(cache=True)
+def _blocked_for_pull(nbrs: np.ndarray, at: np.ndarray, goals: np.ndarray, u: int,
+                      came_from: int) -> bool:  # pragma: no cover
+    """Whether cell `u` is no place to pull into: the cell just left, or a dead end (one neighbour) whose
+    robot stands on its goal (it need not move, so it cannot make room)."""
+    if u == came_from:
+        return True
+    degree = 0
+    for d in range(4):
+        if nbrs[u, d] >= 0:
+            degree += 1
+    r = at[u]
+    return degree == 1 and r >= 0 and goals[r] == u
+
+
+@njit(cache=True)
+def _walk_open(nbrs: np.ndarray, at: np.ndarray, goals: np.ndarray, v_pusher: int, v_puller: int
+               ) -> tuple[int, int]:  # pragma: no cover
+    """One step of the corridor walk: (cells other than `v_pusher` that the puller at `v_puller` could go to,
+    the last of them or -1)."""
+    n, last = 0, -1
+    for d in range(4):
+        u = nbrs[v_puller, d]
+        if u < 0 or _blocked_for_pull(nbrs, at, goals, u, v_pusher):
+            continue
+        n += 1
+        last = u
+    return n, last
+
+
+@njit(cache=True)
+def _swap_required(nbrs: np.ndarray, at: np.ndarray, goals: np.ndarray, dist: np.ndarray, pusher: int,
+                   puller: int, v_pusher: int, v_puller: int) -> bool:  # pragma: no cover
+    """LaCAM3's ``is_swap_required``: walking on through the corridor the pusher wants to enter, is there
+    no side cell to let the puller by, while both robots want to pass each other?"""
+    dp = dist[pusher]
+    steps = 0
+    while dp[v_puller] < dp[v_pusher] and steps < nbrs.shape[0]:
+        steps += 1
+        n, last = _walk_open(nbrs, at, goals, v_pusher, v_puller)
+        if n >= 2:
+            return False  # a side cell: the puller can step aside, no swap needed
+        if n <= 0:
+            break
+        v_pusher, v_puller = v_puller, last
+    dq = dist[puller]
+    return dq[v_pusher] < dq[v_puller] and (dp[v_pusher] == 0 or dp[v_puller] < dp[v_pusher])
+
+
+@njit(cache=True)
+def _swap_possible(nbrs: np.ndarray, at: np.ndarray, goals: np.ndarray, v_pusher: int,
+                   v_puller: int) -> bool:  # pragma: no cover
+    """LaCAM3's ``is_swap_possible``: pulling back from `v_puller`, away from `v_pusher`, is there a cell
+    with two ways on (room to rotate) before a dead end?"""
+    origin = v_pusher
+    steps = 0
+    while v_puller != origin and steps < nbrs.shape[0]:
+        steps += 1
+        n, last = _walk_open(nbrs, at, goals, v_pusher, v_puller)
+        if n >= 2:
+            return True
+        if n <= 0:
+            return False
+        v_pusher, v_puller = v_puller, last
+    return False
+
+
+@njit(cache=True)
+def _swap_partner(nbrs: np.ndarray, positions: np.ndarray, at: np.ndarray, goals: np.ndarray, dist: np.ndarray,
+                  nxt: np.ndarray, i: int, best: int) -> int:  # pragma: no cover
+    """LaCAM3's ``is_swap_required_and_possible`` for robot `i` whose first choice is `best`: the robot to
+    swap with (the one on `best`, or for a clearing move one next to `i`), or -1."""
+    here = positions[i]
+    j = at[best]
+    if (j >= 0 and j != i and nxt[j] < 0 and _swap_required(nbrs, at, goals, dist, i, j, here, best)
+            and _swap_possible(nbrs, at, goals, best, here)):
+        return j
+    if best != here:
+        for d in range(4):
+            u = nbrs[here, d]
+            if u < 0:
+                continue
+            k = at[u]
+            if (k >= 0 and best != positions[k] and _swap_required(nbrs, at, goals, dist, k, i, here, best)
+                    and _swap_possible(nbrs, at, goals, best, here)):
+                return k
+    return -1
+
+
+@njit(cache=True)
+def pibt_swap_search(positions: np.ndarray, at: np.ndarray, order: np.ndarray, count: np.ndarray,
+                     ranking: np.ndarray, nbrs: np.ndarray, goals: np.ndarray,
+                     dist: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """PIBT's priority-inheritance search (`warehouse.pibt_kernels._pibt_core`) with LaCAM3's swap rule.
+
+    When robot i starts deciding, `_swap_partner` looks for a robot it must swap with; if there is one,
+    i's candidate order is reversed, and when i then takes its first (reversed) candidate and its own
+    cell is still free, the partner (if undecided) is pulled into i's cell. A robot never enters the cell
+    of a robot that is leaving for its own cell (no swap conflict), nor a reserved cell (no vertex
+    conflict); every move is to a neighbour or the own cell, as the candidate lists are."""
+    n = positions.shape[0]
+    nxt = np.full(n, -1, np.int64)
+    reserved = np.full(at.shape[0], -1, np.int64)
+    robot = np.empty(n, np.int64)
+    cursor = np.empty(n, np.int64)
+    partner = np.full(n, -1, np.int64)
+    cand = order.copy()
+    for r in range(n):
+        root = ranking[r]
+        if nxt[root] >= 0:
+            continue
+        robot[0], cursor[0] = root, -1
+        depth = 1
+        returning, ok = False, False
+        while depth > 0:
+            top = depth - 1
+            i = robot[top]
+            if cursor[top] < 0:  # first visit: the swap rule decides the order
+                cursor[top] = 0
+                m = count[i]
+                if m > 0:
+                    j = _swap_partner(nbrs, positions, at, goals, dist, nxt, i, cand[i, 0])
+                    partner[i] = j
+                    if j >= 0:
+                        for a in range(m // 2):
+                            cand[i, a], cand[i, m - 1 - a] = cand[i, m - 1 - a], cand[i, a]
+            if returning:
+                returning = False
+                if ok:
+                    _pull(positions, reserved, nxt, partner, i, cursor[top])
+                    depth -= 1
+                    returning = True
+                    continue
+            pushed, found = False, False
+            while cursor[top] < count[i]:
+                v = cand[i, cursor[top]]
+                cursor[top] += 1
+                if reserved[v] >= 0:
+                    continue
+                k = at[v]
+                if k >= 0 and k != i and nxt[k] == positions[i]:
+                    continue  # k is coming to i's cell: no swap conflict
+                nxt[i] = v
+                reserved[v] = i
+                if k >= 0 and k != i and nxt[k] < 0:
+                    robot[depth], cursor[depth] = k, -1
+                    depth += 1
+                    pushed = True
+                else:
+                    found = True
+                break
+            if pushed:
+                continue
+            depth -= 1
+            returning = True
+            ok = found
+            if found:
+                _pull(positions, reserved, nxt, partner, i, cursor[top])
+            else:
+                nxt[i] = positions[i]
+                reserved[positions[i]] = i
+    return nxt
+
+
+@njit(cache=True)
+def _pull(positions: np.ndarray, reserved: np.ndarray, nxt: np.ndarray, partner: np.ndarray, i: int,
+          taken: int) -> None:  # pragma: no cover
+    """The swap operation: robot i took its first candidate (`taken` == 1) with a partner set; if the
+    partner has not decided and i's cell is free, the partner moves into it."""
+    j = partner[i]
+    if taken != 1 or j < 0 or nxt[j] >= 0 or reserved[positions[i]] >= 0:
+        return
+    nxt[j] = positions[i]
+    reserved[positions[i]] = j
+
+
+@njit(cache=True)
+def plan_step_swap(nbrs: np.ndarray, positions: np.ndarray, table: np.ndarray, noise: np.ndarray,
+                   human: np.ndarray, ranking: np.ndarray, occupied_last: bool, stay_last: np.ndarray,
+                   goals: np.ndarray, dist: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """`plan_step` with the swap rule (`pibt_swap_search`); ``dist[i]``: robot i's unit distances to its goal."""
+    at = np.full(nbrs.shape[0], -1, np.int64)
+    for i in range(positions.shape[0]):
+        at[positions[i]] = i
+    order, count = _preferences(nbrs, positions, table, noise, human, at, occupied_last, stay_last)
+    return pibt_swap_search(positions, at, order, count, ranking, nbrs, goals, dist)

@@ -62,6 +62,9 @@ class GpibtConfig:
     long_stall: int | None = 18
     """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
     staying last, so it steps aside rather than wait (None: never)."""
+    swap: bool = False
+    """LaCAM3's swap rule inside PIBT: two robots that must pass each other in a corridor rotate through the
+    nearest junction instead of pushing each other back (`warehouse.gpibt_kernels.pibt_swap_search`)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -78,8 +81,9 @@ class GpibtConfig:
         if self.long_stall is not None and (isinstance(self.long_stall, bool) or not isinstance(self.long_stall, int)
                                             or self.long_stall < 1):
             raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
-        if not isinstance(self.occupied_last, bool):
-            raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
+        for name in ("occupied_last", "swap"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
 
 
 class GpibtPlanner(CellPlanner):
@@ -143,7 +147,7 @@ class GpibtPlanner(CellPlanner):
         must = np.flatnonzero(goal != self.goal_of)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
-            if cfg.long_stall is not None:
+            if cfg.long_stall is not None or cfg.swap:
                 k.cost_rows(self.nbrs, self.unit, goal[must], must, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0
@@ -170,7 +174,11 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
-        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+        if cfg.swap:
+            nxt = k.plan_step_swap(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last,
+                                   goal, self.dist)
+        else:
+            nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
