@@ -91,7 +91,59 @@ def test_bad_options_are_named():
                              ({"refresh": 1.5}, "refresh: must be a whole number >= 0"),
                              ({"budget_ms": 0}, "budget_ms: must be a number > 0 or None"),
                              ({"occupied_last": 1}, "occupied_last: must be True or False"),
+                             ({"swap": "yes"}, "swap: must be True or False"),
                              ({"window": 3}, "window: not an option of planner 'gpibt'")]:
         with pytest.raises(ValueError, match=message):
             make_planner("gpibt", free, **options)
     assert "gpibt" in PLANNERS and not PLANNERS["gpibt"].needs_policy
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_with_swap_steps_are_conflict_free_4_connected_moves(seed):
+    free, positions, goals = _instance(seed, 40)
+    trail = _run(make_planner("gpibt", free, seed=seed, budget_ms=None, swap=True), free, positions, goals, 60)
+    assert sum(a != b for a, b in zip(positions, trail[0], strict=True)) > 0
+
+
+def _corridor() -> np.ndarray:
+    """A corridor of 6 cells, a dead end on the left and a junction (one cell up, one down) at the right end."""
+    free = np.zeros((3, 6), dtype=bool)
+    free[1, :] = True
+    free[0, 5] = free[2, 5] = True
+    return free
+
+
+def test_swap_lets_two_robots_pass_in_a_dead_end_corridor():
+    free = _corridor()
+    goals = [(1, 4), (1, 0)]  # robot 0 must go right past robot 1, which must reach the dead end
+    reached = {}
+    for swap in (False, True):
+        planner = make_planner("gpibt", free, seed=0, budget_ms=None, swap=swap, long_stall=None)
+        pos, done = [(1, 0), (1, 3)], None
+        for t in range(30):
+            pos = planner.step(pos, goals)
+            if pos == goals:
+                done = t + 1
+                break
+        reached[swap] = done
+    assert reached[False] is None  # plain PIBT: robot 0 is pushed back into the dead end for good
+    assert reached[True] is not None and reached[True] <= 15  # rotate through the junction, then both walk on
+
+
+def test_swap_rule_kernel_pulls_the_partner_into_the_vacated_cell():
+    free = _corridor().reshape(-1)
+    nbrs = gpibt_kernels.neighbour_table(free, 3, 6)
+    # robot 0 on cell 6+4 wants to go left, robot 1 on 6+3 wants to go right, both through each other;
+    # the junction at cell 6+5 is behind robot 0, so robot 0 must retreat into it and pull robot 1 along.
+    positions = np.array([10, 9], np.int64)
+    goals = np.array([6, 11], np.int64)
+    dist = np.full((2, 18), gpibt_kernels.UNREACHABLE)
+    unit = gpibt_kernels.edge_weights(nbrs, np.zeros((18, 4)), np.zeros(18), 0.0, 0.0)
+    gpibt_kernels.cost_rows(nbrs, unit, goals, np.arange(2), dist)
+    nxt = gpibt_kernels.plan_step_swap(nbrs, positions, dist.copy(), np.zeros((2, 5)), np.zeros(18, np.bool_),
+                                       np.array([0, 1]), True, np.zeros(2, np.bool_), goals, dist)
+    assert nxt[1] == 10  # pulled into robot 0's cell
+    assert nxt[0] == 11  # robot 0 stepped back onto the junction (its reversed first choice)
+    plain = gpibt_kernels.plan_step(nbrs, positions, dist.copy(), np.zeros((2, 5)), np.zeros(18, np.bool_),
+                                    np.array([0, 1]), True, np.zeros(2, np.bool_))
+    assert plain.tolist() == [9, 8]  # without the rule robot 0 pushes robot 1 back towards the dead end

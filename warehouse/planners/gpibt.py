@@ -62,6 +62,10 @@ class GpibtConfig:
     long_stall: int | None = 18
     """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
     staying last, so it steps aside rather than wait (None: never)."""
+    sparse: float | None = None
+    """Fleet density (robots per free cell) below which the traffic costs fade: ``contra`` and ``wait`` are
+    multiplied by ``min(1, density / sparse)``, so a sparse fleet follows near-shortest paths and a dense one
+    spreads out (None: full costs at every density)."""
     swap: bool = False
     """LaCAM3's swap rule inside PIBT: two robots that must pass each other in a corridor rotate through the
     nearest junction instead of pushing each other back (`warehouse.gpibt_kernels.pibt_swap_search`)."""
@@ -78,6 +82,9 @@ class GpibtConfig:
         if self.budget_ms is not None and (isinstance(self.budget_ms, bool) or not isinstance(self.budget_ms, int | float)
                                            or not self.budget_ms > 0):
             raise ValueError(f"budget_ms: must be a number > 0 or None, got {self.budget_ms!r}")
+        if self.sparse is not None and (isinstance(self.sparse, bool) or not isinstance(self.sparse, int | float)
+                                        or not 0 < self.sparse <= 1):
+            raise ValueError(f"sparse: must be a number in (0, 1] or None, got {self.sparse!r}")
         if self.long_stall is not None and (isinstance(self.long_stall, bool) or not isinstance(self.long_stall, int)
                                             or self.long_stall < 1):
             raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
@@ -96,6 +103,7 @@ class GpibtPlanner(CellPlanner):
         self.config = config
         self.rng = rng
         self.free = ~np.asarray(layout.shelf_mask, dtype=bool)
+        self.n_free = max(1, int(self.free.sum()))
         self.nbrs = k.neighbour_table(self.free, layout.height, layout.width)
         n_cells = layout.n_cells
         self.flow = np.zeros((n_cells, 4))
@@ -142,7 +150,8 @@ class GpibtPlanner(CellPlanner):
         priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
         ranking = np.argsort(-priority, kind="stable")
         # Cost-to-go maps: robots with a new goal always, then the oldest maps while the budget lasts.
-        weights = k.edge_weights(self.nbrs, self.flow, self.waits, float(cfg.contra), float(cfg.wait))
+        fade = 1.0 if cfg.sparse is None else min(1.0, n / (self.n_free * cfg.sparse))
+        weights = k.edge_weights(self.nbrs, self.flow, self.waits, fade * cfg.contra, fade * cfg.wait)
         self.age += 1
         must = np.flatnonzero(goal != self.goal_of)
         if must.size:
