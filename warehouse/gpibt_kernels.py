@@ -263,7 +263,7 @@ def _swap_required(nbrs: np.ndarray, at: np.ndarray, goals: np.ndarray, dist: np
             break
         v_pusher, v_puller = v_puller, last
     dq = dist[puller]
-    return dq[v_pusher] < dq[v_puller] and (dp[v_pusher] == 0 or dp[v_puller] < dp[v_pusher])
+    return bool(dq[v_pusher] < dq[v_puller] and (dp[v_pusher] == 0 or dp[v_puller] < dp[v_pusher]))
 
 
 @njit(cache=True)
@@ -293,7 +293,7 @@ def _swap_partner(nbrs: np.ndarray, positions: np.ndarray, at: np.ndarray, goals
     j = at[best]
     if (j >= 0 and j != i and nxt[j] < 0 and _swap_required(nbrs, at, goals, dist, i, j, here, best)
             and _swap_possible(nbrs, at, goals, best, here)):
-        return j
+        return int(j)
     if best != here:
         for d in range(4):
             u = nbrs[here, d]
@@ -302,7 +302,7 @@ def _swap_partner(nbrs: np.ndarray, positions: np.ndarray, at: np.ndarray, goals
             k = at[u]
             if (k >= 0 and best != positions[k] and _swap_required(nbrs, at, goals, dist, k, i, here, best)
                     and _swap_possible(nbrs, at, goals, best, here)):
-                return k
+                return int(k)
     return -1
 
 
