@@ -578,8 +578,10 @@ POGEMA = "docs/results/pogema"
 POGEMA_COLUMNS = ("suite", "num_agents", "instances", "name", "kind", "avg_throughput", "planner_ms_median")
 POGEMA_SUITES = (("warehouse", "`wfi_warehouse`, seeds 0–9"), ("random", "random maps 000–009, seed 0"))
 POGEMA_NAMES = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as the fleet runs it", "pibt": "plain `pibt`",
-                "gpibt": "guided PIBT (`gpibt`)", "ceiling": "no-interaction ceiling"}
-POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random")
+                "gpibt": "guided PIBT (`gpibt`)",
+                "gpibt:budget_ms=None:swap=True": "guided PIBT + swap rule (`gpibt:budget_ms=None:swap=True`)",
+                "ceiling": "no-interaction ceiling"}
+POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random", "gpibt-swap/warehouse", "gpibt-swap/random")
 """The folders of per-instance rows the summaries merge."""
 POGEMA_ABLATION = {
     "gpibt:contra=0:wait=0:occupied_last=False:long_stall=None:refresh=0": "PIBT on shortest distances (all off)",
@@ -647,6 +649,68 @@ def pogema_ablation(root: Path) -> str:
                      + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
         lines.append(src.line())
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
+
+
+POGEMA_SWAP = f"{POGEMA}/gpibt-swap"
+POGEMA_SWAP_TUNING = {
+    "warehouse": (("`wfi_warehouse`, seeds 10–12"), ("tuning/warehouse", "tuning/warehouse-sparse")),
+    "random": (("random maps 010–017"), ("tuning/random", "tuning/random-sparse")),
+}
+"""Per suite, the tuning runs of the new options (folders under `POGEMA_SWAP`), merged into one table."""
+POGEMA_SWAP_ROWS = {
+    "gpibt:budget_ms=None": "`gpibt` (64 maps refreshed per tick, no clock)",
+    "gpibt:budget_ms=None:swap=True": "+ LaCAM3's swap rule",
+    "gpibt:budget_ms=None:swap=True:sparse=0.1": "+ traffic costs fading below 0.1 robots per free cell",
+}
+"""The tuning runs' planner specs and what each adds."""
+
+
+def pogema_swap(root: Path) -> str:
+    """The swap rule and the density rule on the tuning instances: each one's part, beside RHCR and Follower."""
+    parts, lines = [], []
+    for suite, (what, folders) in POGEMA_SWAP_TUNING.items():
+        by: dict[tuple[str, str], dict[str, str]] = {}
+        names: list[str] = []
+        for rel in folders:
+            src = source(root, f"{POGEMA_SWAP}/{rel}")
+            path = src.folder / f"summary_{suite}.csv"
+            for r in read_csv(path, POGEMA_COLUMNS):
+                by.setdefault((r["num_agents"], r["name"]), r)
+                if r["kind"] == "ours" and r["name"] not in names:
+                    names.append(r["name"])
+            lines.append(src.line())
+        agents = sorted({a for a, _ in by}, key=int)
+        body = []
+        for n in [*names, "RHCR", "Follower"]:
+            cells = [POGEMA_SWAP_ROWS.get(n, n), f"`{n}`" if n in names else "published"]
+            for a in agents:
+                got = by.get((a, n))
+                cells.append(f"{float(got['avg_throughput']):.3f}" if got and got["avg_throughput"] else "–")
+            body.append(cells)
+        header = ("configuration", "planner", *[f"{a} agents" for a in agents])
+        parts.append(f"**{suite.capitalize()}** ({what}):\n\n"
+                     + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+    return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
+
+
+POGEMA_TIMING_COLUMNS = ("suite", "map_name", "seed", "num_agents", "planner", "planner_ms_median", "planner_ms_p95")
+
+
+def pogema_swap_timing(root: Path) -> str:
+    """Planner time per step of the configurations behind the tables, measured alone under the shared lock."""
+    src = source(root, f"{POGEMA_SWAP}/timing")
+    path = src.folder / "pogema_warehouse.csv"
+    rows = read_csv(path, POGEMA_TIMING_COLUMNS)
+    body = []
+    for name in dict.fromkeys(r["planner"] for r in rows):
+        mine = [r for r in rows if r["planner"] == name]
+        mine.sort(key=lambda r: int(r["seed"]))
+        body.append([f"`{name}`", ", ".join(sorted({r["num_agents"] for r in mine}, key=int)),
+                     ", ".join(r["seed"] for r in mine),
+                     " / ".join(f"{_float(r, 'planner_ms_median', path):.1f}" for r in mine),
+                     f"{max(_float(r, 'planner_ms_p95', path) for r in mine):.1f}"])
+    header = ("planner", "agents", "seeds", "median ms per step, per seed", "p95 ms per step (worst seed)")
+    return _table(header, body, "---|--:|---|--:|--:") + "\n\n" + src.line() + "\n"
 
 
 # ------------------------------------------------------------------------------------------ fault suite
@@ -757,6 +821,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema": pogema,
     "scaling": scaling,
     "pogema-ablation": pogema_ablation,
+    "pogema-swap": pogema_swap,
+    "pogema-swap-timing": pogema_swap_timing,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -790,10 +856,24 @@ RESULTS_SECTIONS = (
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "
      "same instances; every run checks itself (0 refused moves, POGEMA's metric equals a recount). `gpibt`'s "
      "parameters were chosen on other instances (warehouse seeds 10–12, random maps 010–017). Planning times "
-     "were measured with other jobs running on the 2 cores (the manifests record the load)."),
+     "were measured with other jobs running on the 2 cores (the manifests record the load); the swap rule's run "
+     "ran at lowest priority beside them, so its times are no timing figure (that is in \"Planning time of those "
+     "configurations\" below)."),
     ("What each ingredient of guided PIBT gives", "pogema-ablation",
      "`gpibt` with its ingredients added one at a time, on the instances its parameters were chosen on (none of "
      "them reported above)."),
+    ("Guided PIBT with the swap rule", "pogema-swap",
+     "Two options of `gpibt`, off by default, on the instances that chose them (none of them reported above): "
+     "`swap=True`, LaCAM3's swap rule inside the PIBT search (two robots that must pass each other in a corridor "
+     "rotate through the nearest junction), and `sparse=0.1`, the traffic costs scaled by min(1, robots per free "
+     "cell ÷ 0.1). Every run here is by iteration count (`budget_ms=None`: 64 maps refreshed per tick, no clock), "
+     "so its figures depend on nothing but the instance and the code."),
+    ("Planning time of those configurations", "pogema-swap-timing",
+     "The swap rule's configuration at 192 agents on warehouse seeds 0–2, beside the same with the 20 ms clock "
+     "and `gpibt` as shipped, run one at a time while holding the machine's measurement lock (other jobs still "
+     "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
+     "wall time only. By iteration count the planner refreshes 64 maps every tick whatever the time; with the clock "
+     "refreshing stops once 12 ms of the 20 are spent, so that run's throughput depends on the machine's load."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "
