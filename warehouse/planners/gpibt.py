@@ -70,6 +70,13 @@ class GpibtConfig:
     large for those, the layout's shared distance rows plus the traffic on the first step
     (`warehouse.planners.gpibt_shared`); ``auto``, per-robot maps while they fit in 512 MiB (`MAP_BYTES`; 16 bytes
     per robot and cell), else shared."""
+    sparse: float | None = None
+    """Fleet density (robots per free cell) below which the traffic costs fade: ``contra`` and ``wait`` are
+    multiplied by ``min(1, density / sparse)``, so a sparse fleet follows near-shortest paths and a dense one
+    spreads out (None: full costs at every density)."""
+    swap: bool = False
+    """LaCAM3's swap rule inside PIBT: two robots that must pass each other in a corridor rotate through the
+    nearest junction instead of pushing each other back (`warehouse.gpibt_kernels.pibt_swap_search`)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -83,13 +90,17 @@ class GpibtConfig:
         if self.budget_ms is not None and (isinstance(self.budget_ms, bool) or not isinstance(self.budget_ms, int | float)
                                            or not self.budget_ms > 0):
             raise ValueError(f"budget_ms: must be a number > 0 or None, got {self.budget_ms!r}")
+        if self.sparse is not None and (isinstance(self.sparse, bool) or not isinstance(self.sparse, int | float)
+                                        or not 0 < self.sparse <= 1):
+            raise ValueError(f"sparse: must be a number in (0, 1] or None, got {self.sparse!r}")
         if self.long_stall is not None and (isinstance(self.long_stall, bool) or not isinstance(self.long_stall, int)
                                             or self.long_stall < 1):
             raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
         if self.maps not in MAP_MODES:
             raise ValueError(f"maps: expected one of {', '.join(MAP_MODES)}, got {self.maps!r}")
-        if not isinstance(self.occupied_last, bool):
-            raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
+        for name in ("occupied_last", "swap"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
 
 
 class GpibtPlanner(CellPlanner):
@@ -102,6 +113,7 @@ class GpibtPlanner(CellPlanner):
         self.config = config
         self.rng = rng
         self.free = ~np.asarray(layout.shelf_mask, dtype=bool)
+        self.n_free = max(1, int(self.free.sum()))
         self.nbrs = k.neighbour_table(self.free, layout.height, layout.width)
         n_cells = layout.n_cells
         self.flow = np.zeros((n_cells, 4))
@@ -162,12 +174,13 @@ class GpibtPlanner(CellPlanner):
         priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
         ranking = np.argsort(-priority, kind="stable")
         # Cost-to-go maps: robots with a new goal always, then the oldest maps while the budget lasts.
-        weights = k.edge_weights(self.nbrs, self.flow, self.waits, float(cfg.contra), float(cfg.wait))
+        fade = 1.0 if cfg.sparse is None else min(1.0, n / (self.n_free * cfg.sparse))
+        weights = k.edge_weights(self.nbrs, self.flow, self.waits, fade * cfg.contra, fade * cfg.wait)
         self.age += 1
         must = np.flatnonzero(goal != self.goal_of)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
-            if cfg.long_stall is not None:
+            if cfg.long_stall is not None or cfg.swap:
                 k.cost_rows(self.nbrs, self.unit, goal[must], must, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0
@@ -194,7 +207,11 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
-        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+        if cfg.swap:
+            nxt = k.plan_step_swap(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last,
+                                   goal, self.dist)
+        else:
+            nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
