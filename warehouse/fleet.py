@@ -138,10 +138,11 @@ IDLE = "idle"
 Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
 """The planners the service runs."""
 PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
-SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-greedy"]
-"""`Planner`, plus the greedy Q-moves behind the world's move rule (lifelong runs and studies)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-greedy")
-NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-greedy")
+SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy"]
+"""`Planner`, plus guided PIBT with the policy's learned excess and the greedy Q-moves behind the world's move rule
+(lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy")
+NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-gpibt", "qtable-greedy")
 
 
 
@@ -322,6 +323,8 @@ class FleetSim:
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         if self.planner == "gpibt":
             return {"budget_ms": None}  # by iteration count: a fleet's run depends on its seed, never the clock
+        if self.planner == "qtable-gpibt":
+            return {"policy": self.policy, "budget_ms": None}
         return {}
 
     # ------------------------------------------------------------ construction

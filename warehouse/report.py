@@ -649,6 +649,53 @@ def pogema_ablation(root: Path) -> str:
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
+POGEMA_LEARNED = f"{POGEMA}/learned"
+POGEMA_UNLEARNED = "gpibt:budget_ms=None"
+POGEMA_LEARNED_SPEC = "qtable-gpibt:budget_ms=None"
+
+
+def _pogema_ratio_rows(path: Path, specs: Sequence[str]) -> list[list[str]]:
+    """Per agent count: instances, the unlearned planner's throughput, then each spec's and its ratio to it."""
+    rows = read_csv(path, POGEMA_COLUMNS)
+    by = {(r["num_agents"], r["name"]): r for r in rows}
+    out = []
+    for a in sorted({r["num_agents"] for r in rows}, key=int):
+        base = by.get((a, POGEMA_UNLEARNED))
+        if base is None:
+            raise ReportError(f"{path}: no {POGEMA_UNLEARNED} row for {a} agents")
+        ref = _float(base, "avg_throughput", path)
+        cells = [a, base["instances"], f"{ref:.3f}"]
+        for spec in specs:
+            r = by.get((a, spec))
+            if r is None:
+                raise ReportError(f"{path}: no {spec} row for {a} agents")
+            v = _float(r, "avg_throughput", path)
+            cells += [f"{v:.3f}", f"{v / ref:.3f}×"]
+        out.append(cells)
+    return out
+
+
+def pogema_learned(root: Path) -> str:
+    """The learned fleet (``qtable-gpibt``, a Q-table per map) beside the same planner without learning (``gpibt``)."""
+    src = source(root, POGEMA_LEARNED)
+    body = _pogema_ratio_rows(src.folder / "summary_warehouse.csv", [POGEMA_LEARNED_SPEC])
+    header = ("agents", "instances", "without learning (`gpibt`)", "learned (`qtable-gpibt`)", "learned ÷ without")
+    parts = [_table(header, body, "--:|--:|--:|--:|--:")]
+    tune = source(root, f"{POGEMA_LEARNED}/tune")
+    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
+                                                                     POGEMA_COLUMNS))
+             if n.startswith("qtable-gpibt")]
+    tbody = _pogema_ratio_rows(tune.folder / "summary_warehouse.csv", specs)
+    theader: list[str] = ["agents", "instances", "`gpibt`"]
+    for spec in specs:
+        theader += [f"`{spec.removeprefix('qtable-gpibt:budget_ms=None').lstrip(':') or 'q_weight=1'}`", "÷"]
+    parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
+                 + _table(theader, tbody, "|".join(["--:"] * len(theader))))
+    trained = src.manifest.get("training_seconds")
+    note = f" Training the map's table took {trained} s (once; cached in `--policy-dir`)." if trained else ""
+    return "\n\n".join(parts) + "\n\n" + src.line() + "\n" + tune.line() + note + "\n"
+
+
 # ------------------------------------------------------------------------------------------ fault suite
 
 FAULTS = "docs/results/faults"
@@ -757,6 +804,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema": pogema,
     "scaling": scaling,
     "pogema-ablation": pogema_ablation,
+    "pogema-learned": pogema_learned,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -794,6 +842,13 @@ RESULTS_SECTIONS = (
     ("What each ingredient of guided PIBT gives", "pogema-ablation",
      "`gpibt` with its ingredients added one at a time, on the instances its parameters were chosen on (none of "
      "them reported above)."),
+    ("The learned fleet on POGEMA's benchmark", "pogema-learned",
+     "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
+     "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), the table trained once on "
+     "`wfi_warehouse` with its 480 target cells as destinations in a lifelong stage on POGEMA-style targets "
+     "(`warehouse.pogema.learned`), beside `gpibt` with the same options (both by iteration count, "
+     "`budget_ms=None`, so neither depends on the machine's load); POGEMA's `avg_throughput`, warehouse seeds "
+     "from 0 (the instances both planners finished). `q_weight` was chosen on seeds 10–12."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "

@@ -193,7 +193,8 @@ def test_ceiling_counts_free_path_steps_and_own_cell_targets():
         no_interaction_ceiling(walled, [(0, 0)], [[(0, 2)]], 10)
 
 
-@pytest.mark.parametrize("name", [*bridge.planner_names(), "gpibt:budget_ms=None:contra=2"])
+@pytest.mark.parametrize("name", [*(n for n in bridge.planner_names() if not bridge.needs_policy(n)),
+                                  "gpibt:budget_ms=None:contra=2"])
 def test_planners_make_conflict_free_4_connected_moves(name):
     rng = np.random.default_rng(7)
     free = rng.random((9, 11)) > 0.2
@@ -230,7 +231,16 @@ def test_planner_inputs_are_checked():
 
 def test_registry_planners_and_their_options_reach_the_bridge():
     assert bridge.planner_names()[:3] == ["baseline", "pibt", "pibt-fleet"]  # the bridge's own adapters first
-    assert "gpibt" in bridge.planner_names() and "qtable" not in bridge.planner_names()  # needs a policy
+    assert "gpibt" in bridge.planner_names() and not bridge.needs_policy("gpibt")
+    assert {"qtable", "qtable-gpibt"} <= set(bridge.planner_names())  # a policy per map, from --policy-dir
+    assert bridge.needs_policy("qtable-gpibt:q_weight=2") and bridge.needs_policy("qtable")
+    assert bridge.parse_planner("qtable-gpibt:q_weight=2") == ("qtable-gpibt", {"q_weight": 2})
+    with pytest.raises(ValueError, match="the policy comes from --policy-dir"):
+        bridge.parse_planner("qtable:policy=x.npz")
+    with pytest.raises(ValueError, match="colour: not an option of planner 'qtable-gpibt'"):
+        bridge.parse_planner("qtable-gpibt:colour=1")
+    with pytest.raises(BridgeError, match="needs a policy trained on the map"):
+        bridge._make_planner("qtable-gpibt", np.ones((3, 3), dtype=bool))
     assert bridge.parse_planner("gpibt:contra=0.5:budget_ms=None") == ("gpibt", {"contra": 0.5, "budget_ms": None})
     for spec, message in [("gpibt:colour=1", "colour: not an option of planner 'gpibt'"),
                           ("gpibt:contra", "expected KEY=VALUE after ':'"),

@@ -59,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                     description=__doc__,
                     epilog=examples("warehouse benchmark pogema --suite warehouse --seeds 0-9 --planner pibt --out out/pw",
                                     "warehouse benchmark pogema --suite random --maps 0-9 --agents 8,16 --out out/pr",
+                                    "warehouse benchmark pogema --suite warehouse --planner qtable-gpibt,gpibt "
+                                    "--policy-dir out/policies --out out/pl",
                                     "warehouse benchmark pogema --suite warehouse --from out/pw --out out/pw"))
     p.add_argument("--suite", required=True, choices=("warehouse", "random"),
                    help="wfi_warehouse (seeds 0-127, 32-192 agents) or the random maps (000-127, 8-64 agents)")
@@ -66,8 +68,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seeds", help="warehouse seeds, e.g. 0-9 or 0,3,5 (default 0-9)")
     p.add_argument("--maps", help="random maps by number, e.g. 0-9 (default 0-9)")
     p.add_argument("--planner", help="planner(s), comma-separated: the bridge's baseline, pibt, pibt-fleet, or "
-                                     "any registry planner needing no policy, with options as NAME:KEY=VALUE:... "
-                                     "(e.g. gpibt:contra=0; default: warehouse.planners.DEFAULT)")
+                                     "any registry planner, with options as NAME:KEY=VALUE:... (e.g. gpibt:contra=0; "
+                                     "qtable and qtable-gpibt need --policy-dir; default: warehouse.planners.DEFAULT)")
+    p.add_argument("--policy-dir", metavar="DIR",
+                   help="folder of the qtable planners' policies, one per map (SUITE-MAP.npz): a missing one is "
+                        "trained there first (warehouse.pogema.learned, its defaults) and reused by later runs "
+                        "(default: none; required by a planner that needs a policy)")
+    p.add_argument("--policy-train", metavar="KEY=VALUE:...",
+                   help="training options of the policies --policy-dir lacks (fields of warehouse.pogema.learned."
+                        "TrainConfig, e.g. episodes=48:update=sarsa; a cached policy must match them; default: "
+                        "TrainConfig's defaults)")
     p.add_argument("--jobs", type=int, help="instances in parallel (default: one per core)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray (RAY_ADDRESS or a local Ray; needs the [ray] extra)")
@@ -158,7 +168,13 @@ def select_instances(args: argparse.Namespace) -> list[Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from warehouse.pogema.bridge import BridgeError, Instance, InstanceResult, run_instance
+    from warehouse.pogema.bridge import (
+        BridgeError,
+        Instance,
+        InstanceResult,
+        needs_policy,
+        run_instance,
+    )
     from warehouse.pogema.venv import POGEMA_VERSION, VenvError, ensure_venv
 
     if args.from_dirs:
@@ -185,7 +201,13 @@ def run(args: argparse.Namespace) -> int:
     except VenvError as exc:
         print(f"warehouse benchmark pogema: error: {exc}", file=sys.stderr)
         return 2
-    items = [Instance(args.suite, k.map_name, k.seed, k.num_agents, p, str(python))
+    try:
+        policies = _policies(args, keys, planners)
+    except ValueError as exc:
+        print(f"warehouse benchmark pogema: error: {exc}", file=sys.stderr)
+        return 2
+    items = [Instance(args.suite, k.map_name, k.seed, k.num_agents, p, str(python),
+                      policy=str(policies[k.map_name][0]) if needs_policy(p) else None)
              for p in planners for k in keys]
     total = len(items)
     jobs = min(args.jobs or os.cpu_count() or 1, total)
@@ -196,6 +218,10 @@ def run(args: argparse.Namespace) -> int:
         "jobs": jobs, "backend": args.backend, "pogema": POGEMA_VERSION, "python": platform.python_version(),
         "instances": total,
     }
+    if policies:
+        manifest["policies"] = {m: {"file": str(path), "trained_now_s": None if secs is None else round(secs, 1),
+                                    "training_seconds": _training_seconds(path)}
+                                for m, (path, secs) in sorted(policies.items())}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")  # an interrupted run keeps it
     finished = 0
     columns = [f.name for f in fields(InstanceResult)]
@@ -243,6 +269,61 @@ def run(args: argparse.Namespace) -> int:
               f"{worst.num_agents} agents, {worst.planner}", file=sys.stderr)
         return 1
     return 0
+
+
+def _policies(args: argparse.Namespace, keys: list[Any], planners: list[str]) -> dict[str, tuple[Path, float | None]]:
+    """Per map of `keys`, its policy file and the seconds it took to train now (None: cached), when a planner
+    needs one (`warehouse.pogema.learned.ensure_policy`: trained once per map, then reused)."""
+    from warehouse.pogema.bridge import needs_policy
+    from warehouse.pogema.learned import ensure_policy
+
+    if not any(needs_policy(p) for p in planners):
+        return {}
+    if not args.policy_dir:
+        raise UsageError(f"--policy-dir: required by planner {next(p for p in planners if needs_policy(p))!r} "
+                         "(the folder of its per-map policies, trained there when missing)")
+    cfg = train_config(args.policy_train)
+    out: dict[str, tuple[Path, float | None]] = {}
+    for m in sorted({k.map_name for k in keys}):
+        path, secs = ensure_policy(args.policy_dir, args.suite, m, cfg,
+                                   progress=lambda line: print(line, file=sys.stderr, flush=True))
+        if secs is not None:
+            print(f"trained {path} in {secs:.1f} s", file=sys.stderr, flush=True)
+        out[m] = (path, secs)
+    return out
+
+
+def train_config(text: str | None) -> Any:
+    """``KEY=VALUE:KEY=VALUE`` (`warehouse.pogema.learned.TrainConfig` fields, Python literals) as a TrainConfig."""
+    import ast
+    from dataclasses import fields as dc_fields
+
+    from warehouse.pogema.learned import TrainConfig
+
+    options: dict[str, Any] = {}
+    known = [f.name for f in dc_fields(TrainConfig)]
+    for part in (text or "").split(":"):
+        if not part:
+            continue
+        key, eq, value = part.partition("=")
+        if not eq or key not in known:
+            raise UsageError(f"--policy-train: expected KEY=VALUE with KEY one of {', '.join(known)}, got {part!r}")
+        try:
+            options[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            options[key] = value
+    if isinstance(options.get("agents"), list | int):
+        options["agents"] = tuple(options["agents"]) if isinstance(options["agents"], list) else (options["agents"],)
+    try:
+        return TrainConfig(**options)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"--policy-train: {exc}") from None
+
+
+def _training_seconds(path: Path) -> float:
+    from warehouse.policy import load_policy
+
+    return float(load_policy(path).metadata["training_seconds"])
 
 
 def read_results(path: Path) -> list[Any]:

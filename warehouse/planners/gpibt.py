@@ -170,10 +170,15 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
-        nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+        nxt = self._plan(pos, goal, busy, noise, human, ranking, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
         self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
                                next_cells=out)
         return out
+
+    def _plan(self, pos: np.ndarray, goal: np.ndarray, busy: np.ndarray, noise: np.ndarray, human: np.ndarray,
+              ranking: np.ndarray, stay_last: np.ndarray) -> np.ndarray:
+        """PIBT over the cost-to-go rows (`gpibt_kernels.plan_step`); a subclass may adjust the rows it ranks by."""
+        return k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, self.config.occupied_last, stay_last)

@@ -25,6 +25,7 @@ from warehouse.planners.baseline import BaselineConfig, BaselinePlanner
 from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
+from warehouse.planners.qgpibt import QGpibtConfig, QGpibtPlanner
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,13 @@ class PlannerSpec:
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """The docstrings under the fields of dataclass `cls`, read from its source."""
+    """The docstrings under the fields of dataclass `cls` (and of the dataclasses it extends), read from the source."""
+    out: dict[str, str] = {}
+    for base in cls.__mro__[1:]:
+        if dataclasses.is_dataclass(base):
+            out.update(field_docs(base))
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    out: dict[str, str] = {}
     for node, after in zip(body, body[1:], strict=False):
         if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
                 and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
@@ -69,6 +73,8 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "Prioritised space-time A* over a reservation table, replanned every tick; no policy needed."),
         PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
                     "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
+        PlannerSpec("qtable-gpibt", QGpibtConfig, QGpibtPlanner, True,
+                    "Guided PIBT with each move's cost-to-go plus the Q-table's learned excess steps (a policy)."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,
                     "Each robot's greedy Q-move, conflicts turned into waits (for comparison; not served)."),
     )

@@ -339,10 +339,19 @@ other name is a planner of the registry (`warehouse.planners.PLANNERS`), built w
 
 
 def planner_names() -> list[str]:
-    """Every name `--planner` takes: the bridge's adapters, then the registry's planners that need no policy."""
+    """Every name `--planner` takes: the bridge's adapters, then the registry's planners (those that need a
+    policy read it per map, `warehouse.pogema.learned`)."""
     from warehouse.planners import PLANNERS as REGISTRY
 
-    return [*PLANNERS, *(n for n, spec in REGISTRY.items() if n not in PLANNERS and not spec.needs_policy)]
+    return [*PLANNERS, *(n for n in REGISTRY if n not in PLANNERS)]
+
+
+def needs_policy(spec: str) -> bool:
+    """Whether planner `spec` (``NAME`` or ``NAME:KEY=VALUE...``) runs on a trained policy."""
+    from warehouse.planners import PLANNERS as REGISTRY
+
+    name = spec.split(":")[0]
+    return name not in PLANNERS and name in REGISTRY and REGISTRY[name].needs_policy
 
 
 def default_planner() -> str:
@@ -372,21 +381,37 @@ def parse_planner(spec: str) -> tuple[str, dict[str, Any]]:
             options[key] = ast.literal_eval(text)
         except (ValueError, SyntaxError):
             options[key] = text
-    if options:
+    if "policy" in options:
+        raise ValueError(f"planner {spec!r}: the policy comes from --policy-dir (one per map), not an option")
+    if options and needs_policy(name):
+        from warehouse.planners import PLANNERS as REGISTRY
+
+        known = REGISTRY[name].options()
+        for key in options:
+            if key not in known:
+                raise ValueError(f"{key}: not an option of planner {name!r}; its options are {', '.join(known)}")
+    elif options:
         from warehouse.planners.registry import planner_config
 
         planner_config(name, **options)  # unknown or bad options fail here, before any instance runs
     return name, options
 
 
-def _make_planner(spec: str, free: np.ndarray, seed: int = 0) -> Planner:
+def _make_planner(spec: str, free: np.ndarray, seed: int = 0, policy: str | None = None) -> Planner:
     """Planner `spec` (`parse_planner`) behind the planner protocol: a bridge adapter, or
-    `warehouse.planners.make_planner` with the spec's options."""
+    `warehouse.planners.make_planner` with the spec's options (and, for a planner that needs one, the policy
+    file `policy`, trained on this map)."""
     name, options = parse_planner(spec)
     if name in PLANNERS:
         return PLANNERS[name](free, seed)
     from warehouse.planners import make_planner
 
+    if needs_policy(name):
+        if policy is None:
+            raise BridgeError(f"planner {name!r} needs a policy trained on the map (--policy-dir)")
+        from warehouse.policy import load_policy
+
+        options["policy"] = load_policy(policy)
     return make_planner(name, np.asarray(free, dtype=bool), seed=seed, **options)
 
 
@@ -444,6 +469,8 @@ class Instance:
     """The POGEMA environment's python (`warehouse.pogema.venv.ensure_venv`)."""
     steps: int | None = None
     """Episode length; None: the suite's config.yaml (256, what the published results use)."""
+    policy: str | None = None
+    """The policy file of a planner that needs one (`warehouse.pogema.learned.ensure_policy`); None: no policy."""
 
 
 @dataclass(frozen=True)
@@ -501,7 +528,10 @@ def _run(inst: Instance, wall: float) -> InstanceResult:
         free = first.free
         future = env.future_targets(steps)
         ceiling = no_interaction_ceiling(free, first.positions, future, steps)
-        planner = _make_planner(inst.planner, free, seed=inst.seed)
+        try:
+            planner = _make_planner(inst.planner, free, seed=inst.seed, policy=inst.policy)
+        except ValueError as exc:  # a policy trained on another map, or a bad file
+            raise BridgeError(str(exc)) from None
         positions, targets = first.positions, first.targets
         issued = [0] * n  # index of each agent's current target in `future`
         reached = refused = 0
