@@ -693,7 +693,10 @@ def pogema_learned(root: Path) -> str:
                  + _table(theader, tbody, "|".join(["--:"] * len(theader))))
     trained = src.manifest.get("training_seconds")
     note = f" Training the map's table took {trained} s (once; cached in `--policy-dir`)." if trained else ""
-    return "\n\n".join(parts) + "\n\n" + src.line() + "\n" + tune.line() + note + "\n"
+    runs = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED}/{d.name}/)" for d in sorted(src.folder.iterdir())
+                     if d.is_dir() and d.name != "tune")
+    return ("\n\n".join(parts) + "\n\n" + src.line() + note + f" Per-instance rows: {runs}.\n\n" + tune.line()
+            + "\n")
 
 
 # ------------------------------------------------------------------------------------------ fault suite

@@ -449,10 +449,10 @@ def _span(values: list[int]) -> str:
 
 def _argv(args: argparse.Namespace) -> list[str]:
     out = [f"--suite {args.suite}"]
-    for flag in ("agents", "seeds", "maps", "planner", "jobs"):
-        value = getattr(args, flag)
+    for flag in ("agents", "seeds", "maps", "planner", "policy_dir", "policy_train", "jobs"):
+        value = getattr(args, flag, None)
         if value is not None:
-            out.append(f"--{flag} {value}")
+            out.append(f"--{flag.replace('_', '-')} {value}")
     out += [f"--backend {args.backend}", f"--out {args.out}"]
     return out
 
