@@ -78,10 +78,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")
-    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "gpibt", "qtable-greedy"),
+    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy"),
                    help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
                         "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; gpibt: guided PIBT "
-                        "with traffic costs; qtable-greedy: greedy Q-moves behind the world's move rule)")
+                        "with traffic costs; qtable-gpibt: gpibt plus the policy's learned excess steps; "
+                        "qtable-greedy: greedy Q-moves behind the world's move rule)")
     e.add_argument("--min-dist", type=float, metavar="D",
                    help="route metrics: a robot-tick with a human closer than D cells (Euclidean) counts in "
                         "ticks_near_humans (default: %(min_dist)s, the thesis's MinDist)")
