@@ -650,6 +650,7 @@ def pogema_ablation(root: Path) -> str:
 
 
 POGEMA_LEARNED = f"{POGEMA}/learned"
+POGEMA_LEARNED_RANDOM = f"{POGEMA}/learned-random"
 POGEMA_UNLEARNED = "gpibt:budget_ms=None"
 POGEMA_LEARNED_SPEC = "qtable-gpibt:budget_ms=None"
 
@@ -680,7 +681,11 @@ def pogema_learned(root: Path) -> str:
     src = source(root, POGEMA_LEARNED)
     body = _pogema_ratio_rows(src.folder / "summary_warehouse.csv", [POGEMA_LEARNED_SPEC])
     header = ("agents", "instances", "without learning (`gpibt`)", "learned (`qtable-gpibt`)", "learned ÷ without")
-    parts = [_table(header, body, "--:|--:|--:|--:|--:")]
+    parts = ["**Warehouse** (`wfi_warehouse`, seeds 0–9, one table):\n\n" + _table(header, body, "--:|--:|--:|--:|--:")]
+    rnd = source(root, POGEMA_LEARNED_RANDOM)
+    rbody = _pogema_ratio_rows(rnd.folder / "summary_random.csv", [POGEMA_LEARNED_SPEC])
+    parts.append("**Random** (maps 000–009, seed 0, a table per map, trained with the same options):\n\n"
+                 + _table(header, rbody, "--:|--:|--:|--:|--:"))
     tune = source(root, f"{POGEMA_LEARNED}/tune")
     specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
                                                                      POGEMA_COLUMNS))
@@ -695,8 +700,12 @@ def pogema_learned(root: Path) -> str:
     note = f" Training the map's table took {trained} s (once; cached in `--policy-dir`)." if trained else ""
     runs = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED}/{d.name}/)" for d in sorted(src.folder.iterdir())
                      if d.is_dir() and d.name != "tune")
-    return ("\n\n".join(parts) + "\n\n" + src.line() + note + f" Per-instance rows: {runs}.\n\n" + tune.line()
-            + "\n")
+    rruns = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED_RANDOM}/{d.name}/)" for d in sorted(rnd.folder.iterdir())
+                      if d.is_dir())
+    rtrained = rnd.manifest.get("training_seconds")
+    rnote = f" Training the ten maps' tables took {rtrained} s in all." if rtrained else ""
+    return ("\n\n".join(parts) + "\n\n" + src.line() + note + f" Per-instance rows: {runs}.\n\n" + rnd.line()
+            + rnote + f" Per-instance rows: {rruns}.\n\n" + tune.line() + "\n")
 
 
 # ------------------------------------------------------------------------------------------ fault suite
@@ -847,11 +856,11 @@ RESULTS_SECTIONS = (
      "them reported above)."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
      "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
-     "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), the table trained once on "
-     "`wfi_warehouse` with its 480 target cells as destinations in a lifelong stage on POGEMA-style targets "
+     "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "
+     "(on `wfi_warehouse` its 480 target cells are the destinations, on a random map every free cell) in a lifelong stage on POGEMA-style targets "
      "(`warehouse.pogema.learned`), beside `gpibt` with the same options (both by iteration count, "
      "`budget_ms=None`, so neither depends on the machine's load); POGEMA's `avg_throughput`, warehouse seeds "
-     "from 0 (the instances both planners finished). `q_weight` was chosen on seeds 10–12."),
+     "0–9 and random maps 000–009. `q_weight` was chosen on warehouse seeds 10–12."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "
