@@ -715,6 +715,65 @@ def pogema_swap_timing(root: Path) -> str:
     return _table(header, body, "---|--:|---|--:|--:") + "\n\n" + src.line() + "\n"
 
 
+POGEMA_LEARNED = f"{POGEMA}/learned"
+POGEMA_LEARNED_RANDOM = f"{POGEMA}/learned-random"
+POGEMA_UNLEARNED = "gpibt:budget_ms=None"
+POGEMA_LEARNED_SPEC = "qtable-gpibt:budget_ms=None"
+
+
+def _pogema_ratio_rows(path: Path, specs: Sequence[str]) -> list[list[str]]:
+    """Per agent count: instances, the unlearned planner's throughput, then each spec's and its ratio to it."""
+    rows = read_csv(path, POGEMA_COLUMNS)
+    by = {(r["num_agents"], r["name"]): r for r in rows}
+    out = []
+    for a in sorted({r["num_agents"] for r in rows}, key=int):
+        base = by.get((a, POGEMA_UNLEARNED))
+        if base is None:
+            raise ReportError(f"{path}: no {POGEMA_UNLEARNED} row for {a} agents")
+        ref = _float(base, "avg_throughput", path)
+        cells = [a, base["instances"], f"{ref:.3f}"]
+        for spec in specs:
+            r = by.get((a, spec))
+            if r is None:
+                raise ReportError(f"{path}: no {spec} row for {a} agents")
+            v = _float(r, "avg_throughput", path)
+            cells += [f"{v:.3f}", f"{v / ref:.3f}×"]
+        out.append(cells)
+    return out
+
+
+def pogema_learned(root: Path) -> str:
+    """The learned fleet (``qtable-gpibt``, a Q-table per map) beside the same planner without learning (``gpibt``)."""
+    src = source(root, POGEMA_LEARNED)
+    body = _pogema_ratio_rows(src.folder / "summary_warehouse.csv", [POGEMA_LEARNED_SPEC])
+    header = ("agents", "instances", "without learning (`gpibt`)", "learned (`qtable-gpibt`)", "learned ÷ without")
+    parts = ["**Warehouse** (`wfi_warehouse`, seeds 0–9, one table):\n\n" + _table(header, body, "--:|--:|--:|--:|--:")]
+    rnd = source(root, POGEMA_LEARNED_RANDOM)
+    rbody = _pogema_ratio_rows(rnd.folder / "summary_random.csv", [POGEMA_LEARNED_SPEC])
+    parts.append("**Random** (maps 000–009, seed 0, a table per map, trained with the same options):\n\n"
+                 + _table(header, rbody, "--:|--:|--:|--:|--:"))
+    tune = source(root, f"{POGEMA_LEARNED}/tune")
+    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
+                                                                     POGEMA_COLUMNS))
+             if n.startswith("qtable-gpibt")]
+    tbody = _pogema_ratio_rows(tune.folder / "summary_warehouse.csv", specs)
+    theader: list[str] = ["agents", "instances", "`gpibt`"]
+    for spec in specs:
+        theader += [f"`{spec.removeprefix('qtable-gpibt:budget_ms=None').lstrip(':') or 'q_weight=1'}`", "÷"]
+    parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
+                 + _table(theader, tbody, "|".join(["--:"] * len(theader))))
+    trained = src.manifest.get("training_seconds")
+    note = f" Training the map's table took {trained} s (once; cached in `--policy-dir`)." if trained else ""
+    runs = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED}/{d.name}/)" for d in sorted(src.folder.iterdir())
+                     if d.is_dir() and d.name != "tune")
+    rruns = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED_RANDOM}/{d.name}/)" for d in sorted(rnd.folder.iterdir())
+                      if d.is_dir())
+    rtrained = rnd.manifest.get("training_seconds")
+    rnote = f" Training the ten maps' tables took {rtrained} s in all." if rtrained else ""
+    return ("\n\n".join(parts) + "\n\n" + src.line() + note + f" Per-instance rows: {runs}.\n\n" + rnd.line()
+            + rnote + f" Per-instance rows: {rruns}.\n\n" + tune.line() + "\n")
+
+
 # ------------------------------------------------------------------------------------------ fault suite
 
 FAULTS = "docs/results/faults"
@@ -828,6 +887,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema-ablation": pogema_ablation,
     "pogema-swap": pogema_swap,
     "pogema-swap-timing": pogema_swap_timing,
+    "pogema-learned": pogema_learned,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -879,6 +939,13 @@ RESULTS_SECTIONS = (
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only. By iteration count the planner refreshes 64 maps every tick whatever the time; with the clock "
      "refreshing stops once 12 ms of the 20 are spent, so that run's throughput depends on the machine's load."),
+    ("The learned fleet on POGEMA's benchmark", "pogema-learned",
+     "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
+     "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "
+     "(on `wfi_warehouse` its 480 target cells are the destinations, on a random map every free cell) in a lifelong stage on POGEMA-style targets "
+     "(`warehouse.pogema.learned`), beside `gpibt` with the same options (both by iteration count, "
+     "`budget_ms=None`, so neither depends on the machine's load); POGEMA's `avg_throughput`, warehouse seeds "
+     "0–9 and random maps 000–009. `q_weight` was chosen on warehouse seeds 10–12."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "
