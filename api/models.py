@@ -101,6 +101,9 @@ class FleetRow(Base):
     lease_until: Mapped[datetime | None] = mapped_column(default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+    priorities: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    """`warehouse.route.Priorities` as a dict: the planner's route costs and the fleet's MinDist (None: the
+    policy's own priorities, if any)."""
 
 
 class RobotRow(Base):

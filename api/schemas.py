@@ -284,6 +284,11 @@ class FleetCreate(BaseModel):
         "the service default when omitted.",
     )
     seed: Seed = 0
+    priorities: PrioritiesIn | None = Field(
+        default=None, description="Route costs of the planner (thesis 3.1): safety keeps robots clear of shelves, walls "
+        "and people (humans weighted by human_weight) within min_dist, energy makes them turn less; min_dist is also "
+        "the fleet's MinDist for its route metrics. Recorded on the fleet. None: the policy's own priorities, if any.",
+    )
 
     @field_validator("policy_id")
     @classmethod
@@ -340,6 +345,8 @@ class FleetOut(BaseModel):
     created_at: datetime
     updated_at: datetime
     collisions: int
+    priorities: dict[str, Any] | None = Field(
+        default=None, description="The priorities given when the fleet was created (null: none; the policy's own apply).")
 
 
 class FleetRoute(BaseModel):

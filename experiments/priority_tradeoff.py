@@ -41,6 +41,10 @@ WEIGHTS = {"length": 0.5, "energy": 1.0, "safety": 0.5}
 """K_d, K_t and K_s of the sets, chosen on `TUNING`."""
 SAFETY_CURVE = (0.25, 0.5, 1.0, 2.0)
 """K_s of the trade-off curve (with ``length``); 0 is the ``length`` set itself."""
+TRAINED = ("qtable", "qtable-greedy")
+"""Planners that run on a policy trained with the set's priorities."""
+UNTRAINED = ("pibt", "gpibt", "baseline")
+"""Planners that need no policy: the set's priorities are their route costs."""
 COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "robots", "humans", "ticks", "planner", "deliveries",
            "deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
            "human_distance_min", "ticks_near_humans", "obstacle_distance_mean", "train_seconds")
@@ -63,14 +67,17 @@ def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] 
     return sets
 
 
-def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int) -> dict[str, Any]:
-    """`ticks` ticks of lifelong deliveries of `policy`'s fleet (the layout's robots and humans), measured."""
+def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int,
+            priorities: Priorities | None = None) -> dict[str, Any]:
+    """`ticks` ticks of lifelong deliveries of `policy`'s fleet (the layout's robots and humans; no policy for
+    the planners that need none, which then take `priorities` themselves), measured."""
     from warehouse.fleet import FleetSim
     from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
     from warehouse.path_metrics import PathMetrics
 
     robots, humans = len(layout.robot_starts), len(layout.human_starts)
-    sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner)
+    options: dict[str, Any] = {} if priorities is None or policy is not None else {"priorities": priorities}
+    sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner, **options)
     metrics = PathMetrics.for_layout(layout, robots, min_dist=MIN_DIST, obstacles=OBSTACLES)
     metrics.update([r.cell for r in sim.robots], sim.humans)
     done = [0]
@@ -93,14 +100,16 @@ def run_one(layout_name: str, label: str, priorities: Priorities | None, seed: i
 
     layout = resolve_layout(layout_name)
     start = time.perf_counter()
-    policy, _ = train_policy(layout, "tl-cl", seed=seed, priorities=priorities)
+    policy = None
+    if planner in TRAINED:
+        policy, _ = train_policy(layout, "tl-cl", seed=seed, priorities=priorities)
     seconds = time.perf_counter() - start
     row: dict[str, Any] = {
         "layout": layout_name, "set": label, "k_d": priorities.length if priorities else 0.0,
         "k_s": priorities.safety if priorities else 0.0, "k_t": priorities.energy if priorities else 0.0,
         "seed": seed, "ticks": ticks, "planner": planner, "train_seconds": round(seconds, 2),
     }
-    row.update(measure(layout, policy, planner, ticks, seed))
+    row.update(measure(layout, policy, planner, ticks, seed, priorities))
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
 
 
@@ -149,8 +158,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tune", action="store_true", help="run on the tuning layouts instead (default: the reported ones)")
     parser.add_argument("--seeds", type=int, default=2, help="training seeds per layout and set (default: %(default)s)")
     parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks measured per run (default: %(default)s)")
-    parser.add_argument("--planner", default="qtable", choices=("qtable", "qtable-greedy"),
-                        help="the served planner that runs the trained fleet (default: %(default)s)")
+    parser.add_argument("--planner", default="qtable", choices=(*TRAINED, *UNTRAINED),
+                        help="the served planner that runs the fleet: the qtable ones on a policy trained with the "
+                        "set's priorities, the others untrained with the set's priorities as route costs "
+                        "(default: %(default)s)")
+    parser.add_argument("--seeds-for", default="",
+                        help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: none)")
     parser.add_argument("--sets", default="", help="comma-separated set names (default: every set)")
     args = parser.parse_args(argv)
     layouts = list(TUNING) if args.tune else [x for x in args.layouts.split(",") if x]
@@ -159,13 +172,19 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [s for s in chosen if s not in sets]
     if unknown:
         parser.error(f"--sets: unknown set {unknown[0]!r} (sets: {', '.join(sets)})")
+    seeds_for: dict[str, int] = {}
+    for item in (x for x in args.seeds_for.split(",") if x):
+        key, _, value = item.partition("=")
+        if not value.isdigit() or int(value) < 1:
+            parser.error(f"--seeds-for: {item!r} is not LAYOUT=N with N >= 1")
+        seeds_for[key] = int(value)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     started = time.time()
     for name in layouts:
         for label in chosen:
-            for seed in range(args.seeds):
+            for seed in range(seeds_for.get(name, args.seeds)):
                 row = run_one(name, label, sets[label], seed, args.ticks, args.planner)
                 rows.append(row)
                 print(f"{name:20} {label:14} seed {seed}: {row['deliveries_per_100']:6.2f} per 100 ticks, path "
@@ -180,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     command = (f"python -m experiments.priority_tradeoff --out {args.out} --layouts {','.join(layouts)} "
                f"--seeds {args.seeds} --ticks {args.ticks} --planner {args.planner}"
+               + (f" --seeds-for {args.seeds_for}" if args.seeds_for else "")
                + (f" --sets {','.join(chosen)}" if args.sets else ""))
     manifest = {
         "command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),

@@ -165,6 +165,7 @@ class Fleet(_Model):
     created_at: datetime
     updated_at: datetime
     collisions: int
+    priorities: dict[str, Any] | None = None
     robots: list[Robot] = Field(default_factory=list)
     humans: list[tuple[int, int]] = Field(default_factory=list)
     totals: FleetTotals | None = None
@@ -328,10 +329,11 @@ class _Calls:
 
     @staticmethod
     def create_fleet(
-        policy_id: int | None, robots: int, humans: int, layout_id: int | None, tick_rate_hz: float | None, seed: int, planner: Planner
+        policy_id: int | None, robots: int, humans: int, layout_id: int | None, tick_rate_hz: float | None, seed: int, planner: Planner,
+        priorities: dict[str, Any] | None = None,
     ) -> _Call[Fleet]:
         body = _drop_none({"planner": planner, "policy_id": policy_id, "robots": robots, "humans": humans, "layout_id": layout_id,
-                           "tick_rate_hz": tick_rate_hz, "seed": seed})
+                           "tick_rate_hz": tick_rate_hz, "seed": seed, "priorities": priorities})
         return _Call("POST", "/fleets", _A_FLEET, json=body)
 
     @staticmethod
@@ -508,10 +510,12 @@ class Client:
     # -- fleets
     def create_fleet(
         self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
-        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
+        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable", priorities: dict[str, Any] | None = None,
     ) -> Fleet:
-        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt", "baseline" and "gpibt" need `policy_id` or `layout_id`."""
-        return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
+        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt", "baseline" and "gpibt" need `policy_id` or `layout_id`.
+        `priorities` (the fields of POST /training-runs' priorities: length, safety, energy, min_dist, obstacles,
+        human_weight) are the planner's route costs and the fleet's MinDist."""
+        return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner, priorities))
 
     def list_fleets(self) -> list[Fleet]:
         return self._run(_Calls.list_fleets())
@@ -661,9 +665,9 @@ class AsyncClient:
 
     async def create_fleet(
         self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
-        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable",
+        tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable", priorities: dict[str, Any] | None = None,
     ) -> Fleet:
-        return await self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner))
+        return await self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner, priorities))
 
     async def list_fleets(self) -> list[Fleet]:
         return await self._run(_Calls.list_fleets())

@@ -252,8 +252,9 @@ class FleetSim:
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""
     priorities: Priorities | None = None
-    """PIBT and baseline planners: route costs by the safety priority (`warehouse.planners.pibt.SafetyCosts`); None: the
-    policy's own priorities (`Policy.priorities`, None for a policy trained without), else off."""
+    """The qtable, pibt, gpibt and baseline planners: the priorities' route costs (safety around shelves, walls and
+    humans, `warehouse.planners.pibt.SafetyCosts`; turns, `warehouse.planners.route_costs`); None: the policy's own
+    priorities (`Policy.priorities`, None for a policy trained without), else off."""
 
     def __post_init__(self) -> None:
         lay = self.layout
@@ -321,7 +322,7 @@ class FleetSim:
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         if self.planner == "gpibt":
-            return {"budget_ms": None}  # by iteration count: a fleet's run depends on its seed, never the clock
+            return {"budget_ms": None, **extra}  # by iteration count: a fleet's run depends on its seed, never the clock
         return {}
 
     # ------------------------------------------------------------ construction

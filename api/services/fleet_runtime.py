@@ -51,7 +51,7 @@ from api.errors import public_message
 from api.logs import RateLimitedLog
 from api.models import Base, FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
-from api.services.fleets import stored_planner
+from api.services.fleets import fleet_min_dist, fleet_priorities, stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
     ASSIGNED,
@@ -69,7 +69,7 @@ from warehouse.fleet import (
 )
 from warehouse.layout import Layout, parse_layout
 from warehouse.lifelong import delivered
-from warehouse.path_metrics import MIN_DIST, PathMetrics, RouteFigures
+from warehouse.path_metrics import PathMetrics, RouteFigures
 from warehouse.policy import Policy, load_policy_bytes
 
 if TYPE_CHECKING:
@@ -389,13 +389,14 @@ class FleetRuntime(threading.Thread):
                 rng=np.random.default_rng(fleet.seed), tick_count=fleet.tick,
                 collisions=fleet.collisions, human_move_prob=self.settings.human_move_prob,
                 fallback_after=self.settings.fallback_after_ticks, stuck_after=self.settings.stuck_after_ticks,
-                planner=planner,
+                planner=planner, priorities=fleet_priorities(fleet),
             )
+            min_dist = fleet_min_dist(fleet)
             if fleet.rng_state is not None:
                 sim.set_rng_state(fleet.rng_state)
             self._reconcile(s, sim)
         self.layout = layout
-        self.route = PathMetrics.for_layout(layout, len(sim.robots), min_dist=MIN_DIST)
+        self.route = PathMetrics.for_layout(layout, len(sim.robots), min_dist=min_dist)
         self.route.update([r.cell for r in sim.robots], sim.humans)
         self._route_ticks = 0
         self._routes_begun = set()  # a task in flight across the (re)load has no whole route: it stores none
@@ -742,7 +743,8 @@ class FleetRuntime(threading.Thread):
     def snapshot(self, sim: FleetSim, changes: list[TaskChange]) -> dict[str, Any]:
         """The WebSocket message of one tick. Each robot's ``route`` lists the ``[row, col]`` cells its planner's
         last plan puts it on, one per tick (`FleetSim.route`; empty when it stayed); ``near_human`` is true when
-        a human stands closer than MinDist (`warehouse.path_metrics.MIN_DIST`, Euclidean)."""
+        a human stands closer than the fleet's MinDist (its priorities' ``min_dist``, else
+        `warehouse.path_metrics.MIN_DIST`; Euclidean)."""
         near = self.route.near.tolist() if self.route is not None else [False] * len(sim.robots)
         xy = self._xy
         if len(xy) != sim.layout.height * sim.layout.width:  # each cell's [row, col], built once per layout

@@ -27,6 +27,7 @@ from api.settings import Settings
 from warehouse.fleet import COMPLETED, IDLE, IN_FLIGHT, PLANNERS, RETURNING, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
 from warehouse.path_metrics import MIN_DIST
+from warehouse.route import Priorities, RouteError
 
 if TYPE_CHECKING:
     from api.services.fleet_runtime import FleetManager
@@ -45,8 +46,16 @@ def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner:
     if body.humans > layout.n_human_starts:
         raise Invalid(f"{body.humans} humans but the layout has {layout.n_human_starts} human start cells ('H')", field="humans")
     lay = parse_layout(layout.text)
+    priorities = None
+    if body.priorities is not None:
+        try:
+            priorities = Priorities.from_dict(body.priorities.model_dump()).as_dict()
+        except RouteError as exc:  # the schema's bounds are the same; this names any it missed
+            text = str(exc)
+            head, _, reason = text.partition(": ")
+            raise Invalid(reason or text, field=f"priorities.{head.split()[-1]}" if reason else "priorities") from None
     now = utcnow()
-    fleet = FleetRow(
+    fleet = FleetRow(priorities=priorities,
         layout_id=layout.id, policy_id=policy_id, planner=body.planner, n_robots=body.robots, n_humans=body.humans,
         tick_rate_hz=body.tick_rate_hz, seed=body.seed, status="running", tick=0,
         humans=[lay.index(c) for c in lay.human_starts[: body.humans]], owner=owner,
@@ -181,8 +190,20 @@ def fleet_out(fleet: FleetRow, settings: Settings) -> FleetOut:
         id=fleet.id, layout_id=fleet.layout_id, planner=stored_planner(fleet), policy_id=fleet.policy_id, n_robots=fleet.n_robots,
         n_humans=fleet.n_humans, tick_rate_hz=fleet.tick_rate_hz if fleet.tick_rate_hz is not None else settings.tick_rate_hz,
         seed=fleet.seed, status=cast(FleetStatus, fleet.status), tick=fleet.tick, error=fleet.error, created_at=fleet.created_at,
-        updated_at=fleet.updated_at, collisions=fleet.collisions,
+        updated_at=fleet.updated_at, collisions=fleet.collisions, priorities=fleet.priorities,
     )
+
+
+def fleet_priorities(fleet: FleetRow) -> Priorities | None:
+    """The priorities recorded on the fleet (POST /fleets), or None."""
+    return Priorities.from_dict(fleet.priorities) if fleet.priorities is not None else None
+
+
+def fleet_min_dist(fleet: FleetRow) -> float:
+    """The fleet's MinDist for its route metrics and near-human flags: its priorities' ``min_dist``, else
+    `warehouse.path_metrics.MIN_DIST`."""
+    priorities = fleet_priorities(fleet)
+    return float(priorities.min_dist) if priorities is not None else MIN_DIST
 
 
 def list_fleets(session: Session, settings: Settings) -> list[FleetOut]:
@@ -250,7 +271,8 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
     )
     last = events[-1][0] if events else after_event
     humans = [divmod(int(h), layout.width) for h in fleet.humans]
-    near = [any(math.dist(divmod(r.cell, layout.width), h) < MIN_DIST for h in humans) for r in robots]
+    min_dist = fleet_min_dist(fleet)
+    near = [any(math.dist(divmod(r.cell, layout.width), h) < min_dist for h in humans) for r in robots]
     message: dict[str, Any] = {
         "type": "tick",
         "fleet_id": fleet.id,

@@ -79,3 +79,92 @@ def test_a_baseline_fleet_with_the_safety_priority_runs_without_collisions():
     safe = run_lifelong(lay, None, "baseline", ticks=120, seed=2, priorities=SAFE)
     assert safe.collisions == 0 and safe.deliveries > 0
     assert (plain.deliveries, plain.waits) != (safe.deliveries, safe.waits)
+
+
+# ---------------------------------------------------------------- energy and safety in the ranking
+OPEN = "R.........\n..........\n..........\n..........\n..........\n..........\n.........G\nD.........\n"
+ENERGY = Priorities(length=1.0, safety=0.0, energy=1.0)  # a quarter turn: half a tick
+
+
+def _free(text):
+    from warehouse.layout import parse_layout
+
+    lay = parse_layout(text)
+    return lay, ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
+
+
+def _walk(planner, start, goal, humans=(), ticks=40):
+    pos, path = [start], [start]
+    for _ in range(ticks):
+        pos = planner.step(pos, [goal], list(humans))
+        path.append(pos[0])
+        if pos[0] == goal:
+            break
+    return path
+
+
+def _turns(path):
+    moves = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(path, path[1:], strict=False) if a != b]
+    return sum(1 for m, n in zip(moves, moves[1:], strict=False) if m != n)
+
+
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_the_energy_priority_takes_a_shortest_route_with_one_turn(name):
+    lay, free = _free(OPEN)
+    start, goal = (0, 0), (6, 9)
+    turns = []
+    for seed in range(4):
+        path = _walk(make_planner(name, free, seed=seed, priorities=ENERGY), start, goal)
+        assert path[-1] == goal and len(path) - 1 == 15  # still a shortest route
+        turns.append(_turns(path))
+    assert turns == [1, 1, 1, 1]
+    plain = [_turns(_walk(make_planner(name, free, seed=seed), start, goal)) for seed in range(4)]
+    assert min(plain) > 1  # random ties among the shortest routes turn more
+
+
+CORRIDOR = "R........G\n.########.\nD.........\n"
+SAFE_PEOPLE = Priorities(length=1.0, safety=1.0, energy=0.0, min_dist=3.0, obstacles=10, human_weight=10.0)
+
+
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_the_safety_priority_waits_rather_than_walk_up_to_a_person(name):
+    lay, free = _free(CORRIDOR)
+    human = (0, 6)
+    safe = _walk(make_planner(name, free, seed=0, priorities=SAFE_PEOPLE), (0, 0), (0, 9), [human], ticks=12)
+    plain = _walk(make_planner(name, free, seed=0), (0, 0), (0, 9), [human], ticks=12)
+    gap = [abs(c - human[1]) for _, c in safe]
+    assert min(gap) >= 3  # it stops where the person's cost begins
+    assert min(abs(c - human[1]) for _, c in plain) == 1  # without priorities it walks up to the person
+
+
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_an_idle_robot_steps_out_of_a_persons_way(name):
+    lay, free = _free("..........\n..........\n..........\nD........G\n")
+    planner = make_planner(name, free, seed=0, priorities=SAFE_PEOPLE)
+    robot, human = (1, 5), (1, 6)
+    nxt = planner.step([robot], [robot], [human])[0]
+    assert nxt != robot and abs(nxt[1] - human[1]) + abs(nxt[0] - human[0]) >= 2
+    assert make_planner(name, free, seed=0).step([robot], [robot], [human])[0] == robot  # off: it stays
+
+
+def test_q_rows_are_charged_the_turn_and_the_humans_in_reward_units():
+    from warehouse.planners.route_costs import RouteCosts
+
+    lay, _ = _free(OPEN)
+    p = Priorities(length=0.5, safety=0.5, energy=1.0, min_dist=3.0, obstacles=10, human_weight=10.0)
+    route = RouteCosts(lay, p, SafetyCosts(lay, p))
+    cell = lay.index((3, 3))
+    quiet = route.human_reward(route.human_ticks([]))
+    assert not quiet.any()  # no human: the Q-values already hold the static part
+    adj = route.q_adjustment(cell, 3, 5, quiet)  # heading right: straight free, up/down a quarter, left a half turn
+    assert adj.tolist() == [0.5, 0.5, 1.0, 0.0, 0.0]
+    human = route.human_reward(route.human_ticks([lay.index((3, 5))]))
+    adj = route.q_adjustment(cell, -1, 5, human)
+    right, left = adj[3], adj[2]  # the move toward the person costs 0.5 * 10 * (3 - 1) = 10
+    assert right == pytest.approx(10.0) and left == 0.0 and adj[4] == pytest.approx(0.5 * 10 * 1.0)
+
+
+def test_bad_gpibt_priorities_are_refused():
+    lay, free = _free(OPEN)
+    with pytest.raises(ValueError, match="priorities: expected a warehouse.route.Priorities"):
+        make_planner("gpibt", free, priorities={"energy": 1})

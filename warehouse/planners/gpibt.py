@@ -34,6 +34,8 @@ import numpy as np
 from warehouse import gpibt_kernels as k
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
+from warehouse.planners.route_costs import RouteCosts
+from warehouse.route import Priorities
 
 REFRESH_CHUNK = 4
 """Maps refreshed between two looks at the clock when a time budget is set."""
@@ -62,6 +64,10 @@ class GpibtConfig:
     long_stall: int | None = 18
     """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
     staying last, so it steps aside rather than wait (None: never)."""
+    priorities: Priorities | None = None
+    """The priorities' costs (None: off): with a safety weight every edge also costs its end cell's safety cost
+    of the shelves and walls (`warehouse.planners.pibt.SafetyCosts`), and each robot's ranking adds the candidate's
+    safety cost with the humans where they stand and its turn's cost (`warehouse.planners.route_costs`)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -80,6 +86,9 @@ class GpibtConfig:
             raise ValueError(f"long_stall: must be a whole number >= 1 or None, got {self.long_stall!r}")
         if not isinstance(self.occupied_last, bool):
             raise ValueError(f"occupied_last: must be True or False, got {self.occupied_last!r}")
+        if self.priorities is not None and not isinstance(self.priorities, Priorities):
+            raise ValueError(f"priorities: expected a warehouse.route.Priorities or None, got "
+                             f"{type(self.priorities).__name__}")
 
 
 class GpibtPlanner(CellPlanner):
@@ -109,6 +118,17 @@ class GpibtPlanner(CellPlanner):
         self.stall = np.zeros(0, np.int64)
         self.unit = k.edge_weights(self.nbrs, self.flow, self.waits, 0.0, 0.0)
         self.last = StepReport()
+        self.route: RouteCosts | None = None
+        self._static_ticks = np.zeros(0)
+        """The energy and safety priorities (None: off)."""
+        p = config.priorities
+        if p is not None and (p.safety > 0 or p.energy > 0):
+            from warehouse.planners.pibt import SafetyCosts  # noqa: PLC0415 - pibt's module imports the compiled core
+
+            self.route = RouteCosts(layout, p, SafetyCosts(layout, p) if p.safety > 0 else None)
+            self._static_ticks = self.route.cell_ticks(())
+            """The shelves' and walls' safety cost per cell (ticks): in the maps; the humans' part enters the ranking
+            only (the next tick's cell), since they will have moved by the time a robot is farther along."""
 
     def _resize(self, n: int) -> None:
         self.table = np.zeros((n, self.layout.n_cells))
@@ -140,6 +160,13 @@ class GpibtPlanner(CellPlanner):
         # Cost-to-go maps: robots with a new goal always, then the oldest maps while the budget lasts.
         weights = k.edge_weights(self.nbrs, self.flow, self.waits, float(cfg.contra), float(cfg.wait))
         self.age += 1
+        route = self.route
+        ticks = np.zeros(0)
+        if route is not None:
+            heading = route.observe(pos)
+            ticks = route.human_ticks(blocked)
+            if route.safety is not None:  # every edge also costs its end cell's static safety cost
+                weights = np.where(self.nbrs >= 0, weights + self._static_ticks[np.maximum(self.nbrs, 0)], weights)
         must = np.flatnonzero(goal != self.goal_of)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
@@ -170,10 +197,33 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
+        if route is not None:
+            noise += self._route_keys(route, pos, goal, heading, ticks)
         nxt = k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
         self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
                                next_cells=out)
+        return out
+
+    def _route_keys(self, route: RouteCosts, pos: np.ndarray, goal: np.ndarray, heading: np.ndarray,
+                    ticks: np.ndarray) -> np.ndarray:
+        """(robots, 5) what the priorities add to each candidate's map value (directions 0-3, then the robot's own
+        cell): for a busy robot the static safety cost of entering a neighbour (which the map charges between the
+        two cells), the humans' part of the candidate's safety cost and the turn; an idle robot's keys become the
+        humans' part plus one tick for a move (`warehouse.planners.route_costs`)."""
+        n = pos.shape[0]
+        out = np.zeros((n, 5))
+        for i in range(n):
+            c = int(pos[i])
+            for d in range(5):
+                v = c if d == 4 else int(self.nbrs[c, d])
+                if v < 0:
+                    continue
+                if goal[i] == c:  # idle: key = safety cost (+ 1 for a move), replacing the map value
+                    out[i, d] = float(ticks[v]) + (0.0 if v == c else 1.0) - float(self.table[i, v])
+                else:
+                    enter = 0.0 if v == c else float(self._static_ticks[v])  # the map charges it between c and v
+                    out[i, d] = enter + float(ticks[v]) + route.turn_ticks(int(heading[i]), c, v)
         return out

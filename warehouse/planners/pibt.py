@@ -40,6 +40,7 @@ from warehouse.planners.base import (
     Tracker,
 )
 from warehouse.planners.qrows import QRows
+from warehouse.planners.route_costs import RouteCosts
 from warehouse.policy import Policy
 from warehouse.route import Priorities
 
@@ -67,8 +68,9 @@ class PibtConfig:
     """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
     the same moves either way."""
     priorities: Priorities | None = None
-    """Route costs by the safety priority (`SafetyCosts`): entering a cell costs one tick plus its safety cost
-    (shelves, walls and humans nearer than MinDist, eq. 3.2) in units of one move's length cost (None: off)."""
+    """The priorities' costs (None: off): entering a cell costs one tick plus its safety cost (`SafetyCosts`:
+    shelves, walls and humans nearer than MinDist, eq. 3.2) in units of one move's length cost, in the cost-to-go
+    maps and in each robot's ranking, and a turn K_t / 2 per quarter turn (`warehouse.planners.route_costs`)."""
 
     def __post_init__(self) -> None:
         _check_choice("ties", self.ties, ("random", "fixed"))
@@ -109,8 +111,8 @@ class QTableConfig:
     """Run the compiled PIBT kernels (`warehouse.pibt_kernels`), or the pure-Python reference (`warehouse.pibt`);
     the same moves either way."""
     priorities: Priorities | None = None
-    """Route costs by the safety priority, as `PibtConfig.priorities` (None: off; the served fleet passes the
-    policy's own, `Policy.priorities`)."""
+    """The priorities' costs, as `PibtConfig.priorities`, added to the Q-values in reward units (the turn and the
+    humans' safety cost; None: off; the served fleet passes the policy's own, `Policy.priorities`)."""
 
     def __post_init__(self) -> None:
         _check_priorities(self.priorities)
@@ -152,16 +154,29 @@ class SafetyCosts:
         self.free = ~shelves
         self.unit = p.length if p.length > 0 else 1.0
         self._map = np.zeros(layout.n_cells, np.float64)
+        self._static: np.ndarray | None = None
         self._safety_map = core.safety_map
 
     @property
     def on(self) -> bool:
         return self.priorities.safety > 0
 
+    def ticks(self, humans: Sequence[int]) -> np.ndarray:
+        """(cells,) float64 safety cost of each cell with the humans on `humans`, in ticks (units of K_d)."""
+        self._safety_map(self.shaping, self.free, np.asarray(humans, np.int64), self._map)
+        out: np.ndarray = self._map / self.unit
+        return out
+
     def extra(self, humans: Sequence[int]) -> np.ndarray:
         """(cells,) int64 extra ticks of entering each cell with the humans on `humans`."""
-        self._safety_map(self.shaping, self.free, np.asarray(humans, np.int64), self._map)
-        return np.rint(self._map / self.unit).astype(np.int64)
+        return np.rint(self.ticks(humans)).astype(np.int64)
+
+    def static_extra(self) -> np.ndarray:
+        """`extra` with no human (the shelves and the walls only), computed once; a copy."""
+        if self._static is None:
+            self._static = self.extra(())
+        out: np.ndarray = self._static.copy()
+        return out
 
 
 def _check_flag(name: str, value: object) -> None:
@@ -196,6 +211,14 @@ class PibtPlanner(CellPlanner):
         self.safety = (SafetyCosts(layout, config.priorities)
                        if config.priorities is not None and config.priorities.safety > 0 else None)
         """The safety priority's route costs (None: off)."""
+        route = (RouteCosts(layout, config.priorities, self.safety) if config.priorities is not None else None)
+        self.route = route if route is not None and route.on else None
+        """The energy and safety priorities in the preference orders (`warehouse.planners.route_costs`; None: off)."""
+        self._q_ranked: set[int] = set()
+        self._headings = np.full(0, -1, np.int64)
+        self._ticks = np.zeros(layout.n_cells)
+        """The humans' part of each cell's safety cost this tick, in ticks (`RouteCosts.human_ticks`)."""
+        """Robots whose order this tick came from their Q-row with the priorities added (not re-ranked)."""
         # The same three functions with the same signatures, compiled or the reference.
         self.distance_preferences = python_pibt.distance_preferences
         self.q_preferences = python_pibt.q_preferences
@@ -242,10 +265,13 @@ class PibtPlanner(CellPlanner):
             legs = np.fromiter((robots[i].leg_ticks for i in busy), np.float64, len(busy))
             prio_arr[busy_mask] += 1.0 + legs
         dists: list[Costs] | None = None
+        map_extra: np.ndarray | None = None
         jam_cost = self.config.jam_cost
         if (jam_cost > 0 or self.safety is not None) and busy:
-            extra = (self.safety.extra(humans) if self.safety is not None
-                     else np.zeros(self.layout.n_cells, np.int64))
+            # The cost-to-go maps: with the ranking's costs on (`self.route`), the humans enter only the ranking
+            # (the next tick's cell), since they will have moved by the time a robot is farther along its route.
+            extra = (np.zeros(self.layout.n_cells, np.int64) if self.safety is None
+                     else self.safety.static_extra() if self.route is not None else self.safety.extra(humans))
             for h in (humans if jam_cost > 0 else ()):
                 extra[h] = max(extra[h], jam_cost)
             for i in (busy if jam_cost > 0 else ()):
@@ -256,10 +282,15 @@ class PibtPlanner(CellPlanner):
                 cost_rows = grid.costs(targets, extra)
                 row_of = {g: cost_rows[k] for k, g in enumerate(targets)}
                 dists = [row_of[g] if g in row_of else grid.distances(g) for g in goals]  # idle robots: unused
+                map_extra = extra
         report = StepReport()
         long_stall = self.config.long_stall
         stalled = [] if long_stall is None else [i for i in busy if robots[i].stall >= long_stall]
-        if self.kernels is not None and self._plain():
+        route = self.route
+        if route is not None:
+            self._headings = route.observe(pos_arr)
+            self._ticks = route.human_ticks(humans)
+        if self.kernels is not None and self._plain() and route is None:
             # Plain PIBT on arrays: distance (or jam-rule cost) preferences, the long-stall rule and
             # the search, each a compiled call (`PibtKernels.plan`).
             rng = self.rng if self.config.ties == "random" else None
@@ -269,7 +300,14 @@ class PibtPlanner(CellPlanner):
                 stay_last[stalled] = True
             arr = self.kernels.plan(pos_arr, goal_arr, prio_arr, rng, humans, dists, stay_last)
         else:
+            self._q_ranked = set()
             prefs = self._preferences(positions, goals, busy, humans, robots, dists, report)
+            if route is not None:  # the energy and safety priorities: each order re-ranked by its move costs
+                for i in range(n):
+                    if i not in self._q_ranked:
+                        cost = grid.distances(goals[i]) if dists is None else dists[i]
+                        prefs[i] = route.rank(prefs[i], positions[i], goals[i], int(self._headings[i]), cost,
+                                              self._ticks, map_extra)
             for i in stalled:
                 prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
             arr = np.asarray(self.pibt_step(grid, positions, prefs, prio_arr.tolist(), humans), np.int64)
@@ -308,6 +346,7 @@ class QTablePlanner(PibtPlanner):
         by_q = [i for i in busy if robots[i].stall < cfg.fallback_after and goals[i] in q.dest_of]
         prefs = self.distance_preferences(grid, positions, goals, self.rng, dists)
         if by_q:
+            human = self.route.human_reward(self._ticks) if self.route is not None else np.zeros(0)
             occ, robot_at = q.occupancy(self.layout.n_cells, positions, humans)
             rows, masks, read = [], [], []
             for i in by_q:
@@ -324,6 +363,8 @@ class QTablePlanner(PibtPlanner):
                 if not row.size or bool(np.all(row == row[0])):
                     report.unvisited_rows += 1  # a row training never changed: keep the distance order
                     continue
+                if self.route is not None:  # the turn and the humans' safety cost, in reward units
+                    row = row - self.route.q_adjustment(cell, int(self._headings[i]), len(row), human)
                 allowed = [True] * len(row) if mask is None else [bool(m) for m in mask] + [True] * (len(row) - len(mask))
                 rows.append(row)
                 masks.append(allowed)
@@ -334,6 +375,7 @@ class QTablePlanner(PibtPlanner):
                                         wait_discount=q.gamma if cfg.q_wait == "discounted" else None,
                                         near_tie=q.gamma ** cfg.near_tie_steps if cfg.near_tie_steps > 0 else None,
                                         distances=None if dists is None else [dists[i] for i in read])
+                self._q_ranked = set(read)
                 for i, p in zip(read, q_prefs, strict=True):
                     if cfg.q_away == "after-wait":  # no step away while staying is possible
                         here = positions[i]
