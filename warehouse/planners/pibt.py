@@ -169,7 +169,8 @@ class SafetyCosts:
 
     def extra(self, humans: Sequence[int]) -> np.ndarray:
         """(cells,) int64 extra ticks of entering each cell with the humans on `humans`."""
-        return np.rint(self.ticks(humans)).astype(np.int64)
+        out: np.ndarray = np.rint(self.ticks(humans)).astype(np.int64)
+        return out
 
     def static_extra(self) -> np.ndarray:
         """`extra` with no human (the shelves and the walls only), computed once; a copy."""
