@@ -36,9 +36,12 @@ TUNING = ("tune_ring_17", "tune_comb_25")
 """The layouts the weights were chosen on (`--tune`)."""
 MIN_DIST = 3.0
 OBSTACLES = 10
-HUMAN_WEIGHT = 3.0
-WEIGHTS = {"length": 0.5, "energy": 1.0, "safety": 0.5}
-"""K_d, K_t and K_s of the sets, chosen on `TUNING`."""
+HUMAN_WEIGHT = 10.0
+"""W, chosen on `TUNING` with K_s (what matters is K_s x W: a person's cost near a robot)."""
+WEIGHTS = {"length": 0.5, "energy": 0.5, "safety": 0.5}
+"""K_d, K_t and K_s of the sets: K_t and K_s (with W) chosen on `TUNING` with planner ``pibt`` (3 seeds each:
+K_t 0.5 of 0.5 and 0.9, K_s x W 5 of 5, 10 and 15, the most near-human ticks saved with no throughput lost);
+K_d set, not tuned."""
 SAFETY_CURVE = (0.25, 0.5, 1.0, 2.0)
 """K_s of the trade-off curve (with ``length``); 0 is the ``length`` set itself."""
 TRAINED = ("qtable", "qtable-greedy")

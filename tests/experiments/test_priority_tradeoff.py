@@ -22,7 +22,7 @@ _spec.loader.exec_module(pt)
 def test_the_sets_are_the_study_and_the_curve():
     sets = pt.priority_sets()
     assert sets["none"] is None
-    assert sets["length"] == Priorities(0.5, 0.0, 0.0, 3.0, 10, 3.0)
+    assert sets["length"] == Priorities(0.5, 0.0, 0.0, 3.0, 10, pt.HUMAN_WEIGHT)
     assert sets["length+energy"].energy > 0 and sets["length+energy"].safety == 0
     assert sets["length+safety"].safety > 0 and sets["length+safety"].energy == 0
     assert sets["all three"].safety > 0 and sets["all three"].energy > 0

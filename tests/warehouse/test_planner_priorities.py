@@ -127,14 +127,19 @@ SAFE_PEOPLE = Priorities(length=1.0, safety=1.0, energy=0.0, min_dist=3.0, obsta
 
 
 @pytest.mark.parametrize("name", ["pibt", "gpibt"])
-def test_the_safety_priority_waits_rather_than_walk_up_to_a_person(name):
+def test_the_safety_priority_keeps_clear_of_a_person_and_goes_on_once_the_person_has_gone(name):
+    import math
+
     lay, free = _free(CORRIDOR)
     human = (0, 6)
-    safe = _walk(make_planner(name, free, seed=0, priorities=SAFE_PEOPLE), (0, 0), (0, 9), [human], ticks=12)
+    planner = make_planner(name, free, seed=0, priorities=SAFE_PEOPLE)
+    safe = _walk(planner, (0, 0), (0, 9), [human], ticks=12)
     plain = _walk(make_planner(name, free, seed=0), (0, 0), (0, 9), [human], ticks=12)
-    gap = [abs(c - human[1]) for _, c in safe]
-    assert min(gap) >= 3  # it stops where the person's cost begins
-    assert min(abs(c - human[1]) for _, c in plain) == 1  # without priorities it walks up to the person
+    assert min(math.dist(c, human) for c in safe) > 2.5  # round by the lower corridor, short of the person
+    assert min(math.dist(c, human) for c in plain) == 1  # without priorities it walks past the person
+    assert safe[-1] != (0, 9)
+    rest = _walk(planner, safe[-1], (0, 9), [], ticks=12)  # the person has gone
+    assert rest[-1] == (0, 9)
 
 
 @pytest.mark.parametrize("name", ["pibt", "gpibt"])

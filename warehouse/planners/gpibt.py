@@ -65,9 +65,10 @@ class GpibtConfig:
     """A busy robot whose shortest distance to its goal has not come below its best for this many ticks ranks
     staying last, so it steps aside rather than wait (None: never)."""
     priorities: Priorities | None = None
-    """The priorities' costs (None: off): with a safety weight every edge also costs its end cell's safety cost
-    of the shelves and walls (`warehouse.planners.pibt.SafetyCosts`), and each robot's ranking adds the candidate's
-    safety cost with the humans where they stand and its turn's cost (`warehouse.planners.route_costs`)."""
+    """The priorities' costs (None: off): with a safety weight every edge also costs the humans' part of its end
+    cell's safety cost (`warehouse.planners.pibt.SafetyCosts`, as the humans stand; every busy robot's map is
+    refreshed each tick), and each robot's ranking adds the candidate's humans' part and its turn's cost
+    (`warehouse.planners.route_costs`)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -119,16 +120,12 @@ class GpibtPlanner(CellPlanner):
         self.unit = k.edge_weights(self.nbrs, self.flow, self.waits, 0.0, 0.0)
         self.last = StepReport()
         self.route: RouteCosts | None = None
-        self._static_ticks = np.zeros(0)
         """The energy and safety priorities (None: off)."""
         p = config.priorities
         if p is not None and (p.safety > 0 or p.energy > 0):
             from warehouse.planners.pibt import SafetyCosts  # noqa: PLC0415 - pibt's module imports the compiled core
 
             self.route = RouteCosts(layout, p, SafetyCosts(layout, p) if p.safety > 0 else None)
-            self._static_ticks = self.route.cell_ticks(())
-            """The shelves' and walls' safety cost per cell (ticks): in the maps; the humans' part enters the ranking
-            only (the next tick's cell), since they will have moved by the time a robot is farther along."""
 
     def _resize(self, n: int) -> None:
         self.table = np.zeros((n, self.layout.n_cells))
@@ -165,13 +162,17 @@ class GpibtPlanner(CellPlanner):
         if route is not None:
             heading = route.observe(pos)
             ticks = route.human_ticks(blocked)
-            if route.safety is not None:  # every edge also costs its end cell's static safety cost
-                weights = np.where(self.nbrs >= 0, weights + self._static_ticks[np.maximum(self.nbrs, 0)], weights)
-        must = np.flatnonzero(goal != self.goal_of)
+            if route.safety is not None:  # every edge also costs the humans' safety cost of its end, as they stand now
+                weights = np.where(self.nbrs >= 0, weights + np.rint(ticks)[np.maximum(self.nbrs, 0)], weights)
+        fresh = goal != self.goal_of
+        if route is not None and route.safety is not None:
+            fresh |= busy  # the humans moved: every busy robot's map again
+        must = np.flatnonzero(fresh)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
-            if cfg.long_stall is not None:
-                k.cost_rows(self.nbrs, self.unit, goal[must], must, self.dist)
+            new_goal = np.flatnonzero(goal != self.goal_of)
+            if cfg.long_stall is not None and new_goal.size:
+                k.cost_rows(self.nbrs, self.unit, goal[new_goal], new_goal, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0
         stay_last = np.zeros(n, np.bool_)
@@ -210,9 +211,9 @@ class GpibtPlanner(CellPlanner):
     def _route_keys(self, route: RouteCosts, pos: np.ndarray, goal: np.ndarray, heading: np.ndarray,
                     ticks: np.ndarray) -> np.ndarray:
         """(robots, 5) what the priorities add to each candidate's map value (directions 0-3, then the robot's own
-        cell): for a busy robot the static safety cost of entering a neighbour (which the map charges between the
-        two cells), the humans' part of the candidate's safety cost and the turn; an idle robot's keys become the
-        humans' part plus one tick for a move (`warehouse.planners.route_costs`)."""
+        cell): for a busy robot what the map charges for entering a neighbour (the humans' part of its safety cost,
+        in whole ticks), the humans' part of the candidate's safety cost and the turn; an idle robot's keys become
+        the humans' part plus one tick for a move (`warehouse.planners.route_costs`)."""
         n = pos.shape[0]
         out = np.zeros((n, 5))
         for i in range(n):
@@ -224,6 +225,6 @@ class GpibtPlanner(CellPlanner):
                 if goal[i] == c:  # idle: key = safety cost (+ 1 for a move), replacing the map value
                     out[i, d] = float(ticks[v]) + (0.0 if v == c else 1.0) - float(self.table[i, v])
                 else:
-                    enter = 0.0 if v == c else float(self._static_ticks[v])  # the map charges it between c and v
+                    enter = 0.0 if v == c else float(np.rint(ticks[v]))  # what the map charges between c and v
                     out[i, d] = enter + float(ticks[v]) + route.turn_ticks(int(heading[i]), c, v)
         return out

@@ -269,10 +269,11 @@ class PibtPlanner(CellPlanner):
         map_extra: np.ndarray | None = None
         jam_cost = self.config.jam_cost
         if (jam_cost > 0 or self.safety is not None) and busy:
-            # The cost-to-go maps: with the ranking's costs on (`self.route`), the humans enter only the ranking
-            # (the next tick's cell), since they will have moved by the time a robot is farther along its route.
+            # The cost-to-go maps: with the ranking's costs on (`self.route`) the maps are distances and the
+            # humans' safety cost enters the ranking only (`warehouse.planners.route_costs`).
             extra = (np.zeros(self.layout.n_cells, np.int64) if self.safety is None
-                     else self.safety.static_extra() if self.route is not None else self.safety.extra(humans))
+                     else np.rint(self.route.human_ticks(humans)).astype(np.int64) if self.route is not None
+                     else self.safety.extra(humans))
             for h in (humans if jam_cost > 0 else ()):
                 extra[h] = max(extra[h], jam_cost)
             for i in (busy if jam_cost > 0 else ()):
