@@ -1,9 +1,11 @@
-"""The trade-off of priority-shaped training (thesis 3.1 in the warehouse): throughput against route figures.
+"""The trade-off of the priorities (thesis 3.1 in the warehouse): throughput against route figures.
 
-For every layout, priority set and seed: train the tuned configuration (`warehouse train` defaults, the
-map's schedule) with the set's weights, run the trained fleet for `--ticks` ticks of lifelong deliveries in
-the one world loop (`warehouse.lifelong.run_world` on a `TaskWorld`, planner `--planner`, default
-``qtable``: PIBT on the Q-values), and measure with `warehouse.path_metrics.PathMetrics` every tick:
+For every layout, priority set and seed: with a planner that needs a policy (``qtable``, the default, PIBT
+on the Q-values; ``qtable-greedy``) train the tuned configuration (`warehouse train` defaults, the map's
+schedule) with the set's weights and serve the policy; with one that needs none (``pibt``, ``gpibt``,
+``baseline``) give the planner the set as its route costs (`warehouse.planners.route_costs`). Run the
+fleet for `--ticks` ticks of lifelong deliveries in the one world loop (`warehouse.lifelong.run_world` on a
+`TaskWorld`) and measure with `warehouse.path_metrics.PathMetrics` every tick:
 deliveries per 100 ticks, path length and turns per delivery, mean and minimum distance to the nearest
 human, robot-ticks within MinDist of a human, mean distance to the ten closest obstacles.
 

@@ -494,19 +494,20 @@ def route_priorities(root: Path) -> str:
 
 # ------------------------------------------------------------------------------------ priority trade-off
 
-PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tradeoff/movingai")
-PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "deliveries_per_100", "path_length_mean",
+PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tradeoff/movingai",
+                     "docs/results/priority_tradeoff/qtable")
+PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "planner", "deliveries_per_100", "path_length_mean",
                     "turns_per_delivery", "human_distance_mean", "human_distance_min", "ticks_near_humans")
 _PRIORITY_FIGURES = ("deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
                      "human_distance_min", "ticks_near_humans")
 
 
-def _priority_means(rows: list[dict[str, str]], path: Path) -> dict[tuple[str, str], dict[str, float]]:
-    """Per (layout, set): the mean over seeds of each figure (minimum for the minimum distance)."""
-    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+def _priority_means(rows: list[dict[str, str]], path: Path) -> dict[tuple[str, str, str], dict[str, float]]:
+    """Per (layout, planner, set): the mean over seeds of each figure (minimum for the minimum distance)."""
+    groups: dict[tuple[str, str, str], list[dict[str, str]]] = {}
     for r in rows:
-        groups.setdefault((r["layout"], r["set"]), []).append(r)
-    out: dict[tuple[str, str], dict[str, float]] = {}
+        groups.setdefault((r["layout"], r["planner"], r["set"]), []).append(r)
+    out: dict[tuple[str, str, str], dict[str, float]] = {}
     for key, group in groups.items():
         figures: dict[str, float] = {"seeds": float(len(group)), "k_d": _float(group[0], "k_d", path),
                                      "k_s": _float(group[0], "k_s", path), "k_t": _float(group[0], "k_t", path)}
@@ -530,29 +531,29 @@ def priority_tradeoff(root: Path) -> str:
     lines = []
     for rel in PRIORITY_TRADEOFF:
         if rel != PRIORITY_TRADEOFF[0] and not (root / rel / "manifest.json").is_file():
-            continue  # the MovingAI map's run is optional
+            continue  # the MovingAI map's run and the trained planner's are optional
         src = source(root, rel)
         path = src.folder / "priority_tradeoff.csv"
         rows += read_csv(path, PRIORITY_COLUMNS)
         lines.append(src.line())
     means = _priority_means(rows, root / PRIORITY_TRADEOFF[0] / "priority_tradeoff.csv")
     body = []
-    for (layout, label), f in means.items():
-        body.append([f"`{layout}`", f"{label} (K_d {f['k_d']:g}, K_s {f['k_s']:g}, K_t {f['k_t']:g})",
+    for (layout, planner, label), f in means.items():
+        body.append([f"`{layout}`", f"`{planner}`", f"{label} (K_d {f['k_d']:g}, K_s {f['k_s']:g}, K_t {f['k_t']:g})",
                      f"{f['seeds']:.0f}", f"{f['deliveries_per_100']:.2f}", f"{f['path_length_mean']:.1f}",
                      f"{f['turns_per_delivery']:.1f}", f"{f['human_distance_mean']:.2f}",
                      f"{f['human_distance_min']:.2f}", f"{f['ticks_near_humans']:.0f}"])
-    table = _table(["layout", "set", "seeds", "deliveries per 100 ticks", "path length per delivery",
+    table = _table(["layout", "planner", "set", "seeds", "deliveries per 100 ticks", "path length per delivery",
                     "turns per delivery", "distance to nearest human: mean", "min", "robot-ticks within MinDist"],
-                   body, "---|---|--:|--:|--:|--:|--:|--:|--:")
+                   body, "---|---|---|--:|--:|--:|--:|--:|--:|--:")
     goals = []
-    for layout in dict.fromkeys(k[0] for k in means):
-        base = means.get((layout, "length"))
-        safe = means.get((layout, "length+safety"))
-        energy = means.get((layout, "length+energy"))
+    for layout, planner in dict.fromkeys(k[:2] for k in means):
+        base = means.get((layout, planner, "length"))
+        safe = means.get((layout, planner, "length+safety"))
+        energy = means.get((layout, planner, "length+energy"))
         if base is None:
             continue
-        cells = [f"`{layout}`"]
+        cells = [f"`{layout}`", f"`{planner}`"]
         if safe is not None:
             near = (f"{safe['ticks_near_humans'] / base['ticks_near_humans']:.2f}x" if base["ticks_near_humans"] else "–")
             cells += [_change(safe["human_distance_mean"], base["human_distance_mean"]), near,
@@ -565,10 +566,10 @@ def priority_tradeoff(root: Path) -> str:
         else:
             cells += ["–", "–"]
         goals.append(cells)
-    goal_table = _table(["layout", "length+safety vs length: mean distance to nearest human (goal >= +30 %)",
+    goal_table = _table(["layout", "planner", "length+safety vs length: mean distance to nearest human (goal >= +30 %)",
                          "ticks within MinDist (goal <= 0.50x)", "throughput (goal >= -10 %)",
                          "length+energy vs length: turns per delivery (goal <= -25 %)",
-                         "path length (goal <= +5 %)"], goals, "---|--:|--:|--:|--:|--:")
+                         "path length (goal <= +5 %)"], goals, "---|---|--:|--:|--:|--:|--:")
     return table + "\n\n" + goal_table + "\n\n" + "\n\n".join(lines) + "\n"
 
 
@@ -781,10 +782,10 @@ RESULTS_SECTIONS = (
     ("Routes with priorities (thesis section 3.1, Figs. 27-30)", "route",
      "`warehouse route` on the thesis's Maps 1-4 (rebuilt from the figures' descriptions), start top left, goal "
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
-    ("Priorities in warehouse training: the trade-off", "priority-tradeoff",
-     "`python -m experiments.priority_tradeoff`: tl-cl (tuned) trained with each priority set, then the served "
-     "fleet (planner `qtable`) on 1,000 lifelong ticks; weights chosen on the tuning layouts tune_ring_17 and "
-     "tune_comb_25."),
+    ("Priorities in the served planners: the trade-off", "priority-tradeoff",
+     "`python -m experiments.priority_tradeoff`: the served fleet on 1,000 lifelong ticks with each priority set, "
+     "planner `pibt` with the set as its route costs (no training), and `qtable` on tl-cl (tuned) trained with "
+     "the set; weights chosen on the tuning layouts tune_ring_17 and tune_comb_25."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

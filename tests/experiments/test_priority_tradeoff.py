@@ -67,3 +67,30 @@ def test_main_writes_the_csv_manifest_and_plot(tmp_path, monkeypatch):
     assert (out / "tradeoff.png").stat().st_size > 1000
     with pytest.raises(SystemExit):
         pt.main(["--out", str(out), "--sets", "fastest"])
+
+
+def test_an_untrained_planner_takes_the_sets_priorities_as_route_costs():
+    layout = resolve_layout("default")
+    sets = pt.priority_sets()
+    plain = pt.run_one("default", "length", sets["length"], 0, 80, "pibt")
+    energy = pt.run_one("default", "length+energy", sets["length+energy"], 0, 80, "pibt")
+    assert plain["train_seconds"] < 5 and plain["robots"] == len(layout.robot_starts)
+    assert energy["turns_per_delivery"] != plain["turns_per_delivery"] or energy["deliveries"] != plain["deliveries"]
+
+
+def test_seeds_for_overrides_the_seed_count_per_layout_and_is_checked(tmp_path, monkeypatch):
+    calls = []
+    def fake_run(layout, label, priorities, seed, ticks, planner):
+        calls.append((layout, seed))
+        return {"layout": layout, "set": label, "k_d": 0.5, "k_s": 0.0, "k_t": 0.0, "seed": seed, "robots": 3,
+                "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0,
+                "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0,
+                "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0,
+                "train_seconds": 0.0}
+
+    monkeypatch.setattr(pt, "run_one", fake_run)
+    assert pt.main(["--out", str(tmp_path), "--layouts", "default,aisles_31", "--seeds", "1", "--seeds-for",
+                    "aisles_31=2", "--sets", "length", "--planner", "pibt"]) == 0
+    assert calls == [("default", 0), ("aisles_31", 0), ("aisles_31", 1)]
+    with pytest.raises(SystemExit):
+        pt.main(["--out", str(tmp_path), "--seeds-for", "aisles_31=0"])
