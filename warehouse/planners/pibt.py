@@ -383,7 +383,23 @@ class QTablePlanner(PibtPlanner):
                         here = positions[i]
                         cost = grid.distances(goals[i]) if dists is None else dists[i]
                         closer = [c for c in p if c != here and 0 <= cost[c] < cost[here]]
-                        p = closer + [here] + [c for c in p if c != here and c not in closer]
+                        rest = [c for c in p if c != here and c not in closer]
+                        if self.route is not None:  # among the closer moves: the turn, and people (route_costs)
+                            closer, after = self._closer_by_route(i, here, closer)
+                            rest = after + rest
+                        p = closer + [here] + rest
                     prefs[i] = p
         report.fallback = set(busy) - set(by_q)
         return prefs
+
+    def _closer_by_route(self, i: int, here: int, closer: list[int]) -> tuple[list[int], list[int]]:
+        """Robot `i`'s closer moves (in Q order) re-ranked by their turn and the humans' safety cost in ticks
+        (stable: the Q order among equal keys), split into those cheaper than waiting (one tick plus the humans'
+        cost of staying) and the rest, which rank after staying."""
+        route = self.route
+        assert route is not None
+        heading, human = int(self._headings[i]), self._ticks
+        keyed = sorted(closer, key=lambda c: route.turn_ticks(heading, here, c) + float(human[c]))
+        wait = 1.0 + float(human[here])
+        ahead = [c for c in keyed if route.turn_ticks(heading, here, c) + float(human[c]) < wait]
+        return ahead, [c for c in keyed if c not in ahead]
