@@ -495,7 +495,7 @@ def route_priorities(root: Path) -> str:
 # ------------------------------------------------------------------------------------ priority trade-off
 
 PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tradeoff/movingai",
-                     "docs/results/priority_tradeoff/qtable")
+                     "docs/results/priority_tradeoff/gpibt", "docs/results/priority_tradeoff/qtable")
 PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "planner", "deliveries_per_100", "path_length_mean",
                     "turns_per_delivery", "human_distance_mean", "human_distance_min", "ticks_near_humans")
 _PRIORITY_FIGURES = ("deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
