@@ -34,6 +34,8 @@ import numpy as np
 from warehouse import gpibt_kernels as k
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
+from warehouse.planners.route_costs import RouteCosts
+from warehouse.route import Priorities
 
 REFRESH_CHUNK = 4
 """Maps refreshed between two looks at the clock when a time budget is set."""
@@ -77,6 +79,11 @@ class GpibtConfig:
     swap: bool = False
     """LaCAM3's swap rule inside PIBT: two robots that must pass each other in a corridor rotate through the
     nearest junction instead of pushing each other back (`warehouse.gpibt_kernels.pibt_swap_search`)."""
+    priorities: Priorities | None = None
+    """The priorities' costs (None: off): with a safety weight every edge also costs the humans' part of its end
+    cell's safety cost (`warehouse.planners.pibt.SafetyCosts`, as the humans stand; every busy robot's map is
+    refreshed each tick), and each robot's ranking adds the candidate's humans' part and its turn's cost
+    (`warehouse.planners.route_costs`)."""
 
     def __post_init__(self) -> None:
         for name in ("contra", "wait"):
@@ -101,6 +108,9 @@ class GpibtConfig:
         for name in ("occupied_last", "swap"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
+        if self.priorities is not None and not isinstance(self.priorities, Priorities):
+            raise ValueError(f"priorities: expected a warehouse.route.Priorities or None, got "
+                             f"{type(self.priorities).__name__}")
 
 
 class GpibtPlanner(CellPlanner):
@@ -133,6 +143,13 @@ class GpibtPlanner(CellPlanner):
         self.shared = False
         """Shared-maps mode in force (`GpibtConfig.maps`), decided when the fleet's size is known."""
         self.last = StepReport()
+        self.route: RouteCosts | None = None
+        """The energy and safety priorities (None: off)."""
+        p = config.priorities
+        if p is not None and (p.safety > 0 or p.energy > 0):
+            from warehouse.planners.pibt import SafetyCosts  # noqa: PLC0415 - pibt's module imports the compiled core
+
+            self.route = RouteCosts(layout, p, SafetyCosts(layout, p) if p.safety > 0 else None)
 
     def uses_shared_maps(self, n: int) -> bool:
         """Whether `n` robots run in shared-maps mode (`GpibtConfig.maps`)."""
@@ -177,11 +194,22 @@ class GpibtPlanner(CellPlanner):
         fade = 1.0 if cfg.sparse is None else min(1.0, n / (self.n_free * cfg.sparse))
         weights = k.edge_weights(self.nbrs, self.flow, self.waits, fade * cfg.contra, fade * cfg.wait)
         self.age += 1
-        must = np.flatnonzero(goal != self.goal_of)
+        route = self.route
+        ticks = np.zeros(0)
+        if route is not None:
+            heading = route.observe(pos)
+            ticks = route.human_ticks(blocked)
+            if route.safety is not None:  # every edge also costs the humans' safety cost of its end, as they stand now
+                weights = np.where(self.nbrs >= 0, weights + np.rint(ticks)[np.maximum(self.nbrs, 0)], weights)
+        fresh = goal != self.goal_of
+        if route is not None and route.safety is not None:
+            fresh |= busy  # the humans moved: every busy robot's map again
+        must = np.flatnonzero(fresh)
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
-            if cfg.long_stall is not None or cfg.swap:
-                k.cost_rows(self.nbrs, self.unit, goal[must], must, self.dist)
+            new_goal = np.flatnonzero(goal != self.goal_of)
+            if (cfg.long_stall is not None or cfg.swap) and new_goal.size:
+                k.cost_rows(self.nbrs, self.unit, goal[new_goal], new_goal, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0
         stay_last = np.zeros(n, np.bool_)
@@ -207,6 +235,8 @@ class GpibtPlanner(CellPlanner):
         if len(blocked):
             human[np.asarray(blocked, np.int64)] = True
         noise = self.rng.random((n, 5)) * 1e-3
+        if route is not None:
+            noise += self._route_keys(route, pos, goal, heading, ticks)
         nxt = self._plan(pos, goal, busy, noise, human, ranking, stay_last)
         k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
         out: list[int] = nxt.tolist()
@@ -281,3 +311,24 @@ class GpibtPlanner(CellPlanner):
             return k.plan_step_swap(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last,
                                     goal, self.dist)
         return k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+
+    def _route_keys(self, route: RouteCosts, pos: np.ndarray, goal: np.ndarray, heading: np.ndarray,
+                    ticks: np.ndarray) -> np.ndarray:
+        """(robots, 5) what the priorities add to each candidate's map value (directions 0-3, then the robot's own
+        cell): for a busy robot what the map charges for entering a neighbour (the humans' part of its safety cost,
+        in whole ticks), the humans' part of the candidate's safety cost and the turn; an idle robot's keys become
+        the humans' part plus one tick for a move (`warehouse.planners.route_costs`)."""
+        n = pos.shape[0]
+        out = np.zeros((n, 5))
+        for i in range(n):
+            c = int(pos[i])
+            for d in range(5):
+                v = c if d == 4 else int(self.nbrs[c, d])
+                if v < 0:
+                    continue
+                if goal[i] == c:  # idle: key = safety cost (+ 1 for a move), replacing the map value
+                    out[i, d] = float(ticks[v]) + (0.0 if v == c else 1.0) - float(self.table[i, v])
+                else:
+                    enter = 0.0 if v == c else float(np.rint(ticks[v]))  # what the map charges between c and v
+                    out[i, d] = enter + float(ticks[v]) + route.turn_ticks(int(heading[i]), c, v)
+        return out
