@@ -96,6 +96,12 @@ class FleetRow(Base):
     humans: Mapped[list[Any]] = mapped_column(JSON, default=list)
     rng_state: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
     collisions: Mapped[int] = mapped_column(default=0)
+    robot_state: Mapped[str | None] = mapped_column(Text, default=None)
+    """Every robot's state at `tick`, written with each tick the fleet writes (one row, not one per robot): a JSON
+    list, per robot in index order, of [cell, task_id, last_action, best_distance, stall, moves, waits, fallbacks,
+    step_asides, deliveries, collisions, index] (`api.services.fleets.robot_state_values`). None when the robot
+    rows are the newest (a new or stopped fleet). The robot rows' task_id is written with every task change;
+    their other columns with the periodic snapshot."""
     error: Mapped[str | None] = mapped_column(Text, default=None)
     owner: Mapped[str | None] = mapped_column(String(100), default=None)
     lease_until: Mapped[datetime | None] = mapped_column(default=None)

@@ -122,7 +122,7 @@ async def stream(
                         if int(message["tick"]) <= last_tick and not deltas:  # deltas: each message builds on the one before
                             continue
                         last_tick = int(message["tick"])
-                        await websocket.send_json(message)
+                        await websocket.send_text(message.text)  # encoded once by the fleet's thread, for every subscriber
                 finally:
                     runtime.unsubscribe(sub)
                 last_event = await run_in_threadpool(lambda: _last_event(state, fleet_id))

@@ -6,14 +6,20 @@ their tasks, so a fleet comes back after a restart as it was last written.
 A tick that changes a task status is written at once, in one transaction:
 the fleet row first (conditioned on this process still owning the fleet's
 lease and the fleet still running, so a stop or a takeover always wins),
-then the task status changes (each an UPDATE conditioned on the status the
-fleet last saw, so a cancel from another request or process always wins),
-their events, and the robots whose row changed. A tick without a task
-change is written only as a periodic snapshot (every
-`Settings.snapshot_seconds`): robot and human positions, counters, the tick
-number and the random generator's state. A crash can thus lose the last
-snapshot period of positions (2 s by default) but never a task change, and the robot rows committed
-with a task change always agree with it.
+carrying every robot's state in one column (`FleetRow.robot_state`: a tick
+costs one row, however many robots move), then the task status changes (each
+an UPDATE conditioned on the status the fleet last saw, so a cancel from
+another request or process always wins), their events, and the rows of the
+robots whose task changed. A tick without a task change is written only as a
+periodic snapshot (every `Settings.snapshot_seconds`): the fleet row (robot
+and human positions, counters, the tick number and the random generator's
+state) and every robot row that is behind. A crash can thus lose the last
+snapshot period of positions (2 s by default) but never a task change, and the
+state committed with a task change always agrees with it.
+
+Stream messages are built once per tick in the fleet's thread, with their JSON
+text (`StreamMessage`): the event loops only send that text, whatever the
+number of subscribers.
 
 The fleet reads its queued tasks when told a task arrived (`FleetManager.notify`),
 while the last read may have left some behind, and otherwise every
@@ -42,6 +48,7 @@ from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import orjson
 from sqlalchemy import bindparam, insert, select, update
 from sqlalchemy.exc import DBAPIError, OperationalError
 from sqlalchemy.orm import Session
@@ -51,7 +58,7 @@ from api.errors import public_message
 from api.logs import RateLimitedLog
 from api.models import Base, FleetRow, LayoutRow, PolicyRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import MAX_TICK_RATE_HZ, MIN_TICK_RATE_HZ
-from api.services.fleets import stored_planner
+from api.services.fleets import robot_state_values, stored_planner
 from api.settings import Settings
 from warehouse.fleet import (
     ASSIGNED,
@@ -128,14 +135,25 @@ class Subscriber:
     """
 
     loop: asyncio.AbstractEventLoop
-    queue: asyncio.Queue[dict[str, Any]]
+    queue: asyncio.Queue[StreamMessage]
     deltas: bool = False
     resync: bool = True
     dropped: int = 0
     """Messages dropped because the client fell behind."""
 
 
-def _offer(sub: Subscriber, full: dict[str, Any], delta: dict[str, Any] | None) -> None:
+class StreamMessage(dict[str, Any]):
+    """A stream message and its JSON text, encoded once (orjson) in the fleet's thread for every subscriber, so that
+    no event loop spends a tick's encoding."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, data: dict[str, Any]) -> None:
+        super().__init__(data)
+        self.text = orjson.dumps(data).decode()
+
+
+def _offer(sub: Subscriber, full: StreamMessage, delta: StreamMessage | None) -> None:
     """On the subscriber's loop: queue this tick's message without blocking (drop to latest when full)."""
     queue = sub.queue
     if queue.full():
@@ -343,9 +361,11 @@ class FleetRuntime(threading.Thread):
             if full["humans"] != previous["humans"]:
                 delta["humans"] = full["humans"]
         self._published = full
+        full_message = StreamMessage(full)
+        delta_message = StreamMessage(delta) if delta is not None else None
         for sub in subs:
             try:
-                sub.loop.call_soon_threadsafe(_offer, sub, full, delta)
+                sub.loop.call_soon_threadsafe(_offer, sub, full_message, delta_message)
             except RuntimeError:  # the subscriber's loop is closed
                 self.unsubscribe(sub)
 
@@ -370,6 +390,9 @@ class FleetRuntime(threading.Thread):
             rows = list(s.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
             self._robot_ids = [r.id for r in rows]
             self._written = [None] * len(rows)
+            state = robot_state_values(fleet)
+            if state is not None and len(state) != len(rows):
+                state = None
             held = [r.task_id for r in rows if r.task_id is not None]
             tasks = {t.id: t for t in s.scalars(select(TaskRow).where(TaskRow.id.in_(held)))} if held else {}
             robots: list[RobotState] = []
@@ -380,6 +403,9 @@ class FleetRuntime(threading.Thread):
                     fallbacks=row.fallbacks, step_asides=row.step_asides, deliveries=row.deliveries,
                     collisions=row.collisions,
                 )
+                if state is not None:  # the fleet row's state is of its last written tick; the row's task is as new
+                    (robot.cell, _, robot.last_action, robot.best_distance, robot.stall, robot.moves, robot.waits, robot.fallbacks,
+                     robot.step_asides, robot.deliveries, robot.collisions, _) = state[row.index]
                 task = tasks.get(row.task_id) if row.task_id is not None else None
                 if task is not None and task.status in IN_FLIGHT and task.robot_id == row.id:
                     robot.task = TaskState(task.id, task.desk, task.goal, task.status, task.attempts, task.max_attempts)
@@ -519,7 +545,7 @@ class FleetRuntime(threading.Thread):
             return
         try:
             with self.db.session() as s, s.begin():
-                self._write(s, self.sim, [], utcnow())
+                self._write(s, self.sim, [], utcnow(), every_robot=True)
             self._committed()
         except LeaseLost:
             pass
@@ -581,12 +607,14 @@ class FleetRuntime(threading.Thread):
         changes = sim.tick(queued, cancelled)
         self._measure_routes(sim, changes)
         applied = changes
-        if changes or clock >= self._next_snapshot:
+        snapshot_due = clock >= self._next_snapshot
+        if changes or snapshot_due:
             now = utcnow()
             with self.db.session() as s, s.begin():
-                applied = self._write(s, sim, changes, now)
+                applied = self._write(s, sim, changes, now, every_robot=snapshot_due)
             self._committed()
-            self._next_snapshot = clock + self.settings.snapshot_seconds
+            if snapshot_due:
+                self._next_snapshot = clock + self.settings.snapshot_seconds
             if applied:
                 self._report(applied, created, now)
         if self._subscribers:
@@ -646,23 +674,37 @@ class FleetRuntime(threading.Thread):
                 if ch.status == RETURNING:
                     metrics.deliveries.labels(str(self.fleet_id)).inc()
 
-    def _write(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime) -> list[TaskChange]:
-        """The fleet row (which checks the lease), the task changes, then the robot rows that changed; returns the changes applied.
+    def _write(self, s: Session, sim: FleetSim, changes: list[TaskChange], now: datetime, *, every_robot: bool) -> list[TaskChange]:
+        """The fleet row (which checks the lease) with every robot's state, the task changes, then robot rows; returns the
+        changes applied.
 
+        Every robot's state goes into the fleet row's one `robot_state` column, so a tick costs one row however many
+        robots move. Robot rows are written for the robots whose task changed (their row's task agrees with the
+        task's), and, with `every_robot` (the periodic snapshot, a clean stop), for every robot whose row is behind.
         The fleet row is locked first, as a stop does, so the two never deadlock on PostgreSQL.
         """
         conn = s.connection()
+        values = [self._robot_values(r) for r in sim.robots]
         result = conn.execute(
             _FLEET_WRITE,
             {"b_id": self.fleet_id, "b_owner": self.owner, "tick": sim.tick_count, "humans": list(sim.humans),
-             "rng_state": sim.rng_state(), "collisions": sim.collisions, "updated_at": now, "error": None},
+             "rng_state": sim.rng_state(), "collisions": sim.collisions, "updated_at": now, "error": None,
+             "robot_state": orjson.dumps(values).decode()},
         )
         if result.rowcount != 1:
             s.rollback()
             raise LeaseLost(str(self.fleet_id))
         applied = self._apply_changes(s, sim, changes, now) if changes else []
-        values = [self._robot_values(r) for r in sim.robots]
-        dirty = [i for i, v in enumerate(values) if v != self._written[i]]
+        if len(applied) != len(changes):  # some were refused: their robots let go of those tasks
+            values = [self._robot_values(r) for r in sim.robots]
+            conn.execute(update(_fleets).where(_fleets.c.id == self.fleet_id).values(robot_state=orjson.dumps(values).decode()))
+        written = self._written
+        if every_robot:
+            dirty = [i for i, v in enumerate(values) if v != written[i]]
+        else:
+            named = {ch.robot for ch in changes if ch.robot is not None}
+            dirty = [i for i, v in enumerate(values)
+                     if v != written[i] and (i in named or (written_i := written[i]) is None or v[1] != written_i[1])]
         if dirty:
             conn.execute(_ROBOT_WRITE, [self._robot_params(i, values[i]) for i in dirty])
         self._uncommitted = [(i, values[i]) for i in dirty]

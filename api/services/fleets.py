@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 from datetime import timedelta
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
-from sqlalchemy import delete, func, insert, select, update
+import orjson
+from sqlalchemy import bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
@@ -27,6 +28,49 @@ from api.settings import Settings
 from warehouse.fleet import COMPLETED, IDLE, IN_FLIGHT, PLANNERS, RETURNING, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
 from warehouse.path_metrics import MIN_DIST
+
+ROBOT_STATE_FIELDS = ("cell", "task_id", "last_action", "best_distance", "stall", "moves", "waits", "fallbacks", "step_asides",
+                      "deliveries", "collisions", "index")
+"""The fields of each robot's entry in `FleetRow.robot_state`, in order."""
+
+
+def robot_state_values(fleet: FleetRow) -> list[list[Any]] | None:
+    """Every robot's state of the fleet's last written tick (`FleetRow.robot_state`), in index order; None when the
+    fleet row holds none (the robot rows are the newest) or it does not fit the fleet's robots."""
+    text = fleet.robot_state
+    if not text:
+        return None
+    values = orjson.loads(text)
+    if not isinstance(values, list) or len(values) != fleet.n_robots or any(len(v) != len(ROBOT_STATE_FIELDS) for v in values):
+        return None
+    return values
+
+
+class LiveRobot(NamedTuple):
+    """A robot as last written: its row, with the motion and counters of `FleetRow.robot_state` when newer."""
+
+    id: int
+    index: int
+    home_desk: int
+    cell: int
+    task_id: int | None
+    moves: int
+    waits: int
+    fallbacks: int
+    step_asides: int
+    deliveries: int
+    collisions: int
+
+
+def live_robots(session: Session, fleet: FleetRow) -> list[LiveRobot]:
+    """The fleet's robots in index order, each as its last written tick left it (see `FleetRow.robot_state`)."""
+    rows = list(session.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
+    state = robot_state_values(fleet)
+    if state is None or len(state) != len(rows):
+        return [LiveRobot(r.id, r.index, r.home_desk, r.cell, r.task_id, r.moves, r.waits, r.fallbacks, r.step_asides, r.deliveries,
+                          r.collisions) for r in rows]
+    # The task is the row's (written with every task change); where the robot stands and its counters are the state's.
+    return [LiveRobot(r.id, r.index, r.home_desk, v[0], r.task_id, v[5], v[6], v[7], v[8], v[9], v[10]) for r, v in zip(rows, state, strict=True)]
 
 if TYPE_CHECKING:
     from api.services.fleet_runtime import FleetManager
@@ -106,6 +150,15 @@ def stop_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
                                "note": f"{STOP_NOTE} while {status}", "at": now})
             if events:
                 s.execute(insert(TaskEventRow), events)
+            fleet_row = s.get(FleetRow, fleet_id)
+            state = robot_state_values(fleet_row) if fleet_row is not None else None
+            if state is not None:  # the robot rows take the fleet's last written tick, and the fleet row lets go of it
+                robots = RobotRow.__table__
+                s.connection().execute(  # Core, one executemany (an ORM bulk UPDATE would want primary keys)
+                    update(robots).where(robots.c.fleet_id == fleet_id, robots.c.index == bindparam("b_index")),
+                    [{"b_index": v[11], **{name: v[k] for k, name in enumerate(ROBOT_STATE_FIELDS[:11]) if name != "task_id"}} for v in state],
+                )
+                s.execute(update(FleetRow).where(FleetRow.id == fleet_id).values(robot_state=None))
             s.execute(update(RobotRow).where(RobotRow.fleet_id == fleet_id).values(task_id=None, stall=0, best_distance=-1, last_action=-1))
     fleets.stop(fleet_id)
 
@@ -195,7 +248,7 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings, fleets: Fl
     layout = session.get(LayoutRow, fleet.layout_id)
     assert layout is not None
     width = layout.width
-    robots = list(session.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
+    robots = live_robots(session, fleet)
     held = [r.task_id for r in robots if r.task_id is not None]
     status_of: dict[int, str] = {}
     if held:
@@ -239,7 +292,7 @@ def stream_message_from_db(session: Session, fleet_id: int, after_event: int) ->
     fleet = get_fleet_row(session, fleet_id)
     layout = session.get(LayoutRow, fleet.layout_id)
     assert layout is not None
-    robots = list(session.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
+    robots = live_robots(session, fleet)
     events = list(  # one snapshot (see Database.session): these are the events up to fleet.tick
         session.execute(
             select(TaskEventRow.id, TaskEventRow.task_id, TaskEventRow.status, TaskEventRow.robot_index, TaskEventRow.tick, TaskEventRow.note)
