@@ -128,11 +128,11 @@ async def stream(
                 last_event = await run_in_threadpool(lambda: _last_event(state, fleet_id))
                 continue
             # Another process runs this fleet: follow it through the database.
-            message, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
-            message["full"] = True  # read from the database: every robot, every time
-            if int(message["tick"]) > last_tick or message["tasks"]:
-                last_tick, last_event = max(last_tick, int(message["tick"])), newest
-                await websocket.send_json(message)
+            from_db, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
+            from_db["full"] = True  # read from the database: every robot, every time
+            if int(from_db["tick"]) > last_tick or from_db["tasks"]:
+                last_tick, last_event = max(last_tick, int(from_db["tick"])), newest
+                await websocket.send_json(from_db)
             await asyncio.sleep(0.05)
     except (WebSocketDisconnect, RuntimeError):
         return

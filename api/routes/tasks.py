@@ -84,9 +84,8 @@ def create_tasks(body: TaskBatchCreate, state: StateDep) -> Response:
     stored = service.store_batch(state.db, items, state.settings)
     for fleet_id in sorted({task.fleet_id for task, created in stored if created}):
         state.fleets.notify(fleet_id)
-    answer = TaskBatchOut.model_validate({"tasks": [{**task.__dict__, "created": created} for task, created in stored]})
-    # Serialised here in one call (pydantic-core) rather than validated again as the response model.
-    return Response(answer.model_dump_json(), media_type="application/json",
+    # The answer's JSON built from plain values (`service.batch_answer_json`) rather than a model per task.
+    return Response(service.batch_answer_json(stored), media_type="application/json",
                     status_code=status.HTTP_201_CREATED if any(created for _, created in stored) else status.HTTP_200_OK)
 
 

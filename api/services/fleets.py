@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from datetime import timedelta
-from typing import TYPE_CHECKING, Any, NamedTuple, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import orjson
 from sqlalchemy import bindparam, delete, func, insert, select, update
@@ -12,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Database, utcnow
 from api.errors import Conflict, Invalid, NotFound
-from api.models import FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
+from api.models import Base, FleetRow, LayoutRow, RobotRow, TaskEventRow, TaskRow
 from api.schemas import (
     FleetCreate,
     FleetDetail,
@@ -46,7 +47,8 @@ def robot_state_values(fleet: FleetRow) -> list[list[Any]] | None:
     return values
 
 
-class LiveRobot(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class LiveRobot:
     """A robot as last written: its row, with the motion and counters of `FleetRow.robot_state` when newer."""
 
     id: int
@@ -153,7 +155,7 @@ def stop_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
             fleet_row = s.get(FleetRow, fleet_id)
             state = robot_state_values(fleet_row) if fleet_row is not None else None
             if state is not None:  # the robot rows take the fleet's last written tick, and the fleet row lets go of it
-                robots = RobotRow.__table__
+                robots = Base.metadata.tables["robots"]
                 s.connection().execute(  # Core, one executemany (an ORM bulk UPDATE would want primary keys)
                     update(robots).where(robots.c.fleet_id == fleet_id, robots.c.index == bindparam("b_index")),
                     [{"b_index": v[11], **{name: v[k] for k, name in enumerate(ROBOT_STATE_FIELDS[:11]) if name != "task_id"}} for v in state],

@@ -16,6 +16,8 @@ from contextlib import contextmanager
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
+import orjson
+from pydantic import TypeAdapter
 from sqlalchemy import Connection, Integer, bindparam, insert, literal, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -23,7 +25,15 @@ from sqlalchemy.orm import Session
 from api.db import Database, UtcDateTime, utcnow
 from api.errors import Conflict, Invalid, NotFound, ServiceError
 from api.models import FleetRow, LayoutRow, TaskEventRow, TaskRow
-from api.schemas import MAX_ID, TaskCreate, TaskDetail, TaskEventOut, TaskOut, TaskPage
+from api.schemas import (
+    MAX_ID,
+    TaskBatchItemOut,
+    TaskCreate,
+    TaskDetail,
+    TaskEventOut,
+    TaskOut,
+    TaskPage,
+)
 from api.settings import Settings
 from warehouse.fleet import CANCELLED, QUEUED, TASK_STATUSES, TERMINAL
 
@@ -169,12 +179,13 @@ SELECT ord, id FROM request
 
 
 def _queued_task(task_id: int, body: TaskCreate, settings: Settings, now: datetime) -> TaskOut:
-    """The answer for a task just stored from `body` by a batch statement."""
-    return TaskOut.model_validate({
-        "id": task_id, "fleet_id": body.fleet_id, "desk": body.desk, "goal": body.goal, "priority": body.priority, "status": QUEUED,
-        "robot_id": None, "robot_index": None, "attempts": 0, "max_attempts": settings.max_attempts, "error": None,
-        "created_at": now, "updated_at": now, "finished_at": None,
-    })
+    """The answer for a task just stored from `body` by a batch statement (built, not validated: every field
+    comes from a validated body, the settings or the statement)."""
+    return TaskOut.model_construct(
+        id=task_id, fleet_id=body.fleet_id, desk=body.desk, goal=body.goal, priority=body.priority, status=QUEUED,
+        robot_id=None, robot_index=None, attempts=0, max_attempts=settings.max_attempts, error=None,
+        created_at=now, updated_at=now, finished_at=None,
+    )
 
 
 @contextmanager
@@ -529,9 +540,35 @@ def _insert_batch(conn: Connection, rows: list[tuple[TaskCreate, str | None, str
 
 
 def _hash_of(body: TaskCreate) -> str:
-    """`_request_hash` of `body` (the same text: its fields, sorted), without pydantic's dump on the bulk path."""
-    text_ = json.dumps({"desk": body.desk, "fleet_id": body.fleet_id, "goal": body.goal, "priority": body.priority})
+    """`_request_hash` of `body`: the same text (json.dumps of its integer fields, sorted), written directly on the bulk path."""
+    text_ = f'{{"desk": {int(body.desk)}, "fleet_id": {int(body.fleet_id)}, "goal": {int(body.goal)}, "priority": {int(body.priority)}}}'
     return hashlib.sha256(text_.encode()).hexdigest()
+
+
+_BATCH_FIELDS = tuple(TaskBatchItemOut.model_fields)
+_MISSING = object()
+_DATETIME_JSON: TypeAdapter[datetime | None] = TypeAdapter(datetime | None)
+
+
+def batch_answer_json(stored: list[tuple[TaskOut, bool]]) -> bytes:
+    """POST /tasks/batch's answer (`TaskBatchOut`) as JSON: the text pydantic writes for it, built from plain
+    values (each distinct time written by pydantic once) rather than one model per task."""
+    times: dict[datetime | None, Any] = {}
+
+    def when(value: datetime | None) -> Any:
+        text_ = times.get(value, _MISSING)
+        if text_ is _MISSING:
+            text_ = times[value] = _DATETIME_JSON.dump_python(value, mode="json")
+        return text_
+
+    items = []
+    for task, created in stored:
+        values = task.__dict__
+        item = {name: values.get(name) for name in _BATCH_FIELDS}
+        item["created_at"], item["updated_at"], item["finished_at"] = when(task.created_at), when(task.updated_at), when(task.finished_at)
+        item["created"] = created
+        items.append(item)
+    return orjson.dumps({"tasks": items})
 
 
 def _item_error(index: int, field: str, status: int, message: str) -> dict[str, Any]:

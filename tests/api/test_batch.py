@@ -178,3 +178,24 @@ def test_only_post_reaches_the_batch(client):
         r = client.request(method, "/tasks/batch")
         assert r.status_code == 405, (method, r.text)
         assert r.headers["Allow"] == "POST"
+
+
+def test_the_batch_answer_is_the_json_pydantic_writes_for_it():
+    """The route's fast answer (plain values, orjson) is the text of TaskBatchOut, for new tasks and replays alike."""
+    from datetime import UTC, datetime
+
+    from api.schemas import TaskBatchOut, TaskCreate, TaskOut
+    from api.services.tasks import _hash_of, _request_hash, batch_answer_json
+
+    now = datetime(2026, 12, 23, 21, 0, 0, 123456, tzinfo=UTC)
+    new = TaskOut.model_construct(id=7, fleet_id=1, desk=3, goal=2, priority=-4, status="queued", robot_id=None, robot_index=None,
+                                  attempts=0, max_attempts=3, error=None, created_at=now, updated_at=now, finished_at=None)
+    done = TaskOut.model_validate({"id": 5, "fleet_id": 1, "desk": 0, "goal": 1, "priority": 0, "status": "completed", "robot_id": 9,
+                                   "robot_index": 2, "attempts": 1, "max_attempts": 3, "error": None, "created_at": now,
+                                   "updated_at": datetime(2026, 12, 23, 21, 0, 5, tzinfo=UTC), "finished_at": now,
+                                   "route_length": 12.0, "route_turns": 2.5, "route_human_min": 1.4142135623730951})
+    stored = [(new, True), (done, False), (new, False)]
+    expected = TaskBatchOut.model_validate({"tasks": [{**t.__dict__, "created": c} for t, c in stored]}).model_dump_json()
+    assert batch_answer_json(stored).decode() == expected
+    for body in (TaskCreate(fleet_id=1, desk=0, goal=1), TaskCreate(fleet_id=12, desk=40, goal=7, priority=-1_000_000)):
+        assert _hash_of(body) == _request_hash(body)

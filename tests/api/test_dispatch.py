@@ -78,3 +78,58 @@ def test_reload_resumes_tasks_in_flight_and_requeues_orphans(db_url, settings, p
         assert {a, b} == {held[0][0], held[1][0]}
     finally:
         db.dispose()
+
+
+def test_a_tick_writes_every_robot_in_the_fleet_row_and_only_the_rows_of_robots_whose_task_changed(db_url, settings, policy_bytes):
+    """Between snapshots, a tick with task changes writes one fleet row (every robot's state) and the rows of the
+    robots named by its changes; a reload resumes from the fleet row exactly, and a stop brings the rows up to it."""
+    from api.models import FleetRow
+    from api.services.fleet_runtime import FleetManager
+
+    db, fid = _setup(db_url, settings, policy_bytes, robots=3)
+    try:
+        no_snapshot = settings.model_copy(update={"snapshot_seconds": 1e6})
+        rt = FleetRuntime(db, fid, no_snapshot, "test-owner", PolicyCache())
+        sim = rt._load()
+        for _ in range(3):  # the robots move off their start cells; nothing is written (no task yet, no snapshot due)
+            rt._tick_once(sim)
+        with db.session() as s:
+            start_cells = list(s.scalars(select(RobotRow.cell).where(RobotRow.fleet_id == fid).order_by(RobotRow.index)))
+        _task(db, settings, fid, desk=0, goal=2)
+        rt.pending.set()
+        written_robots: set[int] = set()
+        for _ in range(60):
+            rt._tick_once(sim)
+            written_robots.update({ch.robot for ch in sim.changes if ch.robot is not None})
+            state = [list(rt._robot_values(r)) for r in sim.robots]
+            with db.session() as s:
+                fleet = s.get(FleetRow, fid)
+                rows = {r.index: r for r in s.scalars(select(RobotRow).where(RobotRow.fleet_id == fid))}
+                if sim.changes:
+                    assert fleet.tick == sim.tick_count and fleet.robot_state is not None
+                    assert fleet_state(fleet) == state
+                for i, row in rows.items():
+                    if i not in written_robots:  # a row no task change named keeps its first value
+                        assert row.cell == start_cells[i] and row.task_id is None
+                    else:  # written with each change of its task: the row's task is the robot's
+                        assert row.task_id == state[i][1]
+        assert len(written_robots) == 1, "one task, one robot: the other rows are never written between snapshots"
+        # A reload resumes every robot from the fleet row's state of its last written tick.
+        with db.session() as s:
+            last = fleet_state(s.get(FleetRow, fid))
+        sim2 = FleetRuntime(db, fid, settings, "test-owner", PolicyCache())._load()
+        assert [list(FleetRuntime._robot_values(r)) for r in sim2.robots] == last
+        # A stop writes that state into the robot rows and clears the fleet row's copy.
+        fleets.stop_fleet(db, FleetManager(db, settings, "test-owner"), fid)
+        with db.session() as s:
+            assert s.get(FleetRow, fid).robot_state is None
+            cells = list(s.scalars(select(RobotRow.cell).where(RobotRow.fleet_id == fid).order_by(RobotRow.index)))
+        assert cells == [v[0] for v in last]
+    finally:
+        db.dispose()
+
+
+def fleet_state(fleet):
+    from api.services.fleets import robot_state_values
+
+    return robot_state_values(fleet)
