@@ -23,6 +23,9 @@ import httpx
 
 from api.settings import Settings
 
+GIL_SWITCH_SECONDS = 0.001
+"""How long a thread may keep the GIL while another waits for it, in the serving process (Python's default: 0.005)."""
+
 log = logging.getLogger("api")
 
 
@@ -56,6 +59,9 @@ def serve(host: str = "127.0.0.1", port: int = 8000, database_url: str | None = 
         app = create_app(settings)
         app.state.public_url = url
         app.state.freeze_gc = True  # see api.app.freeze_long_lived_objects
+        # A fleet's thread computing a tick holds the GIL; the event loop and the request threads each wait for it at
+        # every hand-over, by default up to 5 ms each. At 1 ms a request (several hand-overs) waits less behind a tick.
+        sys.setswitchinterval(GIL_SWITCH_SECONDS)
         # httptools, with request heads bounded (413) past the app's own header limit plus some room, heads and bodies
         # bounded in time (408) and connections per client address in number (429): see api.http_protocol.
         config = uvicorn.Config(app, log_config=None, log_level=settings.log_level, ws="websockets-sansio",

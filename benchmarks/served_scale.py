@@ -236,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="minutes per database after the first tick (default: 10)")
     parser.add_argument("--robots", type=int, default=1000, help="robots of the fleet (default: 1000)")
     parser.add_argument("--rate", type=float, default=5.0, help="the fleet's tick_rate_hz (default: 5)")
-    parser.add_argument("--planner", default="pibt", choices=("pibt", "baseline"), help="the fleet's planner (default: pibt)")
+    parser.add_argument("--planner", default="pibt", choices=("pibt", "gpibt", "baseline"),
+                        help="the fleet's planner (default: pibt)")
     parser.add_argument("--queued", type=int, default=300, help="tasks kept queued (default: 300)")
     parser.add_argument("--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (default: both)")
     parser.add_argument("--map", default=str(MAP), help=f"the MovingAI map (default: {MAP})")

@@ -68,8 +68,11 @@ def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
 
 
 @router.get("/{fleet_id}", response_model=FleetDetail, responses=error_responses(404, 422))
-def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> FleetDetail:
-    return service.fleet_detail(session, fleet_id, state.settings, state.fleets)
+def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> Response:
+    # Serialised here in one call (pydantic-core) rather than validated again as the response model: a fleet
+    # of 1,000 robots would otherwise be checked robot by robot on every read.
+    detail = service.fleet_detail(session, fleet_id, state.settings, state.fleets)
+    return Response(detail.model_dump_json(), media_type="application/json")
 
 
 def _snapshot(state: AppState, fleet_id: int) -> dict[str, Any]:

@@ -66,13 +66,17 @@ class LiveRobot:
 
 def live_robots(session: Session, fleet: FleetRow) -> list[LiveRobot]:
     """The fleet's robots in index order, each as its last written tick left it (see `FleetRow.robot_state`)."""
-    rows = list(session.scalars(select(RobotRow).where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)))
+    rows = session.execute(  # plain columns, no ORM objects: a fleet may have thousands of robots
+        select(RobotRow.id, RobotRow.index, RobotRow.home_desk, RobotRow.cell, RobotRow.task_id, RobotRow.moves, RobotRow.waits,
+               RobotRow.fallbacks, RobotRow.step_asides, RobotRow.deliveries, RobotRow.collisions)
+        .where(RobotRow.fleet_id == fleet.id).order_by(RobotRow.index)
+    ).all()
     state = robot_state_values(fleet)
     if state is None or len(state) != len(rows):
-        return [LiveRobot(r.id, r.index, r.home_desk, r.cell, r.task_id, r.moves, r.waits, r.fallbacks, r.step_asides, r.deliveries,
-                          r.collisions) for r in rows]
+        return [LiveRobot(*r) for r in rows]
     # The task is the row's (written with every task change); where the robot stands and its counters are the state's.
-    return [LiveRobot(r.id, r.index, r.home_desk, v[0], r.task_id, v[5], v[6], v[7], v[8], v[9], v[10]) for r, v in zip(rows, state, strict=True)]
+    return [LiveRobot(r[0], r[1], r[2], v[0], r[4], v[5], v[6], v[7], v[8], v[9], v[10]) for r, v in zip(rows, state, strict=True)]
+
 
 if TYPE_CHECKING:
     from api.services.fleet_runtime import FleetManager
@@ -266,9 +270,8 @@ def fleet_detail(session: Session, fleet_id: int, settings: Settings, fleets: Fl
         if status not in IN_FLIGHT:  # the task just ended; the fleet lets go of it on its next tick
             status = IDLE
         robot_out.append(
-            RobotOut(
-                id=r.id, index=r.index, cell=divmod(r.cell, width), home_desk=r.home_desk,
-                status=status,  # type: ignore[arg-type]
+            RobotOut.model_construct(  # every value is a column of a stored row (or the fleet's state): nothing to validate
+                id=r.id, index=r.index, cell=divmod(r.cell, width), home_desk=r.home_desk, status=status,
                 task_id=r.task_id if status != IDLE else None, moves=r.moves, waits=r.waits, fallbacks=r.fallbacks,
                 step_asides=r.step_asides, deliveries=r.deliveries, collisions=r.collisions,
             )
