@@ -698,12 +698,19 @@ def served_scale(root: Path) -> str:
     """A served fleet of 1,000 robots: tick rate, /healthz, server CPU and memory, stream bytes per tick, tasks."""
     src = source(root, SERVED_SCALE)
     rows = [[r["database"], r["robots"], r["planner"], r["target_hz"], r["minutes"], r["tick_hz"], r["healthz_p50_ms"], r["healthz_p95_ms"],
-             r["server_cpu_percent"], r["rss_mib_max"], r["delta_bytes_per_tick"], r["full_bytes_per_tick"], r["slow_client_resyncs"],
-             r["tasks_acknowledged"], r["tasks_completed"], r["tasks_lost"]]
+             r["server_cpu_percent"], _cpu_ms_per_tick(r), r["rss_mib_max"], r["delta_bytes_per_tick"], r["full_bytes_per_tick"],
+             r["slow_client_resyncs"], r["tasks_acknowledged"], r["tasks_completed"], r["tasks_lost"]]
             for r in read_csv(src.folder / "served_scale.csv", SERVED_COLUMNS)]
     header = ("database", "robots", "planner", "target Hz", "minutes", "ticks/s", "/healthz p50 ms", "p95 ms", "server CPU %",
-              "RSS MiB (max)", "delta bytes/tick", "full bytes/tick", "slow client resyncs", "tasks acknowledged", "completed", "lost")
-    return _table(header, rows, "---|--:|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+              "server CPU ms/tick", "RSS MiB (max)", "delta bytes/tick", "full bytes/tick", "slow client resyncs", "tasks acknowledged",
+              "completed", "lost")
+    return _table(header, rows, "---|--:|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+
+
+def _cpu_ms_per_tick(row: dict[str, str]) -> str:
+    """The server's CPU time per tick (its CPU share over its tick rate): what a tick costs, whatever the machine's load."""
+    hz = float(row["tick_hz"])
+    return f"{10 * float(row['server_cpu_percent']) / hz:.1f}" if hz > 0 else ""
 
 
 # ---------------------------------------------------------------------------------------------- pages
@@ -813,7 +820,9 @@ RESULTS_SECTIONS = (
      "the last column divides a second of CPU by the server's CPU per task (docs/service.md, bulk intake)."),
     ("A served fleet of 1,000 robots", "served-scale",
      "`python -m benchmarks.served_scale`: POST /fleets with 1,000 robots on the MovingAI warehouse-10-20-10-2-1 map, "
-     "tasks topped up by POST /tasks/batch, a delta and a full stream client and a slow one (docs/service.md, the stream)."),
+     "tasks topped up by POST /tasks/batch, a delta and a full stream client and a slow one (docs/service.md, the stream). "
+     "Server CPU ms/tick divides the server's CPU share by its tick rate: what a tick costs the server (the fleet, its "
+     "writes, the stream, the requests), which moves less with the machine's load than the tick rate does."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 
