@@ -68,8 +68,11 @@ def list_fleets(session: SessionDep, state: StateDep) -> list[FleetOut]:
 
 
 @router.get("/{fleet_id}", response_model=FleetDetail, responses=error_responses(404, 422))
-def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> FleetDetail:
-    return service.fleet_detail(session, fleet_id, state.settings, state.fleets)
+def get_fleet(fleet_id: PathId, session: SessionDep, state: StateDep) -> Response:
+    # Serialised here in one call (pydantic-core) rather than validated again as the response model: a fleet
+    # of 1,000 robots would otherwise be checked robot by robot on every read.
+    detail = service.fleet_detail(session, fleet_id, state.settings, state.fleets)
+    return Response(detail.model_dump_json(), media_type="application/json")
 
 
 def _snapshot(state: AppState, fleet_id: int) -> dict[str, Any]:
@@ -122,17 +125,17 @@ async def stream(
                         if int(message["tick"]) <= last_tick and not deltas:  # deltas: each message builds on the one before
                             continue
                         last_tick = int(message["tick"])
-                        await websocket.send_json(message)
+                        await websocket.send_text(message.text)  # encoded once by the fleet's thread, for every subscriber
                 finally:
                     runtime.unsubscribe(sub)
                 last_event = await run_in_threadpool(lambda: _last_event(state, fleet_id))
                 continue
             # Another process runs this fleet: follow it through the database.
-            message, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
-            message["full"] = True  # read from the database: every robot, every time
-            if int(message["tick"]) > last_tick or message["tasks"]:
-                last_tick, last_event = max(last_tick, int(message["tick"])), newest
-                await websocket.send_json(message)
+            from_db, newest = await run_in_threadpool(_from_db, state, fleet_id, last_event)
+            from_db["full"] = True  # read from the database: every robot, every time
+            if int(from_db["tick"]) > last_tick or from_db["tasks"]:
+                last_tick, last_event = max(last_tick, int(from_db["tick"])), newest
+                await websocket.send_json(from_db)
             await asyncio.sleep(0.05)
     except (WebSocketDisconnect, RuntimeError):
         return
