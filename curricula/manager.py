@@ -61,6 +61,10 @@ class StageResult:
     agent_steps: int
     throughput: np.ndarray | None = None
     """Deliveries per 100 ticks of every training episode (every stage; the lifelong stage's measure)."""
+    ticks: int = 0
+    """Ticks played in the stage, summed over its episodes."""
+    seconds: float = 0.0
+    """Wall time of the stage (its episodes and their statistics; not the entry into it)."""
 
     @property
     def final_success(self) -> float:
@@ -190,9 +194,10 @@ class CurriculumManager:
 
     def lifelong_episodes(self) -> int:
         """Episodes of the lifelong stage: `hp.lifelong_episodes`, or with None (the tuned default) the
-        default rule (`warehouse.limits.default_lifelong_episodes`: 300 for every fleet)."""
+        default rule (`warehouse.limits.default_lifelong_episodes`: 300, shortened by the fleet with one
+        shared table)."""
         n = self.hp.lifelong_episodes
-        return default_lifelong_episodes(self.layout, self.robots) if n is None else n
+        return default_lifelong_episodes(self.layout, self.robots, self.hp.shared_table) if n is None else n
 
     def enter(self, spec: StageSpec, prev: np.ndarray | None = None, prev_dynamic: bool = False) -> np.ndarray:
         """The tables `spec` starts with: fresh ones, or made from `prev` (the tables of a stage whose
@@ -231,6 +236,7 @@ class CurriculumManager:
         self, k: int, spec: StageSpec, env: WarehouseConfig, tables: np.ndarray, rng: np.random.Generator
     ) -> tuple[StageResult, bool]:
         """Train one stage in place on `tables`; returns its result and whether progress asked to stop."""
+        start = time.perf_counter()
         table_of = [0 if self.hp.shared_table else i for i in range(env.n_robots)]
         window: deque[float] = deque(maxlen=MOVING_WINDOW)
         rates: deque[float] = deque(maxlen=MOVING_WINDOW)
@@ -256,7 +262,8 @@ class CurriculumManager:
         success = np.array([e.success_rate for e in episodes])
         throughput = np.array([e.throughput for e in episodes])
         return StageResult(spec=spec, robots=env.n_robots, success=success, agent_steps=steps,
-                           throughput=throughput), cancelled
+                           throughput=throughput, ticks=sum(e.steps for e in episodes),
+                           seconds=time.perf_counter() - start), cancelled
 
     def run_stages(self, strategy: Strategy, result: TrainingResult | None = None) -> Iterator[StageEnd]:
         """Trains `strategy` (and its lifelong stage, `stages_of`) stage by stage, yielding a `StageEnd`

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -10,7 +11,10 @@ from curricula.stages import Strategy, make_strategy
 from warehouse.core import warm_up
 from warehouse.layout import Layout, default_layout
 from warehouse.limits import (
+    LIFELONG_FLEET,
     default_lifelong_episodes,
+    fleet_rule_text,
+    fleet_scale,
     lifelong_rule,
     longest_route,
     map_schedule,
@@ -72,7 +76,8 @@ def train_policy(
     hp, sharing_source = default_table_sharing(layout, hp, robots, shared_table)
     hp, wait_source = default_wait_cost(hp, wait_cost)
     hp, lifelong_source = default_lifelong_stage(layout, hp, robots, lifelong_episodes)
-    strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots)
+    strat, schedule_source, factor = default_schedule(layout, strategy, episodes, robots,
+                                                      shared=fleet_schedule(hp))
     limit, source = resolve_max_steps(layout, route_robots(layout, robots), max_steps)
     warm_up(notify, hp.q_dtype)
     manager = CurriculumManager(
@@ -86,7 +91,9 @@ def train_policy(
         max_steps=limit, max_steps_source=source, stage_success=[s.final_success for s in result.stages],
         training_seconds=result.wall_seconds, priorities=priorities,
     )
-    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4), init_source=init_source,
+    fleet = fleet_scale(layout, robots, fleet_schedule(hp)) if episodes is None else 1.0
+    policy.metadata.update(schedule_source=schedule_source, schedule_scale=round(factor, 4),
+                           fleet_scale=round(fleet, 4), init_source=init_source,
                            shared_table=hp.shared_table, shared_table_source=sharing_source,
                            wait_cost=hp.wait_cost, wait_cost_source=wait_source,
                            lifelong_stage_source=lifelong_source)
@@ -105,28 +112,52 @@ def check_priorities(hp: QLearningConfig, priorities: Priorities | None) -> None
         return
     if not isinstance(priorities, Priorities):
         raise TypeError(f"priorities: expected a warehouse.route.Priorities, got {type(priorities).__name__}")
-    if hp.encoding == FAITHFUL.encoding and not hp.action_mask:
+    if is_faithful(hp):
         raise ValueError("priorities: the faithful configuration keeps the thesis's warehouse rewards "
                          "(eqs. 3.20-3.22) untouched; train tuned or tuned4 with priorities")
 
 
 def default_schedule(
-    layout: Layout, strategy: str, episodes: tuple[int, ...] | None = None, robots: int | None = None
+    layout: Layout, strategy: str, episodes: tuple[int, ...] | None = None, robots: int | None = None,
+    *, shared: bool = False,
 ) -> tuple[Strategy, str, float]:
     """(strategy, where its schedule came from, scale factor) for a training run on `layout`.
 
     `episodes` given: that schedule (``"--episodes"``, factor 1). Else the thesis schedule times
     `warehouse.limits.schedule_scale` (``max(1, L / 47)``, rounded up per stage): ``"thesis"`` when
-    the factor is 1 (the default layout), else the rule with L and the factor.
+    the factor is 1 (the default layout), else the rule with L and the factor. `shared` (stage 4
+    trains one table for the fleet, `fleet_schedule`): the stage-4 stages then run
+    `warehouse.limits.fleet_scale` of that (``8 / robots`` above 8 robots, rounded up), and the
+    source says so. The returned factor is the map's (`schedule_scale`).
     """
     strat = make_strategy(strategy, episodes)  # validates the name and a given schedule
     if episodes is not None:
         return strat, "--episodes", 1.0
     sched, factor = map_schedule(strat.schedule, layout, robots)
-    if factor == 1.0:
+    fleet = fleet_scale(layout, robots, shared)
+    if fleet != 1.0:
+        sched = tuple(math.ceil(e * fleet) if spec.stage == 4 else e
+                      for e, spec in zip(sched, strat.stages, strict=True))
+    fleet_text = "" if fleet == 1.0 else f"; stage 4 x {fleet_rule_text()}, {stage4_robots(layout, robots)} robots"
+    if factor == 1.0 and fleet == 1.0:
         return strat, "thesis", 1.0
+    if factor == 1.0:
+        return make_strategy(strategy, sched), f"thesis{fleet_text}", 1.0
     route = longest_route(layout, route_robots(layout, robots)).steps
-    return make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}", factor
+    return (make_strategy(strategy, sched), f"{schedule_rule()}, L = {route}: x{factor:.2f}{fleet_text}",
+            factor)
+
+
+def fleet_schedule(hp: QLearningConfig) -> bool:
+    """Whether `hp`'s default schedule is shortened by the fleet (`warehouse.limits.fleet_scale`): one
+    shared table (`hp.shared_table`, resolved by `default_table_sharing`), in any configuration but the
+    literal thesis's (`FAITHFUL`), which keeps the map's schedule."""
+    return hp.shared_table and not is_faithful(hp)
+
+
+def is_faithful(hp: QLearningConfig) -> bool:
+    """The faithful configuration's learner: the thesis's cell x destination encoding without masks."""
+    return hp.encoding == FAITHFUL.encoding and not hp.action_mask
 
 
 def default_lifelong_stage(
@@ -145,8 +176,9 @@ def default_lifelong_stage(
         return replace(hp, lifelong_episodes=lifelong_episodes), "--lifelong-stage"
     if hp.lifelong_episodes is not None:
         return hp, "configuration"
-    return (replace(hp, lifelong_episodes=default_lifelong_episodes(layout, robots)),
-            f"{lifelong_rule()}, {stage4_robots(layout, robots)} robots")
+    scale = fleet_scale(layout, robots, hp.shared_table, LIFELONG_FLEET)
+    return (replace(hp, lifelong_episodes=default_lifelong_episodes(layout, robots, hp.shared_table)),
+            f"{lifelong_rule(scale)}, {stage4_robots(layout, robots)} robots")
 
 
 def default_table_sharing(

@@ -24,6 +24,14 @@ The default training schedule scales the same way (`schedule_scale`,
 `map_schedule`): every stage's thesis episodes times ``max(1, L / 47)``, 47
 being the default layout's longest route, rounded up.
 
+With one table shared by a fleet of n robots, stage 4 and the lifelong stage
+are shortened by the fleet (`fleet_scale`): stage 4 runs ``8 / n`` of its
+map episodes when n > 8, the lifelong stage ``16 / n`` of its 300 when n > 16.
+Each of their episodes gives the shared table n robots' experience, and the
+map's schedule was made for tables learning from one robot each (or 8 at
+most). The literal thesis configuration (`warehouse.qlearning.FAITHFUL`)
+keeps the map's schedule.
+
 The default table sharing follows the fleet (`shares_table`): stage 4 trains
 one Q-table for all robots when it has more than 8 robots, else one table per
 robot (the thesis's). With one table per robot each table learns from 1/n of
@@ -215,20 +223,52 @@ LIFELONG_EPISODES = 300
 """Episodes of the tuned configuration's lifelong stage (`default_lifelong_episodes`)."""
 
 
-def default_lifelong_episodes(layout: Layout, robots: int | None = None) -> int:
-    """Episodes of the tuned configuration's lifelong stage on `layout` with `robots`: 300 for every
-    fleet, whether stage 4 shares one table (`shares_table`) or trains one per robot.
+LIFELONG_FLEET = 16
+"""A shared table's lifelong stage runs ``LIFELONG_FLEET / n`` of its episodes for n robots above this
+(`default_lifelong_episodes`): on fishbone_48 (16 robots) half the stage lost greedy success."""
+
+
+def default_lifelong_episodes(layout: Layout, robots: int | None = None, shared: bool = False) -> int:
+    """Episodes of the tuned configuration's lifelong stage on `layout` with `robots`: 300, times
+    `fleet_scale` with `LIFELONG_FLEET` (16 / n above 16 robots, rounded up) when stage 4 trains one
+    table for all robots (`shared`).
 
     Each episode lasts the step limit's ticks (``max(200, ceil(3 x L))``) with every robot busy, so
     the stage's experience already grows with the map; it learns at its own rate
     (`QLearningConfig.lifelong_alpha`, 0.02 in tuned), for every fleet; both were chosen on the tuning
-    layouts (docs/design-notes.md, the lifelong stage). The layout and robots are kept as arguments
-    for the callers (the rule is the same for every map).
+    layouts (docs/design-notes.md, the lifelong stage). A shared table learns from every robot of
+    each episode, so a fleet of n > 16 robots runs ``300 x 16 / n`` episodes (`fleet_scale`).
     """
-    del layout, robots  # the same for every fleet
-    return LIFELONG_EPISODES
+    return math.ceil(LIFELONG_EPISODES * fleet_scale(layout, robots, shared, LIFELONG_FLEET))
 
 
-def lifelong_rule() -> str:
-    """The rule `default_lifelong_episodes` applies, as recorded in a policy's ``lifelong_stage_source``."""
-    return f"default: {LIFELONG_EPISODES} episodes for every fleet"
+def lifelong_rule(scale: float = 1.0) -> str:
+    """The rule `default_lifelong_episodes` applies, as recorded in a policy's ``lifelong_stage_source``
+    (`scale`: its `fleet_scale`)."""
+    if scale == 1.0:
+        return f"default: {LIFELONG_EPISODES} episodes for every fleet"
+    return f"default: {LIFELONG_EPISODES} episodes x {fleet_rule_text(LIFELONG_FLEET)}"
+
+
+# ----------------------------------------------------------------------- the fleet
+def fleet_scale(layout: Layout, robots: int | None = None, shared: bool = True,
+                fleet: int = SHARED_TABLE_ROBOTS) -> float:
+    """The share of its map schedule that a stage of a shared table runs: ``fleet / n`` when stage 4
+    trains one table (`shared`) for n > `fleet` robots, else 1. Stage 4 takes `fleet` =
+    `SHARED_TABLE_ROBOTS` (8), the lifelong stage `LIFELONG_FLEET` (16).
+
+    An episode of a shared table gives it the experience of every robot on the floor, while the map's
+    schedule (`map_schedule`) was made for tables that learn from one robot each (the thesis's 3),
+    or from up to 8; so a larger fleet needs proportionally fewer episodes for the same experience.
+    Chosen on blocks_56, fishbone_48 and tune_comb_25 (greedy success of the map's schedule and of
+    the shortened one, seed 0); big_64 and the MovingAI map were not used.
+    """
+    n = stage4_robots(layout, robots)
+    if not shared or n <= fleet:
+        return 1.0
+    return fleet / n
+
+
+def fleet_rule_text(fleet: int = SHARED_TABLE_ROBOTS) -> str:
+    """`fleet_scale` as the sources of a policy's schedule and lifelong stage name it."""
+    return f"{fleet} / robots (one shared table)"

@@ -738,6 +738,47 @@ def scaling(root: Path) -> str:
     return _table(header, out, "|".join(["---"] * 2 + ["--:"] * 13)) + "\n\n" + src.line()
 
 
+# -------------------------------------------------------------------------------------- training at scale
+
+TRAIN_SCALE = "docs/results/train_scale"
+TRAIN_RUN_COLUMNS = ("case", "robots", "train_s", "agent_steps", "agent_steps_per_s", "schedule", "lifelong_episodes",
+                     "max_steps", "eval_episodes", "success_rate", "episode_success_rate", "collision_rate")
+TRAIN_STAGE_COLUMNS = ("case", "stage", "env_stage", "lifelong", "episodes", "robots", "ticks", "agent_steps",
+                       "seconds", "share", "final_success", "final_throughput")
+TRAIN_CASES = {"big_64": "big_64 (64 × 64)", "movingai_1000": "MovingAI warehouse-10-20-10-2-1"}
+
+
+def train_scale(root: Path) -> str:
+    """`python -m benchmarks.train_scale`: `warehouse train`'s defaults on big fleets: training time, greedy
+    success, and per stage its episodes, ticks, agent-steps and seconds."""
+    src = source(root, TRAIN_SCALE)
+    runs_path, stages_path = src.folder / "runs.csv", src.folder / "stages.csv"
+    runs = read_csv(runs_path, TRAIN_RUN_COLUMNS)
+    top = [[TRAIN_CASES.get(r["case"], r["case"]), f"{_float(r, 'robots', runs_path):,.0f}",
+            r["schedule"].replace(" ", ", "), r["lifelong_episodes"], r["max_steps"],
+            f"{_float(r, 'train_s', runs_path):.1f}", f"{_float(r, 'agent_steps', runs_path) / 1e6:,.1f} M",
+            f"{_float(r, 'agent_steps_per_s', runs_path) / 1e6:.2f} M",
+            f"{_float(r, 'success_rate', runs_path):.3f} ({_float(r, 'episode_success_rate', runs_path):.3f})",
+            r["eval_episodes"]] for r in runs]
+    header = ["layout", "robots", "schedule (stages 1-4)", "lifelong episodes", "step limit", "training s",
+              "agent-steps", "agent-steps/s", "greedy success (whole episodes)", "eval episodes"]
+    stage_rows = []
+    for r in read_csv(stages_path, TRAIN_STAGE_COLUMNS):
+        lifelong = r["lifelong"] == "True"
+        measure = (f"{_float(r, 'final_throughput', stages_path):.2f} per 100 ticks" if lifelong
+                   else f"{_float(r, 'final_success', stages_path):.2f}")
+        stage_rows.append([TRAIN_CASES.get(r["case"], r["case"]), r["stage"],
+                           r["env_stage"] + (" lifelong" if lifelong else ""),
+                           f"{_float(r, 'episodes', stages_path):,.0f}", f"{_float(r, 'robots', stages_path):,.0f}",
+                           f"{_float(r, 'ticks', stages_path):,.0f}",
+                           f"{_float(r, 'agent_steps', stages_path):,.0f}", f"{_float(r, 'seconds', stages_path):.1f}",
+                           f"{100 * _float(r, 'share', stages_path):.0f}%", measure])
+    stage_header = ["layout", "stage", "env stage", "episodes", "robots", "ticks", "agent-steps", "seconds",
+                    "share of the time", "final moving success / throughput"]
+    return (_table(header, top, "---|--:|---|--:|--:|--:|--:|--:|--:|--:") + "\n\n"
+            + _table(stage_header, stage_rows, "---|--:|---|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line())
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "table12": table12_headline,
     "table12-full": table12_full,
@@ -754,6 +795,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "faults": faults,
     "batch-intake": batch_intake,
     "served-scale": served_scale,
+    "train-scale": train_scale,
     "pogema": pogema,
     "scaling": scaling,
     "pogema-ablation": pogema_ablation,
@@ -814,6 +856,11 @@ RESULTS_SECTIONS = (
     ("A served fleet of 1,000 robots", "served-scale",
      "`python -m benchmarks.served_scale`: POST /fleets with 1,000 robots on the MovingAI warehouse-10-20-10-2-1 map, "
      "tasks topped up by POST /tasks/batch, a delta and a full stream client and a slow one (docs/service.md, the stream)."),
+    ("Training at scale", "train-scale",
+     "`python -m benchmarks.train_scale`: `warehouse train` with only the layout and the robots given (tl-cl, "
+     "tuned, seed 0, one shared table by the fleet's rule, the schedule shortened by the fleet: "
+     "docs/hard_layouts.md), then `warehouse evaluate`'s greedy play (fixed starts, seed 0); the time is the "
+     "training's, after the kernels are loaded."),
     ("How long things take", "timings", "Wall time of the runs above on this 2-core machine."),
 )
 

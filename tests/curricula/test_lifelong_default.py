@@ -12,7 +12,12 @@ from curricula.stages import STRATEGY_NAMES, StageSpec, make_strategy
 from curricula.train import default_lifelong_stage, train_policy
 from warehouse.cli import main
 from warehouse.layout import default_layout, parse_layout
-from warehouse.limits import LIFELONG_EPISODES, default_lifelong_episodes, lifelong_rule
+from warehouse.limits import (
+    LIFELONG_EPISODES,
+    LIFELONG_FLEET,
+    default_lifelong_episodes,
+    lifelong_rule,
+)
 from warehouse.policy import hyperparameters_of
 from warehouse.qlearning import FAITHFUL, TUNED, TUNED4, QLearningConfig, stage_hyperparameters
 
@@ -25,10 +30,14 @@ def builtin(name):
     return parse_layout(resources.files("warehouse").joinpath(f"layouts/{name}.txt").read_text(), name=name)
 
 
-def test_the_rule_runs_300_episodes_for_every_fleet():
-    assert LIFELONG_EPISODES == 300
-    assert default_lifelong_episodes(builtin("big_64")) == 300  # 50 robots, one shared table
+def test_the_rule_runs_300_episodes_for_every_fleet_up_to_16_robots_of_a_shared_table():
+    assert LIFELONG_EPISODES == 300 and LIFELONG_FLEET == 16
+    assert default_lifelong_episodes(builtin("big_64")) == 300  # 50 robots, one table each
+    assert default_lifelong_episodes(builtin("big_64"), shared=True) == 96  # 300 x 16 / 50
+    assert default_lifelong_episodes(builtin("blocks_56"), shared=True) == 160  # 300 x 16 / 30
+    assert default_lifelong_episodes(builtin("fishbone_48"), shared=True) == 300  # 16 robots: all of it
     assert default_lifelong_episodes(parse_layout(NINE)) == 300
+    assert default_lifelong_episodes(parse_layout(NINE), shared=True) == 300
     for name in ("pockets_21", "aisles_31", "cross_41", "tune_ring_17"):  # 3 to 8 robots: one table each
         assert default_lifelong_episodes(builtin(name)) == 300
     assert default_lifelong_episodes(default_layout()) == 300

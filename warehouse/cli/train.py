@@ -175,18 +175,20 @@ class Setup:
 
 def configure(args: argparse.Namespace) -> Setup:
     """Resolve the run's options (checked by the library functions that use them) into a `Setup`."""
+    from curricula.stages import make_strategy
     from curricula.train import (
         default_lifelong_stage,
         default_schedule,
         default_table_sharing,
         default_wait_cost,
+        fleet_schedule,
     )
     from warehouse.layout import resolve_layout
     from warehouse.qlearning import FAITHFUL, TUNED, TUNED4
 
     layout = resolve_layout(args.layout)
     episodes = parse_episodes(args.episodes)
-    strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots)
+    make_strategy(args.strategy, episodes)  # the strategy and a given schedule checked first
     if args.faithful and args.config not in (None, "faithful"):
         raise UsageError(f"--faithful: conflicts with --config {args.config}")
     config = "faithful" if args.faithful else (args.config or "tuned")
@@ -201,6 +203,8 @@ def configure(args: argparse.Namespace) -> Setup:
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     wait_hp, wait_source = default_wait_cost(shared_hp, args.wait_cost)
     resolved, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
+    strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots,
+                                                    shared=fleet_schedule(resolved))
     priorities = parse_priority_options(args, config)
     return Setup(layout, episodes, strategy, schedule_source, config, hp, resolved, sharing, wait_source,
                  lifelong_source, priorities)
