@@ -43,7 +43,7 @@ class Case:
     """Greedy evaluation episodes (fewer for the 1,000-robot fleet: each episode moves every robot)."""
 
 
-CASES = {"big_64": Case("big_64", 50, 200), "movingai_1000": Case("movingai_1000", 1000, 20)}
+CASES = {"big_64": Case("big_64", 50, 200), "movingai_1000": Case("movingai_1000", 1000, 5)}
 RUN_COLUMNS = ("case", "layout", "robots", "train_s", "agent_steps", "agent_steps_per_s", "schedule", "schedule_source",
                "lifelong_episodes", "max_steps", "eval_episodes", "success_rate", "episode_success_rate",
                "collision_rate", "truncation_rate", "load")
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", default=",".join(CASES), help=f"cases (default: {','.join(CASES)})")
     ap.add_argument("--maps", default=str(MAPS_DIR), help=f"folder of the MovingAI map (default: {MAPS_DIR})")
     ap.add_argument("--eval-episodes", type=int, help="greedy evaluation episodes of every case (default: the "
-                    "case's, 200 for big_64 and 20 for movingai_1000)")
+                    "case's, 200 for big_64 and 5 for movingai_1000)")
     ap.add_argument("--out", default="docs/results/train_scale", help="folder for runs.csv, stages.csv and "
                     "manifest.json; '' writes nothing (default: docs/results/train_scale)")
     args = ap.parse_args(argv)

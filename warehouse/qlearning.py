@@ -334,9 +334,11 @@ def run_episodes(
     alphas = np.array([linear(hp.alpha, hp.alpha_end, ep, episodes) if hp.alpha_end is not None else hp.alpha
                        for ep in range(episodes)], np.float64)
     explore_every = hp.exploring_starts if (learn and env.stage == 4) else 0
-    stream = core.RawStream(rng)
     state = core.new_state(n, env.n_humans, env.layout.n_cells)
     per_episode = core.episode_reserve(n, env.max_steps)
+    # Raw outputs drawn a few episodes' worth at a time (at most 32 MiB), so one compiled call plays
+    # several episodes; the same outputs are read in the same order (`RawStream.sync` puts back the rest).
+    stream = core.RawStream(rng, refill=max(1 << 16, min(8 * per_episode, 1 << 22)))
     out: list[EpisodeStats] = []
     if on_tick is not None or on_step is not None:
         return _run_ticks(tables, env, grid, lr, eps, alphas, explore_every, learn, rng, stream, on_episode,
