@@ -66,12 +66,14 @@ def case_layout(case: Case, maps: Path, tmp: Path) -> Layout:
     return resolve_layout(str(out))
 
 
-def run_case(case: Case, layout: Layout) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Train and evaluate one case; its run row and its stage rows."""
+def run_case(case: Case, layout: Layout, episodes: tuple[int, ...] | None = None,
+             lifelong: int | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Train and evaluate one case; its run row and its stage rows. `episodes` / `lifelong` (None: the
+    defaults) replace the schedule and the lifelong stage's episodes, for a smoke run."""
     from curricula.train import train_policy
     from warehouse.evaluation import evaluate
 
-    policy, result = train_policy(layout, robots=case.robots, seed=0)
+    policy, result = train_policy(layout, robots=case.robots, seed=0, episodes=episodes, lifelong_episodes=lifelong)
     stages = []
     for k, st in enumerate(result.stages):
         stages.append({"case": case.name, "stage": k + 1, "env_stage": st.spec.stage, "lifelong": st.spec.lifelong,
@@ -116,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--maps", default=str(MAPS_DIR), help=f"folder of the MovingAI map (default: {MAPS_DIR})")
     ap.add_argument("--eval-episodes", type=int, help="greedy evaluation episodes of every case (default: the "
                     "case's, 200 for big_64 and 5 for movingai_1000)")
+    ap.add_argument("--episodes", help="episodes per stage, comma-separated, instead of the default schedule "
+                    "(a smoke run; default: the CLI's schedule)")
+    ap.add_argument("--lifelong-stage", type=int, help="episodes of the lifelong stage instead of the default "
+                    "(a smoke run; default: the CLI's)")
     ap.add_argument("--out", default="docs/results/train_scale", help="folder for runs.csv, stages.csv and "
                     "manifest.json; '' writes nothing (default: docs/results/train_scale)")
     args = ap.parse_args(argv)
@@ -127,6 +133,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.eval_episodes < 1:
             ap.error(f"--eval-episodes: must be at least 1, got {args.eval_episodes}")
         cases = [Case(c.name, c.robots, args.eval_episodes) for c in cases]
+    episodes = None
+    if args.episodes is not None:
+        try:
+            episodes = tuple(int(x) for x in args.episodes.split(","))
+        except ValueError:
+            ap.error(f"--episodes: expected comma-separated integers, got {args.episodes!r}")
+    if args.lifelong_stage is not None and args.lifelong_stage < 0:
+        ap.error(f"--lifelong-stage: must be >= 0, got {args.lifelong_stage}")
     maps = Path(args.maps)
     if any(c.name == "movingai_1000" for c in cases) and not (maps / MOVINGAI).exists():
         ap.error(f"--maps: {maps / MOVINGAI} does not exist")
@@ -138,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     runs, stages = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for case in cases:
-            run, rows = run_case(case, case_layout(case, maps, Path(tmp)))
+            run, rows = run_case(case, case_layout(case, maps, Path(tmp)), episodes, args.lifelong_stage)
             runs.append(run)
             stages.extend(rows)
             print(json.dumps(run), flush=True)
