@@ -14,9 +14,9 @@ from warehouse.layout import LayoutError
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCHMARKS = ("core_speed", "env_floor", "env_throughput", "idle_fleets", "peers", "pibt_lifelong", "route_metrics_cost", "scale", "scaling",
-              "service_load", "soak", "train_speed", "batch_intake", "served_scale")
+              "service_load", "soak", "train_speed", "batch_intake", "served_scale", "train_scale")
 EXPERIMENTS = ("fleet_lifelong", "hard_layouts", "lifelong_stage", "lifelong_variants", "served_rules",
-               "stage4_only", "truncations")
+               "stage4_only", "truncations", "fleet_schedule")
 
 
 @pytest.fixture
