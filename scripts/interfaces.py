@@ -48,7 +48,7 @@ A `.npz` archive (numpy, no pickles) with two entries:
 | `n_actions` | 4 or 5 (5 only with `hyperparameters.wait`) |
 | `q_dtype` | `float64` or `float32` |
 | `hyperparameters` | the Q-learning configuration `--config` chose (learning rate and its decay, discount, ε schedule, initialisation, masks, no-reversal, transfer threshold and attenuation, the wait and its cost, …) |
-| `strategy`, `schedule`, `schedule_source`, `schedule_scale` | the curriculum strategy, the episodes per stage, and where the schedule came from (the map rule or `--episodes`) |
+| `strategy`, `schedule`, `schedule_source`, `schedule_scale`, `fleet_scale` | the curriculum strategy, the episodes per stage, where the schedule came from (the map rule or `--episodes`), the map's factor, and the share of it stage 4 ran for a shared table's fleet (1: all of it) |
 | `seed`, `robots`, `humans` | the run's seed and the stage-4 robot and human counts |
 | `max_steps`, `max_steps_source` | the step limit and where it came from (the map rule or `--max-steps`) |
 | `init_source` | the Q-table initialisation and where it came from (the map rule or `--init`) |

@@ -59,6 +59,7 @@ help_value("shared_table_robots", lambda: _limits().SHARED_TABLE_ROBOTS)
 help_value("wait_cost", lambda: f"{_tuned().wait_cost:g}")
 help_value("init", lambda: _tuned().init)
 help_value("lifelong_episodes", lambda: _limits().LIFELONG_EPISODES)
+help_value("lifelong_fleet", lambda: _limits().LIFELONG_FLEET)
 help_value("lifelong_alpha", lambda: f"{_tuned().lifelong_alpha:g}")
 
 
@@ -80,7 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES, help="curriculum strategy (see below)")
     t.add_argument("--episodes", help="episodes per stage, comma-separated (default: the strategy's thesis "
                    "schedule, tl-cl %(thesis_schedule)s, times max(1, L / %(reference_route)s), L the longest "
-                   "start -> desk -> goal -> desk route; %(reference_route)s on the built-in 21x21)")
+                   "start -> desk -> goal -> desk route; %(reference_route)s on the built-in 21x21; with one "
+                   "table shared by more than %(shared_table_robots)s robots stage 4 runs %(shared_table_robots)s / "
+                   "robots of that, except in the faithful configuration)")
     t.add_argument("--robots", type=int, help="robots in stage 4 (default: the layout's robot start cells)")
     t.add_argument("--humans", type=int, help="humans from stage 3 (default: the layout's human start cells)")
     t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
@@ -105,7 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--lifelong-stage", type=int, metavar="EPISODES",
                    help="after stage 4, this many episodes of the lifelong stage: stage 4's world with tasks that "
                         "keep coming for the step limit's ticks, entered by transfer (0: none; default: tuned "
-                        "%(lifelong_episodes)s episodes at alpha %(lifelong_alpha)s for every fleet; tuned4 and "
+                        "%(lifelong_episodes)s episodes at alpha %(lifelong_alpha)s, times %(lifelong_fleet)s / "
+                        "robots for one table shared by more than %(lifelong_fleet)s robots; tuned4 and "
                         "faithful none)")
     t.add_argument("--priorities", metavar="length=K,safety=K,energy=K",
                    help="shape the rewards of every stage by path length (K_d per move, eq. 3.1), safety "
@@ -280,7 +284,8 @@ def run(args: argparse.Namespace) -> int:
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
                    else f"final moving success {st.final_success:.2f}")
         print(f"  stage {k + 1}: env stage {st.spec.stage}{' lifelong' if st.spec.lifelong else ''}, "
-              f"{st.spec.episodes} episodes, {st.robots} robot(s), entry {st.spec.entry}, {measure}")
+              f"{st.spec.episodes} episodes, {st.robots} robot(s), entry {st.spec.entry}, {measure}; "
+              f"{st.ticks:,} ticks, {st.agent_steps:,} agent-steps, {st.seconds:.2f} s")
     print(f"max steps {policy.metadata['max_steps']} ({policy.metadata['max_steps_source']}"
           + (f", L = {longest_route(layout, route_robots(layout, args.robots)).steps}"
              if args.max_steps is None else "") + ")")
