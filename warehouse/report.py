@@ -779,6 +779,34 @@ def train_scale(root: Path) -> str:
             + _table(stage_header, stage_rows, "---|--:|---|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line())
 
 
+FLEET_CHOICE = "docs/results/train_scale/choice"
+FLEET_CHOICE_COLUMNS = ("layout", "robots", "variant", "schedule", "lifelong_episodes", "train_s", "starts",
+                        "success_rate", "episode_success_rate")
+FLEET_VARIANTS = {"map": "the map's schedule, 300 lifelong", "fleet": "stage 4 × 8 / n, lifelong × 16 / n (default)",
+                  "fleet8": "both × 8 / n", "stage4": "stage 4 × 8 / n, 300 lifelong",
+                  "lifelong8": "the map's stage 4, lifelong × 8 / n"}
+
+
+def fleet_choice(root: Path) -> str:
+    """`python -m experiments.fleet_schedule`: greedy success of a shared table trained with the map's
+    schedule and with shortened stage 4 / lifelong stages, on the layouts that chose the fleet rule."""
+    src = source(root, FLEET_CHOICE)
+    path = src.folder / "choice.csv"
+    cells: dict[tuple[str, str], dict[str, dict[str, str]]] = {}
+    for r in read_csv(path, FLEET_CHOICE_COLUMNS):
+        cells.setdefault((r["layout"], r["variant"]), {})[r["starts"]] = r
+    rows = []
+    for (layout, variant), by in cells.items():
+        first = next(iter(by.values()))
+        rows.append([f"`{layout}`", first["robots"], FLEET_VARIANTS.get(variant, variant),
+                     first["schedule"].split()[-1], first["lifelong_episodes"], f"{_float(first, 'train_s', path):.0f}",
+                     *(f"{_float(by[s], 'success_rate', path):.3f} ({_float(by[s], 'episode_success_rate', path):.3f})"
+                       if s in by else "" for s in ("fixed", "random"))])
+    header = ["layout", "robots", "variant", "stage-4 episodes", "lifelong episodes", "training s",
+              "success, fixed starts (whole episodes)", "random starts"]
+    return _table(header, rows, "---|--:|---|--:|--:|--:|--:|--:") + "\n\n" + src.line()
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "table12": table12_headline,
     "table12-full": table12_full,
@@ -796,6 +824,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "batch-intake": batch_intake,
     "served-scale": served_scale,
     "train-scale": train_scale,
+    "fleet-choice": fleet_choice,
     "pogema": pogema,
     "scaling": scaling,
     "pogema-ablation": pogema_ablation,
