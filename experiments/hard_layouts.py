@@ -53,7 +53,7 @@ from typing import Any
 
 from benchmarks.harness import Session, parser, read_layout
 from curricula.experiments import CONFIGS
-from curricula.train import default_schedule, train_policy
+from curricula.train import default_schedule, default_table_sharing, fleet_schedule, train_policy
 from warehouse.evaluation import default_rules, evaluate
 from warehouse.layout import Layout, LayoutError
 from warehouse.limits import default_max_steps
@@ -152,8 +152,10 @@ def trained(name: str, layout: Layout, seed: int, max_steps: int | None, scale: 
     kwargs["hp"] = hp
     robots = train.get("robots")
     schedule = None
-    if scale != 1.0:  # smoke runs: the map's default schedule, scaled
-        schedule = tuple(max(1, round(e * scale)) for e in default_schedule(layout, "tl-cl", None, robots)[0].schedule)
+    if scale != 1.0:  # smoke runs: the CLI's default schedule (the fleet's share with a shared table), scaled
+        shared, _ = default_table_sharing(layout, hp, robots, kwargs["shared_table"])
+        default = default_schedule(layout, "tl-cl", None, robots, shared=fleet_schedule(shared))[0].schedule
+        schedule = tuple(max(1, round(e * scale)) for e in default)
     policy, result = train_policy(layout, "tl-cl", schedule, seed=seed, robots=robots, **kwargs)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

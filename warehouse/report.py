@@ -780,7 +780,7 @@ def train_scale(root: Path) -> str:
 
 
 FLEET_CHOICE = "docs/results/train_scale/choice"
-FLEET_CHOICE_COLUMNS = ("layout", "robots", "variant", "schedule", "lifelong_episodes", "train_s", "starts",
+FLEET_CHOICE_COLUMNS = ("layout", "robots", "variant", "schedule", "lifelong_episodes", "agent_steps", "starts",
                         "success_rate", "episode_success_rate")
 FLEET_VARIANTS = {"map": "the map's schedule, 300 lifelong", "fleet": "stage 4 × 8 / n, lifelong × 16 / n (default)",
                   "fleet8": "both × 8 / n", "stage4": "stage 4 × 8 / n, 300 lifelong",
@@ -799,10 +799,11 @@ def fleet_choice(root: Path) -> str:
     for (layout, variant), by in cells.items():
         first = next(iter(by.values()))
         rows.append([f"`{layout}`", first["robots"], FLEET_VARIANTS.get(variant, variant),
-                     first["schedule"].split()[-1], first["lifelong_episodes"], f"{_float(first, 'train_s', path):.0f}",
+                     first["schedule"].split()[-1], first["lifelong_episodes"],
+                     f"{_float(first, 'agent_steps', path) / 1e6:.1f} M",
                      *(f"{_float(by[s], 'success_rate', path):.3f} ({_float(by[s], 'episode_success_rate', path):.3f})"
                        if s in by else "" for s in ("fixed", "random"))])
-    header = ["layout", "robots", "variant", "stage-4 episodes", "lifelong episodes", "training s",
+    header = ["layout", "robots", "variant", "stage-4 episodes", "lifelong episodes", "agent-steps",
               "success, fixed starts (whole episodes)", "random starts"]
     return _table(header, rows, "---|--:|---|--:|--:|--:|--:|--:") + "\n\n" + src.line()
 
