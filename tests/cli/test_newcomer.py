@@ -217,8 +217,8 @@ def test_train_help_states_the_defaults_the_run_prints(monkeypatch, capsys, tmp_
     assert f"init {init} (default)" in line
     robots = int(re.search(r"shared when stage 4 trains more than (\d+) robots", text).group(1))
     assert len(default_layout().robot_starts) <= robots and "one table per robot (default)" in line
-    lifelong = re.search(r"default: tuned (\d+) episodes at alpha ([0-9.]+) for every fleet; tuned4 and "
-                         r"faithful none", text)
+    lifelong = re.search(r"default: tuned (\d+) episodes at alpha ([0-9.]+), times (\d+) / robots for one table "
+                         r"shared by more than \3 robots; tuned4 and faithful none", text)
     if config == "tuned":
         wait_cost = re.search(r"reward subtracted per wait in training \(default: ([0-9.]+),", text).group(1)
         assert f"wait cost {wait_cost} (default)" in line
