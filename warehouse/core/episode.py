@@ -19,7 +19,7 @@ from warehouse.core.greedy import (
     stop_giving_way,
 )
 from warehouse.core.jit import hot, inlined
-from warehouse.core.learning import Learner, best_value, choose_action, q_update
+from warehouse.core.learning import Learner, best_value, choose_action, prefetch, q_update
 from warehouse.core.observe import observe
 from warehouse.core.shaping import priority_costs
 from warehouse.core.world import reset_episode, wait_costs, world_tick
@@ -90,7 +90,7 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
         lr.yield_to, lr.yielders, lr.gw_ticks, lr.gw_cap, lr.gw_from, lr.gave_way, lr.gw_cells, lr.gw_stamp)
     give_g = lr.give_way if not learn else 0
     held_back = lr.held_back
-    shaping, heading, prev_pos = lr.shaping, lr.heading, lr.prev_pos
+    shaping, heading, prev_pos, next_states = lr.shaping, lr.heading, lr.prev_pos, lr.next_states
     hold_h = lr.hold_back if not learn else 0
     raw, st, block = r.raw, r.st, r.block
     n = active.size
@@ -178,6 +178,10 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                        steps, collisions, deliveries, outcome, rewards, t, hraw, hst, actions)
             wait_costs(nbrs.shape[1], wait_cost, actions, targets, crashed, rewards)
             priority_costs(shaping, was_live, actions, crashed, prev_pos, pos, humans, heading, rewards)
+            # Every robot observes first, then the updates run in robot order: observing reads no table and
+            # updating changes nothing observed, so this is the interleaved loop's arithmetic, and the
+            # rows of the next states (a cache miss each in a large table) are fetched while the
+            # other robots observe (`prefetch`).
             for i in range(n):
                 if not was_live[i]:
                     continue
@@ -189,10 +193,19 @@ def play(g: Grid, s: State, tables: np.ndarray, lr: Learner, epsilons: np.ndarra
                         visits[i, :] = 0
                     if a < N_MOVES:  # a wait enters no cell
                         visits[i, pos[i]] += 1
-                tab = table_of[i]
                 if active[i]:
                     nxt = observe(nbrs, static_mask, reverse, n_dest, pos, leg, legs, occ, robot_at, i, last[i],
                                   with_occ, need_bits, use_mask, dyn, no_rev, masks)
+                    next_states[i] = nxt
+                    if learn:
+                        prefetch(tables, table_of[i], nxt)
+            for i in range(n):
+                if not was_live[i]:
+                    continue
+                a = actions[i]
+                tab = table_of[i]
+                if active[i]:
+                    nxt = next_states[i]
                     if learn:
                         q_update(tables, tab, states[i], a, rewards[i], best_value(tables, tab, nxt, masks, i),
                                  False, alpha, gamma)

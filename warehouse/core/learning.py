@@ -4,12 +4,15 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as _llvm_ir
+from numba import njit, types
+from numba.core import cgutils as _cgutils
+from numba.extending import intrinsic
 
-from warehouse.core.jit import inlined
+from warehouse.core.jit import _NO_JIT, inlined
 from warehouse.core.shaping import Shaping, no_shaping
 from warehouse.core.streams import block_uniform, integers
 from warehouse.rules import GreedyRules
@@ -143,6 +146,41 @@ def q_update_table(q: np.ndarray, s: int, a: int, reward: float, target: float, 
     q_update(q.reshape(1, q.shape[0], q.shape[1]), 0, s, a, reward, target, terminal, alpha, gamma)
 
 
+_cg: Any = _cgutils  # numba's code-generation helpers (untyped)
+
+
+def _prefetch_typing(typingctx: Any, tables: Any, tab: Any, row: Any) -> Any:
+    """`prefetch`'s typing and code: LLVM's prefetch hint (read, keep in every cache level) on the first
+    value of ``tables[tab, row]``; it loads nothing into a register and changes nothing."""
+    if not isinstance(tables, types.Array) or tables.ndim != 3:
+        return None
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        aryty = sig.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        inds = [context.cast(builder, args[1], sig.args[1], types.intp),
+                context.cast(builder, args[2], sig.args[2], types.intp), context.get_constant(types.intp, 0)]
+        ptr = _cg.get_item_pointer2(context, builder, data=ary.data, shape=_cg.unpack_tuple(builder, ary.shape),
+                                        strides=_cg.unpack_tuple(builder, ary.strides), layout=aryty.layout,
+                                        inds=inds, wraparound=False, boundscheck=False)
+        i8p, i32 = _llvm_ir.IntType(8).as_pointer(), _llvm_ir.IntType(32)
+        fnty = _llvm_ir.FunctionType(_llvm_ir.VoidType(), [i8p, i32, i32, i32])
+        fn = _cg.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return types.void(tables, tab, row), codegen
+
+
+def _prefetch_python(tables: np.ndarray, tab: int, row: int) -> None:
+    """`prefetch` as Python (``NUMBA_DISABLE_JIT=1``): nothing to do."""
+
+
+prefetch: Any = _prefetch_python if _NO_JIT else intrinsic(_prefetch_typing)
+"""``prefetch(tables, tab, row)``: ask the CPU to fetch row `row` of table `tab` into its caches ahead of
+its use (a hint: no value changes, nothing is read into the program)."""
+
+
 class Learner(NamedTuple):
     """The learner's switches and per-robot working arrays."""
 
@@ -212,6 +250,8 @@ class Learner(NamedTuple):
     """(robots,) int64: each robot's last move in the episode (-1: none yet), for the energy term."""
     prev_pos: np.ndarray
     """(robots,) int64: each robot's cell before the current tick."""
+    next_states: np.ndarray
+    """(robots,) int64: each robot's row after the current tick (`play` observes every robot, then updates)."""
 
 
 def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ: bool, need_bits: bool,
@@ -243,4 +283,5 @@ def new_learner(n_robots: int, n_actions: int, table_of: np.ndarray, *, with_occ
         np.full((5, n_cells if give_way > 0 else 1), -1, np.int64), np.zeros(2, np.int64),
         int(hold_back), np.zeros(1, np.int64),
         no_shaping() if shaping is None else shaping, np.full(n_robots, -1, np.int64), np.zeros(n_robots, np.int64),
+        np.zeros(n_robots, np.int64),
     )
