@@ -59,6 +59,7 @@ help_value("shared_table_robots", lambda: _limits().SHARED_TABLE_ROBOTS)
 help_value("wait_cost", lambda: f"{_tuned().wait_cost:g}")
 help_value("init", lambda: _tuned().init)
 help_value("lifelong_episodes", lambda: _limits().LIFELONG_EPISODES)
+help_value("lifelong_fleet", lambda: _limits().LIFELONG_FLEET)
 help_value("lifelong_alpha", lambda: f"{_tuned().lifelong_alpha:g}")
 
 
@@ -80,7 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--strategy", default="tl-cl", choices=STRATEGY_NAMES, help="curriculum strategy (see below)")
     t.add_argument("--episodes", help="episodes per stage, comma-separated (default: the strategy's thesis "
                    "schedule, tl-cl %(thesis_schedule)s, times max(1, L / %(reference_route)s), L the longest "
-                   "start -> desk -> goal -> desk route; %(reference_route)s on the built-in 21x21)")
+                   "start -> desk -> goal -> desk route; %(reference_route)s on the built-in 21x21; with one "
+                   "table shared by more than %(shared_table_robots)s robots stage 4 runs %(shared_table_robots)s / "
+                   "robots of that, except in the faithful configuration)")
     t.add_argument("--robots", type=int, help="robots in stage 4 (default: the layout's robot start cells)")
     t.add_argument("--humans", type=int, help="humans from stage 3 (default: the layout's human start cells)")
     t.add_argument("--seed", type=int, default=0, help="random seed of the whole run")
@@ -105,7 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--lifelong-stage", type=int, metavar="EPISODES",
                    help="after stage 4, this many episodes of the lifelong stage: stage 4's world with tasks that "
                         "keep coming for the step limit's ticks, entered by transfer (0: none; default: tuned "
-                        "%(lifelong_episodes)s episodes at alpha %(lifelong_alpha)s for every fleet; tuned4 and "
+                        "%(lifelong_episodes)s episodes at alpha %(lifelong_alpha)s, times %(lifelong_fleet)s / "
+                        "robots for one table shared by more than %(lifelong_fleet)s robots; tuned4 and "
                         "faithful none)")
     t.add_argument("--priorities", metavar="length=K,safety=K,energy=K",
                    help="shape the rewards of every stage by path length (K_d per move, eq. 3.1), safety "
@@ -175,18 +179,20 @@ class Setup:
 
 def configure(args: argparse.Namespace) -> Setup:
     """Resolve the run's options (checked by the library functions that use them) into a `Setup`."""
+    from curricula.stages import make_strategy
     from curricula.train import (
         default_lifelong_stage,
         default_schedule,
         default_table_sharing,
         default_wait_cost,
+        fleet_schedule,
     )
     from warehouse.layout import resolve_layout
     from warehouse.qlearning import FAITHFUL, TUNED, TUNED4
 
     layout = resolve_layout(args.layout)
     episodes = parse_episodes(args.episodes)
-    strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots)
+    make_strategy(args.strategy, episodes)  # the strategy and a given schedule checked first
     if args.faithful and args.config not in (None, "faithful"):
         raise UsageError(f"--faithful: conflicts with --config {args.config}")
     config = "faithful" if args.faithful else (args.config or "tuned")
@@ -201,6 +207,8 @@ def configure(args: argparse.Namespace) -> Setup:
     shared_hp, sharing = default_table_sharing(layout, hp, args.robots, args.shared_table)
     wait_hp, wait_source = default_wait_cost(shared_hp, args.wait_cost)
     resolved, lifelong_source = default_lifelong_stage(layout, wait_hp, args.robots, args.lifelong_stage)
+    strategy, schedule_source, _ = default_schedule(layout, args.strategy, episodes, args.robots,
+                                                    shared=fleet_schedule(resolved))
     priorities = parse_priority_options(args, config)
     return Setup(layout, episodes, strategy, schedule_source, config, hp, resolved, sharing, wait_source,
                  lifelong_source, priorities)
@@ -276,7 +284,8 @@ def run(args: argparse.Namespace) -> int:
         measure = (f"final moving throughput {st.final_throughput:.2f} deliveries per 100 ticks" if st.spec.lifelong
                    else f"final moving success {st.final_success:.2f}")
         print(f"  stage {k + 1}: env stage {st.spec.stage}{' lifelong' if st.spec.lifelong else ''}, "
-              f"{st.spec.episodes} episodes, {st.robots} robot(s), entry {st.spec.entry}, {measure}")
+              f"{st.spec.episodes} episodes, {st.robots} robot(s), entry {st.spec.entry}, {measure}; "
+              f"{st.ticks:,} ticks, {st.agent_steps:,} agent-steps, {st.seconds:.2f} s")
     print(f"max steps {policy.metadata['max_steps']} ({policy.metadata['max_steps_source']}"
           + (f", L = {longest_route(layout, route_robots(layout, args.robots)).steps}"
              if args.max_steps is None else "") + ")")
