@@ -25,11 +25,12 @@ from api.schemas import (
 )
 from api.services.layouts import get_layout
 from api.services.policies import get_policy
+from api.services.priorities import stored_priorities
 from api.settings import Settings
 from warehouse.fleet import COMPLETED, IDLE, IN_FLIGHT, PLANNERS, RETURNING, TASK_STATUSES, Planner
 from warehouse.layout import parse_layout
 from warehouse.path_metrics import MIN_DIST
-from warehouse.route import Priorities, RouteError
+from warehouse.route import Priorities
 
 ROBOT_STATE_FIELDS = ("cell", "task_id", "last_action", "best_distance", "stall", "moves", "waits", "fallbacks", "step_asides",
                       "deliveries", "collisions", "index")
@@ -96,14 +97,7 @@ def create_fleet(session: Session, body: FleetCreate, settings: Settings, owner:
     if body.humans > layout.n_human_starts:
         raise Invalid(f"{body.humans} humans but the layout has {layout.n_human_starts} human start cells ('H')", field="humans")
     lay = parse_layout(layout.text)
-    priorities = None
-    if body.priorities is not None:
-        try:
-            priorities = Priorities.from_dict(body.priorities.model_dump()).as_dict()
-        except RouteError as exc:  # the schema's bounds are the same; this names any it missed
-            text = str(exc)
-            head, _, reason = text.partition(": ")
-            raise Invalid(reason or text, field=f"priorities.{head.split()[-1]}" if reason else "priorities") from None
+    priorities = stored_priorities(body.priorities)
     now = utcnow()
     fleet = FleetRow(priorities=priorities,
         layout_id=layout.id, policy_id=policy_id, planner=body.planner, n_robots=body.robots, n_humans=body.humans,

@@ -27,12 +27,13 @@ from api.models import LayoutRow, TrainingRunRow
 from api.schemas import TrainingRunCreate
 from api.services.layouts import default_layout_row, get_layout
 from api.services.policies import store_policy
+from api.services.priorities import stored_priorities
 from api.settings import Settings
 from curricula.manager import Progress
 from curricula.stages import make_strategy
 from curricula.train import train_policy
 from warehouse.layout import parse_layout
-from warehouse.route import Priorities, RouteError
+from warehouse.route import Priorities
 
 log = logging.getLogger("api.training")
 PROGRESS_SECONDS = 0.25
@@ -62,14 +63,7 @@ def create_run(session: Session, body: TrainingRunCreate, settings: Settings, ow
             f"{active} training runs are queued or running, the most the service takes (WAREHOUSE_MAX_QUEUED_TRAINING_RUNS); "
             "retry when one has finished", field=None,
         )
-    priorities = None
-    if body.priorities is not None:
-        try:
-            priorities = Priorities.from_dict(body.priorities.model_dump()).as_dict()
-        except RouteError as exc:  # the schema's bounds are the same; this names any it missed
-            text = str(exc)
-            head, _, reason = text.partition(": ")
-            raise Invalid(reason or text, field=f"priorities.{head.split()[-1]}" if reason else "priorities") from None
+    priorities = stored_priorities(body.priorities)
     now = utcnow()
     run = TrainingRunRow(
         layout_id=layout.id, strategy=body.strategy, episodes=body.episodes, seed=body.seed, robots=body.robots,

@@ -238,12 +238,7 @@ class GpibtPlanner(CellPlanner):
         if route is not None:
             noise += self._route_keys(route, pos, goal, heading, ticks)
         nxt = self._plan(pos, goal, busy, noise, human, ranking, stay_last)
-        k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
-        out: list[int] = nxt.tolist()
-        nb = self.layout.neighbours
-        self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
-                               next_cells=out)
-        return out
+        return self._finish(positions, pos, nxt, goal)
 
     # ------------------------------------------------------------------ shared-maps mode
 
@@ -295,7 +290,11 @@ class GpibtPlanner(CellPlanner):
             nxt = shared_step(self.nbrs, pos, cache.table, rows, cache.col, cache.unreachable, self.flow,
                               self.waits, float(cfg.contra), float(cfg.wait), noise, human, ranking,
                               cfg.occupied_last, stay_last)
-        k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(cfg.decay))
+        return self._finish(positions, pos, nxt, goal)
+
+    def _finish(self, positions: Sequence[int], pos: np.ndarray, nxt: np.ndarray, goal: np.ndarray) -> list[int]:
+        """The tick's traffic counts decayed and updated with its moves; the moves as cells and as a report."""
+        k.decay_flow(self.nbrs, self.flow, self.waits, pos, nxt, goal, float(self.config.decay))
         out: list[int] = nxt.tolist()
         nb = self.layout.neighbours
         self.last = StepReport(actions=[-1 if c == p else nb[p].index(c) for p, c in zip(positions, out, strict=True)],
