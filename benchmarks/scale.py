@@ -13,6 +13,12 @@ convert`'s rule (`warehouse.movingai.place_on_map`):
   own marks: every ``E`` cell a desk, every ``S`` cell without a robot a goal, robots drawn among the
   cells that are not desks (seed 0), no humans.
 
+``qtable`` needs a policy trained on the map (``--policy movingai=FILE``, e.g. `warehouse train` on the layout
+``warehouse layout convert warehouse-10-20-10-2-1.map --robots 1000 --desks 50 --goals 500 --humans 0
+--seed 0`` writes); its cases run on that policy's own layout (its first N robot starts), whatever the
+fleet's size, and only on the map the policy was trained on: a Q-table has a row per cell and
+destination, which on the LoRR map (38,643 free cells) would not fit in memory.
+
 Every case runs in a fresh Python process (``--one``), so the first tick is what a new process
 pays (loading the compiled kernels from numba's on-disk cache, the first distance rows) and the
 peak resident memory (``ru_maxrss``) is that case's own. Per tick it records the wall time of the
@@ -91,7 +97,8 @@ class _CpuTimed:
         return out
 
 
-def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) -> dict[str, Any]:
+def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int, policy_path: str | None = None
+             ) -> dict[str, Any]:
     """One case in this process (module docstring); the row of the CSV."""
     import resource
 
@@ -101,8 +108,15 @@ def run_case(map_path: str, name: str, planner: str, robots: int, ticks: int) ->
     from warehouse.movingai import load_map_layout
 
     t0 = time.perf_counter()
-    layout = load_map_layout(map_path, placement(name, robots))
-    sim = FleetSim.new(layout, None, robots, 0, seed=0, planner=planner)
+    policy = None
+    if policy_path is not None:
+        from warehouse.policy import load_policy
+
+        policy = load_policy(policy_path)
+        layout = policy.layout
+    else:
+        layout = load_map_layout(map_path, placement(name, robots))
+    sim = FleetSim.new(layout, policy, robots, 0, seed=0, planner=planner)
     world = TaskWorld(sim, TaskQueue(stream=TaskStream(layout, 0)))
     setup = time.perf_counter() - t0
     tick_ms, plan_ms, cpu_ms = [], [], []
@@ -228,11 +242,19 @@ def main(argv: list[str] | None = None) -> int:
                     "scale.png; '' writes nothing (default: docs/results/scaling)")
     ap.add_argument("--add", action="store_true", help="add the rows to the scale.csv already in --out, replacing "
                     "those of the same map, planner and robots (default: off, a new table)")
+    ap.add_argument("--policy", help="MAP=FILE: the policy the qtable planner runs on that map (required with "
+                    "qtable; the cases of other maps skip qtable; default: none)")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # map:planner:robots:ticks, run here, print the JSON row
     args = ap.parse_args(argv)
+    policy_map, _, policy_file = (args.policy or "").partition("=")
+    if args.policy and (policy_map not in MAPS or not policy_file):
+        ap.error(f"--policy: expected MAP=FILE with MAP one of {', '.join(MAPS)}, got {args.policy!r}")
+    if args.policy and not Path(policy_file).is_file():
+        ap.error(f"--policy: {policy_file} does not exist")
     if args.one:
         name, planner, robots, ticks = args.one.split(":")
-        print(json.dumps(run_case(str(Path(args.maps) / MAPS[name]), name, planner, int(robots), int(ticks))))
+        print(json.dumps(run_case(str(Path(args.maps) / MAPS[name]), name, planner, int(robots), int(ticks),
+                                  policy_file if planner == "qtable" else None)))
         return 0
     try:
         cases = parse_cases(args.cases)
@@ -248,11 +270,11 @@ def main(argv: list[str] | None = None) -> int:
     env = dict(os.environ)
     for planner in filter(None, (p.strip() for p in args.planners.split(","))):
         for name, robots in cases:
-            if robots > caps.get(planner, 1 << 62):
+            if robots > caps.get(planner, 1 << 62) or (planner == "qtable" and name != policy_map):
                 continue
             ticks = args.ticks if name == "movingai" else args.ticks_lorr
             cmd = [sys.executable, "-m", "benchmarks.scale", "--maps", args.maps, "--one",
-                   f"{name}:{planner}:{robots}:{ticks}"]
+                   f"{name}:{planner}:{robots}:{ticks}", *(["--policy", args.policy] if args.policy else [])]
             done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
             if done.returncode != 0:
                 print(done.stderr, file=sys.stderr)

@@ -82,3 +82,36 @@ def test_add_joins_a_second_run_to_the_table(scale, tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["command"].count("benchmarks.scale") == 2 and "--add" in manifest["command"]
     assert manifest["load"].count(";") == 1
+
+
+@pytest.mark.parametrize(("policy", "message"), [
+    ("movingai", "--policy: expected MAP=FILE"),
+    ("mars=x.npz", "--policy: expected MAP=FILE with MAP one of movingai, lorr"),
+    ("movingai=/nonexistent/p.npz", "--policy: /nonexistent/p.npz does not exist"),
+])
+def test_bad_policy_options_are_refused(scale, policy, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        scale.main(["--policy", policy, "--out", ""])
+    assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_qtable_runs_on_its_policy_s_layout_and_only_on_that_map(scale, tmp_path):
+    from curricula.train import train_policy
+    from warehouse.movingai import load_map_layout
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    shutil.copy(DATA / scale.MAPS["movingai"], maps / scale.MAPS["movingai"])
+    (maps / scale.MAPS["lorr"]).write_text(MARKED)
+    layout = load_map_layout(str(maps / scale.MAPS["lorr"]), scale.placement("lorr", 6))
+    policy, _ = train_policy(layout, robots=2, episodes=(20, 20, 20, 20), seed=0)
+    policy.save(tmp_path / "p.npz")
+    out = tmp_path / "scaling"
+    assert scale.main(["--cases", "movingai:10;lorr:4", "--planners", "qtable,pibt", "--ticks", "3",
+                       "--ticks-lorr", "5", "--maps", str(maps), "--policy", f"lorr={tmp_path / 'p.npz'}",
+                       "--out", str(out)]) == 0
+    with open(out / "scale.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["map"], r["planner"], r["robots"]) for r in rows] == [
+        ("lorr", "qtable", "4"), ("movingai", "pibt", "10"), ("lorr", "pibt", "4")]
+    assert int(rows[0]["ticks"]) == 5 and float(rows[0]["tick_ms_median"]) > 0
