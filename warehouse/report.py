@@ -1040,8 +1040,9 @@ RESULTS_SECTIONS = (
      "which move less with the machine's load than wall time. `gpibt` keeps a cost-to-go map per robot while those "
      "fit in 512 MiB and plans from the shared distance rows beyond (`maps=auto`: per-robot maps on the MovingAI "
      "map, shared on the LoRR map). Space-time A* stops at the 100 robots of `--caps` (it replans every robot every "
-     "tick). `qtable` is not in this table: it needs a Q-table trained on each map and fleet, which this benchmark "
-     "does not do; its largest fleet here is the 100-robot lifelong run above. First tick: a new process's, "
+     "tick). `qtable` runs on the MovingAI map only, every fleet size on the layout and policy of "
+     "`warehouse train --robots 1000` there (`--policy`; its table of cells × destinations × occupancy is 3.3 GiB in "
+     "memory, so a process peaks near 7 GiB); on the LoRR map such a table would not fit. First tick: a new process's, "
      "loading the compiled kernels from numba's disk cache. Cache: the shared distance rows "
      "(`warehouse.distances`)."),
     ("Bulk task intake", "batch-intake",
