@@ -183,13 +183,7 @@ class GpibtPlanner(CellPlanner):
         if self.shared:
             return self._step_shared(positions, pos, goal, blocked, progress)
         # Priorities: ticks since the leg started (a new leg on a new goal or on reaching it).
-        new_leg = (goal != self.goal_of) | (goal == pos)
-        self.leg_ticks[new_leg] = 0
-        busy = goal != pos
-        self.leg_ticks[busy] += 1
-        legs = self.leg_ticks if progress is None else np.array([p.leg_ticks for p in progress], np.int64)
-        priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
-        ranking = np.argsort(-priority, kind="stable")
+        new_leg, busy, ranking = self._priorities(pos, goal, progress)
         # Cost-to-go maps: robots with a new goal always, then the oldest maps while the budget lasts.
         fade = 1.0 if cfg.sparse is None else min(1.0, n / (self.n_free * cfg.sparse))
         weights = k.edge_weights(self.nbrs, self.flow, self.waits, fade * cfg.contra, fade * cfg.wait)
@@ -262,13 +256,7 @@ class GpibtPlanner(CellPlanner):
 
         cfg = self.config
         n = pos.shape[0]
-        new_leg = (goal != self.goal_of) | (goal == pos)
-        self.leg_ticks[new_leg] = 0
-        busy = goal != pos
-        self.leg_ticks[busy] += 1
-        legs = self.leg_ticks if progress is None else np.array([p.leg_ticks for p in progress], np.int64)
-        priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
-        ranking = np.argsort(-priority, kind="stable")
+        new_leg, busy, ranking = self._priorities(pos, goal, progress)
         self.goal_of[:] = goal
         cache = self.cache
         human = np.zeros(self.layout.n_cells, np.bool_)
@@ -291,6 +279,18 @@ class GpibtPlanner(CellPlanner):
                               self.waits, float(cfg.contra), float(cfg.wait), noise, human, ranking,
                               cfg.occupied_last, stay_last)
         return self._finish(positions, pos, nxt, goal)
+
+    def _priorities(self, pos: np.ndarray, goal: np.ndarray, progress: Sequence[RobotProgress] | None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """PIBT's priorities this tick: which robots start a leg (a new goal, or reaching it), which are busy, and
+        the robots in planning order (busy ones by ticks since their leg started, then the drawn tie order)."""
+        new_leg = (goal != self.goal_of) | (goal == pos)
+        self.leg_ticks[new_leg] = 0
+        busy = goal != pos
+        self.leg_ticks[busy] += 1
+        legs = self.leg_ticks if progress is None else np.array([p.leg_ticks for p in progress], np.int64)
+        priority = np.where(busy, 1.0 + legs + self.tie, self.tie - 1.0)
+        return new_leg, busy, np.argsort(-priority, kind="stable")
 
     def _finish(self, positions: Sequence[int], pos: np.ndarray, nxt: np.ndarray, goal: np.ndarray) -> list[int]:
         """The tick's traffic counts decayed and updated with its moves; the moves as cells and as a report."""
