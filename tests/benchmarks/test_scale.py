@@ -30,11 +30,17 @@ MARKED = ("type octile\nheight 6\nwidth 10\nmap\n"
           "E........E\n")
 
 
-def test_a_tiny_run_writes_what_the_report_renders(scale, tmp_path, capsys):
+def _maps(scale, tmp_path: Path) -> Path:
+    """A maps folder with the real MovingAI map and a tiny marked stand-in for the LoRR map."""
     maps = tmp_path / "maps"
     maps.mkdir()
     shutil.copy(DATA / scale.MAPS["movingai"], maps / scale.MAPS["movingai"])
     (maps / scale.MAPS["lorr"]).write_text(MARKED)
+    return maps
+
+
+def test_a_tiny_run_writes_what_the_report_renders(scale, tmp_path, capsys):
+    maps = _maps(scale, tmp_path)
     out = tmp_path / "docs" / "results" / "scaling"
     assert scale.main(["--cases", "movingai:10;lorr:5", "--planners", "pibt,baseline", "--caps", "baseline=5",
                        "--ticks", "4", "--ticks-lorr", "3", "--maps", str(maps), "--out", str(out)]) == 0
@@ -67,10 +73,7 @@ def test_bad_options_are_refused(scale, argv, message, capsys):
 
 
 def test_add_joins_a_second_run_to_the_table(scale, tmp_path):
-    maps = tmp_path / "maps"
-    maps.mkdir()
-    shutil.copy(DATA / scale.MAPS["movingai"], maps / scale.MAPS["movingai"])
-    (maps / scale.MAPS["lorr"]).write_text(MARKED)
+    maps = _maps(scale, tmp_path)
     out = tmp_path / "scaling"
     common = ["--ticks", "3", "--ticks-lorr", "3", "--maps", str(maps), "--out", str(out)]
     assert scale.main(["--cases", "movingai:10;lorr:5", "--planners", "pibt", *common]) == 0
@@ -99,10 +102,7 @@ def test_qtable_runs_on_its_policy_s_layout_and_only_on_that_map(scale, tmp_path
     from curricula.train import train_policy
     from warehouse.movingai import load_map_layout
 
-    maps = tmp_path / "maps"
-    maps.mkdir()
-    shutil.copy(DATA / scale.MAPS["movingai"], maps / scale.MAPS["movingai"])
-    (maps / scale.MAPS["lorr"]).write_text(MARKED)
+    maps = _maps(scale, tmp_path)
     layout = load_map_layout(str(maps / scale.MAPS["lorr"]), scale.placement("lorr", 6))
     policy, _ = train_policy(layout, robots=2, episodes=(20, 20, 20, 20), seed=0)
     policy.save(tmp_path / "p.npz")
