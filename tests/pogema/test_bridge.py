@@ -402,6 +402,22 @@ def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
     assert part.returncode == 0, part.stderr
     assert "an interrupted run; using the instances it finished" in part.stderr
     assert "seeds 0:" in part.stdout and "pibt-fleet" in part.stdout
+    # A resumed run repeats what the first had finished: counted once when it agrees, refused when it does not.
+    (tmp_path / "d").mkdir()
+    rows = [_result_row("pibt", 1), {**_result_row("pibt", 2), "avg_throughput": 3.0}]
+    write_csv(tmp_path / "d" / "pogema_warehouse.csv", rows, list(rows[0]))
+    both = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "d"), "--seeds", "0-2"], capture_output=True,
+                          text=True, timeout=120)
+    assert both.returncode == 0, both.stderr
+    assert "1 repeated instance(s) counted once" in both.stderr
+    line = next(ln for ln in both.stdout.splitlines() if ln.strip().startswith("32 "))
+    assert line.split()[1] == "1.667"  # seeds 0, 1, 2 once each: (1 + 1 + 3) / 3
+    (tmp_path / "e").mkdir()
+    rows = [{**_result_row("pibt", 1), "avg_throughput": 2.0}]
+    write_csv(tmp_path / "e" / "pogema_warehouse.csv", rows, list(rows[0]))
+    clash = subprocess.run([*cmd, str(tmp_path / "a"), str(tmp_path / "e")], capture_output=True, text=True,
+                           timeout=120)
+    assert clash.returncode == 2 and "appears twice with different throughputs" in clash.stderr
 
 
 @pytest.mark.slow

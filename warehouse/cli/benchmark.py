@@ -85,7 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--from", dest="from_dirs", nargs="+", metavar="DIR",
                    help="run nothing: print the table of finished runs (their pogema_SUITE.csv, or the partial "
                         "CSV of an interrupted one) over the instances --seeds/--maps/--agents name, every planner "
-                        "on the same ones; with --out, write their merged summary_SUITE.csv there (default: run)")
+                        "on the same ones, an instance a resumed run repeats counted once; with --out, write their merged "
+                        "summary_SUITE.csv there (default: run)")
     p.add_argument("--quiet", action="store_true", help="no line per finished instance")
     p.set_defaults(func=run)
 
@@ -358,6 +359,7 @@ def report(args: argparse.Namespace) -> int:
             path = partial
             print(f"{folder}: an interrupted run; using the instances it finished ({path.name})", file=sys.stderr)
         results += [r for r in read_results(path) if Key(r.map_name, r.seed, r.num_agents) in wanted]
+    results = _once(results)
     if args.planner:
         results = [r for r in results if r.planner in args.planner.split(",")]
     planners = list(dict.fromkeys(r.planner for r in results))
@@ -377,6 +379,24 @@ def report(args: argparse.Namespace) -> int:
         write_csv(out / f"summary_{args.suite}.csv", rows, list(rows[0]))
         print(f"wrote {out / f'summary_{args.suite}.csv'}")
     return 0
+
+
+def _once(results: list[Any]) -> list[Any]:
+    """Each planner's instance once: a run resumed in another folder repeats the instances the first one had
+    finished when it stopped. The repeats must agree on the throughput (a run planned by the clock, with a time
+    budget, need not: name only one of its folders); the first folder's row is kept."""
+    first: dict[tuple[str, str, int, int], Any] = {}
+    for r in results:
+        key = (r.planner, r.map_name, r.seed, r.num_agents)
+        if key not in first:
+            first[key] = r
+        elif first[key].avg_throughput != r.avg_throughput:
+            raise UsageError(f"--from: {r.planner} on {r.map_name} seed {r.seed} with {r.num_agents} agents appears "
+                             f"twice with different throughputs ({first[key].avg_throughput} and "
+                             f"{r.avg_throughput}): name only one of the runs")
+    if len(first) < len(results):
+        print(f"--from: {len(results) - len(first)} repeated instance(s) counted once", file=sys.stderr)
+    return list(first.values())
 
 
 def summary(suite: str, results: list[Any], planners: list[str]) -> list[dict[str, Any]]:
