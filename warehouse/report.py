@@ -696,6 +696,29 @@ def pogema_swap(root: Path) -> str:
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
+POGEMA_ALL = f"{POGEMA_SWAP}/all"
+POGEMA_ALL_TUNING = {"warehouse": "seeds 10–12", "random": "maps 010–017"}
+"""Per suite, the instances among those below that chose the configuration's parameters."""
+
+
+def pogema_all(root: Path) -> str:
+    """The swap rule's configuration on every instance of both suites it finished, beside the published means."""
+    src = source(root, POGEMA_ALL)
+    parts = []
+    for suite in ("warehouse", "random"):
+        path = src.folder / f"summary_{suite}.csv"
+        rows = read_csv(path, POGEMA_COLUMNS)
+        counts = {r["num_agents"]: r["instances"] for r in rows if r["kind"] == "ours"}
+        if len(set(counts.values())) != 1:
+            raise ReportError(f"{path}: the agent counts cover different instances ({counts}); "
+                              "the table needs the same instances at every count")
+        n = next(iter(counts.values()))
+        table = _pogema_table(path, ("RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"))
+        parts.append(f"**{suite.capitalize()}** ({n} instances at every agent count, among them the tuning "
+                     f"instances, {POGEMA_ALL_TUNING[suite]}):\n\n{table}")
+    return "\n\n".join(parts) + "\n\n" + src.line() + "\n"
+
+
 POGEMA_TIMING_COLUMNS = ("suite", "map_name", "seed", "num_agents", "planner", "planner_ms_median", "planner_ms_p95")
 
 
@@ -967,6 +990,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema-ablation": pogema_ablation,
     "pogema-swap": pogema_swap,
     "pogema-swap-timing": pogema_swap_timing,
+    "pogema-all": pogema_all,
     "pogema-learned": pogema_learned,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
@@ -1019,6 +1043,12 @@ RESULTS_SECTIONS = (
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only. By iteration count the planner refreshes 64 maps every tick whatever the time; with the clock "
      "refreshing stops once 12 ms of the 20 are spent, so that run's throughput depends on the machine's load."),
+    ("Guided PIBT with the swap rule on every instance", "pogema-all",
+     "`gpibt:budget_ms=None:swap=True`, the configuration of the tables above, on every instance of both suites "
+     "it has finished, the published algorithms' means on the same instances (a published file that lacks an "
+     "instance shows –; MATS-LP has 50 warehouse seeds). The instances that chose its parameters are included; "
+     "the folder's README names the runs merged. The runs ran at lowest priority beside other jobs, so their "
+     "planner times are no timing figure."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
      "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
      "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "

@@ -374,6 +374,13 @@ def _result_row(planner: str, seed: int) -> dict[str, object]:
             "steps": 256, "targets_reached": 256, "ceiling_throughput": 1.3, "planner_ms_mean": 1.0, "wall_s": 1.0}
 
 
+def test_the_tables_name_their_instances_as_ranges():
+    from warehouse.cli.benchmark import _span
+
+    assert _span([0, 1, 2, 3, 10, 11, 12, 13, 20, 22]) == "0-3,10-13,20,22"
+    assert _span([4, 5]) == "4,5" and _span([]) == ""
+
+
 def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
     from warehouse.cli.benchmark import write_csv
 

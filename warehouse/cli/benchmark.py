@@ -437,7 +437,7 @@ def table(suite: str, keys: list[Any], rows: list[dict[str, Any]], planners: lis
     cols = [*planners, *published, "ceiling"]
     width = max(9, *(len(c) + 1 for c in cols))
     which = (f"seeds {_span(sorted({k.seed for k in keys}))}" if suite == "warehouse" else
-             f"maps {_span(sorted(int(k.map_name.removeprefix(MAP_PREFIX)) for k in keys))}")
+             f"maps {_span(sorted({int(k.map_name.removeprefix(MAP_PREFIX)) for k in keys}))}")
     lines = [f"POGEMA lifelong, {suite}, {which}: avg_throughput (targets reached / 256 steps), mean over "
              "the same instances; ours first, then the published algorithms, then the no-interaction ceiling",
              "agents " + "".join(f"{c:>{width}}" for c in cols) + "   planner ms/step (median; p95 max)"]
@@ -462,9 +462,14 @@ def write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> Non
 
 
 def _span(values: list[int]) -> str:
-    if values and values == list(range(values[0], values[-1] + 1)) and len(values) > 2:
-        return f"{values[0]}-{values[-1]}"
-    return ",".join(map(str, values))
+    """Sorted distinct numbers as ranges: ``0-9,13-31``."""
+    runs: list[list[int]] = []
+    for v in values:
+        if runs and v == runs[-1][-1] + 1:
+            runs[-1].append(v)
+        else:
+            runs.append([v])
+    return ",".join(f"{r[0]}-{r[-1]}" if len(r) > 2 else ",".join(map(str, r)) for r in runs)
 
 
 def _argv(args: argparse.Namespace) -> list[str]:
