@@ -32,6 +32,7 @@ for the others) and names it in `PrioritizedPlanner.unreached`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from heapq import heappop, heappush
 
@@ -110,6 +111,8 @@ def space_time_astar(
     horizon: int,
     window: int | None = None,
     cell_cost: Sequence[int] | None = None,
+    turn: float = 0.0,
+    heading: int = -1,
 ) -> list[int] | None:
     """Shortest route from `start` (tick 0) to `goal` that respects `table`; None if none within `horizon`.
 
@@ -124,7 +127,20 @@ def space_time_astar(
     With `cell_cost` (non-negative whole ticks per cell) every tick spent on cell c, moving there or
     waiting there, costs ``1 + cell_cost[c]`` instead of 1: the cheapest route, not the shortest
     (the distance heuristic stays admissible).
+
+    With `turn` > 0 (ticks per quarter turn, the energy priority's K_t / 2 in units of K_d,
+    `warehouse.planners.route_costs`) a move that changes the robot's heading also costs `turn` per quarter
+    turn (a half turn twice that); waiting keeps the heading. The search state is then (tick, cell, heading),
+    `heading` the robot's heading at tick 0 (an index into `nbrs`' action order, -1: none, so its first move
+    turns by nothing). With `turn` 0 the search is the plain one, state (tick, cell).
     """
+    if isinstance(turn, bool) or not isinstance(turn, int | float) or not math.isfinite(turn) or turn < 0:
+        raise ValueError(f"space_time_astar: turn must be a finite number >= 0, got {turn!r}")
+    if turn > 0:
+        if isinstance(heading, bool) or not isinstance(heading, int) or not -1 <= heading < 4:
+            raise ValueError(f"space_time_astar: heading must be -1 or an action 0-3, got {heading!r}")
+        return _astar_turns(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost,
+                            float(turn), heading)
     return _astar(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost)
 
 
@@ -185,6 +201,79 @@ def _astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbo
             best[nkey] = ng
             parent[nkey] = cell
             heappush(heap, (ng + hn, hn, nt, ng, nxt))
+    return None
+
+
+QUARTERS = ((0, 2, 1, 1), (2, 0, 1, 1), (1, 1, 0, 2), (1, 1, 2, 0))
+"""Quarter turns from heading h (row) to move a (column), both in action order up, down, left, right (the table
+`warehouse.planners.route_costs.QUARTER_TURNS`, kept here so this module imports no planner)."""
+
+
+def _astar_turns(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbours,
+                 blocked: Sequence[bool], table: ReservationTable, horizon: int, window: int | None,
+                 cell_cost: Sequence[int] | None, turn: float, heading: int) -> list[int] | None:
+    """`space_time_astar` with turn costs: A* over (tick, cell, heading), the same rules as `_astar` (reservations,
+    holds, swaps, the window, parking), a state's cost its ticks plus its cell costs plus its turns' costs (a float),
+    closed when popped; ties in the heap: lower f, then lower h, then earlier tick, then lower cell, then heading."""
+    park = goal < 0
+    h = heuristic
+    if not park:
+        if h is None:
+            raise ValueError("space_time_astar: a goal needs a heuristic")
+        if h[start] < 0 or blocked[goal]:
+            return None
+        if window is None and goal in table.holds:
+            return None
+    vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
+    limit = horizon if window is None else min(horizon, window)
+    n_cells = len(nbrs)
+    h0 = 0 if park or h is None else h[start]
+    key0 = start * 5 + heading + 1
+    parent: dict[int, int] = {key0: -1}
+    best: dict[int, float] = {key0: 0.0}
+    closed: set[int] = set()
+    heap: list[tuple[float, int, int, float, int, int]] = [(float(h0), h0, 0, 0.0, start, heading)]
+    while heap:
+        _, _, t, g, cell, hd = heappop(heap)
+        key = (t * n_cells + cell) * 5 + hd + 1
+        if key in closed:
+            continue
+        closed.add(key)
+        if ((park or cell == goal) and t > last.get(cell, -1)) or (t >= limit and window is not None
+                                                                  and t >= window):
+            out = [cell]
+            while parent[key] >= 0:
+                key = parent[key]
+                out.append(key // 5 % n_cells)
+            out.reverse()
+            return out
+        if t >= limit:
+            continue
+        nt = t + 1
+        base = nt * n_cells
+        for a, nxt in enumerate((cell, *nbrs[cell])):
+            if nxt < 0 or blocked[nxt]:
+                continue
+            nhd = hd if a == 0 else a - 1
+            nkey = (base + nxt) * 5 + nhd + 1
+            if nkey in closed or (nxt, nt) in vertex:
+                continue
+            held = holds.get(nxt)
+            if held is not None and held <= nt:
+                continue
+            if nxt != cell and (nxt, cell, t) in edges:
+                continue
+            hn = 0 if park or h is None else h[nxt]
+            if hn < 0:
+                continue
+            ng = g + 1.0 + (0.0 if cell_cost is None else float(cell_cost[nxt]))
+            if a and hd >= 0:
+                ng += turn * QUARTERS[hd][a - 1]
+            if nkey in best and best[nkey] <= ng:
+                continue
+            best[nkey] = ng
+            parent[nkey] = key
+            heappush(heap, (ng + hn, hn, nt, ng, nxt, nhd))
     return None
 
 
@@ -303,14 +392,18 @@ class BaselineController:
         """Planning horizon in ticks; beyond it robots are not coordinated."""
 
     def plans(self, robot_cells: list[int], destinations: list[int], human_cells: list[int],
-              cell_cost: Sequence[int] | None = None) -> list[list[int]]:
+              cell_cost: Sequence[int] | None = None, turn: float = 0.0,
+              headings: Sequence[int] | None = None) -> list[list[int]]:
         """This tick's windowed routes (tick 0 = now) per robot, before the conflict pass.
 
         `destinations[i]` is the flat cell robot `i` heads for, or -1 when it
         has none (it then stays put unless in the way). A robot with
         `robot_cells[i]` < 0 is off the floor and gets an empty route.
-        `cell_cost`: extra ticks per tick spent on each cell (`space_time_astar`; None: none).
+        `cell_cost`: extra ticks per tick spent on each cell (`space_time_astar`; None: none). `turn`: ticks per
+        quarter turn, `headings[i]` robot `i`'s heading (`space_time_astar`; None: every robot -1).
         """
+        if headings is not None and len(headings) != len(robot_cells):
+            raise ValueError(f"plans: {len(robot_cells)} robots but {len(headings)} headings")
         if len(robot_cells) != len(destinations):
             raise ValueError(f"actions: {len(robot_cells)} robots but {len(destinations)} destinations")
         g = self.grid
@@ -326,10 +419,12 @@ class BaselineController:
         for i in busy + rest:
             cell, dest = robot_cells[i], destinations[i]
             heur = g.heuristic(dest) if dest >= 0 else None
-            route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window, cell_cost)
+            hd = -1 if headings is None else int(headings[i])
+            route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window, cell_cost,
+                                     turn, hd)
             if route is None and dest >= 0:
                 route = space_time_astar(cell, -1, None, g.nbrs, g.blocked, table, self.window, self.window,
-                                         cell_cost)
+                                         cell_cost, turn, hd)
             if route is None:
                 route = [cell]  # boxed in: wait
             table.reserve_path(route, i)

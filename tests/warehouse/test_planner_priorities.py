@@ -1,4 +1,5 @@
-"""The served planners with priorities: the safety priority as route costs (pibt, qtable), valid steps."""
+"""The served planners with priorities: the safety and energy priorities as route costs (pibt, gpibt, qtable,
+baseline), valid steps."""
 
 import numpy as np
 import pytest
@@ -173,3 +174,69 @@ def test_bad_gpibt_priorities_are_refused():
     lay, free = _free(OPEN)
     with pytest.raises(ValueError, match="priorities: expected a warehouse.route.Priorities"):
         make_planner("gpibt", free, priorities={"energy": 1})
+
+
+# ---------------------------------------------------------------- turn costs in space-time A* (baseline)
+NOTCH = "R....#....\n..........\n..........\n..........\n..........\n..........\n.........G\nD.........\n"
+"""Row 0 blocked at column 5: the plain search's tie-breaking (lower cell first) goes right, down a row, right and
+down (3 turns); down column 0 and along row 6 is as short with 1 turn."""
+
+
+def test_space_time_astar_with_turn_costs_takes_an_equally_short_route_with_fewer_turns():
+    from warehouse.layout import StaticGrid
+    from warehouse.planning import ReservationTable, space_time_astar
+
+    lay, _ = _free(NOTCH)
+    g = StaticGrid(lay)
+    start, goal = lay.index((0, 0)), lay.index((6, 9))
+
+    def route(**kw):
+        out = space_time_astar(start, goal, g.heuristic(goal), g.nbrs, g.blocked, ReservationTable(), 40, **kw)
+        assert out is not None and out[0] == start and out[-1] == goal
+        return [lay.cell(c) for c in out]
+
+    plain = route()
+    assert route(turn=0.0) == plain and route(turn=0.0, heading=1) == plain  # no turn cost: the plain search
+    assert len(plain) - 1 == 15 and _turns(plain) == 3
+    for turn in (0.25, 0.5, 2.0):
+        costed = route(turn=turn)
+        assert len(costed) - 1 == 15 and _turns(costed) == 1
+
+
+@pytest.mark.parametrize("turn, heading, match", [(-0.5, -1, "turn must be"), (float("nan"), -1, "turn must be"),
+                                                  (0.5, 4, "heading must be"), (0.5, -2, "heading must be")])
+def test_space_time_astar_refuses_bad_turn_costs(turn, heading, match):
+    from warehouse.layout import StaticGrid
+    from warehouse.planning import ReservationTable, space_time_astar
+
+    lay, _ = _free(NOTCH)
+    g = StaticGrid(lay)
+    goal = lay.index((6, 9))
+    with pytest.raises(ValueError, match=match):
+        space_time_astar(0, goal, g.heuristic(goal), g.nbrs, g.blocked, ReservationTable(), 40, turn=turn,
+                         heading=heading)
+
+
+def test_the_baseline_with_the_energy_priority_turns_less_on_a_route_of_equal_length():
+    lay, free = _free(NOTCH)
+    plain = _walk(make_planner("baseline", free, seed=0), (0, 0), (6, 9))
+    costed = _walk(make_planner("baseline", free, seed=0, priorities=ENERGY), (0, 0), (6, 9))
+    assert plain[-1] == costed[-1] == (6, 9) and len(plain) == len(costed) == 16
+    assert (_turns(plain), _turns(costed)) == (3, 1)
+    safe_only = make_planner("baseline", free, seed=0, priorities=SAFE)
+    assert safe_only.route is None  # no energy weight: the plain search, state (tick, cell)
+
+
+def test_a_baseline_fleet_with_the_energy_priority_runs_without_collisions():
+    from warehouse.route import RouteError
+
+    lay = resolve_layout("default")
+    plain = run_lifelong(lay, None, "baseline", ticks=120, seed=2)
+    costed = run_lifelong(lay, None, "baseline", ticks=120, seed=2, priorities=ENERGY)
+    assert costed.collisions == 0 and costed.deliveries > 0
+    assert (plain.deliveries, plain.waits) != (costed.deliveries, costed.waits)
+    for bad in ({"energy": -1.0}, {"energy": float("nan")}, {"min_dist": 0.0}):
+        with pytest.raises(RouteError, match=next(iter(bad))):
+            Priorities(**{"length": 1.0, **bad})
+    with pytest.raises(ValueError, match="priorities: expected a warehouse.route.Priorities"):
+        make_planner("baseline", _free(NOTCH)[1], priorities={"energy": 1})

@@ -3,7 +3,8 @@
 Every tick each robot with a goal is planned by windowed space-time A*
 around the routes of the robots planned before it (robot index order), then
 robots without a goal park out of the way; humans' cells are obstacles for
-the next tick. A conflict pass (`warehouse.planning.resolve_moves`) turns
+the next tick. With priorities the routes are the cheapest by their safety and turn costs
+(`BaselineConfig.priorities`). A conflict pass (`warehouse.planning.resolve_moves`) turns
 into waits any move that would still collide. Each robot's planned route is
 kept in the step's report (`StepReport.route`) (the served fleet shows it on the dashboard).
 """
@@ -18,6 +19,7 @@ import numpy as np
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
 from warehouse.planners.pibt import SafetyCosts, _check_priorities, _check_ticks
+from warehouse.planners.route_costs import RouteCosts
 from warehouse.planning import BaselineController, resolve_moves
 from warehouse.route import Priorities
 
@@ -29,8 +31,11 @@ class BaselineConfig:
     window: int = 24
     """Planning horizon in ticks (windowed HCA*); beyond it robots are not coordinated."""
     priorities: Priorities | None = None
-    """Route costs by the safety priority, as `PibtConfig.priorities`: every tick on a cell costs one tick
-    plus its safety cost (`SafetyCosts`), so routes are the cheapest, not the shortest (None: off)."""
+    """Route costs by the priorities, as `PibtConfig.priorities` (None: off): with a safety weight every tick on a
+    cell costs one tick plus its safety cost (`SafetyCosts`), so routes are the cheapest, not the shortest; with an
+    energy weight a move that turns costs K_t / 2 per quarter turn in ticks (units of K_d, as
+    `warehouse.planners.route_costs` converts it), so the search state carries the robot's heading and of two
+    routes of equal length the one with fewer turns wins. Without an energy weight the search is the plain one."""
 
     def __post_init__(self) -> None:
         _check_ticks("window", self.window, 1)
@@ -49,6 +54,9 @@ class BaselinePlanner(CellPlanner):
         self.safety = (SafetyCosts(layout, config.priorities)
                        if config.priorities is not None and config.priorities.safety > 0 else None)
         """The safety priority's route costs (None: off)."""
+        route = RouteCosts(layout, config.priorities, None) if config.priorities is not None else None
+        self.route = route if route is not None and route.turn > 0 else None
+        """The energy priority's turn costs and the robots' headings (None: off)."""
         self.last = StepReport()
 
     def step_cells(
@@ -59,7 +67,11 @@ class BaselinePlanner(CellPlanner):
         dests = [-1 if g == c else g for c, g in zip(cells, goals, strict=True)]  # no goal: park out of the way
         grid = self.controller.grid
         cost = None if self.safety is None else self.safety.extra(blocked).tolist()
-        routes = self.controller.plans(cells, dests, list(blocked), cost)
+        if self.route is None:
+            routes = self.controller.plans(cells, dests, list(blocked), cost)
+        else:
+            headings = self.route.observe(np.asarray(cells, np.int64)).tolist()
+            routes = self.controller.plans(cells, dests, list(blocked), cost, self.route.turn, headings)
         wanted = [r[1] if len(r) > 1 else c for r, c in zip(routes, cells, strict=True)]
         nxt = resolve_moves(cells, wanted, blocked, grid.nbrs, grid.blocked)
         nbrs = self.layout.neighbours
