@@ -193,12 +193,25 @@ class PrioritiesIn(BaseModel):
     obstacles: Annotated[int, Field(ge=1, le=1000), _JSON_INTEGER] = Field(
         default=10, description="N of eq. 3.2: how many of the closest obstacles count.")
     human_weight: Weight = Field(default=3.0, description="A human counts this many times a shelf at the same distance.")
+    human_reach: Annotated[float, Strict(), Field(gt=0.0, le=MAX_WEIGHT, allow_inf_nan=False)] | None = Field(
+        default=None, description="The served planners' clearance around a human, in cells, at least min_dist: beyond "
+        "min_dist a human's cost falls off to zero at this distance, so routes keep farther from people; it shapes no "
+        "training reward (omitted or null: min_dist, no clearance added).")
 
     @model_validator(mode="after")
     def _some_weight(self) -> PrioritiesIn:
         if self.length == 0.0 and self.safety == 0.0 and self.energy == 0.0:
             raise PydanticCustomError("priorities", "give at least one of length, safety, energy above 0")
         return self
+
+    @field_validator("human_reach")
+    @classmethod
+    def _reach_at_least_min_dist(cls, value: float | None, info: ValidationInfo) -> float | None:
+        min_dist = info.data.get("min_dist")
+        if value is not None and isinstance(min_dist, int | float) and value < min_dist:
+            raise PydanticCustomError("priorities", "must be >= min_dist ({min_dist}), got {value}",
+                                      {"min_dist": min_dist, "value": value})
+        return value
 
 
 class TrainingRunCreate(BaseModel):

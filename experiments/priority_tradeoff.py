@@ -10,9 +10,10 @@ deliveries per 100 ticks, path length and turns per delivery, mean and minimum d
 human, robot-ticks within MinDist of a human, mean distance to the ten closest obstacles.
 
 The sets: ``none`` (the rewards of eqs. 3.20-3.22), ``length``, ``length+energy``, ``length+safety``,
-``all three``, and ``safety K`` for the rising K_s of the trade-off curve (``length`` and K_s = K). The
-weights (`WEIGHTS`) were chosen on the tuning layouts `TUNING` (``--tune`` runs the study there), never on
-the reported ones. Writes ``priority_tradeoff.csv`` (one row per layout, set and seed),
+``all three``, ``length+clearance`` (``length+safety`` with the humans' reach `REACH` for routing,
+`Priorities.human_reach`), ``safety K`` for the rising K_s of the trade-off curve (``length`` and K_s = K) and
+``clearance R`` for the reaches tried. The weights (`WEIGHTS`) and the reach were chosen on the tuning layouts
+`TUNING` (``--tune`` runs the study there), never on the reported ones. Writes ``priority_tradeoff.csv`` (one row per layout, set and seed),
 ``manifest.json`` and ``tradeoff.png`` (deliveries per 100 ticks against mean distance to the nearest
 human as K_s rises, one line per layout) to ``--out``.
 
@@ -44,13 +45,19 @@ WEIGHTS = {"length": 0.5, "energy": 0.5, "safety": 0.5}
 """K_d, K_t and K_s of the sets: K_t and K_s (with W) chosen on `TUNING` with planner ``pibt`` (3 seeds each:
 K_t 0.5 of 0.5 and 0.9, K_s x W 5 of 5, 10 and 15, the most near-human ticks saved with no throughput lost);
 K_d set, not tuned."""
+REACH = 4.0
+"""The humans' reach of the ``length+clearance`` set (`Priorities.human_reach`, cells), with K_s of `WEIGHTS`:
+chosen on `TUNING` with planner ``pibt`` among `REACH_TUNING` (sets ``clearance R``, 3 seeds each): the most of the
+safety goal's three parts met there (on tune_ring_17 all three; larger reaches cost throughput or distance)."""
+REACH_TUNING = (4.0, 5.0, 6.0, 8.0)
+"""The reaches tried on `TUNING`."""
 SAFETY_CURVE = (0.25, 0.5, 1.0, 2.0)
 """K_s of the trade-off curve (with ``length``); 0 is the ``length`` set itself."""
 TRAINED = ("qtable", "qtable-greedy")
 """Planners that run on a policy trained with the set's priorities."""
 UNTRAINED = ("pibt", "gpibt", "baseline")
 """Planners that need no policy: the set's priorities are their route costs."""
-COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "robots", "humans", "ticks", "planner", "deliveries",
+COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "reach", "seed", "robots", "humans", "ticks", "planner", "deliveries",
            "deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
            "human_distance_min", "ticks_near_humans", "obstacle_distance_mean", "train_seconds")
 
@@ -59,16 +66,19 @@ def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] 
     """The sets of the study by name (None: no priorities)."""
     kd, kt, ks = weights["length"], weights["energy"], weights["safety"]
 
-    def make(length: float, safety: float, energy: float) -> Priorities:
-        return Priorities(length, safety, energy, MIN_DIST, OBSTACLES, HUMAN_WEIGHT)
+    def make(length: float, safety: float, energy: float, reach: float | None = None) -> Priorities:
+        return Priorities(length, safety, energy, MIN_DIST, OBSTACLES, HUMAN_WEIGHT, reach)
 
     sets: dict[str, Priorities | None] = {
         "none": None, "length": make(kd, 0.0, 0.0), "length+energy": make(kd, 0.0, kt),
         "length+safety": make(kd, ks, 0.0), "all three": make(kd, ks, kt),
+        "length+clearance": make(kd, ks, 0.0, REACH),
     }
     for k in curve:
         if k != ks:
             sets[f"safety {k:g}"] = make(kd, k, 0.0)
+    for r in REACH_TUNING:
+        sets[f"clearance {r:g}"] = make(kd, ks, 0.0, r)
     return sets
 
 
@@ -112,7 +122,8 @@ def run_one(layout_name: str, label: str, priorities: Priorities | None, seed: i
     row: dict[str, Any] = {
         "layout": layout_name, "set": label, "k_d": priorities.length if priorities else 0.0,
         "k_s": priorities.safety if priorities else 0.0, "k_t": priorities.energy if priorities else 0.0,
-        "seed": seed, "ticks": ticks, "planner": planner, "train_seconds": round(seconds, 2),
+        "reach": priorities.reach if priorities else MIN_DIST, "seed": seed, "ticks": ticks, "planner": planner,
+        "train_seconds": round(seconds, 2),
     }
     row.update(measure(layout, policy, planner, ticks, seed, priorities))
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
@@ -210,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         "command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
         "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "wall_seconds": round(time.time() - started, 1),
         "weights_chosen_on": list(TUNING), "weights": WEIGHTS, "min_dist": MIN_DIST, "obstacles": OBSTACLES,
-        "human_weight": HUMAN_WEIGHT, "safety_curve": list(SAFETY_CURVE),
+        "human_weight": HUMAN_WEIGHT, "safety_curve": list(SAFETY_CURVE), "reach": REACH,
+        "reach_tuning": list(REACH_TUNING),
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     print(f"wrote {out / 'priority_tradeoff.csv'} ({len(rows)} rows) and {out / 'tradeoff.png'}")

@@ -56,7 +56,7 @@ A `.npz` archive (numpy, no pickles) with two entries:
 | `wait_cost`, `wait_cost_source` | the cost of a wait in training, and why |
 | `lifelong_stage_source`, `lifelong_stage` | why there is or is not a lifelong stage after stage 4; `lifelong_stage` (episodes, ticks per episode, its final deliveries per 100 ticks) only when one ran |
 | `stage_success` | training success of each stage |
-| `priorities` | only in a policy trained with `--priorities` (or `priorities` in `POST /training-runs`): `length`, `safety`, `energy` (K_d, K_s, K_t of thesis eqs. 3.1-3.3), `min_dist`, `obstacles` (N) and `human_weight`, the weights that shaped its training rewards; a served fleet on the policy plans with its safety costs (planners `qtable` and `pibt`) |
+| `priorities` | only in a policy trained with `--priorities` (or `priorities` in `POST /training-runs`): `length`, `safety`, `energy` (K_d, K_s, K_t of thesis eqs. 3.1-3.3), `min_dist`, `obstacles` (N) and `human_weight`, the weights that shaped its training rewards, and `human_reach` when set (`--human-reach`: the served planners' clearance around humans, no reward); a served fleet on the policy plans with its safety and turn costs (planners `qtable`, `pibt`, `gpibt` and `baseline`) |
 | `training_seconds`, `created` | the training time and when the file was written |
 """
 

@@ -21,7 +21,8 @@ Format (``.npz``, no pickles):
   it hold float64), and ``n_actions`` (4 or 5, the width of ``q_tables``); ``priorities``
   (only in a policy trained with priorities, `warehouse.route.Priorities`): ``length``, ``safety``,
   ``energy`` (K_d, K_s, K_t), ``min_dist``, ``obstacles`` (N) and ``human_weight``, the weights that
-  shaped its training rewards (`warehouse.core.shaping`).
+  shaped its training rewards (`warehouse.core.shaping`), and ``human_reach`` when set (the served planners'
+  clearance around humans, `Priorities.human_reach`; it shapes no reward).
 
 Versions: format 2 (written now) records ``n_actions`` and
 ``hyperparameters.wait``; format 1 files (before the wait action) hold 4

@@ -76,6 +76,12 @@ class Priorities:
     human_weight: float = 3.0
     """The warehouse's safety term only: a human nearer than `min_dist` counts this many times a
     static obstacle at the same distance (humans matter more). The single-robot planner has no humans."""
+    human_reach: float | None = None
+    """The served planners' routing only: the humans' clearance in cells (None: `min_dist`, nothing added). Above
+    `min_dist`, a human also costs a cell ``K_s x human_weight x (human_reach - max(d, min_dist))`` for d below
+    `human_reach` (d the cell's Euclidean distance to the human): a field that falls off from MinDist to zero at
+    `human_reach`, so routes keep to the aisles farther from people and idle robots back away further. Training's
+    shaping and the measured MinDist stay eq. 3.2's."""
 
     def __post_init__(self) -> None:
         for name in ("length", "safety", "energy", "human_weight"):
@@ -89,6 +95,16 @@ class Priorities:
             raise RouteError(f"min_dist must be a finite number > 0, got {self.min_dist!r}")
         if isinstance(self.obstacles, bool) or not isinstance(self.obstacles, int) or self.obstacles < 1:
             raise RouteError(f"obstacles must be an integer >= 1, got {self.obstacles!r}")
+        reach = self.human_reach
+        if reach is not None and (not isinstance(reach, int | float) or isinstance(reach, bool)
+                                  or not math.isfinite(reach) or reach < self.min_dist):
+            raise RouteError(f"priorities: human_reach must be a finite number >= min_dist ({self.min_dist:g}) "
+                             f"or None, got {reach!r}")
+
+    @property
+    def reach(self) -> float:
+        """The humans' clearance for routing: `human_reach`, or `min_dist` when unset."""
+        return self.min_dist if self.human_reach is None else float(self.human_reach)
 
     @property
     def any_weight(self) -> bool:
@@ -96,8 +112,11 @@ class Priorities:
         return self.length > 0 or self.safety > 0 or self.energy > 0
 
     def as_dict(self) -> dict[str, float | int]:
-        """The JSON form (policy metadata, the service): every field by name."""
-        return asdict(self)
+        """The JSON form (policy metadata, the service): every field by name, `human_reach` only when set."""
+        out: dict[str, float | int] = {k: v for k, v in asdict(self).items() if k != "human_reach"}
+        if self.human_reach is not None:
+            out["human_reach"] = self.human_reach
+        return out
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "priorities") -> Priorities:
@@ -112,7 +131,7 @@ class Priorities:
 
 
 def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10,
-                     human_weight: float = 3.0) -> Priorities:
+                     human_weight: float = 3.0, human_reach: float | None = None) -> Priorities:
     """``"length=2,safety=1,energy=2"`` → `Priorities`; names not given weigh 0."""
     values = {"length": 0.0, "safety": 0.0, "energy": 0.0}
     seen: set[str] = set()
@@ -135,7 +154,8 @@ def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10,
             raise RouteError(f"priorities: {name} must be a number, got {raw.strip()!r}") from None
     if not seen:
         raise RouteError("priorities: give at least one of length=, safety=, energy=")
-    return Priorities(values["length"], values["safety"], values["energy"], min_dist, obstacles, human_weight)
+    return Priorities(values["length"], values["safety"], values["energy"], min_dist, obstacles, human_weight,
+                      human_reach)
 
 
 @dataclass(frozen=True)
@@ -495,7 +515,7 @@ class RouteResult:
             "goal": list(self.goal),
             "start": list(self.start),
             # the single-robot planner has no humans: human_weight plays no part in its routes
-            "priorities": {k: v for k, v in asdict(self.priorities).items() if k != "human_weight"},
+            "priorities": {k: v for k, v in asdict(self.priorities).items() if k not in ("human_weight", "human_reach")},
             "episodes": self.config.episodes,
             "seed": self.config.seed,
             "reached": self.reached,

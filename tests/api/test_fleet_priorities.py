@@ -31,6 +31,18 @@ def test_a_fleets_priorities_are_recorded_reach_its_planner_and_set_its_min_dist
     assert [f["priorities"] for f in client.get("/fleets").json()] == [PRIORITIES]
 
 
+def test_a_fleets_humans_reach_is_recorded_and_reaches_its_planner(client, wait_until):
+    wide = {**PRIORITIES, "human_reach": 6.0}
+    r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 3, "humans": 2,
+                                     "tick_rate_hz": 0, "priorities": wide})
+    assert r.status_code == 201, r.text
+    assert r.json()["priorities"] == wide
+    wait_until(lambda: client.get(f"/fleets/{r.json()['id']}").json()["tick"] >= 5, timeout=60)
+    runtime = client.app.state.warehouse.fleets.get(r.json()["id"])
+    assert runtime is not None and runtime.sim is not None
+    assert runtime.sim.planner_object.config.priorities.reach == 6.0
+
+
 def test_a_fleet_without_priorities_records_none_and_keeps_min_dist_3(client, wait_until):
     r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 2, "humans": 1,
                                      "tick_rate_hz": 0})
@@ -48,6 +60,8 @@ def test_a_fleet_without_priorities_records_none_and_keeps_min_dist_3(client, wa
         ({"length": 1, "human_weight": -1}, "priorities.human_weight"),
         ({"length": 1, "min_dist": 0}, "priorities.min_dist"),
         ({"length": 1, "obstacles": 0}, "priorities.obstacles"),
+        ({"length": 1, "human_reach": 2}, "priorities.human_reach"),
+        ({"length": 1, "min_dist": 4, "human_reach": 3.5}, "priorities.human_reach"),
         ({"length": 1, "speed": 2}, "priorities.speed"),
         ({"length": 0, "safety": 0, "energy": 0}, "priorities"),
     ],

@@ -39,6 +39,8 @@ def test_a_run_without_priorities_records_none(client):
         ({"length": 1, "min_dist": 0}, "priorities.min_dist"),
         ({"length": 1, "min_dist": -2}, "priorities.min_dist"),
         ({"length": 1, "obstacles": 0}, "priorities.obstacles"),
+        ({"length": 1, "human_reach": 2}, "priorities.human_reach"),
+        ({"length": 1, "min_dist": 4, "human_reach": 3.5}, "priorities.human_reach"),
         ({"length": 1, "speed": 2}, "priorities.speed"),
         ({"length": True}, "priorities.length"),
         ({}, "priorities"),

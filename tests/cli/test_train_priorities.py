@@ -18,6 +18,16 @@ def test_priorities_are_recorded_in_the_policy(tmp_path, capsys):
     assert policy.priorities == Priorities(1.0, 0.5, 0.0, 2.5, 4, 5.0)
 
 
+def test_the_humans_reach_is_recorded_in_the_policy(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "5,5,5,5", "--lifelong-stage", "2", "--priorities", "length=1,safety=0.5",
+                 "--human-reach", "6", "--out", str(out), "--quiet"]) == 0
+    assert "human weight 3, human reach 6)" in capsys.readouterr().out
+    policy = load_policy(out)
+    assert policy.metadata["priorities"]["human_reach"] == 6.0
+    assert policy.priorities == Priorities(1.0, 0.5, 0.0, 3.0, 10, 3.0, 6.0)
+
+
 def test_a_policy_without_priorities_has_no_key(tmp_path):
     out = tmp_path / "p.npz"
     assert main(["train", "--strategy", "rl", "--episodes", "3", "--out", str(out), "--quiet"]) == 0
@@ -38,6 +48,9 @@ def test_a_policy_without_priorities_has_no_key(tmp_path):
         (["--priorities", "length=1", "--obstacles", "0"], "--obstacles: must be an integer >= 1, got 0"),
         (["--priorities", "length=1", "--human-weight", "-3"], "--human-weight: must be >= 0, got -3.0"),
         (["--min-dist", "2"], "--min-dist: only with --priorities"),
+        (["--human-reach", "5"], "--human-reach: only with --priorities"),
+        (["--priorities", "safety=1", "--human-reach", "2"], "--human-reach: must be a finite number >= min_dist (3)"),
+        (["--priorities", "safety=1", "--human-reach", "nan"], "--human-reach: must be a finite number >= min_dist"),
         (["--faithful", "--priorities", "length=1"], "--priorities: the faithful configuration keeps the thesis's"),
         (["--config", "faithful", "--priorities", "length=1"], "--priorities: the faithful configuration"),
     ],

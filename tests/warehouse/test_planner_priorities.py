@@ -240,3 +240,54 @@ def test_a_baseline_fleet_with_the_energy_priority_runs_without_collisions():
             Priorities(**{"length": 1.0, **bad})
     with pytest.raises(ValueError, match="priorities: expected a warehouse.route.Priorities"):
         make_planner("baseline", _free(NOTCH)[1], priorities={"energy": 1})
+
+
+# ---------------------------------------------------------------- the humans' reach (clearance field)
+def test_the_humans_reach_adds_a_field_that_falls_off_to_zero_and_is_off_by_default():
+    lay = resolve_layout("default")
+    p = dict(length=0.5, safety=0.5, energy=0.0, min_dist=3.0, obstacles=10, human_weight=10.0)
+    plain, same, wide = (SafetyCosts(lay, Priorities(**p, human_reach=r)) for r in (None, 3.0, 6.0))
+    human = lay.index((10, 10))
+    assert np.array_equal(plain.extra([human]), same.extra([human]))  # reach = MinDist: nothing added
+    assert not same.clearance([human]).any() and not wide.clearance([]).any()  # no reach or no human: no field
+    assert np.array_equal(plain.extra([]), wide.extra([]))
+    assert np.array_equal(plain.ticks([human]), wide.ticks([human]))  # eq. 3.2 itself is unchanged
+    added = wide.clearance([human]).reshape(lay.height, lay.width)
+    assert np.array_equal(wide.extra([human]), np.rint(wide.ticks([human]) + added.reshape(-1)))
+    # 0.5 x 10 x (6 - max(d, 3)) / 0.5 per human: 30 ticks within MinDist, 10 per cell less beyond, 0 from 6 on
+    assert added[10, 10] == pytest.approx(30.0) and added[10, 12] == pytest.approx(30.0)
+    assert added[10, 14] == pytest.approx(20.0) and added[10, 15] == pytest.approx(10.0)
+    assert added[10, 16] == 0.0 and added[10, 4] == 0.0
+    assert (added[lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)] == 0).all()
+
+
+def test_the_humans_reach_is_validated_and_kept_out_of_the_json_when_unset():
+    from warehouse.route import RouteError, parse_priorities
+
+    for bad in (2.0, float("nan"), float("inf"), True, "6"):
+        with pytest.raises(RouteError, match="priorities: human_reach must be"):
+            Priorities(length=1.0, safety=1.0, min_dist=3.0, human_reach=bad)
+    assert "human_reach" not in Priorities(length=1.0).as_dict()
+    wide = Priorities(length=1.0, safety=1.0, human_reach=6.0)
+    assert wide.as_dict()["human_reach"] == 6.0 and Priorities.from_dict(wide.as_dict()) == wide
+    assert Priorities.from_dict({"length": 1.0}).reach == 3.0 and wide.reach == 6.0
+    assert parse_priorities("safety=1", human_reach=5.0).human_reach == 5.0
+
+
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_a_robot_with_the_humans_reach_keeps_farther_from_a_person_and_goes_on_once_the_person_has_gone(name):
+    import math
+
+    lay, free = _free("..........\n" * 6 + "D........G\n")
+    human = (3, 5)
+    gaps = []
+    for reach in (None, 4.0):
+        p = Priorities(length=1.0, safety=1.0, energy=0.0, min_dist=2.0, obstacles=10, human_weight=10.0,
+                       human_reach=reach)
+        planner = make_planner(name, free, seed=0, priorities=p)
+        path = _walk(planner, (3, 0), (3, 9), [human], ticks=40)
+        gaps.append(min(math.dist(c, human) for c in path))
+        assert _walk(planner, path[-1], (3, 9), [], ticks=20)[-1] == (3, 9)
+    assert gaps[0] == 2.0 and gaps[1] >= 3.0  # MinDist 2 alone lets it pass at 2 cells; the reach keeps it farther
+    base = Priorities(length=1.0, safety=1.0, min_dist=2.0, human_weight=10.0, human_reach=4.0)
+    assert make_planner("baseline", free, seed=0, priorities=base).step([(3, 0)], [(3, 9)], [human]) == [(3, 1)]

@@ -123,6 +123,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--human-weight", type=float, default=3.0,
                    help="with --priorities: a human counts this many times a shelf at the same distance "
                         "(default: %(default)s)")
+    t.add_argument("--human-reach", type=float, default=None,
+                   help="with --priorities: the served planners' clearance around a human, in cells, at least "
+                        "--min-dist: beyond MinDist a human's cost falls off to zero here, so routes keep farther "
+                        "from people; recorded in the policy, training's rewards unchanged (default: --min-dist, "
+                        "no clearance added)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")
@@ -215,13 +220,15 @@ def configure(args: argparse.Namespace) -> Setup:
 
 
 def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities | None:
-    """`--priorities` with `--min-dist`, `--obstacles` and `--human-weight` (None without `--priorities`);
+    """`--priorities` with `--min-dist`, `--obstacles`, `--human-weight` and `--human-reach` (None without
+    `--priorities`);
     refused with the faithful configuration, which keeps the thesis's rewards."""
     from warehouse.route import RouteError, parse_priorities
 
     if args.priorities is None:
         given = [flag for flag, value, default in (("--min-dist", args.min_dist, 3.0), ("--obstacles", args.obstacles, 10),
-                                                   ("--human-weight", args.human_weight, 3.0)) if value != default]
+                                                   ("--human-weight", args.human_weight, 3.0),
+                                                   ("--human-reach", args.human_reach, None)) if value != default]
         if given:
             raise UsageError(f"{given[0]}: only with --priorities")
         return None
@@ -230,7 +237,7 @@ def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities 
                          "(eqs. 3.20-3.22) untouched; use --config tuned or tuned4 with priorities")
     try:
         return parse_priorities(args.priorities, min_dist=args.min_dist, obstacles=args.obstacles,
-                                human_weight=args.human_weight)
+                                human_weight=args.human_weight, human_reach=args.human_reach)
     except RouteError as exc:
         message = str(exc)
         for name, flag in (("min_dist", "--min-dist"), ("obstacles", "--obstacles")):
@@ -238,6 +245,8 @@ def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities 
                 raise UsageError(f"{flag}: {message[len(name) + 1:]}") from None
         if message.startswith("priorities: human_weight "):
             raise UsageError(f"--human-weight: {message[len('priorities: human_weight '):]}") from None
+        if message.startswith("priorities: human_reach "):
+            raise UsageError(f"--human-reach: {message[len('priorities: human_reach '):]}") from None
         raise UsageError(f"--{message}") from None
 
 
@@ -247,7 +256,8 @@ def priorities_text(priorities: Priorities | None) -> str:
         return ""
     p = priorities
     return (f", priorities length {p.length:g}, safety {p.safety:g}, energy {p.energy:g} (MinDist {p.min_dist:g}, "
-            f"N {p.obstacles}, human weight {p.human_weight:g})")
+            f"N {p.obstacles}, human weight {p.human_weight:g}"
+            + ("" if p.human_reach is None else f", human reach {p.human_reach:g}") + ")")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -66,7 +66,9 @@ class BaselinePlanner(CellPlanner):
         cells = list(positions)
         dests = [-1 if g == c else g for c, g in zip(cells, goals, strict=True)]  # no goal: park out of the way
         grid = self.controller.grid
-        cost = None if self.safety is None else self.safety.extra(blocked).tolist()
+        # no clearance field (`Priorities.human_reach`): a windowed search would rather wait out its window than
+        # cross one, so a robot in reach of a person would stop
+        cost = None if self.safety is None else self.safety.extra(blocked, clearance=False).tolist()
         if self.route is None:
             routes = self.controller.plans(cells, dests, list(blocked), cost)
         else:

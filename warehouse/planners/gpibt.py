@@ -81,8 +81,8 @@ class GpibtConfig:
     nearest junction instead of pushing each other back (`warehouse.gpibt_kernels.pibt_swap_search`)."""
     priorities: Priorities | None = None
     """The priorities' costs (None: off): with a safety weight every edge also costs the humans' part of its end
-    cell's safety cost (`warehouse.planners.pibt.SafetyCosts`, as the humans stand; every busy robot's map is
-    refreshed each tick), and each robot's ranking adds the candidate's humans' part and its turn's cost
+    cell's safety cost (`warehouse.planners.pibt.SafetyCosts`, as the humans stand, with the clearance field of a
+    humans' reach, `Priorities.human_reach`; every busy robot's map is refreshed each tick), and each robot's ranking adds the candidate's humans' part and its turn's cost
     (`warehouse.planners.route_costs`)."""
 
     def __post_init__(self) -> None:

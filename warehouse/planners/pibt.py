@@ -140,7 +140,13 @@ def _check_priorities(value: object) -> None:
 class SafetyCosts:
     """The safety priority as route costs: per cell, eq. 3.2's cost of standing there (`core.safety_map`: the
     N closest of the shelves, the walls around the map and the humans, nearer than MinDist, humans weighted),
-    in units of one move's cost K_d (1 when K_d is 0), rounded to whole ticks."""
+    in units of one move's cost K_d (1 when K_d is 0), rounded to whole ticks for the route maps (`extra`).
+
+    With a humans' reach above MinDist (`Priorities.human_reach`) each human also adds a clearance field
+    (`clearance`) to the humans' part (`warehouse.planners.route_costs.RouteCosts.human_ticks`: the pibt, qtable
+    and gpibt planners' maps and rankings), so routes keep to the aisles farther from people and robots keep out
+    of a person's reach as they keep out of MinDist. The ``baseline`` planner leaves it out (`extra`'s
+    ``clearance``): its windowed search would wait out its window rather than cross a field."""
 
     def __init__(self, layout: Layout, priorities: Priorities) -> None:
         from warehouse import core  # noqa: PLC0415 - the compiled core loads only for a fleet with priorities
@@ -156,6 +162,11 @@ class SafetyCosts:
         self._map = np.zeros(layout.n_cells, np.float64)
         self._static: np.ndarray | None = None
         self._safety_map = core.safety_map
+        self.reach = p.reach
+        """The humans' clearance in cells (`Priorities.reach`); the field is off when it is MinDist."""
+        cells = np.arange(layout.n_cells)
+        self._rows = (cells // layout.width).astype(np.float64)
+        self._cols = (cells % layout.width).astype(np.float64)
 
     @property
     def on(self) -> bool:
@@ -167,9 +178,24 @@ class SafetyCosts:
         out: np.ndarray = self._map / self.unit
         return out
 
-    def extra(self, humans: Sequence[int]) -> np.ndarray:
-        """(cells,) int64 extra ticks of entering each cell with the humans on `humans`."""
-        out: np.ndarray = np.rint(self.ticks(humans)).astype(np.int64)
+    def clearance(self, humans: Sequence[int]) -> np.ndarray:
+        """(cells,) float64 the humans' clearance field in ticks: per human ``K_s x W x (reach - max(d, MinDist))``
+        where d, the cell's Euclidean distance to the human, is below the reach (`Priorities.human_reach`), in units
+        of K_d; zeros without humans, with the reach at MinDist, and off the floor."""
+        at = np.asarray(humans, np.int64).reshape(-1)
+        p = self.priorities
+        if not at.size or self.reach <= p.min_dist:
+            return np.zeros(self.free.shape[0])
+        d = np.hypot(self._rows[:, None] - self._rows[at][None, :], self._cols[:, None] - self._cols[at][None, :])
+        gap = np.clip(self.reach - np.maximum(d, p.min_dist), 0.0, None).sum(axis=1)
+        out: np.ndarray = np.where(self.free, p.safety * p.human_weight * gap / self.unit, 0.0)
+        return out
+
+    def extra(self, humans: Sequence[int], clearance: bool = True) -> np.ndarray:
+        """(cells,) int64 extra ticks of entering each cell with the humans on `humans` in a route map (with
+        `clearance`, the clearance field included)."""
+        cost = self.ticks(humans)
+        out: np.ndarray = np.rint(cost + self.clearance(humans) if clearance else cost).astype(np.int64)
         return out
 
     def static_extra(self) -> np.ndarray:

@@ -11,7 +11,9 @@ one move's length cost K_d; 1 when K_d is 0):
   the walls and the humans nearer than MinDist, humans weighted by the human weight, minus the same without
   humans; `human_ticks`, recomputed every tick). So waiting costs one tick more than a move along the map,
   and a move toward a person costs that person's part: the humans enter the next tick's cell only, not the
-  map, since by the time a robot is farther along its route they will have moved. A robot waits or steps
+  map, since by the time a robot is farther along its route they will have moved. A humans' reach above MinDist
+  (`Priorities.human_reach`) adds each human's clearance field to that part: a robot keeps out of a person's
+  reach as it keeps out of MinDist, waiting or stepping back, and goes on once the person has moved. A robot waits or steps
   back rather than walk up to a person when that part exceeds a tick, and goes on once the person has gone;
 * **energy**: a move that changes the robot's heading costs ``K_t / 2`` per quarter turn (eq. 3.3: a half
   turn ``K_t``), converted to ticks the same way; waiting keeps the heading and turns by nothing. A robot's
@@ -50,6 +52,8 @@ class CellCosts(Protocol):
     unit: float
 
     def ticks(self, humans: Sequence[int]) -> np.ndarray: ...
+
+    def clearance(self, humans: Sequence[int]) -> np.ndarray: ...
 
 
 class RouteCosts:
@@ -105,12 +109,13 @@ class RouteCosts:
         return self.turn * float(QUARTER_TURNS[heading, int(hit[0])]) if hit.size else 0.0
 
     def human_ticks(self, humans: Sequence[int]) -> np.ndarray:
-        """(cells,) float64 the part of the safety cost the humans on `humans` add, in ticks (zeros without safety)."""
+        """(cells,) float64 the part of the safety cost the humans on `humans` add, in ticks, their clearance field
+        included (`warehouse.planners.pibt.SafetyCosts.clearance`; zeros without safety)."""
         if self.safety is None:
             return np.zeros(self.n_cells)
         if self._static is None:
             self._static = self.safety.ticks(()).copy()
-        out: np.ndarray = self.safety.ticks(humans) - self._static
+        out: np.ndarray = self.safety.ticks(humans) - self._static + self.safety.clearance(humans)
         return out
 
     def rank(self, prefs: list[int], cell: int, goal: int, heading: int, cost_to_go: Sequence[float] | np.ndarray,
