@@ -393,14 +393,17 @@ class BaselineController:
 
     def plans(self, robot_cells: list[int], destinations: list[int], human_cells: list[int],
               cell_cost: Sequence[int] | None = None, turn: float = 0.0,
-              headings: Sequence[int] | None = None) -> list[list[int]]:
+              headings: Sequence[int] | None = None,
+              heuristics: dict[int, Sequence[int]] | None = None) -> list[list[int]]:
         """This tick's windowed routes (tick 0 = now) per robot, before the conflict pass.
 
         `destinations[i]` is the flat cell robot `i` heads for, or -1 when it
         has none (it then stays put unless in the way). A robot with
         `robot_cells[i]` < 0 is off the floor and gets an empty route.
         `cell_cost`: extra ticks per tick spent on each cell (`space_time_astar`; None: none). `turn`: ticks per
-        quarter turn, `headings[i]` robot `i`'s heading (`space_time_astar`; None: every robot -1).
+        quarter turn, `headings[i]` robot `i`'s heading (`space_time_astar`; None: every robot -1). `heuristics`: per
+        destination the heuristic to use instead of the shortest distance (with `cell_cost`, the cheapest cost to
+        go, so a route ending at the window is scored on what is left to pay, not on the distance alone).
         """
         if headings is not None and len(headings) != len(robot_cells):
             raise ValueError(f"plans: {len(robot_cells)} robots but {len(headings)} headings")
@@ -418,7 +421,8 @@ class BaselineController:
         routes: list[list[int]] = [[] for _ in range(n)]
         for i in busy + rest:
             cell, dest = robot_cells[i], destinations[i]
-            heur = g.heuristic(dest) if dest >= 0 else None
+            heur = None if dest < 0 else heuristics[dest] if heuristics is not None and dest in heuristics \
+                else g.heuristic(dest)
             hd = -1 if headings is None else int(headings[i])
             route = space_time_astar(cell, dest, heur, g.nbrs, g.blocked, table, self.window, self.window, cell_cost,
                                      turn, hd)

@@ -291,3 +291,12 @@ def test_a_robot_with_the_humans_reach_keeps_farther_from_a_person_and_goes_on_o
     assert gaps[0] == 2.0 and gaps[1] >= 3.0  # MinDist 2 alone lets it pass at 2 cells; the reach keeps it farther
     base = Priorities(length=1.0, safety=1.0, min_dist=2.0, human_weight=10.0, human_reach=4.0)
     assert make_planner("baseline", free, seed=0, priorities=base).step([(3, 0)], [(3, 9)], [human]) == [(3, 1)]
+
+
+def test_the_baseline_with_the_safety_priority_still_delivers_into_costly_pockets():
+    # The A* heuristic is the cheapest cost to go over the safety costs: a route cut off by the window is scored on
+    # what is left to pay, so entering a pocket lined with shelves never looks worse than waiting outside it.
+    lay = resolve_layout("pockets_21")
+    safe = Priorities(length=0.5, safety=0.5, energy=0.0, min_dist=3.0, obstacles=10, human_weight=10.0)
+    result = run_lifelong(lay, None, "baseline", ticks=300, seed=0, priorities=safe)
+    assert result.collisions == 0 and result.deliveries >= 10

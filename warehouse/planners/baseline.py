@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warehouse.layout import Layout
+from warehouse.pibt import PibtGrid
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
 from warehouse.planners.pibt import SafetyCosts, _check_priorities, _check_ticks
 from warehouse.planners.route_costs import RouteCosts
@@ -54,6 +55,8 @@ class BaselinePlanner(CellPlanner):
         self.safety = (SafetyCosts(layout, config.priorities)
                        if config.priorities is not None and config.priorities.safety > 0 else None)
         """The safety priority's route costs (None: off)."""
+        self._costs = PibtGrid(layout)
+        """Cheapest-cost-to-go maps over the safety costs (the A* heuristic with the safety priority)."""
         route = RouteCosts(layout, config.priorities, None) if config.priorities is not None else None
         self.route = route if route is not None and route.turn > 0 else None
         """The energy priority's turn costs and the robots' headings (None: off)."""
@@ -68,12 +71,22 @@ class BaselinePlanner(CellPlanner):
         grid = self.controller.grid
         # no clearance field (`Priorities.human_reach`): a windowed search would rather wait out its window than
         # cross one, so a robot in reach of a person would stop
-        cost = None if self.safety is None else self.safety.extra(blocked, clearance=False).tolist()
+        cost, heuristics = None, None
+        if self.safety is not None:
+            extra = self.safety.extra(blocked, clearance=False)
+            cost = extra.tolist()
+            # the heuristic: each destination's cheapest cost to go over these cell costs (consistent), so a
+            # route the window cuts off is scored on the cost still to pay and crossing costly cells toward the
+            # goal never looks worse than waiting outside them
+            targets = sorted({d for d in dests if d >= 0})
+            if targets:
+                rows = self._costs.costs(targets, extra)
+                heuristics = {d: rows[k].tolist() for k, d in enumerate(targets)}
         if self.route is None:
-            routes = self.controller.plans(cells, dests, list(blocked), cost)
+            routes = self.controller.plans(cells, dests, list(blocked), cost, heuristics=heuristics)
         else:
             headings = self.route.observe(np.asarray(cells, np.int64)).tolist()
-            routes = self.controller.plans(cells, dests, list(blocked), cost, self.route.turn, headings)
+            routes = self.controller.plans(cells, dests, list(blocked), cost, self.route.turn, headings, heuristics)
         wanted = [r[1] if len(r) > 1 else c for r, c in zip(routes, cells, strict=True)]
         nxt = resolve_moves(cells, wanted, blocked, grid.nbrs, grid.blocked)
         nbrs = self.layout.neighbours
