@@ -497,7 +497,14 @@ def route_priorities(root: Path) -> str:
 # ------------------------------------------------------------------------------------ priority trade-off
 
 PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tradeoff/movingai",
-                     "docs/results/priority_tradeoff/gpibt", "docs/results/priority_tradeoff/qtable")
+                     "docs/results/priority_tradeoff/clearance", "docs/results/priority_tradeoff/gpibt",
+                     "docs/results/priority_tradeoff/gpibt_clearance", "docs/results/priority_tradeoff/qtable",
+                     "docs/results/priority_tradeoff/qtable_movingai", "docs/results/priority_tradeoff/qtable_clearance",
+                     "docs/results/priority_tradeoff/baseline", "docs/results/priority_tradeoff/baseline_movingai")
+"""The study's runs: `pibt` (the first, required), its MovingAI run and its ``length+clearance`` set, then `gpibt`,
+`qtable` and `baseline` and their extra runs (each optional: a folder without a manifest is left out)."""
+PRIORITY_SAFETY_SETS = ("length+safety", "length+clearance")
+"""The sets measured against the safety goal (each against ``length``)."""
 PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "planner", "deliveries_per_100", "path_length_mean",
                     "turns_per_delivery", "human_distance_mean", "human_distance_min", "ticks_near_humans")
 _PRIORITY_FIGURES = ("deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
@@ -548,31 +555,39 @@ def priority_tradeoff(root: Path) -> str:
     table = _table(["layout", "planner", "set", "seeds", "deliveries per 100 ticks", "path length per delivery",
                     "turns per delivery", "distance to nearest human: mean", "min", "robot-ticks within MinDist"],
                    body, "---|---|---|--:|--:|--:|--:|--:|--:|--:")
-    goals = []
+    safety_goals, energy_goals = [], []
     for layout, planner in dict.fromkeys(k[:2] for k in means):
         base = means.get((layout, planner, "length"))
-        safe = means.get((layout, planner, "length+safety"))
-        energy = means.get((layout, planner, "length+energy"))
         if base is None:
             continue
-        cells = [f"`{layout}`", f"`{planner}`"]
-        if safe is not None:
-            near = (f"{safe['ticks_near_humans'] / base['ticks_near_humans']:.2f}x" if base["ticks_near_humans"] else "–")
-            cells += [_change(safe["human_distance_mean"], base["human_distance_mean"]), near,
-                      _change(safe["deliveries_per_100"], base["deliveries_per_100"])]
-        else:
-            cells += ["–", "–", "–"]
+        for label in PRIORITY_SAFETY_SETS:
+            safe = means.get((layout, planner, label))
+            if safe is None:
+                continue
+            ratio = safe["ticks_near_humans"] / base["ticks_near_humans"] if base["ticks_near_humans"] else math.nan
+            distance = _relative(safe["human_distance_mean"], base["human_distance_mean"])
+            throughput = _relative(safe["deliveries_per_100"], base["deliveries_per_100"])
+            met = sum((distance >= 0.30, ratio <= 0.50, throughput >= -0.10))
+            safety_goals.append([f"`{layout}`", f"`{planner}`", label,
+                                 _change(safe["human_distance_mean"], base["human_distance_mean"]),
+                                 f"{ratio:.2f}x" if math.isfinite(ratio) else "–",
+                                 _change(safe["deliveries_per_100"], base["deliveries_per_100"]), f"{met} of 3"])
+        energy = means.get((layout, planner, "length+energy"))
         if energy is not None:
-            cells += [_change(energy["turns_per_delivery"], base["turns_per_delivery"]),
-                      _change(energy["path_length_mean"], base["path_length_mean"])]
-        else:
-            cells += ["–", "–"]
-        goals.append(cells)
-    goal_table = _table(["layout", "planner", "length+safety vs length: mean distance to nearest human (goal >= +30 %)",
-                         "ticks within MinDist (goal <= 0.50x)", "throughput (goal >= -10 %)",
-                         "length+energy vs length: turns per delivery (goal <= -25 %)",
-                         "path length (goal <= +5 %)"], goals, "---|---|--:|--:|--:|--:|--:")
-    return table + "\n\n" + goal_table + "\n\n" + "\n\n".join(lines) + "\n"
+            energy_goals.append([f"`{layout}`", f"`{planner}`",
+                                 _change(energy["turns_per_delivery"], base["turns_per_delivery"]),
+                                 _change(energy["path_length_mean"], base["path_length_mean"])])
+    safety_table = _table(["layout", "planner", "safety set (against length)",
+                           "mean distance to nearest human (goal >= +30 %)", "ticks within MinDist (goal <= 0.50x)",
+                           "throughput (goal >= -10 %)", "goals met"], safety_goals, "---|---|---|--:|--:|--:|--:")
+    energy_table = _table(["layout", "planner", "length+energy vs length: turns per delivery (goal <= -25 %)",
+                           "path length (goal <= +5 %)"], energy_goals, "---|---|--:|--:")
+    return table + "\n\n" + safety_table + "\n\n" + energy_table + "\n\n" + "\n\n".join(lines) + "\n"
+
+
+def _relative(new: float, old: float) -> float:
+    """``(new - old) / old`` (nan when either is not finite or `old` is 0)."""
+    return (new - old) / old if math.isfinite(new) and math.isfinite(old) and old != 0 else math.nan
 
 
 # ------------------------------------------------------------------------------------------------ POGEMA
@@ -994,8 +1009,13 @@ RESULTS_SECTIONS = (
      "bottom right, with the two priority sets of thesis 4.1.1, MinDist 3, N = 10."),
     ("Priorities in the served planners: the trade-off", "priority-tradeoff",
      "`python -m experiments.priority_tradeoff`: the served fleet on 1,000 lifelong ticks with each priority set, "
-     "planner `pibt` with the set as its route costs (no training), and `qtable` on tl-cl (tuned) trained with "
-     "the set; weights chosen on the tuning layouts tune_ring_17 and tune_comb_25."),
+     "planners `pibt`, `gpibt` and `baseline` (space-time A*) with the set as their route costs (no training), and "
+     "`qtable` on tl-cl (tuned) trained with the set; weights chosen on the tuning layouts tune_ring_17 and "
+     "tune_comb_25. `length+clearance` is `length+safety` with a humans' reach of 4 cells for routing "
+     "(`human_reach`: a person's cost falls off from MinDist to zero at 4 cells), the reach chosen among 4, 5, 6 and "
+     "8 on the same tuning layouts with `pibt` (docs/results/priority_tradeoff_tuning/clearance/); the distances and "
+     "MinDist measured are the same for every set. `baseline` leaves the clearance out (its windowed search would "
+     "wait out its window rather than cross the field), so it has no `length+clearance` row."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

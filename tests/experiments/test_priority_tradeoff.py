@@ -29,6 +29,11 @@ def test_the_sets_are_the_study_and_the_curve():
     assert [sets[f"safety {k:g}"].safety for k in pt.SAFETY_CURVE if k != pt.WEIGHTS["safety"]] == [
         k for k in pt.SAFETY_CURVE if k != pt.WEIGHTS["safety"]]
     assert not set(pt.TUNING) & set(pt.REPORTED)  # the weights are never chosen on a reported layout
+    clear = sets["length+clearance"]
+    assert clear.human_reach == pt.REACH > clear.min_dist and clear.safety == sets["length+safety"].safety
+    assert [sets[f"clearance {r:g}"].reach for r in pt.REACH_TUNING] == list(pt.REACH_TUNING)
+    assert pt.REACH in pt.REACH_TUNING
+    assert all(sets[name].human_reach is None for name in ("length", "length+energy", "length+safety", "all three"))
 
 
 def test_measure_counts_the_deliveries_of_the_world_loop():
