@@ -55,8 +55,8 @@ class BaselinePlanner(CellPlanner):
         self.safety = (SafetyCosts(layout, config.priorities)
                        if config.priorities is not None and config.priorities.safety > 0 else None)
         """The safety priority's route costs (None: off)."""
-        self._costs = PibtGrid(layout)
-        """Cheapest-cost-to-go maps over the safety costs (the A* heuristic with the safety priority)."""
+        self._costs = PibtGrid(layout) if self.safety is not None else None
+        """Cheapest-cost-to-go maps over the safety costs (the A* heuristic with the safety priority; None: off)."""
         route = RouteCosts(layout, config.priorities, None) if config.priorities is not None else None
         self.route = route if route is not None and route.turn > 0 else None
         """The energy priority's turn costs and the robots' headings (None: off)."""
@@ -72,7 +72,7 @@ class BaselinePlanner(CellPlanner):
         # no clearance field (`Priorities.human_reach`): a windowed search would rather wait out its window than
         # cross one, so a robot in reach of a person would stop
         cost, heuristics = None, None
-        if self.safety is not None:
+        if self.safety is not None and self._costs is not None:
             extra = self.safety.extra(blocked, clearance=False)
             cost = extra.tolist()
             # the heuristic: each destination's cheapest cost to go over these cell costs (consistent), so a

@@ -12,9 +12,9 @@ one move's length cost K_d; 1 when K_d is 0):
   humans; `human_ticks`, recomputed every tick). So waiting costs one tick more than a move along the map,
   and a move toward a person costs that person's part: the humans enter the next tick's cell only, not the
   map, since by the time a robot is farther along its route they will have moved. A humans' reach above MinDist
-  (`Priorities.human_reach`) adds each human's clearance field to that part: a robot keeps out of a person's
-  reach as it keeps out of MinDist, waiting or stepping back, and goes on once the person has moved. A robot waits or steps
-  back rather than walk up to a person when that part exceeds a tick, and goes on once the person has gone;
+  (`Priorities.human_reach`) adds each human's clearance field to that part, so a robot keeps out of a person's
+  reach as it keeps out of MinDist. A robot waits or steps back rather than walk up to a person when that part
+  exceeds a tick, and goes on once the person has gone;
 * **energy**: a move that changes the robot's heading costs ``K_t / 2`` per quarter turn (eq. 3.3: a half
   turn ``K_t``), converted to ticks the same way; waiting keeps the heading and turns by nothing. A robot's
   heading is its last move, read from how its cell changed between two calls (-1, no turn cost, before
