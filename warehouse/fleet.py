@@ -138,10 +138,10 @@ IDLE = "idle"
 Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
 """The planners the service runs."""
 PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
-SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy"]
-"""`Planner`, plus guided PIBT with the policy's learned excess and the greedy Q-moves behind the world's move rule
-(lifelong runs and studies)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy")
+SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy", "wppl"]
+"""`Planner`, plus guided PIBT with the policy's learned excess, the greedy Q-moves behind the world's move rule and
+windowed PIBT with LNS repair (lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy", "wppl")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-gpibt", "qtable-greedy")
 
 
@@ -322,7 +322,7 @@ class FleetSim:
             return extra
         if self.planner == "qtable-greedy":
             return {"policy": self.policy, "fallback_after": self.fallback_after}
-        if self.planner == "gpibt":
+        if self.planner in ("gpibt", "wppl"):
             return {"budget_ms": None, **extra}  # by iteration count: a fleet's run depends on its seed, never the clock
         if self.planner == "qtable-gpibt":
             return {"policy": self.policy, "budget_ms": None, **extra}

@@ -117,6 +117,9 @@ class GpibtPlanner(CellPlanner):
     """Guided PIBT (module docstring): compiled, with a per-tick time budget."""
 
     name = "gpibt"
+    needs_dist = False
+    """Whether every robot's unit-distance row (`dist`) is kept even without the stall and swap rules (a subclass
+    that reads it sets this)."""
 
     def __init__(self, layout: Layout, config: GpibtConfig, rng: np.random.Generator) -> None:
         self.layout = layout
@@ -202,7 +205,7 @@ class GpibtPlanner(CellPlanner):
         if must.size:
             k.cost_rows(self.nbrs, weights, goal[must], must, self.table)
             new_goal = np.flatnonzero(goal != self.goal_of)
-            if (cfg.long_stall is not None or cfg.swap) and new_goal.size:
+            if (cfg.long_stall is not None or cfg.swap or self.needs_dist) and new_goal.size:
                 k.cost_rows(self.nbrs, self.unit, goal[new_goal], new_goal, self.dist)
             self.goal_of[must] = goal[must]
             self.age[must] = 0

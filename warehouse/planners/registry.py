@@ -26,6 +26,7 @@ from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
 from warehouse.planners.qgpibt import QGpibtConfig, QGpibtPlanner
+from warehouse.planners.wppl import WpplConfig, WpplPlanner
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "Prioritised space-time A* over a reservation table, replanned every tick; no policy needed."),
         PlannerSpec("gpibt", GpibtConfig, GpibtPlanner, False,
                     "Guided PIBT, compiled: moves ordered by cost-to-go maps that avoid head-on traffic; no policy needed."),
+        PlannerSpec("wppl", WpplConfig, WpplPlanner, False,
+                    "Windowed guided PIBT with LNS repair by space-time A*, compiled; no policy needed."),
         PlannerSpec("qtable-gpibt", QGpibtConfig, QGpibtPlanner, True,
                     "Guided PIBT with each move's cost-to-go plus the Q-table's learned excess steps (a policy)."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,
