@@ -67,7 +67,7 @@ class WpplConfig(GpibtConfig):
     carried out."""
     neighbourhood: int = 8
     """Robots replanned together in one LNS iteration (at least 2)."""
-    iters: int = 40
+    iters: int = 300
     """LNS iterations per tick (0: the rollout or the reused plan as they are); with ``budget_ms`` at most this
     many, fewer when the budget runs out."""
     reuse: bool = True
