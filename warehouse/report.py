@@ -583,8 +583,10 @@ POGEMA_SUITES = (("warehouse", "`wfi_warehouse`, seeds 0–9"), ("random", "rand
 POGEMA_NAMES = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as the fleet runs it", "pibt": "plain `pibt`",
                 "gpibt": "guided PIBT (`gpibt`)",
                 "gpibt:budget_ms=None:swap=True": "guided PIBT + swap rule (`gpibt:budget_ms=None:swap=True`)",
+                "wppl:budget_ms=None:iters=300": "windowed PIBT + LNS (`wppl:budget_ms=None:iters=300`)",
                 "ceiling": "no-interaction ceiling"}
-POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random", "gpibt-swap/warehouse", "gpibt-swap/random")
+POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random", "gpibt-swap/warehouse", "gpibt-swap/random",
+               "wppl/warehouse", "wppl/random")
 """The folders of per-instance rows the summaries merge."""
 POGEMA_ABLATION = {
     "gpibt:contra=0:wait=0:occupied_last=False:long_stall=None:refresh=0": "PIBT on shortest distances (all off)",
@@ -699,9 +701,9 @@ def pogema_swap(root: Path) -> str:
 POGEMA_TIMING_COLUMNS = ("suite", "map_name", "seed", "num_agents", "planner", "planner_ms_median", "planner_ms_p95")
 
 
-def pogema_swap_timing(root: Path) -> str:
-    """Planner time per step of the configurations behind the tables, measured alone under the shared lock."""
-    src = source(root, f"{POGEMA_SWAP}/timing")
+def _pogema_timing(root: Path, rel: str) -> str:
+    """Per planner of the timing run in `rel`: agents, seeds, median ms per step per seed, worst p95."""
+    src = source(root, rel)
     path = src.folder / "pogema_warehouse.csv"
     rows = read_csv(path, POGEMA_TIMING_COLUMNS)
     body = []
@@ -714,6 +716,71 @@ def pogema_swap_timing(root: Path) -> str:
                      f"{max(_float(r, 'planner_ms_p95', path) for r in mine):.1f}"])
     header = ("planner", "agents", "seeds", "median ms per step, per seed", "p95 ms per step (worst seed)")
     return _table(header, body, "---|--:|---|--:|--:") + "\n\n" + src.line() + "\n"
+
+
+def pogema_swap_timing(root: Path) -> str:
+    """Planner time per step of the configurations behind the tables, measured alone under the shared lock."""
+    return _pogema_timing(root, f"{POGEMA_SWAP}/timing")
+
+
+POGEMA_WPPL = f"{POGEMA}/wppl"
+POGEMA_WPPL_BASE = "gpibt:budget_ms=None:swap=True"
+"""The configuration `wppl` is measured against on the tuning instances (its rows from `POGEMA_SWAP`'s tuning runs)."""
+POGEMA_WPPL_TUNING = {
+    "warehouse": ("`wfi_warehouse`, seeds 10–12", ("tuning/warehouse", "tuning/warehouse-sparse")),
+    "random": ("random maps 010–017", ("tuning/random",)),
+}
+"""Per suite, the tuning runs of `wppl` (folders under `POGEMA_WPPL`), merged into one table."""
+
+
+def _wppl_row_name(spec: str) -> str:
+    """What a tuning run's configuration is, in words (its options beyond ``budget_ms=None``)."""
+    if spec == POGEMA_WPPL_BASE:
+        return "`gpibt` + swap rule: PIBT's step alone (= `wppl` with a 1-tick window, no LNS, no reuse)"
+    opts = dict(o.split("=", 1) for o in spec.split(":")[1:] if "=" in o)
+    iters = opts.get("iters", "300")
+    parts = [f"window {opts.get('window', '8')}"]
+    parts.append("no LNS" if iters == "0" else f"LNS {iters} iterations of {opts.get('neighbourhood', '8')} robots")
+    parts.append("no plan reuse" if opts.get("reuse") == "False" else "plan reuse")
+    if "sparse" in opts:
+        parts.append(f"traffic costs fading below {opts['sparse']} robots per free cell")
+    return ", ".join(parts)
+
+
+def pogema_wppl(root: Path) -> str:
+    """`wppl` (windowed PIBT + LNS) on the tuning instances, each ingredient's part, beside gpibt with the swap rule."""
+    parts, lines = [], []
+    for suite, (what, folders) in POGEMA_WPPL_TUNING.items():
+        runs: list[tuple[Source, str | None]] = [(source(root, f"{POGEMA_SWAP}/tuning/{suite}"), POGEMA_WPPL_BASE)]
+        runs += [(source(root, f"{POGEMA_WPPL}/{rel}"), None) for rel in folders]
+        by: dict[tuple[str, str], dict[str, str]] = {}
+        names = [POGEMA_WPPL_BASE]
+        for src, keep in runs:
+            path = src.folder / f"summary_{suite}.csv"
+            for r in read_csv(path, POGEMA_COLUMNS):
+                if keep is not None and r["name"] not in (keep, "RHCR", "Follower"):
+                    continue
+                by.setdefault((r["num_agents"], r["name"]), r)
+                if keep is None and r["kind"] == "ours" and r["name"] not in names:
+                    names.append(r["name"])
+            lines.append(src.line())
+        agents = sorted({a for a, _ in by}, key=int)
+        body = []
+        for n in [*names, "RHCR", "Follower"]:
+            cells = [_wppl_row_name(n) if n in names else n, f"`{n}`" if n in names else "published"]
+            for a in agents:
+                got = by.get((a, n))
+                cells.append(f"{float(got['avg_throughput']):.3f}" if got and got["avg_throughput"] else "–")
+            body.append(cells)
+        header = ("configuration", "planner", *[f"{a} agents" for a in agents])
+        parts.append(f"**{suite.capitalize()}** ({what}):\n\n"
+                     + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+    return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
+
+
+def pogema_wppl_timing(root: Path) -> str:
+    """Planner time per step of `wppl`'s reported configuration at 192 agents, measured alone under the shared lock."""
+    return _pogema_timing(root, f"{POGEMA_WPPL}/timing")
 
 
 POGEMA_LEARNED = f"{POGEMA}/learned"
@@ -967,6 +1034,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema-ablation": pogema_ablation,
     "pogema-swap": pogema_swap,
     "pogema-swap-timing": pogema_swap_timing,
+    "pogema-wppl": pogema_wppl,
+    "pogema-wppl-timing": pogema_wppl_timing,
     "pogema-learned": pogema_learned,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
@@ -1019,6 +1088,15 @@ RESULTS_SECTIONS = (
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only. By iteration count the planner refreshes 64 maps every tick whatever the time; with the clock "
      "refreshing stops once 12 ms of the 20 are spent, so that run's throughput depends on the machine's load."),
+    ("Windowed PIBT with LNS repair", "pogema-wppl",
+     "`wppl` (`warehouse.planners.wppl`): each tick a conflict-free plan of `window` ticks per robot, started from "
+     "a rollout of gpibt's PIBT (with the swap rule) or from last tick's plan shifted by one tick, improved by LNS "
+     "(the paths of a few robots removed and replanned by space-time A* against the others', kept when the sum of "
+     "costs did not rise), of which every robot takes the first step. On the instances that chose its "
+     "parameters (none of them reported above), each ingredient added in turn, beside `gpibt` with the swap rule "
+     "(its rows from that option's tuning run); a 1-tick window without LNS or reuse takes exactly gpibt's step "
+     "(a test checks it), so the window alone adds nothing. Every run is by iteration count (`budget_ms=None`), "
+     "so its figures depend on nothing but the instance and the code."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
      "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
      "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "
