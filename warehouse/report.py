@@ -1097,6 +1097,11 @@ RESULTS_SECTIONS = (
      "(its rows from that option's tuning run); a 1-tick window without LNS or reuse takes exactly gpibt's step "
      "(a test checks it), so the window alone adds nothing. Every run is by iteration count (`budget_ms=None`), "
      "so its figures depend on nothing but the instance and the code."),
+    ("Planning time of windowed PIBT with LNS", "pogema-wppl-timing",
+     "`wppl`'s reported configuration (by iteration count) and the same with its 20 ms clock at 192 agents on "
+     "warehouse seeds 0–2, run one at a time while holding the machine's measurement lock (other jobs still "
+     "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
+     "wall time only."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
      "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
      "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "
