@@ -584,9 +584,12 @@ POGEMA_NAMES = {"baseline": "space-time A* (`baseline`)", "pibt-fleet": "PIBT as
                 "gpibt": "guided PIBT (`gpibt`)",
                 "gpibt:budget_ms=None:swap=True": "guided PIBT + swap rule (`gpibt:budget_ms=None:swap=True`)",
                 "wppl:budget_ms=None:iters=300": "windowed PIBT + LNS (`wppl:budget_ms=None:iters=300`)",
+                "wppl:budget_ms=None:iters=300:sparse=0.1":
+                    "+ fading traffic costs (`wppl:budget_ms=None:iters=300:sparse=0.1`)",
                 "ceiling": "no-interaction ceiling"}
 POGEMA_RUNS = ("pibt", "baseline", "gpibt/warehouse", "gpibt/random", "gpibt-swap/warehouse", "gpibt-swap/random",
-               "wppl/warehouse", "wppl/random")
+               "wppl/warehouse", "wppl/random", "wppl/warehouse-sparse", "wppl/warehouse-sparse-128-192",
+               "wppl/random-sparse")
 """The folders of per-instance rows the summaries merge."""
 POGEMA_ABLATION = {
     "gpibt:contra=0:wait=0:occupied_last=False:long_stall=None:refresh=0": "PIBT on shortest distances (all off)",
@@ -728,7 +731,7 @@ POGEMA_WPPL_BASE = "gpibt:budget_ms=None:swap=True"
 """The configuration `wppl` is measured against on the tuning instances (its rows from `POGEMA_SWAP`'s tuning runs)."""
 POGEMA_WPPL_TUNING = {
     "warehouse": ("`wfi_warehouse`, seeds 10–12", ("tuning/warehouse", "tuning/warehouse-sparse")),
-    "random": ("random maps 010–017", ("tuning/random",)),
+    "random": ("random maps 010–017", ("tuning/random", "tuning/random-sparse")),
 }
 """Per suite, the tuning runs of `wppl` (folders under `POGEMA_WPPL`), merged into one table."""
 
@@ -1069,7 +1072,7 @@ RESULTS_SECTIONS = (
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "
      "same instances; every run checks itself (0 refused moves, POGEMA's metric equals a recount). `gpibt`'s "
-     "parameters were chosen on other instances (warehouse seeds 10–12, random maps 010–017). Planning times "
+     "and `wppl`'s parameters were chosen on other instances (warehouse seeds 10–12, random maps 010–017). Planning times "
      "were measured with other jobs running on the 2 cores (the manifests record the load); the swap rule's run "
      "ran at lowest priority beside them, so its times are no timing figure (that is in \"Planning time of those "
      "configurations\" below)."),
@@ -1095,11 +1098,14 @@ RESULTS_SECTIONS = (
      "costs did not rise), of which every robot takes the first step. On the instances that chose its "
      "parameters (none of them reported above), each ingredient added in turn, beside `gpibt` with the swap rule "
      "(its rows from that option's tuning run); a 1-tick window without LNS or reuse takes exactly gpibt's step "
-     "(a test checks it), so the window alone adds nothing. Every run is by iteration count (`budget_ms=None`), "
-     "so its figures depend on nothing but the instance and the code."),
+     "(a test checks it), so the window alone adds nothing. The last rows add fading traffic costs "
+     "(`sparse=0.1`, `wppl`'s default), run after the other rows had chosen the window, neighbourhood and "
+     "reuse. Every run is by iteration count (`budget_ms=None`), so its figures depend on nothing but the "
+     "instance and the code."),
     ("Planning time of windowed PIBT with LNS", "pogema-wppl-timing",
-     "`wppl`'s reported configuration (by iteration count) and the same with its 20 ms clock at 192 agents on "
-     "warehouse seeds 0–2, run one at a time while holding the machine's measurement lock (other jobs still "
+     "`wppl:budget_ms=None:iters=300` (by iteration count) and the same with the 20 ms clock (`wppl`, its "
+     "options then) at 192 agents on warehouse seeds 0–2; fading traffic costs (`sparse=0.1`, the default now) "
+     "change nothing at 192 agents, where the fleet is denser than 0.1 robots per free cell. Run one at a time while holding the machine's measurement lock (other jobs still "
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",

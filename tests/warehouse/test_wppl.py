@@ -71,8 +71,8 @@ def test_by_iteration_count_a_seed_gives_one_run():
 
 def test_one_tick_window_without_search_is_gpibt_with_the_swap_rule():
     free, positions, goals = _instance(7, 30)
-    ours = _run(make_planner("wppl", free, seed=3, budget_ms=None, window=1, iters=0, reuse=False), free,
-                positions, goals, 25)
+    ours = _run(make_planner("wppl", free, seed=3, budget_ms=None, window=1, iters=0, reuse=False, sparse=None),
+                free, positions, goals, 25)
     theirs = []
     gpibt = make_planner("gpibt", free, seed=3, budget_ms=None, swap=True)
     pos, goal = positions, goals
@@ -219,8 +219,7 @@ def test_it_is_registered_without_a_policy():
     assert "wppl" in PLANNERS and not PLANNERS["wppl"].needs_policy
     assert {"window", "neighbourhood", "iters", "reuse", "budget_ms", "swap"} <= set(PLANNERS["wppl"].options())
     docs = PLANNERS["wppl"].option_docs()
-    assert "default" not in docs or docs["window"]  # every option documented
-    assert all(docs.get(name) for name in PLANNERS["wppl"].options())
+    assert all(docs.get(name) for name in PLANNERS["wppl"].options())  # every option documented
 
 
 @pytest.mark.parametrize(("option", "value"), [("window", 0), ("window", 2.5), ("neighbourhood", 1), ("iters", -1),
