@@ -1103,9 +1103,9 @@ RESULTS_SECTIONS = (
      "reuse. Every run is by iteration count (`budget_ms=None`), so its figures depend on nothing but the "
      "instance and the code."),
     ("Planning time of windowed PIBT with LNS", "pogema-wppl-timing",
-     "`wppl:budget_ms=None:iters=300` (by iteration count) and the same with the 20 ms clock (`wppl`, its "
-     "options then) at 192 agents on warehouse seeds 0–2; fading traffic costs (`sparse=0.1`, the default now) "
-     "change nothing at 192 agents, where the fleet is denser than 0.1 robots per free cell. Run one at a time while holding the machine's measurement lock (other jobs still "
+     "`wppl:budget_ms=None:iters=300:sparse=0.1` (by iteration count, the configuration of the throughput "
+     "tables) and `wppl` as shipped (the same with the 20 ms clock) at 192 agents on warehouse seeds 0–2, run "
+     "one at a time while holding the machine's measurement lock (other jobs still "
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
