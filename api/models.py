@@ -86,7 +86,7 @@ class FleetRow(Base):
     policy_id: Mapped[int | None] = mapped_column(ForeignKey("policies.id"), default=None)
     """The Q-tables robots act on; None for a baseline fleet started from a layout alone."""
     planner: Mapped[str] = mapped_column(String(20), default="qtable", server_default="qtable")
-    """warehouse.fleet.Planner: "qtable", "pibt", "baseline" or "gpibt"."""
+    """warehouse.fleet.Planner: "qtable", "pibt", "baseline", "gpibt" or "wppl" (warehouse.fleet.PLANNERS)."""
     n_robots: Mapped[int]
     n_humans: Mapped[int]
     tick_rate_hz: Mapped[float | None] = mapped_column(default=None)

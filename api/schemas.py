@@ -21,7 +21,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from curricula.stages import THESIS_SCHEDULES
-from warehouse.fleet import Planner
+from warehouse.fleet import POLICY_FREE, Planner
 
 TaskStatus = Literal["queued", "assigned", "picking", "delivering", "returning", "completed", "cancelled", "failed"]
 RobotStatus = Literal["idle", "assigned", "picking", "delivering", "returning"]
@@ -247,15 +247,19 @@ class TrainingRunOut(ORMModel):
 
 
 # ---------------------------------------------------------------- fleets
+_NO_POLICY = ", ".join(f"'{p}'" for p in POLICY_FREE[:-1]) + f" and '{POLICY_FREE[-1]}'"
+"""The planners that run without a policy, as the texts below name them."""
+
+
 class FleetCreate(BaseModel):
-    # Either a policy, or a planner that needs none (baseline, pibt, gpibt) with a layout (field order matters: each check reads the fields before it).
+    # Either a policy, or a planner that needs none (POLICY_FREE) with a layout (field order matters: each check reads the fields before it).
     model_config = ConfigDict(
         json_schema_extra={
             "examples": [{"planner": "baseline", "layout_id": 1, "robots": 2, "humans": 1, "tick_rate_hz": 10}],
             "anyOf": [
                 {"required": ["policy_id"], "properties": {"policy_id": {"type": "integer"}}},
                 {"required": ["planner", "layout_id"],
-                 "properties": {"planner": {"enum": ["pibt", "baseline", "gpibt"]}, "layout_id": {"type": "integer"}}},
+                 "properties": {"planner": {"enum": list(POLICY_FREE)}, "layout_id": {"type": "integer"}}},
             ]
         }
     )
@@ -266,16 +270,17 @@ class FleetCreate(BaseModel):
         "robot's preferences from its Q-table in the policy; 'pibt', plain PIBT with shortest-distance preferences; "
         "'baseline', a prioritised space-time A* planner with a reservation table and safety layer; 'gpibt', guided "
         "PIBT whose distances grow with head-on traffic and queues (warehouse.planners.DEFAULT, the strongest lifelong "
-        "planner). 'pibt', 'baseline' and 'gpibt' need no policy. All four are collision-free.",
+        "planner); 'wppl', windowed guided PIBT whose plans a few ticks ahead are repaired by large neighbourhood search "
+        f"(LNS), a fixed number of iterations per tick. {_NO_POLICY} need no policy. All five are collision-free.",
     )
     policy_id: Id | None = Field(
         default=None, validate_default=True,
-        description="The stored policy the robots act on. Required with planner 'qtable'; optional with 'pibt', 'baseline' and 'gpibt'.",
+        description=f"The stored policy the robots act on. Required with planner 'qtable'; optional with {_NO_POLICY}.",
     )
     layout_id: Id | None = Field(
         default=None, validate_default=True,
         description="With a policy: must be the policy's layout (the policy's layout when omitted). "
-        "Required with planners 'pibt', 'baseline' and 'gpibt' when there is no policy.",
+        f"Required with planners {_NO_POLICY} when there is no policy.",
     )
     robots: Robots = 3
     humans: Count = 2
@@ -294,14 +299,14 @@ class FleetCreate(BaseModel):
     @classmethod
     def _qtable_needs_a_policy(cls, value: int | None, info: ValidationInfo) -> int | None:
         if value is None and info.data.get("planner") == "qtable":
-            raise PydanticCustomError("missing", "Field required with planner 'qtable' (only planners 'pibt', 'baseline' and 'gpibt' run without a policy)")
+            raise PydanticCustomError("missing", f"Field required with planner 'qtable' (only planners {_NO_POLICY} run without a policy)")
         return value
 
     @field_validator("layout_id")
     @classmethod
     def _no_policy_needs_a_layout(cls, value: int | None, info: ValidationInfo) -> int | None:
         planner = info.data.get("planner")
-        if value is None and planner in ("pibt", "baseline", "gpibt") and "policy_id" in info.data and info.data["policy_id"] is None:
+        if value is None and planner in POLICY_FREE and "policy_id" in info.data and info.data["policy_id"] is None:
             raise PydanticCustomError("missing", f"Field required with planner '{planner}' when policy_id is omitted")
         return value
 

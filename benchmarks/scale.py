@@ -57,9 +57,10 @@ from benchmarks.harness import ROOT, Session, git_commit, load_average, print_ta
 MAPS_DIR = ROOT.parent / "shared" / "maps"
 MAPS = {"movingai": "warehouse-10-20-10-2-1.map", "lorr": "lorr-warehouse_long_corridor_large.map"}
 DEFAULT_CASES = "movingai:10,30,100,300,1000;lorr:2500,5000,10000"
-DEFAULT_PLANNERS = "pibt,gpibt,baseline"
-DEFAULT_CAPS = "baseline=100"
-"""Space-time A* replans every robot every tick: at 100 robots it already spends tens of times PIBT's time."""
+DEFAULT_PLANNERS = "pibt,gpibt,wppl,baseline"
+DEFAULT_CAPS = "baseline=100,wppl=1000"
+"""Space-time A* replans every robot every tick: at 100 robots it already spends tens of times PIBT's time; ``wppl``
+(by iteration count in the fleet) runs gpibt's rollout over a window plus its LNS, so it stays on the MovingAI map."""
 COLUMNS = ("map", "planner", "robots", "ticks", "setup_s", "first_tick_ms", "tick_ms_median", "tick_ms_p95",
            "plan_ms_median", "plan_cpu_ms_median", "world_ms_median", "cpu_ms_median", "deliveries", "deliveries_per_tick",
            "peak_rss_mib", "cache_hit_rate", "bfs_searches", "bfs_ms_per_goal", "cache_mib")

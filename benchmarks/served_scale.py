@@ -45,6 +45,7 @@ from benchmarks.harness import Session
 from benchmarks.harness import parser as make_parser
 from benchmarks.service_load import _cpu_seconds, _percentile
 from benchmarks.soak import rss_kib
+from warehouse.fleet import POLICY_FREE
 
 MAP = Path(__file__).resolve().parents[2] / "shared" / "maps" / "warehouse-10-20-10-2-1.map"
 DESKS = GOALS = 40
@@ -236,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="minutes per database after the first tick (default: 10)")
     parser.add_argument("--robots", type=int, default=1000, help="robots of the fleet (default: 1000)")
     parser.add_argument("--rate", type=float, default=5.0, help="the fleet's tick_rate_hz (default: 5)")
-    parser.add_argument("--planner", default="pibt", choices=("pibt", "gpibt", "baseline"),
+    parser.add_argument("--planner", default="pibt", choices=POLICY_FREE,
                         help="the fleet's planner (default: pibt)")
     parser.add_argument("--queued", type=int, default=300, help="tasks kept queued (default: 300)")
     parser.add_argument("--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (default: both)")

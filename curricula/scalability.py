@@ -41,12 +41,13 @@ from warehouse.path_metrics import METRIC_KEYS
 from warehouse.policy import Policy, load_policy
 from warehouse.qlearning import QLearningConfig
 
-METHODS = ("cl", "tl-cl", "tl-cl-greedy", "baseline", "pibt", "gpibt")
+METHODS = ("cl", "tl-cl", "tl-cl-greedy", "baseline", "pibt", "gpibt", "wppl")
 STRATEGY_OF = {"cl": "cl-increasing", "tl-cl": "tl-cl", "tl-cl-greedy": "tl-cl"}
 POLICY_OF = {"tl-cl-greedy": "tl-cl"}
 """Methods that serve another method's policy (and share its cache file)."""
 PLANNER_OF: dict[str, SimPlanner] = {"cl": "qtable", "tl-cl": "qtable", "tl-cl-greedy": "qtable-greedy",
-                                     "baseline": "baseline", "pibt": "pibt", "gpibt": "gpibt"}
+                                     "baseline": "baseline", "pibt": "pibt", "gpibt": "gpibt",
+                                     "wppl": "wppl"}
 MAX_ATTEMPTS = 3
 
 
@@ -147,7 +148,7 @@ def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tas
     from warehouse.client import Client
 
     planner = PLANNER_OF[run.method]
-    if planner == "qtable-greedy" or planner == "qtable-gpibt" or planner == "wppl":  # == each: mypy narrows
+    if planner == "qtable-greedy" or planner == "qtable-gpibt":  # == each: mypy narrows
         raise ValueError(f"method {run.method!r}: the service does not run the {planner} planner")
     with Client(run.via_service) as client:
         layout_out = client.create_layout(layout.text, name=layout.name)
@@ -268,7 +269,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m, marker in zip(METHODS, "os^DvP", strict=True):
+    for m, marker in zip(METHODS, "os^DvPX", strict=True):
         sel = [r for r in rows if r["method"] == m]
         if not sel:
             continue

@@ -32,9 +32,10 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 TERMINAL_STATUSES = frozenset({"completed", "cancelled", "failed"})
 TRAINING_TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
-Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
-"""Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, or the baseline space-time A* planner
-(the last two need no policy)."""
+Planner = Literal["qtable", "pibt", "baseline", "gpibt", "wppl"]
+"""Who moves a fleet's robots: PIBT on its policy's Q-tables, plain PIBT, the baseline space-time A* planner, guided
+PIBT or windowed guided PIBT with LNS repair (all but the first need no policy; the service's list is
+`warehouse.fleet.PLANNERS`)."""
 
 
 class ApiError(Exception):
@@ -512,7 +513,8 @@ class Client:
         self, policy_id: int | None = None, robots: int = 3, humans: int = 2, *, layout_id: int | None = None,
         tick_rate_hz: float | None = None, seed: int = 0, planner: Planner = "qtable", priorities: dict[str, Any] | None = None,
     ) -> Fleet:
-        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt", "baseline" and "gpibt" need `policy_id` or `layout_id`.
+        """Start a fleet. Planner "qtable" needs `policy_id`; "pibt", "baseline", "gpibt" and "wppl" need `policy_id` or
+        `layout_id`.
         `priorities` (the fields of POST /training-runs' priorities: length, safety, energy, min_dist, obstacles,
         human_weight) are the planner's route costs and the fleet's MinDist."""
         return self._run(_Calls.create_fleet(policy_id, robots, humans, layout_id, tick_rate_hz, seed, planner, priorities))

@@ -135,13 +135,17 @@ IN_FLIGHT = (ASSIGNED, PICKING, DELIVERING, RETURNING)
 TERMINAL = (COMPLETED, CANCELLED, FAILED)
 TASK_STATUSES = (QUEUED, *IN_FLIGHT, *TERMINAL)
 IDLE = "idle"
-Planner = Literal["qtable", "pibt", "baseline", "gpibt"]
-"""The planners the service runs."""
-PLANNERS: tuple[Planner, ...] = ("qtable", "pibt", "baseline", "gpibt")
-SimPlanner = Literal["qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy", "wppl"]
-"""`Planner`, plus guided PIBT with the policy's learned excess, the greedy Q-moves behind the world's move rule and
-windowed PIBT with LNS repair (lifelong runs and studies)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy", "wppl")
+Planner = Literal["qtable", "pibt", "baseline", "gpibt", "wppl"]
+"""The planners the service runs: PIBT on the policy's Q-tables, plain PIBT, prioritised space-time A*, guided PIBT
+and windowed guided PIBT with LNS repair."""
+POLICY_FREE: tuple[Planner, ...] = ("pibt", "baseline", "gpibt", "wppl")
+"""The service's planners that run without a policy (on a layout alone)."""
+PLANNERS: tuple[Planner, ...] = ("qtable", *POLICY_FREE)
+"""Every `Planner`, in the order the API and the dashboard list them (the same members as the Literal)."""
+SimPlanner = Literal[Planner, "qtable-gpibt", "qtable-greedy"]
+"""`Planner`, plus guided PIBT with the policy's learned excess and the greedy Q-moves behind the world's move rule
+(lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy")
 NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-gpibt", "qtable-greedy")
 
 
@@ -247,8 +251,9 @@ class FleetSim:
     unvisited_rows: int = 0
     """qtable planner: preference orders read from a row whose values are all equal (never trained), so by distance."""
     planner: SimPlanner = "qtable"
-    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, prioritised space-time A*, or guided PIBT
-    (``gpibt``, `warehouse.planners.gpibt`; see the module)."""
+    """Who chooses the moves: PIBT on the stored Q-tables, plain PIBT, prioritised space-time A*, guided PIBT
+    (``gpibt``, `warehouse.planners.gpibt`) or windowed guided PIBT with LNS repair (``wppl``,
+    `warehouse.planners.wppl`); see the modules."""
     compiled_pibt: bool = True
     """PIBT planners: run the compiled kernels (`warehouse.pibt_kernels`) or the pure-Python reference
     (`warehouse.pibt`); the same moves either way."""

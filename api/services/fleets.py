@@ -206,7 +206,7 @@ def delete_fleet(db: Database, fleets: FleetManager, fleet_id: int) -> None:
 
 
 def _layout_and_policy(session: Session, body: FleetCreate) -> tuple[LayoutRow, int | None]:
-    """The layout the fleet runs on and its policy id: the policy's layout, or (pibt, baseline or gpibt, no policy) the one named."""
+    """The layout the fleet runs on and its policy id: the policy's layout, or (a planner in warehouse.fleet.POLICY_FREE, no policy) the one named."""
     if body.policy_id is None:
         if body.planner == "qtable" or body.layout_id is None:  # FleetCreate refuses these; callers may bypass it
             field = "policy_id" if body.planner == "qtable" else "layout_id"

@@ -419,7 +419,9 @@ function renderFleetHeader() {
     qtable: "PIBT (priority inheritance with backtracking), each robot's preferences from its trained Q-table",
     pibt: "plain PIBT, shortest-distance preferences",
     gpibt: "guided PIBT: distances that grow with head-on traffic and queues",
-  }[f.planner] ?? "prioritised space-time A* with a reservation table, behind the safety layer";
+    wppl: "windowed guided PIBT: plans a few ticks ahead, repaired by large neighbourhood search (LNS)",
+    baseline: "prioritised space-time A* with a reservation table, behind the safety layer",
+  }[f.planner] ?? f.planner;
   $("rate").textContent = f.tick_rate_hz > 0 ? `${f.tick_rate_hz} ticks/s` : "as fast as possible";
   $("layout-name").textContent = `${state.layoutName ?? "layout"} · ${state.layout ? `${state.layout.width}×${state.layout.height}` : ""}`;
   $("stop-btn").disabled = f.status !== "running";

@@ -1,4 +1,5 @@
-"""Fleets choose their planner: PIBT on the policy's Q-tables ("qtable"), plain PIBT ("pibt") or space-time A* ("baseline")."""
+"""Fleets choose their planner: PIBT on the policy's Q-tables ("qtable"), plain PIBT ("pibt"), space-time A* ("baseline"),
+guided PIBT ("gpibt") or windowed guided PIBT with LNS repair ("wppl")."""
 
 import pytest
 from fastapi.testclient import TestClient
@@ -20,7 +21,7 @@ def _all_done(client, task_ids):
     return tasks if all(t["status"] in ("completed", "cancelled", "failed") for t in tasks) else None
 
 
-@pytest.mark.parametrize("planner", ["baseline", "pibt", "gpibt"])
+@pytest.mark.parametrize("planner", ["baseline", "pibt", "gpibt", "wppl"])
 def test_fleet_without_a_policy_completes_deliveries_without_collisions(client, wait_until, planner):
     layout_id = _layout_id(client)
     r = client.post("/fleets", json={"planner": planner, "layout_id": layout_id, "robots": 3, "humans": 2, "tick_rate_hz": 0})
@@ -125,15 +126,17 @@ def test_restart_rebuilds_each_fleet_with_its_planner_and_policy(settings, polic
 def test_openapi_describes_the_planner(client):
     schemas = client.get("/openapi.json").json()["components"]["schemas"]
     create = schemas["FleetCreate"]
-    assert create["properties"]["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt"]
+    assert create["properties"]["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt", "wppl"]
     assert create["properties"]["planner"]["default"] == "qtable"
     assert "policy_id" not in create.get("required", [])
     assert {"type": "null"} in create["properties"]["policy_id"]["anyOf"]
     # Either a policy, or a planner that needs none with a layout.
     assert [sorted(alt["required"]) for alt in create["anyOf"]] == [["policy_id"], ["layout_id", "planner"]]
+    assert create["anyOf"][1]["properties"]["planner"]["enum"] == ["pibt", "baseline", "gpibt", "wppl"]
+    assert "'pibt', 'baseline', 'gpibt' and 'wppl' need no policy" in create["properties"]["planner"]["description"]
     for out in ("FleetOut", "FleetDetail"):
         props = schemas[out]["properties"]
-        assert props["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt"]
+        assert props["planner"]["enum"] == ["qtable", "pibt", "baseline", "gpibt", "wppl"]
         assert {"type": "null"} in props["policy_id"]["anyOf"]
         assert {"planner", "policy_id"} <= set(schemas[out]["required"])
 

@@ -210,3 +210,32 @@ def test_lifelong_planner_choices_are_the_fleets():
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     planner = next(a for a in sub.choices["evaluate"]._actions if a.dest == "planner")
     assert tuple(planner.choices) == SIM_PLANNERS
+
+
+def test_the_evaluate_texts_name_the_fleets_policy_free_planners():
+    from warehouse.cli import evaluate
+    from warehouse.fleet import POLICY_FREE, SIM_PLANNERS
+
+    assert evaluate.POLICY_FREE == POLICY_FREE and evaluate.LIFELONG_PLANNERS == SIM_PLANNERS
+
+
+def test_evaluate_lifelong_with_wppl_runs_without_a_policy_and_without_collisions(capsys):
+    argv = ["evaluate", "--lifelong", "40", "--planner", "wppl", "--seed", "1", "--json"]
+    runs = []
+    for _ in range(2):  # by iteration count, so the same seed gives the same run
+        assert main(argv) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    for r in runs:
+        for key in ("ms_per_tick", "ms_per_tick_p95", "ms_per_tick_max", "ms_per_tick_median", "first_tick_ms",
+                    "peak_rss_mib", "seconds"):
+            assert r.pop(key) >= 0
+    assert runs[0] == runs[1]
+    assert runs[0]["planner"] == "wppl" and runs[0]["policy"] is None and runs[0]["robots"] == 3
+    assert runs[0]["ticks"] == 40 and runs[0]["collisions"] == 0 and runs[0]["deliveries"] > 0
+
+
+def test_evaluate_help_names_wppl_among_the_planners_that_need_no_policy(capsys):
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--planner pibt, baseline, gpibt or wppl" in text and "wppl: windowed guided PIBT" in text

@@ -77,6 +77,17 @@ def test_the_registry_has_every_planner_the_fleet_runs_and_a_default() -> None:
     assert isinstance(make_planner(DEFAULT, free), Planner)
 
 
+def test_the_fleets_planner_lists_match_their_literals_and_the_registry() -> None:
+    from typing import get_args
+
+    from warehouse import fleet
+
+    assert get_args(fleet.Planner) == fleet.PLANNERS  # one list: the API's enum and the dashboard follow it
+    assert get_args(fleet.SimPlanner) == fleet.SIM_PLANNERS
+    assert tuple(p for p in fleet.PLANNERS if not PLANNERS[p].needs_policy) == fleet.POLICY_FREE
+    assert set(fleet.NEEDS_POLICY) == {p for p in fleet.SIM_PLANNERS if PLANNERS[p].needs_policy}
+
+
 @pytest.mark.parametrize("name", sorted(PLANNERS))
 def test_every_option_is_a_documented_field_of_a_frozen_config(name: str) -> None:
     spec = PLANNERS[name]

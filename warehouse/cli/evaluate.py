@@ -15,6 +15,13 @@ if TYPE_CHECKING:
     from warehouse.policy import Policy
     from warehouse.rules import GreedyRules
 
+LIFELONG_PLANNERS = ("qtable", "pibt", "baseline", "gpibt", "wppl", "qtable-gpibt", "qtable-greedy")
+"""The choices of ``--planner``: `warehouse.fleet.SIM_PLANNERS`, spelled out because importing `warehouse.fleet`
+(the compiled core) would slow the start of every command (a test checks the two lists agree)."""
+POLICY_FREE = ("pibt", "baseline", "gpibt", "wppl")
+"""`warehouse.fleet.POLICY_FREE`, for the texts below (the same test checks it)."""
+_POLICY_FREE_TEXT = ", ".join(POLICY_FREE[:-1]) + f" or {POLICY_FREE[-1]}"
+
 
 def _evaluation() -> Any:
     import warehouse.evaluation
@@ -41,12 +48,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                     "warehouse evaluate policy.npz --starts random --loop-break 0 --wait-break 0 "
                                     "--give-way 0 --hold-back 0   # plain greedy play",
                                     "warehouse evaluate policy.npz --lifelong 1000   # served fleet, qtable planner",
-                                    "warehouse evaluate --lifelong 1000 --planner baseline --layout pockets_21 --json")
+                                    "warehouse evaluate --lifelong 1000 --planner baseline --layout pockets_21 --json",
+                                    "warehouse evaluate --lifelong 500 --planner wppl --layout big_64 --robots 50")
                     + "\n\n--lifelong: every tick, idle robots take new tasks (desk and goal drawn from the seed, "
                       "see warehouse.lifelong);\nreports deliveries per 100 ticks and per tick, collisions, planning time per tick "
                       "(mean, median, p95,\nmax, first tick) and the peak memory of the process (peak_rss_mib).")
     e.add_argument("policy", nargs="?", help="policy file (.npz) from `warehouse train` (not needed for "
-                   "--lifelong with --planner pibt, baseline or gpibt)")
+                   f"--lifelong with --planner {_POLICY_FREE_TEXT})")
     e.add_argument("--episodes", type=int, help="greedy episodes (default: 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the episodes (goals, humans) or of the lifelong tasks")
     e.add_argument("--robots", type=int, help="robots (default: as trained; --lifelong: the layout's robot start cells)")
@@ -78,10 +86,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     e.add_argument("--lifelong", type=int, metavar="TICKS",
                    help="instead of episodes: run the served fleet for TICKS ticks on a task queue that never runs dry "
                         "(default: episodes)")
-    e.add_argument("--planner", choices=("qtable", "pibt", "baseline", "gpibt", "qtable-gpibt", "qtable-greedy"),
+    e.add_argument("--planner", choices=LIFELONG_PLANNERS,
                    help="--lifelong: who moves the robots (default: qtable, PIBT with the policy's Q-value "
                         "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; gpibt: guided PIBT "
-                        "with traffic costs; qtable-gpibt: gpibt plus the policy's learned excess steps; "
+                        "with traffic costs; wppl: windowed guided PIBT with LNS repair, a fixed number of LNS "
+                        "iterations per tick; qtable-gpibt: gpibt plus the policy's learned excess steps; "
                         "qtable-greedy: greedy Q-moves behind the world's move rule)")
     e.add_argument("--min-dist", type=float, metavar="D",
                    help="route metrics: a robot-tick with a human closer than D cells (Euclidean) counts in "
@@ -174,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--planner: only with --lifelong (episodic evaluation plays the policy's greedy moves)")
     if args.policy is None:
         raise UsageError("policy: give a policy file (.npz) from `warehouse train` (only --lifelong with "
-                         "--planner pibt or baseline runs without one)")
+                         f"--planner {_POLICY_FREE_TEXT} runs without one)")
     episodes = 200 if args.episodes is None else args.episodes
     starts: Literal["fixed", "random"] = "fixed" if args.starts is None else args.starts
     layout = resolve_layout(args.layout) if args.layout else None
@@ -224,7 +233,7 @@ def _run_lifelong(args: argparse.Namespace, min_dist: float) -> int:
     layout = resolve_layout(args.layout) if args.layout else None
     if args.policy is None and planner in NEEDS_POLICY:
         raise UsageError(f"policy: the {planner} planner needs a policy file (.npz) from `warehouse train` "
-                         "(pibt, baseline and gpibt run without one, on --layout)")
+                         f"({_POLICY_FREE_TEXT} run without one, on --layout)")
     policy = load_policy(args.policy, layout) if args.policy is not None else None
     if policy is not None:
         layout = policy.layout

@@ -80,7 +80,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     sc.add_argument("--methods", default="cl,tl-cl,baseline,pibt",
                     help="cl and tl-cl: trained Q-table fleets (PIBT with Q-value preferences); tl-cl-greedy: the "
                          "same policies moved greedily (refused moves wait); baseline: prioritised space-time A*; "
-                         "pibt: plain PIBT; gpibt: guided PIBT with traffic costs")
+                         "pibt: plain PIBT; gpibt: guided PIBT with traffic costs; wppl: windowed guided PIBT with LNS "
+                         "repair")
     sc.add_argument("--out", default="out/scalability", help="output folder")
     sc.add_argument("--via-service", metavar="URL", help="run the deliveries through a running service (default: in process)")
     sc.add_argument("--scale", type=float, default=1.0, help="multiply the training schedule (smoke runs)")
