@@ -351,7 +351,7 @@ LIFELONG_SETS = (("big_64, 50 robots", "docs/results/lifelong/big_64"),
                  ("movingai_warehouse_100, 100 robots", "docs/results/lifelong/movingai_warehouse_100"))
 LIFELONG_COLUMNS = ("planner", "seed", "ticks", "deliveries_per_100", "collisions", "requeued", "ms_per_tick")
 PLANNER_NAMES = {"qtable": "`qtable`", "pibt": "plain PIBT", "pibt@10": "`pibt@10`", "baseline": "space-time A*",
-                 "gpibt": "`gpibt` (guided PIBT)"}
+                 "gpibt": "`gpibt` (guided PIBT)", "wppl": "`wppl` (windowed guided PIBT + LNS)"}
 
 
 def _lifelong(root: Path) -> tuple[list[str], list[tuple[str, dict[str, dict[str, float]]]], list[str]]:
@@ -442,7 +442,7 @@ TIMED = (("`warehouse train` right after an install (compiles the kernels once)"
           TABLE12),
          ("`warehouse experiment ablation --seeds 5` (9 configurations × 5 seeds)", ABLATION),
          ("`warehouse experiment scalability --robots 2-7 --reps 15` with `gpibt` among its methods "
-          "(6 robot counts × 5 methods × 15 repetitions)", SCALABILITY),
+          "(6 robot counts × 5 methods × 15 repetitions; the manifest's first command)", SCALABILITY),
          ("`python -m benchmarks.peers --reps 5` (the first run, building the peers' venvs)", PEERS))
 """The runs of the README's timing table; a folder that is missing is left out of the table, so a
 timing is only ever shown from a run that was recorded."""
@@ -1123,7 +1123,8 @@ RESULTS_SECTIONS = (
      "which move less with the machine's load than wall time. `gpibt` keeps a cost-to-go map per robot while those "
      "fit in 512 MiB and plans from the shared distance rows beyond (`maps=auto`: per-robot maps on the MovingAI "
      "map, shared on the LoRR map). Space-time A* stops at the 100 robots of `--caps` (it replans every robot every "
-     "tick). `qtable` runs on the MovingAI map only, every fleet size on the layout and policy of "
+     "tick). `wppl` (by iteration count, as a fleet runs it) runs on the MovingAI map at 10, 100 and 1,000 robots "
+     "(`--caps wppl=1000`). `qtable` runs on the MovingAI map only, every fleet size on the layout and policy of "
      "`warehouse train --robots 1000` there (`--policy`; its table of cells × destinations × occupancy is 3.3 GiB in "
      "memory, so a process peaks near 7 GiB); on the LoRR map such a table would not fit. First tick: a new process's, "
      "loading the compiled kernels from numba's disk cache. Cache: the shared distance rows "
