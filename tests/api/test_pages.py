@@ -105,3 +105,13 @@ def test_the_wheel_ships_the_dashboard_and_the_docs_viewers(tmp_path: Path) -> N
     wanted = {f"api/static/{n}" for n in _module_graph() | {"index.html"}}
     wanted |= {f"api/static/vendor/{p.relative_to(STATIC_DIR / 'vendor')}" for p in (STATIC_DIR / "vendor").rglob("*") if p.is_file()}
     assert wanted <= names, sorted(wanted - names)
+
+
+def test_the_dashboard_describes_every_planner_a_fleet_can_run(pages) -> None:
+    from warehouse.fleet import PLANNERS
+
+    script = pages.get("/static/dashboard.js").text
+    titles = script[script.index('$("planner").title = {'):]
+    titles = titles[:titles.index("}[f.planner]")]
+    named = set(re.findall(r"^\s+(\w+): \"", titles, re.M))
+    assert named == set(PLANNERS)  # a fleet's planner pill has a hover text for each, none for planners it cannot run
