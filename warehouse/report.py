@@ -628,7 +628,7 @@ def _pogema_table(path: Path, shown_extra: Sequence[str]) -> str:
         cells = [a]
         for n in shown:
             r = by.get((a, n))
-            cells.append(f"{_float(r, 'avg_throughput', path):.3f}" if r else "–")
+            cells.append(f"{_float(r, 'avg_throughput', path):.3f}" if r and r["avg_throughput"] != "" else "–")
         cells.append(", ".join(f"{by[(a, n)]['name']} {_float(by[(a, n)], 'planner_ms_median', path):.1f}"
                                for n in ours if (a, n) in by))
         body.append(cells)
@@ -716,27 +716,36 @@ def pogema_swap(root: Path) -> str:
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
-POGEMA_ALL = f"{POGEMA_SWAP}/all"
+POGEMA_ALL = (f"{POGEMA_SWAP}/all", f"{POGEMA}/wppl/all")
+"""The merged runs over every instance finished: guided PIBT with the swap rule, then windowed PIBT with LNS."""
 POGEMA_ALL_TUNING = {"warehouse": "seeds 10–12", "random": "maps 010–017"}
-"""Per suite, the instances among those below that chose the configuration's parameters."""
+"""Per suite, the instances among those below that chose the configurations' parameters."""
+
+
+def _instances(path: Path, rows: list[dict[str, str]]) -> str:
+    """The one instance count of ours at every agent count (a table over other instances per count would not compare)."""
+    counts = {r["num_agents"]: r["instances"] for r in rows if r["kind"] == "ours"}
+    if len(set(counts.values())) != 1:
+        raise ReportError(f"{path}: the agent counts cover different instances ({counts}); "
+                          "the table needs the same instances at every count")
+    return next(iter(counts.values()))
 
 
 def pogema_all(root: Path) -> str:
-    """The swap rule's configuration on every instance of both suites it finished, beside the published means."""
-    src = source(root, POGEMA_ALL)
-    parts = []
-    for suite in ("warehouse", "random"):
-        path = src.folder / f"summary_{suite}.csv"
-        rows = read_csv(path, POGEMA_COLUMNS)
-        counts = {r["num_agents"]: r["instances"] for r in rows if r["kind"] == "ours"}
-        if len(set(counts.values())) != 1:
-            raise ReportError(f"{path}: the agent counts cover different instances ({counts}); "
-                              "the table needs the same instances at every count")
-        n = next(iter(counts.values()))
-        table = _pogema_table(path, ("RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"))
-        parts.append(f"**{suite.capitalize()}** ({n} instances at every agent count, among them the tuning "
-                     f"instances, {POGEMA_ALL_TUNING[suite]}):\n\n{table}")
-    return "\n\n".join(parts) + "\n\n" + src.line() + "\n"
+    """Both configurations on every instance of both suites they finished, beside the published means."""
+    parts, lines = [], []
+    for rel in POGEMA_ALL:
+        src = source(root, rel)
+        for suite in ("warehouse", "random"):
+            path = src.folder / f"summary_{suite}.csv"
+            rows = read_csv(path, POGEMA_COLUMNS)
+            ours = next(r["name"] for r in rows if r["kind"] == "ours")
+            n = _instances(path, rows)
+            table = _pogema_table(path, ("RHCR", "Follower", "MATS-LP", "QPLEX", "ceiling"))
+            parts.append(f"**{suite.capitalize()}, `{ours}`** ({n} instances at every agent count, among them the "
+                         f"tuning instances, {POGEMA_ALL_TUNING[suite]}):\n\n{table}")
+        lines.append(src.line())
+    return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
 POGEMA_TIMING_COLUMNS = ("suite", "map_name", "seed", "num_agents", "planner", "planner_ms_median", "planner_ms_p95")
@@ -1135,12 +1144,6 @@ RESULTS_SECTIONS = (
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only. By iteration count the planner refreshes 64 maps every tick whatever the time; with the clock "
      "refreshing stops once 12 ms of the 20 are spent, so that run's throughput depends on the machine's load."),
-    ("Guided PIBT with the swap rule on every instance", "pogema-all",
-     "`gpibt:budget_ms=None:swap=True`, the configuration of the tables above, on every instance of both suites "
-     "it has finished, the published algorithms' means on the same instances (a published file that lacks an "
-     "instance shows –; MATS-LP has 50 warehouse seeds). The instances that chose its parameters are included; "
-     "the folder's README names the runs merged. The runs ran at lowest priority beside other jobs, so their "
-     "planner times are no timing figure."),
     ("Windowed PIBT with LNS repair", "pogema-wppl",
      "`wppl` (`warehouse.planners.wppl`): each tick a conflict-free plan of `window` ticks per robot, started from "
      "a rollout of gpibt's PIBT (with the swap rule) or from last tick's plan shifted by one tick, improved by LNS "
@@ -1149,15 +1152,24 @@ RESULTS_SECTIONS = (
      "parameters (none of them reported above), each ingredient added in turn, beside `gpibt` with the swap rule "
      "(its rows from that option's tuning run); a 1-tick window without LNS or reuse takes exactly gpibt's step "
      "(a test checks it), so the window alone adds nothing. The last rows add fading traffic costs "
-     "(`sparse=0.1`, `wppl`'s default), run after the other rows had chosen the window, neighbourhood and "
+     "(`sparse=0.1`, the configuration of the tables above; `wppl` as shipped leaves it off, since on the served "
+     "big_64 fleet among people it jams), run after the other rows had chosen the window, neighbourhood and "
      "reuse. Every run is by iteration count (`budget_ms=None`), so its figures depend on nothing but the "
      "instance and the code."),
     ("Planning time of windowed PIBT with LNS", "pogema-wppl-timing",
      "`wppl:budget_ms=None:iters=300:sparse=0.1` (by iteration count, the configuration of the throughput "
-     "tables) and `wppl` as shipped (the same with the 20 ms clock) at 192 agents on warehouse seeds 0–2, run "
+     "tables) and `wppl` with the 20 ms clock (at 192 agents the fleet is denser than 0.1 robots per free cell, so "
+     "`sparse` changes nothing: this is also `wppl` as shipped) at 192 agents on warehouse seeds 0–2, run "
      "one at a time while holding the machine's measurement lock (other jobs still "
      "running at lowest priority; the manifest records the load): POGEMA's `planner_ms` per step, the planner's "
      "wall time only."),
+    ("Beyond seeds 0–9: every instance finished", "pogema-all",
+     "`gpibt:budget_ms=None:swap=True` and `wppl:budget_ms=None:iters=300:sparse=0.1`, the configurations of the "
+     "tables above, each on every instance of both suites it has finished (a run still going counts only the "
+     "seeds or maps it finished at every agent count), the published algorithms' means on the same instances (a "
+     "published file that lacks an instance shows –; MATS-LP has 50 warehouse seeds). The instances that chose "
+     "the parameters are included; docs/results/pogema/README.md names the runs merged. The runs ran at lowest "
+     "priority beside other jobs, so their planner times are no timing figure."),
     ("The learned fleet on POGEMA's benchmark", "pogema-learned",
      "`warehouse benchmark pogema --planner qtable-gpibt --policy-dir DIR`: guided PIBT ranking each move by its "
      "cost-to-go plus the excess steps a Q-table learned (`warehouse.planners.qgpibt`), a table trained once per map "

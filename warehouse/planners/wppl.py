@@ -60,10 +60,6 @@ class WpplConfig(GpibtConfig):
     budget_ms: float | None = 20.0
     """Time budget per tick in milliseconds: map refreshing stops once 60 % of it is spent, LNS once 90 % is (None:
     no clock, so exactly ``refresh`` maps and ``iters`` LNS iterations per tick and the run depends only on the seed)."""
-    sparse: float | None = 0.1
-    """Fleet density (robots per free cell) below which the traffic costs fade: ``contra`` and ``wait`` are
-    multiplied by ``min(1, density / sparse)``, so a sparse fleet plans near-shortest paths and a dense one spreads
-    out (None: full costs at every density)."""
     swap: bool = True
     """LaCAM3's swap rule inside the rollout's PIBT (`warehouse.gpibt_kernels.pibt_swap_search`)."""
     window: int = 8
