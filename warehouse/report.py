@@ -688,6 +688,23 @@ POGEMA_SWAP_ROWS = {
 """The tuning runs' planner specs and what each adds."""
 
 
+def _tuning_table(suite: str, what: str, by: dict[tuple[str, str], dict[str, str]], names: list[str],
+                  row_name: Callable[[str], str]) -> str:
+    """A tuning table: a row per configuration of ours (`names`, described by `row_name`), then RHCR and Follower,
+    a column per agent count; `by` maps (agents, name) to its summary row."""
+    agents = sorted({a for a, _ in by}, key=int)
+    body = []
+    for n in [*names, "RHCR", "Follower"]:
+        cells = [row_name(n) if n in names else n, f"`{n}`" if n in names else "published"]
+        for a in agents:
+            got = by.get((a, n))
+            cells.append(f"{float(got['avg_throughput']):.3f}" if got and got["avg_throughput"] else "–")
+        body.append(cells)
+    header = ("configuration", "planner", *[f"{a} agents" for a in agents])
+    return (f"**{suite.capitalize()}** ({what}):\n\n"
+            + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+
+
 def pogema_swap(root: Path) -> str:
     """The swap rule and the density rule on the tuning instances: each one's part, beside RHCR and Follower."""
     parts, lines = [], []
@@ -702,17 +719,7 @@ def pogema_swap(root: Path) -> str:
                 if r["kind"] == "ours" and r["name"] not in names:
                     names.append(r["name"])
             lines.append(src.line())
-        agents = sorted({a for a, _ in by}, key=int)
-        body = []
-        for n in [*names, "RHCR", "Follower"]:
-            cells = [POGEMA_SWAP_ROWS.get(n, n), f"`{n}`" if n in names else "published"]
-            for a in agents:
-                got = by.get((a, n))
-                cells.append(f"{float(got['avg_throughput']):.3f}" if got and got["avg_throughput"] else "–")
-            body.append(cells)
-        header = ("configuration", "planner", *[f"{a} agents" for a in agents])
-        parts.append(f"**{suite.capitalize()}** ({what}):\n\n"
-                     + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+        parts.append(_tuning_table(suite, what, by, names, lambda n: POGEMA_SWAP_ROWS.get(n, n)))
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
@@ -814,17 +821,7 @@ def pogema_wppl(root: Path) -> str:
                 if keep is None and r["kind"] == "ours" and r["name"] not in names:
                     names.append(r["name"])
             lines.append(src.line())
-        agents = sorted({a for a, _ in by}, key=int)
-        body = []
-        for n in [*names, "RHCR", "Follower"]:
-            cells = [_wppl_row_name(n) if n in names else n, f"`{n}`" if n in names else "published"]
-            for a in agents:
-                got = by.get((a, n))
-                cells.append(f"{float(got['avg_throughput']):.3f}" if got and got["avg_throughput"] else "–")
-            body.append(cells)
-        header = ("configuration", "planner", *[f"{a} agents" for a in agents])
-        parts.append(f"**{suite.capitalize()}** ({what}):\n\n"
-                     + _table(header, body, "---|---|" + "|".join(["--:"] * (len(header) - 2))))
+        parts.append(_tuning_table(suite, what, by, names, _wppl_row_name))
     return "\n\n".join(parts) + "\n\n" + "\n".join(lines) + "\n"
 
 
