@@ -142,11 +142,11 @@ POLICY_FREE: tuple[Planner, ...] = ("pibt", "baseline", "gpibt", "wppl")
 """The service's planners that run without a policy (on a layout alone)."""
 PLANNERS: tuple[Planner, ...] = ("qtable", *POLICY_FREE)
 """Every `Planner`, in the order the API and the dashboard list them (the same members as the Literal)."""
-SimPlanner = Literal[Planner, "qtable-gpibt", "qtable-greedy"]
-"""`Planner`, plus guided PIBT with the policy's learned excess and the greedy Q-moves behind the world's move rule
-(lifelong runs and studies)."""
-SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-greedy")
-NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-gpibt", "qtable-greedy")
+SimPlanner = Literal[Planner, "qtable-gpibt", "qtable-wppl", "qtable-greedy"]
+"""`Planner`, plus guided PIBT and windowed PIBT with LNS with the policy's learned excess, and the greedy Q-moves
+behind the world's move rule (lifelong runs and studies)."""
+SIM_PLANNERS: tuple[SimPlanner, ...] = (*PLANNERS, "qtable-gpibt", "qtable-wppl", "qtable-greedy")
+NEEDS_POLICY: tuple[SimPlanner, ...] = ("qtable", "qtable-gpibt", "qtable-wppl", "qtable-greedy")
 
 
 
@@ -329,7 +329,7 @@ class FleetSim:
             return {"policy": self.policy, "fallback_after": self.fallback_after}
         if self.planner in ("gpibt", "wppl"):
             return {"budget_ms": None, **extra}  # by iteration count: a fleet's run depends on its seed, never the clock
-        if self.planner == "qtable-gpibt":
+        if self.planner in ("qtable-gpibt", "qtable-wppl"):
             return {"policy": self.policy, "budget_ms": None, **extra}
         return {}
 

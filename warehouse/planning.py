@@ -144,25 +144,36 @@ def space_time_astar(
     return _astar(start, goal, heuristic, nbrs, blocked, table, horizon, window, cell_cost)
 
 
+def _begin(start: int, goal: int, heuristic: Sequence[int] | None, blocked: Sequence[bool], table: ReservationTable,
+           horizon: int, window: int | None) -> tuple[bool, int, int] | None:
+    """What both searches of `space_time_astar` start from: whether the robot parks (no goal), the last tick
+    searched and the start's heuristic; None when no route can exist (the goal unreachable, blocked, or held
+    for good without a window)."""
+    park = goal < 0
+    if not park:
+        if heuristic is None:
+            raise ValueError("space_time_astar: a goal needs a heuristic")
+        if heuristic[start] < 0 or blocked[goal]:
+            return None
+        if window is None and goal in table.holds:
+            return None
+    limit = horizon if window is None else min(horizon, window)
+    return park, limit, 0 if park or heuristic is None else heuristic[start]
+
+
 def _astar(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: Neighbours,
                     blocked: Sequence[bool], table: ReservationTable, horizon: int, window: int | None,
                     cell_cost: Sequence[int] | None) -> list[int] | None:
     """`space_time_astar`: A* over (tick, cell) keeping each state's cheapest cost so far, a state closed when
     popped. Without `cell_cost` every tick costs 1, so a state's cost is its tick and the first route found to it
     is kept (ties in the heap: lower f, then lower h, then earlier tick, then lower cell)."""
-    park = goal < 0
+    begun = _begin(start, goal, heuristic, blocked, table, horizon, window)
+    if begun is None:
+        return None
+    park, limit, h0 = begun
     h = heuristic
-    if not park:
-        if h is None:
-            raise ValueError("space_time_astar: a goal needs a heuristic")
-        if h[start] < 0 or blocked[goal]:
-            return None
-        if window is None and goal in table.holds:
-            return None
     vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
-    limit = horizon if window is None else min(horizon, window)
     n_cells = len(nbrs)
-    h0 = 0 if park or h is None else h[start]
     parent: dict[int, int] = {start: -1}
     best: dict[int, int] = {start: 0}
     closed: set[int] = set()
@@ -215,19 +226,13 @@ def _astar_turns(start: int, goal: int, heuristic: Sequence[int] | None, nbrs: N
     """`space_time_astar` with turn costs: A* over (tick, cell, heading), the same rules as `_astar` (reservations,
     holds, swaps, the window, parking), a state's cost its ticks plus its cell costs plus its turns' costs (a float),
     closed when popped; ties in the heap: lower f, then lower h, then earlier tick, then lower cell, then heading."""
-    park = goal < 0
+    begun = _begin(start, goal, heuristic, blocked, table, horizon, window)
+    if begun is None:
+        return None
+    park, limit, h0 = begun
     h = heuristic
-    if not park:
-        if h is None:
-            raise ValueError("space_time_astar: a goal needs a heuristic")
-        if h[start] < 0 or blocked[goal]:
-            return None
-        if window is None and goal in table.holds:
-            return None
     vertex, edges, holds, last = table.vertex, table.edges, table.holds, table.last
-    limit = horizon if window is None else min(horizon, window)
     n_cells = len(nbrs)
-    h0 = 0 if park or h is None else h[start]
     key0 = start * 5 + heading + 1
     parent: dict[int, int] = {key0: -1}
     best: dict[int, float] = {key0: 0.0}

@@ -203,6 +203,15 @@ def st_astar(nbrs: np.ndarray, res: np.ndarray, robot: int, start: int, goal: in
 
 
 @njit(cache=True)
+def _search_space(nc: int, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """`st_astar`'s scratch arrays over (cell, tick <= window): pushed stamps, parents, the heap's keys and nodes,
+    and the path it writes."""
+    size = (window + 1) * nc
+    return (np.zeros(size, np.int64), np.empty(size, np.int64), np.empty(size + 1), np.empty(size + 1, np.int64),
+            np.empty(window + 1, np.int64))
+
+
+@njit(cache=True)
 def reuse_plan(nbrs: np.ndarray, prev: np.ndarray, pos: np.ndarray, goals: np.ndarray, replan: np.ndarray,
                ranking: np.ndarray, table: np.ndarray, dist: np.ndarray, noise: np.ndarray, human: np.ndarray,
                occupied_last: bool, swap: bool, window: int, paths: np.ndarray,
@@ -234,11 +243,7 @@ def reuse_plan(nbrs: np.ndarray, prev: np.ndarray, pos: np.ndarray, goals: np.nd
     for i in range(n):
         paths[i, window] = tail[i]
         reserve(res, paths[i], i)
-    pushed = np.zeros((window + 1) * nc, np.int64)
-    parent = np.empty((window + 1) * nc, np.int64)
-    heap_key = np.empty((window + 1) * nc + 1)
-    heap_node = np.empty((window + 1) * nc + 1, np.int64)
-    out = np.empty(window + 1, np.int64)
+    pushed, parent, heap_key, heap_node, out = _search_space(nc, window)
     stamp = 0
     for r in range(n):
         i = ranking[r]
@@ -400,11 +405,7 @@ def lns(nbrs: np.ndarray, degree: np.ndarray, junctions: np.ndarray, goals: np.n
     queue = np.empty(nc, np.int64)
     saved = np.empty((nb.shape[0], window + 1), np.int64)
     saved_cost = np.empty(nb.shape[0])
-    pushed = np.zeros((window + 1) * nc, np.int64)
-    parent = np.empty((window + 1) * nc, np.int64)
-    heap_key = np.empty((window + 1) * nc + 1)
-    heap_node = np.empty((window + 1) * nc + 1, np.int64)
-    out = np.empty(window + 1, np.int64)
+    pushed, parent, heap_key, heap_node, out = _search_space(nc, window)
     stamp = 0
     for _ in range(iters):
         stats[0] += 1

@@ -1,4 +1,5 @@
-"""The ``qtable-gpibt`` planner: learned excess steps change the ranking, and none changes nothing."""
+"""The ``qtable-gpibt`` and ``qtable-wppl`` planners: learned excess steps change the ranking and the windowed plan,
+and none changes nothing."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from warehouse.encoding import StateEncoding
 from warehouse.layout import parse_layout
 from warehouse.planners import make_planner
 from warehouse.planners.qgpibt import LearnedExcess
+from warehouse.planners.qwppl import state_excess
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig, initial_q_table
 
@@ -87,3 +89,62 @@ def test_bad_options_are_refused():
         make_planner("qtable-gpibt", _free(policy))
     with pytest.raises(ValueError, match="contra: must be a number >= 0"):
         make_planner("qtable-gpibt", _free(policy), policy=policy, contra=-1)
+
+
+# ------------------------------------------------------------------ qtable-wppl
+
+
+def test_an_empty_floor_table_has_no_state_excess():
+    assert not state_excess(LearnedExcess(_policy())).any()
+
+
+def test_the_state_excess_is_the_best_moves_extra_steps():
+    """At (1, 1) heading for (4, 4) down and right are both shortest: slowing one leaves the other, so the cell's
+    excess stays 0; slowing right by 3 and down by 5 steps makes the way up or left (2 steps longer) the best."""
+    policy = _policy()
+    lay = policy.layout
+    k, cell = lay.destinations.index((4, 4)), lay.index((1, 1))
+    _slow(policy, (1, 1), (4, 4), 3, 3.0)
+    assert state_excess(LearnedExcess(policy))[k, cell] == pytest.approx(0.0)
+    _slow(policy, (1, 1), (4, 4), 1, 5.0)
+    assert state_excess(LearnedExcess(policy))[k, cell] == pytest.approx(2.0)
+
+
+def test_a_slow_cell_is_routed_around():
+    """From (0, 2) to (4, 4) through (1, 3) or (0, 3): a table that learned (0, 3) is 6 steps slow sends the robot
+    down first, whatever the ties' noise; with q_weight 0 the planner moves as wppl."""
+    policy = _policy()
+    for a in range(5):
+        _slow(policy, (0, 3), (4, 4), a, 6.0)
+    for seed in range(4):
+        planner = make_planner("qtable-wppl", _free(policy), seed=seed, policy=policy, budget_ms=None)
+        assert planner.step([(0, 2)], [(4, 4)]) == [(1, 2)]
+        plain = make_planner("qtable-wppl", _free(policy), seed=seed, policy=policy, budget_ms=None, q_weight=0)
+        wp = make_planner("wppl", _free(policy), seed=seed, budget_ms=None)
+        assert plain.step([(0, 2)], [(4, 4)]) == wp.step([(0, 2)], [(4, 4)])
+
+
+def test_without_excess_qtable_wppl_moves_as_wppl():
+    policy = _policy(OPEN.replace("..\n..", ".#\n#.", 1))
+    free = _free(policy)
+    dests = list(policy.layout.destinations)
+    rng = np.random.default_rng(3)
+    cells = [tuple(int(v) for v in c) for c in np.argwhere(free)]
+    pos = [cells[i] for i in rng.choice(len(cells), 6, replace=False)]
+    goals = [dests[i % len(dests)] for i in range(6)]
+    a = make_planner("qtable-wppl", free, seed=5, policy=policy, budget_ms=None, iters=20)
+    b = make_planner("wppl", free, seed=5, budget_ms=None, iters=20)
+    pa = pb = pos
+    for _ in range(12):
+        pa, pb = a.step(pa, goals), b.step(pb, goals)
+        assert pa == pb
+
+
+def test_qtable_wppl_refuses_bad_options():
+    policy = _policy()
+    with pytest.raises(ValueError, match="q_weight: must be a number >= 0, got -1"):
+        make_planner("qtable-wppl", _free(policy), policy=policy, q_weight=-1)
+    with pytest.raises(ValueError, match="policy: the qtable planners need a trained policy"):
+        make_planner("qtable-wppl", _free(policy))
+    with pytest.raises(ValueError, match="window: "):
+        make_planner("qtable-wppl", _free(policy), policy=policy, window=0)

@@ -15,7 +15,8 @@ if TYPE_CHECKING:
     from warehouse.policy import Policy
     from warehouse.rules import GreedyRules
 
-LIFELONG_PLANNERS = ("qtable", "pibt", "baseline", "gpibt", "wppl", "qtable-gpibt", "qtable-greedy")
+LIFELONG_PLANNERS = ("qtable", "pibt", "baseline", "gpibt", "wppl", "qtable-gpibt", "qtable-wppl",
+                     "qtable-greedy")
 """The choices of ``--planner``: `warehouse.fleet.SIM_PLANNERS`, spelled out because importing `warehouse.fleet`
 (the compiled core) would slow the start of every command (a test checks the two lists agree)."""
 POLICY_FREE = ("pibt", "baseline", "gpibt", "wppl")
@@ -91,6 +92,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "preferences; pibt: plain PIBT; baseline: prioritised space-time A*; gpibt: guided PIBT "
                         "with traffic costs; wppl: windowed guided PIBT with LNS repair, a fixed number of LNS "
                         "iterations per tick; qtable-gpibt: gpibt plus the policy's learned excess steps; "
+                        "qtable-wppl: wppl on cost-to-go maps plus the policy's learned excess steps; "
                         "qtable-greedy: greedy Q-moves behind the world's move rule)")
     e.add_argument("--min-dist", type=float, metavar="D",
                    help="route metrics: a robot-tick with a human closer than D cells (Euclidean) counts in "

@@ -26,6 +26,7 @@ from warehouse.planners.gpibt import GpibtConfig, GpibtPlanner
 from warehouse.planners.greedy import GreedyConfig, GreedyPlanner
 from warehouse.planners.pibt import PibtConfig, PibtPlanner, QTableConfig, QTablePlanner
 from warehouse.planners.qgpibt import QGpibtConfig, QGpibtPlanner
+from warehouse.planners.qwppl import QWpplConfig, QWpplPlanner
 from warehouse.planners.wppl import WpplConfig, WpplPlanner
 
 
@@ -78,6 +79,8 @@ PLANNERS: dict[str, PlannerSpec] = {
                     "Windowed guided PIBT with LNS repair by space-time A*, compiled; no policy needed."),
         PlannerSpec("qtable-gpibt", QGpibtConfig, QGpibtPlanner, True,
                     "Guided PIBT with each move's cost-to-go plus the Q-table's learned excess steps (a policy)."),
+        PlannerSpec("qtable-wppl", QWpplConfig, QWpplPlanner, True,
+                    "Windowed PIBT with LNS repair on cost-to-go maps plus the Q-table's learned excess steps (a policy)."),
         PlannerSpec("qtable-greedy", GreedyConfig, GreedyPlanner, True,
                     "Each robot's greedy Q-move, conflicts turned into waits (for comparison; not served)."),
     )
