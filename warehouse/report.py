@@ -836,15 +836,15 @@ POGEMA_UNLEARNED = "gpibt:budget_ms=None"
 POGEMA_LEARNED_SPEC = "qtable-gpibt:budget_ms=None"
 
 
-def _pogema_ratio_rows(path: Path, specs: Sequence[str]) -> list[list[str]]:
-    """Per agent count: instances, the unlearned planner's throughput, then each spec's and its ratio to it."""
+def _pogema_ratio_rows(path: Path, specs: Sequence[str], unlearned: str = POGEMA_UNLEARNED) -> list[list[str]]:
+    """Per agent count: instances, the `unlearned` planner's throughput, then each spec's and its ratio to it."""
     rows = read_csv(path, POGEMA_COLUMNS)
     by = {(r["num_agents"], r["name"]): r for r in rows}
     out = []
     for a in sorted({r["num_agents"] for r in rows}, key=int):
-        base = by.get((a, POGEMA_UNLEARNED))
+        base = by.get((a, unlearned))
         if base is None:
-            raise ReportError(f"{path}: no {POGEMA_UNLEARNED} row for {a} agents")
+            raise ReportError(f"{path}: no {unlearned} row for {a} agents")
         ref = _float(base, "avg_throughput", path)
         cells = [a, base["instances"], f"{ref:.3f}"]
         for spec in specs:
@@ -887,6 +887,34 @@ def pogema_learned(root: Path) -> str:
     rnote = f" Training the ten maps' tables took {rtrained} s in all." if rtrained else ""
     return ("\n\n".join(parts) + "\n\n" + src.line() + note + f" Per-instance rows: {runs}.\n\n" + rnd.line()
             + rnote + f" Per-instance rows: {rruns}.\n\n" + tune.line() + "\n")
+
+
+POGEMA_LEARNED_WPPL = f"{POGEMA}/learned-wppl"
+POGEMA_WPPL_SPEC = "wppl:budget_ms=None:iters=300:sparse=0.1"
+POGEMA_QWPPL_SPEC = "qtable-wppl:budget_ms=None:iters=300:sparse=0.1"
+
+
+def pogema_learned_wppl(root: Path) -> str:
+    """The learned fleet inside the new planner (``qtable-wppl``) beside ``wppl`` with the same options."""
+    header = ("agents", "instances", "without learning (`wppl`)", "learned (`qtable-wppl`)", "learned ÷ without")
+    parts, lines = [], []
+    for suite, title in (("warehouse", "**Warehouse** (`wfi_warehouse`, seeds 0–9, one table):"),
+                         ("random", "**Random** (maps 000–009, seed 0, a table per map):")):
+        src = source(root, f"{POGEMA_LEARNED_WPPL}/{suite}")
+        body = _pogema_ratio_rows(src.folder / f"summary_{suite}.csv", [POGEMA_QWPPL_SPEC], POGEMA_WPPL_SPEC)
+        parts.append(title + "\n\n" + _table(header, body, "--:|--:|--:|--:|--:"))
+        lines.append(src.line())
+    tune = source(root, f"{POGEMA_LEARNED_WPPL}/tune")
+    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
+                                                                     POGEMA_COLUMNS))
+             if n.startswith(POGEMA_QWPPL_SPEC)]
+    tbody = _pogema_ratio_rows(tune.folder / "summary_warehouse.csv", specs, POGEMA_WPPL_SPEC)
+    theader: list[str] = ["agents", "instances", "`wppl`"]
+    for spec in specs:
+        theader += [f"`{spec.removeprefix(POGEMA_QWPPL_SPEC).lstrip(':') or 'q_weight=1'}`", "÷"]
+    parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
+                 + _table(theader, tbody, "|".join(["--:"] * len(theader))))
+    return "\n\n".join(parts) + "\n\n" + "\n\n".join([*lines, tune.line()]) + "\n"
 
 
 # ------------------------------------------------------------------------------------------ fault suite
@@ -1085,6 +1113,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "pogema-wppl": pogema_wppl,
     "pogema-wppl-timing": pogema_wppl_timing,
     "pogema-learned": pogema_learned,
+    "pogema-learned-wppl": pogema_learned_wppl,
     "note-hold-back": note_hold_back,
     "note-wait-cost": note_wait_cost,
     "note-turn-back": note_turn_back,
@@ -1174,6 +1203,16 @@ RESULTS_SECTIONS = (
      "(`warehouse.pogema.learned`), beside `gpibt` with the same options (both by iteration count, "
      "`budget_ms=None`, so neither depends on the machine's load); POGEMA's `avg_throughput`, warehouse seeds "
      "0–9 and random maps 000–009. `q_weight` was chosen on warehouse seeds 10–12."),
+    ("The learned fleet inside windowed PIBT with LNS", "pogema-learned-wppl",
+     "`warehouse benchmark pogema --planner qtable-wppl:budget_ms=None:iters=300:sparse=0.1:q_weight=0.5 "
+     "--policy-dir DIR`: `wppl` as reported above, each busy robot's cost-to-go map plus the extra steps the map's "
+     "Q-table learned from each cell (`warehouse.planners.qwppl`: the state-value form of the learned excess, used "
+     "by the rollout, the plan-reuse check and every LNS repair), the tables trained as in the section above "
+     "(`warehouse.pogema.learned`, default options), beside `wppl` with the same options; POGEMA's "
+     "`avg_throughput`, warehouse seeds 0–9 and random maps 000–009. `q_weight` was chosen on warehouse seeds "
+     "10–12. The `wppl` rows are the reported runs of the section on windowed PIBT, merged by `--from` (`wppl` "
+     "makes the same moves at this commit: its nine rows on seeds 10–12 in the tuning run below equal those of the "
+     "earlier runs in docs/results/pogema/wppl/)."),
     ("Faults the service survives", "faults",
      "`python -m benchmarks.faults`: 4 clients post tasks with Idempotency-Keys and retries while the fault "
      "happens; every acknowledged task is then looked up and waited for (docs/service.md, operations). The owner_* "

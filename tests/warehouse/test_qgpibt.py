@@ -65,7 +65,9 @@ def test_the_move_the_table_prefers_is_taken(slowed, taken):
         assert plain.step([(1, 1)], [(4, 4)]) == gp.step([(1, 1)], [(4, 4)])  # q_weight 0: gpibt's move
 
 
-def test_without_excess_it_moves_as_gpibt():
+@pytest.mark.parametrize(("learned", "plain", "options"), [("qtable-gpibt", "gpibt", {}),
+                                                          ("qtable-wppl", "wppl", {"iters": 20})])
+def test_without_excess_it_moves_as_the_plain_planner(learned, plain, options):
     policy = _policy(OPEN.replace("..\n..", ".#\n#.", 1))
     free = _free(policy)
     dests = list(policy.layout.destinations)
@@ -73,22 +75,24 @@ def test_without_excess_it_moves_as_gpibt():
     cells = [tuple(int(v) for v in c) for c in np.argwhere(free)]
     pos = [cells[i] for i in rng.choice(len(cells), 6, replace=False)]
     goals = [dests[i % len(dests)] for i in range(6)]
-    a = make_planner("qtable-gpibt", free, seed=5, policy=policy, budget_ms=None)
-    b = make_planner("gpibt", free, seed=5, budget_ms=None)
+    a = make_planner(learned, free, seed=5, policy=policy, budget_ms=None, **options)
+    b = make_planner(plain, free, seed=5, budget_ms=None, **options)
     pa = pb = pos
     for _ in range(12):
         pa, pb = a.step(pa, goals), b.step(pb, goals)
         assert pa == pb
 
 
-def test_bad_options_are_refused():
+@pytest.mark.parametrize(("name", "bad", "message"), [("qtable-gpibt", {"contra": -1}, "contra: must be a number >= 0"),
+                                                      ("qtable-wppl", {"window": 0}, "window: ")])
+def test_bad_options_are_refused(name, bad, message):
     policy = _policy()
     with pytest.raises(ValueError, match="q_weight: must be a number >= 0, got -1"):
-        make_planner("qtable-gpibt", _free(policy), policy=policy, q_weight=-1)
+        make_planner(name, _free(policy), policy=policy, q_weight=-1)
     with pytest.raises(ValueError, match="policy: the qtable planners need a trained policy"):
-        make_planner("qtable-gpibt", _free(policy))
-    with pytest.raises(ValueError, match="contra: must be a number >= 0"):
-        make_planner("qtable-gpibt", _free(policy), policy=policy, contra=-1)
+        make_planner(name, _free(policy))
+    with pytest.raises(ValueError, match=message):
+        make_planner(name, _free(policy), policy=policy, **bad)
 
 
 # ------------------------------------------------------------------ qtable-wppl
@@ -122,29 +126,3 @@ def test_a_slow_cell_is_routed_around():
         plain = make_planner("qtable-wppl", _free(policy), seed=seed, policy=policy, budget_ms=None, q_weight=0)
         wp = make_planner("wppl", _free(policy), seed=seed, budget_ms=None)
         assert plain.step([(0, 2)], [(4, 4)]) == wp.step([(0, 2)], [(4, 4)])
-
-
-def test_without_excess_qtable_wppl_moves_as_wppl():
-    policy = _policy(OPEN.replace("..\n..", ".#\n#.", 1))
-    free = _free(policy)
-    dests = list(policy.layout.destinations)
-    rng = np.random.default_rng(3)
-    cells = [tuple(int(v) for v in c) for c in np.argwhere(free)]
-    pos = [cells[i] for i in rng.choice(len(cells), 6, replace=False)]
-    goals = [dests[i % len(dests)] for i in range(6)]
-    a = make_planner("qtable-wppl", free, seed=5, policy=policy, budget_ms=None, iters=20)
-    b = make_planner("wppl", free, seed=5, budget_ms=None, iters=20)
-    pa = pb = pos
-    for _ in range(12):
-        pa, pb = a.step(pa, goals), b.step(pb, goals)
-        assert pa == pb
-
-
-def test_qtable_wppl_refuses_bad_options():
-    policy = _policy()
-    with pytest.raises(ValueError, match="q_weight: must be a number >= 0, got -1"):
-        make_planner("qtable-wppl", _free(policy), policy=policy, q_weight=-1)
-    with pytest.raises(ValueError, match="policy: the qtable planners need a trained policy"):
-        make_planner("qtable-wppl", _free(policy))
-    with pytest.raises(ValueError, match="window: "):
-        make_planner("qtable-wppl", _free(policy), policy=policy, window=0)
