@@ -892,6 +892,8 @@ def pogema_learned(root: Path) -> str:
 POGEMA_LEARNED_WPPL = f"{POGEMA}/learned-wppl"
 POGEMA_WPPL_SPEC = "wppl:budget_ms=None:iters=300:sparse=0.1"
 POGEMA_QWPPL_SPEC = "qtable-wppl:budget_ms=None:iters=300:sparse=0.1"
+POGEMA_QWPPL_REPORTED = f"{POGEMA_QWPPL_SPEC}:q_weight=0.5"
+"""The reported learned configuration: `q_weight` chosen on warehouse seeds 10-12 (the block's tuning table)."""
 
 
 def pogema_learned_wppl(root: Path) -> str:
@@ -901,7 +903,7 @@ def pogema_learned_wppl(root: Path) -> str:
     for suite, title in (("warehouse", "**Warehouse** (`wfi_warehouse`, seeds 0–9, one table):"),
                          ("random", "**Random** (maps 000–009, seed 0, a table per map):")):
         src = source(root, f"{POGEMA_LEARNED_WPPL}/{suite}")
-        body = _pogema_ratio_rows(src.folder / f"summary_{suite}.csv", [POGEMA_QWPPL_SPEC], POGEMA_WPPL_SPEC)
+        body = _pogema_ratio_rows(src.folder / f"summary_{suite}.csv", [POGEMA_QWPPL_REPORTED], POGEMA_WPPL_SPEC)
         parts.append(title + "\n\n" + _table(header, body, "--:|--:|--:|--:|--:"))
         lines.append(src.line())
     tune = source(root, f"{POGEMA_LEARNED_WPPL}/tune")

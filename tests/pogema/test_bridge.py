@@ -427,6 +427,31 @@ def test_tables_from_finished_runs_need_the_same_instances(tmp_path):
     assert clash.returncode == 2 and "appears twice with different throughputs" in clash.stderr
 
 
+def test_a_merge_writes_its_manifest_and_keeps_a_runs_own(tmp_path):
+    from warehouse.cli.benchmark import write_csv
+
+    (tmp_path / "a").mkdir()
+    rows = [_result_row("pibt", s) for s in (0, 1)]
+    write_csv(tmp_path / "a" / "pogema_warehouse.csv", rows, list(rows[0]))
+    run = {"command": "warehouse benchmark pogema --suite warehouse --seeds 0-1", "commit": "abc", "date": "d",
+           "load": {"before_1_5_15min": [1.0, 1.0, 1.0]}, "finished": True}
+    (tmp_path / "a" / "manifest.json").write_text(json.dumps(run))
+    cmd = [sys.executable, "-m", "warehouse.pogema", "benchmark", "pogema", "--suite", "warehouse", "--seeds", "0-1",
+           "--from", str(tmp_path / "a")]
+    done = subprocess.run([*cmd, "--out", str(tmp_path / "m")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    merged = json.loads((tmp_path / "m" / "manifest.json").read_text())
+    assert merged["command"] == (f"warehouse benchmark pogema --suite warehouse --seeds 0-1 --from {tmp_path / 'a'} "
+                                 f"--out {tmp_path / 'm'}")
+    assert merged["merged"]["warehouse"]["runs"] == [{"folder": str(tmp_path / "a"), **run}]
+    assert merged["commit"] and merged["date"] and "merged" in merged["load"]
+    # Into a run's own folder: the summary is written, the run's manifest kept.
+    kept = subprocess.run([*cmd, "--out", str(tmp_path / "a")], capture_output=True, text=True, timeout=120)
+    assert kept.returncode == 0 and "a run's own manifest" in kept.stderr
+    assert json.loads((tmp_path / "a" / "manifest.json").read_text()) == run
+    assert (tmp_path / "a" / "summary_warehouse.csv").exists()
+
+
 @pytest.mark.slow
 def test_the_command_on_ray(pogema_python, tmp_path):
     pytest.importorskip("ray")

@@ -18,6 +18,12 @@ the other sweeps). Writes, in DIR:
 * ``manifest.json``: the command, commit, date, machine load, versions
   (written at the start with ``"finished": false``, completed at the end).
 
+With ``--from DIR ...`` it runs nothing: it merges finished runs, prints their
+table and, with ``--out``, writes ``summary_SUITE.csv`` and a merge manifest
+(`merge_manifest`: the merging command per suite, and per merged folder its
+run's command, commit, date and load) unless the folder holds a run's own
+manifest, which is kept.
+
 While it runs, each finished instance is appended to ``pogema_SUITE.partial.csv``
 (removed at the end), so an interrupted run keeps what it finished.
 
@@ -378,7 +384,37 @@ def report(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         write_csv(out / f"summary_{args.suite}.csv", rows, list(rows[0]))
         print(f"wrote {out / f'summary_{args.suite}.csv'}")
+        path = out / "manifest.json"
+        try:
+            old = json.loads(path.read_text()) if path.exists() else {}
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if not isinstance(old, dict) or (old and "merged" not in old):
+            print(f"{path}: a run's own manifest (or not one of ours), kept as it is", file=sys.stderr)
+        else:
+            path.write_text(json.dumps(merge_manifest(args, old), indent=2) + "\n")
+            print(f"wrote {path}")
     return 0
+
+
+def merge_manifest(args: argparse.Namespace, old: dict[str, Any]) -> dict[str, Any]:
+    """The manifest of a ``--from`` merge: `old` (a merge manifest of the same folder, possibly of the other
+    suite) with this suite's merging command and merged runs replaced."""
+    merged: dict[str, Any] = dict(old.get("merged", {}))
+    runs = []
+    for folder in args.from_dirs:
+        try:
+            m = json.loads((Path(folder) / "manifest.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            m = {}
+        runs.append({"folder": folder, **{k: m.get(k) for k in ("command", "commit", "date", "load", "finished")}})
+    flags = [a for a in _argv(args) if not a.startswith(("--backend ", "--out ", "--jobs "))]
+    command = ("warehouse benchmark pogema " + " ".join(flags) + " --from " + " ".join(args.from_dirs)
+               + f" --out {args.out}")
+    merged[args.suite] = {"command": command, "runs": runs}
+    return {"command": "; ".join(v["command"] for v in merged.values()), "commit": _commit(),
+            "date": datetime.now(UTC).isoformat(timespec="seconds"),
+            "load": "see the merged runs' manifests (under merged): a merge runs nothing", "merged": merged}
 
 
 def _once(results: list[Any]) -> list[Any]:
