@@ -148,7 +148,7 @@ def _via_service(run: ScalabilityRun, layout: Layout, policy: Policy | None, tas
     from warehouse.client import Client
 
     planner = PLANNER_OF[run.method]
-    if planner == "qtable-greedy" or planner == "qtable-gpibt":  # == each: mypy narrows
+    if planner == "qtable-greedy" or planner == "qtable-gpibt" or planner == "qtable-wppl":  # == each: mypy narrows
         raise ValueError(f"method {run.method!r}: the service does not run the {planner} planner")
     with Client(run.via_service) as client:
         layout_out = client.create_layout(layout.text, name=layout.name)

@@ -916,7 +916,11 @@ def pogema_learned_wppl(root: Path) -> str:
         theader += [f"`{spec.removeprefix(POGEMA_QWPPL_SPEC).lstrip(':') or 'q_weight=1'}`", "÷"]
     parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
                  + _table(theader, tbody, "|".join(["--:"] * len(theader))))
-    return "\n\n".join(parts) + "\n\n" + "\n\n".join([*lines, tune.line()]) + "\n"
+    runs = root / POGEMA_LEARNED_WPPL / "runs"
+    rows = ", ".join(f"[`runs/{d.name}/`]({POGEMA_LEARNED_WPPL}/runs/{d.name}/)" for d in sorted(runs.iterdir())
+                     if d.is_dir()) if runs.is_dir() else ""
+    rows = f" The learned runs' per-instance rows: {rows}." if rows else ""
+    return "\n\n".join(parts) + "\n\n" + "\n\n".join([*lines, tune.line()]) + rows + "\n"
 
 
 # ------------------------------------------------------------------------------------------ fault suite

@@ -37,6 +37,9 @@ from warehouse.planners.wppl import WpplConfig, WpplPlanner
 class QWpplConfig(WpplConfig, QGpibtConfig):
     """Options of the ``qtable-wppl`` planner: ``wppl``'s, the policy, and the weight of its learned excess."""
 
+    q_weight: float = 1.0
+    """Steps of cost-to-go one step of learned excess is worth in a robot's map (0: plain wppl)."""
+
 
 def state_excess(learned: LearnedExcess) -> np.ndarray:
     """(cells, destinations): the learned extra steps from each cell to each destination (module docstring)."""

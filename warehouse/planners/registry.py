@@ -52,15 +52,15 @@ class PlannerSpec:
 def field_docs(cls: type) -> dict[str, str]:
     """The docstrings under the fields of dataclass `cls` (and of the dataclasses it extends), read from the source."""
     out: dict[str, str] = {}
-    for base in cls.__mro__[1:]:
-        if dataclasses.is_dataclass(base):
-            out.update(field_docs(base))
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    for node, after in zip(body, body[1:], strict=False):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
-                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
-            out[node.target.id] = " ".join(after.value.value.split())
+    for base in reversed(cls.__mro__):  # the most derived class's docstring of a field wins, as its default does
+        if not dataclasses.is_dataclass(base):
+            continue
+        tree = ast.parse(textwrap.dedent(inspect.getsource(base)))
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, after in zip(body, body[1:], strict=False):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
+                    and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+                out[node.target.id] = " ".join(after.value.value.split())
     return out
 
 
