@@ -1197,8 +1197,7 @@ RESULTS_SECTIONS = (
      "wall time only."),
     ("Beyond seeds 0–9: every instance finished", "pogema-all",
      "`gpibt:budget_ms=None:swap=True` and `wppl:budget_ms=None:iters=300:sparse=0.1`, the configurations of the "
-     "tables above, each on every instance of both suites it has finished (a run still going counts only the "
-     "seeds or maps it finished at every agent count), the published algorithms' means on the same instances (a "
+     "tables above, each on all 128 instances of both suites, the published algorithms' means on the same instances (a "
      "published file that lacks an instance shows –; MATS-LP has 50 warehouse seeds). The instances that chose "
      "the parameters are included; docs/results/pogema/README.md names the runs merged. The runs ran at lowest "
      "priority beside other jobs, so their planner times are no timing figure."),
