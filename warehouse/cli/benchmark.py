@@ -92,7 +92,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="run nothing: print the table of finished runs (their pogema_SUITE.csv, or the partial "
                         "CSV of an interrupted one) over the instances --seeds/--maps/--agents name, every planner "
                         "on the same ones, an instance a resumed run repeats counted once; with --out, write their merged "
-                        "summary_SUITE.csv there (default: run)")
+                        "summary_SUITE.csv there, and a merge manifest unless the folder holds a run's own "
+                        "(default: run)")
     p.add_argument("--quiet", action="store_true", help="no line per finished instance")
     p.set_defaults(func=run)
 
