@@ -83,9 +83,11 @@ def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] 
 
 
 def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int,
-            priorities: Priorities | None = None) -> dict[str, Any]:
+            priorities: Priorities | None = None, references: dict[str, list[int]] | None = None) -> dict[str, Any]:
     """`ticks` ticks of lifelong deliveries of `policy`'s fleet (the layout's robots and humans; no policy for
-    the planners that need none, which then take `priorities` themselves), measured."""
+    the planners that need none, which then take `priorities` themselves), measured. `references`: named sets
+    of cells (flat indices) whose mean distance to the nearest human over the same ticks is reported too, as
+    ``NAME_human_distance_mean``."""
     from warehouse.fleet import FleetSim
     from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
     from warehouse.path_metrics import PathMetrics
@@ -94,17 +96,27 @@ def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int,
     options: dict[str, Any] = {} if priorities is None or policy is not None else {"priorities": priorities}
     sim = FleetSim.new(layout, policy, robots, humans, seed=seed, planner=planner, **options)
     metrics = PathMetrics.for_layout(layout, robots, min_dist=MIN_DIST, obstacles=OBSTACLES)
-    metrics.update([r.cell for r in sim.robots], sim.humans)
+    refs = {name: (cells, PathMetrics.for_layout(layout, len(cells), min_dist=MIN_DIST, obstacles=OBSTACLES))
+            for name, cells in (references or {}).items()}
     done = [0]
+
+    def feed(delivered: int = 0) -> None:
+        metrics.update([r.cell for r in sim.robots], sim.humans, deliveries=delivered)
+        for cells, ref in refs.values():
+            ref.update(cells, sim.humans)
+
+    feed()
 
     def on_tick(_t: int) -> None:
         total = sum(r.deliveries for r in sim.robots)
-        metrics.update([r.cell for r in sim.robots], sim.humans, deliveries=total - done[0])
+        feed(total - done[0])
         done[0] = total
 
     run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(layout, seed))), sim.planner_object, ticks, on_tick=on_tick)
     out = {"robots": robots, "humans": humans, "deliveries": done[0], "deliveries_per_100": 100.0 * done[0] / ticks}
     out.update(metrics.summary())
+    for name, (_cells, ref) in refs.items():
+        out[f"{name}_human_distance_mean"] = ref.summary()["human_distance_mean"]
     return out
 
 

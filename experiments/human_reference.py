@@ -1,0 +1,106 @@
+"""How far from people a route can take a robot: the fleet's distance to the nearest human beside the floor's.
+
+The trade-off study (`experiments.priority_tradeoff`) measures the mean distance from each robot to its
+nearest human over the robot-ticks. This study runs the same fleets (the same layouts, sets, planners, seeds
+and ticks, `priority_tradeoff.measure`) and measures, over the same ticks and the same people, the mean
+distance to the nearest human from two fixed sets of cells:
+
+* every free cell of the layout (where a robot would be if it stood anywhere at random), and
+* the desks and goals (where every delivery has to go).
+
+A robot spends its time between the desks and the goals, so these two say how much room routes have: a
+fleet already as far from people as the desks and goals are can gain distance only by detours. Writes
+``reference.csv`` (one row per layout, planner, set and seed) and ``manifest.json`` to ``--out``.
+
+Run: ``python -m experiments.human_reference --out docs/results/priority_tradeoff/reference``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+from experiments.priority_tradeoff import REPORTED, measure, priority_sets
+
+COLUMNS = ("layout", "planner", "set", "seed", "ticks", "deliveries_per_100", "human_distance_mean",
+           "free_human_distance_mean", "endpoints_human_distance_mean")
+
+
+def run_one(layout_name: str, planner: str, label: str, seed: int, ticks: int) -> dict[str, Any]:
+    from warehouse.layout import resolve_layout
+
+    layout = resolve_layout(layout_name)
+    free = [int(i) for i in range(layout.n_cells) if not layout.shelf_mask[i]]
+    ends = [layout.index(c) for c in (*layout.desks, *layout.goals)]
+    got = measure(layout, None, planner, ticks, seed, priority_sets()[label], {"free": free, "endpoints": ends})
+    row = {"layout": layout_name, "planner": planner, "set": label, "seed": seed, "ticks": ticks}
+    row.update({k: got[k] for k in COLUMNS if k in got})
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="docs/results/priority_tradeoff/reference",
+                        help="output folder (default: %(default)s)")
+    parser.add_argument("--layouts", default=",".join(REPORTED), help="layouts (default: %(default)s)")
+    parser.add_argument("--planners", default="pibt,gpibt",
+                        help="planners that need no policy, comma-separated (default: %(default)s)")
+    parser.add_argument("--sets", default="length,length+safety,length+clearance",
+                        help="priority sets of the trade-off study (default: %(default)s)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per layout (default: %(default)s)")
+    parser.add_argument("--seeds-for", default="movingai_warehouse=3",
+                        help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: %(default)s)")
+    parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks per run (default: %(default)s)")
+    args = parser.parse_args(argv)
+    sets = priority_sets()
+    labels = [x for x in args.sets.split(",") if x]
+    for label in labels:
+        if label not in sets:
+            parser.error(f"--sets: unknown set {label!r} (sets: {', '.join(sets)})")
+    planners = [x for x in args.planners.split(",") if x]
+    for p in planners:
+        if p not in ("pibt", "gpibt", "baseline", "wppl"):
+            parser.error(f"--planners: {p!r} is not a planner that runs without a policy")
+    seeds_for: dict[str, int] = {}
+    for item in (x for x in args.seeds_for.split(",") if x):
+        key, _, value = item.partition("=")
+        if not value.isdigit() or int(value) < 1:
+            parser.error(f"--seeds-for: {item!r} is not LAYOUT=N with N >= 1")
+        seeds_for[key] = int(value)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    rows = []
+    for name in (x for x in args.layouts.split(",") if x):
+        for planner in planners:
+            for label in labels:
+                for seed in range(seeds_for.get(name, args.seeds)):
+                    row = run_one(name, planner, label, seed, args.ticks)
+                    rows.append(row)
+                    print(f"{name:20} {planner:6} {label:17} seed {seed}: robots {row['human_distance_mean']}, "
+                          f"free cells {row['free_human_distance_mean']}, desks and goals "
+                          f"{row['endpoints_human_distance_mean']}", flush=True)
+    with open(out / "reference.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    command = (f"python -m experiments.human_reference --out {args.out} --layouts {args.layouts} --planners "
+               f"{args.planners} --sets {args.sets} --seeds {args.seeds} --seeds-for {args.seeds_for} "
+               f"--ticks {args.ticks}")
+    manifest = {"command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
+                "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
+                "wall_seconds": round(time.time() - started, 1)}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    print(f"wrote {out / 'reference.csv'} ({len(rows)} rows)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
