@@ -534,6 +534,32 @@ def _change(new: float, old: float) -> str:
     return "–" if not (math.isfinite(new) and math.isfinite(old)) or old == 0 else f"{100.0 * (new - old) / old:+.0f} %"
 
 
+PRIORITY_REFERENCE = "docs/results/priority_tradeoff/reference"
+REFERENCE_COLUMNS = ("layout", "planner", "set", "seed", "deliveries_per_100", "human_distance_mean",
+                     "free_human_distance_mean", "endpoints_human_distance_mean")
+
+
+def priority_reference(root: Path) -> str:
+    """Per layout, planner and set: the robots' mean distance to the nearest human beside every free cell's and
+    the desks' and goals', over the same ticks (means over the seeds)."""
+    src = source(root, PRIORITY_REFERENCE)
+    path = src.folder / "reference.csv"
+    groups: dict[tuple[str, str, str], list[dict[str, str]]] = {}
+    for r in read_csv(path, REFERENCE_COLUMNS):
+        groups.setdefault((r["layout"], r["planner"], r["set"]), []).append(r)
+    body = []
+    for (layout, planner, label), group in groups.items():
+        robots, free, ends = (statistics.fmean(_float(r, k, path) for r in group) for k in
+                              ("human_distance_mean", "free_human_distance_mean", "endpoints_human_distance_mean"))
+        body.append([f"`{layout}`", f"`{planner}`", label, str(len(group)),
+                     f"{statistics.fmean(_float(r, 'deliveries_per_100', path) for r in group):.2f}",
+                     f"{robots:.2f}", f"{free:.2f}", f"{ends:.2f}", f"{robots / free:.2f}×",
+                     f"{1.3 * robots:.2f}" if label == "length" else "–"])
+    header = ("layout", "planner", "set", "seeds", "deliveries per 100 ticks", "robots' mean distance to the nearest "
+              "human", "every free cell's", "the desks' and goals'", "robots ÷ free cells", "+30 % would be")
+    return _table(header, body, "---|---|---|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
+
+
 def priority_tradeoff(root: Path) -> str:
     """The priority sets of training, per layout: throughput and route figures, and the goals' changes."""
     rows: list[dict[str, str]] = []
@@ -1105,6 +1131,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "timings": timings,
     "route": route_priorities,
     "priority-tradeoff": priority_tradeoff,
+    "priority-reference": priority_reference,
     "faults": faults,
     "batch-intake": batch_intake,
     "served-scale": served_scale,
@@ -1153,6 +1180,13 @@ RESULTS_SECTIONS = (
      "8 on the same tuning layouts with `pibt` (docs/results/priority_tradeoff_tuning/clearance/); the distances and "
      "MinDist measured are the same for every set. `baseline` leaves the clearance out (its windowed search would "
      "wait out its window rather than cross the field), so it has no `length+clearance` row."),
+    ("How far from people routes can go", "priority-reference",
+     "`python -m experiments.human_reference`: the fleets of the trade-off study (the same layouts, sets, planners, "
+     "seeds and 1,000 ticks) with, over the same ticks and the same people, the mean Euclidean distance to the "
+     "nearest human from every free cell of the layout and from its desks and goals. Every delivery goes from a "
+     "desk to a goal, so a fleet that keeps as far from people as those cells are can gain distance only by "
+     "detours; the last column is what the safety goal (+30 % over `length`) would ask of the `length` rows. People "
+     "step around robots, so their walks, and with them the floor's figures, differ a little from set to set."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

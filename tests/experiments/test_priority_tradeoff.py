@@ -99,3 +99,32 @@ def test_seeds_for_overrides_the_seed_count_per_layout_and_is_checked(tmp_path, 
     assert calls == [("default", 0), ("aisles_31", 0), ("aisles_31", 1)]
     with pytest.raises(SystemExit):
         pt.main(["--out", str(tmp_path), "--seeds-for", "aisles_31=0"])
+
+
+def test_reference_cells_leave_the_fleet_as_it_is_and_are_measured():
+    layout = resolve_layout("default")
+    free = [i for i in range(layout.n_cells) if not layout.shelf_mask[i]]
+    ends = [layout.index(c) for c in (*layout.desks, *layout.goals)]
+    plain = pt.measure(layout, None, "pibt", 80, 1, pt.priority_sets()["length"])
+    both = pt.measure(layout, None, "pibt", 80, 1, pt.priority_sets()["length"], {"free": free, "endpoints": ends})
+    assert {k: both[k] for k in plain} == plain  # the fleet and its figures are untouched
+    assert both["free_human_distance_mean"] > 0 and both["endpoints_human_distance_mean"] > 0
+    assert both["free_human_distance_mean"] != both["endpoints_human_distance_mean"]
+
+
+def test_the_reference_study_writes_its_csv_and_manifest(tmp_path):
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-m", "experiments.human_reference", "--out", str(tmp_path), "--layouts",
+                           "default", "--planners", "pibt", "--sets", "length", "--seeds", "1", "--ticks", "40"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "reference.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["layout"], r["planner"], r["set"], r["seed"]) for r in rows] == [("default", "pibt", "length", "0")]
+    assert float(rows[0]["free_human_distance_mean"]) > 0
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["command"].startswith("python -m experiments.human_reference --out")
+    bad = subprocess.run([sys.executable, "-m", "experiments.human_reference", "--out", str(tmp_path), "--sets",
+                          "nope"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert bad.returncode == 2 and "--sets: unknown set 'nope'" in bad.stderr
