@@ -10,7 +10,7 @@ from warehouse.encoding import StateEncoding
 from warehouse.layout import parse_layout
 from warehouse.planners import make_planner
 from warehouse.planners.qgpibt import LearnedExcess
-from warehouse.planners.qwppl import state_excess
+from warehouse.planners.qwppl import SLOPE, state_excess
 from warehouse.policy import Policy, make_policy
 from warehouse.qlearning import QLearningConfig, initial_q_table
 
@@ -109,9 +109,28 @@ def test_the_state_excess_is_the_best_moves_extra_steps():
     lay = policy.layout
     k, cell = lay.destinations.index((4, 4)), lay.index((1, 1))
     _slow(policy, (1, 1), (4, 4), 3, 3.0)
-    assert state_excess(LearnedExcess(policy))[k, cell] == pytest.approx(0.0)
+    assert state_excess(LearnedExcess(policy), None)[k, cell] == pytest.approx(0.0)
     _slow(policy, (1, 1), (4, 4), 1, 5.0)
-    assert state_excess(LearnedExcess(policy))[k, cell] == pytest.approx(2.0)
+    raw = state_excess(LearnedExcess(policy), None)
+    assert raw[k, cell] == pytest.approx(2.0) and np.count_nonzero(raw) == 1
+    assert state_excess(LearnedExcess(policy))[k, cell] == pytest.approx(SLOPE)  # its neighbours have none
+
+
+def test_a_learned_map_always_leads_downhill():
+    """Whatever the table says (random Q-values), distance plus q_weight x the sloped excess has, at every cell but
+    the destination, a neighbour lower by at least 1 - q_weight x SLOPE: no dip for PIBT to settle in."""
+    policy = _policy(OPEN.replace("..\n..", ".#\n#.", 1))
+    rng = np.random.default_rng(0)
+    policy.q_tables[0] = rng.uniform(1.0, 100.0, size=policy.q_tables[0].shape)
+    le = LearnedExcess(policy)
+    raw, sloped = state_excess(le, None), state_excess(le)
+    assert raw.max() > 4 * SLOPE and (sloped <= raw).all()
+    q_weight = 1.0
+    for k in range(le.n_dest):
+        f = le.dist[k] + q_weight * sloped[k]
+        for c in np.flatnonzero(le.dist[k] > 0):
+            moves = [v for v in le.cand[c, :4] if v >= 0]
+            assert min(f[v] for v in moves) <= f[c] - (1 - q_weight * SLOPE) + 1e-9
 
 
 def test_a_slow_cell_is_routed_around():
@@ -126,3 +145,22 @@ def test_a_slow_cell_is_routed_around():
         plain = make_planner("qtable-wppl", _free(policy), seed=seed, policy=policy, budget_ms=None, q_weight=0)
         wp = make_planner("wppl", _free(policy), seed=seed, budget_ms=None)
         assert plain.step([(0, 2)], [(4, 4)]) == wp.step([(0, 2)], [(4, 4)])
+
+
+@pytest.mark.parametrize("name", ["qtable-gpibt", "qtable-wppl"])
+def test_the_fleet_delivers_with_the_learned_planners(name):
+    from curricula.train import train_policy
+    from warehouse.fleet import FleetSim, QueuedTask
+    from warehouse.layout import default_layout
+
+    lay = default_layout()
+    policy = train_policy(lay, episodes=(20, 20, 20, 20), seed=0)[0]
+    sim = FleetSim.new(lay, policy, 3, 2, seed=1, planner=name)
+    assert sim.planner_object.name == name
+    tasks = [QueuedTask(k, k % 3, (k + 1) % 3, 0, 3) for k in range(12)]
+    for _ in range(200):
+        sim.tick(tasks[: sim.idle_robots()])
+        taken = {c.task_id for c in sim.changes if c.status == "assigned"}
+        tasks = [t for t in tasks if t.id not in taken]
+    assert sum(r.deliveries for r in sim.robots) >= 3
+    assert sum(r.collisions for r in sim.robots) == 0

@@ -12,8 +12,13 @@ of `warehouse.planners.qgpibt.LearnedExcess`):
 
 with ``d`` the shortest free-path distance to the robot's destination: how
 many more steps than the shortest path the Q-table says the rest of the way
-from ``s`` takes. The map a robot is planned on is ``cost-to-go + q_weight *
-excess``, for the rollout, the plan-reuse check and every LNS repair alike;
+from ``s`` takes. The excess is then lowered where it rises faster than
+`SLOPE` per cell (the largest function below it that changes by at most
+`SLOPE` between neighbours), so that with ``q_weight`` x `SLOPE` below 1 a
+map still falls along every cost-to-go path and has no dip away from the
+goal for PIBT to settle in. The map a robot is planned on is ``cost-to-go +
+q_weight * excess``, for the rollout, the plan-reuse check and every LNS
+repair alike;
 a table that is Bellman-exact on an empty floor has excess 0 everywhere, and
 with ``q_weight=0`` (or such a table) the planner makes exactly ``wppl``'s
 moves with the same options and seed (it draws no random numbers of its
@@ -32,6 +37,9 @@ from warehouse.layout import Layout
 from warehouse.planners.qgpibt import EXCESS_CAP, LearnedExcess, QGpibtConfig
 from warehouse.planners.wppl import WpplConfig, WpplPlanner
 
+SLOPE = 0.5
+"""Steps of learned excess a map may gain or lose from one cell to the next (`state_excess`)."""
+
 
 @dataclass(frozen=True)
 class QWpplConfig(WpplConfig, QGpibtConfig):
@@ -41,8 +49,9 @@ class QWpplConfig(WpplConfig, QGpibtConfig):
     """Steps of cost-to-go one step of learned excess is worth in a robot's map (0: plain wppl)."""
 
 
-def state_excess(learned: LearnedExcess) -> np.ndarray:
-    """(cells, destinations): the learned extra steps from each cell to each destination (module docstring)."""
+def state_excess(learned: LearnedExcess, slope: float | None = SLOPE) -> np.ndarray:
+    """(destinations, cells): the learned extra steps from each cell to each destination, lowered to rise by at
+    most `slope` per cell (module docstring; None: as the table says)."""
     d = learned.dist.T.astype(np.float64)  # (cells, dests)
     cand = learned.cand[:, :4]  # the moves; a wait's value is the cell's own in a Bellman-exact table
     after = d[np.clip(cand, 0, None)]  # (cells, 4, dests)
@@ -50,7 +59,21 @@ def state_excess(learned: LearnedExcess) -> np.ndarray:
     steps = 1.0 + np.min(np.transpose(learned.excess[:, :, :4], (0, 2, 1)) + after, axis=1)  # (cells, dests)
     out = np.clip(steps - d, 0.0, EXCESS_CAP)
     out[(d <= 0) | ~np.isfinite(steps)] = 0.0
-    return np.ascontiguousarray(out.T)  # (dests, cells): one row per destination
+    rows = np.ascontiguousarray(out.T)  # (dests, cells): one row per destination
+    return rows if slope is None else _below_slope(rows, cand, slope)
+
+
+def _below_slope(excess: np.ndarray, cand: np.ndarray, slope: float) -> np.ndarray:
+    """The largest (dests, cells) array at or below `excess` that changes by at most `slope` between neighbouring
+    cells (`cand`: each cell's four neighbours, -1 none): relaxed from the neighbours until nothing changes."""
+    out = excess.copy()
+    nb = np.where(cand >= 0, cand, np.arange(cand.shape[0])[:, None])  # a missing neighbour: the cell itself
+    for _ in range(int(np.ceil(EXCESS_CAP / slope)) + 1):
+        lower = np.minimum(out, out[:, nb].min(axis=2) + slope)
+        if np.array_equal(lower, out):
+            break
+        out = lower
+    return out
 
 
 class QWpplPlanner(WpplPlanner):
