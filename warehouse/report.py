@@ -1245,8 +1245,9 @@ RESULTS_SECTIONS = (
     ("The learned fleet inside windowed PIBT with LNS", "pogema-learned-wppl",
      "`warehouse benchmark pogema --planner qtable-wppl:budget_ms=None:iters=300:sparse=0.1:q_weight=0.5 "
      "--policy-dir DIR`: `wppl` as reported above, each busy robot's cost-to-go map plus the extra steps the map's "
-     "Q-table learned from each cell (`warehouse.planners.qwppl`: the state-value form of the learned excess, used "
-     "by the rollout, the plan-reuse check and every LNS repair), the tables trained as in the section above "
+     "Q-table learned from each cell (`warehouse.planners.qwppl`: the state-value form of the learned excess, lowered "
+     "to rise by at most half a step per cell, used by the rollout, the plan-reuse check and every LNS repair), the "
+     "tables trained as in the section above "
      "(`warehouse.pogema.learned`, default options), beside `wppl` with the same options; POGEMA's "
      "`avg_throughput`, warehouse seeds 0–9 and random maps 000–009. `q_weight` was chosen on warehouse seeds "
      "10–12. The `wppl` rows are the reported runs of the section on windowed PIBT, merged by `--from` (`wppl` "
