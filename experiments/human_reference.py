@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from experiments.priority_tradeoff import REPORTED, measure, priority_sets
+from experiments.priority_tradeoff import REPORTED, measure, parse_seeds_for, priority_sets
 
 COLUMNS = ("layout", "planner", "set", "seed", "ticks", "deliveries_per_100", "human_distance_mean",
            "free_human_distance_mean", "endpoints_human_distance_mean")
@@ -67,12 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     for p in planners:
         if p not in ("pibt", "gpibt", "baseline", "wppl"):
             parser.error(f"--planners: {p!r} is not a planner that runs without a policy")
-    seeds_for: dict[str, int] = {}
-    for item in (x for x in args.seeds_for.split(",") if x):
-        key, _, value = item.partition("=")
-        if not value.isdigit() or int(value) < 1:
-            parser.error(f"--seeds-for: {item!r} is not LAYOUT=N with N >= 1")
-        seeds_for[key] = int(value)
+    seeds_for = parse_seeds_for(parser, args.seeds_for)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.time()

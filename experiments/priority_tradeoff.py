@@ -179,6 +179,17 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def parse_seeds_for(parser: argparse.ArgumentParser, text: str) -> dict[str, int]:
+    """``--seeds-for LAYOUT=N,...`` as a dict (a usage error naming the item that is not ``LAYOUT=N``, N >= 1)."""
+    seeds_for: dict[str, int] = {}
+    for item in (x for x in text.split(",") if x):
+        key, _, value = item.partition("=")
+        if not value.isdigit() or int(value) < 1:
+            parser.error(f"--seeds-for: {item!r} is not LAYOUT=N with N >= 1")
+        seeds_for[key] = int(value)
+    return seeds_for
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/results/priority_tradeoff", help="output folder (default: %(default)s)")
@@ -200,12 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [s for s in chosen if s not in sets]
     if unknown:
         parser.error(f"--sets: unknown set {unknown[0]!r} (sets: {', '.join(sets)})")
-    seeds_for: dict[str, int] = {}
-    for item in (x for x in args.seeds_for.split(",") if x):
-        key, _, value = item.partition("=")
-        if not value.isdigit() or int(value) < 1:
-            parser.error(f"--seeds-for: {item!r} is not LAYOUT=N with N >= 1")
-        seeds_for[key] = int(value)
+    seeds_for = parse_seeds_for(parser, args.seeds_for)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []

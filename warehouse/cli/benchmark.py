@@ -358,6 +358,7 @@ def report(args: argparse.Namespace) -> int:
     from warehouse.pogema.published import Key
 
     wanted = set(select_instances(args))
+    commit = _commit()  # before this merge writes anything
     results: list[Any] = []
     for folder in args.from_dirs:
         path = Path(folder) / f"pogema_{args.suite}.csv"
@@ -393,12 +394,12 @@ def report(args: argparse.Namespace) -> int:
         if not isinstance(old, dict) or (old and "merged" not in old):
             print(f"{path}: a run's own manifest (or not one of ours), kept as it is", file=sys.stderr)
         else:
-            path.write_text(json.dumps(merge_manifest(args, old), indent=2) + "\n")
+            path.write_text(json.dumps(merge_manifest(args, old, commit), indent=2) + "\n")
             print(f"wrote {path}")
     return 0
 
 
-def merge_manifest(args: argparse.Namespace, old: dict[str, Any]) -> dict[str, Any]:
+def merge_manifest(args: argparse.Namespace, old: dict[str, Any], commit: str) -> dict[str, Any]:
     """The manifest of a ``--from`` merge: `old` (a merge manifest of the same folder, possibly of the other
     suite) with this suite's merging command and merged runs replaced."""
     merged: dict[str, Any] = dict(old.get("merged", {}))
@@ -413,7 +414,7 @@ def merge_manifest(args: argparse.Namespace, old: dict[str, Any]) -> dict[str, A
     command = ("warehouse benchmark pogema " + " ".join(flags) + " --from " + " ".join(args.from_dirs)
                + f" --out {args.out}")
     merged[args.suite] = {"command": command, "runs": runs}
-    return {"command": "; ".join(v["command"] for v in merged.values()), "commit": _commit(),
+    return {"command": "; ".join(v["command"] for v in merged.values()), "commit": commit,
             "date": datetime.now(UTC).isoformat(timespec="seconds"),
             "load": "see the merged runs' manifests (under merged): a merge runs nothing", "merged": merged}
 
