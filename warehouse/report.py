@@ -883,6 +883,19 @@ def _pogema_ratio_rows(path: Path, specs: Sequence[str], unlearned: str = POGEMA
     return out
 
 
+def _q_weight_table(tune: Source, learned: str, unlearned: str, label: str) -> str:
+    """The `q_weight` choice of a learned planner: every spec of the tuning run starting with `learned` (its options
+    beyond that prefix as the column name) beside `unlearned`, per agent count."""
+    path = tune.folder / "summary_warehouse.csv"
+    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(path, POGEMA_COLUMNS)) if n.startswith(learned)]
+    body = _pogema_ratio_rows(path, specs, unlearned)
+    header: list[str] = ["agents", "instances", f"`{label}`"]
+    for spec in specs:
+        header += [f"`{spec.removeprefix(learned).lstrip(':') or 'q_weight=1'}`", "÷"]
+    return ("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
+            + _table(header, body, "|".join(["--:"] * len(header))))
+
+
 def pogema_learned(root: Path) -> str:
     """The learned fleet (``qtable-gpibt``, a Q-table per map) beside the same planner without learning (``gpibt``)."""
     src = source(root, POGEMA_LEARNED)
@@ -894,15 +907,7 @@ def pogema_learned(root: Path) -> str:
     parts.append("**Random** (maps 000–009, seed 0, a table per map, trained with the same options):\n\n"
                  + _table(header, rbody, "--:|--:|--:|--:|--:"))
     tune = source(root, f"{POGEMA_LEARNED}/tune")
-    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
-                                                                     POGEMA_COLUMNS))
-             if n.startswith("qtable-gpibt")]
-    tbody = _pogema_ratio_rows(tune.folder / "summary_warehouse.csv", specs)
-    theader: list[str] = ["agents", "instances", "`gpibt`"]
-    for spec in specs:
-        theader += [f"`{spec.removeprefix('qtable-gpibt:budget_ms=None').lstrip(':') or 'q_weight=1'}`", "÷"]
-    parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
-                 + _table(theader, tbody, "|".join(["--:"] * len(theader))))
+    parts.append(_q_weight_table(tune, POGEMA_LEARNED_SPEC, POGEMA_UNLEARNED, "gpibt"))
     trained = src.manifest.get("training_seconds")
     note = f" Training the map's table took {trained} s (once; cached in `--policy-dir`)." if trained else ""
     runs = ", ".join(f"[`{d.name}/`]({POGEMA_LEARNED}/{d.name}/)" for d in sorted(src.folder.iterdir())
@@ -933,15 +938,7 @@ def pogema_learned_wppl(root: Path) -> str:
         parts.append(title + "\n\n" + _table(header, body, "--:|--:|--:|--:|--:"))
         lines.append(src.line())
     tune = source(root, f"{POGEMA_LEARNED_WPPL}/tune")
-    specs = [n for n in dict.fromkeys(r["name"] for r in read_csv(tune.folder / "summary_warehouse.csv",
-                                                                     POGEMA_COLUMNS))
-             if n.startswith(POGEMA_QWPPL_SPEC)]
-    tbody = _pogema_ratio_rows(tune.folder / "summary_warehouse.csv", specs, POGEMA_WPPL_SPEC)
-    theader: list[str] = ["agents", "instances", "`wppl`"]
-    for spec in specs:
-        theader += [f"`{spec.removeprefix(POGEMA_QWPPL_SPEC).lstrip(':') or 'q_weight=1'}`", "÷"]
-    parts.append("Choosing `q_weight` (warehouse seeds 10–12, none of them reported above):\n\n"
-                 + _table(theader, tbody, "|".join(["--:"] * len(theader))))
+    parts.append(_q_weight_table(tune, POGEMA_QWPPL_SPEC, POGEMA_WPPL_SPEC, "wppl"))
     runs = root / POGEMA_LEARNED_WPPL / "runs"
     rows = ", ".join(f"[`runs/{d.name}/`]({POGEMA_LEARNED_WPPL}/runs/{d.name}/)" for d in sorted(runs.iterdir())
                      if d.is_dir()) if runs.is_dir() else ""

@@ -82,11 +82,10 @@ class QWpplPlanner(WpplPlanner):
     name = "qtable-wppl"
     config: QWpplConfig
 
-    def __init__(self, layout: Layout, config: QWpplConfig, rng: np.random.Generator,
-                 learned: LearnedExcess | None = None) -> None:
+    def __init__(self, layout: Layout, config: QWpplConfig, rng: np.random.Generator) -> None:
         super().__init__(layout, config, rng)
         assert config.policy is not None  # the config refuses None
-        self.learned = LearnedExcess(config.policy) if learned is None else learned
+        self.learned = LearnedExcess(config.policy)
         self.extra = state_excess(self.learned)
         """(destinations, cells) learned excess, the rows added to the robots' maps."""
 
