@@ -28,6 +28,7 @@ import json
 import os
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -83,11 +84,13 @@ def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] 
 
 
 def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int,
-            priorities: Priorities | None = None, references: dict[str, list[int]] | None = None) -> dict[str, Any]:
+            priorities: Priorities | None = None, references: dict[str, list[int]] | None = None,
+            observe: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """`ticks` ticks of lifelong deliveries of `policy`'s fleet (the layout's robots and humans; no policy for
     the planners that need none, which then take `priorities` themselves), measured. `references`: named sets
     of cells (flat indices) whose mean distance to the nearest human over the same ticks is reported too, as
-    ``NAME_human_distance_mean``."""
+    ``NAME_human_distance_mean``. `observe(sim)` is called with the fleet whenever it is measured (before the
+    first tick and after every tick)."""
     from warehouse.fleet import FleetSim
     from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
     from warehouse.path_metrics import PathMetrics
@@ -104,6 +107,8 @@ def measure(layout: Any, policy: Any, planner: str, ticks: int, seed: int,
         metrics.update([r.cell for r in sim.robots], sim.humans, deliveries=delivered)
         for cells, ref in refs.values():
             ref.update(cells, sim.humans)
+        if observe is not None:
+            observe(sim)
 
     feed()
 
