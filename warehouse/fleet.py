@@ -198,7 +198,13 @@ class RobotState:
     stall: int = 0
     """Ticks since the robot last came closer to its destination."""
     leg_ticks: int = 0
-    """Ticks since the robot started its leg: its PIBT priority (not persisted; a restart starts it at 0)."""
+    """Ticks since the robot started its leg: its PIBT priority (not persisted; a restart starts it at 0), plus
+    `escape` while that is set."""
+    escape: int = 0
+    """A robot that starts a leg in a dead end (`Layout.dead_end_mask`) ranks above every robot until it is out:
+    the amount added to its `leg_ticks` for that (0: none). Without it, PIBT deadlocks in a pocket: the robot
+    that has just arrived at the pocket's end ranks lowest, and the robots behind it, heading for the same end,
+    would have to back out for it to leave (not persisted)."""
     moves: int = 0
     waits: int = 0
     fallbacks: int = 0
@@ -428,9 +434,12 @@ class FleetSim:
         heading = [(r, dest) for r in self.robots if (dest := self.destination(r)) is not None]
         left = steps_between(self._distances, np.array([self._dest_cells[d] for _, d in heading], np.int64),
                              np.array([r.cell for r, _ in heading], np.int64)).tolist()
+        dead_end = self.layout.dead_end_mask
         for (r, dest), steps_left in zip(heading, left, strict=True):
             if self._stuck(r, dest, t, changes, steps_left):
                 continue
+            if r.escape and not dead_end[r.cell]:  # out of the dead end: back to its own priority
+                r.leg_ticks, r.escape = max(0, r.leg_ticks - r.escape), 0
             r.leg_ticks += 1
             goals[r.index] = self._dest_cells[dest]
         return positions, goals, list(self.humans), self.robots
@@ -520,6 +529,9 @@ class FleetSim:
         changes.append(TaskChange(task.id, task.status, status, r.index, t, task.attempts, note))
         task.status = status
         self._end_leg(r)
+        if status in (PICKING, DELIVERING, RETURNING) and self.layout.dead_end_mask[r.cell]:
+            r.escape = 1 + max(x.leg_ticks for x in self.robots)
+            r.leg_ticks = r.escape
 
     @staticmethod
     def _end_leg(r: RobotState) -> None:
@@ -527,6 +539,7 @@ class FleetSim:
         r.stall = 0
         r.last_action = -1
         r.leg_ticks = 0
+        r.escape = 0
 
     def _arrive(self, r: RobotState, t: int, changes: list[TaskChange]) -> None:
         """Advance the robot's legs while it stands on its destination (stage 4's pick, deliver, return)."""

@@ -104,6 +104,25 @@ class Layout:
         return mask
 
     @cached_property
+    def dead_end_mask(self) -> np.ndarray:
+        """Boolean array over flat cell indices, True on the free cells of dead ends: the cells taken away when free
+        cells with at most one free four-neighbour are removed, again and again (pockets, corridors closed at one
+        end and whatever hangs off the floor's cycles by a single cell). A robot there can only get out the way
+        it came, so another robot behind it has to back out first."""
+        free = ~self.shelf_mask.reshape(self.height, self.width)
+        alive = free.copy()
+        while True:
+            p = np.pad(alive, 1)
+            degree = p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]
+            leaves = alive & (degree <= 1)
+            if not leaves.any():
+                break
+            alive &= ~leaves
+        mask = (free & ~alive).reshape(-1)
+        mask.setflags(write=False)
+        return mask
+
+    @cached_property
     def neighbours(self) -> tuple[tuple[int, int, int, int], ...]:
         """For every flat cell, the flat cell each action leads to, or -1 off the grid."""
         return tuple((a, b, c, d) for a, b, c, d in self.neighbour_array.tolist())

@@ -560,6 +560,41 @@ def priority_reference(root: Path) -> str:
     return _table(header, body, "---|---|---|--:|--:|--:|--:|--:|--:|--:") + "\n\n" + src.line() + "\n"
 
 
+PRIORITY_BOUND = ("docs/results/priority_tradeoff/bound", "docs/results/priority_tradeoff/bound_baseline")
+"""The ceiling study's runs (`experiments.human_distance_bound`): `pibt` and `gpibt`, then `baseline` (optional)."""
+BOUND_KEPT = ("1", "0.9", "0.8", "0.5")
+BOUND_COLUMNS = ("layout", "planner", "seed", "trips", "human_distance_mean", "kept_at_goal",
+                 *(f"ceiling_kept_{k}" for k in BOUND_KEPT))
+
+
+def priority_bound(root: Path) -> str:
+    """Per layout and planner: the `length` fleet's mean distance to the nearest human, the safety goal, and the
+    ceiling of the same trips with every person's walk known, at shares of the throughput kept (seed means)."""
+    body, lines = [], []
+    for rel in PRIORITY_BOUND:
+        if rel != PRIORITY_BOUND[0] and not (root / rel / "manifest.json").is_file():
+            continue
+        src = source(root, rel)
+        path = src.folder / "bound.csv"
+        groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+        for r in read_csv(path, BOUND_COLUMNS):
+            groups.setdefault((r["layout"], r["planner"]), []).append(r)
+        for (layout, planner), group in groups.items():
+            fleet = statistics.fmean(_float(r, "human_distance_mean", path) for r in group)
+            ceilings = [statistics.fmean(_float(r, f"ceiling_kept_{k}", path) for r in group) for k in BOUND_KEPT]
+            fits = sum(_float(r, "kept_at_goal", path) >= 0.9 for r in group)
+            body.append([f"`{layout}`", f"`{planner}`", str(len(group)),
+                         f"{statistics.fmean(_float(r, 'trips', path) for r in group):.0f}", f"{fleet:.2f}",
+                         f"{1.3 * fleet:.2f}", *(f"{c:.2f}" for c in ceilings),
+                         "yes" if ceilings[1] >= 1.3 * fleet else "no", f"{fits} of {len(group)}"])
+        lines.append(src.line())
+    header = ("layout", "planner", "seeds", "trips per run", "fleet's mean distance to the nearest human (`length`)",
+              "+30 %", "ceiling, throughput kept", "at 90 %", "at 80 %", "at 50 %", "+30 % within the ceiling at 90 %",
+              "seeds where it is")
+    return (_table(header, body, "---|---|--:|--:|--:|--:|--:|--:|--:|--:|:-:|--:") + "\n\n" + "\n\n".join(lines)
+            + "\n")
+
+
 def priority_tradeoff(root: Path) -> str:
     """The priority sets of training, per layout: throughput and route figures, and the goals' changes."""
     rows: list[dict[str, str]] = []
@@ -1129,6 +1164,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "route": route_priorities,
     "priority-tradeoff": priority_tradeoff,
     "priority-reference": priority_reference,
+    "priority-bound": priority_bound,
     "faults": faults,
     "batch-intake": batch_intake,
     "served-scale": served_scale,
@@ -1184,6 +1220,20 @@ RESULTS_SECTIONS = (
      "desk to a goal, so a fleet that keeps as far from people as those cells are can gain distance only by "
      "detours; the last column is what the safety goal (+30 % over `length`) would ask of the `length` rows. People "
      "step around robots, so their walks, and with them the floor's figures, differ a little from set to set."),
+    ("The ceiling of the safety goal", "priority-bound",
+     "`python -m experiments.human_distance_bound`: the `length` fleets of the trade-off study (the same layouts, "
+     "planners, seeds and 1,000 ticks) cut into trips at the end of every leg (a pick-up at a desk, a delivery at a "
+     "goal, the way home), and for each trip the largest sum of distances to the nearest human that any "
+     "four-connected path with waits between the same two cells could collect in each length of time, from the "
+     "shortest up to 4 times the trip's own, the people where they were at those ticks (space-time dynamic "
+     "programming). The ceiling at a share of the throughput kept is the largest mean over the run's robot-ticks "
+     "when the trips may take the run's robot-ticks divided by that share, the extra time spread over the trips "
+     "however helps most (a Lagrangian bound of that allocation). The model is generous: no other robot is in the "
+     "way, every person's walk is known in advance, and a trip starts when it did. Within it, a planner with at most 10 % "
+     "throughput cost on every seed cannot pass the 90 % ceiling. On `pockets_21` the PIBT fleets spend most of the "
+     "run deadlocked in the dead-end pockets (a robot that arrives at a pocket's end gets the lowest priority while "
+     "the robots behind it, heading for the same end, keep theirs), so their trips leave the model room that a "
+     "working fleet does not have; `baseline` delivers there."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "
@@ -1302,6 +1352,8 @@ RESULTS_PICTURES = (
      "scaling/scale.png"),
     ("priority-tradeoff", "Deliveries per 100 ticks against the mean distance to the nearest human as K_s rises",
      "priority_tradeoff/tradeoff.png"),
+    ("priority-bound", "The ceiling of the mean distance to people over the fleet's, against the throughput kept",
+     "priority_tradeoff/bound/bound.png"),
 )
 """Pictures the studies draw beside their CSV, shown under their table on the results page."""
 

@@ -439,3 +439,27 @@ def test_by_default_a_q_ordered_robot_never_steps_away_by_choice(policy):
     assert away["after-wait"] == 0 and away["q"] >= 1
     with pytest.raises(ValueError, match="q_away"):
         FleetSim.new(default_layout(), policy, 1, 0, seed=0, q_away="never")  # type: ignore[arg-type]
+
+
+def test_a_robot_leaving_a_dead_end_outranks_the_robots_behind_it():
+    """pockets_21's goals end one-cell pockets: without the escape rule the robot that has just delivered there
+    ranked lowest and the robots behind it, heading for the same goal, kept it in (4 deliveries in 1,000 ticks
+    on this seed)."""
+    from warehouse.layout import resolve_layout
+    from warehouse.lifelong import TaskQueue, TaskStream, TaskWorld, run_world
+
+    lay = resolve_layout("pockets_21")
+    sim = FleetSim.new(lay, None, 3, 2, seed=1, planner="pibt")
+    seen, before = [], [r.cell for r in sim.robots]
+
+    def check(_t):
+        for r, was in zip(sim.robots, before, strict=True):
+            # the bonus lasts while the robot is in the dead end (it is taken back on the tick after it steps out)
+            assert r.escape == 0 or lay.dead_end_mask[r.cell] or lay.dead_end_mask[was]
+            if r.escape:
+                seen.append(r.leg_ticks > max((x.leg_ticks for x in sim.robots if not x.escape), default=-1))
+        before[:] = [r.cell for r in sim.robots]
+
+    run_world(TaskWorld(sim, TaskQueue(stream=TaskStream(lay, 1))), sim.planner_object, 1000, on_tick=check)
+    assert seen and all(seen)
+    assert sum(r.deliveries for r in sim.robots) >= 30

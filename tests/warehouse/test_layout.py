@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from warehouse.layout import LayoutError, default_layout, generate_layout, parse_layout
@@ -95,3 +96,10 @@ def test_with_robot_starts_keeps_desk_order():
         assert c == lay.desks[k % 3][1] and r > 0
     assert with_robot_starts(lay, 2).robot_starts == lay.robot_starts[:2]
     assert seven.shelves == lay.shelves and seven.goals == lay.goals
+
+
+def test_dead_ends_are_what_leaf_pruning_takes_away():
+    lay = parse_layout("D....\n.#.#.\n.#.#.\n.###.\n....G\n")
+    assert {lay.cell(i) for i in np.flatnonzero(lay.dead_end_mask)} == {(1, 2), (2, 2)}  # the pocket; the ring stays
+    assert not default_layout().dead_end_mask.any()
+    assert not lay.dead_end_mask.flags.writeable
