@@ -118,7 +118,7 @@ class Layout:
             if not leaves.any():
                 break
             alive &= ~leaves
-        mask = (free & ~alive).reshape(-1)
+        mask: np.ndarray = (free & ~alive).reshape(-1)
         mask.setflags(write=False)
         return mask
 
