@@ -1230,10 +1230,7 @@ RESULTS_SECTIONS = (
      "when the trips may take the run's robot-ticks divided by that share, the extra time spread over the trips "
      "however helps most (a Lagrangian bound of that allocation). The model is generous: no other robot is in the "
      "way, every person's walk is known in advance, and a trip starts when it did. Within it, a planner with at most 10 % "
-     "throughput cost on every seed cannot pass the 90 % ceiling. On `pockets_21` the PIBT fleets spend most of the "
-     "run deadlocked in the dead-end pockets (a robot that arrives at a pocket's end gets the lowest priority while "
-     "the robots behind it, heading for the same end, keep theirs), so their trips leave the model room that a "
-     "working fleet does not have; `baseline` delivers there."),
+     "throughput cost on every seed cannot pass the 90 % ceiling."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

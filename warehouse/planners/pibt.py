@@ -18,7 +18,8 @@ the served fleet, documented in `warehouse.fleet`.
 
 Priorities are PIBT's own rule: a busy robot (goal not its cell) ranks by the
 ticks since it started its leg (`RobotProgress.leg_ticks`), ties by robot
-index, lower first; idle robots rank below every busy one.
+index, lower first; idle robots rank below every busy one. The served fleet's
+`leg_ticks` carry its dead-end rule (`warehouse.fleet.RobotState.escape`).
 """
 
 from __future__ import annotations
