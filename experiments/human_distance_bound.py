@@ -29,10 +29,6 @@ Run: ``python -m experiments.human_distance_bound --out docs/results/priority_tr
 from __future__ import annotations
 
 import argparse
-import csv
-import json
-import os
-import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +36,13 @@ from typing import Any
 
 import numpy as np
 
-from experiments.priority_tradeoff import REPORTED, measure, parse_seeds_for, priority_sets
+from experiments.priority_tradeoff import (
+    fleet_study_options,
+    fleet_study_setup,
+    measure,
+    priority_sets,
+    write_study,
+)
 
 CAP = 4.0
 """A trip may take up to this many times its own time in the model."""
@@ -239,25 +241,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="docs/results/priority_tradeoff/bound",
-                        help="output folder (default: %(default)s)")
-    parser.add_argument("--layouts", default=",".join(REPORTED), help="layouts (default: %(default)s)")
-    parser.add_argument("--planners", default="pibt,gpibt",
-                        help="planners that need no policy, comma-separated (default: %(default)s)")
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per layout (default: %(default)s)")
-    parser.add_argument("--seeds-for", default="movingai_warehouse=3",
-                        help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: %(default)s)")
-    parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks measured per run (default: %(default)s)")
+    fleet_study_options(parser, "docs/results/priority_tradeoff/bound")
     args = parser.parse_args(argv)
-    planners = [x for x in args.planners.split(",") if x]
-    for p in planners:
-        if p not in ("pibt", "gpibt", "baseline", "wppl"):
-            parser.error(f"--planners: {p!r} is not a planner that runs without a policy")
-    if args.ticks < 1:
-        parser.error("--ticks: must be at least 1")
-    seeds_for = parse_seeds_for(parser, args.seeds_for)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    planners, seeds_for, out = fleet_study_setup(parser, args)
     started = time.time()
     rows = []
     for name in (x for x in args.layouts.split(",") if x):
@@ -268,18 +254,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:20} {planner:6} seed {seed}: fleet {row['human_distance_mean']}, ceiling at 90 % "
                       f"{row.get('ceiling_kept_0.9')}, throughput kept at +30 % {row.get('kept_at_goal')} "
                       f"({row['trips']} trips)", flush=True)
-    with open(out / "bound.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
     plot([r for r in rows if "kept_at_goal" in r], out / "bound.png")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     command = (f"python -m experiments.human_distance_bound --out {args.out} --layouts {args.layouts} --planners "
                f"{args.planners} --seeds {args.seeds} --seeds-for {args.seeds_for} --ticks {args.ticks}")
-    manifest = {"command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
-                "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
-                "wall_seconds": round(time.time() - started, 1), "cap": CAP, "tail": TAIL, "kept": list(KEPT)}
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_study(out, "bound", COLUMNS, rows, command, started, cap=CAP, tail=TAIL, kept=list(KEPT))
     print(f"wrote {out / 'bound.csv'} ({len(rows)} rows) and {out / 'bound.png'}")
     return 0
 

@@ -18,15 +18,16 @@ Run: ``python -m experiments.human_reference --out docs/results/priority_tradeof
 from __future__ import annotations
 
 import argparse
-import csv
-import json
-import os
-import subprocess
 import time
-from pathlib import Path
 from typing import Any
 
-from experiments.priority_tradeoff import REPORTED, measure, parse_seeds_for, priority_sets
+from experiments.priority_tradeoff import (
+    fleet_study_options,
+    fleet_study_setup,
+    measure,
+    priority_sets,
+    write_study,
+)
 
 COLUMNS = ("layout", "planner", "set", "seed", "ticks", "deliveries_per_100", "human_distance_mean",
            "free_human_distance_mean", "endpoints_human_distance_mean")
@@ -46,30 +47,16 @@ def run_one(layout_name: str, planner: str, label: str, seed: int, ticks: int) -
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="docs/results/priority_tradeoff/reference",
-                        help="output folder (default: %(default)s)")
-    parser.add_argument("--layouts", default=",".join(REPORTED), help="layouts (default: %(default)s)")
-    parser.add_argument("--planners", default="pibt,gpibt",
-                        help="planners that need no policy, comma-separated (default: %(default)s)")
+    fleet_study_options(parser, "docs/results/priority_tradeoff/reference")
     parser.add_argument("--sets", default="length,length+safety,length+clearance",
                         help="priority sets of the trade-off study (default: %(default)s)")
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per layout (default: %(default)s)")
-    parser.add_argument("--seeds-for", default="movingai_warehouse=3",
-                        help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: %(default)s)")
-    parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks per run (default: %(default)s)")
     args = parser.parse_args(argv)
     sets = priority_sets()
     labels = [x for x in args.sets.split(",") if x]
     for label in labels:
         if label not in sets:
             parser.error(f"--sets: unknown set {label!r} (sets: {', '.join(sets)})")
-    planners = [x for x in args.planners.split(",") if x]
-    for p in planners:
-        if p not in ("pibt", "gpibt", "baseline", "wppl"):
-            parser.error(f"--planners: {p!r} is not a planner that runs without a policy")
-    seeds_for = parse_seeds_for(parser, args.seeds_for)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    planners, seeds_for, out = fleet_study_setup(parser, args)
     started = time.time()
     rows = []
     for name in (x for x in args.layouts.split(",") if x):
@@ -81,18 +68,10 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{name:20} {planner:6} {label:17} seed {seed}: robots {row['human_distance_mean']}, "
                           f"free cells {row['free_human_distance_mean']}, desks and goals "
                           f"{row['endpoints_human_distance_mean']}", flush=True)
-    with open(out / "reference.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     command = (f"python -m experiments.human_reference --out {args.out} --layouts {args.layouts} --planners "
                f"{args.planners} --sets {args.sets} --seeds {args.seeds} --seeds-for {args.seeds_for} "
                f"--ticks {args.ticks}")
-    manifest = {"command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
-                "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
-                "wall_seconds": round(time.time() - started, 1)}
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_study(out, "reference", COLUMNS, rows, command, started)
     print(f"wrote {out / 'reference.csv'} ({len(rows)} rows)")
     return 0
 

@@ -195,6 +195,51 @@ def parse_seeds_for(parser: argparse.ArgumentParser, text: str) -> dict[str, int
     return seeds_for
 
 
+def fleet_study_options(parser: argparse.ArgumentParser, out: str) -> None:
+    """The options of the studies that rerun the trade-off study's fleets without a policy (`human_reference`,
+    `human_distance_bound`): ``--out`` (default `out`), ``--layouts``, ``--planners``, ``--seeds``,
+    ``--seeds-for`` and ``--ticks``."""
+    parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
+    parser.add_argument("--layouts", default=",".join(REPORTED), help="layouts (default: %(default)s)")
+    parser.add_argument("--planners", default="pibt,gpibt",
+                        help="planners that need no policy, comma-separated (default: %(default)s)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per layout (default: %(default)s)")
+    parser.add_argument("--seeds-for", default="movingai_warehouse=3",
+                        help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: %(default)s)")
+    parser.add_argument("--ticks", type=int, default=1000, help="lifelong ticks per run (default: %(default)s)")
+
+
+def fleet_study_setup(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[list[str], dict[str, int], Path]:
+    """The options of `fleet_study_options` checked (usage errors naming a planner that needs a policy, a bad
+    ``--seeds-for`` item or ``--ticks`` below 1): the planners, the per-layout seed counts and the output folder
+    (created)."""
+    planners = [x for x in args.planners.split(",") if x]
+    for p in planners:
+        if p not in (*UNTRAINED, "wppl"):
+            parser.error(f"--planners: {p!r} is not a planner that runs without a policy")
+    if args.ticks < 1:
+        parser.error("--ticks: must be at least 1")
+    seeds_for = parse_seeds_for(parser, args.seeds_for)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return planners, seeds_for, out
+
+
+def write_study(out: Path, name: str, columns: tuple[str, ...], rows: list[dict[str, Any]], command: str,
+                started: float, **extra: Any) -> None:
+    """``NAME.csv`` (`rows` under `columns`) and ``manifest.json`` (`command`, the commit, date, load, CPUs, wall
+    seconds since `started`, and `extra`) in `out`."""
+    with open(out / f"{name}.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    manifest = {"command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
+                "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
+                "wall_seconds": round(time.time() - started, 1), **extra}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/results/priority_tradeoff", help="output folder (default: %(default)s)")
