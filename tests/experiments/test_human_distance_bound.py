@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import human_distance_bound as hb
-from experiments import priority_tradeoff as pt
 from warehouse.layout import resolve_layout
 
 ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:  # `experiments` is a folder of the checkout, not an installed package
+    sys.path.insert(0, str(ROOT))
+from experiments import human_distance_bound as hb  # noqa: E402
+from experiments import priority_tradeoff as pt  # noqa: E402
 
 
 def _line(n: int) -> np.ndarray:
