@@ -19,9 +19,15 @@ get in the way, the people walk as they did (in the run they step around robots)
 it did. The run goes on `TAIL` times `--ticks` ticks past the measured ones so that trips late in the run have
 people's positions to take longer over; the mean itself is over the measured ticks, as in the study.
 
-Writes ``bound.csv`` (per layout, planner and seed: the fleet's mean, the ceilings at `KEPT`, and the most
-throughput that could be kept at +30 %), ``bound.png`` (the ceiling against the throughput kept) and
-``manifest.json`` to ``--out``.
+Beside the ceiling, the same trips by a robot without foresight (`replanned`): each tick it takes the first
+move of the path that would keep farthest from the people if they stayed where they are now, in exactly the
+ticks its trip has left, the trips given the time of the ceiling at 90 % spread in proportion to their own
+(no other robot in the way either). It is no bound, but a router a planner could run: what knowing where
+people are now, and budgeting each trip's time, gives.
+
+Writes ``bound.csv`` (per layout, planner and seed: the fleet's mean, the ceilings at `KEPT`, the most
+throughput that could be kept at +30 %, and the robot without foresight at 90 %), ``bound.png`` (the ceiling
+against the throughput kept) and ``manifest.json`` to ``--out``.
 
 Run: ``python -m experiments.human_distance_bound --out docs/results/priority_tradeoff/bound``.
 """
@@ -35,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from experiments.priority_tradeoff import (
     fleet_study_options,
@@ -53,7 +60,7 @@ KEPT = (1.0, 0.9, 0.8, 0.5)
 GOAL = 1.3
 """The safety goal: the mean distance to the nearest human 30 % above the ``length`` set's."""
 COLUMNS = ("layout", "planner", "set", "seed", "ticks", "robots", "humans", "trips", "human_distance_mean",
-           *(f"ceiling_kept_{k:g}" for k in KEPT), "kept_at_goal")
+           *(f"ceiling_kept_{k:g}" for k in KEPT), "kept_at_goal", "without_foresight_kept_0.9")
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,52 @@ def trip_values(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: 
     return out
 
 
+def replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: int, ticks: int) -> float:
+    """The sum over ticks t0+1 .. t0+`ticks` of `field` along the path of a robot without foresight: each tick it
+    takes the first move of the path from its cell to `end` in exactly the ticks left that would keep farthest
+    from the people if they stayed where they are now (`field` at that tick), and moves on (the other robots
+    never in the way). `moves` as `trip_values` (on the grid a cell's moves out are its moves in)."""
+    got = float(_replanned(moves, np.ascontiguousarray(field, dtype=np.float64), t0, start, end, ticks))
+    if np.isnan(got):
+        raise ValueError(f"no path from {start} to {end} in {ticks} ticks")
+    return got
+
+
+@njit(cache=True)
+def _replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: int,
+               ticks: int) -> float:  # pragma: no cover - compiled
+    n = field.shape[1]
+    value = np.empty(n + 1)
+    nxt = np.empty(n + 1)
+    cell, total = start, 0.0
+    for left in range(ticks, 0, -1):
+        now = field[t0 + ticks - left]
+        value[:] = -np.inf
+        value[end] = 0.0
+        for _ in range(left - 1):
+            nxt[n] = -np.inf
+            for c in range(n):
+                best = -np.inf
+                for k in range(moves.shape[1]):
+                    y = moves[c, k]
+                    if y < n:
+                        v = now[y] + value[y]
+                        if v > best:
+                            best = v
+                nxt[c] = best
+            value, nxt = nxt, value
+        best, pick = -np.inf, cell
+        for k in range(moves.shape[1]):
+            y = moves[cell, k]
+            if y < n and now[y] + value[y] > best:
+                best, pick = now[y] + value[y], y
+        cell = pick
+        total += field[t0 + ticks - left + 1, cell]
+    if cell != end:
+        return np.nan
+    return total
+
+
 def incoming_moves(layout: Any, extra_free: np.ndarray) -> np.ndarray:
     """(cells, 5): the cells a robot can come from in one tick (four moves and the wait), ``cells`` for none."""
     from warehouse.sim import neighbour_array
@@ -168,7 +221,8 @@ def ceiling(values: list[np.ndarray], rest_sum: float, rest_ticks: int, budget: 
     return lo
 
 
-def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = "length") -> dict[str, Any]:
+def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = "length",
+            foresight_free: bool = True) -> dict[str, Any]:
     from warehouse.layout import resolve_layout
 
     layout = resolve_layout(layout_name)
@@ -179,7 +233,8 @@ def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = 
     seen = field[np.arange(ticks + 1)[:, None], rec.cells[:ticks + 1]]
     moves = incoming_moves(layout, np.unique(rec.cells))
     values, covered = [], np.zeros((ticks + 1, n_robots), bool)
-    for r, t0, t1 in trips(rec, ticks):
+    runs = trips(rec, ticks)
+    for r, t0, t1 in runs:
         span = min(int(CAP * (t1 - t0)), horizon - t0)
         values.append(trip_values(moves, field, t0, int(rec.cells[t0, r]), int(rec.cells[t1, r]), span))
         covered[t0 + 1:t1 + 1, r] = True
@@ -208,6 +263,15 @@ def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = 
         if ceiling(values, rest_sum, rest_ticks, total / lo - rest_ticks) < goal:
             lo = 0.0
     row["kept_at_goal"] = lo
+    if foresight_free:
+        own = [t1 - t0 for _r, t0, t1 in runs]
+        stretch = (total / 0.9 - rest_ticks) / sum(own)
+        got, spent = 0.0, 0
+        for (r, t0, t1), d in zip(runs, own, strict=True):
+            budget = min(max(d, round(d * stretch)), horizon - t0)
+            got += replanned(moves, field, t0, int(rec.cells[t0, r]), int(rec.cells[t1, r]), budget)
+            spent += budget
+        row["without_foresight_kept_0.9"] = (rest_sum + got) / (rest_ticks + spent)
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
 
 

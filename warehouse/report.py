@@ -564,7 +564,7 @@ PRIORITY_BOUND = ("docs/results/priority_tradeoff/bound", "docs/results/priority
 """The ceiling study's runs (`experiments.human_distance_bound`): `pibt` and `gpibt`, then `baseline` (optional)."""
 BOUND_KEPT = ("1", "0.9", "0.8", "0.5")
 BOUND_COLUMNS = ("layout", "planner", "seed", "trips", "human_distance_mean", "kept_at_goal",
-                 *(f"ceiling_kept_{k}" for k in BOUND_KEPT))
+                 *(f"ceiling_kept_{k}" for k in BOUND_KEPT), "without_foresight_kept_0.9")
 
 
 def priority_bound(root: Path) -> str:
@@ -583,15 +583,17 @@ def priority_bound(root: Path) -> str:
             fleet = statistics.fmean(_float(r, "human_distance_mean", path) for r in group)
             ceilings = [statistics.fmean(_float(r, f"ceiling_kept_{k}", path) for r in group) for k in BOUND_KEPT]
             fits = sum(_float(r, "kept_at_goal", path) >= 0.9 for r in group)
+            alone = statistics.fmean(_float(r, "without_foresight_kept_0.9", path) for r in group)
             body.append([f"`{layout}`", f"`{planner}`", str(len(group)),
                          f"{statistics.fmean(_float(r, 'trips', path) for r in group):.0f}", f"{fleet:.2f}",
                          f"{1.3 * fleet:.2f}", *(f"{c:.2f}" for c in ceilings),
-                         "yes" if ceilings[1] >= 1.3 * fleet else "no", f"{fits} of {len(group)}"])
+                         "yes" if ceilings[1] >= 1.3 * fleet else "no", f"{fits} of {len(group)}",
+                         f"{alone:.2f} ({_change(alone, fleet)})"])
         lines.append(src.line())
     header = ("layout", "planner", "seeds", "trips per run", "fleet's mean distance to the nearest human (`length`)",
               "+30 %", "ceiling, throughput kept", "at 90 %", "at 80 %", "at 50 %", "+30 % within the ceiling at 90 %",
-              "seeds where it is")
-    return (_table(header, body, "---|---|--:|--:|--:|--:|--:|--:|--:|--:|:-:|--:") + "\n\n" + "\n\n".join(lines)
+              "seeds where it is", "without foresight, at 90 %")
+    return (_table(header, body, "---|---|--:|--:|--:|--:|--:|--:|--:|--:|:-:|--:|--:") + "\n\n" + "\n\n".join(lines)
             + "\n")
 
 
@@ -1230,7 +1232,10 @@ RESULTS_SECTIONS = (
      "when the trips may take the run's robot-ticks divided by that share, the extra time spread over the trips "
      "however helps most (a Lagrangian bound of that allocation). The model is generous: no other robot is in the "
      "way, every person's walk is known in advance, and a trip starts when it did. Within it, a planner with at most 10 % "
-     "throughput cost on every seed cannot pass the 90 % ceiling."),
+     "throughput cost on every seed cannot pass the 90 % ceiling. The last column is no bound: the same trips, with "
+     "the time of the 90 % ceiling spread over them in proportion to their own, by a robot without foresight that "
+     "each tick takes the first move of the path keeping farthest from the people where they are now, in exactly "
+     "the ticks its trip has left (no other robot in the way either); its change is against the fleet's mean."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

@@ -58,6 +58,17 @@ def test_trip_values_are_the_best_path_sums_of_every_length():
     assert got.tolist()[2] == pytest.approx(field[3, 2] + field[4, 3])
 
 
+def test_without_foresight_a_robot_matches_the_best_path_when_people_stand_still_and_falls_short_when_they_move():
+    rng = np.random.default_rng(7)
+    still = np.repeat(rng.uniform(0, 5, size=(1, 6)), 12, axis=0)
+    assert hb.replanned(_line(6), still, 1, 0, 4, 8) == pytest.approx(hb.trip_values(_line(6), still, 1, 0, 4, 8)[8])
+    moving = rng.uniform(0, 5, size=(12, 6))
+    got = hb.replanned(_line(6), moving, 1, 0, 4, 8)
+    assert got <= hb.trip_values(_line(6), moving, 1, 0, 4, 8)[8] + 1e-9  # foresight can only help
+    with pytest.raises(ValueError, match="no path from 0 to 4 in 3 ticks"):
+        hb.replanned(_line(6), moving, 1, 0, 4, 3)
+
+
 def _best_allocation(values, rest_sum, rest_ticks, budget):
     best = -np.inf
     for ts in itertools.product(*(range(v.shape[0]) for v in values)):
