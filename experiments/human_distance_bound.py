@@ -179,7 +179,7 @@ def incoming_moves(layout: Any, extra_free: np.ndarray) -> np.ndarray:
     from warehouse.sim import neighbour_array
 
     n = layout.n_cells
-    free = ~layout.shelf_mask.copy()
+    free = ~layout.shelf_mask
     free[extra_free] = True
     nb = neighbour_array(layout, wait=True).copy()
     nb[nb < 0] = n
@@ -221,8 +221,7 @@ def ceiling(values: list[np.ndarray], rest_sum: float, rest_ticks: int, budget: 
     return lo
 
 
-def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = "length",
-            foresight_free: bool = True) -> dict[str, Any]:
+def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = "length") -> dict[str, Any]:
     from warehouse.layout import resolve_layout
 
     layout = resolve_layout(layout_name)
@@ -247,31 +246,34 @@ def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = 
     if not values:
         return row
     goal = GOAL * float(seen.mean())
+
+    def at(kept: float) -> float:  # the ceiling with the throughput share `kept`
+        return ceiling(values, rest_sum, rest_ticks, total / kept - rest_ticks)
+
     for k in KEPT:
-        row[f"ceiling_kept_{k:g}"] = ceiling(values, rest_sum, rest_ticks, total / k - rest_ticks)
-    lo, hi = 0.0, 1.0
-    if ceiling(values, rest_sum, rest_ticks, total / hi - rest_ticks) >= goal:
-        lo = 1.0
+        row[f"ceiling_kept_{k:g}"] = at(k)
+    # The most throughput kept at the goal: the ceiling falls as the share rises, so bisect between 0.05 and 1.
+    if row["ceiling_kept_1"] >= goal:
+        row["kept_at_goal"] = 1.0
+    elif at(0.05) < goal:
+        row["kept_at_goal"] = 0.0
     else:
-        lo = 0.05
+        lo, hi = 0.05, 1.0
         for _ in range(20):
             mid = (lo + hi) / 2
-            if ceiling(values, rest_sum, rest_ticks, total / mid - rest_ticks) >= goal:
+            if at(mid) >= goal:
                 lo = mid
             else:
                 hi = mid
-        if ceiling(values, rest_sum, rest_ticks, total / lo - rest_ticks) < goal:
-            lo = 0.0
-    row["kept_at_goal"] = lo
-    if foresight_free:
-        own = [t1 - t0 for _r, t0, t1 in runs]
-        stretch = (total / 0.9 - rest_ticks) / sum(own)
-        got, spent = 0.0, 0
-        for (r, t0, t1), d in zip(runs, own, strict=True):
-            budget = min(max(d, round(d * stretch)), horizon - t0)
-            got += replanned(moves, field, t0, int(rec.cells[t0, r]), int(rec.cells[t1, r]), budget)
-            spent += budget
-        row["without_foresight_kept_0.9"] = (rest_sum + got) / (rest_ticks + spent)
+        row["kept_at_goal"] = lo
+    own = [t1 - t0 for _r, t0, t1 in runs]
+    stretch = (total / 0.9 - rest_ticks) / sum(own)
+    got, spent = 0.0, 0
+    for (r, t0, t1), d in zip(runs, own, strict=True):
+        budget = min(max(d, round(d * stretch)), horizon - t0)
+        got += replanned(moves, field, t0, int(rec.cells[t0, r]), int(rec.cells[t1, r]), budget)
+        spent += budget
+    row["without_foresight_kept_0.9"] = (rest_sum + got) / (rest_ticks + spent)
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
 
 

@@ -275,24 +275,14 @@ def main(argv: list[str] | None = None) -> int:
                       f"{row['path_length_mean']}, turns {row['turns_per_delivery']}, human distance "
                       f"{row['human_distance_mean']} (min {row['human_distance_min']}), near {row['ticks_near_humans']}",
                       flush=True)
-    with open(out / "priority_tradeoff.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
     plot(rows, out / "tradeoff.png")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     command = (f"python -m experiments.priority_tradeoff --out {args.out} --layouts {','.join(layouts)} "
                f"--seeds {args.seeds} --ticks {args.ticks} --planner {args.planner}"
                + (f" --seeds-for {args.seeds_for}" if args.seeds_for else "")
                + (f" --sets {','.join(chosen)}" if args.sets else ""))
-    manifest = {
-        "command": command, "commit": commit, "date": time.strftime("%Y-%m-%d"),
-        "load": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "wall_seconds": round(time.time() - started, 1),
-        "weights_chosen_on": list(TUNING), "weights": WEIGHTS, "min_dist": MIN_DIST, "obstacles": OBSTACLES,
-        "human_weight": HUMAN_WEIGHT, "safety_curve": list(SAFETY_CURVE), "reach": REACH,
-        "reach_tuning": list(REACH_TUNING),
-    }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_study(out, "priority_tradeoff", COLUMNS, rows, command, started, weights_chosen_on=list(TUNING),
+                weights=WEIGHTS, min_dist=MIN_DIST, obstacles=OBSTACLES, human_weight=HUMAN_WEIGHT,
+                safety_curve=list(SAFETY_CURVE), reach=REACH, reach_tuning=list(REACH_TUNING))
     print(f"wrote {out / 'priority_tradeoff.csv'} ({len(rows)} rows) and {out / 'tradeoff.png'}")
     return 0
 
