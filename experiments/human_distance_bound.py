@@ -50,6 +50,7 @@ from experiments.priority_tradeoff import (
     priority_sets,
     write_study,
 )
+from warehouse.planners.detour import human_field, leg_values, wait_moves
 
 CAP = 4.0
 """A trip may take up to this many times its own time in the model."""
@@ -88,13 +89,11 @@ def record(layout: Any, planner: str, label: str, seed: int, ticks: int) -> Reco
 
 
 def distance_fields(layout: Any, humans: np.ndarray) -> np.ndarray:
-    """(ticks, cells): each cell's Euclidean distance (between cell centres) to the nearest human at each tick."""
-    rows, cols = np.divmod(np.arange(layout.n_cells), layout.width)
+    """(ticks, cells): each cell's Euclidean distance (between cell centres) to the nearest human at each tick
+    (`warehouse.planners.detour.human_field`)."""
     out = np.empty((humans.shape[0], layout.n_cells))
     for t in range(humans.shape[0]):
-        hr, hc = np.divmod(humans[t], layout.width)
-        d2 = (rows[:, None] - hr[None, :]) ** 2 + (cols[:, None] - hc[None, :]) ** 2
-        out[t] = np.sqrt(d2.min(axis=1))
+        out[t] = human_field(layout, humans[t])
     return out
 
 
@@ -143,25 +142,10 @@ def replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: in
 def _replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: int,
                ticks: int) -> float:  # pragma: no cover - compiled
     n = field.shape[1]
-    value = np.empty(n + 1)
-    nxt = np.empty(n + 1)
     cell, total = start, 0.0
     for left in range(ticks, 0, -1):
         now = field[t0 + ticks - left]
-        value[:] = -np.inf
-        value[end] = 0.0
-        for _ in range(left - 1):
-            nxt[n] = -np.inf
-            for c in range(n):
-                best = -np.inf
-                for k in range(moves.shape[1]):
-                    y = moves[c, k]
-                    if y < n:
-                        v = now[y] + value[y]
-                        if v > best:
-                            best = v
-                nxt[c] = best
-            value, nxt = nxt, value
+        value = leg_values(moves, now, end, left - 1, False)
         best, pick = -np.inf, cell
         for k in range(moves.shape[1]):
             y = moves[cell, k]
@@ -175,17 +159,9 @@ def _replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: i
 
 
 def incoming_moves(layout: Any, extra_free: np.ndarray) -> np.ndarray:
-    """(cells, 5): the cells a robot can come from in one tick (four moves and the wait), ``cells`` for none."""
-    from warehouse.sim import neighbour_array
-
-    n = layout.n_cells
-    free = ~layout.shelf_mask
-    free[extra_free] = True
-    nb = neighbour_array(layout, wait=True).copy()
-    nb[nb < 0] = n
-    nb[(nb < n) & ~np.append(free, False)[nb]] = n
-    nb[~free] = n
-    return nb
+    """(cells, 5): the cells a robot can come from in one tick (four moves and the wait), ``cells`` for none
+    (`warehouse.planners.detour.wait_moves`: on the grid the same as where it can go)."""
+    return wait_moves(layout, extra_free)
 
 
 def ceiling(values: list[np.ndarray], rest_sum: float, rest_ticks: int, budget: float) -> float:

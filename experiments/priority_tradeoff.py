@@ -11,9 +11,12 @@ human, robot-ticks within MinDist of a human, mean distance to the ten closest o
 
 The sets: ``none`` (the rewards of eqs. 3.20-3.22), ``length``, ``length+energy``, ``length+safety``,
 ``all three``, ``length+clearance`` (``length+safety`` with the humans' reach `REACH` for routing,
-`Priorities.human_reach`), ``safety K`` for the rising K_s of the trade-off curve (``length`` and K_s = K) and
-``clearance R`` for the reaches tried. The weights (`WEIGHTS`) and the reach were chosen on the tuning layouts
-`TUNING` (``--tune`` runs the study there), never on the reported ones. Writes ``priority_tradeoff.csv`` (one row per layout, set and seed),
+`Priorities.human_reach`), ``length+detour`` (``length`` with the time budget `DETOUR` for keeping away from
+people, `Priorities.human_detour`, and its price per tick `warehouse.planners.detour.DETOUR_PRICE`, which
+``--detour-price`` overrides), ``safety K`` for the rising K_s of the trade-off curve (``length`` and K_s = K),
+``clearance R`` for the reaches tried and ``detour B`` for the budgets tried. The weights (`WEIGHTS`) and the
+reach were chosen on the tuning layouts `TUNING` (``--tune`` runs the study there), the budget and its price on
+`DETOUR_TUNING`, never on the reported ones. Writes ``priority_tradeoff.csv`` (one row per layout, set and seed),
 ``manifest.json`` and ``tradeoff.png`` (deliveries per 100 ticks against mean distance to the nearest
 human as K_s rises, one line per layout) to ``--out``.
 
@@ -25,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import subprocess
 import time
@@ -52,13 +56,21 @@ chosen on `TUNING` with planner ``pibt`` among `REACH_TUNING` (sets ``clearance 
 safety goal's three parts met there (on tune_ring_17 all three; larger reaches cost throughput or distance)."""
 REACH_TUNING = (4.0, 5.0, 6.0, 8.0)
 """The reaches tried on `TUNING`."""
+DETOUR = 1.25
+"""The time budget of the ``length+detour`` set (`Priorities.human_detour`): with its price
+(`warehouse.planners.detour.DETOUR_PRICE`) chosen on `DETOUR_TUNING` with planner ``pibt`` (10 seeds each; sets
+``detour B`` with ``--detour-price``): the largest mean distance to people with the mean throughput kept."""
+DETOUR_TUNING = (*TUNING, "rooms_33", "narrow_35", "ring_31", "lshape_45")
+"""The layouts the budget and its price were chosen on: `TUNING` and four more the study does not report."""
+DETOUR_BUDGETS = (1.1, 1.25, 1.5)
+"""The budgets tried on `DETOUR_TUNING` (sets ``detour B``)."""
 SAFETY_CURVE = (0.25, 0.5, 1.0, 2.0)
 """K_s of the trade-off curve (with ``length``); 0 is the ``length`` set itself."""
 TRAINED = ("qtable", "qtable-greedy")
 """Planners that run on a policy trained with the set's priorities."""
 UNTRAINED = ("pibt", "gpibt", "baseline")
 """Planners that need no policy: the set's priorities are their route costs."""
-COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "reach", "seed", "robots", "humans", "ticks", "planner", "deliveries",
+COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "reach", "detour", "detour_price", "seed", "robots", "humans", "ticks", "planner", "deliveries",
            "deliveries_per_100", "path_length_mean", "turns_per_delivery", "human_distance_mean",
            "human_distance_min", "ticks_near_humans", "obstacle_distance_mean", "train_seconds")
 
@@ -67,19 +79,22 @@ def priority_sets(weights: dict[str, float] = WEIGHTS, curve: tuple[float, ...] 
     """The sets of the study by name (None: no priorities)."""
     kd, kt, ks = weights["length"], weights["energy"], weights["safety"]
 
-    def make(length: float, safety: float, energy: float, reach: float | None = None) -> Priorities:
-        return Priorities(length, safety, energy, MIN_DIST, OBSTACLES, HUMAN_WEIGHT, reach)
+    def make(length: float, safety: float, energy: float, reach: float | None = None,
+             detour: float | None = None) -> Priorities:
+        return Priorities(length, safety, energy, MIN_DIST, OBSTACLES, HUMAN_WEIGHT, reach, detour)
 
     sets: dict[str, Priorities | None] = {
         "none": None, "length": make(kd, 0.0, 0.0), "length+energy": make(kd, 0.0, kt),
         "length+safety": make(kd, ks, 0.0), "all three": make(kd, ks, kt),
-        "length+clearance": make(kd, ks, 0.0, REACH),
+        "length+clearance": make(kd, ks, 0.0, REACH), "length+detour": make(kd, 0.0, 0.0, detour=DETOUR),
     }
     for k in curve:
         if k != ks:
             sets[f"safety {k:g}"] = make(kd, k, 0.0)
     for r in REACH_TUNING:
         sets[f"clearance {r:g}"] = make(kd, ks, 0.0, r)
+    for b in DETOUR_BUDGETS:
+        sets[f"detour {b:g}"] = make(kd, 0.0, 0.0, detour=b)
     return sets
 
 
@@ -129,6 +144,7 @@ def run_one(layout_name: str, label: str, priorities: Priorities | None, seed: i
             planner: str) -> dict[str, Any]:
     from curricula.train import train_policy
     from warehouse.layout import resolve_layout
+    from warehouse.planners import detour
 
     layout = resolve_layout(layout_name)
     start = time.perf_counter()
@@ -139,7 +155,10 @@ def run_one(layout_name: str, label: str, priorities: Priorities | None, seed: i
     row: dict[str, Any] = {
         "layout": layout_name, "set": label, "k_d": priorities.length if priorities else 0.0,
         "k_s": priorities.safety if priorities else 0.0, "k_t": priorities.energy if priorities else 0.0,
-        "reach": priorities.reach if priorities else MIN_DIST, "seed": seed, "ticks": ticks, "planner": planner,
+        "reach": priorities.reach if priorities else MIN_DIST,
+        "detour": priorities.human_detour if priorities and priorities.human_detour is not None else "",
+        "detour_price": detour.DETOUR_PRICE if priorities and priorities.human_detour is not None else "",
+        "seed": seed, "ticks": ticks, "planner": planner,
         "train_seconds": round(seconds, 2),
     }
     row.update(measure(layout, policy, planner, ticks, seed, priorities))
@@ -254,7 +273,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds-for", default="",
                         help="per-layout seed counts overriding --seeds, as LAYOUT=N,... (default: none)")
     parser.add_argument("--sets", default="", help="comma-separated set names (default: every set)")
+    parser.add_argument("--detour-price", type=float, default=None,
+                        help="the detour sets' price per tick, in units of the floor's mean distance to the nearest "
+                        "person, for tuning it (default: warehouse.planners.detour.DETOUR_PRICE)")
     args = parser.parse_args(argv)
+    from warehouse.planners import detour
+
+    if args.detour_price is not None and (not math.isfinite(args.detour_price) or args.detour_price < 0):
+        parser.error(f"--detour-price: must be a finite number >= 0, got {args.detour_price}")
+    price = detour.DETOUR_PRICE
+    try:
+        if args.detour_price is not None:
+            detour.DETOUR_PRICE = args.detour_price  # read by every planner built in this run
+        return _study(parser, args)
+    finally:
+        detour.DETOUR_PRICE = price
+
+
+def _study(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from warehouse.planners import detour
+
     layouts = list(TUNING) if args.tune else [x for x in args.layouts.split(",") if x]
     sets = priority_sets()
     chosen = [s for s in args.sets.split(",") if s] or list(sets)
@@ -279,10 +317,13 @@ def main(argv: list[str] | None = None) -> int:
     command = (f"python -m experiments.priority_tradeoff --out {args.out} --layouts {','.join(layouts)} "
                f"--seeds {args.seeds} --ticks {args.ticks} --planner {args.planner}"
                + (f" --seeds-for {args.seeds_for}" if args.seeds_for else "")
-               + (f" --sets {','.join(chosen)}" if args.sets else ""))
+               + (f" --sets {','.join(chosen)}" if args.sets else "")
+               + (f" --detour-price {args.detour_price:g}" if args.detour_price is not None else ""))
     write_study(out, "priority_tradeoff", COLUMNS, rows, command, started, weights_chosen_on=list(TUNING),
                 weights=WEIGHTS, min_dist=MIN_DIST, obstacles=OBSTACLES, human_weight=HUMAN_WEIGHT,
-                safety_curve=list(SAFETY_CURVE), reach=REACH, reach_tuning=list(REACH_TUNING))
+                safety_curve=list(SAFETY_CURVE), reach=REACH, reach_tuning=list(REACH_TUNING), detour=DETOUR,
+                detour_price=detour.DETOUR_PRICE, detour_tuning=list(DETOUR_TUNING),
+                detour_budgets=list(DETOUR_BUDGETS))
     print(f"wrote {out / 'priority_tradeoff.csv'} ({len(rows)} rows) and {out / 'tradeoff.png'}")
     return 0
 

@@ -22,7 +22,8 @@ Format (``.npz``, no pickles):
   (only in a policy trained with priorities, `warehouse.route.Priorities`): ``length``, ``safety``,
   ``energy`` (K_d, K_s, K_t), ``min_dist``, ``obstacles`` (N) and ``human_weight``, the weights that
   shaped its training rewards (`warehouse.core.shaping`), and ``human_reach`` when set (the served planners'
-  clearance around humans, `Priorities.human_reach`; it shapes no reward).
+  clearance around humans, `Priorities.human_reach`; it shapes no reward) and ``human_detour`` when set (the
+  served planners' time budget for keeping away from people, `Priorities.human_detour`; it shapes no reward).
 
 Versions: format 2 (written now) records ``n_actions`` and
 ``hyperparameters.wait``; format 1 files (before the wait action) hold 4

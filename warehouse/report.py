@@ -500,10 +500,12 @@ PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tr
                      "docs/results/priority_tradeoff/clearance", "docs/results/priority_tradeoff/gpibt",
                      "docs/results/priority_tradeoff/gpibt_clearance", "docs/results/priority_tradeoff/qtable",
                      "docs/results/priority_tradeoff/qtable_movingai", "docs/results/priority_tradeoff/qtable_clearance",
-                     "docs/results/priority_tradeoff/baseline", "docs/results/priority_tradeoff/baseline_movingai")
+                     "docs/results/priority_tradeoff/baseline", "docs/results/priority_tradeoff/baseline_movingai",
+                     "docs/results/priority_tradeoff/detour", "docs/results/priority_tradeoff/qtable_detour")
 """The study's runs: `pibt` (the first, required), its MovingAI run and its ``length+clearance`` set, then `gpibt`,
-`qtable` and `baseline` and their extra runs (each optional: a folder without a manifest is left out)."""
-PRIORITY_SAFETY_SETS = ("length+safety", "length+clearance")
+`qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt` and `qtable` (each optional: a folder without a
+manifest is left out)."""
+PRIORITY_SAFETY_SETS = ("length+safety", "length+clearance", "length+detour")
 """The sets measured against the safety goal (each against ``length``)."""
 PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "planner", "deliveries_per_100", "path_length_mean",
                     "turns_per_delivery", "human_distance_mean", "human_distance_min", "ticks_near_humans")
@@ -1214,7 +1216,12 @@ RESULTS_SECTIONS = (
      "(`human_reach`: a person's cost falls off from MinDist to zero at 4 cells), the reach chosen among 4, 5, 6 and "
      "8 on the same tuning layouts with `pibt` (docs/results/priority_tradeoff_tuning/clearance/); the distances and "
      "MinDist measured are the same for every set. `baseline` leaves the clearance out (its windowed search would "
-     "wait out its window rather than cross the field), so it has no `length+clearance` row."),
+     "wait out its window rather than cross the field), so it has no `length+clearance` row. `length+detour` is "
+     "`length` with a time budget for keeping away from people (`human_detour` 1.25: a leg may take 1.25 times its "
+     "shortest route, and while it has time to spare the robot takes the route farthest from the nearest person, "
+     "each tick priced at twice the floor's mean distance to people; `warehouse.planners.detour`), the budget and "
+     "price chosen on tune_ring_17, tune_comb_25, rooms_33, narrow_35, ring_31 and lshape_45 with `pibt` "
+     "(docs/results/priority_tradeoff_tuning/detour/); `pibt` and `qtable` honour it, the others do not."),
     ("How far from people routes can go", "priority-reference",
      "`python -m experiments.human_reference`: the fleets of the trade-off study (the same layouts, sets, planners, "
      "seeds and 1,000 ticks) with, over the same ticks and the same people, the mean Euclidean distance to the "

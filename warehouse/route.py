@@ -82,6 +82,11 @@ class Priorities:
     `human_reach` (d the cell's Euclidean distance to the human): a field that falls off from MinDist to zero at
     `human_reach`, so routes keep to the aisles farther from people and idle robots back away further. Training's
     shaping and the measured MinDist stay eq. 3.2's."""
+    human_detour: float | None = None
+    """The served ``pibt`` and ``qtable`` planners' routing only: a time budget for keeping away from people (None:
+    off). A leg whose shortest route is D moves may take up to ``ceil(human_detour x D)`` ticks, and while it has
+    time to spare the robot takes the route whose cells are farthest from the nearest person, each tick priced
+    (`warehouse.planners.detour`); at least 1. Training's shaping stays eq. 3.2's."""
 
     def __post_init__(self) -> None:
         for name in ("length", "safety", "energy", "human_weight"):
@@ -100,6 +105,10 @@ class Priorities:
                                   or not math.isfinite(reach) or reach < self.min_dist):
             raise RouteError(f"priorities: human_reach must be a finite number >= min_dist ({self.min_dist:g}) "
                              f"or None, got {reach!r}")
+        detour = self.human_detour
+        if detour is not None and (not isinstance(detour, int | float) or isinstance(detour, bool)
+                                   or not math.isfinite(detour) or detour < 1):
+            raise RouteError(f"priorities: human_detour must be a finite number >= 1 or None, got {detour!r}")
 
     @property
     def reach(self) -> float:
@@ -112,10 +121,13 @@ class Priorities:
         return self.length > 0 or self.safety > 0 or self.energy > 0
 
     def as_dict(self) -> dict[str, float | int]:
-        """The JSON form (policy metadata, the service): every field by name, `human_reach` only when set."""
-        out: dict[str, float | int] = {k: v for k, v in asdict(self).items() if k != "human_reach"}
-        if self.human_reach is not None:
-            out["human_reach"] = self.human_reach
+        """The JSON form (policy metadata, the service): every field by name, `human_reach` and `human_detour`
+        only when set."""
+        optional = ("human_reach", "human_detour")
+        out: dict[str, float | int] = {k: v for k, v in asdict(self).items() if k not in optional}
+        for name in optional:
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
         return out
 
     @classmethod
@@ -131,7 +143,8 @@ class Priorities:
 
 
 def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10,
-                     human_weight: float = 3.0, human_reach: float | None = None) -> Priorities:
+                     human_weight: float = 3.0, human_reach: float | None = None,
+                     human_detour: float | None = None) -> Priorities:
     """``"length=2,safety=1,energy=2"`` → `Priorities`; names not given weigh 0."""
     values = {"length": 0.0, "safety": 0.0, "energy": 0.0}
     seen: set[str] = set()
@@ -155,7 +168,7 @@ def parse_priorities(text: str, *, min_dist: float = 3.0, obstacles: int = 10,
     if not seen:
         raise RouteError("priorities: give at least one of length=, safety=, energy=")
     return Priorities(values["length"], values["safety"], values["energy"], min_dist, obstacles, human_weight,
-                      human_reach)
+                      human_reach, human_detour)
 
 
 @dataclass(frozen=True)

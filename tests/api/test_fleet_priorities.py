@@ -43,6 +43,20 @@ def test_a_fleets_humans_reach_is_recorded_and_reaches_its_planner(client, wait_
     assert runtime.sim.planner_object.config.priorities.reach == 6.0
 
 
+def test_a_fleets_detour_budget_is_recorded_and_reaches_its_planner(client, wait_until):
+    budget = {**PRIORITIES, "human_detour": 1.25}
+    r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 3, "humans": 2,
+                                     "tick_rate_hz": 0, "priorities": budget})
+    assert r.status_code == 201, r.text
+    assert r.json()["priorities"] == budget
+    wait_until(lambda: client.get(f"/fleets/{r.json()['id']}").json()["tick"] >= 5, timeout=60)
+    runtime = client.app.state.warehouse.fleets.get(r.json()["id"])
+    assert runtime is not None and runtime.sim is not None
+    planner = runtime.sim.planner_object
+    assert planner.config.priorities.human_detour == 1.25 and planner.detour is not None
+    assert planner.detour.budget == 1.25
+
+
 def test_a_fleet_without_priorities_records_none_and_keeps_min_dist_3(client, wait_until):
     r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 2, "humans": 1,
                                      "tick_rate_hz": 0})
@@ -62,6 +76,8 @@ def test_a_fleet_without_priorities_records_none_and_keeps_min_dist_3(client, wa
         ({"length": 1, "obstacles": 0}, "priorities.obstacles"),
         ({"length": 1, "human_reach": 2}, "priorities.human_reach"),
         ({"length": 1, "min_dist": 4, "human_reach": 3.5}, "priorities.human_reach"),
+        ({"length": 1, "human_detour": 0.5}, "priorities.human_detour"),
+        ({"length": 1, "human_detour": "NaN"}, "priorities.human_detour"),
         ({"length": 1, "speed": 2}, "priorities.speed"),
         ({"length": 0, "safety": 0, "energy": 0}, "priorities"),
     ],

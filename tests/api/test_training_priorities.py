@@ -41,6 +41,8 @@ def test_a_run_without_priorities_records_none(client):
         ({"length": 1, "obstacles": 0}, "priorities.obstacles"),
         ({"length": 1, "human_reach": 2}, "priorities.human_reach"),
         ({"length": 1, "min_dist": 4, "human_reach": 3.5}, "priorities.human_reach"),
+        ({"length": 1, "human_detour": 0.99}, "priorities.human_detour"),
+        ({"length": 1, "human_detour": True}, "priorities.human_detour"),
         ({"length": 1, "speed": 2}, "priorities.speed"),
         ({"length": True}, "priorities.length"),
         ({}, "priorities"),

@@ -28,6 +28,16 @@ def test_the_humans_reach_is_recorded_in_the_policy(tmp_path, capsys):
     assert policy.priorities == Priorities(1.0, 0.5, 0.0, 3.0, 10, 3.0, 6.0)
 
 
+def test_the_detour_budget_is_recorded_in_the_policy(tmp_path, capsys):
+    out = tmp_path / "p.npz"
+    assert main(["train", "--episodes", "5,5,5,5", "--lifelong-stage", "2", "--priorities", "length=1",
+                 "--human-detour", "1.25", "--out", str(out), "--quiet"]) == 0
+    assert "human weight 3, human detour 1.25)" in capsys.readouterr().out
+    policy = load_policy(out)
+    assert policy.metadata["priorities"]["human_detour"] == 1.25 and "human_reach" not in policy.metadata["priorities"]
+    assert policy.priorities == Priorities(1.0, 0.0, 0.0, human_detour=1.25)
+
+
 def test_a_policy_without_priorities_has_no_key(tmp_path):
     out = tmp_path / "p.npz"
     assert main(["train", "--strategy", "rl", "--episodes", "3", "--out", str(out), "--quiet"]) == 0
@@ -51,6 +61,9 @@ def test_a_policy_without_priorities_has_no_key(tmp_path):
         (["--human-reach", "5"], "--human-reach: only with --priorities"),
         (["--priorities", "safety=1", "--human-reach", "2"], "--human-reach: must be a finite number >= min_dist (3)"),
         (["--priorities", "safety=1", "--human-reach", "nan"], "--human-reach: must be a finite number >= min_dist"),
+        (["--human-detour", "1.2"], "--human-detour: only with --priorities"),
+        (["--priorities", "length=1", "--human-detour", "0.9"], "--human-detour: must be a finite number >= 1"),
+        (["--priorities", "length=1", "--human-detour", "inf"], "--human-detour: must be a finite number >= 1"),
         (["--faithful", "--priorities", "length=1"], "--priorities: the faithful configuration keeps the thesis's"),
         (["--config", "faithful", "--priorities", "length=1"], "--priorities: the faithful configuration"),
     ],

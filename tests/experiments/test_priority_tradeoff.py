@@ -34,6 +34,46 @@ def test_the_sets_are_the_study_and_the_curve():
     assert [sets[f"clearance {r:g}"].reach for r in pt.REACH_TUNING] == list(pt.REACH_TUNING)
     assert pt.REACH in pt.REACH_TUNING
     assert all(sets[name].human_reach is None for name in ("length", "length+energy", "length+safety", "all three"))
+    detour = sets["length+detour"]
+    assert detour.human_detour == pt.DETOUR and detour.safety == 0 and detour.energy == 0
+    assert [sets[f"detour {b:g}"].human_detour for b in pt.DETOUR_BUDGETS] == list(pt.DETOUR_BUDGETS)
+    assert pt.DETOUR in pt.DETOUR_BUDGETS and not set(pt.DETOUR_TUNING) & set(pt.REPORTED)
+    assert all(sets[name].human_detour is None for name in ("length", "length+safety", "length+clearance"))
+
+
+def test_the_detour_price_is_the_runs_and_restored_after_it(tmp_path, monkeypatch):
+    from warehouse.planners import detour
+
+    seen = []
+
+    def fake_run(layout, label, priorities, seed, ticks, planner):
+        seen.append(detour.DETOUR_PRICE)
+        return {"layout": layout, "set": label, "k_d": 0.5, "k_s": 0.0, "k_t": 0.0, "seed": seed, "robots": 3,
+                "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0,
+                "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0,
+                "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0,
+                "train_seconds": 0.0}
+
+    monkeypatch.setattr(pt, "run_one", fake_run)
+    before = detour.DETOUR_PRICE
+    assert pt.main(["--out", str(tmp_path), "--layouts", "default", "--seeds", "1", "--sets", "detour 1.5",
+                    "--planner", "pibt", "--detour-price", "7"]) == 0
+    assert seen == [7.0] and before == detour.DETOUR_PRICE
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["detour_price"] == 7.0 and manifest["command"].endswith("--detour-price 7")
+    for bad in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            pt.main(["--out", str(tmp_path), "--detour-price", bad])
+    assert before == detour.DETOUR_PRICE
+
+
+def test_a_detour_run_records_its_budget_and_price():
+    from warehouse.planners import detour
+
+    row = pt.run_one("default", "length+detour", pt.priority_sets()["length+detour"], 0, 60, "pibt")
+    assert row["detour"] == pt.DETOUR and row["detour_price"] == detour.DETOUR_PRICE and row["deliveries"] > 0
+    plain = pt.run_one("default", "length", pt.priority_sets()["length"], 0, 60, "pibt")
+    assert plain["detour"] == "" and plain["detour_price"] == ""
 
 
 def test_measure_counts_the_deliveries_of_the_world_loop():

@@ -128,6 +128,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "--min-dist: beyond MinDist a human's cost falls off to zero here, so routes keep farther "
                         "from people; recorded in the policy, training's rewards unchanged (default: --min-dist, "
                         "no clearance added)")
+    t.add_argument("--human-detour", type=float, default=None,
+                   help="with --priorities: the served pibt and qtable planners' time budget for keeping away from "
+                        "people, at least 1: a leg may take up to this many times its shortest route, and while it "
+                        "has time to spare the robot takes the route farthest from people; recorded in the policy, "
+                        "training's rewards unchanged (default: off)")
     t.add_argument("--out", required=True, help="policy file to write (.npz)")
     t.add_argument("--quiet", action="store_true", help="no progress output (default: a bar on a terminal, "
                                                         "one line per stage when redirected)")
@@ -220,7 +225,7 @@ def configure(args: argparse.Namespace) -> Setup:
 
 
 def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities | None:
-    """`--priorities` with `--min-dist`, `--obstacles`, `--human-weight` and `--human-reach` (None without
+    """`--priorities` with `--min-dist`, `--obstacles`, `--human-weight`, `--human-reach` and `--human-detour` (None without
     `--priorities`);
     refused with the faithful configuration, which keeps the thesis's rewards."""
     from warehouse.route import RouteError, parse_priorities
@@ -228,7 +233,8 @@ def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities 
     if args.priorities is None:
         given = [flag for flag, value, default in (("--min-dist", args.min_dist, 3.0), ("--obstacles", args.obstacles, 10),
                                                    ("--human-weight", args.human_weight, 3.0),
-                                                   ("--human-reach", args.human_reach, None)) if value != default]
+                                                   ("--human-reach", args.human_reach, None),
+                                                   ("--human-detour", args.human_detour, None)) if value != default]
         if given:
             raise UsageError(f"{given[0]}: only with --priorities")
         return None
@@ -237,7 +243,8 @@ def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities 
                          "(eqs. 3.20-3.22) untouched; use --config tuned or tuned4 with priorities")
     try:
         return parse_priorities(args.priorities, min_dist=args.min_dist, obstacles=args.obstacles,
-                                human_weight=args.human_weight, human_reach=args.human_reach)
+                                human_weight=args.human_weight, human_reach=args.human_reach,
+                                human_detour=args.human_detour)
     except RouteError as exc:
         message = str(exc)
         for name, flag in (("min_dist", "--min-dist"), ("obstacles", "--obstacles")):
@@ -245,8 +252,9 @@ def parse_priority_options(args: argparse.Namespace, config: str) -> Priorities 
                 raise UsageError(f"{flag}: {message[len(name) + 1:]}") from None
         if message.startswith("priorities: human_weight "):
             raise UsageError(f"--human-weight: {message[len('priorities: human_weight '):]}") from None
-        if message.startswith("priorities: human_reach "):
-            raise UsageError(f"--human-reach: {message[len('priorities: human_reach '):]}") from None
+        for name, flag in (("human_reach", "--human-reach"), ("human_detour", "--human-detour")):
+            if message.startswith(f"priorities: {name} "):
+                raise UsageError(f"{flag}: {message[len(f'priorities: {name} '):]}") from None
         raise UsageError(f"--{message}") from None
 
 
@@ -257,7 +265,8 @@ def priorities_text(priorities: Priorities | None) -> str:
     p = priorities
     return (f", priorities length {p.length:g}, safety {p.safety:g}, energy {p.energy:g} (MinDist {p.min_dist:g}, "
             f"N {p.obstacles}, human weight {p.human_weight:g}"
-            + ("" if p.human_reach is None else f", human reach {p.human_reach:g}") + ")")
+            + ("" if p.human_reach is None else f", human reach {p.human_reach:g}")
+            + ("" if p.human_detour is None else f", human detour {p.human_detour:g}") + ")")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,6 +40,7 @@ from warehouse.planners.base import (
     StepReport,
     Tracker,
 )
+from warehouse.planners.detour import Detour
 from warehouse.planners.qrows import QRows
 from warehouse.planners.route_costs import RouteCosts
 from warehouse.policy import Policy
@@ -242,6 +243,9 @@ class PibtPlanner(CellPlanner):
         route = (RouteCosts(layout, config.priorities, self.safety) if config.priorities is not None else None)
         self.route = route if route is not None and route.on else None
         """The energy and safety priorities in the preference orders (`warehouse.planners.route_costs`; None: off)."""
+        detour = None if config.priorities is None else config.priorities.human_detour
+        self.detour = None if detour is None else Detour(layout, detour)
+        """Keeping away from people within each leg's time budget (`Priorities.human_detour`; None: off)."""
         self._q_ranked: set[int] = set()
         self._headings = np.full(0, -1, np.int64)
         self._ticks = np.zeros(layout.n_cells)
@@ -272,7 +276,7 @@ class PibtPlanner(CellPlanner):
 
     def _plain(self) -> bool:
         """Whether the preferences are plain distance orders (`PibtKernels.plan` computes them itself)."""
-        return True
+        return self.detour is None
 
     def _preferences(self, positions: list[int], goals: list[int], busy: list[int], humans: list[int],
                      robots: Sequence[RobotProgress], dists: list[Costs] | None, report: StepReport) -> list[list[int]]:
@@ -337,6 +341,9 @@ class PibtPlanner(CellPlanner):
                         cost = grid.distances(goals[i]) if dists is None else dists[i]
                         prefs[i] = route.rank(prefs[i], positions[i], goals[i], int(self._headings[i]), cost,
                                               self._ticks, map_extra)
+            if self.detour is not None:  # keeping away from people while a leg has time to spare (detour.py)
+                self.detour.rank(prefs, positions, goals, busy, humans, grid.distances,
+                                 lambda i: bool(getattr(robots[i], "escape", 0)))
             for i in stalled:
                 prefs[i] = [c for c in prefs[i] if c != positions[i]] + [positions[i]]  # long stall: stay last
             arr = np.asarray(self.pibt_step(grid, positions, prefs, prio_arr.tolist(), humans), np.int64)
