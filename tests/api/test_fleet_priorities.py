@@ -31,30 +31,22 @@ def test_a_fleets_priorities_are_recorded_reach_its_planner_and_set_its_min_dist
     assert [f["priorities"] for f in client.get("/fleets").json()] == [PRIORITIES]
 
 
-def test_a_fleets_humans_reach_is_recorded_and_reaches_its_planner(client, wait_until):
-    wide = {**PRIORITIES, "human_reach": 6.0}
+@pytest.mark.parametrize(("field", "value"), [("human_reach", 6.0), ("human_detour", 1.25)])
+def test_a_fleets_routing_field_is_recorded_and_reaches_its_planner(client, wait_until, field, value):
+    given = {**PRIORITIES, field: value}
     r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 3, "humans": 2,
-                                     "tick_rate_hz": 0, "priorities": wide})
+                                     "tick_rate_hz": 0, "priorities": given})
     assert r.status_code == 201, r.text
-    assert r.json()["priorities"] == wide
-    wait_until(lambda: client.get(f"/fleets/{r.json()['id']}").json()["tick"] >= 5, timeout=60)
-    runtime = client.app.state.warehouse.fleets.get(r.json()["id"])
-    assert runtime is not None and runtime.sim is not None
-    assert runtime.sim.planner_object.config.priorities.reach == 6.0
-
-
-def test_a_fleets_detour_budget_is_recorded_and_reaches_its_planner(client, wait_until):
-    budget = {**PRIORITIES, "human_detour": 1.25}
-    r = client.post("/fleets", json={"planner": "pibt", "layout_id": _layout_id(client), "robots": 3, "humans": 2,
-                                     "tick_rate_hz": 0, "priorities": budget})
-    assert r.status_code == 201, r.text
-    assert r.json()["priorities"] == budget
+    assert r.json()["priorities"] == given
     wait_until(lambda: client.get(f"/fleets/{r.json()['id']}").json()["tick"] >= 5, timeout=60)
     runtime = client.app.state.warehouse.fleets.get(r.json()["id"])
     assert runtime is not None and runtime.sim is not None
     planner = runtime.sim.planner_object
-    assert planner.config.priorities.human_detour == 1.25 and planner.detour is not None
-    assert planner.detour.budget == 1.25
+    assert getattr(planner.config.priorities, field) == value
+    if field == "human_reach":
+        assert planner.config.priorities.reach == value and planner.detour is None
+    else:
+        assert planner.detour is not None and planner.detour.budget == value
 
 
 def test_a_fleet_without_priorities_records_none_and_keeps_min_dist_3(client, wait_until):

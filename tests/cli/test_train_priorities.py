@@ -18,24 +18,18 @@ def test_priorities_are_recorded_in_the_policy(tmp_path, capsys):
     assert policy.priorities == Priorities(1.0, 0.5, 0.0, 2.5, 4, 5.0)
 
 
-def test_the_humans_reach_is_recorded_in_the_policy(tmp_path, capsys):
+@pytest.mark.parametrize(("flag", "field", "printed", "expected"), [
+    ("--human-reach", "human_reach", "human reach 6)", Priorities(1.0, 0.5, 0.0, 3.0, 10, 3.0, human_reach=6.0)),
+    ("--human-detour", "human_detour", "human detour 6)", Priorities(1.0, 0.5, 0.0, 3.0, 10, 3.0, human_detour=6.0)),
+])
+def test_a_routing_field_is_recorded_in_the_policy(tmp_path, capsys, flag, field, printed, expected):
     out = tmp_path / "p.npz"
     assert main(["train", "--episodes", "5,5,5,5", "--lifelong-stage", "2", "--priorities", "length=1,safety=0.5",
-                 "--human-reach", "6", "--out", str(out), "--quiet"]) == 0
-    assert "human weight 3, human reach 6)" in capsys.readouterr().out
+                 flag, "6", "--out", str(out), "--quiet"]) == 0
+    assert f"human weight 3, {printed}" in capsys.readouterr().out
     policy = load_policy(out)
-    assert policy.metadata["priorities"]["human_reach"] == 6.0
-    assert policy.priorities == Priorities(1.0, 0.5, 0.0, 3.0, 10, 3.0, 6.0)
-
-
-def test_the_detour_budget_is_recorded_in_the_policy(tmp_path, capsys):
-    out = tmp_path / "p.npz"
-    assert main(["train", "--episodes", "5,5,5,5", "--lifelong-stage", "2", "--priorities", "length=1",
-                 "--human-detour", "1.25", "--out", str(out), "--quiet"]) == 0
-    assert "human weight 3, human detour 1.25)" in capsys.readouterr().out
-    policy = load_policy(out)
-    assert policy.metadata["priorities"]["human_detour"] == 1.25 and "human_reach" not in policy.metadata["priorities"]
-    assert policy.priorities == Priorities(1.0, 0.0, 0.0, human_detour=1.25)
+    assert policy.metadata["priorities"][field] == 6.0 and len(policy.metadata["priorities"]) == 7
+    assert policy.priorities == expected
 
 
 def test_a_policy_without_priorities_has_no_key(tmp_path):

@@ -19,6 +19,14 @@ sys.modules["priority_tradeoff"] = pt
 _spec.loader.exec_module(pt)
 
 
+def _row(layout, label, seed, ticks, planner):
+    """A made-up row of `run_one` (the study's plumbing, not its figures)."""
+    return {"layout": layout, "set": label, "k_d": 0.5, "k_s": 0.0, "k_t": 0.0, "seed": seed, "robots": 3,
+            "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0,
+            "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0,
+            "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0, "train_seconds": 0.0}
+
+
 def test_the_sets_are_the_study_and_the_curve():
     sets = pt.priority_sets()
     assert sets["none"] is None
@@ -48,11 +56,7 @@ def test_the_detour_price_is_the_runs_and_restored_after_it(tmp_path, monkeypatc
 
     def fake_run(layout, label, priorities, seed, ticks, planner):
         seen.append(detour.DETOUR_PRICE)
-        return {"layout": layout, "set": label, "k_d": 0.5, "k_s": 0.0, "k_t": 0.0, "seed": seed, "robots": 3,
-                "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0,
-                "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0,
-                "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0,
-                "train_seconds": 0.0}
+        return _row(layout, label, seed, ticks, planner)
 
     monkeypatch.setattr(pt, "run_one", fake_run)
     before = detour.DETOUR_PRICE
@@ -127,11 +131,7 @@ def test_seeds_for_overrides_the_seed_count_per_layout_and_is_checked(tmp_path, 
     calls = []
     def fake_run(layout, label, priorities, seed, ticks, planner):
         calls.append((layout, seed))
-        return {"layout": layout, "set": label, "k_d": 0.5, "k_s": 0.0, "k_t": 0.0, "seed": seed, "robots": 3,
-                "humans": 2, "ticks": ticks, "planner": planner, "deliveries": 5, "deliveries_per_100": 5.0,
-                "path_length_mean": 30.0, "turns_per_delivery": 10.0, "human_distance_mean": 5.0,
-                "human_distance_min": 1.0, "ticks_near_humans": 10, "obstacle_distance_mean": 2.0,
-                "train_seconds": 0.0}
+        return _row(layout, label, seed, ticks, planner)
 
     monkeypatch.setattr(pt, "run_one", fake_run)
     assert pt.main(["--out", str(tmp_path), "--layouts", "default,aisles_31", "--seeds", "1", "--seeds-for",

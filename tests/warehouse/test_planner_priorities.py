@@ -1,10 +1,13 @@
 """The served planners with priorities: the safety and energy priorities as route costs (pibt, gpibt, qtable,
-baseline), valid steps."""
+baseline), valid steps, and the time budget for keeping away from people."""
+
+import itertools
+import math
 
 import numpy as np
 import pytest
 
-from warehouse.layout import resolve_layout
+from warehouse.layout import parse_layout, resolve_layout
 from warehouse.lifelong import run_lifelong
 from warehouse.planners import make_planner
 from warehouse.planners.pibt import SafetyCosts
@@ -300,3 +303,46 @@ def test_the_baseline_with_the_safety_priority_still_delivers_into_costly_pocket
     safe = Priorities(length=0.5, safety=0.5, energy=0.0, min_dist=3.0, obstacles=10, human_weight=10.0)
     result = run_lifelong(lay, None, "baseline", ticks=300, seed=0, priorities=safe)
     assert result.collisions == 0 and result.deliveries >= 10
+
+
+def test_a_robot_with_time_to_spare_takes_the_route_farthest_from_a_person_and_arrives_within_its_budget():
+    lay = parse_layout("..........\n" * 7 + "D........G\n")
+    free = ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
+    person, start, goal = (2, 5), (0, 0), (7, 9)
+    paths = {}
+    for budget in (None, 1.25):
+        planner = make_planner("pibt", free, seed=0, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
+        paths[budget] = _walk(planner, start, goal, [person])
+        assert paths[budget][-1] == goal and len(paths[budget]) - 1 <= math.ceil(1.25 * 16)
+    total = {k: sum(math.dist(c, person) for c in p[1:]) for k, p in paths.items()}
+    # every shortest route (7 moves down, 9 right in some order): the detour takes the one farthest from the person
+    best = max(sum(math.dist(c, person) for c in _route(start, order)) for order in itertools.combinations(range(16), 7))
+    assert len(paths[1.25]) - 1 == 16 and total[1.25] == pytest.approx(best)
+    assert total[None] < best
+
+
+def _route(start, downs):
+    cells, (r, c) = [], start
+    for k in range(16):
+        r, c = (r + 1, c) if k in downs else (r, c + 1)
+        cells.append((r, c))
+    return cells
+
+
+def test_without_people_the_detour_changes_no_move():
+    lay = resolve_layout("default")
+    free = ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
+    rng = np.random.default_rng(0)
+    cells = [tuple(int(v) for v in c) for c in np.argwhere(free)]
+    picks = rng.choice(len(cells), size=8, replace=False)
+    starts, goals = [cells[i] for i in picks[:4]], [cells[i] for i in picks[4:]]
+    runs = []
+    for budget in (None, 1.25):
+        planner = make_planner("pibt", free, seed=1, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
+        assert (planner.detour is None) == (budget is None)
+        pos, seen = starts, []
+        for _ in range(30):
+            pos = planner.step(pos, goals, [])
+            seen.append(pos)
+        runs.append(seen)
+    assert runs[0] == runs[1]
