@@ -198,7 +198,7 @@ class PrioritiesIn(BaseModel):
         "min_dist a human's cost falls off to zero at this distance, so routes keep farther from people; it shapes no "
         "training reward (omitted or null: min_dist, no clearance added).")
     human_detour: Annotated[float, Strict(), Field(ge=1.0, le=MAX_WEIGHT, allow_inf_nan=False)] | None = Field(
-        default=None, description="The served pibt and qtable planners' time budget for keeping away from people, at "
+        default=None, description="The served pibt, gpibt and qtable planners' time budget for keeping away from people, at "
         "least 1: a leg may take up to this many times its shortest route, and while it has time to spare the robot "
         "takes the route farthest from people; it shapes no training reward (omitted or null: off).")
 

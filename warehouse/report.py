@@ -503,7 +503,7 @@ PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tr
                      "docs/results/priority_tradeoff/baseline", "docs/results/priority_tradeoff/baseline_movingai",
                      "docs/results/priority_tradeoff/detour", "docs/results/priority_tradeoff/qtable_detour")
 """The study's runs: `pibt` (the first, required), its MovingAI run and its ``length+clearance`` set, then `gpibt`,
-`qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt` and `qtable` (each optional: a folder without a
+`qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt`, `gpibt` and `qtable` (each optional: a folder without a
 manifest is left out)."""
 PRIORITY_SAFETY_SETS = ("length+safety", "length+clearance", "length+detour")
 """The sets measured against the safety goal (each against ``length``)."""
@@ -648,6 +648,48 @@ def priority_tradeoff(root: Path) -> str:
     energy_table = _table(["layout", "planner", "length+energy vs length: turns per delivery (goal <= -25 %)",
                            "path length (goal <= +5 %)"], energy_goals, "---|---|--:|--:")
     return table + "\n\n" + safety_table + "\n\n" + energy_table + "\n\n" + "\n\n".join(lines) + "\n"
+
+
+DETOUR_TUNING = "docs/results/priority_tradeoff_tuning/detour"
+"""The choice of `human_detour`'s budget and price: one folder per price (``price_P``), ``price_2`` with the
+``length`` rows."""
+DETOUR_COLUMNS = ("layout", "set", "detour", "detour_price", "seed", "deliveries_per_100", "human_distance_mean",
+                  "ticks_near_humans")
+
+
+def priority_detour_tuning(root: Path) -> str:
+    """Per budget and price tried: the mean over the tuning layouts of each figure's ratio to ``length`` (seed
+    means per layout)."""
+    base = root / DETOUR_TUNING
+    folders = sorted((p for p in base.glob("price_*") if (p / "manifest.json").is_file()),
+                     key=lambda p: float(p.name.split("_", 1)[1]))
+    if not folders:
+        raise ReportError(f"{base}: no price_* folder with a manifest")
+    groups: dict[tuple[str, str, str], list[dict[str, str]]] = {}
+    lines = []
+    for folder in folders:
+        src = source(root, folder.relative_to(root).as_posix())
+        for r in read_csv(src.folder / "priority_tradeoff.csv", DETOUR_COLUMNS):
+            groups.setdefault((r["detour"], r["detour_price"], r["layout"]), []).append(r)
+        lines.append(src.line())
+    layouts = sorted({k[2] for k in groups if k[0] == ""})
+    figures = ("deliveries_per_100", "human_distance_mean", "ticks_near_humans")
+
+    def mean(rows: list[dict[str, str]], name: str) -> float:
+        return statistics.fmean(_float(r, name, base) for r in rows)
+
+    body = []
+    for detour, price in sorted({k[:2] for k in groups if k[0] != ""}, key=lambda k: (float(k[0]), float(k[1]))):
+        if any((detour, price, layout) not in groups or ("", "", layout) not in groups for layout in layouts):
+            raise ReportError(f"{base}: budget {detour} at price {price} lacks a layout of {', '.join(layouts)}")
+        ratios = [statistics.fmean(mean(groups[(detour, price, layout)], f) / mean(groups[("", "", layout)], f)
+                                   for layout in layouts) for f in figures]
+        seeds = len(groups[(detour, price, layouts[0])])
+        body.append([detour, price, str(seeds), f"{ratios[0]:.3f}", f"{ratios[1]:.3f}", f"{ratios[2]:.2f}"])
+    header = ("budget (`human_detour`)", "price per tick (× the floor's mean distance to people)", "seeds",
+              "throughput ÷ `length`", "mean distance to the nearest human ÷ `length`", "ticks within MinDist ÷ `length`")
+    return (f"Layouts: {', '.join(layouts)}.\n\n" + _table(header, body, "--:|--:|--:|--:|--:|--:") + "\n\n"
+            + "\n\n".join(lines) + "\n")
 
 
 def _relative(new: float, old: float) -> float:
@@ -1168,6 +1210,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "route": route_priorities,
     "priority-tradeoff": priority_tradeoff,
     "priority-reference": priority_reference,
+    "priority-detour-tuning": priority_detour_tuning,
     "priority-bound": priority_bound,
     "faults": faults,
     "batch-intake": batch_intake,
@@ -1221,7 +1264,13 @@ RESULTS_SECTIONS = (
      "shortest route, and while it has time to spare the robot takes the route farthest from the nearest person, "
      "each tick priced at twice the floor's mean distance to people; `warehouse.planners.detour`), the budget and "
      "price chosen on tune_ring_17, tune_comb_25, rooms_33, narrow_35, ring_31 and lshape_45 with `pibt` "
-     "(docs/results/priority_tradeoff_tuning/detour/); `pibt` and `qtable` honour it, the others do not."),
+     "(docs/results/priority_tradeoff_tuning/detour/); `pibt`, `gpibt` and `qtable` honour it, `wppl` and `baseline` do not."),
+    ("Choosing the budget for keeping away from people", "priority-detour-tuning",
+     "`python -m experiments.priority_tradeoff --planner pibt --detour-price P` with the sets `length` and "
+     "`detour B` on layouts the trade-off study does not report, 10 seeds and 1,000 ticks each: every budget B and "
+     "price P tried, as the mean over the layouts of its ratio to `length`. The rule: the largest mean distance "
+     "to people with the mean throughput at 0.95 or more; it chose B = 1.25 at price 2 (`DETOUR` and "
+     "`warehouse.planners.detour.DETOUR_PRICE`), the `length+detour` set above."),
     ("How far from people routes can go", "priority-reference",
      "`python -m experiments.human_reference`: the fleets of the trade-off study (the same layouts, sets, planners, "
      "seeds and 1,000 ticks) with, over the same ticks and the same people, the mean Euclidean distance to the "
@@ -1242,7 +1291,9 @@ RESULTS_SECTIONS = (
      "throughput cost on every seed cannot pass the 90 % ceiling. The last column is no bound: the same trips, with "
      "the time of the 90 % ceiling spread over them in proportion to their own, by a robot without foresight that "
      "each tick takes the first move of the path keeping farthest from the people where they are now, in exactly "
-     "the ticks its trip has left (no other robot in the way either); its change is against the fleet's mean."),
+     "the ticks its trip has left (no other robot in the way either); its change is against the fleet's mean. "
+     "The served planners' `human_detour` (the `length+detour` rows above) is that robot inside the fleet, with a "
+     "price on every tick and PIBT settling the conflicts."),
     ("POGEMA's lifelong benchmark", "pogema",
      "`warehouse benchmark pogema`: POGEMA 1.3.0's own environment and `avg_throughput` (targets reached ÷ 256 "
      "steps) on `wfi_warehouse` (seeds 0–9) and on random maps 000–009, the published algorithms' means on the "

@@ -305,13 +305,14 @@ def test_the_baseline_with_the_safety_priority_still_delivers_into_costly_pocket
     assert result.collisions == 0 and result.deliveries >= 10
 
 
-def test_a_robot_with_time_to_spare_takes_the_route_farthest_from_a_person_and_arrives_within_its_budget():
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_a_robot_with_time_to_spare_takes_the_route_farthest_from_a_person_and_arrives_within_its_budget(name):
     lay = parse_layout("..........\n" * 7 + "D........G\n")
     free = ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
     person, start, goal = (2, 5), (0, 0), (7, 9)
     paths = {}
     for budget in (None, 1.25):
-        planner = make_planner("pibt", free, seed=0, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
+        planner = make_planner(name, free, seed=0, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
         paths[budget] = _walk(planner, start, goal, [person])
         assert paths[budget][-1] == goal and len(paths[budget]) - 1 <= math.ceil(1.25 * 16)
     total = {k: sum(math.dist(c, person) for c in p[1:]) for k, p in paths.items()}
@@ -329,7 +330,8 @@ def _route(start, downs):
     return cells
 
 
-def test_without_people_the_detour_changes_no_move():
+@pytest.mark.parametrize("name", ["pibt", "gpibt"])
+def test_without_people_the_detour_changes_no_move(name):
     lay = resolve_layout("default")
     free = ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
     rng = np.random.default_rng(0)
@@ -338,7 +340,7 @@ def test_without_people_the_detour_changes_no_move():
     starts, goals = [cells[i] for i in picks[:4]], [cells[i] for i in picks[4:]]
     runs = []
     for budget in (None, 1.25):
-        planner = make_planner("pibt", free, seed=1, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
+        planner = make_planner(name, free, seed=1, priorities=Priorities(length=0.5, energy=0.0, human_detour=budget))
         assert (planner.detour is None) == (budget is None)
         pos, seen = starts, []
         for _ in range(30):

@@ -129,7 +129,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "from people; recorded in the policy, training's rewards unchanged (default: --min-dist, "
                         "no clearance added)")
     t.add_argument("--human-detour", type=float, default=None,
-                   help="with --priorities: the served pibt and qtable planners' time budget for keeping away from "
+                   help="with --priorities: the served pibt, gpibt and qtable planners' time budget for keeping away from "
                         "people, at least 1: a leg may take up to this many times its shortest route, and while it "
                         "has time to spare the robot takes the route farthest from people; recorded in the policy, "
                         "training's rewards unchanged (default: off)")

@@ -101,13 +101,14 @@ class Detour:
              humans: Sequence[int], distances: Callable[[int], Sequence[int] | np.ndarray],
              skip: Callable[[int], bool]) -> None:
         """Re-rank in place the orders `prefs` of the `busy` robots with time to spare (module docs); `distances`
-        gives the shortest distances to a goal (-1: unreachable), `skip(i)` robots to leave alone this tick. Counts a tick of every
+        gives the shortest distances to a goal (below 0 or at least the layout's cell count: out of reach), `skip(i)` robots to leave alone this tick. Counts a tick of every
         robot's leg."""
-        legs = self._legs
+        legs, cells = self._legs, self.layout.n_cells
         for i, (g, c) in enumerate(zip(goals, positions, strict=True)):
             leg = legs.get(i)
             if leg is None or leg[0] != g or c == g:
-                legs[i] = (g, int(distances(g)[c]) if c != g else 0, 0)
+                d = distances(g)[c] if c != g else 0
+                legs[i] = (g, int(d) if 0 <= d < cells else 0, 0)  # out of reach: no time to spare
             else:
                 legs[i] = (g, leg[1], leg[2] + 1)
         if not humans or not busy:
@@ -119,7 +120,7 @@ class Detour:
             _goal, shortest, spent = legs[i]
             left = math.ceil(self.budget * shortest) - spent
             dist = distances(g)
-            if dist[c] < 0 or left <= dist[c] or skip(i):
+            if not 0 <= dist[c] < cells or left <= dist[c] or skip(i):
                 continue
             value = leg_values(self.moves, reward, g, left - 1, True)
             score = {y: float(reward[y] + value[y]) for y in prefs[i]}

@@ -34,6 +34,7 @@ import numpy as np
 from warehouse import gpibt_kernels as k
 from warehouse.layout import Layout
 from warehouse.planners.base import CellPlanner, RobotProgress, StepReport
+from warehouse.planners.detour import Detour
 from warehouse.planners.route_costs import RouteCosts
 from warehouse.route import Priorities
 
@@ -153,6 +154,11 @@ class GpibtPlanner(CellPlanner):
             from warehouse.planners.pibt import SafetyCosts  # noqa: PLC0415 - pibt's module imports the compiled core
 
             self.route = RouteCosts(layout, p, SafetyCosts(layout, p) if p.safety > 0 else None)
+        self.detour = None if p is None or p.human_detour is None else Detour(layout, p.human_detour)
+        """Keeping away from people within each leg's time budget (`Priorities.human_detour`; None: off; the
+        shared-maps mode leaves it out)."""
+        if self.detour is not None:
+            self.needs_dist = True  # the budget counts unit moves (`dist`)
 
     def uses_shared_maps(self, n: int) -> bool:
         """Whether `n` robots run in shared-maps mode (`GpibtConfig.maps`)."""
@@ -234,6 +240,8 @@ class GpibtPlanner(CellPlanner):
         noise = self.rng.random((n, 5)) * 1e-3
         if route is not None:
             noise += self._route_keys(route, pos, goal, heading, ticks)
+        if self.detour is not None:
+            self._detour_keys(pos, goal, busy, blocked, noise, progress)
         nxt = self._plan(pos, goal, busy, noise, human, ranking, stay_last)
         return self._finish(positions, pos, nxt, goal)
 
@@ -313,6 +321,30 @@ class GpibtPlanner(CellPlanner):
             return k.plan_step_swap(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last,
                                     goal, self.dist)
         return k.plan_step(self.nbrs, pos, self.table, noise, human, ranking, cfg.occupied_last, stay_last)
+
+    def _detour_keys(self, pos: np.ndarray, goal: np.ndarray, busy: np.ndarray, humans: Sequence[int],
+                     noise: np.ndarray, progress: Sequence[RobotProgress] | None) -> None:
+        """Each busy robot's candidates in the detour's order (`warehouse.planners.detour`), written into
+        `noise` in place: a reachable candidate's map value plus its key becomes its place in that order."""
+        assert self.detour is not None
+        n = pos.shape[0]
+        prefs, dirs = [], []
+        for i in range(n):
+            c = int(pos[i])
+            cands = sorted((float(self.table[i, v] + noise[i, d]), v, d)
+                           for d in range(5) for v in ((c if d == 4 else int(self.nbrs[c, d])),) if v >= 0)
+            prefs.append([v for _, v, _ in cands])
+            dirs.append({v: d for _, v, d in cands})
+        before = [list(p) for p in prefs]
+        rows = {int(goal[i]): self.dist[i] for i in range(n)}
+        self.detour.rank(prefs, pos.tolist(), goal.tolist(), np.flatnonzero(busy).tolist(), list(humans),
+                         lambda g: rows[g], lambda i: bool(progress is not None and getattr(progress[i], "escape", 0)))
+        for i in np.flatnonzero(busy).tolist():
+            if prefs[i] == before[i]:
+                continue
+            for place, v in enumerate(prefs[i]):
+                if self.table[i, v] < k.UNREACHABLE:
+                    noise[i, dirs[i][v]] = place - self.table[i, v]
 
     def _route_keys(self, route: RouteCosts, pos: np.ndarray, goal: np.ndarray, heading: np.ndarray,
                     ticks: np.ndarray) -> np.ndarray:
