@@ -156,3 +156,16 @@ def test_the_report_command_registers_as_a_subcommand(capsys):
 def test_a_root_without_results_is_refused(tmp_path, capsys):
     assert report.main(["--root", str(tmp_path)]) == 2
     assert "no docs/results/ folder" in capsys.readouterr().err
+
+
+def test_a_detour_tuning_run_missing_a_layout_is_refused_naming_it(tmp_path):
+    base = tmp_path / report.DETOUR_TUNING
+    shutil.copytree(ROOT / report.DETOUR_TUNING, base)
+    path = base / "price_2.5" / "priority_tradeoff.csv"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0], *(x for x in lines[1:] if not x.startswith("rooms_33,"))]) + "\n")
+    with pytest.raises(report.ReportError, match="budget 1.25 at price 2.5 lacks a layout of"):
+        report.priority_detour_tuning(tmp_path)
+    shutil.rmtree(base)
+    with pytest.raises(report.ReportError, match="no price_\\* folder with a manifest"):
+        report.priority_detour_tuning(tmp_path)

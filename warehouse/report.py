@@ -501,7 +501,8 @@ PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tr
                      "docs/results/priority_tradeoff/gpibt_clearance", "docs/results/priority_tradeoff/qtable",
                      "docs/results/priority_tradeoff/qtable_movingai", "docs/results/priority_tradeoff/qtable_clearance",
                      "docs/results/priority_tradeoff/baseline", "docs/results/priority_tradeoff/baseline_movingai",
-                     "docs/results/priority_tradeoff/detour", "docs/results/priority_tradeoff/qtable_detour")
+                     "docs/results/priority_tradeoff/detour", "docs/results/priority_tradeoff/gpibt_detour",
+                     "docs/results/priority_tradeoff/qtable_detour")
 """The study's runs: `pibt` (the first, required), its MovingAI run and its ``length+clearance`` set, then `gpibt`,
 `qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt`, `gpibt` and `qtable` (each optional: a folder without a
 manifest is left out)."""
