@@ -527,8 +527,9 @@ class RouteResult:
             "map": self.map_name,
             "goal": list(self.goal),
             "start": list(self.start),
-            # the single-robot planner has no humans: human_weight plays no part in its routes
-            "priorities": {k: v for k, v in asdict(self.priorities).items() if k not in ("human_weight", "human_reach")},
+            # the single-robot planner has no humans: the humans' fields play no part in its routes
+            "priorities": {k: v for k, v in asdict(self.priorities).items()
+                           if k not in ("human_weight", "human_reach", "human_detour")},
             "episodes": self.config.episodes,
             "seed": self.config.seed,
             "reached": self.reached,
