@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from warehouse.layout import parse_layout
+from warehouse.planners import make_planner
 from warehouse.planners.detour import Detour, human_field, leg_values, wait_moves
 from warehouse.route import Priorities, RouteError, parse_priorities
 
@@ -75,3 +76,11 @@ def test_a_robot_held_up_past_its_budget_keeps_its_planners_order():
     prefs = [[2, 0, 1]]
     detour.rank(prefs, [1], [5], [0], [0], lambda g: dist, lambda i: False)
     assert prefs == [[2, 0, 1]]  # held up two ticks: 4 left for 4 moves, no time to spare, the order is its own
+
+
+@pytest.mark.parametrize(("name", "takes"), [("pibt", True), ("gpibt", True), ("wppl", False), ("baseline", False)])
+def test_which_planners_take_the_detour_budget(name, takes):
+    lay = parse_layout("D....\n....G\n")
+    free = ~lay.shelf_mask.reshape(lay.height, lay.width).astype(bool)
+    planner = make_planner(name, free, seed=0, priorities=Priorities(length=0.5, energy=0.0, human_detour=1.25))
+    assert (getattr(planner, "detour", None) is not None) == takes

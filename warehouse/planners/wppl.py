@@ -92,6 +92,7 @@ class WpplPlanner(GpibtPlanner):
 
     def __init__(self, layout: Layout, config: WpplConfig, rng: np.random.Generator) -> None:
         super().__init__(layout, config, rng)
+        self.detour = None  # `Priorities.human_detour` is left out: the LNS repair would undo its order
         try:  # a stream of its own, so gpibt's draws from `rng` stay the same
             self.roll_rng = rng.spawn(1)[0]
         except (TypeError, ValueError):
