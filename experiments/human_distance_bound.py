@@ -158,12 +158,6 @@ def _replanned(moves: np.ndarray, field: np.ndarray, t0: int, start: int, end: i
     return total
 
 
-def incoming_moves(layout: Any, extra_free: np.ndarray) -> np.ndarray:
-    """(cells, 5): the cells a robot can come from in one tick (four moves and the wait), ``cells`` for none
-    (`warehouse.planners.detour.wait_moves`: on the grid the same as where it can go)."""
-    return wait_moves(layout, extra_free)
-
-
 def ceiling(values: list[np.ndarray], rest_sum: float, rest_ticks: int, budget: float) -> float:
     """The largest (rest_sum + sum V_i(T_i)) / (rest_ticks + sum T_i) over T_i with sum T_i <= budget, bounded above
     by the Lagrangian dual (exact up to the duality gap of the allocation); `values` as `trip_values`."""
@@ -206,7 +200,7 @@ def run_one(layout_name: str, planner: str, seed: int, ticks: int, label: str = 
     field = distance_fields(layout, rec.humans)
     n_robots = rec.cells.shape[1]
     seen = field[np.arange(ticks + 1)[:, None], rec.cells[:ticks + 1]]
-    moves = incoming_moves(layout, np.unique(rec.cells))
+    moves = wait_moves(layout, np.unique(rec.cells))  # on the grid the moves in are the moves out
     values, covered = [], np.zeros((ticks + 1, n_robots), bool)
     runs = trips(rec, ticks)
     for r, t0, t1 in runs:

@@ -504,8 +504,8 @@ PRIORITY_TRADEOFF = ("docs/results/priority_tradeoff", "docs/results/priority_tr
                      "docs/results/priority_tradeoff/detour", "docs/results/priority_tradeoff/gpibt_detour",
                      "docs/results/priority_tradeoff/qtable_detour")
 """The study's runs: `pibt` (the first, required), its MovingAI run and its ``length+clearance`` set, then `gpibt`,
-`qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt`, `gpibt` and `qtable` (each optional: a folder without a
-manifest is left out)."""
+`qtable` and `baseline` and their extra runs, then the ``length+detour`` set with `pibt`, `gpibt` and `qtable`
+(each optional: a folder without a manifest is left out)."""
 PRIORITY_SAFETY_SETS = ("length+safety", "length+clearance", "length+detour")
 """The sets measured against the safety goal (each against ``length``)."""
 PRIORITY_COLUMNS = ("layout", "set", "k_d", "k_s", "k_t", "seed", "planner", "deliveries_per_100", "path_length_mean",

@@ -84,9 +84,9 @@ class Priorities:
     shaping and the measured MinDist stay eq. 3.2's."""
     human_detour: float | None = None
     """The served ``pibt``, ``gpibt`` and ``qtable`` planners' routing only: a time budget for keeping away from
-    people (None: off). A leg whose shortest route is D moves may take up to ``ceil(human_detour x D)`` ticks, and while it has
-    time to spare the robot takes the route whose cells are farthest from the nearest person, each tick priced
-    (`warehouse.planners.detour`); at least 1. Training's shaping stays eq. 3.2's."""
+    people (None: off). A leg whose shortest route is D moves may take up to ``ceil(human_detour x D)`` ticks, and
+    while it has time to spare the robot takes the route whose cells are farthest from the nearest person, each
+    tick priced (`warehouse.planners.detour`); at least 1. Training's shaping stays eq. 3.2's."""
 
     def __post_init__(self) -> None:
         for name in ("length", "safety", "energy", "human_weight"):

@@ -20,7 +20,7 @@ from experiments import priority_tradeoff as pt  # noqa: E402
 
 
 def _line(n: int) -> np.ndarray:
-    """Incoming moves of a 1 x n corridor (left, right, wait; the sentinel n for none), as `incoming_moves`."""
+    """Incoming moves of a 1 x n corridor (left, right, wait; the sentinel n for none), as `warehouse.planners.detour.wait_moves`."""
     moves = np.full((n, 5), n, np.int64)
     for c in range(n):
         moves[c, 0] = c - 1 if c > 0 else n

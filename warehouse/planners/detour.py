@@ -101,8 +101,8 @@ class Detour:
              humans: Sequence[int], distances: Callable[[int], Sequence[int] | np.ndarray],
              skip: Callable[[int], bool]) -> None:
         """Re-rank in place the orders `prefs` of the `busy` robots with time to spare (module docs); `distances`
-        gives the shortest distances to a goal (below 0 or at least the layout's cell count: out of reach), `skip(i)` robots to leave alone this tick. Counts a tick of every
-        robot's leg."""
+        gives the shortest distances to a goal (below 0 or at least the layout's cell count: out of reach),
+        `skip(i)` the robots to leave alone this tick. Counts a tick of every robot's leg."""
         legs, cells = self._legs, self.layout.n_cells
         for i, (g, c) in enumerate(zip(goals, positions, strict=True)):
             leg = legs.get(i)

@@ -328,18 +328,20 @@ class GpibtPlanner(CellPlanner):
         `noise` in place: a reachable candidate's map value plus its key becomes its place in that order."""
         assert self.detour is not None
         n = pos.shape[0]
-        prefs, dirs = [], []
-        for i in range(n):
+        moving = np.flatnonzero(busy).tolist()
+        prefs: list[list[int]] = [[] for _ in range(n)]  # idle robots: left alone
+        dirs: dict[int, dict[int, int]] = {}
+        for i in moving:
             c = int(pos[i])
             cands = sorted((float(self.table[i, v] + noise[i, d]), v, d)
                            for d in range(5) for v in ((c if d == 4 else int(self.nbrs[c, d])),) if v >= 0)
-            prefs.append([v for _, v, _ in cands])
-            dirs.append({v: d for _, v, d in cands})
-        before = [list(p) for p in prefs]
+            prefs[i] = [v for _, v, _ in cands]
+            dirs[i] = {v: d for _, v, d in cands}
+        before = {i: list(prefs[i]) for i in moving}
         rows = {int(goal[i]): self.dist[i] for i in range(n)}
-        self.detour.rank(prefs, pos.tolist(), goal.tolist(), np.flatnonzero(busy).tolist(), list(humans),
-                         lambda g: rows[g], lambda i: bool(progress is not None and getattr(progress[i], "escape", 0)))
-        for i in np.flatnonzero(busy).tolist():
+        self.detour.rank(prefs, pos.tolist(), goal.tolist(), moving, list(humans), lambda g: rows[g],
+                         lambda i: bool(progress is not None and getattr(progress[i], "escape", 0)))
+        for i in moving:
             if prefs[i] == before[i]:
                 continue
             for place, v in enumerate(prefs[i]):
